@@ -1,0 +1,35 @@
+cmake_minimum_required(VERSION 3.25)
+project(atracer VERSION 0.1.0 LANGUAGES CXX)
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "" FORCE)
+endif()
+
+option(ATRACER_STATS "Compile traversal counters (nodes visited, triangles tested)" ON)
+option(ATRACER_NATIVE "Compile for the build machine's best instruction set (-march=native)" ON)
+option(ATRACER_BUILD_TESTS "Build the test suite" ON)
+option(ATRACER_BUILD_BENCHMARKS "Build the Google Benchmark targets" ON)
+set(ATRACER_SANITIZE "" CACHE STRING "Sanitizers: '', 'address,undefined' or 'thread'")
+
+include(cmake/flags.cmake)
+
+find_package(Threads REQUIRED)
+find_package(tinyobjloader REQUIRED)
+find_package(nlohmann_json 3 REQUIRED)
+find_path(STB_INCLUDE_DIR stb_image_write.h PATH_SUFFIXES stb REQUIRED)
+find_library(STB_LIBRARY stb REQUIRED)
+add_library(stb_external INTERFACE)
+target_include_directories(stb_external SYSTEM INTERFACE ${STB_INCLUDE_DIR})
+target_link_libraries(stb_external INTERFACE ${STB_LIBRARY})
+
+add_subdirectory(src)
+add_subdirectory(apps/atracer)
+
+if(ATRACER_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()

@@ -1,0 +1,39 @@
+// The atracer command line. All work is in the library; this file maps
+// errors to messages and exit codes: 0 success, 1 runtime error, 2 usage error.
+#include <atomic>
+#include <csignal>
+#include <iostream>
+
+#include "atracer/app/options.h"
+#include "atracer/app/render_job.h"
+
+namespace {
+std::atomic<bool> g_stop{false};
+extern "C" void on_signal(int) { g_stop.store(true); }
+}  // namespace
+
+int main(int argc, char** argv) {
+  using namespace atracer;
+  try {
+    const Options o = parse_options(std::vector<std::string>(argv + 1, argv + argc));
+    if (o.command == "help") { std::cout << usage_text(); return 0; }
+    if (o.command == "version") { std::cout << "atracer " ATRACER_VERSION "\n"; return 0; }
+    if (o.list_structures) { for (const auto& n : accel_names()) std::cout << n << "\n"; return 0; }
+    if (o.list_scenes) {
+      const Catalog c = o.catalog_path.empty() ? Catalog::builtin() : Catalog::load(o.catalog_path);
+      for (const auto& n : c.names()) std::cout << n << "  " << c.find(n)->description << "\n";
+      return 0;
+    }
+    if (o.command == "info") { run_info(o, std::cout); return 0; }
+    std::signal(SIGINT, on_signal);
+    std::signal(SIGTERM, on_signal);
+    run_render(o, std::cerr, &g_stop);
+    return 0;
+  } catch (const UsageError& e) {
+    std::cerr << "atracer: " << e.what() << "\n";
+    return 2;
+  } catch (const std::exception& e) {
+    std::cerr << "atracer: error: " << e.what() << "\n";
+    return 1;
+  }
+}

@@ -1,0 +1,19 @@
+# Compiler settings as INTERFACE targets, never globals (see docs/architecture.md).
+add_library(atracer_warnings INTERFACE)
+if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
+  target_compile_options(atracer_warnings INTERFACE
+    -Wall -Wextra -Wpedantic -Wshadow -Wconversion -Wno-sign-conversion
+    -Wnon-virtual-dtor -Wold-style-cast -Woverloaded-virtual -Wnull-dereference
+    -Wdouble-promotion -Wformat=2 -Wimplicit-fallthrough)
+endif()
+
+add_library(atracer_arch INTERFACE)
+if(ATRACER_NATIVE AND CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64")
+  target_compile_options(atracer_arch INTERFACE -march=native)
+endif()
+
+add_library(atracer_sanitizers INTERFACE)
+if(ATRACER_SANITIZE)
+  target_compile_options(atracer_sanitizers INTERFACE -fsanitize=${ATRACER_SANITIZE} -fno-omit-frame-pointer -fno-sanitize-recover=all)
+  target_link_options(atracer_sanitizers INTERFACE -fsanitize=${ATRACER_SANITIZE})
+endif()

@@ -1,0 +1,24 @@
+#!/usr/bin/env bash
+# Installs every Debian 12 package that atracer's build and tests need.
+# Idempotent: re-running installs nothing new. Needs root (or sudo) and apt.
+set -euo pipefail
+packages=(
+  build-essential cmake g++ clang
+  libtinyobjloader-dev libstb-dev nlohmann-json3-dev
+  libgtest-dev libgmock-dev libbenchmark-dev
+  libembree-dev
+)
+missing=()
+for p in "${packages[@]}"; do
+  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+done
+if [ ${#missing[@]} -eq 0 ]; then
+  echo "setup: all ${#packages[@]} packages already installed"
+  exit 0
+fi
+SUDO=""
+[ "$(id -u)" -eq 0 ] || SUDO="sudo"
+echo "setup: installing ${missing[*]}"
+export DEBIAN_FRONTEND=noninteractive
+$SUDO apt-get update -q
+$SUDO apt-get install -y -q --no-install-recommends "${missing[@]}"

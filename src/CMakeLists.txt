@@ -1,0 +1,28 @@
+# The atracer library: core, simd, scene, accel, render, app (see docs/architecture.md).
+file(READ ${PROJECT_SOURCE_DIR}/scenes/catalog.json ATRACER_CATALOG_JSON)
+configure_file(${CMAKE_CURRENT_SOURCE_DIR}/atracer/scene/builtin_catalog.cpp.in
+               ${CMAKE_CURRENT_BINARY_DIR}/builtin_catalog.cpp @ONLY)
+
+add_library(atracer_lib STATIC
+  atracer/scene/scene.cpp
+  atracer/scene/texture.cpp
+  atracer/scene/obj_loader.cpp
+  atracer/scene/procedural.cpp
+  atracer/scene/catalog.cpp
+  ${CMAKE_CURRENT_BINARY_DIR}/builtin_catalog.cpp
+  atracer/accel/accel.cpp
+  atracer/accel/brute/brute.cpp
+  atracer/accel/bvh/binned_sah.cpp
+  atracer/accel/bvh/bvh.cpp
+  atracer/render/image.cpp
+  atracer/render/renderer.cpp
+  atracer/app/options.cpp
+  atracer/app/stats_writer.cpp
+  atracer/app/render_job.cpp
+)
+target_include_directories(atracer_lib PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_compile_definitions(atracer_lib PUBLIC ATRACER_STATS=$<BOOL:${ATRACER_STATS}>
+  PRIVATE ATRACER_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+target_link_libraries(atracer_lib
+  PUBLIC atracer_arch atracer_sanitizers Threads::Threads
+  PRIVATE atracer_warnings tinyobjloader::tinyobjloader nlohmann_json::nlohmann_json stb_external)

@@ -1,0 +1,60 @@
+#include "atracer/accel/accel.h"
+
+#include <functional>
+#include <utility>
+
+#include "atracer/accel/brute/brute.h"
+#include "atracer/accel/bvh/bvh.h"
+#include "atracer/util/error.h"
+
+namespace atracer {
+
+void BuildConfig::validate() const {
+  if (bins < 2 || bins > 4096) throw Error("bins (-bn) must be in [2, 4096], got " + std::to_string(bins));
+  if (max_leaf < 1 || max_leaf > 1024) throw Error("max leaf triangles (-mlt) must be in [1, 1024], got " + std::to_string(max_leaf));
+  if (!(cost_traversal > 0) || !(cost_intersect > 0)) throw Error("SAH costs must be positive");
+  if (threads < 1) throw Error("build threads must be at least 1");
+}
+
+void Accel::intersect_batch(std::span<Ray> rays, std::span<Hit> hits, TraversalStats* stats) const {
+  for (std::size_t i = 0; i < rays.size(); ++i) intersect(rays[i], hits[i], stats);
+}
+
+void Accel::occluded_batch(std::span<const Ray> rays, std::span<std::uint8_t> out, TraversalStats* stats) const {
+  for (std::size_t i = 0; i < rays.size(); ++i) out[i] = occluded(rays[i], stats) ? 1 : 0;
+}
+
+namespace {
+
+struct Entry {
+  const char* name;
+  const char* alias;
+  std::function<std::unique_ptr<Accel>()> make;
+};
+
+/// A new structure adds one line here (and its folder under accel/).
+const std::vector<Entry>& registry() {
+  static const std::vector<Entry> entries = {
+      {"brute", nullptr, [] { return std::make_unique<BruteForce>(); }},
+      {"bvh", nullptr, [] { return std::make_unique<Bvh>(); }},
+  };
+  return entries;
+}
+
+}  // namespace
+
+std::unique_ptr<Accel> make_accel(const std::string& name) {
+  for (const Entry& e : registry())
+    if (name == e.name || (e.alias && name == e.alias)) return e.make();
+  std::string known;
+  for (const auto& n : accel_names()) known += (known.empty() ? "" : ", ") + n;
+  throw Error("unknown structure '" + name + "' (known: " + known + ")");
+}
+
+std::vector<std::string> accel_names() {
+  std::vector<std::string> names;
+  for (const Entry& e : registry()) names.emplace_back(e.name);
+  return names;
+}
+
+}  // namespace atracer

@@ -1,0 +1,75 @@
+#pragma once
+/// \file The interface every acceleration structure implements, and the
+/// registry that makes one from its name. The renderer, the benchmarks and
+/// the tests see structures only through this interface.
+#include <cstddef>
+#include <cstdint>
+#include <memory>
+#include <span>
+#include <string>
+#include <vector>
+
+#include "atracer/core/ray.h"
+#include "atracer/scene/scene.h"
+
+namespace atracer {
+
+/// Build parameters (thesis appendix A: -bn, -mlt). Every builder respects
+/// bins and max_leaf; the costs are the SAH's K_T and K_I.
+struct BuildConfig {
+  unsigned bins = 8;              ///< Binned-SAH bins per axis (`bn`).
+  unsigned max_leaf = 16;         ///< A node with at most this many triangles becomes a leaf (`mlt`).
+  float cost_traversal = 1.0f;    ///< K_T: cost of visiting a node.
+  float cost_intersect = 1.0f;    ///< K_I: cost of one triangle test.
+  unsigned threads = 1;           ///< Build threads (builders may ignore it).
+  /// Throws Error when a value is out of range (bins < 2, max_leaf < 1, costs <= 0).
+  void validate() const;
+};
+
+/// Bytes a structure holds, counted separately as the thesis's table 3.4 asks.
+struct MemoryStats {
+  std::size_t node_bytes = 0;      ///< Inner and leaf nodes.
+  std::size_t ref_bytes = 0;       ///< Triangle references (indices).
+  std::size_t triangle_bytes = 0;  ///< Triangle copies kept for traversal.
+  std::size_t total() const { return node_bytes + ref_bytes + triangle_bytes; }
+};
+
+class Accel {
+ public:
+  virtual ~Accel() = default;
+  Accel() = default;
+  Accel(const Accel&) = delete;
+  Accel& operator=(const Accel&) = delete;
+
+  /// Registry name ("bvh", "brute", ...).
+  virtual std::string name() const = 0;
+  /// Builds from scratch for this frame's geometry.
+  virtual void build(const SceneView& scene, const BuildConfig& config) = 0;
+  /// Whether refit() updates the structure (false: refit rebuilds).
+  virtual bool supports_refit() const { return true; }
+  /// Updates for new vertex positions with the same topology as the last
+  /// build. Linear in nodes plus triangles, and allocates nothing.
+  virtual void refit(const SceneView& scene) = 0;
+  /// Closest hit in (ray.tmin, ray.tmax). On a hit, writes hit, sets
+  /// ray.tmax = hit.t and returns true.
+  virtual bool intersect(Ray& ray, Hit& hit, TraversalStats* stats = nullptr) const = 0;
+  /// Whether anything is hit in (ray.tmin, ray.tmax).
+  virtual bool occluded(const Ray& ray, TraversalStats* stats = nullptr) const = 0;
+  /// Batch forms: one dispatch per span of rays. The default loops.
+  virtual void intersect_batch(std::span<Ray> rays, std::span<Hit> hits, TraversalStats* stats = nullptr) const;
+  virtual void occluded_batch(std::span<const Ray> rays, std::span<std::uint8_t> occluded,
+                              TraversalStats* stats = nullptr) const;
+
+  virtual MemoryStats memory() const = 0;
+  virtual std::size_t node_count() const = 0;
+  /// One line: layout, node size, node and leaf counts, depth.
+  virtual std::string describe() const = 0;
+};
+
+/// Makes a structure from its registry name or alias; throws Error for an
+/// unknown name, listing the known ones.
+std::unique_ptr<Accel> make_accel(const std::string& name);
+/// Canonical names of every structure compiled in.
+std::vector<std::string> accel_names();
+
+}  // namespace atracer

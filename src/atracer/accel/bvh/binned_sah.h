@@ -1,0 +1,50 @@
+#pragma once
+/// \file The canonical binary BVH and its binned-SAH builder (Wald 2007,
+/// "On fast construction of SAH-based bounding volume hierarchies"). The BVH
+/// uses it directly; wider layouts (SBVH) convert from it.
+#include <cstdint>
+#include <span>
+#include <vector>
+
+#include "atracer/accel/accel.h"
+#include "atracer/core/prim_ref.h"
+#include "atracer/util/aligned.h"
+
+namespace atracer {
+
+/// 32-byte BVH node. count > 0: a leaf over prim_ids[first, first + count).
+/// count == 0: an inner node whose children are nodes first and first + 1.
+struct BvhNode {
+  BBox bounds;
+  std::uint32_t first = 0;
+  std::uint32_t count = 0;
+  bool is_leaf() const { return count != 0; }
+};
+static_assert(sizeof(BvhNode) == 32, "the thesis's BVH node is 32 bytes");
+
+/// Nodes in depth-first order from the root (node 0); a child's index is
+/// always greater than its parent's, so a reverse sweep is a post-order.
+struct BinaryTree {
+  AlignedVector<BvhNode> nodes;
+  std::vector<std::uint32_t> prim_ids;  ///< Leaf order: a permutation of 0..n-1.
+  unsigned depth = 0;                   ///< Levels (a lone root leaf is 1).
+  std::size_t leaves = 0;
+};
+
+/// Below this depth splits are SAH; deeper nodes split at the object median,
+/// which bounds depth by this plus log2(n) whatever the input.
+inline constexpr unsigned kSahDepthLimit = 64;
+/// Traversal stack entries a BinaryTree can need.
+inline constexpr unsigned kBinaryStackSize = kSahDepthLimit + 40;
+
+/// Builds with binned SAH over `config.bins` bins per axis. A node with at most
+/// `config.max_leaf` references becomes a leaf; every other node is split at
+/// the cheapest bin boundary over the three axes (object median when all
+/// centroids coincide). Partitions the references in place with an explicit
+/// stack; all memory is reserved up front.
+void build_binned_sah(std::span<const PrimRef> refs, const BuildConfig& config, BinaryTree& out);
+
+/// SAH cost of a tree: sum over nodes of area ratio x (K_T inner, K_I x count leaves).
+double sah_cost(const BinaryTree& tree, const BuildConfig& config);
+
+}  // namespace atracer

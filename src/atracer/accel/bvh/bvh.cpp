@@ -1,0 +1,108 @@
+#include "atracer/accel/bvh/bvh.h"
+
+#include <cstdio>
+
+#include "atracer/core/box_test.h"
+#include "atracer/util/error.h"
+
+namespace atracer {
+
+void Bvh::build(const SceneView& scene, const BuildConfig& config) {
+  config_ = config;
+  const std::size_t n = scene.triangle_count();
+  std::vector<PrimRef> refs(n);
+  for (std::size_t i = 0; i < n; ++i) {
+    const Triangle t = scene.triangle(i);
+    refs[i] = {t.bounds(), t.centroid()};
+  }
+  build_binned_sah(refs, config, tree_);
+  tris_.resize(n);
+  for (std::size_t i = 0; i < n; ++i) tris_[i] = scene.triangle(tree_.prim_ids[i]);
+}
+
+void Bvh::refit(const SceneView& scene) {
+  ATRACER_CHECK(scene.triangle_count() == tris_.size(), "refit needs the topology of the last build");
+  for (std::size_t i = 0; i < tris_.size(); ++i) tris_[i] = scene.triangle(tree_.prim_ids[i]);
+  // Children follow their parents in the array: a reverse sweep is a post-order.
+  for (std::size_t k = tree_.nodes.size(); k-- > 0;) {
+    BvhNode& node = tree_.nodes[k];
+    if (node.is_leaf()) {
+      BBox b;
+      for (std::uint32_t i = node.first; i < node.first + node.count; ++i) b.extend(tris_[i].bounds());
+      node.bounds = b;
+    } else {
+      node.bounds = merge(tree_.nodes[node.first].bounds, tree_.nodes[node.first + 1].bounds);
+    }
+  }
+}
+
+template <bool AnyHit>
+bool Bvh::traverse(Ray& ray, Hit* hit, TraversalStats* stats) const {
+  ATRACER_COUNT(stats, rays, 1);
+  if (tree_.nodes.empty()) return false;
+  const RayPrecomp rp(ray);
+  const BvhNode* nodes = tree_.nodes.data();
+  float t_root;
+  if (!intersect_box(nodes[0].bounds, rp, ray.tmin, ray.tmax, t_root)) return false;
+
+  struct Entry { std::uint32_t node; float t_near; };
+  Entry stack[kBinaryStackSize];
+  unsigned sp = 0;
+  std::uint32_t current = 0;
+  bool found = false;
+  for (;;) {
+    ATRACER_COUNT(stats, nodes_visited, 1);
+    const BvhNode& node = nodes[current];
+    if (!node.is_leaf()) {
+      float t0, t1;
+      const bool h0 = intersect_box(nodes[node.first].bounds, rp, ray.tmin, ray.tmax, t0);
+      const bool h1 = intersect_box(nodes[node.first + 1].bounds, rp, ray.tmin, ray.tmax, t1);
+      if (h0 && h1) {
+        const bool swap = t1 < t0;
+        stack[sp++] = {node.first + (swap ? 0u : 1u), swap ? t0 : t1};
+        current = node.first + (swap ? 1u : 0u);
+        continue;
+      }
+      if (h0 || h1) { current = node.first + (h0 ? 0u : 1u); continue; }
+    } else {
+      ATRACER_COUNT(stats, tris_tested, node.count);
+      for (std::uint32_t i = node.first; i < node.first + node.count; ++i) {
+        const Triangle& t = tris_[i];
+        float th, u, v;
+        if (intersect_triangle(ray.org, ray.dir, ray.tmin, ray.tmax, t.p0, t.p1, t.p2, th, u, v)) {
+          if constexpr (AnyHit) return true;
+          ray.tmax = th;
+          *hit = {th, tree_.prim_ids[i], u, v};
+          found = true;
+        }
+      }
+    }
+    // Pop the next node that can still hold a closer hit.
+    for (;;) {
+      if (sp == 0) return found;
+      const Entry e = stack[--sp];
+      if (e.t_near <= ray.tmax) { current = e.node; break; }
+    }
+  }
+}
+
+bool Bvh::intersect(Ray& ray, Hit& hit, TraversalStats* stats) const { return traverse<false>(ray, &hit, stats); }
+
+bool Bvh::occluded(const Ray& ray, TraversalStats* stats) const {
+  Ray r = ray;
+  return traverse<true>(r, nullptr, stats);
+}
+
+MemoryStats Bvh::memory() const {
+  return {tree_.nodes.size() * sizeof(BvhNode), tree_.prim_ids.size() * sizeof(std::uint32_t),
+          tris_.size() * sizeof(Triangle)};
+}
+
+std::string Bvh::describe() const {
+  char buf[256];
+  std::snprintf(buf, sizeof buf, "bvh: binary, %zu-byte nodes, %zu nodes (%zu leaves), depth %u, SAH cost %.2f",
+                sizeof(BvhNode), tree_.nodes.size(), tree_.leaves, tree_.depth, sah_cost(tree_, config_));
+  return buf;
+}
+
+}  // namespace atracer

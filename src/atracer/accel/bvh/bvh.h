@@ -1,0 +1,34 @@
+#pragma once
+/// \file Binary BVH (thesis: "BVH"): binned SAH, 32-byte nodes, leaves in
+/// their own nodes, linear-time refit, ordered stack traversal.
+#include <vector>
+
+#include "atracer/accel/accel.h"
+#include "atracer/accel/bvh/binned_sah.h"
+
+namespace atracer {
+
+class Bvh final : public Accel {
+ public:
+  std::string name() const override { return "bvh"; }
+  void build(const SceneView& scene, const BuildConfig& config) override;
+  void refit(const SceneView& scene) override;
+  bool intersect(Ray& ray, Hit& hit, TraversalStats* stats) const override;
+  bool occluded(const Ray& ray, TraversalStats* stats) const override;
+  MemoryStats memory() const override;
+  std::size_t node_count() const override { return tree_.nodes.size(); }
+  std::string describe() const override;
+
+  /// The tree, for invariant tests and for layouts converted from it.
+  const BinaryTree& tree() const { return tree_; }
+
+ private:
+  template <bool AnyHit>
+  bool traverse(Ray& ray, Hit* hit, TraversalStats* stats) const;
+
+  BinaryTree tree_;
+  std::vector<Triangle> tris_;  ///< Triangle copies in leaf order (tris_[i] is prim_ids[i]).
+  BuildConfig config_;
+};
+
+}  // namespace atracer

@@ -1,0 +1,177 @@
+#include "atracer/app/options.h"
+
+#include <charconv>
+#include <cmath>
+#include <map>
+
+namespace atracer {
+namespace {
+
+unsigned parse_unsigned(const std::string& flag, const std::string& value, unsigned lo, unsigned hi) {
+  long long v = 0;
+  const auto [ptr, ec] = std::from_chars(value.data(), value.data() + value.size(), v);
+  if (ec != std::errc() || ptr != value.data() + value.size())
+    throw UsageError(flag + ": expected a whole number, got '" + value + "'");
+  if (v < lo || v > hi)
+    throw UsageError(flag + ": " + value + " is out of range [" + std::to_string(lo) + ", " + std::to_string(hi) + "]");
+  return static_cast<unsigned>(v);
+}
+
+float parse_positive_float(const std::string& flag, const std::string& value) {
+  float v = 0;
+  const auto [ptr, ec] = std::from_chars(value.data(), value.data() + value.size(), v);
+  if (ec != std::errc() || ptr != value.data() + value.size() || !(v > 0) || !std::isfinite(v))
+    throw UsageError(flag + ": expected a positive number, got '" + value + "'");
+  return v;
+}
+
+/// Each flag's canonical name; thesis spellings and long forms map to one entry.
+const std::map<std::string, std::string>& aliases() {
+  static const std::map<std::string, std::string> a = {
+      {"-scn", "scn"}, {"--scn", "scn"}, {"--scene-name", "scn"},
+      {"-bn", "bins"}, {"--bins", "bins"},
+      {"-mlt", "max-leaf"}, {"--max-leaf", "max-leaf"},
+      {"-th", "threads"}, {"--threads", "threads"},
+      {"-res", "res"}, {"--res", "res"},
+      {"-fpb", "rebuild-every"}, {"--rebuild-every", "rebuild-every"},
+      {"-f", "loop"}, {"--loop", "loop"},
+      {"-save", "save"}, {"--save", "save"},
+      {"-statsFile", "stats-file"}, {"--stats-file", "stats-file"},
+      {"--scene", "scene"}, {"--structure", "structure"}, {"--frames", "frames"}, {"--out", "out"},
+      {"--catalog", "catalog"}, {"--scene-root", "scene-root"}, {"--render", "render"},
+      {"--sah-traversal-cost", "sah-kt"}, {"--sah-intersect-cost", "sah-ki"},
+      {"--list-scenes", "list-scenes"}, {"--list-structures", "list-structures"},
+      {"--quiet", "quiet"}, {"-q", "quiet"}, {"--help", "help"}, {"-h", "help"}, {"--version", "version"},
+  };
+  return a;
+}
+
+bool is_switch(const std::string& key) {
+  return key == "loop" || key == "save" || key == "list-scenes" || key == "list-structures" || key == "quiet" ||
+         key == "help" || key == "version";
+}
+
+}  // namespace
+
+Options parse_options(const std::vector<std::string>& args) {
+  Options o;
+  std::size_t i = 0;
+  if (i < args.size() && (args[i] == "render" || args[i] == "info")) o.command = args[i++];
+  for (; i < args.size(); ++i) {
+    std::string flag = args[i], inline_value;
+    bool has_inline = false;
+    if (flag.rfind("--", 0) == 0) {
+      if (const auto eq = flag.find('='); eq != std::string::npos) {
+        inline_value = flag.substr(eq + 1);
+        flag = flag.substr(0, eq);
+        has_inline = true;
+      }
+    }
+    const auto it = aliases().find(flag);
+    if (it == aliases().end()) {
+      if (flag.empty() || flag[0] != '-') throw UsageError("unexpected argument '" + flag + "' (see --help)");
+      throw UsageError("unknown option '" + flag + "' (see --help)");
+    }
+    const std::string& key = it->second;
+    auto value = [&]() -> std::string {
+      if (has_inline) return inline_value;
+      if (i + 1 >= args.size()) throw UsageError(flag + ": missing value");
+      return args[++i];
+    };
+    if (is_switch(key)) {
+      if (has_inline) throw UsageError(flag + " takes no value");
+      if (key == "loop") o.loop = true;
+      else if (key == "save") o.save = true;
+      else if (key == "list-scenes") o.list_scenes = true;
+      else if (key == "list-structures") o.list_structures = true;
+      else if (key == "quiet") o.quiet = true;
+      else if (key == "help") o.command = "help";
+      else if (key == "version") o.command = "version";
+      continue;
+    }
+    if (key == "res") {
+      if (has_inline) {
+        const auto x = inline_value.find_first_of("x,");
+        if (x == std::string::npos) throw UsageError(flag + ": expected W H (or --res=WxH)");
+        o.render.width = parse_unsigned(flag, inline_value.substr(0, x), 1, 16384);
+        o.render.height = parse_unsigned(flag, inline_value.substr(x + 1), 1, 16384);
+      } else {
+        if (i + 2 >= args.size()) throw UsageError(flag + ": expected two values, W H");
+        o.render.width = parse_unsigned(flag, args[i + 1], 1, 16384);
+        o.render.height = parse_unsigned(flag, args[i + 2], 1, 16384);
+        i += 2;
+      }
+      continue;
+    }
+    const std::string v = value();
+    if (key == "scn") o.scene_name = v;
+    else if (key == "bins") o.build.bins = parse_unsigned(flag, v, 2, 4096);
+    else if (key == "max-leaf") o.build.max_leaf = parse_unsigned(flag, v, 1, 1024);
+    else if (key == "threads") o.render.threads = o.build.threads = parse_unsigned(flag, v, 1, 1024);
+    else if (key == "rebuild-every") o.rebuild_every = parse_unsigned(flag, v, 1, 1u << 30);
+    else if (key == "stats-file") o.stats_file = v;
+    else if (key == "scene") o.scene_path = v;
+    else if (key == "structure") {
+      try { make_accel(v); } catch (const Error& e) { throw UsageError(flag + ": " + e.what()); }
+      o.structure = v;
+    }
+    else if (key == "frames") {
+      try { o.frames = FrameRange::parse(v); } catch (const Error& e) { throw UsageError(std::string(flag) + ": " + e.what()); }
+    }
+    else if (key == "out") o.out_dir = v;
+    else if (key == "catalog") o.catalog_path = v;
+    else if (key == "scene-root") o.scene_root = v;
+    else if (key == "render") {
+      try { make_integrator(v); } catch (const Error& e) { throw UsageError(flag + ": " + e.what()); }
+      o.render_mode = v;
+    }
+    else if (key == "sah-kt") o.build.cost_traversal = parse_positive_float(flag, v);
+    else if (key == "sah-ki") o.build.cost_intersect = parse_positive_float(flag, v);
+  }
+  if (!o.scene_name.empty() && !o.scene_path.empty()) throw UsageError("give -scn NAME or --scene PATH, not both");
+  if (o.scene_name.empty() && o.scene_path.empty()) o.scene_name = "marbles";
+  return o;
+}
+
+std::string usage_text() {
+  return R"(atracer: ray tracing of animated triangle scenes with the structures of
+"Data structures for ray tracing" (2009): BVH, SBVH, BIH, SBIH, SBIH2, kd-tree.
+
+usage: atracer [render|info] [options]
+
+  render (default)  build or refit a structure per frame and render each frame
+  info              load the scene, build the structure once and describe both
+
+scene
+  -scn NAME, --scn NAME        scene from the catalog (default: marbles)
+  --scene PATH                 OBJ file, directory, glob or printf pattern (frame_%02d.obj)
+  --catalog PATH               catalog JSON file (default: built in, scenes/catalog.json)
+  --scene-root DIR             root for catalog paths (default: $ATRACER_SCENE_ROOT,
+                               else ../shared/scenes)
+  --frames A:B                 zero-based inclusive frame range (7:7 = the eighth frame)
+  --list-scenes                list the catalog's scenes and exit
+
+structure
+  --structure NAME             bvh | brute (default: bvh)
+  -bn N, --bins N              binned-SAH bins per axis (default 8)
+  -mlt N, --max-leaf N         max triangles per leaf (default 16)
+  --sah-traversal-cost K       SAH K_T (default 1)
+  --sah-intersect-cost K       SAH K_I (default 1)
+  -fpb N, --rebuild-every N    full rebuild every N frames, refit in between (default 1)
+  --list-structures            list the structures and exit
+
+rendering and output
+  --render MODE                raycast (default)
+  -res W H, --res WxH          image size (default 512 512)
+  -th N, --threads N           render threads (default 1)
+  -f, --loop                   play the animation in an endless loop until interrupted
+  -save, --save                write a PNG per frame into the output folder
+  --out DIR                    output folder (default out); frames are frame_NNNNN.png
+  -statsFile P, --stats-file P per-frame statistics: CSV, or JSON Lines if P ends .json/.jsonl
+  -q, --quiet                  no progress lines
+  -h, --help                   this text
+  --version                    print the version
+)";
+}
+
+}  // namespace atracer

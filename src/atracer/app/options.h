@@ -1,0 +1,47 @@
+#pragma once
+/// \file The `atracer` command line: the thesis's flags exactly as written
+/// (appendix A: -scn -bn -mlt -th -res -fpb -f -save -statsFile) plus GNU-style
+/// long equivalents. Parsing is separate from running so tests can check it.
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "atracer/accel/accel.h"
+#include "atracer/render/renderer.h"
+#include "atracer/scene/catalog.h"
+#include "atracer/util/error.h"
+
+namespace atracer {
+
+/// Thrown for a bad command line; the front end prints it with a usage hint and exits 2.
+class UsageError : public Error {
+ public:
+  using Error::Error;
+};
+
+struct Options {
+  std::string command = "render";       ///< render | info | help | version
+  std::string scene_name;               ///< -scn NAME (catalog); default "marbles".
+  std::string scene_path;               ///< --scene PATH (file, directory, glob or pattern).
+  std::string catalog_path;             ///< --catalog PATH; empty: the built-in catalog.
+  std::string scene_root;               ///< --scene-root DIR; empty: default_scene_root().
+  std::string structure = "bvh";        ///< --structure NAME
+  std::string render_mode = "raycast";  ///< --render MODE
+  std::optional<FrameRange> frames;     ///< --frames A:B
+  std::string out_dir = "out";          ///< --out DIR
+  std::string stats_file;               ///< -statsFile PATH (.csv, or .json/.jsonl for JSON Lines)
+  BuildConfig build;                    ///< -bn, -mlt, --sah-*
+  RenderSettings render;                ///< -res, -th
+  unsigned rebuild_every = 1;           ///< -fpb N: full rebuild every N frames, refit between.
+  bool loop = false;                    ///< -f: render the animation endlessly until interrupted.
+  bool save = false;                    ///< -save: a PNG per frame into out_dir.
+  bool quiet = false;                   ///< --quiet: no progress lines.
+  bool list_scenes = false, list_structures = false;
+};
+
+/// Parses argv[1..]; throws UsageError with a one-line message for any bad flag or value.
+Options parse_options(const std::vector<std::string>& args);
+/// The text of --help.
+std::string usage_text();
+
+}  // namespace atracer

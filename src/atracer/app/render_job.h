@@ -1,0 +1,21 @@
+#pragma once
+/// \file What `atracer render` and `atracer info` do, callable from tests.
+#include <atomic>
+#include <iosfwd>
+
+#include "atracer/app/options.h"
+
+namespace atracer {
+
+/// Loads the scene the options name (catalog entry or path), restricted to --frames.
+Scene load_scene_for(const Options& options);
+
+/// Renders the animation: per frame, build (every rebuild_every frames) or
+/// refit, render, write stats and the PNG. With options.loop, starts over at
+/// the end until `stop` is set. Progress goes to `log`. Returns frames rendered.
+std::size_t run_render(const Options& options, std::ostream& log, const std::atomic<bool>* stop = nullptr);
+
+/// Prints the scene and the built structure.
+void run_info(const Options& options, std::ostream& out);
+
+}  // namespace atracer

@@ -1,0 +1,39 @@
+#pragma once
+/// \file Per-frame statistics (thesis: -statsFile), flushed after every row so
+/// an interrupted run keeps every frame it finished.
+#include <cstdint>
+#include <fstream>
+#include <string>
+
+namespace atracer {
+
+struct FrameStats {
+  std::size_t frame = 0;        ///< Frame number within the scene.
+  bool rebuilt = true;          ///< true: full build; false: refit.
+  double update_ms = 0;         ///< Build or refit time.
+  double render_ms = 0;
+  std::uint64_t rays = 0;       ///< Primary plus secondary rays.
+  std::uint64_t nodes_visited = 0;
+  std::uint64_t tris_tested = 0;
+  std::size_t node_bytes = 0, ref_bytes = 0, triangle_bytes = 0;
+  std::size_t node_count = 0;
+  std::size_t triangles = 0;
+};
+
+/// Writes CSV (a header, then one row a frame), or JSON Lines when the path
+/// ends in .json or .jsonl (one object a frame). Columns: see README.md.
+class StatsWriter {
+ public:
+  StatsWriter(const std::string& path, std::string structure, std::string scene, unsigned threads, unsigned width,
+              unsigned height);
+  void write(const FrameStats& s);
+
+ private:
+  std::ofstream out_;
+  std::string path_;
+  bool json_ = false;
+  std::string structure_, scene_;
+  unsigned threads_, width_, height_;
+};
+
+}  // namespace atracer

@@ -1,0 +1,22 @@
+#pragma once
+/// \file 8-bit RGB images and PNG output.
+#include <cstdint>
+#include <string>
+#include <vector>
+
+namespace atracer {
+
+struct Image {
+  unsigned width = 0, height = 0;
+  std::vector<std::uint8_t> rgb;  ///< Row-major from the top, 3 bytes a pixel.
+  Image() = default;
+  Image(unsigned w, unsigned h) : width(w), height(h), rgb(static_cast<std::size_t>(w) * h * 3) {}
+};
+
+/// Writes a PNG atomically: to PATH.tmp, then renamed over PATH, so an
+/// interrupted run never leaves a half-written image. Throws Error.
+void write_png(const std::string& path, const Image& image);
+/// Reads a PNG (or any stb_image format) as 8-bit RGB. Throws Error.
+Image read_image(const std::string& path);
+
+}  // namespace atracer

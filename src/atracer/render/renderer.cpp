@@ -1,0 +1,133 @@
+#include "atracer/render/renderer.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include "atracer/util/error.h"
+#include "atracer/util/parallel.h"
+#include "atracer/util/timer.h"
+
+namespace atracer {
+
+PinholeCamera::PinholeCamera(const Camera& c, unsigned width, unsigned height) : eye_(c.eye) {
+  const Vec3 w = normalize(c.eye - c.look_at);
+  const Vec3 u = normalize(cross(c.up, w));
+  const Vec3 v = cross(w, u);
+  const float half_h = std::tan(0.5f * c.fov_y * 3.14159265358979f / 180.0f);
+  const float half_w = half_h * static_cast<float>(width) / static_cast<float>(height);
+  // Top-left corner of the image plane at distance 1; y grows downwards in pixels.
+  lower_left_ = -w - u * half_w + v * half_h;
+  du_ = u * (2 * half_w / static_cast<float>(width));
+  dv_ = -v * (2 * half_h / static_cast<float>(height));
+}
+
+Ray PinholeCamera::ray(float x, float y) const {
+  Ray r;
+  r.org = eye_;
+  r.dir = lower_left_ + du_ * x + dv_ * y;
+  r.tmin = 0.0f;
+  r.tmax = kInfinity;
+  return r;
+}
+
+RenderContext::RenderContext(const Accel& a, const Scene& s, SceneView v, const Camera& c)
+    : accel(a), scene(s), view(v), camera(c) {
+  const BBox box = view.bounds();
+  const float extent = length(box.extent());
+  const float magnitude = max_component(max(box.hi, -box.lo));
+  epsilon = std::max(1e-5f * extent, 2e-6f * magnitude);
+}
+
+Vec3 geometric_normal(const SceneView& view, std::uint32_t prim) {
+  const Triangle t = view.triangle(prim);
+  const Vec3 n = t.normal();
+  const float l = length(n);
+  return l > 0 ? n / l : Vec3{0, 1, 0};
+}
+
+Vec3 albedo_at(const Scene& scene, const Hit& hit) {
+  const Material& m = scene.materials[scene.material_ids[hit.prim]];
+  if (!m.diffuse_map || scene.texcoord_indices.empty()) return m.diffuse;
+  const std::uint32_t* ti = &scene.texcoord_indices[3 * static_cast<std::size_t>(hit.prim)];
+  const Vec2 uv = scene.texcoords[ti[0]] * (1 - hit.u - hit.v) + scene.texcoords[ti[1]] * hit.u +
+                  scene.texcoords[ti[2]] * hit.v;
+  return m.diffuse_map->sample(uv);
+}
+
+Vec3 RaycastIntegrator::radiance(const RenderContext& ctx, Ray ray, std::uint64_t, TraversalStats* stats) const {
+  Hit hit;
+  if (!ctx.accel.intersect(ray, hit, stats)) {
+    const float y = ray.dir.y / length(ray.dir);
+    return Vec3{0.10f, 0.12f, 0.16f} + Vec3{0.10f, 0.12f, 0.18f} * std::max(0.0f, y);
+  }
+  Vec3 n = geometric_normal(ctx.view, hit.prim);
+  if (dot(n, ray.dir) > 0) n = -n;
+  const Vec3 p = ray.org + ray.dir * hit.t;
+  const Vec3 albedo = albedo_at(ctx.scene, hit);
+  const PointLight& light = ctx.scene.light;
+  const Vec3 to_light = light.position - p;
+  const float dist2 = dot(to_light, to_light);
+  const float cos_l = dot(n, to_light) / std::sqrt(dist2);
+  constexpr float kAmbient = 0.15f;
+  float direct = 0.0f;
+  if (cos_l > 0) {
+    Ray shadow;
+    shadow.org = p + n * ctx.epsilon;
+    shadow.dir = light.position - shadow.org;
+    shadow.tmin = 0.0f;
+    shadow.tmax = 1.0f;
+    if (!ctx.accel.occluded(shadow, stats)) direct = cos_l * (light.falloff ? 1.0f / dist2 : 1.0f);
+  }
+  return albedo * (light.color * (light.intensity * (1 - kAmbient) * direct) + Vec3{kAmbient, kAmbient, kAmbient});
+}
+
+std::unique_ptr<Integrator> make_integrator(const std::string& name) {
+  if (name == "raycast") return std::make_unique<RaycastIntegrator>();
+  throw Error("unknown render mode '" + name + "' (known: raycast)");
+}
+
+std::vector<std::string> integrator_names() { return {"raycast"}; }
+
+void RenderSettings::validate() const {
+  constexpr unsigned kMaxSide = 16384;
+  if (width == 0 || height == 0 || width > kMaxSide || height > kMaxSide)
+    throw Error("resolution must be between 1x1 and " + std::to_string(kMaxSide) + "x" + std::to_string(kMaxSide) +
+                ", got " + std::to_string(width) + "x" + std::to_string(height));
+  if (threads == 0 || threads > 1024) throw Error("threads must be in [1, 1024], got " + std::to_string(threads));
+  if (tile == 0) throw Error("tile size must be positive");
+}
+
+namespace {
+std::uint8_t encode(float linear) {
+  const float c = std::clamp(linear, 0.0f, 1.0f);
+  return static_cast<std::uint8_t>(std::lround(std::pow(c, 1.0f / 2.2f) * 255.0f));
+}
+}  // namespace
+
+RenderResult render(const RenderContext& ctx, const Integrator& integrator, const RenderSettings& s) {
+  s.validate();
+  RenderResult result;
+  result.image = Image(s.width, s.height);
+  const PinholeCamera cam(ctx.camera, s.width, s.height);
+  const unsigned tiles_x = (s.width + s.tile - 1) / s.tile, tiles_y = (s.height + s.tile - 1) / s.tile;
+  std::vector<TraversalStats> per_worker(s.threads);
+  const Timer timer;
+  parallel_for(static_cast<std::size_t>(tiles_x) * tiles_y, s.threads, [&](std::size_t tile, unsigned worker) {
+    TraversalStats* stats = &per_worker[worker];
+    const unsigned x0 = static_cast<unsigned>(tile % tiles_x) * s.tile, y0 = static_cast<unsigned>(tile / tiles_x) * s.tile;
+    const unsigned x1 = std::min(x0 + s.tile, s.width), y1 = std::min(y0 + s.tile, s.height);
+    for (unsigned y = y0; y < y1; ++y)
+      for (unsigned x = x0; x < x1; ++x) {
+        const std::uint64_t pixel = static_cast<std::uint64_t>(y) * s.width + x;
+        const Vec3 c = integrator.radiance(ctx, cam.ray(static_cast<float>(x) + 0.5f, static_cast<float>(y) + 0.5f),
+                                           pixel, stats);
+        std::uint8_t* out = &result.image.rgb[3 * pixel];
+        out[0] = encode(c.x); out[1] = encode(c.y); out[2] = encode(c.z);
+      }
+  });
+  result.ms = timer.ms();
+  for (const auto& w : per_worker) result.stats += w;
+  return result;
+}
+
+}  // namespace atracer

@@ -1,0 +1,77 @@
+#pragma once
+/// \file Rendering: a pinhole camera, integrators (what a ray sees) and the
+/// tiled, multithreaded loop that fills an image. Integrators see the scene
+/// only through the Accel interface.
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "atracer/accel/accel.h"
+#include "atracer/render/image.h"
+#include "atracer/scene/scene.h"
+
+namespace atracer {
+
+/// Primary rays of a pinhole camera for a W x H image (pixel (0,0) top left).
+class PinholeCamera {
+ public:
+  PinholeCamera(const Camera& camera, unsigned width, unsigned height);
+  /// Ray through image position (x, y) in pixels; (x + 0.5, y + 0.5) is a pixel centre.
+  Ray ray(float x, float y) const;
+
+ private:
+  Vec3 eye_, lower_left_, du_, dv_;
+};
+
+/// Everything an integrator may look at for one frame.
+struct RenderContext {
+  const Accel& accel;
+  const Scene& scene;
+  SceneView view;
+  Camera camera;
+  float epsilon = 1e-4f;  ///< Offset of secondary-ray origins, in scene units.
+  RenderContext(const Accel& a, const Scene& s, SceneView v, const Camera& c);
+};
+
+/// What one primary ray sees, in linear RGB.
+class Integrator {
+ public:
+  virtual ~Integrator() = default;
+  virtual std::string name() const = 0;
+  /// `pixel` seeds any randomness, so images do not depend on the thread that renders them.
+  virtual Vec3 radiance(const RenderContext& ctx, Ray ray, std::uint64_t pixel, TraversalStats* stats) const = 0;
+};
+
+/// The thesis's renderer: closest hit, one shadow ray to the point light, Lambert shading.
+class RaycastIntegrator final : public Integrator {
+ public:
+  std::string name() const override { return "raycast"; }
+  Vec3 radiance(const RenderContext& ctx, Ray ray, std::uint64_t pixel, TraversalStats* stats) const override;
+};
+
+/// Makes an integrator by name ("raycast"); throws Error for an unknown one.
+std::unique_ptr<Integrator> make_integrator(const std::string& name);
+std::vector<std::string> integrator_names();
+
+struct RenderSettings {
+  unsigned width = 512, height = 512;
+  unsigned threads = 1;
+  unsigned tile = 16;  ///< Tile edge in pixels; tiles are the unit of scheduling.
+  void validate() const;
+};
+
+struct RenderResult {
+  Image image;
+  TraversalStats stats;  ///< Summed over all threads (rays include shadow rays).
+  double ms = 0;
+};
+
+/// Renders one image. The result is bit-identical for every thread count.
+RenderResult render(const RenderContext& ctx, const Integrator& integrator, const RenderSettings& settings);
+
+/// Shading normal helpers shared by integrators.
+Vec3 geometric_normal(const SceneView& view, std::uint32_t prim);
+/// Diffuse albedo at a hit: the material colour, times its texture where it has one.
+Vec3 albedo_at(const Scene& scene, const Hit& hit);
+
+}  // namespace atracer

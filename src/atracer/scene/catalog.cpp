@@ -1,0 +1,226 @@
+#include "atracer/scene/catalog.h"
+
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <sstream>
+
+#include "atracer/scene/obj_loader.h"
+#include "atracer/scene/procedural.h"
+#include "atracer/util/error.h"
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+namespace atracer {
+
+extern const char* const kBuiltinCatalogJson;  // generated from scenes/catalog.json
+
+FrameRange FrameRange::parse(const std::string& text) {
+  auto number = [&](const std::string& s) {
+    if (s.empty() || s.find_first_not_of("0123456789") != std::string::npos)
+      throw Error("frame range '" + text + "': expected A:B with zero-based frame numbers A <= B");
+    return static_cast<std::size_t>(std::stoull(s));
+  };
+  const auto colon = text.find(':');
+  FrameRange r;
+  r.first = number(text.substr(0, colon));
+  r.last = colon == std::string::npos ? r.first : number(text.substr(colon + 1));
+  if (r.first > r.last) throw Error("frame range '" + text + "': first frame is after the last");
+  return r;
+}
+
+namespace {
+
+/// Frames [first, last] of another source.
+class SubrangeFrames final : public FrameSource {
+ public:
+  SubrangeFrames(std::shared_ptr<const FrameSource> base, std::size_t first, std::size_t count)
+      : base_(std::move(base)), first_(first), count_(count) {}
+  std::size_t frame_count() const override { return count_; }
+  void positions(std::size_t frame, std::vector<Vec3>& out) const override { base_->positions(first_ + frame, out); }
+
+ private:
+  std::shared_ptr<const FrameSource> base_;
+  std::size_t first_, count_;
+};
+
+Vec3 vec3_of(const json& j, const std::string& where) {
+  if (!j.is_array() || j.size() != 3 || !j[0].is_number() || !j[1].is_number() || !j[2].is_number())
+    throw Error(where + ": expected an array of 3 numbers");
+  return {j[0].get<float>(), j[1].get<float>(), j[2].get<float>()};
+}
+
+void check_keys(const json& j, std::initializer_list<const char*> allowed, const std::string& where) {
+  if (!j.is_object()) throw Error(where + ": expected an object");
+  for (const auto& [key, value] : j.items()) {
+    bool ok = false;
+    for (const char* a : allowed) ok = ok || key == a;
+    if (!ok) throw Error(where + ": unknown key '" + key + "'");
+  }
+}
+
+SceneSpec parse_spec(const std::string& name, const json& j, const std::string& where) {
+  check_keys(j, {"description", "generator", "params", "path", "frames", "camera", "light", "animation"}, where);
+  SceneSpec s;
+  s.name = name;
+  s.description = j.value("description", "");
+  s.generator = j.value("generator", "");
+  s.path = j.value("path", "");
+  if (s.generator.empty() == s.path.empty()) throw Error(where + ": give exactly one of 'generator' and 'path'");
+  if (j.contains("params")) {
+    if (!j["params"].is_object()) throw Error(where + ".params: expected an object");
+    for (const auto& [k, v] : j["params"].items()) {
+      if (!v.is_number()) throw Error(where + ".params." + k + ": expected a number");
+      s.params[k] = v.get<double>();
+    }
+  }
+  if (j.contains("frames")) s.frames = FrameRange::parse(j["frames"].get<std::string>());
+  if (j.contains("camera")) {
+    const json& c = j["camera"];
+    check_keys(c, {"eye", "look_at", "up", "fov"}, where + ".camera");
+    Camera cam;
+    cam.eye = vec3_of(c.at("eye"), where + ".camera.eye");
+    cam.look_at = vec3_of(c.at("look_at"), where + ".camera.look_at");
+    if (c.contains("up")) cam.up = vec3_of(c["up"], where + ".camera.up");
+    cam.fov_y = c.value("fov", 45.0f);
+    s.camera = cam;
+  }
+  if (j.contains("light")) {
+    const json& l = j["light"];
+    check_keys(l, {"position", "color", "intensity"}, where + ".light");
+    PointLight light;
+    light.position = vec3_of(l.at("position"), where + ".light.position");
+    if (l.contains("color")) light.color = vec3_of(l["color"], where + ".light.color");
+    light.intensity = l.value("intensity", 1.0f);
+    s.light = light;
+  }
+  if (j.contains("animation")) {
+    const json& a = j["animation"];
+    check_keys(a, {"kind", "frames", "seed"}, where + ".animation");
+    s.animation = a.at("kind").get<std::string>();
+    if (s.animation != "explode") throw Error(where + ".animation.kind: unknown animation '" + s.animation + "'");
+    s.animation_frames = a.value("frames", 16u);
+    s.animation_seed = a.value("seed", std::uint64_t{1});
+  }
+  return s;
+}
+
+double param(const SceneSpec& s, const std::string& key, double fallback) {
+  const auto it = s.params.find(key);
+  return it == s.params.end() ? fallback : it->second;
+}
+
+}  // namespace
+
+Catalog Catalog::parse(const std::string& json_text, const std::string& source) {
+  json j;
+  try {
+    j = json::parse(json_text);
+  } catch (const json::parse_error& e) {
+    throw Error(source, 0, std::string("invalid JSON: ") + e.what());
+  }
+  Catalog c;
+  try {
+    check_keys(j, {"scenes"}, source);
+    if (!j.contains("scenes") || !j["scenes"].is_object()) throw Error(source + ": expected an object 'scenes'");
+    for (const auto& [name, spec] : j["scenes"].items())
+      c.specs_[name] = parse_spec(name, spec, source + ": scenes." + name);
+  } catch (const json::exception& e) {
+    throw Error(source, 0, std::string("bad catalog entry: ") + e.what());
+  }
+  return c;
+}
+
+Catalog Catalog::load(const std::string& path) {
+  std::ifstream in(path);
+  if (!in) throw Error(path, 0, "cannot open catalog file");
+  std::ostringstream ss;
+  ss << in.rdbuf();
+  return parse(ss.str(), path);
+}
+
+const Catalog& Catalog::builtin() {
+  static const Catalog catalog = parse(kBuiltinCatalogJson, "builtin catalog");
+  return catalog;
+}
+
+std::vector<std::string> Catalog::names() const {
+  std::vector<std::string> n;
+  for (const auto& [name, spec] : specs_) n.push_back(name);
+  return n;
+}
+
+const SceneSpec* Catalog::find(const std::string& name) const {
+  const auto it = specs_.find(name);
+  return it == specs_.end() ? nullptr : &it->second;
+}
+
+Scene Catalog::load(const std::string& name, const std::string& scene_root) const {
+  const SceneSpec* s = find(name);
+  if (!s) {
+    std::string known;
+    for (const auto& n : names()) known += (known.empty() ? "" : ", ") + n;
+    throw Error("unknown scene '" + name + "' (catalog scenes: " + known + ")");
+  }
+  Scene scene = load_scene_spec(*s, scene_root);
+  scene.name = name;
+  return scene;
+}
+
+Scene load_scene_path(const std::string& spec) {
+  const std::vector<std::string> files = expand_frame_files(spec, ".obj");
+  const std::string ext = fs::path(files.front()).extension().string();
+  if (ext == ".obj" || ext == ".OBJ") return load_obj_sequence(files);
+  throw Error(files.front(), 0, "unknown scene format '" + ext + "' (supported: .obj)");
+}
+
+Scene select_frames(Scene scene, const FrameRange& range) {
+  const std::size_t n = scene.frame_count();
+  if (range.last >= n)
+    throw Error(scene.name, 0, "frame range " + std::to_string(range.first) + ":" + std::to_string(range.last) +
+                                   " is outside the scene's frames 0:" + std::to_string(n - 1));
+  const std::size_t count = range.last - range.first + 1;
+  if (count == n) return scene;
+  scene.frames = std::make_shared<SubrangeFrames>(scene.frames, range.first, count);
+  if (!scene.frame_cameras.empty())
+    scene.frame_cameras = std::vector<Camera>(scene.frame_cameras.begin() + static_cast<std::ptrdiff_t>(range.first),
+                                              scene.frame_cameras.begin() + static_cast<std::ptrdiff_t>(range.last + 1));
+  return scene;
+}
+
+Scene load_scene_spec(const SceneSpec& s, const std::string& scene_root) {
+  Scene scene;
+  if (s.generator == "marbles") {
+    MarblesParams p;
+    p.marbles = static_cast<unsigned>(param(s, "marbles", p.marbles));
+    p.frames = static_cast<unsigned>(param(s, "frames", p.frames));
+    p.sphere_rings = static_cast<unsigned>(param(s, "rings", p.sphere_rings));
+    p.seed = static_cast<std::uint64_t>(param(s, "seed", 1));
+    scene = make_marbles(p);
+  } else if (s.generator == "random") {
+    scene = make_random_triangles(static_cast<std::size_t>(param(s, "triangles", 10000)),
+                                  static_cast<std::uint64_t>(param(s, "seed", 1)));
+  } else if (!s.generator.empty()) {
+    throw Error("scene '" + s.name + "': unknown generator '" + s.generator + "' (known: marbles, random)");
+  } else {
+    fs::path p(s.path);
+    if (p.is_relative()) p = fs::path(scene_root) / p;
+    scene = load_scene_path(p.string());
+  }
+  if (s.frames) scene = select_frames(std::move(scene), *s.frames);
+  if (s.animation == "explode") scene = make_explode(scene, s.animation_frames, s.animation_seed);
+  if (s.camera) { scene.camera = *s.camera; scene.has_camera = true; }
+  if (s.light) { scene.light = *s.light; scene.has_light = true; }
+  ensure_camera_and_light(scene);
+  return scene;
+}
+
+std::string default_scene_root() {
+  if (const char* env = std::getenv("ATRACER_SCENE_ROOT"); env && *env) return env;
+  if (fs::is_directory("../shared/scenes")) return "../shared/scenes";
+  return ATRACER_SOURCE_DIR "/../shared/scenes";
+}
+
+}  // namespace atracer

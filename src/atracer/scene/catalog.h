@@ -1,0 +1,64 @@
+#pragma once
+/// \file The scene catalog: maps a name (`-scn NAME`) to files or a generator,
+/// a camera, a light and a frame range. Format: JSON, documented in README.md
+/// ("Scene catalog"); the default catalog is scenes/catalog.json, compiled in.
+#include <cstdint>
+#include <map>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "atracer/scene/scene.h"
+
+namespace atracer {
+
+/// A zero-based, inclusive frame range: "7:7" is the eighth frame alone.
+struct FrameRange {
+  std::size_t first = 0, last = 0;
+  /// Parses "A:B" (or "A" for one frame); throws Error on anything else or A > B.
+  static FrameRange parse(const std::string& text);
+};
+
+/// One catalog entry, as written in the catalog file.
+struct SceneSpec {
+  std::string name;
+  std::string description;
+  std::string generator;                  ///< "marbles" or "random"; empty when `path` is set.
+  std::map<std::string, double> params;   ///< Generator parameters.
+  std::string path;                       ///< File, directory, glob or printf pattern, relative to the scene root.
+  std::optional<FrameRange> frames;       ///< Subset of the frames the path or generator yields.
+  std::optional<Camera> camera;
+  std::optional<PointLight> light;
+  std::string animation;                  ///< "" or "explode": a procedural animation applied to the mesh.
+  unsigned animation_frames = 16;
+  std::uint64_t animation_seed = 1;
+};
+
+class Catalog {
+ public:
+  /// Parses catalog JSON; `source` names it in errors. Unknown keys are errors.
+  static Catalog parse(const std::string& json_text, const std::string& source);
+  static Catalog load(const std::string& path);
+  /// The catalog compiled into the program (scenes/catalog.json).
+  static const Catalog& builtin();
+
+  std::vector<std::string> names() const;
+  const SceneSpec* find(const std::string& name) const;
+  /// Loads scene `name`; paths resolve against scene_root. Throws Error for an unknown name.
+  Scene load(const std::string& name, const std::string& scene_root) const;
+
+ private:
+  std::map<std::string, SceneSpec> specs_;
+};
+
+/// Loads a scene from a spec (generator or path) without a catalog.
+Scene load_scene_spec(const SceneSpec& spec, const std::string& scene_root);
+/// Loads a file, directory, glob or pattern by its extension (.obj).
+Scene load_scene_path(const std::string& spec);
+/// The scene root: $ATRACER_SCENE_ROOT, else ../shared/scenes from the working
+/// directory, else ../shared/scenes beside the source tree.
+std::string default_scene_root();
+/// Restricts a scene to frames [range.first, range.last].
+Scene select_frames(Scene scene, const FrameRange& range);
+
+}  // namespace atracer

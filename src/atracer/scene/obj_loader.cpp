@@ -1,0 +1,291 @@
+#include "atracer/scene/obj_loader.h"
+
+#include <glob.h>
+
+#include <algorithm>
+#include <charconv>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <sstream>
+
+#include "atracer/util/error.h"
+#include "tiny_obj_loader.h"
+
+namespace fs = std::filesystem;
+
+namespace atracer {
+namespace {
+
+std::string read_file(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw Error(path, 0, "cannot open file");
+  std::ostringstream ss;
+  ss << in.rdbuf();
+  if (in.bad()) throw Error(path, 0, "read error");
+  return ss.str();
+}
+
+/// The checks tinyobjloader does not make, with line numbers, plus the
+/// rewrite of `fo` to `f`. tinyobjloader then parses the rewritten text.
+class ObjPrepass {
+ public:
+  ObjPrepass(const std::string& path, std::string& text) : path_(path) { run(text); }
+  std::size_t faces() const { return faces_; }
+
+ private:
+  void run(std::string& text) {
+    std::size_t line_no = 0;
+    std::size_t pos = 0;
+    while (pos < text.size()) {
+      std::size_t end = text.find('\n', pos);
+      if (end == std::string::npos) end = text.size();
+      ++line_no;
+      line(text, pos, end, line_no);
+      pos = end + 1;
+    }
+    for (const auto& [line, index] : forward_refs_)
+      if (index > vertices_)
+        throw Error(path_, line, "face refers to vertex " + std::to_string(index) + " but the file defines only " +
+                                     std::to_string(vertices_) + " vertices");
+    if (faces_ == 0) throw Error(path_, 0, "no faces: the file holds no triangles");
+  }
+
+  static bool is_space(char c) { return c == ' ' || c == '\t' || c == '\r'; }
+
+  void line(std::string& text, std::size_t b, std::size_t e, std::size_t no) {
+    while (b < e && is_space(text[b])) ++b;
+    std::size_t k = b;
+    while (k < e && !is_space(text[k])) ++k;
+    const std::string_view key(text.data() + b, k - b);
+    if (key == "fo") {
+      text[b + 1] = ' ';  // Obsolete face keyword: same meaning as "f".
+      face(text, k, e, no);
+    } else if (key == "f") {
+      face(text, k, e, no);
+    } else if (key == "v") {
+      vertex(text, k, e, no);
+    } else if (key == "vt") {
+      ++texcoords_;
+    }
+  }
+
+  void vertex(const std::string& text, std::size_t b, std::size_t e, std::size_t no) {
+    int n = 0;
+    while (b < e && n < 3) {
+      while (b < e && is_space(text[b])) ++b;
+      if (b >= e) break;
+      std::size_t k = b;
+      while (k < e && !is_space(text[k])) ++k;
+      const std::string tok(text, b, k - b);
+      char* endp = nullptr;
+      const float value = std::strtof(tok.c_str(), &endp);
+      if (endp == tok.c_str() || *endp != '\0')
+        throw Error(path_, no, "vertex coordinate '" + tok + "' is not a number");
+      if (!std::isfinite(value)) throw Error(path_, no, "vertex coordinate '" + tok + "' is not finite");
+      ++n;
+      b = k;
+    }
+    if (n < 3) throw Error(path_, no, "vertex needs 3 coordinates, found " + std::to_string(n));
+    ++vertices_;
+  }
+
+  void face(const std::string& text, std::size_t b, std::size_t e, std::size_t no) {
+    int corners = 0;
+    while (b < e) {
+      while (b < e && is_space(text[b])) ++b;
+      if (b >= e) break;
+      std::size_t k = b;
+      while (k < e && !is_space(text[k])) ++k;
+      std::size_t slash = text.find('/', b);
+      if (slash == std::string::npos || slash > k) slash = k;
+      long long index = 0;
+      const auto [ptr, ec] = std::from_chars(text.data() + b, text.data() + slash, index);
+      if (ec != std::errc() || ptr != text.data() + slash)
+        throw Error(path_, no, "face corner '" + text.substr(b, k - b) + "' does not start with a vertex index");
+      if (index == 0) throw Error(path_, no, "vertex index 0 is invalid (OBJ indices start at 1)");
+      if (index < 0) {
+        if (-index > static_cast<long long>(vertices_))
+          throw Error(path_, no, "relative vertex index " + std::to_string(index) + " reaches before the first vertex");
+      } else if (static_cast<std::size_t>(index) > vertices_) {
+        forward_refs_.emplace_back(no, static_cast<std::size_t>(index));
+      }
+      ++corners;
+      b = k;
+    }
+    if (corners < 3) throw Error(path_, no, "face needs at least 3 vertices, found " + std::to_string(corners));
+    ++faces_;
+  }
+
+  const std::string& path_;
+  std::size_t vertices_ = 0, texcoords_ = 0, faces_ = 0;
+  std::vector<std::pair<std::size_t, std::size_t>> forward_refs_;
+};
+
+struct ObjFrame {
+  tinyobj::attrib_t attrib;
+  std::vector<tinyobj::shape_t> shapes;
+  std::vector<tinyobj::material_t> materials;
+  std::string warnings;
+};
+
+ObjFrame parse_obj(const std::string& path) {
+  std::string text = read_file(path);
+  ObjPrepass check(path, text);
+  ObjFrame f;
+  std::istringstream in(text);
+  const std::string base = fs::path(path).parent_path().string();
+  tinyobj::MaterialFileReader mtl_reader(base.empty() ? std::string("./") : base + "/");
+  std::string err;
+  const bool ok = tinyobj::LoadObj(&f.attrib, &f.shapes, &f.materials, &f.warnings, &err, &in, &mtl_reader,
+                                   /*triangulate=*/false, /*default_vcols_fallback=*/false);
+  if (!ok) throw Error(path, 0, "cannot parse OBJ: " + err);
+  if (!err.empty()) f.warnings += err;
+  return f;
+}
+
+/// Fixed-fan triangulation of every face, in file order.
+struct Topology {
+  std::vector<std::uint32_t> indices, texcoord_indices, material_ids;
+  bool has_texcoords = true;
+};
+
+Topology triangulate(const ObjFrame& f) {
+  Topology t;
+  for (const auto& shape : f.shapes) {
+    const auto& mesh = shape.mesh;
+    std::size_t offset = 0;
+    for (std::size_t face = 0; face < mesh.num_face_vertices.size(); ++face) {
+      const std::size_t n = mesh.num_face_vertices[face];
+      const int mat = face < mesh.material_ids.size() ? mesh.material_ids[face] : -1;
+      for (std::size_t k = 1; k + 1 < n; ++k) {
+        for (std::size_t c : {std::size_t{0}, k, k + 1}) {
+          const auto& idx = mesh.indices[offset + c];
+          t.indices.push_back(static_cast<std::uint32_t>(idx.vertex_index));
+          if (idx.texcoord_index < 0) t.has_texcoords = false;
+          t.texcoord_indices.push_back(static_cast<std::uint32_t>(std::max(idx.texcoord_index, 0)));
+        }
+        t.material_ids.push_back(static_cast<std::uint32_t>(mat + 1));  // 0 is the default material.
+      }
+      offset += n;
+    }
+  }
+  if (!t.has_texcoords) t.texcoord_indices.clear();
+  return t;
+}
+
+std::vector<Vec3> positions_of(const tinyobj::attrib_t& a) {
+  std::vector<Vec3> p(a.vertices.size() / 3);
+  for (std::size_t i = 0; i < p.size(); ++i) p[i] = {a.vertices[3 * i], a.vertices[3 * i + 1], a.vertices[3 * i + 2]};
+  return p;
+}
+
+void add_warnings(Scene& scene, const std::string& file, const std::string& text) {
+  std::istringstream in(text);
+  for (std::string line; std::getline(in, line);)
+    if (!line.empty()) scene.warnings.push_back(file + ": " + line);
+}
+
+}  // namespace
+
+Scene load_obj_sequence(const std::vector<std::string>& files) {
+  if (files.empty()) throw Error("OBJ sequence: no files given");
+  Scene scene;
+  scene.name = files.front();
+  ObjFrame first = parse_obj(files.front());
+  add_warnings(scene, files.front(), first.warnings);
+  Topology topo = triangulate(first);
+  scene.vertex_count = first.attrib.vertices.size() / 3;
+  scene.indices = std::move(topo.indices);
+  scene.material_ids = std::move(topo.material_ids);
+  scene.texcoord_indices = std::move(topo.texcoord_indices);
+  if (!scene.texcoord_indices.empty()) {
+    scene.texcoords.resize(first.attrib.texcoords.size() / 2);
+    for (std::size_t i = 0; i < scene.texcoords.size(); ++i)
+      scene.texcoords[i] = {first.attrib.texcoords[2 * i], first.attrib.texcoords[2 * i + 1]};
+  }
+  scene.materials.emplace_back();
+  const std::string base = fs::path(files.front()).parent_path().string();
+  for (const auto& m : first.materials) {
+    Material mat;
+    mat.name = m.name;
+    mat.diffuse = {m.diffuse[0], m.diffuse[1], m.diffuse[2]};
+    mat.specular = {m.specular[0], m.specular[1], m.specular[2]};
+    mat.shininess = m.shininess;
+    mat.ior = m.ior;
+    mat.opacity = m.dissolve;
+    mat.illum = m.illum;
+    if (!m.diffuse_texname.empty()) {
+      const std::string tex_path = (fs::path(base) / m.diffuse_texname).string();
+      try {
+        mat.diffuse_map = std::make_shared<const Texture>(Texture::load(tex_path));
+      } catch (const Error& e) {
+        scene.warnings.push_back(files.front() + ": material '" + m.name + "': texture not loaded (" + e.what() +
+                                 "); using its diffuse colour");
+      }
+    }
+    scene.materials.push_back(std::move(mat));
+  }
+
+  std::vector<std::vector<Vec3>> frames;
+  frames.reserve(files.size());
+  frames.push_back(positions_of(first.attrib));
+  for (std::size_t i = 1; i < files.size(); ++i) {
+    ObjFrame f = parse_obj(files[i]);
+    const std::size_t nv = f.attrib.vertices.size() / 3;
+    if (nv != scene.vertex_count)
+      throw Error(files[i], 0, "frame " + std::to_string(i) + " has " + std::to_string(nv) +
+                                   " vertices but frame 0 (" + files.front() + ") has " +
+                                   std::to_string(scene.vertex_count) + ": topology must not change");
+    const Topology ft = triangulate(f);
+    if (ft.indices != scene.indices)
+      throw Error(files[i], 0, "frame " + std::to_string(i) + " has different faces than frame 0 (" +
+                                   files.front() + "): topology must not change");
+    frames.push_back(positions_of(f.attrib));
+  }
+  scene.frames = std::make_shared<StoredFrames>(std::move(frames));
+  scene.validate();
+  return scene;
+}
+
+std::vector<std::string> expand_frame_files(const std::string& spec, const std::string& extension) {
+  std::vector<std::string> out;
+  if (spec.find('%') != std::string::npos) {
+    auto name = [&](int i) {
+      std::vector<char> buf(spec.size() + 32);
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wformat-nonliteral"
+      // The user's printf pattern is the format on purpose (frame_%02d.obj).
+      std::snprintf(buf.data(), buf.size(), spec.c_str(), i);
+#pragma GCC diagnostic pop
+      return std::string(buf.data());
+    };
+    int start = fs::exists(name(0)) ? 0 : 1;
+    for (int i = start; fs::exists(name(i)); ++i) out.push_back(name(i));
+    if (out.empty()) throw Error(spec, 0, "no file matches this frame pattern (tried numbers from 0 and 1)");
+    return out;
+  }
+  if (spec.find_first_of("*?[") != std::string::npos) {
+    glob_t g{};
+    const int rc = glob(spec.c_str(), 0, nullptr, &g);
+    for (std::size_t i = 0; rc == 0 && i < g.gl_pathc; ++i) out.emplace_back(g.gl_pathv[i]);
+    globfree(&g);
+    if (out.empty()) throw Error(spec, 0, "no file matches this glob");
+    std::sort(out.begin(), out.end());
+    return out;
+  }
+  std::error_code ec;
+  if (fs::is_directory(spec, ec)) {
+    for (const auto& entry : fs::directory_iterator(spec))
+      if (entry.is_regular_file() && entry.path().extension() == extension) out.push_back(entry.path().string());
+    if (out.empty()) throw Error(spec, 0, "the directory holds no " + extension + " files");
+    std::sort(out.begin(), out.end());
+    return out;
+  }
+  if (!fs::exists(spec, ec)) throw Error(spec, 0, "no such file or directory");
+  return {spec};
+}
+
+}  // namespace atracer

@@ -1,0 +1,228 @@
+#include "atracer/scene/procedural.h"
+
+#include <cmath>
+#include <functional>
+
+#include "atracer/util/error.h"
+#include "atracer/util/rng.h"
+
+namespace atracer {
+namespace {
+
+constexpr float kPi = 3.14159265358979f;
+
+/// Frames computed on demand by a function of (frame, out).
+class FunctionFrames final : public FrameSource {
+ public:
+  FunctionFrames(std::size_t n, std::function<void(std::size_t, std::vector<Vec3>&)> fn)
+      : n_(n), fn_(std::move(fn)) {}
+  std::size_t frame_count() const override { return n_; }
+  void positions(std::size_t frame, std::vector<Vec3>& out) const override { fn_(frame, out); }
+
+ private:
+  std::size_t n_;
+  std::function<void(std::size_t, std::vector<Vec3>&)> fn_;
+};
+
+/// Rotation of v about unit axis a by angle (Rodrigues).
+Vec3 rotate(Vec3 v, Vec3 a, float angle) {
+  const float c = std::cos(angle), s = std::sin(angle);
+  return v * c + cross(a, v) * s + a * (dot(a, v) * (1 - c));
+}
+
+Vec3 random_unit(Rng& rng) {
+  for (;;) {
+    const Vec3 v{rng.uniform(-1, 1), rng.uniform(-1, 1), rng.uniform(-1, 1)};
+    const float l2 = dot(v, v);
+    if (l2 > 1e-4f && l2 <= 1.0f) return v / std::sqrt(l2);
+  }
+}
+
+struct MeshBuilder {
+  std::vector<Vec3> positions;
+  std::vector<std::uint32_t> indices, material_ids;
+
+  void quad(Vec3 a, Vec3 b, Vec3 c, Vec3 d, std::uint32_t mat) {
+    const auto base = static_cast<std::uint32_t>(positions.size());
+    positions.insert(positions.end(), {a, b, c, d});
+    indices.insert(indices.end(), {base, base + 1, base + 2, base, base + 2, base + 3});
+    material_ids.insert(material_ids.end(), {mat, mat});
+  }
+  /// UV sphere of unit radius at the origin: rings x (2 rings) segments.
+  void sphere(unsigned rings, std::uint32_t mat) {
+    const auto base = static_cast<std::uint32_t>(positions.size());
+    const unsigned segs = 2 * rings;
+    for (unsigned r = 0; r <= rings; ++r) {
+      const float th = kPi * static_cast<float>(r) / static_cast<float>(rings);
+      for (unsigned s = 0; s < segs; ++s) {
+        const float ph = 2 * kPi * static_cast<float>(s) / static_cast<float>(segs);
+        positions.push_back({std::sin(th) * std::cos(ph), std::cos(th), std::sin(th) * std::sin(ph)});
+      }
+    }
+    for (unsigned r = 0; r < rings; ++r)
+      for (unsigned s = 0; s < segs; ++s) {
+        const std::uint32_t a = base + r * segs + s, b = base + r * segs + (s + 1) % segs;
+        const std::uint32_t c = a + segs, d = b + segs;
+        if (r != 0) { indices.insert(indices.end(), {a, c, b}); material_ids.push_back(mat); }
+        if (r + 1 != rings) { indices.insert(indices.end(), {b, c, d}); material_ids.push_back(mat); }
+      }
+  }
+};
+
+Material colored(const std::string& name, Vec3 c) {
+  Material m;
+  m.name = name;
+  m.diffuse = c;
+  return m;
+}
+
+}  // namespace
+
+Scene make_marbles(const MarblesParams& p) {
+  if (p.marbles == 0 || p.frames == 0 || p.sphere_rings < 2) throw Error("marbles: parameters must be positive");
+  Scene scene;
+  scene.name = "marbles";
+  scene.materials = {colored("floor", {0.75f, 0.75f, 0.7f}), colored("box", {0.55f, 0.45f, 0.35f})};
+  MeshBuilder mb;
+  const float W = 2.0f, H = 0.8f, F = 6.0f;  // box half-width, wall height, floor half-size
+  mb.quad({-F, 0, -F}, {-F, 0, F}, {F, 0, F}, {F, 0, -F}, 0);
+  mb.quad({-W, 0, -W}, {W, 0, -W}, {W, H, -W}, {-W, H, -W}, 1);
+  mb.quad({-W, 0, W}, {-W, H, W}, {W, H, W}, {W, 0, W}, 1);
+  mb.quad({-W, 0, -W}, {-W, H, -W}, {-W, H, W}, {-W, 0, W}, 1);
+  mb.quad({W, 0, -W}, {W, 0, W}, {W, H, W}, {W, H, -W}, 1);
+  const std::size_t static_vertices = mb.positions.size();
+
+  Rng rng(p.seed);
+  const float radius = 0.18f;
+  struct Marble { Vec3 pos, vel, axis; float spin; };
+  std::vector<Marble> marbles(p.marbles);
+  const std::size_t sphere_first_vertex = mb.positions.size();
+  for (unsigned i = 0; i < p.marbles; ++i) {
+    const Vec3 c{rng.uniform(0.15f, 0.95f), rng.uniform(0.15f, 0.95f), rng.uniform(0.15f, 0.95f)};
+    scene.materials.push_back(colored("marble" + std::to_string(i), c));
+    mb.sphere(p.sphere_rings, static_cast<std::uint32_t>(scene.materials.size() - 1));
+    marbles[i] = {{rng.uniform(-W + radius, W - radius), rng.uniform(1.5f, 6.0f), rng.uniform(-W + radius, W - radius)},
+                  {rng.uniform(-1, 1), rng.uniform(-0.5f, 0.5f), rng.uniform(-1, 1)},
+                  random_unit(rng), rng.uniform(2, 8)};
+  }
+  const std::size_t sphere_vertices = (mb.positions.size() - sphere_first_vertex) / p.marbles;
+  const std::vector<Vec3> unit_sphere(mb.positions.begin() + static_cast<std::ptrdiff_t>(sphere_first_vertex),
+                                      mb.positions.begin() + static_cast<std::ptrdiff_t>(sphere_first_vertex + sphere_vertices));
+
+  // Simulate centres for every frame up front (a few KB); frames then evaluate in O(vertices).
+  const float dt = 1.0f / 30.0f, g = -9.81f, restitution = 0.7f;
+  std::vector<Vec3> centres(static_cast<std::size_t>(p.frames) * p.marbles);
+  for (unsigned f = 0; f < p.frames; ++f) {
+    for (unsigned i = 0; i < p.marbles; ++i) centres[static_cast<std::size_t>(f) * p.marbles + i] = marbles[i].pos;
+    for (auto& m : marbles) {
+      for (int sub = 0; sub < 4; ++sub) {
+        const float h = dt / 4;
+        m.vel.y += g * h;
+        m.pos += m.vel * h;
+        if (m.pos.y < radius) { m.pos.y = radius; m.vel.y = -m.vel.y * restitution; m.vel.x *= 0.9f; m.vel.z *= 0.9f; }
+        for (int a : {0, 2}) {
+          if (m.pos.y < H + radius) {  // inside the walls' height: keep within the box
+            if (m.pos[a] > W - radius) { m.pos[a] = W - radius; m.vel[a] = -std::fabs(m.vel[a]) * restitution; }
+            if (m.pos[a] < -W + radius) { m.pos[a] = -W + radius; m.vel[a] = std::fabs(m.vel[a]) * restitution; }
+          }
+        }
+      }
+    }
+  }
+  const std::vector<Vec3> static_part(mb.positions.begin(), mb.positions.begin() + static_cast<std::ptrdiff_t>(static_vertices));
+  const unsigned n = p.marbles;
+  std::vector<Marble> spin(marbles);
+  scene.vertex_count = mb.positions.size();
+  const std::size_t total = scene.vertex_count;
+  scene.frames = std::make_shared<FunctionFrames>(
+      p.frames, [=](std::size_t frame, std::vector<Vec3>& out) {
+        out.resize(total);
+        std::copy(static_part.begin(), static_part.end(), out.begin());
+        const float t = static_cast<float>(frame) * dt;
+        for (unsigned i = 0; i < n; ++i) {
+          const Vec3 c = centres[frame * n + i];
+          for (std::size_t v = 0; v < unit_sphere.size(); ++v)
+            out[static_vertices + i * sphere_vertices + v] = c + rotate(unit_sphere[v], spin[i].axis, spin[i].spin * t) * radius;
+        }
+      });
+  scene.indices = std::move(mb.indices);
+  scene.material_ids = std::move(mb.material_ids);
+  scene.camera = {{0.0f, 4.2f, 7.5f}, {0.0f, 0.6f, 0.0f}, {0, 1, 0}, 45.0f};
+  scene.light.position = {3.0f, 9.0f, 4.0f};
+  scene.has_camera = scene.has_light = true;
+  scene.validate();
+  return scene;
+}
+
+Scene make_random_triangles(std::size_t count, std::uint64_t seed) {
+  if (count == 0) throw Error("random triangles: count must be positive");
+  Scene scene;
+  scene.name = "random-" + std::to_string(count);
+  Rng rng(seed);
+  const float size = 1.5f / std::cbrt(static_cast<float>(count));
+  std::vector<Vec3> pos;
+  pos.reserve(3 * count);
+  for (std::size_t i = 0; i < count; ++i) {
+    const Vec3 c{rng.uniform(), rng.uniform(), rng.uniform()};
+    for (int k = 0; k < 3; ++k)
+      pos.push_back(c + Vec3{rng.uniform(-size, size), rng.uniform(-size, size), rng.uniform(-size, size)});
+  }
+  scene.vertex_count = pos.size();
+  scene.indices.resize(3 * count);
+  for (std::size_t i = 0; i < scene.indices.size(); ++i) scene.indices[i] = static_cast<std::uint32_t>(i);
+  scene.material_ids.assign(count, 0);
+  scene.materials = {colored("default", {0.8f, 0.6f, 0.4f})};
+  std::vector<std::vector<Vec3>> frames;
+  frames.push_back(std::move(pos));
+  scene.frames = std::make_shared<StoredFrames>(std::move(frames));
+  scene.validate();
+  return scene;
+}
+
+Scene make_explode(const Scene& base, unsigned frames, std::uint64_t seed) {
+  if (frames == 0) throw Error("explode: frame count must be positive");
+  const FrameData f0(base, 0);
+  const SceneView view = f0.view();
+  const std::size_t n = base.triangle_count();
+  Scene scene = base;
+  scene.name = base.name + " (explode)";
+  scene.frame_cameras.clear();
+  scene.vertex_count = 3 * n;
+  scene.texcoord_indices = base.texcoord_indices;
+  scene.indices.resize(3 * n);
+  for (std::size_t i = 0; i < 3 * n; ++i) scene.indices[i] = static_cast<std::uint32_t>(i);
+
+  const BBox box = view.bounds();
+  const float scale = 0.5f * length(box.extent());
+  const Vec3 center = box.center();
+  struct Piece { Vec3 centroid, offsets[3], vel, axis; float spin; };
+  std::vector<Piece> pieces(n);
+  Rng rng(seed);
+  for (std::size_t i = 0; i < n; ++i) {
+    const Triangle t = view.triangle(i);
+    Piece& p = pieces[i];
+    p.centroid = t.centroid();
+    p.offsets[0] = t.p0 - p.centroid; p.offsets[1] = t.p1 - p.centroid; p.offsets[2] = t.p2 - p.centroid;
+    const Vec3 out = p.centroid - center;
+    const float d = length(out);
+    const Vec3 radial = d > 0 ? out / d : random_unit(rng);
+    p.vel = (radial * rng.uniform(0.5f, 1.5f) + random_unit(rng) * 0.5f) * scale;
+    p.axis = random_unit(rng);
+    p.spin = rng.uniform(-6.0f, 6.0f);
+  }
+  const float duration = static_cast<float>(std::max(frames, 2u) - 1);
+  const Vec3 gravity{0.0f, -0.6f * scale, 0.0f};
+  scene.frames = std::make_shared<FunctionFrames>(frames, [pieces, duration, gravity](std::size_t frame, std::vector<Vec3>& out) {
+    out.resize(3 * pieces.size());
+    const float t = static_cast<float>(frame) / duration;  // 0 .. 1
+    for (std::size_t i = 0; i < pieces.size(); ++i) {
+      const Piece& p = pieces[i];
+      const Vec3 c = p.centroid + p.vel * t + gravity * (0.5f * t * t);
+      for (int k = 0; k < 3; ++k) out[3 * i + k] = c + rotate(p.offsets[k], p.axis, p.spin * t);
+    }
+  });
+  scene.validate();
+  return scene;
+}
+
+}  // namespace atracer

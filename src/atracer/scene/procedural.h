@@ -1,0 +1,31 @@
+#pragma once
+/// \file Deterministic procedural scenes: they need no data, so the program
+/// runs anywhere and tests can scale the triangle count.
+#include <cstdint>
+
+#include "atracer/scene/scene.h"
+
+namespace atracer {
+
+struct MarblesParams {
+  unsigned marbles = 48;       ///< Number of falling spheres.
+  unsigned frames = 60;        ///< Animation length.
+  unsigned sphere_rings = 8;   ///< Sphere tessellation: rings x 2 rings segments.
+  std::uint64_t seed = 1;
+};
+
+/// Marbles falling under gravity into an open box standing on a floor, bouncing
+/// off the floor and walls (the thesis's "marbles", rebuilt). Rigid motion:
+/// each marble translates and spins; topology is fixed.
+Scene make_marbles(const MarblesParams& params);
+
+/// `count` random triangles in the unit cube, each about count^(-1/3) across;
+/// a static scene for scaling tests.
+Scene make_random_triangles(std::size_t count, std::uint64_t seed);
+
+/// Makes `base` (frame 0) explode: every triangle gets its own vertices and
+/// flies off on its own ballistic path, spinning about its centroid (the
+/// thesis's "exploding dragon"). Frame 0 is the intact mesh.
+Scene make_explode(const Scene& base, unsigned frames, std::uint64_t seed);
+
+}  // namespace atracer

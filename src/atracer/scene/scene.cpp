@@ -1,0 +1,77 @@
+#include "atracer/scene/scene.h"
+
+#include <cmath>
+
+#include "atracer/util/error.h"
+
+namespace atracer {
+
+void Scene::validate() const {
+  if (indices.empty()) throw Error(name, 0, "the scene has no triangles");
+  if (indices.size() % 3 != 0) throw Error(name, 0, "index count is not a multiple of 3");
+  if (!frames || frames->frame_count() == 0) throw Error(name, 0, "the scene has no frames");
+  for (std::size_t i = 0; i < indices.size(); ++i)
+    if (indices[i] >= vertex_count)
+      throw Error(name, 0, "triangle " + std::to_string(i / 3) + " refers to vertex " +
+                               std::to_string(indices[i]) + " of " + std::to_string(vertex_count));
+  if (material_ids.size() != triangle_count())
+    throw Error(name, 0, "expected one material id per triangle");
+  if (materials.empty()) throw Error(name, 0, "the scene has no materials");
+  for (std::uint32_t m : material_ids)
+    if (m >= materials.size()) throw Error(name, 0, "material id " + std::to_string(m) + " out of range");
+  if (!texcoord_indices.empty()) {
+    if (texcoord_indices.size() != indices.size())
+      throw Error(name, 0, "expected 3 texture-coordinate indices per triangle");
+    for (std::uint32_t t : texcoord_indices)
+      if (t >= texcoords.size()) throw Error(name, 0, "texture-coordinate index out of range");
+  }
+  if (!frame_cameras.empty() && frame_cameras.size() != frame_count())
+    throw Error(name, 0, "expected one camera per frame");
+}
+
+FrameData::FrameData(const Scene& scene, std::size_t frame) { load(scene, frame); }
+
+void FrameData::load(const Scene& scene, std::size_t frame) {
+  if (frame >= scene.frame_count())
+    throw Error(scene.name, 0, "frame " + std::to_string(frame) + " does not exist (the scene has " +
+                                   std::to_string(scene.frame_count()) + " frames)");
+  scene.frames->positions(frame, positions_);
+  if (positions_.size() != scene.vertex_count)
+    throw Error(scene.name, 0, "frame " + std::to_string(frame) + " has " + std::to_string(positions_.size()) +
+                                   " vertices, expected " + std::to_string(scene.vertex_count));
+  indices_ = &scene.indices;
+  frame_ = frame;
+}
+
+Camera frame_box(const BBox& box, float fov_y) {
+  Camera c;
+  const Vec3 center = box.center();
+  const float radius = std::max(0.5f * length(box.extent()), 1e-6f);
+  const float half = 0.5f * fov_y * 3.14159265f / 180.0f;
+  const float dist = radius / std::sin(half) * 1.05f;
+  const Vec3 dir = normalize(Vec3{0.35f, 0.3f, 1.0f});
+  c.eye = center + dir * dist;
+  c.look_at = center;
+  c.up = {0.0f, 1.0f, 0.0f};
+  c.fov_y = fov_y;
+  return c;
+}
+
+PointLight light_for(const BBox& box, const Camera& camera) {
+  PointLight l;
+  const float radius = std::max(0.5f * length(box.extent()), 1e-6f);
+  const Vec3 fwd = normalize(camera.look_at - camera.eye);
+  const Vec3 right = normalize(cross(fwd, camera.up));
+  l.position = camera.eye + (right * 0.8f + camera.up * 1.5f) * radius;
+  return l;
+}
+
+void ensure_camera_and_light(Scene& scene) {
+  if (scene.has_camera && scene.has_light) return;
+  const FrameData frame(scene, 0);
+  const BBox box = frame.view().bounds();
+  if (!scene.has_camera) { scene.camera = frame_box(box); scene.has_camera = true; }
+  if (!scene.has_light) { scene.light = light_for(box, scene.camera); scene.has_light = true; }
+}
+
+}  // namespace atracer

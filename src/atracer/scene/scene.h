@@ -1,0 +1,131 @@
+#pragma once
+/// \file Scenes: fixed-topology triangle meshes with one vertex-position array
+/// per animation frame, materials, a camera and a point light. Loaders and
+/// generators produce a Scene; nothing downstream knows where it came from.
+#include <cstddef>
+#include <cstdint>
+#include <memory>
+#include <span>
+#include <string>
+#include <vector>
+
+#include "atracer/core/triangle.h"
+#include "atracer/scene/texture.h"
+
+namespace atracer {
+
+/// Surface description (Wavefront MTL vocabulary; the renderer uses what it needs).
+struct Material {
+  std::string name = "default";
+  Vec3 diffuse{0.8f, 0.8f, 0.8f};   ///< Kd, linear RGB in [0, 1].
+  Vec3 specular{0.0f, 0.0f, 0.0f};  ///< Ks.
+  float shininess = 0.0f;           ///< Ns.
+  float ior = 1.0f;                 ///< Ni.
+  float opacity = 1.0f;             ///< d (1 = opaque).
+  int illum = 1;                    ///< MTL illumination model.
+  std::shared_ptr<const Texture> diffuse_map;  ///< map_Kd, or null.
+};
+
+/// Pinhole camera. fov_y is the full vertical field of view in degrees.
+struct Camera {
+  Vec3 eye{0.0f, 0.0f, 5.0f};
+  Vec3 look_at{0.0f, 0.0f, 0.0f};
+  Vec3 up{0.0f, 1.0f, 0.0f};
+  float fov_y = 45.0f;
+};
+
+/// Point light; radiance falls off with 1/d^2 only when `falloff` is set.
+struct PointLight {
+  Vec3 position{0.0f, 10.0f, 10.0f};
+  Vec3 color{1.0f, 1.0f, 1.0f};
+  float intensity = 1.0f;
+  bool falloff = false;
+};
+
+/// Where vertex positions for each frame come from: stored arrays (OBJ
+/// sequences) or an on-demand evaluation (procedural and keyframed scenes),
+/// so an 800-frame animation need not sit in memory.
+class FrameSource {
+ public:
+  virtual ~FrameSource() = default;
+  virtual std::size_t frame_count() const = 0;
+  /// Writes the vertex positions of `frame` (< frame_count()) into out.
+  virtual void positions(std::size_t frame, std::vector<Vec3>& out) const = 0;
+};
+
+/// Frames held in memory, one position array each.
+class StoredFrames final : public FrameSource {
+ public:
+  explicit StoredFrames(std::vector<std::vector<Vec3>> frames) : frames_(std::move(frames)) {}
+  std::size_t frame_count() const override { return frames_.size(); }
+  void positions(std::size_t frame, std::vector<Vec3>& out) const override { out = frames_.at(frame); }
+
+ private:
+  std::vector<std::vector<Vec3>> frames_;
+};
+
+/// What a structure sees of one frame: positions and the triangle index list.
+struct SceneView {
+  std::span<const Vec3> positions;
+  std::span<const std::uint32_t> indices;  ///< 3 per triangle.
+
+  std::size_t triangle_count() const { return indices.size() / 3; }
+  Triangle triangle(std::size_t i) const {
+    return {positions[indices[3 * i]], positions[indices[3 * i + 1]], positions[indices[3 * i + 2]]};
+  }
+  BBox bounds() const {
+    BBox b;
+    for (std::uint32_t i : indices) b.extend(positions[i]);
+    return b;
+  }
+};
+
+/// An animated triangle scene with fixed topology.
+struct Scene {
+  std::string name;
+  std::size_t vertex_count = 0;
+  std::vector<std::uint32_t> indices;        ///< 3 per triangle, into the frame's positions.
+  std::vector<std::uint32_t> material_ids;   ///< One per triangle, into materials.
+  std::vector<Vec2> texcoords;               ///< Optional.
+  std::vector<std::uint32_t> texcoord_indices;  ///< Empty, or 3 per triangle into texcoords.
+  std::vector<Material> materials;           ///< Never empty once validated (index 0 is the default).
+  std::shared_ptr<const FrameSource> frames;
+  Camera camera;
+  std::vector<Camera> frame_cameras;         ///< Optional: one camera per frame (animated camera).
+  PointLight light;
+  bool has_camera = false;                   ///< False: frame the camera automatically.
+  bool has_light = false;
+  std::vector<std::string> warnings;         ///< Non-fatal problems found while loading.
+
+  std::size_t triangle_count() const { return indices.size() / 3; }
+  std::size_t frame_count() const { return frames ? frames->frame_count() : 0; }
+  const Camera& camera_at(std::size_t frame) const {
+    return frame < frame_cameras.size() ? frame_cameras[frame] : camera;
+  }
+  /// Checks indices, materials and texture coordinates; throws Error naming `name`.
+  void validate() const;
+};
+
+/// One frame's positions together with the view a structure builds from.
+class FrameData {
+ public:
+  FrameData(const Scene& scene, std::size_t frame);
+  /// Re-evaluates positions for another frame, reusing the buffer.
+  void load(const Scene& scene, std::size_t frame);
+  SceneView view() const { return {positions_, *indices_}; }
+  std::size_t frame() const { return frame_; }
+
+ private:
+  std::vector<Vec3> positions_;
+  const std::vector<std::uint32_t>* indices_ = nullptr;
+  std::size_t frame_ = 0;
+};
+
+/// A camera that looks at the box from the front (+z, slightly above), so the whole box fits.
+Camera frame_box(const BBox& box, float fov_y = 45.0f);
+/// A light above and to the right of the camera, outside the box.
+PointLight light_for(const BBox& box, const Camera& camera);
+/// Gives the scene a camera and light from frame 0's bounds where it has none.
+void ensure_camera_and_light(Scene& scene);
+
+}  // namespace atracer

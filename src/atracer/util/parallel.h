@@ -1,0 +1,47 @@
+#pragma once
+/// \file A minimal work-sharing loop: tasks are claimed from an atomic counter
+/// by a fixed set of threads. Results must not depend on which thread ran a
+/// task; the renderer relies on this for bit-identical images.
+#include <atomic>
+#include <cstddef>
+#include <exception>
+#include <functional>
+#include <mutex>
+#include <thread>
+#include <vector>
+
+namespace atracer {
+
+/// Runs fn(task, worker) for task in [0, n_tasks) on `threads` workers
+/// (the caller is worker 0). Rethrows the first exception a task threw.
+inline void parallel_for(std::size_t n_tasks, unsigned threads,
+                         const std::function<void(std::size_t task, unsigned worker)>& fn) {
+  if (threads <= 1 || n_tasks <= 1) {
+    for (std::size_t i = 0; i < n_tasks; ++i) fn(i, 0);
+    return;
+  }
+  std::atomic<std::size_t> next{0};
+  std::exception_ptr error;
+  std::mutex error_mutex;
+  auto work = [&](unsigned worker) {
+    for (;;) {
+      const std::size_t i = next.fetch_add(1, std::memory_order_relaxed);
+      if (i >= n_tasks) return;
+      try {
+        fn(i, worker);
+      } catch (...) {
+        const std::lock_guard<std::mutex> lock(error_mutex);
+        if (!error) error = std::current_exception();
+        next.store(n_tasks, std::memory_order_relaxed);
+      }
+    }
+  };
+  std::vector<std::thread> pool;
+  pool.reserve(threads - 1);
+  for (unsigned w = 1; w < threads; ++w) pool.emplace_back(work, w);
+  work(0);
+  for (auto& t : pool) t.join();
+  if (error) std::rethrow_exception(error);
+}
+
+}  // namespace atracer
