@@ -8,15 +8,22 @@
 namespace atracer {
 
 /// Slab test (Kay and Kajiya 1986) against [tmin, tmax], conservative in
-/// float (the far distance is padded, Ize 2013). Writes the entry distance.
+/// float (the far distance is padded, Ize 2013). Near and far planes are
+/// chosen by the direction's sign; a NaN slab distance (origin in the plane of
+/// an axis the ray is parallel to) leaves the interval unchanged: the `x > t`
+/// form is false for NaN. Writes the entry distance.
 inline bool intersect_box(const BBox& b, const RayPrecomp& r, float tmin, float tmax, float& t_near) {
-  const float x0 = (b.lo.x - r.org.x) * r.inv_dir.x, x1 = (b.hi.x - r.org.x) * r.inv_dir.x;
-  const float y0 = (b.lo.y - r.org.y) * r.inv_dir.y, y1 = (b.hi.y - r.org.y) * r.inv_dir.y;
-  const float z0 = (b.lo.z - r.org.z) * r.inv_dir.z, z1 = (b.hi.z - r.org.z) * r.inv_dir.z;
-  const float tn = std::max(std::max(std::min(x0, x1), std::min(y0, y1)), std::max(std::min(z0, z1), tmin));
-  const float tf = std::min(std::min(std::max(x0, x1), std::max(y0, y1)) , std::max(z0, z1)) * kSlabPad;
+  float tn = tmin, tf = tmax;
+  for (int a = 0; a < 3; ++a) {
+    const float lo = r.sign[a] ? b.hi[a] : b.lo[a];
+    const float hi = r.sign[a] ? b.lo[a] : b.hi[a];
+    const float n = (lo - r.org[a]) * r.inv_dir[a];
+    const float f = (hi - r.org[a]) * r.inv_dir[a] * kSlabPad;
+    tn = n > tn ? n : tn;
+    tf = f < tf ? f : tf;
+  }
   t_near = tn;
-  return tn <= std::min(tf, tmax);
+  return tn <= tf;
 }
 
 }  // namespace atracer

@@ -28,20 +28,19 @@ struct Hit {
   constexpr bool valid() const { return prim != kInvalidId; }
 };
 
-/// Per-ray data for slab tests. Zero direction components are replaced by a
-/// tiny signed value so that 1/d is finite and (plane - org) * inv never is
-/// 0 * inf = NaN; the box test stays conservative.
+/// Per-ray data for slab tests. A zero direction component gives an
+/// infinite inverse; (plane - org) * inv is then NaN exactly when the origin
+/// lies in that plane, and box tests ignore NaN slab distances, so a ray
+/// lying in a box face counts as inside that slab (boxes are closed).
 struct RayPrecomp {
   Vec3 org;
   Vec3 inv_dir;
-  int sign[3];  ///< 1 where the direction component is negative.
+  int sign[3];  ///< 1 where the direction component is negative (or -0).
 
   explicit RayPrecomp(const Ray& r) : org(r.org) {
     for (int a = 0; a < 3; ++a) {
-      float d = r.dir[a];
-      if (d == 0.0f || !(d == d)) d = std::signbit(d) ? -1e-30f : 1e-30f;
-      inv_dir[a] = 1.0f / d;
-      sign[a] = inv_dir[a] < 0.0f ? 1 : 0;
+      inv_dir[a] = 1.0f / r.dir[a];
+      sign[a] = std::signbit(r.dir[a]) ? 1 : 0;
     }
   }
 };
@@ -50,6 +49,13 @@ struct RayPrecomp {
 /// conservative (Ize 2013, "Robust BVH Ray Traversal": 1 + 2 gamma(3)).
 inline constexpr float kSlabPad = 1.0f + 2.0f * 3.0f * 0.5f * std::numeric_limits<float>::epsilon() /
                                              (1.0f - 3.0f * 0.5f * std::numeric_limits<float>::epsilon());
+
+/// Box culling compares entry distances with tmax times this factor, not
+/// tmax itself. intersect_triangle()'s t carries rounding error (about 2e-5
+/// relative seen on sliver triangles far from the origin of the ray), so a
+/// triangle's t can lie slightly before the exact entry of its box; the slack
+/// keeps every structure's answer equal to brute force's for such triangles.
+inline constexpr float kCullPad = 1.0f + 1.0f / 4096.0f;
 
 /// Counters a traversal can increment; compiled out when ATRACER_STATS is 0.
 struct TraversalStats {

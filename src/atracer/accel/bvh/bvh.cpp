@@ -13,7 +13,7 @@ void Bvh::build(const SceneView& scene, const BuildConfig& config) {
   std::vector<PrimRef> refs(n);
   for (std::size_t i = 0; i < n; ++i) {
     const Triangle t = scene.triangle(i);
-    refs[i] = {t.bounds(), t.centroid()};
+    refs[i] = {conservative_bounds(t), t.centroid()};
   }
   build_binned_sah(refs, config, tree_);
   tris_.resize(n);
@@ -28,7 +28,7 @@ void Bvh::refit(const SceneView& scene) {
     BvhNode& node = tree_.nodes[k];
     if (node.is_leaf()) {
       BBox b;
-      for (std::uint32_t i = node.first; i < node.first + node.count; ++i) b.extend(tris_[i].bounds());
+      for (std::uint32_t i = node.first; i < node.first + node.count; ++i) b.extend(conservative_bounds(tris_[i]));
       node.bounds = b;
     } else {
       node.bounds = merge(tree_.nodes[node.first].bounds, tree_.nodes[node.first + 1].bounds);
@@ -43,7 +43,8 @@ bool Bvh::traverse(Ray& ray, Hit* hit, TraversalStats* stats) const {
   const RayPrecomp rp(ray);
   const BvhNode* nodes = tree_.nodes.data();
   float t_root;
-  if (!intersect_box(nodes[0].bounds, rp, ray.tmin, ray.tmax, t_root)) return false;
+  float t_cull = ray.tmax * kCullPad;  // see kCullPad
+  if (!intersect_box(nodes[0].bounds, rp, ray.tmin, t_cull, t_root)) return false;
 
   struct Entry { std::uint32_t node; float t_near; };
   Entry stack[kBinaryStackSize];
@@ -55,8 +56,8 @@ bool Bvh::traverse(Ray& ray, Hit* hit, TraversalStats* stats) const {
     const BvhNode& node = nodes[current];
     if (!node.is_leaf()) {
       float t0, t1;
-      const bool h0 = intersect_box(nodes[node.first].bounds, rp, ray.tmin, ray.tmax, t0);
-      const bool h1 = intersect_box(nodes[node.first + 1].bounds, rp, ray.tmin, ray.tmax, t1);
+      const bool h0 = intersect_box(nodes[node.first].bounds, rp, ray.tmin, t_cull, t0);
+      const bool h1 = intersect_box(nodes[node.first + 1].bounds, rp, ray.tmin, t_cull, t1);
       if (h0 && h1) {
         const bool swap = t1 < t0;
         stack[sp++] = {node.first + (swap ? 0u : 1u), swap ? t0 : t1};
@@ -72,6 +73,7 @@ bool Bvh::traverse(Ray& ray, Hit* hit, TraversalStats* stats) const {
         if (intersect_triangle(ray.org, ray.dir, ray.tmin, ray.tmax, t.p0, t.p1, t.p2, th, u, v)) {
           if constexpr (AnyHit) return true;
           ray.tmax = th;
+          t_cull = th * kCullPad;
           *hit = {th, tree_.prim_ids[i], u, v};
           found = true;
         }
@@ -81,7 +83,7 @@ bool Bvh::traverse(Ray& ray, Hit* hit, TraversalStats* stats) const {
     for (;;) {
       if (sp == 0) return found;
       const Entry e = stack[--sp];
-      if (e.t_near <= ray.tmax) { current = e.node; break; }
+      if (e.t_near <= t_cull) { current = e.node; break; }
     }
   }
 }

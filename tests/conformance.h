@@ -1,0 +1,155 @@
+#pragma once
+// The conformance check every structure must pass: closest hit and any hit
+// against brute force on the same rays.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <sstream>
+
+#include "atracer/accel/accel.h"
+#include "atracer/render/renderer.h"
+#include "atracer/util/parallel.h"
+#include "atracer/util/rng.h"
+
+namespace atracer::test {
+
+/// The ray classes of the conformance test, over 10,000 rays in all.
+inline std::vector<Ray> conformance_rays(const SceneView& view, const Camera& camera, std::uint64_t seed,
+                                         unsigned scale = 1) {
+  std::vector<Ray> rays;
+  Rng rng(seed);
+  const BBox box = view.bounds();
+  const Vec3 c = box.center();
+  const float diag = std::max(length(box.extent()), 1e-3f);
+  const BBox outer(box.lo - Vec3{diag, diag, diag} * 0.5f, box.hi + Vec3{diag, diag, diag} * 0.5f);
+  auto in = [&](const BBox& b) {
+    return Vec3{rng.uniform(b.lo.x, b.hi.x), rng.uniform(b.lo.y, b.hi.y), rng.uniform(b.lo.z, b.hi.z)};
+  };
+  auto unit = [&] {
+    for (;;) {
+      const Vec3 v{rng.uniform(-1, 1), rng.uniform(-1, 1), rng.uniform(-1, 1)};
+      if (dot(v, v) > 1e-3f && dot(v, v) <= 1) return normalize(v);
+    }
+  };
+  auto add = [&](Vec3 o, Vec3 d) { rays.push_back({o, 0.0f, d, kInfinity}); };
+  // 1. camera rays, 50 x 50
+  const unsigned g = 50 * scale;
+  const PinholeCamera cam(camera, g, g);
+  for (unsigned y = 0; y < g; ++y)
+    for (unsigned x = 0; x < g; ++x) rays.push_back(cam.ray(static_cast<float>(x) + 0.5f, static_cast<float>(y) + 0.5f));
+  // 2. random origins around the scene, random directions
+  for (unsigned i = 0; i < 2500 * scale; ++i) add(in(outer), unit());
+  // 3. axis-parallel rays
+  for (unsigned i = 0; i < 1500 * scale; ++i) {
+    Vec3 d{0, 0, 0};
+    d[rng.below(3)] = rng.below(2) ? 1.0f : -1.0f;
+    add(in(outer), d);
+  }
+  // 4. rays starting inside the scene's bounds
+  for (unsigned i = 0; i < 1500 * scale; ++i) add(in(box), unit());
+  // 5. rays aimed exactly at vertices and at points on edges, from outside
+  const auto n = static_cast<std::uint32_t>(view.triangle_count());
+  for (unsigned i = 0; i < 2000 * scale; ++i) {
+    const Triangle t = view.triangle(rng.below(n));
+    const Vec3 corners[3] = {t.p0, t.p1, t.p2};
+    const unsigned k = rng.below(3);
+    Vec3 target = corners[k];
+    if (i % 2) target = corners[k] + (corners[(k + 1) % 3] - corners[k]) * rng.uniform();
+    const Vec3 o = c + unit() * diag;
+    add(o, target - o);
+  }
+  // 6. axis-parallel rays aimed exactly at vertices
+  for (unsigned i = 0; i < 500 * scale; ++i) {
+    const Triangle t = view.triangle(rng.below(n));
+    Vec3 d{0, 0, 0};
+    const unsigned a = rng.below(3);
+    d[a] = 1.0f;
+    Vec3 o = t.p0;
+    o[a] = box.lo[a] - 0.25f * diag;
+    add(o, d);
+  }
+  return rays;
+}
+
+/// Brute-force answers for a ray set, computed once and compared with every structure.
+struct Reference {
+  std::vector<Hit> hits;
+  std::vector<std::uint8_t> occluded_half;  ///< Any hit with tmax = half the closest t (or 1 on a miss).
+};
+
+inline float half_tmax(const Hit& h) { return h.valid() ? 0.5f * h.t : 1.0f; }
+
+inline Reference brute_reference(const SceneView& view, const std::vector<Ray>& rays) {
+  auto brute = make_accel("brute");
+  brute->build(view, BuildConfig{});
+  Reference ref;
+  ref.hits.resize(rays.size());
+  ref.occluded_half.resize(rays.size());
+  const std::size_t chunk = 256;
+  parallel_for((rays.size() + chunk - 1) / chunk, 2, [&](std::size_t c, unsigned) {
+    for (std::size_t i = c * chunk; i < std::min(rays.size(), (c + 1) * chunk); ++i) {
+      Ray r = rays[i];
+      brute->intersect(r, ref.hits[i]);
+      Ray h = rays[i];
+      h.tmax = half_tmax(ref.hits[i]);
+      ref.occluded_half[i] = brute->occluded(h) ? 1 : 0;
+    }
+  });
+  return ref;
+}
+
+/// Compares one structure with the reference; returns a failure description or "".
+inline std::string compare_with_reference(const Accel& accel, const SceneView& view, const std::vector<Ray>& rays,
+                                          const Reference& ref) {
+  std::size_t closest_bad = 0, any_bad = 0, ties = 0;
+  std::ostringstream first;
+  for (std::size_t i = 0; i < rays.size(); ++i) {
+    Ray r = rays[i];
+    Hit h;
+    const bool hit = accel.intersect(r, h);
+    const Hit& b = ref.hits[i];
+    bool ok = hit == b.valid();
+    if (ok && hit) {
+      const float tol = 1e-5f * std::fabs(b.t) + 1e-30f;
+      ok = std::fabs(h.t - b.t) <= tol && h.t == r.tmax;
+      if (ok && h.prim != b.prim) {
+        // Accept a tie only when the reported triangle really is hit at that t.
+        const Triangle t = view.triangle(h.prim);
+        float tt, u, v;
+        ok = h.prim < view.triangle_count() &&
+             intersect_triangle(rays[i].org, rays[i].dir, rays[i].tmin, kInfinity, t.p0, t.p1, t.p2, tt, u, v) &&
+             std::fabs(tt - b.t) <= tol;
+        if (ok) ++ties;
+      }
+    }
+    if (!ok) {
+      if (closest_bad++ == 0)
+        first << " first closest-hit mismatch: ray " << i << " org (" << rays[i].org.x << "," << rays[i].org.y << ","
+              << rays[i].org.z << ") dir (" << rays[i].dir.x << "," << rays[i].dir.y << "," << rays[i].dir.z
+              << "): brute " << (b.valid() ? std::to_string(b.prim) + " t=" + std::to_string(b.t) : "miss") << ", "
+              << accel.name() << " " << (hit ? std::to_string(h.prim) + " t=" + std::to_string(h.t) : "miss") << ";";
+    }
+    const bool occ_full = accel.occluded(rays[i]);
+    Ray half = rays[i];
+    half.tmax = half_tmax(b);
+    const bool occ_half = accel.occluded(half);
+    if (occ_full != b.valid() || occ_half != (ref.occluded_half[i] != 0)) {
+      if (any_bad++ == 0) first << " first any-hit mismatch: ray " << i << ";";
+    }
+  }
+  if (closest_bad == 0 && any_bad == 0) return "";
+  std::ostringstream s;
+  s << accel.name() << ": " << closest_bad << " closest-hit and " << any_bad << " any-hit mismatches of "
+    << rays.size() << " rays (" << ties << " ties)." << first.str();
+  return s.str();
+}
+
+/// Structures under test: every registered one but the reference itself.
+inline std::vector<std::string> structures_under_test() {
+  std::vector<std::string> out;
+  for (const auto& n : accel_names())
+    if (n != "brute") out.push_back(n);
+  return out;
+}
+
+}  // namespace atracer::test

@@ -1,0 +1,178 @@
+// Every structure in the registry against brute force: procedural, degenerate
+// and real scenes, every ray class, closest and any hit, before and after refit.
+#include <map>
+
+#include "atracer/scene/catalog.h"
+#include "atracer/scene/procedural.h"
+#include "conformance.h"
+#include "test_util.h"
+
+namespace atracer::test {
+namespace {
+
+class Conformance : public ::testing::TestWithParam<std::string> {
+ protected:
+  /// Builds (or refits `accel` when given) for `frame` and checks it against brute force.
+  void check_frame(const Scene& scene, std::size_t frame, const BuildConfig& config, Accel* refitted = nullptr,
+                   std::uint64_t seed = 1) {
+    const FrameData data(scene, frame);
+    const SceneView view = data.view();
+    const std::vector<Ray> rays = conformance_rays(view, scene.camera_at(frame), seed + frame);
+    const Reference& ref = reference(scene.name, frame, seed, view, rays);
+    auto fresh = make_accel(GetParam());
+    fresh->build(view, config);
+    EXPECT_EQ(compare_with_reference(*fresh, view, rays, ref), "") << scene.name << " frame " << frame << " (build)";
+    if (refitted) {
+      refitted->refit(view);
+      EXPECT_EQ(compare_with_reference(*refitted, view, rays, ref), "")
+          << scene.name << " frame " << frame << " (refit from frame 0)";
+    }
+  }
+
+  static const Reference& reference(const std::string& scene, std::size_t frame, std::uint64_t seed,
+                                    const SceneView& view, const std::vector<Ray>& rays) {
+    static std::map<std::string, Reference> cache;
+    const std::string key = scene + "#" + std::to_string(frame) + "#" + std::to_string(seed);
+    auto it = cache.find(key);
+    if (it == cache.end()) it = cache.emplace(key, brute_reference(view, rays)).first;
+    return it->second;
+  }
+
+  /// Static scene: one frame, default and extreme build settings.
+  void check_static(const Scene& scene) {
+    check_frame(scene, 0, BuildConfig{});
+    BuildConfig tiny;
+    tiny.bins = 2;
+    tiny.max_leaf = 1;
+    check_frame(scene, 0, tiny);
+  }
+
+  /// Animation: a fresh build per frame, and one structure built at frame 0 then refitted through every frame.
+  void check_animation(const Scene& scene, std::size_t stride = 1) {
+    auto refitted = make_accel(GetParam());
+    if (!refitted->supports_refit()) refitted.reset();
+    const FrameData f0(scene, 0);
+    if (refitted) refitted->build(f0.view(), BuildConfig{});
+    for (std::size_t f = 0; f < scene.frame_count(); ++f) {
+      if (f % stride != 0 && f + 1 != scene.frame_count()) {
+        if (refitted) refitted->refit(FrameData(scene, f).view());
+        continue;
+      }
+      check_frame(scene, f, BuildConfig{}, refitted.get());
+    }
+  }
+};
+
+TEST_P(Conformance, RandomTriangles) { check_static(make_random_triangles(10000, 42)); }
+
+TEST_P(Conformance, MarblesAnimationWithRefit) {
+  MarblesParams p;
+  p.marbles = 24;
+  p.frames = 40;
+  check_animation(make_marbles(p), 8);
+}
+
+TEST_P(Conformance, ExplodeAnimationWithRefit) {
+  MarblesParams p;
+  p.marbles = 16;
+  p.frames = 1;
+  Scene s = make_explode(make_marbles(p), 8, 3);
+  s.name = "explode-marbles";
+  check_animation(s);
+}
+
+TEST_P(Conformance, AllTrianglesInOnePlane) {
+  Rng rng(5);
+  std::vector<Triangle> t;
+  for (int i = 0; i < 2000; ++i) {
+    const Vec3 c{rng.uniform(-1, 1), rng.uniform(-1, 1), 0.0f};
+    t.push_back({c, c + Vec3{rng.uniform(0, 0.1f), rng.uniform(-0.1f, 0.1f), 0}, c + Vec3{rng.uniform(-0.1f, 0.1f), 0.1f, 0}});
+  }
+  check_static(scene_from_triangles(t, "plane"));
+}
+
+TEST_P(Conformance, ManyIdenticalTriangles) {
+  std::vector<Triangle> t(3000, Triangle{{0, 0, 0}, {1, 0, 0}, {0, 1, 0.5f}});
+  t.push_back({{2, 2, 2}, {3, 2, 2}, {2, 3, 2}});
+  check_static(scene_from_triangles(t, "identical"));
+}
+
+TEST_P(Conformance, OneTriangle) { check_static(scene_from_triangles({{{0, 0, 0}, {1, 0, 0}, {0, 1, 0}}}, "one")); }
+
+TEST_P(Conformance, ZeroAreaTriangles) {
+  Rng rng(9);
+  std::vector<Triangle> t;
+  for (int i = 0; i < 3000; ++i) {
+    const Vec3 a{rng.uniform(), rng.uniform(), rng.uniform()};
+    const Vec3 b = a + Vec3{rng.uniform(-0.05f, 0.05f), rng.uniform(-0.05f, 0.05f), rng.uniform(-0.05f, 0.05f)};
+    const Vec3 c = b + Vec3{rng.uniform(-0.05f, 0.05f), rng.uniform(-0.05f, 0.05f), rng.uniform(-0.05f, 0.05f)};
+    switch (i % 4) {
+      case 0: t.push_back({a, a, a}); break;                  // a point
+      case 1: t.push_back({a, b, a + (b - a) * 0.5f}); break;  // a line
+      default: t.push_back({a, b, c}); break;
+    }
+  }
+  check_static(scene_from_triangles(t, "zero-area"));
+}
+
+TEST_P(Conformance, SceneFarFromOrigin) {
+  Scene s = make_random_triangles(5000, 11);
+  std::vector<Vec3> p;
+  s.frames->positions(0, p);
+  for (Vec3& v : p) v = v * 100.0f + Vec3{1e6f, -1e6f, 1e6f};
+  s.frames = std::make_shared<StoredFrames>(std::vector<std::vector<Vec3>>{p});
+  s.name = "far";
+  s.has_camera = s.has_light = false;
+  ensure_camera_and_light(s);
+  check_static(s);
+}
+
+TEST_P(Conformance, WooddollEveryFrameWithRefit) {
+  ATRACER_REQUIRE_SHARED_SCENES();
+  const Scene s = Catalog::builtin().load("wooddoll", shared_scenes());
+  ASSERT_EQ(s.frame_count(), 29u);
+  check_animation(s);
+}
+
+
+TEST_P(Conformance, Hand) {
+  ATRACER_REQUIRE_SHARED_SCENES();
+  check_frame(Catalog::builtin().load("hand", shared_scenes()), 0, BuildConfig{});
+}
+TEST_P(Conformance, Toasters) {
+  ATRACER_REQUIRE_SHARED_SCENES();
+  check_frame(Catalog::builtin().load("toasters", shared_scenes()), 0, BuildConfig{});
+}
+TEST_P(Conformance, Bunny) {
+  ATRACER_REQUIRE_SHARED_SCENES();
+  check_frame(Catalog::builtin().load("bunny", shared_scenes()), 0, BuildConfig{});
+}
+TEST_P(Conformance, Sponza) {
+  ATRACER_REQUIRE_SHARED_SCENES();
+  check_frame(Catalog::builtin().load("sponza", shared_scenes()), 0, BuildConfig{});
+}
+
+INSTANTIATE_TEST_SUITE_P(Structures, Conformance, ::testing::ValuesIn(structures_under_test()),
+                         [](const auto& param_info) { return param_info.param; });
+
+TEST(ConformanceRays, AtLeastTenThousandRaysInSixClasses) {
+  const Scene s = make_random_triangles(100, 1);
+  const FrameData f(s, 0);
+  EXPECT_GE(conformance_rays(f.view(), s.camera, 1).size(), 10000u);
+}
+
+/// The harness must be able to fail: a structure that misses triangles is caught.
+TEST(ConformanceHarness, DetectsAStructureThatDropsTriangles) {
+  Scene s = make_random_triangles(2000, 3);
+  const FrameData full(s, 0);
+  const std::vector<Ray> rays = conformance_rays(full.view(), s.camera, 2);
+  const Reference ref = brute_reference(full.view(), rays);
+  // Build the BVH over all but the last 100 triangles: it must disagree with the reference.
+  const SceneView partial{full.view().positions, full.view().indices.subspan(0, 3 * 1900)};
+  auto bvh = make_accel("bvh");
+  bvh->build(partial, BuildConfig{});
+  EXPECT_NE(compare_with_reference(*bvh, full.view(), rays, ref), "");
+}
+
+}  // namespace
+}  // namespace atracer::test

@@ -1,0 +1,51 @@
+#pragma once
+// Helpers shared by the tests: the shared scene folder, scenes from triangle
+// lists, and temporary folders.
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+#include <string>
+
+#include "atracer/scene/scene.h"
+
+namespace atracer::test {
+
+inline std::string shared_scenes() { return ATRACER_SHARED_SCENES; }
+inline bool have_shared_scenes() { return std::filesystem::is_directory(shared_scenes()); }
+
+#define ATRACER_REQUIRE_SHARED_SCENES()                                                          \
+  do {                                                                                           \
+    if (!::atracer::test::have_shared_scenes())                                                  \
+      GTEST_SKIP() << "shared scene folder " << ::atracer::test::shared_scenes() << " is absent"; \
+  } while (0)
+
+/// A one-frame scene from a triangle soup (each triangle its own vertices).
+inline Scene scene_from_triangles(const std::vector<Triangle>& tris, const std::string& name = "test") {
+  Scene s;
+  s.name = name;
+  std::vector<Vec3> pos;
+  for (const Triangle& t : tris) { pos.push_back(t.p0); pos.push_back(t.p1); pos.push_back(t.p2); }
+  s.vertex_count = pos.size();
+  for (std::uint32_t i = 0; i < pos.size(); ++i) s.indices.push_back(i);
+  s.material_ids.assign(tris.size(), 0);
+  s.materials.emplace_back();
+  s.frames = std::make_shared<StoredFrames>(std::vector<std::vector<Vec3>>{pos});
+  ensure_camera_and_light(s);
+  return s;
+}
+
+/// A fresh, empty folder under the build tree for one test.
+inline std::string temp_dir(const std::string& name) {
+  const auto p = std::filesystem::path(ATRACER_TEST_TMP) / name;
+  std::filesystem::remove_all(p);
+  std::filesystem::create_directories(p);
+  return p.string();
+}
+
+inline void write_text(const std::string& path, const std::string& text) {
+  std::ofstream out(path, std::ios::binary);
+  out << text;
+}
+
+}  // namespace atracer::test
