@@ -1,2 +1,138 @@
+// Bad input: every case gets an Error naming the file (and line where known)
+// and what was wrong; none crashes.
 #include <gtest/gtest.h>
-TEST(Placeholder, Empty) {}
+
+#include <fstream>
+#include <functional>
+
+#include "atracer/scene/catalog.h"
+#include "atracer/scene/obj_loader.h"
+#include "atracer/scene/texture.h"
+#include "test_util.h"
+
+namespace atracer::test {
+namespace {
+
+/// Runs fn, requires an Error whose message holds every fragment.
+void expect_error(const std::function<void()>& fn, const std::vector<std::string>& fragments) {
+  try {
+    fn();
+    ADD_FAILURE() << "no error thrown";
+  } catch (const Error& e) {
+    for (const auto& f : fragments) EXPECT_NE(std::string(e.what()).find(f), std::string::npos) << "'" << f << "' not in: " << e.what();
+  }
+}
+
+std::string obj(const std::string& name, const std::string& text) {
+  const std::string path = temp_dir("bad_" + name) + "/" + name + ".obj";
+  write_text(path, text);
+  return path;
+}
+
+TEST(BadObj, MissingFile) {
+  expect_error([] { load_scene_path("/nonexistent/scene.obj"); }, {"/nonexistent/scene.obj", "no such file"});
+}
+
+TEST(BadObj, TruncatedMidFace) {
+  const std::string p = obj("truncated", "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\nf 1 2");
+  expect_error([&] { load_obj_sequence({p}); }, {p + ":5:", "face needs at least 3 vertices, found 2"});
+}
+
+TEST(BadObj, TruncatedMidVertex) {
+  const std::string p = obj("truncated_v", "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\nv 0.5 0.");
+  expect_error([&] { load_obj_sequence({p}); }, {p + ":5:", "vertex needs 3 coordinates, found 2"});
+}
+
+TEST(BadObj, TruncatedRealFrame) {
+  ATRACER_REQUIRE_SHARED_SCENES();
+  std::ifstream in(shared_scenes() + "/wooddoll/wooddoll_00.obj");
+  std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  // Cut inside the last face line, after its first corner.
+  const std::size_t last = text.rfind("\nf ");
+  ASSERT_NE(last, std::string::npos);
+  const std::size_t line = static_cast<std::size_t>(std::count(text.begin(), text.begin() + static_cast<long>(last) + 1, '\n')) + 1;
+  const std::string p = obj("truncated_real", text.substr(0, last + 1 + text.find(' ', last + 3) - last));
+  expect_error([&] { load_obj_sequence({p}); }, {p + ":" + std::to_string(line) + ":", "face needs at least 3 vertices"});
+}
+
+TEST(BadObj, FaceIndexOutOfRange) {
+  const std::string p = obj("range", "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\nf 1 2 7\n");
+  expect_error([&] { load_obj_sequence({p}); }, {p + ":5:", "vertex 7", "only 3 vertices"});
+}
+
+TEST(BadObj, RelativeIndexBeforeTheFirstVertex) {
+  const std::string p = obj("relative", "v 0 0 0\nv 1 0 0\nv 0 1 0\nf -1 -2 -4\n");
+  expect_error([&] { load_obj_sequence({p}); }, {p + ":4:", "relative vertex index -4"});
+}
+
+TEST(BadObj, IndexZero) {
+  const std::string p = obj("zero", "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 0 1 2\n");
+  expect_error([&] { load_obj_sequence({p}); }, {p + ":4:", "index 0 is invalid"});
+}
+
+TEST(BadObj, NanAndInfiniteCoordinates) {
+  const std::string p = obj("nan", "v 0 0 0\nv nan 0 0\nv 0 1 0\nf 1 2 3\n");
+  expect_error([&] { load_obj_sequence({p}); }, {p + ":2:", "'nan' is not finite"});
+  const std::string q = obj("inf", "v 0 0 0\nv 1 0 0\nv 0 inf 0\nf 1 2 3\n");
+  expect_error([&] { load_obj_sequence({q}); }, {q + ":3:", "not finite"});
+  const std::string r = obj("garbage", "v 0 0 0\nv 1 x 0\nv 0 1 0\nf 1 2 3\n");
+  expect_error([&] { load_obj_sequence({r}); }, {r + ":2:", "'x' is not a number"});
+}
+
+TEST(BadObj, FaceCornerWithoutVertexIndex) {
+  const std::string p = obj("corner", "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 /3\n");
+  expect_error([&] { load_obj_sequence({p}); }, {p + ":4:", "does not start with a vertex index"});
+}
+
+TEST(BadObj, EmptySceneAndNoFaces) {
+  const std::string p = obj("empty", "");
+  expect_error([&] { load_obj_sequence({p}); }, {p, "no faces"});
+  const std::string q = obj("nofaces", "# only vertices\nv 0 0 0\nv 1 0 0\n");
+  expect_error([&] { load_obj_sequence({q}); }, {q, "no faces"});
+}
+
+TEST(BadObj, FrameWithDifferentTopology) {
+  const std::string dir = temp_dir("topology");
+  write_text(dir + "/f_00.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 1 1 0\nf 1 2 3\nf 2 4 3\n");
+  write_text(dir + "/f_01.obj", "v 0 0 1\nv 1 0 1\nv 0 1 1\nv 1 1 1\nf 1 2 3\nf 2 4 3\n");
+  write_text(dir + "/f_02.obj", "v 0 0 2\nv 1 0 2\nv 0 1 2\nv 1 1 2\nf 1 2 3\nf 1 4 3\n");
+  expect_error([&] { load_scene_path(dir + "/f_%02d.obj"); }, {"f_02.obj", "frame 2", "different faces"});
+  write_text(dir + "/f_02.obj", "v 0 0 2\nv 1 0 2\nv 0 1 2\nf 1 2 3\n");
+  expect_error([&] { load_scene_path(dir + "/f_%02d.obj"); }, {"f_02.obj", "frame 2 has 3 vertices"});
+}
+
+TEST(BadObj, NothingMatchesAPatternOrGlob) {
+  expect_error([] { load_scene_path("/nonexistent/f_%02d.obj"); }, {"no file matches this frame pattern"});
+  expect_error([] { load_scene_path("/nonexistent/*.obj"); }, {"no file matches this glob"});
+  const std::string dir = temp_dir("emptydir");
+  expect_error([&] { load_scene_path(dir); }, {dir, "holds no .obj files"});
+}
+
+TEST(BadObj, UnknownExtension) {
+  const std::string dir = temp_dir("ext");
+  write_text(dir + "/a.xyz", "1 2 3");
+  expect_error([&] { load_scene_path(dir + "/a.xyz"); }, {"a.xyz", "unknown scene format"});
+}
+
+TEST(BadCatalog, InvalidJsonUnknownKeysAndNames) {
+  expect_error([] { Catalog::parse("{\"scenes\": {", "c.json"); }, {"c.json", "invalid JSON"});
+  expect_error([] { Catalog::parse(R"({"scenes": {"a": {"path": "x.obj", "colour": 1}}})", "c.json"); },
+               {"scenes.a", "unknown key 'colour'"});
+  expect_error([] { Catalog::parse(R"({"scenes": {"a": {"path": "x.obj", "generator": "marbles"}}})", "c.json"); },
+               {"exactly one of 'generator' and 'path'"});
+  expect_error([] { Catalog::parse(R"({"scenes": {"a": {"path": "x.obj", "camera": {"eye": [1, 2]}}}})", "c.json"); },
+               {"camera.eye", "3 numbers"});
+  expect_error([] { Catalog::parse(R"({"scenes": {"a": {"generator": "teapot"}}})", "c.json").load("a", ""); },
+               {"unknown generator 'teapot'"});
+  expect_error([] { Catalog::builtin().load("no-such-scene", ""); }, {"unknown scene 'no-such-scene'", "marbles"});
+  expect_error([] { Catalog::load("/nonexistent/catalog.json"); }, {"/nonexistent/catalog.json", "cannot open"});
+}
+
+TEST(BadTexture, NotAnImage) {
+  const std::string dir = temp_dir("tex");
+  write_text(dir + "/t.png", "this is not a PNG");
+  expect_error([&] { Texture::load(dir + "/t.png"); }, {"t.png", "cannot read image"});
+}
+
+}  // namespace
+}  // namespace atracer::test

@@ -1,2 +1,132 @@
+// BVH invariants: references, nesting, leaf sizes, node counts and memory,
+// before and after refit.
 #include <gtest/gtest.h>
-TEST(Placeholder, Empty) {}
+
+#include "atracer/accel/bvh/bvh.h"
+#include "atracer/scene/procedural.h"
+#include "atracer/util/error.h"
+#include "test_util.h"
+
+namespace atracer {
+namespace {
+
+void check_invariants(const Bvh& bvh, const SceneView& view, const BuildConfig& config) {
+  const BinaryTree& t = bvh.tree();
+  const std::size_t n = view.triangle_count();
+  ASSERT_FALSE(t.nodes.empty());
+  std::vector<int> referenced(n, 0);
+  std::size_t leaves = 0;
+  for (std::size_t k = 0; k < t.nodes.size(); ++k) {
+    const BvhNode& node = t.nodes[k];
+    if (node.is_leaf()) {
+      ++leaves;
+      EXPECT_LE(node.count, config.max_leaf);
+      for (std::uint32_t i = node.first; i < node.first + node.count; ++i) {
+        const std::uint32_t id = t.prim_ids[i];
+        ASSERT_LT(id, n);
+        referenced[id]++;
+        EXPECT_TRUE(node.bounds.contains(view.triangle(id).bounds())) << "leaf " << k << " misses triangle " << id;
+      }
+    } else {
+      ASSERT_GT(node.first, k) << "children follow their parent";
+      ASSERT_LT(node.first + 1, t.nodes.size());
+      EXPECT_TRUE(node.bounds.contains(t.nodes[node.first].bounds)) << "node " << k;
+      EXPECT_TRUE(node.bounds.contains(t.nodes[node.first + 1].bounds)) << "node " << k;
+    }
+  }
+  for (std::size_t i = 0; i < n; ++i) EXPECT_EQ(referenced[i], 1) << "triangle " << i;
+  EXPECT_EQ(leaves, t.leaves);
+  EXPECT_EQ(t.nodes.size(), 2 * leaves - 1);
+  const MemoryStats m = bvh.memory();
+  EXPECT_EQ(m.node_bytes, t.nodes.size() * 32);
+  EXPECT_EQ(m.ref_bytes, n * 4);
+  EXPECT_EQ(m.triangle_bytes, n * sizeof(Triangle));
+  EXPECT_EQ(reinterpret_cast<std::uintptr_t>(t.nodes.data()) % 32, 0u) << "node array is 32-byte aligned";
+}
+
+TEST(Bvh, NodeIs32Bytes) { EXPECT_EQ(sizeof(BvhNode), 32u); }
+
+TEST(Bvh, InvariantsHoldForSeveralSettings) {
+  const Scene s = make_random_triangles(5000, 3);
+  const FrameData f(s, 0);
+  for (unsigned bins : {2u, 8u, 64u})
+    for (unsigned mlt : {1u, 4u, 16u, 64u}) {
+      BuildConfig c;
+      c.bins = bins;
+      c.max_leaf = mlt;
+      Bvh bvh;
+      bvh.build(f.view(), c);
+      SCOPED_TRACE("bins " + std::to_string(bins) + " mlt " + std::to_string(mlt));
+      check_invariants(bvh, f.view(), c);
+    }
+}
+
+TEST(Bvh, MaxLeafOneGivesSingleTriangleLeaves) {
+  const Scene s = make_random_triangles(1000, 4);
+  const FrameData f(s, 0);
+  BuildConfig c;
+  c.max_leaf = 1;
+  Bvh bvh;
+  bvh.build(f.view(), c);
+  EXPECT_EQ(bvh.tree().leaves, 1000u);
+}
+
+TEST(Bvh, MoreBinsGiveALowerSahCost) {
+  const Scene s = make_random_triangles(20000, 5);
+  const FrameData f(s, 0);
+  BuildConfig few, many;
+  few.bins = 2;
+  many.bins = 32;
+  Bvh a, b;
+  a.build(f.view(), few);
+  b.build(f.view(), many);
+  EXPECT_LT(sah_cost(b.tree(), many), sah_cost(a.tree(), few)) << "32 bins must beat 2 bins on SAH cost";
+}
+
+TEST(Bvh, RefitKeepsInvariantsThroughAnAnimation) {
+  MarblesParams p;
+  p.marbles = 20;
+  p.frames = 30;
+  const Scene s = make_marbles(p);
+  FrameData f(s, 0);
+  Bvh bvh;
+  const BuildConfig c;
+  bvh.build(f.view(), c);
+  const std::size_t nodes = bvh.node_count();
+  for (std::size_t k = 1; k < s.frame_count(); ++k) {
+    f.load(s, k);
+    bvh.refit(f.view());
+    EXPECT_EQ(bvh.node_count(), nodes) << "refit changes no topology";
+  }
+  check_invariants(bvh, f.view(), c);
+}
+
+TEST(Bvh, RefitRejectsAnotherTopology) {
+  const Scene a = make_random_triangles(100, 1), b = make_random_triangles(200, 1);
+  Bvh bvh;
+  bvh.build(FrameData(a, 0).view(), BuildConfig{});
+  EXPECT_THROW(bvh.refit(FrameData(b, 0).view()), Error);
+}
+
+TEST(Bvh, IdenticalTrianglesBuildInBoundedDepth) {
+  std::vector<Triangle> t(100000, Triangle{{0, 0, 0}, {1, 0, 0}, {0, 1, 0}});
+  const Scene s = test::scene_from_triangles(t);
+  Bvh bvh;
+  bvh.build(FrameData(s, 0).view(), BuildConfig{});
+  EXPECT_LE(bvh.tree().depth, 20u) << "coincident centroids split at the median";
+  check_invariants(bvh, FrameData(s, 0).view(), BuildConfig{});
+}
+
+TEST(Bvh, RejectsBadBuildConfig) {
+  const Scene s = make_random_triangles(10, 1);
+  Bvh bvh;
+  BuildConfig c;
+  c.bins = 1;
+  EXPECT_THROW(bvh.build(FrameData(s, 0).view(), c), Error);
+  c = {};
+  c.max_leaf = 0;
+  EXPECT_THROW(bvh.build(FrameData(s, 0).view(), c), Error);
+}
+
+}  // namespace
+}  // namespace atracer

@@ -1,2 +1,186 @@
+// The command line: the thesis's flags, long forms, bad values, and real runs
+// of the atracer binary (exit codes, PNG frames, the stats file).
 #include <gtest/gtest.h>
-TEST(Placeholder, Empty) {}
+
+#include <cstdio>
+#include <fstream>
+#include <sstream>
+
+#include "atracer/app/options.h"
+#include "atracer/app/render_job.h"
+#include "test_util.h"
+
+namespace atracer::test {
+namespace {
+
+Options parse(const std::string& line) {
+  std::istringstream in(line);
+  std::vector<std::string> args;
+  for (std::string w; in >> w;) args.push_back(w);
+  return parse_options(args);
+}
+
+struct RunResult {
+  int code;
+  std::string output;
+};
+
+/// Runs the atracer binary with arguments, capturing stdout and stderr together.
+RunResult run_atracer(const std::string& args) {
+  const std::string cmd = std::string(ATRACER_BINARY) + " " + args + " 2>&1";
+  FILE* p = popen(cmd.c_str(), "r");
+  std::string out;
+  char buf[4096];
+  while (p && fgets(buf, sizeof buf, p)) out += buf;
+  const int status = p ? pclose(p) : -1;
+  return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, out};
+}
+
+std::vector<std::string> lines_of(const std::string& path) {
+  std::ifstream in(path);
+  std::vector<std::string> lines;
+  for (std::string l; std::getline(in, l);) lines.push_back(l);
+  return lines;
+}
+
+TEST(Options, TheThesisFlagsExactlyAsWritten) {
+  const Options o = parse("-scn wooddoll -bn 16 -mlt 4 -th 2 -res 320 240 -fpb 4 -f -save -statsFile s.csv");
+  EXPECT_EQ(o.scene_name, "wooddoll");
+  EXPECT_EQ(o.build.bins, 16u);
+  EXPECT_EQ(o.build.max_leaf, 4u);
+  EXPECT_EQ(o.render.threads, 2u);
+  EXPECT_EQ(o.render.width, 320u);
+  EXPECT_EQ(o.render.height, 240u);
+  EXPECT_EQ(o.rebuild_every, 4u);
+  EXPECT_TRUE(o.loop);
+  EXPECT_TRUE(o.save);
+  EXPECT_EQ(o.stats_file, "s.csv");
+}
+
+TEST(Options, LongFormsAndDefaults) {
+  const Options d = parse("");
+  EXPECT_EQ(d.scene_name, "marbles");
+  EXPECT_EQ(d.build.bins, 8u);
+  EXPECT_EQ(d.build.max_leaf, 16u);
+  EXPECT_EQ(d.render.threads, 1u);
+  EXPECT_EQ(d.render.width, 512u);
+  EXPECT_EQ(d.rebuild_every, 1u);
+  const Options o = parse("render --scn hand --bins=32 --max-leaf 8 --threads=3 --res=640x480 --rebuild-every 2 "
+                          "--loop --save --stats-file=x.json --structure bvh --frames 7:7 --out o");
+  EXPECT_EQ(o.scene_name, "hand");
+  EXPECT_EQ(o.build.bins, 32u);
+  EXPECT_EQ(o.build.max_leaf, 8u);
+  EXPECT_EQ(o.render.threads, 3u);
+  EXPECT_EQ(o.render.width, 640u);
+  EXPECT_EQ(o.render.height, 480u);
+  EXPECT_EQ(o.rebuild_every, 2u);
+  EXPECT_TRUE(o.loop && o.save);
+  EXPECT_EQ(o.stats_file, "x.json");
+  ASSERT_TRUE(o.frames.has_value());
+  EXPECT_EQ(o.frames->first, 7u);
+  EXPECT_EQ(o.out_dir, "o");
+  EXPECT_EQ(parse("--scene a/b.obj").scene_path, "a/b.obj");
+  EXPECT_EQ(parse("info").command, "info");
+  EXPECT_EQ(parse("--help").command, "help");
+}
+
+TEST(Options, InvalidValuesAreUsageErrors) {
+  for (const char* bad : {"-res 0 0", "-res 512", "-th -1", "-th 0", "-bn 1", "-mlt 0", "-mlt -3", "-fpb 0",
+                          "--structure octree", "--frames 3:1", "--frames x", "-scn", "--bogus", "stray",
+                          "-scn a --scene b.obj", "--render magic", "--sah-intersect-cost -1", "-th 2x"})
+    EXPECT_THROW(parse(bad), UsageError) << bad;
+}
+
+TEST(Binary, HelpListsAndVersion) {
+  const RunResult help = run_atracer("--help");
+  EXPECT_EQ(help.code, 0);
+  for (const char* flag : {"-scn", "-bn", "-mlt", "-th", "-res", "-fpb", "-f,", "-save", "-statsFile", "--scene",
+                           "--structure", "--frames", "--out"})
+    EXPECT_NE(help.output.find(flag), std::string::npos) << flag;
+  EXPECT_NE(run_atracer("--list-structures").output.find("bvh"), std::string::npos);
+  EXPECT_NE(run_atracer("--list-scenes").output.find("marbles"), std::string::npos);
+  EXPECT_EQ(run_atracer("--version").code, 0);
+}
+
+TEST(Binary, BadValuesGiveOneLineAndNonZeroExit) {
+  for (const char* bad : {"-res 0 0", "-th -2", "--structure octree", "-mlt -1", "--frames 9:2"}) {
+    const RunResult r = run_atracer(bad);
+    EXPECT_EQ(r.code, 2) << bad;
+    EXPECT_EQ(std::count(r.output.begin(), r.output.end(), '\n'), 1) << bad << ": " << r.output;
+  }
+  const RunResult unknown_scene = run_atracer("-scn no-such-scene -q");
+  EXPECT_EQ(unknown_scene.code, 1);
+  EXPECT_NE(unknown_scene.output.find("unknown scene 'no-such-scene'"), std::string::npos);
+  const RunResult missing = run_atracer("--scene /nonexistent/x.obj -q");
+  EXPECT_EQ(missing.code, 1);
+  EXPECT_NE(missing.output.find("/nonexistent/x.obj"), std::string::npos);
+  const RunResult out_of_range = run_atracer("-scn marbles --frames 100:200 -q");
+  EXPECT_EQ(out_of_range.code, 1);
+  EXPECT_NE(out_of_range.output.find("outside the scene's frames"), std::string::npos);
+}
+
+TEST(Binary, RendersFramesAndStatsWithRefitBetweenRebuilds) {
+  const std::string dir = temp_dir("cli_render");
+  const RunResult r = run_atracer("-scn marbles --frames 0:6 -res 64 48 -th 2 -fpb 3 -save --out " + dir + " -statsFile " +
+                            dir + "/stats.csv");
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("frame 7/7"), std::string::npos) << "progress is shown";
+  for (int f = 0; f <= 6; ++f) {
+    char name[32];
+    std::snprintf(name, sizeof name, "/frame_%05d.png", f);
+    EXPECT_TRUE(std::filesystem::exists(dir + name)) << name;
+  }
+  const auto lines = lines_of(dir + "/stats.csv");
+  ASSERT_EQ(lines.size(), 8u) << "header and one row a frame";
+  EXPECT_EQ(lines[0].rfind("frame,update,update_ms,render_ms,rays,nodes_visited,tris_tested,", 0), 0u);
+  const char* expected[] = {"build", "refit", "refit", "build", "refit", "refit", "build"};
+  for (int f = 0; f <= 6; ++f)
+    EXPECT_EQ(lines[f + 1].rfind(std::to_string(f) + "," + expected[f] + ",", 0), 0u) << lines[f + 1];
+}
+
+TEST(Binary, FrameRangeSevenSevenRendersTheEighthFrameAlone) {
+  const std::string dir = temp_dir("cli_77");
+  const RunResult r = run_atracer("-scn marbles --frames 7:7 -res 32 32 -save -q --out " + dir + " -statsFile " + dir +
+                            "/s.jsonl");
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_TRUE(std::filesystem::exists(dir + "/frame_00007.png"));
+  EXPECT_EQ(std::distance(std::filesystem::directory_iterator(dir), std::filesystem::directory_iterator{}), 2);
+  const auto lines = lines_of(dir + "/s.jsonl");
+  ASSERT_EQ(lines.size(), 1u);
+  EXPECT_EQ(lines[0].rfind("{\"frame\":7,\"update\":\"build\"", 0), 0u) << lines[0];
+}
+
+TEST(Binary, InfoDescribesSceneAndStructure) {
+  const RunResult r = run_atracer("info -scn random");
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("triangles 10000"), std::string::npos);
+  EXPECT_NE(r.output.find("32-byte nodes"), std::string::npos);
+}
+
+TEST(Binary, WooddollFromThePathWithAPattern) {
+  ATRACER_REQUIRE_SHARED_SCENES();
+  const std::string dir = temp_dir("cli_wd");
+  const RunResult r = run_atracer("--scene " + shared_scenes() + "/wooddoll/wooddoll_%02d.obj --frames 0:2 -res 32 32 -q "
+                            "-statsFile " + dir + "/s.csv");
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("wooddoll.mtl"), std::string::npos) << "the missing .mtl is a warning";
+  EXPECT_EQ(lines_of(dir + "/s.csv").size(), 4u);
+}
+
+TEST(RenderJob, StatsRowsAreFlushedPerFrame) {
+  // A stop request before the first frame leaves the header alone; a finished run has one row a frame.
+  const std::string dir = temp_dir("job_stop");
+  Options o = parse("-scn marbles -res 16 16 -q -statsFile " + dir + "/s.csv");
+  std::atomic<bool> stop{false};
+  std::ostringstream log;
+  stop = true;
+  EXPECT_EQ(run_render(o, log, &stop), 0u);
+  EXPECT_EQ(lines_of(dir + "/s.csv").size(), 1u) << "only the header";
+  o.frames = FrameRange{0, 2};
+  stop = false;
+  EXPECT_EQ(run_render(o, log, &stop), 3u);
+  EXPECT_EQ(lines_of(dir + "/s.csv").size(), 4u);
+}
+
+}  // namespace
+}  // namespace atracer::test

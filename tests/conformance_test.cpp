@@ -1,6 +1,6 @@
 // Every structure in the registry against brute force: procedural, degenerate
 // and real scenes, every ray class, closest and any hit, before and after refit.
-#include <map>
+#include <algorithm>
 
 #include "atracer/scene/catalog.h"
 #include "atracer/scene/procedural.h"
@@ -10,32 +10,28 @@
 namespace atracer::test {
 namespace {
 
-class Conformance : public ::testing::TestWithParam<std::string> {
+/// Checks every registered structure against one brute-force reference per
+/// frame (computed once, since it dominates the run time).
+class Conformance : public ::testing::Test {
  protected:
-  /// Builds (or refits `accel` when given) for `frame` and checks it against brute force.
-  void check_frame(const Scene& scene, std::size_t frame, const BuildConfig& config, Accel* refitted = nullptr,
-                   std::uint64_t seed = 1) {
+  /// Builds each structure for `frame` and checks it; refits the structures in `refitted` to it and checks those too.
+  void check_frame(const Scene& scene, std::size_t frame, const BuildConfig& config,
+                   std::vector<std::unique_ptr<Accel>>* refitted = nullptr) {
     const FrameData data(scene, frame);
     const SceneView view = data.view();
-    const std::vector<Ray> rays = conformance_rays(view, scene.camera_at(frame), seed + frame);
-    const Reference& ref = reference(scene.name, frame, seed, view, rays);
-    auto fresh = make_accel(GetParam());
-    fresh->build(view, config);
-    EXPECT_EQ(compare_with_reference(*fresh, view, rays, ref), "") << scene.name << " frame " << frame << " (build)";
-    if (refitted) {
-      refitted->refit(view);
-      EXPECT_EQ(compare_with_reference(*refitted, view, rays, ref), "")
-          << scene.name << " frame " << frame << " (refit from frame 0)";
+    const std::vector<Ray> rays = conformance_rays(view, scene.camera_at(frame), 1 + frame);
+    const Reference ref = brute_reference(view, rays);
+    for (const auto& name : structures_under_test()) {
+      auto fresh = make_accel(name);
+      fresh->build(view, config);
+      EXPECT_EQ(compare_with_reference(*fresh, view, rays, ref), "") << scene.name << " frame " << frame << " (build)";
     }
-  }
-
-  static const Reference& reference(const std::string& scene, std::size_t frame, std::uint64_t seed,
-                                    const SceneView& view, const std::vector<Ray>& rays) {
-    static std::map<std::string, Reference> cache;
-    const std::string key = scene + "#" + std::to_string(frame) + "#" + std::to_string(seed);
-    auto it = cache.find(key);
-    if (it == cache.end()) it = cache.emplace(key, brute_reference(view, rays)).first;
-    return it->second;
+    if (refitted)
+      for (auto& accel : *refitted) {
+        accel->refit(view);
+        EXPECT_EQ(compare_with_reference(*accel, view, rays, ref), "")
+            << scene.name << " frame " << frame << " (refit from frame 0)";
+      }
   }
 
   /// Static scene: one frame, default and extreme build settings.
@@ -47,32 +43,38 @@ class Conformance : public ::testing::TestWithParam<std::string> {
     check_frame(scene, 0, tiny);
   }
 
-  /// Animation: a fresh build per frame, and one structure built at frame 0 then refitted through every frame.
+  /// Animation: a fresh build per checked frame, and each structure built at
+  /// frame 0 then refitted through every frame (checked every `stride` frames and at the last).
   void check_animation(const Scene& scene, std::size_t stride = 1) {
-    auto refitted = make_accel(GetParam());
-    if (!refitted->supports_refit()) refitted.reset();
+    std::vector<std::unique_ptr<Accel>> refitted;
     const FrameData f0(scene, 0);
-    if (refitted) refitted->build(f0.view(), BuildConfig{});
+    for (const auto& name : structures_under_test()) {
+      auto a = make_accel(name);
+      if (!a->supports_refit()) continue;
+      a->build(f0.view(), BuildConfig{});
+      refitted.push_back(std::move(a));
+    }
     for (std::size_t f = 0; f < scene.frame_count(); ++f) {
       if (f % stride != 0 && f + 1 != scene.frame_count()) {
-        if (refitted) refitted->refit(FrameData(scene, f).view());
+        const FrameData data(scene, f);
+        for (auto& a : refitted) a->refit(data.view());
         continue;
       }
-      check_frame(scene, f, BuildConfig{}, refitted.get());
+      check_frame(scene, f, BuildConfig{}, &refitted);
     }
   }
 };
 
-TEST_P(Conformance, RandomTriangles) { check_static(make_random_triangles(10000, 42)); }
+TEST_F(Conformance, RandomTriangles) { check_static(make_random_triangles(10000, 42)); }
 
-TEST_P(Conformance, MarblesAnimationWithRefit) {
+TEST_F(Conformance, MarblesAnimationWithRefit) {
   MarblesParams p;
   p.marbles = 24;
   p.frames = 40;
   check_animation(make_marbles(p), 8);
 }
 
-TEST_P(Conformance, ExplodeAnimationWithRefit) {
+TEST_F(Conformance, ExplodeAnimationWithRefit) {
   MarblesParams p;
   p.marbles = 16;
   p.frames = 1;
@@ -81,7 +83,7 @@ TEST_P(Conformance, ExplodeAnimationWithRefit) {
   check_animation(s);
 }
 
-TEST_P(Conformance, AllTrianglesInOnePlane) {
+TEST_F(Conformance, AllTrianglesInOnePlane) {
   Rng rng(5);
   std::vector<Triangle> t;
   for (int i = 0; i < 2000; ++i) {
@@ -91,15 +93,15 @@ TEST_P(Conformance, AllTrianglesInOnePlane) {
   check_static(scene_from_triangles(t, "plane"));
 }
 
-TEST_P(Conformance, ManyIdenticalTriangles) {
+TEST_F(Conformance, ManyIdenticalTriangles) {
   std::vector<Triangle> t(3000, Triangle{{0, 0, 0}, {1, 0, 0}, {0, 1, 0.5f}});
   t.push_back({{2, 2, 2}, {3, 2, 2}, {2, 3, 2}});
   check_static(scene_from_triangles(t, "identical"));
 }
 
-TEST_P(Conformance, OneTriangle) { check_static(scene_from_triangles({{{0, 0, 0}, {1, 0, 0}, {0, 1, 0}}}, "one")); }
+TEST_F(Conformance, OneTriangle) { check_static(scene_from_triangles({{{0, 0, 0}, {1, 0, 0}, {0, 1, 0}}}, "one")); }
 
-TEST_P(Conformance, ZeroAreaTriangles) {
+TEST_F(Conformance, ZeroAreaTriangles) {
   Rng rng(9);
   std::vector<Triangle> t;
   for (int i = 0; i < 3000; ++i) {
@@ -115,7 +117,7 @@ TEST_P(Conformance, ZeroAreaTriangles) {
   check_static(scene_from_triangles(t, "zero-area"));
 }
 
-TEST_P(Conformance, SceneFarFromOrigin) {
+TEST_F(Conformance, SceneFarFromOrigin) {
   Scene s = make_random_triangles(5000, 11);
   std::vector<Vec3> p;
   s.frames->positions(0, p);
@@ -127,7 +129,7 @@ TEST_P(Conformance, SceneFarFromOrigin) {
   check_static(s);
 }
 
-TEST_P(Conformance, WooddollEveryFrameWithRefit) {
+TEST_F(Conformance, WooddollEveryFrameWithRefit) {
   ATRACER_REQUIRE_SHARED_SCENES();
   const Scene s = Catalog::builtin().load("wooddoll", shared_scenes());
   ASSERT_EQ(s.frame_count(), 29u);
@@ -135,25 +137,27 @@ TEST_P(Conformance, WooddollEveryFrameWithRefit) {
 }
 
 
-TEST_P(Conformance, Hand) {
+TEST_F(Conformance, Hand) {
   ATRACER_REQUIRE_SHARED_SCENES();
   check_frame(Catalog::builtin().load("hand", shared_scenes()), 0, BuildConfig{});
 }
-TEST_P(Conformance, Toasters) {
+TEST_F(Conformance, Toasters) {
   ATRACER_REQUIRE_SHARED_SCENES();
   check_frame(Catalog::builtin().load("toasters", shared_scenes()), 0, BuildConfig{});
 }
-TEST_P(Conformance, Bunny) {
+TEST_F(Conformance, Bunny) {
   ATRACER_REQUIRE_SHARED_SCENES();
   check_frame(Catalog::builtin().load("bunny", shared_scenes()), 0, BuildConfig{});
 }
-TEST_P(Conformance, Sponza) {
+TEST_F(Conformance, Sponza) {
   ATRACER_REQUIRE_SHARED_SCENES();
   check_frame(Catalog::builtin().load("sponza", shared_scenes()), 0, BuildConfig{});
 }
 
-INSTANTIATE_TEST_SUITE_P(Structures, Conformance, ::testing::ValuesIn(structures_under_test()),
-                         [](const auto& param_info) { return param_info.param; });
+TEST(ConformanceStructures, CoverEveryRegisteredStructure) {
+  const auto s = structures_under_test();
+  EXPECT_NE(std::find(s.begin(), s.end(), "bvh"), s.end());
+}
 
 TEST(ConformanceRays, AtLeastTenThousandRaysInSixClasses) {
   const Scene s = make_random_triangles(100, 1);

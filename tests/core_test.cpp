@@ -1,2 +1,116 @@
+// Core types: boxes, the triangle test, the slab test, RNG and parallel loop.
 #include <gtest/gtest.h>
-TEST(Placeholder, Empty) {}
+
+#include <atomic>
+#include <set>
+
+#include "atracer/core/box_test.h"
+#include "atracer/core/triangle.h"
+#include "atracer/util/error.h"
+#include "atracer/util/parallel.h"
+#include "atracer/util/rng.h"
+
+namespace atracer {
+namespace {
+
+TEST(BBox, EmptyExtendAndArea) {
+  BBox b;
+  EXPECT_TRUE(b.empty());
+  EXPECT_EQ(b.half_area(), 0.0f);
+  b.extend(Vec3{0, 0, 0});
+  b.extend(Vec3{1, 2, 3});
+  EXPECT_FALSE(b.empty());
+  EXPECT_FLOAT_EQ(b.half_area(), 1 * 2 + 2 * 3 + 3 * 1);
+  EXPECT_TRUE(b.contains(Vec3{0.5f, 1, 1}));
+  EXPECT_FALSE(b.contains(Vec3{1.5f, 1, 1}));
+  EXPECT_EQ(b.center(), (Vec3{0.5f, 1, 1.5f}));
+}
+
+TEST(Triangle, MollerTrumboreHitGivesTAndBarycentrics) {
+  const Vec3 p0{0, 0, 0}, p1{1, 0, 0}, p2{0, 1, 0};
+  float t, u, v;
+  ASSERT_TRUE(intersect_triangle({0.25f, 0.5f, 2}, {0, 0, -1}, 0, kInfinity, p0, p1, p2, t, u, v));
+  EXPECT_FLOAT_EQ(t, 2.0f);
+  EXPECT_FLOAT_EQ(u, 0.25f);
+  EXPECT_FLOAT_EQ(v, 0.5f);
+  // Two-sided: from below too.
+  ASSERT_TRUE(intersect_triangle({0.25f, 0.5f, -3}, {0, 0, 2}, 0, kInfinity, p0, p1, p2, t, u, v));
+  EXPECT_FLOAT_EQ(t, 1.5f);
+}
+
+TEST(Triangle, MissesOutsideAndBeyondTheInterval) {
+  const Vec3 p0{0, 0, 0}, p1{1, 0, 0}, p2{0, 1, 0};
+  float t, u, v;
+  EXPECT_FALSE(intersect_triangle({0.8f, 0.8f, 1}, {0, 0, -1}, 0, kInfinity, p0, p1, p2, t, u, v));
+  EXPECT_FALSE(intersect_triangle({0.2f, 0.2f, 1}, {0, 0, -1}, 0, 0.5f, p0, p1, p2, t, u, v));
+  EXPECT_FALSE(intersect_triangle({0.2f, 0.2f, 1}, {0, 0, -1}, 1.5f, kInfinity, p0, p1, p2, t, u, v));
+  EXPECT_FALSE(intersect_triangle({0.2f, 0.2f, 1}, {0, 0, 1}, 0, kInfinity, p0, p1, p2, t, u, v));
+}
+
+TEST(Triangle, EdgeOnRaysAndZeroAreaTrianglesAreMisses) {
+  float t, u, v;
+  // A ray in the triangle's own plane, through a vertex.
+  EXPECT_FALSE(intersect_triangle({-1, 0, 0}, {1, 0, 0}, 0, kInfinity, {0, 0, 0}, {1, 0, 0}, {0, 1, 0}, t, u, v));
+  // A triangle whose corners lie on one line.
+  EXPECT_FALSE(intersect_triangle({0.5f, 0, 1}, {0, 0, -1}, 0, kInfinity, {0, 0, 0}, {1, 0, 0}, {0.5f, 0, 0}, t, u, v));
+}
+
+TEST(BoxTest, HitsMissesAndRaysLyingInAFacePlane) {
+  const BBox b({0, 0, 0}, {1, 1, 1});
+  float tn;
+  EXPECT_TRUE(intersect_box(b, RayPrecomp({{-1, 0.5f, 0.5f}, 0, {1, 0, 0}, kInfinity}), 0, kInfinity, tn));
+  EXPECT_FLOAT_EQ(tn, 1.0f);
+  EXPECT_FALSE(intersect_box(b, RayPrecomp({{-1, 1.5f, 0.5f}, 0, {1, 0, 0}, kInfinity}), 0, kInfinity, tn));
+  // Parallel to x, lying exactly in the faces y = 1 and z = 0: boxes are closed.
+  EXPECT_TRUE(intersect_box(b, RayPrecomp({{-1, 1, 0}, 0, {1, 0, 0}, kInfinity}), 0, kInfinity, tn));
+  // Negative zero components behave like positive ones.
+  EXPECT_TRUE(intersect_box(b, RayPrecomp({{2, 1, 0}, 0, {-1, -0.0f, -0.0f}, kInfinity}), 0, kInfinity, tn));
+  // Interval ends before the box.
+  EXPECT_FALSE(intersect_box(b, RayPrecomp({{-1, 0.5f, 0.5f}, 0, {1, 0, 0}, kInfinity}), 0, 0.9f, tn));
+  // Origin inside: entry is tmin.
+  EXPECT_TRUE(intersect_box(b, RayPrecomp({{0.5f, 0.5f, 0.5f}, 0, {0.3f, -1, 0.2f}, kInfinity}), 0, kInfinity, tn));
+  EXPECT_EQ(tn, 0.0f);
+}
+
+TEST(ConservativeBounds, ContainsTheTriangleAndGrowsByUlpsOnly) {
+  const Triangle t{{1, 2, 3}, {-4, 5, 6}, {7, -8, 1000}};
+  const BBox b = conservative_bounds(t);
+  EXPECT_TRUE(b.contains(t.bounds()));
+  EXPECT_LT(b.hi.z - 1000.0f, 1e-3f);
+}
+
+TEST(Rng, DeterministicAndInRange) {
+  Rng a(7), b(7), c(8);
+  bool differs = false;
+  for (int i = 0; i < 1000; ++i) {
+    const float x = a.uniform();
+    EXPECT_EQ(x, b.uniform());
+    differs = differs || x != c.uniform();
+    EXPECT_GE(x, 0.0f);
+    EXPECT_LT(x, 1.0f);
+    EXPECT_LT(a.below(10), 10u);
+    b.below(10);
+    c.below(10);
+  }
+  EXPECT_TRUE(differs);
+}
+
+TEST(ParallelFor, RunsEveryTaskOnceAndRethrows) {
+  std::vector<std::atomic<int>> seen(1000);
+  parallel_for(seen.size(), 3, [&](std::size_t i, unsigned worker) {
+    EXPECT_LT(worker, 3u);
+    seen[i]++;
+  });
+  for (auto& s : seen) EXPECT_EQ(s.load(), 1);
+  EXPECT_THROW(parallel_for(100, 2, [](std::size_t i, unsigned) { if (i == 37) throw Error("boom"); }), Error);
+}
+
+TEST(ErrorMessage, NamesFileAndLine) {
+  const Error e("scene.obj", 12, "bad face");
+  EXPECT_STREQ(e.what(), "scene.obj:12: bad face");
+  EXPECT_EQ(e.line(), 12u);
+  EXPECT_STREQ(Error("scene.obj", 0, "empty").what(), "scene.obj: empty");
+}
+
+}  // namespace
+}  // namespace atracer

@@ -1,2 +1,127 @@
+// The renderer: bit-identical images for any thread count, the same image from
+// every structure, shading that depends on the light and shadows.
 #include <gtest/gtest.h>
-TEST(Placeholder, Empty) {}
+
+#include <cmath>
+
+#include "atracer/accel/accel.h"
+#include "atracer/render/renderer.h"
+#include "atracer/scene/catalog.h"
+#include "atracer/scene/procedural.h"
+#include "test_util.h"
+
+namespace atracer::test {
+namespace {
+
+RenderResult render_scene(const Scene& s, std::size_t frame, const std::string& structure, unsigned threads,
+                          unsigned tile = 16, unsigned w = 160, unsigned h = 120) {
+  const FrameData f(s, frame);
+  auto accel = make_accel(structure);
+  accel->build(f.view(), BuildConfig{});
+  RenderSettings rs;
+  rs.width = w;
+  rs.height = h;
+  rs.threads = threads;
+  rs.tile = tile;
+  const RenderContext ctx(*accel, s, f.view(), s.camera_at(frame));
+  return render(ctx, RaycastIntegrator{}, rs);
+}
+
+TEST(Render, ImagesAreBitIdenticalForOneTwoAndThreeThreads) {
+  MarblesParams p;
+  p.frames = 20;
+  const Scene s = make_marbles(p);
+  const RenderResult one = render_scene(s, 15, "bvh", 1);
+  const RenderResult two = render_scene(s, 15, "bvh", 2);
+  const RenderResult three = render_scene(s, 15, "bvh", 3, 7);
+  EXPECT_EQ(one.image.rgb, two.image.rgb);
+  EXPECT_EQ(one.image.rgb, three.image.rgb);
+  EXPECT_EQ(one.stats.rays, two.stats.rays);
+  EXPECT_EQ(one.stats.nodes_visited, three.stats.nodes_visited);
+}
+
+TEST(Render, WooddollIsBitIdenticalForOneAndTwoThreads) {
+  ATRACER_REQUIRE_SHARED_SCENES();
+  const Scene s = Catalog::builtin().load("wooddoll", shared_scenes());
+  EXPECT_EQ(render_scene(s, 7, "bvh", 1, 16, 256, 256).image.rgb, render_scene(s, 7, "bvh", 2, 16, 256, 256).image.rgb);
+}
+
+TEST(Render, EveryStructureRendersTheSameImageAsBruteForce) {
+  MarblesParams p;
+  p.marbles = 10;
+  p.frames = 5;
+  const Scene s = make_marbles(p);
+  const RenderResult ref = render_scene(s, 4, "brute", 2, 16, 96, 72);
+  for (const auto& name : accel_names()) {
+    const RenderResult r = render_scene(s, 4, name, 2, 16, 96, 72);
+    std::size_t differ = 0;
+    for (std::size_t i = 0; i < r.image.rgb.size(); i += 3)
+      differ += r.image.rgb[i] != ref.image.rgb[i] || r.image.rgb[i + 1] != ref.image.rgb[i + 1] ||
+                r.image.rgb[i + 2] != ref.image.rgb[i + 2];
+    EXPECT_EQ(differ, 0u) << name;
+  }
+}
+
+TEST(Render, LambertShadingAndShadowRaysMatchHandComputedValues) {
+  // A floor at y = 0 and a quad at y = 1 over x, z in [-1, 1]; the light straight above.
+  const std::vector<Triangle> t = {{{-5, 0, -5}, {5, 0, 5}, {5, 0, -5}}, {{-5, 0, -5}, {-5, 0, 5}, {5, 0, 5}},
+                                   {{-1, 1, -1}, {1, 1, 1}, {1, 1, -1}}, {{-1, 1, -1}, {-1, 1, 1}, {1, 1, 1}}};
+  Scene s = scene_from_triangles(t, "shadow");
+  s.light.position = {0, 10, 0};
+  const FrameData f(s, 0);
+  auto accel = make_accel("bvh");
+  accel->build(f.view(), BuildConfig{});
+  const RenderContext ctx(*accel, s, f.view(), s.camera);
+  const RaycastIntegrator ray_cast;
+  const float albedo = s.materials[0].diffuse.x, ambient = 0.15f;
+  TraversalStats stats;
+  // Under the quad: in shadow, ambient only. Rays stay below y = 1, so they reach the floor.
+  const Vec3 shadowed = ray_cast.radiance(ctx, {{4, 0.5f, 0}, 0, Vec3{0, 0, 0} - Vec3{4, 0.5f, 0}, kInfinity}, 0, &stats);
+  EXPECT_NEAR(shadowed.x, albedo * ambient, 1e-5f);
+  // Outside it: lit, cos = 10 / sqrt(10^2 + 2.5^2).
+  const Vec3 lit = ray_cast.radiance(ctx, {{4, 0.5f, 0}, 0, Vec3{2.5f, 0, 0} - Vec3{4, 0.5f, 0}, kInfinity}, 0, &stats);
+  const float cos_l = 10.0f / std::sqrt(100.0f + 6.25f);
+  EXPECT_NEAR(lit.x, albedo * (ambient + (1 - ambient) * cos_l), 1e-4f);
+  EXPECT_EQ(stats.rays, 4u) << "two camera rays, two shadow rays";
+}
+
+TEST(Render, CameraRaysCoverTheImagePlane) {
+  const Camera c{{0, 0, 5}, {0, 0, 0}, {0, 1, 0}, 90};
+  const PinholeCamera cam(c, 100, 50);
+  const Ray centre = cam.ray(50, 25);
+  EXPECT_NEAR(centre.dir.x, 0, 1e-6f);
+  EXPECT_NEAR(centre.dir.y, 0, 1e-6f);
+  EXPECT_LT(centre.dir.z, 0);
+  const Ray top_left = cam.ray(0, 0);
+  EXPECT_LT(top_left.dir.x, 0);
+  EXPECT_GT(top_left.dir.y, 0);
+  EXPECT_NEAR(top_left.dir.y / -top_left.dir.z, 1.0f, 1e-5f) << "90 degrees vertical: tan(45) = 1";
+  EXPECT_NEAR(top_left.dir.x / top_left.dir.z, 2.0f, 1e-5f) << "aspect 2:1";
+}
+
+TEST(Render, RejectsBadSettings) {
+  RenderSettings s;
+  s.width = 0;
+  EXPECT_THROW(s.validate(), Error);
+  s = {};
+  s.threads = 0;
+  EXPECT_THROW(s.validate(), Error);
+  s = {};
+  s.width = 100000;
+  EXPECT_THROW(s.validate(), Error);
+}
+
+TEST(Png, WritesAtomicallyAndReadsBack) {
+  const std::string dir = temp_dir("png");
+  Image img(3, 2);
+  for (std::size_t i = 0; i < img.rgb.size(); ++i) img.rgb[i] = static_cast<std::uint8_t>(i * 13);
+  write_png(dir + "/a.png", img);
+  EXPECT_FALSE(std::filesystem::exists(dir + "/a.png.tmp"));
+  const Image back = read_image(dir + "/a.png");
+  EXPECT_EQ(back.width, 3u);
+  EXPECT_EQ(back.rgb, img.rgb);
+  EXPECT_THROW(write_png(dir + "/no/such/dir/a.png", img), Error);
+}
+
+}  // namespace
+}  // namespace atracer::test

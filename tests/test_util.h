@@ -8,6 +8,7 @@
 #include <string>
 
 #include "atracer/scene/scene.h"
+#include "atracer/util/error.h"
 
 namespace atracer::test {
 
