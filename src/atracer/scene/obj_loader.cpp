@@ -182,10 +182,14 @@ std::vector<Vec3> positions_of(const tinyobj::attrib_t& a) {
   return p;
 }
 
+/// Adds tinyobjloader's warnings once each (it repeats one per `usemtl` line).
 void add_warnings(Scene& scene, const std::string& file, const std::string& text) {
   std::istringstream in(text);
-  for (std::string line; std::getline(in, line);)
-    if (!line.empty()) scene.warnings.push_back(file + ": " + line);
+  for (std::string line; std::getline(in, line);) {
+    if (line.empty()) continue;
+    const std::string w = file + ": " + line;
+    if (std::find(scene.warnings.begin(), scene.warnings.end(), w) == scene.warnings.end()) scene.warnings.push_back(w);
+  }
 }
 
 }  // namespace
