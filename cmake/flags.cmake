@@ -8,6 +8,9 @@ if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
 endif()
 
 add_library(atracer_arch INTERFACE)
+# No FMA contraction: the scalar and SIMD triangle tests must round alike, so
+# every structure's t is bit-identical to the brute-force reference's.
+target_compile_options(atracer_arch INTERFACE -ffp-contract=off)
 if(ATRACER_NATIVE AND CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64")
   target_compile_options(atracer_arch INTERFACE -march=native)
 endif()

@@ -14,6 +14,7 @@ add_library(atracer_lib STATIC
   atracer/accel/brute/brute.cpp
   atracer/accel/bvh/binned_sah.cpp
   atracer/accel/bvh/bvh.cpp
+  atracer/accel/sbvh/sbvh.cpp
   atracer/render/image.cpp
   atracer/render/renderer.cpp
   atracer/app/options.cpp

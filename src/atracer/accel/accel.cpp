@@ -5,6 +5,7 @@
 
 #include "atracer/accel/brute/brute.h"
 #include "atracer/accel/bvh/bvh.h"
+#include "atracer/accel/sbvh/sbvh.h"
 #include "atracer/util/error.h"
 
 namespace atracer {
@@ -37,6 +38,7 @@ const std::vector<Entry>& registry() {
   static const std::vector<Entry> entries = {
       {"brute", nullptr, [] { return std::make_unique<BruteForce>(); }},
       {"bvh", nullptr, [] { return std::make_unique<Bvh>(); }},
+      {"sbvh", "qbvh", [] { return std::make_unique<Sbvh>(); }},
   };
   return entries;
 }

@@ -1,0 +1,203 @@
+#include "atracer/accel/sbvh/sbvh.h"
+
+#include <cmath>
+#include <cstdio>
+
+#include "atracer/util/error.h"
+
+namespace atracer {
+namespace {
+
+void set_slot_box(QbvhNode& n, int c, const BBox& b) {
+  for (int a = 0; a < 3; ++a) {
+    n.bounds[2 * a][c] = b.lo[a];
+    n.bounds[2 * a + 1][c] = b.hi[a];
+  }
+}
+
+BBox node_box(const QbvhNode& n) {
+  BBox b;
+  for (int c = 0; c < 4; ++c) {
+    if (n.child[c] == QbvhNode::kEmptySlot) continue;
+    b.extend(BBox({n.bounds[0][c], n.bounds[2][c], n.bounds[4][c]}, {n.bounds[1][c], n.bounds[3][c], n.bounds[5][c]}));
+  }
+  return b;
+}
+
+/// The axis along which two sibling boxes lie apart (the split axis of their parent).
+std::uint8_t split_axis(const BBox& a, const BBox& b) {
+  const Vec3 d = b.center() - a.center();
+  return static_cast<std::uint8_t>(max_axis({std::fabs(d.x), std::fabs(d.y), std::fabs(d.z)}));
+}
+
+}  // namespace
+
+void Sbvh::build(const SceneView& scene, const BuildConfig& config) {
+  const std::size_t n = scene.triangle_count();
+  std::vector<PrimRef> refs(n);
+  for (std::size_t i = 0; i < n; ++i) {
+    const Triangle t = scene.triangle(i);
+    refs[i] = {conservative_bounds(t), t.centroid()};
+  }
+  BinaryTree tree;
+  build_binned_sah(refs, config, tree);
+  nodes_.clear();
+  tris_.clear();
+  leaves_ = 0;
+  depth_ = 0;
+  if (tree.nodes.empty()) return;
+  nodes_.reserve(tree.nodes.size() / 2 + 1);
+  tris_.reserve(n, tree.leaves);
+
+  struct Task { std::uint32_t bin, qnode, depth; };
+  std::vector<Task> stack;
+  stack.reserve(2 * kBinaryStackSize);
+  // The root: a binary root leaf becomes a node with one leaf slot.
+  nodes_.emplace_back();
+  stack.push_back({0, 0, 1});
+  while (!stack.empty()) {
+    const Task task = stack.back();
+    stack.pop_back();
+    depth_ = std::max(depth_, task.depth);
+    const BvhNode& b = tree.nodes[task.bin];
+    std::uint32_t slot_bin[4] = {kInvalidId, kInvalidId, kInvalidId, kInvalidId};
+    std::uint8_t axes[3] = {0, 0, 0};
+    if (b.is_leaf()) {
+      slot_bin[0] = task.bin;
+    } else {
+      const std::uint32_t pair[2] = {b.first, b.first + 1};
+      axes[0] = split_axis(tree.nodes[pair[0]].bounds, tree.nodes[pair[1]].bounds);
+      for (int p = 0; p < 2; ++p) {
+        const BvhNode& c = tree.nodes[pair[p]];
+        if (c.is_leaf()) {
+          slot_bin[2 * p] = pair[p];
+        } else {
+          slot_bin[2 * p] = c.first;
+          slot_bin[2 * p + 1] = c.first + 1;
+          axes[1 + p] = split_axis(tree.nodes[c.first].bounds, tree.nodes[c.first + 1].bounds);
+        }
+      }
+    }
+    QbvhNode q{};
+    for (int k = 0; k < 3; ++k) q.axis[k] = axes[k];
+    for (int c = 0; c < 4; ++c) {
+      if (slot_bin[c] == kInvalidId) {
+        q.child[c] = QbvhNode::kEmptySlot;
+        set_slot_box(q, c, BBox{});
+        continue;
+      }
+      const BvhNode& s = tree.nodes[slot_bin[c]];
+      if (s.is_leaf()) {
+        BBox box;
+        const std::uint32_t first = tris_.add_leaf(scene, &tree.prim_ids[s.first], s.count, box);
+        ATRACER_CHECK(first < QbvhNode::kLeafBit && PackedTriangles<kPackWidth>::packs_for(s.count) <= 0xffffu,
+                      "leaf does not fit the node encoding");
+        q.child[c] = QbvhNode::kLeafBit | first;
+        q.packs[c] = static_cast<std::uint16_t>(PackedTriangles<kPackWidth>::packs_for(s.count));
+        set_slot_box(q, c, box);
+        ++leaves_;
+      } else {
+        const auto index = static_cast<std::uint32_t>(nodes_.size());
+        nodes_.emplace_back();
+        q.child[c] = index;
+        set_slot_box(q, c, s.bounds);
+        stack.push_back({slot_bin[c], index, task.depth + 1});
+      }
+    }
+    nodes_[task.qnode] = q;
+  }
+}
+
+void Sbvh::refit(const SceneView& scene) {
+  ATRACER_CHECK(!nodes_.empty(), "refit before build");
+  // Children follow their parents: a reverse sweep visits children first.
+  for (std::size_t k = nodes_.size(); k-- > 0;) {
+    QbvhNode& q = nodes_[k];
+    for (int c = 0; c < 4; ++c) {
+      const std::uint32_t ch = q.child[c];
+      if (ch == QbvhNode::kEmptySlot) continue;
+      if (ch & QbvhNode::kLeafBit) set_slot_box(q, c, tris_.refit_leaf(scene, ch & ~QbvhNode::kLeafBit, q.packs[c]));
+      else set_slot_box(q, c, node_box(nodes_[ch]));
+    }
+  }
+}
+
+template <bool AnyHit>
+bool Sbvh::traverse(Ray& ray, Hit* hit, TraversalStats* stats) const {
+  using F = simd::vfloat<4>;
+  ATRACER_COUNT(stats, rays, 1);
+  if (nodes_.empty()) return false;
+  const RayPrecomp rp(ray);
+  const RayLanes<kPackWidth> lanes(ray);
+  const F org[3] = {F::broadcast(rp.org.x), F::broadcast(rp.org.y), F::broadcast(rp.org.z)};
+  const F inv[3] = {F::broadcast(rp.inv_dir.x), F::broadcast(rp.inv_dir.y), F::broadcast(rp.inv_dir.z)};
+  const int near_row[3] = {rp.sign[0], 2 + rp.sign[1], 4 + rp.sign[2]};
+  const F tmin = F::broadcast(ray.tmin), pad = F::broadcast(kSlabPad);
+  float t_cull = ray.tmax * kCullPad;
+
+  struct Entry { std::uint32_t ref; std::uint32_t packs; float t_near; };
+  Entry stack[3 * kBinaryStackSize];
+  unsigned sp = 0;
+  stack[sp++] = {0, 0, ray.tmin};
+  bool found = false;
+  while (sp > 0) {
+    const Entry e = stack[--sp];
+    if (e.t_near > t_cull) continue;
+    ATRACER_COUNT(stats, nodes_visited, 1);
+    if (e.ref & QbvhNode::kLeafBit) {
+      ATRACER_COUNT(stats, tris_tested, e.packs * kPackWidth);
+      const std::uint32_t first = e.ref & ~QbvhNode::kLeafBit;
+      if constexpr (AnyHit) {
+        if (tris_.occluded(first, e.packs, lanes, ray)) return true;
+      } else if (tris_.intersect(first, e.packs, lanes, ray, *hit)) {
+        found = true;
+        t_cull = ray.tmax * kCullPad;
+      }
+      continue;
+    }
+    const QbvhNode& q = nodes_[e.ref];
+    // Four slab tests at once; a NaN distance (ray in a face plane) never wins min/max.
+    F tn = tmin, tf = F::broadcast(t_cull);
+    for (int a = 0; a < 3; ++a) {
+      const F n = (F::load(q.bounds[near_row[a]]) - org[a]) * inv[a];
+      const F f = (F::load(q.bounds[near_row[a] ^ 1]) - org[a]) * inv[a] * pad;
+      tn = simd::max(n, tn);
+      tf = simd::min(f, tf);
+    }
+    const unsigned hits = (tn <= tf).bits();
+    if (!hits) continue;
+    // DHK08 order: the pair the ray meets first on axis[0], then each pair by its own axis.
+    const int first_pair = rp.sign[q.axis[0]] ? 2 : 0;
+    const int order[4] = {first_pair + rp.sign[q.axis[1 + first_pair / 2]],
+                          first_pair + 1 - rp.sign[q.axis[1 + first_pair / 2]],
+                          (2 - first_pair) + rp.sign[q.axis[1 + (2 - first_pair) / 2]],
+                          (2 - first_pair) + 1 - rp.sign[q.axis[1 + (2 - first_pair) / 2]]};
+    for (int k = 3; k >= 0; --k) {
+      const int c = order[k];
+      if (hits & (1u << c)) stack[sp++] = {q.child[c], q.packs[c], tn[c]};
+    }
+  }
+  return found;
+}
+
+bool Sbvh::intersect(Ray& ray, Hit& hit, TraversalStats* stats) const { return traverse<false>(ray, &hit, stats); }
+
+bool Sbvh::occluded(const Ray& ray, TraversalStats* stats) const {
+  Ray r = ray;
+  return traverse<true>(r, nullptr, stats);
+}
+
+MemoryStats Sbvh::memory() const {
+  return {nodes_.size() * sizeof(QbvhNode), tris_.ref_bytes(), tris_.triangle_bytes()};
+}
+
+std::string Sbvh::describe() const {
+  char buf[256];
+  std::snprintf(buf, sizeof buf,
+                "sbvh (shallow 4-wide BVH, DHK08): %zu-byte nodes, %zu nodes, %zu leaves in child slots, depth %u, "
+                "%zu triangle packs of %d",
+                sizeof(QbvhNode), nodes_.size(), leaves_, depth_, tris_.pack_count(), kPackWidth);
+  return buf;
+}
+
+}  // namespace atracer

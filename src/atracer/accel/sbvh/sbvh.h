@@ -1,0 +1,56 @@
+#pragma once
+/// \file SBVH: the *shallow* 4-wide BVH of Dammertz, Hanika and Keller 2008
+/// ("Shallow bounding volume hierarchies for fast SIMD ray tracing of
+/// incoherent rays", the QBVH; alias `qbvh`). Not Stich's spatial-split BVH.
+/// Built by collapsing the binned-SAH binary BVH: each node adopts its
+/// grandchildren. 128-byte nodes hold the four child boxes in SoA; leaves sit
+/// in the parent's child slots and point at SIMD triangle packs.
+#include <cstdint>
+
+#include "atracer/accel/accel.h"
+#include "atracer/accel/bvh/binned_sah.h"
+#include "atracer/accel/common/packed_triangles.h"
+
+namespace atracer {
+
+/// 128-byte 4-wide node. bounds[2a][c] / bounds[2a+1][c]: child c's min / max
+/// on axis a. child[c]: an inner node's index, or kLeafBit | first pack, or
+/// kEmptySlot. axis[0] is the split axis between the pairs (0,1) and (2,3),
+/// axis[1] and axis[2] those inside each pair (the DHK08 traversal order).
+struct alignas(64) QbvhNode {
+  float bounds[6][4];
+  std::uint32_t child[4];
+  std::uint16_t packs[4];  ///< Leaf slots: number of triangle packs.
+  std::uint8_t axis[3];
+  std::uint8_t pad[5];
+  static constexpr std::uint32_t kLeafBit = 0x80000000u;
+  static constexpr std::uint32_t kEmptySlot = 0xffffffffu;
+};
+static_assert(sizeof(QbvhNode) == 128, "the SBVH node is 128 bytes");
+
+class Sbvh final : public Accel {
+ public:
+  static constexpr int kPackWidth = 4;
+  std::string name() const override { return "sbvh"; }
+  void build(const SceneView& scene, const BuildConfig& config) override;
+  void refit(const SceneView& scene) override;
+  bool intersect(Ray& ray, Hit& hit, TraversalStats* stats) const override;
+  bool occluded(const Ray& ray, TraversalStats* stats) const override;
+  MemoryStats memory() const override;
+  std::size_t node_count() const override { return nodes_.size(); }
+  std::string describe() const override;
+
+  const AlignedVector<QbvhNode>& nodes() const { return nodes_; }
+  const PackedTriangles<kPackWidth>& triangles() const { return tris_; }
+
+ private:
+  template <bool AnyHit>
+  bool traverse(Ray& ray, Hit* hit, TraversalStats* stats) const;
+
+  AlignedVector<QbvhNode> nodes_;
+  PackedTriangles<kPackWidth> tris_;
+  std::size_t leaves_ = 0;
+  unsigned depth_ = 0;
+};
+
+}  // namespace atracer

@@ -1,0 +1,189 @@
+#pragma once
+/// \file Width-templated SIMD types: vfloat<N>, vint<N> and vmask<N> for
+/// N = 4, 8, 16. They are built on the GCC/Clang vector extensions, which
+/// the compiler lowers to SSE (4 lanes), AVX2 (8) or AVX-512 (16) when the
+/// target has them and to plain scalar code on any other machine. The few
+/// operations the extensions cannot express (movemask) use intrinsics here,
+/// with a portable fallback; no intrinsics appear outside this file.
+///
+/// min/max follow x86 semantics exactly: min(a, b) = a < b ? a : b, so a NaN
+/// in the first operand yields the second. Slab tests rely on this.
+#include <cstdint>
+#include <cstring>
+
+#if defined(__SSE__) || defined(__AVX__) || defined(__AVX512F__)
+#include <immintrin.h>
+#endif
+
+namespace atracer::simd {
+
+/// Widest float vector the build target runs natively (informational).
+#if defined(__AVX512F__)
+inline constexpr int kNativeWidth = 16;
+inline constexpr const char* kIsaName = "AVX-512";
+#elif defined(__AVX2__)
+inline constexpr int kNativeWidth = 8;
+inline constexpr const char* kIsaName = "AVX2";
+#elif defined(__SSE4_1__) || defined(__SSE2__)
+inline constexpr int kNativeWidth = 4;
+inline constexpr const char* kIsaName = "SSE";
+#else
+inline constexpr int kNativeWidth = 0;  // no SIMD unit: the vector types compile to scalar loops
+inline constexpr const char* kIsaName = "scalar";
+#endif
+
+template <int N>
+struct vmask;
+template <int N>
+struct vint;
+
+/// The compiler's vector types per width (GCC ignores a template-dependent vector_size).
+template <int N>
+struct native_types;
+template <>
+struct native_types<4> {
+  typedef float f __attribute__((vector_size(16)));
+  typedef std::int32_t i __attribute__((vector_size(16)));
+};
+template <>
+struct native_types<8> {
+  typedef float f __attribute__((vector_size(32)));
+  typedef std::int32_t i __attribute__((vector_size(32)));
+};
+template <>
+struct native_types<16> {
+  typedef float f __attribute__((vector_size(64)));
+  typedef std::int32_t i __attribute__((vector_size(64)));
+};
+
+template <int N>
+struct vfloat {
+  static_assert(N == 4 || N == 8 || N == 16, "supported widths: 4, 8, 16");
+  using native = typename native_types<N>::f;
+  native v;
+
+  vfloat() = default;
+  explicit vfloat(native x) : v(x) {}
+  /// All lanes x.
+  static vfloat broadcast(float x) {
+    vfloat r;
+    for (int i = 0; i < N; ++i) r.v[i] = x;
+    return r;
+  }
+  static vfloat load(const float* p) { vfloat r; std::memcpy(&r.v, p, sizeof(native)); return r; }
+  void store(float* p) const { std::memcpy(p, &v, sizeof(native)); }
+  float operator[](int i) const { return v[i]; }
+  void set(int i, float x) { v[i] = x; }
+
+  friend vfloat operator+(vfloat a, vfloat b) { return vfloat(a.v + b.v); }
+  friend vfloat operator-(vfloat a, vfloat b) { return vfloat(a.v - b.v); }
+  friend vfloat operator*(vfloat a, vfloat b) { return vfloat(a.v * b.v); }
+  friend vfloat operator/(vfloat a, vfloat b) { return vfloat(a.v / b.v); }
+  friend vfloat operator-(vfloat a) { return vfloat(-a.v); }
+  friend vmask<N> operator<(vfloat a, vfloat b) { return vmask<N>(a.v < b.v); }
+  friend vmask<N> operator<=(vfloat a, vfloat b) { return vmask<N>(a.v <= b.v); }
+  friend vmask<N> operator>(vfloat a, vfloat b) { return vmask<N>(a.v > b.v); }
+  friend vmask<N> operator>=(vfloat a, vfloat b) { return vmask<N>(a.v >= b.v); }
+  friend vmask<N> operator==(vfloat a, vfloat b) { return vmask<N>(a.v == b.v); }
+};
+
+/// Lane masks: all bits set (true) or clear (false) per lane.
+template <int N>
+struct vmask {
+  using native = typename native_types<N>::i;
+  native m;
+  vmask() = default;
+  explicit vmask(native x) : m(x) {}
+  static vmask all_true() { vmask r; for (int i = 0; i < N; ++i) r.m[i] = -1; return r; }
+  friend vmask operator&(vmask a, vmask b) { return vmask(a.m & b.m); }
+  friend vmask operator|(vmask a, vmask b) { return vmask(a.m | b.m); }
+  friend vmask operator~(vmask a) { return vmask(~a.m); }
+  bool operator[](int i) const { return m[i] != 0; }
+
+  /// Bit i set where lane i is true.
+  unsigned bits() const {
+#if defined(__AVX512F__)
+    if constexpr (N == 16) {
+      __m512i x;
+      std::memcpy(&x, &m, sizeof x);
+      return _mm512_test_epi32_mask(x, x);
+    }
+#endif
+#if defined(__AVX__)
+    if constexpr (N == 8) {
+      __m256 x;
+      std::memcpy(&x, &m, sizeof x);
+      return static_cast<unsigned>(_mm256_movemask_ps(x));
+    }
+#endif
+#if defined(__SSE__)
+    if constexpr (N == 4) {
+      __m128 x;
+      std::memcpy(&x, &m, sizeof x);
+      return static_cast<unsigned>(_mm_movemask_ps(x));
+    }
+#endif
+    unsigned b = 0;
+    for (int i = 0; i < N; ++i) b |= (m[i] != 0 ? 1u : 0u) << i;
+    return b;
+  }
+  bool any() const { return bits() != 0; }
+  bool none() const { return bits() == 0; }
+  bool all() const { return bits() == (N == 32 ? ~0u : (1u << N) - 1u); }
+};
+
+template <int N>
+struct vint {
+  using native = typename native_types<N>::i;
+  native v;
+  vint() = default;
+  explicit vint(native x) : v(x) {}
+  static vint broadcast(std::int32_t x) { vint r; for (int i = 0; i < N; ++i) r.v[i] = x; return r; }
+  static vint load(const std::int32_t* p) { vint r; std::memcpy(&r.v, p, sizeof(native)); return r; }
+  std::int32_t operator[](int i) const { return v[i]; }
+};
+
+/// a < b ? a : b per lane (x86 minps: NaN in a yields b).
+template <int N>
+inline vfloat<N> min(vfloat<N> a, vfloat<N> b) { return select(a < b, a, b); }
+/// a > b ? a : b per lane (x86 maxps: NaN in a yields b).
+template <int N>
+inline vfloat<N> max(vfloat<N> a, vfloat<N> b) { return select(a > b, a, b); }
+
+/// mask ? a : b per lane.
+template <int N>
+inline vfloat<N> select(vmask<N> mask, vfloat<N> a, vfloat<N> b) {
+  typedef typename vmask<N>::native I;
+  I ai, bi;
+  std::memcpy(&ai, &a.v, sizeof ai);
+  std::memcpy(&bi, &b.v, sizeof bi);
+  const I r = (mask.m & ai) | (~mask.m & bi);
+  vfloat<N> out;
+  std::memcpy(&out.v, &r, sizeof r);
+  return out;
+}
+
+template <int N>
+inline vfloat<N> abs(vfloat<N> a) {
+  typedef typename vmask<N>::native I;
+  I ai;
+  std::memcpy(&ai, &a.v, sizeof ai);
+  ai &= 0x7fffffff;
+  vfloat<N> out;
+  std::memcpy(&out.v, &ai, sizeof ai);
+  return out;
+}
+
+/// Smallest lane.
+template <int N>
+inline float reduce_min(vfloat<N> a) {
+  float m = a.v[0];
+  for (int i = 1; i < N; ++i) m = a.v[i] < m ? a.v[i] : m;
+  return m;
+}
+
+/// Index of the lowest set bit (bits != 0).
+inline int first_bit(unsigned bits) { return __builtin_ctz(bits); }
+inline int popcount(unsigned bits) { return __builtin_popcount(bits); }
+
+}  // namespace atracer::simd
