@@ -110,10 +110,12 @@ RenderResult render(const RenderContext& ctx, const Integrator& integrator, cons
   result.image = Image(s.width, s.height);
   const PinholeCamera cam(ctx.camera, s.width, s.height);
   const unsigned tiles_x = (s.width + s.tile - 1) / s.tile, tiles_y = (s.height + s.tile - 1) / s.tile;
-  std::vector<TraversalStats> per_worker(s.threads);
+  // One cache line per worker: traversal counters are written on every node visit.
+  struct alignas(64) WorkerStats { TraversalStats s; };
+  std::vector<WorkerStats> per_worker(s.threads);
   const Timer timer;
   parallel_for(static_cast<std::size_t>(tiles_x) * tiles_y, s.threads, [&](std::size_t tile, unsigned worker) {
-    TraversalStats* stats = &per_worker[worker];
+    TraversalStats* stats = &per_worker[worker].s;
     const unsigned x0 = static_cast<unsigned>(tile % tiles_x) * s.tile, y0 = static_cast<unsigned>(tile / tiles_x) * s.tile;
     const unsigned x1 = std::min(x0 + s.tile, s.width), y1 = std::min(y0 + s.tile, s.height);
     for (unsigned y = y0; y < y1; ++y)
@@ -126,7 +128,7 @@ RenderResult render(const RenderContext& ctx, const Integrator& integrator, cons
       }
   });
   result.ms = timer.ms();
-  for (const auto& w : per_worker) result.stats += w;
+  for (const auto& w : per_worker) result.stats += w.s;
   return result;
 }
 
