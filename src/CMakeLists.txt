@@ -21,6 +21,14 @@ add_library(atracer_lib STATIC
   atracer/app/stats_writer.cpp
   atracer/app/render_job.cpp
 )
+if(embree_FOUND)
+  target_sources(atracer_lib PRIVATE atracer/accel/embree/embree.cpp)
+  target_link_libraries(atracer_lib PRIVATE embree)
+  target_compile_definitions(atracer_lib PUBLIC ATRACER_HAVE_EMBREE=1)
+  message(STATUS "atracer: building the 'embree' structure (Embree ${embree_VERSION})")
+else()
+  message(STATUS "atracer: Embree 3 not found; the 'embree' structure is unavailable")
+endif()
 target_include_directories(atracer_lib PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_compile_definitions(atracer_lib PUBLIC ATRACER_STATS=$<BOOL:${ATRACER_STATS}>
   PRIVATE ATRACER_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

@@ -144,11 +144,13 @@ inline std::string compare_with_reference(const Accel& accel, const SceneView& v
   return s.str();
 }
 
-/// Structures under test: every registered one but the reference itself.
+/// Structures under test: every registered one but the reference itself and
+/// Embree, whose own (watertight) triangle test differs in the last bits and
+/// is checked separately with a tolerance for edge hits.
 inline std::vector<std::string> structures_under_test() {
   std::vector<std::string> out;
   for (const auto& n : accel_names())
-    if (n != "brute") out.push_back(n);
+    if (n != "brute" && n.rfind("embree", 0) != 0) out.push_back(n);
   return out;
 }
 

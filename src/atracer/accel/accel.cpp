@@ -6,6 +6,9 @@
 #include "atracer/accel/brute/brute.h"
 #include "atracer/accel/bvh/bvh.h"
 #include "atracer/accel/sbvh/sbvh.h"
+#ifdef ATRACER_HAVE_EMBREE
+#include "atracer/accel/embree/embree.h"
+#endif
 #include "atracer/util/error.h"
 
 namespace atracer {
@@ -39,6 +42,11 @@ const std::vector<Entry>& registry() {
       {"brute", nullptr, [] { return std::make_unique<BruteForce>(); }},
       {"bvh", nullptr, [] { return std::make_unique<Bvh>(); }},
       {"sbvh", "qbvh", [] { return std::make_unique<Sbvh>(); }},
+#ifdef ATRACER_HAVE_EMBREE
+      {"embree", nullptr, [] { return std::make_unique<EmbreeAccel>(EmbreeQuality::Medium); }},
+      {"embree-low", nullptr, [] { return std::make_unique<EmbreeAccel>(EmbreeQuality::Low); }},
+      {"embree-high", nullptr, [] { return std::make_unique<EmbreeAccel>(EmbreeQuality::High); }},
+#endif
   };
   return entries;
 }
@@ -48,6 +56,10 @@ const std::vector<Entry>& registry() {
 std::unique_ptr<Accel> make_accel(const std::string& name) {
   for (const Entry& e : registry())
     if (name == e.name || (e.alias && name == e.alias)) return e.make();
+#ifndef ATRACER_HAVE_EMBREE
+  if (name.rfind("embree", 0) == 0)
+    throw Error("structure '" + name + "' is unavailable: this build has no Embree (install libembree-dev and rebuild)");
+#endif
   std::string known;
   for (const auto& n : accel_names()) known += (known.empty() ? "" : ", ") + n;
   throw Error("unknown structure '" + name + "' (known: " + known + ")");

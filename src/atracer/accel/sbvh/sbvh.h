@@ -30,7 +30,7 @@ static_assert(sizeof(QbvhNode) == 128, "the SBVH node is 128 bytes");
 
 class Sbvh final : public Accel {
  public:
-  static constexpr int kPackWidth = 4;
+  static constexpr int kPackWidth = 4;  // 8 measured slower: 9.74 vs 10.38 Mrays/s on dragon
   std::string name() const override { return "sbvh"; }
   void build(const SceneView& scene, const BuildConfig& config) override;
   void refit(const SceneView& scene) override;

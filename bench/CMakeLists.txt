@@ -1,0 +1,3 @@
+add_executable(structures_bench structures_bench.cpp)
+target_link_libraries(structures_bench PRIVATE atracer_lib atracer_warnings)
+set_target_properties(structures_bench PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR})

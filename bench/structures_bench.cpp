@@ -1,0 +1,190 @@
+// Structure benchmark (issue: the thesis's structures): for each scene and
+// structure, build ms, refit ms, primary and shadow Mrays/s, nodes visited and
+// triangles tested per ray, bytes per triangle, and the ratio to Embree's
+// rtcIntersect1 measured in the same run. Medians of --reps runs after one
+// warm-up; single thread unless --threads is given.
+//
+// usage: structures_bench [--scenes a,b] [--structures x,y] [--res N] [--reps N]
+//                         [--threads N] [--scene-root DIR]
+#include <algorithm>
+#include <cstdio>
+#include <cstring>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "atracer/accel/accel.h"
+#include "atracer/render/renderer.h"
+#include "atracer/scene/catalog.h"
+#include "atracer/util/parallel.h"
+#include "atracer/util/timer.h"
+
+using namespace atracer;
+
+namespace {
+
+std::vector<std::string> split(const std::string& s) {
+  std::vector<std::string> out;
+  std::stringstream ss(s);
+  for (std::string w; std::getline(ss, w, ',');)
+    if (!w.empty()) out.push_back(w);
+  return out;
+}
+
+double median(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  return v.empty() ? 0 : (v.size() % 2 ? v[v.size() / 2] : 0.5 * (v[v.size() / 2 - 1] + v[v.size() / 2]));
+}
+
+/// Times fn `reps` times after one warm-up; returns the median ms and writes the spread (max - min).
+template <class Fn>
+double time_ms(int reps, Fn&& fn, double* spread = nullptr) {
+  fn();
+  std::vector<double> t;
+  for (int i = 0; i < reps; ++i) {
+    const Timer timer;
+    fn();
+    t.push_back(timer.ms());
+  }
+  if (spread) *spread = *std::max_element(t.begin(), t.end()) - *std::min_element(t.begin(), t.end());
+  return median(t);
+}
+
+struct Row {
+  std::string scene, structure;
+  double build = 0, refit = -1, primary = 0, primary_spread = 0, shadow = 0, nodes = 0, tris = 0, bytes_per_tri = 0;
+};
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  std::vector<std::string> scenes = {"wooddoll", "bunny", "dragon"};
+  std::vector<std::string> structures;
+  unsigned res = 512, threads = 1;
+  int reps = 5;
+  std::string root = default_scene_root();
+  for (int i = 1; i < argc; ++i) {
+    const std::string a = argv[i];
+    auto next = [&]() -> std::string {
+      if (i + 1 >= argc) { std::fprintf(stderr, "%s needs a value\n", a.c_str()); std::exit(2); }
+      return argv[++i];
+    };
+    if (a == "--scenes") scenes = split(next());
+    else if (a == "--structures") structures = split(next());
+    else if (a == "--res") res = static_cast<unsigned>(std::stoul(next()));
+    else if (a == "--reps") reps = std::stoi(next());
+    else if (a == "--threads") threads = static_cast<unsigned>(std::stoul(next()));
+    else if (a == "--scene-root") root = next();
+    else { std::fprintf(stderr, "unknown option %s\n", a.c_str()); return 2; }
+  }
+  if (structures.empty())
+    for (const auto& n : accel_names())
+      if (n != "brute" && n != "embree-low" && n != "embree-high") structures.push_back(n);
+  const bool have_embree = std::find(structures.begin(), structures.end(), "embree") != structures.end();
+
+  std::vector<Row> rows;
+  for (const auto& scene_name : scenes) {
+    Scene scene;
+    try {
+      scene = Catalog::builtin().load(scene_name, root);
+    } catch (const std::exception& e) {
+      std::fprintf(stderr, "skipping %s: %s\n", scene_name.c_str(), e.what());
+      continue;
+    }
+    const FrameData f0(scene, 0), f1(scene, std::min<std::size_t>(1, scene.frame_count() - 1));
+    const SceneView view = f0.view();
+    const PinholeCamera cam(scene.camera, res, res);
+    std::vector<Ray> primary(static_cast<std::size_t>(res) * res);
+    for (unsigned y = 0; y < res; ++y)
+      for (unsigned x = 0; x < res; ++x)
+        primary[static_cast<std::size_t>(y) * res + x] = cam.ray(static_cast<float>(x) + 0.5f, static_cast<float>(y) + 0.5f);
+    // Shadow rays from brute-force-free hit points: use the first structure's hits via BVH.
+    std::vector<Ray> shadow;
+    {
+      auto bvh = make_accel("bvh");
+      bvh->build(view, BuildConfig{});
+      const RenderContext ctx(*bvh, scene, view, scene.camera);
+      for (const Ray& r0 : primary) {
+        Ray r = r0;
+        Hit h;
+        if (!bvh->intersect(r, h)) continue;
+        Vec3 n = geometric_normal(view, h.prim);
+        if (dot(n, r.dir) > 0) n = -n;
+        Ray s;
+        s.org = r.org + r.dir * h.t + n * ctx.epsilon;
+        s.dir = scene.light.position - s.org;
+        s.tmin = 0;
+        s.tmax = 1;
+        shadow.push_back(s);
+      }
+    }
+    std::fprintf(stderr, "%s: %zu triangles, %zu primary rays, %zu shadow rays\n", scene_name.c_str(),
+                 scene.triangle_count(), primary.size(), shadow.size());
+    for (const auto& name : structures) {
+      std::unique_ptr<Accel> accel;
+      try {
+        accel = make_accel(name);
+      } catch (const std::exception& e) {
+        std::fprintf(stderr, "skipping %s: %s\n", name.c_str(), e.what());
+        continue;
+      }
+      Row row;
+      row.scene = scene_name;
+      row.structure = name;
+      BuildConfig config;
+      row.build = time_ms(reps, [&] { accel->build(view, config); });
+      if (accel->supports_refit()) {
+        row.refit = time_ms(reps, [&] { accel->refit(f1.view()); accel->refit(view); }) / 2;
+      }
+      accel->build(view, config);
+      const std::size_t chunk = 4096;
+      auto cast_primary = [&] {
+        parallel_for((primary.size() + chunk - 1) / chunk, threads, [&](std::size_t c, unsigned) {
+          for (std::size_t i = c * chunk; i < std::min(primary.size(), (c + 1) * chunk); ++i) {
+            Ray r = primary[i];
+            Hit h;
+            accel->intersect(r, h, nullptr);
+          }
+        });
+      };
+      auto cast_shadow = [&] {
+        parallel_for((shadow.size() + chunk - 1) / chunk, threads, [&](std::size_t c, unsigned) {
+          for (std::size_t i = c * chunk; i < std::min(shadow.size(), (c + 1) * chunk); ++i) accel->occluded(shadow[i], nullptr);
+        });
+      };
+      row.primary = static_cast<double>(primary.size()) / (time_ms(reps, cast_primary, &row.primary_spread) * 1000.0);
+      row.primary_spread *= row.primary / (static_cast<double>(primary.size()) / (row.primary * 1000.0));
+      row.shadow = static_cast<double>(shadow.size()) / (time_ms(reps, cast_shadow) * 1000.0);
+      TraversalStats st;
+      for (const Ray& r0 : primary) { Ray r = r0; Hit h; accel->intersect(r, h, &st); }
+      row.nodes = static_cast<double>(st.nodes_visited) / static_cast<double>(st.rays);
+      row.tris = static_cast<double>(st.tris_tested) / static_cast<double>(st.rays);
+      row.bytes_per_tri = static_cast<double>(accel->memory().total()) / static_cast<double>(scene.triangle_count());
+      rows.push_back(row);
+      std::fprintf(stderr, "  %-8s build %.2f ms, primary %.2f Mrays/s\n", name.c_str(), row.build, row.primary);
+    }
+  }
+  std::printf("| scene | structure | build ms | refit ms | primary Mrays/s | shadow Mrays/s | nodes/ray | tris/ray | bytes/tri |%s\n",
+              have_embree ? " primary vs embree |" : "");
+  std::printf("|---|---|---|---|---|---|---|---|---|%s\n", have_embree ? "---|" : "");
+  for (const Row& r : rows) {
+    double embree_primary = 0;
+    for (const Row& e : rows)
+      if (e.scene == r.scene && e.structure == "embree") embree_primary = e.primary;
+    char refit[32];
+    if (r.refit < 0) std::snprintf(refit, sizeof refit, "rebuild");
+    else std::snprintf(refit, sizeof refit, "%.2f", r.refit);
+    std::printf("| %s | %s | %.2f | %s | %.2f | %.2f | %.1f | %.1f | %.1f |", r.scene.c_str(), r.structure.c_str(),
+                r.build, refit, r.primary, r.shadow, r.nodes, r.tris, r.bytes_per_tri);
+    if (have_embree) {
+      if (embree_primary > 0) std::printf(" %.2fx |", r.primary / embree_primary);
+      else std::printf(" |");
+    }
+    std::printf("\n");
+  }
+  std::printf("\n%u x %u primary rays from the catalog camera, shadow rays to the point light from each hit; "
+              "%u thread(s); medians of %d runs after a warm-up. embree = Embree %s, medium build quality, rtcIntersect1/rtcOccluded1. "
+              "nodes/ray and tris/ray from a counted pass (Embree reports none).\n",
+              res, res, threads, reps, "3.13.5");
+  return 0;
+}

@@ -1,0 +1,156 @@
+#include "atracer/accel/embree/embree.h"
+
+#include <embree3/rtcore.h>
+
+#include <atomic>
+#include <cstring>
+
+#include "atracer/util/error.h"
+
+namespace atracer {
+
+struct EmbreeAccel::Impl {
+  RTCDevice device = nullptr;
+  RTCScene scene = nullptr;
+  RTCGeometry geometry = nullptr;
+  float* vertices = nullptr;
+  std::size_t vertex_count = 0, triangle_count = 0;
+  std::atomic<std::ptrdiff_t> bytes{0};
+
+  static bool memory_monitor(void* user, ssize_t bytes, bool) {
+    static_cast<Impl*>(user)->bytes += bytes;
+    return true;
+  }
+  void release_scene() {
+    if (scene) rtcReleaseScene(scene);
+    scene = nullptr;
+    geometry = nullptr;
+  }
+  ~Impl() {
+    release_scene();
+    if (device) rtcReleaseDevice(device);
+  }
+};
+
+EmbreeAccel::EmbreeAccel(EmbreeQuality quality) : impl_(std::make_unique<Impl>()), quality_(quality) {}
+EmbreeAccel::~EmbreeAccel() = default;
+
+std::string EmbreeAccel::name() const {
+  switch (quality_) {
+    case EmbreeQuality::Low: return "embree-low";
+    case EmbreeQuality::High: return "embree-high";
+    default: return "embree";
+  }
+}
+
+void EmbreeAccel::build(const SceneView& view, const BuildConfig& config) {
+  config.validate();
+  Impl& m = *impl_;
+  if (!m.device) {
+    const std::string cfg = "threads=" + std::to_string(config.threads);
+    m.device = rtcNewDevice(cfg.c_str());
+    if (!m.device) throw Error("embree: cannot create a device");
+    rtcSetDeviceMemoryMonitorFunction(m.device, &Impl::memory_monitor, &m);
+  }
+  m.release_scene();
+  m.scene = rtcNewScene(m.device);
+  const RTCBuildQuality q = quality_ == EmbreeQuality::Low ? RTC_BUILD_QUALITY_LOW
+                            : quality_ == EmbreeQuality::High ? RTC_BUILD_QUALITY_HIGH
+                                                              : RTC_BUILD_QUALITY_MEDIUM;
+  rtcSetSceneBuildQuality(m.scene, q);
+  if (quality_ == EmbreeQuality::Low) rtcSetSceneFlags(m.scene, RTC_SCENE_FLAG_DYNAMIC);
+  m.geometry = rtcNewGeometry(m.device, RTC_GEOMETRY_TYPE_TRIANGLE);
+  rtcSetGeometryBuildQuality(m.geometry, quality_ == EmbreeQuality::Low ? RTC_BUILD_QUALITY_REFIT : q);
+  m.vertex_count = view.positions.size();
+  m.triangle_count = view.triangle_count();
+  // Embree may read 16 bytes past a vertex: allocate one spare vertex.
+  m.vertices = static_cast<float*>(rtcSetNewGeometryBuffer(m.geometry, RTC_BUFFER_TYPE_VERTEX, 0, RTC_FORMAT_FLOAT3,
+                                                           3 * sizeof(float), m.vertex_count + 1));
+  auto* idx = static_cast<unsigned*>(rtcSetNewGeometryBuffer(m.geometry, RTC_BUFFER_TYPE_INDEX, 0, RTC_FORMAT_UINT3,
+                                                             3 * sizeof(unsigned), m.triangle_count));
+  std::memcpy(m.vertices, view.positions.data(), m.vertex_count * sizeof(Vec3));
+  std::memcpy(idx, view.indices.data(), view.indices.size() * sizeof(unsigned));
+  rtcCommitGeometry(m.geometry);
+  rtcAttachGeometry(m.scene, m.geometry);
+  rtcReleaseGeometry(m.geometry);
+  rtcCommitScene(m.scene);
+  if (rtcGetDeviceError(m.device) != RTC_ERROR_NONE) throw Error("embree: the build failed");
+}
+
+void EmbreeAccel::refit(const SceneView& view) {
+  Impl& m = *impl_;
+  ATRACER_CHECK(m.scene && view.positions.size() == m.vertex_count, "refit needs the topology of the last build");
+  std::memcpy(m.vertices, view.positions.data(), m.vertex_count * sizeof(Vec3));
+  rtcUpdateGeometryBuffer(m.geometry, RTC_BUFFER_TYPE_VERTEX, 0);
+  rtcCommitGeometry(m.geometry);
+  rtcCommitScene(m.scene);
+}
+
+bool EmbreeAccel::intersect(Ray& ray, Hit& hit, TraversalStats* stats) const {
+  ATRACER_COUNT(stats, rays, 1);
+  RTCIntersectContext ctx;
+  rtcInitIntersectContext(&ctx);
+  RTCRayHit rh;
+  rh.ray.org_x = ray.org.x; rh.ray.org_y = ray.org.y; rh.ray.org_z = ray.org.z;
+  rh.ray.dir_x = ray.dir.x; rh.ray.dir_y = ray.dir.y; rh.ray.dir_z = ray.dir.z;
+  rh.ray.tnear = ray.tmin; rh.ray.tfar = ray.tmax;
+  rh.ray.time = 0; rh.ray.mask = 0xffffffffu; rh.ray.id = 0; rh.ray.flags = 0;
+  rh.hit.geomID = RTC_INVALID_GEOMETRY_ID;
+  rh.hit.instID[0] = RTC_INVALID_GEOMETRY_ID;
+  rtcIntersect1(impl_->scene, &ctx, &rh);
+  if (rh.hit.geomID == RTC_INVALID_GEOMETRY_ID) return false;
+  ray.tmax = rh.ray.tfar;
+  hit = {rh.ray.tfar, rh.hit.primID, rh.hit.u, rh.hit.v};
+  return true;
+}
+
+bool EmbreeAccel::occluded(const Ray& ray, TraversalStats* stats) const {
+  ATRACER_COUNT(stats, rays, 1);
+  RTCIntersectContext ctx;
+  rtcInitIntersectContext(&ctx);
+  RTCRay r;
+  r.org_x = ray.org.x; r.org_y = ray.org.y; r.org_z = ray.org.z;
+  r.dir_x = ray.dir.x; r.dir_y = ray.dir.y; r.dir_z = ray.dir.z;
+  r.tnear = ray.tmin; r.tfar = ray.tmax;
+  r.time = 0; r.mask = 0xffffffffu; r.id = 0; r.flags = 0;
+  rtcOccluded1(impl_->scene, &ctx, &r);
+  return r.tfar < 0.0f;  // Embree sets tfar = -inf on a hit
+}
+
+void EmbreeAccel::intersect_batch(std::span<Ray> rays, std::span<Hit> hits, TraversalStats* stats) const {
+  RTCIntersectContext ctx;
+  rtcInitIntersectContext(&ctx);
+  for (std::size_t base = 0; base < rays.size(); base += 16) {
+    alignas(64) RTCRayHit16 rh;
+    alignas(64) int valid[16];
+    for (int k = 0; k < 16; ++k) {
+      const std::size_t i = base + k;
+      valid[k] = i < rays.size() ? -1 : 0;
+      const Ray& r = rays[i < rays.size() ? i : base];
+      rh.ray.org_x[k] = r.org.x; rh.ray.org_y[k] = r.org.y; rh.ray.org_z[k] = r.org.z;
+      rh.ray.dir_x[k] = r.dir.x; rh.ray.dir_y[k] = r.dir.y; rh.ray.dir_z[k] = r.dir.z;
+      rh.ray.tnear[k] = r.tmin; rh.ray.tfar[k] = r.tmax;
+      rh.ray.time[k] = 0; rh.ray.mask[k] = 0xffffffffu; rh.ray.id[k] = 0; rh.ray.flags[k] = 0;
+      rh.hit.geomID[k] = RTC_INVALID_GEOMETRY_ID;
+      rh.hit.instID[0][k] = RTC_INVALID_GEOMETRY_ID;
+    }
+    rtcIntersect16(valid, impl_->scene, &ctx, &rh);
+    for (int k = 0; k < 16 && base + k < rays.size(); ++k) {
+      ATRACER_COUNT(stats, rays, 1);
+      if (rh.hit.geomID[k] == RTC_INVALID_GEOMETRY_ID) continue;
+      rays[base + k].tmax = rh.ray.tfar[k];
+      hits[base + k] = {rh.ray.tfar[k], rh.hit.primID[k], rh.hit.u[k], rh.hit.v[k]};
+    }
+  }
+}
+
+MemoryStats EmbreeAccel::memory() const {
+  // Embree reports all its allocations together (nodes, primitive copies, buffers).
+  return {static_cast<std::size_t>(std::max<std::ptrdiff_t>(0, impl_->bytes.load())), 0, 0};
+}
+
+std::string EmbreeAccel::describe() const {
+  return name() + ": Intel Embree " RTC_VERSION_STRING " (" + std::to_string(impl_->triangle_count) + " triangles)";
+}
+
+}  // namespace atracer
