@@ -15,6 +15,7 @@ add_library(atracer_lib STATIC
   atracer/accel/bvh/binned_sah.cpp
   atracer/accel/bvh/bvh.cpp
   atracer/accel/sbvh/sbvh.cpp
+  atracer/accel/bih/bih.cpp
   atracer/render/image.cpp
   atracer/render/renderer.cpp
   atracer/app/options.cpp

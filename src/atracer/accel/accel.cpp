@@ -4,6 +4,7 @@
 #include <utility>
 
 #include "atracer/accel/brute/brute.h"
+#include "atracer/accel/bih/bih.h"
 #include "atracer/accel/bvh/bvh.h"
 #include "atracer/accel/sbvh/sbvh.h"
 #ifdef ATRACER_HAVE_EMBREE
@@ -42,6 +43,7 @@ const std::vector<Entry>& registry() {
       {"brute", nullptr, [] { return std::make_unique<BruteForce>(); }},
       {"bvh", nullptr, [] { return std::make_unique<Bvh>(); }},
       {"sbvh", "qbvh", [] { return std::make_unique<Sbvh>(); }},
+      {"bih", nullptr, [] { return std::make_unique<Bih>(); }},
 #ifdef ATRACER_HAVE_EMBREE
       {"embree", nullptr, [] { return std::make_unique<EmbreeAccel>(EmbreeQuality::Medium); }},
       {"embree-low", nullptr, [] { return std::make_unique<EmbreeAccel>(EmbreeQuality::Low); }},

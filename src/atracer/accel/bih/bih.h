@@ -1,0 +1,59 @@
+#pragma once
+/// \file BIH: the bounding interval hierarchy of Waechter and Keller 2006
+/// ("Instant ray tracing: the bounding interval hierarchy"). Binary; a
+/// 12-byte node stores one axis and two planes: the left child's maximum and
+/// the right child's minimum on that axis. Leaves are nodes of their own.
+#include <bit>
+#include <cstdint>
+
+#include "atracer/accel/accel.h"
+#include "atracer/accel/common/packed_triangles.h"
+#include "atracer/util/aligned.h"
+
+namespace atracer {
+
+/// 12-byte node. bits 0-1 of `word`: axis 0-2, or 3 for a leaf; bits 2-31: an
+/// inner node's left child (the right child follows it), or a leaf's first
+/// triangle pack. clip[0] = left child's max, clip[1] = right child's min on
+/// the axis; a leaf keeps its pack count in clip[0]'s bits.
+struct BihNode {
+  std::uint32_t word = 0;
+  float clip[2] = {0, 0};
+  static constexpr std::uint32_t kLeaf = 3;
+  std::uint32_t axis() const { return word & 3u; }
+  bool is_leaf() const { return axis() == kLeaf; }
+  std::uint32_t index() const { return word >> 2; }
+  std::uint32_t packs() const { return std::bit_cast<std::uint32_t>(clip[0]); }
+};
+static_assert(sizeof(BihNode) == 12, "the BIH node is 12 bytes");
+
+class Bih final : public Accel {
+ public:
+  static constexpr int kPackWidth = 4;
+  static constexpr unsigned kMaxDepth = 96;  ///< Deeper nodes split at the object median.
+  static constexpr unsigned kStackSize = kMaxDepth + 40;
+  std::string name() const override { return "bih"; }
+  void build(const SceneView& scene, const BuildConfig& config) override;
+  void refit(const SceneView& scene) override;
+  bool intersect(Ray& ray, Hit& hit, TraversalStats* stats) const override;
+  bool occluded(const Ray& ray, TraversalStats* stats) const override;
+  MemoryStats memory() const override;
+  std::size_t node_count() const override { return nodes_.size(); }
+  std::string describe() const override;
+
+  const AlignedVector<BihNode>& nodes() const { return nodes_; }
+  const BBox& bounds() const { return box_; }
+  const PackedTriangles<kPackWidth>& triangles() const { return tris_; }
+
+ private:
+  template <bool AnyHit>
+  bool traverse(Ray& ray, Hit* hit, TraversalStats* stats) const;
+
+  AlignedVector<BihNode> nodes_;
+  PackedTriangles<kPackWidth> tris_;
+  BBox box_;
+  std::size_t leaves_ = 0;
+  unsigned depth_ = 0;
+};
+
+}  // namespace atracer
