@@ -16,6 +16,8 @@ add_library(atracer_lib STATIC
   atracer/accel/bvh/bvh.cpp
   atracer/accel/sbvh/sbvh.cpp
   atracer/accel/bih/bih.cpp
+  atracer/accel/sbih/four_way_sah.cpp
+  atracer/accel/sbih/sbih.cpp
   atracer/render/image.cpp
   atracer/render/renderer.cpp
   atracer/app/options.cpp

@@ -6,6 +6,7 @@
 #include "atracer/accel/brute/brute.h"
 #include "atracer/accel/bih/bih.h"
 #include "atracer/accel/bvh/bvh.h"
+#include "atracer/accel/sbih/sbih.h"
 #include "atracer/accel/sbvh/sbvh.h"
 #ifdef ATRACER_HAVE_EMBREE
 #include "atracer/accel/embree/embree.h"
@@ -44,6 +45,7 @@ const std::vector<Entry>& registry() {
       {"bvh", nullptr, [] { return std::make_unique<Bvh>(); }},
       {"sbvh", "qbvh", [] { return std::make_unique<Sbvh>(); }},
       {"bih", nullptr, [] { return std::make_unique<Bih>(); }},
+      {"sbih", nullptr, [] { return std::make_unique<Sbih>(); }},
 #ifdef ATRACER_HAVE_EMBREE
       {"embree", nullptr, [] { return std::make_unique<EmbreeAccel>(EmbreeQuality::Medium); }},
       {"embree-low", nullptr, [] { return std::make_unique<EmbreeAccel>(EmbreeQuality::Low); }},

@@ -27,3 +27,33 @@ inline bool clip_to_box(const BBox& b, const RayPrecomp& r, float& tn, float& tf
 }
 
 }  // namespace atracer
+
+#include "atracer/simd/simd.h"
+
+namespace atracer {
+
+/// pad_up / pad_down on four lanes.
+inline simd::vfloat<4> pad_up(simd::vfloat<4> t) {
+  using F = simd::vfloat<4>;
+  return simd::select(t >= F::broadcast(0.0f), t * F::broadcast(kSlabPad), t * F::broadcast(2.0f - kSlabPad));
+}
+inline simd::vfloat<4> pad_down(simd::vfloat<4> t) {
+  using F = simd::vfloat<4>;
+  return simd::select(t >= F::broadcast(0.0f), t * F::broadcast(2.0f - kSlabPad), t * F::broadcast(kSlabPad));
+}
+
+/// Clips the ray interval [tn, tf] to four intervals [lo_c, hi_c] on one axis
+/// at once; returns the lanes whose clipped interval is not empty.
+inline unsigned clip_four(simd::vfloat<4> lo, simd::vfloat<4> hi, float org, float inv, bool negative, float tn,
+                          float tf, simd::vfloat<4>& tn_out, simd::vfloat<4>& tf_out) {
+  using F = simd::vfloat<4>;
+  const F o = F::broadcast(org), iv = F::broadcast(inv);
+  const F t_lo = (lo - o) * iv, t_hi = (hi - o) * iv;
+  const F t_enter = negative ? t_hi : t_lo, t_exit = negative ? t_lo : t_hi;
+  // max(x, bound) with x first: a NaN x (origin in the plane) keeps the bound.
+  tn_out = simd::max(pad_down(t_enter), F::broadcast(tn));
+  tf_out = simd::min(pad_up(t_exit), F::broadcast(tf));
+  return (tn_out <= tf_out).bits();
+}
+
+}  // namespace atracer

@@ -1,0 +1,40 @@
+#pragma once
+/// \file The 4-way binned-SAH build of the shallow interval hierarchies (thesis
+/// section 2.2.2): per node and axis, bin the centroids, find the best SAH
+/// split, then the best split of each side; all three planes lie on the SAME
+/// axis. The axis with the lowest cost wins and the references are
+/// partitioned into four groups. SBIH and SBIH2 convert from this tree.
+#include <cstdint>
+#include <span>
+#include <vector>
+
+#include "atracer/accel/accel.h"
+#include "atracer/core/prim_ref.h"
+
+namespace atracer {
+
+/// A node of the canonical 4-ary tree. Leaf: prim_ids[first, first + count).
+/// Inner: children child[0..3] (consecutive indices), ordered along `axis`;
+/// a child may be an empty leaf (count 0) when a side could not be split.
+struct FourWayNode {
+  BBox bounds;
+  std::uint32_t first = 0, count = 0;
+  std::uint32_t child = 0;  ///< First of four consecutive children (inner nodes).
+  int axis = -1;            ///< -1: leaf.
+  bool is_leaf() const { return axis < 0; }
+};
+
+struct FourWayTree {
+  std::vector<FourWayNode> nodes;  ///< Root 0; children follow their parent.
+  std::vector<std::uint32_t> prim_ids;
+  unsigned depth = 0;
+  std::size_t leaves = 0;
+};
+
+/// Nodes this deep split at the object median into quarters (bounds the depth).
+inline constexpr unsigned kFourWaySahDepthLimit = 48;
+inline constexpr unsigned kFourWayMaxDepth = kFourWaySahDepthLimit + 20;
+
+void build_four_way_sah(std::span<const PrimRef> refs, const BuildConfig& config, FourWayTree& out);
+
+}  // namespace atracer

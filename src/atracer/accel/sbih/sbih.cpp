@@ -1,0 +1,150 @@
+#include "atracer/accel/sbih/sbih.h"
+
+#include <cstdio>
+
+#include "atracer/accel/common/interval.h"
+#include "atracer/util/error.h"
+
+namespace atracer {
+
+void Sbih::build(const SceneView& scene, const BuildConfig& config) {
+  const std::size_t n = scene.triangle_count();
+  std::vector<PrimRef> refs(n);
+  for (std::size_t i = 0; i < n; ++i) {
+    const Triangle t = scene.triangle(i);
+    refs[i] = {conservative_bounds(t), t.centroid()};
+  }
+  FourWayTree tree;
+  build_four_way_sah(refs, config, tree);
+  nodes_.assign(tree.nodes.size(), SbihNode{});
+  tris_.clear();
+  tris_.reserve(n, tree.leaves);
+  leaves_ = tree.leaves;
+  depth_ = tree.depth;
+  box_ = tree.nodes.empty() ? BBox{} : tree.nodes[0].bounds;
+  // Same indices as the canonical tree: children follow their parents.
+  for (std::size_t k = 0; k < tree.nodes.size(); ++k) {
+    const FourWayNode& f = tree.nodes[k];
+    SbihNode& s = nodes_[k];
+    if (f.is_leaf()) {
+      BBox b;
+      s.ref = tris_.add_leaf(scene, tree.prim_ids.data() + f.first, f.count, b);
+      s.data = SbihNode::kLeafBit | PackedTriangles<kPackWidth>::packs_for(f.count);
+      for (int c = 0; c < 3; ++c) s.min[c] = s.max[c] = 0.0f;
+      continue;
+    }
+    const auto a = static_cast<std::size_t>(f.axis);
+    s.ref = f.child;
+    s.data = static_cast<std::uint32_t>(f.axis);
+    for (int c = 0; c < 3; ++c) {
+      s.min[c] = tree.nodes[f.child + c + 1].bounds.lo[a];
+      s.max[c] = tree.nodes[f.child + c].bounds.hi[a];
+    }
+  }
+}
+
+void Sbih::refit(const SceneView& scene) {
+  ATRACER_CHECK(!nodes_.empty(), "refit before build");
+  // Post-order with an explicit stack bounded by the depth: no allocation.
+  struct Frame { std::uint32_t node; int next; BBox acc; };
+  Frame stack[kFourWayMaxDepth + 2];
+  unsigned sp = 0;
+  stack[sp++] = {0, 0, BBox{}};
+  BBox ret;
+  bool returning = false;
+  while (sp > 0) {
+    Frame& f = stack[sp - 1];
+    SbihNode& node = nodes_[f.node];
+    if (node.is_leaf()) {
+      ret = tris_.refit_leaf(scene, node.ref, node.packs());
+      returning = true;
+      --sp;
+      continue;
+    }
+    if (returning) {
+      const int c = f.next - 1;  // the child that just returned
+      const std::uint32_t a = node.axis();
+      if (c >= 1) node.min[c - 1] = ret.lo[a];
+      if (c <= 2) node.max[c] = ret.hi[a];
+      f.acc.extend(ret);
+      returning = false;
+    }
+    if (f.next < 4) {
+      const std::uint32_t child = node.ref + static_cast<std::uint32_t>(f.next++);
+      stack[sp++] = {child, 0, BBox{}};
+    } else {
+      ret = f.acc;
+      returning = true;
+      --sp;
+    }
+  }
+  box_ = ret;
+}
+
+template <bool AnyHit>
+bool Sbih::traverse(Ray& ray, Hit* hit, TraversalStats* stats) const {
+  using F = simd::vfloat<4>;
+  ATRACER_COUNT(stats, rays, 1);
+  if (nodes_.empty()) return false;
+  const RayPrecomp rp(ray);
+  const RayLanes<kPackWidth> lanes(ray);
+  float t_cull = ray.tmax * kCullPad;
+  float tn = ray.tmin, tf = t_cull;
+  // The root's implied box is the scene box; every child interval clips further.
+  if (!clip_to_box(box_, rp, tn, tf)) return false;
+
+  struct Entry { std::uint32_t node; float tn, tf; };
+  Entry stack[kStackSize];
+  unsigned sp = 0;
+  stack[sp++] = {0, tn, tf};
+  bool found = false;
+  while (sp > 0) {
+    const Entry e = stack[--sp];
+    tn = e.tn;
+    tf = std::min(e.tf, t_cull);
+    if (tn > tf) continue;
+    ATRACER_COUNT(stats, nodes_visited, 1);
+    const SbihNode& node = nodes_[e.node];
+    if (node.is_leaf()) {
+      ATRACER_COUNT(stats, tris_tested, node.packs() * kPackWidth);
+      if constexpr (AnyHit) {
+        if (tris_.occluded(node.ref, node.packs(), lanes, ray)) return true;
+      } else if (tris_.intersect(node.ref, node.packs(), lanes, ray, *hit)) {
+        found = true;
+        t_cull = ray.tmax * kCullPad;
+      }
+      continue;
+    }
+    const std::uint32_t a = node.axis();
+    F lo, hi;
+    lo.set(0, -kInfinity); lo.set(1, node.min[0]); lo.set(2, node.min[1]); lo.set(3, node.min[2]);
+    hi.set(0, node.max[0]); hi.set(1, node.max[1]); hi.set(2, node.max[2]); hi.set(3, kInfinity);
+    F ctn, ctf;
+    const bool neg = rp.sign[a] != 0;
+    const unsigned hits = clip_four(lo, hi, rp.org[a], rp.inv_dir[a], neg, tn, tf, ctn, ctf);
+    // Front to back along the axis: push the far children first.
+    for (int k = 0; k < 4; ++k) {
+      const int c = neg ? k : 3 - k;
+      if (hits & (1u << c)) stack[sp++] = {node.ref + static_cast<std::uint32_t>(c), ctn[c], ctf[c]};
+    }
+  }
+  return found;
+}
+
+bool Sbih::intersect(Ray& ray, Hit& hit, TraversalStats* stats) const { return traverse<false>(ray, &hit, stats); }
+
+bool Sbih::occluded(const Ray& ray, TraversalStats* stats) const {
+  Ray r = ray;
+  return traverse<true>(r, nullptr, stats);
+}
+
+MemoryStats Sbih::memory() const { return {nodes_.size() * sizeof(SbihNode), tris_.ref_bytes(), tris_.triangle_bytes()}; }
+
+std::string Sbih::describe() const {
+  char buf[256];
+  std::snprintf(buf, sizeof buf, "sbih (shallow 4-wide BIH): %zu-byte nodes, %zu nodes (%zu leaves), depth %u, %zu packs of %d",
+                sizeof(SbihNode), nodes_.size(), leaves_, depth_, tris_.pack_count(), kPackWidth);
+  return buf;
+}
+
+}  // namespace atracer
