@@ -7,6 +7,7 @@
 #include "atracer/accel/bih/bih.h"
 #include "atracer/accel/bvh/bvh.h"
 #include "atracer/accel/sbih/sbih.h"
+#include "atracer/accel/sbih2/sbih2.h"
 #include "atracer/accel/sbvh/sbvh.h"
 #ifdef ATRACER_HAVE_EMBREE
 #include "atracer/accel/embree/embree.h"
@@ -46,6 +47,7 @@ const std::vector<Entry>& registry() {
       {"sbvh", "qbvh", [] { return std::make_unique<Sbvh>(); }},
       {"bih", nullptr, [] { return std::make_unique<Bih>(); }},
       {"sbih", nullptr, [] { return std::make_unique<Sbih>(); }},
+      {"sbih2", nullptr, [] { return std::make_unique<Sbih2>(); }},
 #ifdef ATRACER_HAVE_EMBREE
       {"embree", nullptr, [] { return std::make_unique<EmbreeAccel>(EmbreeQuality::Medium); }},
       {"embree-low", nullptr, [] { return std::make_unique<EmbreeAccel>(EmbreeQuality::Low); }},

@@ -1,0 +1,189 @@
+#include "atracer/accel/sbih2/sbih2.h"
+
+#include <cstdio>
+
+#include "atracer/accel/common/interval.h"
+#include "atracer/util/error.h"
+
+namespace atracer {
+
+void Sbih2::build(const SceneView& scene, const BuildConfig& config) {
+  const std::size_t n = scene.triangle_count();
+  std::vector<PrimRef> refs(n);
+  for (std::size_t i = 0; i < n; ++i) {
+    const Triangle t = scene.triangle(i);
+    refs[i] = {conservative_bounds(t), t.centroid()};
+  }
+  FourWayTree tree;
+  build_four_way_sah(refs, config, tree);
+  nodes_.clear();
+  tris_.clear();
+  leaves_ = 0;
+  depth_ = tree.depth;
+  root_leaf_ = false;
+  if (tree.nodes.empty()) return;
+  box_ = tree.nodes[0].bounds;
+  nodes_.reserve(tree.nodes.size() / 4 + 1);
+  tris_.reserve(n, tree.leaves);
+  auto set_leaf = [&](Sbih2Node& s, int c, const FourWayNode& f, int axis) {
+    BBox b;
+    s.ref[c] = tris_.add_leaf(scene, tree.prim_ids.data() + f.first, f.count, b);
+    s.count[c] = PackedTriangles<kPackWidth>::packs_for(f.count) + 1;
+    s.min[c] = b.empty() ? kInfinity : b.lo[axis];
+    s.max[c] = b.empty() ? -kInfinity : b.hi[axis];
+    if (f.count) ++leaves_;
+  };
+  nodes_.emplace_back();
+  if (tree.nodes[0].is_leaf()) {
+    // One leaf: node 0 holds it in slot 0 and empty slots elsewhere (axis 0).
+    root_leaf_ = true;
+    Sbih2Node& s = nodes_[0];
+    const FourWayNode empty;
+    set_leaf(s, 0, tree.nodes[0], 0);
+    s.min[0] = -kInfinity;
+    s.max[0] = kInfinity;
+    for (int c = 1; c < 4; ++c) set_leaf(s, c, empty, 0);
+    return;
+  }
+  struct Task { std::uint32_t tree_node, node; };
+  std::vector<Task> stack;
+  stack.reserve(4 * kFourWayMaxDepth);
+  stack.push_back({0, 0});
+  while (!stack.empty()) {
+    const Task t = stack.back();
+    stack.pop_back();
+    const FourWayNode& f = tree.nodes[t.tree_node];
+    const int a = f.axis;
+    for (int c = 0; c < 4; ++c) {
+      const FourWayNode& child = tree.nodes[f.child + c];
+      if (child.is_leaf()) {
+        set_leaf(nodes_[t.node], c, child, a);
+      } else {
+        const auto index = static_cast<std::uint32_t>(nodes_.size());
+        nodes_.emplace_back();
+        Sbih2Node& s = nodes_[t.node];
+        s.ref[c] = index;
+        s.count[c] = 0;
+        s.min[c] = child.bounds.lo[a];
+        s.max[c] = child.bounds.hi[a];
+        stack.push_back({f.child + static_cast<std::uint32_t>(c), index});
+      }
+    }
+    nodes_[t.node].count[0] |= static_cast<std::uint32_t>(a) << 30;
+  }
+}
+
+void Sbih2::refit(const SceneView& scene) {
+  ATRACER_CHECK(!nodes_.empty(), "refit before build");
+  struct Frame { std::uint32_t node; int next; BBox acc; };
+  Frame stack[kFourWayMaxDepth + 2];
+  unsigned sp = 0;
+  stack[sp++] = {0, 0, BBox{}};
+  BBox ret;
+  bool returning = false;
+  while (sp > 0) {
+    Frame& f = stack[sp - 1];
+    Sbih2Node& node = nodes_[f.node];
+    const std::uint32_t a = node.axis();
+    if (returning) {  // an inner child returned its box
+      const int c = f.next - 1;
+      node.min[c] = ret.lo[a];
+      node.max[c] = ret.hi[a];
+      f.acc.extend(ret);
+      returning = false;
+    }
+    // Leaf slots in place; descend into the next inner slot.
+    bool descended = false;
+    while (f.next < 4 && !descended) {
+      const int c = f.next++;
+      if (node.is_leaf(c)) {
+        const BBox b = tris_.refit_leaf(scene, node.ref[c], node.packs(c));
+        if (!(root_leaf_ && c == 0)) {
+          node.min[c] = b.empty() ? kInfinity : b.lo[a];
+          node.max[c] = b.empty() ? -kInfinity : b.hi[a];
+        }
+        f.acc.extend(b);
+      } else {
+        stack[sp++] = {node.ref[c], 0, BBox{}};
+        descended = true;
+      }
+    }
+    if (descended) continue;
+    ret = f.acc;
+    returning = true;
+    --sp;
+  }
+  box_ = ret;
+}
+
+template <bool AnyHit>
+bool Sbih2::traverse(Ray& ray, Hit* hit, TraversalStats* stats) const {
+  using F = simd::vfloat<4>;
+  ATRACER_COUNT(stats, rays, 1);
+  if (nodes_.empty()) return false;
+  const RayPrecomp rp(ray);
+  const RayLanes<kPackWidth> lanes(ray);
+  float t_cull = ray.tmax * kCullPad;
+  float tn = ray.tmin, tf = t_cull;
+  if (!clip_to_box(box_, rp, tn, tf)) return false;
+
+  // Entries are child slots: node index with bit 31 set for a leaf slot (then packs says how many).
+  struct Entry { std::uint32_t ref, packs; float tn, tf; };
+  constexpr std::uint32_t kLeafEntry = 0x80000000u;
+  Entry stack[kStackSize + 4];
+  unsigned sp = 0;
+  stack[sp++] = {0, 0, tn, tf};
+  bool found = false;
+  while (sp > 0) {
+    const Entry e = stack[--sp];
+    tn = e.tn;
+    tf = std::min(e.tf, t_cull);
+    if (tn > tf) continue;
+    ATRACER_COUNT(stats, nodes_visited, 1);
+    if (e.ref & kLeafEntry) {
+      const std::uint32_t first = e.ref & ~kLeafEntry;
+      ATRACER_COUNT(stats, tris_tested, e.packs * kPackWidth);
+      if constexpr (AnyHit) {
+        if (tris_.occluded(first, e.packs, lanes, ray)) return true;
+      } else if (tris_.intersect(first, e.packs, lanes, ray, *hit)) {
+        found = true;
+        t_cull = ray.tmax * kCullPad;
+      }
+      continue;
+    }
+    const Sbih2Node& node = nodes_[e.ref];
+    const std::uint32_t a = node.axis();
+    const bool neg = rp.sign[a] != 0;
+    F ctn, ctf;
+    const unsigned hits = clip_four(F::load(node.min), F::load(node.max), rp.org[a], rp.inv_dir[a], neg, tn, tf, ctn, ctf);
+    for (int k = 0; k < 4; ++k) {
+      const int c = neg ? k : 3 - k;
+      if (!(hits & (1u << c))) continue;
+      if (node.is_leaf(c)) {
+        if (node.packs(c)) stack[sp++] = {kLeafEntry | node.ref[c], node.packs(c), ctn[c], ctf[c]};
+      } else {
+        stack[sp++] = {node.ref[c], 0, ctn[c], ctf[c]};
+      }
+    }
+  }
+  return found;
+}
+
+bool Sbih2::intersect(Ray& ray, Hit& hit, TraversalStats* stats) const { return traverse<false>(ray, &hit, stats); }
+
+bool Sbih2::occluded(const Ray& ray, TraversalStats* stats) const {
+  Ray r = ray;
+  return traverse<true>(r, nullptr, stats);
+}
+
+MemoryStats Sbih2::memory() const { return {nodes_.size() * sizeof(Sbih2Node), tris_.ref_bytes(), tris_.triangle_bytes()}; }
+
+std::string Sbih2::describe() const {
+  char buf[256];
+  std::snprintf(buf, sizeof buf,
+                "sbih2 (shallow 4-wide BIH, leaves in parents): %zu-byte nodes, %zu nodes, %zu leaves in slots, depth %u, %zu packs of %d",
+                sizeof(Sbih2Node), nodes_.size(), leaves_, depth_, tris_.pack_count(), kPackWidth);
+  return buf;
+}
+
+}  // namespace atracer

@@ -1,0 +1,59 @@
+#pragma once
+/// \file SBIH2: the SBIH with leaves held in the parent's child slots, in
+/// 64-byte nodes (`float min[4], max[4]; int ref[4]; int count[4];` with the
+/// two bits of the split axis in count[0]'s top bits). Same 4-way build.
+#include <cstdint>
+
+#include "atracer/accel/accel.h"
+#include "atracer/accel/common/packed_triangles.h"
+#include "atracer/accel/sbih/four_way_sah.h"
+
+namespace atracer {
+
+/// 64-byte node. Child c spans [min[c], max[c]] on the node's axis. count[c]
+/// bits 0-29: 0 for an inner child (ref[c] = node index), else a leaf's pack
+/// count + 1 with ref[c] = first pack (a count of 1 is an empty slot).
+/// Bits 30-31 of count[0]: the axis.
+struct alignas(64) Sbih2Node {
+  float min[4];
+  float max[4];
+  std::uint32_t ref[4];
+  std::uint32_t count[4];
+  static constexpr std::uint32_t kCountMask = 0x3fffffffu;
+  std::uint32_t axis() const { return count[0] >> 30; }
+  bool is_leaf(int c) const { return (count[c] & kCountMask) != 0; }
+  std::uint32_t packs(int c) const { return (count[c] & kCountMask) - 1; }
+};
+static_assert(sizeof(Sbih2Node) == 64, "the SBIH2 node is 64 bytes");
+
+class Sbih2 final : public Accel {
+ public:
+  static constexpr int kPackWidth = 4;
+  static constexpr unsigned kStackSize = 3 * kFourWayMaxDepth + 4;
+  std::string name() const override { return "sbih2"; }
+  void build(const SceneView& scene, const BuildConfig& config) override;
+  void refit(const SceneView& scene) override;
+  bool intersect(Ray& ray, Hit& hit, TraversalStats* stats) const override;
+  bool occluded(const Ray& ray, TraversalStats* stats) const override;
+  MemoryStats memory() const override;
+  std::size_t node_count() const override { return nodes_.size(); }
+  std::string describe() const override;
+
+  const AlignedVector<Sbih2Node>& nodes() const { return nodes_; }
+  const BBox& bounds() const { return box_; }
+  bool root_is_leaf() const { return root_leaf_; }
+  const PackedTriangles<kPackWidth>& triangles() const { return tris_; }
+
+ private:
+  template <bool AnyHit>
+  bool traverse(Ray& ray, Hit* hit, TraversalStats* stats) const;
+
+  AlignedVector<Sbih2Node> nodes_;
+  PackedTriangles<kPackWidth> tris_;
+  BBox box_;
+  bool root_leaf_ = false;  ///< A scene small enough for one leaf: node 0 holds it in slot 0.
+  std::size_t leaves_ = 0;
+  unsigned depth_ = 0;
+};
+
+}  // namespace atracer
