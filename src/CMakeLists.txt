@@ -19,6 +19,7 @@ add_library(atracer_lib STATIC
   atracer/accel/sbih/four_way_sah.cpp
   atracer/accel/sbih/sbih.cpp
   atracer/accel/sbih2/sbih2.cpp
+  atracer/accel/kdtree/kdtree.cpp
   atracer/render/image.cpp
   atracer/render/renderer.cpp
   atracer/app/options.cpp

@@ -156,7 +156,8 @@ TEST_F(Conformance, Sponza) {
 
 TEST(ConformanceStructures, CoverEveryRegisteredStructure) {
   const auto s = structures_under_test();
-  EXPECT_NE(std::find(s.begin(), s.end(), "bvh"), s.end());
+  for (const char* name : {"bvh", "sbvh", "bih", "sbih", "sbih2", "kdtree"})
+    EXPECT_NE(std::find(s.begin(), s.end(), name), s.end()) << name;
 }
 
 TEST(ConformanceRays, AtLeastTenThousandRaysInSixClasses) {

@@ -6,6 +6,7 @@
 #include "atracer/accel/brute/brute.h"
 #include "atracer/accel/bih/bih.h"
 #include "atracer/accel/bvh/bvh.h"
+#include "atracer/accel/kdtree/kdtree.h"
 #include "atracer/accel/sbih/sbih.h"
 #include "atracer/accel/sbih2/sbih2.h"
 #include "atracer/accel/sbvh/sbvh.h"
@@ -48,6 +49,7 @@ const std::vector<Entry>& registry() {
       {"bih", nullptr, [] { return std::make_unique<Bih>(); }},
       {"sbih", nullptr, [] { return std::make_unique<Sbih>(); }},
       {"sbih2", nullptr, [] { return std::make_unique<Sbih2>(); }},
+      {"kdtree", nullptr, [] { return std::make_unique<KdTree>(); }},
 #ifdef ATRACER_HAVE_EMBREE
       {"embree", nullptr, [] { return std::make_unique<EmbreeAccel>(EmbreeQuality::Medium); }},
       {"embree-low", nullptr, [] { return std::make_unique<EmbreeAccel>(EmbreeQuality::Low); }},

@@ -1,0 +1,64 @@
+#pragma once
+/// \file kd-tree: the SAH kd-tree the thesis uses as its traversal-speed
+/// reference (after Wald and Havran 2006, "On building fast kd-trees for ray
+/// tracing"). 8-byte nodes; a triangle may sit in several leaves. Built with
+/// binned SAH over the node's box (triangle boxes clipped to the node, not the
+/// exact polygon clipping of the paper), with SAH termination and Havran's
+/// depth bound. It cannot be refitted: refit() rebuilds.
+#include <bit>
+#include <cstdint>
+
+#include "atracer/accel/accel.h"
+#include "atracer/accel/common/packed_triangles.h"
+#include "atracer/util/aligned.h"
+
+namespace atracer {
+
+/// 8-byte node. bits 0-1 of word: split axis, or 3 for a leaf. Inner: the
+/// below child is the next node, bits 2-31 index the above child, `value` is
+/// the split plane. Leaf: bits 2-31 = first triangle pack, `value` holds the
+/// pack count's bits.
+struct KdNode {
+  std::uint32_t word = 0;
+  float value = 0;
+  static constexpr std::uint32_t kLeaf = 3;
+  std::uint32_t axis() const { return word & 3u; }
+  bool is_leaf() const { return axis() == kLeaf; }
+  std::uint32_t index() const { return word >> 2; }
+  std::uint32_t packs() const { return std::bit_cast<std::uint32_t>(value); }
+};
+static_assert(sizeof(KdNode) == 8, "the kd-tree node is 8 bytes");
+
+class KdTree final : public Accel {
+ public:
+  static constexpr int kPackWidth = 4;
+  static constexpr unsigned kMaxDepth = 64;
+  std::string name() const override { return "kdtree"; }
+  void build(const SceneView& scene, const BuildConfig& config) override;
+  bool supports_refit() const override { return false; }
+  /// Rebuilds with the last build's settings (a kd-tree is not refitted).
+  void refit(const SceneView& scene) override { build(scene, config_); }
+  bool intersect(Ray& ray, Hit& hit, TraversalStats* stats) const override;
+  bool occluded(const Ray& ray, TraversalStats* stats) const override;
+  MemoryStats memory() const override;
+  std::size_t node_count() const override { return nodes_.size(); }
+  std::string describe() const override;
+
+  const AlignedVector<KdNode>& nodes() const { return nodes_; }
+  const BBox& bounds() const { return box_; }
+  const PackedTriangles<kPackWidth>& triangles() const { return tris_; }
+  std::size_t references() const { return references_; }
+
+ private:
+  template <bool AnyHit>
+  bool traverse(Ray& ray, Hit* hit, TraversalStats* stats) const;
+
+  AlignedVector<KdNode> nodes_;
+  PackedTriangles<kPackWidth> tris_;
+  BBox box_;
+  BuildConfig config_;
+  std::size_t leaves_ = 0, references_ = 0;
+  unsigned depth_ = 0;
+};
+
+}  // namespace atracer
