@@ -1,0 +1,244 @@
+// Invariants of each structure: node sizes, every triangle referenced exactly
+// once (the kd-tree: at least once), planes and boxes that bound what lies
+// below them (so the clipped intervals of the traversal nest), leaf sizes
+// within mlt, and memory as documented; before and after refit.
+#include <gtest/gtest.h>
+
+#include <functional>
+
+#include "atracer/accel/bih/bih.h"
+#include "atracer/accel/kdtree/kdtree.h"
+#include "atracer/accel/sbih/sbih.h"
+#include "atracer/accel/sbih2/sbih2.h"
+#include "atracer/accel/sbvh/sbvh.h"
+#include "atracer/scene/procedural.h"
+#include "test_util.h"
+
+namespace atracer::test {
+namespace {
+
+constexpr int W = 4;
+
+/// A leaf: its packs and the region the hierarchy implies for it.
+struct LeafVisit {
+  std::uint32_t first, packs;
+  BBox region;
+};
+
+std::vector<LeafVisit> leaves_of(const Sbvh& s) {
+  std::vector<LeafVisit> out;
+  const auto& nodes = s.nodes();
+  std::vector<std::pair<std::uint32_t, BBox>> stack = {{0, BBox(Vec3{-kInfinity, -kInfinity, -kInfinity}, Vec3{kInfinity, kInfinity, kInfinity})}};
+  while (!stack.empty()) {
+    const auto [k, region] = stack.back();
+    stack.pop_back();
+    const QbvhNode& q = nodes[k];
+    for (int c = 0; c < 4; ++c) {
+      if (q.child[c] == QbvhNode::kEmptySlot) continue;
+      const BBox box({q.bounds[0][c], q.bounds[2][c], q.bounds[4][c]}, {q.bounds[1][c], q.bounds[3][c], q.bounds[5][c]});
+      EXPECT_TRUE(region.contains(box)) << "child box inside its parent's";
+      if (q.child[c] & QbvhNode::kLeafBit) out.push_back({q.child[c] & ~QbvhNode::kLeafBit, q.packs[c], box});
+      else stack.push_back({q.child[c], box});
+    }
+  }
+  return out;
+}
+
+std::vector<LeafVisit> leaves_of(const Bih& b) {
+  std::vector<LeafVisit> out;
+  std::vector<std::pair<std::uint32_t, BBox>> stack = {{0, b.bounds()}};
+  while (!stack.empty()) {
+    const auto [k, region] = stack.back();
+    stack.pop_back();
+    const BihNode& n = b.nodes()[k];
+    if (n.is_leaf()) { out.push_back({n.index(), n.packs(), region}); continue; }
+    const int a = static_cast<int>(n.axis());
+    BBox l = region, r = region;
+    l.hi[a] = std::min(l.hi[a], n.clip[0]);
+    r.lo[a] = std::max(r.lo[a], n.clip[1]);
+    stack.push_back({n.index(), l});
+    stack.push_back({n.index() + 1, r});
+  }
+  return out;
+}
+
+std::vector<LeafVisit> leaves_of(const Sbih& s) {
+  std::vector<LeafVisit> out;
+  std::vector<std::pair<std::uint32_t, BBox>> stack = {{0, s.bounds()}};
+  while (!stack.empty()) {
+    const auto [k, region] = stack.back();
+    stack.pop_back();
+    const SbihNode& n = s.nodes()[k];
+    if (n.is_leaf()) { out.push_back({n.ref, n.packs(), region}); continue; }
+    const int a = static_cast<int>(n.axis());
+    for (int c = 0; c < 4; ++c) {
+      BBox child = region;
+      if (c >= 1) child.lo[a] = std::max(child.lo[a], n.min[c - 1]);
+      if (c <= 2) child.hi[a] = std::min(child.hi[a], n.max[c]);
+      stack.push_back({n.ref + static_cast<std::uint32_t>(c), child});
+    }
+  }
+  return out;
+}
+
+std::vector<LeafVisit> leaves_of(const Sbih2& s) {
+  std::vector<LeafVisit> out;
+  std::vector<std::pair<std::uint32_t, BBox>> stack = {{0, s.bounds()}};
+  while (!stack.empty()) {
+    const auto [k, region] = stack.back();
+    stack.pop_back();
+    const Sbih2Node& n = s.nodes()[k];
+    const int a = static_cast<int>(n.axis());
+    for (int c = 0; c < 4; ++c) {
+      BBox child = region;
+      child.lo[a] = std::max(child.lo[a], n.min[c]);
+      child.hi[a] = std::min(child.hi[a], n.max[c]);
+      if (n.is_leaf(c)) out.push_back({n.ref[c], n.packs(c), child});
+      else stack.push_back({n.ref[c], child});
+    }
+  }
+  return out;
+}
+
+std::vector<LeafVisit> leaves_of(const KdTree& t) {
+  std::vector<LeafVisit> out;
+  std::vector<std::pair<std::uint32_t, BBox>> stack = {{0, t.bounds()}};
+  while (!stack.empty()) {
+    const auto [k, region] = stack.back();
+    stack.pop_back();
+    const KdNode& n = t.nodes()[k];
+    if (n.is_leaf()) { out.push_back({n.index(), n.packs(), region}); continue; }
+    const int a = static_cast<int>(n.axis());
+    BBox below = region, above = region;
+    below.hi[a] = n.value;
+    above.lo[a] = n.value;
+    stack.push_back({k + 1, below});
+    stack.push_back({n.index(), above});
+  }
+  return out;
+}
+
+bool overlaps(const BBox& a, const BBox& b) {
+  return a.lo.x <= b.hi.x && b.lo.x <= a.hi.x && a.lo.y <= b.hi.y && b.lo.y <= a.hi.y && a.lo.z <= b.hi.z && b.lo.z <= a.hi.z;
+}
+
+/// Checks references, containment and leaf sizes for one built structure.
+template <class S>
+void check(const S& s, const SceneView& view, const BuildConfig& config, bool exactly_once, std::size_t node_size) {
+  const std::vector<LeafVisit> leaves = leaves_of(s);
+  std::vector<int> refs(view.triangle_count(), 0);
+  std::size_t packs = 0;
+  for (const LeafVisit& leaf : leaves) {
+    packs += leaf.packs;
+    // Hierarchies split every node above mlt; the kd-tree may keep a larger
+    // leaf where SAH termination or its depth bound says splitting does not pay.
+    if (exactly_once) {
+      EXPECT_LE(leaf.packs, (config.max_leaf + W - 1) / W) << "leaf larger than mlt";
+    }
+    for (std::uint32_t p = leaf.first; p < leaf.first + leaf.packs; ++p)
+      for (int l = 0; l < W; ++l) {
+        const std::uint32_t id = s.triangles().pack(p).id[l];
+        if (id == kInvalidId) continue;
+        ASSERT_LT(id, view.triangle_count());
+        ++refs[id];
+        const BBox tb = view.triangle(id).bounds();
+        if (exactly_once) {
+          EXPECT_TRUE(leaf.region.contains(tb)) << "triangle " << id << " outside the region its ancestors imply";
+        } else {
+          // The kd-tree places triangles by their conservative (ulp-padded) boxes.
+          EXPECT_TRUE(overlaps(leaf.region, conservative_bounds(view.triangle(id))))
+              << "triangle " << id << " does not touch its kd cell";
+        }
+      }
+  }
+  for (std::size_t i = 0; i < refs.size(); ++i) {
+    if (exactly_once) {
+      EXPECT_EQ(refs[i], 1) << "triangle " << i;
+    } else {
+      EXPECT_GE(refs[i], 1) << "triangle " << i;
+    }
+  }
+  EXPECT_EQ(packs, s.triangles().pack_count()) << "every pack belongs to exactly one leaf";
+  const MemoryStats m = s.memory();
+  EXPECT_EQ(m.node_bytes, s.node_count() * node_size);
+  EXPECT_EQ(m.ref_bytes, s.triangles().pack_count() * W * 4);
+  EXPECT_EQ(m.triangle_bytes, s.triangles().pack_count() * W * 36);
+}
+
+template <class S>
+void check_structure(std::size_t node_size, bool exactly_once, bool refit) {
+  MarblesParams p;
+  p.marbles = 12;
+  p.frames = 12;
+  const Scene scenes[] = {make_random_triangles(4000, 2), make_marbles(p)};
+  for (const Scene& scene : scenes)
+    for (unsigned mlt : {1u, 4u, 16u})
+      for (unsigned bins : {2u, 8u, 32u}) {
+        SCOPED_TRACE(scene.name + " mlt " + std::to_string(mlt) + " bins " + std::to_string(bins));
+        BuildConfig c;
+        c.max_leaf = mlt;
+        c.bins = bins;
+        FrameData f(scene, 0);
+        S s;
+        s.build(f.view(), c);
+        check(s, f.view(), c, exactly_once, node_size);
+        if (refit && scene.frame_count() > 1) {
+          const std::size_t nodes = s.node_count();
+          for (std::size_t k = 1; k < scene.frame_count(); ++k) {
+            f.load(scene, k);
+            s.refit(f.view());
+          }
+          EXPECT_EQ(s.node_count(), nodes);
+          check(s, f.view(), c, exactly_once, node_size);
+        }
+      }
+}
+
+TEST(NodeSizes, AsTheThesisSpecifies) {
+  EXPECT_EQ(sizeof(QbvhNode), 128u);
+  EXPECT_EQ(sizeof(BihNode), 12u);
+  EXPECT_EQ(sizeof(SbihNode), 32u);
+  EXPECT_EQ(sizeof(Sbih2Node), 64u);
+  EXPECT_EQ(sizeof(KdNode), 8u);
+}
+
+TEST(Sbvh, Invariants) { check_structure<Sbvh>(128, true, true); }
+TEST(Bih, Invariants) { check_structure<Bih>(12, true, true); }
+TEST(Sbih, Invariants) { check_structure<Sbih>(32, true, true); }
+TEST(Sbih2, Invariants) { check_structure<Sbih2>(64, true, true); }
+TEST(KdTree, Invariants) { check_structure<KdTree>(8, false, false); }
+
+TEST(Sbvh, CollapsesToAboutAQuarterOfTheBinaryNodes) {
+  const Scene s = make_random_triangles(20000, 7);
+  const FrameData f(s, 0);
+  Sbvh q;
+  q.build(f.view(), BuildConfig{});
+  auto bvh = make_accel("bvh");
+  bvh->build(f.view(), BuildConfig{});
+  const double inner_binary = static_cast<double>(bvh->node_count()) / 2;  // about half the nodes are leaves
+  EXPECT_LT(static_cast<double>(q.node_count()), 0.75 * inner_binary);
+  EXPECT_GT(static_cast<double>(q.node_count()), 0.25 * inner_binary);
+}
+
+TEST(KdTree, RefitRebuildsAndReportsNoRefit) {
+  MarblesParams p;
+  p.marbles = 5;
+  p.frames = 3;
+  const Scene s = make_marbles(p);
+  KdTree k;
+  EXPECT_FALSE(k.supports_refit());
+  k.build(FrameData(s, 0).view(), BuildConfig{});
+  const FrameData f2(s, 2);
+  k.refit(f2.view());
+  check(k, f2.view(), BuildConfig{}, false, 8);
+}
+
+TEST(KdTree, IdenticalTrianglesEndInALeafQuickly) {
+  const Scene s = scene_from_triangles(std::vector<Triangle>(20000, Triangle{{0, 0, 0}, {1, 0, 0}, {0, 1, 0}}));
+  KdTree k;
+  k.build(FrameData(s, 0).view(), BuildConfig{});
+  EXPECT_LE(k.references(), 20000u * 4) << "no unbounded duplication";
+}
+
+}  // namespace
+}  // namespace atracer::test
