@@ -1,6 +1,7 @@
 // Every structure in the registry against brute force: procedural, degenerate
 // and real scenes, every ray class, closest and any hit, before and after refit.
 #include <algorithm>
+#include <cstdio>
 
 #include "atracer/scene/catalog.h"
 #include "atracer/scene/procedural.h"
@@ -181,3 +182,62 @@ TEST(ConformanceHarness, DetectsAStructureThatDropsTriangles) {
 
 }  // namespace
 }  // namespace atracer::test
+
+#ifdef ATRACER_HAVE_EMBREE
+namespace atracer::test {
+namespace {
+
+/// Embree uses its own watertight triangle test, so hits exactly at edges and
+/// vertices differ from Moeller-Trumbore's (which can slip between two
+/// triangles there). Every general ray must agree (same hit or miss, t within
+/// 1e-4 relative, same any-hit answer); of the rays aimed exactly at vertices
+/// and edges, at least 80% (measured: 88-92%).
+/// Rays before the vertex- and edge-aimed classes of conformance_rays().
+constexpr std::size_t kGeneralRays = 2500 + 2500 + 1500 + 1500;
+
+void expect_embree_agrees(Accel& embree, const SceneView& view, const std::vector<Ray>& rays, const Reference& ref) {
+  std::size_t agree = 0, agree_general = 0;
+  for (std::size_t i = 0; i < rays.size(); ++i) {
+    Ray r = rays[i];
+    Hit h;
+    const bool hit = embree.intersect(r, h);
+    const Hit& b = ref.hits[i];
+    if (hit == b.valid() && (!hit || std::fabs(h.t - b.t) <= 1e-4f * std::fabs(b.t) + 1e-30f) &&
+        embree.occluded(rays[i]) == b.valid()) {
+      ++agree;
+      agree_general += i < kGeneralRays ? 1 : 0;
+    }
+  }
+  const double fraction = static_cast<double>(agree) / static_cast<double>(rays.size());
+  std::printf("%s: %zu of %zu rays agree with brute force (%.3f%%); %zu of the first %zu (camera, random, axis-parallel, inside)\n",
+              embree.name().c_str(), agree, rays.size(), 100 * fraction, agree_general, kGeneralRays);
+  EXPECT_EQ(agree_general, kGeneralRays) << embree.name();
+  const double edge_fraction = static_cast<double>(agree - agree_general) / static_cast<double>(rays.size() - kGeneralRays);
+  EXPECT_GE(edge_fraction, 0.8) << embree.name() << " on " << view.triangle_count() << " triangles";
+}
+
+TEST(EmbreeConformance, AgreesWithBruteForceAndRefitsAtLowQuality) {
+  MarblesParams p;
+  p.marbles = 16;
+  p.frames = 12;
+  const Scene s = make_marbles(p);
+  auto medium = make_accel("embree");
+  auto low = make_accel("embree-low");
+  ASSERT_TRUE(low->supports_refit());
+  ASSERT_FALSE(medium->supports_refit()) << "Embree above low quality silently rebuilds on refit";
+  low->build(FrameData(s, 0).view(), BuildConfig{});
+  for (std::size_t f : {std::size_t{0}, std::size_t{6}, std::size_t{11}}) {
+    const FrameData data(s, f);
+    const std::vector<Ray> rays = conformance_rays(data.view(), s.camera, 5 + f);
+    const Reference ref = brute_reference(data.view(), rays);
+    medium->build(data.view(), BuildConfig{});
+    expect_embree_agrees(*medium, data.view(), rays, ref);
+    for (std::size_t g = 1; g <= f; ++g) low->refit(FrameData(s, g).view());
+    if (f > 0) expect_embree_agrees(*low, data.view(), rays, ref);
+    low->build(FrameData(s, 0).view(), BuildConfig{});
+  }
+}
+
+}  // namespace
+}  // namespace atracer::test
+#endif
