@@ -1,3 +1,8 @@
 add_executable(structures_bench structures_bench.cpp)
 target_link_libraries(structures_bench PRIVATE atracer_lib atracer_warnings)
 set_target_properties(structures_bench PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR})
+
+find_package(benchmark REQUIRED)
+add_executable(triangle_bench triangle_bench.cpp)
+target_link_libraries(triangle_bench PRIVATE atracer_lib atracer_warnings benchmark::benchmark)
+set_target_properties(triangle_bench PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR})

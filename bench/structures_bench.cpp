@@ -53,6 +53,7 @@ double time_ms(int reps, Fn&& fn, double* spread = nullptr) {
 struct Row {
   std::string scene, structure;
   double build = 0, refit = -1, primary = 0, primary_spread = 0, shadow = 0, nodes = 0, tris = 0, bytes_per_tri = 0;
+  double ratio = 0;  ///< Median over interleaved pairs of (this structure's / Embree's primary time).
 };
 
 }  // namespace
@@ -60,7 +61,7 @@ struct Row {
 int main(int argc, char** argv) {
   std::vector<std::string> scenes = {"wooddoll", "bunny", "dragon"};
   std::vector<std::string> structures;
-  unsigned res = 512, threads = 1;
+  unsigned res = 512, threads = 1, mlt = 16, bins = 8;
   int reps = 5;
   std::string root = default_scene_root();
   for (int i = 1; i < argc; ++i) {
@@ -75,6 +76,8 @@ int main(int argc, char** argv) {
     else if (a == "--reps") reps = std::stoi(next());
     else if (a == "--threads") threads = static_cast<unsigned>(std::stoul(next()));
     else if (a == "--scene-root") root = next();
+    else if (a == "--mlt") mlt = static_cast<unsigned>(std::stoul(next()));
+    else if (a == "--bins") bins = static_cast<unsigned>(std::stoul(next()));
     else { std::fprintf(stderr, "unknown option %s\n", a.c_str()); return 2; }
   }
   if (structures.empty())
@@ -83,6 +86,8 @@ int main(int argc, char** argv) {
   const bool have_embree = std::find(structures.begin(), structures.end(), "embree") != structures.end();
 
   std::vector<Row> rows;
+  std::unique_ptr<Accel> embree_ref;
+  if (have_embree) embree_ref = make_accel("embree");
   for (const auto& scene_name : scenes) {
     Scene scene;
     try {
@@ -132,6 +137,8 @@ int main(int argc, char** argv) {
       row.scene = scene_name;
       row.structure = name;
       BuildConfig config;
+      config.max_leaf = mlt;
+      config.bins = bins;
       row.build = time_ms(reps, [&] { accel->build(view, config); });
       if (accel->supports_refit()) {
         row.refit = time_ms(reps, [&] { accel->refit(f1.view()); accel->refit(view); }) / 2;
@@ -153,6 +160,25 @@ int main(int argc, char** argv) {
         });
       };
       row.primary = static_cast<double>(primary.size()) / (time_ms(reps, cast_primary, &row.primary_spread) * 1000.0);
+      if (embree_ref) {
+        // Ratio from interleaved runs: each pair measures both on the same machine state.
+        embree_ref->build(view, config);
+        auto cast_embree = [&] {
+          parallel_for((primary.size() + chunk - 1) / chunk, threads, [&](std::size_t c, unsigned) {
+            for (std::size_t i = c * chunk; i < std::min(primary.size(), (c + 1) * chunk); ++i) {
+              Ray r = primary[i];
+              Hit h;
+              embree_ref->intersect(r, h, nullptr);
+            }
+          });
+        };
+        std::vector<double> ratios;
+        for (int k = 0; k < reps; ++k) {
+          const double te = time_ms(1, cast_embree), ts = time_ms(1, cast_primary);
+          ratios.push_back(te / ts);
+        }
+        row.ratio = median(ratios);
+      }
       row.primary_spread *= row.primary / (static_cast<double>(primary.size()) / (row.primary * 1000.0));
       row.shadow = static_cast<double>(shadow.size()) / (time_ms(reps, cast_shadow) * 1000.0);
       TraversalStats st;
@@ -168,23 +194,19 @@ int main(int argc, char** argv) {
               have_embree ? " primary vs embree |" : "");
   std::printf("|---|---|---|---|---|---|---|---|---|%s\n", have_embree ? "---|" : "");
   for (const Row& r : rows) {
-    double embree_primary = 0;
-    for (const Row& e : rows)
-      if (e.scene == r.scene && e.structure == "embree") embree_primary = e.primary;
     char refit[32];
     if (r.refit < 0) std::snprintf(refit, sizeof refit, "rebuild");
     else std::snprintf(refit, sizeof refit, "%.2f", r.refit);
     std::printf("| %s | %s | %.2f | %s | %.2f | %.2f | %.1f | %.1f | %.1f |", r.scene.c_str(), r.structure.c_str(),
                 r.build, refit, r.primary, r.shadow, r.nodes, r.tris, r.bytes_per_tri);
-    if (have_embree) {
-      if (embree_primary > 0) std::printf(" %.2fx |", r.primary / embree_primary);
-      else std::printf(" |");
-    }
+    if (have_embree) std::printf(" %.2fx |", r.ratio);
     std::printf("\n");
   }
   std::printf("\n%u x %u primary rays from the catalog camera, shadow rays to the point light from each hit; "
-              "%u thread(s); medians of %d runs after a warm-up. embree = Embree %s, medium build quality, rtcIntersect1/rtcOccluded1. "
-              "nodes/ray and tris/ray from a counted pass (Embree reports none).\n",
-              res, res, threads, reps, "3.13.5");
+              "%u thread(s); mlt %u, bins %u; medians of %d runs after a warm-up. embree = Embree %s, medium build quality, "
+              "rtcIntersect1/rtcOccluded1. 'primary vs embree' is the median over %d interleaved pairs of Embree's time "
+              "over this structure's on the same rays (above 1: faster than Embree). nodes/ray and tris/ray from a "
+              "counted pass (Embree reports none).\n",
+              res, res, threads, mlt, bins, reps, "3.13.5", reps);
   return 0;
 }

@@ -143,16 +143,25 @@ struct vint {
   std::int32_t operator[](int i) const { return v[i]; }
 };
 
-/// a < b ? a : b per lane (x86 minps: NaN in a yields b).
-template <int N>
-inline vfloat<N> min(vfloat<N> a, vfloat<N> b) { return select(a < b, a, b); }
-/// a > b ? a : b per lane (x86 maxps: NaN in a yields b).
-template <int N>
-inline vfloat<N> max(vfloat<N> a, vfloat<N> b) { return select(a > b, a, b); }
-
 /// mask ? a : b per lane.
 template <int N>
 inline vfloat<N> select(vmask<N> mask, vfloat<N> a, vfloat<N> b) {
+#if defined(__SSE4_1__)
+  if constexpr (N == 4) {
+    __m128 m, x, y;
+    std::memcpy(&m, &mask.m, 16); std::memcpy(&x, &a.v, 16); std::memcpy(&y, &b.v, 16);
+    const __m128 r = _mm_blendv_ps(y, x, m);
+    vfloat<N> out; std::memcpy(&out.v, &r, 16); return out;
+  }
+#endif
+#if defined(__AVX__)
+  if constexpr (N == 8) {
+    __m256 m, x, y;
+    std::memcpy(&m, &mask.m, 32); std::memcpy(&x, &a.v, 32); std::memcpy(&y, &b.v, 32);
+    const __m256 r = _mm256_blendv_ps(y, x, m);
+    vfloat<N> out; std::memcpy(&out.v, &r, 32); return out;
+  }
+#endif
   typedef typename vmask<N>::native I;
   I ai, bi;
   std::memcpy(&ai, &a.v, sizeof ai);
@@ -161,6 +170,41 @@ inline vfloat<N> select(vmask<N> mask, vfloat<N> a, vfloat<N> b) {
   vfloat<N> out;
   std::memcpy(&out.v, &r, sizeof r);
   return out;
+}
+
+/// a < b ? a : b per lane (x86 minps: NaN in a yields b). Slab tests rely on it.
+template <int N>
+inline vfloat<N> min(vfloat<N> a, vfloat<N> b) {
+#if defined(__SSE__)
+  if constexpr (N == 4) { __m128 x, y; std::memcpy(&x, &a.v, 16); std::memcpy(&y, &b.v, 16);
+    const __m128 r = _mm_min_ps(x, y); vfloat<N> o; std::memcpy(&o.v, &r, 16); return o; }
+#endif
+#if defined(__AVX__)
+  if constexpr (N == 8) { __m256 x, y; std::memcpy(&x, &a.v, 32); std::memcpy(&y, &b.v, 32);
+    const __m256 r = _mm256_min_ps(x, y); vfloat<N> o; std::memcpy(&o.v, &r, 32); return o; }
+#endif
+#if defined(__AVX512F__)
+  if constexpr (N == 16) { __m512 x, y; std::memcpy(&x, &a.v, 64); std::memcpy(&y, &b.v, 64);
+    const __m512 r = _mm512_min_ps(x, y); vfloat<N> o; std::memcpy(&o.v, &r, 64); return o; }
+#endif
+  return select(a < b, a, b);
+}
+/// a > b ? a : b per lane (x86 maxps: NaN in a yields b).
+template <int N>
+inline vfloat<N> max(vfloat<N> a, vfloat<N> b) {
+#if defined(__SSE__)
+  if constexpr (N == 4) { __m128 x, y; std::memcpy(&x, &a.v, 16); std::memcpy(&y, &b.v, 16);
+    const __m128 r = _mm_max_ps(x, y); vfloat<N> o; std::memcpy(&o.v, &r, 16); return o; }
+#endif
+#if defined(__AVX__)
+  if constexpr (N == 8) { __m256 x, y; std::memcpy(&x, &a.v, 32); std::memcpy(&y, &b.v, 32);
+    const __m256 r = _mm256_max_ps(x, y); vfloat<N> o; std::memcpy(&o.v, &r, 32); return o; }
+#endif
+#if defined(__AVX512F__)
+  if constexpr (N == 16) { __m512 x, y; std::memcpy(&x, &a.v, 64); std::memcpy(&y, &b.v, 64);
+    const __m512 r = _mm512_max_ps(x, y); vfloat<N> o; std::memcpy(&o.v, &r, 64); return o; }
+#endif
+  return select(a > b, a, b);
 }
 
 template <int N>

@@ -176,6 +176,7 @@ bool Sbvh::traverse(Ray& ray, Hit* hit, TraversalStats* stats) const {
       const int c = order[k];
       if (hits & (1u << c)) stack[sp++] = {q.child[c], q.packs[c], tn[c]};
     }
+    // (The nearest-in-order child is on top and popped next.)
   }
   return found;
 }
