@@ -5,6 +5,7 @@
 #include <numeric>
 
 #include "atracer/accel/common/interval.h"
+#include "atracer/accel/common/traversal.h"
 #include "atracer/util/error.h"
 
 namespace atracer {
@@ -176,13 +177,7 @@ bool Bih::traverse(Ray& ray, Hit* hit, TraversalStats* stats) const {
       if (near_ok) { current = near_child; tf = near_tf; continue; }
       if (far_ok) { current = far_child; tn = far_tn; continue; }
     } else {
-      ATRACER_COUNT(stats, tris_tested, node.packs() * kPackWidth);
-      if constexpr (AnyHit) {
-        if (tris_.occluded(node.index(), node.packs(), lanes, ray)) return true;
-      } else if (tris_.intersect(node.index(), node.packs(), lanes, ray, *hit)) {
-        found = true;
-        t_cull = ray.tmax * kCullPad;
-      }
+      if (test_leaf<AnyHit>(tris_, node.index(), node.packs(), lanes, ray, hit, found, t_cull, stats)) return true;
     }
     for (;;) {
       if (sp == 0) return found;
@@ -192,13 +187,6 @@ bool Bih::traverse(Ray& ray, Hit* hit, TraversalStats* stats) const {
       if (tn <= tf) { current = e.node; break; }
     }
   }
-}
-
-bool Bih::intersect(Ray& ray, Hit& hit, TraversalStats* stats) const { return traverse<false>(ray, &hit, stats); }
-
-bool Bih::occluded(const Ray& ray, TraversalStats* stats) const {
-  Ray r = ray;
-  return traverse<true>(r, nullptr, stats);
 }
 
 MemoryStats Bih::memory() const { return {nodes_.size() * sizeof(BihNode), tris_.ref_bytes(), tris_.triangle_bytes()}; }

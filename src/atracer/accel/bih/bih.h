@@ -7,6 +7,7 @@
 #include <cstdint>
 
 #include "atracer/accel/accel.h"
+#include "atracer/accel/common/traversal.h"
 #include "atracer/accel/common/packed_triangles.h"
 #include "atracer/util/aligned.h"
 
@@ -27,7 +28,7 @@ struct BihNode {
 };
 static_assert(sizeof(BihNode) == 12, "the BIH node is 12 bytes");
 
-class Bih final : public Accel {
+class Bih final : public TraversalAccel<Bih> {
  public:
   static constexpr int kPackWidth = 4;
   static constexpr unsigned kMaxDepth = 96;  ///< Deeper nodes split at the object median.
@@ -35,8 +36,6 @@ class Bih final : public Accel {
   std::string name() const override { return "bih"; }
   void build(const SceneView& scene, const BuildConfig& config) override;
   void refit(const SceneView& scene) override;
-  bool intersect(Ray& ray, Hit& hit, TraversalStats* stats) const override;
-  bool occluded(const Ray& ray, TraversalStats* stats) const override;
   MemoryStats memory() const override;
   std::size_t node_count() const override { return nodes_.size(); }
   std::string describe() const override;
@@ -46,6 +45,7 @@ class Bih final : public Accel {
   const PackedTriangles<kPackWidth>& triangles() const { return tris_; }
 
  private:
+  friend class TraversalAccel<Bih>;
   template <bool AnyHit>
   bool traverse(Ray& ray, Hit* hit, TraversalStats* stats) const;
 

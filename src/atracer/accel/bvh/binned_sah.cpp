@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <numeric>
 
+#include "atracer/accel/common/binning.h"
 #include "atracer/util/error.h"
 
 namespace atracer {
@@ -16,13 +17,6 @@ struct Bin {
 struct Task {
   std::uint32_t node, begin, end, depth;
 };
-
-/// Bin of a centroid coordinate; safe for huge scale factors (no float-to-int overflow).
-inline unsigned bin_index(float c, float lo, float k, unsigned nb) {
-  const float f = (c - lo) * k;
-  const auto last = static_cast<float>(nb - 1);
-  return f >= last ? nb - 1 : (f > 0.0f ? static_cast<unsigned>(f) : 0u);
-}
 
 struct Split {
   int axis = -1;

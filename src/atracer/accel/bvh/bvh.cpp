@@ -3,6 +3,7 @@
 #include <cstdio>
 
 #include "atracer/core/box_test.h"
+#include "atracer/accel/common/traversal.h"
 #include "atracer/util/error.h"
 
 namespace atracer {
@@ -10,11 +11,7 @@ namespace atracer {
 void Bvh::build(const SceneView& scene, const BuildConfig& config) {
   config_ = config;
   const std::size_t n = scene.triangle_count();
-  std::vector<PrimRef> refs(n);
-  for (std::size_t i = 0; i < n; ++i) {
-    const Triangle t = scene.triangle(i);
-    refs[i] = {conservative_bounds(t), t.centroid()};
-  }
+  const std::vector<PrimRef> refs = make_prim_refs(scene);
   build_binned_sah(refs, config, tree_);
   tris_.resize(n);
   for (std::size_t i = 0; i < n; ++i) tris_[i] = scene.triangle(tree_.prim_ids[i]);
@@ -86,13 +83,6 @@ bool Bvh::traverse(Ray& ray, Hit* hit, TraversalStats* stats) const {
       if (e.t_near <= t_cull) { current = e.node; break; }
     }
   }
-}
-
-bool Bvh::intersect(Ray& ray, Hit& hit, TraversalStats* stats) const { return traverse<false>(ray, &hit, stats); }
-
-bool Bvh::occluded(const Ray& ray, TraversalStats* stats) const {
-  Ray r = ray;
-  return traverse<true>(r, nullptr, stats);
 }
 
 MemoryStats Bvh::memory() const {

@@ -4,17 +4,16 @@
 #include <vector>
 
 #include "atracer/accel/accel.h"
+#include "atracer/accel/common/traversal.h"
 #include "atracer/accel/bvh/binned_sah.h"
 
 namespace atracer {
 
-class Bvh final : public Accel {
+class Bvh final : public TraversalAccel<Bvh> {
  public:
   std::string name() const override { return "bvh"; }
   void build(const SceneView& scene, const BuildConfig& config) override;
   void refit(const SceneView& scene) override;
-  bool intersect(Ray& ray, Hit& hit, TraversalStats* stats) const override;
-  bool occluded(const Ray& ray, TraversalStats* stats) const override;
   MemoryStats memory() const override;
   std::size_t node_count() const override { return tree_.nodes.size(); }
   std::string describe() const override;
@@ -23,6 +22,7 @@ class Bvh final : public Accel {
   const BinaryTree& tree() const { return tree_; }
 
  private:
+  friend class TraversalAccel<Bvh>;
   template <bool AnyHit>
   bool traverse(Ray& ray, Hit* hit, TraversalStats* stats) const;
 

@@ -5,6 +5,8 @@
 #include <cstdio>
 
 #include "atracer/accel/common/interval.h"
+#include "atracer/accel/common/traversal.h"
+#include "atracer/accel/common/binning.h"
 #include "atracer/util/error.h"
 
 namespace atracer {
@@ -64,11 +66,10 @@ void KdTree::build(const SceneView& scene, const BuildConfig& config) {
         const float k = static_cast<float>(nb) / ext;
         std::fill(starts.begin(), starts.end(), 0u);
         std::fill(ends.begin(), ends.end(), 0u);
-        auto bin = [&](float x) {
-          const float f = (x - lo) * k;
-          return f >= static_cast<float>(nb - 1) ? nb - 1 : (f > 0 ? static_cast<unsigned>(f) : 0u);
-        };
-        for (const Ref& r : t.refs) { ++starts[bin(r.bounds.lo[a])]; ++ends[bin(r.bounds.hi[a])]; }
+        for (const Ref& r : t.refs) {
+          ++starts[bin_index(r.bounds.lo[a], lo, k, nb)];
+          ++ends[bin_index(r.bounds.hi[a], lo, k, nb)];
+        }
         std::uint32_t n_left = 0, n_right = count;
         const Vec3 e = t.box.extent();
         const int a1 = (a + 1) % 3, a2 = (a + 2) % 3;
@@ -156,13 +157,7 @@ bool KdTree::traverse(Ray& ray, Hit* hit, TraversalStats* stats) const {
       if (near_ok) { current = near_child; tf = near_tf; continue; }
       if (far_ok) { current = far_child; tn = far_tn; continue; }
     } else {
-      ATRACER_COUNT(stats, tris_tested, node.packs() * kPackWidth);
-      if constexpr (AnyHit) {
-        if (tris_.occluded(node.index(), node.packs(), lanes, ray)) return true;
-      } else if (tris_.intersect(node.index(), node.packs(), lanes, ray, *hit)) {
-        found = true;
-        t_cull = ray.tmax * kCullPad;
-      }
+      if (test_leaf<AnyHit>(tris_, node.index(), node.packs(), lanes, ray, hit, found, t_cull, stats)) return true;
     }
     for (;;) {
       if (sp == 0) return found;
@@ -172,13 +167,6 @@ bool KdTree::traverse(Ray& ray, Hit* hit, TraversalStats* stats) const {
       if (tn <= tf) { current = e.node; break; }
     }
   }
-}
-
-bool KdTree::intersect(Ray& ray, Hit& hit, TraversalStats* stats) const { return traverse<false>(ray, &hit, stats); }
-
-bool KdTree::occluded(const Ray& ray, TraversalStats* stats) const {
-  Ray r = ray;
-  return traverse<true>(r, nullptr, stats);
 }
 
 MemoryStats KdTree::memory() const { return {nodes_.size() * sizeof(KdNode), tris_.ref_bytes(), tris_.triangle_bytes()}; }

@@ -9,6 +9,7 @@
 #include <cstdint>
 
 #include "atracer/accel/accel.h"
+#include "atracer/accel/common/traversal.h"
 #include "atracer/accel/common/packed_triangles.h"
 #include "atracer/util/aligned.h"
 
@@ -29,7 +30,7 @@ struct KdNode {
 };
 static_assert(sizeof(KdNode) == 8, "the kd-tree node is 8 bytes");
 
-class KdTree final : public Accel {
+class KdTree final : public TraversalAccel<KdTree> {
  public:
   static constexpr int kPackWidth = 4;
   static constexpr unsigned kMaxDepth = 64;
@@ -38,8 +39,6 @@ class KdTree final : public Accel {
   bool supports_refit() const override { return false; }
   /// Rebuilds with the last build's settings (a kd-tree is not refitted).
   void refit(const SceneView& scene) override { build(scene, config_); }
-  bool intersect(Ray& ray, Hit& hit, TraversalStats* stats) const override;
-  bool occluded(const Ray& ray, TraversalStats* stats) const override;
   MemoryStats memory() const override;
   std::size_t node_count() const override { return nodes_.size(); }
   std::string describe() const override;
@@ -50,6 +49,7 @@ class KdTree final : public Accel {
   std::size_t references() const { return references_; }
 
  private:
+  friend class TraversalAccel<KdTree>;
   template <bool AnyHit>
   bool traverse(Ray& ray, Hit* hit, TraversalStats* stats) const;
 

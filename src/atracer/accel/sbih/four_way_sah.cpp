@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <numeric>
 
+#include "atracer/accel/common/binning.h"
 #include "atracer/util/error.h"
 
 namespace atracer {
@@ -12,12 +13,6 @@ struct Bin {
   BBox bounds;
   std::uint32_t count = 0;
 };
-
-inline unsigned bin_of(float c, float lo, float k, unsigned nb) {
-  const float f = (c - lo) * k;
-  const auto last = static_cast<float>(nb - 1);
-  return f >= last ? nb - 1 : (f > 0.0f ? static_cast<unsigned>(f) : 0u);
-}
 
 /// Best single split of bins [b0, b1]: references in bins <= split go left.
 /// Returns false when fewer than two bins hold references. cost = aL nL + aR nR.
@@ -106,7 +101,7 @@ void build_four_way_sah(std::span<const PrimRef> refs, const BuildConfig& config
       std::fill(bins.begin(), bins.end(), Bin{});
       for (std::uint32_t i = t.begin; i < t.end; ++i) {
         const PrimRef& r = refs[ids[i]];
-        Bin& b = bins[bin_of(r.centroid[a], cbounds.lo[a], k, nb)];
+        Bin& b = bins[bin_index(r.centroid[a], cbounds.lo[a], k, nb)];
         b.bounds.extend(r.bounds);
         ++b.count;
       }
@@ -129,7 +124,7 @@ void build_four_way_sah(std::span<const PrimRef> refs, const BuildConfig& config
     int axis = best_axis;
     if (best_axis >= 0) {
       const float k = static_cast<float>(nb) / extent[axis], lo = cbounds.lo[axis];
-      auto bin = [&](std::uint32_t id) { return bin_of(refs[id].centroid[axis], lo, k, nb); };
+      auto bin = [&](std::uint32_t id) { return bin_index(refs[id].centroid[axis], lo, k, nb); };
       std::uint32_t* m = std::partition(ids + t.begin, ids + t.end, [&](std::uint32_t id) { return bin(id) <= best_s; });
       cut[2] = static_cast<std::uint32_t>(m - ids);
       cut[1] = best_has1 ? static_cast<std::uint32_t>(

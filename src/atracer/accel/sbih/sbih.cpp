@@ -3,17 +3,14 @@
 #include <cstdio>
 
 #include "atracer/accel/common/interval.h"
+#include "atracer/accel/common/traversal.h"
 #include "atracer/util/error.h"
 
 namespace atracer {
 
 void Sbih::build(const SceneView& scene, const BuildConfig& config) {
   const std::size_t n = scene.triangle_count();
-  std::vector<PrimRef> refs(n);
-  for (std::size_t i = 0; i < n; ++i) {
-    const Triangle t = scene.triangle(i);
-    refs[i] = {conservative_bounds(t), t.centroid()};
-  }
+  const std::vector<PrimRef> refs = make_prim_refs(scene);
   FourWayTree tree;
   build_four_way_sah(refs, config, tree);
   nodes_.assign(tree.nodes.size(), SbihNode{});
@@ -106,13 +103,7 @@ bool Sbih::traverse(Ray& ray, Hit* hit, TraversalStats* stats) const {
     ATRACER_COUNT(stats, nodes_visited, 1);
     const SbihNode& node = nodes_[e.node];
     if (node.is_leaf()) {
-      ATRACER_COUNT(stats, tris_tested, node.packs() * kPackWidth);
-      if constexpr (AnyHit) {
-        if (tris_.occluded(node.ref, node.packs(), lanes, ray)) return true;
-      } else if (tris_.intersect(node.ref, node.packs(), lanes, ray, *hit)) {
-        found = true;
-        t_cull = ray.tmax * kCullPad;
-      }
+      if (test_leaf<AnyHit>(tris_, node.ref, node.packs(), lanes, ray, hit, found, t_cull, stats)) return true;
       continue;
     }
     const std::uint32_t a = node.axis();
@@ -129,13 +120,6 @@ bool Sbih::traverse(Ray& ray, Hit* hit, TraversalStats* stats) const {
     }
   }
   return found;
-}
-
-bool Sbih::intersect(Ray& ray, Hit& hit, TraversalStats* stats) const { return traverse<false>(ray, &hit, stats); }
-
-bool Sbih::occluded(const Ray& ray, TraversalStats* stats) const {
-  Ray r = ray;
-  return traverse<true>(r, nullptr, stats);
 }
 
 MemoryStats Sbih::memory() const { return {nodes_.size() * sizeof(SbihNode), tris_.ref_bytes(), tris_.triangle_bytes()}; }

@@ -7,6 +7,7 @@
 #include <cstdint>
 
 #include "atracer/accel/accel.h"
+#include "atracer/accel/common/traversal.h"
 #include "atracer/accel/common/packed_triangles.h"
 #include "atracer/accel/sbih/four_way_sah.h"
 
@@ -28,15 +29,13 @@ struct SbihNode {
 };
 static_assert(sizeof(SbihNode) == 32, "the SBIH node is 32 bytes");
 
-class Sbih final : public Accel {
+class Sbih final : public TraversalAccel<Sbih> {
  public:
   static constexpr int kPackWidth = 4;
   static constexpr unsigned kStackSize = 3 * kFourWayMaxDepth + 4;
   std::string name() const override { return "sbih"; }
   void build(const SceneView& scene, const BuildConfig& config) override;
   void refit(const SceneView& scene) override;
-  bool intersect(Ray& ray, Hit& hit, TraversalStats* stats) const override;
-  bool occluded(const Ray& ray, TraversalStats* stats) const override;
   MemoryStats memory() const override;
   std::size_t node_count() const override { return nodes_.size(); }
   std::string describe() const override;
@@ -46,6 +45,7 @@ class Sbih final : public Accel {
   const PackedTriangles<kPackWidth>& triangles() const { return tris_; }
 
  private:
+  friend class TraversalAccel<Sbih>;
   template <bool AnyHit>
   bool traverse(Ray& ray, Hit* hit, TraversalStats* stats) const;
 

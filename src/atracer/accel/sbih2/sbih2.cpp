@@ -3,17 +3,14 @@
 #include <cstdio>
 
 #include "atracer/accel/common/interval.h"
+#include "atracer/accel/common/traversal.h"
 #include "atracer/util/error.h"
 
 namespace atracer {
 
 void Sbih2::build(const SceneView& scene, const BuildConfig& config) {
   const std::size_t n = scene.triangle_count();
-  std::vector<PrimRef> refs(n);
-  for (std::size_t i = 0; i < n; ++i) {
-    const Triangle t = scene.triangle(i);
-    refs[i] = {conservative_bounds(t), t.centroid()};
-  }
+  const std::vector<PrimRef> refs = make_prim_refs(scene);
   FourWayTree tree;
   build_four_way_sah(refs, config, tree);
   nodes_.clear();
@@ -142,13 +139,7 @@ bool Sbih2::traverse(Ray& ray, Hit* hit, TraversalStats* stats) const {
     ATRACER_COUNT(stats, nodes_visited, 1);
     if (e.ref & kLeafEntry) {
       const std::uint32_t first = e.ref & ~kLeafEntry;
-      ATRACER_COUNT(stats, tris_tested, e.packs * kPackWidth);
-      if constexpr (AnyHit) {
-        if (tris_.occluded(first, e.packs, lanes, ray)) return true;
-      } else if (tris_.intersect(first, e.packs, lanes, ray, *hit)) {
-        found = true;
-        t_cull = ray.tmax * kCullPad;
-      }
+      if (test_leaf<AnyHit>(tris_, first, e.packs, lanes, ray, hit, found, t_cull, stats)) return true;
       continue;
     }
     const Sbih2Node& node = nodes_[e.ref];
@@ -167,13 +158,6 @@ bool Sbih2::traverse(Ray& ray, Hit* hit, TraversalStats* stats) const {
     }
   }
   return found;
-}
-
-bool Sbih2::intersect(Ray& ray, Hit& hit, TraversalStats* stats) const { return traverse<false>(ray, &hit, stats); }
-
-bool Sbih2::occluded(const Ray& ray, TraversalStats* stats) const {
-  Ray r = ray;
-  return traverse<true>(r, nullptr, stats);
 }
 
 MemoryStats Sbih2::memory() const { return {nodes_.size() * sizeof(Sbih2Node), tris_.ref_bytes(), tris_.triangle_bytes()}; }

@@ -5,6 +5,7 @@
 #include <cstdint>
 
 #include "atracer/accel/accel.h"
+#include "atracer/accel/common/traversal.h"
 #include "atracer/accel/common/packed_triangles.h"
 #include "atracer/accel/sbih/four_way_sah.h"
 
@@ -26,15 +27,13 @@ struct alignas(64) Sbih2Node {
 };
 static_assert(sizeof(Sbih2Node) == 64, "the SBIH2 node is 64 bytes");
 
-class Sbih2 final : public Accel {
+class Sbih2 final : public TraversalAccel<Sbih2> {
  public:
   static constexpr int kPackWidth = 4;
   static constexpr unsigned kStackSize = 3 * kFourWayMaxDepth + 4;
   std::string name() const override { return "sbih2"; }
   void build(const SceneView& scene, const BuildConfig& config) override;
   void refit(const SceneView& scene) override;
-  bool intersect(Ray& ray, Hit& hit, TraversalStats* stats) const override;
-  bool occluded(const Ray& ray, TraversalStats* stats) const override;
   MemoryStats memory() const override;
   std::size_t node_count() const override { return nodes_.size(); }
   std::string describe() const override;
@@ -45,6 +44,7 @@ class Sbih2 final : public Accel {
   const PackedTriangles<kPackWidth>& triangles() const { return tris_; }
 
  private:
+  friend class TraversalAccel<Sbih2>;
   template <bool AnyHit>
   bool traverse(Ray& ray, Hit* hit, TraversalStats* stats) const;
 

@@ -3,6 +3,7 @@
 #include <cmath>
 #include <cstdio>
 
+#include "atracer/accel/common/traversal.h"
 #include "atracer/util/error.h"
 
 namespace atracer {
@@ -34,11 +35,7 @@ std::uint8_t split_axis(const BBox& a, const BBox& b) {
 
 void Sbvh::build(const SceneView& scene, const BuildConfig& config) {
   const std::size_t n = scene.triangle_count();
-  std::vector<PrimRef> refs(n);
-  for (std::size_t i = 0; i < n; ++i) {
-    const Triangle t = scene.triangle(i);
-    refs[i] = {conservative_bounds(t), t.centroid()};
-  }
+  const std::vector<PrimRef> refs = make_prim_refs(scene);
   BinaryTree tree;
   build_binned_sah(refs, config, tree);
   nodes_.clear();
@@ -145,14 +142,7 @@ bool Sbvh::traverse(Ray& ray, Hit* hit, TraversalStats* stats) const {
     if (e.t_near > t_cull) continue;
     ATRACER_COUNT(stats, nodes_visited, 1);
     if (e.ref & QbvhNode::kLeafBit) {
-      ATRACER_COUNT(stats, tris_tested, e.packs * kPackWidth);
-      const std::uint32_t first = e.ref & ~QbvhNode::kLeafBit;
-      if constexpr (AnyHit) {
-        if (tris_.occluded(first, e.packs, lanes, ray)) return true;
-      } else if (tris_.intersect(first, e.packs, lanes, ray, *hit)) {
-        found = true;
-        t_cull = ray.tmax * kCullPad;
-      }
+      if (test_leaf<AnyHit>(tris_, e.ref & ~QbvhNode::kLeafBit, e.packs, lanes, ray, hit, found, t_cull, stats)) return true;
       continue;
     }
     const QbvhNode& q = nodes_[e.ref];
@@ -179,13 +169,6 @@ bool Sbvh::traverse(Ray& ray, Hit* hit, TraversalStats* stats) const {
     // (The nearest-in-order child is on top and popped next.)
   }
   return found;
-}
-
-bool Sbvh::intersect(Ray& ray, Hit& hit, TraversalStats* stats) const { return traverse<false>(ray, &hit, stats); }
-
-bool Sbvh::occluded(const Ray& ray, TraversalStats* stats) const {
-  Ray r = ray;
-  return traverse<true>(r, nullptr, stats);
 }
 
 MemoryStats Sbvh::memory() const {

@@ -8,6 +8,7 @@
 #include <cstdint>
 
 #include "atracer/accel/accel.h"
+#include "atracer/accel/common/traversal.h"
 #include "atracer/accel/bvh/binned_sah.h"
 #include "atracer/accel/common/packed_triangles.h"
 
@@ -28,14 +29,12 @@ struct alignas(64) QbvhNode {
 };
 static_assert(sizeof(QbvhNode) == 128, "the SBVH node is 128 bytes");
 
-class Sbvh final : public Accel {
+class Sbvh final : public TraversalAccel<Sbvh> {
  public:
   static constexpr int kPackWidth = 4;  // 8 measured slower: 9.74 vs 10.38 Mrays/s on dragon
   std::string name() const override { return "sbvh"; }
   void build(const SceneView& scene, const BuildConfig& config) override;
   void refit(const SceneView& scene) override;
-  bool intersect(Ray& ray, Hit& hit, TraversalStats* stats) const override;
-  bool occluded(const Ray& ray, TraversalStats* stats) const override;
   MemoryStats memory() const override;
   std::size_t node_count() const override { return nodes_.size(); }
   std::string describe() const override;
@@ -44,6 +43,7 @@ class Sbvh final : public Accel {
   const PackedTriangles<kPackWidth>& triangles() const { return tris_; }
 
  private:
+  friend class TraversalAccel<Sbvh>;
   template <bool AnyHit>
   bool traverse(Ray& ray, Hit* hit, TraversalStats* stats) const;
 

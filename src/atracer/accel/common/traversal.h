@@ -1,0 +1,53 @@
+#pragma once
+/// \file Pieces every structure's build and traversal share.
+#include <vector>
+
+#include "atracer/accel/accel.h"
+#include "atracer/accel/common/packed_triangles.h"
+#include "atracer/core/prim_ref.h"
+
+namespace atracer {
+
+/// Conservative bounds and centroid of every triangle: the builders' input.
+inline std::vector<PrimRef> make_prim_refs(const SceneView& scene) {
+  std::vector<PrimRef> refs(scene.triangle_count());
+  for (std::size_t i = 0; i < refs.size(); ++i) {
+    const Triangle t = scene.triangle(i);
+    refs[i] = {conservative_bounds(t), t.centroid()};
+  }
+  return refs;
+}
+
+/// Tests a leaf's packs. Any hit: returns true on the first hit. Closest hit:
+/// records a closer hit, sets `found` and tightens `t_cull`; returns false.
+template <bool AnyHit, int W>
+inline bool test_leaf(const PackedTriangles<W>& tris, std::uint32_t first, std::uint32_t packs,
+                      const RayLanes<W>& lanes, Ray& ray, Hit* hit, bool& found, float& t_cull,
+                      TraversalStats* stats) {
+  ATRACER_COUNT(stats, tris_tested, packs * W);
+  if constexpr (AnyHit) {
+    return tris.occluded(first, packs, lanes, ray);
+  } else {
+    if (tris.intersect(first, packs, lanes, ray, *hit)) {
+      found = true;
+      t_cull = ray.tmax * kCullPad;
+    }
+    return false;
+  }
+}
+
+/// Accel whose closest- and any-hit queries are one traversal templated on
+/// AnyHit: Derived provides `template <bool AnyHit> bool traverse(Ray&, Hit*, TraversalStats*) const`.
+template <class Derived>
+class TraversalAccel : public Accel {
+ public:
+  bool intersect(Ray& ray, Hit& hit, TraversalStats* stats) const override {
+    return static_cast<const Derived*>(this)->template traverse<false>(ray, &hit, stats);
+  }
+  bool occluded(const Ray& ray, TraversalStats* stats) const override {
+    Ray r = ray;
+    return static_cast<const Derived*>(this)->template traverse<true>(r, nullptr, stats);
+  }
+};
+
+}  // namespace atracer
