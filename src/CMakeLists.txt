@@ -7,6 +7,8 @@ add_library(atracer_lib STATIC
   atracer/scene/scene.cpp
   atracer/scene/texture.cpp
   atracer/scene/obj_loader.cpp
+  atracer/scene/aff_loader.cpp
+  atracer/scene/spline.cpp
   atracer/scene/procedural.cpp
   atracer/scene/catalog.cpp
   ${CMAKE_CURRENT_BINARY_DIR}/builtin_catalog.cpp

@@ -6,6 +6,7 @@
 #include <nlohmann/json.hpp>
 #include <sstream>
 
+#include "atracer/scene/aff_loader.h"
 #include "atracer/scene/obj_loader.h"
 #include "atracer/scene/procedural.h"
 #include "atracer/util/error.h"
@@ -170,10 +171,12 @@ Scene Catalog::load(const std::string& name, const std::string& scene_root) cons
 }
 
 Scene load_scene_path(const std::string& spec) {
+  const std::string ext = fs::path(spec).extension().string();
+  if (ext == ".aff" || ext == ".AFF") return load_aff(spec);
   const std::vector<std::string> files = expand_frame_files(spec, ".obj");
-  const std::string ext = fs::path(files.front()).extension().string();
-  if (ext == ".obj" || ext == ".OBJ") return load_obj_sequence(files);
-  throw Error(files.front(), 0, "unknown scene format '" + ext + "' (supported: .obj)");
+  const std::string first_ext = fs::path(files.front()).extension().string();
+  if (first_ext == ".obj" || first_ext == ".OBJ") return load_obj_sequence(files);
+  throw Error(files.front(), 0, "unknown scene format '" + first_ext + "' (supported: .obj, .aff)");
 }
 
 Scene select_frames(Scene scene, const FrameRange& range) {

@@ -1,0 +1,54 @@
+#pragma once
+/// \file Affine transforms (3x4 matrices) for transform hierarchies.
+#include <cmath>
+
+#include "atracer/core/vec.h"
+
+namespace atracer {
+
+struct Affine {
+  float m[3][4] = {{1, 0, 0, 0}, {0, 1, 0, 0}, {0, 0, 1, 0}};
+
+  Vec3 point(Vec3 p) const {
+    return {m[0][0] * p.x + m[0][1] * p.y + m[0][2] * p.z + m[0][3],
+            m[1][0] * p.x + m[1][1] * p.y + m[1][2] * p.z + m[1][3],
+            m[2][0] * p.x + m[2][1] * p.y + m[2][2] * p.z + m[2][3]};
+  }
+  Vec3 vector(Vec3 v) const {
+    return {m[0][0] * v.x + m[0][1] * v.y + m[0][2] * v.z, m[1][0] * v.x + m[1][1] * v.y + m[1][2] * v.z,
+            m[2][0] * v.x + m[2][1] * v.y + m[2][2] * v.z};
+  }
+  /// this * o (apply o first).
+  Affine operator*(const Affine& o) const {
+    Affine r;
+    for (int i = 0; i < 3; ++i)
+      for (int j = 0; j < 4; ++j) {
+        r.m[i][j] = m[i][0] * o.m[0][j] + m[i][1] * o.m[1][j] + m[i][2] * o.m[2][j] + (j == 3 ? m[i][3] : 0.0f);
+      }
+    return r;
+  }
+  static Affine translate(Vec3 t) { Affine a; a.m[0][3] = t.x; a.m[1][3] = t.y; a.m[2][3] = t.z; return a; }
+  static Affine scale(Vec3 s) { Affine a; a.m[0][0] = s.x; a.m[1][1] = s.y; a.m[2][2] = s.z; return a; }
+  /// Rotation by angle (radians) about axis (any length; zero axis: identity).
+  static Affine rotate(Vec3 axis, float angle) {
+    Affine a;
+    const float l = length(axis);
+    if (!(l > 0)) return a;
+    const Vec3 u = axis / l;
+    const float c = std::cos(angle), s = std::sin(angle), t = 1 - c;
+    a.m[0][0] = t * u.x * u.x + c;       a.m[0][1] = t * u.x * u.y - s * u.z; a.m[0][2] = t * u.x * u.z + s * u.y;
+    a.m[1][0] = t * u.x * u.y + s * u.z; a.m[1][1] = t * u.y * u.y + c;       a.m[1][2] = t * u.y * u.z - s * u.x;
+    a.m[2][0] = t * u.x * u.z - s * u.y; a.m[2][1] = t * u.y * u.z + s * u.x; a.m[2][2] = t * u.z * u.z + c;
+    return a;
+  }
+  /// Rotation from a unit quaternion (w, x, y, z).
+  static Affine from_quaternion(float w, float x, float y, float z) {
+    Affine a;
+    a.m[0][0] = 1 - 2 * (y * y + z * z); a.m[0][1] = 2 * (x * y - w * z);     a.m[0][2] = 2 * (x * z + w * y);
+    a.m[1][0] = 2 * (x * y + w * z);     a.m[1][1] = 1 - 2 * (x * x + z * z); a.m[1][2] = 2 * (y * z - w * x);
+    a.m[2][0] = 2 * (x * z - w * y);     a.m[2][1] = 2 * (y * z + w * x);     a.m[2][2] = 1 - 2 * (x * x + y * y);
+    return a;
+  }
+};
+
+}  // namespace atracer

@@ -1,0 +1,520 @@
+#include "atracer/scene/aff_loader.h"
+
+#include <cmath>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <sstream>
+
+#include "atracer/core/affine.h"
+#include "atracer/scene/spline.h"
+#include "atracer/util/error.h"
+
+namespace fs = std::filesystem;
+
+namespace atracer {
+
+float aff_frame_time(float start, float end, std::size_t frames, std::size_t frame) {
+  if (frames <= 1) return start;
+  return start + (end - start) * static_cast<float>(frame) / static_cast<float>(frames - 1);
+}
+
+namespace {
+
+constexpr float kDegrees = 3.14159265358979f / 180.0f;
+constexpr int kMaxIncludeDepth = 32;
+constexpr int kMaxBlockDepth = 256;
+
+class Lexer {
+ public:
+  explicit Lexer(std::string path) : path_(std::move(path)) {
+    std::ifstream in(path_, std::ios::binary);
+    if (!in) throw Error(path_, 0, "cannot open file");
+    std::ostringstream ss;
+    ss << in.rdbuf();
+    text_ = ss.str();
+  }
+  const std::string& path() const { return path_; }
+  std::size_t line() const { return token_line_; }
+  std::size_t remaining() const { return text_.size() - pos_; }
+
+  /// Next token, or false at the end of the file. Comments (# or %) run to the end of the line.
+  bool next(std::string& tok) {
+    for (;;) {
+      while (pos_ < text_.size() && std::isspace(static_cast<unsigned char>(text_[pos_]))) {
+        if (text_[pos_] == '\n') ++line_;
+        ++pos_;
+      }
+      if (pos_ >= text_.size()) { token_line_ = line_; return false; }
+      if (text_[pos_] == '#' || text_[pos_] == '%') {
+        while (pos_ < text_.size() && text_[pos_] != '\n') ++pos_;
+        continue;
+      }
+      break;
+    }
+    token_line_ = line_;
+    if (text_[pos_] == '{' || text_[pos_] == '}') { tok.assign(1, text_[pos_++]); return true; }
+    const std::size_t b = pos_;
+    while (pos_ < text_.size() && !std::isspace(static_cast<unsigned char>(text_[pos_])) && text_[pos_] != '{' &&
+           text_[pos_] != '}' && text_[pos_] != '#' && text_[pos_] != '%')
+      ++pos_;
+    tok.assign(text_, b, pos_ - b);
+    return true;
+  }
+  bool peek(std::string& tok) {
+    const std::size_t p = pos_, l = line_, tl = token_line_;
+    const bool ok = next(tok);
+    pos_ = p; line_ = l; token_line_ = tl;
+    return ok;
+  }
+  [[noreturn]] void fail(const std::string& what) const { throw Error(path_, token_line_, what); }
+
+  std::string word(const char* what) {
+    std::string t;
+    if (!next(t)) fail(std::string("unexpected end of file: expected ") + what);
+    return t;
+  }
+  float number(const char* what) {
+    const std::string t = word(what);
+    char* end = nullptr;
+    const float v = std::strtof(t.c_str(), &end);
+    if (end == t.c_str() || *end != '\0') fail(std::string("expected ") + what + ", got '" + t + "'");
+    if (!std::isfinite(v)) fail(std::string(what) + " '" + t + "' is not finite");
+    return v;
+  }
+  Vec3 vec3(const char* what) { const float x = number(what), y = number(what), z = number(what); return {x, y, z}; }
+  long integer(const char* what) {
+    const std::string t = word(what);
+    char* end = nullptr;
+    const long v = std::strtol(t.c_str(), &end, 10);
+    if (end == t.c_str() || *end != '\0') fail(std::string("expected ") + what + " (a whole number), got '" + t + "'");
+    return v;
+  }
+  /// A count of items of at least `min_chars` characters each: bounded by what the file could still hold.
+  std::size_t count(const char* what, std::size_t min_chars) {
+    const long n = integer(what);
+    if (n < 0) fail(std::string(what) + " must not be negative, got " + std::to_string(n));
+    if (static_cast<std::size_t>(n) * min_chars > remaining() + 1)
+      fail(std::string(what) + " " + std::to_string(n) + " is larger than the rest of the file could hold");
+    return static_cast<std::size_t>(n);
+  }
+  void expect(const char* tok) {
+    const std::string t = word(tok);
+    if (t != tok) fail(std::string("expected '") + tok + "', got '" + t + "'");
+  }
+  bool next_is_number() {
+    std::string t;
+    if (!peek(t)) return false;
+    char* end = nullptr;
+    std::strtof(t.c_str(), &end);
+    return end != t.c_str() && *end == '\0';
+  }
+
+ private:
+  std::string path_, text_;
+  std::size_t pos_ = 0, line_ = 1, token_line_ = 1;
+};
+
+/// A keyframed transform: T(t) R(t) S(t), each track optional.
+struct Animation {
+  KbSpline<3> transl, scale;
+  KbSpline<4> rot;  ///< Unit quaternions (w, x, y, z), sign-aligned key to key.
+  Affine at(float t) const {
+    Affine m;
+    if (!transl.empty()) { const auto v = transl.evaluate(t); m = m * Affine::translate({v[0], v[1], v[2]}); }
+    if (!rot.empty()) {
+      auto q = rot.evaluate(t);
+      const float l = std::sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]);
+      if (l > 0) m = m * Affine::from_quaternion(q[0] / l, q[1] / l, q[2] / l, q[3] / l);
+    }
+    if (!scale.empty()) { const auto v = scale.evaluate(t); m = m * Affine::scale({v[0], v[1], v[2]}); }
+    return m;
+  }
+};
+
+struct Node {
+  int parent = -1;
+  Affine local;                 ///< Static part (xs), identity for animated nodes.
+  std::string animation;        ///< x NAME: keyframes NAME.
+  const Animation* anim = nullptr;
+  std::vector<std::pair<std::uint32_t, std::uint32_t>> ranges;  ///< Object-space vertex ranges [b, e).
+};
+
+class AffFrames final : public FrameSource {
+ public:
+  AffFrames(std::vector<Vec3> object, std::vector<Node> nodes, std::shared_ptr<const std::map<std::string, Animation>> anims,
+            float start, float end, std::size_t frames)
+      : object_(std::move(object)), nodes_(std::move(nodes)), anims_(std::move(anims)), start_(start), end_(end), frames_(frames) {}
+  std::size_t frame_count() const override { return frames_; }
+  void positions(std::size_t frame, std::vector<Vec3>& out) const override {
+    const float t = aff_frame_time(start_, end_, frames_, frame);
+    out.resize(object_.size());
+    std::vector<Affine> world(nodes_.size());
+    for (std::size_t k = 0; k < nodes_.size(); ++k) {
+      const Node& n = nodes_[k];
+      const Affine local = n.anim ? n.anim->at(t) : n.local;
+      world[k] = n.parent < 0 ? local : world[static_cast<std::size_t>(n.parent)] * local;
+      for (const auto& [b, e] : n.ranges)
+        for (std::uint32_t v = b; v < e; ++v) out[v] = world[k].point(object_[v]);
+    }
+  }
+
+ private:
+  std::vector<Vec3> object_;
+  std::vector<Node> nodes_;
+  std::shared_ptr<const std::map<std::string, Animation>> anims_;  // nodes point into it
+  float start_, end_;
+  std::size_t frames_;
+};
+
+class AffParser {
+ public:
+  explicit AffParser(Scene& scene) : scene_(scene) {
+    scene_.materials.emplace_back();
+    scene_.texcoords.push_back({0, 0});  // index 0: the coordinate of untextured triangles
+    nodes_.emplace_back();
+  }
+
+  void parse_file(const std::string& path, const Lexer* from) {
+    const std::string key = fs::weakly_canonical(path).string();
+    for (const auto& open : include_stack_)
+      if (open == key) from->fail("include cycle: '" + path + "' includes itself (directly or through others)");
+    if (include_stack_.size() >= kMaxIncludeDepth) from->fail("includes nested deeper than " + std::to_string(kMaxIncludeDepth));
+    if (from && !fs::exists(path)) from->fail("included file '" + path + "' does not exist");
+    include_stack_.push_back(key);
+    Lexer lex(path);
+    statements(lex, false, 0);
+    include_stack_.pop_back();
+  }
+
+  Scene finish() {
+    auto anims = std::make_shared<std::map<std::string, Animation>>(std::move(anims_));
+    for (Node& n : nodes_) {
+      if (n.animation.empty()) continue;
+      const auto it = anims->find(n.animation);
+      if (it == anims->end()) {  // BART's robots have such transforms: they stand still
+        scene_.warnings.push_back(scene_.name + ": transform 'x " + n.animation + "' has no keyframes 'k " + n.animation +
+                                  "'; it stays the identity");
+        continue;
+      }
+      n.anim = &it->second;
+    }
+    const std::size_t frames = frames_ > 0 ? frames_ : 1;
+    if (const auto cam = anims->find("camera"); cam != anims->end()) {
+      for (std::size_t f = 0; f < frames; ++f) {
+        const Affine m = cam->second.at(aff_frame_time(start_, end_, frames, f));
+        Camera c = scene_.camera;
+        c.eye = m.point({0, 0, 0});
+        c.look_at = c.eye + m.vector({0, 0, -1});
+        c.up = m.vector({0, 1, 0});
+        scene_.frame_cameras.push_back(c);
+      }
+    }
+    scene_.vertex_count = object_.size();
+    scene_.frames = std::make_shared<AffFrames>(std::move(object_), std::move(nodes_), anims, start_, end_, frames);
+    return std::move(scene_);
+  }
+
+ private:
+  void statements(Lexer& lex, bool in_block, std::size_t open_line) {
+    const std::uint32_t saved_material = material_;
+    std::string tok;
+    for (;;) {
+      if (!lex.next(tok)) {
+        if (in_block) throw Error(lex.path(), lex.line(), "missing '}' for the block opened at line " + std::to_string(open_line));
+        return;
+      }
+      if (tok == "}") {
+        if (!in_block) lex.fail("'}' without a matching '{'");
+        material_ = saved_material;
+        return;
+      }
+      statement(lex, tok);
+    }
+  }
+
+  void block(Lexer& lex) {
+    lex.expect("{");
+    if (++block_depth_ > kMaxBlockDepth) lex.fail("blocks nested deeper than " + std::to_string(kMaxBlockDepth));
+    statements(lex, true, lex.line());
+    --block_depth_;
+  }
+
+  void statement(Lexer& lex, const std::string& kw) {
+    if (kw == "v") return view(lex);
+    if (kw == "b" || kw == "am") { lex.vec3("a colour"); return; }
+    if (kw == "l") {
+      const Vec3 p = lex.vec3("a light position");
+      Vec3 c{1, 1, 1};
+      if (lex.next_is_number()) c = lex.vec3("a light colour");
+      if (!scene_.has_light) { scene_.light.position = p; scene_.has_light = true; }
+      ++lights_;
+      return;
+    }
+    if (kw == "f") {
+      Material m;
+      const Vec3 rgb = lex.vec3("a colour");
+      const float kd = lex.number("Kd"), ks = lex.number("Ks"), shine = lex.number("a Phong exponent");
+      const float t = lex.number("a transmittance"), ior = lex.number("an index of refraction");
+      m.name = "f@" + lex.path() + ":" + std::to_string(lex.line());
+      m.diffuse = rgb * kd; m.specular = Vec3{ks, ks, ks}; m.shininess = shine; m.opacity = 1 - t; m.ior = ior;
+      return add_material(m);
+    }
+    if (kw == "fm") {
+      Material m;
+      lex.vec3("an ambient colour");
+      m.diffuse = lex.vec3("a diffuse colour");
+      m.specular = lex.vec3("a specular colour");
+      m.shininess = lex.number("a Phong exponent");
+      m.opacity = 1 - lex.number("a transmittance");
+      m.ior = lex.number("an index of refraction");
+      m.name = "fm@" + lex.path() + ":" + std::to_string(lex.line());
+      return add_material(m);
+    }
+    if (kw == "p") return polygon(lex, false);
+    if (kw == "pp") return polygon(lex, true);
+    if (kw == "m") return mesh(lex);
+    if (kw == "xs") {
+      const Vec3 s = lex.vec3("a scale"), axis = lex.vec3("a rotation axis");
+      const float angle = lex.number("a rotation angle");
+      const Vec3 t = lex.vec3("a translation");
+      return with_node(lex, Affine::translate(t) * Affine::rotate(axis, angle * kDegrees) * Affine::scale(s), "");
+    }
+    if (kw == "x") {
+      const std::string name = lex.word("the name of an animated transform");
+      if (name == "{") lex.fail("expected the name of an animated transform before '{'");
+      return with_node(lex, Affine{}, name);
+    }
+    if (kw == "i") {
+      lex.integer("an include detail level");
+      const std::string file = lex.word("an include file name");
+      return parse_file((fs::path(lex.path()).parent_path() / file).string(), &lex);
+    }
+    if (kw == "a") {
+      start_ = lex.number("the animation start time");
+      end_ = lex.number("the animation end time");
+      const long frames = lex.integer("the number of frames");
+      if (frames < 1 || frames > 1000000) lex.fail("the number of frames must be in [1, 1000000], got " + std::to_string(frames));
+      frames_ = static_cast<std::size_t>(frames);
+      return;
+    }
+    if (kw == "k") return keyframes(lex);
+    if (kw == "s" || kw == "c" || kw == "tpa" || kw == "tpp" || kw == "tp" || kw == "pl")
+      lex.fail("primitive '" + kw + "' is not supported (no BART scene atracer loads uses it)");
+    lex.fail("unknown keyword '" + kw + "'");
+  }
+
+  void view(Lexer& lex) {
+    std::string t;
+    while (lex.peek(t)) {
+      if (t == "from") { lex.next(t); scene_.camera.eye = lex.vec3("the eye position"); }
+      else if (t == "at") { lex.next(t); scene_.camera.look_at = lex.vec3("the look-at point"); }
+      else if (t == "up") { lex.next(t); scene_.camera.up = lex.vec3("the up vector"); }
+      else if (t == "angle") { lex.next(t); scene_.camera.fov_y = lex.number("the field of view"); }
+      else if (t == "hither") { lex.next(t); lex.number("the hither distance"); }
+      else if (t == "resolution") { lex.next(t); lex.integer("the x resolution"); lex.integer("the y resolution"); }
+      else break;
+    }
+    scene_.has_camera = true;
+  }
+
+  void add_material(const Material& m) {
+    scene_.materials.push_back(m);
+    material_ = static_cast<std::uint32_t>(scene_.materials.size() - 1);
+  }
+
+  void with_node(Lexer& lex, const Affine& local, const std::string& animation) {
+    Node n;
+    n.parent = current_;
+    n.local = local;
+    n.animation = animation;
+    nodes_.push_back(std::move(n));
+    const int saved = current_;
+    current_ = static_cast<int>(nodes_.size() - 1);
+    block(lex);
+    current_ = saved;
+  }
+
+  /// Appends vertices to the current node; returns the index of the first.
+  std::uint32_t add_vertices(const std::vector<Vec3>& v) {
+    const auto base = static_cast<std::uint32_t>(object_.size());
+    object_.insert(object_.end(), v.begin(), v.end());
+    auto& ranges = nodes_[static_cast<std::size_t>(current_)].ranges;
+    const auto end = static_cast<std::uint32_t>(object_.size());
+    if (!ranges.empty() && ranges.back().second == base) ranges.back().second = end;
+    else ranges.emplace_back(base, end);
+    return base;
+  }
+
+  void add_triangle(std::uint32_t a, std::uint32_t b, std::uint32_t c, std::uint32_t material, const std::uint32_t* uv) {
+    scene_.indices.insert(scene_.indices.end(), {a, b, c});
+    scene_.material_ids.push_back(material);
+    for (int k = 0; k < 3; ++k) scene_.texcoord_indices.push_back(uv ? uv[k] : 0u);
+  }
+
+  void polygon(Lexer& lex, bool with_normals) {
+    const std::size_t n = lex.count("the number of polygon vertices", with_normals ? 12 : 6);
+    if (n < 3) lex.fail("a polygon needs at least 3 vertices, got " + std::to_string(n));
+    std::vector<Vec3> v(n);
+    for (std::size_t i = 0; i < n; ++i) {
+      v[i] = lex.vec3("a polygon vertex");
+      if (with_normals) lex.vec3("a vertex normal");
+    }
+    const std::uint32_t base = add_vertices(v);
+    for (std::uint32_t k = 1; k + 1 < n; ++k) add_triangle(base, base + k, base + k + 1, material_, nullptr);
+  }
+
+  void mesh(Lexer& lex) {
+    std::vector<Vec3> verts;
+    std::size_t normals = 0, uvs = 0, uv_base = 0;
+    bool have_vertices = false, have_triangles = false;
+    std::uint32_t material = material_;
+    std::string t;
+    while (lex.peek(t) && (t == "vertices" || t == "normals" || t == "texturecoords" || t == "triangles")) {
+      lex.next(t);
+      if (t == "vertices") {
+        verts.resize(lex.count("the number of vertices", 6));
+        for (Vec3& v : verts) v = lex.vec3("a mesh vertex");
+        have_vertices = true;
+      } else if (t == "normals") {
+        normals = lex.count("the number of normals", 6);
+        for (std::size_t i = 0; i < normals; ++i) lex.vec3("a mesh normal");
+      } else if (t == "texturecoords") {
+        uvs = lex.count("the number of texture coordinates", 4);
+        const std::string texture = lex.word("a texture file name");
+        uv_base = scene_.texcoords.size();
+        for (std::size_t i = 0; i < uvs; ++i) {
+          const float u = lex.number("a texture coordinate"), v = lex.number("a texture coordinate");
+          scene_.texcoords.push_back({u, v});
+        }
+        material = textured(lex, material_, texture);
+      } else {
+        if (!have_vertices) lex.fail("mesh triangles before its vertices");
+        const std::size_t n = lex.count("the number of triangles", 6);
+        const std::uint32_t base = add_vertices(verts);
+        for (std::size_t i = 0; i < n; ++i) {
+          std::uint32_t v[3], uv[3];
+          for (std::uint32_t& x : v) x = index(lex, verts.size(), "a vertex index");
+          if (normals) for (int k = 0; k < 3; ++k) index(lex, normals, "a normal index");
+          if (uvs) for (std::uint32_t& x : uv) x = static_cast<std::uint32_t>(uv_base) + index(lex, uvs, "a texture-coordinate index");
+          add_triangle(base + v[0], base + v[1], base + v[2], material, uvs ? uv : nullptr);
+        }
+        have_triangles = true;
+      }
+    }
+    if (!have_vertices || !have_triangles) lex.fail("a mesh needs 'vertices' and 'triangles'");
+  }
+
+  static std::uint32_t index(Lexer& lex, std::size_t limit, const char* what) {
+    const long i = lex.integer(what);
+    if (i < 0 || static_cast<std::size_t>(i) >= limit)
+      lex.fail(std::string(what) + " " + std::to_string(i) + " is out of range (the mesh has " + std::to_string(limit) + ")");
+    return static_cast<std::uint32_t>(i);
+  }
+
+  /// The current material with a texture, loaded once per file; a missing or bad texture is a warning.
+  std::uint32_t textured(Lexer& lex, std::uint32_t material, const std::string& name) {
+    const auto key = std::make_pair(material, name);
+    if (const auto it = textured_.find(key); it != textured_.end()) return it->second;
+    std::shared_ptr<const Texture> tex;
+    if (const auto it = textures_.find(name); it != textures_.end()) {
+      tex = it->second;
+    } else {
+      const fs::path dir = fs::path(lex.path()).parent_path();
+      std::string found;
+      for (const fs::path& p : {dir / name, dir / ".." / "TextureFiles" / name, dir / "TextureFiles" / name})
+        if (fs::exists(p)) { found = p.string(); break; }
+      try {
+        if (found.empty()) throw Error(name, 0, "not found next to the scene or in TextureFiles/");
+        tex = std::make_shared<const Texture>(Texture::load(found));
+      } catch (const Error& e) {
+        scene_.warnings.push_back(lex.path() + ":" + std::to_string(lex.line()) + ": texture '" + name +
+                                  "' not loaded (" + e.what() + "); using the material's colour");
+      }
+      textures_[name] = tex;
+    }
+    if (!tex) return textured_[key] = material;
+    Material m = scene_.materials[material];
+    m.diffuse_map = tex;
+    m.name += " + " + name;
+    scene_.materials.push_back(m);
+    return textured_[key] = static_cast<std::uint32_t>(scene_.materials.size() - 1);
+  }
+
+  void keyframes(Lexer& lex) {
+    const std::string name = lex.word("the name of a keyframe block");
+    lex.expect("{");
+    Animation& anim = anims_[name];
+    std::string t;
+    for (;;) {
+      if (!lex.next(t)) lex.fail("missing '}' for keyframes '" + name + "'");
+      if (t == "}") return;
+      const std::string what = lex.path() + ":" + std::to_string(lex.line()) + ": " + t + " keys of '" + name + "'";
+      if (t == "transl" || t == "scale") {
+        const std::size_t n = lex.count("the number of keys", 14);
+        std::vector<KbKey<3>> keys(n);
+        for (auto& k : keys) {
+          k.time = lex.number("a key time");
+          for (float& c : k.value) c = lex.number("a key value");
+          k.tension = lex.number("a tension"); k.continuity = lex.number("a continuity"); k.bias = lex.number("a bias");
+        }
+        (t == "transl" ? anim.transl : anim.scale) = KbSpline<3>(std::move(keys), what);
+        if ((t == "transl" ? anim.transl : anim.scale).out_of_order()) warn_order(what);
+      } else if (t == "rot") {
+        const std::size_t n = lex.count("the number of keys", 16);
+        std::vector<KbKey<4>> keys(n);
+        for (std::size_t i = 0; i < n; ++i) {
+          KbKey<4>& k = keys[i];
+          k.time = lex.number("a key time");
+          const Vec3 axis = lex.vec3("a rotation axis");
+          const float angle = lex.number("a rotation angle") * kDegrees;
+          const float l = length(axis);
+          const Vec3 u = l > 0 ? axis / l : Vec3{0, 1, 0};
+          k.value = {std::cos(angle / 2), u.x * std::sin(angle / 2), u.y * std::sin(angle / 2), u.z * std::sin(angle / 2)};
+          if (i > 0) {  // keep neighbouring quaternions in one hemisphere so the spline takes the short way
+            const auto& p = keys[i - 1].value;
+            if (p[0] * k.value[0] + p[1] * k.value[1] + p[2] * k.value[2] + p[3] * k.value[3] < 0)
+              for (float& c : k.value) c = -c;
+          }
+          k.tension = lex.number("a tension"); k.continuity = lex.number("a continuity"); k.bias = lex.number("a bias");
+        }
+        anim.rot = KbSpline<4>(std::move(keys), what);
+        if (anim.rot.out_of_order()) warn_order(what);
+      } else {
+        lex.fail("expected 'transl', 'rot', 'scale' or '}' in keyframes '" + name + "', got '" + t + "'");
+      }
+    }
+  }
+
+  void warn_order(const std::string& what) {
+    scene_.warnings.push_back(what + ": key times go backwards; each time uses the first segment that contains it");
+  }
+
+  Scene& scene_;
+  std::vector<Vec3> object_;
+  std::vector<Node> nodes_;
+  std::map<std::string, Animation> anims_;
+  std::map<std::string, std::shared_ptr<const Texture>> textures_;
+  std::map<std::pair<std::uint32_t, std::string>, std::uint32_t> textured_;
+  std::vector<std::string> include_stack_;
+  int current_ = 0, block_depth_ = 0;
+  std::uint32_t material_ = 0;
+  std::size_t lights_ = 0, frames_ = 0;
+  float start_ = 0, end_ = 0;
+};
+
+}  // namespace
+
+Scene load_aff(const std::string& path) {
+  Scene scene;
+  scene.name = path;
+  if (!fs::exists(path)) throw Error(path, 0, "no such file");
+  AffParser parser(scene);
+  parser.parse_file(path, nullptr);
+  Scene out = parser.finish();
+  out.validate();
+  return out;
+}
+
+}  // namespace atracer
