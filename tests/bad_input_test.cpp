@@ -134,5 +134,19 @@ TEST(BadTexture, NotAnImage) {
   expect_error([&] { Texture::load(dir + "/t.png"); }, {"t.png", "cannot read image"});
 }
 
+TEST(BadTexture, TruncatedBinaryPpmIsAnErrorNotGarbage) {
+  // Debian's stb_image returns garbage pixels for this file without our size check.
+  const std::string dir = temp_dir("tex_ppm");
+  write_text(dir + "/t.ppm", "P6\n# a comment\n4 4\n255\nshort");
+  expect_error([&] { Texture::load(dir + "/t.ppm"); }, {"t.ppm", "truncated PNM", "48 bytes"});
+  std::string full = "P6\n2 1\n255\n";
+  full += std::string("\xff\x00\x00\x00\xff\x00", 6);
+  write_text(dir + "/ok.ppm", full);
+  const Texture t = Texture::load(dir + "/ok.ppm");
+  EXPECT_EQ(t.width(), 2);
+  EXPECT_FLOAT_EQ(t.texel(0, 0).x, 1.0f);
+  EXPECT_FLOAT_EQ(t.texel(1, 0).y, 1.0f);
+}
+
 }  // namespace
 }  // namespace atracer::test

@@ -1,6 +1,9 @@
 #include "atracer/scene/texture.h"
 
+#include <algorithm>
+#include <cctype>
 #include <cmath>
+#include <cstdio>
 #include <memory>
 
 #include "atracer/util/error.h"
@@ -14,7 +17,44 @@ Texture::Texture(int width, int height, std::vector<Vec3> texels)
     throw Error("texture: size does not match its texel count");
 }
 
+namespace {
+
+/// Debian's stb_image accepts a binary PPM/PGM whose pixel data is cut short
+/// and returns garbage: check the size against the header first.
+void check_binary_pnm(const std::string& path) {
+  std::FILE* f = std::fopen(path.c_str(), "rb");
+  if (!f) throw Error(path, 0, "cannot open file");
+  char magic[2] = {0, 0};
+  const bool pnm = std::fread(magic, 1, 2, f) == 2 && magic[0] == 'P' && (magic[1] == '5' || magic[1] == '6');
+  long values[3] = {0, 0, 0};
+  bool ok = true;
+  for (int k = 0; pnm && k < 3 && ok; ++k) {
+    int c = std::fgetc(f);
+    for (;;) {  // whitespace and comments
+      while (c != EOF && std::isspace(c)) c = std::fgetc(f);
+      if (c != '#') break;
+      while (c != EOF && c != '\n') c = std::fgetc(f);
+    }
+    if (c == EOF || !std::isdigit(c)) { ok = false; break; }
+    while (c != EOF && std::isdigit(c)) { values[k] = values[k] * 10 + (c - '0'); if (values[k] > 1000000) ok = false; c = std::fgetc(f); }
+  }
+  const long data_start = std::ftell(f);
+  std::fseek(f, 0, SEEK_END);
+  const long size = std::ftell(f);
+  std::fclose(f);
+  if (!pnm) return;
+  if (!ok) throw Error(path, 0, "bad PNM header");
+  const long channels = magic[1] == '6' ? 3 : 1, bytes = values[2] > 255 ? 2 : 1;
+  const long need = values[0] * values[1] * channels * bytes;
+  if (size - data_start < need)
+    throw Error(path, 0, "truncated PNM: the header promises " + std::to_string(need) + " bytes of pixels, the file has " +
+                             std::to_string(std::max(0L, size - data_start)));
+}
+
+}  // namespace
+
 Texture Texture::load(const std::string& path) {
+  check_binary_pnm(path);
   int w = 0, h = 0, n = 0;
   std::unique_ptr<unsigned char, void (*)(void*)> data(stbi_load(path.c_str(), &w, &h, &n, 3), stbi_image_free);
   if (!data) throw Error(path, 0, std::string("cannot read image: ") + stbi_failure_reason());

@@ -1,0 +1,264 @@
+// BART AFF: the real scenes' counts over all frames, Kochanek-Bartels splines,
+// transform hierarchies against hand-computed positions, and bad input.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <functional>
+
+#include "atracer/scene/aff_loader.h"
+#include "atracer/scene/catalog.h"
+#include "atracer/scene/spline.h"
+#include "test_util.h"
+
+namespace atracer::test {
+namespace {
+
+void expect_error(const std::function<void()>& fn, const std::vector<std::string>& fragments) {
+  try {
+    fn();
+    ADD_FAILURE() << "no error thrown";
+  } catch (const Error& e) {
+    for (const auto& f : fragments) EXPECT_NE(std::string(e.what()).find(f), std::string::npos) << "'" << f << "' not in: " << e.what();
+  }
+}
+
+std::string aff(const std::string& dir, const std::string& name, const std::string& text) {
+  const std::string path = dir + "/" + name;
+  write_text(path, text);
+  return path;
+}
+
+void check_all_frames(const Scene& s, std::size_t triangles) {
+  EXPECT_EQ(s.triangle_count(), triangles);
+  ASSERT_EQ(s.frame_count(), 800u);
+  ASSERT_EQ(s.frame_cameras.size(), 800u) << "the camera is animated";
+  std::vector<Vec3> p, first;
+  s.frames->positions(0, first);
+  bool moved = false;
+  for (std::size_t f = 0; f < s.frame_count(); ++f) {
+    s.frames->positions(f, p);
+    ASSERT_EQ(p.size(), s.vertex_count) << "frame " << f;
+    for (const Vec3& v : p) ASSERT_TRUE(is_finite(v)) << "frame " << f;
+    moved = moved || p != first;
+  }
+  EXPECT_TRUE(moved) << "something moves";
+  EXPECT_EQ(s.triangle_count(), triangles) << "topology is fixed";
+  EXPECT_NE(s.frame_cameras[0].eye, s.frame_cameras[400].eye);
+}
+
+TEST(BartScenes, KitchenHas110561TrianglesInEveryOne800Frames) {
+  ATRACER_REQUIRE_SHARED_SCENES();
+  const Scene s = load_aff(shared_scenes() + "/bart-kitchen/aff/kitchen.aff");
+  check_all_frames(s, 110561);
+  std::size_t textured = 0;
+  for (const Material& m : s.materials) textured += m.diffuse_map ? 1 : 0;
+  EXPECT_GE(textured, 5u) << "floor, wood, marble, garden ... textures load";
+}
+
+TEST(BartScenes, RobotsHas71708TrianglesInEveryOne800Frames) {
+  ATRACER_REQUIRE_SHARED_SCENES();
+  const Scene s = load_aff(shared_scenes() + "/bart-robots/aff/Robot.aff");
+  check_all_frames(s, 71708);
+}
+
+TEST(BartScenes, CatalogNamesThem) {
+  ATRACER_REQUIRE_SHARED_SCENES();
+  EXPECT_EQ(Catalog::builtin().load("kitchen", shared_scenes()).triangle_count(), 110561u);
+  EXPECT_EQ(Catalog::builtin().load("robots", shared_scenes()).triangle_count(), 71708u);
+}
+
+std::vector<KbKey<3>> keys_1d(std::initializer_list<std::pair<float, float>> tv, float tension, float continuity, float bias) {
+  std::vector<KbKey<3>> k;
+  for (const auto& [t, v] : tv) k.push_back({t, {v, 2 * v, -v}, tension, continuity, bias});
+  return k;
+}
+
+TEST(KbSpline, PassesThroughItsInnerKeys) {
+  const KbSpline<3> s(keys_1d({{-1, 5}, {0, 0}, {1, 1}, {2.5f, 3}, {3, -2}, {4, 0}}, 0.3f, -0.2f, 0.4f), "test");
+  for (std::size_t i = 1; i + 1 < s.keys().size(); ++i) {
+    const auto v = s.evaluate(s.keys()[i].time);
+    EXPECT_NEAR(v[0], s.keys()[i].value[0], 1e-6f) << "key " << i;
+    EXPECT_NEAR(v[1], s.keys()[i].value[1], 1e-6f);
+  }
+  // Clamped outside [t_1, t_{n-2}].
+  EXPECT_EQ(s.evaluate(-5)[0], 0.0f);
+  EXPECT_EQ(s.evaluate(10)[0], -2.0f);
+}
+
+TEST(KbSpline, TangentsFollowTheKochanekBartelsFormula) {
+  const float T = 0.5f, C = -0.5f, B = 0.25f;
+  const KbSpline<3> s(keys_1d({{0, 0}, {1, 1}, {2, 3}, {3, 4}}, T, C, B), "test");
+  // Key 1: P0 = 0, P1 = 1, P2 = 3.
+  const float out = (1 - T) * (1 + C) * (1 + B) / 2 * (1 - 0) + (1 - T) * (1 - C) * (1 - B) / 2 * (3 - 1);
+  const float in = (1 - T) * (1 - C) * (1 + B) / 2 * (1 - 0) + (1 - T) * (1 + C) * (1 - B) / 2 * (3 - 1);
+  EXPECT_NEAR(s.outgoing_tangent(1)[0], out, 1e-6f);
+  EXPECT_NEAR(s.incoming_tangent(1)[0], in, 1e-6f);
+  EXPECT_NEAR(out, 0.71875f, 1e-6f);
+  // With even spacing the curve leaves key 1 with slope `out` and reaches key 2 with the incoming tangent there.
+  // Second-order one-sided differences: the curve may have a kink at a key.
+  const float h = 1e-2f;
+  auto f = [&](float t) { return s.evaluate(t)[0]; };
+  EXPECT_NEAR((-3 * f(1) + 4 * f(1 + h) - f(1 + 2 * h)) / (2 * h), out, 1e-3f);
+  const float in2 = (1 - T) * (1 - C) * (1 + B) / 2 * (3 - 1) + (1 - T) * (1 + C) * (1 - B) / 2 * (4 - 3);
+  EXPECT_NEAR((3 * f(2) - 4 * f(2 - h) + f(2 - 2 * h)) / (2 * h), in2, 1e-3f);
+  // Tension 1 gives zero tangents.
+  const KbSpline<3> tight(keys_1d({{0, 0}, {1, 1}, {2, 3}, {3, 4}}, 1, 0, 0), "test");
+  EXPECT_EQ(tight.outgoing_tangent(1)[0], 0.0f);
+}
+
+TEST(KbSpline, NeedsFourKeys) {
+  expect_error([] { KbSpline<3>(keys_1d({{0, 1}}, 0, 0, 0), "track x"); }, {"track x", "at least 4 keys", "got 1"});
+}
+
+TEST(Aff, HierarchyMatchesHandComputedPositions) {
+  const std::string dir = temp_dir("aff_hier");
+  // Parent: scale 2, rotate 90 degrees about z, translate (1, 0, 0). Child: animated translation.
+  const std::string path = aff(dir, "s.aff", R"(
+v
+from 0 0 10
+at 0 0 0
+up 0 1 0
+angle 45
+hither 0.1
+resolution 64 64
+l 0 10 10
+a 0 2 3
+xs 2 2 2  0 0 1 90  1 0 0
+{
+  p 3
+  1 0 0
+  0 1 0
+  0 0 1
+  x mover
+  {
+    p 3
+    0 0 0
+    1 0 0
+    0 1 0
+  }
+}
+k mover
+{
+  transl 4
+  -1  0 0 0  0 0 0
+   0  0 0 0  0 0 0
+   2  0 0 3  0 0 0
+   3  0 0 3  0 0 0
+}
+)");
+  const Scene s = load_aff(path);
+  ASSERT_EQ(s.triangle_count(), 2u);
+  ASSERT_EQ(s.frame_count(), 3u);
+  std::vector<Vec3> p;
+  s.frames->positions(0, p);
+  auto near = [](Vec3 a, Vec3 b) { return length(a - b) < 1e-5f; };
+  // (1,0,0) -> scale (2,0,0) -> rotate (0,2,0) -> translate (1,2,0)
+  EXPECT_TRUE(near(p[0], {1, 2, 0})) << p[0].x << " " << p[0].y << " " << p[0].z;
+  EXPECT_TRUE(near(p[1], {-1, 0, 0}));
+  EXPECT_TRUE(near(p[2], {1, 0, 2}));
+  // Child at t = 0: the mover is at its key (0, 0, 0): parent only.
+  EXPECT_TRUE(near(p[4], {1, 2, 0}));
+  // Last frame, t = 2: mover translation (0, 0, 3), then the parent: z scaled by 2 -> +6.
+  s.frames->positions(2, p);
+  EXPECT_TRUE(near(p[3], {1, 0, 6}));
+  EXPECT_TRUE(near(p[4], {1, 2, 6}));
+  EXPECT_EQ(s.light.position, (Vec3{0, 10, 10}));
+  EXPECT_EQ(s.camera.fov_y, 45.0f);
+}
+
+TEST(Aff, AnimatedCameraFollowsItsKeys) {
+  const std::string dir = temp_dir("aff_cam");
+  const std::string path = aff(dir, "c.aff", R"(
+a 0 1 2
+p 3
+0 0 0
+1 0 0
+0 1 0
+k camera
+{
+  transl 4
+  -1  0 0 5  0 0 0
+   0  0 0 5  0 0 0
+   1  0 0 9  0 0 0
+   2  0 0 9  0 0 0
+  rot 4
+  -1  0 1 0 0   0 0 0
+   0  0 1 0 0   0 0 0
+   1  0 1 0 90  0 0 0
+   2  0 1 0 90  0 0 0
+}
+)");
+  const Scene s = load_aff(path);
+  ASSERT_EQ(s.frame_cameras.size(), 2u);
+  EXPECT_NEAR(length(s.frame_cameras[0].eye - Vec3{0, 0, 5}), 0, 1e-5f);
+  const Vec3 d0 = s.frame_cameras[0].look_at - s.frame_cameras[0].eye;
+  EXPECT_NEAR(length(d0 - Vec3{0, 0, -1}), 0, 1e-5f) << "identity rotation looks down -z";
+  EXPECT_NEAR(length(s.frame_cameras[1].eye - Vec3{0, 0, 9}), 0, 1e-5f);
+  const Vec3 d1 = s.frame_cameras[1].look_at - s.frame_cameras[1].eye;
+  EXPECT_NEAR(length(d1 - Vec3{-1, 0, 0}), 0, 1e-4f) << "90 degrees about +y turns -z into -x";
+}
+
+TEST(Aff, MeshWithTexturecoordsAndAMissingTextureWarns) {
+  const std::string dir = temp_dir("aff_mesh");
+  const std::string path = aff(dir, "m.aff", R"(
+fm 0 0 0  0.5 0.5 0.5  0 0 0  1 0 1
+m
+vertices 4
+0 0 0
+1 0 0
+1 1 0
+0 1 0
+normals 1
+0 0 1
+texturecoords 4 nowhere.ppm
+0 0
+1 0
+1 1
+0 1
+triangles 2
+0 1 2  0 0 0  0 1 2
+0 2 3  0 0 0  0 2 3
+)");
+  const Scene s = load_aff(path);
+  EXPECT_EQ(s.triangle_count(), 2u);
+  ASSERT_FALSE(s.warnings.empty());
+  EXPECT_NE(s.warnings[0].find("nowhere.ppm"), std::string::npos);
+  EXPECT_EQ(s.materials[s.material_ids[0]].diffuse.x, 0.5f);
+}
+
+TEST(BadAff, EveryMalformedConstructNamesFileAndLine) {
+  const std::string dir = temp_dir("aff_bad");
+  const std::string tri = "p 3\n0 0 0\n1 0 0\n0 1 0\n";
+  expect_error([&] { load_aff(aff(dir, "trunc.aff", "m\nvertices 3\n0 0 0\n1 0")); }, {"trunc.aff:2:", "larger than the rest of the file"});
+  expect_error([&] { load_aff(aff(dir, "trunc2.aff", tri + "xs 1 1 1\n0 0")); }, {"trunc2.aff:6:", "unexpected end of file: expected a rotation axis"});
+  expect_error([&] { load_aff(aff(dir, "unknown.aff", tri + "teapot 1 2 3\n")); }, {"unknown.aff:5:", "unknown keyword 'teapot'"});
+  expect_error([&] { load_aff(aff(dir, "missing.aff", tri + "i 0 nothere.aff\n")); }, {"missing.aff:5:", "nothere.aff", "does not exist"});
+  expect_error([&] { load_aff(aff(dir, "self.aff", tri + "i 0 self.aff\n")); }, {"self.aff:5:", "include cycle"});
+  aff(dir, "a.aff", tri + "i 0 b.aff\n");
+  aff(dir, "b.aff", tri + "i 0 a.aff\n");
+  expect_error([&] { load_aff(dir + "/a.aff"); }, {"b.aff:5:", "include cycle"});
+  expect_error([&] { load_aff(aff(dir, "extra.aff", tri + "}\n")); }, {"extra.aff:5:", "'}' without a matching '{'"});
+  expect_error([&] { load_aff(aff(dir, "open.aff", "xs 1 1 1 0 0 1 0 0 0 0\n{\n" + tri)); }, {"open.aff", "missing '}' for the block opened at line 2"});
+  expect_error([&] { load_aff(aff(dir, "onekey.aff", tri + "a 0 1 2\nk m\n{\ntransl 1\n0 1 2 3 0 0 0\n}\n")); },
+               {"onekey.aff:8", "at least 4 keys", "got 1"});
+  expect_error([&] { load_aff(aff(dir, "badnum.aff", "p 3\n0 0 0\n1 x 0\n0 1 0\n")); }, {"badnum.aff:3:", "expected a polygon vertex, got 'x'"});
+  expect_error([&] { load_aff(aff(dir, "index.aff", "m\nvertices 3\n0 0 0\n1 0 0\n0 1 0\ntriangles 1\n0 1 7\n")); },
+               {"index.aff:7:", "vertex index 7 is out of range"});
+  expect_error([&] { load_aff(aff(dir, "huge.aff", "m\nvertices 99999999\n0 0 0\n")); }, {"huge.aff:2:", "larger than the rest of the file"});
+  expect_error([&] { load_aff(aff(dir, "empty.aff", "# nothing\n")); }, {"empty.aff", "no triangles"});
+  expect_error([&] { load_aff(aff(dir, "tpa.aff", "tpa 1\n")); }, {"tpa.aff:1:", "'tpa' is not supported"});
+  expect_error([] { load_aff("/nonexistent/scene.aff"); }, {"/nonexistent/scene.aff", "no such file"});
+}
+
+TEST(BadTexture, AnInvalidImageInAnAffIsAWarning) {
+  const std::string dir = temp_dir("aff_badtex");
+  write_text(dir + "/broken.ppm", "P6\n4 4\n255\nshort");
+  const std::string path = aff(dir, "t.aff", "m\nvertices 3\n0 0 0\n1 0 0\n0 1 0\ntexturecoords 3 broken.ppm\n0 0\n1 0\n0 1\ntriangles 1\n0 1 2 0 1 2\n");
+  const Scene s = load_aff(path);
+  ASSERT_FALSE(s.warnings.empty());
+  EXPECT_NE(s.warnings[0].find("broken.ppm"), std::string::npos);
+  EXPECT_NE(s.warnings[0].find("truncated PNM"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace atracer::test
