@@ -6,6 +6,10 @@ if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
     -Wnon-virtual-dtor -Wold-style-cast -Woverloaded-virtual
     -Wdouble-promotion -Wformat=2 -Wimplicit-fallthrough)
 endif()
+if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU" AND CMAKE_CXX_COMPILER_VERSION VERSION_LESS 13)
+  # GCC 12 reports -Wrestrict inside libstdc++'s std::string operator+ (GCC bug 105329).
+  target_compile_options(atracer_warnings INTERFACE -Wno-restrict)
+endif()
 
 add_library(atracer_arch INTERFACE)
 # No FMA contraction: the scalar and SIMD triangle tests must round alike, so

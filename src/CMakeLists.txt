@@ -8,6 +8,7 @@ add_library(atracer_lib STATIC
   atracer/scene/texture.cpp
   atracer/scene/obj_loader.cpp
   atracer/scene/aff_loader.cpp
+  atracer/scene/ply_loader.cpp
   atracer/scene/spline.cpp
   atracer/scene/procedural.cpp
   atracer/scene/catalog.cpp

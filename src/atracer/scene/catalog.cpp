@@ -8,6 +8,7 @@
 
 #include "atracer/scene/aff_loader.h"
 #include "atracer/scene/obj_loader.h"
+#include "atracer/scene/ply_loader.h"
 #include "atracer/scene/procedural.h"
 #include "atracer/util/error.h"
 
@@ -173,10 +174,11 @@ Scene Catalog::load(const std::string& name, const std::string& scene_root) cons
 Scene load_scene_path(const std::string& spec) {
   const std::string ext = fs::path(spec).extension().string();
   if (ext == ".aff" || ext == ".AFF") return load_aff(spec);
+  if (ext == ".ply" || ext == ".PLY") return load_ply(spec);
   const std::vector<std::string> files = expand_frame_files(spec, ".obj");
   const std::string first_ext = fs::path(files.front()).extension().string();
   if (first_ext == ".obj" || first_ext == ".OBJ") return load_obj_sequence(files);
-  throw Error(files.front(), 0, "unknown scene format '" + first_ext + "' (supported: .obj, .aff)");
+  throw Error(files.front(), 0, "unknown scene format '" + first_ext + "' (supported: .obj, .ply, .aff)");
 }
 
 Scene select_frames(Scene scene, const FrameRange& range) {

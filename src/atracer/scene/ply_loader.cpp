@@ -1,0 +1,249 @@
+#include "atracer/scene/ply_loader.h"
+
+#include <algorithm>
+#include <bit>
+#include <cmath>
+#include <cstring>
+#include <fstream>
+#include <sstream>
+
+#include "atracer/util/error.h"
+
+namespace atracer {
+namespace {
+
+enum class Type { I8, U8, I16, U16, I32, U32, F32, F64 };
+
+int size_of(Type t) {
+  switch (t) {
+    case Type::I8: case Type::U8: return 1;
+    case Type::I16: case Type::U16: return 2;
+    case Type::I32: case Type::U32: case Type::F32: return 4;
+    default: return 8;
+  }
+}
+
+bool parse_type(const std::string& s, Type& t) {
+  static const std::pair<const char*, Type> names[] = {
+      {"char", Type::I8}, {"int8", Type::I8}, {"uchar", Type::U8}, {"uint8", Type::U8},
+      {"short", Type::I16}, {"int16", Type::I16}, {"ushort", Type::U16}, {"uint16", Type::U16},
+      {"int", Type::I32}, {"int32", Type::I32}, {"uint", Type::U32}, {"uint32", Type::U32},
+      {"float", Type::F32}, {"float32", Type::F32}, {"double", Type::F64}, {"float64", Type::F64}};
+  for (const auto& [n, v] : names)
+    if (s == n) { t = v; return true; }
+  return false;
+}
+
+struct Property {
+  std::string name;
+  Type type = Type::F32;
+  bool list = false;
+  Type count_type = Type::U8;
+};
+
+struct Element {
+  std::string name;
+  std::size_t count = 0;
+  std::vector<Property> props;
+};
+
+enum class Format { Ascii, Little, Big };
+
+/// Reads values from the body, ASCII or binary, tracking the position for errors.
+class Body {
+ public:
+  Body(const std::string& path, const std::string& data, std::size_t pos, std::size_t line, Format f)
+      : path_(path), data_(data), pos_(pos), line_(line), format_(f) {}
+
+  double read(Type t, const char* what) {
+    if (format_ == Format::Ascii) return ascii(what);
+    const int n = size_of(t);
+    if (pos_ + static_cast<std::size_t>(n) > data_.size())
+      throw Error(path_, 0, std::string("unexpected end of file at byte ") + std::to_string(pos_) + ": expected " + what);
+    unsigned char b[8];
+    std::memcpy(b, data_.data() + pos_, static_cast<std::size_t>(n));
+    pos_ += static_cast<std::size_t>(n);
+    const bool swap = (format_ == Format::Big) != (std::endian::native == std::endian::big);
+    if (swap) std::reverse(b, b + n);
+    switch (t) {
+      case Type::I8: { std::int8_t v; std::memcpy(&v, b, 1); return v; }
+      case Type::U8: return b[0];
+      case Type::I16: { std::int16_t v; std::memcpy(&v, b, 2); return v; }
+      case Type::U16: { std::uint16_t v; std::memcpy(&v, b, 2); return v; }
+      case Type::I32: { std::int32_t v; std::memcpy(&v, b, 4); return v; }
+      case Type::U32: { std::uint32_t v; std::memcpy(&v, b, 4); return v; }
+      case Type::F32: { float v; std::memcpy(&v, b, 4); return static_cast<double>(v); }
+      default: { double v; std::memcpy(&v, b, 8); return v; }
+    }
+  }
+  [[noreturn]] void fail(const std::string& what) const {
+    if (format_ == Format::Ascii) throw Error(path_, line_, what);
+    throw Error(path_, 0, what + " (at byte " + std::to_string(pos_) + ")");
+  }
+  std::size_t remaining() const { return data_.size() - pos_; }
+
+ private:
+  double ascii(const char* what) {
+    while (pos_ < data_.size() && std::isspace(static_cast<unsigned char>(data_[pos_]))) {
+      if (data_[pos_] == '\n') ++line_;
+      ++pos_;
+    }
+    if (pos_ >= data_.size()) throw Error(path_, line_, std::string("unexpected end of file: expected ") + what);
+    const char* start = data_.c_str() + pos_;
+    char* end = nullptr;
+    const double v = std::strtod(start, &end);
+    if (end == start) {
+      std::size_t e = pos_;
+      while (e < data_.size() && !std::isspace(static_cast<unsigned char>(data_[e]))) ++e;
+      throw Error(path_, line_, std::string("expected ") + what + ", got '" + data_.substr(pos_, e - pos_) + "'");
+    }
+    pos_ += static_cast<std::size_t>(end - start);
+    return v;
+  }
+
+  const std::string& path_;
+  const std::string& data_;
+  std::size_t pos_, line_;
+  Format format_;
+};
+
+}  // namespace
+
+Scene load_ply(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw Error(path, 0, "cannot open file");
+  std::ostringstream ss;
+  ss << in.rdbuf();
+  const std::string data = ss.str();
+
+  // Header, line by line.
+  std::size_t pos = 0, line = 0;
+  auto next_line = [&](std::string& out) {
+    if (pos >= data.size()) return false;
+    std::size_t e = data.find('\n', pos);
+    if (e == std::string::npos) e = data.size();
+    out = data.substr(pos, e - pos);
+    if (!out.empty() && out.back() == '\r') out.pop_back();
+    pos = e + 1;
+    ++line;
+    return true;
+  };
+  std::string l;
+  if (!next_line(l) || l != "ply") throw Error(path, 1, "not a PLY file (the first line must be 'ply')");
+  Format format = Format::Ascii;
+  bool have_format = false;
+  std::vector<Element> elements;
+  for (;;) {
+    if (!next_line(l)) throw Error(path, line, "the header has no 'end_header'");
+    std::istringstream ls(l);
+    std::string kw;
+    ls >> kw;
+    if (kw.empty() || kw == "comment" || kw == "obj_info") continue;
+    if (kw == "end_header") break;
+    if (kw == "format") {
+      std::string f, version;
+      ls >> f >> version;
+      if (f == "ascii") format = Format::Ascii;
+      else if (f == "binary_little_endian") format = Format::Little;
+      else if (f == "binary_big_endian") format = Format::Big;
+      else throw Error(path, line, "unknown format '" + f + "'");
+      have_format = true;
+    } else if (kw == "element") {
+      Element e;
+      long long count = -1;
+      ls >> e.name >> count;
+      if (e.name.empty() || count < 0) throw Error(path, line, "expected 'element NAME COUNT'");
+      e.count = static_cast<std::size_t>(count);
+      elements.push_back(e);
+    } else if (kw == "property") {
+      if (elements.empty()) throw Error(path, line, "property before any element");
+      Property p;
+      std::string t;
+      ls >> t;
+      if (t == "list") {
+        std::string ct, it;
+        ls >> ct >> it >> p.name;
+        if (!parse_type(ct, p.count_type) || !parse_type(it, p.type) || p.name.empty())
+          throw Error(path, line, "expected 'property list COUNT_TYPE ITEM_TYPE NAME'");
+        p.list = true;
+      } else {
+        ls >> p.name;
+        if (!parse_type(t, p.type) || p.name.empty()) throw Error(path, line, "unknown property type '" + t + "'");
+      }
+      elements.back().props.push_back(p);
+    } else {
+      throw Error(path, line, "unknown header keyword '" + kw + "'");
+    }
+  }
+  if (!have_format) throw Error(path, line, "the header has no 'format' line");
+
+  Scene scene;
+  scene.name = path;
+  std::vector<Vec3> positions;
+  Body body(path, data, pos, line + 1, format);  // the body starts on the line after end_header
+  for (const Element& e : elements) {
+    // Each record needs at least one byte (binary) or two characters (ASCII) per property.
+    std::size_t min_record = 0;
+    for (const Property& p : e.props) min_record += p.list ? static_cast<std::size_t>(size_of(p.count_type)) : static_cast<std::size_t>(size_of(p.type));
+    if (format == Format::Ascii) min_record = 2 * e.props.size();
+    if (min_record > 0 && e.count > body.remaining() / min_record)
+      body.fail("element '" + e.name + "' count " + std::to_string(e.count) + " is larger than the file could hold");
+    int xi = -1, yi = -1, zi = -1, fi = -1;
+    for (std::size_t k = 0; k < e.props.size(); ++k) {
+      const std::string& n = e.props[k].name;
+      if (n == "x") xi = static_cast<int>(k);
+      if (n == "y") yi = static_cast<int>(k);
+      if (n == "z") zi = static_cast<int>(k);
+      if (e.props[k].list && (n == "vertex_indices" || n == "vertex_index")) fi = static_cast<int>(k);
+    }
+    if (e.name == "vertex") {
+      if (xi < 0 || yi < 0 || zi < 0) throw Error(path, 0, "the vertex element lacks x, y or z");
+      positions.reserve(e.count);
+    }
+    std::vector<std::uint32_t> corners;
+    for (std::size_t r = 0; r < e.count; ++r) {
+      Vec3 p;
+      for (std::size_t k = 0; k < e.props.size(); ++k) {
+        const Property& prop = e.props[k];
+        if (prop.list) {
+          const double n = body.read(prop.count_type, "a list length");
+          if (!(n >= 0) || n > 1e6) body.fail("bad list length " + std::to_string(n));
+          corners.clear();
+          for (long c = 0; c < static_cast<long>(n); ++c) {
+            const double v = body.read(prop.type, "a list item");
+            if (static_cast<int>(k) == fi) {
+              if (!(v >= 0) || v >= static_cast<double>(positions.size()))
+                body.fail("face " + std::to_string(r) + " refers to vertex " + std::to_string(static_cast<long long>(v)) +
+                          " of " + std::to_string(positions.size()));
+              corners.push_back(static_cast<std::uint32_t>(v));
+            }
+          }
+          if (static_cast<int>(k) == fi) {
+            if (corners.size() < 3) body.fail("face " + std::to_string(r) + " has fewer than 3 vertices");
+            for (std::size_t c = 1; c + 1 < corners.size(); ++c) {
+              scene.indices.insert(scene.indices.end(), {corners[0], corners[c], corners[c + 1]});
+              scene.material_ids.push_back(0);
+            }
+          }
+        } else {
+          const double v = body.read(prop.type, e.name == "vertex" ? "a vertex property" : "a property");
+          if (e.name == "vertex") {
+            if (!std::isfinite(v)) body.fail("vertex " + std::to_string(r) + " has a non-finite coordinate");
+            if (static_cast<int>(k) == xi) p.x = static_cast<float>(v);
+            if (static_cast<int>(k) == yi) p.y = static_cast<float>(v);
+            if (static_cast<int>(k) == zi) p.z = static_cast<float>(v);
+          }
+        }
+      }
+      if (e.name == "vertex") positions.push_back(p);
+    }
+  }
+  if (scene.indices.empty()) throw Error(path, 0, "no faces: the file holds no triangles");
+  scene.vertex_count = positions.size();
+  scene.materials.emplace_back();
+  scene.frames = std::make_shared<StoredFrames>(std::vector<std::vector<Vec3>>{std::move(positions)});
+  scene.validate();
+  return scene;
+}
+
+}  // namespace atracer
