@@ -1,4 +1,6 @@
 # The atracer library: core, simd, scene, accel, render, app (see docs/architecture.md).
+# Re-run configure when the catalog changes, so the compiled-in copy stays current.
+set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/scenes/catalog.json)
 file(READ ${PROJECT_SOURCE_DIR}/scenes/catalog.json ATRACER_CATALOG_JSON)
 configure_file(${CMAKE_CURRENT_SOURCE_DIR}/atracer/scene/builtin_catalog.cpp.in
                ${CMAKE_CURRENT_BINARY_DIR}/builtin_catalog.cpp @ONLY)

@@ -2,7 +2,9 @@
 // every structure, shading that depends on the light and shadows.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
+#include <cstdio>
 
 #include "atracer/accel/accel.h"
 #include "atracer/render/renderer.h"
@@ -60,6 +62,34 @@ TEST(Render, EveryStructureRendersTheSameImageAsBruteForce) {
                 r.image.rgb[i + 2] != ref.image.rgb[i + 2];
     EXPECT_EQ(differ, 0u) << name;
   }
+}
+
+/// Renders `frame` of a real scene with every structure and compares each
+/// image with the BVH's (itself checked against brute force by the conformance
+/// test): at least 99.9% of pixels identical; prints how many differ. Embree
+/// is printed only: its watertight triangle test gives slightly different
+/// barycentrics, which high-frequency textures turn into other texels.
+void expect_structures_render_alike(const Scene& s, std::size_t frame) {
+  const RenderResult ref = render_scene(s, frame, "bvh", 2, 16, 200, 150);
+  for (const auto& name : accel_names()) {
+    if (name == "brute" || name == "bvh") continue;
+    const RenderResult r = render_scene(s, frame, name, 2, 16, 200, 150);
+    std::size_t differ = 0;
+    const std::size_t pixels = r.image.rgb.size() / 3;
+    for (std::size_t i = 0; i < pixels; ++i)
+      differ += !std::equal(&r.image.rgb[3 * i], &r.image.rgb[3 * i + 3], &ref.image.rgb[3 * i]);
+    std::printf("%s frame %zu, %s: %zu of %zu pixels differ from bvh\n", s.name.c_str(), frame, name.c_str(), differ, pixels);
+    if (name.rfind("embree", 0) != 0) {
+      EXPECT_LE(differ, pixels / 1000) << name << " on " << s.name;
+    }
+  }
+}
+
+TEST(Render, EveryStructureRendersRealFramesAlike) {
+  ATRACER_REQUIRE_SHARED_SCENES();
+  expect_structures_render_alike(Catalog::builtin().load("kitchen", shared_scenes()), 400);
+  expect_structures_render_alike(Catalog::builtin().load("robots", shared_scenes()), 300);
+  expect_structures_render_alike(Catalog::builtin().load("exploding-dragon", shared_scenes()), 8);
 }
 
 TEST(Render, LambertShadingAndShadowRaysMatchHandComputedValues) {

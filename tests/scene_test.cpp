@@ -30,12 +30,14 @@ TEST(SharedScenes, WooddollHas6658TrianglesIn29FramesCountingFoFaces) {
 
 TEST(SharedScenes, TriangleCountsOfTheStaticScenes) {
   ATRACER_REQUIRE_SHARED_SCENES();
-  const std::pair<const char*, std::size_t> expected[] = {
-      {"hand", 17135}, {"toasters", 11141}, {"bunny", 69451}, {"sponza", 66454}, {"dragon", 100000}, {"armadillo", 50000}};
-  for (const auto& [name, count] : expected) {
-    const Scene s = Catalog::builtin().load(name, shared_scenes());
-    EXPECT_EQ(s.triangle_count(), count) << name;
-    EXPECT_EQ(s.frame_count(), 1u) << name;
+  struct Expected { const char* name; std::size_t triangles, frames; };
+  const Expected expected[] = {{"hand", 17135, 44},    {"toasters", 11141, 48}, {"bunny", 69451, 1},
+                               {"sponza", 66454, 1},   {"dragon", 100000, 1},   {"armadillo", 50000, 1},
+                               {"horse", 96966, 1},    {"exploding-dragon", 100000, 16}};
+  for (const auto& e : expected) {
+    const Scene s = Catalog::builtin().load(e.name, shared_scenes());
+    EXPECT_EQ(s.triangle_count(), e.triangles) << e.name;
+    EXPECT_EQ(s.frame_count(), e.frames) << e.name;
   }
 }
 
@@ -201,6 +203,53 @@ TEST(Procedural, ExplodeSeparatesTrianglesAndKeepsFrameZero) {
     EXPECT_NEAR(length(x.p1 - x.p0), length(y.p1 - y.p0), 1e-3f);
     EXPECT_GT(length(x.centroid() - y.centroid()), 1e-3f);
   }
+}
+
+TEST(Procedural, RigidPartsKeepTheirShapeAndTheRestStaysStill) {
+  const Scene base = make_random_triangles(3000, 8);
+  const Scene r = make_rigid(base, 12, 4);
+  EXPECT_EQ(r.triangle_count(), base.triangle_count());
+  ASSERT_EQ(r.frame_count(), 12u);
+  const FrameData b0(base, 0), r0(r, 0), r6(r, 6);
+  std::size_t moved = 0;
+  for (std::size_t i = 0; i < base.triangle_count(); ++i) {
+    const Triangle a = b0.view().triangle(i), z = r0.view().triangle(i), m = r6.view().triangle(i);
+    EXPECT_NEAR(length(a.p0 - z.p0), 0.0f, 1e-5f) << "frame 0 is the mesh";
+    EXPECT_NEAR(length(m.p1 - m.p0), length(a.p1 - a.p0), 1e-4f) << "rigid";
+    EXPECT_NEAR(length(m.p2 - m.p1), length(a.p2 - a.p1), 1e-4f);
+    moved += length(m.centroid() - a.centroid()) > 1e-4f ? 1 : 0;
+  }
+  EXPECT_GT(moved, 0u);
+  EXPECT_LT(moved, base.triangle_count() * 3 / 4) << "most of the mesh stays still";
+  // Deterministic from the seed.
+  std::vector<Vec3> x, y;
+  make_rigid(base, 12, 4).frames->positions(6, x);
+  r.frames->positions(6, y);
+  EXPECT_EQ(x, y);
+}
+
+TEST(Procedural, DeformIsSmoothAndKeepsSharedVertices) {
+  MarblesParams p;
+  p.marbles = 4;
+  p.frames = 1;
+  const Scene base = make_marbles(p);
+  const Scene d = make_deform(base, 20, 2);
+  EXPECT_EQ(d.indices, base.indices) << "shared vertices stay shared";
+  EXPECT_EQ(d.vertex_count, base.vertex_count);
+  std::vector<Vec3> p0, p10, p11, rest;
+  base.frames->positions(0, rest);
+  d.frames->positions(0, p0);
+  d.frames->positions(10, p10);
+  d.frames->positions(11, p11);
+  float max_move = 0, max_step = 0;
+  for (std::size_t i = 0; i < rest.size(); ++i) {
+    EXPECT_NEAR(length(p0[i] - rest[i]), 0.0f, 1e-5f);
+    max_move = std::max(max_move, length(p10[i] - rest[i]));
+    max_step = std::max(max_step, length(p11[i] - p10[i]));
+  }
+  EXPECT_GT(max_move, 0.01f) << "it deforms";
+  EXPECT_LT(max_step, 0.5f * max_move) << "smoothly from frame to frame";
+  EXPECT_THROW(make_animation(base, "melt", 4, 1), Error);
 }
 
 TEST(Texture, BilinearLookupAndTexelCentres) {

@@ -38,7 +38,7 @@ const std::map<std::string, std::string>& aliases() {
       {"-save", "save"}, {"--save", "save"},
       {"-statsFile", "stats-file"}, {"--stats-file", "stats-file"},
       {"--scene", "scene"}, {"--structure", "structure"}, {"--frames", "frames"}, {"--out", "out"},
-      {"--catalog", "catalog"}, {"--scene-root", "scene-root"}, {"--render", "render"},
+      {"--catalog", "catalog"}, {"--animate", "animate"}, {"--scene-root", "scene-root"}, {"--render", "render"},
       {"--sah-traversal-cost", "sah-kt"}, {"--sah-intersect-cost", "sah-ki"},
       {"--list-scenes", "list-scenes"}, {"--list-structures", "list-structures"},
       {"--quiet", "quiet"}, {"-q", "quiet"}, {"--help", "help"}, {"-h", "help"}, {"--version", "version"},
@@ -119,6 +119,17 @@ Options parse_options(const std::vector<std::string>& args) {
       try { o.frames = FrameRange::parse(v); } catch (const Error& e) { throw UsageError(std::string(flag) + ": " + e.what()); }
     }
     else if (key == "out") o.out_dir = v;
+    else if (key == "animate") {
+      const auto c1 = v.find(':');
+      o.animate = v.substr(0, c1);
+      if (o.animate != "explode" && o.animate != "rigid" && o.animate != "deform")
+        throw UsageError(flag + ": unknown animation '" + o.animate + "' (known: explode, rigid, deform)");
+      if (c1 != std::string::npos) {
+        const auto c2 = v.find(':', c1 + 1);
+        o.animate_frames = parse_unsigned(flag, v.substr(c1 + 1, c2 == std::string::npos ? std::string::npos : c2 - c1 - 1), 1, 100000);
+        if (c2 != std::string::npos) o.animate_seed = parse_unsigned(flag, v.substr(c2 + 1), 0, 0xffffffffu);
+      }
+    }
     else if (key == "catalog") o.catalog_path = v;
     else if (key == "scene-root") o.scene_root = v;
     else if (key == "render") {
@@ -144,11 +155,15 @@ usage: atracer [render|info] [options]
 
 scene
   -scn NAME, --scn NAME        scene from the catalog (default: marbles)
-  --scene PATH                 OBJ file, directory, glob or printf pattern (frame_%02d.obj)
+  --scene PATH                 .obj (file, directory, glob or printf pattern frame_%02d.obj),
+                               .ply, or .aff (BART)
   --catalog PATH               catalog JSON file (default: built in, scenes/catalog.json)
   --scene-root DIR             root for catalog paths (default: $ATRACER_SCENE_ROOT,
                                else ../shared/scenes)
   --frames A:B                 zero-based inclusive frame range (7:7 = the eighth frame)
+  --animate KIND[:N[:SEED]]    animate frame 0 procedurally: explode (every triangle flies off),
+                               rigid (a few parts move rigidly), deform (twist and wave);
+                               N frames (default 16), SEED (default 1)
   --list-scenes                list the catalog's scenes and exit
 
 structure

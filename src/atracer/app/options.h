@@ -28,6 +28,9 @@ struct Options {
   std::string structure = "bvh";        ///< --structure NAME
   std::string render_mode = "raycast";  ///< --render MODE
   std::optional<FrameRange> frames;     ///< --frames A:B
+  std::string animate;                  ///< --animate KIND[:FRAMES[:SEED]]: explode, rigid or deform.
+  unsigned animate_frames = 16;
+  std::uint64_t animate_seed = 1;
   std::string out_dir = "out";          ///< --out DIR
   std::string stats_file;               ///< -statsFile PATH (.csv, or .json/.jsonl for JSON Lines)
   BuildConfig build;                    ///< -bn, -mlt, --sah-*

@@ -5,6 +5,7 @@
 #include <ostream>
 
 #include "atracer/app/stats_writer.h"
+#include "atracer/scene/procedural.h"
 #include "atracer/util/timer.h"
 
 namespace fs = std::filesystem;
@@ -20,6 +21,10 @@ Scene load_scene_for(const Options& o) {
   } else {
     const Catalog catalog = o.catalog_path.empty() ? Catalog::builtin() : Catalog::load(o.catalog_path);
     scene = catalog.load(o.scene_name, root);
+  }
+  if (!o.animate.empty()) {
+    scene = make_animation(select_frames(std::move(scene), FrameRange{0, 0}), o.animate, o.animate_frames, o.animate_seed);
+    ensure_camera_and_light(scene);
   }
   if (o.frames) scene = select_frames(std::move(scene), *o.frames);
   return scene;

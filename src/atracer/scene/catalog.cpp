@@ -102,7 +102,8 @@ SceneSpec parse_spec(const std::string& name, const json& j, const std::string& 
     const json& a = j["animation"];
     check_keys(a, {"kind", "frames", "seed"}, where + ".animation");
     s.animation = a.at("kind").get<std::string>();
-    if (s.animation != "explode") throw Error(where + ".animation.kind: unknown animation '" + s.animation + "'");
+    if (s.animation != "explode" && s.animation != "rigid" && s.animation != "deform")
+      throw Error(where + ".animation.kind: unknown animation '" + s.animation + "' (known: explode, rigid, deform)");
     s.animation_frames = a.value("frames", 16u);
     s.animation_seed = a.value("seed", std::uint64_t{1});
   }
@@ -215,7 +216,7 @@ Scene load_scene_spec(const SceneSpec& s, const std::string& scene_root) {
     scene = load_scene_path(p.string());
   }
   if (s.frames) scene = select_frames(std::move(scene), *s.frames);
-  if (s.animation == "explode") scene = make_explode(scene, s.animation_frames, s.animation_seed);
+  if (!s.animation.empty()) scene = make_animation(scene, s.animation, s.animation_frames, s.animation_seed);
   if (s.camera) { scene.camera = *s.camera; scene.has_camera = true; }
   if (s.light) { scene.light = *s.light; scene.has_light = true; }
   ensure_camera_and_light(scene);

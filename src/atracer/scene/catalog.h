@@ -29,7 +29,7 @@ struct SceneSpec {
   std::optional<FrameRange> frames;       ///< Subset of the frames the path or generator yields.
   std::optional<Camera> camera;
   std::optional<PointLight> light;
-  std::string animation;                  ///< "" or "explode": a procedural animation applied to the mesh.
+  std::string animation;                  ///< "", "explode", "rigid" or "deform": a procedural animation of the mesh.
   unsigned animation_frames = 16;
   std::uint64_t animation_seed = 1;
 };

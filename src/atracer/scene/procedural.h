@@ -2,6 +2,7 @@
 /// \file Deterministic procedural scenes: they need no data, so the program
 /// runs anywhere and tests can scale the triangle count.
 #include <cstdint>
+#include <string>
 
 #include "atracer/scene/scene.h"
 
@@ -27,5 +28,19 @@ Scene make_random_triangles(std::size_t count, std::uint64_t seed);
 /// flies off on its own ballistic path, spinning about its centroid (the
 /// thesis's "exploding dragon"). Frame 0 is the intact mesh.
 Scene make_explode(const Scene& base, unsigned frames, std::uint64_t seed);
+
+/// Rigid parts: `parts` regions of `base` (the triangles nearest to random
+/// centres, within a radius) move and turn as rigid bodies on smooth paths
+/// while the rest stays still (like the thesis's toasters and fairy forest).
+/// Triangles get their own vertices so parts separate cleanly.
+Scene make_rigid(const Scene& base, unsigned frames, std::uint64_t seed, unsigned parts = 4);
+
+/// A smooth deformation of `base` (a twist about the vertical axis growing with
+/// height, plus a travelling wave), like the thesis's hand and ben. Shared
+/// vertices stay shared.
+Scene make_deform(const Scene& base, unsigned frames, std::uint64_t seed);
+
+/// Applies animation `kind` ("explode", "rigid" or "deform"); throws Error for another kind.
+Scene make_animation(const Scene& base, const std::string& kind, unsigned frames, std::uint64_t seed);
 
 }  // namespace atracer
