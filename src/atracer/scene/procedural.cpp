@@ -206,19 +206,23 @@ Scene make_explode(const Scene& base, unsigned frames, std::uint64_t seed) {
     const Vec3 out = p.centroid - center;
     const float d = length(out);
     const Vec3 radial = d > 0 ? out / d : random_unit(rng);
-    p.vel = (radial * rng.uniform(0.5f, 1.5f) + random_unit(rng) * 0.5f) * scale;
+    p.vel = (radial * rng.uniform(0.8f, 1.2f) + random_unit(rng) * 0.15f) * scale;
     p.axis = random_unit(rng);
-    p.spin = rng.uniform(-6.0f, 6.0f);
+    p.spin = rng.uniform(-4.0f, 4.0f);
   }
   const float duration = static_cast<float>(std::max(frames, 2u) - 1);
   const Vec3 gravity{0.0f, -0.6f * scale, 0.0f};
   scene.frames = std::make_shared<FunctionFrames>(frames, [pieces, duration, gravity](std::size_t frame, std::vector<Vec3>& out) {
     out.resize(3 * pieces.size());
+    // The blast accelerates (mostly radially): displacement and spin grow with
+    // t^3, so the mesh is recognisable in the first half and single triangles
+    // in the second (as the thesis's exploding dragon).
     const float t = static_cast<float>(frame) / duration;  // 0 .. 1
+    const float e = t * t * t;
     for (std::size_t i = 0; i < pieces.size(); ++i) {
       const Piece& p = pieces[i];
-      const Vec3 c = p.centroid + p.vel * t + gravity * (0.5f * t * t);
-      for (int k = 0; k < 3; ++k) out[3 * i + k] = c + rotate(p.offsets[k], p.axis, p.spin * t);
+      const Vec3 c = p.centroid + p.vel * e + gravity * (0.5f * e * e);
+      for (int k = 0; k < 3; ++k) out[3 * i + k] = c + rotate(p.offsets[k], p.axis, p.spin * e);
     }
   });
   scene.validate();

@@ -25,8 +25,8 @@ Scene make_marbles(const MarblesParams& params);
 Scene make_random_triangles(std::size_t count, std::uint64_t seed);
 
 /// Makes `base` (frame 0) explode: every triangle gets its own vertices and
-/// flies off on its own ballistic path, spinning about its centroid (the
-/// thesis's "exploding dragon"). Frame 0 is the intact mesh.
+/// flies off on its own path, spinning about its centroid (the thesis's
+/// "exploding dragon"). Frame 0 is the intact mesh; motion grows with t^3.
 Scene make_explode(const Scene& base, unsigned frames, std::uint64_t seed);
 
 /// Rigid parts: `parts` regions of `base` (the triangles nearest to random
