@@ -115,6 +115,31 @@ TEST(Render, LambertShadingAndShadowRaysMatchHandComputedValues) {
   EXPECT_EQ(stats.rays, 4u) << "two camera rays, two shadow rays";
 }
 
+TEST(Render, TextureLookupAtKnownBarycentricsGivesTheExpectedTexel) {
+  // A 4x2 texture of distinct texels on a triangle with uv (0,0), (1,0), (0,1).
+  std::vector<Vec3> texels;
+  for (int i = 0; i < 8; ++i) texels.push_back({static_cast<float>(i) / 8.0f, 0.5f, 1.0f - static_cast<float>(i) / 8.0f});
+  Scene s = scene_from_triangles({{{0, 0, 0}, {1, 0, 0}, {0, 1, 0}}}, "textured");
+  Material m;
+  m.diffuse_map = std::make_shared<const Texture>(4, 2, texels);
+  s.materials.push_back(m);
+  s.material_ids = {1};
+  s.texcoords = {{0, 0}, {1, 0}, {0, 1}};
+  s.texcoord_indices = {0, 1, 2};
+  s.validate();
+  // Barycentrics (u, v) = (0.625, 0.25): uv = 0.625 (1,0) + 0.25 (0,1) = (0.625, 0.25)
+  // -> texel column 2 (centre 0.625), bottom row (v = 0.25 is the centre of row 1 from the top).
+  const Vec3 c = albedo_at(s, Hit{1.0f, 0, 0.625f, 0.25f});
+  EXPECT_NEAR(c.x, texels[4 + 2].x, 1e-6f);
+  EXPECT_NEAR(c.z, texels[4 + 2].z, 1e-6f);
+  // Halfway between two texel centres blends them equally.
+  const Vec3 b = albedo_at(s, Hit{1.0f, 0, 0.5f, 0.25f});
+  EXPECT_NEAR(b.x, 0.5f * (texels[5].x + texels[6].x), 1e-6f);
+  // Untextured material: its colour.
+  s.material_ids = {0};
+  EXPECT_EQ(albedo_at(s, Hit{1.0f, 0, 0.3f, 0.3f}), s.materials[0].diffuse);
+}
+
 TEST(Render, CameraRaysCoverTheImagePlane) {
   const Camera c{{0, 0, 5}, {0, 0, 0}, {0, 1, 0}, 90};
   const PinholeCamera cam(c, 100, 50);
