@@ -27,6 +27,7 @@ add_library(atracer_lib STATIC
   atracer/accel/kdtree/kdtree.cpp
   atracer/render/image.cpp
   atracer/render/renderer.cpp
+  atracer/render/integrators.cpp
   atracer/app/options.cpp
   atracer/app/stats_writer.cpp
   atracer/app/render_job.cpp

@@ -105,11 +105,12 @@ TEST(Render, LambertShadingAndShadowRaysMatchHandComputedValues) {
   const RaycastIntegrator ray_cast;
   const float albedo = s.materials[0].diffuse.x, ambient = 0.15f;
   TraversalStats stats;
+  Rng rng(1);
   // Under the quad: in shadow, ambient only. Rays stay below y = 1, so they reach the floor.
-  const Vec3 shadowed = ray_cast.radiance(ctx, {{4, 0.5f, 0}, 0, Vec3{0, 0, 0} - Vec3{4, 0.5f, 0}, kInfinity}, 0, &stats);
+  const Vec3 shadowed = ray_cast.radiance(ctx, {{4, 0.5f, 0}, 0, Vec3{0, 0, 0} - Vec3{4, 0.5f, 0}, kInfinity}, rng, &stats);
   EXPECT_NEAR(shadowed.x, albedo * ambient, 1e-5f);
   // Outside it: lit, cos = 10 / sqrt(10^2 + 2.5^2).
-  const Vec3 lit = ray_cast.radiance(ctx, {{4, 0.5f, 0}, 0, Vec3{2.5f, 0, 0} - Vec3{4, 0.5f, 0}, kInfinity}, 0, &stats);
+  const Vec3 lit = ray_cast.radiance(ctx, {{4, 0.5f, 0}, 0, Vec3{2.5f, 0, 0} - Vec3{4, 0.5f, 0}, kInfinity}, rng, &stats);
   const float cos_l = 10.0f / std::sqrt(100.0f + 6.25f);
   EXPECT_NEAR(lit.x, albedo * (ambient + (1 - ambient) * cos_l), 1e-4f);
   EXPECT_EQ(stats.rays, 4u) << "two camera rays, two shadow rays";

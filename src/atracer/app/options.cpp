@@ -39,6 +39,7 @@ const std::map<std::string, std::string>& aliases() {
       {"-statsFile", "stats-file"}, {"--stats-file", "stats-file"},
       {"--scene", "scene"}, {"--structure", "structure"}, {"--frames", "frames"}, {"--out", "out"},
       {"--catalog", "catalog"}, {"--animate", "animate"}, {"--scene-root", "scene-root"}, {"--render", "render"},
+      {"--spp", "spp"}, {"--max-depth", "max-depth"}, {"--ao-samples", "ao-samples"}, {"--ao-distance", "ao-distance"},
       {"--sah-traversal-cost", "sah-kt"}, {"--sah-intersect-cost", "sah-ki"},
       {"--list-scenes", "list-scenes"}, {"--list-structures", "list-structures"},
       {"--quiet", "quiet"}, {"-q", "quiet"}, {"--help", "help"}, {"-h", "help"}, {"--version", "version"},
@@ -136,11 +137,16 @@ Options parse_options(const std::vector<std::string>& args) {
       try { make_integrator(v); } catch (const Error& e) { throw UsageError(flag + ": " + e.what()); }
       o.render_mode = v;
     }
+    else if (key == "spp") o.render.spp = parse_unsigned(flag, v, 1, 1u << 20);
+    else if (key == "max-depth") o.integrator.max_depth = parse_unsigned(flag, v, 0, 1000);
+    else if (key == "ao-samples") o.integrator.ao_samples = parse_unsigned(flag, v, 1, 1u << 16);
+    else if (key == "ao-distance") o.integrator.ao_distance = parse_positive_float(flag, v);
     else if (key == "sah-kt") o.build.cost_traversal = parse_positive_float(flag, v);
     else if (key == "sah-ki") o.build.cost_intersect = parse_positive_float(flag, v);
   }
   if (!o.scene_name.empty() && !o.scene_path.empty()) throw UsageError("give -scn NAME or --scene PATH, not both");
   if (o.scene_name.empty() && o.scene_path.empty()) o.scene_name = "marbles";
+  if (o.render_mode == "path") o.render.tonemap = ToneMap::Reinhard;
   return o;
 }
 
@@ -176,7 +182,13 @@ structure
   --list-structures            list the structures and exit
 
 rendering and output
-  --render MODE                raycast (default)
+  --render MODE                raycast (default: one shadow ray, Lambert), whitted (mirror
+                               reflection and refraction with Fresnel), ao (ambient occlusion),
+                               path (path tracing with next-event estimation, Reinhard tone map)
+  --spp N                      samples per pixel (default 1: the pixel centre)
+  --max-depth N                whitted recursion depth / path bounces (default 5)
+  --ao-samples N               AO rays per hit (default 16)
+  --ao-distance D              AO ray length (default: a quarter of the scene diagonal)
   -res W H, --res WxH          image size (default 512 512)
   -th N, --threads N           render threads (default 1)
   -f, --loop                   play the animation in an endless loop until interrupted

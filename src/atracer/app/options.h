@@ -34,7 +34,8 @@ struct Options {
   std::string out_dir = "out";          ///< --out DIR
   std::string stats_file;               ///< -statsFile PATH (.csv, or .json/.jsonl for JSON Lines)
   BuildConfig build;                    ///< -bn, -mlt, --sah-*
-  RenderSettings render;                ///< -res, -th
+  RenderSettings render;                ///< -res, -th, --spp
+  IntegratorSettings integrator;        ///< --max-depth, --ao-samples, --ao-distance
   unsigned rebuild_every = 1;           ///< -fpb N: full rebuild every N frames, refit between.
   bool loop = false;                    ///< -f: render the animation endlessly until interrupted.
   bool save = false;                    ///< -save: a PNG per frame into out_dir.

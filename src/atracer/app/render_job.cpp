@@ -45,7 +45,7 @@ std::size_t run_render(const Options& o, std::ostream& log, const std::atomic<bo
   for (const auto& w : scene.warnings) log << "warning: " << w << "\n";
   const std::size_t first_frame = o.frames ? o.frames->first : 0;
   auto accel = make_accel(o.structure);
-  auto integrator = make_integrator(o.render_mode);
+  auto integrator = make_integrator(o.render_mode, o.integrator);
   if (o.save) {
     std::error_code ec;
     fs::create_directories(o.out_dir, ec);
@@ -82,7 +82,9 @@ std::size_t run_render(const Options& o, std::ostream& log, const std::atomic<bo
       ++since_build;
       s.update_ms = t.ms();
       const RenderContext ctx(*accel, scene, frame.view(), scene.camera_at(f));
-      const RenderResult r = render(ctx, *integrator, o.render);
+      RenderSettings rs = o.render;
+      rs.seed = s.frame;  // a new random stream per frame, the same for any thread count
+      const RenderResult r = render(ctx, *integrator, rs);
       s.render_ms = r.ms;
       s.rays = r.stats.rays;
       s.nodes_visited = r.stats.nodes_visited;

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 
+#include "atracer/render/integrators.h"
 #include "atracer/util/error.h"
 #include "atracer/util/parallel.h"
 #include "atracer/util/timer.h"
@@ -54,7 +55,7 @@ Vec3 albedo_at(const Scene& scene, const Hit& hit) {
   return m.diffuse_map->sample(uv);
 }
 
-Vec3 RaycastIntegrator::radiance(const RenderContext& ctx, Ray ray, std::uint64_t, TraversalStats* stats) const {
+Vec3 RaycastIntegrator::radiance(const RenderContext& ctx, Ray ray, Rng&, TraversalStats* stats) const {
   Hit hit;
   if (!ctx.accel.intersect(ray, hit, stats)) {
     const float y = ray.dir.y / length(ray.dir);
@@ -81,12 +82,13 @@ Vec3 RaycastIntegrator::radiance(const RenderContext& ctx, Ray ray, std::uint64_
   return albedo * (light.color * (light.intensity * (1 - kAmbient) * direct) + Vec3{kAmbient, kAmbient, kAmbient});
 }
 
-std::unique_ptr<Integrator> make_integrator(const std::string& name) {
-  if (name == "raycast") return std::make_unique<RaycastIntegrator>();
-  throw Error("unknown render mode '" + name + "' (known: raycast)");
+Rng pixel_rng(std::uint64_t seed, std::uint64_t pixel) {
+  // SplitMix64 of (seed, pixel): independent streams for neighbouring pixels.
+  std::uint64_t z = seed * 0x9e3779b97f4a7c15ULL + pixel + 0x632be59bd9b4e019ULL;
+  z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ULL;
+  z = (z ^ (z >> 27)) * 0x94d049bb133111ebULL;
+  return Rng(z ^ (z >> 31), pixel);
 }
-
-std::vector<std::string> integrator_names() { return {"raycast"}; }
 
 void RenderSettings::validate() const {
   constexpr unsigned kMaxSide = 16384;
@@ -95,10 +97,12 @@ void RenderSettings::validate() const {
                 ", got " + std::to_string(width) + "x" + std::to_string(height));
   if (threads == 0 || threads > 1024) throw Error("threads must be in [1, 1024], got " + std::to_string(threads));
   if (tile == 0) throw Error("tile size must be positive");
+  if (spp == 0 || spp > 1u << 20) throw Error("samples per pixel must be in [1, 1048576], got " + std::to_string(spp));
 }
 
 namespace {
-std::uint8_t encode(float linear) {
+std::uint8_t encode(float linear, ToneMap tm) {
+  if (tm == ToneMap::Reinhard) linear = linear / (1.0f + linear);
   const float c = std::clamp(linear, 0.0f, 1.0f);
   return static_cast<std::uint8_t>(std::lround(std::pow(c, 1.0f / 2.2f) * 255.0f));
 }
@@ -108,6 +112,7 @@ RenderResult render(const RenderContext& ctx, const Integrator& integrator, cons
   s.validate();
   RenderResult result;
   result.image = Image(s.width, s.height);
+  result.linear.resize(static_cast<std::size_t>(s.width) * s.height);
   const PinholeCamera cam(ctx.camera, s.width, s.height);
   const unsigned tiles_x = (s.width + s.tile - 1) / s.tile, tiles_y = (s.height + s.tile - 1) / s.tile;
   // One cache line per worker: traversal counters are written on every node visit.
@@ -121,10 +126,16 @@ RenderResult render(const RenderContext& ctx, const Integrator& integrator, cons
     for (unsigned y = y0; y < y1; ++y)
       for (unsigned x = x0; x < x1; ++x) {
         const std::uint64_t pixel = static_cast<std::uint64_t>(y) * s.width + x;
-        const Vec3 c = integrator.radiance(ctx, cam.ray(static_cast<float>(x) + 0.5f, static_cast<float>(y) + 0.5f),
-                                           pixel, stats);
+        Rng rng = pixel_rng(s.seed, pixel);
+        Vec3 c;
+        for (unsigned k = 0; k < s.spp; ++k) {
+          const float jx = s.spp == 1 ? 0.5f : rng.uniform(), jy = s.spp == 1 ? 0.5f : rng.uniform();
+          c += integrator.radiance(ctx, cam.ray(static_cast<float>(x) + jx, static_cast<float>(y) + jy), rng, stats);
+        }
+        c = c / static_cast<float>(s.spp);
+        result.linear[pixel] = c;
         std::uint8_t* out = &result.image.rgb[3 * pixel];
-        out[0] = encode(c.x); out[1] = encode(c.y); out[2] = encode(c.z);
+        out[0] = encode(c.x, s.tonemap); out[1] = encode(c.y, s.tonemap); out[2] = encode(c.z, s.tonemap);
       }
   });
   result.ms = timer.ms();

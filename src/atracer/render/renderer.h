@@ -9,6 +9,7 @@
 #include "atracer/accel/accel.h"
 #include "atracer/render/image.h"
 #include "atracer/scene/scene.h"
+#include "atracer/util/rng.h"
 
 namespace atracer {
 
@@ -38,36 +39,52 @@ class Integrator {
  public:
   virtual ~Integrator() = default;
   virtual std::string name() const = 0;
-  /// `pixel` seeds any randomness, so images do not depend on the thread that renders them.
-  virtual Vec3 radiance(const RenderContext& ctx, Ray ray, std::uint64_t pixel, TraversalStats* stats) const = 0;
+  /// `rng` is seeded from the pixel alone, so images do not depend on the thread that renders them.
+  virtual Vec3 radiance(const RenderContext& ctx, Ray ray, Rng& rng, TraversalStats* stats) const = 0;
 };
 
 /// The thesis's renderer: closest hit, one shadow ray to the point light, Lambert shading.
 class RaycastIntegrator final : public Integrator {
  public:
   std::string name() const override { return "raycast"; }
-  Vec3 radiance(const RenderContext& ctx, Ray ray, std::uint64_t pixel, TraversalStats* stats) const override;
+  Vec3 radiance(const RenderContext& ctx, Ray ray, Rng& rng, TraversalStats* stats) const override;
 };
 
-/// Makes an integrator by name ("raycast"); throws Error for an unknown one.
-std::unique_ptr<Integrator> make_integrator(const std::string& name);
+/// Settings of the integrators (render/integrators.h).
+struct IntegratorSettings {
+  unsigned max_depth = 5;      ///< Whitted: reflection/refraction depth; path: bounces.
+  unsigned ao_samples = 16;    ///< AO rays per hit.
+  float ao_distance = 0.0f;    ///< AO ray length; 0: a quarter of the scene's diagonal.
+};
+
+/// Makes an integrator by name (raycast, whitted, ao, path); throws Error for an unknown one.
+std::unique_ptr<Integrator> make_integrator(const std::string& name, const IntegratorSettings& settings = {});
 std::vector<std::string> integrator_names();
+
+enum class ToneMap { Clamp, Reinhard };
 
 struct RenderSettings {
   unsigned width = 512, height = 512;
   unsigned threads = 1;
-  unsigned tile = 16;  ///< Tile edge in pixels; tiles are the unit of scheduling.
+  unsigned tile = 16;   ///< Tile edge in pixels; tiles are the unit of scheduling.
+  unsigned spp = 1;     ///< Samples per pixel: 1 shoots through the pixel centre, more jitter inside it.
+  std::uint64_t seed = 0;  ///< Mixed into every pixel's random stream (e.g. the frame number).
+  ToneMap tonemap = ToneMap::Clamp;
   void validate() const;
 };
 
 struct RenderResult {
   Image image;
+  std::vector<Vec3> linear;  ///< Linear radiance per pixel (row-major from the top), before tone mapping.
   TraversalStats stats;  ///< Summed over all threads (rays include shadow rays).
   double ms = 0;
 };
 
 /// Renders one image. The result is bit-identical for every thread count.
 RenderResult render(const RenderContext& ctx, const Integrator& integrator, const RenderSettings& settings);
+
+/// The random stream of one pixel: depends on (seed, pixel) only.
+Rng pixel_rng(std::uint64_t seed, std::uint64_t pixel);
 
 /// Shading normal helpers shared by integrators.
 Vec3 geometric_normal(const SceneView& view, std::uint32_t prim);

@@ -154,6 +154,22 @@ Scene make_marbles(const MarblesParams& p) {
   return scene;
 }
 
+Scene make_sphere(Vec3 centre, float radius, unsigned rings, const Material& material) {
+  if (rings < 2 || !(radius > 0)) throw Error("sphere: needs at least 2 rings and a positive radius");
+  MeshBuilder mb;
+  mb.sphere(rings, 0);
+  Scene scene;
+  scene.name = "sphere";
+  for (Vec3& p : mb.positions) p = centre + p * radius;
+  scene.vertex_count = mb.positions.size();
+  scene.indices = std::move(mb.indices);
+  scene.material_ids = std::move(mb.material_ids);
+  scene.materials = {material};
+  scene.frames = std::make_shared<StoredFrames>(std::vector<std::vector<Vec3>>{mb.positions});
+  scene.validate();
+  return scene;
+}
+
 Scene make_random_triangles(std::size_t count, std::uint64_t seed) {
   if (count == 0) throw Error("random triangles: count must be positive");
   Scene scene;

@@ -20,6 +20,9 @@ struct MarblesParams {
 /// each marble translates and spins; topology is fixed.
 Scene make_marbles(const MarblesParams& params);
 
+/// A closed UV sphere (rings x 2 rings segments) with one material.
+Scene make_sphere(Vec3 centre, float radius, unsigned rings, const Material& material);
+
 /// `count` random triangles in the unit cube, each about count^(-1/3) across;
 /// a static scene for scaling tests.
 Scene make_random_triangles(std::size_t count, std::uint64_t seed);

@@ -24,6 +24,14 @@ struct Material {
   float opacity = 1.0f;             ///< d (1 = opaque).
   int illum = 1;                    ///< MTL illumination model.
   std::shared_ptr<const Texture> diffuse_map;  ///< map_Kd, or null.
+  Vec3 emission{0.0f, 0.0f, 0.0f};  ///< Emitted radiance (path tracer), linear RGB.
+};
+
+/// A parallelogram light corner + a u + b v (a, b in [0, 1]) emitting radiance
+/// on both sides. Sampled by next-event estimation; not itself visible.
+struct AreaLight {
+  Vec3 corner, u, v;
+  Vec3 radiance{1.0f, 1.0f, 1.0f};
 };
 
 /// Pinhole camera. fov_y is the full vertical field of view in degrees.
@@ -93,6 +101,8 @@ struct Scene {
   Camera camera;
   std::vector<Camera> frame_cameras;         ///< Optional: one camera per frame (animated camera).
   PointLight light;
+  std::vector<AreaLight> area_lights;        ///< Soft-shadow lights (path tracer).
+  Vec3 sky{0.0f, 0.0f, 0.0f};                ///< Radiance of rays that leave the scene (path tracer, AO sees it as open).
   bool has_camera = false;                   ///< False: frame the camera automatically.
   bool has_light = false;
   std::vector<std::string> warnings;         ///< Non-fatal problems found while loading.
