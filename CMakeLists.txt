@@ -24,6 +24,7 @@ option(ATRACER_WITH_EMBREE "Build the 'embree' structure when Embree 3 is found"
 if(ATRACER_WITH_EMBREE)
   find_package(embree 3 QUIET)
 endif()
+find_package(SDL2 QUIET)
 find_path(STB_INCLUDE_DIR stb_image_write.h PATH_SUFFIXES stb REQUIRED)
 find_library(STB_LIBRARY stb REQUIRED)
 add_library(stb_external INTERFACE)

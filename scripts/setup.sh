@@ -7,6 +7,7 @@ packages=(
   libtinyobjloader-dev libstb-dev nlohmann-json3-dev
   libgtest-dev libgmock-dev libbenchmark-dev
   libembree-dev
+  libsdl2-dev xvfb xauth
 )
 missing=()
 for p in "${packages[@]}"; do

@@ -32,6 +32,14 @@ add_library(atracer_lib STATIC
   atracer/app/stats_writer.cpp
   atracer/app/render_job.cpp
 )
+if(SDL2_FOUND)
+  target_sources(atracer_lib PRIVATE atracer/app/viewer.cpp)
+  target_link_libraries(atracer_lib PRIVATE SDL2::SDL2)
+  message(STATUS "atracer: building the viewer (SDL2 ${SDL2_VERSION})")
+else()
+  target_sources(atracer_lib PRIVATE atracer/app/viewer_stub.cpp)
+  message(STATUS "atracer: SDL2 not found; the viewer is unavailable")
+endif()
 if(embree_FOUND)
   target_sources(atracer_lib PRIVATE atracer/accel/embree/embree.cpp)
   target_link_libraries(atracer_lib PRIVATE embree)

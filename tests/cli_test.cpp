@@ -4,10 +4,12 @@
 
 #include <cstdio>
 #include <fstream>
+#include <set>
 #include <sstream>
 
 #include "atracer/app/options.h"
 #include "atracer/app/render_job.h"
+#include "atracer/render/image.h"
 #include "test_util.h"
 
 namespace atracer::test {
@@ -28,6 +30,17 @@ struct RunResult {
 /// Runs the atracer binary with arguments, capturing stdout and stderr together.
 RunResult run_atracer(const std::string& args) {
   const std::string cmd = std::string(ATRACER_BINARY) + " " + args + " 2>&1";
+  FILE* p = popen(cmd.c_str(), "r");
+  std::string out;
+  char buf[4096];
+  while (p && fgets(buf, sizeof buf, p)) out += buf;
+  const int status = p ? pclose(p) : -1;
+  return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, out};
+}
+
+/// Runs the atracer binary behind a prefix (env changes, xvfb-run, timeout).
+RunResult run_atracer_env(const std::string& prefix, const std::string& args) {
+  const std::string cmd = prefix + " " + std::string(ATRACER_BINARY) + " " + args + " 2>&1";
   FILE* p = popen(cmd.c_str(), "r");
   std::string out;
   char buf[4096];
@@ -165,6 +178,34 @@ TEST(Binary, WooddollFromThePathWithAPattern) {
   ASSERT_EQ(r.code, 0) << r.output;
   EXPECT_NE(r.output.find("wooddoll.mtl"), std::string::npos) << "the missing .mtl is a warning";
   EXPECT_EQ(lines_of(dir + "/s.csv").size(), 4u);
+}
+
+TEST(Viewer, WithoutADisplayItSaysSoAndExitsNonZero) {
+  const RunResult r = run_atracer_env("env -u DISPLAY -u WAYLAND_DISPLAY -u SDL_VIDEODRIVER", "-f -scn marbles -res 32 32");
+  EXPECT_EQ(r.code, 1) << r.output;
+  EXPECT_NE(r.output.find("the viewer needs a display"), std::string::npos) << r.output;
+}
+
+TEST(Viewer, PlaysSwitchesStructureOnAKeyAndShowsTheSceneUnderXvfb) {
+  // xvfb-run comes with scripts/setup.sh (package xvfb).
+  ASSERT_EQ(std::system("command -v xvfb-run > /dev/null"), 0) << "xvfb-run is missing: run scripts/setup.sh";
+  const std::string dir = temp_dir("viewer");
+  const std::string script = "wait 3; screenshot " + dir + "/before.png; key tab; wait 3; key m; wait 2; screenshot " +
+                             dir + "/after.png; quit";
+  const RunResult r = run_atracer_env("timeout 120 xvfb-run -a", "view -scn marbles -res 160 120 -th 2 --view-script '" + script + "'");
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("| bvh | raycast | frame 1/60"), std::string::npos) << "plays from frame 1 with the default structure";
+  EXPECT_NE(r.output.find("frame 3/60"), std::string::npos) << "and on through the animation";
+  EXPECT_NE(r.output.find("structure -> sbvh"), std::string::npos) << "Tab switched the structure";
+  EXPECT_NE(r.output.find("| sbvh | whitted |"), std::string::npos) << "frames rendered with the new structure and mode";
+  for (const char* shot : {"/before.png", "/after.png"}) {
+    const Image img = read_image(dir + shot);
+    ASSERT_EQ(img.width, 160u);
+    std::set<std::uint32_t> colours;
+    for (std::size_t i = 0; i < img.rgb.size(); i += 3)
+      colours.insert(static_cast<std::uint32_t>(img.rgb[i]) << 16 | static_cast<std::uint32_t>(img.rgb[i + 1]) << 8 | img.rgb[i + 2]);
+    EXPECT_GT(colours.size(), 50u) << shot << ": the window shows the shaded scene, not a blank";
+  }
 }
 
 TEST(RenderJob, StatsRowsAreFlushedPerFrame) {

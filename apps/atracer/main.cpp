@@ -6,6 +6,7 @@
 
 #include "atracer/app/options.h"
 #include "atracer/app/render_job.h"
+#include "atracer/app/viewer.h"
 
 namespace {
 std::atomic<bool> g_stop{false};
@@ -25,6 +26,7 @@ int main(int argc, char** argv) {
       return 0;
     }
     if (o.command == "info") { run_info(o, std::cout); return 0; }
+    if (o.command == "view" || (o.loop && !o.headless_loop)) { run_viewer(o, o.view_script, std::cerr); return 0; }
     std::signal(SIGINT, on_signal);
     std::signal(SIGTERM, on_signal);
     run_render(o, std::cerr, &g_stop);

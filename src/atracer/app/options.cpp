@@ -42,13 +42,14 @@ const std::map<std::string, std::string>& aliases() {
       {"--spp", "spp"}, {"--max-depth", "max-depth"}, {"--ao-samples", "ao-samples"}, {"--ao-distance", "ao-distance"},
       {"--sah-traversal-cost", "sah-kt"}, {"--sah-intersect-cost", "sah-ki"},
       {"--list-scenes", "list-scenes"}, {"--list-structures", "list-structures"},
+      {"--headless-loop", "headless-loop"}, {"--view-script", "view-script"},
       {"--quiet", "quiet"}, {"-q", "quiet"}, {"--help", "help"}, {"-h", "help"}, {"--version", "version"},
   };
   return a;
 }
 
 bool is_switch(const std::string& key) {
-  return key == "loop" || key == "save" || key == "list-scenes" || key == "list-structures" || key == "quiet" ||
+  return key == "loop" || key == "save" || key == "headless-loop" || key == "list-scenes" || key == "list-structures" || key == "quiet" ||
          key == "help" || key == "version";
 }
 
@@ -57,7 +58,7 @@ bool is_switch(const std::string& key) {
 Options parse_options(const std::vector<std::string>& args) {
   Options o;
   std::size_t i = 0;
-  if (i < args.size() && (args[i] == "render" || args[i] == "info")) o.command = args[i++];
+  if (i < args.size() && (args[i] == "render" || args[i] == "info" || args[i] == "view")) o.command = args[i++];
   for (; i < args.size(); ++i) {
     std::string flag = args[i], inline_value;
     bool has_inline = false;
@@ -86,6 +87,7 @@ Options parse_options(const std::vector<std::string>& args) {
       else if (key == "list-scenes") o.list_scenes = true;
       else if (key == "list-structures") o.list_structures = true;
       else if (key == "quiet") o.quiet = true;
+      else if (key == "headless-loop") o.headless_loop = o.loop = true;
       else if (key == "help") o.command = "help";
       else if (key == "version") o.command = "version";
       continue;
@@ -120,6 +122,7 @@ Options parse_options(const std::vector<std::string>& args) {
       try { o.frames = FrameRange::parse(v); } catch (const Error& e) { throw UsageError(std::string(flag) + ": " + e.what()); }
     }
     else if (key == "out") o.out_dir = v;
+    else if (key == "view-script") o.view_script = v;
     else if (key == "animate") {
       const auto c1 = v.find(':');
       o.animate = v.substr(0, c1);
@@ -154,10 +157,13 @@ std::string usage_text() {
   return R"(atracer: ray tracing of animated triangle scenes with the structures of
 "Data structures for ray tracing" (2009): BVH, SBVH, BIH, SBIH, SBIH2, kd-tree.
 
-usage: atracer [render|info] [options]
+usage: atracer [render|info|view] [options]
 
   render (default)  build or refit a structure per frame and render each frame
   info              load the scene, build the structure once and describe both
+  view              the interactive viewer (same as -f): an SDL2 window playing the
+                    animation in a loop; keys: Space pause, Right/Left step, Tab next
+                    structure, M next render mode, arrows/A/D orbit, W/S or +/- zoom, Q quit
 
 scene
   -scn NAME, --scn NAME        scene from the catalog (default: marbles)
@@ -191,7 +197,9 @@ rendering and output
   --ao-distance D              AO ray length (default: a quarter of the scene diagonal)
   -res W H, --res WxH          image size (default 512 512)
   -th N, --threads N           render threads (default 1)
-  -f, --loop                   play the animation in an endless loop until interrupted
+  -f, --loop                   show the animation in the viewer, in an endless loop
+  --headless-loop              the endless loop without a window (until Ctrl-C)
+  --view-script "CMDS"         drive the viewer: wait N; key NAME; screenshot PATH; quit
   -save, --save                write a PNG per frame into the output folder
   --out DIR                    output folder (default out); frames are frame_NNNNN.png
   -statsFile P, --stats-file P per-frame statistics: CSV, or JSON Lines if P ends .json/.jsonl

@@ -20,7 +20,7 @@ class UsageError : public Error {
 };
 
 struct Options {
-  std::string command = "render";       ///< render | info | help | version
+  std::string command = "render";       ///< render | info | view | help | version
   std::string scene_name;               ///< -scn NAME (catalog); default "marbles".
   std::string scene_path;               ///< --scene PATH (file, directory, glob or pattern).
   std::string catalog_path;             ///< --catalog PATH; empty: the built-in catalog.
@@ -40,6 +40,8 @@ struct Options {
   bool loop = false;                    ///< -f: render the animation endlessly until interrupted.
   bool save = false;                    ///< -save: a PNG per frame into out_dir.
   bool quiet = false;                   ///< --quiet: no progress lines.
+  bool headless_loop = false;           ///< --headless-loop: -f without a window (render until interrupted).
+  std::string view_script;              ///< --view-script "...": drive the viewer (tests, demos).
   bool list_scenes = false, list_structures = false;
 };
 
