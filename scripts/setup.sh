@@ -7,7 +7,7 @@ packages=(
   libtinyobjloader-dev libstb-dev nlohmann-json3-dev
   libgtest-dev libgmock-dev libbenchmark-dev
   libembree-dev
-  libsdl2-dev xvfb xauth
+  libsdl2-dev xvfb xauth libtinyexr-dev
 )
 missing=()
 for p in "${packages[@]}"; do

@@ -32,6 +32,10 @@ add_library(atracer_lib STATIC
   atracer/app/stats_writer.cpp
   atracer/app/render_job.cpp
 )
+if(tinyexr_FOUND)
+  target_link_libraries(atracer_lib PRIVATE tinyexr::tinyexr)
+  target_compile_definitions(atracer_lib PRIVATE ATRACER_HAVE_EXR=1)
+endif()
 if(SDL2_FOUND)
   target_sources(atracer_lib PRIVATE atracer/app/viewer.cpp)
   target_link_libraries(atracer_lib PRIVATE SDL2::SDL2)

@@ -167,6 +167,20 @@ TEST(Render, RejectsBadSettings) {
   EXPECT_THROW(s.validate(), Error);
 }
 
+TEST(Exr, WritesLinearRadianceAtomicallyAndReadsItBack) {
+  ASSERT_TRUE(exr_available()) << "libtinyexr-dev comes with scripts/setup.sh";
+  const std::string dir = temp_dir("exr");
+  const std::vector<Vec3> px = {{0.0f, 0.5f, 1.0f}, {2.5f, 10.0f, 0.001f}, {1e3f, 0.25f, 3.0f}, {0, 0, 0}, {1, 1, 1}, {7, 8, 9}};
+  write_exr(dir + "/a.exr", 3, 2, px);
+  EXPECT_FALSE(std::filesystem::exists(dir + "/a.exr.tmp"));
+  unsigned w = 0, h = 0;
+  const std::vector<Vec3> back = read_exr(dir + "/a.exr", w, h);
+  EXPECT_EQ(w, 3u);
+  EXPECT_EQ(h, 2u);
+  EXPECT_EQ(back, px) << "32-bit float, values above 1 kept";
+  EXPECT_THROW(write_exr(dir + "/b.exr", 4, 4, px), Error);
+}
+
 TEST(Png, WritesAtomicallyAndReadsBack) {
   const std::string dir = temp_dir("png");
   Image img(3, 2);

@@ -42,14 +42,14 @@ const std::map<std::string, std::string>& aliases() {
       {"--spp", "spp"}, {"--max-depth", "max-depth"}, {"--ao-samples", "ao-samples"}, {"--ao-distance", "ao-distance"},
       {"--sah-traversal-cost", "sah-kt"}, {"--sah-intersect-cost", "sah-ki"},
       {"--list-scenes", "list-scenes"}, {"--list-structures", "list-structures"},
-      {"--headless-loop", "headless-loop"}, {"--view-script", "view-script"},
+      {"--headless-loop", "headless-loop"}, {"--exr", "exr"}, {"--view-script", "view-script"},
       {"--quiet", "quiet"}, {"-q", "quiet"}, {"--help", "help"}, {"-h", "help"}, {"--version", "version"},
   };
   return a;
 }
 
 bool is_switch(const std::string& key) {
-  return key == "loop" || key == "save" || key == "headless-loop" || key == "list-scenes" || key == "list-structures" || key == "quiet" ||
+  return key == "loop" || key == "save" || key == "headless-loop" || key == "exr" || key == "list-scenes" || key == "list-structures" || key == "quiet" ||
          key == "help" || key == "version";
 }
 
@@ -88,6 +88,7 @@ Options parse_options(const std::vector<std::string>& args) {
       else if (key == "list-structures") o.list_structures = true;
       else if (key == "quiet") o.quiet = true;
       else if (key == "headless-loop") o.headless_loop = o.loop = true;
+      else if (key == "exr") o.exr = true;
       else if (key == "help") o.command = "help";
       else if (key == "version") o.command = "version";
       continue;
@@ -150,6 +151,7 @@ Options parse_options(const std::vector<std::string>& args) {
   if (!o.scene_name.empty() && !o.scene_path.empty()) throw UsageError("give -scn NAME or --scene PATH, not both");
   if (o.scene_name.empty() && o.scene_path.empty()) o.scene_name = "marbles";
   if (o.render_mode == "path") o.render.tonemap = ToneMap::Reinhard;
+  if (o.exr && !o.save) throw UsageError("--exr writes frames only with -save");
   return o;
 }
 
@@ -201,6 +203,7 @@ rendering and output
   --headless-loop              the endless loop without a window (until Ctrl-C)
   --view-script "CMDS"         drive the viewer: wait N; key NAME; screenshot PATH; quit
   -save, --save                write a PNG per frame into the output folder
+  --exr                        with -save, also write linear radiance as frame_NNNNN.exr
   --out DIR                    output folder (default out); frames are frame_NNNNN.png
   -statsFile P, --stats-file P per-frame statistics: CSV, or JSON Lines if P ends .json/.jsonl
   -q, --quiet                  no progress lines

@@ -39,6 +39,7 @@ struct Options {
   unsigned rebuild_every = 1;           ///< -fpb N: full rebuild every N frames, refit between.
   bool loop = false;                    ///< -f: render the animation endlessly until interrupted.
   bool save = false;                    ///< -save: a PNG per frame into out_dir.
+  bool exr = false;                     ///< --exr: also the linear radiance as frame_NNNNN.exr (with -save).
   bool quiet = false;                   ///< --quiet: no progress lines.
   bool headless_loop = false;           ///< --headless-loop: -f without a window (render until interrupted).
   std::string view_script;              ///< --view-script "...": drive the viewer (tests, demos).

@@ -96,6 +96,11 @@ std::size_t run_render(const Options& o, std::ostream& log, const std::atomic<bo
       s.node_count = accel->node_count();
       s.triangles = scene.triangle_count();
       if (o.save) write_png(frame_file(o.out_dir, s.frame), r.image);
+      if (o.exr) {
+        std::string exr = frame_file(o.out_dir, s.frame);
+        exr.replace(exr.size() - 4, 4, ".exr");
+        write_exr(exr, o.render.width, o.render.height, r.linear);
+      }
       if (stats) stats->write(s);
       ++rendered;
       if (!o.quiet) {

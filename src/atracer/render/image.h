@@ -4,6 +4,8 @@
 #include <string>
 #include <vector>
 
+#include "atracer/core/vec.h"
+
 namespace atracer {
 
 struct Image {
@@ -18,5 +20,13 @@ struct Image {
 void write_png(const std::string& path, const Image& image);
 /// Reads a PNG (or any stb_image format) as 8-bit RGB. Throws Error.
 Image read_image(const std::string& path);
+
+/// Whether this build can write OpenEXR (tinyexr found).
+bool exr_available();
+/// Writes linear RGB (row-major from the top) as a 32-bit float OpenEXR file,
+/// atomically (temporary file, then rename). Throws Error.
+void write_exr(const std::string& path, unsigned width, unsigned height, const std::vector<Vec3>& linear);
+/// Reads an OpenEXR file's RGB channels (for tests). Throws Error.
+std::vector<Vec3> read_exr(const std::string& path, unsigned& width, unsigned& height);
 
 }  // namespace atracer

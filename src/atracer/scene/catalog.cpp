@@ -64,7 +64,7 @@ void check_keys(const json& j, std::initializer_list<const char*> allowed, const
 }
 
 SceneSpec parse_spec(const std::string& name, const json& j, const std::string& where) {
-  check_keys(j, {"description", "generator", "params", "path", "frames", "camera", "light", "animation"}, where);
+  check_keys(j, {"description", "generator", "params", "path", "frames", "camera", "light", "animation", "sky", "area_lights"}, where);
   SceneSpec s;
   s.name = name;
   s.description = j.value("description", "");
@@ -97,6 +97,15 @@ SceneSpec parse_spec(const std::string& name, const json& j, const std::string& 
     if (l.contains("color")) light.color = vec3_of(l["color"], where + ".light.color");
     light.intensity = l.value("intensity", 1.0f);
     s.light = light;
+  }
+  if (j.contains("sky")) s.sky = vec3_of(j["sky"], where + ".sky");
+  if (j.contains("area_lights")) {
+    if (!j["area_lights"].is_array()) throw Error(where + ".area_lights: expected an array");
+    for (const json& a : j["area_lights"]) {
+      check_keys(a, {"corner", "u", "v", "radiance"}, where + ".area_lights[]");
+      s.area_lights.push_back({vec3_of(a.at("corner"), where + ".area_lights[].corner"), vec3_of(a.at("u"), where + ".area_lights[].u"),
+                               vec3_of(a.at("v"), where + ".area_lights[].v"), vec3_of(a.at("radiance"), where + ".area_lights[].radiance")});
+    }
   }
   if (j.contains("animation")) {
     const json& a = j["animation"];
@@ -219,6 +228,8 @@ Scene load_scene_spec(const SceneSpec& s, const std::string& scene_root) {
   if (!s.animation.empty()) scene = make_animation(scene, s.animation, s.animation_frames, s.animation_seed);
   if (s.camera) { scene.camera = *s.camera; scene.has_camera = true; }
   if (s.light) { scene.light = *s.light; scene.has_light = true; }
+  if (s.sky) scene.sky = *s.sky;
+  if (!s.area_lights.empty()) scene.area_lights = s.area_lights;
   ensure_camera_and_light(scene);
   return scene;
 }

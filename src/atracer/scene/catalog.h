@@ -29,6 +29,8 @@ struct SceneSpec {
   std::optional<FrameRange> frames;       ///< Subset of the frames the path or generator yields.
   std::optional<Camera> camera;
   std::optional<PointLight> light;
+  std::optional<Vec3> sky;                ///< Sky radiance for the path tracer.
+  std::vector<AreaLight> area_lights;
   std::string animation;                  ///< "", "explode", "rigid" or "deform": a procedural animation of the mesh.
   unsigned animation_frames = 16;
   std::uint64_t animation_seed = 1;
