@@ -139,7 +139,7 @@ Vec3 AoIntegrator::radiance(const RenderContext& ctx, Ray ray, Rng& rng, Travers
   Hit hit;
   if (!ctx.accel.intersect(ray, hit, stats)) return background(ray);
   const SurfaceHit s = surface(ctx, ray, hit);
-  const float distance = settings_.ao_distance > 0 ? settings_.ao_distance : 0.25f * length(ctx.view.bounds().extent());
+  const float distance = settings_.ao_distance > 0 ? settings_.ao_distance : 0.25f * ctx.diagonal;
   return s.albedo * ambient_occlusion(ctx, s.p, s.n, settings_.ao_samples, distance, rng, stats);
 }
 

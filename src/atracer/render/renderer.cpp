@@ -35,6 +35,7 @@ RenderContext::RenderContext(const Accel& a, const Scene& s, SceneView v, const 
     : accel(a), scene(s), view(v), camera(c) {
   const BBox box = view.bounds();
   const float extent = length(box.extent());
+  diagonal = extent;
   const float magnitude = max_component(max(box.hi, -box.lo));
   epsilon = std::max(1e-5f * extent, 2e-6f * magnitude);
 }

@@ -31,6 +31,7 @@ struct RenderContext {
   SceneView view;
   Camera camera;
   float epsilon = 1e-4f;  ///< Offset of secondary-ray origins, in scene units.
+  float diagonal = 1.0f;  ///< Length of the frame's bounding-box diagonal (computed once).
   RenderContext(const Accel& a, const Scene& s, SceneView v, const Camera& c);
 };
 
