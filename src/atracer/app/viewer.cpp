@@ -258,9 +258,11 @@ void run_viewer(const Options& o, const std::string& script_text, std::ostream& 
         SDL_RenderPresent(renderer);
         ++presented;
         char title[256];
-        std::snprintf(title, sizeof title, "atracer: %s | %s | %s | frame %zu/%zu | %s %.1f ms | render %.1f ms | %.2f Mrays/s%s",
+        std::snprintf(title, sizeof title,
+                      "atracer: %s | %s | %s | frame %zu/%zu | frame time %.1f ms: %s %.1f ms + render %.1f ms | %.2f Mrays/s%s",
                       scene.name.c_str(), r->structure.c_str(), r->mode.c_str(), r->frame + 1, scene.frame_count(),
-                      r->rebuilt ? "build" : "refit", r->update_ms, r->render_ms, r->mrays, paused ? " | paused" : "");
+                      r->update_ms + r->render_ms, r->rebuilt ? "build" : "refit", r->update_ms, r->render_ms, r->mrays,
+                      paused ? " | paused" : "");
         SDL_SetWindowTitle(window, title);
         if (!o.quiet) log << title << "\n" << std::flush;
         if (!paused) {  // the next frame of the endless loop
