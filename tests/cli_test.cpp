@@ -190,7 +190,7 @@ TEST(Viewer, PlaysSwitchesStructureOnAKeyAndShowsTheSceneUnderXvfb) {
   // xvfb-run comes with scripts/setup.sh (package xvfb).
   ASSERT_EQ(std::system("command -v xvfb-run > /dev/null"), 0) << "xvfb-run is missing: run scripts/setup.sh";
   const std::string dir = temp_dir("viewer");
-  const std::string script = "wait 3; screenshot " + dir + "/before.png; key tab; wait 3; key m; wait 2; screenshot " +
+  const std::string script = "wait 3; screenshot " + dir + "/before.png; key tab; wait 4; key m; wait 4; screenshot " +
                              dir + "/after.png; quit";
   const RunResult r = run_atracer_env("timeout 120 xvfb-run -a", "view -scn marbles -res 160 120 -th 2 --view-script '" + script + "'");
   ASSERT_EQ(r.code, 0) << r.output;
