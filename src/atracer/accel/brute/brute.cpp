@@ -1,51 +1,47 @@
 #include "atracer/accel/brute/brute.h"
 
+#include <numeric>
+
 #include "atracer/util/error.h"
 
 namespace atracer {
 
 void BruteForce::build(const SceneView& scene, const BuildConfig& config) {
   config.validate();
-  tris_.resize(scene.triangle_count());
-  refit(scene);
+  count_ = scene.triangle_count();
+  std::vector<std::uint32_t> ids(count_);
+  std::iota(ids.begin(), ids.end(), 0u);
+  tris_.clear();
+  tris_.reserve(count_, 1);
+  BBox unused;
+  if (count_) tris_.add_leaf(scene, ids.data(), static_cast<std::uint32_t>(count_), unused);
 }
 
 void BruteForce::refit(const SceneView& scene) {
-  ATRACER_CHECK(scene.triangle_count() == tris_.size(), "refit needs the topology of the last build");
-  for (std::size_t i = 0; i < tris_.size(); ++i) tris_[i] = scene.triangle(i);
+  ATRACER_CHECK(scene.triangle_count() == count_, "refit needs the topology of the last build");
+  if (count_) tris_.refit_leaf(scene, 0, static_cast<std::uint32_t>(tris_.pack_count()));
 }
 
 bool BruteForce::intersect(Ray& ray, Hit& hit, TraversalStats* stats) const {
   ATRACER_COUNT(stats, rays, 1);
-  ATRACER_COUNT(stats, tris_tested, tris_.size());
-  bool found = false;
-  for (std::size_t i = 0; i < tris_.size(); ++i) {
-    const Triangle& t = tris_[i];
-    float th, u, v;
-    if (intersect_triangle(ray.org, ray.dir, ray.tmin, ray.tmax, t.p0, t.p1, t.p2, th, u, v)) {
-      ray.tmax = th;
-      hit = {th, static_cast<std::uint32_t>(i), u, v};
-      found = true;
-    }
-  }
-  return found;
+  ATRACER_COUNT(stats, tris_tested, count_);
+  if (!count_) return false;
+  const RayLanes<kPackWidth> lanes(ray);
+  return tris_.intersect(0, static_cast<std::uint32_t>(tris_.pack_count()), lanes, ray, hit);
 }
 
 bool BruteForce::occluded(const Ray& ray, TraversalStats* stats) const {
   ATRACER_COUNT(stats, rays, 1);
-  for (std::size_t i = 0; i < tris_.size(); ++i) {
-    const Triangle& t = tris_[i];
-    float th, u, v;
-    ATRACER_COUNT(stats, tris_tested, 1);
-    if (intersect_triangle(ray.org, ray.dir, ray.tmin, ray.tmax, t.p0, t.p1, t.p2, th, u, v)) return true;
-  }
-  return false;
+  ATRACER_COUNT(stats, tris_tested, count_);
+  if (!count_) return false;
+  const RayLanes<kPackWidth> lanes(ray);
+  return tris_.occluded(0, static_cast<std::uint32_t>(tris_.pack_count()), lanes, ray);
 }
 
-MemoryStats BruteForce::memory() const { return {0, 0, tris_.size() * sizeof(Triangle)}; }
+MemoryStats BruteForce::memory() const { return {0, tris_.ref_bytes(), tris_.triangle_bytes()}; }
 
 std::string BruteForce::describe() const {
-  return "brute force: " + std::to_string(tris_.size()) + " triangles, no nodes";
+  return "brute force: " + std::to_string(count_) + " triangles in packs of " + std::to_string(kPackWidth) + ", no nodes";
 }
 
 }  // namespace atracer

@@ -1,13 +1,18 @@
 #pragma once
 /// \file The reference: tests every triangle. Every structure is checked against it.
+/// Triangles sit in SIMD packs of 16 (the arithmetic is the scalar test's, so
+/// answers are bit-identical to testing one by one; on equal t the lowest
+/// triangle index wins, as in a sequential loop).
 #include <vector>
 
 #include "atracer/accel/accel.h"
+#include "atracer/accel/common/packed_triangles.h"
 
 namespace atracer {
 
 class BruteForce final : public Accel {
  public:
+  static constexpr int kPackWidth = 16;
   std::string name() const override { return "brute"; }
   void build(const SceneView& scene, const BuildConfig& config) override;
   void refit(const SceneView& scene) override;
@@ -18,7 +23,8 @@ class BruteForce final : public Accel {
   std::string describe() const override;
 
  private:
-  std::vector<Triangle> tris_;
+  PackedTriangles<kPackWidth> tris_;
+  std::size_t count_ = 0;
 };
 
 }  // namespace atracer
