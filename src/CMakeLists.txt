@@ -31,6 +31,7 @@ add_library(atracer_lib STATIC
   atracer/app/options.cpp
   atracer/app/stats_writer.cpp
   atracer/app/render_job.cpp
+  atracer/app/query.cpp
 )
 if(tinyexr_FOUND)
   target_link_libraries(atracer_lib PRIVATE tinyexr::tinyexr)

@@ -5,6 +5,7 @@
 #include <iostream>
 
 #include "atracer/app/options.h"
+#include "atracer/app/query.h"
 #include "atracer/app/render_job.h"
 #include "atracer/app/viewer.h"
 
@@ -26,6 +27,7 @@ int main(int argc, char** argv) {
       return 0;
     }
     if (o.command == "info") { run_info(o, std::cout); return 0; }
+    if (o.command == "query") { run_query(o, std::cout); return 0; }
     if (o.command == "view" || (o.loop && !o.headless_loop)) { run_viewer(o, o.view_script, std::cerr); return 0; }
     std::signal(SIGINT, on_signal);
     std::signal(SIGTERM, on_signal);

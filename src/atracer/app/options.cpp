@@ -42,14 +42,15 @@ const std::map<std::string, std::string>& aliases() {
       {"--spp", "spp"}, {"--max-depth", "max-depth"}, {"--ao-samples", "ao-samples"}, {"--ao-distance", "ao-distance"},
       {"--sah-traversal-cost", "sah-kt"}, {"--sah-intersect-cost", "sah-ki"},
       {"--list-scenes", "list-scenes"}, {"--list-structures", "list-structures"},
-      {"--headless-loop", "headless-loop"}, {"--exr", "exr"}, {"--view-script", "view-script"},
+      {"--headless-loop", "headless-loop"}, {"--exr", "exr"},
+      {"--rays", "rays"}, {"--hits", "hits"}, {"--binary", "binary"}, {"--any", "any"}, {"--frame", "frame"}, {"--view-script", "view-script"},
       {"--quiet", "quiet"}, {"-q", "quiet"}, {"--help", "help"}, {"-h", "help"}, {"--version", "version"},
   };
   return a;
 }
 
 bool is_switch(const std::string& key) {
-  return key == "loop" || key == "save" || key == "headless-loop" || key == "exr" || key == "list-scenes" || key == "list-structures" || key == "quiet" ||
+  return key == "loop" || key == "save" || key == "headless-loop" || key == "exr" || key == "binary" || key == "any" || key == "list-scenes" || key == "list-structures" || key == "quiet" ||
          key == "help" || key == "version";
 }
 
@@ -58,7 +59,7 @@ bool is_switch(const std::string& key) {
 Options parse_options(const std::vector<std::string>& args) {
   Options o;
   std::size_t i = 0;
-  if (i < args.size() && (args[i] == "render" || args[i] == "info" || args[i] == "view")) o.command = args[i++];
+  if (i < args.size() && (args[i] == "render" || args[i] == "info" || args[i] == "view" || args[i] == "query")) o.command = args[i++];
   for (; i < args.size(); ++i) {
     std::string flag = args[i], inline_value;
     bool has_inline = false;
@@ -89,6 +90,8 @@ Options parse_options(const std::vector<std::string>& args) {
       else if (key == "quiet") o.quiet = true;
       else if (key == "headless-loop") o.headless_loop = o.loop = true;
       else if (key == "exr") o.exr = true;
+      else if (key == "binary") o.binary_rays = true;
+      else if (key == "any") o.any_hit = true;
       else if (key == "help") o.command = "help";
       else if (key == "version") o.command = "version";
       continue;
@@ -124,6 +127,9 @@ Options parse_options(const std::vector<std::string>& args) {
     }
     else if (key == "out") o.out_dir = v;
     else if (key == "view-script") o.view_script = v;
+    else if (key == "rays") o.rays_file = v;
+    else if (key == "hits") o.hits_file = v;
+    else if (key == "frame") o.query_frame = parse_unsigned(flag, v, 0, 1u << 30);
     else if (key == "animate") {
       const auto c1 = v.find(':');
       o.animate = v.substr(0, c1);
@@ -159,10 +165,13 @@ std::string usage_text() {
   return R"(atracer: ray tracing of animated triangle scenes with the structures of
 "Data structures for ray tracing" (2009): BVH, SBVH, BIH, SBIH, SBIH2, kd-tree.
 
-usage: atracer [render|info|view] [options]
+usage: atracer [render|info|view|query] [options]
 
   render (default)  build or refit a structure per frame and render each frame
   info              load the scene, build the structure once and describe both
+  query             read rays (--rays FILE [--binary]) and write one hit per ray
+                    (--hits FILE, default stdout): "t prim u v" or "miss"; --any: 1/0;
+                    --frame N picks the frame; formats: README "atracer query"
   view              the interactive viewer (same as -f): an SDL2 window playing the
                     animation in a loop; keys: Space pause, Right/Left step, Tab next
                     structure, M next render mode, arrows/A/D orbit, W/S or +/- zoom, Q quit

@@ -20,7 +20,7 @@ class UsageError : public Error {
 };
 
 struct Options {
-  std::string command = "render";       ///< render | info | view | help | version
+  std::string command = "render";       ///< render | info | view | query | help | version
   std::string scene_name;               ///< -scn NAME (catalog); default "marbles".
   std::string scene_path;               ///< --scene PATH (file, directory, glob or pattern).
   std::string catalog_path;             ///< --catalog PATH; empty: the built-in catalog.
@@ -43,6 +43,10 @@ struct Options {
   bool quiet = false;                   ///< --quiet: no progress lines.
   bool headless_loop = false;           ///< --headless-loop: -f without a window (render until interrupted).
   std::string view_script;              ///< --view-script "...": drive the viewer (tests, demos).
+  std::string rays_file, hits_file;     ///< query: --rays FILE, --hits FILE (default: stdout).
+  bool binary_rays = false;             ///< query: --binary (ray and hit files in the binary format).
+  bool any_hit = false;                 ///< query: --any (occlusion only).
+  std::size_t query_frame = 0;          ///< query: --frame N.
   bool list_scenes = false, list_structures = false;
 };
 

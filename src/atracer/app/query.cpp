@@ -1,0 +1,178 @@
+#include "atracer/app/query.h"
+
+#include <algorithm>
+#include <bit>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <fstream>
+#include <ostream>
+#include <sstream>
+
+#include "atracer/app/render_job.h"
+#include "atracer/util/parallel.h"
+
+namespace atracer {
+namespace {
+
+constexpr char kRayMagic[8] = {'A', 'T', 'R', 'A', 'Y', 'S', '1', '\0'};
+constexpr char kHitMagic[8] = {'A', 'T', 'H', 'I', 'T', 'S', '1', '\0'};
+
+template <class T>
+void put_le(std::string& out, T v) {
+  char b[sizeof(T)];
+  std::memcpy(b, &v, sizeof(T));
+  if constexpr (std::endian::native == std::endian::big) std::reverse(b, b + sizeof(T));
+  out.append(b, sizeof(T));
+}
+template <class T>
+T get_le(const char* p) {
+  char b[sizeof(T)];
+  std::memcpy(b, p, sizeof(T));
+  if constexpr (std::endian::native == std::endian::big) std::reverse(b, b + sizeof(T));
+  T v;
+  std::memcpy(&v, b, sizeof(T));
+  return v;
+}
+
+bool traceable(const Ray& r) {
+  return is_finite(r.org) && is_finite(r.dir) && dot(r.dir, r.dir) > 0 && !std::isnan(r.tmin) && !std::isnan(r.tmax) &&
+         r.tmin <= r.tmax;
+}
+
+std::string slurp(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw Error(path, 0, "cannot open file");
+  std::ostringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+void atomic_write(const std::string& path, const std::string& data) {
+  const std::string tmp = path + ".tmp";
+  {
+    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
+    if (!out) throw Error(path, 0, "cannot open for writing");
+    out.write(data.data(), static_cast<std::streamsize>(data.size()));
+    if (!out) throw Error(path, 0, "write failed");
+  }
+  if (std::rename(tmp.c_str(), path.c_str()) != 0) throw Error(path, 0, "cannot move the finished file into place");
+}
+
+}  // namespace
+
+std::vector<Ray> read_rays(const std::string& path, RayFormat format, std::vector<std::size_t>& invalid) {
+  const std::string data = slurp(path);
+  std::vector<Ray> rays;
+  if (format == RayFormat::Binary) {
+    if (data.size() < 16 || std::memcmp(data.data(), kRayMagic, 8) != 0)
+      throw Error(path, 0, "not a binary ray file (expected the magic ATRAYS1 and a count)");
+    const auto n = get_le<std::uint64_t>(data.data() + 8);
+    if (n > (data.size() - 16) / 32) throw Error(path, 0, "the count " + std::to_string(n) + " is larger than the file holds");
+    if ((data.size() - 16) != n * 32) throw Error(path, 0, "the file size does not match the count (" + std::to_string(n) + " rays)");
+    rays.resize(n);
+    for (std::size_t i = 0; i < n; ++i) {
+      float f[8];
+      for (int k = 0; k < 8; ++k) f[k] = get_le<float>(data.data() + 16 + 32 * i + 4 * k);
+      rays[i] = {{f[0], f[1], f[2]}, f[6], {f[3], f[4], f[5]}, f[7]};
+    }
+  } else {
+    std::size_t line_no = 0, pos = 0;
+    while (pos < data.size()) {
+      std::size_t end = data.find('\n', pos);
+      if (end == std::string::npos) end = data.size();
+      std::string line = data.substr(pos, end - pos);
+      pos = end + 1;
+      ++line_no;
+      if (const auto hash = line.find('#'); hash != std::string::npos) line.resize(hash);
+      std::istringstream ls(line);
+      std::vector<float> v;
+      for (std::string tok; ls >> tok;) {
+        char* e = nullptr;
+        const float x = std::strtof(tok.c_str(), &e);
+        if (e == tok.c_str() || *e != '\0') throw Error(path, line_no, "'" + tok + "' is not a number");
+        v.push_back(x);
+      }
+      if (v.empty()) continue;
+      if (v.size() != 6 && v.size() != 8)
+        throw Error(path, line_no, "expected 6 numbers (ox oy oz dx dy dz) or 8 (with tmin tmax), got " + std::to_string(v.size()));
+      rays.push_back({{v[0], v[1], v[2]}, v.size() == 8 ? v[6] : 0.0f, {v[3], v[4], v[5]}, v.size() == 8 ? v[7] : kInfinity});
+    }
+  }
+  for (std::size_t i = 0; i < rays.size(); ++i)
+    if (!traceable(rays[i])) invalid.push_back(i);
+  return rays;
+}
+
+void write_rays(const std::string& path, RayFormat format, const std::vector<Ray>& rays) {
+  std::string out;
+  if (format == RayFormat::Binary) {
+    out.append(kRayMagic, 8);
+    put_le<std::uint64_t>(out, rays.size());
+    for (const Ray& r : rays)
+      for (float f : {r.org.x, r.org.y, r.org.z, r.dir.x, r.dir.y, r.dir.z, r.tmin, r.tmax}) put_le(out, f);
+  } else {
+    char buf[256];
+    for (const Ray& r : rays) {
+      std::snprintf(buf, sizeof buf, "%.9g %.9g %.9g %.9g %.9g %.9g %.9g %.9g\n", double(r.org.x), double(r.org.y),
+                    double(r.org.z), double(r.dir.x), double(r.dir.y), double(r.dir.z), double(r.tmin), double(r.tmax));
+      out += buf;
+    }
+  }
+  atomic_write(path, out);
+}
+
+std::size_t run_query(const Options& o, std::ostream& log) {
+  if (o.rays_file.empty()) throw UsageError("query needs --rays FILE");
+  const RayFormat format = o.binary_rays ? RayFormat::Binary : RayFormat::Text;
+  std::vector<std::size_t> invalid;
+  const std::vector<Ray> rays = read_rays(o.rays_file, format, invalid);
+  Scene scene = load_scene_for(o);
+  const std::size_t frame = o.frames ? 0 : o.query_frame;
+  if (frame >= scene.frame_count())
+    throw Error(scene.name, 0, "frame " + std::to_string(frame) + " does not exist (the scene has " + std::to_string(scene.frame_count()) + ")");
+  const FrameData data(scene, frame);
+  auto accel = make_accel(o.structure);
+  accel->build(data.view(), o.build);
+  std::vector<char> bad(rays.size(), 0);
+  for (std::size_t i : invalid) bad[i] = 1;
+  std::vector<Hit> hits(rays.size());
+  std::vector<std::uint8_t> occluded(rays.size(), 0);
+  const std::size_t chunk = 1024;
+  parallel_for((rays.size() + chunk - 1) / chunk, o.render.threads, [&](std::size_t c, unsigned) {
+    for (std::size_t i = c * chunk; i < std::min(rays.size(), (c + 1) * chunk); ++i) {
+      if (bad[i]) continue;
+      if (o.any_hit) {
+        occluded[i] = accel->occluded(rays[i]) ? 1 : 0;
+      } else {
+        Ray r = rays[i];
+        accel->intersect(r, hits[i]);
+      }
+    }
+  });
+  std::string out;
+  if (format == RayFormat::Binary) {
+    out.append(kHitMagic, 8);
+    put_le<std::uint64_t>(out, rays.size());
+    for (std::size_t i = 0; i < rays.size(); ++i) {
+      const Hit h = o.any_hit ? Hit{occluded[i] ? 0.0f : kInfinity, occluded[i] ? 0u : kInvalidId, 0, 0} : hits[i];
+      put_le(out, h.t); put_le(out, h.prim); put_le(out, h.u); put_le(out, h.v);
+    }
+  } else {
+    char buf[128];
+    for (std::size_t i = 0; i < rays.size(); ++i) {
+      if (o.any_hit) { out += occluded[i] ? "1\n" : "0\n"; continue; }
+      if (!hits[i].valid()) { out += "miss\n"; continue; }
+      std::snprintf(buf, sizeof buf, "%.9g %u %.9g %.9g\n", double(hits[i].t), hits[i].prim, double(hits[i].u), double(hits[i].v));
+      out += buf;
+    }
+  }
+  if (o.hits_file.empty()) log.write(out.data(), static_cast<std::streamsize>(out.size()));
+  else atomic_write(o.hits_file, out);
+  if (!invalid.empty())
+    std::fprintf(stderr, "atracer: warning: %zu ray(s) cannot be traced (non-finite values, zero direction or tmin > tmax) and are "
+                         "reported as misses; the first is ray %zu\n", invalid.size(), invalid.front());
+  return rays.size();
+}
+
+}  // namespace atracer

@@ -1,0 +1,32 @@
+#pragma once
+/// \file `atracer query`: rays from a file in, one hit per ray out.
+///
+/// Text rays: one ray a line, `ox oy oz dx dy dz [tmin tmax]` (tmin 0 and
+/// tmax inf by default); `#` starts a comment; blank lines are skipped.
+/// Binary rays: the 8 bytes "ATRAYS1\0", a little-endian uint64 count, then
+/// per ray 8 little-endian float32: ox oy oz dx dy dz tmin tmax.
+/// Text hits: one line a ray, `t prim u v` (closest hit; u weights vertex 1,
+/// v vertex 2) or `miss`; with --any, `1` (occluded) or `0`.
+/// Binary hits: "ATHITS1\0", uint64 count, per ray float32 t, uint32 prim,
+/// float32 u, float32 v (a miss: t = +inf, prim = 0xffffffff, u = v = 0).
+/// A ray that cannot be traced (a non-finite value, a zero direction,
+/// tmin > tmax) is a documented miss; a malformed line or file is an Error
+/// naming the file and line.
+#include <iosfwd>
+#include <string>
+#include <vector>
+
+#include "atracer/app/options.h"
+
+namespace atracer {
+
+enum class RayFormat { Text, Binary };
+
+/// Reads rays; `invalid` receives the indices of rays that cannot be traced.
+std::vector<Ray> read_rays(const std::string& path, RayFormat format, std::vector<std::size_t>& invalid);
+void write_rays(const std::string& path, RayFormat format, const std::vector<Ray>& rays);
+
+/// Runs the query the options describe; returns the number of rays answered.
+std::size_t run_query(const Options& options, std::ostream& log);
+
+}  // namespace atracer

@@ -1,0 +1,175 @@
+// atracer query: the binary end to end against brute force on 100,000 rays per
+// shared scene, both file formats, and bad input.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstring>
+#include <fstream>
+#include <functional>
+#include <sstream>
+
+#include "atracer/app/query.h"
+#include "atracer/scene/catalog.h"
+#include "atracer/util/parallel.h"
+#include "atracer/util/rng.h"
+#include "test_util.h"
+
+namespace atracer::test {
+namespace {
+
+int run(const std::string& args, std::string* output = nullptr) {
+  const std::string cmd = std::string(ATRACER_BINARY) + " " + args + " 2>&1";
+  FILE* p = popen(cmd.c_str(), "r");
+  std::string out;
+  char buf[4096];
+  while (p && fgets(buf, sizeof buf, p)) out += buf;
+  const int status = p ? pclose(p) : -1;
+  if (output) *output = out;
+  return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+}
+
+std::vector<Hit> read_binary_hits(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  std::string d((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  EXPECT_EQ(d.substr(0, 7), "ATHITS1");
+  std::uint64_t n = 0;
+  std::memcpy(&n, d.data() + 8, 8);
+  std::vector<Hit> hits(n);
+  for (std::size_t i = 0; i < n; ++i) {
+    std::memcpy(&hits[i].t, d.data() + 16 + 16 * i, 4);
+    std::memcpy(&hits[i].prim, d.data() + 20 + 16 * i, 4);
+    std::memcpy(&hits[i].u, d.data() + 24 + 16 * i, 4);
+    std::memcpy(&hits[i].v, d.data() + 28 + 16 * i, 4);
+  }
+  return hits;
+}
+
+/// Half random rays around the scene, half aimed at random points inside random triangles.
+std::vector<Ray> random_rays(const SceneView& view, std::size_t n, std::uint64_t seed) {
+  Rng rng(seed);
+  const BBox box = view.bounds();
+  const float diag = length(box.extent());
+  std::vector<Ray> rays;
+  for (std::size_t i = 0; i < n; ++i) {
+    const Vec3 o{rng.uniform(box.lo.x - 0.3f * diag, box.hi.x + 0.3f * diag), rng.uniform(box.lo.y - 0.3f * diag, box.hi.y + 0.3f * diag),
+                 rng.uniform(box.lo.z - 0.3f * diag, box.hi.z + 0.3f * diag)};
+    Vec3 d;
+    if (i % 2) {
+      const Triangle t = view.triangle(rng.below(static_cast<std::uint32_t>(view.triangle_count())));
+      float a = rng.uniform(), b = rng.uniform();
+      if (a + b > 1) { a = 1 - a; b = 1 - b; }
+      d = t.p0 + (t.p1 - t.p0) * a + (t.p2 - t.p0) * b - o;
+    } else {
+      d = {rng.uniform(-1, 1), rng.uniform(-1, 1), rng.uniform(-1, 1)};
+    }
+    rays.push_back({o, 0.0f, d, kInfinity});
+  }
+  return rays;
+}
+
+TEST(Query, AgreesWithBruteForceOn100000RaysPerSharedScene) {
+  ATRACER_REQUIRE_SHARED_SCENES();
+  const std::string dir = temp_dir("query_shared");
+  for (const char* name : {"wooddoll", "hand", "toasters", "bunny", "dragon", "armadillo", "horse", "sponza", "kitchen", "robots"}) {
+    SCOPED_TRACE(name);
+    const Scene s = Catalog::builtin().load(name, shared_scenes());
+    const FrameData f(s, 0);
+    const std::vector<Ray> rays = random_rays(f.view(), 100000, 17);
+    write_rays(dir + "/rays.bin", RayFormat::Binary, rays);
+    ASSERT_EQ(run(std::string("query -scn ") + name + " --scene-root " + shared_scenes() + " --structure sbvh -th 2 --binary --rays " +
+                  dir + "/rays.bin --hits " + dir + "/hits.bin"), 0);
+    const std::vector<Hit> hits = read_binary_hits(dir + "/hits.bin");
+    ASSERT_EQ(hits.size(), rays.size());
+    auto brute = make_accel("brute");
+    brute->build(f.view(), BuildConfig{});
+    std::vector<Hit> ref(rays.size());
+    parallel_for(rays.size() / 1000, 2, [&](std::size_t c, unsigned) {
+      for (std::size_t i = c * 1000; i < (c + 1) * 1000; ++i) { Ray r = rays[i]; brute->intersect(r, ref[i]); }
+    });
+    std::size_t bad = 0, hit_count = 0;
+    for (std::size_t i = 0; i < rays.size(); ++i) {
+      hit_count += ref[i].valid();
+      bool ok = hits[i].valid() == ref[i].valid();
+      if (ok && ref[i].valid()) {
+        ok = std::fabs(hits[i].t - ref[i].t) <= 1e-5f * ref[i].t;
+        if (ok && hits[i].prim != ref[i].prim) {  // a tie: the reported triangle must be hit at that t
+          const Triangle t = f.view().triangle(hits[i].prim);
+          float tt, u, v;
+          ok = intersect_triangle(rays[i].org, rays[i].dir, 0, kInfinity, t.p0, t.p1, t.p2, tt, u, v) && std::fabs(tt - ref[i].t) <= 1e-5f * ref[i].t;
+        }
+      }
+      bad += ok ? 0 : 1;
+    }
+    EXPECT_EQ(bad, 0u);
+    EXPECT_GT(hit_count, rays.size() / 3) << "the ray set hits the scene";
+  }
+}
+
+TEST(Query, TextFormatRoundTripsAndMatchesBinary) {
+  const std::string dir = temp_dir("query_text");
+  const Scene s = Catalog::builtin().load("random", "");
+  const std::vector<Ray> rays = random_rays(FrameData(s, 0).view(), 2000, 3);
+  write_rays(dir + "/r.txt", RayFormat::Text, rays);
+  write_rays(dir + "/r.bin", RayFormat::Binary, rays);
+  std::vector<std::size_t> invalid;
+  const std::vector<Ray> back = read_rays(dir + "/r.txt", RayFormat::Text, invalid);
+  ASSERT_EQ(back.size(), rays.size());
+  for (std::size_t i = 0; i < rays.size(); ++i) EXPECT_EQ(back[i].dir, rays[i].dir) << "%.9g keeps every bit";
+  ASSERT_EQ(run("query -scn random --rays " + dir + "/r.txt --hits " + dir + "/h.txt"), 0);
+  ASSERT_EQ(run("query -scn random --binary --rays " + dir + "/r.bin --hits " + dir + "/h.bin"), 0);
+  std::ifstream in(dir + "/h.txt");
+  const std::vector<Hit> bin = read_binary_hits(dir + "/h.bin");
+  std::size_t i = 0;
+  for (std::string line; std::getline(in, line); ++i) {
+    ASSERT_LT(i, bin.size());
+    if (line == "miss") { EXPECT_FALSE(bin[i].valid()); continue; }
+    std::istringstream ls(line);
+    float t; std::uint32_t prim;
+    ls >> t >> prim;
+    EXPECT_EQ(t, bin[i].t);
+    EXPECT_EQ(prim, bin[i].prim);
+  }
+  EXPECT_EQ(i, rays.size());
+  // Any-hit answers agree with closest-hit answers.
+  ASSERT_EQ(run("query -scn random --any --rays " + dir + "/r.txt --hits " + dir + "/a.txt"), 0);
+  std::ifstream any(dir + "/a.txt");
+  i = 0;
+  for (std::string line; std::getline(any, line); ++i) EXPECT_EQ(line == "1", bin[i].valid()) << i;
+}
+
+TEST(Query, BadInputGetsAClearErrorOrADocumentedMiss) {
+  const std::string dir = temp_dir("query_bad");
+  std::string out;
+  write_text(dir + "/short.txt", "0 0 0 1 0 0\n0 0 0 1 0\n");
+  EXPECT_EQ(run("query -scn random --rays " + dir + "/short.txt", &out), 1);
+  EXPECT_NE(out.find("short.txt:2: expected 6 numbers"), std::string::npos) << out;
+  write_text(dir + "/word.txt", "0 0 zero 1 0 0\n");
+  EXPECT_EQ(run("query -scn random --rays " + dir + "/word.txt", &out), 1);
+  EXPECT_NE(out.find("word.txt:1: 'zero' is not a number"), std::string::npos) << out;
+  write_text(dir + "/bad.bin", "ATRAYS1");
+  EXPECT_EQ(run("query -scn random --binary --rays " + dir + "/bad.bin", &out), 1);
+  EXPECT_NE(out.find("not a binary ray file"), std::string::npos) << out;
+  std::string big("ATRAYS1\0", 8);
+  const std::uint64_t n = 1000000;
+  big.append(reinterpret_cast<const char*>(&n), 8);
+  write_text(dir + "/big.bin", big);
+  EXPECT_EQ(run("query -scn random --binary --rays " + dir + "/big.bin", &out), 1);
+  EXPECT_NE(out.find("larger than the file holds"), std::string::npos) << out;
+  EXPECT_EQ(run("query -scn random --rays /nonexistent/rays.txt", &out), 1);
+  EXPECT_NE(out.find("/nonexistent/rays.txt: cannot open file"), std::string::npos) << out;
+  EXPECT_EQ(run("query -scn random", &out), 2) << "no --rays";
+  // NaN and zero-length directions, and tmin > tmax: documented misses with a warning.
+  write_text(dir + "/odd.txt", "0.5 0.5 -1 0 0 1\n0.5 0.5 -1 nan 0 1\n0.5 0.5 -1 0 0 0\n0.5 0.5 -1 0 0 1 5 1\n");
+  EXPECT_EQ(run("query -scn random --rays " + dir + "/odd.txt --hits " + dir + "/odd.hits", &out), 0) << out;
+  EXPECT_NE(out.find("3 ray(s) cannot be traced"), std::string::npos) << out;
+  std::ifstream in(dir + "/odd.hits");
+  std::vector<std::string> lines;
+  for (std::string l; std::getline(in, l);) lines.push_back(l);
+  ASSERT_EQ(lines.size(), 4u);
+  EXPECT_EQ(lines[1], "miss");
+  EXPECT_EQ(lines[2], "miss");
+  EXPECT_EQ(lines[3], "miss");
+}
+
+}  // namespace
+}  // namespace atracer::test
