@@ -8,6 +8,7 @@ packages=(
   libgtest-dev libgmock-dev libbenchmark-dev
   libembree-dev
   libsdl2-dev xvfb xauth libtinyexr-dev
+  chromium
 )
 missing=()
 for p in "${packages[@]}"; do

@@ -32,6 +32,7 @@ add_library(atracer_lib STATIC
   atracer/app/stats_writer.cpp
   atracer/app/render_job.cpp
   atracer/app/query.cpp
+  atracer/app/bench.cpp
 )
 if(tinyexr_FOUND)
   target_link_libraries(atracer_lib PRIVATE tinyexr::tinyexr)

@@ -4,6 +4,7 @@
 #include <csignal>
 #include <iostream>
 
+#include "atracer/app/bench.h"
 #include "atracer/app/options.h"
 #include "atracer/app/query.h"
 #include "atracer/app/render_job.h"
@@ -17,7 +18,20 @@ extern "C" void on_signal(int) { g_stop.store(true); }
 int main(int argc, char** argv) {
   using namespace atracer;
   try {
-    const Options o = parse_options(std::vector<std::string>(argv + 1, argv + argc));
+    const std::vector<std::string> args(argv + 1, argv + argc);
+    if (!args.empty() && args[0] == "report") {
+      if (args.size() != 2 && !(args.size() == 4 && args[2] == "-o"))
+        throw UsageError("usage: atracer report BENCH.json [-o REPORT.html]");
+      std::string out = args.size() == 4 ? args[3] : args[1];
+      if (args.size() == 2) out = (out.size() > 5 && out.substr(out.size() - 5) == ".json" ? out.substr(0, out.size() - 5) : out) + ".html";
+      write_bench_report(args[1], out, std::cerr);
+      return 0;
+    }
+    if (!args.empty() && args[0] == "bench") {
+      run_bench(parse_bench_options(std::vector<std::string>(args.begin() + 1, args.end())), std::cerr);
+      return 0;
+    }
+    const Options o = parse_options(args);
     if (o.command == "help") { std::cout << usage_text(); return 0; }
     if (o.command == "version") { std::cout << "atracer " ATRACER_VERSION "\n"; return 0; }
     if (o.list_structures) { for (const auto& n : accel_names()) std::cout << n << "\n"; return 0; }

@@ -1,0 +1,663 @@
+#include "atracer/app/bench.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <deque>
+#include <cstdio>
+#include <ctime>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <nlohmann/json.hpp>
+#include <ostream>
+#include <sstream>
+#include <thread>
+
+#include "atracer/accel/accel.h"
+#include "atracer/app/options.h"
+#include "atracer/render/integrators.h"
+#include "atracer/scene/catalog.h"
+#include "atracer/simd/simd.h"
+#include "atracer/util/error.h"
+#include "atracer/util/parallel.h"
+#include "atracer/util/timer.h"
+
+namespace fs = std::filesystem;
+
+namespace atracer {
+
+void BenchOptions::apply_quick() {
+  quick = true;
+  resolution = 256;
+  reps = 3;
+  frames = 4;
+  scenes = {"wooddoll", "hand", "toasters", "kitchen", "exploding-dragon", "sponza"};
+  grid_bins = {16, 64, 256};
+  grid_mlt = {4, 16, 64};
+}
+
+namespace {
+
+std::vector<std::string> split(const std::string& s) {
+  std::vector<std::string> out;
+  std::stringstream ss(s);
+  for (std::string w; std::getline(ss, w, ',');)
+    if (!w.empty()) out.push_back(w);
+  return out;
+}
+
+unsigned to_unsigned(const std::string& flag, const std::string& v, unsigned lo, unsigned hi) {
+  char* e = nullptr;
+  const long x = std::strtol(v.c_str(), &e, 10);
+  if (e == v.c_str() || *e || x < static_cast<long>(lo) || x > static_cast<long>(hi))
+    throw UsageError(flag + ": expected a whole number in [" + std::to_string(lo) + ", " + std::to_string(hi) + "], got '" + v + "'");
+  return static_cast<unsigned>(x);
+}
+
+/// One figure: every repetition kept.
+struct Figure {
+  std::string experiment, scene, structure, param, unit;
+  unsigned threads = 1;
+  std::vector<double> reps;
+  double median() const {
+    std::vector<double> v = reps;
+    std::sort(v.begin(), v.end());
+    if (v.empty()) return NAN;
+    return v.size() % 2 ? v[v.size() / 2] : 0.5 * (v[v.size() / 2 - 1] + v[v.size() / 2]);
+  }
+  double spread() const {
+    if (reps.empty()) return 0;
+    return *std::max_element(reps.begin(), reps.end()) - *std::min_element(reps.begin(), reps.end());
+  }
+  bool higher_is_better() const { return unit.find("/s") != std::string::npos; }
+};
+
+/// The thesis's tables (../shared/docs/thesis.md), columns BVH SBVH BIH SBIH SBIH2.
+struct ThesisRow { const char* experiment; const char* scene; double v[5]; };
+const ThesisRow kThesis[] = {
+    {"build_ms", "wooddoll", {34.3, 26.9, 44.9, 32.4, 21.8}},
+    {"build_ms", "toasters", {51.5, 50.8, 83.9, 91.5, 96.8}},
+    {"build_ms", "hand", {77.8, 79, 126.6, 110.6, 80}},
+    {"build_ms", "exploding-dragon", {1371.2, 1372.1, 2026.1, 665.9, 582.0}},
+    {"refit_ms", "wooddoll", {1.6, 2, 1.6, 1.3, 1.6}},
+    {"refit_ms", "toasters", {2.8, 3.5, 2.4, 2.6, 3.3}},
+    {"refit_ms", "hand", {4.6, 5.6, 4.2, 3.8, 4.8}},
+    {"refit_ms", "exploding-dragon", {77.8, 91.4, 67.4, 50.6, 69}},
+    {"node_kb", "wooddoll", {73.5, 38, 76, 9.5, 6.5}},
+    {"node_kb", "toasters", {67, 67, 131, 67.5, 36}},
+    {"node_kb", "hand", {99.5, 100, 198, 36.5, 26.5}},
+    {"node_kb", "exploding-dragon", {1475, 1475, 2933, 57, 45}},
+    {"render_rebuild_ms", "wooddoll", {255, 218, 751.6, 1216, 903}},
+    {"render_rebuild_ms", "toasters", {934.4, 699.4, 2499, 2699, 1243}},
+    {"render_rebuild_ms", "hand", {845, 417, 1988, 3066, 1158}},
+    {"render_rebuild_ms", "exploding-dragon", {451.2, 252.7, 1196, 4435, 2215}},
+    {"render_refit4_ms", "wooddoll", {281.3, 843, 818, 1423, 997}},
+    {"render_refit4_ms", "toasters", {978, 3731, 2779, 2920, 1322}},
+    {"render_refit4_ms", "hand", {916, 4274, 2284, 3478, 1258}},
+    {"tri_tests_per_s", "wooddoll", {0.45, 0.99, 2.95, 4.1, 3.83}},
+    {"tri_tests_per_s", "toasters", {0.92, 1.29, 2.85, 2.79, 2.27}},
+    {"tri_tests_per_s", "hand", {1.14, 1.08, 3.27, 4.13, 2.84}},
+    {"tri_tests_per_s", "exploding-dragon", {1.03, 0.70, 3.3, 5.07, 4.87}},
+};
+const char* const kThesisStructures[5] = {"bvh", "sbvh", "bih", "sbih", "sbih2"};
+
+struct Experiment { const char* id; const char* table; const char* title; };
+const Experiment kTables[] = {
+    {"build_ms", "3.2", "Full build, ms"},
+    {"refit_ms", "3.3", "Refit per frame, ms"},
+    {"node_kb", "3.4", "Structure memory, KB of nodes alone (as the thesis counts: nodes x node size)"},
+    {"memory_kb", "3.4", "Structure memory, KB in all (nodes + triangle references + triangle copies)"},
+    {"bytes_per_tri", "3.4", "Structure memory, bytes per triangle"},
+    {"render_rebuild_ms", "3.5", "Render ms per frame after a full rebuild (raycast + shadow ray)"},
+    {"render_refit4_ms", "3.6", "Render ms per frame with refit, full rebuild every 4 frames"},
+    {"tri_tests_per_s", "3.7", "Triangle intersections per second, millions"},
+};
+
+class Bench {
+ public:
+  Bench(const BenchOptions& o, std::ostream& log) : o_(o), log_(log) {}
+
+  /// A Bench holding the figures of a JSON file written by an earlier run.
+  static Bench from_json(const std::string& path, std::ostream& log) {
+    std::ifstream in(path);
+    if (!in) throw Error(path, 0, "cannot open file");
+    nlohmann::json j;
+    try {
+      in >> j;
+    } catch (const nlohmann::json::exception& e) {
+      throw Error(path, 0, std::string("invalid JSON: ") + e.what());
+    }
+    if (j.value("schema", "") != "atracer-bench/1") throw Error(path, 0, "not an atracer bench file (schema atracer-bench/1)");
+    BenchOptions o;
+    try {
+      const auto& s = j.at("settings");
+      o.resolution = s.at("resolution");
+      o.reps = s.at("reps");
+      o.frames = s.at("frames");
+      o.quick = s.at("quick");
+      o.threads = s.at("threads").get<std::vector<unsigned>>();
+      Bench b(o, log);
+      b.baseline_ = s.at("baseline");
+      b.date_ = j.value("date", "");
+      b.structures_ = j.at("structures").get<std::vector<std::string>>();
+      for (const auto& sc : j.at("scenes")) {
+        b.scenes_done_.push_back(sc.at("name"));
+        b.triangles_[sc.at("name")] = sc.at("triangles");
+      }
+      std::vector<unsigned> bins, mlt;
+      for (const auto& m : j.at("measurements")) {
+        Figure f{m.at("experiment"), m.at("scene"), m.at("structure"), m.at("param"), m.at("unit"), m.at("threads"),
+                 m.at("reps").get<std::vector<double>>()};
+        if (f.experiment == "grid_build_ms") {
+          b.o_.grid_structure = f.structure;
+          const auto x = f.param.find('x');
+          const unsigned bb = static_cast<unsigned>(std::stoul(f.param.substr(0, x))), mm = static_cast<unsigned>(std::stoul(f.param.substr(x + 1)));
+          if (std::find(bins.begin(), bins.end(), bb) == bins.end()) bins.push_back(bb);
+          if (std::find(mlt.begin(), mlt.end(), mm) == mlt.end()) mlt.push_back(mm);
+        }
+        b.figures_.push_back(std::move(f));
+      }
+      b.o_.grid_bins = bins;
+      b.o_.grid_mlt = mlt;
+      return b;
+    } catch (const nlohmann::json::exception& e) {
+      throw Error(path, 0, std::string("does not match the bench schema: ") + e.what());
+    }
+  }
+
+  /// The tables (as Markdown) and the charts (SVG) of the figures held.
+  std::string markdown() const {
+    std::ostringstream md;
+    md << "# atracer bench" << (o_.quick ? " --quick" : "") << "\n\n" << date_ << "; " << std::thread::hardware_concurrency()
+       << " hardware threads; SIMD " << simd::kIsaName << "; " << o_.resolution << "x" << o_.resolution << "; bn 8, mlt 16; medians of "
+       << o_.reps << " runs after a warm-up (\"±\" is half the spread between the fastest and slowest run);";
+    if (!baseline_.empty()) md << " \"(Nx)\" compares with **" << baseline_ << "** measured in the same run, above 1 = better;";
+    md << " frames per scene for tables 3.3, 3.5, 3.6: up to " << o_.frames << ". The thesis's figures (AMD Sempron 1.4 GHz, "
+       << "one thread, 2009; 'exploding-dragon' = its \"exploding dragon1\") stand beside ours where it has the scene.\n";
+    for (const auto& t : kTables) table(md, t.id, std::string("Table ") + t.table + ": " + t.title);
+    for (unsigned th : o_.threads) table(md, "render_threads_ms", "Table 3.10: render ms, " + std::to_string(th) + " thread(s)", th);
+    const char* const rays[][2] = {{"primary_mrays", "primary"}, {"shadow_mrays", "shadow"}, {"ao_mrays", "ambient-occlusion (4 per hit)"},
+                                   {"diffuse_mrays", "diffuse-bounce (1 per hit, closest hit)"}};
+    for (const auto& r : rays)
+      for (unsigned th : o_.threads)
+        table(md, r[0], std::string("Beyond the thesis: ") + r[1] + " rays, Mrays/s, " + std::to_string(th) + " thread(s)", th);
+    grid_tables(md);
+    return md.str();
+  }
+
+  /// One self-contained page: the tables and the charts inline.
+  std::string html() const {
+    std::ostringstream h;
+    h << "<!DOCTYPE html>\n<html><head><meta charset=\"utf-8\"><title>atracer bench</title>\n<style>body{font-family:sans-serif;"
+         "margin:2em;max-width:1400px}table{border-collapse:collapse;margin:1em 0;font-size:12px}td,th{border:1px solid #ccc;"
+         "padding:3px 6px;text-align:right}td:first-child,th:first-child{text-align:left}th{background:#eee}</style></head><body>\n";
+    std::istringstream md(markdown());
+    bool in_table = false, header = false;
+    for (std::string line; std::getline(md, line);) {
+      if (line.rfind("|", 0) == 0) {
+        if (line.rfind("|---", 0) == 0) continue;
+        if (!in_table) { h << "<table>\n"; in_table = true; header = true; }
+        h << "<tr>";
+        std::stringstream cells(line.substr(1));
+        for (std::string c; std::getline(cells, c, '|');) {
+          if (c.find_first_not_of(' ') == std::string::npos) continue;
+          h << (header ? "<th>" : "<td>") << escape(c) << (header ? "</th>" : "</td>");
+        }
+        h << "</tr>\n";
+        header = false;
+        continue;
+      }
+      if (in_table) { h << "</table>\n"; in_table = false; }
+      if (line.rfind("### ", 0) == 0) h << "<h3>" << escape(line.substr(4)) << "</h3>\n";
+      else if (line.rfind("# ", 0) == 0) h << "<h1>" << escape(line.substr(2)) << "</h1>\n";
+      else if (!line.empty()) h << "<p>" << escape(line) << "</p>\n";
+    }
+    if (in_table) h << "</table>\n";
+    h << "<h2>Charts</h2>\n";
+    for (const auto& [exp, svg] : charts()) h << "<div>" << svg << "</div>\n";
+    h << "<script>window.addEventListener('load',function(){var n=0;document.querySelectorAll('svg.chart rect.bar')"
+         ".forEach(function(r){if(r.getBBox().height>0)n++;});document.title='atracer bench: charts rendered '+n;"
+         "document.body.setAttribute('data-bars',n);});</script>\n</body></html>\n";
+    return h.str();
+  }
+
+  std::size_t run() {
+    structures_ = o_.structures;
+    if (structures_.empty())
+      for (const auto& n : accel_names())
+        if (n != "brute" && n != "embree-low" && n != "embree-high") structures_.push_back(n);
+    if (!o_.baseline.empty() && std::find(structures_.begin(), structures_.end(), o_.baseline) == structures_.end()) {
+      bool known = false;
+      for (const auto& n : accel_names()) known = known || n == o_.baseline;
+      if (known) structures_.push_back(o_.baseline);
+      else { log_ << "bench: baseline '" << o_.baseline << "' is unavailable in this build; no ratios\n"; baseline_.clear(); }
+    }
+    if (baseline_.empty() && !o_.baseline.empty()) {
+      for (const auto& n : accel_names()) if (n == o_.baseline) baseline_ = n;
+    }
+    const std::string root = o_.scene_root.empty() ? default_scene_root() : o_.scene_root;
+    total_steps_ = o_.scenes.size() * structures_.size() + 1;
+    for (const auto& name : o_.scenes) {
+      Scene scene;
+      try {
+        scene = Catalog::builtin().load(name, root);
+      } catch (const std::exception& e) {
+        log_ << "bench: skipping scene " << name << ": " << e.what() << "\n";
+        steps_ += structures_.size();
+        continue;
+      }
+      scenes_done_.push_back(name);
+      triangles_[name] = scene.triangle_count();
+      for (const auto& s : structures_) measure(scene, name, s);
+    }
+    grid(root);
+    write_outputs();
+    return figures_.size();
+  }
+
+ private:
+  void progress(const std::string& scene, const std::string& structure, const std::string& what) {
+    const double elapsed = total_.ms() / 1000.0;
+    const double left = steps_ > 0 ? elapsed / static_cast<double>(steps_) * static_cast<double>(total_steps_ - steps_) : 0.0;
+    char buf[256];
+    std::snprintf(buf, sizeof buf, "[%zu/%zu] %s / %s: %s (elapsed %.0f s, ~%.0f s left)", steps_ + 1, total_steps_,
+                  scene.c_str(), structure.c_str(), what.c_str(), elapsed, left);
+    log_ << buf << "\n" << std::flush;
+  }
+
+  Figure& figure(const std::string& exp, const std::string& scene, const std::string& structure, const std::string& unit,
+                 unsigned threads = 1, const std::string& param = "") {
+    figures_.push_back({exp, scene, structure, param, unit, threads, {}});
+    return figures_.back();
+  }
+
+  template <class Fn>
+  void repeat(Figure& f, Fn&& fn) {
+    fn();  // warm-up
+    for (unsigned r = 0; r < o_.reps; ++r) f.reps.push_back(fn());
+  }
+
+  BuildConfig config(unsigned threads = 1) const {
+    BuildConfig c;
+    c.threads = threads;
+    return c;
+  }
+
+  RenderSettings settings(unsigned threads) const {
+    RenderSettings rs;
+    rs.width = rs.height = o_.resolution;
+    rs.threads = threads;
+    return rs;
+  }
+
+  void measure(const Scene& scene, const std::string& name, const std::string& structure) {
+    std::unique_ptr<Accel> accel;
+    try {
+      accel = make_accel(structure);
+    } catch (const std::exception& e) {
+      log_ << "bench: skipping " << structure << ": " << e.what() << "\n";
+      ++steps_;
+      return;
+    }
+    const std::size_t frames = std::min<std::size_t>(o_.frames, scene.frame_count());
+    FrameData frame(scene, 0);
+    progress(name, structure, "build (3.2), memory (3.4)");
+    Figure& build = figure("build_ms", name, structure, "ms");
+    repeat(build, [&] { const Timer t; accel->build(frame.view(), config()); return t.ms(); });
+    const MemoryStats mem = accel->memory();
+    figure("memory_kb", name, structure, "KB").reps = {static_cast<double>(mem.total()) / 1024.0};
+    figure("bytes_per_tri", name, structure, "B").reps = {static_cast<double>(mem.total()) / static_cast<double>(scene.triangle_count())};
+    figure("node_kb", name, structure, "KB").reps = {static_cast<double>(mem.node_bytes) / 1024.0};
+
+    if (accel->supports_refit()) {
+      progress(name, structure, "refit (3.3)");
+      Figure& refit = figure("refit_ms", name, structure, "ms");
+      for (std::size_t f = 0; f < std::max<std::size_t>(frames, o_.reps + 1); ++f) {
+        frame.load(scene, f % frames);
+        const Timer t;
+        accel->refit(frame.view());
+        if (f > 0) refit.reps.push_back(t.ms());
+      }
+    }
+
+    progress(name, structure, "render after rebuild (3.5, 3.7), with refit (3.6)");
+    const auto integrator = make_integrator("raycast");
+    Figure& rebuild = figure("render_rebuild_ms", name, structure, "ms");
+    Figure& tri_rate = figure("tri_tests_per_s", name, structure, "M/s");
+    for (std::size_t f = 0; f < frames; ++f) {
+      frame.load(scene, f);
+      accel->build(frame.view(), config());
+      const RenderContext ctx(*accel, scene, frame.view(), scene.camera_at(f));
+      const RenderResult r = render(ctx, *integrator, settings(1));
+      rebuild.reps.push_back(r.ms);
+      // Structures without traversal counters (Embree) report none: no figure rather than a zero.
+      if (r.stats.tris_tested > 0) tri_rate.reps.push_back(static_cast<double>(r.stats.tris_tested) / (r.ms * 1000.0));
+    }
+    Figure& refit4 = figure("render_refit4_ms", name, structure, "ms");
+    for (std::size_t f = 0; f < frames; ++f) {
+      frame.load(scene, f);
+      if (f % 4 == 0 || !accel->supports_refit()) accel->build(frame.view(), config());
+      else accel->refit(frame.view());
+      const RenderContext ctx(*accel, scene, frame.view(), scene.camera_at(f));
+      refit4.reps.push_back(render(ctx, *integrator, settings(1)).ms);
+    }
+
+    // Table 3.10 and ray throughput, on frame 0.
+    frame.load(scene, 0);
+    accel->build(frame.view(), config());
+    const RenderContext ctx(*accel, scene, frame.view(), scene.camera_at(0));
+    for (unsigned th : o_.threads) {
+      progress(name, structure, "threads " + std::to_string(th) + ": render (3.10), primary/shadow/AO/diffuse rays");
+      Figure& by_threads = figure("render_threads_ms", name, structure, "ms", th);
+      repeat(by_threads, [&] { return render(ctx, *integrator, settings(th)).ms; });
+      rays(ctx, name, structure, th);
+    }
+    ++steps_;
+  }
+
+  /// Mrays/s for camera rays, shadow rays to the light, AO rays (4 per hit) and one diffuse bounce (closest hit).
+  void rays(const RenderContext& ctx, const std::string& name, const std::string& structure, unsigned th) {
+    const PinholeCamera cam(ctx.camera, o_.resolution, o_.resolution);
+    std::vector<Ray> primary(static_cast<std::size_t>(o_.resolution) * o_.resolution), shadow, ao, diffuse;
+    for (unsigned y = 0; y < o_.resolution; ++y)
+      for (unsigned x = 0; x < o_.resolution; ++x)
+        primary[static_cast<std::size_t>(y) * o_.resolution + x] = cam.ray(static_cast<float>(x) + 0.5f, static_cast<float>(y) + 0.5f);
+    Rng rng(12345);
+    const float ao_len = 0.25f * ctx.diagonal;
+    for (const Ray& r0 : primary) {
+      Ray r = r0;
+      Hit h;
+      if (!ctx.accel.intersect(r, h)) continue;
+      Vec3 n = geometric_normal(ctx.view, h.prim);
+      if (dot(n, r.dir) > 0) n = -n;
+      const Vec3 p = r.org + r.dir * h.t + n * ctx.epsilon;
+      Ray s{p, 0.0f, ctx.scene.light.position - p, 1.0f};
+      shadow.push_back(s);
+      for (int k = 0; k < 4; ++k) ao.push_back({p, 0.0f, sample_cosine_hemisphere(n, rng), ao_len});
+      diffuse.push_back({p, 0.0f, sample_cosine_hemisphere(n, rng), kInfinity});
+    }
+    auto rate = [&](const std::vector<Ray>& rs, bool closest) {
+      const std::size_t chunk = 2048;
+      const Timer t;
+      parallel_for((rs.size() + chunk - 1) / chunk, th, [&](std::size_t c, unsigned) {
+        for (std::size_t i = c * chunk; i < std::min(rs.size(), (c + 1) * chunk); ++i) {
+          if (closest) { Ray r = rs[i]; Hit h; ctx.accel.intersect(r, h); }
+          else ctx.accel.occluded(rs[i]);
+        }
+      });
+      return static_cast<double>(rs.size()) / std::max(t.ms(), 1e-6) / 1000.0;
+    };
+    const std::pair<const char*, std::pair<const std::vector<Ray>*, bool>> kinds[] = {
+        {"primary_mrays", {&primary, true}}, {"shadow_mrays", {&shadow, false}}, {"ao_mrays", {&ao, false}}, {"diffuse_mrays", {&diffuse, true}}};
+    for (const auto& [id, what] : kinds) {
+      if (what.first->empty()) continue;
+      Figure& f = figure(id, name, structure, "Mrays/s", th);
+      repeat(f, [&] { return rate(*what.first, what.second); });
+    }
+  }
+
+  void grid(const std::string& root) {
+    const std::string scene_name = o_.grid_scene.empty() ? (scenes_done_.empty() ? std::string() : scenes_done_.front()) : o_.grid_scene;
+    if (scene_name.empty()) return;
+    std::unique_ptr<Accel> accel;
+    try { accel = make_accel(o_.grid_structure); } catch (const std::exception& e) { log_ << "bench: no grid: " << e.what() << "\n"; return; }
+    const Scene scene = Catalog::builtin().load(scene_name, root);
+    const FrameData frame(scene, 0);
+    const auto integrator = make_integrator("raycast");
+    progress(scene_name, o_.grid_structure, "bins x max-leaf grid (3.8, 3.9)");
+    for (unsigned bins : o_.grid_bins)
+      for (unsigned mlt : o_.grid_mlt) {
+        BuildConfig c;
+        c.bins = bins;
+        c.max_leaf = mlt;
+        const std::string param = std::to_string(bins) + "x" + std::to_string(mlt);
+        Figure& b = figure("grid_build_ms", scene_name, o_.grid_structure, "ms", 1, param);
+        repeat(b, [&] { const Timer t; accel->build(frame.view(), c); return t.ms(); });
+        const RenderContext ctx(*accel, scene, frame.view(), scene.camera);
+        Figure& r = figure("grid_render_ms", scene_name, o_.grid_structure, "ms", 1, param);
+        repeat(r, [&] { return render(ctx, *integrator, settings(1)).ms; });
+      }
+    ++steps_;
+  }
+
+  const Figure* find(const std::string& exp, const std::string& scene, const std::string& structure, unsigned threads = 1,
+                     const std::string& param = "") const {
+    for (const Figure& f : figures_)
+      if (f.experiment == exp && f.scene == scene && f.structure == structure && f.threads == threads && f.param == param) return &f;
+    return nullptr;
+  }
+
+  /// Ours over the baseline's, oriented so that above 1 means better than the baseline.
+  double ratio(const Figure& f) const {
+    if (baseline_.empty() || f.structure == baseline_) return NAN;
+    const Figure* b = find(f.experiment, f.scene, baseline_, f.threads, f.param);
+    if (!b || !(b->median() > 0) || !(f.median() > 0)) return NAN;
+    return f.higher_is_better() ? f.median() / b->median() : b->median() / f.median();
+  }
+
+  static std::string num(double v) {
+    char buf[64];
+    if (std::isnan(v)) return "–";
+    if (std::fabs(v) >= 100) std::snprintf(buf, sizeof buf, "%.0f", v);
+    else if (std::fabs(v) >= 10) std::snprintf(buf, sizeof buf, "%.1f", v);
+    else std::snprintf(buf, sizeof buf, "%.2f", v);
+    return buf;
+  }
+
+  std::string cell(const Figure* f) const {
+    if (!f) return "–";
+    std::string s = num(f->median());
+    if (f->reps.size() > 1) s += " ±" + num(f->spread() / 2);
+    const double r = ratio(*f);
+    if (!std::isnan(r)) s += " (" + num(r) + "x)";
+    return s;
+  }
+
+  void table(std::ostream& md, const std::string& exp, const std::string& title, unsigned threads = 1) const {
+    md << "\n### " << title << "\n\n| scene | ";
+    for (const auto& s : structures_) md << s << " | ";
+    md << "thesis: BVH | SBVH | BIH | SBIH | SBIH2 |\n|---|";
+    for (std::size_t i = 0; i < structures_.size() + 5; ++i) md << "---|";
+    md << "\n";
+    for (const auto& scene : scenes_done_) {
+      md << "| " << scene << " (" << triangles_.at(scene) << " tris) | ";
+      for (const auto& s : structures_) {
+        const Figure* f = find(exp, scene, s, threads);
+        md << (exp == "refit_ms" && !f ? std::string("rebuild") : cell(f)) << " | ";
+      }
+      const ThesisRow* t = nullptr;
+      for (const auto& row : kThesis)
+        if (exp == row.experiment && scene == row.scene) t = &row;
+      for (int k = 0; k < 5; ++k) md << (t ? num(t->v[k]) : "–") << " | ";
+      md << "\n";
+    }
+  }
+
+  void write_outputs() {
+    fs::create_directories(o_.out_dir);
+    const std::string base = (fs::path(o_.out_dir) / (o_.quick ? "bench-quick" : "bench")).string();
+    const std::time_t now = std::time(nullptr);
+    char date[64];
+    std::strftime(date, sizeof date, "%Y-%m-%d %H:%M UTC", std::gmtime(&now));
+    date_ = date;
+    std::ofstream(base + ".md") << markdown();
+
+    std::ofstream csv(base + ".csv");
+    csv << "experiment,scene,structure,threads,param,unit,rep,value\n";
+    for (const Figure& f : figures_)
+      for (std::size_t i = 0; i < f.reps.size(); ++i)
+        csv << f.experiment << "," << f.scene << "," << f.structure << "," << f.threads << "," << f.param << "," << f.unit << ","
+            << i << "," << f.reps[i] << "\n";
+
+    nlohmann::json j;
+    j["schema"] = "atracer-bench/1";
+    j["date"] = date_;
+    j["settings"] = {{"resolution", o_.resolution}, {"reps", o_.reps}, {"frames", o_.frames}, {"quick", o_.quick},
+                     {"baseline", baseline_}, {"threads", o_.threads}, {"simd", simd::kIsaName},
+                     {"hardware_threads", std::thread::hardware_concurrency()}};
+    j["scenes"] = nlohmann::json::array();
+    for (const auto& s : scenes_done_) j["scenes"].push_back({{"name", s}, {"triangles", triangles_.at(s)}});
+    j["structures"] = structures_;
+    j["measurements"] = nlohmann::json::array();
+    for (const Figure& f : figures_) {
+      nlohmann::json m = {{"experiment", f.experiment}, {"scene", f.scene}, {"structure", f.structure}, {"threads", f.threads},
+                          {"param", f.param}, {"unit", f.unit}, {"reps", f.reps}, {"median", f.median()}, {"spread", f.spread()}};
+      const double r = ratio(f);
+      if (!std::isnan(r)) m["ratio_vs_baseline"] = r;
+      j["measurements"].push_back(m);
+    }
+    j["thesis"] = nlohmann::json::array();
+    for (const auto& t : kThesis)
+      for (int k = 0; k < 5; ++k)
+        j["thesis"].push_back({{"experiment", t.experiment}, {"scene", t.scene}, {"structure", kThesisStructures[k]}, {"value", t.v[k]}});
+    std::ofstream(base + ".json") << j.dump(1) << "\n";
+    for (const auto& [exp, svg] : charts()) std::ofstream(base + "-" + exp + ".svg") << svg;
+    write_report(base + ".json", base + ".html", log_);
+    log_ << "bench: wrote " << base << ".md, .csv, .json, .html and " << base << "-*.svg (" << figures_.size() << " figures, "
+         << static_cast<int>(total_.ms() / 1000) << " s)\n";
+  }
+
+ public:
+  /// The HTML report of a bench JSON file.
+  static void write_report(const std::string& json_path, const std::string& html_path, std::ostream& log) {
+    const Bench b = from_json(json_path, log);
+    const std::string tmp = html_path + ".tmp";
+    std::ofstream(tmp) << b.html();
+    fs::rename(tmp, html_path);
+  }
+
+ private:
+  void grid_tables(std::ostream& md) const {
+    for (const char* exp : {"grid_build_ms", "grid_render_ms"}) {
+      std::string scene;
+      for (const Figure& f : figures_) if (f.experiment == exp) scene = f.scene;
+      if (scene.empty()) continue;
+      md << "\n### Table " << (std::string(exp) == "grid_build_ms" ? "3.8: build" : "3.9: render") << " ms of "
+         << o_.grid_structure << " on " << scene << "; rows: bins, columns: max leaf triangles\n\n| bins | ";
+      for (unsigned m : o_.grid_mlt) md << m << " | ";
+      md << "\n|---|";
+      for (std::size_t i = 0; i < o_.grid_mlt.size(); ++i) md << "---|";
+      md << "\n";
+      for (unsigned b : o_.grid_bins) {
+        md << "| " << b << " | ";
+        for (unsigned m : o_.grid_mlt) {
+          const Figure* f = find(exp, scene, o_.grid_structure, 1, std::to_string(b) + "x" + std::to_string(m));
+          md << (f ? num(f->median()) : "–") << " | ";
+        }
+        md << "\n";
+      }
+    }
+  }
+
+  /// One grouped bar chart per thesis table: a group per scene, a bar per structure.
+  std::vector<std::pair<std::string, std::string>> charts() const {
+    std::vector<std::pair<std::string, std::string>> out;
+    const char* const colours[] = {"#4e79a7", "#f28e2b", "#e15759", "#76b7b2", "#59a14f", "#edc948", "#b07aa1", "#ff9da7", "#9c755f"};
+    std::vector<std::pair<std::string, std::string>> charts;
+    for (const auto& t : kTables) charts.emplace_back(t.id, std::string("Table ") + t.table + ": " + t.title);
+    charts.emplace_back("primary_mrays", "Primary rays, Mrays/s (1 thread)");
+    charts.emplace_back("ao_mrays", "Ambient-occlusion rays, Mrays/s (1 thread)");
+    for (const auto& [exp, title] : charts) {
+      double vmax = 0;
+      for (const Figure& f : figures_) if (f.experiment == exp && f.threads == 1) vmax = std::max(vmax, f.median());
+      if (!(vmax > 0)) continue;
+      const int bar = 14, gap = 24, left = 60, top = 40, height = 220;
+      const int group = static_cast<int>(structures_.size()) * bar + gap;
+      const int width = left + group * static_cast<int>(scenes_done_.size()) + 160;
+      std::ostringstream s;
+      s << "<svg xmlns=\"http://www.w3.org/2000/svg\" class=\"chart\" width=\"" << width << "\" height=\"" << top + height + 60
+        << "\" font-family=\"sans-serif\" font-size=\"11\">\n<text x=\"" << left << "\" y=\"20\" font-size=\"14\">" << title << "</text>\n"
+        << "<line x1=\"" << left << "\" y1=\"" << top + height << "\" x2=\"" << width - 160 << "\" y2=\"" << top + height << "\" stroke=\"#333\"/>\n"
+        << "<text x=\"5\" y=\"" << top + 10 << "\">" << num(vmax) << "</text>\n";
+      for (std::size_t g = 0; g < scenes_done_.size(); ++g) {
+        const int x0 = left + static_cast<int>(g) * group;
+        s << "<text x=\"" << x0 << "\" y=\"" << top + height + 15 << "\">" << scenes_done_[g] << "</text>\n";
+        for (std::size_t k = 0; k < structures_.size(); ++k) {
+          const Figure* f = find(exp, scenes_done_[g], structures_[k]);
+          if (!f) continue;
+          const int h = static_cast<int>(std::lround(f->median() / vmax * height));
+          s << "<rect class=\"bar\" x=\"" << x0 + static_cast<int>(k) * bar << "\" y=\"" << top + height - h << "\" width=\"" << bar - 2
+            << "\" height=\"" << h << "\" fill=\"" << colours[k % 9] << "\"><title>" << structures_[k] << ": " << num(f->median()) << " "
+            << f->unit << "</title></rect>\n";
+        }
+      }
+      for (std::size_t k = 0; k < structures_.size(); ++k)
+        s << "<rect x=\"" << width - 150 << "\" y=\"" << top + 14 * static_cast<int>(k) << "\" width=\"10\" height=\"10\" fill=\""
+          << colours[k % 9] << "\"/><text x=\"" << width - 135 << "\" y=\"" << top + 9 + 14 * static_cast<int>(k) << "\">"
+          << structures_[k] << "</text>\n";
+      s << "</svg>\n";
+      out.emplace_back(exp, s.str());
+    }
+    return out;
+  }
+
+  static std::string escape(const std::string& s) {
+    std::string o;
+    for (char c : s) {
+      if (c == '<') o += "&lt;";
+      else if (c == '>') o += "&gt;";
+      else if (c == '&') o += "&amp;";
+      else if (c != '*') o += c;
+    }
+    return o;
+  }
+
+  BenchOptions o_;
+  std::ostream& log_;
+  std::string date_;
+  std::vector<std::string> structures_, scenes_done_;
+  std::map<std::string, std::size_t> triangles_;
+  std::string baseline_;
+  std::deque<Figure> figures_;  // a deque: references stay valid as figures are added
+  std::size_t steps_ = 0, total_steps_ = 0;
+  Timer total_;
+};
+
+}  // namespace
+
+BenchOptions parse_bench_options(const std::vector<std::string>& args) {
+  BenchOptions o;
+  bool quick = false;
+  for (std::size_t i = 0; i < args.size(); ++i) {
+    const std::string& a = args[i];
+    auto value = [&]() -> std::string {
+      if (i + 1 >= args.size()) throw UsageError(a + ": missing value");
+      return args[++i];
+    };
+    if (a == "--quick") quick = true;
+    else if (a == "--scenes") o.scenes = split(value());
+    else if (a == "--structures") o.structures = split(value());
+    else if (a == "--vs") o.baseline = value();
+    else if (a == "--grid-structure") o.grid_structure = value();
+    else if (a == "--grid-scene") o.grid_scene = value();
+    else if (a == "--res") o.resolution = to_unsigned(a, value(), 8, 4096);
+    else if (a == "--reps") o.reps = to_unsigned(a, value(), 1, 1000);
+    else if (a == "--frames") o.frames = to_unsigned(a, value(), 1, 100000);
+    else if (a == "--threads") { o.threads.clear(); for (const auto& t : split(value())) o.threads.push_back(to_unsigned("--threads", t, 1, 1024)); }
+    else if (a == "--out") o.out_dir = value();
+    else if (a == "--scene-root") o.scene_root = value();
+    else if (a == "-h" || a == "--help") throw UsageError(bench_usage());
+    else throw UsageError("bench: unknown option '" + a + "' (see atracer bench --help)");
+  }
+  if (quick) {
+    BenchOptions q = o;
+    q.apply_quick();
+    return q;
+  }
+  return o;
+}
+
+std::string bench_usage() {
+  return "usage: atracer bench [--quick] [--scenes a,b] [--structures x,y] [--vs NAME] [--res N] [--reps N]\n"
+         "                     [--frames N] [--threads 1,2] [--grid-structure NAME] [--grid-scene NAME] [--out DIR]\n"
+         "                     [--scene-root DIR]";
+}
+
+std::size_t run_bench(const BenchOptions& options, std::ostream& log) { return Bench(options, log).run(); }
+
+void write_bench_report(const std::string& json_path, const std::string& html_path, std::ostream& log) {
+  Bench::write_report(json_path, html_path, log);
+}
+
+}  // namespace atracer

@@ -1,0 +1,45 @@
+#pragma once
+/// \file `atracer bench`: the thesis's experiments (tables 3.2-3.10) for chosen
+/// scenes and structures, plus ray throughput for primary, shadow and
+/// incoherent rays, written as Markdown tables laid out like the thesis's
+/// (with the thesis's own figures beside ours), CSV and JSON with every raw
+/// repetition, and SVG bar charts. Every figure is the median of repeated runs
+/// after a warm-up, with its spread; ratios to a baseline structure are taken
+/// from figures of the same run.
+#include <iosfwd>
+#include <string>
+#include <vector>
+
+namespace atracer {
+
+struct BenchOptions {
+  std::vector<std::string> scenes = {"wooddoll", "kitchen", "exploding-dragon", "sponza"};
+  std::vector<std::string> structures;  ///< Empty: every thesis structure, plus Embree when built.
+  std::string baseline = "embree";      ///< --vs: ratios against this structure ("" for none).
+  std::string grid_structure = "sbih2"; ///< Tables 3.8/3.9.
+  std::string grid_scene;               ///< Default: the first scene.
+  std::vector<unsigned> grid_bins = {16, 32, 64, 128, 256, 512, 1024};
+  std::vector<unsigned> grid_mlt = {4, 8, 16, 32, 64, 128};
+  std::vector<unsigned> threads = {1, 2};
+  unsigned resolution = 512;
+  unsigned reps = 5;
+  unsigned frames = 8;                  ///< Frames per scene for the refit and render tables.
+  std::string out_dir = "docs/results";
+  std::string scene_root;
+  bool quick = false;
+  /// --quick: every table on wooddoll, hand, toasters, kitchen, exploding-dragon and
+  /// sponza at 256x256, 3 runs, 4 frames and a 3x3 grid: under five minutes on 2 cores.
+  void apply_quick();
+};
+
+/// Parses `atracer bench` arguments (after the word `bench`); throws UsageError.
+BenchOptions parse_bench_options(const std::vector<std::string>& args);
+std::string bench_usage();
+/// Runs the benchmark; progress goes to `log`. Returns the number of figures measured.
+std::size_t run_bench(const BenchOptions& options, std::ostream& log);
+/// `atracer report FILE.json [-o FILE.html]`: the self-contained HTML page
+/// (tables and SVG charts) of a bench JSON file. Throws Error for a file that
+/// is not a bench file.
+void write_bench_report(const std::string& json_path, const std::string& html_path, std::ostream& log);
+
+}  // namespace atracer

@@ -1,0 +1,164 @@
+// atracer bench and report: the JSON matches its documented schema, medians
+// and ratios come from the same run's repetitions, the CSV holds every
+// repetition, and the HTML report's charts render in headless Chromium.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <fstream>
+#include <map>
+#include <nlohmann/json.hpp>
+
+#include "test_util.h"
+
+namespace atracer::test {
+namespace {
+
+int run(const std::string& cmd, std::string* output = nullptr) {
+  FILE* p = popen((cmd + " 2>&1").c_str(), "r");
+  std::string out;
+  char buf[4096];
+  while (p && fgets(buf, sizeof buf, p)) out += buf;
+  const int status = p ? pclose(p) : -1;
+  if (output) *output = out;
+  return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+}
+
+class Bench : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    dir_ = temp_dir("bench");
+    std::string out;
+    // Procedural scenes so the test needs no data; small settings.
+    code_ = run(std::string(ATRACER_BINARY) + " bench --scenes marbles,random --res 40 --reps 3 --frames 3 --threads 1,2 --out " + dir_, &out);
+    log_ = out;
+  }
+  static nlohmann::json json() {
+    std::ifstream in(dir_ + "/bench.json");
+    nlohmann::json j;
+    in >> j;
+    return j;
+  }
+  static inline std::string dir_, log_;
+  static inline int code_ = -1;
+};
+
+double median(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  return v.size() % 2 ? v[v.size() / 2] : 0.5 * (v[v.size() / 2 - 1] + v[v.size() / 2]);
+}
+
+TEST_F(Bench, RunsShowsProgressAndWritesEveryOutput) {
+  ASSERT_EQ(code_, 0) << log_;
+  EXPECT_NE(log_.find("s left)"), std::string::npos) << "progress with time left";
+  EXPECT_NE(log_.find("marbles / sbvh: build"), std::string::npos);
+  for (const char* f : {"/bench.md", "/bench.csv", "/bench.json", "/bench.html", "/bench-build_ms.svg", "/bench-primary_mrays.svg"})
+    EXPECT_TRUE(std::filesystem::exists(dir_ + f)) << f;
+  std::ifstream md(dir_ + "/bench.md");
+  const std::string text((std::istreambuf_iterator<char>(md)), std::istreambuf_iterator<char>());
+  for (const char* t : {"Table 3.2", "Table 3.3", "Table 3.4", "Table 3.5", "Table 3.6", "Table 3.7", "Table 3.8", "Table 3.9",
+                        "Table 3.10", "primary rays", "shadow rays", "ambient-occlusion", "diffuse-bounce", "thesis: BVH"})
+    EXPECT_NE(text.find(t), std::string::npos) << t;
+}
+
+TEST_F(Bench, JsonMatchesItsDocumentedSchema) {
+  ASSERT_EQ(code_, 0) << log_;
+  const nlohmann::json j = json();
+  EXPECT_EQ(j.at("schema"), "atracer-bench/1");
+  EXPECT_TRUE(j.at("date").is_string());
+  const auto& s = j.at("settings");
+  EXPECT_EQ(s.at("resolution"), 40);
+  EXPECT_EQ(s.at("reps"), 3);
+  EXPECT_EQ(s.at("frames"), 3);
+  EXPECT_FALSE(s.at("quick").get<bool>());
+  EXPECT_TRUE(s.at("baseline").is_string());
+  EXPECT_EQ(s.at("threads"), (std::vector<unsigned>{1, 2}));
+  EXPECT_TRUE(s.at("simd").is_string());
+  ASSERT_EQ(j.at("scenes").size(), 2u);
+  EXPECT_EQ(j.at("scenes")[0].at("name"), "marbles");
+  EXPECT_GT(j.at("scenes")[0].at("triangles").get<int>(), 0);
+  EXPECT_GE(j.at("structures").size(), 6u);
+  std::map<std::string, int> experiments;
+  for (const auto& m : j.at("measurements")) {
+    for (const char* key : {"experiment", "scene", "structure", "param", "unit"}) ASSERT_TRUE(m.at(key).is_string()) << key;
+    ASSERT_TRUE(m.at("threads").is_number_unsigned());
+    ASSERT_TRUE(m.at("reps").is_array());
+    ++experiments[m.at("experiment")];
+    const auto reps = m.at("reps").get<std::vector<double>>();
+    if (reps.empty()) continue;
+    EXPECT_DOUBLE_EQ(m.at("median").get<double>(), median(reps)) << "the median of the stored repetitions";
+    EXPECT_DOUBLE_EQ(m.at("spread").get<double>(), *std::max_element(reps.begin(), reps.end()) - *std::min_element(reps.begin(), reps.end()));
+  }
+  for (const char* e : {"build_ms", "refit_ms", "memory_kb", "node_kb", "bytes_per_tri", "render_rebuild_ms", "render_refit4_ms",
+                        "tri_tests_per_s", "render_threads_ms", "primary_mrays", "shadow_mrays", "ao_mrays", "diffuse_mrays",
+                        "grid_build_ms", "grid_render_ms"})
+    EXPECT_GT(experiments[e], 0) << e;
+  EXPECT_FALSE(j.at("thesis").empty());
+}
+
+TEST_F(Bench, RatiosComeFromFiguresOfTheSameRun) {
+  ASSERT_EQ(code_, 0) << log_;
+  const nlohmann::json j = json();
+  const std::string baseline = j.at("settings").at("baseline");
+  if (baseline.empty()) GTEST_SKIP() << "this build has no baseline structure (Embree)";
+  std::map<std::string, double> base;
+  auto key = [](const nlohmann::json& m) {
+    return m.at("experiment").get<std::string>() + "|" + m.at("scene").get<std::string>() + "|" +
+           std::to_string(m.at("threads").get<unsigned>()) + "|" + m.at("param").get<std::string>();
+  };
+  for (const auto& m : j.at("measurements"))
+    if (m.at("structure") == baseline && !m.at("reps").empty()) base[key(m)] = m.at("median");
+  int checked = 0;
+  for (const auto& m : j.at("measurements")) {
+    if (!m.contains("ratio_vs_baseline")) continue;
+    ASSERT_NE(m.at("structure"), baseline);
+    const double own = m.at("median"), b = base.at(key(m));
+    const bool throughput = m.at("unit").get<std::string>().find("/s") != std::string::npos;
+    EXPECT_NEAR(m.at("ratio_vs_baseline").get<double>(), throughput ? own / b : b / own, 1e-9 * (throughput ? own / b : b / own));
+    ++checked;
+  }
+  EXPECT_GT(checked, 50);
+}
+
+TEST_F(Bench, CsvHoldsEveryRepetition) {
+  ASSERT_EQ(code_, 0) << log_;
+  std::size_t reps = 0;
+  const nlohmann::json j = json();
+  for (const auto& m : j.at("measurements")) reps += m.at("reps").size();
+  std::ifstream csv(dir_ + "/bench.csv");
+  std::size_t lines = 0;
+  for (std::string l; std::getline(csv, l);) ++lines;
+  EXPECT_EQ(lines, reps + 1) << "a header and one row per repetition";
+}
+
+TEST_F(Bench, HtmlReportChartsRenderInHeadlessChromium) {
+  ASSERT_EQ(code_, 0) << log_;
+  ASSERT_EQ(run("command -v chromium > /dev/null"), 0) << "chromium is missing: run scripts/setup.sh";
+  // The report is built from the JSON: rebuild it with `atracer report` and open it.
+  ASSERT_EQ(run(std::string(ATRACER_BINARY) + " report " + dir_ + "/bench.json -o " + dir_ + "/report.html"), 0);
+  const std::string profile = temp_dir("bench_chromium");
+  std::string dom;
+  run("timeout 120 chromium --headless --no-sandbox --disable-gpu --disable-quic --no-first-run --disable-background-networking "
+      "--disable-component-update --disable-sync --user-data-dir=" + profile + " --virtual-time-budget=5000 --dump-dom file://" +
+          dir_ + "/report.html",
+      &dom);
+  const auto at = dom.find("data-bars=\"");
+  ASSERT_NE(at, std::string::npos) << "the page's check script did not run";
+  const int bars = std::stoi(dom.substr(at + 11));
+  EXPECT_GT(bars, 50) << "chart bars with a non-empty rendered box";
+  EXPECT_NE(dom.find("<table>"), std::string::npos);
+}
+
+TEST(BenchReport, RejectsAFileThatIsNotABenchFile) {
+  const std::string dir = temp_dir("bench_bad");
+  write_text(dir + "/x.json", "{\"schema\": \"something-else\"}");
+  std::string out;
+  EXPECT_EQ(run(std::string(ATRACER_BINARY) + " report " + dir + "/x.json", &out), 1);
+  EXPECT_NE(out.find("not an atracer bench file"), std::string::npos) << out;
+  write_text(dir + "/y.json", "{not json");
+  EXPECT_EQ(run(std::string(ATRACER_BINARY) + " report " + dir + "/y.json", &out), 1);
+  EXPECT_NE(out.find("invalid JSON"), std::string::npos) << out;
+  EXPECT_EQ(run(std::string(ATRACER_BINARY) + " bench --reps 0", &out), 2);
+}
+
+}  // namespace
+}  // namespace atracer::test
