@@ -430,7 +430,8 @@ class Bench {
 
   /// Ours over the baseline's, oriented so that above 1 means better than the baseline.
   double ratio(const Figure& f) const {
-    if (baseline_.empty() || f.structure == baseline_) return NAN;
+    // Embree reports its memory only in all: a node-only ratio against it would mislead.
+    if (baseline_.empty() || f.structure == baseline_ || f.experiment == "node_kb") return NAN;
     const Figure* b = find(f.experiment, f.scene, baseline_, f.threads, f.param);
     if (!b || !(b->median() > 0) || !(f.median() > 0)) return NAN;
     return f.higher_is_better() ? f.median() / b->median() : b->median() / f.median();
