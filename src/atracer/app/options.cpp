@@ -166,6 +166,8 @@ std::string usage_text() {
 "Data structures for ray tracing" (2009): BVH, SBVH, BIH, SBIH, SBIH2, kd-tree.
 
 usage: atracer [render|info|view|query] [options]
+       atracer bench [--quick] [options]      (atracer bench --help)
+       atracer report BENCH.json [-o REPORT.html]
 
   render (default)  build or refit a structure per frame and render each frame
   info              load the scene, build the structure once and describe both
@@ -190,7 +192,8 @@ scene
   --list-scenes                list the catalog's scenes and exit
 
 structure
-  --structure NAME             bvh | brute (default: bvh)
+  --structure NAME             bvh, sbvh (qbvh), bih, sbih, sbih2, kdtree, embree, embree-low,
+                               embree-high, brute (default: bvh; see --list-structures)
   -bn N, --bins N              binned-SAH bins per axis (default 8)
   -mlt N, --max-leaf N         max triangles per leaf (default 16)
   --sah-traversal-cost K       SAH K_T (default 1)
