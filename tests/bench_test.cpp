@@ -13,15 +13,7 @@
 namespace atracer::test {
 namespace {
 
-int run(const std::string& cmd, std::string* output = nullptr) {
-  FILE* p = popen((cmd + " 2>&1").c_str(), "r");
-  std::string out;
-  char buf[4096];
-  while (p && fgets(buf, sizeof buf, p)) out += buf;
-  const int status = p ? pclose(p) : -1;
-  if (output) *output = out;
-  return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-}
+int run(const std::string& cmd, std::string* output = nullptr) { return run_command(cmd, output); }
 
 class Bench : public ::testing::Test {
  protected:

@@ -29,24 +29,16 @@ struct RunResult {
 
 /// Runs the atracer binary with arguments, capturing stdout and stderr together.
 RunResult run_atracer(const std::string& args) {
-  const std::string cmd = std::string(ATRACER_BINARY) + " " + args + " 2>&1";
-  FILE* p = popen(cmd.c_str(), "r");
-  std::string out;
-  char buf[4096];
-  while (p && fgets(buf, sizeof buf, p)) out += buf;
-  const int status = p ? pclose(p) : -1;
-  return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, out};
+  RunResult r;
+  r.code = run_command(std::string(ATRACER_BINARY) + " " + args, &r.output);
+  return r;
 }
 
 /// Runs the atracer binary behind a prefix (env changes, xvfb-run, timeout).
 RunResult run_atracer_env(const std::string& prefix, const std::string& args) {
-  const std::string cmd = prefix + " " + std::string(ATRACER_BINARY) + " " + args + " 2>&1";
-  FILE* p = popen(cmd.c_str(), "r");
-  std::string out;
-  char buf[4096];
-  while (p && fgets(buf, sizeof buf, p)) out += buf;
-  const int status = p ? pclose(p) : -1;
-  return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, out};
+  RunResult r;
+  r.code = run_command(prefix + " " + std::string(ATRACER_BINARY) + " " + args, &r.output);
+  return r;
 }
 
 std::vector<std::string> lines_of(const std::string& path) {

@@ -18,14 +18,7 @@ namespace atracer::test {
 namespace {
 
 int run(const std::string& args, std::string* output = nullptr) {
-  const std::string cmd = std::string(ATRACER_BINARY) + " " + args + " 2>&1";
-  FILE* p = popen(cmd.c_str(), "r");
-  std::string out;
-  char buf[4096];
-  while (p && fgets(buf, sizeof buf, p)) out += buf;
-  const int status = p ? pclose(p) : -1;
-  if (output) *output = out;
-  return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  return run_command(std::string(ATRACER_BINARY) + " " + args, output);
 }
 
 std::vector<Hit> read_binary_hits(const std::string& path) {
