@@ -13,6 +13,7 @@ option(ATRACER_STATS "Compile traversal counters (nodes visited, triangles teste
 option(ATRACER_NATIVE "Compile for the build machine's best instruction set (-march=native)" ON)
 option(ATRACER_BUILD_TESTS "Build the test suite" ON)
 option(ATRACER_BUILD_BENCHMARKS "Build the Google Benchmark targets" ON)
+option(ATRACER_FUZZ "Build the libFuzzer targets (clang; preset 'fuzz')" OFF)
 set(ATRACER_SANITIZE "" CACHE STRING "Sanitizers: '', 'address,undefined' or 'thread'")
 
 include(cmake/flags.cmake)
@@ -34,6 +35,10 @@ target_link_libraries(stb_external INTERFACE ${STB_LIBRARY})
 
 add_subdirectory(src)
 add_subdirectory(apps/atracer)
+
+if(ATRACER_FUZZ)
+  add_subdirectory(fuzz)
+endif()
 
 if(ATRACER_BUILD_BENCHMARKS)
   add_subdirectory(bench)

@@ -20,6 +20,10 @@ if(ATRACER_NATIVE AND CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64")
 endif()
 
 add_library(atracer_sanitizers INTERFACE)
+if(ATRACER_FUZZ)
+  # Coverage for libFuzzer in everything the targets link.
+  target_compile_options(atracer_sanitizers INTERFACE -fsanitize=fuzzer-no-link)
+endif()
 if(ATRACER_SANITIZE)
   target_compile_options(atracer_sanitizers INTERFACE -fsanitize=${ATRACER_SANITIZE} -fno-omit-frame-pointer -fno-sanitize-recover=all)
   target_link_options(atracer_sanitizers INTERFACE -fsanitize=${ATRACER_SANITIZE})

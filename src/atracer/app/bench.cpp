@@ -63,7 +63,7 @@ struct Figure {
   double median() const {
     std::vector<double> v = reps;
     std::sort(v.begin(), v.end());
-    if (v.empty()) return NAN;
+    if (v.empty()) return std::nan("");
     return v.size() % 2 ? v[v.size() / 2] : 0.5 * (v[v.size() / 2 - 1] + v[v.size() / 2]);
   }
   double spread() const {
@@ -390,10 +390,12 @@ class Bench {
     };
     const std::pair<const char*, std::pair<const std::vector<Ray>*, bool>> kinds[] = {
         {"primary_mrays", {&primary, true}}, {"shadow_mrays", {&shadow, false}}, {"ao_mrays", {&ao, false}}, {"diffuse_mrays", {&diffuse, true}}};
-    for (const auto& [id, what] : kinds) {
-      if (what.first->empty()) continue;
-      Figure& f = figure(id, name, structure, "Mrays/s", th);
-      repeat(f, [&] { return rate(*what.first, what.second); });
+    for (const auto& kind : kinds) {  // no structured binding: clang 14 cannot capture one in a lambda
+      const std::vector<Ray>& set = *kind.second.first;
+      const bool closest = kind.second.second;
+      if (set.empty()) continue;
+      Figure& f = figure(kind.first, name, structure, "Mrays/s", th);
+      repeat(f, [&] { return rate(set, closest); });
     }
   }
 
@@ -431,9 +433,9 @@ class Bench {
   /// Ours over the baseline's, oriented so that above 1 means better than the baseline.
   double ratio(const Figure& f) const {
     // Embree reports its memory only in all: a node-only ratio against it would mislead.
-    if (baseline_.empty() || f.structure == baseline_ || f.experiment == "node_kb") return NAN;
+    if (baseline_.empty() || f.structure == baseline_ || f.experiment == "node_kb") return std::nan("");
     const Figure* b = find(f.experiment, f.scene, baseline_, f.threads, f.param);
-    if (!b || !(b->median() > 0) || !(f.median() > 0)) return NAN;
+    if (!b || !(b->median() > 0) || !(f.median() > 0)) return std::nan("");
     return f.higher_is_better() ? f.median() / b->median() : b->median() / f.median();
   }
 

@@ -1,0 +1,30 @@
+#!/usr/bin/env bash
+# Builds the libFuzzer targets (preset fuzz: clang, ASan+UBSan) and runs each
+# for SECONDS (default 60) on its corpus: the seeds in fuzz/corpus/NAME plus,
+# when ../shared/scenes is there, the start of a few real files. New inputs go
+# to build/fuzz/corpus/NAME; crashes to build/fuzz/crashes/.
+# usage: scripts/fuzz.sh [SECONDS] [TARGET ...]   (targets: obj ply aff catalog rays)
+set -euo pipefail
+cd "$(dirname "$0")/.."
+seconds=${1:-60}
+shift || true
+targets=("$@")
+[ ${#targets[@]} -gt 0 ] || targets=(obj ply aff catalog rays)
+cmake --preset fuzz > /dev/null
+cmake --build --preset fuzz
+shared=../shared/scenes
+mkdir -p build/fuzz/crashes
+for t in "${targets[@]}"; do
+  work=build/fuzz/corpus/$t
+  mkdir -p "$work"
+  if [ -d "$shared" ]; then
+    case $t in
+      obj) head -c 20000 "$shared/wooddoll/wooddoll_00.obj" > "$work/wooddoll-head.obj"; head -c 20000 "$shared/hand/hand_00.obj" > "$work/hand-head.obj";;
+      ply) head -c 30000 "$shared/horse-cyberware/horse.ply" > "$work/horse-head.ply";;
+      aff) for f in car_wheel.aff floor.aff kitchen.aff; do head -c 30000 "$shared/bart-kitchen/aff/$f" > "$work/$f"; done;;
+    esac
+  fi
+  echo "fuzz: $t for ${seconds}s"
+  ASAN_OPTIONS=detect_leaks=1 ./build/fuzz/fuzz/fuzz_$t -max_total_time="$seconds" -max_len=65536 -rss_limit_mb=2048 \
+    -timeout=10 -artifact_prefix=build/fuzz/crashes/$t- -print_final_stats=1 "$work" "fuzz/corpus/$t" 2>&1 | tail -12
+done
