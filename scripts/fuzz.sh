@@ -25,6 +25,11 @@ for t in "${targets[@]}"; do
     esac
   fi
   echo "fuzz: $t for ${seconds}s"
-  ASAN_OPTIONS=detect_leaks=1 ./build/fuzz/fuzz/fuzz_$t -max_total_time="$seconds" -max_len=65536 -rss_limit_mb=2048 \
-    -timeout=10 -artifact_prefix=build/fuzz/crashes/$t- -print_final_stats=1 "$work" "fuzz/corpus/$t" 2>&1 | tail -12
+  if ! ASAN_OPTIONS=detect_leaks=1 ./build/fuzz/fuzz/fuzz_$t -max_total_time="$seconds" -max_len=65536 -rss_limit_mb=2048 \
+      -timeout=10 -artifact_prefix=build/fuzz/crashes/$t- -print_final_stats=1 "$work" "fuzz/corpus/$t" > "build/fuzz/$t.log" 2>&1; then
+    echo "fuzz: $t FOUND A PROBLEM (see build/fuzz/$t.log and build/fuzz/crashes/)"
+    failed=1
+  fi
+  grep -E "stat::number_of_executed_units|SUMMARY" "build/fuzz/$t.log" || true
 done
+exit ${failed:-0}

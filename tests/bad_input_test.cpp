@@ -117,6 +117,9 @@ TEST(BadCatalog, InvalidJsonUnknownKeysAndNames) {
                {"unknown generator 'teapot'"});
   expect_error([] { Catalog::builtin().load("no-such-scene", ""); }, {"unknown scene 'no-such-scene'", "marbles"});
   expect_error([] { Catalog::load("/nonexistent/catalog.json"); }, {"/nonexistent/catalog.json", "cannot open"});
+  // Regression for fuzz_catalog: a number that overflows threw nlohmann's out_of_range, uncaught.
+  expect_error([] { Catalog::parse("{\"scenes\": {\"a\": {\"generator\": \"random\", \"params\": {\"seed\": 2222220000000000000000000000003691131e8053187880}}}}", "c.json"); },
+               {"c.json", "invalid JSON", "number overflow"});
 }
 
 TEST(BadTexture, NotAnImage) {

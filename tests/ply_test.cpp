@@ -134,5 +134,27 @@ TEST(BadPly, ClearErrors) {
   expect_error([&] { load_ply(dir + "/nan.ply"); }, {"nan.ply:11:", "non-finite"});
 }
 
+TEST(BadPly, AnEmptyElementWithAHugeCountDoesNotSpin) {
+  // Regression for fuzz_ply's timeout: an element without properties and a huge count.
+  const std::string dir = temp_dir("ply_spin");
+  write_text(dir + "/spin.ply", "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\n"
+                                "element nothing 18446744073709551615\nelement face 1\nproperty list uchar int vertex_indices\n"
+                                "end_header\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n");
+  EXPECT_EQ(load_ply(dir + "/spin.ply").triangle_count(), 1u);
+  write_text(dir + "/count.ply", "ply\nformat ascii 1.0\nelement vertex 3prop\nend_header\n");
+  expect_error([&] { load_ply(dir + "/count.ply"); }, {"count.ply:3:", "whole-number count"});
+}
+
+TEST(BadPly, AHugeFaceIndexIsAnErrorNotUndefinedBehaviour) {
+  // Regression for fuzz_ply's first finding: the message converted the index to long long.
+  const std::string dir = temp_dir("ply_huge");
+  write_text(dir + "/huge.ply", "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\n"
+                                "element face 1\nproperty list uchar float vertex_indices\nend_header\n0 0 0\n1 0 0\n0 1 0\n3 0 1 1.11111e81\n");
+  expect_error([&] { load_ply(dir + "/huge.ply"); }, {"huge.ply:13:", "refers to vertex 1.11111e+81 of 3"});
+  write_text(dir + "/nanidx.ply", "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\n"
+                                  "element face 1\nproperty list uchar float vertex_indices\nend_header\n0 0 0\n1 0 0\n0 1 0\n3 0 1 nan\n");
+  expect_error([&] { load_ply(dir + "/nanidx.ply"); }, {"refers to vertex nan of 3"});
+}
+
 }  // namespace
 }  // namespace atracer::test

@@ -130,7 +130,7 @@ Catalog Catalog::parse(const std::string& json_text, const std::string& source) 
   json j;
   try {
     j = json::parse(json_text);
-  } catch (const json::parse_error& e) {
+  } catch (const json::exception& e) {  // parse_error, and out_of_range for numbers that overflow (found by fuzz_catalog)
     throw Error(source, 0, std::string("invalid JSON: ") + e.what());
   }
   Catalog c;

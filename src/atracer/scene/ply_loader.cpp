@@ -2,7 +2,9 @@
 
 #include <algorithm>
 #include <bit>
+#include <charconv>
 #include <cmath>
+#include <cstdio>
 #include <cstring>
 #include <fstream>
 #include <sstream>
@@ -150,10 +152,13 @@ Scene load_ply(const std::string& path) {
       have_format = true;
     } else if (kw == "element") {
       Element e;
-      long long count = -1;
-      ls >> e.name >> count;
-      if (e.name.empty() || count < 0) throw Error(path, line, "expected 'element NAME COUNT'");
-      e.count = static_cast<std::size_t>(count);
+      std::string count, extra;
+      ls >> e.name >> count >> extra;
+      unsigned long long n = 0;
+      const auto [ptr, ec] = std::from_chars(count.data(), count.data() + count.size(), n);
+      if (e.name.empty() || count.empty() || ec != std::errc() || ptr != count.data() + count.size() || !extra.empty())
+        throw Error(path, line, "expected 'element NAME COUNT' with a whole-number count");
+      e.count = static_cast<std::size_t>(n);
       elements.push_back(e);
     } else if (kw == "property") {
       if (elements.empty()) throw Error(path, line, "property before any element");
@@ -182,6 +187,9 @@ Scene load_ply(const std::string& path) {
   std::vector<Vec3> positions;
   Body body(path, data, pos, line + 1, format);  // the body starts on the line after end_header
   for (const Element& e : elements) {
+    // An element without properties holds no bytes: nothing to read, however large its count
+    // (found by fuzz_ply: a huge count here used to spin).
+    if (e.props.empty()) continue;
     // Each record needs at least one byte (binary) or two characters (ASCII) per property.
     std::size_t min_record = 0;
     for (const Property& p : e.props) min_record += p.list ? static_cast<std::size_t>(size_of(p.count_type)) : static_cast<std::size_t>(size_of(p.type));
@@ -212,9 +220,12 @@ Scene load_ply(const std::string& path) {
           for (long c = 0; c < static_cast<long>(n); ++c) {
             const double v = body.read(prop.type, "a list item");
             if (static_cast<int>(k) == fi) {
-              if (!(v >= 0) || v >= static_cast<double>(positions.size()))
-                body.fail("face " + std::to_string(r) + " refers to vertex " + std::to_string(static_cast<long long>(v)) +
-                          " of " + std::to_string(positions.size()));
+              if (!(v >= 0) || v >= static_cast<double>(positions.size())) {
+                // %g, not a cast: a huge or NaN index must not reach an integer conversion (found by fuzz_ply).
+                char idx[32];
+                std::snprintf(idx, sizeof idx, "%.15g", v);
+                body.fail("face " + std::to_string(r) + " refers to vertex " + idx + " of " + std::to_string(positions.size()));
+              }
               corners.push_back(static_cast<std::uint32_t>(v));
             }
           }
