@@ -27,12 +27,6 @@ struct RunResult {
   std::string output;
 };
 
-/// Runs the atracer binary with arguments, capturing stdout and stderr together.
-RunResult run_atracer(const std::string& args) {
-  RunResult r;
-  r.code = run_command(std::string(ATRACER_BINARY) + " " + args, &r.output);
-  return r;
-}
 
 /// Runs the atracer binary behind a prefix (env changes, xvfb-run, timeout).
 RunResult run_atracer_env(const std::string& prefix, const std::string& args) {
@@ -40,6 +34,9 @@ RunResult run_atracer_env(const std::string& prefix, const std::string& args) {
   r.code = run_command(prefix + " " + std::string(ATRACER_BINARY) + " " + args, &r.output);
   return r;
 }
+
+/// Runs the atracer binary with arguments, capturing stdout and stderr together.
+RunResult run_atracer(const std::string& args) { return run_atracer_env("", args); }
 
 std::vector<std::string> lines_of(const std::string& path) {
   std::ifstream in(path);
