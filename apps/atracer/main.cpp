@@ -9,6 +9,7 @@
 #include "atracer/app/query.h"
 #include "atracer/app/render_job.h"
 #include "atracer/app/viewer.h"
+#include "atracer/util/memory.h"
 
 namespace {
 std::atomic<bool> g_stop{false};
@@ -19,6 +20,7 @@ int main(int argc, char** argv) {
   using namespace atracer;
   try {
     const std::vector<std::string> args(argv + 1, argv + argc);
+    available_memory();  // a malformed $ATRACER_MEMORY_LIMIT is an error whatever the command
     if (!args.empty() && args[0] == "report") {
       if (args.size() != 2 && !(args.size() == 4 && args[2] == "-o"))
         throw UsageError("usage: atracer report BENCH.json [-o REPORT.html]");

@@ -5,6 +5,7 @@
 
 #include "atracer/render/integrators.h"
 #include "atracer/util/error.h"
+#include "atracer/util/memory.h"
 #include "atracer/util/parallel.h"
 #include "atracer/util/timer.h"
 
@@ -111,6 +112,10 @@ std::uint8_t encode(float linear, ToneMap tm) {
 
 RenderResult render(const RenderContext& ctx, const Integrator& integrator, const RenderSettings& s) {
   s.validate();
+  const std::uint64_t pixels = static_cast<std::uint64_t>(s.width) * s.height;
+  // 3 bytes of PNG colour and 12 of linear radiance per pixel, and the PNG encoder's copy.
+  require_memory(pixels * (3 + 12 + 4),
+                 "a " + std::to_string(s.width) + "x" + std::to_string(s.height) + " image", "-res");
   RenderResult result;
   result.image = Image(s.width, s.height);
   result.linear.resize(static_cast<std::size_t>(s.width) * s.height);

@@ -12,6 +12,7 @@
 #include <sstream>
 
 #include "atracer/util/error.h"
+#include "atracer/util/memory.h"
 #include "tiny_obj_loader.h"
 
 namespace fs = std::filesystem;
@@ -233,6 +234,11 @@ Scene load_obj_sequence(const std::vector<std::string>& files) {
     scene.materials.push_back(std::move(mat));
   }
 
+  // Every frame's positions stay in memory: check they fit before reading the rest.
+  require_memory(scene_memory_estimate(scene.vertex_count, scene.triangle_count(), files.size()),
+                 std::to_string(files.size()) + " frames of " + std::to_string(scene.vertex_count) + " vertices and " +
+                     std::to_string(scene.triangle_count()) + " triangles",
+                 files.front());
   std::vector<std::vector<Vec3>> frames;
   frames.reserve(files.size());
   frames.push_back(positions_of(first.attrib));

@@ -10,6 +10,7 @@
 #include <sstream>
 
 #include "atracer/util/error.h"
+#include "atracer/util/memory.h"
 
 namespace atracer {
 namespace {
@@ -186,16 +187,29 @@ Scene load_ply(const std::string& path) {
   scene.name = path;
   std::vector<Vec3> positions;
   Body body(path, data, pos, line + 1, format);  // the body starts on the line after end_header
+  // Before allocating anything: all the counts together must fit the file, and
+  // the scene they describe must fit this machine's memory.
+  {
+    std::size_t need = 0, vertices = 0, faces = 0;
+    for (const Element& e : elements) {
+      if (e.props.empty()) continue;
+      // Each record needs at least one byte (binary) or two characters (ASCII) per property.
+      std::size_t min_record = 0;
+      for (const Property& p : e.props) min_record += static_cast<std::size_t>(size_of(p.list ? p.count_type : p.type));
+      if (format == Format::Ascii) min_record = 2 * e.props.size();
+      if (e.count > (body.remaining() - need) / min_record)
+        body.fail("element '" + e.name + "' count " + std::to_string(e.count) + " is larger than the file could hold");
+      need += e.count * min_record;
+      if (e.name == "vertex") vertices = e.count;
+      if (e.name == "face") faces = e.count;
+    }
+    require_memory(scene_memory_estimate(vertices, faces, 1),
+                   "a scene of " + std::to_string(vertices) + " vertices and " + std::to_string(faces) + " faces", path);
+  }
   for (const Element& e : elements) {
     // An element without properties holds no bytes: nothing to read, however large its count
     // (found by fuzz_ply: a huge count here used to spin).
     if (e.props.empty()) continue;
-    // Each record needs at least one byte (binary) or two characters (ASCII) per property.
-    std::size_t min_record = 0;
-    for (const Property& p : e.props) min_record += p.list ? static_cast<std::size_t>(size_of(p.count_type)) : static_cast<std::size_t>(size_of(p.type));
-    if (format == Format::Ascii) min_record = 2 * e.props.size();
-    if (min_record > 0 && e.count > body.remaining() / min_record)
-      body.fail("element '" + e.name + "' count " + std::to_string(e.count) + " is larger than the file could hold");
     int xi = -1, yi = -1, zi = -1, fi = -1;
     for (std::size_t k = 0; k < e.props.size(); ++k) {
       const std::string& n = e.props[k].name;

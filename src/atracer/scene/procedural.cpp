@@ -4,6 +4,7 @@
 #include <functional>
 
 #include "atracer/util/error.h"
+#include "atracer/util/memory.h"
 #include "atracer/util/rng.h"
 
 namespace atracer {
@@ -172,6 +173,8 @@ Scene make_sphere(Vec3 centre, float radius, unsigned rings, const Material& mat
 
 Scene make_random_triangles(std::size_t count, std::uint64_t seed) {
   if (count == 0) throw Error("random triangles: count must be positive");
+  require_memory(scene_memory_estimate(3 * count, count, 1), std::to_string(count) + " random triangles",
+                 "random triangles");
   Scene scene;
   scene.name = "random-" + std::to_string(count);
   Rng rng(seed);
