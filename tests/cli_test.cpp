@@ -198,14 +198,16 @@ TEST(Viewer, PlaysSwitchesStructureOnAKeyAndShowsTheSceneUnderXvfb) {
 }
 
 TEST(RenderJob, StatsRowsAreFlushedPerFrame) {
-  // A stop request before the first frame leaves the header alone; a finished run has one row a frame.
+  // A stop request before the first frame leaves an existing stats file as it
+  // was (it is replaced when the first row is ready); a finished run has one row a frame.
   const std::string dir = temp_dir("job_stop");
   Options o = parse("-scn marbles -res 16 16 -q -statsFile " + dir + "/s.csv");
+  write_text(dir + "/s.csv", "an earlier run's rows\n");
   std::atomic<bool> stop{false};
   std::ostringstream log;
   stop = true;
   EXPECT_EQ(run_render(o, log, &stop), 0u);
-  EXPECT_EQ(lines_of(dir + "/s.csv").size(), 1u) << "only the header";
+  EXPECT_EQ(lines_of(dir + "/s.csv"), std::vector<std::string>{"an earlier run's rows"});
   o.frames = FrameRange{0, 2};
   stop = false;
   EXPECT_EQ(run_render(o, log, &stop), 3u);

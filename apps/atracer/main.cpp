@@ -13,7 +13,12 @@
 
 namespace {
 std::atomic<bool> g_stop{false};
-extern "C" void on_signal(int) { g_stop.store(true); }
+// The first Ctrl-C (or SIGTERM) lets the frame in flight finish and be written;
+// a second one ends the process at once (the default action).
+extern "C" void on_signal(int sig) {
+  g_stop.store(true);
+  std::signal(sig, SIG_DFL);
+}
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -47,7 +52,13 @@ int main(int argc, char** argv) {
     if (o.command == "view" || (o.loop && !o.headless_loop)) { run_viewer(o, o.view_script, std::cerr); return 0; }
     std::signal(SIGINT, on_signal);
     std::signal(SIGTERM, on_signal);
-    run_render(o, std::cerr, &g_stop);
+    const std::size_t frames = run_render(o, std::cerr, &g_stop);
+    // Ctrl-C is how an endless loop ends; a finite animation cut short says so.
+    if (g_stop.load() && !o.loop) {
+      std::cerr << "atracer: interrupted after " << frames
+                << " frame(s); each finished frame and its stats row are complete\n";
+      return 130;
+    }
     return 0;
   } catch (const UsageError& e) {
     std::cerr << "atracer: " << e.what() << "\n";

@@ -1,6 +1,11 @@
 #include "atracer/app/stats_writer.h"
 
+#include <fcntl.h>
+#include <unistd.h>
+
+#include <cerrno>
 #include <cstdio>
+#include <cstring>
 #include <filesystem>
 
 #include "atracer/util/error.h"
@@ -16,12 +21,32 @@ StatsWriter::StatsWriter(const std::string& path, std::string structure, std::st
   const auto parent = std::filesystem::path(path).parent_path();
   std::error_code ec;
   if (!parent.empty()) std::filesystem::create_directories(parent, ec);
-  out_.open(path, std::ios::trunc);
-  if (!out_) throw Error(path, 0, "cannot open the stats file for writing");
-  if (!json_) {
-    out_ << "frame,update,update_ms,render_ms,rays,nodes_visited,tris_tested,node_bytes,ref_bytes,triangle_bytes,"
-            "memory_bytes,nodes,triangles,structure,scene,threads,width,height\n";
-    out_.flush();
+  // Fail now if the file cannot be written, but truncate nothing until the first row.
+  if (std::filesystem::is_directory(path)) throw Error(path, 0, "the stats file is a folder");
+  const std::string dir = parent.empty() ? "." : parent.string();
+  if (std::filesystem::exists(path) ? ::access(path.c_str(), W_OK) != 0 : ::access(dir.c_str(), W_OK) != 0)
+    throw Error(path, 0, "cannot open the stats file for writing: " + std::string(std::strerror(errno)));
+}
+
+StatsWriter::~StatsWriter() {
+  if (fd_ >= 0) ::close(fd_);
+}
+
+void StatsWriter::append(const std::string& text) {
+  if (fd_ < 0) {
+    fd_ = ::open(path_.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+    if (fd_ < 0) throw Error(path_, 0, "cannot open the stats file for writing: " + std::string(std::strerror(errno)));
+    if (!json_)
+      append("frame,update,update_ms,render_ms,rays,nodes_visited,tris_tested,node_bytes,ref_bytes,triangle_bytes,"
+             "memory_bytes,nodes,triangles,structure,scene,threads,width,height\n");
+  }
+  // One write(2) per row: a process killed at any point leaves whole rows.
+  std::size_t done = 0;
+  while (done < text.size()) {
+    const ssize_t n = ::write(fd_, text.data() + done, text.size() - done);
+    if (n < 0 && errno == EINTR) continue;
+    if (n <= 0) throw Error(path_, 0, "write to the stats file failed: " + std::string(std::strerror(errno)));
+    done += static_cast<std::size_t>(n);
   }
 }
 
@@ -45,9 +70,7 @@ void StatsWriter::write(const FrameStats& s) {
                   s.node_bytes, s.ref_bytes, s.triangle_bytes, mem, s.node_count, s.triangles, structure_.c_str(),
                   scene_.c_str(), threads_, width_, height_);
   }
-  out_ << buf;
-  out_.flush();
-  if (!out_) throw Error(path_, 0, "write to the stats file failed");
+  append(buf);
 }
 
 }  // namespace atracer

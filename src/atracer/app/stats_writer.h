@@ -1,8 +1,10 @@
 #pragma once
-/// \file Per-frame statistics (thesis: -statsFile), flushed after every row so
-/// an interrupted run keeps every frame it finished.
+/// \file Per-frame statistics (thesis: -statsFile). Each row goes to the file
+/// in one write(2) as its frame finishes, so a killed or interrupted run keeps
+/// every finished frame's row whole; an existing file is replaced only when
+/// the first row is ready, so a run that fails before finishing a frame
+/// leaves the previous file as it was.
 #include <cstdint>
-#include <fstream>
 #include <string>
 
 namespace atracer {
@@ -26,10 +28,14 @@ class StatsWriter {
  public:
   StatsWriter(const std::string& path, std::string structure, std::string scene, unsigned threads, unsigned width,
               unsigned height);
+  ~StatsWriter();
+  StatsWriter(const StatsWriter&) = delete;
+  StatsWriter& operator=(const StatsWriter&) = delete;
   void write(const FrameStats& s);
 
  private:
-  std::ofstream out_;
+  void append(const std::string& text);
+  int fd_ = -1;  ///< Opened (and truncated) at the first row.
   std::string path_;
   bool json_ = false;
   std::string structure_, scene_;
