@@ -17,6 +17,14 @@ mkdir -p build/fuzz/crashes
 for t in "${targets[@]}"; do
   work=build/fuzz/corpus/$t
   mkdir -p "$work"
+  # The documented malformed files (docs/bad-inputs.md) are seeds too.
+  case $t in
+    obj) cp tests/bad-inputs/obj-*.obj "$work/";;
+    ply) cp tests/bad-inputs/ply-*.ply "$work/";;
+    aff) cp tests/bad-inputs/aff-*.aff "$work/";;
+    catalog) cp tests/bad-inputs/catalog-*.json "$work/";;
+    rays) cp tests/bad-inputs/rays-*.rays* "$work/";;
+  esac
   if [ -d "$shared" ]; then
     case $t in
       obj) head -c 20000 "$shared/wooddoll/wooddoll_00.obj" > "$work/wooddoll-head.obj"; head -c 20000 "$shared/hand/hand_00.obj" > "$work/hand-head.obj";;

@@ -4,6 +4,7 @@ include(GoogleTest)
 add_library(atracer_test_support INTERFACE)
 target_compile_definitions(atracer_test_support INTERFACE
   ATRACER_SHARED_SCENES="${PROJECT_SOURCE_DIR}/../shared/scenes"
+  ATRACER_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
   ATRACER_BINARY="$<TARGET_FILE:atracer>"
   ATRACER_TEST_TMP="${CMAKE_CURRENT_BINARY_DIR}/tmp")
 target_include_directories(atracer_test_support INTERFACE ${CMAKE_CURRENT_SOURCE_DIR})
@@ -20,3 +21,4 @@ add_dependencies(bench_test atracer)
 target_link_libraries(bench_test PRIVATE nlohmann_json::nlohmann_json)
 add_dependencies(limits_test atracer)
 add_dependencies(nothing_lost_test atracer)
+add_dependencies(bad_input_test atracer)

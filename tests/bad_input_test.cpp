@@ -3,7 +3,9 @@
 #include <gtest/gtest.h>
 
 #include <fstream>
+#include <filesystem>
 #include <functional>
+#include <set>
 
 #include "atracer/scene/catalog.h"
 #include "atracer/scene/obj_loader.h"
@@ -18,6 +20,64 @@ std::string obj(const std::string& name, const std::string& text) {
   const std::string path = temp_dir("bad_" + name) + "/" + name + ".obj";
   write_text(path, text);
   return path;
+}
+
+/// One row of docs/bad-inputs.md's table of files.
+struct BadInputRow {
+  std::string file, exit, message;
+};
+
+std::vector<BadInputRow> documented_bad_inputs() {
+  std::ifstream in(std::string(ATRACER_SOURCE_DIR) + "/docs/bad-inputs.md");
+  std::vector<BadInputRow> rows;
+  bool in_table = false;
+  for (std::string line; std::getline(in, line);) {
+    if (line.rfind("| file | what is wrong | exit | atracer says |", 0) == 0) { in_table = true; continue; }
+    if (!in_table || line.rfind("|---", 0) == 0) continue;
+    if (line.rfind("| `", 0) != 0) { if (!rows.empty()) break; continue; }
+    // | `file` | what | exit | `message` |
+    std::vector<std::string> cells;
+    std::size_t b = 1;
+    for (std::size_t e; (e = line.find(" | ", b)) != std::string::npos; b = e + 3) cells.push_back(line.substr(b, e - b));
+    cells.push_back(line.substr(b, line.size() - b - 2));
+    auto unquote = [](std::string c) {
+      while (!c.empty() && c.front() == ' ') c.erase(0, 1);
+      return c.size() >= 2 && c.front() == '`' && c.back() == '`' ? c.substr(1, c.size() - 2) : c;
+    };
+    if (cells.size() != 4) { ADD_FAILURE() << "malformed row: " << line; continue; }
+    rows.push_back({unquote(cells[0]), unquote(cells[2]), unquote(cells[3])});
+  }
+  return rows;
+}
+
+TEST(BadInputs, EveryFileInTheTableGetsItsDocumentedMessage) {
+  const std::vector<BadInputRow> rows = documented_bad_inputs();
+  ASSERT_GE(rows.size(), 30u) << "docs/bad-inputs.md lists at least 30 malformed files";
+  const std::string dir = std::string(ATRACER_SOURCE_DIR) + "/tests/bad-inputs";
+  std::set<std::string> listed;
+  for (const BadInputRow& r : rows) {
+    listed.insert(r.file);
+    const std::string f = "tests/bad-inputs/" + r.file;
+    std::string args = "info --scene " + f;
+    if (r.file.ends_with(".json")) args = "info --catalog " + f + " -scn test";
+    if (r.file.ends_with(".rays")) args = "query -scn random --rays " + f + " --hits /dev/null";
+    if (r.file.ends_with(".raysbin")) args = "query -scn random --binary --rays " + f + " --hits /dev/null";
+    std::string out;
+    const int code = run_command("cd " + std::string(ATRACER_SOURCE_DIR) + " && env -u ATRACER_SCENE_ROOT " +
+                                     std::string(ATRACER_BINARY) + " " + args,
+                                 &out);
+    EXPECT_EQ(std::to_string(code), r.exit) << r.file << ": " << out;  // -1: killed by a signal
+    std::string expected = r.message;
+    for (std::size_t at; (at = expected.find("$F")) != std::string::npos;) expected.replace(at, 2, f);
+    expected = (r.exit == "0" ? "warning: " : "atracer: error: ") + expected;
+    EXPECT_NE(out.find(expected), std::string::npos) << r.file << "\n  expected: " << expected << "\n  got: " << out;
+  }
+  for (const auto& e : std::filesystem::directory_iterator(dir)) {
+    const std::string name = e.path().filename().string();
+    if (name != "helpers") {
+      EXPECT_TRUE(listed.count(name)) << name << " has no row in docs/bad-inputs.md";
+    }
+  }
 }
 
 TEST(BadObj, MissingFile) {

@@ -170,8 +170,9 @@ std::size_t run_query(const Options& o, std::ostream& log) {
   if (o.hits_file.empty()) log.write(out.data(), static_cast<std::streamsize>(out.size()));
   else atomic_write(o.hits_file, out);
   if (!invalid.empty())
-    std::fprintf(stderr, "atracer: warning: %zu ray(s) cannot be traced (non-finite values, zero direction or tmin > tmax) and are "
-                         "reported as misses; the first is ray %zu\n", invalid.size(), invalid.front());
+    std::fprintf(stderr, "atracer: warning: %s: %zu ray(s) cannot be traced (non-finite values, zero direction or tmin > tmax) "
+                         "and are reported as misses; the first is ray %zu (counting from 0)\n", o.rays_file.c_str(),
+                 invalid.size(), invalid.front());
   return rays.size();
 }
 

@@ -1,5 +1,8 @@
 #include "atracer/scene/catalog.h"
 
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
@@ -71,11 +74,30 @@ SceneSpec parse_spec(const std::string& name, const json& j, const std::string& 
   s.generator = j.value("generator", "");
   s.path = j.value("path", "");
   if (s.generator.empty() == s.path.empty()) throw Error(where + ": give exactly one of 'generator' and 'path'");
+  // Each generator's parameters: whole numbers in [min, max] (triangle
+  // indices are 32-bit; seeds are exact in a double up to 2^53).
+  struct Param { const char* name; double min, max; };
+  static const std::map<std::string, std::vector<Param>> generators = {
+      {"marbles", {{"marbles", 1, 100000}, {"frames", 1, 100000}, {"rings", 2, 1024}, {"seed", 0, 9007199254740992.0}}},
+      {"random", {{"triangles", 1, 1431655765}, {"seed", 0, 9007199254740992.0}}}};
+  const auto gen = generators.find(s.generator);
+  if (!s.generator.empty() && gen == generators.end())
+    throw Error(where + ".generator: unknown generator '" + s.generator + "' (known: marbles, random)");
   if (j.contains("params")) {
     if (!j["params"].is_object()) throw Error(where + ".params: expected an object");
+    if (gen == generators.end()) throw Error(where + ".params: only a generator takes parameters");
     for (const auto& [k, v] : j["params"].items()) {
-      if (!v.is_number()) throw Error(where + ".params." + k + ": expected a number");
-      s.params[k] = v.get<double>();
+      const std::string at = where + ".params." + k;
+      const auto known = std::find_if(gen->second.begin(), gen->second.end(), [&](const Param& p) { return k == p.name; });
+      if (known == gen->second.end()) throw Error(at + ": '" + s.generator + "' has no parameter '" + k + "'");
+      if (!v.is_number()) throw Error(at + ": expected a number");
+      const double d = v.get<double>();
+      if (!(d >= known->min && d <= known->max) || d != std::floor(d)) {
+        char range[80];
+        std::snprintf(range, sizeof range, "a whole number in [%.0f, %.0f]", known->min, known->max);
+        throw Error(at + ": expected " + range + ", got " + v.dump());
+      }
+      s.params[k] = d;
     }
   }
   if (j.contains("frames")) s.frames = FrameRange::parse(j["frames"].get<std::string>());

@@ -38,6 +38,9 @@ class ObjPrepass {
 
  private:
   void run(std::string& text) {
+    if (const std::size_t nul = text.find('\0'); nul != std::string::npos)
+      throw Error(path_, static_cast<std::size_t>(std::count(text.begin(), text.begin() + static_cast<long>(nul), '\n')) + 1,
+                  "byte " + std::to_string(nul) + " is NUL: not a text OBJ file");
     std::size_t line_no = 0;
     std::size_t pos = 0;
     while (pos < text.size()) {
@@ -47,10 +50,14 @@ class ObjPrepass {
       line(text, pos, end, line_no);
       pos = end + 1;
     }
-    for (const auto& [line, index] : forward_refs_)
+    for (const auto& [line, index] : vertex_refs_)
       if (index > vertices_)
         throw Error(path_, line, "face refers to vertex " + std::to_string(index) + " but the file defines only " +
                                      std::to_string(vertices_) + " vertices");
+    for (const auto& [line, index] : texcoord_refs_)
+      if (index > texcoords_)
+        throw Error(path_, line, "face refers to texture coordinate " + std::to_string(index) +
+                                     " but the file defines only " + std::to_string(texcoords_));
     if (faces_ == 0) throw Error(path_, 0, "no faces: the file holds no triangles");
   }
 
@@ -102,16 +109,14 @@ class ObjPrepass {
       while (k < e && !is_space(text[k])) ++k;
       std::size_t slash = text.find('/', b);
       if (slash == std::string::npos || slash > k) slash = k;
-      long long index = 0;
-      const auto [ptr, ec] = std::from_chars(text.data() + b, text.data() + slash, index);
-      if (ec != std::errc() || ptr != text.data() + slash)
+      if (slash == b)
         throw Error(path_, no, "face corner '" + text.substr(b, k - b) + "' does not start with a vertex index");
-      if (index == 0) throw Error(path_, no, "vertex index 0 is invalid (OBJ indices start at 1)");
-      if (index < 0) {
-        if (-index > static_cast<long long>(vertices_))
-          throw Error(path_, no, "relative vertex index " + std::to_string(index) + " reaches before the first vertex");
-      } else if (static_cast<std::size_t>(index) > vertices_) {
-        forward_refs_.emplace_back(no, static_cast<std::size_t>(index));
+      check_index(text, b, slash, no, "vertex", vertices_, vertex_refs_);
+      // v/vt, v/vt/vn or v//vn: check vt where it is given.
+      if (slash < k) {
+        std::size_t t_end = text.find('/', slash + 1);
+        if (t_end == std::string::npos || t_end > k) t_end = k;
+        if (t_end > slash + 1) check_index(text, slash + 1, t_end, no, "texture-coordinate", texcoords_, texcoord_refs_);
       }
       ++corners;
       b = k;
@@ -120,9 +125,30 @@ class ObjPrepass {
     ++faces_;
   }
 
+  /// One index of a face corner, text[b, e): a whole number, not 0, a
+  /// relative one not before the first element; a positive one past the
+  /// elements read so far is checked at the end of the file.
+  void check_index(const std::string& text, std::size_t b, std::size_t e, std::size_t no, const char* kind,
+                   std::size_t defined, std::vector<std::pair<std::size_t, std::size_t>>& forward) const {
+    const std::string tok = text.substr(b, e - b);
+    long long index = 0;
+    const auto [ptr, ec] = std::from_chars(text.data() + b, text.data() + e, index);
+    if (ec == std::errc::result_out_of_range)
+      throw Error(path_, no, std::string(kind) + " index " + tok + " is out of range");
+    if (ec != std::errc() || ptr != text.data() + e)
+      throw Error(path_, no, std::string(kind) + " index '" + tok + "' is not a whole number");
+    if (index == 0) throw Error(path_, no, std::string(kind) + " index 0 is invalid (OBJ indices start at 1)");
+    if (index < 0) {
+      if (-index > static_cast<long long>(defined))
+        throw Error(path_, no, "relative " + std::string(kind) + " index " + tok + " reaches before the first one");
+    } else if (static_cast<std::size_t>(index) > defined) {
+      forward.emplace_back(no, static_cast<std::size_t>(index));
+    }
+  }
+
   const std::string& path_;
   std::size_t vertices_ = 0, texcoords_ = 0, faces_ = 0;
-  std::vector<std::pair<std::size_t, std::size_t>> forward_refs_;
+  std::vector<std::pair<std::size_t, std::size_t>> vertex_refs_, texcoord_refs_;
 };
 
 struct ObjFrame {

@@ -48,6 +48,7 @@ struct Element {
   std::string name;
   std::size_t count = 0;
   std::vector<Property> props;
+  std::size_t line = 0;  ///< Header line of its 'element' keyword.
 };
 
 enum class Format { Ascii, Little, Big };
@@ -160,6 +161,7 @@ Scene load_ply(const std::string& path) {
       if (e.name.empty() || count.empty() || ec != std::errc() || ptr != count.data() + count.size() || !extra.empty())
         throw Error(path, line, "expected 'element NAME COUNT' with a whole-number count");
       e.count = static_cast<std::size_t>(n);
+      e.line = line;
       elements.push_back(e);
     } else if (kw == "property") {
       if (elements.empty()) throw Error(path, line, "property before any element");
@@ -198,7 +200,8 @@ Scene load_ply(const std::string& path) {
       for (const Property& p : e.props) min_record += static_cast<std::size_t>(size_of(p.list ? p.count_type : p.type));
       if (format == Format::Ascii) min_record = 2 * e.props.size();
       if (e.count > (body.remaining() - need) / min_record)
-        body.fail("element '" + e.name + "' count " + std::to_string(e.count) + " is larger than the file could hold");
+        throw Error(path, e.line, "element '" + e.name + "' count " + std::to_string(e.count) +
+                                      " is larger than the file could hold");
       need += e.count * min_record;
       if (e.name == "vertex") vertices = e.count;
       if (e.name == "face") faces = e.count;
@@ -219,7 +222,7 @@ Scene load_ply(const std::string& path) {
       if (e.props[k].list && (n == "vertex_indices" || n == "vertex_index")) fi = static_cast<int>(k);
     }
     if (e.name == "vertex") {
-      if (xi < 0 || yi < 0 || zi < 0) throw Error(path, 0, "the vertex element lacks x, y or z");
+      if (xi < 0 || yi < 0 || zi < 0) throw Error(path, e.line, "the vertex element lacks x, y or z");
       positions.reserve(e.count);
     }
     std::vector<std::uint32_t> corners;
@@ -229,7 +232,12 @@ Scene load_ply(const std::string& path) {
         const Property& prop = e.props[k];
         if (prop.list) {
           const double n = body.read(prop.count_type, "a list length");
-          if (!(n >= 0) || n > 1e6) body.fail("bad list length " + std::to_string(n));
+          if (!(n >= 0) || n > 1e6) {
+            char len[32];
+            std::snprintf(len, sizeof len, "%g", n);
+            body.fail(e.name + " " + std::to_string(r) + ": list length " + len +
+                      (n > 1e6 ? " is larger than 1000000" : n < 0 ? " is negative" : " is not a number"));
+          }
           corners.clear();
           for (long c = 0; c < static_cast<long>(n); ++c) {
             const double v = body.read(prop.type, "a list item");

@@ -81,6 +81,10 @@ Material colored(const std::string& name, Vec3 c) {
 
 Scene make_marbles(const MarblesParams& p) {
   if (p.marbles == 0 || p.frames == 0 || p.sphere_rings < 2) throw Error("marbles: parameters must be positive");
+  const std::uint64_t rings = p.sphere_rings, per_marble_tris = 4 * rings * rings,
+                      per_marble_verts = (rings + 1) * (2 * rings + 1);
+  require_memory(scene_memory_estimate(p.marbles * per_marble_verts, p.marbles * per_marble_tris, 1),
+                 std::to_string(p.marbles) + " marbles of " + std::to_string(per_marble_tris) + " triangles", "marbles");
   Scene scene;
   scene.name = "marbles";
   scene.materials = {colored("floor", {0.75f, 0.75f, 0.7f}), colored("box", {0.55f, 0.45f, 0.35f})};
