@@ -86,7 +86,8 @@ SceneSpec parse_spec(const std::string& name, const json& j, const std::string& 
   if (j.contains("params")) {
     if (!j["params"].is_object()) throw Error(where + ".params: expected an object");
     if (gen == generators.end()) throw Error(where + ".params: only a generator takes parameters");
-    for (const auto& [k, v] : j["params"].items()) {
+    for (const auto& [key, v] : j["params"].items()) {
+      const std::string k = key;  // clang 14 cannot capture a structured binding in a lambda
       const std::string at = where + ".params." + k;
       const auto known = std::find_if(gen->second.begin(), gen->second.end(), [&](const Param& p) { return k == p.name; });
       if (known == gen->second.end()) throw Error(at + ": '" + s.generator + "' has no parameter '" + k + "'");
