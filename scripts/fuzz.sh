@@ -1,23 +1,39 @@
 #!/usr/bin/env bash
-# Builds the libFuzzer targets (preset fuzz: clang, ASan+UBSan) and runs each
-# for SECONDS (default 60) on its corpus: the seeds in fuzz/corpus/NAME plus,
+# Runs each libFuzzer target for SECONDS (default 60) on its corpus: the seeds
+# in fuzz/corpus/NAME, the documented malformed files in tests/bad-inputs and,
 # when ../shared/scenes is there, the start of a few real files. New inputs go
-# to build/fuzz/corpus/NAME; crashes to build/fuzz/crashes/.
-# usage: scripts/fuzz.sh [SECONDS] [TARGET ...]   (targets: obj ply aff catalog rays)
+# to BUILD/corpus/NAME, crashes to BUILD/crashes/, logs to BUILD/fuzz-NAME.log.
+# usage: scripts/fuzz.sh [--build-dir DIR] [--jobs N] [SECONDS] [TARGET ...]
+#   targets: obj ply aff catalog rays (default: all)
+#   --build-dir DIR  use fuzzers already built there (CI: build/ci-asan);
+#                    default: configure and build preset fuzz into build/fuzz
+#   --jobs N         run N targets at once (default 1)
+# Exits non-zero when any target finds a crash, leak, hang or UB.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+build="" jobs=1
+while [ $# -gt 0 ]; do
+  case $1 in
+    --build-dir) build=$2; shift 2;;
+    --jobs) jobs=$2; shift 2;;
+    *) break;;
+  esac
+done
 seconds=${1:-60}
 shift || true
 targets=("$@")
 [ ${#targets[@]} -gt 0 ] || targets=(obj ply aff catalog rays)
-cmake --preset fuzz > /dev/null
-cmake --build --preset fuzz
+if [ -z "$build" ]; then
+  build=build/fuzz
+  cmake --preset fuzz > /dev/null
+  cmake --build --preset fuzz
+fi
 shared=../shared/scenes
-mkdir -p build/fuzz/crashes
-for t in "${targets[@]}"; do
-  work=build/fuzz/corpus/$t
+mkdir -p "$build/crashes"
+
+run_target() {
+  local t=$1 work=$build/corpus/$1 log=$build/fuzz-$1.log
   mkdir -p "$work"
-  # The documented malformed files (docs/bad-inputs.md) are seeds too.
   case $t in
     obj) cp tests/bad-inputs/obj-*.obj "$work/";;
     ply) cp tests/bad-inputs/ply-*.ply "$work/";;
@@ -32,12 +48,25 @@ for t in "${targets[@]}"; do
       aff) for f in car_wheel.aff floor.aff kitchen.aff; do head -c 30000 "$shared/bart-kitchen/aff/$f" > "$work/$f"; done;;
     esac
   fi
-  echo "fuzz: $t for ${seconds}s"
-  if ! ASAN_OPTIONS=detect_leaks=1 ./build/fuzz/fuzz/fuzz_$t -max_total_time="$seconds" -max_len=65536 -rss_limit_mb=2048 \
-      -timeout=10 -artifact_prefix=build/fuzz/crashes/$t- -print_final_stats=1 "$work" "fuzz/corpus/$t" > "build/fuzz/$t.log" 2>&1; then
-    echo "fuzz: $t FOUND A PROBLEM (see build/fuzz/$t.log and build/fuzz/crashes/)"
-    failed=1
+  if ASAN_OPTIONS=detect_leaks=1 "$build/fuzz/fuzz_$t" -max_total_time="$seconds" -max_len=65536 -rss_limit_mb=2048 \
+      -timeout=10 -artifact_prefix="$build/crashes/$t-" -print_final_stats=1 "$work" "fuzz/corpus/$t" > "$log" 2>&1; then
+    echo "fuzz: $t ran ${seconds}s: $(grep -E '^stat::number_of_executed_units' "$log" | awk '{print $2}') inputs, no problem"
+  else
+    echo "fuzz: $t FOUND A PROBLEM (see $log and $build/crashes/)"
+    grep -E "SUMMARY|ERROR" "$log" | head -5 || true
+    return 1
   fi
-  grep -E "stat::number_of_executed_units|SUMMARY" "build/fuzz/$t.log" || true
+}
+
+failed=0
+pids=()
+for t in "${targets[@]}"; do
+  run_target "$t" &
+  pids+=($!)
+  if [ ${#pids[@]} -ge "$jobs" ]; then
+    wait "${pids[0]}" || failed=1
+    pids=("${pids[@]:1}")
+  fi
 done
-exit ${failed:-0}
+for p in "${pids[@]}"; do wait "$p" || failed=1; done
+exit $failed

@@ -1,6 +1,10 @@
 // atracer bench and report: the JSON matches its documented schema, medians
 // and ratios come from the same run's repetitions, the CSV holds every
 // repetition, and the HTML report's charts render in headless Chromium.
+#include <fcntl.h>
+#include <sys/file.h>
+#include <unistd.h>
+
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -17,12 +21,43 @@ int run(const std::string& cmd, std::string* output = nullptr) { return run_comm
 
 class Bench : public ::testing::Test {
  protected:
+  // ctest runs each test in its own process: the bench runs once per build of
+  // the binary (a stamp of its size and mtime), under a lock, and the other
+  // tests read what it left.
   static void SetUpTestSuite() {
-    dir_ = temp_dir("bench");
-    std::string out;
-    // Procedural scenes so the test needs no data; small settings.
-    code_ = run(std::string(ATRACER_BINARY) + " bench --scenes marbles,random --res 40 --reps 3 --frames 3 --threads 1,2 --out " + dir_, &out);
-    log_ = out;
+    dir_ = std::string(ATRACER_TEST_TMP) + "/bench";
+    std::filesystem::create_directories(ATRACER_TEST_TMP);
+    // Held until the end of this function (closing the file releases the lock).
+    struct Lock {
+      int fd;
+      explicit Lock(const std::string& path) : fd(::open(path.c_str(), O_CREAT | O_RDWR | O_CLOEXEC, 0644)) {
+        if (fd >= 0) ::flock(fd, LOCK_EX);
+      }
+      ~Lock() { if (fd >= 0) ::close(fd); }
+      Lock(const Lock&) = delete;
+      Lock& operator=(const Lock&) = delete;
+    } lock(dir_ + ".lock");
+    ASSERT_GE(lock.fd, 0);
+    const auto bin = std::filesystem::path(ATRACER_BINARY);
+    const std::string stamp = std::to_string(std::filesystem::file_size(bin)) + " " +
+                              std::to_string(std::filesystem::last_write_time(bin).time_since_epoch().count());
+    if (read_file(dir_ + "/stamp") != stamp) {
+      temp_dir("bench");
+      std::string out;
+      // Procedural scenes so the test needs no data; small settings.
+      const int code = run(std::string(ATRACER_BINARY) +
+                               " bench --scenes marbles,random --res 40 --reps 3 --frames 3 --threads 1,2 --out " + dir_,
+                           &out);
+      write_text(dir_ + "/log.txt", out);
+      write_text(dir_ + "/code.txt", std::to_string(code));
+      write_text(dir_ + "/stamp", stamp);
+    }
+    log_ = read_file(dir_ + "/log.txt");
+    code_ = std::stoi(read_file(dir_ + "/code.txt"));
+  }
+  static std::string read_file(const std::string& path) {
+    std::ifstream in(path, std::ios::binary);
+    return {std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
   }
   static nlohmann::json json() {
     std::ifstream in(dir_ + "/bench.json");

@@ -181,7 +181,14 @@ TEST(Viewer, PlaysSwitchesStructureOnAKeyAndShowsTheSceneUnderXvfb) {
   const std::string dir = temp_dir("viewer");
   const std::string script = "wait 3; screenshot " + dir + "/before.png; key tab; wait 4; key m; wait 4; screenshot " +
                              dir + "/after.png; quit";
-  const RunResult r = run_atracer_env("timeout 120 xvfb-run -a", "view -scn marbles -res 160 120 -th 2 --view-script '" + script + "'");
+  // Under ASan, leak checking is off for this one process (every other check
+  // stays on): SDL2 loads the X11 and D-Bus client libraries with dlopen and
+  // unloads them in SDL_Quit; they keep a few blocks (1 KiB of libdbus message
+  // buffer, two 56-byte X11 blocks) for the life of the process by design, and
+  // once unloaded LSan cannot name their module, so no suppression can match.
+  const std::string env = kSanitized ? "ASAN_OPTIONS=${ASAN_OPTIONS}:detect_leaks=0 " : "";
+  const RunResult r = run_atracer_env(env + "timeout 120 xvfb-run -a",
+                                      "view -scn marbles -res 160 120 -th 2 --view-script '" + script + "'");
   ASSERT_EQ(r.code, 0) << r.output;
   EXPECT_NE(r.output.find("| bvh | raycast | frame 1/60"), std::string::npos) << "plays from frame 1 with the default structure";
   EXPECT_NE(r.output.find("frame 3/60"), std::string::npos) << "and on through the animation";

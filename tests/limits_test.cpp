@@ -25,21 +25,8 @@ SceneView stacked(std::vector<Vec3>& pos, std::vector<std::uint32_t>& idx, std::
   return {pos, idx};
 }
 
-/// Sanitizer builds run ~10x slower; the property (bounded, correct) is the
-/// same at a tenth of the size.
-std::size_t million() {
-#if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
-  return 100'000;
-#elif defined(__has_feature)
-#if __has_feature(address_sanitizer) || __has_feature(thread_sanitizer)
-  return 100'000;
-#else
-  return 1'000'000;
-#endif
-#else
-  return 1'000'000;
-#endif
-}
+/// A million triangles (a tenth of it under sanitizers: same paths, bounded time).
+std::size_t million() { return sanitized_scale(1'000'000); }
 
 class Pathological : public ::testing::TestWithParam<std::string> {};
 

@@ -115,6 +115,10 @@ TEST(FrameRange, ParsesInclusiveZeroBasedRanges) {
   EXPECT_THROW(FrameRange::parse("5:2"), Error);
   EXPECT_THROW(FrameRange::parse("-1:2"), Error);
   EXPECT_THROW(FrameRange::parse("a:b"), Error);
+  // Found by fuzz_catalog: 30 digits made std::stoull throw std::out_of_range,
+  // which escaped as a non-Error exception (a crash in the fuzzer, "error: stoull" in the CLI).
+  expect_error([] { FrameRange::parse("0:299999999999999999999999999999"); },
+               {"frame range '0:299999999999999999999999999999'", "frame 299999999999999999999999999999 is out of range"});
 }
 
 TEST(SelectFrames, RestrictsAnAnimation) {

@@ -16,6 +16,24 @@
 
 namespace atracer::test {
 
+/// Whether this build runs under ASan or TSan (GCC defines __SANITIZE_*;
+/// clang answers __has_feature). Sanitized code runs 5-20x slower, so the
+/// heaviest tests run the same code paths on smaller inputs there.
+#if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
+inline constexpr bool kSanitized = true;
+#elif defined(__has_feature)
+#if __has_feature(address_sanitizer) || __has_feature(thread_sanitizer)
+inline constexpr bool kSanitized = true;
+#else
+inline constexpr bool kSanitized = false;
+#endif
+#else
+inline constexpr bool kSanitized = false;
+#endif
+
+/// n, or n / divisor in a sanitizer build.
+inline std::size_t sanitized_scale(std::size_t n, std::size_t divisor = 10) { return kSanitized ? n / divisor : n; }
+
 inline std::string shared_scenes() { return ATRACER_SHARED_SCENES; }
 inline bool have_shared_scenes() { return std::filesystem::is_directory(shared_scenes()); }
 

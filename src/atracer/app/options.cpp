@@ -66,7 +66,7 @@ Options parse_options(const std::vector<std::string>& args) {
     if (flag.rfind("--", 0) == 0) {
       if (const auto eq = flag.find('='); eq != std::string::npos) {
         inline_value = flag.substr(eq + 1);
-        flag = flag.substr(0, eq);
+        flag.resize(eq);
         has_inline = true;
       }
     }

@@ -1,6 +1,7 @@
 #include "atracer/scene/catalog.h"
 
 #include <algorithm>
+#include <charconv>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -24,9 +25,13 @@ extern const char* const kBuiltinCatalogJson;  // generated from scenes/catalog.
 
 FrameRange FrameRange::parse(const std::string& text) {
   auto number = [&](const std::string& s) {
-    if (s.empty() || s.find_first_not_of("0123456789") != std::string::npos)
+    std::size_t n = 0;
+    const auto [ptr, ec] = std::from_chars(s.data(), s.data() + s.size(), n);
+    // (found by fuzz_catalog: std::stoull threw an uncaught out_of_range on 30 digits)
+    if (ec == std::errc::result_out_of_range) throw Error("frame range '" + text + "': frame " + s + " is out of range");
+    if (s.empty() || ec != std::errc() || ptr != s.data() + s.size())
       throw Error("frame range '" + text + "': expected A:B with zero-based frame numbers A <= B");
-    return static_cast<std::size_t>(std::stoull(s));
+    return n;
   };
   const auto colon = text.find(':');
   FrameRange r;
@@ -101,7 +106,14 @@ SceneSpec parse_spec(const std::string& name, const json& j, const std::string& 
       s.params[k] = d;
     }
   }
-  if (j.contains("frames")) s.frames = FrameRange::parse(j["frames"].get<std::string>());
+  if (j.contains("frames")) {
+    if (!j["frames"].is_string()) throw Error(where + ".frames: expected a string \"A:B\"");
+    try {
+      s.frames = FrameRange::parse(j["frames"].get<std::string>());
+    } catch (const Error& e) {
+      throw Error(where + ".frames: " + e.what());
+    }
+  }
   if (j.contains("camera")) {
     const json& c = j["camera"];
     check_keys(c, {"eye", "look_at", "up", "fov"}, where + ".camera");

@@ -59,9 +59,11 @@ Texture Texture::load(const std::string& path) {
   std::unique_ptr<unsigned char, void (*)(void*)> data(stbi_load(path.c_str(), &w, &h, &n, 3), stbi_image_free);
   if (!data) throw Error(path, 0, std::string("cannot read image: ") + stbi_failure_reason());
   std::vector<Vec3> texels(static_cast<std::size_t>(w) * h);
-  for (std::size_t i = 0; i < texels.size(); ++i)
-    texels[i] = Vec3{static_cast<float>(data.get()[3 * i]), static_cast<float>(data.get()[3 * i + 1]),
-                      static_cast<float>(data.get()[3 * i + 2])} * (1.0f / 255.0f);
+  const unsigned char* px = data.get();
+  for (std::size_t i = 0; i < texels.size(); ++i) {
+    const Vec3 c{static_cast<float>(px[3 * i]), static_cast<float>(px[3 * i + 1]), static_cast<float>(px[3 * i + 2])};
+    texels[i] = c * (1.0f / 255.0f);
+  }
   return Texture(w, h, std::move(texels));
 }
 

@@ -150,7 +150,8 @@ MemoryStats EmbreeAccel::memory() const {
 }
 
 std::string EmbreeAccel::describe() const {
-  return name() + ": Intel Embree " RTC_VERSION_STRING " (" + std::to_string(impl_->triangle_count) + " triangles)";
+  static constexpr const char* kVersion = RTC_VERSION_STRING;
+  return name() + ": Intel Embree " + kVersion + " (" + std::to_string(impl_->triangle_count) + " triangles)";
 }
 
 }  // namespace atracer
