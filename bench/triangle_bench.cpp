@@ -30,7 +30,7 @@ void BM_Scalar16(benchmark::State& state) {
   std::vector<Triangle> tris;
   for (std::size_t i = 0; i < 16; ++i) tris.push_back(v.triangle(i));
   std::size_t k = 0, hits = 0;
-  for (auto _ : state) {
+  for (auto _ : state) {  // NOLINT(clang-analyzer-deadcode.DeadStores): Google Benchmark's loop idiom
     const Ray& r = f.rays[k++ & 1023];
     float best = r.tmax;
     for (const Triangle& t : tris) {
@@ -53,7 +53,7 @@ void BM_Packs16(benchmark::State& state) {
   BBox b;
   const std::uint32_t first = packs.add_leaf(v, ids.data(), 16, b);
   std::size_t k = 0, hits = 0;
-  for (auto _ : state) {
+  for (auto _ : state) {  // NOLINT(clang-analyzer-deadcode.DeadStores): Google Benchmark's loop idiom
     Ray r = f.rays[k++ & 1023];
     const RayLanes<W> lanes(r);
     Hit h;

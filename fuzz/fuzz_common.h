@@ -18,7 +18,7 @@ inline std::string write_input(const char* name, const std::uint8_t* data, std::
     std::filesystem::create_directories(d);
     return d.string();
   }();
-  const std::string path = dir + "/" + name;
+  std::string path = dir + "/" + name;
   std::ofstream(path, std::ios::binary).write(reinterpret_cast<const char*>(data), static_cast<std::streamsize>(size));
   return path;
 }

@@ -8,13 +8,25 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 cmake --preset lint > /dev/null
 root=$(pwd)
-regex=${1:-"^$root/(src|apps|tests|bench|fuzz)/.*\\.cpp\$"}
+all=${1:-"^$root/(src|apps|tests|bench|fuzz)/.*\\.cpp\$"}
+library="^$root/(src|apps|fuzz)/.*\\.cpp\$"
 status=0
-echo "lint: clang-tidy"
-if ! run-clang-tidy-14 -p build/lint -quiet -j "$(nproc)" "$regex" > build/lint/clang-tidy.log 2>&1; then
-  grep -E "(warning|error):" build/lint/clang-tidy.log | sort -u || tail -50 build/lint/clang-tidy.log
-  echo "lint: clang-tidy found problems (full log: build/lint/clang-tidy.log)"
-  status=1
+# Every .clang-tidy check on the library, the CLI and the fuzzers; the same
+# but the path-sensitive clang-analyzer (3.5x the time) on tests and benches.
+tidy() {  # LABEL REGEX [EXTRA ARGS]
+  local label=$1 regex=$2; shift 2
+  echo "lint: clang-tidy ($label)"
+  if ! run-clang-tidy-14 -p build/lint -quiet -j "$(nproc)" "$@" "$regex" > "build/lint/clang-tidy-$label.log" 2>&1; then
+    sed "s/\x1b\[[0-9;]*m//g" "build/lint/clang-tidy-$label.log" | grep -E "(warning|error):" | sort -u || tail -50 "build/lint/clang-tidy-$label.log"
+    echo "lint: clang-tidy found problems (full log: build/lint/clang-tidy-$label.log)"
+    status=1
+  fi
+}
+if [ $# -gt 0 ]; then
+  tidy selected "$all"
+else
+  tidy library "$library"
+  tidy tests "^$root/(tests|bench)/.*\\.cpp\$" -checks=-clang-analyzer-*
 fi
 echo "lint: cppcheck"
 # Generated sources (build/) and system headers are not ours.

@@ -3,7 +3,7 @@
 # Idempotent: re-running installs nothing new. Needs root (or sudo) and apt.
 set -euo pipefail
 packages=(
-  build-essential cmake g++ clang
+  build-essential cmake g++ clang libclang-rt-14-dev clang-tidy cppcheck
   libtinyobjloader-dev libstb-dev nlohmann-json3-dev
   libgtest-dev libgmock-dev libbenchmark-dev
   libembree-dev

@@ -15,7 +15,7 @@ namespace {
 
 
 std::string aff(const std::string& dir, const std::string& name, const std::string& text) {
-  const std::string path = dir + "/" + name;
+  std::string path = dir + "/" + name;
   write_text(path, text);
   return path;
 }

@@ -17,7 +17,7 @@ namespace {
 
 
 std::string obj(const std::string& name, const std::string& text) {
-  const std::string path = temp_dir("bad_" + name) + "/" + name + ".obj";
+  std::string path = temp_dir("bad_" + name) + "/" + name + ".obj";
   write_text(path, text);
   return path;
 }

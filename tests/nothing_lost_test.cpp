@@ -31,6 +31,7 @@ pid_t spawn_atracer(const std::vector<std::string>& args, const std::string& log
   std::vector<std::string> all{ATRACER_BINARY};
   all.insert(all.end(), args.begin(), args.end());
   std::vector<char*> argv;
+  argv.reserve(all.size() + 1);
   for (auto& a : all) argv.push_back(a.data());
   argv.push_back(nullptr);
   posix_spawn_file_actions_t fa;

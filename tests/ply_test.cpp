@@ -25,8 +25,9 @@ Mesh test_mesh() {
   Rng rng(4);
   for (int i = 0; i < 50; ++i) m.v.push_back({rng.uniform(-1, 1), rng.uniform(-1, 1), rng.uniform(-1, 1)});
   for (int i = 0; i < 30; ++i) {
-    std::vector<std::uint32_t> f;
     const int n = 3 + static_cast<int>(rng.below(3));  // triangles, quads, pentagons
+    std::vector<std::uint32_t> f;
+    f.reserve(static_cast<std::size_t>(n));
     for (int k = 0; k < n; ++k) f.push_back(rng.below(50));
     m.faces.push_back(f);
   }

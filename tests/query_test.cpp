@@ -67,8 +67,9 @@ TEST(Query, AgreesWithBruteForceOn100000RaysPerSharedScene) {
     SCOPED_TRACE(name);
     const Scene s = Catalog::builtin().load(name, shared_scenes());
     const FrameData f(s, 0);
-    // 100,000 rays; a tenth under sanitizers (the brute-force reference dominates).
-    const std::vector<Ray> rays = random_rays(f.view(), sanitized_scale(100000), 17);
+    // 100,000 rays; 1,000 under sanitizers (the brute-force reference, 10^10
+    // triangle tests on the dragon, dominates and runs 20-50x slower there).
+    const std::vector<Ray> rays = random_rays(f.view(), sanitized_scale(100000, 100), 17);
     write_rays(dir + "/rays.bin", RayFormat::Binary, rays);
     ASSERT_EQ(run(std::string("query -scn ") + name + " --scene-root " + shared_scenes() + " --structure sbvh -th 2 --binary --rays " +
                   dir + "/rays.bin --hits " + dir + "/hits.bin"), 0);

@@ -119,6 +119,7 @@ TEST(Render, LambertShadingAndShadowRaysMatchHandComputedValues) {
 TEST(Render, TextureLookupAtKnownBarycentricsGivesTheExpectedTexel) {
   // A 4x2 texture of distinct texels on a triangle with uv (0,0), (1,0), (0,1).
   std::vector<Vec3> texels;
+  texels.reserve(8);
   for (int i = 0; i < 8; ++i) texels.push_back({static_cast<float>(i) / 8.0f, 0.5f, 1.0f - static_cast<float>(i) / 8.0f});
   Scene s = scene_from_triangles({{{0, 0, 0}, {1, 0, 0}, {0, 1, 0}}}, "textured");
   Material m;

@@ -195,7 +195,7 @@ class Bench {
     std::istringstream md(markdown());
     bool in_table = false, header = false;
     for (std::string line; std::getline(md, line);) {
-      if (line.rfind("|", 0) == 0) {
+      if (line.rfind('|', 0) == 0) {
         if (line.rfind("|---", 0) == 0) continue;
         if (!in_table) { h << "<table>\n"; in_table = true; header = true; }
         h << "<tr>";

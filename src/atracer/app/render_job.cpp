@@ -1,5 +1,6 @@
 #include "atracer/app/render_job.h"
 
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <ostream>
@@ -110,7 +111,7 @@ std::size_t run_render(const Options& o, std::ostream& log, const std::atomic<bo
         std::snprintf(line, sizeof line, "frame %zu/%zu (#%zu): %s %.2f ms, render %.2f ms, %.2f Mrays/s%s", f + 1,
                       scene.frame_count(), s.frame, s.rebuilt ? "build" : "refit", s.update_ms, s.render_ms,
                       static_cast<double>(s.rays) / (s.render_ms * 1000.0),
-                      o.loop ? "" : (", ~" + std::to_string(static_cast<int>(left + 0.5)) + " s left").c_str());
+                      o.loop ? "" : (", ~" + std::to_string(std::lround(left)) + " s left").c_str());
         log << line << "\n" << std::flush;
       }
     }
