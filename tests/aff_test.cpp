@@ -218,6 +218,24 @@ triangles 2
   EXPECT_EQ(s.materials[s.material_ids[0]].diffuse.x, 0.5f);
 }
 
+TEST(BadAff, IncludesAndBlocksNestedTooDeeplyAreErrorsNotStackOverflows) {
+  const std::string dir = temp_dir("aff_deep");
+  const std::string tri = "p 3\n0 0 0\n1 0 0\n0 1 0\n";
+  // A chain of 40 files, each including the next: no cycle, but deeper than 32.
+  for (int i = 0; i < 40; ++i)
+    aff(dir, "level" + std::to_string(i) + ".aff", tri + (i + 1 < 40 ? "i 0 level" + std::to_string(i + 1) + ".aff\n" : ""));
+  expect_error([&] { load_aff(dir + "/level0.aff"); }, {"level31.aff:5:", "includes nested deeper than 32"});
+  // 32 files deep load: level 31 made a leaf.
+  aff(dir, "level31.aff", tri);
+  EXPECT_EQ(load_aff(dir + "/level0.aff").triangle_count(), 32u);
+  // 300 nested transform blocks.
+  std::string deep;
+  for (int i = 0; i < 300; ++i) deep += "xs 1 1 1 0 0 1 0 0 0 0\n{\n";
+  deep += tri;
+  for (int i = 0; i < 300; ++i) deep += "}\n";
+  expect_error([&] { load_aff(aff(dir, "blocks.aff", deep)); }, {"blocks.aff:514:", "blocks nested deeper than 256"});
+}
+
 TEST(BadAff, EveryMalformedConstructNamesFileAndLine) {
   const std::string dir = temp_dir("aff_bad");
   const std::string tri = "p 3\n0 0 0\n1 0 0\n0 1 0\n";

@@ -135,6 +135,23 @@ TEST(Memory, RealScenesOverALimitFailWithTheirNameAndSize) {
   expect_error([&] { load_scene_path(obj); }, {"wooddoll_00.obj", "29 frames of", "needs about"});
 }
 
+TEST(Limits, AbsurdCommandLineValuesAreUsageErrorsNamingTheRange) {
+  const std::pair<const char*, const char*> cases[] = {
+      {"-res 100000 100000", "-res: 100000 is out of range [1, 16384]"},
+      {"--spp 100000000", "--spp: 100000000 is out of range [1, 1048576]"},
+      {"-th 100000", "-th: 100000 is out of range [1, 1024]"},
+      {"--animate explode:100000000", "--animate: 100000000 is out of range [1, 100000]"},
+      {"--ao-samples 0", "--ao-samples: 0 is out of range [1, 65536]"},
+      {"--frames 0:99999999999999999999999", "frame 99999999999999999999999 is out of range"},
+      {"-bn 99999999999", "-bn: 99999999999 is out of range"},
+  };
+  for (const auto& [args, message] : cases) {
+    std::string out;
+    EXPECT_EQ(run_command(std::string(ATRACER_BINARY) + " " + args + " -q", &out), 2) << args << ": " << out;
+    EXPECT_NE(out.find(message), std::string::npos) << args << ": " << out;
+  }
+}
+
 TEST(Memory, AnImageLargerThanMemoryIsAClearErrorFromTheCli) {
   std::string out;
   const int code = run_command("ATRACER_MEMORY_LIMIT=64M " + std::string(ATRACER_BINARY) +
