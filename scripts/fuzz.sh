@@ -8,6 +8,7 @@
 #   --build-dir DIR  use fuzzers already built there (CI: build/ci-asan);
 #                    default: configure and build preset fuzz into build/fuzz
 #   --jobs N         run N targets at once (default 1)
+#   FUZZ_SEED=S      libFuzzer seed (default 1, so a CI failure replays the same way)
 # Exits non-zero when any target finds a crash, leak, hang or UB.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -49,7 +50,7 @@ run_target() {
     esac
   fi
   if ASAN_OPTIONS=detect_leaks=1 "$build/fuzz/fuzz_$t" -max_total_time="$seconds" -max_len=65536 -rss_limit_mb=2048 \
-      -timeout=10 -artifact_prefix="$build/crashes/$t-" -print_final_stats=1 "$work" "fuzz/corpus/$t" > "$log" 2>&1; then
+      -seed="${FUZZ_SEED:-1}" -timeout=10 -artifact_prefix="$build/crashes/$t-" -print_final_stats=1 "$work" "fuzz/corpus/$t" > "$log" 2>&1; then
     echo "fuzz: $t ran ${seconds}s: $(grep -E '^stat::number_of_executed_units' "$log" | awk '{print $2}') inputs, no problem"
   else
     echo "fuzz: $t FOUND A PROBLEM (see $log and $build/crashes/)"

@@ -236,6 +236,21 @@ TEST(BadAff, IncludesAndBlocksNestedTooDeeplyAreErrorsNotStackOverflows) {
   expect_error([&] { load_aff(aff(dir, "blocks.aff", deep)); }, {"blocks.aff:514:", "blocks nested deeper than 256"});
 }
 
+TEST(BadAff, NamesLongerThanTheFileSystemAllowsAreMissingFilesNotCrashes) {
+  // Found by the CI fuzz smoke run: std::filesystem::exists threw
+  // filesystem_error (ENAMETOOLONG) on a 300-character texture name.
+  const std::string dir = temp_dir("aff_long");
+  const std::string name(300, 'x');
+  const Scene s = load_aff(aff(dir, "tex.aff", "m\nvertices 3\n0 0 0\n1 0 0\n0 1 0\ntexturecoords 3 " + name +
+                                                   ".ppm\n0 0\n1 0\n0 1\ntriangles 1\n0 1 2 0 1 2\n"));
+  EXPECT_EQ(s.triangle_count(), 1u);
+  ASSERT_FALSE(s.warnings.empty());
+  EXPECT_NE(s.warnings[0].find("not found next to the scene"), std::string::npos) << s.warnings[0];
+  expect_error([&] { load_aff(aff(dir, "inc.aff", "p 3\n0 0 0\n1 0 0\n0 1 0\ni 0 " + name + ".aff\n")); },
+               {"inc.aff:5:", "does not exist"});
+  expect_error([&] { load_aff(dir + "/" + name + ".aff"); }, {"no such file"});
+}
+
 TEST(BadAff, EveryMalformedConstructNamesFileAndLine) {
   const std::string dir = temp_dir("aff_bad");
   const std::string tri = "p 3\n0 0 0\n1 0 0\n0 1 0\n";

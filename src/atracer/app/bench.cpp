@@ -478,7 +478,9 @@ class Bench {
   }
 
   void write_outputs() {
-    fs::create_directories(o_.out_dir);
+    std::error_code ec;
+    fs::create_directories(o_.out_dir, ec);
+    if (ec) throw Error(o_.out_dir, 0, "cannot create the output folder: " + ec.message());
     const std::string base = (fs::path(o_.out_dir) / (o_.quick ? "bench-quick" : "bench")).string();
     const std::time_t now = std::time(nullptr);
     char date[64];
@@ -526,8 +528,17 @@ class Bench {
   static void write_report(const std::string& json_path, const std::string& html_path, std::ostream& log) {
     const Bench b = from_json(json_path, log);
     const std::string tmp = html_path + ".tmp";
-    std::ofstream(tmp) << b.html();
-    fs::rename(tmp, html_path);
+    {
+      std::ofstream out(tmp);
+      out << b.html();
+      if (!out.flush()) throw Error(tmp, 0, "cannot write the report");
+    }
+    std::error_code ec;
+    fs::rename(tmp, html_path, ec);
+    if (ec) {
+      fs::remove(tmp, ec);
+      throw Error(html_path, 0, "cannot move the finished report into place");
+    }
   }
 
  private:

@@ -9,6 +9,7 @@
 #include <filesystem>
 
 #include "atracer/util/error.h"
+#include "atracer/util/fs.h"
 
 namespace atracer {
 
@@ -22,9 +23,9 @@ StatsWriter::StatsWriter(const std::string& path, std::string structure, std::st
   std::error_code ec;
   if (!parent.empty()) std::filesystem::create_directories(parent, ec);
   // Fail now if the file cannot be written, but truncate nothing until the first row.
-  if (std::filesystem::is_directory(path)) throw Error(path, 0, "the stats file is a folder");
+  if (is_directory_path(path)) throw Error(path, 0, "the stats file is a folder");
   const std::string dir = parent.empty() ? "." : parent.string();
-  if (std::filesystem::exists(path) ? ::access(path.c_str(), W_OK) != 0 : ::access(dir.c_str(), W_OK) != 0)
+  if (path_exists(path) ? ::access(path.c_str(), W_OK) != 0 : ::access(dir.c_str(), W_OK) != 0)
     throw Error(path, 0, "cannot open the stats file for writing: " + std::string(std::strerror(errno)));
 }
 

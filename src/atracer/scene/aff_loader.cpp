@@ -10,6 +10,7 @@
 #include "atracer/core/affine.h"
 #include "atracer/scene/spline.h"
 #include "atracer/util/error.h"
+#include "atracer/util/fs.h"
 
 namespace fs = std::filesystem;
 
@@ -177,11 +178,11 @@ class AffParser {
   }
 
   void parse_file(const std::string& path, const Lexer* from) {
-    const std::string key = fs::weakly_canonical(path).string();
+    const std::string key = canonical_or_self(path).string();
     for (const auto& open : include_stack_)
       if (open == key) from->fail("include cycle: '" + path + "' includes itself (directly or through others)");
     if (include_stack_.size() >= kMaxIncludeDepth) from->fail("includes nested deeper than " + std::to_string(kMaxIncludeDepth));
-    if (from && !fs::exists(path)) from->fail("included file '" + path + "' does not exist");
+    if (from && !path_exists(path)) from->fail("included file '" + path + "' does not exist");
     include_stack_.push_back(key);
     Lexer lex(path);
     statements(lex, false, 0);
@@ -424,7 +425,7 @@ class AffParser {
       const fs::path dir = fs::path(lex.path()).parent_path();
       std::string found;
       for (const fs::path& p : {dir / name, dir / ".." / "TextureFiles" / name, dir / "TextureFiles" / name})
-        if (fs::exists(p)) { found = p.string(); break; }
+        if (path_exists(p)) { found = p.string(); break; }
       try {
         if (found.empty()) throw Error(name, 0, "not found next to the scene or in TextureFiles/");
         tex = std::make_shared<const Texture>(Texture::load(found));
@@ -509,7 +510,7 @@ class AffParser {
 Scene load_aff(const std::string& path) {
   Scene scene;
   scene.name = path;
-  if (!fs::exists(path)) throw Error(path, 0, "no such file");
+  if (!path_exists(path)) throw Error(path, 0, "no such file");
   AffParser parser(scene);
   parser.parse_file(path, nullptr);
   Scene out = parser.finish();

@@ -15,6 +15,7 @@
 #include "atracer/scene/ply_loader.h"
 #include "atracer/scene/procedural.h"
 #include "atracer/util/error.h"
+#include "atracer/util/fs.h"
 
 namespace fs = std::filesystem;
 using nlohmann::json;
@@ -271,7 +272,7 @@ Scene load_scene_spec(const SceneSpec& s, const std::string& scene_root) {
 
 std::string default_scene_root() {
   if (const char* env = std::getenv("ATRACER_SCENE_ROOT"); env && *env) return env;
-  if (fs::is_directory("../shared/scenes")) return "../shared/scenes";
+  if (is_directory_path("../shared/scenes")) return "../shared/scenes";
   return ATRACER_SOURCE_DIR "/../shared/scenes";
 }
 

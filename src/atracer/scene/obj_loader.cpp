@@ -12,6 +12,7 @@
 #include <sstream>
 
 #include "atracer/util/error.h"
+#include "atracer/util/fs.h"
 #include "atracer/util/memory.h"
 #include "tiny_obj_loader.h"
 
@@ -298,8 +299,8 @@ std::vector<std::string> expand_frame_files(const std::string& spec, const std::
 #pragma GCC diagnostic pop
       return std::string(buf.data());
     };
-    int start = fs::exists(name(0)) ? 0 : 1;
-    for (int i = start; fs::exists(name(i)); ++i) out.push_back(name(i));
+    int start = path_exists(name(0)) ? 0 : 1;
+    for (int i = start; path_exists(name(i)); ++i) out.push_back(name(i));
     if (out.empty()) throw Error(spec, 0, "no file matches this frame pattern (tried numbers from 0 and 1)");
     return out;
   }
@@ -314,8 +315,9 @@ std::vector<std::string> expand_frame_files(const std::string& spec, const std::
   }
   std::error_code ec;
   if (fs::is_directory(spec, ec)) {
-    for (const auto& entry : fs::directory_iterator(spec))
-      if (entry.is_regular_file() && entry.path().extension() == extension) out.push_back(entry.path().string());
+    for (auto it = fs::directory_iterator(spec, ec); !ec && it != fs::directory_iterator(); it.increment(ec))
+      if (it->is_regular_file(ec) && it->path().extension() == extension) out.push_back(it->path().string());
+    if (ec) throw Error(spec, 0, "cannot list the directory: " + ec.message());
     if (out.empty()) throw Error(spec, 0, "the directory holds no " + extension + " files");
     std::sort(out.begin(), out.end());
     return out;
