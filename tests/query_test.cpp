@@ -63,7 +63,12 @@ std::vector<Ray> random_rays(const SceneView& view, std::size_t n, std::uint64_t
 TEST(Query, AgreesWithBruteForceOn100000RaysPerSharedScene) {
   ATRACER_REQUIRE_SHARED_SCENES();
   const std::string dir = temp_dir("query_shared");
-  for (const char* name : {"wooddoll", "hand", "toasters", "bunny", "dragon", "armadillo", "horse", "sponza", "kitchen", "robots"}) {
+  // Every shared scene; under sanitizers four of them (loading the big OBJ
+  // files twice, here and in the binary, takes minutes under TSan; the query
+  // loop and its threads are the same for every scene).
+  std::vector<const char*> names = {"wooddoll", "hand", "toasters", "bunny", "dragon", "armadillo", "horse", "sponza", "kitchen", "robots"};
+  if (kSanitized) names = {"wooddoll", "hand", "bunny", "kitchen"};
+  for (const char* name : names) {
     SCOPED_TRACE(name);
     const Scene s = Catalog::builtin().load(name, shared_scenes());
     const FrameData f(s, 0);
