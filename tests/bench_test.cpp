@@ -41,7 +41,7 @@ class Bench : public ::testing::Test {
     const auto bin = std::filesystem::path(ATRACER_BINARY);
     const std::string stamp = std::to_string(std::filesystem::file_size(bin)) + " " +
                               std::to_string(std::filesystem::last_write_time(bin).time_since_epoch().count());
-    if (read_file(dir_ + "/stamp") != stamp) {
+    if (read_text(dir_ + "/stamp") != stamp) {
       temp_dir("bench");
       std::string out;
       // Procedural scenes so the test needs no data; small settings.
@@ -52,12 +52,8 @@ class Bench : public ::testing::Test {
       write_text(dir_ + "/code.txt", std::to_string(code));
       write_text(dir_ + "/stamp", stamp);
     }
-    log_ = read_file(dir_ + "/log.txt");
-    code_ = std::stoi(read_file(dir_ + "/code.txt"));
-  }
-  static std::string read_file(const std::string& path) {
-    std::ifstream in(path, std::ios::binary);
-    return {std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
+    log_ = read_text(dir_ + "/log.txt");
+    code_ = std::stoi(read_text(dir_ + "/code.txt"));
   }
   static nlohmann::json json() {
     std::ifstream in(dir_ + "/bench.json");

@@ -3,13 +3,13 @@
 // with a message before anything is allocated.
 #include <gtest/gtest.h>
 
-#include <chrono>
 #include <cstdlib>
 
 #include "atracer/accel/accel.h"
 #include "atracer/scene/catalog.h"
 #include "atracer/scene/procedural.h"
 #include "atracer/util/memory.h"
+#include "atracer/util/timer.h"
 #include "test_util.h"
 
 namespace atracer::test {
@@ -36,9 +36,9 @@ TEST_P(Pathological, AMillionIdenticalTriangles) {
   const std::size_t n = million();
   const SceneView view = stacked(pos, idx, n, false);
   auto accel = make_accel(GetParam());
-  const auto t0 = std::chrono::steady_clock::now();
+  const Timer timer;
   accel->build(view, BuildConfig{});
-  const double ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+  const double ms = timer.ms();
   std::printf("%s: %zu identical triangles built in %.0f ms, %.1f bytes/triangle\n", GetParam().c_str(), n, ms,
               static_cast<double>(accel->memory().total()) / static_cast<double>(n));
   // Bounded memory: no structure may blow up on identical boxes (the kd-tree

@@ -60,11 +60,6 @@ void wait_for_frames(const std::string& dir, std::size_t n) {
     std::this_thread::sleep_for(std::chrono::milliseconds(5));
 }
 
-std::string read_all(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  return {std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
-}
-
 /// Every PNG decodes to the full image; every stats line is a whole row of
 /// 18 fields; rows are frames 0..k-1 in order; returns the rows' frames.
 std::set<std::size_t> check_output(const std::string& dir, const std::string& stats, unsigned w, unsigned h) {
@@ -75,7 +70,7 @@ std::set<std::size_t> check_output(const std::string& dir, const std::string& st
     EXPECT_EQ(img.width, w) << name;
     EXPECT_EQ(img.height, h) << name;
   }
-  const std::string text = read_all(stats);
+  const std::string text = read_text(stats);
   EXPECT_FALSE(text.empty());
   EXPECT_EQ(text.back(), '\n') << "the last stats row is cut off";
   std::istringstream in(text);
@@ -120,7 +115,7 @@ TEST(NothingLost, KilledMidAnimationKeepsEveryFinishedFrameAndRow) {
   EXPECT_TRUE(rows == pngs || (pngs.size() == rows.size() + 1 && !pngs.empty() && !rows.count(*pngs.rbegin())))
       << pngs.size() << " PNGs, " << rows.size() << " rows";
   for (std::size_t f : rows) EXPECT_TRUE(pngs.count(f)) << "row without its frame: " << f;
-  EXPECT_EQ(read_all(dir + "/notes.txt"), "mine\n");
+  EXPECT_EQ(read_text(dir + "/notes.txt"), "mine\n");
   std::printf("killed after %zu PNGs and %zu stats rows\n", pngs.size(), rows.size());
 }
 
@@ -138,7 +133,7 @@ TEST(NothingLost, InterruptFinishesTheFrameInFlightAndSaysSo) {
   const std::set<std::size_t> rows = check_output(dir, dir + "/stats.csv", 160, 120);
   EXPECT_EQ(rows, pngs) << "after an interrupt every frame on disk has its row";
   EXPECT_LT(pngs.size(), 60u);
-  const std::string log = read_all(dir + "/log.txt");
+  const std::string log = read_text(dir + "/log.txt");
   EXPECT_NE(log.find("interrupted after " + std::to_string(pngs.size()) + " frame(s)"), std::string::npos) << log;
   for (const auto& e : fs::directory_iterator(dir))
     EXPECT_NE(e.path().extension(), ".tmp") << "a clean stop leaves no temporary file: " << e.path();
@@ -150,8 +145,8 @@ TEST(NothingLost, AFailingRunLeavesTheLastRunsFramesAndStats) {
                          "/stats.csv -q";
   std::string out;
   ASSERT_EQ(run_command(std::string(ATRACER_BINARY) + " " + ok, &out), 0) << out;
-  const std::string stats = read_all(dir + "/stats.csv");
-  const std::string frame0 = read_all(dir + "/frame_00000.png");
+  const std::string stats = read_text(dir + "/stats.csv");
+  const std::string frame0 = read_text(dir + "/frame_00000.png");
   ASSERT_FALSE(stats.empty());
   // Fails while loading the scene, then while rendering the first frame
   // (memory), then on a bad catalog: each time the same output paths.
@@ -159,8 +154,8 @@ TEST(NothingLost, AFailingRunLeavesTheLastRunsFramesAndStats) {
                                  "ATRACER_MEMORY_LIMIT=1M " + std::string(ATRACER_BINARY) + " -scn marbles -res 4096 4096",
                                  std::string(ATRACER_BINARY) + " --catalog /nonexistent.json -scn marbles"}) {
     EXPECT_EQ(run_command(bad + " -save --out " + dir + " -statsFile " + dir + "/stats.csv -q", &out), 1) << bad;
-    EXPECT_EQ(read_all(dir + "/stats.csv"), stats) << bad;
-    EXPECT_EQ(read_all(dir + "/frame_00000.png"), frame0) << bad;
+    EXPECT_EQ(read_text(dir + "/stats.csv"), stats) << bad;
+    EXPECT_EQ(read_text(dir + "/frame_00000.png"), frame0) << bad;
   }
 }
 
