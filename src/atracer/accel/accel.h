@@ -22,6 +22,9 @@ struct BuildConfig {
   float cost_traversal = 1.0f;    ///< K_T: cost of visiting a node.
   float cost_intersect = 1.0f;    ///< K_I: cost of one triangle test.
   unsigned threads = 1;           ///< Build threads (builders may ignore it).
+  /// Trace with the watertight triangle test (Woop, Benthin and Wald 2013)
+  /// and box tests widened to match (`--watertight`); Moeller-Trumbore otherwise.
+  bool watertight = false;
   /// Throws Error when a value is out of range (bins < 2, max_leaf < 1, costs <= 0).
   void validate() const;
 };
@@ -62,10 +65,16 @@ class Accel {
   virtual void occluded_batch(std::span<const Ray> rays, std::span<std::uint8_t> occluded,
                               TraversalStats* stats = nullptr) const;
 
+  /// Whether the last build asked for the watertight test (BuildConfig::watertight).
+  bool watertight() const { return watertight_; }
+
   virtual MemoryStats memory() const = 0;
   virtual std::size_t node_count() const = 0;
   /// One line: layout, node size, node and leaf counts, depth.
   virtual std::string describe() const = 0;
+
+ protected:
+  bool watertight_ = false;  ///< Set by build() from BuildConfig::watertight.
 };
 
 /// a.build(view, config), with running out of memory turned into an Error that

@@ -51,16 +51,40 @@ struct Hit {
 /// infinite inverse; (plane - org) * inv is then NaN exactly when the origin
 /// lies in that plane, and box tests ignore NaN slab distances, so a ray
 /// lying in a box face counts as inside that slab (boxes are closed).
+///
+/// Box tests measure entry planes from org_near and exit planes from org_far.
+/// Both are org, except in watertight mode: widen(pad) moves them by pad
+/// (at least one ulp) so that every plane lies pad further out, which keeps
+/// the box test conservative with respect to the watertight triangle test.
 struct RayPrecomp {
   Vec3 org;
   Vec3 inv_dir;
+  Vec3 org_near, org_far;
   int sign[3];  ///< 1 where the direction component is negative (or -0).
 
-  explicit RayPrecomp(const Ray& r) : org(r.org) {
+  explicit RayPrecomp(const Ray& r) : org(r.org), org_near(r.org), org_far(r.org) {
     for (int a = 0; a < 3; ++a) {
       inv_dir[a] = 1.0f / r.dir[a];
       sign[a] = std::signbit(r.dir[a]) ? 1 : 0;
     }
+  }
+  /// Moves every box plane pad outwards for this ray (pad > 0; 0 leaves it exact).
+  void widen(float pad) {
+    if (!(pad > 0.0f)) return;
+    for (int a = 0; a < 3; ++a) {
+      // Entry planes: lo - pad (sign 0) or hi + pad (sign 1), i.e. measured from org +- pad.
+      const float up = outward(org[a], pad, 1.0f), down = outward(org[a], pad, -1.0f);
+      org_near[a] = sign[a] ? down : up;
+      org_far[a] = sign[a] ? up : down;
+    }
+  }
+
+ private:
+  /// o + s * pad rounded away from o by at least one ulp.
+  static float outward(float o, float pad, float s) {
+    float x = o + s * pad;
+    if (x == o || (x - o) * s < pad) x = std::nextafter(x, s * std::numeric_limits<float>::infinity());
+    return x;
   }
 };
 

@@ -11,6 +11,7 @@
 namespace atracer {
 
 void Bih::build(const SceneView& scene, const BuildConfig& config) {
+  watertight_ = config.watertight;
   config.validate();
   const std::size_t n = scene.triangle_count();
   ATRACER_CHECK(n < (1u << 29), "too many triangles for the BIH node encoding");
@@ -140,8 +141,8 @@ template <bool AnyHit>
 bool Bih::traverse(Ray& ray, Hit* hit, TraversalStats* stats) const {
   ATRACER_COUNT(stats, rays, 1);
   if (nodes_.empty()) return false;
-  const RayPrecomp rp(ray);
-  const RayLanes<kPackWidth> lanes(ray);
+  const RayPrecomp rp = box_ray(ray, watertight_, box_);
+  const RayLanes<kPackWidth> lanes(ray, watertight_);
   float t_cull = ray.tmax * kCullPad;
   float tn = ray.tmin, tf = t_cull;
   if (!clip_to_box(box_, rp, tn, tf)) return false;
@@ -157,8 +158,10 @@ bool Bih::traverse(Ray& ray, Hit* hit, TraversalStats* stats) const {
     if (!node.is_leaf()) {
       const int a = static_cast<int>(node.axis());
       // Left child spans (-inf, clip0] on the axis, right child [clip1, inf).
-      const float t_left = (node.clip[0] - rp.org[a]) * rp.inv_dir[a];
-      const float t_right = (node.clip[1] - rp.org[a]) * rp.inv_dir[a];
+      // clip[0] is the left child's exit plane when moving up the axis and its
+      // entry plane when moving down; clip[1] the other way round.
+      const float t_left = (node.clip[0] - (rp.sign[a] ? rp.org_near[a] : rp.org_far[a])) * rp.inv_dir[a];
+      const float t_right = (node.clip[1] - (rp.sign[a] ? rp.org_far[a] : rp.org_near[a])) * rp.inv_dir[a];
       const std::uint32_t left = node.index();
       std::uint32_t near_child, far_child;
       float near_tf, far_tn;

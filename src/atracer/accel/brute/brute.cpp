@@ -7,6 +7,7 @@
 namespace atracer {
 
 void BruteForce::build(const SceneView& scene, const BuildConfig& config) {
+  watertight_ = config.watertight;
   config.validate();
   count_ = scene.triangle_count();
   std::vector<std::uint32_t> ids(count_);
@@ -26,7 +27,7 @@ bool BruteForce::intersect(Ray& ray, Hit& hit, TraversalStats* stats) const {
   ATRACER_COUNT(stats, rays, 1);
   ATRACER_COUNT(stats, tris_tested, count_);
   if (!count_) return false;
-  const RayLanes<kPackWidth> lanes(ray);
+  const RayLanes<kPackWidth> lanes(ray, watertight_);
   return tris_.intersect(0, static_cast<std::uint32_t>(tris_.pack_count()), lanes, ray, hit);
 }
 
@@ -34,7 +35,7 @@ bool BruteForce::occluded(const Ray& ray, TraversalStats* stats) const {
   ATRACER_COUNT(stats, rays, 1);
   ATRACER_COUNT(stats, tris_tested, count_);
   if (!count_) return false;
-  const RayLanes<kPackWidth> lanes(ray);
+  const RayLanes<kPackWidth> lanes(ray, watertight_);
   return tris_.occluded(0, static_cast<std::uint32_t>(tris_.pack_count()), lanes, ray);
 }
 

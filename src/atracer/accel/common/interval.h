@@ -20,8 +20,8 @@ inline bool clip_to_box(const BBox& b, const RayPrecomp& r, float& tn, float& tf
   for (int a = 0; a < 3; ++a) {
     const float lo = r.sign[a] ? b.hi[a] : b.lo[a];
     const float hi = r.sign[a] ? b.lo[a] : b.hi[a];
-    tn = max_bound(pad_down((lo - r.org[a]) * r.inv_dir[a]), tn);
-    tf = min_bound(pad_up((hi - r.org[a]) * r.inv_dir[a]), tf);
+    tn = max_bound(pad_down((lo - r.org_near[a]) * r.inv_dir[a]), tn);
+    tf = min_bound(pad_up((hi - r.org_far[a]) * r.inv_dir[a]), tf);
   }
   return tn <= tf;
 }
@@ -42,14 +42,14 @@ inline simd::vfloat<4> pad_down(simd::vfloat<4> t) {
   return simd::select(t >= F::broadcast(0.0f), t * F::broadcast(2.0f - kSlabPad), t * F::broadcast(kSlabPad));
 }
 
-/// Clips the ray interval [tn, tf] to four intervals [lo_c, hi_c] on one axis
+/// Clips the ray interval [tn, tf] to four intervals [lo_c, hi_c] on axis a
 /// at once; returns the lanes whose clipped interval is not empty.
-inline unsigned clip_four(simd::vfloat<4> lo, simd::vfloat<4> hi, float org, float inv, bool negative, float tn,
-                          float tf, simd::vfloat<4>& tn_out, simd::vfloat<4>& tf_out) {
+inline unsigned clip_four(simd::vfloat<4> lo, simd::vfloat<4> hi, const RayPrecomp& r, int a, float tn, float tf,
+                          simd::vfloat<4>& tn_out, simd::vfloat<4>& tf_out) {
   using F = simd::vfloat<4>;
-  const F o = F::broadcast(org), iv = F::broadcast(inv);
-  const F t_lo = (lo - o) * iv, t_hi = (hi - o) * iv;
-  const F t_enter = negative ? t_hi : t_lo, t_exit = negative ? t_lo : t_hi;
+  const bool negative = r.sign[a] != 0;
+  const F on = F::broadcast(r.org_near[a]), of = F::broadcast(r.org_far[a]), iv = F::broadcast(r.inv_dir[a]);
+  const F t_enter = ((negative ? hi : lo) - on) * iv, t_exit = ((negative ? lo : hi) - of) * iv;
   // max(x, bound) with x first: a NaN x (origin in the plane) keeps the bound.
   tn_out = simd::max(pad_down(t_enter), F::broadcast(tn));
   tf_out = simd::min(pad_up(t_exit), F::broadcast(tf));

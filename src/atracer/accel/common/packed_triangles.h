@@ -1,10 +1,14 @@
 #pragma once
-/// \file Leaf triangles stored for SIMD: packs of W triangles in SoA (vertex 0
-/// and both edges), tested W at a time with Moeller-Trumbore. Each leaf owns
-/// whole packs; unused lanes hold a zero triangle, which the test rejects
-/// (det = 0). The arithmetic repeats intersect_triangle() operation for
-/// operation, so a lane's t is bit-identical to the scalar test's.
+/// \file Leaf triangles stored for SIMD: packs of W triangles in SoA (the
+/// three corners, exactly as the scene has them, so that a vertex shared by
+/// two triangles is the same float in both: the watertight test needs that),
+/// tested W at a time with Moeller-Trumbore or the watertight test. Each leaf
+/// owns whole packs; unused lanes hold NaN corners, which both tests reject.
+/// The arithmetic repeats intersect_triangle() and
+/// intersect_triangle_watertight() operation for operation, so a lane's t is
+/// bit-identical to the scalar tests'.
 #include <cstdint>
+#include <limits>
 #include <vector>
 
 #include "atracer/core/triangle.h"
@@ -16,20 +20,28 @@ namespace atracer {
 
 template <int W>
 struct alignas(64) TriPack {
-  float p0[3][W];
-  float e1[3][W];
-  float e2[3][W];
+  float p[3][3][W];  ///< p[corner][axis][lane]
   std::uint32_t id[W];
 };
 
-/// A ray broadcast to W lanes.
+/// A ray broadcast to W lanes, with the watertight test's shear when the
+/// structure traces watertight.
 template <int W>
 struct RayLanes {
   simd::vfloat<W> o[3], d[3];
-  explicit RayLanes(const Ray& r) {
+  bool watertight = false;
+  ShearedRay sheared;
+  simd::vfloat<W> sx, sy, sz;
+  explicit RayLanes(const Ray& r, bool watertight_test = false) : watertight(watertight_test) {
     for (int a = 0; a < 3; ++a) {
       o[a] = simd::vfloat<W>::broadcast(r.org[a]);
       d[a] = simd::vfloat<W>::broadcast(r.dir[a]);
+    }
+    if (watertight) {
+      sheared = ShearedRay(r);
+      sx = simd::vfloat<W>::broadcast(sheared.sx);
+      sy = simd::vfloat<W>::broadcast(sheared.sy);
+      sz = simd::vfloat<W>::broadcast(sheared.sz);
     }
   }
 };
@@ -40,8 +52,9 @@ inline simd::vmask<W> intersect_pack(const TriPack<W>& p, const RayLanes<W>& r, 
                                      simd::vfloat<W> tmax, simd::vfloat<W>& t, simd::vfloat<W>& u,
                                      simd::vfloat<W>& v) {
   using F = simd::vfloat<W>;
-  const F e1x = F::load(p.e1[0]), e1y = F::load(p.e1[1]), e1z = F::load(p.e1[2]);
-  const F e2x = F::load(p.e2[0]), e2y = F::load(p.e2[1]), e2z = F::load(p.e2[2]);
+  const F p0x = F::load(p.p[0][0]), p0y = F::load(p.p[0][1]), p0z = F::load(p.p[0][2]);
+  const F e1x = F::load(p.p[1][0]) - p0x, e1y = F::load(p.p[1][1]) - p0y, e1z = F::load(p.p[1][2]) - p0z;
+  const F e2x = F::load(p.p[2][0]) - p0x, e2y = F::load(p.p[2][1]) - p0y, e2z = F::load(p.p[2][2]) - p0z;
   const F pvx = r.d[1] * e2z - r.d[2] * e2y;
   const F pvy = r.d[2] * e2x - r.d[0] * e2z;
   const F pvz = r.d[0] * e2y - r.d[1] * e2x;
@@ -49,7 +62,7 @@ inline simd::vmask<W> intersect_pack(const TriPack<W>& p, const RayLanes<W>& r, 
   const F scale = simd::abs(e1x * pvx) + simd::abs(e1y * pvy) + simd::abs(e1z * pvz);
   simd::vmask<W> ok = simd::abs(det) > F::broadcast(kDetRelativeEpsilon) * scale;
   const F inv_det = F::broadcast(1.0f) / det;
-  const F tvx = r.o[0] - F::load(p.p0[0]), tvy = r.o[1] - F::load(p.p0[1]), tvz = r.o[2] - F::load(p.p0[2]);
+  const F tvx = r.o[0] - p0x, tvy = r.o[1] - p0y, tvz = r.o[2] - p0z;
   u = (tvx * pvx + tvy * pvy + tvz * pvz) * inv_det;
   ok = ok & (u >= F::broadcast(0.0f)) & (u <= F::broadcast(1.0f));
   const F qvx = tvy * e1z - tvz * e1y;
@@ -59,6 +72,49 @@ inline simd::vmask<W> intersect_pack(const TriPack<W>& p, const RayLanes<W>& r, 
   ok = ok & (v >= F::broadcast(0.0f)) & (u + v <= F::broadcast(1.0f));
   t = (e2x * qvx + e2y * qvy + e2z * qvz) * inv_det;
   return ok & (t > tmin) & (t < tmax);
+}
+
+/// The watertight test on the lanes of `p` (intersect_triangle_watertight()
+/// operation for operation): lanes hit in (tmin, tmax); writes t, u, v.
+template <int W>
+inline simd::vmask<W> intersect_pack_watertight(const TriPack<W>& p, const RayLanes<W>& r, simd::vfloat<W> tmin,
+                                                simd::vfloat<W> tmax, simd::vfloat<W>& t, simd::vfloat<W>& u,
+                                                simd::vfloat<W>& v) {
+  using F = simd::vfloat<W>;
+  const int kx = r.sheared.kx, ky = r.sheared.ky, kz = r.sheared.kz;
+  const F ox = r.o[kx], oy = r.o[ky], oz = r.o[kz];
+  const F az = F::load(p.p[0][kz]) - oz, bz = F::load(p.p[1][kz]) - oz, cz = F::load(p.p[2][kz]) - oz;
+  const F ax = (F::load(p.p[0][kx]) - ox) - r.sx * az, ay = (F::load(p.p[0][ky]) - oy) - r.sy * az;
+  const F bx = (F::load(p.p[1][kx]) - ox) - r.sx * bz, by = (F::load(p.p[1][ky]) - oy) - r.sy * bz;
+  const F cx = (F::load(p.p[2][kx]) - ox) - r.sx * cz, cy = (F::load(p.p[2][ky]) - oy) - r.sy * cz;
+  F e0 = cx * by - cy * bx, e1 = ax * cy - ay * cx, e2 = bx * ay - by * ax;
+  const F zero = F::broadcast(0.0f);
+  if (const unsigned exact = ((e0 == zero) | (e1 == zero) | (e2 == zero)).bits()) {
+    // Rare: an edge function is exactly 0 in float; redo those lanes in double.
+    alignas(64) float l0[W], l1[W], l2[W];
+    for (int i = 0; i < W; ++i) { l0[i] = e0[i]; l1[i] = e1[i]; l2[i] = e2[i]; }
+    for (unsigned b = exact; b; b &= b - 1) {
+      const int i = simd::first_bit(b);
+      watertight_edges(ax[i], ay[i], bx[i], by[i], cx[i], cy[i], l0[i], l1[i], l2[i]);
+    }
+    e0 = F::load(l0); e1 = F::load(l1); e2 = F::load(l2);
+  }
+  const simd::vmask<W> any_neg = (e0 < zero) | (e1 < zero) | (e2 < zero);
+  const simd::vmask<W> any_pos = (e0 > zero) | (e1 > zero) | (e2 > zero);
+  const F det = e0 + e1 + e2;
+  const F inv_det = F::broadcast(1.0f) / det;
+  t = (e0 * (r.sz * az) + e1 * (r.sz * bz) + e2 * (r.sz * cz)) * inv_det;
+  u = e1 * inv_det;
+  v = e2 * inv_det;
+  return ~(any_neg & any_pos) & ~(det == zero) & (t > tmin) & (t < tmax);
+}
+
+/// The test the lanes ask for.
+template <int W>
+inline simd::vmask<W> intersect_pack_any_mode(const TriPack<W>& p, const RayLanes<W>& r, simd::vfloat<W> tmin,
+                                              simd::vfloat<W> tmax, simd::vfloat<W>& t, simd::vfloat<W>& u,
+                                              simd::vfloat<W>& v) {
+  return r.watertight ? intersect_pack_watertight(p, r, tmin, tmax, t, u, v) : intersect_pack(p, r, tmin, tmax, t, u, v);
 }
 
 /// The triangles of every leaf of a structure, in packs of W.
@@ -97,7 +153,7 @@ class PackedTriangles {
     const F tmin = F::broadcast(ray.tmin);
     for (std::uint32_t k = first; k < first + n; ++k) {
       F t, u, v;
-      const unsigned bits = intersect_pack(packs_[k], lanes, tmin, F::broadcast(ray.tmax), t, u, v).bits();
+      const unsigned bits = intersect_pack_any_mode(packs_[k], lanes, tmin, F::broadcast(ray.tmax), t, u, v).bits();
       if (!bits) continue;
       int best = -1;
       for (unsigned b = bits; b; b &= b - 1) {
@@ -116,7 +172,7 @@ class PackedTriangles {
     const F tmin = F::broadcast(ray.tmin), tmax = F::broadcast(ray.tmax);
     for (std::uint32_t k = first; k < first + n; ++k) {
       F t, u, v;
-      if (intersect_pack(packs_[k], lanes, tmin, tmax, t, u, v).any()) return true;
+      if (intersect_pack_any_mode(packs_[k], lanes, tmin, tmax, t, u, v).any()) return true;
     }
     return false;
   }
@@ -133,15 +189,15 @@ class PackedTriangles {
     const int l = static_cast<int>(i % W);
     p.id[l] = id;
     if (id == kInvalidId) {
-      for (int a = 0; a < 3; ++a) p.p0[a][l] = p.e1[a][l] = p.e2[a][l] = 0.0f;
+      for (auto& corner : p.p)
+        for (auto& axis : corner) axis[l] = std::numeric_limits<float>::quiet_NaN();
       return BBox{};
     }
     const Triangle t = view.triangle(id);
-    const Vec3 e1 = t.p1 - t.p0, e2 = t.p2 - t.p0;
     for (int a = 0; a < 3; ++a) {
-      p.p0[a][l] = t.p0[a];
-      p.e1[a][l] = e1[a];
-      p.e2[a][l] = e2[a];
+      p.p[0][a][l] = t.p0[a];
+      p.p[1][a][l] = t.p1[a];
+      p.p[2][a][l] = t.p2[a];
     }
     return conservative_bounds(t);
   }

@@ -18,6 +18,14 @@ inline std::vector<PrimRef> make_prim_refs(const SceneView& scene) {
   return refs;
 }
 
+/// A ray's box-test data; in watertight mode every plane is moved out by
+/// watertight_box_pad() of the structure's root box.
+inline RayPrecomp box_ray(const Ray& ray, bool watertight, const BBox& root) {
+  RayPrecomp rp(ray);
+  if (watertight) rp.widen(watertight_box_pad(root, ray.org));
+  return rp;
+}
+
 /// Tests a leaf's packs. Any hit: returns true on the first hit. Closest hit:
 /// records a closer hit, sets `found` and tightens `t_cull`; returns false.
 template <bool AnyHit, int W>

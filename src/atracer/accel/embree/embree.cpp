@@ -46,6 +46,7 @@ std::string EmbreeAccel::name() const {
 }
 
 void EmbreeAccel::build(const SceneView& view, const BuildConfig& config) {
+  watertight_ = config.watertight;
   config.validate();
   Impl& m = *impl_;
   if (!m.device) {
@@ -60,7 +61,9 @@ void EmbreeAccel::build(const SceneView& view, const BuildConfig& config) {
                             : quality_ == EmbreeQuality::High ? RTC_BUILD_QUALITY_HIGH
                                                               : RTC_BUILD_QUALITY_MEDIUM;
   rtcSetSceneBuildQuality(m.scene, q);
-  if (quality_ == EmbreeQuality::Low) rtcSetSceneFlags(m.scene, RTC_SCENE_FLAG_DYNAMIC);
+  // --watertight: Embree's robust mode (its own watertight triangle test and conservative traversal).
+  rtcSetSceneFlags(m.scene, static_cast<RTCSceneFlags>((quality_ == EmbreeQuality::Low ? RTC_SCENE_FLAG_DYNAMIC : 0) |
+                                                       (config.watertight ? RTC_SCENE_FLAG_ROBUST : 0)));
   m.geometry = rtcNewGeometry(m.device, RTC_GEOMETRY_TYPE_TRIANGLE);
   rtcSetGeometryBuildQuality(m.geometry, quality_ == EmbreeQuality::Low ? RTC_BUILD_QUALITY_REFIT : q);
   m.vertex_count = view.positions.size();

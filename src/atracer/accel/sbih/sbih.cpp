@@ -9,6 +9,7 @@
 namespace atracer {
 
 void Sbih::build(const SceneView& scene, const BuildConfig& config) {
+  watertight_ = config.watertight;
   const std::size_t n = scene.triangle_count();
   const std::vector<PrimRef> refs = make_prim_refs(scene);
   FourWayTree tree;
@@ -87,8 +88,8 @@ bool Sbih::traverse(Ray& ray, Hit* hit, TraversalStats* stats) const {
   using F = simd::vfloat<4>;
   ATRACER_COUNT(stats, rays, 1);
   if (nodes_.empty()) return false;
-  const RayPrecomp rp(ray);
-  const RayLanes<kPackWidth> lanes(ray);
+  const RayPrecomp rp = box_ray(ray, watertight_, box_);
+  const RayLanes<kPackWidth> lanes(ray, watertight_);
   float t_cull = ray.tmax * kCullPad;
   float tn = ray.tmin, tf = t_cull;
   // The root's implied box is the scene box; every child interval clips further.
@@ -116,7 +117,7 @@ bool Sbih::traverse(Ray& ray, Hit* hit, TraversalStats* stats) const {
     hi.set(0, node.max[0]); hi.set(1, node.max[1]); hi.set(2, node.max[2]); hi.set(3, kInfinity);
     F ctn, ctf;
     const bool neg = rp.sign[a] != 0;
-    const unsigned hits = clip_four(lo, hi, rp.org[a], rp.inv_dir[a], neg, tn, tf, ctn, ctf);
+    const unsigned hits = clip_four(lo, hi, rp, static_cast<int>(a), tn, tf, ctn, ctf);
     // Front to back along the axis: push the far children first.
     for (int k = 0; k < 4; ++k) {
       const int c = neg ? k : 3 - k;

@@ -122,8 +122,8 @@ bool Sbih2::traverse(Ray& ray, Hit* hit, TraversalStats* stats) const {
   using F = simd::vfloat<4>;
   ATRACER_COUNT(stats, rays, 1);
   if (nodes_.empty()) return false;
-  const RayPrecomp rp(ray);
-  const RayLanes<kPackWidth> lanes(ray);
+  const RayPrecomp rp = box_ray(ray, watertight_, box_);
+  const RayLanes<kPackWidth> lanes(ray, watertight_);
   float t_cull = ray.tmax * kCullPad;
   float tn = ray.tmin, tf = t_cull;
   if (!clip_to_box(box_, rp, tn, tf)) return false;
@@ -150,7 +150,7 @@ bool Sbih2::traverse(Ray& ray, Hit* hit, TraversalStats* stats) const {
     const std::uint32_t a = node.axis();
     const bool neg = rp.sign[a] != 0;
     F ctn, ctf;
-    const unsigned hits = clip_four(F::load(node.min), F::load(node.max), rp.org[a], rp.inv_dir[a], neg, tn, tf, ctn, ctf);
+    const unsigned hits = clip_four(F::load(node.min), F::load(node.max), rp, static_cast<int>(a), tn, tf, ctn, ctf);
     for (int k = 0; k < 4; ++k) {
       const int c = neg ? k : 3 - k;
       if (!(hits & (1u << c))) continue;

@@ -34,6 +34,7 @@ std::uint8_t split_axis(const BBox& a, const BBox& b) {
 }  // namespace
 
 void Sbvh::build(const SceneView& scene, const BuildConfig& config) {
+  watertight_ = config.watertight;
   const std::size_t n = scene.triangle_count();
   const std::vector<PrimRef> refs = make_prim_refs(scene);
   BinaryTree tree;
@@ -128,9 +129,10 @@ bool Sbvh::traverse(Ray& ray, Hit* hit, TraversalStats* stats) const {
   using F = simd::vfloat<4>;
   ATRACER_COUNT(stats, rays, 1);
   if (nodes_.empty()) return false;
-  const RayPrecomp rp(ray);
-  const RayLanes<kPackWidth> lanes(ray);
-  const F org[3] = {F::broadcast(rp.org.x), F::broadcast(rp.org.y), F::broadcast(rp.org.z)};
+  const RayPrecomp rp = box_ray(ray, watertight_, node_box(nodes_[0]));
+  const RayLanes<kPackWidth> lanes(ray, watertight_);
+  const F org_near[3] = {F::broadcast(rp.org_near.x), F::broadcast(rp.org_near.y), F::broadcast(rp.org_near.z)};
+  const F org_far[3] = {F::broadcast(rp.org_far.x), F::broadcast(rp.org_far.y), F::broadcast(rp.org_far.z)};
   const F inv[3] = {F::broadcast(rp.inv_dir.x), F::broadcast(rp.inv_dir.y), F::broadcast(rp.inv_dir.z)};
   const int near_row[3] = {rp.sign[0], 2 + rp.sign[1], 4 + rp.sign[2]};
   const F tmin = F::broadcast(ray.tmin), pad = F::broadcast(kSlabPad);
@@ -153,8 +155,8 @@ bool Sbvh::traverse(Ray& ray, Hit* hit, TraversalStats* stats) const {
     // Four slab tests at once; a NaN distance (ray in a face plane) never wins min/max.
     F tn = tmin, tf = F::broadcast(t_cull);
     for (int a = 0; a < 3; ++a) {
-      const F n = (F::load(q.bounds[near_row[a]]) - org[a]) * inv[a];
-      const F f = (F::load(q.bounds[near_row[a] ^ 1]) - org[a]) * inv[a] * pad;
+      const F n = (F::load(q.bounds[near_row[a]]) - org_near[a]) * inv[a];
+      const F f = (F::load(q.bounds[near_row[a] ^ 1]) - org_far[a]) * inv[a] * pad;
       tn = simd::max(n, tn);
       tf = simd::min(f, tf);
     }
