@@ -48,14 +48,14 @@ const std::map<std::string, std::string>& aliases() {
       {"--sah-traversal-cost", "sah-kt"}, {"--sah-intersect-cost", "sah-ki"},
       {"--list-scenes", "list-scenes"}, {"--list-structures", "list-structures"},
       {"--headless-loop", "headless-loop"}, {"--exr", "exr"},
-      {"--rays", "rays"}, {"--hits", "hits"}, {"--binary", "binary"}, {"--any", "any"}, {"--frame", "frame"}, {"--view-script", "view-script"},
+      {"--rays", "rays"}, {"--hits", "hits"}, {"--binary", "binary"}, {"--any", "any"}, {"--watertight", "watertight"}, {"--frame", "frame"}, {"--view-script", "view-script"},
       {"--quiet", "quiet"}, {"-q", "quiet"}, {"--help", "help"}, {"-h", "help"}, {"--version", "version"},
   };
   return a;
 }
 
 bool is_switch(const std::string& key) {
-  return key == "loop" || key == "save" || key == "headless-loop" || key == "exr" || key == "binary" || key == "any" || key == "list-scenes" || key == "list-structures" || key == "quiet" ||
+  return key == "loop" || key == "save" || key == "headless-loop" || key == "exr" || key == "binary" || key == "any" || key == "watertight" || key == "list-scenes" || key == "list-structures" || key == "quiet" ||
          key == "help" || key == "version";
 }
 
@@ -99,6 +99,7 @@ Options parse_options(const std::vector<std::string>& args) {
       else if (key == "exr") o.exr = true;
       else if (key == "binary") o.binary_rays = true;
       else if (key == "any") o.any_hit = true;
+      else if (key == "watertight") o.build.watertight = true;
       else if (key == "help") o.command = "help";
       else if (key == "version") o.command = "version";
       continue;
@@ -222,6 +223,9 @@ structure
   --sah-traversal-cost K       SAH K_T (default 1)
   --sah-intersect-cost K       SAH K_I (default 1)
   -fpb N, --rebuild-every N    full rebuild every N frames, refit in between (default 1)
+  --watertight                 watertight ray/triangle test (Woop, Benthin and Wald 2013) and
+                               box tests widened to match: no ray slips between triangles that
+                               share an edge or vertex (default: Moeller-Trumbore)
   --list-structures            list the structures and exit
 
 rendering and output

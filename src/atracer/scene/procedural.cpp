@@ -1,8 +1,13 @@
 #include "atracer/scene/procedural.h"
 
+#include <algorithm>
+#include <array>
 #include <cmath>
+#include <map>
+#include <set>
 #include <functional>
 
+#include "atracer/core/affine.h"
 #include "atracer/util/error.h"
 #include "atracer/util/memory.h"
 #include "atracer/util/rng.h"
@@ -183,6 +188,143 @@ Scene make_sphere(Vec3 centre, float radius, unsigned rings, const Material& mat
   scene.frames = std::make_shared<StoredFrames>(std::vector<std::vector<Vec3>>{mb.positions});
   scene.validate();
   return scene;
+}
+
+Scene make_closed_mesh(const std::string& kind, unsigned level) {
+  if (level == 0 || level > 2048) throw Error("closed mesh: the level must be in [1, 2048], got " + std::to_string(level));
+  std::vector<Vec3> pos;
+  std::vector<std::uint32_t> idx;
+  auto quad = [&](std::uint32_t a, std::uint32_t b, std::uint32_t c, std::uint32_t d) {
+    idx.insert(idx.end(), {a, b, c, a, c, d});
+  };
+  if (kind == "icosphere") {
+    if (level > 8) throw Error("closed mesh: an icosphere level must be at most 8, got " + std::to_string(level));
+    const float g = (1.0f + std::sqrt(5.0f)) / 2.0f;
+    pos = {{-1, g, 0}, {1, g, 0}, {-1, -g, 0}, {1, -g, 0}, {0, -1, g}, {0, 1, g},
+           {0, -1, -g}, {0, 1, -g}, {g, 0, -1}, {g, 0, 1}, {-g, 0, -1}, {-g, 0, 1}};
+    idx = {0, 11, 5, 0, 5, 1, 0, 1, 7, 0, 7, 10, 0, 10, 11, 1, 5, 9, 5, 11, 4, 11, 10, 2, 10, 7, 6, 7, 1, 8,
+           3, 9, 4, 3, 4, 2, 3, 2, 6, 3, 6, 8, 3, 8, 9, 4, 9, 5, 2, 4, 11, 6, 2, 10, 8, 6, 7, 9, 8, 1};
+    for (Vec3& p : pos) p = normalize(p);
+    for (unsigned l = 0; l < level; ++l) {
+      std::map<std::pair<std::uint32_t, std::uint32_t>, std::uint32_t> mid;
+      auto midpoint = [&](std::uint32_t a, std::uint32_t b) {
+        const auto key = std::minmax(a, b);
+        const auto it = mid.find(key);
+        if (it != mid.end()) return it->second;
+        pos.push_back(normalize(pos[a] + pos[b]));
+        return mid[key] = static_cast<std::uint32_t>(pos.size() - 1);
+      };
+      std::vector<std::uint32_t> next;
+      for (std::size_t t = 0; t < idx.size(); t += 3) {
+        const std::uint32_t a = idx[t], b = idx[t + 1], c = idx[t + 2];
+        const std::uint32_t ab = midpoint(a, b), bc = midpoint(b, c), ca = midpoint(c, a);
+        next.insert(next.end(), {a, ab, ca, b, bc, ab, c, ca, bc, ab, bc, ca});
+      }
+      idx = std::move(next);
+    }
+  } else if (kind == "torus") {
+    const unsigned nu = 4 * level, nv = 2 * level;
+    const float two_pi = 6.28318530717959f;
+    for (unsigned i = 0; i < nu; ++i)
+      for (unsigned j = 0; j < nv; ++j) {
+        const float u = two_pi * static_cast<float>(i) / static_cast<float>(nu), v = two_pi * static_cast<float>(j) / static_cast<float>(nv);
+        const float ring = 1.0f + 0.35f * std::cos(v);
+        pos.push_back({ring * std::cos(u), ring * std::sin(u), 0.35f * std::sin(v)});
+      }
+    auto at = [&](unsigned i, unsigned j) { return static_cast<std::uint32_t>((i % nu) * nv + (j % nv)); };
+    for (unsigned i = 0; i < nu; ++i)
+      for (unsigned j = 0; j < nv; ++j) quad(at(i, j), at(i + 1, j), at(i + 1, j + 1), at(i, j + 1));
+  } else if (kind == "cube") {
+    const unsigned n = level;
+    std::map<std::array<unsigned, 3>, std::uint32_t> lattice;
+    // A rotation by 0.5 rad about the unit axis (1, 2, 3) / sqrt(14).
+    const Affine turn = Affine::rotate(normalize(Vec3{1, 2, 3}), 0.5f);
+    auto vertex = [&](std::array<unsigned, 3> c) {
+      const auto it = lattice.find(c);
+      if (it != lattice.end()) return it->second;
+      Vec3 p;
+      for (int a = 0; a < 3; ++a) p[a] = -1.0f + 2.0f * static_cast<float>(c[static_cast<std::size_t>(a)]) / static_cast<float>(n);
+      pos.push_back(turn.point(p));
+      return lattice[c] = static_cast<std::uint32_t>(pos.size() - 1);
+    };
+    for (unsigned axis = 0; axis < 3; ++axis)
+      for (unsigned side = 0; side <= n; side += n) {
+        const unsigned ua = (axis + 1) % 3, va = (axis + 2) % 3;
+        for (unsigned i = 0; i < n; ++i)
+          for (unsigned j = 0; j < n; ++j) {
+            auto corner = [&](unsigned di, unsigned dj) {
+              std::array<unsigned, 3> c{};
+              c[axis] = side; c[ua] = i + di; c[va] = j + dj;
+              return vertex(c);
+            };
+            quad(corner(0, 0), corner(1, 0), corner(1, 1), corner(0, 1));
+          }
+      }
+  } else {
+    throw Error("closed mesh: unknown kind " + quote_token(kind) + " (icosphere, torus, cube)");
+  }
+  Scene scene;
+  scene.name = kind + "-" + std::to_string(level);
+  scene.vertex_count = pos.size();
+  scene.indices = std::move(idx);
+  scene.material_ids.assign(scene.indices.size() / 3, 0);
+  scene.materials = {colored("default", {0.8f, 0.6f, 0.4f})};
+  scene.frames = std::make_shared<StoredFrames>(std::vector<std::vector<Vec3>>{std::move(pos)});
+  scene.validate();
+  return scene;
+}
+
+std::vector<Ray> closed_mesh_probe_rays(const std::string& kind, const Scene& mesh, unsigned per_target, std::uint64_t seed) {
+  if (kind != "icosphere" && kind != "torus" && kind != "cube")
+    throw Error("closed mesh rays: unknown kind " + quote_token(kind) + " (icosphere, torus, cube)");
+  const FrameData frame(mesh, 0);
+  const SceneView view = frame.view();
+  std::vector<Vec3> targets(view.positions.begin(), view.positions.end());
+  Rng rng(seed);
+  std::set<std::pair<std::uint32_t, std::uint32_t>> edges;
+  for (std::size_t t = 0; t < mesh.indices.size(); t += 3)
+    for (int k = 0; k < 3; ++k) edges.insert(std::minmax(mesh.indices[t + static_cast<std::size_t>(k)], mesh.indices[t + static_cast<std::size_t>((k + 1) % 3)]));
+  const Affine turn = Affine::rotate(normalize(Vec3{1, 2, 3}), 0.5f);  // as make_closed_mesh's cube
+  auto in_ball = [&](float r) {
+    for (;;) {
+      const Vec3 p{rng.uniform(-1, 1), rng.uniform(-1, 1), rng.uniform(-1, 1)};
+      if (dot(p, p) <= 1.0f) return p * r;
+    }
+  };
+  auto on_sphere = [&](float r) {
+    for (;;) {
+      const Vec3 p = in_ball(1.0f);
+      const float l = length(p);
+      if (l > 0.1f) return p * (r / l);
+    }
+  };
+  // Distance from the solid's centre (the origin) to the line o + s d.
+  auto line_distance = [](Vec3 o, Vec3 d) { return length(cross(o, d)) / length(d); };
+  std::vector<Ray> rays;
+  rays.reserve((targets.size() + edges.size()) * per_target);
+  auto aim = [&](Vec3 target) {
+    for (unsigned k = 0; k < per_target; ++k) {
+      Vec3 o;
+      const bool outside = kind != "torus" && (k & 1u);
+      if (kind == "icosphere") {
+        o = in_ball(0.6f);
+        if (outside) do { o = on_sphere(4.0f); } while (!(line_distance(o, target - o) < 0.8f));
+      } else if (kind == "cube") {
+        o = turn.point({rng.uniform(-0.9f, 0.9f), rng.uniform(-0.9f, 0.9f), rng.uniform(-0.9f, 0.9f)});
+        if (outside) do { o = on_sphere(5.0f); } while (!(line_distance(o, target - o) < 0.9f));
+      } else {  // torus: near the tube's centre line in the target's own cross-section
+        const float u = std::atan2(target.y, target.x);
+        o = Vec3{std::cos(u), std::sin(u), 0.0f} + in_ball(0.15f);
+      }
+      rays.push_back({o, 0.0f, target - o, kInfinity});
+    }
+  };
+  for (const Vec3& t : targets) aim(t);
+  for (const auto& [a, b] : edges) {
+    const float s = rng.uniform(0.02f, 0.98f);
+    aim(view.positions[a] + (view.positions[b] - view.positions[a]) * s);
+  }
+  return rays;
 }
 
 Scene make_random_triangles(std::size_t count, std::uint64_t seed) {

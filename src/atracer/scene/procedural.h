@@ -23,6 +23,22 @@ Scene make_marbles(const MarblesParams& params);
 /// A closed UV sphere (rings x 2 rings segments) with one material.
 Scene make_sphere(Vec3 centre, float radius, unsigned rings, const Material& material);
 
+/// Closed meshes whose triangles share their vertices (by index, hence bit for
+/// bit), for the watertight tests: "icosphere" (an icosahedron subdivided
+/// `level` times, 20 4^level triangles, vertices on the unit sphere), "torus"
+/// (radii 1 and 0.35, 4 level x 2 level quads split in two) and "cube" (the
+/// cube [-1, 1]^3 with level x level quads per face, turned about a skew axis
+/// so no face is axis-aligned). Throws Error for another kind or level 0.
+Scene make_closed_mesh(const std::string& kind, unsigned level);
+
+/// Rays that probe a closed mesh from make_closed_mesh(kind, ...) for leaks:
+/// each is aimed at a vertex or at a random point of an edge (every vertex and
+/// every edge is a target `per_target` times), with dir = target - origin, so
+/// the surface lies at t = 1. Origins are random points inside the solid (all
+/// directions) and, for the convex icosphere and cube, points outside whose
+/// line passes well inside (no grazing rays): every ray must hit at t <= 1.
+std::vector<Ray> closed_mesh_probe_rays(const std::string& kind, const Scene& mesh, unsigned per_target, std::uint64_t seed);
+
 /// `count` random triangles in the unit cube, each about count^(-1/3) across;
 /// a static scene for scaling tests.
 Scene make_random_triangles(std::size_t count, std::uint64_t seed);
