@@ -4,6 +4,7 @@
 
 #include <cmath>
 #include <functional>
+#include <map>
 
 #include "atracer/scene/aff_loader.h"
 #include "atracer/scene/catalog.h"
@@ -218,6 +219,217 @@ triangles 2
   EXPECT_EQ(s.materials[s.material_ids[0]].diffuse.x, 0.5f);
 }
 
+bool near3(Vec3 a, Vec3 b, float eps = 1e-5f) { return length(a - b) < eps; }
+std::string str(Vec3 v) { return std::to_string(v.x) + " " + std::to_string(v.y) + " " + std::to_string(v.z); }
+
+/// Each edge (by vertex index) used by exactly two triangles.
+bool closed(const Scene& s) {
+  std::map<std::pair<std::uint32_t, std::uint32_t>, int> uses;
+  for (std::size_t t = 0; t < s.indices.size(); t += 3)
+    for (std::size_t k = 0; k < 3; ++k) ++uses[std::minmax(s.indices[t + k], s.indices[t + (k + 1) % 3])];
+  for (const auto& [e, n] : uses)
+    if (n != 2) return false;
+  return true;
+}
+
+void write_ppm(const std::string& path) {
+  // 2 x 1 binary PPM: red, blue.
+  const std::string bytes = std::string("P6\n2 1\n255\n") + std::string("\xff\x00\x00\x00\x00\xff", 6);
+  write_text(path, bytes);
+}
+
+TEST(AffConstructs, TexturedTriangleTtCarriesItsTextureCoordinates) {
+  const std::string dir = temp_dir("aff_tt");
+  write_ppm(dir + "/t.ppm");
+  const Scene s = load_aff(aff(dir, "tt.aff", "f 1 1 1 1 0 0 0 1\ntt t.ppm\n0 0 0  0.25 0.5\n2 0 0  1.5 0\n0 3 0  0 -1\n"));
+  ASSERT_EQ(s.triangle_count(), 1u);
+  const Material& m = s.materials[s.material_ids[0]];
+  ASSERT_TRUE(m.diffuse_map) << "t.ppm is the triangle's texture";
+  EXPECT_EQ(m.diffuse.x, 1.0f) << "on the current material";
+  const Vec2 uv0 = s.texcoords[s.texcoord_indices[0]], uv1 = s.texcoords[s.texcoord_indices[1]], uv2 = s.texcoords[s.texcoord_indices[2]];
+  EXPECT_EQ(uv0.x, 0.25f); EXPECT_EQ(uv0.y, 0.5f);
+  EXPECT_EQ(uv1.x, 1.5f);  EXPECT_EQ(uv1.y, 0.0f);
+  EXPECT_EQ(uv2.x, 0.0f);  EXPECT_EQ(uv2.y, -1.0f);
+  std::vector<Vec3> p;
+  s.frames->positions(0, p);
+  EXPECT_EQ(p[s.indices[1]], (Vec3{2, 0, 0}));
+  EXPECT_EQ(p[s.indices[2]], (Vec3{0, 3, 0}));
+  EXPECT_TRUE(s.normal_indices.empty()) << "no patch: flat shading";
+}
+
+TEST(AffConstructs, TexturedPatchTtpHasUnitNormalsAndTexture) {
+  const std::string dir = temp_dir("aff_ttp");
+  write_ppm(dir + "/t.ppm");
+  const Scene s = load_aff(aff(dir, "ttp.aff", "ttp t.ppm\n0 0 0  0 0 2  0 0\n1 0 0  0 3 0  1 0\n0 1 0  4 0 0  0 1\n"));
+  ASSERT_EQ(s.triangle_count(), 1u);
+  ASSERT_EQ(s.normal_indices.size(), 3u);
+  const FrameData f(s, 0);
+  const SceneView v = f.view();
+  EXPECT_EQ(v.normals[v.normal_indices[0]], (Vec3{0, 0, 1})) << "normalised on load";
+  EXPECT_EQ(v.normals[v.normal_indices[1]], (Vec3{0, 1, 0}));
+  EXPECT_EQ(v.normals[v.normal_indices[2]], (Vec3{1, 0, 0}));
+  EXPECT_EQ(s.texcoords[s.texcoord_indices[1]].x, 1.0f);
+  EXPECT_EQ(s.texcoords[s.texcoord_indices[2]].y, 1.0f);
+  EXPECT_TRUE(s.materials[s.material_ids[0]].diffuse_map);
+}
+
+TEST(AffConstructs, PatchNormalsFollowTheirTransformLikeFacetNormals) {
+  // pp inside xs scale (2 1 1): normals go through the cofactor of the scale,
+  // diag(1, 2, 2): (1, 0, 1) -> (1, 0, 2) / sqrt 5. Plain p has none.
+  const std::string dir = temp_dir("aff_pp");
+  const Scene s = load_aff(aff(dir, "pp.aff", R"(
+p 3  0 0 5  1 0 5  0 1 5
+xs 2 1 1  0 0 1 0  0 0 0
+{
+  pp 3
+  0 0 0  1 0 1
+  1 0 0  1 0 1
+  0 1 0  0 0 1
+}
+)"));
+  ASSERT_EQ(s.triangle_count(), 2u);
+  ASSERT_EQ(s.normal_indices.size(), 6u);
+  EXPECT_EQ(s.normal_indices[0], kInvalidId) << "the p polygon shades flat";
+  const FrameData f(s, 0);
+  const SceneView v = f.view();
+  EXPECT_TRUE(near3(v.normals[v.normal_indices[3]], Vec3{1, 0, 2} / std::sqrt(5.0f))) << str(v.normals[v.normal_indices[3]]);
+  EXPECT_TRUE(near3(v.normals[v.normal_indices[5]], Vec3{0, 0, 1}));
+  EXPECT_EQ(f.view().positions[s.indices[4]], (Vec3{2, 0, 0}));
+}
+
+TEST(AffConstructs, AnimatedTriangleTpaMorphsLinearlyBetweenKeys) {
+  // Keys at t = 0, 1, 3; frames at t = 0, 1, 2, 3, 4 (a 0 4 5); inside a
+  // translation by (10, 0, 0). Hand-computed:
+  //   t = 2 is half way from key 1 (z = 2) to key 2 (z = 4, x and y doubled);
+  //   t = 4 is after the last key: clamped to it.
+  const std::string dir = temp_dir("aff_tpa");
+  const Scene s = load_aff(aff(dir, "tpa.aff", R"(
+a 0 4 5
+xs 1 1 1  0 0 1 0  10 0 0
+{
+  tpa 3
+  0
+  0 0 0  0 0 1
+  1 0 0  0 0 1
+  0 1 0  0 0 1
+  1
+  0 0 2  1 0 0
+  1 0 2  1 0 0
+  0 1 2  1 0 0
+  3
+  0 0 4  1 0 0
+  2 0 4  1 0 0
+  0 2 4  0 1 0
+}
+)"));
+  ASSERT_EQ(s.triangle_count(), 1u);
+  ASSERT_EQ(s.frame_count(), 5u);
+  struct Expect { std::size_t frame; Vec3 p0, p1, p2, n0, n2; };
+  const float h = std::sqrt(0.5f);
+  const Expect cases[] = {
+      {0, {10, 0, 0}, {11, 0, 0}, {10, 1, 0}, {0, 0, 1}, {0, 0, 1}},
+      {1, {10, 0, 2}, {11, 0, 2}, {10, 1, 2}, {1, 0, 0}, {1, 0, 0}},
+      {2, {10, 0, 3}, {11.5f, 0, 3}, {10, 1.5f, 3}, {1, 0, 0}, {h, h, 0}},
+      {3, {10, 0, 4}, {12, 0, 4}, {10, 2, 4}, {1, 0, 0}, {0, 1, 0}},
+      {4, {10, 0, 4}, {12, 0, 4}, {10, 2, 4}, {1, 0, 0}, {0, 1, 0}},
+  };
+  for (const Expect& e : cases) {
+    const FrameData f(s, e.frame);
+    const SceneView v = f.view();
+    EXPECT_TRUE(near3(v.positions[s.indices[0]], e.p0)) << "frame " << e.frame << ": " << str(v.positions[s.indices[0]]);
+    EXPECT_TRUE(near3(v.positions[s.indices[1]], e.p1)) << "frame " << e.frame << ": " << str(v.positions[s.indices[1]]);
+    EXPECT_TRUE(near3(v.positions[s.indices[2]], e.p2)) << "frame " << e.frame << ": " << str(v.positions[s.indices[2]]);
+    EXPECT_TRUE(near3(v.normals[v.normal_indices[0]], e.n0)) << "frame " << e.frame << ": " << str(v.normals[v.normal_indices[0]]);
+    EXPECT_TRUE(near3(v.normals[v.normal_indices[2]], e.n2)) << "frame " << e.frame << ": " << str(v.normals[v.normal_indices[2]]);
+  }
+  // Between key 0 and key 1 (t = 0.5, a 0 1 3 makes frame 1 that time): z = 1,
+  // the normal half way from +z to +x, renormalised.
+  const Scene half = load_aff(aff(dir, "tpa2.aff", "a 0 1 3\ntpa 2\n0\n0 0 0 0 0 1\n1 0 0 0 0 1\n0 1 0 0 0 1\n1\n0 0 2 1 0 0\n1 0 2 1 0 0\n0 1 2 1 0 0\n"));
+  const FrameData f(half, 1);
+  EXPECT_TRUE(near3(f.view().positions[half.indices[1]], {1, 0, 1}));
+  EXPECT_TRUE(near3(f.view().normals[f.view().normal_indices[1]], {h, 0, h}));
+  // One key: a static triangle.
+  const Scene one = load_aff(aff(dir, "tpa1.aff", "a 0 1 2\ntpa 1\n5\n0 0 0 0 0 1\n1 0 0 0 0 1\n0 1 0 0 0 1\n"));
+  EXPECT_TRUE(near3(FrameData(one, 1).view().positions[one.indices[1]], {1, 0, 0}));
+}
+
+TEST(AffConstructs, SphereIsAClosedUvSphereWithExactNormals) {
+  const std::string dir = temp_dir("aff_s");
+  const std::string path = aff(dir, "s.aff", "s 1 2 3 0.5\ns -4 0 0 -2\n");
+  AffOptions o;
+  o.tessellation = 8;  // 8 segments, 4 rings: 2 + 8 * 3 vertices, 2 * 8 * 3 triangles each
+  const Scene s = load_aff(path, o);
+  ASSERT_EQ(s.triangle_count(), 2u * 48u);
+  EXPECT_EQ(s.vertex_count, 2u * 26u);
+  EXPECT_TRUE(closed(s)) << "each sphere is closed";
+  const FrameData f(s, 0);
+  const SceneView v = f.view();
+  for (std::size_t t = 0; t < s.triangle_count(); ++t)
+    for (std::size_t k = 0; k < 3; ++k) {
+      const std::uint32_t vi = s.indices[3 * t + k], ni = s.normal_indices[3 * t + k];
+      const bool first = t < 48;
+      const Vec3 c = first ? Vec3{1, 2, 3} : Vec3{-4, 0, 0};
+      const float r = first ? 0.5f : 2.0f;
+      ASSERT_NEAR(length(v.positions[vi] - c), r, 1e-5f);
+      // Outward for r > 0; inward for a negative radius (only the inside visible).
+      ASSERT_TRUE(near3(v.normals[ni], (v.positions[vi] - c) / (first ? r : -r), 1e-4f)) << t;
+    }
+  EXPECT_EQ(load_aff(path).triangle_count(), 2u * 2u * 16u * 7u) << "the default tessellation is 16";
+  LoadOptions lo;
+  lo.tessellation = 4;
+  EXPECT_EQ(load_scene_path(path, lo).triangle_count(), 2u * 2u * 4u * 1u) << "--tessellation reaches the loader";
+}
+
+TEST(AffConstructs, ConeAndCylinderHaveTheirSideNormals) {
+  const std::string dir = temp_dir("aff_c");
+  AffOptions o;
+  o.tessellation = 6;
+  // Truncated cone along +y: base radius 1 at y = 0, apex radius 0.5 at y = 2.
+  // Its side normal: radial * h + axis * (rb - ra) = 2 radial + 0.5 y, normalised.
+  const Scene s = load_aff(aff(dir, "c.aff", "c\n0 0 0 1\n0 2 0 0.5\n"), o);
+  ASSERT_EQ(s.triangle_count(), 12u);
+  const FrameData f(s, 0);
+  const SceneView v = f.view();
+  const float ny = 0.5f / std::sqrt(4.25f), nr = 2.0f / std::sqrt(4.25f);
+  for (std::size_t i = 0; i < s.indices.size(); ++i) {
+    const Vec3 p = v.positions[s.indices[i]], n = v.normals[s.normal_indices[i]];
+    const bool base = std::fabs(p.y) < 1e-6f;
+    ASSERT_TRUE(base || std::fabs(p.y - 2) < 1e-6f);
+    ASSERT_NEAR(std::hypot(p.x, p.z), base ? 1.0f : 0.5f, 1e-5f);
+    const Vec3 radial = normalize(Vec3{p.x, 0, p.z});
+    ASSERT_TRUE(near3(n, radial * nr + Vec3{0, ny, 0}, 1e-4f)) << str(n);
+  }
+  // A true cone (apex radius 0): one triangle per segment; a cylinder with
+  // both radii negative: the inside is visible, normals point to the axis.
+  EXPECT_EQ(load_aff(aff(dir, "cone.aff", "c 0 0 0 1  0 1 0 0\n"), o).triangle_count(), 6u);
+  const Scene cyl = load_aff(aff(dir, "cyl.aff", "c 0 0 0 -1  0 0 3 -1\n"), o);
+  ASSERT_EQ(cyl.triangle_count(), 12u);
+  const FrameData fc(cyl, 0);
+  for (std::size_t i = 0; i < cyl.indices.size(); ++i) {
+    const Vec3 p = fc.view().positions[cyl.indices[i]];
+    ASSERT_TRUE(near3(fc.view().normals[cyl.normal_indices[i]], -normalize(Vec3{p.x, p.y, 0}), 1e-4f));
+  }
+}
+
+TEST(AffConstructs, MeshNormalsAreUsedPerCorner) {
+  const std::string dir = temp_dir("aff_mn");
+  const Scene s = load_aff(aff(dir, "m.aff", R"(
+m
+vertices 3
+0 0 0
+1 0 0
+0 1 0
+normals 2
+0 0 1
+0 1 0
+triangles 1
+0 1 2  1 0 1
+)"));
+  const FrameData f(s, 0);
+  EXPECT_EQ(f.view().normals[f.view().normal_indices[0]], (Vec3{0, 1, 0}));
+  EXPECT_EQ(f.view().normals[f.view().normal_indices[1]], (Vec3{0, 0, 1}));
+}
+
 TEST(BadAff, IncludesAndBlocksNestedTooDeeplyAreErrorsNotStackOverflows) {
   const std::string dir = temp_dir("aff_deep");
   const std::string tri = "p 3\n0 0 0\n1 0 0\n0 1 0\n";
@@ -271,7 +483,12 @@ TEST(BadAff, EveryMalformedConstructNamesFileAndLine) {
                {"index.aff:7:", "vertex index 7 is out of range"});
   expect_error([&] { load_aff(aff(dir, "huge.aff", "m\nvertices 99999999\n0 0 0\n")); }, {"huge.aff:2:", "larger than the rest of the file"});
   expect_error([&] { load_aff(aff(dir, "empty.aff", "# nothing\n")); }, {"empty.aff", "no triangles"});
-  expect_error([&] { load_aff(aff(dir, "tpa.aff", "tpa 1\n")); }, {"tpa.aff:1:", "'tpa' is not supported"});
+  expect_error([&] { load_aff(aff(dir, "tpa.aff", "tpa 1\n0\n0 0 0 0 0 1\n")); }, {"tpa.aff:1:", "larger than the rest of the file could hold"});
+  expect_error([&] { load_aff(aff(dir, "tpa0.aff", "tpa 0\n0 0 0\n")); }, {"tpa0.aff:1:", "at least 1 key"});
+  expect_error([&] { load_aff(aff(dir, "tt.aff", "tt tex.ppm\n0 0 0 0 0\n1 0 0 1 0\n")); }, {"tt.aff:4:", "unexpected end of file: expected a triangle vertex"});
+  expect_error([&] { load_aff(aff(dir, "s0.aff", "s 0 0 0 0\n")); }, {"s0.aff:1:", "radius must not be 0"});
+  expect_error([&] { load_aff(aff(dir, "cmix.aff", "c 0 0 0 -1 0 1 0 1\n")); }, {"cmix.aff:1:", "same sign"});
+  expect_error([&] { load_aff(aff(dir, "tp.aff", "tp 1\n")); }, {"tp.aff:1:", "unknown keyword 'tp'"});
   expect_error([] { load_aff("/nonexistent/scene.aff"); }, {"/nonexistent/scene.aff", "no such file"});
 }
 

@@ -4,6 +4,7 @@
 #include <cmath>
 #include <map>
 
+#include "atracer/scene/aff_loader.h"
 #include "atracer/util/parse.h"
 
 namespace atracer {
@@ -48,14 +49,14 @@ const std::map<std::string, std::string>& aliases() {
       {"--sah-traversal-cost", "sah-kt"}, {"--sah-intersect-cost", "sah-ki"},
       {"--list-scenes", "list-scenes"}, {"--list-structures", "list-structures"},
       {"--headless-loop", "headless-loop"}, {"--exr", "exr"},
-      {"--rays", "rays"}, {"--hits", "hits"}, {"--binary", "binary"}, {"--any", "any"}, {"--watertight", "watertight"}, {"--frame", "frame"}, {"--view-script", "view-script"},
+      {"--rays", "rays"}, {"--hits", "hits"}, {"--binary", "binary"}, {"--any", "any"}, {"--watertight", "watertight"}, {"--smooth", "smooth"}, {"--tessellation", "tessellation"}, {"--frame", "frame"}, {"--view-script", "view-script"},
       {"--quiet", "quiet"}, {"-q", "quiet"}, {"--help", "help"}, {"-h", "help"}, {"--version", "version"},
   };
   return a;
 }
 
 bool is_switch(const std::string& key) {
-  return key == "loop" || key == "save" || key == "headless-loop" || key == "exr" || key == "binary" || key == "any" || key == "watertight" || key == "list-scenes" || key == "list-structures" || key == "quiet" ||
+  return key == "loop" || key == "save" || key == "headless-loop" || key == "exr" || key == "binary" || key == "any" || key == "watertight" || key == "smooth" || key == "list-scenes" || key == "list-structures" || key == "quiet" ||
          key == "help" || key == "version";
 }
 
@@ -100,6 +101,7 @@ Options parse_options(const std::vector<std::string>& args) {
       else if (key == "binary") o.binary_rays = true;
       else if (key == "any") o.any_hit = true;
       else if (key == "watertight") o.build.watertight = true;
+      else if (key == "smooth") o.load.smooth = true;
       else if (key == "help") o.command = "help";
       else if (key == "version") o.command = "version";
       continue;
@@ -127,6 +129,7 @@ Options parse_options(const std::vector<std::string>& args) {
       o.scene_name = v;
     }
     else if (key == "bins") o.build.bins = parse_unsigned(flag, v, 2, 4096);
+    else if (key == "tessellation") o.load.tessellation = parse_unsigned(flag, v, kMinTessellation, kMaxTessellation);
     else if (key == "max-leaf") o.build.max_leaf = parse_unsigned(flag, v, 1, 1024);
     else if (key == "threads") o.render.threads = o.build.threads = parse_unsigned(flag, v, 1, 1024);
     else if (key == "rebuild-every") o.rebuild_every = parse_unsigned(flag, v, 1, 1u << 30);
@@ -213,6 +216,10 @@ scene
   --animate KIND[:N[:SEED]]    animate frame 0 procedurally: explode (every triangle flies off),
                                rigid (a few parts move rigidly), deform (twist and wave);
                                N frames (default 16), SEED (default 1)
+  --tessellation N             segments around each AFF sphere (s) and cone (c); spheres get
+                               N/2 rings (default 16; catalog key "tessellation")
+  --smooth                     smooth-shade scenes without vertex normals, with normals
+                               recomputed from every frame (catalog key "smooth")
   --list-scenes                list the catalog's scenes and exit
 
 structure

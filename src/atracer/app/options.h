@@ -29,6 +29,7 @@ struct Options {
   std::string render_mode = "raycast";  ///< --render MODE
   std::optional<FrameRange> frames;     ///< --frames A:B
   std::string animate;                  ///< --animate KIND[:FRAMES[:SEED]]: explode, rigid or deform.
+  LoadOptions load;                     ///< --tessellation N, --smooth
   unsigned animate_frames = 16;
   std::uint64_t animate_seed = 1;
   std::string out_dir = "out";          ///< --out DIR

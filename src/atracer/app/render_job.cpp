@@ -19,11 +19,11 @@ Scene load_scene_for(const Options& o) {
   const std::string root = o.scene_root.empty() ? default_scene_root() : o.scene_root;
   Scene scene;
   if (!o.scene_path.empty()) {
-    scene = load_scene_path(o.scene_path);
+    scene = load_scene_path(o.scene_path, o.load);
     ensure_camera_and_light(scene);
   } else {
     const Catalog catalog = o.catalog_path.empty() ? Catalog::builtin() : Catalog::load(o.catalog_path);
-    scene = catalog.load(o.scene_name, root);
+    scene = catalog.load(o.scene_name, root, o.load);
   }
   if (!o.animate.empty()) {
     scene = make_animation(select_frames(std::move(scene), FrameRange{0, 0}), o.animate, o.animate_frames, o.animate_seed);

@@ -21,7 +21,8 @@ void basis(Vec3 n, Vec3& t, Vec3& b) {
 }
 
 struct SurfaceHit {
-  Vec3 p, n;  ///< Point and unit geometric normal facing the incoming ray.
+  Vec3 p, n;  ///< Point and unit shading normal, on the side of ng.
+  Vec3 ng;    ///< Unit geometric normal facing the incoming ray (ray origins are offset along it).
   bool entering = true;  ///< The ray arrived on the side the normal points to.
   const Material* material = nullptr;
   Vec3 albedo;
@@ -29,9 +30,10 @@ struct SurfaceHit {
 
 SurfaceHit surface(const RenderContext& ctx, const Ray& ray, const Hit& hit) {
   SurfaceHit s;
-  s.n = geometric_normal(ctx.view, hit.prim);
-  s.entering = dot(s.n, ray.dir) < 0;
-  if (!s.entering) s.n = -s.n;
+  s.ng = geometric_normal(ctx.view, hit.prim);
+  s.entering = dot(s.ng, ray.dir) < 0;
+  if (!s.entering) s.ng = -s.ng;
+  s.n = shading_normal(ctx.view, hit, s.ng);
   s.p = ray.org + ray.dir * hit.t;
   s.material = &ctx.scene.materials[ctx.scene.material_ids[hit.prim]];
   s.albedo = albedo_at(ctx.scene, hit);
@@ -52,7 +54,7 @@ Vec3 local_shading(const RenderContext& ctx, const SurfaceHit& s, TraversalStats
   constexpr float kAmbient = 0.15f;
   float direct = 0.0f;
   if (cos_l > 0) {
-    Ray shadow{s.p + s.n * ctx.epsilon, 0.0f, {}, 1.0f};
+    Ray shadow{s.p + s.ng * ctx.epsilon, 0.0f, {}, 1.0f};
     shadow.dir = light.position - shadow.org;
     if (!ctx.accel.occluded(shadow, stats)) direct = cos_l * (light.falloff ? 1.0f / d2 : 1.0f);
   }
@@ -123,15 +125,15 @@ Vec3 WhittedIntegrator::trace(const RenderContext& ctx, Ray ray, unsigned depth,
   auto follow = [&](Vec3 dir, Vec3 offset_normal) {
     return trace(ctx, Ray{s.p + offset_normal * ctx.epsilon, 0.0f, dir, kInfinity}, depth + 1, stats);
   };
-  if (ks > 0) c += m.specular * follow(refl, s.n) * (ks / std::max(max_component(m.specular), 1e-6f));
+  if (ks > 0) c += m.specular * follow(refl, s.ng) * (ks / std::max(max_component(m.specular), 1e-6f));
   if (tr > 0) {
     // Entering: air -> material (eta = 1 / ior); leaving: material -> air.
     const float eta_i = s.entering ? 1.0f : m.ior, eta_t = s.entering ? m.ior : 1.0f;
     const float f = fresnel_dielectric(-dot(d, s.n), eta_i, eta_t);
     Vec3 t_dir;
     Vec3 transmitted;
-    if (f < 1.0f && refract(d, s.n, eta_i / eta_t, t_dir)) transmitted = follow(normalize(t_dir), -s.n);
-    c += (follow(refl, s.n) * f + transmitted * (1.0f - f)) * tr;
+    if (f < 1.0f && refract(d, s.n, eta_i / eta_t, t_dir)) transmitted = follow(normalize(t_dir), -s.ng);
+    c += (follow(refl, s.ng) * f + transmitted * (1.0f - f)) * tr;
   }
   return c;
 }
@@ -161,7 +163,7 @@ Vec3 PathIntegrator::radiance(const RenderContext& ctx, Ray ray, Rng& rng, Trave
     if (scene.has_light && scene.light.intensity > 0) {
       const Vec3 to_light = scene.light.position - s.p;
       const float d2 = dot(to_light, to_light), cos_l = dot(s.n, to_light) / std::sqrt(d2);
-      if (cos_l > 0 && visible(ctx, s.p, s.n, scene.light.position, stats))
+      if (cos_l > 0 && visible(ctx, s.p, s.ng, scene.light.position, stats))
         L += throughput * f * scene.light.color * (scene.light.intensity * kPi * cos_l * (scene.light.falloff ? 1.0f / d2 : 1.0f));
     }
     // ... and one uniform point on each area light (pdf 1 / area).
@@ -172,7 +174,7 @@ Vec3 PathIntegrator::radiance(const RenderContext& ctx, Ray ray, Rng& rng, Trave
       const Vec3 w = q - s.p;
       const float d2 = dot(w, w), d = std::sqrt(d2);
       const float cos_x = dot(s.n, w) / d, cos_y = std::fabs(dot(ln, w)) / (area * d);
-      if (cos_x > 0 && area > 0 && visible(ctx, s.p, s.n, q, stats)) L += throughput * f * a.radiance * (cos_x * cos_y * area / d2);
+      if (cos_x > 0 && area > 0 && visible(ctx, s.p, s.ng, q, stats)) L += throughput * f * a.radiance * (cos_x * cos_y * area / d2);
     }
     // Bounce: cosine sampling makes f cos / pdf = albedo.
     throughput = throughput * s.albedo;
@@ -181,7 +183,7 @@ Vec3 PathIntegrator::radiance(const RenderContext& ctx, Ray ray, Rng& rng, Trave
       if (!(rng.uniform() < keep)) break;
       throughput = throughput / keep;
     }
-    ray = Ray{s.p + s.n * ctx.epsilon, 0.0f, sample_cosine_hemisphere(s.n, rng), kInfinity};
+    ray = Ray{s.p + s.ng * ctx.epsilon, 0.0f, sample_cosine_hemisphere(s.n, rng), kInfinity};
   }
   return L;
 }

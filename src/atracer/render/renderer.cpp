@@ -49,6 +49,16 @@ Vec3 geometric_normal(const SceneView& view, std::uint32_t prim) {
   return l > 0 ? n / l : Vec3{0, 1, 0};
 }
 
+Vec3 shading_normal(const SceneView& view, const Hit& hit, Vec3 ng) {
+  if (view.normal_indices.empty()) return ng;
+  const std::uint32_t* ni = &view.normal_indices[3 * static_cast<std::size_t>(hit.prim)];
+  if (ni[0] == kInvalidId || ni[1] == kInvalidId || ni[2] == kInvalidId) return ng;
+  const Vec3 n = view.normals[ni[0]] * (1 - hit.u - hit.v) + view.normals[ni[1]] * hit.u + view.normals[ni[2]] * hit.v;
+  const float l = length(n);
+  if (!(l > 1e-6f) || !std::isfinite(l)) return ng;  // opposite or zero normals: the facet's
+  return dot(n, ng) < 0 ? n / -l : n / l;
+}
+
 Vec3 albedo_at(const Scene& scene, const Hit& hit) {
   const Material& m = scene.materials[scene.material_ids[hit.prim]];
   if (!m.diffuse_map || scene.texcoord_indices.empty()) return m.diffuse;
@@ -64,8 +74,9 @@ Vec3 RaycastIntegrator::radiance(const RenderContext& ctx, Ray ray, Rng&, Traver
     const float y = ray.dir.y / length(ray.dir);
     return Vec3{0.10f, 0.12f, 0.16f} + Vec3{0.10f, 0.12f, 0.18f} * std::max(0.0f, y);
   }
-  Vec3 n = geometric_normal(ctx.view, hit.prim);
-  if (dot(n, ray.dir) > 0) n = -n;
+  Vec3 ng = geometric_normal(ctx.view, hit.prim);
+  if (dot(ng, ray.dir) > 0) ng = -ng;
+  const Vec3 n = shading_normal(ctx.view, hit, ng);
   const Vec3 p = ray.org + ray.dir * hit.t;
   const Vec3 albedo = albedo_at(ctx.scene, hit);
   const PointLight& light = ctx.scene.light;
@@ -76,7 +87,7 @@ Vec3 RaycastIntegrator::radiance(const RenderContext& ctx, Ray ray, Rng&, Traver
   float direct = 0.0f;
   if (cos_l > 0) {
     Ray shadow;
-    shadow.org = p + n * ctx.epsilon;
+    shadow.org = p + ng * ctx.epsilon;
     shadow.dir = light.position - shadow.org;
     shadow.tmin = 0.0f;
     shadow.tmax = 1.0f;

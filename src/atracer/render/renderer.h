@@ -89,6 +89,11 @@ Rng pixel_rng(std::uint64_t seed, std::uint64_t pixel);
 
 /// Shading normal helpers shared by integrators.
 Vec3 geometric_normal(const SceneView& view, std::uint32_t prim);
+/// The normal to shade with at a hit, given the unit geometric normal `ng`
+/// facing the ray: the frame's vertex normals interpolated with the hit's
+/// barycentrics where the triangle has them (turned into ng's hemisphere),
+/// else ng itself (flat shading).
+Vec3 shading_normal(const SceneView& view, const Hit& hit, Vec3 ng);
 /// Diffuse albedo at a hit: the material colour, times its texture where it has one.
 Vec3 albedo_at(const Scene& scene, const Hit& hit);
 

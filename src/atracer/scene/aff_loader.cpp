@@ -141,30 +141,97 @@ struct Node {
   std::string animation;        ///< x NAME: keyframes NAME.
   const Animation* anim = nullptr;
   std::vector<std::pair<std::uint32_t, std::uint32_t>> ranges;  ///< Object-space vertex ranges [b, e).
+  std::vector<std::pair<std::uint32_t, std::uint32_t>> normal_ranges;  ///< Object-space normal ranges [b, e).
+};
+
+/// n transformed like the facet normal of triangles transformed by m: by the
+/// cofactor matrix of m's linear part (det(m) m^-T; FrameData normalises).
+Vec3 transform_normal(const Affine& m, Vec3 n) {
+  const Vec3 c0{m.m[0][0], m.m[1][0], m.m[2][0]}, c1{m.m[0][1], m.m[1][1], m.m[2][1]}, c2{m.m[0][2], m.m[1][2], m.m[2][2]};
+  return cross(c1, c2) * n.x + cross(c2, c0) * n.y + cross(c0, c1) * n.z;
+}
+
+/// A `tpa` triangle: per-key positions and normals of its three vertices.
+struct AnimatedTriangle {
+  int node = 0;                  ///< The transform it sits in.
+  std::uint32_t vertex = 0;      ///< Its first vertex (3 in a row).
+  std::uint32_t normal = 0;      ///< Its first normal (3 in a row).
+  std::vector<float> times;      ///< Non-decreasing.
+  std::vector<Vec3> pos, nrm;    ///< 3 per key.
+  /// BART's viGetAnimatedTriangle: the first key before times[0], the last
+  /// after the last, else linear between the keys with times[k] <= t < times[k+1].
+  void at(float t, Vec3 p[3], Vec3 n[3]) const {
+    std::size_t k = 0;
+    float s = 0.0f;
+    if (t <= times.front()) {
+      k = 0;
+    } else if (t >= times.back()) {
+      k = times.size() - 1;
+    } else {
+      while (k + 1 < times.size() && !(times[k] <= t && t < times[k + 1])) ++k;
+      s = (t - times[k]) / (times[k + 1] - times[k]);
+    }
+    for (std::size_t v = 0; v < 3; ++v) {
+      p[v] = pos[3 * k + v];
+      n[v] = nrm[3 * k + v];
+      if (s > 0.0f) {
+        p[v] = p[v] + (pos[3 * (k + 1) + v] - p[v]) * s;
+        n[v] = n[v] + (nrm[3 * (k + 1) + v] - n[v]) * s;
+      }
+    }
+  }
 };
 
 class AffFrames final : public FrameSource {
  public:
-  AffFrames(std::vector<Vec3> object, std::vector<Node> nodes, std::shared_ptr<const std::map<std::string, Animation>> anims,
+  AffFrames(std::vector<Vec3> object, std::vector<Vec3> object_normals, std::vector<Node> nodes,
+            std::vector<AnimatedTriangle> animated, std::shared_ptr<const std::map<std::string, Animation>> anims,
             float start, float end, std::size_t frames)
-      : object_(std::move(object)), nodes_(std::move(nodes)), anims_(std::move(anims)), start_(start), end_(end), frames_(frames) {}
+      : object_(std::move(object)), object_normals_(std::move(object_normals)), nodes_(std::move(nodes)),
+        animated_(std::move(animated)), anims_(std::move(anims)), start_(start), end_(end), frames_(frames) {}
   std::size_t frame_count() const override { return frames_; }
   void positions(std::size_t frame, std::vector<Vec3>& out) const override {
     const float t = aff_frame_time(start_, end_, frames_, frame);
+    const std::vector<Affine> world = worlds(t);
     out.resize(object_.size());
+    for (std::size_t k = 0; k < nodes_.size(); ++k)
+      for (const auto& [b, e] : nodes_[k].ranges)
+        for (std::uint32_t v = b; v < e; ++v) out[v] = world[k].point(object_[v]);
+    for (const AnimatedTriangle& a : animated_) {
+      Vec3 p[3], n[3];
+      a.at(t, p, n);
+      for (std::uint32_t v = 0; v < 3; ++v) out[a.vertex + v] = world[static_cast<std::size_t>(a.node)].point(p[v]);
+    }
+  }
+  std::size_t normal_count() const override { return object_normals_.size(); }
+  void normals(std::size_t frame, std::vector<Vec3>& out) const override {
+    const float t = aff_frame_time(start_, end_, frames_, frame);
+    const std::vector<Affine> world = worlds(t);
+    out.resize(object_normals_.size());
+    for (std::size_t k = 0; k < nodes_.size(); ++k)
+      for (const auto& [b, e] : nodes_[k].normal_ranges)
+        for (std::uint32_t v = b; v < e; ++v) out[v] = transform_normal(world[k], object_normals_[v]);
+    for (const AnimatedTriangle& a : animated_) {
+      Vec3 p[3], n[3];
+      a.at(t, p, n);
+      for (std::uint32_t v = 0; v < 3; ++v) out[a.normal + v] = transform_normal(world[static_cast<std::size_t>(a.node)], n[v]);
+    }
+  }
+
+ private:
+  std::vector<Affine> worlds(float t) const {
     std::vector<Affine> world(nodes_.size());
     for (std::size_t k = 0; k < nodes_.size(); ++k) {
       const Node& n = nodes_[k];
       const Affine local = n.anim ? n.anim->at(t) : n.local;
       world[k] = n.parent < 0 ? local : world[static_cast<std::size_t>(n.parent)] * local;
-      for (const auto& [b, e] : n.ranges)
-        for (std::uint32_t v = b; v < e; ++v) out[v] = world[k].point(object_[v]);
     }
+    return world;
   }
 
- private:
-  std::vector<Vec3> object_;
+  std::vector<Vec3> object_, object_normals_;
   std::vector<Node> nodes_;
+  std::vector<AnimatedTriangle> animated_;
   std::shared_ptr<const std::map<std::string, Animation>> anims_;  // nodes point into it
   float start_, end_;
   std::size_t frames_;
@@ -172,7 +239,7 @@ class AffFrames final : public FrameSource {
 
 class AffParser {
  public:
-  explicit AffParser(Scene& scene) : scene_(scene) {
+  AffParser(Scene& scene, const AffOptions& options) : scene_(scene), options_(options) {
     scene_.materials.emplace_back();
     scene_.texcoords.push_back({0, 0});  // index 0: the coordinate of untextured triangles
     nodes_.emplace_back();
@@ -216,7 +283,9 @@ class AffParser {
       }
     }
     scene_.vertex_count = object_.size();
-    scene_.frames = std::make_shared<AffFrames>(std::move(object_), std::move(nodes_), anims, start_, end_, frames);
+    if (object_normals_.empty()) scene_.normal_indices.clear();  // no patch anywhere: every triangle is flat
+    scene_.frames = std::make_shared<AffFrames>(std::move(object_), std::move(object_normals_), std::move(nodes_),
+                                                std::move(animated_), anims, start_, end_, frames);
     return std::move(scene_);
   }
 
@@ -278,6 +347,11 @@ class AffParser {
     }
     if (kw == "p") return polygon(lex, false);
     if (kw == "pp") return polygon(lex, true);
+    if (kw == "tt") return textured_triangle(lex, false);
+    if (kw == "ttp") return textured_triangle(lex, true);
+    if (kw == "tpa") return animated_triangle(lex);
+    if (kw == "s") return sphere(lex);
+    if (kw == "c") return cone(lex);
     if (kw == "m") return mesh(lex);
     if (kw == "xs") {
       const Vec3 s = lex.vec3("a scale"), axis = lex.vec3("a rotation axis");
@@ -304,8 +378,9 @@ class AffParser {
       return;
     }
     if (kw == "k") return keyframes(lex);
-    if (kw == "s" || kw == "c" || kw == "tpa" || kw == "tpp" || kw == "tp" || kw == "pl")
-      lex.fail("primitive '" + kw + "' is not supported (no BART scene atracer loads uses it)");
+    if (kw == "tpp" || kw == "tp")
+      lex.fail("unknown keyword '" + kw + "' (BART's textured and animated triangles are 'tt', 'ttp' and 'tpa'; its parser defines no '" +
+               kw + "')");
     lex.fail("unknown keyword " + quote_token(kw));
   }
 
@@ -351,26 +426,184 @@ class AffParser {
     return base;
   }
 
-  void add_triangle(std::uint32_t a, std::uint32_t b, std::uint32_t c, std::uint32_t material, const std::uint32_t* uv) {
+  /// Appends object-space normals to the current node; returns the index of the first.
+  std::uint32_t add_normals(const std::vector<Vec3>& n) {
+    const auto base = static_cast<std::uint32_t>(object_normals_.size());
+    object_normals_.insert(object_normals_.end(), n.begin(), n.end());
+    auto& ranges = nodes_[static_cast<std::size_t>(current_)].normal_ranges;
+    const auto end = static_cast<std::uint32_t>(object_normals_.size());
+    if (!ranges.empty() && ranges.back().second == base) ranges.back().second = end;
+    else ranges.emplace_back(base, end);
+    return base;
+  }
+
+  void add_triangle(std::uint32_t a, std::uint32_t b, std::uint32_t c, std::uint32_t material, const std::uint32_t* uv,
+                    const std::uint32_t* normals = nullptr) {
     scene_.indices.insert(scene_.indices.end(), {a, b, c});
     scene_.material_ids.push_back(material);
     for (int k = 0; k < 3; ++k) scene_.texcoord_indices.push_back(uv ? uv[k] : 0u);
+    for (int k = 0; k < 3; ++k) scene_.normal_indices.push_back(normals ? normals[k] : kInvalidId);
   }
 
+  /// `p n` + n vertices, `pp n` + n (vertex, normal) pairs: a fan of triangles.
   void polygon(Lexer& lex, bool with_normals) {
     const std::size_t n = lex.count("the number of polygon vertices", with_normals ? 12 : 6);
     if (n < 3) lex.fail("a polygon needs at least 3 vertices, got " + std::to_string(n));
-    std::vector<Vec3> v(n);
+    std::vector<Vec3> v(n), nv(with_normals ? n : 0);
     for (std::size_t i = 0; i < n; ++i) {
       v[i] = lex.vec3("a polygon vertex");
-      if (with_normals) lex.vec3("a vertex normal");
+      if (with_normals) nv[i] = lex.vec3("a vertex normal");
     }
     const std::uint32_t base = add_vertices(v);
-    for (std::uint32_t k = 1; k + 1 < n; ++k) add_triangle(base, base + k, base + k + 1, material_, nullptr);
+    const std::uint32_t nbase = with_normals ? add_normals(nv) : 0;
+    for (std::uint32_t k = 1; k + 1 < n; ++k) {
+      const std::uint32_t ni[3] = {nbase, nbase + k, nbase + k + 1};
+      add_triangle(base, base + k, base + k + 1, material_, nullptr, with_normals ? ni : nullptr);
+    }
+  }
+
+  /// `tt TEX` + 3 x (x y z u v); `ttp TEX` + 3 x (x y z nx ny nz u v). The
+  /// texture (u, v repeat) modulates the current material, like mesh textures.
+  void textured_triangle(Lexer& lex, bool with_normals) {
+    const std::string texture = lex.word("a texture file name");
+    if (texture == "{" || texture == "}") lex.fail("expected a texture file name, got '" + texture + "'");
+    std::vector<Vec3> v(3), nv(3);
+    std::uint32_t uv[3];
+    for (int k = 0; k < 3; ++k) {
+      v[static_cast<std::size_t>(k)] = lex.vec3("a triangle vertex");
+      if (with_normals) nv[static_cast<std::size_t>(k)] = lex.vec3("a vertex normal");
+      const float u = lex.number("a texture coordinate"), w = lex.number("a texture coordinate");
+      uv[k] = static_cast<std::uint32_t>(scene_.texcoords.size());
+      scene_.texcoords.push_back({u, w});
+    }
+    const std::uint32_t material = textured(lex, material_, texture);
+    const std::uint32_t base = add_vertices(v);
+    if (!with_normals) return add_triangle(base, base + 1, base + 2, material, uv);
+    const std::uint32_t nbase = add_normals(nv);
+    const std::uint32_t ni[3] = {nbase, nbase + 1, nbase + 2};
+    add_triangle(base, base + 1, base + 2, material, uv, ni);
+  }
+
+  /// `tpa N` + N x (time, 3 x (x y z nx ny nz)): a triangle whose vertices and
+  /// normals are keyed in time, linear between keys (AnimatedTriangle::at).
+  void animated_triangle(Lexer& lex) {
+    const std::size_t n = lex.count("the number of keys", 38);
+    if (n < 1) lex.fail("an animated triangle needs at least 1 key, got 0");
+    AnimatedTriangle a;
+    a.node = current_;
+    for (std::size_t k = 0; k < n; ++k) {
+      const float t = lex.number("a key time");
+      if (!a.times.empty() && t < a.times.back())
+        lex.fail("key times of an animated triangle must not decrease: " + std::to_string(t) + " after " + std::to_string(a.times.back()));
+      a.times.push_back(t);
+      for (int v = 0; v < 3; ++v) {
+        a.pos.push_back(lex.vec3("a triangle vertex"));
+        a.nrm.push_back(lex.vec3("a vertex normal"));
+      }
+    }
+    a.vertex = add_vertices({a.pos[0], a.pos[1], a.pos[2]});
+    a.normal = add_normals({a.nrm[0], a.nrm[1], a.nrm[2]});
+    const std::uint32_t ni[3] = {a.normal, a.normal + 1, a.normal + 2};
+    add_triangle(a.vertex, a.vertex + 1, a.vertex + 2, material_, nullptr, ni);
+    animated_.push_back(std::move(a));
+  }
+
+  /// Appends a grid tessellation: `vertices` with their normals, and triangles
+  /// (a, b, c) into them (relative indices); zero-area triangles are left out.
+  void add_tessellated(Lexer& lex, const std::vector<Vec3>& vertices, const std::vector<Vec3>& normals,
+                       const std::vector<std::uint32_t>& tris) {
+    // Tessellation multiplies what a line of text makes: check the memory it will take as it grows.
+    const std::size_t total = scene_.triangle_count() + tris.size() / 3;
+    if (total / (1u << 20) != scene_.triangle_count() / (1u << 20) || total >= 0x3fffffffu) {
+      if (total >= 0x3fffffffu) lex.fail("the tessellated spheres and cones make more than 2^30 triangles");
+      require_memory(scene_memory_estimate(object_.size() + vertices.size(), total, 1),
+                     "the tessellated scene (" + std::to_string(total) + " triangles so far)", lex.path() + ":" + std::to_string(lex.line()));
+    }
+    const std::uint32_t base = add_vertices(vertices), nbase = add_normals(normals);
+    for (std::size_t t = 0; t < tris.size(); t += 3) {
+      const std::uint32_t a = tris[t], b = tris[t + 1], c = tris[t + 2];
+      const std::uint32_t ni[3] = {nbase + a, nbase + b, nbase + c};
+      add_triangle(base + a, base + b, base + c, material_, nullptr, ni);
+    }
+  }
+
+  /// `s cx cy cz r`: a UV sphere of N segments around and N/2 rings (N =
+  /// AffOptions::tessellation), one vertex at each pole, 2 N (N/2 - 1)
+  /// triangles with the exact normals. r < 0 (only the inside visible): the
+  /// normals point inwards.
+  void sphere(Lexer& lex) {
+    const Vec3 c = lex.vec3("a sphere centre");
+    const float r = lex.number("a sphere radius");
+    if (r == 0.0f) lex.fail("a sphere radius must not be 0");
+    const float radius = std::fabs(r), side = r < 0 ? -1.0f : 1.0f;
+    const unsigned segs = options_.tessellation, rings = std::max(2u, options_.tessellation / 2);
+    std::vector<Vec3> v, n;
+    std::vector<std::uint32_t> tris;
+    constexpr float kPi = 3.14159265358979f;
+    auto add = [&](Vec3 dir) { v.push_back(c + dir * radius); n.push_back(dir * side); };
+    add({0, 1, 0});
+    for (unsigned i = 1; i < rings; ++i) {
+      const float theta = kPi * static_cast<float>(i) / static_cast<float>(rings);
+      for (unsigned j = 0; j < segs; ++j) {
+        const float phi = 2 * kPi * static_cast<float>(j) / static_cast<float>(segs);
+        add({std::sin(theta) * std::cos(phi), std::cos(theta), -std::sin(theta) * std::sin(phi)});
+      }
+    }
+    add({0, -1, 0});
+    const std::uint32_t south = static_cast<std::uint32_t>(v.size() - 1);
+    auto ring = [&](unsigned i, unsigned j) { return 1 + (i - 1) * segs + j % segs; };
+    for (unsigned j = 0; j < segs; ++j) {
+      tris.insert(tris.end(), {0, ring(1, j), ring(1, j + 1)});
+      for (unsigned i = 1; i + 1 < rings; ++i)
+        tris.insert(tris.end(), {ring(i, j), ring(i + 1, j), ring(i + 1, j + 1), ring(i, j), ring(i + 1, j + 1), ring(i, j + 1)});
+      tris.insert(tris.end(), {ring(rings - 1, j), south, ring(rings - 1, j + 1)});
+    }
+    add_tessellated(lex, v, n, tris);
+  }
+
+  /// `c bx by bz br ax ay az ar`: a cone or cylinder from the base to the apex,
+  /// without caps, as N quads around (N = AffOptions::tessellation) split in
+  /// two triangles each, or N triangles where one radius is 0; normals are the
+  /// exact ones of the cone's side. Both radii negative: only the inside is
+  /// visible (NFF); the radii are used as positive and the normals point inwards.
+  void cone(Lexer& lex) {
+    const Vec3 b = lex.vec3("a cone base point");
+    float rb = lex.number("a cone base radius");
+    const Vec3 a = lex.vec3("a cone apex point");
+    float ra = lex.number("a cone apex radius");
+    float side = 1.0f;
+    if (rb < 0 || ra < 0) {
+      if (!(rb <= 0 && ra <= 0)) lex.fail("cone radii must have the same sign (both negative: inside visible), got " +
+                                          std::to_string(rb) + " and " + std::to_string(ra));
+      rb = -rb; ra = -ra; side = -1.0f;
+    }
+    if (rb == 0 && ra == 0) lex.fail("a cone needs a radius that is not 0");
+    const Vec3 axis = a - b;
+    const float h = length(axis);
+    if (!(h > 0) || !std::isfinite(h)) lex.fail("the cone's base and apex coincide");
+    const Vec3 w = axis / h;
+    const Vec3 u = normalize(cross(w, std::fabs(w.x) < 0.9f ? Vec3{1, 0, 0} : Vec3{0, 1, 0})), vv = cross(w, u);
+    const unsigned segs = options_.tessellation;
+    constexpr float kPi = 3.14159265358979f;
+    std::vector<Vec3> v, n;
+    for (unsigned j = 0; j < segs; ++j) {
+      const float phi = 2 * kPi * static_cast<float>(j) / static_cast<float>(segs);
+      const Vec3 radial = u * std::cos(phi) + vv * std::sin(phi);
+      const Vec3 normal = normalize(radial * h + w * (rb - ra)) * side;
+      v.push_back(b + radial * rb); n.push_back(normal);
+      v.push_back(a + radial * ra); n.push_back(normal);
+    }
+    std::vector<std::uint32_t> tris;
+    for (unsigned j = 0; j < segs; ++j) {
+      const std::uint32_t b0 = 2 * j, a0 = 2 * j + 1, b1 = 2 * ((j + 1) % segs), a1 = b1 + 1;
+      if (rb > 0) tris.insert(tris.end(), {b0, b1, a0});
+      if (ra > 0) tris.insert(tris.end(), {b1, a1, a0});
+    }
+    add_tessellated(lex, v, n, tris);
   }
 
   void mesh(Lexer& lex) {
-    std::vector<Vec3> verts;
+    std::vector<Vec3> verts, mesh_normals;
     std::size_t normals = 0, uvs = 0, uv_base = 0;
     bool have_vertices = false, have_triangles = false;
     std::uint32_t material = material_;
@@ -383,7 +616,8 @@ class AffParser {
         have_vertices = true;
       } else if (t == "normals") {
         normals = lex.count("the number of normals", 6);
-        for (std::size_t i = 0; i < normals; ++i) lex.vec3("a mesh normal");
+        mesh_normals.resize(normals);
+        for (Vec3& nv : mesh_normals) nv = lex.vec3("a mesh normal");
       } else if (t == "texturecoords") {
         uvs = lex.count("the number of texture coordinates", 4);
         // 'texturecoords 0' may stand without a texture name: the mesh is then untextured.
@@ -402,12 +636,13 @@ class AffParser {
         if (!have_vertices) lex.fail("mesh triangles before its vertices");
         const std::size_t n = lex.count("the number of triangles", 6);
         const std::uint32_t base = add_vertices(verts);
+        const std::uint32_t nbase = normals ? add_normals(mesh_normals) : 0;
         for (std::size_t i = 0; i < n; ++i) {
-          std::uint32_t v[3], uv[3];
+          std::uint32_t v[3], uv[3], ni[3];
           for (std::uint32_t& x : v) x = index(lex, verts.size(), "a vertex index");
-          if (normals) for (int k = 0; k < 3; ++k) index(lex, normals, "a normal index");
+          if (normals) for (std::uint32_t& x : ni) x = nbase + index(lex, normals, "a normal index");
           if (uvs) for (std::uint32_t& x : uv) x = static_cast<std::uint32_t>(uv_base) + index(lex, uvs, "a texture-coordinate index");
-          add_triangle(base + v[0], base + v[1], base + v[2], material, uvs ? uv : nullptr);
+          add_triangle(base + v[0], base + v[1], base + v[2], material, uvs ? uv : nullptr, normals ? ni : nullptr);
         }
         have_triangles = true;
       }
@@ -501,7 +736,9 @@ class AffParser {
   }
 
   Scene& scene_;
-  std::vector<Vec3> object_;
+  AffOptions options_;
+  std::vector<Vec3> object_, object_normals_;
+  std::vector<AnimatedTriangle> animated_;
   std::vector<Node> nodes_;
   std::map<std::string, Animation> anims_;
   std::map<std::string, std::shared_ptr<const Texture>> textures_;
@@ -515,11 +752,14 @@ class AffParser {
 
 }  // namespace
 
-Scene load_aff(const std::string& path) {
+Scene load_aff(const std::string& path, const AffOptions& options) {
+  if (options.tessellation < kMinTessellation || options.tessellation > kMaxTessellation)
+    throw Error(path, 0, "the tessellation must be in [" + std::to_string(kMinTessellation) + ", " + std::to_string(kMaxTessellation) +
+                             "] segments, got " + std::to_string(options.tessellation));
   Scene scene;
   scene.name = path;
   if (!path_exists(path)) throw Error(path, 0, "no such file");
-  AffParser parser(scene);
+  AffParser parser(scene, options);
   parser.parse_file(path, nullptr);
   Scene out = parser.finish();
   // Like every other loader: the scene and its structure must fit (the text is read already).

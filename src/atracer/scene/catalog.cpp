@@ -54,6 +54,8 @@ class SubrangeFrames final : public FrameSource {
       : base_(std::move(base)), first_(first), count_(count) {}
   std::size_t frame_count() const override { return count_; }
   void positions(std::size_t frame, std::vector<Vec3>& out) const override { base_->positions(first_ + frame, out); }
+  std::size_t normal_count() const override { return base_->normal_count(); }
+  void normals(std::size_t frame, std::vector<Vec3>& out) const override { base_->normals(first_ + frame, out); }
 
  private:
   std::shared_ptr<const FrameSource> base_;
@@ -125,7 +127,8 @@ double whole_number(const json& j, const char* key, double fallback, double lo, 
 }
 
 SceneSpec parse_spec(const std::string& name, const json& j, const std::string& where) {
-  check_keys(j, {"description", "generator", "params", "path", "frames", "camera", "light", "animation", "sky", "area_lights"}, where);
+  check_keys(j, {"description", "generator", "params", "path", "frames", "camera", "light", "animation", "sky", "area_lights",
+                 "smooth", "tessellation"}, where);
   SceneSpec s;
   s.name = name;
   s.description = string_of(j, "description", "", where);
@@ -159,6 +162,12 @@ SceneSpec parse_spec(const std::string& name, const json& j, const std::string& 
       s.params[k] = d;
     }
   }
+  if (j.contains("smooth")) {
+    if (!j["smooth"].is_boolean()) throw Error(where + ".smooth: expected true or false, got " + cap_token(j["smooth"].dump()));
+    s.smooth = j["smooth"].get<bool>();
+  }
+  if (j.contains("tessellation"))
+    s.tessellation = static_cast<unsigned>(whole_number(j, "tessellation", 16, kMinTessellation, kMaxTessellation, where));
   if (j.contains("frames")) {
     if (!j["frames"].is_string()) throw Error(where + ".frames: expected a string \"A:B\"");
     try {
@@ -260,26 +269,36 @@ const SceneSpec* Catalog::find(const std::string& name) const {
   return it == specs_.end() ? nullptr : &it->second;
 }
 
-Scene Catalog::load(const std::string& name, const std::string& scene_root) const {
+Scene Catalog::load(const std::string& name, const std::string& scene_root, const LoadOptions& options) const {
   const SceneSpec* s = find(name);
   if (!s) {
     std::string known;
     for (const auto& n : names()) known += (known.empty() ? "" : ", ") + n;
     throw Error("unknown scene " + quote_token(name) + " (catalog scenes: " + known + ")");
   }
-  Scene scene = load_scene_spec(*s, scene_root);
+  Scene scene = load_scene_spec(*s, scene_root, options);
   scene.name = name;
   return scene;
 }
 
-Scene load_scene_path(const std::string& spec) {
+Scene load_scene_path(const std::string& spec, const LoadOptions& options) {
   const std::string ext = fs::path(spec).extension().string();
-  if (ext == ".aff" || ext == ".AFF") return load_aff(spec);
-  if (ext == ".ply" || ext == ".PLY") return load_ply(spec);
-  const std::vector<std::string> files = expand_frame_files(spec, ".obj");
-  const std::string first_ext = fs::path(files.front()).extension().string();
-  if (first_ext == ".obj" || first_ext == ".OBJ") return load_obj_sequence(files);
-  throw Error(files.front(), 0, "unknown scene format '" + first_ext + "' (supported: .obj, .ply, .aff)");
+  Scene scene;
+  if (ext == ".aff" || ext == ".AFF") {
+    AffOptions aff;
+    aff.tessellation = options.tessellation.value_or(aff.tessellation);
+    scene = load_aff(spec, aff);
+  } else if (ext == ".ply" || ext == ".PLY") {
+    scene = load_ply(spec);
+  } else {
+    const std::vector<std::string> files = expand_frame_files(spec, ".obj");
+    const std::string first_ext = fs::path(files.front()).extension().string();
+    if (first_ext != ".obj" && first_ext != ".OBJ")
+      throw Error(files.front(), 0, "unknown scene format '" + first_ext + "' (supported: .obj, .ply, .aff)");
+    scene = load_obj_sequence(files);
+  }
+  if (options.smooth) scene.smooth = *options.smooth;
+  return scene;
 }
 
 Scene select_frames(Scene scene, const FrameRange& range) {
@@ -296,7 +315,11 @@ Scene select_frames(Scene scene, const FrameRange& range) {
   return scene;
 }
 
-Scene load_scene_spec(const SceneSpec& s, const std::string& scene_root) {
+Scene load_scene_spec(const SceneSpec& s, const std::string& scene_root, const LoadOptions& options_in) {
+  // The command line's options win over the catalog's.
+  LoadOptions options = options_in;
+  if (!options.tessellation) options.tessellation = s.tessellation;
+  if (!options.smooth && s.smooth) options.smooth = true;
   Scene scene;
   if (s.generator == "marbles") {
     MarblesParams p;
@@ -313,8 +336,9 @@ Scene load_scene_spec(const SceneSpec& s, const std::string& scene_root) {
   } else {
     fs::path p(s.path);
     if (p.is_relative()) p = fs::path(scene_root) / p;
-    scene = load_scene_path(p.string());
+    scene = load_scene_path(p.string(), options);
   }
+  if (options.smooth) scene.smooth = *options.smooth;
   if (s.frames) scene = select_frames(std::move(scene), *s.frames);
   if (!s.animation.empty()) scene = make_animation(scene, s.animation, s.animation_frames, s.animation_seed);
   if (s.camera) { scene.camera = *s.camera; scene.has_camera = true; scene.camera_given = true; }

@@ -34,6 +34,14 @@ struct SceneSpec {
   std::string animation;                  ///< "", "explode", "rigid" or "deform": a procedural animation of the mesh.
   unsigned animation_frames = 16;
   std::uint64_t animation_seed = 1;
+  bool smooth = false;                    ///< "smooth": Scene::smooth.
+  std::optional<unsigned> tessellation;   ///< "tessellation": AFF spheres and cones (AffOptions).
+};
+
+/// How scenes load where the file does not say; unset: the catalog's value, else the default.
+struct LoadOptions {
+  std::optional<unsigned> tessellation;   ///< --tessellation: segments around AFF spheres and cones (default 16).
+  std::optional<bool> smooth;             ///< --smooth: Scene::smooth.
 };
 
 class Catalog {
@@ -47,16 +55,16 @@ class Catalog {
   std::vector<std::string> names() const;
   const SceneSpec* find(const std::string& name) const;
   /// Loads scene `name`; paths resolve against scene_root. Throws Error for an unknown name.
-  Scene load(const std::string& name, const std::string& scene_root) const;
+  Scene load(const std::string& name, const std::string& scene_root, const LoadOptions& options = {}) const;
 
  private:
   std::map<std::string, SceneSpec> specs_;
 };
 
 /// Loads a scene from a spec (generator or path) without a catalog.
-Scene load_scene_spec(const SceneSpec& spec, const std::string& scene_root);
+Scene load_scene_spec(const SceneSpec& spec, const std::string& scene_root, const LoadOptions& options = {});
 /// Loads a file, directory, glob or pattern by its extension (.obj).
-Scene load_scene_path(const std::string& spec);
+Scene load_scene_path(const std::string& spec, const LoadOptions& options = {});
 /// The scene root: $ATRACER_SCENE_ROOT, else ../shared/scenes from the working
 /// directory, else ../shared/scenes beside the source tree.
 std::string default_scene_root();

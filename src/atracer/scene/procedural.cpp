@@ -504,7 +504,14 @@ Scene make_deform(const Scene& base, unsigned frames, std::uint64_t seed) {
   return scene;
 }
 
-Scene make_animation(const Scene& base, const std::string& kind, unsigned frames, std::uint64_t seed) {
+Scene make_animation(const Scene& base_in, const std::string& kind, unsigned frames, std::uint64_t seed) {
+  // The file's normals belong to its own frames: a procedural animation shades
+  // with normals recomputed from each new frame instead (smooth), or flat.
+  Scene base = base_in;
+  if (!base.normal_indices.empty()) {
+    base.normal_indices.clear();
+    base.smooth = true;
+  }
   if (kind == "explode") return make_explode(base, frames, seed);
   if (kind == "rigid") return make_rigid(base, frames, seed);
   if (kind == "deform") return make_deform(base, frames, seed);

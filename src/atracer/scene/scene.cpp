@@ -26,6 +26,14 @@ void Scene::validate() const {
     for (std::uint32_t t : texcoord_indices)
       if (t >= texcoords.size()) throw Error(name, 0, "texture-coordinate index out of range");
   }
+  if (!normal_indices.empty()) {
+    if (normal_indices.size() != indices.size()) throw Error(name, 0, "expected 3 normal indices per triangle");
+    const std::size_t n = frames->normal_count();
+    for (std::size_t i = 0; i < normal_indices.size(); ++i)
+      if (normal_indices[i] != kInvalidId && normal_indices[i] >= n)
+        throw Error(name, 0, "triangle " + std::to_string(i / 3) + " refers to normal " + std::to_string(normal_indices[i]) +
+                                 " of " + std::to_string(n));
+  }
   if (!frame_cameras.empty() && frame_cameras.size() != frame_count())
     throw Error(name, 0, "expected one camera per frame");
   if (has_camera && camera_given) validate_camera(camera, name + ": camera");
@@ -103,6 +111,36 @@ void FrameData::load(const Scene& scene, std::size_t frame) {
   }
   indices_ = &scene.indices;
   frame_ = frame;
+  normal_indices_ = nullptr;
+  if (!scene.normal_indices.empty()) {
+    scene.frames->normals(frame, normals_);
+    if (normals_.size() != scene.frames->normal_count())
+      throw Error(scene.name, 0, "frame " + std::to_string(frame) + " has " + std::to_string(normals_.size()) +
+                                     " normals, expected " + std::to_string(scene.frames->normal_count()));
+    for (Vec3& n : normals_) {  // unit length; a zero or non-finite normal becomes 0 (facet normal)
+      const float l = length(n);
+      n = l > 0 && std::isfinite(l) ? n / l : Vec3{0, 0, 0};
+    }
+    normal_indices_ = &scene.normal_indices;
+  } else if (scene.smooth) {
+    compute_vertex_normals(positions_, scene.indices, normals_);
+    normal_indices_ = &scene.indices;
+  } else {
+    normals_.clear();
+  }
+}
+
+void compute_vertex_normals(std::span<const Vec3> positions, std::span<const std::uint32_t> indices, std::vector<Vec3>& out) {
+  out.assign(positions.size(), Vec3{0, 0, 0});
+  for (std::size_t t = 0; t + 2 < indices.size(); t += 3) {
+    const Vec3 n = cross(positions[indices[t + 1]] - positions[indices[t]], positions[indices[t + 2]] - positions[indices[t]]);
+    if (!is_finite(n)) continue;
+    for (std::size_t k = 0; k < 3; ++k) out[indices[t + k]] = out[indices[t + k]] + n;
+  }
+  for (Vec3& n : out) {
+    const float l = length(n);
+    n = l > 0 && std::isfinite(l) ? n / l : Vec3{0, 0, 0};
+  }
 }
 
 Camera frame_box(const BBox& box, float fov_y) {

@@ -59,23 +59,38 @@ class FrameSource {
   virtual std::size_t frame_count() const = 0;
   /// Writes the vertex positions of `frame` (< frame_count()) into out.
   virtual void positions(std::size_t frame, std::vector<Vec3>& out) const = 0;
+  /// How many normals each frame has (Scene::normal_indices point into them); 0: none.
+  virtual std::size_t normal_count() const { return 0; }
+  /// Writes the normals of `frame` (normal_count() of them, any length) into out.
+  virtual void normals(std::size_t frame, std::vector<Vec3>& out) const { (void)frame; out.clear(); }
 };
 
-/// Frames held in memory, one position array each.
+/// Frames held in memory, one position array each, and optionally normals:
+/// one array for every frame, or one per frame.
 class StoredFrames final : public FrameSource {
  public:
-  explicit StoredFrames(std::vector<std::vector<Vec3>> frames) : frames_(std::move(frames)) {}
+  explicit StoredFrames(std::vector<std::vector<Vec3>> frames, std::vector<std::vector<Vec3>> normals = {})
+      : frames_(std::move(frames)), normals_(std::move(normals)) {}
   std::size_t frame_count() const override { return frames_.size(); }
   void positions(std::size_t frame, std::vector<Vec3>& out) const override { out = frames_.at(frame); }
+  std::size_t normal_count() const override { return normals_.empty() ? 0 : normals_.front().size(); }
+  void normals(std::size_t frame, std::vector<Vec3>& out) const override {
+    if (normals_.empty()) out.clear();
+    else out = normals_.size() == 1 ? normals_.front() : normals_.at(frame);
+  }
 
  private:
   std::vector<std::vector<Vec3>> frames_;
+  std::vector<std::vector<Vec3>> normals_;
 };
 
-/// What a structure sees of one frame: positions and the triangle index list.
+/// What a structure sees of one frame: positions and the triangle index list
+/// (and, for shading only, the frame's normals).
 struct SceneView {
   std::span<const Vec3> positions;
   std::span<const std::uint32_t> indices;  ///< 3 per triangle.
+  std::span<const Vec3> normals{};                ///< Unit shading normals of this frame, or empty.
+  std::span<const std::uint32_t> normal_indices{};  ///< Empty, or 3 per triangle into normals (kInvalidId: facet normal).
 
   std::size_t triangle_count() const { return indices.size() / 3; }
   Triangle triangle(std::size_t i) const {
@@ -96,6 +111,13 @@ struct Scene {
   std::vector<std::uint32_t> material_ids;   ///< One per triangle, into materials.
   std::vector<Vec2> texcoords;               ///< Optional.
   std::vector<std::uint32_t> texcoord_indices;  ///< Empty, or 3 per triangle into texcoords.
+  /// Empty, or 3 per triangle into the frame's normals (FrameSource::normals);
+  /// kInvalidId where a triangle has none (it shades with its facet normal).
+  std::vector<std::uint32_t> normal_indices;
+  /// Where the scene has no normals: smooth-shade with normals recomputed from
+  /// each frame's positions (area-weighted over the triangles sharing a vertex;
+  /// catalog key "smooth", flag --smooth). Ignored where it has normals.
+  bool smooth = false;
   std::vector<Material> materials;           ///< Never empty once validated (index 0 is the default).
   std::shared_ptr<const FrameSource> frames;
   Camera camera;
@@ -128,14 +150,27 @@ class FrameData {
   FrameData(const Scene& scene, std::size_t frame);
   /// Re-evaluates positions for another frame, reusing the buffer.
   void load(const Scene& scene, std::size_t frame);
-  SceneView view() const { return {positions_, *indices_}; }
+  SceneView view() const {
+    SceneView v{positions_, *indices_, {}, {}};
+    if (normal_indices_) { v.normals = normals_; v.normal_indices = *normal_indices_; }
+    return v;
+  }
+  /// Whether this frame carries shading normals (given, or recomputed for a smooth scene).
+  bool has_normals() const { return normal_indices_ != nullptr; }
   std::size_t frame() const { return frame_; }
 
  private:
   std::vector<Vec3> positions_;
+  std::vector<Vec3> normals_;
   const std::vector<std::uint32_t>* indices_ = nullptr;
+  const std::vector<std::uint32_t>* normal_indices_ = nullptr;
   std::size_t frame_ = 0;
 };
+
+/// Unit vertex normals from positions: each vertex's is the sum of the
+/// (area-weighted) normals of the triangles that use it, normalised; a vertex
+/// of zero-area triangles only gets (0, 0, 0), and shading falls back to the facet.
+void compute_vertex_normals(std::span<const Vec3> positions, std::span<const std::uint32_t> indices, std::vector<Vec3>& out);
 
 /// A camera that looks at the box from the front (+z, slightly above), so the whole box fits.
 Camera frame_box(const BBox& box, float fov_y = 45.0f);
