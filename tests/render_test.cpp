@@ -8,6 +8,7 @@
 
 #include "atracer/accel/accel.h"
 #include "atracer/render/renderer.h"
+#include "atracer/scene/aff_loader.h"
 #include "atracer/scene/catalog.h"
 #include "atracer/scene/procedural.h"
 #include "test_util.h"
@@ -90,6 +91,99 @@ TEST(Render, EveryStructureRendersRealFramesAlike) {
   expect_structures_render_alike(Catalog::builtin().load("kitchen", shared_scenes()), 400);
   expect_structures_render_alike(Catalog::builtin().load("robots", shared_scenes()), 300);
   expect_structures_render_alike(Catalog::builtin().load("exploding-dragon", shared_scenes()), 8);
+}
+
+/// A museum-like AFF made here (the BART museum itself is checked elsewhere):
+/// a room of `p` quads, a `pp` floor grid, a sculpture of 256 `tpa`
+/// triangles that morph over their keys, cones and cylinders `c`, a sphere
+/// `s`, a textured `tt` and a `ttp`, animated over 300 frames.
+std::string museum_like_aff(const std::string& dir) {
+  std::string a = "v from 0 3 9 at 0 1.5 0 up 0 1 0 angle 50 hither 0.1 resolution 64 64\nl 2 5 4\na 0 10 300\n";
+  a += "f 0.8 0.8 0.7 1 0 0 0 1\n";
+  a += "p 4 -6 0 -6 6 0 -6 6 6 -6 -6 6 -6\np 4 -6 0 -6 -6 6 -6 -6 6 6 -6 0 6\np 4 6 0 -6 6 0 6 6 6 6 6 6 -6\n";
+  for (int i = 0; i < 6; ++i)
+    for (int j = 0; j < 6; ++j) {
+      const int x = -6 + 2 * i, z = -6 + 2 * j;
+      a += "pp 4 " + std::to_string(x) + " 0 " + std::to_string(z) + " 0 1 0 " + std::to_string(x) + " 0 " + std::to_string(z + 2) +
+           " 0 1 0 " + std::to_string(x + 2) + " 0 " + std::to_string(z + 2) + " 0 1 0 " + std::to_string(x + 2) + " 0 " +
+           std::to_string(z) + " 0 1 0\n";
+    }
+  a += "f 0.9 0.5 0.2 1 0 0 0 1\n";
+  for (int i = 0; i < 16; ++i)
+    for (int j = 0; j < 8; ++j)
+      for (int half = 0; half < 2; ++half) {
+        // A grid that bulges from a flat sheet (time 0) into a wave (time 5) and back (time 10).
+        a += "tpa 3\n";
+        for (int key = 0; key < 3; ++key) {
+          a += std::to_string(5 * key) + "\n";
+          const int corners[2][3][2] = {{{0, 0}, {1, 0}, {1, 1}}, {{0, 0}, {1, 1}, {0, 1}}};
+          for (const auto& c : corners[half]) {
+            const float u = static_cast<float>(i + c[0]) / 16.0f, w = static_cast<float>(j + c[1]) / 8.0f;
+            const float bulge = key == 1 ? 0.4f * std::sin(6.2831853f * u) * std::sin(3.14159265f * w) : 0.0f;
+            char buf[160];
+            std::snprintf(buf, sizeof buf, "%g %g %g 0 0 1\n", static_cast<double>(-2.0f + 4.0f * u), static_cast<double>(0.5f + 2.0f * w),
+                          static_cast<double>(-1.0f + bulge));
+            a += buf;
+          }
+        }
+      }
+  a += "f 0.3 0.5 0.9 1 0 0 0 1\nc 3 0 2 0.6 3 2 2 0\nc -3 0 2 0.4 -3 1.5 2 0.4\nc 0 0 3 -0.3 0 0.5 3 -0.3\ns 1.5 0.5 3 0.5\n";
+  write_text(dir + "/tex.ppm", std::string("P6\n2 2\n255\n") + std::string("\xff\x00\x00\x00\xff\x00\x00\x00\xff\xff\xff\xff", 12));
+  a += "tt tex.ppm -5 0.01 4 0 0 -4 0.01 4 1 0 -4 0.01 5 1 1\nttp tex.ppm -5 0.01 -4 0 1 0 0 0 -4 0.01 -4 0 1 0 2 0 -4 0.01 -3 0 1 0 2 2\n";
+  write_text(dir + "/museum.aff", a);
+  return dir + "/museum.aff";
+}
+
+TEST(Render, MuseumLikeAffAnimatesAndRendersAlikeWithEveryStructureAndBruteForce) {
+  const std::string path = museum_like_aff(temp_dir("museum_like"));
+  AffOptions o;
+  o.tessellation = 12;
+  const Scene s = load_aff(path, o);
+  ASSERT_EQ(s.frame_count(), 300u);
+  // 3 walls + 36 floor quads (2 triangles each), 256 tpa, cones 12 + 24 + 24, a sphere 2 * 12 * 5, tt, ttp.
+  EXPECT_EQ(s.triangle_count(), 78u + 256u + 60u + 120u + 2u);
+  EXPECT_TRUE(s.warnings.empty()) << s.warnings.front();
+  // The sculpture morphs: frame 150 (t = 5.02) bulges, frames 0 and 299 are nearly flat.
+  std::vector<Vec3> p0, p150, p299;
+  s.frames->positions(0, p0);
+  s.frames->positions(150, p150);
+  s.frames->positions(299, p299);
+  float bulge = 0;
+  for (std::size_t v = 0; v < p0.size(); ++v) bulge = std::max(bulge, std::fabs(p150[v].z - p0[v].z));
+  EXPECT_GT(bulge, 0.3f);
+  for (std::size_t f = 0; f < s.frame_count(); f += 13) {
+    std::vector<Vec3> p;
+    s.frames->positions(f, p);
+    for (const Vec3& v : p) ASSERT_TRUE(is_finite(v)) << "frame " << f;
+  }
+  for (const bool watertight : {false, true})
+    for (const std::size_t frame : {std::size_t{0}, std::size_t{150}, std::size_t{299}}) {
+      const FrameData f(s, frame);
+      auto image = [&](const std::string& name) {
+        auto accel = make_accel(name);
+        BuildConfig c;
+        c.watertight = watertight;
+        build_structure(*accel, f.view(), c);
+        RenderSettings rs;
+        rs.width = 120;
+        rs.height = 90;
+        rs.threads = 2;
+        const RenderContext ctx(*accel, s, f.view(), s.camera_at(frame));
+        return render(ctx, RaycastIntegrator{}, rs).image;
+      };
+      const Image ref = image("brute");
+      for (const auto& name : accel_names()) {
+        if (name == "brute") continue;
+        const Image im = image(name);
+        std::size_t differ = 0;
+        for (std::size_t i = 0; i < im.rgb.size(); i += 3) differ += !std::equal(&im.rgb[i], &im.rgb[i + 3], &ref.rgb[i]);
+        // Ties (a ray through a shared edge hits both triangles at the same t)
+        // may pick the other triangle; nothing else may differ. Embree's own test
+        // gives other barycentrics in the last bits.
+        const std::size_t allowed = name.rfind("embree", 0) == 0 ? im.rgb.size() / 3 / 50 : im.rgb.size() / 3 / 1000;
+        EXPECT_LE(differ, allowed) << name << " frame " << frame << (watertight ? " watertight" : "");
+      }
+    }
 }
 
 TEST(Render, LambertShadingAndShadowRaysMatchHandComputedValues) {

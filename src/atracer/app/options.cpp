@@ -49,14 +49,14 @@ const std::map<std::string, std::string>& aliases() {
       {"--sah-traversal-cost", "sah-kt"}, {"--sah-intersect-cost", "sah-ki"},
       {"--list-scenes", "list-scenes"}, {"--list-structures", "list-structures"},
       {"--headless-loop", "headless-loop"}, {"--exr", "exr"},
-      {"--rays", "rays"}, {"--hits", "hits"}, {"--binary", "binary"}, {"--any", "any"}, {"--watertight", "watertight"}, {"--smooth", "smooth"}, {"--tessellation", "tessellation"}, {"--frame", "frame"}, {"--view-script", "view-script"},
+      {"--rays", "rays"}, {"--hits", "hits"}, {"--binary", "binary"}, {"--any", "any"}, {"--watertight", "watertight"}, {"--smooth", "smooth"}, {"--flat", "flat"}, {"--tessellation", "tessellation"}, {"--frame", "frame"}, {"--view-script", "view-script"},
       {"--quiet", "quiet"}, {"-q", "quiet"}, {"--help", "help"}, {"-h", "help"}, {"--version", "version"},
   };
   return a;
 }
 
 bool is_switch(const std::string& key) {
-  return key == "loop" || key == "save" || key == "headless-loop" || key == "exr" || key == "binary" || key == "any" || key == "watertight" || key == "smooth" || key == "list-scenes" || key == "list-structures" || key == "quiet" ||
+  return key == "loop" || key == "save" || key == "headless-loop" || key == "exr" || key == "binary" || key == "any" || key == "watertight" || key == "smooth" || key == "flat" || key == "list-scenes" || key == "list-structures" || key == "quiet" ||
          key == "help" || key == "version";
 }
 
@@ -102,6 +102,7 @@ Options parse_options(const std::vector<std::string>& args) {
       else if (key == "any") o.any_hit = true;
       else if (key == "watertight") o.build.watertight = true;
       else if (key == "smooth") o.load.smooth = true;
+      else if (key == "flat") o.load.smooth = false;
       else if (key == "help") o.command = "help";
       else if (key == "version") o.command = "version";
       continue;
@@ -218,8 +219,11 @@ scene
                                N frames (default 16), SEED (default 1)
   --tessellation N             segments around each AFF sphere (s) and cone (c); spheres get
                                N/2 rings (default 16; catalog key "tessellation")
-  --smooth                     smooth-shade scenes without vertex normals, with normals
-                               recomputed from every frame (catalog key "smooth")
+  --smooth                     smooth shading everywhere: the file's vertex normals, else
+                               normals recomputed from every frame (catalog "smooth": true)
+  --flat                       flat shading: facet normals only, the file's vertex normals
+                               ignored (catalog "smooth": false; default: the file's normals
+                               where it has them, flat elsewhere)
   --list-scenes                list the catalog's scenes and exit
 
 structure

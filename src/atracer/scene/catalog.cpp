@@ -281,6 +281,12 @@ Scene Catalog::load(const std::string& name, const std::string& scene_root, cons
   return scene;
 }
 
+void apply_shading(Scene& scene, const LoadOptions& options) {
+  if (!options.smooth) return;
+  scene.smooth = *options.smooth;
+  if (!*options.smooth) scene.normal_indices.clear();  // --flat
+}
+
 Scene load_scene_path(const std::string& spec, const LoadOptions& options) {
   const std::string ext = fs::path(spec).extension().string();
   Scene scene;
@@ -297,7 +303,7 @@ Scene load_scene_path(const std::string& spec, const LoadOptions& options) {
       throw Error(files.front(), 0, "unknown scene format '" + first_ext + "' (supported: .obj, .ply, .aff)");
     scene = load_obj_sequence(files);
   }
-  if (options.smooth) scene.smooth = *options.smooth;
+  apply_shading(scene, options);
   return scene;
 }
 
@@ -319,7 +325,7 @@ Scene load_scene_spec(const SceneSpec& s, const std::string& scene_root, const L
   // The command line's options win over the catalog's.
   LoadOptions options = options_in;
   if (!options.tessellation) options.tessellation = s.tessellation;
-  if (!options.smooth && s.smooth) options.smooth = true;
+  if (!options.smooth) options.smooth = s.smooth;
   Scene scene;
   if (s.generator == "marbles") {
     MarblesParams p;
@@ -338,7 +344,7 @@ Scene load_scene_spec(const SceneSpec& s, const std::string& scene_root, const L
     if (p.is_relative()) p = fs::path(scene_root) / p;
     scene = load_scene_path(p.string(), options);
   }
-  if (options.smooth) scene.smooth = *options.smooth;
+  apply_shading(scene, options);
   if (s.frames) scene = select_frames(std::move(scene), *s.frames);
   if (!s.animation.empty()) scene = make_animation(scene, s.animation, s.animation_frames, s.animation_seed);
   if (s.camera) { scene.camera = *s.camera; scene.has_camera = true; scene.camera_given = true; }

@@ -34,14 +34,17 @@ struct SceneSpec {
   std::string animation;                  ///< "", "explode", "rigid" or "deform": a procedural animation of the mesh.
   unsigned animation_frames = 16;
   std::uint64_t animation_seed = 1;
-  bool smooth = false;                    ///< "smooth": Scene::smooth.
+  std::optional<bool> smooth;             ///< "smooth": true as --smooth, false as --flat.
   std::optional<unsigned> tessellation;   ///< "tessellation": AFF spheres and cones (AffOptions).
 };
 
 /// How scenes load where the file does not say; unset: the catalog's value, else the default.
 struct LoadOptions {
   std::optional<unsigned> tessellation;   ///< --tessellation: segments around AFF spheres and cones (default 16).
-  std::optional<bool> smooth;             ///< --smooth: Scene::smooth.
+  /// true (--smooth): smooth-shade, recomputing normals where the scene has none
+  /// (Scene::smooth); false (--flat): facet normals only, the file's ignored;
+  /// unset: the file's normals where it has them, flat elsewhere.
+  std::optional<bool> smooth;
 };
 
 class Catalog {
@@ -65,6 +68,8 @@ class Catalog {
 Scene load_scene_spec(const SceneSpec& spec, const std::string& scene_root, const LoadOptions& options = {});
 /// Loads a file, directory, glob or pattern by its extension (.obj).
 Scene load_scene_path(const std::string& spec, const LoadOptions& options = {});
+/// Applies LoadOptions::smooth to a loaded scene (--smooth, --flat).
+void apply_shading(Scene& scene, const LoadOptions& options);
 /// The scene root: $ATRACER_SCENE_ROOT, else ../shared/scenes from the working
 /// directory, else ../shared/scenes beside the source tree.
 std::string default_scene_root();

@@ -275,8 +275,9 @@ ObjFrame parse_obj(const std::string& path) {
 
 /// Fixed-fan triangulation of every face, in file order.
 struct Topology {
-  std::vector<std::uint32_t> indices, texcoord_indices, material_ids;
+  std::vector<std::uint32_t> indices, texcoord_indices, normal_indices, material_ids;
   bool has_texcoords = true;
+  bool has_normals = false;  ///< Some corner has a `vn` (the others shade flat: kInvalidId).
 };
 
 Topology triangulate(const ObjFrame& f) {
@@ -293,6 +294,8 @@ Topology triangulate(const ObjFrame& f) {
           t.indices.push_back(static_cast<std::uint32_t>(idx.vertex_index));
           if (idx.texcoord_index < 0) t.has_texcoords = false;
           t.texcoord_indices.push_back(static_cast<std::uint32_t>(std::max(idx.texcoord_index, 0)));
+          if (idx.normal_index >= 0) t.has_normals = true;
+          t.normal_indices.push_back(idx.normal_index >= 0 ? static_cast<std::uint32_t>(idx.normal_index) : kInvalidId);
         }
         t.material_ids.push_back(static_cast<std::uint32_t>(mat + 1));  // 0 is the default material.
       }
@@ -300,6 +303,7 @@ Topology triangulate(const ObjFrame& f) {
     }
   }
   if (!t.has_texcoords) t.texcoord_indices.clear();
+  if (!t.has_normals) t.normal_indices.clear();
   return t;
 }
 
@@ -307,6 +311,12 @@ std::vector<Vec3> positions_of(const tinyobj::attrib_t& a) {
   std::vector<Vec3> p(a.vertices.size() / 3);
   for (std::size_t i = 0; i < p.size(); ++i) p[i] = {a.vertices[3 * i], a.vertices[3 * i + 1], a.vertices[3 * i + 2]};
   return p;
+}
+
+std::vector<Vec3> normals_of(const tinyobj::attrib_t& a) {
+  std::vector<Vec3> n(a.normals.size() / 3);
+  for (std::size_t i = 0; i < n.size(); ++i) n[i] = {a.normals[3 * i], a.normals[3 * i + 1], a.normals[3 * i + 2]};
+  return n;
 }
 
 /// Adds tinyobjloader's warnings once each (it repeats one per `usemtl` line).
@@ -332,6 +342,7 @@ Scene load_obj_sequence(const std::vector<std::string>& files) {
   scene.indices = std::move(topo.indices);
   scene.material_ids = std::move(topo.material_ids);
   scene.texcoord_indices = std::move(topo.texcoord_indices);
+  scene.normal_indices = std::move(topo.normal_indices);
   if (!scene.texcoord_indices.empty()) {
     scene.texcoords.resize(first.attrib.texcoords.size() / 2);
     for (std::size_t i = 0; i < scene.texcoords.size(); ++i)
@@ -365,9 +376,11 @@ Scene load_obj_sequence(const std::vector<std::string>& files) {
                  std::to_string(files.size()) + " frames of " + std::to_string(scene.vertex_count) + " vertices and " +
                      std::to_string(scene.triangle_count()) + " triangles",
                  files.front());
-  std::vector<std::vector<Vec3>> frames;
+  std::vector<std::vector<Vec3>> frames, normals;
   frames.reserve(files.size());
   frames.push_back(positions_of(first.attrib));
+  const bool with_normals = !scene.normal_indices.empty();
+  if (with_normals) normals.push_back(normals_of(first.attrib));
   for (std::size_t i = 1; i < files.size(); ++i) {
     ObjFrame f = parse_obj(files[i]);
     const std::size_t nv = f.attrib.vertices.size() / 3;
@@ -380,8 +393,14 @@ Scene load_obj_sequence(const std::vector<std::string>& files) {
       throw Error(files[i], 0, "frame " + std::to_string(i) + " has different faces than frame 0 (" +
                                    files.front() + "): topology must not change");
     frames.push_back(positions_of(f.attrib));
+    if (with_normals) {
+      if (ft.normal_indices != scene.normal_indices || f.attrib.normals.size() != first.attrib.normals.size())
+        throw Error(files[i], 0, "frame " + std::to_string(i) + " has other normals (vn) than frame 0 (" + files.front() +
+                                     "): their number and use must not change");
+      normals.push_back(normals_of(f.attrib));
+    }
   }
-  scene.frames = std::make_shared<StoredFrames>(std::move(frames));
+  scene.frames = std::make_shared<StoredFrames>(std::move(frames), std::move(normals));
   scene.sanitize_materials();
   scene.validate();
   return scene;

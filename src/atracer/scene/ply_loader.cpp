@@ -211,7 +211,8 @@ Scene load_ply(const std::string& path) {
 
   Scene scene;
   scene.name = path;
-  std::vector<Vec3> positions;
+  std::vector<Vec3> positions, normals;
+  bool with_normals = false;
   Body body(path, data, pos, line + 1, format);  // the body starts on the line after end_header
   // Before allocating anything: all the counts together must fit the file, and
   // the scene they describe must fit this machine's memory.
@@ -237,9 +238,12 @@ Scene load_ply(const std::string& path) {
     // An element without properties holds no bytes: nothing to read, however large its count
     // (found by fuzz_ply: a huge count here used to spin).
     if (e.props.empty()) continue;
-    int xi = -1, yi = -1, zi = -1, fi = -1;
+    int xi = -1, yi = -1, zi = -1, fi = -1, nxi = -1, nyi = -1, nzi = -1;
     for (std::size_t k = 0; k < e.props.size(); ++k) {
       const std::string& n = e.props[k].name;
+      if (!e.props[k].list && n == "nx") nxi = static_cast<int>(k);
+      if (!e.props[k].list && n == "ny") nyi = static_cast<int>(k);
+      if (!e.props[k].list && n == "nz") nzi = static_cast<int>(k);
       if (n == "x") xi = static_cast<int>(k);
       if (n == "y") yi = static_cast<int>(k);
       if (n == "z") zi = static_cast<int>(k);
@@ -251,11 +255,13 @@ Scene load_ply(const std::string& path) {
         if (e.props[static_cast<std::size_t>(k)].list)
           throw Error(path, e.line, "vertex property '" + e.props[static_cast<std::size_t>(k)].name + "' is a list, not a number");
       positions.reserve(e.count);
+      with_normals = nxi >= 0 && nyi >= 0 && nzi >= 0;  // vertex normals: smooth shading
+      if (with_normals) normals.reserve(e.count);
     }
     std::vector<std::uint32_t> corners;
     for (std::size_t r = 0; r < e.count; ++r) {
       if ((r & 0xffff) == 0) check_interrupt(path);
-      Vec3 p;
+      Vec3 p, nv;
       for (std::size_t k = 0; k < e.props.size(); ++k) {
         const Property& prop = e.props[k];
         if (prop.list) {
@@ -290,7 +296,8 @@ Scene load_ply(const std::string& path) {
           const double v = body.read(prop.type, e.name == "vertex" ? "a vertex property" : "a property");
           if (e.name == "vertex") {
             if (static_cast<int>(k) == xi || static_cast<int>(k) == yi || static_cast<int>(k) == zi) {
-              // Only positions are checked: other vertex properties (normals, colours) are not read.
+              // Positions are checked; normals (nx ny nz) are read as they are (a bad
+              // one shades flat) and other properties (colours) are not read.
               if (!std::isfinite(v)) body.fail("vertex " + std::to_string(r) + " has a non-finite coordinate");
               // Checked as stored: 1e39 is a finite double but no finite float.
               if (std::fabs(v) > static_cast<double>(std::numeric_limits<float>::max()))
@@ -299,18 +306,31 @@ Scene load_ply(const std::string& path) {
               if (static_cast<int>(k) == xi) p.x = f;
               if (static_cast<int>(k) == yi) p.y = f;
               if (static_cast<int>(k) == zi) p.z = f;
+            } else if (with_normals && (static_cast<int>(k) == nxi || static_cast<int>(k) == nyi || static_cast<int>(k) == nzi)) {
+              const float f = std::fabs(v) <= static_cast<double>(std::numeric_limits<float>::max()) ? static_cast<float>(v) : 0.0f;
+              if (static_cast<int>(k) == nxi) nv.x = f;
+              if (static_cast<int>(k) == nyi) nv.y = f;
+              if (static_cast<int>(k) == nzi) nv.z = f;
             }
           }
         }
       }
-      if (e.name == "vertex") positions.push_back(p);
+      if (e.name == "vertex") {
+        positions.push_back(p);
+        if (with_normals) normals.push_back(nv);
+      }
     }
   }
   body.expect_end();
   if (scene.indices.empty()) throw Error(path, 0, "no faces: the file holds no triangles");
   scene.vertex_count = positions.size();
   scene.materials.emplace_back();
-  scene.frames = std::make_shared<StoredFrames>(std::vector<std::vector<Vec3>>{std::move(positions)});
+  std::vector<std::vector<Vec3>> normal_frames;
+  if (with_normals) {
+    scene.normal_indices = scene.indices;  // one normal per vertex
+    normal_frames.push_back(std::move(normals));
+  }
+  scene.frames = std::make_shared<StoredFrames>(std::vector<std::vector<Vec3>>{std::move(positions)}, std::move(normal_frames));
   scene.validate();
   return scene;
 }
