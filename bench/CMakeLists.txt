@@ -11,3 +11,7 @@ add_executable(load_bench load_bench.cpp)
 target_link_libraries(load_bench PRIVATE atracer_lib atracer_warnings benchmark::benchmark)
 target_compile_definitions(load_bench PRIVATE ATRACER_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 set_target_properties(load_bench PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR})
+
+add_executable(watertight_bench watertight_bench.cpp)
+target_link_libraries(watertight_bench PRIVATE atracer_lib atracer_warnings)
+set_target_properties(watertight_bench PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR})

@@ -79,9 +79,12 @@ struct Reference {
 
 inline float half_tmax(const Hit& h) { return h.valid() ? 0.5f * h.t : 1.0f; }
 
-inline Reference brute_reference(const SceneView& view, const std::vector<Ray>& rays) {
+/// `watertight`: the reference traces with the watertight test (--watertight).
+inline Reference brute_reference(const SceneView& view, const std::vector<Ray>& rays, bool watertight = false) {
   auto brute = make_accel("brute");
-  brute->build(view, BuildConfig{});
+  BuildConfig config;
+  config.watertight = watertight;
+  brute->build(view, config);
   Reference ref;
   ref.hits.resize(rays.size());
   ref.occluded_half.resize(rays.size());
@@ -98,7 +101,11 @@ inline Reference brute_reference(const SceneView& view, const std::vector<Ray>& 
   return ref;
 }
 
-/// Compares one structure with the reference; returns a failure description or "".
+/// Compares one structure with the reference; returns a failure description
+/// or "". The rule: the same hit or miss; t within 1e-5 relative (in practice
+/// bit-identical: one triangle test for all); another triangle id only for a
+/// tie, i.e. when the structure's triangle is itself hit at that t by the test
+/// of the structure's mode (a ray through a shared edge hits both).
 inline std::string compare_with_reference(const Accel& accel, const SceneView& view, const std::vector<Ray>& rays,
                                           const Reference& ref) {
   std::size_t closest_bad = 0, any_bad = 0, ties = 0;
@@ -116,9 +123,11 @@ inline std::string compare_with_reference(const Accel& accel, const SceneView& v
         // Accept a tie only when the reported triangle really is hit at that t.
         const Triangle t = view.triangle(h.prim);
         float tt, u, v;
-        ok = h.prim < view.triangle_count() &&
-             intersect_triangle(rays[i].org, rays[i].dir, rays[i].tmin, kInfinity, t.p0, t.p1, t.p2, tt, u, v) &&
-             std::fabs(tt - b.t) <= tol;
+        const bool hit_there =
+            h.prim < view.triangle_count() &&
+            (accel.watertight() ? intersect_triangle_watertight(ShearedRay(rays[i]), rays[i].tmin, kInfinity, t.p0, t.p1, t.p2, tt, u, v)
+                                : intersect_triangle(rays[i].org, rays[i].dir, rays[i].tmin, kInfinity, t.p0, t.p1, t.p2, tt, u, v));
+        ok = hit_there && std::fabs(tt - b.t) <= tol;
         if (ok) ++ties;
       }
     }

@@ -21,11 +21,12 @@ class Conformance : public ::testing::Test {
     const FrameData data(scene, frame);
     const SceneView view = data.view();
     const std::vector<Ray> rays = conformance_rays(view, scene.camera_at(frame), 1 + frame);
-    const Reference ref = brute_reference(view, rays);
+    const Reference ref = brute_reference(view, rays, config.watertight);
     for (const auto& name : structures_under_test()) {
       auto fresh = make_accel(name);
       fresh->build(view, config);
-      EXPECT_EQ(compare_with_reference(*fresh, view, rays, ref), "") << scene.name << " frame " << frame << " (build)";
+      EXPECT_EQ(compare_with_reference(*fresh, view, rays, ref), "")
+          << scene.name << " frame " << frame << (config.watertight ? " (watertight build)" : " (build)");
     }
     if (refitted)
       for (auto& accel : *refitted) {
@@ -42,17 +43,22 @@ class Conformance : public ::testing::Test {
     tiny.bins = 2;
     tiny.max_leaf = 1;
     check_frame(scene, 0, tiny);
+    BuildConfig watertight;
+    watertight.watertight = true;
+    check_frame(scene, 0, watertight);
   }
 
   /// Animation: a fresh build per checked frame, and each structure built at
   /// frame 0 then refitted through every frame (checked every `stride` frames and at the last).
-  void check_animation(const Scene& scene, std::size_t stride = 1) {
+  void check_animation(const Scene& scene, std::size_t stride = 1, bool watertight = false) {
     std::vector<std::unique_ptr<Accel>> refitted;
     const FrameData f0(scene, 0);
+    BuildConfig config;
+    config.watertight = watertight;
     for (const auto& name : structures_under_test()) {
       auto a = make_accel(name);
       if (!a->supports_refit()) continue;
-      a->build(f0.view(), BuildConfig{});
+      a->build(f0.view(), config);
       refitted.push_back(std::move(a));
     }
     for (std::size_t f = 0; f < scene.frame_count(); ++f) {
@@ -61,7 +67,7 @@ class Conformance : public ::testing::Test {
         for (auto& a : refitted) a->refit(data.view());
         continue;
       }
-      check_frame(scene, f, BuildConfig{}, &refitted);
+      check_frame(scene, f, config, &refitted);
     }
   }
 };
@@ -73,6 +79,14 @@ TEST_F(Conformance, MarblesAnimationWithRefit) {
   p.marbles = 24;
   p.frames = 40;
   check_animation(make_marbles(p), 8);
+}
+
+TEST_F(Conformance, MarblesAnimationWithRefitWatertight) {
+  // Marbles are closed spheres: rays through their shared edges, refitted frame to frame.
+  MarblesParams p;
+  p.marbles = 24;
+  p.frames = 40;
+  check_animation(make_marbles(p), 16, true);
 }
 
 TEST_F(Conformance, ExplodeAnimationWithRefit) {
