@@ -1,5 +1,6 @@
 // Google Benchmark: the leaf triangle test, scalar Moeller-Trumbore against
-// packs of 4, 8 and 16 (the thesis measured about 3x for 4-wide SSE). Each
+// packs of 4, 8 and 16 (the thesis measured about 3x for 4-wide SSE), and the
+// watertight test (--watertight), scalar and in packs of 4 and 8. Each
 // iteration tests 16 triangles against one ray from a fixed set.
 #include <benchmark/benchmark.h>
 
@@ -43,11 +44,33 @@ void BM_Scalar16(benchmark::State& state) {
   benchmark::DoNotOptimize(hits);
 }
 
-template <int W>
+void BM_ScalarWatertight16(benchmark::State& state) {
+  const Fixture f;
+  const SceneView v = f.frame.view();
+  std::vector<Triangle> tris;
+  for (std::size_t i = 0; i < 16; ++i) tris.push_back(v.triangle(i));
+  std::size_t k = 0, hits = 0;
+  for (auto _ : state) {  // NOLINT(clang-analyzer-deadcode.DeadStores): Google Benchmark's loop idiom
+    const Ray& r = f.rays[k++ & 1023];
+    const ShearedRay s(r);
+    float best = r.tmax;
+    for (const Triangle& t : tris) {
+      float th, u, w;
+      if (intersect_triangle_watertight(s, r.tmin, best, t.p0, t.p1, t.p2, th, u, w)) { best = th; ++hits; }
+    }
+    benchmark::DoNotOptimize(best);
+  }
+  state.SetItemsProcessed(static_cast<std::int64_t>(state.iterations()) * 16);
+  benchmark::DoNotOptimize(hits);
+}
+
+/// Packs of W: Lanes = RayLanes (Moeller-Trumbore) or ShearedLanes (watertight).
+template <int W, class Lanes = RayLanes<W>>
 void BM_Packs16(benchmark::State& state) {
   const Fixture f;
   const SceneView v = f.frame.view();
   PackedTriangles<W> packs;
+  packs.clear(Lanes::kWatertight);
   std::vector<std::uint32_t> ids(16);
   for (std::uint32_t i = 0; i < 16; ++i) ids[i] = i;
   BBox b;
@@ -55,7 +78,7 @@ void BM_Packs16(benchmark::State& state) {
   std::size_t k = 0, hits = 0;
   for (auto _ : state) {  // NOLINT(clang-analyzer-deadcode.DeadStores): Google Benchmark's loop idiom
     Ray r = f.rays[k++ & 1023];
-    const RayLanes<W> lanes(r);
+    const Lanes lanes(r);
     Hit h;
     hits += packs.intersect(first, PackedTriangles<W>::packs_for(16), lanes, r, h) ? 1 : 0;
     benchmark::DoNotOptimize(r.tmax);
@@ -68,6 +91,9 @@ BENCHMARK(BM_Scalar16);
 BENCHMARK(BM_Packs16<4>);
 BENCHMARK(BM_Packs16<8>);
 BENCHMARK(BM_Packs16<16>);
+BENCHMARK(BM_ScalarWatertight16);
+BENCHMARK(BM_Packs16<4, ShearedLanes<4>>);
+BENCHMARK(BM_Packs16<8, ShearedLanes<8>>);
 
 }  // namespace
 }  // namespace atracer

@@ -26,7 +26,7 @@ void Bih::build(const SceneView& scene, const BuildConfig& config) {
   std::vector<std::uint32_t> ids(n);
   std::iota(ids.begin(), ids.end(), 0u);
   nodes_.clear();
-  tris_.clear();
+  tris_.clear(config.watertight);
   leaves_ = 0;
   depth_ = 0;
   if (n == 0) return;
@@ -137,12 +137,12 @@ void Bih::refit(const SceneView& scene) {
   box_ = ret;
 }
 
-template <bool AnyHit>
+template <bool AnyHit, bool Watertight>
 bool Bih::traverse(Ray& ray, Hit* hit, TraversalStats* stats) const {
   ATRACER_COUNT(stats, rays, 1);
   if (nodes_.empty()) return false;
-  const RayPrecomp rp = box_ray(ray, watertight_, box_);
-  const RayLanes<kPackWidth> lanes(ray, watertight_);
+  const RayPrecomp rp = box_ray<Watertight>(ray, box_);
+  const LanesFor<kPackWidth, Watertight> lanes(ray);
   float t_cull = ray.tmax * kCullPad;
   float tn = ray.tmin, tf = t_cull;
   if (!clip_to_box(box_, rp, tn, tf)) return false;

@@ -46,7 +46,7 @@ class Bih final : public TraversalAccel<Bih> {
 
  private:
   friend class TraversalAccel<Bih>;
-  template <bool AnyHit>
+  template <bool AnyHit, bool Watertight>
   bool traverse(Ray& ray, Hit* hit, TraversalStats* stats) const;
 
   AlignedVector<BihNode> nodes_;

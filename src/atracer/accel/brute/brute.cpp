@@ -12,7 +12,7 @@ void BruteForce::build(const SceneView& scene, const BuildConfig& config) {
   count_ = scene.triangle_count();
   std::vector<std::uint32_t> ids(count_);
   std::iota(ids.begin(), ids.end(), 0u);
-  tris_.clear();
+  tris_.clear(config.watertight);
   tris_.reserve(count_, 1);
   BBox unused;
   if (count_) tris_.add_leaf(scene, ids.data(), static_cast<std::uint32_t>(count_), unused);
@@ -27,16 +27,18 @@ bool BruteForce::intersect(Ray& ray, Hit& hit, TraversalStats* stats) const {
   ATRACER_COUNT(stats, rays, 1);
   ATRACER_COUNT(stats, tris_tested, count_);
   if (!count_) return false;
-  const RayLanes<kPackWidth> lanes(ray, watertight_);
-  return tris_.intersect(0, static_cast<std::uint32_t>(tris_.pack_count()), lanes, ray, hit);
+  const auto n = static_cast<std::uint32_t>(tris_.pack_count());
+  if (watertight_) return tris_.intersect(0, n, ShearedLanes<kPackWidth>(ray), ray, hit);
+  return tris_.intersect(0, n, RayLanes<kPackWidth>(ray), ray, hit);
 }
 
 bool BruteForce::occluded(const Ray& ray, TraversalStats* stats) const {
   ATRACER_COUNT(stats, rays, 1);
   ATRACER_COUNT(stats, tris_tested, count_);
   if (!count_) return false;
-  const RayLanes<kPackWidth> lanes(ray, watertight_);
-  return tris_.occluded(0, static_cast<std::uint32_t>(tris_.pack_count()), lanes, ray);
+  const auto n = static_cast<std::uint32_t>(tris_.pack_count());
+  if (watertight_) return tris_.occluded(0, n, ShearedLanes<kPackWidth>(ray), ray);
+  return tris_.occluded(0, n, RayLanes<kPackWidth>(ray), ray);
 }
 
 MemoryStats BruteForce::memory() const { return {0, tris_.ref_bytes(), tris_.triangle_bytes()}; }

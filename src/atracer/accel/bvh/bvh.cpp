@@ -34,13 +34,13 @@ void Bvh::refit(const SceneView& scene) {
   }
 }
 
-template <bool AnyHit>
+template <bool AnyHit, bool Watertight>
 bool Bvh::traverse(Ray& ray, Hit* hit, TraversalStats* stats) const {
   ATRACER_COUNT(stats, rays, 1);
   if (tree_.nodes.empty()) return false;
   const BvhNode* nodes = tree_.nodes.data();
-  const RayPrecomp rp = box_ray(ray, watertight_, nodes[0].bounds);
-  const ShearedRay sheared = watertight_ ? ShearedRay(ray) : ShearedRay();
+  const RayPrecomp rp = box_ray<Watertight>(ray, nodes[0].bounds);
+  const ShearedRay sheared = Watertight ? ShearedRay(ray) : ShearedRay();
   float t_root;
   float t_cull = ray.tmax * kCullPad;  // see kCullPad
   if (!intersect_box(nodes[0].bounds, rp, ray.tmin, t_cull, t_root)) return false;
@@ -69,7 +69,7 @@ bool Bvh::traverse(Ray& ray, Hit* hit, TraversalStats* stats) const {
       for (std::uint32_t i = node.first; i < node.first + node.count; ++i) {
         const Triangle& t = tris_[i];
         float th, u, v;
-        const bool h = watertight_ ? intersect_triangle_watertight(sheared, ray.tmin, ray.tmax, t.p0, t.p1, t.p2, th, u, v)
+        const bool h = Watertight ? intersect_triangle_watertight(sheared, ray.tmin, ray.tmax, t.p0, t.p1, t.p2, th, u, v)
                                    : intersect_triangle(ray.org, ray.dir, ray.tmin, ray.tmax, t.p0, t.p1, t.p2, th, u, v);
         if (h) {
           if constexpr (AnyHit) return true;

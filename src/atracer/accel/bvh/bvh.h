@@ -23,7 +23,7 @@ class Bvh final : public TraversalAccel<Bvh> {
 
  private:
   friend class TraversalAccel<Bvh>;
-  template <bool AnyHit>
+  template <bool AnyHit, bool Watertight>
   bool traverse(Ray& ray, Hit* hit, TraversalStats* stats) const;
 
   BinaryTree tree_;

@@ -43,12 +43,17 @@ inline simd::vfloat<4> pad_down(simd::vfloat<4> t) {
 }
 
 /// Clips the ray interval [tn, tf] to four intervals [lo_c, hi_c] on axis a
-/// at once; returns the lanes whose clipped interval is not empty.
+/// at once; returns the lanes whose clipped interval is not empty. Watertight:
+/// entry planes from r.org_near, exit planes from r.org_far (else both r.org,
+/// which they equal, in one register).
+template <bool Watertight>
 inline unsigned clip_four(simd::vfloat<4> lo, simd::vfloat<4> hi, const RayPrecomp& r, int a, float tn, float tf,
                           simd::vfloat<4>& tn_out, simd::vfloat<4>& tf_out) {
   using F = simd::vfloat<4>;
   const bool negative = r.sign[a] != 0;
-  const F on = F::broadcast(r.org_near[a]), of = F::broadcast(r.org_far[a]), iv = F::broadcast(r.inv_dir[a]);
+  const F iv = F::broadcast(r.inv_dir[a]);
+  const F on = F::broadcast(Watertight ? r.org_near[a] : r.org[a]);
+  const F of = Watertight ? F::broadcast(r.org_far[a]) : on;
   const F t_enter = ((negative ? hi : lo) - on) * iv, t_exit = ((negative ? lo : hi) - of) * iv;
   // max(x, bound) with x first: a NaN x (origin in the plane) keeps the bound.
   tn_out = simd::max(pad_down(t_enter), F::broadcast(tn));

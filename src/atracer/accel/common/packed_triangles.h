@@ -1,14 +1,18 @@
 #pragma once
-/// \file Leaf triangles stored for SIMD: packs of W triangles in SoA (the
-/// three corners, exactly as the scene has them, so that a vertex shared by
-/// two triangles is the same float in both: the watertight test needs that),
-/// tested W at a time with Moeller-Trumbore or the watertight test. Each leaf
-/// owns whole packs; unused lanes hold NaN corners, which both tests reject.
+/// \file Leaf triangles stored for SIMD: packs of W triangles in SoA, tested
+/// W at a time with Moeller-Trumbore or the watertight test. For
+/// Moeller-Trumbore a pack holds vertex 0 and both edges (the test's own
+/// inputs); for the watertight test the three corners exactly as the scene has
+/// them, so that a vertex shared by two triangles is the same float in both
+/// (p0 + (p1 - p0) need not be p1). The structure picks the layout with its
+/// mode (clear(corners)). Each leaf owns whole packs; unused lanes hold NaN,
+/// which both tests reject.
 /// The arithmetic repeats intersect_triangle() and
 /// intersect_triangle_watertight() operation for operation, so a lane's t is
 /// bit-identical to the scalar tests'.
 #include <cstdint>
 #include <limits>
+#include <type_traits>
 #include <vector>
 
 #include "atracer/core/triangle.h"
@@ -20,41 +24,49 @@ namespace atracer {
 
 template <int W>
 struct alignas(64) TriPack {
-  float p[3][3][W];  ///< p[corner][axis][lane]
+  float p[3][3][W];  ///< p[k][axis][lane]: p0, e1, e2 (Moeller-Trumbore) or p0, p1, p2 (watertight)
   std::uint32_t id[W];
 };
 
-/// A ray broadcast to W lanes, with the watertight test's shear when the
-/// structure traces watertight.
+/// A ray broadcast to W lanes: what the Moeller-Trumbore pack test reads.
 template <int W>
 struct RayLanes {
+  static constexpr bool kWatertight = false;
   simd::vfloat<W> o[3], d[3];
-  bool watertight = false;
-  ShearedRay sheared;
-  simd::vfloat<W> sx, sy, sz;
-  explicit RayLanes(const Ray& r, bool watertight_test = false) : watertight(watertight_test) {
+  explicit RayLanes(const Ray& r) {
     for (int a = 0; a < 3; ++a) {
       o[a] = simd::vfloat<W>::broadcast(r.org[a]);
       d[a] = simd::vfloat<W>::broadcast(r.dir[a]);
     }
-    if (watertight) {
-      sheared = ShearedRay(r);
-      sx = simd::vfloat<W>::broadcast(sheared.sx);
-      sy = simd::vfloat<W>::broadcast(sheared.sy);
-      sz = simd::vfloat<W>::broadcast(sheared.sz);
-    }
   }
 };
 
-/// Lanes of `p` hit in (tmin, tmax); writes t, u, v for every lane.
+/// A ray broadcast to W lanes with the watertight test's shear. The leaf test
+/// is chosen by the lanes' type (overloads of pack_hits), so each mode is its
+/// own compiled traversal with no per-pack branch.
+template <int W>
+struct ShearedLanes : RayLanes<W> {
+  static constexpr bool kWatertight = true;
+  ShearedRay sheared;
+  simd::vfloat<W> sx, sy, sz;
+  explicit ShearedLanes(const Ray& r)
+      : RayLanes<W>(r), sheared(r), sx(simd::vfloat<W>::broadcast(sheared.sx)), sy(simd::vfloat<W>::broadcast(sheared.sy)),
+        sz(simd::vfloat<W>::broadcast(sheared.sz)) {}
+};
+
+/// The lanes of one mode: ShearedLanes for the watertight test, else RayLanes.
+template <int W, bool Watertight>
+using LanesFor = std::conditional_t<Watertight, ShearedLanes<W>, RayLanes<W>>;
+
+/// Lanes of `p` (edge layout) hit in (tmin, tmax); writes t, u, v for every lane.
 template <int W>
 inline simd::vmask<W> intersect_pack(const TriPack<W>& p, const RayLanes<W>& r, simd::vfloat<W> tmin,
                                      simd::vfloat<W> tmax, simd::vfloat<W>& t, simd::vfloat<W>& u,
                                      simd::vfloat<W>& v) {
   using F = simd::vfloat<W>;
   const F p0x = F::load(p.p[0][0]), p0y = F::load(p.p[0][1]), p0z = F::load(p.p[0][2]);
-  const F e1x = F::load(p.p[1][0]) - p0x, e1y = F::load(p.p[1][1]) - p0y, e1z = F::load(p.p[1][2]) - p0z;
-  const F e2x = F::load(p.p[2][0]) - p0x, e2y = F::load(p.p[2][1]) - p0y, e2z = F::load(p.p[2][2]) - p0z;
+  const F e1x = F::load(p.p[1][0]), e1y = F::load(p.p[1][1]), e1z = F::load(p.p[1][2]);
+  const F e2x = F::load(p.p[2][0]), e2y = F::load(p.p[2][1]), e2z = F::load(p.p[2][2]);
   const F pvx = r.d[1] * e2z - r.d[2] * e2y;
   const F pvy = r.d[2] * e2x - r.d[0] * e2z;
   const F pvz = r.d[0] * e2y - r.d[1] * e2x;
@@ -74,10 +86,10 @@ inline simd::vmask<W> intersect_pack(const TriPack<W>& p, const RayLanes<W>& r, 
   return ok & (t > tmin) & (t < tmax);
 }
 
-/// The watertight test on the lanes of `p` (intersect_triangle_watertight()
+/// The watertight test on the lanes of `p` (corner layout; intersect_triangle_watertight()
 /// operation for operation): lanes hit in (tmin, tmax); writes t, u, v.
 template <int W>
-inline simd::vmask<W> intersect_pack_watertight(const TriPack<W>& p, const RayLanes<W>& r, simd::vfloat<W> tmin,
+inline simd::vmask<W> intersect_pack_watertight(const TriPack<W>& p, const ShearedLanes<W>& r, simd::vfloat<W> tmin,
                                                 simd::vfloat<W> tmax, simd::vfloat<W>& t, simd::vfloat<W>& u,
                                                 simd::vfloat<W>& v) {
   using F = simd::vfloat<W>;
@@ -109,12 +121,16 @@ inline simd::vmask<W> intersect_pack_watertight(const TriPack<W>& p, const RayLa
   return ~(any_neg & any_pos) & ~(det == zero) & (t > tmin) & (t < tmax);
 }
 
-/// The test the lanes ask for.
+/// The test the lanes' type asks for.
 template <int W>
-inline simd::vmask<W> intersect_pack_any_mode(const TriPack<W>& p, const RayLanes<W>& r, simd::vfloat<W> tmin,
-                                              simd::vfloat<W> tmax, simd::vfloat<W>& t, simd::vfloat<W>& u,
-                                              simd::vfloat<W>& v) {
-  return r.watertight ? intersect_pack_watertight(p, r, tmin, tmax, t, u, v) : intersect_pack(p, r, tmin, tmax, t, u, v);
+inline simd::vmask<W> pack_hits(const TriPack<W>& p, const RayLanes<W>& r, simd::vfloat<W> tmin, simd::vfloat<W> tmax,
+                                simd::vfloat<W>& t, simd::vfloat<W>& u, simd::vfloat<W>& v) {
+  return intersect_pack(p, r, tmin, tmax, t, u, v);
+}
+template <int W>
+inline simd::vmask<W> pack_hits(const TriPack<W>& p, const ShearedLanes<W>& r, simd::vfloat<W> tmin, simd::vfloat<W> tmax,
+                                simd::vfloat<W>& t, simd::vfloat<W>& u, simd::vfloat<W>& v) {
+  return intersect_pack_watertight(p, r, tmin, tmax, t, u, v);
 }
 
 /// The triangles of every leaf of a structure, in packs of W.
@@ -123,7 +139,9 @@ class PackedTriangles {
  public:
   static constexpr int kWidth = W;
 
-  void clear() { packs_.clear(); }
+  /// Empties; `corners`: the watertight layout (corners), else Moeller-Trumbore's (edges).
+  void clear(bool corners = false) { packs_.clear(); corners_ = corners; }
+  bool corners() const { return corners_; }
   void reserve(std::size_t triangles, std::size_t leaves) { packs_.reserve(triangles / W + leaves + 1); }
   std::size_t pack_count() const { return packs_.size(); }
   static std::uint32_t packs_for(std::uint32_t triangles) { return (triangles + W - 1) / W; }
@@ -146,14 +164,16 @@ class PackedTriangles {
     return bounds;
   }
 
-  /// Closest hit among packs [first, first + n) in (ray.tmin, ray.tmax): shrinks ray.tmax.
-  bool intersect(std::uint32_t first, std::uint32_t n, const RayLanes<W>& lanes, Ray& ray, Hit& hit) const {
+  /// Closest hit among packs [first, first + n) in (ray.tmin, ray.tmax): shrinks
+  /// ray.tmax. Lanes must match the layout (ShearedLanes with corners()).
+  template <class Lanes>
+  bool intersect(std::uint32_t first, std::uint32_t n, const Lanes& lanes, Ray& ray, Hit& hit) const {
     using F = simd::vfloat<W>;
     bool found = false;
     const F tmin = F::broadcast(ray.tmin);
     for (std::uint32_t k = first; k < first + n; ++k) {
       F t, u, v;
-      const unsigned bits = intersect_pack_any_mode(packs_[k], lanes, tmin, F::broadcast(ray.tmax), t, u, v).bits();
+      const unsigned bits = pack_hits(packs_[k], lanes, tmin, F::broadcast(ray.tmax), t, u, v).bits();
       if (!bits) continue;
       int best = -1;
       for (unsigned b = bits; b; b &= b - 1) {
@@ -167,12 +187,13 @@ class PackedTriangles {
     return found;
   }
 
-  bool occluded(std::uint32_t first, std::uint32_t n, const RayLanes<W>& lanes, const Ray& ray) const {
+  template <class Lanes>
+  bool occluded(std::uint32_t first, std::uint32_t n, const Lanes& lanes, const Ray& ray) const {
     using F = simd::vfloat<W>;
     const F tmin = F::broadcast(ray.tmin), tmax = F::broadcast(ray.tmax);
     for (std::uint32_t k = first; k < first + n; ++k) {
       F t, u, v;
-      if (intersect_pack_any_mode(packs_[k], lanes, tmin, tmax, t, u, v).any()) return true;
+      if (pack_hits(packs_[k], lanes, tmin, tmax, t, u, v).any()) return true;
     }
     return false;
   }
@@ -194,15 +215,17 @@ class PackedTriangles {
       return BBox{};
     }
     const Triangle t = view.triangle(id);
+    const Vec3 q1 = corners_ ? t.p1 : t.p1 - t.p0, q2 = corners_ ? t.p2 : t.p2 - t.p0;
     for (int a = 0; a < 3; ++a) {
       p.p[0][a][l] = t.p0[a];
-      p.p[1][a][l] = t.p1[a];
-      p.p[2][a][l] = t.p2[a];
+      p.p[1][a][l] = q1[a];
+      p.p[2][a][l] = q2[a];
     }
     return conservative_bounds(t);
   }
 
   AlignedVector<TriPack<W>> packs_;
+  bool corners_ = false;
 };
 
 }  // namespace atracer

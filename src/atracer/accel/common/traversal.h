@@ -20,17 +20,18 @@ inline std::vector<PrimRef> make_prim_refs(const SceneView& scene) {
 
 /// A ray's box-test data; in watertight mode every plane is moved out by
 /// watertight_box_pad() of the structure's root box.
-inline RayPrecomp box_ray(const Ray& ray, bool watertight, const BBox& root) {
+template <bool Watertight>
+inline RayPrecomp box_ray(const Ray& ray, const BBox& root) {
   RayPrecomp rp(ray);
-  if (watertight) rp.widen(watertight_box_pad(root, ray.org));
+  if constexpr (Watertight) rp.widen(watertight_box_pad(root, ray.org));
   return rp;
 }
 
 /// Tests a leaf's packs. Any hit: returns true on the first hit. Closest hit:
 /// records a closer hit, sets `found` and tightens `t_cull`; returns false.
-template <bool AnyHit, int W>
+template <bool AnyHit, int W, class Lanes>
 inline bool test_leaf(const PackedTriangles<W>& tris, std::uint32_t first, std::uint32_t packs,
-                      const RayLanes<W>& lanes, Ray& ray, Hit* hit, bool& found, float& t_cull,
+                      const Lanes& lanes, Ray& ray, Hit* hit, bool& found, float& t_cull,
                       TraversalStats* stats) {
   ATRACER_COUNT(stats, tris_tested, packs * W);
   if constexpr (AnyHit) {
@@ -44,17 +45,21 @@ inline bool test_leaf(const PackedTriangles<W>& tris, std::uint32_t first, std::
   }
 }
 
-/// Accel whose closest- and any-hit queries are one traversal templated on
-/// AnyHit: Derived provides `template <bool AnyHit> bool traverse(Ray&, Hit*, TraversalStats*) const`.
+/// Accel whose closest- and any-hit queries, in either triangle-test mode, are
+/// one traversal templated on AnyHit and Watertight: Derived provides
+/// `template <bool AnyHit, bool Watertight> bool traverse(Ray&, Hit*, TraversalStats*) const`.
+/// The mode is picked once per query, so each is its own compiled loop.
 template <class Derived>
 class TraversalAccel : public Accel {
  public:
   bool intersect(Ray& ray, Hit& hit, TraversalStats* stats) const override {
-    return static_cast<const Derived*>(this)->template traverse<false>(ray, &hit, stats);
+    const Derived* d = static_cast<const Derived*>(this);
+    return watertight_ ? d->template traverse<false, true>(ray, &hit, stats) : d->template traverse<false, false>(ray, &hit, stats);
   }
   bool occluded(const Ray& ray, TraversalStats* stats) const override {
     Ray r = ray;
-    return static_cast<const Derived*>(this)->template traverse<true>(r, nullptr, stats);
+    const Derived* d = static_cast<const Derived*>(this);
+    return watertight_ ? d->template traverse<true, true>(r, nullptr, stats) : d->template traverse<true, false>(r, nullptr, stats);
   }
 };
 

@@ -27,7 +27,7 @@ void KdTree::build(const SceneView& scene, const BuildConfig& config) {
   config_ = config;
   const std::size_t n = scene.triangle_count();
   nodes_.clear();
-  tris_.clear();
+  tris_.clear(config.watertight);
   leaves_ = references_ = 0;
   depth_ = 0;
   box_ = BBox{};
@@ -118,12 +118,12 @@ void KdTree::build(const SceneView& scene, const BuildConfig& config) {
   ATRACER_CHECK(nodes_.size() < (1u << 30), "kd-tree too large for its node encoding");
 }
 
-template <bool AnyHit>
+template <bool AnyHit, bool Watertight>
 bool KdTree::traverse(Ray& ray, Hit* hit, TraversalStats* stats) const {
   ATRACER_COUNT(stats, rays, 1);
   if (nodes_.empty()) return false;
-  const RayPrecomp rp = box_ray(ray, watertight_, box_);
-  const RayLanes<kPackWidth> lanes(ray, watertight_);
+  const RayPrecomp rp = box_ray<Watertight>(ray, box_);
+  const LanesFor<kPackWidth, Watertight> lanes(ray);
   float t_cull = ray.tmax * kCullPad;
   float tn = ray.tmin, tf = t_cull;
   if (!clip_to_box(box_, rp, tn, tf)) return false;
@@ -137,17 +137,37 @@ bool KdTree::traverse(Ray& ray, Hit* hit, TraversalStats* stats) const {
     const KdNode& node = nodes_[current];
     if (!node.is_leaf()) {
       const int a = static_cast<int>(node.axis());
-      // The plane is the near child's exit and the far child's entry (near:
-      // below when moving up the axis). Measured from org_far and org_near, it
-      // lies pad further on for each side in watertight mode. A ray behind the
-      // plane gets a negative exit (near child skipped); a NaN distance (origin
-      // in the plane, ray parallel to it) keeps both bounds: both are visited.
       const float s = node.value;
       const std::uint32_t below = current + 1, above = node.index();
-      const bool up = rp.sign[a] == 0;
-      const std::uint32_t near_child = up ? below : above, far_child = up ? above : below;
-      const float t_exit = (s - rp.org_far[a]) * rp.inv_dir[a], t_enter = (s - rp.org_near[a]) * rp.inv_dir[a];
-      const float near_tf = min_bound(pad_up(t_exit), tf), far_tn = max_bound(pad_down(t_enter), tn);
+      std::uint32_t near_child, far_child;
+      float near_tf, far_tn;
+      if constexpr (!Watertight) {
+        // One split distance; the side of the origin is the near child.
+        const float o = rp.org[a];
+        if (o == s) {  // on the plane: either side may hold the next hit
+          stack[sp++] = {above, tn, tf};
+          current = below;
+          continue;
+        }
+        near_child = o < s ? below : above;
+        far_child = o < s ? above : below;
+        const float ts = (s - o) * rp.inv_dir[a];
+        if (!(ts > 0)) { current = near_child; continue; }  // moving away (or parallel): near side only
+        near_tf = std::min(pad_up(ts), tf);
+        far_tn = std::max(pad_down(ts), tn);
+      } else {
+        // The plane is the near child's exit and the far child's entry (near:
+        // below when moving up the axis), measured from org_far and org_near:
+        // pad further on for each side. A ray behind the plane gets a negative
+        // exit (near child skipped); a NaN distance (origin in the plane, ray
+        // parallel to it) keeps both bounds: both are visited.
+        const bool up = rp.sign[a] == 0;
+        near_child = up ? below : above;
+        far_child = up ? above : below;
+        const float t_exit = (s - rp.org_far[a]) * rp.inv_dir[a], t_enter = (s - rp.org_near[a]) * rp.inv_dir[a];
+        near_tf = min_bound(pad_up(t_exit), tf);
+        far_tn = max_bound(pad_down(t_enter), tn);
+      }
       const bool near_ok = tn <= near_tf, far_ok = far_tn <= tf;
       if (near_ok && far_ok) {
         stack[sp++] = {far_child, far_tn, tf};

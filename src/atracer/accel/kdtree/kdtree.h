@@ -50,7 +50,7 @@ class KdTree final : public TraversalAccel<KdTree> {
 
  private:
   friend class TraversalAccel<KdTree>;
-  template <bool AnyHit>
+  template <bool AnyHit, bool Watertight>
   bool traverse(Ray& ray, Hit* hit, TraversalStats* stats) const;
 
   AlignedVector<KdNode> nodes_;

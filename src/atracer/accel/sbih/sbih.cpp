@@ -15,7 +15,7 @@ void Sbih::build(const SceneView& scene, const BuildConfig& config) {
   FourWayTree tree;
   build_four_way_sah(refs, config, tree);
   nodes_.assign(tree.nodes.size(), SbihNode{});
-  tris_.clear();
+  tris_.clear(config.watertight);
   tris_.reserve(n, tree.leaves);
   leaves_ = tree.leaves;
   depth_ = tree.depth;
@@ -83,13 +83,13 @@ void Sbih::refit(const SceneView& scene) {
   box_ = ret;
 }
 
-template <bool AnyHit>
+template <bool AnyHit, bool Watertight>
 bool Sbih::traverse(Ray& ray, Hit* hit, TraversalStats* stats) const {
   using F = simd::vfloat<4>;
   ATRACER_COUNT(stats, rays, 1);
   if (nodes_.empty()) return false;
-  const RayPrecomp rp = box_ray(ray, watertight_, box_);
-  const RayLanes<kPackWidth> lanes(ray, watertight_);
+  const RayPrecomp rp = box_ray<Watertight>(ray, box_);
+  const LanesFor<kPackWidth, Watertight> lanes(ray);
   float t_cull = ray.tmax * kCullPad;
   float tn = ray.tmin, tf = t_cull;
   // The root's implied box is the scene box; every child interval clips further.
@@ -117,7 +117,7 @@ bool Sbih::traverse(Ray& ray, Hit* hit, TraversalStats* stats) const {
     hi.set(0, node.max[0]); hi.set(1, node.max[1]); hi.set(2, node.max[2]); hi.set(3, kInfinity);
     F ctn, ctf;
     const bool neg = rp.sign[a] != 0;
-    const unsigned hits = clip_four(lo, hi, rp, static_cast<int>(a), tn, tf, ctn, ctf);
+    const unsigned hits = clip_four<Watertight>(lo, hi, rp, static_cast<int>(a), tn, tf, ctn, ctf);
     // Front to back along the axis: push the far children first.
     for (int k = 0; k < 4; ++k) {
       const int c = neg ? k : 3 - k;

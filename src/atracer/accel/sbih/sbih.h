@@ -46,7 +46,7 @@ class Sbih final : public TraversalAccel<Sbih> {
 
  private:
   friend class TraversalAccel<Sbih>;
-  template <bool AnyHit>
+  template <bool AnyHit, bool Watertight>
   bool traverse(Ray& ray, Hit* hit, TraversalStats* stats) const;
 
   AlignedVector<SbihNode> nodes_;

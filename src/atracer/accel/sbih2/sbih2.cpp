@@ -15,7 +15,7 @@ void Sbih2::build(const SceneView& scene, const BuildConfig& config) {
   FourWayTree tree;
   build_four_way_sah(refs, config, tree);
   nodes_.clear();
-  tris_.clear();
+  tris_.clear(config.watertight);
   leaves_ = 0;
   depth_ = tree.depth;
   root_leaf_ = false;
@@ -118,13 +118,13 @@ void Sbih2::refit(const SceneView& scene) {
   box_ = ret;
 }
 
-template <bool AnyHit>
+template <bool AnyHit, bool Watertight>
 bool Sbih2::traverse(Ray& ray, Hit* hit, TraversalStats* stats) const {
   using F = simd::vfloat<4>;
   ATRACER_COUNT(stats, rays, 1);
   if (nodes_.empty()) return false;
-  const RayPrecomp rp = box_ray(ray, watertight_, box_);
-  const RayLanes<kPackWidth> lanes(ray, watertight_);
+  const RayPrecomp rp = box_ray<Watertight>(ray, box_);
+  const LanesFor<kPackWidth, Watertight> lanes(ray);
   float t_cull = ray.tmax * kCullPad;
   float tn = ray.tmin, tf = t_cull;
   if (!clip_to_box(box_, rp, tn, tf)) return false;
@@ -151,7 +151,7 @@ bool Sbih2::traverse(Ray& ray, Hit* hit, TraversalStats* stats) const {
     const std::uint32_t a = node.axis();
     const bool neg = rp.sign[a] != 0;
     F ctn, ctf;
-    const unsigned hits = clip_four(F::load(node.min), F::load(node.max), rp, static_cast<int>(a), tn, tf, ctn, ctf);
+    const unsigned hits = clip_four<Watertight>(F::load(node.min), F::load(node.max), rp, static_cast<int>(a), tn, tf, ctn, ctf);
     for (int k = 0; k < 4; ++k) {
       const int c = neg ? k : 3 - k;
       if (!(hits & (1u << c))) continue;

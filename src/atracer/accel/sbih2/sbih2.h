@@ -45,7 +45,7 @@ class Sbih2 final : public TraversalAccel<Sbih2> {
 
  private:
   friend class TraversalAccel<Sbih2>;
-  template <bool AnyHit>
+  template <bool AnyHit, bool Watertight>
   bool traverse(Ray& ray, Hit* hit, TraversalStats* stats) const;
 
   AlignedVector<Sbih2Node> nodes_;

@@ -40,7 +40,7 @@ void Sbvh::build(const SceneView& scene, const BuildConfig& config) {
   BinaryTree tree;
   build_binned_sah(refs, config, tree);
   nodes_.clear();
-  tris_.clear();
+  tris_.clear(config.watertight);
   leaves_ = 0;
   depth_ = 0;
   if (tree.nodes.empty()) return;
@@ -124,13 +124,13 @@ void Sbvh::refit(const SceneView& scene) {
   }
 }
 
-template <bool AnyHit>
+template <bool AnyHit, bool Watertight>
 bool Sbvh::traverse(Ray& ray, Hit* hit, TraversalStats* stats) const {
   using F = simd::vfloat<4>;
   ATRACER_COUNT(stats, rays, 1);
   if (nodes_.empty()) return false;
-  const RayPrecomp rp = box_ray(ray, watertight_, node_box(nodes_[0]));
-  const RayLanes<kPackWidth> lanes(ray, watertight_);
+  const RayPrecomp rp = box_ray<Watertight>(ray, node_box(nodes_[0]));
+  const LanesFor<kPackWidth, Watertight> lanes(ray);
   const F org_near[3] = {F::broadcast(rp.org_near.x), F::broadcast(rp.org_near.y), F::broadcast(rp.org_near.z)};
   const F org_far[3] = {F::broadcast(rp.org_far.x), F::broadcast(rp.org_far.y), F::broadcast(rp.org_far.z)};
   const F inv[3] = {F::broadcast(rp.inv_dir.x), F::broadcast(rp.inv_dir.y), F::broadcast(rp.inv_dir.z)};

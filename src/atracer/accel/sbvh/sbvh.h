@@ -44,7 +44,7 @@ class Sbvh final : public TraversalAccel<Sbvh> {
 
  private:
   friend class TraversalAccel<Sbvh>;
-  template <bool AnyHit>
+  template <bool AnyHit, bool Watertight>
   bool traverse(Ray& ray, Hit* hit, TraversalStats* stats) const;
 
   AlignedVector<QbvhNode> nodes_;
