@@ -348,6 +348,12 @@ xs 1 1 1  0 0 1 0  10 0 0
   const FrameData f(half, 1);
   EXPECT_TRUE(near3(f.view().positions[half.indices[1]], {1, 0, 1}));
   EXPECT_TRUE(near3(f.view().normals[f.view().normal_indices[1]], {h, 0, h}));
+  // Keys 6e38 apart: the lerp is done in double (b - a overflows float). Half way: x = 1.
+  const Scene wide = load_aff(aff(dir, "tpaw.aff", "a 0 1 3\ntpa 2\n0\n-3e38 0 0 0 0 1\n1 0 0 0 0 1\n0 1 0 0 0 1\n1\n3e38 2 0 0 0 1\n3 0 0 0 0 1\n2 1 0 0 0 1\n"));
+  const FrameData fw(wide, 1);
+  const std::vector<Vec3> pw(fw.view().positions.begin(), fw.view().positions.end());
+  EXPECT_TRUE(near3(pw[wide.indices[1]], {2, 0, 0})) << str(pw[wide.indices[1]]);
+  EXPECT_TRUE(near3(pw[wide.indices[2]], {1, 1, 0})) << str(pw[wide.indices[2]]);
   // One key: a static triangle.
   const Scene one = load_aff(aff(dir, "tpa1.aff", "a 0 1 2\ntpa 1\n5\n0 0 0 0 0 1\n1 0 0 0 0 1\n0 1 0 0 0 1\n"));
   EXPECT_TRUE(near3(FrameData(one, 1).view().positions[one.indices[1]], {1, 0, 0}));
@@ -489,6 +495,11 @@ TEST(BadAff, EveryMalformedConstructNamesFileAndLine) {
   expect_error([&] { load_aff(aff(dir, "s0.aff", "s 0 0 0 0\n")); }, {"s0.aff:1:", "radius must not be 0"});
   expect_error([&] { load_aff(aff(dir, "cmix.aff", "c 0 0 0 -1 0 1 0 1\n")); }, {"cmix.aff:1:", "same sign"});
   expect_error([&] { load_aff(aff(dir, "tp.aff", "tp 1\n")); }, {"tp.aff:1:", "unknown keyword 'tp'"});
+  // Found by a hostile review: a long axis is not "coincident", huge tessellated
+  // surfaces are named with their line.
+  expect_error([&] { load_aff(aff(dir, "clong.aff", "c 0 0 0 1 0 1e30 0 1\n")); }, {"clong.aff:1:", "beyond +-1e18"});
+  expect_error([&] { load_aff(aff(dir, "cinf.aff", "c -3e38 0 0 1 3e38 0 0 1\n")); }, {"cinf.aff:1:", "longer than single precision"});
+  expect_error([&] { load_aff(aff(dir, "shuge.aff", "p 3 0 0 0 1 0 0 0 1 0\ns 0 0 0 1e30\n")); }, {"shuge.aff:2:", "beyond +-1e18"});
   expect_error([] { load_aff("/nonexistent/scene.aff"); }, {"/nonexistent/scene.aff", "no such file"});
 }
 

@@ -172,6 +172,24 @@ TEST(Normals, SmoothShadingChangesTheImageOfATessellatedSphere) {
   EXPECT_LT(variation(render_image(recomputed, "raycast")), 0.8 * variation(render_image(flat, "raycast")));
 }
 
+TEST(Normals, PathTracingAMaterialBrighterThanOneStaysFinite) {
+  // Found by a hostile review: an AFF `f` with Kd 1e20 made the path tracer's
+  // throughput overflow to inf and then NaN (black pixels, NaN in the EXR).
+  const std::string dir = temp_dir("normals_nan");
+  write_text(dir + "/n.aff", "v from 0 0 5 at 0 0 0 up 0 1 0 angle 45 hither 0.1 resolution 32 32\nl 2 2 5\n"
+                             "f 1e20 1e20 1e20 0.5 0.5 10 0 1\ns 0 0 0 1\np 4 -3 -3 -2 3 -3 -2 3 3 -2 -3 3 -2\n");
+  const Scene s = load_aff(dir + "/n.aff");
+  const FrameData f(s, 0);
+  auto accel = make_accel("bvh");
+  build_structure(*accel, f.view(), {});
+  const RenderContext ctx(*accel, s, f.view(), s.camera);
+  RenderSettings rs;
+  rs.width = rs.height = 32;
+  rs.spp = 4;
+  const RenderResult r = render(ctx, *make_integrator("path"), rs);
+  for (const Vec3& c : r.linear) ASSERT_TRUE(is_finite(c));
+}
+
 TEST(Normals, RealScenesWithNormals) {
   ATRACER_REQUIRE_SHARED_SCENES();
   const Scene horse = load_ply(shared_scenes() + "/horse-cyberware/horse.ply");

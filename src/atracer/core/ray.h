@@ -68,23 +68,18 @@ struct RayPrecomp {
       sign[a] = std::signbit(r.dir[a]) ? 1 : 0;
     }
   }
-  /// Moves every box plane pad outwards for this ray (pad > 0; 0 leaves it exact).
+  /// Moves every box plane at least pad outwards for this ray (pad > 0; 0 leaves it exact).
   void widen(float pad) {
     if (!(pad > 0.0f)) return;
     for (int a = 0; a < 3; ++a) {
-      // Entry planes: lo - pad (sign 0) or hi + pad (sign 1), i.e. measured from org +- pad.
-      const float up = outward(org[a], pad, 1.0f), down = outward(org[a], pad, -1.0f);
+      // Entry planes: lo - pad (sign 0) or hi + pad (sign 1), i.e. measured from
+      // org +- pad. |o| 2^-23 is at least one ulp of o, so the rounded sum
+      // o +- q still lies at least pad (and half an ulp) away from o.
+      const float q = pad + std::fabs(org[a]) * 0x1p-23f;
+      const float up = org[a] + q, down = org[a] - q;
       org_near[a] = sign[a] ? down : up;
       org_far[a] = sign[a] ? up : down;
     }
-  }
-
- private:
-  /// o + s * pad rounded away from o by at least one ulp.
-  static float outward(float o, float pad, float s) {
-    float x = o + s * pad;
-    if (x == o || (x - o) * s < pad) x = std::nextafter(x, s * std::numeric_limits<float>::infinity());
-    return x;
   }
 };
 

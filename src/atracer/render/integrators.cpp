@@ -158,7 +158,10 @@ Vec3 PathIntegrator::radiance(const RenderContext& ctx, Ray ray, Rng& rng, Trave
     const SurfaceHit s = surface(ctx, ray, hit);
     L += throughput * s.material->emission;
     if (bounce >= settings_.max_depth) break;
-    const Vec3 f = s.albedo * (1.0f / kPi);  // Lambert BRDF
+    // A diffuse reflectance above 1 would create energy (an AFF `f` with Kd 1e20
+    // overflowed the throughput to inf and then NaN): clamped to [0, 1] here.
+    const Vec3 albedo = min(max(s.albedo, Vec3{0, 0, 0}), Vec3{1, 1, 1});
+    const Vec3 f = albedo * (1.0f / kPi);  // Lambert BRDF
     // Next-event estimation: the point light (radiant intensity, 1/d^2 when it has falloff) ...
     if (scene.has_light && scene.light.intensity > 0) {
       const Vec3 to_light = scene.light.position - s.p;
@@ -177,7 +180,7 @@ Vec3 PathIntegrator::radiance(const RenderContext& ctx, Ray ray, Rng& rng, Trave
       if (cos_x > 0 && area > 0 && visible(ctx, s.p, s.ng, q, stats)) L += throughput * f * a.radiance * (cos_x * cos_y * area / d2);
     }
     // Bounce: cosine sampling makes f cos / pdf = albedo.
-    throughput = throughput * s.albedo;
+    throughput = throughput * albedo;
     if (bounce >= 3) {
       const float keep = std::min(0.95f, max_component(throughput));
       if (!(rng.uniform() < keep)) break;

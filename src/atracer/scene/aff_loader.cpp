@@ -151,6 +151,12 @@ Vec3 transform_normal(const Affine& m, Vec3 n) {
   return cross(c1, c2) * n.x + cross(c2, c0) * n.y + cross(c0, c1) * n.z;
 }
 
+Vec3 lerp(Vec3 a, Vec3 b, float s) {
+  const double t = s;
+  auto mix = [t](float x, float y) { return static_cast<float>((1.0 - t) * static_cast<double>(x) + t * static_cast<double>(y)); };
+  return {mix(a.x, b.x), mix(a.y, b.y), mix(a.z, b.z)};
+}
+
 /// A `tpa` triangle: per-key positions and normals of its three vertices.
 struct AnimatedTriangle {
   int node = 0;                  ///< The transform it sits in.
@@ -174,9 +180,9 @@ struct AnimatedTriangle {
     for (std::size_t v = 0; v < 3; ++v) {
       p[v] = pos[3 * k + v];
       n[v] = nrm[3 * k + v];
-      if (s > 0.0f) {
-        p[v] = p[v] + (pos[3 * (k + 1) + v] - p[v]) * s;
-        n[v] = n[v] + (nrm[3 * (k + 1) + v] - n[v]) * s;
+      if (s > 0.0f) {  // (1 - s) a + s b in double: b - a of keys near +-3e38 overflows float
+        p[v] = lerp(p[v], pos[3 * (k + 1) + v], s);
+        n[v] = lerp(n[v], nrm[3 * (k + 1) + v], s);
       }
     }
   }
@@ -519,6 +525,10 @@ class AffParser {
       require_memory(scene_memory_estimate(object_.size() + vertices.size(), total, 1),
                      "the tessellated scene (" + std::to_string(total) + " triangles so far)", lex.path() + ":" + std::to_string(lex.line()));
     }
+    for (const Vec3& p : vertices)  // named here, with the line, rather than when the frame is checked
+      if (!is_finite(p) || std::fabs(p.x) > kMaxVertexCoordinate || std::fabs(p.y) > kMaxVertexCoordinate ||
+          std::fabs(p.z) > kMaxVertexCoordinate)
+        lex.fail("the tessellated surface reaches beyond +-1e18, where single-precision ray tracing overflows");
     const std::uint32_t base = add_vertices(vertices), nbase = add_normals(normals);
     for (std::size_t t = 0; t < tris.size(); t += 3) {
       const std::uint32_t a = tris[t], b = tris[t + 1], c = tris[t + 2];
@@ -579,9 +589,12 @@ class AffParser {
     }
     if (rb == 0 && ra == 0) lex.fail("a cone needs a radius that is not 0");
     const Vec3 axis = a - b;
-    const float h = length(axis);
-    if (!(h > 0) || !std::isfinite(h)) lex.fail("the cone's base and apex coincide");
-    const Vec3 w = axis / h;
+    if (!is_finite(axis)) lex.fail("the cone's axis from base to apex is longer than single precision holds");
+    const double ax = axis.x, ay = axis.y, az = axis.z;
+    const double hd = std::sqrt(ax * ax + ay * ay + az * az);  // in double: the square of 1e20 overflows float
+    if (!(hd > 0)) lex.fail("the cone's base and apex coincide");
+    const float h = static_cast<float>(hd);
+    const Vec3 w = normalize(axis / std::max({std::fabs(axis.x), std::fabs(axis.y), std::fabs(axis.z)}));
     const Vec3 u = normalize(cross(w, std::fabs(w.x) < 0.9f ? Vec3{1, 0, 0} : Vec3{0, 1, 0})), vv = cross(w, u);
     const unsigned segs = options_.tessellation;
     constexpr float kPi = 3.14159265358979f;
@@ -589,7 +602,9 @@ class AffParser {
     for (unsigned j = 0; j < segs; ++j) {
       const float phi = 2 * kPi * static_cast<float>(j) / static_cast<float>(segs);
       const Vec3 radial = u * std::cos(phi) + vv * std::sin(phi);
-      const Vec3 normal = normalize(radial * h + w * (rb - ra)) * side;
+      // radial h + w (rb - ra), scaled by 1 / max(h, |rb - ra|) before normalising (no overflow).
+      const float scale = 1.0f / std::max(h, std::fabs(rb - ra));
+      const Vec3 normal = normalize(radial * (h * scale) + w * ((rb - ra) * scale)) * side;
       v.push_back(b + radial * rb); n.push_back(normal);
       v.push_back(a + radial * ra); n.push_back(normal);
     }
