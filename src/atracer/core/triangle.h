@@ -102,7 +102,8 @@ inline void watertight_edges(float ax, float ay, float bx, float by, float cx, f
   e1 = ax * cy - ay * cx;
   e2 = bx * ay - by * ax;
   if (e0 == 0.0f || e1 == 0.0f || e2 == 0.0f) {
-    const double dax = ax, day = ay, dbx = bx, dby = by, dcx = cx, dcy = cy;
+    const auto dax = static_cast<double>(ax), day = static_cast<double>(ay), dbx = static_cast<double>(bx);
+    const auto dby = static_cast<double>(by), dcx = static_cast<double>(cx), dcy = static_cast<double>(cy);
     e0 = static_cast<float>(dcx * dby - dcy * dbx);
     e1 = static_cast<float>(dax * dcy - day * dcx);
     e2 = static_cast<float>(dbx * day - dby * dax);
