@@ -45,12 +45,13 @@ struct RayLanes {
 /// is chosen by the lanes' type (overloads of pack_hits), so each mode is its
 /// own compiled traversal with no per-pack branch.
 template <int W>
-struct ShearedLanes : RayLanes<W> {
+struct ShearedLanes {
   static constexpr bool kWatertight = true;
+  RayLanes<W> ray;
   ShearedRay sheared;
   simd::vfloat<W> sx, sy, sz;
   explicit ShearedLanes(const Ray& r)
-      : RayLanes<W>(r), sheared(r), sx(simd::vfloat<W>::broadcast(sheared.sx)), sy(simd::vfloat<W>::broadcast(sheared.sy)),
+      : ray(r), sheared(r), sx(simd::vfloat<W>::broadcast(sheared.sx)), sy(simd::vfloat<W>::broadcast(sheared.sy)),
         sz(simd::vfloat<W>::broadcast(sheared.sz)) {}
 };
 
@@ -94,7 +95,7 @@ inline simd::vmask<W> intersect_pack_watertight(const TriPack<W>& p, const Shear
                                                 simd::vfloat<W>& v) {
   using F = simd::vfloat<W>;
   const int kx = r.sheared.kx, ky = r.sheared.ky, kz = r.sheared.kz;
-  const F ox = r.o[kx], oy = r.o[ky], oz = r.o[kz];
+  const F ox = r.ray.o[kx], oy = r.ray.o[ky], oz = r.ray.o[kz];
   const F az = F::load(p.p[0][kz]) - oz, bz = F::load(p.p[1][kz]) - oz, cz = F::load(p.p[2][kz]) - oz;
   const F ax = (F::load(p.p[0][kx]) - ox) - r.sx * az, ay = (F::load(p.p[0][ky]) - oy) - r.sy * az;
   const F bx = (F::load(p.p[1][kx]) - ox) - r.sx * bz, by = (F::load(p.p[1][ky]) - oy) - r.sy * bz;
