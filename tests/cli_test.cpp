@@ -157,6 +157,12 @@ TEST(Binary, InfoDescribesSceneAndStructure) {
   ASSERT_EQ(r.code, 0) << r.output;
   EXPECT_NE(r.output.find("triangles 10000"), std::string::npos);
   EXPECT_NE(r.output.find("32-byte nodes"), std::string::npos);
+  EXPECT_NE(r.output.find("shading flat"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("triangle test Moeller-Trumbore"), std::string::npos) << r.output;
+  const RunResult w = run_atracer("info -scn random --watertight --smooth");
+  ASSERT_EQ(w.code, 0) << w.output;
+  EXPECT_NE(w.output.find("shading smooth (normals recomputed every frame)"), std::string::npos) << w.output;
+  EXPECT_NE(w.output.find("triangle test watertight"), std::string::npos) << w.output;
 }
 
 TEST(Binary, WooddollFromThePathWithAPattern) {

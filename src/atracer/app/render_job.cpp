@@ -150,7 +150,11 @@ void run_info(const Options& o, std::ostream& out) {
   const BBox b = frame.view().bounds();
   out << "scene " << scene.name << "\n  triangles " << scene.triangle_count() << "\n  vertices " << scene.vertex_count
       << "\n  frames " << scene.frame_count() << "\n  materials " << scene.materials.size() << "\n  bounds ["
-      << b.lo.x << " " << b.lo.y << " " << b.lo.z << "] - [" << b.hi.x << " " << b.hi.y << " " << b.hi.z << "]\n";
+      << b.lo.x << " " << b.lo.y << " " << b.lo.z << "] - [" << b.hi.x << " " << b.hi.y << " " << b.hi.z << "]\n"
+      << "  shading " << (!scene.normal_indices.empty() ? "smooth (the file's vertex normals)"
+                          : scene.smooth                ? "smooth (normals recomputed every frame)"
+                                                        : "flat")
+      << "\n  triangle test " << (o.build.watertight ? "watertight (Woop, Benthin, Wald)" : "Moeller-Trumbore") << "\n";
   auto accel = make_accel(o.structure);
   const Timer t;
   build_structure(*accel, frame.view(), o.build);
