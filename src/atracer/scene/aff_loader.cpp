@@ -391,6 +391,7 @@ class AffParser {
   }
 
   void view(Lexer& lex) {
+    const std::size_t line = lex.line();
     std::string t;
     while (lex.peek(t)) {
       if (t == "from") { lex.next(t); scene_.camera.eye = lex.vec3("the eye position"); }
@@ -402,6 +403,12 @@ class AffParser {
       else break;
     }
     scene_.has_camera = true;
+    // Checked here so that the message names the `v` statement's line.
+    try {
+      validate_camera(scene_.camera, "camera");
+    } catch (const Error& e) {
+      throw Error(lex.path(), line, e.what());
+    }
   }
 
   void add_material(const Material& m) {
