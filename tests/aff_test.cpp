@@ -495,6 +495,8 @@ TEST(BadAff, EveryMalformedConstructNamesFileAndLine) {
   expect_error([&] { load_aff(aff(dir, "s0.aff", "s 0 0 0 0\n")); }, {"s0.aff:1:", "radius must not be 0"});
   expect_error([&] { load_aff(aff(dir, "cmix.aff", "c 0 0 0 -1 0 1 0 1\n")); }, {"cmix.aff:1:", "same sign"});
   expect_error([&] { load_aff(aff(dir, "tp.aff", "tp 1\n")); }, {"tp.aff:1:", "unknown keyword 'tp'"});
+  expect_error([&] { load_aff(aff(dir, "big.aff", "p 3 1e39 0 0 1 0 0 0 1 0\n")); }, {"big.aff:1:", "'1e39' is beyond the single-precision range"});
+  expect_error([&] { load_aff(aff(dir, "inf.aff", "p 3 inf 0 0 1 0 0 0 1 0\n")); }, {"inf.aff:1:", "'inf' is not finite"});
   expect_error([&] { load_aff(aff(dir, "cam.aff", "p 3 0 0 0 1 0 0 0 1 0\nv\nfrom 1 1 1\nat 1 1 1\n")); },
                {"cam.aff:2:", "camera: the eye and the look-at point coincide"});
   // Found by a hostile review: a long axis is not "coincident", huge tessellated

@@ -81,7 +81,12 @@ class Lexer {
     char* end = nullptr;
     const float v = std::strtof(t.c_str(), &end);
     if (end == t.c_str() || *end != '\0') fail(std::string("expected ") + what + ", got " + quote_token(t));
-    if (!std::isfinite(v)) fail(std::string(what) + " " + quote_token(t) + " is not finite");
+    if (!std::isfinite(v)) {
+      // 1e39 is a finite number, just not a float: say which.
+      const double d = std::strtod(t.c_str(), nullptr);
+      if (std::isfinite(d)) fail(std::string(what) + " " + quote_token(t) + " is beyond the single-precision range (+-3.4e38)");
+      fail(std::string(what) + " " + quote_token(t) + " is not finite");
+    }
     return v;
   }
   Vec3 vec3(const char* what) { const float x = number(what), y = number(what), z = number(what); return {x, y, z}; }
