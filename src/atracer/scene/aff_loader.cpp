@@ -157,7 +157,7 @@ Vec3 transform_normal(const Affine& m, Vec3 n) {
 }
 
 Vec3 lerp(Vec3 a, Vec3 b, float s) {
-  const double t = s;
+  const auto t = static_cast<double>(s);
   auto mix = [t](float x, float y) { return static_cast<float>((1.0 - t) * static_cast<double>(x) + t * static_cast<double>(y)); };
   return {mix(a.x, b.x), mix(a.y, b.y), mix(a.z, b.z)};
 }
@@ -602,7 +602,7 @@ class AffParser {
     if (rb == 0 && ra == 0) lex.fail("a cone needs a radius that is not 0");
     const Vec3 axis = a - b;
     if (!is_finite(axis)) lex.fail("the cone's axis from base to apex is longer than single precision holds");
-    const double ax = axis.x, ay = axis.y, az = axis.z;
+    const auto ax = static_cast<double>(axis.x), ay = static_cast<double>(axis.y), az = static_cast<double>(axis.z);
     const double hd = std::sqrt(ax * ax + ay * ay + az * az);  // in double: the square of 1e20 overflows float
     if (!(hd > 0)) lex.fail("the cone's base and apex coincide");
     const float h = static_cast<float>(hd);
