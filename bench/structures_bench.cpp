@@ -18,23 +18,13 @@
 #include "atracer/scene/catalog.h"
 #include "atracer/util/parallel.h"
 #include "atracer/util/timer.h"
+#include "bench_util.h"
 
 using namespace atracer;
+using bench::median;
+using bench::split;
 
 namespace {
-
-std::vector<std::string> split(const std::string& s) {
-  std::vector<std::string> out;
-  std::stringstream ss(s);
-  for (std::string w; std::getline(ss, w, ',');)
-    if (!w.empty()) out.push_back(w);
-  return out;
-}
-
-double median(std::vector<double> v) {
-  std::sort(v.begin(), v.end());
-  return v.empty() ? 0 : (v.size() % 2 ? v[v.size() / 2] : 0.5 * (v[v.size() / 2 - 1] + v[v.size() / 2]));
-}
 
 /// Times fn `reps` times after one warm-up; returns the median ms and writes the spread (max - min).
 template <class Fn>
@@ -98,31 +88,8 @@ int main(int argc, char** argv) {
     }
     const FrameData f0(scene, 0), f1(scene, std::min<std::size_t>(1, scene.frame_count() - 1));
     const SceneView view = f0.view();
-    const PinholeCamera cam(scene.camera, res, res);
-    std::vector<Ray> primary(static_cast<std::size_t>(res) * res);
-    for (unsigned y = 0; y < res; ++y)
-      for (unsigned x = 0; x < res; ++x)
-        primary[static_cast<std::size_t>(y) * res + x] = cam.ray(static_cast<float>(x) + 0.5f, static_cast<float>(y) + 0.5f);
-    // Shadow rays from brute-force-free hit points: use the first structure's hits via BVH.
-    std::vector<Ray> shadow;
-    {
-      auto bvh = make_accel("bvh");
-      bvh->build(view, BuildConfig{});
-      const RenderContext ctx(*bvh, scene, view, scene.camera);
-      for (const Ray& r0 : primary) {
-        Ray r = r0;
-        Hit h;
-        if (!bvh->intersect(r, h)) continue;
-        Vec3 n = geometric_normal(view, h.prim);
-        if (dot(n, r.dir) > 0) n = -n;
-        Ray s;
-        s.org = r.org + r.dir * h.t + n * ctx.epsilon;
-        s.dir = scene.light.position - s.org;
-        s.tmin = 0;
-        s.tmax = 1;
-        shadow.push_back(s);
-      }
-    }
+    const std::vector<Ray> primary = bench::primary_rays(scene, res);
+    const std::vector<Ray> shadow = bench::shadow_rays(scene, view, primary);
     std::fprintf(stderr, "%s: %zu triangles, %zu primary rays, %zu shadow rays\n", scene_name.c_str(),
                  scene.triangle_count(), primary.size(), shadow.size());
     for (const auto& name : structures) {

@@ -25,6 +25,8 @@ struct Fixture {
   }
 };
 
+/// The scalar test on 16 triangles: Moeller-Trumbore or (Watertight) the watertight test.
+template <bool Watertight>
 void BM_Scalar16(benchmark::State& state) {
   const Fixture f;
   const SceneView v = f.frame.view();
@@ -33,30 +35,13 @@ void BM_Scalar16(benchmark::State& state) {
   std::size_t k = 0, hits = 0;
   for (auto _ : state) {  // NOLINT(clang-analyzer-deadcode.DeadStores): Google Benchmark's loop idiom
     const Ray& r = f.rays[k++ & 1023];
+    const ShearedRay s = Watertight ? ShearedRay(r) : ShearedRay();
     float best = r.tmax;
     for (const Triangle& t : tris) {
       float th, u, w;
-      if (intersect_triangle(r.org, r.dir, r.tmin, best, t.p0, t.p1, t.p2, th, u, w)) { best = th; ++hits; }
-    }
-    benchmark::DoNotOptimize(best);
-  }
-  state.SetItemsProcessed(static_cast<std::int64_t>(state.iterations()) * 16);
-  benchmark::DoNotOptimize(hits);
-}
-
-void BM_ScalarWatertight16(benchmark::State& state) {
-  const Fixture f;
-  const SceneView v = f.frame.view();
-  std::vector<Triangle> tris;
-  for (std::size_t i = 0; i < 16; ++i) tris.push_back(v.triangle(i));
-  std::size_t k = 0, hits = 0;
-  for (auto _ : state) {  // NOLINT(clang-analyzer-deadcode.DeadStores): Google Benchmark's loop idiom
-    const Ray& r = f.rays[k++ & 1023];
-    const ShearedRay s(r);
-    float best = r.tmax;
-    for (const Triangle& t : tris) {
-      float th, u, w;
-      if (intersect_triangle_watertight(s, r.tmin, best, t.p0, t.p1, t.p2, th, u, w)) { best = th; ++hits; }
+      const bool hit = Watertight ? intersect_triangle_watertight(s, r.tmin, best, t.p0, t.p1, t.p2, th, u, w)
+                                  : intersect_triangle(r.org, r.dir, r.tmin, best, t.p0, t.p1, t.p2, th, u, w);
+      if (hit) { best = th; ++hits; }
     }
     benchmark::DoNotOptimize(best);
   }
@@ -87,11 +72,11 @@ void BM_Packs16(benchmark::State& state) {
   benchmark::DoNotOptimize(hits);
 }
 
-BENCHMARK(BM_Scalar16);
+BENCHMARK(BM_Scalar16<false>);
 BENCHMARK(BM_Packs16<4>);
 BENCHMARK(BM_Packs16<8>);
 BENCHMARK(BM_Packs16<16>);
-BENCHMARK(BM_ScalarWatertight16);
+BENCHMARK(BM_Scalar16<true>);
 BENCHMARK(BM_Packs16<4, ShearedLanes<4>>);
 BENCHMARK(BM_Packs16<8, ShearedLanes<8>>);
 

@@ -20,23 +20,13 @@
 #include "atracer/scene/catalog.h"
 #include "atracer/scene/procedural.h"
 #include "atracer/util/timer.h"
+#include "bench_util.h"
 
 using namespace atracer;
+using bench::median;
+using bench::split;
 
 namespace {
-
-std::vector<std::string> split(const std::string& s) {
-  std::vector<std::string> out;
-  std::stringstream ss(s);
-  for (std::string w; std::getline(ss, w, ',');)
-    if (!w.empty()) out.push_back(w);
-  return out;
-}
-
-double median(std::vector<double> v) {
-  std::sort(v.begin(), v.end());
-  return v.empty() ? 0 : (v.size() % 2 ? v[v.size() / 2] : 0.5 * (v[v.size() / 2 - 1] + v[v.size() / 2]));
-}
 
 template <class Fn>
 double ms(Fn&& fn) {
@@ -83,24 +73,8 @@ int main(int argc, char** argv) {
     }
     const FrameData frame(scene, 0);
     const SceneView view = frame.view();
-    const PinholeCamera cam(scene.camera, res, res);
-    std::vector<Ray> primary, shadow;
-    for (unsigned y = 0; y < res; ++y)
-      for (unsigned x = 0; x < res; ++x) primary.push_back(cam.ray(static_cast<float>(x) + 0.5f, static_cast<float>(y) + 0.5f));
-    {
-      auto bvh = make_accel("bvh");
-      build_structure(*bvh, view, {});
-      const RenderContext ctx(*bvh, scene, view, scene.camera);
-      for (const Ray& r0 : primary) {
-        Ray r = r0;
-        Hit h;
-        if (!bvh->intersect(r, h)) continue;
-        Vec3 n = geometric_normal(view, h.prim);
-        if (dot(n, r.dir) > 0) n = -n;
-        const Vec3 o = r.org + r.dir * h.t + n * ctx.epsilon;
-        shadow.push_back({o, 0.0f, scene.light.position - o, 1.0f});
-      }
-    }
+    const std::vector<Ray> primary = bench::primary_rays(scene, res);
+    const std::vector<Ray> shadow = bench::shadow_rays(scene, view, primary);
     for (const auto& name : structures) {
       auto mt = make_accel(name), wt = make_accel(name);
       BuildConfig c;

@@ -1,0 +1,57 @@
+#pragma once
+// Pieces the stand-alone benchmark programs share: option lists, medians,
+// and the ray sets they time (camera rays, and shadow rays from their hits).
+#include <algorithm>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "atracer/accel/accel.h"
+#include "atracer/render/renderer.h"
+
+namespace atracer::bench {
+
+/// "a,b,c" -> {"a", "b", "c"} (empty items dropped).
+inline std::vector<std::string> split(const std::string& s) {
+  std::vector<std::string> out;
+  std::stringstream ss(s);
+  for (std::string w; std::getline(ss, w, ',');)
+    if (!w.empty()) out.push_back(w);
+  return out;
+}
+
+inline double median(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  return v.empty() ? 0 : (v.size() % 2 ? v[v.size() / 2] : 0.5 * (v[v.size() / 2 - 1] + v[v.size() / 2]));
+}
+
+/// One ray through each pixel centre of a res x res image from the scene's camera.
+inline std::vector<Ray> primary_rays(const Scene& scene, unsigned res) {
+  const PinholeCamera cam(scene.camera, res, res);
+  std::vector<Ray> rays(static_cast<std::size_t>(res) * res);
+  for (unsigned y = 0; y < res; ++y)
+    for (unsigned x = 0; x < res; ++x)
+      rays[static_cast<std::size_t>(y) * res + x] = cam.ray(static_cast<float>(x) + 0.5f, static_cast<float>(y) + 0.5f);
+  return rays;
+}
+
+/// A shadow ray (tmax 1) to the point light from every hit of `primary`, found
+/// with a BVH and offset along the facing geometric normal as the renderer does.
+inline std::vector<Ray> shadow_rays(const Scene& scene, const SceneView& view, const std::vector<Ray>& primary) {
+  auto bvh = make_accel("bvh");
+  build_structure(*bvh, view, {});
+  const RenderContext ctx(*bvh, scene, view, scene.camera);
+  std::vector<Ray> shadow;
+  for (const Ray& r0 : primary) {
+    Ray r = r0;
+    Hit h;
+    if (!bvh->intersect(r, h)) continue;
+    Vec3 n = geometric_normal(view, h.prim);
+    if (dot(n, r.dir) > 0) n = -n;
+    const Vec3 o = r.org + r.dir * h.t + n * ctx.epsilon;
+    shadow.push_back({o, 0.0f, scene.light.position - o, 1.0f});
+  }
+  return shadow;
+}
+
+}  // namespace atracer::bench
