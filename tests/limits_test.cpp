@@ -86,13 +86,7 @@ std::vector<std::string> structures_without_brute() {
   return names;
 }
 
-INSTANTIATE_TEST_SUITE_P(Builders, Pathological, ::testing::ValuesIn(structures_without_brute()),
-                         [](const ::testing::TestParamInfo<std::string>& p) {
-                           std::string s = p.param;
-                           for (char& c : s)
-                             if (c == '-') c = '_';
-                           return s;
-                         });
+INSTANTIATE_TEST_SUITE_P(Builders, Pathological, ::testing::ValuesIn(structures_without_brute()), structure_param_name);
 
 /// Sets $ATRACER_MEMORY_LIMIT for one scope.
 struct MemoryLimit {

@@ -129,6 +129,18 @@ TEST(Normals, CatalogSmoothKeyAndAnimationsRecompute) {
   EXPECT_TRUE(FrameData(moved, 2).has_normals());
 }
 
+/// Frame 0 of `s` rendered with a BVH from the scene's camera.
+RenderResult render_frame0(const Scene& s, const std::string& mode, unsigned side, unsigned spp = 1) {
+  const FrameData f(s, 0);
+  auto accel = make_accel("bvh");
+  build_structure(*accel, f.view(), {});
+  const RenderContext ctx(*accel, s, f.view(), s.camera);
+  RenderSettings rs;
+  rs.width = rs.height = side;
+  rs.spp = spp;
+  return render(ctx, *make_integrator(mode), rs);
+}
+
 /// Sum of squared differences between horizontally neighbouring pixels: the
 /// steps between flat facets make it large, smooth gradients small.
 double variation(const Image& im) {
@@ -152,15 +164,7 @@ TEST(Normals, SmoothShadingChangesTheImageOfATessellatedSphere) {
   Scene flat = smooth;
   flat.normal_indices.clear();
   ASSERT_FALSE(smooth.normal_indices.empty());
-  auto render_image = [](const Scene& s, const std::string& mode) {
-    const FrameData f(s, 0);
-    auto accel = make_accel("bvh");
-    build_structure(*accel, f.view(), {});
-    const RenderContext ctx(*accel, s, f.view(), s.camera);
-    RenderSettings rs;
-    rs.width = rs.height = 96;
-    return render(ctx, *make_integrator(mode), rs).image;
-  };
+  auto render_image = [](const Scene& s, const std::string& mode) { return render_frame0(s, mode, 96).image; };
   for (const std::string mode : {"raycast", "whitted", "path"}) {
     const Image a = render_image(smooth, mode), b = render_image(flat, mode);
     EXPECT_NE(a.rgb, b.rgb) << mode << ": vertex normals change the shading";
@@ -178,15 +182,7 @@ TEST(Normals, PathTracingAMaterialBrighterThanOneStaysFinite) {
   const std::string dir = temp_dir("normals_nan");
   write_text(dir + "/n.aff", "v from 0 0 5 at 0 0 0 up 0 1 0 angle 45 hither 0.1 resolution 32 32\nl 2 2 5\n"
                              "f 1e20 1e20 1e20 0.5 0.5 10 0 1\ns 0 0 0 1\np 4 -3 -3 -2 3 -3 -2 3 3 -2 -3 3 -2\n");
-  const Scene s = load_aff(dir + "/n.aff");
-  const FrameData f(s, 0);
-  auto accel = make_accel("bvh");
-  build_structure(*accel, f.view(), {});
-  const RenderContext ctx(*accel, s, f.view(), s.camera);
-  RenderSettings rs;
-  rs.width = rs.height = 32;
-  rs.spp = 4;
-  const RenderResult r = render(ctx, *make_integrator("path"), rs);
+  const RenderResult r = render_frame0(load_aff(dir + "/n.aff"), "path", 32, 4);
   for (const Vec3& c : r.linear) ASSERT_TRUE(is_finite(c));
 }
 

@@ -34,6 +34,14 @@ inline constexpr bool kSanitized = false;
 /// n, or n / divisor in a sanitizer build.
 inline std::size_t sanitized_scale(std::size_t n, std::size_t divisor = 10) { return kSanitized ? n / divisor : n; }
 
+/// A structure name as a GoogleTest parameter name ("embree-low" -> "embree_low").
+inline std::string structure_param_name(const ::testing::TestParamInfo<std::string>& p) {
+  std::string s = p.param;
+  for (char& c : s)
+    if (c == '-') c = '_';
+  return s;
+}
+
 inline std::string shared_scenes() { return ATRACER_SHARED_SCENES; }
 inline bool have_shared_scenes() { return std::filesystem::is_directory(shared_scenes()); }
 

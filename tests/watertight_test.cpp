@@ -155,13 +155,7 @@ TEST_P(WatertightStructures, AgreesWithBruteForceBitForBit) {
   EXPECT_LT(embree_misses, n / 150);
 }
 
-INSTANTIATE_TEST_SUITE_P(All, WatertightStructures, ::testing::ValuesIn(accel_names()),
-                         [](const ::testing::TestParamInfo<std::string>& p) {
-                           std::string n = p.param;
-                           for (char& c : n)
-                             if (c == '-') c = '_';
-                           return n;
-                         });
+INSTANTIATE_TEST_SUITE_P(All, WatertightStructures, ::testing::ValuesIn(accel_names()), test::structure_param_name);
 
 TEST(Watertight, SheetEdgeCasesOfTheTest) {
   // Two triangles sharing the edge x = 0 of the square [-1, 1]^2 at z = 0;
