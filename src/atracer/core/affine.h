@@ -18,6 +18,12 @@ struct Affine {
     return {m[0][0] * v.x + m[0][1] * v.y + m[0][2] * v.z, m[1][0] * v.x + m[1][1] * v.y + m[1][2] * v.z,
             m[2][0] * v.x + m[2][1] * v.y + m[2][2] * v.z};
   }
+  /// n transformed like the facet normal of triangles transformed by this:
+  /// by the cofactor matrix of the linear part, det(m) m^-T (not normalised).
+  Vec3 normal(Vec3 n) const {
+    const Vec3 c0{m[0][0], m[1][0], m[2][0]}, c1{m[0][1], m[1][1], m[2][1]}, c2{m[0][2], m[1][2], m[2][2]};
+    return cross(c1, c2) * n.x + cross(c2, c0) * n.y + cross(c0, c1) * n.z;
+  }
   /// this * o (apply o first).
   Affine operator*(const Affine& o) const {
     Affine r;

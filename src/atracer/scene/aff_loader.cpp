@@ -149,13 +149,6 @@ struct Node {
   std::vector<std::pair<std::uint32_t, std::uint32_t>> normal_ranges;  ///< Object-space normal ranges [b, e).
 };
 
-/// n transformed like the facet normal of triangles transformed by m: by the
-/// cofactor matrix of m's linear part (det(m) m^-T; FrameData normalises).
-Vec3 transform_normal(const Affine& m, Vec3 n) {
-  const Vec3 c0{m.m[0][0], m.m[1][0], m.m[2][0]}, c1{m.m[0][1], m.m[1][1], m.m[2][1]}, c2{m.m[0][2], m.m[1][2], m.m[2][2]};
-  return cross(c1, c2) * n.x + cross(c2, c0) * n.y + cross(c0, c1) * n.z;
-}
-
 Vec3 lerp(Vec3 a, Vec3 b, float s) {
   const auto t = static_cast<double>(s);
   auto mix = [t](float x, float y) { return static_cast<float>((1.0 - t) * static_cast<double>(x) + t * static_cast<double>(y)); };
@@ -221,11 +214,11 @@ class AffFrames final : public FrameSource {
     out.resize(object_normals_.size());
     for (std::size_t k = 0; k < nodes_.size(); ++k)
       for (const auto& [b, e] : nodes_[k].normal_ranges)
-        for (std::uint32_t v = b; v < e; ++v) out[v] = transform_normal(world[k], object_normals_[v]);
+        for (std::uint32_t v = b; v < e; ++v) out[v] = world[k].normal(object_normals_[v]);
     for (const AnimatedTriangle& a : animated_) {
       Vec3 p[3], n[3];
       a.at(t, p, n);
-      for (std::uint32_t v = 0; v < 3; ++v) out[a.normal + v] = transform_normal(world[static_cast<std::size_t>(a.node)], n[v]);
+      for (std::uint32_t v = 0; v < 3; ++v) out[a.normal + v] = world[static_cast<std::size_t>(a.node)].normal(n[v]);
     }
   }
 
@@ -433,27 +426,22 @@ class AffParser {
     current_ = saved;
   }
 
-  /// Appends vertices to the current node; returns the index of the first.
-  std::uint32_t add_vertices(const std::vector<Vec3>& v) {
-    const auto base = static_cast<std::uint32_t>(object_.size());
-    object_.insert(object_.end(), v.begin(), v.end());
-    auto& ranges = nodes_[static_cast<std::size_t>(current_)].ranges;
-    const auto end = static_cast<std::uint32_t>(object_.size());
-    if (!ranges.empty() && ranges.back().second == base) ranges.back().second = end;
-    else ranges.emplace_back(base, end);
+  /// Appends `items` to `store`, recording them in the current node's
+  /// `ranges` (merged with the last range when contiguous); returns the index
+  /// of the first.
+  std::uint32_t append_to_node(std::vector<Vec3>& store, std::vector<std::pair<std::uint32_t, std::uint32_t>> Node::*ranges,
+                               const std::vector<Vec3>& items) {
+    const auto base = static_cast<std::uint32_t>(store.size());
+    store.insert(store.end(), items.begin(), items.end());
+    auto& r = nodes_[static_cast<std::size_t>(current_)].*ranges;
+    const auto end = static_cast<std::uint32_t>(store.size());
+    if (!r.empty() && r.back().second == base) r.back().second = end;
+    else r.emplace_back(base, end);
     return base;
   }
-
-  /// Appends object-space normals to the current node; returns the index of the first.
-  std::uint32_t add_normals(const std::vector<Vec3>& n) {
-    const auto base = static_cast<std::uint32_t>(object_normals_.size());
-    object_normals_.insert(object_normals_.end(), n.begin(), n.end());
-    auto& ranges = nodes_[static_cast<std::size_t>(current_)].normal_ranges;
-    const auto end = static_cast<std::uint32_t>(object_normals_.size());
-    if (!ranges.empty() && ranges.back().second == base) ranges.back().second = end;
-    else ranges.emplace_back(base, end);
-    return base;
-  }
+  /// Object-space vertices (normals) of the current node; returns the index of the first.
+  std::uint32_t add_vertices(const std::vector<Vec3>& v) { return append_to_node(object_, &Node::ranges, v); }
+  std::uint32_t add_normals(const std::vector<Vec3>& n) { return append_to_node(object_normals_, &Node::normal_ranges, n); }
 
   void add_triangle(std::uint32_t a, std::uint32_t b, std::uint32_t c, std::uint32_t material, const std::uint32_t* uv,
                     const std::uint32_t* normals = nullptr) {

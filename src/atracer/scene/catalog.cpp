@@ -342,7 +342,9 @@ Scene load_scene_spec(const SceneSpec& s, const std::string& scene_root, const L
   } else {
     fs::path p(s.path);
     if (p.is_relative()) p = fs::path(scene_root) / p;
-    scene = load_scene_path(p.string(), options);
+    LoadOptions file_options = options;
+    file_options.smooth.reset();  // applied once below, for generated scenes too
+    scene = load_scene_path(p.string(), file_options);
   }
   apply_shading(scene, options);
   if (s.frames) scene = select_frames(std::move(scene), *s.frames);

@@ -190,6 +190,11 @@ Scene make_sphere(Vec3 centre, float radius, unsigned rings, const Material& mat
   return scene;
 }
 
+namespace {
+/// The closed cube's turn: 0.5 rad about the unit axis (1, 2, 3) / sqrt(14), so no face is axis-aligned.
+Affine cube_turn() { return Affine::rotate(normalize(Vec3{1, 2, 3}), 0.5f); }
+}  // namespace
+
 Scene make_closed_mesh(const std::string& kind, unsigned level) {
   if (level == 0 || level > 2048) throw Error("closed mesh: the level must be in [1, 2048], got " + std::to_string(level));
   std::vector<Vec3> pos;
@@ -237,8 +242,7 @@ Scene make_closed_mesh(const std::string& kind, unsigned level) {
   } else if (kind == "cube") {
     const unsigned n = level;
     std::map<std::array<unsigned, 3>, std::uint32_t> lattice;
-    // A rotation by 0.5 rad about the unit axis (1, 2, 3) / sqrt(14).
-    const Affine turn = Affine::rotate(normalize(Vec3{1, 2, 3}), 0.5f);
+    const Affine turn = cube_turn();
     auto vertex = [&](std::array<unsigned, 3> c) {
       const auto it = lattice.find(c);
       if (it != lattice.end()) return it->second;
@@ -284,7 +288,7 @@ std::vector<Ray> closed_mesh_probe_rays(const std::string& kind, const Scene& me
   std::set<std::pair<std::uint32_t, std::uint32_t>> edges;
   for (std::size_t t = 0; t < mesh.indices.size(); t += 3)
     for (int k = 0; k < 3; ++k) edges.insert(std::minmax(mesh.indices[t + static_cast<std::size_t>(k)], mesh.indices[t + static_cast<std::size_t>((k + 1) % 3)]));
-  const Affine turn = Affine::rotate(normalize(Vec3{1, 2, 3}), 0.5f);  // as make_closed_mesh's cube
+  const Affine turn = cube_turn();
   auto in_ball = [&](float r) {
     for (;;) {
       const Vec3 p{rng.uniform(-1, 1), rng.uniform(-1, 1), rng.uniform(-1, 1)};

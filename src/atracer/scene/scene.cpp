@@ -7,6 +7,14 @@
 
 namespace atracer {
 
+namespace {
+/// n / |n|, or (0, 0, 0) when n is zero or not finite (shading then uses the facet normal).
+Vec3 unit_or_zero(Vec3 n) {
+  const float l = length(n);
+  return l > 0 && std::isfinite(l) ? n / l : Vec3{0, 0, 0};
+}
+}  // namespace
+
 void Scene::validate() const {
   if (indices.empty()) throw Error(name, 0, "the scene has no triangles");
   if (indices.size() % 3 != 0) throw Error(name, 0, "index count is not a multiple of 3");
@@ -117,10 +125,7 @@ void FrameData::load(const Scene& scene, std::size_t frame) {
     if (normals_.size() != scene.frames->normal_count())
       throw Error(scene.name, 0, "frame " + std::to_string(frame) + " has " + std::to_string(normals_.size()) +
                                      " normals, expected " + std::to_string(scene.frames->normal_count()));
-    for (Vec3& n : normals_) {  // unit length; a zero or non-finite normal becomes 0 (facet normal)
-      const float l = length(n);
-      n = l > 0 && std::isfinite(l) ? n / l : Vec3{0, 0, 0};
-    }
+    for (Vec3& n : normals_) n = unit_or_zero(n);  // a zero or non-finite normal becomes 0 (facet normal)
     normal_indices_ = &scene.normal_indices;
   } else if (scene.smooth) {
     compute_vertex_normals(positions_, scene.indices, normals_);
@@ -137,10 +142,7 @@ void compute_vertex_normals(std::span<const Vec3> positions, std::span<const std
     if (!is_finite(n)) continue;
     for (std::size_t k = 0; k < 3; ++k) out[indices[t + k]] = out[indices[t + k]] + n;
   }
-  for (Vec3& n : out) {
-    const float l = length(n);
-    n = l > 0 && std::isfinite(l) ? n / l : Vec3{0, 0, 0};
-  }
+  for (Vec3& n : out) n = unit_or_zero(n);
 }
 
 Camera frame_box(const BBox& box, float fov_y) {

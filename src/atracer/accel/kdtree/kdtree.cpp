@@ -142,7 +142,8 @@ bool KdTree::traverse(Ray& ray, Hit* hit, TraversalStats* stats) const {
       std::uint32_t near_child, far_child;
       float near_tf, far_tn;
       if constexpr (!Watertight) {
-        // One split distance; the side of the origin is the near child.
+        // One split distance; the side of the origin is the near child. (The
+        // two-plane step below, used here too, cost the default mode 14%.)
         const float o = rp.org[a];
         if (o == s) {  // on the plane: either side may hold the next hit
           stack[sp++] = {above, tn, tf};

@@ -40,6 +40,7 @@ void Sbvh::build(const SceneView& scene, const BuildConfig& config) {
   BinaryTree tree;
   build_binned_sah(refs, config, tree);
   nodes_.clear();
+  root_box_ = BBox{};
   tris_.clear(config.watertight);
   leaves_ = 0;
   depth_ = 0;
@@ -104,6 +105,7 @@ void Sbvh::build(const SceneView& scene, const BuildConfig& config) {
     }
     nodes_[task.qnode] = q;
   }
+  root_box_ = node_box(nodes_[0]);
 }
 
 void Sbvh::refit(const SceneView& scene) {
@@ -122,6 +124,7 @@ void Sbvh::refit(const SceneView& scene) {
       else set_slot_box(q, c, node_box(nodes_[ch]));
     }
   }
+  root_box_ = node_box(nodes_[0]);
 }
 
 template <bool AnyHit, bool Watertight>
@@ -129,7 +132,7 @@ bool Sbvh::traverse(Ray& ray, Hit* hit, TraversalStats* stats) const {
   using F = simd::vfloat<4>;
   ATRACER_COUNT(stats, rays, 1);
   if (nodes_.empty()) return false;
-  const RayPrecomp rp = box_ray<Watertight>(ray, node_box(nodes_[0]));
+  const RayPrecomp rp = box_ray<Watertight>(ray, root_box_);
   const LanesFor<kPackWidth, Watertight> lanes(ray);
   const F org_near[3] = {F::broadcast(rp.org_near.x), F::broadcast(rp.org_near.y), F::broadcast(rp.org_near.z)};
   const F org_far[3] = {F::broadcast(rp.org_far.x), F::broadcast(rp.org_far.y), F::broadcast(rp.org_far.z)};

@@ -49,6 +49,7 @@ class Sbvh final : public TraversalAccel<Sbvh> {
 
   AlignedVector<QbvhNode> nodes_;
   PackedTriangles<kPackWidth> tris_;
+  BBox root_box_;  ///< The root node's box, kept for the watertight mode's per-ray padding.
   std::size_t leaves_ = 0;
   unsigned depth_ = 0;
 };
