@@ -18,6 +18,7 @@ add_library(atracer_lib STATIC
   atracer/scene/catalog.cpp
   ${CMAKE_CURRENT_BINARY_DIR}/builtin_catalog.cpp
   atracer/accel/accel.cpp
+  atracer/accel/serialize.cpp
   atracer/accel/brute/brute.cpp
   atracer/accel/bvh/binned_sah.cpp
   atracer/accel/bvh/bvh.cpp
@@ -57,6 +58,7 @@ else()
   message(STATUS "atracer: Embree 3 not found; the 'embree' structure is unavailable")
 endif()
 target_include_directories(atracer_lib PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_include_directories(atracer_lib SYSTEM PRIVATE ${XXHASH_INCLUDE_DIR})
 target_compile_definitions(atracer_lib PUBLIC ATRACER_STATS=$<BOOL:${ATRACER_STATS}>
   PRIVATE ATRACER_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 target_link_libraries(atracer_lib

@@ -72,6 +72,7 @@ int main(int argc, char** argv) {
     std::signal(SIGTERM, on_signal);
     if (o.command == "info") { run_info(o, std::cout); return done(); }
     if (o.command == "query") { run_query(o, std::cout); return done(); }
+    if (o.command == "build") { run_build(o, std::cerr); return 0; }
     const std::size_t frames = run_render(o, std::cerr, &g_stop);
     // Ctrl-C is how an endless loop ends; a finite animation cut short says so.
     if (g_stop.load() && !o.loop) {

@@ -13,6 +13,7 @@
 #ifdef ATRACER_HAVE_EMBREE
 #include "atracer/accel/embree/embree.h"
 #endif
+#include "atracer/util/blob.h"
 #include "atracer/util/error.h"
 #include "atracer/util/parse.h"
 
@@ -31,6 +32,15 @@ void Accel::intersect_batch(std::span<Ray> rays, std::span<Hit> hits, TraversalS
 
 void Accel::occluded_batch(std::span<const Ray> rays, std::span<std::uint8_t> out, TraversalStats* stats) const {
   for (std::size_t i = 0; i < rays.size(); ++i) out[i] = occluded(rays[i], stats) ? 1 : 0;
+}
+
+void Accel::save(BlobWriter&) const {
+  throw Error("structure '" + name() + "' cannot be saved" +
+              (name().rfind("embree", 0) == 0 ? std::string(" (Embree has no way to export its BVH; its issue #137)") : std::string()));
+}
+
+void Accel::load(BlobReader&, const BuildConfig&, std::uint32_t) {
+  throw Error("structure '" + name() + "' cannot be loaded from a file");
 }
 
 namespace {

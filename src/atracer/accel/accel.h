@@ -14,6 +14,9 @@
 
 namespace atracer {
 
+class BlobReader;
+class BlobWriter;
+
 /// Build parameters (thesis appendix A: -bn, -mlt). Every builder respects
 /// bins and max_leaf; the costs are the SAH's K_T and K_I.
 struct BuildConfig {
@@ -67,6 +70,16 @@ class Accel {
 
   /// Whether the last build asked for the watertight test (BuildConfig::watertight).
   bool watertight() const { return watertight_; }
+
+  /// Saved structures (accel/serialize.h writes the header around these).
+  /// Whether save() works: false for Embree, which cannot export its BVH.
+  virtual bool supports_save() const { return false; }
+  /// Appends everything traversal and refit read; throws Error when unsupported.
+  virtual void save(BlobWriter& out) const;
+  /// Restores what save() wrote for a scene of `triangles` triangles built
+  /// with `config`, checking every index and the tree's shape, so that a
+  /// corrupt file is an Error and never a bad read. Throws Error when unsupported.
+  virtual void load(BlobReader& in, const BuildConfig& config, std::uint32_t triangles);
 
   virtual MemoryStats memory() const = 0;
   virtual std::size_t node_count() const = 0;

@@ -50,6 +50,7 @@ const std::map<std::string, std::string>& aliases() {
       {"--list-scenes", "list-scenes"}, {"--list-structures", "list-structures"},
       {"--headless-loop", "headless-loop"}, {"--exr", "exr"},
       {"--rays", "rays"}, {"--hits", "hits"}, {"--binary", "binary"}, {"--any", "any"}, {"--watertight", "watertight"}, {"--smooth", "smooth"}, {"--flat", "flat"}, {"--tessellation", "tessellation"}, {"--frame", "frame"}, {"--view-script", "view-script"},
+      {"--structure-file", "structure-file"}, {"-o", "output"}, {"--output", "output"},
       {"--quiet", "quiet"}, {"-q", "quiet"}, {"--help", "help"}, {"-h", "help"}, {"--version", "version"},
   };
   return a;
@@ -66,7 +67,7 @@ Options parse_options(const std::vector<std::string>& args) {
   Options o;
   std::map<std::string, std::string> given;  // canonical key -> the spelling used
   std::size_t i = 0;
-  if (i < args.size() && (args[i] == "render" || args[i] == "info" || args[i] == "view" || args[i] == "query")) o.command = args[i++];
+  if (i < args.size() && (args[i] == "render" || args[i] == "info" || args[i] == "view" || args[i] == "query" || args[i] == "build")) o.command = args[i++];
   for (; i < args.size(); ++i) {
     std::string flag = args[i], inline_value;
     bool has_inline = false;
@@ -147,6 +148,8 @@ Options parse_options(const std::vector<std::string>& args) {
     else if (key == "view-script") o.view_script = v;
     else if (key == "rays") o.rays_file = non_empty_path(flag, v);
     else if (key == "hits") o.hits_file = non_empty_path(flag, v);
+    else if (key == "structure-file") o.structure_file = non_empty_path(flag, v);
+    else if (key == "output") o.output_file = non_empty_path(flag, v);
     else if (key == "frame") o.query_frame = parse_unsigned(flag, v, 0, 1u << 30);
     else if (key == "animate") {
       const auto c1 = v.find(':');
@@ -183,7 +186,20 @@ Options parse_options(const std::vector<std::string>& args) {
     for (const char* k : {"save", "out", "stats-file", "render", "spp", "max-depth", "ao-samples", "ao-distance", "exr", "loop",
                           "headless-loop", "res", "rebuild-every"})
       if (given.count(k)) throw UsageError("query: " + given[k] + " does not apply (query traces the rays of --rays)");
-  if (o.command != "query")
+  if (o.command == "build") {
+    for (const char* k : {"save", "out", "stats-file", "render", "spp", "max-depth", "ao-samples", "ao-distance", "exr", "loop",
+                          "headless-loop", "res", "rebuild-every", "rays", "hits", "binary", "any", "structure-file"})
+      if (given.count(k)) throw UsageError("build: " + given[k] + " does not apply (build writes one structure to -o FILE)");
+    if (o.output_file.empty()) throw UsageError("build needs -o FILE (where to write the structure)");
+  } else if (given.count("output")) {
+    throw UsageError(given["output"] + " belongs to 'atracer build'");
+  }
+  if (o.command != "query" && given.count("structure-file")) throw UsageError(given["structure-file"] + " belongs to 'atracer query'");
+  if (!o.structure_file.empty())
+    for (const char* k : {"bins", "max-leaf", "sah-kt", "sah-ki", "watertight", "structure"})
+      if (given.count(k))
+        throw UsageError("query: " + given[k] + " does not apply with --structure-file (the file holds the structure and its build settings)");
+  if (o.command != "query" && o.command != "build")
     for (const char* k : {"rays", "hits", "binary", "any", "frame"})
       if (given.count(k)) throw UsageError(given[k] + " belongs to 'atracer query'");
   return o;
@@ -193,7 +209,7 @@ std::string usage_text() {
   return R"(atracer: ray tracing of animated triangle scenes with the structures of
 "Data structures for ray tracing" (2009): BVH, SBVH, BIH, SBIH, SBIH2, kd-tree.
 
-usage: atracer [render|info|view|query] [options]
+usage: atracer [render|info|view|query|build] [options]
        atracer bench [--quick] [options]      (atracer bench --help)
        atracer report BENCH.json [-o REPORT.html]
 
@@ -201,7 +217,10 @@ usage: atracer [render|info|view|query] [options]
   info              load the scene, build the structure once and describe both
   query             read rays (--rays FILE [--binary]) and write one hit per ray
                     (--hits FILE, default stdout): "t prim u v" or "miss"; --any: 1/0;
-                    --frame N picks the frame; formats: README "atracer query"
+                    --frame N picks the frame; formats: README "atracer query";
+                    --structure-file FILE loads a saved structure instead of building
+  build             build the structure for one frame (--frame N, default 0) and save it:
+                    -o FILE (a versioned binary file; see README "Saved structures")
   view              the interactive viewer (same as -f): an SDL2 window playing the
                     animation in a loop; keys: Space pause, Right/Left step, Tab next
                     structure, M next render mode, arrows/A/D orbit, W/S or +/- zoom, Q quit

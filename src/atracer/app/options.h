@@ -20,7 +20,7 @@ class UsageError : public Error {
 };
 
 struct Options {
-  std::string command = "render";       ///< render | info | view | query | help | version
+  std::string command = "render";       ///< render | info | view | query | build | help | version
   std::string scene_name;               ///< -scn NAME (catalog); default "marbles".
   std::string scene_path;               ///< --scene PATH (file, directory, glob or pattern).
   std::string catalog_path;             ///< --catalog PATH; empty: the built-in catalog.
@@ -47,7 +47,9 @@ struct Options {
   std::string rays_file, hits_file;     ///< query: --rays FILE, --hits FILE (default: stdout).
   bool binary_rays = false;             ///< query: --binary (ray and hit files in the binary format).
   bool any_hit = false;                 ///< query: --any (occlusion only).
-  std::size_t query_frame = 0;          ///< query: --frame N.
+  std::size_t query_frame = 0;          ///< query and build: --frame N.
+  std::string structure_file;           ///< query: --structure-file FILE (load instead of building).
+  std::string output_file;              ///< build: -o FILE (the saved structure).
   bool list_scenes = false, list_structures = false;
 };
 

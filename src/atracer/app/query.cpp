@@ -9,7 +9,10 @@
 #include <ostream>
 #include <sstream>
 
+#include "atracer/accel/serialize.h"
 #include "atracer/app/render_job.h"
+#include "atracer/util/blob.h"
+#include "atracer/util/timer.h"
 #include "atracer/util/file_io.h"
 #include "atracer/util/parallel.h"
 
@@ -34,6 +37,14 @@ T get_le(const char* p) {
   T v;
   std::memcpy(&v, b, sizeof(T));
   return v;
+}
+
+/// The frame query and build use: --frame N, or the first of --frames A:B.
+std::size_t chosen_frame(const Options& o, const Scene& scene) {
+  const std::size_t frame = o.frames ? 0 : o.query_frame;
+  if (frame >= scene.frame_count())
+    throw Error(scene.name, 0, "frame " + std::to_string(frame) + " does not exist (the scene has " + std::to_string(scene.frame_count()) + ")");
+  return frame;
 }
 
 }  // namespace
@@ -105,13 +116,15 @@ std::size_t run_query(const Options& o, std::ostream& log) {
   const RayFormat format = o.binary_rays ? RayFormat::Binary : RayFormat::Text;
   std::vector<std::size_t> invalid;
   const std::vector<Ray> rays = read_rays(o.rays_file, format, invalid);
-  Scene scene = load_scene_for(o);
-  const std::size_t frame = o.frames ? 0 : o.query_frame;
-  if (frame >= scene.frame_count())
-    throw Error(scene.name, 0, "frame " + std::to_string(frame) + " does not exist (the scene has " + std::to_string(scene.frame_count()) + ")");
-  const FrameData data(scene, frame);
-  auto accel = make_accel(o.structure);
-  build_structure(*accel, data.view(), o.build);
+  const Scene scene = load_scene_for(o);
+  const FrameData data(scene, chosen_frame(o, scene));
+  std::unique_ptr<Accel> accel;
+  if (!o.structure_file.empty()) {
+    accel = load_structure_file(o.structure_file, data.view());
+  } else {
+    accel = make_accel(o.structure);
+    build_structure(*accel, data.view(), o.build);
+  }
   std::vector<char> bad(rays.size(), 0);
   for (std::size_t i : invalid) bad[i] = 1;
   std::vector<Hit> hits(rays.size());
@@ -155,6 +168,25 @@ std::size_t run_query(const Options& o, std::ostream& log) {
                          "and are reported as misses; the first is ray %zu (counting from 0)\n", o.rays_file.c_str(),
                  invalid.size(), invalid.front());
   return rays.size();
+}
+
+void run_build(const Options& o, std::ostream& log) {
+  check_outputs_are_not_inputs(o);
+  o.build.validate();
+  const Scene scene = load_scene_for(o);
+  const FrameData data(scene, chosen_frame(o, scene));
+  auto accel = make_accel(o.structure);
+  if (!accel->supports_save()) {
+    BlobWriter unused;
+    accel->save(unused);  // the structure's own reason
+  }
+  const Timer timer;
+  build_structure(*accel, data.view(), o.build);
+  const double build_ms = timer.ms();
+  save_structure_file(o.output_file, *accel, data.view(), o.build);
+  if (!o.quiet)
+    log << "atracer: built " << accel->name() << " over " << data.view().triangle_count() << " triangles in " << build_ms
+        << " ms; wrote " << o.output_file << "\n";
 }
 
 }  // namespace atracer

@@ -27,6 +27,11 @@ std::vector<Ray> read_rays(const std::string& path, RayFormat format, std::vecto
 void write_rays(const std::string& path, RayFormat format, const std::vector<Ray>& rays);
 
 /// Runs the query the options describe; returns the number of rays answered.
+/// With --structure-file the structure is loaded (accel/serialize.h), not built.
 std::size_t run_query(const Options& options, std::ostream& log);
+
+/// `atracer build`: builds --structure for --frame N and saves it to -o FILE;
+/// one line of what was done goes to `log` unless --quiet.
+void run_build(const Options& options, std::ostream& log);
 
 }  // namespace atracer

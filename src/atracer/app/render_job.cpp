@@ -34,9 +34,12 @@ Scene load_scene_for(const Options& o) {
 }
 
 void check_outputs_are_not_inputs(const Options& o) {
-  const std::pair<const std::string*, const char*> outputs[] = {{&o.stats_file, "-statsFile"}, {&o.hits_file, "--hits"}};
-  const std::pair<const std::string*, const char*> inputs[] = {
-      {&o.scene_path, "--scene"}, {&o.catalog_path, "--catalog"}, {&o.rays_file, "--rays"}};
+  const std::pair<const std::string*, const char*> outputs[] = {
+      {&o.stats_file, "-statsFile"}, {&o.hits_file, "--hits"}, {&o.output_file, "-o"}};
+  const std::pair<const std::string*, const char*> inputs[] = {{&o.scene_path, "--scene"},
+                                                                {&o.catalog_path, "--catalog"},
+                                                                {&o.rays_file, "--rays"},
+                                                                {&o.structure_file, "--structure-file"}};
   for (const auto& [out, out_flag] : outputs) {
     if (out->empty() || *out == "-") continue;
     for (const auto& [in, in_flag] : inputs)

@@ -6,6 +6,7 @@
 
 #include "atracer/accel/common/interval.h"
 #include "atracer/accel/common/traversal.h"
+#include "atracer/accel/common/tree_check.h"
 #include "atracer/util/error.h"
 
 namespace atracer {
@@ -135,6 +136,31 @@ void Bih::refit(const SceneView& scene) {
     }
   }
   box_ = ret;
+}
+
+void Bih::save(BlobWriter& out) const {
+  out.array(nodes_);
+  tris_.save(out);
+  out.pod(box_);
+  out.pod<std::uint64_t>(leaves_);
+}
+
+void Bih::load(BlobReader& in, const BuildConfig& config, std::uint32_t triangles) {
+  watertight_ = config.watertight;
+  in.array(nodes_, "the BIH nodes");
+  tris_.load(in, triangles, config.watertight);
+  box_ = in.pod<BBox>("the scene box");
+  leaves_ = in.pod<std::uint64_t>("the leaf count");
+  if (triangles && nodes_.empty()) throw in.corrupt("a BIH over triangles has no nodes");
+  depth_ = check_tree(in, nodes_.size(), kStackSize, [&](std::uint32_t k, auto&& child) {
+    const BihNode& node = nodes_[k];
+    if (node.is_leaf()) {
+      check_pack_range(in, node.index(), node.packs(), tris_.pack_count());
+    } else {
+      child(node.index());
+      child(std::uint64_t{node.index()} + 1);
+    }
+  });
 }
 
 template <bool AnyHit, bool Watertight>

@@ -2,6 +2,7 @@
 
 #include <numeric>
 
+#include "atracer/util/blob.h"
 #include "atracer/util/error.h"
 
 namespace atracer {
@@ -39,6 +40,16 @@ bool BruteForce::occluded(const Ray& ray, TraversalStats* stats) const {
   const auto n = static_cast<std::uint32_t>(tris_.pack_count());
   if (watertight_) return tris_.occluded(0, n, ShearedLanes<kPackWidth>(ray), ray);
   return tris_.occluded(0, n, RayLanes<kPackWidth>(ray), ray);
+}
+
+void BruteForce::save(BlobWriter& out) const { tris_.save(out); }
+
+void BruteForce::load(BlobReader& in, const BuildConfig& config, std::uint32_t triangles) {
+  watertight_ = config.watertight;
+  tris_.load(in, triangles, config.watertight);
+  count_ = triangles;
+  if (tris_.pack_count() != PackedTriangles<kPackWidth>::packs_for(triangles))
+    throw in.corrupt("brute force holds " + std::to_string(tris_.pack_count()) + " packs for " + std::to_string(triangles) + " triangles");
 }
 
 MemoryStats BruteForce::memory() const { return {0, tris_.ref_bytes(), tris_.triangle_bytes()}; }

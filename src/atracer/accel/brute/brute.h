@@ -21,6 +21,9 @@ class BruteForce final : public Accel {
   MemoryStats memory() const override;
   std::size_t node_count() const override { return 0; }
   std::string describe() const override;
+  bool supports_save() const override { return true; }
+  void save(BlobWriter& out) const override;
+  void load(BlobReader& in, const BuildConfig& config, std::uint32_t triangles) override;
 
  private:
   PackedTriangles<kPackWidth> tris_;

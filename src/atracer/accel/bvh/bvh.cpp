@@ -4,6 +4,7 @@
 
 #include "atracer/core/box_test.h"
 #include "atracer/accel/common/traversal.h"
+#include "atracer/accel/common/tree_check.h"
 #include "atracer/util/error.h"
 
 namespace atracer {
@@ -32,6 +33,36 @@ void Bvh::refit(const SceneView& scene) {
       node.bounds = merge(tree_.nodes[node.first].bounds, tree_.nodes[node.first + 1].bounds);
     }
   }
+}
+
+void Bvh::save(BlobWriter& out) const {
+  out.array(tree_.nodes);
+  out.array(tree_.prim_ids);
+  out.array(tris_);
+  out.pod<std::uint64_t>(tree_.leaves);
+}
+
+void Bvh::load(BlobReader& in, const BuildConfig& config, std::uint32_t triangles) {
+  watertight_ = config.watertight;
+  config_ = config;
+  in.array(tree_.nodes, "the BVH nodes");
+  in.array(tree_.prim_ids, "the triangle order");
+  in.array(tris_, "the triangle copies");
+  tree_.leaves = in.pod<std::uint64_t>("the leaf count");
+  if (tree_.prim_ids.size() != triangles || tris_.size() != triangles)
+    throw in.corrupt("the BVH orders " + std::to_string(tree_.prim_ids.size()) + " triangles of " + std::to_string(triangles));
+  for (std::uint32_t id : tree_.prim_ids)
+    if (id >= triangles) throw in.corrupt("triangle " + std::to_string(id) + " of " + std::to_string(triangles));
+  if (triangles && tree_.nodes.empty()) throw in.corrupt("a BVH over triangles has no nodes");
+  tree_.depth = check_tree(in, tree_.nodes.size(), kBinaryStackSize, [&](std::uint32_t k, auto&& child) {
+    const BvhNode& node = tree_.nodes[k];
+    if (node.is_leaf()) {
+      if (node.first > triangles || node.count > triangles - node.first) throw in.corrupt("a leaf's triangles are out of range");
+    } else {
+      child(node.first);
+      child(std::uint64_t{node.first} + 1);
+    }
+  });
 }
 
 template <bool AnyHit, bool Watertight>

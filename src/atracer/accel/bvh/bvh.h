@@ -17,6 +17,9 @@ class Bvh final : public TraversalAccel<Bvh> {
   MemoryStats memory() const override;
   std::size_t node_count() const override { return tree_.nodes.size(); }
   std::string describe() const override;
+  bool supports_save() const override { return true; }
+  void save(BlobWriter& out) const override;
+  void load(BlobReader& in, const BuildConfig& config, std::uint32_t triangles) override;
 
   /// The tree, for invariant tests and for layouts converted from it.
   const BinaryTree& tree() const { return tree_; }

@@ -19,6 +19,7 @@
 #include "atracer/scene/scene.h"
 #include "atracer/simd/simd.h"
 #include "atracer/util/aligned.h"
+#include "atracer/util/blob.h"
 
 namespace atracer {
 
@@ -203,6 +204,23 @@ class PackedTriangles {
   std::size_t ref_bytes() const { return packs_.size() * W * sizeof(std::uint32_t); }
   std::size_t padded_triangles() const { return packs_.size() * W; }
   const TriPack<W>& pack(std::size_t i) const { return packs_[i]; }
+
+  /// Saved-structure form: the layout flag and the packs as they are.
+  void save(BlobWriter& out) const {
+    out.flag(corners_);
+    out.array(packs_);
+  }
+  /// Reads what save() wrote; every lane's id must be a triangle of the
+  /// scene (< triangles) or padding, and the layout must be `corners`.
+  void load(BlobReader& in, std::uint32_t triangles, bool corners) {
+    corners_ = in.flag("the triangle layout");
+    if (corners_ != corners) throw in.corrupt("the triangle layout does not match the watertight flag");
+    in.array(packs_, "the triangle packs");
+    for (const TriPack<W>& p : packs_)
+      for (std::uint32_t id : p.id)
+        if (id >= triangles && id != kInvalidId)
+          throw in.corrupt("a pack holds triangle " + std::to_string(id) + " of " + std::to_string(triangles));
+  }
 
  private:
   /// Writes lane i (counted from pack `first`) from triangle `id`; returns its bounds (empty for padding).

@@ -6,6 +6,7 @@
 
 #include "atracer/accel/common/interval.h"
 #include "atracer/accel/common/traversal.h"
+#include "atracer/accel/common/tree_check.h"
 #include "atracer/accel/common/binning.h"
 #include "atracer/util/error.h"
 
@@ -116,6 +117,34 @@ void KdTree::build(const SceneView& scene, const BuildConfig& config) {
     stack.push_back(std::move(below));  // processed next: it becomes node index + 1
   }
   ATRACER_CHECK(nodes_.size() < (1u << 30), "kd-tree too large for its node encoding");
+}
+
+void KdTree::save(BlobWriter& out) const {
+  out.array(nodes_);
+  tris_.save(out);
+  out.pod(box_);
+  out.pod<std::uint64_t>(leaves_);
+  out.pod<std::uint64_t>(references_);
+}
+
+void KdTree::load(BlobReader& in, const BuildConfig& config, std::uint32_t triangles) {
+  watertight_ = config.watertight;
+  config_ = config;
+  in.array(nodes_, "the kd-tree nodes");
+  tris_.load(in, triangles, config.watertight);
+  box_ = in.pod<BBox>("the scene box");
+  leaves_ = in.pod<std::uint64_t>("the leaf count");
+  references_ = in.pod<std::uint64_t>("the reference count");
+  if (triangles && nodes_.empty()) throw in.corrupt("a kd-tree over triangles has no nodes");
+  depth_ = check_tree(in, nodes_.size(), kMaxDepth, [&](std::uint32_t k, auto&& child) {
+    const KdNode& node = nodes_[k];
+    if (node.is_leaf()) {
+      check_pack_range(in, node.index(), node.packs(), tris_.pack_count());
+    } else {
+      child(std::uint64_t{k} + 1);  // below: the next node
+      child(node.index());          // above
+    }
+  });
 }
 
 template <bool AnyHit, bool Watertight>

@@ -42,6 +42,9 @@ class KdTree final : public TraversalAccel<KdTree> {
   MemoryStats memory() const override;
   std::size_t node_count() const override { return nodes_.size(); }
   std::string describe() const override;
+  bool supports_save() const override { return true; }
+  void save(BlobWriter& out) const override;
+  void load(BlobReader& in, const BuildConfig& config, std::uint32_t triangles) override;
 
   const AlignedVector<KdNode>& nodes() const { return nodes_; }
   const BBox& bounds() const { return box_; }

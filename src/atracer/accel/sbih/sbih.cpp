@@ -4,6 +4,7 @@
 
 #include "atracer/accel/common/interval.h"
 #include "atracer/accel/common/traversal.h"
+#include "atracer/accel/common/tree_check.h"
 #include "atracer/util/error.h"
 
 namespace atracer {
@@ -81,6 +82,31 @@ void Sbih::refit(const SceneView& scene) {
     }
   }
   box_ = ret;
+}
+
+void Sbih::save(BlobWriter& out) const {
+  out.array(nodes_);
+  tris_.save(out);
+  out.pod(box_);
+  out.pod<std::uint64_t>(leaves_);
+}
+
+void Sbih::load(BlobReader& in, const BuildConfig& config, std::uint32_t triangles) {
+  watertight_ = config.watertight;
+  in.array(nodes_, "the SBIH nodes");
+  tris_.load(in, triangles, config.watertight);
+  box_ = in.pod<BBox>("the scene box");
+  leaves_ = in.pod<std::uint64_t>("the leaf count");
+  if (triangles && nodes_.empty()) throw in.corrupt("a SBIH over triangles has no nodes");
+  depth_ = check_tree(in, nodes_.size(), kFourWayMaxDepth, [&](std::uint32_t k, auto&& child) {
+    const SbihNode& node = nodes_[k];
+    if (node.is_leaf()) {
+      check_pack_range(in, node.ref, node.packs(), tris_.pack_count());
+    } else {
+      if (node.data > 2) throw in.corrupt("an SBIH node has flags " + std::to_string(node.data));
+      for (std::uint64_t c = 0; c < 4; ++c) child(node.ref + c);
+    }
+  });
 }
 
 template <bool AnyHit, bool Watertight>

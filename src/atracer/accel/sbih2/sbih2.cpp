@@ -4,6 +4,7 @@
 
 #include "atracer/accel/common/interval.h"
 #include "atracer/accel/common/traversal.h"
+#include "atracer/accel/common/tree_check.h"
 #include "atracer/util/error.h"
 
 namespace atracer {
@@ -116,6 +117,38 @@ void Sbih2::refit(const SceneView& scene) {
     --sp;
   }
   box_ = ret;
+}
+
+void Sbih2::save(BlobWriter& out) const {
+  out.array(nodes_);
+  tris_.save(out);
+  out.pod(box_);
+  out.pod<std::uint64_t>(leaves_);
+  out.flag(root_leaf_);
+}
+
+void Sbih2::load(BlobReader& in, const BuildConfig& config, std::uint32_t triangles) {
+  watertight_ = config.watertight;
+  in.array(nodes_, "the SBIH2 nodes");
+  tris_.load(in, triangles, config.watertight);
+  box_ = in.pod<BBox>("the scene box");
+  leaves_ = in.pod<std::uint64_t>("the leaf count");
+  root_leaf_ = in.flag("the root-leaf flag");
+  if (root_leaf_ && nodes_.size() != 1) throw in.corrupt("an SBIH2 root leaf with " + std::to_string(nodes_.size()) + " nodes");
+  if (triangles && nodes_.empty()) throw in.corrupt("a SBIH2 over triangles has no nodes");
+  depth_ = check_tree(in, nodes_.size(), kFourWayMaxDepth, [&](std::uint32_t k, auto&& child) {
+    const Sbih2Node& node = nodes_[k];
+    if (node.axis() > 2) throw in.corrupt("an SBIH2 node has axis 3");
+    for (int c = 0; c < 4; ++c) {
+      if (c > 0 && (node.count[c] & ~Sbih2Node::kCountMask)) throw in.corrupt("an SBIH2 slot has stray flag bits");
+      if (node.is_leaf(c)) {
+        if (node.ref[c] >= 0x80000000u) throw in.corrupt("an SBIH2 leaf's first pack is too large");
+        check_pack_range(in, node.ref[c], node.packs(c), tris_.pack_count());
+      } else {
+        child(node.ref[c]);
+      }
+    }
+  });
 }
 
 template <bool AnyHit, bool Watertight>

@@ -37,6 +37,9 @@ class Sbih2 final : public TraversalAccel<Sbih2> {
   MemoryStats memory() const override;
   std::size_t node_count() const override { return nodes_.size(); }
   std::string describe() const override;
+  bool supports_save() const override { return true; }
+  void save(BlobWriter& out) const override;
+  void load(BlobReader& in, const BuildConfig& config, std::uint32_t triangles) override;
 
   const AlignedVector<Sbih2Node>& nodes() const { return nodes_; }
   const BBox& bounds() const { return box_; }

@@ -4,6 +4,7 @@
 #include <cstdio>
 
 #include "atracer/accel/common/traversal.h"
+#include "atracer/accel/common/tree_check.h"
 #include "atracer/util/error.h"
 
 namespace atracer {
@@ -125,6 +126,38 @@ void Sbvh::refit(const SceneView& scene) {
     }
   }
   root_box_ = node_box(nodes_[0]);
+}
+
+void Sbvh::save(BlobWriter& out) const {
+  out.array(nodes_);
+  tris_.save(out);
+  out.pod<std::uint64_t>(leaves_);
+}
+
+void Sbvh::load(BlobReader& in, const BuildConfig& config, std::uint32_t triangles) {
+  watertight_ = config.watertight;
+  in.array(nodes_, "the SBVH nodes");
+  tris_.load(in, triangles, config.watertight);
+  leaves_ = in.pod<std::uint64_t>("the leaf count");
+  if (triangles && nodes_.empty()) throw in.corrupt("an SBVH over triangles has no nodes");
+  depth_ = check_tree(in, nodes_.size(), kBinaryStackSize, [&](std::uint32_t k, auto&& child) {
+    const QbvhNode& q = nodes_[k];
+    for (int a = 0; a < 3; ++a)
+      if (q.axis[a] > 2) throw in.corrupt("an SBVH node has axis " + std::to_string(q.axis[a]));
+    for (int c = 0; c < 4; ++c) {
+      if (q.child[c] == QbvhNode::kEmptySlot) {
+        // Traversal tells an empty slot by its box, which no ray enters.
+        for (int a = 0; a < 3; ++a)
+          if (!(q.bounds[2 * a][c] == kInfinity && q.bounds[2 * a + 1][c] == -kInfinity))
+            throw in.corrupt("an empty SBVH slot has a box");
+      } else if (q.child[c] & QbvhNode::kLeafBit) {
+        check_pack_range(in, q.child[c] & ~QbvhNode::kLeafBit, q.packs[c], tris_.pack_count());
+      } else {
+        child(q.child[c]);
+      }
+    }
+  });
+  root_box_ = nodes_.empty() ? BBox{} : node_box(nodes_[0]);
 }
 
 template <bool AnyHit, bool Watertight>

@@ -38,6 +38,9 @@ class Sbvh final : public TraversalAccel<Sbvh> {
   MemoryStats memory() const override;
   std::size_t node_count() const override { return nodes_.size(); }
   std::string describe() const override;
+  bool supports_save() const override { return true; }
+  void save(BlobWriter& out) const override;
+  void load(BlobReader& in, const BuildConfig& config, std::uint32_t triangles) override;
 
   const AlignedVector<QbvhNode>& nodes() const { return nodes_; }
   const PackedTriangles<kPackWidth>& triangles() const { return tris_; }
