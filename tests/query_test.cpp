@@ -137,6 +137,44 @@ TEST(Query, TextFormatRoundTripsAndMatchesBinary) {
   for (std::string line; std::getline(any, line); ++i) EXPECT_EQ(line == "1", bin[i].valid()) << i;
 }
 
+/// `atracer build -o` then `query --structure-file`: the same hits as a query
+/// that builds, for every structure that can be saved, on an animated scene's
+/// later frame (--frame) in the watertight mode too.
+TEST(Query, SavedStructureFilesAnswerLikeAFreshBuild) {
+  const std::string dir = temp_dir("query_saved");
+  const Scene s = Catalog::builtin().load("random", "");
+  write_rays(dir + "/r.bin", RayFormat::Binary, random_rays(FrameData(s, 0).view(), 3000, 5));
+  for (const std::string& structure : {"brute", "bvh", "sbvh", "bih", "sbih", "sbih2", "kdtree"}) {
+    for (const std::string mode : {"", " --watertight"}) {
+      SCOPED_TRACE(structure + mode);
+      const std::string common = "-scn marbles --animate explode:3 --frame 2";
+      std::string out;
+      ASSERT_EQ(run("build " + common + " --structure " + structure + mode + " -o " + dir + "/s.ats", &out), 0) << out;
+      EXPECT_NE(out.find("wrote " + dir + "/s.ats"), std::string::npos) << out;
+      ASSERT_EQ(run("query " + common + " --structure " + structure + mode + " --binary --rays " + dir + "/r.bin --hits " + dir + "/built.bin"), 0);
+      ASSERT_EQ(run("query " + common + " --structure-file " + dir + "/s.ats --binary --rays " + dir + "/r.bin --hits " + dir + "/loaded.bin"), 0);
+      EXPECT_TRUE(read_text(dir + "/built.bin") == read_text(dir + "/loaded.bin"));
+      // Another frame is another scene.
+      ASSERT_EQ(run("query -scn marbles --animate explode:3 --frame 1 --structure-file " + dir + "/s.ats --rays " + dir + "/r.bin --binary", &out), 1);
+      EXPECT_NE(out.find("s.ats: built for a different scene"), std::string::npos) << out;
+    }
+  }
+  std::string out;
+#ifdef ATRACER_HAVE_EMBREE
+  EXPECT_EQ(run("build -scn marbles --structure embree -o " + dir + "/e.ats", &out), 1);
+  EXPECT_NE(out.find("cannot be saved"), std::string::npos) << out;
+  EXPECT_FALSE(std::filesystem::exists(dir + "/e.ats"));
+#endif
+  EXPECT_EQ(run("build -scn marbles", &out), 2);
+  EXPECT_NE(out.find("build needs -o FILE"), std::string::npos) << out;
+  EXPECT_EQ(run("query -scn marbles --rays " + dir + "/r.bin --binary --structure-file " + dir + "/s.ats -bn 16", &out), 2);
+  EXPECT_NE(out.find("does not apply with --structure-file"), std::string::npos) << out;
+  EXPECT_EQ(run("render -scn marbles -o " + dir + "/x.ats", &out), 2);
+  EXPECT_NE(out.find("belongs to 'atracer build'"), std::string::npos) << out;
+  EXPECT_EQ(run("query -scn marbles --rays " + dir + "/r.bin --binary --structure-file " + dir + "/r.bin", &out), 1);
+  EXPECT_NE(out.find("not an atracer structure file"), std::string::npos) << out;
+}
+
 TEST(Query, BadInputGetsAClearErrorOrADocumentedMiss) {
   const std::string dir = temp_dir("query_bad");
   std::string out;

@@ -136,7 +136,8 @@ void Sbih2::load(BlobReader& in, const BuildConfig& config, std::uint32_t triang
   root_leaf_ = in.flag("the root-leaf flag");
   if (root_leaf_ && nodes_.size() != 1) throw in.corrupt("an SBIH2 root leaf with " + std::to_string(nodes_.size()) + " nodes");
   if (triangles && nodes_.empty()) throw in.corrupt("a SBIH2 over triangles has no nodes");
-  depth_ = check_tree(in, nodes_.size(), kFourWayMaxDepth, [&](std::uint32_t k, auto&& child) {
+  // depth_ counts the leaf level too, as the 4-way tree does: the node depth plus one below a root with slots.
+  const unsigned node_depth = check_tree(in, nodes_.size(), kFourWayMaxDepth, [&](std::uint32_t k, auto&& child) {
     const Sbih2Node& node = nodes_[k];
     if (node.axis() > 2) throw in.corrupt("an SBIH2 node has axis 3");
     for (int c = 0; c < 4; ++c) {
@@ -149,6 +150,7 @@ void Sbih2::load(BlobReader& in, const BuildConfig& config, std::uint32_t triang
       }
     }
   });
+  depth_ = nodes_.empty() ? 0 : root_leaf_ ? 1 : node_depth + 1;
 }
 
 template <bool AnyHit, bool Watertight>
