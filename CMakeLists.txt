@@ -27,15 +27,34 @@ if(ATRACER_WITH_EMBREE)
 endif()
 find_package(SDL2 QUIET)
 find_package(tinyexr QUIET)
-find_path(XXHASH_INCLUDE_DIR xxhash.h REQUIRED)  # libxxhash-dev, used header-only (XXH_INLINE_ALL)
+find_path(XXHASH_INCLUDE_DIR xxhash.h REQUIRED)  # libxxhash-dev: the saved-structure checksums
+find_library(XXHASH_LIBRARY xxhash REQUIRED)
 find_path(STB_INCLUDE_DIR stb_image_write.h PATH_SUFFIXES stb REQUIRED)
 find_library(STB_LIBRARY stb REQUIRED)
 add_library(stb_external INTERFACE)
 target_include_directories(stb_external SYSTEM INTERFACE ${STB_INCLUDE_DIR})
 target_link_libraries(stb_external INTERFACE ${STB_LIBRARY})
 
+include(GNUInstallDirs)
 add_subdirectory(src)
 add_subdirectory(apps/atracer)
+
+option(ATRACER_PYTHON "Build the Python module 'atracer' (pybind11, for /usr/bin/python3)" ON)
+if(ATRACER_PYTHON AND NOT ATRACER_SANITIZE)  # a sanitized extension needs its runtime preloaded into python
+  # Debian's interpreter, not whichever python3 is first on PATH (pyenv, venvs).
+  set(Python_EXECUTABLE /usr/bin/python3 CACHE FILEPATH "Interpreter the module is built for")
+  find_package(Python 3 COMPONENTS Interpreter Development.Module QUIET)
+  if(Python_FOUND)
+    find_package(pybind11 CONFIG QUIET)
+  endif()
+  if(pybind11_FOUND)
+    add_subdirectory(python)
+  else()
+    message(STATUS "atracer: pybind11 or the Python headers not found; the Python module is not built")
+  endif()
+endif()
+
+include(cmake/install.cmake)
 
 if(ATRACER_FUZZ)
   add_subdirectory(fuzz)

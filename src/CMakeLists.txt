@@ -57,10 +57,32 @@ if(embree_FOUND)
 else()
   message(STATUS "atracer: Embree 3 not found; the 'embree' structure is unavailable")
 endif()
-target_include_directories(atracer_lib PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+configure_file(${CMAKE_CURRENT_SOURCE_DIR}/atracer/version.h.in ${CMAKE_CURRENT_BINARY_DIR}/include/atracer/version.h @ONLY)
+target_include_directories(atracer_lib PUBLIC ${CMAKE_CURRENT_SOURCE_DIR} ${CMAKE_CURRENT_BINARY_DIR}/include)
+# PIC: the same objects go into libatracer.so and the Python module. GCC would
+# otherwise assume any global function may be interposed and stop inlining.
+set_target_properties(atracer_lib PROPERTIES POSITION_INDEPENDENT_CODE ON)
+if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+  target_compile_options(atracer_lib PRIVATE -fno-semantic-interposition)
+endif()
 target_include_directories(atracer_lib SYSTEM PRIVATE ${XXHASH_INCLUDE_DIR})
+target_link_libraries(atracer_lib PRIVATE ${XXHASH_LIBRARY})
 target_compile_definitions(atracer_lib PUBLIC ATRACER_STATS=$<BOOL:${ATRACER_STATS}>
   PRIVATE ATRACER_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 target_link_libraries(atracer_lib
   PUBLIC atracer_arch atracer_sanitizers Threads::Threads
   PRIVATE atracer_warnings tinyobjloader::tinyobjloader nlohmann_json::nlohmann_json stb_external)
+
+# The installed library: libatracer.so, the public API of <atracer/atracer.h>
+# over the static core (linked in privately: a consumer needs none of its
+# dependencies). Exported as atracer::atracer; see docs/architecture.md.
+add_library(atracer_api SHARED atracer/api/structure.cpp)
+add_library(atracer::atracer ALIAS atracer_api)
+set_target_properties(atracer_api PROPERTIES OUTPUT_NAME atracer EXPORT_NAME atracer
+  VERSION ${PROJECT_VERSION} SOVERSION ${PROJECT_VERSION_MAJOR}.${PROJECT_VERSION_MINOR})
+target_include_directories(atracer_api PUBLIC
+  $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}>
+  $<BUILD_INTERFACE:${CMAKE_CURRENT_BINARY_DIR}/include>
+  $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
+target_compile_features(atracer_api PUBLIC cxx_std_20)
+target_link_libraries(atracer_api PRIVATE atracer_lib atracer_warnings)

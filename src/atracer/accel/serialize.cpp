@@ -9,7 +9,6 @@
 #include "atracer/simd/simd.h"
 #include "atracer/util/blob.h"
 #include "atracer/util/file_io.h"
-#define XXH_INLINE_ALL
 #include <xxhash.h>
 
 namespace atracer {

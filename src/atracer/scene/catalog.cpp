@@ -287,6 +287,16 @@ void apply_shading(Scene& scene, const LoadOptions& options) {
   if (!*options.smooth) scene.normal_indices.clear();  // --flat
 }
 
+Scene load_named_or_path(const std::string& name_or_path, const std::string& scene_root, const LoadOptions& options) {
+  const Catalog& catalog = Catalog::builtin();
+  std::error_code ec;
+  Scene scene = catalog.find(name_or_path) && !fs::exists(name_or_path, ec)
+                    ? catalog.load(name_or_path, scene_root.empty() ? default_scene_root() : scene_root, options)
+                    : load_scene_path(name_or_path, options);
+  ensure_camera_and_light(scene);
+  return scene;
+}
+
 Scene load_scene_path(const std::string& spec, const LoadOptions& options) {
   const std::string ext = fs::path(spec).extension().string();
   Scene scene;

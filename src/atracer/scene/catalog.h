@@ -68,6 +68,10 @@ class Catalog {
 Scene load_scene_spec(const SceneSpec& spec, const std::string& scene_root, const LoadOptions& options = {});
 /// Loads a file, directory, glob or pattern by its extension (.obj).
 Scene load_scene_path(const std::string& spec, const LoadOptions& options = {});
+/// A built-in catalog scene by name when there is one and no file of that
+/// name, else load_scene_path(); with a camera and a light (the library API
+/// and the Python module). scene_root empty: default_scene_root().
+Scene load_named_or_path(const std::string& name_or_path, const std::string& scene_root = "", const LoadOptions& options = {});
 /// Applies LoadOptions::smooth to a loaded scene (--smooth, --flat).
 void apply_shading(Scene& scene, const LoadOptions& options);
 /// The scene root: $ATRACER_SCENE_ROOT, else ../shared/scenes from the working

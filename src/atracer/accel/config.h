@@ -1,0 +1,31 @@
+#pragma once
+/// \file Build settings and memory figures of a structure: part of the public
+/// API (<atracer/atracer.h>), so standard headers only.
+#include <cstddef>
+
+namespace atracer {
+
+/// Build parameters (thesis appendix A: -bn, -mlt). Every builder respects
+/// bins and max_leaf; the costs are the SAH's K_T and K_I.
+struct BuildConfig {
+  unsigned bins = 8;              ///< Binned-SAH bins per axis (`bn`).
+  unsigned max_leaf = 16;         ///< A node with at most this many triangles becomes a leaf (`mlt`).
+  float cost_traversal = 1.0f;    ///< K_T: cost of visiting a node.
+  float cost_intersect = 1.0f;    ///< K_I: cost of one triangle test.
+  unsigned threads = 1;           ///< Build threads (builders may ignore it).
+  /// Trace with the watertight triangle test (Woop, Benthin and Wald 2013)
+  /// and box tests widened to match (`--watertight`); Moeller-Trumbore otherwise.
+  bool watertight = false;
+  /// Throws Error when a value is out of range (bins < 2, max_leaf < 1, costs <= 0).
+  void validate() const;
+};
+
+/// Bytes a structure holds, counted separately as the thesis's table 3.4 asks.
+struct MemoryStats {
+  std::size_t node_bytes = 0;      ///< Inner and leaf nodes.
+  std::size_t ref_bytes = 0;       ///< Triangle references (indices).
+  std::size_t triangle_bytes = 0;  ///< Triangle copies kept for traversal.
+  std::size_t total() const { return node_bytes + ref_bytes + triangle_bytes; }
+};
+
+}  // namespace atracer

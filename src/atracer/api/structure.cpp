@@ -1,0 +1,160 @@
+// The public API (atracer/atracer.h) over the library's Accel registry,
+// saved-structure format and scene loaders.
+#include <algorithm>
+#include <cmath>
+#include <thread>
+
+#include "atracer/accel/accel.h"
+#include "atracer/accel/serialize.h"
+#include "atracer/atracer.h"
+#include "atracer/scene/catalog.h"
+#include "atracer/util/parallel.h"
+
+namespace atracer {
+namespace {
+
+unsigned resolve_threads(unsigned threads) {
+  if (threads) return threads;
+  return std::max(1u, std::thread::hardware_concurrency());
+}
+
+std::vector<std::uint32_t> flat_indices(std::span<const Index3> triangles, std::size_t vertices) {
+  std::vector<std::uint32_t> flat;
+  flat.reserve(triangles.size() * 3);
+  for (std::size_t t = 0; t < triangles.size(); ++t)
+    for (std::uint32_t i : triangles[t]) {
+      if (i >= vertices)
+        throw Error("triangle " + std::to_string(t) + " has vertex index " + std::to_string(i) + ", but there are " +
+                    std::to_string(vertices) + " vertices");
+      flat.push_back(i);
+    }
+  if (triangles.size() >= 0x7fffffffu) throw Error("too many triangles (" + std::to_string(triangles.size()) + ")");
+  return flat;
+}
+
+void check_vertices(std::span<const Vec3> vertices) {
+  for (std::size_t i = 0; i < vertices.size(); ++i)
+    if (!std::isfinite(vertices[i].x) || !std::isfinite(vertices[i].y) || !std::isfinite(vertices[i].z))
+      throw Error("vertex " + std::to_string(i) + " is not finite");
+}
+
+}  // namespace
+
+std::string version() { return ATRACER_VERSION_STRING; }
+
+std::vector<std::string> structures() { return accel_names(); }
+
+struct Structure::Impl {
+  std::vector<Vec3> vertices;
+  std::vector<std::uint32_t> indices;
+  BuildConfig config;
+  std::unique_ptr<Accel> accel;
+  SceneView view() const { return {vertices, indices}; }
+};
+
+Structure::Structure(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
+
+Structure::Structure(const std::string& name, std::span<const Vec3> vertices, std::span<const Index3> triangles,
+                     const BuildConfig& config)
+    : impl_(std::make_unique<Impl>()) {
+  impl_->accel = make_accel(name);
+  impl_->config = config;
+  impl_->config.threads = resolve_threads(config.threads);
+  impl_->config.validate();
+  check_vertices(vertices);
+  impl_->indices = flat_indices(triangles, vertices.size());
+  impl_->vertices.assign(vertices.begin(), vertices.end());
+  build_structure(*impl_->accel, impl_->view(), impl_->config);
+}
+
+Structure Structure::load(const std::string& path, std::span<const Vec3> vertices, std::span<const Index3> triangles,
+                          unsigned threads) {
+  auto impl = std::make_unique<Impl>();
+  check_vertices(vertices);
+  impl->indices = flat_indices(triangles, vertices.size());
+  impl->vertices.assign(vertices.begin(), vertices.end());
+  StructureFileInfo info;
+  impl->accel = load_structure_file(path, impl->view(), &info);
+  impl->config = info.config;
+  impl->config.threads = resolve_threads(threads);
+  return Structure(std::move(impl));
+}
+
+Structure::Structure(Structure&&) noexcept = default;
+Structure& Structure::operator=(Structure&&) noexcept = default;
+Structure::~Structure() = default;
+
+void Structure::refit(std::span<const Vec3> vertices) {
+  if (vertices.size() != impl_->vertices.size())
+    throw Error("refit needs " + std::to_string(impl_->vertices.size()) + " vertices (the built mesh's), got " +
+                std::to_string(vertices.size()));
+  check_vertices(vertices);
+  std::copy(vertices.begin(), vertices.end(), impl_->vertices.begin());
+  impl_->accel->refit(impl_->view());
+}
+
+void Structure::save(const std::string& path) const {
+  save_structure_file(path, *impl_->accel, impl_->view(), impl_->config);
+}
+
+bool Structure::intersect(Ray& ray, Hit& hit) const {
+  if (!ray_is_traceable(ray)) return false;
+  return impl_->accel->intersect(ray, hit);
+}
+
+bool Structure::occluded(const Ray& ray) const { return ray_is_traceable(ray) && impl_->accel->occluded(ray); }
+
+namespace {
+constexpr std::size_t kBatchChunk = 1024;  // rays per task: large enough to amortise the claim, small enough to balance
+}
+
+void Structure::intersect(std::span<Ray> rays, std::span<Hit> hits, unsigned threads) const {
+  if (hits.size() != rays.size())
+    throw Error("intersect: " + std::to_string(rays.size()) + " rays but room for " + std::to_string(hits.size()) + " hits");
+  const Accel& a = *impl_->accel;
+  parallel_for((rays.size() + kBatchChunk - 1) / kBatchChunk, threads ? threads : impl_->config.threads,
+               [&](std::size_t c, unsigned) {
+                 const std::size_t end = std::min(rays.size(), (c + 1) * kBatchChunk);
+                 for (std::size_t i = c * kBatchChunk; i < end; ++i) {
+                   hits[i] = Hit{};
+                   if (ray_is_traceable(rays[i])) a.intersect(rays[i], hits[i]);
+                 }
+               });
+}
+
+void Structure::occluded(std::span<const Ray> rays, std::span<std::uint8_t> occluded, unsigned threads) const {
+  if (occluded.size() != rays.size())
+    throw Error("occluded: " + std::to_string(rays.size()) + " rays but room for " + std::to_string(occluded.size()) + " answers");
+  const Accel& a = *impl_->accel;
+  parallel_for((rays.size() + kBatchChunk - 1) / kBatchChunk, threads ? threads : impl_->config.threads,
+               [&](std::size_t c, unsigned) {
+                 const std::size_t end = std::min(rays.size(), (c + 1) * kBatchChunk);
+                 for (std::size_t i = c * kBatchChunk; i < end; ++i)
+                   occluded[i] = ray_is_traceable(rays[i]) && a.occluded(rays[i]) ? 1 : 0;
+               });
+}
+
+std::string Structure::name() const { return impl_->accel->name(); }
+std::string Structure::describe() const { return impl_->accel->describe(); }
+MemoryStats Structure::memory() const { return impl_->accel->memory(); }
+std::size_t Structure::node_count() const { return impl_->accel->node_count(); }
+std::size_t Structure::vertex_count() const { return impl_->vertices.size(); }
+std::size_t Structure::triangle_count() const { return impl_->indices.size() / 3; }
+const BuildConfig& Structure::config() const { return impl_->config; }
+
+Mesh load_mesh(const std::string& path_or_name, std::size_t frame, const std::string& scene_root) {
+  const Scene scene = load_named_or_path(path_or_name, scene_root);
+  if (frame >= scene.frame_count())
+    throw Error(path_or_name, 0, "frame " + std::to_string(frame) + " does not exist (the scene has " +
+                                     std::to_string(scene.frame_count()) + ")");
+  const FrameData data(scene, frame);
+  Mesh mesh;
+  mesh.frame_count = scene.frame_count();
+  mesh.vertices.assign(data.view().positions.begin(), data.view().positions.end());
+  mesh.triangles.resize(scene.triangle_count());
+  for (std::size_t t = 0; t < mesh.triangles.size(); ++t)
+    mesh.triangles[t] = {scene.indices[3 * t], scene.indices[3 * t + 1], scene.indices[3 * t + 2]};
+  return mesh;
+}
+
+}  // namespace atracer

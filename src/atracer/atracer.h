@@ -1,0 +1,112 @@
+#pragma once
+/// \file atracer's public C++ API: the one header a program includes after
+/// `find_package(atracer CONFIG REQUIRED)` and linking `atracer::atracer`.
+///
+///     #include <atracer/atracer.h>
+///     atracer::Structure s("sbvh", vertices, triangles);     // build
+///     atracer::Ray ray{{0, 0, -5}, 0.0f, {0, 0, 1}};
+///     atracer::Hit hit;
+///     if (s.intersect(ray, hit)) ...                          // hit.t, hit.prim, hit.u, hit.v
+///     s.intersect(rays, hits);                                // a batch, on every core
+///     s.refit(moved_vertices);                                // same topology, new positions
+///     s.save("scene.ats");                                    // and Structure::load(...)
+///
+/// Everything here is plain data or a handle: the structures' SIMD layouts stay
+/// inside the library, so a program compiled for any x86-64 level links it.
+/// Every error is an atracer::Error (a std::runtime_error) with a message a
+/// user can act on; nothing prints or exits.
+#include <array>
+#include <cstdint>
+#include <memory>
+#include <span>
+#include <string>
+#include <vector>
+
+#include "atracer/accel/config.h"
+#include "atracer/core/ray.h"
+#include "atracer/core/vec.h"
+#include "atracer/util/error.h"
+#include "atracer/version.h"
+
+namespace atracer {
+
+/// One triangle: three indices into the vertex array.
+using Index3 = std::array<std::uint32_t, 3>;
+
+/// The library's version, "MAJOR.MINOR.PATCH" (ATRACER_VERSION_STRING).
+std::string version();
+
+/// Names of every structure compiled in ("brute", "bvh", "sbvh", ..., and the
+/// Embree ones when the library was built with Embree).
+std::vector<std::string> structures();
+
+/// A built acceleration structure over a triangle mesh. It keeps its own copy
+/// of the vertices and triangles, so the caller's arrays may go away.
+/// Const methods may be called from several threads at once.
+class Structure {
+ public:
+  /// Builds structure `name` (see structures()) over `triangles`, which index
+  /// into `vertices`. config.threads: threads for builds and for the batch
+  /// queries (0: every core). Throws Error for an unknown name, an index out
+  /// of range, a non-finite vertex or a setting out of range.
+  Structure(const std::string& name, std::span<const Vec3> vertices, std::span<const Index3> triangles,
+            const BuildConfig& config = {});
+  /// Loads a structure saved by save() (or `atracer build -o`) for the same
+  /// vertices and triangles; much faster than building. Throws Error for a
+  /// missing, truncated, corrupt or mismatched file (another mesh, another
+  /// format version or SIMD width). `threads` as in config.threads.
+  static Structure load(const std::string& path, std::span<const Vec3> vertices, std::span<const Index3> triangles,
+                        unsigned threads = 0);
+
+  Structure(Structure&&) noexcept;
+  Structure& operator=(Structure&&) noexcept;
+  ~Structure();
+
+  /// New positions for the same triangles (an animation's next frame): refits
+  /// the structure in linear time (the kd-tree and Embree rebuild).
+  void refit(std::span<const Vec3> vertices);
+  /// Writes the structure to `path` atomically (a versioned binary file).
+  /// Throws Error for a structure that cannot be saved (Embree) or a write failure.
+  void save(const std::string& path) const;
+
+  /// Closest hit in (ray.tmin, ray.tmax): on a hit fills `hit`, sets
+  /// ray.tmax = hit.t and returns true. A ray that cannot be traced (a
+  /// non-finite value, a zero direction, tmin > tmax) is a miss.
+  bool intersect(Ray& ray, Hit& hit) const;
+  /// Whether anything is hit in (ray.tmin, ray.tmax).
+  bool occluded(const Ray& ray) const;
+  /// Batches, traced on `threads` threads (0: the structure's setting). hits
+  /// and occluded must be as long as rays. Throws Error when they are not.
+  void intersect(std::span<Ray> rays, std::span<Hit> hits, unsigned threads = 0) const;
+  void occluded(std::span<const Ray> rays, std::span<std::uint8_t> occluded, unsigned threads = 0) const;
+
+  std::string name() const;
+  /// One line: layout, node size, node and leaf counts, depth.
+  std::string describe() const;
+  MemoryStats memory() const;
+  std::size_t node_count() const;
+  std::size_t vertex_count() const;
+  std::size_t triangle_count() const;
+  /// The settings it was built with (threads resolved: never 0).
+  const BuildConfig& config() const;
+
+ private:
+  struct Impl;
+  explicit Structure(std::unique_ptr<Impl> impl);
+  std::unique_ptr<Impl> impl_;
+};
+
+/// One frame of a scene file (.obj, .ply, .aff, a folder or pattern of OBJ
+/// frames) or of a scene in the built-in catalog, as flat arrays.
+struct Mesh {
+  std::vector<Vec3> vertices;
+  std::vector<Index3> triangles;
+  std::size_t frame_count = 1;  ///< Frames the scene has (this is one of them).
+};
+
+/// Loads frame `frame` of a scene: a path, or a catalog name ("bunny",
+/// "marbles", ...) resolved against `scene_root` (empty: $ATRACER_SCENE_ROOT,
+/// else ../shared/scenes). Throws Error naming the file and line of a problem.
+Mesh load_mesh(const std::string& path_or_name, std::size_t frame = 0, const std::string& scene_root = "");
+
+}  // namespace atracer
