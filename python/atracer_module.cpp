@@ -35,14 +35,22 @@ py::array as_array(py::handle obj, const std::string& what) {
   return a;
 }
 
-/// An (N, 3) array of real numbers as float32 (a copy only when needed).
-FloatArray points(py::handle obj, const std::string& what) {
-  const py::array a = as_array(obj, what);
+/// The array as contiguous float32; only real numbers qualify.
+FloatArray as_floats(const py::array& a, const std::string& what) {
   const char kind = a.dtype().kind();
   if (kind != 'f' && kind != 'i' && kind != 'u')
     throw py::value_error(what + " must hold real numbers (float32), got dtype " + py::str(a.dtype()).cast<std::string>());
+  FloatArray f = FloatArray::ensure(a);
+  if (!f) throw py::value_error(what + " cannot be converted to float32");
+  return f;
+}
+
+/// An (N, 3) array of real numbers as float32 (a copy only when needed).
+FloatArray points(py::handle obj, const std::string& what) {
+  const py::array a = as_array(obj, what);
+  FloatArray f = as_floats(a, what);
   if (a.ndim() != 2 || a.shape(1) != 3) throw py::value_error(what + " must have shape (N, 3), got " + shape_of(a));
-  return FloatArray::ensure(a);
+  return f;
 }
 
 std::span<const Vec3> as_vec3(const FloatArray& a) {
@@ -74,12 +82,11 @@ std::vector<Index3> triangles(py::handle obj, std::size_t vertices) {
 
 /// tmin or tmax: one number for every ray, or one per ray.
 std::vector<float> per_ray(py::handle obj, std::size_t n, const char* what) {
-  if (py::isinstance<py::float_>(obj) || py::isinstance<py::int_>(obj)) return std::vector<float>(n, obj.cast<float>());
   const py::array a = as_array(obj, what);
-  if (a.ndim() == 0) return std::vector<float>(n, FloatArray::ensure(a).data()[0]);
+  const FloatArray f = as_floats(a, what);
+  if (a.ndim() == 0) return std::vector<float>(n, f.data()[0]);
   if (a.ndim() != 1 || static_cast<std::size_t>(a.shape(0)) != n)
     throw py::value_error(std::string(what) + " must be a number or have shape (" + std::to_string(n) + ",), got " + shape_of(a));
-  const FloatArray f = FloatArray::ensure(a);
   return {f.data(), f.data() + n};
 }
 

@@ -29,3 +29,24 @@ add_dependencies(nothing_lost_test atracer)
 add_dependencies(bad_input_test atracer)
 add_dependencies(hostile_test atracer)
 target_link_libraries(hostile_test PRIVATE nlohmann_json::nlohmann_json)
+
+# The public API through libatracer.so and nothing but <atracer/atracer.h>.
+add_executable(api_test api_test.cpp)
+target_link_libraries(api_test PRIVATE atracer::atracer atracer_warnings atracer_sanitizers GTest::gtest GTest::gtest_main)
+gtest_discover_tests(api_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600 FIXTURES_REQUIRED atracer_suite)
+
+if(TARGET atracer_python)
+  # The Python module's pytest suite (tests/python), importing the module built here.
+  add_test(NAME Python.pytest
+    COMMAND ${Python_EXECUTABLE} -m pytest -q -p no:cacheprovider --basetemp=${CMAKE_CURRENT_BINARY_DIR}/tmp/pytest
+            ${CMAKE_CURRENT_SOURCE_DIR}/python)
+  set_tests_properties(Python.pytest PROPERTIES TIMEOUT 600 FIXTURES_REQUIRED atracer_suite
+    ENVIRONMENT "PYTHONPATH=${PROJECT_BINARY_DIR}/python;PYTHONDONTWRITEBYTECODE=1;ATRACER_SHARED_SCENES=${PROJECT_SOURCE_DIR}/../shared/scenes")
+endif()
+if(NOT ATRACER_SANITIZE)
+  # cmake --install into a fresh prefix, examples/raycast built against it, the installed Python module imported.
+  add_test(NAME Package.InstallBuildAndRunTheExample
+    COMMAND sh ${CMAKE_CURRENT_SOURCE_DIR}/package/check_install.sh ${PROJECT_SOURCE_DIR} ${PROJECT_BINARY_DIR}
+            ${CMAKE_CURRENT_BINARY_DIR}/tmp/package $<$<TARGET_EXISTS:atracer_python>:${Python_EXECUTABLE}>)
+  set_tests_properties(Package.InstallBuildAndRunTheExample PROPERTIES TIMEOUT 600 FIXTURES_REQUIRED atracer_suite)
+endif()
