@@ -4,7 +4,7 @@
 # when ../shared/scenes is there, the start of a few real files. New inputs go
 # to BUILD/corpus/NAME, crashes to BUILD/crashes/, logs to BUILD/fuzz-NAME.log.
 # usage: scripts/fuzz.sh [--build-dir DIR] [--jobs N] [SECONDS] [TARGET ...]
-#   targets: obj ply aff catalog rays report (default: all)
+#   targets: obj ply aff catalog rays report structure (default: all)
 #   --build-dir DIR  use fuzzers already built there (CI: build/ci-asan);
 #                    default: configure and build preset fuzz into build/fuzz
 #   --jobs N         run N targets at once (default 1)
@@ -23,7 +23,7 @@ done
 seconds=${1:-60}
 shift || true
 targets=("$@")
-[ ${#targets[@]} -gt 0 ] || targets=(obj ply aff catalog rays report)
+[ ${#targets[@]} -gt 0 ] || targets=(obj ply aff catalog rays report structure)
 if [ -z "$build" ]; then
   build=build/fuzz
   cmake --preset fuzz > /dev/null
@@ -50,7 +50,8 @@ run_target() {
       aff) for f in car_wheel.aff floor.aff kitchen.aff; do head -c 30000 "$shared/bart-kitchen/aff/$f" > "$work/$f"; done;;
     esac
   fi
-  if ASAN_OPTIONS=detect_leaks=1 "$build/fuzz/fuzz_$t" -max_total_time="$seconds" -max_len=65536 -rss_limit_mb=2048 \
+  # fuzz_structure writes a valid file and body per structure (the current format) as seeds.
+  if ATRACER_FUZZ_SEEDS_DIR="$work" ASAN_OPTIONS=detect_leaks=1 "$build/fuzz/fuzz_$t" -max_total_time="$seconds" -max_len=65536 -rss_limit_mb=2048 \
       -seed="${FUZZ_SEED:-1}" -timeout=10 -artifact_prefix="$build/crashes/$t-" -print_final_stats=1 "$work" "fuzz/corpus/$t" > "$log" 2>&1; then
     echo "fuzz: $t ran ${seconds}s: $(grep -E '^stat::number_of_executed_units' "$log" | awk '{print $2}') inputs, no problem"
   else

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Static analysis of atracer's own code (src, apps, tests, bench, fuzz):
+# Static analysis of atracer's own code (src, apps, python, tests, bench, fuzz):
 # clang-tidy with the repository's .clang-tidy (warnings are errors) and
 # cppcheck (warning, performance and portability checks). Exits non-zero on
 # any finding. Needs only a configure (preset lint), not a build.
@@ -8,8 +8,8 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 cmake --preset lint > /dev/null
 root=$(pwd)
-all=${1:-"^$root/(src|apps|tests|bench|fuzz)/.*\\.cpp\$"}
-library="^$root/(src|apps|fuzz)/.*\\.cpp\$"
+all=${1:-"^$root/(src|apps|python|tests|bench|fuzz)/.*\\.cpp\$"}
+library="^$root/(src|apps|python|fuzz)/.*\\.cpp\$"
 status=0
 # Every .clang-tidy check on the library, the CLI and the fuzzers; the same
 # but the path-sensitive clang-analyzer (3.5x the time) on tests and benches.

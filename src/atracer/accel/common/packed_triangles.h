@@ -212,14 +212,21 @@ class PackedTriangles {
   }
   /// Reads what save() wrote; every lane's id must be a triangle of the
   /// scene (< triangles) or padding, and the layout must be `corners`.
+  /// Padding lanes get their NaN corners back whatever the file says, so no
+  /// hit can report the padding id.
   void load(BlobReader& in, std::uint32_t triangles, bool corners) {
     corners_ = in.flag("the triangle layout");
     if (corners_ != corners) throw in.corrupt("the triangle layout does not match the watertight flag");
     in.array(packs_, "the triangle packs");
-    for (const TriPack<W>& p : packs_)
-      for (std::uint32_t id : p.id)
+    for (TriPack<W>& p : packs_)
+      for (int l = 0; l < W; ++l) {
+        const std::uint32_t id = p.id[l];
         if (id >= triangles && id != kInvalidId)
           throw in.corrupt("a pack holds triangle " + std::to_string(id) + " of " + std::to_string(triangles));
+        if (id == kInvalidId)
+          for (auto& corner : p.p)
+            for (auto& axis : corner) axis[l] = std::numeric_limits<float>::quiet_NaN();
+      }
   }
 
  private:

@@ -26,7 +26,8 @@ unsigned check_tree(const BlobReader& in, std::size_t node_count, unsigned max_d
   unsigned depth = 0;
   seen[0] = 1;
   while (!stack.empty()) {
-    const auto [node, d] = stack.back();
+    const std::uint32_t node = stack.back().first;  // (not a structured binding: clang 14 cannot capture one)
+    const unsigned d = stack.back().second;
     stack.pop_back();
     ++reached;
     depth = std::max(depth, d);
