@@ -95,7 +95,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
       BuildConfig config;
       config.watertight = (data[1] & 1u) != 0;
       BlobReader in(bytes.substr(2), "f.ats");
-      accel->load(in, config, static_cast<std::uint32_t>(f.data.view().triangle_count()));
+      accel->load(in, config, f.data.view());
     }
   } catch (const Error&) {
     return 0;

@@ -8,6 +8,8 @@
 
 #include <cmath>
 #include <limits>
+#include <mutex>
+#include <shared_mutex>
 #include <thread>
 
 #include "atracer/accel/accel.h"
@@ -15,6 +17,7 @@
 #include "atracer/render/integrators.h"
 #include "atracer/render/renderer.h"
 #include "atracer/scene/catalog.h"
+#include "atracer/util/parse.h"
 
 namespace py = pybind11;
 
@@ -105,28 +108,87 @@ std::vector<Ray> make_rays(py::handle origins, py::handle directions, py::handle
   return rays;
 }
 
-unsigned threads_arg(int threads) {
-  if (threads < 0) throw py::value_error("threads must be 0 (every core) or more, got " + std::to_string(threads));
-  return static_cast<unsigned>(threads);
+/// A Python integer (or NumPy integer) in [lo, hi]; anything else is a ValueError.
+long long int_arg(py::handle obj, const char* what, long long lo, long long hi) {
+  if (py::isinstance<py::bool_>(obj) || !py::hasattr(obj, "__index__"))
+    throw py::value_error(std::string(what) + " must be an integer, got " + py::repr(obj).cast<std::string>());
+  const py::int_ i = py::reinterpret_steal<py::int_>(PyNumber_Index(obj.ptr()));
+  if (!i) throw py::error_already_set();
+  int overflow = 0;
+  const long long v = PyLong_AsLongLongAndOverflow(i.ptr(), &overflow);
+  if (overflow != 0 || v < lo || v > hi)
+    throw py::value_error(std::string(what) + " must be in [" + std::to_string(lo) + ", " + std::to_string(hi) + "], got " +
+                          py::repr(obj).cast<std::string>());
+  return v;
 }
 
-BuildConfig config_of(int bins, int max_leaf, int threads, bool watertight) {
-  if (bins < 2 || bins > 4096) throw py::value_error("bins must be in [2, 4096], got " + std::to_string(bins));
-  if (max_leaf < 1 || max_leaf > 1024) throw py::value_error("max_leaf must be in [1, 1024], got " + std::to_string(max_leaf));
+bool bool_arg(py::handle obj, const char* what) {
+  if (py::isinstance<py::bool_>(obj)) return obj.cast<bool>();
+  if (py::hasattr(obj, "dtype") && py::str(obj.attr("dtype")).cast<std::string>() == "bool") return obj.cast<bool>();
+  throw py::value_error(std::string(what) + " must be True or False, got " + py::repr(obj).cast<std::string>());
+}
+
+std::string no_nul(std::string s, const char* what) {
+  if (s.find('\0') != std::string::npos) throw py::value_error(std::string(what) + " holds a NUL character");
+  return s;
+}
+
+std::string str_arg(py::handle obj, const char* what) {
+  if (!py::isinstance<py::str>(obj)) throw py::value_error(std::string(what) + " must be a str, got " + py::repr(obj).cast<std::string>());
+  return no_nul(obj.cast<std::string>(), what);
+}
+
+/// A str, bytes or os.PathLike path, as the file system sees it.
+std::string path_arg(py::handle obj, const char* what) {
+  const py::module_ os = py::module_::import("os");
+  py::object p;
+  try {
+    p = os.attr("fsencode")(obj);
+  } catch (py::error_already_set&) {
+    throw py::value_error(std::string(what) + " must be a path (str, bytes or os.PathLike), got " +
+                          py::repr(obj).cast<std::string>());
+  }
+  return no_nul(p.cast<std::string>(), what);
+}
+
+unsigned threads_arg(py::handle obj) { return static_cast<unsigned>(int_arg(obj, "threads", 0, 4096)); }
+
+BuildConfig config_of(py::handle bins, py::handle max_leaf, py::handle threads, py::handle watertight) {
   BuildConfig c;
-  c.bins = static_cast<unsigned>(bins);
-  c.max_leaf = static_cast<unsigned>(max_leaf);
+  c.bins = static_cast<unsigned>(int_arg(bins, "bins", 2, 4096));
+  c.max_leaf = static_cast<unsigned>(int_arg(max_leaf, "max_leaf", 1, 1024));
   c.threads = threads_arg(threads);
-  c.watertight = watertight;
+  c.watertight = bool_arg(watertight, "watertight");
   return c;
 }
 
-void check_name(const std::string& name) {
+std::string structure_arg(py::handle obj) {
+  const std::string name = str_arg(obj, "the structure name");
   const auto names = structures();
-  if (std::find(names.begin(), names.end(), name) != names.end() || name == "qbvh") return;
+  if (std::find(names.begin(), names.end(), name) != names.end() || name == "qbvh") return name;
   std::string known;
   for (const auto& n : names) known += (known.empty() ? "" : ", ") + n;
-  throw py::value_error("unknown structure '" + name + "' (known: " + known + ")");
+  throw py::value_error("unknown structure " + quote_token(name) + " (known: " + known + ")");
+}
+
+/// The Python object: a Structure and the lock that keeps refit (which
+/// rewrites it) apart from the queries that other Python threads may run at
+/// the same time, since every method releases the GIL.
+struct PyStructure {
+  explicit PyStructure(Structure st) : s(std::move(st)) {}
+  Structure s;
+  mutable std::shared_mutex mutex;
+};
+
+/// `self` as a PyStructure. An object made by Structure.__new__ alone has no
+/// C++ object yet (pybind11 has not constructed its holder): a ValueError.
+PyStructure& self_of(py::handle self) {
+  if (!py::isinstance<PyStructure>(self)) throw py::value_error("not an atracer.Structure");
+  auto* inst = reinterpret_cast<py::detail::instance*>(self.ptr());
+  const py::detail::value_and_holder vh = inst->get_value_and_holder(py::detail::get_type_info(typeid(PyStructure)));
+  if (!vh || !vh.holder_constructed())
+    throw py::value_error("this atracer.Structure was never built (make one with atracer.Structure(...))");
+  return *vh.value_ptr<PyStructure>();
 }
 
 py::tuple mesh_arrays(const Mesh& mesh) {
@@ -137,18 +199,14 @@ py::tuple mesh_arrays(const Mesh& mesh) {
   return py::make_tuple(v, t);
 }
 
-py::array_t<float> render_image(const std::string& scene_name, const std::string& structure, int width, int height,
-                                const std::string& mode, std::size_t frame, int spp, int threads, bool watertight,
+py::array_t<float> render_image(const std::string& scene_name, const std::string& structure, unsigned width, unsigned height,
+                                const std::string& mode, std::size_t frame, unsigned spp, unsigned threads, bool watertight,
                                 const std::string& scene_root) {
-  check_name(structure);
-  if (width < 1 || height < 1 || width > 16384 || height > 16384)
-    throw py::value_error("width and height must be in [1, 16384], got " + std::to_string(width) + " x " + std::to_string(height));
-  if (spp < 1) throw py::value_error("spp must be at least 1, got " + std::to_string(spp));
   RenderSettings rs;
-  rs.width = static_cast<unsigned>(width);
-  rs.height = static_cast<unsigned>(height);
-  rs.spp = static_cast<unsigned>(spp);
-  rs.threads = threads_arg(threads) ? threads_arg(threads) : std::max(1u, std::thread::hardware_concurrency());
+  rs.width = width;
+  rs.height = height;
+  rs.spp = spp;
+  rs.threads = threads ? threads : std::max(1u, std::thread::hardware_concurrency());
   rs.seed = frame;
   if (mode == "path") rs.tonemap = ToneMap::Reinhard;
   std::unique_ptr<Integrator> integrator = make_integrator(mode);
@@ -180,19 +238,32 @@ PYBIND11_MODULE(_atracer, m) {
   using namespace atracer;
   m.doc() = "atracer: ray tracing of triangle meshes (see the package docstring)";
   m.attr("__version__") = version();
-  py::register_exception<Error>(m, "Error", PyExc_ValueError);
+  // atracer.Error, a ValueError; its message is decoded leniently (a file's
+  // bytes may be quoted in it), and a message is never lost.
+  static py::exception<Error> error_type(m, "Error", PyExc_ValueError);
+  py::register_exception_translator([](std::exception_ptr p) {
+    try {
+      if (p) std::rethrow_exception(p);
+    } catch (const Error& e) {
+      const std::string what = e.what();
+      PyObject* text = PyUnicode_DecodeUTF8(what.data(), static_cast<Py_ssize_t>(what.size()), "replace");
+      PyErr_SetObject(error_type.ptr(), text);
+      Py_XDECREF(text);
+    }
+  });
 
   m.def("structures", &structures, "The names of every structure compiled in.");
 
-  py::class_<Structure>(m, "Structure", "A built acceleration structure over a triangle mesh (it keeps a copy).")
-      .def(py::init([](const std::string& name, py::handle vertices, py::handle indices, int bins, int max_leaf,
-                       int threads, bool watertight) {
-             check_name(name);
+  using Lock = std::shared_lock<std::shared_mutex>;
+  py::class_<PyStructure>(m, "Structure", "A built acceleration structure over a triangle mesh (it keeps a copy).")
+      .def(py::init([](py::handle name, py::handle vertices, py::handle indices, py::handle bins, py::handle max_leaf,
+                       py::handle threads, py::handle watertight) {
+             const std::string n = structure_arg(name);
              const BuildConfig config = config_of(bins, max_leaf, threads, watertight);
              const FloatArray v = points(vertices, "vertices");
              const std::vector<Index3> t = triangles(indices, static_cast<std::size_t>(v.shape(0)));
              const py::gil_scoped_release release;
-             return Structure(name, as_vec3(v), t, config);
+             return std::make_unique<PyStructure>(Structure(n, as_vec3(v), t, config));
            }),
            py::arg("name"), py::arg("vertices"), py::arg("indices"), py::arg("bins") = 8, py::arg("max_leaf") = 16,
            py::arg("threads") = 0, py::arg("watertight") = false,
@@ -200,34 +271,39 @@ PYBIND11_MODULE(_atracer, m) {
            "trace threads (0: every core). watertight: the watertight triangle test.")
       .def_static(
           "load",
-          [](const std::string& path, py::handle vertices, py::handle indices, int threads) {
+          [](py::handle path, py::handle vertices, py::handle indices, py::handle threads) {
+            const std::string p = path_arg(path, "path");
             const FloatArray v = points(vertices, "vertices");
             const std::vector<Index3> t = triangles(indices, static_cast<std::size_t>(v.shape(0)));
             const unsigned th = threads_arg(threads);
             const py::gil_scoped_release release;
-            return Structure::load(path, as_vec3(v), t, th);
+            return std::make_unique<PyStructure>(Structure::load(p, as_vec3(v), t, th));
           },
           py::arg("path"), py::arg("vertices"), py::arg("indices"), py::arg("threads") = 0,
           "Loads a structure saved with save() (or `atracer build -o`) for these vertices and indices.")
       .def(
           "refit",
-          [](Structure& s, py::handle vertices) {
+          [](py::handle self, py::handle vertices) {
+            PyStructure& ps = self_of(self);
             const FloatArray v = points(vertices, "vertices");
-            if (static_cast<std::size_t>(v.shape(0)) != s.vertex_count())
-              throw py::value_error("refit needs " + std::to_string(s.vertex_count()) + " vertices, got " +
+            if (static_cast<std::size_t>(v.shape(0)) != ps.s.vertex_count())
+              throw py::value_error("refit needs " + std::to_string(ps.s.vertex_count()) + " vertices, got " +
                                     std::to_string(v.shape(0)));
             const py::gil_scoped_release release;
-            s.refit(as_vec3(v));
+            const std::unique_lock<std::shared_mutex> lock(ps.mutex);  // no query runs while it changes
+            ps.s.refit(as_vec3(v));
           },
           py::arg("vertices"), "New positions for the same triangles (refits in linear time).")
       .def(
           "intersect",
-          [](const Structure& s, py::handle origins, py::handle directions, py::handle tmin, py::handle tmax) {
+          [](py::handle self, py::handle origins, py::handle directions, py::handle tmin, py::handle tmax) {
+            const PyStructure& ps = self_of(self);
             std::vector<Ray> rays = make_rays(origins, directions, tmin, tmax);
             std::vector<Hit> hits(rays.size());
             {
               const py::gil_scoped_release release;
-              s.intersect(rays, hits);
+              const Lock lock(ps.mutex);
+              ps.s.intersect(rays, hits);
             }
             const auto n = static_cast<py::ssize_t>(rays.size());
             py::array_t<float> t(n), u(n), v(n);
@@ -255,13 +331,15 @@ PYBIND11_MODULE(_atracer, m) {
           "(0xFFFFFFFF on a miss), u and v (barycentrics of vertices 1 and 2).")
       .def(
           "occluded",
-          [](const Structure& s, py::handle origins, py::handle directions, py::handle tmin, py::handle tmax) {
+          [](py::handle self, py::handle origins, py::handle directions, py::handle tmin, py::handle tmax) {
+            const PyStructure& ps = self_of(self);
             const std::vector<Ray> rays = make_rays(origins, directions, tmin, tmax);
             py::array_t<bool> out(static_cast<py::ssize_t>(rays.size()));
             static_assert(sizeof(bool) == sizeof(std::uint8_t));
             {
               const py::gil_scoped_release release;
-              s.occluded(rays, std::span<std::uint8_t>(reinterpret_cast<std::uint8_t*>(out.mutable_data()), rays.size()));
+              const Lock lock(ps.mutex);
+              ps.s.occluded(rays, std::span<std::uint8_t>(reinterpret_cast<std::uint8_t*>(out.mutable_data()), rays.size()));
             }
             return out;
           },
@@ -270,40 +348,56 @@ PYBIND11_MODULE(_atracer, m) {
           "Whether anything is hit in (tmin, tmax), per ray: a bool array.")
       .def(
           "save",
-          [](const Structure& s, const std::string& path) {
+          [](py::handle self, py::handle path) {
+            const PyStructure& ps = self_of(self);
+            const std::string p = path_arg(path, "path");
             const py::gil_scoped_release release;
-            s.save(path);
+            const Lock lock(ps.mutex);
+            ps.s.save(p);
           },
           py::arg("path"), "Writes the structure to a file (atomically).")
       .def(
           "memory",
-          [](const Structure& s) {
-            const MemoryStats m = s.memory();
+          [](py::handle self) {
+            const PyStructure& ps = self_of(self);
+            const Lock lock(ps.mutex);
+            const MemoryStats mem = ps.s.memory();
             py::dict d;
-            d["node_bytes"] = m.node_bytes;
-            d["ref_bytes"] = m.ref_bytes;
-            d["triangle_bytes"] = m.triangle_bytes;
-            d["total_bytes"] = m.total();
-            d["nodes"] = s.node_count();
+            d["node_bytes"] = mem.node_bytes;
+            d["ref_bytes"] = mem.ref_bytes;
+            d["triangle_bytes"] = mem.triangle_bytes;
+            d["total_bytes"] = mem.total();
+            d["nodes"] = ps.s.node_count();
             return d;
           },
           "Bytes held: node_bytes, ref_bytes, triangle_bytes, total_bytes, and the node count.")
-      .def_property_readonly("name", &Structure::name)
-      .def_property_readonly("triangle_count", &Structure::triangle_count)
-      .def_property_readonly("vertex_count", &Structure::vertex_count)
-      .def("describe", &Structure::describe)
-      .def("__repr__", [](const Structure& s) {
-        return "<atracer.Structure '" + s.name() + "', " + std::to_string(s.triangle_count()) + " triangles>";
+      .def_property_readonly("name", [](py::handle self) { return self_of(self).s.name(); })
+      .def_property_readonly("triangle_count", [](py::handle self) { return self_of(self).s.triangle_count(); })
+      .def_property_readonly("vertex_count", [](py::handle self) { return self_of(self).s.vertex_count(); })
+      .def("describe", [](py::handle self) {
+        const PyStructure& ps = self_of(self);
+        const Lock lock(ps.mutex);
+        return ps.s.describe();
+      })
+      .def("__repr__", [](py::handle self) {
+        try {
+          const PyStructure& ps = self_of(self);
+          return "<atracer.Structure '" + ps.s.name() + "', " + std::to_string(ps.s.triangle_count()) + " triangles>";
+        } catch (const py::value_error&) {
+          return std::string("<atracer.Structure, never built>");
+        }
       });
 
   m.def(
       "load_scene",
-      [](const std::string& path_or_name, long long frame, const std::string& scene_root) {
-        if (frame < 0) throw py::value_error("frame must be 0 or more, got " + std::to_string(frame));
+      [](py::handle path_or_name, py::handle frame, py::handle scene_root) {
+        const std::string p = path_arg(path_or_name, "path_or_catalog_name");
+        const auto f = static_cast<std::size_t>(int_arg(frame, "frame", 0, std::numeric_limits<std::int32_t>::max()));
+        const std::string root = path_arg(scene_root, "scene_root");
         Mesh mesh;
         {
           const py::gil_scoped_release release;
-          mesh = load_mesh(path_or_name, static_cast<std::size_t>(frame), scene_root);
+          mesh = load_mesh(p, f, root);
         }
         return mesh_arrays(mesh);
       },
@@ -312,11 +406,14 @@ PYBIND11_MODULE(_atracer, m) {
 
   m.def(
       "render",
-      [](const std::string& scene, const std::string& structure, int width, int height, const std::string& mode,
-         long long frame, int spp, int threads, bool watertight, const std::string& scene_root) {
-        if (frame < 0) throw py::value_error("frame must be 0 or more, got " + std::to_string(frame));
-        return render_image(scene, structure, width, height, mode, static_cast<std::size_t>(frame), spp, threads,
-                            watertight, scene_root);
+      [](py::handle scene, py::handle structure, py::handle width, py::handle height, py::handle mode, py::handle frame,
+         py::handle spp, py::handle threads, py::handle watertight, py::handle scene_root) {
+        return render_image(path_arg(scene, "scene"), structure_arg(structure),
+                            static_cast<unsigned>(int_arg(width, "width", 1, 16384)),
+                            static_cast<unsigned>(int_arg(height, "height", 1, 16384)), str_arg(mode, "mode"),
+                            static_cast<std::size_t>(int_arg(frame, "frame", 0, std::numeric_limits<std::int32_t>::max())),
+                            static_cast<unsigned>(int_arg(spp, "spp", 1, 1 << 20)), threads_arg(threads),
+                            bool_arg(watertight, "watertight"), path_arg(scene_root, "scene_root"));
       },
       py::arg("scene"), py::arg("structure") = "sbvh", py::arg("width") = 512, py::arg("height") = 512,
       py::arg("mode") = "raycast", py::arg("frame") = 0, py::arg("spp") = 1, py::arg("threads") = 0,

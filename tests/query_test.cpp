@@ -167,6 +167,16 @@ TEST(Query, SavedStructureFilesAnswerLikeAFreshBuild) {
 #endif
   EXPECT_EQ(run("build -scn marbles", &out), 2);
   EXPECT_NE(out.find("build needs -o FILE"), std::string::npos) << out;
+  EXPECT_EQ(run("build -scn marbles --frames 1:2 --frame 1 -o " + dir + "/f.ats", &out), 2);
+  EXPECT_NE(out.find("both pick frames"), std::string::npos) << out;
+  // -o naming a scene file (here another frame of an OBJ sequence) replaces nothing.
+  write_text(dir + "/frame_00.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n");
+  write_text(dir + "/frame_01.obj", "v 0 0 0\nv 1 0 0\nv 0 1 1\nf 1 2 3\n");
+  EXPECT_EQ(run("build --scene '" + dir + "/frame_%02d.obj' -o " + dir + "/frame_01.obj", &out), 1);
+  EXPECT_NE(out.find("frame_01.obj: exists and is not an atracer structure file"), std::string::npos) << out;
+  EXPECT_EQ(read_text(dir + "/frame_01.obj"), "v 0 0 0\nv 1 0 0\nv 0 1 1\nf 1 2 3\n");
+  // An older structure file is replaced.
+  ASSERT_EQ(run("build -scn marbles --structure bih -o " + dir + "/s.ats", &out), 0) << out;
   EXPECT_EQ(run("query -scn marbles --rays " + dir + "/r.bin --binary --structure-file " + dir + "/s.ats -bn 16", &out), 2);
   EXPECT_NE(out.find("does not apply with --structure-file"), std::string::npos) << out;
   EXPECT_EQ(run("render -scn marbles -o " + dir + "/x.ats", &out), 2);

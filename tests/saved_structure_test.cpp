@@ -132,7 +132,7 @@ TEST_P(SavedStructure, CorruptBodiesAreErrorsOrStillSafeToTrace) {
     auto accel = make_accel(GetParam());
     try {
       BlobReader in(mutated, "mutated.ats");
-      accel->load(in, BuildConfig{}, static_cast<std::uint32_t>(data.view().triangle_count()));
+      accel->load(in, BuildConfig{}, data.view());
     } catch (const Error& e) {
       EXPECT_NE(std::string(e.what()).find("mutated.ats"), std::string::npos) << e.what();
       ++rejected;
@@ -164,13 +164,17 @@ TEST_P(SavedStructure, CorruptBodiesAreErrorsOrStillSafeToTrace) {
   }
   auto accel = make_accel(GetParam());
   BlobReader in(unpadded, "unpadded.ats");
-  accel->load(in, BuildConfig{}, static_cast<std::uint32_t>(data.view().triangle_count()));
+  accel->load(in, BuildConfig{}, data.view());
   for (const Ray& ray : rays) {
     Ray r = ray;
     Hit h;
-    if (accel->intersect(r, h)) EXPECT_LT(h.prim, data.view().triangle_count());
+    if (accel->intersect(r, h)) {
+      EXPECT_LT(h.prim, data.view().triangle_count());
+    }
   }
-  if (GetParam() != "bvh") EXPECT_GT(nans, 0u) << "the scene's leaves should need padding";
+  if (GetParam() != "bvh") {
+    EXPECT_GT(nans, 0u) << "the scene's leaves should need padding";
+  }
   // Node and index bytes are a good share of every body: many changes must be caught.
   if (GetParam() != "brute" && GetParam() != "bvh") {
     EXPECT_GT(rejected, trials / 20) << "only " << rejected << " of " << trials << " corrupt bodies were rejected";

@@ -239,15 +239,78 @@ def test_bad_arguments_raise_value_error(scene):
         (lambda: s.refit(v[:-3]), "refit needs 4500 vertices"),
         (lambda: atracer.load_scene("no-such-scene.obj"), "no-such-scene.obj"),
         (lambda: atracer.load_scene("marbles", frame=10**6), "frame 1000000 does not exist"),
-        (lambda: atracer.load_scene("marbles", frame=-1), "frame must be 0 or more"),
+        (lambda: atracer.load_scene("marbles", frame=-1), r"frame must be in \[0, 2147483647\], got -1"),
+        (lambda: atracer.load_scene(None), "must be a path"),
+        (lambda: atracer.Structure("bvh", v, i, bins=8.5), "bins must be an integer, got 8.5"),
+        (lambda: atracer.Structure("bvh", v, i, bins=None), "bins must be an integer"),
+        (lambda: atracer.Structure("bvh", v, i, bins=2**40), r"bins must be in \[2, 4096\]"),
+        (lambda: atracer.Structure("bvh", v, i, threads=2**64), "threads must be in"),
+        (lambda: atracer.Structure("bvh", v, i, watertight="no"), "watertight must be True or False"),
+        (lambda: atracer.Structure(None, v, i), "the structure name must be a str"),
+        (lambda: atracer.Structure("embree\0", v, i), "NUL"),
+        (lambda: s.save("/tmp/a\0b.ats"), "NUL"),
+        (lambda: atracer.render("marbles", width=2**31), "width must be in"),
+        (lambda: atracer.render("marbles", width=8.0), "width must be an integer"),
+        (lambda: atracer.Structure.__new__(atracer.Structure).memory(), "never built"),
+        (lambda: atracer.Structure.__new__(atracer.Structure).intersect(o, d), "never built"),
+        (lambda: atracer.Structure.__new__(atracer.Structure).save("/tmp/x.ats"), "never built"),
         (lambda: atracer.render("marbles", mode="xray", width=8, height=8), "xray"),
-        (lambda: atracer.render("marbles", width=0), "width and height"),
+        (lambda: atracer.render("marbles", width=0), r"width must be in \[1, 16384\], got 0"),
         (lambda: atracer.render("marbles", structure="octree"), "unknown structure"),
     ]
     for k, (fn, message) in enumerate(cases):
         with pytest.raises(ValueError, match=message):
             fn()
             pytest.fail(f"case {k} ({message}) raised nothing")
+
+
+@pytest.mark.parametrize("name", ["kdtree", "sbvh"] + [n for n in atracer.structures() if n == "embree-low"])
+def test_refit_while_other_threads_trace(scene, name):
+    """Every method releases the GIL: a refit must wait for queries in flight, not tear the structure apart."""
+    import threading
+    v, i, o, d = scene
+    s = atracer.Structure(name, v, i)
+    stop = threading.Event()
+    errors = []
+
+    def trace():
+        while not stop.is_set():
+            try:
+                h = s.intersect(o[:500], d[:500])
+                assert np.all((h["prim"] < len(i)) | (h["prim"] == 0xFFFFFFFF))
+            except Exception as e:  # noqa: BLE001 - reported below
+                errors.append(e)
+                return
+
+    workers = [threading.Thread(target=trace) for _ in range(2)]
+    for w in workers:
+        w.start()
+    for r in range(12):
+        s.refit((v * (1 + 0.01 * r)).astype(np.float32))
+    stop.set()
+    for w in workers:
+        w.join()
+    assert not errors, errors
+    final = (v * 1.11).astype(np.float32)
+    want = atracer.Structure("brute", final, i).intersect(o, d)
+    got = s.intersect(o, d)
+    assert np.array_equal(np.isfinite(got["t"]), np.isfinite(want["t"]))
+
+
+def test_paths_may_be_pathlike_or_bytes(scene, tmp_path):
+    v, i, o, d = scene
+    s = atracer.Structure("bih", v, i)
+    s.save(tmp_path / "p.ats")
+    a = atracer.Structure.load(tmp_path / "p.ats", v, i).intersect(o, d)
+    b = atracer.Structure.load(str(tmp_path / "p.ats").encode(), v, i).intersect(o, d)
+    assert np.array_equal(a["t"], b["t"]) and np.array_equal(a["t"], s.intersect(o, d)["t"])
+    # A file whose structure name is not text still gets a message.
+    data = bytearray((tmp_path / "p.ats").read_bytes())
+    data[16:20] = b"\xff\xfe\xe0A"
+    (tmp_path / "q.ats").write_bytes(bytes(data))
+    with pytest.raises(atracer.Error, match="is not a structure's name") as e:
+        atracer.Structure.load(tmp_path / "q.ats", v, i)
+    assert "q.ats" in str(e.value)
 
 
 def test_rays_that_cannot_be_traced_are_misses(scene):

@@ -1,5 +1,6 @@
 #include "atracer/accel/accel.h"
 
+#include <cmath>
 #include <functional>
 #include <utility>
 
@@ -22,7 +23,8 @@ namespace atracer {
 void BuildConfig::validate() const {
   if (bins < 2 || bins > 4096) throw Error("bins (-bn) must be in [2, 4096], got " + std::to_string(bins));
   if (max_leaf < 1 || max_leaf > 1024) throw Error("max leaf triangles (-mlt) must be in [1, 1024], got " + std::to_string(max_leaf));
-  if (!(cost_traversal > 0) || !(cost_intersect > 0)) throw Error("SAH costs must be positive");
+  if (!(cost_traversal > 0) || !(cost_intersect > 0) || !std::isfinite(cost_traversal) || !std::isfinite(cost_intersect))
+    throw Error("SAH costs must be positive and finite");
   if (threads < 1) throw Error("build threads must be at least 1");
 }
 
@@ -39,7 +41,7 @@ void Accel::save(BlobWriter&) const {
               (name().rfind("embree", 0) == 0 ? std::string(" (Embree has no way to export its BVH; its issue #137)") : std::string()));
 }
 
-void Accel::load(BlobReader&, const BuildConfig&, std::uint32_t) {
+void Accel::load(BlobReader&, const BuildConfig&, const SceneView&) {
   throw Error("structure '" + name() + "' cannot be loaded from a file");
 }
 

@@ -54,10 +54,11 @@ class Accel {
   virtual bool supports_save() const { return false; }
   /// Appends everything traversal and refit read; throws Error when unsupported.
   virtual void save(BlobWriter& out) const;
-  /// Restores what save() wrote for a scene of `triangles` triangles built
-  /// with `config`, checking every index and the tree's shape, so that a
-  /// corrupt file is an Error and never a bad read. Throws Error when unsupported.
-  virtual void load(BlobReader& in, const BuildConfig& config, std::uint32_t triangles);
+  /// Restores what save() wrote for `view` (the scene it was built for) with
+  /// `config`, checking every index, the tree's shape and every triangle copy
+  /// against the view, so that a corrupt or stale body is an Error and never a
+  /// bad read. Throws Error when unsupported.
+  virtual void load(BlobReader& in, const BuildConfig& config, const SceneView& view);
 
   virtual MemoryStats memory() const = 0;
   virtual std::size_t node_count() const = 0;

@@ -5,10 +5,12 @@
 #include <cstdio>
 #include <bit>
 #include <cstring>
+#include <fstream>
 
 #include "atracer/simd/simd.h"
 #include "atracer/util/blob.h"
 #include "atracer/util/file_io.h"
+#include "atracer/util/parse.h"
 #include <xxhash.h>
 
 namespace atracer {
@@ -17,6 +19,18 @@ namespace {
 constexpr char kMagic[8] = {'A', 'T', 'R', 'S', 'T', 'R', 'U', 'C'};
 constexpr std::size_t kNameBytes = 16;
 static_assert(std::endian::native == std::endian::little, "the structure format is little-endian");
+
+/// XXH3-64 of the header's first 88 bytes and then the body: every byte but the checksum's own.
+std::uint64_t file_checksum(std::string_view header88, std::string_view body) {
+  XXH3_state_t* state = XXH3_createState();
+  ATRACER_CHECK(state != nullptr, "out of memory for the checksum state");
+  XXH3_64bits_reset(state);
+  XXH3_64bits_update(state, header88.data(), kStructureHeaderBytes - 8);
+  XXH3_64bits_update(state, body.data(), body.size());
+  const std::uint64_t h = XXH3_64bits_digest(state);
+  XXH3_freeState(state);
+  return h;
+}
 
 std::string hex(std::uint64_t v) {
   char buf[24];
@@ -57,14 +71,22 @@ std::string save_structure(const Accel& accel, const SceneView& view, const Buil
   out.pod<std::uint32_t>(accel.watertight() ? 1u : 0u);
   out.pod<std::uint32_t>(0);
   out.pod<std::uint64_t>(body.data().size());
-  out.pod<std::uint64_t>(XXH3_64bits(body.data().data(), body.data().size()));
-  ATRACER_CHECK(out.data().size() == kStructureHeaderBytes, "structure header size");
-  out.data() += body.data();
-  return std::move(out.data());
+  ATRACER_CHECK(out.data().size() == kStructureHeaderBytes - 8, "structure header size");
+  std::string& bytes = out.data();
+  const std::uint64_t checksum = file_checksum(bytes, body.data());
+  out.pod(checksum);
+  bytes += body.data();
+  return std::move(bytes);
 }
 
 void save_structure_file(const std::string& path, const Accel& accel, const SceneView& view, const BuildConfig& config) {
   write_file_atomic(path, save_structure(accel, view, config));
+}
+
+bool starts_like_structure_file(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  char magic[sizeof kMagic] = {};
+  return in.read(magic, sizeof magic) && std::memcmp(magic, kMagic, sizeof kMagic) == 0;
 }
 
 StructureFileInfo read_structure_header(std::string_view bytes, const std::string& path) {
@@ -89,6 +111,9 @@ StructureFileInfo read_structure_header(std::string_view bytes, const std::strin
   if (end == name.end() || std::any_of(end, name.end(), [](char c) { return c != '\0'; }))
     throw in.corrupt("the structure name is not NUL-terminated");
   info.structure.assign(name.begin(), end);
+  for (char c : info.structure)
+    if (!((c >= 'a' && c <= 'z') || (c >= '0' && c <= '9') || c == '-'))
+      throw in.corrupt("the structure name " + quote_token(info.structure) + " is not a structure's name");
   info.triangles = in.pod<std::uint64_t>("the triangle count");
   info.vertices = in.pod<std::uint64_t>("the vertex count");
   info.scene_hash = in.pod<std::uint64_t>("the scene hash");
@@ -105,7 +130,7 @@ StructureFileInfo read_structure_header(std::string_view bytes, const std::strin
     throw in.corrupt(std::string("the build configuration is invalid: ") + e.what());
   }
   info.body_bytes = in.pod<std::uint64_t>("the body size");
-  in.pod<std::uint64_t>("the body hash");
+  in.pod<std::uint64_t>("the checksum");
   const std::uint64_t have = bytes.size() - kStructureHeaderBytes;
   if (info.body_bytes > have)
     throw in.truncated("the body is " + std::to_string(have) + " of " + std::to_string(info.body_bytes) + " bytes");
@@ -137,8 +162,8 @@ std::unique_ptr<Accel> load_structure(std::string_view bytes, const std::string&
   std::uint64_t stored_hash;
   std::memcpy(&stored_hash, bytes.data() + kStructureHeaderBytes - sizeof stored_hash, sizeof stored_hash);
   BlobReader in(body, path);
-  if (XXH3_64bits(body.data(), body.size()) != stored_hash) throw in.corrupt("the body's checksum does not match");
-  accel->load(in, info.config, static_cast<std::uint32_t>(info.triangles));
+  if (file_checksum(bytes, body) != stored_hash) throw in.corrupt("the checksum does not match (a byte of the file changed)");
+  accel->load(in, info.config, view);
   if (in.remaining() != 0) throw in.corrupt(std::to_string(in.remaining()) + " bytes left after the structure");
   if (info_out) *info_out = info;
   return accel;

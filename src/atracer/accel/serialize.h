@@ -16,12 +16,16 @@
 ///       72    4  flags: bit 0 watertight
 ///       76    4  reserved, 0
 ///       80    8  body size in bytes
-///       88    8  XXH3-64 of the body
+///       88    8  checksum: XXH3-64 of bytes 0..87 and the body
 ///       96    -  body: the structure's own arrays (Accel::save)
 ///
 /// Loading checks every field against the scene it is given and this build,
-/// the body's size and hash, and then the structure checks its own indices
-/// and tree shape, so a truncated, corrupt or mismatched file is an Error.
+/// the body's size and the checksum, and then the structure checks its own
+/// indices, tree shape and triangle copies (against the scene), so a
+/// truncated, corrupt or mismatched file is an Error and can never make a
+/// traversal read out of bounds. The checks are against accidents and
+/// malformed files; a file deliberately edited with its checksum and scene
+/// hash recomputed can still hold wrong boxes (wrong hits, never a bad read).
 #include <cstdint>
 #include <memory>
 #include <string>
@@ -54,6 +58,9 @@ std::uint64_t scene_hash(const SceneView& view);
 std::string save_structure(const Accel& accel, const SceneView& view, const BuildConfig& config);
 /// save_structure() written atomically to `path`.
 void save_structure_file(const std::string& path, const Accel& accel, const SceneView& view, const BuildConfig& config);
+
+/// Whether `path` starts with the structure file magic (false when unreadable).
+bool starts_like_structure_file(const std::string& path);
 
 /// Reads and checks the header only (magic, version, SIMD width, name, size);
 /// `path` names the file in errors.

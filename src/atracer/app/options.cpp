@@ -194,6 +194,8 @@ Options parse_options(const std::vector<std::string>& args) {
   } else if (given.count("output")) {
     throw UsageError(given["output"] + " belongs to 'atracer build'");
   }
+  if (given.count("frame") && given.count("frames"))
+    throw UsageError(given["frame"] + " and " + given["frames"] + " both pick frames: give one");
   if (o.command != "query" && given.count("structure-file")) throw UsageError(given["structure-file"] + " belongs to 'atracer query'");
   if (!o.structure_file.empty())
     for (const char* k : {"bins", "max-leaf", "sah-kt", "sah-ki", "watertight", "structure"})

@@ -5,6 +5,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstring>
+#include <filesystem>
 #include <fstream>
 #include <ostream>
 #include <sstream>
@@ -18,6 +19,8 @@
 
 namespace atracer {
 namespace {
+
+namespace fs = std::filesystem;
 
 constexpr char kRayMagic[8] = {'A', 'T', 'R', 'A', 'Y', 'S', '1', '\0'};
 constexpr char kHitMagic[8] = {'A', 'T', 'H', 'I', 'T', 'S', '1', '\0'};
@@ -173,6 +176,12 @@ std::size_t run_query(const Options& o, std::ostream& log) {
 void run_build(const Options& o, std::ostream& log) {
   check_outputs_are_not_inputs(o);
   o.build.validate();
+  // -o may name a scene file by mistake (a catalog scene's OBJ, another frame of
+  // a sequence): replace only structure files, devices and FIFOs.
+  std::error_code ec;
+  if (fs::is_regular_file(o.output_file, ec) && fs::file_size(o.output_file, ec) > 0 &&
+      !starts_like_structure_file(o.output_file))
+    throw Error(o.output_file, 0, "exists and is not an atracer structure file: refusing to replace it (remove it first)");
   const Scene scene = load_scene_for(o);
   const FrameData data(scene, chosen_frame(o, scene));
   auto accel = make_accel(o.structure);

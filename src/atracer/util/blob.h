@@ -61,7 +61,7 @@ class BlobReader {
     static_assert(std::is_trivially_copyable_v<T>);
     const auto n = pod<std::uint64_t>(what);
     if (n > remaining() / sizeof(T))
-      throw truncated(std::string(what) + " claims " + std::to_string(n) + " entries of " + std::to_string(sizeof(T)) +
+      throw truncated(std::string(what) + ": a count of " + std::to_string(n) + " entries of " + std::to_string(sizeof(T)) +
                       " bytes, but only " + std::to_string(remaining()) + " bytes are left");
     v.resize(static_cast<std::size_t>(n));
     if (n) std::memcpy(static_cast<void*>(v.data()), p_, static_cast<std::size_t>(n) * sizeof(T));
@@ -71,7 +71,7 @@ class BlobReader {
   const std::string& path() const { return path_; }
   /// The error for content that cannot be what a build wrote.
   Error corrupt(const std::string& what) const { return Error(path_, 0, "corrupt structure file: " + what); }
-  Error truncated(const std::string& what) const { return Error(path_, 0, "truncated structure file: " + what); }
+  Error truncated(const std::string& what) const { return Error(path_, 0, "truncated or corrupt structure file: " + what); }
 
  private:
   void need(std::size_t n, const char* what) const {

@@ -145,10 +145,11 @@ void Bih::save(BlobWriter& out) const {
   out.pod<std::uint64_t>(leaves_);
 }
 
-void Bih::load(BlobReader& in, const BuildConfig& config, std::uint32_t triangles) {
+void Bih::load(BlobReader& in, const BuildConfig& config, const SceneView& view) {
+  const auto triangles = static_cast<std::uint32_t>(view.triangle_count());
   watertight_ = config.watertight;
   in.array(nodes_, "the BIH nodes");
-  tris_.load(in, triangles, config.watertight);
+  tris_.load(in, view, config.watertight);
   box_ = in.pod<BBox>("the scene box");
   leaves_ = in.pod<std::uint64_t>("the leaf count");
   if (triangles && nodes_.empty()) throw in.corrupt("a BIH over triangles has no nodes");

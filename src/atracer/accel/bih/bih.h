@@ -41,7 +41,7 @@ class Bih final : public TraversalAccel<Bih> {
   std::string describe() const override;
   bool supports_save() const override { return true; }
   void save(BlobWriter& out) const override;
-  void load(BlobReader& in, const BuildConfig& config, std::uint32_t triangles) override;
+  void load(BlobReader& in, const BuildConfig& config, const SceneView& view) override;
 
   const AlignedVector<BihNode>& nodes() const { return nodes_; }
   const BBox& bounds() const { return box_; }

@@ -44,9 +44,10 @@ bool BruteForce::occluded(const Ray& ray, TraversalStats* stats) const {
 
 void BruteForce::save(BlobWriter& out) const { tris_.save(out); }
 
-void BruteForce::load(BlobReader& in, const BuildConfig& config, std::uint32_t triangles) {
+void BruteForce::load(BlobReader& in, const BuildConfig& config, const SceneView& view) {
+  const auto triangles = static_cast<std::uint32_t>(view.triangle_count());
   watertight_ = config.watertight;
-  tris_.load(in, triangles, config.watertight);
+  tris_.load(in, view, config.watertight);
   count_ = triangles;
   if (tris_.pack_count() != PackedTriangles<kPackWidth>::packs_for(triangles))
     throw in.corrupt("brute force holds " + std::to_string(tris_.pack_count()) + " packs for " + std::to_string(triangles) + " triangles");

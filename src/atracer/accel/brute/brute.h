@@ -23,7 +23,7 @@ class BruteForce final : public Accel {
   std::string describe() const override;
   bool supports_save() const override { return true; }
   void save(BlobWriter& out) const override;
-  void load(BlobReader& in, const BuildConfig& config, std::uint32_t triangles) override;
+  void load(BlobReader& in, const BuildConfig& config, const SceneView& view) override;
 
  private:
   PackedTriangles<kPackWidth> tris_;

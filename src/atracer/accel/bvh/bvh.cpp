@@ -1,6 +1,7 @@
 #include "atracer/accel/bvh/bvh.h"
 
 #include <cstdio>
+#include <cstring>
 
 #include "atracer/core/box_test.h"
 #include "atracer/accel/common/traversal.h"
@@ -42,7 +43,8 @@ void Bvh::save(BlobWriter& out) const {
   out.pod<std::uint64_t>(tree_.leaves);
 }
 
-void Bvh::load(BlobReader& in, const BuildConfig& config, std::uint32_t triangles) {
+void Bvh::load(BlobReader& in, const BuildConfig& config, const SceneView& view) {
+  const auto triangles = static_cast<std::uint32_t>(view.triangle_count());
   watertight_ = config.watertight;
   config_ = config;
   in.array(tree_.nodes, "the BVH nodes");
@@ -51,8 +53,13 @@ void Bvh::load(BlobReader& in, const BuildConfig& config, std::uint32_t triangle
   tree_.leaves = in.pod<std::uint64_t>("the leaf count");
   if (tree_.prim_ids.size() != triangles || tris_.size() != triangles)
     throw in.corrupt("the BVH orders " + std::to_string(tree_.prim_ids.size()) + " triangles of " + std::to_string(triangles));
-  for (std::uint32_t id : tree_.prim_ids)
+  for (std::size_t i = 0; i < triangles; ++i) {
+    const std::uint32_t id = tree_.prim_ids[i];
     if (id >= triangles) throw in.corrupt("triangle " + std::to_string(id) + " of " + std::to_string(triangles));
+    const Triangle t = view.triangle(id);
+    if (std::memcmp(&t, &tris_[i], sizeof(Triangle)) != 0)
+      throw in.corrupt("the copy of triangle " + std::to_string(id) + " differs from the scene's");
+  }
   if (triangles && tree_.nodes.empty()) throw in.corrupt("a BVH over triangles has no nodes");
   tree_.depth = check_tree(in, tree_.nodes.size(), kBinaryStackSize, [&](std::uint32_t k, auto&& child) {
     const BvhNode& node = tree_.nodes[k];

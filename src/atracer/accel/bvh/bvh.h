@@ -19,7 +19,7 @@ class Bvh final : public TraversalAccel<Bvh> {
   std::string describe() const override;
   bool supports_save() const override { return true; }
   void save(BlobWriter& out) const override;
-  void load(BlobReader& in, const BuildConfig& config, std::uint32_t triangles) override;
+  void load(BlobReader& in, const BuildConfig& config, const SceneView& view) override;
 
   /// The tree, for invariant tests and for layouts converted from it.
   const BinaryTree& tree() const { return tree_; }

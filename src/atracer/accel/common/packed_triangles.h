@@ -10,6 +10,8 @@
 /// The arithmetic repeats intersect_triangle() and
 /// intersect_triangle_watertight() operation for operation, so a lane's t is
 /// bit-identical to the scalar tests'.
+#include <array>
+#include <bit>
 #include <cstdint>
 #include <limits>
 #include <type_traits>
@@ -210,22 +212,31 @@ class PackedTriangles {
     out.flag(corners_);
     out.array(packs_);
   }
-  /// Reads what save() wrote; every lane's id must be a triangle of the
-  /// scene (< triangles) or padding, and the layout must be `corners`.
+  /// Reads what save() wrote for `view`; the layout must be `corners`. Every
+  /// lane must be padding or a triangle of the view holding exactly that
+  /// triangle's numbers (so a stale or edited body is refused, not traced).
   /// Padding lanes get their NaN corners back whatever the file says, so no
   /// hit can report the padding id.
-  void load(BlobReader& in, std::uint32_t triangles, bool corners) {
+  void load(BlobReader& in, const SceneView& view, bool corners) {
     corners_ = in.flag("the triangle layout");
     if (corners_ != corners) throw in.corrupt("the triangle layout does not match the watertight flag");
     in.array(packs_, "the triangle packs");
+    const std::size_t triangles = view.triangle_count();
     for (TriPack<W>& p : packs_)
       for (int l = 0; l < W; ++l) {
         const std::uint32_t id = p.id[l];
-        if (id >= triangles && id != kInvalidId)
-          throw in.corrupt("a pack holds triangle " + std::to_string(id) + " of " + std::to_string(triangles));
-        if (id == kInvalidId)
+        if (id == kInvalidId) {
           for (auto& corner : p.p)
             for (auto& axis : corner) axis[l] = std::numeric_limits<float>::quiet_NaN();
+          continue;
+        }
+        if (id >= triangles)
+          throw in.corrupt("a pack holds triangle " + std::to_string(id) + " of " + std::to_string(triangles));
+        const auto want = lane_values(view.triangle(id), corners_);
+        for (int k = 0; k < 3; ++k)
+          for (int a = 0; a < 3; ++a)
+            if (std::bit_cast<std::uint32_t>(p.p[k][a][l]) != std::bit_cast<std::uint32_t>(want[k][a]))
+              throw in.corrupt("the copy of triangle " + std::to_string(id) + " differs from the scene's");
       }
   }
 
@@ -241,13 +252,14 @@ class PackedTriangles {
       return BBox{};
     }
     const Triangle t = view.triangle(id);
-    const Vec3 q1 = corners_ ? t.p1 : t.p1 - t.p0, q2 = corners_ ? t.p2 : t.p2 - t.p0;
-    for (int a = 0; a < 3; ++a) {
-      p.p[0][a][l] = t.p0[a];
-      p.p[1][a][l] = q1[a];
-      p.p[2][a][l] = q2[a];
-    }
+    const auto q = lane_values(t, corners_);
+    for (int k = 0; k < 3; ++k)
+      for (int a = 0; a < 3; ++a) p.p[k][a][l] = q[k][a];
     return conservative_bounds(t);
+  }
+  /// What a lane holds for t: p0, e1, e2 (Moeller-Trumbore) or p0, p1, p2 (corners).
+  static std::array<Vec3, 3> lane_values(const Triangle& t, bool corners) {
+    return {t.p0, corners ? t.p1 : t.p1 - t.p0, corners ? t.p2 : t.p2 - t.p0};
   }
 
   AlignedVector<TriPack<W>> packs_;

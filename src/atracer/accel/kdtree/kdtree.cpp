@@ -127,11 +127,12 @@ void KdTree::save(BlobWriter& out) const {
   out.pod<std::uint64_t>(references_);
 }
 
-void KdTree::load(BlobReader& in, const BuildConfig& config, std::uint32_t triangles) {
+void KdTree::load(BlobReader& in, const BuildConfig& config, const SceneView& view) {
+  const auto triangles = static_cast<std::uint32_t>(view.triangle_count());
   watertight_ = config.watertight;
   config_ = config;
   in.array(nodes_, "the kd-tree nodes");
-  tris_.load(in, triangles, config.watertight);
+  tris_.load(in, view, config.watertight);
   box_ = in.pod<BBox>("the scene box");
   leaves_ = in.pod<std::uint64_t>("the leaf count");
   references_ = in.pod<std::uint64_t>("the reference count");

@@ -44,7 +44,7 @@ class KdTree final : public TraversalAccel<KdTree> {
   std::string describe() const override;
   bool supports_save() const override { return true; }
   void save(BlobWriter& out) const override;
-  void load(BlobReader& in, const BuildConfig& config, std::uint32_t triangles) override;
+  void load(BlobReader& in, const BuildConfig& config, const SceneView& view) override;
 
   const AlignedVector<KdNode>& nodes() const { return nodes_; }
   const BBox& bounds() const { return box_; }

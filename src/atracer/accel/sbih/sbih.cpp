@@ -91,10 +91,11 @@ void Sbih::save(BlobWriter& out) const {
   out.pod<std::uint64_t>(leaves_);
 }
 
-void Sbih::load(BlobReader& in, const BuildConfig& config, std::uint32_t triangles) {
+void Sbih::load(BlobReader& in, const BuildConfig& config, const SceneView& view) {
+  const auto triangles = static_cast<std::uint32_t>(view.triangle_count());
   watertight_ = config.watertight;
   in.array(nodes_, "the SBIH nodes");
-  tris_.load(in, triangles, config.watertight);
+  tris_.load(in, view, config.watertight);
   box_ = in.pod<BBox>("the scene box");
   leaves_ = in.pod<std::uint64_t>("the leaf count");
   if (triangles && nodes_.empty()) throw in.corrupt("a SBIH over triangles has no nodes");

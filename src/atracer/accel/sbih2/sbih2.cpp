@@ -127,10 +127,11 @@ void Sbih2::save(BlobWriter& out) const {
   out.flag(root_leaf_);
 }
 
-void Sbih2::load(BlobReader& in, const BuildConfig& config, std::uint32_t triangles) {
+void Sbih2::load(BlobReader& in, const BuildConfig& config, const SceneView& view) {
+  const auto triangles = static_cast<std::uint32_t>(view.triangle_count());
   watertight_ = config.watertight;
   in.array(nodes_, "the SBIH2 nodes");
-  tris_.load(in, triangles, config.watertight);
+  tris_.load(in, view, config.watertight);
   box_ = in.pod<BBox>("the scene box");
   leaves_ = in.pod<std::uint64_t>("the leaf count");
   root_leaf_ = in.flag("the root-leaf flag");

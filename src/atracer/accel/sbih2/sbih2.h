@@ -39,7 +39,7 @@ class Sbih2 final : public TraversalAccel<Sbih2> {
   std::string describe() const override;
   bool supports_save() const override { return true; }
   void save(BlobWriter& out) const override;
-  void load(BlobReader& in, const BuildConfig& config, std::uint32_t triangles) override;
+  void load(BlobReader& in, const BuildConfig& config, const SceneView& view) override;
 
   const AlignedVector<Sbih2Node>& nodes() const { return nodes_; }
   const BBox& bounds() const { return box_; }

@@ -134,10 +134,11 @@ void Sbvh::save(BlobWriter& out) const {
   out.pod<std::uint64_t>(leaves_);
 }
 
-void Sbvh::load(BlobReader& in, const BuildConfig& config, std::uint32_t triangles) {
+void Sbvh::load(BlobReader& in, const BuildConfig& config, const SceneView& view) {
+  const auto triangles = static_cast<std::uint32_t>(view.triangle_count());
   watertight_ = config.watertight;
   in.array(nodes_, "the SBVH nodes");
-  tris_.load(in, triangles, config.watertight);
+  tris_.load(in, view, config.watertight);
   leaves_ = in.pod<std::uint64_t>("the leaf count");
   if (triangles && nodes_.empty()) throw in.corrupt("an SBVH over triangles has no nodes");
   depth_ = check_tree(in, nodes_.size(), kBinaryStackSize, [&](std::uint32_t k, auto&& child) {

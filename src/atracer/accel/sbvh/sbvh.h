@@ -40,7 +40,7 @@ class Sbvh final : public TraversalAccel<Sbvh> {
   std::string describe() const override;
   bool supports_save() const override { return true; }
   void save(BlobWriter& out) const override;
-  void load(BlobReader& in, const BuildConfig& config, std::uint32_t triangles) override;
+  void load(BlobReader& in, const BuildConfig& config, const SceneView& view) override;
 
   const AlignedVector<QbvhNode>& nodes() const { return nodes_; }
   const PackedTriangles<kPackWidth>& triangles() const { return tris_; }
