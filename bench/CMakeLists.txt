@@ -15,3 +15,8 @@ set_target_properties(load_bench PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_B
 add_executable(watertight_bench watertight_bench.cpp)
 target_link_libraries(watertight_bench PRIVATE atracer_lib atracer_warnings)
 set_target_properties(watertight_bench PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR})
+
+# The C++ baseline of bench/python_bench.py: the public API alone.
+add_executable(api_bench api_bench.cpp)
+target_link_libraries(api_bench PRIVATE atracer::atracer atracer_warnings)
+set_target_properties(api_bench PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR})

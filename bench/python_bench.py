@@ -2,13 +2,16 @@
 """The Python module's costs, each as a ratio to a baseline from the same run
 (README "Other benchmarks"; docs/results/python.md):
 
-1. Tracing overhead: Structure.intersect on N rays against `atracer query` on
-   the same rays from a binary file (its time on N rays minus its time on one
-   ray, i.e. without the scene load and structure load they share), for 1 and
-   2 threads. Both use the same saved structure; the hits must be identical.
+1. Tracing overhead: Structure.intersect on N rays against the same batch
+   through the C++ API in one process (build/api_bench: the binding's own
+   cost), and against `atracer query` on the same rays from a binary file (its
+   time on N rays minus its time on one ray, i.e. without the scene and
+   structure loads; it also reads the rays and writes the hits), for 1 and 2
+   threads. All use the same saved structure; the hits must be identical.
 2. Loading a saved structure against building it, per structure.
 
 usage: PYTHONPATH=BUILD/python /usr/bin/python3 bench/python_bench.py BUILD/atracer [--scene dragon] [--rays 1000000] [--repeat 5]
+(BUILD/api_bench, next to BUILD/atracer, is the C++ baseline.)
 """
 import argparse
 import os
@@ -75,9 +78,10 @@ def main():
     structure_file = os.path.join(work, f"{args.structure}.ats")
     s.save(structure_file)
 
-    print("\n1. tracing: Structure.intersect against atracer query (same rays, same saved structure)")
-    print("| threads | Structure.intersect (s) | query, N rays minus 1 ray (s) | Python / query |")
-    print("|---|---|---|---|")
+    api_bench = os.path.join(os.path.dirname(args.atracer), "api_bench")
+    print("\n1. tracing: Structure.intersect against the C++ API and atracer query (same rays, same saved structure)")
+    print("| threads | Python Structure.intersect (s) | C++ Structure::intersect (s) | Python / C++ | query, N rays minus 1 ray (s) | Python / query |")
+    print("|---|---|---|---|---|---|")
     for threads in (1, 2):
         loaded = atracer.Structure.load(structure_file, v, i, threads=threads)
         hits_file = os.path.join(work, "hits.bin")
@@ -86,17 +90,19 @@ def main():
             subprocess.run([args.atracer, "query", "-scn", args.scene, "--structure-file", structure_file, "--binary",
                             "--rays", path, "--hits", hits_file, "-th", str(threads)], check=True)
 
-        py, full, one = [], [], []
-        for _ in range(args.repeat):  # alternate, so load on the machine hits both alike
+        py, cpp, full, one = [], [], [], []
+        for _ in range(args.repeat):  # alternate, so load on the machine hits all alike
             t0 = time.perf_counter(); h = loaded.intersect(o, d); py.append(time.perf_counter() - t0)
+            cpp.append(float(subprocess.run([api_bench, args.scene, structure_file, rays_file, str(threads), "3"],
+                                            check=True, capture_output=True, text=True).stdout))
             t0 = time.perf_counter(); query(rays_file); full.append(time.perf_counter() - t0)
             t0 = time.perf_counter(); query(one_file); one.append(time.perf_counter() - t0)
         query(rays_file)  # the last run above wrote the one-ray answer
         q = read_hits(hits_file)
         same = np.array_equal(q["t"], h["t"]) and np.array_equal(q["prim"], h["prim"])
-        py_t = statistics.median(py)
+        py_t, c_t = statistics.median(py), statistics.median(cpp)
         q_t = statistics.median(full) - statistics.median(one)
-        print(f"| {threads} | {py_t:.3f} | {q_t:.3f} | {py_t / q_t:.3f} |" + ("" if same else " HITS DIFFER"))
+        print(f"| {threads} | {py_t:.3f} | {c_t:.3f} | {py_t / c_t:.3f} | {q_t:.3f} | {py_t / q_t:.3f} |" + ("" if same else " HITS DIFFER"))
         if not same:
             sys.exit("the module and query disagree")
 

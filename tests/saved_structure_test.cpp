@@ -5,7 +5,6 @@
 #include <gtest/gtest.h>
 
 #include <cstring>
-#include <limits>
 
 #include "atracer/accel/serialize.h"
 #include "atracer/scene/catalog.h"
@@ -147,33 +146,6 @@ TEST_P(SavedStructure, CorruptBodiesAreErrorsOrStillSafeToTrace) {
       accel->occluded(rays[i]);
     }
     accel->refit(data.view());
-  }
-  // Padding lanes given real coordinates (every padding NaN in the body,
-  // wherever it sits, made a random number in [0, 1): big triangles in the
-  // scene's cube): no hit may report the padding id (fuzz_structure found
-  // this in brute force).
-  std::string unpadded = body;
-  std::size_t nans = 0;
-  const float nan = std::numeric_limits<float>::quiet_NaN();
-  for (std::size_t at = 0; at + 4 <= unpadded.size(); ++at) {
-    if (std::memcmp(unpadded.data() + at, &nan, 4) != 0) continue;
-    const float x = rng.uniform();
-    std::memcpy(unpadded.data() + at, &x, 4);
-    ++nans;
-    at += 3;
-  }
-  auto accel = make_accel(GetParam());
-  BlobReader in(unpadded, "unpadded.ats");
-  accel->load(in, BuildConfig{}, data.view());
-  for (const Ray& ray : rays) {
-    Ray r = ray;
-    Hit h;
-    if (accel->intersect(r, h)) {
-      EXPECT_LT(h.prim, data.view().triangle_count());
-    }
-  }
-  if (GetParam() != "bvh") {
-    EXPECT_GT(nans, 0u) << "the scene's leaves should need padding";
   }
   // Node and index bytes are a good share of every body: many changes must be caught.
   if (GetParam() != "brute" && GetParam() != "bvh") {

@@ -21,11 +21,12 @@
 ///
 /// Loading checks every field against the scene it is given and this build,
 /// the body's size and the checksum, and then the structure checks its own
-/// indices, tree shape and triangle copies (against the scene), so a
-/// truncated, corrupt or mismatched file is an Error and can never make a
-/// traversal read out of bounds. The checks are against accidents and
-/// malformed files; a file deliberately edited with its checksum and scene
-/// hash recomputed can still hold wrong boxes (wrong hits, never a bad read).
+/// indices and tree shape, so a truncated, corrupt or mismatched file is an
+/// Error and can never make a traversal read out of bounds. Bodies hold
+/// triangle ids, never triangles: those come from the scene on load. The
+/// checks are against accidents and malformed files; a file deliberately
+/// edited with its checksum and scene hash recomputed can still hold wrong
+/// boxes (wrong hits, never a bad read).
 #include <cstdint>
 #include <memory>
 #include <string>

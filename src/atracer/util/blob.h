@@ -5,7 +5,9 @@
 /// Error that names the file. An array is a 64-bit count and then its bytes;
 /// the reader checks the count against what is left before allocating.
 #include <cstdint>
+#include <cstddef>
 #include <cstring>
+#include <iterator>
 #include <string>
 #include <string_view>
 #include <type_traits>
@@ -37,6 +39,32 @@ class BlobWriter {
 };
 
 class BlobReader {
+  /// A forward iterator over Ts stored at any byte address.
+  template <class T>
+  struct Unaligned {
+    using iterator_category = std::forward_iterator_tag;
+    using value_type = T;
+    using difference_type = std::ptrdiff_t;
+    using pointer = const T*;
+    using reference = T;
+    const char* p;
+    T operator*() const {
+      T v;
+      std::memcpy(static_cast<void*>(&v), p, sizeof(T));
+      return v;
+    }
+    Unaligned& operator++() {
+      p += sizeof(T);
+      return *this;
+    }
+    Unaligned operator++(int) {
+      Unaligned old = *this;
+      p += sizeof(T);
+      return old;
+    }
+    bool operator==(const Unaligned& o) const { return p == o.p; }
+  };
+
  public:
   /// `path` names the file in errors; `bytes` must outlive the reader.
   BlobReader(std::string_view bytes, std::string path) : p_(bytes.data()), end_(bytes.data() + bytes.size()), path_(std::move(path)) {}
@@ -63,8 +91,10 @@ class BlobReader {
     if (n > remaining() / sizeof(T))
       throw truncated(std::string(what) + ": a count of " + std::to_string(n) + " entries of " + std::to_string(sizeof(T)) +
                       " bytes, but only " + std::to_string(remaining()) + " bytes are left");
-    v.resize(static_cast<std::size_t>(n));
-    if (n) std::memcpy(static_cast<void*>(v.data()), p_, static_cast<std::size_t>(n) * sizeof(T));
+    // Element by element from the (unaligned) bytes: no zero-fill of the
+    // destination first, which resize() would do.
+    const Unaligned<T> first{p_};
+    v.assign(first, Unaligned<T>{p_ + n * sizeof(T)});
     p_ += n * sizeof(T);
   }
   std::size_t remaining() const { return static_cast<std::size_t>(end_ - p_); }

@@ -149,10 +149,20 @@ std::string read_input_file(const std::string& path, const std::string& what) {
   constexpr std::size_t kChunk = std::size_t{8} << 20;
   for (;;) {
     check_interrupt(path);
-    if (done == data.size()) {  // a file that grew, or one whose size stat cannot tell (/proc)
+    if (done == data.size()) {
+      // Everything stat promised has arrived: probe for more before growing the
+      // buffer (growing doubles it, zero-filled, and copies what was read).
+      char probe;
+      const ssize_t p = ::read(f.fd, &probe, 1);
+      if (p < 0 && errno == EINTR) continue;
+      if (p < 0) throw Error(path, 0, "read error: " + errno_text(errno));
+      if (p == 0) break;
+      // A file that grew, or one whose size stat cannot tell (/proc).
       const std::size_t grown = data.size() < 4096 ? 4096 : data.size() * 2;
       if (grown > kUncheckedBytes) require_memory(grown, "reading this " + what, path);
       data.resize(grown);
+      data[done++] = probe;
+      continue;
     }
     const ssize_t n = ::read(f.fd, data.data() + done, std::min(kChunk, data.size() - done));
     if (n < 0 && errno == EINTR) continue;

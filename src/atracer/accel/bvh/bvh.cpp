@@ -1,7 +1,6 @@
 #include "atracer/accel/bvh/bvh.h"
 
 #include <cstdio>
-#include <cstring>
 
 #include "atracer/core/box_test.h"
 #include "atracer/accel/common/traversal.h"
@@ -38,8 +37,7 @@ void Bvh::refit(const SceneView& scene) {
 
 void Bvh::save(BlobWriter& out) const {
   out.array(tree_.nodes);
-  out.array(tree_.prim_ids);
-  out.array(tris_);
+  out.array(tree_.prim_ids);  // the triangle copies come from the scene again on load
   out.pod<std::uint64_t>(tree_.leaves);
 }
 
@@ -49,16 +47,14 @@ void Bvh::load(BlobReader& in, const BuildConfig& config, const SceneView& view)
   config_ = config;
   in.array(tree_.nodes, "the BVH nodes");
   in.array(tree_.prim_ids, "the triangle order");
-  in.array(tris_, "the triangle copies");
   tree_.leaves = in.pod<std::uint64_t>("the leaf count");
-  if (tree_.prim_ids.size() != triangles || tris_.size() != triangles)
+  if (tree_.prim_ids.size() != triangles)
     throw in.corrupt("the BVH orders " + std::to_string(tree_.prim_ids.size()) + " triangles of " + std::to_string(triangles));
+  tris_.resize(triangles);
   for (std::size_t i = 0; i < triangles; ++i) {
     const std::uint32_t id = tree_.prim_ids[i];
     if (id >= triangles) throw in.corrupt("triangle " + std::to_string(id) + " of " + std::to_string(triangles));
-    const Triangle t = view.triangle(id);
-    if (std::memcmp(&t, &tris_[i], sizeof(Triangle)) != 0)
-      throw in.corrupt("the copy of triangle " + std::to_string(id) + " differs from the scene's");
+    tris_[i] = view.triangle(id);
   }
   if (triangles && tree_.nodes.empty()) throw in.corrupt("a BVH over triangles has no nodes");
   tree_.depth = check_tree(in, tree_.nodes.size(), kBinaryStackSize, [&](std::uint32_t k, auto&& child) {

@@ -11,7 +11,6 @@
 /// intersect_triangle_watertight() operation for operation, so a lane's t is
 /// bit-identical to the scalar tests'.
 #include <array>
-#include <bit>
 #include <cstdint>
 #include <limits>
 #include <type_traits>
@@ -207,55 +206,50 @@ class PackedTriangles {
   std::size_t padded_triangles() const { return packs_.size() * W; }
   const TriPack<W>& pack(std::size_t i) const { return packs_[i]; }
 
-  /// Saved-structure form: the layout flag and the packs as they are.
+  /// Saved-structure form: the layout flag and each pack's triangle ids. The
+  /// numbers themselves come from the scene again on load, so a file can
+  /// never hold triangles the scene does not have.
   void save(BlobWriter& out) const {
     out.flag(corners_);
-    out.array(packs_);
+    std::vector<std::uint32_t> ids(packs_.size() * W);
+    for (std::size_t k = 0; k < packs_.size(); ++k)
+      for (int l = 0; l < W; ++l) ids[k * W + static_cast<std::size_t>(l)] = packs_[k].id[l];
+    out.array(ids);
   }
-  /// Reads what save() wrote for `view`; the layout must be `corners`. Every
-  /// lane must be padding or a triangle of the view holding exactly that
-  /// triangle's numbers (so a stale or edited body is refused, not traced).
-  /// Padding lanes get their NaN corners back whatever the file says, so no
-  /// hit can report the padding id.
+  /// Reads what save() wrote and fills the packs from `view`, as a build
+  /// does; the layout must be `corners`, every id a triangle of the view or
+  /// padding, and the ids whole packs.
   void load(BlobReader& in, const SceneView& view, bool corners) {
     corners_ = in.flag("the triangle layout");
     if (corners_ != corners) throw in.corrupt("the triangle layout does not match the watertight flag");
-    in.array(packs_, "the triangle packs");
+    std::vector<std::uint32_t> ids;
+    in.array(ids, "the triangle ids");
+    if (ids.size() % W != 0) throw in.corrupt(std::to_string(ids.size()) + " triangle ids do not fill packs of " + std::to_string(W));
     const std::size_t triangles = view.triangle_count();
-    for (TriPack<W>& p : packs_)
-      for (int l = 0; l < W; ++l) {
-        const std::uint32_t id = p.id[l];
-        if (id == kInvalidId) {
-          for (auto& corner : p.p)
-            for (auto& axis : corner) axis[l] = std::numeric_limits<float>::quiet_NaN();
-          continue;
-        }
-        if (id >= triangles)
-          throw in.corrupt("a pack holds triangle " + std::to_string(id) + " of " + std::to_string(triangles));
-        const auto want = lane_values(view.triangle(id), corners_);
-        for (int k = 0; k < 3; ++k)
-          for (int a = 0; a < 3; ++a)
-            if (std::bit_cast<std::uint32_t>(p.p[k][a][l]) != std::bit_cast<std::uint32_t>(want[k][a]))
-              throw in.corrupt("the copy of triangle " + std::to_string(id) + " differs from the scene's");
-      }
+    for (std::uint32_t id : ids)
+      if (id >= triangles && id != kInvalidId)
+        throw in.corrupt("a pack holds triangle " + std::to_string(id) + " of " + std::to_string(triangles));
+    packs_.resize(ids.size() / W);
+    for (std::size_t i = 0; i < ids.size(); ++i) fill_lane(packs_[i / W], static_cast<int>(i % W), view, ids[i]);
   }
 
  private:
   /// Writes lane i (counted from pack `first`) from triangle `id`; returns its bounds (empty for padding).
   BBox set_lane(std::uint32_t first, std::uint32_t i, const SceneView& view, std::uint32_t id) {
-    TriPack<W>& p = packs_[first + i / W];
-    const int l = static_cast<int>(i % W);
+    fill_lane(packs_[first + i / W], static_cast<int>(i % W), view, id);
+    return id == kInvalidId ? BBox{} : conservative_bounds(view.triangle(id));
+  }
+  /// Writes lane l of p from triangle `id` (NaN for padding).
+  void fill_lane(TriPack<W>& p, int l, const SceneView& view, std::uint32_t id) const {
     p.id[l] = id;
     if (id == kInvalidId) {
       for (auto& corner : p.p)
         for (auto& axis : corner) axis[l] = std::numeric_limits<float>::quiet_NaN();
-      return BBox{};
+      return;
     }
-    const Triangle t = view.triangle(id);
-    const auto q = lane_values(t, corners_);
+    const auto q = lane_values(view.triangle(id), corners_);
     for (int k = 0; k < 3; ++k)
       for (int a = 0; a < 3; ++a) p.p[k][a][l] = q[k][a];
-    return conservative_bounds(t);
   }
   /// What a lane holds for t: p0, e1, e2 (Moeller-Trumbore) or p0, p1, p2 (corners).
   static std::array<Vec3, 3> lane_values(const Triangle& t, bool corners) {
