@@ -65,6 +65,8 @@ TEST(BadInputs, EveryFileInTheTableGetsItsDocumentedMessage) {
     const std::string hits = temp_dir("bad_input_table") + "/hits";
     if (r.file.ends_with(".rays")) args = "query -scn random --rays " + f + " --hits " + hits;
     if (r.file.ends_with(".raysbin")) args = "query -scn random --binary --rays " + f + " --hits " + hits;
+    if (r.file.ends_with(".ats"))
+      args = "query -scn random --structure-file " + f + " --rays tests/bad-inputs/helpers/one-ray.rays --hits " + hits;
     std::string out;
     const int code = run_command("cd " + std::string(ATRACER_SOURCE_DIR) + " && env -u ATRACER_SCENE_ROOT " +
                                      std::string(ATRACER_BINARY) + " " + args,
