@@ -83,14 +83,22 @@ std::vector<Index3> triangles(py::handle obj, std::size_t vertices) {
   return out;
 }
 
-/// tmin or tmax: one number for every ray, or one per ray.
-std::vector<float> per_ray(py::handle obj, std::size_t n, const char* what) {
+/// tmin or tmax: one number for every ray, or one per ray (read in place).
+struct PerRay {
+  FloatArray values;
+  bool scalar = true;
+  float value = 0.0f;
+  float operator[](std::size_t i) const { return scalar ? value : values.data()[i]; }
+};
+
+PerRay per_ray(py::handle obj, std::size_t n, const char* what) {
+  if (PyFloat_CheckExact(obj.ptr())) return {FloatArray(), true, static_cast<float>(PyFloat_AS_DOUBLE(obj.ptr()))};
   const py::array a = as_array(obj, what);
-  const FloatArray f = as_floats(a, what);
-  if (a.ndim() == 0) return std::vector<float>(n, f.data()[0]);
+  FloatArray f = as_floats(a, what);
+  if (a.ndim() == 0) return {FloatArray(), true, f.data()[0]};
   if (a.ndim() != 1 || static_cast<std::size_t>(a.shape(0)) != n)
     throw py::value_error(std::string(what) + " must be a number or have shape (" + std::to_string(n) + ",), got " + shape_of(a));
-  return {f.data(), f.data() + n};
+  return {std::move(f), false, 0.0f};
 }
 
 std::vector<Ray> make_rays(py::handle origins, py::handle directions, py::handle tmin, py::handle tmax) {
@@ -99,7 +107,7 @@ std::vector<Ray> make_rays(py::handle origins, py::handle directions, py::handle
     throw py::value_error("origins and directions differ in length: " + std::to_string(o.shape(0)) + " and " +
                           std::to_string(d.shape(0)));
   const auto n = static_cast<std::size_t>(o.shape(0));
-  const std::vector<float> lo = per_ray(tmin, n, "tmin"), hi = per_ray(tmax, n, "tmax");
+  const PerRay lo = per_ray(tmin, n, "tmin"), hi = per_ray(tmax, n, "tmax");
   std::vector<Ray> rays(n);
   const float* op = o.data();
   const float* dp = d.data();
@@ -163,7 +171,7 @@ BuildConfig config_of(py::handle bins, py::handle max_leaf, py::handle threads, 
 }
 
 std::string structure_arg(py::handle obj) {
-  const std::string name = str_arg(obj, "the structure name");
+  std::string name = str_arg(obj, "the structure name");
   const auto names = structures();
   if (std::find(names.begin(), names.end(), name) != names.end() || name == "qbvh") return name;
   std::string known;
@@ -241,7 +249,7 @@ PYBIND11_MODULE(_atracer, m) {
   // atracer.Error, a ValueError; its message is decoded leniently (a file's
   // bytes may be quoted in it), and a message is never lost.
   static py::exception<Error> error_type(m, "Error", PyExc_ValueError);
-  py::register_exception_translator([](std::exception_ptr p) {
+  py::register_exception_translator([](std::exception_ptr p) {  // NOLINT(performance-unnecessary-value-param): pybind11's signature
     try {
       if (p) std::rethrow_exception(p);
     } catch (const Error& e) {

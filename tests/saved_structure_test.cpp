@@ -4,6 +4,7 @@
 // truncated, corrupt or mismatched file is an Error and never a bad read.
 #include <gtest/gtest.h>
 
+#include <bit>
 #include <cstring>
 
 #include "atracer/accel/serialize.h"
@@ -31,7 +32,9 @@ void expect_same_hits(const Accel& a, const Accel& b, const std::vector<Ray>& ra
     Ray ra = ray, rb = ray;
     Hit ha, hb;
     const bool xa = a.intersect(ra, ha), xb = b.intersect(rb, hb);
-    const bool same = xa == xb && std::memcmp(&ha, &hb, sizeof(Hit)) == 0 && a.occluded(ray) == b.occluded(ray);
+    auto bits = [](float f) { return std::bit_cast<std::uint32_t>(f); };
+    const bool same_hit = bits(ha.t) == bits(hb.t) && ha.prim == hb.prim && bits(ha.u) == bits(hb.u) && bits(ha.v) == bits(hb.v);
+    const bool same = xa == xb && same_hit && a.occluded(ray) == b.occluded(ray);
     if (!same && differ++ == 0)
       ADD_FAILURE() << a.name() << ": first difference at ray (" << ray.org.x << "," << ray.org.y << "," << ray.org.z << ")";
   }

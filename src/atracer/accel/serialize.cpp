@@ -59,7 +59,7 @@ std::string save_structure(const Accel& accel, const SceneView& view, const Buil
   out.pod<std::uint32_t>(kStructureFormatVersion);
   out.pod<std::uint32_t>(static_cast<std::uint32_t>(simd::kNativeWidth));
   char name_field[kNameBytes] = {};
-  std::memcpy(name_field, name.data(), name.size());
+  std::copy(name.begin(), name.end(), name_field);  // NUL-padded by the initialiser
   out.data().append(name_field, kNameBytes);
   out.pod<std::uint64_t>(view.triangle_count());
   out.pod<std::uint64_t>(view.positions.size());
