@@ -222,10 +222,7 @@ py::array_t<float> render_image(const std::string& scene_name, const std::string
   {
     const py::gil_scoped_release release;
     const Scene scene = load_named_or_path(scene_name, scene_root);
-    if (frame >= scene.frame_count())
-      throw Error(scene_name, 0, "frame " + std::to_string(frame) + " does not exist (the scene has " +
-                                     std::to_string(scene.frame_count()) + ")");
-    const FrameData data(scene, frame);
+    const FrameData data(scene, frame);  // checks the frame
     BuildConfig config;
     config.watertight = watertight;
     config.threads = rs.threads;
@@ -293,10 +290,7 @@ PYBIND11_MODULE(_atracer, m) {
           "refit",
           [](py::handle self, py::handle vertices) {
             PyStructure& ps = self_of(self);
-            const FloatArray v = points(vertices, "vertices");
-            if (static_cast<std::size_t>(v.shape(0)) != ps.s.vertex_count())
-              throw py::value_error("refit needs " + std::to_string(ps.s.vertex_count()) + " vertices, got " +
-                                    std::to_string(v.shape(0)));
+            const FloatArray v = points(vertices, "vertices");  // Structure::refit checks the count
             const py::gil_scoped_release release;
             const std::unique_lock<std::shared_mutex> lock(ps.mutex);  // no query runs while it changes
             ps.s.refit(as_vec3(v));

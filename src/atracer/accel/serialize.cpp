@@ -46,14 +46,10 @@ std::uint64_t scene_hash(const SceneView& view) {
 }
 
 std::string save_structure(const Accel& accel, const SceneView& view, const BuildConfig& config) {
-  if (!accel.supports_save()) {
-    BlobWriter unused;
-    accel.save(unused);  // throws the structure's own reason
-  }
   const std::string name = accel.name();
   ATRACER_CHECK(name.size() < kNameBytes, "structure name too long for the file header");
   BlobWriter body;
-  accel.save(body);
+  accel.save(body);  // a structure that cannot be saved throws its own reason here
   BlobWriter out;
   out.data().append(kMagic, sizeof kMagic);
   out.pod<std::uint32_t>(kStructureFormatVersion);

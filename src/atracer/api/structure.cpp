@@ -45,6 +45,12 @@ std::string version() { return ATRACER_VERSION_STRING; }
 std::vector<std::string> structures() { return accel_names(); }
 
 struct Structure::Impl {
+  /// The structure's own copy of the mesh, checked (finite vertices, indices in range).
+  Impl(std::span<const Vec3> v, std::span<const Index3> t) {
+    check_vertices(v);
+    indices = flat_indices(t, v.size());
+    vertices.assign(v.begin(), v.end());
+  }
   std::vector<Vec3> vertices;
   std::vector<std::uint32_t> indices;
   BuildConfig config;
@@ -55,24 +61,21 @@ struct Structure::Impl {
 Structure::Structure(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
 
 Structure::Structure(const std::string& name, std::span<const Vec3> vertices, std::span<const Index3> triangles,
-                     const BuildConfig& config)
-    : impl_(std::make_unique<Impl>()) {
-  impl_->accel = make_accel(name);
-  impl_->config = config;
-  impl_->config.threads = resolve_threads(config.threads);
-  impl_->config.validate();
-  check_vertices(vertices);
-  impl_->indices = flat_indices(triangles, vertices.size());
-  impl_->vertices.assign(vertices.begin(), vertices.end());
+                     const BuildConfig& config) {
+  // Checked in this order: the name, the settings, then the mesh.
+  auto accel = make_accel(name);
+  BuildConfig resolved = config;
+  resolved.threads = resolve_threads(config.threads);
+  resolved.validate();
+  impl_ = std::make_unique<Impl>(vertices, triangles);
+  impl_->accel = std::move(accel);
+  impl_->config = resolved;
   build_structure(*impl_->accel, impl_->view(), impl_->config);
 }
 
 Structure Structure::load(const std::string& path, std::span<const Vec3> vertices, std::span<const Index3> triangles,
                           unsigned threads) {
-  auto impl = std::make_unique<Impl>();
-  check_vertices(vertices);
-  impl->indices = flat_indices(triangles, vertices.size());
-  impl->vertices.assign(vertices.begin(), vertices.end());
+  auto impl = std::make_unique<Impl>(vertices, triangles);
   StructureFileInfo info;
   impl->accel = load_structure_file(path, impl->view(), &info);
   impl->config = info.config;
@@ -105,33 +108,34 @@ bool Structure::intersect(Ray& ray, Hit& hit) const {
 bool Structure::occluded(const Ray& ray) const { return ray_is_traceable(ray) && impl_->accel->occluded(ray); }
 
 namespace {
-constexpr std::size_t kBatchChunk = 1024;  // rays per task: large enough to amortise the claim, small enough to balance
+
+/// Runs per_ray(i) for i in [0, n) in chunks of rays claimed by `threads` workers.
+template <class PerRay>
+void for_each_ray(std::size_t n, unsigned threads, const PerRay& per_ray) {
+  constexpr std::size_t kChunk = 1024;  // rays per task: large enough to amortise the claim, small enough to balance
+  parallel_for((n + kChunk - 1) / kChunk, threads, [&](std::size_t c, unsigned) {
+    for (std::size_t i = c * kChunk; i < std::min(n, (c + 1) * kChunk); ++i) per_ray(i);
+  });
 }
+
+}  // namespace
 
 void Structure::intersect(std::span<Ray> rays, std::span<Hit> hits, unsigned threads) const {
   if (hits.size() != rays.size())
     throw Error("intersect: " + std::to_string(rays.size()) + " rays but room for " + std::to_string(hits.size()) + " hits");
   const Accel& a = *impl_->accel;
-  parallel_for((rays.size() + kBatchChunk - 1) / kBatchChunk, threads ? threads : impl_->config.threads,
-               [&](std::size_t c, unsigned) {
-                 const std::size_t end = std::min(rays.size(), (c + 1) * kBatchChunk);
-                 for (std::size_t i = c * kBatchChunk; i < end; ++i) {
-                   hits[i] = Hit{};
-                   if (ray_is_traceable(rays[i])) a.intersect(rays[i], hits[i]);
-                 }
-               });
+  for_each_ray(rays.size(), threads ? threads : impl_->config.threads, [&](std::size_t i) {
+    hits[i] = Hit{};
+    if (ray_is_traceable(rays[i])) a.intersect(rays[i], hits[i]);
+  });
 }
 
 void Structure::occluded(std::span<const Ray> rays, std::span<std::uint8_t> occluded, unsigned threads) const {
   if (occluded.size() != rays.size())
     throw Error("occluded: " + std::to_string(rays.size()) + " rays but room for " + std::to_string(occluded.size()) + " answers");
   const Accel& a = *impl_->accel;
-  parallel_for((rays.size() + kBatchChunk - 1) / kBatchChunk, threads ? threads : impl_->config.threads,
-               [&](std::size_t c, unsigned) {
-                 const std::size_t end = std::min(rays.size(), (c + 1) * kBatchChunk);
-                 for (std::size_t i = c * kBatchChunk; i < end; ++i)
-                   occluded[i] = ray_is_traceable(rays[i]) && a.occluded(rays[i]) ? 1 : 0;
-               });
+  for_each_ray(rays.size(), threads ? threads : impl_->config.threads,
+               [&](std::size_t i) { occluded[i] = ray_is_traceable(rays[i]) && a.occluded(rays[i]) ? 1 : 0; });
 }
 
 std::string Structure::name() const { return impl_->accel->name(); }
@@ -144,10 +148,7 @@ const BuildConfig& Structure::config() const { return impl_->config; }
 
 Mesh load_mesh(const std::string& path_or_name, std::size_t frame, const std::string& scene_root) {
   const Scene scene = load_named_or_path(path_or_name, scene_root);
-  if (frame >= scene.frame_count())
-    throw Error(path_or_name, 0, "frame " + std::to_string(frame) + " does not exist (the scene has " +
-                                     std::to_string(scene.frame_count()) + ")");
-  const FrameData data(scene, frame);
+  const FrameData data(scene, frame);  // checks the frame
   Mesh mesh;
   mesh.frame_count = scene.frame_count();
   mesh.vertices.assign(data.view().positions.begin(), data.view().positions.end());
