@@ -25,6 +25,11 @@ option(ATRACER_WITH_EMBREE "Build the 'embree' structure when Embree 3 is found"
 if(ATRACER_WITH_EMBREE)
   find_package(embree 3 QUIET)
 endif()
+option(ATRACER_WITH_MPI "Build the MPI back end of 'atracer render' when Open MPI is found" ON)
+if(ATRACER_WITH_MPI AND NOT ATRACER_SANITIZE)  # sanitizers: Open MPI's own allocations and threads are not ours to check
+  set(MPI_CXX_SKIP_MPICXX ON)  # the C API only: no deprecated C++ bindings library
+  find_package(MPI 3.0 COMPONENTS CXX QUIET)
+endif()
 find_package(SDL2 QUIET)
 find_package(tinyexr QUIET)
 find_path(XXHASH_INCLUDE_DIR xxhash.h REQUIRED)  # libxxhash-dev: the saved-structure checksums

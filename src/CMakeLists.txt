@@ -34,6 +34,7 @@ add_library(atracer_lib STATIC
   atracer/app/options.cpp
   atracer/app/stats_writer.cpp
   atracer/app/render_job.cpp
+  atracer/app/render_farm.cpp
   atracer/app/query.cpp
   atracer/app/bench.cpp
 )
@@ -57,6 +58,18 @@ if(embree_FOUND)
 else()
   message(STATUS "atracer: Embree 3 not found; the 'embree' structure is unavailable")
 endif()
+# The MPI back end of `atracer render` (app/mpi_render.h): only the program links
+# it, never libatracer.so or the Python module.
+if(MPI_CXX_FOUND)
+  add_library(atracer_mpi STATIC atracer/app/mpi_render.cpp)
+  target_link_libraries(atracer_mpi PRIVATE MPI::MPI_CXX)
+  message(STATUS "atracer: building the MPI back end (MPI ${MPI_CXX_VERSION})")
+else()
+  add_library(atracer_mpi STATIC atracer/app/mpi_render_stub.cpp)
+  message(STATUS "atracer: MPI not found (or a sanitizer build); atracer render runs as one process only")
+endif()
+target_link_libraries(atracer_mpi PUBLIC atracer_lib PRIVATE atracer_warnings)
+
 configure_file(${CMAKE_CURRENT_SOURCE_DIR}/atracer/version.h.in ${CMAKE_CURRENT_BINARY_DIR}/include/atracer/version.h @ONLY)
 target_include_directories(atracer_lib PUBLIC ${CMAKE_CURRENT_SOURCE_DIR} ${CMAKE_CURRENT_BINARY_DIR}/include)
 # PIC: the same objects go into libatracer.so and the Python module. GCC would

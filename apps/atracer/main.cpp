@@ -5,6 +5,7 @@
 #include <iostream>
 
 #include "atracer/app/bench.h"
+#include "atracer/app/mpi_render.h"
 #include "atracer/app/options.h"
 #include "atracer/app/query.h"
 #include "atracer/app/render_job.h"
@@ -15,6 +16,10 @@
 
 namespace {
 std::atomic<bool> g_stop{false};
+std::ostream& null_stream() {
+  static std::ostream discard(nullptr);  // no buffer: every write is dropped
+  return discard;
+}
 // The first Ctrl-C (or SIGTERM) lets the frame in flight finish and be written;
 // a second one ends the process at once (the default action).
 extern "C" void on_signal(int sig) {
@@ -25,6 +30,10 @@ extern "C" void on_signal(int sig) {
 
 int main(int argc, char** argv) {
   using namespace atracer;
+  // Under mpirun or srun every rank runs this; errors that every rank meets
+  // alike (a bad flag) are printed by rank 0 alone.
+  const std::optional<int> rank = launcher_rank();
+  std::ostream& err = (!rank || *rank == 0) ? std::cerr : null_stream();
   // A file-size limit (ulimit -f) makes a too-long write fail with EFBIG, reported
   // like a full disk, instead of killing the process halfway through a file.
   std::signal(SIGXFSZ, SIG_IGN);
@@ -73,6 +82,7 @@ int main(int argc, char** argv) {
     if (o.command == "info") { run_info(o, std::cout); return done(); }
     if (o.command == "query") { run_query(o, std::cout); return done(); }
     if (o.command == "build") { run_build(o, std::cerr); return 0; }
+    if (rank) return run_render_mpi(o, std::cerr, &g_stop);
     const std::size_t frames = run_render(o, std::cerr, &g_stop);
     // Ctrl-C is how an endless loop ends; a finite animation cut short says so.
     if (g_stop.load() && !o.loop) {
@@ -82,17 +92,17 @@ int main(int argc, char** argv) {
     }
     return 0;
   } catch (const Interrupted& e) {
-    std::cerr << "atracer: " << printable(e.what()) << "\n";
+    err << "atracer: " << printable(e.what()) << "\n";
     return 130;
   } catch (const std::bad_alloc&) {
-    std::cerr << "atracer: error: out of memory: the scene, its structure or the image need more than this machine "
+    err << "atracer: error: out of memory: the scene, its structure or the image need more than this machine "
                  "or its limits allow (MemAvailable, ulimit -v, $ATRACER_MEMORY_LIMIT)\n";
     return 1;
   } catch (const UsageError& e) {
-    std::cerr << "atracer: " << printable(e.what()) << "\n";
+    err << "atracer: " << printable(e.what()) << "\n";
     return 2;
   } catch (const std::exception& e) {  // paths and tokens in messages: no terminal escapes
-    std::cerr << "atracer: error: " << printable(e.what()) << "\n";
+    err << "atracer: error: " << printable(e.what()) << "\n";
     return 1;
   }
 }

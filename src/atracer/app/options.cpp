@@ -51,6 +51,7 @@ const std::map<std::string, std::string>& aliases() {
       {"--headless-loop", "headless-loop"}, {"--exr", "exr"},
       {"--rays", "rays"}, {"--hits", "hits"}, {"--binary", "binary"}, {"--any", "any"}, {"--watertight", "watertight"}, {"--smooth", "smooth"}, {"--flat", "flat"}, {"--tessellation", "tessellation"}, {"--frame", "frame"}, {"--view-script", "view-script"},
       {"--structure-file", "structure-file"}, {"-o", "output"}, {"--output", "output"},
+      {"--resume", "resume"}, {"--distribute", "distribute"}, {"--chunk", "chunk"},
       {"--quiet", "quiet"}, {"-q", "quiet"}, {"--help", "help"}, {"-h", "help"}, {"--version", "version"},
   };
   return a;
@@ -58,7 +59,7 @@ const std::map<std::string, std::string>& aliases() {
 
 bool is_switch(const std::string& key) {
   return key == "loop" || key == "save" || key == "headless-loop" || key == "exr" || key == "binary" || key == "any" || key == "watertight" || key == "smooth" || key == "flat" || key == "list-scenes" || key == "list-structures" || key == "quiet" ||
-         key == "help" || key == "version";
+         key == "resume" || key == "help" || key == "version";
 }
 
 }  // namespace
@@ -97,6 +98,7 @@ Options parse_options(const std::vector<std::string>& args) {
       else if (key == "list-scenes") o.list_scenes = true;
       else if (key == "list-structures") o.list_structures = true;
       else if (key == "quiet") o.quiet = true;
+      else if (key == "resume") o.resume = true;
       else if (key == "headless-loop") o.headless_loop = o.loop = true;
       else if (key == "exr") o.exr = true;
       else if (key == "binary") o.binary_rays = true;
@@ -150,6 +152,11 @@ Options parse_options(const std::vector<std::string>& args) {
     else if (key == "hits") o.hits_file = non_empty_path(flag, v);
     else if (key == "structure-file") o.structure_file = non_empty_path(flag, v);
     else if (key == "output") o.output_file = non_empty_path(flag, v);
+    else if (key == "distribute") {
+      if (v != "frames" && v != "tiles") throw UsageError(flag + ": expected frames or tiles, got " + quote_token(v));
+      o.distribute_tiles = v == "tiles";
+    }
+    else if (key == "chunk") o.chunk = parse_unsigned(flag, v, 1, 1u << 30);
     else if (key == "frame") o.query_frame = parse_unsigned(flag, v, 0, 1u << 30);
     else if (key == "animate") {
       const auto c1 = v.find(':');
@@ -179,6 +186,12 @@ Options parse_options(const std::vector<std::string>& args) {
   if (o.scene_name.empty() && o.scene_path.empty()) o.scene_name = "marbles";
   if (o.render_mode == "path") o.render.tonemap = ToneMap::Reinhard;
   if (o.exr && !o.save) throw UsageError("--exr writes frames only with -save");
+  if (o.resume && !o.save) throw UsageError(given["resume"] + " skips the frames already in --out: it needs -save");
+  if (o.resume && o.loop) throw UsageError(given["resume"] + " does not go with an endless loop (-f, --headless-loop)");
+  if (o.chunk && o.distribute_tiles) throw UsageError(given["chunk"] + " sizes chunks of frames: it does not apply with --distribute tiles");
+  if (o.command != "render")
+    for (const char* k : {"resume", "distribute", "chunk"})
+      if (given.count(k)) throw UsageError(given[k] + " belongs to 'atracer render'");
   // A flag that does nothing in the chosen command is a mistake, not something to ignore.
   if (!o.view_script.empty() && o.command != "view" && !(o.loop && !o.headless_loop))
     throw UsageError(given["view-script"] + " drives the viewer: use it with 'atracer view' or -f");
@@ -277,7 +290,16 @@ rendering and output
   --exr                        with -save, also write linear radiance as frame_NNNNN.exr
   --out DIR                    output folder (default out); frames are frame_NNNNN.png
   -statsFile P, --stats-file P per-frame statistics: CSV, or JSON Lines if P ends .json/.jsonl
+  --resume                     with -save: skip the frames whose frame_NNNNN.png (and .exr)
+                               in --out is whole and the right size; render only the rest
+                               (-statsFile keeps the rows of the skipped frames)
   -q, --quiet                  no progress lines
+
+cluster (atracer started by mpirun or srun; README "Rendering on a cluster")
+  --distribute frames|tiles    frames (default): rank 0 hands out chunks of frames; tiles:
+                               the ranks share the blocks of each frame, rank 0 writes it
+  --chunk N                    frames per chunk (rounded up to whole -fpb periods; default:
+                               chunks that shrink as the job nears its end)
   -h, --help                   this text
   --version                    print the version
 )";

@@ -42,6 +42,9 @@ struct Options {
   bool save = false;                    ///< -save: a PNG per frame into out_dir.
   bool exr = false;                     ///< --exr: also the linear radiance as frame_NNNNN.exr (with -save).
   bool quiet = false;                   ///< --quiet: no progress lines.
+  bool resume = false;                  ///< --resume: skip frames whose files in out_dir are whole (needs -save).
+  bool distribute_tiles = false;        ///< --distribute tiles: MPI ranks share each frame's blocks (default: frames).
+  unsigned chunk = 0;                   ///< --chunk N: frames per MPI chunk (whole -fpb periods); 0: shrinking chunks.
   bool headless_loop = false;           ///< --headless-loop: -f without a window (render until interrupted).
   std::string view_script;              ///< --view-script "...": drive the viewer (tests, demos).
   std::string rays_file, hits_file;     ///< query: --rays FILE, --hits FILE (default: stdout).

@@ -5,7 +5,7 @@
 #include <filesystem>
 #include <ostream>
 
-#include "atracer/app/stats_writer.h"
+#include "atracer/app/render_farm.h"
 #include "atracer/scene/procedural.h"
 #include "atracer/util/file_io.h"
 #include "atracer/util/parse.h"
@@ -57,93 +57,8 @@ void check_outputs_are_not_inputs(const Options& o) {
     throw UsageError("-statsFile and --hits are the same file");
 }
 
-namespace {
-std::string frame_file(const std::string& dir, std::size_t frame) {
-  char name[32];
-  std::snprintf(name, sizeof name, "frame_%05zu.png", frame);
-  return (fs::path(dir) / name).string();
-}
-}  // namespace
-
 std::size_t run_render(const Options& o, std::ostream& log, const std::atomic<bool>* stop) {
-  check_outputs_are_not_inputs(o);
-  o.build.validate();
-  o.render.validate();
-  const Scene scene = load_scene_for(o);
-  for (const auto& w : scene.warnings) log << "warning: " << printable(w) << "\n";
-  const std::size_t first_frame = o.frames ? o.frames->first : 0;
-  auto accel = make_accel(o.structure);
-  auto integrator = make_integrator(o.render_mode, o.integrator);
-  if (o.save) {
-    std::error_code ec;
-    fs::create_directories(o.out_dir, ec);
-    if (ec) throw Error(o.out_dir, 0, "cannot create the output folder: " + ec.message());
-  }
-  std::optional<StatsWriter> stats;
-  if (!o.stats_file.empty())
-    stats.emplace(o.stats_file, accel->name(), scene.name, o.render.threads, o.render.width, o.render.height);
-  if (!o.quiet)
-    log << "scene " << scene.name << ": " << scene.triangle_count() << " triangles, " << scene.frame_count()
-        << " frames; structure " << accel->name() << "; " << o.render.width << "x" << o.render.height << ", "
-        << o.render.threads << " thread(s)\n";
-
-  FrameData frame(scene, 0);
-  std::size_t rendered = 0, since_build = 0;
-  bool built = false;
-  const Timer total;
-  do {
-    for (std::size_t f = 0; f < scene.frame_count(); ++f) {
-      if (stop && stop->load()) return rendered;
-      frame.load(scene, f);
-      FrameStats s;
-      s.frame = first_frame + f;
-      const Timer t;
-      if (!built || since_build >= o.rebuild_every || !accel->supports_refit()) {
-        build_structure(*accel, frame.view(), o.build);
-        built = true;
-        since_build = 0;
-        s.rebuilt = true;
-      } else {
-        accel->refit(frame.view());
-        s.rebuilt = false;
-      }
-      ++since_build;
-      s.update_ms = t.ms();
-      const RenderContext ctx(*accel, scene, frame.view(), scene.camera_at(f));
-      RenderSettings rs = o.render;
-      rs.seed = s.frame;  // a new random stream per frame, the same for any thread count
-      const RenderResult r = render(ctx, *integrator, rs);
-      s.render_ms = r.ms;
-      s.rays = r.stats.rays;
-      s.nodes_visited = r.stats.nodes_visited;
-      s.tris_tested = r.stats.tris_tested;
-      const MemoryStats mem = accel->memory();
-      s.node_bytes = mem.node_bytes;
-      s.ref_bytes = mem.ref_bytes;
-      s.triangle_bytes = mem.triangle_bytes;
-      s.node_count = accel->node_count();
-      s.triangles = scene.triangle_count();
-      if (o.save) write_png(frame_file(o.out_dir, s.frame), r.image);
-      if (o.exr) {
-        std::string exr = frame_file(o.out_dir, s.frame);
-        exr.replace(exr.size() - 4, 4, ".exr");
-        write_exr(exr, o.render.width, o.render.height, r.linear);
-      }
-      if (stats) stats->write(s);
-      ++rendered;
-      if (!o.quiet) {
-        const double per_frame = total.ms() / static_cast<double>(rendered);
-        const double left = o.loop ? 0 : per_frame * static_cast<double>(scene.frame_count() - f - 1) / 1000.0;
-        char line[256];
-        std::snprintf(line, sizeof line, "frame %zu/%zu (#%zu): %s %.2f ms, render %.2f ms, %.2f Mrays/s%s", f + 1,
-                      scene.frame_count(), s.frame, s.rebuilt ? "build" : "refit", s.update_ms, s.render_ms,
-                      static_cast<double>(s.rays) / (s.render_ms * 1000.0),
-                      o.loop ? "" : (", ~" + std::to_string(std::lround(left)) + " s left").c_str());
-        log << line << "\n" << std::flush;
-      }
-    }
-  } while (o.loop && !(stop && stop->load()));
-  return rendered;
+  return run_render_job(o, log, stop).rendered;
 }
 
 void run_info(const Options& o, std::ostream& out) {

@@ -12,6 +12,7 @@
 #include "atracer/util/error.h"
 #include "atracer/util/file_io.h"
 #include "atracer/util/fs.h"
+#include "atracer/util/parse.h"
 
 namespace atracer {
 
@@ -35,12 +36,62 @@ StatsWriter::~StatsWriter() {
   if (fd_ >= 0) ::close(fd_);
 }
 
+namespace {
+constexpr const char* kCsvHeader =
+    "frame,update,update_ms,render_ms,rays,nodes_visited,tris_tested,node_bytes,ref_bytes,triangle_bytes,"
+    "memory_bytes,nodes,triangles,structure,scene,threads,width,height\n";
+}  // namespace
+
+std::map<std::size_t, std::string> StatsWriter::existing_rows() {
+  std::map<std::size_t, std::string> rows;
+  if (!path_exists(path_)) return rows;
+  const std::string text = read_input_file(path_, "stats file");
+  std::size_t line_no = 0, at = 0;
+  while (at < text.size()) {
+    const std::size_t end = text.find('\n', at);
+    if (end == std::string::npos) break;  // a row cut short by a killed run: dropped
+    const std::string line = text.substr(at, end - at + 1);
+    at = end + 1;
+    ++line_no;
+    if (!json_ && line_no == 1) {
+      if (line != kCsvHeader)
+        throw Error(path_, 1, "--resume keeps the rows of this stats file, but its header is not atracer's: give another -statsFile");
+      continue;
+    }
+    std::size_t frame = 0;
+    bool ok = false;
+    if (json_) {
+      const auto j = nlohmann::json::parse(line, nullptr, /*allow_exceptions=*/false);
+      if (j.is_object() && j.contains("frame") && j["frame"].is_number_unsigned()) {
+        frame = j["frame"].get<std::size_t>();
+        ok = true;
+      }
+    } else {
+      const auto comma = line.find(',');
+      ok = comma != std::string::npos && comma > 0 &&
+           try_parse_number(std::string_view(line).substr(0, comma), frame) == ParseStatus::Ok;
+    }
+    if (!ok)
+      throw Error(path_, line_no, "--resume keeps the rows of this stats file, but this line is not a stats row: give another -statsFile");
+    rows[frame] = line;
+  }
+  replace_atomically_ = true;
+  return rows;
+}
+
+void StatsWriter::write_rows(const std::string& rows) {
+  if (fd_ < 0 && replace_atomically_) {
+    write_file_atomic(path_, (json_ ? std::string() : std::string(kCsvHeader)) + rows);
+    fd_ = open_output_fd(path_, O_APPEND);
+    return;
+  }
+  append(rows);
+}
+
 void StatsWriter::append(const std::string& text) {
   if (fd_ < 0) {
     fd_ = open_output_fd(path_, O_CREAT | O_TRUNC);
-    if (!json_)
-      append("frame,update,update_ms,render_ms,rays,nodes_visited,tris_tested,node_bytes,ref_bytes,triangle_bytes,"
-             "memory_bytes,nodes,triangles,structure,scene,threads,width,height\n");
+    if (!json_) append(kCsvHeader);
   }
   // One write(2) per row: a process killed at any point leaves whole rows.
   // A row cut short (a full disk, ulimit -f) is cut off again: the file ends at its last whole row.
@@ -86,7 +137,7 @@ std::string fixed4(double v) {
 
 }  // namespace
 
-void StatsWriter::write(const FrameStats& s) {
+std::string StatsWriter::format(const FrameStats& s) const {
   const std::size_t mem = s.node_bytes + s.ref_bytes + s.triangle_bytes;
   const std::string update = s.rebuilt ? "build" : "refit";
   std::string row;
@@ -105,7 +156,7 @@ void StatsWriter::write(const FrameStats& s) {
            n(s.triangle_bytes) + "," + n(mem) + "," + n(s.node_count) + "," + n(s.triangles) + "," + csv_field(structure_) +
            "," + csv_field(scene_) + "," + n(threads_) + "," + n(width_) + "," + n(height_) + "\n";
   }
-  append(row);
+  return row;
 }
 
 }  // namespace atracer

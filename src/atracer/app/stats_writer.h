@@ -5,6 +5,7 @@
 /// the first row is ready, so a run that fails before finishing a frame
 /// leaves the previous file as it was.
 #include <cstdint>
+#include <map>
 #include <string>
 
 namespace atracer {
@@ -31,10 +32,21 @@ class StatsWriter {
   ~StatsWriter();
   StatsWriter(const StatsWriter&) = delete;
   StatsWriter& operator=(const StatsWriter&) = delete;
-  void write(const FrameStats& s);
+  void write(const FrameStats& s) { write_rows(format(s)); }
+  /// The row (with its newline) write() writes for s.
+  std::string format(const FrameStats& s) const;
+  /// Writes whole rows, one or more, in one write(2).
+  void write_rows(const std::string& rows);
+  /// For --resume: the rows an existing stats file at the path holds, by frame
+  /// number (none when there is no file). The first write then replaces the
+  /// file atomically (write_file_atomic), so that rows carried over from it
+  /// are never lost to a run killed at its start. Throws Error naming the
+  /// file and line when the file is not a stats file in this one's format.
+  std::map<std::size_t, std::string> existing_rows();
 
  private:
   void append(const std::string& text);
+  bool replace_atomically_ = false;
   int fd_ = -1;  ///< Opened (and truncated) at the first row.
   std::string path_;
   bool json_ = false;

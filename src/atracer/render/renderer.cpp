@@ -114,33 +114,33 @@ void RenderSettings::validate() const {
   if (spp == 0 || spp > 1u << 20) throw Error("samples per pixel must be in [1, 1048576], got " + std::to_string(spp));
 }
 
-namespace {
 std::uint8_t encode(float linear, ToneMap tm) {
   if (tm == ToneMap::Reinhard) linear = linear / (1.0f + linear);
   const float c = std::clamp(linear, 0.0f, 1.0f);
   return static_cast<std::uint8_t>(std::lround(std::pow(c, 1.0f / 2.2f) * 255.0f));
 }
-}  // namespace
 
-RenderResult render(const RenderContext& ctx, const Integrator& integrator, const RenderSettings& s) {
-  s.validate();
-  const std::uint64_t pixels = static_cast<std::uint64_t>(s.width) * s.height;
-  // 3 bytes of PNG colour and 12 of linear radiance per pixel, and the PNG encoder's copy.
-  require_memory(pixels * (3 + 12 + 4),
-                 "a " + std::to_string(s.width) + "x" + std::to_string(s.height) + " image", "-res");
-  RenderResult result;
-  result.image = Image(s.width, s.height);
-  result.linear.resize(static_cast<std::size_t>(s.width) * s.height);
+void encode_pixel(const Vec3& c, ToneMap tm, std::uint8_t* out) {
+  out[0] = encode(c.x, tm);
+  out[1] = encode(c.y, tm);
+  out[2] = encode(c.z, tm);
+}
+
+TraversalStats render_rect(const RenderContext& ctx, const Integrator& integrator, const RenderSettings& s,
+                           PixelRect rect, Vec3* linear, std::uint8_t* rgb, std::size_t stride) {
+  if (rect.x1 > s.width || rect.y1 > s.height || rect.x0 >= rect.x1 || rect.y0 >= rect.y1)
+    throw Error("render_rect: the rectangle is empty or outside the image");
   const PinholeCamera cam(ctx.camera, s.width, s.height);
-  const unsigned tiles_x = (s.width + s.tile - 1) / s.tile, tiles_y = (s.height + s.tile - 1) / s.tile;
+  const unsigned w = rect.x1 - rect.x0, h = rect.y1 - rect.y0;
+  const unsigned tiles_x = (w + s.tile - 1) / s.tile, tiles_y = (h + s.tile - 1) / s.tile;
   // One cache line per worker: traversal counters are written on every node visit.
   struct alignas(64) WorkerStats { TraversalStats s; };
   std::vector<WorkerStats> per_worker(s.threads);
-  const Timer timer;
   parallel_for(static_cast<std::size_t>(tiles_x) * tiles_y, s.threads, [&](std::size_t tile, unsigned worker) {
     TraversalStats* stats = &per_worker[worker].s;
-    const unsigned x0 = static_cast<unsigned>(tile % tiles_x) * s.tile, y0 = static_cast<unsigned>(tile / tiles_x) * s.tile;
-    const unsigned x1 = std::min(x0 + s.tile, s.width), y1 = std::min(y0 + s.tile, s.height);
+    const unsigned x0 = rect.x0 + static_cast<unsigned>(tile % tiles_x) * s.tile;
+    const unsigned y0 = rect.y0 + static_cast<unsigned>(tile / tiles_x) * s.tile;
+    const unsigned x1 = std::min(x0 + s.tile, rect.x1), y1 = std::min(y0 + s.tile, rect.y1);
     for (unsigned y = y0; y < y1; ++y)
       for (unsigned x = x0; x < x1; ++x) {
         const std::uint64_t pixel = static_cast<std::uint64_t>(y) * s.width + x;
@@ -151,13 +151,29 @@ RenderResult render(const RenderContext& ctx, const Integrator& integrator, cons
           c += integrator.radiance(ctx, cam.ray(static_cast<float>(x) + jx, static_cast<float>(y) + jy), rng, stats);
         }
         c = c / static_cast<float>(s.spp);
-        result.linear[pixel] = c;
-        std::uint8_t* out = &result.image.rgb[3 * pixel];
-        out[0] = encode(c.x, s.tonemap); out[1] = encode(c.y, s.tonemap); out[2] = encode(c.z, s.tonemap);
+        const std::size_t at = static_cast<std::size_t>(y - rect.y0) * stride + (x - rect.x0);
+        linear[at] = c;
+        if (rgb) encode_pixel(c, s.tonemap, rgb + 3 * at);
       }
   });
+  TraversalStats total;
+  for (const auto& pw : per_worker) total += pw.s;
+  return total;
+}
+
+RenderResult render(const RenderContext& ctx, const Integrator& integrator, const RenderSettings& s) {
+  s.validate();
+  const std::uint64_t pixels = static_cast<std::uint64_t>(s.width) * s.height;
+  // 3 bytes of PNG colour and 12 of linear radiance per pixel, and the PNG encoder's copy.
+  require_memory(pixels * (3 + 12 + 4),
+                 "a " + std::to_string(s.width) + "x" + std::to_string(s.height) + " image", "-res");
+  RenderResult result;
+  result.image = Image(s.width, s.height);
+  result.linear.resize(static_cast<std::size_t>(s.width) * s.height);
+  const Timer timer;
+  result.stats = render_rect(ctx, integrator, s, PixelRect{0, 0, s.width, s.height}, result.linear.data(),
+                             result.image.rgb.data(), s.width);
   result.ms = timer.ms();
-  for (const auto& w : per_worker) result.stats += w.s;
   return result;
 }
 

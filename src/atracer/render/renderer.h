@@ -84,6 +84,22 @@ struct RenderResult {
 /// Renders one image. The result is bit-identical for every thread count.
 RenderResult render(const RenderContext& ctx, const Integrator& integrator, const RenderSettings& settings);
 
+/// Pixels [x0, x1) x [y0, y1) of an image (x to the right, y down from the top).
+struct PixelRect {
+  unsigned x0 = 0, y0 = 0, x1 = 0, y1 = 0;
+};
+
+/// Renders the pixels of `rect` of the settings' image on settings.threads
+/// threads: pixel (x, y) goes to linear[(y - y0) * stride + (x - x0)] and, when
+/// `rgb` is given, its tone-mapped colour to rgb[3 * that]. Each pixel's value
+/// is the one render() gives it, whichever rectangle it is rendered in: the
+/// distributed renderer relies on this. Returns the summed traversal counters.
+TraversalStats render_rect(const RenderContext& ctx, const Integrator& integrator, const RenderSettings& settings,
+                           PixelRect rect, Vec3* linear, std::uint8_t* rgb, std::size_t stride);
+
+/// The 8-bit sRGB colour render() writes for linear radiance `c`.
+void encode_pixel(const Vec3& c, ToneMap tm, std::uint8_t* out);
+
 /// The random stream of one pixel: depends on (seed, pixel) only.
 Rng pixel_rng(std::uint64_t seed, std::uint64_t pixel);
 
