@@ -1,0 +1,203 @@
+// `atracer render` on real MPI ranks: mpirun -np 3 of the atracer binary
+// (oversubscribed on this 2-core machine, --allow-run-as-root as CI runs as
+// root), compared with one process. Built only when Open MPI is found.
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <filesystem>
+#include <set>
+#include <sstream>
+
+#include "atracer/render/image.h"
+#include "test_util.h"
+
+namespace fs = std::filesystem;
+
+namespace atracer::test {
+namespace {
+
+struct Outcome {
+  int code;
+  std::string output;
+};
+
+std::string mpirun(unsigned ranks) {
+  return std::string(ATRACER_MPIEXEC) + " --oversubscribe" + (::geteuid() == 0 ? " --allow-run-as-root" : "") +
+         " -np " + std::to_string(ranks) + " ";
+}
+
+Outcome atracer(const std::string& args) {
+  Outcome r;
+  r.code = run_command("ATRACER_SCENE_ROOT=" + shared_scenes() + " " + std::string(ATRACER_BINARY) + " " + args, &r.output);
+  return r;
+}
+
+/// `mpirun -np ranks` of a shell command in which $A is the atracer binary (so a rank can be singled out).
+Outcome on_ranks(unsigned ranks, const std::string& script) {
+  Outcome r;
+  r.code = run_command("ATRACER_SCENE_ROOT=" + shared_scenes() + " A=" + std::string(ATRACER_BINARY) + " " + mpirun(ranks) +
+                           "sh -c '" + script + "'",
+                       &r.output);
+  return r;
+}
+
+std::vector<std::string> lines(const std::string& path) {
+  std::istringstream in(read_text(path));
+  std::vector<std::string> out;
+  for (std::string l; std::getline(in, l);) out.push_back(l);
+  return out;
+}
+
+std::vector<std::string> column(const std::vector<std::string>& rows, std::size_t k) {
+  std::vector<std::string> out;
+  for (std::size_t i = 1; i < rows.size(); ++i) {
+    std::istringstream in(rows[i]);
+    std::string f;
+    for (std::size_t j = 0; j <= k; ++j) std::getline(in, f, ',');
+    out.push_back(f);
+  }
+  return out;
+}
+
+std::string png(const std::string& dir, int frame) {
+  char name[32];
+  std::snprintf(name, sizeof name, "/frame_%05d.png", frame);
+  return dir + name;
+}
+
+std::size_t count_substr(const std::string& text, const std::string& what) {
+  std::size_t n = 0;
+  for (auto at = text.find(what); at != std::string::npos; at = text.find(what, at + 1)) ++n;
+  return n;
+}
+
+constexpr int kWooddollFrames = 29;
+// -fpb 3: chunks must hold whole rebuild periods for the build/refit pattern to match one process.
+const std::string kJob = "render -scn wooddoll -res 64 48 -fpb 3 -save";
+
+class Mpi : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    if (!have_shared_scenes()) return;
+    dir_ = temp_dir("mpi");
+    const Outcome one = atracer(kJob + " -q --out " + dir_ + "/one -statsFile " + dir_ + "/one.csv");
+    ASSERT_EQ(one.code, 0) << one.output;
+  }
+  void SetUp() override {
+    if (!have_shared_scenes()) GTEST_SKIP() << "the shared scenes (" << shared_scenes() << ") are absent";
+  }
+  static std::string dir_;
+};
+std::string Mpi::dir_;
+
+TEST_F(Mpi, ThreeRanksRenderTheFramesOfOneProcessWithOneStatsFileInFrameOrder) {
+  const Outcome r = on_ranks(3, "exec $A " + kJob + " --out " + dir_ + "/three -statsFile " + dir_ + "/three.csv");
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("3 MPI rank(s)"), std::string::npos) << r.output;
+  std::set<std::string> ranks;
+  for (const char* k : {"[rank 0]", "[rank 1]", "[rank 2]"})
+    if (r.output.find(k) != std::string::npos) ranks.insert(k);
+  EXPECT_GE(ranks.size(), 2u) << "frames were shared out: " << r.output;
+  for (int f = 0; f < kWooddollFrames; ++f) {
+    const std::string a = read_text(png(dir_ + "/one", f));
+    ASSERT_FALSE(a.empty());
+    EXPECT_EQ(a, read_text(png(dir_ + "/three", f))) << "frame " << f;
+  }
+  EXPECT_EQ(std::distance(fs::directory_iterator(dir_ + "/three"), fs::directory_iterator{}), kWooddollFrames);
+  const auto one = lines(dir_ + "/one.csv"), three = lines(dir_ + "/three.csv");
+  ASSERT_EQ(three.size(), kWooddollFrames + 1u);
+  EXPECT_EQ(three[0], one[0]);
+  EXPECT_EQ(column(three, 0), column(one, 0)) << "every row, in frame order";
+  EXPECT_EQ(column(three, 1), column(one, 1)) << "the same builds and refits (-fpb 3)";
+  EXPECT_EQ(column(three, 4), column(one, 4)) << "the same rays";
+}
+
+TEST_F(Mpi, TiledAmbientOcclusionFrameIsTheOneProcessFrame) {
+  const std::string frame = "render -scn wooddoll --frames 12:12 -res 130 100 --render ao --ao-samples 8 -save --exr";
+  ASSERT_EQ(atracer(frame + " -q --out " + dir_ + "/ao1").code, 0);
+  const Outcome r = on_ranks(3, "exec $A " + frame + " --distribute tiles --out " + dir_ + "/ao3");
+  ASSERT_EQ(r.code, 0) << r.output;
+  for (const char* f : {"/frame_00012.png", "/frame_00012.exr"}) {
+    const std::string a = read_text(dir_ + "/ao1" + f);
+    ASSERT_FALSE(a.empty()) << f;
+    EXPECT_EQ(a, read_text(dir_ + "/ao3" + f)) << f;
+  }
+}
+
+TEST_F(Mpi, ResumeRendersExactlyTheDeletedFrames) {
+  const std::string out = dir_ + "/resume";
+  fs::create_directories(out);
+  for (int f = 0; f < kWooddollFrames; ++f) fs::copy_file(png(dir_ + "/one", f), png(out, f));
+  for (int f : {0, 7, 8, 20}) fs::remove(png(out, f));
+  const Outcome r = on_ranks(3, "exec $A " + kJob + " --resume --out " + out);
+  ASSERT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("25 frame(s) already whole"), std::string::npos) << r.output;
+  std::set<std::string> rendered;
+  std::istringstream in(r.output);
+  for (std::string l; std::getline(in, l);)
+    if (l.rfind("frame ", 0) == 0) rendered.insert(l.substr(l.find("(#")));
+  std::set<std::string> frames;
+  for (const auto& l : rendered) frames.insert(l.substr(0, l.find(')') + 1));
+  EXPECT_EQ(frames, (std::set<std::string>{"(#0)", "(#7)", "(#8)", "(#20)"})) << r.output;
+  for (int f = 0; f < kWooddollFrames; ++f) EXPECT_EQ(read_text(png(out, f)), read_text(png(dir_ + "/one", f))) << f;
+}
+
+TEST_F(Mpi, AKilledRankLeavesWholeFramesAndAReportOfTheMissingOnes) {
+  // Rank 1 kills itself (SIGKILL) once three frames are on disk; mpirun then stops the job.
+  const std::string out = dir_ + "/killed";
+  const std::string job = "render -scn wooddoll -res 96 96 --render ao --ao-samples 96 -save --out " + out +
+                          " -statsFile " + dir_ + "/killed.csv";
+  fs::create_directories(out);
+  const Outcome r = on_ranks(3,
+                         "if [ \"$OMPI_COMM_WORLD_RANK\" = 1 ]; then (while [ $(ls " + out +
+                             " | grep -c png) -lt 3 ]; do sleep 0.02; done; kill -9 $$) & fi; exec $A " + job);
+  EXPECT_NE(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("frame(s) missing: "), std::string::npos) << "rank 0 says what is missing: " << r.output;
+  EXPECT_NE(r.output.find("--resume"), std::string::npos);
+  std::size_t whole = 0;
+  for (const auto& e : fs::directory_iterator(out)) {
+    if (e.path().extension() != ".png" || e.path().filename().string()[0] == '.') continue;
+    const Image img = read_image(e.path().string());  // throws if cut short
+    EXPECT_EQ(img.width, 96u);
+    ++whole;
+  }
+  EXPECT_GE(whole, 3u);
+  EXPECT_LT(whole, static_cast<std::size_t>(kWooddollFrames)) << "the job was cut short";
+  const auto rows = lines(dir_ + "/killed.csv");
+  const auto frames = column(rows, 0);
+  for (std::size_t i = 1; i < frames.size(); ++i) EXPECT_LT(std::stoi(frames[i - 1]), std::stoi(frames[i])) << "in frame order";
+  for (std::size_t i = 1; i < rows.size(); ++i) EXPECT_EQ(std::count(rows[i].begin(), rows[i].end(), ','), 17) << rows[i];
+  // The restart renders the rest, and the stats file ends with every frame's row.
+  const Outcome again = on_ranks(3, "exec $A " + job + " --resume -q");
+  ASSERT_EQ(again.code, 0) << again.output;
+  EXPECT_EQ(lines(dir_ + "/killed.csv").size(), kWooddollFrames + 1u);
+  for (int f = 0; f < kWooddollFrames; ++f) EXPECT_EQ(read_image(png(out, f)).height, 96u) << f;
+}
+
+TEST_F(Mpi, ABadSceneIsOneErrorFromRankZero) {
+  const std::string obj = dir_ + "/bad.obj";
+  write_text(obj, "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 x\n");
+  const Outcome r = on_ranks(3, "exec $A render --scene " + obj + " -res 16 16");
+  EXPECT_NE(r.code, 0);
+  EXPECT_EQ(count_substr(r.output, "bad.obj:4: vertex index"), 1u) << r.output;
+  const Outcome usage = on_ranks(3, "exec $A render --no-such-flag");
+  EXPECT_EQ(count_substr(usage.output, "unknown option"), 1u) << usage.output;
+  // Only rank 2 lacks the scene: rank 0 names the rank.
+  const Outcome one = on_ranks(3, "if [ \"$OMPI_COMM_WORLD_RANK\" = 2 ]; then exec $A render --scene " + dir_ +
+                                  "/absent.obj -res 16 16; fi; exec $A render -scn marbles --frames 0:0 -res 16 16");
+  EXPECT_NE(one.code, 0);
+  EXPECT_EQ(count_substr(one.output, "rank 2: "), 1u) << one.output;
+  EXPECT_NE(one.output.find("absent.obj"), std::string::npos) << one.output;
+}
+
+TEST(MpiOneRank, MpirunOfOneRankIsOneProcess) {
+  const std::string dir = temp_dir("mpi_one");
+  Outcome r;
+  r.code = run_command(mpirun(1) + ATRACER_BINARY + " render -scn marbles --frames 0:2 -res 24 24 -save --out " + dir + "/a", &r.output);
+  ASSERT_EQ(r.code, 0) << r.output;
+  ASSERT_EQ(run_command(std::string(ATRACER_BINARY) + " render -scn marbles --frames 0:2 -res 24 24 -q -save --out " + dir + "/b"), 0);
+  for (int f = 0; f < 3; ++f) EXPECT_EQ(read_text(png(dir + "/a", f)), read_text(png(dir + "/b", f)));
+}
+
+}  // namespace
+}  // namespace atracer::test

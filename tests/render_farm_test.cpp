@@ -1,0 +1,224 @@
+// The pieces of `atracer render` that one process and MPI ranks share
+// (app/render_farm.h): chunks of whole -fpb periods, --resume, stats rows in
+// frame order, and --distribute tiles assembled in one process. The MPI runs
+// themselves are in mpi_test.cpp.
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <set>
+#include <sstream>
+
+#include "atracer/app/options.h"
+#include "atracer/app/render_farm.h"
+#include "atracer/app/render_job.h"
+#include "atracer/render/image.h"
+#include "test_util.h"
+
+namespace fs = std::filesystem;
+
+namespace atracer::test {
+namespace {
+
+Options parse(const std::string& line) {
+  std::istringstream in(line);
+  std::vector<std::string> args;
+  for (std::string w; in >> w;) args.push_back(w);
+  return parse_options(args);
+}
+
+std::vector<std::string> lines(const std::string& path) {
+  std::istringstream in(read_text(path));
+  std::vector<std::string> out;
+  for (std::string l; std::getline(in, l);) out.push_back(l);
+  return out;
+}
+
+std::vector<std::size_t> iota(std::size_t n) {
+  std::vector<std::size_t> v(n);
+  for (std::size_t i = 0; i < n; ++i) v[i] = i;
+  return v;
+}
+
+/// Drains a queue: every chunk, in the order handed out.
+std::vector<std::vector<std::size_t>> drain(ChunkQueue q) {
+  std::vector<std::vector<std::size_t>> out;
+  for (auto c = q.next(); !c.empty(); c = q.next()) out.push_back(c);
+  return out;
+}
+
+TEST(ChunkQueue, HandsOutEveryFrameOnceInOrderWithShrinkingChunks) {
+  const auto chunks = drain(ChunkQueue(iota(100), 1, 3, 0));
+  std::vector<std::size_t> all;
+  for (const auto& c : chunks) {
+    for (std::size_t i = 1; i < c.size(); ++i) EXPECT_EQ(c[i], c[i - 1] + 1) << "a chunk is contiguous";
+    all.insert(all.end(), c.begin(), c.end());
+  }
+  EXPECT_EQ(all, iota(100));
+  EXPECT_EQ(chunks.front().size(), 16u) << "a sixth of what is left (1/(2 ranks))";
+  for (std::size_t i = 1; i < chunks.size(); ++i) EXPECT_LE(chunks[i].size(), chunks[i - 1].size());
+  EXPECT_EQ(chunks.back().size(), 1u) << "single frames at the end balance the ranks";
+}
+
+TEST(ChunkQueue, ChunksHoldWholeRebuildPeriods) {
+  // -fpb 4: a chunk starts where one process would build, so the build/refit pattern is the same.
+  for (const auto& c : drain(ChunkQueue(iota(30), 4, 3, 0))) {
+    EXPECT_EQ(c.front() % 4, 0u);
+    EXPECT_TRUE(c.back() % 4 == 3 || c.back() == 29);
+  }
+  // --chunk 5 with -fpb 4: rounded up to two periods.
+  const auto fixed = drain(ChunkQueue(iota(20), 4, 2, 5));
+  ASSERT_EQ(fixed.size(), 3u);
+  EXPECT_EQ(fixed[0], (std::vector<std::size_t>{0, 1, 2, 3, 4, 5, 6, 7}));
+  EXPECT_EQ(fixed[2], (std::vector<std::size_t>{16, 17, 18, 19}));
+  // --resume left gaps: periods are still those of the frame numbers.
+  const auto gaps = drain(ChunkQueue({0, 1, 5, 6, 7, 9}, 4, 8, 0));
+  EXPECT_EQ(gaps, (std::vector<std::vector<std::size_t>>{{0, 1}, {5, 6, 7}, {9}}));
+  // One rank: everything in one chunk (one process renders as it always did).
+  EXPECT_EQ(drain(ChunkQueue(iota(7), 2, 1, 0)).size(), 1u);
+  EXPECT_TRUE(drain(ChunkQueue({}, 1, 3, 0)).empty());
+}
+
+TEST(FarmReport, MissingFramesAsRanges) {
+  FarmReport r;
+  r.missing = {3, 4, 5, 9, 11, 12};
+  EXPECT_EQ(r.missing_text(), "3-5, 9, 11-12");
+  EXPECT_FALSE(r.ok());
+  EXPECT_TRUE(FarmReport{}.ok());
+}
+
+TEST(RenderCoordinator, WritesRowsInFrameOrderAndReportsWhatIsMissing) {
+  const std::string dir = temp_dir("farm_order");
+  const Options o = parse("-scn marbles --frames 10:14 -res 16 16 -q -statsFile " + dir + "/s.csv");
+  const Scene scene = load_scene_for(o);
+  ASSERT_EQ(scene.frame_count(), 5u);
+  StatsWriter stats(o.stats_file, "bvh", scene.name, 1, 16, 16);
+  std::ostringstream log;
+  RenderCoordinator c(o, scene, iota(5), 3, &stats, log);
+  auto done = [&](unsigned rank, std::size_t frame) {
+    FrameStats s;
+    s.frame = frame;
+    s.render_ms = 1;
+    c.frame_done(rank, s);
+  };
+  done(2, 12);
+  EXPECT_FALSE(fs::exists(o.stats_file)) << "row 12 waits for 10 and 11";
+  done(0, 10);
+  ASSERT_EQ(lines(o.stats_file).size(), 2u);
+  EXPECT_EQ(lines(o.stats_file)[1].substr(0, 3), "10,");
+  done(1, 14);
+  c.rank_failed(1, "disk full");
+  const FarmReport r = c.finish();
+  EXPECT_EQ(r.missing, (std::vector<std::size_t>{11, 13}));
+  EXPECT_EQ(r.failures, std::vector<std::string>{"rank 1: disk full"});
+  EXPECT_EQ(r.rendered, 3u);
+  const auto rows = lines(o.stats_file);
+  ASSERT_EQ(rows.size(), 4u) << "finish writes the rows held back, past the gaps";
+  EXPECT_EQ(rows[2].substr(0, 3), "12,");
+  EXPECT_EQ(rows[3].substr(0, 3), "14,");
+  done(0, 11);  // too late: the job is over
+  EXPECT_EQ(lines(o.stats_file).size(), 4u);
+  EXPECT_NE(c.balance_text().find("rank 2: 1 frames"), std::string::npos) << c.balance_text();
+}
+
+TEST(RenderJob, TilesInOneProcessGiveTheImagesOfWholeFrames) {
+  // Blocks of 64x64 pixels, the edge ones cut: the same pixels, bits and counters as whole frames.
+  const std::string dir = temp_dir("farm_tiles");
+  const std::string common = " -scn marbles --frames 4:6 -res 150 70 --render ao --ao-samples 2 -fpb 2 -save -q --exr";
+  std::ostringstream log;
+  const FarmReport whole = run_render_job(parse(common + " --out " + dir + "/whole -statsFile " + dir + "/whole.csv"), log);
+  const FarmReport tiles = run_render_job(
+      parse(common + " --distribute tiles --out " + dir + "/tiles -statsFile " + dir + "/tiles.csv"), log);
+  EXPECT_TRUE(whole.ok());
+  EXPECT_TRUE(tiles.ok());
+  EXPECT_EQ(tiles.rendered, 3u);
+  for (const char* f : {"frame_00004", "frame_00005", "frame_00006"})
+    for (const char* ext : {".png", ".exr"}) {
+      const std::string a = read_text(dir + "/whole/" + f + ext), b = read_text(dir + "/tiles/" + f + ext);
+      EXPECT_FALSE(a.empty());
+      EXPECT_EQ(a, b) << f << ext;
+    }
+  const auto w = lines(dir + "/whole.csv"), t = lines(dir + "/tiles.csv");
+  ASSERT_EQ(w.size(), 4u);
+  ASSERT_EQ(t.size(), 4u);
+  for (std::size_t i = 1; i < w.size(); ++i) {
+    auto fields = [](const std::string& row) {
+      std::vector<std::string> f;
+      std::istringstream in(row);
+      for (std::string x; std::getline(in, x, ',');) f.push_back(x);
+      return f;
+    };
+    const auto a = fields(w[i]), b = fields(t[i]);
+    ASSERT_EQ(a.size(), b.size());
+    for (std::size_t k : {0, 1, 4, 5, 6, 7, 11}) EXPECT_EQ(a[k], b[k]) << "column " << k << " of row " << i;
+  }
+  EXPECT_EQ(block_count(parse("-res 150 70").render), 6u);
+  const PixelRect edge = block_rect(parse("-res 150 70").render, 5);
+  EXPECT_EQ(edge.x0, 128u);
+  EXPECT_EQ(edge.x1, 150u);
+  EXPECT_EQ(edge.y1, 70u);
+}
+
+TEST(RenderJob, ResumeRendersExactlyTheFramesThatAreNotWhole) {
+  const std::string dir = temp_dir("farm_resume");
+  const std::string args = "-scn marbles --frames 0:5 -res 40 30 -save --out " + dir + "/out -statsFile " + dir + "/s.csv";
+  std::ostringstream log;
+  ASSERT_TRUE(run_render_job(parse(args), log).ok());
+  const auto before = lines(dir + "/s.csv");
+  ASSERT_EQ(before.size(), 7u);
+  std::map<std::string, std::string> png;
+  for (int f = 0; f <= 5; ++f) png[frame_png_path(dir + "/out", f)] = read_text(frame_png_path(dir + "/out", f));
+  fs::remove(frame_png_path(dir + "/out", 2));                                                // gone
+  write_text(frame_png_path(dir + "/out", 3), png[frame_png_path(dir + "/out", 3)].substr(0, 60));  // cut short
+  {
+    Image small(20, 15);
+    write_png(frame_png_path(dir + "/out", 4), small);  // whole, but another size
+  }
+  std::ostringstream resumed;
+  const FarmReport r = run_render_job(parse(args + " --resume"), resumed);
+  EXPECT_TRUE(r.ok());
+  EXPECT_EQ(r.rendered, 3u);
+  EXPECT_EQ(r.skipped, 3u);
+  std::set<std::string> rendered;
+  std::istringstream in(resumed.str());
+  for (std::string l; std::getline(in, l);)
+    if (l.rfind("frame ", 0) == 0) rendered.insert(l.substr(l.find("(#"), 4));
+  EXPECT_EQ(rendered, (std::set<std::string>{"(#2)", "(#3)", "(#4)"})) << resumed.str();
+  for (const auto& [path, bytes] : png) EXPECT_EQ(read_text(path), bytes) << path;
+  const auto after = lines(dir + "/s.csv");
+  ASSERT_EQ(after.size(), 7u) << "the skipped frames keep their rows";
+  for (std::size_t i : {0, 1, 2, 6}) EXPECT_EQ(after[i], before[i]) << "header and rows of frames 0, 1, 5 kept as they were";
+  for (std::size_t i = 1; i < after.size(); ++i) EXPECT_EQ(after[i].substr(0, 2), std::to_string(i - 1) + ",");
+  // Nothing left to do: nothing rendered, the stats file as it was.
+  const FarmReport again = run_render_job(parse(args + " --resume"), resumed);
+  EXPECT_EQ(again.rendered, 0u);
+  EXPECT_EQ(lines(dir + "/s.csv"), after);
+}
+
+TEST(RenderJob, ResumeRefusesAStatsFileItCannotKeep) {
+  const std::string dir = temp_dir("farm_resume_bad");
+  write_text(dir + "/s.csv", "time,fps\n1,2\n");
+  std::ostringstream log;
+  expect_error([&] { run_render_job(parse("-scn marbles --frames 0:1 -res 8 8 -save -q --resume --out " + dir + "/out -statsFile " + dir + "/s.csv"), log); },
+               {dir + "/s.csv:1:", "header"});
+  EXPECT_EQ(read_text(dir + "/s.csv"), "time,fps\n1,2\n") << "loses nothing";
+  EXPECT_FALSE(fs::exists(frame_png_path(dir + "/out", 0))) << "failed before rendering";
+  write_text(dir + "/s.jsonl", "{\"frame\":0}\nnot json\n");
+  expect_error([&] { run_render_job(parse("-scn marbles --frames 0:1 -res 8 8 -save -q --resume --out " + dir + "/out -statsFile " + dir + "/s.jsonl"), log); },
+               {dir + "/s.jsonl:2:", "not a stats row"});
+}
+
+TEST(RenderOptions, ClusterFlags) {
+  EXPECT_TRUE(parse("--resume -save").resume);
+  EXPECT_TRUE(parse("--distribute tiles").distribute_tiles);
+  EXPECT_FALSE(parse("--distribute frames").distribute_tiles);
+  EXPECT_EQ(parse("--chunk 8").chunk, 8u);
+  expect_error([] { parse("--resume"); }, {"--resume", "-save"});
+  expect_error([] { parse("--distribute pixels"); }, {"--distribute", "frames or tiles", "'pixels'"});
+  expect_error([] { parse("--chunk 0"); }, {"--chunk"});
+  expect_error([] { parse("--chunk 4 --distribute tiles"); }, {"--chunk", "tiles"});
+  expect_error([] { parse("--resume -save --headless-loop"); }, {"--resume", "loop"});
+  expect_error([] { parse("info --distribute tiles"); }, {"--distribute", "render"});
+}
+
+}  // namespace
+}  // namespace atracer::test
