@@ -112,9 +112,9 @@ TEST(RenderCoordinator, WritesRowsInFrameOrderAndReportsWhatIsMissing) {
   EXPECT_EQ(r.failures, std::vector<std::string>{"rank 1: disk full"});
   EXPECT_EQ(r.rendered, 3u);
   const auto rows = lines(o.stats_file);
-  ASSERT_EQ(rows.size(), 4u) << "finish writes the rows held back, past the gaps";
-  EXPECT_EQ(rows[2].substr(0, 3), "12,");
-  EXPECT_EQ(rows[3].substr(0, 3), "14,");
+  const std::vector<std::string> starts = {"frame,", "10,", "12,", "14,"};
+  ASSERT_EQ(rows.size(), starts.size()) << "finish writes the rows held back, past the gaps";
+  for (std::size_t i = 0; i < rows.size(); ++i) EXPECT_EQ(rows[i].substr(0, starts[i].size()), starts[i]);
   done(0, 11);  // too late: the job is over
   EXPECT_EQ(lines(o.stats_file).size(), 4u);
   EXPECT_NE(c.balance_text().find("rank 2: 1 frames"), std::string::npos) << c.balance_text();

@@ -40,6 +40,21 @@ static_assert(std::is_trivially_copyable_v<FrameStats> && std::is_trivially_copy
 /// Thrown on the ranks that see a stop request (Ctrl-C, SIGTERM from mpirun) while they wait.
 struct Stopped {};
 
+/// Sleeps between polls: 50 us at first, doubling to 2 ms while nothing comes. Open MPI's blocking
+/// calls spin a core; this costs a rank's main thread well under 1% of one, and a request waits
+/// at most 2 ms (a frame takes longer).
+class Backoff {
+ public:
+  void sleep() {
+    std::this_thread::sleep_for(std::chrono::microseconds(us_));
+    us_ = std::min(us_ * 2, 2000);
+  }
+  void reset() { us_ = 50; }
+
+ private:
+  int us_ = 50;
+};
+
 class Comm {
  public:
   explicit Comm(const std::atomic<bool>* stop) : stop_(stop) {
@@ -62,11 +77,12 @@ class Comm {
 
   /// Polls r until it completes; throws Stopped when a stop is requested first.
   void wait(MPI_Request& r) const {
+    Backoff backoff;
     for (int flag = 0;;) {
       MPI_Test(&r, &flag, MPI_STATUS_IGNORE);
       if (flag) return;
       if (stopped()) throw Stopped{};
-      std::this_thread::sleep_for(std::chrono::microseconds(200));
+      backoff.sleep();
     }
   }
   void send(int dest, int tag, const void* data, std::size_t bytes) const {
@@ -91,6 +107,7 @@ class Comm {
   }
   /// Waits for the next message from `source` with `tag`.
   std::vector<char> receive_from(int source, int tag) const {
+    Backoff backoff;
     for (int flag = 0;;) {
       MPI_Status st;
       MPI_Iprobe(source, tag, MPI_COMM_WORLD, &flag, &st);
@@ -100,7 +117,7 @@ class Comm {
         return bytes;
       }
       if (stopped()) throw Stopped{};
-      std::this_thread::sleep_for(std::chrono::microseconds(200));
+      backoff.sleep();
     }
   }
 
@@ -299,7 +316,8 @@ int run_render_mpi(const Options& o, std::ostream& log, const std::atomic<bool>*
     if (o.distribute_tiles) broadcast_vector(comm, todo);
     if (root && !o.quiet) {
       for (const auto& w : scene->warnings) log << "warning: " << printable(w) << "\n";
-      double lo = all[0].load_ms, hi = all[0].load_ms;
+      double lo = all[0].load_ms;
+      double hi = lo;
       for (const auto& s : all) lo = std::min(lo, s.load_ms), hi = std::max(hi, s.load_ms);
       char line[160];
       std::snprintf(line, sizeof line, "; %u MPI rank(s), --distribute %s; scene load %.2f-%.2f s per rank", comm.size(),
@@ -344,11 +362,14 @@ int run_render_mpi(const Options& o, std::ostream& log, const std::atomic<bool>*
     });
     std::vector<bool> finished(comm.size(), false);
     finished[0] = true;
-    if (todo.empty()) finished.assign(comm.size(), true);
+    // Nothing to do (all resumed): in tiles mode the other ranks ask for nothing; in frames
+    // mode they still ask once and are told there is no chunk.
+    if (todo.empty() && o.distribute_tiles) finished.assign(comm.size(), true);
     bool interrupted = false;
     try {
       int source = 0, tag = 0;
       std::vector<char> bytes;
+      Backoff backoff;
       for (;;) {
         bool all_finished = local_done.load();
         for (unsigned r = 1; r < comm.size(); ++r) all_finished = all_finished && finished[r];
@@ -358,9 +379,10 @@ int run_render_mpi(const Options& o, std::ostream& log, const std::atomic<bool>*
           break;
         }
         if (!comm.probe(source, tag, bytes)) {
-          std::this_thread::sleep_for(std::chrono::microseconds(200));
+          backoff.sleep();
           continue;
         }
+        backoff.reset();
         const auto r = static_cast<unsigned>(source);
         if (tag == kRequest && !o.distribute_tiles) {
           std::vector<std::uint64_t> chunk;
