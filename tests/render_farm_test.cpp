@@ -4,9 +4,11 @@
 // themselves are in mpi_test.cpp.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <filesystem>
 #include <set>
 #include <sstream>
+#include <thread>
 
 #include "atracer/app/options.h"
 #include "atracer/app/render_farm.h"
@@ -118,6 +120,40 @@ TEST(RenderCoordinator, WritesRowsInFrameOrderAndReportsWhatIsMissing) {
   done(0, 11);  // too late: the job is over
   EXPECT_EQ(lines(o.stats_file).size(), 4u);
   EXPECT_NE(c.balance_text().find("rank 2: 1 frames"), std::string::npos) << c.balance_text();
+}
+
+TEST(RenderCoordinator, ThreadsTakingChunksAndReportingFramesAtOnceGetEachFrameOnce) {
+  // Rank 0 calls the coordinator from its render thread and its MPI thread at once (TSan runs this).
+  const std::string dir = temp_dir("farm_threads");
+  const Options o = parse("-scn marbles -res 16 16 -q -statsFile " + dir + "/s.csv");
+  const Scene scene = load_scene_for(o);
+  const std::size_t n = scene.frame_count();
+  StatsWriter stats(o.stats_file, "bvh", scene.name, 1, 16, 16);
+  std::ostringstream log;
+  RenderCoordinator c(o, scene, iota(n), 3, &stats, log);
+  std::vector<std::vector<std::size_t>> taken(3);
+  auto rank = [&](unsigned r) {
+    for (auto chunk = c.next_chunk(r); !chunk.empty(); chunk = c.next_chunk(r))
+      for (const std::size_t f : chunk) {
+        FrameStats s;
+        s.frame = f;
+        s.render_ms = 1;
+        c.frame_done(r, s);
+        taken[r].push_back(f);
+      }
+  };
+  std::thread t1(rank, 1), t2(rank, 2);
+  rank(0);
+  t1.join();
+  t2.join();
+  std::vector<std::size_t> all;
+  for (const auto& t : taken) all.insert(all.end(), t.begin(), t.end());
+  std::sort(all.begin(), all.end());
+  EXPECT_EQ(all, iota(n)) << "every frame handed out exactly once";
+  EXPECT_TRUE(c.finish().ok());
+  const auto rows = lines(o.stats_file);
+  ASSERT_EQ(rows.size(), n + 1);
+  for (std::size_t i = 1; i < rows.size(); ++i) EXPECT_EQ(rows[i].substr(0, rows[i].find(',')), std::to_string(i - 1));
 }
 
 TEST(RenderJob, TilesInOneProcessGiveTheImagesOfWholeFrames) {
