@@ -112,7 +112,7 @@ TEST_F(Bench, JsonMatchesItsDocumentedSchema) {
     EXPECT_DOUBLE_EQ(m.at("spread").get<double>(), *std::max_element(reps.begin(), reps.end()) - *std::min_element(reps.begin(), reps.end()));
   }
   for (const char* e : {"build_ms", "refit_ms", "memory_kb", "node_kb", "bytes_per_tri", "render_rebuild_ms", "render_refit4_ms",
-                        "tri_tests_per_s", "render_threads_ms", "primary_mrays", "shadow_mrays", "ao_mrays", "diffuse_mrays",
+                        "tri_tests_per_s", "render_threads_ms", "build_threads_ms", "primary_mrays", "shadow_mrays", "ao_mrays", "diffuse_mrays",
                         "grid_build_ms", "grid_render_ms"})
     EXPECT_GT(experiments[e], 0) << e;
   EXPECT_FALSE(j.at("thesis").empty());

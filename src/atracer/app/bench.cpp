@@ -222,6 +222,8 @@ class Bench {
        << "one thread, 2009; 'exploding-dragon' = its \"exploding dragon1\") stand beside ours where it has the scene.\n";
     for (const auto& t : kTables) table(md, t.id, std::string("Table ") + t.table + ": " + t.title);
     for (unsigned th : o_.threads) table(md, "render_threads_ms", "Table 3.10: render ms, " + std::to_string(th) + " thread(s)", th);
+    for (unsigned th : o_.threads)
+      table(md, "build_threads_ms", "Beyond the thesis: build ms on " + std::to_string(th) + " build thread(s)", th);
     const char* const rays[][2] = {{"primary_mrays", "primary"}, {"shadow_mrays", "shadow"}, {"ao_mrays", "ambient-occlusion (4 per hit)"},
                                    {"diffuse_mrays", "diffuse-bounce (1 per hit, closest hit)"}};
     for (const auto& r : rays)
@@ -393,7 +395,10 @@ class Bench {
     accel->build(frame.view(), config());
     const RenderContext ctx(*accel, scene, frame.view(), scene.camera_at(0));
     for (unsigned th : o_.threads) {
-      progress(name, structure, "threads " + std::to_string(th) + ": render (3.10), primary/shadow/AO/diffuse rays");
+      progress(name, structure, "threads " + std::to_string(th) + ": build, render (3.10), primary/shadow/AO/diffuse rays");
+      // The tree does not depend on the build threads, so ctx stays valid.
+      Figure& build_th = figure("build_threads_ms", name, structure, "ms", th);
+      repeat(build_th, [&] { const Timer t; accel->build(frame.view(), config(th)); return t.ms(); });
       Figure& by_threads = figure("render_threads_ms", name, structure, "ms", th);
       repeat(by_threads, [&] { return render(ctx, *integrator, settings(th)).ms; });
       rays(ctx, name, structure, th);

@@ -37,7 +37,7 @@ const std::map<std::string, std::string>& aliases() {
       {"-scn", "scn"}, {"--scn", "scn"}, {"--scene-name", "scn"},
       {"-bn", "bins"}, {"--bins", "bins"},
       {"-mlt", "max-leaf"}, {"--max-leaf", "max-leaf"},
-      {"-th", "threads"}, {"--threads", "threads"},
+      {"-th", "threads"}, {"--threads", "threads"}, {"--build-threads", "build-threads"},
       {"-res", "res"}, {"--res", "res"},
       {"-fpb", "rebuild-every"}, {"--rebuild-every", "rebuild-every"},
       {"-f", "loop"}, {"--loop", "loop"},
@@ -135,7 +135,8 @@ Options parse_options(const std::vector<std::string>& args) {
     else if (key == "bins") o.build.bins = parse_unsigned(flag, v, 2, 4096);
     else if (key == "tessellation") o.load.tessellation = parse_unsigned(flag, v, kMinTessellation, kMaxTessellation);
     else if (key == "max-leaf") o.build.max_leaf = parse_unsigned(flag, v, 1, 1024);
-    else if (key == "threads") o.render.threads = o.build.threads = parse_unsigned(flag, v, 1, 1024);
+    else if (key == "threads") o.render.threads = parse_unsigned(flag, v, 1, 1024);
+    else if (key == "build-threads") o.build.threads = parse_unsigned(flag, v, 1, 1024);
     else if (key == "rebuild-every") o.rebuild_every = parse_unsigned(flag, v, 1, 1u << 30);
     else if (key == "stats-file") o.stats_file = non_empty_path(flag, v);
     else if (key == "scene") o.scene_path = non_empty_path(flag, v);
@@ -182,6 +183,7 @@ Options parse_options(const std::vector<std::string>& args) {
     else if (key == "sah-kt") o.build.cost_traversal = parse_positive_float(flag, v);
     else if (key == "sah-ki") o.build.cost_intersect = parse_positive_float(flag, v);
   }
+  if (!given.count("build-threads")) o.build.threads = o.render.threads;  // builds follow -th unless told otherwise
   if (!o.scene_name.empty() && !o.scene_path.empty()) throw UsageError("give -scn NAME or --scene PATH, not both");
   if (o.scene_name.empty() && o.scene_path.empty()) o.scene_name = "marbles";
   if (o.render_mode == "path") o.render.tonemap = ToneMap::Reinhard;
@@ -282,7 +284,8 @@ rendering and output
   --ao-samples N               AO rays per hit (default 16)
   --ao-distance D              AO ray length (default: a quarter of the scene diagonal)
   -res W H, --res WxH          image size (default 512 512; also -res WxH, --res=WxH)
-  -th N, --threads N           render threads (default 1)
+  -th N, --threads N           render threads, and build threads unless --build-threads (default 1)
+  --build-threads N            threads of every build (default: -th)
   -f, --loop                   show the animation in the viewer, in an endless loop
   --headless-loop              the endless loop without a window (until Ctrl-C)
   --view-script "CMDS"         drive the viewer: wait N; key NAME; screenshot PATH; quit

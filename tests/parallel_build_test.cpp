@@ -1,0 +1,122 @@
+// Builds on several threads: the tree must not depend on the thread count
+// (same nodes, same order, byte for byte), so images stay bit-identical. The
+// scenes are big enough for the binned-SAH builder's parallel first phase
+// (nodes of more than 4096 references). TSan runs these with real threads.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cstring>
+#include <numeric>
+
+#include "atracer/accel/accel.h"
+#include "atracer/accel/bvh/binned_sah.h"
+#include "atracer/accel/common/traversal.h"
+#include "atracer/accel/serialize.h"
+#include "atracer/scene/procedural.h"
+#include "atracer/util/rng.h"
+#include "test_util.h"
+
+namespace atracer::test {
+namespace {
+
+/// Random triangles, and a cluster of coincident ones (the object-median fallback in big nodes).
+Scene big_scene(std::size_t n, std::uint64_t seed) {
+  Scene random = make_random_triangles(n, seed);
+  std::vector<Triangle> tris;
+  const FrameData f(random, 0);
+  for (std::size_t i = 0; i < f.view().triangle_count(); ++i) tris.push_back(f.view().triangle(i));
+  for (std::size_t i = 0; i < n / 4; ++i) tris.push_back(Triangle{{0.5f, 0.5f, 0.5f}, {0.6f, 0.5f, 0.5f}, {0.5f, 0.6f, 0.5f}});
+  return scene_from_triangles(tris, "big");
+}
+
+class EveryStructure : public ::testing::TestWithParam<std::string> {};
+
+TEST_P(EveryStructure, BuildsTheSameTreeOnOneTwoAndThreeThreads) {
+  const Scene scene = big_scene(sanitized_scale(40000, 4), 11);
+  const FrameData f(scene, 0);
+  std::string first;
+  for (unsigned threads : {1u, 2u, 3u}) {
+    BuildConfig c;
+    c.threads = threads;
+    auto a = make_accel(GetParam());
+    if (!a->supports_save()) GTEST_SKIP() << GetParam() << " cannot be saved, so its tree cannot be compared";
+    build_structure(*a, f.view(), c);
+    const std::string bytes = save_structure(*a, f.view(), c);
+    if (threads == 1) first = bytes;
+    else EXPECT_TRUE(bytes == first) << threads << " build threads gave another " << GetParam();
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(All, EveryStructure, ::testing::ValuesIn(accel_names()), structure_param_name);
+
+TEST(BinnedSah, ParallelTreeHoldsEveryReferenceOnceInNestedBoxes) {
+  // The builder sees only PrimRefs: random boxes, some of them coincident.
+  const std::size_t n = sanitized_scale(50000, 5);
+  Rng rng(3, 0);
+  std::vector<PrimRef> refs(n);
+  for (std::size_t i = 0; i < n; ++i) {
+    const Vec3 c = i % 5 == 0 ? Vec3{0.25f, 0.25f, 0.25f} : Vec3{rng.uniform(), rng.uniform(), rng.uniform()};
+    const Vec3 h{0.01f * rng.uniform(), 0.01f * rng.uniform(), 0.01f * rng.uniform()};
+    refs[i] = {BBox{c - h, c + h}, c};
+  }
+  for (unsigned threads : {1u, 3u}) {
+    BuildConfig c;
+    c.threads = threads;
+    c.max_leaf = 4;
+    BinaryTree t;
+    build_binned_sah(refs, c, t);
+    std::vector<std::uint32_t> sorted = t.prim_ids;
+    std::sort(sorted.begin(), sorted.end());
+    std::vector<std::uint32_t> all(n);
+    std::iota(all.begin(), all.end(), 0u);
+    ASSERT_EQ(sorted, all) << "prim_ids is a permutation";
+    std::vector<int> parents(t.nodes.size(), 0);
+    std::size_t leaves = 0, covered = 0;
+    for (std::size_t k = 0; k < t.nodes.size(); ++k) {
+      const BvhNode& node = t.nodes[k];
+      if (node.is_leaf()) {
+        ++leaves;
+        covered += node.count;
+        EXPECT_LE(node.count, c.max_leaf);
+        for (std::uint32_t i = node.first; i < node.first + node.count; ++i) {
+          const BBox& b = refs[t.prim_ids[i]].bounds;
+          EXPECT_TRUE(node.bounds.lo.x <= b.lo.x && node.bounds.hi.x >= b.hi.x && node.bounds.lo.y <= b.lo.y &&
+                      node.bounds.hi.z >= b.hi.z);
+        }
+        continue;
+      }
+      ASSERT_GT(node.first, k) << "children follow their parent (refit's reverse sweep)";
+      ASSERT_LT(node.first + 1, t.nodes.size());
+      for (std::uint32_t ch : {node.first, node.first + 1}) {
+        ++parents[ch];
+        const BBox& b = t.nodes[ch].bounds;
+        EXPECT_TRUE(node.bounds.lo.x <= b.lo.x && node.bounds.hi.x >= b.hi.x && node.bounds.lo.z <= b.lo.z &&
+                    node.bounds.hi.y >= b.hi.y)
+            << "node " << k << " holds child " << ch;
+      }
+    }
+    EXPECT_EQ(parents[0], 0);
+    for (std::size_t k = 1; k < parents.size(); ++k) ASSERT_EQ(parents[k], 1) << "node " << k << " has one parent";
+    EXPECT_EQ(leaves, t.leaves);
+    EXPECT_EQ(covered, n) << "the leaves hold every reference once";
+    EXPECT_EQ(t.nodes.size(), 2 * leaves - 1);
+  }
+}
+
+TEST(BinnedSah, SmallScenesKeepTheSequentialLayout) {
+  // Up to 4096 references the whole tree is one subtree: the layout of the one-thread builder.
+  const Scene s = make_random_triangles(3000, 5);
+  const FrameData f(s, 0);
+  const std::vector<PrimRef> refs = make_prim_refs(f.view());
+  BinaryTree one, three;
+  BuildConfig c;
+  build_binned_sah(refs, c, one);
+  c.threads = 3;
+  build_binned_sah(refs, c, three);
+  ASSERT_EQ(one.nodes.size(), three.nodes.size());
+  EXPECT_EQ(one.prim_ids, three.prim_ids);
+  EXPECT_EQ(0, std::memcmp(one.nodes.data(), three.nodes.data(), one.nodes.size() * sizeof(BvhNode)));
+}
+
+}  // namespace
+}  // namespace atracer::test
