@@ -13,10 +13,12 @@ void Bvh::build(const SceneView& scene, const BuildConfig& config) {
   watertight_ = config.watertight;
   config_ = config;
   const std::size_t n = scene.triangle_count();
-  const std::vector<PrimRef> refs = make_prim_refs(scene);
+  const std::vector<PrimRef> refs = make_prim_refs(scene, config.threads);
   build_binned_sah(refs, config, tree_);
   tris_.resize(n);
-  for (std::size_t i = 0; i < n; ++i) tris_[i] = scene.triangle(tree_.prim_ids[i]);
+  parallel_chunks(n, config.threads, [&](std::size_t begin, std::size_t end) {
+    for (std::size_t i = begin; i < end; ++i) tris_[i] = scene.triangle(tree_.prim_ids[i]);
+  });
 }
 
 void Bvh::refit(const SceneView& scene) {

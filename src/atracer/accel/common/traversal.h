@@ -1,20 +1,34 @@
 #pragma once
 /// \file Pieces every structure's build and traversal share.
+#include <algorithm>
 #include <vector>
 
 #include "atracer/accel/accel.h"
 #include "atracer/accel/common/packed_triangles.h"
 #include "atracer/core/prim_ref.h"
+#include "atracer/util/parallel.h"
 
 namespace atracer {
 
+/// Runs fn(begin, end) over [0, n) in chunks of 16384 on `threads` threads
+/// (one chunk per task, so the work does not depend on the thread count).
+template <class Fn>
+inline void parallel_chunks(std::size_t n, unsigned threads, Fn&& fn) {
+  constexpr std::size_t kChunk = 16384;
+  parallel_for((n + kChunk - 1) / kChunk, n > kChunk ? threads : 1, [&](std::size_t c, unsigned) {
+    fn(c * kChunk, std::min(n, (c + 1) * kChunk));
+  });
+}
+
 /// Conservative bounds and centroid of every triangle: the builders' input.
-inline std::vector<PrimRef> make_prim_refs(const SceneView& scene) {
+inline std::vector<PrimRef> make_prim_refs(const SceneView& scene, unsigned threads = 1) {
   std::vector<PrimRef> refs(scene.triangle_count());
-  for (std::size_t i = 0; i < refs.size(); ++i) {
-    const Triangle t = scene.triangle(i);
-    refs[i] = {conservative_bounds(t), t.centroid()};
-  }
+  parallel_chunks(refs.size(), threads, [&](std::size_t begin, std::size_t end) {
+    for (std::size_t i = begin; i < end; ++i) {
+      const Triangle t = scene.triangle(i);
+      refs[i] = {conservative_bounds(t), t.centroid()};
+    }
+  });
   return refs;
 }
 

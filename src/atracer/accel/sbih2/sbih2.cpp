@@ -12,7 +12,7 @@ namespace atracer {
 void Sbih2::build(const SceneView& scene, const BuildConfig& config) {
   watertight_ = config.watertight;
   const std::size_t n = scene.triangle_count();
-  const std::vector<PrimRef> refs = make_prim_refs(scene);
+  const std::vector<PrimRef> refs = make_prim_refs(scene, config.threads);
   FourWayTree tree;
   build_four_way_sah(refs, config, tree);
   nodes_.clear();

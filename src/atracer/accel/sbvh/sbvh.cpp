@@ -37,7 +37,7 @@ std::uint8_t split_axis(const BBox& a, const BBox& b) {
 void Sbvh::build(const SceneView& scene, const BuildConfig& config) {
   watertight_ = config.watertight;
   const std::size_t n = scene.triangle_count();
-  const std::vector<PrimRef> refs = make_prim_refs(scene);
+  const std::vector<PrimRef> refs = make_prim_refs(scene, config.threads);
   BinaryTree tree;
   build_binned_sah(refs, config, tree);
   nodes_.clear();
