@@ -2,7 +2,7 @@
 // structure, build ms, refit ms, primary and shadow Mrays/s, nodes visited and
 // triangles tested per ray, bytes per triangle, and the ratio to Embree's
 // rtcIntersect1 measured in the same run. Medians of --reps runs after one
-// warm-up; single thread unless --threads is given.
+// warm-up; single thread unless --threads is given (builds and rays alike).
 //
 // usage: structures_bench [--scenes a,b] [--structures x,y] [--res N] [--reps N]
 //                         [--threads N] [--scene-root DIR]
@@ -106,6 +106,7 @@ int main(int argc, char** argv) {
       BuildConfig config;
       config.max_leaf = mlt;
       config.bins = bins;
+      config.threads = threads;  // build threads follow --threads
       row.build = time_ms(reps, [&] { accel->build(view, config); });
       if (accel->supports_refit()) {
         row.refit = time_ms(reps, [&] { accel->refit(f1.view()); accel->refit(view); }) / 2;
