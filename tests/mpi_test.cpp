@@ -41,24 +41,6 @@ Outcome on_ranks(unsigned ranks, const std::string& script) {
   return r;
 }
 
-std::vector<std::string> lines(const std::string& path) {
-  std::istringstream in(read_text(path));
-  std::vector<std::string> out;
-  for (std::string l; std::getline(in, l);) out.push_back(l);
-  return out;
-}
-
-std::vector<std::string> column(const std::vector<std::string>& rows, std::size_t k) {
-  std::vector<std::string> out;
-  for (std::size_t i = 1; i < rows.size(); ++i) {
-    std::istringstream in(rows[i]);
-    std::string f;
-    for (std::size_t j = 0; j <= k; ++j) std::getline(in, f, ',');
-    out.push_back(f);
-  }
-  return out;
-}
-
 std::string png(const std::string& dir, int frame) {
   char name[32];
   std::snprintf(name, sizeof name, "/frame_%05d.png", frame);
@@ -104,12 +86,12 @@ TEST_F(Mpi, ThreeRanksRenderTheFramesOfOneProcessWithOneStatsFileInFrameOrder) {
     EXPECT_EQ(a, read_text(png(dir_ + "/three", f))) << "frame " << f;
   }
   EXPECT_EQ(std::distance(fs::directory_iterator(dir_ + "/three"), fs::directory_iterator{}), kWooddollFrames);
-  const auto one = lines(dir_ + "/one.csv"), three = lines(dir_ + "/three.csv");
+  const auto one = file_lines(dir_ + "/one.csv"), three = file_lines(dir_ + "/three.csv");
   ASSERT_EQ(three.size(), kWooddollFrames + 1u);
   EXPECT_EQ(three[0], one[0]);
-  EXPECT_EQ(column(three, 0), column(one, 0)) << "every row, in frame order";
-  EXPECT_EQ(column(three, 1), column(one, 1)) << "the same builds and refits (-fpb 3)";
-  EXPECT_EQ(column(three, 4), column(one, 4)) << "the same rays";
+  EXPECT_EQ(csv_column(three, 0), csv_column(one, 0)) << "every row, in frame order";
+  EXPECT_EQ(csv_column(three, 1), csv_column(one, 1)) << "the same builds and refits (-fpb 3)";
+  EXPECT_EQ(csv_column(three, 4), csv_column(one, 4)) << "the same rays";
 }
 
 TEST_F(Mpi, TiledAmbientOcclusionFrameIsTheOneProcessFrame) {
@@ -152,7 +134,7 @@ TEST_F(Mpi, AKilledRankLeavesWholeFramesAndAReportOfTheMissingOnes) {
                          "if [ \"$OMPI_COMM_WORLD_RANK\" = 1 ]; then (while [ $(ls " + out +
                              " | grep -c png) -lt 3 ]; do sleep 0.02; done; kill -9 $$) & fi; exec $A " + job);
   EXPECT_NE(r.code, 0) << r.output;
-  EXPECT_NE(r.output.find("frame(s) missing: "), std::string::npos) << "rank 0 says what is missing: " << r.output;
+  EXPECT_NE(r.output.find("frame(s) to render missing: "), std::string::npos) << "rank 0 says what is missing: " << r.output;
   EXPECT_NE(r.output.find("--resume"), std::string::npos);
   std::size_t whole = 0;
   for (const auto& e : fs::directory_iterator(out)) {
@@ -163,14 +145,14 @@ TEST_F(Mpi, AKilledRankLeavesWholeFramesAndAReportOfTheMissingOnes) {
   }
   EXPECT_GE(whole, 3u);
   EXPECT_LT(whole, static_cast<std::size_t>(kWooddollFrames)) << "the job was cut short";
-  const auto rows = lines(dir_ + "/killed.csv");
-  const auto frames = column(rows, 0);
+  const auto rows = file_lines(dir_ + "/killed.csv");
+  const auto frames = csv_column(rows, 0);
   for (std::size_t i = 1; i < frames.size(); ++i) EXPECT_LT(std::stoi(frames[i - 1]), std::stoi(frames[i])) << "in frame order";
   for (std::size_t i = 1; i < rows.size(); ++i) EXPECT_EQ(std::count(rows[i].begin(), rows[i].end(), ','), 17) << rows[i];
   // The restart renders the rest, and the stats file ends with every frame's row.
   const Outcome again = on_ranks(3, "exec $A " + job + " --resume -q");
   ASSERT_EQ(again.code, 0) << again.output;
-  EXPECT_EQ(lines(dir_ + "/killed.csv").size(), kWooddollFrames + 1u);
+  EXPECT_EQ(file_lines(dir_ + "/killed.csv").size(), kWooddollFrames + 1u);
   for (int f = 0; f < kWooddollFrames; ++f) EXPECT_EQ(read_image(png(out, f)).height, 96u) << f;
 }
 
@@ -182,6 +164,8 @@ TEST_F(Mpi, ABadSceneIsOneErrorFromRankZero) {
   EXPECT_EQ(count_substr(r.output, "bad.obj:4: vertex index"), 1u) << r.output;
   const Outcome usage = on_ranks(3, "exec $A render --no-such-flag");
   EXPECT_EQ(count_substr(usage.output, "unknown option"), 1u) << usage.output;
+  const Outcome viewer = on_ranks(2, "exec $A render -scn marbles -f");
+  EXPECT_EQ(count_substr(viewer.output, "do not go with an MPI job"), 1u) << viewer.output;
   // Only rank 2 lacks the scene: rank 0 names the rank.
   const Outcome one = on_ranks(3, "if [ \"$OMPI_COMM_WORLD_RANK\" = 2 ]; then exec $A render --scene " + dir_ +
                                   "/absent.obj -res 16 16; fi; exec $A render -scn marbles --frames 0:0 -res 16 16");

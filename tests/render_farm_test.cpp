@@ -28,13 +28,6 @@ Options parse(const std::string& line) {
   return parse_options(args);
 }
 
-std::vector<std::string> lines(const std::string& path) {
-  std::istringstream in(read_text(path));
-  std::vector<std::string> out;
-  for (std::string l; std::getline(in, l);) out.push_back(l);
-  return out;
-}
-
 std::vector<std::size_t> iota(std::size_t n) {
   std::vector<std::size_t> v(n);
   for (std::size_t i = 0; i < n; ++i) v[i] = i;
@@ -105,20 +98,20 @@ TEST(RenderCoordinator, WritesRowsInFrameOrderAndReportsWhatIsMissing) {
   done(2, 12);
   EXPECT_FALSE(fs::exists(o.stats_file)) << "row 12 waits for 10 and 11";
   done(0, 10);
-  ASSERT_EQ(lines(o.stats_file).size(), 2u);
-  EXPECT_EQ(lines(o.stats_file)[1].substr(0, 3), "10,");
+  ASSERT_EQ(file_lines(o.stats_file).size(), 2u);
+  EXPECT_EQ(file_lines(o.stats_file)[1].substr(0, 3), "10,");
   done(1, 14);
   c.rank_failed(1, "disk full");
   const FarmReport r = c.finish();
   EXPECT_EQ(r.missing, (std::vector<std::size_t>{11, 13}));
   EXPECT_EQ(r.failures, std::vector<std::string>{"rank 1: disk full"});
   EXPECT_EQ(r.rendered, 3u);
-  const auto rows = lines(o.stats_file);
+  const auto rows = file_lines(o.stats_file);
   const std::vector<std::string> starts = {"frame,", "10,", "12,", "14,"};
   ASSERT_EQ(rows.size(), starts.size()) << "finish writes the rows held back, past the gaps";
   for (std::size_t i = 0; i < rows.size(); ++i) EXPECT_EQ(rows[i].substr(0, starts[i].size()), starts[i]);
   done(0, 11);  // too late: the job is over
-  EXPECT_EQ(lines(o.stats_file).size(), 4u);
+  EXPECT_EQ(file_lines(o.stats_file).size(), 4u);
   EXPECT_NE(c.balance_text().find("rank 2: 1 frames"), std::string::npos) << c.balance_text();
 }
 
@@ -151,7 +144,7 @@ TEST(RenderCoordinator, ThreadsTakingChunksAndReportingFramesAtOnceGetEachFrameO
   std::sort(all.begin(), all.end());
   EXPECT_EQ(all, iota(n)) << "every frame handed out exactly once";
   EXPECT_TRUE(c.finish().ok());
-  const auto rows = lines(o.stats_file);
+  const auto rows = file_lines(o.stats_file);
   ASSERT_EQ(rows.size(), n + 1);
   for (std::size_t i = 1; i < rows.size(); ++i) EXPECT_EQ(rows[i].substr(0, rows[i].find(',')), std::to_string(i - 1));
 }
@@ -173,7 +166,7 @@ TEST(RenderJob, TilesInOneProcessGiveTheImagesOfWholeFrames) {
       EXPECT_FALSE(a.empty());
       EXPECT_EQ(a, b) << f << ext;
     }
-  const auto w = lines(dir + "/whole.csv"), t = lines(dir + "/tiles.csv");
+  const auto w = file_lines(dir + "/whole.csv"), t = file_lines(dir + "/tiles.csv");
   ASSERT_EQ(w.size(), 4u);
   ASSERT_EQ(t.size(), 4u);
   for (std::size_t i = 1; i < w.size(); ++i) {
@@ -199,7 +192,7 @@ TEST(RenderJob, ResumeRendersExactlyTheFramesThatAreNotWhole) {
   const std::string args = "-scn marbles --frames 0:5 -res 40 30 -save --out " + dir + "/out -statsFile " + dir + "/s.csv";
   std::ostringstream log;
   ASSERT_TRUE(run_render_job(parse(args), log).ok());
-  const auto before = lines(dir + "/s.csv");
+  const auto before = file_lines(dir + "/s.csv");
   ASSERT_EQ(before.size(), 7u);
   std::map<std::string, std::string> png;
   for (int f = 0; f <= 5; ++f) png[frame_png_path(dir + "/out", f)] = read_text(frame_png_path(dir + "/out", f));
@@ -220,14 +213,66 @@ TEST(RenderJob, ResumeRendersExactlyTheFramesThatAreNotWhole) {
     if (l.rfind("frame ", 0) == 0) rendered.insert(l.substr(l.find("(#"), 4));
   EXPECT_EQ(rendered, (std::set<std::string>{"(#2)", "(#3)", "(#4)"})) << resumed.str();
   for (const auto& [path, bytes] : png) EXPECT_EQ(read_text(path), bytes) << path;
-  const auto after = lines(dir + "/s.csv");
+  const auto after = file_lines(dir + "/s.csv");
   ASSERT_EQ(after.size(), 7u) << "the skipped frames keep their rows";
   for (std::size_t i : {0, 1, 2, 6}) EXPECT_EQ(after[i], before[i]) << "header and rows of frames 0, 1, 5 kept as they were";
   for (std::size_t i = 1; i < after.size(); ++i) EXPECT_EQ(after[i].substr(0, 2), std::to_string(i - 1) + ",");
   // Nothing left to do: nothing rendered, the stats file as it was.
   const FarmReport again = run_render_job(parse(args + " --resume"), resumed);
   EXPECT_EQ(again.rendered, 0u);
-  EXPECT_EQ(lines(dir + "/s.csv"), after);
+  EXPECT_EQ(file_lines(dir + "/s.csv"), after);
+}
+
+TEST(RenderJob, ResumeRendersAgainAWholeFrameWithoutAStatsRow) {
+  // A rank killed after writing its frame but before rank 0 heard of it: the
+  // frame is whole, its row is missing; --resume must not lose the row.
+  const std::string dir = temp_dir("farm_resume_row");
+  const std::string args = "-scn marbles --frames 0:5 -res 24 24 -save --out " + dir + "/out -statsFile " + dir + "/s.csv";
+  std::ostringstream log;
+  ASSERT_TRUE(run_render_job(parse(args), log).ok());
+  auto rows = file_lines(dir + "/s.csv");
+  const auto full = rows;
+  rows.erase(rows.begin() + 4);  // frame 3's row
+  std::string text;
+  for (const auto& r : rows) text += r + "\n";
+  write_text(dir + "/s.csv", text);
+  const FarmReport r = run_render_job(parse(args + " --resume"), log);
+  EXPECT_EQ(r.rendered, 1u);
+  EXPECT_EQ(csv_column(file_lines(dir + "/s.csv"), 0), csv_column(full, 0));
+}
+
+TEST(RenderJob, ResumeKeepsTheScheduleOfRebuildsAndEveryOtherRow) {
+  const std::string dir = temp_dir("farm_resume_fpb");
+  const std::string out = " -save --out " + dir + "/out -statsFile " + dir + "/s.csv";
+  std::ostringstream log;
+  ASSERT_TRUE(run_render_job(parse("-scn marbles --frames 0:9 -res 24 24 -fpb 4" + out), log).ok());
+  const auto full = file_lines(dir + "/s.csv");
+  fs::remove(frame_png_path(dir + "/out", 2));
+  fs::remove(frame_png_path(dir + "/out", 7));
+  // Frames 2 and 7 lie inside -fpb periods.
+  const FarmReport r = run_render_job(parse("-scn marbles --frames 0:9 -res 24 24 -fpb 4 --resume" + out), log);
+  EXPECT_EQ(r.rendered, 2u);
+  const auto after = file_lines(dir + "/s.csv");
+  EXPECT_EQ(csv_column(after, 0), csv_column(full, 0));
+  EXPECT_EQ(csv_column(after, 1), csv_column(full, 1)) << "2 and 7 are refits, as in the full run";
+  EXPECT_EQ(csv_column(after, 5), csv_column(full, 5)) << "the same nodes visited: the same refitted tree";
+  // A resume of a narrower range keeps the rows outside it, in frame order.
+  fs::remove(frame_png_path(dir + "/out", 5));
+  EXPECT_EQ(run_render_job(parse("-scn marbles --frames 5:5 -res 24 24 -fpb 4 --resume" + out), log).rendered, 1u);
+  EXPECT_EQ(csv_column(file_lines(dir + "/s.csv"), 0), csv_column(full, 0)) << "rows outside --frames are kept";
+}
+
+TEST(RenderJob, AResumeThatFailsKeepsTheRowsOfTheFramesAfterIt) {
+  const std::string dir = temp_dir("farm_resume_fail");
+  const std::string args = "-scn marbles --frames 0:5 -res 24 24 -save -q --out " + dir + "/out -statsFile " + dir + "/s.csv";
+  std::ostringstream log;
+  ASSERT_TRUE(run_render_job(parse(args), log).ok());
+  const auto full = file_lines(dir + "/s.csv");
+  fs::remove(frame_png_path(dir + "/out", 1));
+  fs::remove(frame_png_path(dir + "/out", 3));
+  fs::create_directory(frame_png_path(dir + "/out", 3));  // frame 3 cannot be written
+  expect_error([&] { run_render_job(parse(args + " --resume"), log); }, {"frame_00003.png", "folder"});
+  EXPECT_EQ(csv_column(file_lines(dir + "/s.csv"), 0), (std::vector<std::string>{"0", "1", "2", "4", "5"}));
 }
 
 TEST(RenderJob, ResumeRefusesAStatsFileItCannotKeep) {
@@ -238,6 +283,15 @@ TEST(RenderJob, ResumeRefusesAStatsFileItCannotKeep) {
                {dir + "/s.csv:1:", "header"});
   EXPECT_EQ(read_text(dir + "/s.csv"), "time,fps\n1,2\n") << "loses nothing";
   EXPECT_FALSE(fs::exists(frame_png_path(dir + "/out", 0))) << "failed before rendering";
+  write_text(dir + "/s.csv", "garbage");
+  expect_error([&] { run_render_job(parse("-scn marbles --frames 0:1 -res 8 8 -save -q --resume --out " + dir + "/out -statsFile " + dir + "/s.csv"), log); },
+               {dir + "/s.csv:1:", "header"});
+  EXPECT_EQ(read_text(dir + "/s.csv"), "garbage");
+  ASSERT_TRUE(run_render_job(parse("-scn marbles --frames 0:1 -res 8 8 -save -q --out " + dir + "/out -statsFile " + dir + "/t.csv"), log).ok());
+  auto rows = file_lines(dir + "/t.csv");
+  write_text(dir + "/t.csv", rows[0] + "\n" + rows[1].substr(0, 12) + "\n" + rows[2] + "\n");
+  expect_error([&] { run_render_job(parse("-scn marbles --frames 0:1 -res 8 8 -save -q --resume --out " + dir + "/out -statsFile " + dir + "/t.csv"), log); },
+               {dir + "/t.csv:2:", "not a stats row"});
   write_text(dir + "/s.jsonl", "{\"frame\":0}\nnot json\n");
   expect_error([&] { run_render_job(parse("-scn marbles --frames 0:1 -res 8 8 -save -q --resume --out " + dir + "/out -statsFile " + dir + "/s.jsonl"), log); },
                {dir + "/s.jsonl:2:", "not a stats row"});

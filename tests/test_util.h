@@ -9,6 +9,7 @@
 #include <filesystem>
 #include <functional>
 #include <fstream>
+#include <sstream>
 #include <string>
 
 #include "atracer/scene/scene.h"
@@ -100,6 +101,26 @@ inline int run_command(const std::string& cmd, std::string* output = nullptr) {
 inline std::string read_text(const std::string& path) {
   std::ifstream in(path, std::ios::binary);
   return {std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
+}
+
+/// The file's lines, without their newlines.
+inline std::vector<std::string> file_lines(const std::string& path) {
+  std::istringstream in(read_text(path));
+  std::vector<std::string> out;
+  for (std::string l; std::getline(in, l);) out.push_back(l);
+  return out;
+}
+
+/// Field k of every CSV row after the header (no quoted commas).
+inline std::vector<std::string> csv_column(const std::vector<std::string>& rows, std::size_t k) {
+  std::vector<std::string> out;
+  for (std::size_t i = 1; i < rows.size(); ++i) {
+    std::istringstream in(rows[i]);
+    std::string f;
+    for (std::size_t j = 0; j <= k; ++j) std::getline(in, f, ',');
+    out.push_back(f);
+  }
+  return out;
 }
 
 inline void write_text(const std::string& path, const std::string& text) {

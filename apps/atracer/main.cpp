@@ -74,6 +74,8 @@ int main(int argc, char** argv) {
       for (const auto& n : c.names()) std::cout << printable(n) << "  " << printable(c.find(n)->description) << "\n";
       return done();
     }
+    if (rank && (o.command == "view" || o.loop))
+      throw UsageError("the viewer and the endless loop (view, -f, --headless-loop) do not go with an MPI job");
     if (o.command == "view" || (o.loop && !o.headless_loop)) { run_viewer(o, o.view_script, std::cerr); return 0; }
     // Loads poll this flag (util/file_io.h), so Ctrl-C stops a long load too.
     set_interrupt_flag(&g_stop);

@@ -244,9 +244,9 @@ bool work_on_tiles(const Comm& comm, FrameRenderer& renderer, const std::vector<
 void print_report(const FarmReport& r, std::ostream& log, bool interrupted) {
   for (const auto& f : r.failures) log << "atracer: error: " << printable(f) << "\n";
   if (!r.missing.empty())
-    log << "atracer: " << (interrupted ? "interrupted; " : "") << r.missing.size() << " of " << r.missing.size() + r.rendered
-        << " frame(s) missing: " << r.missing_text()
-        << " (every finished frame and its stats row are complete; rerun with --resume to render only these)\n";
+    log << "atracer: " << (interrupted ? "interrupted; " : "") << r.missing.size() << " of the " << r.todo
+        << " frame(s) to render missing: " << r.missing_text() << " (every finished frame is whole"
+        << (r.stats_ok ? " and has its stats row" : "") << "; rerun with --resume to render only the rest)\n";
 }
 
 }  // namespace
@@ -273,11 +273,12 @@ int run_render_mpi(const Options& o, std::ostream& log, const std::atomic<bool>*
       mine.load_ms = t.ms();
       renderer.emplace(o, *scene);
       if (root) {
-        for (const std::size_t f : frames_to_render(o, *scene)) todo.push_back(f);
         if (!o.stats_file.empty())
           stats.emplace(o.stats_file, renderer->accel().name(), scene->name, o.render.threads, o.render.width, o.render.height);
+        std::map<std::size_t, std::string> kept = resume_rows(o, stats ? &*stats : nullptr);
+        for (const std::size_t f : frames_to_render(o, *scene, &kept)) todo.push_back(f);
         coord = std::make_unique<RenderCoordinator>(o, *scene, std::vector<std::size_t>(todo.begin(), todo.end()),
-                                                    comm.size(), stats ? &*stats : nullptr, log);
+                                                    comm.size(), stats ? &*stats : nullptr, log, true, std::move(kept));
       }
     } catch (const Interrupted& e) {
       mine.code = 130;
@@ -384,6 +385,7 @@ int run_render_mpi(const Options& o, std::ostream& log, const std::atomic<bool>*
         }
         backoff.reset();
         const auto r = static_cast<unsigned>(source);
+        try {
         if (tag == kRequest && !o.distribute_tiles) {
           std::vector<std::uint64_t> chunk;
           for (const std::size_t f : coord->next_chunk(r)) chunk.push_back(f);
@@ -406,14 +408,20 @@ int run_render_mpi(const Options& o, std::ostream& log, const std::atomic<bool>*
           coord->rank_failed(r, std::string(bytes.begin(), bytes.end()));
           finished[r] = true;
         }
+        } catch (const Stopped&) {
+          throw;
+        } catch (const std::exception& ex) {  // rank 0's own outputs (the stats file): it hands out nothing more
+          coord->rank_failed(0, ex.what());
+          if (tag == kRequest) {  // the rank that asked still waits for an answer: none
+            const std::int64_t none = -1;
+            if (o.distribute_tiles) comm.send(source, kAssign, &none, sizeof none);
+            else comm.send(source, kAssign, nullptr, 0);
+            finished[r] = true;
+          }
+        }
       }
     } catch (const Stopped&) {
       interrupted = true;
-    } catch (const std::exception& ex) {  // rank 0's own outputs failed (the stats file): the job cannot go on
-      log << "atracer: error: " << printable(ex.what()) << "\n";
-      print_report(coord->finish(), log, false);
-      log << std::flush;
-      MPI_Abort(MPI_COMM_WORLD, 1);
     }
     // Report before anything that can wait: a killed rank makes mpirun stop the others within a second.
     const FarmReport report = coord->finish();

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <utility>
 #include <cstdio>
 #include <filesystem>
 #include <ostream>
@@ -46,12 +47,20 @@ bool frame_files_whole(const Options& o, std::size_t frame) {
   }
 }
 
-std::vector<std::size_t> frames_to_render(const Options& o, const Scene& scene) {
+std::map<std::size_t, std::string> resume_rows(const Options& o, StatsWriter* stats) {
+  if (!o.resume || !stats || o.loop || !fs::is_regular_file(o.stats_file)) return {};
+  return stats->existing_rows();
+}
+
+std::vector<std::size_t> frames_to_render(const Options& o, const Scene& scene,
+                                          const std::map<std::size_t, std::string>* rows) {
   const std::size_t first = o.frames ? o.frames->first : 0;
+  const bool need_row = rows && o.resume && fs::is_regular_file(o.stats_file);
   std::vector<std::size_t> todo;
   for (std::size_t f = 0; f < scene.frame_count(); ++f) {
     if (o.resume) check_interrupt(o.out_dir);
-    if (!o.resume || !frame_files_whole(o, first + f)) todo.push_back(f);
+    const bool skip = o.resume && (!need_row || rows->count(first + f)) && frame_files_whole(o, first + f);
+    if (!skip) todo.push_back(f);
   }
   return todo;
 }
@@ -94,10 +103,19 @@ RenderSettings FrameRenderer::frame_settings() const {
 FrameStats FrameRenderer::update(std::size_t f, bool fresh) {
   FrameStats s;
   s.frame = (o_.frames ? o_.frames->first : 0) + f;
-  frame_.load(scene_, f);
   const bool follows = current_ && *current_ + 1 == f;
+  const std::size_t period = o_.rebuild_every;
+  if ((fresh || !follows) && period > 1 && f % period != 0 && accel_->supports_refit()) {
+    // A chunk or a --resume run that starts inside a -fpb period: build at
+    // the period's first frame and refit up to f, as one process would have.
+    (void)update(f - f % period, true);
+    for (std::size_t g = f - f % period + 1; g < f; ++g) (void)update(g, false);
+    fresh = false;
+  }
+  frame_.load(scene_, f);
+  const bool after = current_ && *current_ + 1 == f;
   const Timer t;
-  if (fresh || !follows || since_build_ >= o_.rebuild_every || !accel_->supports_refit()) {
+  if (fresh || !after || since_build_ >= o_.rebuild_every || !accel_->supports_refit()) {
     build_structure(*accel_, frame_.view(), o_.build);
     since_build_ = 0;
     s.rebuilt = true;
@@ -187,19 +205,19 @@ struct RenderCoordinator::Assembly {
 };
 
 RenderCoordinator::RenderCoordinator(const Options& o, const Scene& scene, std::vector<std::size_t> todo,
-                                     unsigned ranks, StatsWriter* stats, std::ostream& log, bool ordered)
+                                     unsigned ranks, StatsWriter* stats, std::ostream& log, bool ordered,
+                                     std::map<std::size_t, std::string> kept)
     : o_(o), first_frame_(o.frames ? o.frames->first : 0), scene_frames_(scene.frame_count()), todo_(std::move(todo)),
       chunks_(todo_, o.rebuild_every, ranks, o.chunk), stats_(stats), log_(log), ordered_(ordered),
       done_(scene_frames_, false), in_todo_(scene_frames_, false), load_(std::max(1u, ranks)) {
   skipped_ = scene_frames_ - todo_.size();
-  if (stats_ && ordered_ && o.resume && fs::is_regular_file(o.stats_file)) {
-    std::vector<bool> skipped(scene_frames_, true);
-    for (const std::size_t f : todo_) skipped[f] = false;
-    for (auto& [frame, row] : stats_->existing_rows())
-      if (frame >= first_frame_ && frame - first_frame_ < scene_frames_ && skipped[frame - first_frame_])
-        rows_[frame] = std::move(row);
-  }
   for (const std::size_t f : todo_) in_todo_[f] = true;
+  if (stats_ && ordered_)
+    for (auto it = kept.begin(); it != kept.end(); ++it) {  // rows of frames outside --frames are kept too
+      const std::size_t frame = it->first;
+      if (frame < first_frame_ || frame - first_frame_ >= scene_frames_ || !in_todo_[frame - first_frame_])
+        rows_[frame] = std::move(it->second);
+    }
   const std::lock_guard<std::mutex> lock(m_);
   emit_rows_locked();
 }
@@ -207,9 +225,14 @@ RenderCoordinator::RenderCoordinator(const Options& o, const Scene& scene, std::
 RenderCoordinator::~RenderCoordinator() = default;
 
 void RenderCoordinator::emit_rows_locked() {
-  if (!stats_ || !ordered_) return;
+  if (!stats_ || !ordered_ || !stats_ok_) return;
   std::string text;
-  // Rows go out in frame order: each as soon as every frame before it has its row, or is missing for good.
+  // Rows go out in frame order: each as soon as every frame before it has its
+  // row, or is missing for good. Kept rows of frames before --frames come first.
+  while (!rows_.empty() && rows_.begin()->first < first_frame_) {
+    text += rows_.begin()->second;
+    rows_.erase(rows_.begin());
+  }
   while (next_row_ < scene_frames_) {
     const auto it = rows_.find(first_frame_ + next_row_);
     if (it != rows_.end()) {
@@ -220,7 +243,30 @@ void RenderCoordinator::emit_rows_locked() {
     }
     ++next_row_;
   }
-  if (!text.empty()) stats_->write_rows(text);
+  if (finished_)  // and kept rows after --frames last
+    for (auto it = rows_.begin(); it != rows_.end(); it = rows_.erase(it)) text += it->second;
+  if (!text.empty()) write_rows_locked(text);
+}
+
+void RenderCoordinator::write_rows_locked(const std::string& text) {
+  try {
+    stats_->write_rows(text);
+  } catch (...) {
+    // The job cannot go on without its stats: nothing more is handed out.
+    stats_ok_ = false;
+    finished_ = true;
+    throw;
+  }
+}
+
+void RenderCoordinator::write_row_locked(const FrameStats& s) {
+  if (!stats_ || !stats_ok_) return;
+  if (ordered_) {
+    rows_[s.frame] = stats_->format(s);
+    emit_rows_locked();
+  } else {
+    write_rows_locked(stats_->format(s));
+  }
 }
 
 std::vector<std::size_t> RenderCoordinator::next_chunk(unsigned) {
@@ -250,15 +296,8 @@ void RenderCoordinator::frame_done(unsigned rank, const FrameStats& s) {
   const std::lock_guard<std::mutex> lock(m_);
   if (finished_ || s.frame < first_frame_ || s.frame - first_frame_ >= scene_frames_) return;
   done_[s.frame - first_frame_] = true;
-  if (stats_) {
-    if (ordered_) {
-      rows_[s.frame] = stats_->format(s);
-      emit_rows_locked();
-    } else {
-      stats_->write(s);
-    }
-  }
   progress_locked(rank, s);
+  write_row_locked(s);
 }
 
 long RenderCoordinator::next_block(unsigned, std::size_t index) {
@@ -318,11 +357,8 @@ void RenderCoordinator::complete_frame_locked(std::size_t index) {
   write_frame_files(o_, s.frame, image, a->linear);
   a->linear = {};
   done_[todo_[index]] = true;
-  if (stats_) {
-    rows_[s.frame] = stats_->format(s);
-    emit_rows_locked();
-  }
   progress_locked(0, s);
+  write_row_locked(s);
 }
 
 void RenderCoordinator::rank_failed(unsigned rank, const std::string& message) {
@@ -333,10 +369,16 @@ void RenderCoordinator::rank_failed(unsigned rank, const std::string& message) {
 FarmReport RenderCoordinator::finish() {
   const std::lock_guard<std::mutex> lock(m_);
   FarmReport r;
-  if (!finished_) {
+  if (!finished_ || (stats_ok_ && !rows_.empty())) {
     finished_ = true;
-    emit_rows_locked();
+    try {
+      emit_rows_locked();
+    } catch (const std::exception& e) {
+      failures_.push_back(e.what());
+    }
   }
+  r.stats_ok = stats_ok_;
+  r.todo = todo_.size();
   r.rendered = rendered_;
   r.skipped = skipped_;
   r.failures = failures_;
@@ -365,10 +407,11 @@ FarmReport run_render_job(const Options& o, std::ostream& log, const std::atomic
   const Scene scene = load_scene_for(o);
   for (const auto& w : scene.warnings) log << "warning: " << printable(w) << "\n";
   FrameRenderer renderer(o, scene);
-  std::vector<std::size_t> todo = frames_to_render(o, scene);
   std::optional<StatsWriter> stats;
   if (!o.stats_file.empty())
     stats.emplace(o.stats_file, renderer.accel().name(), scene.name, o.render.threads, o.render.width, o.render.height);
+  std::map<std::size_t, std::string> kept = resume_rows(o, stats ? &*stats : nullptr);
+  const std::vector<std::size_t> todo = frames_to_render(o, scene, &kept);
   if (!o.quiet) {
     log << "scene " << scene.name << ": " << scene.triangle_count() << " triangles, " << scene.frame_count()
         << " frames; structure " << renderer.accel().name() << "; " << o.render.width << "x" << o.render.height << ", "
@@ -380,7 +423,8 @@ FarmReport run_render_job(const Options& o, std::ostream& log, const std::atomic
   auto stopped = [&] { return stop && stop->load(); };
   FarmReport total;
   do {
-    RenderCoordinator coord(o, scene, todo, 1, stats ? &*stats : nullptr, log, !o.loop);
+    RenderCoordinator coord(o, scene, todo, 1, stats ? &*stats : nullptr, log, !o.loop, std::exchange(kept, {}));
+    try {
     if (o.distribute_tiles) {
       std::vector<Vec3> block;
       for (std::size_t i = 0; i < todo.size() && !stopped(); ++i) {
@@ -393,6 +437,10 @@ FarmReport run_render_job(const Options& o, std::ostream& log, const std::atomic
     } else {
       for (auto chunk = coord.next_chunk(0); !chunk.empty() && !stopped(); chunk = coord.next_chunk(0))
         for (std::size_t i = 0; i < chunk.size() && !stopped(); ++i) coord.frame_done(0, renderer.render_frame(chunk[i], i == 0));
+    }
+    } catch (...) {
+      (void)coord.finish();  // the rows held back (kept rows of later frames) are written before the error goes on
+      throw;
     }
     const FarmReport r = coord.finish();
     total.rendered += r.rendered;

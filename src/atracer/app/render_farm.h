@@ -31,9 +31,16 @@ std::string frame_png_path(const std::string& dir, std::size_t frame);
 /// Whether frame `frame`'s files in --out (the PNG, and the EXR with --exr)
 /// exist and decode at the size of -res: what --resume skips.
 bool frame_files_whole(const Options& o, std::size_t frame);
+/// For --resume: the rows an existing -statsFile holds (StatsWriter::existing_rows),
+/// by frame number; empty without --resume, a stats file, or when it is not a regular file.
+std::map<std::size_t, std::string> resume_rows(const Options& o, StatsWriter* stats);
 /// The loaded scene's frames (0-based indices into `scene`) that this run
-/// renders: all of them, or with --resume those whose files are not whole.
-std::vector<std::size_t> frames_to_render(const Options& o, const Scene& scene);
+/// renders: all of them, or with --resume those whose files are not whole,
+/// and, when the stats file already exists (`rows` given), those without a
+/// row in it (a frame finished by a rank that was killed before rank 0 heard
+/// of it is whole but has no row: it is rendered again, so no row is lost).
+std::vector<std::size_t> frames_to_render(const Options& o, const Scene& scene,
+                                          const std::map<std::size_t, std::string>* rows = nullptr);
 
 /// The distributed unit of --distribute tiles: square blocks of 4x4 render tiles.
 unsigned block_count(const RenderSettings& s);
@@ -93,6 +100,8 @@ class ChunkQueue {
 struct FarmReport {
   std::size_t rendered = 0;               ///< Frames finished by this run.
   std::size_t skipped = 0;                ///< Frames --resume found whole.
+  std::size_t todo = 0;                   ///< Frames this run set out to render.
+  bool stats_ok = true;                   ///< false: the stats file could not be written.
   std::vector<std::size_t> missing;       ///< Frame numbers of the to-do frames not finished.
   std::vector<std::string> failures;      ///< "rank R: message", one per failed rank.
   bool ok() const { return missing.empty() && failures.empty(); }
@@ -106,10 +115,13 @@ class RenderCoordinator {
  public:
   /// `todo`: frames_to_render(); `stats`: the job's stats writer or null.
   /// With `ordered` (every run but an endless loop) stats rows are written in
-  /// frame order, each as soon as the rows before it are; with --resume the
-  /// rows an existing stats file holds for the skipped frames are kept.
+  /// frame order, each as soon as the rows before it are. `kept`
+  /// (resume_rows()): the old file's rows; all are written again, in frame
+  /// order, except those of the frames this run renders. A stats file that
+  /// cannot be written ends the job: nothing more is handed out.
   RenderCoordinator(const Options& o, const Scene& scene, std::vector<std::size_t> todo, unsigned ranks,
-                    StatsWriter* stats, std::ostream& log, bool ordered = true);
+                    StatsWriter* stats, std::ostream& log, bool ordered = true,
+                    std::map<std::size_t, std::string> kept = {});
   ~RenderCoordinator();
   RenderCoordinator(const RenderCoordinator&) = delete;
   RenderCoordinator& operator=(const RenderCoordinator&) = delete;
@@ -141,6 +153,8 @@ class RenderCoordinator {
  private:
   struct Assembly;
   void emit_rows_locked();
+  void write_row_locked(const FrameStats& s);
+  void write_rows_locked(const std::string& text);
   void progress_locked(unsigned rank, const FrameStats& s);
   void complete_frame_locked(std::size_t index);
 
@@ -151,7 +165,7 @@ class RenderCoordinator {
   ChunkQueue chunks_;
   StatsWriter* stats_;
   std::ostream& log_;
-  bool ordered_, finished_ = false;
+  bool ordered_, finished_ = false, stats_ok_ = true;
   std::map<std::size_t, std::string> rows_;  ///< Frame number -> row not yet written.
   std::size_t next_row_ = 0;                 ///< The frame whose row is written next (scene-local).
   std::vector<bool> done_, in_todo_;         ///< Per scene-local frame.

@@ -24,7 +24,8 @@ StatsWriter::StatsWriter(const std::string& path, std::string structure, std::st
   json_ = ext == ".json" || ext == ".jsonl";
   const auto parent = std::filesystem::path(path).parent_path();
   std::error_code ec;
-  if (!parent.empty()) std::filesystem::create_directories(parent, ec);
+  if (!parent.empty() && !std::filesystem::create_directories(parent, ec) && ec)
+    throw Error(path, 0, "cannot create the stats file's folder " + parent.string() + ": " + ec.message());
   // Fail now if the file cannot be written, but truncate nothing until the first row.
   if (is_directory_path(path)) throw Error(path, 0, "the stats file is a folder");
   const std::string dir = parent.empty() ? "." : parent.string();
@@ -37,6 +38,17 @@ StatsWriter::~StatsWriter() {
 }
 
 namespace {
+constexpr std::size_t kCsvColumns = 18;
+/// Fields of one CSV line (RFC 4180 quotes).
+std::size_t csv_field_count(const std::string& line) {
+  std::size_t fields = 1;
+  bool quoted = false;
+  for (const char c : line) {
+    if (c == '"') quoted = !quoted;
+    else if (c == ',' && !quoted) ++fields;
+  }
+  return fields;
+}
 constexpr const char* kCsvHeader =
     "frame,update,update_ms,render_ms,rays,nodes_visited,tris_tested,node_bytes,ref_bytes,triangle_bytes,"
     "memory_bytes,nodes,triangles,structure,scene,threads,width,height\n";
@@ -46,6 +58,8 @@ std::map<std::size_t, std::string> StatsWriter::existing_rows() {
   std::map<std::size_t, std::string> rows;
   if (!path_exists(path_)) return rows;
   const std::string text = read_input_file(path_, "stats file");
+  if (!json_ && !text.empty() && text.find('\n') == std::string::npos)
+    throw Error(path_, 1, "--resume keeps the rows of this stats file, but it has no header line: give another -statsFile");
   std::size_t line_no = 0, at = 0;
   while (at < text.size()) {
     const std::size_t end = text.find('\n', at);
@@ -69,7 +83,8 @@ std::map<std::size_t, std::string> StatsWriter::existing_rows() {
     } else {
       const auto comma = line.find(',');
       ok = comma != std::string::npos && comma > 0 &&
-           try_parse_number(std::string_view(line).substr(0, comma), frame) == ParseStatus::Ok;
+           try_parse_number(std::string_view(line).substr(0, comma), frame) == ParseStatus::Ok &&
+           csv_field_count(line) == kCsvColumns;
     }
     if (!ok)
       throw Error(path_, line_no, "--resume keeps the rows of this stats file, but this line is not a stats row: give another -statsFile");

@@ -234,12 +234,17 @@ BigSplit split_big_node(std::span<const PrimRef> refs, std::uint32_t* ids, std::
   const float k = static_cast<float>(nb) / extent[a];
   const float lo = nbd.cbounds.lo[a];
   auto goes_left = [&](std::uint32_t id) { return bin_index(refs[id].centroid[a], lo, k, nb) <= best.bin; };
-  // Stable partition: count the left references per chunk, then scatter both sides in order.
+  // Stable partition: mark and count the left references per chunk, then scatter both sides in order.
+  std::vector<std::uint8_t> left_flag(count);
   std::vector<std::uint32_t> lefts(chunks);
   parallel_for(chunks, threads, [&](std::size_t c, unsigned) {
     const auto [b, e] = chunk_range(c);
     std::uint32_t n = 0;
-    for (std::uint32_t i = b; i < e; ++i) n += goes_left(ids[i]) ? 1u : 0u;
+    for (std::uint32_t i = b; i < e; ++i) {
+      const bool l = goes_left(ids[i]);
+      left_flag[i - task.begin] = l ? 1 : 0;
+      n += l ? 1u : 0u;
+    }
     lefts[c] = n;
   });
   std::vector<std::uint32_t> left_at(chunks), right_at(chunks);
@@ -252,7 +257,7 @@ BigSplit split_big_node(std::span<const PrimRef> refs, std::uint32_t* ids, std::
   parallel_for(chunks, threads, [&](std::size_t c, unsigned) {
     const auto [b, e] = chunk_range(c);
     std::uint32_t l = left_at[c], r = right_at[c];
-    for (std::uint32_t i = b; i < e; ++i) tmp[goes_left(ids[i]) ? l++ : r++] = ids[i];
+    for (std::uint32_t i = b; i < e; ++i) tmp[left_flag[i - task.begin] ? l++ : r++] = ids[i];
   });
   std::copy(tmp, tmp + count, ids + task.begin);
   out.mid = task.begin + total_left;
