@@ -15,13 +15,6 @@
 namespace atracer::test {
 namespace {
 
-Options parse(const std::string& line) {
-  std::istringstream in(line);
-  std::vector<std::string> args;
-  for (std::string w; in >> w;) args.push_back(w);
-  return parse_options(args);
-}
-
 struct RunResult {
   int code;
   std::string output;

@@ -21,13 +21,6 @@ namespace fs = std::filesystem;
 namespace atracer::test {
 namespace {
 
-Options parse(const std::string& line) {
-  std::istringstream in(line);
-  std::vector<std::string> args;
-  for (std::string w; in >> w;) args.push_back(w);
-  return parse_options(args);
-}
-
 std::vector<std::size_t> iota(std::size_t n) {
   std::vector<std::size_t> v(n);
   for (std::size_t i = 0; i < n; ++i) v[i] = i;

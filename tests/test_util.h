@@ -12,6 +12,7 @@
 #include <sstream>
 #include <string>
 
+#include "atracer/app/options.h"
 #include "atracer/scene/scene.h"
 #include "atracer/util/error.h"
 
@@ -101,6 +102,14 @@ inline int run_command(const std::string& cmd, std::string* output = nullptr) {
 inline std::string read_text(const std::string& path) {
   std::ifstream in(path, std::ios::binary);
   return {std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
+}
+
+/// Options from a command line split at spaces (parse_options of its words).
+inline Options parse(const std::string& line) {
+  std::istringstream in(line);
+  std::vector<std::string> args;
+  for (std::string w; in >> w;) args.push_back(w);
+  return parse_options(args);
 }
 
 /// The file's lines, without their newlines.

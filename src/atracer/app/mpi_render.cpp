@@ -189,6 +189,12 @@ void broadcast_vector(const Comm& comm, std::vector<T>& v) {
   comm.wait(r);
 }
 
+/// Tells rank 0 what stopped this rank (it then asks for nothing more).
+void send_failure(const Comm& comm, const std::exception& e) {
+  const std::string m = e.what();
+  comm.send(0, kFailed, m.data(), m.size());
+}
+
 /// Rank > 0, --distribute frames: ask for chunks until there are none; false if this rank failed.
 bool work_on_frames(const Comm& comm, FrameRenderer& renderer) {
   for (;;) {
@@ -203,8 +209,7 @@ bool work_on_frames(const Comm& comm, FrameRenderer& renderer) {
       } catch (const Interrupted&) {
         throw Stopped{};
       } catch (const std::exception& e) {
-        const std::string m = e.what();
-        comm.send(0, kFailed, m.data(), m.size());
+        send_failure(comm, e);
         return false;
       }
       comm.send(0, kFrame, &s, sizeof s);
@@ -233,8 +238,7 @@ bool work_on_tiles(const Comm& comm, FrameRenderer& renderer, const std::vector<
     } catch (const Interrupted&) {
       throw Stopped{};
     } catch (const std::exception& e) {
-      const std::string m = e.what();
-      comm.send(0, kFailed, m.data(), m.size());
+      send_failure(comm, e);
       return false;
     }
   }
@@ -323,12 +327,7 @@ int run_render_mpi(const Options& o, std::ostream& log, const std::atomic<bool>*
       char line[160];
       std::snprintf(line, sizeof line, "; %u MPI rank(s), --distribute %s; scene load %.2f-%.2f s per rank", comm.size(),
                     o.distribute_tiles ? "tiles" : "frames", lo / 1000.0, hi / 1000.0);
-      log << "scene " << scene->name << ": " << scene->triangle_count() << " triangles, " << scene->frame_count()
-          << " frames; structure " << renderer->accel().name() << "; " << o.render.width << "x" << o.render.height
-          << ", " << o.render.threads << " thread(s)" << line << "\n";
-      if (o.resume)
-        log << "resume: " << scene->frame_count() - todo.size() << " frame(s) already whole in " << o.out_dir << ", "
-            << todo.size() << " to render\n";
+      log_job_start(log, o, *scene, renderer->accel(), todo.size(), line);
     }
 
     // 2. The job.
@@ -342,19 +341,8 @@ int run_render_mpi(const Options& o, std::ostream& log, const std::atomic<bool>*
     auto stopped = [&] { return stop && stop->load(); };
     std::thread local([&] {
       try {
-        if (o.distribute_tiles) {
-          std::vector<Vec3> block;
-          for (std::size_t i = 0; i < todo.size() && !stopped(); ++i) {
-            coord->frame_updated(i, renderer->update(todo[i], i == 0));
-            for (long b; !stopped() && (b = coord->next_block(0, i)) >= 0;) {
-              const TraversalStats s = renderer->render_block(static_cast<unsigned>(b), block);
-              coord->block_done(0, i, static_cast<unsigned>(b), block.data(), block.size(), s);
-            }
-          }
-        } else {
-          for (auto chunk = coord->next_chunk(0); !chunk.empty() && !stopped(); chunk = coord->next_chunk(0))
-            for (std::size_t i = 0; i < chunk.size() && !stopped(); ++i) coord->frame_done(0, renderer->render_frame(chunk[i], i == 0));
-        }
+        // Once the main thread has finished the coordinator (a stop), it hands out nothing more.
+        render_share(*coord, *renderer, o, stop);
       } catch (const Interrupted&) {
       } catch (const std::exception& e) {
         coord->rank_failed(0, e.what());

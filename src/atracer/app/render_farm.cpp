@@ -400,6 +400,34 @@ std::string RenderCoordinator::balance_text() const {
 
 // ---------------------------------------------------------------- one process
 
+void render_share(RenderCoordinator& coord, FrameRenderer& renderer, const Options& o, const std::atomic<bool>* stop) {
+  auto stopped = [&] { return stop && stop->load(); };
+  const std::vector<std::size_t>& todo = coord.todo();
+  if (o.distribute_tiles) {
+    std::vector<Vec3> block;
+    for (std::size_t i = 0; i < todo.size() && !stopped(); ++i) {
+      coord.frame_updated(i, renderer.update(todo[i], i == 0));
+      for (long b; (b = coord.next_block(0, i)) >= 0;) {
+        const TraversalStats s = renderer.render_block(static_cast<unsigned>(b), block);
+        coord.block_done(0, i, static_cast<unsigned>(b), block.data(), block.size(), s);
+      }
+    }
+  } else {
+    for (auto chunk = coord.next_chunk(0); !chunk.empty() && !stopped(); chunk = coord.next_chunk(0))
+      for (std::size_t i = 0; i < chunk.size() && !stopped(); ++i) coord.frame_done(0, renderer.render_frame(chunk[i], i == 0));
+  }
+}
+
+void log_job_start(std::ostream& log, const Options& o, const Scene& scene, const Accel& accel, std::size_t todo,
+                   const std::string& extra) {
+  log << "scene " << scene.name << ": " << scene.triangle_count() << " triangles, " << scene.frame_count()
+      << " frames; structure " << accel.name() << "; " << o.render.width << "x" << o.render.height << ", "
+      << o.render.threads << " thread(s)" << extra << "\n";
+  if (o.resume)
+    log << "resume: " << scene.frame_count() - todo << " frame(s) already whole in " << o.out_dir << ", " << todo
+        << " to render\n";
+}
+
 FarmReport run_render_job(const Options& o, std::ostream& log, const std::atomic<bool>* stop) {
   check_outputs_are_not_inputs(o);
   o.build.validate();
@@ -412,32 +440,13 @@ FarmReport run_render_job(const Options& o, std::ostream& log, const std::atomic
     stats.emplace(o.stats_file, renderer.accel().name(), scene.name, o.render.threads, o.render.width, o.render.height);
   std::map<std::size_t, std::string> kept = resume_rows(o, stats ? &*stats : nullptr);
   const std::vector<std::size_t> todo = frames_to_render(o, scene, &kept);
-  if (!o.quiet) {
-    log << "scene " << scene.name << ": " << scene.triangle_count() << " triangles, " << scene.frame_count()
-        << " frames; structure " << renderer.accel().name() << "; " << o.render.width << "x" << o.render.height << ", "
-        << o.render.threads << " thread(s)\n";
-    if (o.resume)
-      log << "resume: " << scene.frame_count() - todo.size() << " frame(s) already whole in " << o.out_dir << ", "
-          << todo.size() << " to render\n";
-  }
+  if (!o.quiet) log_job_start(log, o, scene, renderer.accel(), todo.size());
   auto stopped = [&] { return stop && stop->load(); };
   FarmReport total;
   do {
     RenderCoordinator coord(o, scene, todo, 1, stats ? &*stats : nullptr, log, !o.loop, std::exchange(kept, {}));
     try {
-    if (o.distribute_tiles) {
-      std::vector<Vec3> block;
-      for (std::size_t i = 0; i < todo.size() && !stopped(); ++i) {
-        coord.frame_updated(i, renderer.update(todo[i], i == 0));
-        for (long b; (b = coord.next_block(0, i)) >= 0;) {
-          const TraversalStats s = renderer.render_block(static_cast<unsigned>(b), block);
-          coord.block_done(0, i, static_cast<unsigned>(b), block.data(), block.size(), s);
-        }
-      }
-    } else {
-      for (auto chunk = coord.next_chunk(0); !chunk.empty() && !stopped(); chunk = coord.next_chunk(0))
-        for (std::size_t i = 0; i < chunk.size() && !stopped(); ++i) coord.frame_done(0, renderer.render_frame(chunk[i], i == 0));
-    }
+      render_share(coord, renderer, o, stop);
     } catch (...) {
       (void)coord.finish();  // the rows held back (kept rows of later frames) are written before the error goes on
       throw;

@@ -177,6 +177,16 @@ class RenderCoordinator {
   Timer clock_;
 };
 
+/// This rank's share of a job led by `coord` (one process: all of it): the
+/// chunks of frames it is given, or (--distribute tiles) an update of every
+/// to-do frame and the blocks it is given, until none is left or `stop` is
+/// set (checked between frames; the frame in flight is finished).
+void render_share(RenderCoordinator& coord, FrameRenderer& renderer, const Options& o, const std::atomic<bool>* stop);
+/// The job's first progress lines: scene, structure, image and threads (then
+/// `extra` on the same line), and with --resume how many frames are left.
+void log_job_start(std::ostream& log, const Options& o, const Scene& scene, const Accel& accel, std::size_t todo,
+                   const std::string& extra = "");
+
 /// `atracer render` in one process: frames_to_render, then FrameRenderer and
 /// RenderCoordinator for one rank (--distribute tiles included, so its
 /// assembly runs without MPI too). With options.loop it starts over at the
