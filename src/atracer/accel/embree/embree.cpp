@@ -13,6 +13,7 @@ namespace atracer {
 
 struct EmbreeAccel::Impl {
   RTCDevice device = nullptr;
+  unsigned device_threads = 0;  ///< The device's thread count, fixed when it is made.
   RTCScene scene = nullptr;
   RTCGeometry geometry = nullptr;
   float* vertices = nullptr;
@@ -49,7 +50,13 @@ void EmbreeAccel::build(const SceneView& view, const BuildConfig& config) {
   watertight_ = config.watertight;
   config.validate();
   Impl& m = *impl_;
+  if (m.device && m.device_threads != config.threads) {  // Embree takes its threads once, at rtcNewDevice
+    m.release_scene();
+    rtcReleaseDevice(m.device);
+    m.device = nullptr;
+  }
   if (!m.device) {
+    m.device_threads = config.threads;
     const std::string cfg = "threads=" + std::to_string(config.threads);
     m.device = rtcNewDevice(cfg.c_str());
     if (!m.device) throw Error("embree: cannot create a device");
