@@ -47,6 +47,37 @@ TEST_P(EveryStructure, BuildsTheSameTreeOnOneTwoAndThreeThreads) {
   }
 }
 
+// Refit too: on any thread count it gives the same bytes, and a refit to the
+// positions the tree was built for gives back the built tree exactly (the
+// leaf boxes a refit computes are the boxes the build found).
+TEST_P(EveryStructure, RefitsTheSameOnOneTwoAndThreeThreadsAndToTheBuildFrameExactly) {
+  const Scene scene = big_scene(sanitized_scale(40000, 4), 12);
+  const FrameData f(scene, 0);
+  std::vector<Vec3> moved(f.view().positions.begin(), f.view().positions.end());
+  Rng rng(5);
+  for (Vec3& p : moved) p = p * 1.5f + Vec3{rng.uniform(), rng.uniform(), rng.uniform()} * 0.05f;
+  SceneView moved_view = f.view();
+  moved_view.positions = moved;
+  std::string first;
+  for (unsigned threads : {1u, 2u, 3u}) {
+    BuildConfig c;
+    c.threads = threads;
+    auto a = make_accel(GetParam());
+    if (!a->supports_save() || !a->supports_refit()) GTEST_SKIP() << GetParam() << " is not saved or refitted";
+    build_structure(*a, f.view(), c);
+    const std::string built = save_structure(*a, f.view(), c);
+    a->refit(f.view());
+    EXPECT_TRUE(save_structure(*a, f.view(), c) == built) << GetParam() << ": refit to the build's positions changed the tree";
+    a->refit(moved_view);
+    const std::string bytes = save_structure(*a, moved_view, c);
+    if (a->node_count() > 0) {
+      EXPECT_FALSE(bytes == built) << GetParam() << ": a refit to moved positions changed nothing";
+    }
+    if (threads == 1) first = bytes;
+    else EXPECT_TRUE(bytes == first) << threads << " threads refitted " << GetParam() << " otherwise";
+  }
+}
+
 INSTANTIATE_TEST_SUITE_P(All, EveryStructure, ::testing::ValuesIn(accel_names()), structure_param_name);
 
 TEST(BinnedSah, ParallelTreeHoldsEveryReferenceOnceInNestedBoxes) {

@@ -32,7 +32,8 @@ class Accel {
   /// Whether refit() updates the structure (false: refit rebuilds).
   virtual bool supports_refit() const { return true; }
   /// Updates for new vertex positions with the same topology as the last
-  /// build. Linear in nodes plus triangles, and allocates nothing.
+  /// build, on the build's BuildConfig::threads threads. Linear in nodes plus
+  /// triangles; allocates nothing after the first refit (but its threads).
   virtual void refit(const SceneView& scene) = 0;
   /// Closest hit in (ray.tmin, ray.tmax). On a hit, writes hit, sets
   /// ray.tmax = hit.t and returns true. Callers pass rays for which
@@ -67,6 +68,7 @@ class Accel {
 
  protected:
   bool watertight_ = false;  ///< Set by build() from BuildConfig::watertight.
+  unsigned threads_ = 1;     ///< Set by build() from BuildConfig::threads; refit() uses as many.
 };
 
 /// a.build(view, config), with running out of memory turned into an Error that

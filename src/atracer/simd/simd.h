@@ -218,6 +218,13 @@ inline vfloat<N> abs(vfloat<N> a) {
   return out;
 }
 
+/// Each lane converted to int, rounding toward zero like static_cast (lanes
+/// must lie in int's range).
+template <int N>
+inline vint<N> truncate(vfloat<N> a) {
+  return vint<N>(__builtin_convertvector(a.v, typename vint<N>::native));
+}
+
 /// Smallest lane.
 template <int N>
 inline float reduce_min(vfloat<N> a) {

@@ -2,6 +2,7 @@
 /// \file A minimal work-sharing loop: tasks are claimed from an atomic counter
 /// by a fixed set of threads. Results must not depend on which thread ran a
 /// task; the renderer relies on this for bit-identical images.
+#include <algorithm>
 #include <atomic>
 #include <cstddef>
 #include <exception>
@@ -54,6 +55,15 @@ inline void parallel_for(std::size_t n_tasks, unsigned threads,
   work(0);
   for (auto& t : pool) t.join();
   if (error) std::rethrow_exception(error);
+}
+
+/// Runs fn(begin, end) over [0, n) in chunks of `chunk` on `threads` threads
+/// (one chunk per task, so the work does not depend on the thread count).
+template <class Fn>
+inline void parallel_chunks(std::size_t n, unsigned threads, Fn&& fn, std::size_t chunk = 16384) {
+  parallel_for((n + chunk - 1) / chunk, n > chunk ? threads : 1, [&](std::size_t c, unsigned) {
+    fn(c * chunk, std::min(n, (c + 1) * chunk));
+  });
 }
 
 }  // namespace atracer

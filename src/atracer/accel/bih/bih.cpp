@@ -13,6 +13,7 @@ namespace atracer {
 
 void Bih::build(const SceneView& scene, const BuildConfig& config) {
   watertight_ = config.watertight;
+  threads_ = std::max(1u, config.threads);
   config.validate();
   const std::size_t n = scene.triangle_count();
   ATRACER_CHECK(n < (1u << 29), "too many triangles for the BIH node encoding");
@@ -107,6 +108,7 @@ void Bih::refit(const SceneView& scene) {
     ATRACER_CHECK(scene.triangle_count() == 0, "refit needs the topology of the last build (refit before build?)");
     return;
   }
+  tris_.refit(scene, threads_);
   // Post-order with an explicit stack: each inner node takes its planes from
   // its children's new bounds. No allocation: the stack is bounded by depth.
   struct Frame { std::uint32_t node; int state; BBox left; };
@@ -118,7 +120,7 @@ void Bih::refit(const SceneView& scene) {
     Frame& f = stack[sp - 1];
     BihNode& node = nodes_[f.node];
     if (node.is_leaf()) {
-      ret = tris_.refit_leaf(scene, node.index(), node.packs());
+      ret = tris_.leaf_bounds(node.index(), node.packs());
       --sp;
     } else if (f.state == 0) {
       f.state = 1;
@@ -148,6 +150,7 @@ void Bih::save(BlobWriter& out) const {
 void Bih::load(BlobReader& in, const BuildConfig& config, const SceneView& view) {
   const auto triangles = static_cast<std::uint32_t>(view.triangle_count());
   watertight_ = config.watertight;
+  threads_ = std::max(1u, config.threads);
   in.array(nodes_, "the BIH nodes");
   tris_.load(in, view, config.watertight);
   box_ = in.pod<BBox>("the scene box");

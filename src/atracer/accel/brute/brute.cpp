@@ -9,6 +9,7 @@ namespace atracer {
 
 void BruteForce::build(const SceneView& scene, const BuildConfig& config) {
   watertight_ = config.watertight;
+  threads_ = std::max(1u, config.threads);
   config.validate();
   count_ = scene.triangle_count();
   std::vector<std::uint32_t> ids(count_);
@@ -21,7 +22,7 @@ void BruteForce::build(const SceneView& scene, const BuildConfig& config) {
 
 void BruteForce::refit(const SceneView& scene) {
   ATRACER_CHECK(scene.triangle_count() == count_, "refit needs the topology of the last build");
-  if (count_) tris_.refit_leaf(scene, 0, static_cast<std::uint32_t>(tris_.pack_count()));
+  if (count_) tris_.refit(scene, threads_);
 }
 
 bool BruteForce::intersect(Ray& ray, Hit& hit, TraversalStats* stats) const {
@@ -47,6 +48,7 @@ void BruteForce::save(BlobWriter& out) const { tris_.save(out); }
 void BruteForce::load(BlobReader& in, const BuildConfig& config, const SceneView& view) {
   const auto triangles = static_cast<std::uint32_t>(view.triangle_count());
   watertight_ = config.watertight;
+  threads_ = std::max(1u, config.threads);
   tris_.load(in, view, config.watertight);
   count_ = triangles;
   if (tris_.pack_count() != PackedTriangles<kPackWidth>::packs_for(triangles))

@@ -1,33 +1,254 @@
 #include "atracer/accel/bvh/binned_sah.h"
 
 #include <algorithm>
-#include <numeric>
+#include <bit>
+#include <utility>
 
 #include "atracer/accel/common/binning.h"
+#include "atracer/accel/common/traversal.h"
+#include "atracer/simd/simd.h"
 #include "atracer/util/error.h"
 #include "atracer/util/parallel.h"
 
 namespace atracer {
 namespace {
 
-struct Bin {
-  BBox bounds;
-  std::uint32_t count = 0;
+using f4 = simd::vfloat<4>;
+
+/// A reference as the builder moves it: bounds and centroid as SIMD vectors,
+/// the primitive's index in the bits of lo's fourth lane. The builder sorts
+/// these themselves, not indices into the PrimRefs, so every pass reads
+/// consecutive memory.
+struct alignas(16) Ref {
+  f4 lo, hi, c;
+  std::uint32_t id() const { return std::bit_cast<std::uint32_t>(lo[3]); }
+};
+
+/// A box as two SIMD vectors (fourth lanes ignored); default empty. Extending
+/// by a NaN coordinate leaves the box as it was, like BBox::extend.
+struct Box4 {
+  f4 lo = f4::broadcast(kInfinity), hi = f4::broadcast(-kInfinity);
+  void extend(const f4& l, const f4& h) { lo = simd::min(l, lo); hi = simd::max(h, hi); }
+  void extend(const f4& p) { extend(p, p); }
+  void extend(const Box4& b) { extend(b.lo, b.hi); }
+  /// Half the surface area of a non-empty box.
+  float half_area() const {
+    const f4 d = hi - lo;
+    return d[0] * d[1] + d[1] * d[2] + d[2] * d[0];
+  }
+  BBox bbox() const { return {{lo[0], lo[1], lo[2]}, {hi[0], hi[1], hi[2]}}; }
 };
 
 struct Task {
   std::uint32_t node, begin, end, depth;
+  Box4 bounds, cbounds;  ///< Of the references' boxes and of their centroids.
+};
+
+/// Bins of one node over the three axes: box and count per axis and bin.
+struct Bins {
+  unsigned nb;
+  std::vector<Box4> box;
+  std::vector<std::uint32_t> count;
+  explicit Bins(unsigned n) : nb(n), box(3 * static_cast<std::size_t>(n)), count(3 * static_cast<std::size_t>(n)) {}
+  void clear() {
+    std::fill(box.begin(), box.end(), Box4{});
+    std::fill(count.begin(), count.end(), 0u);
+  }
+  void merge(const Bins& o) {
+    for (std::size_t i = 0; i < box.size(); ++i) {
+      box[i].extend(o.box[i]);
+      count[i] += o.count[i];
+    }
+  }
+};
+
+/// Maps a centroid to its bin on each axis: (c - lo) * k, clamped to
+/// [0, nb - 1] and truncated. A NaN goes to bin 0 (max(NaN, 0) is 0), a huge
+/// k cannot overflow the conversion, and a flat axis (k = 0) is all bin 0.
+struct Binner {
+  f4 lo, k, last;
+  Binner(const Box4& cbounds, unsigned nb) : lo(cbounds.lo) {
+    const f4 extent = cbounds.hi - cbounds.lo;
+    for (int a = 0; a < 4; ++a) k.set(a, a < 3 && extent[a] > 0 ? static_cast<float>(nb) / extent[a] : 0.0f);
+    lo.set(3, 0.0f);
+    last = f4::broadcast(static_cast<float>(nb - 1));
+  }
+  simd::vint<4> operator()(const f4& c) const {
+    return simd::truncate(simd::min(simd::max((c - lo) * k, f4::broadcast(0.0f)), last));
+  }
+  void add(const Ref* refs, std::uint32_t begin, std::uint32_t end, Bins& bins) const {
+    const unsigned nb = bins.nb;
+    Box4* box = bins.box.data();
+    std::uint32_t* count = bins.count.data();
+    for (std::uint32_t i = begin; i < end; ++i) {
+      const Ref& r = refs[i];
+      const simd::vint<4> b = (*this)(r.c);
+      for (unsigned a = 0; a < 3; ++a) {
+        const unsigned j = a * nb + static_cast<unsigned>(b[static_cast<int>(a)]);
+        box[j].extend(r.lo, r.hi);
+        ++count[j];
+      }
+    }
+  }
+};
+
+/// Which side of a split a reference goes to: bins [0, bin] of `axis` go
+/// left. The same bin as Binner gives, computed on the one axis in scalars.
+struct SideTest {
+  float lo, k;
+  unsigned nb, bin;
+  int axis;
+  SideTest(const Binner& b, int a, unsigned split_bin, unsigned bins)
+      : lo(b.lo[a]), k(b.k[a]), nb(bins), bin(split_bin), axis(a) {}
+  bool operator()(const Ref& x) const { return bin_index(x.c[axis], lo, k, nb) <= bin; }
 };
 
 struct Split {
   int axis = -1;
   unsigned bin = 0;  ///< References in bins [0, bin] go left.
   float cost = kInfinity;
+  Box4 left, right;  ///< The children's boxes (from the bins).
 };
 
-}  // namespace
+/// The cheapest bin boundary over the three axes (axis -1: none, e.g. all
+/// centroids equal), with the children's boxes.
+Split best_split(const BuildConfig& config, const Box4& bounds, const Box4& cbounds, const Bins& bins,
+                 std::vector<float>& right_area, std::vector<std::uint32_t>& right_count) {
+  Split best;
+  const unsigned nb = bins.nb;
+  const float inv_area = 1.0f / std::max(bounds.half_area(), 1e-30f);
+  const f4 extent = cbounds.hi - cbounds.lo;
+  for (unsigned a = 0; a < 3; ++a) {
+    if (!(extent[static_cast<int>(a)] > 0)) continue;
+    const Box4* ab = &bins.box[a * nb];
+    const std::uint32_t* ac = &bins.count[a * nb];
+    Box4 acc;
+    std::uint32_t cnt = 0;
+    for (unsigned b = nb - 1; b > 0; --b) {
+      acc.extend(ab[b]);
+      cnt += ac[b];
+      right_area[b] = cnt ? acc.half_area() : 0.0f;
+      right_count[b] = cnt;
+    }
+    acc = Box4{};
+    cnt = 0;
+    for (unsigned b = 0; b + 1 < nb; ++b) {
+      acc.extend(ab[b]);
+      cnt += ac[b];
+      if (cnt == 0 || right_count[b + 1] == 0) continue;
+      const float cost = config.cost_traversal +
+                         config.cost_intersect * inv_area *
+                             (acc.half_area() * static_cast<float>(cnt) + right_area[b + 1] * static_cast<float>(right_count[b + 1]));
+      if (cost < best.cost) {
+        best.axis = static_cast<int>(a);
+        best.bin = b;
+        best.cost = cost;
+      }
+    }
+  }
+  if (best.axis >= 0) {
+    const Box4* ab = &bins.box[static_cast<unsigned>(best.axis) * nb];
+    for (unsigned b = 0; b < nb; ++b) (b <= best.bin ? best.left : best.right).extend(ab[b]);
+  }
+  return best;
+}
 
-namespace {
+/// Boxes of refs[begin, end) and of their centroids.
+std::pair<Box4, Box4> range_bounds(const Ref* refs, std::uint32_t begin, std::uint32_t end) {
+  Box4 b, c;
+  for (std::uint32_t i = begin; i < end; ++i) {
+    b.extend(refs[i].lo, refs[i].hi);
+    c.extend(refs[i].c);
+  }
+  return {b, c};
+}
+
+/// Object median on the widest centroid axis, ties broken by primitive index
+/// so that the order is unique: refs[begin, mid) <= refs[mid, end).
+std::uint32_t median_split(Ref* refs, std::uint32_t begin, std::uint32_t end, const Box4& cbounds) {
+  const f4 e = cbounds.hi - cbounds.lo;
+  const int a = max_axis(Vec3{e[0], e[1], e[2]});
+  const std::uint32_t mid = begin + (end - begin) / 2;
+  std::nth_element(refs + begin, refs + mid, refs + end, [a](const Ref& x, const Ref& y) {
+    const float cx = x.c[a], cy = y.c[a];
+    return cx < cy || (cx == cy && x.id() < y.id());
+  });
+  return mid;
+}
+
+/// Builds the subtree of `root` (whose refs are [root.begin, root.end)) into
+/// `nodes` (its root is nodes[0]), depth-first with an explicit stack, smaller
+/// child first; the references are partitioned in place.
+void build_subtree(Ref* refs, const Task& root, const BuildConfig& config, std::vector<BvhNode>& nodes,
+                   unsigned& depth, std::size_t& leaves) {
+  nodes.clear();
+  nodes.reserve(2 * static_cast<std::size_t>(root.end - root.begin) - 1);
+  depth = 0;
+  leaves = 0;
+  const unsigned nb = config.bins;
+  Bins bins(nb);
+  std::vector<float> right_area(nb);
+  std::vector<std::uint32_t> right_count(nb);
+  std::vector<Task> stack;
+  stack.reserve(64);
+  nodes.emplace_back();
+  stack.push_back(root);
+  stack.back().node = 0;
+  while (!stack.empty()) {
+    const Task task = stack.back();
+    stack.pop_back();
+    depth = std::max(depth, task.depth);
+    BvhNode& node = nodes[task.node];
+    node.bounds = task.bounds.bbox();
+    const std::uint32_t count = task.end - task.begin;
+    if (count <= config.max_leaf) {
+      node.first = task.begin;
+      node.count = count;
+      ++leaves;
+      continue;
+    }
+    Split best;
+    const Binner binner(task.cbounds, nb);
+    if (task.depth < kSahDepthLimit) {
+      bins.clear();
+      binner.add(refs, task.begin, task.end, bins);
+      best = best_split(config, task.bounds, task.cbounds, bins, right_area, right_count);
+    }
+    Task l{0, task.begin, 0, task.depth + 1, {}, {}}, r{0, 0, task.end, task.depth + 1, {}, {}};
+    if (best.axis >= 0) {
+      // Hoare partition; the children's centroid boxes are gathered on the way.
+      const SideTest left_of(binner, best.axis, best.bin, nb);
+      Ref* lo = refs + task.begin;
+      Ref* hi = refs + task.end;
+      for (;;) {
+        while (lo < hi && left_of(*lo)) l.cbounds.extend((lo++)->c);
+        while (lo < hi && !left_of(hi[-1])) r.cbounds.extend((--hi)->c);
+        if (lo == hi) break;
+        --hi;
+        std::swap(*lo, *hi);
+        l.cbounds.extend((lo++)->c);
+        r.cbounds.extend(hi->c);
+      }
+      l.end = r.begin = static_cast<std::uint32_t>(lo - refs);
+      l.bounds = best.left;
+      r.bounds = best.right;
+    } else {
+      l.end = r.begin = median_split(refs, task.begin, task.end, task.cbounds);
+      std::tie(l.bounds, l.cbounds) = range_bounds(refs, l.begin, l.end);
+      std::tie(r.bounds, r.cbounds) = range_bounds(refs, r.begin, r.end);
+    }
+    ATRACER_CHECK(l.end > task.begin && l.end < task.end, "split produced an empty child");
+    const auto left = static_cast<std::uint32_t>(nodes.size());
+    nodes[task.node].first = left;
+    nodes[task.node].count = 0;
+    nodes.emplace_back();
+    nodes.emplace_back();
+    l.node = left;
+    r.node = left + 1;
+    if (l.end - l.begin < r.end - r.begin) { stack.push_back(r); stack.push_back(l); }
+    else { stack.push_back(l); stack.push_back(r); }
+  }
+}
 
 /// Nodes with more references than this are split in the first, breadth-first
 /// phase; smaller ones are whole subtrees built one per task in the second.
@@ -36,152 +257,13 @@ constexpr std::uint32_t kSubtreeSize = 4096;
 /// fewer nodes than threads (the top levels).
 constexpr std::uint32_t kChunk = 8192;
 
-struct Scratch {
-  std::vector<Bin> bins;
-  std::vector<float> right_area;
-  std::vector<std::uint32_t> right_count;
-  explicit Scratch(unsigned nb) : bins(3 * static_cast<std::size_t>(nb)), right_area(nb), right_count(nb) {}
-};
-
-struct NodeBounds {
-  BBox bounds, cbounds;
-};
-
-NodeBounds range_bounds(std::span<const PrimRef> refs, const std::uint32_t* ids, std::uint32_t begin, std::uint32_t end) {
-  NodeBounds nb;
-  for (std::uint32_t i = begin; i < end; ++i) {
-    nb.bounds.extend(refs[ids[i]].bounds);
-    nb.cbounds.extend(refs[ids[i]].centroid);
-  }
-  return nb;
-}
-
-/// Bin scale per axis: bins over the centroid bounds (0 on a flat axis).
-void bin_scale(const Vec3& extent, unsigned nb, float k[3]) {
-  for (int a = 0; a < 3; ++a) k[a] = extent[a] > 0 ? static_cast<float>(nb) / extent[a] : 0.0f;
-}
-
-void bin_range(std::span<const PrimRef> refs, const std::uint32_t* ids, std::uint32_t begin, std::uint32_t end,
-               const BBox& cbounds, const float k[3], unsigned nb, Bin* bins) {
-  for (std::uint32_t i = begin; i < end; ++i) {
-    const PrimRef& r = refs[ids[i]];
-    for (int a = 0; a < 3; ++a) {
-      Bin& bin = bins[a * nb + bin_index(r.centroid[a], cbounds.lo[a], k[a], nb)];
-      bin.bounds.extend(r.bounds);
-      ++bin.count;
-    }
-  }
-}
-
-/// The cheapest bin boundary over the three axes (axis -1: none, e.g. all centroids equal).
-Split best_split(const BuildConfig& config, const BBox& bounds, const Vec3& extent, Scratch& s) {
-  Split best;
-  const unsigned nb = config.bins;
-  const float inv_area = 1.0f / std::max(bounds.half_area(), 1e-30f);
-  for (int a = 0; a < 3; ++a) {
-    if (!(extent[a] > 0)) continue;
-    const Bin* ab = &s.bins[a * nb];
-    BBox acc;
-    std::uint32_t cnt = 0;
-    for (unsigned b = nb - 1; b > 0; --b) {
-      acc.extend(ab[b].bounds);
-      cnt += ab[b].count;
-      s.right_area[b] = acc.half_area();
-      s.right_count[b] = cnt;
-    }
-    acc = BBox{};
-    cnt = 0;
-    for (unsigned b = 0; b + 1 < nb; ++b) {
-      acc.extend(ab[b].bounds);
-      cnt += ab[b].count;
-      if (cnt == 0 || s.right_count[b + 1] == 0) continue;
-      const float cost = config.cost_traversal +
-                         config.cost_intersect * inv_area *
-                             (acc.half_area() * static_cast<float>(cnt) + s.right_area[b + 1] * static_cast<float>(s.right_count[b + 1]));
-      if (cost < best.cost) best = {a, b, cost};
-    }
-  }
-  return best;
-}
-
-/// Builds the subtree over ids[begin, end) into `nodes` (its root is nodes[0]),
-/// depth-first with an explicit stack, smaller child first; the references are
-/// partitioned in place.
-void build_subtree(std::span<const PrimRef> refs, std::uint32_t* ids, std::uint32_t begin, std::uint32_t end,
-                   unsigned root_depth, const BuildConfig& config, std::vector<BvhNode>& nodes, unsigned& depth,
-                   std::size_t& leaves) {
-  nodes.clear();
-  nodes.reserve(2 * static_cast<std::size_t>(end - begin) - 1);
-  depth = 0;
-  leaves = 0;
-  const unsigned nb = config.bins;
-  Scratch scratch(nb);
-  std::vector<Task> stack;
-  stack.reserve(64);
-  nodes.emplace_back();
-  stack.push_back({0, begin, end, root_depth});
-  while (!stack.empty()) {
-    const Task task = stack.back();
-    stack.pop_back();
-    depth = std::max(depth, task.depth);
-    const NodeBounds nbd = range_bounds(refs, ids, task.begin, task.end);
-    nodes[task.node].bounds = nbd.bounds;
-    const std::uint32_t count = task.end - task.begin;
-    if (count <= config.max_leaf) {
-      nodes[task.node].first = task.begin;
-      nodes[task.node].count = count;
-      ++leaves;
-      continue;
-    }
-    Split best;
-    const Vec3 extent = nbd.cbounds.extent();
-    if (task.depth < kSahDepthLimit) {
-      std::fill(scratch.bins.begin(), scratch.bins.end(), Bin{});
-      float k[3];
-      bin_scale(extent, nb, k);
-      bin_range(refs, ids, task.begin, task.end, nbd.cbounds, k, nb, scratch.bins.data());
-      best = best_split(config, nbd.bounds, extent, scratch);
-    }
-    std::uint32_t mid;
-    if (best.axis >= 0) {
-      const int a = best.axis;
-      const float k = static_cast<float>(nb) / extent[a];
-      const float lo = nbd.cbounds.lo[a];
-      const unsigned split = best.bin;
-      std::uint32_t* m = std::partition(ids + task.begin, ids + task.end, [&](std::uint32_t id) {
-        return bin_index(refs[id].centroid[a], lo, k, nb) <= split;
-      });
-      mid = static_cast<std::uint32_t>(m - ids);
-    } else {
-      // Object median on the widest centroid axis (all centroids equal: any order).
-      mid = task.begin + count / 2;
-      const int a = max_axis(extent);
-      std::nth_element(ids + task.begin, ids + mid, ids + task.end,
-                       [&](std::uint32_t x, std::uint32_t y) { return refs[x].centroid[a] < refs[y].centroid[a]; });
-    }
-    ATRACER_CHECK(mid > task.begin && mid < task.end, "split produced an empty child");
-    const auto left = static_cast<std::uint32_t>(nodes.size());
-    nodes.emplace_back();
-    nodes.emplace_back();
-    nodes[task.node].first = left;
-    nodes[task.node].count = 0;
-    const Task l{left, task.begin, mid, task.depth + 1}, r{left + 1, mid, task.end, task.depth + 1};
-    if (mid - task.begin < task.end - mid) { stack.push_back(r); stack.push_back(l); }
-    else { stack.push_back(l); stack.push_back(r); }
-  }
-}
-
-/// Splits one big node of the first phase (more than kSubtreeSize references):
-/// binning and a stable partition, over `threads` threads in kChunk chunks.
-/// Every step gives the same result for any thread count: bins are unions and
-/// sums, and a stable partition is unique.
-struct BigSplit {
-  BBox bounds;
-  std::uint32_t mid = 0;
-};
-
-BigSplit split_big_node(std::span<const PrimRef> refs, std::uint32_t* ids, std::uint32_t* tmp, const Task& task,
-                        const BuildConfig& config, unsigned threads) {
+/// Splits one big node of the first phase (more than kSubtreeSize
+/// references) into its two children's tasks: binning and a stable
+/// partition, over `threads` threads in kChunk chunks. Every step gives the
+/// same result for any thread count: bins are unions and sums, and a stable
+/// partition is unique.
+std::pair<Task, Task> split_big_node(Ref* refs, Ref* tmp, const Task& task, const BuildConfig& config,
+                                     unsigned threads) {
   const unsigned nb = config.bins;
   const std::uint32_t count = task.end - task.begin;
   const std::size_t chunks = (count + kChunk - 1) / kChunk;
@@ -189,132 +271,151 @@ BigSplit split_big_node(std::span<const PrimRef> refs, std::uint32_t* ids, std::
     const auto b = static_cast<std::uint32_t>(task.begin + c * kChunk);
     return std::pair<std::uint32_t, std::uint32_t>{b, std::min(b + kChunk, task.end)};
   };
-  std::vector<NodeBounds> part(chunks);
-  parallel_for(chunks, threads, [&](std::size_t c, unsigned) {
-    const auto [b, e] = chunk_range(c);
-    part[c] = range_bounds(refs, ids, b, e);
-  });
-  NodeBounds nbd;
-  for (const auto& p : part) {
-    nbd.bounds.extend(p.bounds);
-    nbd.cbounds.extend(p.cbounds);
-  }
-  const Vec3 extent = nbd.cbounds.extent();
+  Task l{0, task.begin, 0, task.depth + 1, {}, {}}, r{0, 0, task.end, task.depth + 1, {}, {}};
+  const Binner binner(task.cbounds, nb);
   Split best;
   if (task.depth < kSahDepthLimit) {
-    float k[3];
-    bin_scale(extent, nb, k);
-    std::vector<Bin> chunk_bins(chunks * 3 * nb);
+    std::vector<Bins> chunk_bins(chunks, Bins(nb));
     parallel_for(chunks, threads, [&](std::size_t c, unsigned) {
       const auto [b, e] = chunk_range(c);
-      bin_range(refs, ids, b, e, nbd.cbounds, k, nb, &chunk_bins[c * 3 * nb]);
+      binner.add(refs, b, e, chunk_bins[c]);
     });
-    Scratch scratch(nb);
-    for (std::size_t c = 0; c < chunks; ++c)
-      for (std::size_t i = 0; i < 3 * static_cast<std::size_t>(nb); ++i) {
-        scratch.bins[i].bounds.extend(chunk_bins[c * 3 * nb + i].bounds);
-        scratch.bins[i].count += chunk_bins[c * 3 * nb + i].count;
-      }
-    best = best_split(config, nbd.bounds, extent, scratch);
+    for (std::size_t c = 1; c < chunks; ++c) chunk_bins[0].merge(chunk_bins[c]);
+    std::vector<float> right_area(nb);
+    std::vector<std::uint32_t> right_count(nb);
+    best = best_split(config, task.bounds, task.cbounds, chunk_bins[0], right_area, right_count);
   }
-  BigSplit out;
-  out.bounds = nbd.bounds;
   if (best.axis < 0) {
-    // Object median on the widest centroid axis, ties broken by reference id
-    // (all centroids equal: the median by id).
-    out.mid = task.begin + count / 2;
-    const int a = max_axis(extent);
-    std::nth_element(ids + task.begin, ids + out.mid, ids + task.end, [&](std::uint32_t x, std::uint32_t y) {
-      const float cx = refs[x].centroid[a], cy = refs[y].centroid[a];
-      return cx < cy || (cx == cy && x < y);
-    });
-    return out;
+    l.end = r.begin = median_split(refs, task.begin, task.end, task.cbounds);
+    std::tie(l.bounds, l.cbounds) = range_bounds(refs, l.begin, l.end);
+    std::tie(r.bounds, r.cbounds) = range_bounds(refs, r.begin, r.end);
+    return {l, r};
   }
-  const int a = best.axis;
-  const float k = static_cast<float>(nb) / extent[a];
-  const float lo = nbd.cbounds.lo[a];
-  auto goes_left = [&](std::uint32_t id) { return bin_index(refs[id].centroid[a], lo, k, nb) <= best.bin; };
-  // Stable partition: mark and count the left references per chunk, then scatter both sides in order.
-  std::vector<std::uint8_t> left_flag(count);
-  std::vector<std::uint32_t> lefts(chunks);
+  const SideTest left_of(binner, best.axis, best.bin, nb);
+  // Stable partition: count each chunk's left references (and gather both
+  // sides' centroid boxes), then scatter both sides in order.
+  struct Side {
+    std::uint32_t lefts = 0;
+    Box4 lc, rc;
+  };
+  std::vector<Side> sides(chunks);
   parallel_for(chunks, threads, [&](std::size_t c, unsigned) {
     const auto [b, e] = chunk_range(c);
-    std::uint32_t n = 0;
+    Side s;
     for (std::uint32_t i = b; i < e; ++i) {
-      const bool l = goes_left(ids[i]);
-      left_flag[i - task.begin] = l ? 1 : 0;
-      n += l ? 1u : 0u;
+      if (left_of(refs[i])) {
+        ++s.lefts;
+        s.lc.extend(refs[i].c);
+      } else {
+        s.rc.extend(refs[i].c);
+      }
     }
-    lefts[c] = n;
+    sides[c] = s;
   });
   std::vector<std::uint32_t> left_at(chunks), right_at(chunks);
   std::uint32_t total_left = 0;
   for (std::size_t c = 0; c < chunks; ++c) {
     left_at[c] = total_left;
-    total_left += lefts[c];
+    total_left += sides[c].lefts;
+    l.cbounds.extend(sides[c].lc);
+    r.cbounds.extend(sides[c].rc);
   }
   for (std::size_t c = 0; c < chunks; ++c) right_at[c] = total_left + static_cast<std::uint32_t>(c * kChunk) - left_at[c];
   parallel_for(chunks, threads, [&](std::size_t c, unsigned) {
     const auto [b, e] = chunk_range(c);
-    std::uint32_t l = left_at[c], r = right_at[c];
-    for (std::uint32_t i = b; i < e; ++i) tmp[left_flag[i - task.begin] ? l++ : r++] = ids[i];
+    std::uint32_t li = left_at[c], ri = right_at[c];
+    for (std::uint32_t i = b; i < e; ++i) tmp[left_of(refs[i]) ? li++ : ri++] = refs[i];
   });
-  std::copy(tmp, tmp + count, ids + task.begin);
-  out.mid = task.begin + total_left;
-  return out;
+  parallel_for(chunks, threads, [&](std::size_t c, unsigned) {
+    const auto [b, e] = chunk_range(c);
+    std::copy(tmp + (b - task.begin), tmp + (e - task.begin), refs + b);
+  });
+  l.end = r.begin = task.begin + total_left;
+  l.bounds = best.left;
+  r.bounds = best.right;
+  return {l, r};
 }
 
 }  // namespace
 
-void build_binned_sah(std::span<const PrimRef> refs, const BuildConfig& config, BinaryTree& out) {
+void build_binned_sah(std::span<const PrimRef> prims, const BuildConfig& config, BinaryTree& out,
+                      BuildScratch* scratch) {
   config.validate();
-  const std::size_t n = refs.size();
-  ATRACER_CHECK(n < 0x7fffffffu, "too many primitives for 32-bit references");
+  const std::size_t n = prims.size();
+  ATRACER_CHECK(n < 0x7f800000u, "too many primitives for 32-bit references");
   out.nodes.clear();
   out.prim_ids.resize(n);
-  std::iota(out.prim_ids.begin(), out.prim_ids.end(), 0u);
   out.depth = 0;
   out.leaves = 0;
   if (n == 0) return;
   out.nodes.reserve(2 * n - 1);
-  std::uint32_t* ids = out.prim_ids.data();
   const unsigned threads = std::max(1u, config.threads);
+
+  // The references in the builder's own layout, and the root's boxes.
+  BuildScratch local;
+  BuildScratch& mem = scratch ? *scratch : local;
+  Ref* const refs = BuildScratch::room<Ref>(mem.refs, n);
+  Ref* tmp = nullptr;
+  const std::size_t root_chunks = (n + kChunk - 1) / kChunk;
+  std::vector<std::pair<Box4, Box4>> root_parts(root_chunks);
+  parallel_for(root_chunks, n > kChunk ? threads : 1, [&](std::size_t c, unsigned) {
+    const std::size_t b = c * kChunk, e = std::min(n, b + kChunk);
+    for (std::size_t i = b; i < e; ++i) {
+      const PrimRef& p = prims[i];
+      Ref& r = refs[i];
+      r.lo = f4::load(&p.bounds.lo.x);  // lo.x..z, hi.x: lane 3 is replaced by the index
+      r.lo.set(3, std::bit_cast<float>(static_cast<std::uint32_t>(i)));
+      r.hi = f4::load(&p.bounds.hi.x);  // hi.x..z, centroid.x
+      r.hi.set(3, 0.0f);
+      for (int a = 0; a < 3; ++a) r.c.set(a, p.centroid[static_cast<std::size_t>(a)]);
+      r.c.set(3, 0.0f);
+    }
+    std::tie(root_parts[c].first, root_parts[c].second) = range_bounds(refs, static_cast<std::uint32_t>(b),
+                                                                       static_cast<std::uint32_t>(e));
+  });
+  Task root{0, 0, static_cast<std::uint32_t>(n), 1, {}, {}};
+  for (const auto& [b, c] : root_parts) {
+    root.bounds.extend(b);
+    root.cbounds.extend(c);
+  }
 
   // Phase 1, breadth-first: split every node with more than kSubtreeSize
   // references, a level at a time (its nodes on parallel threads, or, while a
   // level has fewer nodes than threads, each node's passes in parallel chunks).
   // Children are numbered in the level's order, so the numbering does not
   // depend on the thread count either.
-  std::vector<std::uint32_t> tmp;
-  std::vector<Task> level{{0, 0, static_cast<std::uint32_t>(n), 1}}, subtrees;
+  std::vector<Task> level{root}, subtrees;
   out.nodes.emplace_back();
   while (!level.empty()) {
     std::vector<Task> big;
     for (const Task& t : level) (t.end - t.begin > kSubtreeSize ? big : subtrees).push_back(t);
     if (big.empty()) break;
-    if (tmp.empty()) tmp.resize(n);
-    std::vector<BigSplit> splits(big.size());
+    if (!tmp) tmp = BuildScratch::room<Ref>(mem.tmp, n);
+    std::vector<std::pair<Task, Task>> splits(big.size());
     if (big.size() < threads) {
       for (std::size_t i = 0; i < big.size(); ++i)
-        splits[i] = split_big_node(refs, ids, tmp.data() + big[i].begin, big[i], config, threads);
+        splits[i] = split_big_node(refs, tmp + big[i].begin, big[i], config, threads);
     } else {
       parallel_for(big.size(), threads, [&](std::size_t i, unsigned) {
-        splits[i] = split_big_node(refs, ids, tmp.data() + big[i].begin, big[i], config, 1);
+        splits[i] = split_big_node(refs, tmp + big[i].begin, big[i], config, 1);
       });
     }
     level.clear();
     for (std::size_t i = 0; i < big.size(); ++i) {
       const Task& t = big[i];
-      ATRACER_CHECK(splits[i].mid > t.begin && splits[i].mid < t.end, "split produced an empty child");
+      auto [l, r] = splits[i];
+      ATRACER_CHECK(l.end > t.begin && l.end < t.end, "split produced an empty child");
       out.depth = std::max(out.depth, t.depth);
       const auto left = static_cast<std::uint32_t>(out.nodes.size());
       out.nodes.emplace_back();
       out.nodes.emplace_back();
-      out.nodes[t.node].bounds = splits[i].bounds;
+      out.nodes[t.node].bounds = t.bounds.bbox();
       out.nodes[t.node].first = left;
       out.nodes[t.node].count = 0;
-      level.push_back({left, t.begin, splits[i].mid, t.depth + 1});
-      level.push_back({left + 1, splits[i].mid, t.end, t.depth + 1});
+      l.node = left;
+      r.node = left + 1;
+      level.push_back(l);
+      level.push_back(r);
     }
   }
 
@@ -328,22 +429,25 @@ void build_binned_sah(std::span<const PrimRef> refs, const BuildConfig& config, 
   };
   std::vector<Built> built(subtrees.size());
   parallel_for(subtrees.size(), threads, [&](std::size_t i, unsigned) {
-    const Task& t = subtrees[i];
-    build_subtree(refs, ids, t.begin, t.end, t.depth, config, built[i].nodes, built[i].depth, built[i].leaves);
+    build_subtree(refs, subtrees[i], config, built[i].nodes, built[i].depth, built[i].leaves);
   });
   for (std::size_t i = 0; i < subtrees.size(); ++i) {
-    const std::vector<BvhNode>& local = built[i].nodes;
+    const std::vector<BvhNode>& sub = built[i].nodes;
     const auto base = static_cast<std::uint32_t>(out.nodes.size()) - 1;  // local node j > 0 goes to base + j
     auto place = [&](BvhNode node) {
       if (!node.is_leaf()) node.first += base;
       return node;
     };
-    out.nodes[subtrees[i].node] = place(local[0]);
-    for (std::size_t j = 1; j < local.size(); ++j) out.nodes.push_back(place(local[j]));
+    out.nodes[subtrees[i].node] = place(sub[0]);
+    for (std::size_t j = 1; j < sub.size(); ++j) out.nodes.push_back(place(sub[j]));
     out.depth = std::max(out.depth, built[i].depth);
     out.leaves += built[i].leaves;
   }
   ATRACER_CHECK(out.depth <= kBinaryStackSize, "tree deeper than the traversal stack");
+  parallel_for(root_chunks, n > kChunk ? threads : 1, [&](std::size_t c, unsigned) {
+    const std::size_t b = c * kChunk, e = std::min(n, b + kChunk);
+    for (std::size_t i = b; i < e; ++i) out.prim_ids[i] = refs[i].id();
+  });
 }
 
 double sah_cost(const BinaryTree& tree, const BuildConfig& config) {

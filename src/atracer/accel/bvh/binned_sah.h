@@ -12,6 +12,8 @@
 
 namespace atracer {
 
+struct BuildScratch;
+
 /// 32-byte BVH node. count > 0: a leaf over prim_ids[first, first + count).
 /// count == 0: an inner node whose children are nodes first and first + 1.
 struct BvhNode {
@@ -42,7 +44,9 @@ inline constexpr unsigned kBinaryStackSize = kSahDepthLimit + 40;
 /// the cheapest bin boundary over the three axes (object median when all
 /// centroids coincide). Partitions the references in place with an explicit
 /// stack; all memory is reserved up front.
-void build_binned_sah(std::span<const PrimRef> refs, const BuildConfig& config, BinaryTree& out);
+/// `scratch` (optional) is memory kept from an earlier build.
+void build_binned_sah(std::span<const PrimRef> refs, const BuildConfig& config, BinaryTree& out,
+                      BuildScratch* scratch = nullptr);
 
 /// SAH cost of a tree: sum over nodes of area ratio x (K_T inner, K_I x count leaves).
 double sah_cost(const BinaryTree& tree, const BuildConfig& config);

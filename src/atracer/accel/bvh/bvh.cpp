@@ -11,10 +11,11 @@ namespace atracer {
 
 void Bvh::build(const SceneView& scene, const BuildConfig& config) {
   watertight_ = config.watertight;
+  threads_ = std::max(1u, config.threads);
   config_ = config;
   const std::size_t n = scene.triangle_count();
-  const std::vector<PrimRef> refs = make_prim_refs(scene, config.threads);
-  build_binned_sah(refs, config, tree_);
+  make_prim_refs(scene, config.threads, scratch_.prims);
+  build_binned_sah(scratch_.prims, config, tree_, &scratch_);
   tris_.resize(n);
   parallel_chunks(n, config.threads, [&](std::size_t begin, std::size_t end) {
     for (std::size_t i = begin; i < end; ++i) tris_[i] = scene.triangle(tree_.prim_ids[i]);
@@ -23,7 +24,17 @@ void Bvh::build(const SceneView& scene, const BuildConfig& config) {
 
 void Bvh::refit(const SceneView& scene) {
   ATRACER_CHECK(scene.triangle_count() == tris_.size(), "refit needs the topology of the last build");
-  for (std::size_t i = 0; i < tris_.size(); ++i) tris_[i] = scene.triangle(tree_.prim_ids[i]);
+  // The triangle copies in parallel chunks, prefetching those ahead (the
+  // gather, not the arithmetic, limits a refit).
+  const std::uint32_t* ids = tree_.prim_ids.data();
+  parallel_chunks(tris_.size(), threads_, [&](std::size_t begin, std::size_t end) {
+    constexpr std::size_t kIndexAhead = 64, kVertexAhead = 32;  // triangles
+    for (std::size_t i = begin; i < end; ++i) {
+      if (i + kIndexAhead < end) prefetch_indices(scene, ids[i + kIndexAhead]);
+      if (i + kVertexAhead < end) prefetch_vertices(scene, ids[i + kVertexAhead]);
+      tris_[i] = scene.triangle(ids[i]);
+    }
+  }, 4096);
   // Children follow their parents in the array: a reverse sweep is a post-order.
   for (std::size_t k = tree_.nodes.size(); k-- > 0;) {
     BvhNode& node = tree_.nodes[k];
@@ -46,6 +57,7 @@ void Bvh::save(BlobWriter& out) const {
 void Bvh::load(BlobReader& in, const BuildConfig& config, const SceneView& view) {
   const auto triangles = static_cast<std::uint32_t>(view.triangle_count());
   watertight_ = config.watertight;
+  threads_ = std::max(1u, config.threads);
   config_ = config;
   in.array(tree_.nodes, "the BVH nodes");
   in.array(tree_.prim_ids, "the triangle order");

@@ -30,6 +30,7 @@ class Bvh final : public TraversalAccel<Bvh> {
   bool traverse(Ray& ray, Hit* hit, TraversalStats* stats) const;
 
   BinaryTree tree_;
+  BuildScratch scratch_;  ///< Kept for the next build (see BuildScratch).
   std::vector<Triangle> tris_;  ///< Triangle copies in leaf order (tris_[i] is prim_ids[i]).
   BuildConfig config_;
 };

@@ -12,6 +12,7 @@
 /// bit-identical to the scalar tests'.
 #include <array>
 #include <cstdint>
+#include <iterator>
 #include <limits>
 #include <type_traits>
 #include <vector>
@@ -21,8 +22,18 @@
 #include "atracer/simd/simd.h"
 #include "atracer/util/aligned.h"
 #include "atracer/util/blob.h"
+#include "atracer/util/parallel.h"
 
 namespace atracer {
+
+/// The two steps of prefetching triangle `id` of a view for a gather: its
+/// index triple, then (once that has arrived) its three vertices.
+inline void prefetch_indices(const SceneView& view, std::uint32_t id) {
+  __builtin_prefetch(&view.indices[3 * static_cast<std::size_t>(id)]);
+}
+inline void prefetch_vertices(const SceneView& view, std::uint32_t id) {
+  for (std::size_t c = 0; c < 3; ++c) __builtin_prefetch(&view.positions[view.indices[3 * static_cast<std::size_t>(id) + c]]);
+}
 
 template <int W>
 struct alignas(64) TriPack {
@@ -155,16 +166,42 @@ class PackedTriangles {
     const auto first = static_cast<std::uint32_t>(packs_.size());
     packs_.resize(packs_.size() + packs_for(count));
     bounds = BBox{};
-    for (std::uint32_t i = 0; i < packs_for(count) * W; ++i)
-      bounds.extend(set_lane(first, i, view, i < count ? ids[i] : kInvalidId));
+    for (std::uint32_t k = 0; k < packs_for(count); ++k) {
+      std::uint32_t lane_ids[W];
+      for (std::uint32_t l = 0; l < W; ++l) lane_ids[l] = k * W + l < count ? ids[k * W + l] : kInvalidId;
+      bounds.extend(fill_pack(packs_[first + k], view, lane_ids));
+    }
     return first;
   }
 
-  /// Reloads a leaf's triangles from new positions (same ids); returns their bounds.
-  BBox refit_leaf(const SceneView& view, std::uint32_t first, std::uint32_t n_packs) {
-    BBox bounds;
-    for (std::uint32_t i = 0; i < n_packs * W; ++i) bounds.extend(set_lane(first, i, view, packs_[first + i / W].id[i % W]));
-    return bounds;
+  /// Reloads every pack's triangles from new positions (same ids), in
+  /// parallel chunks on `threads` threads, and keeps each pack's conservative
+  /// bounds for leaf_bounds(). Prefetches the index triples, then the
+  /// vertices, of packs ahead: the gather, not the arithmetic, is what limits
+  /// a refit. Allocates only the first time (one box per pack).
+  void refit(const SceneView& view, unsigned threads) {
+    pack_bounds_.resize(packs_.size());
+    parallel_chunks(packs_.size(), threads, [&](std::size_t begin, std::size_t end) {
+      constexpr std::size_t kIndexAhead = 16, kVertexAhead = 8;  // packs
+      for (std::size_t k = begin; k < end; ++k) {
+        if (k + kIndexAhead < end)
+          for (std::uint32_t id : packs_[k + kIndexAhead].id)
+            if (id != kInvalidId) prefetch_indices(view, id);
+        if (k + kVertexAhead < end)
+          for (std::uint32_t id : packs_[k + kVertexAhead].id)
+            if (id != kInvalidId) prefetch_vertices(view, id);
+        std::uint32_t ids[W];
+        std::copy(std::begin(packs_[k].id), std::end(packs_[k].id), ids);
+        pack_bounds_[k] = fill_pack(packs_[k], view, ids);
+      }
+    }, 1024);
+  }
+
+  /// The conservative bounds of packs [first, first + n_packs) as the last refit() found them.
+  BBox leaf_bounds(std::uint32_t first, std::uint32_t n_packs) const {
+    BBox b;
+    for (std::uint32_t k = first; k < first + n_packs; ++k) b.extend(pack_bounds_[k]);
+    return b;
   }
 
   /// Closest hit among packs [first, first + n) in (ray.tmin, ray.tmax): shrinks
@@ -234,22 +271,36 @@ class PackedTriangles {
   }
 
  private:
-  /// Writes lane i (counted from pack `first`) from triangle `id`; returns its bounds (empty for padding).
-  BBox set_lane(std::uint32_t first, std::uint32_t i, const SceneView& view, std::uint32_t id) {
-    fill_lane(packs_[first + i / W], static_cast<int>(i % W), view, id);
-    return id == kInvalidId ? BBox{} : conservative_bounds(view.triangle(id));
+  /// Writes pack p from triangles ids[0, W) (kInvalidId: a padding lane);
+  /// returns the union of their conservative bounds. Gathers each triangle once.
+  BBox fill_pack(TriPack<W>& p, const SceneView& view, const std::uint32_t* ids) const {
+    BBox b;
+    for (int l = 0; l < W; ++l) {
+      if (ids[l] == kInvalidId) {
+        pad_lane(p, l);
+        continue;
+      }
+      const Triangle t = view.triangle(ids[l]);
+      b.extend(conservative_bounds(t));
+      set_lane(p, l, t, ids[l]);
+    }
+    return b;
   }
   /// Writes lane l of p from triangle `id` (NaN for padding).
   void fill_lane(TriPack<W>& p, int l, const SceneView& view, std::uint32_t id) const {
+    if (id == kInvalidId) pad_lane(p, l);
+    else set_lane(p, l, view.triangle(id), id);
+  }
+  void set_lane(TriPack<W>& p, int l, const Triangle& t, std::uint32_t id) const {
     p.id[l] = id;
-    if (id == kInvalidId) {
-      for (auto& corner : p.p)
-        for (auto& axis : corner) axis[l] = std::numeric_limits<float>::quiet_NaN();
-      return;
-    }
-    const auto q = lane_values(view.triangle(id), corners_);
+    const auto q = lane_values(t, corners_);
     for (int k = 0; k < 3; ++k)
       for (int a = 0; a < 3; ++a) p.p[k][a][l] = q[k][a];
+  }
+  static void pad_lane(TriPack<W>& p, int l) {
+    p.id[l] = kInvalidId;
+    for (auto& corner : p.p)
+      for (auto& axis : corner) axis[l] = std::numeric_limits<float>::quiet_NaN();
   }
   /// What a lane holds for t: p0, e1, e2 (Moeller-Trumbore) or p0, p1, p2 (corners).
   static std::array<Vec3, 3> lane_values(const Triangle& t, bool corners) {
@@ -257,6 +308,7 @@ class PackedTriangles {
   }
 
   AlignedVector<TriPack<W>> packs_;
+  std::vector<BBox> pack_bounds_;  ///< Per pack, from the last refit() (working memory, not counted).
   bool corners_ = false;
 };
 

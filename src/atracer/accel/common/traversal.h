@@ -1,36 +1,51 @@
 #pragma once
 /// \file Pieces every structure's build and traversal share.
 #include <algorithm>
+#include <cstddef>
+#include <type_traits>
 #include <vector>
 
 #include "atracer/accel/accel.h"
 #include "atracer/accel/common/packed_triangles.h"
 #include "atracer/core/prim_ref.h"
+#include "atracer/util/aligned.h"
 #include "atracer/util/parallel.h"
 
 namespace atracer {
 
-/// Runs fn(begin, end) over [0, n) in chunks of 16384 on `threads` threads
-/// (one chunk per task, so the work does not depend on the thread count).
-template <class Fn>
-inline void parallel_chunks(std::size_t n, unsigned threads, Fn&& fn) {
-  constexpr std::size_t kChunk = 16384;
-  parallel_for((n + kChunk - 1) / kChunk, n > kChunk ? threads : 1, [&](std::size_t c, unsigned) {
-    fn(c * kChunk, std::min(n, (c + 1) * kChunk));
-  });
-}
-
-/// Conservative bounds and centroid of every triangle: the builders' input.
-inline std::vector<PrimRef> make_prim_refs(const SceneView& scene, unsigned threads = 1) {
-  std::vector<PrimRef> refs(scene.triangle_count());
+/// Conservative bounds and centroid of every triangle (the builders' input),
+/// written into `refs` (resized; its memory is reused).
+inline void make_prim_refs(const SceneView& scene, unsigned threads, std::vector<PrimRef>& refs) {
+  refs.resize(scene.triangle_count());
   parallel_chunks(refs.size(), threads, [&](std::size_t begin, std::size_t end) {
     for (std::size_t i = begin; i < end; ++i) {
       const Triangle t = scene.triangle(i);
       refs[i] = {conservative_bounds(t), t.centroid()};
     }
   });
+}
+inline std::vector<PrimRef> make_prim_refs(const SceneView& scene, unsigned threads = 1) {
+  std::vector<PrimRef> refs;
+  make_prim_refs(scene, threads, refs);
   return refs;
 }
+
+/// Memory one build leaves to the next. A structure that is rebuilt every
+/// frame keeps one, so that each build writes to pages the last one already
+/// touched instead of page-faulting fresh ones (a third of a 100k-triangle
+/// binned-SAH build's time when the arrays came from the allocator anew).
+/// It is working memory only: Accel::memory() does not count it.
+struct BuildScratch {
+  std::vector<PrimRef> prims;              ///< make_prim_refs's output.
+  AlignedVector<std::byte> refs, tmp;      ///< The builders' own reference arrays.
+  /// `buf` as room for n objects of trivial type T (grown, never shrunk).
+  template <class T>
+  static T* room(AlignedVector<std::byte>& buf, std::size_t n) {
+    static_assert(std::is_trivially_copyable_v<T> && alignof(T) <= 64, "scratch holds plain data");
+    if (buf.size() < n * sizeof(T)) buf.resize(n * sizeof(T));
+    return reinterpret_cast<T*>(buf.data());
+  }
+};
 
 /// A ray's box-test data; in watertight mode every plane is moved out by
 /// watertight_box_pad() of the structure's root box.

@@ -24,6 +24,7 @@ BBox intersect_boxes(const BBox& a, const BBox& b) { return {max(a.lo, b.lo), mi
 
 void KdTree::build(const SceneView& scene, const BuildConfig& config) {
   watertight_ = config.watertight;
+  threads_ = std::max(1u, config.threads);
   config.validate();
   config_ = config;
   const std::size_t n = scene.triangle_count();
@@ -130,6 +131,7 @@ void KdTree::save(BlobWriter& out) const {
 void KdTree::load(BlobReader& in, const BuildConfig& config, const SceneView& view) {
   const auto triangles = static_cast<std::uint32_t>(view.triangle_count());
   watertight_ = config.watertight;
+  threads_ = std::max(1u, config.threads);
   config_ = config;
   in.array(nodes_, "the kd-tree nodes");
   tris_.load(in, view, config.watertight);

@@ -11,6 +11,7 @@ namespace atracer {
 
 void Sbih::build(const SceneView& scene, const BuildConfig& config) {
   watertight_ = config.watertight;
+  threads_ = std::max(1u, config.threads);
   const std::size_t n = scene.triangle_count();
   const std::vector<PrimRef> refs = make_prim_refs(scene, config.threads);
   FourWayTree tree;
@@ -48,6 +49,7 @@ void Sbih::refit(const SceneView& scene) {
     ATRACER_CHECK(scene.triangle_count() == 0, "refit needs the topology of the last build (refit before build?)");
     return;
   }
+  tris_.refit(scene, threads_);
   // Post-order with an explicit stack bounded by the depth: no allocation.
   struct Frame { std::uint32_t node; int next; BBox acc; };
   Frame stack[kFourWayMaxDepth + 2];
@@ -59,7 +61,7 @@ void Sbih::refit(const SceneView& scene) {
     Frame& f = stack[sp - 1];
     SbihNode& node = nodes_[f.node];
     if (node.is_leaf()) {
-      ret = tris_.refit_leaf(scene, node.ref, node.packs());
+      ret = tris_.leaf_bounds(node.ref, node.packs());
       returning = true;
       --sp;
       continue;
@@ -94,6 +96,7 @@ void Sbih::save(BlobWriter& out) const {
 void Sbih::load(BlobReader& in, const BuildConfig& config, const SceneView& view) {
   const auto triangles = static_cast<std::uint32_t>(view.triangle_count());
   watertight_ = config.watertight;
+  threads_ = std::max(1u, config.threads);
   in.array(nodes_, "the SBIH nodes");
   tris_.load(in, view, config.watertight);
   box_ = in.pod<BBox>("the scene box");

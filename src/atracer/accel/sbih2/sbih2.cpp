@@ -11,6 +11,7 @@ namespace atracer {
 
 void Sbih2::build(const SceneView& scene, const BuildConfig& config) {
   watertight_ = config.watertight;
+  threads_ = std::max(1u, config.threads);
   const std::size_t n = scene.triangle_count();
   const std::vector<PrimRef> refs = make_prim_refs(scene, config.threads);
   FourWayTree tree;
@@ -78,6 +79,7 @@ void Sbih2::refit(const SceneView& scene) {
     ATRACER_CHECK(scene.triangle_count() == 0, "refit needs the topology of the last build (refit before build?)");
     return;
   }
+  tris_.refit(scene, threads_);
   struct Frame { std::uint32_t node; int next; BBox acc; };
   Frame stack[kFourWayMaxDepth + 2];
   unsigned sp = 0;
@@ -100,7 +102,7 @@ void Sbih2::refit(const SceneView& scene) {
     while (f.next < 4 && !descended) {
       const int c = f.next++;
       if (node.is_leaf(c)) {
-        const BBox b = tris_.refit_leaf(scene, node.ref[c], node.packs(c));
+        const BBox b = tris_.leaf_bounds(node.ref[c], node.packs(c));
         if (!(root_leaf_ && c == 0)) {
           node.min[c] = b.empty() ? kInfinity : b.lo[a];
           node.max[c] = b.empty() ? -kInfinity : b.hi[a];
@@ -130,6 +132,7 @@ void Sbih2::save(BlobWriter& out) const {
 void Sbih2::load(BlobReader& in, const BuildConfig& config, const SceneView& view) {
   const auto triangles = static_cast<std::uint32_t>(view.triangle_count());
   watertight_ = config.watertight;
+  threads_ = std::max(1u, config.threads);
   in.array(nodes_, "the SBIH2 nodes");
   tris_.load(in, view, config.watertight);
   box_ = in.pod<BBox>("the scene box");

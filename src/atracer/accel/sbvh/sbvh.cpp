@@ -36,10 +36,11 @@ std::uint8_t split_axis(const BBox& a, const BBox& b) {
 
 void Sbvh::build(const SceneView& scene, const BuildConfig& config) {
   watertight_ = config.watertight;
+  threads_ = std::max(1u, config.threads);
   const std::size_t n = scene.triangle_count();
-  const std::vector<PrimRef> refs = make_prim_refs(scene, config.threads);
-  BinaryTree tree;
-  build_binned_sah(refs, config, tree);
+  make_prim_refs(scene, config.threads, scratch_.prims);
+  BinaryTree& tree = tree_scratch_;
+  build_binned_sah(scratch_.prims, config, tree, &scratch_);
   nodes_.clear();
   root_box_ = BBox{};
   tris_.clear(config.watertight);
@@ -115,13 +116,14 @@ void Sbvh::refit(const SceneView& scene) {
     ATRACER_CHECK(scene.triangle_count() == 0, "refit needs the topology of the last build (refit before build?)");
     return;
   }
+  tris_.refit(scene, threads_);
   // Children follow their parents: a reverse sweep visits children first.
   for (std::size_t k = nodes_.size(); k-- > 0;) {
     QbvhNode& q = nodes_[k];
     for (int c = 0; c < 4; ++c) {
       const std::uint32_t ch = q.child[c];
       if (ch == QbvhNode::kEmptySlot) continue;
-      if (ch & QbvhNode::kLeafBit) set_slot_box(q, c, tris_.refit_leaf(scene, ch & ~QbvhNode::kLeafBit, q.packs[c]));
+      if (ch & QbvhNode::kLeafBit) set_slot_box(q, c, tris_.leaf_bounds(ch & ~QbvhNode::kLeafBit, q.packs[c]));
       else set_slot_box(q, c, node_box(nodes_[ch]));
     }
   }
@@ -137,6 +139,7 @@ void Sbvh::save(BlobWriter& out) const {
 void Sbvh::load(BlobReader& in, const BuildConfig& config, const SceneView& view) {
   const auto triangles = static_cast<std::uint32_t>(view.triangle_count());
   watertight_ = config.watertight;
+  threads_ = std::max(1u, config.threads);
   in.array(nodes_, "the SBVH nodes");
   tris_.load(in, view, config.watertight);
   leaves_ = in.pod<std::uint64_t>("the leaf count");

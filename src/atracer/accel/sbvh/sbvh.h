@@ -52,6 +52,8 @@ class Sbvh final : public TraversalAccel<Sbvh> {
 
   AlignedVector<QbvhNode> nodes_;
   PackedTriangles<kPackWidth> tris_;
+  BuildScratch scratch_;     ///< Kept for the next build (see BuildScratch).
+  BinaryTree tree_scratch_;  ///< The binary tree of the last build, whose memory the next reuses.
   BBox root_box_;  ///< The root node's box, kept for the watertight mode's per-ray padding.
   std::size_t leaves_ = 0;
   unsigned depth_ = 0;
