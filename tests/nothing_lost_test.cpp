@@ -61,7 +61,7 @@ void wait_for_frames(const std::string& dir, std::size_t n) {
 }
 
 /// Every PNG decodes to the full image; every stats line is a whole row of
-/// 18 fields; rows are frames 0..k-1 in order; returns the rows' frames.
+/// 20 fields; rows are frames 0..k-1 in order; returns the rows' frames.
 std::set<std::size_t> check_output(const std::string& dir, const std::string& stats, unsigned w, unsigned h) {
   for (std::size_t f : png_frames(dir)) {
     char name[32];
@@ -79,7 +79,7 @@ std::set<std::size_t> check_output(const std::string& dir, const std::string& st
   EXPECT_EQ(line.rfind("frame,update,", 0), 0u) << line;
   std::set<std::size_t> rows;
   while (std::getline(in, line)) {
-    EXPECT_EQ(std::count(line.begin(), line.end(), ','), 17) << line;
+    EXPECT_EQ(std::count(line.begin(), line.end(), ','), 19) << line;
     const std::size_t f = std::stoul(line);
     EXPECT_EQ(f, rows.size()) << "rows out of order";
     rows.insert(f);

@@ -65,10 +65,26 @@ class Accel {
   virtual std::size_t node_count() const = 0;
   /// One line: layout, node size, node and leaf counts, depth.
   virtual std::string describe() const = 0;
+  /// The SAH cost of the tree as the last build or refit left it: the sum
+  /// over nodes of area / root area x K_T (inner nodes) or x K_I x triangles
+  /// (leaves). A refit computes it in its own sweep. 0 where not known (a
+  /// structure that cannot refit, one loaded from a file). `-fpb auto`
+  /// rebuilds when it has grown past --rebuild-threshold times its value
+  /// after the last build.
+  double sah_cost() const { return sah_cost_; }
 
  protected:
+  /// What build() and load() keep of the configuration.
+  void take_config(const BuildConfig& config) {
+    watertight_ = config.watertight;
+    threads_ = config.threads > 0 ? config.threads : 1;
+    cost_traversal_ = config.cost_traversal;
+    cost_intersect_ = config.cost_intersect;
+  }
   bool watertight_ = false;  ///< Set by build() from BuildConfig::watertight.
   unsigned threads_ = 1;     ///< Set by build() from BuildConfig::threads; refit() uses as many.
+  float cost_traversal_ = 1.0f, cost_intersect_ = 1.0f;  ///< The SAH's K_T and K_I, for sah_cost().
+  double sah_cost_ = 0;
 };
 
 /// a.build(view, config), with running out of memory turned into an Error that

@@ -38,6 +38,7 @@ const std::map<std::string, std::string>& aliases() {
       {"-bn", "bins"}, {"--bins", "bins"},
       {"-mlt", "max-leaf"}, {"--max-leaf", "max-leaf"},
       {"-th", "threads"}, {"--threads", "threads"}, {"--build-threads", "build-threads"},
+      {"--rebuild-threshold", "rebuild-threshold"},
       {"-res", "res"}, {"--res", "res"},
       {"-fpb", "rebuild-every"}, {"--rebuild-every", "rebuild-every"},
       {"-f", "loop"}, {"--loop", "loop"},
@@ -137,7 +138,15 @@ Options parse_options(const std::vector<std::string>& args) {
     else if (key == "max-leaf") o.build.max_leaf = parse_unsigned(flag, v, 1, 1024);
     else if (key == "threads") o.render.threads = parse_unsigned(flag, v, 1, 1024);
     else if (key == "build-threads") o.build.threads = parse_unsigned(flag, v, 1, 1024);
-    else if (key == "rebuild-every") o.rebuild_every = parse_unsigned(flag, v, 1, 1u << 30);
+    else if (key == "rebuild-every") {
+      o.rebuild_auto = v == "auto";
+      o.rebuild_every = o.rebuild_auto ? 1 : parse_unsigned(flag, v, 1, 1u << 30);
+    }
+    else if (key == "rebuild-threshold") {
+      const float x = parse_positive_float(flag, v);
+      if (!(x >= 1.0f)) throw UsageError(flag + ": the threshold is a factor of at least 1 (got " + v + ")");
+      o.rebuild_threshold = x;
+    }
     else if (key == "stats-file") o.stats_file = non_empty_path(flag, v);
     else if (key == "scene") o.scene_path = non_empty_path(flag, v);
     else if (key == "structure") {
@@ -184,6 +193,8 @@ Options parse_options(const std::vector<std::string>& args) {
     else if (key == "sah-ki") o.build.cost_intersect = parse_positive_float(flag, v);
   }
   if (!given.count("build-threads")) o.build.threads = o.render.threads;  // builds follow -th unless told otherwise
+  if (given.count("rebuild-threshold") && !o.rebuild_auto)
+    throw UsageError(given["rebuild-threshold"] + " sets when -fpb auto rebuilds: use it with -fpb auto");
   if (!o.scene_name.empty() && !o.scene_path.empty()) throw UsageError("give -scn NAME or --scene PATH, not both");
   if (o.scene_name.empty() && o.scene_path.empty()) o.scene_name = "marbles";
   if (o.render_mode == "path") o.render.tonemap = ToneMap::Reinhard;
@@ -269,7 +280,10 @@ structure
   -mlt N, --max-leaf N         max triangles per leaf (default 16)
   --sah-traversal-cost K       SAH K_T (default 1)
   --sah-intersect-cost K       SAH K_I (default 1)
-  -fpb N, --rebuild-every N    full rebuild every N frames, refit in between (default 1)
+  -fpb N, --rebuild-every N    full rebuild every N frames, refit in between (default 1);
+                               auto: refit, and rebuild when the refitted tree's SAH cost has
+                               grown past --rebuild-threshold times its cost after the last build
+  --rebuild-threshold X        -fpb auto's factor (default 1.3; at least 1)
   --watertight                 watertight ray/triangle test (Woop, Benthin and Wald 2013) and
                                box tests widened to match: no ray slips between triangles that
                                share an edge or vertex (default: Moeller-Trumbore)

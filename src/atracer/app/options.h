@@ -38,6 +38,8 @@ struct Options {
   RenderSettings render;                ///< -res, -th, --spp
   IntegratorSettings integrator;        ///< --max-depth, --ao-samples, --ao-distance
   unsigned rebuild_every = 1;           ///< -fpb N: full rebuild every N frames, refit between.
+  bool rebuild_auto = false;            ///< -fpb auto: rebuild when the SAH cost grows past the threshold (rebuild_every is 1).
+  double rebuild_threshold = 1.3;       ///< --rebuild-threshold X: -fpb auto's factor over the cost after the last build.
   bool loop = false;                    ///< -f: render the animation endlessly until interrupted.
   bool save = false;                    ///< -save: a PNG per frame into out_dir.
   bool exr = false;                     ///< --exr: also the linear radiance as frame_NNNNN.exr (with -save).

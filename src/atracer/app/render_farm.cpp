@@ -115,14 +115,28 @@ FrameStats FrameRenderer::update(std::size_t f, bool fresh) {
   frame_.load(scene_, f);
   const bool after = current_ && *current_ + 1 == f;
   const Timer t;
-  if (fresh || !after || since_build_ >= o_.rebuild_every || !accel_->supports_refit()) {
+  using R = RebuildReason;
+  R reason = !accel_->supports_refit() ? R::no_refit
+             : fresh || !current_     ? R::start
+             : !after                 ? R::gap
+             : !o_.rebuild_auto && since_build_ >= o_.rebuild_every ? R::period
+                                                                    : R::none;
+  if (reason == R::none) {
+    accel_->refit(frame_.view());
+    // -fpb auto: a refit that left the tree much worse than the last build is
+    // followed at once by a build, so no frame renders with such a tree.
+    if (o_.rebuild_auto && built_cost_ > 0 && accel_->sah_cost() > o_.rebuild_threshold * built_cost_) reason = R::sah;
+  }
+  if (reason != R::none) {
     build_structure(*accel_, frame_.view(), o_.build);
+    built_cost_ = accel_->sah_cost();
     since_build_ = 0;
     s.rebuilt = true;
+    s.rebuild_reason = reason;
   } else {
-    accel_->refit(frame_.view());
     s.rebuilt = false;
   }
+  s.sah_cost = accel_->sah_cost();
   ++since_build_;
   current_ = f;
   s.update_ms = t.ms();

@@ -53,8 +53,9 @@ class FrameRenderer {
   FrameRenderer(const Options& o, const Scene& scene);
   /// Loads frame f (0-based in the scene) and builds or refits the structure:
   /// a build when `fresh` (a chunk's first frame), when f does not follow the
-  /// frame updated last, when -fpb frames have passed since the last build, or
-  /// when the structure cannot refit. Returns the frame's stats so far (frame
+  /// frame updated last, when -fpb frames have passed since the last build,
+  /// when the structure cannot refit, or, with -fpb auto, after a refit that
+  /// took the SAH cost past --rebuild-threshold times the last build's. Returns the frame's stats so far (frame
   /// number, update, memory, nodes).
   FrameStats update(std::size_t f, bool fresh);
   /// update(), then the whole image; writes the frame's files when saving.
@@ -73,6 +74,7 @@ class FrameRenderer {
   FrameData frame_;
   std::optional<std::size_t> current_;  ///< The frame updated last.
   std::size_t since_build_ = 0;
+  double built_cost_ = 0;  ///< The structure's SAH cost right after its last build (-fpb auto).
 };
 
 /// Writes frame `frame`'s PNG (and EXR with --exr) into --out, atomically.

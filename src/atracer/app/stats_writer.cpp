@@ -38,7 +38,7 @@ StatsWriter::~StatsWriter() {
 }
 
 namespace {
-constexpr std::size_t kCsvColumns = 18;
+constexpr std::size_t kCsvColumns = 20;
 /// Fields of one CSV line (RFC 4180 quotes).
 std::size_t csv_field_count(const std::string& line) {
   std::size_t fields = 1;
@@ -51,7 +51,7 @@ std::size_t csv_field_count(const std::string& line) {
 }
 constexpr const char* kCsvHeader =
     "frame,update,update_ms,render_ms,rays,nodes_visited,tris_tested,node_bytes,ref_bytes,triangle_bytes,"
-    "memory_bytes,nodes,triangles,structure,scene,threads,width,height\n";
+    "memory_bytes,nodes,triangles,structure,scene,threads,width,height,sah_cost,rebuild_reason\n";
 }  // namespace
 
 std::map<std::size_t, std::string> StatsWriter::existing_rows() {
@@ -152,6 +152,18 @@ std::string fixed4(double v) {
 
 }  // namespace
 
+const char* rebuild_reason_name(RebuildReason r) {
+  switch (r) {
+    case RebuildReason::none: return "";
+    case RebuildReason::start: return "start";
+    case RebuildReason::gap: return "gap";
+    case RebuildReason::period: return "period";
+    case RebuildReason::sah: return "sah";
+    case RebuildReason::no_refit: return "no-refit";
+  }
+  return "";
+}
+
 std::string StatsWriter::format(const FrameStats& s) const {
   const std::size_t mem = s.node_bytes + s.ref_bytes + s.triangle_bytes;
   const std::string update = s.rebuilt ? "build" : "refit";
@@ -164,12 +176,14 @@ std::string StatsWriter::format(const FrameStats& s) const {
            ",\"tris_tested\":" + n(s.tris_tested) + ",\"node_bytes\":" + n(s.node_bytes) + ",\"ref_bytes\":" + n(s.ref_bytes) +
            ",\"triangle_bytes\":" + n(s.triangle_bytes) + ",\"memory_bytes\":" + n(mem) + ",\"nodes\":" + n(s.node_count) +
            ",\"triangles\":" + n(s.triangles) + ",\"structure\":" + json_string(structure_) + ",\"scene\":" + json_string(scene_) + ",\"threads\":" + n(threads_) +
-           ",\"width\":" + n(width_) + ",\"height\":" + n(height_) + "}\n";
+           ",\"width\":" + n(width_) + ",\"height\":" + n(height_) + ",\"sah_cost\":" + fixed4(s.sah_cost) +
+           ",\"rebuild_reason\":" + json_string(rebuild_reason_name(s.rebuild_reason)) + "}\n";
   } else {
     row += n(s.frame) + "," + update + "," + fixed4(s.update_ms) + "," + fixed4(s.render_ms) + "," + n(s.rays) + "," +
            n(s.nodes_visited) + "," + n(s.tris_tested) + "," + n(s.node_bytes) + "," + n(s.ref_bytes) + "," +
            n(s.triangle_bytes) + "," + n(mem) + "," + n(s.node_count) + "," + n(s.triangles) + "," + csv_field(structure_) +
-           "," + csv_field(scene_) + "," + n(threads_) + "," + n(width_) + "," + n(height_) + "\n";
+           "," + csv_field(scene_) + "," + n(threads_) + "," + n(width_) + "," + n(height_) + "," + fixed4(s.sah_cost) + "," +
+           rebuild_reason_name(s.rebuild_reason) + "\n";
   }
   return row;
 }

@@ -10,9 +10,23 @@
 
 namespace atracer {
 
+/// Why a frame's structure was built (the stats column rebuild_reason).
+enum class RebuildReason : std::uint8_t {
+  none,      ///< "": refitted
+  start,     ///< "start": the run's, or a chunk's, first frame
+  gap,       ///< "gap": the frame does not follow the one updated last
+  period,    ///< "period": -fpb N frames since the last build
+  sah,       ///< "sah": -fpb auto; the refit took the SAH cost past the threshold, so the frame was refitted, then built
+  no_refit,  ///< "no-refit": the structure cannot refit
+};
+const char* rebuild_reason_name(RebuildReason r);
+
+/// One frame's figures. Trivially copyable: MPI ranks send it as bytes.
 struct FrameStats {
   std::size_t frame = 0;        ///< Frame number within the scene.
   bool rebuilt = true;          ///< true: full build; false: refit.
+  RebuildReason rebuild_reason = RebuildReason::none;
+  double sah_cost = 0;          ///< Accel::sah_cost() after the update (0: not known).
   double update_ms = 0;         ///< Build or refit time.
   double render_ms = 0;
   std::uint64_t rays = 0;       ///< Primary plus secondary rays.

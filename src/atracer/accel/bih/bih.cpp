@@ -12,8 +12,7 @@
 namespace atracer {
 
 void Bih::build(const SceneView& scene, const BuildConfig& config) {
-  watertight_ = config.watertight;
-  threads_ = std::max(1u, config.threads);
+  take_config(config);
   config.validate();
   const std::size_t n = scene.triangle_count();
   ATRACER_CHECK(n < (1u << 29), "too many triangles for the BIH node encoding");
@@ -100,6 +99,7 @@ void Bih::build(const SceneView& scene, const BuildConfig& config) {
     stack.push_back({left, t.begin, mid, t.depth + 1, left_box});
   }
   ATRACER_CHECK(depth_ <= kStackSize, "BIH deeper than its traversal stack");
+  sweep();  // the SAH cost (the planes it writes are those the build wrote)
 }
 
 void Bih::refit(const SceneView& scene) {
@@ -109,8 +109,13 @@ void Bih::refit(const SceneView& scene) {
     return;
   }
   tris_.refit(scene, threads_);
+  sweep();
+}
+
+void Bih::sweep() {
   // Post-order with an explicit stack: each inner node takes its planes from
   // its children's new bounds. No allocation: the stack is bounded by depth.
+  SahSum sah{cost_traversal_, cost_intersect_};
   struct Frame { std::uint32_t node; int state; BBox left; };
   Frame stack[kStackSize + 1];
   unsigned sp = 0;
@@ -121,6 +126,7 @@ void Bih::refit(const SceneView& scene) {
     BihNode& node = nodes_[f.node];
     if (node.is_leaf()) {
       ret = tris_.leaf_bounds(node.index(), node.packs());
+      sah.leaf(ret, node.packs() * kPackWidth);
       --sp;
     } else if (f.state == 0) {
       f.state = 1;
@@ -134,10 +140,12 @@ void Bih::refit(const SceneView& scene) {
       node.clip[0] = f.left.hi[a];
       node.clip[1] = ret.lo[a];
       ret = merge(f.left, ret);
+      sah.inner(ret);
       --sp;
     }
   }
   box_ = ret;
+  sah_cost_ = sah.cost(box_);
 }
 
 void Bih::save(BlobWriter& out) const {
@@ -149,8 +157,7 @@ void Bih::save(BlobWriter& out) const {
 
 void Bih::load(BlobReader& in, const BuildConfig& config, const SceneView& view) {
   const auto triangles = static_cast<std::uint32_t>(view.triangle_count());
-  watertight_ = config.watertight;
-  threads_ = std::max(1u, config.threads);
+  take_config(config);
   in.array(nodes_, "the BIH nodes");
   tris_.load(in, view, config.watertight);
   box_ = in.pod<BBox>("the scene box");

@@ -49,6 +49,8 @@ class Bih final : public TraversalAccel<Bih> {
 
  private:
   friend class TraversalAccel<Bih>;
+  /// Boxes (or planes) of every node from the leaves' pack bounds up, and sah_cost_.
+  void sweep();
   template <bool AnyHit, bool Watertight>
   bool traverse(Ray& ray, Hit* hit, TraversalStats* stats) const;
 

@@ -8,8 +8,7 @@
 namespace atracer {
 
 void BruteForce::build(const SceneView& scene, const BuildConfig& config) {
-  watertight_ = config.watertight;
-  threads_ = std::max(1u, config.threads);
+  take_config(config);
   config.validate();
   count_ = scene.triangle_count();
   std::vector<std::uint32_t> ids(count_);
@@ -18,6 +17,7 @@ void BruteForce::build(const SceneView& scene, const BuildConfig& config) {
   tris_.reserve(count_, 1);
   BBox unused;
   if (count_) tris_.add_leaf(scene, ids.data(), static_cast<std::uint32_t>(count_), unused);
+  sah_cost_ = static_cast<double>(cost_intersect_) * static_cast<double>(count_);  // one leaf: never changes
 }
 
 void BruteForce::refit(const SceneView& scene) {
@@ -47,8 +47,7 @@ void BruteForce::save(BlobWriter& out) const { tris_.save(out); }
 
 void BruteForce::load(BlobReader& in, const BuildConfig& config, const SceneView& view) {
   const auto triangles = static_cast<std::uint32_t>(view.triangle_count());
-  watertight_ = config.watertight;
-  threads_ = std::max(1u, config.threads);
+  take_config(config);
   tris_.load(in, view, config.watertight);
   count_ = triangles;
   if (tris_.pack_count() != PackedTriangles<kPackWidth>::packs_for(triangles))

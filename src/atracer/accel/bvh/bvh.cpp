@@ -10,8 +10,7 @@
 namespace atracer {
 
 void Bvh::build(const SceneView& scene, const BuildConfig& config) {
-  watertight_ = config.watertight;
-  threads_ = std::max(1u, config.threads);
+  take_config(config);
   config_ = config;
   const std::size_t n = scene.triangle_count();
   make_prim_refs(scene, config.threads, scratch_.prims);
@@ -20,6 +19,7 @@ void Bvh::build(const SceneView& scene, const BuildConfig& config) {
   parallel_chunks(n, config.threads, [&](std::size_t begin, std::size_t end) {
     for (std::size_t i = begin; i < end; ++i) tris_[i] = scene.triangle(tree_.prim_ids[i]);
   });
+  sah_cost_ = atracer::sah_cost(tree_, config);
 }
 
 void Bvh::refit(const SceneView& scene) {
@@ -36,16 +36,20 @@ void Bvh::refit(const SceneView& scene) {
     }
   }, 4096);
   // Children follow their parents in the array: a reverse sweep is a post-order.
+  SahSum sah{cost_traversal_, cost_intersect_};
   for (std::size_t k = tree_.nodes.size(); k-- > 0;) {
     BvhNode& node = tree_.nodes[k];
     if (node.is_leaf()) {
       BBox b;
       for (std::uint32_t i = node.first; i < node.first + node.count; ++i) b.extend(conservative_bounds(tris_[i]));
       node.bounds = b;
+      sah.leaf(b, node.count);
     } else {
       node.bounds = merge(tree_.nodes[node.first].bounds, tree_.nodes[node.first + 1].bounds);
+      sah.inner(node.bounds);
     }
   }
+  sah_cost_ = tree_.nodes.empty() ? 0.0 : sah.cost(tree_.nodes[0].bounds);
 }
 
 void Bvh::save(BlobWriter& out) const {
@@ -56,8 +60,7 @@ void Bvh::save(BlobWriter& out) const {
 
 void Bvh::load(BlobReader& in, const BuildConfig& config, const SceneView& view) {
   const auto triangles = static_cast<std::uint32_t>(view.triangle_count());
-  watertight_ = config.watertight;
-  threads_ = std::max(1u, config.threads);
+  take_config(config);
   config_ = config;
   in.array(tree_.nodes, "the BVH nodes");
   in.array(tree_.prim_ids, "the triangle order");
@@ -145,7 +148,7 @@ MemoryStats Bvh::memory() const {
 std::string Bvh::describe() const {
   char buf[256];
   std::snprintf(buf, sizeof buf, "bvh: binary, %zu-byte nodes, %zu nodes (%zu leaves), depth %u, SAH cost %.2f",
-                sizeof(BvhNode), tree_.nodes.size(), tree_.leaves, tree_.depth, sah_cost(tree_, config_));
+                sizeof(BvhNode), tree_.nodes.size(), tree_.leaves, tree_.depth, atracer::sah_cost(tree_, config_));
   return buf;
 }
 

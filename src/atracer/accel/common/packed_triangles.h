@@ -154,7 +154,11 @@ class PackedTriangles {
   static constexpr int kWidth = W;
 
   /// Empties; `corners`: the watertight layout (corners), else Moeller-Trumbore's (edges).
-  void clear(bool corners = false) { packs_.clear(); corners_ = corners; }
+  void clear(bool corners = false) {
+    packs_.clear();
+    pack_bounds_.clear();
+    corners_ = corners;
+  }
   bool corners() const { return corners_; }
   void reserve(std::size_t triangles, std::size_t leaves) { packs_.reserve(triangles / W + leaves + 1); }
   std::size_t pack_count() const { return packs_.size(); }
@@ -165,11 +169,13 @@ class PackedTriangles {
   std::uint32_t add_leaf(const SceneView& view, const std::uint32_t* ids, std::uint32_t count, BBox& bounds) {
     const auto first = static_cast<std::uint32_t>(packs_.size());
     packs_.resize(packs_.size() + packs_for(count));
+    pack_bounds_.resize(packs_.size());
     bounds = BBox{};
     for (std::uint32_t k = 0; k < packs_for(count); ++k) {
       std::uint32_t lane_ids[W];
       for (std::uint32_t l = 0; l < W; ++l) lane_ids[l] = k * W + l < count ? ids[k * W + l] : kInvalidId;
-      bounds.extend(fill_pack(packs_[first + k], view, lane_ids));
+      pack_bounds_[first + k] = fill_pack(packs_[first + k], view, lane_ids);
+      bounds.extend(pack_bounds_[first + k]);
     }
     return first;
   }
@@ -197,7 +203,8 @@ class PackedTriangles {
     }, 1024);
   }
 
-  /// The conservative bounds of packs [first, first + n_packs) as the last refit() found them.
+  /// The conservative bounds of packs [first, first + n_packs) as the last
+  /// add_leaf() or refit() found them.
   BBox leaf_bounds(std::uint32_t first, std::uint32_t n_packs) const {
     BBox b;
     for (std::uint32_t k = first; k < first + n_packs; ++k) b.extend(pack_bounds_[k]);
@@ -267,6 +274,7 @@ class PackedTriangles {
       if (id >= triangles && id != kInvalidId)
         throw in.corrupt("a pack holds triangle " + std::to_string(id) + " of " + std::to_string(triangles));
     packs_.resize(ids.size() / W);
+    pack_bounds_.clear();  // refit() computes them
     for (std::size_t i = 0; i < ids.size(); ++i) fill_lane(packs_[i / W], static_cast<int>(i % W), view, ids[i]);
   }
 

@@ -47,6 +47,18 @@ struct BuildScratch {
   }
 };
 
+/// A tree's SAH cost (Accel::sah_cost()), summed from its node boxes as a
+/// build or refit sweep meets them.
+struct SahSum {
+  float k_traversal, k_intersect;
+  double sum = 0;
+  void inner(const BBox& b) { sum += static_cast<double>(k_traversal) * static_cast<double>(b.half_area()); }
+  void leaf(const BBox& b, std::uint32_t triangles) {
+    sum += static_cast<double>(k_intersect) * triangles * static_cast<double>(b.half_area());
+  }
+  double cost(const BBox& root) const { return sum / std::max(static_cast<double>(root.half_area()), 1e-30); }
+};
+
 /// A ray's box-test data; in watertight mode every plane is moved out by
 /// watertight_box_pad() of the structure's root box.
 template <bool Watertight>

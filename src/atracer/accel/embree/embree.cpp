@@ -47,8 +47,7 @@ std::string EmbreeAccel::name() const {
 }
 
 void EmbreeAccel::build(const SceneView& view, const BuildConfig& config) {
-  watertight_ = config.watertight;
-  threads_ = std::max(1u, config.threads);
+  take_config(config);
   config.validate();
   Impl& m = *impl_;
   if (m.device && m.device_threads != config.threads) {  // Embree takes its threads once, at rtcNewDevice

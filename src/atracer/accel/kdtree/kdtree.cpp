@@ -23,8 +23,7 @@ BBox intersect_boxes(const BBox& a, const BBox& b) { return {max(a.lo, b.lo), mi
 }  // namespace
 
 void KdTree::build(const SceneView& scene, const BuildConfig& config) {
-  watertight_ = config.watertight;
-  threads_ = std::max(1u, config.threads);
+  take_config(config);
   config.validate();
   config_ = config;
   const std::size_t n = scene.triangle_count();
@@ -130,8 +129,7 @@ void KdTree::save(BlobWriter& out) const {
 
 void KdTree::load(BlobReader& in, const BuildConfig& config, const SceneView& view) {
   const auto triangles = static_cast<std::uint32_t>(view.triangle_count());
-  watertight_ = config.watertight;
-  threads_ = std::max(1u, config.threads);
+  take_config(config);
   config_ = config;
   in.array(nodes_, "the kd-tree nodes");
   tris_.load(in, view, config.watertight);

@@ -10,8 +10,7 @@
 namespace atracer {
 
 void Sbih::build(const SceneView& scene, const BuildConfig& config) {
-  watertight_ = config.watertight;
-  threads_ = std::max(1u, config.threads);
+  take_config(config);
   const std::size_t n = scene.triangle_count();
   const std::vector<PrimRef> refs = make_prim_refs(scene, config.threads);
   FourWayTree tree;
@@ -41,6 +40,7 @@ void Sbih::build(const SceneView& scene, const BuildConfig& config) {
       s.max[c] = tree.nodes[f.child + c].bounds.hi[a];
     }
   }
+  if (!nodes_.empty()) sweep();  // the SAH cost (the planes it writes are those the build wrote)
 }
 
 void Sbih::refit(const SceneView& scene) {
@@ -50,7 +50,12 @@ void Sbih::refit(const SceneView& scene) {
     return;
   }
   tris_.refit(scene, threads_);
+  sweep();
+}
+
+void Sbih::sweep() {
   // Post-order with an explicit stack bounded by the depth: no allocation.
+  SahSum sah{cost_traversal_, cost_intersect_};
   struct Frame { std::uint32_t node; int next; BBox acc; };
   Frame stack[kFourWayMaxDepth + 2];
   unsigned sp = 0;
@@ -62,6 +67,7 @@ void Sbih::refit(const SceneView& scene) {
     SbihNode& node = nodes_[f.node];
     if (node.is_leaf()) {
       ret = tris_.leaf_bounds(node.ref, node.packs());
+      sah.leaf(ret, node.packs() * kPackWidth);
       returning = true;
       --sp;
       continue;
@@ -79,11 +85,13 @@ void Sbih::refit(const SceneView& scene) {
       stack[sp++] = {child, 0, BBox{}};
     } else {
       ret = f.acc;
+      sah.inner(ret);
       returning = true;
       --sp;
     }
   }
   box_ = ret;
+  sah_cost_ = sah.cost(box_);
 }
 
 void Sbih::save(BlobWriter& out) const {
@@ -95,8 +103,7 @@ void Sbih::save(BlobWriter& out) const {
 
 void Sbih::load(BlobReader& in, const BuildConfig& config, const SceneView& view) {
   const auto triangles = static_cast<std::uint32_t>(view.triangle_count());
-  watertight_ = config.watertight;
-  threads_ = std::max(1u, config.threads);
+  take_config(config);
   in.array(nodes_, "the SBIH nodes");
   tris_.load(in, view, config.watertight);
   box_ = in.pod<BBox>("the scene box");

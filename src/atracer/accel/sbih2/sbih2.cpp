@@ -10,8 +10,7 @@
 namespace atracer {
 
 void Sbih2::build(const SceneView& scene, const BuildConfig& config) {
-  watertight_ = config.watertight;
-  threads_ = std::max(1u, config.threads);
+  take_config(config);
   const std::size_t n = scene.triangle_count();
   const std::vector<PrimRef> refs = make_prim_refs(scene, config.threads);
   FourWayTree tree;
@@ -43,6 +42,7 @@ void Sbih2::build(const SceneView& scene, const BuildConfig& config) {
     s.min[0] = -kInfinity;
     s.max[0] = kInfinity;
     for (int c = 1; c < 4; ++c) set_leaf(s, c, empty, 0);
+    sweep();
     return;
   }
   struct Task { std::uint32_t tree_node, node; };
@@ -71,6 +71,7 @@ void Sbih2::build(const SceneView& scene, const BuildConfig& config) {
     }
     nodes_[t.node].count[0] |= static_cast<std::uint32_t>(a) << 30;
   }
+  sweep();  // the SAH cost (the planes it writes are those the build wrote)
 }
 
 void Sbih2::refit(const SceneView& scene) {
@@ -80,6 +81,11 @@ void Sbih2::refit(const SceneView& scene) {
     return;
   }
   tris_.refit(scene, threads_);
+  sweep();
+}
+
+void Sbih2::sweep() {
+  SahSum sah{cost_traversal_, cost_intersect_};
   struct Frame { std::uint32_t node; int next; BBox acc; };
   Frame stack[kFourWayMaxDepth + 2];
   unsigned sp = 0;
@@ -103,6 +109,7 @@ void Sbih2::refit(const SceneView& scene) {
       const int c = f.next++;
       if (node.is_leaf(c)) {
         const BBox b = tris_.leaf_bounds(node.ref[c], node.packs(c));
+        sah.leaf(b, node.packs(c) * kPackWidth);
         if (!(root_leaf_ && c == 0)) {
           node.min[c] = b.empty() ? kInfinity : b.lo[a];
           node.max[c] = b.empty() ? -kInfinity : b.hi[a];
@@ -115,10 +122,12 @@ void Sbih2::refit(const SceneView& scene) {
     }
     if (descended) continue;
     ret = f.acc;
+    sah.inner(ret);
     returning = true;
     --sp;
   }
   box_ = ret;
+  sah_cost_ = sah.cost(box_);
 }
 
 void Sbih2::save(BlobWriter& out) const {
@@ -131,8 +140,7 @@ void Sbih2::save(BlobWriter& out) const {
 
 void Sbih2::load(BlobReader& in, const BuildConfig& config, const SceneView& view) {
   const auto triangles = static_cast<std::uint32_t>(view.triangle_count());
-  watertight_ = config.watertight;
-  threads_ = std::max(1u, config.threads);
+  take_config(config);
   in.array(nodes_, "the SBIH2 nodes");
   tris_.load(in, view, config.watertight);
   box_ = in.pod<BBox>("the scene box");

@@ -48,6 +48,8 @@ class Sbih2 final : public TraversalAccel<Sbih2> {
 
  private:
   friend class TraversalAccel<Sbih2>;
+  /// Boxes (or planes) of every node from the leaves' pack bounds up, and sah_cost_.
+  void sweep();
   template <bool AnyHit, bool Watertight>
   bool traverse(Ray& ray, Hit* hit, TraversalStats* stats) const;
 

@@ -35,8 +35,7 @@ std::uint8_t split_axis(const BBox& a, const BBox& b) {
 }  // namespace
 
 void Sbvh::build(const SceneView& scene, const BuildConfig& config) {
-  watertight_ = config.watertight;
-  threads_ = std::max(1u, config.threads);
+  take_config(config);
   const std::size_t n = scene.triangle_count();
   make_prim_refs(scene, config.threads, scratch_.prims);
   BinaryTree& tree = tree_scratch_;
@@ -107,7 +106,7 @@ void Sbvh::build(const SceneView& scene, const BuildConfig& config) {
     }
     nodes_[task.qnode] = q;
   }
-  root_box_ = node_box(nodes_[0]);
+  sweep();  // the SAH cost (the boxes it writes are those the build wrote)
 }
 
 void Sbvh::refit(const SceneView& scene) {
@@ -117,17 +116,29 @@ void Sbvh::refit(const SceneView& scene) {
     return;
   }
   tris_.refit(scene, threads_);
+  sweep();
+}
+
+void Sbvh::sweep() {
   // Children follow their parents: a reverse sweep visits children first.
+  SahSum sah{cost_traversal_, cost_intersect_};
   for (std::size_t k = nodes_.size(); k-- > 0;) {
     QbvhNode& q = nodes_[k];
     for (int c = 0; c < 4; ++c) {
       const std::uint32_t ch = q.child[c];
       if (ch == QbvhNode::kEmptySlot) continue;
-      if (ch & QbvhNode::kLeafBit) set_slot_box(q, c, tris_.leaf_bounds(ch & ~QbvhNode::kLeafBit, q.packs[c]));
-      else set_slot_box(q, c, node_box(nodes_[ch]));
+      if (ch & QbvhNode::kLeafBit) {
+        const BBox b = tris_.leaf_bounds(ch & ~QbvhNode::kLeafBit, q.packs[c]);
+        set_slot_box(q, c, b);
+        sah.leaf(b, q.packs[c] * kPackWidth);
+      } else {
+        set_slot_box(q, c, node_box(nodes_[ch]));
+      }
     }
+    sah.inner(node_box(q));
   }
   root_box_ = node_box(nodes_[0]);
+  sah_cost_ = sah.cost(root_box_);
 }
 
 void Sbvh::save(BlobWriter& out) const {
@@ -138,8 +149,7 @@ void Sbvh::save(BlobWriter& out) const {
 
 void Sbvh::load(BlobReader& in, const BuildConfig& config, const SceneView& view) {
   const auto triangles = static_cast<std::uint32_t>(view.triangle_count());
-  watertight_ = config.watertight;
-  threads_ = std::max(1u, config.threads);
+  take_config(config);
   in.array(nodes_, "the SBVH nodes");
   tris_.load(in, view, config.watertight);
   leaves_ = in.pod<std::uint64_t>("the leaf count");

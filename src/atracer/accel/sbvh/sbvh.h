@@ -47,6 +47,8 @@ class Sbvh final : public TraversalAccel<Sbvh> {
 
  private:
   friend class TraversalAccel<Sbvh>;
+  /// Boxes (or planes) of every node from the leaves' pack bounds up, and sah_cost_.
+  void sweep();
   template <bool AnyHit, bool Watertight>
   bool traverse(Ray& ray, Hit* hit, TraversalStats* stats) const;
 

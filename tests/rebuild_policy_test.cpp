@@ -1,0 +1,97 @@
+// -fpb auto (app/render_farm.h, FrameRenderer::update): refit every frame and
+// rebuild when the refitted tree's SAH cost (Accel::sah_cost(), computed in
+// the refit's own sweep) has grown past --rebuild-threshold times its cost
+// after the last build. An exploding scene must trigger it, a static one
+// never; every structure still agrees with brute force after the rebuilds.
+#include <gtest/gtest.h>
+
+#include <memory>
+
+#include "atracer/app/options.h"
+#include "atracer/app/render_farm.h"
+#include "atracer/scene/procedural.h"
+#include "conformance.h"
+#include "test_util.h"
+
+namespace atracer::test {
+namespace {
+
+/// Frame 0 of `base`, `frames` times over: nothing moves.
+Scene still(const Scene& base, std::size_t frames) {
+  Scene s = base;
+  const FrameData f(base, 0);
+  const std::vector<Vec3> p(f.view().positions.begin(), f.view().positions.end());
+  s.frames = std::make_shared<StoredFrames>(std::vector<std::vector<Vec3>>(frames, p));
+  return s;
+}
+
+Scene exploding() { return make_explode(make_closed_mesh("icosphere", kSanitized ? 4 : 5), 16, 3); }
+
+class AutoRebuild : public ::testing::TestWithParam<std::string> {};
+
+TEST_P(AutoRebuild, AStaticSceneIsNeverRebuilt) {
+  const Scene scene = still(exploding(), 8);
+  const Options o = parse("render --structure " + GetParam() + " -fpb auto -res 8 8 -q");
+  FrameRenderer r(o, scene);
+  const FrameStats first = r.update(0, true);
+  EXPECT_TRUE(first.rebuilt);
+  EXPECT_EQ(first.rebuild_reason, RebuildReason::start);
+  EXPECT_GT(first.sah_cost, 1.0) << "a tree over triangles costs at least its root";
+  for (std::size_t f = 1; f < 8; ++f) {
+    const FrameStats s = r.update(f, false);
+    EXPECT_FALSE(s.rebuilt) << "frame " << f << ": " << rebuild_reason_name(s.rebuild_reason);
+    EXPECT_DOUBLE_EQ(s.sah_cost, first.sah_cost) << "a refit to the same positions keeps the cost";
+  }
+}
+
+TEST_P(AutoRebuild, AnExplodingSceneIsRebuiltWhenItsCostCrossesTheThresholdAndStillAgreesWithBruteForce) {
+  const Scene scene = exploding();
+  const double threshold = 1.3;
+  const Options o = parse("render --structure " + GetParam() + " -fpb auto --rebuild-threshold 1.3 -res 8 8 -q");
+  FrameRenderer r(o, scene);
+  double built = 0;
+  std::size_t sah_rebuilds = 0, refits = 0;
+  for (std::size_t f = 0; f < scene.frame_count(); ++f) {
+    const FrameStats s = r.update(f, f == 0);
+    ASSERT_GT(s.sah_cost, 0.0) << "frame " << f;
+    if (s.rebuilt) {
+      EXPECT_EQ(s.rebuild_reason, f == 0 ? RebuildReason::start : RebuildReason::sah) << "frame " << f;
+      built = s.sah_cost;
+      sah_rebuilds += f > 0;
+    } else {
+      ++refits;
+      EXPECT_EQ(s.rebuild_reason, RebuildReason::none);
+      EXPECT_LE(s.sah_cost, threshold * built) << "frame " << f << ": a refit past the threshold must rebuild";
+    }
+    if (f % 5 == 0 || f + 1 == scene.frame_count()) {
+      // Conformance of whatever the policy left: a fresh or a refitted tree.
+      const FrameData fd(scene, f);
+      const auto rays = conformance_rays(fd.view(), scene.camera_at(f), 40 + f, kSanitized ? 1 : 2);
+      const std::string bad = compare_with_reference(r.accel(), fd.view(), rays, brute_reference(fd.view(), rays));
+      EXPECT_EQ(bad, "") << "frame " << f;
+    }
+  }
+  EXPECT_GT(sah_rebuilds, 0u) << "an explosion degrades a refitted tree past 1.3x";
+  EXPECT_GT(refits, 0u) << "the first frames of an explosion refit";
+}
+
+std::vector<std::string> refittable() {
+  std::vector<std::string> out;
+  for (const auto& n : structures_under_test())
+    if (make_accel(n)->supports_refit()) out.push_back(n);
+  return out;
+}
+
+INSTANTIATE_TEST_SUITE_P(All, AutoRebuild, ::testing::ValuesIn(refittable()), structure_param_name);
+
+TEST(AutoRebuild, TheThresholdBelongsToAutoAndIsAFactorOfAtLeastOne) {
+  expect_error([] { parse("render -fpb 4 --rebuild-threshold 1.5"); }, {"--rebuild-threshold", "-fpb auto"});
+  expect_error([] { parse("render -fpb auto --rebuild-threshold 0.5"); }, {"--rebuild-threshold", "at least 1"});
+  expect_error([] { parse("render -fpb sometimes"); }, {"-fpb"});
+  const Options o = parse("render -fpb auto");
+  EXPECT_TRUE(o.rebuild_auto);
+  EXPECT_DOUBLE_EQ(o.rebuild_threshold, 1.3);
+}
+
+}  // namespace
+}  // namespace atracer::test
