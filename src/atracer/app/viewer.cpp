@@ -132,6 +132,7 @@ void run_viewer(const Options& o, const std::string& script_text, std::ostream& 
     std::string accel_name;
     FrameData frame(scene, 0);
     std::size_t since_build = 0;
+    double built_cost = 0;  // the SAH cost after the last build (-fpb auto)
     std::size_t last_frame = static_cast<std::size_t>(-1);
     for (;;) {
       Request r;
@@ -155,14 +156,19 @@ void run_viewer(const Options& o, const std::string& script_text, std::ostream& 
       }
       if (r.frame != last_frame) {
         frame.load(scene, r.frame);
-        if (last_frame == static_cast<std::size_t>(-1) || since_build >= o.rebuild_every || !accel->supports_refit()) {
-          build_structure(*accel, frame.view(), o.build);
-          since_build = 0;
-          res.rebuilt = true;
-        } else {
+        bool build = last_frame == static_cast<std::size_t>(-1) || (!o.rebuild_auto && since_build >= o.rebuild_every) ||
+                     !accel->supports_refit();
+        if (!build) {
           accel->refit(frame.view());
-          res.rebuilt = false;
+          // -fpb auto, as in FrameRenderer::update: rebuild after a refit past the threshold.
+          build = o.rebuild_auto && built_cost > 0 && accel->sah_cost() > o.rebuild_threshold * built_cost;
         }
+        if (build) {
+          build_structure(*accel, frame.view(), o.build);
+          built_cost = accel->sah_cost();
+          since_build = 0;
+        }
+        res.rebuilt = build;
         ++since_build;
         last_frame = r.frame;
       }
