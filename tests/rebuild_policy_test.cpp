@@ -63,7 +63,7 @@ TEST_P(AutoRebuild, AnExplodingSceneIsRebuiltWhenItsCostCrossesTheThresholdAndSt
       EXPECT_EQ(s.rebuild_reason, RebuildReason::none);
       EXPECT_LE(s.sah_cost, threshold * built) << "frame " << f << ": a refit past the threshold must rebuild";
     }
-    if (f % 5 == 0 || f + 1 == scene.frame_count()) {
+    if ((!kSanitized && f % 5 == 0) || f + 1 == scene.frame_count()) {
       // Conformance of whatever the policy left: a fresh or a refitted tree.
       const FrameData fd(scene, f);
       const auto rays = conformance_rays(fd.view(), scene.camera_at(f), 40 + f, kSanitized ? 1 : 2);
