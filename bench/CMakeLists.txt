@@ -20,3 +20,7 @@ set_target_properties(watertight_bench PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PRO
 add_executable(api_bench api_bench.cpp)
 target_link_libraries(api_bench PRIVATE atracer::atracer atracer_warnings)
 set_target_properties(api_bench PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR})
+
+add_executable(parallel_bench parallel_bench.cpp)
+target_link_libraries(parallel_bench PRIVATE atracer_lib atracer_warnings benchmark::benchmark)
+set_target_properties(parallel_bench PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR})

@@ -61,8 +61,10 @@ class Conformance : public ::testing::Test {
       a->build(f0.view(), config);
       refitted.push_back(std::move(a));
     }
+    // Under sanitizers every frame is still refitted, but half as many are checked.
+    const std::size_t step = kSanitized ? 2 * stride : stride;
     for (std::size_t f = 0; f < scene.frame_count(); ++f) {
-      if (f % stride != 0 && f + 1 != scene.frame_count()) {
+      if (f % step != 0 && f + 1 != scene.frame_count()) {
         const FrameData data(scene, f);
         for (auto& a : refitted) a->refit(data.view());
         continue;
@@ -109,7 +111,8 @@ TEST_F(Conformance, AllTrianglesInOnePlane) {
 }
 
 TEST_F(Conformance, ManyIdenticalTriangles) {
-  std::vector<Triangle> t(3000, Triangle{{0, 0, 0}, {1, 0, 0}, {0, 1, 0.5f}});
+  // Every ray through them tests them all: a quarter as many under sanitizers.
+  std::vector<Triangle> t(sanitized_scale(3000, 4), Triangle{{0, 0, 0}, {1, 0, 0}, {0, 1, 0.5f}});
   t.push_back({{2, 2, 2}, {3, 2, 2}, {2, 3, 2}});
   check_static(scene_from_triangles(t, "identical"));
 }

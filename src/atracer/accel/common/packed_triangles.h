@@ -157,10 +157,14 @@ class PackedTriangles {
   void clear(bool corners = false) {
     packs_.clear();
     pack_bounds_.clear();
+    later_.clear();
     corners_ = corners;
   }
   bool corners() const { return corners_; }
-  void reserve(std::size_t triangles, std::size_t leaves) { packs_.reserve(triangles / W + leaves + 1); }
+  void reserve(std::size_t triangles, std::size_t leaves) {
+    packs_.reserve(triangles / W + leaves + 1);
+    pack_bounds_.reserve(triangles / W + leaves + 1);
+  }
   std::size_t pack_count() const { return packs_.size(); }
   static std::uint32_t packs_for(std::uint32_t triangles) { return (triangles + W - 1) / W; }
 
@@ -178,6 +182,37 @@ class PackedTriangles {
       bounds.extend(pack_bounds_[first + k]);
     }
     return first;
+  }
+
+  /// Appends a leaf's packs for triangles ids[0, count) without filling them
+  /// (`ids` must stay valid until fill_later() does); returns its first pack.
+  std::uint32_t add_leaf_later(const std::uint32_t* ids, std::uint32_t count) {
+    const auto first = static_cast<std::uint32_t>(packs_.size());
+    packs_.resize(packs_.size() + packs_for(count));
+    later_.push_back({first, count, ids});
+    return first;
+  }
+  /// Fills the packs of every add_leaf_later() leaf, in parallel chunks of
+  /// leaves on `threads` threads, prefetching the triangles of leaves ahead,
+  /// and records their bounds as add_leaf() does.
+  void fill_later(const SceneView& view, unsigned threads) {
+    pack_bounds_.resize(packs_.size());
+    parallel_chunks(later_.size(), threads, [&](std::size_t begin, std::size_t end) {
+      constexpr std::size_t kIndexAhead = 4, kVertexAhead = 2;  // leaves
+      for (std::size_t j = begin; j < end; ++j) {
+        if (j + kIndexAhead < end)
+          for (std::uint32_t i = 0; i < later_[j + kIndexAhead].count; ++i) prefetch_indices(view, later_[j + kIndexAhead].ids[i]);
+        if (j + kVertexAhead < end)
+          for (std::uint32_t i = 0; i < later_[j + kVertexAhead].count; ++i) prefetch_vertices(view, later_[j + kVertexAhead].ids[i]);
+        const Later& leaf = later_[j];
+        for (std::uint32_t k = 0; k < packs_for(leaf.count); ++k) {
+          std::uint32_t lane_ids[W];
+          for (std::uint32_t l = 0; l < W; ++l) lane_ids[l] = k * W + l < leaf.count ? leaf.ids[k * W + l] : kInvalidId;
+          pack_bounds_[leaf.first + k] = fill_pack(packs_[leaf.first + k], view, lane_ids);
+        }
+      }
+    }, 512);
+    later_.clear();
   }
 
   /// Reloads every pack's triangles from new positions (same ids), in
@@ -316,7 +351,12 @@ class PackedTriangles {
   }
 
   AlignedVector<TriPack<W>> packs_;
-  std::vector<BBox> pack_bounds_;  ///< Per pack, from the last refit() (working memory, not counted).
+  std::vector<BBox> pack_bounds_;  ///< Per pack, from add_leaf() or the last refit() (working memory, not counted).
+  struct Later {
+    std::uint32_t first, count;
+    const std::uint32_t* ids;
+  };
+  std::vector<Later> later_;  ///< Leaves add_leaf_later() appended and fill_later() has not filled.
   bool corners_ = false;
 };
 

@@ -88,8 +88,10 @@ void Sbvh::build(const SceneView& scene, const BuildConfig& config) {
       }
       const BvhNode& s = tree.nodes[slot_bin[c]];
       if (s.is_leaf()) {
-        BBox box;
-        const std::uint32_t first = tris_.add_leaf(scene, &tree.prim_ids[s.first], s.count, box);
+        // The packs are filled after the collapse, in parallel (fill_later);
+        // the slot's box is the binary leaf's, the same conservative bounds.
+        const BBox box = s.bounds;
+        const std::uint32_t first = tris_.add_leaf_later(&tree.prim_ids[s.first], s.count);
         ATRACER_CHECK(first < QbvhNode::kLeafBit && PackedTriangles<kPackWidth>::packs_for(s.count) <= 0xffffu,
                       "leaf does not fit the node encoding");
         q.child[c] = QbvhNode::kLeafBit | first;
@@ -106,6 +108,7 @@ void Sbvh::build(const SceneView& scene, const BuildConfig& config) {
     }
     nodes_[task.qnode] = q;
   }
+  tris_.fill_later(scene, threads_);
   sweep();  // the SAH cost (the boxes it writes are those the build wrote)
 }
 
