@@ -2,6 +2,7 @@
 #include <gtest/gtest.h>
 
 #include <atomic>
+#include <thread>
 #include <set>
 
 #include "atracer/core/box_test.h"
@@ -103,6 +104,32 @@ TEST(ParallelFor, RunsEveryTaskOnceAndRethrows) {
   });
   for (auto& s : seen) EXPECT_EQ(s.load(), 1);
   EXPECT_THROW(parallel_for(100, 2, [](std::size_t i, unsigned) { if (i == 37) throw Error("boom"); }), Error);
+}
+
+// The kept pool serves one loop at a time: a loop inside a task (on the
+// caller's thread, worker 0, or on a pool thread) and loops from two threads
+// at once start threads of their own, and every task still runs once.
+TEST(ParallelFor, NestedAndConcurrentLoopsRunEveryTaskOnce) {
+  std::vector<std::atomic<int>> seen(64 * 64);
+  parallel_for(64, 2, [&](std::size_t i, unsigned) {
+    parallel_for(64, 2, [&](std::size_t j, unsigned worker) {
+      EXPECT_LT(worker, 2u);
+      seen[i * 64 + j]++;
+    });
+  });
+  for (auto& s : seen) EXPECT_EQ(s.load(), 1);
+  std::vector<std::atomic<int>> a(5000), b(5000);
+  std::thread other([&] { parallel_for(b.size(), 3, [&](std::size_t i, unsigned) { b[i]++; }); });
+  parallel_for(a.size(), 3, [&](std::size_t i, unsigned) { a[i]++; });
+  other.join();
+  for (std::size_t i = 0; i < a.size(); ++i) {
+    EXPECT_EQ(a[i].load(), 1);
+    EXPECT_EQ(b[i].load(), 1);
+  }
+  // The pool is reused: many small loops in a row.
+  std::atomic<int> total{0};
+  for (int k = 0; k < 200; ++k) parallel_for(3, 3, [&](std::size_t, unsigned) { total++; });
+  EXPECT_EQ(total.load(), 600);
 }
 
 TEST(ErrorMessage, NamesFileAndLine) {

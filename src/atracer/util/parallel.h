@@ -134,9 +134,19 @@ inline void parallel_for(std::size_t n_tasks, unsigned threads,
       }
     }
   };
+  // A loop started from a task of a pool loop on this same thread must not
+  // try the pool's lock this thread holds (undefined for std::mutex).
+  static thread_local bool in_pool_loop = false;
   detail::WorkerPool& pool = detail::WorkerPool::instance();
-  std::unique_lock<std::mutex> busy(pool.busy(), std::try_to_lock);
-  if (busy.owns_lock()) {
+  std::unique_lock<std::mutex> busy(pool.busy(), std::defer_lock);
+  if (!in_pool_loop && busy.try_lock()) {
+    struct Flag {
+      bool& f;
+      explicit Flag(bool& b) : f(b) { f = true; }
+      ~Flag() { f = false; }
+      Flag(const Flag&) = delete;
+      Flag& operator=(const Flag&) = delete;
+    } flag(in_pool_loop);
     pool.run(threads - 1, work);
   } else {
     std::vector<std::thread> own;
