@@ -16,16 +16,13 @@ void Bvh::build(const SceneView& scene, const BuildConfig& config) {
   make_prim_refs(scene, config.threads, scratch_.prims);
   build_binned_sah(scratch_.prims, config, tree_, &scratch_);
   tris_.resize(n);
-  parallel_chunks(n, config.threads, [&](std::size_t begin, std::size_t end) {
-    for (std::size_t i = begin; i < end; ++i) tris_[i] = scene.triangle(tree_.prim_ids[i]);
-  });
+  load_triangles(scene);
   sah_cost_ = atracer::sah_cost(tree_, config);
 }
 
-void Bvh::refit(const SceneView& scene) {
-  ATRACER_CHECK(scene.triangle_count() == tris_.size(), "refit needs the topology of the last build");
-  // The triangle copies in parallel chunks, prefetching those ahead (the
-  // gather, not the arithmetic, limits a refit).
+void Bvh::load_triangles(const SceneView& scene) {
+  // In parallel chunks, prefetching the triangles ahead (the gather, not the
+  // arithmetic, limits a refit).
   const std::uint32_t* ids = tree_.prim_ids.data();
   parallel_chunks(tris_.size(), threads_, [&](std::size_t begin, std::size_t end) {
     constexpr std::size_t kIndexAhead = 64, kVertexAhead = 32;  // triangles
@@ -35,6 +32,11 @@ void Bvh::refit(const SceneView& scene) {
       tris_[i] = scene.triangle(ids[i]);
     }
   }, 4096);
+}
+
+void Bvh::refit(const SceneView& scene) {
+  ATRACER_CHECK(scene.triangle_count() == tris_.size(), "refit needs the topology of the last build");
+  load_triangles(scene);
   // Children follow their parents in the array: a reverse sweep is a post-order.
   SahSum sah{cost_traversal_, cost_intersect_};
   for (std::size_t k = tree_.nodes.size(); k-- > 0;) {

@@ -29,6 +29,8 @@ class Bvh final : public TraversalAccel<Bvh> {
   template <bool AnyHit, bool Watertight>
   bool traverse(Ray& ray, Hit* hit, TraversalStats* stats) const;
 
+  /// tris_[i] = the scene's triangle prim_ids[i], for every i (build and refit).
+  void load_triangles(const SceneView& scene);
   BinaryTree tree_;
   BuildScratch scratch_;  ///< Kept for the next build (see BuildScratch).
   std::vector<Triangle> tris_;  ///< Triangle copies in leaf order (tris_[i] is prim_ids[i]).

@@ -34,6 +34,11 @@ inline void prefetch_indices(const SceneView& view, std::uint32_t id) {
 inline void prefetch_vertices(const SceneView& view, std::uint32_t id) {
   for (std::size_t c = 0; c < 3; ++c) __builtin_prefetch(&view.positions[view.indices[3 * static_cast<std::size_t>(id) + c]]);
 }
+/// One of the two steps for triangles ids[0, n), skipping padding (kInvalidId).
+inline void prefetch_triangles(const SceneView& view, const std::uint32_t* ids, std::size_t n, bool vertices) {
+  for (std::size_t i = 0; i < n; ++i)
+    if (ids[i] != kInvalidId) vertices ? prefetch_vertices(view, ids[i]) : prefetch_indices(view, ids[i]);
+}
 
 template <int W>
 struct alignas(64) TriPack {
@@ -174,13 +179,7 @@ class PackedTriangles {
     const auto first = static_cast<std::uint32_t>(packs_.size());
     packs_.resize(packs_.size() + packs_for(count));
     pack_bounds_.resize(packs_.size());
-    bounds = BBox{};
-    for (std::uint32_t k = 0; k < packs_for(count); ++k) {
-      std::uint32_t lane_ids[W];
-      for (std::uint32_t l = 0; l < W; ++l) lane_ids[l] = k * W + l < count ? ids[k * W + l] : kInvalidId;
-      pack_bounds_[first + k] = fill_pack(packs_[first + k], view, lane_ids);
-      bounds.extend(pack_bounds_[first + k]);
-    }
+    bounds = fill_leaf(first, view, ids, count);
     return first;
   }
 
@@ -200,16 +199,9 @@ class PackedTriangles {
     parallel_chunks(later_.size(), threads, [&](std::size_t begin, std::size_t end) {
       constexpr std::size_t kIndexAhead = 4, kVertexAhead = 2;  // leaves
       for (std::size_t j = begin; j < end; ++j) {
-        if (j + kIndexAhead < end)
-          for (std::uint32_t i = 0; i < later_[j + kIndexAhead].count; ++i) prefetch_indices(view, later_[j + kIndexAhead].ids[i]);
-        if (j + kVertexAhead < end)
-          for (std::uint32_t i = 0; i < later_[j + kVertexAhead].count; ++i) prefetch_vertices(view, later_[j + kVertexAhead].ids[i]);
-        const Later& leaf = later_[j];
-        for (std::uint32_t k = 0; k < packs_for(leaf.count); ++k) {
-          std::uint32_t lane_ids[W];
-          for (std::uint32_t l = 0; l < W; ++l) lane_ids[l] = k * W + l < leaf.count ? leaf.ids[k * W + l] : kInvalidId;
-          pack_bounds_[leaf.first + k] = fill_pack(packs_[leaf.first + k], view, lane_ids);
-        }
+        if (j + kIndexAhead < end) prefetch_triangles(view, later_[j + kIndexAhead].ids, later_[j + kIndexAhead].count, false);
+        if (j + kVertexAhead < end) prefetch_triangles(view, later_[j + kVertexAhead].ids, later_[j + kVertexAhead].count, true);
+        (void)fill_leaf(later_[j].first, view, later_[j].ids, later_[j].count);
       }
     }, 512);
     later_.clear();
@@ -225,12 +217,8 @@ class PackedTriangles {
     parallel_chunks(packs_.size(), threads, [&](std::size_t begin, std::size_t end) {
       constexpr std::size_t kIndexAhead = 16, kVertexAhead = 8;  // packs
       for (std::size_t k = begin; k < end; ++k) {
-        if (k + kIndexAhead < end)
-          for (std::uint32_t id : packs_[k + kIndexAhead].id)
-            if (id != kInvalidId) prefetch_indices(view, id);
-        if (k + kVertexAhead < end)
-          for (std::uint32_t id : packs_[k + kVertexAhead].id)
-            if (id != kInvalidId) prefetch_vertices(view, id);
+        if (k + kIndexAhead < end) prefetch_triangles(view, packs_[k + kIndexAhead].id, W, false);
+        if (k + kVertexAhead < end) prefetch_triangles(view, packs_[k + kVertexAhead].id, W, true);
         std::uint32_t ids[W];
         std::copy(std::begin(packs_[k].id), std::end(packs_[k].id), ids);
         pack_bounds_[k] = fill_pack(packs_[k], view, ids);
@@ -314,6 +302,18 @@ class PackedTriangles {
   }
 
  private:
+  /// Fills the leaf's packs from `first` with triangles ids[0, count) (the
+  /// last pack padded), records each pack's bounds and returns their union.
+  BBox fill_leaf(std::uint32_t first, const SceneView& view, const std::uint32_t* ids, std::uint32_t count) {
+    BBox bounds;
+    for (std::uint32_t k = 0; k < packs_for(count); ++k) {
+      std::uint32_t lane_ids[W];
+      for (std::uint32_t l = 0; l < W; ++l) lane_ids[l] = k * W + l < count ? ids[k * W + l] : kInvalidId;
+      pack_bounds_[first + k] = fill_pack(packs_[first + k], view, lane_ids);
+      bounds.extend(pack_bounds_[first + k]);
+    }
+    return bounds;
+  }
   /// Writes pack p from triangles ids[0, W) (kInvalidId: a padding lane);
   /// returns the union of their conservative bounds. Gathers each triangle once.
   BBox fill_pack(TriPack<W>& p, const SceneView& view, const std::uint32_t* ids) const {
