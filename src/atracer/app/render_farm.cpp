@@ -83,6 +83,10 @@ void write_frame_files(const Options& o, std::size_t frame, const Image& image, 
 
 // ---------------------------------------------------------------- FrameRenderer
 
+bool refit_past_threshold(const Options& o, const Accel& a, double built_cost) {
+  return o.rebuild_auto && built_cost > 0 && a.sah_cost() > o.rebuild_threshold * built_cost;
+}
+
 FrameRenderer::FrameRenderer(const Options& o, const Scene& scene)
     : o_(o), scene_(scene), accel_(make_accel(o.structure)), integrator_(make_integrator(o.render_mode, o.integrator)),
       frame_(scene, 0) {
@@ -125,7 +129,7 @@ FrameStats FrameRenderer::update(std::size_t f, bool fresh) {
     accel_->refit(frame_.view());
     // -fpb auto: a refit that left the tree much worse than the last build is
     // followed at once by a build, so no frame renders with such a tree.
-    if (o_.rebuild_auto && built_cost_ > 0 && accel_->sah_cost() > o_.rebuild_threshold * built_cost_) reason = R::sah;
+    if (refit_past_threshold(o_, *accel_, built_cost_)) reason = R::sah;
   }
   if (reason != R::none) {
     build_structure(*accel_, frame_.view(), o_.build);

@@ -46,6 +46,11 @@ std::vector<std::size_t> frames_to_render(const Options& o, const Scene& scene,
 unsigned block_count(const RenderSettings& s);
 PixelRect block_rect(const RenderSettings& s, unsigned block);
 
+/// -fpb auto's test after a refit: `a`'s SAH cost has grown past
+/// --rebuild-threshold times `built_cost`, its cost right after the last
+/// build (false without -fpb auto, or while that cost is not known).
+bool refit_past_threshold(const Options& o, const Accel& a, double built_cost);
+
 /// One rank's renderer.
 class FrameRenderer {
  public:

@@ -15,6 +15,7 @@
 #include <sstream>
 #include <thread>
 
+#include "atracer/app/render_farm.h"
 #include "atracer/app/render_job.h"
 #include "atracer/util/timer.h"
 #include "atracer/util/parse.h"
@@ -161,7 +162,7 @@ void run_viewer(const Options& o, const std::string& script_text, std::ostream& 
         if (!build) {
           accel->refit(frame.view());
           // -fpb auto, as in FrameRenderer::update: rebuild after a refit past the threshold.
-          build = o.rebuild_auto && built_cost > 0 && accel->sah_cost() > o.rebuild_threshold * built_cost;
+          build = refit_past_threshold(o, *accel, built_cost);
         }
         if (build) {
           build_structure(*accel, frame.view(), o.build);
