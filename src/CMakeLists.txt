@@ -23,6 +23,7 @@ add_library(atracer_lib STATIC
   atracer/accel/bvh/binned_sah.cpp
   atracer/accel/bvh/bvh.cpp
   atracer/accel/sbvh/sbvh.cpp
+  atracer/accel/bvh8/bvh8.cpp
   atracer/accel/bih/bih.cpp
   atracer/accel/sbih/four_way_sah.cpp
   atracer/accel/sbih/sbih.cpp

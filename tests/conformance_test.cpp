@@ -210,7 +210,7 @@ TEST(ConformanceEmpty, ZeroTrianglesBuildRefitAndMissAlike) {
 
 TEST(ConformanceStructures, CoverEveryRegisteredStructure) {
   const auto s = structures_under_test();
-  for (const char* name : {"bvh", "sbvh", "bih", "sbih", "sbih2", "kdtree"})
+  for (const char* name : {"bvh", "sbvh", "bvh8", "bih", "sbih", "sbih2", "kdtree"})
     EXPECT_NE(std::find(s.begin(), s.end(), name), s.end()) << name;
 }
 

@@ -7,6 +7,7 @@
 #include <functional>
 
 #include "atracer/accel/bih/bih.h"
+#include "atracer/accel/bvh8/bvh8.h"
 #include "atracer/accel/kdtree/kdtree.h"
 #include "atracer/accel/sbih/sbih.h"
 #include "atracer/accel/sbih2/sbih2.h"
@@ -39,6 +40,37 @@ std::vector<LeafVisit> leaves_of(const Sbvh& s) {
       EXPECT_TRUE(region.contains(box)) << "child box inside its parent's";
       if (q.child[c] & QbvhNode::kLeafBit) out.push_back({q.child[c] & ~QbvhNode::kLeafBit, q.packs[c], box});
       else stack.push_back({q.child[c], box});
+    }
+  }
+  return out;
+}
+
+std::vector<LeafVisit> leaves_of(const Bvh8& s) {
+  std::vector<LeafVisit> out;
+  const auto& nodes = s.nodes();
+  std::vector<std::pair<std::uint32_t, BBox>> stack = {{0, BBox(Vec3{-kInfinity, -kInfinity, -kInfinity}, Vec3{kInfinity, kInfinity, kInfinity})}};
+  while (!stack.empty()) {
+    const auto [k, region] = stack.back();
+    stack.pop_back();
+    const Bvh8Node& q = nodes[k];
+    int used = 0;
+    for (int c = 0; c < Bvh8Node::kWidth; ++c) {
+      if (q.child[c] == Bvh8Node::kEmptySlot) continue;
+      EXPECT_EQ(c, used++) << "slots in use come first";
+      const BBox box({q.bounds[0][c], q.bounds[2][c], q.bounds[4][c]}, {q.bounds[1][c], q.bounds[3][c], q.bounds[5][c]});
+      EXPECT_TRUE(region.contains(box)) << "child box inside its parent's";
+      if (q.child[c] & Bvh8Node::kLeafBit) out.push_back({q.child[c] & ~Bvh8Node::kLeafBit, q.packs[c], box});
+      else stack.push_back({q.child[c], box});
+    }
+    // Every node but a lone root leaf's has at least two children, and the
+    // collapse stops short of eight only when no inner child is left to adopt.
+    if (s.node_count() > 1 || !(q.child[0] & Bvh8Node::kLeafBit)) {
+      EXPECT_GE(used, 2) << "node " << k;
+    }
+    if (used < Bvh8Node::kWidth) {
+      for (int c = 0; c < used; ++c) {
+        EXPECT_TRUE(q.child[c] & Bvh8Node::kLeafBit) << "node " << k << " stopped early";
+      }
     }
   }
   return out;
@@ -196,6 +228,7 @@ void check_structure(std::size_t node_size, bool exactly_once, bool refit) {
 
 TEST(NodeSizes, AsTheThesisSpecifies) {
   EXPECT_EQ(sizeof(QbvhNode), 128u);
+  EXPECT_EQ(sizeof(Bvh8Node), 256u);
   EXPECT_EQ(sizeof(BihNode), 12u);
   EXPECT_EQ(sizeof(SbihNode), 32u);
   EXPECT_EQ(sizeof(Sbih2Node), 64u);
@@ -203,6 +236,7 @@ TEST(NodeSizes, AsTheThesisSpecifies) {
 }
 
 TEST(Sbvh, Invariants) { check_structure<Sbvh>(128, true, true); }
+TEST(Bvh8, Invariants) { check_structure<Bvh8>(256, true, true); }
 TEST(Bih, Invariants) { check_structure<Bih>(12, true, true); }
 TEST(Sbih, Invariants) { check_structure<Sbih>(32, true, true); }
 TEST(Sbih2, Invariants) { check_structure<Sbih2>(64, true, true); }
@@ -218,6 +252,20 @@ TEST(Sbvh, CollapsesToAboutAQuarterOfTheBinaryNodes) {
   const double inner_binary = static_cast<double>(bvh->node_count()) / 2;  // about half the nodes are leaves
   EXPECT_LT(static_cast<double>(q.node_count()), 0.75 * inner_binary);
   EXPECT_GT(static_cast<double>(q.node_count()), 0.25 * inner_binary);
+}
+
+TEST(Bvh8, CollapsesToAboutASeventhOfTheBinaryNodes) {
+  const Scene s = make_random_triangles(20000, 7);
+  const FrameData f(s, 0);
+  BuildConfig c;
+  c.max_leaf = 4;
+  Bvh8 w;
+  w.build(f.view(), c);
+  auto bvh = make_accel("bvh");
+  bvh->build(f.view(), c);
+  const double inner_binary = static_cast<double>(bvh->node_count()) / 2;
+  EXPECT_LT(static_cast<double>(w.node_count()), 0.3 * inner_binary);
+  EXPECT_GT(static_cast<double>(w.node_count()), inner_binary / 7 - 1);
 }
 
 TEST(KdTree, RefitRebuildsAndReportsNoRefit) {

@@ -7,6 +7,7 @@
 #include "atracer/accel/brute/brute.h"
 #include "atracer/accel/bih/bih.h"
 #include "atracer/accel/bvh/bvh.h"
+#include "atracer/accel/bvh8/bvh8.h"
 #include "atracer/accel/kdtree/kdtree.h"
 #include "atracer/accel/sbih/sbih.h"
 #include "atracer/accel/sbih2/sbih2.h"
@@ -59,6 +60,7 @@ const std::vector<Entry>& registry() {
       {"brute", nullptr, [] { return std::make_unique<BruteForce>(); }},
       {"bvh", nullptr, [] { return std::make_unique<Bvh>(); }},
       {"sbvh", "qbvh", [] { return std::make_unique<Sbvh>(); }},
+      {"bvh8", nullptr, [] { return std::make_unique<Bvh8>(); }},
       {"bih", nullptr, [] { return std::make_unique<Bih>(); }},
       {"sbih", nullptr, [] { return std::make_unique<Sbih>(); }},
       {"sbih2", nullptr, [] { return std::make_unique<Sbih2>(); }},

@@ -112,8 +112,13 @@ struct Split {
 
 /// The cheapest bin boundary over the three axes (axis -1: none, e.g. all
 /// centroids equal), with the children's boxes.
+/// The SAH's weight of `n` references: n, or the packs they fill (LeafRule).
+float sah_count(std::uint32_t n, unsigned pack) {
+  return static_cast<float>(pack ? (n + pack - 1) / pack : n);
+}
+
 Split best_split(const BuildConfig& config, const Box4& bounds, const Box4& cbounds, const Bins& bins,
-                 std::vector<float>& right_area, std::vector<std::uint32_t>& right_count) {
+                 std::vector<float>& right_area, std::vector<std::uint32_t>& right_count, unsigned pack) {
   Split best;
   const unsigned nb = bins.nb;
   const float inv_area = 1.0f / std::max(bounds.half_area(), 1e-30f);
@@ -138,7 +143,7 @@ Split best_split(const BuildConfig& config, const Box4& bounds, const Box4& cbou
       if (cnt == 0 || right_count[b + 1] == 0) continue;
       const float cost = config.cost_traversal +
                          config.cost_intersect * inv_area *
-                             (acc.half_area() * static_cast<float>(cnt) + right_area[b + 1] * static_cast<float>(right_count[b + 1]));
+                             (acc.half_area() * sah_count(cnt, pack) + right_area[b + 1] * sah_count(right_count[b + 1], pack));
       if (cost < best.cost) {
         best.axis = static_cast<int>(a);
         best.bin = b;
@@ -179,7 +184,7 @@ std::uint32_t median_split(Ref* refs, std::uint32_t begin, std::uint32_t end, co
 /// Builds the subtree of `root` (whose refs are [root.begin, root.end)) into
 /// `nodes` (its root is nodes[0]), depth-first with an explicit stack, smaller
 /// child first; the references are partitioned in place.
-void build_subtree(Ref* refs, const Task& root, const BuildConfig& config, std::vector<BvhNode>& nodes,
+void build_subtree(Ref* refs, const Task& root, const BuildConfig& config, LeafRule rule, std::vector<BvhNode>& nodes,
                    unsigned& depth, std::size_t& leaves) {
   nodes.clear();
   nodes.reserve(2 * static_cast<std::size_t>(root.end - root.begin) - 1);
@@ -201,18 +206,22 @@ void build_subtree(Ref* refs, const Task& root, const BuildConfig& config, std::
     BvhNode& node = nodes[task.node];
     node.bounds = task.bounds.bbox();
     const std::uint32_t count = task.end - task.begin;
-    if (count <= config.max_leaf) {
+    const bool may_leaf = count <= config.max_leaf;
+    Split best;
+    const Binner binner(task.cbounds, nb);
+    if (may_leaf && (!rule.pack || count == 1 || task.depth >= kSahDepthLimit)) {
+      best.axis = -2;  // a leaf without looking for a split
+    } else if (task.depth < kSahDepthLimit) {
+      bins.clear();
+      binner.add(refs, task.begin, task.end, bins);
+      best = best_split(config, task.bounds, task.cbounds, bins, right_area, right_count, rule.pack);
+    }
+    // SAH termination: the split's cost is relative to this node's area, like the leaf's.
+    if (best.axis == -2 || (may_leaf && (best.axis < 0 || config.cost_intersect * sah_count(count, rule.pack) <= best.cost))) {
       node.first = task.begin;
       node.count = count;
       ++leaves;
       continue;
-    }
-    Split best;
-    const Binner binner(task.cbounds, nb);
-    if (task.depth < kSahDepthLimit) {
-      bins.clear();
-      binner.add(refs, task.begin, task.end, bins);
-      best = best_split(config, task.bounds, task.cbounds, bins, right_area, right_count);
     }
     Task l{0, task.begin, 0, task.depth + 1, {}, {}}, r{0, 0, task.end, task.depth + 1, {}, {}};
     if (best.axis >= 0) {
@@ -263,7 +272,7 @@ constexpr std::uint32_t kChunk = 8192;
 /// same result for any thread count: bins are unions and sums, and a stable
 /// partition is unique.
 std::pair<Task, Task> split_big_node(Ref* refs, Ref* tmp, const Task& task, const BuildConfig& config,
-                                     unsigned threads) {
+                                     unsigned pack, unsigned threads) {
   const unsigned nb = config.bins;
   const std::uint32_t count = task.end - task.begin;
   const std::size_t chunks = (count + kChunk - 1) / kChunk;
@@ -283,7 +292,7 @@ std::pair<Task, Task> split_big_node(Ref* refs, Ref* tmp, const Task& task, cons
     for (std::size_t c = 1; c < chunks; ++c) chunk_bins[0].merge(chunk_bins[c]);
     std::vector<float> right_area(nb);
     std::vector<std::uint32_t> right_count(nb);
-    best = best_split(config, task.bounds, task.cbounds, chunk_bins[0], right_area, right_count);
+    best = best_split(config, task.bounds, task.cbounds, chunk_bins[0], right_area, right_count, pack);
   }
   if (best.axis < 0) {
     l.end = r.begin = median_split(refs, task.begin, task.end, task.cbounds);
@@ -339,7 +348,7 @@ std::pair<Task, Task> split_big_node(Ref* refs, Ref* tmp, const Task& task, cons
 }  // namespace
 
 void build_binned_sah(std::span<const PrimRef> prims, const BuildConfig& config, BinaryTree& out,
-                      BuildScratch* scratch) {
+                      BuildScratch* scratch, LeafRule leaf) {
   config.validate();
   const std::size_t n = prims.size();
   ATRACER_CHECK(n < 0x7f800000u, "too many primitives for 32-bit references");
@@ -394,10 +403,10 @@ void build_binned_sah(std::span<const PrimRef> prims, const BuildConfig& config,
     std::vector<std::pair<Task, Task>> splits(big.size());
     if (big.size() < threads) {
       for (std::size_t i = 0; i < big.size(); ++i)
-        splits[i] = split_big_node(refs, tmp + big[i].begin, big[i], config, threads);
+        splits[i] = split_big_node(refs, tmp + big[i].begin, big[i], config, leaf.pack, threads);
     } else {
       parallel_for(big.size(), threads, [&](std::size_t i, unsigned) {
-        splits[i] = split_big_node(refs, tmp + big[i].begin, big[i], config, 1);
+        splits[i] = split_big_node(refs, tmp + big[i].begin, big[i], config, leaf.pack, 1);
       });
     }
     level.clear();
@@ -429,7 +438,7 @@ void build_binned_sah(std::span<const PrimRef> prims, const BuildConfig& config,
   };
   std::vector<Built> built(subtrees.size());
   parallel_for(subtrees.size(), threads, [&](std::size_t i, unsigned) {
-    build_subtree(refs, subtrees[i], config, built[i].nodes, built[i].depth, built[i].leaves);
+    build_subtree(refs, subtrees[i], config, leaf, built[i].nodes, built[i].depth, built[i].leaves);
   });
   for (std::size_t i = 0; i < subtrees.size(); ++i) {
     const std::vector<BvhNode>& sub = built[i].nodes;

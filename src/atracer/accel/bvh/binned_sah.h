@@ -39,14 +39,23 @@ inline constexpr unsigned kSahDepthLimit = 64;
 /// Traversal stack entries a BinaryTree can need.
 inline constexpr unsigned kBinaryStackSize = kSahDepthLimit + 40;
 
-/// Builds with binned SAH over `config.bins` bins per axis. A node with at most
-/// `config.max_leaf` references becomes a leaf; every other node is split at
-/// the cheapest bin boundary over the three axes (object median when all
-/// centroids coincide). Partitions the references in place with an explicit
-/// stack; all memory is reserved up front.
+/// How the builder ends a branch. The thesis's rule (pack 0): a node with at
+/// most `max_leaf` references becomes a leaf. SAH termination (pack W > 0):
+/// such a node becomes a leaf only where that is no dearer than its best
+/// split, with every count in the SAH (leaf and split alike) taken in packs of
+/// W triangles, the unit the SIMD leaf test pays for (Embree's block size).
+struct LeafRule {
+  unsigned pack = 0;
+};
+
+/// Builds with binned SAH over `config.bins` bins per axis. A node with more
+/// than `config.max_leaf` references is split at the cheapest bin boundary
+/// over the three axes (object median when all centroids coincide); smaller
+/// ones become leaves as `leaf` says. Partitions the references in place with
+/// an explicit stack; all memory is reserved up front.
 /// `scratch` (optional) is memory kept from an earlier build.
 void build_binned_sah(std::span<const PrimRef> refs, const BuildConfig& config, BinaryTree& out,
-                      BuildScratch* scratch = nullptr);
+                      BuildScratch* scratch = nullptr, LeafRule leaf = {});
 
 /// SAH cost of a tree: sum over nodes of area ratio x (K_T inner, K_I x count leaves).
 double sah_cost(const BinaryTree& tree, const BuildConfig& config);

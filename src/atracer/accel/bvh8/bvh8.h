@@ -1,0 +1,69 @@
+#pragma once
+/// \file BVH8: an 8-wide BVH for AVX2/AVX-512 (issue 11). The binned-SAH
+/// binary tree is collapsed into 8-wide nodes that adopt the child of largest
+/// surface area first (collapse_wide), then encoded: 256-byte nodes hold the
+/// eight child boxes in SoA, tested with one vfloat<8> slab test; leaves sit
+/// in the parent's child slots and point at SIMD triangle packs.
+/// Closest hit visits the hit children nearest first (sorted by entry
+/// distance, the nearest taken without touching the stack); any hit does not
+/// order them and stops at the first hit.
+#include <cstdint>
+
+#include "atracer/accel/accel.h"
+#include "atracer/accel/bvh/binned_sah.h"
+#include "atracer/accel/common/packed_triangles.h"
+#include "atracer/accel/common/traversal.h"
+#include "atracer/accel/common/wide_collapse.h"
+
+namespace atracer {
+
+/// 256-byte 8-wide node. bounds[2a][c] / bounds[2a+1][c]: child c's min / max
+/// on axis a (an empty slot: +inf / -inf, which no ray enters). child[c]: an
+/// inner node's index, or kLeafBit | first pack, or kEmptySlot.
+struct alignas(64) Bvh8Node {
+  static constexpr int kWidth = 8;
+  float bounds[6][kWidth];
+  std::uint32_t child[kWidth];
+  std::uint16_t packs[kWidth];  ///< Leaf slots: number of triangle packs.
+  std::uint8_t pad[16];
+  static constexpr std::uint32_t kLeafBit = 0x80000000u;
+  static constexpr std::uint32_t kEmptySlot = 0xffffffffu;
+};
+static_assert(sizeof(Bvh8Node) == 256, "the BVH8 node is four cache lines");
+
+class Bvh8 final : public TraversalAccel<Bvh8> {
+ public:
+  static constexpr int kPackWidth = 4;
+  std::string name() const override { return "bvh8"; }
+  void build(const SceneView& scene, const BuildConfig& config) override;
+  void refit(const SceneView& scene) override;
+  MemoryStats memory() const override;
+  std::size_t node_count() const override { return nodes_.size(); }
+  std::string describe() const override;
+  bool supports_save() const override { return true; }
+  void save(BlobWriter& out) const override;
+  void load(BlobReader& in, const BuildConfig& config, const SceneView& view) override;
+
+  const AlignedVector<Bvh8Node>& nodes() const { return nodes_; }
+  const PackedTriangles<kPackWidth>& triangles() const { return tris_; }
+
+ private:
+  friend class TraversalAccel<Bvh8>;
+  /// Writes the node array from the collapsed tree (the encoding step).
+  void encode(const BinaryTree& tree, const WideTree<Bvh8Node::kWidth>& wide);
+  /// Boxes of every node from the leaves' pack bounds up, and sah_cost_.
+  void sweep();
+  template <bool AnyHit, bool Watertight>
+  bool traverse(Ray& ray, Hit* hit, TraversalStats* stats) const;
+
+  AlignedVector<Bvh8Node> nodes_;
+  PackedTriangles<kPackWidth> tris_;
+  BuildScratch scratch_;                      ///< Kept for the next build (see BuildScratch).
+  BinaryTree tree_scratch_;                   ///< The last build's binary tree, whose memory the next reuses.
+  WideTree<Bvh8Node::kWidth> wide_scratch_;   ///< Likewise for the collapsed tree.
+  BBox root_box_;  ///< The root node's box, kept for the watertight mode's per-ray padding.
+  std::size_t leaves_ = 0;
+  unsigned depth_ = 0;
+};
+
+}  // namespace atracer

@@ -1,0 +1,88 @@
+#pragma once
+/// \file Collapse of the binary SAH tree into an M-wide tree, separate from
+/// any node encoding (tinybvh's MBVH<M>::ConvertFrom, then e.g.
+/// BVH8_CPU::ConvertFrom): a structure collapses once and then writes its own
+/// node layout (SoA boxes, quantised boxes, ...) from the WideTree.
+/// Each wide node starts from a binary inner node's two children and keeps
+/// replacing the inner child of largest surface area by its own two children
+/// until it has M children or only leaves (the "adopt the largest child
+/// first" rule, instead of the SBVH's fixed grandchildren).
+#include <array>
+#include <cstdint>
+#include <vector>
+
+#include "atracer/accel/bvh/binned_sah.h"
+
+namespace atracer {
+
+/// An M-wide tree over the nodes of a BinaryTree. Node 0 is the root; a
+/// child's index is greater than its parent's (a reverse sweep is a post-order).
+template <int M>
+struct WideTree {
+  struct Child {
+    std::uint32_t bin;    ///< The binary node this slot holds (its box, and its prims if a leaf).
+    std::uint32_t wide;   ///< For an inner slot, the wide node below; kInvalidId for a leaf.
+  };
+  struct Node {
+    std::array<Child, M> child;
+    int count = 0;  ///< Slots in use: child[0, count).
+  };
+  std::vector<Node> nodes;
+  unsigned depth = 0;  ///< Levels of wide nodes (a lone root is 1).
+};
+
+/// Collapses `tree` (not empty). A binary root that is a leaf becomes a root
+/// with one leaf slot. `out`'s memory is reused.
+template <int M>
+void collapse_wide(const BinaryTree& tree, WideTree<M>& out) {
+  static_assert(M >= 2, "a wide node has at least two children");
+  out.nodes.clear();
+  out.depth = 0;
+  if (tree.nodes.empty()) return;
+  out.nodes.reserve(tree.nodes.size() / (M - 1) + 2);
+  struct Task { std::uint32_t bin, wide, depth; };
+  std::vector<Task> stack;
+  stack.reserve(static_cast<std::size_t>(M) * kBinaryStackSize);
+  out.nodes.emplace_back();
+  stack.push_back({0, 0, 1});
+  while (!stack.empty()) {
+    const Task task = stack.back();
+    stack.pop_back();
+    out.depth = std::max(out.depth, task.depth);
+    const BvhNode& b = tree.nodes[task.bin];
+    typename WideTree<M>::Node node;
+    if (b.is_leaf()) {
+      node.child[0] = {task.bin, kInvalidId};
+      node.count = 1;
+    } else {
+      node.child[0] = {b.first, kInvalidId};
+      node.child[1] = {b.first + 1, kInvalidId};
+      node.count = 2;
+      while (node.count < M) {
+        int pick = -1;
+        float best = -1.0f;
+        for (int c = 0; c < node.count; ++c) {
+          const BvhNode& n = tree.nodes[node.child[c].bin];
+          if (n.is_leaf()) continue;
+          const float area = n.bounds.half_area();
+          if (area > best) { best = area; pick = c; }
+        }
+        if (pick < 0) break;
+        // The picked child's own children take its slot and the next free one.
+        const std::uint32_t first = tree.nodes[node.child[pick].bin].first;
+        node.child[pick].bin = first;
+        node.child[node.count++].bin = first + 1;
+      }
+    }
+    for (int c = 0; c < node.count; ++c) {
+      if (tree.nodes[node.child[c].bin].is_leaf()) continue;
+      const auto index = static_cast<std::uint32_t>(out.nodes.size());
+      out.nodes.emplace_back();
+      node.child[c].wide = index;
+      stack.push_back({node.child[c].bin, index, task.depth + 1});
+    }
+    out.nodes[task.wide] = node;
+  }
+}
+
+}  // namespace atracer
