@@ -8,6 +8,8 @@
 
 #include "atracer/accel/bih/bih.h"
 #include "atracer/accel/bvh8/bvh8.h"
+#include "atracer/accel/common/traversal.h"
+#include "atracer/accel/common/wide_collapse.h"
 #include "atracer/accel/kdtree/kdtree.h"
 #include "atracer/accel/sbih/sbih.h"
 #include "atracer/accel/sbih2/sbih2.h"
@@ -17,8 +19,6 @@
 
 namespace atracer::test {
 namespace {
-
-constexpr int W = 4;
 
 /// A leaf: its packs and the region the hierarchy implies for it.
 struct LeafVisit {
@@ -157,6 +157,7 @@ bool overlaps(const BBox& a, const BBox& b) {
 /// Checks references, containment and leaf sizes for one built structure.
 template <class S>
 void check(const S& s, const SceneView& view, const BuildConfig& config, bool exactly_once, std::size_t node_size) {
+  constexpr int W = S::kPackWidth;
   const std::vector<LeafVisit> leaves = leaves_of(s);
   std::vector<int> refs(view.triangle_count(), 0);
   std::size_t packs = 0;
@@ -254,18 +255,69 @@ TEST(Sbvh, CollapsesToAboutAQuarterOfTheBinaryNodes) {
   EXPECT_GT(static_cast<double>(q.node_count()), 0.25 * inner_binary);
 }
 
-TEST(Bvh8, CollapsesToAboutASeventhOfTheBinaryNodes) {
+/// collapse_wide: every binary node is a slot of one wide node or adopted
+/// by one; each wide node adopts count - 1 binary inner nodes (its own root
+/// included); and the largest child is adopted first, so every adopted node
+/// (below the wide node's root) is at least as large as any inner slot left.
+TEST(WideCollapse, AdoptsTheLargestChildFirstAndCoversTheBinaryTree) {
   const Scene s = make_random_triangles(20000, 7);
   const FrameData f(s, 0);
   BuildConfig c;
   c.max_leaf = 4;
-  Bvh8 w;
-  w.build(f.view(), c);
-  auto bvh = make_accel("bvh");
-  bvh->build(f.view(), c);
-  const double inner_binary = static_cast<double>(bvh->node_count()) / 2;
-  EXPECT_LT(static_cast<double>(w.node_count()), 0.3 * inner_binary);
-  EXPECT_GT(static_cast<double>(w.node_count()), inner_binary / 7 - 1);
+  BinaryTree tree;
+  build_binned_sah(make_prim_refs(f.view()), c, tree);
+  WideTree<8> wide;
+  collapse_wide(tree, wide);
+  ASSERT_FALSE(wide.nodes.empty());
+  std::vector<std::uint32_t> root_of(wide.nodes.size(), kInvalidId);
+  root_of[0] = 0;
+  std::vector<int> seen(tree.nodes.size(), 0);
+  std::size_t inner_binary = 0;
+  for (const BvhNode& n : tree.nodes) inner_binary += n.is_leaf() ? 0 : 1;
+  for (std::size_t k = 0; k < wide.nodes.size(); ++k) {
+    const auto& w = wide.nodes[k];
+    ASSERT_NE(root_of[k], kInvalidId) << "wide node " << k << " has a parent before it";
+    std::vector<std::uint32_t> slots;
+    float smallest_adopted = kInfinity, largest_inner_slot = 0;
+    for (int c2 = 0; c2 < w.count; ++c2) {
+      slots.push_back(w.child[c2].bin);
+      const BvhNode& b = tree.nodes[w.child[c2].bin];
+      EXPECT_EQ(b.is_leaf(), w.child[c2].wide == kInvalidId);
+      if (!b.is_leaf()) {
+        ASSERT_GT(w.child[c2].wide, k) << "children follow their parents";
+        root_of[w.child[c2].wide] = w.child[c2].bin;
+        largest_inner_slot = std::max(largest_inner_slot, b.bounds.half_area());
+      }
+    }
+    // Walk the binary subtree from the wide node's root down to its slots.
+    std::vector<std::uint32_t> walk = {root_of[k]};
+    int adopted = 0, reached = 0;
+    while (!walk.empty()) {
+      const std::uint32_t b = walk.back();
+      walk.pop_back();
+      if (std::find(slots.begin(), slots.end(), b) != slots.end() && !(b == root_of[k] && w.count > 1)) {
+        ++reached;
+        ++seen[b];
+        continue;
+      }
+      ASSERT_FALSE(tree.nodes[b].is_leaf()) << "a binary leaf that is no slot";
+      ++adopted;
+      if (b != root_of[k]) smallest_adopted = std::min(smallest_adopted, tree.nodes[b].bounds.half_area());
+      walk.push_back(tree.nodes[b].first);
+      walk.push_back(tree.nodes[b].first + 1);
+    }
+    EXPECT_EQ(reached, w.count);
+    EXPECT_EQ(adopted, w.count - 1);
+    EXPECT_LE(largest_inner_slot, smallest_adopted) << "wide node " << k;
+  }
+  for (std::size_t b = 1; b < tree.nodes.size(); ++b) {
+    if (tree.nodes[b].is_leaf()) {
+      EXPECT_EQ(seen[b], 1) << "binary leaf " << b;
+    }
+  }
+  // Each wide node adopts up to seven binary inner nodes, and at least one.
+  EXPECT_GE(static_cast<double>(wide.nodes.size()), static_cast<double>(inner_binary) / 7);
+  EXPECT_LE(wide.nodes.size(), inner_binary);
 }
 
 TEST(KdTree, RefitRebuildsAndReportsNoRefit) {

@@ -66,8 +66,11 @@ struct vfloat {
   explicit vfloat(native x) : v(x) {}
   /// All lanes x.
   static vfloat broadcast(float x) {
+    // x - {0...} is x in every lane (-0 and NaN too) and compiles to one
+    // broadcast; GCC 12 lowers a per-lane loop to a chain of lane inserts
+    // (measured in the bvh8 traversal's profile).
     vfloat r;
-    for (int i = 0; i < N; ++i) r.v[i] = x;
+    r.v = x - native{};
     return r;
   }
   static vfloat load(const float* p) { vfloat r; std::memcpy(&r.v, p, sizeof(native)); return r; }

@@ -54,6 +54,12 @@ struct Bins {
     std::fill(box.begin(), box.end(), Box4{});
     std::fill(count.begin(), count.end(), 0u);
   }
+  /// Empties the bins and uses the first n (n <= the bins made) on each axis.
+  void reset(unsigned n) {
+    nb = n;
+    std::fill(box.begin(), box.begin() + 3 * n, Box4{});
+    std::fill(count.begin(), count.begin() + 3 * n, 0u);
+  }
   void merge(const Bins& o) {
     for (std::size_t i = 0; i < box.size(); ++i) {
       box[i].extend(o.box[i]);
@@ -181,6 +187,10 @@ std::uint32_t median_split(Ref* refs, std::uint32_t begin, std::uint32_t end, co
   return mid;
 }
 
+/// The fewest bins a node is binned with (the thesis's default, so its trees
+/// keep every bin).
+constexpr unsigned kFewBins = 8;
+
 /// Builds the subtree of `root` (whose refs are [root.begin, root.end)) into
 /// `nodes` (its root is nodes[0]), depth-first with an explicit stack, smaller
 /// child first; the references are partitioned in place.
@@ -208,11 +218,14 @@ void build_subtree(Ref* refs, const Task& root, const BuildConfig& config, LeafR
     const std::uint32_t count = task.end - task.begin;
     const bool may_leaf = count <= config.max_leaf;
     Split best;
-    const Binner binner(task.cbounds, nb);
+    // A node of few references gains nothing from more bins than it has
+    // references (at least kFewBins): fewer bins to clear and sweep.
+    const unsigned node_bins = std::min(nb, std::max(kFewBins, count));
+    const Binner binner(task.cbounds, node_bins);
     if (may_leaf && (!rule.pack || count == 1 || task.depth >= kSahDepthLimit)) {
       best.axis = -2;  // a leaf without looking for a split
     } else if (task.depth < kSahDepthLimit) {
-      bins.clear();
+      bins.reset(node_bins);
       binner.add(refs, task.begin, task.end, bins);
       best = best_split(config, task.bounds, task.cbounds, bins, right_area, right_count, rule.pack);
     }
@@ -226,7 +239,7 @@ void build_subtree(Ref* refs, const Task& root, const BuildConfig& config, LeafR
     Task l{0, task.begin, 0, task.depth + 1, {}, {}}, r{0, 0, task.end, task.depth + 1, {}, {}};
     if (best.axis >= 0) {
       // Hoare partition; the children's centroid boxes are gathered on the way.
-      const SideTest left_of(binner, best.axis, best.bin, nb);
+      const SideTest left_of(binner, best.axis, best.bin, node_bins);
       Ref* lo = refs + task.begin;
       Ref* hi = refs + task.end;
       for (;;) {

@@ -33,7 +33,13 @@ static_assert(sizeof(Bvh8Node) == 256, "the BVH8 node is four cache lines");
 
 class Bvh8 final : public TraversalAccel<Bvh8> {
  public:
-  static constexpr int kPackWidth = 4;
+  /// Triangles per leaf pack, tested at once (and the SAH's leaf unit).
+  /// Against packs of 4, one thread: primary rays 0.99x -> 1.26x Embree on
+  /// kitchen and 0.87x -> 1.01x on sponza, AO 0.72x -> 0.83x on kitchen.
+  static constexpr int kPackWidth = 8;
+  /// The fewest bins bvh8 builds with (`-bn` may ask for more): against 8,
+  /// primary rays 0.79x -> 0.88x Embree on sponza, 0.90x -> 1.09x on kitchen.
+  static constexpr unsigned kMinBins = 32;
   std::string name() const override { return "bvh8"; }
   void build(const SceneView& scene, const BuildConfig& config) override;
   void refit(const SceneView& scene) override;

@@ -71,7 +71,7 @@ void collapse_wide(const BinaryTree& tree, WideTree<M>& out) {
         // The picked child's own children take its slot and the next free one.
         const std::uint32_t first = tree.nodes[node.child[pick].bin].first;
         node.child[pick].bin = first;
-        node.child[node.count++].bin = first + 1;
+        node.child[node.count++] = {first + 1, kInvalidId};
       }
     }
     for (int c = 0; c < node.count; ++c) {
