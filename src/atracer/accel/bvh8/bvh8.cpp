@@ -3,29 +3,13 @@
 #include <algorithm>
 #include <cstdio>
 
-#include "atracer/accel/common/tree_check.h"
+#include "atracer/accel/common/slot_nodes.h"
 #include "atracer/util/error.h"
 
 namespace atracer {
 namespace {
 
 constexpr int kW = Bvh8Node::kWidth;
-
-void set_slot_box(Bvh8Node& n, int c, const BBox& b) {
-  for (int a = 0; a < 3; ++a) {
-    n.bounds[2 * a][c] = b.lo[a];
-    n.bounds[2 * a + 1][c] = b.hi[a];
-  }
-}
-
-BBox node_box(const Bvh8Node& n) {
-  BBox b;
-  for (int c = 0; c < kW; ++c) {
-    if (n.child[c] == Bvh8Node::kEmptySlot) continue;
-    b.extend(BBox({n.bounds[0][c], n.bounds[2][c], n.bounds[4][c]}, {n.bounds[1][c], n.bounds[3][c], n.bounds[5][c]}));
-  }
-  return b;
-}
 
 /// Traversal stack: each level pushes at most kW - 1 entries, and the wide
 /// tree is no deeper than the binary one.
@@ -94,24 +78,8 @@ void Bvh8::refit(const SceneView& scene) {
 }
 
 void Bvh8::sweep() {
-  // Children follow their parents: a reverse sweep visits children first.
   SahSum sah{cost_traversal_, cost_intersect_};
-  for (std::size_t k = nodes_.size(); k-- > 0;) {
-    Bvh8Node& q = nodes_[k];
-    for (int c = 0; c < kW; ++c) {
-      const std::uint32_t ch = q.child[c];
-      if (ch == Bvh8Node::kEmptySlot) continue;
-      if (ch & Bvh8Node::kLeafBit) {
-        const BBox b = tris_.leaf_bounds(ch & ~Bvh8Node::kLeafBit, q.packs[c]);
-        set_slot_box(q, c, b);
-        sah.leaf(b, q.packs[c] * kPackWidth);
-      } else {
-        set_slot_box(q, c, node_box(nodes_[ch]));
-      }
-    }
-    sah.inner(node_box(q));
-  }
-  root_box_ = node_box(nodes_[0]);
+  root_box_ = sweep_slot_nodes(nodes_, tris_, sah);
   sah_cost_ = sah.cost(root_box_);
 }
 
@@ -129,18 +97,7 @@ void Bvh8::load(BlobReader& in, const BuildConfig& config, const SceneView& view
   leaves_ = in.pod<std::uint64_t>("the leaf count");
   if (triangles && nodes_.empty()) throw in.corrupt("a BVH8 over triangles has no nodes");
   depth_ = check_tree(in, nodes_.size(), kBinaryStackSize, [&](std::uint32_t k, auto&& child) {
-    const Bvh8Node& q = nodes_[k];
-    for (int c = 0; c < kW; ++c) {
-      if (q.child[c] == Bvh8Node::kEmptySlot) {
-        for (int a = 0; a < 3; ++a)
-          if (!(q.bounds[2 * a][c] == kInfinity && q.bounds[2 * a + 1][c] == -kInfinity))
-            throw in.corrupt("an empty BVH8 slot has a box");
-      } else if (q.child[c] & Bvh8Node::kLeafBit) {
-        check_pack_range(in, q.child[c] & ~Bvh8Node::kLeafBit, q.packs[c], tris_.pack_count());
-      } else {
-        child(q.child[c]);
-      }
-    }
+    check_slots(in, nodes_[k], tris_.pack_count(), "BVH8", child);
   });
   root_box_ = nodes_.empty() ? BBox{} : node_box(nodes_[0]);
 }

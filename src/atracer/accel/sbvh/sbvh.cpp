@@ -4,27 +4,11 @@
 #include <cstdio>
 
 #include "atracer/accel/common/traversal.h"
-#include "atracer/accel/common/tree_check.h"
+#include "atracer/accel/common/slot_nodes.h"
 #include "atracer/util/error.h"
 
 namespace atracer {
 namespace {
-
-void set_slot_box(QbvhNode& n, int c, const BBox& b) {
-  for (int a = 0; a < 3; ++a) {
-    n.bounds[2 * a][c] = b.lo[a];
-    n.bounds[2 * a + 1][c] = b.hi[a];
-  }
-}
-
-BBox node_box(const QbvhNode& n) {
-  BBox b;
-  for (int c = 0; c < 4; ++c) {
-    if (n.child[c] == QbvhNode::kEmptySlot) continue;
-    b.extend(BBox({n.bounds[0][c], n.bounds[2][c], n.bounds[4][c]}, {n.bounds[1][c], n.bounds[3][c], n.bounds[5][c]}));
-  }
-  return b;
-}
 
 /// The axis along which two sibling boxes lie apart (the split axis of their parent).
 std::uint8_t split_axis(const BBox& a, const BBox& b) {
@@ -123,24 +107,8 @@ void Sbvh::refit(const SceneView& scene) {
 }
 
 void Sbvh::sweep() {
-  // Children follow their parents: a reverse sweep visits children first.
   SahSum sah{cost_traversal_, cost_intersect_};
-  for (std::size_t k = nodes_.size(); k-- > 0;) {
-    QbvhNode& q = nodes_[k];
-    for (int c = 0; c < 4; ++c) {
-      const std::uint32_t ch = q.child[c];
-      if (ch == QbvhNode::kEmptySlot) continue;
-      if (ch & QbvhNode::kLeafBit) {
-        const BBox b = tris_.leaf_bounds(ch & ~QbvhNode::kLeafBit, q.packs[c]);
-        set_slot_box(q, c, b);
-        sah.leaf(b, q.packs[c] * kPackWidth);
-      } else {
-        set_slot_box(q, c, node_box(nodes_[ch]));
-      }
-    }
-    sah.inner(node_box(q));
-  }
-  root_box_ = node_box(nodes_[0]);
+  root_box_ = sweep_slot_nodes(nodes_, tris_, sah);
   sah_cost_ = sah.cost(root_box_);
 }
 
@@ -161,18 +129,7 @@ void Sbvh::load(BlobReader& in, const BuildConfig& config, const SceneView& view
     const QbvhNode& q = nodes_[k];
     for (int a = 0; a < 3; ++a)
       if (q.axis[a] > 2) throw in.corrupt("an SBVH node has axis " + std::to_string(q.axis[a]));
-    for (int c = 0; c < 4; ++c) {
-      if (q.child[c] == QbvhNode::kEmptySlot) {
-        // Traversal tells an empty slot by its box, which no ray enters.
-        for (int a = 0; a < 3; ++a)
-          if (!(q.bounds[2 * a][c] == kInfinity && q.bounds[2 * a + 1][c] == -kInfinity))
-            throw in.corrupt("an empty SBVH slot has a box");
-      } else if (q.child[c] & QbvhNode::kLeafBit) {
-        check_pack_range(in, q.child[c] & ~QbvhNode::kLeafBit, q.packs[c], tris_.pack_count());
-      } else {
-        child(q.child[c]);
-      }
-    }
+    check_slots(in, q, tris_.pack_count(), "SBVH", child);
   });
   root_box_ = nodes_.empty() ? BBox{} : node_box(nodes_[0]);
 }

@@ -1,0 +1,84 @@
+#pragma once
+/// \file Pieces shared by the wide BVHs whose nodes keep their children's
+/// boxes in SoA slots (sbvh's QbvhNode, bvh8's Bvh8Node): a Node has
+/// `float bounds[6][W]` (bounds[2a][c] / bounds[2a+1][c]: slot c's min / max
+/// on axis a), `std::uint32_t child[W]` (an inner node's index, kLeafBit |
+/// first pack, or kEmptySlot, whose box is the empty one), and
+/// `std::uint16_t packs[W]` (a leaf slot's packs). Children follow their
+/// parents in the array.
+#include <cstdint>
+#include <iterator>
+#include <string>
+
+#include "atracer/accel/common/packed_triangles.h"
+#include "atracer/accel/common/traversal.h"
+#include "atracer/accel/common/tree_check.h"
+#include "atracer/core/bbox.h"
+#include "atracer/util/aligned.h"
+#include "atracer/util/blob.h"
+
+namespace atracer {
+
+template <class Node>
+inline constexpr int kSlots = static_cast<int>(std::size(Node{}.child));
+
+template <class Node>
+void set_slot_box(Node& n, int c, const BBox& b) {
+  for (int a = 0; a < 3; ++a) {
+    n.bounds[2 * a][c] = b.lo[a];
+    n.bounds[2 * a + 1][c] = b.hi[a];
+  }
+}
+
+/// The union of a node's slot boxes.
+template <class Node>
+BBox node_box(const Node& n) {
+  BBox b;
+  for (int c = 0; c < kSlots<Node>; ++c) {
+    if (n.child[c] == Node::kEmptySlot) continue;
+    b.extend(BBox({n.bounds[0][c], n.bounds[2][c], n.bounds[4][c]}, {n.bounds[1][c], n.bounds[3][c], n.bounds[5][c]}));
+  }
+  return b;
+}
+
+/// Rewrites every slot box from the leaves' pack bounds up (a reverse sweep
+/// visits children first) and sums the SAH cost; returns the root's box.
+template <class Node, int W>
+BBox sweep_slot_nodes(AlignedVector<Node>& nodes, const PackedTriangles<W>& tris, SahSum& sah) {
+  for (std::size_t k = nodes.size(); k-- > 0;) {
+    Node& q = nodes[k];
+    for (int c = 0; c < kSlots<Node>; ++c) {
+      const std::uint32_t ch = q.child[c];
+      if (ch == Node::kEmptySlot) continue;
+      if (ch & Node::kLeafBit) {
+        const BBox b = tris.leaf_bounds(ch & ~Node::kLeafBit, q.packs[c]);
+        set_slot_box(q, c, b);
+        sah.leaf(b, q.packs[c] * static_cast<std::uint32_t>(W));
+      } else {
+        set_slot_box(q, c, node_box(nodes[ch]));
+      }
+    }
+    sah.inner(node_box(q));
+  }
+  return nodes.empty() ? BBox{} : node_box(nodes[0]);
+}
+
+/// Checks a loaded node's slots: an empty slot has the empty box (traversal
+/// tells it by that box, which no ray enters), a leaf's packs lie within
+/// `pack_count`, and each inner child goes to `child` (check_tree's callback).
+template <class Node, class Child>
+void check_slots(const BlobReader& in, const Node& q, std::size_t pack_count, const char* what, Child&& child) {
+  for (int c = 0; c < kSlots<Node>; ++c) {
+    if (q.child[c] == Node::kEmptySlot) {
+      for (int a = 0; a < 3; ++a)
+        if (!(q.bounds[2 * a][c] == kInfinity && q.bounds[2 * a + 1][c] == -kInfinity))
+          throw in.corrupt(std::string("an empty ") + what + " slot has a box");
+    } else if (q.child[c] & Node::kLeafBit) {
+      check_pack_range(in, q.child[c] & ~Node::kLeafBit, q.packs[c], pack_count);
+    } else {
+      child(q.child[c]);
+    }
+  }
+}
+
+}  // namespace atracer
