@@ -112,8 +112,12 @@ bool Bvh8::traverse(Ray& ray, Hit* hit, TraversalStats* stats) const {
   const F org_near[3] = {F::broadcast(rp.org_near.x), F::broadcast(rp.org_near.y), F::broadcast(rp.org_near.z)};
   const F org_far[3] = {F::broadcast(rp.org_far.x), F::broadcast(rp.org_far.y), F::broadcast(rp.org_far.z)};
   const F inv[3] = {F::broadcast(rp.inv_dir.x), F::broadcast(rp.inv_dir.y), F::broadcast(rp.inv_dir.z)};
+  // The exit planes' factor with Ize's padding folded in: (hi - o) * (inv * pad)
+  // has the same four roundings as ((hi - o) * inv) * pad, one multiply fewer per node.
+  const F inv_far[3] = {F::broadcast(rp.inv_dir.x * kSlabPad), F::broadcast(rp.inv_dir.y * kSlabPad),
+                        F::broadcast(rp.inv_dir.z * kSlabPad)};
   const int near_row[3] = {rp.sign[0], 2 + rp.sign[1], 4 + rp.sign[2]};
-  const F tmin = F::broadcast(ray.tmin), pad = F::broadcast(kSlabPad);
+  const F tmin = F::broadcast(ray.tmin);
   float t_cull = ray.tmax * kCullPad;
 
   struct Entry { std::uint32_t ref; std::uint32_t packs; float t_near; };
@@ -133,7 +137,7 @@ bool Bvh8::traverse(Ray& ray, Hit* hit, TraversalStats* stats) const {
       F tn = tmin, tf = F::broadcast(t_cull);
       for (int a = 0; a < 3; ++a) {
         const F n = (F::load(q.bounds[near_row[a]]) - org_near[a]) * inv[a];
-        const F f = (F::load(q.bounds[near_row[a] ^ 1]) - org_far[a]) * inv[a] * pad;
+        const F f = (F::load(q.bounds[near_row[a] ^ 1]) - org_far[a]) * inv_far[a];
         tn = simd::max(n, tn);
         tf = simd::min(f, tf);
       }
