@@ -19,7 +19,7 @@ constexpr unsigned kStackSize = (kW - 1) * kBinaryStackSize + 1;
 
 void Bvh8::build(const SceneView& scene, const BuildConfig& config) {
   take_config(config);
-  make_prim_refs(scene, config.threads, scratch_.prims);
+  make_prim_refs(scene, config.threads, scratch_.prims, scratch_.copy_for(scene));
   BinaryTree& tree = tree_scratch_;
   BuildConfig c = config;
   c.bins = std::max(c.bins, kMinBins);
@@ -28,7 +28,7 @@ void Bvh8::build(const SceneView& scene, const BuildConfig& config) {
   collapse_wide(tree, wide_scratch_);
   encode(tree, wide_scratch_);
   if (nodes_.empty()) return;
-  tris_.fill_later(scene, threads_);
+  tris_.fill_later(scene, threads_, scratch_.copy());
   sweep();  // the SAH cost (the boxes it writes are those the encoding wrote)
 }
 

@@ -14,6 +14,7 @@
 #include <cstdint>
 #include <iterator>
 #include <limits>
+#include <span>
 #include <type_traits>
 #include <vector>
 
@@ -179,7 +180,7 @@ class PackedTriangles {
     const auto first = static_cast<std::uint32_t>(packs_.size());
     packs_.resize(packs_.size() + packs_for(count));
     pack_bounds_.resize(packs_.size());
-    bounds = fill_leaf(first, view, ids, count);
+    bounds = fill_leaf(first, view_source(view), ids, count);
     return first;
   }
 
@@ -193,15 +194,36 @@ class PackedTriangles {
   }
   /// Fills the packs of every add_leaf_later() leaf, in parallel chunks of
   /// leaves on `threads` threads, prefetching the triangles of leaves ahead,
-  /// and records their bounds as add_leaf() does.
-  void fill_later(const SceneView& view, unsigned threads) {
+  /// and records their bounds as add_leaf() does. `gathered` (optional): the
+  /// view's triangles in id order (make_prim_refs's copy), read instead of
+  /// the view: one access per triangle whose address is known at once,
+  /// instead of an index triple and then three vertices.
+  void fill_later(const SceneView& view, unsigned threads, std::span<const Triangle> gathered = {}) {
     pack_bounds_.resize(packs_.size());
+    if (!gathered.empty()) {
+      parallel_chunks(later_.size(), threads, [&](std::size_t begin, std::size_t end) {
+        constexpr std::size_t kAhead = 4;  // leaves
+        for (std::size_t j = begin; j < end; ++j) {
+          if (j + kAhead < end) {
+            const Later& a = later_[j + kAhead];
+            for (std::uint32_t i = 0; i < a.count; ++i) {
+              const char* t = reinterpret_cast<const char*>(&gathered[a.ids[i]]);
+              __builtin_prefetch(t);
+              __builtin_prefetch(t + sizeof(Triangle) - 1);
+            }
+          }
+          (void)fill_leaf(later_[j].first, [&](std::uint32_t id) { return gathered[id]; }, later_[j].ids, later_[j].count);
+        }
+      }, 512);
+      later_.clear();
+      return;
+    }
     parallel_chunks(later_.size(), threads, [&](std::size_t begin, std::size_t end) {
       constexpr std::size_t kIndexAhead = 4, kVertexAhead = 2;  // leaves
       for (std::size_t j = begin; j < end; ++j) {
         if (j + kIndexAhead < end) prefetch_triangles(view, later_[j + kIndexAhead].ids, later_[j + kIndexAhead].count, false);
         if (j + kVertexAhead < end) prefetch_triangles(view, later_[j + kVertexAhead].ids, later_[j + kVertexAhead].count, true);
-        (void)fill_leaf(later_[j].first, view, later_[j].ids, later_[j].count);
+        (void)fill_leaf(later_[j].first, view_source(view), later_[j].ids, later_[j].count);
       }
     }, 512);
     later_.clear();
@@ -221,7 +243,7 @@ class PackedTriangles {
         if (k + kVertexAhead < end) prefetch_triangles(view, packs_[k + kVertexAhead].id, W, true);
         std::uint32_t ids[W];
         std::copy(std::begin(packs_[k].id), std::end(packs_[k].id), ids);
-        pack_bounds_[k] = fill_pack(packs_[k], view, ids);
+        pack_bounds_[k] = fill_pack(packs_[k], view_source(view), ids);
       }
     }, 1024);
   }
@@ -304,26 +326,32 @@ class PackedTriangles {
  private:
   /// Fills the leaf's packs from `first` with triangles ids[0, count) (the
   /// last pack padded), records each pack's bounds and returns their union.
-  BBox fill_leaf(std::uint32_t first, const SceneView& view, const std::uint32_t* ids, std::uint32_t count) {
+  /// A triangle source for fill_leaf/fill_pack: the view itself.
+  static auto view_source(const SceneView& view) {
+    return [&view](std::uint32_t id) { return view.triangle(id); };
+  }
+  template <class Source>
+  BBox fill_leaf(std::uint32_t first, const Source& source, const std::uint32_t* ids, std::uint32_t count) {
     BBox bounds;
     for (std::uint32_t k = 0; k < packs_for(count); ++k) {
       std::uint32_t lane_ids[W];
       for (std::uint32_t l = 0; l < W; ++l) lane_ids[l] = k * W + l < count ? ids[k * W + l] : kInvalidId;
-      pack_bounds_[first + k] = fill_pack(packs_[first + k], view, lane_ids);
+      pack_bounds_[first + k] = fill_pack(packs_[first + k], source, lane_ids);
       bounds.extend(pack_bounds_[first + k]);
     }
     return bounds;
   }
   /// Writes pack p from triangles ids[0, W) (kInvalidId: a padding lane);
   /// returns the union of their conservative bounds. Gathers each triangle once.
-  BBox fill_pack(TriPack<W>& p, const SceneView& view, const std::uint32_t* ids) const {
+  template <class Source>
+  BBox fill_pack(TriPack<W>& p, const Source& source, const std::uint32_t* ids) const {
     BBox b;
     for (int l = 0; l < W; ++l) {
       if (ids[l] == kInvalidId) {
         pad_lane(p, l);
         continue;
       }
-      const Triangle t = view.triangle(ids[l]);
+      const Triangle t = source(ids[l]);
       b.extend(conservative_bounds(t));
       set_lane(p, l, t, ids[l]);
     }

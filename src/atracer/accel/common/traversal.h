@@ -2,6 +2,7 @@
 /// \file Pieces every structure's build and traversal share.
 #include <algorithm>
 #include <cstddef>
+#include <span>
 #include <type_traits>
 #include <vector>
 
@@ -14,13 +15,18 @@
 namespace atracer {
 
 /// Conservative bounds and centroid of every triangle (the builders' input),
-/// written into `refs` (resized; its memory is reused).
-inline void make_prim_refs(const SceneView& scene, unsigned threads, std::vector<PrimRef>& refs) {
+/// written into `refs` (resized; its memory is reused); and, when `triangles`
+/// is given, each triangle itself in id order (the gather a pack fill would
+/// otherwise repeat at random: PackedTriangles::fill_later).
+inline void make_prim_refs(const SceneView& scene, unsigned threads, std::vector<PrimRef>& refs,
+                           std::vector<Triangle>* triangles = nullptr) {
   refs.resize(scene.triangle_count());
+  if (triangles) triangles->resize(scene.triangle_count());
   parallel_chunks(refs.size(), threads, [&](std::size_t begin, std::size_t end) {
     for (std::size_t i = begin; i < end; ++i) {
       const Triangle t = scene.triangle(i);
       refs[i] = {conservative_bounds(t), t.centroid()};
+      if (triangles) (*triangles)[i] = t;
     }
   });
 }
@@ -37,6 +43,19 @@ inline std::vector<PrimRef> make_prim_refs(const SceneView& scene, unsigned thre
 /// It is working memory only: Accel::memory() does not count it.
 struct BuildScratch {
   std::vector<PrimRef> prims;              ///< make_prim_refs's output.
+  std::vector<Triangle> triangles;         ///< Its triangles in id order, for fill_later (see copy_for).
+  bool copied = false;                     ///< Whether the last build filled `triangles`.
+  /// Where make_prim_refs should copy the triangles, or null where the copy
+  /// does not pay. It pays for a triangle soup (more vertices than triangles:
+  /// the exploding dragon's 300,000 for 100,000): there a pack fill gathers
+  /// scattered corners, 5.7 ms of its 27.8 ms sbvh build. With shared
+  /// vertices (kitchen: 63,706 for 110,561) the vertex array stays in cache
+  /// and the copy only costs.
+  std::vector<Triangle>* copy_for(const SceneView& view) {
+    copied = view.positions.size() > view.triangle_count();
+    return copied ? &triangles : nullptr;
+  }
+  std::span<const Triangle> copy() const { return copied ? std::span<const Triangle>(triangles) : std::span<const Triangle>(); }
   AlignedVector<std::byte> refs, tmp;      ///< The builders' own reference arrays.
   /// `buf` as room for n objects of trivial type T (grown, never shrunk).
   template <class T>

@@ -21,7 +21,7 @@ std::uint8_t split_axis(const BBox& a, const BBox& b) {
 void Sbvh::build(const SceneView& scene, const BuildConfig& config) {
   take_config(config);
   const std::size_t n = scene.triangle_count();
-  make_prim_refs(scene, config.threads, scratch_.prims);
+  make_prim_refs(scene, config.threads, scratch_.prims, scratch_.copy_for(scene));
   BinaryTree& tree = tree_scratch_;
   build_binned_sah(scratch_.prims, config, tree, &scratch_);
   nodes_.clear();
@@ -92,7 +92,7 @@ void Sbvh::build(const SceneView& scene, const BuildConfig& config) {
     }
     nodes_[task.qnode] = q;
   }
-  tris_.fill_later(scene, threads_);
+  tris_.fill_later(scene, threads_, scratch_.copy());
   sweep();  // the SAH cost (the boxes it writes are those the build wrote)
 }
 
