@@ -150,15 +150,21 @@ bool Bvh8::traverse(Ray& ray, Hit* hit, TraversalStats* stats) const {
           continue;
         }
         if constexpr (AnyHit) {
-          // Any hit needs no order: go on with the first, push the others.
-          // (Testing the hit leaves first measured slower: 8.79 against
-          // 8.58 triangles per AO ray on kitchen, 0.75x against 0.82x Embree.)
-          cur = {q.child[c], q.packs[c], tn[c]};
-          do {
+          // Any hit needs no distance order: push the hit children but the
+          // last and go on with the last (Embree's order). Measured on AO
+          // rays against going on with the first: 0.80x -> 0.96x Embree on
+          // kitchen (5.92 against 6.84 nodes per ray), 0.80x -> 0.87x on
+          // sponza. Slots sorted by area either way, testing the hit leaves
+          // first, or sorting by distance as closest hit does all measured
+          // no better or worse.
+          stack[sp++] = {q.child[c], q.packs[c], tn[c]};
+          for (;;) {
             c = simd::first_bit(hits);
             hits &= hits - 1;
+            if (!hits) break;
             stack[sp++] = {q.child[c], q.packs[c], tn[c]};
-          } while (hits);
+          }
+          cur = {q.child[c], q.packs[c], tn[c]};
         } else {
           // Closest hit: the hit children sorted farthest first onto the
           // stack (insertion sort of at most eight); the nearest is taken.
