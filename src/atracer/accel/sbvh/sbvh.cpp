@@ -176,6 +176,17 @@ bool Sbvh::traverse(Ray& ray, Hit* hit, TraversalStats* stats) const {
     }
     const unsigned hits = (tn <= tf).bits();
     if (!hits) continue;
+    if constexpr (AnyHit) {
+      // Any hit: no DHK08 order, the hit children pushed in slot order (the
+      // last popped first). AO rays against the ordered loop: 0.55x -> 0.72x
+      // Embree on exploding-dragon, 0.41x -> 0.47x on kitchen, 0.36x ->
+      // 0.46x on sponza; shadow rays 0.68x -> 0.81x on exploding-dragon.
+      for (unsigned h = hits; h; h &= h - 1) {
+        const int c = simd::first_bit(h);
+        stack[sp++] = {q.child[c], q.packs[c], tn[c]};
+      }
+      continue;
+    }
     // DHK08 order: the pair the ray meets first on axis[0], then each pair by its own axis.
     const int first_pair = rp.sign[q.axis[0]] ? 2 : 0;
     const int order[4] = {first_pair + rp.sign[q.axis[1 + first_pair / 2]],
