@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include "atracer/accel/bvh/bvh.h"
+#include "atracer/accel/common/traversal.h"
 #include "atracer/scene/procedural.h"
 #include "atracer/util/error.h"
 #include "test_util.h"
@@ -115,6 +116,70 @@ TEST(Bvh, IdenticalTrianglesBuildInBoundedDepth) {
   bvh.build(FrameData(s, 0).view(), BuildConfig{});
   EXPECT_LE(bvh.tree().depth, 20u) << "coincident centroids split at the median";
   check_invariants(bvh, FrameData(s, 0).view(), BuildConfig{});
+}
+
+/// References below each node of a binary tree (leaves' counts summed up).
+std::vector<std::uint32_t> subtree_counts(const BinaryTree& t) {
+  std::vector<std::uint32_t> n(t.nodes.size(), 0);
+  for (std::size_t k = t.nodes.size(); k-- > 0;)
+    n[k] = t.nodes[k].is_leaf() ? t.nodes[k].count : n[t.nodes[k].first] + n[t.nodes[k].first + 1];
+  return n;
+}
+
+/// SAH cost with counts in packs of w (the quantity LeafRule{w} minimises).
+double packed_sah(const BinaryTree& t, unsigned w) {
+  const double root = static_cast<double>(t.nodes[0].bounds.half_area());
+  double c = 0;
+  for (const BvhNode& n : t.nodes)
+    c += static_cast<double>(n.bounds.half_area()) / root * (n.is_leaf() ? static_cast<double>((n.count + w - 1) / w) : 1.0);
+  return c;
+}
+
+TEST(BinnedSah, ThesisLeafRuleSplitsEveryNodeAboveMltAndNoOther) {
+  const Scene s = make_random_triangles(5000, 11);
+  BuildConfig c;
+  c.max_leaf = 8;
+  BinaryTree t;
+  build_binned_sah(make_prim_refs(FrameData(s, 0).view()), c, t);
+  const auto n = subtree_counts(t);
+  for (std::size_t k = 0; k < t.nodes.size(); ++k) {
+    EXPECT_EQ(t.nodes[k].is_leaf(), n[k] <= c.max_leaf) << "node " << k;
+  }
+}
+
+/// SAH termination (LeafRule{8}) on groups of 6 coincident triangles (one
+/// pack each) 10 units apart: a node of two groups (12 <= mlt) costs two
+/// packs as a leaf and about 1.2 split, so it is split and every leaf is one
+/// group, which no split can divide; the thesis rule keeps such pairs as
+/// leaves. Leaves stay within mlt, and the SAH cost in packs is the lower.
+TEST(BinnedSah, SahLeafTerminationSplitsOnlyWhereItPays) {
+  std::vector<Triangle> tris;
+  for (int g = 0; g < 200; ++g) {
+    const float x = 10.0f * static_cast<float>(g % 20), y = 10.0f * static_cast<float>(g / 20);
+    for (int i = 0; i < 6; ++i) tris.push_back({{x, y, 0}, {x + 1, y, 0}, {x, y + 1, 0}});
+  }
+  const Scene s = test::scene_from_triangles(tris);
+  const std::vector<PrimRef> refs = make_prim_refs(FrameData(s, 0).view());
+  BuildConfig c;
+  c.max_leaf = 16;
+  BinaryTree sah, thesis;
+  build_binned_sah(refs, c, sah, nullptr, LeafRule{8});
+  build_binned_sah(refs, c, thesis);
+  const auto n = subtree_counts(sah);
+  std::size_t split_small = 0;
+  for (std::size_t k = 0; k < sah.nodes.size(); ++k) {
+    if (sah.nodes[k].is_leaf()) {
+      EXPECT_LE(sah.nodes[k].count, c.max_leaf);
+      const BBox& b = sah.nodes[k].bounds;
+      EXPECT_EQ(sah.nodes[k].count, 6u) << "leaf " << k << ": one group";
+      EXPECT_LT(b.hi.x - b.lo.x, 5.0f) << "leaf " << k;
+      EXPECT_LT(b.hi.y - b.lo.y, 5.0f) << "leaf " << k;
+    } else if (n[k] <= c.max_leaf) {
+      ++split_small;
+    }
+  }
+  EXPECT_GT(split_small, 0u) << "some nodes within mlt are split";
+  EXPECT_LT(packed_sah(sah, 8), packed_sah(thesis, 8));
 }
 
 TEST(Bvh, RejectsBadBuildConfig) {
