@@ -130,8 +130,10 @@ std::vector<std::uint32_t> subtree_counts(const BinaryTree& t) {
 double packed_sah(const BinaryTree& t, unsigned w) {
   const double root = static_cast<double>(t.nodes[0].bounds.half_area());
   double c = 0;
-  for (const BvhNode& n : t.nodes)
-    c += static_cast<double>(n.bounds.half_area()) / root * (n.is_leaf() ? static_cast<double>((n.count + w - 1) / w) : 1.0);
+  for (const BvhNode& n : t.nodes) {
+    const std::uint32_t packs = (n.count + w - 1) / w;  // whole packs
+    c += static_cast<double>(n.bounds.half_area()) / root * (n.is_leaf() ? static_cast<double>(packs) : 1.0);
+  }
   return c;
 }
 
@@ -154,10 +156,11 @@ TEST(BinnedSah, ThesisLeafRuleSplitsEveryNodeAboveMltAndNoOther) {
 /// leaves. Leaves stay within mlt, and the SAH cost in packs is the lower.
 TEST(BinnedSah, SahLeafTerminationSplitsOnlyWhereItPays) {
   std::vector<Triangle> tris;
-  for (int g = 0; g < 200; ++g) {
-    const float x = 10.0f * static_cast<float>(g % 20), y = 10.0f * static_cast<float>(g / 20);
-    for (int i = 0; i < 6; ++i) tris.push_back({{x, y, 0}, {x + 1, y, 0}, {x, y + 1, 0}});
-  }
+  for (int row = 0; row < 10; ++row)
+    for (int col = 0; col < 20; ++col) {
+      const float x = 10.0f * static_cast<float>(col), y = 10.0f * static_cast<float>(row);
+      for (int i = 0; i < 6; ++i) tris.push_back({{x, y, 0}, {x + 1, y, 0}, {x, y + 1, 0}});
+    }
   const Scene s = test::scene_from_triangles(tris);
   const std::vector<PrimRef> refs = make_prim_refs(FrameData(s, 0).view());
   BuildConfig c;
