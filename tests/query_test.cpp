@@ -144,7 +144,7 @@ TEST(Query, SavedStructureFilesAnswerLikeAFreshBuild) {
   const std::string dir = temp_dir("query_saved");
   const Scene s = Catalog::builtin().load("random", "");
   write_rays(dir + "/r.bin", RayFormat::Binary, random_rays(FrameData(s, 0).view(), 3000, 5));
-  for (const std::string structure : {"brute", "bvh", "sbvh", "bih", "sbih", "sbih2", "kdtree"}) {
+  for (const std::string structure : {"brute", "bvh", "sbvh", "bvh8", "bih", "sbih", "sbih2", "kdtree"}) {
     for (const std::string mode : {"", " --watertight"}) {
       SCOPED_TRACE(structure + mode);
       const std::string common = "-scn marbles --animate explode:3 --frame 2";

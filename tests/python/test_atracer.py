@@ -80,7 +80,7 @@ def brute(scene):
 
 def test_structures_lists_every_structure():
     names = atracer.structures()
-    for s in ["brute", "bvh", "sbvh", "bih", "sbih", "sbih2", "kdtree"]:
+    for s in ["brute", "bvh", "sbvh", "bvh8", "bih", "sbih", "sbih2", "kdtree"]:
         assert s in names
     assert atracer.__version__.count(".") == 2
 
