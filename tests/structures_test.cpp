@@ -9,7 +9,10 @@
 #include "atracer/accel/bih/bih.h"
 #include "atracer/accel/bvh8/bvh8.h"
 #include "atracer/accel/common/traversal.h"
+#include "atracer/accel/common/slot_nodes.h"
 #include "atracer/accel/common/wide_collapse.h"
+#include "atracer/util/blob.h"
+#include "atracer/util/error.h"
 #include "atracer/accel/kdtree/kdtree.h"
 #include "atracer/accel/sbih/sbih.h"
 #include "atracer/accel/sbih2/sbih2.h"
@@ -319,6 +322,43 @@ TEST(WideCollapse, AdoptsTheLargestChildFirstAndCoversTheBinaryTree) {
   EXPECT_GE(static_cast<double>(wide.nodes.size()), static_cast<double>(inner_binary) / 7);
   EXPECT_LE(wide.nodes.size(), inner_binary);
 }
+
+/// A saved wide BVH whose empty slot claims packs is refused: kEmptySlot has
+/// the leaf bit, so a ray with NaN slab distances would test those packs.
+template <class S>
+void empty_slot_with_packs_is_refused() {
+  const Scene scene = make_random_triangles(300, 5);
+  const FrameData f(scene, 0);
+  S s;
+  s.build(f.view(), BuildConfig{});
+  BlobWriter w;
+  s.save(w);
+  std::string bytes = w.data();
+  using Node = typename std::decay_t<decltype(s.nodes())>::value_type;
+  std::size_t at = 0;
+  for (std::size_t k = 0; k < s.nodes().size() && !at; ++k)
+    for (int c = 0; c < kSlots<Node> && !at; ++c)
+      if (s.nodes()[k].child[c] == Node::kEmptySlot)
+        at = sizeof(std::uint64_t) + k * sizeof(Node) + offsetof(Node, packs) + static_cast<std::size_t>(c) * sizeof(std::uint16_t);
+  ASSERT_NE(at, 0u) << "the tree has an empty slot";
+  {
+    BlobReader in(bytes, "good.ats");
+    S t;
+    EXPECT_NO_THROW(t.load(in, BuildConfig{}, f.view()));
+  }
+  bytes[at] = 1;
+  BlobReader in(bytes, "slot.ats");
+  S t;
+  try {
+    t.load(in, BuildConfig{}, f.view());
+    ADD_FAILURE() << "an empty slot with packs was accepted";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("slot has packs"), std::string::npos) << e.what();
+  }
+}
+
+TEST(Sbvh, AnEmptySlotWithPacksIsRefused) { empty_slot_with_packs_is_refused<Sbvh>(); }
+TEST(Bvh8, AnEmptySlotWithPacksIsRefused) { empty_slot_with_packs_is_refused<Bvh8>(); }
 
 TEST(KdTree, RefitRebuildsAndReportsNoRefit) {
   MarblesParams p;

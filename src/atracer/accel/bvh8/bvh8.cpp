@@ -27,6 +27,7 @@ void Bvh8::build(const SceneView& scene, const BuildConfig& config) {
   tris_.clear(config.watertight);
   collapse_wide(tree, wide_scratch_);
   encode(tree, wide_scratch_);
+  sah_cost_ = 0;  // an empty scene's (sweep() sets it otherwise)
   if (nodes_.empty()) return;
   tris_.fill_later(scene, threads_, scratch_.copy());
   sweep();  // the SAH cost (the boxes it writes are those the encoding wrote)

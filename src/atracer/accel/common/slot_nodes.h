@@ -64,7 +64,7 @@ BBox sweep_slot_nodes(AlignedVector<Node>& nodes, const PackedTriangles<W>& tris
 }
 
 /// Checks a loaded node's slots: an empty slot has the empty box (traversal
-/// tells it by that box, which no ray enters), a leaf's packs lie within
+/// tells it by that box, which no ray enters) and no packs, a leaf's packs lie within
 /// `pack_count`, and each inner child goes to `child` (check_tree's callback).
 template <class Node, class Child>
 void check_slots(const BlobReader& in, const Node& q, std::size_t pack_count, const char* what, Child&& child) {
@@ -73,6 +73,9 @@ void check_slots(const BlobReader& in, const Node& q, std::size_t pack_count, co
       for (int a = 0; a < 3; ++a)
         if (!(q.bounds[2 * a][c] == kInfinity && q.bounds[2 * a + 1][c] == -kInfinity))
           throw in.corrupt(std::string("an empty ") + what + " slot has a box");
+      // kEmptySlot has the leaf bit: a ray with NaN slab distances enters the
+      // slot and tests its packs, so there must be none.
+      if (q.packs[c] != 0) throw in.corrupt(std::string("an empty ") + what + " slot has packs");
     } else if (q.child[c] & Node::kLeafBit) {
       check_pack_range(in, q.child[c] & ~Node::kLeafBit, q.packs[c], pack_count);
     } else {

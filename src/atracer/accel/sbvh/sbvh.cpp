@@ -29,6 +29,7 @@ void Sbvh::build(const SceneView& scene, const BuildConfig& config) {
   tris_.clear(config.watertight);
   leaves_ = 0;
   depth_ = 0;
+  sah_cost_ = 0;  // an empty scene's (sweep() sets it otherwise)
   if (tree.nodes.empty()) return;
   nodes_.reserve(tree.nodes.size() / 2 + 1);
   tris_.reserve(n, tree.leaves);
@@ -153,7 +154,9 @@ bool Sbvh::traverse(Ray& ray, Hit* hit, TraversalStats* stats) const {
   float t_cull = ray.tmax * kCullPad;
 
   struct Entry { std::uint32_t ref; std::uint32_t packs; float t_near; };
-  Entry stack[3 * kBinaryStackSize];
+  // Each level pops one entry and pushes up to four: 3d + 1 entries at depth d,
+  // and a loaded tree may be kBinaryStackSize deep (check_tree).
+  Entry stack[3 * kBinaryStackSize + 1];
   unsigned sp = 0;
   stack[sp++] = {0, 0, ray.tmin};
   bool found = false;
