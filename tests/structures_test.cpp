@@ -29,41 +29,39 @@ struct LeafVisit {
   BBox region;
 };
 
-std::vector<LeafVisit> leaves_of(const Sbvh& s) {
+/// The leaves of a slot-node BVH (sbvh, bvh8), checking that each child box
+/// lies in its parent's; `per_node(k, used)` gets each node and its slots in use.
+template <class Node, class PerNode>
+std::vector<LeafVisit> slot_leaves(const AlignedVector<Node>& nodes, PerNode&& per_node) {
   std::vector<LeafVisit> out;
-  const auto& nodes = s.nodes();
   std::vector<std::pair<std::uint32_t, BBox>> stack = {{0, BBox(Vec3{-kInfinity, -kInfinity, -kInfinity}, Vec3{kInfinity, kInfinity, kInfinity})}};
   while (!stack.empty()) {
     const auto [k, region] = stack.back();
     stack.pop_back();
-    const QbvhNode& q = nodes[k];
-    for (int c = 0; c < 4; ++c) {
-      if (q.child[c] == QbvhNode::kEmptySlot) continue;
+    const Node& q = nodes[k];
+    int used = 0;
+    for (int c = 0; c < kSlots<Node>; ++c) {
+      if (q.child[c] == Node::kEmptySlot) continue;
+      ++used;
       const BBox box({q.bounds[0][c], q.bounds[2][c], q.bounds[4][c]}, {q.bounds[1][c], q.bounds[3][c], q.bounds[5][c]});
       EXPECT_TRUE(region.contains(box)) << "child box inside its parent's";
-      if (q.child[c] & QbvhNode::kLeafBit) out.push_back({q.child[c] & ~QbvhNode::kLeafBit, q.packs[c], box});
+      if (q.child[c] & Node::kLeafBit) out.push_back({q.child[c] & ~Node::kLeafBit, q.packs[c], box});
       else stack.push_back({q.child[c], box});
     }
+    per_node(k, used);
   }
   return out;
 }
 
+std::vector<LeafVisit> leaves_of(const Sbvh& s) {
+  return slot_leaves(s.nodes(), [](std::uint32_t, int) {});
+}
+
 std::vector<LeafVisit> leaves_of(const Bvh8& s) {
-  std::vector<LeafVisit> out;
-  const auto& nodes = s.nodes();
-  std::vector<std::pair<std::uint32_t, BBox>> stack = {{0, BBox(Vec3{-kInfinity, -kInfinity, -kInfinity}, Vec3{kInfinity, kInfinity, kInfinity})}};
-  while (!stack.empty()) {
-    const auto [k, region] = stack.back();
-    stack.pop_back();
-    const Bvh8Node& q = nodes[k];
-    int used = 0;
+  return slot_leaves(s.nodes(), [&](std::uint32_t k, int used) {
+    const Bvh8Node& q = s.nodes()[k];
     for (int c = 0; c < Bvh8Node::kWidth; ++c) {
-      if (q.child[c] == Bvh8Node::kEmptySlot) continue;
-      EXPECT_EQ(c, used++) << "slots in use come first";
-      const BBox box({q.bounds[0][c], q.bounds[2][c], q.bounds[4][c]}, {q.bounds[1][c], q.bounds[3][c], q.bounds[5][c]});
-      EXPECT_TRUE(region.contains(box)) << "child box inside its parent's";
-      if (q.child[c] & Bvh8Node::kLeafBit) out.push_back({q.child[c] & ~Bvh8Node::kLeafBit, q.packs[c], box});
-      else stack.push_back({q.child[c], box});
+      EXPECT_EQ(q.child[c] == Bvh8Node::kEmptySlot, c >= used) << "slots in use come first";
     }
     // Every node but a lone root leaf's has at least two children, and the
     // collapse stops short of eight only when no inner child is left to adopt.
@@ -75,8 +73,7 @@ std::vector<LeafVisit> leaves_of(const Bvh8& s) {
         EXPECT_TRUE(q.child[c] & Bvh8Node::kLeafBit) << "node " << k << " stopped early";
       }
     }
-  }
-  return out;
+  });
 }
 
 std::vector<LeafVisit> leaves_of(const Bih& b) {
