@@ -3,6 +3,7 @@
 // against brute force on the same rays.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <sstream>
 
@@ -106,14 +107,17 @@ inline Reference brute_reference(const SceneView& view, const std::vector<Ray>& 
 /// bit-identical: one triangle test for all); another triangle id only for a
 /// tie, i.e. when the structure's triangle is itself hit at that t by the test
 /// of the structure's mode (a ray through a shared edge hits both).
+///
+/// The batch calls answer the same rays, each checked by the same rule: once
+/// in the rays' own order (the camera rays come first, in rows: coherent
+/// packets) and once grouped by direction octant, so that a packet kernel,
+/// which takes only rays of one octant, traces every ray in wide, incoherent
+/// packets too.
 inline std::string compare_with_reference(const Accel& accel, const SceneView& view, const std::vector<Ray>& rays,
                                           const Reference& ref) {
   std::size_t closest_bad = 0, any_bad = 0, ties = 0;
   std::ostringstream first;
-  for (std::size_t i = 0; i < rays.size(); ++i) {
-    Ray r = rays[i];
-    Hit h;
-    const bool hit = accel.intersect(r, h);
+  auto check_closest = [&](const char* path, std::size_t i, bool hit, const Hit& h, const Ray& r) {
     const Hit& b = ref.hits[i];
     bool ok = hit == b.valid();
     if (ok && hit) {
@@ -121,10 +125,11 @@ inline std::string compare_with_reference(const Accel& accel, const SceneView& v
       ok = std::fabs(h.t - b.t) <= tol && h.t == r.tmax;
       if (ok && h.prim != b.prim) {
         // Accept a tie only when the reported triangle really is hit at that t.
-        const Triangle t = view.triangle(h.prim);
         float tt, u, v;
+        const bool in_range = h.prim < view.triangle_count();
+        const Triangle t = in_range ? view.triangle(h.prim) : Triangle{};
         const bool hit_there =
-            h.prim < view.triangle_count() &&
+            in_range &&
             (accel.watertight() ? intersect_triangle_watertight(ShearedRay(rays[i]), rays[i].tmin, kInfinity, t.p0, t.p1, t.p2, tt, u, v)
                                 : intersect_triangle(rays[i].org, rays[i].dir, rays[i].tmin, kInfinity, t.p0, t.p1, t.p2, tt, u, v));
         ok = hit_there && std::fabs(tt - b.t) <= tol;
@@ -133,17 +138,54 @@ inline std::string compare_with_reference(const Accel& accel, const SceneView& v
     }
     if (!ok) {
       if (closest_bad++ == 0)
-        first << " first closest-hit mismatch: ray " << i << " org (" << rays[i].org.x << "," << rays[i].org.y << ","
+        first << " first closest-hit mismatch (" << path << "): ray " << i << " org (" << rays[i].org.x << "," << rays[i].org.y << ","
               << rays[i].org.z << ") dir (" << rays[i].dir.x << "," << rays[i].dir.y << "," << rays[i].dir.z
               << "): brute " << (b.valid() ? std::to_string(b.prim) + " t=" + std::to_string(b.t) : "miss") << ", "
               << accel.name() << " " << (hit ? std::to_string(h.prim) + " t=" + std::to_string(h.t) : "miss") << ";";
     }
-    const bool occ_full = accel.occluded(rays[i]);
+  };
+  auto check_any = [&](const char* path, std::size_t i, bool occ_full, bool occ_half) {
+    if (occ_full != ref.hits[i].valid() || occ_half != (ref.occluded_half[i] != 0)) {
+      if (any_bad++ == 0) first << " first any-hit mismatch (" << path << "): ray " << i << ";";
+    }
+  };
+  for (std::size_t i = 0; i < rays.size(); ++i) {
+    Ray r = rays[i];
+    Hit h;
+    const bool hit = accel.intersect(r, h);
+    check_closest("single ray", i, hit, h, r);
     Ray half = rays[i];
-    half.tmax = half_tmax(b);
-    const bool occ_half = accel.occluded(half);
-    if (occ_full != b.valid() || occ_half != (ref.occluded_half[i] != 0)) {
-      if (any_bad++ == 0) first << " first any-hit mismatch: ray " << i << ";";
+    half.tmax = half_tmax(ref.hits[i]);
+    check_any("single ray", i, accel.occluded(rays[i]), accel.occluded(half));
+  }
+  std::vector<std::size_t> by_octant(rays.size());
+  for (std::size_t i = 0; i < rays.size(); ++i) by_octant[i] = i;
+  auto octant = [&](std::size_t i) {
+    return (std::signbit(rays[i].dir.x) ? 1 : 0) | (std::signbit(rays[i].dir.y) ? 2 : 0) | (std::signbit(rays[i].dir.z) ? 4 : 0);
+  };
+  std::stable_sort(by_octant.begin(), by_octant.end(), [&](std::size_t a, std::size_t b) { return octant(a) < octant(b); });
+  for (int pass = 0; pass < 2; ++pass) {
+    const char* path = pass == 0 ? "batch" : "batch by octant";
+    std::vector<Ray> batch(rays.size()), half(rays.size());
+    for (std::size_t k = 0; k < rays.size(); ++k) {
+      const std::size_t i = pass == 0 ? k : by_octant[k];
+      batch[k] = half[k] = rays[i];
+      half[k].tmax = half_tmax(ref.hits[i]);
+    }
+    std::vector<Hit> hits(rays.size());
+    std::vector<std::uint8_t> occ_full(rays.size(), 2), occ_half(rays.size(), 2);
+    accel.occluded_batch(batch, occ_full);
+    accel.occluded_batch(half, occ_half);
+    accel.intersect_batch(batch, hits);
+    for (std::size_t k = 0; k < rays.size(); ++k) {
+      const std::size_t i = pass == 0 ? k : by_octant[k];
+      // A batch reports a hit by writing it and shortening the ray.
+      const bool hit = batch[k].tmax < rays[i].tmax;
+      check_closest(path, i, hit, hits[k], batch[k]);
+      check_any(path, i, occ_full[k] == 1, occ_half[k] == 1);
+      if (occ_full[k] > 1 || occ_half[k] > 1) {
+        if (any_bad++ == 0) first << " " << path << " left ray " << i << "'s result unwritten;";
+      }
     }
   }
   if (closest_bad == 0 && any_bad == 0) return "";

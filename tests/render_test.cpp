@@ -5,8 +5,12 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <memory>
+#include <utility>
+#include <vector>
 
 #include "atracer/accel/accel.h"
+#include "atracer/render/integrators.h"
 #include "atracer/render/renderer.h"
 #include "atracer/scene/aff_loader.h"
 #include "atracer/scene/catalog.h"
@@ -41,6 +45,76 @@ TEST(Render, ImagesAreBitIdenticalForOneTwoAndThreeThreads) {
   EXPECT_EQ(one.image.rgb, three.image.rgb);
   EXPECT_EQ(one.stats.rays, two.stats.rays);
   EXPECT_EQ(one.stats.nodes_visited, three.stats.nodes_visited);
+}
+
+/// bvh8 traces the tile's 4x4 blocks as ray packets: still bit-identical.
+TEST(Render, PacketImagesAreBitIdenticalForOneTwoAndThreeThreads) {
+  MarblesParams p;
+  p.frames = 20;
+  const Scene s = make_marbles(p);
+  const RenderResult one = render_scene(s, 15, "bvh8", 1);
+  EXPECT_EQ(one.image.rgb, render_scene(s, 15, "bvh8", 2).image.rgb);
+  EXPECT_EQ(one.image.rgb, render_scene(s, 15, "bvh8", 3).image.rgb);
+}
+
+/// An integrator's single-ray form, for comparison with its batch form.
+class OneRayAtATime final : public Integrator {
+ public:
+  explicit OneRayAtATime(const Integrator& inner) : inner_(inner) {}
+  std::string name() const override { return inner_.name(); }
+  Vec3 radiance(const RenderContext& ctx, Ray ray, Rng& rng, TraversalStats* stats) const override {
+    return inner_.radiance(ctx, ray, rng, stats);
+  }
+
+ private:
+  const Integrator& inner_;
+};
+
+/// The raycast and AO integrators trace camera rays (and raycast its shadow
+/// rays) as packets through the batch calls: the image is the one their
+/// single-ray forms give, pixel for pixel, but where two triangles are hit at
+/// exactly the same distance (a packet may meet them in another order), on a
+/// real interior, an exploding mesh and generated scenes, with the packet
+/// structure (bvh8), Embree's packets and the default loop (sbvh).
+TEST(Render, PacketsRenderTheImageSingleRaysRender) {
+  std::vector<std::pair<Scene, std::size_t>> scenes;
+  MarblesParams p;
+  p.frames = 5;
+  scenes.emplace_back(make_marbles(p), 4);
+  if (have_shared_scenes()) {
+    scenes.emplace_back(Catalog::builtin().load("kitchen", shared_scenes()), 400);
+    scenes.emplace_back(Catalog::builtin().load("exploding-dragon", shared_scenes()), 8);
+  } else {
+    std::printf("PacketsRenderTheImageSingleRaysRender: no shared scenes, generated ones only\n");
+  }
+  IntegratorSettings ao;
+  ao.ao_samples = 2;
+  const std::unique_ptr<Integrator> integrators[] = {make_integrator("raycast"), make_integrator("ao", ao)};
+  for (const auto& [scene, frame] : scenes) {
+    const FrameData f(scene, frame);
+    for (const char* name : {"bvh8", "sbvh", "embree"}) {
+      std::unique_ptr<Accel> accel;
+      try { accel = make_accel(name); } catch (const Error&) { continue; }  // a build without Embree
+      accel->build(f.view(), BuildConfig{});
+      const RenderContext ctx(*accel, scene, f.view(), scene.camera_at(frame));
+      RenderSettings rs;
+      rs.width = 160;
+      rs.height = 120;
+      rs.threads = 2;
+      for (const auto& integrator : integrators) {
+        const RenderResult packets = render(ctx, *integrator, rs);
+        const RenderResult single = render(ctx, OneRayAtATime(*integrator), rs);
+        std::size_t differ = 0;
+        for (std::size_t i = 0; i < packets.linear.size(); ++i)
+          differ += !(packets.linear[i].x == single.linear[i].x && packets.linear[i].y == single.linear[i].y &&
+                      packets.linear[i].z == single.linear[i].z);
+        std::printf("%s, %s, %s: %zu of %zu pixels differ between packets and single rays\n", scene.name.c_str(), name,
+                    integrator->name().c_str(), differ, packets.linear.size());
+        EXPECT_LE(differ, packets.linear.size() / 1000) << scene.name << " " << name << " " << integrator->name();
+        EXPECT_EQ(packets.stats.rays, single.stats.rays) << scene.name << " " << name << " " << integrator->name();
+      }
+    }
+  }
 }
 
 TEST(Render, WooddollIsBitIdenticalForOneAndTwoThreads) {

@@ -225,7 +225,9 @@ class Bench {
     for (unsigned th : o_.threads)
       table(md, "build_threads_ms", "Beyond the thesis: build ms on " + std::to_string(th) + " build thread(s)", th);
     const char* const rays[][2] = {{"primary_mrays", "primary"}, {"shadow_mrays", "shadow"}, {"ao_mrays", "ambient-occlusion (4 per hit)"},
-                                   {"diffuse_mrays", "diffuse-bounce (1 per hit, closest hit)"}};
+                                   {"diffuse_mrays", "diffuse-bounce (1 per hit, closest hit)"},
+                                   {"packet_mrays", "packet (camera rays in 4x4 pixel blocks, intersect_batch)"},
+                                   {"packet_shadow_mrays", "packet shadow (their shadow rays, occluded_batch)"}};
     for (const auto& r : rays)
       for (unsigned th : o_.threads)
         table(md, r[0], std::string("Beyond the thesis: ") + r[1] + " rays, Mrays/s, " + std::to_string(th) + " thread(s)", th);
@@ -427,25 +429,61 @@ class Bench {
       for (int k = 0; k < 4; ++k) ao.push_back({p, 0.0f, sample_cosine_hemisphere(n, rng), ao_len});
       diffuse.push_back({p, 0.0f, sample_cosine_hemisphere(n, rng), kInfinity});
     }
-    auto rate = [&](const std::vector<Ray>& rs, bool closest) {
-      const std::size_t chunk = 2048;
+    // The packet columns: the same camera rays in 4x4 pixel blocks (the
+    // order the renderer's packets take), and the shadow rays of those that
+    // hit, in that order, each set traced through the batch calls.
+    std::vector<Ray> blocked, blocked_shadow;
+    blocked.reserve(primary.size());
+    for (unsigned by = 0; by < o_.resolution; by += 4)
+      for (unsigned bx = 0; bx < o_.resolution; bx += 4)
+        for (unsigned y = by; y < std::min(by + 4, o_.resolution); ++y)
+          for (unsigned x = bx; x < std::min(bx + 4, o_.resolution); ++x) blocked.push_back(primary[static_cast<std::size_t>(y) * o_.resolution + x]);
+    {
+      std::vector<Ray> traced = blocked;
+      std::vector<Hit> hits(traced.size());
+      ctx.accel.intersect_batch(traced, hits);
+      for (std::size_t i = 0; i < traced.size(); ++i) {
+        if (!(traced[i].tmax < blocked[i].tmax)) continue;
+        Vec3 n = geometric_normal(ctx.view, hits[i].prim);
+        if (dot(n, traced[i].dir) > 0) n = -n;
+        const Vec3 p = traced[i].org + traced[i].dir * hits[i].t + n * ctx.epsilon;
+        blocked_shadow.push_back({p, 0.0f, ctx.scene.light.position - p, 1.0f});
+      }
+    }
+    enum class Mode { Closest, Any, ClosestBatch, AnyBatch };
+    auto rate = [&](const std::vector<Ray>& rs, Mode mode) {
+      const std::size_t chunk = 2048;  // a multiple of 16: batches break only at chunk ends
       const Timer t;
       parallel_for((rs.size() + chunk - 1) / chunk, th, [&](std::size_t c, unsigned) {
-        for (std::size_t i = c * chunk; i < std::min(rs.size(), (c + 1) * chunk); ++i) {
-          if (closest) { Ray r = rs[i]; Hit h; ctx.accel.intersect(r, h); }
-          else ctx.accel.occluded(rs[i]);
+        const std::size_t begin = c * chunk, end = std::min(rs.size(), (c + 1) * chunk);
+        thread_local std::vector<Ray> batch(chunk);
+        thread_local std::vector<Hit> batch_hits(chunk);
+        thread_local std::vector<std::uint8_t> batch_occ(chunk);
+        if (mode == Mode::ClosestBatch) {
+          std::copy(rs.begin() + static_cast<std::ptrdiff_t>(begin), rs.begin() + static_cast<std::ptrdiff_t>(end), batch.begin());
+          ctx.accel.intersect_batch(std::span<Ray>(batch.data(), end - begin), std::span<Hit>(batch_hits.data(), end - begin));
+        } else if (mode == Mode::AnyBatch) {
+          ctx.accel.occluded_batch(std::span<const Ray>(rs.data() + begin, end - begin),
+                                   std::span<std::uint8_t>(batch_occ.data(), end - begin));
+        } else {
+          for (std::size_t i = begin; i < end; ++i) {
+            if (mode == Mode::Closest) { Ray r = rs[i]; Hit h; ctx.accel.intersect(r, h); }
+            else ctx.accel.occluded(rs[i]);
+          }
         }
       });
       return static_cast<double>(rs.size()) / std::max(t.ms(), 1e-6) / 1000.0;
     };
-    const std::pair<const char*, std::pair<const std::vector<Ray>*, bool>> kinds[] = {
-        {"primary_mrays", {&primary, true}}, {"shadow_mrays", {&shadow, false}}, {"ao_mrays", {&ao, false}}, {"diffuse_mrays", {&diffuse, true}}};
+    const std::pair<const char*, std::pair<const std::vector<Ray>*, Mode>> kinds[] = {
+        {"primary_mrays", {&primary, Mode::Closest}}, {"shadow_mrays", {&shadow, Mode::Any}}, {"ao_mrays", {&ao, Mode::Any}},
+        {"diffuse_mrays", {&diffuse, Mode::Closest}}, {"packet_mrays", {&blocked, Mode::ClosestBatch}},
+        {"packet_shadow_mrays", {&blocked_shadow, Mode::AnyBatch}}};
     for (const auto& kind : kinds) {  // no structured binding: clang 14 cannot capture one in a lambda
       const std::vector<Ray>& set = *kind.second.first;
-      const bool closest = kind.second.second;
+      const Mode mode = kind.second.second;
       if (set.empty()) continue;
       Figure& f = figure(kind.first, name, structure, "Mrays/s", th);
-      repeat(f, [&] { return rate(set, closest); });
+      repeat(f, [&] { return rate(set, mode); });
     }
   }
 

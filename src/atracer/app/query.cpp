@@ -136,14 +136,24 @@ std::size_t run_query(const Options& o, std::ostream& log) {
   check_interrupt(o.rays_file);
   parallel_for((rays.size() + chunk - 1) / chunk, o.render.threads, [&](std::size_t c, unsigned) {
     check_interrupt(o.rays_file);  // Ctrl-C stops a long query too (main exits 130)
-    for (std::size_t i = c * chunk; i < std::min(rays.size(), (c + 1) * chunk); ++i) {
-      if (bad[i]) continue;
+    // Each run of valid rays in file order goes through the batch calls, so
+    // that rays written in coherent order (camera rays, shadow rays of
+    // neighbouring pixels) are traced as packets.
+    const std::size_t end = std::min(rays.size(), (c + 1) * chunk);
+    std::vector<Ray> copy;
+    for (std::size_t i = c * chunk; i < end;) {
+      if (bad[i]) { ++i; continue; }
+      std::size_t j = i;
+      while (j < end && !bad[j]) ++j;
+      const auto n = static_cast<std::ptrdiff_t>(j - i);
+      const auto at = static_cast<std::ptrdiff_t>(i);
       if (o.any_hit) {
-        occluded[i] = accel->occluded(rays[i]) ? 1 : 0;
+        accel->occluded_batch(std::span<const Ray>(rays.data() + i, j - i), std::span<std::uint8_t>(occluded.data() + i, j - i));
       } else {
-        Ray r = rays[i];
-        accel->intersect(r, hits[i]);
+        copy.assign(rays.begin() + at, rays.begin() + at + n);
+        accel->intersect_batch(copy, std::span<Hit>(hits.data() + i, j - i));
       }
+      i = j;
     }
   });
   std::string out;

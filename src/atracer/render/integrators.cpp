@@ -146,6 +146,26 @@ Vec3 AoIntegrator::radiance(const RenderContext& ctx, Ray ray, Rng& rng, Travers
   return s.albedo * ambient_occlusion(ctx, s.p, s.n, settings_.ao_samples, distance, rng, stats);
 }
 
+void AoIntegrator::radiance_batch(const RenderContext& ctx, std::span<const Ray> rays, std::span<Rng> rngs,
+                                  std::span<Vec3> out, TraversalStats* stats) const {
+  constexpr std::size_t kMost = 16;
+  ATRACER_CHECK(rays.size() <= kMost && out.size() >= rays.size(), "radiance_batch: at most 16 rays");
+  const std::size_t n = rays.size();
+  Ray traced[kMost];
+  Hit hits[kMost];
+  std::copy(rays.begin(), rays.end(), traced);
+  ctx.accel.intersect_batch(std::span<Ray>(traced, n), std::span<Hit>(hits, n), stats);
+  const float distance = settings_.ao_distance > 0 ? settings_.ao_distance : 0.25f * ctx.diagonal;
+  for (std::size_t i = 0; i < n; ++i) {
+    if (!(traced[i].tmax < rays[i].tmax)) {  // a miss: the batch left the ray as it was
+      out[i] = background(rays[i]);
+      continue;
+    }
+    const SurfaceHit s = surface(ctx, rays[i], hits[i]);
+    out[i] = s.albedo * ambient_occlusion(ctx, s.p, s.n, settings_.ao_samples, distance, rngs[i], stats);
+  }
+}
+
 Vec3 PathIntegrator::radiance(const RenderContext& ctx, Ray ray, Rng& rng, TraversalStats* stats) const {
   Vec3 L, throughput{1, 1, 1};
   const Scene& scene = ctx.scene;

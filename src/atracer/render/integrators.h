@@ -39,11 +39,15 @@ class WhittedIntegrator final : public Integrator {
 };
 
 /// Albedo times the ambient-occlusion visibility from settings.ao_samples rays.
+/// Its batch form traces the camera rays as a packet (the AO rays, which
+/// scatter over each hemisphere, go one by one).
 class AoIntegrator final : public Integrator {
  public:
   explicit AoIntegrator(const IntegratorSettings& s) : settings_(s) {}
   std::string name() const override { return "ao"; }
   Vec3 radiance(const RenderContext& ctx, Ray ray, Rng& rng, TraversalStats* stats) const override;
+  void radiance_batch(const RenderContext& ctx, std::span<const Ray> rays, std::span<Rng> rngs, std::span<Vec3> out,
+                      TraversalStats* stats) const override;
 
  private:
   IntegratorSettings settings_;

@@ -68,32 +68,91 @@ Vec3 albedo_at(const Scene& scene, const Hit& hit) {
   return m.diffuse_map->sample(uv);
 }
 
-Vec3 RaycastIntegrator::radiance(const RenderContext& ctx, Ray ray, Rng&, TraversalStats* stats) const {
-  Hit hit;
-  if (!ctx.accel.intersect(ray, hit, stats)) {
-    const float y = ray.dir.y / length(ray.dir);
-    return Vec3{0.10f, 0.12f, 0.16f} + Vec3{0.10f, 0.12f, 0.18f} * std::max(0.0f, y);
-  }
+void Integrator::radiance_batch(const RenderContext& ctx, std::span<const Ray> rays, std::span<Rng> rngs,
+                                std::span<Vec3> out, TraversalStats* stats) const {
+  for (std::size_t i = 0; i < rays.size(); ++i) out[i] = radiance(ctx, rays[i], rngs[i], stats);
+}
+
+namespace {
+
+/// The raycast integrator in two steps around its shadow ray, so that the
+/// single-ray and the batch forms share every formula.
+struct RaycastPoint {
+  Vec3 albedo;
+  float direct = 0;     ///< The light's Lambert term where the shadow ray is not blocked.
+  bool shadow = false;  ///< Whether a shadow ray is needed (the light is in front).
+  Ray shadow_ray;
+};
+
+Vec3 raycast_background(const Ray& ray) {
+  const float y = ray.dir.y / length(ray.dir);
+  return Vec3{0.10f, 0.12f, 0.16f} + Vec3{0.10f, 0.12f, 0.18f} * std::max(0.0f, y);
+}
+
+RaycastPoint raycast_point(const RenderContext& ctx, const Ray& ray, const Hit& hit) {
   Vec3 ng = geometric_normal(ctx.view, hit.prim);
   if (dot(ng, ray.dir) > 0) ng = -ng;
   const Vec3 n = shading_normal(ctx.view, hit, ng);
   const Vec3 p = ray.org + ray.dir * hit.t;
-  const Vec3 albedo = albedo_at(ctx.scene, hit);
+  RaycastPoint s;
+  s.albedo = albedo_at(ctx.scene, hit);
   const PointLight& light = ctx.scene.light;
   const Vec3 to_light = light.position - p;
   const float dist2 = dot(to_light, to_light);
   const float cos_l = dot(n, to_light) / std::sqrt(dist2);
-  constexpr float kAmbient = 0.15f;
-  float direct = 0.0f;
   if (cos_l > 0) {
-    Ray shadow;
-    shadow.org = p + ng * ctx.epsilon;
-    shadow.dir = light.position - shadow.org;
-    shadow.tmin = 0.0f;
-    shadow.tmax = 1.0f;
-    if (!ctx.accel.occluded(shadow, stats)) direct = cos_l * (light.falloff ? 1.0f / dist2 : 1.0f);
+    s.shadow = true;
+    s.direct = cos_l * (light.falloff ? 1.0f / dist2 : 1.0f);
+    s.shadow_ray.org = p + ng * ctx.epsilon;
+    s.shadow_ray.dir = light.position - s.shadow_ray.org;
+    s.shadow_ray.tmin = 0.0f;
+    s.shadow_ray.tmax = 1.0f;
   }
-  return albedo * (light.color * (light.intensity * (1 - kAmbient) * direct) + Vec3{kAmbient, kAmbient, kAmbient});
+  return s;
+}
+
+Vec3 raycast_colour(const RenderContext& ctx, const RaycastPoint& s, bool lit) {
+  constexpr float kAmbient = 0.15f;
+  const PointLight& light = ctx.scene.light;
+  const float direct = lit ? s.direct : 0.0f;
+  return s.albedo * (light.color * (light.intensity * (1 - kAmbient) * direct) + Vec3{kAmbient, kAmbient, kAmbient});
+}
+
+}  // namespace
+
+Vec3 RaycastIntegrator::radiance(const RenderContext& ctx, Ray ray, Rng&, TraversalStats* stats) const {
+  Hit hit;
+  if (!ctx.accel.intersect(ray, hit, stats)) return raycast_background(ray);
+  const RaycastPoint s = raycast_point(ctx, ray, hit);
+  return raycast_colour(ctx, s, s.shadow && !ctx.accel.occluded(s.shadow_ray, stats));
+}
+
+void RaycastIntegrator::radiance_batch(const RenderContext& ctx, std::span<const Ray> rays, std::span<Rng>,
+                                       std::span<Vec3> out, TraversalStats* stats) const {
+  constexpr std::size_t kMost = 16;
+  ATRACER_CHECK(rays.size() <= kMost && out.size() >= rays.size(), "radiance_batch: at most 16 rays");
+  const std::size_t n = rays.size();
+  Ray traced[kMost];
+  Hit hits[kMost];
+  std::copy(rays.begin(), rays.end(), traced);
+  ctx.accel.intersect_batch(std::span<Ray>(traced, n), std::span<Hit>(hits, n), stats);
+  RaycastPoint points[kMost];
+  Ray shadows[kMost];
+  std::uint8_t blocked[kMost];
+  std::size_t of_shadow[kMost], shadow_count = 0;
+  for (std::size_t i = 0; i < n; ++i) {
+    if (!(traced[i].tmax < rays[i].tmax)) continue;  // a miss: the batch left the ray as it was
+    points[i] = raycast_point(ctx, rays[i], hits[i]);
+    if (points[i].shadow) {
+      of_shadow[shadow_count] = i;
+      shadows[shadow_count++] = points[i].shadow_ray;
+    }
+  }
+  ctx.accel.occluded_batch(std::span<const Ray>(shadows, shadow_count), std::span<std::uint8_t>(blocked, shadow_count), stats);
+  bool lit[kMost] = {};
+  for (std::size_t k = 0; k < shadow_count; ++k) lit[of_shadow[k]] = blocked[k] == 0;
+  for (std::size_t i = 0; i < n; ++i)
+    out[i] = traced[i].tmax < rays[i].tmax ? raycast_colour(ctx, points[i], lit[i]) : raycast_background(rays[i]);
 }
 
 Rng pixel_rng(std::uint64_t seed, std::uint64_t pixel) {
@@ -141,19 +200,35 @@ TraversalStats render_rect(const RenderContext& ctx, const Integrator& integrato
     const unsigned x0 = rect.x0 + static_cast<unsigned>(tile % tiles_x) * s.tile;
     const unsigned y0 = rect.y0 + static_cast<unsigned>(tile / tiles_x) * s.tile;
     const unsigned x1 = std::min(x0 + s.tile, rect.x1), y1 = std::min(y0 + s.tile, rect.y1);
-    for (unsigned y = y0; y < y1; ++y)
-      for (unsigned x = x0; x < x1; ++x) {
-        const std::uint64_t pixel = static_cast<std::uint64_t>(y) * s.width + x;
-        Rng rng = pixel_rng(s.seed, pixel);
-        Vec3 c;
+    // The tile's 4x4 pixel blocks (from its corner) go to the integrator
+    // together: one packet of camera rays each.
+    constexpr unsigned kBlock = 4;
+    for (unsigned by = y0; by < y1; by += kBlock)
+      for (unsigned bx = x0; bx < x1; bx += kBlock) {
+        Rng rngs[kBlock * kBlock];
+        Ray rays[kBlock * kBlock];
+        Vec3 sum[kBlock * kBlock], value[kBlock * kBlock];
+        unsigned px[kBlock * kBlock], py[kBlock * kBlock], n = 0;
+        for (unsigned y = by; y < std::min(by + kBlock, y1); ++y)
+          for (unsigned x = bx; x < std::min(bx + kBlock, x1); ++x, ++n) {
+            px[n] = x;
+            py[n] = y;
+            rngs[n] = pixel_rng(s.seed, static_cast<std::uint64_t>(y) * s.width + x);
+          }
         for (unsigned k = 0; k < s.spp; ++k) {
-          const float jx = s.spp == 1 ? 0.5f : rng.uniform(), jy = s.spp == 1 ? 0.5f : rng.uniform();
-          c += integrator.radiance(ctx, cam.ray(static_cast<float>(x) + jx, static_cast<float>(y) + jy), rng, stats);
+          for (unsigned i = 0; i < n; ++i) {
+            const float jx = s.spp == 1 ? 0.5f : rngs[i].uniform(), jy = s.spp == 1 ? 0.5f : rngs[i].uniform();
+            rays[i] = cam.ray(static_cast<float>(px[i]) + jx, static_cast<float>(py[i]) + jy);
+          }
+          integrator.radiance_batch(ctx, std::span<const Ray>(rays, n), std::span<Rng>(rngs, n), std::span<Vec3>(value, n), stats);
+          for (unsigned i = 0; i < n; ++i) sum[i] += value[i];
         }
-        c = c / static_cast<float>(s.spp);
-        const std::size_t at = static_cast<std::size_t>(y - rect.y0) * stride + (x - rect.x0);
-        linear[at] = c;
-        if (rgb) encode_pixel(c, s.tonemap, rgb + 3 * at);
+        for (unsigned i = 0; i < n; ++i) {
+          const Vec3 c = sum[i] / static_cast<float>(s.spp);
+          const std::size_t at = static_cast<std::size_t>(py[i] - rect.y0) * stride + (px[i] - rect.x0);
+          linear[at] = c;
+          if (rgb) encode_pixel(c, s.tonemap, rgb + 3 * at);
+        }
       }
   });
   TraversalStats total;

@@ -3,6 +3,7 @@
 /// tiled, multithreaded loop that fills an image. Integrators see the scene
 /// only through the Accel interface.
 #include <memory>
+#include <span>
 #include <string>
 #include <vector>
 
@@ -42,13 +43,23 @@ class Integrator {
   virtual std::string name() const = 0;
   /// `rng` is seeded from the pixel alone, so images do not depend on the thread that renders them.
   virtual Vec3 radiance(const RenderContext& ctx, Ray ray, Rng& rng, TraversalStats* stats) const = 0;
+  /// radiance() of up to 16 camera rays of neighbouring pixels at once
+  /// (rngs[i]: ray i's pixel stream), drawing each pixel's random numbers in
+  /// the order radiance() would. The renderer hands it each tile's 4x4
+  /// pixel blocks; an integrator overrides it to trace them through the
+  /// structure's batch calls (ray packets). The default calls radiance().
+  virtual void radiance_batch(const RenderContext& ctx, std::span<const Ray> rays, std::span<Rng> rngs,
+                              std::span<Vec3> out, TraversalStats* stats) const;
 };
 
 /// The thesis's renderer: closest hit, one shadow ray to the point light, Lambert shading.
+/// Its batch form traces the camera rays and then their shadow rays as packets.
 class RaycastIntegrator final : public Integrator {
  public:
   std::string name() const override { return "raycast"; }
   Vec3 radiance(const RenderContext& ctx, Ray ray, Rng& rng, TraversalStats* stats) const override;
+  void radiance_batch(const RenderContext& ctx, std::span<const Ray> rays, std::span<Rng> rngs, std::span<Vec3> out,
+                      TraversalStats* stats) const override;
 };
 
 /// Settings of the integrators (render/integrators.h).

@@ -176,6 +176,8 @@ inline vfloat<N> select(vmask<N> mask, vfloat<N> a, vfloat<N> b) {
 }
 
 /// a < b ? a : b per lane (x86 minps: NaN in a yields b). Slab tests rely on it.
+/// The 16-lane forms take an all-lanes mask with a as the pass-through (the
+/// same vminps): GCC 12 warns of the plain intrinsic's _mm512_undefined_ps.
 template <int N>
 inline vfloat<N> min(vfloat<N> a, vfloat<N> b) {
 #if defined(__SSE__)
@@ -188,7 +190,7 @@ inline vfloat<N> min(vfloat<N> a, vfloat<N> b) {
 #endif
 #if defined(__AVX512F__)
   if constexpr (N == 16) { __m512 x, y; std::memcpy(&x, &a.v, 64); std::memcpy(&y, &b.v, 64);
-    const __m512 r = _mm512_min_ps(x, y); vfloat<N> o; std::memcpy(&o.v, &r, 64); return o; }
+    const __m512 r = _mm512_mask_min_ps(x, 0xffff, x, y); vfloat<N> o; std::memcpy(&o.v, &r, 64); return o; }
 #endif
   return select(a < b, a, b);
 }
@@ -205,7 +207,7 @@ inline vfloat<N> max(vfloat<N> a, vfloat<N> b) {
 #endif
 #if defined(__AVX512F__)
   if constexpr (N == 16) { __m512 x, y; std::memcpy(&x, &a.v, 64); std::memcpy(&y, &b.v, 64);
-    const __m512 r = _mm512_max_ps(x, y); vfloat<N> o; std::memcpy(&o.v, &r, 64); return o; }
+    const __m512 r = _mm512_mask_max_ps(x, 0xffff, x, y); vfloat<N> o; std::memcpy(&o.v, &r, 64); return o; }
 #endif
   return select(a > b, a, b);
 }
@@ -228,12 +230,35 @@ inline vint<N> truncate(vfloat<N> a) {
   return vint<N>(__builtin_convertvector(a.v, typename vint<N>::native));
 }
 
-/// Smallest lane.
+/// Smallest lane (lanes must not be NaN): log2(N) lane-parallel minima of
+/// halves instead of a chain of N - 1.
 template <int N>
 inline float reduce_min(vfloat<N> a) {
-  float m = a.v[0];
-  for (int i = 1; i < N; ++i) m = a.v[i] < m ? a.v[i] : m;
-  return m;
+  if constexpr (N == 16) {
+    return reduce_min(min(vfloat<8>(__builtin_shufflevector(a.v, a.v, 0, 1, 2, 3, 4, 5, 6, 7)),
+                          vfloat<8>(__builtin_shufflevector(a.v, a.v, 8, 9, 10, 11, 12, 13, 14, 15))));
+  } else if constexpr (N == 8) {
+    return reduce_min(min(vfloat<4>(__builtin_shufflevector(a.v, a.v, 0, 1, 2, 3)),
+                          vfloat<4>(__builtin_shufflevector(a.v, a.v, 4, 5, 6, 7))));
+  } else {
+    const vfloat<4> m = min(a, vfloat<4>(__builtin_shufflevector(a.v, a.v, 2, 3, 0, 1)));
+    return min(m, vfloat<4>(__builtin_shufflevector(m.v, m.v, 1, 0, 3, 2)))[0];
+  }
+}
+
+/// Largest lane (lanes must not be NaN).
+template <int N>
+inline float reduce_max(vfloat<N> a) {
+  if constexpr (N == 16) {
+    return reduce_max(max(vfloat<8>(__builtin_shufflevector(a.v, a.v, 0, 1, 2, 3, 4, 5, 6, 7)),
+                          vfloat<8>(__builtin_shufflevector(a.v, a.v, 8, 9, 10, 11, 12, 13, 14, 15))));
+  } else if constexpr (N == 8) {
+    return reduce_max(max(vfloat<4>(__builtin_shufflevector(a.v, a.v, 0, 1, 2, 3)),
+                          vfloat<4>(__builtin_shufflevector(a.v, a.v, 4, 5, 6, 7))));
+  } else {
+    const vfloat<4> m = max(a, vfloat<4>(__builtin_shufflevector(a.v, a.v, 2, 3, 0, 1)));
+    return max(m, vfloat<4>(__builtin_shufflevector(m.v, m.v, 1, 0, 3, 2)))[0];
+  }
 }
 
 /// Index of the lowest set bit (bits != 0).

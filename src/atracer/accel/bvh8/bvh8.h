@@ -46,6 +46,13 @@ class Bvh8 final : public TraversalAccel<Bvh8> {
   MemoryStats memory() const override;
   std::size_t node_count() const override { return nodes_.size(); }
   std::string describe() const override;
+  /// Rays per packet of the batch calls.
+  static constexpr int kPacket = 16;
+  /// Packets of 16 rays (see trace_packet); a packet whose rays do not all
+  /// share their direction signs goes ray by ray.
+  void intersect_batch(std::span<Ray> rays, std::span<Hit> hits, TraversalStats* stats = nullptr) const override;
+  void occluded_batch(std::span<const Ray> rays, std::span<std::uint8_t> occluded,
+                      TraversalStats* stats = nullptr) const override;
   bool supports_save() const override { return true; }
   void save(BlobWriter& out) const override;
   void load(BlobReader& in, const BuildConfig& config, const SceneView& view) override;
@@ -61,6 +68,12 @@ class Bvh8 final : public TraversalAccel<Bvh8> {
   void sweep();
   template <bool AnyHit, bool Watertight>
   bool traverse(Ray& ray, Hit* hit, TraversalStats* stats) const;
+  /// One packet of n <= kPacket rays traversed together; false (and nothing
+  /// traced) where the packet cannot be: see bvh8.cpp.
+  template <bool AnyHit, bool Watertight>
+  bool trace_packet(Ray* rays, Hit* hits, std::uint8_t* occ, unsigned n, TraversalStats* stats) const;
+  template <bool AnyHit>
+  void batch(Ray* rays, Hit* hits, std::uint8_t* occ, std::size_t n, TraversalStats* stats) const;
 
   AlignedVector<Bvh8Node> nodes_;
   PackedTriangles<kPackWidth> tris_;

@@ -168,6 +168,29 @@ void EmbreeAccel::intersect_batch(std::span<Ray> rays, std::span<Hit> hits, Trav
   }
 }
 
+void EmbreeAccel::occluded_batch(std::span<const Ray> rays, std::span<std::uint8_t> out, TraversalStats* stats) const {
+  RTCIntersectContext ctx;
+  rtcInitIntersectContext(&ctx);
+  for (std::size_t base = 0; base < rays.size(); base += 16) {
+    alignas(64) RTCRay16 r16;
+    alignas(64) int valid[16];
+    for (int k = 0; k < 16; ++k) {
+      const std::size_t i = base + k;
+      const Ray& r = rays[i < rays.size() ? i : base];
+      valid[k] = i < rays.size() && ray_is_traceable(r) ? -1 : 0;
+      r16.org_x[k] = r.org.x; r16.org_y[k] = r.org.y; r16.org_z[k] = r.org.z;
+      r16.dir_x[k] = ftz(r.dir.x); r16.dir_y[k] = ftz(r.dir.y); r16.dir_z[k] = ftz(r.dir.z);
+      r16.tnear[k] = r.tmin; r16.tfar[k] = r.tmax;
+      r16.time[k] = 0; r16.mask[k] = 0xffffffffu; r16.id[k] = 0; r16.flags[k] = 0;
+    }
+    rtcOccluded16(valid, impl_->scene, &ctx, &r16);
+    for (int k = 0; k < 16 && base + k < rays.size(); ++k) {
+      ATRACER_COUNT(stats, rays, 1);
+      out[base + k] = valid[k] && r16.tfar[k] < 0.0f ? 1 : 0;  // Embree sets tfar = -inf on a hit
+    }
+  }
+}
+
 MemoryStats EmbreeAccel::memory() const {
   // Embree reports all its allocations together (nodes, primitive copies, buffers).
   return {static_cast<std::size_t>(std::max<std::ptrdiff_t>(0, impl_->bytes.load())), 0, 0};

@@ -26,7 +26,9 @@ class EmbreeAccel final : public Accel {
   bool intersect(Ray& ray, Hit& hit, TraversalStats* stats) const override;
   bool occluded(const Ray& ray, TraversalStats* stats) const override;
   /// Uses rtcIntersect16 (16-wide packets) over the span.
+  /// Packets of 16 through rtcIntersect16 / rtcOccluded16 (Embree's hybrid packet kernels).
   void intersect_batch(std::span<Ray> rays, std::span<Hit> hits, TraversalStats* stats) const override;
+  void occluded_batch(std::span<const Ray> rays, std::span<std::uint8_t> occluded, TraversalStats* stats) const override;
   MemoryStats memory() const override;
   std::size_t node_count() const override { return 0; }
   std::string describe() const override;
