@@ -21,6 +21,7 @@ int run(const std::string& cmd, std::string* output = nullptr) { return run_comm
 
 class Bench : public ::testing::Test {
  protected:
+  static constexpr int kResolution = kSanitized ? 24 : 40;
   // ctest runs each test in its own process: the bench runs once per build of
   // the binary (a stamp of its size and mtime), under a lock, and the other
   // tests read what it left.
@@ -44,9 +45,10 @@ class Bench : public ::testing::Test {
     if (read_text(dir_ + "/stamp") != stamp) {
       temp_dir("bench");
       std::string out;
-      // Procedural scenes so the test needs no data; small settings.
-      const int code = run(std::string(ATRACER_BINARY) +
-                               " bench --scenes marbles,random --res 40 --reps 3 --frames 3 --threads 1,2 --out " + dir_,
+      // Procedural scenes so the test needs no data; small settings (smaller
+      // still under the sanitizers, which run it 10-20x slower).
+      const int code = run(std::string(ATRACER_BINARY) + " bench --scenes marbles,random --res " + std::to_string(kResolution) +
+                               " --reps 3 --frames 3 --threads 1,2 --out " + dir_,
                            &out);
       write_text(dir_ + "/log.txt", out);
       write_text(dir_ + "/code.txt", std::to_string(code));
@@ -89,7 +91,7 @@ TEST_F(Bench, JsonMatchesItsDocumentedSchema) {
   EXPECT_EQ(j.at("schema"), "atracer-bench/1");
   EXPECT_TRUE(j.at("date").is_string());
   const auto& s = j.at("settings");
-  EXPECT_EQ(s.at("resolution"), 40);
+  EXPECT_EQ(s.at("resolution"), kResolution);
   EXPECT_EQ(s.at("reps"), 3);
   EXPECT_EQ(s.at("frames"), 3);
   EXPECT_FALSE(s.at("quick").get<bool>());
@@ -113,7 +115,7 @@ TEST_F(Bench, JsonMatchesItsDocumentedSchema) {
   }
   for (const char* e : {"build_ms", "refit_ms", "memory_kb", "node_kb", "bytes_per_tri", "render_rebuild_ms", "render_refit4_ms",
                         "tri_tests_per_s", "render_threads_ms", "build_threads_ms", "primary_mrays", "shadow_mrays", "ao_mrays", "diffuse_mrays",
-                        "grid_build_ms", "grid_render_ms"})
+                        "packet_mrays", "packet_shadow_mrays", "grid_build_ms", "grid_render_ms"})
     EXPECT_GT(experiments[e], 0) << e;
   EXPECT_FALSE(j.at("thesis").empty());
 }

@@ -11,6 +11,7 @@
 #include "atracer/render/renderer.h"
 #include "atracer/util/parallel.h"
 #include "atracer/util/rng.h"
+#include "test_util.h"
 
 namespace atracer::test {
 
@@ -158,27 +159,33 @@ inline std::string compare_with_reference(const Accel& accel, const SceneView& v
     half.tmax = half_tmax(ref.hits[i]);
     check_any("single ray", i, accel.occluded(rays[i]), accel.occluded(half));
   }
-  std::vector<std::size_t> by_octant(rays.size());
-  for (std::size_t i = 0; i < rays.size(); ++i) by_octant[i] = i;
+  // Under the sanitizers (which check memory and threads, not arithmetic)
+  // the batches take every 4th ray, in the same order.
+  const std::size_t stride = kSanitized ? 4 : 1;
+  std::vector<std::size_t> in_order, by_octant;
+  for (std::size_t i = 0; i < rays.size(); i += stride) in_order.push_back(i);
+  by_octant = in_order;
   auto octant = [&](std::size_t i) {
     return (std::signbit(rays[i].dir.x) ? 1 : 0) | (std::signbit(rays[i].dir.y) ? 2 : 0) | (std::signbit(rays[i].dir.z) ? 4 : 0);
   };
   std::stable_sort(by_octant.begin(), by_octant.end(), [&](std::size_t a, std::size_t b) { return octant(a) < octant(b); });
   for (int pass = 0; pass < 2; ++pass) {
     const char* path = pass == 0 ? "batch" : "batch by octant";
-    std::vector<Ray> batch(rays.size()), half(rays.size());
-    for (std::size_t k = 0; k < rays.size(); ++k) {
-      const std::size_t i = pass == 0 ? k : by_octant[k];
+    const std::vector<std::size_t>& order = pass == 0 ? in_order : by_octant;
+    const std::size_t n = order.size();
+    std::vector<Ray> batch(n), half(n);
+    for (std::size_t k = 0; k < n; ++k) {
+      const std::size_t i = order[k];
       batch[k] = half[k] = rays[i];
       half[k].tmax = half_tmax(ref.hits[i]);
     }
-    std::vector<Hit> hits(rays.size());
-    std::vector<std::uint8_t> occ_full(rays.size(), 2), occ_half(rays.size(), 2);
+    std::vector<Hit> hits(n);
+    std::vector<std::uint8_t> occ_full(n, 2), occ_half(n, 2);
     accel.occluded_batch(batch, occ_full);
     accel.occluded_batch(half, occ_half);
     accel.intersect_batch(batch, hits);
-    for (std::size_t k = 0; k < rays.size(); ++k) {
-      const std::size_t i = pass == 0 ? k : by_octant[k];
+    for (std::size_t k = 0; k < n; ++k) {
+      const std::size_t i = order[k];
       // A batch reports a hit by writing it and shortening the ray.
       const bool hit = batch[k].tmax < rays[i].tmax;
       check_closest(path, i, hit, hits[k], batch[k]);

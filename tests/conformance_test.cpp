@@ -244,29 +244,45 @@ namespace {
 /// vertices differ from Moeller-Trumbore's (which can slip between two
 /// triangles there). Every general ray must agree (same hit or miss, t within
 /// 1e-4 relative, same any-hit answer); of the rays aimed exactly at vertices
-/// and edges, at least 80% (measured: 88-92%).
+/// and edges, at least 80% (measured: 88-92%). The same holds for its batch
+/// calls (rtcIntersect16 and rtcOccluded16, Embree's packet kernels).
 /// Rays before the vertex- and edge-aimed classes of conformance_rays().
 constexpr std::size_t kGeneralRays = 2500 + 2500 + 1500 + 1500;
 
 void expect_embree_agrees(Accel& embree, const SceneView& view, const std::vector<Ray>& rays, const Reference& ref) {
-  std::size_t agree = 0, agree_general = 0;
-  for (std::size_t i = 0; i < rays.size(); ++i) {
-    Ray r = rays[i];
-    Hit h;
-    const bool hit = embree.intersect(r, h);
-    const Hit& b = ref.hits[i];
-    if (hit == b.valid() && (!hit || std::fabs(h.t - b.t) <= 1e-4f * std::fabs(b.t) + 1e-30f) &&
-        embree.occluded(rays[i]) == b.valid()) {
-      ++agree;
-      agree_general += i < kGeneralRays ? 1 : 0;
+  std::vector<Ray> batch = rays;
+  std::vector<Hit> batch_hits(rays.size());
+  std::vector<std::uint8_t> batch_occ(rays.size(), 2);
+  embree.intersect_batch(batch, batch_hits);
+  embree.occluded_batch(rays, batch_occ);
+  for (int path = 0; path < 2; ++path) {
+    std::size_t agree = 0, agree_general = 0;
+    for (std::size_t i = 0; i < rays.size(); ++i) {
+      Ray r = rays[i];
+      Hit h;
+      bool hit, occ;
+      if (path == 0) {
+        hit = embree.intersect(r, h);
+        occ = embree.occluded(rays[i]);
+      } else {
+        hit = batch[i].tmax < rays[i].tmax;
+        h = batch_hits[i];
+        occ = batch_occ[i] == 1;
+      }
+      const Hit& b = ref.hits[i];
+      if (hit == b.valid() && (!hit || std::fabs(h.t - b.t) <= 1e-4f * std::fabs(b.t) + 1e-30f) && occ == b.valid()) {
+        ++agree;
+        agree_general += i < kGeneralRays ? 1 : 0;
+      }
     }
+    const char* what = path == 0 ? "single rays" : "batches";
+    const double fraction = static_cast<double>(agree) / static_cast<double>(rays.size());
+    std::printf("%s, %s: %zu of %zu rays agree with brute force (%.3f%%); %zu of the first %zu (camera, random, axis-parallel, inside)\n",
+                embree.name().c_str(), what, agree, rays.size(), 100 * fraction, agree_general, kGeneralRays);
+    EXPECT_EQ(agree_general, kGeneralRays) << embree.name() << ", " << what;
+    const double edge_fraction = static_cast<double>(agree - agree_general) / static_cast<double>(rays.size() - kGeneralRays);
+    EXPECT_GE(edge_fraction, 0.8) << embree.name() << ", " << what << ", on " << view.triangle_count() << " triangles";
   }
-  const double fraction = static_cast<double>(agree) / static_cast<double>(rays.size());
-  std::printf("%s: %zu of %zu rays agree with brute force (%.3f%%); %zu of the first %zu (camera, random, axis-parallel, inside)\n",
-              embree.name().c_str(), agree, rays.size(), 100 * fraction, agree_general, kGeneralRays);
-  EXPECT_EQ(agree_general, kGeneralRays) << embree.name();
-  const double edge_fraction = static_cast<double>(agree - agree_general) / static_cast<double>(rays.size() - kGeneralRays);
-  EXPECT_GE(edge_fraction, 0.8) << embree.name() << " on " << view.triangle_count() << " triangles";
 }
 
 TEST(EmbreeConformance, AgreesWithBruteForceAndRefitsAtLowQuality) {

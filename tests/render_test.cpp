@@ -98,8 +98,8 @@ TEST(Render, PacketsRenderTheImageSingleRaysRender) {
       accel->build(f.view(), BuildConfig{});
       const RenderContext ctx(*accel, scene, f.view(), scene.camera_at(frame));
       RenderSettings rs;
-      rs.width = 160;
-      rs.height = 120;
+      rs.width = kSanitized ? 64 : 160;  // the same paths on fewer pixels under the sanitizers
+      rs.height = kSanitized ? 48 : 120;
       rs.threads = 2;
       for (const auto& integrator : integrators) {
         const RenderResult packets = render(ctx, *integrator, rs);

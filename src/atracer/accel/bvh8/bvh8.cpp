@@ -336,7 +336,12 @@ bool Bvh8::trace_packet(Ray* rays, Hit* hits, std::uint8_t* occ, unsigned n, Tra
           // Rays from different origins: the interval bounds are loose (they
           // hold every ray from every origin of the packet), so each ray is
           // tested against the slot too, and only those that enter go on.
-          if (!shared_origin && !(q.child[c] & Bvh8Node::kLeafBit)) {
+          // Measured on the bench's shadow packets against testing leaf slots
+          // only at the leaf: 0.80x -> 0.86x Embree's rtcOccluded16 on
+          // kitchen, 1.40x -> 1.55x on exploding-dragon; against no interval
+          // test before it (each slot straight to the per-ray test): 0.55x
+          // and 1.2x.
+          if (!shared_origin) {
             const unsigned m = slot_rays(q, static_cast<unsigned>(c), cur.rays & active, e.t_near);
             if (!m) continue;
             e.rays = static_cast<std::uint16_t>(m);
