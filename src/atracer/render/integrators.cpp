@@ -148,20 +148,14 @@ Vec3 AoIntegrator::radiance(const RenderContext& ctx, Ray ray, Rng& rng, Travers
 
 void AoIntegrator::radiance_batch(const RenderContext& ctx, std::span<const Ray> rays, std::span<Rng> rngs,
                                   std::span<Vec3> out, TraversalStats* stats) const {
-  constexpr std::size_t kMost = 16;
-  ATRACER_CHECK(rays.size() <= kMost && out.size() >= rays.size(), "radiance_batch: at most 16 rays");
-  const std::size_t n = rays.size();
-  Ray traced[kMost];
-  Hit hits[kMost];
-  std::copy(rays.begin(), rays.end(), traced);
-  ctx.accel.intersect_batch(std::span<Ray>(traced, n), std::span<Hit>(hits, n), stats);
+  const CameraBatch camera = trace_camera_batch(ctx, rays, stats);
   const float distance = settings_.ao_distance > 0 ? settings_.ao_distance : 0.25f * ctx.diagonal;
-  for (std::size_t i = 0; i < n; ++i) {
-    if (!(traced[i].tmax < rays[i].tmax)) {  // a miss: the batch left the ray as it was
+  for (std::size_t i = 0; i < camera.size; ++i) {
+    if (!camera.hit[i]) {
       out[i] = background(rays[i]);
       continue;
     }
-    const SurfaceHit s = surface(ctx, rays[i], hits[i]);
+    const SurfaceHit s = surface(ctx, rays[i], camera.hits[i]);
     out[i] = s.albedo * ambient_occlusion(ctx, s.p, s.n, settings_.ao_samples, distance, rngs[i], stats);
   }
 }

@@ -73,6 +73,17 @@ void Integrator::radiance_batch(const RenderContext& ctx, std::span<const Ray> r
   for (std::size_t i = 0; i < rays.size(); ++i) out[i] = radiance(ctx, rays[i], rngs[i], stats);
 }
 
+CameraBatch trace_camera_batch(const RenderContext& ctx, std::span<const Ray> rays, TraversalStats* stats) {
+  ATRACER_CHECK(rays.size() <= CameraBatch::kMost, "trace_camera_batch: at most 16 rays");
+  CameraBatch b;
+  b.size = rays.size();
+  std::copy(rays.begin(), rays.end(), b.traced);
+  ctx.accel.intersect_batch(std::span<Ray>(b.traced, b.size), std::span<Hit>(b.hits, b.size), stats);
+  // A batch reports a hit by shortening the ray (and leaves a miss as it was).
+  for (std::size_t i = 0; i < b.size; ++i) b.hit[i] = b.traced[i].tmax < rays[i].tmax;
+  return b;
+}
+
 namespace {
 
 /// The raycast integrator in two steps around its shadow ray, so that the
@@ -129,20 +140,16 @@ Vec3 RaycastIntegrator::radiance(const RenderContext& ctx, Ray ray, Rng&, Traver
 
 void RaycastIntegrator::radiance_batch(const RenderContext& ctx, std::span<const Ray> rays, std::span<Rng>,
                                        std::span<Vec3> out, TraversalStats* stats) const {
-  constexpr std::size_t kMost = 16;
-  ATRACER_CHECK(rays.size() <= kMost && out.size() >= rays.size(), "radiance_batch: at most 16 rays");
-  const std::size_t n = rays.size();
-  Ray traced[kMost];
-  Hit hits[kMost];
-  std::copy(rays.begin(), rays.end(), traced);
-  ctx.accel.intersect_batch(std::span<Ray>(traced, n), std::span<Hit>(hits, n), stats);
+  constexpr std::size_t kMost = CameraBatch::kMost;
+  const CameraBatch camera = trace_camera_batch(ctx, rays, stats);
+  const std::size_t n = camera.size;
   RaycastPoint points[kMost];
   Ray shadows[kMost];
   std::uint8_t blocked[kMost];
-  std::size_t of_shadow[kMost], shadow_count = 0;
+  std::size_t of_shadow[kMost] = {}, shadow_count = 0;
   for (std::size_t i = 0; i < n; ++i) {
-    if (!(traced[i].tmax < rays[i].tmax)) continue;  // a miss: the batch left the ray as it was
-    points[i] = raycast_point(ctx, rays[i], hits[i]);
+    if (!camera.hit[i]) continue;
+    points[i] = raycast_point(ctx, rays[i], camera.hits[i]);
     if (points[i].shadow) {
       of_shadow[shadow_count] = i;
       shadows[shadow_count++] = points[i].shadow_ray;
@@ -152,7 +159,7 @@ void RaycastIntegrator::radiance_batch(const RenderContext& ctx, std::span<const
   bool lit[kMost] = {};
   for (std::size_t k = 0; k < shadow_count; ++k) lit[of_shadow[k]] = blocked[k] == 0;
   for (std::size_t i = 0; i < n; ++i)
-    out[i] = traced[i].tmax < rays[i].tmax ? raycast_colour(ctx, points[i], lit[i]) : raycast_background(rays[i]);
+    out[i] = camera.hit[i] ? raycast_colour(ctx, points[i], lit[i]) : raycast_background(rays[i]);
 }
 
 Rng pixel_rng(std::uint64_t seed, std::uint64_t pixel) {
@@ -208,7 +215,7 @@ TraversalStats render_rect(const RenderContext& ctx, const Integrator& integrato
         Rng rngs[kBlock * kBlock];
         Ray rays[kBlock * kBlock];
         Vec3 sum[kBlock * kBlock], value[kBlock * kBlock];
-        unsigned px[kBlock * kBlock], py[kBlock * kBlock], n = 0;
+        unsigned px[kBlock * kBlock] = {}, py[kBlock * kBlock] = {}, n = 0;
         for (unsigned y = by; y < std::min(by + kBlock, y1); ++y)
           for (unsigned x = bx; x < std::min(bx + kBlock, x1); ++x, ++n) {
             px[n] = x;

@@ -52,6 +52,17 @@ class Integrator {
                               std::span<Vec3> out, TraversalStats* stats) const;
 };
 
+/// Up to 16 camera rays traced at once through the structure's
+/// intersect_batch (what the integrators' batch forms start with).
+struct CameraBatch {
+  static constexpr std::size_t kMost = 16;
+  Ray traced[kMost];  ///< The rays, each shortened to its hit.
+  Hit hits[kMost];
+  bool hit[kMost];
+  std::size_t size = 0;
+};
+CameraBatch trace_camera_batch(const RenderContext& ctx, std::span<const Ray> rays, TraversalStats* stats);
+
 /// The thesis's renderer: closest hit, one shadow ray to the point light, Lambert shading.
 /// Its batch form traces the camera rays and then their shadow rays as packets.
 class RaycastIntegrator final : public Integrator {
