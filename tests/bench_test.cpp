@@ -10,6 +10,8 @@
 #include <cmath>
 #include <fstream>
 #include <map>
+#include <string>
+#include <vector>
 #include <nlohmann/json.hpp>
 
 #include "test_util.h"
@@ -22,6 +24,7 @@ int run(const std::string& cmd, std::string* output = nullptr) { return run_comm
 class Bench : public ::testing::Test {
  protected:
   static constexpr int kResolution = kSanitized ? 24 : 40;
+  static constexpr int kReps = kSanitized ? 2 : 3;
   // ctest runs each test in its own process: the bench runs once per build of
   // the binary (a stamp of its size and mtime), under a lock, and the other
   // tests read what it left.
@@ -48,7 +51,7 @@ class Bench : public ::testing::Test {
       // Procedural scenes so the test needs no data; small settings (smaller
       // still under the sanitizers, which run it 10-20x slower).
       const int code = run(std::string(ATRACER_BINARY) + " bench --scenes marbles,random --res " + std::to_string(kResolution) +
-                               " --reps 3 --frames 3 --threads 1,2 --out " + dir_,
+                               " --reps " + std::to_string(kReps) + " --frames 3 --threads 1,2 --out " + dir_,
                            &out);
       write_text(dir_ + "/log.txt", out);
       write_text(dir_ + "/code.txt", std::to_string(code));
@@ -92,7 +95,7 @@ TEST_F(Bench, JsonMatchesItsDocumentedSchema) {
   EXPECT_TRUE(j.at("date").is_string());
   const auto& s = j.at("settings");
   EXPECT_EQ(s.at("resolution"), kResolution);
-  EXPECT_EQ(s.at("reps"), 3);
+  EXPECT_EQ(s.at("reps"), kReps);
   EXPECT_EQ(s.at("frames"), 3);
   EXPECT_FALSE(s.at("quick").get<bool>());
   EXPECT_TRUE(s.at("baseline").is_string());
@@ -171,6 +174,58 @@ TEST_F(Bench, HtmlReportChartsRenderInHeadlessChromium) {
   const int bars = std::stoi(dom.substr(at + 11));
   EXPECT_GT(bars, 50) << "chart bars with a non-empty rendered box";
   EXPECT_NE(dom.find("<table>"), std::string::npos);
+}
+
+/// `bench --animation`: every structure under each policy it has (a
+/// structure that cannot refit only rebuilt), Embree's three modes, raycast
+/// and AO, each a whole animation; render ms within the whole; the table
+/// names the best of each side; `atracer report` reads the file back.
+TEST(BenchAnimation, TimesWholeAnimationsPerPolicyAgainstEmbreesBestMode) {
+  const std::string dir = temp_dir("bench_animation");
+  std::string out;
+  const bool embree = run(std::string(ATRACER_BINARY) + " --list-structures | grep -qx embree") == 0;
+  const std::string structures = std::string("bvh8,kdtree") + (embree ? ",embree" : "");
+  ASSERT_EQ(run(std::string(ATRACER_BINARY) + " bench --animation --animation-frames 6 --scenes marbles --structures " + structures +
+                    " --res " + std::to_string(kSanitized ? 16 : 32) + " --reps 2 --threads 1 --out " + dir,
+                &out),
+            0)
+      << out;
+  std::ifstream in(dir + "/bench-animation.json");
+  const nlohmann::json j = nlohmann::json::parse(in);
+  EXPECT_TRUE(j.at("settings").at("animation").get<bool>());
+  EXPECT_EQ(j.at("scenes").at(0).at("animation_frames"), 6);
+  std::map<std::string, double> total, render_only;
+  for (const auto& m : j.at("measurements")) {
+    const std::string key = m.at("structure").get<std::string>() + " " + m.at("param").get<std::string>();
+    ASSERT_EQ(m.at("reps").size(), 2u) << key;
+    if (m.at("experiment") == "animation_ms") total[key] = m.at("median");
+    if (m.at("experiment") == "animation_render_ms") render_only[key] = m.at("median");
+  }
+  std::vector<std::string> expected;
+  for (const char* mode : {"raycast", "ao"}) {
+    for (const char* policy : {"1", "4", "auto"}) expected.push_back(std::string("bvh8 ") + mode + "/" + policy);
+    expected.push_back(std::string("kdtree ") + mode + "/1");
+    if (embree) {
+      expected.push_back(std::string("embree ") + mode + "/1");
+      expected.push_back(std::string("embree-high ") + mode + "/1");
+      expected.push_back(std::string("embree-low ") + mode + "/refit");
+    }
+  }
+  EXPECT_EQ(total.size(), expected.size());
+  for (const auto& key : expected) {
+    ASSERT_TRUE(total.count(key) && render_only.count(key)) << key;
+    EXPECT_GT(render_only.at(key), 0) << key;
+    EXPECT_LT(render_only.at(key), total.at(key)) << key << ": the updates take time too";
+  }
+  EXPECT_EQ(total.count("kdtree raycast/4"), 0u) << "the kd-tree cannot refit: rebuilt only";
+  const std::string md = read_text(dir + "/bench-animation.md");
+  EXPECT_NE(md.find("### Animation, raycast, 1 thread(s)"), std::string::npos) << md;
+  EXPECT_NE(md.find("### Animation, ao, 1 thread(s)"), std::string::npos) << md;
+  if (embree) {
+    EXPECT_NE(md.find("against Embree's best"), std::string::npos) << md;
+  }
+  ASSERT_EQ(run(std::string(ATRACER_BINARY) + " report " + dir + "/bench-animation.json -o " + dir + "/r.html", &out), 0) << out;
+  EXPECT_NE(read_text(dir + "/r.html").find("Animation, raycast"), std::string::npos);
 }
 
 TEST(BenchReport, RejectsAFileThatIsNotABenchFile) {

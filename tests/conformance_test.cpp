@@ -1,6 +1,7 @@
 // Every structure in the registry against brute force: procedural, degenerate
 // and real scenes, every ray class, closest and any hit, before and after refit.
 #include <algorithm>
+#include <utility>
 #include <cstdio>
 
 #include "atracer/scene/catalog.h"
@@ -20,7 +21,14 @@ class Conformance : public ::testing::Test {
                    std::vector<std::unique_ptr<Accel>>* refitted = nullptr) {
     const FrameData data(scene, frame);
     const SceneView view = data.view();
-    const std::vector<Ray> rays = conformance_rays(view, scene.camera_at(frame), 1 + frame);
+    std::vector<Ray> rays = conformance_rays(view, scene.camera_at(frame), 1 + frame);
+    if (kSanitized) {
+      // Every other ray of every class under the sanitizers (brute force's
+      // reference, rays x triangles, dominates there).
+      std::vector<Ray> half;
+      for (std::size_t i = 0; i < rays.size(); i += 2) half.push_back(rays[i]);
+      rays = std::move(half);
+    }
     const Reference ref = brute_reference(view, rays, config.watertight);
     for (const auto& name : structures_under_test()) {
       auto fresh = make_accel(name);
@@ -61,8 +69,8 @@ class Conformance : public ::testing::Test {
       a->build(f0.view(), config);
       refitted.push_back(std::move(a));
     }
-    // Under sanitizers every frame is still refitted, but half as many are checked.
-    const std::size_t step = kSanitized ? 2 * stride : stride;
+    // Under sanitizers every frame is still refitted, but a quarter as many are checked.
+    const std::size_t step = kSanitized ? 4 * stride : stride;
     for (std::size_t f = 0; f < scene.frame_count(); ++f) {
       if (f % step != 0 && f + 1 != scene.frame_count()) {
         const FrameData data(scene, f);

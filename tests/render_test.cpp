@@ -82,7 +82,7 @@ TEST(Render, PacketsRenderTheImageSingleRaysRender) {
   p.frames = 5;
   scenes.emplace_back(make_marbles(p), 4);
   if (have_shared_scenes()) {
-    scenes.emplace_back(Catalog::builtin().load("kitchen", shared_scenes()), 400);
+    if (!kSanitized) scenes.emplace_back(Catalog::builtin().load("kitchen", shared_scenes()), 400);  // its load alone is 8 s there
     scenes.emplace_back(Catalog::builtin().load("exploding-dragon", shared_scenes()), 8);
   } else {
     std::printf("PacketsRenderTheImageSingleRaysRender: no shared scenes, generated ones only\n");
@@ -145,10 +145,12 @@ TEST(Render, EveryStructureRendersTheSameImageAsBruteForce) {
 /// is printed only: its watertight triangle test gives slightly different
 /// barycentrics, which high-frequency textures turn into other texels.
 void expect_structures_render_alike(const Scene& s, std::size_t frame) {
-  const RenderResult ref = render_scene(s, frame, "bvh", 2, 16, 200, 150);
+  // A quarter of the pixels under the sanitizers (the same paths, 4x faster).
+  const unsigned w = kSanitized ? 100 : 200, h = kSanitized ? 75 : 150;
+  const RenderResult ref = render_scene(s, frame, "bvh", 2, 16, w, h);
   for (const auto& name : accel_names()) {
     if (name == "brute" || name == "bvh") continue;
-    const RenderResult r = render_scene(s, frame, name, 2, 16, 200, 150);
+    const RenderResult r = render_scene(s, frame, name, 2, 16, w, h);
     std::size_t differ = 0;
     const std::size_t pixels = r.image.rgb.size() / 3;
     for (std::size_t i = 0; i < pixels; ++i)

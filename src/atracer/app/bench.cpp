@@ -16,6 +16,7 @@
 
 #include "atracer/accel/accel.h"
 #include "atracer/app/options.h"
+#include "atracer/app/render_farm.h"
 #include "atracer/render/integrators.h"
 #include "atracer/scene/catalog.h"
 #include "atracer/simd/simd.h"
@@ -171,6 +172,10 @@ class Bench {
     o.frames = uint(s, "frames", 1, 1000000, "settings");
     if (!at(s, "quick", "settings").is_boolean()) throw fail("settings.quick", "expected true or false");
     o.quick = s["quick"].get<bool>();
+    if (s.contains("animation")) {
+      if (!s["animation"].is_boolean()) throw fail("settings.animation", "expected true or false");
+      o.animation = s["animation"].get<bool>();
+    }
     o.threads.clear();
     for (const json& t : array(s, "threads", "settings")) o.threads.push_back(static_cast<unsigned>(whole(t, 1, 1024, "settings.threads[]")));
     Bench b(o, log);
@@ -184,6 +189,8 @@ class Bench {
       const std::string name = str(sc, "name", "scenes[]");
       b.scenes_done_.push_back(name);
       b.triangles_[name] = static_cast<std::size_t>(whole(at(sc, "triangles", "scenes[]"), 0, 9007199254740992.0, "scenes[].triangles"));
+      if (sc.contains("animation_frames"))
+        b.animation_frames_[name] = static_cast<std::size_t>(whole(sc["animation_frames"], 0, 1e9, "scenes[].animation_frames"));
     }
     std::vector<unsigned> bins, mlt;
     std::size_t index = 0;
@@ -214,10 +221,16 @@ class Bench {
   /// The tables (as Markdown) and the charts (SVG) of the figures held.
   std::string markdown() const {
     std::ostringstream md;
-    md << "# atracer bench" << (o_.quick ? " --quick" : "") << "\n\n" << date_ << "; " << std::thread::hardware_concurrency()
-       << " hardware threads; SIMD " << simd::kIsaName << "; " << o_.resolution << "x" << o_.resolution << "; bn 8, mlt 16; medians of "
-       << o_.reps << " runs after a warm-up (\"±\" is half the spread between the fastest and slowest run);";
+    md << "# atracer bench" << (o_.animation ? " --animation" : o_.quick ? " --quick" : "") << "\n\n" << date_ << "; "
+       << std::thread::hardware_concurrency() << " hardware threads; SIMD " << simd::kIsaName << "; " << o_.resolution << "x"
+       << o_.resolution << "; bn 8, mlt 16;";
+    if (!o_.animation)
+      md << " medians of " << o_.reps << " runs after a warm-up (\"±\" is half the spread between the fastest and slowest run);";
     if (!baseline_.empty()) md << " \"(Nx)\" compares with **" << baseline_ << "** measured in the same run, above 1 = better;";
+    if (o_.animation) {
+      animation_tables(md);
+      return md.str();
+    }
     md << " frames per scene for tables 3.3, 3.5, 3.6: up to " << o_.frames << ". The thesis's figures (AMD Sempron 1.4 GHz, "
        << "one thread, 2009; 'exploding-dragon' = its \"exploding dragon1\") stand beside ours where it has the scene.\n";
     for (const auto& t : kTables) table(md, t.id, std::string("Table ") + t.table + ": " + t.title);
@@ -298,9 +311,10 @@ class Bench {
       }
       scenes_done_.push_back(name);
       triangles_[name] = scene.triangle_count();
-      for (const auto& s : structures_) measure(scene, name, s);
+      if (o_.animation) animation(scene, name);
+      else for (const auto& s : structures_) measure(scene, name, s);
     }
-    grid(root);
+    if (!o_.animation) grid(root);
     write_outputs();
     return figures_.size();
   }
@@ -406,6 +420,125 @@ class Bench {
       rays(ctx, name, structure, th);
     }
     ++steps_;
+  }
+
+  // ------------------------------------------------------------ animation
+
+  /// The policies of the animation experiment: -fpb 1, 4 and auto; Embree's
+  /// modes are `embree`/`embree-high` rebuilt every frame and `embree-low`
+  /// refitted throughout ("refit").
+  static std::vector<std::string> policies(const std::string& structure, bool can_refit) {
+    if (structure == "embree-low") return {"refit"};
+    if (!can_refit) return {"1"};
+    return {"1", "4", "auto"};
+  }
+  static bool is_embree(const std::string& s) { return s.rfind("embree", 0) == 0; }
+  static constexpr const char* kAnimationModes[] = {"raycast", "ao"};
+
+  /// Total update and render ms of one run over the first `frames` frames.
+  std::pair<double, double> animation_run(const Scene& scene, const std::string& structure, const std::string& mode,
+                                          const std::string& policy, unsigned th, std::size_t frames) const {
+    Options o;
+    o.structure = structure;
+    o.render_mode = mode;
+    o.quiet = true;
+    o.render = settings(th);
+    o.build = config(th);
+    o.integrator.ao_samples = 4;  // as the bench's AO rays: 4 per hit
+    o.rebuild_auto = policy == "auto";
+    o.rebuild_every = policy == "4" ? 4 : policy == "refit" ? 1000000000u : 1;
+    FrameRenderer r(o, scene);
+    double update = 0, render_ms = 0;
+    for (std::size_t f = 0; f < frames; ++f) {
+      const FrameStats s = r.render_frame(f, f == 0);
+      update += s.update_ms;
+      render_ms += s.render_ms;
+    }
+    return {update, render_ms};
+  }
+
+  void animation(const Scene& scene, const std::string& name) {
+    const std::size_t frames = std::min<std::size_t>(o_.animation_frames, scene.frame_count());
+    animation_frames_[name] = frames;
+    // One run first, not measured: the scene's pages and the thread pool warm.
+    if (!structures_.empty()) {
+      try { animation_run(scene, structures_.front(), "raycast", "1", o_.threads.front(), frames); } catch (const std::exception&) {}
+    }
+    std::vector<std::string> list = structures_;
+    if (std::find(list.begin(), list.end(), "embree") != list.end())
+      for (const char* e : {"embree-high", "embree-low"})
+        if (std::find(list.begin(), list.end(), e) == list.end()) list.push_back(e);
+    for (const auto& structure : list) {
+      bool can_refit = false;
+      try { can_refit = make_accel(structure)->supports_refit(); } catch (const std::exception& e) {
+        log_ << "bench: skipping " << structure << ": " << e.what() << "\n";
+        continue;
+      }
+      for (unsigned th : o_.threads)
+        for (const char* mode : kAnimationModes)
+          for (const auto& policy : policies(structure, can_refit)) {
+            progress(name, structure, std::string("animation, ") + mode + ", -fpb " + policy + ", " + std::to_string(th) + " thread(s), " +
+                                          std::to_string(frames) + " frames");
+            const std::string param = std::string(mode) + "/" + policy;
+            Figure& total = figure("animation_ms", name, structure, "ms", th, param);
+            Figure& render_only = figure("animation_render_ms", name, structure, "ms", th, param);
+            for (unsigned rep = 0; rep < o_.reps; ++rep) {
+              const auto [update, render_ms] = animation_run(scene, structure, mode, policy, th, frames);
+              total.reps.push_back(update + render_ms);
+              render_only.reps.push_back(render_ms);
+            }
+          }
+      if (std::find(structures_.begin(), structures_.end(), structure) != structures_.end()) ++steps_;
+    }
+  }
+
+  /// Per render mode and thread count: each structure's whole-animation ms
+  /// under each policy, Embree's three modes, and the best of each side.
+  void animation_tables(std::ostream& md) const {
+    md << " each cell: update + render ms summed over the scene's animation (its first " << o_.animation_frames
+       << " frames at most), median of " << o_.reps << " runs (one warm-up run per scene first); AO with 4 rays per hit.\n";
+    std::vector<std::string> ours, embree;
+    for (const Figure& f : figures_) {
+      if (f.experiment != "animation_ms") continue;
+      auto& side = is_embree(f.structure) ? embree : ours;
+      if (std::find(side.begin(), side.end(), f.structure) == side.end()) side.push_back(f.structure);
+    }
+    for (const char* mode : kAnimationModes)
+      for (unsigned th : o_.threads) {
+        md << "\n### Animation, " << mode << ", " << th << " thread(s): update + render ms over the whole animation\n\n"
+           << "| scene (frames) | structure | -fpb 1 | -fpb 4 | -fpb auto | render ms -fpb 4 / -fpb 1 |\n|---|---|---|---|---|---|\n";
+        for (const auto& scene : scenes_done_) {
+          const std::string label = scene + " (" + std::to_string(animation_frames_.count(scene) ? animation_frames_.at(scene) : 0) + ")";
+          const Figure* best_ours = nullptr;
+          std::string best_ours_policy;
+          for (const auto& s : ours) {
+            md << "| " << label << " | " << s << " | ";
+            for (const char* policy : {"1", "4", "auto"}) {
+              const Figure* f = find("animation_ms", scene, s, th, std::string(mode) + "/" + policy);
+              md << (f ? num(f->median()) : std::string("–")) << " | ";
+              if (f && (!best_ours || f->median() < best_ours->median())) { best_ours = f; best_ours_policy = policy; }
+            }
+            const Figure* r1 = find("animation_render_ms", scene, s, th, std::string(mode) + "/1");
+            const Figure* r4 = find("animation_render_ms", scene, s, th, std::string(mode) + "/4");
+            md << (r1 && r4 ? num(r4->median() / r1->median()) + "x" : std::string("–")) << " |\n";
+          }
+          const Figure* best_embree = nullptr;
+          std::string embree_cells;
+          for (const auto& s : embree)
+            for (const char* policy : {"1", "refit"}) {
+              const Figure* f = find("animation_ms", scene, s, th, std::string(mode) + "/" + policy);
+              if (!f) continue;
+              embree_cells += s + (std::string(policy) == "refit" ? " refit " : " -fpb 1 ") + num(f->median()) + "; ";
+              if (!best_embree || f->median() < best_embree->median()) best_embree = f;
+            }
+          if (!embree_cells.empty()) md << "| " << label << " | Embree: " << embree_cells << " | | | | |\n";
+          if (best_ours && best_embree)
+            md << "| " << label << " | **best: " << best_ours->structure << " -fpb " << best_ours_policy << " " << num(best_ours->median())
+               << " against Embree's best, " << best_embree->structure
+               << (best_embree->param.substr(best_embree->param.find('/') + 1) == "refit" ? " refit" : " -fpb 1")
+               << " " << num(best_embree->median()) << ": " << num(best_embree->median() / best_ours->median()) << "x** | | | | |\n";
+        }
+      }
   }
 
   /// Mrays/s for camera rays, shadow rays to the light, AO rays (4 per hit) and one diffuse bounce (closest hit).
@@ -569,7 +702,7 @@ class Bench {
     std::error_code ec;
     fs::create_directories(o_.out_dir, ec);
     if (ec) throw Error(o_.out_dir, 0, "cannot create the output folder: " + ec.message());
-    const std::string base = (fs::path(o_.out_dir) / (o_.quick ? "bench-quick" : "bench")).string();
+    const std::string base = (fs::path(o_.out_dir) / (o_.animation ? "bench-animation" : o_.quick ? "bench-quick" : "bench")).string();
     const std::time_t now = std::time(nullptr);
     char date[64];
     std::strftime(date, sizeof date, "%Y-%m-%d %H:%M UTC", std::gmtime(&now));
@@ -588,10 +721,14 @@ class Bench {
     j["schema"] = "atracer-bench/1";
     j["date"] = date_;
     j["settings"] = {{"resolution", o_.resolution}, {"reps", o_.reps}, {"frames", o_.frames}, {"quick", o_.quick},
+                     {"animation", o_.animation},
                      {"baseline", baseline_}, {"threads", o_.threads}, {"simd", simd::kIsaName},
                      {"hardware_threads", std::thread::hardware_concurrency()}};
     j["scenes"] = nlohmann::json::array();
-    for (const auto& s : scenes_done_) j["scenes"].push_back({{"name", s}, {"triangles", triangles_.at(s)}});
+    for (const auto& s : scenes_done_) {
+      j["scenes"].push_back({{"name", s}, {"triangles", triangles_.at(s)}});
+      if (animation_frames_.count(s)) j["scenes"].back()["animation_frames"] = animation_frames_.at(s);
+    }
     j["structures"] = structures_;
     j["measurements"] = nlohmann::json::array();
     for (const Figure& f : figures_) {
@@ -701,6 +838,7 @@ class Bench {
   std::ostream& log_;
   std::string date_;
   std::vector<std::string> structures_, scenes_done_;
+  std::map<std::string, std::size_t> animation_frames_;
   std::map<std::string, std::size_t> triangles_;
   std::string baseline_;
   std::deque<Figure> figures_;  // a deque: references stay valid as figures are added
@@ -720,6 +858,8 @@ BenchOptions parse_bench_options(const std::vector<std::string>& args) {
       return args[++i];
     };
     if (a == "--quick") quick = true;
+    else if (a == "--animation") o.animation = true;
+    else if (a == "--animation-frames") o.animation_frames = to_unsigned(a, value(), 1, 100000);
     else if (a == "--scenes") o.scenes = split(value());
     else if (a == "--structures") o.structures = split(value());
     else if (a == "--vs") o.baseline = value();
@@ -763,7 +903,7 @@ BenchOptions parse_bench_options(const std::vector<std::string>& args) {
 std::string bench_usage() {
   return "usage: atracer bench [--quick] [--scenes a,b] [--structures x,y] [--vs NAME] [--res N] [--reps N]\n"
          "                     [--frames N] [--threads 1,2] [--grid-structure NAME] [--grid-scene NAME] [--out DIR]\n"
-         "                     [--scene-root DIR]";
+         "                     [--scene-root DIR] [--animation [--animation-frames 100]]";
 }
 
 std::size_t run_bench(const BenchOptions& options, std::ostream& log) { return Bench(options, log).run(); }

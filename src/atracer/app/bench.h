@@ -27,6 +27,12 @@ struct BenchOptions {
   std::string out_dir = "docs/results";
   std::string scene_root;
   bool quick = false;
+  /// --animation: instead of the thesis's tables, whole animations (update +
+  /// render per frame, up to animation_frames frames a scene) for each
+  /// structure under -fpb 1, -fpb 4 and -fpb auto, raycast and AO, against
+  /// Embree's best mode; written as bench-animation.*.
+  bool animation = false;
+  unsigned animation_frames = 100;
   /// --quick: every table on wooddoll, hand, toasters, kitchen, exploding-dragon and
   /// sponza at 256x256, 3 runs, 4 frames and a 3x3 grid: under five minutes on 2 cores.
   void apply_quick();
