@@ -743,10 +743,11 @@ class Bench {
       for (int k = 0; k < 5; ++k)
         j["thesis"].push_back({{"experiment", t.experiment}, {"scene", t.scene}, {"structure", kThesisStructures[k]}, {"value", t.v[k]}});
     write_file_atomic(base + ".json", j.dump(1) + "\n");
-    for (const auto& [exp, svg] : charts()) write_file_atomic(base + "-" + exp + ".svg", svg);
+    const auto svgs = charts();
+    for (const auto& [exp, svg] : svgs) write_file_atomic(base + "-" + exp + ".svg", svg);
     write_report(base + ".json", base + ".html", log_);
-    log_ << "bench: wrote " << base << ".md, .csv, .json, .html and " << base << "-*.svg (" << figures_.size() << " figures, "
-         << static_cast<int>(total_.ms() / 1000) << " s)\n";
+    log_ << "bench: wrote " << base << ".md, .csv, .json, .html" << (svgs.empty() ? std::string() : " and " + base + "-*.svg") << " ("
+         << figures_.size() << " figures, " << static_cast<int>(total_.ms() / 1000) << " s)\n";
   }
 
  public:
