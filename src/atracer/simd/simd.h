@@ -230,35 +230,34 @@ inline vint<N> truncate(vfloat<N> a) {
   return vint<N>(__builtin_convertvector(a.v, typename vint<N>::native));
 }
 
-/// Smallest lane (lanes must not be NaN): log2(N) lane-parallel minima of
-/// halves instead of a chain of N - 1.
+/// One lane from all by `op` (min or max above): log2(N) lane-parallel steps
+/// on halves instead of a chain of N - 1. Lanes must not be NaN.
+template <int N, class Op>
+inline float reduce(vfloat<N> a, Op op) {
+  if constexpr (N == 16) {
+    return reduce(op(vfloat<8>(__builtin_shufflevector(a.v, a.v, 0, 1, 2, 3, 4, 5, 6, 7)),
+                     vfloat<8>(__builtin_shufflevector(a.v, a.v, 8, 9, 10, 11, 12, 13, 14, 15))),
+                  op);
+  } else if constexpr (N == 8) {
+    return reduce(op(vfloat<4>(__builtin_shufflevector(a.v, a.v, 0, 1, 2, 3)),
+                     vfloat<4>(__builtin_shufflevector(a.v, a.v, 4, 5, 6, 7))),
+                  op);
+  } else {
+    const vfloat<4> m = op(a, vfloat<4>(__builtin_shufflevector(a.v, a.v, 2, 3, 0, 1)));
+    return op(m, vfloat<4>(__builtin_shufflevector(m.v, m.v, 1, 0, 3, 2)))[0];
+  }
+}
+
+/// Smallest lane (lanes must not be NaN).
 template <int N>
 inline float reduce_min(vfloat<N> a) {
-  if constexpr (N == 16) {
-    return reduce_min(min(vfloat<8>(__builtin_shufflevector(a.v, a.v, 0, 1, 2, 3, 4, 5, 6, 7)),
-                          vfloat<8>(__builtin_shufflevector(a.v, a.v, 8, 9, 10, 11, 12, 13, 14, 15))));
-  } else if constexpr (N == 8) {
-    return reduce_min(min(vfloat<4>(__builtin_shufflevector(a.v, a.v, 0, 1, 2, 3)),
-                          vfloat<4>(__builtin_shufflevector(a.v, a.v, 4, 5, 6, 7))));
-  } else {
-    const vfloat<4> m = min(a, vfloat<4>(__builtin_shufflevector(a.v, a.v, 2, 3, 0, 1)));
-    return min(m, vfloat<4>(__builtin_shufflevector(m.v, m.v, 1, 0, 3, 2)))[0];
-  }
+  return reduce(a, [](auto x, auto y) { return min(x, y); });
 }
 
 /// Largest lane (lanes must not be NaN).
 template <int N>
 inline float reduce_max(vfloat<N> a) {
-  if constexpr (N == 16) {
-    return reduce_max(max(vfloat<8>(__builtin_shufflevector(a.v, a.v, 0, 1, 2, 3, 4, 5, 6, 7)),
-                          vfloat<8>(__builtin_shufflevector(a.v, a.v, 8, 9, 10, 11, 12, 13, 14, 15))));
-  } else if constexpr (N == 8) {
-    return reduce_max(max(vfloat<4>(__builtin_shufflevector(a.v, a.v, 0, 1, 2, 3)),
-                          vfloat<4>(__builtin_shufflevector(a.v, a.v, 4, 5, 6, 7))));
-  } else {
-    const vfloat<4> m = max(a, vfloat<4>(__builtin_shufflevector(a.v, a.v, 2, 3, 0, 1)));
-    return max(m, vfloat<4>(__builtin_shufflevector(m.v, m.v, 1, 0, 3, 2)))[0];
-  }
+  return reduce(a, [](auto x, auto y) { return max(x, y); });
 }
 
 /// Index of the lowest set bit (bits != 0).

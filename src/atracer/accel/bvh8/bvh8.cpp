@@ -242,6 +242,7 @@ bool Bvh8::trace_packet(Ray* rays, Hit* hits, std::uint8_t* occ, unsigned n, Tra
   // other way round for a negative one.
   F f_on[3], f_of[3], f_imin[3], f_imax[3], f_ifmin[3], f_ifmax[3];
   P p_on[3], p_of[3], p_inv[3], p_ifar[3];
+  bool shared_origin = true;  // every ray from the same point (camera rays)
   for (int a = 0; a < 3; ++a) {
     p_on[a] = P::load(on[a]);
     p_of[a] = P::load(of[a]);
@@ -249,6 +250,7 @@ bool Bvh8::trace_packet(Ray* rays, Hit* hits, std::uint8_t* occ, unsigned n, Tra
     p_ifar[a] = P::load(ifar[a]);
     const float on_lo = simd::reduce_min(p_on[a]), on_hi = simd::reduce_max(p_on[a]);
     const float of_lo = simd::reduce_min(p_of[a]), of_hi = simd::reduce_max(p_of[a]);
+    shared_origin = shared_origin && on_lo == on_hi && of_lo == of_hi;
     f_on[a] = F::broadcast(sign[a] ? on_lo : on_hi);
     f_of[a] = F::broadcast(sign[a] ? of_hi : of_lo);
     f_imin[a] = F::broadcast(simd::reduce_min(p_inv[a]));
@@ -256,10 +258,6 @@ bool Bvh8::trace_packet(Ray* rays, Hit* hits, std::uint8_t* occ, unsigned n, Tra
     f_ifmin[a] = F::broadcast(simd::reduce_min(p_ifar[a]));
     f_ifmax[a] = F::broadcast(simd::reduce_max(p_ifar[a]));
   }
-  bool shared_origin = true;
-  for (int a = 0; a < 3; ++a)
-    shared_origin = shared_origin && simd::reduce_min(p_on[a]) == simd::reduce_max(p_on[a]) &&
-                    simd::reduce_min(p_of[a]) == simd::reduce_max(p_of[a]);
   const F f_tmin = F::broadcast(tmin_min);
   const P p_tmin = P::load(tmin);
   unsigned active = n >= static_cast<unsigned>(kPacket) ? 0xffffu : (1u << n) - 1u;

@@ -106,6 +106,20 @@ namespace {
 /// A subnormal direction component as 0: Embree's reciprocal of a subnormal gave NaN
 /// hits where every other structure (and Embree itself, for an exact 0) misses.
 float ftz(float x) { return std::fabs(x) < std::numeric_limits<float>::min() ? 0.0f : x; }
+
+/// Lanes of a 16-ray packet from rays[base, base + 16) (past the end: ray
+/// `base` again, invalid), and each lane's valid flag (-1: trace it).
+void fill_packet(std::span<const Ray> rays, std::size_t base, RTCRay16& r16, int* valid) {
+  for (int k = 0; k < 16; ++k) {
+    const std::size_t i = base + k;
+    const Ray& r = rays[i < rays.size() ? i : base];
+    valid[k] = i < rays.size() && ray_is_traceable(r) ? -1 : 0;
+    r16.org_x[k] = r.org.x; r16.org_y[k] = r.org.y; r16.org_z[k] = r.org.z;
+    r16.dir_x[k] = ftz(r.dir.x); r16.dir_y[k] = ftz(r.dir.y); r16.dir_z[k] = ftz(r.dir.z);
+    r16.tnear[k] = r.tmin; r16.tfar[k] = r.tmax;
+    r16.time[k] = 0; r16.mask[k] = 0xffffffffu; r16.id[k] = 0; r16.flags[k] = 0;
+  }
+}
 }  // namespace
 
 bool EmbreeAccel::intersect(Ray& ray, Hit& hit, TraversalStats* stats) const {
@@ -147,14 +161,8 @@ void EmbreeAccel::intersect_batch(std::span<Ray> rays, std::span<Hit> hits, Trav
   for (std::size_t base = 0; base < rays.size(); base += 16) {
     alignas(64) RTCRayHit16 rh;
     alignas(64) int valid[16];
+    fill_packet(rays, base, rh.ray, valid);
     for (int k = 0; k < 16; ++k) {
-      const std::size_t i = base + k;
-      const Ray& r = rays[i < rays.size() ? i : base];
-      valid[k] = i < rays.size() && ray_is_traceable(r) ? -1 : 0;
-      rh.ray.org_x[k] = r.org.x; rh.ray.org_y[k] = r.org.y; rh.ray.org_z[k] = r.org.z;
-      rh.ray.dir_x[k] = ftz(r.dir.x); rh.ray.dir_y[k] = ftz(r.dir.y); rh.ray.dir_z[k] = ftz(r.dir.z);
-      rh.ray.tnear[k] = r.tmin; rh.ray.tfar[k] = r.tmax;
-      rh.ray.time[k] = 0; rh.ray.mask[k] = 0xffffffffu; rh.ray.id[k] = 0; rh.ray.flags[k] = 0;
       rh.hit.geomID[k] = RTC_INVALID_GEOMETRY_ID;
       rh.hit.instID[0][k] = RTC_INVALID_GEOMETRY_ID;
     }
@@ -174,15 +182,7 @@ void EmbreeAccel::occluded_batch(std::span<const Ray> rays, std::span<std::uint8
   for (std::size_t base = 0; base < rays.size(); base += 16) {
     alignas(64) RTCRay16 r16;
     alignas(64) int valid[16];
-    for (int k = 0; k < 16; ++k) {
-      const std::size_t i = base + k;
-      const Ray& r = rays[i < rays.size() ? i : base];
-      valid[k] = i < rays.size() && ray_is_traceable(r) ? -1 : 0;
-      r16.org_x[k] = r.org.x; r16.org_y[k] = r.org.y; r16.org_z[k] = r.org.z;
-      r16.dir_x[k] = ftz(r.dir.x); r16.dir_y[k] = ftz(r.dir.y); r16.dir_z[k] = ftz(r.dir.z);
-      r16.tnear[k] = r.tmin; r16.tfar[k] = r.tmax;
-      r16.time[k] = 0; r16.mask[k] = 0xffffffffu; r16.id[k] = 0; r16.flags[k] = 0;
-    }
+    fill_packet(rays, base, r16, valid);
     rtcOccluded16(valid, impl_->scene, &ctx, &r16);
     for (int k = 0; k < 16 && base + k < rays.size(); ++k) {
       ATRACER_COUNT(stats, rays, 1);
