@@ -550,15 +550,19 @@ class Bench {
         primary[static_cast<std::size_t>(y) * o_.resolution + x] = cam.ray(static_cast<float>(x) + 0.5f, static_cast<float>(y) + 0.5f);
     Rng rng(12345);
     const float ao_len = 0.25f * ctx.diagonal;
+    // The offset hit point of ray r (traced to its hit h) and its normal facing r.
+    auto hit_point = [&](const Ray& r, const Hit& h, Vec3& n) {
+      n = geometric_normal(ctx.view, h.prim);
+      if (dot(n, r.dir) > 0) n = -n;
+      return r.org + r.dir * h.t + n * ctx.epsilon;
+    };
     for (const Ray& r0 : primary) {
       Ray r = r0;
       Hit h;
       if (!ctx.accel.intersect(r, h)) continue;
-      Vec3 n = geometric_normal(ctx.view, h.prim);
-      if (dot(n, r.dir) > 0) n = -n;
-      const Vec3 p = r.org + r.dir * h.t + n * ctx.epsilon;
-      Ray s{p, 0.0f, ctx.scene.light.position - p, 1.0f};
-      shadow.push_back(s);
+      Vec3 n;
+      const Vec3 p = hit_point(r, h, n);
+      shadow.push_back({p, 0.0f, ctx.scene.light.position - p, 1.0f});
       for (int k = 0; k < 4; ++k) ao.push_back({p, 0.0f, sample_cosine_hemisphere(n, rng), ao_len});
       diffuse.push_back({p, 0.0f, sample_cosine_hemisphere(n, rng), kInfinity});
     }
@@ -577,9 +581,8 @@ class Bench {
       ctx.accel.intersect_batch(traced, hits);
       for (std::size_t i = 0; i < traced.size(); ++i) {
         if (!(traced[i].tmax < blocked[i].tmax)) continue;
-        Vec3 n = geometric_normal(ctx.view, hits[i].prim);
-        if (dot(n, traced[i].dir) > 0) n = -n;
-        const Vec3 p = traced[i].org + traced[i].dir * hits[i].t + n * ctx.epsilon;
+        Vec3 n;
+        const Vec3 p = hit_point(traced[i], hits[i], n);
         blocked_shadow.push_back({p, 0.0f, ctx.scene.light.position - p, 1.0f});
       }
     }

@@ -40,11 +40,6 @@ SurfaceHit surface(const RenderContext& ctx, const Ray& ray, const Hit& hit) {
   return s;
 }
 
-Vec3 background(const Ray& ray) {
-  const float y = ray.dir.y / length(ray.dir);
-  return Vec3{0.10f, 0.12f, 0.16f} + Vec3{0.10f, 0.12f, 0.18f} * std::max(0.0f, y);
-}
-
 /// The raycast integrator's local term: ambient + Lambert with a shadow ray to the point light.
 Vec3 local_shading(const RenderContext& ctx, const SurfaceHit& s, TraversalStats* stats) {
   const PointLight& light = ctx.scene.light;

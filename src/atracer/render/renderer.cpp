@@ -59,6 +59,11 @@ Vec3 shading_normal(const SceneView& view, const Hit& hit, Vec3 ng) {
   return dot(n, ng) < 0 ? n / -l : n / l;
 }
 
+Vec3 background(const Ray& ray) {
+  const float y = ray.dir.y / length(ray.dir);
+  return Vec3{0.10f, 0.12f, 0.16f} + Vec3{0.10f, 0.12f, 0.18f} * std::max(0.0f, y);
+}
+
 Vec3 albedo_at(const Scene& scene, const Hit& hit) {
   const Material& m = scene.materials[scene.material_ids[hit.prim]];
   if (!m.diffuse_map || scene.texcoord_indices.empty()) return m.diffuse;
@@ -95,11 +100,6 @@ struct RaycastPoint {
   Ray shadow_ray;
 };
 
-Vec3 raycast_background(const Ray& ray) {
-  const float y = ray.dir.y / length(ray.dir);
-  return Vec3{0.10f, 0.12f, 0.16f} + Vec3{0.10f, 0.12f, 0.18f} * std::max(0.0f, y);
-}
-
 RaycastPoint raycast_point(const RenderContext& ctx, const Ray& ray, const Hit& hit) {
   Vec3 ng = geometric_normal(ctx.view, hit.prim);
   if (dot(ng, ray.dir) > 0) ng = -ng;
@@ -133,7 +133,7 @@ Vec3 raycast_colour(const RenderContext& ctx, const RaycastPoint& s, bool lit) {
 
 Vec3 RaycastIntegrator::radiance(const RenderContext& ctx, Ray ray, Rng&, TraversalStats* stats) const {
   Hit hit;
-  if (!ctx.accel.intersect(ray, hit, stats)) return raycast_background(ray);
+  if (!ctx.accel.intersect(ray, hit, stats)) return background(ray);
   const RaycastPoint s = raycast_point(ctx, ray, hit);
   return raycast_colour(ctx, s, s.shadow && !ctx.accel.occluded(s.shadow_ray, stats));
 }
@@ -159,7 +159,7 @@ void RaycastIntegrator::radiance_batch(const RenderContext& ctx, std::span<const
   bool lit[kMost] = {};
   for (std::size_t k = 0; k < shadow_count; ++k) lit[of_shadow[k]] = blocked[k] == 0;
   for (std::size_t i = 0; i < n; ++i)
-    out[i] = camera.hit[i] ? raycast_colour(ctx, points[i], lit[i]) : raycast_background(rays[i]);
+    out[i] = camera.hit[i] ? raycast_colour(ctx, points[i], lit[i]) : background(rays[i]);
 }
 
 Rng pixel_rng(std::uint64_t seed, std::uint64_t pixel) {

@@ -132,6 +132,8 @@ Vec3 geometric_normal(const SceneView& view, std::uint32_t prim);
 /// barycentrics where the triangle has them (turned into ng's hemisphere),
 /// else ng itself (flat shading).
 Vec3 shading_normal(const SceneView& view, const Hit& hit, Vec3 ng);
+/// What a ray that hits nothing sees: a sky brightening towards +y.
+Vec3 background(const Ray& ray);
 /// Diffuse albedo at a hit: the material colour, times its texture where it has one.
 Vec3 albedo_at(const Scene& scene, const Hit& hit);
 
