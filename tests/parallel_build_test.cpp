@@ -1,7 +1,8 @@
 // Builds on several threads: the tree must not depend on the thread count
 // (same nodes, same order, byte for byte), so images stay bit-identical. The
-// scenes are big enough for the binned-SAH builder's parallel first phase
-// (nodes of more than 4096 references). TSan runs these with real threads.
+// scenes are big enough for every builder's parallel first phase (nodes of
+// more than 4096 references: binned_sah.cpp and common/parallel_build.h).
+// TSan runs these with real threads.
 #include <gtest/gtest.h>
 
 #include <algorithm>

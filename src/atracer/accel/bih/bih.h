@@ -57,6 +57,7 @@ class Bih final : public TraversalAccel<Bih> {
   AlignedVector<BihNode> nodes_;
   PackedTriangles<kPackWidth> tris_;
   BBox box_;
+  BuildScratch scratch_;  ///< Kept for the next build (see BuildScratch); its ids must live until the packs are filled.
   std::size_t leaves_ = 0;
   unsigned depth_ = 0;
 };

@@ -5,6 +5,7 @@
 #include <utility>
 
 #include "atracer/accel/common/binning.h"
+#include "atracer/accel/common/parallel_build.h"
 #include "atracer/accel/common/traversal.h"
 #include "atracer/simd/simd.h"
 #include "atracer/util/error.h"
@@ -274,10 +275,10 @@ void build_subtree(Ref* refs, const Task& root, const BuildConfig& config, LeafR
 
 /// Nodes with more references than this are split in the first, breadth-first
 /// phase; smaller ones are whole subtrees built one per task in the second.
-constexpr std::uint32_t kSubtreeSize = 4096;
+constexpr std::uint32_t kSubtreeSize = kSubtreeRefs;  // parallel_build.h's, shared by every builder
 /// References per chunk of a node's binning and partition when a level has
 /// fewer nodes than threads (the top levels).
-constexpr std::uint32_t kChunk = 8192;
+constexpr std::uint32_t kChunk = kBuildChunk;
 
 /// Splits one big node of the first phase (more than kSubtreeSize
 /// references) into its two children's tasks: binning and a stable
@@ -444,24 +445,15 @@ void build_binned_sah(std::span<const PrimRef> prims, const BuildConfig& config,
   // Phase 2: every small node is a subtree, built whole by one task into nodes
   // of its own, then appended in the order of the list (the subtree's root
   // takes the slot its parent reserved).
-  struct Built {
-    std::vector<BvhNode> nodes;
-    unsigned depth = 0;
-    std::size_t leaves = 0;
-  };
-  std::vector<Built> built(subtrees.size());
+  std::vector<BuiltSubtree<BvhNode>> built(subtrees.size());
   parallel_for(subtrees.size(), threads, [&](std::size_t i, unsigned) {
     build_subtree(refs, subtrees[i], config, leaf, built[i].nodes, built[i].depth, built[i].leaves);
   });
   for (std::size_t i = 0; i < subtrees.size(); ++i) {
-    const std::vector<BvhNode>& sub = built[i].nodes;
-    const auto base = static_cast<std::uint32_t>(out.nodes.size()) - 1;  // local node j > 0 goes to base + j
-    auto place = [&](BvhNode node) {
+    append_subtree(out.nodes, subtrees[i].node, built[i].nodes, [](BvhNode node, std::uint32_t base) {
       if (!node.is_leaf()) node.first += base;
       return node;
-    };
-    out.nodes[subtrees[i].node] = place(sub[0]);
-    for (std::size_t j = 1; j < sub.size(); ++j) out.nodes.push_back(place(sub[j]));
+    });
     out.depth = std::max(out.depth, built[i].depth);
     out.leaves += built[i].leaves;
   }

@@ -12,9 +12,9 @@ namespace atracer {
 void Sbih::build(const SceneView& scene, const BuildConfig& config) {
   take_config(config);
   const std::size_t n = scene.triangle_count();
-  const std::vector<PrimRef> refs = make_prim_refs(scene, config.threads);
-  FourWayTree tree;
-  build_four_way_sah(refs, config, tree);
+  make_prim_refs(scene, config.threads, scratch_.prims, scratch_.copy_for(scene));
+  FourWayTree& tree = tree_scratch_;
+  build_four_way_sah(scratch_.prims, config, tree);
   nodes_.assign(tree.nodes.size(), SbihNode{});
   tris_.clear(config.watertight);
   tris_.reserve(n, tree.leaves);
@@ -26,8 +26,7 @@ void Sbih::build(const SceneView& scene, const BuildConfig& config) {
     const FourWayNode& f = tree.nodes[k];
     SbihNode& s = nodes_[k];
     if (f.is_leaf()) {
-      BBox b;
-      s.ref = tris_.add_leaf(scene, tree.prim_ids.data() + f.first, f.count, b);
+      s.ref = tris_.add_leaf_later(tree.prim_ids.data() + f.first, f.count);  // filled below, in parallel
       s.data = SbihNode::kLeafBit | PackedTriangles<kPackWidth>::packs_for(f.count);
       for (int c = 0; c < 3; ++c) s.min[c] = s.max[c] = 0.0f;
       continue;
@@ -40,6 +39,7 @@ void Sbih::build(const SceneView& scene, const BuildConfig& config) {
       s.max[c] = tree.nodes[f.child + c].bounds.hi[a];
     }
   }
+  tris_.fill_later(scene, threads_, scratch_.copy());
   if (!nodes_.empty()) sweep();  // the SAH cost (the planes it writes are those the build wrote)
 }
 

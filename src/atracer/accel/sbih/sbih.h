@@ -57,6 +57,8 @@ class Sbih final : public TraversalAccel<Sbih> {
   AlignedVector<SbihNode> nodes_;
   PackedTriangles<kPackWidth> tris_;
   BBox box_;
+  BuildScratch scratch_;      ///< Kept for the next build (see BuildScratch).
+  FourWayTree tree_scratch_;  ///< The 4-way tree of the last build, whose memory the next reuses.
   std::size_t leaves_ = 0;
   unsigned depth_ = 0;
 };

@@ -12,9 +12,9 @@ namespace atracer {
 void Sbih2::build(const SceneView& scene, const BuildConfig& config) {
   take_config(config);
   const std::size_t n = scene.triangle_count();
-  const std::vector<PrimRef> refs = make_prim_refs(scene, config.threads);
-  FourWayTree tree;
-  build_four_way_sah(refs, config, tree);
+  make_prim_refs(scene, config.threads, scratch_.prims, scratch_.copy_for(scene));
+  FourWayTree& tree = tree_scratch_;
+  build_four_way_sah(scratch_.prims, config, tree);
   nodes_.clear();
   tris_.clear(config.watertight);
   leaves_ = 0;
@@ -25,11 +25,12 @@ void Sbih2::build(const SceneView& scene, const BuildConfig& config) {
   nodes_.reserve(tree.nodes.size() / 4 + 1);
   tris_.reserve(n, tree.leaves);
   auto set_leaf = [&](Sbih2Node& s, int c, const FourWayNode& f, int axis) {
-    BBox b;
-    s.ref[c] = tris_.add_leaf(scene, tree.prim_ids.data() + f.first, f.count, b);
+    // The packs are filled after the conversion, in parallel (fill_later);
+    // sweep() then sets every plane from their boxes.
+    s.ref[c] = tris_.add_leaf_later(tree.prim_ids.data() + f.first, f.count);
     s.count[c] = PackedTriangles<kPackWidth>::packs_for(f.count) + 1;
-    s.min[c] = b.empty() ? kInfinity : b.lo[axis];
-    s.max[c] = b.empty() ? -kInfinity : b.hi[axis];
+    s.min[c] = f.count == 0 ? kInfinity : f.bounds.lo[axis];
+    s.max[c] = f.count == 0 ? -kInfinity : f.bounds.hi[axis];
     if (f.count) ++leaves_;
   };
   nodes_.emplace_back();
@@ -42,6 +43,7 @@ void Sbih2::build(const SceneView& scene, const BuildConfig& config) {
     s.min[0] = -kInfinity;
     s.max[0] = kInfinity;
     for (int c = 1; c < 4; ++c) set_leaf(s, c, empty, 0);
+    tris_.fill_later(scene, threads_, scratch_.copy());
     sweep();
     return;
   }
@@ -71,6 +73,7 @@ void Sbih2::build(const SceneView& scene, const BuildConfig& config) {
     }
     nodes_[t.node].count[0] |= static_cast<std::uint32_t>(a) << 30;
   }
+  tris_.fill_later(scene, threads_, scratch_.copy());
   sweep();  // the SAH cost (the planes it writes are those the build wrote)
 }
 

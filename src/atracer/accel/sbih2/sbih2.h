@@ -56,6 +56,8 @@ class Sbih2 final : public TraversalAccel<Sbih2> {
   AlignedVector<Sbih2Node> nodes_;
   PackedTriangles<kPackWidth> tris_;
   BBox box_;
+  BuildScratch scratch_;      ///< Kept for the next build (see BuildScratch).
+  FourWayTree tree_scratch_;  ///< The 4-way tree of the last build, whose memory the next reuses.
   bool root_leaf_ = false;  ///< A scene small enough for one leaf: node 0 holds it in slot 0.
   std::size_t leaves_ = 0;
   unsigned depth_ = 0;
