@@ -164,6 +164,8 @@ class PackedTriangles {
     packs_.clear();
     pack_bounds_.clear();
     later_.clear();
+    slots_known_ = false;
+    lanes_hold_bounds_ = false;
     corners_ = corners;
   }
   bool corners() const { return corners_; }
@@ -180,6 +182,8 @@ class PackedTriangles {
     const auto first = static_cast<std::uint32_t>(packs_.size());
     packs_.resize(packs_.size() + packs_for(count));
     pack_bounds_.resize(packs_.size());
+    slots_known_ = false;
+    lanes_hold_bounds_ = false;
     bounds = fill_leaf(first, view_source(view), ids, count);
     return first;
   }
@@ -190,6 +194,8 @@ class PackedTriangles {
     const auto first = static_cast<std::uint32_t>(packs_.size());
     packs_.resize(packs_.size() + packs_for(count));
     later_.push_back({first, count, ids});
+    slots_known_ = false;
+    lanes_hold_bounds_ = false;
     return first;
   }
   /// Fills the packs of every add_leaf_later() leaf, in parallel chunks of
@@ -235,6 +241,29 @@ class PackedTriangles {
   /// vertices, of packs ahead: the gather, not the arithmetic, is what limits
   /// a refit. Allocates only the first time (one box per pack).
   void refit(const SceneView& view, unsigned threads) {
+    if (map_slots(view.triangle_count())) {
+      // Triangles in id order, each written to its lane: the view is read in
+      // its own order (index triples and, mostly, vertices at consecutive
+      // addresses), and the scattered part is the stores, which need not
+      // wait. Each lane is written by one triangle, so chunks never share a
+      // float. leaf_bounds() then unions the lanes' boxes (a union is exact,
+      // so that is the box the packs' boxes would give).
+      parallel_chunks(slot_of_.size(), threads, [&](std::size_t begin, std::size_t end) {
+        for (std::size_t i = begin; i < end; ++i) {
+          const std::uint32_t s = slot_of_[i];
+          const Triangle t = view.triangle(i);
+          const auto q = lane_values(t, corners_);
+          TriPack<W>& p = packs_[s / W];
+          const std::uint32_t l = s % W;
+          for (int k = 0; k < 3; ++k)
+            for (int a = 0; a < 3; ++a) p.p[k][a][l] = q[k][a];
+          lane_bounds_[s] = conservative_bounds(t);
+        }
+      }, 8192);
+      lanes_hold_bounds_ = true;
+      return;
+    }
+    lanes_hold_bounds_ = false;
     pack_bounds_.resize(packs_.size());
     parallel_chunks(packs_.size(), threads, [&](std::size_t begin, std::size_t end) {
       constexpr std::size_t kIndexAhead = 16, kVertexAhead = 8;  // packs
@@ -248,10 +277,46 @@ class PackedTriangles {
     }, 1024);
   }
 
+  /// For refit(): where each of the view's `triangles` sits in the packs
+  /// (pack * W + lane), made at the first refit after a build. False where the
+  /// packs do not hold each triangle exactly once (a kd-tree's duplicate
+  /// references, or ids the view does not have): refit() then gathers in
+  /// pack order instead.
+  bool map_slots(std::size_t triangles) {
+    if (slots_known_) return !slot_of_.empty() && slot_of_.size() == triangles;
+    slots_known_ = true;
+    slot_of_.assign(triangles, kInvalidId);
+    lane_bounds_.assign(packs_.size() * W, BBox{});  // padding lanes stay empty
+    std::size_t held = 0;
+    for (std::size_t k = 0; k < packs_.size(); ++k)
+      for (std::size_t l = 0; l < W; ++l) {
+        const std::uint32_t id = packs_[k].id[l];
+        if (id == kInvalidId) continue;
+        if (id >= triangles || slot_of_[id] != kInvalidId) {  // not a one-to-one map
+          slot_of_.clear();
+          lane_bounds_.clear();
+          return false;
+        }
+        slot_of_[id] = static_cast<std::uint32_t>(k * W + l);
+        ++held;
+      }
+    if (held != triangles) {  // some triangle in no leaf: id order would visit it
+      slot_of_.clear();
+      lane_bounds_.clear();
+      return false;
+    }
+    return true;
+  }
+
   /// The conservative bounds of packs [first, first + n_packs) as the last
   /// add_leaf() or refit() found them.
   BBox leaf_bounds(std::uint32_t first, std::uint32_t n_packs) const {
     BBox b;
+    if (lanes_hold_bounds_) {
+      const std::size_t lanes_begin = std::size_t{first} * W, lanes_end = lanes_begin + std::size_t{n_packs} * W;
+      for (std::size_t i = lanes_begin; i < lanes_end; ++i) b.extend(lane_bounds_[i]);
+      return b;
+    }
     for (std::uint32_t k = first; k < first + n_packs; ++k) b.extend(pack_bounds_[k]);
     return b;
   }
@@ -320,6 +385,8 @@ class PackedTriangles {
         throw in.corrupt("a pack holds triangle " + std::to_string(id) + " of " + std::to_string(triangles));
     packs_.resize(ids.size() / W);
     pack_bounds_.clear();  // refit() computes them
+    slots_known_ = false;
+    lanes_hold_bounds_ = false;
     for (std::size_t i = 0; i < ids.size(); ++i) fill_lane(packs_[i / W], static_cast<int>(i % W), view, ids[i]);
   }
 
@@ -385,6 +452,12 @@ class PackedTriangles {
     const std::uint32_t* ids;
   };
   std::vector<Later> later_;  ///< Leaves add_leaf_later() appended and fill_later() has not filled.
+  // refit()'s map (map_slots), working memory like pack_bounds_: each
+  // triangle's slot, each slot's last conservative box.
+  std::vector<std::uint32_t> slot_of_;
+  std::vector<BBox> lane_bounds_;
+  bool slots_known_ = false;  ///< Whether map_slots() has run since the packs last changed.
+  bool lanes_hold_bounds_ = false;  ///< Whether the last refit left the boxes in lane_bounds_ (else pack_bounds_).
   bool corners_ = false;
 };
 
