@@ -53,6 +53,7 @@ int main(int argc, char** argv) {
   std::vector<std::string> structures;
   unsigned res = 512, threads = 1, mlt = 16, bins = 8;
   int reps = 5;
+  FourWaySplit split_rule = FourWaySplit::thesis;
   std::string root = default_scene_root();
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
@@ -68,6 +69,13 @@ int main(int argc, char** argv) {
     else if (a == "--scene-root") root = next();
     else if (a == "--mlt") mlt = static_cast<unsigned>(std::stoul(next()));
     else if (a == "--bins") bins = static_cast<unsigned>(std::stoul(next()));
+    else if (a == "--split") {
+      const std::string v = next();
+      if (v == "thesis") split_rule = FourWaySplit::thesis;
+      else if (v == "optimal") split_rule = FourWaySplit::optimal;
+      else if (v == "interval") split_rule = FourWaySplit::interval;
+      else { std::fprintf(stderr, "--split: thesis, optimal or interval\n"); return 2; }
+    }
     else { std::fprintf(stderr, "unknown option %s\n", a.c_str()); return 2; }
   }
   if (structures.empty())
@@ -107,6 +115,7 @@ int main(int argc, char** argv) {
       config.max_leaf = mlt;
       config.bins = bins;
       config.threads = threads;  // build threads follow --threads
+      config.split = split_rule;
       row.build = time_ms(reps, [&] { accel->build(view, config); });
       if (accel->supports_refit()) {
         row.refit = time_ms(reps, [&] { accel->refit(f1.view()); accel->refit(view); }) / 2;

@@ -74,6 +74,10 @@ TEST(Options, LongFormsAndDefaults) {
   ASSERT_TRUE(o.frames.has_value());
   EXPECT_EQ(o.frames->first, 7u);
   EXPECT_EQ(o.out_dir, "o");
+  EXPECT_EQ(d.build.split, FourWaySplit::thesis);
+  EXPECT_EQ(parse("--split optimal").build.split, FourWaySplit::optimal);
+  EXPECT_EQ(parse("--split=interval").build.split, FourWaySplit::interval);
+  EXPECT_EQ(parse("--split thesis").build.split, FourWaySplit::thesis);
   EXPECT_EQ(parse("--scene a/b.obj").scene_path, "a/b.obj");
   EXPECT_EQ(parse("info").command, "info");
   EXPECT_EQ(parse("--help").command, "help");
@@ -82,7 +86,7 @@ TEST(Options, LongFormsAndDefaults) {
 TEST(Options, InvalidValuesAreUsageErrors) {
   for (const char* bad : {"-res 0 0", "-res 512", "-th -1", "-th 0", "-bn 1", "-mlt 0", "-mlt -3", "-fpb 0",
                           "--structure octree", "--frames 3:1", "--frames x", "-scn", "--bogus", "stray",
-                          "-scn a --scene b.obj", "--render magic", "--sah-intersect-cost -1", "-th 2x"})
+                          "-scn a --scene b.obj", "--render magic", "--sah-intersect-cost -1", "-th 2x", "--split best"})
     EXPECT_THROW(parse(bad), UsageError) << bad;
 }
 

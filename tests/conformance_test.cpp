@@ -180,6 +180,34 @@ TEST_F(Conformance, Sponza) {
   check_frame(Catalog::builtin().load("sponza", shared_scenes()), 0, BuildConfig{});
 }
 
+// --split: sbih and sbih2 under every plane rule agree with brute force on
+// random triangles, a real scene, and an explosion after refit.
+TEST_F(Conformance, EverySplitRuleBeforeAndAfterRefit) {
+  const Scene random = make_random_triangles(sanitized_scale(3000, 3), 17);
+  const Scene explode = make_explode(make_closed_mesh("icosphere", kSanitized ? 3 : 4), 10, 5);
+  for (FourWaySplit rule : {FourWaySplit::optimal, FourWaySplit::interval}) {
+    BuildConfig c;
+    c.split = rule;
+    SCOPED_TRACE(rule == FourWaySplit::optimal ? "optimal" : "interval");
+    for (const std::string name : {"sbih", "sbih2"}) {
+      for (const Scene* scene : {&random, &explode}) {
+        FrameData f(*scene, 0);
+        auto a = make_accel(name);
+        a->build(f.view(), c);
+        std::vector<Ray> rays = conformance_rays(f.view(), scene->camera_at(0), 3);
+        EXPECT_EQ(compare_with_reference(*a, f.view(), rays, brute_reference(f.view(), rays)), "") << name << " build";
+        if (scene->frame_count() > 1) {
+          f.load(*scene, scene->frame_count() - 1);
+          a->refit(f.view());
+          rays = conformance_rays(f.view(), scene->camera_at(0), 4);
+          EXPECT_EQ(compare_with_reference(*a, f.view(), rays, brute_reference(f.view(), rays)), "") << name << " refit";
+        }
+      }
+    }
+    if (have_shared_scenes()) check_frame(Catalog::builtin().load("toasters", shared_scenes()), 0, c);
+  }
+}
+
 /// No triangles at all: every structure (Embree and brute force too) builds,
 /// refits and traces alike: every ray misses, and refit is no error (it threw
 /// in sbvh, bih, sbih and sbih2 but not in bvh or brute).

@@ -75,6 +75,83 @@ TEST_P(AutoRebuild, AnExplodingSceneIsRebuiltWhenItsCostCrossesTheThresholdAndSt
   EXPECT_GT(refits, 0u) << "the first frames of an explosion refit";
 }
 
+/// Whether the structure `r` holds agrees with brute force on frame f.
+void expect_conforms(const FrameRenderer& r, const Scene& scene, std::size_t f) {
+  const FrameData fd(scene, f);
+  const auto rays = conformance_rays(fd.view(), scene.camera_at(f), 70 + f, 1);
+  EXPECT_EQ(compare_with_reference(r.accel(), fd.view(), rays, brute_reference(fd.view(), rays)), "") << "frame " << f;
+}
+
+// --async-rebuild N: the rebuild a refit asks for runs on a worker while the
+// frame keeps the refitted tree ("sah-async"); exactly N frames later the
+// worker's tree, refitted to that frame, replaces it ("swap"). Every swapped
+// tree agrees with brute force, and a second run gives the same frames.
+TEST_P(AutoRebuild, AsyncRebuildsSwapExactlyLagFramesLaterAgreeWithBruteForceAndRepeat) {
+  const Scene scene = exploding();
+  const unsigned lag = 2;
+  const Options o = parse("render --structure " + GetParam() + " -fpb auto --async-rebuild 2 -res 8 8 -q");
+  std::vector<RebuildReason> reasons;
+  std::vector<double> costs;
+  std::size_t swaps = 0;
+  {
+    FrameRenderer r(o, scene);
+    constexpr std::size_t kNone = ~std::size_t{0};
+    std::size_t asked = kNone;  // the frame whose build the worker runs
+    for (std::size_t f = 0; f < scene.frame_count(); ++f) {
+      const FrameStats s = r.update(f, f == 0);
+      reasons.push_back(s.rebuild_reason);
+      costs.push_back(s.sah_cost);
+      if (s.rebuild_reason == RebuildReason::async) {
+        EXPECT_EQ(asked, kNone) << "frame " << f << ": one worker build at a time";
+        EXPECT_FALSE(s.rebuilt) << "frame " << f << " renders with the refitted tree";
+        asked = f;
+      } else if (s.rebuild_reason == RebuildReason::swap) {
+        ASSERT_NE(asked, kNone) << "frame " << f << ": a swap nobody asked for";
+        EXPECT_EQ(f, asked + lag);
+        EXPECT_TRUE(s.rebuilt);
+        asked = kNone;
+        ++swaps;
+        expect_conforms(r, scene, f);
+      } else if (f > 0) {
+        EXPECT_EQ(s.rebuild_reason, RebuildReason::none) << "frame " << f << ": " << rebuild_reason_name(s.rebuild_reason);
+        if (asked != kNone) {
+          EXPECT_LT(f, asked + lag) << "the swap is due";
+        }
+      }
+    }
+    expect_conforms(r, scene, scene.frame_count() - 1);
+  }
+  EXPECT_GT(swaps, 0u) << "an explosion asks for rebuilds, and their trees must arrive";
+  FrameRenderer again(o, scene);
+  for (std::size_t f = 0; f < scene.frame_count(); ++f) {
+    const FrameStats s = again.update(f, f == 0);
+    EXPECT_EQ(s.rebuild_reason, reasons[f]) << "frame " << f << ": a fixed lag gives the same frames on every run";
+    EXPECT_DOUBLE_EQ(s.sah_cost, costs[f]) << "frame " << f;
+  }
+}
+
+// --async-rebuild ready: the swap comes when the worker is done, so which
+// frame takes it depends on timing; whatever frame it is, the tree agrees
+// with brute force.
+TEST_P(AutoRebuild, AsyncRebuildsWhenReadyAgreeWithBruteForce) {
+  const Scene scene = exploding();
+  const Options o = parse("render --structure " + GetParam() + " -fpb auto --async-rebuild ready -res 8 8 -q");
+  FrameRenderer r(o, scene);
+  std::size_t asked = 0, swaps = 0;
+  for (std::size_t f = 0; f < scene.frame_count(); ++f) {
+    const FrameStats s = r.update(f, f == 0);
+    asked += s.rebuild_reason == RebuildReason::async;
+    if (s.rebuild_reason == RebuildReason::swap) {
+      ++swaps;
+      expect_conforms(r, scene, f);
+    }
+    EXPECT_NE(s.rebuild_reason, RebuildReason::sah) << "frame " << f << ": with --async-rebuild no build waits";
+    EXPECT_LE(swaps, asked);
+  }
+  EXPECT_GT(asked, 0u);
+  expect_conforms(r, scene, scene.frame_count() - 1);
+}
+
 std::vector<std::string> refittable() {
   std::vector<std::string> out;
   for (const auto& n : structures_under_test())
@@ -91,6 +168,19 @@ TEST(AutoRebuild, TheThresholdBelongsToAutoAndIsAFactorOfAtLeastOne) {
   const Options o = parse("render -fpb auto");
   EXPECT_TRUE(o.rebuild_auto);
   EXPECT_DOUBLE_EQ(o.rebuild_threshold, 1.3);
+  EXPECT_FALSE(o.async_rebuild);
+}
+
+TEST(AutoRebuild, AsyncRebuildBelongsToAutoAndTakesReadyOrALag) {
+  expect_error([] { parse("render -fpb 4 --async-rebuild ready"); }, {"--async-rebuild", "-fpb auto"});
+  expect_error([] { parse("render -fpb auto --async-rebuild soon"); }, {"--async-rebuild"});
+  expect_error([] { parse("render -fpb auto --async-rebuild 0"); }, {"--async-rebuild"});
+  const Options ready = parse("render -fpb auto --async-rebuild ready");
+  EXPECT_TRUE(ready.async_rebuild);
+  EXPECT_EQ(ready.async_lag, 0u);
+  const Options lag = parse("render -fpb auto --async-rebuild 3");
+  EXPECT_TRUE(lag.async_rebuild);
+  EXPECT_EQ(lag.async_lag, 3u);
 }
 
 }  // namespace

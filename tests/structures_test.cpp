@@ -4,6 +4,7 @@
 // within mlt, and memory as documented; before and after refit.
 #include <gtest/gtest.h>
 
+#include <cstring>
 #include <functional>
 
 #include "atracer/accel/bih/bih.h"
@@ -17,6 +18,7 @@
 #include "atracer/accel/sbih/sbih.h"
 #include "atracer/accel/sbih2/sbih2.h"
 #include "atracer/accel/sbvh/sbvh.h"
+#include "atracer/render/renderer.h"
 #include "atracer/scene/procedural.h"
 #include "test_util.h"
 
@@ -199,7 +201,7 @@ void check(const S& s, const SceneView& view, const BuildConfig& config, bool ex
 }
 
 template <class S>
-void check_structure(std::size_t node_size, bool exactly_once, bool refit) {
+void check_structure(std::size_t node_size, bool exactly_once, bool refit, FourWaySplit split = FourWaySplit::thesis) {
   MarblesParams p;
   p.marbles = 12;
   p.frames = 12;
@@ -211,6 +213,7 @@ void check_structure(std::size_t node_size, bool exactly_once, bool refit) {
         BuildConfig c;
         c.max_leaf = mlt;
         c.bins = bins;
+        c.split = split;
         FrameData f(scene, 0);
         S s;
         s.build(f.view(), c);
@@ -242,6 +245,45 @@ TEST(Bih, Invariants) { check_structure<Bih>(12, true, true); }
 TEST(Sbih, Invariants) { check_structure<Sbih>(32, true, true); }
 TEST(Sbih2, Invariants) { check_structure<Sbih2>(64, true, true); }
 TEST(KdTree, Invariants) { check_structure<KdTree>(8, false, false); }
+TEST(Sbih, InvariantsForTheOptimalAndIntervalSplits) {
+  for (FourWaySplit r : {FourWaySplit::optimal, FourWaySplit::interval}) check_structure<Sbih>(32, true, true, r);
+}
+TEST(Sbih2, InvariantsForTheOptimalAndIntervalSplits) {
+  for (FourWaySplit r : {FourWaySplit::optimal, FourWaySplit::interval}) check_structure<Sbih2>(64, true, true, r);
+}
+
+// The three rules are three trees (the option reaches the builder), and on a
+// closed mesh the interval rule, which prices what an interval node's child
+// really bounds, makes camera rays test fewer triangles than the thesis's.
+TEST(FourWaySplit, TheRulesBuildDifferentTreesAndTheIntervalRuleTestsFewerTrianglesOnAClosedMesh) {
+  const Scene mesh = make_closed_mesh("icosphere", 5);
+  const FrameData f(mesh, 0);
+  const PinholeCamera camera(mesh.camera_at(0), 32, 32);
+  std::vector<double> tests_per_ray;
+  std::vector<AlignedVector<Sbih2Node>> nodes;
+  for (FourWaySplit r : {FourWaySplit::thesis, FourWaySplit::optimal, FourWaySplit::interval}) {
+    BuildConfig c;
+    c.split = r;
+    Sbih2 s;
+    s.build(f.view(), c);
+    TraversalStats stats;
+    for (int y = 0; y < 32; ++y)
+      for (int x = 0; x < 32; ++x) {
+        Ray ray = camera.ray(static_cast<float>(x) + 0.5f, static_cast<float>(y) + 0.5f);
+        Hit hit;
+        s.intersect(ray, hit, &stats);
+      }
+    tests_per_ray.push_back(static_cast<double>(stats.tris_tested) / static_cast<double>(stats.rays));
+    nodes.push_back(s.nodes());
+  }
+  auto same = [](const AlignedVector<Sbih2Node>& a, const AlignedVector<Sbih2Node>& b) {
+    return a.size() == b.size() && std::memcmp(a.data(), b.data(), a.size() * sizeof(Sbih2Node)) == 0;
+  };
+  EXPECT_FALSE(same(nodes[0], nodes[1])) << "optimal built the thesis's tree";
+  EXPECT_FALSE(same(nodes[0], nodes[2])) << "interval built the thesis's tree";
+  EXPECT_FALSE(same(nodes[1], nodes[2])) << "interval built optimal's tree";
+  EXPECT_LT(tests_per_ray[2], tests_per_ray[0]) << "triangle tests per ray: interval " << tests_per_ray[2] << ", thesis " << tests_per_ray[0];
+}
 
 TEST(Sbvh, CollapsesToAboutAQuarterOfTheBinaryNodes) {
   const Scene s = make_random_triangles(20000, 7);

@@ -5,6 +5,20 @@
 
 namespace atracer {
 
+/// How the 4-way builder of SBIH and SBIH2 places a node's three planes (`--split`).
+enum class FourWaySplit : unsigned char {
+  /// The thesis's rule (section 2.2.2): the best binned-SAH split, then the
+  /// best split of each side, every cost on the children's boxes.
+  thesis,
+  /// The best three planes of the same cost (children's boxes), by dynamic
+  /// programming over the bins.
+  optimal,
+  /// The best three planes by what an interval node's children really
+  /// bound: the node's region clipped on the axis to each child's interval
+  /// (not the child's box), by the same dynamic programming.
+  interval,
+};
+
 /// Build parameters (thesis appendix A: -bn, -mlt). Every builder respects
 /// bins and max_leaf; the costs are the SAH's K_T and K_I.
 struct BuildConfig {
@@ -12,7 +26,8 @@ struct BuildConfig {
   unsigned max_leaf = 16;         ///< A node with at most this many triangles becomes a leaf (`mlt`).
   float cost_traversal = 1.0f;    ///< K_T: cost of visiting a node.
   float cost_intersect = 1.0f;    ///< K_I: cost of one triangle test.
-  unsigned threads = 1;           ///< Build threads (builders may ignore it).
+  unsigned threads = 1;           ///< Build threads (every builder uses them; the tree does not depend on their number).
+  FourWaySplit split = FourWaySplit::thesis;  ///< SBIH/SBIH2's plane rule (`--split`).
   /// Trace with the watertight triangle test (Woop, Benthin and Wald 2013)
   /// and box tests widened to match (`--watertight`); Moeller-Trumbore otherwise.
   bool watertight = false;

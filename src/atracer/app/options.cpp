@@ -36,9 +36,9 @@ const std::map<std::string, std::string>& aliases() {
   static const std::map<std::string, std::string> a = {
       {"-scn", "scn"}, {"--scn", "scn"}, {"--scene-name", "scn"},
       {"-bn", "bins"}, {"--bins", "bins"},
-      {"-mlt", "max-leaf"}, {"--max-leaf", "max-leaf"},
+      {"-mlt", "max-leaf"}, {"--max-leaf", "max-leaf"}, {"--split", "split"},
       {"-th", "threads"}, {"--threads", "threads"}, {"--build-threads", "build-threads"},
-      {"--rebuild-threshold", "rebuild-threshold"},
+      {"--rebuild-threshold", "rebuild-threshold"}, {"--async-rebuild", "async-rebuild"},
       {"-res", "res"}, {"--res", "res"},
       {"-fpb", "rebuild-every"}, {"--rebuild-every", "rebuild-every"},
       {"-f", "loop"}, {"--loop", "loop"},
@@ -136,6 +136,12 @@ Options parse_options(const std::vector<std::string>& args) {
     else if (key == "bins") o.build.bins = parse_unsigned(flag, v, 2, 4096);
     else if (key == "tessellation") o.load.tessellation = parse_unsigned(flag, v, kMinTessellation, kMaxTessellation);
     else if (key == "max-leaf") o.build.max_leaf = parse_unsigned(flag, v, 1, 1024);
+    else if (key == "split") {
+      if (v == "thesis") o.build.split = FourWaySplit::thesis;
+      else if (v == "optimal") o.build.split = FourWaySplit::optimal;
+      else if (v == "interval") o.build.split = FourWaySplit::interval;
+      else throw UsageError(flag + ": expected thesis, optimal or interval, got " + quote_token(v));
+    }
     else if (key == "threads") o.render.threads = parse_unsigned(flag, v, 1, 1024);
     else if (key == "build-threads") o.build.threads = parse_unsigned(flag, v, 1, 1024);
     else if (key == "rebuild-every") {
@@ -146,6 +152,10 @@ Options parse_options(const std::vector<std::string>& args) {
       const float x = parse_positive_float(flag, v);
       if (!(x >= 1.0f)) throw UsageError(flag + ": the threshold is a factor of at least 1 (got " + v + ")");
       o.rebuild_threshold = x;
+    }
+    else if (key == "async-rebuild") {
+      o.async_rebuild = true;
+      o.async_lag = v == "ready" ? 0 : parse_unsigned(flag, v, 1, 1u << 20);
     }
     else if (key == "stats-file") o.stats_file = non_empty_path(flag, v);
     else if (key == "scene") o.scene_path = non_empty_path(flag, v);
@@ -195,6 +205,8 @@ Options parse_options(const std::vector<std::string>& args) {
   if (!given.count("build-threads")) o.build.threads = o.render.threads;  // builds follow -th unless told otherwise
   if (given.count("rebuild-threshold") && !o.rebuild_auto)
     throw UsageError(given["rebuild-threshold"] + " sets when -fpb auto rebuilds: use it with -fpb auto");
+  if (o.async_rebuild && !o.rebuild_auto)
+    throw UsageError(given["async-rebuild"] + " moves -fpb auto's rebuilds to a worker thread: use it with -fpb auto");
   if (!o.scene_name.empty() && !o.scene_path.empty()) throw UsageError("give -scn NAME or --scene PATH, not both");
   if (o.scene_name.empty() && o.scene_path.empty()) o.scene_name = "marbles";
   if (o.render_mode == "path") o.render.tonemap = ToneMap::Reinhard;
@@ -274,16 +286,26 @@ scene
   --list-scenes                list the catalog's scenes and exit
 
 structure
-  --structure NAME             bvh, sbvh (qbvh), bih, sbih, sbih2, kdtree, embree, embree-low,
+  --structure NAME             bvh, sbvh (qbvh), bvh8, bih, sbih, sbih2, kdtree, embree, embree-low,
                                embree-high, brute (default: bvh; see --list-structures)
   -bn N, --bins N              binned-SAH bins per axis (default 8)
   -mlt N, --max-leaf N         max triangles per leaf (default 16)
+  --split RULE                 sbih/sbih2's three planes per node: thesis (the best SAH split,
+                               then each side's), optimal (the best three planes of the same
+                               cost), interval (the best three by the regions an interval
+                               node's children really bound) (default thesis)
   --sah-traversal-cost K       SAH K_T (default 1)
   --sah-intersect-cost K       SAH K_I (default 1)
   -fpb N, --rebuild-every N    full rebuild every N frames, refit in between (default 1);
                                auto: refit, and rebuild when the refitted tree's SAH cost has
                                grown past --rebuild-threshold times its cost after the last build
   --rebuild-threshold X        -fpb auto's factor (default 1.3; at least 1)
+  --async-rebuild MODE         -fpb auto's rebuilds on a worker thread while frames go on with
+                               the refitted tree (Ize et al. 2007); the new tree, refitted to
+                               the current frame, replaces it: MODE ready, at the first frame
+                               after it is ready (timing decides which); MODE N, exactly N
+                               frames after the frame that asked, waiting if need be (the same
+                               frames on every run). Default: off (the rebuild is at once)
   --watertight                 watertight ray/triangle test (Woop, Benthin and Wald 2013) and
                                box tests widened to match: no ray slips between triangles that
                                share an edge or vertex (default: Moeller-Trumbore)

@@ -40,6 +40,14 @@ struct Options {
   unsigned rebuild_every = 1;           ///< -fpb N: full rebuild every N frames, refit between.
   bool rebuild_auto = false;            ///< -fpb auto: rebuild when the SAH cost grows past the threshold (rebuild_every is 1).
   double rebuild_threshold = 1.3;       ///< --rebuild-threshold X: -fpb auto's factor over the cost after the last build.
+  /// --async-rebuild MODE (with -fpb auto): the rebuild a refit asks for runs
+  /// on a worker thread while frames go on with the refitted tree.
+  bool async_rebuild = false;
+  /// 0 (--async-rebuild ready): the new tree replaces the old at the first
+  /// frame after it is ready (timing decides which). N > 0: exactly N frames
+  /// after the frame that asked for it, waiting for it if need be, so every
+  /// run gives the same frames.
+  unsigned async_lag = 0;
   bool loop = false;                    ///< -f: render the animation endlessly until interrupted.
   bool save = false;                    ///< -save: a PNG per frame into out_dir.
   bool exr = false;                     ///< --exr: also the linear radiance as frame_NNNNN.exr (with -save).

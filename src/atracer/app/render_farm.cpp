@@ -1,6 +1,7 @@
 #include "atracer/app/render_farm.h"
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <utility>
 #include <cstdio>
@@ -125,13 +126,31 @@ FrameStats FrameRenderer::update(std::size_t f, bool fresh) {
              : !after                 ? R::gap
              : !o_.rebuild_auto && since_build_ >= o_.rebuild_every ? R::period
                                                                     : R::none;
-  if (reason == R::none) {
+  if (reason != R::none) pending_.reset();  // a build now: the worker's tree (waited for) is not needed
+  bool async_started = false;
+  if (reason == R::none && pending_ && swap_due(f)) {
+    // --async-rebuild: the worker's tree, built for an earlier frame, refitted to this one.
+    auto [tree, cost] = pending_->tree.get();  // rethrows the worker's error
+    pending_.reset();
+    accel_ = std::move(tree);
+    accel_->refit(frame_.view());
+    built_cost_ = cost;
+    reason = R::swap;
+  } else if (reason == R::none) {
     accel_->refit(frame_.view());
     // -fpb auto: a refit that left the tree much worse than the last build is
-    // followed at once by a build, so no frame renders with such a tree.
-    if (refit_past_threshold(o_, *accel_, built_cost_)) reason = R::sah;
+    // followed at once by a build, so no frame renders with such a tree; or,
+    // with --async-rebuild, by a build on a worker while frames go on.
+    if (refit_past_threshold(o_, *accel_, built_cost_)) {
+      if (!o_.async_rebuild) reason = R::sah;
+      else if (!pending_) { start_async_build(f); async_started = true; }
+    }
   }
-  if (reason != R::none) {
+  if (reason == R::swap) {
+    since_build_ = 0;
+    s.rebuilt = true;
+    s.rebuild_reason = reason;
+  } else if (reason != R::none) {
     build_structure(*accel_, frame_.view(), o_.build);
     built_cost_ = accel_->sah_cost();
     since_build_ = 0;
@@ -139,6 +158,7 @@ FrameStats FrameRenderer::update(std::size_t f, bool fresh) {
     s.rebuild_reason = reason;
   } else {
     s.rebuilt = false;
+    if (async_started) s.rebuild_reason = R::async;
   }
   s.sah_cost = accel_->sah_cost();
   ++since_build_;
@@ -151,6 +171,23 @@ FrameStats FrameRenderer::update(std::size_t f, bool fresh) {
   s.node_count = accel_->node_count();
   s.triangles = scene_.triangle_count();
   return s;
+}
+
+void FrameRenderer::start_async_build(std::size_t f) {
+  // The worker owns copies of what it reads: this frame's positions (frame_
+  // moves on) and the settings.
+  auto tree = std::async(std::launch::async, [data = frame_, name = o_.structure, config = o_.build] {
+    std::unique_ptr<Accel> a = make_accel(name);
+    build_structure(*a, data.view(), config);
+    const double cost = a->sah_cost();
+    return std::pair<std::unique_ptr<Accel>, double>{std::move(a), cost};
+  });
+  pending_ = Pending{std::move(tree), f};
+}
+
+bool FrameRenderer::swap_due(std::size_t f) const {
+  if (o_.async_lag > 0) return f >= pending_->frame + o_.async_lag;
+  return pending_->tree.wait_for(std::chrono::seconds(0)) == std::future_status::ready;
 }
 
 FrameStats FrameRenderer::render_frame(std::size_t f, bool fresh) {

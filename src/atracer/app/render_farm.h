@@ -13,6 +13,7 @@
 #include <atomic>
 #include <cstddef>
 #include <iosfwd>
+#include <future>
 #include <map>
 #include <memory>
 #include <mutex>
@@ -60,8 +61,13 @@ class FrameRenderer {
   /// a build when `fresh` (a chunk's first frame), when f does not follow the
   /// frame updated last, when -fpb frames have passed since the last build,
   /// when the structure cannot refit, or, with -fpb auto, after a refit that
-  /// took the SAH cost past --rebuild-threshold times the last build's. Returns the frame's stats so far (frame
-  /// number, update, memory, nodes).
+  /// took the SAH cost past --rebuild-threshold times the last build's. With
+  /// --async-rebuild that last build runs on a worker thread instead (the
+  /// frame keeps the refitted tree, reason "sah-async"), and a later frame
+  /// takes the worker's tree, refitted to it (reason "swap"): with lag N
+  /// exactly N frames later, waiting for the worker if need be; with
+  /// `ready` the first frame that finds it done. Returns the frame's stats
+  /// so far (frame number, update, memory, nodes).
   FrameStats update(std::size_t f, bool fresh);
   /// update(), then the whole image; writes the frame's files when saving.
   FrameStats render_frame(std::size_t f, bool fresh);
@@ -80,6 +86,15 @@ class FrameRenderer {
   std::optional<std::size_t> current_;  ///< The frame updated last.
   std::size_t since_build_ = 0;
   double built_cost_ = 0;  ///< The structure's SAH cost right after its last build (-fpb auto).
+  /// --async-rebuild: the tree a worker is building (with its SAH cost right
+  /// after the build) and the frame it is built for.
+  struct Pending {
+    std::future<std::pair<std::unique_ptr<Accel>, double>> tree;
+    std::size_t frame = 0;
+  };
+  std::optional<Pending> pending_;
+  void start_async_build(std::size_t f);
+  bool swap_due(std::size_t f) const;
 };
 
 /// Writes frame `frame`'s PNG (and EXR with --exr) into --out, atomically.

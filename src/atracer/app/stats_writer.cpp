@@ -160,6 +160,8 @@ const char* rebuild_reason_name(RebuildReason r) {
     case RebuildReason::period: return "period";
     case RebuildReason::sah: return "sah";
     case RebuildReason::no_refit: return "no-refit";
+    case RebuildReason::async: return "sah-async";
+    case RebuildReason::swap: return "swap";
   }
   return "";
 }

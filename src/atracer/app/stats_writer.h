@@ -18,6 +18,8 @@ enum class RebuildReason : std::uint8_t {
   period,    ///< "period": -fpb N frames since the last build
   sah,       ///< "sah": -fpb auto; the refit took the SAH cost past the threshold, so the frame was refitted, then built
   no_refit,  ///< "no-refit": the structure cannot refit
+  async,     ///< "sah-async": as sah, with --async-rebuild: the frame keeps the refitted tree while a worker builds
+  swap,      ///< "swap": --async-rebuild: the worker's tree, refitted to this frame, replaced the old one
 };
 const char* rebuild_reason_name(RebuildReason r);
 

@@ -48,7 +48,14 @@ float range_cost(const Bin* bins, unsigned b0, unsigned b1) {
   return acc.half_area() * static_cast<float>(cnt);
 }
 
-struct Task { std::uint32_t node, begin, end, depth; };
+/// A node to build. `region`: the space an interval node's child really
+/// bounds, its parent's region clipped on the parent's axis to the child's
+/// interval (the `interval` split's cost; the root's is its box).
+struct Task {
+  std::uint32_t node, begin, end, depth;
+  BBox region;
+  int parent_axis = -1;
+};
 
 /// A node's boxes: of its references' boxes and of their centroids.
 struct Boxes {
@@ -56,30 +63,103 @@ struct Boxes {
   void merge(const Boxes& o) { bounds.extend(o.bounds); cbounds.extend(o.cbounds); }
 };
 
-/// The three planes of a node (thesis section 2.2.2) and how they sort a reference.
+/// The three planes of a node and how they sort a reference: group g takes
+/// the bins up to last[g] (group 3 the rest); a group whose last bin is its
+/// predecessor's is empty.
 struct Choice {
   int axis = -1;  ///< -1: no SAH split (object-median quarters instead).
-  unsigned s = 0, s1 = 0, s2 = 0;
-  bool has1 = false, has2 = false;
+  unsigned last[3] = {0, 0, 0};
   float lo = 0, k = 0;  ///< The binning of `axis`.
   unsigned nb = 0;
-  /// Group 0..3 of a reference: bin <= s goes left, then left of s1 (group 0)
-  /// or not (1), else left of s2 (2) or not (3). A side with no split of its
-  /// own is all in its first group (0 or 2), the next one empty.
-  unsigned group(const PrimRef& r) const {
-    const unsigned b = bin_index(r.centroid[axis], lo, k, nb);
-    if (b <= s) return !has1 || b <= s1 ? 0u : 1u;
-    return !has2 || b <= s2 ? 2u : 3u;
-  }
+  unsigned group_of_bin(unsigned b) const { return b <= last[0] ? 0u : b <= last[1] ? 1u : b <= last[2] ? 2u : 3u; }
+  unsigned bin(const PrimRef& r) const { return bin_index(r.centroid[axis], lo, k, nb); }
+  unsigned group(const PrimRef& r) const { return group_of_bin(bin(r)); }
 };
 
-/// Per-node working memory: bins of all three axes (axis a's at a * nb).
+/// Per-node working memory: bins of all three axes (axis a's at a * nb), and
+/// the dynamic programme's tables.
 struct Scratch {
   std::vector<Bin> bins;
   std::vector<float> right_area;
   std::vector<std::uint32_t> right_count;
+  std::vector<unsigned> used;        ///< The non-empty bins of an axis.
+  std::vector<float> range, best;    ///< Cost of each range of used bins; best cover of each prefix per group count.
+  std::vector<unsigned> arg;         ///< Where the best cover's last group starts.
   explicit Scratch(unsigned nb) : bins(3 * static_cast<std::size_t>(nb)), right_area(nb), right_count(nb) {}
 };
+
+/// The thesis's rule on one axis: the best SAH split, then the best split of
+/// each side. False when fewer than two bins hold references.
+bool thesis_planes(const Bin* bins, unsigned nb, Scratch& s, float& cost, unsigned* last) {
+  unsigned sp = 0, s1 = 0, s2 = 0;
+  float c = 0, c1 = 0, c2 = 0;
+  if (!best_split(bins, 0, nb - 1, sp, c, s.right_area.data(), s.right_count.data())) return false;
+  const bool has1 = best_split(bins, 0, sp, s1, c1, s.right_area.data(), s.right_count.data());
+  const bool has2 = best_split(bins, sp + 1, nb - 1, s2, c2, s.right_area.data(), s.right_count.data());
+  cost = (has1 ? c1 : range_cost(bins, 0, sp)) + (has2 ? c2 : range_cost(bins, sp + 1, nb - 1));
+  // A side with no split of its own is all in its first group (0 or 2).
+  last[0] = has1 ? s1 : sp;
+  last[1] = sp;
+  last[2] = has2 ? s2 : nb - 1;
+  return true;
+}
+
+/// The best three planes on one axis by dynamic programming over the
+/// non-empty bins (Bellman's segmentation: the cheapest cover of bins 0..j
+/// by g + 1 contiguous groups is the cheapest cover of 0..i-1 by g groups
+/// plus group i..j), minimizing the sum over groups of count x cost(group).
+/// cost: the half area of the group's box, or with `region` (the `interval`
+/// rule) the half area of the region clipped on `axis` to the group's
+/// interval, which is what an interval node's child bounds. O(m^2) per axis
+/// for m non-empty bins. False when fewer than two bins hold references.
+bool optimal_planes(const Bin* bins, unsigned nb, int axis, const BBox* region, Scratch& s, float& cost,
+                    unsigned* last) {
+  s.used.clear();
+  for (unsigned b = 0; b < nb; ++b)
+    if (bins[b].count) s.used.push_back(b);
+  const std::size_t m = s.used.size();
+  if (m < 2) return false;
+  s.range.assign(m * m, 0.0f);
+  const int a1 = (axis + 1) % 3, a2 = (axis + 2) % 3;
+  for (std::size_t i = 0; i < m; ++i) {
+    BBox acc;
+    std::uint32_t cnt = 0;
+    for (std::size_t j = i; j < m; ++j) {
+      acc.extend(bins[s.used[j]].bounds);
+      cnt += bins[s.used[j]].count;
+      float area = acc.half_area();
+      if (region) {
+        const float lo = std::max(acc.lo[axis], region->lo[axis]), hi = std::min(acc.hi[axis], region->hi[axis]);
+        const float e1 = region->hi[a1] - region->lo[a1], e2 = region->hi[a2] - region->lo[a2];
+        area = std::max(hi - lo, 0.0f) * (e1 + e2) + e1 * e2;
+      }
+      s.range[i * m + j] = area * static_cast<float>(cnt);
+    }
+  }
+  // best[g * m + j]: the cheapest cover of used bins 0..j by g + 1 groups.
+  s.best.assign(4 * m, kInfinity);
+  s.arg.assign(4 * m, 0);
+  for (std::size_t j = 0; j < m; ++j) s.best[j] = s.range[j];
+  for (std::size_t g = 1; g < 4; ++g)
+    for (std::size_t j = g; j < m; ++j)
+      for (std::size_t i = g; i <= j; ++i) {
+        const float c = s.best[(g - 1) * m + i - 1] + s.range[i * m + j];
+        if (c < s.best[g * m + j]) { s.best[g * m + j] = c; s.arg[g * m + j] = static_cast<unsigned>(i); }
+      }
+  std::size_t groups = 2;  // at least two groups, or no progress
+  for (std::size_t g = 2; g <= std::min<std::size_t>(4, m); ++g)
+    if (s.best[(g - 1) * m + m - 1] < s.best[(groups - 1) * m + m - 1]) groups = g;
+  cost = s.best[(groups - 1) * m + m - 1];
+  // Walk back: group g ends at used bin `end`; empty groups go last.
+  for (unsigned& l : std::span<unsigned>(last, 3)) l = nb - 1;
+  std::size_t end = m - 1;
+  for (std::size_t g = groups - 1; g > 0; --g) {
+    const std::size_t start = s.arg[g * m + end];
+    last[g - 1] = s.used[start - 1];
+    end = start - 1;
+  }
+  return true;
+}
 
 /// The binning scale of each axis (0 for a flat axis, which is not binned).
 Vec3 bin_scales(const Vec3& extent, unsigned nb) {
@@ -102,22 +182,21 @@ void add_to_bins(std::span<const PrimRef> refs, const std::uint32_t* ids, std::u
   }
 }
 
-/// The best axis: three SAH sweeps on each axis (split, then each side).
-Choice choose(Scratch& s, const BBox& cbounds, const Vec3& k, unsigned nb) {
+/// The best axis and its planes by the configured rule.
+Choice choose(Scratch& s, const BBox& cbounds, const Vec3& k, unsigned nb, FourWaySplit rule, const BBox& region) {
   Choice best;
   float best_cost = kInfinity;
   for (int a = 0; a < 3; ++a) {
     if (!(k[a] > 0)) continue;
     const Bin* bins = s.bins.data() + static_cast<std::size_t>(a) * nb;
-    unsigned sp = 0, s1 = 0, s2 = 0;
-    float c = 0, c1 = 0, c2 = 0;
-    if (!best_split(bins, 0, nb - 1, sp, c, s.right_area.data(), s.right_count.data())) continue;
-    const bool has1 = best_split(bins, 0, sp, s1, c1, s.right_area.data(), s.right_count.data());
-    const bool has2 = best_split(bins, sp + 1, nb - 1, s2, c2, s.right_area.data(), s.right_count.data());
-    const float cost = (has1 ? c1 : range_cost(bins, 0, sp)) + (has2 ? c2 : range_cost(bins, sp + 1, nb - 1));
-    if (cost < best_cost) {
+    float cost = 0;
+    unsigned last[3];
+    const bool ok = rule == FourWaySplit::thesis ? thesis_planes(bins, nb, s, cost, last)
+                                                 : optimal_planes(bins, nb, a, rule == FourWaySplit::interval ? &region : nullptr,
+                                                                  s, cost, last);
+    if (ok && cost < best_cost) {
       best_cost = cost;
-      best = {a, sp, s1, s2, has1, has2, cbounds.lo[a], k[a], nb};
+      best = {a, {last[0], last[1], last[2]}, cbounds.lo[a], k[a], nb};
     }
   }
   return best;
@@ -140,6 +219,7 @@ void median_quarters(std::span<const PrimRef> refs, std::uint32_t* ids, const Ta
 /// [cut[g], cut[g + 1]) (numbered by place_four).
 struct FourSplit {
   BBox bounds;
+  BBox region;  ///< The task's region (see Task), which its children's are clipped from.
   bool leaf = false;
   int axis = -1;
   std::uint32_t cut[5] = {0, 0, 0, 0, 0};
@@ -167,6 +247,14 @@ FourSplit split_four(std::span<const PrimRef> refs, std::uint32_t* ids, const Ta
   else box = boxes(t.begin, t.end);
   FourSplit out;
   out.bounds = box.bounds;
+  // The region: the root's box, else the parent's region clipped on the
+  // parent's axis to this node's interval.
+  out.region = t.parent_axis < 0 ? box.bounds : t.region;
+  if (t.parent_axis >= 0) {
+    const int pa = t.parent_axis;
+    out.region.lo[pa] = std::max(out.region.lo[pa], box.bounds.lo[pa]);
+    out.region.hi[pa] = std::min(out.region.hi[pa], box.bounds.hi[pa]);
+  }
   if (t.end - t.begin <= config.max_leaf) {
     out.leaf = true;
     return out;
@@ -193,7 +281,7 @@ FourSplit split_four(std::span<const PrimRef> refs, std::uint32_t* ids, const Ta
       std::fill(scratch.bins.begin(), scratch.bins.end(), Bin{});
       add_to_bins(refs, ids, t.begin, t.end, box.cbounds, k, nb, scratch.bins.data());
     }
-    c = choose(scratch, box.cbounds, k, nb);
+    c = choose(scratch, box.cbounds, k, nb, config.split, out.region);
   }
   std::uint32_t* cut = out.cut;
   out.axis = c.axis;
@@ -205,17 +293,12 @@ FourSplit split_four(std::span<const PrimRef> refs, std::uint32_t* ids, const Ta
                                                  [&](std::uint32_t id) { return c.group(refs[id]); });
     std::copy(cuts.begin(), cuts.end(), cut);
   } else {
-    const int axis = c.axis;
-    auto bin = [&](std::uint32_t id) { return bin_index(refs[id].centroid[axis], c.lo, c.k, nb); };
+    auto below = [&](unsigned g) { return [&c, &refs, g](std::uint32_t id) { return c.bin(refs[id]) <= c.last[g]; }; };
     cut[0] = t.begin;
     cut[4] = t.end;
-    cut[2] = static_cast<std::uint32_t>(std::partition(ids + t.begin, ids + t.end, [&](std::uint32_t id) { return bin(id) <= c.s; }) - ids);
-    cut[1] = c.has1 ? static_cast<std::uint32_t>(
-                          std::partition(ids + t.begin, ids + cut[2], [&](std::uint32_t id) { return bin(id) <= c.s1; }) - ids)
-                    : cut[2];
-    cut[3] = c.has2 ? static_cast<std::uint32_t>(
-                          std::partition(ids + cut[2], ids + t.end, [&](std::uint32_t id) { return bin(id) <= c.s2; }) - ids)
-                    : t.end;
+    cut[2] = static_cast<std::uint32_t>(std::partition(ids + t.begin, ids + t.end, below(1)) - ids);
+    cut[1] = static_cast<std::uint32_t>(std::partition(ids + t.begin, ids + cut[2], below(0)) - ids);
+    cut[3] = static_cast<std::uint32_t>(std::partition(ids + cut[2], ids + t.end, below(2)) - ids);
   }
   return out;
 }
@@ -241,7 +324,7 @@ void place_four(std::vector<FourWayNode>& nodes, const Task& t, const FourSplit&
   for (int g = 0; g < 4; ++g) nodes.emplace_back();
   for (int g = 0; g < 4; ++g) {
     ATRACER_CHECK(split.cut[g + 1] - split.cut[g] < t.end - t.begin, "4-way split made no progress");
-    child(Task{first_child + static_cast<std::uint32_t>(g), split.cut[g], split.cut[g + 1], t.depth + 1});
+    child(Task{first_child + static_cast<std::uint32_t>(g), split.cut[g], split.cut[g + 1], t.depth + 1, split.region, split.axis});
   }
 }
 
@@ -288,7 +371,7 @@ void build_four_way_sah(std::span<const PrimRef> refs, const BuildConfig& config
   std::vector<std::uint32_t> tmp(n > big ? n : 0);
   out.nodes.emplace_back();
   split_big_tasks(
-      Task{0, 0, static_cast<std::uint32_t>(n), 1}, [&](const Task& t) { return t.end - t.begin > big; }, threads, subtrees,
+      Task{0, 0, static_cast<std::uint32_t>(n), 1, BBox{}, -1}, [&](const Task& t) { return t.end - t.begin > big; }, threads, subtrees,
       [&](const Task& t, unsigned th) {
         Scratch scratch(nb);
         return split_four<true>(refs, ids, t, config, scratch, th, tmp.data() + t.begin);
