@@ -27,7 +27,10 @@ struct BuildConfig {
   float cost_traversal = 1.0f;    ///< K_T: cost of visiting a node.
   float cost_intersect = 1.0f;    ///< K_I: cost of one triangle test.
   unsigned threads = 1;           ///< Build threads (every builder uses them; the tree does not depend on their number).
-  FourWaySplit split = FourWaySplit::thesis;  ///< SBIH/SBIH2's plane rule (`--split`).
+  /// SBIH/SBIH2's plane rule (`--split`). `interval` by measurement
+  /// (docs/results/split.md: sbih2 1.18-1.5x faster than `thesis` on five of
+  /// the six bench-quick scenes); `thesis` reproduces the thesis's tables.
+  FourWaySplit split = FourWaySplit::interval;
   /// Trace with the watertight triangle test (Woop, Benthin and Wald 2013)
   /// and box tests widened to match (`--watertight`); Moeller-Trumbore otherwise.
   bool watertight = false;

@@ -344,6 +344,7 @@ class Bench {
   BuildConfig config(unsigned threads = 1) const {
     BuildConfig c;
     c.threads = threads;
+    c.split = o_.split;
     return c;
   }
 
@@ -634,7 +635,7 @@ class Bench {
     progress(scene_name, o_.grid_structure, "bins x max-leaf grid (3.8, 3.9)");
     for (unsigned bins : o_.grid_bins)
       for (unsigned mlt : o_.grid_mlt) {
-        BuildConfig c;
+        BuildConfig c = config();
         c.bins = bins;
         c.max_leaf = mlt;
         const std::string param = std::to_string(bins) + "x" + std::to_string(mlt);
@@ -874,6 +875,13 @@ BenchOptions parse_bench_options(const std::vector<std::string>& args) {
     else if (a == "--frames") o.frames = to_unsigned(a, value(), 1, 100000);
     else if (a == "--threads") { o.threads.clear(); for (const auto& t : split(value())) o.threads.push_back(to_unsigned("--threads", t, 1, 1024)); }
     else if (a == "--out") o.out_dir = value();
+    else if (a == "--split") {
+      const std::string v = value();
+      if (v == "thesis") o.split = FourWaySplit::thesis;
+      else if (v == "optimal") o.split = FourWaySplit::optimal;
+      else if (v == "interval") o.split = FourWaySplit::interval;
+      else throw UsageError("--split: expected thesis, optimal or interval, got " + quote_token(v));
+    }
     else if (a == "--scene-root") o.scene_root = value();
     else if (a == "-h" || a == "--help") throw UsageError(bench_usage());
     else throw UsageError("bench: unknown option " + quote_token(a) + " (see atracer bench --help)");
@@ -907,7 +915,7 @@ BenchOptions parse_bench_options(const std::vector<std::string>& args) {
 std::string bench_usage() {
   return "usage: atracer bench [--quick] [--scenes a,b] [--structures x,y] [--vs NAME] [--res N] [--reps N]\n"
          "                     [--frames N] [--threads 1,2] [--grid-structure NAME] [--grid-scene NAME] [--out DIR]\n"
-         "                     [--scene-root DIR] [--animation [--animation-frames 100]]";
+         "                     [--scene-root DIR] [--split thesis|optimal|interval] [--animation [--animation-frames 100]]";
 }
 
 std::size_t run_bench(const BenchOptions& options, std::ostream& log) { return Bench(options, log).run(); }

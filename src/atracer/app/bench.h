@@ -10,6 +10,8 @@
 #include <string>
 #include <vector>
 
+#include "atracer/accel/config.h"
+
 namespace atracer {
 
 struct BenchOptions {
@@ -27,6 +29,7 @@ struct BenchOptions {
   std::string out_dir = "docs/results";
   std::string scene_root;
   bool quick = false;
+  FourWaySplit split = BuildConfig{}.split;  ///< --split: sbih/sbih2's plane rule in every build.
   /// --animation: instead of the thesis's tables, whole animations (update +
   /// render per frame, up to animation_frames frames a scene) for each
   /// structure under -fpb 1, -fpb 4 and -fpb auto, raycast and AO, against

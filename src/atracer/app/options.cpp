@@ -293,7 +293,7 @@ structure
   --split RULE                 sbih/sbih2's three planes per node: thesis (the best SAH split,
                                then each side's), optimal (the best three planes of the same
                                cost), interval (the best three by the regions an interval
-                               node's children really bound) (default thesis)
+                               node's children really bound) (default interval)
   --sah-traversal-cost K       SAH K_T (default 1)
   --sah-intersect-cost K       SAH K_I (default 1)
   -fpb N, --rebuild-every N    full rebuild every N frames, refit in between (default 1);
