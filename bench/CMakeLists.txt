@@ -23,4 +23,12 @@ set_target_properties(api_bench PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BI
 
 add_executable(parallel_bench parallel_bench.cpp)
 target_link_libraries(parallel_bench PRIVATE atracer_lib atracer_warnings benchmark::benchmark)
+# oneTBB (libtbb-dev, set-up script) for the pool-against-TBB comparison.
+find_package(TBB CONFIG QUIET)
+if(TBB_FOUND)
+  target_link_libraries(parallel_bench PRIVATE TBB::tbb)
+  target_compile_definitions(parallel_bench PRIVATE ATRACER_HAVE_TBB=1)
+else()
+  target_compile_definitions(parallel_bench PRIVATE ATRACER_HAVE_TBB=0)
+endif()
 set_target_properties(parallel_bench PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR})
