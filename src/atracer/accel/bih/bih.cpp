@@ -215,48 +215,35 @@ void Bih::build(const SceneView& scene, const BuildConfig& config) {
 }
 
 void Bih::refit(const SceneView& scene) {
-  // An empty scene builds no nodes; its refit, like bvh's and brute's, has nothing to do.
-  if (nodes_.empty()) {
-    ATRACER_CHECK(scene.triangle_count() == 0, "refit needs the topology of the last build (refit before build?)");
-    return;
-  }
-  tris_.refit(scene, threads_);
-  sweep();
+  if (refit_leaves(tris_, nodes_.empty(), scene, threads_)) sweep();
 }
 
 void Bih::sweep() {
-  // Post-order with an explicit stack: each inner node takes its planes from
-  // its children's new bounds. No allocation: the stack is bounded by depth.
+  // Each inner node takes its planes from its children's new bounds.
   SahSum sah{cost_traversal_, cost_intersect_};
-  struct Frame { std::uint32_t node; int state; BBox left; };
-  Frame stack[kStackSize + 1];
-  unsigned sp = 0;
-  stack[sp++] = {0, 0, BBox{}};
-  BBox ret;
-  while (sp > 0) {
-    Frame& f = stack[sp - 1];
-    BihNode& node = nodes_[f.node];
-    if (node.is_leaf()) {
-      ret = tris_.leaf_bounds(node.index(), node.packs());
-      sah.leaf(ret, node.packs() * kPackWidth);
-      --sp;
-    } else if (f.state == 0) {
-      f.state = 1;
-      stack[sp++] = {node.index(), 0, BBox{}};
-    } else if (f.state == 1) {
-      f.left = ret;
-      f.state = 2;
-      stack[sp++] = {node.index() + 1, 0, BBox{}};
-    } else {
-      const int a = static_cast<int>(node.axis());
-      node.clip[0] = f.left.hi[a];
-      node.clip[1] = ret.lo[a];
-      ret = merge(f.left, ret);
-      sah.inner(ret);
-      --sp;
-    }
+  auto leaf_box = [&](const BihNode& node) {
+    const BBox box = tris_.leaf_bounds(node.index(), node.packs());
+    sah.leaf(box, node.packs() * kPackWidth);
+    return box;
+  };
+  if (nodes_[0].is_leaf()) {
+    box_ = leaf_box(nodes_[0]);
+  } else {
+    box_ = sweep_post_order<2, kStackSize>(
+        0, sah,
+        [&](std::uint32_t k, int c, BBox& box) {
+          const std::uint32_t child = nodes_[k].index() + static_cast<std::uint32_t>(c);
+          if (!nodes_[child].is_leaf()) return child;
+          box = leaf_box(nodes_[child]);
+          return kLeafChild;
+        },
+        [&](std::uint32_t k, int c, const BBox& box) {
+          BihNode& node = nodes_[k];
+          const auto a = static_cast<int>(node.axis());
+          if (c == 0) node.clip[0] = box.hi[a];
+          else node.clip[1] = box.lo[a];
+        });
   }
-  box_ = ret;
   sah_cost_ = sah.cost(box_);
 }
 
@@ -288,62 +275,20 @@ void Bih::load(BlobReader& in, const BuildConfig& config, const SceneView& view)
 
 template <bool AnyHit, bool Watertight>
 bool Bih::traverse(Ray& ray, Hit* hit, TraversalStats* stats) const {
-  ATRACER_COUNT(stats, rays, 1);
-  if (nodes_.empty()) return false;
-  const RayPrecomp rp = box_ray<Watertight>(ray, box_);
-  const LanesFor<kPackWidth, Watertight> lanes(ray);
-  float t_cull = ray.tmax * kCullPad;
-  float tn = ray.tmin, tf = t_cull;
-  if (!clip_to_box(box_, rp, tn, tf)) return false;
-
-  struct Entry { std::uint32_t node; float tn, tf; };
-  Entry stack[kStackSize];
-  unsigned sp = 0;
-  std::uint32_t current = 0;
-  bool found = false;
-  for (;;) {
-    ATRACER_COUNT(stats, nodes_visited, 1);
-    const BihNode& node = nodes_[current];
-    if (!node.is_leaf()) {
-      const int a = static_cast<int>(node.axis());
-      // Left child spans (-inf, clip0] on the axis, right child [clip1, inf).
-      // clip[0] is the left child's exit plane when moving up the axis and its
-      // entry plane when moving down; clip[1] the other way round.
-      const float t_left = (node.clip[0] - (rp.sign[a] ? rp.org_near[a] : rp.org_far[a])) * rp.inv_dir[a];
-      const float t_right = (node.clip[1] - (rp.sign[a] ? rp.org_far[a] : rp.org_near[a])) * rp.inv_dir[a];
-      const std::uint32_t left = node.index();
-      std::uint32_t near_child, far_child;
-      float near_tf, far_tn;
-      if (!rp.sign[a]) {  // moving up the axis: left is near
-        near_child = left; far_child = left + 1;
-        near_tf = min_bound(pad_up(t_left), tf);
-        far_tn = max_bound(pad_down(t_right), tn);
-      } else {
-        near_child = left + 1; far_child = left;
-        near_tf = min_bound(pad_up(t_right), tf);
-        far_tn = max_bound(pad_down(t_left), tn);
-      }
-      const bool near_ok = tn <= near_tf, far_ok = far_tn <= tf;
-      if (near_ok && far_ok) {
-        stack[sp++] = {far_child, far_tn, tf};
-        current = near_child;
-        tf = near_tf;
-        continue;
-      }
-      if (near_ok) { current = near_child; tf = near_tf; continue; }
-      if (far_ok) { current = far_child; tn = far_tn; continue; }
-    } else {
-      if (test_leaf<AnyHit>(tris_, node.index(), node.packs(), lanes, ray, hit, found, t_cull, stats)) return true;
-    }
-    for (;;) {
-      if (sp == 0) return found;
-      const Entry e = stack[--sp];
-      tn = e.tn;
-      tf = std::min(e.tf, t_cull);
-      if (tn <= tf) { current = e.node; break; }
-    }
-  }
+  return traverse_intervals<AnyHit, Watertight, kStackSize>(
+      nodes_.empty(), box_, tris_, ray, hit, stats,
+      [this](const RayPrecomp& rp, IntervalEntry& cur, IntervalEntry* stack, unsigned& sp) {
+        const BihNode& node = nodes_[cur.ref];
+        if (node.is_leaf()) return IntervalStep::leaf(node.index(), node.packs());
+        // Left child spans (-inf, clip0] on the axis, right child [clip1, inf):
+        // moving up the axis the left child is near, and clip0 its exit plane.
+        const int a = static_cast<int>(node.axis());
+        const std::uint32_t left = node.index();
+        return rp.sign[a] ? descend_two(rp, a, node.clip[1], node.clip[0], left + 1, left, cur, stack, sp)
+                          : descend_two(rp, a, node.clip[0], node.clip[1], left, left + 1, cur, stack, sp);
+      });
 }
+ATRACER_TRAVERSAL_INSTANCES(Bih);
 
 MemoryStats Bih::memory() const { return {nodes_.size() * sizeof(BihNode), tris_.ref_bytes(), tris_.triangle_bytes()}; }
 

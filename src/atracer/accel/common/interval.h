@@ -1,7 +1,9 @@
 #pragma once
 /// \file Helpers for traversals that clip a ray interval against planes
 /// (BIH, SBIH, SBIH2, kd-tree), conservative in float like the slab test.
+#include <algorithm>
 #include <cmath>
+#include <cstdint>
 
 #include "atracer/core/ray.h"
 
@@ -59,6 +61,189 @@ inline unsigned clip_four(simd::vfloat<4> lo, simd::vfloat<4> hi, const RayPreco
   tn_out = simd::max(pad_down(t_enter), F::broadcast(tn));
   tf_out = simd::min(pad_up(t_exit), F::broadcast(tf));
   return (tn_out <= tf_out).bits();
+}
+
+}  // namespace atracer
+
+#include "atracer/accel/common/traversal.h"
+#include "atracer/util/error.h"
+#include "atracer/util/force_inline.h"
+
+namespace atracer {
+
+/// One entry of an interval traversal: what `ref` and `aux` name is the
+/// structure's business (a node index; SBIH2: a leaf slot and its packs), and
+/// [tn, tf] is the ray interval clipped to it.
+/// No default member values: they would make every traversal clear its
+/// whole stack (a memset per ray).
+struct IntervalEntry {
+  std::uint32_t ref, aux;
+  float tn, tf;
+  /// Field by field: a whole-struct copy made GCC keep the loop's current
+  /// entry in memory, not in registers (a 10-25% slower traversal).
+  ATRACER_INLINE void take(const IntervalEntry& e) {
+    ref = e.ref;
+    aux = e.aux;
+    tn = e.tn;
+    tf = e.tf;
+  }
+};
+
+/// What a structure's node step tells traverse_intervals: go on with the
+/// entry it left in `cur`, pop the next entry, or test a leaf's packs.
+struct IntervalStep {
+  static constexpr std::uint32_t kDescend = ~0u, kPop = ~0u - 1;
+  std::uint32_t first, packs;
+  static IntervalStep descend() { return {0, kDescend}; }
+  static IntervalStep pop() { return {0, kPop}; }
+  static IntervalStep leaf(std::uint32_t first, std::uint32_t packs) { return {first, packs}; }
+};
+
+/// The one traversal of the interval structures (BIH, kd-tree, SBIH, SBIH2),
+/// after madmann91/bvh's traverse_top_down: the ray is clipped to the scene
+/// box, then `step(rp, cur, stack, sp)` decodes the node `cur` names. For an
+/// inner node it clips the children's intervals, pushes the far ones and
+/// leaves the nearest in `cur` (descend), or finds none (pop); for a leaf it
+/// names the packs. Popped entries are clipped to the current hit first.
+/// StackSize bounds the entries a path can push.
+template <bool AnyHit, bool Watertight, unsigned StackSize, int W, class Step>
+inline bool traverse_intervals(bool empty_tree, const BBox& box, const PackedTriangles<W>& tris, Ray& ray, Hit* hit,
+                               TraversalStats* stats, Step&& step) {
+  ATRACER_COUNT(stats, rays, 1);
+  if (empty_tree) return false;
+  const RayPrecomp rp = box_ray<Watertight>(ray, box);
+  const LanesFor<W, Watertight> lanes(ray);
+  float t_cull = ray.tmax * kCullPad;
+  float tn = ray.tmin, tf = t_cull;  // not cur's own fields: their address would keep cur in memory
+  if (!clip_to_box(box, rp, tn, tf)) return false;
+  IntervalEntry cur{0, 0, tn, tf};
+  IntervalEntry stack[StackSize];
+  unsigned sp = 0;
+  bool found = false;
+  for (;;) {
+    ATRACER_COUNT(stats, nodes_visited, 1);
+    const IntervalStep s = step(rp, cur, stack, sp);
+    if (s.packs == IntervalStep::kDescend) continue;
+    if (s.packs != IntervalStep::kPop && test_leaf<AnyHit>(tris, s.first, s.packs, lanes, ray, hit, found, t_cull, stats)) return true;
+    do {
+      if (sp == 0) return found;
+      cur.take(stack[--sp]);
+      cur.tf = std::min(cur.tf, t_cull);
+    } while (!(cur.tn <= cur.tf));
+  }
+}
+
+/// A binary node's split of [cur.tn, cur.tf] (BIH, kd-tree): the near child
+/// (below the planes when moving up the axis) ends at `near_exit`, measured
+/// from org_far, and the far child starts at `far_entry`, from org_near.
+/// Each bound is padded outward; a NaN distance (origin in the plane, ray
+/// parallel to it) keeps the interval's bound, so both children are visited.
+/// Visits the near child, pushing the far one when both are hit.
+/// descend_split gets the two bounds already made.
+ATRACER_INLINE IntervalStep descend_split(std::uint32_t near_child, std::uint32_t far_child, float near_tf, float far_tn, IntervalEntry& cur,
+                                  IntervalEntry* stack, unsigned& sp) {
+  const bool near_ok = cur.tn <= near_tf, far_ok = far_tn <= cur.tf;
+  if (near_ok && far_ok) {
+    stack[sp++] = {far_child, 0, far_tn, cur.tf};
+    cur.ref = near_child;
+    cur.tf = near_tf;
+  } else if (near_ok) {
+    cur.ref = near_child;
+    cur.tf = near_tf;
+  } else if (far_ok) {
+    cur.ref = far_child;
+    cur.tn = far_tn;
+  } else {
+    return IntervalStep::pop();
+  }
+  return IntervalStep::descend();
+}
+ATRACER_INLINE IntervalStep descend_two(const RayPrecomp& rp, int a, float near_exit, float far_entry, std::uint32_t near_child,
+                                std::uint32_t far_child, IntervalEntry& cur, IntervalEntry* stack, unsigned& sp) {
+  const float near_tf = min_bound(pad_up((near_exit - rp.org_far[a]) * rp.inv_dir[a]), cur.tf);
+  const float far_tn = max_bound(pad_down((far_entry - rp.org_near[a]) * rp.inv_dir[a]), cur.tn);
+  return descend_split(near_child, far_child, near_tf, far_tn, cur, stack, sp);
+}
+
+/// An interval node's children, ordered along its axis, after clip_four: the
+/// hit lanes are pushed far to near and the nearest is visited. `make(c, e)`
+/// fills lane c's ref and aux, or returns false to skip the lane.
+template <int W, class Make>
+ATRACER_INLINE IntervalStep descend_ordered(unsigned hits, bool negative, const simd::vfloat<W>& ctn, const simd::vfloat<W>& ctf,
+                                    IntervalEntry& cur, IntervalEntry* stack, unsigned& sp, Make&& make) {
+  const unsigned base = sp;
+  for (int k = 0; k < W; ++k) {
+    const int c = negative ? k : W - 1 - k;
+    if (!(hits & (1u << c))) continue;
+    IntervalEntry e;
+    e.aux = 0;
+    if (!make(c, e)) continue;
+    e.tn = ctn[c];
+    e.tf = ctf[c];
+    stack[sp++] = e;
+  }
+  if (sp == base) return IntervalStep::pop();
+  cur.take(stack[--sp]);
+  return IntervalStep::descend();
+}
+
+/// The post-order sweep behind refit of the interval structures (BIH, SBIH,
+/// SBIH2): every inner node's child boxes from the leaves up, on a fixed
+/// stack of Depth frames (no allocation). `child(k, c, box)` names child c of
+/// inner node k: an inner node's index, or kLeafChild after putting the
+/// leaf's box in `box` (and counting it in the SAH); `set(k, c, box)` writes
+/// the planes child c's box gives node k. Inner boxes go into `sah`. Returns
+/// the box of `root`, which must be an inner node.
+inline constexpr std::uint32_t kLeafChild = ~0u;
+template <int Arity, unsigned Depth, class Child, class Set>
+inline BBox sweep_post_order(std::uint32_t root, SahSum& sah, Child&& child, Set&& set) {
+  struct Frame { std::uint32_t node; int next; BBox acc; };
+  Frame stack[Depth + 1];
+  unsigned sp = 0;
+  stack[sp++] = {root, 0, BBox{}};
+  BBox ret;
+  bool returning = false;
+  while (sp > 0) {
+    Frame& f = stack[sp - 1];
+    if (returning) {  // the inner child f.next - 1 returned its box
+      set(f.node, f.next - 1, ret);
+      f.acc.extend(ret);
+      returning = false;
+    }
+    bool descended = false;
+    while (f.next < Arity && !descended) {
+      const int c = f.next++;
+      BBox b;
+      const std::uint32_t k = child(f.node, c, b);
+      if (k != kLeafChild) {
+        stack[sp++] = {k, 0, BBox{}};
+        descended = true;
+      } else {
+        set(f.node, c, b);
+        f.acc.extend(b);
+      }
+    }
+    if (descended) continue;
+    ret = f.acc;
+    sah.inner(ret);
+    returning = true;
+    --sp;
+  }
+  return ret;
+}
+
+/// The refit of a structure whose leaves are PackedTriangles: the packs take
+/// the scene's new positions; returns whether there are nodes to sweep (an
+/// empty scene builds none, and its refit, like bvh's and brute's, has
+/// nothing to do).
+template <int W>
+inline bool refit_leaves(PackedTriangles<W>& tris, bool no_nodes, const SceneView& scene, unsigned threads) {
+  if (no_nodes) {
+    ATRACER_CHECK(scene.triangle_count() == 0, "refit needs the topology of the last build (refit before build?)");
+    return false;
+  }
+  tris.refit(scene, threads);
+  return true;
 }
 
 }  // namespace atracer

@@ -124,3 +124,11 @@ class TraversalAccel : public Accel {
 };
 
 }  // namespace atracer
+
+/// Explicit instances of a TraversalAccel's four traversals, for its .cpp: the
+/// inline queries above may be called from elsewhere (tests hold the class itself).
+#define ATRACER_TRAVERSAL_INSTANCES(Class)                                                           \
+  template bool Class::traverse<false, false>(Ray&, Hit*, TraversalStats*) const;                    \
+  template bool Class::traverse<false, true>(Ray&, Hit*, TraversalStats*) const;                     \
+  template bool Class::traverse<true, false>(Ray&, Hit*, TraversalStats*) const;                     \
+  template bool Class::traverse<true, true>(Ray&, Hit*, TraversalStats*) const

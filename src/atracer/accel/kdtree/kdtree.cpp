@@ -282,76 +282,37 @@ void KdTree::load(BlobReader& in, const BuildConfig& config, const SceneView& vi
 
 template <bool AnyHit, bool Watertight>
 bool KdTree::traverse(Ray& ray, Hit* hit, TraversalStats* stats) const {
-  ATRACER_COUNT(stats, rays, 1);
-  if (nodes_.empty()) return false;
-  const RayPrecomp rp = box_ray<Watertight>(ray, box_);
-  const LanesFor<kPackWidth, Watertight> lanes(ray);
-  float t_cull = ray.tmax * kCullPad;
-  float tn = ray.tmin, tf = t_cull;
-  if (!clip_to_box(box_, rp, tn, tf)) return false;
-  struct Entry { std::uint32_t node; float tn, tf; };
-  Entry stack[kMaxDepth + 8];
-  unsigned sp = 0;
-  std::uint32_t current = 0;
-  bool found = false;
-  for (;;) {
-    ATRACER_COUNT(stats, nodes_visited, 1);
-    const KdNode& node = nodes_[current];
-    if (!node.is_leaf()) {
-      const int a = static_cast<int>(node.axis());
-      const float s = node.value;
-      const std::uint32_t below = current + 1, above = node.index();
-      std::uint32_t near_child, far_child;
-      float near_tf, far_tn;
-      if constexpr (!Watertight) {
-        // One split distance; the side of the origin is the near child. (The
-        // two-plane step below, used here too, cost the default mode 14%.)
-        const float o = rp.org[a];
-        if (o == s) {  // on the plane: either side may hold the next hit
-          stack[sp++] = {above, tn, tf};
-          current = below;
-          continue;
+  return traverse_intervals<AnyHit, Watertight, kMaxDepth + 8>(
+      nodes_.empty(), box_, tris_, ray, hit, stats,
+      [this](const RayPrecomp& rp, IntervalEntry& cur, IntervalEntry* stack, unsigned& sp) {
+        const KdNode& node = nodes_[cur.ref];
+        if (node.is_leaf()) return IntervalStep::leaf(node.index(), node.packs());
+        const int a = static_cast<int>(node.axis());
+        const float s = node.value;
+        const std::uint32_t below = cur.ref + 1, above = node.index();
+        if constexpr (!Watertight) {
+          // One split distance; the side of the origin is the near child. (The
+          // two-plane step below, used here too, cost the default mode 14%.)
+          const float o = rp.org[a];
+          if (o == s) {  // on the plane: either side may hold the next hit
+            stack[sp++] = {above, 0, cur.tn, cur.tf};
+            cur.ref = below;
+            return IntervalStep::descend();
+          }
+          const std::uint32_t near_child = o < s ? below : above, far_child = o < s ? above : below;
+          const float ts = (s - o) * rp.inv_dir[a];
+          cur.ref = near_child;
+          if (!(ts > 0)) return IntervalStep::descend();  // moving away (or parallel): near side only
+          return descend_split(near_child, far_child, std::min(pad_up(ts), cur.tf), std::max(pad_down(ts), cur.tn), cur, stack, sp);
+        } else {
+          // The plane is the near child's exit and the far child's entry (near:
+          // below when moving up the axis). A ray behind the plane gets a
+          // negative exit: the near child is skipped.
+          return rp.sign[a] ? descend_two(rp, a, s, s, above, below, cur, stack, sp) : descend_two(rp, a, s, s, below, above, cur, stack, sp);
         }
-        near_child = o < s ? below : above;
-        far_child = o < s ? above : below;
-        const float ts = (s - o) * rp.inv_dir[a];
-        if (!(ts > 0)) { current = near_child; continue; }  // moving away (or parallel): near side only
-        near_tf = std::min(pad_up(ts), tf);
-        far_tn = std::max(pad_down(ts), tn);
-      } else {
-        // The plane is the near child's exit and the far child's entry (near:
-        // below when moving up the axis), measured from org_far and org_near:
-        // pad further on for each side. A ray behind the plane gets a negative
-        // exit (near child skipped); a NaN distance (origin in the plane, ray
-        // parallel to it) keeps both bounds: both are visited.
-        const bool up = rp.sign[a] == 0;
-        near_child = up ? below : above;
-        far_child = up ? above : below;
-        const float t_exit = (s - rp.org_far[a]) * rp.inv_dir[a], t_enter = (s - rp.org_near[a]) * rp.inv_dir[a];
-        near_tf = min_bound(pad_up(t_exit), tf);
-        far_tn = max_bound(pad_down(t_enter), tn);
-      }
-      const bool near_ok = tn <= near_tf, far_ok = far_tn <= tf;
-      if (near_ok && far_ok) {
-        stack[sp++] = {far_child, far_tn, tf};
-        current = near_child;
-        tf = near_tf;
-        continue;
-      }
-      if (near_ok) { current = near_child; tf = near_tf; continue; }
-      if (far_ok) { current = far_child; tn = far_tn; continue; }
-    } else {
-      if (test_leaf<AnyHit>(tris_, node.index(), node.packs(), lanes, ray, hit, found, t_cull, stats)) return true;
-    }
-    for (;;) {
-      if (sp == 0) return found;
-      const Entry e = stack[--sp];
-      tn = e.tn;
-      tf = std::min(e.tf, t_cull);
-      if (tn <= tf) { current = e.node; break; }
-    }
-  }
+      });
 }
+ATRACER_TRAVERSAL_INSTANCES(KdTree);
 
 MemoryStats KdTree::memory() const { return {nodes_.size() * sizeof(KdNode), tris_.ref_bytes(), tris_.triangle_bytes()}; }
 

@@ -44,53 +44,34 @@ void Sbih::build(const SceneView& scene, const BuildConfig& config) {
 }
 
 void Sbih::refit(const SceneView& scene) {
-  // An empty scene builds no nodes; its refit, like bvh's and brute's, has nothing to do.
-  if (nodes_.empty()) {
-    ATRACER_CHECK(scene.triangle_count() == 0, "refit needs the topology of the last build (refit before build?)");
-    return;
-  }
-  tris_.refit(scene, threads_);
-  sweep();
+  if (refit_leaves(tris_, nodes_.empty(), scene, threads_)) sweep();
 }
 
 void Sbih::sweep() {
-  // Post-order with an explicit stack bounded by the depth: no allocation.
   SahSum sah{cost_traversal_, cost_intersect_};
-  struct Frame { std::uint32_t node; int next; BBox acc; };
-  Frame stack[kFourWayMaxDepth + 2];
-  unsigned sp = 0;
-  stack[sp++] = {0, 0, BBox{}};
-  BBox ret;
-  bool returning = false;
-  while (sp > 0) {
-    Frame& f = stack[sp - 1];
-    SbihNode& node = nodes_[f.node];
-    if (node.is_leaf()) {
-      ret = tris_.leaf_bounds(node.ref, node.packs());
-      sah.leaf(ret, node.packs() * kPackWidth);
-      returning = true;
-      --sp;
-      continue;
-    }
-    if (returning) {
-      const int c = f.next - 1;  // the child that just returned
-      const std::uint32_t a = node.axis();
-      if (c >= 1) node.min[c - 1] = ret.lo[a];
-      if (c <= 2) node.max[c] = ret.hi[a];
-      f.acc.extend(ret);
-      returning = false;
-    }
-    if (f.next < 4) {
-      const std::uint32_t child = node.ref + static_cast<std::uint32_t>(f.next++);
-      stack[sp++] = {child, 0, BBox{}};
-    } else {
-      ret = f.acc;
-      sah.inner(ret);
-      returning = true;
-      --sp;
-    }
+  auto leaf_box = [&](const SbihNode& node) {
+    const BBox box = tris_.leaf_bounds(node.ref, node.packs());
+    sah.leaf(box, node.packs() * kPackWidth);
+    return box;
+  };
+  if (nodes_[0].is_leaf()) {
+    box_ = leaf_box(nodes_[0]);
+  } else {
+    box_ = sweep_post_order<4, kFourWayMaxDepth + 1>(
+        0, sah,
+        [&](std::uint32_t k, int c, BBox& box) {
+          const std::uint32_t child = nodes_[k].ref + static_cast<std::uint32_t>(c);
+          if (!nodes_[child].is_leaf()) return child;
+          box = leaf_box(nodes_[child]);
+          return kLeafChild;
+        },
+        [&](std::uint32_t k, int c, const BBox& box) {
+          SbihNode& node = nodes_[k];
+          const std::uint32_t a = node.axis();
+          if (c >= 1) node.min[c - 1] = box.lo[a];
+          if (c <= 2) node.max[c] = box.hi[a];
+        });
   }
-  box_ = ret;
   sah_cost_ = sah.cost(box_);
 }
 
@@ -123,46 +104,25 @@ void Sbih::load(BlobReader& in, const BuildConfig& config, const SceneView& view
 template <bool AnyHit, bool Watertight>
 bool Sbih::traverse(Ray& ray, Hit* hit, TraversalStats* stats) const {
   using F = simd::vfloat<4>;
-  ATRACER_COUNT(stats, rays, 1);
-  if (nodes_.empty()) return false;
-  const RayPrecomp rp = box_ray<Watertight>(ray, box_);
-  const LanesFor<kPackWidth, Watertight> lanes(ray);
-  float t_cull = ray.tmax * kCullPad;
-  float tn = ray.tmin, tf = t_cull;
   // The root's implied box is the scene box; every child interval clips further.
-  if (!clip_to_box(box_, rp, tn, tf)) return false;
-
-  struct Entry { std::uint32_t node; float tn, tf; };
-  Entry stack[kStackSize];
-  unsigned sp = 0;
-  stack[sp++] = {0, tn, tf};
-  bool found = false;
-  while (sp > 0) {
-    const Entry e = stack[--sp];
-    tn = e.tn;
-    tf = std::min(e.tf, t_cull);
-    if (tn > tf) continue;
-    ATRACER_COUNT(stats, nodes_visited, 1);
-    const SbihNode& node = nodes_[e.node];
-    if (node.is_leaf()) {
-      if (test_leaf<AnyHit>(tris_, node.ref, node.packs(), lanes, ray, hit, found, t_cull, stats)) return true;
-      continue;
-    }
-    const std::uint32_t a = node.axis();
-    F lo, hi;
-    lo.set(0, -kInfinity); lo.set(1, node.min[0]); lo.set(2, node.min[1]); lo.set(3, node.min[2]);
-    hi.set(0, node.max[0]); hi.set(1, node.max[1]); hi.set(2, node.max[2]); hi.set(3, kInfinity);
-    F ctn, ctf;
-    const bool neg = rp.sign[a] != 0;
-    const unsigned hits = clip_four<Watertight>(lo, hi, rp, static_cast<int>(a), tn, tf, ctn, ctf);
-    // Front to back along the axis: push the far children first.
-    for (int k = 0; k < 4; ++k) {
-      const int c = neg ? k : 3 - k;
-      if (hits & (1u << c)) stack[sp++] = {node.ref + static_cast<std::uint32_t>(c), ctn[c], ctf[c]};
-    }
-  }
-  return found;
+  return traverse_intervals<AnyHit, Watertight, kStackSize>(
+      nodes_.empty(), box_, tris_, ray, hit, stats,
+      [this](const RayPrecomp& rp, IntervalEntry& cur, IntervalEntry* stack, unsigned& sp) {
+        const SbihNode& node = nodes_[cur.ref];
+        if (node.is_leaf()) return IntervalStep::leaf(node.ref, node.packs());
+        const auto a = static_cast<int>(node.axis());
+        F lo, hi;
+        lo.set(0, -kInfinity); lo.set(1, node.min[0]); lo.set(2, node.min[1]); lo.set(3, node.min[2]);
+        hi.set(0, node.max[0]); hi.set(1, node.max[1]); hi.set(2, node.max[2]); hi.set(3, kInfinity);
+        F ctn, ctf;
+        const unsigned hits = clip_four<Watertight>(lo, hi, rp, a, cur.tn, cur.tf, ctn, ctf);
+        return descend_ordered<4>(hits, rp.sign[a] != 0, ctn, ctf, cur, stack, sp, [&](int c, IntervalEntry& e) {
+          e.ref = node.ref + static_cast<std::uint32_t>(c);
+          return true;
+        });
+      });
 }
+ATRACER_TRAVERSAL_INSTANCES(Sbih);
 
 MemoryStats Sbih::memory() const { return {nodes_.size() * sizeof(SbihNode), tris_.ref_bytes(), tris_.triangle_bytes()}; }
 

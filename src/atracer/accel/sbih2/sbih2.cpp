@@ -78,58 +78,27 @@ void Sbih2::build(const SceneView& scene, const BuildConfig& config) {
 }
 
 void Sbih2::refit(const SceneView& scene) {
-  // An empty scene builds no nodes; its refit, like bvh's and brute's, has nothing to do.
-  if (nodes_.empty()) {
-    ATRACER_CHECK(scene.triangle_count() == 0, "refit needs the topology of the last build (refit before build?)");
-    return;
-  }
-  tris_.refit(scene, threads_);
-  sweep();
+  if (refit_leaves(tris_, nodes_.empty(), scene, threads_)) sweep();
 }
 
 void Sbih2::sweep() {
   SahSum sah{cost_traversal_, cost_intersect_};
-  struct Frame { std::uint32_t node; int next; BBox acc; };
-  Frame stack[kFourWayMaxDepth + 2];
-  unsigned sp = 0;
-  stack[sp++] = {0, 0, BBox{}};
-  BBox ret;
-  bool returning = false;
-  while (sp > 0) {
-    Frame& f = stack[sp - 1];
-    Sbih2Node& node = nodes_[f.node];
-    const std::uint32_t a = node.axis();
-    if (returning) {  // an inner child returned its box
-      const int c = f.next - 1;
-      node.min[c] = ret.lo[a];
-      node.max[c] = ret.hi[a];
-      f.acc.extend(ret);
-      returning = false;
-    }
-    // Leaf slots in place; descend into the next inner slot.
-    bool descended = false;
-    while (f.next < 4 && !descended) {
-      const int c = f.next++;
-      if (node.is_leaf(c)) {
-        const BBox b = tris_.leaf_bounds(node.ref[c], node.packs(c));
-        sah.leaf(b, node.packs(c) * kPackWidth);
-        if (!(root_leaf_ && c == 0)) {
-          node.min[c] = b.empty() ? kInfinity : b.lo[a];
-          node.max[c] = b.empty() ? -kInfinity : b.hi[a];
-        }
-        f.acc.extend(b);
-      } else {
-        stack[sp++] = {node.ref[c], 0, BBox{}};
-        descended = true;
-      }
-    }
-    if (descended) continue;
-    ret = f.acc;
-    sah.inner(ret);
-    returning = true;
-    --sp;
-  }
-  box_ = ret;
+  box_ = sweep_post_order<4, kFourWayMaxDepth + 1>(
+      0, sah,
+      [&](std::uint32_t k, int c, BBox& box) {
+        const Sbih2Node& node = nodes_[k];
+        if (!node.is_leaf(c)) return node.ref[c];
+        box = tris_.leaf_bounds(node.ref[c], node.packs(c));
+        sah.leaf(box, node.packs(c) * kPackWidth);
+        return kLeafChild;
+      },
+      [&](std::uint32_t k, int c, const BBox& box) {
+        if (root_leaf_ && c == 0) return;  // a root leaf's slot spans everything
+        Sbih2Node& node = nodes_[k];
+        const std::uint32_t a = node.axis();
+        node.min[c] = box.empty() ? kInfinity : box.lo[a];
+        node.max[c] = box.empty() ? -kInfinity : box.hi[a];
+      });
   sah_cost_ = sah.cost(box_);
 }
 
@@ -171,49 +140,28 @@ void Sbih2::load(BlobReader& in, const BuildConfig& config, const SceneView& vie
 template <bool AnyHit, bool Watertight>
 bool Sbih2::traverse(Ray& ray, Hit* hit, TraversalStats* stats) const {
   using F = simd::vfloat<4>;
-  ATRACER_COUNT(stats, rays, 1);
-  if (nodes_.empty()) return false;
-  const RayPrecomp rp = box_ray<Watertight>(ray, box_);
-  const LanesFor<kPackWidth, Watertight> lanes(ray);
-  float t_cull = ray.tmax * kCullPad;
-  float tn = ray.tmin, tf = t_cull;
-  if (!clip_to_box(box_, rp, tn, tf)) return false;
-
-  // Entries are child slots: node index with bit 31 set for a leaf slot (then packs says how many).
-  struct Entry { std::uint32_t ref, packs; float tn, tf; };
+  // Entries are child slots: a node index, or with bit 31 set a leaf slot's first pack (aux: its packs).
   constexpr std::uint32_t kLeafEntry = 0x80000000u;
-  Entry stack[kStackSize + 4];
-  unsigned sp = 0;
-  stack[sp++] = {0, 0, tn, tf};
-  bool found = false;
-  while (sp > 0) {
-    const Entry e = stack[--sp];
-    tn = e.tn;
-    tf = std::min(e.tf, t_cull);
-    if (tn > tf) continue;
-    ATRACER_COUNT(stats, nodes_visited, 1);
-    if (e.ref & kLeafEntry) {
-      const std::uint32_t first = e.ref & ~kLeafEntry;
-      if (test_leaf<AnyHit>(tris_, first, e.packs, lanes, ray, hit, found, t_cull, stats)) return true;
-      continue;
-    }
-    const Sbih2Node& node = nodes_[e.ref];
-    const std::uint32_t a = node.axis();
-    const bool neg = rp.sign[a] != 0;
-    F ctn, ctf;
-    const unsigned hits = clip_four<Watertight>(F::load(node.min), F::load(node.max), rp, static_cast<int>(a), tn, tf, ctn, ctf);
-    for (int k = 0; k < 4; ++k) {
-      const int c = neg ? k : 3 - k;
-      if (!(hits & (1u << c))) continue;
-      if (node.is_leaf(c)) {
-        if (node.packs(c)) stack[sp++] = {kLeafEntry | node.ref[c], node.packs(c), ctn[c], ctf[c]};
-      } else {
-        stack[sp++] = {node.ref[c], 0, ctn[c], ctf[c]};
-      }
-    }
-  }
-  return found;
+  return traverse_intervals<AnyHit, Watertight, kStackSize + 4>(
+      nodes_.empty(), box_, tris_, ray, hit, stats,
+      [this](const RayPrecomp& rp, IntervalEntry& cur, IntervalEntry* stack, unsigned& sp) {
+        if (cur.ref & kLeafEntry) return IntervalStep::leaf(cur.ref & ~kLeafEntry, cur.aux);
+        const Sbih2Node& node = nodes_[cur.ref];
+        const auto a = static_cast<int>(node.axis());
+        F ctn, ctf;
+        const unsigned hits = clip_four<Watertight>(F::load(node.min), F::load(node.max), rp, a, cur.tn, cur.tf, ctn, ctf);
+        return descend_ordered<4>(hits, rp.sign[a] != 0, ctn, ctf, cur, stack, sp, [&](int c, IntervalEntry& e) {
+          if (!node.is_leaf(c)) {
+            e.ref = node.ref[c];
+            return true;
+          }
+          e.ref = kLeafEntry | node.ref[c];
+          e.aux = node.packs(c);
+          return e.aux != 0;  // an empty slot
+        });
+      });
 }
+ATRACER_TRAVERSAL_INSTANCES(Sbih2);
 
 MemoryStats Sbih2::memory() const { return {nodes_.size() * sizeof(Sbih2Node), tris_.ref_bytes(), tris_.triangle_bytes()}; }
 
