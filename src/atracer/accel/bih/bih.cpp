@@ -214,10 +214,6 @@ void Bih::build(const SceneView& scene, const BuildConfig& config) {
   sweep();  // the SAH cost (the planes it writes are those the build wrote)
 }
 
-void Bih::refit(const SceneView& scene) {
-  if (refit_leaves(tris_, nodes_.empty(), scene, threads_)) sweep();
-}
-
 void Bih::sweep() {
   // Each inner node takes its planes from its children's new bounds.
   SahSum sah{cost_traversal_, cost_intersect_};
@@ -289,8 +285,6 @@ bool Bih::traverse(Ray& ray, Hit* hit, TraversalStats* stats) const {
       });
 }
 ATRACER_TRAVERSAL_INSTANCES(Bih);
-
-MemoryStats Bih::memory() const { return {nodes_.size() * sizeof(BihNode), tris_.ref_bytes(), tris_.triangle_bytes()}; }
 
 std::string Bih::describe() const {
   char buf[256];

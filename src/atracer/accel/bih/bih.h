@@ -7,8 +7,7 @@
 #include <cstdint>
 
 #include "atracer/accel/accel.h"
-#include "atracer/accel/common/traversal.h"
-#include "atracer/accel/common/packed_triangles.h"
+#include "atracer/accel/common/packed_tree.h"
 #include "atracer/util/aligned.h"
 
 namespace atracer {
@@ -28,38 +27,26 @@ struct BihNode {
 };
 static_assert(sizeof(BihNode) == 12, "the BIH node is 12 bytes");
 
-class Bih final : public TraversalAccel<Bih> {
+class Bih final : public PackedTree<Bih, BihNode> {
  public:
-  static constexpr int kPackWidth = 4;
   static constexpr unsigned kMaxDepth = 96;  ///< Deeper nodes split at the object median.
   static constexpr unsigned kStackSize = kMaxDepth + 40;
   std::string name() const override { return "bih"; }
   void build(const SceneView& scene, const BuildConfig& config) override;
-  void refit(const SceneView& scene) override;
-  MemoryStats memory() const override;
-  std::size_t node_count() const override { return nodes_.size(); }
   std::string describe() const override;
-  bool supports_save() const override { return true; }
   void save(BlobWriter& out) const override;
   void load(BlobReader& in, const BuildConfig& config, const SceneView& view) override;
 
-  const AlignedVector<BihNode>& nodes() const { return nodes_; }
-  const BBox& bounds() const { return box_; }
-  const PackedTriangles<kPackWidth>& triangles() const { return tris_; }
 
  private:
   friend class TraversalAccel<Bih>;
+  friend class PackedTree<Bih, BihNode>;
   /// Boxes (or planes) of every node from the leaves' pack bounds up, and sah_cost_.
   void sweep();
   template <bool AnyHit, bool Watertight>
   bool traverse(Ray& ray, Hit* hit, TraversalStats* stats) const;
 
-  AlignedVector<BihNode> nodes_;
-  PackedTriangles<kPackWidth> tris_;
-  BBox box_;
   BuildScratch scratch_;  ///< Kept for the next build (see BuildScratch); its ids must live until the packs are filled.
-  std::size_t leaves_ = 0;
-  unsigned depth_ = 0;
 };
 
 }  // namespace atracer

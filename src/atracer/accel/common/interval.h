@@ -232,18 +232,5 @@ inline BBox sweep_post_order(std::uint32_t root, SahSum& sah, Child&& child, Set
   return ret;
 }
 
-/// The refit of a structure whose leaves are PackedTriangles: the packs take
-/// the scene's new positions; returns whether there are nodes to sweep (an
-/// empty scene builds none, and its refit, like bvh's and brute's, has
-/// nothing to do).
-template <int W>
-inline bool refit_leaves(PackedTriangles<W>& tris, bool no_nodes, const SceneView& scene, unsigned threads) {
-  if (no_nodes) {
-    ATRACER_CHECK(scene.triangle_count() == 0, "refit needs the topology of the last build (refit before build?)");
-    return false;
-  }
-  tris.refit(scene, threads);
-  return true;
-}
 
 }  // namespace atracer

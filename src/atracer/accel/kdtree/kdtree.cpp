@@ -314,8 +314,6 @@ bool KdTree::traverse(Ray& ray, Hit* hit, TraversalStats* stats) const {
 }
 ATRACER_TRAVERSAL_INSTANCES(KdTree);
 
-MemoryStats KdTree::memory() const { return {nodes_.size() * sizeof(KdNode), tris_.ref_bytes(), tris_.triangle_bytes()}; }
-
 std::string KdTree::describe() const {
   char buf[256];
   std::snprintf(buf, sizeof buf, "kdtree (SAH kd-tree): %zu-byte nodes, %zu nodes (%zu leaves), depth %u, %zu references, %zu packs of %d",

@@ -9,8 +9,7 @@
 #include <cstdint>
 
 #include "atracer/accel/accel.h"
-#include "atracer/accel/common/traversal.h"
-#include "atracer/accel/common/packed_triangles.h"
+#include "atracer/accel/common/packed_tree.h"
 #include "atracer/util/aligned.h"
 
 namespace atracer {
@@ -30,25 +29,18 @@ struct KdNode {
 };
 static_assert(sizeof(KdNode) == 8, "the kd-tree node is 8 bytes");
 
-class KdTree final : public TraversalAccel<KdTree> {
+class KdTree final : public PackedTree<KdTree, KdNode> {
  public:
-  static constexpr int kPackWidth = 4;
   static constexpr unsigned kMaxDepth = 64;
   std::string name() const override { return "kdtree"; }
   void build(const SceneView& scene, const BuildConfig& config) override;
   bool supports_refit() const override { return false; }
   /// Rebuilds with the last build's settings (a kd-tree is not refitted).
   void refit(const SceneView& scene) override { build(scene, config_); }
-  MemoryStats memory() const override;
-  std::size_t node_count() const override { return nodes_.size(); }
   std::string describe() const override;
-  bool supports_save() const override { return true; }
   void save(BlobWriter& out) const override;
   void load(BlobReader& in, const BuildConfig& config, const SceneView& view) override;
 
-  const AlignedVector<KdNode>& nodes() const { return nodes_; }
-  const BBox& bounds() const { return box_; }
-  const PackedTriangles<kPackWidth>& triangles() const { return tris_; }
   std::size_t references() const { return references_; }
 
  private:
@@ -56,12 +48,8 @@ class KdTree final : public TraversalAccel<KdTree> {
   template <bool AnyHit, bool Watertight>
   bool traverse(Ray& ray, Hit* hit, TraversalStats* stats) const;
 
-  AlignedVector<KdNode> nodes_;
-  PackedTriangles<kPackWidth> tris_;
-  BBox box_;
   BuildConfig config_;
-  std::size_t leaves_ = 0, references_ = 0;
-  unsigned depth_ = 0;
+  std::size_t references_ = 0;
 };
 
 }  // namespace atracer

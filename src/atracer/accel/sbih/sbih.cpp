@@ -43,10 +43,6 @@ void Sbih::build(const SceneView& scene, const BuildConfig& config) {
   if (!nodes_.empty()) sweep();  // the SAH cost (the planes it writes are those the build wrote)
 }
 
-void Sbih::refit(const SceneView& scene) {
-  if (refit_leaves(tris_, nodes_.empty(), scene, threads_)) sweep();
-}
-
 void Sbih::sweep() {
   SahSum sah{cost_traversal_, cost_intersect_};
   auto leaf_box = [&](const SbihNode& node) {
@@ -123,8 +119,6 @@ bool Sbih::traverse(Ray& ray, Hit* hit, TraversalStats* stats) const {
       });
 }
 ATRACER_TRAVERSAL_INSTANCES(Sbih);
-
-MemoryStats Sbih::memory() const { return {nodes_.size() * sizeof(SbihNode), tris_.ref_bytes(), tris_.triangle_bytes()}; }
 
 std::string Sbih::describe() const {
   char buf[256];

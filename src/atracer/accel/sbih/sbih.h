@@ -7,8 +7,7 @@
 #include <cstdint>
 
 #include "atracer/accel/accel.h"
-#include "atracer/accel/common/traversal.h"
-#include "atracer/accel/common/packed_triangles.h"
+#include "atracer/accel/common/packed_tree.h"
 #include "atracer/accel/sbih/four_way_sah.h"
 
 namespace atracer {
@@ -29,38 +28,26 @@ struct SbihNode {
 };
 static_assert(sizeof(SbihNode) == 32, "the SBIH node is 32 bytes");
 
-class Sbih final : public TraversalAccel<Sbih> {
+class Sbih final : public PackedTree<Sbih, SbihNode> {
  public:
-  static constexpr int kPackWidth = 4;
   static constexpr unsigned kStackSize = 3 * kFourWayMaxDepth + 4;
   std::string name() const override { return "sbih"; }
   void build(const SceneView& scene, const BuildConfig& config) override;
-  void refit(const SceneView& scene) override;
-  MemoryStats memory() const override;
-  std::size_t node_count() const override { return nodes_.size(); }
   std::string describe() const override;
-  bool supports_save() const override { return true; }
   void save(BlobWriter& out) const override;
   void load(BlobReader& in, const BuildConfig& config, const SceneView& view) override;
 
-  const AlignedVector<SbihNode>& nodes() const { return nodes_; }
-  const BBox& bounds() const { return box_; }
-  const PackedTriangles<kPackWidth>& triangles() const { return tris_; }
 
  private:
   friend class TraversalAccel<Sbih>;
+  friend class PackedTree<Sbih, SbihNode>;
   /// Boxes (or planes) of every node from the leaves' pack bounds up, and sah_cost_.
   void sweep();
   template <bool AnyHit, bool Watertight>
   bool traverse(Ray& ray, Hit* hit, TraversalStats* stats) const;
 
-  AlignedVector<SbihNode> nodes_;
-  PackedTriangles<kPackWidth> tris_;
-  BBox box_;
   BuildScratch scratch_;      ///< Kept for the next build (see BuildScratch).
   FourWayTree tree_scratch_;  ///< The 4-way tree of the last build, whose memory the next reuses.
-  std::size_t leaves_ = 0;
-  unsigned depth_ = 0;
 };
 
 }  // namespace atracer

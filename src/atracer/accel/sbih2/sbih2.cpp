@@ -77,10 +77,6 @@ void Sbih2::build(const SceneView& scene, const BuildConfig& config) {
   sweep();  // the SAH cost (the planes it writes are those the build wrote)
 }
 
-void Sbih2::refit(const SceneView& scene) {
-  if (refit_leaves(tris_, nodes_.empty(), scene, threads_)) sweep();
-}
-
 void Sbih2::sweep() {
   SahSum sah{cost_traversal_, cost_intersect_};
   box_ = sweep_post_order<4, kFourWayMaxDepth + 1>(
@@ -162,8 +158,6 @@ bool Sbih2::traverse(Ray& ray, Hit* hit, TraversalStats* stats) const {
       });
 }
 ATRACER_TRAVERSAL_INSTANCES(Sbih2);
-
-MemoryStats Sbih2::memory() const { return {nodes_.size() * sizeof(Sbih2Node), tris_.ref_bytes(), tris_.triangle_bytes()}; }
 
 std::string Sbih2::describe() const {
   char buf[256];

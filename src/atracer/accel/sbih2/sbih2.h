@@ -5,8 +5,7 @@
 #include <cstdint>
 
 #include "atracer/accel/accel.h"
-#include "atracer/accel/common/traversal.h"
-#include "atracer/accel/common/packed_triangles.h"
+#include "atracer/accel/common/packed_tree.h"
 #include "atracer/accel/sbih/four_way_sah.h"
 
 namespace atracer {
@@ -27,40 +26,28 @@ struct alignas(64) Sbih2Node {
 };
 static_assert(sizeof(Sbih2Node) == 64, "the SBIH2 node is 64 bytes");
 
-class Sbih2 final : public TraversalAccel<Sbih2> {
+class Sbih2 final : public PackedTree<Sbih2, Sbih2Node> {
  public:
-  static constexpr int kPackWidth = 4;
   static constexpr unsigned kStackSize = 3 * kFourWayMaxDepth + 4;
   std::string name() const override { return "sbih2"; }
   void build(const SceneView& scene, const BuildConfig& config) override;
-  void refit(const SceneView& scene) override;
-  MemoryStats memory() const override;
-  std::size_t node_count() const override { return nodes_.size(); }
   std::string describe() const override;
-  bool supports_save() const override { return true; }
   void save(BlobWriter& out) const override;
   void load(BlobReader& in, const BuildConfig& config, const SceneView& view) override;
 
-  const AlignedVector<Sbih2Node>& nodes() const { return nodes_; }
-  const BBox& bounds() const { return box_; }
   bool root_is_leaf() const { return root_leaf_; }
-  const PackedTriangles<kPackWidth>& triangles() const { return tris_; }
 
  private:
   friend class TraversalAccel<Sbih2>;
+  friend class PackedTree<Sbih2, Sbih2Node>;
   /// Boxes (or planes) of every node from the leaves' pack bounds up, and sah_cost_.
   void sweep();
   template <bool AnyHit, bool Watertight>
   bool traverse(Ray& ray, Hit* hit, TraversalStats* stats) const;
 
-  AlignedVector<Sbih2Node> nodes_;
-  PackedTriangles<kPackWidth> tris_;
-  BBox box_;
   BuildScratch scratch_;      ///< Kept for the next build (see BuildScratch).
   FourWayTree tree_scratch_;  ///< The 4-way tree of the last build, whose memory the next reuses.
   bool root_leaf_ = false;  ///< A scene small enough for one leaf: node 0 holds it in slot 0.
-  std::size_t leaves_ = 0;
-  unsigned depth_ = 0;
 };
 
 }  // namespace atracer

@@ -1,0 +1,57 @@
+#pragma once
+/// \file PackedTree: what the structures whose nodes sit in one array above
+/// PackedTriangles leaves share (bih, kdtree, sbih, sbih2): the arrays and
+/// their accessors, memory and node counts, saving, and refit (the packs
+/// take the new positions, then Derived::sweep() redoes the nodes).
+#include <cstddef>
+
+#include "atracer/accel/common/packed_triangles.h"
+#include "atracer/accel/common/traversal.h"
+#include "atracer/util/aligned.h"
+#include "atracer/util/error.h"
+
+namespace atracer {
+
+/// The first half of such a refit: the packs take the scene's new positions;
+/// returns whether there are nodes to sweep (an empty scene builds none, and
+/// its refit, like bvh's and brute's, has nothing to do).
+template <int W>
+inline bool refit_leaves(PackedTriangles<W>& tris, bool no_nodes, const SceneView& scene, unsigned threads) {
+  if (no_nodes) {
+    ATRACER_CHECK(scene.triangle_count() == 0, "refit needs the topology of the last build (refit before build?)");
+    return false;
+  }
+  tris.refit(scene, threads);
+  return true;
+}
+
+/// Derived provides traverse<AnyHit, Watertight> (see TraversalAccel) and
+/// either `void sweep()` (naming this class a friend) or its own refit.
+template <class Derived, class Node, int W = 4>
+class PackedTree : public TraversalAccel<Derived> {
+ public:
+  static constexpr int kPackWidth = W;
+  void refit(const SceneView& scene) override {
+    if constexpr (requires(Derived& d) { d.sweep(); }) {
+      if (refit_leaves(tris_, nodes_.empty(), scene, this->threads_)) static_cast<Derived*>(this)->sweep();
+    } else {  // a structure without sweep() overrides refit (the kd-tree rebuilds)
+      throw Error(this->name() + ": refit has no node sweep");
+    }
+  }
+  MemoryStats memory() const override { return {nodes_.size() * sizeof(Node), tris_.ref_bytes(), tris_.triangle_bytes()}; }
+  std::size_t node_count() const override { return nodes_.size(); }
+  bool supports_save() const override { return true; }
+
+  const AlignedVector<Node>& nodes() const { return nodes_; }
+  const BBox& bounds() const { return box_; }
+  const PackedTriangles<W>& triangles() const { return tris_; }
+
+ protected:
+  AlignedVector<Node> nodes_;
+  PackedTriangles<W> tris_;
+  BBox box_;
+  std::size_t leaves_ = 0;
+  unsigned depth_ = 0;
+};
+
+}  // namespace atracer
