@@ -1,6 +1,6 @@
 // Google Benchmark: the cost of one parallel_for of two tiny tasks on two
-// threads. "Pool" is util/parallel.h (threads kept for the process and woken
-// for each loop); "FreshThreads" starts and joins the threads every call, as
+// threads. "Pool" is util/parallel.h (threads kept for the process, spinning
+// a little before they sleep); "FreshThreads" starts and joins the threads every call, as
 // parallel_for did before the pool (the baseline, in the same run); "Tbb" is
 // oneTBB's parallel_for in a two-thread task_arena (issue 12's comparison).
 // Refits and the builders' top levels make many such calls per frame. The

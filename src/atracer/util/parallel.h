@@ -11,6 +11,8 @@
 /// before the pool.
 #include <algorithm>
 #include <atomic>
+#include <chrono>
+#include <cstdint>
 #include <condition_variable>
 #include <cstddef>
 #include <exception>
@@ -23,6 +25,10 @@
 
 #include "atracer/util/error.h"
 
+#if defined(__x86_64__) || defined(__i386__)
+#include <immintrin.h>
+#endif
+
 namespace atracer {
 
 namespace detail {
@@ -32,10 +38,36 @@ namespace detail {
               "): " + e.code().message() + "; use fewer (-th)");
 }
 
-/// The kept threads. Worker i (1-based) runs a loop's work(i) when the loop
-/// asks for at least i helpers; the caller is worker 0.
+/// Waits a little for `done()` by spinning (about `micros` microseconds)
+/// before the caller falls back to blocking; returns done()'s last value.
+template <class Done>
+inline bool spin_for(Done&& done, int micros) {
+  const auto until = std::chrono::steady_clock::now() + std::chrono::microseconds(micros);
+  for (;;) {
+    for (int i = 0; i < 32; ++i) {
+      if (done()) return true;
+#if defined(__x86_64__) || defined(__i386__)
+      _mm_pause();
+#else
+      std::this_thread::yield();
+#endif
+    }
+    if (std::chrono::steady_clock::now() >= until) return done();
+  }
+}
+
+/// The kept threads. Worker i (1-based) may run a loop's work(i) when the
+/// loop asks for at least i helpers; the caller is worker 0.
+///
+/// A loop costs little when loops come close together (a build's levels and
+/// chunk passes, a refit's chunks): an idle worker spins for kSpinMicros on
+/// the job counter before it sleeps, and the caller, once the tasks are
+/// gone, closes the job instead of waiting for workers that had not joined
+/// it yet (they find it closed and skip it). Only workers that joined are
+/// waited for, spinning first, then on a condition variable.
 class WorkerPool {
  public:
+  static constexpr int kSpinMicros = 50;
   static WorkerPool& instance() {
     static WorkerPool pool;
     return pool;
@@ -45,7 +77,7 @@ class WorkerPool {
   ~WorkerPool() {
     {
       const std::lock_guard<std::mutex> lock(mutex_);
-      stop_ = true;
+      stop_.store(true, std::memory_order_release);
     }
     wake_.notify_all();
     for (auto& t : threads_) t.join();
@@ -54,9 +86,11 @@ class WorkerPool {
   /// Held by the one loop that uses the pool.
   std::mutex& busy() { return busy_; }
 
-  /// With busy() held: runs work(1..helpers) on the pool's threads (starting
-  /// any that are missing) and work(0) on the caller, and returns when all
-  /// are done. Throws Error when threads cannot be started.
+  /// With busy() held: offers work(1..helpers) to the pool's threads
+  /// (starting any that are missing), runs work(0) on the caller, and returns
+  /// when every worker that joined is done. work(i) must return at once when
+  /// the loop's tasks are all claimed. Throws Error when threads cannot be
+  /// started.
   void run(unsigned helpers, const std::function<void(unsigned)>& work) {
     while (threads_.size() < helpers) {
       try {
@@ -66,34 +100,63 @@ class WorkerPool {
         throw_thread_limit(helpers + 1, threads_.size() + 1, e);
       }
     }
+    bool wake = false;
+    std::uint64_t gen = 0;
     {
       const std::lock_guard<std::mutex> lock(mutex_);
       job_ = &work;
       helpers_ = helpers;
-      running_ = helpers;
-      ++generation_;
+      gen = generation_.load(std::memory_order_relaxed) + 1;
+      joined_.store(gen << kGenShift, std::memory_order_relaxed);  // open, nobody joined
+      generation_.store(gen, std::memory_order_release);
+      wake = sleepers_ > 0;
     }
-    wake_.notify_all();
+    if (wake) wake_.notify_all();
     work(0);
-    std::unique_lock<std::mutex> lock(mutex_);
-    done_.wait(lock, [this] { return running_ == 0; });
-    job_ = nullptr;
+    // Close the job; wait for the workers that joined it.
+    const std::uint64_t left = joined_.fetch_or(kClosed, std::memory_order_acq_rel) | kClosed;
+    auto all_done = [&] { return (joined_.load(std::memory_order_acquire) & kCountMask) == 0; };
+    if ((left & kCountMask) != 0 && !spin_for(all_done, kSpinMicros)) {
+      std::unique_lock<std::mutex> lock(mutex_);
+      done_.wait(lock, all_done);
+    }
   }
 
  private:
+  static constexpr unsigned kGenShift = 32;
+  static constexpr std::uint64_t kClosed = 1ull << 31, kCountMask = kClosed - 1;
   WorkerPool() = default;
   void serve(unsigned index) {
     std::uint64_t seen = 0;
-    std::unique_lock<std::mutex> lock(mutex_);
     for (;;) {
-      wake_.wait(lock, [&] { return stop_ || (generation_ != seen && index <= helpers_ && job_); });
-      if (stop_) return;
-      seen = generation_;
+      auto news = [&] { return stop_.load(std::memory_order_acquire) || generation_.load(std::memory_order_acquire) != seen; };
+      spin_for(news, kSpinMicros);
+      std::unique_lock<std::mutex> lock(mutex_);
+      if (!news()) {
+        ++sleepers_;
+        wake_.wait(lock, news);
+        --sleepers_;
+      }
+      if (stop_.load(std::memory_order_relaxed)) return;
+      seen = generation_.load(std::memory_order_relaxed);
+      if (index > helpers_) continue;  // not asked this time
       const std::function<void(unsigned)>* job = job_;
       lock.unlock();
+      // Join the job unless the caller has closed it (or moved on to the next).
+      std::uint64_t v = joined_.load(std::memory_order_acquire);
+      bool joined = false;
+      while ((v >> kGenShift) == seen && !(v & kClosed)) {
+        if (joined_.compare_exchange_weak(v, v + 1, std::memory_order_acq_rel)) {
+          joined = true;
+          break;
+        }
+      }
+      if (!joined) continue;
       (*job)(index);
-      lock.lock();
-      if (--running_ == 0) done_.notify_one();
+      if (((joined_.fetch_sub(1, std::memory_order_acq_rel) - 1) & kCountMask) == 0) {
+        const std::lock_guard<std::mutex> done_lock(mutex_);  // the caller may be between its check and its wait
+        done_.notify_one();
+      }
     }
   }
 
@@ -101,10 +164,11 @@ class WorkerPool {
   std::mutex mutex_;
   std::condition_variable wake_, done_;
   std::vector<std::thread> threads_;
-  const std::function<void(unsigned)>* job_ = nullptr;
-  unsigned helpers_ = 0, running_ = 0;
-  std::uint64_t generation_ = 0;
-  bool stop_ = false;
+  const std::function<void(unsigned)>* job_ = nullptr;  // with helpers_ and sleepers_: guarded by mutex_
+  unsigned helpers_ = 0, sleepers_ = 0;
+  std::atomic<std::uint64_t> generation_{0};
+  std::atomic<std::uint64_t> joined_{0};  ///< generation << 32 | closed bit | workers in the job
+  std::atomic<bool> stop_{false};
 };
 
 }  // namespace detail
