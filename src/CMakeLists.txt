@@ -25,6 +25,7 @@ add_library(atracer_lib STATIC
   atracer/accel/sbvh/sbvh.cpp
   atracer/accel/bvh8/bvh8.cpp
   atracer/accel/bih/bih.cpp
+  atracer/accel/bih/bih_builder.cpp
   atracer/accel/sbih/four_way_sah.cpp
   atracer/accel/sbih/sbih.cpp
   atracer/accel/sbih2/sbih2.cpp

@@ -7,6 +7,7 @@
 #include <cstdint>
 
 #include "atracer/accel/accel.h"
+#include "atracer/accel/bih/bih_builder.h"
 #include "atracer/accel/common/packed_tree.h"
 #include "atracer/util/aligned.h"
 
@@ -29,7 +30,7 @@ static_assert(sizeof(BihNode) == 12, "the BIH node is 12 bytes");
 
 class Bih final : public PackedTree<Bih, BihNode> {
  public:
-  static constexpr unsigned kMaxDepth = 96;  ///< Deeper nodes split at the object median.
+  static constexpr unsigned kMaxDepth = kBihMaxDepth;
   static constexpr unsigned kStackSize = kMaxDepth + 40;
   std::string name() const override { return "bih"; }
   void build(const SceneView& scene, const BuildConfig& config) override;
@@ -46,6 +47,7 @@ class Bih final : public PackedTree<Bih, BihNode> {
   template <bool AnyHit, bool Watertight>
   bool traverse(Ray& ray, Hit* hit, TraversalStats* stats) const;
 
+  BihTree tree_scratch_;  ///< The canonical tree of the last build, whose memory the next reuses.
   BuildScratch scratch_;  ///< Kept for the next build (see BuildScratch); its ids must live until the packs are filled.
 };
 
