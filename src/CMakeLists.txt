@@ -30,6 +30,7 @@ add_library(atracer_lib STATIC
   atracer/accel/sbih/sbih.cpp
   atracer/accel/sbih2/sbih2.cpp
   atracer/accel/kdtree/kdtree.cpp
+  atracer/accel/kdtree/kdtree_builder.cpp
   atracer/render/image.cpp
   atracer/render/renderer.cpp
   atracer/render/integrators.cpp

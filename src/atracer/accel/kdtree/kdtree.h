@@ -10,6 +10,7 @@
 
 #include "atracer/accel/accel.h"
 #include "atracer/accel/common/packed_tree.h"
+#include "atracer/accel/kdtree/kdtree_builder.h"
 #include "atracer/util/aligned.h"
 
 namespace atracer {
@@ -49,6 +50,8 @@ class KdTree final : public PackedTree<KdTree, KdNode> {
   bool traverse(Ray& ray, Hit* hit, TraversalStats* stats) const;
 
   BuildConfig config_;
+  KdBuildTree tree_scratch_;  ///< The canonical tree of the last build, whose memory the next reuses.
+  BuildScratch scratch_;      ///< Its PrimRefs, likewise.
   std::size_t references_ = 0;
 };
 
