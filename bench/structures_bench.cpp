@@ -5,7 +5,7 @@
 // warm-up; single thread unless --threads is given (builds and rays alike).
 //
 // usage: structures_bench [--scenes a,b] [--structures x,y] [--res N] [--reps N]
-//                         [--threads N] [--scene-root DIR]
+//                         [--threads N] [--scene-root DIR] [--split RULE] [--sah-leaves]
 #include <algorithm>
 #include <cstdio>
 #include <cstring>
@@ -53,7 +53,8 @@ int main(int argc, char** argv) {
   std::vector<std::string> structures;
   unsigned res = 512, threads = 1, mlt = 16, bins = 8;
   int reps = 5;
-  FourWaySplit split_rule = FourWaySplit::thesis;
+  FourWaySplit split_rule = BuildConfig{}.split;  // the library default unless --split
+  bool sah_leaves = false;
   std::string root = default_scene_root();
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
@@ -76,6 +77,7 @@ int main(int argc, char** argv) {
       else if (v == "interval") split_rule = FourWaySplit::interval;
       else { std::fprintf(stderr, "--split: thesis, optimal or interval\n"); return 2; }
     }
+    else if (a == "--sah-leaves") sah_leaves = true;
     else { std::fprintf(stderr, "unknown option %s\n", a.c_str()); return 2; }
   }
   if (structures.empty())
@@ -116,6 +118,7 @@ int main(int argc, char** argv) {
       config.bins = bins;
       config.threads = threads;  // build threads follow --threads
       config.split = split_rule;
+      config.sah_leaves = sah_leaves;
       row.build = time_ms(reps, [&] { accel->build(view, config); });
       if (accel->supports_refit()) {
         row.refit = time_ms(reps, [&] { accel->refit(f1.view()); accel->refit(view); }) / 2;

@@ -180,15 +180,17 @@ TEST_F(Conformance, Sponza) {
   check_frame(Catalog::builtin().load("sponza", shared_scenes()), 0, BuildConfig{});
 }
 
-// --split: sbih and sbih2 under every plane rule agree with brute force on
-// random triangles, a real scene, and an explosion after refit.
+// --split: sbih and sbih2 under every plane rule (and with SAH leaves) agree
+// with brute force on random triangles, a real scene, and an explosion after refit.
 TEST_F(Conformance, EverySplitRuleBeforeAndAfterRefit) {
   const Scene random = make_random_triangles(sanitized_scale(3000, 3), 17);
   const Scene explode = make_explode(make_closed_mesh("icosphere", kSanitized ? 3 : 4), 10, 5);
-  for (FourWaySplit rule : {FourWaySplit::optimal, FourWaySplit::interval}) {
+  for (const auto& [rule, sah_leaves] : {std::pair{FourWaySplit::optimal, false}, std::pair{FourWaySplit::interval, false},
+                                         std::pair{FourWaySplit::interval, true}}) {
     BuildConfig c;
     c.split = rule;
-    SCOPED_TRACE(rule == FourWaySplit::optimal ? "optimal" : "interval");
+    c.sah_leaves = sah_leaves;
+    SCOPED_TRACE(std::string(rule == FourWaySplit::optimal ? "optimal" : "interval") + (sah_leaves ? ", SAH leaves" : ""));
     for (const std::string name : {"sbih", "sbih2"}) {
       for (const Scene* scene : {&random, &explode}) {
         FrameData f(*scene, 0);

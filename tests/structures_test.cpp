@@ -201,7 +201,8 @@ void check(const S& s, const SceneView& view, const BuildConfig& config, bool ex
 }
 
 template <class S>
-void check_structure(std::size_t node_size, bool exactly_once, bool refit, FourWaySplit split = FourWaySplit::thesis) {
+void check_structure(std::size_t node_size, bool exactly_once, bool refit, FourWaySplit split = FourWaySplit::thesis,
+                     bool sah_leaves = false) {
   MarblesParams p;
   p.marbles = 12;
   p.frames = 12;
@@ -214,6 +215,7 @@ void check_structure(std::size_t node_size, bool exactly_once, bool refit, FourW
         c.max_leaf = mlt;
         c.bins = bins;
         c.split = split;
+        c.sah_leaves = sah_leaves;
         FrameData f(scene, 0);
         S s;
         s.build(f.view(), c);
@@ -250,6 +252,36 @@ TEST(Sbih, InvariantsForTheOptimalAndIntervalSplits) {
 }
 TEST(Sbih2, InvariantsForTheOptimalAndIntervalSplits) {
   for (FourWaySplit r : {FourWaySplit::optimal, FourWaySplit::interval}) check_structure<Sbih2>(64, true, true, r);
+}
+TEST(Sbih, InvariantsWithSahLeaves) { check_structure<Sbih>(32, true, true, FourWaySplit::interval, true); }
+TEST(Sbih2, InvariantsWithSahLeaves) { check_structure<Sbih2>(64, true, true, FourWaySplit::interval, true); }
+
+// SAH leaves reach the builder: on a closed mesh, nodes of at most max_leaf
+// triangles go on splitting where the SAH says so, so rays test fewer
+// triangles (and visit more nodes) than with the thesis's leaves.
+TEST(FourWaySplit, SahLeavesSplitSmallNodesAndTestFewerTriangles) {
+  const Scene mesh = make_closed_mesh("icosphere", 5);
+  const FrameData f(mesh, 0);
+  const PinholeCamera camera(mesh.camera_at(0), 32, 32);
+  auto tested = [&](bool sah_leaves, std::size_t& nodes) {
+    BuildConfig c;
+    c.sah_leaves = sah_leaves;
+    Sbih2 s;
+    s.build(f.view(), c);
+    nodes = s.node_count();
+    TraversalStats stats;
+    for (int y = 0; y < 32; ++y)
+      for (int x = 0; x < 32; ++x) {
+        Ray ray = camera.ray(static_cast<float>(x) + 0.5f, static_cast<float>(y) + 0.5f);
+        Hit hit;
+        s.intersect(ray, hit, &stats);
+      }
+    return stats.tris_tested;
+  };
+  std::size_t nodes_thesis = 0, nodes_sah = 0;
+  const auto tris_thesis = tested(false, nodes_thesis), tris_sah = tested(true, nodes_sah);
+  EXPECT_GT(nodes_sah, nodes_thesis);
+  EXPECT_LT(tris_sah, tris_thesis);
 }
 
 // The three rules are three trees (the option reaches the builder), and on a

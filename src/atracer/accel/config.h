@@ -31,6 +31,10 @@ struct BuildConfig {
   /// (docs/results/split.md: sbih2 1.18-1.5x faster than `thesis` on five of
   /// the six bench-quick scenes); `thesis` reproduces the thesis's tables.
   FourWaySplit split = FourWaySplit::interval;
+  /// SBIH/SBIH2: nodes of at most max_leaf references split on when the 4-way
+  /// SAH finds a split cheaper than a leaf (K_T, K_I), as the BVH builders do;
+  /// false: every such node is a leaf (the thesis).
+  bool sah_leaves = false;
   /// Trace with the watertight triangle test (Woop, Benthin and Wald 2013)
   /// and box tests widened to match (`--watertight`); Moeller-Trumbore otherwise.
   bool watertight = false;

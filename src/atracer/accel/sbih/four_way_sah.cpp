@@ -66,11 +66,15 @@ struct Boxes {
 /// The three planes of a node and how they sort a reference: group g takes
 /// the bins up to last[g] (group 3 the rest); a group whose last bin is its
 /// predecessor's is empty.
+/// SAH leaves: a node of at most this many references (one pack) is a leaf.
+constexpr std::uint32_t kMinSahLeaf = 4;
+
 struct Choice {
   int axis = -1;  ///< -1: no SAH split (object-median quarters instead).
   unsigned last[3] = {0, 0, 0};
   float lo = 0, k = 0;  ///< The binning of `axis`.
   unsigned nb = 0;
+  float cost = kInfinity;  ///< The rule's sum over groups of area x count.
   unsigned group_of_bin(unsigned b) const { return b <= last[0] ? 0u : b <= last[1] ? 1u : b <= last[2] ? 2u : 3u; }
   unsigned bin(const PrimRef& r) const { return bin_index(r.centroid[axis], lo, k, nb); }
   unsigned group(const PrimRef& r) const { return group_of_bin(bin(r)); }
@@ -196,7 +200,7 @@ Choice choose(Scratch& s, const BBox& cbounds, const Vec3& k, unsigned nb, FourW
                                                                   s, cost, last);
     if (ok && cost < best_cost) {
       best_cost = cost;
-      best = {a, {last[0], last[1], last[2]}, cbounds.lo[a], k[a], nb};
+      best = {a, {last[0], last[1], last[2]}, cbounds.lo[a], k[a], nb, cost};
     }
   }
   return best;
@@ -255,7 +259,11 @@ FourSplit split_four(std::span<const PrimRef> refs, std::uint32_t* ids, const Ta
     out.region.lo[pa] = std::max(out.region.lo[pa], box.bounds.lo[pa]);
     out.region.hi[pa] = std::min(out.region.hi[pa], box.bounds.hi[pa]);
   }
-  if (t.end - t.begin <= config.max_leaf) {
+  // A node of at most max_leaf references is a leaf, or with SAH leaves
+  // (K_T, K_I) one unless a split costs less than testing them all.
+  const std::uint32_t count = t.end - t.begin;
+  const bool may_leaf = count <= config.max_leaf;
+  if (may_leaf && (!config.sah_leaves || count <= kMinSahLeaf || t.depth >= kFourWaySahDepthLimit)) {
     out.leaf = true;
     return out;
   }
@@ -282,6 +290,15 @@ FourSplit split_four(std::span<const PrimRef> refs, std::uint32_t* ids, const Ta
       add_to_bins(refs, ids, t.begin, t.end, box.cbounds, k, nb, scratch.bins.data());
     }
     c = choose(scratch, box.cbounds, k, nb, config.split, out.region);
+  }
+  if (may_leaf) {
+    // Both costs on the box the rule prices the groups in.
+    const float area = (config.split == FourWaySplit::interval ? out.region : out.bounds).half_area();
+    if (c.axis < 0 || config.cost_intersect * static_cast<float>(count) * area <=
+                          config.cost_traversal * area + config.cost_intersect * c.cost) {
+      out.leaf = true;
+      return out;
+    }
   }
   std::uint32_t* cut = out.cut;
   out.axis = c.axis;
