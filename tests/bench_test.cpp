@@ -203,7 +203,7 @@ TEST(BenchAnimation, TimesWholeAnimationsPerPolicyAgainstEmbreesBestMode) {
   }
   std::vector<std::string> expected;
   for (const char* mode : {"raycast", "ao"}) {
-    for (const char* policy : {"1", "4", "auto"}) expected.push_back(std::string("bvh8 ") + mode + "/" + policy);
+    for (const char* policy : {"1", "4", "auto", "async"}) expected.push_back(std::string("bvh8 ") + mode + "/" + policy);
     expected.push_back(std::string("kdtree ") + mode + "/1");
     if (embree) {
       expected.push_back(std::string("embree ") + mode + "/1");
@@ -221,6 +221,7 @@ TEST(BenchAnimation, TimesWholeAnimationsPerPolicyAgainstEmbreesBestMode) {
   const std::string md = read_text(dir + "/bench-animation.md");
   EXPECT_NE(md.find("### Animation, raycast, 1 thread(s)"), std::string::npos) << md;
   EXPECT_NE(md.find("### Animation, ao, 1 thread(s)"), std::string::npos) << md;
+  EXPECT_NE(md.find("| -fpb auto --async-rebuild ready |"), std::string::npos) << md;
   if (embree) {
     EXPECT_NE(md.find("against Embree's best"), std::string::npos) << md;
   }

@@ -425,13 +425,15 @@ class Bench {
 
   // ------------------------------------------------------------ animation
 
-  /// The policies of the animation experiment: -fpb 1, 4 and auto; Embree's
-  /// modes are `embree`/`embree-high` rebuilt every frame and `embree-low`
-  /// refitted throughout ("refit").
+  /// The policies of the animation experiment: -fpb 1, 4 and auto, and
+  /// "async" (-fpb auto --async-rebuild ready, the worker's build on one
+  /// thread); Embree's modes are `embree`/`embree-high` rebuilt every frame
+  /// and `embree-low` refitted throughout ("refit").
+  static constexpr const char* kOurPolicies[] = {"1", "4", "auto", "async"};
   static std::vector<std::string> policies(const std::string& structure, bool can_refit) {
     if (structure == "embree-low") return {"refit"};
     if (!can_refit) return {"1"};
-    return {"1", "4", "auto"};
+    return {std::begin(kOurPolicies), std::end(kOurPolicies)};
   }
   static bool is_embree(const std::string& s) { return s.rfind("embree", 0) == 0; }
   static constexpr const char* kAnimationModes[] = {"raycast", "ao"};
@@ -446,8 +448,13 @@ class Bench {
     o.render = settings(th);
     o.build = config(th);
     o.integrator.ao_samples = 4;  // as the bench's AO rays: 4 per hit
-    o.rebuild_auto = policy == "auto";
+    o.rebuild_auto = policy == "auto" || policy == "async";
     o.rebuild_every = policy == "4" ? 4 : policy == "refit" ? 1000000000u : 1;
+    if (policy == "async") {
+      o.async_rebuild = true;  // "ready": swapped in at the first frame that finds it built
+      o.async_lag = 0;
+      o.build.threads = 1;     // the worker's build leaves the render threads their cores
+    }
     FrameRenderer r(o, scene);
     double update = 0, render_ms = 0;
     for (std::size_t f = 0; f < frames; ++f) {
@@ -507,14 +514,15 @@ class Bench {
     for (const char* mode : kAnimationModes)
       for (unsigned th : o_.threads) {
         md << "\n### Animation, " << mode << ", " << th << " thread(s): update + render ms over the whole animation\n\n"
-           << "| scene (frames) | structure | -fpb 1 | -fpb 4 | -fpb auto | render ms -fpb 4 / -fpb 1 |\n|---|---|---|---|---|---|\n";
+           << "| scene (frames) | structure | -fpb 1 | -fpb 4 | -fpb auto | -fpb auto --async-rebuild ready | render ms -fpb 4 / -fpb 1 |\n"
+           << "|---|---|---|---|---|---|---|\n";
         for (const auto& scene : scenes_done_) {
           const std::string label = scene + " (" + std::to_string(animation_frames_.count(scene) ? animation_frames_.at(scene) : 0) + ")";
           const Figure* best_ours = nullptr;
           std::string best_ours_policy;
           for (const auto& s : ours) {
             md << "| " << label << " | " << s << " | ";
-            for (const char* policy : {"1", "4", "auto"}) {
+            for (const char* policy : kOurPolicies) {
               const Figure* f = find("animation_ms", scene, s, th, std::string(mode) + "/" + policy);
               md << (f ? num(f->median()) : std::string("–")) << " | ";
               if (f && (!best_ours || f->median() < best_ours->median())) { best_ours = f; best_ours_policy = policy; }
@@ -532,12 +540,12 @@ class Bench {
               embree_cells += s + (std::string(policy) == "refit" ? " refit " : " -fpb 1 ") + num(f->median()) + "; ";
               if (!best_embree || f->median() < best_embree->median()) best_embree = f;
             }
-          if (!embree_cells.empty()) md << "| " << label << " | Embree: " << embree_cells << " | | | | |\n";
+          if (!embree_cells.empty()) md << "| " << label << " | Embree: " << embree_cells << " | | | | | |\n";
           if (best_ours && best_embree)
-            md << "| " << label << " | **best: " << best_ours->structure << " -fpb " << best_ours_policy << " " << num(best_ours->median())
+            md << "| " << label << " | **best: " << best_ours->structure << " -fpb " << (best_ours_policy == "async" ? "auto --async-rebuild ready" : best_ours_policy) << " " << num(best_ours->median())
                << " against Embree's best, " << best_embree->structure
                << (best_embree->param.substr(best_embree->param.find('/') + 1) == "refit" ? " refit" : " -fpb 1")
-               << " " << num(best_embree->median()) << ": " << num(best_embree->median() / best_ours->median()) << "x** | | | | |\n";
+               << " " << num(best_embree->median()) << ": " << num(best_embree->median() / best_ours->median()) << "x** | | | | | |\n";
         }
       }
   }
