@@ -98,19 +98,12 @@ void Bih::sweep() {
 }
 
 void Bih::save(BlobWriter& out) const {
-  out.array(nodes_);
-  tris_.save(out);
-  out.pod(box_);
-  out.pod<std::uint64_t>(leaves_);
+  save_tree(out, true);
 }
 
 void Bih::load(BlobReader& in, const BuildConfig& config, const SceneView& view) {
   const auto triangles = static_cast<std::uint32_t>(view.triangle_count());
-  take_config(config);
-  in.array(nodes_, "the BIH nodes");
-  tris_.load(in, view, config.watertight);
-  box_ = in.pod<BBox>("the scene box");
-  leaves_ = in.pod<std::uint64_t>("the leaf count");
+  load_tree(in, config, view, true, "the BIH nodes");
   if (triangles && nodes_.empty()) throw in.corrupt("a BIH over triangles has no nodes");
   depth_ = check_tree(in, nodes_.size(), kStackSize, [&](std::uint32_t k, auto&& child) {
     const BihNode& node = nodes_[k];

@@ -36,7 +36,7 @@ void Bvh8::build(const SceneView& scene, const BuildConfig& config) {
 
 void Bvh8::encode(const BinaryTree& tree, const WideTree<kW>& wide) {
   nodes_.clear();
-  root_box_ = BBox{};
+  box_ = BBox{};
   leaves_ = 0;
   depth_ = wide.depth;
   if (wide.nodes.empty()) return;
@@ -69,39 +69,24 @@ void Bvh8::encode(const BinaryTree& tree, const WideTree<kW>& wide) {
   }
 }
 
-void Bvh8::refit(const SceneView& scene) {
-  // An empty scene builds no nodes; its refit, like the others', has nothing to do.
-  if (nodes_.empty()) {
-    ATRACER_CHECK(scene.triangle_count() == 0, "refit needs the topology of the last build (refit before build?)");
-    return;
-  }
-  tris_.refit(scene, threads_);
-  sweep();
-}
-
 void Bvh8::sweep() {
   SahSum sah{cost_traversal_, cost_intersect_};
-  root_box_ = sweep_slot_nodes(nodes_, tris_, sah);
-  sah_cost_ = sah.cost(root_box_);
+  box_ = sweep_slot_nodes(nodes_, tris_, sah);
+  sah_cost_ = sah.cost(box_);
 }
 
 void Bvh8::save(BlobWriter& out) const {
-  out.array(nodes_);
-  tris_.save(out);
-  out.pod<std::uint64_t>(leaves_);
+  save_tree(out, false);
 }
 
 void Bvh8::load(BlobReader& in, const BuildConfig& config, const SceneView& view) {
   const auto triangles = static_cast<std::uint32_t>(view.triangle_count());
-  take_config(config);
-  in.array(nodes_, "the BVH8 nodes");
-  tris_.load(in, view, config.watertight);
-  leaves_ = in.pod<std::uint64_t>("the leaf count");
+  load_tree(in, config, view, false, "the BVH8 nodes");
   if (triangles && nodes_.empty()) throw in.corrupt("a BVH8 over triangles has no nodes");
   depth_ = check_tree(in, nodes_.size(), kBinaryStackSize, [&](std::uint32_t k, auto&& child) {
     check_slots(in, nodes_[k], tris_.pack_count(), "BVH8", child);
   });
-  root_box_ = nodes_.empty() ? BBox{} : node_box(nodes_[0]);
+  box_ = nodes_.empty() ? BBox{} : node_box(nodes_[0]);
 }
 
 template <bool AnyHit, bool Watertight>
@@ -109,7 +94,7 @@ bool Bvh8::traverse(Ray& ray, Hit* hit, TraversalStats* stats) const {
   using F = simd::vfloat<kW>;
   ATRACER_COUNT(stats, rays, 1);
   if (nodes_.empty()) return false;
-  const RayPrecomp rp = box_ray<Watertight>(ray, root_box_);
+  const RayPrecomp rp = box_ray<Watertight>(ray, box_);
   const LanesFor<kPackWidth, Watertight> lanes(ray);
   const F org_near[3] = {F::broadcast(rp.org_near.x), F::broadcast(rp.org_near.y), F::broadcast(rp.org_near.z)};
   const F org_far[3] = {F::broadcast(rp.org_far.x), F::broadcast(rp.org_far.y), F::broadcast(rp.org_far.z)};
@@ -197,6 +182,7 @@ bool Bvh8::traverse(Ray& ray, Hit* hit, TraversalStats* stats) const {
     } while (cur.t_near > t_cull);
   }
 }
+ATRACER_TRAVERSAL_INSTANCES(Bvh8);
 
 // Packets. The rays of a packet walk the tree together: an inner node tests
 // its eight child boxes once for the whole packet, against interval bounds
@@ -221,7 +207,7 @@ bool Bvh8::trace_packet(Ray* rays, Hit* hits, std::uint8_t* occ, unsigned n, Tra
   for (unsigned k = 0; k < static_cast<unsigned>(kPacket); ++k) {
     // Lanes past n repeat ray 0 and never enter a box (t_cull = -inf).
     const Ray& r = rays[k < n ? k : 0];
-    const RayPrecomp rp = box_ray<Watertight>(r, root_box_);
+    const RayPrecomp rp = box_ray<Watertight>(r, box_);
     for (int a = 0; a < 3; ++a) {
       if (!std::isfinite(rp.inv_dir[a]) || !std::isfinite(rp.org_near[a]) || !std::isfinite(rp.org_far[a])) return false;
       if (k == 0) sign[a] = rp.sign[a];
@@ -434,10 +420,6 @@ void Bvh8::occluded_batch(std::span<const Ray> rays, std::span<std::uint8_t> occ
     std::copy(rays.begin() + static_cast<std::ptrdiff_t>(base), rays.begin() + static_cast<std::ptrdiff_t>(base + m), copy);
     batch<true>(copy, nullptr, occluded.data() + base, m, stats);
   }
-}
-
-MemoryStats Bvh8::memory() const {
-  return {nodes_.size() * sizeof(Bvh8Node), tris_.ref_bytes(), tris_.triangle_bytes()};
 }
 
 std::string Bvh8::describe() const {

@@ -11,7 +11,7 @@
 
 #include "atracer/accel/accel.h"
 #include "atracer/accel/bvh/binned_sah.h"
-#include "atracer/accel/common/packed_triangles.h"
+#include "atracer/accel/common/packed_tree.h"
 #include "atracer/accel/common/traversal.h"
 #include "atracer/accel/common/wide_collapse.h"
 
@@ -31,20 +31,17 @@ struct alignas(64) Bvh8Node {
 };
 static_assert(sizeof(Bvh8Node) == 256, "the BVH8 node is four cache lines");
 
-class Bvh8 final : public TraversalAccel<Bvh8> {
+class Bvh8 final : public PackedTree<Bvh8, Bvh8Node, 8> {
  public:
-  /// Triangles per leaf pack, tested at once (and the SAH's leaf unit).
-  /// Against packs of 4, one thread: primary rays 0.99x -> 1.26x Embree on
-  /// kitchen and 0.87x -> 1.01x on sponza, AO 0.72x -> 0.83x on kitchen.
-  static constexpr int kPackWidth = 8;
+  // kPackWidth (PackedTree's third argument) is 8: triangles per leaf pack,
+  // tested at once (and the SAH's leaf unit). Against packs of 4, one thread:
+  // primary rays 0.99x -> 1.26x Embree on kitchen and 0.87x -> 1.01x on
+  // sponza, AO 0.72x -> 0.83x on kitchen.
   /// The fewest bins bvh8 builds with (`-bn` may ask for more): against 8,
   /// primary rays 0.79x -> 0.88x Embree on sponza, 0.90x -> 1.09x on kitchen.
   static constexpr unsigned kMinBins = 32;
   std::string name() const override { return "bvh8"; }
   void build(const SceneView& scene, const BuildConfig& config) override;
-  void refit(const SceneView& scene) override;
-  MemoryStats memory() const override;
-  std::size_t node_count() const override { return nodes_.size(); }
   std::string describe() const override;
   /// Rays per packet of the batch calls.
   static constexpr int kPacket = 16;
@@ -53,15 +50,13 @@ class Bvh8 final : public TraversalAccel<Bvh8> {
   void intersect_batch(std::span<Ray> rays, std::span<Hit> hits, TraversalStats* stats = nullptr) const override;
   void occluded_batch(std::span<const Ray> rays, std::span<std::uint8_t> occluded,
                       TraversalStats* stats = nullptr) const override;
-  bool supports_save() const override { return true; }
   void save(BlobWriter& out) const override;
   void load(BlobReader& in, const BuildConfig& config, const SceneView& view) override;
 
-  const AlignedVector<Bvh8Node>& nodes() const { return nodes_; }
-  const PackedTriangles<kPackWidth>& triangles() const { return tris_; }
 
  private:
   friend class TraversalAccel<Bvh8>;
+  friend class PackedTree<Bvh8, Bvh8Node, 8>;
   /// Writes the node array from the collapsed tree (the encoding step).
   void encode(const BinaryTree& tree, const WideTree<Bvh8Node::kWidth>& wide);
   /// Boxes of every node from the leaves' pack bounds up, and sah_cost_.
@@ -75,14 +70,9 @@ class Bvh8 final : public TraversalAccel<Bvh8> {
   template <bool AnyHit>
   void batch(Ray* rays, Hit* hits, std::uint8_t* occ, std::size_t n, TraversalStats* stats) const;
 
-  AlignedVector<Bvh8Node> nodes_;
-  PackedTriangles<kPackWidth> tris_;
   BuildScratch scratch_;                      ///< Kept for the next build (see BuildScratch).
   BinaryTree tree_scratch_;                   ///< The last build's binary tree, whose memory the next reuses.
   WideTree<Bvh8Node::kWidth> wide_scratch_;   ///< Likewise for the collapsed tree.
-  BBox root_box_;  ///< The root node's box, kept for the watertight mode's per-ray padding.
-  std::size_t leaves_ = 0;
-  unsigned depth_ = 0;
 };
 
 }  // namespace atracer

@@ -4,10 +4,12 @@
 /// their accessors, memory and node counts, saving, and refit (the packs
 /// take the new positions, then Derived::sweep() redoes the nodes).
 #include <cstddef>
+#include <cstdint>
 
 #include "atracer/accel/common/packed_triangles.h"
 #include "atracer/accel/common/traversal.h"
 #include "atracer/util/aligned.h"
+#include "atracer/util/blob.h"
 #include "atracer/util/error.h"
 
 namespace atracer {
@@ -47,6 +49,24 @@ class PackedTree : public TraversalAccel<Derived> {
   const PackedTriangles<W>& triangles() const { return tris_; }
 
  protected:
+  /// What every save starts with: the nodes, the packs, the scene box where
+  /// the format keeps it (`with_box`), the leaf count.
+  void save_tree(BlobWriter& out, bool with_box) const {
+    out.array(nodes_);
+    tris_.save(out);
+    if (with_box) out.pod(box_);
+    out.pod<std::uint64_t>(leaves_);
+  }
+  /// load's counterpart, after take_config(config); `nodes_what` names the
+  /// node array in errors ("the BIH nodes").
+  void load_tree(BlobReader& in, const BuildConfig& config, const SceneView& view, bool with_box, const char* nodes_what) {
+    this->take_config(config);
+    in.array(nodes_, nodes_what);
+    tris_.load(in, view, config.watertight);
+    if (with_box) box_ = in.pod<BBox>("the scene box");
+    leaves_ = in.pod<std::uint64_t>("the leaf count");
+  }
+
   AlignedVector<Node> nodes_;
   PackedTriangles<W> tris_;
   BBox box_;

@@ -61,21 +61,14 @@ void KdTree::build(const SceneView& scene, const BuildConfig& config) {
 }
 
 void KdTree::save(BlobWriter& out) const {
-  out.array(nodes_);
-  tris_.save(out);
-  out.pod(box_);
-  out.pod<std::uint64_t>(leaves_);
+  save_tree(out, true);
   out.pod<std::uint64_t>(references_);
 }
 
 void KdTree::load(BlobReader& in, const BuildConfig& config, const SceneView& view) {
   const auto triangles = static_cast<std::uint32_t>(view.triangle_count());
-  take_config(config);
+  load_tree(in, config, view, true, "the kd-tree nodes");
   config_ = config;
-  in.array(nodes_, "the kd-tree nodes");
-  tris_.load(in, view, config.watertight);
-  box_ = in.pod<BBox>("the scene box");
-  leaves_ = in.pod<std::uint64_t>("the leaf count");
   references_ = in.pod<std::uint64_t>("the reference count");
   if (triangles && nodes_.empty()) throw in.corrupt("a kd-tree over triangles has no nodes");
   depth_ = check_tree(in, nodes_.size(), kMaxDepth, [&](std::uint32_t k, auto&& child) {

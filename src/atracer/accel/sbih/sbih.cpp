@@ -72,19 +72,12 @@ void Sbih::sweep() {
 }
 
 void Sbih::save(BlobWriter& out) const {
-  out.array(nodes_);
-  tris_.save(out);
-  out.pod(box_);
-  out.pod<std::uint64_t>(leaves_);
+  save_tree(out, true);
 }
 
 void Sbih::load(BlobReader& in, const BuildConfig& config, const SceneView& view) {
   const auto triangles = static_cast<std::uint32_t>(view.triangle_count());
-  take_config(config);
-  in.array(nodes_, "the SBIH nodes");
-  tris_.load(in, view, config.watertight);
-  box_ = in.pod<BBox>("the scene box");
-  leaves_ = in.pod<std::uint64_t>("the leaf count");
+  load_tree(in, config, view, true, "the SBIH nodes");
   if (triangles && nodes_.empty()) throw in.corrupt("a SBIH over triangles has no nodes");
   depth_ = check_tree(in, nodes_.size(), kFourWayMaxDepth, [&](std::uint32_t k, auto&& child) {
     const SbihNode& node = nodes_[k];

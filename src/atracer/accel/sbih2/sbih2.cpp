@@ -99,20 +99,13 @@ void Sbih2::sweep() {
 }
 
 void Sbih2::save(BlobWriter& out) const {
-  out.array(nodes_);
-  tris_.save(out);
-  out.pod(box_);
-  out.pod<std::uint64_t>(leaves_);
+  save_tree(out, true);
   out.flag(root_leaf_);
 }
 
 void Sbih2::load(BlobReader& in, const BuildConfig& config, const SceneView& view) {
   const auto triangles = static_cast<std::uint32_t>(view.triangle_count());
-  take_config(config);
-  in.array(nodes_, "the SBIH2 nodes");
-  tris_.load(in, view, config.watertight);
-  box_ = in.pod<BBox>("the scene box");
-  leaves_ = in.pod<std::uint64_t>("the leaf count");
+  load_tree(in, config, view, true, "the SBIH2 nodes");
   root_leaf_ = in.flag("the root-leaf flag");
   if (root_leaf_ && nodes_.size() != 1) throw in.corrupt("an SBIH2 root leaf with " + std::to_string(nodes_.size()) + " nodes");
   if (triangles && nodes_.empty()) throw in.corrupt("a SBIH2 over triangles has no nodes");

@@ -25,7 +25,7 @@ void Sbvh::build(const SceneView& scene, const BuildConfig& config) {
   BinaryTree& tree = tree_scratch_;
   build_binned_sah(scratch_.prims, config, tree, &scratch_);
   nodes_.clear();
-  root_box_ = BBox{};
+  box_ = BBox{};
   tris_.clear(config.watertight);
   leaves_ = 0;
   depth_ = 0;
@@ -97,34 +97,19 @@ void Sbvh::build(const SceneView& scene, const BuildConfig& config) {
   sweep();  // the SAH cost (the boxes it writes are those the build wrote)
 }
 
-void Sbvh::refit(const SceneView& scene) {
-  // An empty scene builds no nodes; its refit, like bvh's and brute's, has nothing to do.
-  if (nodes_.empty()) {
-    ATRACER_CHECK(scene.triangle_count() == 0, "refit needs the topology of the last build (refit before build?)");
-    return;
-  }
-  tris_.refit(scene, threads_);
-  sweep();
-}
-
 void Sbvh::sweep() {
   SahSum sah{cost_traversal_, cost_intersect_};
-  root_box_ = sweep_slot_nodes(nodes_, tris_, sah);
-  sah_cost_ = sah.cost(root_box_);
+  box_ = sweep_slot_nodes(nodes_, tris_, sah);
+  sah_cost_ = sah.cost(box_);
 }
 
 void Sbvh::save(BlobWriter& out) const {
-  out.array(nodes_);
-  tris_.save(out);
-  out.pod<std::uint64_t>(leaves_);
+  save_tree(out, false);
 }
 
 void Sbvh::load(BlobReader& in, const BuildConfig& config, const SceneView& view) {
   const auto triangles = static_cast<std::uint32_t>(view.triangle_count());
-  take_config(config);
-  in.array(nodes_, "the SBVH nodes");
-  tris_.load(in, view, config.watertight);
-  leaves_ = in.pod<std::uint64_t>("the leaf count");
+  load_tree(in, config, view, false, "the SBVH nodes");
   if (triangles && nodes_.empty()) throw in.corrupt("an SBVH over triangles has no nodes");
   depth_ = check_tree(in, nodes_.size(), kBinaryStackSize, [&](std::uint32_t k, auto&& child) {
     const QbvhNode& q = nodes_[k];
@@ -132,7 +117,7 @@ void Sbvh::load(BlobReader& in, const BuildConfig& config, const SceneView& view
       if (q.axis[a] > 2) throw in.corrupt("an SBVH node has axis " + std::to_string(q.axis[a]));
     check_slots(in, q, tris_.pack_count(), "SBVH", child);
   });
-  root_box_ = nodes_.empty() ? BBox{} : node_box(nodes_[0]);
+  box_ = nodes_.empty() ? BBox{} : node_box(nodes_[0]);
 }
 
 template <bool AnyHit, bool Watertight>
@@ -140,7 +125,7 @@ bool Sbvh::traverse(Ray& ray, Hit* hit, TraversalStats* stats) const {
   using F = simd::vfloat<4>;
   ATRACER_COUNT(stats, rays, 1);
   if (nodes_.empty()) return false;
-  const RayPrecomp rp = box_ray<Watertight>(ray, root_box_);
+  const RayPrecomp rp = box_ray<Watertight>(ray, box_);
   const LanesFor<kPackWidth, Watertight> lanes(ray);
   const F org_near[3] = {F::broadcast(rp.org_near.x), F::broadcast(rp.org_near.y), F::broadcast(rp.org_near.z)};
   const F org_far[3] = {F::broadcast(rp.org_far.x), F::broadcast(rp.org_far.y), F::broadcast(rp.org_far.z)};
@@ -204,10 +189,7 @@ bool Sbvh::traverse(Ray& ray, Hit* hit, TraversalStats* stats) const {
   }
   return found;
 }
-
-MemoryStats Sbvh::memory() const {
-  return {nodes_.size() * sizeof(QbvhNode), tris_.ref_bytes(), tris_.triangle_bytes()};
-}
+ATRACER_TRAVERSAL_INSTANCES(Sbvh);
 
 std::string Sbvh::describe() const {
   char buf[256];

@@ -10,7 +10,7 @@
 #include "atracer/accel/accel.h"
 #include "atracer/accel/common/traversal.h"
 #include "atracer/accel/bvh/binned_sah.h"
-#include "atracer/accel/common/packed_triangles.h"
+#include "atracer/accel/common/packed_tree.h"
 
 namespace atracer {
 
@@ -29,36 +29,26 @@ struct alignas(64) QbvhNode {
 };
 static_assert(sizeof(QbvhNode) == 128, "the SBVH node is 128 bytes");
 
-class Sbvh final : public TraversalAccel<Sbvh> {
+class Sbvh final : public PackedTree<Sbvh, QbvhNode> {
  public:
-  static constexpr int kPackWidth = 4;  // 8 measured slower: 9.74 vs 10.38 Mrays/s on dragon
+  // Packs of 4 (PackedTree's kPackWidth): 8 measured slower, 9.74 vs 10.38 Mrays/s on dragon.
   std::string name() const override { return "sbvh"; }
   void build(const SceneView& scene, const BuildConfig& config) override;
-  void refit(const SceneView& scene) override;
-  MemoryStats memory() const override;
-  std::size_t node_count() const override { return nodes_.size(); }
   std::string describe() const override;
-  bool supports_save() const override { return true; }
   void save(BlobWriter& out) const override;
   void load(BlobReader& in, const BuildConfig& config, const SceneView& view) override;
 
-  const AlignedVector<QbvhNode>& nodes() const { return nodes_; }
-  const PackedTriangles<kPackWidth>& triangles() const { return tris_; }
 
  private:
   friend class TraversalAccel<Sbvh>;
+  friend class PackedTree<Sbvh, QbvhNode>;
   /// Boxes (or planes) of every node from the leaves' pack bounds up, and sah_cost_.
   void sweep();
   template <bool AnyHit, bool Watertight>
   bool traverse(Ray& ray, Hit* hit, TraversalStats* stats) const;
 
-  AlignedVector<QbvhNode> nodes_;
-  PackedTriangles<kPackWidth> tris_;
   BuildScratch scratch_;     ///< Kept for the next build (see BuildScratch).
   BinaryTree tree_scratch_;  ///< The binary tree of the last build, whose memory the next reuses.
-  BBox root_box_;  ///< The root node's box, kept for the watertight mode's per-ray padding.
-  std::size_t leaves_ = 0;
-  unsigned depth_ = 0;
 };
 
 }  // namespace atracer
