@@ -33,6 +33,18 @@ namespace atracer {
 
 namespace detail {
 
+#if defined(__SANITIZE_THREAD__)
+inline constexpr bool kUnderTsan = true;
+#elif defined(__has_feature)
+#if __has_feature(thread_sanitizer)
+inline constexpr bool kUnderTsan = true;
+#else
+inline constexpr bool kUnderTsan = false;
+#endif
+#else
+inline constexpr bool kUnderTsan = false;
+#endif
+
 [[noreturn]] inline void throw_thread_limit(unsigned threads, std::size_t started, const std::system_error& e) {
   throw Error("cannot start " + std::to_string(threads) + " threads (started " + std::to_string(started) +
               "): " + e.code().message() + "; use fewer (-th)");
@@ -61,13 +73,15 @@ inline bool spin_for(Done&& done, int micros) {
 ///
 /// A loop costs little when loops come close together (a build's levels and
 /// chunk passes, a refit's chunks): an idle worker spins for kSpinMicros on
-/// the job counter before it sleeps, and the caller, once the tasks are
+/// the loop generation before it sleeps, and the caller, once the tasks are
 /// gone, closes the job instead of waiting for workers that had not joined
 /// it yet (they find it closed and skip it). Only workers that joined are
 /// waited for, spinning first, then on a condition variable.
 class WorkerPool {
  public:
-  static constexpr int kSpinMicros = 50;
+  // Under TSan every atomic load is many times slower and the suite runs two
+  // tests at once on two cores: long spins only take the cores from them.
+  static constexpr int kSpinMicros = kUnderTsan ? 5 : 50;
   static WorkerPool& instance() {
     static WorkerPool pool;
     return pool;
@@ -124,7 +138,7 @@ class WorkerPool {
 
  private:
   static constexpr unsigned kGenShift = 32;
-  static constexpr std::uint64_t kClosed = 1ull << 31, kCountMask = kClosed - 1;
+  static constexpr std::uint64_t kClosed = 1ull << 31, kCountMask = kClosed - 1, kGenMask = 0xffffffffull;
   WorkerPool() = default;
   void serve(unsigned index) {
     std::uint64_t seen = 0;
@@ -145,7 +159,7 @@ class WorkerPool {
       // Join the job unless the caller has closed it (or moved on to the next).
       std::uint64_t v = joined_.load(std::memory_order_acquire);
       bool joined = false;
-      while ((v >> kGenShift) == seen && !(v & kClosed)) {
+      while ((v >> kGenShift) == (seen & kGenMask) && !(v & kClosed)) {  // joined_ holds the generation's low 32 bits
         if (joined_.compare_exchange_weak(v, v + 1, std::memory_order_acq_rel)) {
           joined = true;
           break;

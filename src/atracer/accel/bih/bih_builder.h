@@ -34,8 +34,9 @@ struct BihTree {
 /// Builds over refs[0..n) (each triangle's box, and a centroid the splits
 /// compare: the BIH uses the box's centre), permuting ids[0..n) so that every
 /// leaf's references are contiguous. Global heuristic: halve the split box
-/// (at first `box`) on its longest axis. Leaves hold at most max_leaf
-/// references unless their centres coincide. Runs on `threads` threads
+/// (at first `box`) on its longest axis; coincident centres, or depth
+/// kBihMaxDepth, split at the object median instead. Leaves hold at most
+/// max_leaf references. Runs on `threads` threads
 /// (common/parallel_build.h); the tree does not depend on their number. `tmp`
 /// is scratch kept by the caller.
 void build_bih(const PrimRef* refs, std::uint32_t* ids, std::uint32_t n, const BBox& box, std::uint32_t max_leaf, unsigned threads,

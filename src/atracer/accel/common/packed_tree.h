@@ -27,16 +27,17 @@ inline bool refit_leaves(PackedTriangles<W>& tris, bool no_nodes, const SceneVie
   return true;
 }
 
-/// Derived provides traverse<AnyHit, Watertight> (see TraversalAccel) and
-/// either `void sweep()` (naming this class a friend) or its own refit.
-template <class Derived, class Node, int W = 4>
+/// Derived provides traverse<AnyHit, Watertight> (see TraversalAccel) and,
+/// with Sweeps, `void sweep()` (naming this class a friend); without, its own
+/// refit (the kd-tree rebuilds).
+template <class Derived, class Node, int W = 4, bool Sweeps = true>
 class PackedTree : public TraversalAccel<Derived> {
  public:
   static constexpr int kPackWidth = W;
   void refit(const SceneView& scene) override {
-    if constexpr (requires(Derived& d) { d.sweep(); }) {
+    if constexpr (Sweeps) {
       if (refit_leaves(tris_, nodes_.empty(), scene, this->threads_)) static_cast<Derived*>(this)->sweep();
-    } else {  // a structure without sweep() overrides refit (the kd-tree rebuilds)
+    } else {
       throw Error(this->name() + ": refit has no node sweep");
     }
   }

@@ -30,7 +30,7 @@ struct KdNode {
 };
 static_assert(sizeof(KdNode) == 8, "the kd-tree node is 8 bytes");
 
-class KdTree final : public PackedTree<KdTree, KdNode> {
+class KdTree final : public PackedTree<KdTree, KdNode, 4, false> {
  public:
   static constexpr unsigned kMaxDepth = 64;
   std::string name() const override { return "kdtree"; }
