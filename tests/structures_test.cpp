@@ -259,6 +259,18 @@ TEST(Sbih2, InvariantsWithSahLeaves) { check_structure<Sbih2>(64, true, true, Fo
 // SAH leaves reach the builder: on a closed mesh, nodes of at most max_leaf
 // triangles go on splitting where the SAH says so, so rays test fewer
 // triangles (and visit more nodes) than with the thesis's leaves.
+/// The closest-hit stats of one ray through each pixel centre of `camera` (32 x 32).
+TraversalStats trace_camera(const Accel& s, const PinholeCamera& camera) {
+  TraversalStats stats;
+  for (int y = 0; y < 32; ++y)
+    for (int x = 0; x < 32; ++x) {
+      Ray ray = camera.ray(static_cast<float>(x) + 0.5f, static_cast<float>(y) + 0.5f);
+      Hit hit;
+      s.intersect(ray, hit, &stats);
+    }
+  return stats;
+}
+
 TEST(FourWaySplit, SahLeavesSplitSmallNodesAndTestFewerTriangles) {
   const Scene mesh = make_closed_mesh("icosphere", 5);
   const FrameData f(mesh, 0);
@@ -269,13 +281,7 @@ TEST(FourWaySplit, SahLeavesSplitSmallNodesAndTestFewerTriangles) {
     Sbih2 s;
     s.build(f.view(), c);
     nodes = s.node_count();
-    TraversalStats stats;
-    for (int y = 0; y < 32; ++y)
-      for (int x = 0; x < 32; ++x) {
-        Ray ray = camera.ray(static_cast<float>(x) + 0.5f, static_cast<float>(y) + 0.5f);
-        Hit hit;
-        s.intersect(ray, hit, &stats);
-      }
+    const TraversalStats stats = trace_camera(s, camera);
     return stats.tris_tested;
   };
   std::size_t nodes_thesis = 0, nodes_sah = 0;
@@ -298,13 +304,7 @@ TEST(FourWaySplit, TheRulesBuildDifferentTreesAndTheIntervalRuleTestsFewerTriang
     c.split = r;
     Sbih2 s;
     s.build(f.view(), c);
-    TraversalStats stats;
-    for (int y = 0; y < 32; ++y)
-      for (int x = 0; x < 32; ++x) {
-        Ray ray = camera.ray(static_cast<float>(x) + 0.5f, static_cast<float>(y) + 0.5f);
-        Hit hit;
-        s.intersect(ray, hit, &stats);
-      }
+    const TraversalStats stats = trace_camera(s, camera);
     tests_per_ray.push_back(static_cast<double>(stats.tris_tested) / static_cast<double>(stats.rays));
     nodes.push_back(s.nodes());
   }
