@@ -5,7 +5,7 @@
 // warm-up; single thread unless --threads is given (builds and rays alike).
 //
 // usage: structures_bench [--scenes a,b] [--structures x,y] [--res N] [--reps N]
-//                         [--threads N] [--scene-root DIR] [--split RULE] [--sah-leaves]
+//                         [--threads N] [--scene-root DIR] [--split RULE] [--sah-leaves] [--sah-kt X]
 #include <algorithm>
 #include <cstdio>
 #include <cstring>
@@ -55,6 +55,7 @@ int main(int argc, char** argv) {
   int reps = 5;
   FourWaySplit split_rule = BuildConfig{}.split;  // the library default unless --split
   bool sah_leaves = false;
+  float sah_kt = 1.0f;  // K_T (the visit rule's child cost scales with it)
   std::string root = default_scene_root();
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
@@ -72,12 +73,10 @@ int main(int argc, char** argv) {
     else if (a == "--bins") bins = static_cast<unsigned>(std::stoul(next()));
     else if (a == "--split") {
       const std::string v = next();
-      if (v == "thesis") split_rule = FourWaySplit::thesis;
-      else if (v == "optimal") split_rule = FourWaySplit::optimal;
-      else if (v == "interval") split_rule = FourWaySplit::interval;
-      else { std::fprintf(stderr, "--split: thesis, optimal or interval\n"); return 2; }
+      if (!parse_four_way_split(v, split_rule)) { std::fprintf(stderr, "--split: %s\n", kFourWaySplitNames); return 2; }
     }
     else if (a == "--sah-leaves") sah_leaves = true;
+    else if (a == "--sah-kt") sah_kt = std::stof(next());
     else { std::fprintf(stderr, "unknown option %s\n", a.c_str()); return 2; }
   }
   if (structures.empty())
@@ -119,6 +118,7 @@ int main(int argc, char** argv) {
       config.threads = threads;  // build threads follow --threads
       config.split = split_rule;
       config.sah_leaves = sah_leaves;
+      config.cost_traversal = sah_kt;
       row.build = time_ms(reps, [&] { accel->build(view, config); });
       if (accel->supports_refit()) {
         row.refit = time_ms(reps, [&] { accel->refit(f1.view()); accel->refit(view); }) / 2;

@@ -180,18 +180,20 @@ TEST_F(Conformance, Sponza) {
   check_frame(Catalog::builtin().load("sponza", shared_scenes()), 0, BuildConfig{});
 }
 
-// --split: sbih and sbih2 under every plane rule (and with SAH leaves) agree
-// with brute force on random triangles, a real scene, and an explosion after refit.
+// --split: sbih, sbih2 and the wide sbih2x8/x16 under every plane rule (and
+// with SAH leaves) agree with brute force on random triangles, a real scene,
+// and an explosion after refit (the default rule, visit, in every other test).
 TEST_F(Conformance, EverySplitRuleBeforeAndAfterRefit) {
   const Scene random = make_random_triangles(sanitized_scale(3000, 3), 17);
   const Scene explode = make_explode(make_closed_mesh("icosphere", kSanitized ? 3 : 4), 10, 5);
-  for (const auto& [rule, sah_leaves] : {std::pair{FourWaySplit::optimal, false}, std::pair{FourWaySplit::interval, false},
-                                         std::pair{FourWaySplit::interval, true}}) {
+  for (const auto& [rule, sah_leaves] : {std::pair{FourWaySplit::thesis, false}, std::pair{FourWaySplit::optimal, false},
+                                         std::pair{FourWaySplit::interval, false}, std::pair{FourWaySplit::interval, true},
+                                         std::pair{FourWaySplit::visit, true}}) {
     BuildConfig c;
     c.split = rule;
     c.sah_leaves = sah_leaves;
-    SCOPED_TRACE(std::string(rule == FourWaySplit::optimal ? "optimal" : "interval") + (sah_leaves ? ", SAH leaves" : ""));
-    for (const std::string name : {"sbih", "sbih2"}) {
+    SCOPED_TRACE(std::string(four_way_split_name(rule)) + (sah_leaves ? ", SAH leaves" : ""));
+    for (const std::string name : {"sbih", "sbih2", "sbih2x8", "sbih2x16"}) {
       for (const Scene* scene : {&random, &explode}) {
         FrameData f(*scene, 0);
         auto a = make_accel(name);

@@ -115,15 +115,16 @@ std::vector<LeafVisit> leaves_of(const Sbih& s) {
   return out;
 }
 
-std::vector<LeafVisit> leaves_of(const Sbih2& s) {
+template <int K>
+std::vector<LeafVisit> leaves_of(const Sbih2T<K>& s) {
   std::vector<LeafVisit> out;
   std::vector<std::pair<std::uint32_t, BBox>> stack = {{0, s.bounds()}};
   while (!stack.empty()) {
     const auto [k, region] = stack.back();
     stack.pop_back();
-    const Sbih2Node& n = s.nodes()[k];
+    const Sbih2NodeW<K>& n = s.nodes()[k];
     const int a = static_cast<int>(n.axis());
-    for (int c = 0; c < 4; ++c) {
+    for (int c = 0; c < K; ++c) {
       BBox child = region;
       child.lo[a] = std::max(child.lo[a], n.min[c]);
       child.hi[a] = std::min(child.hi[a], n.max[c]);
@@ -238,6 +239,8 @@ TEST(NodeSizes, AsTheThesisSpecifies) {
   EXPECT_EQ(sizeof(BihNode), 12u);
   EXPECT_EQ(sizeof(SbihNode), 32u);
   EXPECT_EQ(sizeof(Sbih2Node), 64u);
+  EXPECT_EQ(sizeof(Sbih2NodeW<8>), 128u);
+  EXPECT_EQ(sizeof(Sbih2NodeW<16>), 256u);
   EXPECT_EQ(sizeof(KdNode), 8u);
 }
 
@@ -255,6 +258,16 @@ TEST(Sbih2, InvariantsForTheOptimalAndIntervalSplits) {
 }
 TEST(Sbih, InvariantsWithSahLeaves) { check_structure<Sbih>(32, true, true, FourWaySplit::interval, true); }
 TEST(Sbih2, InvariantsWithSahLeaves) { check_structure<Sbih2>(64, true, true, FourWaySplit::interval, true); }
+// The wide interval hierarchies under every rule (the thesis's applied
+// recursively for 8 and 16 groups) and with SAH leaves.
+TEST(Sbih2x8, InvariantsForEveryRule) {
+  for (FourWaySplit r : {FourWaySplit::thesis, FourWaySplit::optimal, FourWaySplit::interval}) check_structure<Sbih2x8>(128, true, true, r);
+  check_structure<Sbih2x8>(128, true, true, FourWaySplit::interval, true);
+}
+TEST(Sbih2x16, InvariantsForEveryRule) {
+  for (FourWaySplit r : {FourWaySplit::thesis, FourWaySplit::optimal, FourWaySplit::interval}) check_structure<Sbih2x16>(256, true, true, r);
+  check_structure<Sbih2x16>(256, true, true, FourWaySplit::interval, true);
+}
 
 // SAH leaves reach the builder: on a closed mesh, nodes of at most max_leaf
 // triangles go on splitting where the SAH says so, so rays test fewer
@@ -290,18 +303,27 @@ TEST(FourWaySplit, SahLeavesSplitSmallNodesAndTestFewerTriangles) {
   EXPECT_LT(tris_sah, tris_thesis);
 }
 
-// The three rules are three trees (the option reaches the builder), and on a
+// The four rules are four trees (the option reaches the builder), and on a
 // closed mesh the interval rule, which prices what an interval node's child
 // really bounds, makes camera rays test fewer triangles than the thesis's.
+// The visit rule, which charges each child a visit, fills fewer slots per
+// node than interval (on 8-wide nodes, where interval cuts thin slabs), and
+// tests fewer triangles than the thesis's rule too.
 TEST(FourWaySplit, TheRulesBuildDifferentTreesAndTheIntervalRuleTestsFewerTrianglesOnAClosedMesh) {
   const Scene mesh = make_closed_mesh("icosphere", 5);
   const FrameData f(mesh, 0);
   const PinholeCamera camera(mesh.camera_at(0), 32, 32);
-  std::vector<double> tests_per_ray;
+  std::vector<double> tests_per_ray, slots_per_node;
   std::vector<AlignedVector<Sbih2Node>> nodes;
-  for (FourWaySplit r : {FourWaySplit::thesis, FourWaySplit::optimal, FourWaySplit::interval}) {
+  for (FourWaySplit r : {FourWaySplit::thesis, FourWaySplit::optimal, FourWaySplit::interval, FourWaySplit::visit}) {
     BuildConfig c;
     c.split = r;
+    Sbih2x8 wide;
+    wide.build(f.view(), c);
+    std::size_t filled = 0;
+    for (const auto& n : wide.nodes())
+      for (int k = 0; k < 8; ++k) filled += !n.is_leaf(k) || n.packs(k) > 0;
+    slots_per_node.push_back(static_cast<double>(filled) / static_cast<double>(wide.node_count()));
     Sbih2 s;
     s.build(f.view(), c);
     const TraversalStats stats = trace_camera(s, camera);
@@ -314,7 +336,10 @@ TEST(FourWaySplit, TheRulesBuildDifferentTreesAndTheIntervalRuleTestsFewerTriang
   EXPECT_FALSE(same(nodes[0], nodes[1])) << "optimal built the thesis's tree";
   EXPECT_FALSE(same(nodes[0], nodes[2])) << "interval built the thesis's tree";
   EXPECT_FALSE(same(nodes[1], nodes[2])) << "interval built optimal's tree";
+  EXPECT_FALSE(same(nodes[2], nodes[3])) << "visit built interval's tree";
   EXPECT_LT(tests_per_ray[2], tests_per_ray[0]) << "triangle tests per ray: interval " << tests_per_ray[2] << ", thesis " << tests_per_ray[0];
+  EXPECT_LT(tests_per_ray[3], tests_per_ray[0]) << "triangle tests per ray: visit " << tests_per_ray[3] << ", thesis " << tests_per_ray[0];
+  EXPECT_LT(slots_per_node[3], slots_per_node[2]) << "filled slots per 8-wide node: visit " << slots_per_node[3] << ", interval " << slots_per_node[2];
 }
 
 TEST(Sbvh, CollapsesToAboutAQuarterOfTheBinaryNodes) {

@@ -29,6 +29,25 @@ void BuildConfig::validate() const {
   if (threads < 1) throw Error("build threads must be at least 1");
 }
 
+bool parse_four_way_split(std::string_view name, FourWaySplit& out) {
+  for (FourWaySplit r : {FourWaySplit::thesis, FourWaySplit::optimal, FourWaySplit::interval, FourWaySplit::visit})
+    if (name == four_way_split_name(r)) {
+      out = r;
+      return true;
+    }
+  return false;
+}
+
+const char* four_way_split_name(FourWaySplit rule) {
+  switch (rule) {
+    case FourWaySplit::thesis: return "thesis";
+    case FourWaySplit::optimal: return "optimal";
+    case FourWaySplit::interval: return "interval";
+    case FourWaySplit::visit: return "visit";
+  }
+  return "?";
+}
+
 void Accel::intersect_batch(std::span<Ray> rays, std::span<Hit> hits, TraversalStats* stats) const {
   for (std::size_t i = 0; i < rays.size(); ++i) intersect(rays[i], hits[i], stats);
 }
@@ -64,6 +83,8 @@ const std::vector<Entry>& registry() {
       {"bih", nullptr, [] { return std::make_unique<Bih>(); }},
       {"sbih", nullptr, [] { return std::make_unique<Sbih>(); }},
       {"sbih2", nullptr, [] { return std::make_unique<Sbih2>(); }},
+      {"sbih2x8", nullptr, [] { return std::make_unique<Sbih2x8>(); }},
+      {"sbih2x16", nullptr, [] { return std::make_unique<Sbih2x16>(); }},
       {"kdtree", nullptr, [] { return std::make_unique<KdTree>(); }},
 #ifdef ATRACER_HAVE_EMBREE
       {"embree", nullptr, [] { return std::make_unique<EmbreeAccel>(EmbreeQuality::Medium); }},

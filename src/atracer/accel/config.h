@@ -2,6 +2,7 @@
 /// \file Build settings and memory figures of a structure: part of the public
 /// API (<atracer/atracer.h>), so standard headers only.
 #include <cstddef>
+#include <string_view>
 
 namespace atracer {
 
@@ -17,7 +18,25 @@ enum class FourWaySplit : unsigned char {
   /// bound: the node's region clipped on the axis to each child's interval
   /// (not the child's box), by the same dynamic programming.
   interval,
+  /// `interval` plus the cost of visiting each child: every group adds
+  /// kFourWayVisitCost x K_T / K_I triangle tests over its region, so the
+  /// rule no longer cuts a node into many thin slabs on one axis where the
+  /// next level would split better on another (the SAH's K_T term, which
+  /// the three rules above leave out).
+  visit,
 };
+
+/// Triangle tests that one child visit of an interval node costs in the
+/// `visit` rule (with K_T = K_I = 1), by measurement (docs/results/split.md:
+/// 16 or 32 about equal; 4 and 128 slower).
+inline constexpr float kFourWayVisitCost = 16.0f;
+
+/// `--split` names: thesis, optimal, interval, visit. False for any other.
+bool parse_four_way_split(std::string_view name, FourWaySplit& out);
+/// The rule's name, as parse_four_way_split takes it.
+const char* four_way_split_name(FourWaySplit rule);
+/// "thesis, optimal, interval or visit", for usage errors.
+inline constexpr const char* kFourWaySplitNames = "thesis, optimal, interval or visit";
 
 /// Build parameters (thesis appendix A: -bn, -mlt). Every builder respects
 /// bins and max_leaf; the costs are the SAH's K_T and K_I.
@@ -27,10 +46,11 @@ struct BuildConfig {
   float cost_traversal = 1.0f;    ///< K_T: cost of visiting a node.
   float cost_intersect = 1.0f;    ///< K_I: cost of one triangle test.
   unsigned threads = 1;           ///< Build threads (every builder uses them; the tree does not depend on their number).
-  /// SBIH/SBIH2's plane rule (`--split`). `interval` by measurement
-  /// (docs/results/split.md: sbih2 1.18-1.5x faster than `thesis` on five of
-  /// the six bench-quick scenes); `thesis` reproduces the thesis's tables.
-  FourWaySplit split = FourWaySplit::interval;
+  /// SBIH/SBIH2's plane rule (`--split`). `visit` by measurement
+  /// (docs/results/split.md, third pass: sbih2 up to 1.6x faster than
+  /// `interval`, which was 1.18-1.5x faster than `thesis`); `thesis`
+  /// reproduces the thesis's tables.
+  FourWaySplit split = FourWaySplit::visit;
   /// SBIH/SBIH2: nodes of at most max_leaf references split on when the 4-way
   /// SAH finds a split cheaper than a leaf (K_T, K_I), as the BVH builders do;
   /// false: every such node is a leaf (the thesis).

@@ -885,10 +885,7 @@ BenchOptions parse_bench_options(const std::vector<std::string>& args) {
     else if (a == "--out") o.out_dir = value();
     else if (a == "--split") {
       const std::string v = value();
-      if (v == "thesis") o.split = FourWaySplit::thesis;
-      else if (v == "optimal") o.split = FourWaySplit::optimal;
-      else if (v == "interval") o.split = FourWaySplit::interval;
-      else throw UsageError("--split: expected thesis, optimal or interval, got " + quote_token(v));
+      if (!parse_four_way_split(v, o.split)) throw UsageError(std::string("--split: expected ") + kFourWaySplitNames + ", got " + quote_token(v));
     }
     else if (a == "--scene-root") o.scene_root = value();
     else if (a == "-h" || a == "--help") throw UsageError(bench_usage());
@@ -923,7 +920,7 @@ BenchOptions parse_bench_options(const std::vector<std::string>& args) {
 std::string bench_usage() {
   return "usage: atracer bench [--quick] [--scenes a,b] [--structures x,y] [--vs NAME] [--res N] [--reps N]\n"
          "                     [--frames N] [--threads 1,2] [--grid-structure NAME] [--grid-scene NAME] [--out DIR]\n"
-         "                     [--scene-root DIR] [--split thesis|optimal|interval] [--animation [--animation-frames 100]]";
+         "                     [--scene-root DIR] [--split thesis|optimal|interval|visit] [--animation [--animation-frames 100]]";
 }
 
 std::size_t run_bench(const BenchOptions& options, std::ostream& log) { return Bench(options, log).run(); }

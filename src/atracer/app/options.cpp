@@ -137,10 +137,8 @@ Options parse_options(const std::vector<std::string>& args) {
     else if (key == "tessellation") o.load.tessellation = parse_unsigned(flag, v, kMinTessellation, kMaxTessellation);
     else if (key == "max-leaf") o.build.max_leaf = parse_unsigned(flag, v, 1, 1024);
     else if (key == "split") {
-      if (v == "thesis") o.build.split = FourWaySplit::thesis;
-      else if (v == "optimal") o.build.split = FourWaySplit::optimal;
-      else if (v == "interval") o.build.split = FourWaySplit::interval;
-      else throw UsageError(flag + ": expected thesis, optimal or interval, got " + quote_token(v));
+      if (!parse_four_way_split(v, o.build.split))
+        throw UsageError(flag + ": expected " + kFourWaySplitNames + ", got " + quote_token(v));
     }
     else if (key == "threads") o.render.threads = parse_unsigned(flag, v, 1, 1024);
     else if (key == "build-threads") o.build.threads = parse_unsigned(flag, v, 1, 1024);
@@ -286,14 +284,16 @@ scene
   --list-scenes                list the catalog's scenes and exit
 
 structure
-  --structure NAME             bvh, sbvh (qbvh), bvh8, bih, sbih, sbih2, kdtree, embree, embree-low,
-                               embree-high, brute (default: bvh; see --list-structures)
+  --structure NAME             bvh, sbvh (qbvh), bvh8, bih, sbih, sbih2, sbih2x8, sbih2x16, kdtree,
+                               embree, embree-low, embree-high, brute (default: bvh; see
+                               --list-structures)
   -bn N, --bins N              binned-SAH bins per axis (default 8)
   -mlt N, --max-leaf N         max triangles per leaf (default 16)
-  --split RULE                 sbih/sbih2's three planes per node: thesis (the best SAH split,
-                               then each side's), optimal (the best three planes of the same
-                               cost), interval (the best three by the regions an interval
-                               node's children really bound) (default interval)
+  --split RULE                 sbih/sbih2's three planes per node (sbih2x8/x16: 7 and 15):
+                               thesis (the best SAH split, then each side's), optimal (the best
+                               three planes of the same cost), interval (the best three by the
+                               regions an interval node's children really bound), visit
+                               (interval, plus a visit cost per child) (default visit)
   --sah-traversal-cost K       SAH K_T (default 1)
   --sah-intersect-cost K       SAH K_I (default 1)
   -fpb N, --rebuild-every N    full rebuild every N frames, refit in between (default 1);

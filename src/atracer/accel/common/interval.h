@@ -34,24 +34,26 @@ inline bool clip_to_box(const BBox& b, const RayPrecomp& r, float& tn, float& tf
 
 namespace atracer {
 
-/// pad_up / pad_down on four lanes.
-inline simd::vfloat<4> pad_up(simd::vfloat<4> t) {
-  using F = simd::vfloat<4>;
+/// pad_up / pad_down on N lanes.
+template <int N>
+inline simd::vfloat<N> pad_up(simd::vfloat<N> t) {
+  using F = simd::vfloat<N>;
   return simd::select(t >= F::broadcast(0.0f), t * F::broadcast(kSlabPad), t * F::broadcast(2.0f - kSlabPad));
 }
-inline simd::vfloat<4> pad_down(simd::vfloat<4> t) {
-  using F = simd::vfloat<4>;
+template <int N>
+inline simd::vfloat<N> pad_down(simd::vfloat<N> t) {
+  using F = simd::vfloat<N>;
   return simd::select(t >= F::broadcast(0.0f), t * F::broadcast(2.0f - kSlabPad), t * F::broadcast(kSlabPad));
 }
 
-/// Clips the ray interval [tn, tf] to four intervals [lo_c, hi_c] on axis a
-/// at once; returns the lanes whose clipped interval is not empty. Watertight:
-/// entry planes from r.org_near, exit planes from r.org_far (else both r.org,
-/// which they equal, in one register).
-template <bool Watertight>
-inline unsigned clip_four(simd::vfloat<4> lo, simd::vfloat<4> hi, const RayPrecomp& r, int a, float tn, float tf,
-                          simd::vfloat<4>& tn_out, simd::vfloat<4>& tf_out) {
-  using F = simd::vfloat<4>;
+/// Clips the ray interval [tn, tf] to N intervals [lo_c, hi_c] on axis a at
+/// once (N = 4, 8, 16); returns the lanes whose clipped interval is not
+/// empty. Watertight: entry planes from r.org_near, exit planes from
+/// r.org_far (else both r.org, which they equal, in one register).
+template <bool Watertight, int N>
+inline unsigned clip_intervals(simd::vfloat<N> lo, simd::vfloat<N> hi, const RayPrecomp& r, int a, float tn, float tf,
+                               simd::vfloat<N>& tn_out, simd::vfloat<N>& tf_out) {
+  using F = simd::vfloat<N>;
   const bool negative = r.sign[a] != 0;
   const F iv = F::broadcast(r.inv_dir[a]);
   const F on = F::broadcast(Watertight ? r.org_near[a] : r.org[a]);
@@ -165,22 +167,39 @@ ATRACER_INLINE IntervalStep descend_two(const RayPrecomp& rp, int a, float near_
   return descend_split(near_child, far_child, near_tf, far_tn, cur, stack, sp);
 }
 
-/// An interval node's children, ordered along its axis, after clip_four: the
-/// hit lanes are pushed far to near and the nearest is visited. `make(c, e)`
-/// fills lane c's ref and aux, or returns false to skip the lane.
+/// Pushes lane c as an entry unless `make(c, e)` skips it (descend_ordered).
+template <int W, class Make>
+ATRACER_INLINE void push_lane(int c, const simd::vfloat<W>& ctn, const simd::vfloat<W>& ctf, IntervalEntry* stack, unsigned& sp,
+                              Make& make) {
+  IntervalEntry e;
+  e.aux = 0;
+  if (!make(c, e)) return;
+  e.tn = ctn[c];
+  e.tf = ctf[c];
+  stack[sp++] = e;
+}
+
+/// An interval node's children, ordered along its axis, after
+/// clip_intervals: the hit lanes are pushed far to near and the nearest is
+/// visited. `make(c, e)` fills lane c's ref and aux, or returns false to skip
+/// the lane. W = 4 tests every lane's bit; wider nodes walk only the hit
+/// lanes' bits.
 template <int W, class Make>
 ATRACER_INLINE IntervalStep descend_ordered(unsigned hits, bool negative, const simd::vfloat<W>& ctn, const simd::vfloat<W>& ctf,
                                     IntervalEntry& cur, IntervalEntry* stack, unsigned& sp, Make&& make) {
   const unsigned base = sp;
-  for (int k = 0; k < W; ++k) {
-    const int c = negative ? k : W - 1 - k;
-    if (!(hits & (1u << c))) continue;
-    IntervalEntry e;
-    e.aux = 0;
-    if (!make(c, e)) continue;
-    e.tn = ctn[c];
-    e.tf = ctf[c];
-    stack[sp++] = e;
+  if constexpr (W == 4) {
+    for (int k = 0; k < W; ++k) {
+      const int c = negative ? k : W - 1 - k;
+      if (hits & (1u << c)) push_lane<W>(c, ctn, ctf, stack, sp, make);
+    }
+  } else {
+    // Negative: lane 0 is the farthest, so the lowest bit goes first.
+    for (unsigned h = hits; h;) {
+      const int c = negative ? __builtin_ctz(h) : 31 - __builtin_clz(h);
+      h &= ~(1u << c);
+      push_lane<W>(c, ctn, ctf, stack, sp, make);
+    }
   }
   if (sp == base) return IntervalStep::pop();
   cur.take(stack[--sp]);

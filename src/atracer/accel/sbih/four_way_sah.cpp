@@ -2,6 +2,8 @@
 
 #include <algorithm>
 #include <numeric>
+#include <string>
+#include <type_traits>
 
 #include "atracer/accel/common/binning.h"
 #include "atracer/accel/common/parallel_build.h"
@@ -63,19 +65,24 @@ struct Boxes {
   void merge(const Boxes& o) { bounds.extend(o.bounds); cbounds.extend(o.cbounds); }
 };
 
-/// The three planes of a node and how they sort a reference: group g takes
-/// the bins up to last[g] (group 3 the rest); a group whose last bin is its
-/// predecessor's is empty.
 /// SAH leaves: a node of at most this many references (one pack) is a leaf.
 constexpr std::uint32_t kMinSahLeaf = 4;
 
+/// The width - 1 planes of a node and how they sort a reference: group g
+/// takes the bins up to last[g] (group width - 1 the rest); a group whose
+/// last bin is its predecessor's is empty.
 struct Choice {
-  int axis = -1;  ///< -1: no SAH split (object-median quarters instead).
-  unsigned last[3] = {0, 0, 0};
+  int axis = -1;  ///< -1: no SAH split (object-median groups instead).
+  unsigned last[kMaxIntervalWidth - 1] = {};
   float lo = 0, k = 0;  ///< The binning of `axis`.
   unsigned nb = 0;
+  unsigned width = 4;
   float cost = kInfinity;  ///< The rule's sum over groups of area x count.
-  unsigned group_of_bin(unsigned b) const { return b <= last[0] ? 0u : b <= last[1] ? 1u : b <= last[2] ? 2u : 3u; }
+  unsigned group_of_bin(unsigned b) const {
+    unsigned g = 0;
+    while (g + 1 < width && b > last[g]) ++g;
+    return g;
+  }
   unsigned bin(const PrimRef& r) const { return bin_index(r.centroid[axis], lo, k, nb); }
   unsigned group(const PrimRef& r) const { return group_of_bin(bin(r)); }
 };
@@ -92,32 +99,48 @@ struct Scratch {
   explicit Scratch(unsigned nb) : bins(3 * static_cast<std::size_t>(nb)), right_area(nb), right_count(nb) {}
 };
 
+/// Groups [g0, g1) (a power of two of them) over bins [b0, b1] by the
+/// thesis's rule: the best SAH split, then the same for each side. Sets
+/// last[g0 .. g1 - 2] and returns the cost; a range with no split is all in
+/// its first group.
+float thesis_groups(const Bin* bins, unsigned b0, unsigned b1, unsigned g0, unsigned g1, Scratch& s, unsigned* last) {
+  if (g1 - g0 == 1) return range_cost(bins, b0, b1);
+  unsigned sp = 0;
+  float c = 0;
+  if (!best_split(bins, b0, b1, sp, c, s.right_area.data(), s.right_count.data())) {
+    for (unsigned g = g0; g + 1 < g1; ++g) last[g] = b1;
+    return range_cost(bins, b0, b1);
+  }
+  const unsigned mid = (g0 + g1) / 2;
+  last[mid - 1] = sp;
+  if (g1 - g0 == 2) return c;
+  return thesis_groups(bins, b0, sp, g0, mid, s, last) + thesis_groups(bins, sp + 1, b1, mid, g1, s, last);
+}
+
 /// The thesis's rule on one axis: the best SAH split, then the best split of
-/// each side. False when fewer than two bins hold references.
-bool thesis_planes(const Bin* bins, unsigned nb, Scratch& s, float& cost, unsigned* last) {
-  unsigned sp = 0, s1 = 0, s2 = 0;
-  float c = 0, c1 = 0, c2 = 0;
+/// each side (and for a wider node, of each side's sides). False when fewer
+/// than two bins hold references.
+bool thesis_planes(const Bin* bins, unsigned nb, unsigned width, Scratch& s, float& cost, unsigned* last) {
+  unsigned sp = 0;
+  float c = 0;
   if (!best_split(bins, 0, nb - 1, sp, c, s.right_area.data(), s.right_count.data())) return false;
-  const bool has1 = best_split(bins, 0, sp, s1, c1, s.right_area.data(), s.right_count.data());
-  const bool has2 = best_split(bins, sp + 1, nb - 1, s2, c2, s.right_area.data(), s.right_count.data());
-  cost = (has1 ? c1 : range_cost(bins, 0, sp)) + (has2 ? c2 : range_cost(bins, sp + 1, nb - 1));
-  // A side with no split of its own is all in its first group (0 or 2).
-  last[0] = has1 ? s1 : sp;
-  last[1] = sp;
-  last[2] = has2 ? s2 : nb - 1;
+  const unsigned mid = width / 2;
+  last[mid - 1] = sp;
+  cost = thesis_groups(bins, 0, sp, 0, mid, s, last) + thesis_groups(bins, sp + 1, nb - 1, mid, width, s, last);
   return true;
 }
 
-/// The best three planes on one axis by dynamic programming over the
+/// The best width - 1 planes on one axis by dynamic programming over the
 /// non-empty bins (Bellman's segmentation: the cheapest cover of bins 0..j
 /// by g + 1 contiguous groups is the cheapest cover of 0..i-1 by g groups
 /// plus group i..j), minimizing the sum over groups of count x cost(group).
 /// cost: the half area of the group's box, or with `region` (the `interval`
-/// rule) the half area of the region clipped on `axis` to the group's
-/// interval, which is what an interval node's child bounds. O(m^2) per axis
-/// for m non-empty bins. False when fewer than two bins hold references.
-bool optimal_planes(const Bin* bins, unsigned nb, int axis, const BBox* region, Scratch& s, float& cost,
-                    unsigned* last) {
+/// and `visit` rules) the half area of the region clipped on `axis` to the
+/// group's interval, which is what an interval node's child bounds; `visit`
+/// (the `visit` rule's child cost) is added to every group's count. O(m^2) per axis
+/// for m non-empty bins and width groups. False when fewer than two bins hold references.
+bool optimal_planes(const Bin* bins, unsigned nb, unsigned width, int axis, const BBox* region, float visit, Scratch& s,
+                    float& cost, unsigned* last) {
   s.used.clear();
   for (unsigned b = 0; b < nb; ++b)
     if (bins[b].count) s.used.push_back(b);
@@ -137,25 +160,25 @@ bool optimal_planes(const Bin* bins, unsigned nb, int axis, const BBox* region, 
         const float e1 = region->hi[a1] - region->lo[a1], e2 = region->hi[a2] - region->lo[a2];
         area = std::max(hi - lo, 0.0f) * (e1 + e2) + e1 * e2;
       }
-      s.range[i * m + j] = area * static_cast<float>(cnt);
+      s.range[i * m + j] = area * (static_cast<float>(cnt) + visit);
     }
   }
   // best[g * m + j]: the cheapest cover of used bins 0..j by g + 1 groups.
-  s.best.assign(4 * m, kInfinity);
-  s.arg.assign(4 * m, 0);
+  s.best.assign(width * m, kInfinity);
+  s.arg.assign(width * m, 0);
   for (std::size_t j = 0; j < m; ++j) s.best[j] = s.range[j];
-  for (std::size_t g = 1; g < 4; ++g)
+  for (std::size_t g = 1; g < width; ++g)
     for (std::size_t j = g; j < m; ++j)
       for (std::size_t i = g; i <= j; ++i) {
         const float c = s.best[(g - 1) * m + i - 1] + s.range[i * m + j];
         if (c < s.best[g * m + j]) { s.best[g * m + j] = c; s.arg[g * m + j] = static_cast<unsigned>(i); }
       }
   std::size_t groups = 2;  // at least two groups, or no progress
-  for (std::size_t g = 2; g <= std::min<std::size_t>(4, m); ++g)
+  for (std::size_t g = 2; g <= std::min<std::size_t>(width, m); ++g)
     if (s.best[(g - 1) * m + m - 1] < s.best[(groups - 1) * m + m - 1]) groups = g;
   cost = s.best[(groups - 1) * m + m - 1];
   // Walk back: group g ends at used bin `end`; empty groups go last.
-  for (unsigned& l : std::span<unsigned>(last, 3)) l = nb - 1;
+  for (unsigned& l : std::span<unsigned>(last, width - 1)) l = nb - 1;
   std::size_t end = m - 1;
   for (std::size_t g = groups - 1; g > 0; --g) {
     const std::size_t start = s.arg[g * m + end];
@@ -187,46 +210,80 @@ void add_to_bins(std::span<const PrimRef> refs, const std::uint32_t* ids, std::u
 }
 
 /// The best axis and its planes by the configured rule.
-Choice choose(Scratch& s, const BBox& cbounds, const Vec3& k, unsigned nb, FourWaySplit rule, const BBox& region) {
+Choice choose(Scratch& s, const BBox& cbounds, const Vec3& k, unsigned nb, unsigned width, const BuildConfig& config, const BBox& region) {
+  const FourWaySplit rule = config.split;
+  const bool clipped = rule == FourWaySplit::interval || rule == FourWaySplit::visit;
+  const float visit = rule == FourWaySplit::visit ? kFourWayVisitCost * config.cost_traversal / config.cost_intersect : 0.0f;
   Choice best;
   float best_cost = kInfinity;
   for (int a = 0; a < 3; ++a) {
     if (!(k[a] > 0)) continue;
     const Bin* bins = s.bins.data() + static_cast<std::size_t>(a) * nb;
     float cost = 0;
-    unsigned last[3];
-    const bool ok = rule == FourWaySplit::thesis ? thesis_planes(bins, nb, s, cost, last)
-                                                 : optimal_planes(bins, nb, a, rule == FourWaySplit::interval ? &region : nullptr,
-                                                                  s, cost, last);
+    unsigned last[kMaxIntervalWidth - 1];
+    const bool ok = rule == FourWaySplit::thesis
+                        ? thesis_planes(bins, nb, width, s, cost, last)
+                        : optimal_planes(bins, nb, width, a, clipped ? &region : nullptr, visit, s, cost, last);
     if (ok && cost < best_cost) {
       best_cost = cost;
-      best = {a, {last[0], last[1], last[2]}, cbounds.lo[a], k[a], nb, cost};
+      best.axis = a;
+      std::copy(last, last + width - 1, best.last);
+      best.lo = cbounds.lo[a];
+      best.k = k[a];
+      best.nb = nb;
+      best.width = width;
+      best.cost = cost;
     }
   }
   return best;
 }
 
-/// Coincident centroids or too deep: quarters at the object median of the widest axis.
-void median_quarters(std::span<const PrimRef> refs, std::uint32_t* ids, const Task& t, int axis, std::uint32_t* cut) {
+/// Coincident centroids or too deep: groups [g0, g1) (cut[g0] and cut[g1]
+/// set) by halving at the object median of `axis`, recursively.
+void median_groups(std::span<const PrimRef> refs, std::uint32_t* ids, int axis, unsigned g0, unsigned g1, std::uint32_t* cut) {
+  if (g1 - g0 < 2) return;
   auto less = [&](std::uint32_t x, std::uint32_t y) { return refs[x].centroid[axis] < refs[y].centroid[axis]; };
-  cut[0] = t.begin;
-  cut[4] = t.end;
-  cut[2] = t.begin + (t.end - t.begin) / 2;
-  std::nth_element(ids + t.begin, ids + cut[2], ids + t.end, less);
-  cut[1] = t.begin + (cut[2] - t.begin) / 2;
-  std::nth_element(ids + t.begin, ids + cut[1], ids + cut[2], less);
-  cut[3] = cut[2] + (t.end - cut[2]) / 2;
-  std::nth_element(ids + cut[2], ids + cut[3], ids + t.end, less);
+  const unsigned mid = (g0 + g1) / 2;
+  cut[mid] = cut[g0] + (cut[g1] - cut[g0]) / 2;
+  std::nth_element(ids + cut[g0], ids + cut[mid], ids + cut[g1], less);
+  median_groups(refs, ids, axis, g0, mid, cut);
+  median_groups(refs, ids, axis, mid, g1, cut);
 }
 
-/// A node's bounds and, for an inner node, its axis and four groups
+/// Groups [g0, g1) of the references [cut[g0], cut[g1]) by `c`, recursively
+/// halving with std::partition.
+void partition_groups(std::span<const PrimRef> refs, std::uint32_t* ids, const Choice& c, unsigned g0, unsigned g1, std::uint32_t* cut) {
+  if (g1 - g0 < 2) return;
+  const unsigned mid = (g0 + g1) / 2, bound = c.last[mid - 1];
+  cut[mid] = static_cast<std::uint32_t>(
+      std::partition(ids + cut[g0], ids + cut[g1], [&](std::uint32_t id) { return c.bin(refs[id]) <= bound; }) - ids);
+  partition_groups(refs, ids, c, g0, mid, cut);
+  partition_groups(refs, ids, c, mid, g1, cut);
+}
+
+/// The stable partition of phase 1 for a width known at run time.
+void partition_big(std::span<const PrimRef> refs, std::uint32_t* ids, const Task& t, const Choice& c, std::uint32_t* tmp,
+                   unsigned threads, std::uint32_t* cut) {
+  auto group = [&](std::uint32_t id) { return c.group(refs[id]); };
+  auto run = [&](auto k) {
+    const auto cuts = stable_partition_chunks<decltype(k)::value>(ids, t.begin, t.end, tmp, threads, group);
+    std::copy(cuts.begin(), cuts.end(), cut);
+  };
+  switch (c.width) {
+    case 4: run(std::integral_constant<unsigned, 4>{}); break;
+    case 8: run(std::integral_constant<unsigned, 8>{}); break;
+    default: run(std::integral_constant<unsigned, 16>{}); break;
+  }
+}
+
+/// A node's bounds and, for an inner node, its axis and `width` groups
 /// [cut[g], cut[g + 1]) (numbered by place_four).
 struct FourSplit {
   BBox bounds;
   BBox region;  ///< The task's region (see Task), which its children's are clipped from.
   bool leaf = false;
   int axis = -1;
-  std::uint32_t cut[5] = {0, 0, 0, 0, 0};
+  std::uint32_t cut[kMaxIntervalWidth + 1] = {};
 };
 
 /// The bounds of task t's references and, when t has more than max_leaf,
@@ -236,7 +293,7 @@ struct FourSplit {
 /// thread with the bins of `scratch`.
 template <bool Big>
 FourSplit split_four(std::span<const PrimRef> refs, std::uint32_t* ids, const Task& t, const BuildConfig& config,
-                     Scratch& scratch, unsigned threads, std::uint32_t* tmp) {
+                     unsigned width, Scratch& scratch, unsigned threads, std::uint32_t* tmp) {
   const unsigned nb = config.bins;
   auto boxes = [&](std::uint32_t b, std::uint32_t e) {
     Boxes r;
@@ -289,11 +346,12 @@ FourSplit split_four(std::span<const PrimRef> refs, std::uint32_t* ids, const Ta
       std::fill(scratch.bins.begin(), scratch.bins.end(), Bin{});
       add_to_bins(refs, ids, t.begin, t.end, box.cbounds, k, nb, scratch.bins.data());
     }
-    c = choose(scratch, box.cbounds, k, nb, config.split, out.region);
+    c = choose(scratch, box.cbounds, k, nb, width, config, out.region);
   }
   if (may_leaf) {
     // Both costs on the box the rule prices the groups in.
-    const float area = (config.split == FourWaySplit::interval ? out.region : out.bounds).half_area();
+    const bool clipped = config.split == FourWaySplit::interval || config.split == FourWaySplit::visit;
+    const float area = (clipped ? out.region : out.bounds).half_area();
     if (c.axis < 0 || config.cost_intersect * static_cast<float>(count) * area <=
                           config.cost_traversal * area + config.cost_intersect * c.cost) {
       out.leaf = true;
@@ -302,28 +360,23 @@ FourSplit split_four(std::span<const PrimRef> refs, std::uint32_t* ids, const Ta
   }
   std::uint32_t* cut = out.cut;
   out.axis = c.axis;
+  cut[0] = t.begin;
+  cut[width] = t.end;
   if (c.axis < 0) {
     out.axis = max_axis(extent);
-    median_quarters(refs, ids, t, out.axis, cut);
+    median_groups(refs, ids, out.axis, 0, width, cut);
   } else if constexpr (Big) {
-    const auto cuts = stable_partition_chunks<4>(ids, t.begin, t.end, tmp, threads,
-                                                 [&](std::uint32_t id) { return c.group(refs[id]); });
-    std::copy(cuts.begin(), cuts.end(), cut);
+    partition_big(refs, ids, t, c, tmp, threads, cut);
   } else {
-    auto below = [&](unsigned g) { return [&c, &refs, g](std::uint32_t id) { return c.bin(refs[id]) <= c.last[g]; }; };
-    cut[0] = t.begin;
-    cut[4] = t.end;
-    cut[2] = static_cast<std::uint32_t>(std::partition(ids + t.begin, ids + t.end, below(1)) - ids);
-    cut[1] = static_cast<std::uint32_t>(std::partition(ids + t.begin, ids + cut[2], below(0)) - ids);
-    cut[3] = static_cast<std::uint32_t>(std::partition(ids + cut[2], ids + t.end, below(2)) - ids);
+    partition_groups(refs, ids, c, 0, width, cut);
   }
   return out;
 }
 
-/// Writes t's node: a leaf, or an inner node whose four children are the
-/// next four nodes of `nodes`; calls child(task) for children 0 to 3.
+/// Writes t's node: a leaf, or an inner node whose `width` children are the
+/// next nodes of `nodes`; calls child(task) for children 0 to width - 1.
 template <class Child>
-void place_four(std::vector<FourWayNode>& nodes, const Task& t, const FourSplit& split, std::size_t& leaves,
+void place_four(std::vector<FourWayNode>& nodes, const Task& t, const FourSplit& split, unsigned width, std::size_t& leaves,
                 Child&& child) {
   FourWayNode& node = nodes[t.node];
   node.bounds = split.bounds;
@@ -338,19 +391,19 @@ void place_four(std::vector<FourWayNode>& nodes, const Task& t, const FourSplit&
   nodes[t.node].child = first_child;
   nodes[t.node].axis = split.axis;
   nodes[t.node].count = 0;
-  for (int g = 0; g < 4; ++g) nodes.emplace_back();
-  for (int g = 0; g < 4; ++g) {
-    ATRACER_CHECK(split.cut[g + 1] - split.cut[g] < t.end - t.begin, "4-way split made no progress");
+  for (unsigned g = 0; g < width; ++g) nodes.emplace_back();
+  for (unsigned g = 0; g < width; ++g) {
+    ATRACER_CHECK(split.cut[g + 1] - split.cut[g] < t.end - t.begin, "interval split made no progress");
     child(Task{first_child + static_cast<std::uint32_t>(g), split.cut[g], split.cut[g + 1], t.depth + 1, split.region, split.axis});
   }
 }
 
 /// Builds the subtree of `root` (node 0 of `nodes`, which it fills) on one thread.
-void build_subtree(std::span<const PrimRef> refs, std::uint32_t* ids, Task root, const BuildConfig& config,
+void build_subtree(std::span<const PrimRef> refs, std::uint32_t* ids, Task root, const BuildConfig& config, unsigned width,
                    std::vector<FourWayNode>& nodes, unsigned& depth, std::size_t& leaves) {
   Scratch scratch(config.bins);
   std::vector<Task> stack;
-  stack.reserve(4 * kFourWayMaxDepth);
+  stack.reserve(width * kFourWayMaxDepth);
   nodes.assign(1, FourWayNode{});
   root.node = 0;
   stack.push_back(root);
@@ -358,17 +411,19 @@ void build_subtree(std::span<const PrimRef> refs, std::uint32_t* ids, Task root,
     const Task t = stack.back();
     stack.pop_back();
     depth = std::max(depth, t.depth);
-    const FourSplit split = split_four<false>(refs, ids, t, config, scratch, 1, nullptr);
+    const FourSplit split = split_four<false>(refs, ids, t, config, width, scratch, 1, nullptr);
     const std::size_t top = stack.size();
-    place_four(nodes, t, split, leaves, [&](const Task& c) { stack.push_back(c); });
+    place_four(nodes, t, split, width, leaves, [&](const Task& c) { stack.push_back(c); });
     std::reverse(stack.begin() + static_cast<std::ptrdiff_t>(top), stack.end());  // child 0 on top
   }
 }
 
 }  // namespace
 
-void build_four_way_sah(std::span<const PrimRef> refs, const BuildConfig& config, FourWayTree& out) {
+void build_four_way_sah(std::span<const PrimRef> refs, const BuildConfig& config, FourWayTree& out, unsigned width) {
   config.validate();
+  if (width != 4 && width != 8 && width != 16) throw Error("an interval hierarchy is 4, 8 or 16 wide, not " + std::to_string(width));
+  out.width = width;
   const std::size_t n = refs.size();
   ATRACER_CHECK(n < 0x7fffffffu, "too many primitives for 32-bit references");
   out.nodes.clear();
@@ -377,7 +432,7 @@ void build_four_way_sah(std::span<const PrimRef> refs, const BuildConfig& config
   out.depth = 0;
   out.leaves = 0;
   if (n == 0) return;
-  out.nodes.reserve(4 * (n / std::max(1u, config.max_leaf) + 1) + 1);
+  out.nodes.reserve(width * (n / std::max(1u, config.max_leaf) + 1) + 1);
   const unsigned nb = config.bins, threads = std::max(1u, config.threads);
   std::uint32_t* ids = out.prim_ids.data();
   const std::uint32_t big = std::max(kSubtreeRefs, config.max_leaf);
@@ -391,18 +446,18 @@ void build_four_way_sah(std::span<const PrimRef> refs, const BuildConfig& config
       Task{0, 0, static_cast<std::uint32_t>(n), 1, BBox{}, -1}, [&](const Task& t) { return t.end - t.begin > big; }, threads, subtrees,
       [&](const Task& t, unsigned th) {
         Scratch scratch(nb);
-        return split_four<true>(refs, ids, t, config, scratch, th, tmp.data() + t.begin);
+        return split_four<true>(refs, ids, t, config, width, scratch, th, tmp.data() + t.begin);
       },
       [&](const Task& t, const FourSplit& split, std::vector<Task>& next) {
         out.depth = std::max(out.depth, t.depth);
-        place_four(out.nodes, t, split, out.leaves, [&](const Task& c) { next.push_back(c); });
+        place_four(out.nodes, t, split, width, out.leaves, [&](const Task& c) { next.push_back(c); });
       });
 
   // Phase 2: each subtree on one thread into nodes of its own, then appended
   // in list order (its root takes the slot its parent reserved).
   std::vector<BuiltSubtree<FourWayNode>> built(subtrees.size());
   parallel_for(subtrees.size(), threads, [&](std::size_t i, unsigned) {
-    build_subtree(refs, ids, subtrees[i], config, built[i].nodes, built[i].depth, built[i].leaves);
+    build_subtree(refs, ids, subtrees[i], config, width, built[i].nodes, built[i].depth, built[i].leaves);
   });
   for (std::size_t i = 0; i < subtrees.size(); ++i) {
     append_subtree(out.nodes, subtrees[i].node, built[i].nodes, [](FourWayNode node, std::uint32_t base) {

@@ -4,6 +4,9 @@
 /// split, then the best split of each side; all three planes lie on the SAME
 /// axis. The axis with the lowest cost wins and the references are
 /// partitioned into four groups. SBIH and SBIH2 convert from this tree.
+/// The same build makes 8- and 16-way trees (`width`: sbih2x8, sbih2x16):
+/// width - 1 planes on one axis, the thesis's rule applied recursively
+/// (split, split each side, ...) or the dynamic programme to `width` groups.
 #include <cstdint>
 #include <span>
 #include <vector>
@@ -14,12 +17,12 @@
 namespace atracer {
 
 /// A node of the canonical 4-ary tree. Leaf: prim_ids[first, first + count).
-/// Inner: children child[0..3] (consecutive indices), ordered along `axis`;
+/// Inner: children child[0..width) (consecutive indices), ordered along `axis`;
 /// a child may be an empty leaf (count 0) when a side could not be split.
 struct FourWayNode {
   BBox bounds;
   std::uint32_t first = 0, count = 0;
-  std::uint32_t child = 0;  ///< First of four consecutive children (inner nodes).
+  std::uint32_t child = 0;  ///< First of `width` consecutive children (inner nodes).
   int axis = -1;            ///< -1: leaf.
   bool is_leaf() const { return axis < 0; }
 };
@@ -29,12 +32,16 @@ struct FourWayTree {
   std::vector<std::uint32_t> prim_ids;
   unsigned depth = 0;
   std::size_t leaves = 0;
+  unsigned width = 4;  ///< Children per inner node.
 };
 
 /// Nodes this deep split at the object median into quarters (bounds the depth).
 inline constexpr unsigned kFourWaySahDepthLimit = 48;
 inline constexpr unsigned kFourWayMaxDepth = kFourWaySahDepthLimit + 20;
+/// The widest node the build makes.
+inline constexpr unsigned kMaxIntervalWidth = 16;
 
-void build_four_way_sah(std::span<const PrimRef> refs, const BuildConfig& config, FourWayTree& out);
+/// width: children per inner node, 4, 8 or 16 (else Error).
+void build_four_way_sah(std::span<const PrimRef> refs, const BuildConfig& config, FourWayTree& out, unsigned width = 4);
 
 }  // namespace atracer

@@ -104,7 +104,7 @@ bool Sbih::traverse(Ray& ray, Hit* hit, TraversalStats* stats) const {
         lo.set(0, -kInfinity); lo.set(1, node.min[0]); lo.set(2, node.min[1]); lo.set(3, node.min[2]);
         hi.set(0, node.max[0]); hi.set(1, node.max[1]); hi.set(2, node.max[2]); hi.set(3, kInfinity);
         F ctn, ctf;
-        const unsigned hits = clip_four<Watertight>(lo, hi, rp, a, cur.tn, cur.tf, ctn, ctf);
+        const unsigned hits = clip_intervals<Watertight>(lo, hi, rp, a, cur.tn, cur.tf, ctn, ctf);
         return descend_ordered<4>(hits, rp.sign[a] != 0, ctn, ctf, cur, stack, sp, [&](int c, IntervalEntry& e) {
           e.ref = node.ref + static_cast<std::uint32_t>(c);
           return true;

@@ -9,12 +9,13 @@
 
 namespace atracer {
 
-void Sbih2::build(const SceneView& scene, const BuildConfig& config) {
+template <int K>
+void Sbih2T<K>::build(const SceneView& scene, const BuildConfig& config) {
   take_config(config);
   const std::size_t n = scene.triangle_count();
   make_prim_refs(scene, config.threads, scratch_.prims, scratch_.copy_for(scene));
   FourWayTree& tree = tree_scratch_;
-  build_four_way_sah(scratch_.prims, config, tree);
+  build_four_way_sah(scratch_.prims, config, tree, K);
   nodes_.clear();
   tris_.clear(config.watertight);
   leaves_ = 0;
@@ -24,11 +25,11 @@ void Sbih2::build(const SceneView& scene, const BuildConfig& config) {
   box_ = tree.nodes[0].bounds;
   nodes_.reserve(tree.nodes.size() / 4 + 1);
   tris_.reserve(n, tree.leaves);
-  auto set_leaf = [&](Sbih2Node& s, int c, const FourWayNode& f, int axis) {
+  auto set_leaf = [&](Node& s, int c, const FourWayNode& f, int axis) {
     // The packs are filled after the conversion, in parallel (fill_later);
     // sweep() then sets every plane from their boxes.
     s.ref[c] = tris_.add_leaf_later(tree.prim_ids.data() + f.first, f.count);
-    s.count[c] = PackedTriangles<kPackWidth>::packs_for(f.count) + 1;
+    s.count[c] = PackedTriangles<Base::kPackWidth>::packs_for(f.count) + 1;
     s.min[c] = f.count == 0 ? kInfinity : f.bounds.lo[axis];
     s.max[c] = f.count == 0 ? -kInfinity : f.bounds.hi[axis];
     if (f.count) ++leaves_;
@@ -37,33 +38,33 @@ void Sbih2::build(const SceneView& scene, const BuildConfig& config) {
   if (tree.nodes[0].is_leaf()) {
     // One leaf: node 0 holds it in slot 0 and empty slots elsewhere (axis 0).
     root_leaf_ = true;
-    Sbih2Node& s = nodes_[0];
+    Node& s = nodes_[0];
     const FourWayNode empty;
     set_leaf(s, 0, tree.nodes[0], 0);
     s.min[0] = -kInfinity;
     s.max[0] = kInfinity;
-    for (int c = 1; c < 4; ++c) set_leaf(s, c, empty, 0);
+    for (int c = 1; c < K; ++c) set_leaf(s, c, empty, 0);
     tris_.fill_later(scene, threads_, scratch_.copy());
     sweep();
     return;
   }
   struct Task { std::uint32_t tree_node, node; };
   std::vector<Task> stack;
-  stack.reserve(4 * kFourWayMaxDepth);
+  stack.reserve(K * kFourWayMaxDepth);
   stack.push_back({0, 0});
   while (!stack.empty()) {
     const Task t = stack.back();
     stack.pop_back();
     const FourWayNode& f = tree.nodes[t.tree_node];
     const int a = f.axis;
-    for (int c = 0; c < 4; ++c) {
+    for (int c = 0; c < K; ++c) {
       const FourWayNode& child = tree.nodes[f.child + c];
       if (child.is_leaf()) {
         set_leaf(nodes_[t.node], c, child, a);
       } else {
         const auto index = static_cast<std::uint32_t>(nodes_.size());
         nodes_.emplace_back();
-        Sbih2Node& s = nodes_[t.node];
+        Node& s = nodes_[t.node];
         s.ref[c] = index;
         s.count[c] = 0;
         s.min[c] = child.bounds.lo[a];
@@ -77,12 +78,13 @@ void Sbih2::build(const SceneView& scene, const BuildConfig& config) {
   sweep();  // the SAH cost (the planes it writes are those the build wrote)
 }
 
-void Sbih2::sweep() {
+template <int K>
+void Sbih2T<K>::sweep() {
   SahSum sah{cost_traversal_, cost_intersect_};
-  box_ = sweep_post_order<4, kFourWayMaxDepth + 1>(
+  box_ = sweep_post_order<K, kFourWayMaxDepth + 1>(
       0, sah,
       [&](std::uint32_t k, int c, BBox& box) {
-        const Sbih2Node& node = nodes_[k];
+        const Node& node = nodes_[k];
         if (!node.is_leaf(c)) return node.ref[c];
         box = tris_.leaf_bounds(node.ref[c], node.packs(c));
         sah.leaf(box, node.packs(c) * kPackWidth);
@@ -90,7 +92,7 @@ void Sbih2::sweep() {
       },
       [&](std::uint32_t k, int c, const BBox& box) {
         if (root_leaf_ && c == 0) return;  // a root leaf's slot spans everything
-        Sbih2Node& node = nodes_[k];
+        Node& node = nodes_[k];
         const std::uint32_t a = node.axis();
         node.min[c] = box.empty() ? kInfinity : box.lo[a];
         node.max[c] = box.empty() ? -kInfinity : box.hi[a];
@@ -98,12 +100,14 @@ void Sbih2::sweep() {
   sah_cost_ = sah.cost(box_);
 }
 
-void Sbih2::save(BlobWriter& out) const {
+template <int K>
+void Sbih2T<K>::save(BlobWriter& out) const {
   save_tree(out, true);
   out.flag(root_leaf_);
 }
 
-void Sbih2::load(BlobReader& in, const BuildConfig& config, const SceneView& view) {
+template <int K>
+void Sbih2T<K>::load(BlobReader& in, const BuildConfig& config, const SceneView& view) {
   const auto triangles = static_cast<std::uint32_t>(view.triangle_count());
   load_tree(in, config, view, true, "the SBIH2 nodes");
   root_leaf_ = in.flag("the root-leaf flag");
@@ -111,10 +115,10 @@ void Sbih2::load(BlobReader& in, const BuildConfig& config, const SceneView& vie
   if (triangles && nodes_.empty()) throw in.corrupt("a SBIH2 over triangles has no nodes");
   // depth_ counts the leaf level too, as the 4-way tree does: the node depth plus one below a root with slots.
   const unsigned node_depth = check_tree(in, nodes_.size(), kFourWayMaxDepth, [&](std::uint32_t k, auto&& child) {
-    const Sbih2Node& node = nodes_[k];
+    const Node& node = nodes_[k];
     if (node.axis() > 2) throw in.corrupt("an SBIH2 node has axis 3");
-    for (int c = 0; c < 4; ++c) {
-      if (c > 0 && (node.count[c] & ~Sbih2Node::kCountMask)) throw in.corrupt("an SBIH2 slot has stray flag bits");
+    for (int c = 0; c < K; ++c) {
+      if (c > 0 && (node.count[c] & ~Node::kCountMask)) throw in.corrupt("an SBIH2 slot has stray flag bits");
       if (node.is_leaf(c)) {
         if (node.ref[c] >= 0x80000000u) throw in.corrupt("an SBIH2 leaf's first pack is too large");
         check_pack_range(in, node.ref[c], node.packs(c), tris_.pack_count());
@@ -126,20 +130,21 @@ void Sbih2::load(BlobReader& in, const BuildConfig& config, const SceneView& vie
   depth_ = nodes_.empty() ? 0 : root_leaf_ ? 1 : node_depth + 1;
 }
 
+template <int K>
 template <bool AnyHit, bool Watertight>
-bool Sbih2::traverse(Ray& ray, Hit* hit, TraversalStats* stats) const {
-  using F = simd::vfloat<4>;
+bool Sbih2T<K>::traverse(Ray& ray, Hit* hit, TraversalStats* stats) const {
+  using F = simd::vfloat<K>;
   // Entries are child slots: a node index, or with bit 31 set a leaf slot's first pack (aux: its packs).
   constexpr std::uint32_t kLeafEntry = 0x80000000u;
   return traverse_intervals<AnyHit, Watertight, kStackSize + 4>(
       nodes_.empty(), box_, tris_, ray, hit, stats,
       [this](const RayPrecomp& rp, IntervalEntry& cur, IntervalEntry* stack, unsigned& sp) {
         if (cur.ref & kLeafEntry) return IntervalStep::leaf(cur.ref & ~kLeafEntry, cur.aux);
-        const Sbih2Node& node = nodes_[cur.ref];
+        const Node& node = nodes_[cur.ref];
         const auto a = static_cast<int>(node.axis());
         F ctn, ctf;
-        const unsigned hits = clip_four<Watertight>(F::load(node.min), F::load(node.max), rp, a, cur.tn, cur.tf, ctn, ctf);
-        return descend_ordered<4>(hits, rp.sign[a] != 0, ctn, ctf, cur, stack, sp, [&](int c, IntervalEntry& e) {
+        const unsigned hits = clip_intervals<Watertight>(F::load(node.min), F::load(node.max), rp, a, cur.tn, cur.tf, ctn, ctf);
+        return descend_ordered<K>(hits, rp.sign[a] != 0, ctn, ctf, cur, stack, sp, [&](int c, IntervalEntry& e) {
           if (!node.is_leaf(c)) {
             e.ref = node.ref[c];
             return true;
@@ -150,14 +155,21 @@ bool Sbih2::traverse(Ray& ray, Hit* hit, TraversalStats* stats) const {
         });
       });
 }
-ATRACER_TRAVERSAL_INSTANCES(Sbih2);
 
-std::string Sbih2::describe() const {
+template <int K>
+std::string Sbih2T<K>::describe() const {
   char buf[256];
   std::snprintf(buf, sizeof buf,
-                "sbih2 (shallow 4-wide BIH, leaves in parents): %zu-byte nodes, %zu nodes, %zu leaves in slots, depth %u, %zu packs of %d",
-                sizeof(Sbih2Node), nodes_.size(), leaves_, depth_, tris_.pack_count(), kPackWidth);
+                "%s (shallow %d-wide BIH, leaves in parents): %zu-byte nodes, %zu nodes, %zu leaves in slots, depth %u, %zu packs of %d",
+                name().c_str(), K, sizeof(Node), nodes_.size(), leaves_, depth_, tris_.pack_count(), Base::kPackWidth);
   return buf;
 }
+
+template class Sbih2T<4>;
+template class Sbih2T<8>;
+template class Sbih2T<16>;
+ATRACER_TRAVERSAL_INSTANCES(Sbih2T<4>);
+ATRACER_TRAVERSAL_INSTANCES(Sbih2T<8>);
+ATRACER_TRAVERSAL_INSTANCES(Sbih2T<16>);
 
 }  // namespace atracer
