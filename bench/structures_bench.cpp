@@ -6,6 +6,7 @@
 //
 // usage: structures_bench [--scenes a,b] [--structures x,y] [--res N] [--reps N]
 //                         [--threads N] [--scene-root DIR] [--split RULE] [--sah-leaves] [--sah-kt X]
+//                         [--leaf-layout copy|index]
 #include <algorithm>
 #include <cstdio>
 #include <cstring>
@@ -55,6 +56,7 @@ int main(int argc, char** argv) {
   int reps = 5;
   FourWaySplit split_rule = BuildConfig{}.split;  // the library default unless --split
   bool sah_leaves = false;
+  LeafLayout leaf_layout = LeafLayout::copy;
   float sah_kt = 1.0f;  // K_T (the visit rule's child cost scales with it)
   std::string root = default_scene_root();
   for (int i = 1; i < argc; ++i) {
@@ -77,6 +79,9 @@ int main(int argc, char** argv) {
     }
     else if (a == "--sah-leaves") sah_leaves = true;
     else if (a == "--sah-kt") sah_kt = std::stof(next());
+    else if (a == "--leaf-layout") {
+      if (!parse_leaf_layout(next(), leaf_layout)) { std::fprintf(stderr, "--leaf-layout: copy or index\n"); return 2; }
+    }
     else { std::fprintf(stderr, "unknown option %s\n", a.c_str()); return 2; }
   }
   if (structures.empty())
@@ -119,6 +124,7 @@ int main(int argc, char** argv) {
       config.split = split_rule;
       config.sah_leaves = sah_leaves;
       config.cost_traversal = sah_kt;
+      config.leaf_layout = leaf_layout;
       row.build = time_ms(reps, [&] { accel->build(view, config); });
       if (accel->supports_refit()) {
         row.refit = time_ms(reps, [&] { accel->refit(f1.view()); accel->refit(view); }) / 2;

@@ -1,9 +1,11 @@
 // Every structure in the registry against brute force: procedural, degenerate
 // and real scenes, every ray class, closest and any hit, before and after refit.
 #include <algorithm>
+#include <optional>
 #include <utility>
 #include <cstdio>
 
+#include "atracer/accel/serialize.h"
 #include "atracer/scene/catalog.h"
 #include "atracer/scene/procedural.h"
 #include "conformance.h"
@@ -180,12 +182,60 @@ TEST_F(Conformance, Sponza) {
   check_frame(Catalog::builtin().load("sponza", shared_scenes()), 0, BuildConfig{});
 }
 
+/// Each of `names`, built with `config` on frame 0 of each scene, agrees with
+/// brute force (one reference per scene and frame for all of them): as
+/// built, with `loaded` also loaded back from its saved bytes, and refitted
+/// to the scene's last frame.
+void check_structures(std::initializer_list<const char*> names, const std::vector<const Scene*>& scenes, const BuildConfig& config,
+                      bool loaded) {
+  for (const Scene* scene : scenes) {
+    FrameData f(*scene, 0);
+    std::vector<Ray> rays = conformance_rays(f.view(), scene->camera_at(0), 3);
+    const Reference ref = brute_reference(f.view(), rays, config.watertight);
+    std::vector<std::unique_ptr<Accel>> built;
+    for (const char* name : names) {
+      built.push_back(make_accel(name));
+      Accel& a = *built.back();
+      a.build(f.view(), config);
+      EXPECT_EQ(compare_with_reference(a, f.view(), rays, ref), "") << name << " on " << scene->name << ": build";
+      EXPECT_EQ(a.leaf_layout(), config.leaf_layout) << name;
+      if (loaded) {
+        const auto back = load_structure(save_structure(a, f.view(), config), "saved.ats", f.view());
+        EXPECT_EQ(back->leaf_layout(), config.leaf_layout) << name << " loaded";
+        EXPECT_EQ(compare_with_reference(*back, f.view(), rays, ref), "") << name << " on " << scene->name << ": loaded";
+      }
+    }
+    if (scene->frame_count() < 2) continue;
+    f.load(*scene, scene->frame_count() - 1);
+    rays = conformance_rays(f.view(), scene->camera_at(0), 4);
+    const Reference last = brute_reference(f.view(), rays, config.watertight);
+    for (auto& a : built) {
+      if (!a->supports_refit()) continue;
+      a->refit(f.view());
+      EXPECT_EQ(compare_with_reference(*a, f.view(), rays, last), "") << a->name() << " on " << scene->name << ": refit";
+    }
+  }
+}
+
+/// Random triangles, an explosion, and (with `real`) toasters where the
+/// shared scenes are. Under the sanitizers callers pass `real` for one
+/// configuration only.
+struct SmallScenes {
+  Scene random = make_random_triangles(sanitized_scale(3000, 3), 17);
+  Scene explode = make_explode(make_closed_mesh("icosphere", kSanitized ? 3 : 4), 10, 5);
+  std::optional<Scene> toasters = have_shared_scenes() ? std::optional<Scene>(Catalog::builtin().load("toasters", shared_scenes())) : std::nullopt;
+  std::vector<const Scene*> all(bool real) const {
+    std::vector<const Scene*> v = {&random, &explode};
+    if (toasters && real) v.push_back(&*toasters);
+    return v;
+  }
+};
+
 // --split: sbih, sbih2 and the wide sbih2x8/x16 under every plane rule (and
 // with SAH leaves) agree with brute force on random triangles, a real scene,
 // and an explosion after refit (the default rule, visit, in every other test).
 TEST_F(Conformance, EverySplitRuleBeforeAndAfterRefit) {
-  const Scene random = make_random_triangles(sanitized_scale(3000, 3), 17);
-  const Scene explode = make_explode(make_closed_mesh("icosphere", kSanitized ? 3 : 4), 10, 5);
+  const SmallScenes scenes;
   for (const auto& [rule, sah_leaves] : {std::pair{FourWaySplit::thesis, false}, std::pair{FourWaySplit::optimal, false},
                                          std::pair{FourWaySplit::interval, false}, std::pair{FourWaySplit::interval, true},
                                          std::pair{FourWaySplit::visit, true}}) {
@@ -193,22 +243,27 @@ TEST_F(Conformance, EverySplitRuleBeforeAndAfterRefit) {
     c.split = rule;
     c.sah_leaves = sah_leaves;
     SCOPED_TRACE(std::string(four_way_split_name(rule)) + (sah_leaves ? ", SAH leaves" : ""));
-    for (const std::string name : {"sbih", "sbih2", "sbih2x8", "sbih2x16"}) {
-      for (const Scene* scene : {&random, &explode}) {
-        FrameData f(*scene, 0);
-        auto a = make_accel(name);
-        a->build(f.view(), c);
-        std::vector<Ray> rays = conformance_rays(f.view(), scene->camera_at(0), 3);
-        EXPECT_EQ(compare_with_reference(*a, f.view(), rays, brute_reference(f.view(), rays)), "") << name << " build";
-        if (scene->frame_count() > 1) {
-          f.load(*scene, scene->frame_count() - 1);
-          a->refit(f.view());
-          rays = conformance_rays(f.view(), scene->camera_at(0), 4);
-          EXPECT_EQ(compare_with_reference(*a, f.view(), rays, brute_reference(f.view(), rays)), "") << name << " refit";
-        }
-      }
+    check_structures({"sbih", "sbih2", "sbih2x8", "sbih2x16"}, scenes.all(!kSanitized || rule == FourWaySplit::thesis), c, false);
+  }
+}
+
+// --leaf-layout index: every structure that honours it agrees with brute
+// force under both triangle tests, built, loaded from its saved bytes (the
+// layout travels in the header) and refitted; with no triangle copies.
+TEST_F(Conformance, IndexLeafLayoutBuiltLoadedAndRefitted) {
+  const SmallScenes scenes;
+  for (const bool watertight : {false, true}) {
+    BuildConfig c;
+    c.leaf_layout = LeafLayout::index;
+    c.watertight = watertight;
+    SCOPED_TRACE(watertight ? "watertight" : "Moeller-Trumbore");
+    check_structures({"bih", "kdtree", "sbih", "sbih2", "sbih2x8", "sbih2x16"}, scenes.all(!kSanitized || !watertight), c, true);
+    FrameData f(scenes.random, 0);
+    for (const char* name : {"bih", "kdtree", "sbih", "sbih2", "sbih2x8", "sbih2x16"}) {
+      auto a = make_accel(name);
+      a->build(f.view(), c);
+      EXPECT_EQ(a->memory().triangle_bytes, 0u) << name;
     }
-    if (have_shared_scenes()) check_frame(Catalog::builtin().load("toasters", shared_scenes()), 0, c);
   }
 }
 

@@ -173,7 +173,7 @@ void check(const S& s, const SceneView& view, const BuildConfig& config, bool ex
     }
     for (std::uint32_t p = leaf.first; p < leaf.first + leaf.packs; ++p)
       for (int l = 0; l < W; ++l) {
-        const std::uint32_t id = s.triangles().pack(p).id[l];
+        const std::uint32_t id = s.triangles().id(p, l);
         if (id == kInvalidId) continue;
         ASSERT_LT(id, view.triangle_count());
         ++refs[id];
@@ -198,12 +198,13 @@ void check(const S& s, const SceneView& view, const BuildConfig& config, bool ex
   const MemoryStats m = s.memory();
   EXPECT_EQ(m.node_bytes, s.node_count() * node_size);
   EXPECT_EQ(m.ref_bytes, s.triangles().pack_count() * W * 4);
-  EXPECT_EQ(m.triangle_bytes, s.triangles().pack_count() * W * 36);
+  EXPECT_EQ(m.triangle_bytes, config.leaf_layout == LeafLayout::index ? 0 : s.triangles().pack_count() * W * 36);
+  EXPECT_EQ(s.triangles().indexed(), config.leaf_layout == LeafLayout::index);
 }
 
 template <class S>
 void check_structure(std::size_t node_size, bool exactly_once, bool refit, FourWaySplit split = FourWaySplit::thesis,
-                     bool sah_leaves = false) {
+                     bool sah_leaves = false, LeafLayout layout = LeafLayout::copy) {
   MarblesParams p;
   p.marbles = 12;
   p.frames = 12;
@@ -217,6 +218,7 @@ void check_structure(std::size_t node_size, bool exactly_once, bool refit, FourW
         c.bins = bins;
         c.split = split;
         c.sah_leaves = sah_leaves;
+        c.leaf_layout = layout;
         FrameData f(scene, 0);
         S s;
         s.build(f.view(), c);
@@ -258,6 +260,16 @@ TEST(Sbih2, InvariantsForTheOptimalAndIntervalSplits) {
 }
 TEST(Sbih, InvariantsWithSahLeaves) { check_structure<Sbih>(32, true, true, FourWaySplit::interval, true); }
 TEST(Sbih2, InvariantsWithSahLeaves) { check_structure<Sbih2>(64, true, true, FourWaySplit::interval, true); }
+// --leaf-layout index: the same invariants, ids only in the leaves, before
+// and after refit (the kd-tree, which refits by rebuilding, on its build).
+TEST(LeafLayoutIndex, Invariants) {
+  check_structure<Bih>(12, true, true, FourWaySplit::visit, false, LeafLayout::index);
+  check_structure<Sbih>(32, true, true, FourWaySplit::visit, false, LeafLayout::index);
+  check_structure<Sbih2>(64, true, true, FourWaySplit::visit, false, LeafLayout::index);
+  check_structure<Sbih2x8>(128, true, true, FourWaySplit::visit, false, LeafLayout::index);
+  check_structure<KdTree>(8, false, false, FourWaySplit::visit, false, LeafLayout::index);
+}
+
 // The wide interval hierarchies under every rule (the thesis's applied
 // recursively for 8 and 16 groups) and with SAH leaves.
 TEST(Sbih2x8, InvariantsForEveryRule) {

@@ -38,6 +38,13 @@ bool parse_four_way_split(std::string_view name, FourWaySplit& out) {
   return false;
 }
 
+bool parse_leaf_layout(std::string_view name, LeafLayout& out) {
+  if (name == "copy") out = LeafLayout::copy;
+  else if (name == "index") out = LeafLayout::index;
+  else return false;
+  return true;
+}
+
 const char* four_way_split_name(FourWaySplit rule) {
   switch (rule) {
     case FourWaySplit::thesis: return "thesis";

@@ -53,6 +53,9 @@ class Accel {
   /// Saved structures (accel/serialize.h writes the header around these).
   /// Whether save() works: false for Embree, which cannot export its BVH.
   virtual bool supports_save() const { return false; }
+  /// What the leaves of the last build or load keep (LeafLayout::index only
+  /// where the structure honours BuildConfig::leaf_layout).
+  virtual LeafLayout leaf_layout() const { return LeafLayout::copy; }
   /// Appends everything traversal and refit read; throws Error when unsupported.
   virtual void save(BlobWriter& out) const;
   /// Restores what save() wrote for `view` (the scene it was built for) with

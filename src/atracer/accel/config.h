@@ -38,6 +38,21 @@ const char* four_way_split_name(FourWaySplit rule);
 /// "thesis, optimal, interval or visit", for usage errors.
 inline constexpr const char* kFourWaySplitNames = "thesis, optimal, interval or visit";
 
+/// What a leaf keeps of its triangles (`--leaf-layout`).
+enum class LeafLayout : unsigned char {
+  /// Copies in SIMD packs (36 bytes a triangle, plus its 4-byte id): the
+  /// leaf test loads them directly.
+  copy,
+  /// Only the ids, into the frame's vertex and index arrays (4 bytes a
+  /// triangle): the leaf test gathers each pack from the scene, and refit
+  /// writes no triangle data. The interval structures (bih, kdtree, sbih,
+  /// sbih2, sbih2x8, sbih2x16) honour it; the BVHs keep copies.
+  index,
+};
+
+/// `--leaf-layout` names: copy, index. False for any other.
+bool parse_leaf_layout(std::string_view name, LeafLayout& out);
+
 /// Build parameters (thesis appendix A: -bn, -mlt). Every builder respects
 /// bins and max_leaf; the costs are the SAH's K_T and K_I.
 struct BuildConfig {
@@ -55,6 +70,10 @@ struct BuildConfig {
   /// SAH finds a split cheaper than a leaf (K_T, K_I), as the BVH builders do;
   /// false: every such node is a leaf (the thesis).
   bool sah_leaves = false;
+  /// Triangle copies or ids in the leaves (`--leaf-layout`); with `index`
+  /// the structure reads the SceneView it was last built, refitted or
+  /// loaded with, which must stay valid while it traces.
+  LeafLayout leaf_layout = LeafLayout::copy;
   /// Trace with the watertight triangle test (Woop, Benthin and Wald 2013)
   /// and box tests widened to match (`--watertight`); Moeller-Trumbore otherwise.
   bool watertight = false;

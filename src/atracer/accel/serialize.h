@@ -13,7 +13,7 @@
 ///       40    8  vertex count
 ///       48    8  scene hash: XXH3-64 of the index list, seeded into XXH3-64 of the positions
 ///       56   16  build configuration: bins, max_leaf (u32), K_T, K_I (f32)
-///       72    4  flags: bit 0 watertight
+///       72    4  flags: bit 0 watertight, bit 1 leaf layout index
 ///       76    4  reserved, 0
 ///       80    8  body size in bytes
 ///       88    8  checksum: XXH3-64 of bytes 0..87 and the body

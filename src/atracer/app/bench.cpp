@@ -111,6 +111,7 @@ const Experiment kTables[] = {
     {"node_kb", "3.4", "Structure memory, KB of nodes alone (as the thesis counts: nodes x node size)"},
     {"memory_kb", "3.4", "Structure memory, KB in all (nodes + triangle references + triangle copies)"},
     {"bytes_per_tri", "3.4", "Structure memory, bytes per triangle"},
+    {"bytes_per_tri_index", "3.4", "Structure memory, bytes per triangle with --leaf-layout index (ids, no triangle copies; '–': the structure keeps copies)"},
     {"render_rebuild_ms", "3.5", "Render ms per frame after a full rebuild (raycast + shadow ray)"},
     {"render_refit4_ms", "3.6", "Render ms per frame with refit, full rebuild every 4 frames"},
     {"tri_tests_per_s", "3.7", "Triangle intersections per second, millions"},
@@ -373,6 +374,16 @@ class Bench {
     figure("memory_kb", name, structure, "KB").reps = {static_cast<double>(mem.total()) / 1024.0};
     figure("bytes_per_tri", name, structure, "B").reps = {static_cast<double>(mem.total()) / static_cast<double>(scene.triangle_count())};
     figure("node_kb", name, structure, "KB").reps = {static_cast<double>(mem.node_bytes) / 1024.0};
+    {
+      // The same structure with ids in its leaves, where it honours the layout.
+      BuildConfig c = config();
+      c.leaf_layout = LeafLayout::index;
+      auto indexed = make_accel(structure);
+      indexed->build(frame.view(), c);
+      if (indexed->leaf_layout() == LeafLayout::index)
+        figure("bytes_per_tri_index", name, structure, "B").reps = {static_cast<double>(indexed->memory().total()) /
+                                                                    static_cast<double>(scene.triangle_count())};
+    }
 
     if (accel->supports_refit()) {
       progress(name, structure, "refit (3.3)");

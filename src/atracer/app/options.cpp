@@ -36,7 +36,7 @@ const std::map<std::string, std::string>& aliases() {
   static const std::map<std::string, std::string> a = {
       {"-scn", "scn"}, {"--scn", "scn"}, {"--scene-name", "scn"},
       {"-bn", "bins"}, {"--bins", "bins"},
-      {"-mlt", "max-leaf"}, {"--max-leaf", "max-leaf"}, {"--split", "split"},
+      {"-mlt", "max-leaf"}, {"--max-leaf", "max-leaf"}, {"--split", "split"}, {"--leaf-layout", "leaf-layout"},
       {"-th", "threads"}, {"--threads", "threads"}, {"--build-threads", "build-threads"},
       {"--rebuild-threshold", "rebuild-threshold"}, {"--async-rebuild", "async-rebuild"},
       {"-res", "res"}, {"--res", "res"},
@@ -139,6 +139,9 @@ Options parse_options(const std::vector<std::string>& args) {
     else if (key == "split") {
       if (!parse_four_way_split(v, o.build.split))
         throw UsageError(flag + ": expected " + kFourWaySplitNames + ", got " + quote_token(v));
+    }
+    else if (key == "leaf-layout") {
+      if (!parse_leaf_layout(v, o.build.leaf_layout)) throw UsageError(flag + ": expected copy or index, got " + quote_token(v));
     }
     else if (key == "threads") o.render.threads = parse_unsigned(flag, v, 1, 1024);
     else if (key == "build-threads") o.build.threads = parse_unsigned(flag, v, 1, 1024);
@@ -294,6 +297,9 @@ structure
                                three planes of the same cost), interval (the best three by the
                                regions an interval node's children really bound), visit
                                (interval, plus a visit cost per child) (default visit)
+  --leaf-layout copy|index     leaf triangles as SIMD copies (default) or as ids into the frame's
+                               vertices (bih, kdtree, sbih, sbih2, sbih2x8, sbih2x16; less memory,
+                               slower leaf tests, a refit that writes no triangle data)
   --sah-traversal-cost K       SAH K_T (default 1)
   --sah-intersect-cost K       SAH K_I (default 1)
   -fpb N, --rebuild-every N    full rebuild every N frames, refit in between (default 1);

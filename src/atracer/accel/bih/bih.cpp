@@ -36,7 +36,7 @@ void Bih::build(const SceneView& scene, const BuildConfig& config) {
       },
       [](BBox& acc, const BBox& b) { acc.extend(b); });
   nodes_.clear();
-  tris_.clear(config.watertight);
+  tris_.clear(config.watertight, indexed_leaves(config));
   leaves_ = 0;
   depth_ = 0;
   if (n == 0) return;

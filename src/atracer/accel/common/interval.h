@@ -107,12 +107,11 @@ struct IntervalStep {
 /// inner node it clips the children's intervals, pushes the far ones and
 /// leaves the nearest in `cur` (descend), or finds none (pop); for a leaf it
 /// names the packs. Popped entries are clipped to the current hit first.
-/// StackSize bounds the entries a path can push.
-template <bool AnyHit, bool Watertight, unsigned StackSize, int W, class Step>
-inline bool traverse_intervals(bool empty_tree, const BBox& box, const PackedTriangles<W>& tris, Ray& ray, Hit* hit,
-                               TraversalStats* stats, Step&& step) {
-  ATRACER_COUNT(stats, rays, 1);
-  if (empty_tree) return false;
+/// StackSize bounds the entries a path can push. Leaves are tested from
+/// `tris` (PackedTriangles or IndexedLeaves).
+template <bool AnyHit, bool Watertight, unsigned StackSize, class Tris, class Step>
+inline bool traverse_intervals_over(const BBox& box, const Tris& tris, Ray& ray, Hit* hit, TraversalStats* stats, Step& step) {
+  constexpr int W = Tris::kWidth;
   const RayPrecomp rp = box_ray<Watertight>(ray, box);
   const LanesFor<W, Watertight> lanes(ray);
   float t_cull = ray.tmax * kCullPad;
@@ -133,6 +132,18 @@ inline bool traverse_intervals(bool empty_tree, const BBox& box, const PackedTri
       cur.tf = std::min(cur.tf, t_cull);
     } while (!(cur.tn <= cur.tf));
   }
+}
+
+/// The traversal over the leaves' stored packs, or with LeafLayout::index
+/// over packs gathered from the scene (one loop compiled for each; the
+/// layout is picked once per ray).
+template <bool AnyHit, bool Watertight, unsigned StackSize, int W, class Step>
+inline bool traverse_intervals(bool empty_tree, const BBox& box, const PackedTriangles<W>& tris, Ray& ray, Hit* hit,
+                               TraversalStats* stats, Step&& step) {
+  ATRACER_COUNT(stats, rays, 1);
+  if (empty_tree) return false;
+  if (tris.indexed()) return traverse_intervals_over<AnyHit, Watertight, StackSize>(box, tris.indexed_leaves(), ray, hit, stats, step);
+  return traverse_intervals_over<AnyHit, Watertight, StackSize>(box, tris, ray, hit, stats, step);
 }
 
 /// A binary node's split of [cur.tn, cur.tf] (BIH, kd-tree): the near child

@@ -27,6 +27,9 @@ inline bool refit_leaves(PackedTriangles<W>& tris, bool no_nodes, const SceneVie
   return true;
 }
 
+/// Whether a structure on PackedTree keeps ids only (LeafLayout::index).
+inline bool indexed_leaves(const BuildConfig& config) { return config.leaf_layout == LeafLayout::index; }
+
 /// Derived provides traverse<AnyHit, Watertight> (see TraversalAccel) and,
 /// with Sweeps, `void sweep()` (naming this class a friend); without, its own
 /// refit (the kd-tree rebuilds).
@@ -44,6 +47,7 @@ class PackedTree : public TraversalAccel<Derived> {
   MemoryStats memory() const override { return {nodes_.size() * sizeof(Node), tris_.ref_bytes(), tris_.triangle_bytes()}; }
   std::size_t node_count() const override { return nodes_.size(); }
   bool supports_save() const override { return true; }
+  LeafLayout leaf_layout() const override { return tris_.indexed() ? LeafLayout::index : LeafLayout::copy; }
 
   const AlignedVector<Node>& nodes() const { return nodes_; }
   const BBox& bounds() const { return box_; }
@@ -63,7 +67,7 @@ class PackedTree : public TraversalAccel<Derived> {
   void load_tree(BlobReader& in, const BuildConfig& config, const SceneView& view, bool with_box, const char* nodes_what) {
     this->take_config(config);
     in.array(nodes_, nodes_what);
-    tris_.load(in, view, config.watertight);
+    tris_.load(in, view, config.watertight, indexed_leaves(config));
     if (with_box) box_ = in.pod<BBox>("the scene box");
     leaves_ = in.pod<std::uint64_t>("the leaf count");
   }

@@ -153,37 +153,123 @@ inline simd::vmask<W> pack_hits(const TriPack<W>& p, const ShearedLanes<W>& r, s
   return intersect_pack_watertight(p, r, tmin, tmax, t, u, v);
 }
 
-/// The triangles of every leaf of a structure, in packs of W.
+/// A pack's triangles, what the lane values would be (p0, e1, e2, or with
+/// `corners` p0, p1, p2), for the closest hit among packs [first, first + n)
+/// in (ray.tmin, ray.tmax): shrinks ray.tmax. `pack(k)` gives pack k (a
+/// stored one, or one gathered from the scene). Lanes must match the layout.
+template <int W, class Pack, class Lanes>
+inline bool intersect_packs(const Pack& pack, std::uint32_t first, std::uint32_t n, const Lanes& lanes, Ray& ray, Hit& hit) {
+  using F = simd::vfloat<W>;
+  bool found = false;
+  const F tmin = F::broadcast(ray.tmin);
+  for (std::uint32_t k = first; k < first + n; ++k) {
+    F t, u, v;
+    const TriPack<W>& p = pack(k);
+    const unsigned bits = pack_hits(p, lanes, tmin, F::broadcast(ray.tmax), t, u, v).bits();
+    if (!bits) continue;
+    int best = simd::first_bit(bits);
+    for (unsigned b = bits & (bits - 1); b; b &= b - 1) {
+      const int lane = simd::first_bit(b);
+      if (t[lane] < t[best]) best = lane;
+    }
+    ray.tmax = t[best];
+    hit = {t[best], p.id[best], u[best], v[best]};
+    found = true;
+  }
+  return found;
+}
+/// Any hit among packs [first, first + n) in (ray.tmin, ray.tmax).
+template <int W, class Pack, class Lanes>
+inline bool occluded_packs(const Pack& pack, std::uint32_t first, std::uint32_t n, const Lanes& lanes, const Ray& ray) {
+  using F = simd::vfloat<W>;
+  const F tmin = F::broadcast(ray.tmin), tmax = F::broadcast(ray.tmax);
+  for (std::uint32_t k = first; k < first + n; ++k) {
+    F t, u, v;
+    if (pack_hits(pack(k), lanes, tmin, tmax, t, u, v).any()) return true;
+  }
+  return false;
+}
+
+/// What a lane holds for t: p0, e1, e2 (Moeller-Trumbore) or p0, p1, p2 (corners).
+inline std::array<Vec3, 3> lane_values(const Triangle& t, bool corners) {
+  return {t.p0, corners ? t.p1 : t.p1 - t.p0, corners ? t.p2 : t.p2 - t.p0};
+}
+
+/// The leaves of LeafLayout::index: W ids per pack into `view`, each pack
+/// gathered from the scene when a ray tests it, into the same lane values a
+/// stored pack holds (so t, u and v are bit-identical to the copy layout's).
+template <int W>
+struct IndexedLeaves {
+  static constexpr int kWidth = W;
+  const std::uint32_t* ids;
+  SceneView view;
+  bool corners;
+  TriPack<W> gather(std::uint32_t k) const {
+    TriPack<W> p{};  // every lane is written below; the zeroing is three stores
+    for (int l = 0; l < W; ++l) {
+      const std::uint32_t id = ids[std::size_t{k} * W + static_cast<std::size_t>(l)];
+      p.id[l] = id;
+      if (id == kInvalidId) {
+        for (auto& corner : p.p)
+          for (auto& axis : corner) axis[l] = std::numeric_limits<float>::quiet_NaN();
+        continue;
+      }
+      const auto q = lane_values(view.triangle(id), corners);
+      for (int c = 0; c < 3; ++c)
+        for (int a = 0; a < 3; ++a) p.p[c][a][l] = q[c][a];
+    }
+    return p;
+  }
+  template <class Lanes>
+  bool intersect(std::uint32_t first, std::uint32_t n, const Lanes& lanes, Ray& ray, Hit& hit) const {
+    return intersect_packs<W>([this](std::uint32_t k) { return gather(k); }, first, n, lanes, ray, hit);
+  }
+  template <class Lanes>
+  bool occluded(std::uint32_t first, std::uint32_t n, const Lanes& lanes, const Ray& ray) const {
+    return occluded_packs<W>([this](std::uint32_t k) { return gather(k); }, first, n, lanes, ray);
+  }
+};
+
+/// The triangles of every leaf of a structure, in packs of W: copies
+/// (LeafLayout::copy), or with `indexed` only their ids (LeafLayout::index:
+/// traversals test leaves through indexed_leaves(), never intersect()).
 template <int W>
 class PackedTriangles {
  public:
   static constexpr int kWidth = W;
 
-  /// Empties; `corners`: the watertight layout (corners), else Moeller-Trumbore's (edges).
-  void clear(bool corners = false) {
+  /// Empties; `corners`: the watertight layout (corners), else Moeller-Trumbore's (edges);
+  /// `indexed`: keep ids only (see IndexedLeaves).
+  void clear(bool corners = false, bool indexed = false) {
     packs_.clear();
+    ids_.clear();
     pack_bounds_.clear();
     later_.clear();
     slots_known_ = false;
     lanes_hold_bounds_ = false;
     corners_ = corners;
+    indexed_ = indexed;
   }
   bool corners() const { return corners_; }
+  bool indexed() const { return indexed_; }
+  /// The leaves as ids into the view of the last build, refit or load (indexed() only).
+  IndexedLeaves<W> indexed_leaves() const { return {ids_.data(), view_, corners_}; }
   void reserve(std::size_t triangles, std::size_t leaves) {
-    packs_.reserve(triangles / W + leaves + 1);
+    if (indexed_) ids_.reserve((triangles / W + leaves + 1) * W);
+    else packs_.reserve(triangles / W + leaves + 1);
     pack_bounds_.reserve(triangles / W + leaves + 1);
   }
-  std::size_t pack_count() const { return packs_.size(); }
+  std::size_t pack_count() const { return indexed_ ? ids_.size() / W : packs_.size(); }
   static std::uint32_t packs_for(std::uint32_t triangles) { return (triangles + W - 1) / W; }
+  /// The id in lane l of pack k (kInvalidId: padding), in either layout.
+  std::uint32_t id(std::size_t k, int l) const { return indexed_ ? ids_[k * W + static_cast<std::size_t>(l)] : packs_[k].id[l]; }
 
   /// Appends a leaf of `count` triangles (ids into the view); returns its first
   /// pack and writes the conservative bounds of its triangles.
   std::uint32_t add_leaf(const SceneView& view, const std::uint32_t* ids, std::uint32_t count, BBox& bounds) {
-    const auto first = static_cast<std::uint32_t>(packs_.size());
-    packs_.resize(packs_.size() + packs_for(count));
-    pack_bounds_.resize(packs_.size());
-    slots_known_ = false;
-    lanes_hold_bounds_ = false;
+    const std::uint32_t first = add_packs(count);
+    pack_bounds_.resize(pack_count());
+    if (indexed_) view_ = view;
     bounds = fill_leaf(first, view_source(view), ids, count);
     return first;
   }
@@ -191,11 +277,8 @@ class PackedTriangles {
   /// Appends a leaf's packs for triangles ids[0, count) without filling them
   /// (`ids` must stay valid until fill_later() does); returns its first pack.
   std::uint32_t add_leaf_later(const std::uint32_t* ids, std::uint32_t count) {
-    const auto first = static_cast<std::uint32_t>(packs_.size());
-    packs_.resize(packs_.size() + packs_for(count));
+    const std::uint32_t first = add_packs(count);
     later_.push_back({first, count, ids});
-    slots_known_ = false;
-    lanes_hold_bounds_ = false;
     return first;
   }
   /// Fills the packs of every add_leaf_later() leaf, in parallel chunks of
@@ -205,7 +288,8 @@ class PackedTriangles {
   /// the view: one access per triangle whose address is known at once,
   /// instead of an index triple and then three vertices.
   void fill_later(const SceneView& view, unsigned threads, std::span<const Triangle> gathered = {}) {
-    pack_bounds_.resize(packs_.size());
+    pack_bounds_.resize(pack_count());
+    if (indexed_) view_ = view;
     if (!gathered.empty()) {
       parallel_chunks(later_.size(), threads, [&](std::size_t begin, std::size_t end) {
         constexpr std::size_t kAhead = 4;  // leaves
@@ -241,6 +325,24 @@ class PackedTriangles {
   /// vertices, of packs ahead: the gather, not the arithmetic, is what limits
   /// a refit. Allocates only the first time (one box per pack).
   void refit(const SceneView& view, unsigned threads) {
+    if (indexed_) {
+      // Nothing to write but the packs' boxes, read through the ids.
+      view_ = view;
+      lanes_hold_bounds_ = false;
+      pack_bounds_.resize(pack_count());
+      parallel_chunks(pack_count(), threads, [&](std::size_t begin, std::size_t end) {
+        constexpr std::size_t kIndexAhead = 16, kVertexAhead = 8;  // packs
+        for (std::size_t k = begin; k < end; ++k) {
+          if (k + kIndexAhead < end) prefetch_triangles(view, &ids_[(k + kIndexAhead) * W], W, false);
+          if (k + kVertexAhead < end) prefetch_triangles(view, &ids_[(k + kVertexAhead) * W], W, true);
+          BBox b;
+          for (std::size_t l = 0; l < W; ++l)
+            if (const std::uint32_t id = ids_[k * W + l]; id != kInvalidId) b.extend(conservative_bounds(view.triangle(id)));
+          pack_bounds_[k] = b;
+        }
+      }, 1024);
+      return;
+    }
     if (map_slots(view.triangle_count())) {
       // Triangles in id order, each written to its lane: the view is read in
       // its own order (index triples and, mostly, vertices at consecutive
@@ -289,7 +391,7 @@ class PackedTriangles {
     lane_bounds_.assign(packs_.size() * W, BBox{});  // padding lanes stay empty
     std::size_t held = 0;
     for (std::size_t k = 0; k < packs_.size(); ++k)
-      for (std::size_t l = 0; l < W; ++l) {
+      for (int l = 0; l < W; ++l) {
         const std::uint32_t id = packs_[k].id[l];
         if (id == kInvalidId) continue;
         if (id >= triangles || slot_of_[id] != kInvalidId) {  // not a one-to-one map
@@ -297,7 +399,7 @@ class PackedTriangles {
           lane_bounds_.clear();
           return false;
         }
-        slot_of_[id] = static_cast<std::uint32_t>(k * W + l);
+        slot_of_[id] = static_cast<std::uint32_t>(k * W + static_cast<std::size_t>(l));
         ++held;
       }
     if (held != triangles) {  // some triangle in no leaf: id order would visit it
@@ -321,43 +423,21 @@ class PackedTriangles {
     return b;
   }
 
-  /// Closest hit among packs [first, first + n) in (ray.tmin, ray.tmax): shrinks
-  /// ray.tmax. Lanes must match the layout (ShearedLanes with corners()).
+  /// Closest hit among the stored packs [first, first + n) in (ray.tmin,
+  /// ray.tmax): shrinks ray.tmax. Lanes must match the layout (ShearedLanes
+  /// with corners()). The copy layout only (indexed_leaves() otherwise).
   template <class Lanes>
   bool intersect(std::uint32_t first, std::uint32_t n, const Lanes& lanes, Ray& ray, Hit& hit) const {
-    using F = simd::vfloat<W>;
-    bool found = false;
-    const F tmin = F::broadcast(ray.tmin);
-    for (std::uint32_t k = first; k < first + n; ++k) {
-      F t, u, v;
-      const unsigned bits = pack_hits(packs_[k], lanes, tmin, F::broadcast(ray.tmax), t, u, v).bits();
-      if (!bits) continue;
-      int best = -1;
-      for (unsigned b = bits; b; b &= b - 1) {
-        const int lane = simd::first_bit(b);
-        if (best < 0 || t[lane] < t[best]) best = lane;
-      }
-      ray.tmax = t[best];
-      hit = {t[best], packs_[k].id[best], u[best], v[best]};
-      found = true;
-    }
-    return found;
+    return intersect_packs<W>([this](std::uint32_t k) -> const TriPack<W>& { return packs_[k]; }, first, n, lanes, ray, hit);
   }
-
   template <class Lanes>
   bool occluded(std::uint32_t first, std::uint32_t n, const Lanes& lanes, const Ray& ray) const {
-    using F = simd::vfloat<W>;
-    const F tmin = F::broadcast(ray.tmin), tmax = F::broadcast(ray.tmax);
-    for (std::uint32_t k = first; k < first + n; ++k) {
-      F t, u, v;
-      if (pack_hits(packs_[k], lanes, tmin, tmax, t, u, v).any()) return true;
-    }
-    return false;
+    return occluded_packs<W>([this](std::uint32_t k) -> const TriPack<W>& { return packs_[k]; }, first, n, lanes, ray);
   }
 
-  std::size_t triangle_bytes() const { return packs_.size() * W * 9 * sizeof(float); }
-  std::size_t ref_bytes() const { return packs_.size() * W * sizeof(std::uint32_t); }
-  std::size_t padded_triangles() const { return packs_.size() * W; }
+  std::size_t triangle_bytes() const { return indexed_ ? 0 : packs_.size() * W * 9 * sizeof(float); }
+  std::size_t ref_bytes() const { return pack_count() * W * sizeof(std::uint32_t); }
+  std::size_t padded_triangles() const { return pack_count() * W; }
   const TriPack<W>& pack(std::size_t i) const { return packs_[i]; }
 
   /// Saved-structure form: the layout flag and each pack's triangle ids. The
@@ -365,15 +445,16 @@ class PackedTriangles {
   /// never hold triangles the scene does not have.
   void save(BlobWriter& out) const {
     out.flag(corners_);
-    std::vector<std::uint32_t> ids(packs_.size() * W);
-    for (std::size_t k = 0; k < packs_.size(); ++k)
-      for (int l = 0; l < W; ++l) ids[k * W + static_cast<std::size_t>(l)] = packs_[k].id[l];
+    std::vector<std::uint32_t> ids(pack_count() * W);
+    for (std::size_t k = 0; k < pack_count(); ++k)
+      for (int l = 0; l < W; ++l) ids[k * W + static_cast<std::size_t>(l)] = id(k, l);
     out.array(ids);
   }
   /// Reads what save() wrote and fills the packs from `view`, as a build
   /// does; the layout must be `corners`, every id a triangle of the view or
-  /// padding, and the ids whole packs.
-  void load(BlobReader& in, const SceneView& view, bool corners) {
+  /// padding, and the ids whole packs. `indexed`: keep the ids only (the
+  /// layout is the loader's choice; the file is the same).
+  void load(BlobReader& in, const SceneView& view, bool corners, bool indexed = false) {
     corners_ = in.flag("the triangle layout");
     if (corners_ != corners) throw in.corrupt("the triangle layout does not match the watertight flag");
     std::vector<std::uint32_t> ids;
@@ -383,10 +464,18 @@ class PackedTriangles {
     for (std::uint32_t id : ids)
       if (id >= triangles && id != kInvalidId)
         throw in.corrupt("a pack holds triangle " + std::to_string(id) + " of " + std::to_string(triangles));
-    packs_.resize(ids.size() / W);
     pack_bounds_.clear();  // refit() computes them
     slots_known_ = false;
     lanes_hold_bounds_ = false;
+    indexed_ = indexed;
+    packs_.clear();
+    ids_.clear();
+    if (indexed_) {
+      ids_.assign(ids.begin(), ids.end());
+      view_ = view;
+      return;
+    }
+    packs_.resize(ids.size() / W);
     for (std::size_t i = 0; i < ids.size(); ++i) fill_lane(packs_[i / W], static_cast<int>(i % W), view, ids[i]);
   }
 
@@ -397,13 +486,32 @@ class PackedTriangles {
   static auto view_source(const SceneView& view) {
     return [&view](std::uint32_t id) { return view.triangle(id); };
   }
+  /// Room for a leaf of `count` triangles; returns its first pack.
+  std::uint32_t add_packs(std::uint32_t count) {
+    const auto first = static_cast<std::uint32_t>(pack_count());
+    if (indexed_) ids_.resize(ids_.size() + std::size_t{packs_for(count)} * W);
+    else packs_.resize(packs_.size() + packs_for(count));
+    slots_known_ = false;
+    lanes_hold_bounds_ = false;
+    return first;
+  }
   template <class Source>
   BBox fill_leaf(std::uint32_t first, const Source& source, const std::uint32_t* ids, std::uint32_t count) {
     BBox bounds;
     for (std::uint32_t k = 0; k < packs_for(count); ++k) {
       std::uint32_t lane_ids[W];
       for (std::uint32_t l = 0; l < W; ++l) lane_ids[l] = k * W + l < count ? ids[k * W + l] : kInvalidId;
-      pack_bounds_[first + k] = fill_pack(packs_[first + k], source, lane_ids);
+      if (indexed_) {
+        // Ids and the pack's box only.
+        BBox b;
+        for (std::uint32_t l = 0; l < W; ++l) {
+          ids_[(std::size_t{first} + k) * W + l] = lane_ids[l];
+          if (lane_ids[l] != kInvalidId) b.extend(conservative_bounds(source(lane_ids[l])));
+        }
+        pack_bounds_[first + k] = b;
+      } else {
+        pack_bounds_[first + k] = fill_pack(packs_[first + k], source, lane_ids);
+      }
       bounds.extend(pack_bounds_[first + k]);
     }
     return bounds;
@@ -440,12 +548,9 @@ class PackedTriangles {
     for (auto& corner : p.p)
       for (auto& axis : corner) axis[l] = std::numeric_limits<float>::quiet_NaN();
   }
-  /// What a lane holds for t: p0, e1, e2 (Moeller-Trumbore) or p0, p1, p2 (corners).
-  static std::array<Vec3, 3> lane_values(const Triangle& t, bool corners) {
-    return {t.p0, corners ? t.p1 : t.p1 - t.p0, corners ? t.p2 : t.p2 - t.p0};
-  }
-
   AlignedVector<TriPack<W>> packs_;
+  AlignedVector<std::uint32_t> ids_;  ///< LeafLayout::index: W ids per pack (padding kInvalidId); packs_ stays empty.
+  SceneView view_;                    ///< LeafLayout::index: what the ids index (last build, refit or load).
   std::vector<BBox> pack_bounds_;  ///< Per pack, from add_leaf() or the last refit() (working memory, not counted).
   struct Later {
     std::uint32_t first, count;
@@ -459,6 +564,7 @@ class PackedTriangles {
   bool slots_known_ = false;  ///< Whether map_slots() has run since the packs last changed.
   bool lanes_hold_bounds_ = false;  ///< Whether the last refit left the boxes in lane_bounds_ (else pack_bounds_).
   bool corners_ = false;
+  bool indexed_ = false;
 };
 
 }  // namespace atracer

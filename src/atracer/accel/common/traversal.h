@@ -87,12 +87,14 @@ inline RayPrecomp box_ray(const Ray& ray, const BBox& root) {
   return rp;
 }
 
-/// Tests a leaf's packs. Any hit: returns true on the first hit. Closest hit:
-/// records a closer hit, sets `found` and tightens `t_cull`; returns false.
-template <bool AnyHit, int W, class Lanes>
-inline bool test_leaf(const PackedTriangles<W>& tris, std::uint32_t first, std::uint32_t packs,
+/// Tests a leaf's packs (of PackedTriangles, stored, or IndexedLeaves,
+/// gathered). Any hit: returns true on the first hit. Closest hit: records a
+/// closer hit, sets `found` and tightens `t_cull`; returns false.
+template <bool AnyHit, class Tris, class Lanes>
+inline bool test_leaf(const Tris& tris, std::uint32_t first, std::uint32_t packs,
                       const Lanes& lanes, Ray& ray, Hit* hit, bool& found, float& t_cull,
                       TraversalStats* stats) {
+  constexpr int W = Tris::kWidth;
   ATRACER_COUNT(stats, tris_tested, packs * W);
   if constexpr (AnyHit) {
     return tris.occluded(first, packs, lanes, ray);

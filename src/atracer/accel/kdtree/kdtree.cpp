@@ -18,7 +18,7 @@ void KdTree::build(const SceneView& scene, const BuildConfig& config) {
   config_ = config;
   const std::size_t n = scene.triangle_count();
   nodes_.clear();
-  tris_.clear(config.watertight);
+  tris_.clear(config.watertight, indexed_leaves(config));
   leaves_ = references_ = 0;
   depth_ = 0;
   box_ = BBox{};

@@ -16,7 +16,7 @@ void Sbih::build(const SceneView& scene, const BuildConfig& config) {
   FourWayTree& tree = tree_scratch_;
   build_four_way_sah(scratch_.prims, config, tree);
   nodes_.assign(tree.nodes.size(), SbihNode{});
-  tris_.clear(config.watertight);
+  tris_.clear(config.watertight, indexed_leaves(config));
   tris_.reserve(n, tree.leaves);
   leaves_ = tree.leaves;
   depth_ = tree.depth;

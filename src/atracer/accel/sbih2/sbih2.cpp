@@ -17,7 +17,7 @@ void Sbih2T<K>::build(const SceneView& scene, const BuildConfig& config) {
   FourWayTree& tree = tree_scratch_;
   build_four_way_sah(scratch_.prims, config, tree, K);
   nodes_.clear();
-  tris_.clear(config.watertight);
+  tris_.clear(config.watertight, indexed_leaves(config));
   leaves_ = 0;
   depth_ = tree.depth;
   root_leaf_ = false;
