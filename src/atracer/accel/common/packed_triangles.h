@@ -326,8 +326,16 @@ class PackedTriangles {
   /// a refit. Allocates only the first time (one box per pack).
   void refit(const SceneView& view, unsigned threads) {
     if (indexed_) {
-      // Nothing to write but the packs' boxes, read through the ids.
+      // Nothing to write but boxes: each triangle's, in the view's own
+      // order, into its lane (as below), or each pack's through its ids.
       view_ = view;
+      if (map_slots(view.triangle_count())) {
+        parallel_chunks(slot_of_.size(), threads, [&](std::size_t begin, std::size_t end) {
+          for (std::size_t i = begin; i < end; ++i) lane_bounds_[slot_of_[i]] = conservative_bounds(view.triangle(i));
+        }, 8192);
+        lanes_hold_bounds_ = true;
+        return;
+      }
       lanes_hold_bounds_ = false;
       pack_bounds_.resize(pack_count());
       parallel_chunks(pack_count(), threads, [&](std::size_t begin, std::size_t end) {
@@ -388,11 +396,11 @@ class PackedTriangles {
     if (slots_known_) return !slot_of_.empty() && slot_of_.size() == triangles;
     slots_known_ = true;
     slot_of_.assign(triangles, kInvalidId);
-    lane_bounds_.assign(packs_.size() * W, BBox{});  // padding lanes stay empty
+    lane_bounds_.assign(pack_count() * W, BBox{});  // padding lanes stay empty
     std::size_t held = 0;
-    for (std::size_t k = 0; k < packs_.size(); ++k)
+    for (std::size_t k = 0; k < pack_count(); ++k)
       for (int l = 0; l < W; ++l) {
-        const std::uint32_t id = packs_[k].id[l];
+        const std::uint32_t id = this->id(k, l);
         if (id == kInvalidId) continue;
         if (id >= triangles || slot_of_[id] != kInvalidId) {  // not a one-to-one map
           slot_of_.clear();
