@@ -227,7 +227,7 @@ Choice choose(Scratch& s, const BBox& cbounds, const Vec3& k, unsigned nb, unsig
     if (ok && cost < best_cost) {
       best_cost = cost;
       best.axis = a;
-      std::copy(last, last + width - 1, best.last);
+      std::copy(last, last + (width - 1), best.last);
       best.lo = cbounds.lo[a];
       best.k = k[a];
       best.nb = nb;
