@@ -49,9 +49,11 @@ class Bench : public ::testing::Test {
       temp_dir("bench");
       std::string out;
       // Procedural scenes so the test needs no data; small settings (smaller
-      // still under the sanitizers, which run it 10-20x slower).
+      // still under the sanitizers, which run it 10-20x slower, and there
+      // seven structures, not all: the bench's code is the same for each).
+      const std::string structures = kSanitized ? " --structures sbvh,bvh8,bih,sbih,sbih2,sbih2x8,kdtree" : "";
       const int code = run(std::string(ATRACER_BINARY) + " bench --scenes marbles,random --res " + std::to_string(kResolution) +
-                               " --reps " + std::to_string(kReps) + " --frames 3 --threads 1,2 --out " + dir_,
+                               " --reps " + std::to_string(kReps) + " --frames 3 --threads 1,2" + structures + " --out " + dir_,
                            &out);
       write_text(dir_ + "/log.txt", out);
       write_text(dir_ + "/code.txt", std::to_string(code));
@@ -116,7 +118,7 @@ TEST_F(Bench, JsonMatchesItsDocumentedSchema) {
     EXPECT_DOUBLE_EQ(m.at("median").get<double>(), median(reps)) << "the median of the stored repetitions";
     EXPECT_DOUBLE_EQ(m.at("spread").get<double>(), *std::max_element(reps.begin(), reps.end()) - *std::min_element(reps.begin(), reps.end()));
   }
-  for (const char* e : {"build_ms", "refit_ms", "memory_kb", "node_kb", "bytes_per_tri", "render_rebuild_ms", "render_refit4_ms",
+  for (const char* e : {"build_ms", "refit_ms", "memory_kb", "node_kb", "bytes_per_tri", "bytes_per_tri_index", "render_rebuild_ms", "render_refit4_ms",
                         "tri_tests_per_s", "render_threads_ms", "build_threads_ms", "primary_mrays", "shadow_mrays", "ao_mrays", "diffuse_mrays",
                         "packet_mrays", "packet_shadow_mrays", "grid_build_ms", "grid_render_ms"})
     EXPECT_GT(experiments[e], 0) << e;

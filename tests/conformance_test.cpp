@@ -218,8 +218,7 @@ void check_structures(std::initializer_list<const char*> names, const std::vecto
 }
 
 /// Random triangles, an explosion, and (with `real`) toasters where the
-/// shared scenes are. Under the sanitizers callers pass `real` for one
-/// configuration only.
+/// shared scenes are (callers leave it out under the sanitizers).
 struct SmallScenes {
   Scene random = make_random_triangles(sanitized_scale(3000, 3), 17);
   Scene explode = make_explode(make_closed_mesh("icosphere", kSanitized ? 3 : 4), 10, 5);
@@ -243,7 +242,9 @@ TEST_F(Conformance, EverySplitRuleBeforeAndAfterRefit) {
     c.split = rule;
     c.sah_leaves = sah_leaves;
     SCOPED_TRACE(std::string(four_way_split_name(rule)) + (sah_leaves ? ", SAH leaves" : ""));
-    check_structures({"sbih", "sbih2", "sbih2x8", "sbih2x16"}, scenes.all(!kSanitized || rule == FourWaySplit::thesis), c, false);
+    // Under the sanitizers: no real scene, and sbih2x16 (sbih2x8's template) left to the release run.
+    if (kSanitized) check_structures({"sbih", "sbih2", "sbih2x8"}, scenes.all(false), c, false);
+    else check_structures({"sbih", "sbih2", "sbih2x8", "sbih2x16"}, scenes.all(true), c, false);
   }
 }
 
@@ -257,7 +258,7 @@ TEST_F(Conformance, IndexLeafLayoutBuiltLoadedAndRefitted) {
     c.leaf_layout = LeafLayout::index;
     c.watertight = watertight;
     SCOPED_TRACE(watertight ? "watertight" : "Moeller-Trumbore");
-    check_structures({"bih", "kdtree", "sbih", "sbih2", "sbih2x8", "sbih2x16"}, scenes.all(!kSanitized || !watertight), c, true);
+    check_structures({"bih", "kdtree", "sbih", "sbih2", "sbih2x8", "sbih2x16"}, scenes.all(!kSanitized), c, true);
     FrameData f(scenes.random, 0);
     for (const char* name : {"bih", "kdtree", "sbih", "sbih2", "sbih2x8", "sbih2x16"}) {
       auto a = make_accel(name);

@@ -212,6 +212,7 @@ void check_structure(std::size_t node_size, bool exactly_once, bool refit, FourW
   for (const Scene& scene : scenes)
     for (unsigned mlt : {1u, 4u, 16u})
       for (unsigned bins : {2u, 8u, 32u}) {
+        if (kSanitized && mlt == 4u && bins != 8u) continue;  // 7 of the 9 settings under the sanitizers
         SCOPED_TRACE(scene.name + " mlt " + std::to_string(mlt) + " bins " + std::to_string(bins));
         BuildConfig c;
         c.max_leaf = mlt;
