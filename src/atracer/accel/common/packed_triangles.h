@@ -195,6 +195,22 @@ inline std::array<Vec3, 3> lane_values(const Triangle& t, bool corners) {
   return {t.p0, corners ? t.p1 : t.p1 - t.p0, corners ? t.p2 : t.p2 - t.p0};
 }
 
+/// Writes lane l of p: triangle t (id `id`) in the layout `corners` picks.
+template <int W>
+inline void set_lane(TriPack<W>& p, int l, const Triangle& t, std::uint32_t id, bool corners) {
+  p.id[l] = id;
+  const auto q = lane_values(t, corners);
+  for (int k = 0; k < 3; ++k)
+    for (int a = 0; a < 3; ++a) p.p[k][a][l] = q[k][a];
+}
+/// Writes lane l of p as padding: kInvalidId and NaN, which both tests reject.
+template <int W>
+inline void pad_lane(TriPack<W>& p, int l) {
+  p.id[l] = kInvalidId;
+  for (auto& corner : p.p)
+    for (auto& axis : corner) axis[l] = std::numeric_limits<float>::quiet_NaN();
+}
+
 /// The leaves of LeafLayout::index: W ids per pack into `view`, each pack
 /// gathered from the scene when a ray tests it, into the same lane values a
 /// stored pack holds (so t, u and v are bit-identical to the copy layout's).
@@ -208,15 +224,8 @@ struct IndexedLeaves {
     TriPack<W> p{};  // every lane is written below; the zeroing is three stores
     for (int l = 0; l < W; ++l) {
       const std::uint32_t id = ids[std::size_t{k} * W + static_cast<std::size_t>(l)];
-      p.id[l] = id;
-      if (id == kInvalidId) {
-        for (auto& corner : p.p)
-          for (auto& axis : corner) axis[l] = std::numeric_limits<float>::quiet_NaN();
-        continue;
-      }
-      const auto q = lane_values(view.triangle(id), corners);
-      for (int c = 0; c < 3; ++c)
-        for (int a = 0; a < 3; ++a) p.p[c][a][l] = q[c][a];
+      if (id == kInvalidId) pad_lane(p, l);
+      else set_lane(p, l, view.triangle(id), id, corners);
     }
     return p;
   }
@@ -536,25 +545,14 @@ class PackedTriangles {
       }
       const Triangle t = source(ids[l]);
       b.extend(conservative_bounds(t));
-      set_lane(p, l, t, ids[l]);
+      set_lane(p, l, t, ids[l], corners_);
     }
     return b;
   }
   /// Writes lane l of p from triangle `id` (NaN for padding).
   void fill_lane(TriPack<W>& p, int l, const SceneView& view, std::uint32_t id) const {
     if (id == kInvalidId) pad_lane(p, l);
-    else set_lane(p, l, view.triangle(id), id);
-  }
-  void set_lane(TriPack<W>& p, int l, const Triangle& t, std::uint32_t id) const {
-    p.id[l] = id;
-    const auto q = lane_values(t, corners_);
-    for (int k = 0; k < 3; ++k)
-      for (int a = 0; a < 3; ++a) p.p[k][a][l] = q[k][a];
-  }
-  static void pad_lane(TriPack<W>& p, int l) {
-    p.id[l] = kInvalidId;
-    for (auto& corner : p.p)
-      for (auto& axis : corner) axis[l] = std::numeric_limits<float>::quiet_NaN();
+    else set_lane(p, l, view.triangle(id), id, corners_);
   }
   AlignedVector<TriPack<W>> packs_;
   AlignedVector<std::uint32_t> ids_;  ///< LeafLayout::index: W ids per pack (padding kInvalidId); packs_ stays empty.
