@@ -1,5 +1,6 @@
 // Structure benchmark (issue: the thesis's structures): for each scene and
-// structure, build ms, refit ms, primary and shadow Mrays/s, nodes visited and
+// structure, build ms, refit ms (warm; and after the frame's positions are
+// evaluated again, as in an animation), primary and shadow Mrays/s, nodes visited and
 // triangles tested per ray, bytes per triangle, and the ratio to Embree's
 // rtcIntersect1 measured in the same run. Medians of --reps runs after one
 // warm-up; single thread unless --threads is given (builds and rays alike).
@@ -43,7 +44,7 @@ double time_ms(int reps, Fn&& fn, double* spread = nullptr) {
 
 struct Row {
   std::string scene, structure;
-  double build = 0, refit = -1, primary = 0, primary_spread = 0, shadow = 0, nodes = 0, tris = 0, bytes_per_tri = 0;
+  double build = 0, refit = -1, refit_loaded = -1, primary = 0, primary_spread = 0, shadow = 0, nodes = 0, tris = 0, bytes_per_tri = 0;
   double ratio = 0;  ///< Median over interleaved pairs of (this structure's / Embree's primary time).
 };
 
@@ -128,6 +129,17 @@ int main(int argc, char** argv) {
       row.build = time_ms(reps, [&] { accel->build(view, config); });
       if (accel->supports_refit()) {
         row.refit = time_ms(reps, [&] { accel->refit(f1.view()); accel->refit(view); }) / 2;
+        // As `atracer bench` and an animation time it: the frame's positions
+        // are evaluated again just before each refit (outside the timer).
+        FrameData moving(scene, 0);
+        std::vector<double> t;
+        for (int i = 0; i <= reps; ++i) {
+          moving.load(scene, static_cast<std::size_t>(i + 1) % std::min<std::size_t>(4, scene.frame_count()));
+          const Timer timer;
+          accel->refit(moving.view());
+          if (i > 0) t.push_back(timer.ms());
+        }
+        row.refit_loaded = median(t);
       }
       accel->build(view, config);
       const std::size_t chunk = 4096;
@@ -176,15 +188,17 @@ int main(int argc, char** argv) {
       std::fprintf(stderr, "  %-8s build %.2f ms, primary %.2f Mrays/s\n", name.c_str(), row.build, row.primary);
     }
   }
-  std::printf("| scene | structure | build ms | refit ms | primary Mrays/s | shadow Mrays/s | nodes/ray | tris/ray | bytes/tri |%s\n",
+  std::printf("| scene | structure | build ms | refit ms | refit after load ms | primary Mrays/s | shadow Mrays/s | nodes/ray | tris/ray | bytes/tri |%s\n",
               have_embree ? " primary vs embree |" : "");
-  std::printf("|---|---|---|---|---|---|---|---|---|%s\n", have_embree ? "---|" : "");
+  std::printf("|---|---|---|---|---|---|---|---|---|---|%s\n", have_embree ? "---|" : "");
   for (const Row& r : rows) {
-    char refit[32];
+    char refit[32], loaded[32];
     if (r.refit < 0) std::snprintf(refit, sizeof refit, "rebuild");
     else std::snprintf(refit, sizeof refit, "%.2f", r.refit);
-    std::printf("| %s | %s | %.2f | %s | %.2f | %.2f | %.1f | %.1f | %.1f |", r.scene.c_str(), r.structure.c_str(),
-                r.build, refit, r.primary, r.shadow, r.nodes, r.tris, r.bytes_per_tri);
+    if (r.refit_loaded < 0) std::snprintf(loaded, sizeof loaded, "rebuild");
+    else std::snprintf(loaded, sizeof loaded, "%.2f", r.refit_loaded);
+    std::printf("| %s | %s | %.2f | %s | %s | %.2f | %.2f | %.1f | %.1f | %.1f |", r.scene.c_str(), r.structure.c_str(),
+                r.build, refit, loaded, r.primary, r.shadow, r.nodes, r.tris, r.bytes_per_tri);
     if (have_embree) std::printf(" %.2fx |", r.ratio);
     std::printf("\n");
   }

@@ -304,6 +304,54 @@ TEST(ConformanceEmpty, ZeroTrianglesBuildRefitAndMissAlike) {
   }
 }
 
+/// Refit reads each leaf slot's vertex indices once after a build (see
+/// SlotCorners), so it must notice a view whose index array is another one,
+/// and refuse one that lacks the build's triangles or vertices, without
+/// touching the structure. For every refittable structure, in both leaf layouts.
+TEST(ConformanceRefit, ReadsANewIndexArrayAndRefusesAnotherTopology) {
+  const Scene scene = make_random_triangles(1500, 11);
+  const FrameData f0(scene, 0);
+  const SceneView view = f0.view();
+  const std::size_t n = view.triangle_count();
+  // Another index array (another address): triangle i takes triangle i+1's
+  // corners, so a stale cache answers with the old triangles and fails.
+  std::vector<std::uint32_t> moved(view.indices.size());
+  for (std::size_t i = 0; i < n; ++i)
+    for (std::size_t c = 0; c < 3; ++c) moved[3 * i + c] = view.indices[3 * ((i + 1) % n) + c];
+  const SceneView other{view.positions, moved};
+  std::vector<Ray> rays = conformance_rays(other, scene.camera, 5);
+  if (kSanitized) {  // every eighth ray of each class there
+    std::vector<Ray> some;
+    for (std::size_t i = 0; i < rays.size(); i += 8) some.push_back(rays[i]);
+    rays = std::move(some);
+  }
+  const Reference ref = brute_reference(other, rays);
+  const SceneView fewer_triangles{view.positions, view.indices.first(view.indices.size() - 30)};
+  std::uint32_t used = 0;
+  for (std::uint32_t v : view.indices) used = std::max(used, v);
+  const SceneView fewer_vertices{view.positions.first(used), view.indices};
+  const SceneView other_fewer_vertices{view.positions.first(used), moved};
+  for (const LeafLayout layout : {LeafLayout::copy, LeafLayout::index}) {
+    BuildConfig c;
+    c.leaf_layout = layout;
+    for (const auto& name : structures_under_test()) {
+      auto a = make_accel(name);
+      if (!a->supports_refit()) continue;
+      SCOPED_TRACE(name + (layout == LeafLayout::index ? " (index layout)" : ""));
+      a->build(view, c);
+      a->refit(view);  // reads the slots' indices
+      a->refit(other);
+      EXPECT_EQ(compare_with_reference(*a, other, rays, ref), "") << "refit to another index array";
+      EXPECT_THROW(a->refit(fewer_triangles), Error);
+      EXPECT_THROW(a->refit(other_fewer_vertices), Error);
+      a->refit(view);
+      EXPECT_THROW(a->refit(fewer_vertices), Error);
+      a->refit(other);
+      EXPECT_EQ(compare_with_reference(*a, other, rays, ref), "") << "refit after the refused ones";
+    }
+  }
+}
+
 TEST(ConformanceStructures, CoverEveryRegisteredStructure) {
   const auto s = structures_under_test();
   for (const char* name : {"bvh", "sbvh", "bvh8", "bih", "sbih", "sbih2", "kdtree"})

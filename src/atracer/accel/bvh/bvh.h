@@ -4,6 +4,7 @@
 #include <vector>
 
 #include "atracer/accel/accel.h"
+#include "atracer/accel/common/slot_corners.h"
 #include "atracer/accel/common/traversal.h"
 #include "atracer/accel/bvh/binned_sah.h"
 
@@ -29,13 +30,12 @@ class Bvh final : public TraversalAccel<Bvh> {
   template <bool AnyHit, bool Watertight>
   bool traverse(Ray& ray, Hit* hit, TraversalStats* stats) const;
 
-  /// tris_[i] = the scene's triangle prim_ids[i], for every i: in leaf order
-  /// after a build, in id order (through slot_of_) for a refit.
-  void load_triangles(const SceneView& scene, bool refit);
+  /// tris_[i] = the scene's triangle prim_ids[i], for every i (a build's gather).
+  void load_triangles(const SceneView& scene);
   BinaryTree tree_;
   BuildScratch scratch_;  ///< Kept for the next build (see BuildScratch).
   std::vector<Triangle> tris_;  ///< Triangle copies in leaf order (tris_[i] is prim_ids[i]).
-  std::vector<std::uint32_t> slot_of_;  ///< Refit's inverse of prim_ids (made at the first refit after a build or load).
+  SlotCorners corners_;  ///< Refit's cache of each leaf slot's vertex indices (read at the first refit after a build or load).
   BuildConfig config_;
 };
 

@@ -18,6 +18,7 @@
 #include <type_traits>
 #include <vector>
 
+#include "atracer/accel/common/slot_corners.h"
 #include "atracer/core/triangle.h"
 #include "atracer/scene/scene.h"
 #include "atracer/simd/simd.h"
@@ -254,8 +255,7 @@ class PackedTriangles {
     ids_.clear();
     pack_bounds_.clear();
     later_.clear();
-    slots_known_ = false;
-    lanes_hold_bounds_ = false;
+    slot_corners_.invalidate();
     corners_ = corners;
     indexed_ = indexed;
   }
@@ -330,112 +330,26 @@ class PackedTriangles {
 
   /// Reloads every pack's triangles from new positions (same ids), in
   /// parallel chunks on `threads` threads, and keeps each pack's conservative
-  /// bounds for leaf_bounds(). Prefetches the index triples, then the
-  /// vertices, of packs ahead: the gather, not the arithmetic, is what limits
-  /// a refit. Allocates only the first time (one box per pack).
+  /// bounds for leaf_bounds(); the index layout writes only the boxes. Walks
+  /// the packs in order, each triangle's vertices found through SlotCorners
+  /// and those of packs ahead prefetched, and writes each pack whole. (The
+  /// id-order scatter this replaced touched three of a pack's cache lines and
+  /// a lane box for every triangle: sbvh on the 100k exploding dragon took
+  /// 2.1-2.4 ms, now 0.9, right after the frame's positions were evaluated.)
+  /// Allocates only at the first refit after a build or load. Throws where a
+  /// leaf holds a triangle the view does not have.
   void refit(const SceneView& view, unsigned threads) {
-    if (indexed_) {
-      // Nothing to write but boxes: each triangle's, in the view's own
-      // order, into its lane (as below), or each pack's through its ids.
-      view_ = view;
-      if (map_slots(view.triangle_count())) {
-        parallel_chunks(slot_of_.size(), threads, [&](std::size_t begin, std::size_t end) {
-          for (std::size_t i = begin; i < end; ++i) lane_bounds_[slot_of_[i]] = conservative_bounds(view.triangle(i));
-        }, 8192);
-        lanes_hold_bounds_ = true;
-        return;
-      }
-      lanes_hold_bounds_ = false;
-      pack_bounds_.resize(pack_count());
-      parallel_chunks(pack_count(), threads, [&](std::size_t begin, std::size_t end) {
-        constexpr std::size_t kIndexAhead = 16, kVertexAhead = 8;  // packs
-        for (std::size_t k = begin; k < end; ++k) {
-          if (k + kIndexAhead < end) prefetch_triangles(view, &ids_[(k + kIndexAhead) * W], W, false);
-          if (k + kVertexAhead < end) prefetch_triangles(view, &ids_[(k + kVertexAhead) * W], W, true);
-          BBox b;
-          for (std::size_t l = 0; l < W; ++l)
-            if (const std::uint32_t id = ids_[k * W + l]; id != kInvalidId) b.extend(conservative_bounds(view.triangle(id)));
-          pack_bounds_[k] = b;
-        }
-      }, 1024);
-      return;
-    }
-    if (map_slots(view.triangle_count())) {
-      // Triangles in id order, each written to its lane: the view is read in
-      // its own order (index triples and, mostly, vertices at consecutive
-      // addresses), and the scattered part is the stores, which need not
-      // wait. Each lane is written by one triangle, so chunks never share a
-      // float. leaf_bounds() then unions the lanes' boxes (a union is exact,
-      // so that is the box the packs' boxes would give).
-      parallel_chunks(slot_of_.size(), threads, [&](std::size_t begin, std::size_t end) {
-        for (std::size_t i = begin; i < end; ++i) {
-          const std::uint32_t s = slot_of_[i];
-          const Triangle t = view.triangle(i);
-          const auto q = lane_values(t, corners_);
-          TriPack<W>& p = packs_[s / W];
-          const std::uint32_t l = s % W;
-          for (int k = 0; k < 3; ++k)
-            for (int a = 0; a < 3; ++a) p.p[k][a][l] = q[k][a];
-          lane_bounds_[s] = conservative_bounds(t);
-        }
-      }, 8192);
-      lanes_hold_bounds_ = true;
-      return;
-    }
-    lanes_hold_bounds_ = false;
-    pack_bounds_.resize(packs_.size());
-    parallel_chunks(packs_.size(), threads, [&](std::size_t begin, std::size_t end) {
-      constexpr std::size_t kIndexAhead = 16, kVertexAhead = 8;  // packs
-      for (std::size_t k = begin; k < end; ++k) {
-        if (k + kIndexAhead < end) prefetch_triangles(view, packs_[k + kIndexAhead].id, W, false);
-        if (k + kVertexAhead < end) prefetch_triangles(view, packs_[k + kVertexAhead].id, W, true);
-        std::uint32_t ids[W];
-        std::copy(std::begin(packs_[k].id), std::end(packs_[k].id), ids);
-        pack_bounds_[k] = fill_pack(packs_[k], view_source(view), ids);
-      }
-    }, 1024);
-  }
-
-  /// For refit(): where each of the view's `triangles` sits in the packs
-  /// (pack * W + lane), made at the first refit after a build. False where the
-  /// packs do not hold each triangle exactly once (a kd-tree's duplicate
-  /// references, or ids the view does not have): refit() then gathers in
-  /// pack order instead.
-  bool map_slots(std::size_t triangles) {
-    if (slots_known_) return !slot_of_.empty() && slot_of_.size() == triangles;
-    slots_known_ = true;
-    slot_of_.assign(triangles, kInvalidId);
-    lane_bounds_.assign(pack_count() * W, BBox{});  // padding lanes stay empty
-    std::size_t held = 0;
-    for (std::size_t k = 0; k < pack_count(); ++k)
-      for (int l = 0; l < W; ++l) {
-        const std::uint32_t id = this->id(k, l);
-        if (id == kInvalidId) continue;
-        if (id >= triangles || slot_of_[id] != kInvalidId) {  // not a one-to-one map
-          slot_of_.clear();
-          lane_bounds_.clear();
-          return false;
-        }
-        slot_of_[id] = static_cast<std::uint32_t>(k * W + static_cast<std::size_t>(l));
-        ++held;
-      }
-    if (held != triangles) {  // some triangle in no leaf: id order would visit it
-      slot_of_.clear();
-      lane_bounds_.clear();
-      return false;
-    }
-    return true;
+    if (indexed_) view_ = view;
+    slot_corners_.update(view, pack_count() * W, [this](std::size_t s) { return id(s / W, static_cast<int>(s % W)); });
+    pack_bounds_.resize(pack_count());
+    if (indexed_) refit_packs<true>(view.positions.data(), threads);
+    else refit_packs<false>(view.positions.data(), threads);
   }
 
   /// The conservative bounds of packs [first, first + n_packs) as the last
   /// add_leaf() or refit() found them.
   BBox leaf_bounds(std::uint32_t first, std::uint32_t n_packs) const {
     BBox b;
-    if (lanes_hold_bounds_) {
-      const std::size_t lanes_begin = std::size_t{first} * W, lanes_end = lanes_begin + std::size_t{n_packs} * W;
-      for (std::size_t i = lanes_begin; i < lanes_end; ++i) b.extend(lane_bounds_[i]);
-      return b;
-    }
     for (std::uint32_t k = first; k < first + n_packs; ++k) b.extend(pack_bounds_[k]);
     return b;
   }
@@ -482,8 +396,7 @@ class PackedTriangles {
       if (id >= triangles && id != kInvalidId)
         throw in.corrupt("a pack holds triangle " + std::to_string(id) + " of " + std::to_string(triangles));
     pack_bounds_.clear();  // refit() computes them
-    slots_known_ = false;
-    lanes_hold_bounds_ = false;
+    slot_corners_.invalidate();
     indexed_ = indexed;
     packs_.clear();
     ids_.clear();
@@ -508,8 +421,7 @@ class PackedTriangles {
     const auto first = static_cast<std::uint32_t>(pack_count());
     if (indexed_) ids_.resize(ids_.size() + std::size_t{packs_for(count)} * W);
     else packs_.resize(packs_.size() + packs_for(count));
-    slots_known_ = false;
-    lanes_hold_bounds_ = false;
+    slot_corners_.invalidate();
     return first;
   }
   template <class Source>
@@ -549,6 +461,35 @@ class PackedTriangles {
     }
     return b;
   }
+  /// refit()'s walk over the packs (Indexed: boxes only).
+  template <bool Indexed>
+  void refit_packs(const Vec3* pos, unsigned threads) {
+    TriPack<W>* packs = packs_.data();
+    const std::uint32_t* all_ids = ids_.data();
+    const std::uint32_t* corners = slot_corners_.data();
+    BBox* boxes = pack_bounds_.data();
+    parallel_chunks(pack_count(), threads, [=, this](std::size_t begin, std::size_t end) {
+      constexpr std::size_t kAhead = 16;  // packs
+      for (std::size_t k = begin; k < end; ++k) {
+        if (k + kAhead < end)
+          for (std::size_t i = 0; i < W * 3; ++i) __builtin_prefetch(pos + corners[(k + kAhead) * W * 3 + i]);
+        const std::uint32_t* ids = Indexed ? all_ids + k * W : packs[k].id;
+        const std::uint32_t* c = corners + k * W * 3;
+        BBox b;
+        for (int l = 0; l < W; ++l, c += 3) {
+          if (ids[l] == kInvalidId) continue;  // padding keeps its NaNs
+          const Triangle t{pos[c[0]], pos[c[1]], pos[c[2]]};
+          b.extend(conservative_bounds(t));
+          if constexpr (!Indexed) {
+            const auto q = lane_values(t, corners_);
+            for (int i = 0; i < 3; ++i)
+              for (int a = 0; a < 3; ++a) packs[k].p[i][a][l] = q[i][a];
+          }
+        }
+        boxes[k] = b;
+      }
+    }, 1024);
+  }
   /// Writes lane l of p from triangle `id` (NaN for padding).
   void fill_lane(TriPack<W>& p, int l, const SceneView& view, std::uint32_t id) const {
     if (id == kInvalidId) pad_lane(p, l);
@@ -563,12 +504,7 @@ class PackedTriangles {
     const std::uint32_t* ids;
   };
   std::vector<Later> later_;  ///< Leaves add_leaf_later() appended and fill_later() has not filled.
-  // refit()'s map (map_slots), working memory like pack_bounds_: each
-  // triangle's slot, each slot's last conservative box.
-  std::vector<std::uint32_t> slot_of_;
-  std::vector<BBox> lane_bounds_;
-  bool slots_known_ = false;  ///< Whether map_slots() has run since the packs last changed.
-  bool lanes_hold_bounds_ = false;  ///< Whether the last refit left the boxes in lane_bounds_ (else pack_bounds_).
+  SlotCorners slot_corners_;  ///< refit()'s cache of each slot's vertex indices, working memory too.
   bool corners_ = false;
   bool indexed_ = false;
 };
