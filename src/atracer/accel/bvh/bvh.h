@@ -30,12 +30,14 @@ class Bvh final : public TraversalAccel<Bvh> {
   template <bool AnyHit, bool Watertight>
   bool traverse(Ray& ray, Hit* hit, TraversalStats* stats) const;
 
-  /// tris_[i] = the scene's triangle prim_ids[i], for every i (a build's gather).
-  void load_triangles(const SceneView& scene);
+  /// tris_[i] = the scene's triangle prim_ids[i], for every i: in leaf order
+  /// after a build, in id order (through slot_of_) for a refit.
+  void load_triangles(const SceneView& scene, bool refit);
   BinaryTree tree_;
   BuildScratch scratch_;  ///< Kept for the next build (see BuildScratch).
   std::vector<Triangle> tris_;  ///< Triangle copies in leaf order (tris_[i] is prim_ids[i]).
-  SlotCorners corners_;  ///< Refit's cache of each leaf slot's vertex indices (read at the first refit after a build or load).
+  std::vector<std::uint32_t> slot_of_;  ///< Refit's inverse of prim_ids (made at the first refit after a build or load).
+  UsedVertices used_vertices_;  ///< Refit's check that the view has the vertices its indices name.
   BuildConfig config_;
 };
 

@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <vector>
 
 #include "atracer/core/ray.h"
 
@@ -217,49 +218,37 @@ ATRACER_INLINE IntervalStep descend_ordered(unsigned hits, bool negative, const 
   return IntervalStep::descend();
 }
 
-/// The post-order sweep behind refit of the interval structures (BIH, SBIH,
-/// SBIH2): every inner node's child boxes from the leaves up, on a fixed
-/// stack of Depth frames (no allocation). `child(k, c, box)` names child c of
-/// inner node k: an inner node's index, or kLeafChild after putting the
-/// leaf's box in `box` (and counting it in the SAH); `set(k, c, box)` writes
-/// the planes child c's box gives node k. Inner boxes go into `sah`. Returns
-/// the box of `root`, which must be an inner node.
+/// The sweep behind refit of the interval structures (BIH, SBIH, SBIH2):
+/// every inner node's child boxes from the leaves up, as one reverse pass
+/// over the node array (children follow their parents: the builders' order,
+/// and check_tree's rule for loaded files), each inner node's box kept in
+/// `boxes` (working memory, sized once) for its parent. `inner(k)`: whether
+/// node k is an inner node; `child(k, c, box)` names child c of inner node k:
+/// an inner node's index, or kLeafChild after putting the leaf's box in `box`
+/// (and counting it in the SAH); `set(k, c, box)` writes the planes child c's
+/// box gives node k. Inner boxes go into `sah`. Returns node 0's box, which
+/// must be an inner node. (It replaced a post-order walk on a fixed stack,
+/// whose frame traffic made it about 40% of an SBIH2 refit in perf.)
 inline constexpr std::uint32_t kLeafChild = ~0u;
-template <int Arity, unsigned Depth, class Child, class Set>
-inline BBox sweep_post_order(std::uint32_t root, SahSum& sah, Child&& child, Set&& set) {
-  struct Frame { std::uint32_t node; int next; BBox acc; };
-  Frame stack[Depth + 1];
-  unsigned sp = 0;
-  stack[sp++] = {root, 0, BBox{}};
-  BBox ret;
-  bool returning = false;
-  while (sp > 0) {
-    Frame& f = stack[sp - 1];
-    if (returning) {  // the inner child f.next - 1 returned its box
-      set(f.node, f.next - 1, ret);
-      f.acc.extend(ret);
-      returning = false;
-    }
-    bool descended = false;
-    while (f.next < Arity && !descended) {
-      const int c = f.next++;
+template <int Arity, class Inner, class Child, class Set>
+inline BBox sweep_reverse(std::size_t node_count, std::vector<BBox>& boxes, SahSum& sah, Inner&& inner, Child&& child,
+                          Set&& set) {
+  boxes.resize(node_count);
+  for (std::size_t k = node_count; k-- > 0;) {
+    const auto i = static_cast<std::uint32_t>(k);
+    if (!inner(i)) continue;
+    BBox acc;
+    for (int c = 0; c < Arity; ++c) {
       BBox b;
-      const std::uint32_t k = child(f.node, c, b);
-      if (k != kLeafChild) {
-        stack[sp++] = {k, 0, BBox{}};
-        descended = true;
-      } else {
-        set(f.node, c, b);
-        f.acc.extend(b);
-      }
+      const std::uint32_t j = child(i, c, b);
+      if (j != kLeafChild) b = boxes[j];
+      set(i, c, b);
+      acc.extend(b);
     }
-    if (descended) continue;
-    ret = f.acc;
-    sah.inner(ret);
-    returning = true;
-    --sp;
+    boxes[k] = acc;
+    sah.inner(acc);
   }
-  return ret;
+  return boxes[0];
 }
 
 

@@ -5,6 +5,7 @@
 /// take the new positions, then Derived::sweep() redoes the nodes).
 #include <cstddef>
 #include <cstdint>
+#include <vector>
 
 #include "atracer/accel/common/packed_triangles.h"
 #include "atracer/accel/common/traversal.h"
@@ -77,6 +78,7 @@ class PackedTree : public TraversalAccel<Derived> {
   BBox box_;
   std::size_t leaves_ = 0;
   unsigned depth_ = 0;
+  std::vector<BBox> node_boxes_;  ///< The interval structures' refit sweep's box per node (sweep_reverse; working memory).
 };
 
 }  // namespace atracer

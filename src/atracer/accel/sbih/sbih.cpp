@@ -53,8 +53,8 @@ void Sbih::sweep() {
   if (nodes_[0].is_leaf()) {
     box_ = leaf_box(nodes_[0]);
   } else {
-    box_ = sweep_post_order<4, kFourWayMaxDepth + 1>(
-        0, sah,
+    box_ = sweep_reverse<4>(
+        nodes_.size(), node_boxes_, sah, [&](std::uint32_t k) { return !nodes_[k].is_leaf(); },
         [&](std::uint32_t k, int c, BBox& box) {
           const std::uint32_t child = nodes_[k].ref + static_cast<std::uint32_t>(c);
           if (!nodes_[child].is_leaf()) return child;

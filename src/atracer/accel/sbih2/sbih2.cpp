@@ -81,8 +81,8 @@ void Sbih2T<K>::build(const SceneView& scene, const BuildConfig& config) {
 template <int K>
 void Sbih2T<K>::sweep() {
   SahSum sah{cost_traversal_, cost_intersect_};
-  box_ = sweep_post_order<K, kFourWayMaxDepth + 1>(
-      0, sah,
+  box_ = sweep_reverse<K>(
+      nodes_.size(), this->node_boxes_, sah, [](std::uint32_t) { return true; },
       [&](std::uint32_t k, int c, BBox& box) {
         const Node& node = nodes_[k];
         if (!node.is_leaf(c)) return node.ref[c];
