@@ -161,12 +161,19 @@ std::string path_arg(py::handle obj, const char* what) {
 
 unsigned threads_arg(py::handle obj) { return static_cast<unsigned>(int_arg(obj, "threads", 0, 4096)); }
 
-BuildConfig config_of(py::handle bins, py::handle max_leaf, py::handle threads, py::handle watertight) {
+BuildConfig config_of(py::handle bins, py::handle max_leaf, py::handle threads, py::handle watertight, py::handle split,
+                      py::handle leaf_layout) {
   BuildConfig c;
   c.bins = static_cast<unsigned>(int_arg(bins, "bins", 2, 4096));
   c.max_leaf = static_cast<unsigned>(int_arg(max_leaf, "max_leaf", 1, 1024));
   c.threads = threads_arg(threads);
   c.watertight = bool_arg(watertight, "watertight");
+  const std::string rule = str_arg(split, "split");
+  if (!parse_four_way_split(rule, c.split))
+    throw py::value_error("split must be " + std::string(kFourWaySplitNames) + ", got " + quote_token(rule));
+  const std::string layout = str_arg(leaf_layout, "leaf_layout");
+  if (!parse_leaf_layout(layout, c.leaf_layout))
+    throw py::value_error("leaf_layout must be copy or index, got " + quote_token(layout));
   return c;
 }
 
@@ -262,9 +269,9 @@ PYBIND11_MODULE(_atracer, m) {
   using Lock = std::shared_lock<std::shared_mutex>;
   py::class_<PyStructure>(m, "Structure", "A built acceleration structure over a triangle mesh (it keeps a copy).")
       .def(py::init([](py::handle name, py::handle vertices, py::handle indices, py::handle bins, py::handle max_leaf,
-                       py::handle threads, py::handle watertight) {
+                       py::handle threads, py::handle watertight, py::handle split, py::handle leaf_layout) {
              const std::string n = structure_arg(name);
-             const BuildConfig config = config_of(bins, max_leaf, threads, watertight);
+             const BuildConfig config = config_of(bins, max_leaf, threads, watertight, split, leaf_layout);
              const FloatArray v = points(vertices, "vertices");
              const std::vector<Index3> t = triangles(indices, static_cast<std::size_t>(v.shape(0)));
              const py::gil_scoped_release release;
@@ -272,8 +279,12 @@ PYBIND11_MODULE(_atracer, m) {
            }),
            py::arg("name"), py::arg("vertices"), py::arg("indices"), py::arg("bins") = 8, py::arg("max_leaf") = 16,
            py::arg("threads") = 0, py::arg("watertight") = false,
+           py::arg("split") = four_way_split_name(BuildConfig{}.split), py::arg("leaf_layout") = "copy",
            "Builds structure `name` over (N,3) float32 vertices and (M,3) uint32 indices. threads: build and "
-           "trace threads (0: every core). watertight: the watertight triangle test.")
+           "trace threads (0: every core). watertight: the watertight triangle test. split: the 4-way split "
+           "rule of sbih, sbih2, sbih2x8 and sbih2x16 (thesis, optimal, interval or visit, as --split). "
+           "leaf_layout: copy (triangle copies in SIMD packs) or index (ids only; honoured by bih, kdtree, "
+           "sbih, sbih2, sbih2x8 and sbih2x16, as --leaf-layout).")
       .def_static(
           "load",
           [](py::handle path, py::handle vertices, py::handle indices, py::handle threads) {

@@ -138,6 +138,34 @@ def test_every_structure_agrees_with_numpy(scene, name):
     assert (np.abs(h["t"][same] - t[same]) <= 1e-5 * t[same]).mean() > 0.995
 
 
+@pytest.mark.parametrize("split", ["thesis", "optimal", "interval", "visit"])
+@pytest.mark.parametrize("leaf_layout", ["copy", "index"])
+@pytest.mark.parametrize("name", ["sbih", "sbih2", "sbih2x8"])
+def test_split_rules_and_leaf_layouts_agree_with_brute_built_and_refitted(scene, brute, name, split, leaf_layout):
+    v, i, o, d = scene
+    s = atracer.Structure(name, v, i, split=split, leaf_layout=leaf_layout)
+    h = s.intersect(o, d)
+    hit = np.isfinite(brute["t"])
+    assert np.array_equal(np.isfinite(h["t"]), hit)
+    np.testing.assert_allclose(h["t"][hit], brute["t"][hit], rtol=1e-5)
+    # The index layout keeps ids only: no triangle copies.
+    assert (s.memory()["triangle_bytes"] == 0) == (leaf_layout == "index")
+    moved = (v + np.random.default_rng(10).uniform(-0.02, 0.02, v.shape)).astype(np.float32)
+    s.refit(moved)
+    want = atracer.Structure("brute", moved, i).intersect(o, d)
+    got = s.intersect(o, d)
+    hit = np.isfinite(want["t"])
+    assert np.array_equal(np.isfinite(got["t"]), hit)
+    np.testing.assert_allclose(got["t"][hit], want["t"][hit], rtol=1e-5)
+
+
+def test_split_rule_reaches_the_builder_and_visit_is_the_default(scene):
+    v, i, o, d = scene
+    tree = {r: atracer.Structure("sbih2", v, i, split=r).describe() for r in ["thesis", "visit"]}
+    assert tree["thesis"] != tree["visit"]  # on this soup: 83 against 96 nodes
+    assert atracer.Structure("sbih2", v, i).describe() == tree["visit"]
+
+
 def test_threads_do_not_change_the_answers(scene):
     v, i, o, d = scene
     one = atracer.Structure("sbvh", v, i, threads=1).intersect(o, d)
@@ -246,6 +274,9 @@ def test_bad_arguments_raise_value_error(scene):
         (lambda: atracer.Structure("bvh", v, i, bins=2**40), r"bins must be in \[2, 4096\]"),
         (lambda: atracer.Structure("bvh", v, i, threads=2**64), "threads must be in"),
         (lambda: atracer.Structure("bvh", v, i, watertight="no"), "watertight must be True or False"),
+        (lambda: atracer.Structure("sbih2", v, i, split="median"), "split must be thesis, optimal, interval or visit, got 'median'"),
+        (lambda: atracer.Structure("sbih2", v, i, split=3), "split must be a str"),
+        (lambda: atracer.Structure("sbih2", v, i, leaf_layout="ids"), "leaf_layout must be copy or index, got 'ids'"),
         (lambda: atracer.Structure(None, v, i), "the structure name must be a str"),
         (lambda: atracer.Structure("embree\0", v, i), "NUL"),
         (lambda: s.save("/tmp/a\0b.ats"), "NUL"),
