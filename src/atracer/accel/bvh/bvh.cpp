@@ -16,40 +16,17 @@ void Bvh::build(const SceneView& scene, const BuildConfig& config) {
   make_prim_refs(scene, config.threads, scratch_.prims);
   build_binned_sah(scratch_.prims, config, tree_, &scratch_);
   tris_.resize(n);
-  slot_of_.clear();  // the leaf order changed: refit maps it again
-  load_triangles(scene, false);
+  sweep_order_.clear();  // the leaf order changed
+  load_triangles(scene);
   sah_cost_ = atracer::sah_cost(tree_, config);
 }
 
-void Bvh::load_triangles(const SceneView& scene, bool refit) {
+void Bvh::load_triangles(const SceneView& scene) {
   const std::size_t n = tris_.size();
-  if (refit && slot_of_.size() != n) {
-    // The inverse of prim_ids, if it is a permutation (a loaded file's need
-    // not be: then refit gathers in leaf order, as a build does).
-    slot_of_.assign(n, kInvalidId);
-    for (std::size_t i = 0; i < n; ++i) {
-      std::uint32_t& s = slot_of_[tree_.prim_ids[i]];
-      if (s != kInvalidId) {
-        slot_of_.clear();
-        break;
-      }
-      s = static_cast<std::uint32_t>(i);
-    }
-  }
-  if (refit && slot_of_.size() == n) {
-    // A refit: triangles in id order, each stored at its leaf position. The
-    // view is read in its own order and the scattered part is the stores,
-    // which need not wait (the leaf-order gather below waits on an index
-    // triple, then on three vertices, for every triangle).
-    parallel_chunks(n, threads_, [&](std::size_t begin, std::size_t end) {
-      for (std::size_t id = begin; id < end; ++id) tris_[slot_of_[id]] = scene.triangle(id);
-    }, 8192);
-    return;
-  }
   // A build: in parallel chunks of leaf order, prefetching the triangles
   // ahead (the gather, not the arithmetic, limits it).
   const std::uint32_t* ids = tree_.prim_ids.data();
-  parallel_chunks(tris_.size(), threads_, [&](std::size_t begin, std::size_t end) {
+  parallel_chunks(n, threads_, [&](std::size_t begin, std::size_t end) {
     constexpr std::size_t kIndexAhead = 64, kVertexAhead = 32;  // triangles
     for (std::size_t i = begin; i < end; ++i) {
       if (i + kIndexAhead < end) prefetch_indices(scene, ids[i + kIndexAhead]);
@@ -61,20 +38,40 @@ void Bvh::load_triangles(const SceneView& scene, bool refit) {
 
 void Bvh::refit(const SceneView& scene) {
   ATRACER_CHECK(scene.triangle_count() == tris_.size(), "refit needs the topology of the last build");
-  // Triangles in id order (load_triangles): measured faster here than the
-  // slot-order walk of SlotCorners that the SoA packs use, since the view is
-  // read in its own order and each store is one contiguous triangle.
-  if (const std::size_t used = used_vertices_.of(scene.indices); used > scene.positions.size())
-    throw Error("refit needs the topology of the last build: its triangles use vertex " + std::to_string(used - 1) +
-                ", the scene has " + std::to_string(scene.positions.size()) + " vertices");
-  load_triangles(scene, true);
-  // Children follow their parents in the array: a reverse sweep is a post-order.
+  // One pass: the reverse sweep (children follow their parents, so it is a
+  // post-order) loads each leaf's triangles as it boxes them. SlotCorners
+  // holds their vertex indices in the order this sweep takes them (leaves
+  // last to first), so the cache is read in order and the vertices of the
+  // triangles kAhead further on are prefetched exactly, whatever the leaf
+  // layout. (A gather pass and then the sweep took 1.2-1.5x as long; the
+  // id-order scatter before it lost 15-25% on kitchen and sponza.)
+  if (sweep_order_.size() != tris_.size()) {
+    sweep_order_.clear();
+    for (std::size_t k = tree_.nodes.size(); k-- > 0;)
+      if (const BvhNode& node = tree_.nodes[k]; node.is_leaf())
+        for (std::uint32_t i = node.first; i < node.first + node.count; ++i) sweep_order_.push_back(i);
+    corners_.invalidate();
+  }
+  corners_.update(scene, sweep_order_.size(), [this](std::size_t c) { return tree_.prim_ids[sweep_order_[c]]; });
+  const Vec3* pos = scene.positions.data();
+  const std::uint32_t* corners = corners_.data();
+  const std::size_t n = sweep_order_.size();
+  Triangle* tris = tris_.data();
   SahSum sah{cost_traversal_, cost_intersect_};
+  constexpr std::size_t kAhead = 32;  // triangles
+  std::size_t next = 0;  // the next cache entry
   for (std::size_t k = tree_.nodes.size(); k-- > 0;) {
     BvhNode& node = tree_.nodes[k];
     if (node.is_leaf()) {
       BBox b;
-      for (std::uint32_t i = node.first; i < node.first + node.count; ++i) b.extend(conservative_bounds(tris_[i]));
+      for (std::uint32_t i = node.first; i < node.first + node.count; ++i, ++next) {
+        if (next + kAhead < n)
+          for (std::size_t c = 0; c < 3; ++c) __builtin_prefetch(pos + corners[(next + kAhead) * 3 + c]);
+        const std::uint32_t* v = corners + next * 3;
+        const Triangle t{pos[v[0]], pos[v[1]], pos[v[2]]};
+        tris[i] = t;
+        b.extend(conservative_bounds(t));
+      }
       node.bounds = b;
       sah.leaf(b, node.count);
     } else {
@@ -101,7 +98,7 @@ void Bvh::load(BlobReader& in, const BuildConfig& config, const SceneView& view)
   if (tree_.prim_ids.size() != triangles)
     throw in.corrupt("the BVH orders " + std::to_string(tree_.prim_ids.size()) + " triangles of " + std::to_string(triangles));
   tris_.resize(triangles);
-  slot_of_.clear();
+  sweep_order_.clear();
   for (std::size_t i = 0; i < triangles; ++i) {
     const std::uint32_t id = tree_.prim_ids[i];
     if (id >= triangles) throw in.corrupt("triangle " + std::to_string(id) + " of " + std::to_string(triangles));

@@ -30,14 +30,13 @@ class Bvh final : public TraversalAccel<Bvh> {
   template <bool AnyHit, bool Watertight>
   bool traverse(Ray& ray, Hit* hit, TraversalStats* stats) const;
 
-  /// tris_[i] = the scene's triangle prim_ids[i], for every i: in leaf order
-  /// after a build, in id order (through slot_of_) for a refit.
-  void load_triangles(const SceneView& scene, bool refit);
+  /// tris_[i] = the scene's triangle prim_ids[i], for every i (a build's gather).
+  void load_triangles(const SceneView& scene);
   BinaryTree tree_;
   BuildScratch scratch_;  ///< Kept for the next build (see BuildScratch).
   std::vector<Triangle> tris_;  ///< Triangle copies in leaf order (tris_[i] is prim_ids[i]).
-  std::vector<std::uint32_t> slot_of_;  ///< Refit's inverse of prim_ids (made at the first refit after a build or load).
-  UsedVertices used_vertices_;  ///< Refit's check that the view has the vertices its indices name.
+  SlotCorners corners_;  ///< Refit's cache of the leaf slots' vertex indices, in sweep_order_.
+  std::vector<std::uint32_t> sweep_order_;  ///< The slots in the order refit's sweep takes them (empty: to be made).
   BuildConfig config_;
 };
 

@@ -10,7 +10,6 @@
 #include <algorithm>
 #include <cstddef>
 #include <cstdint>
-#include <span>
 #include <string>
 
 #include "atracer/core/ray.h"
@@ -20,26 +19,6 @@
 #include "atracer/util/error.h"
 
 namespace atracer {
-
-/// How many vertices an index array uses (1 + its greatest index; 0 for
-/// none), remembered for the array last asked about (address and size): a
-/// refit that reads the view in id order checks it once, before any read.
-class UsedVertices {
- public:
-  std::size_t of(std::span<const std::uint32_t> indices) {
-    if (indices.data() != of_ || indices.size() != size_) {
-      used_ = 0;
-      for (const std::uint32_t v : indices) used_ = std::max<std::size_t>(used_, std::size_t{v} + 1);
-      of_ = indices.data();
-      size_ = indices.size();
-    }
-    return used_;
-  }
-
- private:
-  const std::uint32_t* of_ = nullptr;
-  std::size_t size_ = 0, used_ = 0;
-};
 
 class SlotCorners {
  public:
