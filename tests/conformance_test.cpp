@@ -326,11 +326,27 @@ TEST(ConformanceRefit, ReadsANewIndexArrayAndRefusesAnotherTopology) {
     rays = std::move(some);
   }
   const Reference ref = brute_reference(other, rays);
-  const SceneView fewer_triangles{view.positions, view.indices.first(view.indices.size() - 30)};
+  std::vector<Ray> few_rays;  // every eighth, for the checks after each refusal
+  for (std::size_t i = 0; i < rays.size(); i += 8) few_rays.push_back(rays[i]);
+  const Reference few_ref = brute_reference(other, few_rays);
   std::uint32_t used = 0;
   for (std::uint32_t v : view.indices) used = std::max(used, v);
-  const SceneView fewer_vertices{view.positions.first(used), view.indices};
-  const SceneView other_fewer_vertices{view.positions.first(used), moved};
+  // A refused view must leave the structure as it was: each one is made of
+  // its own copies, refused, destroyed, and then the structure traced (so a
+  // structure that kept pointing at it reads freed memory, which ASan sees).
+  // `copy_indices`: the view gets its own copy of the first `triangles` of
+  // `moved` (another index array); else `moved` itself (the cached one).
+  auto refuse = [&](Accel& a, std::size_t triangles, std::size_t vertices, bool copy_indices, const char* what) {
+    {
+      std::vector<Vec3> p(view.positions.begin(), view.positions.begin() + static_cast<std::ptrdiff_t>(vertices));
+      const std::vector<std::uint32_t> i(moved.begin(), moved.begin() + static_cast<std::ptrdiff_t>(3 * triangles));
+      EXPECT_THROW(a.refit(SceneView{p, copy_indices ? std::span<const std::uint32_t>(i) : std::span<const std::uint32_t>(moved)}),
+                   Error)
+          << what;
+      std::fill(p.begin(), p.end(), Vec3{kInfinity, kInfinity, kInfinity});  // what a stale pointer would read, without ASan
+    }
+    EXPECT_EQ(compare_with_reference(a, other, few_rays, few_ref), "") << "traced after refusing " << what;
+  };
   for (const LeafLayout layout : {LeafLayout::copy, LeafLayout::index}) {
     BuildConfig c;
     c.leaf_layout = layout;
@@ -342,10 +358,9 @@ TEST(ConformanceRefit, ReadsANewIndexArrayAndRefusesAnotherTopology) {
       a->refit(view);  // reads the slots' indices
       a->refit(other);
       EXPECT_EQ(compare_with_reference(*a, other, rays, ref), "") << "refit to another index array";
-      EXPECT_THROW(a->refit(fewer_triangles), Error);
-      EXPECT_THROW(a->refit(other_fewer_vertices), Error);
-      a->refit(view);
-      EXPECT_THROW(a->refit(fewer_vertices), Error);
+      refuse(*a, n - 10, view.positions.size(), true, "a view with fewer triangles");
+      refuse(*a, n, used, true, "a view with too few vertices");
+      refuse(*a, n, used, false, "the cached index array with too few vertices");
       a->refit(other);
       EXPECT_EQ(compare_with_reference(*a, other, rays, ref), "") << "refit after the refused ones";
     }

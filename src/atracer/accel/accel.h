@@ -32,8 +32,14 @@ class Accel {
   /// Whether refit() updates the structure (false: refit rebuilds).
   virtual bool supports_refit() const { return true; }
   /// Updates for new vertex positions with the same topology as the last
-  /// build, on the build's BuildConfig::threads threads. Linear in nodes plus
-  /// triangles; allocates nothing after the first refit (but its threads).
+  /// build, on the build's BuildConfig::threads threads (bvh: one sweep on
+  /// one). Linear in nodes plus triangles; allocates nothing after the first
+  /// refit (but its threads). The structures keep the vertex indices of
+  /// their leaves from the first refit after a build or load, and read them
+  /// again only when the view's index array is another one (address or
+  /// size): an index array changed in place needs a build. Throws Error,
+  /// leaving the structure as it was, for a view without the build's
+  /// triangles or vertices.
   virtual void refit(const SceneView& scene) = 0;
   /// Closest hit in (ray.tmin, ray.tmax). On a hit, writes hit, sets
   /// ray.tmax = hit.t and returns true. Callers pass rays for which

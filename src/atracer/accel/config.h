@@ -45,8 +45,10 @@ enum class LeafLayout : unsigned char {
   copy,
   /// Only the ids, into the frame's vertex and index arrays (4 bytes a
   /// triangle): the leaf test gathers each pack from the scene, and refit
-  /// writes no triangle data. The interval structures (bih, kdtree, sbih,
-  /// sbih2, sbih2x8, sbih2x16) honour it; the BVHs keep copies.
+  /// writes no triangle data (from its first call it keeps each slot's
+  /// vertex indices, 12 bytes, as working memory that memory() does not
+  /// count, like every layout's refit). The interval structures (bih, kdtree,
+  /// sbih, sbih2, sbih2x8, sbih2x16) honour it; the BVHs keep copies.
   index,
 };
 

@@ -10,13 +10,13 @@
 namespace atracer {
 
 void Bvh::build(const SceneView& scene, const BuildConfig& config) {
+  sweep_order_.clear();  // the leaf order changes (cleared first: a build may throw)
   take_config(config);
   config_ = config;
   const std::size_t n = scene.triangle_count();
   make_prim_refs(scene, config.threads, scratch_.prims);
   build_binned_sah(scratch_.prims, config, tree_, &scratch_);
   tris_.resize(n);
-  sweep_order_.clear();  // the leaf order changed
   load_triangles(scene);
   sah_cost_ = atracer::sah_cost(tree_, config);
 }
@@ -90,6 +90,7 @@ void Bvh::save(BlobWriter& out) const {
 
 void Bvh::load(BlobReader& in, const BuildConfig& config, const SceneView& view) {
   const auto triangles = static_cast<std::uint32_t>(view.triangle_count());
+  sweep_order_.clear();  // before anything can throw: the tree is about to change
   take_config(config);
   config_ = config;
   in.array(tree_.nodes, "the BVH nodes");
@@ -98,7 +99,6 @@ void Bvh::load(BlobReader& in, const BuildConfig& config, const SceneView& view)
   if (tree_.prim_ids.size() != triangles)
     throw in.corrupt("the BVH orders " + std::to_string(tree_.prim_ids.size()) + " triangles of " + std::to_string(triangles));
   tris_.resize(triangles);
-  sweep_order_.clear();
   for (std::size_t i = 0; i < triangles; ++i) {
     const std::uint32_t id = tree_.prim_ids[i];
     if (id >= triangles) throw in.corrupt("triangle " + std::to_string(id) + " of " + std::to_string(triangles));

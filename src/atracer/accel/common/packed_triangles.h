@@ -339,8 +339,8 @@ class PackedTriangles {
   /// Allocates only at the first refit after a build or load. Throws where a
   /// leaf holds a triangle the view does not have.
   void refit(const SceneView& view, unsigned threads) {
-    if (indexed_) view_ = view;
     slot_corners_.update(view, pack_count() * W, [this](std::size_t s) { return id(s / W, static_cast<int>(s % W)); });
+    if (indexed_) view_ = view;  // only once the view is accepted: a refused one must not be traced
     pack_bounds_.resize(pack_count());
     if (indexed_) refit_packs<true>(view.positions.data(), threads);
     else refit_packs<false>(view.positions.data(), threads);

@@ -60,19 +60,8 @@ class SlotCorners {
                   ", the scene has " + std::to_string(view.positions.size()) + " vertices");
   }
 
-  /// Slot s's triangle from positions `pos` (after update()).
-  Triangle triangle(const Vec3* pos, std::size_t s) const {
-    const std::uint32_t* c = &corners_[s * 3];
-    return {pos[c[0]], pos[c[1]], pos[c[2]]};
-  }
   /// The cache: slot s's vertex indices at [3 s, 3 s + 3).
   const std::uint32_t* data() const { return corners_.data(); }
-  /// Prefetches the vertices of slots [first, first + n).
-  void prefetch(const Vec3* pos, std::size_t first, std::size_t n) const {
-    for (std::size_t i = first * 3; i < (first + n) * 3; ++i) __builtin_prefetch(pos + corners_[i]);
-  }
-  std::size_t bytes() const { return corners_.size() * sizeof(std::uint32_t); }
-
  private:
   AlignedVector<std::uint32_t> corners_;  ///< 3 per slot.
   const std::uint32_t* of_ = nullptr;     ///< The index array corners_ was read from, and its size.
