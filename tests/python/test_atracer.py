@@ -65,6 +65,17 @@ def numpy_moller_trumbore(vertices, indices, o, d):
     return best_t, best_prim, margin
 
 
+def assert_refit_agrees_with_brute(s, v, i, o, d, seed):
+    """Refits s to the vertices moved by up to 0.02 (seeded), then checks its hits against brute force there."""
+    moved = (v + np.random.default_rng(seed).uniform(-0.02, 0.02, v.shape)).astype(np.float32)
+    s.refit(moved)
+    want = atracer.Structure("brute", moved, i).intersect(o, d)
+    got = s.intersect(o, d)
+    hit = np.isfinite(want["t"])
+    assert np.array_equal(np.isfinite(got["t"]), hit)
+    np.testing.assert_allclose(got["t"][hit], want["t"][hit], rtol=1e-5)
+
+
 @pytest.fixture(scope="module")
 def scene():
     v, i = soup(1500, 3)
@@ -150,13 +161,7 @@ def test_split_rules_and_leaf_layouts_agree_with_brute_built_and_refitted(scene,
     np.testing.assert_allclose(h["t"][hit], brute["t"][hit], rtol=1e-5)
     # The index layout keeps ids only: no triangle copies.
     assert (s.memory()["triangle_bytes"] == 0) == (leaf_layout == "index")
-    moved = (v + np.random.default_rng(10).uniform(-0.02, 0.02, v.shape)).astype(np.float32)
-    s.refit(moved)
-    want = atracer.Structure("brute", moved, i).intersect(o, d)
-    got = s.intersect(o, d)
-    hit = np.isfinite(want["t"])
-    assert np.array_equal(np.isfinite(got["t"]), hit)
-    np.testing.assert_allclose(got["t"][hit], want["t"][hit], rtol=1e-5)
+    assert_refit_agrees_with_brute(s, v, i, o, d, seed=10)
 
 
 def test_split_rule_reaches_the_builder_and_visit_is_the_default(scene):
@@ -177,15 +182,7 @@ def test_threads_do_not_change_the_answers(scene):
 @pytest.mark.parametrize("name", OURS)
 def test_refit_matches_brute_on_moved_vertices(scene, name):
     v, i, o, d = scene
-    s = atracer.Structure(name, v, i)
-    rng = np.random.default_rng(9)
-    moved = (v + rng.uniform(-0.02, 0.02, v.shape)).astype(np.float32)
-    s.refit(moved)
-    want = atracer.Structure("brute", moved, i).intersect(o, d)
-    got = s.intersect(o, d)
-    hit = np.isfinite(want["t"])
-    assert np.array_equal(np.isfinite(got["t"]), hit)
-    np.testing.assert_allclose(got["t"][hit], want["t"][hit], rtol=1e-5)
+    assert_refit_agrees_with_brute(atracer.Structure(name, v, i), v, i, o, d, seed=9)
 
 
 @pytest.mark.parametrize("name", SAVEABLE)
