@@ -192,13 +192,15 @@ int main(int argc, char** argv) {
               have_embree ? " primary vs embree |" : "");
   std::printf("|---|---|---|---|---|---|---|---|---|---|%s\n", have_embree ? "---|" : "");
   for (const Row& r : rows) {
-    char refit[32], loaded[32];
-    if (r.refit < 0) std::snprintf(refit, sizeof refit, "rebuild");
-    else std::snprintf(refit, sizeof refit, "%.2f", r.refit);
-    if (r.refit_loaded < 0) std::snprintf(loaded, sizeof loaded, "rebuild");
-    else std::snprintf(loaded, sizeof loaded, "%.2f", r.refit_loaded);
+    auto refit_cell = [](double ms) {  // negative: the structure cannot refit
+      char cell[32];
+      if (ms < 0) std::snprintf(cell, sizeof cell, "rebuild");
+      else std::snprintf(cell, sizeof cell, "%.2f", ms);
+      return std::string(cell);
+    };
     std::printf("| %s | %s | %.2f | %s | %s | %.2f | %.2f | %.1f | %.1f | %.1f |", r.scene.c_str(), r.structure.c_str(),
-                r.build, refit, loaded, r.primary, r.shadow, r.nodes, r.tris, r.bytes_per_tri);
+                r.build, refit_cell(r.refit).c_str(), refit_cell(r.refit_loaded).c_str(), r.primary, r.shadow, r.nodes,
+                r.tris, r.bytes_per_tri);
     if (have_embree) std::printf(" %.2fx |", r.ratio);
     std::printf("\n");
   }
