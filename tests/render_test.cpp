@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <bit>
 #include <cmath>
 #include <cstdio>
 #include <memory>
@@ -324,6 +325,38 @@ TEST(Render, CameraRaysCoverTheImagePlane) {
   EXPECT_GT(top_left.dir.y, 0);
   EXPECT_NEAR(top_left.dir.y / -top_left.dir.z, 1.0f, 1e-5f) << "90 degrees vertical: tan(45) = 1";
   EXPECT_NEAR(top_left.dir.x / top_left.dir.z, 2.0f, 1e-5f) << "aspect 2:1";
+}
+
+// The table-driven sRGB encoder gives the pow-and-round definition's byte:
+// at a stride through [0, 1], and at every float between two samples whose
+// bytes differ, so each of the 255 steps is checked exactly where it falls.
+TEST(Render, EncodeGivesTheReferenceByteAtEveryStep) {
+  const auto at = [](std::uint32_t bits) { return std::bit_cast<float>(bits); };
+  const std::uint32_t one = std::bit_cast<std::uint32_t>(1.0f);
+  constexpr std::uint32_t kStride = 1021;
+  std::size_t mismatches = 0, steps = 0;
+  std::uint32_t prev = 0;
+  for (std::uint32_t b = kStride;; b = std::min(b + kStride, one)) {
+    const float c = at(b);
+    mismatches += encode(c, ToneMap::Clamp) != encode_reference(c);
+    if (encode_reference(at(prev)) != encode_reference(c)) {
+      ++steps;
+      for (std::uint32_t x = prev + 1; x < b; ++x) mismatches += encode(at(x), ToneMap::Clamp) != encode_reference(at(x));
+    }
+    prev = b;
+    if (b == one) break;
+  }
+  EXPECT_EQ(mismatches, 0u);
+  EXPECT_EQ(steps, 255u) << "every byte from 1 to 255 is reached in [0, 1]";
+  EXPECT_EQ(encode(0.0f, ToneMap::Clamp), 0);
+  EXPECT_EQ(encode(-1.0f, ToneMap::Clamp), 0);
+  EXPECT_EQ(encode(std::nanf(""), ToneMap::Clamp), 0);
+  EXPECT_EQ(encode(1.0f, ToneMap::Clamp), 255);
+  EXPECT_EQ(encode(7.5f, ToneMap::Clamp), 255);
+  EXPECT_EQ(encode(INFINITY, ToneMap::Clamp), 255);
+  EXPECT_EQ(encode(0.5f, ToneMap::Clamp), 186) << "255 * 0.5^(1/2.2) = 186.07";
+  for (const float x : {0.001f, 0.3f, 1.0f, 4.0f, 1e6f})
+    EXPECT_EQ(encode(x, ToneMap::Reinhard), encode_reference(x / (1.0f + x))) << x;
 }
 
 TEST(Render, RejectsBadSettings) {

@@ -77,8 +77,8 @@ PixelRect block_rect(const RenderSettings& s, unsigned block) {
   return PixelRect{x0, y0, std::min(x0 + edge, s.width), std::min(y0 + edge, s.height)};
 }
 
-void write_frame_files(const Options& o, std::size_t frame, const Image& image, const std::vector<Vec3>& linear) {
-  if (o.save) write_png(frame_png_path(o.out_dir, frame), image);
+void write_frame_files(const Options& o, std::size_t frame, const std::vector<Vec3>& linear) {
+  if (o.save) write_png(frame_png_path(o.out_dir, frame), encode_image(linear, o.render.width, o.render.height, o.render.tonemap));
   if (o.exr) write_exr(exr_path(o.out_dir, frame), o.render.width, o.render.height, linear);
 }
 
@@ -193,12 +193,15 @@ bool FrameRenderer::swap_due(std::size_t f) const {
 FrameStats FrameRenderer::render_frame(std::size_t f, bool fresh) {
   FrameStats s = update(f, fresh);
   const RenderContext ctx(*accel_, scene_, frame_.view(), scene_.camera_at(f));
-  const RenderResult r = render(ctx, *integrator_, frame_settings());
+  // The 8-bit image is encoded only where a PNG is written (-save), after
+  // render_ms: a frame's three pow-and-round per pixel were 22% of a
+  // 384x384 raycast frame of the hand before encode() took them from a table.
+  const RenderResult r = render(ctx, *integrator_, frame_settings(), false);
   s.render_ms = r.ms;
   s.rays = r.stats.rays;
   s.nodes_visited = r.stats.nodes_visited;
   s.tris_tested = r.stats.tris_tested;
-  write_frame_files(o_, s.frame, r.image, r.linear);
+  write_frame_files(o_, s.frame, r.linear);
   return s;
 }
 
@@ -407,9 +410,7 @@ void RenderCoordinator::complete_frame_locked(std::size_t index) {
   if (!a->updated || a->returned < block_count(o_.render)) return;
   FrameStats s = a->stats;
   s.render_ms = a->started.ms();
-  Image image(o_.render.width, o_.render.height);
-  for (std::size_t p = 0; p < a->linear.size(); ++p) encode_pixel(a->linear[p], o_.render.tonemap, &image.rgb[3 * p]);
-  write_frame_files(o_, s.frame, image, a->linear);
+  write_frame_files(o_, s.frame, a->linear);
   a->linear = {};
   done_[todo_[index]] = true;
   progress_locked(0, s);

@@ -97,8 +97,9 @@ class FrameRenderer {
   bool swap_due(std::size_t f) const;
 };
 
-/// Writes frame `frame`'s PNG (and EXR with --exr) into --out, atomically.
-void write_frame_files(const Options& o, std::size_t frame, const Image& image, const std::vector<Vec3>& linear);
+/// Writes frame `frame`'s PNG (its linear radiance encoded as render() would)
+/// and, with --exr, its EXR into --out, atomically.
+void write_frame_files(const Options& o, std::size_t frame, const std::vector<Vec3>& linear);
 
 /// Contiguous chunks of to-do frames. A chunk holds whole -fpb periods (the
 /// frames between two scheduled builds), so a chunk's first frame is one that

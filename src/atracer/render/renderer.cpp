@@ -1,7 +1,9 @@
 #include "atracer/render/renderer.h"
 
 #include <algorithm>
+#include <bit>
 #include <cmath>
+#include <limits>
 
 #include "atracer/render/integrators.h"
 #include "atracer/util/error.h"
@@ -25,12 +27,7 @@ PinholeCamera::PinholeCamera(const Camera& c, unsigned width, unsigned height) :
 }
 
 Ray PinholeCamera::ray(float x, float y) const {
-  Ray r;
-  r.org = eye_;
-  r.dir = lower_left_ + du_ * x + dv_ * y;
-  r.tmin = 0.0f;
-  r.tmax = kInfinity;
-  return r;
+  return Ray{eye_, 0.0f, lower_left_ + du_ * x + dv_ * y, kInfinity};
 }
 
 RenderContext::RenderContext(const Accel& a, const Scene& s, SceneView v, const Camera& c)
@@ -180,16 +177,69 @@ void RenderSettings::validate() const {
   if (spp == 0 || spp > 1u << 20) throw Error("samples per pixel must be in [1, 1048576], got " + std::to_string(spp));
 }
 
-std::uint8_t encode(float linear, ToneMap tm) {
-  if (tm == ToneMap::Reinhard) linear = linear / (1.0f + linear);
+std::uint8_t encode_reference(float linear) {
   const float c = std::clamp(linear, 0.0f, 1.0f);
+  if (std::isnan(c)) return 0;  // as lround's out-of-range result cast to 8 bits has always made it
   return static_cast<std::uint8_t>(std::lround(std::pow(c, 1.0f / 2.2f) * 255.0f));
 }
 
+namespace {
+
+/// thresholds[k] (k = 1..255) is the smallest float that encode_reference()
+/// takes to k or above (thresholds[256] = infinity). They are found once by
+/// bisection over the bit patterns of [0, 1], which order as the floats do.
+/// first[j] is the byte of j / kBuckets, where bucket j = [j, j + 1) /
+/// kBuckets starts (multiplying by a power of two is exact), so a value's
+/// byte is its bucket's first byte stepped up past the thresholds it reaches:
+/// one compare in most buckets, at most 6 in the first. That is
+/// encode_reference()'s byte without a pow per channel: a frame's three powf
+/// and lroundf per pixel were 22% of a 384x384 raycast frame of the hand with
+/// bvh8, and an 8-step binary search over the thresholds was slower still.
+struct EncodeTable {
+  static constexpr unsigned kBuckets = 4096;
+  float thresholds[257];
+  std::uint8_t first[kBuckets];
+  [[gnu::noinline]] EncodeTable() {
+    thresholds[0] = 0.0f;
+    thresholds[256] = std::numeric_limits<float>::infinity();
+    const std::uint32_t one = std::bit_cast<std::uint32_t>(1.0f);
+    std::uint32_t lo = 0;
+    for (unsigned k = 1; k < 256; ++k) {
+      std::uint32_t hi = one;  // encode_reference(1) = 255 >= k
+      while (lo < hi) {
+        const std::uint32_t mid = lo + (hi - lo) / 2;
+        if (encode_reference(std::bit_cast<float>(mid)) >= k) hi = mid;
+        else lo = mid + 1;
+      }
+      thresholds[k] = std::bit_cast<float>(lo);
+    }
+    for (unsigned j = 0; j < kBuckets; ++j) first[j] = encode_reference(static_cast<float>(j) / kBuckets);
+  }
+};
+
+const EncodeTable& encode_table() {
+  static const EncodeTable table;  // built at first use, whichever static initialiser that is in
+  return table;
+}
+
+inline std::uint8_t encode_with(const EncodeTable& e, float linear, ToneMap tm) {
+  if (tm == ToneMap::Reinhard) linear = linear / (1.0f + linear);
+  if (!(linear > 0.0f)) return 0;  // zero, negative or NaN
+  if (linear >= 1.0f) return 255;
+  unsigned k = e.first[static_cast<unsigned>(linear * EncodeTable::kBuckets)];
+  while (linear >= e.thresholds[k + 1]) ++k;
+  return static_cast<std::uint8_t>(k);
+}
+
+}  // namespace
+
+std::uint8_t encode(float linear, ToneMap tm) { return encode_with(encode_table(), linear, tm); }
+
 void encode_pixel(const Vec3& c, ToneMap tm, std::uint8_t* out) {
-  out[0] = encode(c.x, tm);
-  out[1] = encode(c.y, tm);
-  out[2] = encode(c.z, tm);
+  const EncodeTable& e = encode_table();
+  out[0] = encode_with(e, c.x, tm);
+  out[1] = encode_with(e, c.y, tm);
+  out[2] = encode_with(e, c.z, tm);
 }
 
 TraversalStats render_rect(const RenderContext& ctx, const Integrator& integrator, const RenderSettings& s,
@@ -243,18 +293,25 @@ TraversalStats render_rect(const RenderContext& ctx, const Integrator& integrato
   return total;
 }
 
-RenderResult render(const RenderContext& ctx, const Integrator& integrator, const RenderSettings& s) {
+Image encode_image(const std::vector<Vec3>& linear, unsigned width, unsigned height, ToneMap tm) {
+  if (linear.size() != static_cast<std::size_t>(width) * height) throw Error("encode_image: the pixel count is not width x height");
+  Image image(width, height);
+  for (std::size_t p = 0; p < linear.size(); ++p) encode_pixel(linear[p], tm, &image.rgb[3 * p]);
+  return image;
+}
+
+RenderResult render(const RenderContext& ctx, const Integrator& integrator, const RenderSettings& s, bool rgb) {
   s.validate();
   const std::uint64_t pixels = static_cast<std::uint64_t>(s.width) * s.height;
   // 3 bytes of PNG colour and 12 of linear radiance per pixel, and the PNG encoder's copy.
   require_memory(pixels * (3 + 12 + 4),
                  "a " + std::to_string(s.width) + "x" + std::to_string(s.height) + " image", "-res");
   RenderResult result;
-  result.image = Image(s.width, s.height);
+  if (rgb) result.image = Image(s.width, s.height);
   result.linear.resize(static_cast<std::size_t>(s.width) * s.height);
   const Timer timer;
   result.stats = render_rect(ctx, integrator, s, PixelRect{0, 0, s.width, s.height}, result.linear.data(),
-                             result.image.rgb.data(), s.width);
+                             rgb ? result.image.rgb.data() : nullptr, s.width);
   result.ms = timer.ms();
   return result;
 }

@@ -104,7 +104,11 @@ struct RenderResult {
 };
 
 /// Renders one image. The result is bit-identical for every thread count.
-RenderResult render(const RenderContext& ctx, const Integrator& integrator, const RenderSettings& settings);
+/// With `rgb` false the 8-bit image is left empty (result.image has no
+/// pixels) and only the linear radiance is kept: for a caller that writes no
+/// image, or encodes one (encode_image) only when it writes it.
+RenderResult render(const RenderContext& ctx, const Integrator& integrator, const RenderSettings& settings,
+                    bool rgb = true);
 
 /// Pixels [x0, x1) x [y0, y1) of an image (x to the right, y down from the top).
 struct PixelRect {
@@ -121,6 +125,13 @@ TraversalStats render_rect(const RenderContext& ctx, const Integrator& integrato
 
 /// The 8-bit sRGB colour render() writes for linear radiance `c`.
 void encode_pixel(const Vec3& c, ToneMap tm, std::uint8_t* out);
+/// The image render() writes for its linear radiance (width x height pixels).
+Image encode_image(const std::vector<Vec3>& linear, unsigned width, unsigned height, ToneMap tm);
+/// One channel of it: after the tone map, the byte encode_reference() gives
+/// (found in a table of its 255 thresholds, so it costs no pow).
+std::uint8_t encode(float linear, ToneMap tm);
+/// The definition: lround(255 * clamp(linear, 0, 1)^(1/2.2)), NaN to 0.
+std::uint8_t encode_reference(float linear);
 
 /// The random stream of one pixel: depends on (seed, pixel) only.
 Rng pixel_rng(std::uint64_t seed, std::uint64_t pixel);
