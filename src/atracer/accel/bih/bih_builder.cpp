@@ -129,7 +129,8 @@ void build_bih(const PrimRef* refs, std::uint32_t* ids, std::uint32_t n, const B
   std::uint32_t* const tmp = n > big ? BuildScratch::room<std::uint32_t>(tmp_scratch, n) : nullptr;
   nodes.emplace_back();
   split_big_tasks(
-      BihTask{0, 0, n, 1, box}, [&](const BihTask& t) { return t.end - t.begin > big; }, threads, subtrees,
+      BihTask{0, 0, n, 1, box}, [&](const BihTask& t) { return t.end - t.begin > big; },
+      [](const BihTask& t) { return t.end - t.begin; }, threads, subtrees,
       [&](const BihTask& t, unsigned th) { return split_bih<true>(in, t, th, tmp + t.begin); },
       [&](const BihTask& t, BihSplit split, std::vector<BihTask>& next) {
         out.depth = std::max(out.depth, t.depth);
@@ -141,7 +142,7 @@ void build_bih(const PrimRef* refs, std::uint32_t* ids, std::uint32_t n, const B
   // Phase 2: each subtree on one thread into nodes of its own (local node 0
   // its root), appended in list order.
   std::vector<BuiltSubtree<BihBuildNode>> built(subtrees.size());
-  parallel_for(subtrees.size(), threads, [&](std::size_t i, unsigned) {
+  build_subtrees(subtrees.size(), threads, [&](std::size_t i) { return subtrees[i].end - subtrees[i].begin; }, [&](std::size_t i) {
     BuiltSubtree<BihBuildNode>& b = built[i];
     std::vector<BihTask> local;
     local.reserve(2 * kBihMaxDepth + 80);

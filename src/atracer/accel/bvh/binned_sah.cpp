@@ -403,50 +403,38 @@ void build_binned_sah(std::span<const PrimRef> prims, const BuildConfig& config,
   }
 
   // Phase 1, breadth-first: split every node with more than kSubtreeSize
-  // references, a level at a time (its nodes on parallel threads, or, while a
-  // level has fewer nodes than threads, each node's passes in parallel chunks).
-  // Children are numbered in the level's order, so the numbering does not
-  // depend on the thread count either.
-  std::vector<Task> level{root}, subtrees;
+  // references, a level at a time (parallel_build.h's split_big_tasks: a
+  // node of several chunks with its passes in parallel chunks, the level's
+  // others on parallel threads). Children are numbered in the level's order,
+  // so the numbering does not depend on the thread count either.
+  std::vector<Task> subtrees;
   out.nodes.emplace_back();
-  while (!level.empty()) {
-    std::vector<Task> big;
-    for (const Task& t : level) (t.end - t.begin > kSubtreeSize ? big : subtrees).push_back(t);
-    if (big.empty()) break;
-    if (!tmp) tmp = BuildScratch::room<Ref>(mem.tmp, n);
-    std::vector<std::pair<Task, Task>> splits(big.size());
-    if (big.size() < threads) {
-      for (std::size_t i = 0; i < big.size(); ++i)
-        splits[i] = split_big_node(refs, tmp + big[i].begin, big[i], config, leaf.pack, threads);
-    } else {
-      parallel_for(big.size(), threads, [&](std::size_t i, unsigned) {
-        splits[i] = split_big_node(refs, tmp + big[i].begin, big[i], config, leaf.pack, 1);
+  if (n > kSubtreeSize) tmp = BuildScratch::room<Ref>(mem.tmp, n);
+  split_big_tasks(
+      root, [](const Task& t) { return t.end - t.begin > kSubtreeSize; },
+      [](const Task& t) { return t.end - t.begin; }, threads, subtrees,
+      [&](const Task& t, unsigned th) { return split_big_node(refs, tmp + t.begin, t, config, leaf.pack, th); },
+      [&](const Task& t, std::pair<Task, Task> split, std::vector<Task>& next) {
+        auto [l, r] = split;
+        ATRACER_CHECK(l.end > t.begin && l.end < t.end, "split produced an empty child");
+        out.depth = std::max(out.depth, t.depth);
+        const auto left = static_cast<std::uint32_t>(out.nodes.size());
+        out.nodes.emplace_back();
+        out.nodes.emplace_back();
+        out.nodes[t.node].bounds = t.bounds.bbox();
+        out.nodes[t.node].first = left;
+        out.nodes[t.node].count = 0;
+        l.node = left;
+        r.node = left + 1;
+        next.push_back(l);
+        next.push_back(r);
       });
-    }
-    level.clear();
-    for (std::size_t i = 0; i < big.size(); ++i) {
-      const Task& t = big[i];
-      auto [l, r] = splits[i];
-      ATRACER_CHECK(l.end > t.begin && l.end < t.end, "split produced an empty child");
-      out.depth = std::max(out.depth, t.depth);
-      const auto left = static_cast<std::uint32_t>(out.nodes.size());
-      out.nodes.emplace_back();
-      out.nodes.emplace_back();
-      out.nodes[t.node].bounds = t.bounds.bbox();
-      out.nodes[t.node].first = left;
-      out.nodes[t.node].count = 0;
-      l.node = left;
-      r.node = left + 1;
-      level.push_back(l);
-      level.push_back(r);
-    }
-  }
 
   // Phase 2: every small node is a subtree, built whole by one task into nodes
-  // of its own, then appended in the order of the list (the subtree's root
-  // takes the slot its parent reserved).
+  // of its own (the largest first), then appended in the order of the list
+  // (the subtree's root takes the slot its parent reserved).
   std::vector<BuiltSubtree<BvhNode>> built(subtrees.size());
-  parallel_for(subtrees.size(), threads, [&](std::size_t i, unsigned) {
+  build_subtrees(subtrees.size(), threads, [&](std::size_t i) { return subtrees[i].end - subtrees[i].begin; }, [&](std::size_t i) {
     build_subtree(refs, subtrees[i], config, leaf, built[i].nodes, built[i].depth, built[i].leaves);
   });
   for (std::size_t i = 0; i < subtrees.size(); ++i) {

@@ -154,7 +154,9 @@ void build_kdtree(std::span<const PrimRef> refs, const BBox& box, const BuildCon
   std::vector<KdTask> subtrees;
   const std::uint32_t big = std::max(kSubtreeRefs, config.max_leaf);
   split_big_tasks(
-      std::move(root), [&](const KdTask& t) { return t.refs.size() > big; }, threads, subtrees,
+      std::move(root), [&](const KdTask& t) { return t.refs.size() > big; },
+      [](const KdTask&) { return std::size_t{0}; },  // split_kd has no chunked passes: a level's tasks run one per thread
+      threads, subtrees,
       [&](const KdTask& t, unsigned) {
         std::vector<std::uint32_t> starts(config.bins), ends(config.bins);
         return split_kd(t, config, max_depth, starts, ends);
@@ -182,7 +184,7 @@ void build_kdtree(std::span<const PrimRef> refs, const BBox& box, const BuildCon
     top[subtrees[i].id].kind = Top::kSubtree;
     top[subtrees[i].id].below = static_cast<std::uint32_t>(i);
   }
-  parallel_for(subtrees.size(), threads, [&](std::size_t i, unsigned) {
+  build_subtrees(subtrees.size(), threads, [&](std::size_t i) { return subtrees[i].refs.size(); }, [&](std::size_t i) {
     build_kd_subtree(std::move(subtrees[i]), config, max_depth, built[i]);
   });
 

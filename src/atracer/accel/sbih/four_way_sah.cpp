@@ -443,7 +443,8 @@ void build_four_way_sah(std::span<const PrimRef> refs, const BuildConfig& config
   std::vector<std::uint32_t> tmp(n > big ? n : 0);
   out.nodes.emplace_back();
   split_big_tasks(
-      Task{0, 0, static_cast<std::uint32_t>(n), 1, BBox{}, -1}, [&](const Task& t) { return t.end - t.begin > big; }, threads, subtrees,
+      Task{0, 0, static_cast<std::uint32_t>(n), 1, BBox{}, -1}, [&](const Task& t) { return t.end - t.begin > big; },
+      [](const Task& t) { return t.end - t.begin; }, threads, subtrees,
       [&](const Task& t, unsigned th) {
         Scratch scratch(nb);
         return split_four<true>(refs, ids, t, config, width, scratch, th, tmp.data() + t.begin);
@@ -456,7 +457,7 @@ void build_four_way_sah(std::span<const PrimRef> refs, const BuildConfig& config
   // Phase 2: each subtree on one thread into nodes of its own, then appended
   // in list order (its root takes the slot its parent reserved).
   std::vector<BuiltSubtree<FourWayNode>> built(subtrees.size());
-  parallel_for(subtrees.size(), threads, [&](std::size_t i, unsigned) {
+  build_subtrees(subtrees.size(), threads, [&](std::size_t i) { return subtrees[i].end - subtrees[i].begin; }, [&](std::size_t i) {
     build_subtree(refs, ids, subtrees[i], config, width, built[i].nodes, built[i].depth, built[i].leaves);
   });
   for (std::size_t i = 0; i < subtrees.size(); ++i) {
