@@ -13,7 +13,11 @@
 #include "atracer/app/options.h"
 #include "atracer/app/render_farm.h"
 #include "atracer/app/render_job.h"
+#include "atracer/accel/accel.h"
 #include "atracer/render/image.h"
+#include "atracer/render/integrators.h"
+#include "atracer/render/renderer.h"
+#include "atracer/scene/texture.h"
 #include "test_util.h"
 
 namespace fs = std::filesystem;
@@ -178,6 +182,30 @@ TEST(RenderJob, TilesInOneProcessGiveTheImagesOfWholeFrames) {
   EXPECT_EQ(edge.x0, 128u);
   EXPECT_EQ(edge.x1, 150u);
   EXPECT_EQ(edge.y1, 70u);
+}
+
+// The frame loop renders only linear radiance and encodes a PNG's bytes when
+// -save writes it: they are the bytes render() gives the same frame in its
+// own image, encoded as it goes.
+TEST(RenderJob, ASavedPngHoldsTheBytesOfRendersImage) {
+  const std::string dir = temp_dir("farm_png");
+  const Options o = parse("-scn marbles -res 150 70 --render whitted -save -q --out " + dir);
+  const Scene scene = load_scene_for(o);
+  FrameRenderer frames(o, scene);
+  (void)frames.render_frame(3, true);
+  int w = 0, h = 0;
+  const std::vector<unsigned char> png = decode_image_rgb8(frame_png_path(dir, 3), w, h, 0);
+  const FrameData f(scene, 3);
+  auto accel = make_accel(o.structure);
+  build_structure(*accel, f.view(), o.build);
+  const auto integrator = make_integrator(o.render_mode, o.integrator);
+  const RenderResult ref = render(RenderContext(*accel, scene, f.view(), scene.camera_at(3)), *integrator, o.render);
+  ASSERT_EQ(w, 150);
+  ASSERT_EQ(h, 70);
+  ASSERT_EQ(ref.image.rgb.size(), png.size());
+  EXPECT_TRUE(png == ref.image.rgb);
+  EXPECT_GT(std::count_if(png.begin(), png.end(), [](unsigned char c) { return c > 0 && c < 255; }), 1000)
+      << "an image of shades, not one of black and white";
 }
 
 TEST(RenderJob, ResumeRendersExactlyTheFramesThatAreNotWhole) {

@@ -355,7 +355,7 @@ TEST(Render, EncodeGivesTheReferenceByteAtEveryStep) {
   EXPECT_EQ(encode(7.5f, ToneMap::Clamp), 255);
   EXPECT_EQ(encode(INFINITY, ToneMap::Clamp), 255);
   EXPECT_EQ(encode(0.5f, ToneMap::Clamp), 186) << "255 * 0.5^(1/2.2) = 186.07";
-  for (const float x : {0.001f, 0.3f, 1.0f, 4.0f, 1e6f})
+  for (const float x : {0.001f, 0.3f, 1.0f, 4.0f, 1e6f, 0.0f, -0.0f, -0.5f, -1.0f, -2.0f, INFINITY, -INFINITY, std::nanf("")})
     EXPECT_EQ(encode(x, ToneMap::Reinhard), encode_reference(x / (1.0f + x))) << x;
 }
 

@@ -87,7 +87,7 @@ void split_big_tasks(Task root, Big&& big, Chunked&& chunked, unsigned threads, 
     for (const Task& t : bigs) total += chunked(t);
     auto wide = [&](std::size_t i) { return threads > 1 && chunked(bigs[i]) > kBuildChunk; };
     for (std::size_t i = 0; i < bigs.size(); ++i) {
-      if (wide(i) && chunked(bigs[i]) * threads > total) results[i] = split(bigs[i], threads);
+      if (wide(i) && static_cast<std::size_t>(chunked(bigs[i])) * threads > total) results[i] = split(bigs[i], threads);
       else rest.push_back(i);
     }
     if (rest.size() < threads) {
