@@ -404,8 +404,9 @@ void build_binned_sah(std::span<const PrimRef> prims, const BuildConfig& config,
 
   // Phase 1, breadth-first: split every node with more than kSubtreeSize
   // references, a level at a time (parallel_build.h's split_big_tasks: a
-  // node of several chunks with its passes in parallel chunks, the level's
-  // others on parallel threads). Children are numbered in the level's order,
+  // node of more than its share of the level's references, or one of the
+  // last few, with its passes in parallel chunks, the level's others on
+  // parallel threads, one each). Children are numbered in the level's order,
   // so the numbering does not depend on the thread count either.
   std::vector<Task> subtrees;
   out.nodes.emplace_back();
