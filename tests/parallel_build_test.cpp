@@ -49,8 +49,8 @@ TEST_P(EveryStructure, BuildsTheSameTreeOnOneTwoAndThreeThreads) {
 }
 
 // Refit too: on any thread count it gives the same bytes, and a refit to the
-// positions the tree was built for gives back the built tree exactly (the
-// leaf boxes a refit computes are the boxes the build found).
+// positions the tree was built for gives back the built tree and its SAH cost
+// exactly (the leaf boxes a refit computes are the boxes the build found).
 TEST_P(EveryStructure, RefitsTheSameOnOneTwoAndThreeThreadsAndToTheBuildFrameExactly) {
   const Scene scene = big_scene(sanitized_scale(40000, 4), 12);
   const FrameData f(scene, 0);
@@ -67,8 +67,12 @@ TEST_P(EveryStructure, RefitsTheSameOnOneTwoAndThreeThreadsAndToTheBuildFrameExa
     if (!a->supports_save() || !a->supports_refit()) GTEST_SKIP() << GetParam() << " is not saved or refitted";
     build_structure(*a, f.view(), c);
     const std::string built = save_structure(*a, f.view(), c);
+    const double built_cost = a->sah_cost();
     a->refit(f.view());
     EXPECT_TRUE(save_structure(*a, f.view(), c) == built) << GetParam() << ": refit to the build's positions changed the tree";
+    // The build sums its cost without a sweep (sbvh, bvh8: sum_slot_sah):
+    // the same boxes in the same order give the same sum, bit for bit.
+    EXPECT_EQ(a->sah_cost(), built_cost) << GetParam() << ": the refit's SAH cost is not the build's";
     a->refit(moved_view);
     const std::string bytes = save_structure(*a, moved_view, c);
     if (a->node_count() > 0) {

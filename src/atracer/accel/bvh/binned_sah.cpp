@@ -315,6 +315,27 @@ std::pair<Task, Task> split_big_node(Ref* refs, Ref* tmp, const Task& task, cons
     return {l, r};
   }
   const SideTest left_of(binner, best.axis, best.bin, nb);
+  if (threads <= 1) {
+    // The same stable partition in one pass: the left references move down
+    // in place (never past the one being read), the right ones go to tmp
+    // and then follow them.
+    std::uint32_t li = task.begin, ri = 0;
+    for (std::uint32_t i = task.begin; i < task.end; ++i) {
+      const Ref x = refs[i];
+      if (left_of(x)) {
+        l.cbounds.extend(x.c);
+        refs[li++] = x;
+      } else {
+        r.cbounds.extend(x.c);
+        tmp[ri++] = x;
+      }
+    }
+    std::copy(tmp, tmp + ri, refs + li);
+    l.end = r.begin = li;
+    l.bounds = best.left;
+    r.bounds = best.right;
+    return {l, r};
+  }
   // Stable partition: count each chunk's left references (and gather both
   // sides' centroid boxes), then scatter both sides in order.
   struct Side {
@@ -455,12 +476,15 @@ void build_binned_sah(std::span<const PrimRef> prims, const BuildConfig& config,
 
 double sah_cost(const BinaryTree& tree, const BuildConfig& config) {
   if (tree.nodes.empty()) return 0.0;
-  const double root = std::max(static_cast<double>(tree.nodes[0].bounds.half_area()), 1e-30);
-  double cost = 0;
-  for (const BvhNode& n : tree.nodes)
-    cost += static_cast<double>(n.bounds.half_area()) / root *
-            (n.is_leaf() ? static_cast<double>(config.cost_intersect) * n.count : static_cast<double>(config.cost_traversal));
-  return cost;
+  // Summed as Bvh::refit's reverse sweep sums it, so that a refit to the
+  // build's positions gives back this cost exactly.
+  SahSum sah{config.cost_traversal, config.cost_intersect};
+  for (std::size_t k = tree.nodes.size(); k-- > 0;) {
+    const BvhNode& n = tree.nodes[k];
+    if (n.is_leaf()) sah.leaf(n.bounds, n.count);
+    else sah.inner(n.bounds);
+  }
+  return sah.cost(tree.nodes[0].bounds);
 }
 
 }  // namespace atracer

@@ -28,10 +28,12 @@ void Bvh8::build(const SceneView& scene, const BuildConfig& config) {
   tris_.clear(config.watertight);
   collapse_wide(tree, wide_scratch_);
   encode(tree, wide_scratch_);
-  sah_cost_ = 0;  // an empty scene's (sweep() sets it otherwise)
+  sah_cost_ = 0;  // an empty scene's (sum_cost() sets it otherwise)
   if (nodes_.empty()) return;
   tris_.fill_later(scene, threads_, scratch_.copy());
-  sweep();  // the SAH cost (the boxes it writes are those the encoding wrote)
+  sum_cost();  // the SAH cost, from the slot boxes the encoding wrote: each leaf's is its binary
+             // leaf's, the union of the same conservative bounds the packs get, so
+             // the sum is the one refit()'s sweep gives the same positions
 }
 
 void Bvh8::encode(const BinaryTree& tree, const WideTree<kW>& wide) {
@@ -72,6 +74,12 @@ void Bvh8::encode(const BinaryTree& tree, const WideTree<kW>& wide) {
 void Bvh8::sweep() {
   SahSum sah{cost_traversal_, cost_intersect_};
   box_ = sweep_slot_nodes(nodes_, tris_, sah);
+  sah_cost_ = sah.cost(box_);
+}
+
+void Bvh8::sum_cost() {
+  SahSum sah{cost_traversal_, cost_intersect_};
+  box_ = sum_slot_sah<decltype(nodes_)::value_type, kPackWidth>(nodes_, sah);
   sah_cost_ = sah.cost(box_);
 }
 

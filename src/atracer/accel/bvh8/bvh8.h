@@ -59,8 +59,10 @@ class Bvh8 final : public PackedTree<Bvh8, Bvh8Node, 8> {
   friend class PackedTree<Bvh8, Bvh8Node, 8>;
   /// Writes the node array from the collapsed tree (the encoding step).
   void encode(const BinaryTree& tree, const WideTree<Bvh8Node::kWidth>& wide);
-  /// Boxes of every node from the leaves' pack bounds up, and sah_cost_.
+  /// Refit's sweep: every slot box from the leaves' pack bounds up, box_ and sah_cost_.
   void sweep();
+  /// box_ and sah_cost_ from the built slot boxes (sum_slot_sah).
+  void sum_cost();
   template <bool AnyHit, bool Watertight>
   bool traverse(Ray& ray, Hit* hit, TraversalStats* stats) const;
   /// One packet of n <= kPacket rays traversed together; false (and nothing

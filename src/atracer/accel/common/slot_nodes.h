@@ -41,8 +41,9 @@ BBox node_box(const Node& n) {
   return b;
 }
 
-/// Rewrites every slot box from the leaves' pack bounds up (a reverse sweep
-/// visits children first) and sums the SAH cost; returns the root's box.
+/// Refit's sweep: rewrites every slot box from the leaves' pack bounds up (a
+/// reverse sweep visits children first) and sums the SAH cost; returns the
+/// root's box.
 template <class Node, int W>
 BBox sweep_slot_nodes(AlignedVector<Node>& nodes, const PackedTriangles<W>& tris, SahSum& sah) {
   for (std::size_t k = nodes.size(); k-- > 0;) {
@@ -57,6 +58,25 @@ BBox sweep_slot_nodes(AlignedVector<Node>& nodes, const PackedTriangles<W>& tris
       } else {
         set_slot_box(q, c, node_box(nodes[ch]));
       }
+    }
+    sah.inner(node_box(q));
+  }
+  return nodes.empty() ? BBox{} : node_box(nodes[0]);
+}
+
+/// The SAH cost sum of sweep_slot_nodes() over the slot boxes as they are,
+/// in the sweep's order (so the same sum, bit for bit, when they are the
+/// boxes the sweep would write); returns the root's box. A build whose slot
+/// boxes are already the leaves' pack bounds calls this instead of the sweep.
+template <class Node, int W>
+BBox sum_slot_sah(const AlignedVector<Node>& nodes, SahSum& sah) {
+  for (std::size_t k = nodes.size(); k-- > 0;) {
+    const Node& q = nodes[k];
+    for (int c = 0; c < kSlots<Node>; ++c) {
+      const std::uint32_t ch = q.child[c];
+      if (ch == Node::kEmptySlot || !(ch & Node::kLeafBit)) continue;
+      sah.leaf(BBox({q.bounds[0][c], q.bounds[2][c], q.bounds[4][c]}, {q.bounds[1][c], q.bounds[3][c], q.bounds[5][c]}),
+               q.packs[c] * static_cast<std::uint32_t>(W));
     }
     sah.inner(node_box(q));
   }

@@ -29,7 +29,7 @@ void Sbvh::build(const SceneView& scene, const BuildConfig& config) {
   tris_.clear(config.watertight);
   leaves_ = 0;
   depth_ = 0;
-  sah_cost_ = 0;  // an empty scene's (sweep() sets it otherwise)
+  sah_cost_ = 0;  // an empty scene's (sum_cost() sets it otherwise)
   if (tree.nodes.empty()) return;
   nodes_.reserve(tree.nodes.size() / 2 + 1);
   tris_.reserve(n, tree.leaves);
@@ -94,12 +94,20 @@ void Sbvh::build(const SceneView& scene, const BuildConfig& config) {
     nodes_[task.qnode] = q;
   }
   tris_.fill_later(scene, threads_, scratch_.copy());
-  sweep();  // the SAH cost (the boxes it writes are those the build wrote)
+  sum_cost();  // the SAH cost, from the slot boxes the build wrote: each leaf's is its binary
+             // leaf's, the union of the same conservative bounds the packs get, so
+             // the sum is the one refit()'s sweep gives the same positions
 }
 
 void Sbvh::sweep() {
   SahSum sah{cost_traversal_, cost_intersect_};
   box_ = sweep_slot_nodes(nodes_, tris_, sah);
+  sah_cost_ = sah.cost(box_);
+}
+
+void Sbvh::sum_cost() {
+  SahSum sah{cost_traversal_, cost_intersect_};
+  box_ = sum_slot_sah<decltype(nodes_)::value_type, kPackWidth>(nodes_, sah);
   sah_cost_ = sah.cost(box_);
 }
 

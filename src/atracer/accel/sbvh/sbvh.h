@@ -42,8 +42,10 @@ class Sbvh final : public PackedTree<Sbvh, QbvhNode> {
  private:
   friend class TraversalAccel<Sbvh>;
   friend class PackedTree<Sbvh, QbvhNode>;
-  /// Boxes (or planes) of every node from the leaves' pack bounds up, and sah_cost_.
+  /// Refit's sweep: every slot box from the leaves' pack bounds up, box_ and sah_cost_.
   void sweep();
+  /// box_ and sah_cost_ from the built slot boxes (sum_slot_sah).
+  void sum_cost();
   template <bool AnyHit, bool Watertight>
   bool traverse(Ray& ray, Hit* hit, TraversalStats* stats) const;
 
