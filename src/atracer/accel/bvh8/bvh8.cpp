@@ -30,7 +30,8 @@ void Bvh8::build(const SceneView& scene, const BuildConfig& config) {
   encode(tree, wide_scratch_);
   sah_cost_ = 0;  // an empty scene's (sum_cost() sets it otherwise)
   if (nodes_.empty()) return;
-  tris_.fill_later(scene, threads_, scratch_.copy());
+  // No pack bounds: nothing reads them before a refit computes them.
+  tris_.fill_later(scene, threads_, scratch_.copy(), PackBounds::skip);
   sum_cost();  // the SAH cost, from the slot boxes the encoding wrote: each leaf's is its binary
              // leaf's, the union of the same conservative bounds the packs get, so
              // the sum is the one refit()'s sweep gives the same positions

@@ -42,6 +42,9 @@ inline void prefetch_triangles(const SceneView& view, const std::uint32_t* ids, 
     if (ids[i] != kInvalidId) vertices ? prefetch_vertices(view, ids[i]) : prefetch_indices(view, ids[i]);
 }
 
+/// Whether PackedTriangles::fill_later() computes each pack's bounds.
+enum class PackBounds : unsigned char { keep, skip };
+
 template <int W>
 struct alignas(64) TriPack {
   float p[3][3][W];  ///< p[k][axis][lane]: p0, e1, e2 (Moeller-Trumbore) or p0, p1, p2 (watertight)
@@ -296,8 +299,18 @@ class PackedTriangles {
   /// view's triangles in id order (make_prim_refs's copy), read instead of
   /// the view: one access per triangle whose address is known at once,
   /// instead of an index triple and then three vertices.
-  void fill_later(const SceneView& view, unsigned threads, std::span<const Triangle> gathered = {}) {
-    pack_bounds_.resize(pack_count());
+  /// PackBounds::skip: the pack bounds are not computed (as after load(),
+  /// refit() computes them), for a build whose node boxes are already those
+  /// bounds and that has no sweep to read them (sbvh, bvh8).
+  void fill_later(const SceneView& view, unsigned threads, std::span<const Triangle> gathered = {},
+                  PackBounds bounds = PackBounds::keep) {
+    if (bounds == PackBounds::keep) fill_later<true>(view, threads, gathered);
+    else fill_later<false>(view, threads, gathered);
+  }
+  template <bool Bounds>
+  void fill_later(const SceneView& view, unsigned threads, std::span<const Triangle> gathered) {
+    if constexpr (Bounds) pack_bounds_.resize(pack_count());
+    else pack_bounds_.clear();
     if (indexed_) view_ = view;
     if (!gathered.empty()) {
       parallel_chunks(later_.size(), threads, [&](std::size_t begin, std::size_t end) {
@@ -311,7 +324,7 @@ class PackedTriangles {
               __builtin_prefetch(t + sizeof(Triangle) - 1);
             }
           }
-          (void)fill_leaf(later_[j].first, [&](std::uint32_t id) { return gathered[id]; }, later_[j].ids, later_[j].count);
+          (void)fill_leaf<Bounds>(later_[j].first, [&](std::uint32_t id) { return gathered[id]; }, later_[j].ids, later_[j].count);
         }
       }, 512);
       later_.clear();
@@ -322,7 +335,7 @@ class PackedTriangles {
       for (std::size_t j = begin; j < end; ++j) {
         if (j + kIndexAhead < end) prefetch_triangles(view, later_[j + kIndexAhead].ids, later_[j + kIndexAhead].count, false);
         if (j + kVertexAhead < end) prefetch_triangles(view, later_[j + kVertexAhead].ids, later_[j + kVertexAhead].count, true);
-        (void)fill_leaf(later_[j].first, view_source(view), later_[j].ids, later_[j].count);
+        (void)fill_leaf<Bounds>(later_[j].first, view_source(view), later_[j].ids, later_[j].count);
       }
     }, 512);
     later_.clear();
@@ -424,7 +437,8 @@ class PackedTriangles {
     slot_corners_.invalidate();
     return first;
   }
-  template <class Source>
+  /// Bounds false: the packs only (returns the empty box).
+  template <bool Bounds = true, class Source>
   BBox fill_leaf(std::uint32_t first, const Source& source, const std::uint32_t* ids, std::uint32_t count) {
     BBox bounds;
     for (std::uint32_t k = 0; k < packs_for(count); ++k) {
@@ -432,22 +446,24 @@ class PackedTriangles {
       for (std::uint32_t l = 0; l < W; ++l) lane_ids[l] = k * W + l < count ? ids[k * W + l] : kInvalidId;
       if (indexed_) {
         // Ids and the pack's box only.
-        BBox b;
-        for (std::uint32_t l = 0; l < W; ++l) {
-          ids_[(std::size_t{first} + k) * W + l] = lane_ids[l];
-          if (lane_ids[l] != kInvalidId) b.extend(conservative_bounds(source(lane_ids[l])));
+        for (std::uint32_t l = 0; l < W; ++l) ids_[(std::size_t{first} + k) * W + l] = lane_ids[l];
+        if constexpr (Bounds) {
+          BBox b;
+          for (std::uint32_t l = 0; l < W; ++l)
+            if (lane_ids[l] != kInvalidId) b.extend(conservative_bounds(source(lane_ids[l])));
+          pack_bounds_[first + k] = b;
         }
-        pack_bounds_[first + k] = b;
       } else {
-        pack_bounds_[first + k] = fill_pack(packs_[first + k], source, lane_ids);
+        const BBox b = fill_pack<Bounds>(packs_[first + k], source, lane_ids);
+        if constexpr (Bounds) pack_bounds_[first + k] = b;
       }
-      bounds.extend(pack_bounds_[first + k]);
+      if constexpr (Bounds) bounds.extend(pack_bounds_[first + k]);
     }
     return bounds;
   }
   /// Writes pack p from triangles ids[0, W) (kInvalidId: a padding lane);
   /// returns the union of their conservative bounds. Gathers each triangle once.
-  template <class Source>
+  template <bool Bounds = true, class Source>
   BBox fill_pack(TriPack<W>& p, const Source& source, const std::uint32_t* ids) const {
     BBox b;
     for (int l = 0; l < W; ++l) {
@@ -456,7 +472,7 @@ class PackedTriangles {
         continue;
       }
       const Triangle t = source(ids[l]);
-      b.extend(conservative_bounds(t));
+      if constexpr (Bounds) b.extend(conservative_bounds(t));
       set_lane(p, l, t, ids[l], corners_);
     }
     return b;

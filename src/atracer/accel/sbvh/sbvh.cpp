@@ -93,7 +93,8 @@ void Sbvh::build(const SceneView& scene, const BuildConfig& config) {
     }
     nodes_[task.qnode] = q;
   }
-  tris_.fill_later(scene, threads_, scratch_.copy());
+  // No pack bounds: nothing reads them before a refit computes them.
+  tris_.fill_later(scene, threads_, scratch_.copy(), PackBounds::skip);
   sum_cost();  // the SAH cost, from the slot boxes the build wrote: each leaf's is its binary
              // leaf's, the union of the same conservative bounds the packs get, so
              // the sum is the one refit()'s sweep gives the same positions
