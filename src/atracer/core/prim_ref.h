@@ -12,7 +12,7 @@ namespace atracer {
 /// same builder serves any primitive and tests can feed it plain boxes.
 struct PrimRef {
   BBox bounds;
-  Vec3 centroid;
+  Vec3 centroid;  ///< Where binning places it; make_prim_refs gives the centre of `bounds`.
 };
 
 }  // namespace atracer
