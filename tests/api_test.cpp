@@ -117,6 +117,9 @@ TEST(Api, BadArgumentsAreErrors) {
   std::vector<atracer::Vec3> nan = s.vertices;
   nan[7].y = std::numeric_limits<float>::quiet_NaN();
   expect_error([&] { atracer::Structure("bvh", nan, s.triangles); }, "vertex 7 is not finite");
+  std::vector<atracer::Vec3> huge = s.vertices;
+  huge[9].z = -1e19f;
+  expect_error([&] { atracer::Structure("bvh", huge, s.triangles); }, "vertex 9 lies beyond +-1e18");
   expect_error([&] { atracer::Structure("bvh", s.vertices, s.triangles, atracer::BuildConfig{.bins = 1}); }, "bins");
   atracer::Structure st("bvh", s.vertices, s.triangles);
   expect_error([&] { st.refit(std::vector<atracer::Vec3>(3)); }, "refit needs 30 vertices");

@@ -156,6 +156,32 @@ TEST_P(SavedStructure, CorruptBodiesAreErrorsOrStillSafeToTrace) {
   }
 }
 
+/// A header that claims the index leaf layout (flag bit 2) for a file written
+/// in the copy layout: a structure that honours the layout loads the ids and
+/// traces right; one that never keeps indices (sbvh, bvh8) refuses the file
+/// rather than trace packs it did not load.
+TEST_P(SavedStructure, AnIndexLayoutFlagIsHonouredOrAnError) {
+  const Scene scene = make_random_triangles(301, 19);
+  const FrameData data(scene, 0);
+  auto built = make_accel(GetParam());
+  built->build(data.view(), BuildConfig{});
+  const std::string body = save_structure(*built, data.view(), BuildConfig{}).substr(kStructureHeaderBytes);
+  BuildConfig index;
+  index.leaf_layout = LeafLayout::index;
+  auto accel = make_accel(GetParam());
+  try {
+    BlobReader in(body, "flag.ats");
+    accel->load(in, index, data.view());
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("flag.ats"), std::string::npos) << e.what();
+    EXPECT_TRUE(GetParam() == "sbvh" || GetParam() == "bvh8") << GetParam() << " refused: " << e.what();
+    return;
+  }
+  EXPECT_FALSE(GetParam() == "sbvh" || GetParam() == "bvh8") << GetParam() << " loaded packs it keeps no ids for";
+  const std::vector<Ray> rays = conformance_rays(data.view(), scene.camera, 53);
+  EXPECT_EQ(compare_with_reference(*accel, data.view(), rays, brute_reference(data.view(), rays)), "");
+}
+
 TEST_P(SavedStructure, EveryTruncationIsAnError) {
   const Scene scene = make_random_triangles(200, 13);
   const FrameData data(scene, 0);

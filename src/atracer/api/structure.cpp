@@ -32,10 +32,17 @@ std::vector<std::uint32_t> flat_indices(std::span<const Index3> triangles, std::
   return flat;
 }
 
+/// Finite and within +-kMaxVertexCoordinate, as FrameData checks a loaded
+/// frame: beyond it a triangle's padded box overflows to infinity (and its
+/// centre, which binning reads, to NaN).
 void check_vertices(std::span<const Vec3> vertices) {
-  for (std::size_t i = 0; i < vertices.size(); ++i)
-    if (!std::isfinite(vertices[i].x) || !std::isfinite(vertices[i].y) || !std::isfinite(vertices[i].z))
+  for (std::size_t i = 0; i < vertices.size(); ++i) {
+    const Vec3 p = vertices[i];
+    if (!std::isfinite(p.x) || !std::isfinite(p.y) || !std::isfinite(p.z))
       throw Error("vertex " + std::to_string(i) + " is not finite");
+    if (std::fabs(p.x) > kMaxVertexCoordinate || std::fabs(p.y) > kMaxVertexCoordinate || std::fabs(p.z) > kMaxVertexCoordinate)
+      throw Error("vertex " + std::to_string(i) + " lies beyond +-1e18, where single-precision ray tracing overflows");
+  }
 }
 
 }  // namespace

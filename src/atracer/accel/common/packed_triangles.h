@@ -423,8 +423,6 @@ class PackedTriangles {
   }
 
  private:
-  /// Fills the leaf's packs from `first` with triangles ids[0, count) (the
-  /// last pack padded), records each pack's bounds and returns their union.
   /// A triangle source for fill_leaf/fill_pack: the view itself.
   static auto view_source(const SceneView& view) {
     return [&view](std::uint32_t id) { return view.triangle(id); };
@@ -437,6 +435,8 @@ class PackedTriangles {
     slot_corners_.invalidate();
     return first;
   }
+  /// Fills the leaf's packs from `first` with triangles ids[0, count) (the
+  /// last pack padded), records each pack's bounds and returns their union.
   /// Bounds false: the packs only (returns the empty box).
   template <bool Bounds = true, class Source>
   BBox fill_leaf(std::uint32_t first, const Source& source, const std::uint32_t* ids, std::uint32_t count) {
@@ -462,7 +462,8 @@ class PackedTriangles {
     return bounds;
   }
   /// Writes pack p from triangles ids[0, W) (kInvalidId: a padding lane);
-  /// returns the union of their conservative bounds. Gathers each triangle once.
+  /// returns the union of their conservative bounds (Bounds false: the empty
+  /// box). Gathers each triangle once.
   template <bool Bounds = true, class Source>
   BBox fill_pack(TriPack<W>& p, const Source& source, const std::uint32_t* ids) const {
     BBox b;
