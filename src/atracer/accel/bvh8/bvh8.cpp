@@ -1,6 +1,7 @@
 #include "atracer/accel/bvh8/bvh8.h"
 
 #include <algorithm>
+#include <bit>
 #include <cmath>
 #include <cstdio>
 
@@ -104,9 +105,14 @@ void Bvh8::load(BlobReader& in, const BuildConfig& config, const SceneView& view
 
 template <bool AnyHit, bool Watertight>
 bool Bvh8::traverse(Ray& ray, Hit* hit, TraversalStats* stats) const {
-  using F = simd::vfloat<kW>;
   ATRACER_COUNT(stats, rays, 1);
   if (nodes_.empty()) return false;
+  return traverse_from<AnyHit, Watertight>(0, ray, hit, stats);
+}
+
+template <bool AnyHit, bool Watertight>
+bool Bvh8::traverse_from(std::uint32_t start, Ray& ray, Hit* hit, TraversalStats* stats) const {
+  using F = simd::vfloat<kW>;
   const RayPrecomp rp = box_ray<Watertight>(ray, box_);
   const LanesFor<kPackWidth, Watertight> lanes(ray);
   const F org_near[3] = {F::broadcast(rp.org_near.x), F::broadcast(rp.org_near.y), F::broadcast(rp.org_near.z)};
@@ -123,7 +129,7 @@ bool Bvh8::traverse(Ray& ray, Hit* hit, TraversalStats* stats) const {
   struct Entry { std::uint32_t ref; std::uint32_t packs; float t_near; };
   Entry stack[kStackSize];
   unsigned sp = 0;
-  Entry cur{0, 0, ray.tmin};
+  Entry cur{start, 0, ray.tmin};
   bool found = false;
 
   for (;;) {
@@ -210,6 +216,13 @@ ATRACER_TRAVERSAL_INSTANCES(Bvh8);
 // the triangles of every leaf whose box it enters. A packet whose rays
 // differ in a direction sign, or have a zero direction component (an
 // infinite inverse), goes ray by ray.
+/// A packet's subtree with at most this many of its rays left goes ray by ray
+/// (as Embree's hybrid traversal switches to single rays). Measured on the
+/// bench's shadow packets (`bench --quick`, three alternating rounds) against
+/// never switching: exploding-dragon 13.4 -> 13.95 Mrays/s, kitchen 26.4 ->
+/// 26.7; 1, 3 and 4 gave the same within the noise, camera packets too.
+constexpr int kSingleRays = 2;
+
 template <bool AnyHit, bool Watertight>
 bool Bvh8::trace_packet(Ray* rays, Hit* hits, std::uint8_t* occ, unsigned n, TraversalStats* stats) const {
   using F = simd::vfloat<kW>;
@@ -312,6 +325,27 @@ bool Bvh8::trace_packet(Ray* rays, Hit* hits, std::uint8_t* occ, unsigned n, Tra
         if (!active) return true;
       }
       if (changed) tcull_max = simd::reduce_max(P::load(tcull));
+    } else if (const unsigned live = cur.rays & active; std::popcount(live) <= kSingleRays) {
+      // Few rays left in this subtree: each goes on alone with traverse()'s
+      // eight-slot test for one ray, where the packet would test every hit
+      // slot against all sixteen lanes for them.
+      for (unsigned b = live; b; b &= b - 1) {
+        const int k = simd::first_bit(b);
+        if constexpr (AnyHit) {
+          if (traverse_from<true, Watertight>(cur.ref, rays[k], nullptr, stats)) {
+            occ[k] = 1;
+            active &= ~(1u << k);
+            tcull[k] = -kInfinity;
+          }
+        } else {
+          if (traverse_from<false, Watertight>(cur.ref, rays[k], &hits[k], stats)) found[k] = true;
+          tcull[k] = rays[k].tmax * kCullPad;
+        }
+      }
+      if constexpr (AnyHit) {
+        if (!active) return true;
+      }
+      tcull_max = simd::reduce_max(P::load(tcull));
     } else {
       const Bvh8Node& q = nodes_[cur.ref];
       F tn = f_tmin, tf = F::broadcast(tcull_max);

@@ -65,6 +65,10 @@ class Bvh8 final : public PackedTree<Bvh8, Bvh8Node, 8> {
   void sum_cost();
   template <bool AnyHit, bool Watertight>
   bool traverse(Ray& ray, Hit* hit, TraversalStats* stats) const;
+  /// traverse() from inner node `start` down (counts no ray): what a
+  /// packet's few remaining rays take for the rest of a subtree.
+  template <bool AnyHit, bool Watertight>
+  bool traverse_from(std::uint32_t start, Ray& ray, Hit* hit, TraversalStats* stats) const;
   /// One packet of n <= kPacket rays traversed together; false (and nothing
   /// traced) where the packet cannot be: see bvh8.cpp.
   template <bool AnyHit, bool Watertight>
