@@ -22,13 +22,18 @@ void Bih::build(const SceneView& scene, const BuildConfig& config) {
   std::vector<PrimRef>& refs = scratch_.prims;
   refs.resize(n);
   std::uint32_t* const ids = BuildScratch::room<std::uint32_t>(scratch_.refs, n);
+  // A triangle soup's triangles in id order too, for the pack fill (copy_for).
+  std::vector<Triangle>* const copy = scratch_.copy_for(scene);
+  if (copy) copy->resize(n);
   box_ = reduce_build_chunks(
       0, static_cast<std::uint32_t>(n), threads, BBox{},
       [&](std::uint32_t b, std::uint32_t e) {
         BBox box;
         for (std::uint32_t i = b; i < e; ++i) {
-          const BBox bounds = conservative_bounds(scene.triangle(i));
+          const Triangle t = scene.triangle(i);
+          const BBox bounds = conservative_bounds(t);
           refs[i] = {bounds, bounds.center()};
+          if (copy) (*copy)[i] = t;
           ids[i] = i;
           box.extend(bounds);
         }
@@ -64,7 +69,7 @@ void Bih::build(const SceneView& scene, const BuildConfig& config) {
       node.clip[1] = b.clip[1];
     }
   }
-  tris_.fill_later(scene, threads);
+  tris_.fill_later(scene, threads, scratch_.copy());
   sweep();  // the SAH cost (the planes it writes are those the build wrote)
 }
 

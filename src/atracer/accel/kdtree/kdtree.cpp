@@ -25,7 +25,7 @@ void KdTree::build(const SceneView& scene, const BuildConfig& config) {
   if (n == 0) return;
   const unsigned threads = threads_;
   std::vector<PrimRef>& refs = scratch_.prims;
-  make_prim_refs(scene, threads, refs);
+  make_prim_refs(scene, threads, refs, scratch_.copy_for(scene));
   box_ = reduce_build_chunks(
       0, static_cast<std::uint32_t>(n), threads, BBox{},
       [&](std::uint32_t b, std::uint32_t e) {
@@ -57,7 +57,7 @@ void KdTree::build(const SceneView& scene, const BuildConfig& config) {
     ++leaves_;
     references_ += k.count;
   }
-  tris_.fill_later(scene, threads);
+  tris_.fill_later(scene, threads, scratch_.copy());
 }
 
 void KdTree::save(BlobWriter& out) const {
