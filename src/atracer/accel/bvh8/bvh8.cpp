@@ -91,10 +91,6 @@ void Bvh8::save(BlobWriter& out) const {
 
 void Bvh8::load(BlobReader& in, const BuildConfig& config, const SceneView& view) {
   const auto triangles = static_cast<std::uint32_t>(view.triangle_count());
-  // Its leaves are always copies (it builds no index layout), so a file whose
-  // header says otherwise is not one it wrote.
-  if (config.leaf_layout == LeafLayout::index)
-    throw in.corrupt("the header says the leaves hold triangle indices, which an BVH8 never keeps");
   load_tree(in, config, view, false, "the BVH8 nodes");
   if (triangles && nodes_.empty()) throw in.corrupt("a BVH8 over triangles has no nodes");
   depth_ = check_tree(in, nodes_.size(), kBinaryStackSize, [&](std::uint32_t k, auto&& child) {

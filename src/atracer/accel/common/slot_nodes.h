@@ -30,14 +30,18 @@ void set_slot_box(Node& n, int c, const BBox& b) {
   }
 }
 
+/// Slot c's box, as set_slot_box wrote it.
+template <class Node>
+BBox slot_box(const Node& n, int c) {
+  return {{n.bounds[0][c], n.bounds[2][c], n.bounds[4][c]}, {n.bounds[1][c], n.bounds[3][c], n.bounds[5][c]}};
+}
+
 /// The union of a node's slot boxes.
 template <class Node>
 BBox node_box(const Node& n) {
   BBox b;
-  for (int c = 0; c < kSlots<Node>; ++c) {
-    if (n.child[c] == Node::kEmptySlot) continue;
-    b.extend(BBox({n.bounds[0][c], n.bounds[2][c], n.bounds[4][c]}, {n.bounds[1][c], n.bounds[3][c], n.bounds[5][c]}));
-  }
+  for (int c = 0; c < kSlots<Node>; ++c)
+    if (n.child[c] != Node::kEmptySlot) b.extend(slot_box(n, c));
   return b;
 }
 
@@ -75,8 +79,7 @@ BBox sum_slot_sah(const AlignedVector<Node>& nodes, SahSum& sah) {
     for (int c = 0; c < kSlots<Node>; ++c) {
       const std::uint32_t ch = q.child[c];
       if (ch == Node::kEmptySlot || !(ch & Node::kLeafBit)) continue;
-      sah.leaf(BBox({q.bounds[0][c], q.bounds[2][c], q.bounds[4][c]}, {q.bounds[1][c], q.bounds[3][c], q.bounds[5][c]}),
-               q.packs[c] * static_cast<std::uint32_t>(W));
+      sah.leaf(slot_box(q, c), q.packs[c] * static_cast<std::uint32_t>(W));
     }
     sah.inner(node_box(q));
   }

@@ -118,10 +118,6 @@ void Sbvh::save(BlobWriter& out) const {
 
 void Sbvh::load(BlobReader& in, const BuildConfig& config, const SceneView& view) {
   const auto triangles = static_cast<std::uint32_t>(view.triangle_count());
-  // Its leaves are always copies (it builds no index layout), so a file whose
-  // header says otherwise is not one it wrote.
-  if (config.leaf_layout == LeafLayout::index)
-    throw in.corrupt("the header says the leaves hold triangle indices, which an SBVH never keeps");
   load_tree(in, config, view, false, "the SBVH nodes");
   if (triangles && nodes_.empty()) throw in.corrupt("an SBVH over triangles has no nodes");
   depth_ = check_tree(in, nodes_.size(), kBinaryStackSize, [&](std::uint32_t k, auto&& child) {
