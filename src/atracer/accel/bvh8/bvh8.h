@@ -40,7 +40,6 @@ class Bvh8 final : public PackedTree<Bvh8, Bvh8Node, 8> {
   /// The fewest bins bvh8 builds with (`-bn` may ask for more): against 8,
   /// primary rays 0.79x -> 0.88x Embree on sponza, 0.90x -> 1.09x on kitchen.
   static constexpr unsigned kMinBins = 32;
-  static constexpr bool kIndexLeaves = false;  ///< Its leaves are always copies (PackedTree::kIndexLeaves).
   std::string name() const override { return "bvh8"; }
   void build(const SceneView& scene, const BuildConfig& config) override;
   std::string describe() const override;

@@ -38,10 +38,6 @@ template <class Derived, class Node, int W = 4, bool Sweeps = true>
 class PackedTree : public TraversalAccel<Derived> {
  public:
   static constexpr int kPackWidth = W;
-  /// Whether the structure keeps LeafLayout::index leaves when asked; one
-  /// that always keeps copies (sbvh, bvh8) hides this with false, and
-  /// load_tree() then refuses a file whose header claims index leaves.
-  static constexpr bool kIndexLeaves = true;
   void refit(const SceneView& scene) override {
     if constexpr (Sweeps) {
       if (refit_leaves(tris_, nodes_.empty(), scene, this->threads_)) static_cast<Derived*>(this)->sweep();
@@ -68,10 +64,12 @@ class PackedTree : public TraversalAccel<Derived> {
     out.pod<std::uint64_t>(leaves_);
   }
   /// load's counterpart, after take_config(config); `nodes_what` names the
-  /// node array in errors ("the BIH nodes").
-  void load_tree(BlobReader& in, const BuildConfig& config, const SceneView& view, bool with_box, const char* nodes_what) {
-    // A structure that never keeps index leaves did not write such a file.
-    if (indexed_leaves(config) && !Derived::kIndexLeaves)
+  /// node array in errors ("the BIH nodes"). `index_leaves` false: the
+  /// structure always keeps copies (sbvh, bvh8), so a file whose header
+  /// claims index leaves is not one it wrote, and is refused.
+  void load_tree(BlobReader& in, const BuildConfig& config, const SceneView& view, bool with_box, const char* nodes_what,
+                 bool index_leaves = true) {
+    if (indexed_leaves(config) && !index_leaves)
       throw in.corrupt("the header says the leaves hold triangle indices, which " + this->name() + " never keeps");
     this->take_config(config);
     in.array(nodes_, nodes_what);

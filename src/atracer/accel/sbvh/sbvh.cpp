@@ -118,7 +118,7 @@ void Sbvh::save(BlobWriter& out) const {
 
 void Sbvh::load(BlobReader& in, const BuildConfig& config, const SceneView& view) {
   const auto triangles = static_cast<std::uint32_t>(view.triangle_count());
-  load_tree(in, config, view, false, "the SBVH nodes");
+  load_tree(in, config, view, false, "the SBVH nodes", /*index_leaves=*/false);
   if (triangles && nodes_.empty()) throw in.corrupt("an SBVH over triangles has no nodes");
   depth_ = check_tree(in, nodes_.size(), kBinaryStackSize, [&](std::uint32_t k, auto&& child) {
     const QbvhNode& q = nodes_[k];

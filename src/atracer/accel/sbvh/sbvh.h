@@ -32,7 +32,6 @@ static_assert(sizeof(QbvhNode) == 128, "the SBVH node is 128 bytes");
 class Sbvh final : public PackedTree<Sbvh, QbvhNode> {
  public:
   // Packs of 4 (PackedTree's kPackWidth): 8 measured slower, 9.74 vs 10.38 Mrays/s on dragon.
-  static constexpr bool kIndexLeaves = false;  ///< Its leaves are always copies (PackedTree::kIndexLeaves).
   std::string name() const override { return "sbvh"; }
   void build(const SceneView& scene, const BuildConfig& config) override;
   std::string describe() const override;
