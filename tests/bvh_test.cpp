@@ -45,6 +45,22 @@ void check_invariants(const Bvh& bvh, const SceneView& view, const BuildConfig& 
   EXPECT_EQ(reinterpret_cast<std::uintptr_t>(t.nodes.data()) % 32, 0u) << "node array is 32-byte aligned";
 }
 
+// Binning places a triangle at the centre of its conservative box (as
+// Embree's builders do), not at its vertex mean: on a long thin triangle the
+// two lie far apart.
+TEST(PrimRefs, TheCentroidIsTheCentreOfTheConservativeBox) {
+  const std::vector<Triangle> tris{{{0, 0, 0}, {10, 0, 0}, {0, 0.1f, 0}}, {{-3, 2, 1}, {-2, 2, 1}, {-3, 7, 5}}};
+  const Scene scene = test::scene_from_triangles(tris, "thin");
+  const FrameData f(scene, 0);
+  const std::vector<PrimRef> refs = make_prim_refs(f.view());
+  ASSERT_EQ(refs.size(), tris.size());
+  for (std::size_t i = 0; i < tris.size(); ++i) {
+    EXPECT_EQ(refs[i].bounds, conservative_bounds(tris[i])) << i;
+    EXPECT_EQ(refs[i].centroid, refs[i].bounds.center()) << i;
+    EXPECT_GT(length(refs[i].centroid - tris[i].centroid()), 0.5f) << i << ": the test needs a box centre away from the vertex mean";
+  }
+}
+
 TEST(Bvh, NodeIs32Bytes) { EXPECT_EQ(sizeof(BvhNode), 32u); }
 
 TEST(Bvh, InvariantsHoldForSeveralSettings) {
