@@ -4,8 +4,10 @@
 // within mlt, and memory as documented; before and after refit.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cstring>
 #include <functional>
+#include <map>
 
 #include "atracer/accel/bih/bih.h"
 #include "atracer/accel/bvh8/bvh8.h"
@@ -430,6 +432,56 @@ TEST(WideCollapse, AdoptsTheLargestChildFirstAndCoversTheBinaryTree) {
   // Each wide node adopts up to seven binary inner nodes, and at least one.
   EXPECT_GE(static_cast<double>(wide.nodes.size()), static_cast<double>(inner_binary) / 7);
   EXPECT_LE(wide.nodes.size(), inner_binary);
+}
+
+/// SlotOrder::most_prims_first: each wide node holds the same slots as the
+/// collapse's order gives it, sorted by the triangles below them, most first
+/// (equal counts in the collapse's order).
+TEST(WideCollapse, MostPrimsFirstSortsEachNodesSlotsByTriangles) {
+  const Scene s = make_random_triangles(20000, 9);
+  const FrameData f(s, 0);
+  BinaryTree tree;
+  build_binned_sah(make_prim_refs(f.view()), BuildConfig{}, tree);
+  WideTree<8> plain, sorted;
+  collapse_wide(tree, plain);
+  collapse_wide(tree, sorted, SlotOrder::most_prims_first);
+  ASSERT_EQ(plain.nodes.size(), sorted.nodes.size());
+  std::vector<std::uint32_t> below(tree.nodes.size());
+  for (std::size_t i = tree.nodes.size(); i-- > 0;) {
+    const BvhNode& b = tree.nodes[i];
+    below[i] = b.is_leaf() ? b.count : below[b.first] + below[b.first + 1];
+  }
+  ASSERT_EQ(below[0], 20000u);
+  // Wide nodes are numbered in a different order: match them by their slots.
+  std::map<std::vector<std::uint32_t>, std::vector<std::uint32_t>> by_set;
+  for (const auto& w : plain.nodes) {
+    std::vector<std::uint32_t> slots(static_cast<std::size_t>(w.count));
+    for (int c = 0; c < w.count; ++c) slots[static_cast<std::size_t>(c)] = w.child[c].bin;
+    std::vector<std::uint32_t> key = slots;
+    std::sort(key.begin(), key.end());
+    std::stable_sort(slots.begin(), slots.end(), [&](auto a, auto b) { return below[a] > below[b]; });
+    by_set[key] = slots;
+  }
+  std::size_t unsorted_before = 0;
+  for (const auto& w : plain.nodes) {
+    for (int c = 1; c < w.count; ++c) unsorted_before += below[w.child[c - 1].bin] < below[w.child[c].bin];
+  }
+  EXPECT_GT(unsorted_before, 0u) << "the collapse's own order is already sorted: the test shows nothing";
+  for (std::size_t k = 0; k < sorted.nodes.size(); ++k) {
+    const auto& w = sorted.nodes[k];
+    std::vector<std::uint32_t> slots(static_cast<std::size_t>(w.count));
+    for (int c = 0; c < w.count; ++c) {
+      slots[static_cast<std::size_t>(c)] = w.child[c].bin;
+      if (w.child[c].wide != kInvalidId) {
+        ASSERT_GT(w.child[c].wide, k);
+        ASSERT_LT(w.child[c].wide, sorted.nodes.size());
+      }
+    }
+    std::vector<std::uint32_t> key = slots;
+    std::sort(key.begin(), key.end());
+    ASSERT_TRUE(by_set.count(key)) << "wide node " << k << " has slots no node of the plain collapse has";
+    EXPECT_EQ(slots, by_set[key]) << "wide node " << k;
+  }
 }
 
 /// A saved wide BVH whose empty slot claims packs is refused: kEmptySlot has

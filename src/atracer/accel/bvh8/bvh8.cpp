@@ -27,7 +27,13 @@ void Bvh8::build(const SceneView& scene, const BuildConfig& config) {
   c.bins = std::max(c.bins, kMinBins);
   build_binned_sah(scratch_.prims, c, tree, &scratch_, LeafRule{kPackWidth});
   tris_.clear(config.watertight);
-  collapse_wide(tree, wide_scratch_);
+  // Embree's slot order (see SlotOrder). Measured on bench --quick's rays,
+  // one thread, two alternating rounds against the collapse's order, bvh8's
+  // ratio to Embree: AO kitchen 1.00x -> 1.24x, sponza 0.88x -> 0.94x, the
+  // dragon 1.17x (unchanged); shadow sponza 1.16x -> 1.20x, kitchen 1.19x
+  // (unchanged); kitchen's shadow packets 0.86x -> 0.84x. The reverse order
+  // (fewest first in the slots) was worse: AO kitchen 0.77x, shadow 1.08x.
+  collapse_wide(tree, wide_scratch_, SlotOrder::most_prims_first);
   encode(tree, wide_scratch_);
   sah_cost_ = 0;  // an empty scene's (sum_cost() sets it otherwise)
   if (nodes_.empty()) return;

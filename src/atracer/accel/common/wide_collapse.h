@@ -29,16 +29,39 @@ struct WideTree {
   };
   std::vector<Node> nodes;
   unsigned depth = 0;  ///< Levels of wide nodes (a lone root is 1).
+  std::vector<std::uint32_t> prims;  ///< collapse_wide's scratch: triangles below each binary node.
+};
+
+/// The order of a wide node's slots.
+enum class SlotOrder {
+  collapse,          ///< As the collapse leaves them.
+  most_prims_first,  ///< By the triangles below each slot, most first (ties: collapse order).
 };
 
 /// Collapses `tree` (not empty). A binary root that is a leaf becomes a root
 /// with one leaf slot. `out`'s memory is reused.
+///
+/// SlotOrder::most_prims_first is Embree's order ("sort buildrecords for
+/// faster shadow ray traversal", bvh_builder_sah.h): an any-hit traversal
+/// that goes on with the last hit slot and pops the rest in reverse then
+/// visits the hit children fewest triangles first, and a subtree of few
+/// triangles under a box as large as its siblings' holds large triangles,
+/// the likeliest occluders.
 template <int M>
-void collapse_wide(const BinaryTree& tree, WideTree<M>& out) {
+void collapse_wide(const BinaryTree& tree, WideTree<M>& out, SlotOrder order = SlotOrder::collapse) {
   static_assert(M >= 2, "a wide node has at least two children");
   out.nodes.clear();
   out.depth = 0;
   if (tree.nodes.empty()) return;
+  // Triangles below each binary node: a reverse sweep is a post-order.
+  std::vector<std::uint32_t>& prims = out.prims;
+  if (order == SlotOrder::most_prims_first) {
+    prims.resize(tree.nodes.size());
+    for (std::size_t i = tree.nodes.size(); i-- > 0;) {
+      const BvhNode& b = tree.nodes[i];
+      prims[i] = b.is_leaf() ? b.count : prims[b.first] + prims[b.first + 1];
+    }
+  }
   out.nodes.reserve(tree.nodes.size() / (M - 1) + 2);
   struct Task { std::uint32_t bin, wide, depth; };
   std::vector<Task> stack;
@@ -72,6 +95,15 @@ void collapse_wide(const BinaryTree& tree, WideTree<M>& out) {
         const std::uint32_t first = tree.nodes[node.child[pick].bin].first;
         node.child[pick].bin = first;
         node.child[node.count++] = {first + 1, kInvalidId};
+      }
+      if (order == SlotOrder::most_prims_first) {
+        // Stable insertion sort of at most M slots.
+        for (int c = 1; c < node.count; ++c) {
+          const auto slot = node.child[c];
+          int j = c;
+          for (; j > 0 && prims[node.child[j - 1].bin] < prims[slot.bin]; --j) node.child[j] = node.child[j - 1];
+          node.child[j] = slot;
+        }
       }
     }
     for (int c = 0; c < node.count; ++c) {
