@@ -24,10 +24,14 @@ struct Triangle {
 /// outside an edge. A ray parallel to an axis meets an exact box with no
 /// slack at all on that axis, so structures bound triangles with this box to
 /// stay conservative with respect to the triangle test every structure shares.
+/// Its padding on an axis: kBoundsPadRelative times the larger magnitude of
+/// the axis's two bounds, plus kBoundsPadAbsolute (PackedTriangles' SIMD
+/// refit computes the same, lane by lane).
+inline constexpr float kBoundsPadRelative = 4e-7f, kBoundsPadAbsolute = 1e-37f;
 inline BBox conservative_bounds(const Triangle& t) {
   BBox b = t.bounds();
   for (int a = 0; a < 3; ++a) {
-    const float pad = 4e-7f * std::max(std::fabs(b.lo[a]), std::fabs(b.hi[a])) + 1e-37f;
+    const float pad = kBoundsPadRelative * std::max(std::fabs(b.lo[a]), std::fabs(b.hi[a])) + kBoundsPadAbsolute;
     b.lo[a] -= pad;
     b.hi[a] += pad;
   }

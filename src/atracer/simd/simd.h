@@ -223,6 +223,26 @@ inline vfloat<N> abs(vfloat<N> a) {
   return out;
 }
 
+/// base[index[i]] in lane i (each must be a readable float): one gather
+/// instruction on AVX2 / AVX-512, else a lane loop.
+template <int N>
+inline vfloat<N> gather(const float* base, vint<N> index) {
+#if defined(__AVX2__)
+  if constexpr (N == 4) { __m128i i; std::memcpy(&i, &index.v, 16);
+    const __m128 r = _mm_i32gather_ps(base, i, 4); vfloat<N> o; std::memcpy(&o.v, &r, 16); return o; }
+  if constexpr (N == 8) { __m256i i; std::memcpy(&i, &index.v, 32);
+    const __m256 r = _mm256_i32gather_ps(base, i, 4); vfloat<N> o; std::memcpy(&o.v, &r, 32); return o; }
+#endif
+#if defined(__AVX512F__)
+  if constexpr (N == 16) { __m512i i; std::memcpy(&i, &index.v, 64);
+    const __m512 r = _mm512_mask_i32gather_ps(_mm512_setzero_ps(), 0xffff, i, base, 4);
+    vfloat<N> o; std::memcpy(&o.v, &r, 64); return o; }
+#endif
+  vfloat<N> o;
+  for (int i = 0; i < N; ++i) o.v[i] = base[index.v[i]];
+  return o;
+}
+
 /// Each lane converted to int, rounding toward zero like static_cast (lanes
 /// must lie in int's range).
 template <int N>

@@ -352,7 +352,7 @@ class PackedTriangles {
   /// Allocates only at the first refit after a build or load. Throws where a
   /// leaf holds a triangle the view does not have.
   void refit(const SceneView& view, unsigned threads) {
-    slot_corners_.update(view, pack_count() * W, [this](std::size_t s) { return id(s / W, static_cast<int>(s % W)); });
+    slot_corners_.update(view, pack_count() * W, [this](std::size_t s) { return id(s / W, static_cast<int>(s % W)); }, W);
     if (indexed_) view_ = view;  // only once the view is accepted: a refused one must not be traced
     pack_bounds_.resize(pack_count());
     if (indexed_) refit_packs<true>(view.positions.data(), threads);
@@ -478,34 +478,73 @@ class PackedTriangles {
     }
     return b;
   }
-  /// refit()'s walk over the packs (Indexed: boxes only).
+  /// refit()'s walk over the packs (Indexed: boxes only). Each pack is one
+  /// SIMD step: its W slots' corners (SlotCorners, laid out in groups of W)
+  /// gathered axis by axis, the lane values and the conservative bounds
+  /// computed lane-parallel with the same operations as lane_values() and
+  /// conservative_bounds(), so every float is bit-identical to a build's.
+  /// Against the lane-by-lane loop it replaced (`structures_bench --res 2
+  /// --reps 21 --threads 1`, three alternating rounds, median refit ms):
+  /// exploding-dragon bih 1.01 -> 0.83, sbvh 0.89 -> 0.73, bvh8 0.86 -> 0.59,
+  /// sbih2 0.95 -> 0.76; kitchen bih 1.01 -> 0.77, bvh8 0.89 -> 0.61.
   template <bool Indexed>
   void refit_packs(const Vec3* pos, unsigned threads) {
+    static_assert(sizeof(Vec3) == 3 * sizeof(float), "positions are packed floats");
     TriPack<W>* packs = packs_.data();
     const std::uint32_t* all_ids = ids_.data();
     const std::uint32_t* corners = slot_corners_.data();
     BBox* boxes = pack_bounds_.data();
-    parallel_chunks(pack_count(), threads, [=, this](std::size_t begin, std::size_t end) {
+    const bool corner_layout = corners_;
+    // The gathers index floats with int32: 3 * vertex must fit.
+    ATRACER_CHECK(slot_corners_.vertices_used() <= static_cast<std::size_t>(INT32_MAX / 3),
+                  "too many vertices for a refit's gathers");
+    parallel_chunks(pack_count(), threads, [=](std::size_t begin, std::size_t end) {
       constexpr std::size_t kAhead = 16;  // packs
       for (std::size_t k = begin; k < end; ++k) {
         if (k + kAhead < end)
           for (std::size_t i = 0; i < W * 3; ++i) __builtin_prefetch(pos + corners[(k + kAhead) * W * 3 + i]);
         const std::uint32_t* ids = Indexed ? all_ids + k * W : packs[k].id;
-        const std::uint32_t* c = corners + k * W * 3;
-        BBox b;
-        for (int l = 0; l < W; ++l, c += 3) {
-          if (ids[l] == kInvalidId) continue;  // padding keeps its NaNs
-          const Triangle t{pos[c[0]], pos[c[1]], pos[c[2]]};
-          b.extend(conservative_bounds(t));
-          if constexpr (!Indexed) {
-            const auto q = lane_values(t, corners_);
-            for (int i = 0; i < 3; ++i)
-              for (int a = 0; a < 3; ++a) packs[k].p[i][a][l] = q[i][a];
-          }
-        }
-        boxes[k] = b;
+        boxes[k] = refit_pack<Indexed>(reinterpret_cast<const float*>(pos), corners + k * W * 3, ids,
+                                       Indexed ? nullptr : &packs[k], corner_layout);
       }
     }, 1024);
+  }
+  /// One pack of refit_packs(): `c` its 3 W corners (first corners, second,
+  /// third), `ids` its W ids; writes the lane values into `p` (unless
+  /// Indexed; padding lanes keep their NaNs) and returns the conservative
+  /// bounds of its triangles.
+  template <bool Indexed>
+  static BBox refit_pack(const float* pos, const std::uint32_t* c, const std::uint32_t* ids, TriPack<W>* p,
+                         bool corner_layout) {
+    using F = simd::vfloat<W>;
+    using I = simd::vint<W>;
+    const typename I::native id_lanes = I::load(reinterpret_cast<const std::int32_t*>(ids)).v;
+    const simd::vmask<W> live(id_lanes != static_cast<std::int32_t>(kInvalidId));
+    F v[3][3];  // v[corner][axis]
+    for (int k = 0; k < 3; ++k) {
+      const I at(I::load(reinterpret_cast<const std::int32_t*>(c + k * W)).v * 3);
+      for (int a = 0; a < 3; ++a) v[k][a] = simd::gather(pos + a, at);
+    }
+    BBox b;
+    for (int a = 0; a < 3; ++a) {
+      // conservative_bounds(), lane by lane.
+      const F lo = simd::min(simd::min(v[0][a], v[1][a]), v[2][a]);
+      const F hi = simd::max(simd::max(v[0][a], v[1][a]), v[2][a]);
+      const F pad = F::broadcast(kBoundsPadRelative) * simd::max(simd::abs(lo), simd::abs(hi)) +
+                    F::broadcast(kBoundsPadAbsolute);
+      b.lo[a] = simd::reduce_min(simd::select(live, lo - pad, F::broadcast(kInfinity)));
+      b.hi[a] = simd::reduce_max(simd::select(live, hi + pad, F::broadcast(-kInfinity)));
+    }
+    if constexpr (!Indexed) {
+      for (int a = 0; a < 3; ++a) {
+        const F e1 = corner_layout ? v[1][a] : v[1][a] - v[0][a];
+        const F e2 = corner_layout ? v[2][a] : v[2][a] - v[0][a];
+        simd::select(live, v[0][a], F::load(p->p[0][a])).store(p->p[0][a]);
+        simd::select(live, e1, F::load(p->p[1][a])).store(p->p[1][a]);
+        simd::select(live, e2, F::load(p->p[2][a])).store(p->p[2][a]);
+      }
+    }
+    return b;
   }
   /// Writes lane l of p from triangle `id` (NaN for padding).
   void fill_lane(TriPack<W>& p, int l, const SceneView& view, std::uint32_t id) const {

@@ -32,10 +32,15 @@ class SlotCorners {
   /// or size). Throws where a slot's id is not one of the view's triangles,
   /// or the view has too few positions for the cached indices (a refit needs
   /// the topology of the last build).
+  /// `group` (`slots` must be a multiple of it) lays the cache out for SIMD: each group
+  /// of slots keeps its first corners, then its second, then its third (see
+  /// index()); 1 is three corners per slot in turn.
   template <class IdOf>
-  void update(const SceneView& view, std::size_t slots, const IdOf& id_of) {
-    if (!known_ || view.indices.data() != of_ || view.indices.size() != size_ || corners_.size() != slots * 3) {
+  void update(const SceneView& view, std::size_t slots, const IdOf& id_of, std::size_t group = 1) {
+    if (!known_ || view.indices.data() != of_ || view.indices.size() != size_ || corners_.size() != slots * 3 ||
+        group != group_) {
       known_ = false;
+      group_ = group;
       corners_.assign(slots * 3, 0);
       vertices_used_ = 0;
       const std::size_t triangles = view.triangle_count();
@@ -47,7 +52,7 @@ class SlotCorners {
                       ", the scene has " + std::to_string(triangles));
         for (std::size_t c = 0; c < 3; ++c) {
           const std::uint32_t v = view.indices[std::size_t{id} * 3 + c];
-          corners_[s * 3 + c] = v;
+          corners_[index(s, c)] = v;
           vertices_used_ = std::max<std::size_t>(vertices_used_, std::size_t{v} + 1);
         }
       }
@@ -60,13 +65,18 @@ class SlotCorners {
                   ", the scene has " + std::to_string(view.positions.size()) + " vertices");
   }
 
-  /// The cache: slot s's vertex indices at [3 s, 3 s + 3).
+  /// The cache: slot s's corner c (0-2) at index(s, c); with group 1, slot
+  /// s's three at [3 s, 3 s + 3).
   const std::uint32_t* data() const { return corners_.data(); }
+  std::size_t index(std::size_t s, std::size_t c) const { return ((s / group_) * 3 + c) * group_ + s % group_; }
+  /// 1 + the greatest vertex index cached (0: none).
+  std::size_t vertices_used() const { return vertices_used_; }
  private:
   AlignedVector<std::uint32_t> corners_;  ///< 3 per slot.
   const std::uint32_t* of_ = nullptr;     ///< The index array corners_ was read from, and its size.
   std::size_t size_ = 0;
   std::size_t vertices_used_ = 0;        ///< 1 + the greatest vertex index cached (0: none).
+  std::size_t group_ = 1;               ///< update()'s group.
   bool known_ = false;  ///< Whether corners_ was read (whole) since the slots last changed.
 };
 
