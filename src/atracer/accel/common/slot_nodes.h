@@ -36,12 +36,20 @@ BBox slot_box(const Node& n, int c) {
   return {{n.bounds[0][c], n.bounds[2][c], n.bounds[4][c]}, {n.bounds[1][c], n.bounds[3][c], n.bounds[5][c]}};
 }
 
-/// The union of a node's slot boxes.
+/// The union of a node's slot boxes: each row's least or greatest lane (an
+/// empty slot's box, +inf / -inf, changes no union), exactly the scalar
+/// union. Against the slot-by-slot loop (`structures_bench --res 2 --reps 31
+/// --threads 1`, three alternating rounds, median refit ms): sbvh kitchen
+/// 0.69 -> 0.65, bvh8 kitchen 0.61 -> 0.58, exploding-dragon 0.58 -> 0.56.
 template <class Node>
 BBox node_box(const Node& n) {
+  constexpr int W = kSlots<Node>;
+  using F = simd::vfloat<W>;
   BBox b;
-  for (int c = 0; c < kSlots<Node>; ++c)
-    if (n.child[c] != Node::kEmptySlot) b.extend(slot_box(n, c));
+  for (int a = 0; a < 3; ++a) {
+    b.lo[a] = simd::reduce_min(F::load(n.bounds[2 * a]));
+    b.hi[a] = simd::reduce_max(F::load(n.bounds[2 * a + 1]));
+  }
   return b;
 }
 
