@@ -61,6 +61,30 @@ TEST(PrimRefs, TheCentroidIsTheCentreOfTheConservativeBox) {
   }
 }
 
+// The parallel refit's leaf list belongs to the tree it was made for: after a
+// rebuild over an empty scene (whose refit makes no new list), a refit on two
+// threads must not walk the old tree's leaves.
+TEST(Bvh, RefitOnTwoThreadsAfterARebuildOverAnEmptySceneTouchesNoOldLeaf) {
+  const Scene big = make_random_triangles(20000, 4);
+  const FrameData f(big, 0);
+  BuildConfig c;
+  c.threads = 2;
+  Bvh bvh;
+  bvh.build(f.view(), c);
+  bvh.refit(f.view());  // makes the leaf list: thousands of leaves, so the parallel path
+  ASSERT_GT(bvh.tree().leaves, 1024u);  // more than two of its 512-leaf chunks
+  Scene empty = make_random_triangles(1, 3);
+  empty.indices.clear();
+  empty.material_ids.clear();
+  const FrameData e(empty, 0);
+  bvh.build(e.view(), c);
+  bvh.refit(e.view());
+  EXPECT_TRUE(bvh.tree().nodes.empty());
+  Ray r{{0, 0, -5}, 0.0f, {0, 0, 1}, kInfinity};
+  Hit h;
+  EXPECT_FALSE(bvh.intersect(r, h, nullptr));
+}
+
 TEST(Bvh, NodeIs32Bytes) { EXPECT_EQ(sizeof(BvhNode), 32u); }
 
 TEST(Bvh, InvariantsHoldForSeveralSettings) {

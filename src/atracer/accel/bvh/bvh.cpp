@@ -11,6 +11,7 @@ namespace atracer {
 
 void Bvh::build(const SceneView& scene, const BuildConfig& config) {
   sweep_order_.clear();  // the leaf order changes (cleared first: a build may throw)
+  sweep_leaves_.clear();  // (an empty scene's refit would not remake it)
   take_config(config);
   config_ = config;
   const std::size_t n = scene.triangle_count();
@@ -47,9 +48,12 @@ void Bvh::refit(const SceneView& scene) {
   // id-order scatter before it lost 15-25% on kitchen and sponza.)
   if (sweep_order_.size() != tris_.size()) {
     sweep_order_.clear();
+    sweep_leaves_.clear();
     for (std::size_t k = tree_.nodes.size(); k-- > 0;)
-      if (const BvhNode& node = tree_.nodes[k]; node.is_leaf())
+      if (const BvhNode& node = tree_.nodes[k]; node.is_leaf()) {
+        sweep_leaves_.push_back({static_cast<std::uint32_t>(k), static_cast<std::uint32_t>(sweep_order_.size())});
         for (std::uint32_t i = node.first; i < node.first + node.count; ++i) sweep_order_.push_back(i);
+      }
     corners_.invalidate();
   }
   corners_.update(scene, sweep_order_.size(), [this](std::size_t c) { return tree_.prim_ids[sweep_order_[c]]; });
@@ -57,23 +61,46 @@ void Bvh::refit(const SceneView& scene) {
   const std::uint32_t* corners = corners_.data();
   const std::size_t n = sweep_order_.size();
   Triangle* tris = tris_.data();
-  SahSum sah{cost_traversal_, cost_intersect_};
   constexpr std::size_t kAhead = 32;  // triangles
+  // Leaf `node`'s triangles from cache entries [next, ...), up to entry `end`
+  // for the prefetches: stores them and returns their conservative box.
+  auto load_leaf = [&](const BvhNode& node, std::size_t next, std::size_t end) {
+    BBox b;
+    for (std::uint32_t i = node.first; i < node.first + node.count; ++i, ++next) {
+      if (next + kAhead < end)
+        for (std::size_t c = 0; c < 3; ++c) __builtin_prefetch(pos + corners[(next + kAhead) * 3 + c]);
+      const std::uint32_t* v = corners + next * 3;
+      const Triangle t{pos[v[0]], pos[v[1]], pos[v[2]]};
+      tris[i] = t;
+      b.extend(conservative_bounds(t));
+    }
+    return b;
+  };
+  // On more threads, for a tree large enough: the leaves first, in parallel
+  // chunks of the sweep's leaf order, then the sweep over the inner nodes
+  // alone. Boxes are unions (exact in any order) and the SAH sum keeps the
+  // sweep's order, so the tree and its cost are the same on any thread count.
+  constexpr std::size_t kLeavesPerChunk = 512;
+  const bool split = threads_ > 1 && sweep_leaves_.size() > kLeavesPerChunk;
+  if (split) {
+    parallel_chunks(sweep_leaves_.size(), threads_, [&](std::size_t begin, std::size_t end) {
+      const std::size_t last = end < sweep_leaves_.size() ? sweep_leaves_[end].first_entry : n;
+      for (std::size_t l = begin; l < end; ++l) {
+        BvhNode& node = tree_.nodes[sweep_leaves_[l].node];
+        node.bounds = load_leaf(node, sweep_leaves_[l].first_entry, last);
+      }
+    }, kLeavesPerChunk);
+  }
+  SahSum sah{cost_traversal_, cost_intersect_};
   std::size_t next = 0;  // the next cache entry
   for (std::size_t k = tree_.nodes.size(); k-- > 0;) {
     BvhNode& node = tree_.nodes[k];
     if (node.is_leaf()) {
-      BBox b;
-      for (std::uint32_t i = node.first; i < node.first + node.count; ++i, ++next) {
-        if (next + kAhead < n)
-          for (std::size_t c = 0; c < 3; ++c) __builtin_prefetch(pos + corners[(next + kAhead) * 3 + c]);
-        const std::uint32_t* v = corners + next * 3;
-        const Triangle t{pos[v[0]], pos[v[1]], pos[v[2]]};
-        tris[i] = t;
-        b.extend(conservative_bounds(t));
+      if (!split) {
+        node.bounds = load_leaf(node, next, n);
+        next += node.count;
       }
-      node.bounds = b;
-      sah.leaf(b, node.count);
+      sah.leaf(node.bounds, node.count);
     } else {
       node.bounds = merge(tree_.nodes[node.first].bounds, tree_.nodes[node.first + 1].bounds);
       sah.inner(node.bounds);
@@ -91,6 +118,7 @@ void Bvh::save(BlobWriter& out) const {
 void Bvh::load(BlobReader& in, const BuildConfig& config, const SceneView& view) {
   const auto triangles = static_cast<std::uint32_t>(view.triangle_count());
   sweep_order_.clear();  // before anything can throw: the tree is about to change
+  sweep_leaves_.clear();
   take_config(config);
   config_ = config;
   in.array(tree_.nodes, "the BVH nodes");

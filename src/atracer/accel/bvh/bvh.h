@@ -37,6 +37,11 @@ class Bvh final : public TraversalAccel<Bvh> {
   std::vector<Triangle> tris_;  ///< Triangle copies in leaf order (tris_[i] is prim_ids[i]).
   SlotCorners corners_;  ///< Refit's cache of the leaf slots' vertex indices, in sweep_order_.
   std::vector<std::uint32_t> sweep_order_;  ///< The slots in the order refit's sweep takes them (empty: to be made).
+  struct SweepLeaf {
+    std::uint32_t node;         ///< A leaf's node index,
+    std::uint32_t first_entry;  ///< and its first triangle's place in sweep_order_.
+  };
+  std::vector<SweepLeaf> sweep_leaves_;  ///< The leaves in the sweep's order (with sweep_order_).
   BuildConfig config_;
 };
 
