@@ -64,7 +64,10 @@ void check_round_trip(const std::string& name, const Scene& scene, bool watertig
   EXPECT_TRUE(save_structure(*loaded, data.view(), config) == bytes);
   const std::vector<Ray> rays = conformance_rays(data.view(), scene.camera, 41, ray_scale);
   expect_same_hits(*loaded, *built, rays);
-  EXPECT_EQ(compare_with_reference(*loaded, data.view(), rays, brute_reference(data.view(), rays, watertight)), "");
+  // brute is the reference itself: expect_same_hits has compared it already.
+  if (name != "brute") {
+    EXPECT_EQ(compare_with_reference(*loaded, data.view(), rays, brute_reference(data.view(), rays, watertight)), "");
+  }
 }
 
 class SavedStructure : public ::testing::TestWithParam<std::string> {};
@@ -91,7 +94,8 @@ TEST_P(SavedStructure, LoadedGivesTheBuiltHitsOnGeneratedScenes) {
 TEST_P(SavedStructure, LoadedGivesTheBuiltHitsOnTheSharedBunny) {
   ATRACER_REQUIRE_SHARED_SCENES();
   const Scene bunny = Catalog::builtin().load("bunny", shared_scenes());
-  check_round_trip(GetParam(), bunny, false, kSanitized ? 1 : 2);
+  // brute traces 70k triangles per ray: the 2,500-ray set is enough there.
+  check_round_trip(GetParam(), bunny, false, kSanitized || GetParam() == "brute" ? 1 : 2);
 }
 
 TEST_P(SavedStructure, ALoadedStructureRefitsLikeTheBuiltOne) {
