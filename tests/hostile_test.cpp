@@ -12,6 +12,7 @@
 #include <filesystem>
 #include <fstream>
 #include <limits>
+#include <sstream>
 
 #include <nlohmann/json.hpp>
 
@@ -32,6 +33,26 @@ namespace fs = std::filesystem;
 
 namespace atracer::test {
 namespace {
+
+/// Expects query's hit lines to match `reference` token for token; numbers may
+/// differ by `rel` relative (Embree's AVX2 and AVX-512 kernels round t, u and v
+/// differently: 0.99999994 where ours give 1), words must be equal.
+void expect_hits_near(const std::string& text, const std::string& reference, double rel, const std::string& label) {
+  std::istringstream a(text), b(reference);
+  std::string x, y;
+  while (true) {
+    const bool more_a = static_cast<bool>(a >> x), more_b = static_cast<bool>(b >> y);
+    ASSERT_EQ(more_a, more_b) << label << ": " << text << " vs " << reference;
+    if (!more_a) return;
+    char* ex = nullptr;
+    char* ey = nullptr;
+    const double dx = std::strtod(x.c_str(), &ex), dy = std::strtod(y.c_str(), &ey);
+    if (*ex == 0 && *ey == 0 && ex != x.c_str() && ey != y.c_str())
+      EXPECT_LE(std::abs(dx - dy), rel * std::max(1.0, std::abs(dy))) << label << ": " << x << " vs " << y;
+    else
+      EXPECT_EQ(x, y) << label;
+  }
+}
 
 const std::string kBin = ATRACER_BINARY;
 
@@ -327,7 +348,10 @@ TEST(Rays, NegativeAndInfiniteTminAreMissesForEveryStructureIncludingEmbree) {
       if (!any[0]) {
         EXPECT_EQ(text.substr(0, 20), "miss\nmiss\nmiss\nmiss\n") << s;
         if (reference.empty()) reference = text;
-        EXPECT_EQ(text, reference) << s;
+        if (s.starts_with("embree"))
+          expect_hits_near(text, reference, 1e-6, s);
+        else
+          EXPECT_EQ(text, reference) << s;  // one triangle test: bit-identical
       } else {
         EXPECT_EQ(text, "0\n0\n0\n0\n1\n") << s;
       }
@@ -889,7 +913,14 @@ TEST(ThirdRound, SubnormalDirectionsAndInfiniteTminAreUntraceableForAll) {
     ASSERT_EQ(run_command(kBin + " query --scene " + dir + "/quad.obj --structure " + s + " --rays " + dir + "/r.txt", &out), 0) << out;
     EXPECT_NE(out.find("3 ray(s) cannot be traced"), std::string::npos) << s << ": " << out;  // Embree gave -nan hits
     EXPECT_EQ(out.find("nan"), std::string::npos) << s << ": " << out;
-    EXPECT_NE(out.find("miss\nmiss\nmiss\n1 0 "), std::string::npos) << s << ": " << out;
+    const std::size_t hits = out.find("miss\nmiss\nmiss\n");
+    ASSERT_NE(hits, std::string::npos) << s << ": " << out;
+    std::istringstream last(out.substr(hits + 15));
+    double t = 0;
+    std::uint32_t prim = 1;
+    ASSERT_TRUE(last >> t >> prim) << s << ": " << out;
+    EXPECT_NEAR(t, 1.0, 1e-6) << s;  // Embree's AVX2 kernel gives 0.99999994
+    EXPECT_EQ(prim, 0u) << s;
   }
 }
 
