@@ -717,7 +717,7 @@ TEST(Smaller, CommandLineFormsAndEmptyPaths) {
 }
 
 TEST(Smaller, TextureCoordinatesNearTheFloatLimitSampleSafely) {
-  const Texture t(2, 2, {{0, 0, 0}, {1, 1, 1}, {1, 0, 0}, {0, 1, 0}});
+  const Texture t(2, 2, {0, 0, 0, 255, 255, 255, 255, 0, 0, 0, 255, 0});
   const float huge = 3e38f, inf = std::numeric_limits<float>::infinity();
   for (const Vec2 uv : {Vec2{huge, -huge}, Vec2{-huge, huge}, Vec2{inf, 0.5f}, Vec2{0.5f, -inf}, Vec2{std::nanf(""), 0.25f}}) {
     const Vec3 c = t.sample(uv);  // UBSan: no float-to-integer overflow

@@ -289,12 +289,16 @@ TEST(Render, LambertShadingAndShadowRaysMatchHandComputedValues) {
 
 TEST(Render, TextureLookupAtKnownBarycentricsGivesTheExpectedTexel) {
   // A 4x2 texture of distinct texels on a triangle with uv (0,0), (1,0), (0,1).
+  std::vector<unsigned char> rgb;
   std::vector<Vec3> texels;
-  texels.reserve(8);
-  for (int i = 0; i < 8; ++i) texels.push_back({static_cast<float>(i) / 8.0f, 0.5f, 1.0f - static_cast<float>(i) / 8.0f});
+  for (int i = 0; i < 8; ++i) {
+    const int r = 32 * i, g = 128, b = 255 - 32 * i;
+    rgb.insert(rgb.end(), {static_cast<unsigned char>(r), static_cast<unsigned char>(g), static_cast<unsigned char>(b)});
+    texels.push_back(Vec3{static_cast<float>(r), static_cast<float>(g), static_cast<float>(b)} * (1.0f / 255.0f));
+  }
   Scene s = scene_from_triangles({{{0, 0, 0}, {1, 0, 0}, {0, 1, 0}}}, "textured");
   Material m;
-  m.diffuse_map = std::make_shared<const Texture>(4, 2, texels);
+  m.diffuse_map = std::make_shared<const Texture>(4, 2, rgb);
   s.materials.push_back(m);
   s.material_ids = {1};
   s.texcoords = {{0, 0}, {1, 0}, {0, 1}};

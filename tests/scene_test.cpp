@@ -258,7 +258,7 @@ TEST(Procedural, DeformIsSmoothAndKeepsSharedVertices) {
 
 TEST(Texture, BilinearLookupAndTexelCentres) {
   // 2x2: top row red, green; bottom row blue, white.
-  const Texture t(2, 2, {{1, 0, 0}, {0, 1, 0}, {0, 0, 1}, {1, 1, 1}});
+  const Texture t(2, 2, {255, 0, 0, 0, 255, 0, 0, 0, 255, 255, 255, 255});
   const Vec3 top_left = t.sample({0.25f, 0.75f});
   EXPECT_NEAR(top_left.x, 1.0f, 1e-6f);
   EXPECT_NEAR(top_left.y, 0.0f, 1e-6f);
@@ -268,6 +268,24 @@ TEST(Texture, BilinearLookupAndTexelCentres) {
   EXPECT_NEAR(centre.z, 0.5f, 1e-6f);
   const Vec3 wrapped = t.sample({1.25f, -0.25f});  // repeats: same as (0.25, 0.75)
   EXPECT_NEAR(wrapped.x, 1.0f, 1e-5f);
+}
+
+TEST(Texture, EveryByteBecomesTheFloatTheFloatTexelsHeld) {
+  // Texels are kept as bytes; each channel must read back as byte * (1 / 255),
+  // the float an earlier texture stored (images stay bit-identical), in its
+  // own channel and at its own place.
+  std::vector<unsigned char> rgb;
+  for (int i = 0; i < 256; ++i)
+    rgb.insert(rgb.end(), {static_cast<unsigned char>(i), static_cast<unsigned char>(255 - i), static_cast<unsigned char>(i * 7)});
+  const Texture t(16, 16, rgb);
+  for (int i = 0; i < 256; ++i) {
+    const Vec3 c = t.texel(i % 16, i / 16);
+    EXPECT_EQ(c.x, static_cast<float>(i) * (1.0f / 255.0f)) << i;
+    EXPECT_EQ(c.y, static_cast<float>(255 - i) * (1.0f / 255.0f)) << i;
+    EXPECT_EQ(c.z, static_cast<float>((i * 7) & 255) * (1.0f / 255.0f)) << i;
+  }
+  EXPECT_THROW(Texture(16, 15, rgb), Error);
+  EXPECT_THROW(Texture(16, 16, std::vector<unsigned char>(rgb.begin(), rgb.end() - 1)), Error);
 }
 
 }  // namespace

@@ -40,8 +40,17 @@ RenderContext::RenderContext(const Accel& a, const Scene& s, SceneView v, const 
 }
 
 Vec3 geometric_normal(const SceneView& view, std::uint32_t prim) {
-  const Triangle t = view.triangle(prim);
-  const Vec3 n = t.normal();
+  // Triangle::normal() of view.triangle(prim), with the same roundings, from
+  // the corners' floats: the Triangle made GCC store the corners to the stack
+  // and read them back at other offsets (failed store forwarding), 12% of a
+  // raycast frame of the BART kitchen.
+  const std::uint32_t* i = &view.indices[3 * static_cast<std::size_t>(prim)];
+  const float* a = &view.positions[i[0]].x;
+  const float* b = &view.positions[i[1]].x;
+  const float* c = &view.positions[i[2]].x;
+  const float e1x = b[0] - a[0], e1y = b[1] - a[1], e1z = b[2] - a[2];
+  const float e2x = c[0] - a[0], e2y = c[1] - a[1], e2z = c[2] - a[2];
+  const Vec3 n{e1y * e2z - e1z * e2y, e1z * e2x - e1x * e2z, e1x * e2y - e1y * e2x};
   const float l = length(n);
   return l > 0 ? n / l : Vec3{0, 1, 0};
 }
@@ -61,13 +70,59 @@ Vec3 background(const Ray& ray) {
   return Vec3{0.10f, 0.12f, 0.16f} + Vec3{0.10f, 0.12f, 0.18f} * std::max(0.0f, y);
 }
 
-Vec3 albedo_at(const Scene& scene, const Hit& hit) {
+namespace {
+
+/// The texture a hit's albedo reads and where (nullptr: the material's colour).
+const Texture* texture_at(const Scene& scene, const Hit& hit, Vec2& uv) {
   const Material& m = scene.materials[scene.material_ids[hit.prim]];
-  if (!m.diffuse_map || scene.texcoord_indices.empty()) return m.diffuse;
+  if (!m.diffuse_map || scene.texcoord_indices.empty()) return nullptr;
   const std::uint32_t* ti = &scene.texcoord_indices[3 * static_cast<std::size_t>(hit.prim)];
-  const Vec2 uv = scene.texcoords[ti[0]] * (1 - hit.u - hit.v) + scene.texcoords[ti[1]] * hit.u +
-                  scene.texcoords[ti[2]] * hit.v;
-  return m.diffuse_map->sample(uv);
+  uv = scene.texcoords[ti[0]] * (1 - hit.u - hit.v) + scene.texcoords[ti[1]] * hit.u + scene.texcoords[ti[2]] * hit.v;
+  return m.diffuse_map.get();
+}
+
+/// Starts the loads that shading a batch's hits makes (geometric_normal,
+/// shading_normal, albedo_at), in three rounds: the triangles' index and
+/// material lines; their vertices, normals and texture coordinates; their
+/// texels. Shading then finds them in the cache: one hit after another, each
+/// of those is a miss that waits for the one before (the index, then the
+/// vertex), and they were a quarter of a raycast frame of the BART kitchen.
+void prefetch_shading(const RenderContext& ctx, const CameraBatch& b) {
+  const SceneView& view = ctx.view;
+  const Scene& scene = ctx.scene;
+  const bool normals = !view.normal_indices.empty(), texcoords = !scene.texcoord_indices.empty();
+  for (std::size_t i = 0; i < b.size; ++i) {
+    if (!b.hit[i]) continue;
+    const std::size_t p = b.hits[i].prim;
+    __builtin_prefetch(&view.indices[3 * p]);
+    __builtin_prefetch(&scene.material_ids[p]);
+    if (normals) __builtin_prefetch(&view.normal_indices[3 * p]);
+    if (texcoords) __builtin_prefetch(&scene.texcoord_indices[3 * p]);
+  }
+  for (std::size_t i = 0; i < b.size; ++i) {
+    if (!b.hit[i]) continue;
+    const std::size_t p = b.hits[i].prim;
+    for (int k = 0; k < 3; ++k) __builtin_prefetch(&view.positions[view.indices[3 * p + k]]);
+    if (normals)
+      for (int k = 0; k < 3; ++k)
+        if (const std::uint32_t n = view.normal_indices[3 * p + k]; n != kInvalidId) __builtin_prefetch(&view.normals[n]);
+    if (texcoords)
+      for (int k = 0; k < 3; ++k) __builtin_prefetch(&scene.texcoords[scene.texcoord_indices[3 * p + k]]);
+  }
+  if (!texcoords) return;
+  for (std::size_t i = 0; i < b.size; ++i) {
+    Vec2 uv;
+    if (!b.hit[i]) continue;
+    if (const Texture* t = texture_at(scene, b.hits[i], uv)) t->prefetch(uv);
+  }
+}
+
+}  // namespace
+
+Vec3 albedo_at(const Scene& scene, const Hit& hit) {
+  Vec2 uv;
+  const Texture* t = texture_at(scene, hit, uv);
+  return t ? t->sample(uv) : scene.materials[scene.material_ids[hit.prim]].diffuse;
 }
 
 void Integrator::radiance_batch(const RenderContext& ctx, std::span<const Ray> rays, std::span<Rng> rngs,
@@ -83,6 +138,7 @@ CameraBatch trace_camera_batch(const RenderContext& ctx, std::span<const Ray> ra
   ctx.accel.intersect_batch(std::span<Ray>(b.traced, b.size), std::span<Hit>(b.hits, b.size), stats);
   // A batch reports a hit by shortening the ray (and leaves a miss as it was).
   for (std::size_t i = 0; i < b.size; ++i) b.hit[i] = b.traced[i].tmax < rays[i].tmax;
+  prefetch_shading(ctx, b);
   return b;
 }
 

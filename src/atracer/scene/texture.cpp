@@ -14,10 +14,12 @@
 
 namespace atracer {
 
-Texture::Texture(int width, int height, std::vector<Vec3> texels)
-    : width_(width), height_(height), texels_(std::move(texels)) {
-  if (width <= 0 || height <= 0 || texels_.size() != static_cast<std::size_t>(width) * height)
+Texture::Texture(int width, int height, const std::vector<unsigned char>& rgb) : width_(width), height_(height) {
+  if (width <= 0 || height <= 0 || rgb.size() / 3 != static_cast<std::size_t>(width) * height || rgb.size() % 3)
     throw Error("texture: size does not match its texel count");
+  texels_.resize(rgb.size() / 3);
+  for (std::size_t i = 0; i < texels_.size(); ++i)
+    texels_[i] = rgb[3 * i] | static_cast<std::uint32_t>(rgb[3 * i + 1]) << 8 | static_cast<std::uint32_t>(rgb[3 * i + 2]) << 16;
 }
 
 namespace {
@@ -97,16 +99,11 @@ std::vector<unsigned char> decode_image_rgb8(const std::string& path, int& width
 
 Texture Texture::load(const std::string& path) {
   int w = 0, h = 0;
-  const std::vector<unsigned char> px = decode_image_rgb8(path, w, h, sizeof(Vec3));
-  std::vector<Vec3> texels(static_cast<std::size_t>(w) * h);
-  for (std::size_t i = 0; i < texels.size(); ++i) {
-    const Vec3 c{static_cast<float>(px[3 * i]), static_cast<float>(px[3 * i + 1]), static_cast<float>(px[3 * i + 2])};
-    texels[i] = c * (1.0f / 255.0f);
-  }
-  return Texture(w, h, std::move(texels));
+  const std::vector<unsigned char> px = decode_image_rgb8(path, w, h, sizeof(std::uint32_t));
+  return Texture(w, h, px);
 }
 
-Vec3 Texture::sample(Vec2 uv) const {
+Texture::Footprint Texture::footprint(Vec2 uv) const {
   // Texel centres sit at half-integer coordinates; v = 0 is the bottom row.
   // Repeat first (in double, exact for any float): a coordinate near 3e38 times the width
   // overflows to inf, and inf must never reach a conversion to an integer (found by UBSan).
@@ -118,13 +115,26 @@ Vec3 Texture::sample(Vec2 uv) const {
   const float x = static_cast<float>(repeat(uv.x) * width_) - 0.5f;
   const float y = static_cast<float>((1.0 - repeat(uv.y)) * height_) - 0.5f;
   const float fx = std::floor(x), fy = std::floor(y);
-  const float ax = x - fx, ay = y - fy;
   auto wrap = [](long i, int n) { long m = i % n; return static_cast<int>(m < 0 ? m + n : m); };
   const long ix = static_cast<long>(fx), iy = static_cast<long>(fy);
-  const int x0 = wrap(ix, width_), x1 = wrap(ix + 1, width_);
-  const int y0 = wrap(iy, height_), y1 = wrap(iy + 1, height_);
-  return (texel(x0, y0) * (1 - ax) + texel(x1, y0) * ax) * (1 - ay) +
-         (texel(x0, y1) * (1 - ax) + texel(x1, y1) * ax) * ay;
+  return {wrap(ix, width_), wrap(ix + 1, width_), wrap(iy, height_), wrap(iy + 1, height_), x - fx, y - fy};
+}
+
+Vec3 Texture::sample(Vec2 uv) const {
+  const Footprint f = footprint(uv);
+  const float ax = f.ax, ay = f.ay;
+  return (texel(f.x0, f.y0) * (1 - ax) + texel(f.x1, f.y0) * ax) * (1 - ay) +
+         (texel(f.x0, f.y1) * (1 - ax) + texel(f.x1, f.y1) * ax) * ay;
+}
+
+void Texture::prefetch(Vec2 uv) const {
+  const Footprint f = footprint(uv);
+  const std::uint32_t* row0 = texels_.data() + static_cast<std::size_t>(f.y0) * width_;
+  const std::uint32_t* row1 = texels_.data() + static_cast<std::size_t>(f.y1) * width_;
+  __builtin_prefetch(row0 + f.x0);
+  __builtin_prefetch(row0 + f.x1);
+  __builtin_prefetch(row1 + f.x0);
+  __builtin_prefetch(row1 + f.x1);
 }
 
 }  // namespace atracer

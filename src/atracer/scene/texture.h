@@ -1,5 +1,6 @@
 #pragma once
 /// \file Textures: RGB images sampled with bilinear filtering and wrapping.
+#include <cstdint>
 #include <string>
 #include <vector>
 
@@ -16,19 +17,34 @@ std::vector<unsigned char> decode_image_rgb8(const std::string& path, int& width
 
 class Texture {
  public:
-  Texture(int width, int height, std::vector<Vec3> texels);
+  /// rgb: width x height texels of 8-bit R, G, B, row 0 at the top (stb_image's order).
+  Texture(int width, int height, const std::vector<unsigned char>& rgb);
   /// Loads any format stb_image reads (PNG, JPEG, PPM, TGA, BMP ...); throws Error naming the file.
   static Texture load(const std::string& path);
 
   int width() const { return width_; }
   int height() const { return height_; }
-  Vec3 texel(int x, int y) const { return texels_[static_cast<std::size_t>(y) * width_ + x]; }
+  /// Texel (x, y) in [0, 1]: each 8-bit channel c as c * (1 / 255).
+  Vec3 texel(int x, int y) const {
+    const std::uint32_t t = texels_[static_cast<std::size_t>(y) * width_ + x];
+    return Vec3{static_cast<float>(t & 0xffu), static_cast<float>((t >> 8) & 0xffu), static_cast<float>(t >> 16)} *
+           (1.0f / 255.0f);
+  }
   /// Bilinear lookup, repeating; uv (0,0) is the bottom-left corner (OBJ convention).
   Vec3 sample(Vec2 uv) const;
+  /// Starts loading the texels sample(uv) reads (a hint; changes nothing).
+  void prefetch(Vec2 uv) const;
 
  private:
+  /// The four texels around uv (columns x0, x1, rows y0, y1) and the bilinear weights.
+  struct Footprint { int x0, x1, y0, y1; float ax, ay; };
+  Footprint footprint(Vec2 uv) const;
   int width_, height_;
-  std::vector<Vec3> texels_;  ///< Row 0 is the top of the image; values in [0, 1].
+  /// Row 0 is the top of the image; R | G << 8 | B << 16. Four bytes a texel,
+  /// not a Vec3's twelve: a lookup's four texels miss the cache a third as
+  /// often (the BART kitchen's floor is 3.3 MB as 8-bit RGB, 13 MB as floats;
+  /// texture lookups were 14% of a raycast kitchen frame with bvh8).
+  std::vector<std::uint32_t> texels_;
 };
 
 }  // namespace atracer
