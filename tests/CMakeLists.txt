@@ -10,7 +10,7 @@ target_compile_definitions(atracer_test_support INTERFACE
 target_include_directories(atracer_test_support INTERFACE ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(atracer_test_support INTERFACE atracer_lib atracer_warnings GTest::gtest GTest::gtest_main)
 
-foreach(name core scene bad_input aff ply bvh structures conformance render integrators cli query bench limits nothing_lost hostile watertight shading saved_structure render_farm parallel_build rebuild_policy)
+foreach(name core simd scene bad_input aff ply bvh structures conformance render integrators cli query bench limits nothing_lost hostile watertight shading saved_structure render_farm parallel_build rebuild_policy)
   add_executable(${name}_test ${name}_test.cpp)
   target_link_libraries(${name}_test PRIVATE atracer_test_support)
   gtest_discover_tests(${name}_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600 FIXTURES_REQUIRED atracer_suite)

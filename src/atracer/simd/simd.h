@@ -56,6 +56,17 @@ struct native_types<16> {
   typedef std::int32_t i __attribute__((vector_size(64)));
 };
 
+/// The 8-lane halves of a 16-lane vector and back: where the target has
+/// 256-bit but no 512-bit registers (AVX2), a 16-lane operation the vector
+/// extensions cannot express (movemask, minps, blendv) runs as two 8-lane
+/// ones; GCC keeps a 16-lane vector in two registers, so the halves cost no
+/// instruction. Without them movemask was a 16-step lane loop and min/max a
+/// compare-and-blend: AVX2 packet shadow rays, see issue 11's note.
+template <class V16>
+inline auto lo_half(V16 x) { return __builtin_shufflevector(x, x, 0, 1, 2, 3, 4, 5, 6, 7); }
+template <class V16>
+inline auto hi_half(V16 x) { return __builtin_shufflevector(x, x, 8, 9, 10, 11, 12, 13, 14, 15); }
+
 template <int N>
 struct vfloat {
   static_assert(N == 4 || N == 8 || N == 16, "supported widths: 4, 8, 16");
@@ -90,6 +101,11 @@ struct vfloat {
   friend vmask<N> operator==(vfloat a, vfloat b) { return vmask<N>(a.v == b.v); }
 };
 
+/// Two 8-lane halves as one 16-lane vector (see lo_half).
+inline vfloat<16> join_halves(vfloat<8> lo, vfloat<8> hi) {
+  return vfloat<16>(__builtin_shufflevector(lo.v, hi.v, 0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15));
+}
+
 /// Lane masks: all bits set (true) or clear (false) per lane.
 template <int N>
 struct vmask {
@@ -118,6 +134,9 @@ struct vmask {
       std::memcpy(&x, &m, sizeof x);
       return static_cast<unsigned>(_mm256_movemask_ps(x));
     }
+#if !defined(__AVX512F__)
+    if constexpr (N == 16) return vmask<8>(lo_half(m)).bits() | vmask<8>(hi_half(m)).bits() << 8;
+#endif
 #endif
 #if defined(__SSE__)
     if constexpr (N == 4) {
@@ -164,6 +183,11 @@ inline vfloat<N> select(vmask<N> mask, vfloat<N> a, vfloat<N> b) {
     const __m256 r = _mm256_blendv_ps(y, x, m);
     vfloat<N> out; std::memcpy(&out.v, &r, 32); return out;
   }
+#if !defined(__AVX512F__)
+  if constexpr (N == 16)
+    return join_halves(select(vmask<8>(lo_half(mask.m)), vfloat<8>(lo_half(a.v)), vfloat<8>(lo_half(b.v))),
+                       select(vmask<8>(hi_half(mask.m)), vfloat<8>(hi_half(a.v)), vfloat<8>(hi_half(b.v))));
+#endif
 #endif
   typedef typename vmask<N>::native I;
   I ai, bi;
@@ -187,6 +211,11 @@ inline vfloat<N> min(vfloat<N> a, vfloat<N> b) {
 #if defined(__AVX__)
   if constexpr (N == 8) { __m256 x, y; std::memcpy(&x, &a.v, 32); std::memcpy(&y, &b.v, 32);
     const __m256 r = _mm256_min_ps(x, y); vfloat<N> o; std::memcpy(&o.v, &r, 32); return o; }
+#if !defined(__AVX512F__)
+  if constexpr (N == 16)
+    return join_halves(min(vfloat<8>(lo_half(a.v)), vfloat<8>(lo_half(b.v))),
+                       min(vfloat<8>(hi_half(a.v)), vfloat<8>(hi_half(b.v))));
+#endif
 #endif
 #if defined(__AVX512F__)
   if constexpr (N == 16) { __m512 x, y; std::memcpy(&x, &a.v, 64); std::memcpy(&y, &b.v, 64);
@@ -204,6 +233,11 @@ inline vfloat<N> max(vfloat<N> a, vfloat<N> b) {
 #if defined(__AVX__)
   if constexpr (N == 8) { __m256 x, y; std::memcpy(&x, &a.v, 32); std::memcpy(&y, &b.v, 32);
     const __m256 r = _mm256_max_ps(x, y); vfloat<N> o; std::memcpy(&o.v, &r, 32); return o; }
+#if !defined(__AVX512F__)
+  if constexpr (N == 16)
+    return join_halves(max(vfloat<8>(lo_half(a.v)), vfloat<8>(lo_half(b.v))),
+                       max(vfloat<8>(hi_half(a.v)), vfloat<8>(hi_half(b.v))));
+#endif
 #endif
 #if defined(__AVX512F__)
   if constexpr (N == 16) { __m512 x, y; std::memcpy(&x, &a.v, 64); std::memcpy(&y, &b.v, 64);
