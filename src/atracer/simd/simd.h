@@ -44,16 +44,19 @@ template <>
 struct native_types<4> {
   typedef float f __attribute__((vector_size(16)));
   typedef std::int32_t i __attribute__((vector_size(16)));
+  typedef float f_unaligned __attribute__((vector_size(16), aligned(4), may_alias));
 };
 template <>
 struct native_types<8> {
   typedef float f __attribute__((vector_size(32)));
   typedef std::int32_t i __attribute__((vector_size(32)));
+  typedef float f_unaligned __attribute__((vector_size(32), aligned(4), may_alias));
 };
 template <>
 struct native_types<16> {
   typedef float f __attribute__((vector_size(64)));
   typedef std::int32_t i __attribute__((vector_size(64)));
+  typedef float f_unaligned __attribute__((vector_size(64), aligned(4), may_alias));
 };
 
 /// The 8-lane halves of a 16-lane vector and back: where the target has
@@ -84,7 +87,15 @@ struct vfloat {
     r.v = x - native{};
     return r;
   }
-  static vfloat load(const float* p) { vfloat r; std::memcpy(&r.v, p, sizeof(native)); return r; }
+  /// An unaligned load through a may_alias vector type (as immintrin.h's
+  /// _mm256_loadu_ps): GCC 12 turned the memcpy form into an integer-domain
+  /// load that it then bounced through a stack slot under register pressure
+  /// (bvh8's AVX2 slab test, two of its six bounds loads).
+  static vfloat load(const float* p) {
+    vfloat r;
+    r.v = *reinterpret_cast<const typename native_types<N>::f_unaligned*>(p);
+    return r;
+  }
   void store(float* p) const { std::memcpy(p, &v, sizeof(native)); }
   float operator[](int i) const { return v[i]; }
   void set(int i, float x) { v[i] = x; }
