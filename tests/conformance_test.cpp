@@ -258,7 +258,11 @@ TEST_F(Conformance, IndexLeafLayoutBuiltLoadedAndRefitted) {
     c.leaf_layout = LeafLayout::index;
     c.watertight = watertight;
     SCOPED_TRACE(watertight ? "watertight" : "Moeller-Trumbore");
-    check_structures({"bih", "kdtree", "sbih", "sbih2", "sbih2x8", "sbih2x16"}, scenes.all(!kSanitized), c, true);
+    // Under the sanitizers sbih2x16 (sbih2x8's template) is left to the
+    // release run, as in EverySplitRuleBeforeAndAfterRefit: on an AVX2
+    // machine its 16 lanes are two halves, and ASan's build took over 600 s.
+    if (kSanitized) check_structures({"bih", "kdtree", "sbih", "sbih2", "sbih2x8"}, scenes.all(false), c, true);
+    else check_structures({"bih", "kdtree", "sbih", "sbih2", "sbih2x8", "sbih2x16"}, scenes.all(true), c, true);
     FrameData f(scenes.random, 0);
     for (const char* name : {"bih", "kdtree", "sbih", "sbih2", "sbih2x8", "sbih2x16"}) {
       auto a = make_accel(name);
