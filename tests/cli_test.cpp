@@ -74,7 +74,8 @@ TEST(Options, LongFormsAndDefaults) {
   ASSERT_TRUE(o.frames.has_value());
   EXPECT_EQ(o.frames->first, 7u);
   EXPECT_EQ(o.out_dir, "o");
-  EXPECT_EQ(d.build.split, FourWaySplit::visit);
+  EXPECT_EQ(d.build.split, FourWaySplit::wide);
+  EXPECT_EQ(parse("--split wide").build.split, FourWaySplit::wide);
   EXPECT_EQ(parse("--split visit").build.split, FourWaySplit::visit);
   EXPECT_EQ(parse("--split optimal").build.split, FourWaySplit::optimal);
   EXPECT_EQ(parse("--split=interval").build.split, FourWaySplit::interval);

@@ -232,12 +232,13 @@ struct SmallScenes {
 
 // --split: sbih, sbih2 and the wide sbih2x8/x16 under every plane rule (and
 // with SAH leaves) agree with brute force on random triangles, a real scene,
-// and an explosion after refit (the default rule, visit, in every other test).
+// and an explosion after refit (the default rule, wide, in every other test).
 TEST_F(Conformance, EverySplitRuleBeforeAndAfterRefit) {
   const SmallScenes scenes;
   for (const auto& [rule, sah_leaves] : {std::pair{FourWaySplit::thesis, false}, std::pair{FourWaySplit::optimal, false},
                                          std::pair{FourWaySplit::interval, false}, std::pair{FourWaySplit::interval, true},
-                                         std::pair{FourWaySplit::visit, true}}) {
+                                         std::pair{FourWaySplit::visit, false}, std::pair{FourWaySplit::visit, true},
+                                         std::pair{FourWaySplit::wide, true}}) {
     BuildConfig c;
     c.split = rule;
     c.sah_leaves = sah_leaves;

@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <cstdio>
 #include <cstring>
 #include <functional>
 #include <map>
@@ -255,32 +256,39 @@ TEST(Bih, Invariants) { check_structure<Bih>(12, true, true); }
 TEST(Sbih, Invariants) { check_structure<Sbih>(32, true, true); }
 TEST(Sbih2, Invariants) { check_structure<Sbih2>(64, true, true); }
 TEST(KdTree, Invariants) { check_structure<KdTree>(8, false, false); }
-TEST(Sbih, InvariantsForTheOptimalAndIntervalSplits) {
-  for (FourWaySplit r : {FourWaySplit::optimal, FourWaySplit::interval}) check_structure<Sbih>(32, true, true, r);
+TEST(Sbih, InvariantsForTheOtherSplits) {
+  for (FourWaySplit r : {FourWaySplit::optimal, FourWaySplit::interval, FourWaySplit::visit, FourWaySplit::wide})
+    check_structure<Sbih>(32, true, true, r);
 }
-TEST(Sbih2, InvariantsForTheOptimalAndIntervalSplits) {
-  for (FourWaySplit r : {FourWaySplit::optimal, FourWaySplit::interval}) check_structure<Sbih2>(64, true, true, r);
+TEST(Sbih2, InvariantsForTheOtherSplits) {
+  for (FourWaySplit r : {FourWaySplit::optimal, FourWaySplit::interval, FourWaySplit::visit, FourWaySplit::wide})
+    check_structure<Sbih2>(64, true, true, r);
 }
 TEST(Sbih, InvariantsWithSahLeaves) { check_structure<Sbih>(32, true, true, FourWaySplit::interval, true); }
-TEST(Sbih2, InvariantsWithSahLeaves) { check_structure<Sbih2>(64, true, true, FourWaySplit::interval, true); }
+TEST(Sbih2, InvariantsWithSahLeaves) {
+  check_structure<Sbih2>(64, true, true, FourWaySplit::interval, true);
+  check_structure<Sbih2>(64, true, true, FourWaySplit::wide, true);
+}
 // --leaf-layout index: the same invariants, ids only in the leaves, before
 // and after refit (the kd-tree, which refits by rebuilding, on its build).
 TEST(LeafLayoutIndex, Invariants) {
   check_structure<Bih>(12, true, true, FourWaySplit::visit, false, LeafLayout::index);
   check_structure<Sbih>(32, true, true, FourWaySplit::visit, false, LeafLayout::index);
-  check_structure<Sbih2>(64, true, true, FourWaySplit::visit, false, LeafLayout::index);
-  check_structure<Sbih2x8>(128, true, true, FourWaySplit::visit, false, LeafLayout::index);
+  check_structure<Sbih2>(64, true, true, FourWaySplit::wide, false, LeafLayout::index);
+  check_structure<Sbih2x8>(128, true, true, FourWaySplit::wide, false, LeafLayout::index);
   check_structure<KdTree>(8, false, false, FourWaySplit::visit, false, LeafLayout::index);
 }
 
 // The wide interval hierarchies under every rule (the thesis's applied
 // recursively for 8 and 16 groups) and with SAH leaves.
 TEST(Sbih2x8, InvariantsForEveryRule) {
-  for (FourWaySplit r : {FourWaySplit::thesis, FourWaySplit::optimal, FourWaySplit::interval}) check_structure<Sbih2x8>(128, true, true, r);
+  for (FourWaySplit r : {FourWaySplit::thesis, FourWaySplit::optimal, FourWaySplit::interval, FourWaySplit::wide})
+    check_structure<Sbih2x8>(128, true, true, r);
   check_structure<Sbih2x8>(128, true, true, FourWaySplit::interval, true);
 }
 TEST(Sbih2x16, InvariantsForEveryRule) {
-  for (FourWaySplit r : {FourWaySplit::thesis, FourWaySplit::optimal, FourWaySplit::interval}) check_structure<Sbih2x16>(256, true, true, r);
+  for (FourWaySplit r : {FourWaySplit::thesis, FourWaySplit::optimal, FourWaySplit::interval, FourWaySplit::wide})
+    check_structure<Sbih2x16>(256, true, true, r);
   check_structure<Sbih2x16>(256, true, true, FourWaySplit::interval, true);
 }
 
@@ -330,7 +338,7 @@ TEST(FourWaySplit, TheRulesBuildDifferentTreesAndTheIntervalRuleTestsFewerTriang
   const PinholeCamera camera(mesh.camera_at(0), 32, 32);
   std::vector<double> tests_per_ray, slots_per_node;
   std::vector<AlignedVector<Sbih2Node>> nodes;
-  for (FourWaySplit r : {FourWaySplit::thesis, FourWaySplit::optimal, FourWaySplit::interval, FourWaySplit::visit}) {
+  for (FourWaySplit r : {FourWaySplit::thesis, FourWaySplit::optimal, FourWaySplit::interval, FourWaySplit::visit, FourWaySplit::wide}) {
     BuildConfig c;
     c.split = r;
     Sbih2x8 wide;
@@ -352,9 +360,41 @@ TEST(FourWaySplit, TheRulesBuildDifferentTreesAndTheIntervalRuleTestsFewerTriang
   EXPECT_FALSE(same(nodes[0], nodes[2])) << "interval built the thesis's tree";
   EXPECT_FALSE(same(nodes[1], nodes[2])) << "interval built optimal's tree";
   EXPECT_FALSE(same(nodes[2], nodes[3])) << "visit built interval's tree";
+  EXPECT_LT(tests_per_ray[4], tests_per_ray[0]) << "triangle tests per ray: wide " << tests_per_ray[4] << ", thesis " << tests_per_ray[0];
   EXPECT_LT(tests_per_ray[2], tests_per_ray[0]) << "triangle tests per ray: interval " << tests_per_ray[2] << ", thesis " << tests_per_ray[0];
   EXPECT_LT(tests_per_ray[3], tests_per_ray[0]) << "triangle tests per ray: visit " << tests_per_ray[3] << ", thesis " << tests_per_ray[0];
   EXPECT_LT(slots_per_node[3], slots_per_node[2]) << "filled slots per 8-wide node: visit " << slots_per_node[3] << ", interval " << slots_per_node[2];
+}
+
+// The wide rule gives the references wider than half a node's box on its
+// axis a group of their own. The marbles lie on a floor of two triangles as
+// wide as the scene, inside walls: with `visit` the floor widens the interval
+// of whichever group holds it, so camera rays enter more nodes and test more
+// triangles than with `wide`, for sbih and sbih2 (and the trees differ).
+TEST(FourWaySplit, TheWideRuleGroupsTheFloorApartAndTestsFewerTriangles) {
+  MarblesParams p;
+  p.marbles = 64;
+  p.frames = 40;
+  const Scene scene = make_marbles(p);
+  const FrameData f(scene, 39);
+  const PinholeCamera camera(scene.camera_at(39), 32, 32);
+  auto traced = [&](auto s, FourWaySplit rule) {
+    BuildConfig c;
+    c.split = rule;
+    s.build(f.view(), c);
+    return trace_camera(s, camera);
+  };
+  const TraversalStats sbih_visit = traced(Sbih{}, FourWaySplit::visit), sbih_wide = traced(Sbih{}, FourWaySplit::wide);
+  const TraversalStats sbih2_visit = traced(Sbih2{}, FourWaySplit::visit), sbih2_wide = traced(Sbih2{}, FourWaySplit::wide);
+  EXPECT_LT(sbih_wide.tris_tested, sbih_visit.tris_tested);
+  EXPECT_LT(sbih_wide.nodes_visited, sbih_visit.nodes_visited);
+  EXPECT_LT(sbih2_wide.tris_tested, sbih2_visit.tris_tested);
+  EXPECT_LT(sbih2_wide.nodes_visited, sbih2_visit.nodes_visited);
+  std::printf("camera rays, marbles: sbih tris %zu -> %zu, nodes %zu -> %zu; sbih2 tris %zu -> %zu, nodes %zu -> %zu (visit -> wide)\n",
+              static_cast<std::size_t>(sbih_visit.tris_tested), static_cast<std::size_t>(sbih_wide.tris_tested),
+              static_cast<std::size_t>(sbih_visit.nodes_visited), static_cast<std::size_t>(sbih_wide.nodes_visited),
+              static_cast<std::size_t>(sbih2_visit.tris_tested), static_cast<std::size_t>(sbih2_wide.tris_tested),
+              static_cast<std::size_t>(sbih2_visit.nodes_visited), static_cast<std::size_t>(sbih2_wide.nodes_visited));
 }
 
 TEST(Sbvh, CollapsesToAboutAQuarterOfTheBinaryNodes) {

@@ -30,7 +30,7 @@ void BuildConfig::validate() const {
 }
 
 bool parse_four_way_split(std::string_view name, FourWaySplit& out) {
-  for (FourWaySplit r : {FourWaySplit::thesis, FourWaySplit::optimal, FourWaySplit::interval, FourWaySplit::visit})
+  for (FourWaySplit r : {FourWaySplit::thesis, FourWaySplit::optimal, FourWaySplit::interval, FourWaySplit::visit, FourWaySplit::wide})
     if (name == four_way_split_name(r)) {
       out = r;
       return true;
@@ -51,6 +51,7 @@ const char* four_way_split_name(FourWaySplit rule) {
     case FourWaySplit::optimal: return "optimal";
     case FourWaySplit::interval: return "interval";
     case FourWaySplit::visit: return "visit";
+    case FourWaySplit::wide: return "wide";
   }
   return "?";
 }

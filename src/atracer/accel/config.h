@@ -24,6 +24,11 @@ enum class FourWaySplit : unsigned char {
   /// next level would split better on another (the SAH's K_T term, which
   /// the three rules above leave out).
   visit,
+  /// `visit`, and on each axis also a group of their own for the references
+  /// wide on it (extent over half the node box's) beside width - 1 groups of
+  /// the rest, when that costs less: a floor or a wall no longer widens the
+  /// interval of a group of small triangles.
+  wide,
 };
 
 /// Triangle tests that one child visit of an interval node costs in the
@@ -31,12 +36,12 @@ enum class FourWaySplit : unsigned char {
 /// 16 or 32 about equal; 4 and 128 slower).
 inline constexpr float kFourWayVisitCost = 16.0f;
 
-/// `--split` names: thesis, optimal, interval, visit. False for any other.
+/// `--split` names: thesis, optimal, interval, visit, wide. False for any other.
 bool parse_four_way_split(std::string_view name, FourWaySplit& out);
 /// The rule's name, as parse_four_way_split takes it.
 const char* four_way_split_name(FourWaySplit rule);
-/// "thesis, optimal, interval or visit", for usage errors.
-inline constexpr const char* kFourWaySplitNames = "thesis, optimal, interval or visit";
+/// "thesis, optimal, interval, visit or wide", for usage errors.
+inline constexpr const char* kFourWaySplitNames = "thesis, optimal, interval, visit or wide";
 
 /// What a leaf keeps of its triangles (`--leaf-layout`).
 enum class LeafLayout : unsigned char {
@@ -63,11 +68,12 @@ struct BuildConfig {
   float cost_traversal = 1.0f;    ///< K_T: cost of visiting a node.
   float cost_intersect = 1.0f;    ///< K_I: cost of one triangle test.
   unsigned threads = 1;           ///< Build threads (every builder uses them; the tree does not depend on their number).
-  /// SBIH/SBIH2's plane rule (`--split`). `visit` by measurement
-  /// (docs/results/split.md, third pass: sbih2 up to 1.6x faster than
-  /// `interval`, which was 1.18-1.5x faster than `thesis`); `thesis`
-  /// reproduces the thesis's tables.
-  FourWaySplit split = FourWaySplit::visit;
+  /// SBIH/SBIH2's plane rule (`--split`). `wide` by measurement
+  /// (docs/results/split.md: fifth pass, sbih2 on the interiors visits
+  /// 24-43% fewer nodes than with `visit`; third pass, `visit` up to 1.6x
+  /// faster than `interval`, which was 1.18-1.5x faster than `thesis`);
+  /// `thesis` reproduces the thesis's tables.
+  FourWaySplit split = FourWaySplit::wide;
   /// SBIH/SBIH2: nodes of at most max_leaf references split on when the 4-way
   /// SAH finds a split cheaper than a leaf (K_T, K_I), as the BVH builders do;
   /// false: every such node is a leaf (the thesis).

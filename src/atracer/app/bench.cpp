@@ -931,7 +931,7 @@ BenchOptions parse_bench_options(const std::vector<std::string>& args) {
 std::string bench_usage() {
   return "usage: atracer bench [--quick] [--scenes a,b] [--structures x,y] [--vs NAME] [--res N] [--reps N]\n"
          "                     [--frames N] [--threads 1,2] [--grid-structure NAME] [--grid-scene NAME] [--out DIR]\n"
-         "                     [--scene-root DIR] [--split thesis|optimal|interval|visit] [--animation [--animation-frames 100]]";
+         "                     [--scene-root DIR] [--split thesis|optimal|interval|visit|wide] [--animation [--animation-frames 100]]";
 }
 
 std::size_t run_bench(const BenchOptions& options, std::ostream& log) { return Bench(options, log).run(); }

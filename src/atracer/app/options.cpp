@@ -296,7 +296,9 @@ structure
                                thesis (the best SAH split, then each side's), optimal (the best
                                three planes of the same cost), interval (the best three by the
                                regions an interval node's children really bound), visit
-                               (interval, plus a visit cost per child) (default visit)
+                               (interval, plus a visit cost per child), wide (visit, and the
+                               references wider than half the node as a group of their own)
+                               (default wide)
   --leaf-layout copy|index     leaf triangles as SIMD copies (default) or as ids into the frame's
                                vertices (bih, kdtree, sbih, sbih2, sbih2x8, sbih2x16; less memory,
                                slower leaf tests, a refit that writes no triangle data)
