@@ -1,18 +1,22 @@
 #pragma once
 /// \file The reference: tests every triangle. Every structure is checked against it.
-/// Triangles sit in SIMD packs of 16 (the arithmetic is the scalar test's, so
-/// answers are bit-identical to testing one by one; on equal t the lowest
-/// triangle index wins, as in a sequential loop).
+/// Triangles sit in SIMD packs of 16 with AVX-512, else 8 (the arithmetic is
+/// the scalar test's, so answers are bit-identical to testing one by one; on
+/// equal t the lowest triangle index wins, as in a sequential loop).
 #include <vector>
 
 #include "atracer/accel/accel.h"
 #include "atracer/accel/common/packed_triangles.h"
+#include "atracer/simd/simd.h"
 
 namespace atracer {
 
 class BruteForce final : public Accel {
  public:
-  static constexpr int kPackWidth = 16;
+  /// 16 lanes on AVX2 are two registers per value: the pack test then spills
+  /// and ran at 6.1 ns a triangle against 1.1 ns with 8 (kitchen and bunny,
+  /// 400 random rays, AVX2 machine), which is most of the test suite's time.
+  static constexpr int kPackWidth = simd::kNativeWidth >= 16 ? 16 : 8;
   std::string name() const override { return "brute"; }
   void build(const SceneView& scene, const BuildConfig& config) override;
   void refit(const SceneView& scene) override;
