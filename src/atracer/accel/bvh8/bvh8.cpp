@@ -274,7 +274,7 @@ bool Bvh8::trace_packet(Ray* rays, Hit* hits, std::uint8_t* occ, unsigned n, Tra
   }
   const F f_tmin = F::broadcast(tmin_min);
   const P p_tmin = P::load(tmin);
-  unsigned active = n >= static_cast<unsigned>(kPacket) ? 0xffffu : (1u << n) - 1u;
+  unsigned active = n >= static_cast<unsigned>(kPacket) ? (1u << kPacket) - 1u : (1u << n) - 1u;
   float tcull_max = simd::reduce_max(P::load(tcull));
   bool found[kPacket] = {};
 

@@ -43,10 +43,10 @@ class Bvh8 final : public PackedTree<Bvh8, Bvh8Node, 8> {
   std::string name() const override { return "bvh8"; }
   void build(const SceneView& scene, const BuildConfig& config) override;
   std::string describe() const override;
-  /// Rays per packet of the batch calls.
-  static constexpr int kPacket = 16;
-  /// Packets of 16 rays (see trace_packet); a packet whose rays do not all
-  /// share their direction signs goes ray by ray.
+  /// Rays per packet of the batch calls: 16 with AVX-512, else 8.
+  static constexpr int kPacket = simd::kNativeWidth >= 16 ? 16 : 8;
+  /// Packets of kPacket rays (see trace_packet); a packet whose rays do not
+  /// all share their direction signs goes ray by ray.
   void intersect_batch(std::span<Ray> rays, std::span<Hit> hits, TraversalStats* stats = nullptr) const override;
   void occluded_batch(std::span<const Ray> rays, std::span<std::uint8_t> occluded,
                       TraversalStats* stats = nullptr) const override;
