@@ -69,8 +69,9 @@ struct BuildConfig {
   float cost_intersect = 1.0f;    ///< K_I: cost of one triangle test.
   unsigned threads = 1;           ///< Build threads (every builder uses them; the tree does not depend on their number).
   /// SBIH/SBIH2's plane rule (`--split`). `wide` by measurement
-  /// (docs/results/split.md: fifth pass, sbih2 on the interiors visits
-  /// 24-43% fewer nodes than with `visit`; third pass, `visit` up to 1.6x
+  /// (docs/results/split.md: fifth pass, sbih2 visits 24-44% fewer nodes
+  /// per ray than with `visit` on toasters, kitchen and sponza and builds
+  /// the same trees on the single objects; third pass, `visit` up to 1.6x
   /// faster than `interval`, which was 1.18-1.5x faster than `thesis`);
   /// `thesis` reproduces the thesis's tables.
   FourWaySplit split = FourWaySplit::wide;
