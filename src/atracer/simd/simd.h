@@ -32,6 +32,12 @@ inline constexpr int kNativeWidth = 0;  // no SIMD unit: the vector types compil
 inline constexpr const char* kIsaName = "scalar";
 #endif
 
+/// The lane count of the wide paths (brute force's packs, bvh8's ray
+/// packets): 16 where a register holds 16 floats (AVX-512), else 8. With 16
+/// lanes in two AVX2 registers per value those paths spilled (brute force
+/// 6.1 against 1.1 ns a triangle test; bvh8 shadow packets up to 1.6x slower).
+inline constexpr int kWideLanes = kNativeWidth >= 16 ? 16 : 8;
+
 template <int N>
 struct vmask;
 template <int N>

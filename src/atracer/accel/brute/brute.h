@@ -13,10 +13,10 @@ namespace atracer {
 
 class BruteForce final : public Accel {
  public:
-  /// 16 lanes on AVX2 are two registers per value: the pack test then spills
-  /// and ran at 6.1 ns a triangle against 1.1 ns with 8 (kitchen and bunny,
-  /// 400 random rays, AVX2 machine), which is most of the test suite's time.
-  static constexpr int kPackWidth = simd::kNativeWidth >= 16 ? 16 : 8;
+  /// simd::kWideLanes: with 16 on AVX2 the pack test spilled and ran at 6.1 ns
+  /// a triangle against 1.1 ns with 8 (kitchen and bunny, 400 random rays),
+  /// which was most of the test suite's time.
+  static constexpr int kPackWidth = simd::kWideLanes;
   std::string name() const override { return "brute"; }
   void build(const SceneView& scene, const BuildConfig& config) override;
   void refit(const SceneView& scene) override;

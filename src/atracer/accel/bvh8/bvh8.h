@@ -14,6 +14,7 @@
 #include "atracer/accel/common/packed_tree.h"
 #include "atracer/accel/common/traversal.h"
 #include "atracer/accel/common/wide_collapse.h"
+#include "atracer/simd/simd.h"
 
 namespace atracer {
 
@@ -43,8 +44,8 @@ class Bvh8 final : public PackedTree<Bvh8, Bvh8Node, 8> {
   std::string name() const override { return "bvh8"; }
   void build(const SceneView& scene, const BuildConfig& config) override;
   std::string describe() const override;
-  /// Rays per packet of the batch calls: 16 with AVX-512, else 8.
-  static constexpr int kPacket = simd::kNativeWidth >= 16 ? 16 : 8;
+  /// Rays per packet of the batch calls: 16 with AVX-512, else 8 (simd::kWideLanes).
+  static constexpr int kPacket = simd::kWideLanes;
   /// Packets of kPacket rays (see trace_packet); a packet whose rays do not
   /// all share their direction signs goes ray by ray.
   void intersect_batch(std::span<Ray> rays, std::span<Hit> hits, TraversalStats* stats = nullptr) const override;

@@ -69,64 +69,63 @@ struct Boxes {
 constexpr std::uint32_t kMinSahLeaf = 4;
 
 /// The `wide` rule: a reference whose extent on an axis is over
-/// kWideFraction of the node box's there is wide on it (size class 1 of
-/// kWideClasses, the others 0). E / 2 by measurement (docs/results/split.md,
-/// fifth pass: E / 8 and E / 4 test more triangles on kitchen and sponza,
-/// 0.6 and 0.75 more on all three interiors).
-constexpr unsigned kWideClasses = 2;
+/// kWideFraction of the node box's there is wide on it. E / 2 by measurement
+/// (docs/results/split.md, fifth pass: E / 8 and E / 4 test more triangles on
+/// kitchen and sponza, 0.6 and 0.75 more on all three interiors).
 constexpr float kWideFraction = 0.5f;
-inline unsigned size_class(const PrimRef& r, int axis, float extent) {
-  return r.bounds.hi[axis] - r.bounds.lo[axis] > kWideFraction * extent ? 1u : 0u;
+inline bool is_wide(const PrimRef& r, int axis, float extent) {
+  return r.bounds.hi[axis] - r.bounds.lo[axis] > kWideFraction * extent;
 }
 
 /// The width - 1 planes of a node and how they sort a reference: group g
 /// takes the bins up to last[g] (group width - 1 the rest); a group whose
 /// last bin is its predecessor's is empty.
-/// With a wide group (the `wide` rule), the references of size class
-/// wide_class or more form group wide_pos and the others the `narrow` =
-/// width - 1 groups of the planes, numbered around it.
+/// With a wide group (the `wide` rule), the references wide on `axis` form
+/// group wide_pos and the others the width - 1 groups of the planes,
+/// numbered around it.
 struct Choice {
   int axis = -1;  ///< -1: no SAH split (object-median groups instead).
   unsigned last[kMaxIntervalWidth - 1] = {};
   float lo = 0, k = 0;  ///< The binning of `axis`.
   unsigned nb = 0;
   unsigned width = 4;
-  unsigned narrow = 4;  ///< Groups the planes make: width, or width - 1 beside a wide group.
-  int wide_class = -1;  ///< -1: no wide group.
+  bool wide_group = false;
   unsigned wide_pos = 0;
-  float extent = 0;  ///< The node box's extent on `axis` (size_class).
+  float extent = 0;  ///< The node box's extent on `axis` (is_wide).
   float cost = kInfinity;  ///< The rule's sum over groups of area x count.
   unsigned group_of_bin(unsigned b) const {
     unsigned g = 0;
-    while (g + 1 < narrow && b > last[g]) ++g;
+    const unsigned planes_groups = wide_group ? width - 1 : width;
+    while (g + 1 < planes_groups && b > last[g]) ++g;
     return g;
   }
   unsigned bin(const PrimRef& r) const { return bin_index(r.centroid[axis], lo, k, nb); }
   unsigned group(const PrimRef& r) const {
-    if (wide_class < 0) return group_of_bin(bin(r));
-    if (size_class(r, axis, extent) >= static_cast<unsigned>(wide_class)) return wide_pos;
+    if (!wide_group) return group_of_bin(bin(r));
+    if (is_wide(r, axis, extent)) return wide_pos;
     const unsigned g = group_of_bin(bin(r));
     return g >= wide_pos ? g + 1 : g;
   }
 };
 
-/// Per-node working memory: bins of all three axes (bin b of axis a, size
-/// class c at (a * nb + b) * classes + c; one class but for `wide`), and
-/// the dynamic programme's tables.
+/// Per-node working memory: bins of all three axes (axis a's at a * nb;
+/// for `wide`, of the references not wide on a, and the wide ones' at
+/// (3 + a) * nb), and the dynamic programme's tables.
 struct Scratch {
-  unsigned classes;
+  bool wide;
   std::vector<Bin> bins;
-  std::vector<Bin> merged;           ///< One axis's bins over a range of classes.
+  std::vector<Bin> merged;           ///< `wide`: one axis's bins of all references.
   std::vector<float> right_area;
   std::vector<std::uint32_t> right_count;
   std::vector<unsigned> used;        ///< The non-empty bins of an axis.
   std::vector<float> range, best;    ///< Cost of each range of used bins; best cover of each prefix per group count.
   std::vector<unsigned> arg;         ///< Where the best cover's last group starts.
-  Scratch(unsigned nb, unsigned classes_)
-      : classes(classes_), bins(3 * static_cast<std::size_t>(nb) * classes_), merged(nb), right_area(nb), right_count(nb) {}
+  Scratch(unsigned nb, bool wide_)
+      : wide(wide_), bins(bins_for(nb, wide_)), merged(nb), right_area(nb), right_count(nb) {}
+  static std::size_t bins_for(unsigned nb, bool wide) { return (wide ? 6 : 3) * static_cast<std::size_t>(nb); }
 };
 
-unsigned classes_of(const BuildConfig& config) { return config.split == FourWaySplit::wide ? kWideClasses : 1; }
+bool wide_rule(const BuildConfig& config) { return config.split == FourWaySplit::wide; }
 
 /// Groups [g0, g1) (a power of two of them) over bins [b0, b1] by the
 /// thesis's rule: the best SAH split, then the same for each side. Sets
@@ -187,7 +186,7 @@ bool optimal_planes(const Bin* bins, unsigned nb, unsigned width, int axis, cons
   for (unsigned b = 0; b < nb; ++b)
     if (bins[b].count) s.used.push_back(b);
   const std::size_t m = s.used.size();
-  if (m < min_groups || m == 0) return false;
+  if (m < min_groups) return false;
   s.range.assign(m * m, 0.0f);
   const RegionArea clipped_area(region ? *region : BBox{}, axis);
   for (std::size_t i = 0; i < m; ++i) {
@@ -233,8 +232,8 @@ Vec3 bin_scales(const Vec3& extent, unsigned nb) {
 }
 
 /// Adds references ids[b, e) to the bins of every axis that is not flat
-/// (with Classes > 1, by their size class against `extent`).
-template <unsigned Classes>
+/// (with Wide, a reference wide against `extent` to that axis's wide bins).
+template <bool Wide>
 void add_to_bins_of(std::span<const PrimRef> refs, const std::uint32_t* ids, std::uint32_t b, std::uint32_t e,
                     const BBox& cbounds, const Vec3& k, unsigned nb, const Vec3& extent, Bin* bins) {
   for (std::uint32_t i = b; i < e; ++i) {
@@ -242,7 +241,7 @@ void add_to_bins_of(std::span<const PrimRef> refs, const std::uint32_t* ids, std
     for (int a = 0; a < 3; ++a) {
       if (!(k[a] > 0)) continue;
       std::size_t at = static_cast<std::size_t>(a) * nb + bin_index(r.centroid[a], cbounds.lo[a], k[a], nb);
-      if constexpr (Classes > 1) at = at * Classes + size_class(r, a, extent[a]);
+      if constexpr (Wide) at += is_wide(r, a, extent[a]) ? 3 * static_cast<std::size_t>(nb) : 0;
       Bin& bin = bins[at];
       bin.bounds.extend(r.bounds);
       ++bin.count;
@@ -250,25 +249,9 @@ void add_to_bins_of(std::span<const PrimRef> refs, const std::uint32_t* ids, std
   }
 }
 void add_to_bins(std::span<const PrimRef> refs, const std::uint32_t* ids, std::uint32_t b, std::uint32_t e,
-                 const BBox& cbounds, const Vec3& k, unsigned nb, unsigned classes, const Vec3& extent, Bin* bins) {
-  if (classes == 1) add_to_bins_of<1>(refs, ids, b, e, cbounds, k, nb, extent, bins);
-  else add_to_bins_of<kWideClasses>(refs, ids, b, e, cbounds, k, nb, extent, bins);
-}
-
-/// One axis's bins over size classes [c0, c1) into s.merged (with one
-/// class, the bins themselves).
-const Bin* merge_classes(Scratch& s, int axis, unsigned nb, unsigned c0, unsigned c1) {
-  const Bin* bins = s.bins.data() + static_cast<std::size_t>(axis) * nb * s.classes;
-  if (s.classes == 1) return bins;
-  for (unsigned b = 0; b < nb; ++b) {
-    Bin m;
-    for (unsigned c = c0; c < c1; ++c) {
-      m.bounds.extend(bins[b * s.classes + c].bounds);
-      m.count += bins[b * s.classes + c].count;
-    }
-    s.merged[b] = m;
-  }
-  return s.merged.data();
+                 const BBox& cbounds, const Vec3& k, unsigned nb, bool wide, const Vec3& extent, Bin* bins) {
+  if (wide) add_to_bins_of<true>(refs, ids, b, e, cbounds, k, nb, extent, bins);
+  else add_to_bins_of<false>(refs, ids, b, e, cbounds, k, nb, extent, bins);
 }
 
 bool clipped_rule(FourWaySplit rule) {
@@ -276,10 +259,10 @@ bool clipped_rule(FourWaySplit rule) {
 }
 
 /// The best axis and its planes by the configured rule. `wide` also tries,
-/// on each axis and for each size class c > 0, the references of class c or
-/// more as a group of their own beside width - 1 groups of the others, and
-/// keeps whichever costs least (the wide group priced like any other: the
-/// region over its interval, with the visit cost).
+/// on each axis, the references wide on it as a group of their own beside
+/// width - 1 groups of the others, and keeps whichever costs least (the
+/// wide group priced like any other: the region over its interval, with the
+/// visit cost).
 Choice choose(Scratch& s, const BBox& cbounds, const Vec3& k, unsigned nb, unsigned width, const BuildConfig& config, const BBox& region,
               const Vec3& extent) {
   const FourWaySplit rule = config.split;
@@ -288,44 +271,52 @@ Choice choose(Scratch& s, const BBox& cbounds, const Vec3& k, unsigned nb, unsig
       rule == FourWaySplit::visit || rule == FourWaySplit::wide ? kFourWayVisitCost * config.cost_traversal / config.cost_intersect : 0.0f;
   Choice best;
   float best_cost = kInfinity;
-  auto take = [&](int a, float cost, const unsigned* last, unsigned narrow) {
+  auto take = [&](int a, float cost, const unsigned* last, bool wide_group) {
     best_cost = cost;
     best = Choice{};
     best.axis = a;
-    std::copy(last, last + (narrow - 1), best.last);
+    std::copy(last, last + (wide_group ? width - 2 : width - 1), best.last);
     best.lo = cbounds.lo[a];
     best.k = k[a];
     best.nb = nb;
     best.width = width;
-    best.narrow = narrow;
+    best.wide_group = wide_group;
     best.extent = extent[a];
     best.cost = cost;
   };
   for (int a = 0; a < 3; ++a) {
     if (!(k[a] > 0)) continue;
-    const Bin* bins = merge_classes(s, a, nb, 0, s.classes);
+    const Bin* narrow = s.bins.data() + static_cast<std::size_t>(a) * nb;
+    const Bin* wide_bins = narrow + 3 * static_cast<std::size_t>(nb);
+    const Bin* bins = narrow;  // every reference's
+    if (s.wide) {
+      for (unsigned b = 0; b < nb; ++b) {
+        s.merged[b] = narrow[b];
+        s.merged[b].bounds.extend(wide_bins[b].bounds);
+        s.merged[b].count += wide_bins[b].count;
+      }
+      bins = s.merged.data();
+    }
     float cost = 0;
     unsigned last[kMaxIntervalWidth - 1];
     const bool ok = rule == FourWaySplit::thesis
                         ? thesis_planes(bins, nb, width, s, cost, last)
                         : optimal_planes(bins, nb, width, a, clipped ? &region : nullptr, visit, s, cost, last);
-    if (ok && cost < best_cost) take(a, cost, last, width);
-    for (unsigned wc = 1; wc < s.classes; ++wc) {
+    if (ok && cost < best_cost) take(a, cost, last, false);
+    if (s.wide) {
       Bin wide;
-      for (const Bin& b : std::span<const Bin>(merge_classes(s, a, nb, wc, s.classes), nb)) {
-        wide.bounds.extend(b.bounds);
-        wide.count += b.count;
-      }
-      const Bin* narrow = merge_classes(s, a, nb, 0, wc);
       std::uint32_t rest = 0;
-      for (unsigned b = 0; b < nb; ++b) rest += narrow[b].count;
+      for (unsigned b = 0; b < nb; ++b) {
+        wide.bounds.extend(wide_bins[b].bounds);
+        wide.count += wide_bins[b].count;
+        rest += narrow[b].count;
+      }
       if (wide.count == 0 || rest == 0) continue;
       const float wide_cost = RegionArea(region, a)(wide.bounds.lo[a], wide.bounds.hi[a]) * (static_cast<float>(wide.count) + visit);
       if (!(wide_cost < best_cost) ||
           !optimal_planes(narrow, nb, width - 1, a, &region, visit, s, cost, last, 1) || !(cost + wide_cost < best_cost))
         continue;
-      take(a, cost + wide_cost, last, width - 1);
-      best.wide_class = static_cast<int>(wc);
+      take(a, cost + wide_cost, last, true);
       // The wide group goes among the others by its interval's centre
       // (children are ordered along the axis; empty groups stay last).
       const float centre = wide.bounds.lo[a] + wide.bounds.hi[a];
@@ -362,7 +353,7 @@ void median_groups(std::span<const PrimRef> refs, std::uint32_t* ids, int axis, 
 void partition_groups(std::span<const PrimRef> refs, std::uint32_t* ids, const Choice& c, unsigned g0, unsigned g1, std::uint32_t* cut) {
   if (g1 - g0 < 2) return;
   const unsigned mid = (g0 + g1) / 2, bound = c.last[mid - 1];
-  auto left = [&](std::uint32_t id) { return c.wide_class < 0 ? c.bin(refs[id]) <= bound : c.group(refs[id]) < mid; };
+  auto left = [&](std::uint32_t id) { return c.wide_group ? c.group(refs[id]) < mid : c.bin(refs[id]) <= bound; };
   cut[mid] = static_cast<std::uint32_t>(std::partition(ids + cut[g0], ids + cut[g1], left) - ids);
   partition_groups(refs, ids, c, g0, mid, cut);
   partition_groups(refs, ids, c, mid, g1, cut);
@@ -433,16 +424,16 @@ FourSplit split_four(std::span<const PrimRef> refs, std::uint32_t* ids, const Ta
   }
   const Vec3 extent = box.cbounds.extent();
   const Vec3 box_extent = box.bounds.extent();
-  const unsigned classes = scratch.classes;
+  const std::size_t bin_count = Scratch::bins_for(nb, scratch.wide);
   Choice c;
   if (t.depth < kFourWaySahDepthLimit) {
     const Vec3 k = bin_scales(extent, nb);
     if constexpr (Big) {
       scratch.bins = reduce_build_chunks(
-          t.begin, t.end, threads, std::vector<Bin>(3 * static_cast<std::size_t>(nb) * classes),
+          t.begin, t.end, threads, std::vector<Bin>(bin_count),
           [&](std::uint32_t b, std::uint32_t e) {
-            std::vector<Bin> bins(3 * static_cast<std::size_t>(nb) * classes);
-            add_to_bins(refs, ids, b, e, box.cbounds, k, nb, classes, box_extent, bins.data());
+            std::vector<Bin> bins(bin_count);
+            add_to_bins(refs, ids, b, e, box.cbounds, k, nb, scratch.wide, box_extent, bins.data());
             return bins;
           },
           [](std::vector<Bin>& acc, const std::vector<Bin>& p) {
@@ -453,7 +444,7 @@ FourSplit split_four(std::span<const PrimRef> refs, std::uint32_t* ids, const Ta
           });
     } else {
       std::fill(scratch.bins.begin(), scratch.bins.end(), Bin{});
-      add_to_bins(refs, ids, t.begin, t.end, box.cbounds, k, nb, classes, box_extent, scratch.bins.data());
+      add_to_bins(refs, ids, t.begin, t.end, box.cbounds, k, nb, scratch.wide, box_extent, scratch.bins.data());
     }
     c = choose(scratch, box.cbounds, k, nb, width, config, out.region, box_extent);
   }
@@ -510,7 +501,7 @@ void place_four(std::vector<FourWayNode>& nodes, const Task& t, const FourSplit&
 /// Builds the subtree of `root` (node 0 of `nodes`, which it fills) on one thread.
 void build_subtree(std::span<const PrimRef> refs, std::uint32_t* ids, Task root, const BuildConfig& config, unsigned width,
                    std::vector<FourWayNode>& nodes, unsigned& depth, std::size_t& leaves) {
-  Scratch scratch(config.bins, classes_of(config));
+  Scratch scratch(config.bins, wide_rule(config));
   std::vector<Task> stack;
   stack.reserve(width * kFourWayMaxDepth);
   nodes.assign(1, FourWayNode{});
@@ -555,7 +546,7 @@ void build_four_way_sah(std::span<const PrimRef> refs, const BuildConfig& config
       Task{0, 0, static_cast<std::uint32_t>(n), 1, BBox{}, -1}, [&](const Task& t) { return t.end - t.begin > big; },
       [](const Task& t) { return t.end - t.begin; }, threads, subtrees,
       [&](const Task& t, unsigned th) {
-        Scratch scratch(nb, classes_of(config));
+        Scratch scratch(nb, wide_rule(config));
         return split_four<true>(refs, ids, t, config, width, scratch, th, tmp.data() + t.begin);
       },
       [&](const Task& t, const FourSplit& split, std::vector<Task>& next) {
