@@ -1,7 +1,7 @@
 #pragma once
 /// \file Saved structures: `atracer build -o FILE` writes one, `atracer query
 /// --structure-file FILE`, the C++ API and the Python module load it instead
-/// of building. Format version 1, in the machine's byte order (little-endian
+/// of building. Format version 2, in the machine's byte order (little-endian
 /// on every platform atracer builds for):
 ///
 ///   offset size  field
@@ -36,7 +36,8 @@
 
 namespace atracer {
 
-inline constexpr std::uint32_t kStructureFormatVersion = 1;
+/// 2: sbih's and sbih2's leaves are packs of 8 (were 4).
+inline constexpr std::uint32_t kStructureFormatVersion = 2;
 inline constexpr std::size_t kStructureHeaderBytes = 96;
 
 /// What a saved structure's header says.

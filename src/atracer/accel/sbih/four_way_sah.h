@@ -38,6 +38,11 @@ struct FourWayTree {
 /// Nodes this deep split at the object median into quarters (bounds the depth).
 inline constexpr unsigned kFourWaySahDepthLimit = 48;
 inline constexpr unsigned kFourWayMaxDepth = kFourWaySahDepthLimit + 20;
+/// Triangles per leaf pack of the structures on this build (sbih, sbih2,
+/// sbih2x8, sbih2x16). 8, not 4: their leaves hold up to max_leaf (16)
+/// triangles, and at one thread on AVX2 packs of 8 render 5-25% faster
+/// on the bench-quick scenes (docs/results/split.md, "leaf packs").
+inline constexpr int kFourWayPack = 8;
 /// The widest node the build makes.
 inline constexpr unsigned kMaxIntervalWidth = 16;
 

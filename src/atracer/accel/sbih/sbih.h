@@ -28,7 +28,7 @@ struct SbihNode {
 };
 static_assert(sizeof(SbihNode) == 32, "the SBIH node is 32 bytes");
 
-class Sbih final : public PackedTree<Sbih, SbihNode> {
+class Sbih final : public PackedTree<Sbih, SbihNode, kFourWayPack> {
  public:
   static constexpr unsigned kStackSize = 3 * kFourWayMaxDepth + 4;
   std::string name() const override { return "sbih"; }
@@ -40,7 +40,7 @@ class Sbih final : public PackedTree<Sbih, SbihNode> {
 
  private:
   friend class TraversalAccel<Sbih>;
-  friend class PackedTree<Sbih, SbihNode>;
+  friend class PackedTree<Sbih, SbihNode, kFourWayPack>;
   /// Boxes (or planes) of every node from the leaves' pack bounds up, and sah_cost_.
   void sweep();
   template <bool AnyHit, bool Watertight>

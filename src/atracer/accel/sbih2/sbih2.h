@@ -36,8 +36,8 @@ static_assert(sizeof(Sbih2NodeW<8>) == 128 && sizeof(Sbih2NodeW<16>) == 256);
 
 /// SBIH2 of K-wide nodes: Sbih2 (K = 4, the thesis's), Sbih2x8, Sbih2x16.
 template <int K>
-class Sbih2T final : public PackedTree<Sbih2T<K>, Sbih2NodeW<K>> {
-  using Base = PackedTree<Sbih2T<K>, Sbih2NodeW<K>>;
+class Sbih2T final : public PackedTree<Sbih2T<K>, Sbih2NodeW<K>, kFourWayPack> {
+  using Base = PackedTree<Sbih2T<K>, Sbih2NodeW<K>, kFourWayPack>;
 
  public:
   using Node = Sbih2NodeW<K>;
@@ -53,7 +53,7 @@ class Sbih2T final : public PackedTree<Sbih2T<K>, Sbih2NodeW<K>> {
 
  private:
   friend class TraversalAccel<Sbih2T>;
-  friend class PackedTree<Sbih2T, Node>;
+  friend class PackedTree<Sbih2T, Node, kFourWayPack>;
   using Base::box_;
   using Base::depth_;
   using Base::leaves_;
