@@ -313,7 +313,12 @@ class Bench {
       scenes_done_.push_back(name);
       triangles_[name] = scene.triangle_count();
       if (o_.animation) animation(scene, name);
-      else for (const auto& s : structures_) measure(scene, name, s);
+      else {
+        std::vector<std::string> measured;
+        for (const auto& s : structures_)
+          if (measure(scene, name, s)) measured.push_back(s);
+        render_after_updates(scene, name, measured);
+      }
     }
     if (!o_.animation) grid(root);
     write_outputs();
@@ -356,14 +361,16 @@ class Bench {
     return rs;
   }
 
-  void measure(const Scene& scene, const std::string& name, const std::string& structure) {
+  /// Every figure of one structure but tables 3.5 and 3.6 (render_after_updates);
+  /// false when this build cannot make it.
+  bool measure(const Scene& scene, const std::string& name, const std::string& structure) {
     std::unique_ptr<Accel> accel;
     try {
       accel = make_accel(structure);
     } catch (const std::exception& e) {
       log_ << "bench: skipping " << structure << ": " << e.what() << "\n";
       ++steps_;
-      return;
+      return false;
     }
     const std::size_t frames = std::min<std::size_t>(o_.frames, scene.frame_count());
     FrameData frame(scene, 0);
@@ -396,29 +403,8 @@ class Bench {
       }
     }
 
-    progress(name, structure, "render after rebuild (3.5, 3.7), with refit (3.6)");
-    const auto integrator = make_integrator("raycast");
-    Figure& rebuild = figure("render_rebuild_ms", name, structure, "ms");
-    Figure& tri_rate = figure("tri_tests_per_s", name, structure, "M/s");
-    for (std::size_t f = 0; f < frames; ++f) {
-      frame.load(scene, f);
-      accel->build(frame.view(), config());
-      const RenderContext ctx(*accel, scene, frame.view(), scene.camera_at(f));
-      const RenderResult r = render(ctx, *integrator, settings(1));
-      rebuild.reps.push_back(r.ms);
-      // Structures without traversal counters (Embree) report none: no figure rather than a zero.
-      if (r.stats.tris_tested > 0) tri_rate.reps.push_back(static_cast<double>(r.stats.tris_tested) / (r.ms * 1000.0));
-    }
-    Figure& refit4 = figure("render_refit4_ms", name, structure, "ms");
-    for (std::size_t f = 0; f < frames; ++f) {
-      frame.load(scene, f);
-      if (f % 4 == 0 || !accel->supports_refit()) accel->build(frame.view(), config());
-      else accel->refit(frame.view());
-      const RenderContext ctx(*accel, scene, frame.view(), scene.camera_at(f));
-      refit4.reps.push_back(render(ctx, *integrator, settings(1)).ms);
-    }
-
     // Table 3.10 and ray throughput, on frame 0.
+    const auto integrator = make_integrator("raycast");
     frame.load(scene, 0);
     accel->build(frame.view(), config());
     const RenderContext ctx(*accel, scene, frame.view(), scene.camera_at(0));
@@ -432,6 +418,52 @@ class Bench {
       rays(ctx, name, structure, th);
     }
     ++steps_;
+    return true;
+  }
+
+  /// Tables 3.5 (and 3.7's triangle rate) and 3.6: render ms per frame after
+  /// a rebuild, and with a refit between rebuilds every 4 frames, one
+  /// thread. Each frame is rendered by every structure in turn, so a slow
+  /// spell of the machine falls on all of them alike and their ratios hold
+  /// (measured one structure after another, sbih2 over sbvh moved by up to
+  /// 0.8x between runs on a shared machine).
+  void render_after_updates(const Scene& scene, const std::string& name, const std::vector<std::string>& structures) {
+    if (structures.empty()) return;
+    const std::size_t frames = std::min<std::size_t>(o_.frames, scene.frame_count());
+    const auto integrator = make_integrator("raycast");
+    progress(name, "every structure", "render after rebuild (3.5, 3.7), with refit (3.6), frame by frame");
+    struct Run {
+      std::unique_ptr<Accel> accel;
+      Figure *rebuild, *tri_rate, *refit4;
+    };
+    std::vector<Run> runs;
+    for (const auto& s : structures) {
+      Run r{make_accel(s), &figure("render_rebuild_ms", name, s, "ms"), &figure("tri_tests_per_s", name, s, "M/s"),
+            &figure("render_refit4_ms", name, s, "ms")};
+      runs.push_back(std::move(r));
+    }
+    FrameData frame(scene, 0);
+    for (std::size_t f = 0; f < frames; ++f) {
+      frame.load(scene, f);
+      for (Run& run : runs) {
+        run.accel->build(frame.view(), config());
+        const RenderContext ctx(*run.accel, scene, frame.view(), scene.camera_at(f));
+        const RenderResult r = render(ctx, *integrator, settings(1));
+        run.rebuild->reps.push_back(r.ms);
+        // Structures without traversal counters (Embree) report none: no figure rather than a zero.
+        if (r.stats.tris_tested > 0) run.tri_rate->reps.push_back(static_cast<double>(r.stats.tris_tested) / (r.ms * 1000.0));
+      }
+    }
+    // Table 3.6: each structure's own tree, refitted for three frames of four.
+    for (std::size_t f = 0; f < frames; ++f) {
+      frame.load(scene, f);
+      for (Run& run : runs) {
+        if (f % 4 == 0 || !run.accel->supports_refit()) run.accel->build(frame.view(), config());
+        else run.accel->refit(frame.view());
+        const RenderContext ctx(*run.accel, scene, frame.view(), scene.camera_at(f));
+        run.refit4->reps.push_back(render(ctx, *integrator, settings(1)).ms);
+      }
+    }
   }
 
   // ------------------------------------------------------------ animation
