@@ -282,7 +282,7 @@ PYBIND11_MODULE(_atracer, m) {
            py::arg("split") = four_way_split_name(BuildConfig{}.split), py::arg("leaf_layout") = "copy",
            "Builds structure `name` over (N,3) float32 vertices and (M,3) uint32 indices. threads: build and "
            "trace threads (0: every core). watertight: the watertight triangle test. split: the 4-way split "
-           "rule of sbih, sbih2, sbih2x8 and sbih2x16 (thesis, optimal, interval, visit or wide, as --split). "
+           "rule of sbih, sbih2, sbih2x8 and sbih2x16 (thesis, optimal, interval, visit, wide or binary, as --split). "
            "leaf_layout: copy (triangle copies in SIMD packs) or index (ids only; honoured by bih, kdtree, "
            "sbih, sbih2, sbih2x8 and sbih2x16, as --leaf-layout).")
       .def_static(

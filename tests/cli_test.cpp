@@ -80,6 +80,7 @@ TEST(Options, LongFormsAndDefaults) {
   EXPECT_EQ(parse("--split optimal").build.split, FourWaySplit::optimal);
   EXPECT_EQ(parse("--split=interval").build.split, FourWaySplit::interval);
   EXPECT_EQ(parse("--split thesis").build.split, FourWaySplit::thesis);
+  EXPECT_EQ(parse("--split binary").build.split, FourWaySplit::binary);
   EXPECT_EQ(parse("--scene a/b.obj").scene_path, "a/b.obj");
   EXPECT_EQ(parse("info").command, "info");
   EXPECT_EQ(parse("--help").command, "help");

@@ -238,7 +238,7 @@ TEST_F(Conformance, EverySplitRuleBeforeAndAfterRefit) {
   for (const auto& [rule, sah_leaves] : {std::pair{FourWaySplit::thesis, false}, std::pair{FourWaySplit::optimal, false},
                                          std::pair{FourWaySplit::interval, false}, std::pair{FourWaySplit::interval, true},
                                          std::pair{FourWaySplit::visit, false}, std::pair{FourWaySplit::visit, true},
-                                         std::pair{FourWaySplit::wide, true}}) {
+                                         std::pair{FourWaySplit::wide, true}, std::pair{FourWaySplit::binary, false}}) {
     BuildConfig c;
     c.split = rule;
     c.sah_leaves = sah_leaves;

@@ -257,11 +257,11 @@ TEST(Sbih, Invariants) { check_structure<Sbih>(32, true, true); }
 TEST(Sbih2, Invariants) { check_structure<Sbih2>(64, true, true); }
 TEST(KdTree, Invariants) { check_structure<KdTree>(8, false, false); }
 TEST(Sbih, InvariantsForTheOtherSplits) {
-  for (FourWaySplit r : {FourWaySplit::optimal, FourWaySplit::interval, FourWaySplit::visit, FourWaySplit::wide})
+  for (FourWaySplit r : {FourWaySplit::optimal, FourWaySplit::interval, FourWaySplit::visit, FourWaySplit::wide, FourWaySplit::binary})
     check_structure<Sbih>(32, true, true, r);
 }
 TEST(Sbih2, InvariantsForTheOtherSplits) {
-  for (FourWaySplit r : {FourWaySplit::optimal, FourWaySplit::interval, FourWaySplit::visit, FourWaySplit::wide})
+  for (FourWaySplit r : {FourWaySplit::optimal, FourWaySplit::interval, FourWaySplit::visit, FourWaySplit::wide, FourWaySplit::binary})
     check_structure<Sbih2>(64, true, true, r);
 }
 TEST(Sbih, InvariantsWithSahLeaves) { check_structure<Sbih>(32, true, true, FourWaySplit::interval, true); }

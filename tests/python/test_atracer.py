@@ -271,7 +271,7 @@ def test_bad_arguments_raise_value_error(scene):
         (lambda: atracer.Structure("bvh", v, i, bins=2**40), r"bins must be in \[2, 4096\]"),
         (lambda: atracer.Structure("bvh", v, i, threads=2**64), "threads must be in"),
         (lambda: atracer.Structure("bvh", v, i, watertight="no"), "watertight must be True or False"),
-        (lambda: atracer.Structure("sbih2", v, i, split="median"), "split must be thesis, optimal, interval, visit or wide, got 'median'"),
+        (lambda: atracer.Structure("sbih2", v, i, split="median"), "split must be thesis, optimal, interval, visit, wide or binary, got 'median'"),
         (lambda: atracer.Structure("sbih2", v, i, split=3), "split must be a str"),
         (lambda: atracer.Structure("sbih2", v, i, leaf_layout="ids"), "leaf_layout must be copy or index, got 'ids'"),
         (lambda: atracer.Structure(None, v, i), "the structure name must be a str"),

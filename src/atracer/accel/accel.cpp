@@ -30,7 +30,8 @@ void BuildConfig::validate() const {
 }
 
 bool parse_four_way_split(std::string_view name, FourWaySplit& out) {
-  for (FourWaySplit r : {FourWaySplit::thesis, FourWaySplit::optimal, FourWaySplit::interval, FourWaySplit::visit, FourWaySplit::wide})
+  for (FourWaySplit r : {FourWaySplit::thesis, FourWaySplit::optimal, FourWaySplit::interval, FourWaySplit::visit, FourWaySplit::wide,
+                         FourWaySplit::binary})
     if (name == four_way_split_name(r)) {
       out = r;
       return true;
@@ -52,6 +53,7 @@ const char* four_way_split_name(FourWaySplit rule) {
     case FourWaySplit::interval: return "interval";
     case FourWaySplit::visit: return "visit";
     case FourWaySplit::wide: return "wide";
+    case FourWaySplit::binary: return "binary";
   }
   return "?";
 }

@@ -29,6 +29,11 @@ enum class FourWaySplit : unsigned char {
   /// the rest, when that costs less: a floor or a wall no longer widens the
   /// interval of a group of small triangles.
   wide,
+  /// The planes of a binary SAH tree's top two levels: the best binned-SAH
+  /// split over all axes, then each side's best split over all axes, taken
+  /// as a plane only where it lies on the first split's axis (else that side
+  /// is one child); costs on the children's boxes.
+  binary,
 };
 
 /// Triangle tests that one child visit of an interval node costs in the
@@ -36,12 +41,12 @@ enum class FourWaySplit : unsigned char {
 /// 16 or 32 about equal; 4 and 128 slower).
 inline constexpr float kFourWayVisitCost = 16.0f;
 
-/// `--split` names: thesis, optimal, interval, visit, wide. False for any other.
+/// `--split` names: thesis, optimal, interval, visit, wide, binary. False for any other.
 bool parse_four_way_split(std::string_view name, FourWaySplit& out);
 /// The rule's name, as parse_four_way_split takes it.
 const char* four_way_split_name(FourWaySplit rule);
-/// "thesis, optimal, interval, visit or wide", for usage errors.
-inline constexpr const char* kFourWaySplitNames = "thesis, optimal, interval, visit or wide";
+/// "thesis, optimal, interval, visit, wide or binary", for usage errors.
+inline constexpr const char* kFourWaySplitNames = "thesis, optimal, interval, visit, wide or binary";
 
 /// What a leaf keeps of its triangles (`--leaf-layout`).
 enum class LeafLayout : unsigned char {

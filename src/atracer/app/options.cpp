@@ -297,7 +297,8 @@ structure
                                three planes of the same cost), interval (the best three by the
                                regions an interval node's children really bound), visit
                                (interval, plus a visit cost per child), wide (visit, and the
-                               references wider than half the node as a group of their own)
+                               references wider than half the node as a group of their own),
+                               binary (a binary SAH tree's top two levels where they share an axis)
                                (default wide)
   --leaf-layout copy|index     leaf triangles as SIMD copies (default) or as ids into the frame's
                                vertices (bih, kdtree, sbih, sbih2, sbih2x8, sbih2x16; less memory,

@@ -336,6 +336,66 @@ Choice choose(Scratch& s, const BBox& cbounds, const Vec3& k, unsigned nb, unsig
   return best;
 }
 
+/// The `binary` rule (see FourWaySplit::binary). `bins`: the node's, of all
+/// three axes; side_bins(axis, plane, out) bins the references on either
+/// side of `plane` on `axis` (out: 2 x 3 x nb, side-major) with the node's
+/// binning. A side's best split on the first axis is a plane; on another
+/// axis, or none, the side is one child (the next level splits it there).
+template <class SideBins>
+Choice choose_binary(Scratch& s, const BBox& cbounds, const Vec3& k, unsigned nb, unsigned width, SideBins&& side_bins) {
+  Choice best;
+  float best_cost = kInfinity;
+  unsigned best_sp = 0;
+  for (int a = 0; a < 3; ++a) {
+    if (!(k[a] > 0)) continue;
+    unsigned sp = 0;
+    float cost = 0;
+    if (best_split(s.bins.data() + static_cast<std::size_t>(a) * nb, 0, nb - 1, sp, cost, s.right_area.data(), s.right_count.data()) &&
+        cost < best_cost) {
+      best_cost = cost;
+      best.axis = a;
+      best_sp = sp;
+    }
+  }
+  if (best.axis < 0) return best;
+  const int axis = best.axis;
+  best.lo = cbounds.lo[axis];
+  best.k = k[axis];
+  best.nb = nb;
+  best.width = width;
+  std::vector<Bin>& sides = s.merged;
+  sides.assign(6 * static_cast<std::size_t>(nb), Bin{});
+  side_bins(axis, best_sp, sides.data());
+  const Bin* node_bins = s.bins.data() + static_cast<std::size_t>(axis) * nb;
+  const unsigned mid = width / 2;
+  best.last[mid - 1] = best_sp;
+  best.cost = 0;
+  for (unsigned side = 0; side < 2; ++side) {
+    const unsigned b0 = side == 0 ? 0 : best_sp + 1, b1 = side == 0 ? best_sp : nb - 1;
+    const unsigned g0 = side == 0 ? 0 : mid, g1 = side == 0 ? mid : width;
+    // The side's best split over all axes.
+    int side_axis = -1;
+    float side_cost = kInfinity;
+    for (int a = 0; a < 3; ++a) {
+      if (!(k[a] > 0)) continue;
+      unsigned sp = 0;
+      float cost = 0;
+      const Bin* bins = sides.data() + (static_cast<std::size_t>(side) * 3 + static_cast<std::size_t>(a)) * nb;
+      if (best_split(bins, 0, nb - 1, sp, cost, s.right_area.data(), s.right_count.data()) && cost < side_cost) {
+        side_cost = cost;
+        side_axis = a;
+      }
+    }
+    if (side_axis == axis) {
+      best.cost += thesis_groups(node_bins, b0, b1, g0, g1, s, best.last);
+    } else {
+      for (unsigned g = g0; g + 1 < g1; ++g) best.last[g] = b1;
+      best.cost += range_cost(node_bins, b0, b1);
+    }
+  }
+  return best;
+}
+
 /// Coincident centroids or too deep: groups [g0, g1) (cut[g0] and cut[g1]
 /// set) by halving at the object median of `axis`, recursively.
 void median_groups(std::span<const PrimRef> refs, std::uint32_t* ids, int axis, unsigned g0, unsigned g1, std::uint32_t* cut) {
@@ -446,7 +506,43 @@ FourSplit split_four(std::span<const PrimRef> refs, std::uint32_t* ids, const Ta
       std::fill(scratch.bins.begin(), scratch.bins.end(), Bin{});
       add_to_bins(refs, ids, t.begin, t.end, box.cbounds, k, nb, scratch.wide, box_extent, scratch.bins.data());
     }
-    c = choose(scratch, box.cbounds, k, nb, width, config, out.region, box_extent);
+    if (config.split == FourWaySplit::binary) {
+      auto side_bins = [&](int axis, unsigned plane, Bin* out_bins) {
+        auto fill = [&](std::uint32_t b, std::uint32_t e, Bin* bins) {
+          for (std::uint32_t i = b; i < e; ++i) {
+            const PrimRef& r = refs[ids[i]];
+            const std::size_t side = bin_index(r.centroid[axis], box.cbounds.lo[axis], k[axis], nb) <= plane ? 0 : 3;
+            for (int a = 0; a < 3; ++a) {
+              if (!(k[a] > 0)) continue;
+              Bin& bin = bins[(side + static_cast<std::size_t>(a)) * nb + bin_index(r.centroid[a], box.cbounds.lo[a], k[a], nb)];
+              bin.bounds.extend(r.bounds);
+              ++bin.count;
+            }
+          }
+        };
+        if constexpr (Big) {
+          const std::vector<Bin> merged = reduce_build_chunks(
+              t.begin, t.end, threads, std::vector<Bin>(6 * static_cast<std::size_t>(nb)),
+              [&](std::uint32_t b, std::uint32_t e) {
+                std::vector<Bin> bins(6 * static_cast<std::size_t>(nb));
+                fill(b, e, bins.data());
+                return bins;
+              },
+              [](std::vector<Bin>& acc, const std::vector<Bin>& p) {
+                for (std::size_t i = 0; i < acc.size(); ++i) {
+                  acc[i].bounds.extend(p[i].bounds);
+                  acc[i].count += p[i].count;
+                }
+              });
+          std::copy(merged.begin(), merged.end(), out_bins);
+        } else {
+          fill(t.begin, t.end, out_bins);
+        }
+      };
+      c = choose_binary(scratch, box.cbounds, k, nb, width, side_bins);
+    } else {
+      c = choose(scratch, box.cbounds, k, nb, width, config, out.region, box_extent);
+    }
   }
   if (may_leaf) {
     // Both costs on the box the rule prices the groups in.
