@@ -232,7 +232,8 @@ class Bench {
       animation_tables(md);
       return md.str();
     }
-    md << " frames per scene for tables 3.3, 3.5, 3.6: up to " << o_.frames << ". The thesis's figures (AMD Sempron 1.4 GHz, "
+    md << " frames per scene for tables 3.3, 3.5, 3.6: up to " << o_.frames
+       << " (3.5 and 3.6: at least " << o_.reps << " renders, each frame by every structure in turn). The thesis's figures (AMD Sempron 1.4 GHz, "
        << "one thread, 2009; 'exploding-dragon' = its \"exploding dragon1\") stand beside ours where it has the scene.\n";
     for (const auto& t : kTables) table(md, t.id, std::string("Table ") + t.table + ": " + t.title);
     for (unsigned th : o_.threads) table(md, "render_threads_ms", "Table 3.10: render ms, " + std::to_string(th) + " thread(s)", th);
@@ -442,8 +443,12 @@ class Bench {
             &figure("render_refit4_ms", name, s, "ms")};
       runs.push_back(std::move(r));
     }
+    // A scene of fewer frames than --reps (a static one: one) goes round
+    // again, so that every median is of at least --reps renders.
+    const std::size_t renders = std::max<std::size_t>(frames, o_.reps);
     FrameData frame(scene, 0);
-    for (std::size_t f = 0; f < frames; ++f) {
+    for (std::size_t i = 0; i < renders; ++i) {
+      const std::size_t f = i % frames;
       frame.load(scene, f);
       for (Run& run : runs) {
         run.accel->build(frame.view(), config());
@@ -455,7 +460,8 @@ class Bench {
       }
     }
     // Table 3.6: each structure's own tree, refitted for three frames of four.
-    for (std::size_t f = 0; f < frames; ++f) {
+    for (std::size_t i = 0; i < renders; ++i) {
+      const std::size_t f = i % frames;
       frame.load(scene, f);
       for (Run& run : runs) {
         if (f % 4 == 0 || !run.accel->supports_refit()) run.accel->build(frame.view(), config());
