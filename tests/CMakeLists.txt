@@ -13,7 +13,15 @@ target_link_libraries(atracer_test_support INTERFACE atracer_lib atracer_warning
 foreach(name core simd scene bad_input aff ply bvh structures conformance render integrators cli query bench limits nothing_lost hostile watertight shading saved_structure render_farm parallel_build rebuild_policy)
   add_executable(${name}_test ${name}_test.cpp)
   target_link_libraries(${name}_test PRIVATE atracer_test_support)
-  gtest_discover_tests(${name}_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600 FIXTURES_REQUIRED atracer_suite)
+  # The Bench.* tests read one shared `atracer bench` run (bench_test.cpp's
+  # SetUpTestSuite, under a file lock): a resource lock keeps ctest from
+  # starting a second one that would wait on that lock holding a slot idle
+  # (75 s under ASan, 117 s under TSan); it runs other tests meanwhile.
+  set(lock "")
+  if(name STREQUAL "bench")
+    set(lock RESOURCE_LOCK bench_run)
+  endif()
+  gtest_discover_tests(${name}_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600 FIXTURES_REQUIRED atracer_suite ${lock})
 endforeach()
 # Runs after every other test (a CTest cleanup fixture): the suite must leave the
 # machine's /dev/null a character device (an old atomic write renamed a regular
