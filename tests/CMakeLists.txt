@@ -16,7 +16,8 @@ foreach(name core simd scene bad_input aff ply bvh structures conformance render
   # The Bench.* tests read one shared `atracer bench` run (bench_test.cpp's
   # SetUpTestSuite, under a file lock): a resource lock keeps ctest from
   # starting a second one that would wait on that lock holding a slot idle
-  # (75 s under ASan, 117 s under TSan); it runs other tests meanwhile.
+  # (75 s under ASan, 117 s under TSan); it runs other tests meanwhile. The
+  # lock covers the binary's other tests too (BenchAnimation: 9 s under ASan).
   set(lock "")
   if(name STREQUAL "bench")
     set(lock RESOURCE_LOCK bench_run)

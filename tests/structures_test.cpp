@@ -282,12 +282,12 @@ TEST(LeafLayoutIndex, Invariants) {
 // The wide interval hierarchies under every rule (the thesis's applied
 // recursively for 8 and 16 groups) and with SAH leaves.
 TEST(Sbih2x8, InvariantsForEveryRule) {
-  for (FourWaySplit r : {FourWaySplit::thesis, FourWaySplit::optimal, FourWaySplit::interval, FourWaySplit::wide})
+  for (FourWaySplit r : {FourWaySplit::thesis, FourWaySplit::optimal, FourWaySplit::interval, FourWaySplit::wide, FourWaySplit::binary})
     check_structure<Sbih2x8>(128, true, true, r);
   check_structure<Sbih2x8>(128, true, true, FourWaySplit::interval, true);
 }
 TEST(Sbih2x16, InvariantsForEveryRule) {
-  for (FourWaySplit r : {FourWaySplit::thesis, FourWaySplit::optimal, FourWaySplit::interval, FourWaySplit::wide})
+  for (FourWaySplit r : {FourWaySplit::thesis, FourWaySplit::optimal, FourWaySplit::interval, FourWaySplit::wide, FourWaySplit::binary})
     check_structure<Sbih2x16>(256, true, true, r);
   check_structure<Sbih2x16>(256, true, true, FourWaySplit::interval, true);
 }
@@ -338,7 +338,8 @@ TEST(FourWaySplit, TheRulesBuildDifferentTreesAndTheIntervalRuleTestsFewerTriang
   const PinholeCamera camera(mesh.camera_at(0), 32, 32);
   std::vector<double> tests_per_ray, slots_per_node;
   std::vector<AlignedVector<Sbih2Node>> nodes;
-  for (FourWaySplit r : {FourWaySplit::thesis, FourWaySplit::optimal, FourWaySplit::interval, FourWaySplit::visit, FourWaySplit::wide}) {
+  for (FourWaySplit r : {FourWaySplit::thesis, FourWaySplit::optimal, FourWaySplit::interval, FourWaySplit::visit, FourWaySplit::wide,
+                         FourWaySplit::binary}) {
     BuildConfig c;
     c.split = r;
     Sbih2x8 wide;
@@ -360,6 +361,7 @@ TEST(FourWaySplit, TheRulesBuildDifferentTreesAndTheIntervalRuleTestsFewerTriang
   EXPECT_FALSE(same(nodes[0], nodes[2])) << "interval built the thesis's tree";
   EXPECT_FALSE(same(nodes[1], nodes[2])) << "interval built optimal's tree";
   EXPECT_FALSE(same(nodes[2], nodes[3])) << "visit built interval's tree";
+  EXPECT_FALSE(same(nodes[0], nodes[5])) << "binary built the thesis's tree";
   EXPECT_LT(tests_per_ray[4], tests_per_ray[0]) << "triangle tests per ray: wide " << tests_per_ray[4] << ", thesis " << tests_per_ray[0];
   EXPECT_LT(tests_per_ray[2], tests_per_ray[0]) << "triangle tests per ray: interval " << tests_per_ray[2] << ", thesis " << tests_per_ray[0];
   EXPECT_LT(tests_per_ray[3], tests_per_ray[0]) << "triangle tests per ray: visit " << tests_per_ray[3] << ", thesis " << tests_per_ray[0];

@@ -32,7 +32,8 @@ enum class FourWaySplit : unsigned char {
   /// The planes of a binary SAH tree's top two levels: the best binned-SAH
   /// split over all axes, then each side's best split over all axes, taken
   /// as a plane only where it lies on the first split's axis (else that side
-  /// is one child); costs on the children's boxes.
+  /// is one child); costs on the children's boxes. (sbih2x8/x16: below the
+  /// second level, each side's planes by the thesis's rule on that axis.)
   binary,
 };
 

@@ -464,7 +464,8 @@ class Bench {
       const std::size_t f = i % frames;
       frame.load(scene, f);
       for (Run& run : runs) {
-        if (f % 4 == 0 || !run.accel->supports_refit()) run.accel->build(frame.view(), config());
+        // i, not f: after a wrap the rhythm stays one rebuild in four.
+        if (i % 4 == 0 || !run.accel->supports_refit()) run.accel->build(frame.view(), config());
         else run.accel->refit(frame.view());
         const RenderContext ctx(*run.accel, scene, frame.view(), scene.camera_at(f));
         run.refit4->reps.push_back(render(ctx, *integrator, settings(1)).ms);

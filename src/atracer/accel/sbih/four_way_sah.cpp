@@ -66,7 +66,7 @@ struct Boxes {
 };
 
 /// SAH leaves: a node of at most this many references (one pack) is a leaf.
-constexpr std::uint32_t kMinSahLeaf = 4;
+constexpr std::uint32_t kMinSahLeaf = kFourWayPack;
 
 /// The `wide` rule: a reference whose extent on an axis is over
 /// kWideFraction of the node box's there is wide on it. E / 2 by measurement
