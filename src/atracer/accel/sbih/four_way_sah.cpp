@@ -8,6 +8,7 @@
 #include "atracer/accel/common/binning.h"
 #include "atracer/accel/common/parallel_build.h"
 #include "atracer/util/error.h"
+#include "atracer/util/force_inline.h"
 
 namespace atracer {
 namespace {
@@ -114,7 +115,7 @@ struct Choice {
 struct Scratch {
   bool wide;
   std::vector<Bin> bins;
-  std::vector<Bin> merged;           ///< `wide`: one axis's bins of all references.
+  std::vector<Bin> merged;           ///< `wide`: one axis's bins of all references; `binary`: the two sides' bins.
   std::vector<float> right_area;
   std::vector<std::uint32_t> right_count;
   std::vector<unsigned> used;        ///< The non-empty bins of an axis.
@@ -231,27 +232,50 @@ Vec3 bin_scales(const Vec3& extent, unsigned nb) {
   return k;
 }
 
-/// Adds references ids[b, e) to the bins of every axis that is not flat
-/// (with Wide, a reference wide against `extent` to that axis's wide bins).
-template <bool Wide>
-void add_to_bins_of(std::span<const PrimRef> refs, const std::uint32_t* ids, std::uint32_t b, std::uint32_t e,
-                    const BBox& cbounds, const Vec3& k, unsigned nb, const Vec3& extent, Bin* bins) {
+/// Adds references ids[b, e) to the centroid bins of every axis that is not
+/// flat: axis a's at a * nb, or, where second(r, a), at (3 + a) * nb (the
+/// `wide` rule's wide references, the `binary` rule's second side).
+/// Out of line: inlined into split_four, the subtree builds took 11% more
+/// instructions (callgrind, sbih2 on hand).
+template <class Second>
+ATRACER_NOINLINE void add_to_bins(std::span<const PrimRef> refs, const std::uint32_t* ids, std::uint32_t b, std::uint32_t e,
+                 const BBox& cbounds, const Vec3& k, unsigned nb, Second&& second, Bin* bins) {
   for (std::uint32_t i = b; i < e; ++i) {
     const PrimRef& r = refs[ids[i]];
     for (int a = 0; a < 3; ++a) {
       if (!(k[a] > 0)) continue;
       std::size_t at = static_cast<std::size_t>(a) * nb + bin_index(r.centroid[a], cbounds.lo[a], k[a], nb);
-      if constexpr (Wide) at += is_wide(r, a, extent[a]) ? 3 * static_cast<std::size_t>(nb) : 0;
+      at += second(r, a) ? 3 * static_cast<std::size_t>(nb) : 0;
       Bin& bin = bins[at];
       bin.bounds.extend(r.bounds);
       ++bin.count;
     }
   }
 }
-void add_to_bins(std::span<const PrimRef> refs, const std::uint32_t* ids, std::uint32_t b, std::uint32_t e,
-                 const BBox& cbounds, const Vec3& k, unsigned nb, bool wide, const Vec3& extent, Bin* bins) {
-  if (wide) add_to_bins_of<true>(refs, ids, b, e, cbounds, k, nb, extent, bins);
-  else add_to_bins_of<false>(refs, ids, b, e, cbounds, k, nb, extent, bins);
+
+/// `count` bins of task t's references into `out`, filled by fill(b, e,
+/// bins) over [t.begin, t.end); Big: in chunks on `threads` threads, merged
+/// in chunk order (box unions and counts, so the same bins for any count).
+template <bool Big, class Fill>
+void bin_task(const Task& t, unsigned threads, std::size_t count, std::vector<Bin>& out, Fill&& fill) {
+  if constexpr (Big) {
+    out = reduce_build_chunks(
+        t.begin, t.end, threads, std::vector<Bin>(count),
+        [&](std::uint32_t b, std::uint32_t e) {
+          std::vector<Bin> bins(count);
+          fill(b, e, bins.data());
+          return bins;
+        },
+        [](std::vector<Bin>& acc, const std::vector<Bin>& p) {
+          for (std::size_t i = 0; i < acc.size(); ++i) {
+            acc[i].bounds.extend(p[i].bounds);
+            acc[i].count += p[i].count;
+          }
+        });
+  } else {
+    out.assign(count, Bin{});
+    fill(t.begin, t.end, out.data());
+  }
 }
 
 bool clipped_rule(FourWaySplit rule) {
@@ -336,10 +360,10 @@ Choice choose(Scratch& s, const BBox& cbounds, const Vec3& k, unsigned nb, unsig
   return best;
 }
 
-/// The `binary` rule (see FourWaySplit::binary). `bins`: the node's, of all
-/// three axes; side_bins(axis, plane, out) bins the references on either
-/// side of `plane` on `axis` (out: 2 x 3 x nb, side-major) with the node's
-/// binning. A side's best split on the first axis is a plane; on another
+/// The `binary` rule (see FourWaySplit::binary). `s.bins`: the node's, of all
+/// three axes; side_bins(axis, plane, out) bins the references of either
+/// side of `plane` on `axis` into `out` with the node's binning (6 x nb:
+/// the first side's axis a at a * nb, the second's at (3 + a) * nb). A side's best split on the first axis is a plane; on another
 /// axis, or none, the side is one child (the next level splits it there).
 template <class SideBins>
 Choice choose_binary(Scratch& s, const BBox& cbounds, const Vec3& k, unsigned nb, unsigned width, SideBins&& side_bins) {
@@ -363,9 +387,8 @@ Choice choose_binary(Scratch& s, const BBox& cbounds, const Vec3& k, unsigned nb
   best.k = k[axis];
   best.nb = nb;
   best.width = width;
-  std::vector<Bin>& sides = s.merged;
-  sides.assign(6 * static_cast<std::size_t>(nb), Bin{});
-  side_bins(axis, best_sp, sides.data());
+  const std::vector<Bin>& sides = s.merged;
+  side_bins(axis, best_sp, s.merged);
   const Bin* node_bins = s.bins.data() + static_cast<std::size_t>(axis) * nb;
   const unsigned mid = width / 2;
   best.last[mid - 1] = best_sp;
@@ -488,56 +511,18 @@ FourSplit split_four(std::span<const PrimRef> refs, std::uint32_t* ids, const Ta
   Choice c;
   if (t.depth < kFourWaySahDepthLimit) {
     const Vec3 k = bin_scales(extent, nb);
-    if constexpr (Big) {
-      scratch.bins = reduce_build_chunks(
-          t.begin, t.end, threads, std::vector<Bin>(bin_count),
-          [&](std::uint32_t b, std::uint32_t e) {
-            std::vector<Bin> bins(bin_count);
-            add_to_bins(refs, ids, b, e, box.cbounds, k, nb, scratch.wide, box_extent, bins.data());
-            return bins;
-          },
-          [](std::vector<Bin>& acc, const std::vector<Bin>& p) {
-            for (std::size_t i = 0; i < acc.size(); ++i) {
-              acc[i].bounds.extend(p[i].bounds);
-              acc[i].count += p[i].count;
-            }
-          });
-    } else {
-      std::fill(scratch.bins.begin(), scratch.bins.end(), Bin{});
-      add_to_bins(refs, ids, t.begin, t.end, box.cbounds, k, nb, scratch.wide, box_extent, scratch.bins.data());
-    }
+    bin_task<Big>(t, threads, bin_count, scratch.bins, [&](std::uint32_t b, std::uint32_t e, Bin* bins) {
+      if (scratch.wide)
+        add_to_bins(refs, ids, b, e, box.cbounds, k, nb, [&](const PrimRef& r, int a) { return is_wide(r, a, box_extent[a]); }, bins);
+      else
+        add_to_bins(refs, ids, b, e, box.cbounds, k, nb, [](const PrimRef&, int) { return false; }, bins);
+    });
     if (config.split == FourWaySplit::binary) {
-      auto side_bins = [&](int axis, unsigned plane, Bin* out_bins) {
-        auto fill = [&](std::uint32_t b, std::uint32_t e, Bin* bins) {
-          for (std::uint32_t i = b; i < e; ++i) {
-            const PrimRef& r = refs[ids[i]];
-            const std::size_t side = bin_index(r.centroid[axis], box.cbounds.lo[axis], k[axis], nb) <= plane ? 0 : 3;
-            for (int a = 0; a < 3; ++a) {
-              if (!(k[a] > 0)) continue;
-              Bin& bin = bins[(side + static_cast<std::size_t>(a)) * nb + bin_index(r.centroid[a], box.cbounds.lo[a], k[a], nb)];
-              bin.bounds.extend(r.bounds);
-              ++bin.count;
-            }
-          }
-        };
-        if constexpr (Big) {
-          const std::vector<Bin> merged = reduce_build_chunks(
-              t.begin, t.end, threads, std::vector<Bin>(6 * static_cast<std::size_t>(nb)),
-              [&](std::uint32_t b, std::uint32_t e) {
-                std::vector<Bin> bins(6 * static_cast<std::size_t>(nb));
-                fill(b, e, bins.data());
-                return bins;
-              },
-              [](std::vector<Bin>& acc, const std::vector<Bin>& p) {
-                for (std::size_t i = 0; i < acc.size(); ++i) {
-                  acc[i].bounds.extend(p[i].bounds);
-                  acc[i].count += p[i].count;
-                }
-              });
-          std::copy(merged.begin(), merged.end(), out_bins);
-        } else {
-          fill(t.begin, t.end, out_bins);
-        }
+      auto side_bins = [&](int axis, unsigned plane, std::vector<Bin>& out_bins) {
+        auto second_side = [&](const PrimRef& r, int) { return bin_index(r.centroid[axis], box.cbounds.lo[axis], k[axis], nb) > plane; };
+        bin_task<Big>(t, threads, 6 * static_cast<std::size_t>(nb), out_bins, [&](std::uint32_t b, std::uint32_t e, Bin* bins) {
+          add_to_bins(refs, ids, b, e, box.cbounds, k, nb, second_side, bins);
+        });
       };
       c = choose_binary(scratch, box.cbounds, k, nb, width, side_bins);
     } else {
