@@ -125,6 +125,24 @@ TEST_F(Bench, JsonMatchesItsDocumentedSchema) {
   EXPECT_FALSE(j.at("thesis").empty());
 }
 
+// Tables 3.5 and 3.6 render each of a scene's frames (up to --frames 3),
+// going round again to --reps renders: `random` is static (one frame), so
+// without the wrap its medians would rest on a single render.
+TEST_F(Bench, RenderTablesTakeEveryFrameAndAtLeastRepsRenders) {
+  ASSERT_EQ(code_, 0) << log_;
+  const std::map<std::string, std::size_t> frames = {{"marbles", 3}, {"random", 1}};
+  const nlohmann::json j = json();
+  int checked = 0;
+  for (const auto& m : j.at("measurements")) {
+    const std::string e = m.at("experiment");
+    if (e != "render_rebuild_ms" && e != "render_refit4_ms") continue;
+    const std::size_t expected = std::max<std::size_t>(frames.at(m.at("scene")), kReps);
+    EXPECT_EQ(m.at("reps").size(), expected) << e << " of " << m.at("structure") << " on " << m.at("scene");
+    ++checked;
+  }
+  EXPECT_GE(checked, 4 * 6);
+}
+
 TEST_F(Bench, RatiosComeFromFiguresOfTheSameRun) {
   ASSERT_EQ(code_, 0) << log_;
   const nlohmann::json j = json();
