@@ -11,6 +11,21 @@ target_include_directories(atracer_test_support INTERFACE ${CMAKE_CURRENT_SOURCE
 target_link_libraries(atracer_test_support INTERFACE atracer_lib atracer_warnings GTest::gtest GTest::gtest_main)
 
 foreach(name core simd scene bad_input aff ply bvh structures conformance render integrators cli query bench limits nothing_lost hostile watertight shading saved_structure render_farm parallel_build rebuild_policy)
+  # Label single_threaded: binaries whose code under test runs on one thread
+  # (structures built and refitted with BuildConfig::threads = 1, loaders,
+  # saved files); their only threads are the harness's brute-force reference
+  # on the worker pool, which the renderer's tests also run, and the embree
+  # structure's own TBB threads (an LD_PRELOAD pthread_create counter per
+  # test, 2026-12-21). A race needs two threads of our code, so the TSan job
+  # (preset ci-tsan, ATRACER_SINGLE_THREADED_TESTS=OFF) neither builds nor
+  # runs them; ASan+UBSan and the release suite run them.
+  set(labels "")
+  if(name MATCHES "^(conformance|structures|watertight|saved_structure)$")
+    if(NOT ATRACER_SINGLE_THREADED_TESTS)
+      continue()
+    endif()
+    set(labels LABELS single_threaded)
+  endif()
   add_executable(${name}_test ${name}_test.cpp)
   target_link_libraries(${name}_test PRIVATE atracer_test_support)
   # The Bench.* tests read one shared `atracer bench` run (bench_test.cpp's
@@ -22,7 +37,7 @@ foreach(name core simd scene bad_input aff ply bvh structures conformance render
   if(name STREQUAL "bench")
     set(lock RESOURCE_LOCK bench_run)
   endif()
-  gtest_discover_tests(${name}_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600 FIXTURES_REQUIRED atracer_suite ${lock})
+  gtest_discover_tests(${name}_test DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600 FIXTURES_REQUIRED atracer_suite ${lock} ${labels})
 endforeach()
 # Runs after every other test (a CTest cleanup fixture): the suite must leave the
 # machine's /dev/null a character device (an old atomic write renamed a regular

@@ -3,9 +3,15 @@
 // against brute force on the same rays.
 #include <gtest/gtest.h>
 
+#include <unistd.h>
+
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
 #include <sstream>
+#include <type_traits>
 
 #include "atracer/accel/accel.h"
 #include "atracer/render/renderer.h"
@@ -81,8 +87,8 @@ struct Reference {
 
 inline float half_tmax(const Hit& h) { return h.valid() ? 0.5f * h.t : 1.0f; }
 
-/// `watertight`: the reference traces with the watertight test (--watertight).
-inline Reference brute_reference(const SceneView& view, const std::vector<Ray>& rays, bool watertight = false) {
+/// brute_reference() without its cache.
+inline Reference trace_brute_reference(const SceneView& view, const std::vector<Ray>& rays, bool watertight) {
   auto brute = make_accel("brute");
   BuildConfig config;
   config.watertight = watertight;
@@ -100,6 +106,74 @@ inline Reference brute_reference(const SceneView& view, const std::vector<Ray>& 
       ref.occluded_half[i] = brute->occluded(h) ? 1 : 0;
     }
   });
+  return ref;
+}
+
+namespace detail {
+inline std::uint64_t fnv1a(std::uint64_t h, const void* data, std::size_t bytes) {
+  const auto* p = static_cast<const unsigned char*>(data);
+  for (std::size_t i = 0; i < bytes; ++i) h = (h ^ p[i]) * 1099511628211ull;
+  return h;
+}
+}  // namespace detail
+
+/// Brute-force answers for `rays` on `view`. `watertight`: traced with the
+/// watertight test (--watertight).
+///
+/// ctest runs each test in its own process, and the tests parameterised by
+/// structure compare each structure with the same reference (the shared
+/// bunny's took 93% of such a test's time): the answers are kept in
+/// ATRACER_TEST_TMP/brute-cache, named by a hash of the positions, indices,
+/// rays, the mode and this test binary's size and modification time (a
+/// rebuild may change brute force), and read back whole (the file's size is
+/// checked) instead of traced again. A file is written under a temporary name
+/// and renamed, so a reader never sees half of one.
+inline Reference brute_reference(const SceneView& view, const std::vector<Ray>& rays, bool watertight = false) {
+  static_assert(std::is_trivially_copyable_v<Hit> && std::is_trivially_copyable_v<Ray> &&
+                std::is_trivially_copyable_v<Vec3>);
+  namespace fs = std::filesystem;
+  std::uint64_t h = 14695981039346656037ull;
+  const auto add = [&h](const void* data, std::size_t bytes) {
+    h = detail::fnv1a(h, &bytes, sizeof bytes);
+    h = detail::fnv1a(h, data, bytes);
+  };
+  add(view.positions.data(), view.positions.size_bytes());
+  add(view.indices.data(), view.indices.size_bytes());
+  add(rays.data(), rays.size() * sizeof(Ray));
+  add(&watertight, sizeof watertight);
+  std::error_code ec;
+  const fs::path exe = fs::canonical("/proc/self/exe", ec);
+  const auto size = ec ? 0 : fs::file_size(exe, ec);
+  const auto mtime = ec ? 0 : fs::last_write_time(exe, ec).time_since_epoch().count();
+  add(&size, sizeof size);
+  add(&mtime, sizeof mtime);
+  char name[32];
+  std::snprintf(name, sizeof name, "%016llx.ref", static_cast<unsigned long long>(h));
+  const fs::path dir = fs::path(ATRACER_TEST_TMP) / "brute-cache", path = dir / name;
+  const std::size_t n = rays.size(), bytes = n * sizeof(Hit) + n;
+  Reference ref;
+  if (!ec && fs::exists(path, ec) && fs::file_size(path, ec) == bytes) {
+    std::ifstream in(path, std::ios::binary);
+    ref.hits.resize(n);
+    ref.occluded_half.resize(n);
+    in.read(reinterpret_cast<char*>(ref.hits.data()), static_cast<std::streamsize>(n * sizeof(Hit)));
+    in.read(reinterpret_cast<char*>(ref.occluded_half.data()), static_cast<std::streamsize>(n));
+    if (in) return ref;
+  }
+  ref = trace_brute_reference(view, rays, watertight);
+  fs::create_directories(dir, ec);
+  const fs::path tmp = dir / (std::string(name) + "." + std::to_string(::getpid()));
+  {
+    std::ofstream out(tmp, std::ios::binary);
+    out.write(reinterpret_cast<const char*>(ref.hits.data()), static_cast<std::streamsize>(n * sizeof(Hit)));
+    out.write(reinterpret_cast<const char*>(ref.occluded_half.data()), static_cast<std::streamsize>(n));
+    if (!out) {  // no cache, the same answers
+      out.close();
+      fs::remove(tmp, ec);
+      return ref;
+    }
+  }
+  fs::rename(tmp, path, ec);
   return ref;
 }
 

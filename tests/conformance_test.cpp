@@ -1,9 +1,11 @@
 // Every structure in the registry against brute force: procedural, degenerate
 // and real scenes, every ray class, closest and any hit, before and after refit.
 #include <algorithm>
+#include <bit>
+#include <cstdio>
+#include <filesystem>
 #include <optional>
 #include <utility>
-#include <cstdio>
 
 #include "atracer/accel/serialize.h"
 #include "atracer/scene/catalog.h"
@@ -395,6 +397,49 @@ TEST(ConformanceHarness, DetectsAStructureThatDropsTriangles) {
   auto bvh = make_accel("bvh");
   bvh->build(partial, BuildConfig{});
   EXPECT_NE(compare_with_reference(*bvh, full.view(), rays, ref), "");
+}
+
+// brute_reference() keeps its answers on disk for the other test processes:
+// what it reads back is what brute force traces, a scene that differs in one
+// vertex or a watertight reference gets its own answers, and a damaged file
+// (the wrong size) is traced again, not read.
+TEST(ConformanceHarness, TheCachedBruteForceReferenceIsTheTracedOne) {
+  Scene s = make_random_triangles(500, 29);
+  const FrameData f(s, 0);
+  const std::vector<Ray> rays = conformance_rays(f.view(), s.camera, 5);
+  auto same = [](const Reference& a, const Reference& b) {
+    if (a.hits.size() != b.hits.size() || a.occluded_half != b.occluded_half) return false;
+    auto bits = [](float x) { return std::bit_cast<std::uint32_t>(x); };
+    for (std::size_t i = 0; i < a.hits.size(); ++i) {
+      const Hit &x = a.hits[i], &y = b.hits[i];
+      if (bits(x.t) != bits(y.t) || x.prim != y.prim || bits(x.u) != bits(y.u) || bits(x.v) != bits(y.v)) return false;
+    }
+    return true;
+  };
+  const Reference traced = trace_brute_reference(f.view(), rays, false);
+  const auto dir = std::filesystem::path(ATRACER_TEST_TMP) / "brute-cache";
+  auto files = [&] {
+    std::size_t n = 0;
+    for (const auto& e : std::filesystem::directory_iterator(dir)) n += e.path().extension() == ".ref";
+    return n;
+  };
+  brute_reference(f.view(), rays);
+  const std::size_t before = files();
+  EXPECT_TRUE(same(brute_reference(f.view(), rays), traced)) << "read back from the cache";
+  EXPECT_EQ(files(), before) << "the second call reads the first one's file";
+  EXPECT_TRUE(same(brute_reference(f.view(), rays, true), trace_brute_reference(f.view(), rays, true)));
+  EXPECT_EQ(files(), before + 1) << "the watertight reference has its own file";
+  // One vertex moved: another scene, another file, its own answers.
+  std::vector<Vec3> moved(f.view().positions.begin(), f.view().positions.end());
+  moved[0] = moved[0] + Vec3{0.5f, 0.25f, 0.0f};
+  const SceneView other{moved, f.view().indices};
+  EXPECT_TRUE(same(brute_reference(other, rays), trace_brute_reference(other, rays, false)));
+  EXPECT_EQ(files(), before + 2);
+  // Every file truncated by a byte: each is traced again and rewritten whole.
+  for (const auto& e : std::filesystem::directory_iterator(dir))
+    if (e.path().extension() == ".ref") std::filesystem::resize_file(e.path(), e.file_size() - 1);
+  EXPECT_TRUE(same(brute_reference(f.view(), rays), traced)) << "a damaged file is not read";
+  EXPECT_TRUE(same(brute_reference(f.view(), rays), traced)) << "and is rewritten";
 }
 
 }  // namespace
