@@ -50,8 +50,11 @@ class Bench : public ::testing::Test {
       std::string out;
       // Procedural scenes so the test needs no data; small settings (smaller
       // still under the sanitizers, which run it 10-20x slower, and there
-      // seven structures, not all: the bench's code is the same for each).
-      const std::string structures = kSanitized ? " --structures sbvh,bvh8,bih,sbih,sbih2,sbih2x8,kdtree" : "";
+      // four structures, not all: the bench's code is the same for each, and
+      // these four take its paths: a 4-wide and an 8-wide BVH, an interval
+      // hierarchy, and a structure that cannot refit. With seven the run
+      // took 166 s under TSan and held its ctest slot for all of them).
+      const std::string structures = kSanitized ? " --structures sbvh,bvh8,sbih2,kdtree" : "";
       const int code = run(std::string(ATRACER_BINARY) + " bench --scenes marbles,random --res " + std::to_string(kResolution) +
                                " --reps " + std::to_string(kReps) + " --frames 3 --threads 1,2" + structures + " --out " + dir_,
                            &out);
@@ -106,7 +109,7 @@ TEST_F(Bench, JsonMatchesItsDocumentedSchema) {
   ASSERT_EQ(j.at("scenes").size(), 2u);
   EXPECT_EQ(j.at("scenes")[0].at("name"), "marbles");
   EXPECT_GT(j.at("scenes")[0].at("triangles").get<int>(), 0);
-  EXPECT_GE(j.at("structures").size(), 6u);
+  EXPECT_GE(j.at("structures").size(), kSanitized ? 4u : 6u);
   std::map<std::string, int> experiments;
   for (const auto& m : j.at("measurements")) {
     for (const char* key : {"experiment", "scene", "structure", "param", "unit"}) ASSERT_TRUE(m.at(key).is_string()) << key;
@@ -140,7 +143,8 @@ TEST_F(Bench, RenderTablesTakeEveryFrameAndAtLeastRepsRenders) {
     EXPECT_EQ(m.at("reps").size(), expected) << e << " of " << m.at("structure") << " on " << m.at("scene");
     ++checked;
   }
-  EXPECT_GE(checked, 4 * 6);
+  // Both tables, both scenes, every structure of the run.
+  EXPECT_EQ(checked, 2 * 2 * static_cast<int>(j.at("structures").size()));
 }
 
 TEST_F(Bench, RatiosComeFromFiguresOfTheSameRun) {
