@@ -45,11 +45,16 @@ inline void prefetch_triangles(const SceneView& view, const std::uint32_t* ids, 
 /// Whether PackedTriangles::fill_later() computes each pack's bounds.
 enum class PackBounds : unsigned char { keep, skip };
 
+/// Aligned to one W-lane vector, so every row is one aligned load: 160
+/// bytes for W = 4, where 64-byte alignment padded each pack to 192 (a
+/// sixth of sbvh's, bih's and the kd-tree's triangle memory, and of what
+/// their refit writes); 320 and 640 bytes for W = 8 and 16 either way.
 template <int W>
-struct alignas(64) TriPack {
+struct alignas(W * sizeof(float)) TriPack {
   float p[3][3][W];  ///< p[k][axis][lane]: p0, e1, e2 (Moeller-Trumbore) or p0, p1, p2 (watertight)
   std::uint32_t id[W];
 };
+static_assert(sizeof(TriPack<4>) == 160 && sizeof(TriPack<8>) == 320 && sizeof(TriPack<16>) == 640, "no padding");
 
 /// A ray broadcast to W lanes: what the Moeller-Trumbore pack test reads.
 template <int W>
