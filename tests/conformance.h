@@ -117,18 +117,19 @@ inline std::uint64_t fnv1a(std::uint64_t h, const void* data, std::size_t bytes)
 }
 }  // namespace detail
 
-/// Brute-force answers for `rays` on `view`. `watertight`: traced with the
-/// watertight test (--watertight).
+/// Brute-force answers for `rays` on `view`, kept in the folder `dir`.
+/// `watertight`: traced with the watertight test (--watertight).
 ///
 /// ctest runs each test in its own process, and the tests parameterised by
 /// structure compare each structure with the same reference (the shared
-/// bunny's took 93% of such a test's time): the answers are kept in
-/// ATRACER_TEST_TMP/brute-cache, named by a hash of the positions, indices,
-/// rays, the mode and this test binary's size and modification time (a
-/// rebuild may change brute force), and read back whole (the file's size is
-/// checked) instead of traced again. A file is written under a temporary name
-/// and renamed, so a reader never sees half of one.
-inline Reference brute_reference(const SceneView& view, const std::vector<Ray>& rays, bool watertight = false) {
+/// bunny's took 93% of such a test's time): the answers are kept in a file
+/// named by a hash of the positions, indices, rays, the mode and this test
+/// binary's size and modification time (a rebuild may change brute force),
+/// and read back whole (the file's size is checked) instead of traced again.
+/// A file is written under a temporary name and renamed, so a reader never
+/// sees half of one.
+inline Reference cached_brute_reference(const std::filesystem::path& dir, const SceneView& view, const std::vector<Ray>& rays,
+                                        bool watertight) {
   static_assert(std::is_trivially_copyable_v<Hit> && std::is_trivially_copyable_v<Ray> &&
                 std::is_trivially_copyable_v<Vec3>);
   namespace fs = std::filesystem;
@@ -149,7 +150,7 @@ inline Reference brute_reference(const SceneView& view, const std::vector<Ray>& 
   add(&mtime, sizeof mtime);
   char name[32];
   std::snprintf(name, sizeof name, "%016llx.ref", static_cast<unsigned long long>(h));
-  const fs::path dir = fs::path(ATRACER_TEST_TMP) / "brute-cache", path = dir / name;
+  const fs::path path = dir / name;
   const std::size_t n = rays.size(), bytes = n * sizeof(Hit) + n;
   Reference ref;
   if (!ec && fs::exists(path, ec) && fs::file_size(path, ec) == bytes) {
@@ -175,6 +176,10 @@ inline Reference brute_reference(const SceneView& view, const std::vector<Ray>& 
   }
   fs::rename(tmp, path, ec);
   return ref;
+}
+/// cached_brute_reference() in ATRACER_TEST_TMP/brute-cache, which every test shares.
+inline Reference brute_reference(const SceneView& view, const std::vector<Ray>& rays, bool watertight = false) {
+  return cached_brute_reference(std::filesystem::path(ATRACER_TEST_TMP) / "brute-cache", view, rays, watertight);
 }
 
 /// Compares one structure with the reference; returns a failure description

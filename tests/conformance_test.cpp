@@ -417,7 +417,11 @@ TEST(ConformanceHarness, TheCachedBruteForceReferenceIsTheTracedOne) {
     return true;
   };
   const Reference traced = trace_brute_reference(f.view(), rays, false);
-  const auto dir = std::filesystem::path(ATRACER_TEST_TMP) / "brute-cache";
+  // Its own folder: the other tests' processes write into the shared one meanwhile.
+  const auto dir = std::filesystem::path(temp_dir("brute_cache_test"));
+  auto brute_reference = [&dir](const SceneView& v, const std::vector<Ray>& r, bool watertight = false) {
+    return cached_brute_reference(dir, v, r, watertight);
+  };
   auto files = [&] {
     std::size_t n = 0;
     for (const auto& e : std::filesystem::directory_iterator(dir)) n += e.path().extension() == ".ref";
@@ -425,6 +429,7 @@ TEST(ConformanceHarness, TheCachedBruteForceReferenceIsTheTracedOne) {
   };
   brute_reference(f.view(), rays);
   const std::size_t before = files();
+  EXPECT_EQ(before, 1u) << "the first call writes one file";
   EXPECT_TRUE(same(brute_reference(f.view(), rays), traced)) << "read back from the cache";
   EXPECT_EQ(files(), before) << "the second call reads the first one's file";
   EXPECT_TRUE(same(brute_reference(f.view(), rays, true), trace_brute_reference(f.view(), rays, true)));
