@@ -1,5 +1,5 @@
 // simd.h against scalar references, lane by lane, at every width: the
-// intrinsic paths (movemask, minps/maxps, blendv, gather) and the 8-lane
+// intrinsic paths (movemask, minps/maxps, blendv, gather, gather_xyz) and the 8-lane
 // halves that stand in for 16-lane registers on AVX2 must give exactly what
 // the per-lane definitions give, NaN, signed zeros and infinities included.
 #include <gtest/gtest.h>
@@ -93,6 +93,37 @@ void check_broadcast_gather_truncate() {
     EXPECT_TRUE(same_bits(z[i], -0.0f));
     EXPECT_TRUE(std::isnan(n[i]));
   }
+}
+
+/// gather_xyz against the per-lane definition, with the array's last point
+/// in some packs: the array is exactly 3 * points floats on the heap, so a
+/// load past its last z fails under ASan.
+template <int N>
+void check_gather_xyz() {
+  SCOPED_TRACE(N);
+  Rng rng(7 + N);
+  for (const int points : {1, 5, 37}) {
+    std::vector<float> xyz(static_cast<std::size_t>(points) * 3);
+    for (std::size_t i = 0; i < xyz.size(); ++i) xyz[i] = rng.uniform(-100, 100);
+    xyz.back() = -0.0f;
+    for (int round = 0; round < 100; ++round) {
+      std::int32_t idx[N];
+      for (int i = 0; i < N; ++i)
+        idx[i] = i == round % N ? points - 1 : static_cast<std::int32_t>(rng.uniform(0, static_cast<float>(points) - 0.01f));
+      simd::vfloat<N> out[3];
+      simd::gather_xyz(xyz.data(), idx, out);
+      for (int i = 0; i < N; ++i)
+        for (int a = 0; a < 3; ++a)
+          ASSERT_TRUE(same_bits(out[a][i], xyz[static_cast<std::size_t>(idx[i]) * 3 + static_cast<std::size_t>(a)]))
+              << "lane " << i << " axis " << a << " point " << idx[i] << " of " << points;
+    }
+  }
+}
+
+TEST(Simd, GatherXyzLoadsEachLanesPointAtEveryWidth) {
+  check_gather_xyz<4>();
+  check_gather_xyz<8>();
+  check_gather_xyz<16>();
 }
 
 TEST(Simd, EveryOperationAgreesWithItsPerLaneDefinitionAtEveryWidth) {

@@ -294,6 +294,32 @@ inline vfloat<N> gather(const float* base, vint<N> index) {
   return o;
 }
 
+/// out[a] lane i = xyz[3 * index[i] + a], a = 0, 1, 2: N points of packed
+/// xyz floats (index[i] >= 0 and 3 * index[i] in int's range). With AVX and
+/// 4 lanes, one masked 4-float load per point (nothing past its z is read, so
+/// the last point of an array is safe) and a 4x4 transpose; else three
+/// gathers (a lane loop without AVX2). On an AVX2 AMD EPYC, whose gathers
+/// are microcoded, the loads made the refit of packs of 4 1.3-1.8x faster;
+/// for 8 lanes (two points per register, the same transpose per half) they
+/// gained nothing over the gathers (docs/results/refit.md).
+template <int N>
+inline void gather_xyz(const float* xyz, const std::int32_t* index, vfloat<N> out[3]) {
+#if defined(__AVX__)
+  if constexpr (N == 4) {
+    const __m128i keep = _mm_setr_epi32(-1, -1, -1, 0);
+    auto point = [&](int i) { return _mm_maskload_ps(xyz + 3 * index[i], keep); };
+    const __m128 r0 = point(0), r1 = point(1), r2 = point(2), r3 = point(3);
+    const __m128 t0 = _mm_unpacklo_ps(r0, r1), t1 = _mm_unpacklo_ps(r2, r3);  // x0 x1 y0 y1, x2 x3 y2 y3
+    const __m128 t2 = _mm_unpackhi_ps(r0, r1), t3 = _mm_unpackhi_ps(r2, r3);  // z0 z1 - -, z2 z3 - -
+    const __m128 r[3] = {_mm_movelh_ps(t0, t1), _mm_movehl_ps(t1, t0), _mm_movelh_ps(t2, t3)};
+    for (int a = 0; a < 3; ++a) std::memcpy(&out[a].v, &r[a], 16);
+    return;
+  }
+#endif
+  const vint<N> at(vint<N>::load(index).v * 3);
+  for (int a = 0; a < 3; ++a) out[a] = gather(xyz + a, at);
+}
+
 /// Each lane converted to int, rounding toward zero like static_cast (lanes
 /// must lie in int's range).
 template <int N>

@@ -516,7 +516,7 @@ class PackedTriangles {
   }
   /// One pack of refit_packs(): `c` its 3 W corners (first corners, second,
   /// third), `ids` its W ids; writes the lane values into `p` (unless
-  /// Indexed; padding lanes keep their NaNs) and returns the conservative
+  /// Indexed; padding lanes get pad_lane()'s NaNs) and returns the conservative
   /// bounds of its triangles.
   template <bool Indexed>
   static BBox refit_pack(const float* pos, const std::uint32_t* c, const std::uint32_t* ids, TriPack<W>* p,
@@ -526,10 +526,7 @@ class PackedTriangles {
     const typename I::native id_lanes = I::load(reinterpret_cast<const std::int32_t*>(ids)).v;
     const simd::vmask<W> live(id_lanes != static_cast<std::int32_t>(kInvalidId));
     F v[3][3];  // v[corner][axis]
-    for (int k = 0; k < 3; ++k) {
-      const I at(I::load(reinterpret_cast<const std::int32_t*>(c + k * W)).v * 3);
-      for (int a = 0; a < 3; ++a) v[k][a] = simd::gather(pos + a, at);
-    }
+    for (int k = 0; k < 3; ++k) simd::gather_xyz(pos, reinterpret_cast<const std::int32_t*>(c + k * W), v[k]);
     BBox b;
     for (int a = 0; a < 3; ++a) {
       // conservative_bounds(), lane by lane.
@@ -541,12 +538,13 @@ class PackedTriangles {
       b.hi[a] = simd::reduce_max(simd::select(live, hi + pad, F::broadcast(-kInfinity)));
     }
     if constexpr (!Indexed) {
+      const F pad = F::broadcast(std::numeric_limits<float>::quiet_NaN());  // pad_lane()'s, without reading the pack
       for (int a = 0; a < 3; ++a) {
         const F e1 = corner_layout ? v[1][a] : v[1][a] - v[0][a];
         const F e2 = corner_layout ? v[2][a] : v[2][a] - v[0][a];
-        simd::select(live, v[0][a], F::load(p->p[0][a])).store(p->p[0][a]);
-        simd::select(live, e1, F::load(p->p[1][a])).store(p->p[1][a]);
-        simd::select(live, e2, F::load(p->p[2][a])).store(p->p[2][a]);
+        simd::select(live, v[0][a], pad).store(p->p[0][a]);
+        simd::select(live, e1, pad).store(p->p[1][a]);
+        simd::select(live, e2, pad).store(p->p[2][a]);
       }
     }
     return b;
