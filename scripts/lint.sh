@@ -19,14 +19,19 @@ tidy() {  # LABEL REGEX [EXTRA ARGS]
   if ! run-clang-tidy-14 -p build/lint -quiet -j "$(nproc)" "$@" "$regex" > "build/lint/clang-tidy-$label.log" 2>&1; then
     sed "s/\x1b\[[0-9;]*m//g" "build/lint/clang-tidy-$label.log" | grep -E "(warning|error):" | sort -u || tail -50 "build/lint/clang-tidy-$label.log"
     echo "lint: clang-tidy found problems (full log: build/lint/clang-tidy-$label.log)"
-    status=1
+    return 1
   fi
 }
 if [ $# -gt 0 ]; then
-  tidy selected "$all"
+  tidy selected "$all" || status=1
 else
-  tidy library "$library"
-  tidy tests "^$root/(tests|bench)/.*\\.cpp\$" -checks=-clang-analyzer-*
+  # Both runs at once, each on every core: the tail of one (a single long
+  # file, e.g. sbih2.cpp's 77 s with the analyzer) no longer leaves a core
+  # idle while the other waits its turn.
+  tidy library "$library" & library_run=$!
+  tidy tests "^$root/(tests|bench)/.*\\.cpp\$" -checks=-clang-analyzer-* & tests_run=$!
+  wait $library_run || status=1
+  wait $tests_run || status=1
 fi
 echo "lint: cppcheck"
 # Generated sources (build/) and system headers are not ours.
