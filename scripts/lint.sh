@@ -9,29 +9,16 @@ cd "$(dirname "$0")/.."
 cmake --preset lint > /dev/null
 root=$(pwd)
 all=${1:-"^$root/(src|apps|python|tests|bench|fuzz)/.*\\.cpp\$"}
-library="^$root/(src|apps|python|fuzz)/.*\\.cpp\$"
 status=0
 # Every .clang-tidy check on the library, the CLI and the fuzzers; the same
-# but the path-sensitive clang-analyzer (3.5x the time) on tests and benches.
-tidy() {  # LABEL REGEX [EXTRA ARGS]
-  local label=$1 regex=$2; shift 2
-  echo "lint: clang-tidy ($label)"
-  if ! run-clang-tidy-14 -p build/lint -quiet -j "$(nproc)" "$@" "$regex" > "build/lint/clang-tidy-$label.log" 2>&1; then
-    sed "s/\x1b\[[0-9;]*m//g" "build/lint/clang-tidy-$label.log" | grep -E "(warning|error):" | sort -u || tail -50 "build/lint/clang-tidy-$label.log"
-    echo "lint: clang-tidy found problems (full log: build/lint/clang-tidy-$label.log)"
-    return 1
-  fi
-}
-if [ $# -gt 0 ]; then
-  tidy selected "$all" || status=1
-else
-  # Both runs at once, each on every core: the tail of one (a single long
-  # file, e.g. sbih2.cpp's 77 s with the analyzer) no longer leaves a core
-  # idle while the other waits its turn.
-  tidy library "$library" & library_run=$!
-  tidy tests "^$root/(tests|bench)/.*\\.cpp\$" -checks=-clang-analyzer-* & tests_run=$!
-  wait $library_run || status=1
-  wait $tests_run || status=1
+# but the path-sensitive clang-analyzer (3.5x the time) on tests and benches
+# (tests/.clang-tidy, bench/.clang-tidy). One run over every file, so no core
+# waits at the end of one part for the next to start.
+echo "lint: clang-tidy"
+if ! run-clang-tidy-14 -p build/lint -quiet -j "$(nproc)" "$all" > build/lint/clang-tidy.log 2>&1; then
+  sed "s/\x1b\[[0-9;]*m//g" build/lint/clang-tidy.log | grep -E "(warning|error):" | sort -u || tail -50 build/lint/clang-tidy.log
+  echo "lint: clang-tidy found problems (full log: build/lint/clang-tidy.log)"
+  status=1
 fi
 echo "lint: cppcheck"
 # Generated sources (build/) and system headers are not ours.
