@@ -7,7 +7,8 @@
 #   targets: obj ply aff catalog rays report structure (default: all)
 #   --build-dir DIR  use fuzzers already built there (CI: build/ci-asan);
 #                    default: configure and build preset fuzz into build/fuzz
-#   --jobs N         run N targets at once (default 1)
+#   --jobs N         run N targets at once (default 1); where N does not
+#                    divide the targets, one target runs in two parts (below)
 #   FUZZ_SEED=S      libFuzzer seed (default 1, so a CI failure replays the same way)
 # Exits non-zero when any target finds a crash, leak, hang or UB.
 set -euo pipefail
@@ -32,8 +33,9 @@ fi
 shared=../shared/scenes
 mkdir -p "$build/crashes"
 
-run_target() {
-  local t=$1 work=$build/corpus/$1 log=$build/fuzz-$1.log
+run_target() {  # TARGET [SECONDS [PART]]: PART 2 is the rest of a target cut in two (below)
+  local t=$1 secs=${2:-$seconds} part=${3:-1} work=$build/corpus/$1 log=$build/fuzz-$1.log
+  [ "$part" -gt 1 ] && log=$build/fuzz-$1.part$part.log
   mkdir -p "$work"
   case $t in
     obj) cp tests/bad-inputs/obj-*.obj "$work/";;
@@ -51,9 +53,9 @@ run_target() {
     esac
   fi
   # fuzz_structure writes a valid file and body per structure (the current format) as seeds.
-  if ATRACER_FUZZ_SEEDS_DIR="$work" ASAN_OPTIONS=detect_leaks=1 "$build/fuzz/fuzz_$t" -max_total_time="$seconds" -max_len=65536 -rss_limit_mb=2048 \
-      -seed="${FUZZ_SEED:-1}" -timeout=10 -artifact_prefix="$build/crashes/$t-" -print_final_stats=1 "$work" "fuzz/corpus/$t" > "$log" 2>&1; then
-    echo "fuzz: $t ran ${seconds}s: $(grep -E '^stat::number_of_executed_units' "$log" | awk '{print $2}') inputs, no problem"
+  if ATRACER_FUZZ_SEEDS_DIR="$work" ASAN_OPTIONS=detect_leaks=1 "$build/fuzz/fuzz_$t" -max_total_time="$secs" -max_len=65536 -rss_limit_mb=2048 \
+      -seed="$(( ${FUZZ_SEED:-1} + part - 1 ))" -timeout=10 -artifact_prefix="$build/crashes/$t-" -print_final_stats=1 "$work" "fuzz/corpus/$t" > "$log" 2>&1; then
+    echo "fuzz: $t ran ${secs}s$([ "$part" -gt 1 ] && echo " (its part $part)"): $(grep -E '^stat::number_of_executed_units' "$log" | awk '{print $2}') inputs, no problem"
   else
     echo "fuzz: $t FOUND A PROBLEM (see $log and $build/crashes/)"
     grep -E "SUMMARY|ERROR" "$log" | head -5 || true
@@ -62,6 +64,44 @@ run_target() {
 }
 
 failed=0
+n=${#targets[@]}
+total=$((n * seconds))
+if [ "$jobs" -gt 1 ] && [ $((n % jobs)) -ne 0 ] && [ $((total / jobs)) -ge "$seconds" ]; then
+  # Jobs that do not divide the targets: the targets laid end to end in time,
+  # cut into `jobs` lanes of equal length (McNaughton's wrap-around rule),
+  # each lane run on its own core. A target cut at the end of a lane runs
+  # its first part there and the rest at the start of the next lane, on the
+  # same corpus; the two parts never run at once, since no target is longer
+  # than a lane. Every target still gets SECONDS, and no core idles through
+  # a last wave of one target (7 targets at 2 at a time: 210 s, not 240).
+  lanes=()
+  pos=0 lane=0
+  lane_end() { echo $(( ($1 + 1) * total / jobs )); }
+  for t in "${targets[@]}"; do
+    left=$seconds part=1
+    while [ $left -gt 0 ]; do
+      while [ $pos -ge "$(lane_end $lane)" ]; do lane=$((lane + 1)); done
+      room=$(( $(lane_end $lane) - pos ))
+      take=$(( left < room ? left : room ))
+      lanes[lane]="${lanes[lane]:-} $t:$take:$part"
+      pos=$((pos + take)) left=$((left - take)) part=$((part + 1))
+    done
+  done
+  pids=()
+  for l in "${lanes[@]}"; do
+    (
+      ok=0
+      for piece in $l; do
+        IFS=: read -r t secs part <<< "$piece"
+        run_target "$t" "$secs" "$part" || ok=1
+      done
+      exit $ok
+    ) &
+    pids+=($!)
+  done
+  for p in "${pids[@]}"; do wait "$p" || failed=1; done
+  exit $failed
+fi
 pids=()
 for t in "${targets[@]}"; do
   run_target "$t" &
