@@ -8,7 +8,7 @@
 #   --build-dir DIR  use fuzzers already built there (CI: build/ci-asan);
 #                    default: configure and build preset fuzz into build/fuzz
 #   --jobs N         run N targets at once (default 1); where N does not
-#                    divide the targets, one target runs in two parts (below)
+#                    divide the targets, some run in two parts (below)
 #   FUZZ_SEED=S      libFuzzer seed (default 1, so a CI failure replays the same way)
 # Exits non-zero when any target finds a crash, leak, hang or UB.
 set -euo pipefail
@@ -63,53 +63,43 @@ run_target() {  # TARGET [SECONDS [PART]]: PART 2 is the rest of a target cut in
   fi
 }
 
-failed=0
+# The targets laid end to end in time and cut into `jobs` lanes of equal
+# length (McNaughton's wrap-around rule), each lane run on its own core. A
+# target cut at the end of a lane runs its first part there and the rest at
+# the start of the next lane, on the same corpus; the two parts never run at
+# once, since no target is longer than a lane (at most one lane per target).
+# Every target still gets SECONDS, and where the jobs do not divide the
+# targets no core idles through a last wave of one target (7 targets at 2 at
+# a time: 210 s, not 240). With one job: every target in turn.
 n=${#targets[@]}
+[ "$jobs" -gt "$n" ] && jobs=$n
+[ "$jobs" -lt 1 ] && jobs=1
 total=$((n * seconds))
-if [ "$jobs" -gt 1 ] && [ $((n % jobs)) -ne 0 ] && [ $((total / jobs)) -ge "$seconds" ]; then
-  # Jobs that do not divide the targets: the targets laid end to end in time,
-  # cut into `jobs` lanes of equal length (McNaughton's wrap-around rule),
-  # each lane run on its own core. A target cut at the end of a lane runs
-  # its first part there and the rest at the start of the next lane, on the
-  # same corpus; the two parts never run at once, since no target is longer
-  # than a lane. Every target still gets SECONDS, and no core idles through
-  # a last wave of one target (7 targets at 2 at a time: 210 s, not 240).
-  lanes=()
-  pos=0 lane=0
-  lane_end() { echo $(( ($1 + 1) * total / jobs )); }
-  for t in "${targets[@]}"; do
-    left=$seconds part=1
-    while [ $left -gt 0 ]; do
-      while [ $pos -ge "$(lane_end $lane)" ]; do lane=$((lane + 1)); done
-      room=$(( $(lane_end $lane) - pos ))
-      take=$(( left < room ? left : room ))
-      lanes[lane]="${lanes[lane]:-} $t:$take:$part"
-      pos=$((pos + take)) left=$((left - take)) part=$((part + 1))
-    done
-  done
-  pids=()
-  for l in "${lanes[@]}"; do
-    (
-      ok=0
-      for piece in $l; do
-        IFS=: read -r t secs part <<< "$piece"
-        run_target "$t" "$secs" "$part" || ok=1
-      done
-      exit $ok
-    ) &
-    pids+=($!)
-  done
-  for p in "${pids[@]}"; do wait "$p" || failed=1; done
-  exit $failed
-fi
-pids=()
+lane_end() { echo $(( ($1 + 1) * total / jobs )); }
+lanes=()
+pos=0 lane=0
 for t in "${targets[@]}"; do
-  run_target "$t" &
+  left=$seconds part=1
+  while [ $left -gt 0 ]; do
+    while [ $pos -ge "$(lane_end $lane)" ]; do lane=$((lane + 1)); done
+    room=$(( $(lane_end $lane) - pos ))
+    take=$(( left < room ? left : room ))
+    lanes[lane]="${lanes[lane]:-} $t:$take:$part"
+    pos=$((pos + take)) left=$((left - take)) part=$((part + 1))
+  done
+done
+failed=0
+pids=()
+for l in "${lanes[@]}"; do
+  (
+    ok=0
+    for piece in $l; do
+      IFS=: read -r t secs part <<< "$piece"
+      run_target "$t" "$secs" "$part" || ok=1
+    done
+    exit $ok
+  ) &
   pids+=($!)
-  if [ ${#pids[@]} -ge "$jobs" ]; then
-    wait "${pids[0]}" || failed=1
-    pids=("${pids[@]:1}")
-  fi
 done
 for p in "${pids[@]}"; do wait "$p" || failed=1; done
 exit $failed
