@@ -2,6 +2,7 @@
 // intrinsic paths (movemask, minps/maxps, blendv, gather, gather_xyz) and the 8-lane
 // halves that stand in for 16-lane registers on AVX2 must give exactly what
 // the per-lane definitions give, NaN, signed zeros and infinities included.
+#include <memory>
 #include <gtest/gtest.h>
 
 #include <bit>
@@ -124,6 +125,32 @@ TEST(Simd, GatherXyzLoadsEachLanesPointAtEveryWidth) {
   check_gather_xyz<4>();
   check_gather_xyz<8>();
   check_gather_xyz<16>();
+}
+
+TEST(Simd, LoadXyzAndStoreXyzTouchExactlyThreeFloats) {
+  // Heap arrays of exactly three floats: ASan reports a read or write past p[2].
+  const auto src = std::make_unique<float[]>(3);
+  src[0] = 1.5f;
+  src[1] = -2.25f;
+  src[2] = 3e30f;
+  const simd::vfloat<4> a = simd::load_xyz(src.get());
+  EXPECT_EQ(a[0], 1.5f);
+  EXPECT_EQ(a[1], -2.25f);
+  EXPECT_EQ(a[2], 3e30f);
+  EXPECT_EQ(a[3], 0.0f);
+  // Stored into the middle of a row, the floats either side keep their values.
+  float row[5] = {7.0f, 7.0f, 7.0f, 7.0f, 7.0f};
+  simd::store_xyz(row + 1, a + simd::vfloat<4>::broadcast(1.0f));
+  EXPECT_EQ(row[0], 7.0f);
+  EXPECT_EQ(row[1], 2.5f);
+  EXPECT_EQ(row[2], -1.25f);
+  EXPECT_EQ(row[3], 3e30f + 1.0f);
+  EXPECT_EQ(row[4], 7.0f);
+  const auto dst = std::make_unique<float[]>(3);
+  simd::store_xyz(dst.get(), a);
+  EXPECT_EQ(dst[0], 1.5f);
+  EXPECT_EQ(dst[1], -2.25f);
+  EXPECT_EQ(dst[2], 3e30f);
 }
 
 TEST(Simd, EveryOperationAgreesWithItsPerLaneDefinitionAtEveryWidth) {

@@ -320,6 +320,36 @@ inline void gather_xyz(const float* xyz, const std::int32_t* index, vfloat<N> ou
   for (int a = 0; a < 3; ++a) out[a] = gather(xyz + a, at);
 }
 
+/// One point p[0..2] as lanes x, y, z, 0 (nothing past p[2] is read), and
+/// lanes x, y, z of `a` stored to p[0..2] (nothing past p[2] is written): a
+/// triangle's corner at a time, for loops over single triangles (Bvh::refit)
+/// that would otherwise move and bound each coordinate on its own.
+/// With SSE: an 8-byte and a 4-byte load (a 12-byte memcpy into the vector
+/// went through the stack, a store-forwarding stall per point that made
+/// Bvh::refit 2-3x slower than its scalar form).
+inline vfloat<4> load_xyz(const float* p) {
+  vfloat<4> out;
+#if defined(__SSE__)
+  const __m128 xy = _mm_castpd_ps(_mm_load_sd(reinterpret_cast<const double*>(p)));  // x y 0 0
+  const __m128 r = _mm_movelh_ps(xy, _mm_load_ss(p + 2));                               // x y z 0
+  std::memcpy(&out.v, &r, 16);
+#else
+  out = vfloat<4>::broadcast(0.0f);
+  for (int i = 0; i < 3; ++i) out.v[i] = p[i];
+#endif
+  return out;
+}
+inline void store_xyz(float* p, vfloat<4> a) {
+#if defined(__SSE__)
+  __m128 r;
+  std::memcpy(&r, &a.v, 16);
+  _mm_store_sd(reinterpret_cast<double*>(p), _mm_castps_pd(r));
+  _mm_store_ss(p + 2, _mm_movehl_ps(r, r));
+#else
+  for (int i = 0; i < 3; ++i) p[i] = a.v[i];
+#endif
+}
+
 /// Each lane converted to int, rounding toward zero like static_cast (lanes
 /// must lie in int's range).
 template <int N>

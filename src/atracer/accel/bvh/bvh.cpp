@@ -5,6 +5,7 @@
 #include "atracer/core/box_test.h"
 #include "atracer/accel/common/traversal.h"
 #include "atracer/accel/common/tree_check.h"
+#include "atracer/simd/simd.h"
 #include "atracer/util/error.h"
 
 namespace atracer {
@@ -64,17 +65,28 @@ void Bvh::refit(const SceneView& scene) {
   constexpr std::size_t kAhead = 32;  // triangles
   // Leaf `node`'s triangles from cache entries [next, ...), up to entry `end`
   // for the prefetches: stores them and returns their conservative box.
+  // Each corner is one 4-lane vector (x, y, z, 0), so a triangle's copy is
+  // three stores and its conservative_bounds() (the same operations, lane by
+  // lane) a handful of vector ops, where the scalar form moved and bounded
+  // each coordinate on its own.
+  using F = simd::vfloat<4>;
+  const F pad_rel = F::broadcast(kBoundsPadRelative), pad_abs = F::broadcast(kBoundsPadAbsolute);
   auto load_leaf = [&](const BvhNode& node, std::size_t next, std::size_t end) {
-    BBox b;
+    F lo = F::broadcast(kInfinity), hi = F::broadcast(-kInfinity);
     for (std::uint32_t i = node.first; i < node.first + node.count; ++i, ++next) {
       if (next + kAhead < end)
         for (std::size_t c = 0; c < 3; ++c) __builtin_prefetch(pos + corners[(next + kAhead) * 3 + c]);
       const std::uint32_t* v = corners + next * 3;
-      const Triangle t{pos[v[0]], pos[v[1]], pos[v[2]]};
-      tris[i] = t;
-      b.extend(conservative_bounds(t));
+      const F p0 = simd::load_xyz(&pos[v[0]].x), p1 = simd::load_xyz(&pos[v[1]].x), p2 = simd::load_xyz(&pos[v[2]].x);
+      simd::store_xyz(&tris[i].p0.x, p0);
+      simd::store_xyz(&tris[i].p1.x, p1);
+      simd::store_xyz(&tris[i].p2.x, p2);
+      const F t_lo = simd::min(simd::min(p0, p1), p2), t_hi = simd::max(simd::max(p0, p1), p2);
+      const F pad = pad_rel * simd::max(simd::abs(t_lo), simd::abs(t_hi)) + pad_abs;
+      lo = simd::min(lo, t_lo - pad);
+      hi = simd::max(hi, t_hi + pad);
     }
-    return b;
+    return BBox{{lo[0], lo[1], lo[2]}, {hi[0], hi[1], hi[2]}};
   };
   // On more threads, for a tree large enough: the leaves first, in parallel
   // chunks of the sweep's leaf order, then the sweep over the inner nodes
