@@ -12,7 +12,8 @@ usage: bench/ab_structures.py ROUNDS BIN_OLD BIN_NEW [BIN ...] -- [structures_be
 e.g.   bench/ab_structures.py 7 /tmp/sb_old build/release/structures_bench -- \\
            --scenes exploding-dragon,kitchen --structures sbvh,bvh8 --res 16 --reps 41 --threads 1
 Columns: build, refit, refit after load (ms), primary, shadow (Mrays/s);
---columns build,primary picks some. Counted columns (nodes/ray, tris/ray,
+--columns build,primary picks some; --best gives each binary's fastest round
+instead of the median. Counted columns (nodes/ray, tris/ray,
 bytes/tri) are printed once per binary when they differ between binaries.
 """
 import argparse
@@ -59,6 +60,9 @@ def main():
     ap.add_argument("rounds", type=int)
     ap.add_argument("binaries", nargs="+")
     ap.add_argument("--columns", default=",".join(TIMED))
+    ap.add_argument("--best", action="store_true",
+                    help="each binary's best round (fastest) instead of the median: on a machine that other "
+                         "work slows now and then, the figure that interference disturbs least")
     a = ap.parse_args(argv)
     if len(a.binaries) < 2:
         ap.error("give at least two binaries")
@@ -75,7 +79,8 @@ def main():
             runs[b].append(rows(p.stdout))
         print(f"ab_structures: round {r + 1} of {a.rounds} done", file=sys.stderr)
     keys = sorted(set().union(*(set(t) for t in runs[0])))
-    header = ["scene", "structure"] + [f"{c} (median; speed-up over {a.binaries[0]})" for c in columns]
+    stat = "best" if a.best else "median"
+    header = ["scene", "structure"] + [f"{c} ({stat}; speed-up over {a.binaries[0]})" for c in columns]
     print("| " + " | ".join(header) + " |")
     print("|" + "---|" * len(header))
     for key in keys:
@@ -86,7 +91,8 @@ def main():
             for b in range(len(a.binaries)):
                 vals = [number(t[key][col]) for t in runs[b] if key in t]
                 vals = [v for v in vals if v is not None]
-                med.append(statistics.median(vals) if vals else None)
+                best = max if larger_faster else min
+                med.append((best(vals) if a.best else statistics.median(vals)) if vals else None)
             if med[0] is None or any(m is None for m in med):
                 cells.append("-")
                 continue
@@ -101,7 +107,7 @@ def main():
         if len(set(counted)) > 1:
             print(f"  ({key[0]} {key[1]}: {', '.join(COUNTED)} differ: "
                   + "; ".join(f"{a.binaries[b]} {'/'.join(counted[b] or ())}" for b in range(len(a.binaries))) + ")")
-    print(f"\n{a.rounds} alternating rounds of: structures_bench {' '.join(bench_args)}")
+    print(f"\n{stat} of {a.rounds} alternating rounds of: structures_bench {' '.join(bench_args)}")
 
 
 if __name__ == "__main__":
