@@ -11,7 +11,8 @@ a single pair of runs moved the same code by up to 0.4x there.
 usage: bench/ab_structures.py ROUNDS BIN_OLD BIN_NEW [BIN ...] -- [structures_bench args]
 e.g.   bench/ab_structures.py 7 /tmp/sb_old build/release/structures_bench -- \\
            --scenes exploding-dragon,kitchen --structures sbvh,bvh8 --res 16 --reps 41 --threads 1
-Columns: build, refit, refit after load (ms), primary, shadow (Mrays/s);
+Columns: build, refit, refit after load (ms), primary, shadow, ao, diffuse,
+packet, packet_shadow (Mrays/s);
 --columns build,primary picks some; --best gives each binary's fastest round
 instead of the median. Counted columns (nodes/ray, tris/ray,
 bytes/tri) are printed once per binary when they differ between binaries.
@@ -28,6 +29,10 @@ TIMED = {  # name: (table column, larger is faster)
     "refit_after_load": (4, False),
     "primary": (5, True),
     "shadow": (6, True),
+    "ao": (10, True),
+    "diffuse": (11, True),
+    "packet": (12, True),
+    "packet_shadow": (13, True),
 }
 COUNTED = {"nodes/ray": 7, "tris/ray": 8, "bytes/tri": 9}
 
@@ -37,7 +42,7 @@ def rows(output):
     out = {}
     for line in output.splitlines():
         cells = [c.strip() for c in line.strip().strip("|").split("|")]
-        if len(cells) < 10 or cells[0] in ("scene", "---"):
+        if len(cells) < 14 or cells[0] in ("scene", "---"):
             continue
         out[(cells[0], cells[1])] = cells
     return out

@@ -1,13 +1,16 @@
 #pragma once
 // Pieces the stand-alone benchmark programs share: option lists, medians,
-// and the ray sets they time (camera rays, and shadow rays from their hits).
+// and the ray sets they time (camera rays; shadow, AO and diffuse rays from
+// their hits; the camera rays in the renderer's 4x4 blocks).
 #include <algorithm>
 #include <sstream>
 #include <string>
 #include <vector>
 
 #include "atracer/accel/accel.h"
+#include "atracer/render/integrators.h"
 #include "atracer/render/renderer.h"
+#include "atracer/util/rng.h"
 
 namespace atracer::bench {
 
@@ -52,6 +55,41 @@ inline std::vector<Ray> shadow_rays(const Scene& scene, const SceneView& view, c
     shadow.push_back({o, 0.0f, scene.light.position - o, 1.0f});
   }
   return shadow;
+}
+
+/// Four ambient-occlusion rays from every hit of `primary` (cosine-weighted
+/// about the facing geometric normal, a quarter of the scene's diagonal
+/// long, fixed seed), and one diffuse bounce per hit (unbounded), as `atracer
+/// bench` makes its AO and diffuse columns.
+inline void bounce_rays(const Scene& scene, const SceneView& view, const std::vector<Ray>& primary, std::vector<Ray>& ao,
+                        std::vector<Ray>& diffuse) {
+  auto bvh = make_accel("bvh");
+  build_structure(*bvh, view, {});
+  const RenderContext ctx(*bvh, scene, view, scene.camera);
+  Rng rng(12345);
+  const float ao_len = 0.25f * ctx.diagonal;
+  for (const Ray& r0 : primary) {
+    Ray r = r0;
+    Hit h;
+    if (!bvh->intersect(r, h)) continue;
+    Vec3 n = geometric_normal(view, h.prim);
+    if (dot(n, r.dir) > 0) n = -n;
+    const Vec3 p = r.org + r.dir * h.t + n * ctx.epsilon;
+    for (int k = 0; k < 4; ++k) ao.push_back({p, 0.0f, sample_cosine_hemisphere(n, rng), ao_len});
+    diffuse.push_back({p, 0.0f, sample_cosine_hemisphere(n, rng), kInfinity});
+  }
+}
+
+/// The rays of a res x res image (row by row) in 4x4 pixel blocks, the order
+/// the renderer's packets take.
+inline std::vector<Ray> blocked_rays(const std::vector<Ray>& rows, unsigned res) {
+  std::vector<Ray> out;
+  out.reserve(rows.size());
+  for (unsigned by = 0; by < res; by += 4)
+    for (unsigned bx = 0; bx < res; bx += 4)
+      for (unsigned y = by; y < std::min(by + 4, res); ++y)
+        for (unsigned x = bx; x < std::min(bx + 4, res); ++x) out.push_back(rows[static_cast<std::size_t>(y) * res + x]);
+  return out;
 }
 
 }  // namespace atracer::bench

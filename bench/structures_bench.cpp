@@ -1,6 +1,7 @@
 // Structure benchmark (issue: the thesis's structures): for each scene and
 // structure, build ms, refit ms (warm; and after the frame's positions are
-// evaluated again, as in an animation), primary and shadow Mrays/s, nodes visited and
+// evaluated again, as in an animation), primary, shadow, AO and diffuse
+// Mrays/s, camera and shadow rays in packets (the batch calls), nodes visited and
 // triangles tested per ray, bytes per triangle, and the ratio to Embree's
 // rtcIntersect1 measured in the same run. Medians of --reps runs after one
 // warm-up; single thread unless --threads is given (builds and rays alike).
@@ -45,6 +46,7 @@ double time_ms(int reps, Fn&& fn, double* spread = nullptr) {
 struct Row {
   std::string scene, structure;
   double build = 0, refit = -1, refit_loaded = -1, primary = 0, primary_spread = 0, shadow = 0, nodes = 0, tris = 0, bytes_per_tri = 0;
+  double ao = 0, diffuse = 0, packet = 0, packet_shadow = 0;  ///< Mrays/s
   double ratio = 0;  ///< Median over interleaved pairs of (this structure's / Embree's primary time).
 };
 
@@ -105,6 +107,10 @@ int main(int argc, char** argv) {
     const SceneView view = f0.view();
     const std::vector<Ray> primary = bench::primary_rays(scene, res);
     const std::vector<Ray> shadow = bench::shadow_rays(scene, view, primary);
+    std::vector<Ray> ao, diffuse;
+    bench::bounce_rays(scene, view, primary, ao, diffuse);
+    const std::vector<Ray> blocked = bench::blocked_rays(primary, res);
+    const std::vector<Ray> blocked_shadow = bench::shadow_rays(scene, view, blocked);
     std::fprintf(stderr, "%s: %zu triangles, %zu primary rays, %zu shadow rays\n", scene_name.c_str(),
                  scene.triangle_count(), primary.size(), shadow.size());
     for (const auto& name : structures) {
@@ -179,6 +185,38 @@ int main(int argc, char** argv) {
       }
       row.primary_spread *= row.primary / (static_cast<double>(primary.size()) / (row.primary * 1000.0));
       row.shadow = static_cast<double>(shadow.size()) / (time_ms(reps, cast_shadow) * 1000.0);
+      // AO (any hit) and diffuse (closest hit) rays one by one; the camera
+      // rays in 4x4 blocks and their shadow rays through the batch calls, in
+      // chunks that are whole blocks.
+      auto mrays = [&](const std::vector<Ray>& rs, bool any, bool batch) {
+        auto cast = [&] {
+          parallel_for((rs.size() + chunk - 1) / chunk, threads, [&](std::size_t c, unsigned) {
+            const std::size_t begin = c * chunk, end = std::min(rs.size(), (c + 1) * chunk);
+            if (batch) {
+              std::vector<Ray> r(rs.begin() + static_cast<std::ptrdiff_t>(begin), rs.begin() + static_cast<std::ptrdiff_t>(end));
+              std::vector<Hit> h(r.size());
+              std::vector<std::uint8_t> o(r.size());
+              if (any) accel->occluded_batch(r, o);
+              else accel->intersect_batch(r, h);
+              return;
+            }
+            for (std::size_t i = begin; i < end; ++i) {
+              if (any) {
+                accel->occluded(rs[i], nullptr);
+              } else {
+                Ray r = rs[i];
+                Hit h;
+                accel->intersect(r, h, nullptr);
+              }
+            }
+          });
+        };
+        return rs.empty() ? 0.0 : static_cast<double>(rs.size()) / (time_ms(reps, cast) * 1000.0);
+      };
+      row.ao = mrays(ao, true, false);
+      row.diffuse = mrays(diffuse, false, false);
+      row.packet = mrays(blocked, false, true);
+      row.packet_shadow = mrays(blocked_shadow, true, true);
       TraversalStats st;
       for (const Ray& r0 : primary) { Ray r = r0; Hit h; accel->intersect(r, h, &st); }
       row.nodes = static_cast<double>(st.nodes_visited) / static_cast<double>(st.rays);
@@ -188,9 +226,10 @@ int main(int argc, char** argv) {
       std::fprintf(stderr, "  %-8s build %.2f ms, primary %.2f Mrays/s\n", name.c_str(), row.build, row.primary);
     }
   }
-  std::printf("| scene | structure | build ms | refit ms | refit after load ms | primary Mrays/s | shadow Mrays/s | nodes/ray | tris/ray | bytes/tri |%s\n",
+  std::printf("| scene | structure | build ms | refit ms | refit after load ms | primary Mrays/s | shadow Mrays/s | nodes/ray | tris/ray | bytes/tri "
+              "| ao Mrays/s | diffuse Mrays/s | packet Mrays/s | packet shadow Mrays/s |%s\n",
               have_embree ? " primary vs embree |" : "");
-  std::printf("|---|---|---|---|---|---|---|---|---|---|%s\n", have_embree ? "---|" : "");
+  std::printf("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|%s\n", have_embree ? "---|" : "");
   for (const Row& r : rows) {
     auto refit_cell = [](double ms) {  // negative: the structure cannot refit
       char cell[32];
@@ -201,12 +240,15 @@ int main(int argc, char** argv) {
     std::printf("| %s | %s | %.2f | %s | %s | %.2f | %.2f | %.1f | %.1f | %.1f |", r.scene.c_str(), r.structure.c_str(),
                 r.build, refit_cell(r.refit).c_str(), refit_cell(r.refit_loaded).c_str(), r.primary, r.shadow, r.nodes,
                 r.tris, r.bytes_per_tri);
+    std::printf(" %.2f | %.2f | %.2f | %.2f |", r.ao, r.diffuse, r.packet, r.packet_shadow);
     if (have_embree) std::printf(" %.2fx |", r.ratio);
     std::printf("\n");
   }
-  std::printf("\n%u x %u primary rays from the catalog camera, shadow rays to the point light from each hit; "
+  std::printf("\n%u x %u primary rays from the catalog camera, shadow rays to the point light from each hit, 4 AO rays "
+              "(a quarter of the scene's diagonal) and one diffuse bounce per hit, the camera rays in 4x4 pixel blocks "
+              "through intersect_batch and their shadow rays through occluded_batch (the packet columns); "
               "%u thread(s); mlt %u, bins %u; medians of %d runs after a warm-up. embree = Embree %s, medium build quality, "
-              "rtcIntersect1/rtcOccluded1. 'primary vs embree' is the median over %d interleaved pairs of Embree's time "
+              "rtcIntersect1/rtcOccluded1 (rtcIntersect16/rtcOccluded16 in the packet columns). 'primary vs embree' is the median over %d interleaved pairs of Embree's time "
               "over this structure's on the same rays (above 1: faster than Embree). nodes/ray and tris/ray from a "
               "counted pass (Embree reports none).\n",
               res, res, threads, mlt, bins, reps, "3.13.5", reps);
