@@ -234,7 +234,7 @@ int main(int argc, char** argv) {
     auto refit_cell = [](double ms) {  // negative: the structure cannot refit
       char cell[32];
       if (ms < 0) std::snprintf(cell, sizeof cell, "rebuild");
-      else std::snprintf(cell, sizeof cell, "%.2f", ms);
+      else std::snprintf(cell, sizeof cell, "%.3f", ms);  // small scenes refit in tens of microseconds
       return std::string(cell);
     };
     std::printf("| %s | %s | %.2f | %s | %s | %.2f | %.2f | %.1f | %.1f | %.1f |", r.scene.c_str(), r.structure.c_str(),
