@@ -38,6 +38,8 @@ void Bvh::load_triangles(const SceneView& scene) {
   }, 4096);
 }
 
+static_assert(sizeof(Vec3) == 3 * sizeof(float) && sizeof(Triangle) == 3 * sizeof(Vec3), "packed floats");
+
 void Bvh::refit(const SceneView& scene) {
   ATRACER_CHECK(scene.triangle_count() == tris_.size(), "refit needs the topology of the last build");
   // One pass: the reverse sweep (children follow their parents, so it is a
@@ -77,10 +79,14 @@ void Bvh::refit(const SceneView& scene) {
       if (next + kAhead < end)
         for (std::size_t c = 0; c < 3; ++c) __builtin_prefetch(pos + corners[(next + kAhead) * 3 + c]);
       const std::uint32_t* v = corners + next * 3;
-      const F p0 = simd::load_xyz(&pos[v[0]].x), p1 = simd::load_xyz(&pos[v[1]].x), p2 = simd::load_xyz(&pos[v[2]].x);
-      simd::store_xyz(&tris[i].p0.x, p0);
-      simd::store_xyz(&tris[i].p1.x, p1);
-      simd::store_xyz(&tris[i].p2.x, p2);
+      // A Vec3 is three packed floats (static_assert below), read and written as such.
+      const auto* in = reinterpret_cast<const float*>(pos);
+      auto* out = reinterpret_cast<float*>(&tris[i]);
+      const F p0 = simd::load_xyz(in + 3 * std::size_t{v[0]}), p1 = simd::load_xyz(in + 3 * std::size_t{v[1]}),
+              p2 = simd::load_xyz(in + 3 * std::size_t{v[2]});
+      simd::store_xyz(out, p0);
+      simd::store_xyz(out + 3, p1);
+      simd::store_xyz(out + 6, p2);
       const F t_lo = simd::min(simd::min(p0, p1), p2), t_hi = simd::max(simd::max(p0, p1), p2);
       const F pad = pad_rel * simd::max(simd::abs(t_lo), simd::abs(t_hi)) + pad_abs;
       lo = simd::min(lo, t_lo - pad);
