@@ -229,39 +229,58 @@ template <bool AnyHit, bool Watertight>
 bool Bvh8::trace_packet(Ray* rays, Hit* hits, std::uint8_t* occ, unsigned n, TraversalStats* stats) const {
   using F = simd::vfloat<kW>;
   using P = simd::vfloat<kPacket>;
-  alignas(64) float on[3][kPacket], of[3][kPacket], inv[3][kPacket], ifar[3][kPacket], tmin[kPacket], tcull[kPacket];
-  int sign[3] = {0, 0, 0};
-  float tmin_min = kInfinity;
+  // The packet's rays in lanes: what box_ray() gives each ray (RayPrecomp:
+  // the inverse direction, its sign, the origin, widened in watertight mode),
+  // with the divisions and the checks made for all lanes at once. (Ray by
+  // ray, the packet's set-up was about 12% of the shadow packets' time on
+  // kitchen: 3 scalar divisions a ray.)
+  alignas(64) float on[3][kPacket], of[3][kPacket], dir[3][kPacket], tmin[kPacket], tcull[kPacket];
   for (unsigned k = 0; k < static_cast<unsigned>(kPacket); ++k) {
     // Lanes past n repeat ray 0 and never enter a box (t_cull = -inf).
     const Ray& r = rays[k < n ? k : 0];
-    const RayPrecomp rp = box_ray<Watertight>(r, box_);
-    for (int a = 0; a < 3; ++a) {
-      if (!std::isfinite(rp.inv_dir[a]) || !std::isfinite(rp.org_near[a]) || !std::isfinite(rp.org_far[a])) return false;
-      if (k == 0) sign[a] = rp.sign[a];
-      else if (rp.sign[a] != sign[a]) return false;
-      on[a][k] = rp.org_near[a];
-      of[a][k] = rp.org_far[a];
-      inv[a][k] = rp.inv_dir[a];
-      ifar[a][k] = rp.inv_dir[a] * kSlabPad;
+    if constexpr (Watertight) {
+      const RayPrecomp rp = box_ray<Watertight>(r, box_);
+      for (int a = 0; a < 3; ++a) {
+        on[a][k] = rp.org_near[a];
+        of[a][k] = rp.org_far[a];
+      }
+    } else {
+      for (int a = 0; a < 3; ++a) on[a][k] = r.org[a];
     }
+    for (int a = 0; a < 3; ++a) dir[a][k] = r.dir[a];
     tmin[k] = r.tmin;
     tcull[k] = k < n ? r.tmax * kCullPad : -kInfinity;
-    tmin_min = std::min(tmin_min, r.tmin);
   }
+  constexpr unsigned kAllLanes = (1u << kPacket) - 1u;
+  int sign[3] = {0, 0, 0};
+  P p_on[3], p_of[3], p_inv[3], p_ifar[3];
+  for (int a = 0; a < 3; ++a) {
+    const P d = P::load(dir[a]);
+    p_inv[a] = P::broadcast(1.0f) / d;  // RayPrecomp's 1.0f / dir, lane by lane
+    p_ifar[a] = p_inv[a] * P::broadcast(kSlabPad);
+    p_on[a] = P::load(on[a]);
+    p_of[a] = Watertight ? P::load(of[a]) : p_on[a];
+    // A lane whose inverse or origin is not finite (a zero or -0 direction
+    // component among them) or whose direction differs in sign from the
+    // others: ray by ray instead. Among finite inverses the sign bit is the
+    // direction's (RayPrecomp::sign).
+    const P inf = P::broadcast(kInfinity);
+    const unsigned finite = (simd::abs(p_inv[a]) < inf).bits() & (simd::abs(p_on[a]) < inf).bits() &
+                            (simd::abs(p_of[a]) < inf).bits();
+    if (finite != kAllLanes) return false;
+    const unsigned negative = (d < P::broadcast(0.0f)).bits();
+    if (negative != 0 && negative != kAllLanes) return false;
+    sign[a] = negative ? 1 : 0;
+  }
+  const float tmin_min = simd::reduce_min(P::load(tmin));
   ATRACER_COUNT(stats, rays, n);
   const int near_row[3] = {sign[0], 2 + sign[1], 4 + sign[2]};
   // The packet's interval bounds: for a positive inverse the entry distance
   // is least at the largest origin and the exit greatest at the smallest; the
   // other way round for a negative one.
   F f_on[3], f_of[3], f_imin[3], f_imax[3], f_ifmin[3], f_ifmax[3];
-  P p_on[3], p_of[3], p_inv[3], p_ifar[3];
   bool shared_origin = true;  // every ray from the same point (camera rays)
   for (int a = 0; a < 3; ++a) {
-    p_on[a] = P::load(on[a]);
-    p_of[a] = P::load(of[a]);
-    p_inv[a] = P::load(inv[a]);
-    p_ifar[a] = P::load(ifar[a]);
     const float on_lo = simd::reduce_min(p_on[a]), on_hi = simd::reduce_max(p_on[a]);
     const float of_lo = simd::reduce_min(p_of[a]), of_hi = simd::reduce_max(p_of[a]);
     shared_origin = shared_origin && on_lo == on_hi && of_lo == of_hi;
@@ -307,8 +326,13 @@ bool Bvh8::trace_packet(Ray* rays, Hit* hits, std::uint8_t* occ, unsigned n, Tra
   for (;;) {
     ATRACER_COUNT(stats, nodes_visited, 1);
     if (cur.ref & Bvh8Node::kLeafBit) {
+      // The rays that enter the leaf's box now. Any hit from several origins:
+      // the slot test at the push already gave them, since a ray's t_cull
+      // changes only when it is blocked, and then it leaves `active`.
       float t_near;
-      unsigned enter = slot_rays(nodes_[cur.parent_slot >> 3], cur.parent_slot & 7u, cur.rays & active, t_near);
+      unsigned enter = AnyHit && !shared_origin
+                           ? cur.rays & active
+                           : slot_rays(nodes_[cur.parent_slot >> 3], cur.parent_slot & 7u, cur.rays & active, t_near);
       bool changed = false;
       const std::uint32_t first = cur.ref & ~Bvh8Node::kLeafBit;
       while (enter) {
