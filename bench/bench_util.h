@@ -38,22 +38,29 @@ inline std::vector<Ray> primary_rays(const Scene& scene, unsigned res) {
   return rays;
 }
 
-/// A shadow ray (tmax 1) to the point light from every hit of `primary`, found
-/// with a BVH and offset along the facing geometric normal as the renderer does.
-inline std::vector<Ray> shadow_rays(const Scene& scene, const SceneView& view, const std::vector<Ray>& primary) {
+/// Calls fn(p, n, ctx) for every hit of `primary`, found with a BVH: p the hit
+/// point offset along the facing geometric normal n, as the renderer does.
+template <class Fn>
+void for_each_hit(const Scene& scene, const SceneView& view, const std::vector<Ray>& primary, Fn&& fn) {
   auto bvh = make_accel("bvh");
   build_structure(*bvh, view, {});
   const RenderContext ctx(*bvh, scene, view, scene.camera);
-  std::vector<Ray> shadow;
   for (const Ray& r0 : primary) {
     Ray r = r0;
     Hit h;
     if (!bvh->intersect(r, h)) continue;
     Vec3 n = geometric_normal(view, h.prim);
     if (dot(n, r.dir) > 0) n = -n;
-    const Vec3 o = r.org + r.dir * h.t + n * ctx.epsilon;
-    shadow.push_back({o, 0.0f, scene.light.position - o, 1.0f});
+    fn(r.org + r.dir * h.t + n * ctx.epsilon, n, ctx);
   }
+}
+
+/// A shadow ray (tmax 1) to the point light from every hit of `primary`.
+inline std::vector<Ray> shadow_rays(const Scene& scene, const SceneView& view, const std::vector<Ray>& primary) {
+  std::vector<Ray> shadow;
+  for_each_hit(scene, view, primary, [&](Vec3 o, Vec3, const RenderContext&) {
+    shadow.push_back({o, 0.0f, scene.light.position - o, 1.0f});
+  });
   return shadow;
 }
 
@@ -63,21 +70,12 @@ inline std::vector<Ray> shadow_rays(const Scene& scene, const SceneView& view, c
 /// bench` makes its AO and diffuse columns.
 inline void bounce_rays(const Scene& scene, const SceneView& view, const std::vector<Ray>& primary, std::vector<Ray>& ao,
                         std::vector<Ray>& diffuse) {
-  auto bvh = make_accel("bvh");
-  build_structure(*bvh, view, {});
-  const RenderContext ctx(*bvh, scene, view, scene.camera);
   Rng rng(12345);
-  const float ao_len = 0.25f * ctx.diagonal;
-  for (const Ray& r0 : primary) {
-    Ray r = r0;
-    Hit h;
-    if (!bvh->intersect(r, h)) continue;
-    Vec3 n = geometric_normal(view, h.prim);
-    if (dot(n, r.dir) > 0) n = -n;
-    const Vec3 p = r.org + r.dir * h.t + n * ctx.epsilon;
+  for_each_hit(scene, view, primary, [&](Vec3 p, Vec3 n, const RenderContext& ctx) {
+    const float ao_len = 0.25f * ctx.diagonal;
     for (int k = 0; k < 4; ++k) ao.push_back({p, 0.0f, sample_cosine_hemisphere(n, rng), ao_len});
     diffuse.push_back({p, 0.0f, sample_cosine_hemisphere(n, rng), kInfinity});
-  }
+  });
 }
 
 /// The rays of a res x res image (row by row) in 4x4 pixel blocks, the order

@@ -43,6 +43,36 @@ double time_ms(int reps, Fn&& fn, double* spread = nullptr) {
   return median(t);
 }
 
+/// Traces `rays` with `accel` on `threads` threads in chunks of 4096 rays
+/// (whole 4x4 blocks, for the packet columns): one ray at a time, closest or
+/// any hit, or through the batch calls.
+void cast(const Accel& accel, const std::vector<Ray>& rays, bool any, bool batch, unsigned threads) {
+  constexpr std::size_t kChunk = 4096;
+  parallel_for((rays.size() + kChunk - 1) / kChunk, threads, [&](std::size_t c, unsigned) {
+    const std::size_t begin = c * kChunk, end = std::min(rays.size(), (c + 1) * kChunk);
+    if (batch) {
+      thread_local std::vector<Ray> r;
+      thread_local std::vector<Hit> h;
+      thread_local std::vector<std::uint8_t> o;
+      r.assign(rays.begin() + static_cast<std::ptrdiff_t>(begin), rays.begin() + static_cast<std::ptrdiff_t>(end));
+      h.resize(r.size());
+      o.resize(r.size());
+      if (any) accel.occluded_batch(r, o);
+      else accel.intersect_batch(r, h);
+      return;
+    }
+    for (std::size_t i = begin; i < end; ++i) {
+      if (any) {
+        accel.occluded(rays[i], nullptr);
+      } else {
+        Ray r = rays[i];
+        Hit h;
+        accel.intersect(r, h, nullptr);
+      }
+    }
+  });
+}
+
 struct Row {
   std::string scene, structure;
   double build = 0, refit = -1, refit_loaded = -1, primary = 0, primary_spread = 0, shadow = 0, nodes = 0, tris = 0, bytes_per_tri = 0;
@@ -148,34 +178,12 @@ int main(int argc, char** argv) {
         row.refit_loaded = median(t);
       }
       accel->build(view, config);
-      const std::size_t chunk = 4096;
-      auto cast_primary = [&] {
-        parallel_for((primary.size() + chunk - 1) / chunk, threads, [&](std::size_t c, unsigned) {
-          for (std::size_t i = c * chunk; i < std::min(primary.size(), (c + 1) * chunk); ++i) {
-            Ray r = primary[i];
-            Hit h;
-            accel->intersect(r, h, nullptr);
-          }
-        });
-      };
-      auto cast_shadow = [&] {
-        parallel_for((shadow.size() + chunk - 1) / chunk, threads, [&](std::size_t c, unsigned) {
-          for (std::size_t i = c * chunk; i < std::min(shadow.size(), (c + 1) * chunk); ++i) accel->occluded(shadow[i], nullptr);
-        });
-      };
+      auto cast_primary = [&] { cast(*accel, primary, false, false, threads); };
       row.primary = static_cast<double>(primary.size()) / (time_ms(reps, cast_primary, &row.primary_spread) * 1000.0);
       if (embree_ref) {
         // Ratio from interleaved runs: each pair measures both on the same machine state.
         embree_ref->build(view, config);
-        auto cast_embree = [&] {
-          parallel_for((primary.size() + chunk - 1) / chunk, threads, [&](std::size_t c, unsigned) {
-            for (std::size_t i = c * chunk; i < std::min(primary.size(), (c + 1) * chunk); ++i) {
-              Ray r = primary[i];
-              Hit h;
-              embree_ref->intersect(r, h, nullptr);
-            }
-          });
-        };
+        auto cast_embree = [&] { cast(*embree_ref, primary, false, false, threads); };
         std::vector<double> ratios;
         for (int k = 0; k < reps; ++k) {
           const double te = time_ms(1, cast_embree), ts = time_ms(1, cast_primary);
@@ -184,35 +192,14 @@ int main(int argc, char** argv) {
         row.ratio = median(ratios);
       }
       row.primary_spread *= row.primary / (static_cast<double>(primary.size()) / (row.primary * 1000.0));
-      row.shadow = static_cast<double>(shadow.size()) / (time_ms(reps, cast_shadow) * 1000.0);
-      // AO (any hit) and diffuse (closest hit) rays one by one; the camera
-      // rays in 4x4 blocks and their shadow rays through the batch calls, in
-      // chunks that are whole blocks.
+      // Mrays/s of a ray set: one by one (closest or any hit), or the camera
+      // rays in 4x4 blocks and their shadow rays through the batch calls.
       auto mrays = [&](const std::vector<Ray>& rs, bool any, bool batch) {
-        auto cast = [&] {
-          parallel_for((rs.size() + chunk - 1) / chunk, threads, [&](std::size_t c, unsigned) {
-            const std::size_t begin = c * chunk, end = std::min(rs.size(), (c + 1) * chunk);
-            if (batch) {
-              std::vector<Ray> r(rs.begin() + static_cast<std::ptrdiff_t>(begin), rs.begin() + static_cast<std::ptrdiff_t>(end));
-              std::vector<Hit> h(r.size());
-              std::vector<std::uint8_t> o(r.size());
-              if (any) accel->occluded_batch(r, o);
-              else accel->intersect_batch(r, h);
-              return;
-            }
-            for (std::size_t i = begin; i < end; ++i) {
-              if (any) {
-                accel->occluded(rs[i], nullptr);
-              } else {
-                Ray r = rs[i];
-                Hit h;
-                accel->intersect(r, h, nullptr);
-              }
-            }
-          });
-        };
-        return rs.empty() ? 0.0 : static_cast<double>(rs.size()) / (time_ms(reps, cast) * 1000.0);
+        return rs.empty() ? 0.0
+                          : static_cast<double>(rs.size()) /
+                                (time_ms(reps, [&] { cast(*accel, rs, any, batch, threads); }) * 1000.0);
       };
+      row.shadow = mrays(shadow, true, false);
       row.ao = mrays(ao, true, false);
       row.diffuse = mrays(diffuse, false, false);
       row.packet = mrays(blocked, false, true);
