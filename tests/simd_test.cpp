@@ -2,13 +2,13 @@
 // intrinsic paths (movemask, minps/maxps, blendv, gather, gather_xyz) and the 8-lane
 // halves that stand in for 16-lane registers on AVX2 must give exactly what
 // the per-lane definitions give, NaN, signed zeros and infinities included.
-#include <memory>
 #include <gtest/gtest.h>
 
 #include <bit>
 #include <cmath>
 #include <cstdint>
 #include <limits>
+#include <memory>
 #include <vector>
 
 #include "atracer/simd/simd.h"

@@ -73,14 +73,14 @@ void Bvh::refit(const SceneView& scene) {
   // each coordinate on its own.
   using F = simd::vfloat<4>;
   const F pad_rel = F::broadcast(kBoundsPadRelative), pad_abs = F::broadcast(kBoundsPadAbsolute);
+  // Vec3s and Triangles are packed floats (the static_assert above), read and written as such.
+  const auto* in = reinterpret_cast<const float*>(pos);
   auto load_leaf = [&](const BvhNode& node, std::size_t next, std::size_t end) {
     F lo = F::broadcast(kInfinity), hi = F::broadcast(-kInfinity);
     for (std::uint32_t i = node.first; i < node.first + node.count; ++i, ++next) {
       if (next + kAhead < end)
         for (std::size_t c = 0; c < 3; ++c) __builtin_prefetch(pos + corners[(next + kAhead) * 3 + c]);
       const std::uint32_t* v = corners + next * 3;
-      // A Vec3 is three packed floats (static_assert below), read and written as such.
-      const auto* in = reinterpret_cast<const float*>(pos);
       auto* out = reinterpret_cast<float*>(&tris[i]);
       const F p0 = simd::load_xyz(in + 3 * std::size_t{v[0]}), p1 = simd::load_xyz(in + 3 * std::size_t{v[1]}),
               p2 = simd::load_xyz(in + 3 * std::size_t{v[2]});

@@ -272,7 +272,8 @@ bool Bvh8::trace_packet(Ray* rays, Hit* hits, std::uint8_t* occ, unsigned n, Tra
     if (negative != 0 && negative != kAllLanes) return false;
     sign[a] = negative ? 1 : 0;
   }
-  const float tmin_min = simd::reduce_min(P::load(tmin));
+  const P p_tmin = P::load(tmin);
+  const float tmin_min = simd::reduce_min(p_tmin);
   ATRACER_COUNT(stats, rays, n);
   const int near_row[3] = {sign[0], 2 + sign[1], 4 + sign[2]};
   // The packet's interval bounds: for a positive inverse the entry distance
@@ -292,7 +293,6 @@ bool Bvh8::trace_packet(Ray* rays, Hit* hits, std::uint8_t* occ, unsigned n, Tra
     f_ifmax[a] = F::broadcast(simd::reduce_max(p_ifar[a]));
   }
   const F f_tmin = F::broadcast(tmin_min);
-  const P p_tmin = P::load(tmin);
   unsigned active = n >= static_cast<unsigned>(kPacket) ? (1u << kPacket) - 1u : (1u << n) - 1u;
   float tcull_max = simd::reduce_max(P::load(tcull));
   bool found[kPacket] = {};
