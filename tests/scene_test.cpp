@@ -3,10 +3,14 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <cmath>
+#include <utility>
 
 #include "atracer/scene/catalog.h"
 #include "atracer/scene/obj_loader.h"
 #include "atracer/scene/procedural.h"
+#include "atracer/scene/texture.h"
+#include "atracer/util/rng.h"
 #include "test_util.h"
 
 namespace atracer::test {
@@ -268,6 +272,41 @@ TEST(Texture, BilinearLookupAndTexelCentres) {
   EXPECT_NEAR(centre.z, 0.5f, 1e-6f);
   const Vec3 wrapped = t.sample({1.25f, -0.25f});  // repeats: same as (0.25, 0.75)
   EXPECT_NEAR(wrapped.x, 1.0f, 1e-5f);
+}
+
+TEST(Texture, WrappingMatchesTheModuloRuleEverywhere) {
+  // sample() wraps texel columns and rows with compares; this is the bilinear
+  // lookup with the modulo rule written out, which it must equal bit for bit
+  // at the edges, past them, and at random coordinates (fixed seed).
+  for (const auto& [w, h] : {std::pair{5, 3}, std::pair{1, 1}, std::pair{2, 7}, std::pair{64, 33}}) {
+    std::vector<unsigned char> rgb(static_cast<std::size_t>(w) * h * 3);
+    Rng rng(0x7e47u);
+    for (auto& b : rgb) b = static_cast<unsigned char>(rng.below(256));
+    const Texture t(w, h, rgb);
+    auto reference = [&](Vec2 uv) {
+      auto repeat = [](float v) { const double r = double{v} - std::floor(double{v}); return r >= 1.0 ? 0.0 : r; };
+      const float x = static_cast<float>(repeat(uv.x) * w) - 0.5f, y = static_cast<float>((1.0 - repeat(uv.y)) * h) - 0.5f;
+      const float fx = std::floor(x), fy = std::floor(y);
+      auto wrap = [](long i, int n) { const long m = i % n; return static_cast<int>(m < 0 ? m + n : m); };
+      const long ix = static_cast<long>(fx), iy = static_cast<long>(fy);
+      const int x0 = wrap(ix, w), x1 = wrap(ix + 1, w), y0 = wrap(iy, h), y1 = wrap(iy + 1, h);
+      const float ax = x - fx, ay = y - fy;
+      return (t.texel(x0, y0) * (1 - ax) + t.texel(x1, y0) * ax) * (1 - ay) +
+             (t.texel(x0, y1) * (1 - ax) + t.texel(x1, y1) * ax) * ay;
+    };
+    std::vector<Vec2> uvs;
+    for (const float a : {0.0f, 1.0f, -1.0f, 2.0f, std::nextafter(1.0f, 0.0f), std::nextafter(0.0f, 1.0f),
+                          std::nextafter(0.0f, -1.0f), -1e-30f, 0.5f / static_cast<float>(w), 1.0f - 0.5f / static_cast<float>(h)})
+      for (const float b : {0.0f, 1.0f, std::nextafter(1.0f, 0.0f), -1e-30f, 0.3f}) {
+        uvs.push_back({a, b});
+        uvs.push_back({b, a});
+      }
+    for (int i = 0; i < 2000; ++i) uvs.push_back({rng.uniform(-3.0f, 3.0f), rng.uniform(-3.0f, 3.0f)});
+    for (const Vec2 uv : uvs) {
+      const Vec3 got = t.sample(uv), want = reference(uv);
+      EXPECT_TRUE(got.x == want.x && got.y == want.y && got.z == want.z) << w << "x" << h << " at " << uv.x << ", " << uv.y;
+    }
+  }
 }
 
 TEST(Texture, EveryByteBecomesTheFloatTheFloatTexelsHeld) {

@@ -115,7 +115,16 @@ Texture::Footprint Texture::footprint(Vec2 uv) const {
   const float x = static_cast<float>(repeat(uv.x) * width_) - 0.5f;
   const float y = static_cast<float>((1.0 - repeat(uv.y)) * height_) - 0.5f;
   const float fx = std::floor(x), fy = std::floor(y);
-  auto wrap = [](long i, int n) { long m = i % n; return static_cast<int>(m < 0 ? m + n : m); };
+  // x and y lie in [-0.5, n - 0.5], so ix is in [-1, n - 1] and ix + 1 in [0, n]:
+  // a compare instead of a division (four 64-bit divisions were most of a
+  // lookup's time, and a raycast frame of the BART kitchen does two lookups a hit).
+  auto wrap = [](long i, int n) {
+    if (i >= 0 && i < n) return static_cast<int>(i);
+    if (i == -1) return n - 1;
+    if (i == n) return 0;
+    const long m = i % n;  // not reached for n below 2^22; kept for any float rounding
+    return static_cast<int>(m < 0 ? m + n : m);
+  };
   const long ix = static_cast<long>(fx), iy = static_cast<long>(fy);
   return {wrap(ix, width_), wrap(ix + 1, width_), wrap(iy, height_), wrap(iy + 1, height_), x - fx, y - fy};
 }
