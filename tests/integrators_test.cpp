@@ -179,6 +179,44 @@ TEST(Path, ImagesAreBitIdenticalForOneAndTwoThreads) {
   }
 }
 
+TEST(Integrators, ThoseThatSayTheyDrawNoRandomNumbersDrawNone) {
+  // The renderer leaves the pixels' streams unseeded for an integrator whose
+  // uses_random() is false (at one sample per pixel): its radiance() and
+  // radiance_batch() must then leave every rng as it was. Marbles have
+  // mirrors and glass, so Whitted's reflected and refracted rays are traced.
+  MarblesParams p;
+  p.marbles = 12;
+  p.frames = 1;
+  const Scene s = make_marbles(p);
+  const Ctx c(s);
+  const PinholeCamera cam(s.camera, 16, 16);
+  std::vector<Ray> rays;
+  for (unsigned y = 0; y < 16; ++y)
+    for (unsigned x = 0; x < 16; ++x) rays.push_back(cam.ray(static_cast<float>(x) + 0.5f, static_cast<float>(y) + 0.5f));
+  int draws_seen = 0;
+  for (const std::string& mode : integrator_names()) {
+    const auto integrator = make_integrator(mode, IntegratorSettings{});
+    bool drew = false;
+    for (std::size_t b = 0; b < rays.size(); b += 16) {
+      std::vector<Rng> rngs, before;
+      for (std::size_t i = 0; i < 16; ++i) rngs.push_back(pixel_rng(5, b + i));
+      before = rngs;
+      std::vector<Vec3> out(16);
+      integrator->radiance_batch(c.ctx, std::span<const Ray>(rays.data() + b, 16), rngs, out, nullptr);
+      for (std::size_t i = 0; i < 16; ++i) {
+        Rng single = before[i];
+        (void)integrator->radiance(c.ctx, rays[b + i], single, nullptr);
+        drew = drew || rngs[i].next_u32() != Rng(before[i]).next_u32() || single.next_u32() != Rng(before[i]).next_u32();
+      }
+    }
+    if (!integrator->uses_random()) {
+      EXPECT_FALSE(drew) << mode << " says it draws no random numbers";
+    }
+    draws_seen += drew;
+  }
+  EXPECT_EQ(draws_seen, 2) << "ao and path draw (else this test could not see a draw)";
+}
+
 TEST(Path, AreaLightsCastSoftShadows) {
   // A floor, a small occluder above it and a wide area light above that: the
   // floor under the occluder's edge is in penumbra (between umbra and full light).

@@ -66,6 +66,7 @@ class OneRayAtATime final : public Integrator {
   Vec3 radiance(const RenderContext& ctx, Ray ray, Rng& rng, TraversalStats* stats) const override {
     return inner_.radiance(ctx, ray, rng, stats);
   }
+  bool uses_random() const override { return inner_.uses_random(); }
 
  private:
   const Integrator& inner_;

@@ -31,6 +31,7 @@ class WhittedIntegrator final : public Integrator {
  public:
   explicit WhittedIntegrator(const IntegratorSettings& s) : settings_(s) {}
   std::string name() const override { return "whitted"; }
+  bool uses_random() const override { return false; }
   Vec3 radiance(const RenderContext& ctx, Ray ray, Rng& rng, TraversalStats* stats) const override;
 
  private:

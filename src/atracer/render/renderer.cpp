@@ -314,19 +314,24 @@ TraversalStats render_rect(const RenderContext& ctx, const Integrator& integrato
     const unsigned y0 = rect.y0 + static_cast<unsigned>(tile / tiles_x) * s.tile;
     const unsigned x1 = std::min(x0 + s.tile, rect.x1), y1 = std::min(y0 + s.tile, rect.y1);
     // The tile's 4x4 pixel blocks (from its corner) go to the integrator
-    // together: one packet of camera rays each.
+    // together: one packet of camera rays each. The blocks' arrays are made
+    // once a tile, and the pixels' streams seeded only where a sample draws
+    // from them (jitter, or the integrator's own random numbers).
     constexpr unsigned kBlock = 4;
+    const bool seeded = s.spp > 1 || integrator.uses_random();
+    Rng rngs[kBlock * kBlock];
+    Ray rays[kBlock * kBlock];
+    Vec3 sum[kBlock * kBlock], value[kBlock * kBlock];
+    unsigned px[kBlock * kBlock], py[kBlock * kBlock];
     for (unsigned by = y0; by < y1; by += kBlock)
       for (unsigned bx = x0; bx < x1; bx += kBlock) {
-        Rng rngs[kBlock * kBlock];
-        Ray rays[kBlock * kBlock];
-        Vec3 sum[kBlock * kBlock], value[kBlock * kBlock];
-        unsigned px[kBlock * kBlock] = {}, py[kBlock * kBlock] = {}, n = 0;
+        unsigned n = 0;
         for (unsigned y = by; y < std::min(by + kBlock, y1); ++y)
           for (unsigned x = bx; x < std::min(bx + kBlock, x1); ++x, ++n) {
             px[n] = x;
             py[n] = y;
-            rngs[n] = pixel_rng(s.seed, static_cast<std::uint64_t>(y) * s.width + x);
+            sum[n] = Vec3{};
+            if (seeded) rngs[n] = pixel_rng(s.seed, static_cast<std::uint64_t>(y) * s.width + x);
           }
         for (unsigned k = 0; k < s.spp; ++k) {
           for (unsigned i = 0; i < n; ++i) {

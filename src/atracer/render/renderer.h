@@ -50,6 +50,11 @@ class Integrator {
   /// structure's batch calls (ray packets). The default calls radiance().
   virtual void radiance_batch(const RenderContext& ctx, std::span<const Ray> rays, std::span<Rng> rngs,
                               std::span<Vec3> out, TraversalStats* stats) const;
+  /// Whether radiance() draws from its rng. Where it does not (raycast,
+  /// Whitted) and a pixel takes one sample, the renderer does not seed the
+  /// pixels' streams (a fifth of a raycast frame's time outside the
+  /// structure on the hand); the rngs it passes are then unseeded.
+  virtual bool uses_random() const { return true; }
 };
 
 /// Up to 16 camera rays traced at once through the structure's
@@ -68,6 +73,7 @@ CameraBatch trace_camera_batch(const RenderContext& ctx, std::span<const Ray> ra
 class RaycastIntegrator final : public Integrator {
  public:
   std::string name() const override { return "raycast"; }
+  bool uses_random() const override { return false; }
   Vec3 radiance(const RenderContext& ctx, Ray ray, Rng& rng, TraversalStats* stats) const override;
   void radiance_batch(const RenderContext& ctx, std::span<const Ray> rays, std::span<Rng> rngs, std::span<Vec3> out,
                       TraversalStats* stats) const override;
