@@ -150,10 +150,14 @@ struct RaycastPoint {
   Vec3 albedo;
   float direct = 0;     ///< The light's Lambert term where the shadow ray is not blocked.
   bool shadow = false;  ///< Whether a shadow ray is needed (the light is in front).
-  Ray shadow_ray;
 };
 
-RaycastPoint raycast_point(const RenderContext& ctx, const Ray& ray, const Hit& hit) {
+/// The shading point of `hit`; writes its shadow ray to `shadow_ray` where
+/// one is needed. (The ray is written where the batch keeps it rather than
+/// copied out of the point: that copy read 16 bytes back from stores of
+/// other sizes, a failed store forwarding at each hit.) Inlined, so that the
+/// point itself is not returned through memory and read back the same way.
+[[gnu::always_inline]] inline RaycastPoint raycast_point(const RenderContext& ctx, const Ray& ray, const Hit& hit, Ray& shadow_ray) {
   Vec3 ng = geometric_normal(ctx.view, hit.prim);
   if (dot(ng, ray.dir) > 0) ng = -ng;
   const Vec3 n = shading_normal(ctx.view, hit, ng);
@@ -167,10 +171,10 @@ RaycastPoint raycast_point(const RenderContext& ctx, const Ray& ray, const Hit& 
   if (cos_l > 0) {
     s.shadow = true;
     s.direct = cos_l * (light.falloff ? 1.0f / dist2 : 1.0f);
-    s.shadow_ray.org = p + ng * ctx.epsilon;
-    s.shadow_ray.dir = light.position - s.shadow_ray.org;
-    s.shadow_ray.tmin = 0.0f;
-    s.shadow_ray.tmax = 1.0f;
+    shadow_ray.org = p + ng * ctx.epsilon;
+    shadow_ray.dir = light.position - shadow_ray.org;
+    shadow_ray.tmin = 0.0f;
+    shadow_ray.tmax = 1.0f;
   }
   return s;
 }
@@ -187,8 +191,9 @@ Vec3 raycast_colour(const RenderContext& ctx, const RaycastPoint& s, bool lit) {
 Vec3 RaycastIntegrator::radiance(const RenderContext& ctx, Ray ray, Rng&, TraversalStats* stats) const {
   Hit hit;
   if (!ctx.accel.intersect(ray, hit, stats)) return background(ray);
-  const RaycastPoint s = raycast_point(ctx, ray, hit);
-  return raycast_colour(ctx, s, s.shadow && !ctx.accel.occluded(s.shadow_ray, stats));
+  Ray shadow_ray;
+  const RaycastPoint s = raycast_point(ctx, ray, hit, shadow_ray);
+  return raycast_colour(ctx, s, s.shadow && !ctx.accel.occluded(shadow_ray, stats));
 }
 
 void RaycastIntegrator::radiance_batch(const RenderContext& ctx, std::span<const Ray> rays, std::span<Rng>,
@@ -202,11 +207,8 @@ void RaycastIntegrator::radiance_batch(const RenderContext& ctx, std::span<const
   std::size_t of_shadow[kMost] = {}, shadow_count = 0;
   for (std::size_t i = 0; i < n; ++i) {
     if (!camera.hit[i]) continue;
-    points[i] = raycast_point(ctx, rays[i], camera.hits[i]);
-    if (points[i].shadow) {
-      of_shadow[shadow_count] = i;
-      shadows[shadow_count++] = points[i].shadow_ray;
-    }
+    points[i] = raycast_point(ctx, rays[i], camera.hits[i], shadows[shadow_count]);
+    if (points[i].shadow) of_shadow[shadow_count++] = i;
   }
   ctx.accel.occluded_batch(std::span<const Ray>(shadows, shadow_count), std::span<std::uint8_t>(blocked, shadow_count), stats);
   bool lit[kMost] = {};
