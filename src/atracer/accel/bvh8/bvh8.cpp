@@ -4,6 +4,7 @@
 #include <bit>
 #include <cmath>
 #include <cstdio>
+#include <type_traits>
 
 #include "atracer/accel/common/slot_nodes.h"
 #include "atracer/util/error.h"
@@ -128,10 +129,19 @@ bool Bvh8::traverse_from(std::uint32_t start, Ray& ray, Hit* hit, TraversalStats
   const F tmin = F::broadcast(ray.tmin);
   float t_cull = ray.tmax * kCullPad;
 
-  struct Entry { std::uint32_t ref; std::uint32_t packs; float t_near; };
+  // Any hit's entries carry no distance: its t_cull never shrinks (the first
+  // hit ends the query), so an entry pushed in front of it stays there, and
+  // the pop needs no test (Embree's occlusion stack holds node references only).
+  struct NearEntry { std::uint32_t ref; std::uint32_t packs; float t_near; };
+  struct AnyEntry { std::uint32_t ref; std::uint32_t packs; };
+  using Entry = std::conditional_t<AnyHit, AnyEntry, NearEntry>;
+  auto entry = [](std::uint32_t ref, std::uint32_t packs, [[maybe_unused]] float t_near) {
+    if constexpr (AnyHit) return Entry{ref, packs};
+    else return Entry{ref, packs, t_near};
+  };
   Entry stack[kStackSize];
   unsigned sp = 0;
-  Entry cur{start, 0, ray.tmin};
+  Entry cur = entry(start, 0, ray.tmin);
   bool found = false;
 
   for (;;) {
@@ -154,7 +164,7 @@ bool Bvh8::traverse_from(std::uint32_t start, Ray& ray, Hit* hit, TraversalStats
         int c = simd::first_bit(hits);
         hits &= hits - 1;
         if (!hits) {  // one child: go on without the stack
-          cur = {q.child[c], q.packs[c], tn[c]};
+          cur = entry(q.child[c], q.packs[c], tn[c]);
           continue;
         }
         if constexpr (AnyHit) {
@@ -165,14 +175,14 @@ bool Bvh8::traverse_from(std::uint32_t start, Ray& ray, Hit* hit, TraversalStats
           // sponza. Slots sorted by area either way, testing the hit leaves
           // first, or sorting by distance as closest hit does all measured
           // no better or worse.
-          stack[sp++] = {q.child[c], q.packs[c], tn[c]};
+          stack[sp++] = entry(q.child[c], q.packs[c], 0.0f);
           for (;;) {
             c = simd::first_bit(hits);
             hits &= hits - 1;
             if (!hits) break;
-            stack[sp++] = {q.child[c], q.packs[c], tn[c]};
+            stack[sp++] = entry(q.child[c], q.packs[c], 0.0f);
           }
-          cur = {q.child[c], q.packs[c], tn[c]};
+          cur = entry(q.child[c], q.packs[c], 0.0f);
         } else {
           // Closest hit: the hit children sorted farthest first onto the
           // stack (insertion sort of at most eight); the nearest is taken.
@@ -197,10 +207,15 @@ bool Bvh8::traverse_from(std::uint32_t start, Ray& ray, Hit* hit, TraversalStats
       }
     }
     // Pop the next entry still in front of the nearest hit.
-    do {
-      if (sp == 0) return found;
+    if constexpr (AnyHit) {
+      if (sp == 0) return false;
       cur = stack[--sp];
-    } while (cur.t_near > t_cull);
+    } else {
+      do {
+        if (sp == 0) return found;
+        cur = stack[--sp];
+      } while (cur.t_near > t_cull);
+    }
   }
 }
 ATRACER_TRAVERSAL_INSTANCES(Bvh8);
