@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <cstdio>
+#include <type_traits>
 
 #include "atracer/accel/common/traversal.h"
 #include "atracer/accel/common/slot_nodes.h"
@@ -147,16 +148,23 @@ bool Sbvh::traverse(Ray& ray, Hit* hit, TraversalStats* stats) const {
   const F tmin = F::broadcast(ray.tmin);
   float t_cull = ray.tmax * kCullPad;
 
-  struct Entry { std::uint32_t ref; std::uint32_t packs; float t_near; };
+  // Any hit's entries carry no distance (as bvh8's: its t_cull never
+  // shrinks, so nothing pushed is ever culled at the pop).
+  struct NearEntry { std::uint32_t ref; std::uint32_t packs; float t_near; };
+  struct AnyEntry { std::uint32_t ref; std::uint32_t packs; };
+  using Entry = std::conditional_t<AnyHit, AnyEntry, NearEntry>;
   // Each level pops one entry and pushes up to four: 3d + 1 entries at depth d,
   // and a loaded tree may be kBinaryStackSize deep (check_tree).
   Entry stack[3 * kBinaryStackSize + 1];
   unsigned sp = 0;
-  stack[sp++] = {0, 0, ray.tmin};
+  if constexpr (AnyHit) stack[sp++] = {0, 0};
+  else stack[sp++] = {0, 0, ray.tmin};
   bool found = false;
   while (sp > 0) {
     const Entry e = stack[--sp];
-    if (e.t_near > t_cull) continue;
+    if constexpr (!AnyHit) {
+      if (e.t_near > t_cull) continue;
+    }
     ATRACER_COUNT(stats, nodes_visited, 1);
     if (e.ref & QbvhNode::kLeafBit) {
       if (test_leaf<AnyHit>(tris_, e.ref & ~QbvhNode::kLeafBit, e.packs, lanes, ray, hit, found, t_cull, stats)) return true;
@@ -180,21 +188,21 @@ bool Sbvh::traverse(Ray& ray, Hit* hit, TraversalStats* stats) const {
       // 0.46x on sponza; shadow rays 0.68x -> 0.81x on exploding-dragon.
       for (unsigned h = hits; h; h &= h - 1) {
         const int c = simd::first_bit(h);
-        stack[sp++] = {q.child[c], q.packs[c], tn[c]};
+        stack[sp++] = {q.child[c], q.packs[c]};
       }
-      continue;
+    } else {
+      // DHK08 order: the pair the ray meets first on axis[0], then each pair by its own axis.
+      const int first_pair = rp.sign[q.axis[0]] ? 2 : 0;
+      const int order[4] = {first_pair + rp.sign[q.axis[1 + first_pair / 2]],
+                            first_pair + 1 - rp.sign[q.axis[1 + first_pair / 2]],
+                            (2 - first_pair) + rp.sign[q.axis[1 + (2 - first_pair) / 2]],
+                            (2 - first_pair) + 1 - rp.sign[q.axis[1 + (2 - first_pair) / 2]]};
+      for (int k = 3; k >= 0; --k) {
+        const int c = order[k];
+        if (hits & (1u << c)) stack[sp++] = {q.child[c], q.packs[c], tn[c]};
+      }
+      // (The nearest-in-order child is on top and popped next.)
     }
-    // DHK08 order: the pair the ray meets first on axis[0], then each pair by its own axis.
-    const int first_pair = rp.sign[q.axis[0]] ? 2 : 0;
-    const int order[4] = {first_pair + rp.sign[q.axis[1 + first_pair / 2]],
-                          first_pair + 1 - rp.sign[q.axis[1 + first_pair / 2]],
-                          (2 - first_pair) + rp.sign[q.axis[1 + (2 - first_pair) / 2]],
-                          (2 - first_pair) + 1 - rp.sign[q.axis[1 + (2 - first_pair) / 2]]};
-    for (int k = 3; k >= 0; --k) {
-      const int c = order[k];
-      if (hits & (1u << c)) stack[sp++] = {q.child[c], q.packs[c], tn[c]};
-    }
-    // (The nearest-in-order child is on top and popped next.)
   }
   return found;
 }
