@@ -40,9 +40,7 @@ void Bvh8::build(const SceneView& scene, const BuildConfig& config) {
   if (nodes_.empty()) return;
   // No pack bounds: nothing reads them before a refit computes them.
   tris_.fill_later(scene, threads_, scratch_.copy(), PackBounds::skip);
-  sum_cost();  // the SAH cost, from the slot boxes the encoding wrote: each leaf's is its binary
-             // leaf's, the union of the same conservative bounds the packs get, so
-             // the sum is the one refit()'s sweep gives the same positions
+  sum_cost();  // the SAH cost, from the slot boxes the build wrote (see SlotTree::sum_cost)
 }
 
 void Bvh8::encode(const BinaryTree& tree, const WideTree<kW>& wide) {
@@ -78,22 +76,6 @@ void Bvh8::encode(const BinaryTree& tree, const WideTree<kW>& wide) {
     }
     nodes_[k] = q;
   }
-}
-
-void Bvh8::sweep() {
-  SahSum sah{cost_traversal_, cost_intersect_};
-  box_ = sweep_slot_nodes(nodes_, tris_, sah);
-  sah_cost_ = sah.cost(box_);
-}
-
-void Bvh8::sum_cost() {
-  SahSum sah{cost_traversal_, cost_intersect_};
-  box_ = sum_slot_sah<decltype(nodes_)::value_type, kPackWidth>(nodes_, sah);
-  sah_cost_ = sah.cost(box_);
-}
-
-void Bvh8::save(BlobWriter& out) const {
-  save_tree(out, false);
 }
 
 void Bvh8::load(BlobReader& in, const BuildConfig& config, const SceneView& view) {

@@ -11,7 +11,7 @@
 
 #include "atracer/accel/accel.h"
 #include "atracer/accel/bvh/binned_sah.h"
-#include "atracer/accel/common/packed_tree.h"
+#include "atracer/accel/common/slot_nodes.h"
 #include "atracer/accel/common/traversal.h"
 #include "atracer/accel/common/wide_collapse.h"
 #include "atracer/simd/simd.h"
@@ -32,7 +32,7 @@ struct alignas(64) Bvh8Node {
 };
 static_assert(sizeof(Bvh8Node) == 256, "the BVH8 node is four cache lines");
 
-class Bvh8 final : public PackedTree<Bvh8, Bvh8Node, 8> {
+class Bvh8 final : public SlotTree<Bvh8, Bvh8Node, 8> {
  public:
   // kPackWidth (PackedTree's third argument) is 8: triangles per leaf pack,
   // tested at once (and the SAH's leaf unit). Against packs of 4, one thread:
@@ -51,19 +51,15 @@ class Bvh8 final : public PackedTree<Bvh8, Bvh8Node, 8> {
   void intersect_batch(std::span<Ray> rays, std::span<Hit> hits, TraversalStats* stats = nullptr) const override;
   void occluded_batch(std::span<const Ray> rays, std::span<std::uint8_t> occluded,
                       TraversalStats* stats = nullptr) const override;
-  void save(BlobWriter& out) const override;
   void load(BlobReader& in, const BuildConfig& config, const SceneView& view) override;
 
 
  private:
   friend class TraversalAccel<Bvh8>;
   friend class PackedTree<Bvh8, Bvh8Node, 8>;
+  friend class SlotTree<Bvh8, Bvh8Node, 8>;
   /// Writes the node array from the collapsed tree (the encoding step).
   void encode(const BinaryTree& tree, const WideTree<Bvh8Node::kWidth>& wide);
-  /// Refit's sweep: every slot box from the leaves' pack bounds up, box_ and sah_cost_.
-  void sweep();
-  /// box_ and sah_cost_ from the built slot boxes (sum_slot_sah).
-  void sum_cost();
   template <bool AnyHit, bool Watertight>
   bool traverse(Ray& ray, Hit* hit, TraversalStats* stats) const;
   /// traverse() from inner node `start` down (counts no ray): what a

@@ -1,6 +1,7 @@
 #pragma once
 /// \file PackedTree: what the structures whose nodes sit in one array above
-/// PackedTriangles leaves share (bih, kdtree, sbih, sbih2): the arrays and
+/// PackedTriangles leaves share (bih, kdtree, sbih, sbih2, and through
+/// SlotTree in slot_nodes.h sbvh and bvh8): the arrays and
 /// their accessors, memory and node counts, saving, and refit (the packs
 /// take the new positions, then Derived::sweep() redoes the nodes).
 #include <cstddef>

@@ -10,6 +10,7 @@
 #include <iterator>
 #include <string>
 
+#include "atracer/accel/common/packed_tree.h"
 #include "atracer/accel/common/packed_triangles.h"
 #include "atracer/accel/common/traversal.h"
 #include "atracer/accel/common/tree_check.h"
@@ -114,5 +115,29 @@ void check_slots(const BlobReader& in, const Node& q, std::size_t pack_count, co
     }
   }
 }
+
+/// A PackedTree of slot nodes (sbvh, bvh8): the refit's sweep, the build's
+/// SAH sum and the saved form, which are the same for every slot layout.
+template <class Derived, class Node, int W>
+class SlotTree : public PackedTree<Derived, Node, W> {
+ public:
+  void save(BlobWriter& out) const override { this->save_tree(out, false); }
+
+ protected:
+  /// Refit's sweep: every slot box from the leaves' pack bounds up, box_ and sah_cost_.
+  void sweep() {
+    SahSum sah{this->cost_traversal_, this->cost_intersect_};
+    this->box_ = sweep_slot_nodes(this->nodes_, this->tris_, sah);
+    this->sah_cost_ = sah.cost(this->box_);
+  }
+  /// box_ and sah_cost_ from the slot boxes a build wrote (sum_slot_sah): each
+  /// leaf's is its binary leaf's, the union of the same conservative bounds
+  /// the packs get, so the sum is the one sweep() gives the same positions.
+  void sum_cost() {
+    SahSum sah{this->cost_traversal_, this->cost_intersect_};
+    this->box_ = sum_slot_sah<Node, W>(this->nodes_, sah);
+    this->sah_cost_ = sah.cost(this->box_);
+  }
+};
 
 }  // namespace atracer

@@ -96,25 +96,7 @@ void Sbvh::build(const SceneView& scene, const BuildConfig& config) {
   }
   // No pack bounds: nothing reads them before a refit computes them.
   tris_.fill_later(scene, threads_, scratch_.copy(), PackBounds::skip);
-  sum_cost();  // the SAH cost, from the slot boxes the build wrote: each leaf's is its binary
-             // leaf's, the union of the same conservative bounds the packs get, so
-             // the sum is the one refit()'s sweep gives the same positions
-}
-
-void Sbvh::sweep() {
-  SahSum sah{cost_traversal_, cost_intersect_};
-  box_ = sweep_slot_nodes(nodes_, tris_, sah);
-  sah_cost_ = sah.cost(box_);
-}
-
-void Sbvh::sum_cost() {
-  SahSum sah{cost_traversal_, cost_intersect_};
-  box_ = sum_slot_sah<decltype(nodes_)::value_type, kPackWidth>(nodes_, sah);
-  sah_cost_ = sah.cost(box_);
-}
-
-void Sbvh::save(BlobWriter& out) const {
-  save_tree(out, false);
+  sum_cost();  // the SAH cost, from the slot boxes the build wrote (see SlotTree::sum_cost)
 }
 
 void Sbvh::load(BlobReader& in, const BuildConfig& config, const SceneView& view) {

@@ -10,7 +10,7 @@
 #include "atracer/accel/accel.h"
 #include "atracer/accel/common/traversal.h"
 #include "atracer/accel/bvh/binned_sah.h"
-#include "atracer/accel/common/packed_tree.h"
+#include "atracer/accel/common/slot_nodes.h"
 
 namespace atracer {
 
@@ -29,23 +29,19 @@ struct alignas(64) QbvhNode {
 };
 static_assert(sizeof(QbvhNode) == 128, "the SBVH node is 128 bytes");
 
-class Sbvh final : public PackedTree<Sbvh, QbvhNode> {
+class Sbvh final : public SlotTree<Sbvh, QbvhNode, 4> {
  public:
   // Packs of 4 (PackedTree's kPackWidth): 8 measured slower, 9.74 vs 10.38 Mrays/s on dragon.
   std::string name() const override { return "sbvh"; }
   void build(const SceneView& scene, const BuildConfig& config) override;
   std::string describe() const override;
-  void save(BlobWriter& out) const override;
   void load(BlobReader& in, const BuildConfig& config, const SceneView& view) override;
 
 
  private:
   friend class TraversalAccel<Sbvh>;
   friend class PackedTree<Sbvh, QbvhNode>;
-  /// Refit's sweep: every slot box from the leaves' pack bounds up, box_ and sah_cost_.
-  void sweep();
-  /// box_ and sah_cost_ from the built slot boxes (sum_slot_sah).
-  void sum_cost();
+  friend class SlotTree<Sbvh, QbvhNode, 4>;
   template <bool AnyHit, bool Watertight>
   bool traverse(Ray& ray, Hit* hit, TraversalStats* stats) const;
 
