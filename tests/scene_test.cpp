@@ -278,7 +278,8 @@ TEST(Texture, WrappingMatchesTheModuloRuleEverywhere) {
   // sample() wraps texel columns and rows with compares; this is the bilinear
   // lookup with the modulo rule written out, which it must equal bit for bit
   // at the edges, past them, and at random coordinates (fixed seed).
-  for (const auto& [w, h] : {std::pair{5, 3}, std::pair{1, 1}, std::pair{2, 7}, std::pair{64, 33}}) {
+  for (const auto& size : {std::pair{5, 3}, std::pair{1, 1}, std::pair{2, 7}, std::pair{64, 33}}) {
+    const int w = size.first, h = size.second;  // (clang 14 lambdas cannot capture structured bindings)
     std::vector<unsigned char> rgb(static_cast<std::size_t>(w) * h * 3);
     Rng rng(0x7e47u);
     for (auto& b : rgb) b = static_cast<unsigned char>(rng.below(256));
