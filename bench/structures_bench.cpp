@@ -7,8 +7,8 @@
 // warm-up; single thread unless --threads is given (builds and rays alike).
 //
 // usage: structures_bench [--scenes a,b] [--structures x,y] [--res N] [--reps N]
-//                         [--threads N] [--scene-root DIR] [--split RULE] [--sah-leaves] [--sah-kt X]
-//                         [--leaf-layout copy|index]
+//                         [--threads N] [--scene-root DIR] [--mlt N] [--bins N] [--split RULE]
+//                         [--sah-leaves] [--sah-kt X] [--leaf-layout copy|index]
 #include <algorithm>
 #include <cstdio>
 #include <cstring>
@@ -98,6 +98,18 @@ int main(int argc, char** argv) {
       if (i + 1 >= argc) { std::fprintf(stderr, "%s needs a value\n", a.c_str()); std::exit(2); }
       return argv[++i];
     };
+    if (a == "--help" || a == "-h") {
+      std::printf(
+          "usage: structures_bench [--scenes a,b] [--structures x,y] [--res N] [--reps N]\n"
+          "                        [--threads N] [--scene-root DIR] [--mlt N] [--bins N] [--split RULE]\n"
+          "                        [--sah-leaves] [--sah-kt X] [--leaf-layout copy|index]\n"
+          "Prints one table row per scene and structure: build, refit and refit-after-load ms;\n"
+          "primary, shadow, AO, diffuse, packet and packet-shadow Mrays/s; nodes and triangles per\n"
+          "primary ray; bytes per triangle; the primary rays' ratio to Embree's in the same run.\n"
+          "Defaults: --scenes wooddoll,bunny,dragon, every structure but brute, embree-low and\n"
+          "embree-high, --res 512, --reps 5, --threads 1.\n");
+      return 0;
+    }
     if (a == "--scenes") scenes = split(next());
     else if (a == "--structures") structures = split(next());
     else if (a == "--res") res = static_cast<unsigned>(std::stoul(next()));
@@ -115,7 +127,7 @@ int main(int argc, char** argv) {
     else if (a == "--leaf-layout") {
       if (!parse_leaf_layout(next(), leaf_layout)) { std::fprintf(stderr, "--leaf-layout: copy or index\n"); return 2; }
     }
-    else { std::fprintf(stderr, "unknown option %s\n", a.c_str()); return 2; }
+    else { std::fprintf(stderr, "unknown option %s (--help lists them)\n", a.c_str()); return 2; }
   }
   if (structures.empty())
     for (const auto& n : accel_names())
