@@ -168,6 +168,14 @@ bool Bvh8::traverse_from(std::uint32_t start, Ray& ray, Hit* hit, TraversalStats
         } else {
           // Closest hit: the hit children sorted farthest first onto the
           // stack (insertion sort of at most eight); the nearest is taken.
+          if (!(hits & (hits - 1))) {  // two: one compare
+            const int c2 = simd::first_bit(hits);
+            Entry a{q.child[c], q.packs[c], tn[c]}, b{q.child[c2], q.packs[c2], tn[c2]};
+            if (b.t_near < a.t_near) std::swap(a, b);
+            stack[sp++] = b;
+            cur = a;
+            continue;
+          }
           Entry* base = stack + sp;
           unsigned n = 0;
           hits |= 1u << c;
