@@ -319,6 +319,7 @@ class Bench {
         for (const auto& s : structures_)
           if (measure(scene, name, s)) measured.push_back(s);
         render_after_updates(scene, name, measured);
+        rays_by_turns(scene, name, measured);
       }
     }
     if (!o_.animation) grid(root);
@@ -410,13 +411,12 @@ class Bench {
     accel->build(frame.view(), config());
     const RenderContext ctx(*accel, scene, frame.view(), scene.camera_at(0));
     for (unsigned th : o_.threads) {
-      progress(name, structure, "threads " + std::to_string(th) + ": build, render (3.10), primary/shadow/AO/diffuse rays");
+      progress(name, structure, "threads " + std::to_string(th) + ": build, render (3.10)");
       // The tree does not depend on the build threads, so ctx stays valid.
       Figure& build_th = figure("build_threads_ms", name, structure, "ms", th);
       repeat(build_th, [&] { const Timer t; accel->build(frame.view(), config(th)); return t.ms(); });
       Figure& by_threads = figure("render_threads_ms", name, structure, "ms", th);
       repeat(by_threads, [&] { return render(ctx, *integrator, settings(th)).ms; });
-      rays(ctx, name, structure, th);
     }
     ++steps_;
     return true;
@@ -600,10 +600,89 @@ class Bench {
       }
   }
 
-  /// Mrays/s for camera rays, shadow rays to the light, AO rays (4 per hit) and one diffuse bounce (closest hit).
-  void rays(const RenderContext& ctx, const std::string& name, const std::string& structure, unsigned th) {
+  /// The ray columns, Mrays/s: camera rays, shadow rays to the light, AO
+  /// rays (4 per hit), one diffuse bounce (closest hit), and the camera rays
+  /// and their shadow rays through the batch calls. Every structure traces
+  /// the same ray sets (made from the baseline's hits, else the first
+  /// structure's), and each repetition is taken by every structure in turn,
+  /// as tables 3.5 and 3.6 are: measured one structure after another, a
+  /// slow spell of the shared machine fell on one of them, and one cell's
+  /// ratio to Embree read 0.69x-1.28x in three runs of the same binary.
+  void rays_by_turns(const Scene& scene, const std::string& name, const std::vector<std::string>& structures) {
+    if (structures.empty()) return;
+    const FrameData frame(scene, 0);
+    std::vector<std::unique_ptr<Accel>> accels;
+    std::vector<RenderContext> ctxs;
+    std::size_t source = 0;
+    for (const auto& s : structures) {
+      if (s == baseline_) source = accels.size();
+      accels.push_back(make_accel(s));
+      accels.back()->build(frame.view(), config());
+    }
+    ctxs.reserve(accels.size());
+    for (const auto& a : accels) ctxs.emplace_back(*a, scene, frame.view(), scene.camera_at(0));
+    const RaySets sets = ray_sets(ctxs[source]);
+    for (unsigned th : o_.threads) {
+      progress(name, "every structure", "threads " + std::to_string(th) + ": primary/shadow/AO/diffuse/packet rays, in turns");
+      for (const auto& kind : sets.kinds()) {
+        if (kind.rays->empty()) continue;
+        std::vector<Figure*> figs;
+        for (const auto& s : structures) figs.push_back(&figure(kind.experiment, name, s, "Mrays/s", th));
+        for (const auto& ctx : ctxs) (void)rate(ctx, *kind.rays, kind.mode, th);  // warm-up
+        for (unsigned r = 0; r < o_.reps; ++r)
+          for (std::size_t k = 0; k < ctxs.size(); ++k) figs[k]->reps.push_back(rate(ctxs[k], *kind.rays, kind.mode, th));
+      }
+    }
+  }
+
+  enum class Mode { Closest, Any, ClosestBatch, AnyBatch };
+  /// The ray sets of the ray columns.
+  struct RaySets {
+    std::vector<Ray> primary, shadow, ao, diffuse, blocked, blocked_shadow;
+    struct Kind { const char* experiment; const std::vector<Ray>* rays; Mode mode; };
+    std::vector<Kind> kinds() const {
+      return {{"primary_mrays", &primary, Mode::Closest},      {"shadow_mrays", &shadow, Mode::Any},
+              {"ao_mrays", &ao, Mode::Any},                    {"diffuse_mrays", &diffuse, Mode::Closest},
+              {"packet_mrays", &blocked, Mode::ClosestBatch}, {"packet_shadow_mrays", &blocked_shadow, Mode::AnyBatch}};
+    }
+  };
+
+  /// Mrays/s of `ctx`'s structure on `rs` in `mode`, on `th` threads.
+  static double rate(const RenderContext& ctx, const std::vector<Ray>& rs, Mode mode, unsigned th) {
+    const std::size_t chunk = 2048;  // a multiple of 16: batches break only at chunk ends
+    const Timer t;
+    parallel_for((rs.size() + chunk - 1) / chunk, th, [&](std::size_t c, unsigned) {
+      const std::size_t begin = c * chunk, end = std::min(rs.size(), (c + 1) * chunk);
+      thread_local std::vector<Ray> batch(chunk);
+      thread_local std::vector<Hit> batch_hits(chunk);
+      thread_local std::vector<std::uint8_t> batch_occ(chunk);
+      if (mode == Mode::ClosestBatch) {
+        std::copy(rs.begin() + static_cast<std::ptrdiff_t>(begin), rs.begin() + static_cast<std::ptrdiff_t>(end), batch.begin());
+        ctx.accel.intersect_batch(std::span<Ray>(batch.data(), end - begin), std::span<Hit>(batch_hits.data(), end - begin));
+      } else if (mode == Mode::AnyBatch) {
+        ctx.accel.occluded_batch(std::span<const Ray>(rs.data() + begin, end - begin),
+                                 std::span<std::uint8_t>(batch_occ.data(), end - begin));
+      } else {
+        for (std::size_t i = begin; i < end; ++i) {
+          if (mode == Mode::Closest) { Ray r = rs[i]; Hit h; ctx.accel.intersect(r, h); }
+          else ctx.accel.occluded(rs[i]);
+        }
+      }
+    });
+    return static_cast<double>(rs.size()) / std::max(t.ms(), 1e-6) / 1000.0;
+  }
+
+  /// The ray sets, from `ctx`'s structure's hits.
+  RaySets ray_sets(const RenderContext& ctx) const {
+    RaySets sets;
+    std::vector<Ray>& primary = sets.primary;
+    std::vector<Ray>& shadow = sets.shadow;
+    std::vector<Ray>& ao = sets.ao;
+    std::vector<Ray>& diffuse = sets.diffuse;
+    std::vector<Ray>& blocked = sets.blocked;
+    std::vector<Ray>& blocked_shadow = sets.blocked_shadow;
+    primary.resize(static_cast<std::size_t>(o_.resolution) * o_.resolution);
     const PinholeCamera cam(ctx.camera, o_.resolution, o_.resolution);
-    std::vector<Ray> primary(static_cast<std::size_t>(o_.resolution) * o_.resolution), shadow, ao, diffuse;
     for (unsigned y = 0; y < o_.resolution; ++y)
       for (unsigned x = 0; x < o_.resolution; ++x)
         primary[static_cast<std::size_t>(y) * o_.resolution + x] = cam.ray(static_cast<float>(x) + 0.5f, static_cast<float>(y) + 0.5f);
@@ -628,7 +707,6 @@ class Bench {
     // The packet columns: the same camera rays in 4x4 pixel blocks (the
     // order the renderer's packets take), and the shadow rays of those that
     // hit, in that order, each set traced through the batch calls.
-    std::vector<Ray> blocked, blocked_shadow;
     blocked.reserve(primary.size());
     for (unsigned by = 0; by < o_.resolution; by += 4)
       for (unsigned bx = 0; bx < o_.resolution; bx += 4)
@@ -645,41 +723,7 @@ class Bench {
         blocked_shadow.push_back({p, 0.0f, ctx.scene.light.position - p, 1.0f});
       }
     }
-    enum class Mode { Closest, Any, ClosestBatch, AnyBatch };
-    auto rate = [&](const std::vector<Ray>& rs, Mode mode) {
-      const std::size_t chunk = 2048;  // a multiple of 16: batches break only at chunk ends
-      const Timer t;
-      parallel_for((rs.size() + chunk - 1) / chunk, th, [&](std::size_t c, unsigned) {
-        const std::size_t begin = c * chunk, end = std::min(rs.size(), (c + 1) * chunk);
-        thread_local std::vector<Ray> batch(chunk);
-        thread_local std::vector<Hit> batch_hits(chunk);
-        thread_local std::vector<std::uint8_t> batch_occ(chunk);
-        if (mode == Mode::ClosestBatch) {
-          std::copy(rs.begin() + static_cast<std::ptrdiff_t>(begin), rs.begin() + static_cast<std::ptrdiff_t>(end), batch.begin());
-          ctx.accel.intersect_batch(std::span<Ray>(batch.data(), end - begin), std::span<Hit>(batch_hits.data(), end - begin));
-        } else if (mode == Mode::AnyBatch) {
-          ctx.accel.occluded_batch(std::span<const Ray>(rs.data() + begin, end - begin),
-                                   std::span<std::uint8_t>(batch_occ.data(), end - begin));
-        } else {
-          for (std::size_t i = begin; i < end; ++i) {
-            if (mode == Mode::Closest) { Ray r = rs[i]; Hit h; ctx.accel.intersect(r, h); }
-            else ctx.accel.occluded(rs[i]);
-          }
-        }
-      });
-      return static_cast<double>(rs.size()) / std::max(t.ms(), 1e-6) / 1000.0;
-    };
-    const std::pair<const char*, std::pair<const std::vector<Ray>*, Mode>> kinds[] = {
-        {"primary_mrays", {&primary, Mode::Closest}}, {"shadow_mrays", {&shadow, Mode::Any}}, {"ao_mrays", {&ao, Mode::Any}},
-        {"diffuse_mrays", {&diffuse, Mode::Closest}}, {"packet_mrays", {&blocked, Mode::ClosestBatch}},
-        {"packet_shadow_mrays", {&blocked_shadow, Mode::AnyBatch}}};
-    for (const auto& kind : kinds) {  // no structured binding: clang 14 cannot capture one in a lambda
-      const std::vector<Ray>& set = *kind.second.first;
-      const Mode mode = kind.second.second;
-      if (set.empty()) continue;
-      Figure& f = figure(kind.first, name, structure, "Mrays/s", th);
-      repeat(f, [&] { return rate(set, mode); });
-    }
+    return sets;
   }
 
   void grid(const std::string& root) {
