@@ -526,6 +526,17 @@ class Bench {
     if (std::find(list.begin(), list.end(), "embree") != list.end())
       for (const char* e : {"embree-high", "embree-low"})
         if (std::find(list.begin(), list.end(), e) == list.end()) list.push_back(e);
+    // Every run of the scene (structure, threads, mode, policy), then each
+    // repetition taken by all of them in turn, as the ray columns are: one
+    // after another, a slow spell of the shared machine fell on one side of
+    // the best-against-best ratio.
+    struct Run {
+      std::string structure, policy;
+      unsigned threads;
+      const char* mode;
+      Figure *total, *render_only;
+    };
+    std::vector<Run> runs;
     for (const auto& structure : list) {
       bool can_refit = false;
       try { can_refit = make_accel(structure)->supports_refit(); } catch (const std::exception& e) {
@@ -535,19 +546,21 @@ class Bench {
       for (unsigned th : o_.threads)
         for (const char* mode : kAnimationModes)
           for (const auto& policy : policies(structure, can_refit)) {
-            progress(name, structure, std::string("animation, ") + mode + ", -fpb " + policy + ", " + std::to_string(th) + " thread(s), " +
-                                          std::to_string(frames) + " frames");
             const std::string param = std::string(mode) + "/" + policy;
-            Figure& total = figure("animation_ms", name, structure, "ms", th, param);
-            Figure& render_only = figure("animation_render_ms", name, structure, "ms", th, param);
-            for (unsigned rep = 0; rep < o_.reps; ++rep) {
-              const auto [update, render_ms] = animation_run(scene, structure, mode, policy, th, frames);
-              total.reps.push_back(update + render_ms);
-              render_only.reps.push_back(render_ms);
-            }
+            runs.push_back({structure, policy, th, mode, &figure("animation_ms", name, structure, "ms", th, param),
+                            &figure("animation_render_ms", name, structure, "ms", th, param)});
           }
-      if (std::find(structures_.begin(), structures_.end(), structure) != structures_.end()) ++steps_;
     }
+    for (unsigned rep = 0; rep < o_.reps; ++rep)
+      for (const Run& run : runs) {
+        progress(name, run.structure, std::string("animation, ") + run.mode + ", -fpb " + run.policy + ", " +
+                                          std::to_string(run.threads) + " thread(s), " + std::to_string(frames) +
+                                          " frames, run " + std::to_string(rep + 1) + " of " + std::to_string(o_.reps));
+        const auto [update, render_ms] = animation_run(scene, run.structure, run.mode, run.policy, run.threads, frames);
+        run.total->reps.push_back(update + render_ms);
+        run.render_only->reps.push_back(render_ms);
+      }
+    steps_ += structures_.size();
   }
 
   /// Per render mode and thread count: each structure's whole-animation ms
