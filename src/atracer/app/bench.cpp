@@ -640,6 +640,7 @@ class Bench {
       for (const auto& kind : sets.kinds()) {
         if (kind.rays->empty()) continue;
         std::vector<Figure*> figs;
+        figs.reserve(structures.size());
         for (const auto& s : structures) figs.push_back(&figure(kind.experiment, name, s, "Mrays/s", th));
         for (const auto& ctx : ctxs) (void)rate(ctx, *kind.rays, kind.mode, th);  // warm-up
         for (unsigned r = 0; r < o_.reps; ++r)
