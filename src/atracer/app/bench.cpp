@@ -689,17 +689,11 @@ class Bench {
   /// The ray sets, from `ctx`'s structure's hits.
   RaySets ray_sets(const RenderContext& ctx) const {
     RaySets sets;
-    std::vector<Ray>& primary = sets.primary;
-    std::vector<Ray>& shadow = sets.shadow;
-    std::vector<Ray>& ao = sets.ao;
-    std::vector<Ray>& diffuse = sets.diffuse;
-    std::vector<Ray>& blocked = sets.blocked;
-    std::vector<Ray>& blocked_shadow = sets.blocked_shadow;
-    primary.resize(static_cast<std::size_t>(o_.resolution) * o_.resolution);
+    sets.primary.resize(static_cast<std::size_t>(o_.resolution) * o_.resolution);
     const PinholeCamera cam(ctx.camera, o_.resolution, o_.resolution);
     for (unsigned y = 0; y < o_.resolution; ++y)
       for (unsigned x = 0; x < o_.resolution; ++x)
-        primary[static_cast<std::size_t>(y) * o_.resolution + x] = cam.ray(static_cast<float>(x) + 0.5f, static_cast<float>(y) + 0.5f);
+        sets.primary[static_cast<std::size_t>(y) * o_.resolution + x] = cam.ray(static_cast<float>(x) + 0.5f, static_cast<float>(y) + 0.5f);
     Rng rng(12345);
     const float ao_len = 0.25f * ctx.diagonal;
     // The offset hit point of ray r (traced to its hit h) and its normal facing r.
@@ -708,33 +702,33 @@ class Bench {
       if (dot(n, r.dir) > 0) n = -n;
       return r.org + r.dir * h.t + n * ctx.epsilon;
     };
-    for (const Ray& r0 : primary) {
+    for (const Ray& r0 : sets.primary) {
       Ray r = r0;
       Hit h;
       if (!ctx.accel.intersect(r, h)) continue;
       Vec3 n;
       const Vec3 p = hit_point(r, h, n);
-      shadow.push_back({p, 0.0f, ctx.scene.light.position - p, 1.0f});
-      for (int k = 0; k < 4; ++k) ao.push_back({p, 0.0f, sample_cosine_hemisphere(n, rng), ao_len});
-      diffuse.push_back({p, 0.0f, sample_cosine_hemisphere(n, rng), kInfinity});
+      sets.shadow.push_back({p, 0.0f, ctx.scene.light.position - p, 1.0f});
+      for (int k = 0; k < 4; ++k) sets.ao.push_back({p, 0.0f, sample_cosine_hemisphere(n, rng), ao_len});
+      sets.diffuse.push_back({p, 0.0f, sample_cosine_hemisphere(n, rng), kInfinity});
     }
     // The packet columns: the same camera rays in 4x4 pixel blocks (the
     // order the renderer's packets take), and the shadow rays of those that
     // hit, in that order, each set traced through the batch calls.
-    blocked.reserve(primary.size());
+    sets.blocked.reserve(sets.primary.size());
     for (unsigned by = 0; by < o_.resolution; by += 4)
       for (unsigned bx = 0; bx < o_.resolution; bx += 4)
         for (unsigned y = by; y < std::min(by + 4, o_.resolution); ++y)
-          for (unsigned x = bx; x < std::min(bx + 4, o_.resolution); ++x) blocked.push_back(primary[static_cast<std::size_t>(y) * o_.resolution + x]);
+          for (unsigned x = bx; x < std::min(bx + 4, o_.resolution); ++x) sets.blocked.push_back(sets.primary[static_cast<std::size_t>(y) * o_.resolution + x]);
     {
-      std::vector<Ray> traced = blocked;
+      std::vector<Ray> traced = sets.blocked;
       std::vector<Hit> hits(traced.size());
       ctx.accel.intersect_batch(traced, hits);
       for (std::size_t i = 0; i < traced.size(); ++i) {
-        if (!(traced[i].tmax < blocked[i].tmax)) continue;
+        if (!(traced[i].tmax < sets.blocked[i].tmax)) continue;
         Vec3 n;
         const Vec3 p = hit_point(traced[i], hits[i], n);
-        blocked_shadow.push_back({p, 0.0f, ctx.scene.light.position - p, 1.0f});
+        sets.blocked_shadow.push_back({p, 0.0f, ctx.scene.light.position - p, 1.0f});
       }
     }
     return sets;

@@ -4,7 +4,6 @@
 #include <bit>
 #include <cmath>
 #include <cstdio>
-#include <type_traits>
 
 #include "atracer/accel/common/slot_nodes.h"
 #include "atracer/util/error.h"
@@ -111,16 +110,9 @@ bool Bvh8::traverse_from(std::uint32_t start, Ray& ray, Hit* hit, TraversalStats
   const F tmin = F::broadcast(ray.tmin);
   float t_cull = ray.tmax * kCullPad;
 
-  // Any hit's entries carry no distance: its t_cull never shrinks (the first
-  // hit ends the query), so an entry pushed in front of it stays there, and
-  // the pop needs no test (Embree's occlusion stack holds node references only).
-  struct NearEntry { std::uint32_t ref; std::uint32_t packs; float t_near; };
-  struct AnyEntry { std::uint32_t ref; std::uint32_t packs; };
-  using Entry = std::conditional_t<AnyHit, AnyEntry, NearEntry>;
-  auto entry = [](std::uint32_t ref, std::uint32_t packs, [[maybe_unused]] float t_near) {
-    if constexpr (AnyHit) return Entry{ref, packs};
-    else return Entry{ref, packs, t_near};
-  };
+  // Any hit's entries carry no distance (SlotStackEntry).
+  using Entry = SlotStackEntry<AnyHit>;
+  constexpr auto entry = slot_entry<AnyHit>;
   Entry stack[kStackSize];
   unsigned sp = 0;
   Entry cur = entry(start, 0, ray.tmin);

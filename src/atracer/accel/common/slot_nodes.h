@@ -9,6 +9,7 @@
 #include <cstdint>
 #include <iterator>
 #include <string>
+#include <type_traits>
 
 #include "atracer/accel/common/packed_tree.h"
 #include "atracer/accel/common/packed_triangles.h"
@@ -19,6 +20,30 @@
 #include "atracer/util/blob.h"
 
 namespace atracer {
+
+/// A stack entry of the slot trees' single-ray traversals: a child reference
+/// (a node, or kLeafBit | first pack) with a leaf's pack count, and for
+/// closest hit the entry distance that the pop culls against. Any hit's
+/// entries carry no distance: its t_cull never shrinks (the first hit ends
+/// the query), so an entry pushed in front of it stays there and the pop
+/// needs no test (Embree's occlusion stack holds node references only).
+struct SlotNearEntry {
+  std::uint32_t ref;
+  std::uint32_t packs;
+  float t_near;
+};
+struct SlotAnyEntry {
+  std::uint32_t ref;
+  std::uint32_t packs;
+};
+template <bool AnyHit>
+using SlotStackEntry = std::conditional_t<AnyHit, SlotAnyEntry, SlotNearEntry>;
+/// The entry of `ref`; any hit drops t_near.
+template <bool AnyHit>
+inline SlotStackEntry<AnyHit> slot_entry(std::uint32_t ref, std::uint32_t packs, [[maybe_unused]] float t_near) {
+  if constexpr (AnyHit) return {ref, packs};
+  else return {ref, packs, t_near};
+}
 
 template <class Node>
 inline constexpr int kSlots = static_cast<int>(std::size(Node{}.child));

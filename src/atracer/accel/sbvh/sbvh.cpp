@@ -2,7 +2,6 @@
 
 #include <cmath>
 #include <cstdio>
-#include <type_traits>
 
 #include "atracer/accel/common/traversal.h"
 #include "atracer/accel/common/slot_nodes.h"
@@ -130,17 +129,13 @@ bool Sbvh::traverse(Ray& ray, Hit* hit, TraversalStats* stats) const {
   const F tmin = F::broadcast(ray.tmin);
   float t_cull = ray.tmax * kCullPad;
 
-  // Any hit's entries carry no distance (as bvh8's: its t_cull never
-  // shrinks, so nothing pushed is ever culled at the pop).
-  struct NearEntry { std::uint32_t ref; std::uint32_t packs; float t_near; };
-  struct AnyEntry { std::uint32_t ref; std::uint32_t packs; };
-  using Entry = std::conditional_t<AnyHit, AnyEntry, NearEntry>;
+  // Any hit's entries carry no distance (SlotStackEntry).
+  using Entry = SlotStackEntry<AnyHit>;
   // Each level pops one entry and pushes up to four: 3d + 1 entries at depth d,
   // and a loaded tree may be kBinaryStackSize deep (check_tree).
   Entry stack[3 * kBinaryStackSize + 1];
   unsigned sp = 0;
-  if constexpr (AnyHit) stack[sp++] = {0, 0};
-  else stack[sp++] = {0, 0, ray.tmin};
+  stack[sp++] = slot_entry<AnyHit>(0, 0, ray.tmin);
   bool found = false;
   while (sp > 0) {
     const Entry e = stack[--sp];
