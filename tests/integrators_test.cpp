@@ -107,6 +107,39 @@ TEST(Whitted, AMirrorShowsWhatTheReflectedRaySees) {
   EXPECT_NEAR(WhittedIntegrator(flat).radiance(c.ctx, {{0, 2, 0}, 0, {0, -1, -1}, kInfinity}, rng, nullptr).x, 0.0f, 1e-6f);
 }
 
+TEST(Sampling, CosineHemisphereHasTheCosineDensity) {
+  // For the density cos(theta) / pi, cos^2(theta) is uniform on [0, 1) and the
+  // azimuth uniform on [0, 2 pi). 10 bins of cos^2 and 8 of the azimuth over
+  // n = 200000 directions: each count is binomial with p = 1/10 (1/8), standard
+  // deviation sqrt(n p (1 - p)) = 134 (148); the bound is 5 of them. The mean
+  // cosine is 2/3 with standard deviation sqrt(1/18 / n) = 5.3e-4; bound 3e-3.
+  // A uniform hemisphere (cos uniform, so cos^2 crowded near 0) fails the
+  // cos^2 bins by thousands; so does a polar sample without the square root.
+  for (const Vec3 n : {normalize(Vec3{0.3f, -0.5f, 0.8f}), Vec3{0, 0, -1}, Vec3{0, 1, 0}}) {
+    SCOPED_TRACE(testing::Message() << "n = " << n.x << " " << n.y << " " << n.z);
+    Rng rng(2024);
+    constexpr int kN = 200000;
+    int cos2_bins[10] = {}, phi_bins[8] = {};
+    double cos_sum = 0;
+    // The azimuth in a basis of n's own, independent of the sampler's.
+    const Vec3 a = std::fabs(n.x) < 0.9f ? Vec3{1, 0, 0} : Vec3{0, 1, 0};
+    const Vec3 u = normalize(cross(n, a)), v = cross(n, u);
+    for (int i = 0; i < kN; ++i) {
+      const Vec3 d = sample_cosine_hemisphere(n, rng);
+      ASSERT_NEAR(length(d), 1.0f, 1e-5f);
+      const float c = dot(d, n);
+      ASSERT_GE(c, -1e-6f);
+      cos_sum += static_cast<double>(c);
+      ++cos2_bins[std::min(9, static_cast<int>(c * c * 10.0f))];
+      const double phi = std::atan2(static_cast<double>(dot(d, v)), static_cast<double>(dot(d, u))) + 3.141592653589793;
+      ++phi_bins[std::min(7, static_cast<int>(phi / (2 * 3.141592653589793) * 8.0))];
+    }
+    for (int k = 0; k < 10; ++k) EXPECT_NEAR(cos2_bins[k], kN / 10, 5 * 134) << "cos^2 bin " << k;
+    for (int k = 0; k < 8; ++k) EXPECT_NEAR(phi_bins[k], kN / 8, 5 * 148) << "azimuth bin " << k;
+    EXPECT_NEAR(cos_sum / kN, 2.0 / 3.0, 3e-3);
+  }
+}
+
 TEST(Ao, OpenPlaneIsOneAndARightAngleCornerIsAboutAHalf) {
   // Tolerance: the corner estimate is a binomial mean of n = 4096 rays with p = 1/2
   // (cosine weighting splits the hemisphere in half at a perpendicular wall), so its

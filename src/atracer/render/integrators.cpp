@@ -84,19 +84,34 @@ float fresnel_dielectric(float cos_i, float eta_i, float eta_t) {
   return 0.5f * (rs * rs + rp * rp);
 }
 
+Vec3 sample_cosine_hemisphere(Vec3 n, Vec3 t, Vec3 b, Rng& rng) {
+  // Malley's method: a uniform point (x, y) of the unit disk, lifted onto the
+  // hemisphere, is cosine-distributed. The point by rejection from the square
+  // [-1, 1)^2 (4 / pi tries on average): the polar form sqrt(u1) (cos, sin)(2 pi u2)
+  // spent a sincosf call per direction, 3.6% of an AO frame of the kitchen.
+  float x, y, r2;
+  do {
+    x = 2.0f * rng.uniform() - 1.0f;
+    y = 2.0f * rng.uniform() - 1.0f;
+    r2 = x * x + y * y;
+  } while (!(r2 < 1.0f));
+  return t * x + b * y + n * std::sqrt(1.0f - r2);
+}
+
 Vec3 sample_cosine_hemisphere(Vec3 n, Rng& rng) {
-  const float u1 = rng.uniform(), u2 = rng.uniform();
-  const float r = std::sqrt(u1), phi = 2 * kPi * u2;
   Vec3 t, b;
   basis(n, t, b);
-  return t * (r * std::cos(phi)) + b * (r * std::sin(phi)) + n * std::sqrt(std::max(0.0f, 1.0f - u1));
+  return sample_cosine_hemisphere(n, t, b, rng);
 }
 
 float ambient_occlusion(const RenderContext& ctx, Vec3 p, Vec3 n, unsigned samples, float distance, Rng& rng,
                         TraversalStats* stats) {
   unsigned open = 0;
+  Vec3 t, b;
+  basis(n, t, b);  // once for every sample
+  const Vec3 org = p + n * ctx.epsilon;
   for (unsigned i = 0; i < samples; ++i) {
-    const Ray r{p + n * ctx.epsilon, 0.0f, sample_cosine_hemisphere(n, rng), distance};
+    const Ray r{org, 0.0f, sample_cosine_hemisphere(n, t, b, rng), distance};
     open += ctx.accel.occluded(r, stats) ? 0u : 1u;
   }
   return samples ? static_cast<float>(open) / static_cast<float>(samples) : 1.0f;

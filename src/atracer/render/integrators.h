@@ -18,6 +18,8 @@ bool refract(Vec3 d, Vec3 n, float eta, Vec3& out);
 float fresnel_dielectric(float cos_i, float eta_i, float eta_t);
 /// Cosine-distributed direction about unit normal n (pdf cos / pi).
 Vec3 sample_cosine_hemisphere(Vec3 n, Rng& rng);
+/// The same about n with t, b completing an orthonormal basis (made once for many samples).
+Vec3 sample_cosine_hemisphere(Vec3 n, Vec3 t, Vec3 b, Rng& rng);
 /// Fraction of `samples` cosine-distributed rays from p about n that escape
 /// within `distance` (1: open, 0: enclosed).
 float ambient_occlusion(const RenderContext& ctx, Vec3 p, Vec3 n, unsigned samples, float distance, Rng& rng,
