@@ -134,8 +134,8 @@ TEST(Sampling, CosineHemisphereHasTheCosineDensity) {
       const double phi = std::atan2(static_cast<double>(dot(d, v)), static_cast<double>(dot(d, u))) + 3.141592653589793;
       ++phi_bins[std::min(7, static_cast<int>(phi / (2 * 3.141592653589793) * 8.0))];
     }
-    for (int k = 0; k < 10; ++k) EXPECT_NEAR(cos2_bins[k], kN / 10, 5 * 134) << "cos^2 bin " << k;
-    for (int k = 0; k < 8; ++k) EXPECT_NEAR(phi_bins[k], kN / 8, 5 * 148) << "azimuth bin " << k;
+    for (int k = 0; k < 10; ++k) EXPECT_NEAR(cos2_bins[k], kN / 10.0, 5 * 134.0) << "cos^2 bin " << k;
+    for (int k = 0; k < 8; ++k) EXPECT_NEAR(phi_bins[k], kN / 8.0, 5 * 148.0) << "azimuth bin " << k;
     EXPECT_NEAR(cos_sum / kN, 2.0 / 3.0, 3e-3);
   }
 }
