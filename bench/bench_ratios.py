@@ -68,7 +68,7 @@ def rays(runs, structure):
 
 
 def table_35(runs, structure, over):
-    print(f"| scene | " + " | ".join(f"run {i + 1}" for i in range(len(runs))) + " | median |")
+    print("| scene | " + " | ".join(f"run {i + 1}" for i in range(len(runs))) + " | median |")
     print("|---" * (len(runs) + 2) + "|")
     for scene in scene_order(runs):
         per_run = []
