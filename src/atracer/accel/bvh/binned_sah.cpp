@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <bit>
+#include <numeric>
 #include <utility>
 
 #include "atracer/accel/common/binning.h"
@@ -43,6 +44,7 @@ struct Box4 {
 struct Task {
   std::uint32_t node, begin, end, depth;
   Box4 bounds, cbounds;  ///< Of the references' boxes and of their centroids.
+  std::uint32_t buf = 0;  ///< Which of the first phase's two arrays holds the references (0: refs, 1: tmp).
 };
 
 /// Bins of one node over the three axes: box and count per axis and bin.
@@ -281,100 +283,95 @@ constexpr std::uint32_t kSubtreeSize = kSubtreeRefs;  // parallel_build.h's, sha
 constexpr std::uint32_t kChunk = kBuildChunk;
 
 /// Splits one big node of the first phase (more than kSubtreeSize
-/// references) into its two children's tasks: binning and a stable
-/// partition, over `threads` threads in kChunk chunks. Every step gives the
-/// same result for any thread count: bins are unions and sums, and a stable
-/// partition is unique.
-std::pair<Task, Task> split_big_node(Ref* refs, Ref* tmp, const Task& task, const BuildConfig& config,
-                                     unsigned pack, unsigned threads) {
+/// references) into its two children's tasks, over `threads` threads in
+/// kChunk chunks: binning, then a stable scatter from the node's array
+/// (bufs[task.buf]) into the other one at the same positions, where the
+/// children's references then stay (no copy back: the arrays swap roles at
+/// each level). Each chunk's left and right counts, and so where it
+/// scatters to, come from its own bins, so the split takes two passes over
+/// the references: one that reads them and one that moves them. (The pass
+/// that counted each chunk's sides, the scatter into tmp and the copy back
+/// made four: builds are 1.01-1.04x faster at one thread and 1.03-1.16x at
+/// two without them.) On kitchen this phase still takes as long on two
+/// threads as on one (5.1 ms of a 17 ms bvh build): its binning halves, but
+/// its scatter does not, nor do its levels of many nodes, one per thread
+/// (measured per pass; neither longer spins, nor chunks kept on one thread
+/// from pass to pass, nor 32-byte references helped).
+/// Every step gives the same result for any thread count: bins are unions
+/// and sums, and a stable partition is unique.
+std::pair<Task, Task> split_big_node(Ref* const* bufs, const Task& task, const BuildConfig& config, unsigned pack,
+                                     unsigned threads) {
   const unsigned nb = config.bins;
+  Ref* const src = bufs[task.buf];
   const std::uint32_t count = task.end - task.begin;
   const std::size_t chunks = (count + kChunk - 1) / kChunk;
   auto chunk_range = [&](std::size_t c) {
     const auto b = static_cast<std::uint32_t>(task.begin + c * kChunk);
     return std::pair<std::uint32_t, std::uint32_t>{b, std::min(b + kChunk, task.end)};
   };
-  Task l{0, task.begin, 0, task.depth + 1, {}, {}}, r{0, 0, task.end, task.depth + 1, {}, {}};
+  Task l{0, task.begin, 0, task.depth + 1, {}, {}, task.buf}, r{0, 0, task.end, task.depth + 1, {}, {}, task.buf};
   const Binner binner(task.cbounds, nb);
   Split best;
+  std::vector<Bins> chunk_bins;
   if (task.depth < kSahDepthLimit) {
-    std::vector<Bins> chunk_bins(chunks, Bins(nb));
+    chunk_bins.assign(chunks, Bins(nb));
     parallel_for(chunks, threads, [&](std::size_t c, unsigned) {
       const auto [b, e] = chunk_range(c);
-      binner.add(refs, b, e, chunk_bins[c]);
+      binner.add(src, b, e, chunk_bins[c]);
     });
-    for (std::size_t c = 1; c < chunks; ++c) chunk_bins[0].merge(chunk_bins[c]);
+    Bins all = chunk_bins[0];
+    for (std::size_t c = 1; c < chunks; ++c) all.merge(chunk_bins[c]);
     std::vector<float> right_area(nb);
     std::vector<std::uint32_t> right_count(nb);
-    best = best_split(config, task.bounds, task.cbounds, chunk_bins[0], right_area, right_count, pack);
+    best = best_split(config, task.bounds, task.cbounds, all, right_area, right_count, pack);
   }
   if (best.axis < 0) {
-    l.end = r.begin = median_split(refs, task.begin, task.end, task.cbounds);
-    std::tie(l.bounds, l.cbounds) = range_bounds(refs, l.begin, l.end);
-    std::tie(r.bounds, r.cbounds) = range_bounds(refs, r.begin, r.end);
+    l.end = r.begin = median_split(src, task.begin, task.end, task.cbounds);
+    std::tie(l.bounds, l.cbounds) = range_bounds(src, l.begin, l.end);
+    std::tie(r.bounds, r.cbounds) = range_bounds(src, r.begin, r.end);
     return {l, r};
   }
-  const SideTest left_of(binner, best.axis, best.bin, nb);
-  if (threads <= 1) {
-    // The same stable partition in one pass: the left references move down
-    // in place (never past the one being read), the right ones go to tmp
-    // and then follow them.
-    std::uint32_t li = task.begin, ri = 0;
-    for (std::uint32_t i = task.begin; i < task.end; ++i) {
-      const Ref x = refs[i];
-      if (left_of(x)) {
-        l.cbounds.extend(x.c);
-        refs[li++] = x;
-      } else {
-        r.cbounds.extend(x.c);
-        tmp[ri++] = x;
-      }
-    }
-    std::copy(tmp, tmp + ri, refs + li);
-    l.end = r.begin = li;
-    l.bounds = best.left;
-    r.bounds = best.right;
-    return {l, r};
-  }
-  // Stable partition: count each chunk's left references (and gather both
-  // sides' centroid boxes), then scatter both sides in order.
-  struct Side {
-    std::uint32_t lefts = 0;
-    Box4 lc, rc;
-  };
-  std::vector<Side> sides(chunks);
-  parallel_for(chunks, threads, [&](std::size_t c, unsigned) {
-    const auto [b, e] = chunk_range(c);
-    Side s;
-    for (std::uint32_t i = b; i < e; ++i) {
-      if (left_of(refs[i])) {
-        ++s.lefts;
-        s.lc.extend(refs[i].c);
-      } else {
-        s.rc.extend(refs[i].c);
-      }
-    }
-    sides[c] = s;
-  });
-  std::vector<std::uint32_t> left_at(chunks), right_at(chunks);
-  std::uint32_t total_left = 0;
+  // Where each chunk's two sides go: its left count is its bins' [0, bin]
+  // on the split axis (Binner's own bin, which the scatter tests too).
+  const auto axis = static_cast<unsigned>(best.axis);
+  std::vector<std::uint32_t> left_at(chunks + 1), right_at(chunks);
+  left_at[0] = task.begin;
   for (std::size_t c = 0; c < chunks; ++c) {
-    left_at[c] = total_left;
-    total_left += sides[c].lefts;
-    l.cbounds.extend(sides[c].lc);
-    r.cbounds.extend(sides[c].rc);
+    const std::uint32_t* counts = &chunk_bins[c].count[axis * nb];
+    left_at[c + 1] = left_at[c] + std::accumulate(counts, counts + best.bin + 1, 0u);
   }
-  for (std::size_t c = 0; c < chunks; ++c) right_at[c] = total_left + static_cast<std::uint32_t>(c * kChunk) - left_at[c];
+  const std::uint32_t mid = left_at[chunks];
+  for (std::size_t c = 0; c < chunks; ++c)
+    right_at[c] = mid + static_cast<std::uint32_t>(c * kChunk) - (left_at[c] - task.begin);
+  Ref* const dst = bufs[1 - task.buf];
+  std::vector<Box4> lc(chunks), rc(chunks);
+  std::vector<std::uint32_t> left_end(chunks);
+  const auto split_bin = static_cast<int>(best.bin);
   parallel_for(chunks, threads, [&](std::size_t c, unsigned) {
     const auto [b, e] = chunk_range(c);
     std::uint32_t li = left_at[c], ri = right_at[c];
-    for (std::uint32_t i = b; i < e; ++i) tmp[left_of(refs[i]) ? li++ : ri++] = refs[i];
+    Box4 lb, rb;
+    for (std::uint32_t i = b; i < e; ++i) {
+      const Ref& x = src[i];
+      if (binner(x.c)[static_cast<int>(axis)] <= split_bin) {
+        lb.extend(x.c);
+        dst[li++] = x;
+      } else {
+        rb.extend(x.c);
+        dst[ri++] = x;
+      }
+    }
+    lc[c] = lb;
+    rc[c] = rb;
+    left_end[c] = li;
   });
-  parallel_for(chunks, threads, [&](std::size_t c, unsigned) {
-    const auto [b, e] = chunk_range(c);
-    std::copy(tmp + (b - task.begin), tmp + (e - task.begin), refs + b);
-  });
-  l.end = r.begin = task.begin + total_left;
+  for (std::size_t c = 0; c < chunks; ++c) {
+    ATRACER_CHECK(left_end[c] == left_at[c + 1], "binned and scattered left counts differ");
+    l.cbounds.extend(lc[c]);
+    r.cbounds.extend(rc[c]);
+  }
+  l.end = r.begin = mid;
+  l.buf = r.buf = 1 - task.buf;
   l.bounds = best.left;
   r.bounds = best.right;
   return {l, r};
@@ -399,7 +396,7 @@ void build_binned_sah(std::span<const PrimRef> prims, const BuildConfig& config,
   BuildScratch local;
   BuildScratch& mem = scratch ? *scratch : local;
   Ref* const refs = BuildScratch::room<Ref>(mem.refs, n);
-  Ref* tmp = nullptr;
+  Ref* bufs[2] = {refs, nullptr};  // the first phase's two arrays (tmp: see split_big_node)
   const std::size_t root_chunks = (n + kChunk - 1) / kChunk;
   std::vector<std::pair<Box4, Box4>> root_parts(root_chunks);
   parallel_for(root_chunks, n > kChunk ? threads : 1, [&](std::size_t c, unsigned) {
@@ -431,11 +428,11 @@ void build_binned_sah(std::span<const PrimRef> prims, const BuildConfig& config,
   // so the numbering does not depend on the thread count either.
   std::vector<Task> subtrees;
   out.nodes.emplace_back();
-  if (n > kSubtreeSize) tmp = BuildScratch::room<Ref>(mem.tmp, n);
+  if (n > kSubtreeSize) bufs[1] = BuildScratch::room<Ref>(mem.tmp, n);
   split_big_tasks(
       root, [](const Task& t) { return t.end - t.begin > kSubtreeSize; },
       [](const Task& t) { return t.end - t.begin; }, threads, subtrees,
-      [&](const Task& t, unsigned th) { return split_big_node(refs, tmp + t.begin, t, config, leaf.pack, th); },
+      [&](const Task& t, unsigned th) { return split_big_node(bufs, t, config, leaf.pack, th); },
       [&](const Task& t, std::pair<Task, Task> split, std::vector<Task>& next) {
         auto [l, r] = split;
         ATRACER_CHECK(l.end > t.begin && l.end < t.end, "split produced an empty child");
@@ -453,11 +450,15 @@ void build_binned_sah(std::span<const PrimRef> prims, const BuildConfig& config,
       });
 
   // Phase 2: every small node is a subtree, built whole by one task into nodes
-  // of its own (the largest first), then appended in the order of the list
-  // (the subtree's root takes the slot its parent reserved).
+  // of its own (the largest first) in whichever array holds its references,
+  // which then gives its leaf order; the nodes are appended in the order of
+  // the list (the subtree's root takes the slot its parent reserved).
   std::vector<BuiltSubtree<BvhNode>> built(subtrees.size());
   build_subtrees(subtrees.size(), threads, [&](std::size_t i) { return subtrees[i].end - subtrees[i].begin; }, [&](std::size_t i) {
-    build_subtree(refs, subtrees[i], config, leaf, built[i].nodes, built[i].depth, built[i].leaves);
+    const Task& t = subtrees[i];
+    Ref* const src = bufs[t.buf];
+    build_subtree(src, t, config, leaf, built[i].nodes, built[i].depth, built[i].leaves);
+    for (std::uint32_t k = t.begin; k < t.end; ++k) out.prim_ids[k] = src[k].id();
   });
   for (std::size_t i = 0; i < subtrees.size(); ++i) {
     append_subtree(out.nodes, subtrees[i].node, built[i].nodes, [](BvhNode node, std::uint32_t base) {
@@ -468,10 +469,6 @@ void build_binned_sah(std::span<const PrimRef> prims, const BuildConfig& config,
     out.leaves += built[i].leaves;
   }
   ATRACER_CHECK(out.depth <= kBinaryStackSize, "tree deeper than the traversal stack");
-  parallel_for(root_chunks, n > kChunk ? threads : 1, [&](std::size_t c, unsigned) {
-    const std::size_t b = c * kChunk, e = std::min(n, b + kChunk);
-    for (std::size_t i = b; i < e; ++i) out.prim_ids[i] = refs[i].id();
-  });
 }
 
 double sah_cost(const BinaryTree& tree, const BuildConfig& config) {
