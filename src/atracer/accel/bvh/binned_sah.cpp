@@ -2,6 +2,11 @@
 
 #include <algorithm>
 #include <bit>
+#include <condition_variable>
+#include <deque>
+#include <exception>
+#include <mutex>
+#include <optional>
 #include <numeric>
 #include <utility>
 
@@ -275,16 +280,17 @@ void build_subtree(Ref* refs, const Task& root, const BuildConfig& config, LeafR
   }
 }
 
-/// Nodes with more references than this are split in the first, breadth-first
-/// phase; smaller ones are whole subtrees built one per task in the second.
+/// Nodes with more references than this are split by split_big_node, each
+/// child a task of its own; smaller ones are whole subtrees, one task each.
 constexpr std::uint32_t kSubtreeSize = kSubtreeRefs;  // parallel_build.h's, shared by every builder
-/// References per chunk of a node's binning and partition when a level has
-/// fewer nodes than threads (the top levels).
+/// References per chunk of a big node's binning and scatter (and of the
+/// root's set-up pass).
 constexpr std::uint32_t kChunk = kBuildChunk;
 
-/// Splits one big node of the first phase (more than kSubtreeSize
-/// references) into its two children's tasks, over `threads` threads in
-/// kChunk chunks: binning, then a stable scatter from the node's array
+/// Splits one big node (more than kSubtreeSize references) into its two
+/// children's tasks, over `threads` threads in kChunk chunks (the task phase
+/// passes 1; in chunks, one thread ran 2-5% faster than in one pass over the
+/// node with a single set of bins): binning, then a stable scatter from the node's array
 /// (bufs[task.buf]) into the other one at the same positions, where the
 /// children's references then stay (no copy back: the arrays swap roles at
 /// each level). Each chunk's left and right counts, and so where it
@@ -292,13 +298,8 @@ constexpr std::uint32_t kChunk = kBuildChunk;
 /// the references: one that reads them and one that moves them. (The pass
 /// that counted each chunk's sides, the scatter into tmp and the copy back
 /// made four: builds are 1.01-1.04x faster at one thread and 1.03-1.16x at
-/// two without them.) On kitchen this phase still takes as long on two
-/// threads as on one (5.1 ms of a 17 ms bvh build): its binning halves, but
-/// its scatter does not, nor do its levels of many nodes, one per thread
-/// (measured per pass; neither longer spins, nor chunks kept on one thread
-/// from pass to pass, nor 32-byte references helped).
-/// Every step gives the same result for any thread count: bins are unions
-/// and sums, and a stable partition is unique.
+/// two without them.) Every step gives the same result for any thread
+/// count: bins are unions and sums, and a stable partition is unique.
 std::pair<Task, Task> split_big_node(Ref* const* bufs, const Task& task, const BuildConfig& config, unsigned pack,
                                      unsigned threads) {
   const unsigned nb = config.bins;
@@ -377,6 +378,87 @@ std::pair<Task, Task> split_big_node(Ref* const* bufs, const Task& task, const B
   return {l, r};
 }
 
+/// The builder's tasks: one record per node it splits or builds as a
+/// subtree, kept in a deque (records never move) and linked parent to
+/// children. run(threads, work) takes tasks, the one of most references
+/// first, on `threads` workers until none is left and none is running;
+/// work(rec) splits rec's node (returning its children's tasks, which become
+/// records) or builds it whole (into rec.built; returning nothing). A node
+/// split on one worker no longer waits for its level's others: the level
+/// barriers of parallel_build.h's split_big_tasks left kitchen's first phase
+/// (a chain of lopsided splits, 110k -> 109k -> 99k references...) as slow
+/// on two threads as on one, while the other thread could build the small
+/// sides' subtrees.
+class BuildTasks {
+ public:
+  struct Record {
+    Task task;
+    Record* child[2] = {nullptr, nullptr};
+    BuiltSubtree<BvhNode> built;
+  };
+  explicit BuildTasks(const Task& root) {
+    records_.push_back({root, {}, {}});
+    queue_.push_back(&records_.front());
+  }
+  Record& root() { return records_.front(); }
+
+  template <class Work>
+  void run(unsigned threads, Work&& work) {
+    parallel_for(threads, threads, [&](std::size_t, unsigned) {
+      std::unique_lock<std::mutex> lock(mutex_);
+      Record* own = nullptr;  // the larger child of this worker's last split
+      for (;;) {
+        Record* rec = own;
+        if (!rec) {
+          ready_.wait(lock, [&] { return !queue_.empty() || running_ == 0 || error_; });
+          if (queue_.empty() || error_) return;
+          auto largest = std::max_element(queue_.begin(), queue_.end(), [](const Record* a, const Record* b) {
+            return a->task.end - a->task.begin < b->task.end - b->task.begin;
+          });
+          rec = *largest;
+          queue_.erase(largest);
+          ++running_;
+        }
+        own = nullptr;
+        lock.unlock();
+        std::optional<std::pair<Task, Task>> split;
+        std::exception_ptr error;
+        try {
+          split = work(*rec);
+        } catch (...) {
+          error = std::current_exception();
+        }
+        lock.lock();
+        if (error && !error_) error_ = error;
+        if (split && !error_) {
+          records_.push_back({split->first, {}, {}});
+          rec->child[0] = &records_.back();
+          records_.push_back({split->second, {}, {}});
+          rec->child[1] = &records_.back();
+          // This worker goes on with the larger child, whose references its
+          // split has just written (they are in its cache); the other waits
+          // for whichever worker is free.
+          const bool left_larger = split->first.end - split->first.begin >= split->second.end - split->second.begin;
+          own = rec->child[left_larger ? 0 : 1];
+          queue_.push_back(rec->child[left_larger ? 1 : 0]);
+        } else {
+          --running_;
+        }
+        ready_.notify_all();
+      }
+    });
+    if (error_) std::rethrow_exception(error_);
+  }
+
+ private:
+  std::deque<Record> records_;
+  std::vector<Record*> queue_;
+  unsigned running_ = 0;
+  std::exception_ptr error_;
+  std::mutex mutex_;
+  std::condition_variable ready_;
+};
+
 }  // namespace
 
 void build_binned_sah(std::span<const PrimRef> prims, const BuildConfig& config, BinaryTree& out,
@@ -420,53 +502,63 @@ void build_binned_sah(std::span<const PrimRef> prims, const BuildConfig& config,
     root.cbounds.extend(c);
   }
 
-  // Phase 1, breadth-first: split every node with more than kSubtreeSize
-  // references, a level at a time (parallel_build.h's split_big_tasks: a
-  // node of more than its share of the level's references, or one of the
-  // last few, with its passes in parallel chunks, the level's others on
-  // parallel threads, one each). Children are numbered in the level's order,
-  // so the numbering does not depend on the thread count either.
-  std::vector<Task> subtrees;
-  out.nodes.emplace_back();
+  // Both phases at once, as tasks on `threads` workers (see BuildTasks): a
+  // node of more than kSubtreeSize references is split on the worker that
+  // takes it, and its children become tasks; a smaller one is a whole
+  // subtree, built by one worker into nodes of its own in whichever array
+  // holds its references, which then gives its leaf order. Workers take the
+  // largest task first. Then the tree is laid out as the level-by-level
+  // build numbered it, so nothing depends on which worker ran what.
   if (n > kSubtreeSize) bufs[1] = BuildScratch::room<Ref>(mem.tmp, n);
-  split_big_tasks(
-      root, [](const Task& t) { return t.end - t.begin > kSubtreeSize; },
-      [](const Task& t) { return t.end - t.begin; }, threads, subtrees,
-      [&](const Task& t, unsigned th) { return split_big_node(bufs, t, config, leaf.pack, th); },
-      [&](const Task& t, std::pair<Task, Task> split, std::vector<Task>& next) {
-        auto [l, r] = split;
-        ATRACER_CHECK(l.end > t.begin && l.end < t.end, "split produced an empty child");
-        out.depth = std::max(out.depth, t.depth);
-        const auto left = static_cast<std::uint32_t>(out.nodes.size());
-        out.nodes.emplace_back();
-        out.nodes.emplace_back();
-        out.nodes[t.node].bounds = t.bounds.bbox();
-        out.nodes[t.node].first = left;
-        out.nodes[t.node].count = 0;
-        l.node = left;
-        r.node = left + 1;
-        next.push_back(l);
-        next.push_back(r);
-      });
-
-  // Phase 2: every small node is a subtree, built whole by one task into nodes
-  // of its own (the largest first) in whichever array holds its references,
-  // which then gives its leaf order; the nodes are appended in the order of
-  // the list (the subtree's root takes the slot its parent reserved).
-  std::vector<BuiltSubtree<BvhNode>> built(subtrees.size());
-  build_subtrees(subtrees.size(), threads, [&](std::size_t i) { return subtrees[i].end - subtrees[i].begin; }, [&](std::size_t i) {
-    const Task& t = subtrees[i];
+  BuildTasks tasks(root);
+  tasks.run(threads, [&](BuildTasks::Record& rec) {
+    const Task& t = rec.task;
+    if (t.end - t.begin > kSubtreeSize) {
+      auto [l, r] = split_big_node(bufs, t, config, leaf.pack, 1);
+      ATRACER_CHECK(l.end > t.begin && l.end < t.end, "split produced an empty child");
+      return std::optional<std::pair<Task, Task>>{{l, r}};
+    }
     Ref* const src = bufs[t.buf];
-    build_subtree(src, t, config, leaf, built[i].nodes, built[i].depth, built[i].leaves);
+    build_subtree(src, t, config, leaf, rec.built.nodes, rec.built.depth, rec.built.leaves);
     for (std::uint32_t k = t.begin; k < t.end; ++k) out.prim_ids[k] = src[k].id();
+    return std::optional<std::pair<Task, Task>>{};
   });
-  for (std::size_t i = 0; i < subtrees.size(); ++i) {
-    append_subtree(out.nodes, subtrees[i].node, built[i].nodes, [](BvhNode node, std::uint32_t base) {
+
+  // The layout: the split nodes breadth-first, a level's children numbered in
+  // the level's order, then the subtrees appended in the order the levels
+  // listed them (each subtree's root takes the slot its parent reserved).
+  out.nodes.emplace_back();
+  std::vector<BuildTasks::Record*> level{&tasks.root()}, next, subtrees;
+  level[0]->task.node = 0;
+  while (!level.empty()) {
+    next.clear();
+    for (BuildTasks::Record* rec : level) {
+      if (!rec->child[0]) {
+        subtrees.push_back(rec);
+        continue;
+      }
+      const Task& t = rec->task;
+      out.depth = std::max(out.depth, t.depth);
+      const auto left = static_cast<std::uint32_t>(out.nodes.size());
+      out.nodes.emplace_back();
+      out.nodes.emplace_back();
+      out.nodes[t.node].bounds = t.bounds.bbox();
+      out.nodes[t.node].first = left;
+      out.nodes[t.node].count = 0;
+      rec->child[0]->task.node = left;
+      rec->child[1]->task.node = left + 1;
+      next.push_back(rec->child[0]);
+      next.push_back(rec->child[1]);
+    }
+    std::swap(level, next);
+  }
+  for (const BuildTasks::Record* rec : subtrees) {
+    append_subtree(out.nodes, rec->task.node, rec->built.nodes, [](BvhNode node, std::uint32_t base) {
       if (!node.is_leaf()) node.first += base;
       return node;
     });
-    out.depth = std::max(out.depth, built[i].depth);
-    out.leaves += built[i].leaves;
+    out.depth = std::max(out.depth, rec->built.depth);
+    out.leaves += rec->built.leaves;
   }
   ATRACER_CHECK(out.depth <= kBinaryStackSize, "tree deeper than the traversal stack");
 }
