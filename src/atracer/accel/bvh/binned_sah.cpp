@@ -429,21 +429,24 @@ class BuildTasks {
           error = std::current_exception();
         }
         lock.lock();
-        if (error && !error_) error_ = error;
-        if (split && !error_) {
-          records_.push_back({split->first, {}, {}});
-          rec->child[0] = &records_.back();
-          records_.push_back({split->second, {}, {}});
-          rec->child[1] = &records_.back();
-          // This worker goes on with the larger child, whose references its
-          // split has just written (they are in its cache); the other waits
-          // for whichever worker is free.
-          const bool left_larger = split->first.end - split->first.begin >= split->second.end - split->second.begin;
-          own = rec->child[left_larger ? 0 : 1];
-          queue_.push_back(rec->child[left_larger ? 1 : 0]);
-        } else {
-          --running_;
+        if (split && !error && !error_) {
+          try {  // a failed allocation here must not leave the other workers waiting
+            records_.push_back({split->first, {}, {}});
+            rec->child[0] = &records_.back();
+            records_.push_back({split->second, {}, {}});
+            rec->child[1] = &records_.back();
+            // This worker goes on with the larger child, whose references its
+            // split has just written (they are in its cache); the other waits
+            // for whichever worker is free.
+            const bool left_larger = split->first.end - split->first.begin >= split->second.end - split->second.begin;
+            queue_.push_back(rec->child[left_larger ? 1 : 0]);
+            own = rec->child[left_larger ? 0 : 1];
+          } catch (...) {
+            error = std::current_exception();
+          }
         }
+        if (error && !error_) error_ = error;
+        if (!own) --running_;
         ready_.notify_all();
       }
     });
