@@ -1,8 +1,10 @@
 #pragma once
 /// \file Pieces of a top-down build that runs on several threads and still
 /// gives the same tree for any thread count (so images stay bit-identical).
-/// The builders of the interval hierarchies and the kd-tree share the plan of
-/// the binned-SAH builder (bvh/binned_sah.cpp):
+/// The builders of the interval hierarchies and the kd-tree share this plan
+/// (the binned-SAH builder, bvh/binned_sah.cpp, runs its nodes as tasks
+/// without level barriers instead, and lays its arrays out as this plan
+/// does):
 ///   1. nodes with more than kSubtreeRefs references are split a level at a
 ///      time: the level's nodes on parallel threads, one each, but a node of
 ///      more than its share of the level (or one of fewer nodes than threads)
