@@ -4,6 +4,7 @@
 #include <bit>
 #include <cmath>
 #include <limits>
+#include <vector>
 
 #include "atracer/render/integrators.h"
 #include "atracer/util/error.h"
@@ -325,6 +326,28 @@ TraversalStats render_rect(const RenderContext& ctx, const Integrator& integrato
     Ray rays[kBlock * kBlock];
     Vec3 sum[kBlock * kBlock], value[kBlock * kBlock];
     unsigned px[kBlock * kBlock], py[kBlock * kBlock];
+    // On several threads a tile's pixels go to a buffer of the worker's own
+    // first and then to the image a row at a time: side-by-side tiles on two
+    // threads share the image's cache lines where they meet (48 bytes of RGB
+    // per tile row), and writing them pixel by pixel cost 1.04-1.13x of a
+    // two-thread raycast render (hand, kitchen, the dragon). On one thread
+    // the pixels go straight to the image (the copy cost 1.4% there).
+    const unsigned tw = x1 - x0;
+    const bool buffered = s.threads > 1;
+    thread_local std::vector<Vec3> tile_linear;
+    thread_local std::vector<std::uint8_t> tile_rgb;
+    Vec3* out_linear = linear + static_cast<std::size_t>(y0 - rect.y0) * stride + (x0 - rect.x0);
+    std::uint8_t* out_rgb = rgb ? rgb + 3 * (static_cast<std::size_t>(y0 - rect.y0) * stride + (x0 - rect.x0)) : nullptr;
+    std::size_t out_stride = stride;
+    if (buffered) {
+      tile_linear.resize(static_cast<std::size_t>(tw) * (y1 - y0));
+      out_linear = tile_linear.data();
+      if (rgb) {
+        tile_rgb.resize(3 * tile_linear.size());
+        out_rgb = tile_rgb.data();
+      }
+      out_stride = tw;
+    }
     for (unsigned by = y0; by < y1; by += kBlock)
       for (unsigned bx = x0; bx < x1; bx += kBlock) {
         unsigned n = 0;
@@ -345,10 +368,17 @@ TraversalStats render_rect(const RenderContext& ctx, const Integrator& integrato
         }
         for (unsigned i = 0; i < n; ++i) {
           const Vec3 c = sum[i] / static_cast<float>(s.spp);
-          const std::size_t at = static_cast<std::size_t>(py[i] - rect.y0) * stride + (px[i] - rect.x0);
-          linear[at] = c;
-          if (rgb) encode_pixel(c, s.tonemap, rgb + 3 * at);
+          const std::size_t at = static_cast<std::size_t>(py[i] - y0) * out_stride + (px[i] - x0);
+          out_linear[at] = c;
+          if (out_rgb) encode_pixel(c, s.tonemap, out_rgb + 3 * at);
         }
+      }
+    if (buffered)
+      for (unsigned y = y0; y < y1; ++y) {
+        const std::size_t from = static_cast<std::size_t>(y - y0) * tw;
+        const std::size_t at = static_cast<std::size_t>(y - rect.y0) * stride + (x0 - rect.x0);
+        std::copy_n(tile_linear.data() + from, tw, linear + at);
+        if (rgb) std::copy_n(tile_rgb.data() + 3 * from, 3 * static_cast<std::size_t>(tw), rgb + 3 * at);
       }
   });
   TraversalStats total;
