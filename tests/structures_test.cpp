@@ -8,7 +8,10 @@
 #include <cstdio>
 #include <cstring>
 #include <functional>
+#include <cmath>
+#include <limits>
 #include <map>
+#include <set>
 
 #include "atracer/accel/bih/bih.h"
 #include "atracer/accel/bvh8/bvh8.h"
@@ -524,6 +527,90 @@ TEST(WideCollapse, MostPrimsFirstSortsEachNodesSlotsByTriangles) {
     ASSERT_TRUE(by_set.count(key)) << "wide node " << k << " has slots no node of the plain collapse has";
     EXPECT_EQ(slots, by_set[key]) << "wide node " << k;
   }
+}
+
+/// SlotOrder::most_cover_last: each wide node holds the plain collapse's
+/// slots, sorted by n * A / a (n triangles of summed area a below a slot
+/// whose box has half area A), largest first; a slot over degenerate
+/// triangles only comes last. Keys are recomputed here in double precision
+/// from the triangles themselves, so neighbours may tie within rounding.
+TEST(WideCollapse, MostCoverLastSortsEachNodesSlotsByTestsPerCover) {
+  Scene s = make_random_triangles(20000, 11);
+  // A few zero-area triangles (all three corners on one point).
+  for (std::size_t t = 0; t < 40; ++t) {
+    const std::uint32_t v = s.indices[3 * t * 97];
+    s.indices[3 * t * 97 + 1] = v;
+    s.indices[3 * t * 97 + 2] = v;
+  }
+  const FrameData f(s, 0);
+  std::vector<PrimRef> refs;
+  std::vector<float> areas;
+  make_prim_refs(f.view(), 1, refs, nullptr, &areas);
+  ASSERT_EQ(areas.size(), f.view().triangle_count());
+  BinaryTree tree;
+  build_binned_sah(refs, BuildConfig{}, tree);
+  WideTree<8> plain, cover, by_prims;
+  collapse_wide(tree, plain);
+  collapse_wide(tree, by_prims, SlotOrder::most_prims_first);
+  collapse_wide(tree, cover, SlotOrder::most_cover_last, areas);
+  EXPECT_THROW(collapse_wide(tree, cover, SlotOrder::most_cover_last), Error) << "no areas given";
+  collapse_wide(tree, cover, SlotOrder::most_cover_last, areas);
+  ASSERT_EQ(plain.nodes.size(), cover.nodes.size());
+  std::vector<double> n(tree.nodes.size()), a(tree.nodes.size());
+  for (std::size_t i = tree.nodes.size(); i-- > 0;) {
+    const BvhNode& b = tree.nodes[i];
+    if (b.is_leaf()) {
+      for (std::uint32_t k = 0; k < b.count; ++k) {
+        const Triangle t = f.view().triangle(tree.prim_ids[b.first + k]);
+        const Vec3 e1f = t.p1 - t.p0, e2f = t.p2 - t.p0;
+        const double e1[3] = {e1f.x, e1f.y, e1f.z}, e2[3] = {e2f.x, e2f.y, e2f.z};
+        const double cx = e1[1] * e2[2] - e1[2] * e2[1], cy = e1[2] * e2[0] - e1[0] * e2[2],
+                     cz = e1[0] * e2[1] - e1[1] * e2[0];
+        a[i] += 0.5 * std::sqrt(cx * cx + cy * cy + cz * cz);
+      }
+      n[i] = b.count;
+    } else {
+      a[i] = a[b.first] + a[b.first + 1];
+      n[i] = n[b.first] + n[b.first + 1];
+    }
+  }
+  auto key = [&](std::uint32_t bin) {
+    return a[bin] > 0 ? n[bin] * static_cast<double>(tree.nodes[bin].bounds.half_area()) / a[bin]
+                      : std::numeric_limits<double>::infinity();
+  };
+  std::set<std::vector<std::uint32_t>> plain_sets;
+  for (const auto& w : plain.nodes) {
+    std::vector<std::uint32_t> slots(static_cast<std::size_t>(w.count));
+    for (int c = 0; c < w.count; ++c) slots[static_cast<std::size_t>(c)] = w.child[c].bin;
+    std::sort(slots.begin(), slots.end());
+    plain_sets.insert(slots);
+  }
+  std::size_t differs_from_prims = 0;
+  std::set<std::vector<std::uint32_t>> prims_orders;
+  for (const auto& w : by_prims.nodes) {
+    std::vector<std::uint32_t> slots(static_cast<std::size_t>(w.count));
+    for (int c = 0; c < w.count; ++c) slots[static_cast<std::size_t>(c)] = w.child[c].bin;
+    prims_orders.insert(slots);
+  }
+  for (std::size_t k = 0; k < cover.nodes.size(); ++k) {
+    const auto& w = cover.nodes[k];
+    std::vector<std::uint32_t> slots;
+    for (int c = 0; c < w.count; ++c) {
+      slots.push_back(w.child[c].bin);
+      if (c > 0) {
+        const double before = key(w.child[c - 1].bin), here = key(w.child[c].bin);
+        EXPECT_TRUE(before >= here * (1 - 1e-5)) << "wide node " << k << " slot " << c << ": " << before << " < " << here;
+      }
+      if (w.child[c].wide != kInvalidId) {
+        ASSERT_GT(w.child[c].wide, k);
+        ASSERT_LT(w.child[c].wide, cover.nodes.size());
+      }
+    }
+    differs_from_prims += prims_orders.count(slots) == 0;
+    std::sort(slots.begin(), slots.end());
+    EXPECT_TRUE(plain_sets.count(slots)) << "wide node " << k << " has slots no node of the plain collapse has";
+  }
+  EXPECT_GT(differs_from_prims, 0u) << "the order is most_prims_first's everywhere: the test shows nothing";
 }
 
 /// A saved wide BVH whose empty slot claims packs is refused: kEmptySlot has

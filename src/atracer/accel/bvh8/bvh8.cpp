@@ -21,7 +21,7 @@ constexpr unsigned kStackSize = (kW - 1) * kBinaryStackSize + 1;
 
 void Bvh8::build(const SceneView& scene, const BuildConfig& config) {
   take_config(config);
-  make_prim_refs(scene, config.threads, scratch_.prims, scratch_.copy_for(scene));
+  make_prim_refs(scene, config.threads, scratch_.prims, scratch_.copy_for(scene), &scratch_.areas);
   BinaryTree& tree = tree_scratch_;
   BuildConfig c = config;
   c.bins = std::max(c.bins, kMinBins);
@@ -33,7 +33,8 @@ void Bvh8::build(const SceneView& scene, const BuildConfig& config) {
   // dragon 1.17x (unchanged); shadow sponza 1.16x -> 1.20x, kitchen 1.19x
   // (unchanged); kitchen's shadow packets 0.86x -> 0.84x. The reverse order
   // (fewest first in the slots) was worse: AO kitchen 0.77x, shadow 1.08x.
-  collapse_wide(tree, wide_scratch_, SlotOrder::most_prims_first);
+  // Refined since (SlotOrder::most_cover_last): AO on sponza a further 1.11x.
+  collapse_wide(tree, wide_scratch_, SlotOrder::most_cover_last, scratch_.areas);
   encode(tree, wide_scratch_);
   sah_cost_ = 0;  // an empty scene's (sum_cost() sets it otherwise)
   if (nodes_.empty()) return;

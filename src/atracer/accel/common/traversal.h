@@ -21,17 +21,21 @@ namespace atracer {
 /// primary rays on sponza 2.79 -> 3.40 Mrays/s, sbih2 1.21 -> 1.87),
 /// written into `refs` (resized; its memory is reused); and, when `triangles`
 /// is given, each triangle itself in id order (the gather a pack fill would
-/// otherwise repeat at random: PackedTriangles::fill_later).
+/// otherwise repeat at random: PackedTriangles::fill_later); and, when
+/// `areas` is given, each triangle's area in id order (for
+/// SlotOrder::most_cover_last, which is not the builders' business).
 inline void make_prim_refs(const SceneView& scene, unsigned threads, std::vector<PrimRef>& refs,
-                           std::vector<Triangle>* triangles = nullptr) {
+                           std::vector<Triangle>* triangles = nullptr, std::vector<float>* areas = nullptr) {
   refs.resize(scene.triangle_count());
   if (triangles) triangles->resize(scene.triangle_count());
+  if (areas) areas->resize(scene.triangle_count());
   parallel_chunks(refs.size(), threads, [&](std::size_t begin, std::size_t end) {
     for (std::size_t i = begin; i < end; ++i) {
       const Triangle t = scene.triangle(i);
       const BBox b = conservative_bounds(t);
       refs[i] = {b, b.center()};
       if (triangles) (*triangles)[i] = t;
+      if (areas) (*areas)[i] = 0.5f * length(t.normal());
     }
   });
 }
@@ -50,6 +54,7 @@ struct BuildScratch {
   std::vector<PrimRef> prims;              ///< make_prim_refs's output.
   std::vector<Triangle> triangles;         ///< Its triangles in id order, for fill_later (see copy_for).
   bool copied = false;                     ///< Whether the last build filled `triangles`.
+  std::vector<float> areas;                ///< Triangle areas in id order, where the structure asks for them.
   /// Where make_prim_refs should copy the triangles, or null where the copy
   /// does not pay. It pays for a triangle soup (more vertices than triangles:
   /// the exploding dragon's 300,000 for 100,000): there a pack fill gathers

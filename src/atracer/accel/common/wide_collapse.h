@@ -9,9 +9,12 @@
 /// first" rule, instead of the SBVH's fixed grandchildren).
 #include <array>
 #include <cstdint>
+#include <limits>
+#include <span>
 #include <vector>
 
 #include "atracer/accel/bvh/binned_sah.h"
+#include "atracer/util/error.h"
 
 namespace atracer {
 
@@ -30,12 +33,18 @@ struct WideTree {
   std::vector<Node> nodes;
   unsigned depth = 0;  ///< Levels of wide nodes (a lone root is 1).
   std::vector<std::uint32_t> prims;  ///< collapse_wide's scratch: triangles below each binary node.
+  std::vector<float> area, key;      ///< Likewise: their summed area, and the slot order's key.
 };
 
 /// The order of a wide node's slots.
 enum class SlotOrder {
   collapse,          ///< As the collapse leaves them.
   most_prims_first,  ///< By the triangles below each slot, most first (ties: collapse order).
+  /// By n * A / a, largest first (ties: collapse order), for the n triangles
+  /// below a slot, of summed area a, under its box of half area A: most
+  /// triangles tested per area of occluder offered, most first. Needs each
+  /// triangle's area (collapse_wide's `prim_area`).
+  most_cover_last,
 };
 
 /// Collapses `tree` (not empty). A binary root that is a leaf becomes a root
@@ -47,19 +56,54 @@ enum class SlotOrder {
 /// visits the hit children fewest triangles first, and a subtree of few
 /// triangles under a box as large as its siblings' holds large triangles,
 /// the likeliest occluders.
+///
+/// SlotOrder::most_cover_last refines that rule: the slot visited first is
+/// the one whose triangles cover the most of its box per triangle tested. A
+/// ray that enters a box of half area A meets, on average over directions,
+/// triangles of summed area a there about a / A times (Cauchy's formula for
+/// convex bodies), so n * A / a is the triangle tests per hit expected below
+/// the slot. Measured with bench/ab_structures.py (7 alternating rounds,
+/// --res 192 --reps 5, one thread) against most_prims_first: AO on sponza
+/// 1.11x, its shadow rays 1.03x and shadow packets 1.06x; every other scene
+/// and column of the six bench-quick scenes within 0.99-1.01x. (By a alone,
+/// or by n / A: sponza AO 1.10x and 1.08x; by A / a, or n / min(1, a / A):
+/// no gain.)
 template <int M>
-void collapse_wide(const BinaryTree& tree, WideTree<M>& out, SlotOrder order = SlotOrder::collapse) {
+void collapse_wide(const BinaryTree& tree, WideTree<M>& out, SlotOrder order = SlotOrder::collapse,
+                   std::span<const float> prim_area = {}) {
   static_assert(M >= 2, "a wide node has at least two children");
   out.nodes.clear();
   out.depth = 0;
   if (tree.nodes.empty()) return;
-  // Triangles below each binary node: a reverse sweep is a post-order.
+  ATRACER_CHECK(order != SlotOrder::most_cover_last || prim_area.size() == tree.prim_ids.size(),
+                "collapse_wide: most_cover_last needs every triangle's area");
+  // Triangles (and their area) below each binary node: a reverse sweep is a post-order.
   std::vector<std::uint32_t>& prims = out.prims;
   if (order == SlotOrder::most_prims_first) {
     prims.resize(tree.nodes.size());
     for (std::size_t i = tree.nodes.size(); i-- > 0;) {
       const BvhNode& b = tree.nodes[i];
       prims[i] = b.is_leaf() ? b.count : prims[b.first] + prims[b.first + 1];
+    }
+  }
+  std::vector<float>& key = out.key;
+  if (order == SlotOrder::most_cover_last) {
+    prims.resize(tree.nodes.size());
+    out.area.resize(tree.nodes.size());
+    key.resize(tree.nodes.size());
+    for (std::size_t i = tree.nodes.size(); i-- > 0;) {
+      const BvhNode& b = tree.nodes[i];
+      float a = 0.0f;
+      if (b.is_leaf()) {
+        for (std::uint32_t k = 0; k < b.count; ++k) a += prim_area[tree.prim_ids[b.first + k]];
+        prims[i] = b.count;
+      } else {
+        a = out.area[b.first] + out.area[b.first + 1];
+        prims[i] = prims[b.first] + prims[b.first + 1];
+      }
+      out.area[i] = a;
+      // Degenerate triangles only (a = 0): tested last, whatever their box.
+      key[i] = a > 0.0f ? static_cast<float>(prims[i]) * b.bounds.half_area() / a : std::numeric_limits<float>::infinity();
     }
   }
   out.nodes.reserve(tree.nodes.size() / (M - 1) + 2);
@@ -102,6 +146,13 @@ void collapse_wide(const BinaryTree& tree, WideTree<M>& out, SlotOrder order = S
           const auto slot = node.child[c];
           int j = c;
           for (; j > 0 && prims[node.child[j - 1].bin] < prims[slot.bin]; --j) node.child[j] = node.child[j - 1];
+          node.child[j] = slot;
+        }
+      } else if (order == SlotOrder::most_cover_last) {
+        for (int c = 1; c < node.count; ++c) {
+          const auto slot = node.child[c];
+          int j = c;
+          for (; j > 0 && key[node.child[j - 1].bin] < key[slot.bin]; --j) node.child[j] = node.child[j - 1];
           node.child[j] = slot;
         }
       }
