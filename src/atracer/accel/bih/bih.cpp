@@ -122,7 +122,7 @@ void Bih::load(BlobReader& in, const BuildConfig& config, const SceneView& view)
 }
 
 template <bool AnyHit, bool Watertight>
-bool Bih::traverse(Ray& ray, Hit* hit, TraversalStats* stats) const {
+bool Bih::traverse(TraceRay<AnyHit>& ray, Hit* hit, TraversalStats* stats) const {
   return traverse_intervals<AnyHit, Watertight, kStackSize>(
       nodes_.empty(), box_, tris_, ray, hit, stats,
       [this](const RayPrecomp& rp, IntervalEntry& cur, IntervalEntry* stack, unsigned& sp) {

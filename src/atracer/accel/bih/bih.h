@@ -45,7 +45,7 @@ class Bih final : public PackedTree<Bih, BihNode> {
   /// Boxes (or planes) of every node from the leaves' pack bounds up, and sah_cost_.
   void sweep();
   template <bool AnyHit, bool Watertight>
-  bool traverse(Ray& ray, Hit* hit, TraversalStats* stats) const;
+  bool traverse(TraceRay<AnyHit>& ray, Hit* hit, TraversalStats* stats) const;
 
   BihTree tree_scratch_;  ///< The canonical tree of the last build, whose memory the next reuses.
   BuildScratch scratch_;  ///< Kept for the next build (see BuildScratch); its ids must live until the packs are filled.

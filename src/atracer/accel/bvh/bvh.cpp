@@ -163,7 +163,7 @@ void Bvh::load(BlobReader& in, const BuildConfig& config, const SceneView& view)
 }
 
 template <bool AnyHit, bool Watertight>
-bool Bvh::traverse(Ray& ray, Hit* hit, TraversalStats* stats) const {
+bool Bvh::traverse(TraceRay<AnyHit>& ray, Hit* hit, TraversalStats* stats) const {
   ATRACER_COUNT(stats, rays, 1);
   if (tree_.nodes.empty()) return false;
   const BvhNode* nodes = tree_.nodes.data();
@@ -200,11 +200,14 @@ bool Bvh::traverse(Ray& ray, Hit* hit, TraversalStats* stats) const {
         const bool h = Watertight ? intersect_triangle_watertight(sheared, ray.tmin, ray.tmax, t.p0, t.p1, t.p2, th, u, v)
                                    : intersect_triangle(ray.org, ray.dir, ray.tmin, ray.tmax, t.p0, t.p1, t.p2, th, u, v);
         if (h) {
-          if constexpr (AnyHit) return true;
-          ray.tmax = th;
-          t_cull = th * kCullPad;
-          *hit = {th, tree_.prim_ids[i], u, v};
-          found = true;
+          if constexpr (AnyHit) {
+            return true;
+          } else {
+            ray.tmax = th;
+            t_cull = th * kCullPad;
+            *hit = {th, tree_.prim_ids[i], u, v};
+            found = true;
+          }
         }
       }
     }

@@ -28,7 +28,7 @@ class Bvh final : public TraversalAccel<Bvh> {
  private:
   friend class TraversalAccel<Bvh>;
   template <bool AnyHit, bool Watertight>
-  bool traverse(Ray& ray, Hit* hit, TraversalStats* stats) const;
+  bool traverse(TraceRay<AnyHit>& ray, Hit* hit, TraversalStats* stats) const;
 
   /// tris_[i] = the scene's triangle prim_ids[i], for every i (a build's gather).
   void load_triangles(const SceneView& scene);

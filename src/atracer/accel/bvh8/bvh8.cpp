@@ -89,14 +89,14 @@ void Bvh8::load(BlobReader& in, const BuildConfig& config, const SceneView& view
 }
 
 template <bool AnyHit, bool Watertight>
-bool Bvh8::traverse(Ray& ray, Hit* hit, TraversalStats* stats) const {
+bool Bvh8::traverse(TraceRay<AnyHit>& ray, Hit* hit, TraversalStats* stats) const {
   ATRACER_COUNT(stats, rays, 1);
   if (nodes_.empty()) return false;
   return traverse_from<AnyHit, Watertight>(0, ray, hit, stats);
 }
 
 template <bool AnyHit, bool Watertight>
-bool Bvh8::traverse_from(std::uint32_t start, Ray& ray, Hit* hit, TraversalStats* stats) const {
+bool Bvh8::traverse_from(std::uint32_t start, TraceRay<AnyHit>& ray, Hit* hit, TraversalStats* stats) const {
   using F = simd::vfloat<kW>;
   const RayPrecomp rp = box_ray<Watertight>(ray, box_);
   const LanesFor<kPackWidth, Watertight> lanes(ray);

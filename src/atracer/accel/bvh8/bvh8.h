@@ -61,11 +61,11 @@ class Bvh8 final : public SlotTree<Bvh8, Bvh8Node, 8> {
   /// Writes the node array from the collapsed tree (the encoding step).
   void encode(const BinaryTree& tree, const WideTree<Bvh8Node::kWidth>& wide);
   template <bool AnyHit, bool Watertight>
-  bool traverse(Ray& ray, Hit* hit, TraversalStats* stats) const;
+  bool traverse(TraceRay<AnyHit>& ray, Hit* hit, TraversalStats* stats) const;
   /// traverse() from inner node `start` down (counts no ray): what a
   /// packet's few remaining rays take for the rest of a subtree.
   template <bool AnyHit, bool Watertight>
-  bool traverse_from(std::uint32_t start, Ray& ray, Hit* hit, TraversalStats* stats) const;
+  bool traverse_from(std::uint32_t start, TraceRay<AnyHit>& ray, Hit* hit, TraversalStats* stats) const;
   /// One packet of n <= kPacket rays traversed together; false (and nothing
   /// traced) where the packet cannot be: see bvh8.cpp.
   template <bool AnyHit, bool Watertight>

@@ -111,7 +111,7 @@ struct IntervalStep {
 /// StackSize bounds the entries a path can push. Leaves are tested from
 /// `tris` (PackedTriangles or IndexedLeaves).
 template <bool AnyHit, bool Watertight, unsigned StackSize, class Tris, class Step>
-inline bool traverse_intervals_over(const BBox& box, const Tris& tris, Ray& ray, Hit* hit, TraversalStats* stats, Step& step) {
+inline bool traverse_intervals_over(const BBox& box, const Tris& tris, TraceRay<AnyHit>& ray, Hit* hit, TraversalStats* stats, Step& step) {
   constexpr int W = Tris::kWidth;
   const RayPrecomp rp = box_ray<Watertight>(ray, box);
   const LanesFor<W, Watertight> lanes(ray);
@@ -139,7 +139,7 @@ inline bool traverse_intervals_over(const BBox& box, const Tris& tris, Ray& ray,
 /// over packs gathered from the scene (one loop compiled for each; the
 /// layout is picked once per ray).
 template <bool AnyHit, bool Watertight, unsigned StackSize, int W, class Step>
-inline bool traverse_intervals(bool empty_tree, const BBox& box, const PackedTriangles<W>& tris, Ray& ray, Hit* hit,
+inline bool traverse_intervals(bool empty_tree, const BBox& box, const PackedTriangles<W>& tris, TraceRay<AnyHit>& ray, Hit* hit,
                                TraversalStats* stats, Step&& step) {
   ATRACER_COUNT(stats, rays, 1);
   if (empty_tree) return false;

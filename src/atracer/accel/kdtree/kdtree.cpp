@@ -83,7 +83,7 @@ void KdTree::load(BlobReader& in, const BuildConfig& config, const SceneView& vi
 }
 
 template <bool AnyHit, bool Watertight>
-bool KdTree::traverse(Ray& ray, Hit* hit, TraversalStats* stats) const {
+bool KdTree::traverse(TraceRay<AnyHit>& ray, Hit* hit, TraversalStats* stats) const {
   return traverse_intervals<AnyHit, Watertight, kMaxDepth + 8>(
       nodes_.empty(), box_, tris_, ray, hit, stats,
       [this](const RayPrecomp& rp, IntervalEntry& cur, IntervalEntry* stack, unsigned& sp) {

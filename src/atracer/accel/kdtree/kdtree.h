@@ -47,7 +47,7 @@ class KdTree final : public PackedTree<KdTree, KdNode, 4, false> {
  private:
   friend class TraversalAccel<KdTree>;
   template <bool AnyHit, bool Watertight>
-  bool traverse(Ray& ray, Hit* hit, TraversalStats* stats) const;
+  bool traverse(TraceRay<AnyHit>& ray, Hit* hit, TraversalStats* stats) const;
 
   BuildConfig config_;
   KdBuildTree tree_scratch_;  ///< The canonical tree of the last build, whose memory the next reuses.

@@ -91,7 +91,7 @@ void Sbih::load(BlobReader& in, const BuildConfig& config, const SceneView& view
 }
 
 template <bool AnyHit, bool Watertight>
-bool Sbih::traverse(Ray& ray, Hit* hit, TraversalStats* stats) const {
+bool Sbih::traverse(TraceRay<AnyHit>& ray, Hit* hit, TraversalStats* stats) const {
   using F = simd::vfloat<4>;
   // The root's implied box is the scene box; every child interval clips further.
   return traverse_intervals<AnyHit, Watertight, kStackSize>(

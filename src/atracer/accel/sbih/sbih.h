@@ -44,7 +44,7 @@ class Sbih final : public PackedTree<Sbih, SbihNode, kFourWayPack> {
   /// Boxes (or planes) of every node from the leaves' pack bounds up, and sah_cost_.
   void sweep();
   template <bool AnyHit, bool Watertight>
-  bool traverse(Ray& ray, Hit* hit, TraversalStats* stats) const;
+  bool traverse(TraceRay<AnyHit>& ray, Hit* hit, TraversalStats* stats) const;
 
   BuildScratch scratch_;      ///< Kept for the next build (see BuildScratch).
   FourWayTree tree_scratch_;  ///< The 4-way tree of the last build, whose memory the next reuses.

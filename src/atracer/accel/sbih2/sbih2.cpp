@@ -132,7 +132,7 @@ void Sbih2T<K>::load(BlobReader& in, const BuildConfig& config, const SceneView&
 
 template <int K>
 template <bool AnyHit, bool Watertight>
-bool Sbih2T<K>::traverse(Ray& ray, Hit* hit, TraversalStats* stats) const {
+bool Sbih2T<K>::traverse(TraceRay<AnyHit>& ray, Hit* hit, TraversalStats* stats) const {
   using F = simd::vfloat<K>;
   // Entries are child slots: a node index, or with bit 31 set a leaf slot's first pack (aux: its packs).
   constexpr std::uint32_t kLeafEntry = 0x80000000u;

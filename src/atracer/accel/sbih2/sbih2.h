@@ -69,7 +69,7 @@ class Sbih2T final : public PackedTree<Sbih2T<K>, Sbih2NodeW<K>, kFourWayPack> {
   /// Boxes (or planes) of every node from the leaves' pack bounds up, and sah_cost_.
   void sweep();
   template <bool AnyHit, bool Watertight>
-  bool traverse(Ray& ray, Hit* hit, TraversalStats* stats) const;
+  bool traverse(TraceRay<AnyHit>& ray, Hit* hit, TraversalStats* stats) const;
 
   BuildScratch scratch_;      ///< Kept for the next build (see BuildScratch).
   FourWayTree tree_scratch_;  ///< The 4-way tree of the last build, whose memory the next reuses.

@@ -112,7 +112,7 @@ void Sbvh::load(BlobReader& in, const BuildConfig& config, const SceneView& view
 }
 
 template <bool AnyHit, bool Watertight>
-bool Sbvh::traverse(Ray& ray, Hit* hit, TraversalStats* stats) const {
+bool Sbvh::traverse(TraceRay<AnyHit>& ray, Hit* hit, TraversalStats* stats) const {
   using F = simd::vfloat<4>;
   ATRACER_COUNT(stats, rays, 1);
   if (nodes_.empty()) return false;

@@ -43,7 +43,7 @@ class Sbvh final : public SlotTree<Sbvh, QbvhNode, 4> {
   friend class PackedTree<Sbvh, QbvhNode>;
   friend class SlotTree<Sbvh, QbvhNode, 4>;
   template <bool AnyHit, bool Watertight>
-  bool traverse(Ray& ray, Hit* hit, TraversalStats* stats) const;
+  bool traverse(TraceRay<AnyHit>& ray, Hit* hit, TraversalStats* stats) const;
 
   BuildScratch scratch_;     ///< Kept for the next build (see BuildScratch).
   BinaryTree tree_scratch_;  ///< The binary tree of the last build, whose memory the next reuses.
