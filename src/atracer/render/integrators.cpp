@@ -1,5 +1,7 @@
 #include "atracer/render/integrators.h"
 
+#include "atracer/util/force_inline.h"
+
 #include <algorithm>
 #include <cmath>
 
@@ -84,7 +86,9 @@ float fresnel_dielectric(float cos_i, float eta_i, float eta_t) {
   return 0.5f * (rs * rs + rp * rp);
 }
 
-Vec3 sample_cosine_hemisphere(Vec3 n, Vec3 t, Vec3 b, Rng& rng) {
+namespace {
+
+ATRACER_INLINE Vec3 cosine_direction(Vec3 n, Vec3 t, Vec3 b, Rng& rng) {
   // Malley's method: a uniform point (x, y) of the unit disk, lifted onto the
   // hemisphere, is cosine-distributed. The point by rejection from the square
   // [-1, 1)^2 (4 / pi tries on average): the polar form sqrt(u1) (cos, sin)(2 pi u2)
@@ -98,6 +102,10 @@ Vec3 sample_cosine_hemisphere(Vec3 n, Vec3 t, Vec3 b, Rng& rng) {
   return t * x + b * y + n * std::sqrt(1.0f - r2);
 }
 
+}  // namespace
+
+Vec3 sample_cosine_hemisphere(Vec3 n, Vec3 t, Vec3 b, Rng& rng) { return cosine_direction(n, t, b, rng); }
+
 Vec3 sample_cosine_hemisphere(Vec3 n, Rng& rng) {
   Vec3 t, b;
   basis(n, t, b);
@@ -110,9 +118,18 @@ float ambient_occlusion(const RenderContext& ctx, Vec3 p, Vec3 n, unsigned sampl
   Vec3 t, b;
   basis(n, t, b);  // once for every sample
   const Vec3 org = p + n * ctx.epsilon;
-  for (unsigned i = 0; i < samples; ++i) {
-    const Ray r{org, 0.0f, sample_cosine_hemisphere(n, t, b, rng), distance};
-    open += ctx.accel.occluded(r, stats) ? 0u : 1u;
+  // The directions are drawn a group at a time, before their rays are
+  // traced, from a copy of the stream held in registers: drawn one before
+  // each ray, the stream's state went through memory on every draw, and the
+  // draws, each waiting on the last, sat between two traversals.
+  constexpr unsigned kGroup = 8;
+  Vec3 dirs[kGroup];
+  for (unsigned i = 0; i < samples; i += kGroup) {
+    const unsigned m = std::min(kGroup, samples - i);
+    Rng local = rng;
+    for (unsigned k = 0; k < m; ++k) dirs[k] = cosine_direction(n, t, b, local);
+    rng = local;
+    for (unsigned k = 0; k < m; ++k) open += ctx.accel.occluded(Ray{org, 0.0f, dirs[k], distance}, stats) ? 0u : 1u;
   }
   return samples ? static_cast<float>(open) / static_cast<float>(samples) : 1.0f;
 }
