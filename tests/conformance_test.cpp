@@ -159,6 +159,69 @@ TEST_F(Conformance, SceneFarFromOrigin) {
   check_static(s);
 }
 
+/// Axis-aligned square walls far from the coordinates' origin, and rays that
+/// start just in front of them with a small component towards them: where a
+/// slab distance p * inv - o * inv cancels (bvh8's FMA slab test). Each wall
+/// is a leaf under a box that is flat up to the few ulps by which
+/// conservative_bounds() grows triangle boxes, so a slab test that errs
+/// inward by more than that misses walls here (bvh8's margin applied with
+/// the wrong sign, 4-8 ulps of the origin inward, fails this test). Rays along
+/// the walls (a zero component) and grazing ones from far away too; every
+/// structure against brute force, closest and any hit, single and batch.
+TEST_F(Conformance, AxisAlignedWallsFarFromOriginAtGrazingAngles) {
+  constexpr float kBase = 1.0e4f;  // ulp 2^-10 here
+  // 6 x 6 squares, each in a plane of one axis, 40 apart: each square is a
+  // leaf of its own, under a flat box.
+  std::vector<Triangle> t;
+  for (int k = 0; k < 27; ++k) {
+    const int col = k % 3, row = (k / 3) % 3, layer = k / 9;
+    const Vec3 c{kBase + 40.0f * static_cast<float>(col), kBase - 40.0f * static_cast<float>(row),
+                 kBase + 40.0f * static_cast<float>(layer)};
+    const int axis = k % 3, u = (axis + 1) % 3, v = (axis + 2) % 3;
+    Vec3 e0, e1;
+    e0[u] = 6.0f;
+    e1[v] = 6.0f;
+    t.push_back({c, c + e0, c + e0 + e1});
+    t.push_back({c, c + e0 + e1, c + e1});
+  }
+  const Scene scene = scene_from_triangles(t, "far-walls");
+  const FrameData f(scene, 0);
+  Rng rng(17);
+  std::vector<Ray> rays;
+  for (int i = 0; i < 4000; ++i) {
+    const Triangle& w = t[static_cast<std::size_t>(rng.below(static_cast<std::uint32_t>(t.size())))];
+    const Vec3 on = w.p0 + (w.p1 - w.p0) * rng.uniform(0.05f, 0.45f) + (w.p2 - w.p0) * rng.uniform(0.05f, 0.45f);
+    const Vec3 n = normalize(w.normal());
+    // In front of the wall by 0.01-0.1 (10-100 ulps of the coordinates),
+    // heading across it at a small angle, or (one ray in eight) along it.
+    const float side = rng.uniform() < 0.5f ? 1.0f : -1.0f, gap = rng.uniform(0.01f, 0.1f);
+    const Vec3 along = normalize(w.p1 - w.p0) * rng.uniform(-1, 1) + normalize(w.p2 - w.p0) * rng.uniform(-1, 1);
+    const float towards = i % 8 == 0 ? 0.0f : rng.uniform(0.005f, 0.05f);
+    const Vec3 org = on + n * (side * gap) - along * (gap / std::max(towards, 0.005f));
+    const Vec3 dir = along + n * (-side * towards);
+    if (i % 16 == 1) {  // grazing, from 1000 units away
+      const Vec3 d = normalize(dir);
+      rays.push_back(Ray{on - d * 1000.0f + n * (side * gap), 0.0f, d, kInfinity});
+    } else {
+      rays.push_back(Ray{org, 0.0f, dir, kInfinity});
+    }
+  }
+  const Reference ref = brute_reference(f.view(), rays, false);
+  std::size_t hits = 0;
+  for (const Hit& h : ref.hits) hits += h.valid();
+  EXPECT_GT(hits, rays.size() / 2) << "most rays should hit a wall: the test shows nothing otherwise";
+  for (const auto& name : structures_under_test()) {
+    auto a = make_accel(name);
+    BuildConfig tiny;
+    tiny.max_leaf = 1;
+    tiny.bins = 2;
+    for (const BuildConfig& config : {BuildConfig{}, tiny}) {
+      a->build(f.view(), config);
+      EXPECT_EQ(compare_with_reference(*a, f.view(), rays, ref), "") << name << " mlt " << config.max_leaf;
+    }
+  }
+}
+
 TEST_F(Conformance, WooddollEveryFrameWithRefit) {
   ATRACER_REQUIRE_SHARED_SCENES();
   const Scene s = Catalog::builtin().load("wooddoll", shared_scenes());

@@ -263,6 +263,24 @@ inline vfloat<N> max(vfloat<N> a, vfloat<N> b) {
   return select(a > b, a, b);
 }
 
+/// a * b - c per lane: fused (one rounding) where the target has FMA, else
+/// a product and a difference (two roundings). Its callers' error bounds
+/// hold for either (bvh8's slab test: see Bvh8::traverse_from).
+template <int N>
+inline vfloat<N> fmsub(vfloat<N> a, vfloat<N> b, vfloat<N> c) {
+#if defined(__FMA__)
+  if constexpr (N == 4) { __m128 x, y, z; std::memcpy(&x, &a.v, 16); std::memcpy(&y, &b.v, 16); std::memcpy(&z, &c.v, 16);
+    const __m128 r = _mm_fmsub_ps(x, y, z); vfloat<N> o; std::memcpy(&o.v, &r, 16); return o; }
+  if constexpr (N == 8) { __m256 x, y, z; std::memcpy(&x, &a.v, 32); std::memcpy(&y, &b.v, 32); std::memcpy(&z, &c.v, 32);
+    const __m256 r = _mm256_fmsub_ps(x, y, z); vfloat<N> o; std::memcpy(&o.v, &r, 32); return o; }
+#if defined(__AVX512F__)
+  if constexpr (N == 16) { __m512 x, y, z; std::memcpy(&x, &a.v, 64); std::memcpy(&y, &b.v, 64); std::memcpy(&z, &c.v, 64);
+    const __m512 r = _mm512_fmsub_ps(x, y, z); vfloat<N> o; std::memcpy(&o.v, &r, 64); return o; }
+#endif
+#endif
+  return a * b - c;
+}
+
 template <int N>
 inline vfloat<N> abs(vfloat<N> a) {
   typedef typename vmask<N>::native I;

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <bit>
 #include <cmath>
+#include <limits>
 #include <cstdio>
 
 #include "atracer/accel/common/slot_nodes.h"
@@ -100,13 +101,63 @@ bool Bvh8::traverse_from(std::uint32_t start, TraceRay<AnyHit>& ray, Hit* hit, T
   using F = simd::vfloat<kW>;
   const RayPrecomp rp = box_ray<Watertight>(ray, box_);
   const LanesFor<kPackWidth, Watertight> lanes(ray);
-  const F org_near[3] = {F::broadcast(rp.org_near.x), F::broadcast(rp.org_near.y), F::broadcast(rp.org_near.z)};
-  const F org_far[3] = {F::broadcast(rp.org_far.x), F::broadcast(rp.org_far.y), F::broadcast(rp.org_far.z)};
+  // Closest hit's slab distances as one FMA a plane, p * inv - c, instead of
+  // (p - o) * inv (a difference and a product). c is o * inv moved outward, up for entry
+  // planes and down for exit planes, by a factor 1 +- 2^-21 (8 units of
+  // rounding, u = 2^-24) chosen by the sign of o * inv, which is known before
+  // the division: c_near = (o (1 +- 2^-21)) inv, c_far = ((o (1 -+ 2^-21))
+  // pad) inv, so that c waits on the division no longer than the old form
+  // did (a margin |o * inv| 2^-21 added after the product measured 0.93-0.98x
+  // on AO rays: a longer chain before the first node).
+  // Why the margin: p * inv - o * inv cancels where the origin is far from
+  // the coordinates' origin and near the plane, and rounding o * inv errs by
+  // up to u |o * inv|, an error relative to o and not to the distance, which
+  // Ize's relative padding does not cover. c's own two or three roundings
+  // take at most 3u of the 8u, so c_near >= o * inv (1 + 5u) and c_far <=
+  // o * inv_far (1 - 4u) for the inv_far the test multiplies by, in
+  // magnitude outward. Every entry distance is then at most (p - o) * inv,
+  // and every exit distance at least (p - o) * inv_far, up to the relative
+  // errors of the inverse, the padding's product and the FMA: three
+  // roundings, as Ize's 1 + 2 gamma(3) on the exit planes assumes (the old
+  // form had four). Where the FMA is not fused (simd::fmsub on a machine
+  // without it), its product rounds too, by at most u (|o * inv| +
+  // |(p - o) * inv|): the margin's slack and the padding cover the two
+  // parts. (As in Ize's bound, for values above the denormals.) In space
+  // the margin is 4-8 ulps of the origin's coordinate, so it adds no
+  // measurable work. (Triangle boxes grown by a few ulps of their
+  // coordinates, conservative_bounds(), hide the cancellation in most
+  // scenes; the margin does not rely on them.)
+  // A zero direction component (inv = +-inf) makes c infinite (or NaN where
+  // o is 0), and a plane's distance NaN, or infinite only for a box wholly
+  // on one side of the ray's plane, beyond 0 from o: NaN distances never win
+  // min/max, so that axis accepts the other boxes (the old form rejected
+  // those beside the ray's plane there): conservative, and rare in practice.
+  // Measured against the old form (bench/ab_structures.py, 5 rounds, the
+  // six bench-quick scenes): see docs/results/bvh8.md.
   const F inv[3] = {F::broadcast(rp.inv_dir.x), F::broadcast(rp.inv_dir.y), F::broadcast(rp.inv_dir.z)};
-  // The exit planes' factor with Ize's padding folded in: (hi - o) * (inv * pad)
-  // has the same four roundings as ((hi - o) * inv) * pad, one multiply fewer per node.
+  // The exit planes' factor with Ize's padding folded in.
   const F inv_far[3] = {F::broadcast(rp.inv_dir.x * kSlabPad), F::broadcast(rp.inv_dir.y * kSlabPad),
                         F::broadcast(rp.inv_dir.z * kSlabPad)};
+  // o (1 + 2^-21 sgn(o inv)) = o + |o| 2^-21 sgn(d), without a branch on
+  // the signs (a branch on them cost AO rays up to 1.25x: their signs are
+  // random); |o| 2^-21 is exact, so gn and gf carry one rounding each, gf
+  // another for the padding.
+  // Any hit keeps the old form, (p - o) * inv: with the FMA form its rays,
+  // shorter, paid more for the set-up than they gained (AO 0.94-0.99x,
+  // shadow 0.95-0.99x). There c_near and c_far hold the origin.
+  F c_near[3], c_far[3];
+  for (int a = 0; a < 3; ++a) {
+    if constexpr (AnyHit) {
+      c_near[a] = F::broadcast(rp.org_near[a]);
+      c_far[a] = F::broadcast(rp.org_far[a]);
+    } else {
+      const float k = std::copysign(0x1p-21f, ray.dir[a]);
+      const float gn = rp.org_near[a] + std::fabs(rp.org_near[a]) * k;
+      const float gf = (rp.org_far[a] - std::fabs(rp.org_far[a]) * k) * kSlabPad;
+      c_near[a] = F::broadcast(gn * rp.inv_dir[a]);
+      c_far[a] = F::broadcast(gf * rp.inv_dir[a]);
+    }
+  }
   const int near_row[3] = {rp.sign[0], 2 + rp.sign[1], 4 + rp.sign[2]};
   const F tmin = F::broadcast(ray.tmin);
   float t_cull = ray.tmax * kCullPad;
@@ -129,8 +180,14 @@ bool Bvh8::traverse_from(std::uint32_t start, TraceRay<AnyHit>& ray, Hit* hit, T
       // Eight slab tests at once; a NaN distance (ray in a face plane) never wins min/max.
       F tn = tmin, tf = F::broadcast(t_cull);
       for (int a = 0; a < 3; ++a) {
-        const F n = (F::load(q.bounds[near_row[a]]) - org_near[a]) * inv[a];
-        const F f = (F::load(q.bounds[near_row[a] ^ 1]) - org_far[a]) * inv_far[a];
+        F n, f;
+        if constexpr (AnyHit) {
+          n = (F::load(q.bounds[near_row[a]]) - c_near[a]) * inv[a];
+          f = (F::load(q.bounds[near_row[a] ^ 1]) - c_far[a]) * inv_far[a];
+        } else {
+          n = simd::fmsub(F::load(q.bounds[near_row[a]]), inv[a], c_near[a]);
+          f = simd::fmsub(F::load(q.bounds[near_row[a] ^ 1]), inv_far[a], c_far[a]);
+        }
         tn = simd::max(n, tn);
         tf = simd::min(f, tf);
       }
