@@ -263,7 +263,8 @@ ATRACER_TRAVERSAL_INSTANCES(Bvh8);
 // Packets. The rays of a packet walk the tree together: an inner node tests
 // its eight child boxes once for the whole packet, against interval bounds
 // of the packet's rays, and a leaf tests each ray of the packet against its
-// box (exactly the per-ray slab test traverse() makes) and then tests the
+// box (the per-ray slab test of traverse()'s any hit, (p - o) * inv, in
+// either mode: closest hit's single rays use the FMA form) and then tests the
 // triangles for the rays that enter it. The interval bounds are
 // conservative by the monotonicity of rounding: where every ray of the packet
 // has the same direction signs, a ray's entry distance (p - o) * inv is at
