@@ -156,6 +156,33 @@ TEST(Ao, OpenPlaneIsOneAndARightAngleCornerIsAboutAHalf) {
   EXPECT_NEAR(ao, 0.5f, 0.031f);
 }
 
+/// ambient_occlusion draws its directions a group of 8 at a time before
+/// tracing them: they must be the directions sample_cosine_hemisphere gives
+/// from the same stream, one after another, and leave the stream where they
+/// would. 13 samples cross a group's end; 50 points of a corner, where about
+/// half the rays are blocked, make the open count depend on each direction.
+TEST(Ao, DrawsTheSamplersDirectionsInOrderAndLeavesTheStreamAsTheyWould) {
+  const Scene corner = scene_from_triangles({{{-100, 0, -100}, {100, 0, 100}, {100, 0, -100}}, {{-100, 0, -100}, {-100, 0, 100}, {100, 0, 100}},
+                                             {{0, 0, -100}, {0, 100, -100}, {0, 100, 100}}, {{0, 0, -100}, {0, 100, 100}, {0, 0, 100}}});
+  const Ctx c(corner);
+  const Vec3 n{0, 1, 0};
+  unsigned differ_from_all_open = 0;
+  for (unsigned k = 0; k < 50; ++k) {
+    const Vec3 p{0.01f + 0.02f * static_cast<float>(k), 0.0f, 0.5f};
+    Rng rng(100 + k), ref(100 + k);
+    const float ao = ambient_occlusion(c.ctx, p, n, 13, 5.0f, rng, nullptr);
+    unsigned open = 0;
+    for (int i = 0; i < 13; ++i) {
+      const Ray r{p + n * c.ctx.epsilon, 0.0f, sample_cosine_hemisphere(n, ref), 5.0f};
+      open += c.accel->occluded(r) ? 0u : 1u;
+    }
+    EXPECT_EQ(ao, static_cast<float>(open) / 13.0f) << "point " << k;
+    EXPECT_EQ(rng.next_u32(), ref.next_u32()) << "point " << k << ": the stream was left elsewhere";
+    differ_from_all_open += open < 13;
+  }
+  EXPECT_GT(differ_from_all_open, 25u) << "the corner blocks too few rays for the test to show anything";
+}
+
 TEST(Path, FurnaceConvergesToTheAnalyticValue) {
   // Inside a closed sphere of albedo 0.5 emitting radiance 1 everywhere, L = Le / (1 - albedo) = 2.
   Material m;
