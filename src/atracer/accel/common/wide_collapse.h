@@ -79,33 +79,31 @@ void collapse_wide(const BinaryTree& tree, WideTree<M>& out, SlotOrder order = S
                 "collapse_wide: most_cover_last needs every triangle's area");
   // Triangles (and their area) below each binary node: a reverse sweep is a post-order.
   std::vector<std::uint32_t>& prims = out.prims;
-  if (order == SlotOrder::most_prims_first) {
+  std::vector<float>& key = out.key;
+  const bool cover = order == SlotOrder::most_cover_last;
+  if (order != SlotOrder::collapse) {
     prims.resize(tree.nodes.size());
+    if (cover) {
+      out.area.resize(tree.nodes.size());
+      key.resize(tree.nodes.size());
+    }
     for (std::size_t i = tree.nodes.size(); i-- > 0;) {
       const BvhNode& b = tree.nodes[i];
       prims[i] = b.is_leaf() ? b.count : prims[b.first] + prims[b.first + 1];
-    }
-  }
-  std::vector<float>& key = out.key;
-  if (order == SlotOrder::most_cover_last) {
-    prims.resize(tree.nodes.size());
-    out.area.resize(tree.nodes.size());
-    key.resize(tree.nodes.size());
-    for (std::size_t i = tree.nodes.size(); i-- > 0;) {
-      const BvhNode& b = tree.nodes[i];
+      if (!cover) continue;
       float a = 0.0f;
       if (b.is_leaf()) {
         for (std::uint32_t k = 0; k < b.count; ++k) a += prim_area[tree.prim_ids[b.first + k]];
-        prims[i] = b.count;
       } else {
         a = out.area[b.first] + out.area[b.first + 1];
-        prims[i] = prims[b.first] + prims[b.first + 1];
       }
       out.area[i] = a;
       // Degenerate triangles only (a = 0): tested last, whatever their box.
       key[i] = a > 0.0f ? static_cast<float>(prims[i]) * b.bounds.half_area() / a : std::numeric_limits<float>::infinity();
     }
   }
+  // Whether slot bin x goes after slot bin y (the sorted orders keep ties in collapse order).
+  auto after = [&](std::uint32_t x, std::uint32_t y) { return cover ? key[x] < key[y] : prims[x] < prims[y]; };
   out.nodes.reserve(tree.nodes.size() / (M - 1) + 2);
   struct Task { std::uint32_t bin, wide, depth; };
   std::vector<Task> stack;
@@ -140,19 +138,12 @@ void collapse_wide(const BinaryTree& tree, WideTree<M>& out, SlotOrder order = S
         node.child[pick].bin = first;
         node.child[node.count++] = {first + 1, kInvalidId};
       }
-      if (order == SlotOrder::most_prims_first) {
+      if (order != SlotOrder::collapse) {
         // Stable insertion sort of at most M slots.
         for (int c = 1; c < node.count; ++c) {
           const auto slot = node.child[c];
           int j = c;
-          for (; j > 0 && prims[node.child[j - 1].bin] < prims[slot.bin]; --j) node.child[j] = node.child[j - 1];
-          node.child[j] = slot;
-        }
-      } else if (order == SlotOrder::most_cover_last) {
-        for (int c = 1; c < node.count; ++c) {
-          const auto slot = node.child[c];
-          int j = c;
-          for (; j > 0 && key[node.child[j - 1].bin] < key[slot.bin]; --j) node.child[j] = node.child[j - 1];
+          for (; j > 0 && after(node.child[j - 1].bin, slot.bin); --j) node.child[j] = node.child[j - 1];
           node.child[j] = slot;
         }
       }
