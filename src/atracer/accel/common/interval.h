@@ -1,12 +1,24 @@
 #pragma once
 /// \file Helpers for traversals that clip a ray interval against planes
 /// (BIH, SBIH, SBIH2, kd-tree), conservative in float like the slab test.
+///
+/// Entry distances are computed plainly, (p - o) * inv; exit distances as
+/// (p - o) * (inv * kSlabPad), Ize's form (2013), which sbvh's and bvh8's
+/// box tests use too. A ray interval is the largest entry distance against
+/// the smallest exit distance over every plane on its path (tmin and the
+/// cull distance among them), exactly the slab test's max-of-entries <=
+/// min-of-exits, so Ize's bound carries over: each distance has at most four
+/// relative roundings, and the exit side's padding of 2 gamma(3) covers both
+/// sides. It needs distances >= 0 where they decide, which holds: tmin >= 0
+/// (ray_is_traceable), and the sign of p - o, hence of the distance, is exact.
+/// The kd-tree's split (pad_up / pad_down of one distance) pads both sides.
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <vector>
 
 #include "atracer/core/ray.h"
+#include "atracer/util/force_inline.h"
 
 namespace atracer {
 
@@ -19,12 +31,13 @@ inline float min_bound(float a, float b) { return a < b ? a : b; }
 inline float max_bound(float a, float b) { return a > b ? a : b; }
 
 /// Clips [tn, tf] to the scene box (closed); false when the ray misses it.
-inline bool clip_to_box(const BBox& b, const RayPrecomp& r, float& tn, float& tf) {
+/// Always inlined: as a call it was 4% of an sbih2 frame (sbih2 primary rays 1.08-1.10x inlined).
+ATRACER_INLINE bool clip_to_box(const BBox& b, const RayPrecomp& r, float& tn, float& tf) {
   for (int a = 0; a < 3; ++a) {
     const float lo = r.sign[a] ? b.hi[a] : b.lo[a];
     const float hi = r.sign[a] ? b.lo[a] : b.hi[a];
-    tn = max_bound(pad_down((lo - r.org_near[a]) * r.inv_dir[a]), tn);
-    tf = min_bound(pad_up((hi - r.org_far[a]) * r.inv_dir[a]), tf);
+    tn = max_bound((lo - r.org_near[a]) * r.inv_dir[a], tn);
+    tf = min_bound((hi - r.org_far[a]) * (r.inv_dir[a] * kSlabPad), tf);
   }
   return tn <= tf;
 }
@@ -35,22 +48,12 @@ inline bool clip_to_box(const BBox& b, const RayPrecomp& r, float& tn, float& tf
 
 namespace atracer {
 
-/// pad_up / pad_down on N lanes.
-template <int N>
-inline simd::vfloat<N> pad_up(simd::vfloat<N> t) {
-  using F = simd::vfloat<N>;
-  return simd::select(t >= F::broadcast(0.0f), t * F::broadcast(kSlabPad), t * F::broadcast(2.0f - kSlabPad));
-}
-template <int N>
-inline simd::vfloat<N> pad_down(simd::vfloat<N> t) {
-  using F = simd::vfloat<N>;
-  return simd::select(t >= F::broadcast(0.0f), t * F::broadcast(2.0f - kSlabPad), t * F::broadcast(kSlabPad));
-}
-
 /// Clips the ray interval [tn, tf] to N intervals [lo_c, hi_c] on axis a at
 /// once (N = 4, 8, 16); returns the lanes whose clipped interval is not
 /// empty. Watertight: entry planes from r.org_near, exit planes from
-/// r.org_far (else both r.org, which they equal, in one register).
+/// r.org_far (else both r.org, which they equal, in one register). Exit
+/// distances carry Ize's padding (see the file comment); padding each side
+/// on its own (a select and two multiplies per side) cost sbih2 4-12%.
 template <bool Watertight, int N>
 inline unsigned clip_intervals(simd::vfloat<N> lo, simd::vfloat<N> hi, const RayPrecomp& r, int a, float tn, float tf,
                                simd::vfloat<N>& tn_out, simd::vfloat<N>& tf_out) {
@@ -59,10 +62,11 @@ inline unsigned clip_intervals(simd::vfloat<N> lo, simd::vfloat<N> hi, const Ray
   const F iv = F::broadcast(r.inv_dir[a]);
   const F on = F::broadcast(Watertight ? r.org_near[a] : r.org[a]);
   const F of = Watertight ? F::broadcast(r.org_far[a]) : on;
-  const F t_enter = ((negative ? hi : lo) - on) * iv, t_exit = ((negative ? lo : hi) - of) * iv;
+  const F iv_far = F::broadcast(r.inv_dir[a] * kSlabPad);
+  const F t_enter = ((negative ? hi : lo) - on) * iv, t_exit = ((negative ? lo : hi) - of) * iv_far;
   // max(x, bound) with x first: a NaN x (origin in the plane) keeps the bound.
-  tn_out = simd::max(pad_down(t_enter), F::broadcast(tn));
-  tf_out = simd::min(pad_up(t_exit), F::broadcast(tf));
+  tn_out = simd::max(t_enter, F::broadcast(tn));
+  tf_out = simd::min(t_exit, F::broadcast(tf));
   return (tn_out <= tf_out).bits();
 }
 
@@ -174,43 +178,49 @@ ATRACER_INLINE IntervalStep descend_split(std::uint32_t near_child, std::uint32_
 }
 ATRACER_INLINE IntervalStep descend_two(const RayPrecomp& rp, int a, float near_exit, float far_entry, std::uint32_t near_child,
                                 std::uint32_t far_child, IntervalEntry& cur, IntervalEntry* stack, unsigned& sp) {
-  const float near_tf = min_bound(pad_up((near_exit - rp.org_far[a]) * rp.inv_dir[a]), cur.tf);
-  const float far_tn = max_bound(pad_down((far_entry - rp.org_near[a]) * rp.inv_dir[a]), cur.tn);
+  const float near_tf = min_bound((near_exit - rp.org_far[a]) * (rp.inv_dir[a] * kSlabPad), cur.tf);
+  const float far_tn = max_bound((far_entry - rp.org_near[a]) * rp.inv_dir[a], cur.tn);
   return descend_split(near_child, far_child, near_tf, far_tn, cur, stack, sp);
 }
 
-/// Pushes lane c as an entry unless `make(c, e)` skips it (descend_ordered).
-template <int W, class Make>
-ATRACER_INLINE void push_lane(int c, const simd::vfloat<W>& ctn, const simd::vfloat<W>& ctf, IntervalEntry* stack, unsigned& sp,
-                              Make& make) {
-  IntervalEntry e;
-  e.aux = 0;
-  if (!make(c, e)) return;
-  e.tn = ctn[c];
-  e.tf = ctf[c];
-  stack[sp++] = e;
-}
-
 /// An interval node's children, ordered along its axis, after
-/// clip_intervals: the hit lanes are pushed far to near and the nearest is
-/// visited. `make(c, e)` fills lane c's ref and aux, or returns false to skip
-/// the lane. W = 4 tests every lane's bit; wider nodes walk only the hit
-/// lanes' bits.
+/// clip_intervals: the hit lanes are pushed far to near, except the nearest,
+/// which is left in `cur` (no push and pop through memory: sbih2's rays
+/// 1.07-1.23x faster). `make(c, e)` fills lane c's ref and aux, or returns
+/// false to skip the lane. W <= 8 tests each lane's bit in a fixed order,
+/// W = 16 walks the hit bits (each the faster there: walking them cost sbih2
+/// 0.80x on kitchen, testing 16 bits cost sbih2x16 up to 0.91x).
 template <int W, class Make>
 ATRACER_INLINE IntervalStep descend_ordered(unsigned hits, bool negative, const simd::vfloat<W>& ctn, const simd::vfloat<W>& ctf,
                                     IntervalEntry& cur, IntervalEntry* stack, unsigned& sp, Make&& make) {
   const unsigned base = sp;
-  if constexpr (W == 4) {
+  // Lane c's entry, pushed, or left in cur if it is the nearest (then true).
+  auto enter = [&](int c, bool nearest) ATRACER_INLINE_LAMBDA {
+    IntervalEntry e;
+    e.aux = 0;
+    if (!make(c, e)) return false;
+    e.tn = ctn[c];
+    e.tf = ctf[c];
+    if (nearest) {
+      cur.take(e);
+      return true;
+    }
+    stack[sp++] = e;
+    return false;
+  };
+  if constexpr (W <= 8) {
     for (int k = 0; k < W; ++k) {
       const int c = negative ? k : W - 1 - k;
-      if (hits & (1u << c)) push_lane<W>(c, ctn, ctf, stack, sp, make);
+      if (!(hits & (1u << c))) continue;
+      const unsigned nearer = negative ? hits >> (c + 1) : hits & ((1u << c) - 1);
+      if (enter(c, nearer == 0)) return IntervalStep::descend();
     }
   } else {
     // Negative: lane 0 is the farthest, so the lowest bit goes first.
     for (unsigned h = hits; h;) {
       const int c = negative ? __builtin_ctz(h) : 31 - __builtin_clz(h);
       h &= ~(1u << c);
-      push_lane<W>(c, ctn, ctf, stack, sp, make);
+      if (enter(c, h == 0)) return IntervalStep::descend();
     }
   }
   if (sp == base) return IntervalStep::pop();
