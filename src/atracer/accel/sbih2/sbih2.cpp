@@ -145,13 +145,10 @@ bool Sbih2T<K>::traverse(TraceRay<AnyHit>& ray, Hit* hit, TraversalStats* stats)
         F ctn, ctf;
         const unsigned hits = clip_intervals<Watertight>(F::load(node.min), F::load(node.max), rp, a, cur.tn, cur.tf, ctn, ctf);
         return descend_ordered<K>(hits, rp.sign[a] != 0, ctn, ctf, cur, stack, sp, [&](int c, IntervalEntry& e) {
-          if (!node.is_leaf(c)) {
-            e.ref = node.ref[c];
-            return true;
-          }
-          e.ref = kLeafEntry | node.ref[c];
-          e.aux = node.packs(c);
-          return e.aux != 0;  // an empty slot
+          const bool leaf = node.is_leaf(c);
+          e.ref = node.ref[c] | (leaf ? kLeafEntry : 0u);
+          e.aux = leaf ? node.packs(c) : 0u;
+          return true;  // an empty slot tests no packs
         });
       });
 }
