@@ -125,7 +125,7 @@ template <bool AnyHit, bool Watertight>
 bool Bih::traverse(TraceRay<AnyHit>& ray, Hit* hit, TraversalStats* stats) const {
   return traverse_intervals<AnyHit, Watertight, kStackSize>(
       nodes_.empty(), box_, tris_, ray, hit, stats,
-      [this](const RayPrecomp& rp, IntervalEntry& cur, IntervalEntry* stack, unsigned& sp) {
+      [this](const RayPrecomp& rp, IntervalEntry& cur, IntervalEntry* stack, unsigned& sp) ATRACER_INLINE_LAMBDA {
         const BihNode& node = nodes_[cur.ref];
         if (node.is_leaf()) return IntervalStep::leaf(node.index(), node.packs());
         // Left child spans (-inf, clip0] on the axis, right child [clip1, inf):

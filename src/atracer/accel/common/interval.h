@@ -188,8 +188,11 @@ ATRACER_INLINE IntervalStep descend_two(const RayPrecomp& rp, int a, float near_
 /// which is left in `cur` (no push and pop through memory: sbih2's rays
 /// 1.07-1.23x faster). `make(c, e)` fills lane c's ref and aux, or returns
 /// false to skip the lane. W <= 8 tests each lane's bit in a fixed order,
-/// W = 16 walks the hit bits (each the faster there: walking them cost sbih2
-/// 0.80x on kitchen, testing 16 bits cost sbih2x16 up to 0.91x).
+/// one loop per direction, W = 16 walks the hit bits (each the faster there:
+/// walking them cost sbih2 0.80x on kitchen, testing 16 bits cost sbih2x16
+/// up to 0.91x; one loop for both directions, 0.91-0.96x). The structures'
+/// step and `make` lambdas are ATRACER_INLINE_LAMBDA: GCC's own choice left
+/// the step a call for some shapes of this function (0.6-0.8x).
 template <int W, class Make>
 ATRACER_INLINE IntervalStep descend_ordered(unsigned hits, bool negative, const simd::vfloat<W>& ctn, const simd::vfloat<W>& ctf,
                                     IntervalEntry& cur, IntervalEntry* stack, unsigned& sp, Make&& make) {
@@ -209,11 +212,16 @@ ATRACER_INLINE IntervalStep descend_ordered(unsigned hits, bool negative, const 
     return false;
   };
   if constexpr (W <= 8) {
-    for (int k = 0; k < W; ++k) {
-      const int c = negative ? k : W - 1 - k;
-      if (!(hits & (1u << c))) continue;
-      const unsigned nearer = negative ? hits >> (c + 1) : hits & ((1u << c) - 1);
-      if (enter(c, nearer == 0)) return IntervalStep::descend();
+    if (negative) {
+      for (int c = 0; c < W; ++c) {
+        if (!(hits & (1u << c))) continue;
+        if (enter(c, (hits >> (c + 1)) == 0)) return IntervalStep::descend();
+      }
+    } else {
+      for (int c = W - 1; c >= 0; --c) {
+        if (!(hits & (1u << c))) continue;
+        if (enter(c, (hits & ((1u << c) - 1)) == 0)) return IntervalStep::descend();
+      }
     }
   } else {
     // Negative: lane 0 is the farthest, so the lowest bit goes first.

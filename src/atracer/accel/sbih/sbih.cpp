@@ -96,7 +96,7 @@ bool Sbih::traverse(TraceRay<AnyHit>& ray, Hit* hit, TraversalStats* stats) cons
   // The root's implied box is the scene box; every child interval clips further.
   return traverse_intervals<AnyHit, Watertight, kStackSize>(
       nodes_.empty(), box_, tris_, ray, hit, stats,
-      [this](const RayPrecomp& rp, IntervalEntry& cur, IntervalEntry* stack, unsigned& sp) {
+      [this](const RayPrecomp& rp, IntervalEntry& cur, IntervalEntry* stack, unsigned& sp) ATRACER_INLINE_LAMBDA {
         const SbihNode& node = nodes_[cur.ref];
         if (node.is_leaf()) return IntervalStep::leaf(node.ref, node.packs());
         const auto a = static_cast<int>(node.axis());
@@ -105,7 +105,7 @@ bool Sbih::traverse(TraceRay<AnyHit>& ray, Hit* hit, TraversalStats* stats) cons
         hi.set(0, node.max[0]); hi.set(1, node.max[1]); hi.set(2, node.max[2]); hi.set(3, kInfinity);
         F ctn, ctf;
         const unsigned hits = clip_intervals<Watertight>(lo, hi, rp, a, cur.tn, cur.tf, ctn, ctf);
-        return descend_ordered<4>(hits, rp.sign[a] != 0, ctn, ctf, cur, stack, sp, [&](int c, IntervalEntry& e) {
+        return descend_ordered<4>(hits, rp.sign[a] != 0, ctn, ctf, cur, stack, sp, [&](int c, IntervalEntry& e) ATRACER_INLINE_LAMBDA {
           e.ref = node.ref + static_cast<std::uint32_t>(c);
           return true;
         });

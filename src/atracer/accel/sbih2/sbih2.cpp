@@ -138,13 +138,13 @@ bool Sbih2T<K>::traverse(TraceRay<AnyHit>& ray, Hit* hit, TraversalStats* stats)
   constexpr std::uint32_t kLeafEntry = 0x80000000u;
   return traverse_intervals<AnyHit, Watertight, kStackSize + 4>(
       nodes_.empty(), box_, tris_, ray, hit, stats,
-      [this](const RayPrecomp& rp, IntervalEntry& cur, IntervalEntry* stack, unsigned& sp) {
+      [this](const RayPrecomp& rp, IntervalEntry& cur, IntervalEntry* stack, unsigned& sp) ATRACER_INLINE_LAMBDA {
         if (cur.ref & kLeafEntry) return IntervalStep::leaf(cur.ref & ~kLeafEntry, cur.aux);
         const Node& node = nodes_[cur.ref];
         const auto a = static_cast<int>(node.axis());
         F ctn, ctf;
         const unsigned hits = clip_intervals<Watertight>(F::load(node.min), F::load(node.max), rp, a, cur.tn, cur.tf, ctn, ctf);
-        return descend_ordered<K>(hits, rp.sign[a] != 0, ctn, ctf, cur, stack, sp, [&](int c, IntervalEntry& e) {
+        return descend_ordered<K>(hits, rp.sign[a] != 0, ctn, ctf, cur, stack, sp, [&](int c, IntervalEntry& e) ATRACER_INLINE_LAMBDA {
           const bool leaf = node.is_leaf(c);
           e.ref = node.ref[c] | (leaf ? kLeafEntry : 0u);
           e.aux = leaf ? node.packs(c) : 0u;
