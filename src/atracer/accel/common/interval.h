@@ -186,8 +186,9 @@ ATRACER_INLINE IntervalStep descend_two(const RayPrecomp& rp, int a, float near_
 /// An interval node's children, ordered along its axis, after
 /// clip_intervals: the hit lanes are pushed far to near, except the nearest,
 /// which is left in `cur` (no push and pop through memory: sbih2's rays
-/// 1.07-1.23x faster). `make(c, e)` fills lane c's ref and aux, or returns
-/// false to skip the lane. W <= 8 tests each lane's bit in a fixed order,
+/// 1.07-1.23x faster). `make(c, e)` fills lane c's ref and aux (every hit
+/// lane is entered; sbih2's empty slots, never hit, would test no packs).
+/// W <= 8 tests each lane's bit in a fixed order,
 /// one loop per direction, W = 16 walks the hit bits (each the faster there:
 /// walking them cost sbih2 0.80x on kitchen, testing 16 bits cost sbih2x16
 /// up to 0.91x; one loop for both directions, 0.91-0.96x). The structures'
@@ -196,12 +197,11 @@ ATRACER_INLINE IntervalStep descend_two(const RayPrecomp& rp, int a, float near_
 template <int W, class Make>
 ATRACER_INLINE IntervalStep descend_ordered(unsigned hits, bool negative, const simd::vfloat<W>& ctn, const simd::vfloat<W>& ctf,
                                     IntervalEntry& cur, IntervalEntry* stack, unsigned& sp, Make&& make) {
-  const unsigned base = sp;
   // Lane c's entry, pushed, or left in cur if it is the nearest (then true).
   auto enter = [&](int c, bool nearest) ATRACER_INLINE_LAMBDA {
     IntervalEntry e;
     e.aux = 0;
-    if (!make(c, e)) return false;
+    make(c, e);
     e.tn = ctn[c];
     e.tf = ctf[c];
     if (nearest) {
@@ -231,9 +231,7 @@ ATRACER_INLINE IntervalStep descend_ordered(unsigned hits, bool negative, const 
       if (enter(c, h == 0)) return IntervalStep::descend();
     }
   }
-  if (sp == base) return IntervalStep::pop();
-  cur.take(stack[--sp]);
-  return IntervalStep::descend();
+  return IntervalStep::pop();  // no lane hit
 }
 
 /// The sweep behind refit of the interval structures (BIH, SBIH, SBIH2):

@@ -107,7 +107,6 @@ bool Sbih::traverse(TraceRay<AnyHit>& ray, Hit* hit, TraversalStats* stats) cons
         const unsigned hits = clip_intervals<Watertight>(lo, hi, rp, a, cur.tn, cur.tf, ctn, ctf);
         return descend_ordered<4>(hits, rp.sign[a] != 0, ctn, ctf, cur, stack, sp, [&](int c, IntervalEntry& e) ATRACER_INLINE_LAMBDA {
           e.ref = node.ref + static_cast<std::uint32_t>(c);
-          return true;
         });
       });
 }

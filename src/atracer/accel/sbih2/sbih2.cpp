@@ -147,8 +147,7 @@ bool Sbih2T<K>::traverse(TraceRay<AnyHit>& ray, Hit* hit, TraversalStats* stats)
         return descend_ordered<K>(hits, rp.sign[a] != 0, ctn, ctf, cur, stack, sp, [&](int c, IntervalEntry& e) ATRACER_INLINE_LAMBDA {
           const bool leaf = node.is_leaf(c);
           e.ref = node.ref[c] | (leaf ? kLeafEntry : 0u);
-          e.aux = leaf ? node.packs(c) : 0u;
-          return true;  // an empty slot tests no packs
+          e.aux = leaf ? node.packs(c) : 0u;  // an empty slot tests no packs
         });
       });
 }

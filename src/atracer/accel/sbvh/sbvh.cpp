@@ -135,67 +135,62 @@ bool Sbvh::traverse(TraceRay<AnyHit>& ray, Hit* hit, TraversalStats* stats) cons
   // and a loaded tree may be kBinaryStackSize deep (check_tree).
   Entry stack[3 * kBinaryStackSize + 1];
   unsigned sp = 0;
-  // The entry being visited: the nearest (any hit: the last in slot order)
-  // hit child goes on here without a push and pop.
+  // The entry to visit. The nearest hit child (any hit: the last in slot
+  // order) goes on in it without a push and pop (`have`); else one is popped.
   Entry e = slot_entry<AnyHit>(0, 0, ray.tmin);
-  bool found = false;
+  bool have = true, found = false;
   for (;;) {
-    bool descend = false, live = true;
-    if constexpr (!AnyHit) live = !(e.t_near > t_cull);
-    if (live) {
-      ATRACER_COUNT(stats, nodes_visited, 1);
-      if (e.ref & QbvhNode::kLeafBit) {
-        if (test_leaf<AnyHit>(tris_, e.ref & ~QbvhNode::kLeafBit, e.packs, lanes, ray, hit, found, t_cull, stats)) return true;
-      } else {
-        const QbvhNode& q = nodes_[e.ref];
-        // Four slab tests at once; a NaN distance (ray in a face plane) never wins min/max.
-        F tn = tmin, tf = F::broadcast(t_cull);
-        for (int a = 0; a < 3; ++a) {
-          const F n = (F::load(q.bounds[near_row[a]]) - org_near[a]) * inv[a];
-          const F f = (F::load(q.bounds[near_row[a] ^ 1]) - org_far[a]) * inv_far[a];
-          tn = simd::max(n, tn);
-          tf = simd::min(f, tf);
-        }
-        const unsigned hits = (tn <= tf).bits();
-        if constexpr (AnyHit) {
-          // Any hit: no DHK08 order, the hit children pushed in slot order (the
-          // last popped first). AO rays against the ordered loop: 0.55x -> 0.72x
-          // Embree on exploding-dragon, 0.41x -> 0.47x on kitchen, 0.36x ->
-          // 0.46x on sponza; shadow rays 0.68x -> 0.81x on exploding-dragon.
-          for (unsigned h = hits; h; h &= h - 1) {
-            const int c = simd::first_bit(h);
-            if (h & (h - 1)) {
-              stack[sp++] = {q.child[c], q.packs[c]};
-            } else {
-              e = {q.child[c], q.packs[c]};
-              descend = true;
-            }
-          }
-        } else if (hits) {
-          // DHK08 order: the pair the ray meets first on axis[0], then each pair by its own axis.
-          const int first_pair = rp.sign[q.axis[0]] ? 2 : 0;
-          const int order[4] = {first_pair + rp.sign[q.axis[1 + first_pair / 2]],
-                                first_pair + 1 - rp.sign[q.axis[1 + first_pair / 2]],
-                                (2 - first_pair) + rp.sign[q.axis[1 + (2 - first_pair) / 2]],
-                                (2 - first_pair) + 1 - rp.sign[q.axis[1 + (2 - first_pair) / 2]]};
-          unsigned left = hits;
-          for (int k = 3; k >= 0; --k) {
-            const int c = order[k];
-            if (!(hits & (1u << c))) continue;
-            left &= ~(1u << c);
-            if (left) {
-              stack[sp++] = {q.child[c], q.packs[c], tn[c]};
-            } else {
-              e = {q.child[c], q.packs[c], tn[c]};  // the nearest in order
-              descend = true;
-            }
-          }
-        }
+    if (!have) {
+      if (sp == 0) break;
+      e = stack[--sp];
+    }
+    have = false;
+    if constexpr (!AnyHit) {
+      if (e.t_near > t_cull) continue;
+    }
+    ATRACER_COUNT(stats, nodes_visited, 1);
+    if (e.ref & QbvhNode::kLeafBit) {
+      if (test_leaf<AnyHit>(tris_, e.ref & ~QbvhNode::kLeafBit, e.packs, lanes, ray, hit, found, t_cull, stats)) return true;
+      continue;
+    }
+    const QbvhNode& q = nodes_[e.ref];
+    // Four slab tests at once; a NaN distance (ray in a face plane) never wins min/max.
+    F tn = tmin, tf = F::broadcast(t_cull);
+    for (int a = 0; a < 3; ++a) {
+      const F n = (F::load(q.bounds[near_row[a]]) - org_near[a]) * inv[a];
+      const F f = (F::load(q.bounds[near_row[a] ^ 1]) - org_far[a]) * inv_far[a];
+      tn = simd::max(n, tn);
+      tf = simd::min(f, tf);
+    }
+    const unsigned hits = (tn <= tf).bits();
+    if (!hits) continue;
+    if constexpr (AnyHit) {
+      // Any hit: no DHK08 order, the hit children pushed in slot order (the
+      // last popped first). AO rays against the ordered loop: 0.55x -> 0.72x
+      // Embree on exploding-dragon, 0.41x -> 0.47x on kitchen, 0.36x ->
+      // 0.46x on sponza; shadow rays 0.68x -> 0.81x on exploding-dragon.
+      for (unsigned h = hits; h; h &= h - 1) {
+        const int c = simd::first_bit(h);
+        if (h & (h - 1)) stack[sp++] = {q.child[c], q.packs[c]};
+        else e = {q.child[c], q.packs[c]};
+      }
+    } else {
+      // DHK08 order: the pair the ray meets first on axis[0], then each pair by its own axis.
+      const int first_pair = rp.sign[q.axis[0]] ? 2 : 0;
+      const int order[4] = {first_pair + rp.sign[q.axis[1 + first_pair / 2]],
+                            first_pair + 1 - rp.sign[q.axis[1 + first_pair / 2]],
+                            (2 - first_pair) + rp.sign[q.axis[1 + (2 - first_pair) / 2]],
+                            (2 - first_pair) + 1 - rp.sign[q.axis[1 + (2 - first_pair) / 2]]};
+      unsigned left = hits;  // the hit children not yet entered; the last one is the nearest in order
+      for (int k = 3; k >= 0; --k) {
+        const int c = order[k];
+        if (!(hits & (1u << c))) continue;
+        left &= ~(1u << c);
+        if (left) stack[sp++] = {q.child[c], q.packs[c], tn[c]};
+        else e = {q.child[c], q.packs[c], tn[c]};
       }
     }
-    if (descend) continue;
-    if (sp == 0) break;
-    e = stack[--sp];
+    have = true;
   }
   return found;
 }
