@@ -4,6 +4,8 @@
 // ../shared/scenes when present, and a generated mesh written both with and
 // without slashes: the two must load at about the same rate.
 #include <benchmark/benchmark.h>
+#include <sys/stat.h>
+#include <unistd.h>
 
 #include <cmath>
 #include <cstdio>
@@ -19,9 +21,15 @@ const std::string kShared = ATRACER_SOURCE_DIR "/../shared/scenes";
 
 /// A grid mesh of about `triangles` triangles as OBJ, faces `f a b c` or `f a/a b/b c/c`.
 std::string grid_obj(std::size_t triangles, bool slashes) {
-  std::string path = (std::filesystem::temp_directory_path() /
-                            ("atracer_load_bench_" + std::to_string(triangles) + (slashes ? "_slash.obj" : "_plain.obj")))
-                               .string();
+  // Kept between runs in a folder of this user's own (mode 0700; refused if
+  // another user made it, or made it a link): a fixed name in /tmp could be a planted link.
+  const std::filesystem::path dir =
+      std::filesystem::temp_directory_path() / ("atracer_load_bench." + std::to_string(::geteuid()));
+  ::mkdir(dir.c_str(), 0700);
+  struct stat st{};
+  if (::lstat(dir.c_str(), &st) != 0 || !S_ISDIR(st.st_mode) || st.st_uid != ::geteuid() || (st.st_mode & 077))
+    throw Error(dir.string() + ": not a private folder of this user's own");
+  std::string path = (dir / ("grid_" + std::to_string(triangles) + (slashes ? "_slash.obj" : "_plain.obj"))).string();
   if (std::filesystem::exists(path)) return path;
   std::ofstream f(path);
   const std::size_t n = static_cast<std::size_t>(std::sqrt(static_cast<double>(triangles) / 2.0)) + 1;

@@ -501,9 +501,12 @@ TEST(BadAff, EveryMalformedConstructNamesFileAndLine) {
                {"cam.aff:2:", "camera: the eye and the look-at point coincide"});
   // Found by a hostile review: a long axis is not "coincident", huge tessellated
   // surfaces are named with their line.
-  expect_error([&] { load_aff(aff(dir, "clong.aff", "c 0 0 0 1 0 1e30 0 1\n")); }, {"clong.aff:1:", "beyond +-1e18"});
+  expect_error([&] { load_aff(aff(dir, "clong.aff", "c 0 0 0 1 0 1e30 0 1\n")); }, {"clong.aff:1:", "beyond +-1e10"});
+  // A base and apex closer than float's smallest normal number: no axis (it was called "beyond +-1e18").
+  expect_error([&] { load_aff(aff(dir, "cflat.aff", "c 0 0 0 1  0 1e-40 0 1\n")); },
+               {"cflat.aff:1:", "the cone's base and apex nearly coincide (1e-40 apart)"});
   expect_error([&] { load_aff(aff(dir, "cinf.aff", "c -3e38 0 0 1 3e38 0 0 1\n")); }, {"cinf.aff:1:", "longer than single precision"});
-  expect_error([&] { load_aff(aff(dir, "shuge.aff", "p 3 0 0 0 1 0 0 0 1 0\ns 0 0 0 1e30\n")); }, {"shuge.aff:2:", "beyond +-1e18"});
+  expect_error([&] { load_aff(aff(dir, "shuge.aff", "p 3 0 0 0 1 0 0 0 1 0\ns 0 0 0 1e30\n")); }, {"shuge.aff:2:", "beyond +-1e10"});
   expect_error([] { load_aff("/nonexistent/scene.aff"); }, {"/nonexistent/scene.aff", "no such file"});
 }
 

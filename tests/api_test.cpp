@@ -1,6 +1,7 @@
 // The public C++ API (<atracer/atracer.h>, libatracer.so) as a program sees it:
 // only the installed header, against the library's brute force.
 #include <gtest/gtest.h>
+#include <stdlib.h>
 
 #include <atracer/atracer.h>
 
@@ -91,10 +92,13 @@ TEST(Api, RefitSaveAndLoad) {
   for (auto& v : s.vertices) v = v * 1.1f;
   st.refit(s.vertices);
   const atracer::Structure fresh("brute", s.vertices, s.triangles);
-  const std::string file = (std::filesystem::temp_directory_path() / "atracer-api-test.ats").string();
+  // A private folder (mkdtemp): a fixed name in /tmp could be a planted link.
+  std::string dir = (std::filesystem::temp_directory_path() / "atracer-api-test.XXXXXX").string();
+  ASSERT_NE(mkdtemp(dir.data()), nullptr);
+  const std::string file = dir + "/structure.ats";
   st.save(file);
   const atracer::Structure loaded = atracer::Structure::load(file, s.vertices, s.triangles, 1);
-  std::filesystem::remove(file);
+  std::filesystem::remove_all(dir);
   for (const atracer::Ray& r : rs) {
     atracer::Ray a = r, b = r, c = r;
     atracer::Hit ha, hb, hc;
@@ -119,7 +123,9 @@ TEST(Api, BadArgumentsAreErrors) {
   expect_error([&] { atracer::Structure("bvh", nan, s.triangles); }, "vertex 7 is not finite");
   std::vector<atracer::Vec3> huge = s.vertices;
   huge[9].z = -1e19f;
-  expect_error([&] { atracer::Structure("bvh", huge, s.triangles); }, "vertex 9 lies beyond +-1e18");
+  expect_error([&] { atracer::Structure("bvh", huge, s.triangles); }, "vertex 9 lies beyond +-1e10");
+  huge[9].z = -1.0001e10f;  // just past the accepted range (README, "Coordinate range")
+  expect_error([&] { atracer::Structure("bvh", huge, s.triangles); }, "vertex 9 lies beyond +-1e10");
   expect_error([&] { atracer::Structure("bvh", s.vertices, s.triangles, atracer::BuildConfig{.bins = 1}); }, "bins");
   atracer::Structure st("bvh", s.vertices, s.triangles);
   expect_error([&] { st.refit(std::vector<atracer::Vec3>(3)); }, "refit needs 30 vertices");
@@ -127,11 +133,28 @@ TEST(Api, BadArgumentsAreErrors) {
   std::vector<atracer::Hit> h(3);
   expect_error([&] { st.intersect(r, h); }, "4 rays but room for 3 hits");
   expect_error([&] { atracer::Structure::load("/nonexistent/x.ats", s.vertices, s.triangles); }, "x.ats");
-  // A ray that cannot be traced is a miss, not undefined behaviour.
+  // A ray that cannot be traced is an error naming what is wrong, never a silent miss.
   atracer::Ray zero{{0, 0, 0}, 0.0f, {0, 0, 0}};
   atracer::Hit miss;
-  EXPECT_FALSE(st.intersect(zero, miss));
-  EXPECT_FALSE(st.occluded(zero));
+  expect_error([&] { st.intersect(zero, miss); }, "ray: the direction is zero");
+  expect_error([&] { (void)st.occluded(zero); }, "ray: the direction is zero");
+  // A negative tmin used to make a ray that hits at t = 5 a silent miss (and a shadow ray unoccluded).
+  const std::vector<atracer::Vec3> quad = {{-1, -1, 0}, {1, -1, 0}, {1, 1, 0}, {-1, 1, 0}};
+  const std::vector<atracer::Index3> two = {{0, 1, 2}, {0, 2, 3}};
+  const atracer::Structure q("bvh8", quad, two);
+  atracer::Ray down{{0.1f, 0.2f, 5}, -1e-30f, {0, 0, -1}};
+  expect_error([&] { q.intersect(down, miss); }, "ray: tmin is negative");
+  expect_error([&] { (void)q.occluded(down); }, "ray: tmin is negative");
+  std::vector<atracer::Ray> batch(3, down);
+  batch[0].tmin = batch[2].tmin = 0;
+  std::vector<atracer::Hit> hits(3);
+  expect_error([&] { q.intersect(batch, hits); }, "ray 1: tmin is negative");
+  std::vector<std::uint8_t> occ(3);
+  expect_error([&] { q.occluded(batch, occ); }, "ray 1: tmin is negative");
+  down.tmin = 0;
+  EXPECT_TRUE(q.occluded(down));
+  ASSERT_TRUE(q.intersect(down, miss));
+  EXPECT_FLOAT_EQ(miss.t, 5.0f);
   expect_error([] { atracer::load_mesh("marbles", 1000000); }, "does not exist");
   EXPECT_GT(atracer::load_mesh("marbles").triangles.size(), 100u);
   EXPECT_EQ(atracer::version(), ATRACER_VERSION_STRING);

@@ -307,7 +307,7 @@ TEST(Cameras, DegenerateCamerasAreErrorsForEveryStructure) {
   const std::pair<const char*, const char*> cases[] = {
       {R"("eye": [1, 2, 3], "look_at": [1, 2, 3])", "the eye and the look-at point coincide"},
       {R"("eye": [0, 5, 0], "look_at": [0, 0, 0], "up": [0, -2, 0])", "parallel to the view direction"},
-      {R"("eye": [1e38, 0, 0], "look_at": [0, 0, 0])", "the eye is not a finite point within 1e18"},
+      {R"("eye": [1e38, 0, 0], "look_at": [0, 0, 0])", "the eye is not a finite point within 1e12"},
       {R"("eye": [0, 0, 5], "look_at": [0, 0, 0], "fov": 180)", "field of view"},
       {R"("eye": [0, 0, 5], "look_at": [0, 0, 0], "up": [0, 0, 0])", "the up vector is zero or too short"},
   };
@@ -883,25 +883,30 @@ TEST(ThirdRound, ReportChartsEscapeNamesFromTheJson) {
 }
 
 TEST(ThirdRound, VerticesBeyondTheFloatArithmeticAreErrorsAndQueryNeedsNoCamera) {
+  // The accepted range's ends are tested in coordinate_range_test.cpp; here the CLI's messages.
   const std::string dir = temp_dir("hostile_big_coords");
   write_text(dir + "/big.obj", "v -1e19 -1e19 0\nv 1e19 -1e19 0\nv 0 1e19 0\nf 1 2 3\n");
   std::string out;
   EXPECT_EQ(run_command(kBin + " info --scene " + dir + "/big.obj", &out), 1) << out;
-  EXPECT_NE(out.find("lies beyond +-1e18"), std::string::npos) << out;
-  // 1e17 loads and is hit by every structure; query and info need no camera (its automatic one could not work).
-  write_text(dir + "/wide.obj", "v -1e17 -1e17 0\nv 1e17 -1e17 0\nv 0 1e17 0\nf 1 2 3\n");
-  write_text(dir + "/r.txt", "0 0 -1 0 0 1\n");
+  EXPECT_NE(out.find("lies beyond +-1e10"), std::string::npos) << out;
+  // The issue's triangle at +-1e14 (missed by every structure, a hit at inf from Embree) is refused at load.
+  write_text(dir + "/e14.obj", "v -1e14 -1e14 0\nv 1e14 -1e14 0\nv 0 1e14 0\nf 1 2 3\n");
+  write_text(dir + "/r.txt", "0 0 1e12 0 0 -1\n");
+  EXPECT_EQ(run_command(kBin + " query --scene " + dir + "/e14.obj --rays " + dir + "/r.txt", &out), 1) << out;
+  EXPECT_NE(out.find("lies beyond +-1e10"), std::string::npos) << out;
+  // 1e10 loads, is hit by every structure from 1e12 away, and renders with its automatic camera.
+  write_text(dir + "/wide.obj", "v -1e10 -1e10 0\nv 1e10 -1e10 0\nv 0 1e10 0\nf 1 2 3\n");
   for (const std::string& s : accel_names()) {
     ASSERT_EQ(run_command(kBin + " query --scene " + dir + "/wide.obj --structure " + s + " --rays " + dir + "/r.txt", &out), 0)
         << s << ": " << out;
-    EXPECT_EQ(out.rfind("1 0 ", 0), 0u) << s << ": " << out;
+    std::istringstream line(out.substr(out.rfind('\n', out.size() - 2) + 1));
+    double t = 0;
+    std::uint32_t prim = 1;
+    ASSERT_TRUE(line >> t >> prim) << s << ": " << out;
+    EXPECT_NEAR(t, 1e12, 1e6) << s;
+    EXPECT_EQ(prim, 0u) << s;
   }
   EXPECT_EQ(run_command(kBin + " --scene " + dir + "/wide.obj -res 8 8 -q", &out), 0) << out;
-  // At 5e17 the automatic camera would stand beyond 1e18: rendering says so, query still works.
-  write_text(dir + "/wider.obj", "v -5e17 -5e17 0\nv 5e17 -5e17 0\nv 0 5e17 0\nf 1 2 3\n");
-  EXPECT_EQ(run_command(kBin + " query --scene " + dir + "/wider.obj --rays " + dir + "/r.txt", &out), 0) << out;
-  EXPECT_EQ(run_command(kBin + " --scene " + dir + "/wider.obj -res 8 8 -q", &out), 1) << out;
-  EXPECT_NE(out.find("camera (set one in a catalog"), std::string::npos) << out;
 }
 
 TEST(ThirdRound, SubnormalDirectionsAndInfiniteTminAreUntraceableForAll) {

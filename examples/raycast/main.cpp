@@ -3,8 +3,11 @@
 // usage: raycast [SCENE (file or catalog name, default marbles)] [STRUCTURE (default sbvh)]
 #include <atracer/atracer.h>
 
+#include <stdlib.h>  // mkdtemp
+
 #include <cstdio>
 #include <filesystem>
+#include <string>
 #include <vector>
 
 int main(int argc, char** argv) {
@@ -32,11 +35,23 @@ int main(int argc, char** argv) {
     std::vector<atracer::Hit> hits(rays.size()), hits_again(rays.size());
     s.intersect(rays, hits);  // every core
 
-    const std::string file = (std::filesystem::temp_directory_path() / "raycast-example.ats").string();
-    s.save(file);
-    const atracer::Structure loaded = atracer::Structure::load(file, mesh.vertices, mesh.triangles);
-    loaded.intersect(again, hits_again);
-    std::filesystem::remove(file);
+    // A private folder of a fresh, unpredictable name (mkdtemp, mode 0700): a fixed
+    // name in the shared temporary folder could be a link another user planted.
+    std::string dir = (std::filesystem::temp_directory_path() / "raycast-example.XXXXXX").string();
+    if (!mkdtemp(dir.data())) {
+      std::perror("raycast: cannot create a private temporary folder");
+      return 1;
+    }
+    const std::string file = dir + "/structure.ats";
+    try {
+      s.save(file);
+      const atracer::Structure loaded = atracer::Structure::load(file, mesh.vertices, mesh.triangles);
+      loaded.intersect(again, hits_again);
+    } catch (...) {
+      std::filesystem::remove_all(dir);
+      throw;
+    }
+    std::filesystem::remove_all(dir);
 
     std::size_t hit_count = 0, same = 0;
     for (std::size_t i = 0; i < hits.size(); ++i) {

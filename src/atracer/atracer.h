@@ -70,13 +70,17 @@ class Structure {
   void save(const std::string& path) const;
 
   /// Closest hit in (ray.tmin, ray.tmax): on a hit fills `hit`, sets
-  /// ray.tmax = hit.t and returns true. A ray that cannot be traced (a
-  /// non-finite value, a zero direction, tmin > tmax) is a miss.
+  /// ray.tmax = hit.t and returns true. A ray outside the range the triangle
+  /// tests answer (README, "Coordinate range": a non-finite value, tmin < 0,
+  /// tmin > tmax, a coordinate beyond +-1e12, a direction whose largest
+  /// component is below 1e-3) throws Error naming what is wrong; it is never
+  /// a silent miss.
   bool intersect(Ray& ray, Hit& hit) const;
-  /// Whether anything is hit in (ray.tmin, ray.tmax).
+  /// Whether anything is hit in (ray.tmin, ray.tmax); the same Error as intersect.
   bool occluded(const Ray& ray) const;
   /// Batches, traced on `threads` threads (0: the structure's setting). hits
-  /// and occluded must be as long as rays. Throws Error when they are not.
+  /// and occluded must be as long as rays. Throws Error when they are not,
+  /// and, before tracing any, when a ray cannot be traced ("ray 7: tmin is negative ...").
   void intersect(std::span<Ray> rays, std::span<Hit> hits, unsigned threads = 0) const;
   void occluded(std::span<const Ray> rays, std::span<std::uint8_t> occluded, unsigned threads = 0) const;
 

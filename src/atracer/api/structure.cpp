@@ -32,17 +32,17 @@ std::vector<std::uint32_t> flat_indices(std::span<const Index3> triangles, std::
   return flat;
 }
 
-/// Finite and within +-kMaxVertexCoordinate, as FrameData checks a loaded
-/// frame: beyond it a triangle's padded box overflows to infinity (and its
-/// centre, which binning reads, to NaN).
+/// The range FrameData checks a loaded frame against (positions_out_of_range):
+/// beyond it the triangle tests miss or lose t, and a triangle's padded box
+/// overflows to infinity (and its centre, which binning reads, to NaN).
 void check_vertices(std::span<const Vec3> vertices) {
-  for (std::size_t i = 0; i < vertices.size(); ++i) {
-    const Vec3 p = vertices[i];
-    if (!std::isfinite(p.x) || !std::isfinite(p.y) || !std::isfinite(p.z))
-      throw Error("vertex " + std::to_string(i) + " is not finite");
-    if (std::fabs(p.x) > kMaxVertexCoordinate || std::fabs(p.y) > kMaxVertexCoordinate || std::fabs(p.z) > kMaxVertexCoordinate)
-      throw Error("vertex " + std::to_string(i) + " lies beyond +-1e18, where single-precision ray tracing overflows");
-  }
+  if (const std::string bad = positions_out_of_range(vertices); !bad.empty()) throw Error(bad);
+}
+
+/// Throws Error unless ray i can be traced: a ray outside the range is never a silent miss.
+void check_ray(const Ray& r, std::size_t i, bool batch) {
+  if (const char* why = ray_untraceable_reason(r))
+    throw Error(batch ? "ray " + std::to_string(i) + ": " + why : std::string("ray: ") + why);
 }
 
 }  // namespace
@@ -108,11 +108,14 @@ void Structure::save(const std::string& path) const {
 }
 
 bool Structure::intersect(Ray& ray, Hit& hit) const {
-  if (!ray_is_traceable(ray)) return false;
+  check_ray(ray, 0, false);
   return impl_->accel->intersect(ray, hit);
 }
 
-bool Structure::occluded(const Ray& ray) const { return ray_is_traceable(ray) && impl_->accel->occluded(ray); }
+bool Structure::occluded(const Ray& ray) const {
+  check_ray(ray, 0, false);
+  return impl_->accel->occluded(ray);
+}
 
 namespace {
 
@@ -130,19 +133,21 @@ void for_each_ray(std::size_t n, unsigned threads, const PerRay& per_ray) {
 void Structure::intersect(std::span<Ray> rays, std::span<Hit> hits, unsigned threads) const {
   if (hits.size() != rays.size())
     throw Error("intersect: " + std::to_string(rays.size()) + " rays but room for " + std::to_string(hits.size()) + " hits");
+  for (std::size_t i = 0; i < rays.size(); ++i) check_ray(rays[i], i, true);  // before any is traced
   const Accel& a = *impl_->accel;
   for_each_ray(rays.size(), threads ? threads : impl_->config.threads, [&](std::size_t i) {
     hits[i] = Hit{};
-    if (ray_is_traceable(rays[i])) a.intersect(rays[i], hits[i]);
+    a.intersect(rays[i], hits[i]);
   });
 }
 
 void Structure::occluded(std::span<const Ray> rays, std::span<std::uint8_t> occluded, unsigned threads) const {
   if (occluded.size() != rays.size())
     throw Error("occluded: " + std::to_string(rays.size()) + " rays but room for " + std::to_string(occluded.size()) + " answers");
+  for (std::size_t i = 0; i < rays.size(); ++i) check_ray(rays[i], i, true);
   const Accel& a = *impl_->accel;
   for_each_ray(rays.size(), threads ? threads : impl_->config.threads,
-               [&](std::size_t i) { occluded[i] = ray_is_traceable(rays[i]) && a.occluded(rays[i]) ? 1 : 0; });
+               [&](std::size_t i) { occluded[i] = a.occluded(rays[i]) ? 1 : 0; });
 }
 
 std::string Structure::name() const { return impl_->accel->name(); }

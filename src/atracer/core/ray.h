@@ -1,6 +1,7 @@
 #pragma once
 /// \file Rays, hits and the precomputed ray data used by box tests.
 #include <cmath>
+#include <cstddef>
 #include <cstdint>
 #include <limits>
 
@@ -10,9 +11,14 @@ namespace atracer {
 
 inline constexpr float kInfinity = std::numeric_limits<float>::infinity();
 inline constexpr std::uint32_t kInvalidId = 0xffffffffu;
-/// The largest |coordinate| of a ray's origin or direction that every back end
-/// traces (Embree asserts |org|, |dir| <= 1.844e18); see ray_is_traceable.
-inline constexpr float kMaxRayCoordinate = 1.8e18f;
+/// The range of rays the float triangle tests answer correctly (with vertices
+/// within +-1e10, README "Coordinate range"): origin and direction components
+/// within +-kMaxRayCoordinate (Embree asserts 1.844e18 besides), and a
+/// direction whose largest |component| is at least kMinRayDirection, so that
+/// t (in units of |dir|) and the watertight test's t * det stay below float's
+/// 3.4e38 for every hit within the scene; see ray_is_traceable.
+inline constexpr float kMaxRayCoordinate = 1e12f;
+inline constexpr float kMinRayDirection = 1e-3f;
 
 /// A ray org + t * dir with t in [tmin, tmax]. dir need not be normalised;
 /// t is measured in units of |dir|.
@@ -24,18 +30,38 @@ struct Ray {
 };
 
 /// Whether every structure, Embree included, can trace r: origin and direction
-/// finite and within kMaxRayCoordinate, a direction with a normal (not zero or
-/// subnormal: Embree's reciprocals of subnormals gave NaN hits) component,
-/// 0 <= tmin <= tmax with tmin finite (tmax may be inf), no NaN. Callers reject
-/// other rays before any back end.
+/// finite and within kMaxRayCoordinate, a direction with a component of at
+/// least kMinRayDirection (never zero or subnormal: Embree's reciprocals of
+/// subnormals gave NaN hits), 0 <= tmin <= tmax with tmin finite (tmax may be
+/// inf), no NaN. Callers reject other rays before any back end
+/// (ray_untraceable_reason says why).
 inline bool ray_is_traceable(const Ray& r) {
   auto in_range = [](const Vec3& v) {
     return std::fabs(v.x) <= kMaxRayCoordinate && std::fabs(v.y) <= kMaxRayCoordinate && std::fabs(v.z) <= kMaxRayCoordinate;
   };
-  constexpr float kMinNormal = std::numeric_limits<float>::min();
-  const bool has_direction = std::fabs(r.dir.x) >= kMinNormal || std::fabs(r.dir.y) >= kMinNormal || std::fabs(r.dir.z) >= kMinNormal;
+  const bool has_direction = std::fabs(r.dir.x) >= kMinRayDirection || std::fabs(r.dir.y) >= kMinRayDirection ||
+                             std::fabs(r.dir.z) >= kMinRayDirection;
   return in_range(r.org) && in_range(r.dir) && has_direction && r.tmin >= 0 && r.tmin <= r.tmax &&
          r.tmin < kInfinity;  // false for NaN in any of them
+}
+
+/// Why ray_is_traceable(r) is false, naming the field ("tmin is negative"); nullptr when it is true.
+inline const char* ray_untraceable_reason(const Ray& r) {
+  auto finite = [](const Vec3& v) { return std::isfinite(v.x) && std::isfinite(v.y) && std::isfinite(v.z); };
+  auto in_range = [](const Vec3& v) {
+    return std::fabs(v.x) <= kMaxRayCoordinate && std::fabs(v.y) <= kMaxRayCoordinate && std::fabs(v.z) <= kMaxRayCoordinate;
+  };
+  if (!finite(r.org)) return "the origin is not finite";
+  if (!finite(r.dir)) return "the direction is not finite";
+  if (!in_range(r.org)) return "an origin coordinate lies beyond +-1e12";
+  if (!in_range(r.dir)) return "a direction component lies beyond +-1e12";
+  if (std::isnan(r.tmin)) return "tmin is NaN";
+  if (std::isnan(r.tmax)) return "tmax is NaN";
+  if (r.tmin < 0) return "tmin is negative (rays start at tmin >= 0)";
+  if (!(r.tmin < kInfinity)) return "tmin is infinite";
+  if (r.tmin > r.tmax) return "tmin is greater than tmax";
+  if (!ray_is_traceable(r)) return "the direction is zero or shorter than 1e-3 (its largest component)";
+  return nullptr;
 }
 
 /// Closest hit: ray parameter t, triangle id and barycentrics (u at vertex 1,
@@ -63,7 +89,7 @@ struct RayPrecomp {
   int sign[3];  ///< 1 where the direction component is negative (or -0).
 
   explicit RayPrecomp(const Ray& r) : org(r.org), org_near(r.org), org_far(r.org) {
-    for (int a = 0; a < 3; ++a) {
+    for (std::size_t a = 0; a < 3; ++a) {
       inv_dir[a] = 1.0f / r.dir[a];
       sign[a] = std::signbit(r.dir[a]) ? 1 : 0;
     }
@@ -71,7 +97,7 @@ struct RayPrecomp {
   /// Moves every box plane at least pad outwards for this ray (pad > 0; 0 leaves it exact).
   void widen(float pad) {
     if (!(pad > 0.0f)) return;
-    for (int a = 0; a < 3; ++a) {
+    for (std::size_t a = 0; a < 3; ++a) {
       // Entry planes: lo - pad (sign 0) or hi + pad (sign 1), i.e. measured from
       // org +- pad. |o| 2^-23 is at least one ulp of o, so the rounded sum
       // o +- q still lies at least pad (and half an ulp) away from o.

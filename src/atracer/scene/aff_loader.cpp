@@ -3,7 +3,9 @@
 #include <cmath>
 #include <cstdlib>
 #include <filesystem>
+#include <cstdio>
 #include <fstream>
+#include <limits>
 #include <map>
 #include <sstream>
 
@@ -525,10 +527,11 @@ class AffParser {
       require_memory(scene_memory_estimate(object_.size() + vertices.size(), total, 1),
                      "the tessellated scene (" + std::to_string(total) + " triangles so far)", lex.path() + ":" + std::to_string(lex.line()));
     }
-    for (const Vec3& p : vertices)  // named here, with the line, rather than when the frame is checked
-      if (!is_finite(p) || std::fabs(p.x) > kMaxVertexCoordinate || std::fabs(p.y) > kMaxVertexCoordinate ||
-          std::fabs(p.z) > kMaxVertexCoordinate)
-        lex.fail("the tessellated surface reaches beyond +-1e18, where single-precision ray tracing overflows");
+    for (const Vec3& p : vertices) {  // named here, with the line, rather than when the frame is checked
+      if (!is_finite(p)) lex.fail("the tessellated surface is not finite (its size overflows single precision)");
+      if (std::fabs(p.x) > kMaxVertexCoordinate || std::fabs(p.y) > kMaxVertexCoordinate || std::fabs(p.z) > kMaxVertexCoordinate)
+        lex.fail("the tessellated surface reaches beyond +-1e10, where the single-precision triangle test overflows");
+    }
     const std::uint32_t base = add_vertices(vertices), nbase = add_normals(normals);
     for (std::size_t t = 0; t < tris.size(); t += 3) {
       const std::uint32_t a = tris[t], b = tris[t + 1], c = tris[t + 2];
@@ -593,8 +596,16 @@ class AffParser {
     const auto ax = static_cast<double>(axis.x), ay = static_cast<double>(axis.y), az = static_cast<double>(axis.z);
     const double hd = std::sqrt(ax * ax + ay * ay + az * az);  // in double: the square of 1e20 overflows float
     if (!(hd > 0)) lex.fail("the cone's base and apex coincide");
+    // Closer than float's smallest normal number, the axis has no direction
+    // (subnormals may read as 0, and 1 / h overflows).
+    if (!(hd >= static_cast<double>(std::numeric_limits<float>::min())))
+    {
+      char apart[32];
+      std::snprintf(apart, sizeof apart, "%.3g", hd);
+      lex.fail(std::string("the cone's base and apex nearly coincide (") + apart + " apart): the cone has no axis");
+    }
     const float h = static_cast<float>(hd);
-    const Vec3 w = normalize(axis / std::max({std::fabs(axis.x), std::fabs(axis.y), std::fabs(axis.z)}));
+    const Vec3 w{static_cast<float>(ax / hd), static_cast<float>(ay / hd), static_cast<float>(az / hd)};
     const Vec3 u = normalize(cross(w, std::fabs(w.x) < 0.9f ? Vec3{1, 0, 0} : Vec3{0, 1, 0})), vv = cross(w, u);
     const unsigned segs = options_.tessellation;
     constexpr float kPi = 3.14159265358979f;

@@ -1,6 +1,8 @@
 #include "atracer/scene/scene.h"
 
+#include <algorithm>
 #include <cmath>
+#include <cstdio>
 
 #include "atracer/util/error.h"
 #include <string>
@@ -74,13 +76,34 @@ void Scene::sanitize_materials() {
   }
 }
 
+std::string positions_out_of_range(std::span<const Vec3> positions) {
+  BBox box;
+  for (std::size_t v = 0; v < positions.size(); ++v) {
+    const Vec3 p = positions[v];
+    if (!is_finite(p)) return "vertex " + std::to_string(v) + " is not finite";
+    if (std::fabs(p.x) > kMaxVertexCoordinate || std::fabs(p.y) > kMaxVertexCoordinate || std::fabs(p.z) > kMaxVertexCoordinate)
+      return "vertex " + std::to_string(v) + " lies beyond +-1e10, where the single-precision triangle test overflows";
+    box.extend(p);
+  }
+  if (positions.empty()) return "";
+  const Vec3 e = box.hi - box.lo;
+  const float extent = std::max({e.x, e.y, e.z});
+  if (extent > 0 && extent < kMinSceneExtent) {
+    char buf[32];
+    std::snprintf(buf, sizeof buf, "%.3g", static_cast<double>(extent));
+    return std::string("the scene is only ") + buf +
+           " across, below 1e-9, where the single-precision triangle test loses its precision (scale it up)";
+  }
+  return "";
+}
+
 void validate_camera(const Camera& c, const std::string& where) {
-  constexpr float kMax = 1e18f;
   auto in_range = [&](const Vec3& v) {
-    return std::fabs(v.x) <= kMax && std::fabs(v.y) <= kMax && std::fabs(v.z) <= kMax;  // false for NaN
+    return std::fabs(v.x) <= kMaxRayCoordinate && std::fabs(v.y) <= kMaxRayCoordinate &&
+           std::fabs(v.z) <= kMaxRayCoordinate;  // false for NaN
   };
-  if (!in_range(c.eye)) throw Error(where + ": the eye is not a finite point within 1e18");
-  if (!in_range(c.look_at)) throw Error(where + ": the look-at point is not a finite point within 1e18");
+  if (!in_range(c.eye)) throw Error(where + ": the eye is not a finite point within 1e12");
+  if (!in_range(c.look_at)) throw Error(where + ": the look-at point is not a finite point within 1e12");
   if (!in_range(c.up)) throw Error(where + ": the up vector is not finite");
   if (!(c.fov_y > 0 && c.fov_y < 180)) throw Error(where + ": the field of view must be in (0, 180) degrees");
   // The same arithmetic as the pinhole camera's basis, in float.
@@ -105,18 +128,11 @@ void FrameData::load(const Scene& scene, std::size_t frame) {
     throw Error(scene.name, 0, "frame " + std::to_string(frame) + " has " + std::to_string(positions_.size()) +
                                    " vertices, expected " + std::to_string(scene.vertex_count));
   // Every source's positions as they come out, after transforms and keyframes (an AFF
-  // scale of 3e38 makes inf of finite vertices): no structure can bound inf or NaN.
-  // Beyond 1e18 the float intersection arithmetic overflows and triangles silently
-  // vanish (vertices at 1e19 were missed by every structure), so that is the bound.
-  for (std::size_t v = 0; v < positions_.size(); ++v) {
-    const Vec3 p = positions_[v];
-    if (!is_finite(p))
-      throw Error(scene.name, 0, "frame " + std::to_string(frame) + ": vertex " + std::to_string(v) +
-                                     " is not finite (after its transforms and animation)");
-    if (std::fabs(p.x) > kMaxVertexCoordinate || std::fabs(p.y) > kMaxVertexCoordinate || std::fabs(p.z) > kMaxVertexCoordinate)
-      throw Error(scene.name, 0, "frame " + std::to_string(frame) + ": vertex " + std::to_string(v) +
-                                     " lies beyond +-1e18, where single-precision ray tracing overflows");
-  }
+  // scale of 3e38 makes inf of finite vertices): no structure can bound inf or NaN,
+  // and outside kMaxVertexCoordinate and kMinSceneExtent the triangle tests fail.
+  if (const std::string bad = positions_out_of_range(positions_); !bad.empty())
+    throw Error(scene.name, 0, "frame " + std::to_string(frame) + ": " + bad +
+                                   (bad.starts_with("vertex") && bad.ends_with("finite") ? " (after its transforms and animation)" : ""));
   indices_ = &scene.indices;
   frame_ = frame;
   normal_indices_ = nullptr;

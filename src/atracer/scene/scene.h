@@ -175,11 +175,23 @@ void compute_vertex_normals(std::span<const Vec3> positions, std::span<const std
 /// A camera that looks at the box from the front (+z, slightly above), so the whole box fits.
 Camera frame_box(const BBox& box, float fov_y = 45.0f);
 /// Throws Error("WHERE: ...") unless the camera gives traceable rays: eye,
-/// look-at and up finite and within 1e18, the eye away from the look-at
+/// look-at and up finite and within kMaxRayCoordinate, the eye away from the look-at
 /// point, up not parallel to the view direction, fov in (0, 180) degrees.
 void validate_camera(const Camera& c, const std::string& where);
-/// The largest |coordinate| a vertex may have (FrameData::load checks every frame).
-inline constexpr float kMaxVertexCoordinate = 1e18f;
+/// The range in which the float triangle tests answer correctly (README,
+/// "Coordinate range"): every vertex coordinate within +-kMaxVertexCoordinate,
+/// and a scene at least kMinSceneExtent across on its longest axis (or a single
+/// point), for rays within ray_is_traceable's range. Beyond 1e10 a triangle's
+/// products of three lengths (up to (3.5e10)^2 x 2e12 for a far ray origin)
+/// approach float's 3.4e38 (vertices at 1e14 were missed by every structure);
+/// below 1e-9 they sink into subnormals (a 1e-14 mesh gave t off by 2e-4, a
+/// 1e-16 one no hit). FrameData::load checks every frame, Structure its mesh.
+inline constexpr float kMaxVertexCoordinate = 1e10f;
+inline constexpr float kMinSceneExtent = 1e-9f;
+/// "" when positions lie in that range, else what is wrong ("vertex 9 lies
+/// beyond +-1e10, ...", "vertex 3 is not finite", "the scene is only 2e-12
+/// across ...").
+std::string positions_out_of_range(std::span<const Vec3> positions);
 /// A light above and to the right of the camera, outside the box.
 PointLight light_for(const BBox& box, const Camera& camera);
 /// Gives the scene a camera and light from frame 0's bounds where it has none.

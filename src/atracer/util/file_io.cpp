@@ -53,13 +53,34 @@ int write_all(int fd, std::string_view data) {
   return 0;
 }
 
-/// The path a chain of symlinks ends at (the path itself when it is not a link).
+/// The kernel's fs.protected_symlinks rule, applied to links atracer follows
+/// itself: a symbolic link in a sticky, world-writable folder (/tmp) is followed
+/// only when it belongs to the user, or to the folder's owner. Otherwise
+/// another local user could plant `/tmp/NAME -> ~/precious` and have an output
+/// replace that file (the link is resolved in user space, so the kernel's own
+/// rule never sees it).
+void check_link_may_be_followed(const std::string& path, const fs::path& link, const struct stat& link_st) {
+  const fs::path dir = link.has_parent_path() ? link.parent_path() : fs::path(".");
+  struct stat dst{};
+  if (::stat(dir.c_str(), &dst) != 0) return;  // the open that follows reports it
+  const bool sticky_world_writable = (dst.st_mode & S_ISVTX) && (dst.st_mode & S_IWOTH);
+  if (!sticky_world_writable) return;
+  if (link_st.st_uid == ::geteuid() || link_st.st_uid == dst.st_uid) return;
+  throw Error(path, 0,
+              "cannot write: refusing to follow the symbolic link " + link.string() + ", which belongs to user " +
+                  std::to_string(link_st.st_uid) + ", not to you, in the sticky world-writable folder " + dir.string() +
+                  " (another user could have planted it there)");
+}
+
+/// The path a chain of symlinks ends at (the path itself when it is not a
+/// link), each link checked by check_link_may_be_followed.
 std::string resolve_links(const std::string& path) {
   fs::path p = path;
   for (int hops = 0;; ++hops) {
     struct stat st{};
     if (::lstat(p.c_str(), &st) != 0 || !S_ISLNK(st.st_mode)) return p.string();
     if (hops >= 40) throw Error(path, 0, "cannot write: too many levels of symbolic links");
+    check_link_may_be_followed(path, p, st);
     std::error_code ec;
     const fs::path target = fs::read_symlink(p, ec);
     if (ec) throw Error(path, 0, "cannot write: cannot read the symbolic link: " + ec.message());
@@ -81,6 +102,7 @@ std::string random_suffix() {
 }  // namespace
 
 int open_output_fd(const std::string& path, int flags) {
+  (void)resolve_links(path);  // the same rule for links as write_file_atomic's
   // O_NONBLOCK: opening a FIFO for writing would block until a reader comes, deaf to
   // signals (the open restarts). Poll instead, so Ctrl-C or SIGTERM stops the wait.
   for (;;) {
@@ -186,14 +208,12 @@ void write_file_atomic(const std::string& path, std::string_view data) {
   }
   // The file to replace: where the links end (the links themselves stay). A dangling
   // link names the file to create.
-  std::string target = path;
+  std::string target = resolve_links(path);
   if (exists) {
-    if (char* real = ::realpath(path.c_str(), nullptr)) {
+    if (char* real = ::realpath(target.c_str(), nullptr)) {
       target = real;
       std::free(real);
     }
-  } else {
-    target = resolve_links(path);
   }
   const fs::path t(target);
   const fs::path dir = t.has_parent_path() ? t.parent_path() : fs::path(".");
