@@ -17,6 +17,7 @@
 #include "atracer/render/integrators.h"
 #include "atracer/render/renderer.h"
 #include "atracer/scene/catalog.h"
+#include "atracer/util/parallel.h"
 #include "atracer/util/parse.h"
 
 namespace py = pybind11;
@@ -130,10 +131,19 @@ long long int_arg(py::handle obj, const char* what, long long lo, long long hi) 
   return v;
 }
 
+/// True or False: a Python bool, a NumPy bool scalar or a 0-d bool array.
+/// Anything else (an array of bools, 1, "no") is a ValueError, never a cast error.
 bool bool_arg(py::handle obj, const char* what) {
-  if (py::isinstance<py::bool_>(obj)) return obj.cast<bool>();
-  if (py::hasattr(obj, "dtype") && py::str(obj.attr("dtype")).cast<std::string>() == "bool") return obj.cast<bool>();
-  throw py::value_error(std::string(what) + " must be True or False, got " + py::repr(obj).cast<std::string>());
+  if (py::isinstance<py::bool_>(obj)) return obj.ptr() == Py_True;
+  const bool numpy_bool = py::isinstance(obj, py::module_::import("numpy").attr("bool_")) ||
+                          (py::isinstance<py::array>(obj) && py::reinterpret_borrow<py::array>(obj).ndim() == 0 &&
+                           py::reinterpret_borrow<py::array>(obj).dtype().kind() == 'b');
+  if (numpy_bool) {
+    const int truth = PyObject_IsTrue(obj.ptr());
+    if (truth < 0) throw py::error_already_set();
+    return truth == 1;
+  }
+  throw py::value_error(std::string(what) + " must be True or False, got " + cap_token(py::repr(obj).cast<std::string>(), 80));
 }
 
 std::string no_nul(std::string s, const char* what) {
@@ -254,13 +264,17 @@ PYBIND11_MODULE(_atracer, m) {
   // bytes may be quoted in it), and a message is never lost.
   static py::exception<Error> error_type(m, "Error", PyExc_ValueError);
   py::register_exception_translator([](std::exception_ptr p) {  // NOLINT(performance-unnecessary-value-param): pybind11's signature
-    try {
-      if (p) std::rethrow_exception(p);
-    } catch (const Error& e) {
-      const std::string what = e.what();
+    auto set_error = [](const std::string& what) {
       PyObject* text = PyUnicode_DecodeUTF8(what.data(), static_cast<Py_ssize_t>(what.size()), "replace");
       PyErr_SetObject(error_type.ptr(), text);
       Py_XDECREF(text);
+    };
+    try {
+      if (p) std::rethrow_exception(p);
+    } catch (const ThreadLimitError& e) {  // the library names no argument: here it is `threads`
+      set_error(std::string(e.what()) + " (the threads argument)");
+    } catch (const Error& e) {
+      set_error(e.what());
     }
   });
 
@@ -341,7 +355,9 @@ PYBIND11_MODULE(_atracer, m) {
           py::arg("origins"), py::arg("directions"), py::arg("tmin") = 0.0f,
           py::arg("tmax") = std::numeric_limits<float>::infinity(),
           "Closest hits of (N,3) origins and directions in (tmin, tmax): a dict of arrays t (inf on a miss), prim "
-          "(0xFFFFFFFF on a miss), u and v (barycentrics of vertices 1 and 2).")
+          "(0xFFFFFFFF on a miss), u and v (barycentrics of vertices 1 and 2). A ray that cannot be traced (tmin < 0, "
+          "tmin > tmax, a non-finite value, a coordinate beyond 1e12, a direction whose largest component is below 1e-3) "
+          "raises ValueError naming the ray, before any is traced.")
       .def(
           "occluded",
           [](py::handle self, py::handle origins, py::handle directions, py::handle tmin, py::handle tmax) {
@@ -358,7 +374,7 @@ PYBIND11_MODULE(_atracer, m) {
           },
           py::arg("origins"), py::arg("directions"), py::arg("tmin") = 0.0f,
           py::arg("tmax") = std::numeric_limits<float>::infinity(),
-          "Whether anything is hit in (tmin, tmax), per ray: a bool array.")
+          "Whether anything is hit in (tmin, tmax), per ray: a bool array. Rays are checked as intersect's.")
       .def(
           "save",
           [](py::handle self, py::handle path) {

@@ -38,6 +38,7 @@ add_library(atracer_lib STATIC
   atracer/app/stats_writer.cpp
   atracer/app/render_job.cpp
   atracer/app/render_farm.cpp
+  atracer/app/render_coordinator.cpp
   atracer/app/query.cpp
   atracer/app/bench.cpp
 )

@@ -191,6 +191,27 @@ k camera
   EXPECT_NEAR(length(d1 - Vec3{-1, 0, 0}), 0, 1e-4f) << "90 degrees about +y turns -z into -x";
 }
 
+TEST(Aff, AnAnimatedCameraErrorNamesItsKeyframeBlockAndFrame) {
+  const std::string dir = temp_dir("aff_cam_bad");
+  const std::string path = aff(dir, "bad.aff", R"(
+a 0 1 2
+p 3
+0 0 0
+1 0 0
+0 1 0
+k camera
+{
+  transl 4
+  -1  0 0 5  0 0 0
+   0  0 0 5  0 0 0
+   1  0 0 2e12  0 0 0
+   2  0 0 2e12  0 0 0
+}
+)");
+  expect_error([&] { (void)load_aff(path); },
+               {path + ":7: the camera keyframes ('k camera') at frame 1", "the eye is not a finite point within 1e12"});
+}
+
 TEST(Aff, MeshWithTexturecoordsAndAMissingTextureWarns) {
   const std::string dir = temp_dir("aff_mesh");
   const std::string path = aff(dir, "m.aff", R"(

@@ -189,6 +189,19 @@ TEST(BadCatalog, InvalidJsonUnknownKeysAndNames) {
                {"c.json", "invalid JSON", "number overflow"});
 }
 
+TEST(BadCatalog, CameraErrorsNameTheKeyToFix) {
+  // They named the camera only ("scenes.t.camera: ..."), not which of its keys was wrong (issue 42).
+  auto parse_camera = [](const std::string& camera) {
+    Catalog::parse("{\"scenes\": {\"t\": {\"generator\": \"random\", \"camera\": {" + camera + "}}}}", "c.json");
+  };
+  expect_error([&] { parse_camera(R"("eye": [1e38, 0, 0], "look_at": [0, 0, 0])"); }, {"c.json: scenes.t.camera.eye: the eye is not a finite point"});
+  expect_error([&] { parse_camera(R"("eye": [0, 0, 1], "look_at": [0, 0, 1])"); }, {"c.json: scenes.t.camera.look_at: the eye and the look-at point coincide"});
+  expect_error([&] { parse_camera(R"("eye": [0, 0, 1], "look_at": [0, 0, 0], "up": [0, 0, 0])"); }, {"c.json: scenes.t.camera.up: the up vector is zero"});
+  expect_error([&] { parse_camera(R"("eye": [0, 0, 1], "look_at": [0, 0, 0], "fov": 0)"); }, {"c.json: scenes.t.camera.fov: the field of view"});
+  expect_error([&] { parse_camera(R"("eye": [0, 5, 0], "look_at": [0, 0, 0])"); },
+               {"c.json: scenes.t.camera.up: the up vector is parallel to the view direction (not given: the default [0, 1, 0])"});
+}
+
 TEST(BadTexture, NotAnImage) {
   const std::string dir = temp_dir("tex");
   write_text(dir + "/t.png", "this is not a PNG");
@@ -207,6 +220,37 @@ TEST(BadTexture, TruncatedBinaryPpmIsAnErrorNotGarbage) {
   EXPECT_EQ(t.width(), 2);
   EXPECT_FLOAT_EQ(t.texel(0, 0).x, 1.0f);
   EXPECT_FLOAT_EQ(t.texel(1, 0).y, 1.0f);
+}
+
+TEST(BadTexture, PlainPpmAndPgmAreReadLikeBinaryOnes) {
+  // P3 and P2 (ASCII) were not read at all: stb_image knows only P5 and P6 (issue 42).
+  const std::string dir = temp_dir("tex_plain");
+  write_text(dir + "/p6.ppm", "P6\n2 2\n15\n" + std::string("\x0f\x00\x00\x00\x0f\x00\x00\x00\x05\x0f\x0f\x0f", 12));
+  write_text(dir + "/p3.ppm", "P3\n# a comment\n2 2\n15\n15 0 0   0 15 0\n0 0 5 # and another\n15 15 15");  // no final newline
+  int w6 = 0, h6 = 0, w3 = 0, h3 = 0;
+  const std::vector<unsigned char> p6 = decode_image_rgb8(dir + "/p6.ppm", w6, h6);
+  const std::vector<unsigned char> p3 = decode_image_rgb8(dir + "/p3.ppm", w3, h3);
+  EXPECT_EQ(w3, 2);
+  EXPECT_EQ(h3, 2);
+  EXPECT_EQ(p3, p6) << "the same texels as the binary file";
+  EXPECT_EQ(p3[8], 85) << "5 of 15, rescaled";
+  write_text(dir + "/p2.pgm", "P2 2 1 255 0 200\n");
+  int w = 0, h = 0;
+  EXPECT_EQ(decode_image_rgb8(dir + "/p2.pgm", w, h), (std::vector<unsigned char>{0, 0, 0, 200, 200, 200}));
+  EXPECT_EQ(Texture::load(dir + "/p3.ppm").width(), 2);
+  // Malformed: each an error naming the file and line.
+  write_text(dir + "/short.ppm", "P3\n2 2\n255\n1 2 3\n4 5\n");
+  expect_error([&] { Texture::load(dir + "/short.ppm"); }, {"short.ppm:5:", "truncated plain PNM: the header promises 12 samples, the file has 5"});
+  write_text(dir + "/short2.ppm", "P3\n4 1\n255\n1 2 3 4 5 6 7 8 9 10\n");
+  expect_error([&] { Texture::load(dir + "/short2.ppm"); }, {"short2.ppm:4:", "the header promises 12 samples, the file has 10"});
+  write_text(dir + "/word.ppm", "P3\n1 1\n255\n1 x 3\n");
+  expect_error([&] { Texture::load(dir + "/word.ppm"); }, {"word.ppm:4:", "plain PNM sample 1: expected a whole number, got 'x'"});
+  write_text(dir + "/glued.ppm", "P3\n1 1\n255\n1 2x 3\n");
+  expect_error([&] { Texture::load(dir + "/glued.ppm"); }, {"glued.ppm:4:", "sample 1: expected a whole number, got '2x'"});
+  write_text(dir + "/big.ppm", "P3\n1 1\n255\n1 2 99999999999999999999\n");
+  expect_error([&] { Texture::load(dir + "/big.ppm"); }, {"big.ppm:4:", "sample 2 is 99999999999999999999, more than the maxval 255"});
+  write_text(dir + "/huge.ppm", "P3\n1000000 1000000\n255\n1 2 3\n");
+  expect_error([&] { Texture::load(dir + "/huge.ppm"); }, {"huge.ppm:", "the header promises 3000000000000 samples, the file has 3"});
 }
 
 }  // namespace

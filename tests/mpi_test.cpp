@@ -174,6 +174,45 @@ TEST_F(Mpi, ABadSceneIsOneErrorFromRankZero) {
   EXPECT_NE(one.output.find("absent.obj"), std::string::npos) << one.output;
 }
 
+/// The rows without their timing columns (update_ms, render_ms).
+std::vector<std::string> rows_without_timings(const std::vector<std::string>& rows) {
+  std::vector<std::string> out;
+  for (const std::string& row : rows) {
+    std::istringstream in(row);
+    std::string cell, kept;
+    for (std::size_t k = 0; std::getline(in, cell, ','); ++k)
+      if (k != 2 && k != 3) kept += cell + ",";
+    out.push_back(kept);
+  }
+  return out;
+}
+
+// -fpb auto (and --async-rebuild N) under MPI: every chunk used to start with a
+// build (23 builds on 3 ranks where one process builds 8 times). Now the chunks
+// start where one process builds, and build as it did: the stats files are one
+// process's but for the timings, on 1, 2 and 3 ranks, and with --chunk.
+TEST(MpiAutoRebuild, BuildsAndRefitsFallOnTheFramesOfOneProcess) {
+  if (!have_shared_scenes()) GTEST_SKIP() << "the shared scenes (" << shared_scenes() << ") are absent";
+  const std::string dir = temp_dir("mpi_auto");
+  for (const std::string mode : {"-fpb auto", "-fpb auto --async-rebuild 2"}) {
+    const std::string job = "render -scn wooddoll -res 24 16 --structure bvh8 " + mode + " -q -statsFile ";
+    ASSERT_EQ(atracer(job + dir + "/one.csv").code, 0) << mode;
+    const auto one = rows_without_timings(file_lines(dir + "/one.csv"));
+    ASSERT_EQ(one.size(), kWooddollFrames + 1u);
+    std::size_t builds = 0;
+    for (const std::string& u : csv_column(file_lines(dir + "/one.csv"), 1)) builds += u == "build";
+    EXPECT_GE(builds, 2u) << mode << ": the test needs an animation where auto rebuilds";
+    EXPECT_LT(builds, static_cast<std::size_t>(kWooddollFrames) / 2) << mode;
+    for (const unsigned ranks : {1u, 2u, 3u}) {
+      const Outcome r = on_ranks(ranks, "exec $A " + job + dir + "/mpi.csv");
+      ASSERT_EQ(r.code, 0) << mode << " " << ranks << ": " << r.output;
+      EXPECT_EQ(rows_without_timings(file_lines(dir + "/mpi.csv")), one) << mode << " on " << ranks << " rank(s)";
+    }
+    ASSERT_EQ(atracer(job + dir + "/chunked.csv --chunk 4").code, 0) << mode;
+    EXPECT_EQ(rows_without_timings(file_lines(dir + "/chunked.csv")), one) << mode << " --chunk 4";
+  }
+}
+
 TEST(MpiOneRank, MpirunOfOneRankIsOneProcess) {
   const std::string dir = temp_dir("mpi_one");
   Outcome r;

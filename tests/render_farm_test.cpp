@@ -13,6 +13,7 @@
 #include "atracer/app/options.h"
 #include "atracer/app/render_farm.h"
 #include "atracer/app/render_job.h"
+#include "atracer/app/stats_writer.h"
 #include "atracer/accel/accel.h"
 #include "atracer/render/image.h"
 #include "atracer/render/integrators.h"
@@ -309,13 +310,102 @@ TEST(RenderJob, ResumeRefusesAStatsFileItCannotKeep) {
                {dir + "/s.csv:1:", "header"});
   EXPECT_EQ(read_text(dir + "/s.csv"), "garbage");
   ASSERT_TRUE(run_render_job(parse("-scn marbles --frames 0:1 -res 8 8 -save -q --out " + dir + "/out -statsFile " + dir + "/t.csv"), log).ok());
+  // A row cut short in a file that is atracer's (its header) is dropped and its frame rendered again (issue 42).
   auto rows = file_lines(dir + "/t.csv");
   write_text(dir + "/t.csv", rows[0] + "\n" + rows[1].substr(0, 12) + "\n" + rows[2] + "\n");
-  expect_error([&] { run_render_job(parse("-scn marbles --frames 0:1 -res 8 8 -save -q --resume --out " + dir + "/out -statsFile " + dir + "/t.csv"), log); },
-               {dir + "/t.csv:2:", "not a stats row"});
+  EXPECT_EQ(run_render_job(parse("-scn marbles --frames 0:1 -res 8 8 -save -q --resume --out " + dir + "/out -statsFile " + dir + "/t.csv"), log).rendered, 1u);
+  EXPECT_EQ(csv_column(file_lines(dir + "/t.csv"), 0), (std::vector<std::string>{"0", "1"}));
+  // JSON Lines have no header: a file of which no line is a stats row is not atracer's.
   write_text(dir + "/s.jsonl", "{\"frame\":0}\nnot json\n");
   expect_error([&] { run_render_job(parse("-scn marbles --frames 0:1 -res 8 8 -save -q --resume --out " + dir + "/out -statsFile " + dir + "/s.jsonl"), log); },
-               {dir + "/s.jsonl:2:", "not a stats row"});
+               {dir + "/s.jsonl:1:", "no line of it is a stats row"});
+  EXPECT_EQ(read_text(dir + "/s.jsonl"), "{\"frame\":0}\nnot json\n");
+}
+
+/// `text` with the first `from` replaced by `to` (which must be there).
+std::string replaced(std::string text, const std::string& from, const std::string& to) {
+  const auto at = text.find(from);
+  EXPECT_NE(at, std::string::npos) << from << " not in " << text;
+  return at == std::string::npos ? text : text.replace(at, from.size(), to);
+}
+
+TEST(RenderJob, ResumeDropsMalformedAndForeignRowsAndRendersTheirFramesAgain) {
+  // Rows holding a NUL byte, a field short, or another run's -res or --structure
+  // used to be kept as this run's (issue 42).
+  const std::string dir = temp_dir("farm_resume_drop");
+  const std::string args = "-scn marbles --frames 0:5 -res 16 16 -save -q --out " + dir + "/out -statsFile " + dir + "/s.csv";
+  std::ostringstream log;
+  ASSERT_TRUE(run_render_job(parse(args), log).ok());
+  const auto full = file_lines(dir + "/s.csv");
+  ASSERT_EQ(full.size(), 7u);
+  auto rows = full;
+  rows[2].insert(4, std::string(1, '\0'));                           // frame 1: a NUL byte (a crash's zero-filled block)
+  rows[3] = rows[3].substr(0, rows[3].rfind(','));                    // frame 2: a field short
+  rows[4] = replaced(rows[4], ",marbles,1,16,16,", ",marbles,1,32,32,");  // frame 3: another run's -res
+  rows[5] = replaced(rows[5], ",bvh,marbles,", ",sbvh,marbles,");     // frame 4: another run's --structure
+  std::string text;
+  for (const auto& r : rows) text += r + "\n";
+  write_text(dir + "/s.csv", text);
+  const FarmReport r = run_render_job(parse(args + " --resume"), log);
+  EXPECT_TRUE(r.ok());
+  EXPECT_EQ(r.rendered, 4u) << "frames 1-4 rendered again";
+  const auto after = file_lines(dir + "/s.csv");
+  ASSERT_EQ(after.size(), 7u);
+  EXPECT_EQ(csv_column(after, 0), csv_column(full, 0));
+  EXPECT_EQ(after[1], full[1]);
+  EXPECT_EQ(after[6], full[6]);
+  for (const auto& row : after) {
+    EXPECT_EQ(row.find('\0'), std::string::npos);
+    EXPECT_EQ(std::count(row.begin(), row.end(), ','), 19) << row;
+  }
+  EXPECT_EQ(csv_column(after, 13), std::vector<std::string>(6, "bvh"));
+  EXPECT_EQ(csv_column(after, 16), std::vector<std::string>(6, "16"));
+  // JSON Lines alike: a row of another -res.
+  const std::string jargs = "-scn marbles --frames 0:1 -res 16 16 -save -q --out " + dir + "/jout -statsFile " + dir + "/s.jsonl";
+  ASSERT_TRUE(run_render_job(parse(jargs), log).ok());
+  const auto jfull = file_lines(dir + "/s.jsonl");
+  write_text(dir + "/s.jsonl", replaced(jfull[0], "\"width\":16", "\"width\":17") + "\n" + jfull[1] + "\n");
+  EXPECT_EQ(run_render_job(parse(jargs + " --resume"), log).rendered, 1u);
+  EXPECT_NE(file_lines(dir + "/s.jsonl")[0].find("\"width\":16"), std::string::npos);
+}
+
+TEST(StatsWriter, ResumeSaysWhichRowsItDrops) {
+  const std::string dir = temp_dir("stats_resume_warn");
+  const std::string path = dir + "/s.csv";
+  FrameStats s;
+  const std::string mine = StatsWriter(path, "bvh", "marbles", 1, 16, 16).format(s);
+  const std::string other_res = StatsWriter(path, "bvh", "marbles", 1, 32, 16).format(s);
+  std::string nul = mine;
+  nul[0] = '\0';
+  write_text(path, std::string("frame,update,update_ms,render_ms,rays,nodes_visited,tris_tested,node_bytes,ref_bytes,triangle_bytes,"
+                               "memory_bytes,nodes,triangles,structure,scene,threads,width,height,sah_cost,rebuild_reason\n") +
+                       mine + nul + other_res + other_res);
+  StatsWriter w(path, "bvh", "marbles", 1, 16, 16);
+  const auto rows = w.existing_rows();
+  ASSERT_EQ(rows.size(), 1u);
+  EXPECT_EQ(rows.begin()->second, mine);
+  ASSERT_EQ(w.resume_warnings().size(), 2u);
+  EXPECT_EQ(w.resume_warnings()[0], path + ":3: --resume drops 1 malformed row(s) (the first: it holds a NUL byte); those in this run's frames are rendered again");
+  EXPECT_EQ(w.resume_warnings()[1], path + ":4: --resume drops 2 row(s) of another run's settings (the first: -res 32x16, not 16x16); those in this run's frames are rendered again");
+}
+
+TEST(RenderJob, ResumeReadsAStatsFileWithCrlfLineEnds) {
+  // It was refused as "header is not atracer's" (issue 42); the rows kept end in LF.
+  const std::string dir = temp_dir("farm_resume_crlf");
+  const std::string args = "-scn marbles --frames 0:2 -res 16 16 -save -q --out " + dir + "/out -statsFile " + dir + "/s.csv";
+  std::ostringstream log;
+  ASSERT_TRUE(run_render_job(parse(args), log).ok());
+  const auto full = file_lines(dir + "/s.csv");
+  std::string crlf;
+  for (const auto& r : full) crlf += r + "\r\n";
+  write_text(dir + "/s.csv", crlf);
+  fs::remove(frame_png_path(dir + "/out", 1));
+  const FarmReport r = run_render_job(parse(args + " --resume"), log);
+  EXPECT_EQ(r.rendered, 1u);
+  const auto after = file_lines(dir + "/s.csv");
+  ASSERT_EQ(after.size(), 4u);
+  for (std::size_t i : {0, 1, 3}) EXPECT_EQ(after[i], full[i]) << "kept, with LF line ends";
+  EXPECT_EQ(read_text(dir + "/s.csv").find('\r'), std::string::npos);
 }
 
 TEST(RenderOptions, ClusterFlags) {

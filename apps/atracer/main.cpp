@@ -4,6 +4,8 @@
 #include <csignal>
 #include <iostream>
 
+#include <unistd.h>
+
 #include "atracer/app/bench.h"
 #include "atracer/app/mpi_render.h"
 #include "atracer/app/options.h"
@@ -12,6 +14,7 @@
 #include "atracer/app/viewer.h"
 #include "atracer/util/file_io.h"
 #include "atracer/util/memory.h"
+#include "atracer/util/parallel.h"
 #include "atracer/util/parse.h"
 
 namespace {
@@ -83,7 +86,13 @@ int main(int argc, char** argv) {
     std::signal(SIGTERM, on_signal);
     if (o.command == "info") { run_info(o, std::cout); return done(); }
     if (o.command == "query") { run_query(o, std::cout); return done(); }
-    if (o.command == "build") { run_build(o, std::cerr); return 0; }
+    if (o.command == "build") {
+      // -o - writes the structure to stdout: binary that would garble a terminal.
+      if (o.output_file == "-" && ::isatty(STDOUT_FILENO))
+        throw UsageError("build: -o - writes the binary structure to standard output, which is a terminal: redirect it");
+      run_build(o, std::cerr, std::cout);
+      return o.output_file == "-" ? done() : 0;
+    }
     if (rank) return run_render_mpi(o, std::cerr, &g_stop);
     const std::size_t frames = run_render(o, std::cerr, &g_stop);
     // Ctrl-C is how an endless loop ends; a finite animation cut short says so.
@@ -103,6 +112,9 @@ int main(int argc, char** argv) {
   } catch (const UsageError& e) {
     err << "atracer: " << printable(e.what()) << "\n";
     return 2;
+  } catch (const ThreadLimitError& e) {  // the library names no flag: the command line's is -th
+    err << "atracer: error: " << printable(e.what()) << " (-th)\n";
+    return 1;
   } catch (const std::exception& e) {  // paths and tokens in messages: no terminal escapes
     err << "atracer: error: " << printable(e.what()) << "\n";
     return 1;

@@ -292,6 +292,52 @@ def test_bad_arguments_raise_value_error(scene):
             pytest.fail(f"case {k} ({message}) raised nothing")
 
 
+def test_bool_arguments_take_only_scalars(scene, tmp_path):
+    """An array of bools raised RuntimeError (a failed cast), not ValueError (issue 42)."""
+    v, i, o, d = scene
+    tri_v, tri_i = v[:3], i[:1]
+    for bad in [np.array([True, False]), np.array([[True]]), np.zeros(0, bool), 1, 0.0, None, "yes"]:
+        with pytest.raises(ValueError, match="watertight must be True or False"):
+            atracer.Structure("bvh", tri_v, tri_i, watertight=bad)
+        with pytest.raises(ValueError, match="watertight must be True or False"):
+            atracer.render("marbles", width=4, height=4, watertight=bad)
+    for k, (good, want) in enumerate([(True, 1), (np.bool_(True), 1), (np.bool_(False), 0), (np.array(True), 1)]):
+        atracer.Structure("bvh", tri_v, tri_i, watertight=good).save(tmp_path / f"{k}.ats")
+        assert (tmp_path / f"{k}.ats").read_bytes()[72] & 1 == want, good  # the header's flags: bit 0 watertight
+
+
+def test_the_thread_limit_names_the_threads_argument():
+    """The message told Python users to "use fewer (-th)", a flag of the command line (issue 42).
+    A fresh interpreter (the pool of threads is per process) limits its address space to
+    512 MiB more than it holds: 1024 threads' stacks (8 MiB each) do not fit (the build
+    or the two chunks of rays start them)."""
+    import subprocess
+    import sys
+    script = """
+import re, resource
+import numpy as np
+import atracer
+v = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]], np.float32)
+o = np.tile(np.array([[0.2, 0.2, -1]], np.float32), (2048, 1))
+d = np.tile(np.array([[0, 0, 1]], np.float32), (2048, 1))
+held = int(re.search(r"VmSize:\\s+(\\d+)", open("/proc/self/status").read()).group(1)) * 1024
+resource.setrlimit(resource.RLIMIT_AS, (held + 512 * 2**20, resource.RLIM_INFINITY))
+try:
+    atracer.Structure("bvh", v, np.array([[0, 1, 2]], np.uint32), threads=1024).intersect(o, d)
+    print("no error")
+except ValueError as e:
+    print(type(e).__name__, e)
+"""
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(p for p in sys.path if p))
+    run = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, env=env, timeout=60)
+    out = run.stdout + run.stderr
+    if "Sanitizer" in out:
+        pytest.skip("an address-space limit does not go with a sanitizer")
+    assert out.startswith("Error cannot start 1024 threads (started "), out
+    assert out.rstrip().endswith("; ask for fewer threads (the threads argument)"), out
+    assert "-th" not in out, out
+
+
 @pytest.mark.parametrize("name", ["kdtree", "sbvh"] + [n for n in atracer.structures() if n == "embree-low"])
 def test_refit_while_other_threads_trace(scene, name):
     """Every method releases the GIL: a refit must wait for queries in flight, not tear the structure apart."""
@@ -341,15 +387,35 @@ def test_paths_may_be_pathlike_or_bytes(scene, tmp_path):
     assert "q.ats" in str(e.value)
 
 
-def test_rays_that_cannot_be_traced_are_misses(scene):
+def test_rays_that_cannot_be_traced_are_value_errors_never_silent_misses(scene):
     v, i, _, _ = scene
     s = atracer.Structure("sbvh", v, i)
-    o = np.array([[np.nan, 0, 0], [0.5, 0.5, -1], [0.5, 0.5, -1]], np.float32)
-    d = np.array([[0, 0, 1], [0, 0, 0], [0, 0, 1]], np.float32)
-    lo, hi = np.array([0, 0, 2], np.float32), np.array([np.inf, np.inf, 1], np.float32)
-    h = s.intersect(o, d, tmin=lo, tmax=hi)
-    assert np.all(np.isinf(h["t"])) and np.all(h["prim"] == 0xFFFFFFFF)
-    assert not s.occluded(o, d, tmin=lo, tmax=hi).any()
+    o = np.array([[0.5, 0.5, -1], [np.nan, 0, 0], [0.5, 0.5, -1]], np.float32)
+    d = np.array([[0, 0, 1], [0, 0, 1], [0, 0, 0]], np.float32)
+    for bad, message in ((1, "ray 1: the origin is not finite"), (2, "ray 2: the direction is zero")):
+        oo, dd = o.copy(), d.copy()
+        oo[1 if bad == 2 else 2] = o[0]
+        dd[1 if bad == 2 else 2] = d[0]
+        with pytest.raises(ValueError, match=message):
+            s.intersect(oo, dd)
+        with pytest.raises(ValueError, match=message):
+            s.occluded(oo, dd)
+    with pytest.raises(ValueError, match="ray 0: tmin is greater than tmax"):
+        s.intersect(o[:1], d[:1], tmin=2, tmax=1)
+
+
+def test_a_negative_tmin_is_a_value_error_not_a_miss():
+    # The issue's ray: it hits at t = 5, and tmin = -1e-30 made it a miss (and a shadow ray unoccluded).
+    v = np.array([[-1, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]], np.float32)
+    i = np.array([[0, 1, 2], [0, 2, 3]], np.uint32)
+    s = atracer.Structure("bvh8", v, i)
+    o, d = np.array([[0.1, 0.2, 5]], np.float32), np.array([[0, 0, -1]], np.float32)
+    with pytest.raises(ValueError, match="tmin is negative"):
+        s.intersect(o, d, tmin=-1e-30)
+    with pytest.raises(ValueError, match="tmin is negative"):
+        s.occluded(o, d, tmin=np.array([-1e-30], np.float32))
+    assert s.intersect(o, d)["t"][0] == pytest.approx(5.0)
+    assert s.occluded(o, d)[0]
 
 
 def test_load_scene_and_render():

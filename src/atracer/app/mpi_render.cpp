@@ -1,7 +1,9 @@
 // `atracer render` on MPI (see mpi_render.h). The protocol, all point-to-point
 // on MPI_COMM_WORLD, every message MPI_BYTE:
 //   rank r -> 0  kRequest  frames: nothing; tiles: the to-do index r has updated
-//   0 -> rank r  kAssign   frames: the chunk's frames (uint64, empty: no more work);
+//   0 -> rank r  kAssign   frames: the chunk (uint64: its frame count n, its n frames,
+//                          then 1, reason, build frame when its first frame has a
+//                          planned build (-fpb auto), else 0; empty: no more work);
 //                          tiles: the block (int64, -1: go on to the next frame)
 //   rank r -> 0  kFrame    frames: a finished frame's FrameStats (its files are written)
 //   rank r -> 0  kBlock    tiles: BlockHeader, then the block's linear pixels (Vec3)
@@ -199,8 +201,11 @@ void send_failure(const Comm& comm, const std::exception& e) {
 bool work_on_frames(const Comm& comm, FrameRenderer& renderer) {
   for (;;) {
     comm.send(0, kRequest, nullptr, 0);
-    const auto chunk = as_vector<std::uint64_t>(comm.receive_from(0, kAssign));
-    if (chunk.empty()) return true;
+    const auto message = as_vector<std::uint64_t>(comm.receive_from(0, kAssign));
+    if (message.empty()) return true;
+    const std::vector<std::uint64_t> chunk(message.begin() + 1, message.begin() + 1 + static_cast<std::ptrdiff_t>(message[0]));
+    if (message.size() >= chunk.size() + 4 && message[chunk.size() + 1] == 1)
+      renderer.set_planned(chunk.at(0), {static_cast<RebuildReason>(message[chunk.size() + 2]), message[chunk.size() + 3]});
     for (std::size_t i = 0; i < chunk.size(); ++i) {
       if (comm.stopped()) throw Stopped{};
       FrameStats s;
@@ -276,13 +281,19 @@ int run_render_mpi(const Options& o, std::ostream& log, const std::atomic<bool>*
       scene.emplace(load_scene_for(o));
       mine.load_ms = t.ms();
       renderer.emplace(o, *scene);
+      std::vector<std::size_t> starts;
       if (root) {
         if (!o.stats_file.empty())
           stats.emplace(o.stats_file, renderer->accel().name(), scene->name, o.render.threads, o.render.width, o.render.height);
         std::map<std::size_t, std::string> kept = resume_rows(o, stats ? &*stats : nullptr);
+        if (stats)
+          for (const auto& w : stats->resume_warnings()) log << "warning: " << printable(w) << "\n";
         for (const std::size_t f : frames_to_render(o, *scene, &kept)) todo.push_back(f);
-        coord = std::make_unique<RenderCoordinator>(o, *scene, std::vector<std::size_t>(todo.begin(), todo.end()),
-                                                    comm.size(), stats ? &*stats : nullptr, log, true, std::move(kept));
+        const std::vector<std::size_t> frames(todo.begin(), todo.end());
+        // -fpb auto: builds on the frames one process builds on, whichever rank renders them.
+        if (!o.distribute_tiles && comm.size() > 1) starts = renderer->plan_chunk_starts(frames);
+        coord = std::make_unique<RenderCoordinator>(o, *scene, frames, comm.size(), stats ? &*stats : nullptr, log, true,
+                                                    std::move(kept), starts);
       }
     } catch (const Interrupted& e) {
       mine.code = 130;
@@ -375,9 +386,18 @@ int run_render_mpi(const Options& o, std::ostream& log, const std::atomic<bool>*
         const auto r = static_cast<unsigned>(source);
         try {
         if (tag == kRequest && !o.distribute_tiles) {
+          const std::vector<std::size_t> frames = coord->next_chunk(r);
           std::vector<std::uint64_t> chunk;
-          for (const std::size_t f : coord->next_chunk(r)) chunk.push_back(f);
-          if (chunk.empty()) finished[r] = true;
+          if (frames.empty()) {
+            finished[r] = true;
+          } else {
+            chunk.push_back(frames.size());
+            chunk.insert(chunk.end(), frames.begin(), frames.end());
+            const auto planned = renderer->planned(frames.front());  // planned_ is only read once rendering runs
+            chunk.push_back(planned ? 1 : 0);
+            chunk.push_back(planned ? static_cast<std::uint64_t>(planned->reason) : 0);
+            chunk.push_back(planned ? planned->build_frame : 0);
+          }
           comm.send_vector(source, kAssign, chunk);
         } else if (tag == kRequest) {
           const auto index = as_value<std::uint64_t>(bytes);

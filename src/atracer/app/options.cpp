@@ -208,6 +208,8 @@ Options parse_options(const std::vector<std::string>& args) {
     throw UsageError(given["rebuild-threshold"] + " sets when -fpb auto rebuilds: use it with -fpb auto");
   if (o.async_rebuild && !o.rebuild_auto)
     throw UsageError(given["async-rebuild"] + " moves -fpb auto's rebuilds to a worker thread: use it with -fpb auto");
+  if (given.count("smooth") && given.count("flat"))
+    throw UsageError(given["smooth"] + " and " + given["flat"] + " contradict each other: give one");
   if (!o.scene_name.empty() && !o.scene_path.empty()) throw UsageError("give -scn NAME or --scene PATH, not both");
   if (o.scene_name.empty() && o.scene_path.empty()) o.scene_name = "marbles";
   if (o.render_mode == "path") o.render.tonemap = ToneMap::Reinhard;
@@ -261,7 +263,8 @@ usage: atracer [render|info|view|query|build] [options]
                     --frame N picks the frame; formats: README "atracer query";
                     --structure-file FILE loads a saved structure instead of building
   build             build the structure for one frame (--frame N, default 0) and save it:
-                    -o FILE (a versioned binary file; see README "Saved structures")
+                    -o FILE (a versioned binary file; see README "Saved structures";
+                    -o - writes it to standard output)
   view              the interactive viewer (same as -f): an SDL2 window playing the
                     animation in a loop; keys: Space pause, Right/Left step, Tab next
                     structure, M next render mode, arrows/A/D orbit, W/S or +/- zoom, Q quit

@@ -177,19 +177,21 @@ std::size_t run_query(const Options& o, std::ostream& log) {
   if (o.hits_file.empty() || o.hits_file == "-") log.write(out.data(), static_cast<std::streamsize>(out.size()));
   else write_file_atomic(o.hits_file, out);
   if (!invalid.empty())
-    std::fprintf(stderr, "atracer: warning: %s: %zu ray(s) cannot be traced (non-finite values, coordinates beyond 1.8e18, zero direction, tmin < 0 or tmin > tmax) "
+    std::fprintf(stderr, "atracer: warning: %s: %zu ray(s) cannot be traced (non-finite values, coordinates beyond 1e12, a direction whose largest component is below 1e-3, tmin < 0 or tmin > tmax) "
                          "and are reported as misses; the first is ray %zu (counting from 0)\n", o.rays_file.c_str(),
                  invalid.size(), invalid.front());
   return rays.size();
 }
 
-void run_build(const Options& o, std::ostream& log) {
+void run_build(const Options& o, std::ostream& log, std::ostream& out) {
   check_outputs_are_not_inputs(o);
   o.build.validate();
+  // "-o -": standard output, as "--hits -" (not a file named "-").
+  const bool to_stdout = o.output_file == "-";
   // -o may name a scene file by mistake (a catalog scene's OBJ, another frame of
   // a sequence): replace only structure files, devices and FIFOs.
   std::error_code ec;
-  if (fs::is_regular_file(o.output_file, ec) && fs::file_size(o.output_file, ec) > 0 &&
+  if (!to_stdout && fs::is_regular_file(o.output_file, ec) && fs::file_size(o.output_file, ec) > 0 &&
       !starts_like_structure_file(o.output_file))
     throw Error(o.output_file, 0, "exists and is not an atracer structure file: refusing to replace it (remove it first)");
   const Scene scene = load_scene_for(o);
@@ -202,10 +204,16 @@ void run_build(const Options& o, std::ostream& log) {
   const Timer timer;
   build_structure(*accel, data.view(), o.build);
   const double build_ms = timer.ms();
-  save_structure_file(o.output_file, *accel, data.view(), o.build);
+  if (to_stdout) {
+    const std::string bytes = save_structure(*accel, data.view(), o.build);
+    out.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
+    out.flush();
+  } else {
+    save_structure_file(o.output_file, *accel, data.view(), o.build);
+  }
   if (!o.quiet)
     log << "atracer: built " << accel->name() << " over " << data.view().triangle_count() << " triangles in " << build_ms
-        << " ms; wrote " << o.output_file << "\n";
+        << " ms; wrote " << (to_stdout ? "standard output" : o.output_file) << "\n";
 }
 
 }  // namespace atracer

@@ -30,8 +30,9 @@ void write_rays(const std::string& path, RayFormat format, const std::vector<Ray
 /// With --structure-file the structure is loaded (accel/serialize.h), not built.
 std::size_t run_query(const Options& options, std::ostream& log);
 
-/// `atracer build`: builds --structure for --frame N and saves it to -o FILE;
-/// one line of what was done goes to `log` unless --quiet.
-void run_build(const Options& options, std::ostream& log);
+/// `atracer build`: builds --structure for --frame N and saves it to -o FILE
+/// (`-o -`: the bytes go to `out`, standard output); one line of what was
+/// done goes to `log` unless --quiet.
+void run_build(const Options& options, std::ostream& log, std::ostream& out);
 
 }  // namespace atracer

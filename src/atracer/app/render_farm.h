@@ -69,6 +69,26 @@ class FrameRenderer {
   /// `ready` the first frame that finds it done. Returns the frame's stats
   /// so far (frame number, update, memory, nodes).
   FrameStats update(std::size_t f, bool fresh);
+  /// -fpb auto when the job is cut into several chunks (MPI ranks, --chunk):
+  /// runs every update of `todo` in order, as one process would, without
+  /// rendering, and remembers how each frame that builds (or swaps in an
+  /// async tree) got its tree. Returns those frames: cut the chunks there,
+  /// and a chunk's first frame then builds as one process did (same reason,
+  /// same tree, same SAH cost; a swap builds at the frame the worker built
+  /// for and refits), so the stats rows equal one process's but for the
+  /// timings. Empty (nothing planned) without -fpb auto, with
+  /// --async-rebuild ready (its frames depend on timing), or for a structure
+  /// that cannot refit. Resets the renderer: the next update starts afresh.
+  std::vector<std::size_t> plan_chunk_starts(const std::vector<std::size_t>& todo);
+  /// How a planned chunk start gets its tree: the reason its row names and
+  /// the frame whose positions are built (the frame itself, or for a swap the
+  /// frame the worker built for). Sent to the ranks with each chunk.
+  struct PlannedBuild {
+    RebuildReason reason = RebuildReason::start;
+    std::size_t build_frame = 0;
+  };
+  std::optional<PlannedBuild> planned(std::size_t f) const;
+  void set_planned(std::size_t f, const PlannedBuild& b) { planned_[f] = b; }
   /// update(), then the whole image; writes the frame's files when saving.
   FrameStats render_frame(std::size_t f, bool fresh);
   /// After update(): renders block `block` of the frame into `linear` (the
@@ -93,6 +113,11 @@ class FrameRenderer {
     std::size_t frame = 0;
   };
   std::optional<Pending> pending_;
+  std::map<std::size_t, PlannedBuild> planned_;
+  /// A planned chunk start: builds as `b` says (a chunk's first frame).
+  FrameStats enter_planned(std::size_t f, const PlannedBuild& b);
+  /// The stats every update ends with (SAH cost, memory, nodes), and the bookkeeping.
+  void finish_update(FrameStats& s, std::size_t f, const Timer& t);
   void start_async_build(std::size_t f);
   bool swap_due(std::size_t f) const;
 };
@@ -109,14 +134,18 @@ void write_frame_files(const Options& o, std::size_t frame, const std::vector<Ve
 /// (guided self-scheduling). One rank gets everything in one chunk.
 class ChunkQueue {
  public:
-  ChunkQueue(const std::vector<std::size_t>& todo, unsigned rebuild_every, unsigned ranks, unsigned chunk);
+  /// `starts`, when not empty, are the frames where periods begin instead of
+  /// every rebuild_every-th (FrameRenderer::plan_chunk_starts); --chunk then
+  /// takes whole periods until it has at least `chunk` frames.
+  ChunkQueue(const std::vector<std::size_t>& todo, unsigned rebuild_every, unsigned ranks, unsigned chunk,
+             const std::vector<std::size_t>& starts = {});
   /// The next chunk (0-based scene frames, ascending); empty when none is left.
   std::vector<std::size_t> next();
 
  private:
   std::vector<std::vector<std::size_t>> periods_;
   std::size_t next_ = 0;
-  unsigned ranks_, periods_per_chunk_;
+  unsigned ranks_, periods_per_chunk_, min_frames_ = 0;
 };
 
 /// What a job left undone.
@@ -142,9 +171,10 @@ class RenderCoordinator {
   /// (resume_rows()): the old file's rows; all are written again, in frame
   /// order, except those of the frames this run renders. A stats file that
   /// cannot be written ends the job: nothing more is handed out.
+  /// `starts`: FrameRenderer::plan_chunk_starts's frames, or empty (ChunkQueue).
   RenderCoordinator(const Options& o, const Scene& scene, std::vector<std::size_t> todo, unsigned ranks,
                     StatsWriter* stats, std::ostream& log, bool ordered = true,
-                    std::map<std::size_t, std::string> kept = {});
+                    std::map<std::size_t, std::string> kept = {}, const std::vector<std::size_t>& starts = {});
   ~RenderCoordinator();
   RenderCoordinator(const RenderCoordinator&) = delete;
   RenderCoordinator& operator=(const RenderCoordinator&) = delete;

@@ -7,6 +7,7 @@
 #include <cstdint>
 #include <map>
 #include <string>
+#include <vector>
 
 namespace atracer {
 
@@ -56,9 +57,18 @@ class StatsWriter {
   /// For --resume: the rows an existing stats file at the path holds, by frame
   /// number (none when there is no file). The first write then replaces the
   /// file atomically (write_file_atomic), so that rows carried over from it
-  /// are never lost to a run killed at its start. Throws Error naming the
-  /// file and line when the file is not a stats file in this one's format.
+  /// are never lost to a run killed at its start. CRLF line ends are read as
+  /// LF (the rows kept end in LF). Rows that are malformed (a NUL byte, another
+  /// field count, no frame number) or of another run's settings (its
+  /// structure, scene, width or height differ from this writer's) are not
+  /// returned, so their frames are rendered again; resume_warnings() says so.
+  /// Throws Error naming the file and line when the file is not a stats file
+  /// in this one's format (a CSV header not atracer's; JSON Lines of which no
+  /// line is a stats row).
   std::map<std::size_t, std::string> existing_rows();
+  /// What the last existing_rows() dropped, one line per reason
+  /// ("FILE:LINE: --resume drops N ..."), for the caller to print as warnings.
+  const std::vector<std::string>& resume_warnings() const { return resume_warnings_; }
 
  private:
   void append(const std::string& text);
@@ -68,6 +78,7 @@ class StatsWriter {
   bool json_ = false;
   std::string structure_, scene_;
   unsigned threads_, width_, height_;
+  std::vector<std::string> resume_warnings_;
 };
 
 }  // namespace atracer

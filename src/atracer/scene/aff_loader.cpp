@@ -127,6 +127,7 @@ class Lexer {
 
 /// A keyframed transform: T(t) R(t) S(t), each track optional.
 struct Animation {
+  std::string where;  ///< "FILE:LINE" of the `k NAME {` block that began it, for messages.
   KbSpline<3> transl, scale;
   KbSpline<4> rot;  ///< Unit quaternions (w, x, y, z), sign-aligned key to key.
   Affine at(float t) const {
@@ -285,6 +286,8 @@ class AffParser {
         c.eye = m.point({0, 0, 0});
         c.look_at = c.eye + m.vector({0, 0, -1});
         c.up = m.vector({0, 1, 0});
+        // Checked here to name the keyframe block's line (Scene::validate knows only the file).
+        validate_camera(c, cam->second.where + ": the camera keyframes ('k camera') at frame " + std::to_string(f));
         scene_.frame_cameras.push_back(c);
       }
     }
@@ -714,8 +717,10 @@ class AffParser {
 
   void keyframes(Lexer& lex) {
     const std::string name = lex.word("the name of a keyframe block");
+    const std::string where = lex.path() + ":" + std::to_string(lex.line());
     lex.expect("{");
     Animation& anim = anims_[name];
+    if (anim.where.empty()) anim.where = where;
     std::string t;
     for (;;) {
       if (!lex.next(t)) lex.fail("missing '}' for keyframes '" + name + "'");

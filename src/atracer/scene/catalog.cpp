@@ -126,6 +126,35 @@ double whole_number(const json& j, const char* key, double fallback, double lo, 
   return d;
 }
 
+/// validate_camera(), its message naming the key to fix ("scenes.x.camera.eye: the eye is
+/// not a finite point ..."). The key is told by the subject validate_camera() names, so
+/// its checks stay in one place; a message of another subject keeps `where` alone.
+void validate_catalog_camera(const Camera& cam, const json& c, const std::string& where) {
+  try {
+    validate_camera(cam, "");
+  } catch (const Error& e) {
+    std::string what = e.what();
+    if (what.rfind(": ", 0) == 0) what.erase(0, 2);
+    const char* key = nullptr;
+    if (what.find("coincide") != std::string::npos) key = "look_at";  // the look-at point at the eye
+    else if (what.rfind("the eye", 0) == 0) key = "eye";
+    else if (what.rfind("the look-at point", 0) == 0) key = "look_at";
+    else if (what.rfind("the up vector", 0) == 0) key = "up";
+    else if (what.rfind("the field of view", 0) == 0) key = "fov";
+    if (!key) throw Error(where + ": " + what);
+    std::string note;
+    if (!c.contains(key)) {  // up and fov have defaults: say which was used
+      const Camera d;
+      char buf[96];
+      if (std::string(key) == "up")
+        std::snprintf(buf, sizeof buf, " (not given: the default [%g, %g, %g])", double(d.up.x), double(d.up.y), double(d.up.z));
+      else std::snprintf(buf, sizeof buf, " (not given: the default %g)", double(d.fov_y));
+      note = buf;
+    }
+    throw Error(where + "." + key + ": " + what + note);
+  }
+}
+
 SceneSpec parse_spec(const std::string& name, const json& j, const std::string& where) {
   check_keys(j, {"description", "generator", "params", "path", "frames", "camera", "light", "animation", "sky", "area_lights",
                  "smooth", "tessellation"}, where);
@@ -184,7 +213,7 @@ SceneSpec parse_spec(const std::string& name, const json& j, const std::string& 
     cam.look_at = vec3_of(required(c, "look_at", where + ".camera"), where + ".camera.look_at");
     if (c.contains("up")) cam.up = vec3_of(c["up"], where + ".camera.up");
     cam.fov_y = float_at(c, "fov", 45.0f, where + ".camera");
-    validate_camera(cam, where + ".camera");
+    validate_catalog_camera(cam, c, where + ".camera");
     s.camera = cam;
   }
   if (j.contains("light")) {

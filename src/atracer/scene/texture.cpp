@@ -6,10 +6,12 @@
 #include <cstdio>
 #include <limits>
 #include <memory>
+#include <string_view>
 
 #include "atracer/util/error.h"
 #include "atracer/util/file_io.h"
 #include "atracer/util/memory.h"
+#include "atracer/util/parse.h"
 #include "stb_image.h"
 
 namespace atracer {
@@ -24,49 +26,110 @@ Texture::Texture(int width, int height, const std::vector<unsigned char>& rgb) :
 
 namespace {
 
-/// Binary PPM/PGM (P6/P5), decoded here: Debian's stb_image accepts pixel data cut
-/// short (garbage) and ignores a maxval other than 255 or 65535 (a white image of
-/// maxval 15 came out nearly black). Values are rescaled from [0, maxval] to [0, 255].
-/// Returns false for any other format.
-bool decode_binary_pnm(const std::string& path, const std::string& file, std::vector<unsigned char>& rgb, int& width,
-                       int& height, std::size_t extra_bytes_per_pixel) {
-  const bool pnm = file.size() >= 2 && file[0] == 'P' && (file[1] == '5' || file[1] == '6');
+/// The line of byte `pos` (1-based), for errors in the text parts of a PNM file.
+std::size_t line_at(const std::string& file, std::size_t pos) {
+  const auto end = file.begin() + static_cast<std::ptrdiff_t>(std::min(pos, file.size()));
+  return 1 + static_cast<std::size_t>(std::count(file.begin(), end, '\n'));
+}
+
+/// Skips whitespace and '#' comments (to the end of their line).
+void skip_space_and_comments(const std::string& file, std::size_t& pos) {
+  for (;;) {
+    while (pos < file.size() && std::isspace(static_cast<unsigned char>(file[pos]))) ++pos;
+    if (pos >= file.size() || file[pos] != '#') return;
+    while (pos < file.size() && file[pos] != '\n') ++pos;
+  }
+}
+
+/// PPM/PGM, binary (P6/P5) and plain text (P3/P2), decoded here: Debian's
+/// stb_image accepts binary pixel data cut short (garbage), ignores a maxval
+/// other than 255 or 65535 (a white image of maxval 15 came out nearly black)
+/// and reads no plain PNM at all. Values are rescaled from [0, maxval] to
+/// [0, 255]. Returns false for any other format.
+bool decode_pnm(const std::string& path, const std::string& file, std::vector<unsigned char>& rgb, int& width,
+                int& height, std::size_t extra_bytes_per_pixel) {
+  const bool pnm = file.size() >= 2 && file[0] == 'P' && std::string_view("2356").find(file[1]) != std::string_view::npos;
   if (!pnm) return false;
+  const bool plain = file[1] == '2' || file[1] == '3';
   std::size_t pos = 2;
   long values[3] = {0, 0, 0};
   for (long& value : values) {
-    for (;;) {  // whitespace and comments
-      while (pos < file.size() && std::isspace(static_cast<unsigned char>(file[pos]))) ++pos;
-      if (pos >= file.size() || file[pos] != '#') break;
-      while (pos < file.size() && file[pos] != '\n') ++pos;
-    }
-    if (pos >= file.size() || !std::isdigit(static_cast<unsigned char>(file[pos]))) throw Error(path, 0, "bad PNM header");
+    skip_space_and_comments(file, pos);
+    if (pos >= file.size() || !std::isdigit(static_cast<unsigned char>(file[pos])))
+      throw Error(path, plain ? line_at(file, pos) : 0, "bad PNM header");
     while (pos < file.size() && std::isdigit(static_cast<unsigned char>(file[pos]))) {
       value = value * 10 + (file[pos++] - '0');
-      if (value > 1000000) throw Error(path, 0, "bad PNM header");
+      if (value > 1000000) throw Error(path, plain ? line_at(file, pos) : 0, "bad PNM header");
     }
   }
   if (values[0] == 0 || values[1] == 0) throw Error(path, 0, "PNM image of size " + std::to_string(values[0]) + "x" + std::to_string(values[1]));
   if (values[2] < 1 || values[2] > 65535) throw Error(path, 0, "PNM maxval " + std::to_string(values[2]) + " is outside [1, 65535]");
-  const std::size_t data_start = pos + 1;  // one whitespace byte ends the header
-  const long channels = file[1] == '6' ? 3 : 1, bytes = values[2] > 255 ? 2 : 1;
+  const long channels = file[1] == '6' || file[1] == '3' ? 3 : 1, bytes = values[2] > 255 ? 2 : 1;
   const auto pixels = static_cast<std::size_t>(values[0] * values[1]);
-  const auto need = pixels * static_cast<std::size_t>(channels * bytes);
-  const std::size_t have = file.size() > data_start ? file.size() - data_start : 0;
-  if (have < need)
-    throw Error(path, 0, "truncated PNM: the header promises " + std::to_string(need) + " bytes of pixels, the file has " +
-                             std::to_string(have));
-  require_memory(static_cast<std::uint64_t>(pixels) * (3 + extra_bytes_per_pixel),
-                 "decoding this " + std::to_string(values[0]) + "x" + std::to_string(values[1]) + " image", path);
-  const auto* d = reinterpret_cast<const unsigned char*>(file.data() + data_start);
-  const double scale = 255.0 / static_cast<double>(values[2]);
-  rgb.resize(pixels * 3);
-  for (std::size_t i = 0; i < pixels; ++i)
-    for (long c = 0; c < 3; ++c) {
-      const std::size_t sample = i * static_cast<std::size_t>(channels) + static_cast<std::size_t>(channels == 3 ? c : 0);
-      const unsigned v = bytes == 2 ? (static_cast<unsigned>(d[2 * sample]) << 8) | d[2 * sample + 1] : d[sample];
-      rgb[3 * i + static_cast<std::size_t>(c)] = static_cast<unsigned char>(std::lround(std::min(v, static_cast<unsigned>(values[2])) * scale));
+  const auto maxval = static_cast<unsigned>(values[2]);
+  const double scale = 255.0 / static_cast<double>(maxval);
+  auto scaled = [&](unsigned v) { return static_cast<unsigned char>(std::lround(std::min(v, maxval) * scale)); };
+  if (plain) {
+    // Samples in decimal, separated by whitespace (comments allowed, as netpbm reads them).
+    const std::size_t samples = pixels * static_cast<std::size_t>(channels), data_start = pos;
+    auto count_samples = [&] {  // for the message: how many whole samples the file holds
+      std::size_t n = 0, at = data_start;
+      for (;;) {
+        skip_space_and_comments(file, at);
+        if (at >= file.size() || !std::isdigit(static_cast<unsigned char>(file[at]))) return n;
+        while (at < file.size() && std::isdigit(static_cast<unsigned char>(file[at]))) ++at;
+        ++n;
+      }
+    };
+    auto truncated = [&] {
+      const std::size_t last = file.find_last_not_of(" \t\r\n");  // the line of the last sample
+      return Error(path, line_at(file, last), "truncated plain PNM: the header promises " + std::to_string(samples) +
+                                                  " samples, the file has " + std::to_string(count_samples()));
+    };
+    // Each sample takes a digit and a separator: check before allocating what the header claims.
+    if (samples > (file.size() - pos) / 2 + 1) throw truncated();
+    require_memory(static_cast<std::uint64_t>(pixels) * (3 + extra_bytes_per_pixel),
+                   "decoding this " + std::to_string(values[0]) + "x" + std::to_string(values[1]) + " image", path);
+    rgb.resize(pixels * 3);
+    for (std::size_t i = 0; i < samples; ++i) {
+      skip_space_and_comments(file, pos);
+      if (pos >= file.size()) throw truncated();
+      const std::size_t begin = pos;
+      unsigned long v = 0;
+      for (; pos < file.size() && std::isdigit(static_cast<unsigned char>(file[pos])); ++pos)
+        if (v <= 65535) v = v * 10 + static_cast<unsigned long>(file[pos] - '0');  // past 65535: too large, no more
+      if (pos == begin || (pos < file.size() && !std::isspace(static_cast<unsigned char>(file[pos])) && file[pos] != '#')) {
+        std::size_t end = begin;
+        while (end < file.size() && !std::isspace(static_cast<unsigned char>(file[end]))) ++end;
+        throw Error(path, line_at(file, begin), "plain PNM sample " + std::to_string(i) + ": expected a whole number, got " +
+                                                     quote_token(std::string_view(file).substr(begin, end - begin), 40));
+      }
+      if (v > maxval)
+        throw Error(path, line_at(file, begin), "plain PNM sample " + std::to_string(i) + " is " +
+                                                     cap_token(std::string_view(file).substr(begin, pos - begin), 20) +
+                                                     ", more than the maxval " + std::to_string(maxval));
+      const unsigned char c = scaled(static_cast<unsigned>(v));
+      if (channels == 3) rgb[i] = c;
+      else rgb[3 * i] = rgb[3 * i + 1] = rgb[3 * i + 2] = c;
     }
+  } else {
+    const std::size_t data_start = pos + 1;  // one whitespace byte ends the header
+    const auto need = pixels * static_cast<std::size_t>(channels * bytes);
+    const std::size_t have = file.size() > data_start ? file.size() - data_start : 0;
+    if (have < need)
+      throw Error(path, 0, "truncated PNM: the header promises " + std::to_string(need) + " bytes of pixels, the file has " +
+                               std::to_string(have));
+    require_memory(static_cast<std::uint64_t>(pixels) * (3 + extra_bytes_per_pixel),
+                   "decoding this " + std::to_string(values[0]) + "x" + std::to_string(values[1]) + " image", path);
+    const auto* d = reinterpret_cast<const unsigned char*>(file.data() + data_start);
+    rgb.resize(pixels * 3);
+    for (std::size_t i = 0; i < pixels; ++i)
+      for (long c = 0; c < 3; ++c) {
+        const std::size_t sample = i * static_cast<std::size_t>(channels) + static_cast<std::size_t>(channels == 3 ? c : 0);
+        const unsigned v = bytes == 2 ? (static_cast<unsigned>(d[2 * sample]) << 8) | d[2 * sample + 1] : d[sample];
+        rgb[3 * i + static_cast<std::size_t>(c)] = scaled(v);
+      }
+  }
   width = static_cast<int>(values[0]);
   height = static_cast<int>(values[1]);
   return true;
@@ -76,7 +139,7 @@ bool decode_binary_pnm(const std::string& path, const std::string& file, std::ve
 
 std::vector<unsigned char> decode_image_rgb8(const std::string& path, int& width, int& height, std::size_t extra_bytes_per_pixel) {
   const std::string file = read_input_file(path, "image file");
-  if (std::vector<unsigned char> rgb; decode_binary_pnm(path, file, rgb, width, height, extra_bytes_per_pixel)) return rgb;
+  if (std::vector<unsigned char> rgb; decode_pnm(path, file, rgb, width, height, extra_bytes_per_pixel)) return rgb;
   if (file.size() > static_cast<std::size_t>(std::numeric_limits<int>::max())) throw Error(path, 0, "image file too large");
   const auto* bytes = reinterpret_cast<const stbi_uc*>(file.data());
   const int len = static_cast<int>(file.size());

@@ -8,7 +8,7 @@
 
 namespace atracer {
 
-/// Reads an image file (any format stb_image reads) as 8-bit RGB, row 0 at the
+/// Reads an image file (any format stb_image reads, and plain PPM/PGM: P3/P2) as 8-bit RGB, row 0 at the
 /// top. Only regular files; the decoded size (plus extra_bytes_per_pixel the
 /// caller will allocate) is checked against available memory before decoding.
 /// Throws Error naming the file.
@@ -19,7 +19,8 @@ class Texture {
  public:
   /// rgb: width x height texels of 8-bit R, G, B, row 0 at the top (stb_image's order).
   Texture(int width, int height, const std::vector<unsigned char>& rgb);
-  /// Loads any format stb_image reads (PNG, JPEG, PPM, TGA, BMP ...); throws Error naming the file.
+  /// Loads any format stb_image reads (PNG, JPEG, PPM, TGA, BMP ...) and plain (ASCII) PPM/PGM;
+  /// throws Error naming the file (and the line, in a plain PNM's text).
   static Texture load(const std::string& path);
 
   int width() const { return width_; }

@@ -31,6 +31,14 @@
 
 namespace atracer {
 
+/// Threads could not be started (the thread limit: ulimit -u, cgroup pids.max,
+/// or the address space for their stacks). The message names no flag or
+/// argument: the command line adds its -th, the Python module its `threads`.
+class ThreadLimitError : public Error {
+ public:
+  using Error::Error;
+};
+
 namespace detail {
 
 #if defined(__SANITIZE_THREAD__)
@@ -46,8 +54,8 @@ inline constexpr bool kUnderTsan = false;
 #endif
 
 [[noreturn]] inline void throw_thread_limit(unsigned threads, std::size_t started, const std::system_error& e) {
-  throw Error("cannot start " + std::to_string(threads) + " threads (started " + std::to_string(started) +
-              "): " + e.code().message() + "; use fewer (-th)");
+  throw ThreadLimitError("cannot start " + std::to_string(threads) + " threads (started " + std::to_string(started) +
+                         "): " + e.code().message() + "; ask for fewer threads");
 }
 
 /// Waits a little for `done()` by spinning (about `micros` microseconds)
