@@ -212,6 +212,21 @@ k camera
                {path + ":7: the camera keyframes ('k camera') at frame 1", "the eye is not a finite point within 1e12"});
 }
 
+TEST(Aff, AWarningOfAPartIncludedManyTimesIsSaidOnceWithACount) {
+  const std::string dir = temp_dir("aff_warn_once");
+  aff(dir, "part.aff", "f 1 0 0 1 0 1 0.5 0\np 3 0 0 0 1 0 0 0 1 0\n");  // transparent, with an index of refraction of 0: clamped, with a warning
+  const std::string path = aff(dir, "all.aff", "i 0 part.aff\ni 0 part.aff\ni 0 part.aff\nx nowhere\n{\ni 0 part.aff\n}\n");
+  const Scene s = load_aff(path);
+  std::size_t ior = 0;
+  for (const std::string& w : s.warnings) {
+    if (w.find("index of refraction") == std::string::npos) continue;
+    ++ior;
+    EXPECT_NE(w.find("(4 times)"), std::string::npos) << w;
+  }
+  EXPECT_EQ(ior, 1u) << "one line for the four copies";
+  EXPECT_EQ(s.triangle_count(), 4u);
+}
+
 TEST(Aff, MeshWithTexturecoordsAndAMissingTextureWarns) {
   const std::string dir = temp_dir("aff_mesh");
   const std::string path = aff(dir, "m.aff", R"(

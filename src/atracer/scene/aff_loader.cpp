@@ -800,6 +800,7 @@ Scene load_aff(const std::string& path, const AffOptions& options) {
                  path);
   out.sanitize_materials();
   out.validate();
+  out.collapse_warnings();
   return out;
 }
 

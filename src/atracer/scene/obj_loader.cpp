@@ -403,6 +403,7 @@ Scene load_obj_sequence(const std::vector<std::string>& files) {
   scene.frames = std::make_shared<StoredFrames>(std::move(frames), std::move(normals));
   scene.sanitize_materials();
   scene.validate();
+  scene.collapse_warnings();
   return scene;
 }
 

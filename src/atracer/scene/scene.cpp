@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <map>
 
 #include "atracer/util/error.h"
 #include <string>
@@ -49,6 +50,16 @@ void Scene::validate() const {
   if (has_camera && camera_given) validate_camera(camera, name + ": camera");
   for (std::size_t f = 0; f < frame_cameras.size(); ++f)
     validate_camera(frame_cameras[f], name + ": camera of frame " + std::to_string(f));
+}
+
+void Scene::collapse_warnings() {
+  std::vector<std::string> order;
+  std::map<std::string, std::size_t> count;
+  for (std::string& w : warnings)
+    if (count[w]++ == 0) order.push_back(std::move(w));
+  for (std::string& w : order)
+    if (const std::size_t n = count[w]; n > 1) w += " (" + std::to_string(n) + " times)";
+  warnings = std::move(order);
 }
 
 void Scene::sanitize_materials() {

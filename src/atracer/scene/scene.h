@@ -142,6 +142,10 @@ struct Scene {
   /// that is not a positive finite number set to 1 (MTL exporters write Ni 0;
   /// negative ones made NaN pixels). Loaders call it before validate().
   void sanitize_materials();
+  /// Each distinct warning once, in the order of first appearance, with
+  /// " (N times)" where it came N > 1 times (a part file included by ten
+  /// robots gave ten copies of each of its warnings). Loaders call it last.
+  void collapse_warnings();
 };
 
 /// One frame's positions together with the view a structure builds from.
