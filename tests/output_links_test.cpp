@@ -82,6 +82,13 @@ TEST(OutputLinks, BuildAndRenderRefuseAPlantedLink) {
   ASSERT_EQ(::lchown((p.sticky + "/stats.csv").c_str(), kOtherUser, kOtherUser), 0);
   EXPECT_EQ(run_command(kBin + " -scn bunny -res 8 8 -q -statsFile " + p.sticky + "/stats.csv", &out), 1) << out;
   EXPECT_NE(out.find("refusing to follow"), std::string::npos) << out;
+  // A planted link to a folder: --out /tmp/out -> ~ would put the frames there.
+  std::filesystem::create_directory(p.root + "/home");
+  std::filesystem::create_symlink(p.root + "/home", p.sticky + "/out");
+  ASSERT_EQ(::lchown((p.sticky + "/out").c_str(), kOtherUser, kOtherUser), 0);
+  EXPECT_EQ(run_command(kBin + " -scn bunny -res 8 8 -q --frames 0:0 -save --out " + p.sticky + "/out", &out), 1) << out;
+  EXPECT_NE(out.find("refusing to follow the symbolic link " + p.sticky + "/out"), std::string::npos) << out;
+  EXPECT_TRUE(std::filesystem::is_empty(p.root + "/home"));
   EXPECT_EQ(read_text(p.precious), "precious\n");
   EXPECT_FALSE(std::filesystem::exists(p.root + "/precious-new"));
 }

@@ -10,6 +10,7 @@
 #include <cstring>
 #include <filesystem>
 #include <iostream>
+#include <iterator>
 #include <random>
 
 #include "atracer/util/memory.h"
@@ -72,11 +73,25 @@ void check_link_may_be_followed(const std::string& path, const fs::path& link, c
                   " (another user could have planted it there)");
 }
 
+/// check_link_may_be_followed for every folder on the way to `p` that is a
+/// link (/tmp/out -> ~ as --out would put the frames in the home folder).
+void check_folder_links(const std::string& path, const fs::path& p) {
+  fs::path prefix;
+  for (auto it = p.begin(); it != p.end(); ++it) {
+    prefix /= *it;
+    if (std::next(it) == p.end()) break;  // the last component is the caller's
+    struct stat st{};
+    if (::lstat(prefix.c_str(), &st) == 0 && S_ISLNK(st.st_mode)) check_link_may_be_followed(path, prefix, st);
+  }
+}
+
 /// The path a chain of symlinks ends at (the path itself when it is not a
-/// link), each link checked by check_link_may_be_followed.
+/// link), each link, and each linked folder on the way, checked by
+/// check_link_may_be_followed.
 std::string resolve_links(const std::string& path) {
   fs::path p = path;
   for (int hops = 0;; ++hops) {
+    check_folder_links(path, p);
     struct stat st{};
     if (::lstat(p.c_str(), &st) != 0 || !S_ISLNK(st.st_mode)) return p.string();
     if (hops >= 40) throw Error(path, 0, "cannot write: too many levels of symbolic links");
