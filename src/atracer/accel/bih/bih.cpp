@@ -110,15 +110,17 @@ void Bih::load(BlobReader& in, const BuildConfig& config, const SceneView& view)
   const auto triangles = static_cast<std::uint32_t>(view.triangle_count());
   load_tree(in, config, view, true, "the BIH nodes");
   if (triangles && nodes_.empty()) throw in.corrupt("a BIH over triangles has no nodes");
+  LeafCheck<kPackWidth> leaves(in, tris_, triangles, /*each_once=*/true);
   depth_ = check_tree(in, nodes_.size(), kStackSize, [&](std::uint32_t k, auto&& child) {
     const BihNode& node = nodes_[k];
     if (node.is_leaf()) {
-      check_pack_range(in, node.index(), node.packs(), tris_.pack_count());
+      leaves.leaf(node.index(), node.packs());
     } else {
       child(node.index());
       child(std::uint64_t{node.index()} + 1);
     }
   });
+  leaves.finish(leaves_, true);
 }
 
 template <bool AnyHit, bool Watertight>

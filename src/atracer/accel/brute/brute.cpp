@@ -2,6 +2,7 @@
 
 #include <numeric>
 
+#include "atracer/accel/common/tree_check.h"
 #include "atracer/util/blob.h"
 #include "atracer/util/error.h"
 
@@ -52,6 +53,10 @@ void BruteForce::load(BlobReader& in, const BuildConfig& config, const SceneView
   count_ = triangles;
   if (tris_.pack_count() != PackedTriangles<kPackWidth>::packs_for(triangles))
     throw in.corrupt("brute force holds " + std::to_string(tris_.pack_count()) + " packs for " + std::to_string(triangles) + " triangles");
+  // The packs as one leaf: each triangle exactly once, as the build puts them.
+  LeafCheck<kPackWidth> leaves(in, tris_, triangles, /*each_once=*/true);
+  leaves.leaf(0, tris_.pack_count());
+  leaves.finish(triangles ? 1 : 0, /*empty_leaves_count=*/false);
 }
 
 MemoryStats BruteForce::memory() const { return {0, tris_.ref_bytes(), tris_.triangle_bytes()}; }

@@ -144,22 +144,31 @@ void Bvh::load(BlobReader& in, const BuildConfig& config, const SceneView& view)
   tree_.leaves = in.pod<std::uint64_t>("the leaf count");
   if (tree_.prim_ids.size() != triangles)
     throw in.corrupt("the BVH orders " + std::to_string(tree_.prim_ids.size()) + " triangles of " + std::to_string(triangles));
+  check_permutation(in, tree_.prim_ids, triangles);  // each triangle once: the order a build writes
   tris_.resize(triangles);
-  for (std::size_t i = 0; i < triangles; ++i) {
-    const std::uint32_t id = tree_.prim_ids[i];
-    if (id >= triangles) throw in.corrupt("triangle " + std::to_string(id) + " of " + std::to_string(triangles));
-    tris_[i] = view.triangle(id);
-  }
+  for (std::size_t i = 0; i < triangles; ++i) tris_[i] = view.triangle(tree_.prim_ids[i]);
   if (triangles && tree_.nodes.empty()) throw in.corrupt("a BVH over triangles has no nodes");
+  // The leaves split the order into disjoint ranges that cover it (a triangle
+  // in no leaf would never be hit).
+  std::vector<char> covered(triangles, 0);
+  std::uint64_t leaves = 0;
   tree_.depth = check_tree(in, tree_.nodes.size(), kBinaryStackSize, [&](std::uint32_t k, auto&& child) {
     const BvhNode& node = tree_.nodes[k];
     if (node.is_leaf()) {
       if (node.first > triangles || node.count > triangles - node.first) throw in.corrupt("a leaf's triangles are out of range");
+      ++leaves;
+      for (std::uint32_t i = node.first; i < node.first + node.count; ++i) {
+        if (covered[i]) throw in.corrupt("triangle " + std::to_string(i) + " of the order is in two leaves");
+        covered[i] = 1;
+      }
     } else {
       child(node.first);
       child(std::uint64_t{node.first} + 1);
     }
   });
+  for (std::size_t i = 0; i < triangles; ++i)
+    if (!covered[i]) throw in.corrupt("triangle " + std::to_string(i) + " of the order is in no leaf");
+  check_count(in, "the leaf count", tree_.leaves, leaves, "leaves");
 }
 
 template <bool AnyHit, bool Watertight>

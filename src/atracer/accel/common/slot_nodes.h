@@ -121,10 +121,11 @@ BBox sum_slot_sah(const AlignedVector<Node>& nodes, SahSum& sah) {
 }
 
 /// Checks a loaded node's slots: an empty slot has the empty box (traversal
-/// tells it by that box, which no ray enters) and no packs, a leaf's packs lie within
-/// `pack_count`, and each inner child goes to `child` (check_tree's callback).
-template <class Node, class Child>
-void check_slots(const BlobReader& in, const Node& q, std::size_t pack_count, const char* what, Child&& child) {
+/// tells it by that box, which no ray enters) and no packs, each leaf goes to
+/// `leaves` (which checks its packs), and each inner child to `child`
+/// (check_tree's callback).
+template <class Node, int W, class Child>
+void check_slots(const BlobReader& in, const Node& q, LeafCheck<W>& leaves, const char* what, Child&& child) {
   for (int c = 0; c < kSlots<Node>; ++c) {
     if (q.child[c] == Node::kEmptySlot) {
       for (int a = 0; a < 3; ++a)
@@ -134,7 +135,7 @@ void check_slots(const BlobReader& in, const Node& q, std::size_t pack_count, co
       // slot and tests its packs, so there must be none.
       if (q.packs[c] != 0) throw in.corrupt(std::string("an empty ") + what + " slot has packs");
     } else if (q.child[c] & Node::kLeafBit) {
-      check_pack_range(in, q.child[c] & ~Node::kLeafBit, q.packs[c], pack_count);
+      leaves.leaf(q.child[c] & ~Node::kLeafBit, q.packs[c]);
     } else {
       child(q.child[c]);
     }

@@ -3,12 +3,17 @@
 /// refit trust their indices, so a loaded tree must be a real tree: every
 /// child index in range and greater than its parent's (the builders' order),
 /// every node reached exactly once from node 0, and no deeper than the
-/// fixed traversal and refit stacks allow. Leaves are checked by the caller.
+/// fixed traversal and refit stacks allow. Leaves are checked by the caller,
+/// through LeafCheck (the PackedTree structures and brute force) or
+/// check_permutation (bvh): every saved count and id must be what a build
+/// writes, since a forged file may carry a recomputed checksum.
 #include <cstdint>
+#include <span>
 #include <string>
 #include <utility>
 #include <vector>
 
+#include "atracer/accel/common/packed_triangles.h"
 #include "atracer/util/blob.h"
 
 namespace atracer {
@@ -52,5 +57,86 @@ inline void check_pack_range(const BlobReader& in, std::uint64_t first, std::uin
     throw in.corrupt("a leaf refers to packs " + std::to_string(first) + "+" + std::to_string(count) + " of " +
                      std::to_string(pack_count));
 }
+
+/// Checks that `ids` is a permutation of 0..triangles-1: a build orders
+/// every triangle exactly once.
+inline void check_permutation(const BlobReader& in, std::span<const std::uint32_t> ids, std::size_t triangles) {
+  std::vector<char> seen(triangles, 0);
+  for (const std::uint32_t id : ids) {
+    if (id >= triangles) throw in.corrupt("triangle id " + std::to_string(id) + " of " + std::to_string(triangles));
+    if (seen[id]) throw in.corrupt("the triangle ids are not a permutation: id " + std::to_string(id) + " appears twice");
+    seen[id] = 1;
+  }
+  if (ids.size() != triangles)
+    throw in.corrupt("the triangle ids are not a permutation: " + std::to_string(ids.size()) + " ids for " +
+                     std::to_string(triangles) + " triangles");
+}
+
+/// Compares a saved count with the one the loaded arrays give ("the leaf count", "leaves").
+inline void check_count(const BlobReader& in, const char* what, std::uint64_t saved, std::uint64_t counted, const char* unit) {
+  if (saved != counted)
+    throw in.corrupt(std::string(what) + " is " + std::to_string(saved) + " but the tree holds " + std::to_string(counted) + " " +
+                     unit);
+}
+
+/// The leaves of a loaded PackedTree, reported by the node check as it walks
+/// the tree (leaf()), then checked as a whole (finish()): each leaf's packs in
+/// range and no pack in two leaves or in none (so the work is one visit per
+/// pack), the leaf count, and the triangle ids: with `each_once` (every
+/// structure but the kd-tree) each triangle in exactly one leaf lane; the
+/// kd-tree may reference a triangle several times, so there only the
+/// reference count is checked (each id is < the triangle count already:
+/// PackedTriangles::load).
+template <int W>
+class LeafCheck {
+ public:
+  LeafCheck(const BlobReader& in, const PackedTriangles<W>& tris, std::size_t triangles, bool each_once)
+      : in_(in), tris_(tris), owned_(tris.pack_count(), 0), each_once_(each_once) {
+    if (each_once) seen_.assign(triangles, 0);
+  }
+
+  /// A leaf of packs [first, first + packs) (packs may be 0: an empty leaf).
+  void leaf(std::uint64_t first, std::uint64_t packs) {
+    check_pack_range(in_, first, packs, owned_.size());
+    ++leaves_;
+    if (packs > 0) ++filled_leaves_;
+    for (std::uint64_t p = first; p < first + packs; ++p) {
+      if (owned_[p]) throw in_.corrupt("pack " + std::to_string(p) + " is in two leaves");
+      owned_[p] = 1;
+      for (int l = 0; l < W; ++l) {
+        const std::uint32_t id = tris_.id(p, l);
+        if (id == kInvalidId) continue;
+        ++references_;
+        if (!each_once_) continue;
+        if (seen_[id]) throw in_.corrupt("the triangle ids are not a permutation: id " + std::to_string(id) + " appears twice");
+        seen_[id] = 1;
+      }
+    }
+  }
+
+  /// After the walk: every pack in a leaf, every triangle in one (`each_once`),
+  /// and the saved leaf count, which counts the leaves without packs only
+  /// where `empty_leaves_count` (sbih2 counts its filled slots).
+  void finish(std::uint64_t saved_leaves, bool empty_leaves_count) const {
+    for (std::size_t p = 0; p < owned_.size(); ++p)
+      if (!owned_[p]) throw in_.corrupt("pack " + std::to_string(p) + " of " + std::to_string(owned_.size()) + " is in no leaf");
+    if (each_once_ && references_ != seen_.size()) {
+      std::size_t missing = 0;
+      while (seen_[missing]) ++missing;
+      throw in_.corrupt("the triangle ids are not a permutation: triangle " + std::to_string(missing) + " is in no leaf");
+    }
+    check_count(in_, "the leaf count", saved_leaves, empty_leaves_count ? leaves_ : filled_leaves_, "leaves");
+  }
+  /// The non-padding lanes of all leaves (the kd-tree's reference count).
+  std::uint64_t references() const { return references_; }
+
+ private:
+  const BlobReader& in_;
+  const PackedTriangles<W>& tris_;
+  std::vector<char> owned_;
+  std::vector<char> seen_;
+  bool each_once_;
+  std::uint64_t leaves_ = 0, filled_leaves_ = 0, references_ = 0;
+};
 
 }  // namespace atracer

@@ -71,15 +71,20 @@ void KdTree::load(BlobReader& in, const BuildConfig& config, const SceneView& vi
   config_ = config;
   references_ = in.pod<std::uint64_t>("the reference count");
   if (triangles && nodes_.empty()) throw in.corrupt("a kd-tree over triangles has no nodes");
+  // A triangle may sit in several leaves: the ids are checked against the
+  // triangle count (PackedTriangles::load) and the reference count, not as a permutation.
+  LeafCheck<kPackWidth> leaves(in, tris_, triangles, /*each_once=*/false);
   depth_ = check_tree(in, nodes_.size(), kMaxDepth, [&](std::uint32_t k, auto&& child) {
     const KdNode& node = nodes_[k];
     if (node.is_leaf()) {
-      check_pack_range(in, node.index(), node.packs(), tris_.pack_count());
+      leaves.leaf(node.index(), node.packs());
     } else {
       child(std::uint64_t{k} + 1);  // below: the next node
       child(node.index());          // above
     }
   });
+  leaves.finish(leaves_, true);
+  check_count(in, "the reference count", references_, leaves.references(), "references");
 }
 
 template <bool AnyHit, bool Watertight>

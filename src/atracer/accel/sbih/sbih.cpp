@@ -79,15 +79,17 @@ void Sbih::load(BlobReader& in, const BuildConfig& config, const SceneView& view
   const auto triangles = static_cast<std::uint32_t>(view.triangle_count());
   load_tree(in, config, view, true, "the SBIH nodes");
   if (triangles && nodes_.empty()) throw in.corrupt("a SBIH over triangles has no nodes");
+  LeafCheck<kPackWidth> leaves(in, tris_, triangles, /*each_once=*/true);
   depth_ = check_tree(in, nodes_.size(), kFourWayMaxDepth, [&](std::uint32_t k, auto&& child) {
     const SbihNode& node = nodes_[k];
     if (node.is_leaf()) {
-      check_pack_range(in, node.ref, node.packs(), tris_.pack_count());
+      leaves.leaf(node.ref, node.packs());
     } else {
       if (node.data > 2) throw in.corrupt("an SBIH node has flags " + std::to_string(node.data));
       for (std::uint64_t c = 0; c < 4; ++c) child(node.ref + c);
     }
   });
+  leaves.finish(leaves_, true);
 }
 
 template <bool AnyHit, bool Watertight>

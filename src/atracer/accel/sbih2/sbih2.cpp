@@ -113,7 +113,7 @@ void Sbih2T<K>::load(BlobReader& in, const BuildConfig& config, const SceneView&
   root_leaf_ = in.flag("the root-leaf flag");
   if (root_leaf_ && nodes_.size() != 1) throw in.corrupt("an SBIH2 root leaf with " + std::to_string(nodes_.size()) + " nodes");
   if (triangles && nodes_.empty()) throw in.corrupt("a SBIH2 over triangles has no nodes");
-  // depth_ counts the leaf level too, as the 4-way tree does: the node depth plus one below a root with slots.
+  LeafCheck<Base::kPackWidth> leaves(in, tris_, triangles, /*each_once=*/true);
   const unsigned node_depth = check_tree(in, nodes_.size(), kFourWayMaxDepth, [&](std::uint32_t k, auto&& child) {
     const Node& node = nodes_[k];
     if (node.axis() > 2) throw in.corrupt("an SBIH2 node has axis 3");
@@ -121,12 +121,14 @@ void Sbih2T<K>::load(BlobReader& in, const BuildConfig& config, const SceneView&
       if (c > 0 && (node.count[c] & ~Node::kCountMask)) throw in.corrupt("an SBIH2 slot has stray flag bits");
       if (node.is_leaf(c)) {
         if (node.ref[c] >= 0x80000000u) throw in.corrupt("an SBIH2 leaf's first pack is too large");
-        check_pack_range(in, node.ref[c], node.packs(c), tris_.pack_count());
+        leaves.leaf(node.ref[c], node.packs(c));
       } else {
         child(node.ref[c]);
       }
     }
   });
+  leaves.finish(leaves_, /*empty_leaves_count=*/false);  // the build counts the slots with triangles
+  // depth_ counts the leaf level too, as the 4-way tree does: the node depth plus one below a root with slots.
   depth_ = nodes_.empty() ? 0 : root_leaf_ ? 1 : node_depth + 1;
 }
 
