@@ -10,7 +10,7 @@ target_compile_definitions(atracer_test_support INTERFACE
 target_include_directories(atracer_test_support INTERFACE ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(atracer_test_support INTERFACE atracer_lib atracer_warnings GTest::gtest GTest::gtest_main)
 
-foreach(name core simd scene bad_input aff ply bvh structures conformance render integrators cli query bench limits nothing_lost hostile watertight shading saved_structure render_farm parallel_build rebuild_policy)
+foreach(name core simd scene bad_input aff ply bvh structures conformance render integrators cli query bench limits nothing_lost hostile watertight shading saved_structure forged_structure render_farm parallel_build rebuild_policy output_links cli_args coordinate_range updater)
   # Label single_threaded: binaries whose code under test runs on one thread
   # (structures built and refitted with BuildConfig::threads = 1, loaders,
   # saved files); their only threads are the harness's brute-force reference
@@ -20,7 +20,7 @@ foreach(name core simd scene bad_input aff ply bvh structures conformance render
   # (preset ci-tsan, ATRACER_SINGLE_THREADED_TESTS=OFF) neither builds nor
   # runs them; ASan+UBSan and the release suite run them.
   set(labels "")
-  if(name MATCHES "^(conformance|structures|watertight|saved_structure)$")
+  if(name MATCHES "^(conformance|structures|watertight|saved_structure|forged_structure)$")
     if(NOT ATRACER_SINGLE_THREADED_TESTS)
       continue()
     endif()
@@ -45,6 +45,7 @@ endforeach()
 add_test(NAME Suite.DevNullIsStillACharacterDeviceAfterTheSuite COMMAND sh -c "test -c /dev/null")
 set_tests_properties(Suite.DevNullIsStillACharacterDeviceAfterTheSuite PROPERTIES FIXTURES_CLEANUP atracer_suite)
 add_dependencies(cli_test atracer)
+add_dependencies(cli_args_test atracer)
 if(MPI_CXX_FOUND)
   # Real ranks: mpirun -np 3 of the atracer binary (tests/mpi_test.cpp).
   add_executable(mpi_test mpi_test.cpp)
@@ -61,6 +62,7 @@ add_dependencies(limits_test atracer)
 add_dependencies(nothing_lost_test atracer)
 add_dependencies(bad_input_test atracer)
 add_dependencies(hostile_test atracer)
+add_dependencies(output_links_test atracer)
 target_link_libraries(hostile_test PRIVATE nlohmann_json::nlohmann_json)
 
 # The public API through libatracer.so and nothing but <atracer/atracer.h>.

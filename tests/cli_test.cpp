@@ -210,6 +210,32 @@ TEST(Viewer, PlaysSwitchesStructureOnAKeyAndShowsTheSceneUnderXvfb) {
   }
 }
 
+TEST(Viewer, AStepBackAndAWrapBuildThroughTheAnimationLayer) {
+  // The viewer updates through StructureUpdater: it refitted across a step back
+  // (LEFT) and across the wrap from the last frame to the first.
+  ASSERT_EQ(std::system("command -v xvfb-run > /dev/null"), 0) << "xvfb-run is missing: run scripts/setup.sh";
+  const std::string env = kSanitized ? "ASAN_OPTIONS=${ASAN_OPTIONS}:detect_leaks=0 " : "";
+  const RunResult r = run_atracer_env(env + "timeout 120 xvfb-run -a",
+                                      "view -scn marbles --frames 0:2 -res 48 32 -fpb 100 --view-script "
+                                      "'wait 5; key space; wait 1; key left; wait 1; key left; wait 1; quit'");
+  ASSERT_EQ(r.code, 0) << r.output;
+  std::vector<std::string> titles;
+  std::istringstream in(r.output);
+  for (std::string line; std::getline(in, line);)
+    if (line.rfind("atracer: ", 0) == 0 && line.find(" | frame ") != std::string::npos) titles.push_back(line);
+  ASSERT_GE(titles.size(), 6u) << r.output;
+  EXPECT_NE(titles[0].find("frame 1/3"), std::string::npos) << titles[0];
+  EXPECT_NE(titles[0].find("build (start)"), std::string::npos) << titles[0];
+  EXPECT_NE(titles[1].find("refit"), std::string::npos) << titles[1];
+  EXPECT_NE(titles[2].find("refit"), std::string::npos) << titles[2];
+  EXPECT_NE(titles[3].find("frame 1/3"), std::string::npos) << titles[3];
+  EXPECT_NE(titles[3].find("build (gap)"), std::string::npos) << "the wrap to frame 0 builds: " << titles[3];
+  // Paused, the render thread may already be one frame ahead of the window, so
+  // the first LEFT can land on the frame after the tree's; the second steps back.
+  EXPECT_NE(titles.back().find("frame 1/3"), std::string::npos) << titles.back();
+  EXPECT_NE(titles.back().find("build (gap)"), std::string::npos) << "the step back builds: " << titles.back();
+}
+
 TEST(RenderJob, StatsRowsAreFlushedPerFrame) {
   // A stop request before the first frame leaves an existing stats file as it
   // was (it is replaced when the first row is ready); a finished run has one row a frame.

@@ -39,6 +39,7 @@ const std::map<std::string, std::string>& aliases() {
       {"-mlt", "max-leaf"}, {"--max-leaf", "max-leaf"}, {"--split", "split"}, {"--leaf-layout", "leaf-layout"},
       {"-th", "threads"}, {"--threads", "threads"}, {"--build-threads", "build-threads"},
       {"--rebuild-threshold", "rebuild-threshold"}, {"--async-rebuild", "async-rebuild"},
+      {"--rebuild-rule", "rebuild-rule"},
       {"-res", "res"}, {"--res", "res"},
       {"-fpb", "rebuild-every"}, {"--rebuild-every", "rebuild-every"},
       {"-f", "loop"}, {"--loop", "loop"},
@@ -154,6 +155,10 @@ Options parse_options(const std::vector<std::string>& args) {
       if (!(x >= 1.0f)) throw UsageError(flag + ": the threshold is a factor of at least 1 (got " + v + ")");
       o.rebuild_threshold = x;
     }
+    else if (key == "rebuild-rule") {
+      if (v != "threshold" && v != "cost") throw UsageError(flag + ": expected threshold or cost, got " + quote_token(v));
+      o.rebuild_rule_cost = v == "cost";
+    }
     else if (key == "async-rebuild") {
       o.async_rebuild = true;
       o.async_lag = v == "ready" ? 0 : parse_unsigned(flag, v, 1, 1u << 20);
@@ -206,6 +211,8 @@ Options parse_options(const std::vector<std::string>& args) {
   if (!given.count("build-threads")) o.build.threads = o.render.threads;  // builds follow -th unless told otherwise
   if (given.count("rebuild-threshold") && !o.rebuild_auto)
     throw UsageError(given["rebuild-threshold"] + " sets when -fpb auto rebuilds: use it with -fpb auto");
+  if (given.count("rebuild-rule") && !o.rebuild_auto)
+    throw UsageError(given["rebuild-rule"] + " chooses how -fpb auto decides: use it with -fpb auto");
   if (o.async_rebuild && !o.rebuild_auto)
     throw UsageError(given["async-rebuild"] + " moves -fpb auto's rebuilds to a worker thread: use it with -fpb auto");
   if (given.count("smooth") && given.count("flat"))
@@ -312,6 +319,10 @@ structure
                                auto: refit, and rebuild when the refitted tree's SAH cost has
                                grown past --rebuild-threshold times its cost after the last build
   --rebuild-threshold X        -fpb auto's factor (default 1.3; at least 1)
+  --rebuild-rule RULE          how -fpb auto decides: threshold (the SAH cost rule above, the
+                               default) or cost: rebuild once the extra render time the refitted
+                               trees cost since the last build reaches that build's time (ski
+                               rental; falls back to threshold until a frame has been rendered)
   --async-rebuild MODE         -fpb auto's rebuilds on a worker thread while frames go on with
                                the refitted tree (Ize et al. 2007); the new tree, refitted to
                                the current frame, replaces it: MODE ready, at the first frame

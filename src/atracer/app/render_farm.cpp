@@ -84,13 +84,22 @@ void write_frame_files(const Options& o, std::size_t frame, const std::vector<Ve
 
 // ---------------------------------------------------------------- FrameRenderer
 
-bool refit_past_threshold(const Options& o, const Accel& a, double built_cost) {
-  return o.rebuild_auto && built_cost > 0 && a.sah_cost() > o.rebuild_threshold * built_cost;
+RebuildPolicy rebuild_policy(const Options& o) {
+  RebuildPolicy p;
+  p.rule = !o.rebuild_auto ? RebuildPolicy::Rule::every
+           : o.rebuild_rule_cost ? RebuildPolicy::Rule::cost
+                                 : RebuildPolicy::Rule::threshold;
+  p.every = o.rebuild_every;
+  p.threshold = o.rebuild_threshold;
+  p.async = o.async_rebuild;
+  p.async_lag = o.async_lag;
+  p.replay_periods = true;  // rows as an uninterrupted run's, for --resume and MPI chunks
+  return p;
 }
 
 FrameRenderer::FrameRenderer(const Options& o, const Scene& scene)
-    : o_(o), scene_(scene), accel_(make_accel(o.structure)), integrator_(make_integrator(o.render_mode, o.integrator)),
-      frame_(scene, 0) {
+    : o_(o), scene_(scene), updater_(scene, o.structure, o.build, rebuild_policy(o)),
+      integrator_(make_integrator(o.render_mode, o.integrator)) {
   if (o.save) {
     std::error_code ec;
     fs::create_directories(o.out_dir, ec);
@@ -101,154 +110,35 @@ FrameRenderer::FrameRenderer(const Options& o, const Scene& scene)
 RenderSettings FrameRenderer::frame_settings() const {
   RenderSettings rs = o_.render;
   // A new random stream per frame, the same for any thread count, rank or block.
-  rs.seed = (o_.frames ? o_.frames->first : 0) + *current_;
+  rs.seed = (o_.frames ? o_.frames->first : 0) + *updater_.current_frame();
   return rs;
 }
 
 FrameStats FrameRenderer::update(std::size_t f, bool fresh) {
-  if (fresh)
-    if (const auto b = planned(f)) return enter_planned(f, *b);
+  const UpdateStats u = updater_.update(f, fresh);
   FrameStats s;
   s.frame = (o_.frames ? o_.frames->first : 0) + f;
-  const bool follows = current_ && *current_ + 1 == f;
-  const std::size_t period = o_.rebuild_every;
-  if ((fresh || !follows) && period > 1 && f % period != 0 && accel_->supports_refit()) {
-    // A chunk or a --resume run that starts inside a -fpb period: build at
-    // the period's first frame and refit up to f, as one process would have.
-    (void)update(f - f % period, true);
-    for (std::size_t g = f - f % period + 1; g < f; ++g) (void)update(g, false);
-    fresh = false;
-  }
-  frame_.load(scene_, f);
-  const bool after = current_ && *current_ + 1 == f;
-  const Timer t;
-  using R = RebuildReason;
-  R reason = !accel_->supports_refit() ? R::no_refit
-             : fresh || !current_     ? R::start
-             : !after                 ? R::gap
-             : !o_.rebuild_auto && since_build_ >= o_.rebuild_every ? R::period
-                                                                    : R::none;
-  if (reason != R::none) pending_.reset();  // a build now: the worker's tree (waited for) is not needed
-  bool async_started = false;
-  if (reason == R::none && pending_ && swap_due(f)) {
-    // --async-rebuild: the worker's tree, built for an earlier frame, refitted to this one.
-    auto [tree, cost] = pending_->tree.get();  // rethrows the worker's error
-    pending_.reset();
-    accel_ = std::move(tree);
-    accel_->refit(frame_.view());
-    built_cost_ = cost;
-    reason = R::swap;
-  } else if (reason == R::none) {
-    accel_->refit(frame_.view());
-    // -fpb auto: a refit that left the tree much worse than the last build is
-    // followed at once by a build, so no frame renders with such a tree; or,
-    // with --async-rebuild, by a build on a worker while frames go on.
-    if (refit_past_threshold(o_, *accel_, built_cost_)) {
-      if (!o_.async_rebuild) reason = R::sah;
-      else if (!pending_) { start_async_build(f); async_started = true; }
-    }
-  }
-  if (reason == R::swap) {
-    since_build_ = 0;
-    s.rebuilt = true;
-    s.rebuild_reason = reason;
-  } else if (reason != R::none) {
-    build_structure(*accel_, frame_.view(), o_.build);
-    built_cost_ = accel_->sah_cost();
-    since_build_ = 0;
-    s.rebuilt = true;
-    s.rebuild_reason = reason;
-  } else {
-    s.rebuilt = false;
-    if (async_started) s.rebuild_reason = R::async;
-  }
-  finish_update(s, f, t);
+  s.rebuilt = u.rebuilt;
+  s.rebuild_reason = u.reason;
+  s.sah_cost = u.sah_cost;
+  s.update_ms = u.update_ms;
+  s.node_bytes = u.memory.node_bytes;
+  s.ref_bytes = u.memory.ref_bytes;
+  s.triangle_bytes = u.memory.triangle_bytes;
+  s.node_count = u.node_count;
+  s.triangles = u.triangles;
   return s;
-}
-
-void FrameRenderer::finish_update(FrameStats& s, std::size_t f, const Timer& t) {
-  s.sah_cost = accel_->sah_cost();
-  ++since_build_;
-  current_ = f;
-  s.update_ms = t.ms();
-  const MemoryStats mem = accel_->memory();
-  s.node_bytes = mem.node_bytes;
-  s.ref_bytes = mem.ref_bytes;
-  s.triangle_bytes = mem.triangle_bytes;
-  s.node_count = accel_->node_count();
-  s.triangles = scene_.triangle_count();
-}
-
-std::optional<FrameRenderer::PlannedBuild> FrameRenderer::planned(std::size_t f) const {
-  const auto it = planned_.find(f);
-  if (it == planned_.end()) return std::nullopt;
-  return it->second;
-}
-
-FrameStats FrameRenderer::enter_planned(std::size_t f, const PlannedBuild& b) {
-  FrameStats s;
-  s.frame = (o_.frames ? o_.frames->first : 0) + f;
-  pending_.reset();
-  const Timer t;
-  // The tree one process holds here: built for b.build_frame (this frame, or
-  // for a swap the frame the worker was given), then refitted to this one.
-  frame_.load(scene_, b.build_frame);
-  build_structure(*accel_, frame_.view(), o_.build);
-  built_cost_ = accel_->sah_cost();
-  if (b.build_frame != f) {
-    frame_.load(scene_, f);
-    accel_->refit(frame_.view());
-  }
-  since_build_ = 0;
-  s.rebuilt = true;
-  s.rebuild_reason = b.reason;
-  finish_update(s, f, t);
-  return s;
-}
-
-std::vector<std::size_t> FrameRenderer::plan_chunk_starts(const std::vector<std::size_t>& todo) {
-  planned_.clear();
-  std::vector<std::size_t> starts;
-  if (!o_.rebuild_auto || (o_.async_rebuild && o_.async_lag == 0) || !accel_->supports_refit()) return starts;
-  for (std::size_t i = 0; i < todo.size(); ++i) {
-    const std::size_t f = todo[i];
-    const std::size_t worker_frame = pending_ ? pending_->frame : f;
-    const FrameStats s = update(f, i == 0);
-    if (!s.rebuilt) continue;
-    starts.push_back(f);
-    planned_[f] = {s.rebuild_reason, s.rebuild_reason == RebuildReason::swap ? worker_frame : f};
-  }
-  pending_.reset();  // the frames are rendered from the first again
-  current_.reset();
-  since_build_ = 0;
-  built_cost_ = 0;
-  return starts;
-}
-
-void FrameRenderer::start_async_build(std::size_t f) {
-  // The worker owns copies of what it reads: this frame's positions (frame_
-  // moves on) and the settings.
-  auto tree = std::async(std::launch::async, [data = frame_, name = o_.structure, config = o_.build] {
-    std::unique_ptr<Accel> a = make_accel(name);
-    build_structure(*a, data.view(), config);
-    const double cost = a->sah_cost();
-    return std::pair<std::unique_ptr<Accel>, double>{std::move(a), cost};
-  });
-  pending_ = Pending{std::move(tree), f};
-}
-
-bool FrameRenderer::swap_due(std::size_t f) const {
-  if (o_.async_lag > 0) return f >= pending_->frame + o_.async_lag;
-  return pending_->tree.wait_for(std::chrono::seconds(0)) == std::future_status::ready;
 }
 
 FrameStats FrameRenderer::render_frame(std::size_t f, bool fresh) {
   FrameStats s = update(f, fresh);
-  const RenderContext ctx(*accel_, scene_, frame_.view(), scene_.camera_at(f));
+  const FrameData& frame = updater_.frame_data();
+  const RenderContext ctx(updater_.accel(), scene_, frame.view(), scene_.camera_at(f));
   // The 8-bit image is encoded only where a PNG is written (-save), after
   // render_ms: a frame's three pow-and-round per pixel were 22% of a
   // 384x384 raycast frame of the hand before encode() took them from a table.
   const RenderResult r = render(ctx, *integrator_, frame_settings(), false);
+  updater_.record_render_ms(r.ms);
   s.render_ms = r.ms;
   s.rays = r.stats.rays;
   s.nodes_visited = r.stats.nodes_visited;
@@ -258,11 +148,11 @@ FrameStats FrameRenderer::render_frame(std::size_t f, bool fresh) {
 }
 
 TraversalStats FrameRenderer::render_block(unsigned block, std::vector<Vec3>& linear) const {
-  if (!current_) throw Error("render_block before update");
+  if (!updater_.current_frame()) throw Error("render_block before update");
   const RenderSettings rs = frame_settings();
   const PixelRect r = block_rect(rs, block);
   linear.assign(static_cast<std::size_t>(r.x1 - r.x0) * (r.y1 - r.y0), Vec3{});
-  const RenderContext ctx(*accel_, scene_, frame_.view(), scene_.camera_at(*current_));
+  const RenderContext ctx(updater_.accel(), scene_, updater_.frame_data().view(), scene_.camera_at(*updater_.current_frame()));
   return render_rect(ctx, *integrator_, rs, r, linear.data(), nullptr, r.x1 - r.x0);
 }
 

@@ -21,6 +21,7 @@
 #include <string>
 #include <vector>
 
+#include "atracer/anim/updater.h"
 #include "atracer/app/options.h"
 #include "atracer/app/stats_writer.h"
 #include "atracer/util/timer.h"
@@ -47,79 +48,39 @@ std::vector<std::size_t> frames_to_render(const Options& o, const Scene& scene,
 unsigned block_count(const RenderSettings& s);
 PixelRect block_rect(const RenderSettings& s, unsigned block);
 
-/// -fpb auto's test after a refit: `a`'s SAH cost has grown past
-/// --rebuild-threshold times `built_cost`, its cost right after the last
-/// build (false without -fpb auto, or while that cost is not known).
-bool refit_past_threshold(const Options& o, const Accel& a, double built_cost);
+/// The RebuildPolicy that -fpb, --rebuild-threshold, --rebuild-rule and --async-rebuild give.
+RebuildPolicy rebuild_policy(const Options& o);
 
-/// One rank's renderer.
+/// One rank's renderer: a StructureUpdater (anim/updater.h) that brings the
+/// structure to each frame, and the integrator.
 class FrameRenderer {
  public:
   /// Makes the structure and the integrator; creates --out when saving.
   FrameRenderer(const Options& o, const Scene& scene);
-  /// Loads frame f (0-based in the scene) and builds or refits the structure:
-  /// a build when `fresh` (a chunk's first frame), when f does not follow the
-  /// frame updated last, when -fpb frames have passed since the last build,
-  /// when the structure cannot refit, or, with -fpb auto, after a refit that
-  /// took the SAH cost past --rebuild-threshold times the last build's. With
-  /// --async-rebuild that last build runs on a worker thread instead (the
-  /// frame keeps the refitted tree, reason "sah-async"), and a later frame
-  /// takes the worker's tree, refitted to it (reason "swap"): with lag N
-  /// exactly N frames later, waiting for the worker if need be; with
-  /// `ready` the first frame that finds it done. Returns the frame's stats
-  /// so far (frame number, update, memory, nodes).
+  /// Loads frame f (0-based in the scene) and builds or refits the structure
+  /// (StructureUpdater::update; `fresh`: a chunk's first frame). Returns the
+  /// frame's stats so far (frame number, update, memory, nodes).
   FrameStats update(std::size_t f, bool fresh);
-  /// -fpb auto when the job is cut into several chunks (MPI ranks, --chunk):
-  /// runs every update of `todo` in order, as one process would, without
-  /// rendering, and remembers how each frame that builds (or swaps in an
-  /// async tree) got its tree. Returns those frames: cut the chunks there,
-  /// and a chunk's first frame then builds as one process did (same reason,
-  /// same tree, same SAH cost; a swap builds at the frame the worker built
-  /// for and refits), so the stats rows equal one process's but for the
-  /// timings. Empty (nothing planned) without -fpb auto, with
-  /// --async-rebuild ready (its frames depend on timing), or for a structure
-  /// that cannot refit. Resets the renderer: the next update starts afresh.
-  std::vector<std::size_t> plan_chunk_starts(const std::vector<std::size_t>& todo);
-  /// How a planned chunk start gets its tree: the reason its row names and
-  /// the frame whose positions are built (the frame itself, or for a swap the
-  /// frame the worker built for). Sent to the ranks with each chunk.
-  struct PlannedBuild {
-    RebuildReason reason = RebuildReason::start;
-    std::size_t build_frame = 0;
-  };
-  std::optional<PlannedBuild> planned(std::size_t f) const;
-  void set_planned(std::size_t f, const PlannedBuild& b) { planned_[f] = b; }
+  /// StructureUpdater::plan_chunk_starts, for a job cut into chunks.
+  std::vector<std::size_t> plan_chunk_starts(const std::vector<std::size_t>& todo) {
+    return updater_.plan_chunk_starts(todo);
+  }
+  using PlannedBuild = StructureUpdater::PlannedBuild;
+  std::optional<PlannedBuild> planned(std::size_t f) const { return updater_.planned(f); }
+  void set_planned(std::size_t f, const PlannedBuild& b) { updater_.set_planned(f, b); }
   /// update(), then the whole image; writes the frame's files when saving.
   FrameStats render_frame(std::size_t f, bool fresh);
   /// After update(): renders block `block` of the frame into `linear` (the
   /// block's pixels, row-major) and returns its traversal counters.
   TraversalStats render_block(unsigned block, std::vector<Vec3>& linear) const;
-  const Accel& accel() const { return *accel_; }
+  const Accel& accel() const { return updater_.accel(); }
 
  private:
   RenderSettings frame_settings() const;
   const Options& o_;
   const Scene& scene_;
-  std::unique_ptr<Accel> accel_;
+  StructureUpdater updater_;
   std::unique_ptr<Integrator> integrator_;
-  FrameData frame_;
-  std::optional<std::size_t> current_;  ///< The frame updated last.
-  std::size_t since_build_ = 0;
-  double built_cost_ = 0;  ///< The structure's SAH cost right after its last build (-fpb auto).
-  /// --async-rebuild: the tree a worker is building (with its SAH cost right
-  /// after the build) and the frame it is built for.
-  struct Pending {
-    std::future<std::pair<std::unique_ptr<Accel>, double>> tree;
-    std::size_t frame = 0;
-  };
-  std::optional<Pending> pending_;
-  std::map<std::size_t, PlannedBuild> planned_;
-  /// A planned chunk start: builds as `b` says (a chunk's first frame).
-  FrameStats enter_planned(std::size_t f, const PlannedBuild& b);
-  /// The stats every update ends with (SAH cost, memory, nodes), and the bookkeeping.
-  void finish_update(FrameStats& s, std::size_t f, const Timer& t);
-  void start_async_build(std::size_t f);
-  bool swap_due(std::size_t f) const;
 };
 
 /// Writes frame `frame`'s PNG (its linear radiance encoded as render() would)

@@ -247,20 +247,6 @@ void StatsWriter::append(const std::string& text) {
   }
 }
 
-const char* rebuild_reason_name(RebuildReason r) {
-  switch (r) {
-    case RebuildReason::none: return "";
-    case RebuildReason::start: return "start";
-    case RebuildReason::gap: return "gap";
-    case RebuildReason::period: return "period";
-    case RebuildReason::sah: return "sah";
-    case RebuildReason::no_refit: return "no-refit";
-    case RebuildReason::async: return "sah-async";
-    case RebuildReason::swap: return "swap";
-  }
-  return "";
-}
-
 std::string StatsWriter::format(const FrameStats& s) const {
   const std::size_t mem = s.node_bytes + s.ref_bytes + s.triangle_bytes;
   const std::string update = s.rebuilt ? "build" : "refit";

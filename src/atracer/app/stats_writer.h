@@ -9,20 +9,11 @@
 #include <string>
 #include <vector>
 
+#include "atracer/anim/rebuild_policy.h"
+
 namespace atracer {
 
-/// Why a frame's structure was built (the stats column rebuild_reason).
-enum class RebuildReason : std::uint8_t {
-  none,      ///< "": refitted
-  start,     ///< "start": the run's, or a chunk's, first frame
-  gap,       ///< "gap": the frame does not follow the one updated last
-  period,    ///< "period": -fpb N frames since the last build
-  sah,       ///< "sah": -fpb auto; the refit took the SAH cost past the threshold, so the frame was refitted, then built
-  no_refit,  ///< "no-refit": the structure cannot refit
-  async,     ///< "sah-async": as sah, with --async-rebuild: the frame keeps the refitted tree while a worker builds
-  swap,      ///< "swap": --async-rebuild: the worker's tree, refitted to this frame, replaced the old one
-};
-const char* rebuild_reason_name(RebuildReason r);
+/// RebuildReason and rebuild_reason_name: anim/rebuild_policy.h.
 
 /// One frame's figures. Trivially copyable: MPI ranks send it as bytes.
 struct FrameStats {

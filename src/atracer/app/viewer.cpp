@@ -40,6 +40,7 @@ struct Result {
   std::size_t frame = 0;
   std::string structure, mode;
   bool rebuilt = true;
+  RebuildReason reason = RebuildReason::none;
   double update_ms = 0, render_ms = 0, mrays = 0;
   std::uint64_t serial = 0;
 };
@@ -129,12 +130,10 @@ void run_viewer(const Options& o, const std::string& script_text, std::ostream& 
 
   // The render thread: builds or refits and renders what the window last asked for.
   std::thread worker([&] {
-    std::unique_ptr<Accel> accel;
-    std::string accel_name;
-    FrameData frame(scene, 0);
-    std::size_t since_build = 0;
-    double built_cost = 0;  // the SAH cost after the last build (-fpb auto)
-    std::size_t last_frame = static_cast<std::size_t>(-1);
+    // One updater per structure, through the library's animation layer: the
+    // gap rule (a step back, a jump or a wrap to frame 0 builds), -fpb, auto
+    // and --async-rebuild are the render command's.
+    std::unique_ptr<StructureUpdater> updater;
     for (;;) {
       Request r;
       {
@@ -150,37 +149,29 @@ void run_viewer(const Options& o, const std::string& script_text, std::ostream& 
       res.mode = r.mode;
       res.serial = r.serial;
       const Timer t;
-      if (!accel || accel_name != r.structure) {
-        accel = make_accel(r.structure);
-        accel_name = r.structure;
-        last_frame = static_cast<std::size_t>(-1);
+      if (!updater || updater->accel().name() != make_accel(r.structure)->name())
+        updater = std::make_unique<StructureUpdater>(scene, r.structure, o.build, [&] {
+          RebuildPolicy p = rebuild_policy(o);
+          p.replay_periods = false;  // a jump builds at once: no refits through the period
+          return p;
+        }());
+      res.rebuilt = false;
+      if (updater->current_frame() != r.frame) {
+        const UpdateStats u = updater->update(r.frame);
+        res.rebuilt = u.rebuilt;
+        res.reason = u.reason;
       }
-      if (r.frame != last_frame) {
-        frame.load(scene, r.frame);
-        bool build = last_frame == static_cast<std::size_t>(-1) || (!o.rebuild_auto && since_build >= o.rebuild_every) ||
-                     !accel->supports_refit();
-        if (!build) {
-          accel->refit(frame.view());
-          // -fpb auto, as in FrameRenderer::update: rebuild after a refit past the threshold.
-          build = refit_past_threshold(o, *accel, built_cost);
-        }
-        if (build) {
-          build_structure(*accel, frame.view(), o.build);
-          built_cost = accel->sah_cost();
-          since_build = 0;
-        }
-        res.rebuilt = build;
-        ++since_build;
-        last_frame = r.frame;
-      }
+      const FrameData& frame = updater->frame_data();
+      const Accel& accel = updater->accel();
       res.update_ms = t.ms();
-      const RenderContext ctx(*accel, scene, frame.view(), orbit(scene.camera_at(r.frame), r.azimuth, r.elevation, r.distance));
+      const RenderContext ctx(accel, scene, frame.view(), orbit(scene.camera_at(r.frame), r.azimuth, r.elevation, r.distance));
       RenderSettings rs = o.render;
       rs.seed = r.frame;
       if (r.mode == "path") rs.tonemap = ToneMap::Reinhard;
       const RenderResult rr = render(ctx, *make_integrator(r.mode, o.integrator), rs);
       res.image = rr.image;
       res.render_ms = rr.ms;
+      updater->record_render_ms(rr.ms);
       res.mrays = static_cast<double>(rr.stats.rays) / (rr.ms * 1000.0);
       std::lock_guard<std::mutex> lock(mutex);
       done = std::move(res);
@@ -267,11 +258,12 @@ void run_viewer(const Options& o, const std::string& script_text, std::ostream& 
         SDL_RenderCopy(renderer, texture, nullptr, nullptr);
         SDL_RenderPresent(renderer);
         ++presented;
-        char title[256];
+        const std::string update = r->rebuilt ? std::string("build (") + rebuild_reason_name(r->reason) + ")" : "refit";
+        char title[320];
         std::snprintf(title, sizeof title,
                       "atracer: %s | %s | %s | frame %zu/%zu | frame time %.1f ms: %s %.1f ms + render %.1f ms | %.2f Mrays/s%s",
                       scene.name.c_str(), r->structure.c_str(), r->mode.c_str(), r->frame + 1, scene.frame_count(),
-                      r->update_ms + r->render_ms, r->rebuilt ? "build" : "refit", r->update_ms, r->render_ms, r->mrays,
+                      r->update_ms + r->render_ms, update.c_str(), r->update_ms, r->render_ms, r->mrays,
                       paused ? " | paused" : "");
         SDL_SetWindowTitle(window, title);
         if (!o.quiet) log << title << "\n" << std::flush;

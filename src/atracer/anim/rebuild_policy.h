@@ -1,0 +1,50 @@
+#pragma once
+/// \file When an animation's structure is rebuilt rather than refitted: the
+/// policy (-fpb N, -fpb auto with the threshold or the cost rule,
+/// --async-rebuild) and the reasons a frame's row names.
+#include <cstdint>
+#include <string>
+
+namespace atracer {
+
+/// Why a frame's structure was built (the stats column rebuild_reason).
+enum class RebuildReason : std::uint8_t {
+  none,      ///< "": refitted
+  start,     ///< "start": the run's, or a chunk's, first frame
+  gap,       ///< "gap": the frame does not follow the one updated last
+  period,    ///< "period": -fpb N frames since the last build
+  sah,       ///< "sah": -fpb auto; the refit took the SAH cost past the threshold, so the frame was refitted, then built
+  no_refit,  ///< "no-refit": the structure cannot refit
+  async,     ///< "sah-async": as sah, with --async-rebuild: the frame keeps the refitted tree while a worker builds
+  swap,      ///< "swap": --async-rebuild: the worker's tree, refitted to this frame, replaced the old one
+  cost,      ///< "cost": -fpb auto --rebuild-rule cost; the render time the refits cost since the last build reached that build's time
+};
+const char* rebuild_reason_name(RebuildReason r);
+
+/// How a StructureUpdater chooses between building and refitting.
+struct RebuildPolicy {
+  enum class Rule : std::uint8_t {
+    every,      ///< -fpb N: build every `every` frames, refit between
+    threshold,  ///< -fpb auto: refit, and build when the SAH cost passes `threshold` times the last build's
+    cost,       ///< -fpb auto --rebuild-rule cost: the ski-rental rule (see StructureUpdater)
+  };
+  Rule rule = Rule::every;
+  unsigned every = 1;       ///< Rule::every's period (1: build every frame).
+  double threshold = 1.3;   ///< Rule::threshold's factor (at least 1).
+  bool async = false;       ///< --async-rebuild: an automatic rule's build runs on a worker thread.
+  unsigned async_lag = 0;   ///< With async: swap exactly this many frames later; 0: when the worker is done ("ready").
+  /// With Rule::every: a frame reached after a gap, or a chunk's first frame
+  /// (update with fresh), inside a period builds at the period's first frame
+  /// and refits up to it, so the render command's rows equal an uninterrupted
+  /// run's (--resume, MPI chunks). Off (the viewer, Python): such a frame
+  /// builds at once (reason gap or start).
+  bool replay_periods = false;
+
+  bool automatic() const { return rule != Rule::every; }
+  /// Throws Error for a policy that cannot run (every 0, threshold below 1, async without an automatic rule).
+  void validate() const;
+  /// Parses the -fpb values: a number N (Rule::every) or "auto" (Rule::threshold); throws Error.
+  static RebuildPolicy parse(const std::string& rebuild, double threshold = 1.3);
+};
+
+}  // namespace atracer

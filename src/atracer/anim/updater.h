@@ -1,0 +1,126 @@
+#pragma once
+/// \file The animation layer: one scene's structure, brought to each frame by
+/// a build or a refit as a RebuildPolicy says. The render command, its MPI
+/// ranks, the viewer, bench and Python's Animation all update through it.
+#include <cstddef>
+#include <functional>
+#include <future>
+#include <map>
+#include <memory>
+#include <optional>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "atracer/accel/accel.h"
+#include "atracer/anim/rebuild_policy.h"
+#include "atracer/scene/scene.h"
+
+namespace atracer {
+
+/// What one update did.
+struct UpdateStats {
+  std::size_t frame = 0;  ///< The scene's frame (0-based).
+  bool rebuilt = true;    ///< true: a build (or a swap); false: a refit.
+  RebuildReason reason = RebuildReason::none;
+  double sah_cost = 0;    ///< Accel::sah_cost() after the update (0: not known).
+  double update_ms = 0;
+  MemoryStats memory;
+  std::size_t node_count = 0;
+  std::size_t triangles = 0;
+};
+
+/// Milliseconds on some monotonic clock (a test passes a fake one).
+using UpdateClock = std::function<double()>;
+
+/// One scene's structure and the frame it was last updated to.
+///
+/// update(f) loads frame f and builds:
+///  - at the first update, or when `fresh` (a chunk's first frame), reason start;
+///  - when f does not follow the frame updated last (a jump, a backwards step,
+///    a wrap to frame 0), reason gap;
+///  - with Rule::every, every N frames (period); with replay_periods, a frame
+///    inside a period reached after a gap or as a chunk's first builds at the
+///    period's first frame and refits up to f, as one process would have;
+///  - when the structure cannot refit (no-refit).
+/// Otherwise it refits, and then, with an automatic rule:
+///  - Rule::threshold: builds when the SAH cost passed `threshold` times the
+///    cost right after the last build (sah);
+///  - Rule::cost (ski rental): builds once the extra render time the refitted
+///    trees cost since the last build (each frame's render_ms, given by
+///    record_render_ms, less the first one after the build) has reached that
+///    build's own time (cost): within 2x of the best schedule in hindsight.
+///    Until render times are given it decides as Rule::threshold.
+/// With async, an automatic rule's build runs on a worker thread over its own
+/// copy of the frame (the frame keeps the refitted tree, reason sah-async);
+/// the worker's tree, refitted to a later frame, replaces it there (swap):
+/// exactly async_lag frames later (waiting if need be) or, with lag 0, at the
+/// first update that finds the worker done.
+class StructureUpdater {
+ public:
+  StructureUpdater(const Scene& scene, const std::string& structure, const BuildConfig& build,
+                   const RebuildPolicy& policy, UpdateClock clock = {});
+  StructureUpdater(const StructureUpdater&) = delete;
+  StructureUpdater& operator=(const StructureUpdater&) = delete;
+  ~StructureUpdater();
+
+  UpdateStats update(std::size_t frame, bool fresh = false);
+  /// The render time of the frame updated last (Rule::cost weighs it).
+  void record_render_ms(double ms);
+
+  const Accel& accel() const { return *accel_; }
+  const FrameData& frame_data() const { return frame_; }
+  const Scene& scene() const { return scene_; }
+  const RebuildPolicy& policy() const { return policy_; }
+  std::optional<std::size_t> current_frame() const { return current_; }
+
+  /// For a job cut into chunks (MPI ranks, --chunk) with an automatic rule:
+  /// runs every update of `todo` in order, as one process would, without
+  /// rendering, and remembers how each frame that builds (or swaps in an async
+  /// tree) got its tree. Returns those frames: cut the chunks there; a chunk's
+  /// first frame (update with fresh) then builds as the plan says, so every
+  /// decision equals one process's. Empty (nothing planned) with Rule::every
+  /// (its periods are fixed), with async lag 0 or Rule::cost (they depend on
+  /// timing), or for a structure that cannot refit. Resets the updater.
+  std::vector<std::size_t> plan_chunk_starts(const std::vector<std::size_t>& todo);
+  /// How a planned chunk start gets its tree: the reason its row names, and the
+  /// frame whose positions are built (the frame itself, or for a swap the frame
+  /// the worker built for).
+  struct PlannedBuild {
+    RebuildReason reason = RebuildReason::start;
+    std::size_t build_frame = 0;
+  };
+  std::optional<PlannedBuild> planned(std::size_t frame) const;
+  void set_planned(std::size_t frame, const PlannedBuild& b) { planned_[frame] = b; }
+
+ private:
+  struct Pending {
+    std::future<std::pair<std::unique_ptr<Accel>, double>> tree;
+    std::size_t frame = 0;
+  };
+  double now() const;
+  void build_now();
+  bool rebuild_due_after_refit() const;
+  UpdateStats enter_planned(std::size_t f, const PlannedBuild& b);
+  void finish(UpdateStats& s, std::size_t f, double started);
+  void start_async_build(std::size_t f);
+  bool swap_due(std::size_t f) const;
+
+  const Scene& scene_;
+  std::string structure_;
+  BuildConfig build_;
+  RebuildPolicy policy_;
+  UpdateClock clock_;
+  std::unique_ptr<Accel> accel_;
+  FrameData frame_;
+  std::optional<std::size_t> current_;
+  std::size_t since_build_ = 0;
+  double built_cost_ = 0;        ///< SAH cost right after the last build.
+  double build_ms_ = 0;          ///< How long the last build took (Rule::cost).
+  double base_render_ms_ = -1;   ///< Render time of the first frame after the last build (-1: not known).
+  double decay_ms_ = 0;          ///< Extra render time since then (Rule::cost).
+  std::optional<Pending> pending_;
+  std::map<std::size_t, PlannedBuild> planned_;
+};
+
+}  // namespace atracer
