@@ -12,6 +12,7 @@
 #include <filesystem>
 #include <fstream>
 #include <limits>
+#include <set>
 #include <sstream>
 
 #include <nlohmann/json.hpp>
@@ -907,6 +908,15 @@ TEST(ThirdRound, VerticesBeyondTheFloatArithmeticAreErrorsAndQueryNeedsNoCamera)
     EXPECT_EQ(prim, 0u) << s;
   }
   EXPECT_EQ(run_command(kBin + " --scene " + dir + "/wide.obj -res 8 8 -q", &out), 0) << out;
+  // A scene 1e-8 across is in the range and its automatic camera sees it (a
+  // floor of 1e-6 on the framing radius gave a blank image).
+  write_text(dir + "/tiny.obj", "v 0 0 0\nv 1e-8 0 0\nv 0 1e-8 0\nf 1 2 3\n");
+  ASSERT_EQ(run_command(kBin + " --scene " + dir + "/tiny.obj -res 16 16 -q -save --out " + dir + "/tiny", &out), 0) << out;
+  const Image img = read_image(dir + "/tiny/frame_00000.png");
+  std::set<std::uint32_t> colours;
+  for (std::size_t i = 0; i < img.rgb.size(); i += 3)
+    colours.insert(static_cast<std::uint32_t>(img.rgb[i]) << 16 | static_cast<std::uint32_t>(img.rgb[i + 1]) << 8 | img.rgb[i + 2]);
+  EXPECT_GT(colours.size(), 1u) << "the triangle is in the picture";
 }
 
 TEST(ThirdRound, SubnormalDirectionsAndInfiniteTminAreUntraceableForAll) {

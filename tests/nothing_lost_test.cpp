@@ -159,5 +159,25 @@ TEST(NothingLost, AFailingRunLeavesTheLastRunsFramesAndStats) {
   }
 }
 
+TEST(NothingLost, AResumeWhoseNextRowCannotBeWrittenKeepsTheRowsItKept) {
+  // --resume writes the kept rows (atomically), then appends; a row that could not
+  // be appended was cut off at offset 0 of the O_APPEND descriptor: every kept row lost.
+  const std::string dir = temp_dir("lost_resume_fsize");
+  const std::string job = std::string(ATRACER_BINARY) + " -scn marbles --frames 0:5 -res 8 8 -q -save --out " + dir +
+                          " -statsFile " + dir + "/s.csv";
+  std::string out;
+  ASSERT_EQ(run_command(job, &out), 0) << out;
+  const std::vector<std::string> rows = file_lines(dir + "/s.csv");
+  ASSERT_EQ(rows.size(), 7u);
+  fs::remove(dir + "/frame_00005.png");
+  // The file may hold the header and the 5 kept rows, but not the 6th row.
+  std::size_t kept = 0;
+  for (std::size_t i = 0; i < 6; ++i) kept += rows[i].size() + 1;
+  const std::string limit = "prlimit --fsize=" + std::to_string(kept + 8) + " -- ";
+  EXPECT_EQ(run_command(limit + job + " --resume", &out), 1) << out;
+  EXPECT_NE(out.find("write to the stats file failed"), std::string::npos) << out;
+  EXPECT_EQ(file_lines(dir + "/s.csv"), std::vector<std::string>(rows.begin(), rows.begin() + 6)) << "the kept rows are whole";
+}
+
 }  // namespace
 }  // namespace atracer::test

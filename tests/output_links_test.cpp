@@ -19,6 +19,7 @@ using test::expect_error;
 using test::read_text;
 using test::run_command;
 using test::temp_dir;
+using test::write_text;
 
 const std::string kBin = ATRACER_BINARY;
 constexpr uid_t kOtherUser = 65534;  // nobody
@@ -91,6 +92,46 @@ TEST(OutputLinks, BuildAndRenderRefuseAPlantedLink) {
   EXPECT_TRUE(std::filesystem::is_empty(p.root + "/home"));
   EXPECT_EQ(read_text(p.precious), "precious\n");
   EXPECT_FALSE(std::filesystem::exists(p.root + "/precious-new"));
+}
+
+TEST(OutputLinks, AnotherUsersFifoInAStickyFolderIsNotWritten) {
+  PlantedLinks p("links_fifo", "unused");
+  if (!p.owned_by_other) GTEST_SKIP() << "cannot give a file to another user (not root)";
+  const std::string fifo = p.sticky + "/hits";
+  ASSERT_EQ(::mkfifo(fifo.c_str(), 0666), 0);
+  ASSERT_EQ(::lchown(fifo.c_str(), kOtherUser, kOtherUser), 0);
+  write_text(p.root + "/r.txt", "0 0 -1 0 0 1\n");
+  std::string out;
+  // The FIFO has a reader, so only the ownership rule can stop the write.
+  EXPECT_EQ(run_command("(timeout 20 cat " + fifo + " > " + p.root + "/read.txt 2>/dev/null &) ; " + kBin +
+                            " query -scn bunny --rays " + p.root + "/r.txt --hits " + fifo,
+                        &out),
+            1)
+      << out;
+  EXPECT_NE(out.find("refusing to write to a FIFO of user 65534"), std::string::npos) << out;
+}
+
+TEST(OutputLinks, AFifoSwappedForALinkWhileWaitingForAReaderIsRefused) {
+  // The tester's race: the output is a FIFO when atracer looks, and another
+  // user's link to a file of ours when it opens (it polls for a reader); the
+  // link was followed. Whether the swap lands before atracer looks (the link
+  // rule) or while it waits (O_NOFOLLOW), nothing is written.
+  PlantedLinks p("links_fifo_swap", "unused");
+  if (!p.owned_by_other) GTEST_SKIP() << "cannot give a link to another user (not root)";
+  const std::string fifo = p.sticky + "/hits";
+  ASSERT_EQ(::mkfifo(fifo.c_str(), 0644), 0);
+  write_text(p.root + "/r.txt", "0 0 -1 0 0 1\n");
+  std::string out;
+  const int rc = run_command("(" + kBin + " query -scn bunny --rays " + p.root + "/r.txt --hits " + fifo +
+                                 " 2>&1; echo rc=$?) & sleep 1.5; rm " + fifo + "; ln -s " + p.precious + " " + fifo +
+                                 "; chown -h 65534:65534 " + fifo + "; wait",
+                             &out);
+  EXPECT_EQ(rc, 0) << out;
+  EXPECT_NE(out.find("rc=1"), std::string::npos) << out;
+  EXPECT_TRUE(out.find("it became a symbolic link while atracer ran") != std::string::npos ||
+              out.find("refusing to follow the symbolic link") != std::string::npos)
+      << out;
+  EXPECT_EQ(read_text(p.precious), "precious\n");
 }
 
 }  // namespace

@@ -446,3 +446,19 @@ def test_shared_bunny_through_the_module():
         hit = np.isfinite(want["t"])
         assert hit.mean() > 0.3
         np.testing.assert_allclose(got["t"][hit], want["t"][hit], rtol=1e-5)
+
+
+@pytest.mark.skipif(os.geteuid() != 0, reason="giving a link to another user needs root")
+def test_save_refuses_another_users_folder_link_in_a_sticky_folder(tmp_path):
+    # A planted `sticky/d -> precious-folder` of user nobody: save went through it.
+    sticky, target = tmp_path / "sticky", tmp_path / "target"
+    sticky.mkdir()
+    target.mkdir()
+    os.chmod(sticky, 0o1777)
+    (sticky / "d").symlink_to(target)
+    os.lchown(sticky / "d", 65534, 65534)
+    v = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]], np.float32)
+    s = atracer.Structure("bvh", v, np.array([[0, 1, 2]], np.uint32))
+    with pytest.raises(ValueError, match="refusing to follow the symbolic link"):
+        s.save(str(sticky / "d" / "p.ats"))
+    assert not any(target.iterdir())

@@ -233,7 +233,9 @@ void StatsWriter::append(const std::string& text) {
   }
   // One write(2) per row: a process killed at any point leaves whole rows.
   // A row cut short (a full disk, ulimit -f) is cut off again: the file ends at its last whole row.
-  const off_t row_start = ::lseek(fd_, 0, SEEK_CUR);
+  // SEEK_END: an O_APPEND descriptor (--resume) stands at 0 until its first write,
+  // and cutting a failed row off at 0 emptied the file of every kept row.
+  const off_t row_start = ::lseek(fd_, 0, SEEK_END);
   std::size_t done = 0;
   while (done < text.size()) {
     const ssize_t n = ::write(fd_, text.data() + done, text.size() - done);

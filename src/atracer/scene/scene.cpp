@@ -172,10 +172,20 @@ void compute_vertex_normals(std::span<const Vec3> positions, std::span<const std
   for (Vec3& n : out) n = unit_or_zero(n);
 }
 
+namespace {
+/// Half the box's diagonal; for a point (or nearly one) as much as keeps the
+/// eye a few ulps of the centre away from it. (A floor of 1e-6 put the
+/// camera of a scene 1e-8 across so far off that it saw nothing.)
+float framing_radius(const BBox& box) {
+  const float magnitude = max_component(max(box.hi, -box.lo));
+  return std::max({0.5f * length(box.extent()), 0.5f * kMinSceneExtent, 1e-6f * magnitude});
+}
+}  // namespace
+
 Camera frame_box(const BBox& box, float fov_y) {
   Camera c;
   const Vec3 center = box.center();
-  const float radius = std::max(0.5f * length(box.extent()), 1e-6f);
+  const float radius = framing_radius(box);
   const float half = 0.5f * fov_y * 3.14159265f / 180.0f;
   const float dist = radius / std::sin(half) * 1.05f;
   const Vec3 dir = normalize(Vec3{0.35f, 0.3f, 1.0f});
@@ -188,7 +198,7 @@ Camera frame_box(const BBox& box, float fov_y) {
 
 PointLight light_for(const BBox& box, const Camera& camera) {
   PointLight l;
-  const float radius = std::max(0.5f * length(box.extent()), 1e-6f);
+  const float radius = framing_radius(box);
   const Vec3 fwd = normalize(camera.look_at - camera.eye);
   const Vec3 right = normalize(cross(fwd, camera.up));
   l.position = camera.eye + (right * 0.8f + camera.up * 1.5f) * radius;

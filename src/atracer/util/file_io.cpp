@@ -103,6 +103,23 @@ std::string resolve_links(const std::string& path) {
   }
 }
 
+/// The kernel's fs.protected_fifos / protected_regular rule for files
+/// atracer writes in place (FIFOs, the stats file): in a sticky,
+/// world-writable folder, a FIFO or regular file that belongs to neither the
+/// user nor the folder's owner is not written (another user made it there).
+void check_owner_may_be_written(const std::string& path, const std::string& target, int fd) {
+  struct stat st{};
+  if (::fstat(fd, &st) != 0 || !(S_ISFIFO(st.st_mode) || S_ISREG(st.st_mode))) return;
+  const fs::path t(target);
+  const fs::path dir = t.has_parent_path() ? t.parent_path() : fs::path(".");
+  struct stat dst{};
+  if (::stat(dir.c_str(), &dst) != 0 || !(dst.st_mode & S_ISVTX) || !(dst.st_mode & S_IWOTH)) return;
+  if (st.st_uid == ::geteuid() || st.st_uid == dst.st_uid) return;
+  throw Error(path, 0, std::string("cannot write: refusing to write to ") + (S_ISFIFO(st.st_mode) ? "a FIFO" : "a file") +
+                           " of user " + std::to_string(st.st_uid) + ", not yours, in the sticky world-writable folder " +
+                           dir.string() + " (another user could have planted it there)");
+}
+
 std::string random_suffix() {
   static std::atomic<unsigned> counter{0};
   std::random_device rd;
@@ -117,16 +134,26 @@ std::string random_suffix() {
 }  // namespace
 
 int open_output_fd(const std::string& path, int flags) {
-  (void)resolve_links(path);  // the same rule for links as write_file_atomic's
+  const std::string target = resolve_links(path);  // the same rule for links as write_file_atomic's
+  // A path that is no link now is opened with O_NOFOLLOW: a link another user
+  // swaps in while the scene loads (a FIFO replaced by `-> ~/precious`) is refused
+  // instead of followed (and, with O_TRUNC, emptying the file it names).
+  struct stat lst{};
+  const bool was_link = ::lstat(path.c_str(), &lst) == 0 && S_ISLNK(lst.st_mode);
+  const int nofollow = was_link ? 0 : O_NOFOLLOW;
   // O_NONBLOCK: opening a FIFO for writing would block until a reader comes, deaf to
   // signals (the open restarts). Poll instead, so Ctrl-C or SIGTERM stops the wait.
   for (;;) {
-    const int fd = ::open(path.c_str(), O_WRONLY | O_CLOEXEC | O_NOCTTY | O_NONBLOCK | flags, 0644);
+    const int fd = ::open(path.c_str(), O_WRONLY | O_CLOEXEC | O_NOCTTY | O_NONBLOCK | nofollow | flags, 0644);
     if (fd >= 0) {
+      Fd guard{fd};
+      check_owner_may_be_written(path, target, fd);
       const int fl = ::fcntl(fd, F_GETFL);
       if (fl >= 0) (void)::fcntl(fd, F_SETFL, fl & ~O_NONBLOCK);  // then ordinary blocking writes
-      return fd;
+      return guard.release();
     }
+    if (errno == ELOOP && !was_link)
+      throw Error(path, 0, "cannot open for writing: it became a symbolic link while atracer ran (refused: a planted link could name any file)");
     if (errno == ENXIO) {  // a FIFO with no reader yet
       check_interrupt(path);
       ::usleep(20000);
