@@ -194,15 +194,17 @@ std::vector<std::string> rows_without_timings(const std::vector<std::string>& ro
 TEST(MpiAutoRebuild, BuildsAndRefitsFallOnTheFramesOfOneProcess) {
   if (!have_shared_scenes()) GTEST_SKIP() << "the shared scenes (" << shared_scenes() << ") are absent";
   const std::string dir = temp_dir("mpi_auto");
-  for (const std::string mode : {"-fpb auto", "-fpb auto --async-rebuild 2"}) {
+  for (const std::string mode : {"-fpb 1", "-fpb 3", "-fpb auto", "-fpb auto --async-rebuild 2"}) {
     const std::string job = "render -scn wooddoll -res 24 16 --structure bvh8 " + mode + " -q -statsFile ";
     ASSERT_EQ(atracer(job + dir + "/one.csv").code, 0) << mode;
     const auto one = rows_without_timings(file_lines(dir + "/one.csv"));
     ASSERT_EQ(one.size(), kWooddollFrames + 1u);
     std::size_t builds = 0;
     for (const std::string& u : csv_column(file_lines(dir + "/one.csv"), 1)) builds += u == "build";
-    EXPECT_GE(builds, 2u) << mode << ": the test needs an animation where auto rebuilds";
-    EXPECT_LT(builds, static_cast<std::size_t>(kWooddollFrames) / 2) << mode;
+    if (mode.find("auto") != std::string::npos) {
+      EXPECT_GE(builds, 2u) << mode << ": the test needs an animation where auto rebuilds";
+      EXPECT_LT(builds, static_cast<std::size_t>(kWooddollFrames) / 2) << mode;
+    }
     for (const unsigned ranks : {1u, 2u, 3u}) {
       const Outcome r = on_ranks(ranks, "exec $A " + job + dir + "/mpi.csv");
       ASSERT_EQ(r.code, 0) << mode << " " << ranks << ": " << r.output;
@@ -210,6 +212,14 @@ TEST(MpiAutoRebuild, BuildsAndRefitsFallOnTheFramesOfOneProcess) {
     }
     ASSERT_EQ(atracer(job + dir + "/chunked.csv --chunk 4").code, 0) << mode;
     EXPECT_EQ(rows_without_timings(file_lines(dir + "/chunked.csv")), one) << mode << " --chunk 4";
+    // --resume renders the missing frames with the rows an uninterrupted run has
+    // (it used to say start or gap where that run says period, or build more).
+    const std::string out = " -save --out " + dir + "/frames ";
+    ASSERT_EQ(atracer(job + dir + "/resumed.csv" + out).code, 0) << mode;
+    for (const int f : {0, 4, 5, 13, 28}) fs::remove(png(dir + "/frames", f));
+    ASSERT_EQ(atracer(job + dir + "/resumed.csv" + out + "--resume").code, 0) << mode;
+    EXPECT_EQ(rows_without_timings(file_lines(dir + "/resumed.csv")), one) << mode << " --resume";
+    fs::remove_all(dir + "/frames");
   }
 }
 

@@ -11,10 +11,9 @@ namespace {
 
 Scene exploding(std::size_t frames) { return make_explode(make_closed_mesh("icosphere", 3), frames, 3); }
 
-RebuildPolicy every(unsigned n, bool replay = false) {
+RebuildPolicy every(unsigned n) {
   RebuildPolicy p;
   p.every = n;
-  p.replay_periods = replay;
   return p;
 }
 
@@ -40,14 +39,16 @@ TEST(StructureUpdater, PeriodsAndAChunkThatStartsInsideOne) {
   StructureUpdater u(scene, "sbvh", BuildConfig{}, every(4));
   for (std::size_t f = 0; f < 10; ++f)
     EXPECT_EQ(u.update(f).rebuilt, f % 4 == 0) << f;
-  // A chunk starting at frame 6 builds at 4 and refits to 6, as one process did.
-  StructureUpdater v(scene, "sbvh", BuildConfig{}, every(4, true));
+  // Planned, a chunk starting at frame 6 builds at 4 and refits to 6, as one process did.
+  StructureUpdater v(scene, "sbvh", BuildConfig{}, every(4));
+  EXPECT_TRUE(v.plan({6, 7, 8, 9}).empty()) << "the periods are the chunks";
   const UpdateStats s = v.update(6, true);
   EXPECT_FALSE(s.rebuilt);
   StructureUpdater w(scene, "sbvh", BuildConfig{}, every(4));
   for (std::size_t f = 0; f < 6; ++f) (void)w.update(f);
   EXPECT_EQ(s.sah_cost, w.update(6).sah_cost) << "the same tree";
-  // Without replay (the viewer, Python) it builds at once.
+  EXPECT_EQ(v.update(8, true).reason, RebuildReason::period) << "as one run's row says";
+  // Unplanned (the viewer, Python) it builds at once.
   StructureUpdater x(scene, "sbvh", BuildConfig{}, every(4));
   EXPECT_EQ(x.update(6, true).reason, RebuildReason::start);
   EXPECT_EQ(x.update(9).reason, RebuildReason::gap);

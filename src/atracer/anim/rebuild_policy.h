@@ -33,12 +33,6 @@ struct RebuildPolicy {
   double threshold = 1.3;   ///< Rule::threshold's factor (at least 1).
   bool async = false;       ///< --async-rebuild: an automatic rule's build runs on a worker thread.
   unsigned async_lag = 0;   ///< With async: swap exactly this many frames later; 0: when the worker is done ("ready").
-  /// With Rule::every: a frame reached after a gap, or a chunk's first frame
-  /// (update with fresh), inside a period builds at the period's first frame
-  /// and refits up to it, so the render command's rows equal an uninterrupted
-  /// run's (--resume, MPI chunks). Off (the viewer, Python): such a frame
-  /// builds at once (reason gap or start).
-  bool replay_periods = false;
 
   bool automatic() const { return rule != Rule::every; }
   /// Throws Error for a policy that cannot run (every 0, threshold below 1, async without an automatic rule).

@@ -78,16 +78,13 @@ void StructureUpdater::record_render_ms(double ms) {
 }
 
 UpdateStats StructureUpdater::update(std::size_t f, bool fresh) {
-  if (fresh)
-    if (const auto b = planned(f)) return enter_planned(f, *b);
   const bool follows = current_ && *current_ + 1 == f;
-  const std::size_t period = policy_.rule == RebuildPolicy::Rule::every ? policy_.every : 1;
-  if (policy_.replay_periods && (fresh || !follows) && period > 1 && f % period != 0 && accel_->supports_refit()) {
-    // A chunk or a --resume run that starts inside a -fpb period: build at
-    // the period's first frame and refit up to f, as one process would have.
-    (void)update(f - f % period, true);
-    for (std::size_t g = f - f % period + 1; g < f; ++g) (void)update(g, false);
-    fresh = false;
+  if ((fresh || !follows) && !planned_.empty()) {
+    auto it = planned_.upper_bound(f);
+    if (it != planned_.begin()) {
+      --it;
+      return enter_planned(it->first, it->second, f);
+    }
   }
   UpdateStats s;
   s.frame = f;
@@ -148,51 +145,87 @@ void StructureUpdater::finish(UpdateStats& s, std::size_t f, double started) {
   s.triangles = scene_.triangle_count();
 }
 
-std::optional<StructureUpdater::PlannedBuild> StructureUpdater::planned(std::size_t f) const {
-  const auto it = planned_.find(f);
-  if (it == planned_.end()) return std::nullopt;
-  return it->second;
+std::vector<std::pair<std::size_t, StructureUpdater::PlannedBuild>> StructureUpdater::planned_for(std::size_t first,
+                                                                                                 std::size_t last) const {
+  std::vector<std::pair<std::size_t, PlannedBuild>> out;
+  auto it = planned_.upper_bound(first);
+  if (it != planned_.begin()) --it;
+  for (; it != planned_.end() && it->first <= last; ++it) out.emplace_back(it->first, it->second);
+  return out;
 }
 
-UpdateStats StructureUpdater::enter_planned(std::size_t f, const PlannedBuild& b) {
+UpdateStats StructureUpdater::enter_planned(std::size_t built, const PlannedBuild& b, std::size_t f) {
   UpdateStats s;
   s.frame = f;
   pending_.reset();
   const double started = now();
-  // The tree one process holds here: built for b.build_frame (this frame, or
-  // for a swap the frame the worker was given), then refitted to this one.
+  // The tree one uninterrupted run holds at f: built for b.build_frame (the
+  // planned frame, or for a swap the frame the worker was given), refitted to f
+  // (a refit depends only on the positions, not on the frames refitted before).
   frame_.load(scene_, b.build_frame);
   build_now();
   if (b.build_frame != f) {
     frame_.load(scene_, f);
     accel_->refit(frame_.view());
   }
-  s.rebuilt = true;
-  s.reason = b.reason;
+  since_build_ = f - built;
+  s.rebuilt = f == built;
+  s.reason = f == built ? b.reason : RebuildReason::none;
+  // A worker the planned run has running at f (started by the refit of frame a
+  // after this build, swapping in at a + lag > f): started again here, for frame a.
+  if (policy_.async && policy_.async_lag > 0) {
+    auto a = planned_async_.upper_bound(f);
+    if (a != planned_async_.begin() && *std::prev(a) > built && f < *std::prev(a) + policy_.async_lag) {
+      const std::size_t from = *std::prev(a);
+      frame_.load(scene_, from);
+      start_async_build(from);
+      frame_.load(scene_, f);
+      if (from == f) s.reason = RebuildReason::async;
+    }
+  }
   finish(s, f, started);
   return s;
 }
 
-std::vector<std::size_t> StructureUpdater::plan_chunk_starts(const std::vector<std::size_t>& todo) {
+std::vector<std::size_t> StructureUpdater::planned_async_for(std::size_t first, std::size_t last) const {
+  std::vector<std::size_t> out;
+  auto it = planned_async_.upper_bound(first);
+  if (it != planned_async_.begin()) --it;
+  for (; it != planned_async_.end() && *it <= last; ++it) out.push_back(*it);
+  return out;
+}
+
+std::vector<std::size_t> StructureUpdater::plan(const std::vector<std::size_t>& todo) {
   planned_.clear();
+  planned_async_.clear();
   std::vector<std::size_t> starts;
-  if (!policy_.automatic() || policy_.rule == RebuildPolicy::Rule::cost || (policy_.async && policy_.async_lag == 0) ||
-      !accel_->supports_refit())
+  if (todo.empty() || !accel_->supports_refit() || policy_.rule == RebuildPolicy::Rule::cost ||
+      (policy_.async && policy_.async_lag == 0))
     return starts;
-  for (std::size_t i = 0; i < todo.size(); ++i) {
-    const std::size_t f = todo[i];
-    const std::size_t worker_frame = pending_ ? pending_->frame : f;
-    const UpdateStats s = update(f, i == 0);
-    if (!s.rebuilt) continue;
-    starts.push_back(f);
-    planned_[f] = {s.reason, s.reason == RebuildReason::swap ? worker_frame : f};
+  const std::size_t last = *std::max_element(todo.begin(), todo.end());
+  if (policy_.rule == RebuildPolicy::Rule::every) {
+    for (std::size_t f = 0; f <= last; f += policy_.every) planned_[f] = {f == 0 ? RebuildReason::start : RebuildReason::period, f};
+    return starts;
   }
+  planned_async_.clear();
+  std::map<std::size_t, PlannedBuild> builds;
+  std::set<std::size_t> async_starts;
+  for (std::size_t f = 0; f <= last; ++f) {
+    const std::size_t worker_frame = pending_ ? pending_->frame : f;
+    const UpdateStats s = update(f, f == 0);
+    if (s.rebuilt) builds[f] = {s.reason, s.reason == RebuildReason::swap ? worker_frame : f};
+    if (s.reason == RebuildReason::async) async_starts.insert(f);
+  }
+  planned_async_ = std::move(async_starts);
   pending_.reset();  // the frames are rendered from the first again
   current_.reset();
   since_build_ = 0;
   built_cost_ = 0;
   base_render_ms_ = -1;
   decay_ms_ = 0;
+  planned_ = std::move(builds);
+  for (const std::size_t f : todo)
+    if (planned_.count(f)) starts.push_back(f);
   return starts;
 }
 

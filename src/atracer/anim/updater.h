@@ -8,6 +8,7 @@
 #include <map>
 #include <memory>
 #include <optional>
+#include <set>
 #include <string>
 #include <utility>
 #include <vector>
@@ -39,9 +40,7 @@ using UpdateClock = std::function<double()>;
 ///  - at the first update, or when `fresh` (a chunk's first frame), reason start;
 ///  - when f does not follow the frame updated last (a jump, a backwards step,
 ///    a wrap to frame 0), reason gap;
-///  - with Rule::every, every N frames (period); with replay_periods, a frame
-///    inside a period reached after a gap or as a chunk's first builds at the
-///    period's first frame and refits up to f, as one process would have;
+///  - with Rule::every, every N frames (period);
 ///  - when the structure cannot refit (no-refit).
 /// Otherwise it refits, and then, with an automatic rule:
 ///  - Rule::threshold: builds when the SAH cost passed `threshold` times the
@@ -74,24 +73,34 @@ class StructureUpdater {
   const RebuildPolicy& policy() const { return policy_; }
   std::optional<std::size_t> current_frame() const { return current_; }
 
-  /// For a job cut into chunks (MPI ranks, --chunk) with an automatic rule:
-  /// runs every update of `todo` in order, as one process would, without
-  /// rendering, and remembers how each frame that builds (or swaps in an async
-  /// tree) got its tree. Returns those frames: cut the chunks there; a chunk's
-  /// first frame (update with fresh) then builds as the plan says, so every
-  /// decision equals one process's. Empty (nothing planned) with Rule::every
-  /// (its periods are fixed), with async lag 0 or Rule::cost (they depend on
-  /// timing), or for a structure that cannot refit. Resets the updater.
-  std::vector<std::size_t> plan_chunk_starts(const std::vector<std::size_t>& todo);
-  /// How a planned chunk start gets its tree: the reason its row names, and the
+  /// The builds of one uninterrupted run over frames 0..todo.back(), for a
+  /// job that does not run so (chunks on MPI ranks or --chunk, --resume):
+  /// Rule::every's are known at once (frame 0 start, every N-th period); an
+  /// automatic rule's come from running those updates in order without
+  /// rendering. Once planned, a frame reached fresh or after a gap gets the
+  /// tree that run has there: built at the last planned build at or before it
+  /// (for a swap, at the frame the worker was given) and refitted to it, with
+  /// that run's reason, so every row equals an uninterrupted run's but for the
+  /// timings. Returns where chunks should start (the planned builds in `todo`;
+  /// empty for Rule::every, whose periods are the chunks). Nothing is planned
+  /// with Rule::cost or async lag 0 (timing decides them) or for a structure
+  /// that cannot refit. Resets the updater.
+  std::vector<std::size_t> plan(const std::vector<std::size_t>& todo);
+  /// How a planned build gets its tree: the reason its row names, and the
   /// frame whose positions are built (the frame itself, or for a swap the frame
   /// the worker built for).
   struct PlannedBuild {
     RebuildReason reason = RebuildReason::start;
     std::size_t build_frame = 0;
   };
-  std::optional<PlannedBuild> planned(std::size_t frame) const;
+  /// The planned builds a run of frames [first, last] needs: the last one at
+  /// or before `first`, and those after it up to `last` (what rank 0 sends with a chunk).
+  std::vector<std::pair<std::size_t, PlannedBuild>> planned_for(std::size_t first, std::size_t last) const;
   void set_planned(std::size_t frame, const PlannedBuild& b) { planned_[frame] = b; }
+  /// With async: the planned frames whose refit started a worker, and the one
+  /// a rank needs for [first, last] (rank 0 sends it with a chunk).
+  std::vector<std::size_t> planned_async_for(std::size_t first, std::size_t last) const;
+  void set_planned_async(std::size_t frame) { planned_async_.insert(frame); }
 
  private:
   struct Pending {
@@ -101,7 +110,7 @@ class StructureUpdater {
   double now() const;
   void build_now();
   bool rebuild_due_after_refit() const;
-  UpdateStats enter_planned(std::size_t f, const PlannedBuild& b);
+  UpdateStats enter_planned(std::size_t built, const PlannedBuild& b, std::size_t f);
   void finish(UpdateStats& s, std::size_t f, double started);
   void start_async_build(std::size_t f);
   bool swap_due(std::size_t f) const;
@@ -121,6 +130,7 @@ class StructureUpdater {
   double decay_ms_ = 0;          ///< Extra render time since then (Rule::cost).
   std::optional<Pending> pending_;
   std::map<std::size_t, PlannedBuild> planned_;
+  std::set<std::size_t> planned_async_;  ///< Frames whose refit started a worker (sah-async) in the planned run.
 };
 
 }  // namespace atracer

@@ -2,8 +2,10 @@
 // on MPI_COMM_WORLD, every message MPI_BYTE:
 //   rank r -> 0  kRequest  frames: nothing; tiles: the to-do index r has updated
 //   0 -> rank r  kAssign   frames: the chunk (uint64: its frame count n, its n frames,
-//                          then 1, reason, build frame when its first frame has a
-//                          planned build (-fpb auto), else 0; empty: no more work);
+//                          then the count m of planned builds it needs and m
+//                          triples frame, reason, build frame (FrameRenderer::
+//                          planned_for), then the count k of planned async
+//                          starts and those k frames; empty: no more work);
 //                          tiles: the block (int64, -1: go on to the next frame)
 //   rank r -> 0  kFrame    frames: a finished frame's FrameStats (its files are written)
 //   rank r -> 0  kBlock    tiles: BlockHeader, then the block's linear pixels (Vec3)
@@ -203,9 +205,15 @@ bool work_on_frames(const Comm& comm, FrameRenderer& renderer) {
     comm.send(0, kRequest, nullptr, 0);
     const auto message = as_vector<std::uint64_t>(comm.receive_from(0, kAssign));
     if (message.empty()) return true;
-    const std::vector<std::uint64_t> chunk(message.begin() + 1, message.begin() + 1 + static_cast<std::ptrdiff_t>(message[0]));
-    if (message.size() >= chunk.size() + 4 && message[chunk.size() + 1] == 1)
-      renderer.set_planned(chunk.at(0), {static_cast<RebuildReason>(message[chunk.size() + 2]), message[chunk.size() + 3]});
+    const auto n = static_cast<std::size_t>(message.at(0));
+    const std::vector<std::uint64_t> chunk(message.begin() + 1, message.begin() + 1 + static_cast<std::ptrdiff_t>(n));
+    const auto m = static_cast<std::size_t>(message.at(n + 1));
+    for (std::size_t k = 0; k < m; ++k) {
+      const std::size_t at = n + 2 + 3 * k;
+      renderer.set_planned(message.at(at), {static_cast<RebuildReason>(message.at(at + 1)), message.at(at + 2)});
+    }
+    const std::size_t async_at = n + 2 + 3 * m;
+    for (std::size_t k = 0; k < message.at(async_at); ++k) renderer.set_planned_async(message.at(async_at + 1 + k));
     for (std::size_t i = 0; i < chunk.size(); ++i) {
       if (comm.stopped()) throw Stopped{};
       FrameStats s;
@@ -291,7 +299,7 @@ int run_render_mpi(const Options& o, std::ostream& log, const std::atomic<bool>*
         for (const std::size_t f : frames_to_render(o, *scene, &kept)) todo.push_back(f);
         const std::vector<std::size_t> frames(todo.begin(), todo.end());
         // -fpb auto: builds on the frames one process builds on, whichever rank renders them.
-        if (!o.distribute_tiles && comm.size() > 1) starts = renderer->plan_chunk_starts(frames);
+        if (!o.distribute_tiles && comm.size() > 1) starts = renderer->plan(frames);
         coord = std::make_unique<RenderCoordinator>(o, *scene, frames, comm.size(), stats ? &*stats : nullptr, log, true,
                                                     std::move(kept), starts);
       }
@@ -393,10 +401,17 @@ int run_render_mpi(const Options& o, std::ostream& log, const std::atomic<bool>*
           } else {
             chunk.push_back(frames.size());
             chunk.insert(chunk.end(), frames.begin(), frames.end());
-            const auto planned = renderer->planned(frames.front());  // planned_ is only read once rendering runs
-            chunk.push_back(planned ? 1 : 0);
-            chunk.push_back(planned ? static_cast<std::uint64_t>(planned->reason) : 0);
-            chunk.push_back(planned ? planned->build_frame : 0);
+            // The plan is only read once rendering runs.
+            const auto planned = renderer->planned_for(frames.front(), frames.back());
+            chunk.push_back(planned.size());
+            for (const auto& [f, b] : planned) {
+              chunk.push_back(f);
+              chunk.push_back(static_cast<std::uint64_t>(b.reason));
+              chunk.push_back(b.build_frame);
+            }
+            const auto async = renderer->planned_async_for(frames.front(), frames.back());
+            chunk.push_back(async.size());
+            chunk.insert(chunk.end(), async.begin(), async.end());
           }
           comm.send_vector(source, kAssign, chunk);
         } else if (tag == kRequest) {

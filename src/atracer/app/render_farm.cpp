@@ -93,7 +93,6 @@ RebuildPolicy rebuild_policy(const Options& o) {
   p.threshold = o.rebuild_threshold;
   p.async = o.async_rebuild;
   p.async_lag = o.async_lag;
-  p.replay_periods = true;  // rows as an uninterrupted run's, for --resume and MPI chunks
   return p;
 }
 
@@ -203,8 +202,11 @@ FarmReport run_render_job(const Options& o, std::ostream& log, const std::atomic
   if (!o.quiet) log_job_start(log, o, scene, renderer.accel(), todo.size());
   auto stopped = [&] { return stop && stop->load(); };
   FarmReport total;
-  // --chunk cuts one process's job too: -fpb auto then builds where it would without chunks.
-  const std::vector<std::size_t> starts = o.chunk > 0 && !o.distribute_tiles ? renderer.plan_chunk_starts(todo) : std::vector<std::size_t>{};
+  // A job that is not one run over frames 0, 1, 2, ... (--chunk, --resume): the
+  // builds of such a run are planned, so every row is what it would be.
+  bool whole_run = o.chunk == 0;
+  for (std::size_t i = 0; i < todo.size() && whole_run; ++i) whole_run = todo[i] == i;
+  const std::vector<std::size_t> starts = whole_run ? std::vector<std::size_t>{} : renderer.plan(todo);
   do {
     RenderCoordinator coord(o, scene, todo, 1, stats ? &*stats : nullptr, log, !o.loop, std::exchange(kept, {}), starts);
     try {

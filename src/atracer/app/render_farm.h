@@ -61,13 +61,18 @@ class FrameRenderer {
   /// (StructureUpdater::update; `fresh`: a chunk's first frame). Returns the
   /// frame's stats so far (frame number, update, memory, nodes).
   FrameStats update(std::size_t f, bool fresh);
-  /// StructureUpdater::plan_chunk_starts, for a job cut into chunks.
-  std::vector<std::size_t> plan_chunk_starts(const std::vector<std::size_t>& todo) {
-    return updater_.plan_chunk_starts(todo);
-  }
+  /// StructureUpdater::plan, for a job cut into chunks or resumed: returns
+  /// where chunks start (empty: at the -fpb periods).
+  std::vector<std::size_t> plan(const std::vector<std::size_t>& todo) { return updater_.plan(todo); }
   using PlannedBuild = StructureUpdater::PlannedBuild;
-  std::optional<PlannedBuild> planned(std::size_t f) const { return updater_.planned(f); }
+  std::vector<std::pair<std::size_t, PlannedBuild>> planned_for(std::size_t first, std::size_t last) const {
+    return updater_.planned_for(first, last);
+  }
   void set_planned(std::size_t f, const PlannedBuild& b) { updater_.set_planned(f, b); }
+  std::vector<std::size_t> planned_async_for(std::size_t first, std::size_t last) const {
+    return updater_.planned_async_for(first, last);
+  }
+  void set_planned_async(std::size_t f) { updater_.set_planned_async(f); }
   /// update(), then the whole image; writes the frame's files when saving.
   FrameStats render_frame(std::size_t f, bool fresh);
   /// After update(): renders block `block` of the frame into `linear` (the
@@ -96,7 +101,7 @@ void write_frame_files(const Options& o, std::size_t frame, const std::vector<Ve
 class ChunkQueue {
  public:
   /// `starts`, when not empty, are the frames where periods begin instead of
-  /// every rebuild_every-th (FrameRenderer::plan_chunk_starts); --chunk then
+  /// every rebuild_every-th (FrameRenderer::plan); --chunk then
   /// takes whole periods until it has at least `chunk` frames.
   ChunkQueue(const std::vector<std::size_t>& todo, unsigned rebuild_every, unsigned ranks, unsigned chunk,
              const std::vector<std::size_t>& starts = {});
@@ -132,7 +137,7 @@ class RenderCoordinator {
   /// (resume_rows()): the old file's rows; all are written again, in frame
   /// order, except those of the frames this run renders. A stats file that
   /// cannot be written ends the job: nothing more is handed out.
-  /// `starts`: FrameRenderer::plan_chunk_starts's frames, or empty (ChunkQueue).
+  /// `starts`: FrameRenderer::plan's frames, or empty (ChunkQueue).
   RenderCoordinator(const Options& o, const Scene& scene, std::vector<std::size_t> todo, unsigned ranks,
                     StatsWriter* stats, std::ostream& log, bool ordered = true,
                     std::map<std::size_t, std::string> kept = {}, const std::vector<std::size_t>& starts = {});

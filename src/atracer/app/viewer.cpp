@@ -150,11 +150,7 @@ void run_viewer(const Options& o, const std::string& script_text, std::ostream& 
       res.serial = r.serial;
       const Timer t;
       if (!updater || updater->accel().name() != make_accel(r.structure)->name())
-        updater = std::make_unique<StructureUpdater>(scene, r.structure, o.build, [&] {
-          RebuildPolicy p = rebuild_policy(o);
-          p.replay_periods = false;  // a jump builds at once: no refits through the period
-          return p;
-        }());
+        updater = std::make_unique<StructureUpdater>(scene, r.structure, o.build, rebuild_policy(o));  // unplanned: a jump builds at once
       res.rebuilt = false;
       if (updater->current_frame() != r.frame) {
         const UpdateStats u = updater->update(r.frame);
