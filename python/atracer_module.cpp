@@ -122,7 +122,10 @@ long long int_arg(py::handle obj, const char* what, long long lo, long long hi) 
   if (py::isinstance<py::bool_>(obj) || !py::hasattr(obj, "__index__"))
     throw py::value_error(std::string(what) + " must be an integer, got " + py::repr(obj).cast<std::string>());
   const py::int_ i = py::reinterpret_steal<py::int_>(PyNumber_Index(obj.ptr()));
-  if (!i) throw py::error_already_set();
+  if (!i) {  // an array of several integers has __index__, which raises TypeError
+    PyErr_Clear();
+    throw py::value_error(std::string(what) + " must be an integer, got " + py::repr(obj).cast<std::string>());
+  }
   int overflow = 0;
   const long long v = PyLong_AsLongLongAndOverflow(i.ptr(), &overflow);
   if (overflow != 0 || v < lo || v > hi)

@@ -462,3 +462,15 @@ def test_save_refuses_another_users_folder_link_in_a_sticky_folder(tmp_path):
     with pytest.raises(ValueError, match="refusing to follow the symbolic link"):
         s.save(str(sticky / "d" / "p.ats"))
     assert not any(target.iterdir())
+
+
+def test_integer_arguments_take_only_scalars():
+    # np.array([8, 9]) has __index__, which raised TypeError through the module.
+    v = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]], np.float32)
+    i = np.array([[0, 1, 2]], np.uint32)
+    for name in ("bins", "max_leaf", "threads"):
+        with pytest.raises(ValueError, match=f"{name} must be an integer"):
+            atracer.Structure("bvh", v, i, **{name: np.array([8, 9])})
+    with pytest.raises(ValueError, match="spp must be an integer"):
+        atracer.render("marbles", width=4, height=4, spp=np.array([1, 2]))
+    atracer.Structure("bvh", v, i, bins=np.int64(8), max_leaf=np.array(4))  # NumPy scalars and 0-d arrays are integers
