@@ -917,6 +917,11 @@ TEST(ThirdRound, VerticesBeyondTheFloatArithmeticAreErrorsAndQueryNeedsNoCamera)
   for (std::size_t i = 0; i < img.rgb.size(); i += 3)
     colours.insert(static_cast<std::uint32_t>(img.rgb[i]) << 16 | static_cast<std::uint32_t>(img.rgb[i + 1]) << 8 | img.rgb[i + 2]);
   EXPECT_GT(colours.size(), 1u) << "the triangle is in the picture";
+  // Rays from 1e8 scene sizes away: single precision cannot resolve the triangle, and query says so.
+  write_text(dir + "/far.txt", "1e-9 1e-9 1 0 0 -1\n1e-9 1e-9 1e-7 0 0 -1\n");
+  ASSERT_EQ(run_command(kBin + " query --scene " + dir + "/tiny.obj --rays " + dir + "/far.txt", &out), 0) << out;
+  EXPECT_NE(out.find("1 ray(s) start more than 1e5 scene sizes from the scene"), std::string::npos) << out;
+  EXPECT_NE(out.find("the first is ray 0"), std::string::npos) << out;
 }
 
 TEST(ThirdRound, SubnormalDirectionsAndInfiniteTminAreUntraceableForAll) {

@@ -176,6 +176,22 @@ std::size_t run_query(const Options& o, std::ostream& log) {
   // No --hits, or "--hits -": standard output.
   if (o.hits_file.empty() || o.hits_file == "-") log.write(out.data(), static_cast<std::streamsize>(out.size()));
   else write_file_atomic(o.hits_file, out);
+  // Single precision resolves a hit to a few 1e-7 of the origin's distance: a
+  // ray from a million scene sizes away cannot resolve the scene's triangles.
+  const BBox box = data.view().bounds();
+  const float extent = max_component(box.extent());
+  std::size_t far = 0, first_far = 0;
+  for (std::size_t i = 0; i < rays.size() && extent > 0; ++i) {
+    if (bad[i]) continue;
+    const Vec3 o_ = rays[i].org;
+    const Vec3 out{std::max({box.lo.x - o_.x, 0.0f, o_.x - box.hi.x}), std::max({box.lo.y - o_.y, 0.0f, o_.y - box.hi.y}),
+                   std::max({box.lo.z - o_.z, 0.0f, o_.z - box.hi.z})};
+    if (max_component(out) > 1e5f * extent && far++ == 0) first_far = i;
+  }
+  if (far)
+    std::fprintf(stderr, "atracer: warning: %s: %zu ray(s) start more than 1e5 scene sizes from the scene, where single "
+                         "precision cannot resolve its triangles (hits near their edges may be wrong); the first is ray %zu\n",
+                 o.rays_file.c_str(), far, first_far);
   if (!invalid.empty())
     std::fprintf(stderr, "atracer: warning: %s: %zu ray(s) cannot be traced (non-finite values, coordinates beyond 1e12, a direction whose largest component is below 1e-3, tmin < 0 or tmin > tmax) "
                          "and are reported as misses; the first is ray %zu (counting from 0)\n", o.rays_file.c_str(),
