@@ -2,11 +2,15 @@
 // only the installed header, against the library's brute force.
 #include <gtest/gtest.h>
 #include <stdlib.h>
+#include <sys/resource.h>
+#include <unistd.h>
 
 #include <atracer/atracer.h>
 
 #include <algorithm>
+#include <cstdio>
 #include <filesystem>
+#include <fstream>
 #include <random>
 
 namespace {
@@ -158,6 +162,122 @@ TEST(Api, BadArgumentsAreErrors) {
   expect_error([] { atracer::load_mesh("marbles", 1000000); }, "does not exist");
   EXPECT_GT(atracer::load_mesh("marbles").triangles.size(), 100u);
   EXPECT_EQ(atracer::version(), ATRACER_VERSION_STRING);
+}
+
+/// A moved-from Structure used to segfault in every method.
+TEST(Api, AMovedFromStructureIsAnErrorInEveryMethod) {
+  const Soup s = soup(50, 6);
+  atracer::Structure a("bvh", s.vertices, s.triangles);
+  atracer::Structure b = std::move(a);
+  atracer::Ray r{{0.5f, 0.5f, -2}, 0.0f, {0, 0, 1}};
+  atracer::Hit h;
+  std::vector<atracer::Ray> rs(3, r);
+  std::vector<atracer::Hit> hs(3);
+  std::vector<std::uint8_t> occ(3);
+  const std::string moved = "this Structure was moved from";
+  auto all_throw = [&](atracer::Structure& x) {
+    expect_error([&] { x.intersect(r, h); }, moved);
+    expect_error([&] { (void)x.occluded(r); }, moved);
+    expect_error([&] { x.intersect(rs, hs); }, moved);
+    expect_error([&] { x.occluded(rs, occ); }, moved);
+    expect_error([&] { x.refit(s.vertices); }, moved);
+    expect_error([&] { x.save("/nonexistent/x.ats"); }, moved);
+    expect_error([&] { (void)x.name(); }, moved);
+    expect_error([&] { (void)x.describe(); }, moved);
+    expect_error([&] { (void)x.memory(); }, moved);
+    expect_error([&] { (void)x.node_count(); }, moved);
+    expect_error([&] { (void)x.vertex_count(); }, moved);
+    expect_error([&] { (void)x.triangle_count(); }, moved);
+    expect_error([&] { (void)x.config(); }, moved);
+  };
+  all_throw(a);
+  EXPECT_EQ(b.name(), "bvh");
+  atracer::Structure c("brute", s.vertices, s.triangles);
+  c = std::move(b);
+  all_throw(b);
+  EXPECT_EQ(c.triangle_count(), 50u);
+  a = std::move(c);  // a moved-from Structure takes a new one
+  EXPECT_EQ(a.name(), "bvh");
+}
+
+/// threads = 100000 started ~32k threads, threw and left them running.
+TEST(Api, ThreadCountsAboveTheLimitAndUnknownEnumsAreErrors) {
+  const Soup s = soup(20, 7);
+  const std::string limit = std::to_string(atracer::kMaxThreads);
+  EXPECT_EQ(atracer::kMaxThreads, 1024u);
+  expect_error([&] { atracer::Structure("bvh", s.vertices, s.triangles, {.threads = 100000}); }, "100000 threads is more than " + limit);
+  expect_error([] { atracer::BuildConfig{.threads = 100000}.validate(); }, "[1, " + limit + "] (kMaxThreads), got 100000");
+  expect_error([&] { atracer::Structure("sbih2", s.vertices, s.triangles, {.threads = atracer::kMaxThreads + 1}); }, limit);
+  const atracer::Structure st("bvh", s.vertices, s.triangles);
+  std::vector<atracer::Ray> rs = rays(3000, 8);
+  std::vector<atracer::Hit> hs(rs.size());
+  std::vector<std::uint8_t> occ(rs.size());
+  expect_error([&] { st.intersect(rs, hs, 100000); }, "intersect: 100000 threads is more than " + limit);
+  expect_error([&] { st.occluded(rs, occ, atracer::kMaxThreads + 1); }, "more than " + limit);
+  expect_error([&] { atracer::Structure::load("/nonexistent/x.ats", s.vertices, s.triangles, 100000); }, "load: 100000 threads");
+  st.intersect(rs, hs, 3);  // and a sane count still works
+  // Enum values that are none of the enum's.
+  expect_error([&] { atracer::Structure("sbih", s.vertices, s.triangles, {.split = atracer::FourWaySplit(77)}); },
+               "unknown split rule 77");
+  expect_error([&] { atracer::Structure("bih", s.vertices, s.triangles, {.leaf_layout = atracer::LeafLayout(77)}); },
+               "unknown leaf layout 77");
+  atracer::BuildConfig ok;
+  ok.split = atracer::FourWaySplit::binary;
+  ok.leaf_layout = atracer::LeafLayout::index;
+  ok.threads = atracer::kMaxThreads;
+  EXPECT_NO_THROW(ok.validate());
+}
+
+#if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
+constexpr bool kSanitized = true;
+#elif defined(__has_feature)
+#if __has_feature(address_sanitizer) || __has_feature(thread_sanitizer) || __has_feature(memory_sanitizer)
+constexpr bool kSanitized = true;
+#else
+constexpr bool kSanitized = false;
+#endif
+#else
+constexpr bool kSanitized = false;
+#endif
+
+std::size_t thread_count() {
+  std::size_t n = 0;
+  for ([[maybe_unused]] const auto& e : std::filesystem::directory_iterator("/proc/self/task")) ++n;
+  return n;
+}
+
+/// Run by ThreadsThatCannotStartAreStoppedBeforeTheError in a process of its
+/// own: under an address-space limit with room for a few thread stacks only,
+/// a batch on 64 threads fails, and every thread it started is gone.
+TEST(ApiThreads, DISABLED_ChildUnderAnAddressSpaceLimit) {
+  const Soup s = soup(100, 9);
+  const atracer::Structure st("bvh", s.vertices, s.triangles, {.threads = 1});
+  std::vector<atracer::Ray> rs = rays(3000, 10);
+  std::vector<atracer::Hit> hs(rs.size());
+  std::string line;
+  std::size_t vm_kib = 0;
+  for (std::ifstream status("/proc/self/status"); std::getline(status, line);)
+    if (line.rfind("VmSize:", 0) == 0) vm_kib = std::stoul(line.substr(7));
+  ASSERT_GT(vm_kib, 0u);
+  const std::size_t before = thread_count();
+  const rlim_t room = (vm_kib + 64 * 1024) * 1024;  // 64 MiB: a few 8 MiB stacks
+  const rlimit limit{room, room};
+  ASSERT_EQ(setrlimit(RLIMIT_AS, &limit), 0);
+  expect_error([&] { st.intersect(rs, hs, 64); }, "cannot start 64 threads");
+  EXPECT_EQ(thread_count(), before) << "threads the failed batch started are still running";
+  st.intersect(rs, hs, 2);  // the pool still works
+}
+
+TEST(ApiThreads, ThreadsThatCannotStartAreStoppedBeforeTheError) {
+  if (kSanitized) GTEST_SKIP() << "a sanitizer's shadow memory needs more address space than the limit leaves";
+  const std::string self = std::filesystem::read_symlink("/proc/self/exe").string();
+  FILE* child = popen(("'" + self + "' --gtest_also_run_disabled_tests --gtest_filter=ApiThreads.DISABLED_Child* 2>&1").c_str(), "r");
+  ASSERT_NE(child, nullptr);
+  std::string out;
+  char buf[4096];
+  while (std::size_t n = fread(buf, 1, sizeof buf, child)) out.append(buf, n);
+  EXPECT_EQ(pclose(child), 0) << out;
+  EXPECT_NE(out.find("[  PASSED  ] 1 test"), std::string::npos) << out;
 }
 
 }  // namespace

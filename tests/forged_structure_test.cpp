@@ -4,111 +4,21 @@
 // stand between them and a traversal. Triangle ids that are not the build's
 // (all 0, not a permutation), leaf and reference counts that are not the
 // tree's, and leaves that share packs are each an Error naming the file.
-// And Embree: no hit at a non-finite t or at t >= tmax, and its errors name
-// the RTCError.
+// Boxes, planes, axes and ids forged into files that pass those checks, and
+// files built for another mesh, answer as brute force does (the structure is
+// refitted on load) or, for the kd-tree, are refused. And Embree: no hit at a
+// non-finite t or at t >= tmax, and its errors name the RTCError.
 #include <gtest/gtest.h>
 
-#include <algorithm>
 #include <cmath>
 #include <cstdlib>
-#include <cstring>
 #include <limits>
 
-#include <xxhash.h>
-
-#include "atracer/accel/serialize.h"
-#include "atracer/scene/procedural.h"
-#include "conformance.h"
-#include "test_util.h"
+#include "atracer/scene/catalog.h"
+#include "forged_structure.h"
 
 namespace atracer::test {
 namespace {
-
-/// The checksum recomputed after a forgery, as save_structure computes it.
-std::string reseal(std::string file) {
-  XXH3_state_t* state = XXH3_createState();
-  XXH3_64bits_reset(state);
-  XXH3_64bits_update(state, file.data(), kStructureHeaderBytes - 8);
-  XXH3_64bits_update(state, file.data() + kStructureHeaderBytes, file.size() - kStructureHeaderBytes);
-  const std::uint64_t h = XXH3_64bits_digest(state);
-  XXH3_freeState(state);
-  std::memcpy(file.data() + kStructureHeaderBytes - 8, &h, sizeof h);
-  return file;
-}
-
-template <class T>
-T get(const std::string& s, std::size_t at) {
-  T v;
-  std::memcpy(&v, s.data() + at, sizeof v);
-  return v;
-}
-template <class T>
-void put(std::string& s, std::size_t at, T v) {
-  std::memcpy(s.data() + at, &v, sizeof v);
-}
-
-/// Where a saved structure's fields lie in the file (offsets from its start;
-/// the layouts of Bvh::save, PackedTree::save_tree and BruteForce::save).
-struct Layout {
-  std::size_t nodes = 0, node_bytes = 0;  ///< Node count, bytes per node (first node at kStructureHeaderBytes + 8).
-  std::size_t ids_at = 0, ids = 0;        ///< The first triangle id, the id count.
-  std::size_t leaves_at = 0;              ///< The saved leaf count (0: none, brute).
-  std::size_t references_at = 0;          ///< The kd-tree's reference count (0: none).
-};
-
-Layout layout_of(const Accel& accel, const std::string& file) {
-  const std::string name = accel.name();
-  Layout l;
-  std::size_t at = kStructureHeaderBytes;
-  if (name != "brute") {
-    l.nodes = get<std::uint64_t>(file, at);
-    EXPECT_EQ(l.nodes, accel.node_count());
-    l.node_bytes = accel.memory().node_bytes / std::max<std::size_t>(1, accel.node_count());
-    at += 8 + l.nodes * l.node_bytes;
-  }
-  if (name != "bvh") at += 1;  // PackedTriangles' layout flag
-  l.ids = get<std::uint64_t>(file, at);
-  l.ids_at = at + 8;
-  at = l.ids_at + 4 * l.ids;
-  if (name == "brute") return l;
-  if (name != "bvh" && name != "sbvh" && name != "bvh8") at += sizeof(BBox);
-  l.leaves_at = at;
-  if (name == "kdtree") l.references_at = at + 8;
-  return l;
-}
-
-struct Saved {
-  Scene scene;
-  FrameData data;
-  std::string file;
-  Layout layout;
-  Saved(const std::string& name, std::size_t triangles, std::uint64_t seed)
-      : scene(make_random_triangles(triangles, seed)), data(scene, 0) {
-    auto accel = make_accel(name);
-    accel->build(data.view(), BuildConfig{});
-    file = save_structure(*accel, data.view(), BuildConfig{});
-    layout = layout_of(*accel, file);
-  }
-  std::unique_ptr<Accel> load(const std::string& forged, const std::string& path) const {
-    return load_structure(forged, path, data.view());
-  }
-};
-
-std::vector<std::string> saveable_structures() {
-  std::vector<std::string> out;
-  for (const auto& n : accel_names())
-    if (make_accel(n)->supports_save()) out.push_back(n);
-  return out;
-}
-
-std::size_t hits(const Accel& a, const std::vector<Ray>& rays) {
-  std::size_t n = 0;
-  for (Ray r : rays) {
-    Hit h;
-    n += a.intersect(r, h) ? 1 : 0;
-  }
-  return n;
-}
 
 class Forged : public ::testing::TestWithParam<std::string> {};
 
@@ -132,10 +42,8 @@ TEST_P(Forged, AllTriangleIdsZeroIsAnError) {
   for (std::size_t i = 0; i < s.layout.ids; ++i)
     if (get<std::uint32_t>(forged, s.layout.ids_at + 4 * i) != kInvalidId) put<std::uint32_t>(forged, s.layout.ids_at + 4 * i, 0);
   forged = reseal(forged);
-  if (GetParam() == "kdtree") {
-    // A kd-tree may reference a triangle in several leaves: ids < the triangle
-    // count and a consistent reference count are what it can check.
-    EXPECT_NO_THROW(s.load(forged, "forged.ats"));
+  if (GetParam() == "kdtree") {  // a triangle may be in several leaves, but none may be in none (KdTree::check_conservative)
+    expect_error([&] { s.load(forged, "forged.ats"); }, {"forged.ats", "corrupt", "triangle 1 is in no leaf"});
     return;
   }
   expect_error([&] { s.load(forged, "forged.ats"); }, {"forged.ats", "corrupt", "not a permutation", "id 0 appears twice"});
@@ -152,8 +60,12 @@ TEST_P(Forged, ATriangleTwiceIsAnErrorAndOneInNoLeafToo) {
   std::string forged = s.file;
   put<std::uint32_t>(forged, s.layout.ids_at + 4 * other, first);
   forged = reseal(forged);
-  if (GetParam() == "kdtree") {  // a kd-tree legitimately references a triangle twice
-    EXPECT_NO_THROW(s.load(forged, "twice.ats"));
+  if (GetParam() == "kdtree") {
+    // A kd-tree legitimately references a triangle twice, but the one replaced
+    // is now missing from a leaf whose cell its box overlaps.
+    const std::uint32_t lost = get<std::uint32_t>(s.file, s.layout.ids_at + 4 * other);
+    ASSERT_NE(lost, first);
+    expect_error([&] { s.load(forged, "twice.ats"); }, {"twice.ats", "triangle " + std::to_string(lost) + " "});
     return;
   }
   expect_error([&] { s.load(forged, "twice.ats"); },
@@ -181,6 +93,41 @@ TEST_P(Forged, ALeafCountThatIsNotTheTreesIsAnError) {
                  {"leaves.ats", "corrupt", "the leaf count is " + std::to_string(bad),
                   "holds " + std::to_string(leaves) + " leaves"});
   }
+}
+
+/// The tester's forged files loaded and answered wrong. A structure that
+/// refits is refitted on load, so it answers as brute force does; the
+/// kd-tree (no refit) refuses each.
+TEST_P(Forged, ForgedBoxesPlanesAxesIdsAndMeshesAnswerLikeBruteForceOrAreRefused) {
+  const Saved s(GetParam(), 301, 21);
+  expect_brute_answers(*s.load(s.file, "genuine.ats"), s, "genuine");
+  for (const auto& [what, file] : geometry_forgeries(s)) {
+    if (GetParam() == "kdtree") {
+      expect_error([&] { s.load(file, "forged.ats"); }, {"forged.ats", "corrupt"});
+      continue;
+    }
+    std::unique_ptr<Accel> a;
+    try {
+      a = s.load(file, "forged.ats");
+    } catch (const Error& e) {
+      ADD_FAILURE() << what << ": " << e.what();
+      continue;
+    }
+    expect_brute_answers(*a, s, what);
+  }
+}
+
+/// What bvh never writes: the header's index-layout flag (sbvh and bvh8 refuse it too).
+TEST_P(Forged, AnIndexLayoutFlagOnAStructureThatKeepsCopiesIsAnError) {
+  const Saved s(GetParam(), 301, 23);
+  auto indexed = make_accel(GetParam());
+  BuildConfig config;
+  config.leaf_layout = LeafLayout::index;
+  indexed->build(s.data.view(), config);
+  if (indexed->leaf_layout() == LeafLayout::index) GTEST_SKIP() << "honours the index layout";
+  std::string forged = s.file;
+  put<std::uint32_t>(forged, 72, get<std::uint32_t>(forged, 72) | 2u);
+  expect_error([&] { s.load(reseal(forged), "flag.ats"); }, {"flag.ats", "corrupt", "never keeps"});
 }
 
 INSTANTIATE_TEST_SUITE_P(All, Forged, ::testing::ValuesIn(saveable_structures()), structure_param_name);
@@ -248,6 +195,64 @@ TEST(ForgedKdTree, LeavesThatSharePacksAreErrors) {
   std::string forged = s.file;
   put<std::uint64_t>(forged, leaf_at[1], get<std::uint64_t>(s.file, leaf_at[0]));  // word and pack count
   expect_error([&] { s.load(reseal(forged), "share.ats"); }, {"share.ats", "is in two leaves"});
+}
+
+/// The kd-tree cannot be refitted on load, so it checks its tree: planes
+/// scaled, shifted or NaN, and a triangle left out of a leaf, are refused.
+TEST(ForgedKdTree, WrongSplitPlanesAndATriangleLeftOutAreRefused) {
+  const Saved s("kdtree", 400, 25);
+  auto planes = [&](const char* path, auto&& change) {
+    std::string f = s.file;
+    for (std::size_t k = 0; k < s.layout.nodes; ++k) {
+      const std::size_t at = kStructureHeaderBytes + 8 + k * 8;
+      if ((get<std::uint32_t>(f, at) & 3u) != 3u) put<float>(f, at + 4, change(get<float>(f, at + 4)));
+    }
+    return [f = reseal(f), path, &s] { s.load(f, path); };
+  };
+  const BBox box = s.data.view().bounds();
+  const float shift = 0.05f * box.extent().x;
+  expect_error(planes("scaled.ats", [](float v) { return v * 1.5f + 0.1f; }), {"scaled.ats", "corrupt"});
+  expect_error(planes("shifted.ats", [&](float v) { return v + shift; }), {"shifted.ats", "corrupt"});
+  expect_error(planes("nan.ats", [](float) { return std::numeric_limits<float>::quiet_NaN(); }),
+               {"nan.ats", "split plane nan", "outside its cell"});
+  expect_error(planes("inf.ats", [](float) { return kInfinity; }), {"inf.ats", "outside its cell"});
+  // One reference made padding: that triangle is in no leaf, or missing from one its box overlaps.
+  std::size_t at = s.layout.ids_at;
+  while (get<std::uint32_t>(s.file, at) == kInvalidId) at += 4;
+  const std::uint32_t lost = get<std::uint32_t>(s.file, at);
+  std::string forged = s.file;
+  put<std::uint32_t>(forged, at, kInvalidId);
+  put<std::uint64_t>(forged, s.layout.references_at, get<std::uint64_t>(s.file, s.layout.references_at) - 1);
+  expect_error([&] { s.load(reseal(forged), "lost.ats"); }, {"lost.ats", "triangle " + std::to_string(lost) + " "});
+  // The scene box shrunk (it sits before the leaf count).
+  forged = s.file;
+  put<float>(forged, s.layout.leaves_at - sizeof(BBox) + 12, box.center().x);  // hi.x
+  expect_error([&] { s.load(reseal(forged), "box.ats"); }, {"box.ats", "scene box"});
+}
+
+/// Every genuine kd-tree file passes that check: the builder's own clipping
+/// rule, over soups of several sizes and settings, and the bunny.
+TEST(ForgedKdTree, GenuineFilesOfEveryKindLoadAndAnswerLikeBruteForce) {
+  for (const std::size_t n : {1u, 7u, 300u, 5000u})
+    for (const unsigned max_leaf : {1u, 4u, 16u}) {
+      SCOPED_TRACE(std::to_string(n) + " triangles, max_leaf " + std::to_string(max_leaf));
+      const Scene scene = make_random_triangles(n, 31 + n);
+      const FrameData data(scene, 0);
+      BuildConfig config;
+      config.max_leaf = max_leaf;
+      config.bins = max_leaf == 4 ? 32 : 8;
+      config.watertight = max_leaf == 16;
+      config.leaf_layout = max_leaf == 1 ? LeafLayout::index : LeafLayout::copy;
+      auto kd = make_accel("kdtree");
+      kd->build(data.view(), config);
+      EXPECT_NO_THROW(load_structure(save_structure(*kd, data.view(), config), "kd.ats", data.view()));
+    }
+  if (!have_shared_scenes()) GTEST_SKIP() << "no shared scenes";
+  const Scene bunny = Catalog::builtin().load("bunny", shared_scenes());
+  const FrameData data(bunny, 0);
+  auto kd = make_accel("kdtree");
+  kd->build(data.view(), BuildConfig{});
+  EXPECT_NO_THROW(load_structure(save_structure(*kd, data.view(), BuildConfig{}), "bunny.ats", data.view()));
 }
 
 // ---------------------------------------------------------------- Embree

@@ -42,19 +42,22 @@ std::vector<std::string> structures();
 
 /// A built acceleration structure over a triangle mesh. It keeps its own copy
 /// of the vertices and triangles, so the caller's arrays may go away.
-/// Const methods may be called from several threads at once.
+/// Const methods may be called from several threads at once. Every method of
+/// a moved-from Structure throws Error("this Structure was moved from").
 class Structure {
  public:
   /// Builds structure `name` (see structures()) over `triangles`, which index
   /// into `vertices`. config.threads: threads for builds and for the batch
-  /// queries (0: every core). Throws Error for an unknown name, an index out
+  /// queries (0: every core; at most kMaxThreads). Throws Error for an unknown name, an index out
   /// of range, a non-finite vertex or a setting out of range.
   Structure(const std::string& name, std::span<const Vec3> vertices, std::span<const Index3> triangles,
             const BuildConfig& config = {});
   /// Loads a structure saved by save() (or `atracer build -o`) for the same
   /// vertices and triangles; much faster than building. Throws Error for a
   /// missing, truncated, corrupt or mismatched file (another mesh, another
-  /// format version or SIMD width). `threads` as in config.threads.
+  /// format version or SIMD width). The structure is refitted to `vertices`
+  /// (linear time), so a forged file's boxes are never traced (the kd-tree,
+  /// which cannot refit, checks its tree instead). `threads` as in config.threads.
   static Structure load(const std::string& path, std::span<const Vec3> vertices, std::span<const Index3> triangles,
                         unsigned threads = 0);
 
@@ -78,8 +81,9 @@ class Structure {
   bool intersect(Ray& ray, Hit& hit) const;
   /// Whether anything is hit in (ray.tmin, ray.tmax); the same Error as intersect.
   bool occluded(const Ray& ray) const;
-  /// Batches, traced on `threads` threads (0: the structure's setting). hits
-  /// and occluded must be as long as rays. Throws Error when they are not,
+  /// Batches, traced on `threads` threads (0: the structure's setting; at most
+  /// kMaxThreads). hits and occluded must be as long as rays. Throws Error
+  /// for more threads, or when they are not,
   /// and, before tracing any, when a ray cannot be traced ("ray 7: tmin is negative ...").
   void intersect(std::span<Ray> rays, std::span<Hit> hits, unsigned threads = 0) const;
   void occluded(std::span<const Ray> rays, std::span<std::uint8_t> occluded, unsigned threads = 0) const;
@@ -97,6 +101,8 @@ class Structure {
  private:
   struct Impl;
   explicit Structure(std::unique_ptr<Impl> impl);
+  /// *impl_; throws Error when this Structure was moved from.
+  Impl& impl() const;
   std::unique_ptr<Impl> impl_;
 };
 

@@ -26,7 +26,16 @@ void BuildConfig::validate() const {
   if (max_leaf < 1 || max_leaf > 1024) throw Error("max leaf triangles (-mlt) must be in [1, 1024], got " + std::to_string(max_leaf));
   if (!(cost_traversal > 0) || !(cost_intersect > 0) || !std::isfinite(cost_traversal) || !std::isfinite(cost_intersect))
     throw Error("SAH costs must be positive and finite");
-  if (threads < 1) throw Error("build threads must be at least 1");
+  if (threads < 1 || threads > kMaxThreads)
+    throw Error("build threads must be in [1, " + std::to_string(kMaxThreads) + "] (kMaxThreads), got " + std::to_string(threads));
+  bool known_split = false;
+  for (FourWaySplit r : {FourWaySplit::thesis, FourWaySplit::optimal, FourWaySplit::interval, FourWaySplit::visit, FourWaySplit::wide,
+                         FourWaySplit::binary})
+    known_split = known_split || split == r;
+  if (!known_split)
+    throw Error("unknown split rule " + std::to_string(static_cast<unsigned>(split)) + " (the rules: " + kFourWaySplitNames + ")");
+  if (leaf_layout != LeafLayout::copy && leaf_layout != LeafLayout::index)
+    throw Error("unknown leaf layout " + std::to_string(static_cast<unsigned>(leaf_layout)) + " (the layouts: copy or index)");
 }
 
 bool parse_four_way_split(std::string_view name, FourWaySplit& out) {

@@ -66,6 +66,10 @@ enum class LeafLayout : unsigned char {
 /// `--leaf-layout` names: copy, index. False for any other.
 bool parse_leaf_layout(std::string_view name, LeafLayout& out);
 
+/// The most threads a build or a batch query may ask for (the command line's
+/// -th cap): BuildConfig::validate and Structure's batch calls refuse more.
+inline constexpr unsigned kMaxThreads = 1024;
+
 /// Build parameters (thesis appendix A: -bn, -mlt). Every builder respects
 /// bins and max_leaf; the costs are the SAH's K_T and K_I.
 struct BuildConfig {
@@ -73,7 +77,7 @@ struct BuildConfig {
   unsigned max_leaf = 16;         ///< A node with at most this many triangles becomes a leaf (`mlt`).
   float cost_traversal = 1.0f;    ///< K_T: cost of visiting a node.
   float cost_intersect = 1.0f;    ///< K_I: cost of one triangle test.
-  unsigned threads = 1;           ///< Build threads (every builder uses them; the tree does not depend on their number).
+  unsigned threads = 1;           ///< Build threads, 1 to kMaxThreads (every builder uses them; the tree does not depend on their number).
   /// SBIH/SBIH2's plane rule (`--split`). `wide` by measurement
   /// (docs/results/split.md: fifth pass, sbih2 visits 24-44% fewer nodes
   /// per ray than with `visit` on toasters, kitchen and sponza and builds
@@ -92,7 +96,8 @@ struct BuildConfig {
   /// Trace with the watertight triangle test (Woop, Benthin and Wald 2013)
   /// and box tests widened to match (`--watertight`); Moeller-Trumbore otherwise.
   bool watertight = false;
-  /// Throws Error when a value is out of range (bins < 2, max_leaf < 1, costs <= 0).
+  /// Throws Error when a value is out of range (bins < 2, max_leaf < 1, costs
+  /// <= 0, threads not in [1, kMaxThreads]) or an enum is none of its values.
   void validate() const;
 };
 

@@ -162,6 +162,26 @@ std::unique_ptr<Accel> load_structure(std::string_view bytes, const std::string&
   if (file_checksum(bytes, body) != stored_hash) throw in.corrupt("the checksum does not match (a byte of the file changed)");
   accel->load(in, info.config, view);
   if (in.remaining() != 0) throw in.corrupt(std::to_string(in.remaining()) + " bytes left after the structure");
+  // A structure that always keeps copies (bvh, sbvh, bvh8, brute) never writes the index flag.
+  if (accel->leaf_layout() != info.config.leaf_layout)
+    throw in.corrupt("the header says the leaves hold triangle indices, which " + info.structure + " never keeps");
+  // The checks above make the file safe to trace, not right: a file edited
+  // with its checksum and scene hash recomputed can hold any boxes, planes
+  // or axes. So every structure that refits is refitted here to the scene it
+  // is loaded for: each box, interval, plane and leaf copy is recomputed from
+  // the real geometry, the tree's shape stays the file's, and every answer is
+  // right. Linear in nodes plus triangles (the cost of one refit, a fraction
+  // of a build); for a genuine file it changes nothing, since a refit to the
+  // frame a structure was built for reproduces it bit for bit. The kd-tree,
+  // which cannot refit, checks on load that its tree is conservative
+  // (KdTree::load).
+  if (accel->supports_refit()) {
+    try {
+      accel->refit(view);
+    } catch (const Error& e) {
+      throw in.corrupt(std::string("the refit after loading failed: ") + e.what());
+    }
+  }
   if (info_out) *info_out = info;
   return accel;
 }

@@ -23,10 +23,12 @@
 /// the body's size and the checksum, and then the structure checks its own
 /// indices and tree shape, so a truncated, corrupt or mismatched file is an
 /// Error and can never make a traversal read out of bounds. Bodies hold
-/// triangle ids, never triangles: those come from the scene on load. The
-/// checks are against accidents and malformed files; a file deliberately
-/// edited with its checksum and scene hash recomputed can still hold wrong
-/// boxes (wrong hits, never a bad read).
+/// triangle ids, never triangles: those come from the scene on load. A file
+/// deliberately edited with its checksum and scene hash recomputed cannot
+/// make answers wrong either: a structure that refits is refitted to the
+/// scene after loading (linear time; every box and plane from the geometry,
+/// bit-identical for a genuine file), and the kd-tree, which cannot refit,
+/// checks that every triangle is in every leaf its box overlaps.
 #include <cstdint>
 #include <memory>
 #include <string>
@@ -69,7 +71,8 @@ bool starts_like_structure_file(const std::string& path);
 StructureFileInfo read_structure_header(std::string_view bytes, const std::string& path);
 
 /// The structure a file holds, checked against `view` (the same triangles,
-/// topology and positions). `info`, when given, receives the header.
+/// topology and positions) and, where it refits, refitted to it (on one
+/// thread). `info`, when given, receives the header.
 std::unique_ptr<Accel> load_structure(std::string_view bytes, const std::string& path, const SceneView& view,
                                       StructureFileInfo* info = nullptr);
 std::unique_ptr<Accel> load_structure_file(const std::string& path, const SceneView& view, StructureFileInfo* info = nullptr);

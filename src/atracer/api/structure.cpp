@@ -13,9 +13,14 @@
 namespace atracer {
 namespace {
 
-unsigned resolve_threads(unsigned threads) {
+/// 0: every core (at most kMaxThreads); above kMaxThreads an Error, before
+/// any thread starts (a huge count once started ~32k threads and threw).
+unsigned resolve_threads(unsigned threads, const char* what) {
+  if (threads > kMaxThreads)
+    throw Error(std::string(what) + ": " + std::to_string(threads) + " threads is more than " + std::to_string(kMaxThreads) +
+                " (kMaxThreads)");
   if (threads) return threads;
-  return std::max(1u, std::thread::hardware_concurrency());
+  return std::clamp(std::thread::hardware_concurrency(), 1u, kMaxThreads);
 }
 
 std::vector<std::uint32_t> flat_indices(std::span<const Index3> triangles, std::size_t vertices) {
@@ -72,7 +77,7 @@ Structure::Structure(const std::string& name, std::span<const Vec3> vertices, st
   // Checked in this order: the name, the settings, then the mesh.
   auto accel = make_accel(name);
   BuildConfig resolved = config;
-  resolved.threads = resolve_threads(config.threads);
+  resolved.threads = resolve_threads(config.threads, "build");
   resolved.validate();
   impl_ = std::make_unique<Impl>(vertices, triangles);
   impl_->accel = std::move(accel);
@@ -82,11 +87,12 @@ Structure::Structure(const std::string& name, std::span<const Vec3> vertices, st
 
 Structure Structure::load(const std::string& path, std::span<const Vec3> vertices, std::span<const Index3> triangles,
                           unsigned threads) {
+  const unsigned resolved = resolve_threads(threads, "load");
   auto impl = std::make_unique<Impl>(vertices, triangles);
   StructureFileInfo info;
   impl->accel = load_structure_file(path, impl->view(), &info);
   impl->config = info.config;
-  impl->config.threads = resolve_threads(threads);
+  impl->config.threads = resolved;
   return Structure(std::move(impl));
 }
 
@@ -94,32 +100,42 @@ Structure::Structure(Structure&&) noexcept = default;
 Structure& Structure::operator=(Structure&&) noexcept = default;
 Structure::~Structure() = default;
 
+Structure::Impl& Structure::impl() const {
+  if (!impl_) throw Error("this Structure was moved from");
+  return *impl_;
+}
+
 void Structure::refit(std::span<const Vec3> vertices) {
-  if (vertices.size() != impl_->vertices.size())
-    throw Error("refit needs " + std::to_string(impl_->vertices.size()) + " vertices (the built mesh's), got " +
+  Impl& m = impl();
+  if (vertices.size() != m.vertices.size())
+    throw Error("refit needs " + std::to_string(m.vertices.size()) + " vertices (the built mesh's), got " +
                 std::to_string(vertices.size()));
   check_vertices(vertices);
-  std::copy(vertices.begin(), vertices.end(), impl_->vertices.begin());
-  impl_->accel->refit(impl_->view());
+  std::copy(vertices.begin(), vertices.end(), m.vertices.begin());
+  m.accel->refit(m.view());
 }
 
 void Structure::save(const std::string& path) const {
-  save_structure_file(path, *impl_->accel, impl_->view(), impl_->config);
+  const Impl& m = impl();
+  save_structure_file(path, *m.accel, m.view(), m.config);
 }
 
 bool Structure::intersect(Ray& ray, Hit& hit) const {
+  const Accel& a = *impl().accel;
   check_ray(ray, 0, false);
-  return impl_->accel->intersect(ray, hit);
+  return a.intersect(ray, hit);
 }
 
 bool Structure::occluded(const Ray& ray) const {
+  const Accel& a = *impl().accel;
   check_ray(ray, 0, false);
-  return impl_->accel->occluded(ray);
+  return a.occluded(ray);
 }
 
 namespace {
 
-/// Runs per_ray(i) for i in [0, n) in chunks of rays claimed by `threads` workers.
+/// Runs per_ray(i) for i in [0, n) in chunks of rays claimed by `threads`
+/// workers (checked against kMaxThreads by the caller).
 template <class PerRay>
 void for_each_ray(std::size_t n, unsigned threads, const PerRay& per_ray) {
   constexpr std::size_t kChunk = 1024;  // rays per task: large enough to amortise the claim, small enough to balance
@@ -133,9 +149,11 @@ void for_each_ray(std::size_t n, unsigned threads, const PerRay& per_ray) {
 void Structure::intersect(std::span<Ray> rays, std::span<Hit> hits, unsigned threads) const {
   if (hits.size() != rays.size())
     throw Error("intersect: " + std::to_string(rays.size()) + " rays but room for " + std::to_string(hits.size()) + " hits");
+  const Impl& m = impl();
+  threads = threads ? resolve_threads(threads, "intersect") : m.config.threads;
   for (std::size_t i = 0; i < rays.size(); ++i) check_ray(rays[i], i, true);  // before any is traced
-  const Accel& a = *impl_->accel;
-  for_each_ray(rays.size(), threads ? threads : impl_->config.threads, [&](std::size_t i) {
+  const Accel& a = *m.accel;
+  for_each_ray(rays.size(), threads, [&](std::size_t i) {
     hits[i] = Hit{};
     a.intersect(rays[i], hits[i]);
   });
@@ -144,19 +162,20 @@ void Structure::intersect(std::span<Ray> rays, std::span<Hit> hits, unsigned thr
 void Structure::occluded(std::span<const Ray> rays, std::span<std::uint8_t> occluded, unsigned threads) const {
   if (occluded.size() != rays.size())
     throw Error("occluded: " + std::to_string(rays.size()) + " rays but room for " + std::to_string(occluded.size()) + " answers");
+  const Impl& m = impl();
+  threads = threads ? resolve_threads(threads, "occluded") : m.config.threads;
   for (std::size_t i = 0; i < rays.size(); ++i) check_ray(rays[i], i, true);
-  const Accel& a = *impl_->accel;
-  for_each_ray(rays.size(), threads ? threads : impl_->config.threads,
-               [&](std::size_t i) { occluded[i] = a.occluded(rays[i]) ? 1 : 0; });
+  const Accel& a = *m.accel;
+  for_each_ray(rays.size(), threads, [&](std::size_t i) { occluded[i] = a.occluded(rays[i]) ? 1 : 0; });
 }
 
-std::string Structure::name() const { return impl_->accel->name(); }
-std::string Structure::describe() const { return impl_->accel->describe(); }
-MemoryStats Structure::memory() const { return impl_->accel->memory(); }
-std::size_t Structure::node_count() const { return impl_->accel->node_count(); }
-std::size_t Structure::vertex_count() const { return impl_->vertices.size(); }
-std::size_t Structure::triangle_count() const { return impl_->indices.size() / 3; }
-const BuildConfig& Structure::config() const { return impl_->config; }
+std::string Structure::name() const { return impl().accel->name(); }
+std::string Structure::describe() const { return impl().accel->describe(); }
+MemoryStats Structure::memory() const { return impl().accel->memory(); }
+std::size_t Structure::node_count() const { return impl().accel->node_count(); }
+std::size_t Structure::vertex_count() const { return impl().vertices.size(); }
+std::size_t Structure::triangle_count() const { return impl().indices.size() / 3; }
+const BuildConfig& Structure::config() const { return impl().config; }
 
 Mesh load_mesh(const std::string& path_or_name, std::size_t frame, const std::string& scene_root) {
   const Scene scene = load_named_or_path(path_or_name, scene_root);

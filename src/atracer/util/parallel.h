@@ -112,14 +112,19 @@ class WorkerPool {
   /// (starting any that are missing), runs work(0) on the caller, and returns
   /// when every worker that joined is done. work(i) must return at once when
   /// the loop's tasks are all claimed. Throws Error when threads cannot be
-  /// started.
+  /// started, after stopping and joining the ones this call started (the
+  /// pool keeps only what it had, so a later loop, or a library with threads
+  /// of its own such as Embree, is not left without any).
   void run(unsigned helpers, const std::function<void(unsigned)>& work) {
+    const std::size_t had = threads_.size();
     while (threads_.size() < helpers) {
       try {
         const auto index = static_cast<unsigned>(threads_.size()) + 1;
         threads_.emplace_back([this, index] { serve(index); });
       } catch (const std::system_error& e) {  // EAGAIN: the thread limit (ulimit -u, cgroup pids.max)
-        throw_thread_limit(helpers + 1, threads_.size() + 1, e);
+        const std::size_t started = threads_.size();
+        shrink_to(had);
+        throw_thread_limit(helpers + 1, started + 1, e);
       }
     }
     bool wake = false;
@@ -148,10 +153,23 @@ class WorkerPool {
   static constexpr unsigned kGenShift = 32;
   static constexpr std::uint64_t kClosed = 1ull << 31, kCountMask = kClosed - 1, kGenMask = 0xffffffffull;
   WorkerPool() = default;
+  /// Stops and joins the workers above `keep` (between loops: with busy() held).
+  void shrink_to(std::size_t keep) {
+    {
+      const std::lock_guard<std::mutex> lock(mutex_);
+      keep_.store(keep, std::memory_order_release);
+    }
+    wake_.notify_all();
+    for (std::size_t i = keep; i < threads_.size(); ++i) threads_[i].join();
+    threads_.resize(keep);
+    const std::lock_guard<std::mutex> lock(mutex_);
+    keep_.store(kKeepAll, std::memory_order_release);
+  }
   void serve(unsigned index) {
     std::uint64_t seen = 0;
     for (;;) {
-      auto news = [&] { return stop_.load(std::memory_order_acquire) || generation_.load(std::memory_order_acquire) != seen; };
+      auto leave = [&] { return stop_.load(std::memory_order_acquire) || index > keep_.load(std::memory_order_acquire); };
+      auto news = [&] { return leave() || generation_.load(std::memory_order_acquire) != seen; };
       spin_for(news, kSpinMicros);
       std::unique_lock<std::mutex> lock(mutex_);
       if (!news()) {
@@ -159,7 +177,7 @@ class WorkerPool {
         wake_.wait(lock, news);
         --sleepers_;
       }
-      if (stop_.load(std::memory_order_relaxed)) return;
+      if (leave()) return;
       seen = generation_.load(std::memory_order_relaxed);
       if (index > helpers_) continue;  // not asked this time
       const std::function<void(unsigned)>* job = job_;
@@ -191,6 +209,8 @@ class WorkerPool {
   std::atomic<std::uint64_t> generation_{0};
   std::atomic<std::uint64_t> joined_{0};  ///< generation << 32 | closed bit | workers in the job
   std::atomic<bool> stop_{false};
+  static constexpr std::size_t kKeepAll = ~std::size_t{0};
+  std::atomic<std::size_t> keep_{kKeepAll};  ///< Workers with a higher index leave (shrink_to).
 };
 
 }  // namespace detail

@@ -8,6 +8,7 @@
 #include "atracer/accel/common/traversal.h"
 #include "atracer/accel/common/tree_check.h"
 #include "atracer/accel/common/parallel_build.h"
+#include "atracer/util/blob.h"
 #include "atracer/util/error.h"
 
 namespace atracer {
@@ -85,6 +86,95 @@ void KdTree::load(BlobReader& in, const BuildConfig& config, const SceneView& vi
   });
   leaves.finish(leaves_, true);
   check_count(in, "the reference count", references_, leaves.references(), "references");
+  check_conservative(in, view);
+}
+
+// A kd-tree cannot be refitted after loading (as the other structures are,
+// serialize.cpp), so its load checks what traversal relies on: the scene box
+// is the union of the triangles' conservative bounds (as a build computes
+// it), every split plane is finite and inside its node's cell, and every
+// triangle is in every leaf that the builder's own rule would send it to.
+// That rule (kdtree_builder.cpp, split_kd) clips a triangle's conservative
+// box to each cell and sends it below a plane when the clipped box starts
+// below it (or lies in it), above when it ends above it; the clipping is a
+// box intersection, so descending the box from the root with the same
+// comparisons reaches exactly the leaves a build would put it in, and a
+// genuine file always passes. A triangle in more leaves than that is
+// harmless (one more test); one missing from a leaf it overlaps, a shifted,
+// scaled or non-finite plane (which moves or empties cells) or a shrunk
+// scene box is refused. Cost: a sort of each leaf's ids and one descent per
+// triangle, about the references times the depth.
+void KdTree::check_conservative(const BlobReader& in, const SceneView& view) const {
+  const std::size_t n = view.triangle_count();
+  if (nodes_.empty()) return;
+  BBox box;
+  for (std::size_t t = 0; t < n; ++t) box.extend(conservative_bounds(view.triangle(t)));
+  for (int a = 0; a < 3; ++a)
+    if (!(box_.lo[a] == box.lo[a] && box_.hi[a] == box.hi[a]))
+      throw in.corrupt("the kd-tree's scene box is not its triangles' bounds");
+  // Each leaf's ids, sorted, and how many leaves each triangle is in.
+  std::vector<std::size_t> first(nodes_.size() + 1, 0);
+  std::vector<std::uint32_t> ids;
+  ids.reserve(references_);
+  std::vector<std::uint32_t> leaves_of(n, 0);
+  for (std::size_t k = 0; k < nodes_.size(); ++k) {
+    first[k] = ids.size();
+    const KdNode& node = nodes_[k];
+    if (!node.is_leaf()) continue;
+    for (std::uint32_t p = node.index(); p < node.index() + node.packs(); ++p)
+      for (int l = 0; l < kPackWidth; ++l)
+        if (const std::uint32_t id = tris_.id(p, l); id != kInvalidId) ids.push_back(id);
+    std::sort(ids.begin() + static_cast<std::ptrdiff_t>(first[k]), ids.end());
+    const auto last = std::unique(ids.begin() + static_cast<std::ptrdiff_t>(first[k]), ids.end());
+    ids.erase(last, ids.end());
+    for (std::size_t i = first[k]; i < ids.size(); ++i) ++leaves_of[ids[i]];
+  }
+  first[nodes_.size()] = ids.size();
+  for (std::size_t t = 0; t < n; ++t)
+    if (leaves_of[t] == 0) throw in.corrupt("triangle " + std::to_string(t) + " is in no leaf of the kd-tree");
+  // The cells, parents before children (check_tree: children follow their parents).
+  std::vector<BBox> cell(nodes_.size());
+  cell[0] = box_;
+  for (std::size_t k = 0; k < nodes_.size(); ++k) {
+    const KdNode& node = nodes_[k];
+    if (node.is_leaf()) continue;
+    const int a = static_cast<int>(node.axis());
+    const float s = node.value;
+    if (!std::isfinite(s) || s < cell[k].lo[a] || s > cell[k].hi[a])
+      throw in.corrupt("node " + std::to_string(k) + "'s split plane " + std::to_string(s) + " on axis " + std::to_string(a) +
+                       " is outside its cell [" + std::to_string(cell[k].lo[a]) + ", " + std::to_string(cell[k].hi[a]) + "]");
+    cell[k + 1] = cell[k];
+    cell[k + 1].hi[a] = s;
+    cell[node.index()] = cell[k];
+    cell[node.index()].lo[a] = s;
+  }
+  // Each triangle's box down the tree, clipped to each cell as the builder
+  // clips it (the clipped box on the split's axis is the box's extent there
+  // intersected with the cell's): the below child in the loop, the above one
+  // on a stack when the box straddles the plane.
+  std::vector<std::uint32_t> stack;
+  for (std::size_t t = 0; t < n; ++t) {
+    const BBox b = conservative_bounds(view.triangle(t));
+    std::uint32_t k = 0;
+    for (;;) {
+      const KdNode& node = nodes_[k];
+      if (node.is_leaf()) {
+        const auto leaf = ids.begin() + static_cast<std::ptrdiff_t>(first[k]);
+        if (!std::binary_search(leaf, ids.begin() + static_cast<std::ptrdiff_t>(first[k + 1]), static_cast<std::uint32_t>(t)))
+          throw in.corrupt("triangle " + std::to_string(t) + " overlaps leaf " + std::to_string(k) + "'s cell but is not in it");
+        if (stack.empty()) break;
+        k = stack.back();
+        stack.pop_back();
+        continue;
+      }
+      const int a = static_cast<int>(node.axis());
+      const float s = node.value;
+      const float lo = std::max(b.lo[a], cell[k].lo[a]), hi = std::min(b.hi[a], cell[k].hi[a]);
+      const bool below = lo < s || (lo == s && hi == s), above = hi > s;
+      if (below && above) stack.push_back(node.index());
+      k = below ? k + 1 : node.index();
+    }
+  }
 }
 
 template <bool AnyHit, bool Watertight>

@@ -48,6 +48,9 @@ class KdTree final : public PackedTree<KdTree, KdNode, 4, false> {
   friend class TraversalAccel<KdTree>;
   template <bool AnyHit, bool Watertight>
   bool traverse(TraceRay<AnyHit>& ray, Hit* hit, TraversalStats* stats) const;
+  /// load's check that the loaded tree is one a build over `view` could
+  /// leave (see kdtree.cpp); throws in.corrupt(...).
+  void check_conservative(const BlobReader& in, const SceneView& view) const;
 
   BuildConfig config_;
   KdBuildTree tree_scratch_;  ///< The canonical tree of the last build, whose memory the next reuses.
