@@ -16,6 +16,7 @@ add_library(atracer_lib STATIC
   atracer/scene/spline.cpp
   atracer/scene/procedural.cpp
   atracer/scene/catalog.cpp
+  atracer/scene/scene_request.cpp
   ${CMAKE_CURRENT_BINARY_DIR}/builtin_catalog.cpp
   atracer/accel/accel.cpp
   atracer/accel/serialize.cpp

@@ -1,10 +1,13 @@
 #include "atracer/app/options.h"
 
+#include "atracer/scene/scene_request.h"
+
 #include <charconv>
 #include <cmath>
 #include <map>
 
 #include "atracer/scene/aff_loader.h"
+#include "atracer/scene/scene_request.h"
 #include "atracer/util/parse.h"
 
 namespace atracer {
@@ -185,15 +188,11 @@ Options parse_options(const std::vector<std::string>& args) {
     else if (key == "chunk") o.chunk = parse_unsigned(flag, v, 1, 1u << 30);
     else if (key == "frame") o.query_frame = parse_unsigned(flag, v, 0, 1u << 30);
     else if (key == "animate") {
-      const auto c1 = v.find(':');
-      o.animate = v.substr(0, c1);
-      if (o.animate != "explode" && o.animate != "rigid" && o.animate != "deform")
-        throw UsageError(flag + ": unknown animation " + quote_token(o.animate) + " (known: explode, rigid, deform)");
-      if (c1 != std::string::npos) {
-        const auto c2 = v.find(':', c1 + 1);
-        o.animate_frames = parse_unsigned(flag, v.substr(c1 + 1, c2 == std::string::npos ? std::string::npos : c2 - c1 - 1), 1, 100000);
-        if (c2 != std::string::npos) o.animate_seed = parse_unsigned(flag, v.substr(c2 + 1), 0, 0xffffffffu);
-      }
+      AnimationRequest a;
+      try { a = AnimationRequest::parse(v, flag); } catch (const Error& e) { throw UsageError(e.what()); }
+      o.animate = a.kind;
+      o.animate_frames = a.frames;
+      o.animate_seed = a.seed;
     }
     else if (key == "catalog") o.catalog_path = non_empty_path(flag, v);
     else if (key == "scene-root") o.scene_root = non_empty_path(flag, v);

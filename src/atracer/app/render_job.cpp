@@ -15,23 +15,19 @@ namespace fs = std::filesystem;
 
 namespace atracer {
 
-Scene load_scene_for(const Options& o) {
-  const std::string root = o.scene_root.empty() ? default_scene_root() : o.scene_root;
-  Scene scene;
-  if (!o.scene_path.empty()) {
-    scene = load_scene_path(o.scene_path, o.load);
-    ensure_camera_and_light(scene);
-  } else {
-    const Catalog catalog = o.catalog_path.empty() ? Catalog::builtin() : Catalog::load(o.catalog_path);
-    scene = catalog.load(o.scene_name, root, o.load);
-  }
-  if (!o.animate.empty()) {
-    scene = make_animation(select_frames(std::move(scene), FrameRange{0, 0}), o.animate, o.animate_frames, o.animate_seed);
-    ensure_camera_and_light(scene);
-  }
-  if (o.frames) scene = select_frames(std::move(scene), *o.frames);
-  return scene;
+SceneRequest scene_request(const Options& o) {
+  SceneRequest r;
+  r.name = o.scene_path.empty() ? o.scene_name : "";
+  r.path = o.scene_path;
+  r.catalog_path = o.catalog_path;
+  r.scene_root = o.scene_root;
+  r.load = o.load;
+  if (!o.animate.empty()) r.animate = AnimationRequest{o.animate, o.animate_frames, o.animate_seed};
+  r.frames = o.frames;
+  return r;
 }
+
+Scene load_scene_for(const Options& o) { return load_scene(scene_request(o)); }
 
 void check_outputs_are_not_inputs(const Options& o) {
   const std::pair<const std::string*, const char*> outputs[] = {

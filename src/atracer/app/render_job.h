@@ -4,10 +4,14 @@
 #include <iosfwd>
 
 #include "atracer/app/options.h"
+#include "atracer/scene/scene_request.h"
 
 namespace atracer {
 
 /// Loads the scene the options name (catalog entry or path), restricted to --frames.
+/// The scene-loading request the options make (scene/scene_request.h).
+SceneRequest scene_request(const Options& options);
+/// load_scene(scene_request(options)).
 Scene load_scene_for(const Options& options);
 
 /// Throws UsageError when an output (-statsFile, --hits) is one of the inputs

@@ -1,4 +1,5 @@
 #include "atracer/scene/catalog.h"
+#include "atracer/scene/scene_request.h"
 
 #include <algorithm>
 #include <charconv>
@@ -317,11 +318,9 @@ void apply_shading(Scene& scene, const LoadOptions& options) {
 }
 
 Scene load_named_or_path(const std::string& name_or_path, const std::string& scene_root, const LoadOptions& options) {
-  const Catalog& catalog = Catalog::builtin();
-  std::error_code ec;
-  Scene scene = catalog.find(name_or_path) && !fs::exists(name_or_path, ec)
-                    ? catalog.load(name_or_path, scene_root.empty() ? default_scene_root() : scene_root, options)
-                    : load_scene_path(name_or_path, options);
+  SceneRequest r = SceneRequest::named_or_path(name_or_path, scene_root);
+  r.load = options;
+  Scene scene = load_scene(r);
   ensure_camera_and_light(scene);
   return scene;
 }
