@@ -95,7 +95,7 @@ target_link_libraries(atracer_lib
 # The installed library: libatracer.so, the public API of <atracer/atracer.h>
 # over the static core (linked in privately: a consumer needs none of its
 # dependencies). Exported as atracer::atracer; see docs/architecture.md.
-add_library(atracer_api SHARED atracer/api/structure.cpp)
+add_library(atracer_api SHARED atracer/api/structure.cpp atracer/api/animation.cpp)
 add_library(atracer::atracer ALIAS atracer_api)
 set_target_properties(atracer_api PROPERTIES OUTPUT_NAME atracer EXPORT_NAME atracer
   VERSION ${PROJECT_VERSION} SOVERSION ${PROJECT_VERSION_MAJOR}.${PROJECT_VERSION_MINOR})

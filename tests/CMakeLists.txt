@@ -76,7 +76,7 @@ if(TARGET atracer_python)
     COMMAND ${Python_EXECUTABLE} -m pytest -q -p no:cacheprovider --basetemp=${CMAKE_CURRENT_BINARY_DIR}/tmp/pytest
             ${CMAKE_CURRENT_SOURCE_DIR}/python)
   set_tests_properties(Python.pytest PROPERTIES TIMEOUT 600 FIXTURES_REQUIRED atracer_suite
-    ENVIRONMENT "PYTHONPATH=${PROJECT_BINARY_DIR}/python;PYTHONDONTWRITEBYTECODE=1;ATRACER_SHARED_SCENES=${PROJECT_SOURCE_DIR}/../shared/scenes")
+    ENVIRONMENT "PYTHONPATH=${PROJECT_BINARY_DIR}/python;PYTHONDONTWRITEBYTECODE=1;ATRACER_SHARED_SCENES=${PROJECT_SOURCE_DIR}/../shared/scenes;ATRACER_BINARY=$<TARGET_FILE:atracer>")
 endif()
 if(NOT ATRACER_SANITIZE)
   # cmake --install into a fresh prefix, examples/raycast built against it, the installed Python module imported.

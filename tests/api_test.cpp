@@ -249,6 +249,37 @@ std::size_t thread_count() {
 /// Run by ThreadsThatCannotStartAreStoppedBeforeTheError in a process of its
 /// own: under an address-space limit with room for a few thread stacks only,
 /// a batch on 64 threads fails, and every thread it started is gone.
+TEST(Api, AnAnimationUpdatesLikeTheCommandLineAndAnswersLikeAFreshStructure) {
+  atracer::Animation a("marbles", "bvh8", "2", 1.3, "0:4");
+  ASSERT_EQ(a.frame_count(), 5u);
+  EXPECT_FALSE(a.has_frame());
+  std::vector<atracer::Ray> r(1);
+  std::vector<atracer::Hit> h(1);
+  expect_error([&] { a.intersect(r, h); }, "not been updated");
+  const std::vector<std::string> reasons = {"start", "", "period", "", "period"};
+  for (std::size_t f = 0; f < 5; ++f) {
+    const atracer::UpdateInfo u = a.update(f);
+    EXPECT_EQ(u.reason, reasons[f]) << f;
+    EXPECT_EQ(u.rebuilt, f % 2 == 0) << f;
+    EXPECT_GT(u.sah_cost, 1.0);
+    const atracer::Mesh m = atracer::load_mesh("marbles", f);
+    const atracer::Structure s("bvh8", m.vertices, m.triangles);
+    if (u.rebuilt) EXPECT_DOUBLE_EQ(s.sah_cost(), u.sah_cost) << "a build is a fresh structure's tree";
+    std::vector<atracer::Ray> ra = rays(300, static_cast<unsigned>(f)), rb = ra;
+    std::vector<atracer::Hit> ha(ra.size()), hb(rb.size());
+    a.intersect(ra, ha);
+    s.intersect(rb, hb);
+    for (std::size_t i = 0; i < ra.size(); ++i) {
+      EXPECT_EQ(ha[i].prim, hb[i].prim) << f << " " << i;
+      EXPECT_EQ(ha[i].t, hb[i].t) << f << " " << i;
+    }
+  }
+  EXPECT_EQ(a.update(1).reason, "gap") << "a step back builds";
+  expect_error([&] { a.update(5); }, "does not exist");
+  expect_error([] { atracer::Animation("marbles", "bvh", "sometimes"); }, "sometimes");
+  EXPECT_EQ(a.render(8, 6).size(), 48u);
+}
+
 TEST(ApiThreads, DISABLED_ChildUnderAnAddressSpaceLimit) {
   const Soup s = soup(100, 9);
   const atracer::Structure st("bvh", s.vertices, s.triangles, {.threads = 1});

@@ -9,7 +9,7 @@ structures for ray tracing" (BVH, SBVH, BIH, SBIH, SBIH2, kd-tree) and Embree.
 
 Every error is atracer.Error, a ValueError.
 """
-from ._atracer import (Error, Structure, __version__, load_scene, render,  # noqa: F401
+from ._atracer import (Animation, Error, Structure, __version__, load_scene, render,  # noqa: F401
                        structures)
 
-__all__ = ["Error", "Structure", "load_scene", "render", "structures", "__version__"]
+__all__ = ["Animation", "Error", "Structure", "load_scene", "render", "structures", "__version__"]

@@ -95,6 +95,10 @@ class Structure {
   std::size_t node_count() const;
   std::size_t vertex_count() const;
   std::size_t triangle_count() const;
+  /// The tree's SAH cost (K_T per node visited, K_I per triangle tested, by
+  /// the ratio of box areas to the root's): what -fpb auto compares after a
+  /// refit. 0 where it is not known (Embree, brute force).
+  double sah_cost() const;
   /// The settings it was built with (threads resolved: never 0).
   const BuildConfig& config() const;
 
@@ -102,6 +106,54 @@ class Structure {
   struct Impl;
   explicit Structure(std::unique_ptr<Impl> impl);
   /// *impl_; throws Error when this Structure was moved from.
+  Impl& impl() const;
+  std::unique_ptr<Impl> impl_;
+};
+
+/// What one Animation::update did.
+struct UpdateInfo {
+  std::size_t frame = 0;
+  bool rebuilt = true;   ///< a build (or an async tree swapped in); false: a refit
+  std::string reason;    ///< the stats column rebuild_reason: "start", "gap", "period", "sah", "cost", "no-refit", "swap", "sah-async", or ""
+  double sah_cost = 0;
+  double update_ms = 0;
+};
+
+/// A scene's animation and one structure brought to each frame by a build or
+/// a refit, with the render command's rules (StructureUpdater): a gap, a step
+/// back or a wrap builds; `rebuild` is "auto" (refit, and build when the SAH
+/// cost passes `threshold` times the last build's) or a number N (build every
+/// N frames). Queries answer for the frame updated last. Not thread-safe
+/// while updating; const methods may run from several threads.
+class Animation {
+ public:
+  /// scene: a catalog name or a path (as load_mesh); frames: "" or "A:B";
+  /// animate: "" or the command line's KIND[:N[:SEED]] ("deform"). Throws Error.
+  Animation(const std::string& scene, const std::string& structure = "bvh8", const std::string& rebuild = "auto",
+            double threshold = 1.3, const std::string& frames = "", const std::string& animate = "",
+            const std::string& scene_root = "", const BuildConfig& config = {});
+  Animation(Animation&&) noexcept;
+  Animation& operator=(Animation&&) noexcept;
+  ~Animation();
+
+  std::size_t frame_count() const;
+  /// Loads frame `frame` and builds or refits (the first update builds).
+  UpdateInfo update(std::size_t frame);
+  /// Whether a frame has been updated to, and which.
+  bool has_frame() const;
+  std::size_t current_frame() const;
+  /// As Structure's batches, on the current frame (Error before the first update).
+  void intersect(std::span<Ray> rays, std::span<Hit> hits, unsigned threads = 0) const;
+  void occluded(std::span<const Ray> rays, std::span<std::uint8_t> occluded, unsigned threads = 0) const;
+  /// The current frame with the scene's camera, through the structure it has
+  /// (no new build): width x height linear RGB, row-major. mode: raycast,
+  /// whitted, ao or path.
+  std::vector<Vec3> render(unsigned width, unsigned height, const std::string& mode = "raycast", unsigned spp = 1,
+                           unsigned threads = 0) const;
+  std::string structure_name() const;
+
+ private:
+  struct Impl;
   Impl& impl() const;
   std::unique_ptr<Impl> impl_;
 };

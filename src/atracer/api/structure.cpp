@@ -6,6 +6,7 @@
 
 #include "atracer/accel/accel.h"
 #include "atracer/accel/serialize.h"
+#include "atracer/api/batch.h"
 #include "atracer/atracer.h"
 #include "atracer/scene/catalog.h"
 #include "atracer/util/parallel.h"
@@ -146,27 +147,37 @@ void for_each_ray(std::size_t n, unsigned threads, const PerRay& per_ray) {
 
 }  // namespace
 
-void Structure::intersect(std::span<Ray> rays, std::span<Hit> hits, unsigned threads) const {
+void trace_intersect(const Accel& a, std::span<Ray> rays, std::span<Hit> hits, unsigned threads) {
   if (hits.size() != rays.size())
     throw Error("intersect: " + std::to_string(rays.size()) + " rays but room for " + std::to_string(hits.size()) + " hits");
-  const Impl& m = impl();
-  threads = threads ? resolve_threads(threads, "intersect") : m.config.threads;
   for (std::size_t i = 0; i < rays.size(); ++i) check_ray(rays[i], i, true);  // before any is traced
-  const Accel& a = *m.accel;
   for_each_ray(rays.size(), threads, [&](std::size_t i) {
     hits[i] = Hit{};
     a.intersect(rays[i], hits[i]);
   });
 }
 
-void Structure::occluded(std::span<const Ray> rays, std::span<std::uint8_t> occluded, unsigned threads) const {
+void trace_occluded(const Accel& a, std::span<const Ray> rays, std::span<std::uint8_t> occluded, unsigned threads) {
   if (occluded.size() != rays.size())
     throw Error("occluded: " + std::to_string(rays.size()) + " rays but room for " + std::to_string(occluded.size()) + " answers");
-  const Impl& m = impl();
-  threads = threads ? resolve_threads(threads, "occluded") : m.config.threads;
   for (std::size_t i = 0; i < rays.size(); ++i) check_ray(rays[i], i, true);
-  const Accel& a = *m.accel;
   for_each_ray(rays.size(), threads, [&](std::size_t i) { occluded[i] = a.occluded(rays[i]) ? 1 : 0; });
+}
+
+unsigned resolve_api_threads(unsigned threads, const char* what) { return resolve_threads(threads, what); }
+
+unsigned batch_threads(unsigned threads, unsigned otherwise, const char* what) {
+  return threads ? resolve_threads(threads, what) : otherwise;
+}
+
+void Structure::intersect(std::span<Ray> rays, std::span<Hit> hits, unsigned threads) const {
+  const Impl& m = impl();
+  trace_intersect(*m.accel, rays, hits, batch_threads(threads, m.config.threads, "intersect"));
+}
+
+void Structure::occluded(std::span<const Ray> rays, std::span<std::uint8_t> occluded, unsigned threads) const {
+  const Impl& m = impl();
+  trace_occluded(*m.accel, rays, occluded, batch_threads(threads, m.config.threads, "occluded"));
 }
 
 std::string Structure::name() const { return impl().accel->name(); }
@@ -174,6 +185,7 @@ std::string Structure::describe() const { return impl().accel->describe(); }
 MemoryStats Structure::memory() const { return impl().accel->memory(); }
 std::size_t Structure::node_count() const { return impl().accel->node_count(); }
 std::size_t Structure::vertex_count() const { return impl().vertices.size(); }
+double Structure::sah_cost() const { return impl().accel->sah_cost(); }
 std::size_t Structure::triangle_count() const { return impl().indices.size() / 3; }
 const BuildConfig& Structure::config() const { return impl().config; }
 

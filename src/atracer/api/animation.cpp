@@ -1,0 +1,93 @@
+// atracer::Animation (atracer/atracer.h): the public face of the animation
+// layer, a SceneRequest's scene and a StructureUpdater over it.
+#include <algorithm>
+
+#include "atracer/anim/updater.h"
+#include "atracer/api/batch.h"
+#include "atracer/atracer.h"
+#include "atracer/render/integrators.h"
+#include "atracer/render/renderer.h"
+#include "atracer/scene/scene_request.h"
+
+namespace atracer {
+
+struct Animation::Impl {
+  std::unique_ptr<Scene> scene;  // the updater keeps a reference: its address must not move
+  std::unique_ptr<StructureUpdater> updater;
+  BuildConfig config;
+};
+
+Animation::Animation(const std::string& scene, const std::string& structure, const std::string& rebuild, double threshold,
+                     const std::string& frames, const std::string& animate, const std::string& scene_root,
+                     const BuildConfig& config)
+    : impl_(std::make_unique<Impl>()) {
+  auto accel = make_accel(structure);  // an unknown name first, before any loading
+  const RebuildPolicy policy = RebuildPolicy::parse(rebuild, threshold);
+  impl_->config = config;
+  impl_->config.threads = resolve_api_threads(config.threads, "threads");
+  impl_->config.validate();
+  SceneRequest r = SceneRequest::named_or_path(scene, scene_root);
+  if (!frames.empty()) r.frames = FrameRange::parse(frames);
+  if (!animate.empty()) r.animate = AnimationRequest::parse(animate);
+  impl_->scene = std::make_unique<Scene>(load_scene(r));
+  impl_->updater = std::make_unique<StructureUpdater>(*impl_->scene, structure, impl_->config, policy);
+}
+
+Animation::Animation(Animation&&) noexcept = default;
+Animation& Animation::operator=(Animation&&) noexcept = default;
+Animation::~Animation() = default;
+
+Animation::Impl& Animation::impl() const {
+  if (!impl_) throw Error("this Animation was moved from");
+  return *impl_;
+}
+
+std::size_t Animation::frame_count() const { return impl().scene->frame_count(); }
+
+UpdateInfo Animation::update(std::size_t frame) {
+  Impl& m = impl();
+  if (frame >= m.scene->frame_count())
+    throw Error("frame " + std::to_string(frame) + " does not exist (the animation has " +
+                std::to_string(m.scene->frame_count()) + " frames)");
+  const UpdateStats s = m.updater->update(frame);
+  return {s.frame, s.rebuilt, rebuild_reason_name(s.reason), s.sah_cost, s.update_ms};
+}
+
+bool Animation::has_frame() const { return impl().updater->current_frame().has_value(); }
+
+std::size_t Animation::current_frame() const {
+  const auto f = impl().updater->current_frame();
+  if (!f) throw Error("the animation has not been updated to a frame yet (call update(frame) first)");
+  return *f;
+}
+
+void Animation::intersect(std::span<Ray> rays, std::span<Hit> hits, unsigned threads) const {
+  (void)current_frame();
+  trace_intersect(impl().updater->accel(), rays, hits, batch_threads(threads, impl().config.threads, "intersect"));
+}
+
+void Animation::occluded(std::span<const Ray> rays, std::span<std::uint8_t> occluded, unsigned threads) const {
+  (void)current_frame();
+  trace_occluded(impl().updater->accel(), rays, occluded, batch_threads(threads, impl().config.threads, "occluded"));
+}
+
+std::vector<Vec3> Animation::render(unsigned width, unsigned height, const std::string& mode, unsigned spp,
+                                    unsigned threads) const {
+  const std::size_t f = current_frame();
+  const Impl& m = impl();
+  RenderSettings rs;
+  rs.width = width;
+  rs.height = height;
+  rs.spp = spp;
+  rs.threads = batch_threads(threads, m.config.threads, "render");
+  rs.seed = f;
+  if (mode == "path") rs.tonemap = ToneMap::Reinhard;
+  rs.validate();
+  const std::unique_ptr<Integrator> integrator = make_integrator(mode);
+  const RenderContext ctx(m.updater->accel(), *m.scene, m.updater->frame_data().view(), m.scene->camera_at(f));
+  return atracer::render(ctx, *integrator, rs).linear;
+}
+
+std::string Animation::structure_name() const { return impl().updater->accel().name(); }
+
+}  // namespace atracer

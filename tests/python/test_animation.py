@@ -1,0 +1,88 @@
+"""atracer.Animation: the library's animation layer from Python (issue 43).
+Its decisions are the command line's, frame by frame; its hits are a fresh
+Structure's; a gap, a step back and a wrap each build."""
+import csv
+import os
+import pathlib
+import subprocess
+
+import numpy as np
+import pytest
+
+import atracer
+
+SHARED = pathlib.Path(os.environ.get("ATRACER_SHARED_SCENES", pathlib.Path(__file__).resolve().parents[3] / "shared" / "scenes"))
+BINARY = os.environ.get("ATRACER_BINARY", "")
+
+
+def rays(n, seed, lo, hi):
+    rng = np.random.default_rng(seed)
+    o = rng.uniform(lo, hi, (n, 3)).astype(np.float32)
+    d = rng.normal(size=(n, 3)).astype(np.float32)
+    return o, d
+
+
+@pytest.mark.skipif(not SHARED.is_dir(), reason=f"shared scene folder {SHARED} is absent")
+@pytest.mark.parametrize("rebuild", ["auto", 4])
+def test_the_decisions_are_the_command_lines_frame_by_frame(tmp_path, rebuild):
+    assert BINARY, "ctest sets ATRACER_BINARY (tests/CMakeLists.txt)"
+    stats = tmp_path / "s.csv"
+    subprocess.run([BINARY, "render", "-scn", "wooddoll", "-res", "8", "8", "--structure", "bvh8", "-fpb", str(rebuild),
+                    "-q", "-statsFile", str(stats)], check=True, timeout=300,
+                   env={**os.environ, "ATRACER_SCENE_ROOT": str(SHARED)})
+    rows = list(csv.DictReader(stats.open()))
+    a = atracer.Animation("wooddoll", structure="bvh8", rebuild=rebuild, scene_root=str(SHARED))
+    assert a.frame_count == len(rows) == 29
+    builds = 0
+    for f, row in enumerate(rows):
+        u = a.update(f)
+        assert u["rebuilt"] == (row["update"] == "build"), (f, u, row)
+        assert u["reason"] == row["rebuild_reason"], (f, u, row)
+        assert u["sah_cost"] == pytest.approx(float(row["sah_cost"]), rel=1e-4, abs=1e-4), f
+        builds += u["rebuilt"]
+    assert 2 <= builds < 29, "the animation needs builds and refits for the comparison to mean something"
+
+
+def test_hits_are_a_fresh_structures_on_every_frame():
+    a = atracer.Animation("marbles", structure="sbih2", rebuild=3, frames=(0, 4), threads=2)
+    assert a.frame is None
+    with pytest.raises(ValueError, match="update"):
+        a.intersect(np.zeros((1, 3), np.float32), np.array([[0, 0, 1]], np.float32))
+    for f in range(a.frame_count):
+        a.update(f)
+        assert a.frame == f
+        v, i = atracer.load_scene("marbles", frame=f)
+        s = atracer.Structure("bvh", v, i)
+        o, d = rays(400, f, v.min(0), v.max(0))
+        got, want = a.intersect(o, d), s.intersect(o, d)
+        assert np.array_equal(got["prim"], want["prim"]), f
+        assert np.array_equal(got["t"], want["t"]), f
+        assert np.array_equal(a.occluded(o, d, tmax=2.0), s.occluded(o, d, tmax=2.0)), f
+
+
+def test_a_gap_a_step_back_and_a_wrap_build():
+    a = atracer.Animation("marbles", rebuild=1000, frames="0:5")
+    reasons = [a.update(f)["reason"] for f in (0, 1, 2, 4, 3, 4, 5, 0)]
+    assert reasons == ["start", "", "", "gap", "gap", "", "", "gap"]
+
+
+def test_render_uses_the_structure_it_has():
+    a = atracer.Animation("marbles", structure="bvh", rebuild=1000, frames="0:2")
+    for f in range(3):
+        a.update(f)
+    image = a.render(width=24, height=16, threads=1)
+    assert image.shape == (16, 24, 3) and image.dtype == np.float32
+    assert np.array_equal(image, atracer.render("marbles", structure="bvh", width=24, height=16, frame=2, threads=1))
+
+
+def test_an_animated_mesh_and_bad_arguments():
+    a = atracer.Animation("marbles", animate="deform:5:3", rebuild="auto", threshold=1.1)
+    assert a.frame_count == 5
+    assert a.update(4)["reason"] == "start"
+    for kwargs, message in [({"rebuild": "often"}, "rebuild must be"), ({"rebuild": 0}, "rebuild must be in"),
+                            ({"frames": "3:1"}, ""), ({"animate": "melt"}, "unknown animation"),
+                            ({"structure": "octree"}, "unknown structure"), ({"threshold": 0.5}, "threshold")]:
+        with pytest.raises(ValueError, match=message):
+            atracer.Animation("marbles", **kwargs)
+    with pytest.raises(ValueError, match="does not exist"):
+        atracer.Animation("marbles", frames="0:1").update(2)
