@@ -13,6 +13,7 @@
 #include <fstream>
 
 #include "atracer/scene/catalog.h"
+#include "atracer/util/error.h"
 
 namespace atracer {
 namespace {

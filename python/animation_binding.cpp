@@ -21,7 +21,7 @@ using Unique = std::unique_lock<std::shared_mutex>;
 /// rebuild="auto" or a number N (-fpb): the text RebuildPolicy::parse reads.
 std::string rebuild_arg(py::handle obj) {
   if (py::isinstance<py::str>(obj)) {
-    const std::string s = obj.cast<std::string>();
+    std::string s = obj.cast<std::string>();
     if (s != "auto") throw py::value_error("rebuild must be \"auto\" or a number of frames, got " + quote_token(s));
     return s;
   }

@@ -139,7 +139,7 @@ inline std::vector<std::pair<std::string, std::string>> geometry_forgeries(const
     out.emplace_back(what, reseal(f));
   };
   if (structure == "bvh") {
-    each_node("boxes zeroed", [](std::string& f, std::size_t at) { std::memset(f.data() + at, 0, sizeof(BBox)); });
+    each_node("boxes zeroed", [](std::string& f, std::size_t at) { std::fill_n(f.begin() + static_cast<std::ptrdiff_t>(at), sizeof(BBox), '\0'); });
     each_node("lo.x +inf", [](std::string& f, std::size_t at) { put<float>(f, at, kInfinity); });
     each_node("boxes shrunk to their centres", [](std::string& f, std::size_t at) {
       const BBox b = get<BBox>(f, at);

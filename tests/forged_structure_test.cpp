@@ -101,7 +101,9 @@ TEST_P(Forged, ALeafCountThatIsNotTheTreesIsAnError) {
 TEST_P(Forged, ForgedBoxesPlanesAxesIdsAndMeshesAnswerLikeBruteForceOrAreRefused) {
   const Saved s(GetParam(), 301, 21);
   expect_brute_answers(*s.load(s.file, "genuine.ats"), s, "genuine");
-  for (const auto& [what, file] : geometry_forgeries(s)) {
+  for (const auto& forgery : geometry_forgeries(s)) {
+    const std::string& what = forgery.first;
+    const std::string& file = forgery.second;
     if (GetParam() == "kdtree") {
       expect_error([&] { s.load(file, "forged.ats"); }, {"forged.ats", "corrupt"});
       continue;

@@ -30,10 +30,8 @@ constexpr uid_t kOtherUser = 65534;  // nobody
 /// skips the test where links cannot be given to another user (not root).
 struct PlantedLinks {
   std::string root, sticky, precious;
-  explicit PlantedLinks(const std::string& test, const std::string& name) {
-    root = temp_dir(test);
-    sticky = root + "/sticky";
-    precious = root + "/precious";
+  explicit PlantedLinks(const std::string& test, const std::string& name)
+      : root(temp_dir(test)), sticky(root + "/sticky"), precious(root + "/precious") {
     std::filesystem::create_directory(sticky);
     ::chmod(sticky.c_str(), 01777);
     std::ofstream(precious) << "precious\n";

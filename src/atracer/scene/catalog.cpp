@@ -137,9 +137,10 @@ void validate_catalog_camera(const Camera& cam, const json& c, const std::string
     std::string what = e.what();
     if (what.rfind(": ", 0) == 0) what.erase(0, 2);
     const char* key = nullptr;
-    if (what.find("coincide") != std::string::npos) key = "look_at";  // the look-at point at the eye
+    // "the eye and the look-at point coincide" is the look-at's to fix, as "the look-at point ..." is.
+    const bool look_at = what.find("coincide") != std::string::npos || what.rfind("the look-at point", 0) == 0;
+    if (look_at) key = "look_at";
     else if (what.rfind("the eye", 0) == 0) key = "eye";
-    else if (what.rfind("the look-at point", 0) == 0) key = "look_at";
     else if (what.rfind("the up vector", 0) == 0) key = "up";
     else if (what.rfind("the field of view", 0) == 0) key = "fov";
     if (!key) throw Error(where + ": " + what);
