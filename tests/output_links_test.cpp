@@ -113,7 +113,8 @@ TEST(OutputLinks, AFifoSwappedForALinkWhileWaitingForAReaderIsRefused) {
   // The tester's race: the output is a FIFO when atracer looks, and another
   // user's link to a file of ours when it opens (it polls for a reader); the
   // link was followed. Whether the swap lands before atracer looks (the link
-  // rule) or while it waits (O_NOFOLLOW), nothing is written.
+  // rule) or while it waits (O_NOFOLLOW), nothing is written. The swap is one
+  // rename, so atracer never finds the path missing in between.
   PlantedLinks p("links_fifo_swap", "unused");
   if (!p.owned_by_other) GTEST_SKIP() << "cannot give a link to another user (not root)";
   const std::string fifo = p.sticky + "/hits";
@@ -121,8 +122,9 @@ TEST(OutputLinks, AFifoSwappedForALinkWhileWaitingForAReaderIsRefused) {
   write_text(p.root + "/r.txt", "0 0 -1 0 0 1\n");
   std::string out;
   const int rc = run_command("(" + kBin + " query -scn bunny --rays " + p.root + "/r.txt --hits " + fifo +
-                                 " 2>&1; echo rc=$?) & sleep 1.5; rm " + fifo + "; ln -s " + p.precious + " " + fifo +
-                                 "; chown -h 65534:65534 " + fifo + "; wait",
+                                 " 2>&1; echo rc=$?) & sleep 1.5; ln -s " + p.precious + " " + p.sticky +
+                                 "/.swap; chown -h 65534:65534 " + p.sticky + "/.swap; mv -Tf " + p.sticky + "/.swap " +
+                                 fifo + "; wait",
                              &out);
   EXPECT_EQ(rc, 0) << out;
   EXPECT_NE(out.find("rc=1"), std::string::npos) << out;
