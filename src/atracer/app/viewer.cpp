@@ -134,6 +134,7 @@ void run_viewer(const Options& o, const std::string& script_text, std::ostream& 
     // gap rule (a step back, a jump or a wrap to frame 0 builds), -fpb, auto
     // and --async-rebuild are the render command's.
     std::unique_ptr<StructureUpdater> updater;
+    std::string updater_structure;  // the name it was made for (comparing accel names made an Accel per frame)
     for (;;) {
       Request r;
       {
@@ -149,8 +150,10 @@ void run_viewer(const Options& o, const std::string& script_text, std::ostream& 
       res.mode = r.mode;
       res.serial = r.serial;
       const Timer t;
-      if (!updater || updater->accel().name() != make_accel(r.structure)->name())
-        updater = std::make_unique<StructureUpdater>(scene, r.structure, o.build, rebuild_policy(o));  // unplanned: a jump builds at once
+      if (!updater || updater_structure != r.structure) {  // unplanned: a jump builds at once
+        updater = std::make_unique<StructureUpdater>(scene, r.structure, o.build, rebuild_policy(o));
+        updater_structure = r.structure;
+      }
       res.rebuilt = false;
       if (updater->current_frame() != r.frame) {
         const UpdateStats u = updater->update(r.frame);

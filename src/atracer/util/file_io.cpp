@@ -60,13 +60,20 @@ int write_all(int fd, std::string_view data) {
 /// another local user could plant `/tmp/NAME -> ~/precious` and have an output
 /// replace that file (the link is resolved in user space, so the kernel's own
 /// rule never sees it).
-void check_link_may_be_followed(const std::string& path, const fs::path& link, const struct stat& link_st) {
-  const fs::path dir = link.has_parent_path() ? link.parent_path() : fs::path(".");
+/// Whether something of user `owner` in the folder of `p` was put there by
+/// another user: the folder is sticky and world-writable (/tmp), and `owner`
+/// is neither the user nor the folder's owner (the kernel's protected_* rules).
+bool planted_by_another_user(const fs::path& p, uid_t owner, fs::path& dir) {
+  dir = p.has_parent_path() ? p.parent_path() : fs::path(".");
   struct stat dst{};
-  if (::stat(dir.c_str(), &dst) != 0) return;  // the open that follows reports it
-  const bool sticky_world_writable = (dst.st_mode & S_ISVTX) && (dst.st_mode & S_IWOTH);
-  if (!sticky_world_writable) return;
-  if (link_st.st_uid == ::geteuid() || link_st.st_uid == dst.st_uid) return;
+  if (::stat(dir.c_str(), &dst) != 0) return false;  // the open that follows reports it
+  if (!(dst.st_mode & S_ISVTX) || !(dst.st_mode & S_IWOTH)) return false;
+  return owner != ::geteuid() && owner != dst.st_uid;
+}
+
+void check_link_may_be_followed(const std::string& path, const fs::path& link, const struct stat& link_st) {
+  fs::path dir;
+  if (!planted_by_another_user(link, link_st.st_uid, dir)) return;
   throw Error(path, 0,
               "cannot write: refusing to follow the symbolic link " + link.string() + ", which belongs to user " +
                   std::to_string(link_st.st_uid) + ", not to you, in the sticky world-writable folder " + dir.string() +
@@ -110,11 +117,8 @@ std::string resolve_links(const std::string& path) {
 void check_owner_may_be_written(const std::string& path, const std::string& target, int fd) {
   struct stat st{};
   if (::fstat(fd, &st) != 0 || !(S_ISFIFO(st.st_mode) || S_ISREG(st.st_mode))) return;
-  const fs::path t(target);
-  const fs::path dir = t.has_parent_path() ? t.parent_path() : fs::path(".");
-  struct stat dst{};
-  if (::stat(dir.c_str(), &dst) != 0 || !(dst.st_mode & S_ISVTX) || !(dst.st_mode & S_IWOTH)) return;
-  if (st.st_uid == ::geteuid() || st.st_uid == dst.st_uid) return;
+  fs::path dir;
+  if (!planted_by_another_user(fs::path(target), st.st_uid, dir)) return;
   throw Error(path, 0, std::string("cannot write: refusing to write to ") + (S_ISFIFO(st.st_mode) ? "a FIFO" : "a file") +
                            " of user " + std::to_string(st.st_uid) + ", not yours, in the sticky world-writable folder " +
                            dir.string() + " (another user could have planted it there)");
