@@ -9,7 +9,7 @@
 namespace atracer::test {
 namespace {
 
-Scene exploding(std::size_t frames) { return make_explode(make_closed_mesh("icosphere", 3), frames, 3); }
+Scene exploding(unsigned frames) { return make_explode(make_closed_mesh("icosphere", 3), frames, 3); }
 
 RebuildPolicy every(unsigned n) {
   RebuildPolicy p;

@@ -59,7 +59,11 @@ void StructureUpdater::build_now() {
   const double t0 = now();
   build_structure(*accel_, frame_.view(), build_);
   build_ms_ = now() - t0;
-  built_cost_ = accel_->sah_cost();
+  start_period(accel_->sah_cost());
+}
+
+void StructureUpdater::start_period(double built_cost) {
+  built_cost_ = built_cost;
   since_build_ = 0;
   base_render_ms_ = -1;
   decay_ms_ = 0;
@@ -105,10 +109,7 @@ UpdateStats StructureUpdater::update(std::size_t f, bool fresh) {
     pending_.reset();
     accel_ = std::move(tree);
     accel_->refit(frame_.view());
-    built_cost_ = cost;
-    since_build_ = 0;
-    base_render_ms_ = -1;
-    decay_ms_ = 0;
+    start_period(cost);
     reason = R::swap;
   } else if (reason == R::none) {
     accel_->refit(frame_.view());
@@ -219,10 +220,7 @@ std::vector<std::size_t> StructureUpdater::plan(const std::vector<std::size_t>& 
   planned_async_ = std::move(async_starts);
   pending_.reset();  // the frames are rendered from the first again
   current_.reset();
-  since_build_ = 0;
-  built_cost_ = 0;
-  base_render_ms_ = -1;
-  decay_ms_ = 0;
+  start_period(0);
   planned_ = std::move(builds);
   for (const std::size_t f : todo)
     if (planned_.count(f)) starts.push_back(f);

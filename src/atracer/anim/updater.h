@@ -109,6 +109,8 @@ class StructureUpdater {
   };
   double now() const;
   void build_now();
+  /// The bookkeeping of a new tree (a build, a swap, or none yet: cost 0).
+  void start_period(double built_cost);
   bool rebuild_due_after_refit() const;
   UpdateStats enter_planned(std::size_t built, const PlannedBuild& b, std::size_t f);
   void finish(UpdateStats& s, std::size_t f, double started);

@@ -13,7 +13,6 @@
 #include <atomic>
 #include <cstddef>
 #include <iosfwd>
-#include <future>
 #include <map>
 #include <memory>
 #include <mutex>
