@@ -65,7 +65,7 @@ py::array_t<float> render_image(const std::string& scene_name, const std::string
   rs.spp = spp;
   rs.threads = threads ? threads : std::max(1u, std::thread::hardware_concurrency());
   rs.seed = frame;
-  if (mode == "path") rs.tonemap = ToneMap::Reinhard;
+  rs.tonemap = default_tonemap(mode);
   std::unique_ptr<Integrator> integrator = make_integrator(mode);
   std::vector<Vec3> linear;
   {

@@ -12,6 +12,10 @@ add_library(atracer_lib STATIC
   atracer/scene/texture.cpp
   atracer/scene/obj_loader.cpp
   atracer/scene/aff_loader.cpp
+  atracer/scene/aff_lexer.cpp
+  atracer/scene/aff_keyframes.cpp
+  atracer/scene/aff_tessellation.cpp
+  atracer/scene/tessellate.cpp
   atracer/scene/ply_loader.cpp
   atracer/scene/spline.cpp
   atracer/scene/procedural.cpp
@@ -25,8 +29,10 @@ add_library(atracer_lib STATIC
   atracer/accel/bvh/bvh.cpp
   atracer/accel/sbvh/sbvh.cpp
   atracer/accel/bvh8/bvh8.cpp
+  atracer/accel/bvh8/bvh8_packet.cpp
   atracer/accel/bih/bih.cpp
   atracer/accel/bih/bih_builder.cpp
+  atracer/accel/sbih/four_way_planes.cpp
   atracer/accel/sbih/four_way_sah.cpp
   atracer/accel/sbih/sbih.cpp
   atracer/accel/sbih2/sbih2.cpp

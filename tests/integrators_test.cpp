@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <numbers>
 
 #include "atracer/accel/accel.h"
 #include "atracer/render/integrators.h"
@@ -13,7 +14,7 @@
 namespace atracer::test {
 namespace {
 
-constexpr float kPi = 3.14159265358979f;
+constexpr float kPi = std::numbers::pi_v<float>;
 
 TEST(Optics, ReflectionMirrorsAboutTheNormal) {
   const Vec3 r = reflect(normalize(Vec3{1, -1, 0}), {0, 1, 0});
@@ -131,8 +132,8 @@ TEST(Sampling, CosineHemisphereHasTheCosineDensity) {
       ASSERT_GE(c, -1e-6f);
       cos_sum += static_cast<double>(c);
       ++cos2_bins[std::min(9, static_cast<int>(c * c * 10.0f))];
-      const double phi = std::atan2(static_cast<double>(dot(d, v)), static_cast<double>(dot(d, u))) + 3.141592653589793;
-      ++phi_bins[std::min(7, static_cast<int>(phi / (2 * 3.141592653589793) * 8.0))];
+      const double phi = std::atan2(static_cast<double>(dot(d, v)), static_cast<double>(dot(d, u))) + std::numbers::pi;
+      ++phi_bins[std::min(7, static_cast<int>(phi / (2 * std::numbers::pi) * 8.0))];
     }
     for (int k = 0; k < 10; ++k) EXPECT_NEAR(cos2_bins[k], kN / 10.0, 5 * 134.0) << "cos^2 bin " << k;
     for (int k = 0; k < 8; ++k) EXPECT_NEAR(phi_bins[k], kN / 8.0, 5 * 148.0) << "azimuth bin " << k;

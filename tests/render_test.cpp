@@ -7,6 +7,7 @@
 #include <cmath>
 #include <cstdio>
 #include <memory>
+#include <numbers>
 #include <utility>
 #include <vector>
 
@@ -197,7 +198,7 @@ std::string museum_like_aff(const std::string& dir) {
           const int corners[2][3][2] = {{{0, 0}, {1, 0}, {1, 1}}, {{0, 0}, {1, 1}, {0, 1}}};
           for (const auto& c : corners[half]) {
             const float u = static_cast<float>(i + c[0]) / 16.0f, w = static_cast<float>(j + c[1]) / 8.0f;
-            const float bulge = key == 1 ? 0.4f * std::sin(6.2831853f * u) * std::sin(3.14159265f * w) : 0.0f;
+            const float bulge = key == 1 ? 0.4f * std::sin(2 * std::numbers::pi_v<float> * u) * std::sin(std::numbers::pi_v<float> * w) : 0.0f;
             char buf[160];
             std::snprintf(buf, sizeof buf, "%g %g %g 0 0 1\n", static_cast<double>(-2.0f + 4.0f * u), static_cast<double>(0.5f + 2.0f * w),
                           static_cast<double>(-1.0f + bulge));

@@ -81,7 +81,7 @@ std::vector<Vec3> Animation::render(unsigned width, unsigned height, const std::
   rs.spp = spp;
   rs.threads = batch_threads(threads, m.config.threads, "render");
   rs.seed = f;
-  if (mode == "path") rs.tonemap = ToneMap::Reinhard;
+  rs.tonemap = default_tonemap(mode);
   rs.validate();
   const std::unique_ptr<Integrator> integrator = make_integrator(mode);
   const RenderContext ctx(m.updater->accel(), *m.scene, m.updater->frame_data().view(), m.scene->camera_at(f));

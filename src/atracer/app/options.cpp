@@ -218,7 +218,7 @@ Options parse_options(const std::vector<std::string>& args) {
     throw UsageError(given["smooth"] + " and " + given["flat"] + " contradict each other: give one");
   if (!o.scene_name.empty() && !o.scene_path.empty()) throw UsageError("give -scn NAME or --scene PATH, not both");
   if (o.scene_name.empty() && o.scene_path.empty()) o.scene_name = "marbles";
-  if (o.render_mode == "path") o.render.tonemap = ToneMap::Reinhard;
+  o.render.tonemap = default_tonemap(o.render_mode);
   if (o.exr && !o.save) throw UsageError("--exr writes frames only with -save");
   if (o.resume && !o.save) throw UsageError(given["resume"] + " skips the frames already in --out: it needs -save");
   if (o.resume && o.loop) throw UsageError(given["resume"] + " does not go with an endless loop (-f, --headless-loop)");

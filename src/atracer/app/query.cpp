@@ -183,10 +183,10 @@ std::size_t run_query(const Options& o, std::ostream& log) {
   std::size_t far = 0, first_far = 0;
   for (std::size_t i = 0; i < rays.size() && extent > 0; ++i) {
     if (bad[i]) continue;
-    const Vec3 o_ = rays[i].org;
-    const Vec3 out{std::max({box.lo.x - o_.x, 0.0f, o_.x - box.hi.x}), std::max({box.lo.y - o_.y, 0.0f, o_.y - box.hi.y}),
-                   std::max({box.lo.z - o_.z, 0.0f, o_.z - box.hi.z})};
-    if (max_component(out) > 1e5f * extent && far++ == 0) first_far = i;
+    const Vec3 org = rays[i].org;
+    const Vec3 gap{std::max({box.lo.x - org.x, 0.0f, org.x - box.hi.x}), std::max({box.lo.y - org.y, 0.0f, org.y - box.hi.y}),
+                   std::max({box.lo.z - org.z, 0.0f, org.z - box.hi.z})};
+    if (max_component(gap) > 1e5f * extent && far++ == 0) first_far = i;
   }
   if (far)
     std::fprintf(stderr, "atracer: warning: %s: %zu ray(s) start more than 1e5 scene sizes from the scene, where single "

@@ -166,7 +166,7 @@ void run_viewer(const Options& o, const std::string& script_text, std::ostream& 
       const RenderContext ctx(accel, scene, frame.view(), orbit(scene.camera_at(r.frame), r.azimuth, r.elevation, r.distance));
       RenderSettings rs = o.render;
       rs.seed = r.frame;
-      if (r.mode == "path") rs.tonemap = ToneMap::Reinhard;
+      rs.tonemap = default_tonemap(r.mode);  // the mode may have changed since start-up
       const RenderResult rr = render(ctx, *make_integrator(r.mode, o.integrator), rs);
       res.image = rr.image;
       res.render_ms = rr.ms;

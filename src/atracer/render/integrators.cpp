@@ -4,14 +4,16 @@
 
 #include <algorithm>
 #include <cmath>
+#include <numbers>
 
+#include "atracer/render/local_light.h"
 #include "atracer/util/error.h"
 #include "atracer/util/parse.h"
 
 namespace atracer {
 namespace {
 
-constexpr float kPi = 3.14159265358979f;
+constexpr float kPi = std::numbers::pi_v<float>;
 
 /// Orthonormal basis around unit n (Duff et al. 2017).
 void basis(Vec3 n, Vec3& t, Vec3& b) {
@@ -42,20 +44,12 @@ SurfaceHit surface(const RenderContext& ctx, const Ray& ray, const Hit& hit) {
   return s;
 }
 
-/// The raycast integrator's local term: ambient + Lambert with a shadow ray to the point light.
+/// The raycast integrator's local term (local_light.h): ambient + Lambert with a shadow ray to the point light.
 Vec3 local_shading(const RenderContext& ctx, const SurfaceHit& s, TraversalStats* stats) {
-  const PointLight& light = ctx.scene.light;
-  const Vec3 to_light = light.position - s.p;
-  const float d2 = dot(to_light, to_light);
-  const float cos_l = dot(s.n, to_light) / std::sqrt(d2);
-  constexpr float kAmbient = 0.15f;
   float direct = 0.0f;
-  if (cos_l > 0) {
-    Ray shadow{s.p + s.ng * ctx.epsilon, 0.0f, {}, 1.0f};
-    shadow.dir = light.position - shadow.org;
-    if (!ctx.accel.occluded(shadow, stats)) direct = cos_l * (light.falloff ? 1.0f / d2 : 1.0f);
-  }
-  return s.albedo * (light.color * (light.intensity * (1 - kAmbient) * direct) + Vec3{kAmbient, kAmbient, kAmbient});
+  Ray shadow;
+  if (light_term(ctx.scene.light, s.p, s.n, s.ng, ctx.epsilon, direct, shadow) && ctx.accel.occluded(shadow, stats)) direct = 0.0f;
+  return local_colour(ctx.scene.light, s.albedo, direct);
 }
 
 bool visible(const RenderContext& ctx, Vec3 from, Vec3 n, Vec3 to, TraversalStats* stats) {

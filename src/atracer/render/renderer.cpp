@@ -4,9 +4,11 @@
 #include <bit>
 #include <cmath>
 #include <limits>
+#include <numbers>
 #include <vector>
 
 #include "atracer/render/integrators.h"
+#include "atracer/render/local_light.h"
 #include "atracer/util/error.h"
 #include "atracer/util/memory.h"
 #include "atracer/util/parallel.h"
@@ -19,7 +21,7 @@ PinholeCamera::PinholeCamera(const Camera& c, unsigned width, unsigned height) :
   const Vec3 w = normalize(c.eye - c.look_at);
   const Vec3 u = normalize(cross(c.up, w));
   const Vec3 v = cross(w, u);
-  const float half_h = std::tan(0.5f * c.fov_y * 3.14159265358979f / 180.0f);
+  const float half_h = std::tan(0.5f * c.fov_y * std::numbers::pi_v<float> / 180.0f);
   const float half_w = half_h * static_cast<float>(width) / static_cast<float>(height);
   // Top-left corner of the image plane at distance 1; y grows downwards in pixels.
   lower_left_ = -w - u * half_w + v * half_h;
@@ -165,26 +167,12 @@ struct RaycastPoint {
   const Vec3 p = ray.org + ray.dir * hit.t;
   RaycastPoint s;
   s.albedo = albedo_at(ctx.scene, hit);
-  const PointLight& light = ctx.scene.light;
-  const Vec3 to_light = light.position - p;
-  const float dist2 = dot(to_light, to_light);
-  const float cos_l = dot(n, to_light) / std::sqrt(dist2);
-  if (cos_l > 0) {
-    s.shadow = true;
-    s.direct = cos_l * (light.falloff ? 1.0f / dist2 : 1.0f);
-    shadow_ray.org = p + ng * ctx.epsilon;
-    shadow_ray.dir = light.position - shadow_ray.org;
-    shadow_ray.tmin = 0.0f;
-    shadow_ray.tmax = 1.0f;
-  }
+  s.shadow = light_term(ctx.scene.light, p, n, ng, ctx.epsilon, s.direct, shadow_ray);
   return s;
 }
 
 Vec3 raycast_colour(const RenderContext& ctx, const RaycastPoint& s, bool lit) {
-  constexpr float kAmbient = 0.15f;
-  const PointLight& light = ctx.scene.light;
-  const float direct = lit ? s.direct : 0.0f;
-  return s.albedo * (light.color * (light.intensity * (1 - kAmbient) * direct) + Vec3{kAmbient, kAmbient, kAmbient});
+  return local_colour(ctx.scene.light, s.albedo, lit ? s.direct : 0.0f);
 }
 
 }  // namespace

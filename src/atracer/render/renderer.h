@@ -5,6 +5,7 @@
 #include <memory>
 #include <span>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "atracer/accel/accel.h"
@@ -91,6 +92,10 @@ std::unique_ptr<Integrator> make_integrator(const std::string& name, const Integ
 std::vector<std::string> integrator_names();
 
 enum class ToneMap { Clamp, Reinhard };
+/// The tone map a render mode's images are encoded with: Reinhard for the
+/// path tracer (its radiance is unbounded), else a clamp. The CLI, the
+/// viewer, the API and Python all take it from here.
+inline ToneMap default_tonemap(std::string_view mode) { return mode == "path" ? ToneMap::Reinhard : ToneMap::Clamp; }
 
 struct RenderSettings {
   unsigned width = 512, height = 512;

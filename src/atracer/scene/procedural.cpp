@@ -4,10 +4,12 @@
 #include <array>
 #include <cmath>
 #include <map>
+#include <numbers>
 #include <set>
 #include <functional>
 
 #include "atracer/core/affine.h"
+#include "atracer/scene/tessellate.h"
 #include "atracer/util/error.h"
 #include "atracer/util/memory.h"
 #include "atracer/util/rng.h"
@@ -16,7 +18,8 @@
 namespace atracer {
 namespace {
 
-constexpr float kPi = 3.14159265358979f;
+constexpr float kPi = std::numbers::pi_v<float>;
+constexpr float kTwoPi = 2 * kPi;
 
 /// Frames computed on demand by a function of (frame, out).
 class FunctionFrames final : public FrameSource {
@@ -59,13 +62,8 @@ struct MeshBuilder {
   void sphere(unsigned rings, std::uint32_t mat) {
     const auto base = static_cast<std::uint32_t>(positions.size());
     const unsigned segs = 2 * rings;
-    for (unsigned r = 0; r <= rings; ++r) {
-      const float th = kPi * static_cast<float>(r) / static_cast<float>(rings);
-      for (unsigned s = 0; s < segs; ++s) {
-        const float ph = 2 * kPi * static_cast<float>(s) / static_cast<float>(segs);
-        positions.push_back({std::sin(th) * std::cos(ph), std::cos(th), std::sin(th) * std::sin(ph)});
-      }
-    }
+    for (unsigned r = 0; r <= rings; ++r)
+      for (unsigned s = 0; s < segs; ++s) positions.push_back(uv_sphere_point(r, rings, s, segs));
     for (unsigned r = 0; r < rings; ++r)
       for (unsigned s = 0; s < segs; ++s) {
         const std::uint32_t a = base + r * segs + s, b = base + r * segs + (s + 1) % segs;
@@ -229,7 +227,7 @@ Scene make_closed_mesh(const std::string& kind, unsigned level) {
     }
   } else if (kind == "torus") {
     const unsigned nu = 4 * level, nv = 2 * level;
-    const float two_pi = 6.28318530717959f;
+    const float two_pi = kTwoPi;
     for (unsigned i = 0; i < nu; ++i)
       for (unsigned j = 0; j < nv; ++j) {
         const float u = two_pi * static_cast<float>(i) / static_cast<float>(nu), v = two_pi * static_cast<float>(j) / static_cast<float>(nv);
@@ -466,8 +464,8 @@ Scene make_rigid(const Scene& base, unsigned frames, std::uint64_t seed, unsigne
         continue;
       }
       const Part& p = ps[static_cast<std::size_t>(part_of[i])];
-      const float angle = p.spin * 3.14159265f * t;
-      const Vec3 offset = p.drift * std::sin(3.14159265f * t + p.phase) - p.drift * std::sin(p.phase);
+      const float angle = p.spin * kPi * t;
+      const Vec3 offset = p.drift * std::sin(kPi * t + p.phase) - p.drift * std::sin(p.phase);
       for (int k = 0; k < 3; ++k) out[3 * i + k] = p.centre + offset + rotate(corners[k] - p.centre, p.axis, angle);
     }
   });
@@ -486,21 +484,21 @@ Scene make_deform(const Scene& base, unsigned frames, std::uint64_t seed) {
   Rng rng(seed);
   const float twist = rng.uniform(0.4f, 0.8f);   // radians at the top, at the peak
   const float wave = rng.uniform(0.03f, 0.06f) * length(box.extent());
-  const float k = rng.uniform(1.5f, 3.0f) * 6.2831853f / std::max(length(box.extent()), 1e-6f);
+  const float k = rng.uniform(1.5f, 3.0f) * kTwoPi / std::max(length(box.extent()), 1e-6f);
   const Vec3 c = box.center();
   const float y0 = box.lo.y, h = std::max(box.extent().y, 1e-6f);
   const float duration = static_cast<float>(std::max(frames, 2u) - 1);
   scene.frames = std::make_shared<FunctionFrames>(frames, [rest, c, y0, h, twist, wave, k, duration](std::size_t frame, std::vector<Vec3>& out) {
     out.resize(rest.size());
     const float t = static_cast<float>(frame) / duration;
-    const float amount = std::sin(3.14159265f * t);  // 0 at both ends, 1 in the middle
+    const float amount = std::sin(kPi * t);  // 0 at both ends, 1 in the middle
     for (std::size_t i = 0; i < rest.size(); ++i) {
       const Vec3 p = rest[i];
       const float a = twist * amount * (p.y - y0) / h;
       const float ca = std::cos(a), sa = std::sin(a);
       const float dx = p.x - c.x, dz = p.z - c.z;
       Vec3 q{c.x + ca * dx - sa * dz, p.y, c.z + sa * dx + ca * dz};
-      q.y += wave * amount * std::sin(k * (p.x + p.z) - 6.2831853f * t);
+      q.y += wave * amount * std::sin(k * (p.x + p.z) - kTwoPi * t);
       out[i] = q;
     }
   });

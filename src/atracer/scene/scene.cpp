@@ -4,6 +4,7 @@
 #include <cmath>
 #include <cstdio>
 #include <map>
+#include <numbers>
 
 #include "atracer/util/error.h"
 #include <string>
@@ -186,7 +187,7 @@ Camera frame_box(const BBox& box, float fov_y) {
   Camera c;
   const Vec3 center = box.center();
   const float radius = framing_radius(box);
-  const float half = 0.5f * fov_y * 3.14159265f / 180.0f;
+  const float half = 0.5f * fov_y * std::numbers::pi_v<float> / 180.0f;
   const float dist = radius / std::sin(half) * 1.05f;
   const Vec3 dir = normalize(Vec3{0.35f, 0.3f, 1.0f});
   c.eye = center + dir * dist;

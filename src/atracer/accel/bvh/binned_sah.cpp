@@ -2,15 +2,12 @@
 
 #include <algorithm>
 #include <bit>
-#include <condition_variable>
-#include <deque>
-#include <exception>
-#include <mutex>
 #include <optional>
 #include <numeric>
 #include <utility>
 
 #include "atracer/accel/common/binning.h"
+#include "atracer/accel/common/build_tasks.h"
 #include "atracer/accel/common/parallel_build.h"
 #include "atracer/accel/common/traversal.h"
 #include "atracer/simd/simd.h"
@@ -378,89 +375,8 @@ std::pair<Task, Task> split_big_node(Ref* const* bufs, const Task& task, const B
   return {l, r};
 }
 
-/// The builder's tasks: one record per node it splits or builds as a
-/// subtree, kept in a deque (records never move) and linked parent to
-/// children. run(threads, work) takes tasks, the one of most references
-/// first, on `threads` workers until none is left and none is running;
-/// work(rec) splits rec's node (returning its children's tasks, which become
-/// records) or builds it whole (into rec.built; returning nothing). A node
-/// split on one worker no longer waits for its level's others: the level
-/// barriers of parallel_build.h's split_big_tasks left kitchen's first phase
-/// (a chain of lopsided splits, 110k -> 109k -> 99k references...) as slow
-/// on two threads as on one, while the other thread could build the small
-/// sides' subtrees.
-class BuildTasks {
- public:
-  struct Record {
-    Task task;
-    Record* child[2] = {nullptr, nullptr};
-    BuiltSubtree<BvhNode> built;
-  };
-  explicit BuildTasks(const Task& root) {
-    records_.push_back({root, {}, {}});
-    queue_.push_back(&records_.front());
-  }
-  Record& root() { return records_.front(); }
-
-  template <class Work>
-  void run(unsigned threads, Work&& work) {
-    parallel_for(threads, threads, [&](std::size_t, unsigned) {
-      std::unique_lock<std::mutex> lock(mutex_);
-      Record* own = nullptr;  // the larger child of this worker's last split
-      for (;;) {
-        Record* rec = own;
-        if (!rec) {
-          ready_.wait(lock, [&] { return !queue_.empty() || running_ == 0 || error_; });
-          if (queue_.empty() || error_) return;
-          auto largest = std::max_element(queue_.begin(), queue_.end(), [](const Record* a, const Record* b) {
-            return a->task.end - a->task.begin < b->task.end - b->task.begin;
-          });
-          rec = *largest;
-          queue_.erase(largest);
-          ++running_;
-        }
-        own = nullptr;
-        lock.unlock();
-        std::optional<std::pair<Task, Task>> split;
-        std::exception_ptr error;
-        try {
-          split = work(*rec);
-        } catch (...) {
-          error = std::current_exception();
-        }
-        lock.lock();
-        if (split && !error && !error_) {
-          try {  // a failed allocation here must not leave the other workers waiting
-            records_.push_back({split->first, {}, {}});
-            rec->child[0] = &records_.back();
-            records_.push_back({split->second, {}, {}});
-            rec->child[1] = &records_.back();
-            // This worker goes on with the larger child, whose references its
-            // split has just written (they are in its cache); the other waits
-            // for whichever worker is free.
-            const bool left_larger = split->first.end - split->first.begin >= split->second.end - split->second.begin;
-            queue_.push_back(rec->child[left_larger ? 1 : 0]);
-            own = rec->child[left_larger ? 0 : 1];
-          } catch (...) {
-            error = std::current_exception();
-          }
-        }
-        if (error && !error_) error_ = error;
-        if (!own) --running_;
-        ready_.notify_all();
-      }
-    });
-    if (error_) std::rethrow_exception(error_);
-  }
-
- private:
-  std::deque<Record> records_;
-  std::vector<Record*> queue_;
-  unsigned running_ = 0;
-  std::exception_ptr error_;
-  std::mutex mutex_;
-  std::condition_variable ready_;
-};
+/// The scheduler of both phases (build_tasks.h).
+using Tasks = BuildTasks<Task, BvhNode>;
 
 }  // namespace
 
@@ -513,8 +429,8 @@ void build_binned_sah(std::span<const PrimRef> prims, const BuildConfig& config,
   // largest task first. Then the tree is laid out as the level-by-level
   // build numbered it, so nothing depends on which worker ran what.
   if (n > kSubtreeSize) bufs[1] = BuildScratch::room<Ref>(mem.tmp, n);
-  BuildTasks tasks(root);
-  tasks.run(threads, [&](BuildTasks::Record& rec) {
+  Tasks tasks(root);
+  tasks.run(threads, [&](Tasks::Record& rec) {
     const Task& t = rec.task;
     if (t.end - t.begin > kSubtreeSize) {
       auto [l, r] = split_big_node(bufs, t, config, leaf.pack, 1);
@@ -531,11 +447,11 @@ void build_binned_sah(std::span<const PrimRef> prims, const BuildConfig& config,
   // the level's order, then the subtrees appended in the order the levels
   // listed them (each subtree's root takes the slot its parent reserved).
   out.nodes.emplace_back();
-  std::vector<BuildTasks::Record*> level{&tasks.root()}, next, subtrees;
+  std::vector<Tasks::Record*> level{&tasks.root()}, next, subtrees;
   level[0]->task.node = 0;
   while (!level.empty()) {
     next.clear();
-    for (BuildTasks::Record* rec : level) {
+    for (Tasks::Record* rec : level) {
       if (!rec->child[0]) {
         subtrees.push_back(rec);
         continue;
@@ -555,7 +471,7 @@ void build_binned_sah(std::span<const PrimRef> prims, const BuildConfig& config,
     }
     std::swap(level, next);
   }
-  for (const BuildTasks::Record* rec : subtrees) {
+  for (const Tasks::Record* rec : subtrees) {
     append_subtree(out.nodes, rec->task.node, rec->built.nodes, [](BvhNode node, std::uint32_t base) {
       if (!node.is_leaf()) node.first += base;
       return node;

@@ -58,6 +58,9 @@ class Bvh8 final : public SlotTree<Bvh8, Bvh8Node, 8> {
   friend class TraversalAccel<Bvh8>;
   friend class PackedTree<Bvh8, Bvh8Node, 8>;
   friend class SlotTree<Bvh8, Bvh8Node, 8>;
+  /// Traversal stack: each level pushes at most kWidth - 1 entries, and the
+  /// wide tree is no deeper than the binary one.
+  static constexpr unsigned kStackSize = (Bvh8Node::kWidth - 1) * kBinaryStackSize + 1;
   /// Writes the node array from the collapsed tree (the encoding step).
   void encode(const BinaryTree& tree, const WideTree<Bvh8Node::kWidth>& wide);
   template <bool AnyHit, bool Watertight>
@@ -67,7 +70,7 @@ class Bvh8 final : public SlotTree<Bvh8, Bvh8Node, 8> {
   template <bool AnyHit, bool Watertight>
   bool traverse_from(std::uint32_t start, TraceRay<AnyHit>& ray, Hit* hit, TraversalStats* stats) const;
   /// One packet of n <= kPacket rays traversed together; false (and nothing
-  /// traced) where the packet cannot be: see bvh8.cpp.
+  /// traced) where the packet cannot be: see bvh8_packet.cpp.
   template <bool AnyHit, bool Watertight>
   bool trace_packet(Ray* rays, Hit* hits, std::uint8_t* occ, unsigned n, TraversalStats* stats) const;
   template <bool AnyHit>
