@@ -48,7 +48,11 @@ add_library(atracer_lib STATIC
   atracer/app/render_farm.cpp
   atracer/app/render_coordinator.cpp
   atracer/app/query.cpp
-  atracer/app/bench.cpp
+  atracer/app/bench_options.cpp
+  atracer/app/bench_thesis.cpp
+  atracer/app/bench_figures.cpp
+  atracer/app/bench_measure.cpp
+  atracer/app/bench_report.cpp
 )
 if(tinyexr_FOUND)
   target_link_libraries(atracer_lib PRIVATE tinyexr::tinyexr)
