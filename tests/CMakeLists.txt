@@ -10,7 +10,7 @@ target_compile_definitions(atracer_test_support INTERFACE
 target_include_directories(atracer_test_support INTERFACE ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(atracer_test_support INTERFACE atracer_lib atracer_warnings GTest::gtest GTest::gtest_main)
 
-foreach(name core simd scene bad_input aff ply bvh structures conformance render integrators cli query bench limits nothing_lost hostile watertight shading saved_structure forged_structure render_farm parallel_build rebuild_policy output_links cli_args coordinate_range updater four_way_planes)
+foreach(name core simd scene bad_input aff ply bvh structures conformance render integrators cli query bench limits nothing_lost hostile_outputs hostile_inputs hostile_numbers hostile_cli watertight shading saved_structure forged_structure render_farm parallel_build rebuild_policy output_links cli_args coordinate_range updater four_way_planes)
   # Label single_threaded: binaries whose code under test runs on one thread
   # (structures built and refitted with BuildConfig::threads = 1, loaders,
   # saved files); their only threads are the harness's brute-force reference
@@ -61,9 +61,12 @@ target_link_libraries(bench_test PRIVATE nlohmann_json::nlohmann_json)
 add_dependencies(limits_test atracer)
 add_dependencies(nothing_lost_test atracer)
 add_dependencies(bad_input_test atracer)
-add_dependencies(hostile_test atracer)
+add_dependencies(hostile_outputs_test atracer)
+add_dependencies(hostile_inputs_test atracer)
+add_dependencies(hostile_numbers_test atracer)
+add_dependencies(hostile_cli_test atracer)
 add_dependencies(output_links_test atracer)
-target_link_libraries(hostile_test PRIVATE nlohmann_json::nlohmann_json)
+target_link_libraries(hostile_outputs_test PRIVATE nlohmann_json::nlohmann_json)
 
 # The public API through libatracer.so and nothing but <atracer/atracer.h>.
 add_executable(api_test api_test.cpp)
