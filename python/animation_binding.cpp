@@ -46,25 +46,29 @@ void bind_animation(py::module_& m) {
   py::class_<PyAnimation>(m, "Animation",
                           "A scene's animation and one structure brought to each frame by a build or a refit, with "
                           "the render command's rules: update(frame) builds at the first frame, after a gap, a step "
-                          "back or a wrap, every N frames (rebuild=N) or when the SAH cost passes threshold times the "
-                          "last build's (rebuild=\"auto\"), and refits otherwise.")
+                          "back or a wrap, every N frames (rebuild=N) or, with rebuild=\"auto\", by `rule`: \"cost\" "
+                          "(the default: once the extra render time of the refitted trees since the last build, as "
+                          "render() measures it, reaches that build's time; by the threshold until a frame is "
+                          "rendered) or \"threshold\" (when the SAH cost passes threshold times the last build's), "
+                          "and refits otherwise.")
       .def(py::init([](py::handle scene, py::handle structure, py::handle rebuild, py::handle threshold,
-                       py::handle frames, py::handle animate, py::handle scene_root, py::handle threads) {
+                       py::handle frames, py::handle animate, py::handle scene_root, py::handle threads, py::handle rule) {
              const std::string s = path_arg(scene, "scene"), name = structure_arg(structure);
              const std::string r = rebuild_arg(rebuild), f = frames_arg(frames);
              const std::string a = animate.is_none() ? "" : str_arg(animate, "animate");
              const double th = py::cast<double>(threshold);
              BuildConfig config;
              config.threads = threads_arg(threads);
-             const std::string root = path_arg(scene_root, "scene_root");
+             const std::string root = path_arg(scene_root, "scene_root"), how = str_arg(rule, "rule");
              const py::gil_scoped_release release;
-             return std::make_unique<PyAnimation>(Animation(s, name, r, th, f, a, root, config));
+             return std::make_unique<PyAnimation>(Animation(s, name, r, th, f, a, root, config, how));
            }),
            py::arg("scene"), py::arg("structure") = "bvh8", py::arg("rebuild") = "auto", py::arg("threshold") = 1.3,
            py::arg("frames") = py::none(), py::arg("animate") = py::none(), py::arg("scene_root") = "",
-           py::arg("threads") = 0,
+           py::arg("threads") = 0, py::arg("rule") = "cost",
            "scene: a catalog name or a path. rebuild: \"auto\" or a number N (-fpb). frames: None, \"A:B\" or (A, B). "
-           "animate: None or the command line's KIND[:N[:SEED]] (\"deform\"). threads: 0 for every core.")
+           "animate: None or the command line's KIND[:N[:SEED]] (\"deform\"). threads: 0 for every core. "
+           "rule: \"cost\" or \"threshold\" (--rebuild-rule).")
       .def_property_readonly("frame_count", [](const PyAnimation& p) { return p.anim.frame_count(); })
       .def_property_readonly("structure", [](const PyAnimation& p) { return p.anim.structure_name(); })
       .def_property_readonly("frame", [](const PyAnimation& p) -> py::object {

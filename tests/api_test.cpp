@@ -264,7 +264,9 @@ TEST(Api, AnAnimationUpdatesLikeTheCommandLineAndAnswersLikeAFreshStructure) {
     EXPECT_GT(u.sah_cost, 1.0);
     const atracer::Mesh m = atracer::load_mesh("marbles", f);
     const atracer::Structure s("bvh8", m.vertices, m.triangles);
-    if (u.rebuilt) EXPECT_DOUBLE_EQ(s.sah_cost(), u.sah_cost) << "a build is a fresh structure's tree";
+    if (u.rebuilt) {
+      EXPECT_DOUBLE_EQ(s.sah_cost(), u.sah_cost) << "a build is a fresh structure's tree";
+    }
     std::vector<atracer::Ray> ra = rays(300, static_cast<unsigned>(f)), rb = ra;
     std::vector<atracer::Hit> ha(ra.size()), hb(rb.size());
     a.intersect(ra, ha);

@@ -194,7 +194,9 @@ std::vector<std::string> rows_without_timings(const std::vector<std::string>& ro
 TEST(MpiAutoRebuild, BuildsAndRefitsFallOnTheFramesOfOneProcess) {
   if (!have_shared_scenes()) GTEST_SKIP() << "the shared scenes (" << shared_scenes() << ") are absent";
   const std::string dir = temp_dir("mpi_auto");
-  for (const std::string mode : {"-fpb 1", "-fpb 3", "-fpb auto", "-fpb auto --async-rebuild 2"}) {
+  // auto by the threshold rule: the default cost rule weighs measured times, which no two runs share.
+  for (const std::string mode :
+       {"-fpb 1", "-fpb 3", "-fpb auto --rebuild-rule threshold", "-fpb auto --rebuild-rule threshold --async-rebuild 2"}) {
     const std::string job = "render -scn wooddoll -res 24 16 --structure bvh8 " + mode + " -q -statsFile ";
     ASSERT_EQ(atracer(job + dir + "/one.csv").code, 0) << mode;
     const auto one = rows_without_timings(file_lines(dir + "/one.csv"));

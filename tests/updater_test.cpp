@@ -77,6 +77,31 @@ TEST(StructureUpdater, TheCostRuleBuildsWhenTheExtraRenderTimeReachesTheBuildTim
   EXPECT_EQ(std::string(rebuild_reason_name(RebuildReason::cost)), "cost");
 }
 
+// --async-rebuild with the cost rule: the frame the rule names starts the
+// worker ("sah-async") and keeps its refitted tree; `lag` frames later the
+// worker's tree replaces it.
+TEST(StructureUpdater, TheCostRuleWorksWithAsyncRebuilds) {
+  const Scene scene = exploding(12);
+  RebuildPolicy p;
+  p.rule = RebuildPolicy::Rule::cost;
+  p.threshold = 1e9;
+  p.async = true;
+  p.async_lag = 2;
+  double now = 0;
+  StructureUpdater u(scene, "bvh", BuildConfig{}, p, [&] { return now += 5.0; });  // the worker does not read the clock
+  ASSERT_EQ(u.update(0).reason, RebuildReason::start);
+  std::vector<RebuildReason> reasons;
+  double render = 10;
+  for (std::size_t f = 1; f <= 7; ++f) {
+    u.record_render_ms(render);
+    render += 1;
+    reasons.push_back(u.update(f).reason);
+  }
+  EXPECT_EQ(reasons, (std::vector<RebuildReason>{RebuildReason::none, RebuildReason::none, RebuildReason::none,
+                                                 RebuildReason::async, RebuildReason::none, RebuildReason::swap,
+                                                 RebuildReason::none}));
+}
+
 TEST(StructureUpdater, BadPoliciesAreErrors) {
   const Scene scene = exploding(2);
   RebuildPolicy p;
@@ -86,7 +111,8 @@ TEST(StructureUpdater, BadPoliciesAreErrors) {
   p.async = true;
   expect_error([&] { StructureUpdater u(scene, "bvh", BuildConfig{}, p); }, {"automatic rule"});
   expect_error([] { (void)RebuildPolicy::parse("often"); }, {"often"});
-  EXPECT_EQ(RebuildPolicy::parse("auto", 1.5).rule, RebuildPolicy::Rule::threshold);
+  EXPECT_EQ(RebuildPolicy::parse("auto", 1.5).rule, RebuildPolicy::Rule::cost) << "-fpb auto's default rule";
+  EXPECT_EQ(RebuildPolicy::parse("auto", 1.5, RebuildPolicy::Rule::threshold).rule, RebuildPolicy::Rule::threshold);
   EXPECT_EQ(RebuildPolicy::parse("4").every, 4u);
 }
 

@@ -121,9 +121,12 @@ struct UpdateInfo {
 
 /// A scene's animation and one structure brought to each frame by a build or
 /// a refit, with the render command's rules (StructureUpdater): a gap, a step
-/// back or a wrap builds; `rebuild` is "auto" (refit, and build when the SAH
-/// cost passes `threshold` times the last build's) or a number N (build every
-/// N frames). Queries answer for the frame updated last. Not thread-safe
+/// back or a wrap builds; `rebuild` is "auto" (refit, and build by `rule`:
+/// "cost", the default, once the extra render time of the refitted trees
+/// since the last build, as render() measures it, reaches that build's time;
+/// "threshold", when the SAH cost passes `threshold` times the last build's;
+/// the cost rule decides by the threshold until a frame has been rendered)
+/// or a number N (build every N frames). Queries answer for the frame updated last. Not thread-safe
 /// while updating; const methods may run from several threads.
 class Animation {
  public:
@@ -131,7 +134,7 @@ class Animation {
   /// animate: "" or the command line's KIND[:N[:SEED]] ("deform"). Throws Error.
   Animation(const std::string& scene, const std::string& structure = "bvh8", const std::string& rebuild = "auto",
             double threshold = 1.3, const std::string& frames = "", const std::string& animate = "",
-            const std::string& scene_root = "", const BuildConfig& config = {});
+            const std::string& scene_root = "", const BuildConfig& config = {}, const std::string& rule = "cost");
   Animation(Animation&&) noexcept;
   Animation& operator=(Animation&&) noexcept;
   ~Animation();

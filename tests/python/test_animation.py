@@ -27,11 +27,13 @@ def rays(n, seed, lo, hi):
 def test_the_decisions_are_the_command_lines_frame_by_frame(tmp_path, rebuild):
     assert BINARY, "ctest sets ATRACER_BINARY (tests/CMakeLists.txt)"
     stats = tmp_path / "s.csv"
-    subprocess.run([BINARY, "render", "-scn", "wooddoll", "-res", "8", "8", "--structure", "bvh8", "-fpb", str(rebuild),
-                    "-q", "-statsFile", str(stats)], check=True, timeout=300,
+    # auto by the threshold rule: the default cost rule weighs measured times, which no two runs share.
+    rule = ["--rebuild-rule", "threshold"] if rebuild == "auto" else []
+    subprocess.run([BINARY, "render", "-scn", "wooddoll", "-res", "8", "8", "--structure", "bvh8", "-fpb", str(rebuild)] +
+                   rule + ["-q", "-statsFile", str(stats)], check=True, timeout=300,
                    env={**os.environ, "ATRACER_SCENE_ROOT": str(SHARED)})
     rows = list(csv.DictReader(stats.open()))
-    a = atracer.Animation("wooddoll", structure="bvh8", rebuild=rebuild, scene_root=str(SHARED))
+    a = atracer.Animation("wooddoll", structure="bvh8", rebuild=rebuild, scene_root=str(SHARED), rule="threshold")
     assert a.frame_count == len(rows) == 29
     builds = 0
     for f, row in enumerate(rows):
@@ -81,7 +83,8 @@ def test_an_animated_mesh_and_bad_arguments():
     assert a.update(4)["reason"] == "start"
     for kwargs, message in [({"rebuild": "often"}, "rebuild must be"), ({"rebuild": 0}, "rebuild must be in"),
                             ({"frames": "3:1"}, ""), ({"animate": "melt"}, "unknown animation"),
-                            ({"structure": "octree"}, "unknown structure"), ({"threshold": 0.5}, "threshold")]:
+                            ({"structure": "octree"}, "unknown structure"), ({"threshold": 0.5}, "threshold"),
+                            ({"rule": "sometimes"}, "rule")]:
         with pytest.raises(ValueError, match=message):
             atracer.Animation("marbles", **kwargs)
     with pytest.raises(ValueError, match="does not exist"):

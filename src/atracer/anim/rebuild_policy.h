@@ -25,8 +25,8 @@ const char* rebuild_reason_name(RebuildReason r);
 struct RebuildPolicy {
   enum class Rule : std::uint8_t {
     every,      ///< -fpb N: build every `every` frames, refit between
-    threshold,  ///< -fpb auto: refit, and build when the SAH cost passes `threshold` times the last build's
-    cost,       ///< -fpb auto --rebuild-rule cost: the ski-rental rule (see StructureUpdater)
+    threshold,  ///< -fpb auto --rebuild-rule threshold: refit, and build when the SAH cost passes `threshold` times the last build's
+    cost,       ///< -fpb auto (--rebuild-rule cost, the default): the ski-rental rule (see StructureUpdater)
   };
   Rule rule = Rule::every;
   unsigned every = 1;       ///< Rule::every's period (1: build every frame).
@@ -37,8 +37,9 @@ struct RebuildPolicy {
   bool automatic() const { return rule != Rule::every; }
   /// Throws Error for a policy that cannot run (every 0, threshold below 1, async without an automatic rule).
   void validate() const;
-  /// Parses the -fpb values: a number N (Rule::every) or "auto" (Rule::threshold); throws Error.
-  static RebuildPolicy parse(const std::string& rebuild, double threshold = 1.3);
+  /// Parses the -fpb values: a number N (Rule::every) or "auto" (`automatic`: Rule::cost,
+  /// the default of -fpb auto, or Rule::threshold); throws Error.
+  static RebuildPolicy parse(const std::string& rebuild, double threshold = 1.3, Rule automatic = Rule::cost);
 };
 
 }  // namespace atracer

@@ -31,10 +31,11 @@ void RebuildPolicy::validate() const {
   if (async && !automatic()) throw Error("rebuild policy: an async rebuild needs an automatic rule (auto)");
 }
 
-RebuildPolicy RebuildPolicy::parse(const std::string& rebuild, double threshold) {
+RebuildPolicy RebuildPolicy::parse(const std::string& rebuild, double threshold, Rule automatic) {
   RebuildPolicy p;
   p.threshold = threshold;
-  if (rebuild == "auto") p.rule = Rule::threshold;
+  if (automatic == Rule::every) throw Error("rebuild: an automatic rule is threshold or cost");
+  if (rebuild == "auto") p.rule = automatic;
   else p.every = parse_number<unsigned>(rebuild, "rebuild (a number of frames or 'auto')", 1, 1u << 30);
   p.validate();
   return p;

@@ -1,6 +1,7 @@
 // atracer::Animation (atracer/atracer.h): the public face of the animation
 // layer, a SceneRequest's scene and a StructureUpdater over it.
 #include <algorithm>
+#include <atomic>
 
 #include "atracer/anim/updater.h"
 #include "atracer/api/batch.h"
@@ -8,6 +9,7 @@
 #include "atracer/render/integrators.h"
 #include "atracer/render/renderer.h"
 #include "atracer/scene/scene_request.h"
+#include "atracer/util/parse.h"
 
 namespace atracer {
 
@@ -15,14 +17,18 @@ struct Animation::Impl {
   std::unique_ptr<Scene> scene;  // the updater keeps a reference: its address must not move
   std::unique_ptr<StructureUpdater> updater;
   BuildConfig config;
+  /// Whether the frame updated last has been rendered (record_render_ms); render() is const and may run on several threads.
+  mutable std::atomic<bool> rendered{false};
 };
 
 Animation::Animation(const std::string& scene, const std::string& structure, const std::string& rebuild, double threshold,
                      const std::string& frames, const std::string& animate, const std::string& scene_root,
-                     const BuildConfig& config)
+                     const BuildConfig& config, const std::string& rule)
     : impl_(std::make_unique<Impl>()) {
   auto accel = make_accel(structure);  // an unknown name first, before any loading
-  const RebuildPolicy policy = RebuildPolicy::parse(rebuild, threshold);
+  if (rule != "cost" && rule != "threshold") throw Error("rule: expected \"cost\" or \"threshold\", got " + quote_token(rule));
+  const RebuildPolicy policy =
+      RebuildPolicy::parse(rebuild, threshold, rule == "cost" ? RebuildPolicy::Rule::cost : RebuildPolicy::Rule::threshold);
   impl_->config = config;
   impl_->config.threads = resolve_api_threads(config.threads, "threads");
   impl_->config.validate();
@@ -50,6 +56,7 @@ UpdateInfo Animation::update(std::size_t frame) {
     throw Error("frame " + std::to_string(frame) + " does not exist (the animation has " +
                 std::to_string(m.scene->frame_count()) + " frames)");
   const UpdateStats s = m.updater->update(frame);
+  m.rendered = false;
   return {s.frame, s.rebuilt, rebuild_reason_name(s.reason), s.sah_cost, s.update_ms};
 }
 
@@ -85,7 +92,10 @@ std::vector<Vec3> Animation::render(unsigned width, unsigned height, const std::
   rs.validate();
   const std::unique_ptr<Integrator> integrator = make_integrator(mode);
   const RenderContext ctx(m.updater->accel(), *m.scene, m.updater->frame_data().view(), m.scene->camera_at(f));
-  return atracer::render(ctx, *integrator, rs).linear;
+  RenderResult result = atracer::render(ctx, *integrator, rs);
+  // The cost rule weighs the first render of each frame (a second one of the same frame is not the tree's decay).
+  if (!m.rendered.exchange(true)) m.updater->record_render_ms(result.ms);
+  return std::move(result.linear);
 }
 
 std::string Animation::structure_name() const { return impl().updater->accel().name(); }

@@ -210,6 +210,8 @@ Options parse_options(const std::vector<std::string>& args) {
   if (!given.count("build-threads")) o.build.threads = o.render.threads;  // builds follow -th unless told otherwise
   if (given.count("rebuild-threshold") && !o.rebuild_auto)
     throw UsageError(given["rebuild-threshold"] + " sets when -fpb auto rebuilds: use it with -fpb auto");
+  // A threshold on its own asks for the rule it belongs to.
+  if (given.count("rebuild-threshold") && !given.count("rebuild-rule")) o.rebuild_rule_cost = false;
   if (given.count("rebuild-rule") && !o.rebuild_auto)
     throw UsageError(given["rebuild-rule"] + " chooses how -fpb auto decides: use it with -fpb auto");
   if (o.async_rebuild && !o.rebuild_auto)
@@ -315,13 +317,15 @@ structure
   --sah-traversal-cost K       SAH K_T (default 1)
   --sah-intersect-cost K       SAH K_I (default 1)
   -fpb N, --rebuild-every N    full rebuild every N frames, refit in between (default 1);
-                               auto: refit, and rebuild when the refitted tree's SAH cost has
-                               grown past --rebuild-threshold times its cost after the last build
-  --rebuild-threshold X        -fpb auto's factor (default 1.3; at least 1)
-  --rebuild-rule RULE          how -fpb auto decides: threshold (the SAH cost rule above, the
-                               default) or cost: rebuild once the extra render time the refitted
-                               trees cost since the last build reaches that build's time (ski
-                               rental; falls back to threshold until a frame has been rendered)
+                               auto: refit, and rebuild by --rebuild-rule
+  --rebuild-rule RULE          how -fpb auto decides: cost (the default): rebuild once the extra
+                               render time the refitted trees cost since the last build reaches
+                               that build's measured time (ski rental; until a frame has been
+                               rendered, by the threshold); threshold: rebuild when the refitted
+                               tree's SAH cost has grown past --rebuild-threshold times its cost
+                               after the last build
+  --rebuild-threshold X        the threshold rule's factor (default 1.3; at least 1); given
+                               without --rebuild-rule, it picks the threshold rule
   --async-rebuild MODE         -fpb auto's rebuilds on a worker thread while frames go on with
                                the refitted tree (Ize et al. 2007); the new tree, refitted to
                                the current frame, replaces it: MODE ready, at the first frame

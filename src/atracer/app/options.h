@@ -39,7 +39,7 @@ struct Options {
   IntegratorSettings integrator;        ///< --max-depth, --ao-samples, --ao-distance
   unsigned rebuild_every = 1;           ///< -fpb N: full rebuild every N frames, refit between.
   bool rebuild_auto = false;            ///< -fpb auto: rebuild when the SAH cost grows past the threshold (rebuild_every is 1).
-  bool rebuild_rule_cost = false;       ///< --rebuild-rule cost: -fpb auto weighs measured build and render times.
+  bool rebuild_rule_cost = true;        ///< -fpb auto weighs measured build and render times (--rebuild-rule threshold: false).
   double rebuild_threshold = 1.3;       ///< --rebuild-threshold X: -fpb auto's factor over the cost after the last build.
   /// --async-rebuild MODE (with -fpb auto): the rebuild a refit asks for runs
   /// on a worker thread while frames go on with the refitted tree.
