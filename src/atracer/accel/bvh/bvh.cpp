@@ -3,6 +3,7 @@
 #include <cstdio>
 
 #include "atracer/core/box_test.h"
+#include "atracer/accel/common/box_traversal.h"
 #include "atracer/accel/common/traversal.h"
 #include "atracer/accel/common/tree_check.h"
 #include "atracer/simd/simd.h"
@@ -181,52 +182,45 @@ bool Bvh::traverse(TraceRay<AnyHit>& ray, Hit* hit, TraversalStats* stats) const
   float t_root;
   float t_cull = ray.tmax * kCullPad;  // see kCullPad
   if (!intersect_box(nodes[0].bounds, rp, ray.tmin, t_cull, t_root)) return false;
-
-  struct Entry { std::uint32_t node; float t_near; };
-  Entry stack[kBinaryStackSize];
-  unsigned sp = 0;
-  std::uint32_t current = 0;
   bool found = false;
-  for (;;) {
-    ATRACER_COUNT(stats, nodes_visited, 1);
-    const BvhNode& node = nodes[current];
-    if (!node.is_leaf()) {
-      float t0, t1;
-      const bool h0 = intersect_box(nodes[node.first].bounds, rp, ray.tmin, t_cull, t0);
-      const bool h1 = intersect_box(nodes[node.first + 1].bounds, rp, ray.tmin, t_cull, t1);
-      if (h0 && h1) {
-        const bool swap = t1 < t0;
-        stack[sp++] = {node.first + (swap ? 0u : 1u), swap ? t0 : t1};
-        current = node.first + (swap ? 1u : 0u);
-        continue;
-      }
-      if (h0 || h1) { current = node.first + (h0 ? 0u : 1u); continue; }
-    } else {
-      ATRACER_COUNT(stats, tris_tested, node.count);
-      for (std::uint32_t i = node.first; i < node.first + node.count; ++i) {
-        const Triangle& t = tris_[i];
-        float th, u, v;
-        const bool h = Watertight ? intersect_triangle_watertight(sheared, ray.tmin, ray.tmax, t.p0, t.p1, t.p2, th, u, v)
-                                   : intersect_triangle(ray.org, ray.dir, ray.tmin, ray.tmax, t.p0, t.p1, t.p2, th, u, v);
-        if (h) {
-          if constexpr (AnyHit) {
-            return true;
-          } else {
-            ray.tmax = th;
-            t_cull = th * kCullPad;
-            *hit = {th, tree_.prim_ids[i], u, v};
-            found = true;
+  // The traverser of box_traversal.h with the two children's scalar box
+  // tests, nearest first for both queries, and the scalar triangle test.
+  struct Entry { std::uint32_t node; float t_near; };
+  return traverse_boxes<AnyHit, kBinaryStackSize>(
+      Entry{0, t_root}, t_cull, found,
+      [&](const Entry& e) ATRACER_INLINE_LAMBDA { return nodes[e.node].is_leaf(); },
+      [&](const Entry& e) ATRACER_INLINE_LAMBDA {
+        const BvhNode& node = nodes[e.node];
+        ATRACER_COUNT(stats, tris_tested, node.count);
+        for (std::uint32_t i = node.first; i < node.first + node.count; ++i) {
+          const Triangle& t = tris_[i];
+          float th, u, v;
+          const bool h = Watertight ? intersect_triangle_watertight(sheared, ray.tmin, ray.tmax, t.p0, t.p1, t.p2, th, u, v)
+                                     : intersect_triangle(ray.org, ray.dir, ray.tmin, ray.tmax, t.p0, t.p1, t.p2, th, u, v);
+          if (h) {
+            if constexpr (AnyHit) {
+              return true;
+            } else {
+              ray.tmax = th;
+              t_cull = th * kCullPad;
+              *hit = {th, tree_.prim_ids[i], u, v};
+              found = true;
+            }
           }
         }
-      }
-    }
-    // Pop the next node that can still hold a closer hit.
-    for (;;) {
-      if (sp == 0) return found;
-      const Entry e = stack[--sp];
-      if (e.t_near <= t_cull) { current = e.node; break; }
-    }
-  }
+        return false;
+      },
+      [&](Entry& e, Entry* stk, unsigned& sp) ATRACER_INLINE_LAMBDA {
+        const std::uint32_t first = nodes[e.node].first;
+        float t[2];
+        const unsigned hits = (intersect_box(nodes[first].bounds, rp, ray.tmin, t_cull, t[0]) ? 1u : 0u) |
+                              (intersect_box(nodes[first + 1].bounds, rp, ray.tmin, t_cull, t[1]) ? 2u : 0u);
+        if (!hits) return false;
+        e = nearest_first(hits, [&](int c) ATRACER_INLINE_LAMBDA { return Entry{first + static_cast<std::uint32_t>(c), t[c]}; },
+                          stk, sp);
+        return true;
+      },
+      stats);
 }
 
 MemoryStats Bvh::memory() const {

@@ -7,6 +7,7 @@
 #include <span>
 
 #include "atracer/accel/bvh8/bvh8.h"
+#include "atracer/accel/common/box_traversal.h"
 #include "atracer/accel/common/slot_nodes.h"
 #include "atracer/util/error.h"
 
@@ -196,7 +197,7 @@ bool Bvh8::trace_packet(Ray* rays, Hit* hits, std::uint8_t* occ, unsigned n, Tra
       }
       unsigned hit_slots = (tn <= tf).bits();
       if (hit_slots) {
-        // As traverse(): the hit children farthest first onto the stack, the nearest taken.
+        // As traverse(): the hit children farthest first onto the stack (box_traversal.h), the nearest taken.
         Entry* base = stack + sp;
         unsigned count = 0;
         do {
@@ -216,14 +217,8 @@ bool Bvh8::trace_packet(Ray* rays, Hit* hits, std::uint8_t* occ, unsigned n, Tra
             if (!m) continue;
             e.rays = static_cast<std::uint16_t>(m);
           }
-          unsigned j = count++;
-          if constexpr (!AnyHit) {
-            while (j > 0 && base[j - 1].t_near < e.t_near) {
-              base[j] = base[j - 1];
-              --j;
-            }
-          }
-          base[j] = e;
+          if constexpr (AnyHit) base[count++] = e;
+          else insert_by_distance(base, count, e);
         } while (hit_slots);
         if (count) {
           cur = base[count - 1];

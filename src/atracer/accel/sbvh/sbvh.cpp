@@ -3,6 +3,7 @@
 #include <cmath>
 #include <cstdio>
 
+#include "atracer/accel/common/box_traversal.h"
 #include "atracer/accel/common/traversal.h"
 #include "atracer/accel/common/slot_nodes.h"
 #include "atracer/util/error.h"
@@ -115,86 +116,53 @@ void Sbvh::load(BlobReader& in, const BuildConfig& config, const SceneView& view
 
 template <bool AnyHit, bool Watertight>
 bool Sbvh::traverse(TraceRay<AnyHit>& ray, Hit* hit, TraversalStats* stats) const {
-  using F = simd::vfloat<4>;
   ATRACER_COUNT(stats, rays, 1);
   if (nodes_.empty()) return false;
+  // The pieces of box_traversal.h: the four-slot slab test, the packs' leaf
+  // test, and the traverser, with DHK08's order for closest hit and slot
+  // order for any hit.
   const RayPrecomp rp = box_ray<Watertight>(ray, box_);
+  const SlabRay<4, false> slab(rp, ray);
   const LanesFor<kPackWidth, Watertight> lanes(ray);
-  const F org_near[3] = {F::broadcast(rp.org_near.x), F::broadcast(rp.org_near.y), F::broadcast(rp.org_near.z)};
-  const F org_far[3] = {F::broadcast(rp.org_far.x), F::broadcast(rp.org_far.y), F::broadcast(rp.org_far.z)};
-  const F inv[3] = {F::broadcast(rp.inv_dir.x), F::broadcast(rp.inv_dir.y), F::broadcast(rp.inv_dir.z)};
-  // The exit planes' factor with Ize's padding folded in: (hi - o) * (inv * pad)
-  // has the same four roundings as ((hi - o) * inv) * pad, one multiply fewer per node.
-  const F inv_far[3] = {F::broadcast(rp.inv_dir.x * kSlabPad), F::broadcast(rp.inv_dir.y * kSlabPad),
-                        F::broadcast(rp.inv_dir.z * kSlabPad)};
-  const int near_row[3] = {rp.sign[0], 2 + rp.sign[1], 4 + rp.sign[2]};
-  const F tmin = F::broadcast(ray.tmin);
   float t_cull = ray.tmax * kCullPad;
-
+  bool found = false;
   // Any hit's entries carry no distance (SlotStackEntry).
   using Entry = SlotStackEntry<AnyHit>;
   // Each level pops one entry and pushes up to four: 3d + 1 entries at depth d,
   // and a loaded tree may be kBinaryStackSize deep (check_tree).
-  Entry stack[3 * kBinaryStackSize + 1];
-  unsigned sp = 0;
-  // The entry to visit. The nearest hit child (any hit: the last in slot
-  // order) goes on in it without a push and pop (`have`); else one is popped.
-  Entry e = slot_entry<AnyHit>(0, 0, ray.tmin);
-  bool have = true, found = false;
-  for (;;) {
-    if (!have) {
-      if (sp == 0) break;
-      e = stack[--sp];
-    }
-    have = false;
-    if constexpr (!AnyHit) {
-      if (e.t_near > t_cull) continue;
-    }
-    ATRACER_COUNT(stats, nodes_visited, 1);
-    if (e.ref & QbvhNode::kLeafBit) {
-      if (test_leaf<AnyHit>(tris_, e.ref & ~QbvhNode::kLeafBit, e.packs, lanes, ray, hit, found, t_cull, stats)) return true;
-      continue;
-    }
-    const QbvhNode& q = nodes_[e.ref];
-    // Four slab tests at once; a NaN distance (ray in a face plane) never wins min/max.
-    F tn = tmin, tf = F::broadcast(t_cull);
-    for (int a = 0; a < 3; ++a) {
-      const F n = (F::load(q.bounds[near_row[a]]) - org_near[a]) * inv[a];
-      const F f = (F::load(q.bounds[near_row[a] ^ 1]) - org_far[a]) * inv_far[a];
-      tn = simd::max(n, tn);
-      tf = simd::min(f, tf);
-    }
-    const unsigned hits = (tn <= tf).bits();
-    if (!hits) continue;
-    if constexpr (AnyHit) {
-      // Any hit: no DHK08 order, the hit children pushed in slot order (the
-      // last popped first). AO rays against the ordered loop: 0.55x -> 0.72x
-      // Embree on exploding-dragon, 0.41x -> 0.47x on kitchen, 0.36x ->
-      // 0.46x on sponza; shadow rays 0.68x -> 0.81x on exploding-dragon.
-      for (unsigned h = hits; h; h &= h - 1) {
-        const int c = simd::first_bit(h);
-        if (h & (h - 1)) stack[sp++] = {q.child[c], q.packs[c]};
-        else e = {q.child[c], q.packs[c]};
-      }
-    } else {
-      // DHK08 order: the pair the ray meets first on axis[0], then each pair by its own axis.
-      const int first_pair = rp.sign[q.axis[0]] ? 2 : 0;
-      const int order[4] = {first_pair + rp.sign[q.axis[1 + first_pair / 2]],
-                            first_pair + 1 - rp.sign[q.axis[1 + first_pair / 2]],
-                            (2 - first_pair) + rp.sign[q.axis[1 + (2 - first_pair) / 2]],
-                            (2 - first_pair) + 1 - rp.sign[q.axis[1 + (2 - first_pair) / 2]]};
-      unsigned left = hits;  // the hit children not yet entered; the last one is the nearest in order
-      for (int k = 3; k >= 0; --k) {
-        const int c = order[k];
-        if (!(hits & (1u << c))) continue;
-        left &= ~(1u << c);
-        if (left) stack[sp++] = {q.child[c], q.packs[c], tn[c]};
-        else e = {q.child[c], q.packs[c], tn[c]};
-      }
-    }
-    have = true;
-  }
-  return found;
+  return traverse_boxes<AnyHit, 3 * kBinaryStackSize + 1>(
+      slot_entry<AnyHit>(0, 0, ray.tmin), t_cull, found,
+      [](const Entry& e) ATRACER_INLINE_LAMBDA { return (e.ref & QbvhNode::kLeafBit) != 0; },
+      [&](const Entry& e) ATRACER_INLINE_LAMBDA {
+        return test_leaf<AnyHit>(tris_, e.ref & ~QbvhNode::kLeafBit, e.packs, lanes, ray, hit, found, t_cull, stats);
+      },
+      [&](Entry& e, Entry* stk, unsigned& sp) ATRACER_INLINE_LAMBDA {
+        const QbvhNode& q = nodes_[e.ref];
+        simd::vfloat<4> tn;
+        const unsigned hits = slab.test(q, t_cull, tn);
+        if (!hits) return false;
+        auto make = [&](int c) ATRACER_INLINE_LAMBDA { return slot_entry<AnyHit>(q.child[c], q.packs[c], tn[c]); };
+        if constexpr (AnyHit) {
+          e = slot_order(hits, make, stk, sp);
+        } else {
+          // DHK08 order: the pair the ray meets first on axis[0], then each pair by its own axis.
+          const int first_pair = rp.sign[q.axis[0]] ? 2 : 0;
+          const int order[4] = {first_pair + rp.sign[q.axis[1 + first_pair / 2]],
+                                first_pair + 1 - rp.sign[q.axis[1 + first_pair / 2]],
+                                (2 - first_pair) + rp.sign[q.axis[1 + (2 - first_pair) / 2]],
+                                (2 - first_pair) + 1 - rp.sign[q.axis[1 + (2 - first_pair) / 2]]};
+          unsigned left = hits;  // the hit children not yet entered; the last one is the nearest in order
+          for (int k = 3; k >= 0; --k) {
+            const int c = order[k];
+            if (!(hits & (1u << c))) continue;
+            left &= ~(1u << c);
+            if (left) stk[sp++] = make(c);
+            else e = make(c);
+          }
+        }
+        return true;
+      },
+      stats);
 }
 ATRACER_TRAVERSAL_INSTANCES(Sbvh);
 
