@@ -4,6 +4,8 @@
 #include <new>
 #include <vector>
 
+#include <sys/mman.h>
+
 namespace atracer {
 
 template <class T, std::size_t Align = 64>
@@ -22,5 +24,59 @@ struct AlignedAllocator {
 
 template <class T, std::size_t Align = 64>
 using AlignedVector = std::vector<T, AlignedAllocator<T, Align>>;
+
+/// Working memory for plain data that its user writes before it reads: 64-byte
+/// aligned, grown (never shrunk) without being zeroed, and, from 4 MiB on,
+/// advised as transparent huge pages. An AlignedVector<std::byte> zeroed
+/// every byte on growing: a build's first frame of 1.9M triangles spent 18%
+/// of its time in that memset and 15% in the page faults under it.
+class ScratchBytes {
+ public:
+  ScratchBytes() = default;
+  ScratchBytes(const ScratchBytes&) = delete;
+  ScratchBytes& operator=(const ScratchBytes&) = delete;
+  ScratchBytes(ScratchBytes&& o) noexcept : data_(o.data_), size_(o.size_), align_(o.align_) {
+    o.data_ = nullptr;
+    o.size_ = 0;
+  }
+  ScratchBytes& operator=(ScratchBytes&& o) noexcept {
+    if (this != &o) {
+      release();
+      data_ = o.data_;
+      size_ = o.size_;
+      align_ = o.align_;
+      o.data_ = nullptr;
+      o.size_ = 0;
+    }
+    return *this;
+  }
+  ~ScratchBytes() { release(); }
+  /// At least `bytes` of room (the old contents are not kept when it grows).
+  std::byte* room(std::size_t bytes) {
+    if (bytes > size_) {
+      release();
+      const std::size_t align = bytes >= kHuge ? kHugeAlign : 64;
+      data_ = static_cast<std::byte*>(::operator new(bytes, std::align_val_t{align}));
+      size_ = bytes;
+      align_ = align;
+      if (align == kHugeAlign) ::madvise(data_, bytes & ~(kHugeAlign - 1), MADV_HUGEPAGE);
+    }
+    return data_;
+  }
+  std::size_t size() const { return size_; }
+
+ private:
+  // Blocks of kHuge bytes or more start on a 2 MiB boundary, the huge
+  // pages' own, which madvise needs to use them; smaller ones on 64 bytes.
+  static constexpr std::size_t kHugeAlign = std::size_t{2} << 20, kHuge = std::size_t{4} << 20;
+  void release() noexcept {
+    if (data_) ::operator delete(data_, std::align_val_t{align_});
+    data_ = nullptr;
+    size_ = 0;
+  }
+  std::byte* data_ = nullptr;
+  std::size_t size_ = 0;
+  std::size_t align_ = 64;
+};
 
 }  // namespace atracer

@@ -116,7 +116,7 @@ void mark_leaf(BihBuildNode& node, const BihTask& t) {
 }  // namespace
 
 void build_bih(const PrimRef* refs, std::uint32_t* ids, std::uint32_t n, const BBox& box, std::uint32_t max_leaf, unsigned threads,
-               AlignedVector<std::byte>& tmp_scratch, BihTree& out) {
+               ScratchBytes& tmp_scratch, BihTree& out) {
   const BihInput in{refs, ids};
   const std::uint32_t big = std::max(kSubtreeRefs, max_leaf);
 

@@ -40,6 +40,6 @@ struct BihTree {
 /// (common/parallel_build.h); the tree does not depend on their number. `tmp`
 /// is scratch kept by the caller.
 void build_bih(const PrimRef* refs, std::uint32_t* ids, std::uint32_t n, const BBox& box, std::uint32_t max_leaf, unsigned threads,
-               AlignedVector<std::byte>& tmp, BihTree& out);
+               ScratchBytes& tmp, BihTree& out);
 
 }  // namespace atracer

@@ -66,13 +66,12 @@ struct BuildScratch {
     return copied ? &triangles : nullptr;
   }
   std::span<const Triangle> copy() const { return copied ? std::span<const Triangle>(triangles) : std::span<const Triangle>(); }
-  AlignedVector<std::byte> refs, tmp;      ///< The builders' own reference arrays.
-  /// `buf` as room for n objects of trivial type T (grown, never shrunk).
+  ScratchBytes refs, tmp;                  ///< The builders' own reference arrays (not zeroed: they write them first).
+  /// `buf` as room for n objects of trivial type T (grown, never shrunk), uninitialised.
   template <class T>
-  static T* room(AlignedVector<std::byte>& buf, std::size_t n) {
+  static T* room(ScratchBytes& buf, std::size_t n) {
     static_assert(std::is_trivially_copyable_v<T> && alignof(T) <= 64, "scratch holds plain data");
-    if (buf.size() < n * sizeof(T)) buf.resize(n * sizeof(T));
-    return reinterpret_cast<T*>(buf.data());
+    return reinterpret_cast<T*>(buf.room(n * sizeof(T)));
   }
 };
 
