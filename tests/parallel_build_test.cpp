@@ -8,12 +8,15 @@
 #include <algorithm>
 #include <cstring>
 #include <numeric>
+#include <optional>
+#include <thread>
 
 #include "atracer/accel/accel.h"
 #include "atracer/accel/bvh/binned_sah.h"
 #include "atracer/accel/common/traversal.h"
 #include "atracer/accel/serialize.h"
 #include "atracer/scene/procedural.h"
+#include "atracer/util/parallel.h"
 #include "atracer/util/rng.h"
 #include "test_util.h"
 
@@ -152,6 +155,50 @@ TEST(BinnedSah, SmallScenesKeepTheSequentialLayout) {
   ASSERT_EQ(one.nodes.size(), three.nodes.size());
   EXPECT_EQ(one.prim_ids, three.prim_ids);
   EXPECT_EQ(0, std::memcmp(one.nodes.data(), three.nodes.data(), one.nodes.size() * sizeof(BvhNode)));
+}
+
+}  // namespace
+}  // namespace atracer::test
+
+namespace atracer::test {
+namespace {
+
+// A thread whose loops run beside the process's (the async rebuild's worker)
+// gives itself an Executor: while the shared one is busy with another
+// thread's loop, its loops run on kept threads of their own instead of
+// starting threads for each loop; without the scope every one of them starts
+// threads (the count the test also checks, so that it can fail).
+TEST(Executor, AScopedExecutorKeepsItsOwnThreadsBesideABusySharedOne) {
+  Executor own;
+  auto loops_beside = [&](bool scoped) {
+    std::atomic<bool> done{false};
+    std::size_t started = 0;
+    std::thread beside;
+    // The shared executor's loop holds it until the other thread is done.
+    parallel_for(2, 2, [&](std::size_t task, unsigned) {
+      if (task == 1) {
+        beside = std::thread([&] {
+          std::optional<ExecutorScope> scope;
+          if (scoped) scope.emplace(own);
+          const std::size_t before = detail::loop_threads_started().load();
+          for (int loop = 0; loop < 5; ++loop) {
+            std::atomic<std::size_t> sum{0};
+            parallel_for(64, 3, [&](std::size_t i, unsigned) { sum += i; });
+            EXPECT_EQ(sum.load(), 64u * 63u / 2u);
+          }
+          started = detail::loop_threads_started().load() - before;
+          done = true;
+        });
+        return;
+      }
+      while (!done) std::this_thread::yield();
+    });
+    beside.join();
+    return started;
+  };
+  EXPECT_EQ(loops_beside(true), 0u) << "the scoped executor's kept threads ran every loop";
+  EXPECT_EQ(loops_beside(false), 10u) << "without it, each of the 5 loops started 2 threads";
+  EXPECT_EQ(&Executor::current(), &Executor::shared()) << "the scope ended with the thread";
 }
 
 }  // namespace

@@ -5,6 +5,7 @@
 #include <cmath>
 
 #include "atracer/util/error.h"
+#include "atracer/util/parallel.h"
 #include "atracer/util/parse.h"
 
 namespace atracer {
@@ -231,7 +232,9 @@ std::vector<std::size_t> StructureUpdater::plan(const std::vector<std::size_t>& 
 void StructureUpdater::start_async_build(std::size_t f) {
   // The worker owns copies of what it reads: this frame's positions (frame_
   // moves on) and the settings.
-  auto tree = std::async(std::launch::async, [data = frame_, name = structure_, config = build_] {
+  if (!worker_executor_) worker_executor_ = std::make_unique<Executor>();
+  auto tree = std::async(std::launch::async, [data = frame_, name = structure_, config = build_, ex = worker_executor_.get()] {
+    const ExecutorScope scope(*ex);
     std::unique_ptr<Accel> a = make_accel(name);
     build_structure(*a, data.view(), config);
     const double cost = a->sah_cost();

@@ -19,6 +19,9 @@
 
 namespace atracer {
 
+class Executor;  // util/parallel.h
+
+
 /// What one update did.
 struct UpdateStats {
   std::size_t frame = 0;  ///< The scene's frame (0-based).
@@ -130,6 +133,11 @@ class StructureUpdater {
   double build_ms_ = 0;          ///< How long the last build took (Rule::cost).
   double base_render_ms_ = -1;   ///< Render time of the first frame after the last build (-1: not known).
   double decay_ms_ = 0;          ///< Extra render time since then (Rule::cost).
+  /// The async worker's kept threads: its builds' loops run beside the
+  /// frames' render loops on the shared executor, and would otherwise start
+  /// threads for each loop. Declared before pending_, so that the worker is
+  /// waited for before they stop.
+  std::unique_ptr<Executor> worker_executor_;
   std::optional<Pending> pending_;
   std::map<std::size_t, PlannedBuild> planned_;
   std::set<std::size_t> planned_async_;  ///< Frames whose refit started a worker (sah-async) in the planned run.

@@ -3,12 +3,16 @@
 /// by a fixed set of threads. Results must not depend on which thread ran a
 /// task; the renderer relies on this for bit-identical images.
 ///
-/// The threads are a pool started when first needed and kept for the
-/// process: a loop costs a wake-up instead of starting threads (which cost
+/// The threads are an Executor's: a pool started when first needed and kept,
+/// so that a loop costs a wake-up instead of starting threads (which cost
 /// more than half of a 1.4 ms refit on two threads). One loop at a time uses
-/// the pool; a loop that finds it busy (a loop started from inside another,
-/// or from two threads at once) starts threads of its own, as every loop did
-/// before the pool.
+/// an executor; a loop that finds it busy (a loop started from inside
+/// another, or from two threads at once) starts threads of its own, as every
+/// loop did before the pool. Loops run on the process's executor
+/// (Executor::shared()) unless the thread has given itself another with an
+/// ExecutorScope: a thread whose loops run beside the process's (the async
+/// rebuild's worker, building while the frames render) keeps threads of its
+/// own that way.
 #include <algorithm>
 #include <atomic>
 #include <chrono>
@@ -90,10 +94,7 @@ class WorkerPool {
   // Under TSan every atomic load is many times slower and the suite runs two
   // tests at once on two cores: long spins only take the cores from them.
   static constexpr int kSpinMicros = kUnderTsan ? 5 : 50;
-  static WorkerPool& instance() {
-    static WorkerPool pool;
-    return pool;
-  }
+  WorkerPool() = default;
   WorkerPool(const WorkerPool&) = delete;
   WorkerPool& operator=(const WorkerPool&) = delete;
   ~WorkerPool() {
@@ -152,7 +153,6 @@ class WorkerPool {
  private:
   static constexpr unsigned kGenShift = 32;
   static constexpr std::uint64_t kClosed = 1ull << 31, kCountMask = kClosed - 1, kGenMask = 0xffffffffull;
-  WorkerPool() = default;
   /// Stops and joins the workers above `keep` (between loops: with busy() held).
   void shrink_to(std::size_t keep) {
     {
@@ -213,7 +213,54 @@ class WorkerPool {
   std::atomic<std::size_t> keep_{kKeepAll};  ///< Workers with a higher index leave (shrink_to).
 };
 
+/// Threads that parallel_for started for one loop because the executor was
+/// busy (a count over the process, for tests: a loop that found kept threads
+/// adds nothing).
+inline std::atomic<std::size_t>& loop_threads_started() {
+  static std::atomic<std::size_t> n{0};
+  return n;
+}
+
 }  // namespace detail
+
+/// Kept worker threads that parallel_for runs its loops on (see the file's
+/// comment). Not copyable or movable; its threads stop when it is destroyed,
+/// which must not happen during one of its loops.
+class Executor {
+ public:
+  Executor() = default;
+  /// The process's executor, which loops use unless an ExecutorScope names another.
+  static Executor& shared() {
+    static Executor e;
+    return e;
+  }
+  /// The executor loops started on this thread use.
+  static Executor& current() {
+    Executor* e = scoped();
+    return e ? *e : shared();
+  }
+  detail::WorkerPool& pool() { return pool_; }
+
+ private:
+  friend class ExecutorScope;
+  static Executor*& scoped() {
+    static thread_local Executor* e = nullptr;
+    return e;
+  }
+  detail::WorkerPool pool_;
+};
+
+/// Within its lifetime, the loops this thread starts run on `e`.
+class ExecutorScope {
+ public:
+  explicit ExecutorScope(Executor& e) : previous_(Executor::scoped()) { Executor::scoped() = &e; }
+  ~ExecutorScope() { Executor::scoped() = previous_; }
+  ExecutorScope(const ExecutorScope&) = delete;
+  ExecutorScope& operator=(const ExecutorScope&) = delete;
+
+ private:
+  Executor* previous_;
+};
 
 /// Runs fn(task, worker) for task in [0, n_tasks) on `threads` workers
 /// (the caller is worker 0). Rethrows the first exception a task threw;
@@ -243,7 +290,7 @@ inline void parallel_for(std::size_t n_tasks, unsigned threads,
   // A loop started from a task of a pool loop on this same thread must not
   // try the pool's lock this thread holds (undefined for std::mutex).
   static thread_local bool in_pool_loop = false;
-  detail::WorkerPool& pool = detail::WorkerPool::instance();
+  detail::WorkerPool& pool = Executor::current().pool();
   std::unique_lock<std::mutex> busy(pool.busy(), std::defer_lock);
   if (!in_pool_loop && busy.try_lock()) {
     struct Flag {
@@ -258,7 +305,10 @@ inline void parallel_for(std::size_t n_tasks, unsigned threads,
     std::vector<std::thread> own;
     own.reserve(threads - 1);
     try {
-      for (unsigned w = 1; w < threads; ++w) own.emplace_back(work, w);
+      for (unsigned w = 1; w < threads; ++w) {
+        own.emplace_back(work, w);
+        detail::loop_threads_started().fetch_add(1, std::memory_order_relaxed);
+      }
     } catch (const std::system_error& e) {
       next.store(n_tasks, std::memory_order_relaxed);
       for (auto& t : own) t.join();

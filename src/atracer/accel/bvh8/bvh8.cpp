@@ -77,15 +77,7 @@ void Bvh8::encode(const BinaryTree& tree, const WideTree<kW>& wide) {
 }
 
 void Bvh8::load(BlobReader& in, const BuildConfig& config, const SceneView& view) {
-  const auto triangles = static_cast<std::uint32_t>(view.triangle_count());
-  load_tree(in, config, view, false, "the BVH8 nodes", /*index_leaves=*/false);
-  if (triangles && nodes_.empty()) throw in.corrupt("a BVH8 over triangles has no nodes");
-  LeafCheck<kPackWidth> leaves(in, tris_, triangles, /*each_once=*/true);
-  depth_ = check_tree(in, nodes_.size(), kBinaryStackSize, [&](std::uint32_t k, auto&& child) {
-    check_slots(in, nodes_[k], leaves, "BVH8", child);
-  });
-  leaves.finish(leaves_, true);
-  box_ = nodes_.empty() ? BBox{} : node_box(nodes_[0]);
+  load_slots(in, config, view, "BVH8", "a BVH8", [](const Bvh8Node&) {});
 }
 
 template <bool AnyHit, bool Watertight>

@@ -11,6 +11,7 @@
 #include <string>
 #include <type_traits>
 
+#include "atracer/accel/bvh/binned_sah.h"
 #include "atracer/accel/common/packed_tree.h"
 #include "atracer/accel/common/packed_triangles.h"
 #include "atracer/accel/common/traversal.h"
@@ -150,6 +151,26 @@ class SlotTree : public PackedTree<Derived, Node, W> {
   void save(BlobWriter& out) const override { this->save_tree(out, false); }
 
  protected:
+  /// The load of every slot layout (`what`: "SBVH", "BVH8", and `a_what`,
+  /// "an SBVH", in errors): the
+  /// nodes and packs, then every node's slots checked (check_slots), and
+  /// node_check(q) for what a layout adds (sbvh: its axes); each triangle in
+  /// exactly one leaf, the tree no deeper than the traversal stack.
+  template <class NodeCheck>
+  void load_slots(BlobReader& in, const BuildConfig& config, const SceneView& view, const char* what, const char* a_what,
+                  NodeCheck&& node_check) {
+    const auto triangles = static_cast<std::uint32_t>(view.triangle_count());
+    this->load_tree(in, config, view, false, (std::string("the ") + what + " nodes").c_str(), /*index_leaves=*/false);
+    if (triangles && this->nodes_.empty()) throw in.corrupt(std::string(a_what) + " over triangles has no nodes");
+    LeafCheck<W> leaves(in, this->tris_, triangles, /*each_once=*/true);
+    this->depth_ = check_tree(in, this->nodes_.size(), kBinaryStackSize, [&](std::uint32_t k, auto&& child) {
+      const Node& q = this->nodes_[k];
+      node_check(q);
+      check_slots(in, q, leaves, what, child);
+    });
+    leaves.finish(this->leaves_, true);
+    this->box_ = this->nodes_.empty() ? BBox{} : node_box(this->nodes_[0]);
+  }
   /// Refit's sweep: every slot box from the leaves' pack bounds up, box_ and sah_cost_.
   void sweep() {
     SahSum sah{this->cost_traversal_, this->cost_intersect_};

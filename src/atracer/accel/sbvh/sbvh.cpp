@@ -100,18 +100,10 @@ void Sbvh::build(const SceneView& scene, const BuildConfig& config) {
 }
 
 void Sbvh::load(BlobReader& in, const BuildConfig& config, const SceneView& view) {
-  const auto triangles = static_cast<std::uint32_t>(view.triangle_count());
-  load_tree(in, config, view, false, "the SBVH nodes", /*index_leaves=*/false);
-  if (triangles && nodes_.empty()) throw in.corrupt("an SBVH over triangles has no nodes");
-  LeafCheck<kPackWidth> leaves(in, tris_, triangles, /*each_once=*/true);
-  depth_ = check_tree(in, nodes_.size(), kBinaryStackSize, [&](std::uint32_t k, auto&& child) {
-    const QbvhNode& q = nodes_[k];
+  load_slots(in, config, view, "SBVH", "an SBVH", [&](const QbvhNode& q) {
     for (int a = 0; a < 3; ++a)
       if (q.axis[a] > 2) throw in.corrupt("an SBVH node has axis " + std::to_string(q.axis[a]));
-    check_slots(in, q, leaves, "SBVH", child);
   });
-  leaves.finish(leaves_, true);
-  box_ = nodes_.empty() ? BBox{} : node_box(nodes_[0]);
 }
 
 template <bool AnyHit, bool Watertight>
