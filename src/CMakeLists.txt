@@ -19,6 +19,7 @@ add_library(atracer_lib STATIC
   atracer/scene/ply_loader.cpp
   atracer/scene/spline.cpp
   atracer/scene/procedural.cpp
+  atracer/scene/procedural_animate.cpp
   atracer/scene/catalog.cpp
   atracer/scene/scene_request.cpp
   ${CMAKE_CURRENT_BINARY_DIR}/builtin_catalog.cpp

@@ -54,6 +54,19 @@ TEST(StructureUpdater, PeriodsAndAChunkThatStartsInsideOne) {
   EXPECT_EQ(x.update(9).reason, RebuildReason::gap);
 }
 
+/// Frames 1..last updated after render times of 10, 11, 12, ... ms (the
+/// previous frame's, as a frame loop reports them); their reasons.
+std::vector<RebuildReason> rising_renders(StructureUpdater& u, std::size_t last) {
+  std::vector<RebuildReason> reasons;
+  double render = 10;
+  for (std::size_t f = 1; f <= last; ++f) {
+    u.record_render_ms(render);
+    render += 1;
+    reasons.push_back(u.update(f).reason);
+  }
+  return reasons;
+}
+
 TEST(StructureUpdater, TheCostRuleBuildsWhenTheExtraRenderTimeReachesTheBuildTime) {
   const Scene scene = exploding(12);
   RebuildPolicy p;
@@ -64,13 +77,7 @@ TEST(StructureUpdater, TheCostRuleBuildsWhenTheExtraRenderTimeReachesTheBuildTim
   ASSERT_EQ(u.update(0).reason, RebuildReason::start);
   // Render times 10, 11, 12, 13 ms: extra 0, 1, 3, 6 ms since the build. The
   // refit of frame 4 finds 6 >= 5 and builds.
-  std::vector<RebuildReason> reasons;
-  double render = 10;
-  for (std::size_t f = 1; f <= 6; ++f) {
-    u.record_render_ms(render);
-    render += 1;
-    reasons.push_back(u.update(f).reason);
-  }
+  const std::vector<RebuildReason> reasons = rising_renders(u, 6);
   EXPECT_EQ(reasons, (std::vector<RebuildReason>{RebuildReason::none, RebuildReason::none, RebuildReason::none,
                                                  RebuildReason::cost, RebuildReason::none, RebuildReason::none}));
   // After the build the extra time counts from the next frame's render (14 ms) afresh.
@@ -90,13 +97,7 @@ TEST(StructureUpdater, TheCostRuleWorksWithAsyncRebuilds) {
   double now = 0;
   StructureUpdater u(scene, "bvh", BuildConfig{}, p, [&] { return now += 5.0; });  // the worker does not read the clock
   ASSERT_EQ(u.update(0).reason, RebuildReason::start);
-  std::vector<RebuildReason> reasons;
-  double render = 10;
-  for (std::size_t f = 1; f <= 7; ++f) {
-    u.record_render_ms(render);
-    render += 1;
-    reasons.push_back(u.update(f).reason);
-  }
+  const std::vector<RebuildReason> reasons = rising_renders(u, 7);
   EXPECT_EQ(reasons, (std::vector<RebuildReason>{RebuildReason::none, RebuildReason::none, RebuildReason::none,
                                                  RebuildReason::async, RebuildReason::none, RebuildReason::swap,
                                                  RebuildReason::none}));

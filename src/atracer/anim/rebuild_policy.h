@@ -3,7 +3,9 @@
 /// policy (-fpb N, -fpb auto with the threshold or the cost rule,
 /// --async-rebuild) and the reasons a frame's row names.
 #include <cstdint>
+#include <optional>
 #include <string>
+#include <string_view>
 
 namespace atracer {
 
@@ -13,11 +15,11 @@ enum class RebuildReason : std::uint8_t {
   start,     ///< "start": the run's, or a chunk's, first frame
   gap,       ///< "gap": the frame does not follow the one updated last
   period,    ///< "period": -fpb N frames since the last build
-  sah,       ///< "sah": -fpb auto; the refit took the SAH cost past the threshold, so the frame was refitted, then built
+  sah,       ///< "sah": -fpb auto by the threshold rule; the refit took the SAH cost past the threshold, so the frame was refitted, then built
   no_refit,  ///< "no-refit": the structure cannot refit
   async,     ///< "sah-async": as sah, with --async-rebuild: the frame keeps the refitted tree while a worker builds
   swap,      ///< "swap": --async-rebuild: the worker's tree, refitted to this frame, replaced the old one
-  cost,      ///< "cost": -fpb auto --rebuild-rule cost; the render time the refits cost since the last build reached that build's time
+  cost,      ///< "cost": -fpb auto (the cost rule, its default); the render time the refits cost since the last build reached that build's time
 };
 const char* rebuild_reason_name(RebuildReason r);
 
@@ -40,6 +42,9 @@ struct RebuildPolicy {
   /// Parses the -fpb values: a number N (Rule::every) or "auto" (`automatic`: Rule::cost,
   /// the default of -fpb auto, or Rule::threshold); throws Error.
   static RebuildPolicy parse(const std::string& rebuild, double threshold = 1.3, Rule automatic = Rule::cost);
+  /// The automatic rule named `name` (--rebuild-rule, the API's `rule`):
+  /// "cost" or "threshold"; nullopt for any other name.
+  static std::optional<Rule> automatic_rule(std::string_view name);
 };
 
 }  // namespace atracer

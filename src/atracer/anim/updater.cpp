@@ -32,6 +32,12 @@ void RebuildPolicy::validate() const {
   if (async && !automatic()) throw Error("rebuild policy: an async rebuild needs an automatic rule (auto)");
 }
 
+std::optional<RebuildPolicy::Rule> RebuildPolicy::automatic_rule(std::string_view name) {
+  if (name == "cost") return Rule::cost;
+  if (name == "threshold") return Rule::threshold;
+  return std::nullopt;
+}
+
 RebuildPolicy RebuildPolicy::parse(const std::string& rebuild, double threshold, Rule automatic) {
   RebuildPolicy p;
   p.threshold = threshold;

@@ -26,9 +26,9 @@ Animation::Animation(const std::string& scene, const std::string& structure, con
                      const BuildConfig& config, const std::string& rule)
     : impl_(std::make_unique<Impl>()) {
   auto accel = make_accel(structure);  // an unknown name first, before any loading
-  if (rule != "cost" && rule != "threshold") throw Error("rule: expected \"cost\" or \"threshold\", got " + quote_token(rule));
-  const RebuildPolicy policy =
-      RebuildPolicy::parse(rebuild, threshold, rule == "cost" ? RebuildPolicy::Rule::cost : RebuildPolicy::Rule::threshold);
+  const std::optional<RebuildPolicy::Rule> automatic = RebuildPolicy::automatic_rule(rule);
+  if (!automatic) throw Error("rule: expected \"cost\" or \"threshold\", got " + quote_token(rule));
+  const RebuildPolicy policy = RebuildPolicy::parse(rebuild, threshold, *automatic);
   impl_->config = config;
   impl_->config.threads = resolve_api_threads(config.threads, "threads");
   impl_->config.validate();

@@ -6,6 +6,7 @@
 #include <cmath>
 #include <map>
 
+#include "atracer/anim/rebuild_policy.h"
 #include "atracer/scene/aff_loader.h"
 #include "atracer/scene/scene_request.h"
 #include "atracer/util/parse.h"
@@ -159,8 +160,9 @@ Options parse_options(const std::vector<std::string>& args) {
       o.rebuild_threshold = x;
     }
     else if (key == "rebuild-rule") {
-      if (v != "threshold" && v != "cost") throw UsageError(flag + ": expected threshold or cost, got " + quote_token(v));
-      o.rebuild_rule_cost = v == "cost";
+      const auto rule = RebuildPolicy::automatic_rule(v);
+      if (!rule) throw UsageError(flag + ": expected threshold or cost, got " + quote_token(v));
+      o.rebuild_rule_cost = *rule == RebuildPolicy::Rule::cost;
     }
     else if (key == "async-rebuild") {
       o.async_rebuild = true;

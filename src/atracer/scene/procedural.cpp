@@ -9,6 +9,7 @@
 #include <functional>
 
 #include "atracer/core/affine.h"
+#include "atracer/scene/procedural_util.h"
 #include "atracer/scene/tessellate.h"
 #include "atracer/util/error.h"
 #include "atracer/util/memory.h"
@@ -18,35 +19,10 @@
 namespace atracer {
 namespace {
 
-constexpr float kPi = std::numbers::pi_v<float>;
-constexpr float kTwoPi = 2 * kPi;
-
-/// Frames computed on demand by a function of (frame, out).
-class FunctionFrames final : public FrameSource {
- public:
-  FunctionFrames(std::size_t n, std::function<void(std::size_t, std::vector<Vec3>&)> fn)
-      : n_(n), fn_(std::move(fn)) {}
-  std::size_t frame_count() const override { return n_; }
-  void positions(std::size_t frame, std::vector<Vec3>& out) const override { fn_(frame, out); }
-
- private:
-  std::size_t n_;
-  std::function<void(std::size_t, std::vector<Vec3>&)> fn_;
-};
-
-/// Rotation of v about unit axis a by angle (Rodrigues).
-Vec3 rotate(Vec3 v, Vec3 a, float angle) {
-  const float c = std::cos(angle), s = std::sin(angle);
-  return v * c + cross(a, v) * s + a * (dot(a, v) * (1 - c));
-}
-
-Vec3 random_unit(Rng& rng) {
-  for (;;) {
-    const Vec3 v{rng.uniform(-1, 1), rng.uniform(-1, 1), rng.uniform(-1, 1)};
-    const float l2 = dot(v, v);
-    if (l2 > 1e-4f && l2 <= 1.0f) return v / std::sqrt(l2);
-  }
-}
+using procedural::FunctionFrames;
+using procedural::kTwoPi;
+using procedural::random_unit;
+using procedural::rotate;
 
 struct MeshBuilder {
   std::vector<Vec3> positions;
@@ -354,170 +330,6 @@ Scene make_random_triangles(std::size_t count, std::uint64_t seed) {
   scene.frames = std::make_shared<StoredFrames>(std::move(frames));
   scene.validate();
   return scene;
-}
-
-Scene make_explode(const Scene& base, unsigned frames, std::uint64_t seed) {
-  if (frames == 0) throw Error("explode: frame count must be positive");
-  const FrameData f0(base, 0);
-  const SceneView view = f0.view();
-  const std::size_t n = base.triangle_count();
-  Scene scene = base;
-  scene.name = base.name + " (explode)";
-  scene.frame_cameras.clear();
-  scene.vertex_count = 3 * n;
-  scene.texcoord_indices = base.texcoord_indices;
-  scene.indices.resize(3 * n);
-  for (std::size_t i = 0; i < 3 * n; ++i) scene.indices[i] = static_cast<std::uint32_t>(i);
-
-  const BBox box = view.bounds();
-  const float scale = 0.5f * length(box.extent());
-  const Vec3 center = box.center();
-  struct Piece { Vec3 centroid, offsets[3], vel, axis; float spin; };
-  std::vector<Piece> pieces(n);
-  Rng rng(seed);
-  for (std::size_t i = 0; i < n; ++i) {
-    const Triangle t = view.triangle(i);
-    Piece& p = pieces[i];
-    p.centroid = t.centroid();
-    p.offsets[0] = t.p0 - p.centroid; p.offsets[1] = t.p1 - p.centroid; p.offsets[2] = t.p2 - p.centroid;
-    const Vec3 out = p.centroid - center;
-    const float d = length(out);
-    const Vec3 radial = d > 0 ? out / d : random_unit(rng);
-    p.vel = (radial * rng.uniform(0.8f, 1.2f) + random_unit(rng) * 0.15f) * scale;
-    p.axis = random_unit(rng);
-    p.spin = rng.uniform(-4.0f, 4.0f);
-  }
-  const float duration = static_cast<float>(std::max(frames, 2u) - 1);
-  const Vec3 gravity{0.0f, -0.6f * scale, 0.0f};
-  scene.frames = std::make_shared<FunctionFrames>(frames, [pieces, duration, gravity](std::size_t frame, std::vector<Vec3>& out) {
-    out.resize(3 * pieces.size());
-    // The blast accelerates (mostly radially): displacement and spin grow with
-    // t^3, so the mesh is recognisable in the first half and single triangles
-    // in the second (as the thesis's exploding dragon).
-    const float t = static_cast<float>(frame) / duration;  // 0 .. 1
-    const float e = t * t * t;
-    for (std::size_t i = 0; i < pieces.size(); ++i) {
-      const Piece& p = pieces[i];
-      const Vec3 c = p.centroid + p.vel * e + gravity * (0.5f * e * e);
-      for (int k = 0; k < 3; ++k) out[3 * i + k] = c + rotate(p.offsets[k], p.axis, p.spin * e);
-    }
-  });
-  scene.validate();
-  return scene;
-}
-
-namespace {
-
-/// A copy of `base` in which every triangle has its own three vertices (frame 0 positions).
-Scene deindexed(const Scene& base, std::vector<Triangle>& tris) {
-  const FrameData f0(base, 0);
-  const std::size_t n = base.triangle_count();
-  tris.resize(n);
-  for (std::size_t i = 0; i < n; ++i) tris[i] = f0.view().triangle(i);
-  Scene scene = base;
-  scene.frame_cameras.clear();
-  scene.vertex_count = 3 * n;
-  scene.indices.resize(3 * n);
-  for (std::size_t i = 0; i < 3 * n; ++i) scene.indices[i] = static_cast<std::uint32_t>(i);
-  return scene;
-}
-
-}  // namespace
-
-Scene make_rigid(const Scene& base, unsigned frames, std::uint64_t seed, unsigned parts) {
-  if (frames == 0 || parts == 0) throw Error("rigid: frame and part counts must be positive");
-  std::vector<Triangle> tris;
-  Scene scene = deindexed(base, tris);
-  scene.name = base.name + " (rigid)";
-  BBox box;
-  for (const Triangle& t : tris) box.extend(t.bounds());
-  const float size = length(box.extent());
-  Rng rng(seed);
-  struct Part { Vec3 centre, axis, drift; float spin, phase; };
-  std::vector<Part> ps(parts);
-  for (Part& p : ps) {
-    p.centre = tris[rng.below(static_cast<std::uint32_t>(tris.size()))].centroid();
-    p.axis = random_unit(rng);
-    p.drift = random_unit(rng) * (0.15f * size);
-    p.spin = rng.uniform(1.0f, 3.0f);
-    p.phase = rng.uniform(0.0f, 6.28f);
-  }
-  // Each triangle joins the nearest centre if it lies within the radius; -1 stays still.
-  const float radius = 0.2f * size;
-  std::vector<int> part_of(tris.size(), -1);
-  for (std::size_t i = 0; i < tris.size(); ++i) {
-    float best = radius;
-    for (std::size_t k = 0; k < ps.size(); ++k) {
-      const float d = length(tris[i].centroid() - ps[k].centre);
-      if (d < best) { best = d; part_of[i] = static_cast<int>(k); }
-    }
-  }
-  const float duration = static_cast<float>(std::max(frames, 2u) - 1);
-  scene.frames = std::make_shared<FunctionFrames>(frames, [tris, ps, part_of, duration](std::size_t frame, std::vector<Vec3>& out) {
-    out.resize(3 * tris.size());
-    const float t = static_cast<float>(frame) / duration;  // 0 .. 1
-    for (std::size_t i = 0; i < tris.size(); ++i) {
-      const Triangle& tri = tris[i];
-      const Vec3 corners[3] = {tri.p0, tri.p1, tri.p2};
-      if (part_of[i] < 0) {
-        for (int k = 0; k < 3; ++k) out[3 * i + k] = corners[k];
-        continue;
-      }
-      const Part& p = ps[static_cast<std::size_t>(part_of[i])];
-      const float angle = p.spin * kPi * t;
-      const Vec3 offset = p.drift * std::sin(kPi * t + p.phase) - p.drift * std::sin(p.phase);
-      for (int k = 0; k < 3; ++k) out[3 * i + k] = p.centre + offset + rotate(corners[k] - p.centre, p.axis, angle);
-    }
-  });
-  scene.validate();
-  return scene;
-}
-
-Scene make_deform(const Scene& base, unsigned frames, std::uint64_t seed) {
-  if (frames == 0) throw Error("deform: frame count must be positive");
-  const FrameData f0(base, 0);
-  std::vector<Vec3> rest(f0.view().positions.begin(), f0.view().positions.end());
-  Scene scene = base;
-  scene.name = base.name + " (deform)";
-  scene.frame_cameras.clear();
-  const BBox box = f0.view().bounds();
-  Rng rng(seed);
-  const float twist = rng.uniform(0.4f, 0.8f);   // radians at the top, at the peak
-  const float wave = rng.uniform(0.03f, 0.06f) * length(box.extent());
-  const float k = rng.uniform(1.5f, 3.0f) * kTwoPi / std::max(length(box.extent()), 1e-6f);
-  const Vec3 c = box.center();
-  const float y0 = box.lo.y, h = std::max(box.extent().y, 1e-6f);
-  const float duration = static_cast<float>(std::max(frames, 2u) - 1);
-  scene.frames = std::make_shared<FunctionFrames>(frames, [rest, c, y0, h, twist, wave, k, duration](std::size_t frame, std::vector<Vec3>& out) {
-    out.resize(rest.size());
-    const float t = static_cast<float>(frame) / duration;
-    const float amount = std::sin(kPi * t);  // 0 at both ends, 1 in the middle
-    for (std::size_t i = 0; i < rest.size(); ++i) {
-      const Vec3 p = rest[i];
-      const float a = twist * amount * (p.y - y0) / h;
-      const float ca = std::cos(a), sa = std::sin(a);
-      const float dx = p.x - c.x, dz = p.z - c.z;
-      Vec3 q{c.x + ca * dx - sa * dz, p.y, c.z + sa * dx + ca * dz};
-      q.y += wave * amount * std::sin(k * (p.x + p.z) - kTwoPi * t);
-      out[i] = q;
-    }
-  });
-  scene.validate();
-  return scene;
-}
-
-Scene make_animation(const Scene& base_in, const std::string& kind, unsigned frames, std::uint64_t seed) {
-  // The file's normals belong to its own frames: a procedural animation shades
-  // with normals recomputed from each new frame instead (smooth), or flat.
-  Scene base = base_in;
-  if (!base.normal_indices.empty()) {
-    base.normal_indices.clear();
-    base.smooth = true;
-  }
-  if (kind == "explode") return make_explode(base, frames, seed);
-  if (kind == "rigid") return make_rigid(base, frames, seed);
-  if (kind == "deform") return make_deform(base, frames, seed);
-  throw Error("unknown animation " + quote_token(kind) + " (known: explode, rigid, deform)");
 }
 
 }  // namespace atracer

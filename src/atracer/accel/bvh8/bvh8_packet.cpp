@@ -12,12 +12,6 @@
 #include "atracer/util/error.h"
 
 namespace atracer {
-namespace {
-
-constexpr int kW = Bvh8Node::kWidth;
-
-}  // namespace
-
 // Packets. The rays of a packet walk the tree together: an inner node tests
 // its eight child boxes once for the whole packet, against interval bounds
 // of the packet's rays, and a leaf tests each ray of the packet against its
@@ -41,7 +35,7 @@ constexpr int kSingleRays = 2;
 
 template <bool AnyHit, bool Watertight>
 bool Bvh8::trace_packet(Ray* rays, Hit* hits, std::uint8_t* occ, unsigned n, TraversalStats* stats) const {
-  using F = simd::vfloat<kW>;
+  using F = simd::vfloat<Bvh8Node::kWidth>;
   using P = simd::vfloat<kPacket>;
   // The packet's rays in lanes: what box_ray() gives each ray (RayPrecomp:
   // the inverse direction, its sign, the origin, widened in watertight mode),
