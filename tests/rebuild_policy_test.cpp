@@ -171,6 +171,19 @@ TEST(AutoRebuild, TheThresholdBelongsToAutoAndIsAFactorOfAtLeastOne) {
   EXPECT_FALSE(o.async_rebuild);
 }
 
+// -fpb auto weighs cost unless told otherwise; a threshold given on its own
+// asks for the rule it belongs to, so old command lines keep their meaning.
+TEST(AutoRebuild, TheCostRuleIsTheDefaultAndAThresholdAlonePicksTheThresholdRule) {
+  EXPECT_TRUE(parse("render -fpb auto").rebuild_rule_cost);
+  EXPECT_EQ(rebuild_policy(parse("render -fpb auto")).rule, RebuildPolicy::Rule::cost);
+  EXPECT_FALSE(parse("render -fpb auto --rebuild-threshold 1.5").rebuild_rule_cost);
+  EXPECT_EQ(rebuild_policy(parse("render -fpb auto --rebuild-threshold 1.5")).rule, RebuildPolicy::Rule::threshold);
+  EXPECT_TRUE(parse("render -fpb auto --rebuild-rule cost --rebuild-threshold 1.5").rebuild_rule_cost);
+  EXPECT_FALSE(parse("render -fpb auto --rebuild-rule threshold").rebuild_rule_cost);
+  expect_error([] { parse("render -fpb auto --rebuild-rule sometimes"); }, {"--rebuild-rule", "expected threshold or cost"});
+  expect_error([] { parse("render -fpb 4 --rebuild-rule cost"); }, {"--rebuild-rule", "-fpb auto"});
+}
+
 TEST(AutoRebuild, AsyncRebuildBelongsToAutoAndTakesReadyOrALag) {
   expect_error([] { parse("render -fpb 4 --async-rebuild ready"); }, {"--async-rebuild", "-fpb auto"});
   expect_error([] { parse("render -fpb auto --async-rebuild soon"); }, {"--async-rebuild"});
