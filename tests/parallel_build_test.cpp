@@ -1,18 +1,20 @@
 // Builds on several threads: the tree must not depend on the thread count
 // (same nodes, same order, byte for byte), so images stay bit-identical. The
-// scenes are big enough for every builder's parallel first phase (nodes of
-// more than 4096 references: binned_sah.cpp and common/parallel_build.h).
+// scenes are big enough for every builder's wide splits and tasks (nodes of
+// more than 4096 references: common/build_tasks.h).
 // TSan runs these with real threads.
 #include <gtest/gtest.h>
 
 #include <algorithm>
 #include <cstring>
+#include <mutex>
 #include <numeric>
 #include <optional>
 #include <thread>
 
 #include "atracer/accel/accel.h"
 #include "atracer/accel/bvh/binned_sah.h"
+#include "atracer/accel/common/build_tasks.h"
 #include "atracer/accel/common/traversal.h"
 #include "atracer/accel/serialize.h"
 #include "atracer/scene/procedural.h"
@@ -139,6 +141,74 @@ TEST(BinnedSah, ParallelTreeHoldsEveryReferenceOnceInNestedBoxes) {
     EXPECT_EQ(leaves, t.leaves);
     EXPECT_EQ(covered, n) << "the leaves hold every reference once";
     EXPECT_EQ(t.nodes.size(), 2 * leaves - 1);
+  }
+}
+
+// The scheduler on its own: a range split unevenly (a third, two thirds)
+// until 500 or fewer are left. The layout (every split's node, its first
+// child, its range; then every subtree's node and range, in order) is the
+// same on 1 to 4 threads and is the breadth-first numbering written out
+// here; with several threads the top splits get all of them (the wide
+// phase) and the smaller ones one; an error thrown deep in the tree reaches
+// the caller from any thread count.
+struct RangeTask { std::uint32_t begin, end; };
+using RangeTasks = BuildTasks<RangeTask, std::uint32_t, std::vector<std::uint32_t>>;
+
+std::vector<std::uint32_t> scheduled_layout(unsigned threads, std::vector<unsigned>* split_threads,
+                                            std::optional<std::uint32_t> fail_at = std::nullopt) {
+  RangeTasks tasks(RangeTask{0, 100000});
+  std::mutex m;
+  auto size = [](const RangeTask& t) { return std::size_t{t.end - t.begin}; };
+  tasks.run(
+      threads, size, [](const RangeTask& t) { return t.end - t.begin > 500; }, size,
+      [&](const RangeTask& t, unsigned th, std::vector<RangeTask>& kids) {
+        if (fail_at && t.begin <= *fail_at && *fail_at < t.end && t.end - t.begin < 2000) throw Error("deep split failed");
+        if (split_threads) {
+          const std::lock_guard<std::mutex> lock(m);
+          split_threads->push_back(th);
+        }
+        const std::uint32_t mid = t.begin + (t.end - t.begin) / 3;
+        kids.push_back({t.begin, mid});
+        kids.push_back({mid, t.end});
+        return mid;
+      },
+      [](const RangeTask& t, std::vector<std::uint32_t>& sub) { sub = {t.begin, t.end}; });
+  std::vector<std::uint32_t> out;
+  tasks.lay_out([&](const RangeTasks::Record& rec, std::uint32_t first) { out.insert(out.end(), {rec.node, first, rec.task.begin, *rec.split}); },
+                [&](const RangeTasks::Record& rec) { out.insert(out.end(), {rec.node, rec.built[0], rec.built[1]}); });
+  return out;
+}
+
+TEST(BuildTasks, LaysOutBreadthFirstOnAnyThreadCountAndGivesTheTopSplitsEveryThread) {
+  // The reference: the breadth-first walk, split nodes first, subtrees after.
+  std::vector<std::uint32_t> expect, subtrees;
+  std::vector<std::pair<RangeTask, std::uint32_t>> level{{{0, 100000}, 0}}, next;
+  std::uint32_t count = 1;
+  while (!level.empty()) {
+    next.clear();
+    for (const auto& [t, node] : level) {
+      if (t.end - t.begin <= 500) {
+        subtrees.insert(subtrees.end(), {node, t.begin, t.end});
+        continue;
+      }
+      const std::uint32_t mid = t.begin + (t.end - t.begin) / 3;
+      expect.insert(expect.end(), {node, count, t.begin, mid});
+      next.push_back({{t.begin, mid}, count++});
+      next.push_back({{mid, t.end}, count++});
+    }
+    std::swap(level, next);
+  }
+  expect.insert(expect.end(), subtrees.begin(), subtrees.end());
+  for (unsigned threads : {1u, 2u, 3u, 4u}) {
+    std::vector<unsigned> split_threads;
+    EXPECT_EQ(scheduled_layout(threads, &split_threads), expect) << threads << " threads";
+    const auto wide = static_cast<std::size_t>(std::count(split_threads.begin(), split_threads.end(), threads));
+    if (threads == 1) continue;
+    EXPECT_GE(wide, 1u) << "the root is split with every thread";
+    EXPECT_LT(wide, split_threads.size()) << "the smaller splits run one per thread";
+  }
+  for (unsigned threads : {1u, 2u, 3u}) {
+    EXPECT_THROW(scheduled_layout(threads, nullptr, 77777u), Error) << threads << " threads";
   }
 }
 

@@ -4,6 +4,7 @@
 #include <bit>
 #include <utility>
 
+#include "atracer/accel/common/build_tasks.h"
 #include "atracer/accel/common/parallel_build.h"
 #include "atracer/accel/common/traversal.h"
 #include "atracer/util/parallel.h"
@@ -23,7 +24,7 @@ struct BihInput {
   const BBox& bounds(std::uint32_t id) const { return refs[id].bounds; }
 };
 
-/// A node's split: its axis and planes, and its children's tasks (numbered by place_bih).
+/// A node's split: its axis and planes, and its children's tasks.
 struct BihSplit {
   int axis = 0;
   float clip[2] = {0, 0};
@@ -32,7 +33,7 @@ struct BihSplit {
 
 /// Splits task t (more than max_leaf references). Global heuristic: halve the
 /// split box on its longest axis; when one side would be empty, go on in the
-/// occupied half without making a node. Big (phase 1 of parallel_build.h):
+/// occupied half without making a node. Big (a task of build_tasks.h):
 /// every pass in chunks on `threads` threads with a stable partition through
 /// `tmp` (room for t's references); else std::partition on this thread.
 template <bool Big>
@@ -93,18 +94,13 @@ BihSplit split_bih(const BihInput& in, BihTask t, unsigned threads, std::uint32_
   return {axis, {clip.first, clip.second}, {0, t.begin, mid, t.depth + 1, left_box}, {0, mid, t.end, t.depth + 1, right_box}};
 }
 
-/// Writes t's node and numbers its children: the next two nodes of `nodes`.
-void place_bih(std::vector<BihBuildNode>& nodes, const BihTask& t, BihSplit& split) {
-  const auto left = static_cast<std::uint32_t>(nodes.size());
-  nodes.emplace_back();
-  nodes.emplace_back();
-  BihBuildNode& node = nodes[t.node];
-  node.axis = static_cast<std::uint32_t>(split.axis);
-  node.index = left;
-  node.clip[0] = split.clip[0];
-  node.clip[1] = split.clip[1];
-  split.left.node = left;
-  split.right.node = left + 1;
+/// Writes a split node (nodes[node]) whose children are nodes first and first + 1.
+void write_bih(std::vector<BihBuildNode>& nodes, std::uint32_t node, const BihSplit& split, std::uint32_t first) {
+  BihBuildNode& n = nodes[node];
+  n.axis = static_cast<std::uint32_t>(split.axis);
+  n.index = first;
+  n.clip[0] = split.clip[0];
+  n.clip[1] = split.clip[1];
 }
 
 void mark_leaf(BihBuildNode& node, const BihTask& t) {
@@ -120,57 +116,64 @@ void build_bih(const PrimRef* refs, std::uint32_t* ids, std::uint32_t n, const B
   const BihInput in{refs, ids};
   const std::uint32_t big = std::max(kSubtreeRefs, max_leaf);
 
-  // Phase 1 (parallel_build.h): the big nodes, a level at a time.
+  // The nodes as tasks (build_tasks.h): a node of more than `big` references
+  // is split, its children becoming tasks; a smaller one is a subtree built
+  // by one thread into nodes of its own (local node 0 its root), appended in
+  // the layout's order.
   std::vector<BihBuildNode>& nodes = out.nodes;
   nodes.clear();
   nodes.reserve(2 * static_cast<std::size_t>(n) / std::max(1u, max_leaf) + 2);
   out.depth = 0;
-  std::vector<BihTask> subtrees;
   std::uint32_t* const tmp = n > big ? BuildScratch::room<std::uint32_t>(tmp_scratch, n) : nullptr;
-  nodes.emplace_back();
-  split_big_tasks(
-      BihTask{0, 0, n, 1, box}, [&](const BihTask& t) { return t.end - t.begin > big; },
-      [](const BihTask& t) { return t.end - t.begin; }, threads, subtrees,
-      [&](const BihTask& t, unsigned th) { return split_bih<true>(in, t, th, tmp + t.begin); },
-      [&](const BihTask& t, BihSplit split, std::vector<BihTask>& next) {
-        out.depth = std::max(out.depth, t.depth);
-        place_bih(nodes, t, split);
-        next.push_back(split.left);
-        next.push_back(split.right);
+  using Tasks = BuildTasks<BihTask, BihSplit, BuiltSubtree<BihBuildNode>>;
+  auto refs_of = [](const BihTask& t) { return std::size_t{t.end - t.begin}; };
+  Tasks tasks(BihTask{0, 0, n, 1, box});
+  tasks.run(
+      threads, refs_of, [&](const BihTask& t) { return t.end - t.begin > big; }, refs_of,
+      [&](const BihTask& t, unsigned th, std::vector<BihTask>& kids) {
+        BihSplit split = split_bih<true>(in, t, th, tmp + t.begin);
+        kids.push_back(split.left);
+        kids.push_back(split.right);
+        return split;
+      },
+      [&](const BihTask& root, BuiltSubtree<BihBuildNode>& b) {
+        std::vector<BihTask> local;
+        local.reserve(2 * kBihMaxDepth + 80);
+        b.nodes.assign(1, BihBuildNode{});
+        local.push_back(root);
+        local.back().node = 0;
+        while (!local.empty()) {
+          const BihTask t = local.back();
+          local.pop_back();
+          b.depth = std::max(b.depth, t.depth);
+          if (t.end - t.begin <= max_leaf) {
+            mark_leaf(b.nodes[t.node], t);
+            continue;
+          }
+          BihSplit split = split_bih<false>(in, t, 1, nullptr);
+          const auto left = static_cast<std::uint32_t>(b.nodes.size());
+          b.nodes.resize(left + 2);
+          write_bih(b.nodes, t.node, split, left);
+          split.left.node = left;
+          split.right.node = left + 1;
+          local.push_back(split.right);
+          local.push_back(split.left);
+        }
       });
-
-  // Phase 2: each subtree on one thread into nodes of its own (local node 0
-  // its root), appended in list order.
-  std::vector<BuiltSubtree<BihBuildNode>> built(subtrees.size());
-  build_subtrees(subtrees.size(), threads, [&](std::size_t i) { return subtrees[i].end - subtrees[i].begin; }, [&](std::size_t i) {
-    BuiltSubtree<BihBuildNode>& b = built[i];
-    std::vector<BihTask> local;
-    local.reserve(2 * kBihMaxDepth + 80);
-    b.nodes.assign(1, BihBuildNode{});
-    BihTask root = subtrees[i];
-    root.node = 0;
-    local.push_back(root);
-    while (!local.empty()) {
-      const BihTask t = local.back();
-      local.pop_back();
-      b.depth = std::max(b.depth, t.depth);
-      if (t.end - t.begin <= max_leaf) {
-        mark_leaf(b.nodes[t.node], t);
-        continue;
-      }
-      BihSplit split = split_bih<false>(in, t, 1, nullptr);
-      place_bih(b.nodes, t, split);
-      local.push_back(split.right);
-      local.push_back(split.left);
-    }
-  });
-  for (std::size_t i = 0; i < subtrees.size(); ++i) {
-    append_subtree(nodes, subtrees[i].node, built[i].nodes, [](BihBuildNode node, std::uint32_t base) {
-      if (!node.is_leaf()) node.index += base;
-      return node;
-    });
-    out.depth = std::max(out.depth, built[i].depth);
-  }
+  nodes.emplace_back();
+  tasks.lay_out(
+      [&](const Tasks::Record& rec, std::uint32_t first) {
+        out.depth = std::max(out.depth, rec.task.depth);
+        nodes.resize(first + 2);
+        write_bih(nodes, rec.node, *rec.split, first);
+      },
+      [&](const Tasks::Record& rec) {
+        append_subtree(nodes, rec.node, rec.built.nodes, [](BihBuildNode node, std::uint32_t base) {
+          if (!node.is_leaf()) node.index += base;
+          return node;
+        });
+        out.depth = std::max(out.depth, rec.built.depth);
+      });
 }
 
 }  // namespace atracer

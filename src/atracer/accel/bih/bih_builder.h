@@ -37,7 +37,7 @@ struct BihTree {
 /// (at first `box`) on its longest axis; coincident centres, or depth
 /// kBihMaxDepth, split at the object median instead. Leaves hold at most
 /// max_leaf references. Runs on `threads` threads
-/// (common/parallel_build.h); the tree does not depend on their number. `tmp`
+/// (common/build_tasks.h); the tree does not depend on their number. `tmp`
 /// is scratch kept by the caller.
 void build_bih(const PrimRef* refs, std::uint32_t* ids, std::uint32_t n, const BBox& box, std::uint32_t max_leaf, unsigned threads,
                ScratchBytes& tmp, BihTree& out);

@@ -285,9 +285,9 @@ constexpr std::uint32_t kSubtreeSize = kSubtreeRefs;  // parallel_build.h's, sha
 constexpr std::uint32_t kChunk = kBuildChunk;
 
 /// Splits one big node (more than kSubtreeSize references) into its two
-/// children's tasks, over `threads` threads in kChunk chunks (the task phase
-/// passes 1; in chunks, one thread ran 2-5% faster than in one pass over the
-/// node with a single set of bins): binning, then a stable scatter from the node's array
+/// children's tasks, over `threads` threads in kChunk chunks (BuildTasks'
+/// wide splits pass all threads, its workers 1; in chunks, one thread ran
+/// 2-5% faster than in one pass over the node with a single set of bins): binning, then a stable scatter from the node's array
 /// (bufs[task.buf]) into the other one at the same positions, where the
 /// children's references then stay (no copy back: the arrays swap roles at
 /// each level). Each chunk's left and right counts, and so where it
@@ -375,8 +375,10 @@ std::pair<Task, Task> split_big_node(Ref* const* bufs, const Task& task, const B
   return {l, r};
 }
 
-/// The scheduler of both phases (build_tasks.h).
-using Tasks = BuildTasks<Task, BvhNode>;
+/// The scheduler (build_tasks.h): a split leaves nothing for the layout
+/// but its task's bounds.
+struct NoSplit {};
+using Tasks = BuildTasks<Task, NoSplit, BuiltSubtree<BvhNode>>;
 
 }  // namespace
 
@@ -421,64 +423,50 @@ void build_binned_sah(std::span<const PrimRef> prims, const BuildConfig& config,
     root.cbounds.extend(c);
   }
 
-  // Both phases at once, as tasks on `threads` workers (see BuildTasks): a
-  // node of more than kSubtreeSize references is split on the worker that
-  // takes it, and its children become tasks; a smaller one is a whole
-  // subtree, built by one worker into nodes of its own in whichever array
-  // holds its references, which then gives its leaf order. Workers take the
-  // largest task first. Then the tree is laid out as the level-by-level
-  // build numbered it, so nothing depends on which worker ran what.
+  // The nodes as tasks (see BuildTasks): a node of more than kSubtreeSize
+  // references is split, its children becoming tasks, with its passes on all
+  // threads while it holds most of the references; a smaller one is a whole
+  // subtree, built by one thread into nodes of its own in whichever array
+  // holds its references, which then gives its leaf order.
   if (n > kSubtreeSize) bufs[1] = BuildScratch::room<Ref>(mem.tmp, n);
   Tasks tasks(root);
-  tasks.run(threads, [&](Tasks::Record& rec) {
-    const Task& t = rec.task;
-    if (t.end - t.begin > kSubtreeSize) {
-      auto [l, r] = split_big_node(bufs, t, config, leaf.pack, 1);
-      ATRACER_CHECK(l.end > t.begin && l.end < t.end, "split produced an empty child");
-      return std::optional<std::pair<Task, Task>>{{l, r}};
-    }
-    Ref* const src = bufs[t.buf];
-    build_subtree(src, t, config, leaf, rec.built.nodes, rec.built.depth, rec.built.leaves);
-    for (std::uint32_t k = t.begin; k < t.end; ++k) out.prim_ids[k] = src[k].id();
-    return std::optional<std::pair<Task, Task>>{};
-  });
+  tasks.run(
+      threads, [](const Task& t) { return std::size_t{t.end - t.begin}; },
+      [](const Task& t) { return t.end - t.begin > kSubtreeSize; }, [](const Task& t) { return std::size_t{t.end - t.begin}; },
+      [&](const Task& t, unsigned th, std::vector<Task>& kids) {
+        auto [l, r] = split_big_node(bufs, t, config, leaf.pack, th);
+        ATRACER_CHECK(l.end > t.begin && l.end < t.end, "split produced an empty child");
+        kids.push_back(l);
+        kids.push_back(r);
+        return NoSplit{};
+      },
+      [&](const Task& t, BuiltSubtree<BvhNode>& built) {
+        Ref* const src = bufs[t.buf];
+        build_subtree(src, t, config, leaf, built.nodes, built.depth, built.leaves);
+        for (std::uint32_t k = t.begin; k < t.end; ++k) out.prim_ids[k] = src[k].id();
+      });
 
-  // The layout: the split nodes breadth-first, a level's children numbered in
-  // the level's order, then the subtrees appended in the order the levels
-  // listed them (each subtree's root takes the slot its parent reserved).
+  // The layout (BuildTasks::lay_out): the split nodes breadth-first, each
+  // one's children the next two nodes, then the subtrees appended (each
+  // one's root takes the slot its parent reserved).
   out.nodes.emplace_back();
-  std::vector<Tasks::Record*> level{&tasks.root()}, next, subtrees;
-  level[0]->task.node = 0;
-  while (!level.empty()) {
-    next.clear();
-    for (Tasks::Record* rec : level) {
-      if (!rec->child[0]) {
-        subtrees.push_back(rec);
-        continue;
-      }
-      const Task& t = rec->task;
-      out.depth = std::max(out.depth, t.depth);
-      const auto left = static_cast<std::uint32_t>(out.nodes.size());
-      out.nodes.emplace_back();
-      out.nodes.emplace_back();
-      out.nodes[t.node].bounds = t.bounds.bbox();
-      out.nodes[t.node].first = left;
-      out.nodes[t.node].count = 0;
-      rec->child[0]->task.node = left;
-      rec->child[1]->task.node = left + 1;
-      next.push_back(rec->child[0]);
-      next.push_back(rec->child[1]);
-    }
-    std::swap(level, next);
-  }
-  for (const Tasks::Record* rec : subtrees) {
-    append_subtree(out.nodes, rec->task.node, rec->built.nodes, [](BvhNode node, std::uint32_t base) {
-      if (!node.is_leaf()) node.first += base;
-      return node;
-    });
-    out.depth = std::max(out.depth, rec->built.depth);
-    out.leaves += rec->built.leaves;
-  }
+  tasks.lay_out(
+      [&](const Tasks::Record& rec, std::uint32_t first) {
+        out.depth = std::max(out.depth, rec.task.depth);
+        out.nodes.resize(first + 2);
+        BvhNode& node = out.nodes[rec.node];
+        node.bounds = rec.task.bounds.bbox();
+        node.first = first;
+        node.count = 0;
+      },
+      [&](const Tasks::Record& rec) {
+        append_subtree(out.nodes, rec.node, rec.built.nodes, [](BvhNode node, std::uint32_t base) {
+          if (!node.is_leaf()) node.first += base;
+          return node;
+        });
+        out.depth = std::max(out.depth, rec.built.depth);
+        out.leaves += rec.built.leaves;
+      });
   ATRACER_CHECK(out.depth <= kBinaryStackSize, "tree deeper than the traversal stack");
 }
 

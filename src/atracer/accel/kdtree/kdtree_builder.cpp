@@ -4,6 +4,7 @@
 #include <utility>
 
 #include "atracer/accel/common/binning.h"
+#include "atracer/accel/common/build_tasks.h"
 #include "atracer/accel/common/parallel_build.h"
 #include "atracer/core/ray.h"
 #include "atracer/util/parallel.h"
@@ -23,7 +24,6 @@ struct KdTask {
   BBox box;
   std::vector<Ref> refs;
   unsigned depth = 0;
-  std::uint32_t id = 0;  ///< Phase 1: the task's entry in the top tree.
 };
 
 /// A node's fate: a leaf over refs, or a plane and its two children's tasks.
@@ -80,14 +80,26 @@ KdSplit split_kd(const KdTask& t, const BuildConfig& config, unsigned max_depth,
   out.leaf = false;
   out.axis = a;
   out.plane = best_plane;
-  out.below = {t.box, {}, t.depth + 1, 0};
-  out.above = {t.box, {}, t.depth + 1, 0};
+  out.below = {t.box, {}, t.depth + 1};
+  out.above = {t.box, {}, t.depth + 1};
   out.below.box.hi[a] = best_plane;
   out.above.box.lo[a] = best_plane;
+  auto below = [&](const Ref& r) {
+    return r.bounds.lo[a] < best_plane || (r.bounds.lo[a] == best_plane && r.bounds.hi[a] == best_plane);  // planar on the plane: below
+  };
+  auto above = [&](const Ref& r) { return r.bounds.hi[a] > best_plane; };
+  // The sides' sizes first: vectors grown by push_back copied and faulted in
+  // their memory again at each doubling (a quarter of a build's time).
+  std::size_t n_below = 0, n_above = 0;
   for (const Ref& r : t.refs) {
-    const bool planar_on = r.bounds.lo[a] == best_plane && r.bounds.hi[a] == best_plane;
-    if (r.bounds.lo[a] < best_plane || planar_on) out.below.refs.push_back({r.id, intersect_boxes(r.bounds, out.below.box)});
-    if (r.bounds.hi[a] > best_plane) out.above.refs.push_back({r.id, intersect_boxes(r.bounds, out.above.box)});
+    n_below += below(r) ? 1 : 0;
+    n_above += above(r) ? 1 : 0;
+  }
+  out.below.refs.reserve(n_below);
+  out.above.refs.reserve(n_above);
+  for (const Ref& r : t.refs) {
+    if (below(r)) out.below.refs.push_back({r.id, intersect_boxes(r.bounds, out.below.box)});
+    if (above(r)) out.above.refs.push_back({r.id, intersect_boxes(r.bounds, out.above.box)});
   }
   return out;
 }
@@ -137,56 +149,59 @@ void build_kdtree(std::span<const PrimRef> refs, const BBox& box, const BuildCon
   out.ids.clear();
   out.depth = 0;
   const auto n = static_cast<std::uint32_t>(refs.size());
-  KdTask root{box, std::vector<Ref>(n), 1, 0};
+  KdTask root{box, std::vector<Ref>(n), 1};
   parallel_chunks(n, threads, [&](std::size_t b, std::size_t e) {
     for (std::size_t i = b; i < e; ++i) root.refs[i] = {static_cast<std::uint32_t>(i), refs[i].bounds};
   });
-  // Phase 1 (parallel_build.h): the big nodes, a level at a time, into a top
-  // tree; phase 2: the subtrees, one task each.
+  // The nodes as tasks (build_tasks.h): a node of more than `big` references
+  // is split (on one thread: split_kd has no chunked passes), its children
+  // becoming tasks; a smaller one is a subtree built by one thread. The
+  // layout numbers them breadth-first into a top tree.
   struct Top {
     enum Kind { kInner, kLeaf, kSubtree } kind = kInner;
     int axis = 0;
     float plane = 0;
-    std::uint32_t below = 0, above = 0;  ///< Inner: the children's entries; subtree: its index.
-    std::vector<std::uint32_t> ids;      ///< A leaf's references.
+    std::uint32_t below = 0, above = 0;  ///< Inner: the children's entries.
+    const KdTask* leaf = nullptr;        ///< A leaf's task (its references).
+    const KdSubtree* sub = nullptr;      ///< A subtree's nodes.
   };
-  std::vector<Top> top(1);
-  std::vector<KdTask> subtrees;
   const std::uint32_t big = std::max(kSubtreeRefs, config.max_leaf);
-  split_big_tasks(
-      std::move(root), [&](const KdTask& t) { return t.refs.size() > big; },
-      [](const KdTask&) { return std::size_t{0}; },  // split_kd has no chunked passes: a level's tasks run one per thread
-      threads, subtrees,
-      [&](const KdTask& t, unsigned) {
+  using Tasks = BuildTasks<KdTask, KdSplit, KdSubtree>;
+  Tasks tasks(std::move(root));
+  tasks.run(
+      threads, [](const KdTask& t) { return t.refs.size(); }, [&](const KdTask& t) { return t.refs.size() > big; },
+      [](const KdTask&) { return std::size_t{0}; },
+      [&](KdTask& t, unsigned, std::vector<KdTask>& kids) {
         std::vector<std::uint32_t> starts(config.bins), ends(config.bins);
-        return split_kd(t, config, max_depth, starts, ends);
+        KdSplit split = split_kd(t, config, max_depth, starts, ends);
+        if (!split.leaf) {
+          t.refs = {};  // its memory, before the children's grows
+          kids.push_back(std::move(split.below));
+          kids.push_back(std::move(split.above));
+        }
+        return split;
       },
-      [&](const KdTask& t, KdSplit split, std::vector<KdTask>& next) {
-        out.depth = std::max(out.depth, t.depth);
-        if (split.leaf) {
-          top[t.id].kind = Top::kLeaf;
-          for (const Ref& r : t.refs) top[t.id].ids.push_back(r.id);
+      [&](KdTask& t, KdSubtree& sub) { build_kd_subtree(std::move(t), config, max_depth, sub); });
+  std::vector<Top> top(1);
+  tasks.lay_out(
+      [&](const Tasks::Record& rec, std::uint32_t first) {
+        out.depth = std::max(out.depth, rec.task.depth);
+        top.resize(first + rec.kids.size());
+        Top& node = top[rec.node];
+        if (rec.split->leaf) {
+          node.kind = Top::kLeaf;
+          node.leaf = &rec.task;
           return;
         }
-        const auto below = static_cast<std::uint32_t>(top.size());
-        top[t.id].axis = split.axis;
-        top[t.id].plane = split.plane;
-        top[t.id].below = below;
-        top[t.id].above = below + 1;
-        top.resize(top.size() + 2);
-        split.below.id = below;
-        split.above.id = below + 1;
-        next.push_back(std::move(split.below));
-        next.push_back(std::move(split.above));
+        node.axis = rec.split->axis;
+        node.plane = rec.split->plane;
+        node.below = first;
+        node.above = first + 1;
+      },
+      [&](const Tasks::Record& rec) {
+        top[rec.node].kind = Top::kSubtree;
+        top[rec.node].sub = &rec.built;
       });
-  std::vector<KdSubtree> built(subtrees.size());
-  for (std::size_t i = 0; i < subtrees.size(); ++i) {
-    top[subtrees[i].id].kind = Top::kSubtree;
-    top[subtrees[i].id].below = static_cast<std::uint32_t>(i);
-  }
-  build_subtrees(subtrees.size(), threads, [&](std::size_t i) { return subtrees[i].refs.size(); }, [&](std::size_t i) {
-    build_kd_subtree(std::move(subtrees[i]), config, max_depth, built[i]);
-  });
 
   // The nodes in depth-first order (below = the next node).
   struct Emit { std::uint32_t top; std::int64_t patch; };
@@ -202,10 +217,11 @@ void build_kdtree(std::span<const PrimRef> refs, const BBox& box, const BuildCon
       stack.push_back({node.above, static_cast<std::int64_t>(index)});
       stack.push_back({node.below, -1});
     } else if (node.kind == Top::kLeaf) {
-      out.nodes.push_back({KdBuildNode::kLeaf, static_cast<std::uint32_t>(out.ids.size()), static_cast<std::uint32_t>(node.ids.size()), 0.0f});
-      out.ids.insert(out.ids.end(), node.ids.begin(), node.ids.end());
+      const std::vector<Ref>& leaf = node.leaf->refs;
+      out.nodes.push_back({KdBuildNode::kLeaf, static_cast<std::uint32_t>(out.ids.size()), static_cast<std::uint32_t>(leaf.size()), 0.0f});
+      for (const Ref& r : leaf) out.ids.push_back(r.id);
     } else {
-      const KdSubtree& sub = built[node.below];
+      const KdSubtree& sub = *node.sub;
       const auto base = static_cast<std::uint32_t>(out.ids.size());
       for (KdBuildNode k : sub.nodes) {
         k.index += k.is_leaf() ? base : index;

@@ -32,7 +32,7 @@ struct KdBuildTree {
 /// Builds over refs (only their bounds are read; the refs' order is the
 /// triangle ids) inside `box`, with config's bins, max_leaf and SAH costs,
 /// nodes no deeper than max_depth, on `threads` threads
-/// (common/parallel_build.h). The tree does not depend on their number.
+/// (common/build_tasks.h). The tree does not depend on their number.
 void build_kdtree(std::span<const PrimRef> refs, const BBox& box, const BuildConfig& config, unsigned max_depth, unsigned threads,
                   KdBuildTree& out);
 

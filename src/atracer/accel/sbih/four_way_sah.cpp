@@ -6,6 +6,7 @@
 #include <type_traits>
 
 #include "atracer/accel/common/binning.h"
+#include "atracer/accel/common/build_tasks.h"
 #include "atracer/accel/common/parallel_build.h"
 #include "atracer/accel/sbih/four_way_planes.h"
 #include "atracer/util/error.h"
@@ -117,7 +118,7 @@ void partition_groups(std::span<const PrimRef> refs, std::uint32_t* ids, const C
   partition_groups(refs, ids, c, mid, g1, cut);
 }
 
-/// The stable partition of phase 1 for a width known at run time.
+/// The stable partition of a big task (more than kSubtreeRefs references) for a width known at run time.
 void partition_big(std::span<const PrimRef> refs, std::uint32_t* ids, const Task& t, const Choice& c, std::uint32_t* tmp,
                    unsigned threads, std::uint32_t* cut) {
   auto group = [&](std::uint32_t id) { return c.group(refs[id]); };
@@ -133,7 +134,7 @@ void partition_big(std::span<const PrimRef> refs, std::uint32_t* ids, const Task
 }
 
 /// A node's bounds and, for an inner node, its axis and `width` groups
-/// [cut[g], cut[g + 1]) (numbered by place_four).
+/// [cut[g], cut[g + 1]).
 struct FourSplit {
   BBox bounds;
   BBox region;  ///< The task's region (see Task), which its children's are clipped from.
@@ -143,7 +144,7 @@ struct FourSplit {
 };
 
 /// The bounds of task t's references and, when t has more than max_leaf,
-/// its split. Big (phase 1 of parallel_build.h): every pass in chunks on
+/// its split. Big (a task of build_tasks.h): every pass in chunks on
 /// `threads` threads, bins merged in chunk order and a stable partition
 /// through `tmp` (room for t's references); else std::partition on this
 /// thread with the bins of `scratch`.
@@ -229,28 +230,32 @@ FourSplit split_four(std::span<const PrimRef> refs, std::uint32_t* ids, const Ta
   return out;
 }
 
-/// Writes t's node: a leaf, or an inner node whose `width` children are the
-/// next nodes of `nodes`; calls child(task) for children 0 to width - 1.
-template <class Child>
-void place_four(std::vector<FourWayNode>& nodes, const Task& t, const FourSplit& split, unsigned width, std::size_t& leaves,
-                Child&& child) {
-  FourWayNode& node = nodes[t.node];
-  node.bounds = split.bounds;
+/// Writes nodes[node]: a leaf, or an inner node whose `width` children are
+/// nodes first to first + width - 1.
+void write_four(std::vector<FourWayNode>& nodes, std::uint32_t node, const Task& t, const FourSplit& split, std::uint32_t first,
+                std::size_t& leaves) {
+  FourWayNode& n = nodes[node];
+  n.bounds = split.bounds;
   if (split.leaf) {
-    node.first = t.begin;
-    node.count = t.end - t.begin;
-    node.axis = -1;
+    n.first = t.begin;
+    n.count = t.end - t.begin;
+    n.axis = -1;
     ++leaves;
     return;
   }
-  const auto first_child = static_cast<std::uint32_t>(nodes.size());
-  nodes[t.node].child = first_child;
-  nodes[t.node].axis = split.axis;
-  nodes[t.node].count = 0;
-  for (unsigned g = 0; g < width; ++g) nodes.emplace_back();
+  n.child = first;
+  n.axis = split.axis;
+  n.count = 0;
+}
+
+/// Calls child(task) for an inner node's children 0 to width - 1 (their node
+/// left 0, for the caller to number).
+template <class Child>
+void child_tasks(const Task& t, const FourSplit& split, unsigned width, Child&& child) {
+  if (split.leaf) return;
   for (unsigned g = 0; g < width; ++g) {
     ATRACER_CHECK(split.cut[g + 1] - split.cut[g] < t.end - t.begin, "interval split made no progress");
-    child(Task{first_child + static_cast<std::uint32_t>(g), split.cut[g], split.cut[g + 1], t.depth + 1, split.region, split.axis});
+    child(Task{0, split.cut[g], split.cut[g + 1], t.depth + 1, split.region, split.axis});
   }
 }
 
@@ -268,8 +273,15 @@ void build_subtree(std::span<const PrimRef> refs, std::uint32_t* ids, Task root,
     stack.pop_back();
     depth = std::max(depth, t.depth);
     const FourSplit split = split_four<false>(refs, ids, t, config, width, scratch, 1, nullptr);
+    const auto first = static_cast<std::uint32_t>(nodes.size());
+    write_four(nodes, t.node, t, split, first, leaves);
+    if (split.leaf) continue;
+    nodes.resize(first + width);
     const std::size_t top = stack.size();
-    place_four(nodes, t, split, width, leaves, [&](const Task& c) { stack.push_back(c); });
+    child_tasks(t, split, width, [&](Task c) {
+      c.node = first + static_cast<std::uint32_t>(stack.size() - top);
+      stack.push_back(c);
+    });
     std::reverse(stack.begin() + static_cast<std::ptrdiff_t>(top), stack.end());  // child 0 on top
   }
 }
@@ -293,37 +305,38 @@ void build_four_way_sah(std::span<const PrimRef> refs, const BuildConfig& config
   std::uint32_t* ids = out.prim_ids.data();
   const std::uint32_t big = std::max(kSubtreeRefs, config.max_leaf);
 
-  // Phase 1 (parallel_build.h): the big nodes, a level at a time; the small
-  // ones are listed as subtrees.
-  std::vector<Task> subtrees;
+  // The nodes as tasks (build_tasks.h): a node of more than `big` references
+  // is split, its children becoming tasks; a smaller one is a subtree built
+  // by one thread into nodes of its own, appended in the layout's order (its
+  // root takes the slot its parent reserved).
   std::vector<std::uint32_t> tmp(n > big ? n : 0);
-  out.nodes.emplace_back();
-  split_big_tasks(
-      Task{0, 0, static_cast<std::uint32_t>(n), 1, BBox{}, -1}, [&](const Task& t) { return t.end - t.begin > big; },
-      [](const Task& t) { return t.end - t.begin; }, threads, subtrees,
-      [&](const Task& t, unsigned th) {
+  using Tasks = BuildTasks<Task, FourSplit, BuiltSubtree<FourWayNode>>;
+  auto refs_of = [](const Task& t) { return std::size_t{t.end - t.begin}; };
+  Tasks tasks(Task{0, 0, static_cast<std::uint32_t>(n), 1, BBox{}, -1});
+  tasks.run(
+      threads, refs_of, [&](const Task& t) { return t.end - t.begin > big; }, refs_of,
+      [&](const Task& t, unsigned th, std::vector<Task>& kids) {
         Scratch scratch(nb, wide_rule(config));
-        return split_four<true>(refs, ids, t, config, width, scratch, th, tmp.data() + t.begin);
+        FourSplit split = split_four<true>(refs, ids, t, config, width, scratch, th, tmp.data() + t.begin);
+        child_tasks(t, split, width, [&](const Task& c) { kids.push_back(c); });
+        return split;
       },
-      [&](const Task& t, const FourSplit& split, std::vector<Task>& next) {
-        out.depth = std::max(out.depth, t.depth);
-        place_four(out.nodes, t, split, width, out.leaves, [&](const Task& c) { next.push_back(c); });
+      [&](const Task& t, BuiltSubtree<FourWayNode>& b) { build_subtree(refs, ids, t, config, width, b.nodes, b.depth, b.leaves); });
+  out.nodes.emplace_back();
+  tasks.lay_out(
+      [&](const Tasks::Record& rec, std::uint32_t first) {
+        out.depth = std::max(out.depth, rec.task.depth);
+        out.nodes.resize(first + rec.kids.size());
+        write_four(out.nodes, rec.node, rec.task, *rec.split, first, out.leaves);
+      },
+      [&](const Tasks::Record& rec) {
+        append_subtree(out.nodes, rec.node, rec.built.nodes, [](FourWayNode node, std::uint32_t base) {
+          if (!node.is_leaf()) node.child += base;
+          return node;
+        });
+        out.depth = std::max(out.depth, rec.built.depth);
+        out.leaves += rec.built.leaves;
       });
-
-  // Phase 2: each subtree on one thread into nodes of its own, then appended
-  // in list order (its root takes the slot its parent reserved).
-  std::vector<BuiltSubtree<FourWayNode>> built(subtrees.size());
-  build_subtrees(subtrees.size(), threads, [&](std::size_t i) { return subtrees[i].end - subtrees[i].begin; }, [&](std::size_t i) {
-    build_subtree(refs, ids, subtrees[i], config, width, built[i].nodes, built[i].depth, built[i].leaves);
-  });
-  for (std::size_t i = 0; i < subtrees.size(); ++i) {
-    append_subtree(out.nodes, subtrees[i].node, built[i].nodes, [](FourWayNode node, std::uint32_t base) {
-      if (!node.is_leaf()) node.child += base;
-      return node;
-    });
-    out.depth = std::max(out.depth, built[i].depth);
-    out.leaves += built[i].leaves;
-  }
 }
 
 }  // namespace atracer
