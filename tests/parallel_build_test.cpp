@@ -53,6 +53,23 @@ TEST_P(EveryStructure, BuildsTheSameTreeOnOneTwoAndThreeThreads) {
   }
 }
 
+// Every loop of a build, and of a refit, runs on the executor's kept
+// threads: the scheduler's workers never start a loop inside a loop (their
+// splits get one thread), so no build starts threads of its own, which a
+// loop inside a loop would (util/parallel.h).
+TEST_P(EveryStructure, BuildsAndRefitsWithoutStartingThreadsOfTheirOwn) {
+  const Scene scene = big_scene(sanitized_scale(40000, 4), 13);
+  const FrameData f(scene, 0);
+  BuildConfig c;
+  c.threads = 3;
+  auto a = make_accel(GetParam());
+  if (GetParam().rfind("embree", 0) == 0) GTEST_SKIP() << "Embree keeps threads of its own";
+  const std::size_t before = detail::loop_threads_started().load();
+  build_structure(*a, f.view(), c);
+  if (a->supports_refit()) a->refit(f.view());
+  EXPECT_EQ(detail::loop_threads_started().load(), before) << GetParam() << " started threads beside the executor's";
+}
+
 // Refit too: on any thread count it gives the same bytes, and a refit to the
 // positions the tree was built for gives back the built tree and its SAH cost
 // exactly (the leaf boxes a refit computes are the boxes the build found).
