@@ -107,20 +107,18 @@ void Bih::save(BlobWriter& out) const {
 }
 
 void Bih::load(BlobReader& in, const BuildConfig& config, const SceneView& view) {
-  const auto triangles = static_cast<std::uint32_t>(view.triangle_count());
   load_tree(in, config, view, true, "the BIH nodes");
-  if (triangles && nodes_.empty()) throw in.corrupt("a BIH over triangles has no nodes");
-  LeafCheck<kPackWidth> leaves(in, tris_, triangles, /*each_once=*/true);
-  depth_ = check_tree(in, nodes_.size(), kStackSize, [&](std::uint32_t k, auto&& child) {
-    const BihNode& node = nodes_[k];
-    if (node.is_leaf()) {
-      leaves.leaf(node.index(), node.packs());
-    } else {
-      child(node.index());
-      child(std::uint64_t{node.index()} + 1);
-    }
-  });
-  leaves.finish(leaves_, true);
+  depth_ = check_loaded_tree(in, view.triangle_count(), "a BIH", kStackSize, /*each_once=*/true, true,
+                             [&](std::uint32_t k, auto& leaves, auto&& child) {
+                               const BihNode& node = nodes_[k];
+                               if (node.is_leaf()) {
+                                 leaves.leaf(node.index(), node.packs());
+                               } else {
+                                 child(node.index());
+                                 child(std::uint64_t{node.index()} + 1);
+                               }
+                             })
+               .depth;
 }
 
 template <bool AnyHit, bool Watertight>

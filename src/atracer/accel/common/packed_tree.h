@@ -6,9 +6,11 @@
 /// take the new positions, then Derived::sweep() redoes the nodes).
 #include <cstddef>
 #include <cstdint>
+#include <string>
 #include <vector>
 
 #include "atracer/accel/common/packed_triangles.h"
+#include "atracer/accel/common/tree_check.h"
 #include "atracer/accel/common/traversal.h"
 #include "atracer/util/aligned.h"
 #include "atracer/util/blob.h"
@@ -77,6 +79,31 @@ class PackedTree : public TraversalAccel<Derived> {
     tris_.load(in, view, config.watertight, indexed_leaves(config));
     if (with_box) box_ = in.pod<BBox>("the scene box");
     leaves_ = in.pod<std::uint64_t>("the leaf count");
+  }
+
+  /// What every load checks after load_tree and what the format adds
+  /// (`a_what`: "a BIH", in errors): a structure over triangles has nodes;
+  /// visit(k, leaves, child) checks node k, names its leaves' packs to
+  /// leaves.leaf(first, packs) (a LeafCheck: each triangle in exactly one
+  /// leaf where `each_once`, else in any number) and its children to
+  /// child(index) (check_tree: every node reached once, no deeper than
+  /// max_depth); then every pack in a leaf and the saved leaf count (the
+  /// empty leaves counted where `empty_leaves_count`). Returns the node
+  /// depth and the leaves' references.
+  struct LoadedTree {
+    unsigned depth = 0;
+    std::uint64_t references = 0;
+  };
+  template <class Visit>
+  LoadedTree check_loaded_tree(const BlobReader& in, std::size_t triangles, const char* a_what, unsigned max_depth,
+                               bool each_once, bool empty_leaves_count, Visit&& visit) const {
+    if (triangles && nodes_.empty()) throw in.corrupt(std::string(a_what) + " over triangles has no nodes");
+    LeafCheck<W> leaves(in, tris_, triangles, each_once);
+    LoadedTree out;
+    out.depth = check_tree(in, nodes_.size(), max_depth, [&](std::uint32_t k, auto&& child) { visit(k, leaves, child); });
+    leaves.finish(leaves_, empty_leaves_count);
+    out.references = leaves.references();
+    return out;
   }
 
   AlignedVector<Node> nodes_;

@@ -159,16 +159,14 @@ class SlotTree : public PackedTree<Derived, Node, W> {
   template <class NodeCheck>
   void load_slots(BlobReader& in, const BuildConfig& config, const SceneView& view, const char* what, const char* a_what,
                   NodeCheck&& node_check) {
-    const auto triangles = static_cast<std::uint32_t>(view.triangle_count());
     this->load_tree(in, config, view, false, (std::string("the ") + what + " nodes").c_str(), /*index_leaves=*/false);
-    if (triangles && this->nodes_.empty()) throw in.corrupt(std::string(a_what) + " over triangles has no nodes");
-    LeafCheck<W> leaves(in, this->tris_, triangles, /*each_once=*/true);
-    this->depth_ = check_tree(in, this->nodes_.size(), kBinaryStackSize, [&](std::uint32_t k, auto&& child) {
-      const Node& q = this->nodes_[k];
-      node_check(q);
-      check_slots(in, q, leaves, what, child);
-    });
-    leaves.finish(this->leaves_, true);
+    this->depth_ = this->check_loaded_tree(in, view.triangle_count(), a_what, kBinaryStackSize, /*each_once=*/true, true,
+                                           [&](std::uint32_t k, auto& leaves, auto&& child) {
+                                             const Node& q = this->nodes_[k];
+                                             node_check(q);
+                                             check_slots(in, q, leaves, what, child);
+                                           })
+                       .depth;
     this->box_ = this->nodes_.empty() ? BBox{} : node_box(this->nodes_[0]);
   }
   /// Refit's sweep: every slot box from the leaves' pack bounds up, box_ and sah_cost_.

@@ -67,25 +67,23 @@ void KdTree::save(BlobWriter& out) const {
 }
 
 void KdTree::load(BlobReader& in, const BuildConfig& config, const SceneView& view) {
-  const auto triangles = static_cast<std::uint32_t>(view.triangle_count());
   load_tree(in, config, view, true, "the kd-tree nodes");
   config_ = config;
   references_ = in.pod<std::uint64_t>("the reference count");
-  if (triangles && nodes_.empty()) throw in.corrupt("a kd-tree over triangles has no nodes");
   // A triangle may sit in several leaves: the ids are checked against the
   // triangle count (PackedTriangles::load) and the reference count, not as a permutation.
-  LeafCheck<kPackWidth> leaves(in, tris_, triangles, /*each_once=*/false);
-  depth_ = check_tree(in, nodes_.size(), kMaxDepth, [&](std::uint32_t k, auto&& child) {
-    const KdNode& node = nodes_[k];
-    if (node.is_leaf()) {
-      leaves.leaf(node.index(), node.packs());
-    } else {
-      child(std::uint64_t{k} + 1);  // below: the next node
-      child(node.index());          // above
-    }
-  });
-  leaves.finish(leaves_, true);
-  check_count(in, "the reference count", references_, leaves.references(), "references");
+  const LoadedTree tree = check_loaded_tree(in, view.triangle_count(), "a kd-tree", kMaxDepth, /*each_once=*/false, true,
+                                            [&](std::uint32_t k, auto& leaves, auto&& child) {
+                                              const KdNode& node = nodes_[k];
+                                              if (node.is_leaf()) {
+                                                leaves.leaf(node.index(), node.packs());
+                                              } else {
+                                                child(std::uint64_t{k} + 1);  // below: the next node
+                                                child(node.index());          // above
+                                              }
+                                            });
+  depth_ = tree.depth;
+  check_count(in, "the reference count", references_, tree.references, "references");
   check_conservative(in, view);
 }
 

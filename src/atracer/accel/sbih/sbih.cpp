@@ -76,20 +76,18 @@ void Sbih::save(BlobWriter& out) const {
 }
 
 void Sbih::load(BlobReader& in, const BuildConfig& config, const SceneView& view) {
-  const auto triangles = static_cast<std::uint32_t>(view.triangle_count());
   load_tree(in, config, view, true, "the SBIH nodes");
-  if (triangles && nodes_.empty()) throw in.corrupt("a SBIH over triangles has no nodes");
-  LeafCheck<kPackWidth> leaves(in, tris_, triangles, /*each_once=*/true);
-  depth_ = check_tree(in, nodes_.size(), kFourWayMaxDepth, [&](std::uint32_t k, auto&& child) {
-    const SbihNode& node = nodes_[k];
-    if (node.is_leaf()) {
-      leaves.leaf(node.ref, node.packs());
-    } else {
-      if (node.data > 2) throw in.corrupt("an SBIH node has flags " + std::to_string(node.data));
-      for (std::uint64_t c = 0; c < 4; ++c) child(node.ref + c);
-    }
-  });
-  leaves.finish(leaves_, true);
+  depth_ = check_loaded_tree(in, view.triangle_count(), "a SBIH", kFourWayMaxDepth, /*each_once=*/true, true,
+                             [&](std::uint32_t k, auto& leaves, auto&& child) {
+                               const SbihNode& node = nodes_[k];
+                               if (node.is_leaf()) {
+                                 leaves.leaf(node.ref, node.packs());
+                               } else {
+                                 if (node.data > 2) throw in.corrupt("an SBIH node has flags " + std::to_string(node.data));
+                                 for (std::uint64_t c = 0; c < 4; ++c) child(node.ref + c);
+                               }
+                             })
+               .depth;
 }
 
 template <bool AnyHit, bool Watertight>

@@ -108,26 +108,26 @@ void Sbih2T<K>::save(BlobWriter& out) const {
 
 template <int K>
 void Sbih2T<K>::load(BlobReader& in, const BuildConfig& config, const SceneView& view) {
-  const auto triangles = static_cast<std::uint32_t>(view.triangle_count());
   load_tree(in, config, view, true, "the SBIH2 nodes");
   root_leaf_ = in.flag("the root-leaf flag");
   if (root_leaf_ && nodes_.size() != 1) throw in.corrupt("an SBIH2 root leaf with " + std::to_string(nodes_.size()) + " nodes");
-  if (triangles && nodes_.empty()) throw in.corrupt("a SBIH2 over triangles has no nodes");
-  LeafCheck<Base::kPackWidth> leaves(in, tris_, triangles, /*each_once=*/true);
-  const unsigned node_depth = check_tree(in, nodes_.size(), kFourWayMaxDepth, [&](std::uint32_t k, auto&& child) {
-    const Node& node = nodes_[k];
-    if (node.axis() > 2) throw in.corrupt("an SBIH2 node has axis 3");
-    for (int c = 0; c < K; ++c) {
-      if (c > 0 && (node.count[c] & ~Node::kCountMask)) throw in.corrupt("an SBIH2 slot has stray flag bits");
-      if (node.is_leaf(c)) {
-        if (node.ref[c] >= 0x80000000u) throw in.corrupt("an SBIH2 leaf's first pack is too large");
-        leaves.leaf(node.ref[c], node.packs(c));
-      } else {
-        child(node.ref[c]);
-      }
-    }
-  });
-  leaves.finish(leaves_, /*empty_leaves_count=*/false);  // the build counts the slots with triangles
+  // The saved leaf count is the build's: the slots with triangles.
+  const unsigned node_depth =
+      this->check_loaded_tree(in, view.triangle_count(), "a SBIH2", kFourWayMaxDepth, /*each_once=*/true,
+                              /*empty_leaves_count=*/false, [&](std::uint32_t k, auto& leaves, auto&& child) {
+                                const Node& node = nodes_[k];
+                                if (node.axis() > 2) throw in.corrupt("an SBIH2 node has axis 3");
+                                for (int c = 0; c < K; ++c) {
+                                  if (c > 0 && (node.count[c] & ~Node::kCountMask)) throw in.corrupt("an SBIH2 slot has stray flag bits");
+                                  if (node.is_leaf(c)) {
+                                    if (node.ref[c] >= 0x80000000u) throw in.corrupt("an SBIH2 leaf's first pack is too large");
+                                    leaves.leaf(node.ref[c], node.packs(c));
+                                  } else {
+                                    child(node.ref[c]);
+                                  }
+                                }
+                              })
+          .depth;
   // depth_ counts the leaf level too, as the 4-way tree does: the node depth plus one below a root with slots.
   depth_ = nodes_.empty() ? 0 : root_leaf_ ? 1 : node_depth + 1;
 }
