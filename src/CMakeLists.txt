@@ -39,6 +39,7 @@ add_library(atracer_lib STATIC
   atracer/accel/sbih2/sbih2.cpp
   atracer/accel/kdtree/kdtree.cpp
   atracer/accel/kdtree/kdtree_builder.cpp
+  atracer/accel/two_level/two_level.cpp
   atracer/anim/updater.cpp
   atracer/render/image.cpp
   atracer/render/renderer.cpp

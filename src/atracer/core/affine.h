@@ -24,6 +24,40 @@ struct Affine {
     const Vec3 c0{m[0][0], m[1][0], m[2][0]}, c1{m[0][1], m[1][1], m[2][1]}, c2{m[0][2], m[1][2], m[2][2]};
     return cross(c1, c2) * n.x + cross(c2, c0) * n.y + cross(c0, c1) * n.z;
   }
+  /// The determinant of the linear part (negative: the transform mirrors).
+  float determinant() const {
+    return m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1]) - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0]) +
+           m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0]);
+  }
+  /// The inverse transform, from the adjugate over the determinant (in
+  /// double, rounded once to float); false where the transform is singular or
+  /// the inverse is not finite.
+  bool inverse(Affine& out) const {
+    double a[3][3];
+    for (int i = 0; i < 3; ++i)
+      for (int j = 0; j < 3; ++j) a[i][j] = m[i][j];
+    const double c00 = a[1][1] * a[2][2] - a[1][2] * a[2][1], c01 = a[1][2] * a[2][0] - a[1][0] * a[2][2],
+                 c02 = a[1][0] * a[2][1] - a[1][1] * a[2][0];
+    const double det = a[0][0] * c00 + a[0][1] * c01 + a[0][2] * c02;
+    if (!(std::fabs(det) > 0) || !std::isfinite(det)) return false;
+    const double r = 1.0 / det;
+    const double inv[3][3] = {{c00 * r, (a[0][2] * a[2][1] - a[0][1] * a[2][2]) * r, (a[0][1] * a[1][2] - a[0][2] * a[1][1]) * r},
+                              {c01 * r, (a[0][0] * a[2][2] - a[0][2] * a[2][0]) * r, (a[0][2] * a[1][0] - a[0][0] * a[1][2]) * r},
+                              {c02 * r, (a[0][1] * a[2][0] - a[0][0] * a[2][1]) * r, (a[0][0] * a[1][1] - a[0][1] * a[1][0]) * r}};
+    Affine o;
+    for (int i = 0; i < 3; ++i) {
+      double t = 0;
+      for (int j = 0; j < 3; ++j) {
+        o.m[i][j] = static_cast<float>(inv[i][j]);
+        t -= inv[i][j] * static_cast<double>(m[j][3]);
+      }
+      o.m[i][3] = static_cast<float>(t);
+      for (int j = 0; j < 4; ++j)
+        if (!std::isfinite(o.m[i][j])) return false;
+    }
+    out = o;
+    return true;
+  }
   /// this * o (apply o first).
   Affine operator*(const Affine& o) const {
     Affine r;

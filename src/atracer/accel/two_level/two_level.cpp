@@ -1,0 +1,214 @@
+#include "atracer/accel/two_level/two_level.h"
+
+#include <algorithm>
+#include <cmath>
+#include <utility>
+
+#include "atracer/accel/common/box_traversal.h"
+#include "atracer/accel/common/slot_nodes.h"
+#include "atracer/accel/common/traversal.h"
+#include "atracer/util/error.h"
+
+namespace atracer {
+
+namespace {
+
+bool finite(const Affine& a) {
+  for (const auto& row : a.m)
+    for (float v : row)
+      if (!std::isfinite(v)) return false;
+  return true;
+}
+
+}  // namespace
+
+BBox world_box(const BBox& object, const Affine& to_world) {
+  BBox b;
+  if (object.empty()) return b;
+  for (int k = 0; k < 8; ++k) {
+    const Vec3 p{(k & 1) ? object.hi.x : object.lo.x, (k & 2) ? object.hi.y : object.lo.y, (k & 4) ? object.hi.z : object.lo.z};
+    b.extend(to_world.point(p));
+  }
+  const Vec3 e = b.extent();
+  float big = 0;
+  for (int a = 0; a < 3; ++a) big = std::max({big, std::fabs(b.lo[a]), std::fabs(b.hi[a])});
+  const float pad = std::max({e.x, e.y, e.z}) * 0x1p-16f + big * 0x1p-20f;
+  b.lo = b.lo - Vec3{pad, pad, pad};
+  b.hi = b.hi + Vec3{pad, pad, pad};
+  return b;
+}
+
+std::vector<Triangle> flatten(std::span<const SceneView> meshes, std::span<const InstanceView> instances) {
+  std::vector<Triangle> out;
+  for (const InstanceView& inst : instances) {
+    if (inst.mesh >= meshes.size()) throw Error("flatten: instance of mesh " + std::to_string(inst.mesh) + " of " + std::to_string(meshes.size()));
+    const SceneView& m = meshes[inst.mesh];
+    for (std::size_t t = 0; t < m.triangle_count(); ++t) {
+      const Triangle tri = m.triangle(t);
+      out.push_back({inst.to_world.point(tri.p0), inst.to_world.point(tri.p1), inst.to_world.point(tri.p2)});
+    }
+  }
+  return out;
+}
+
+TwoLevel::TwoLevel(std::string bottom) : bottom_(std::move(bottom)) {
+  if (bottom_.rfind("embree", 0) == 0)
+    throw Error("two-level scenes: " + bottom_ + " has instancing of its own and cannot be a bottom level");
+  (void)make_accel(bottom_);  // throws Error for an unknown name
+}
+TwoLevel::TwoLevel(TwoLevel&&) noexcept = default;
+TwoLevel& TwoLevel::operator=(TwoLevel&&) noexcept = default;
+TwoLevel::~TwoLevel() = default;
+
+void TwoLevel::set_mesh_count(std::size_t meshes) {
+  const std::size_t had = meshes_.size();
+  meshes_.resize(meshes);
+  for (std::size_t m = had; m < meshes; ++m) meshes_[m].accel = make_accel(bottom_);
+}
+
+const Accel& TwoLevel::mesh(std::size_t m) const {
+  if (m >= meshes_.size()) throw Error("two-level scene: mesh " + std::to_string(m) + " of " + std::to_string(meshes_.size()));
+  return *meshes_[m].accel;
+}
+
+bool TwoLevel::mesh_built(std::size_t m) const { return m < meshes_.size() && meshes_[m].built; }
+
+void TwoLevel::build_mesh(std::size_t m, const SceneView& view, const BuildConfig& config) {
+  (void)mesh(m);
+  Mesh& mesh = meshes_[m];
+  mesh.built = false;
+  build_structure(*mesh.accel, view, config);
+  mesh.box = view.bounds();
+  mesh.built = true;
+}
+
+void TwoLevel::refit_mesh(std::size_t m, const SceneView& view) {
+  if (!mesh_built(m)) throw Error("two-level scene: mesh " + std::to_string(m) + " is refitted before it is built");
+  Mesh& mesh = meshes_[m];
+  mesh.accel->refit(view);
+  mesh.box = view.bounds();
+}
+
+void TwoLevel::build_top(std::span<const InstanceView> instances, const BuildConfig& config) {
+  config.validate();
+  std::vector<Placed> placed(instances.size());
+  std::vector<PrimRef> refs;
+  std::vector<std::uint32_t> ref_instance;
+  boxes_.assign(instances.size(), BBox{});
+  for (std::size_t i = 0; i < instances.size(); ++i) {
+    const InstanceView& inst = instances[i];
+    const std::string which = "two-level scene: instance " + std::to_string(i);
+    if (!mesh_built(inst.mesh)) throw Error(which + " names mesh " + std::to_string(inst.mesh) + ", which is not built");
+    if (!finite(inst.to_world)) throw Error(which + " has a transform that is not finite");
+    if (!inst.to_world.inverse(placed[i].to_object)) throw Error(which + " has a transform that cannot be inverted");
+    placed[i].mesh = inst.mesh;
+    boxes_[i] = world_box(meshes_[inst.mesh].box, inst.to_world);
+    if (boxes_[i].empty()) continue;  // an empty mesh: nothing to hit
+    refs.push_back({boxes_[i], boxes_[i].center()});
+    ref_instance.push_back(static_cast<std::uint32_t>(i));
+  }
+  watertight_ = config.watertight;
+  nodes_.clear();
+  instances_.clear();
+  ids_.clear();
+  box_ = BBox{};
+  if (refs.empty()) return;
+  BuildConfig top;
+  top.threads = config.threads;
+  top.max_leaf = kMaxLeafInstances;
+  build_binned_sah(refs, top, tree_, &scratch_);
+  collapse_wide(tree_, wide_);
+  for (const std::uint32_t k : tree_.prim_ids) {
+    instances_.push_back(placed[ref_instance[k]]);
+    ids_.push_back(ref_instance[k]);
+  }
+  nodes_.resize(wide_.nodes.size());
+  for (std::size_t k = 0; k < wide_.nodes.size(); ++k) {
+    const auto& w = wide_.nodes[k];
+    Bvh8Node q{};
+    for (int c = 0; c < Bvh8Node::kWidth; ++c) {
+      if (c >= w.count) {
+        q.child[c] = Bvh8Node::kEmptySlot;
+        set_slot_box(q, c, BBox{});
+        continue;
+      }
+      const BvhNode& s = tree_.nodes[w.child[c].bin];
+      set_slot_box(q, c, s.bounds);
+      if (s.is_leaf()) {
+        q.child[c] = Bvh8Node::kLeafBit | s.first;
+        q.packs[c] = static_cast<std::uint16_t>(s.count);
+      } else {
+        q.child[c] = w.child[c].wide;
+      }
+    }
+    nodes_[k] = q;
+  }
+  box_ = node_box(nodes_[0]);
+}
+
+template <bool AnyHit, bool Watertight>
+bool TwoLevel::traverse(std::conditional_t<AnyHit, const Ray, Ray>& ray, InstanceHit* hit, TraversalStats* stats) const {
+  if (nodes_.empty()) return false;
+  constexpr int kW = Bvh8Node::kWidth;
+  constexpr unsigned kStackSize = (kW - 1) * kBinaryStackSize + 1;
+  const SlabRay<kW, false> slab(box_ray<Watertight>(ray, box_), ray);
+  float t_cull = ray.tmax * kCullPad;
+  bool found = false;
+  using Entry = SlotStackEntry<AnyHit>;
+  return traverse_boxes<AnyHit, kStackSize>(
+      slot_entry<AnyHit>(0, 0, ray.tmin), t_cull, found,
+      [](const Entry& e) { return (e.ref & Bvh8Node::kLeafBit) != 0; },
+      [&](const Entry& e) {
+        const std::uint32_t first = e.ref & ~Bvh8Node::kLeafBit;
+        for (std::uint32_t k = first; k < first + e.packs; ++k) {
+          const Placed& p = instances_[k];
+          Ray local{p.to_object.point(ray.org), ray.tmin, p.to_object.vector(ray.dir), ray.tmax};
+          const Accel& mesh = *meshes_[p.mesh].accel;
+          if constexpr (AnyHit) {
+            if (mesh.occluded(local, stats)) return true;
+          } else {
+            Hit h;
+            if (mesh.intersect(local, h, stats)) {
+              ray.tmax = h.t;
+              t_cull = h.t * kCullPad;
+              hit->hit = h;
+              hit->instance = ids_[k];
+              found = true;
+            }
+          }
+        }
+        return false;
+      },
+      [&](Entry& e, Entry* stk, unsigned& sp) {
+        const Bvh8Node& q = nodes_[e.ref];
+        simd::vfloat<kW> tn;
+        const unsigned hits = slab.test(q, t_cull, tn);
+        if (!hits) return false;
+        auto make = [&](int c) { return slot_entry<AnyHit>(q.child[c], q.packs[c], tn[c]); };
+        if constexpr (AnyHit) e = slot_order(hits, make, stk, sp);
+        else e = nearest_first(hits, make, stk, sp);
+        return true;
+      },
+      stats);
+}
+
+bool TwoLevel::intersect(Ray& ray, InstanceHit& hit, TraversalStats* stats) const {
+  return watertight_ ? traverse<false, true>(ray, &hit, stats) : traverse<false, false>(ray, &hit, stats);
+}
+
+bool TwoLevel::occluded(const Ray& ray, TraversalStats* stats) const {
+  return watertight_ ? traverse<true, true>(ray, nullptr, stats) : traverse<true, false>(ray, nullptr, stats);
+}
+
+MemoryStats TwoLevel::memory() const {
+  MemoryStats m{nodes_.size() * sizeof(Bvh8Node), instances_.size() * (sizeof(Placed) + sizeof(std::uint32_t)), 0};
+  for (const Mesh& mesh : meshes_) {
+    const MemoryStats b = mesh.accel->memory();
+    m.node_bytes += b.node_bytes;
+    m.ref_bytes += b.ref_bytes;
+    m.triangle_bytes += b.triangle_bytes;
+  }
+  return m;
+}
+
+}  // namespace atracer

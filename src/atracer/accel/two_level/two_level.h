@@ -1,0 +1,135 @@
+#pragma once
+/// \file Two-level acceleration (issue 44): one bottom-level structure per
+/// mesh, of any registered kind but Embree's, built or refitted on its own,
+/// and a top level over the instances, rebuilt in O(n log n) of the
+/// instances: the binned-SAH builder over the instances' world boxes
+/// (PrimRefs, as every builder sees), collapsed to 8 wide (collapse_wide) and
+/// stored in bvh8's 256-byte nodes, traversed with box_traversal.h's pieces:
+/// SlabRay<8>, traverse_boxes, nearest_first or slot_order. A leaf slot
+/// holds a few instances; each takes the ray into its object space (origin
+/// and direction by the inverse transform, not normalised, so that t is the
+/// world ray's parameter) and traces its mesh's structure. A hit carries the
+/// instance and the mesh's triangle.
+///
+/// The rays' objects-space copies are rounded, so an object-space hit may lie
+/// a little outside the instance's exact world box: the boxes are padded (see
+/// world_box), and a two-level trace equals, hit for hit, the brute-force
+/// loop over the instances that transforms the ray the same way (the test's
+/// reference), and the flattened scene within the rounding of the
+/// transforms.
+#include <cstdint>
+#include <memory>
+#include <span>
+#include <string>
+#include <vector>
+
+#include "atracer/accel/accel.h"
+#include "atracer/accel/bvh/binned_sah.h"
+#include "atracer/accel/bvh8/bvh8.h"
+#include "atracer/accel/common/wide_collapse.h"
+#include "atracer/core/affine.h"
+#include "atracer/core/bbox.h"
+#include "atracer/core/triangle.h"
+
+namespace atracer {
+
+/// An instance in one frame: a mesh and the transform from its object space
+/// to the world (any invertible affine map: rotation, non-uniform scale,
+/// shear, mirroring).
+struct InstanceView {
+  std::uint32_t mesh = 0;
+  Affine to_world;
+};
+
+/// A two-level scene's hit: the mesh's hit (t the world ray's parameter,
+/// prim the mesh's triangle, u, v) and the instance.
+struct InstanceHit {
+  Hit hit;
+  std::uint32_t instance = kInvalidId;
+  bool valid() const { return hit.valid(); }
+};
+
+class TwoLevel {
+ public:
+  /// Instances per top-level leaf at most.
+  static constexpr unsigned kMaxLeafInstances = 2;
+  /// `bottom`: the meshes' structure (a make_accel name other than embree*,
+  /// which has instancing of its own). Throws Error for any other name.
+  explicit TwoLevel(std::string bottom);
+  TwoLevel(const TwoLevel&) = delete;
+  TwoLevel& operator=(const TwoLevel&) = delete;
+  TwoLevel(TwoLevel&&) noexcept;
+  TwoLevel& operator=(TwoLevel&&) noexcept;
+  ~TwoLevel();
+
+  const std::string& bottom_kind() const { return bottom_; }
+  /// Makes room for `meshes` bottom levels (new ones unbuilt).
+  void set_mesh_count(std::size_t meshes);
+  std::size_t mesh_count() const { return meshes_.size(); }
+  /// Builds mesh m's structure for `view` (which must stay valid while it
+  /// traces where config asks for index leaves) and takes its object box.
+  void build_mesh(std::size_t m, const SceneView& view, const BuildConfig& config);
+  /// Refits mesh m's structure to `view` (the topology of its build).
+  void refit_mesh(std::size_t m, const SceneView& view);
+  /// Mesh m's structure (built or not: Error for a mesh index out of range).
+  const Accel& mesh(std::size_t m) const;
+  bool mesh_built(std::size_t m) const;
+
+  /// The top level over `instances` for this frame (every mesh they name
+  /// built). Throws Error naming the instance for a mesh out of range or not
+  /// built, or a transform that is not finite or not invertible. `config`:
+  /// its threads and watertight (which the meshes were built with too).
+  void build_top(std::span<const InstanceView> instances, const BuildConfig& config);
+  std::size_t instance_count() const { return instances_.size(); }
+  std::size_t top_node_count() const { return nodes_.size(); }
+  /// The instance's world box as the top level holds it (padded).
+  const BBox& instance_box(std::size_t i) const { return boxes_.at(i); }
+
+  /// Closest hit in (ray.tmin, ray.tmax): on a hit writes `hit`, shortens
+  /// ray.tmax to its t and returns true.
+  bool intersect(Ray& ray, InstanceHit& hit, TraversalStats* stats = nullptr) const;
+  /// Whether anything is hit in (ray.tmin, ray.tmax).
+  bool occluded(const Ray& ray, TraversalStats* stats = nullptr) const;
+
+  /// The top level's bytes (nodes, instance list) plus every mesh's.
+  MemoryStats memory() const;
+
+ private:
+  struct Placed {
+    Affine to_object;
+    std::uint32_t mesh;
+  };
+  struct Mesh {
+    std::unique_ptr<Accel> accel;
+    BBox box;  ///< Object space, from the last build or refit.
+    bool built = false;
+  };
+  template <bool AnyHit, bool Watertight>
+  bool traverse(std::conditional_t<AnyHit, const Ray, Ray>& ray, InstanceHit* hit, TraversalStats* stats) const;
+
+  std::string bottom_;
+  std::vector<Mesh> meshes_;
+  std::vector<Placed> instances_;       ///< In the top leaves' order (leaf slots index it).
+  std::vector<std::uint32_t> ids_;      ///< instances_[k] is the caller's instance ids_[k].
+  std::vector<BBox> boxes_;             ///< By the caller's instance index.
+  AlignedVector<Bvh8Node> nodes_;       ///< The top level (leaf slots: kLeafBit | first, packs = count).
+  BBox box_;
+  bool watertight_ = false;
+  BinaryTree tree_;                     ///< The last top build's binary tree (memory reused).
+  WideTree<Bvh8Node::kWidth> wide_;
+  BuildScratch scratch_;
+};
+
+/// The world box of `object` under `to_world`: its eight corners
+/// transformed, padded outward by 2^-16 of the box's size plus 2^-20 of its
+/// largest coordinate, which covers the rounding of the rays' object-space
+/// copies (each coordinate a few ulps of the values it is made of, grown by
+/// the transform's condition).
+BBox world_box(const BBox& object, const Affine& to_world);
+
+/// The scene as one soup: every instance's triangles transformed to the
+/// world, instance after instance (the flattened scene of --flatten, and
+/// the tests' reference).
+std::vector<Triangle> flatten(std::span<const SceneView> meshes, std::span<const InstanceView> instances);
+
+}  // namespace atracer
