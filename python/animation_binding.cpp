@@ -52,7 +52,8 @@ void bind_animation(py::module_& m) {
                           "rendered) or \"threshold\" (when the SAH cost passes threshold times the last build's), "
                           "and refits otherwise.")
       .def(py::init([](py::handle scene, py::handle structure, py::handle rebuild, py::handle threshold,
-                       py::handle frames, py::handle animate, py::handle scene_root, py::handle threads, py::handle rule) {
+                       py::handle frames, py::handle animate, py::handle scene_root, py::handle threads, py::handle rule,
+                       py::handle flatten) {
              const std::string s = path_arg(scene, "scene"), name = structure_arg(structure);
              const std::string r = rebuild_arg(rebuild), f = frames_arg(frames);
              const std::string a = animate.is_none() ? "" : str_arg(animate, "animate");
@@ -60,15 +61,17 @@ void bind_animation(py::module_& m) {
              BuildConfig config;
              config.threads = threads_arg(threads);
              const std::string root = path_arg(scene_root, "scene_root"), how = str_arg(rule, "rule");
+             const bool flat = bool_arg(flatten, "flatten");
              const py::gil_scoped_release release;
-             return std::make_unique<PyAnimation>(Animation(s, name, r, th, f, a, root, config, how));
+             return std::make_unique<PyAnimation>(Animation(s, name, r, th, f, a, root, config, how, flat));
            }),
            py::arg("scene"), py::arg("structure") = "bvh8", py::arg("rebuild") = "auto", py::arg("threshold") = 1.3,
            py::arg("frames") = py::none(), py::arg("animate") = py::none(), py::arg("scene_root") = "",
-           py::arg("threads") = 0, py::arg("rule") = "cost",
+           py::arg("threads") = 0, py::arg("rule") = "cost", py::arg("flatten") = false,
            "scene: a catalog name or a path. rebuild: \"auto\" or a number N (-fpb). frames: None, \"A:B\" or (A, B). "
            "animate: None or the command line's KIND[:N[:SEED]] (\"deform\"). threads: 0 for every core. "
-           "rule: \"cost\" or \"threshold\" (--rebuild-rule).")
+           "rule: \"cost\" or \"threshold\" (--rebuild-rule). flatten: trace one triangle soup (--flatten) instead of "
+           "two levels where the scene knows its instances (the marbles).")
       .def_property_readonly("frame_count", [](const PyAnimation& p) { return p.anim.frame_count(); })
       .def_property_readonly("structure", [](const PyAnimation& p) { return p.anim.structure_name(); })
       .def_property_readonly("frame", [](const PyAnimation& p) -> py::object {
@@ -101,16 +104,27 @@ void bind_animation(py::module_& m) {
           [](const PyAnimation& p, py::handle origins, py::handle directions, py::handle tmin, py::handle tmax) {
             std::vector<Ray> rays = make_rays(origins, directions, tmin, tmax);
             std::vector<Hit> hits(rays.size());
+            py::array_t<std::int64_t> instance(static_cast<py::ssize_t>(hits.size()));
+            std::int64_t* ip = instance.mutable_data();
             {
               const py::gil_scoped_release release;
               const Shared lock(p.mutex);
               p.anim.intersect(rays, hits);
+              for (std::size_t i = 0; i < hits.size(); ++i) {
+                const std::uint32_t k = p.anim.instance_of(hits[i].prim);
+                ip[i] = k == kInvalidId ? -1 : static_cast<std::int64_t>(k);
+              }
             }
-            return hits_dict(hits);
+            py::dict d = hits_dict(hits);
+            d["instance"] = instance;
+            return d;
           },
           py::arg("origins"), py::arg("directions"), py::arg("tmin") = 0.0f,
           py::arg("tmax") = std::numeric_limits<float>::infinity(),
-          "Closest hits on the current frame, as Structure.intersect.")
+          "Closest hits on the current frame, as Structure.intersect, plus instance: the instance each hit "
+          "belongs to (-1 for a miss, and where the animation traces one soup).")
+      .def_property_readonly("two_level", [](const PyAnimation& p) { return p.anim.two_level(); },
+                             "Whether the structure has two levels (the scene's instances, not flattened).")
       .def(
           "occluded",
           [](const PyAnimation& p, py::handle origins, py::handle directions, py::handle tmin, py::handle tmax) {

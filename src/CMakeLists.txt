@@ -18,6 +18,7 @@ add_library(atracer_lib STATIC
   atracer/scene/tessellate.cpp
   atracer/scene/ply_loader.cpp
   atracer/scene/spline.cpp
+  atracer/scene/instancing.cpp
   atracer/scene/procedural.cpp
   atracer/scene/procedural_animate.cpp
   atracer/scene/catalog.cpp
@@ -40,6 +41,7 @@ add_library(atracer_lib STATIC
   atracer/accel/kdtree/kdtree.cpp
   atracer/accel/kdtree/kdtree_builder.cpp
   atracer/accel/two_level/two_level.cpp
+  atracer/accel/two_level/instanced_accel.cpp
   atracer/anim/updater.cpp
   atracer/render/image.cpp
   atracer/render/renderer.cpp

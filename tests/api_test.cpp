@@ -250,7 +250,9 @@ std::size_t thread_count() {
 /// own: under an address-space limit with room for a few thread stacks only,
 /// a batch on 64 threads fails, and every thread it started is gone.
 TEST(Api, AnAnimationUpdatesLikeTheCommandLineAndAnswersLikeAFreshStructure) {
-  atracer::Animation a("marbles", "bvh8", "2", 1.3, "0:4");
+  // Flattened, the animation traces the very triangles of load_mesh's frames.
+  atracer::Animation a("marbles", "bvh8", "2", 1.3, "0:4", "", "", {}, "cost", /*flatten=*/true);
+  EXPECT_FALSE(a.two_level());
   ASSERT_EQ(a.frame_count(), 5u);
   EXPECT_FALSE(a.has_frame());
   std::vector<atracer::Ray> r(1);
@@ -280,6 +282,42 @@ TEST(Api, AnAnimationUpdatesLikeTheCommandLineAndAnswersLikeAFreshStructure) {
   expect_error([&] { a.update(5); }, "does not exist");
   expect_error([] { atracer::Animation("marbles", "bvh", "sometimes"); }, "sometimes");
   EXPECT_EQ(a.render(8, 6).size(), 48u);
+}
+
+
+// Two levels (the marbles' instances, the default): every frame's hits are
+// the flattened scene's up to the rounding of the instances' transforms, and
+// each names its instance: 0 the floor and box (10 triangles), k the marble
+// k - 1 (the sphere's triangles each, in order).
+TEST(Api, ATwoLevelAnimationAnswersLikeTheFlattenedSceneAndNamesEachHitsInstance) {
+  atracer::Animation a("marbles", "bvh8", "auto", 1.3, "0:3");
+  EXPECT_TRUE(a.two_level());
+  std::size_t compared = 0, other = 0;
+  for (std::size_t f = 0; f < 4; ++f) {
+    a.update(f);
+    const atracer::Mesh m = atracer::load_mesh("marbles", f);
+    const atracer::Structure s("brute", m.vertices, m.triangles);
+    const std::size_t sphere = (m.triangles.size() - 10) / 48;
+    std::vector<atracer::Ray> ra = rays(400, static_cast<unsigned>(f)), rb = ra;
+    std::vector<atracer::Hit> ha(ra.size()), hb(rb.size());
+    a.intersect(ra, ha);
+    s.intersect(rb, hb);
+    for (std::size_t i = 0; i < ra.size(); ++i) {
+      ++compared;
+      if (ha[i].prim != hb[i].prim) {
+        ++other;
+        continue;
+      }
+      if (ha[i].prim == atracer::kInvalidId) {
+        EXPECT_EQ(a.instance_of(ha[i].prim), atracer::kInvalidId);
+        continue;
+      }
+      EXPECT_NEAR(ha[i].t, hb[i].t, 1e-4f * hb[i].t) << f << " " << i;
+      const std::uint32_t want = ha[i].prim < 10 ? 0u : static_cast<std::uint32_t>(1 + (ha[i].prim - 10) / sphere);
+      EXPECT_EQ(a.instance_of(ha[i].prim), want) << f << " " << i;
+    }
+  }
+  EXPECT_LE(other, compared / 200) << other << " of " << compared << " rays hit another triangle than the flattened scene";
 }
 
 TEST(ApiThreads, DISABLED_ChildUnderAnAddressSpaceLimit) {

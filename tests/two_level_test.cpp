@@ -18,8 +18,10 @@
 #include <sstream>
 
 #include "atracer/accel/accel.h"
+#include "atracer/accel/two_level/instanced_accel.h"
 #include "atracer/accel/two_level/two_level.h"
 #include "atracer/core/triangle.h"
+#include "atracer/scene/instancing.h"
 #include "atracer/scene/procedural.h"
 #include "atracer/util/rng.h"
 #include "test_util.h"
@@ -271,6 +273,68 @@ TEST(TwoLevel, WatertightInstancesOfClosedMeshesLeakNoRay) {
     }
     EXPECT_EQ(leaks, 0u) << bottom << ": " << leaks << " of " << rays.size() << " probe rays passed through a closed instance";
   }
+}
+
+// The marbles know their objects: a static floor and box, and one sphere
+// placed by 48 moving instances. Traced through InstancedAccel (the
+// animation layer's structure for such a scene), each frame answers as brute
+// force on the soup up to the transforms' rounding; a build keeps the static
+// meshes' structures and a refit rebuilds only the top; a soup that moved
+// without its instances is refused.
+TEST(InstancedAccel, TracesTheMarblesAsTheirSoupAndKeepsTheStaticMeshes) {
+  const Scene scene = make_marbles(MarblesParams{});
+  ASSERT_TRUE(scene.instancing);
+  const Instancing& inst = *scene.instancing;
+  EXPECT_EQ(inst.meshes.size(), 2u);
+  EXPECT_EQ(inst.instances.size(), 49u);
+  EXPECT_EQ(inst.instanced_triangles(), scene.triangle_count());
+  EXPECT_EQ(inst.unique_triangles(), 10 + (scene.triangle_count() - 10) / 48);
+  InstancedAccel accel(scene.instancing, "bvh8");
+  BuildConfig config;
+  const std::vector<Ray> rays = test_rays(sanitized_scale(1500, 5), 17);
+  std::size_t compared = 0, other = 0;
+  for (const std::size_t f : {0u, 1u, 30u, 59u}) {
+    const FrameData frame(scene, f);
+    if (f == 0 || f == 30) {
+      build_structure(accel, frame.view(), config);
+      EXPECT_EQ(accel.meshes_built(), f == 0 ? 2u : 0u) << "static meshes are built once";
+    } else {
+      accel.refit(frame.view());
+      EXPECT_EQ(accel.meshes_refitted() + accel.meshes_built(), 0u) << "rigid instances cost only the top level";
+    }
+    EXPECT_GT(accel.sah_cost(), 1.0);
+    auto brute = make_accel("brute");
+    build_structure(*brute, frame.view(), config);
+    for (Ray ray : rays) {
+      // Rays towards the box the marbles fall in.
+      ray.org = ray.org * 0.5f + Vec3{0, 3, 0};
+      ray.dir = Vec3{ray.dir.x * 0.3f, -std::fabs(ray.dir.y) - 1.0f, ray.dir.z * 0.3f};
+      Ray a = ray, b = ray;
+      Hit ha, hb;
+      const bool got = accel.intersect(a, ha), want = brute->intersect(b, hb);
+      ++compared;
+      if (got != want || (want && ha.prim != hb.prim)) {
+        ++other;
+        continue;
+      }
+      EXPECT_EQ(accel.occluded(ray), want);
+      if (want) {
+        EXPECT_NEAR(ha.t, hb.t, 1e-4f * hb.t);
+        EXPECT_EQ(accel.instance_of(ha.prim), ha.prim < 10 ? 0u : 1 + (ha.prim - 10) / ((scene.triangle_count() - 10) / 48));
+      }
+    }
+  }
+  EXPECT_LE(other, compared / 200) << other << " of " << compared;
+  // The soup moved (every vertex up by 1), the instances did not.
+  const FrameData first(scene, 0);
+  std::vector<Vec3> moved(first.view().positions.begin(), first.view().positions.end());
+  for (Vec3& p : moved) p.y += 1.0f;
+  Scene stale = scene;
+  stale.frames = std::make_shared<StoredFrames>(std::vector<std::vector<Vec3>>(scene.frame_count(), moved));
+  InstancedAccel other_accel(stale.instancing, "bvh");
+  EXPECT_THROW(build_structure(other_accel, FrameData(stale, 0).view(), config), Error);
+  // A view that names no frame cannot place the instances.
+  EXPECT_THROW(build_structure(other_accel, SceneView{moved, scene.indices}, config), Error);
 }
 
 TEST(TwoLevel, RefusesWhatItCannotTrace) {

@@ -131,10 +131,13 @@ struct UpdateInfo {
 class Animation {
  public:
   /// scene: a catalog name or a path (as load_mesh); frames: "" or "A:B";
-  /// animate: "" or the command line's KIND[:N[:SEED]] ("deform"). Throws Error.
+  /// animate: "" or the command line's KIND[:N[:SEED]] ("deform"); flatten:
+  /// trace one soup, as --flatten (else two levels where the scene knows its
+  /// instances: the marbles). Throws Error.
   Animation(const std::string& scene, const std::string& structure = "bvh8", const std::string& rebuild = "auto",
             double threshold = 1.3, const std::string& frames = "", const std::string& animate = "",
-            const std::string& scene_root = "", const BuildConfig& config = {}, const std::string& rule = "cost");
+            const std::string& scene_root = "", const BuildConfig& config = {}, const std::string& rule = "cost",
+            bool flatten = false);
   Animation(Animation&&) noexcept;
   Animation& operator=(Animation&&) noexcept;
   ~Animation();
@@ -154,6 +157,12 @@ class Animation {
   std::vector<Vec3> render(unsigned width, unsigned height, const std::string& mode = "raycast", unsigned spp = 1,
                            unsigned threads = 0) const;
   std::string structure_name() const;
+  /// Whether the structure has two levels (the scene's instances, not flattened).
+  bool two_level() const;
+  /// The instance a hit's triangle (Hit::prim, the scene's triangle number)
+  /// belongs to; kInvalidId for a miss's prim and where the structure is one
+  /// soup.
+  std::uint32_t instance_of(std::uint32_t prim) const;
 
  private:
   struct Impl;

@@ -46,7 +46,9 @@ def test_the_decisions_are_the_command_lines_frame_by_frame(tmp_path, rebuild):
 
 
 def test_hits_are_a_fresh_structures_on_every_frame():
-    a = atracer.Animation("marbles", structure="sbih2", rebuild=3, frames=(0, 4), threads=2)
+    # Flattened, the animation traces the very triangles of load_scene's frames.
+    a = atracer.Animation("marbles", structure="sbih2", rebuild=3, frames=(0, 4), threads=2, flatten=True)
+    assert not a.two_level
     assert a.frame is None
     with pytest.raises(ValueError, match="update"):
         a.intersect(np.zeros((1, 3), np.float32), np.array([[0, 0, 1]], np.float32))
@@ -59,7 +61,31 @@ def test_hits_are_a_fresh_structures_on_every_frame():
         got, want = a.intersect(o, d), s.intersect(o, d)
         assert np.array_equal(got["prim"], want["prim"]), f
         assert np.array_equal(got["t"], want["t"]), f
+        assert np.all(got["instance"] == -1), "a soup has no instances"
         assert np.array_equal(a.occluded(o, d, tmax=2.0), s.occluded(o, d, tmax=2.0)), f
+
+
+def test_two_levels_hit_like_the_flattened_scene_and_name_each_hits_instance():
+    a = atracer.Animation("marbles", structure="bvh", frames=(0, 3))
+    assert a.two_level
+    compared = other = 0
+    for f in range(a.frame_count):
+        a.update(f)
+        v, i = atracer.load_scene("marbles", frame=f)
+        s = atracer.Structure("brute", v, i)
+        o, d = rays(400, f, v.min(0), v.max(0))
+        got, want = a.intersect(o, d), s.intersect(o, d)
+        same = got["prim"] == want["prim"]
+        compared += len(same)
+        other += int((~same).sum())
+        hit = same & (want["prim"] != 0xFFFFFFFF)
+        assert np.allclose(got["t"][hit], want["t"][hit], rtol=1e-4, atol=0), f
+        # Instance 0 is the floor and box (10 triangles), k the marble k - 1.
+        sphere = (len(i) - 10) // 48
+        prim = got["prim"][hit].astype(np.int64)
+        assert np.array_equal(got["instance"][hit], np.where(prim < 10, 0, 1 + (prim - 10) // sphere)), f
+        assert np.all(got["instance"][got["prim"] == 0xFFFFFFFF] == -1), f
+    assert other <= compared // 200, (other, compared)
 
 
 def test_a_gap_a_step_back_and_a_wrap_build():
@@ -69,12 +95,18 @@ def test_a_gap_a_step_back_and_a_wrap_build():
 
 
 def test_render_uses_the_structure_it_has():
-    a = atracer.Animation("marbles", structure="bvh", rebuild=1000, frames="0:2")
+    a = atracer.Animation("marbles", structure="bvh", rebuild=1000, frames="0:2", flatten=True)
     for f in range(3):
         a.update(f)
     image = a.render(width=24, height=16, threads=1)
     assert image.shape == (16, 24, 3) and image.dtype == np.float32
     assert np.array_equal(image, atracer.render("marbles", structure="bvh", width=24, height=16, frame=2, threads=1))
+    # Two levels render the same picture up to the rounding of the instances' transforms.
+    b = atracer.Animation("marbles", structure="bvh", rebuild=1000, frames="0:2")
+    for f in range(3):
+        b.update(f)
+    two = b.render(width=24, height=16, threads=1)
+    assert (np.abs(two - image) > 1e-3).sum() <= 3, np.abs(two - image).max()
 
 
 def test_an_animated_mesh_and_bad_arguments():

@@ -4,6 +4,7 @@
 #include <chrono>
 #include <cmath>
 
+#include "atracer/accel/two_level/instanced_accel.h"
 #include "atracer/util/error.h"
 #include "atracer/util/parallel.h"
 #include "atracer/util/parse.h"
@@ -51,7 +52,7 @@ RebuildPolicy RebuildPolicy::parse(const std::string& rebuild, double threshold,
 StructureUpdater::StructureUpdater(const Scene& scene, const std::string& structure, const BuildConfig& build,
                                    const RebuildPolicy& policy, UpdateClock clock)
     : scene_(scene), structure_(structure), build_(build), policy_(policy), clock_(std::move(clock)),
-      accel_(make_accel(structure)), frame_(scene, 0) {
+      accel_(make_scene_accel(scene, structure)), frame_(scene, 0) {
   policy_.validate();
 }
 
@@ -239,9 +240,10 @@ void StructureUpdater::start_async_build(std::size_t f) {
   // The worker owns copies of what it reads: this frame's positions (frame_
   // moves on) and the settings.
   if (!worker_executor_) worker_executor_ = std::make_unique<Executor>();
-  auto tree = std::async(std::launch::async, [data = frame_, name = structure_, config = build_, ex = worker_executor_.get()] {
+  auto tree = std::async(std::launch::async, [data = frame_, inst = scene_.instancing, name = structure_, config = build_,
+                                               ex = worker_executor_.get()] {
     const ExecutorScope scope(*ex);
-    std::unique_ptr<Accel> a = make_accel(name);
+    std::unique_ptr<Accel> a = make_scene_accel(inst, name);
     build_structure(*a, data.view(), config);
     const double cost = a->sah_cost();
     return std::pair<std::unique_ptr<Accel>, double>{std::move(a), cost};

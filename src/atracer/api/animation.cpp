@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <atomic>
 
+#include "atracer/accel/two_level/instanced_accel.h"
 #include "atracer/anim/updater.h"
 #include "atracer/api/batch.h"
 #include "atracer/atracer.h"
@@ -23,7 +24,7 @@ struct Animation::Impl {
 
 Animation::Animation(const std::string& scene, const std::string& structure, const std::string& rebuild, double threshold,
                      const std::string& frames, const std::string& animate, const std::string& scene_root,
-                     const BuildConfig& config, const std::string& rule)
+                     const BuildConfig& config, const std::string& rule, bool flatten)
     : impl_(std::make_unique<Impl>()) {
   auto accel = make_accel(structure);  // an unknown name first, before any loading
   const std::optional<RebuildPolicy::Rule> automatic = RebuildPolicy::automatic_rule(rule);
@@ -35,6 +36,7 @@ Animation::Animation(const std::string& scene, const std::string& structure, con
   SceneRequest r = SceneRequest::named_or_path(scene, scene_root);
   if (!frames.empty()) r.frames = FrameRange::parse(frames);
   if (!animate.empty()) r.animate = AnimationRequest::parse(animate);
+  if (flatten) r.load.flatten = true;
   impl_->scene = std::make_unique<Scene>(load_scene(r));
   impl_->updater = std::make_unique<StructureUpdater>(*impl_->scene, structure, impl_->config, policy);
 }
@@ -99,5 +101,13 @@ std::vector<Vec3> Animation::render(unsigned width, unsigned height, const std::
 }
 
 std::string Animation::structure_name() const { return impl().updater->accel().name(); }
+
+bool Animation::two_level() const { return dynamic_cast<const InstancedAccel*>(&impl().updater->accel()) != nullptr; }
+
+std::uint32_t Animation::instance_of(std::uint32_t prim) const {
+  const auto* two = dynamic_cast<const InstancedAccel*>(&impl().updater->accel());
+  if (!two || prim >= impl().scene->triangle_count()) return kInvalidId;
+  return two->instance_of(prim);
+}
 
 }  // namespace atracer

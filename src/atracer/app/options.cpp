@@ -55,7 +55,7 @@ const std::map<std::string, std::string>& aliases() {
       {"--sah-traversal-cost", "sah-kt"}, {"--sah-intersect-cost", "sah-ki"},
       {"--list-scenes", "list-scenes"}, {"--list-structures", "list-structures"},
       {"--headless-loop", "headless-loop"}, {"--exr", "exr"},
-      {"--rays", "rays"}, {"--hits", "hits"}, {"--binary", "binary"}, {"--any", "any"}, {"--watertight", "watertight"}, {"--smooth", "smooth"}, {"--flat", "flat"}, {"--tessellation", "tessellation"}, {"--frame", "frame"}, {"--view-script", "view-script"},
+      {"--rays", "rays"}, {"--hits", "hits"}, {"--binary", "binary"}, {"--any", "any"}, {"--watertight", "watertight"}, {"--smooth", "smooth"}, {"--flat", "flat"}, {"--flatten", "flatten"}, {"--tessellation", "tessellation"}, {"--frame", "frame"}, {"--view-script", "view-script"},
       {"--structure-file", "structure-file"}, {"-o", "output"}, {"--output", "output"},
       {"--resume", "resume"}, {"--distribute", "distribute"}, {"--chunk", "chunk"},
       {"--quiet", "quiet"}, {"-q", "quiet"}, {"--help", "help"}, {"-h", "help"}, {"--version", "version"},
@@ -64,7 +64,7 @@ const std::map<std::string, std::string>& aliases() {
 }
 
 bool is_switch(const std::string& key) {
-  return key == "loop" || key == "save" || key == "headless-loop" || key == "exr" || key == "binary" || key == "any" || key == "watertight" || key == "smooth" || key == "flat" || key == "list-scenes" || key == "list-structures" || key == "quiet" ||
+  return key == "loop" || key == "save" || key == "headless-loop" || key == "exr" || key == "binary" || key == "any" || key == "watertight" || key == "smooth" || key == "flat" || key == "flatten" || key == "list-scenes" || key == "list-structures" || key == "quiet" ||
          key == "resume" || key == "help" || key == "version";
 }
 
@@ -112,6 +112,7 @@ Options parse_options(const std::vector<std::string>& args) {
       else if (key == "watertight") o.build.watertight = true;
       else if (key == "smooth") o.load.smooth = true;
       else if (key == "flat") o.load.smooth = false;
+      else if (key == "flatten") o.load.flatten = true;
       else if (key == "help") o.command = "help";
       else if (key == "version") o.command = "version";
       continue;
@@ -297,6 +298,10 @@ scene
   --flat                       flat shading: facet normals only, the file's vertex normals
                                ignored (catalog "smooth": false; default: the file's normals
                                where it has them, flat elsewhere)
+  --flatten                    trace the scene as one triangle soup (catalog "flatten": true;
+                               default: where the scene knows its objects, the marbles, two
+                               levels: a structure per mesh, of --structure's kind, and an
+                               8-wide top level over the instances, rebuilt every frame)
   --list-scenes                list the catalog's scenes and exit
 
 structure

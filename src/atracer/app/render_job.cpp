@@ -5,7 +5,9 @@
 #include <filesystem>
 #include <ostream>
 
+#include "atracer/accel/two_level/instanced_accel.h"
 #include "atracer/app/render_farm.h"
+#include "atracer/scene/instancing.h"
 #include "atracer/scene/procedural.h"
 #include "atracer/util/file_io.h"
 #include "atracer/util/parse.h"
@@ -69,7 +71,14 @@ void run_info(const Options& o, std::ostream& out) {
                           : scene.smooth                ? "smooth (normals recomputed every frame)"
                                                         : "flat")
       << "\n  triangle test " << (o.build.watertight ? "watertight (Woop, Benthin, Wald)" : "Moeller-Trumbore") << "\n";
-  auto accel = make_accel(o.structure);
+  if (scene.instancing) {
+    const Instancing& inst = *scene.instancing;
+    out << "  meshes " << inst.meshes.size() << " (" << inst.unique_triangles() << " unique triangles)\n  instances "
+        << inst.instances.size() << " (" << inst.instanced_triangles() << " instanced triangles)\n";
+  } else {
+    out << "  meshes 1 (one soup" << (o.load.flatten.value_or(false) ? ", --flatten" : "") << ")\n  instances 1\n";
+  }
+  auto accel = make_scene_accel(scene, o.structure);
   const Timer t;
   build_structure(*accel, frame.view(), o.build);
   const double ms = t.ms();

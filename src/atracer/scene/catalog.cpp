@@ -13,6 +13,7 @@
 #include <sstream>
 
 #include "atracer/scene/aff_loader.h"
+#include "atracer/scene/instancing.h"
 #include "atracer/scene/obj_loader.h"
 #include "atracer/scene/ply_loader.h"
 #include "atracer/scene/procedural.h"
@@ -49,19 +50,6 @@ FrameRange FrameRange::parse(const std::string& text) {
 namespace {
 
 /// Frames [first, last] of another source.
-class SubrangeFrames final : public FrameSource {
- public:
-  SubrangeFrames(std::shared_ptr<const FrameSource> base, std::size_t first, std::size_t count)
-      : base_(std::move(base)), first_(first), count_(count) {}
-  std::size_t frame_count() const override { return count_; }
-  void positions(std::size_t frame, std::vector<Vec3>& out) const override { base_->positions(first_ + frame, out); }
-  std::size_t normal_count() const override { return base_->normal_count(); }
-  void normals(std::size_t frame, std::vector<Vec3>& out) const override { base_->normals(first_ + frame, out); }
-
- private:
-  std::shared_ptr<const FrameSource> base_;
-  std::size_t first_, count_;
-};
 
 /// A JSON number as a finite float: 1e300 must not reach a double-to-float conversion (UB).
 float float_of(const json& v, const std::string& where) {
@@ -159,7 +147,7 @@ void validate_catalog_camera(const Camera& cam, const json& c, const std::string
 
 SceneSpec parse_spec(const std::string& name, const json& j, const std::string& where) {
   check_keys(j, {"description", "generator", "params", "path", "frames", "camera", "light", "animation", "sky", "area_lights",
-                 "smooth", "tessellation"}, where);
+                 "smooth", "tessellation", "flatten"}, where);
   SceneSpec s;
   s.name = name;
   s.description = string_of(j, "description", "", where);
@@ -192,6 +180,10 @@ SceneSpec parse_spec(const std::string& name, const json& j, const std::string& 
       }
       s.params[k] = d;
     }
+  }
+  if (j.contains("flatten")) {
+    if (!j["flatten"].is_boolean()) throw Error(where + ".flatten: expected true or false, got " + cap_token(j["flatten"].dump()));
+    s.flatten = j["flatten"].get<bool>();
   }
   if (j.contains("smooth")) {
     if (!j["smooth"].is_boolean()) throw Error(where + ".smooth: expected true or false, got " + cap_token(j["smooth"].dump()));
@@ -354,6 +346,7 @@ Scene select_frames(Scene scene, const FrameRange& range) {
   const std::size_t count = range.last - range.first + 1;
   if (count == n) return scene;
   scene.frames = std::make_shared<SubrangeFrames>(scene.frames, range.first, count);
+  if (scene.instancing) scene.instancing = scene.instancing->subrange(range.first, count);
   if (!scene.frame_cameras.empty())
     scene.frame_cameras = std::vector<Camera>(scene.frame_cameras.begin() + static_cast<std::ptrdiff_t>(range.first),
                                               scene.frame_cameras.begin() + static_cast<std::ptrdiff_t>(range.last + 1));
@@ -365,6 +358,7 @@ Scene load_scene_spec(const SceneSpec& s, const std::string& scene_root, const L
   LoadOptions options = options_in;
   if (!options.tessellation) options.tessellation = s.tessellation;
   if (!options.smooth) options.smooth = s.smooth;
+  if (!options.flatten) options.flatten = s.flatten;
   Scene scene;
   if (s.generator == "marbles") {
     MarblesParams p;
@@ -392,6 +386,7 @@ Scene load_scene_spec(const SceneSpec& s, const std::string& scene_root, const L
   if (s.light) { scene.light = *s.light; scene.has_light = true; }
   if (s.sky) scene.sky = *s.sky;
   if (!s.area_lights.empty()) scene.area_lights = s.area_lights;
+  if (options.flatten.value_or(false)) scene.instancing.reset();
   ensure_camera_and_light(scene);
   return scene;
 }

@@ -36,6 +36,7 @@ struct SceneSpec {
   std::uint64_t animation_seed = 1;
   std::optional<bool> smooth;             ///< "smooth": true as --smooth, false as --flat.
   std::optional<unsigned> tessellation;   ///< "tessellation": AFF spheres and cones (AffOptions).
+  std::optional<bool> flatten;            ///< "flatten": true as --flatten.
 };
 
 /// How scenes load where the file does not say; unset: the catalog's value, else the default.
@@ -45,6 +46,10 @@ struct LoadOptions {
   /// (Scene::smooth); false (--flat): facet normals only, the file's ignored;
   /// unset: the file's normals where it has them, flat elsewhere.
   std::optional<bool> smooth;
+  /// true (--flatten): the scene as one soup, its instances forgotten (so it
+  /// is traced as before two-level scenes); unset or false: two levels where
+  /// the scene has instances (Scene::instancing).
+  std::optional<bool> flatten;
 };
 
 class Catalog {

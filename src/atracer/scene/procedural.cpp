@@ -1,5 +1,7 @@
 #include "atracer/scene/procedural.h"
 
+#include "atracer/scene/instancing.h"
+
 #include <algorithm>
 #include <array>
 #include <cmath>
@@ -9,6 +11,7 @@
 #include <functional>
 
 #include "atracer/core/affine.h"
+#include "atracer/scene/instancing.h"
 #include "atracer/scene/procedural_util.h"
 #include "atracer/scene/tessellate.h"
 #include "atracer/util/error.h"
@@ -63,9 +66,11 @@ Scene make_marbles(const MarblesParams& p) {
   if (p.marbles == 0 || p.frames == 0 || p.sphere_rings < 2) throw Error("marbles: parameters must be positive");
   const std::uint64_t rings = p.sphere_rings, per_marble_tris = 4 * rings * rings,
                       per_marble_verts = (rings + 1) * (2 * rings + 1);
-  // The mesh, plus what the scene keeps besides it: every frame's marble centres
-  // (frames x marbles x 12 bytes: 100,000 x 100,000 would be 120 GB), a material per
-  // marble, and the mesh builder's working copies (positions and normals while building).
+  // The mesh, plus what the scene keeps besides it: every frame's marble
+  // centres (frames x marbles x 12 bytes: 100,000 x 100,000 would be 120 GB;
+  // the instances' transforms are computed from them), a material per
+  // marble, and the mesh builder's working copies (positions and normals
+  // while building).
   const std::uint64_t n_marbles = p.marbles, n_frames = p.frames;
   const std::uint64_t bytes = scene_memory_estimate(n_marbles * per_marble_verts, n_marbles * per_marble_tris, 1) +
                               n_frames * n_marbles * sizeof(Vec3) + n_marbles * (sizeof(Material) + 64) +
@@ -145,6 +150,38 @@ Scene make_marbles(const MarblesParams& p) {
   scene.light.position = {3.0f, 9.0f, 4.0f};
   scene.has_camera = scene.has_light = true;
   scene.validate();
+
+  // The objects: the floor and box (static), and one unit sphere placed by
+  // each marble's transform of every frame (the soup's vertices are the same
+  // motion: centre + rotate(v, axis, spin t) radius).
+  auto inst = std::make_shared<Instancing>();
+  const std::size_t static_tris = 10, sphere_tris = (scene.triangle_count() - static_tris) / n;
+  auto mesh = [&](std::vector<Vec3> pos, std::size_t first_tri, std::size_t tris, std::uint32_t base) {
+    Scene m;
+    m.name = scene.name + (first_tri == 0 ? " floor and box" : " marble");
+    m.vertex_count = pos.size();
+    m.indices.assign(scene.indices.begin() + static_cast<std::ptrdiff_t>(3 * first_tri),
+                     scene.indices.begin() + static_cast<std::ptrdiff_t>(3 * (first_tri + tris)));
+    for (std::uint32_t& i : m.indices) i -= base;
+    m.material_ids.assign(tris, 0);
+    m.materials = {Material{}};
+    m.frames = std::make_shared<StoredFrames>(std::vector<std::vector<Vec3>>{std::move(pos)});
+    m.validate();
+    return m;
+  };
+  inst->meshes.push_back(mesh(static_part, 0, static_tris, 0));
+  inst->meshes.push_back(mesh(unit_sphere, static_tris, sphere_tris, static_cast<std::uint32_t>(sphere_first_vertex)));
+  inst->instances.assign(1 + n, SceneInstance{1});
+  inst->instances[0].mesh = 0;
+  inst->motion = std::make_shared<FunctionMotion>(p.frames, [=](std::size_t frame, std::vector<Affine>& out) {
+    out.assign(1 + n, Affine{});
+    const float t = static_cast<float>(frame) * dt;
+    for (unsigned i = 0; i < n; ++i)
+      out[1 + i] = Affine::translate(centres[frame * n + i]) * Affine::rotate(spin[i].axis, spin[i].spin * t) *
+                   Affine::scale({radius, radius, radius});
+  });
+  inst->finish(scene);
+  scene.instancing = std::move(inst);
   return scene;
 }
 

@@ -30,6 +30,7 @@ Scene make_explode(const Scene& base, unsigned frames, std::uint64_t seed) {
   const SceneView view = f0.view();
   const std::size_t n = base.triangle_count();
   Scene scene = base;
+  scene.instancing.reset();  // the animation moves the soup: its triangles are no longer the instances'
   scene.name = base.name + " (explode)";
   scene.frame_cameras.clear();
   scene.vertex_count = 3 * n;
@@ -83,6 +84,7 @@ Scene deindexed(const Scene& base, std::vector<Triangle>& tris) {
   tris.resize(n);
   for (std::size_t i = 0; i < n; ++i) tris[i] = f0.view().triangle(i);
   Scene scene = base;
+  scene.instancing.reset();  // the animation moves the soup: its triangles are no longer the instances'
   scene.frame_cameras.clear();
   scene.vertex_count = 3 * n;
   scene.indices.resize(3 * n);
@@ -146,6 +148,7 @@ Scene make_deform(const Scene& base, unsigned frames, std::uint64_t seed) {
   const FrameData f0(base, 0);
   std::vector<Vec3> rest(f0.view().positions.begin(), f0.view().positions.end());
   Scene scene = base;
+  scene.instancing.reset();  // the animation moves the soup: its triangles are no longer the instances'
   scene.name = base.name + " (deform)";
   scene.frame_cameras.clear();
   const BBox box = f0.view().bounds();

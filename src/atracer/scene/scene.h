@@ -91,6 +91,11 @@ struct SceneView {
   std::span<const std::uint32_t> indices;  ///< 3 per triangle.
   std::span<const Vec3> normals{};                ///< Unit shading normals of this frame, or empty.
   std::span<const std::uint32_t> normal_indices{};  ///< Empty, or 3 per triangle into normals (kInvalidId: facet normal).
+  /// The scene's frame these positions are of (FrameData::view), or
+  /// kNoFrame; what a two-level structure (InstancedAccel) places its
+  /// instances by.
+  std::size_t frame = kNoFrame;
+  static constexpr std::size_t kNoFrame = ~std::size_t{0};
 
   std::size_t triangle_count() const { return indices.size() / 3; }
   Triangle triangle(std::size_t i) const {
@@ -102,6 +107,23 @@ struct SceneView {
     return b;
   }
 };
+
+/// Frames [first, first + count) of another source (--frames).
+class SubrangeFrames final : public FrameSource {
+ public:
+  SubrangeFrames(std::shared_ptr<const FrameSource> base, std::size_t first, std::size_t count)
+      : base_(std::move(base)), first_(first), count_(count) {}
+  std::size_t frame_count() const override { return count_; }
+  void positions(std::size_t frame, std::vector<Vec3>& out) const override { base_->positions(first_ + frame, out); }
+  std::size_t normal_count() const override { return base_->normal_count(); }
+  void normals(std::size_t frame, std::vector<Vec3>& out) const override { base_->normals(first_ + frame, out); }
+
+ private:
+  std::shared_ptr<const FrameSource> base_;
+  std::size_t first_, count_;
+};
+
+struct Instancing;
 
 /// An animated triangle scene with fixed topology.
 struct Scene {
@@ -129,6 +151,10 @@ struct Scene {
   bool camera_given = true;                  ///< False: the camera was framed automatically (checked when rendering).
   bool has_light = false;
   std::vector<std::string> warnings;         ///< Non-fatal problems found while loading.
+  /// Where the loader knows the scene's objects (scene/instancing.h): the
+  /// meshes and instances these triangles are, for a two-level structure;
+  /// null for a soup, and after --flatten.
+  std::shared_ptr<const Instancing> instancing;
 
   std::size_t triangle_count() const { return indices.size() / 3; }
   std::size_t frame_count() const { return frames ? frames->frame_count() : 0; }
@@ -155,7 +181,7 @@ class FrameData {
   /// Re-evaluates positions for another frame, reusing the buffer.
   void load(const Scene& scene, std::size_t frame);
   SceneView view() const {
-    SceneView v{positions_, *indices_, {}, {}};
+    SceneView v{positions_, *indices_, {}, {}, frame_};
     if (normal_indices_) { v.normals = normals_; v.normal_indices = *normal_indices_; }
     return v;
   }

@@ -40,6 +40,7 @@ Scene load_scene(const SceneRequest& r) {
   Scene scene;
   if (!r.path.empty()) {
     scene = load_scene_path(r.path, r.load);
+    if (r.load.flatten.value_or(false)) scene.instancing.reset();
     ensure_camera_and_light(scene);
   } else {
     const Catalog catalog = r.catalog_path.empty() ? Catalog::builtin() : Catalog::load(r.catalog_path);

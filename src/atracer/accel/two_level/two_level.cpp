@@ -112,6 +112,7 @@ void TwoLevel::build_top(std::span<const InstanceView> instances, const BuildCon
   instances_.clear();
   ids_.clear();
   box_ = BBox{};
+  sah_cost_ = 0;
   if (refs.empty()) return;
   BuildConfig top;
   top.threads = config.threads;
@@ -144,6 +145,12 @@ void TwoLevel::build_top(std::span<const InstanceView> instances, const BuildCon
     nodes_[k] = q;
   }
   box_ = node_box(nodes_[0]);
+  sah_cost_ = atracer::sah_cost(tree_, top);
+  const float root = box_.half_area();
+  if (root > 0) {
+    for (const std::uint32_t i : ref_instance)
+      sah_cost_ += static_cast<double>(boxes_[i].half_area() / root) * meshes_[instances[i].mesh].accel->sah_cost();
+  }
 }
 
 template <bool AnyHit, bool Watertight>

@@ -93,6 +93,10 @@ class TwoLevel {
 
   /// The top level's bytes (nodes, instance list) plus every mesh's.
   MemoryStats memory() const;
+  /// The two levels' SAH cost as the last build_top left it: the top tree's
+  /// (an instance costing one K_I), plus each instance's mesh cost
+  /// (Accel::sah_cost) weighted by its world box's area over the root's.
+  double sah_cost() const { return sah_cost_; }
 
  private:
   struct Placed {
@@ -115,6 +119,7 @@ class TwoLevel {
   AlignedVector<Bvh8Node> nodes_;       ///< The top level (leaf slots: kLeafBit | first, packs = count).
   BBox box_;
   bool watertight_ = false;
+  double sah_cost_ = 0;
   BinaryTree tree_;                     ///< The last top build's binary tree (memory reused).
   WideTree<Bvh8Node::kWidth> wide_;
   BuildScratch scratch_;

@@ -1,0 +1,134 @@
+#include "atracer/accel/two_level/instanced_accel.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <utility>
+
+#include "atracer/util/error.h"
+
+namespace atracer {
+
+InstancedAccel::InstancedAccel(std::shared_ptr<const Instancing> instancing, const std::string& bottom)
+    : inst_(std::move(instancing)), two_(bottom) {
+  ATRACER_CHECK(inst_ != nullptr, "a two-level structure needs the scene's instances");
+  two_.set_mesh_count(inst_->meshes.size());
+}
+
+std::size_t InstancedAccel::frame_of(const SceneView& view) const {
+  if (view.frame == SceneView::kNoFrame) throw Error("a two-level structure is built from a frame's view (FrameData::view)");
+  return view.frame;
+}
+
+void InstancedAccel::place(const SceneView& soup, std::size_t frame) {
+  inst_->transforms(frame, transforms_);
+  placed_.resize(inst_->instances.size());
+  for (std::size_t i = 0; i < placed_.size(); ++i) placed_[i] = {inst_->instances[i].mesh, transforms_[i]};
+  two_.build_top(placed_, config_);
+  sah_cost_ = two_.sah_cost();
+  // The soup (which shading reads) and the instances must be the same
+  // triangles: each instance's first vertex is checked against the soup's,
+  // O(instances), so that a scene whose soup was changed without its
+  // instances (an animation, a frame range) fails here and not in a picture.
+  if (soup.triangle_count() != inst_->instanced_triangles())
+    throw Error("frame " + std::to_string(frame) + " has " + std::to_string(soup.triangle_count()) + " triangles, its instances " +
+                std::to_string(inst_->instanced_triangles()));
+  {
+    for (std::size_t i = 0; i < placed_.size(); ++i) {
+      const SceneView mesh = mesh_frames_[placed_[i].mesh].view();
+      if (mesh.triangle_count() == 0) continue;
+      const Vec3 want = soup.triangle(inst_->first_triangle[i]).p0, got = placed_[i].to_world.point(mesh.triangle(0).p0);
+      const Vec3 e = two_.instance_box(i).extent();
+      const float tol = 1e-4f * (std::max({e.x, e.y, e.z}) + std::max({std::fabs(want.x), std::fabs(want.y), std::fabs(want.z)})) + 1e-6f;
+      if (!(std::fabs(want.x - got.x) <= tol && std::fabs(want.y - got.y) <= tol && std::fabs(want.z - got.z) <= tol))
+        throw Error("frame " + std::to_string(frame) + ": instance " + std::to_string(i) + " is not where the scene's triangles are");
+    }
+  }
+}
+
+void InstancedAccel::build(const SceneView& scene, const BuildConfig& config) {
+  config.validate();
+  const std::size_t frame = frame_of(scene);
+  // A static mesh keeps its structure from an earlier build with the same settings.
+  const bool same = mesh_frames_.size() == inst_->meshes.size() && config.bins == config_.bins && config.max_leaf == config_.max_leaf &&
+                    config.cost_traversal == config_.cost_traversal && config.cost_intersect == config_.cost_intersect &&
+                    config.split == config_.split && config.sah_leaves == config_.sah_leaves && config.leaf_layout == config_.leaf_layout &&
+                    config.watertight == config_.watertight;
+  take_config(config);
+  config_ = config;
+  built_ = refitted_ = 0;
+  if (!same) {
+    mesh_frames_.clear();
+    mesh_frames_.reserve(inst_->meshes.size());
+    for (const Scene& m : inst_->meshes) mesh_frames_.emplace_back(m, 0);
+  }
+  for (std::size_t m = 0; m < inst_->meshes.size(); ++m) {
+    const bool deforms = inst_->mesh_deforms(m);
+    if (same && !deforms && two_.mesh_built(m)) continue;
+    if (deforms) mesh_frames_[m].load(inst_->meshes[m], frame);
+    two_.build_mesh(m, mesh_frames_[m].view(), config);
+    ++built_;
+  }
+  place(scene, frame);
+}
+
+void InstancedAccel::refit(const SceneView& scene) {
+  const std::size_t frame = frame_of(scene);
+  if (mesh_frames_.size() != inst_->meshes.size()) throw Error("refit needs the topology of the last build (refit before build?)");
+  refitted_ = built_ = 0;
+  for (std::size_t m = 0; m < inst_->meshes.size(); ++m) {
+    if (!inst_->mesh_deforms(m)) continue;
+    mesh_frames_[m].load(inst_->meshes[m], frame);
+    if (two_.mesh(m).supports_refit()) {
+      two_.refit_mesh(m, mesh_frames_[m].view());
+      ++refitted_;
+    } else {
+      two_.build_mesh(m, mesh_frames_[m].view(), config_);
+      ++built_;
+    }
+  }
+  place(scene, frame);
+}
+
+bool InstancedAccel::intersect(Ray& ray, Hit& hit, TraversalStats* stats) const {
+  InstanceHit h;
+  if (!two_.intersect(ray, h, stats)) return false;
+  hit = h.hit;
+  hit.prim += inst_->first_triangle[h.instance];
+  return true;
+}
+
+bool InstancedAccel::occluded(const Ray& ray, TraversalStats* stats) const { return two_.occluded(ray, stats); }
+
+std::size_t InstancedAccel::node_count() const {
+  std::size_t n = two_.top_node_count();
+  for (std::size_t m = 0; m < two_.mesh_count(); ++m) n += two_.mesh(m).node_count();
+  return n;
+}
+
+std::string InstancedAccel::describe() const {
+  char buf[256];
+  std::snprintf(buf, sizeof buf, "two levels: %zu instances under %zu 256-byte top nodes, over %zu meshes of ", two_.instance_count(),
+                two_.top_node_count(), two_.mesh_count());
+  std::string out = buf;
+  out += two_.mesh_count() ? two_.mesh(0).describe() : two_.bottom_kind();
+  if (two_.mesh_count() > 1) out += " (mesh 0; " + std::to_string(two_.mesh_count() - 1) + " more)";
+  return out;
+}
+
+std::uint32_t InstancedAccel::instance_of(std::uint32_t triangle) const {
+  const auto& first = inst_->first_triangle;
+  const auto it = std::upper_bound(first.begin(), first.end(), triangle);
+  ATRACER_CHECK(it != first.begin(), "triangle before the first instance");
+  return static_cast<std::uint32_t>(it - first.begin() - 1);
+}
+
+std::unique_ptr<Accel> make_scene_accel(std::shared_ptr<const Instancing> instancing, const std::string& name) {
+  // Embree's two levels are its own (not yet: it traces the soup).
+  if (instancing && name.rfind("embree", 0) != 0) return std::make_unique<InstancedAccel>(std::move(instancing), name);
+  return make_accel(name);
+}
+
+std::unique_ptr<Accel> make_scene_accel(const Scene& scene, const std::string& name) { return make_scene_accel(scene.instancing, name); }
+
+}  // namespace atracer

@@ -1,0 +1,64 @@
+#pragma once
+/// \file A scene's two levels behind the Accel interface (issue 44), so that
+/// the animation layer, the renderer, query and the statistics use them as
+/// any structure: InstancedAccel keeps a TwoLevel over the scene's
+/// Instancing and answers with the soup's triangle numbers
+/// (first_triangle[instance] + the mesh's triangle), which is what shading
+/// reads. The views it is given say their frame (SceneView::frame); their
+/// positions are not read (the meshes' own are).
+///   - build(view): every mesh's structure built (a static mesh once for
+///     the whole animation: later builds keep it), and the top level;
+///   - refit(view): each deforming mesh refitted to the frame, the top level
+///     rebuilt (rigid instances cost only that).
+/// sah_cost() is the top level's; memory() counts both levels. Cannot be
+/// saved.
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "atracer/accel/accel.h"
+#include "atracer/accel/two_level/two_level.h"
+#include "atracer/scene/instancing.h"
+
+namespace atracer {
+
+class InstancedAccel final : public Accel {
+ public:
+  /// `bottom`: the meshes' structure (TwoLevel's names).
+  InstancedAccel(std::shared_ptr<const Instancing> instancing, const std::string& bottom);
+  std::string name() const override { return two_.bottom_kind(); }
+  void build(const SceneView& scene, const BuildConfig& config) override;
+  void refit(const SceneView& scene) override;
+  bool intersect(Ray& ray, Hit& hit, TraversalStats* stats = nullptr) const override;
+  bool occluded(const Ray& ray, TraversalStats* stats = nullptr) const override;
+  MemoryStats memory() const override { return two_.memory(); }
+  std::size_t node_count() const override;
+  std::string describe() const override;
+
+  const TwoLevel& levels() const { return two_; }
+  /// The instance of a soup triangle (for hits' instance ids).
+  std::uint32_t instance_of(std::uint32_t triangle) const;
+  /// Meshes built and refitted by the last build or refit.
+  std::size_t meshes_built() const { return built_; }
+  std::size_t meshes_refitted() const { return refitted_; }
+
+ private:
+  std::size_t frame_of(const SceneView& view) const;
+  void place(const SceneView& soup, std::size_t frame);
+
+  std::shared_ptr<const Instancing> inst_;
+  TwoLevel two_;
+  BuildConfig config_;
+  std::vector<FrameData> mesh_frames_;  ///< Each mesh's positions (as of the frame it was last built or refitted for).
+  std::vector<Affine> transforms_;
+  std::vector<InstanceView> placed_;
+  std::size_t built_ = 0, refitted_ = 0;
+};
+
+/// The structure a scene's frames are traced with: a two-level one where the
+/// scene knows its instances (Scene::instancing), else make_accel(name).
+std::unique_ptr<Accel> make_scene_accel(const Scene& scene, const std::string& name);
+/// The same from the scene's instances alone (null: a soup).
+std::unique_ptr<Accel> make_scene_accel(std::shared_ptr<const Instancing> instancing, const std::string& name);
+
+}  // namespace atracer

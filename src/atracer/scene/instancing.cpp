@@ -1,0 +1,70 @@
+#include "atracer/scene/instancing.h"
+
+#include "atracer/util/error.h"
+
+namespace atracer {
+
+std::size_t Instancing::instanced_triangles() const {
+  std::size_t n = 0;
+  for (const SceneInstance& i : instances) n += meshes.at(i.mesh).triangle_count();
+  return n;
+}
+
+std::size_t Instancing::unique_triangles() const {
+  std::size_t n = 0;
+  for (const Scene& m : meshes) n += m.triangle_count();
+  return n;
+}
+
+StoredMotion::StoredMotion(std::size_t frames, std::vector<std::vector<Affine>> per_instance)
+    : frames_(frames), per_instance_(std::move(per_instance)) {
+  for (std::size_t i = 0; i < per_instance_.size(); ++i)
+    if (per_instance_[i].size() != 1 && per_instance_[i].size() != frames_)
+      throw Error("instance " + std::to_string(i) + " has " + std::to_string(per_instance_[i].size()) + " transforms for " +
+                  std::to_string(frames_) + " frames");
+}
+
+void StoredMotion::transforms(std::size_t frame, std::vector<Affine>& out) const {
+  out.resize(per_instance_.size());
+  for (std::size_t i = 0; i < out.size(); ++i) out[i] = per_instance_[i].size() == 1 ? per_instance_[i][0] : per_instance_[i].at(frame);
+}
+
+void Instancing::transforms(std::size_t frame, std::vector<Affine>& out) const {
+  motion->transforms(frame, out);
+  if (out.size() != instances.size())
+    throw Error("frame " + std::to_string(frame) + " has " + std::to_string(out.size()) + " instance transforms for " +
+                std::to_string(instances.size()) + " instances");
+}
+
+void Instancing::finish(const Scene& flat) {
+  const std::size_t frames = flat.frame_count();
+  if (!motion || motion->frame_count() != frames)
+    throw Error(flat.name, 0, "its instances' motion has " + std::to_string(motion ? motion->frame_count() : 0) + " frames, the scene " +
+                                  std::to_string(frames));
+  for (std::size_t m = 0; m < meshes.size(); ++m) {
+    const std::size_t f = meshes[m].frame_count();
+    if (f != 1 && f != frames)
+      throw Error(flat.name, 0, "mesh " + std::to_string(m) + " has " + std::to_string(f) + " frames, the scene " + std::to_string(frames));
+  }
+  first_triangle.clear();
+  std::size_t at = 0;
+  for (std::size_t i = 0; i < instances.size(); ++i) {
+    const SceneInstance& inst = instances[i];
+    if (inst.mesh >= meshes.size())
+      throw Error(flat.name, 0, "instance " + std::to_string(i) + " names mesh " + std::to_string(inst.mesh) + " of " + std::to_string(meshes.size()));
+    first_triangle.push_back(static_cast<std::uint32_t>(at));
+    at += meshes[inst.mesh].triangle_count();
+  }
+  if (at != flat.triangle_count())
+    throw Error(flat.name, 0, "its instances have " + std::to_string(at) + " triangles, the scene " + std::to_string(flat.triangle_count()));
+}
+
+std::shared_ptr<Instancing> Instancing::subrange(std::size_t first, std::size_t count) const {
+  auto out = std::make_shared<Instancing>(*this);
+  out->motion = std::make_shared<SubrangeMotion>(motion, first, count);
+  for (Scene& m : out->meshes)
+    if (m.frame_count() > 1) m.frames = std::make_shared<SubrangeFrames>(m.frames, first, count);
+  return out;
+}
+
+}  // namespace atracer
