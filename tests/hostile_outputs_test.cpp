@@ -206,7 +206,7 @@ TEST(FullDisk, AFullDiskLeavesTheStatsFileAtItsLastWholeRow) {
   const std::string csv = read_text(dir + "/s.csv");
   ASSERT_FALSE(csv.empty());
   EXPECT_EQ(csv.back(), '\n') << "a partial row was left: ..." << csv.substr(csv.size() > 60 ? csv.size() - 60 : 0);
-  for (const auto& row : parse_csv(csv)) EXPECT_EQ(row.size(), 20u);
+  for (const auto& row : parse_csv(csv)) EXPECT_EQ(row.size(), kStatsColumns);
 }
 
 // ---------------------------------------------------------------- stats CSV and JSON Lines
@@ -228,7 +228,7 @@ TEST(StatsCsv, LongAndOddScenePathsAreQuotedWholeRows) {
         << out;
     const auto rows = parse_csv(read_text(stats));
     ASSERT_EQ(rows.size(), 4u) << read_text(stats);
-    for (const auto& r : rows) ASSERT_EQ(r.size(), 20u) << read_text(stats);
+    for (const auto& r : rows) ASSERT_EQ(r.size(), kStatsColumns) << read_text(stats);
     for (std::size_t f = 1; f < rows.size(); ++f) {
       EXPECT_EQ(rows[f][0], std::to_string(f - 1));
       EXPECT_EQ(rows[f][14], scene + " (explode)");

@@ -8,6 +8,7 @@
 #include <set>
 #include <sstream>
 
+#include "atracer/app/stats_writer.h"
 #include "atracer/render/image.h"
 #include "test_util.h"
 
@@ -148,7 +149,7 @@ TEST_F(Mpi, AKilledRankLeavesWholeFramesAndAReportOfTheMissingOnes) {
   const auto rows = file_lines(dir_ + "/killed.csv");
   const auto frames = csv_column(rows, 0);
   for (std::size_t i = 1; i < frames.size(); ++i) EXPECT_LT(std::stoi(frames[i - 1]), std::stoi(frames[i])) << "in frame order";
-  for (std::size_t i = 1; i < rows.size(); ++i) EXPECT_EQ(std::count(rows[i].begin(), rows[i].end(), ','), 19) << rows[i];
+  for (std::size_t i = 1; i < rows.size(); ++i) EXPECT_EQ(static_cast<std::size_t>(std::count(rows[i].begin(), rows[i].end(), ',')), kStatsColumns - 1) << rows[i];
   // The restart renders the rest, and the stats file ends with every frame's row.
   const Outcome again = on_ranks(3, "exec $A " + job + " --resume -q");
   ASSERT_EQ(again.code, 0) << again.output;

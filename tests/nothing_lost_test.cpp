@@ -16,6 +16,7 @@
 #include <sstream>
 #include <thread>
 
+#include "atracer/app/stats_writer.h"
 #include "atracer/render/image.h"
 #include "test_util.h"
 
@@ -79,7 +80,7 @@ std::set<std::size_t> check_output(const std::string& dir, const std::string& st
   EXPECT_EQ(line.rfind("frame,update,", 0), 0u) << line;
   std::set<std::size_t> rows;
   while (std::getline(in, line)) {
-    EXPECT_EQ(std::count(line.begin(), line.end(), ','), 19) << line;
+    EXPECT_EQ(static_cast<std::size_t>(std::count(line.begin(), line.end(), ',')), kStatsColumns - 1) << line;
     const std::size_t f = std::stoul(line);
     EXPECT_EQ(f, rows.size()) << "rows out of order";
     rows.insert(f);

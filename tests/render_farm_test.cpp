@@ -356,7 +356,7 @@ TEST(RenderJob, ResumeDropsMalformedAndForeignRowsAndRendersTheirFramesAgain) {
   EXPECT_EQ(after[6], full[6]);
   for (const auto& row : after) {
     EXPECT_EQ(row.find('\0'), std::string::npos);
-    EXPECT_EQ(std::count(row.begin(), row.end(), ','), 19) << row;
+    EXPECT_EQ(static_cast<std::size_t>(std::count(row.begin(), row.end(), ',')), kStatsColumns - 1) << row;
   }
   EXPECT_EQ(csv_column(after, 13), std::vector<std::string>(6, "bvh"));
   EXPECT_EQ(csv_column(after, 16), std::vector<std::string>(6, "16"));
@@ -378,7 +378,8 @@ TEST(StatsWriter, ResumeSaysWhichRowsItDrops) {
   std::string nul = mine;
   nul[0] = '\0';
   write_text(path, std::string("frame,update,update_ms,render_ms,rays,nodes_visited,tris_tested,node_bytes,ref_bytes,triangle_bytes,"
-                               "memory_bytes,nodes,triangles,structure,scene,threads,width,height,sah_cost,rebuild_reason\n") +
+                               "memory_bytes,nodes,triangles,structure,scene,threads,width,height,sah_cost,rebuild_reason,meshes_built,"
+                               "meshes_refitted\n") +
                        mine + nul + other_res + other_res);
   StatsWriter w(path, "bvh", "marbles", 1, 16, 16);
   const auto rows = w.existing_rows();

@@ -20,6 +20,7 @@
 #include "atracer/accel/accel.h"
 #include "atracer/accel/two_level/instanced_accel.h"
 #include "atracer/accel/two_level/two_level.h"
+#include "atracer/anim/updater.h"
 #include "atracer/core/triangle.h"
 #include "atracer/scene/instancing.h"
 #include "atracer/scene/procedural.h"
@@ -335,6 +336,29 @@ TEST(InstancedAccel, TracesTheMarblesAsTheirSoupAndKeepsTheStaticMeshes) {
   EXPECT_THROW(build_structure(other_accel, FrameData(stale, 0).view(), config), Error);
   // A view that names no frame cannot place the instances.
   EXPECT_THROW(build_structure(other_accel, SceneView{moved, scene.indices}, config), Error);
+}
+
+// The updater's mesh counts (the stats file's meshes_built and
+// meshes_refitted): two levels build the marbles' two meshes at the first
+// frame and neither again (a build keeps the static floor; the sphere's
+// instances only move), whether the policy builds or refits; the soup is
+// one mesh, built or refitted.
+TEST(InstancedAccel, TheUpdaterCountsTheMeshesItBuildsAndRefits) {
+  const Scene scene = make_marbles(MarblesParams{});
+  Scene flat = scene;
+  flat.instancing.reset();
+  for (const char* rebuild : {"1", "1000"}) {
+    StructureUpdater two(scene, "bvh", BuildConfig{}, RebuildPolicy::parse(rebuild));
+    StructureUpdater soup(flat, "bvh", BuildConfig{}, RebuildPolicy::parse(rebuild));
+    for (std::size_t f = 0; f < 4; ++f) {
+      const UpdateStats a = two.update(f), b = soup.update(f);
+      EXPECT_EQ(a.rebuilt, b.rebuilt) << rebuild << " " << f;
+      EXPECT_EQ(a.meshes_built, f == 0 ? 2u : 0u) << rebuild << " " << f;
+      EXPECT_EQ(a.meshes_refitted, 0u) << rebuild << " " << f;
+      EXPECT_EQ(b.meshes_built, b.rebuilt ? 1u : 0u) << rebuild << " " << f;
+      EXPECT_EQ(b.meshes_refitted, b.rebuilt ? 0u : 1u) << rebuild << " " << f;
+    }
+  }
 }
 
 TEST(TwoLevel, RefusesWhatItCannotTrace) {

@@ -32,6 +32,10 @@ struct UpdateStats {
   MemoryStats memory;
   std::size_t node_count = 0;
   std::size_t triangles = 0;
+  /// Meshes built and refitted by the update: a soup is one mesh; a
+  /// two-level structure counts its meshes (a static one is built once, a
+  /// rigid instance's mesh neither built nor refitted).
+  std::size_t meshes_built = 0, meshes_refitted = 0;
 };
 
 /// Milliseconds on some monotonic clock (a test passes a fake one).

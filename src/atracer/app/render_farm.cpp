@@ -126,6 +126,8 @@ FrameStats FrameRenderer::update(std::size_t f, bool fresh) {
   s.triangle_bytes = u.memory.triangle_bytes;
   s.node_count = u.node_count;
   s.triangles = u.triangles;
+  s.meshes_built = u.meshes_built;
+  s.meshes_refitted = u.meshes_refitted;
   return s;
 }
 

@@ -67,15 +67,15 @@ StatsWriter::~StatsWriter() {
 }
 
 namespace {
-constexpr std::size_t kCsvColumns = 20;
+constexpr std::size_t kCsvColumns = kStatsColumns;
 constexpr const char* kCsvHeader =
     "frame,update,update_ms,render_ms,rays,nodes_visited,tris_tested,node_bytes,ref_bytes,triangle_bytes,"
-    "memory_bytes,nodes,triangles,structure,scene,threads,width,height,sah_cost,rebuild_reason\n";
+    "memory_bytes,nodes,triangles,structure,scene,threads,width,height,sah_cost,rebuild_reason,meshes_built,meshes_refitted\n";
 /// The keys of a JSON Lines row, the CSV header's columns.
 constexpr const char* kColumns[kCsvColumns] = {
     "frame", "update", "update_ms", "render_ms", "rays", "nodes_visited", "tris_tested", "node_bytes", "ref_bytes",
     "triangle_bytes", "memory_bytes", "nodes", "triangles", "structure", "scene", "threads", "width", "height",
-    "sah_cost", "rebuild_reason"};
+    "sah_cost", "rebuild_reason", "meshes_built", "meshes_refitted"};
 constexpr std::size_t kStructureColumn = 13, kSceneColumn = 14, kWidthColumn = 16, kHeightColumn = 17;
 
 /// The fields of one CSV record as written (quotes kept), split at the commas outside quotes (RFC 4180).
@@ -262,13 +262,14 @@ std::string StatsWriter::format(const FrameStats& s) const {
            ",\"triangle_bytes\":" + n(s.triangle_bytes) + ",\"memory_bytes\":" + n(mem) + ",\"nodes\":" + n(s.node_count) +
            ",\"triangles\":" + n(s.triangles) + ",\"structure\":" + json_string(structure_) + ",\"scene\":" + json_string(scene_) + ",\"threads\":" + n(threads_) +
            ",\"width\":" + n(width_) + ",\"height\":" + n(height_) + ",\"sah_cost\":" + fixed4(s.sah_cost) +
-           ",\"rebuild_reason\":" + json_string(rebuild_reason_name(s.rebuild_reason)) + "}\n";
+           ",\"rebuild_reason\":" + json_string(rebuild_reason_name(s.rebuild_reason)) + ",\"meshes_built\":" + n(s.meshes_built) +
+           ",\"meshes_refitted\":" + n(s.meshes_refitted) + "}\n";
   } else {
     row += n(s.frame) + "," + update + "," + fixed4(s.update_ms) + "," + fixed4(s.render_ms) + "," + n(s.rays) + "," +
            n(s.nodes_visited) + "," + n(s.tris_tested) + "," + n(s.node_bytes) + "," + n(s.ref_bytes) + "," +
            n(s.triangle_bytes) + "," + n(mem) + "," + n(s.node_count) + "," + n(s.triangles) + "," + csv_field(structure_) +
            "," + csv_field(scene_) + "," + n(threads_) + "," + n(width_) + "," + n(height_) + "," + fixed4(s.sah_cost) + "," +
-           rebuild_reason_name(s.rebuild_reason) + "\n";
+           rebuild_reason_name(s.rebuild_reason) + "," + n(s.meshes_built) + "," + n(s.meshes_refitted) + "\n";
   }
   return row;
 }

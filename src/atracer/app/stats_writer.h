@@ -16,6 +16,9 @@ namespace atracer {
 /// RebuildReason and rebuild_reason_name: anim/rebuild_policy.h.
 
 /// One frame's figures. Trivially copyable: MPI ranks send it as bytes.
+/// Columns of a stats row (README, "The stats file").
+inline constexpr std::size_t kStatsColumns = 22;
+
 struct FrameStats {
   std::size_t frame = 0;        ///< Frame number within the scene.
   bool rebuilt = true;          ///< true: full build; false: refit.
@@ -29,6 +32,7 @@ struct FrameStats {
   std::size_t node_bytes = 0, ref_bytes = 0, triangle_bytes = 0;
   std::size_t node_count = 0;
   std::size_t triangles = 0;
+  std::size_t meshes_built = 0, meshes_refitted = 0;  ///< UpdateStats's.
 };
 
 /// Writes CSV (a header, then one row a frame), or JSON Lines when the path
