@@ -338,6 +338,50 @@ TEST(InstancedAccel, TracesTheMarblesAsTheirSoupAndKeepsTheStaticMeshes) {
   EXPECT_THROW(build_structure(other_accel, SceneView{moved, scene.indices}, config), Error);
 }
 
+// --animate rigid knows its parts too: the still triangles and each part a
+// mesh under one instance, in another order than the soup's
+// (Instancing::soup_triangle). Each frame answers as brute force on the soup,
+// and every hit's instance is the one whose triangles hold it.
+TEST(InstancedAccel, TracesARigidAnimationAsItsSoupInTheSoupsTriangleNumbers) {
+  const Scene scene = make_rigid(make_closed_mesh("torus", 16), 8, 3, 4);
+  ASSERT_TRUE(scene.instancing);
+  const Instancing& inst = *scene.instancing;
+  EXPECT_GE(inst.instances.size(), 3u);
+  EXPECT_FALSE(inst.soup_triangle.empty());
+  std::vector<std::uint32_t> owner(scene.triangle_count(), kInvalidId);
+  for (std::size_t i = 0; i < inst.instances.size(); ++i)
+    for (std::size_t k = 0; k < inst.meshes[inst.instances[i].mesh].triangle_count(); ++k)
+      owner[inst.soup_of(static_cast<std::uint32_t>(inst.first_triangle[i] + k))] = static_cast<std::uint32_t>(i);
+  InstancedAccel accel(scene.instancing, "sbih2");
+  BuildConfig config;
+  std::size_t compared = 0, other = 0, hits = 0;
+  for (std::size_t f = 0; f < scene.frame_count(); ++f) {
+    const FrameData frame(scene, f);
+    if (f % 3 == 0) build_structure(accel, frame.view(), config);
+    else accel.refit(frame.view());
+    auto brute = make_accel("brute");
+    build_structure(*brute, frame.view(), config);
+    for (Ray ray : test_rays(sanitized_scale(600, 3), 40 + f)) {
+      ray.org = ray.org * 0.5f;
+      Ray a = ray, b = ray;
+      Hit ha, hb;
+      const bool got = accel.intersect(a, ha), want = brute->intersect(b, hb);
+      ++compared;
+      if (got != want || (want && ha.prim != hb.prim)) {
+        ++other;
+        continue;
+      }
+      EXPECT_EQ(accel.occluded(ray), want);
+      if (!want) continue;
+      ++hits;
+      EXPECT_NEAR(ha.t, hb.t, 1e-4f * hb.t);
+      EXPECT_EQ(accel.instance_of(ha.prim), owner[ha.prim]);
+    }
+  }
+  EXPECT_GT(hits, compared / 10);
+  EXPECT_LE(other, compared / 200) << other << " of " << compared;
+}
+
 // The updater's mesh counts (the stats file's meshes_built and
 // meshes_refitted): two levels build the marbles' two meshes at the first
 // frame and neither again (a build keeps the static floor; the sphere's

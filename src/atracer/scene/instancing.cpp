@@ -1,5 +1,7 @@
 #include "atracer/scene/instancing.h"
 
+#include <cstdint>
+
 #include "atracer/util/error.h"
 
 namespace atracer {
@@ -57,6 +59,15 @@ void Instancing::finish(const Scene& flat) {
   }
   if (at != flat.triangle_count())
     throw Error(flat.name, 0, "its instances have " + std::to_string(at) + " triangles, the scene " + std::to_string(flat.triangle_count()));
+  if (!soup_triangle.empty()) {
+    std::vector<std::uint8_t> seen(at, 0);
+    bool ok = soup_triangle.size() == at;
+    for (std::size_t k = 0; ok && k < soup_triangle.size(); ++k) {
+      ok = soup_triangle[k] < at && !seen[soup_triangle[k]];
+      if (ok) seen[soup_triangle[k]] = 1;
+    }
+    if (!ok) throw Error(flat.name, 0, "its instances' triangles are not a permutation of the scene's");
+  }
 }
 
 std::shared_ptr<Instancing> Instancing::subrange(std::size_t first, std::size_t count) const {

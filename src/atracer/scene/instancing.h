@@ -4,9 +4,9 @@
 /// triangles as one soup (which shading, the thesis's tables and --flatten
 /// use) and, where the loader knows them, this description beside it
 /// (Scene::instancing), which a two-level structure builds from: instance
-/// i's triangles are the soup's [first_triangle[i], first_triangle[i] +
-/// its mesh's triangle count), in the mesh's order, its vertices the mesh's
-/// under the instance's transform of that frame.
+/// i's triangles are the soup's soup_of(first_triangle[i] + k) for its mesh's
+/// triangles k, its vertices the mesh's under the instance's transform of
+/// that frame.
 #include <cstddef>
 #include <cstdint>
 #include <functional>
@@ -78,7 +78,14 @@ struct Instancing {
   std::vector<Scene> meshes;
   std::vector<SceneInstance> instances;
   std::shared_ptr<const InstanceMotion> motion;  ///< The instances' transforms, frame by frame.
-  std::vector<std::uint32_t> first_triangle;     ///< Per instance: its first triangle in the soup.
+  /// Per instance: its first triangle in the instances' order (instance i's
+  /// k-th triangle is number first_triangle[i] + k there).
+  std::vector<std::uint32_t> first_triangle;
+  /// The soup's triangle of each in the instances' order (a permutation of
+  /// the soup's), or empty where the orders are the same.
+  std::vector<std::uint32_t> soup_triangle;
+  /// The soup's number of triangle t of the instances' order.
+  std::uint32_t soup_of(std::uint32_t t) const { return soup_triangle.empty() ? t : soup_triangle[t]; }
 
   std::size_t instanced_triangles() const;  ///< The triangles of every instance (the soup's count).
   std::size_t unique_triangles() const;     ///< The triangles of every mesh once.
@@ -87,7 +94,8 @@ struct Instancing {
   void transforms(std::size_t frame, std::vector<Affine>& out) const;
   /// Fills first_triangle from the meshes, and checks the description
   /// against the soup it describes (`flat`: its triangle count and frames,
-  /// which the motion has too; every mesh's frames 1 or the scene's).
+  /// which the motion has too; every mesh's frames 1 or the scene's;
+  /// soup_triangle empty or a permutation).
   /// Throws Error naming the scene.
   void finish(const Scene& flat);
   /// The same over frames [first, first + count) (select_frames).

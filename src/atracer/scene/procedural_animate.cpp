@@ -10,6 +10,7 @@
 
 #include "atracer/core/affine.h"
 #include "atracer/scene/procedural.h"
+#include "atracer/scene/instancing.h"
 #include "atracer/scene/procedural_util.h"
 #include "atracer/util/error.h"
 #include "atracer/util/memory.h"
@@ -140,6 +141,45 @@ Scene make_rigid(const Scene& base, unsigned frames, std::uint64_t seed, unsigne
     }
   });
   scene.validate();
+
+  // The objects: the still triangles and each part, a mesh each at its
+  // frame-0 place, under one instance each (the still one's the identity,
+  // a part's its motion: translate(centre + offset) rotate translate(-centre)).
+  auto inst = std::make_shared<Instancing>();
+  std::vector<int> groups;  // -1 (still), then the parts with triangles
+  for (int k = -1; k < static_cast<int>(parts); ++k)
+    if (std::find(part_of.begin(), part_of.end(), k) != part_of.end()) groups.push_back(k);
+  for (const int k : groups) {
+    Scene m;
+    m.name = scene.name + (k < 0 ? " still part" : " part " + std::to_string(k));
+    std::vector<Vec3> pos;
+    for (std::size_t i = 0; i < tris.size(); ++i) {
+      if (part_of[i] != k) continue;
+      inst->soup_triangle.push_back(static_cast<std::uint32_t>(i));
+      pos.insert(pos.end(), {tris[i].p0, tris[i].p1, tris[i].p2});
+    }
+    m.vertex_count = pos.size();
+    m.indices.resize(pos.size());
+    for (std::size_t v = 0; v < pos.size(); ++v) m.indices[v] = static_cast<std::uint32_t>(v);
+    m.material_ids.assign(pos.size() / 3, 0);
+    m.materials = {Material{}};
+    m.frames = std::make_shared<StoredFrames>(std::vector<std::vector<Vec3>>{std::move(pos)});
+    m.validate();
+    inst->meshes.push_back(std::move(m));
+    inst->instances.push_back({static_cast<std::uint32_t>(inst->meshes.size() - 1)});
+  }
+  inst->motion = std::make_shared<FunctionMotion>(frames, [ps, groups, duration](std::size_t frame, std::vector<Affine>& out) {
+    out.assign(groups.size(), Affine{});
+    const float t = static_cast<float>(frame) / duration;
+    for (std::size_t g = 0; g < groups.size(); ++g) {
+      if (groups[g] < 0) continue;
+      const Part& p = ps[static_cast<std::size_t>(groups[g])];
+      const Vec3 offset = p.drift * std::sin(kPi * t + p.phase) - p.drift * std::sin(p.phase);
+      out[g] = Affine::translate(p.centre + offset) * Affine::rotate(p.axis, p.spin * kPi * t) * Affine::translate(p.centre * -1.0f);
+    }
+  });
+  inst->finish(scene);
+  scene.instancing = std::move(inst);
   return scene;
 }
 

@@ -13,6 +13,14 @@ InstancedAccel::InstancedAccel(std::shared_ptr<const Instancing> instancing, con
     : inst_(std::move(instancing)), two_(bottom) {
   ATRACER_CHECK(inst_ != nullptr, "a two-level structure needs the scene's instances");
   two_.set_mesh_count(inst_->meshes.size());
+  if (!inst_->soup_triangle.empty()) {
+    instance_of_soup_.resize(inst_->soup_triangle.size());
+    for (std::size_t i = 0; i < inst_->instances.size(); ++i) {
+      const std::size_t n = inst_->meshes[inst_->instances[i].mesh].triangle_count();
+      for (std::size_t k = 0; k < n; ++k)
+        instance_of_soup_[inst_->soup_triangle[inst_->first_triangle[i] + k]] = static_cast<std::uint32_t>(i);
+    }
+  }
 }
 
 std::size_t InstancedAccel::frame_of(const SceneView& view) const {
@@ -37,7 +45,7 @@ void InstancedAccel::place(const SceneView& soup, std::size_t frame) {
     for (std::size_t i = 0; i < placed_.size(); ++i) {
       const SceneView mesh = mesh_frames_[placed_[i].mesh].view();
       if (mesh.triangle_count() == 0) continue;
-      const Vec3 want = soup.triangle(inst_->first_triangle[i]).p0, got = placed_[i].to_world.point(mesh.triangle(0).p0);
+      const Vec3 want = soup.triangle(inst_->soup_of(inst_->first_triangle[i])).p0, got = placed_[i].to_world.point(mesh.triangle(0).p0);
       const Vec3 e = two_.instance_box(i).extent();
       const float tol = 1e-4f * (std::max({e.x, e.y, e.z}) + std::max({std::fabs(want.x), std::fabs(want.y), std::fabs(want.z)})) + 1e-6f;
       if (!(std::fabs(want.x - got.x) <= tol && std::fabs(want.y - got.y) <= tol && std::fabs(want.z - got.z) <= tol))
@@ -94,7 +102,7 @@ bool InstancedAccel::intersect(Ray& ray, Hit& hit, TraversalStats* stats) const 
   InstanceHit h;
   if (!two_.intersect(ray, h, stats)) return false;
   hit = h.hit;
-  hit.prim += inst_->first_triangle[h.instance];
+  hit.prim = inst_->soup_of(inst_->first_triangle[h.instance] + h.hit.prim);
   return true;
 }
 
@@ -117,6 +125,10 @@ std::string InstancedAccel::describe() const {
 }
 
 std::uint32_t InstancedAccel::instance_of(std::uint32_t triangle) const {
+  if (!inst_->soup_triangle.empty()) {
+    ATRACER_CHECK(triangle < instance_of_soup_.size(), "triangle out of range");
+    return instance_of_soup_[triangle];
+  }
   const auto& first = inst_->first_triangle;
   const auto it = std::upper_bound(first.begin(), first.end(), triangle);
   ATRACER_CHECK(it != first.begin(), "triangle before the first instance");

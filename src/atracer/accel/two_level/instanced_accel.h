@@ -3,8 +3,8 @@
 /// the animation layer, the renderer, query and the statistics use them as
 /// any structure: InstancedAccel keeps a TwoLevel over the scene's
 /// Instancing and answers with the soup's triangle numbers
-/// (first_triangle[instance] + the mesh's triangle), which is what shading
-/// reads. The views it is given say their frame (SceneView::frame); their
+/// (Instancing::soup_of(first_triangle[instance] + the mesh's triangle)),
+/// which is what shading reads. The views it is given say their frame (SceneView::frame); their
 /// positions are not read (the meshes' own are).
 ///   - build(view): every mesh's structure built (a static mesh once for
 ///     the whole animation: later builds keep it), and the top level;
@@ -53,6 +53,7 @@ class InstancedAccel final : public Accel {
   std::vector<Affine> transforms_;
   std::vector<InstanceView> placed_;
   std::size_t built_ = 0, refitted_ = 0;
+  std::vector<std::uint32_t> instance_of_soup_;  ///< Where Instancing::soup_triangle reorders: each soup triangle's instance.
 };
 
 /// The structure a scene's frames are traced with: a two-level one where the
