@@ -10,7 +10,8 @@
 //     to the world), which sees other roundings: all but a few rays in a
 //     thousand (those through a triangle's edge) agree on the triangle, and t
 //     within 1e-4 (and 1e-5 in distance, for hits near the origin).
-// Closest and any hit, watertight, and a refit of one mesh. Fixed seeds.
+// Closest and any hit, single rays and batches, watertight, and a refit of
+// one mesh. Fixed seeds.
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -156,6 +157,32 @@ std::string compare_with_loop(const TwoLevel& two, const LoopReference& ref, con
     if (!ok && bad++ == 0)
       first << "ray " << k << ": loop " << (want.valid() ? std::to_string(want.instance) + "/" + std::to_string(want.hit.prim) : "miss")
             << ", two-level " << (hit ? std::to_string(got.instance) + "/" + std::to_string(got.hit.prim) : "miss") << "; ";
+  }
+  // The batch forms, in spans of 37 rays (more than one batch of 16 each).
+  for (std::size_t b = 0; b < rays.size(); b += 37) {
+    const std::size_t n = std::min<std::size_t>(37, rays.size() - b);
+    std::vector<Ray> span(rays.begin() + static_cast<std::ptrdiff_t>(b), rays.begin() + static_cast<std::ptrdiff_t>(b + n));
+    std::vector<InstanceHit> got(n);
+    two.intersect_batch(span, got);
+    std::vector<std::uint8_t> occ(n, 7);
+    two.occluded_batch(std::vector<Ray>(rays.begin() + static_cast<std::ptrdiff_t>(b), rays.begin() + static_cast<std::ptrdiff_t>(b + n)), occ);
+    for (std::size_t i = 0; i < n; ++i) {
+      const InstanceHit want = ref.intersect(rays[b + i]);
+      bool ok = got[i].valid() == want.valid() && (occ[i] != 0) == want.valid() && occ[i] <= 1;
+      if (ok && want.valid()) {
+        const float tol = 1e-5f * std::fabs(want.hit.t);
+        ok = std::fabs(got[i].hit.t - want.hit.t) <= tol && span[i].tmax == got[i].hit.t;
+        if (ok && (got[i].instance != want.instance || got[i].hit.prim != want.hit.prim)) {
+          const Triangle t = views[ref.instances[got[i].instance].mesh].triangle(got[i].hit.prim);
+          const Ray l = ref.local(rays[b + i], got[i].instance);
+          float tt = 0, u = 0, v = 0;
+          ok = (watertight ? intersect_triangle_watertight(ShearedRay(l), l.tmin, kInfinity, t.p0, t.p1, t.p2, tt, u, v)
+                           : intersect_triangle(l.org, l.dir, l.tmin, kInfinity, t.p0, t.p1, t.p2, tt, u, v)) &&
+               std::fabs(tt - want.hit.t) <= tol;
+        }
+      }
+      if (!ok && bad++ == 0) first << "batch ray " << b + i << " disagrees; ";
+    }
   }
   if (hits < rays.size() / 4) return "only " + std::to_string(hits) + " of " + std::to_string(rays.size()) + " rays hit: the test shows little";
   return bad ? first.str() + std::to_string(bad) + " of " + std::to_string(rays.size()) + " rays disagree" : "";

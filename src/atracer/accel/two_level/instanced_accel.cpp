@@ -108,6 +108,21 @@ bool InstancedAccel::intersect(Ray& ray, Hit& hit, TraversalStats* stats) const 
 
 bool InstancedAccel::occluded(const Ray& ray, TraversalStats* stats) const { return two_.occluded(ray, stats); }
 
+void InstancedAccel::intersect_batch(std::span<Ray> rays, std::span<Hit> hits, TraversalStats* stats) const {
+  thread_local std::vector<InstanceHit> found;
+  found.assign(rays.size(), InstanceHit{});
+  two_.intersect_batch(rays, found, stats);
+  for (std::size_t i = 0; i < rays.size(); ++i) {
+    if (!found[i].valid()) continue;
+    hits[i] = found[i].hit;
+    hits[i].prim = inst_->soup_of(inst_->first_triangle[found[i].instance] + found[i].hit.prim);
+  }
+}
+
+void InstancedAccel::occluded_batch(std::span<const Ray> rays, std::span<std::uint8_t> occluded, TraversalStats* stats) const {
+  two_.occluded_batch(rays, occluded, stats);
+}
+
 std::size_t InstancedAccel::node_count() const {
   std::size_t n = two_.top_node_count();
   for (std::size_t m = 0; m < two_.mesh_count(); ++m) n += two_.mesh(m).node_count();

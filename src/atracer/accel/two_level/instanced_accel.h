@@ -31,6 +31,9 @@ class InstancedAccel final : public Accel {
   void refit(const SceneView& scene) override;
   bool intersect(Ray& ray, Hit& hit, TraversalStats* stats = nullptr) const override;
   bool occluded(const Ray& ray, TraversalStats* stats = nullptr) const override;
+  /// TwoLevel's batches (each instance's rays through its mesh's batch call).
+  void intersect_batch(std::span<Ray> rays, std::span<Hit> hits, TraversalStats* stats = nullptr) const override;
+  void occluded_batch(std::span<const Ray> rays, std::span<std::uint8_t> occluded, TraversalStats* stats = nullptr) const override;
   MemoryStats memory() const override { return two_.memory(); }
   std::size_t node_count() const override;
   std::string describe() const override;

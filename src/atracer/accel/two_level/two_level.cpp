@@ -1,6 +1,7 @@
 #include "atracer/accel/two_level/two_level.h"
 
 #include <algorithm>
+#include <bit>
 #include <cmath>
 #include <utility>
 
@@ -197,6 +198,132 @@ bool TwoLevel::traverse(std::conditional_t<AnyHit, const Ray, Ray>& ray, Instanc
         return true;
       },
       stats);
+}
+
+template <bool Watertight>
+void TwoLevel::collect(const Ray& ray, std::uint32_t index, Gather& g, TraversalStats* stats) const {
+  constexpr int kW = Bvh8Node::kWidth;
+  constexpr unsigned kStackSize = (kW - 1) * kBinaryStackSize + 1;
+  const SlabRay<kW, false> slab(box_ray<Watertight>(ray, box_), ray);
+  const float t_cull = ray.tmax * kCullPad;
+  const bool found = false;
+  using Entry = SlotStackEntry<false>;
+  traverse_boxes<false, kStackSize>(
+      slot_entry<false>(0, 0, ray.tmin), t_cull, found, [](const Entry& e) { return (e.ref & Bvh8Node::kLeafBit) != 0; },
+      [&](const Entry& e) {
+        const std::uint32_t first = e.ref & ~Bvh8Node::kLeafBit;
+        for (std::uint32_t k = first; k < first + e.packs; ++k) {
+          if (g.rays[k] == 0) {
+            g.touched.push_back(k);
+            g.nearest[k] = e.t_near;
+          }
+          g.rays[k] |= 1u << index;
+          g.nearest[k] = std::min(g.nearest[k], e.t_near);
+          g.entry[k * kBatch + index] = e.t_near;
+        }
+        return false;
+      },
+      [&](Entry& e, Entry* stk, unsigned& sp) {
+        const Bvh8Node& q = nodes_[e.ref];
+        simd::vfloat<kW> tn;
+        const unsigned hits = slab.test(q, t_cull, tn);
+        if (!hits) return false;
+        e = nearest_first(hits, [&](int c) { return slot_entry<false>(q.child[c], q.packs[c], tn[c]); }, stk, sp);
+        return true;
+      },
+      stats);
+}
+
+void TwoLevel::gather(const Ray* rays, std::size_t n, Gather& g, TraversalStats* stats) const {
+  for (const std::uint32_t k : g.touched)  // what a call that threw left (each call clears its own)
+    if (k < g.rays.size()) g.rays[k] = 0;
+  g.touched.clear();
+  if (nodes_.empty()) return;
+  if (g.rays.size() != instances_.size()) {
+    g.rays.assign(instances_.size(), 0);
+    g.nearest.assign(instances_.size(), 0.0f);
+    g.entry.assign(instances_.size() * kBatch, 0.0f);
+  }
+  for (std::size_t j = 0; j < n; ++j) {
+    if (watertight_) collect<true>(rays[j], static_cast<std::uint32_t>(j), g, stats);
+    else collect<false>(rays[j], static_cast<std::uint32_t>(j), g, stats);
+  }
+  // The instances nearest first (ties: the lower slot), so that later ones meet shorter rays.
+  std::sort(g.touched.begin(), g.touched.end(),
+            [&](std::uint32_t a, std::uint32_t b) { return g.nearest[a] != g.nearest[b] ? g.nearest[a] < g.nearest[b] : a < b; });
+}
+
+void TwoLevel::intersect_batch(std::span<Ray> rays, std::span<InstanceHit> hits, TraversalStats* stats) const {
+  if (instances_.size() > kBatchInstances) {
+    for (std::size_t i = 0; i < rays.size(); ++i) intersect(rays[i], hits[i], stats);
+    return;
+  }
+  thread_local Gather g;
+  for (std::size_t base = 0; base < rays.size(); base += kBatch) {
+    const std::size_t n = std::min(kBatch, rays.size() - base);
+    Ray* r = rays.data() + base;
+    InstanceHit* h = hits.data() + base;
+    gather(r, n, g, stats);
+    Ray local[kBatch];
+    Hit local_hits[kBatch];
+    std::uint32_t index[kBatch];
+    for (const std::uint32_t slot : g.touched) {
+      const Placed& p = instances_[slot];
+      std::size_t m = 0;
+      for (std::uint32_t bits = g.rays[slot]; bits; bits &= bits - 1) {
+        const auto j = static_cast<std::uint32_t>(std::countr_zero(bits));
+        const Ray& w = r[j];
+        if (g.entry[slot * kBatch + j] > w.tmax * kCullPad) continue;  // behind the ray's nearest hit so far
+        local[m] = {p.to_object.point(w.org), w.tmin, p.to_object.vector(w.dir), w.tmax};
+        local_hits[m] = Hit{};
+        index[m++] = j;
+      }
+      g.rays[slot] = 0;
+      if (m == 0) continue;
+      meshes_[p.mesh].accel->intersect_batch(std::span<Ray>(local, m), std::span<Hit>(local_hits, m), stats);
+      for (std::size_t i = 0; i < m; ++i) {
+        Ray& w = r[index[i]];
+        if (local_hits[i].valid() && local_hits[i].t < w.tmax) {
+          w.tmax = local_hits[i].t;
+          h[index[i]] = {local_hits[i], ids_[slot]};
+        }
+      }
+    }
+  }
+}
+
+void TwoLevel::occluded_batch(std::span<const Ray> rays, std::span<std::uint8_t> occluded, TraversalStats* stats) const {
+  if (instances_.size() > kBatchInstances) {
+    for (std::size_t i = 0; i < rays.size(); ++i) occluded[i] = this->occluded(rays[i], stats) ? 1 : 0;
+    return;
+  }
+  thread_local Gather g;
+  for (std::size_t base = 0; base < rays.size(); base += kBatch) {
+    const std::size_t n = std::min(kBatch, rays.size() - base);
+    const Ray* r = rays.data() + base;
+    std::uint8_t* o = occluded.data() + base;
+    std::fill(o, o + n, std::uint8_t{0});
+    gather(r, n, g, stats);
+    Ray local[kBatch];
+    std::uint8_t local_occ[kBatch];
+    std::uint32_t index[kBatch];
+    for (const std::uint32_t slot : g.touched) {
+      const Placed& p = instances_[slot];
+      std::size_t m = 0;
+      for (std::uint32_t bits = g.rays[slot]; bits; bits &= bits - 1) {
+        const auto j = static_cast<std::uint32_t>(std::countr_zero(bits));
+        if (o[j]) continue;
+        const Ray& w = r[j];
+        local[m] = {p.to_object.point(w.org), w.tmin, p.to_object.vector(w.dir), w.tmax};
+        index[m++] = j;
+      }
+      g.rays[slot] = 0;
+      if (m == 0) continue;
+      meshes_[p.mesh].accel->occluded_batch(std::span<const Ray>(local, m), std::span<std::uint8_t>(local_occ, m), stats);
+      for (std::size_t i = 0; i < m; ++i)
+        if (local_occ[i]) o[index[i]] = 1;
+    }
+  }
 }
 
 bool TwoLevel::intersect(Ray& ray, InstanceHit& hit, TraversalStats* stats) const {

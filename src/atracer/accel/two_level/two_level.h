@@ -90,6 +90,21 @@ class TwoLevel {
   bool intersect(Ray& ray, InstanceHit& hit, TraversalStats* stats = nullptr) const;
   /// Whether anything is hit in (ray.tmin, ray.tmax).
   bool occluded(const Ray& ray, TraversalStats* stats = nullptr) const;
+  /// Batch forms, as Accel's (a hit shortens its ray; occluded[i] 1 or 0):
+  /// up to kBatch rays at a time, each ray's candidate instances found in
+  /// the top level first, then every instance's rays traced together
+  /// through its mesh's batch call (the packets of bvh8 and sbvh), the
+  /// instances nearest first, a ray skipping those it enters beyond its
+  /// nearest hit so far; ray by ray above kBatchInstances instances.
+  static constexpr std::size_t kBatch = 16;
+  /// Above this many instances the batches go ray by ray: the candidates
+  /// are found without the culling by nearer hits that a single ray's top
+  /// traversal does. The toasters' raycast frames (5 instances) ran 1.4x
+  /// faster in batches (0.25 against 0.36 s for 48 frames at 256x256), 2,000
+  /// marbles' 1.6x slower (0.89 against 0.57 s for 20 frames).
+  static constexpr std::size_t kBatchInstances = 64;
+  void intersect_batch(std::span<Ray> rays, std::span<InstanceHit> hits, TraversalStats* stats = nullptr) const;
+  void occluded_batch(std::span<const Ray> rays, std::span<std::uint8_t> occluded, TraversalStats* stats = nullptr) const;
 
   /// The top level's bytes (nodes, instance list) plus every mesh's.
   MemoryStats memory() const;
@@ -110,6 +125,19 @@ class TwoLevel {
   };
   template <bool AnyHit, bool Watertight>
   bool traverse(std::conditional_t<AnyHit, const Ray, Ray>& ray, InstanceHit* hit, TraversalStats* stats) const;
+  /// A batch's candidates: per instance slot (of instances_) the rays that
+  /// enter its box (bit j: ray j), each one's entry distance (entry[slot *
+  /// kBatch + j]) and the nearest; the slots touched.
+  struct Gather {
+    std::vector<std::uint32_t> rays;
+    std::vector<float> nearest, entry;
+    std::vector<std::uint32_t> touched;
+  };
+  template <bool Watertight>
+  void collect(const Ray& ray, std::uint32_t index, Gather& g, TraversalStats* stats) const;
+  /// The candidates of rays[0, n) (n <= kBatch), the touched slots nearest
+  /// first; the caller clears each touched slot's rays after use.
+  void gather(const Ray* rays, std::size_t n, Gather& g, TraversalStats* stats) const;
 
   std::string bottom_;
   std::vector<Mesh> meshes_;
