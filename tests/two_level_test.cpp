@@ -25,6 +25,7 @@
 #include "atracer/core/triangle.h"
 #include "atracer/scene/instancing.h"
 #include "atracer/scene/procedural.h"
+#include "atracer/scene/scene_request.h"
 #include "atracer/util/rng.h"
 #include "test_util.h"
 
@@ -325,10 +326,10 @@ TEST(InstancedAccel, TracesTheMarblesAsTheirSoupAndKeepsTheStaticMeshes) {
     const FrameData frame(scene, f);
     if (f == 0 || f == 30) {
       build_structure(accel, frame.view(), config);
-      EXPECT_EQ(accel.meshes_built(), f == 0 ? 2u : 0u) << "static meshes are built once";
+      EXPECT_EQ(accel.take_mesh_counts().first, f == 0 ? 2u : 0u) << "static meshes are built once";
     } else {
       accel.refit(frame.view());
-      EXPECT_EQ(accel.meshes_refitted() + accel.meshes_built(), 0u) << "rigid instances cost only the top level";
+      EXPECT_EQ(accel.take_mesh_counts(), (std::pair<std::size_t, std::size_t>{0, 0})) << "rigid instances cost only the top level";
     }
     EXPECT_GT(accel.sah_cost(), 1.0);
     auto brute = make_accel("brute");
@@ -430,6 +431,48 @@ TEST(InstancedAccel, TheUpdaterCountsTheMeshesItBuildsAndRefits) {
       EXPECT_EQ(b.meshes_refitted, b.rebuilt ? 0u : 1u) << rebuild << " " << f;
     }
   }
+}
+
+// --flatten wins over the instances an animation makes: --animate rigid
+// after the catalog's scene, with the flag or without it.
+TEST(InstancedAccel, FlattenDropsTheInstancesOfAnAnimationToo) {
+  SceneRequest r;
+  r.name = "marbles";
+  r.animate = AnimationRequest::parse("rigid:4");
+  EXPECT_TRUE(load_scene(r).instancing) << "--animate rigid knows its parts";
+  r.load.flatten = true;
+  EXPECT_FALSE(load_scene(r).instancing) << "--flatten --animate rigid";
+  r.animate.reset();
+  r.frames = FrameRange{2, 5};
+  const Scene flat = load_scene(r);
+  EXPECT_FALSE(flat.instancing);
+  EXPECT_EQ(flat.frame_count(), 4u);
+}
+
+// A build with other settings builds every mesh again (and a refit in the
+// same update adds to the counts the updater takes).
+TEST(InstancedAccel, OtherSettingsBuildEveryMeshAgain) {
+  const Scene scene = make_marbles(MarblesParams{});
+  InstancedAccel accel(scene.instancing, "bih");
+  const FrameData f0(scene, 0), f1(scene, 1);
+  BuildConfig a, b;
+  b.max_leaf = 4;
+  b.leaf_layout = LeafLayout::index;
+  build_structure(accel, f0.view(), a);
+  EXPECT_EQ(accel.take_mesh_counts(), (std::pair<std::size_t, std::size_t>{2, 0}));
+  build_structure(accel, f0.view(), a);
+  EXPECT_EQ(accel.take_mesh_counts(), (std::pair<std::size_t, std::size_t>{0, 0}));
+  build_structure(accel, f1.view(), b);
+  accel.refit(f1.view());
+  EXPECT_EQ(accel.take_mesh_counts(), (std::pair<std::size_t, std::size_t>{2, 0}));
+  Ray ray{{0, 3, 6}, 0, {0, -0.4f, -1}, kInfinity};
+  Hit h;
+  auto brute = make_accel("brute");
+  build_structure(*brute, f1.view(), a);
+  Ray ray2 = ray;
+  Hit h2;
+  EXPECT_EQ(accel.intersect(ray, h), brute->intersect(ray2, h2));
+  EXPECT_EQ(h.prim, h2.prim);
 }
 
 TEST(TwoLevel, RefusesWhatItCannotTrace) {

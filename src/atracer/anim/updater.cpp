@@ -153,9 +153,8 @@ void StructureUpdater::finish(UpdateStats& s, std::size_t f, double started) {
   s.memory = accel_->memory();
   s.node_count = accel_->node_count();
   s.triangles = scene_.triangle_count();
-  if (const auto* two = dynamic_cast<const InstancedAccel*>(accel_.get())) {
-    s.meshes_built = two->meshes_built();
-    s.meshes_refitted = two->meshes_refitted();
+  if (auto* two = dynamic_cast<InstancedAccel*>(accel_.get())) {
+    std::tie(s.meshes_built, s.meshes_refitted) = two->take_mesh_counts();
   } else {
     s.meshes_built = s.rebuilt ? 1 : 0;
     s.meshes_refitted = s.rebuilt ? 0 : 1;

@@ -110,7 +110,8 @@ Scene make_marbles(const MarblesParams& p) {
 
   // Simulate centres for every frame up front (a few KB); frames then evaluate in O(vertices).
   const float dt = 1.0f / 30.0f, g = -9.81f, restitution = 0.7f;
-  std::vector<Vec3> centres(static_cast<std::size_t>(p.frames) * p.marbles);
+  auto centres_ptr = std::make_shared<std::vector<Vec3>>(static_cast<std::size_t>(p.frames) * p.marbles);
+  std::vector<Vec3>& centres = *centres_ptr;
   for (unsigned f = 0; f < p.frames; ++f) {
     for (unsigned i = 0; i < p.marbles; ++i) centres[static_cast<std::size_t>(f) * p.marbles + i] = marbles[i].pos;
     for (auto& m : marbles) {
@@ -133,13 +134,15 @@ Scene make_marbles(const MarblesParams& p) {
   std::vector<Marble> spin(marbles);
   scene.vertex_count = mb.positions.size();
   const std::size_t total = scene.vertex_count;
+  // Both lambdas share the centres (one copy, as the memory check counts).
+  std::shared_ptr<const std::vector<Vec3>> shared_centres = std::move(centres_ptr);
   scene.frames = std::make_shared<FunctionFrames>(
-      p.frames, [=](std::size_t frame, std::vector<Vec3>& out) {
+      p.frames, [=, cs = shared_centres](std::size_t frame, std::vector<Vec3>& out) {
         out.resize(total);
         std::copy(static_part.begin(), static_part.end(), out.begin());
         const float t = static_cast<float>(frame) * dt;
         for (unsigned i = 0; i < n; ++i) {
-          const Vec3 c = centres[frame * n + i];
+          const Vec3 c = (*cs)[frame * n + i];
           for (std::size_t v = 0; v < unit_sphere.size(); ++v)
             out[static_vertices + i * sphere_vertices + v] = c + rotate(unit_sphere[v], spin[i].axis, spin[i].spin * t) * radius;
         }
@@ -173,11 +176,11 @@ Scene make_marbles(const MarblesParams& p) {
   inst->meshes.push_back(mesh(unit_sphere, static_tris, sphere_tris, static_cast<std::uint32_t>(sphere_first_vertex)));
   inst->instances.assign(1 + n, SceneInstance{1});
   inst->instances[0].mesh = 0;
-  inst->motion = std::make_shared<FunctionMotion>(p.frames, [=](std::size_t frame, std::vector<Affine>& out) {
+  inst->motion = std::make_shared<FunctionMotion>(p.frames, [=, cs = shared_centres](std::size_t frame, std::vector<Affine>& out) {
     out.assign(1 + n, Affine{});
     const float t = static_cast<float>(frame) * dt;
     for (unsigned i = 0; i < n; ++i)
-      out[1 + i] = Affine::translate(centres[frame * n + i]) * Affine::rotate(spin[i].axis, spin[i].spin * t) *
+      out[1 + i] = Affine::translate((*cs)[frame * n + i]) * Affine::rotate(spin[i].axis, spin[i].spin * t) *
                    Affine::scale({radius, radius, radius});
   });
   inst->finish(scene);

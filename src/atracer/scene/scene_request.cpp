@@ -38,13 +38,14 @@ Scene load_scene(const SceneRequest& r) {
   if (r.name.empty() == r.path.empty()) throw Error("a scene request names a catalog scene or a path: exactly one of them");
   const std::string root = r.scene_root.empty() ? default_scene_root() : r.scene_root;
   Scene scene;
+  bool flatten = r.load.flatten.value_or(false);
   if (!r.path.empty()) {
     scene = load_scene_path(r.path, r.load);
-    if (r.load.flatten.value_or(false)) scene.instancing.reset();
     ensure_camera_and_light(scene);
   } else {
     const Catalog catalog = r.catalog_path.empty() ? Catalog::builtin() : Catalog::load(r.catalog_path);
     scene = catalog.load(r.name, root, r.load);
+    if (const SceneSpec* spec = catalog.find(r.name); spec && !r.load.flatten) flatten = spec->flatten.value_or(false);
   }
   if (r.animate) {
     scene = make_animation(select_frames(std::move(scene), FrameRange{0, 0}), r.animate->kind, r.animate->frames,
@@ -52,6 +53,8 @@ Scene load_scene(const SceneRequest& r) {
     ensure_camera_and_light(scene);
   }
   if (r.frames) scene = select_frames(std::move(scene), *r.frames);
+  // Last: --animate rigid makes instances of its own, which --flatten drops too.
+  if (flatten) scene.instancing.reset();
   return scene;
 }
 

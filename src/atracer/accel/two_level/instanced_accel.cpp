@@ -45,11 +45,17 @@ void InstancedAccel::place(const SceneView& soup, std::size_t frame) {
     for (std::size_t i = 0; i < placed_.size(); ++i) {
       const SceneView mesh = mesh_frames_[placed_[i].mesh].view();
       if (mesh.triangle_count() == 0) continue;
-      const Vec3 want = soup.triangle(inst_->soup_of(inst_->first_triangle[i])).p0, got = placed_[i].to_world.point(mesh.triangle(0).p0);
+      // The first triangle's first vertex and the last triangle's other two.
+      const auto last = static_cast<std::uint32_t>(mesh.triangle_count() - 1);
+      const Triangle a = soup.triangle(inst_->soup_of(inst_->first_triangle[i])), b = soup.triangle(inst_->soup_of(inst_->first_triangle[i] + last));
+      const Triangle ma = mesh.triangle(0), mb = mesh.triangle(last);
+      const Affine& w = placed_[i].to_world;
       const Vec3 e = two_.instance_box(i).extent();
-      const float tol = 1e-4f * (std::max({e.x, e.y, e.z}) + std::max({std::fabs(want.x), std::fabs(want.y), std::fabs(want.z)})) + 1e-6f;
-      if (!(std::fabs(want.x - got.x) <= tol && std::fabs(want.y - got.y) <= tol && std::fabs(want.z - got.z) <= tol))
-        throw Error("frame " + std::to_string(frame) + ": instance " + std::to_string(i) + " is not where the scene's triangles are");
+      for (const auto& [want, got] : {std::pair{a.p0, w.point(ma.p0)}, std::pair{b.p1, w.point(mb.p1)}, std::pair{b.p2, w.point(mb.p2)}}) {
+        const float tol = 1e-4f * (std::max({e.x, e.y, e.z}) + std::max({std::fabs(want.x), std::fabs(want.y), std::fabs(want.z)})) + 1e-6f;
+        if (!(std::fabs(want.x - got.x) <= tol && std::fabs(want.y - got.y) <= tol && std::fabs(want.z - got.z) <= tol))
+          throw Error("frame " + std::to_string(frame) + ": instance " + std::to_string(i) + " is not where the scene's triangles are");
+      }
     }
   }
 }
@@ -62,10 +68,12 @@ void InstancedAccel::build(const SceneView& scene, const BuildConfig& config) {
                     config.cost_traversal == config_.cost_traversal && config.cost_intersect == config_.cost_intersect &&
                     config.split == config_.split && config.sah_leaves == config_.sah_leaves && config.leaf_layout == config_.leaf_layout &&
                     config.watertight == config_.watertight;
-  take_config(config);
-  config_ = config;
-  built_ = refitted_ = 0;
   if (!same) {
+    // Every mesh unbuilt before the positions its structure may read (index
+    // leaves) go: a build that throws part way then leaves no mesh over freed
+    // memory, and the next build starts again from scratch.
+    two_.set_mesh_count(0);
+    two_.set_mesh_count(inst_->meshes.size());
     mesh_frames_.clear();
     mesh_frames_.reserve(inst_->meshes.size());
     for (const Scene& m : inst_->meshes) mesh_frames_.emplace_back(m, 0);
@@ -77,13 +85,14 @@ void InstancedAccel::build(const SceneView& scene, const BuildConfig& config) {
     two_.build_mesh(m, mesh_frames_[m].view(), config);
     ++built_;
   }
+  take_config(config);
+  config_ = config;
   place(scene, frame);
 }
 
 void InstancedAccel::refit(const SceneView& scene) {
   const std::size_t frame = frame_of(scene);
   if (mesh_frames_.size() != inst_->meshes.size()) throw Error("refit needs the topology of the last build (refit before build?)");
-  refitted_ = built_ = 0;
   for (std::size_t m = 0; m < inst_->meshes.size(); ++m) {
     if (!inst_->mesh_deforms(m)) continue;
     mesh_frames_[m].load(inst_->meshes[m], frame);

@@ -10,7 +10,8 @@
 ///     the whole animation: later builds keep it), and the top level;
 ///   - refit(view): each deforming mesh refitted to the frame, the top level
 ///     rebuilt (rigid instances cost only that).
-/// sah_cost() is the top level's; memory() counts both levels. Cannot be
+/// sah_cost() is TwoLevel::sah_cost (the top tree's plus each instance's
+/// mesh cost by its box's area); memory() counts both levels. Cannot be
 /// saved.
 #include <memory>
 #include <string>
@@ -41,9 +42,13 @@ class InstancedAccel final : public Accel {
   const TwoLevel& levels() const { return two_; }
   /// The instance of a soup triangle (for hits' instance ids).
   std::uint32_t instance_of(std::uint32_t triangle) const;
-  /// Meshes built and refitted by the last build or refit.
-  std::size_t meshes_built() const { return built_; }
-  std::size_t meshes_refitted() const { return refitted_; }
+  /// Meshes built and refitted by the builds and refits since the last
+  /// call (an update may build, then refit to its frame), which it zeroes.
+  std::pair<std::size_t, std::size_t> take_mesh_counts() {
+    const std::pair<std::size_t, std::size_t> c{built_, refitted_};
+    built_ = refitted_ = 0;
+    return c;
+  }
 
  private:
   std::size_t frame_of(const SceneView& view) const;
