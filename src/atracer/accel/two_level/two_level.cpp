@@ -98,10 +98,10 @@ void TwoLevel::build_top(std::span<const InstanceView> instances, const BuildCon
   boxes_.assign(instances.size(), BBox{});
   for (std::size_t i = 0; i < instances.size(); ++i) {
     const InstanceView& inst = instances[i];
-    const std::string which = "two-level scene: instance " + std::to_string(i);
-    if (!mesh_built(inst.mesh)) throw Error(which + " names mesh " + std::to_string(inst.mesh) + ", which is not built");
-    if (!finite(inst.to_world)) throw Error(which + " has a transform that is not finite");
-    if (!inst.to_world.inverse(placed[i].to_object)) throw Error(which + " has a transform that cannot be inverted");
+    auto refuse = [&](const std::string& what) { throw Error("two-level scene: instance " + std::to_string(i) + " " + what); };
+    if (!mesh_built(inst.mesh)) refuse("names mesh " + std::to_string(inst.mesh) + ", which is not built");
+    if (!finite(inst.to_world)) refuse("has a transform that is not finite");
+    if (!inst.to_world.inverse(placed[i].to_object)) refuse("has a transform that cannot be inverted");
     placed[i].mesh = inst.mesh;
     boxes_[i] = world_box(meshes_[inst.mesh].box, inst.to_world);
     if (boxes_[i].empty()) continue;  // an empty mesh: nothing to hit
@@ -154,23 +154,39 @@ void TwoLevel::build_top(std::span<const InstanceView> instances, const BuildCon
   }
 }
 
-template <bool AnyHit, bool Watertight>
-bool TwoLevel::traverse(std::conditional_t<AnyHit, const Ray, Ray>& ray, InstanceHit* hit, TraversalStats* stats) const {
-  if (nodes_.empty()) return false;
+template <bool AnyHit, bool Watertight, class Leaf>
+bool TwoLevel::walk_top(const Ray& ray, const float& t_cull, const bool& found, Leaf&& leaf, TraversalStats* stats) const {
   constexpr int kW = Bvh8Node::kWidth;
   constexpr unsigned kStackSize = (kW - 1) * kBinaryStackSize + 1;
   const SlabRay<kW, false> slab(box_ray<Watertight>(ray, box_), ray);
-  float t_cull = ray.tmax * kCullPad;
-  bool found = false;
   using Entry = SlotStackEntry<AnyHit>;
   return traverse_boxes<AnyHit, kStackSize>(
-      slot_entry<AnyHit>(0, 0, ray.tmin), t_cull, found,
-      [](const Entry& e) { return (e.ref & Bvh8Node::kLeafBit) != 0; },
-      [&](const Entry& e) {
-        const std::uint32_t first = e.ref & ~Bvh8Node::kLeafBit;
+      slot_entry<AnyHit>(0, 0, ray.tmin), t_cull, found, [](const Entry& e) { return (e.ref & Bvh8Node::kLeafBit) != 0; },
+      [&](const Entry& e) { return leaf(e.ref & ~Bvh8Node::kLeafBit, e); },
+      [&](Entry& e, Entry* stk, unsigned& sp) {
+        const Bvh8Node& q = nodes_[e.ref];
+        simd::vfloat<kW> tn;
+        const unsigned hits = slab.test(q, t_cull, tn);
+        if (!hits) return false;
+        auto make = [&](int c) { return slot_entry<AnyHit>(q.child[c], q.packs[c], tn[c]); };
+        if constexpr (AnyHit) e = slot_order(hits, make, stk, sp);
+        else e = nearest_first(hits, make, stk, sp);
+        return true;
+      },
+      stats);
+}
+
+template <bool AnyHit, bool Watertight>
+bool TwoLevel::traverse(std::conditional_t<AnyHit, const Ray, Ray>& ray, InstanceHit* hit, TraversalStats* stats) const {
+  if (nodes_.empty()) return false;
+  float t_cull = ray.tmax * kCullPad;
+  bool found = false;
+  return walk_top<AnyHit, Watertight>(
+      ray, t_cull, found,
+      [&](std::uint32_t first, const SlotStackEntry<AnyHit>& e) {
         for (std::uint32_t k = first; k < first + e.packs; ++k) {
           const Placed& p = instances_[k];
-          Ray local{p.to_object.point(ray.org), ray.tmin, p.to_object.vector(ray.dir), ray.tmax};
+          Ray local = to_object(p, ray);
           const Accel& mesh = *meshes_[p.mesh].accel;
           if constexpr (AnyHit) {
             if (mesh.occluded(local, stats)) return true;
@@ -187,31 +203,17 @@ bool TwoLevel::traverse(std::conditional_t<AnyHit, const Ray, Ray>& ray, Instanc
         }
         return false;
       },
-      [&](Entry& e, Entry* stk, unsigned& sp) {
-        const Bvh8Node& q = nodes_[e.ref];
-        simd::vfloat<kW> tn;
-        const unsigned hits = slab.test(q, t_cull, tn);
-        if (!hits) return false;
-        auto make = [&](int c) { return slot_entry<AnyHit>(q.child[c], q.packs[c], tn[c]); };
-        if constexpr (AnyHit) e = slot_order(hits, make, stk, sp);
-        else e = nearest_first(hits, make, stk, sp);
-        return true;
-      },
       stats);
 }
 
 template <bool Watertight>
 void TwoLevel::collect(const Ray& ray, std::uint32_t index, Gather& g, TraversalStats* stats) const {
-  constexpr int kW = Bvh8Node::kWidth;
-  constexpr unsigned kStackSize = (kW - 1) * kBinaryStackSize + 1;
-  const SlabRay<kW, false> slab(box_ray<Watertight>(ray, box_), ray);
+  // Closest hit's walk (entries carry their distance), never culled by a hit.
   const float t_cull = ray.tmax * kCullPad;
   const bool found = false;
-  using Entry = SlotStackEntry<false>;
-  traverse_boxes<false, kStackSize>(
-      slot_entry<false>(0, 0, ray.tmin), t_cull, found, [](const Entry& e) { return (e.ref & Bvh8Node::kLeafBit) != 0; },
-      [&](const Entry& e) {
-        const std::uint32_t first = e.ref & ~Bvh8Node::kLeafBit;
+  walk_top<false, Watertight>(
+      ray, t_cull, found,
+      [&](std::uint32_t first, const SlotStackEntry<false>& e) {
         for (std::uint32_t k = first; k < first + e.packs; ++k) {
           if (g.rays[k] == 0) {
             g.touched.push_back(k);
@@ -222,14 +224,6 @@ void TwoLevel::collect(const Ray& ray, std::uint32_t index, Gather& g, Traversal
           g.entry[k * kBatch + index] = e.t_near;
         }
         return false;
-      },
-      [&](Entry& e, Entry* stk, unsigned& sp) {
-        const Bvh8Node& q = nodes_[e.ref];
-        simd::vfloat<kW> tn;
-        const unsigned hits = slab.test(q, t_cull, tn);
-        if (!hits) return false;
-        e = nearest_first(hits, [&](int c) { return slot_entry<false>(q.child[c], q.packs[c], tn[c]); }, stk, sp);
-        return true;
       },
       stats);
 }
@@ -253,6 +247,20 @@ void TwoLevel::gather(const Ray* rays, std::size_t n, Gather& g, TraversalStats*
             [&](std::uint32_t a, std::uint32_t b) { return g.nearest[a] != g.nearest[b] ? g.nearest[a] < g.nearest[b] : a < b; });
 }
 
+template <class Skip>
+std::size_t TwoLevel::take_rays(Gather& g, std::uint32_t slot, const Ray* rays, Ray* local, std::uint32_t* index, Skip&& skip) const {
+  const Placed& p = instances_[slot];
+  std::size_t m = 0;
+  for (std::uint32_t bits = g.rays[slot]; bits; bits &= bits - 1) {
+    const auto j = static_cast<std::uint32_t>(std::countr_zero(bits));
+    if (skip(j)) continue;
+    local[m] = to_object(p, rays[j]);
+    index[m++] = j;
+  }
+  g.rays[slot] = 0;
+  return m;
+}
+
 void TwoLevel::intersect_batch(std::span<Ray> rays, std::span<InstanceHit> hits, TraversalStats* stats) const {
   if (instances_.size() > kBatchInstances) {
     for (std::size_t i = 0; i < rays.size(); ++i) intersect(rays[i], hits[i], stats);
@@ -269,17 +277,10 @@ void TwoLevel::intersect_batch(std::span<Ray> rays, std::span<InstanceHit> hits,
     std::uint32_t index[kBatch];
     for (const std::uint32_t slot : g.touched) {
       const Placed& p = instances_[slot];
-      std::size_t m = 0;
-      for (std::uint32_t bits = g.rays[slot]; bits; bits &= bits - 1) {
-        const auto j = static_cast<std::uint32_t>(std::countr_zero(bits));
-        const Ray& w = r[j];
-        if (g.entry[slot * kBatch + j] > w.tmax * kCullPad) continue;  // behind the ray's nearest hit so far
-        local[m] = {p.to_object.point(w.org), w.tmin, p.to_object.vector(w.dir), w.tmax};
-        local_hits[m] = Hit{};
-        index[m++] = j;
-      }
-      g.rays[slot] = 0;
+      // Not a ray the slot's box meets behind its nearest hit so far.
+      const std::size_t m = take_rays(g, slot, r, local, index, [&](std::uint32_t j) { return g.entry[slot * kBatch + j] > r[j].tmax * kCullPad; });
       if (m == 0) continue;
+      std::fill(local_hits, local_hits + m, Hit{});
       meshes_[p.mesh].accel->intersect_batch(std::span<Ray>(local, m), std::span<Hit>(local_hits, m), stats);
       for (std::size_t i = 0; i < m; ++i) {
         Ray& w = r[index[i]];
@@ -309,15 +310,7 @@ void TwoLevel::occluded_batch(std::span<const Ray> rays, std::span<std::uint8_t>
     std::uint32_t index[kBatch];
     for (const std::uint32_t slot : g.touched) {
       const Placed& p = instances_[slot];
-      std::size_t m = 0;
-      for (std::uint32_t bits = g.rays[slot]; bits; bits &= bits - 1) {
-        const auto j = static_cast<std::uint32_t>(std::countr_zero(bits));
-        if (o[j]) continue;
-        const Ray& w = r[j];
-        local[m] = {p.to_object.point(w.org), w.tmin, p.to_object.vector(w.dir), w.tmax};
-        index[m++] = j;
-      }
-      g.rays[slot] = 0;
+      const std::size_t m = take_rays(g, slot, r, local, index, [&](std::uint32_t j) { return o[j] != 0; });  // not a blocked ray
       if (m == 0) continue;
       meshes_[p.mesh].accel->occluded_batch(std::span<const Ray>(local, m), std::span<std::uint8_t>(local_occ, m), stats);
       for (std::size_t i = 0; i < m; ++i)

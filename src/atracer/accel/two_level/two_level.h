@@ -123,6 +123,13 @@ class TwoLevel {
     BBox box;  ///< Object space, from the last build or refit.
     bool built = false;
   };
+  /// The ray in instance p's object space (the same parameter t).
+  static Ray to_object(const Placed& p, const Ray& r) { return {p.to_object.point(r.org), r.tmin, p.to_object.vector(r.dir), r.tmax}; }
+  /// The top level's walk, shared by single rays and the batches' gathering:
+  /// leaf(first instance slot, entry) for each leaf slot entered before
+  /// t_cull, which it may shorten (closest hit), returning true to stop.
+  template <bool AnyHit, bool Watertight, class Leaf>
+  bool walk_top(const Ray& ray, const float& t_cull, const bool& found, Leaf&& leaf, TraversalStats* stats) const;
   template <bool AnyHit, bool Watertight>
   bool traverse(std::conditional_t<AnyHit, const Ray, Ray>& ray, InstanceHit* hit, TraversalStats* stats) const;
   /// A batch's candidates: per instance slot (of instances_) the rays that
@@ -138,6 +145,10 @@ class TwoLevel {
   /// The candidates of rays[0, n) (n <= kBatch), the touched slots nearest
   /// first; the caller clears each touched slot's rays after use.
   void gather(const Ray* rays, std::size_t n, Gather& g, TraversalStats* stats) const;
+  /// Slot's gathered rays, but those skip(j) names, into its object space
+  /// (local, their batch indices in index); clears the slot; returns how many.
+  template <class Skip>
+  std::size_t take_rays(Gather& g, std::uint32_t slot, const Ray* rays, Ray* local, std::uint32_t* index, Skip&& skip) const;
 
   std::string bottom_;
   std::vector<Mesh> meshes_;
