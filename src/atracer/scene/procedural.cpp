@@ -146,7 +146,19 @@ Scene make_marbles(const MarblesParams& p) {
           for (std::size_t v = 0; v < unit_sphere.size(); ++v)
             out[static_vertices + i * sphere_vertices + v] = c + rotate(unit_sphere[v], spin[i].axis, spin[i].spin * t) * radius;
         }
+      },
+      // The marbles shade smooth: each vertex's normal is its unit-sphere
+      // position turned with the marble (the floor and box stay flat).
+      static_cast<std::size_t>(n) * sphere_vertices, [=](std::size_t frame, std::vector<Vec3>& out) {
+        out.resize(static_cast<std::size_t>(n) * sphere_vertices);
+        const float t = static_cast<float>(frame) * dt;
+        for (unsigned i = 0; i < n; ++i)
+          for (std::size_t v = 0; v < unit_sphere.size(); ++v)
+            out[i * sphere_vertices + v] = normalize(rotate(unit_sphere[v], spin[i].axis, spin[i].spin * t));
       });
+  scene.normal_indices.resize(mb.indices.size());
+  for (std::size_t k = 0; k < mb.indices.size(); ++k)
+    scene.normal_indices[k] = mb.indices[k] < static_vertices ? kInvalidId : static_cast<std::uint32_t>(mb.indices[k] - static_vertices);
   scene.indices = std::move(mb.indices);
   scene.material_ids = std::move(mb.material_ids);
   scene.camera = {{0.0f, 4.2f, 7.5f}, {0.0f, 0.6f, 0.0f}, {0, 1, 0}, 45.0f};

@@ -59,6 +59,9 @@ Scene make_rigid(const Scene& base, unsigned frames, std::uint64_t seed, unsigne
 /// vertices stay shared.
 Scene make_deform(const Scene& base, unsigned frames, std::uint64_t seed);
 
+/// Each of the three drops `base`'s own vertex normals, which belong to its
+/// frames: the animation shades smooth with normals recomputed from each new
+/// frame.
 /// Applies animation `kind` ("explode", "rigid" or "deform"); throws Error for another kind.
 Scene make_animation(const Scene& base, const std::string& kind, unsigned frames, std::uint64_t seed);
 

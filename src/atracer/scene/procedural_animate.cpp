@@ -25,7 +25,21 @@ using procedural::kTwoPi;
 using procedural::random_unit;
 using procedural::rotate;
 
-Scene make_explode(const Scene& base, unsigned frames, std::uint64_t seed) {
+namespace {
+/// The file's normals belong to its own frames: a procedural animation shades
+/// with normals recomputed from each new frame instead (smooth), or flat.
+Scene without_file_normals(const Scene& base_in) {
+  Scene base = base_in;
+  if (!base.normal_indices.empty()) {
+    base.normal_indices.clear();
+    base.smooth = true;
+  }
+  return base;
+}
+}  // namespace
+
+Scene make_explode(const Scene& base_in, unsigned frames, std::uint64_t seed) {
+  const Scene base = without_file_normals(base_in);
   if (frames == 0) throw Error("explode: frame count must be positive");
   const FrameData f0(base, 0);
   const SceneView view = f0.view();
@@ -95,7 +109,8 @@ Scene deindexed(const Scene& base, std::vector<Triangle>& tris) {
 
 }  // namespace
 
-Scene make_rigid(const Scene& base, unsigned frames, std::uint64_t seed, unsigned parts) {
+Scene make_rigid(const Scene& base_in, unsigned frames, std::uint64_t seed, unsigned parts) {
+  const Scene base = without_file_normals(base_in);
   if (frames == 0 || parts == 0) throw Error("rigid: frame and part counts must be positive");
   std::vector<Triangle> tris;
   Scene scene = deindexed(base, tris);
@@ -183,7 +198,8 @@ Scene make_rigid(const Scene& base, unsigned frames, std::uint64_t seed, unsigne
   return scene;
 }
 
-Scene make_deform(const Scene& base, unsigned frames, std::uint64_t seed) {
+Scene make_deform(const Scene& base_in, unsigned frames, std::uint64_t seed) {
+  const Scene base = without_file_normals(base_in);
   if (frames == 0) throw Error("deform: frame count must be positive");
   const FrameData f0(base, 0);
   std::vector<Vec3> rest(f0.view().positions.begin(), f0.view().positions.end());
@@ -217,14 +233,7 @@ Scene make_deform(const Scene& base, unsigned frames, std::uint64_t seed) {
   return scene;
 }
 
-Scene make_animation(const Scene& base_in, const std::string& kind, unsigned frames, std::uint64_t seed) {
-  // The file's normals belong to its own frames: a procedural animation shades
-  // with normals recomputed from each new frame instead (smooth), or flat.
-  Scene base = base_in;
-  if (!base.normal_indices.empty()) {
-    base.normal_indices.clear();
-    base.smooth = true;
-  }
+Scene make_animation(const Scene& base, const std::string& kind, unsigned frames, std::uint64_t seed) {
   if (kind == "explode") return make_explode(base, frames, seed);
   if (kind == "rigid") return make_rigid(base, frames, seed);
   if (kind == "deform") return make_deform(base, frames, seed);

@@ -18,17 +18,26 @@ namespace atracer::procedural {
 inline constexpr float kPi = std::numbers::pi_v<float>;
 inline constexpr float kTwoPi = 2 * kPi;
 
-/// Frames computed on demand by a function of (frame, out).
+/// Frames computed on demand by a function of (frame, out), and optionally
+/// `normal_count` normals by another.
 class FunctionFrames final : public FrameSource {
  public:
-  FunctionFrames(std::size_t n, std::function<void(std::size_t, std::vector<Vec3>&)> fn)
-      : n_(n), fn_(std::move(fn)) {}
+  using Fn = std::function<void(std::size_t, std::vector<Vec3>&)>;
+  FunctionFrames(std::size_t n, Fn fn, std::size_t normal_count = 0, Fn normals = {})
+      : n_(n), fn_(std::move(fn)), normal_count_(normal_count), normals_(std::move(normals)) {}
   std::size_t frame_count() const override { return n_; }
   void positions(std::size_t frame, std::vector<Vec3>& out) const override { fn_(frame, out); }
+  std::size_t normal_count() const override { return normal_count_; }
+  void normals(std::size_t frame, std::vector<Vec3>& out) const override {
+    if (normals_) normals_(frame, out);
+    else out.clear();
+  }
 
  private:
   std::size_t n_;
-  std::function<void(std::size_t, std::vector<Vec3>&)> fn_;
+  Fn fn_;
+  std::size_t normal_count_;
+  Fn normals_;
 };
 
 /// Rotation of v about unit axis a by angle (Rodrigues).
