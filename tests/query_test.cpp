@@ -10,6 +10,7 @@
 
 #include "atracer/app/query.h"
 #include "atracer/scene/catalog.h"
+#include "atracer/scene/instancing.h"
 #include "atracer/util/parallel.h"
 #include "atracer/util/rng.h"
 #include "test_util.h"
@@ -21,18 +22,25 @@ int run(const std::string& args, std::string* output = nullptr) {
   return run_command(std::string(ATRACER_BINARY) + " " + args, output);
 }
 
-std::vector<Hit> read_binary_hits(const std::string& path) {
+/// Binary hits: "ATHITS1" (16 bytes a hit), or "ATHITS2" for a scene of
+/// instances (20 bytes: then each hit's instance into `instances`).
+std::vector<Hit> read_binary_hits(const std::string& path, std::vector<std::uint32_t>* instances = nullptr) {
   std::ifstream in(path, std::ios::binary);
   std::string d((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-  EXPECT_EQ(d.substr(0, 7), "ATHITS1");
+  const bool with_instance = d.substr(0, 7) == "ATHITS2";
+  EXPECT_EQ(d.substr(0, 7), instances ? "ATHITS2" : "ATHITS1");
   std::uint64_t n = 0;
   std::memcpy(&n, d.data() + 8, 8);
+  const std::size_t stride = with_instance ? 20 : 16;
+  EXPECT_EQ(d.size(), 16 + stride * n);
   std::vector<Hit> hits(n);
-  for (std::size_t i = 0; i < n; ++i) {
-    std::memcpy(&hits[i].t, d.data() + 16 + 16 * i, 4);
-    std::memcpy(&hits[i].prim, d.data() + 20 + 16 * i, 4);
-    std::memcpy(&hits[i].u, d.data() + 24 + 16 * i, 4);
-    std::memcpy(&hits[i].v, d.data() + 28 + 16 * i, 4);
+  if (instances) instances->assign(n, kInvalidId);
+  for (std::size_t i = 0; i < n && d.size() >= 16 + stride * n; ++i) {
+    std::memcpy(&hits[i].t, d.data() + 16 + stride * i, 4);
+    std::memcpy(&hits[i].prim, d.data() + 20 + stride * i, 4);
+    std::memcpy(&hits[i].u, d.data() + 24 + stride * i, 4);
+    std::memcpy(&hits[i].v, d.data() + 28 + stride * i, 4);
+    if (instances && with_instance) std::memcpy(&(*instances)[i], d.data() + 32 + stride * i, 4);
   }
   return hits;
 }
@@ -78,7 +86,18 @@ TEST(Query, AgreesWithBruteForceOn100000RaysPerSharedScene) {
     write_rays(dir + "/rays.bin", RayFormat::Binary, rays);
     ASSERT_EQ(run(std::string("query -scn ") + name + " --scene-root " + shared_scenes() + " --structure sbvh -th 2 --binary --rays " +
                   dir + "/rays.bin --hits " + dir + "/hits.bin"), 0);
-    const std::vector<Hit> hits = read_binary_hits(dir + "/hits.bin");
+    // The kitchen and the robots know their objects: traced through two
+    // levels (other roundings: t within 1e-4, and a ray in a thousand may
+    // meet an edge otherwise), each hit naming its instance.
+    std::vector<std::uint32_t> instances, owner(s.triangle_count(), kInvalidId);
+    if (s.instancing) {
+      const Instancing& inst = *s.instancing;
+      for (std::size_t i = 0; i < inst.instances.size(); ++i)
+        for (std::size_t k = 0; k < inst.meshes[inst.instances[i].mesh].triangle_count(); ++k)
+          owner[inst.soup_of(static_cast<std::uint32_t>(inst.first_triangle[i] + k))] = static_cast<std::uint32_t>(i);
+    }
+    const float tol = s.instancing ? 1e-4f : 1e-5f;
+    const std::vector<Hit> hits = read_binary_hits(dir + "/hits.bin", s.instancing ? &instances : nullptr);
     ASSERT_EQ(hits.size(), rays.size());
     auto brute = make_accel("brute");
     brute->build(f.view(), BuildConfig{});
@@ -91,16 +110,21 @@ TEST(Query, AgreesWithBruteForceOn100000RaysPerSharedScene) {
       hit_count += ref[i].valid();
       bool ok = hits[i].valid() == ref[i].valid();
       if (ok && ref[i].valid()) {
-        ok = std::fabs(hits[i].t - ref[i].t) <= 1e-5f * ref[i].t;
+        ok = std::fabs(hits[i].t - ref[i].t) <= tol * ref[i].t;
         if (ok && hits[i].prim != ref[i].prim) {  // a tie: the reported triangle must be hit at that t
           const Triangle t = f.view().triangle(hits[i].prim);
           float tt, u, v;
-          ok = intersect_triangle(rays[i].org, rays[i].dir, 0, kInfinity, t.p0, t.p1, t.p2, tt, u, v) && std::fabs(tt - ref[i].t) <= 1e-5f * ref[i].t;
+          ok = intersect_triangle(rays[i].org, rays[i].dir, 0, kInfinity, t.p0, t.p1, t.p2, tt, u, v) && std::fabs(tt - ref[i].t) <= tol * ref[i].t;
         }
+        if (s.instancing) {
+          EXPECT_EQ(instances[i], owner[hits[i].prim]) << i;
+        }
+      } else if (s.instancing && ok) {
+        EXPECT_EQ(instances[i], kInvalidId) << "a miss names no instance";
       }
       bad += ok ? 0 : 1;
     }
-    EXPECT_EQ(bad, 0u);
+    EXPECT_LE(bad, s.instancing ? rays.size() / 1000 : 0u);
     EXPECT_GT(hit_count, rays.size() / 3) << "the ray set hits the scene";
   }
 }

@@ -11,6 +11,7 @@
 #include <sstream>
 
 #include "atracer/accel/serialize.h"
+#include "atracer/accel/two_level/instanced_accel.h"
 #include "atracer/app/render_job.h"
 #include "atracer/util/blob.h"
 #include "atracer/util/timer.h"
@@ -24,6 +25,7 @@ namespace fs = std::filesystem;
 
 constexpr char kRayMagic[8] = {'A', 'T', 'R', 'A', 'Y', 'S', '1', '\0'};
 constexpr char kHitMagic[8] = {'A', 'T', 'H', 'I', 'T', 'S', '1', '\0'};
+constexpr char kInstanceHitMagic[8] = {'A', 'T', 'H', 'I', 'T', 'S', '2', '\0'};
 
 template <class T>
 void put_le(std::string& out, T v) {
@@ -125,9 +127,13 @@ std::size_t run_query(const Options& o, std::ostream& log) {
   if (!o.structure_file.empty()) {
     accel = load_structure_file(o.structure_file, data.view());
   } else {
-    accel = make_accel(o.structure);
+    accel = make_scene_accel(scene, o.structure);  // two levels where the scene knows its objects
     build_structure(*accel, data.view(), o.build);
   }
+  // A scene of instances: each hit also names its instance (the owner of
+  // its triangle, whichever structure traced it).
+  const std::vector<std::uint32_t> instance_of = scene.instancing ? scene.instancing->owners() : std::vector<std::uint32_t>{};
+  const bool with_instance = !instance_of.empty() && !o.any_hit;
   std::vector<char> bad(rays.size(), 0);
   for (std::size_t i : invalid) bad[i] = 1;
   std::vector<Hit> hits(rays.size());
@@ -158,18 +164,23 @@ std::size_t run_query(const Options& o, std::ostream& log) {
   });
   std::string out;
   if (format == RayFormat::Binary) {
-    out.append(kHitMagic, 8);
+    out.append(with_instance ? kInstanceHitMagic : kHitMagic, 8);
     put_le<std::uint64_t>(out, rays.size());
     for (std::size_t i = 0; i < rays.size(); ++i) {
       const Hit h = o.any_hit ? Hit{occluded[i] ? 0.0f : kInfinity, occluded[i] ? 0u : kInvalidId, 0, 0} : hits[i];
       put_le(out, h.t); put_le(out, h.prim); put_le(out, h.u); put_le(out, h.v);
+      if (with_instance) put_le<std::uint32_t>(out, h.valid() ? instance_of[h.prim] : kInvalidId);
     }
   } else {
     char buf[128];
     for (std::size_t i = 0; i < rays.size(); ++i) {
       if (o.any_hit) { out += occluded[i] ? "1\n" : "0\n"; continue; }
       if (!hits[i].valid()) { out += "miss\n"; continue; }
-      std::snprintf(buf, sizeof buf, "%.9g %u %.9g %.9g\n", double(hits[i].t), hits[i].prim, double(hits[i].u), double(hits[i].v));
+      if (with_instance)
+        std::snprintf(buf, sizeof buf, "%.9g %u %.9g %.9g %u\n", double(hits[i].t), hits[i].prim, double(hits[i].u), double(hits[i].v),
+                      instance_of[hits[i].prim]);
+      else
+        std::snprintf(buf, sizeof buf, "%.9g %u %.9g %.9g\n", double(hits[i].t), hits[i].prim, double(hits[i].u), double(hits[i].v));
       out += buf;
     }
   }

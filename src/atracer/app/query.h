@@ -9,6 +9,10 @@
 /// v vertex 2) or `miss`; with --any, `1` (occluded) or `0`.
 /// Binary hits: "ATHITS1\0", uint64 count, per ray float32 t, uint32 prim,
 /// float32 u, float32 v (a miss: t = +inf, prim = 0xffffffff, u = v = 0).
+/// A scene of instances (Scene::instancing, unless --flatten) is traced
+/// through its two levels, and each closest hit also names its instance:
+/// text `t prim u v instance`, binary "ATHITS2\0" with a uint32 instance
+/// after v (0xffffffff for a miss).
 /// A ray that cannot be traced (a non-finite value, a zero direction,
 /// tmin > tmax) is a documented miss; a malformed line or file is an Error
 /// naming the file and line.

@@ -12,6 +12,14 @@ std::size_t Instancing::instanced_triangles() const {
   return n;
 }
 
+std::vector<std::uint32_t> Instancing::owners() const {
+  std::vector<std::uint32_t> owner(instanced_triangles(), kInvalidId);
+  for (std::size_t i = 0; i < instances.size(); ++i)
+    for (std::size_t k = 0; k < meshes.at(instances[i].mesh).triangle_count(); ++k)
+      owner.at(soup_of(static_cast<std::uint32_t>(first_triangle.at(i) + k))) = static_cast<std::uint32_t>(i);
+  return owner;
+}
+
 std::size_t Instancing::unique_triangles() const {
   std::size_t n = 0;
   for (const Scene& m : meshes) n += m.triangle_count();

@@ -87,6 +87,8 @@ struct Instancing {
   /// The soup's number of triangle t of the instances' order.
   std::uint32_t soup_of(std::uint32_t t) const { return soup_triangle.empty() ? t : soup_triangle[t]; }
 
+  /// Each soup triangle's instance (the instance whose mesh holds it).
+  std::vector<std::uint32_t> owners() const;
   std::size_t instanced_triangles() const;  ///< The triangles of every instance (the soup's count).
   std::size_t unique_triangles() const;     ///< The triangles of every mesh once.
   bool mesh_deforms(std::size_t m) const { return meshes.at(m).frame_count() > 1; }

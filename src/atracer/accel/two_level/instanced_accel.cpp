@@ -13,14 +13,7 @@ InstancedAccel::InstancedAccel(std::shared_ptr<const Instancing> instancing, con
     : inst_(std::move(instancing)), two_(bottom) {
   ATRACER_CHECK(inst_ != nullptr, "a two-level structure needs the scene's instances");
   two_.set_mesh_count(inst_->meshes.size());
-  if (!inst_->soup_triangle.empty()) {
-    instance_of_soup_.resize(inst_->soup_triangle.size());
-    for (std::size_t i = 0; i < inst_->instances.size(); ++i) {
-      const std::size_t n = inst_->meshes[inst_->instances[i].mesh].triangle_count();
-      for (std::size_t k = 0; k < n; ++k)
-        instance_of_soup_[inst_->soup_triangle[inst_->first_triangle[i] + k]] = static_cast<std::uint32_t>(i);
-    }
-  }
+  if (!inst_->soup_triangle.empty()) instance_of_soup_ = inst_->owners();
 }
 
 std::size_t InstancedAccel::frame_of(const SceneView& view) const {
