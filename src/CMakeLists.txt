@@ -13,6 +13,7 @@ add_library(atracer_lib STATIC
   atracer/scene/obj_loader.cpp
   atracer/scene/aff_loader.cpp
   atracer/scene/aff_lexer.cpp
+  atracer/scene/aff_instances.cpp
   atracer/scene/aff_keyframes.cpp
   atracer/scene/aff_tessellation.cpp
   atracer/scene/tessellate.cpp

@@ -80,10 +80,7 @@ TEST(InstancedAccel, TracesARigidAnimationAsItsSoupInTheSoupsTriangleNumbers) {
   const Instancing& inst = *scene.instancing;
   EXPECT_GE(inst.instances.size(), 3u);
   EXPECT_FALSE(inst.soup_triangle.empty());
-  std::vector<std::uint32_t> owner(scene.triangle_count(), kInvalidId);
-  for (std::size_t i = 0; i < inst.instances.size(); ++i)
-    for (std::size_t k = 0; k < inst.meshes[inst.instances[i].mesh].triangle_count(); ++k)
-      owner[inst.soup_of(static_cast<std::uint32_t>(inst.first_triangle[i] + k))] = static_cast<std::uint32_t>(i);
+  const std::vector<std::uint32_t> owner = instance_owners(inst);
   InstancedAccel accel(scene.instancing, "sbih2");
   BuildConfig config;
   SoupCounts counts;

@@ -206,12 +206,6 @@ TEST_P(BottomLevel, EqualsTheInstanceLoopOnEveryRayClosestAndAnyHitAndWatertight
   }
 }
 
-std::vector<std::string> bottom_levels() {
-  std::vector<std::string> out;
-  for (const std::string& n : accel_names())
-    if (n.rfind("embree", 0) != 0) out.push_back(n);
-  return out;
-}
 INSTANTIATE_TEST_SUITE_P(All, BottomLevel, ::testing::ValuesIn(bottom_levels()), structure_param_name);
 
 // Against the flattened scene: the same triangles moved to the world.

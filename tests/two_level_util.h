@@ -4,15 +4,26 @@
 // its soup.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cstdint>
+#include <string>
 #include <vector>
 
 #include "atracer/accel/accel.h"
 #include "atracer/accel/two_level/instanced_accel.h"
 #include "atracer/core/ray.h"
+#include "atracer/scene/instancing.h"
 #include "atracer/util/rng.h"
 
 namespace atracer::test {
+
+/// Every structure that can be a bottom level (all but Embree's).
+inline std::vector<std::string> bottom_levels() {
+  std::vector<std::string> out;
+  for (const std::string& n : accel_names())
+    if (n.rfind("embree", 0) != 0) out.push_back(n);
+  return out;
+}
 
 /// Rays from [-7, 7]^3 towards points of [-4, 4]^3 (not normalised), fixed seed.
 inline std::vector<Ray> test_rays(std::size_t n, std::uint64_t seed) {
@@ -25,6 +36,17 @@ inline std::vector<Ray> test_rays(std::size_t n, std::uint64_t seed) {
     rays.push_back({o, 0.0f, to - o, kInfinity});
   }
   return rays;
+}
+
+/// Each soup triangle's instance, written out from the description's
+/// definition (the reference for InstancedAccel::instance_of and
+/// Instancing::owners, so not a call of either).
+inline std::vector<std::uint32_t> instance_owners(const Instancing& inst) {
+  std::vector<std::uint32_t> owner(inst.instanced_triangles(), kInvalidId);
+  for (std::size_t i = 0; i < inst.instances.size(); ++i)
+    for (std::size_t k = 0; k < inst.meshes[inst.instances[i].mesh].triangle_count(); ++k)
+      owner[inst.soup_of(static_cast<std::uint32_t>(inst.first_triangle[i] + k))] = static_cast<std::uint32_t>(i);
+  return owner;
 }
 
 /// What compare_with_soup counted: rays compared, rays that hit another
@@ -55,6 +77,41 @@ void compare_with_soup(const InstancedAccel& accel, const SceneView& soup, const
     ++c.hits;
     EXPECT_NEAR(ha.t, hb.t, 1e-4f * hb.t);
     EXPECT_EQ(accel.instance_of(ha.prim), owner(ha.prim));
+  }
+}
+
+/// The same through the batch calls, 16 rays at a time: intersect_batch's
+/// hits and occluded_batch's answers against brute force on the soup.
+template <class Owner>
+void compare_batch_with_soup(const InstancedAccel& accel, const SceneView& soup, const std::vector<Ray>& rays, Owner&& owner,
+                             SoupCounts& c) {
+  auto brute = make_accel("brute");
+  build_structure(*brute, soup, BuildConfig{});
+  for (std::size_t b = 0; b < rays.size(); b += 16) {
+    const std::size_t n = std::min<std::size_t>(16, rays.size() - b);
+    const auto first = rays.begin() + static_cast<std::ptrdiff_t>(b);
+    std::vector<Ray> traced(first, first + static_cast<std::ptrdiff_t>(n));
+    const std::vector<Ray> shadow(traced);
+    std::vector<Hit> hits(n);
+    std::vector<std::uint8_t> occluded(n, 7);
+    accel.intersect_batch(traced, hits);
+    accel.occluded_batch(shadow, occluded);
+    for (std::size_t i = 0; i < n; ++i) {
+      Ray r = rays[b + i];
+      Hit want;
+      const bool hit = brute->intersect(r, want);
+      ++c.compared;
+      if (hits[i].valid() != hit || (hit && hits[i].prim != want.prim)) {
+        ++c.other;
+        continue;
+      }
+      EXPECT_EQ(occluded[i], hit ? 1 : 0);
+      if (!hit) continue;
+      ++c.hits;
+      EXPECT_NEAR(hits[i].t, want.t, 1e-4f * want.t);
+      EXPECT_EQ(traced[i].tmax, hits[i].t);
+      EXPECT_EQ(accel.instance_of(hits[i].prim), owner(hits[i].prim));
+    }
   }
 }
 

@@ -151,8 +151,10 @@ void keyframed_cameras(const std::map<std::string, Animation>& anims, const Came
   }
 }
 
+float AffFrames::time(std::size_t frame) const { return aff_frame_time(start_, end_, frames_, frame); }
+
 void AffFrames::positions(std::size_t frame, std::vector<Vec3>& out) const {
-  const float t = aff_frame_time(start_, end_, frames_, frame);
+  const float t = time(frame);
   const std::vector<Affine> world = worlds(t);
   out.resize(object_.size());
   for (std::size_t k = 0; k < nodes_.size(); ++k)
@@ -166,7 +168,7 @@ void AffFrames::positions(std::size_t frame, std::vector<Vec3>& out) const {
 }
 
 void AffFrames::normals(std::size_t frame, std::vector<Vec3>& out) const {
-  const float t = aff_frame_time(start_, end_, frames_, frame);
+  const float t = time(frame);
   const std::vector<Affine> world = worlds(t);
   out.resize(object_normals_.size());
   for (std::size_t k = 0; k < nodes_.size(); ++k)

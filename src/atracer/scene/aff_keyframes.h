@@ -47,6 +47,7 @@ struct AnimatedTriangle {
   int node = 0;                  ///< The transform it sits in.
   std::uint32_t vertex = 0;      ///< Its first vertex (3 in a row).
   std::uint32_t normal = 0;      ///< Its first normal (3 in a row).
+  std::uint32_t triangle = 0;    ///< Its number among the scene's triangles.
   std::vector<float> times;      ///< Non-decreasing.
   std::vector<Vec3> pos, nrm;    ///< 3 per key.
   /// BART's viGetAnimatedTriangle: the first key before times[0], the last
@@ -91,8 +92,16 @@ class AffFrames final : public FrameSource {
   std::size_t normal_count() const override { return object_normals_.size(); }
   void normals(std::size_t frame, std::vector<Vec3>& out) const override;
 
- private:
+  /// What aff_instances reads: the frame's time, each node's world
+  /// transform at a time (parents before children), the object-space
+  /// vertices, the nodes and the animated triangles.
+  float time(std::size_t frame) const;
   std::vector<Affine> worlds(float t) const;
+  const std::vector<Vec3>& object() const { return object_; }
+  const std::vector<Node>& nodes() const { return nodes_; }
+  const std::vector<AnimatedTriangle>& animated() const { return animated_; }
+
+ private:
 
   std::vector<Vec3> object_, object_normals_;
   std::vector<Node> nodes_;

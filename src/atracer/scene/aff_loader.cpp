@@ -12,6 +12,7 @@
 #include <vector>
 
 #include "atracer/core/affine.h"
+#include "atracer/scene/aff_instances.h"
 #include "atracer/scene/aff_keyframes.h"
 #include "atracer/scene/aff_lexer.h"
 #include "atracer/scene/aff_tessellation.h"
@@ -65,10 +66,15 @@ class AffParser {
     keyframed_cameras(*anims, scene_.camera, start_, end_, frames, scene_.frame_cameras);
     scene_.vertex_count = object_.size();
     if (object_normals_.empty()) scene_.normal_indices.clear();  // no patch anywhere: every triangle is flat
-    scene_.frames = std::make_shared<AffFrames>(std::move(object_), std::move(object_normals_), std::move(nodes_),
-                                                std::move(animated_), anims, start_, end_, frames);
+    frames_source_ = std::make_shared<AffFrames>(std::move(object_), std::move(object_normals_), std::move(nodes_),
+                                                 std::move(animated_), anims, start_, end_, frames);
+    scene_.frames = frames_source_;
     return std::move(scene_);
   }
+
+  /// After finish: the frames, and the transform node of each triangle (aff_instances).
+  const std::shared_ptr<const AffFrames>& frames() const { return frames_source_; }
+  const std::vector<std::uint32_t>& triangle_nodes() const { return triangle_node_; }
 
  private:
   void statements(Lexer& lex, bool in_block, std::size_t open_line) {
@@ -223,6 +229,7 @@ class AffParser {
   void add_triangle(std::uint32_t a, std::uint32_t b, std::uint32_t c, std::uint32_t material, const std::uint32_t* uv,
                     const std::uint32_t* normals = nullptr) {
     scene_.indices.insert(scene_.indices.end(), {a, b, c});
+    triangle_node_.push_back(static_cast<std::uint32_t>(current_));
     scene_.material_ids.push_back(material);
     for (int k = 0; k < 3; ++k) scene_.texcoord_indices.push_back(uv ? uv[k] : 0u);
     for (int k = 0; k < 3; ++k) scene_.normal_indices.push_back(normals ? normals[k] : kInvalidId);
@@ -273,6 +280,7 @@ class AffParser {
     a.vertex = add_vertices({a.pos[0], a.pos[1], a.pos[2]});
     a.normal = add_normals({a.nrm[0], a.nrm[1], a.nrm[2]});
     const std::uint32_t ni[3] = {a.normal, a.normal + 1, a.normal + 2};
+    a.triangle = static_cast<std::uint32_t>(scene_.triangle_count());
     add_triangle(a.vertex, a.vertex + 1, a.vertex + 2, material_, nullptr, ni);
     animated_.push_back(std::move(a));
   }
@@ -378,6 +386,8 @@ class AffParser {
   std::vector<Vec3> object_, object_normals_;
   std::vector<AnimatedTriangle> animated_;
   std::vector<Node> nodes_;
+  std::vector<std::uint32_t> triangle_node_;  // per triangle: the node it was read in
+  std::shared_ptr<const AffFrames> frames_source_;
   std::map<std::string, Animation> anims_;
   std::map<std::string, std::shared_ptr<const Texture>> textures_;
   std::map<std::pair<std::uint32_t, std::string>, std::uint32_t> textured_;
@@ -409,6 +419,7 @@ Scene load_aff(const std::string& path, const AffOptions& options) {
   out.sanitize_materials();
   out.validate();
   out.collapse_warnings();
+  out.instancing = aff::aff_instances(out, parser.frames(), parser.triangle_nodes());
   return out;
 }
 

@@ -100,9 +100,10 @@ class TwoLevel {
   /// Above this many instances the batches go ray by ray: the candidates
   /// are found without the culling by nearer hits that a single ray's top
   /// traversal does. The toasters' raycast frames (5 instances) ran 1.4x
-  /// faster in batches (0.25 against 0.36 s for 48 frames at 256x256), 2,000
-  /// marbles' 1.6x slower (0.89 against 0.57 s for 20 frames).
-  static constexpr std::size_t kBatchInstances = 64;
+  /// faster in batches (0.25 against 0.36 s for 48 frames at 256x256),
+  /// BART robots' (157 instances) 1.4x (1.42 against 2.02 s for 100
+  /// frames), 2,000 marbles' 1.6x slower (0.93 against 0.58 s for 20 frames).
+  static constexpr std::size_t kBatchInstances = 512;
   void intersect_batch(std::span<Ray> rays, std::span<InstanceHit> hits, TraversalStats* stats = nullptr) const;
   void occluded_batch(std::span<const Ray> rays, std::span<std::uint8_t> occluded, TraversalStats* stats = nullptr) const;
 
