@@ -51,7 +51,8 @@ Meshes test_meshes() {
 }
 
 /// Instances of every kind of transform: rotated, non-uniformly scaled,
-/// sheared, mirrored (every third), spread over [-4, 4]^3.
+/// sheared, mirrored (every third), spread over [-4, 4]^3; then two
+/// identities.
 std::vector<InstanceView> test_instances(std::size_t meshes, std::size_t n, std::uint64_t seed) {
   Rng rng(seed);
   auto uni = [&](float a, float b) { return a + (b - a) * rng.uniform(); };
@@ -66,6 +67,10 @@ std::vector<InstanceView> test_instances(std::size_t meshes, std::size_t n, std:
     const Affine t = Affine::translate({uni(-4, 4), uni(-4, 4), uni(-4, 4)});
     out.push_back({static_cast<std::uint32_t>(i % meshes), t * r * shear * s});
   }
+  // Two exact identities (a still part; the top level leaves them out and
+  // traces them first, with the world rays).
+  out.push_back({0, Affine{}});
+  out.push_back({static_cast<std::uint32_t>(2 % meshes), Affine{}});
   return out;
 }
 
@@ -191,6 +196,7 @@ TEST_P(BottomLevel, EqualsTheInstanceLoopOnEveryRayClosestAndAnyHitAndWatertight
     for (std::size_t k = 0; k < views.size(); ++k) two.build_mesh(k, views[k], config);
     two.build_top(inst, config);
     EXPECT_EQ(two.instance_count(), inst.size());
+    EXPECT_EQ(two.direct_count(), 2u) << "the identities are traced beside the top level";
     const LoopReference ref(views, inst, config);
     EXPECT_EQ(compare_with_loop(two, ref, views, rays, watertight), "") << GetParam() << (watertight ? " watertight" : "");
     if (!two.mesh(0).supports_refit()) continue;

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <bit>
 #include <cmath>
+#include <new>
 #include <utility>
 
 #include "atracer/accel/common/box_traversal.h"
@@ -14,11 +15,34 @@ namespace atracer {
 
 namespace {
 
+bool identity(const Affine& a) {
+  for (int r = 0; r < 3; ++r)
+    for (int c = 0; c < 4; ++c)
+      if (a.m[r][c] != (r == c ? 1.0f : 0.0f)) return false;
+  return true;
+}
+
 bool finite(const Affine& a) {
   for (const auto& row : a.m)
     for (float v : row)
       if (!std::isfinite(v)) return false;
   return true;
+}
+
+/// Whether the ray may enter `b` within (tmin, t_cull]: a slab test with
+/// slack (a ray it cannot decide, through a slab's plane with a zero
+/// direction component, may), so that only rays that clearly miss are cut.
+bool may_enter(const Ray& r, const BBox& b, float t_cull) {
+  float t0 = r.tmin, t1 = t_cull;
+  for (int a = 0; a < 3; ++a) {
+    const float inv = 1.0f / r.dir[a];
+    float tn = (b.lo[a] - r.org[a]) * inv, tf = (b.hi[a] - r.org[a]) * inv;
+    if (!(tn <= tf)) std::swap(tn, tf);
+    if (!(tn <= tf)) continue;  // NaN: undecided
+    t0 = std::max(t0, tn);
+    t1 = std::min(t1, tf);
+  }
+  return t0 <= t1 * (1 + 0x1p-16f) + 0x1p-100f;
 }
 
 }  // namespace
@@ -96,6 +120,7 @@ void TwoLevel::build_top(std::span<const InstanceView> instances, const BuildCon
   std::vector<PrimRef> refs;
   std::vector<std::uint32_t> ref_instance;
   boxes_.assign(instances.size(), BBox{});
+  direct_.clear();
   for (std::size_t i = 0; i < instances.size(); ++i) {
     const InstanceView& inst = instances[i];
     auto refuse = [&](const std::string& what) { throw Error("two-level scene: instance " + std::to_string(i) + " " + what); };
@@ -105,6 +130,10 @@ void TwoLevel::build_top(std::span<const InstanceView> instances, const BuildCon
     placed[i].mesh = inst.mesh;
     boxes_[i] = world_box(meshes_[inst.mesh].box, inst.to_world);
     if (boxes_[i].empty()) continue;  // an empty mesh: nothing to hit
+    if (identity(inst.to_world)) {
+      direct_.push_back({inst.mesh, static_cast<std::uint32_t>(i)});
+      continue;
+    }
     refs.push_back({boxes_[i], boxes_[i].center()});
     ref_instance.push_back(static_cast<std::uint32_t>(i));
   }
@@ -114,44 +143,49 @@ void TwoLevel::build_top(std::span<const InstanceView> instances, const BuildCon
   ids_.clear();
   box_ = BBox{};
   sah_cost_ = 0;
-  if (refs.empty()) return;
-  BuildConfig top;
-  top.threads = config.threads;
-  top.max_leaf = kMaxLeafInstances;
-  build_binned_sah(refs, top, tree_, &scratch_);
-  collapse_wide(tree_, wide_);
-  for (const std::uint32_t k : tree_.prim_ids) {
-    instances_.push_back(placed[ref_instance[k]]);
-    ids_.push_back(ref_instance[k]);
-  }
-  nodes_.resize(wide_.nodes.size());
-  for (std::size_t k = 0; k < wide_.nodes.size(); ++k) {
-    const auto& w = wide_.nodes[k];
-    Bvh8Node q{};
-    for (int c = 0; c < Bvh8Node::kWidth; ++c) {
-      if (c >= w.count) {
-        q.child[c] = Bvh8Node::kEmptySlot;
-        set_slot_box(q, c, BBox{});
-        continue;
-      }
-      const BvhNode& s = tree_.nodes[w.child[c].bin];
-      set_slot_box(q, c, s.bounds);
-      if (s.is_leaf()) {
-        q.child[c] = Bvh8Node::kLeafBit | s.first;
-        q.packs[c] = static_cast<std::uint16_t>(s.count);
-      } else {
-        q.child[c] = w.child[c].wide;
-      }
+  if (!refs.empty()) {
+    BuildConfig top;
+    top.threads = config.threads;
+    top.max_leaf = kMaxLeafInstances;
+    build_binned_sah(refs, top, tree_, &scratch_);
+    collapse_wide(tree_, wide_);
+    for (const std::uint32_t k : tree_.prim_ids) {
+      instances_.push_back(placed[ref_instance[k]]);
+      ids_.push_back(ref_instance[k]);
     }
-    nodes_[k] = q;
+    nodes_.resize(wide_.nodes.size());
+    for (std::size_t k = 0; k < wide_.nodes.size(); ++k) {
+      const auto& w = wide_.nodes[k];
+      Bvh8Node q{};
+      for (int c = 0; c < Bvh8Node::kWidth; ++c) {
+        if (c >= w.count) {
+          q.child[c] = Bvh8Node::kEmptySlot;
+          set_slot_box(q, c, BBox{});
+          continue;
+        }
+        const BvhNode& n = tree_.nodes[w.child[c].bin];
+        set_slot_box(q, c, n.bounds);
+        if (n.is_leaf()) {
+          q.child[c] = Bvh8Node::kLeafBit | n.first;
+          q.packs[c] = static_cast<std::uint16_t>(n.count);
+        } else {
+          q.child[c] = w.child[c].wide;
+        }
+      }
+      nodes_[k] = q;
+    }
+    box_ = node_box(nodes_[0]);
+    sah_cost_ = atracer::sah_cost(tree_, top);
   }
-  box_ = node_box(nodes_[0]);
-  sah_cost_ = atracer::sah_cost(tree_, top);
-  const float root = box_.half_area();
-  if (root > 0) {
-    for (const std::uint32_t i : ref_instance)
-      sah_cost_ += static_cast<double>(boxes_[i].half_area() / root) * meshes_[instances[i].mesh].accel->sah_cost();
-  }
+  // The top tree's cost (scaled to the box of everything) plus every
+  // instance's mesh cost by its box's area.
+  BBox all = box_;
+  for (const Direct& d : direct_) all.extend(boxes_[d.id]);
+  const float root = all.half_area();
+  if (root <= 0) return;
+  if (!nodes_.empty()) sah_cost_ *= static_cast<double>(box_.half_area() / root);
+  for (std::size_t i = 0; i < instances.size(); ++i)
+    if (!boxes_[i].empty()) sah_cost_ += static_cast<double>(boxes_[i].half_area() / root) * meshes_[instances[i].mesh].accel->sah_cost();
 }
 
 template <bool AnyHit, bool Watertight, class Leaf>
@@ -178,9 +212,23 @@ bool TwoLevel::walk_top(const Ray& ray, const float& t_cull, const bool& found, 
 
 template <bool AnyHit, bool Watertight>
 bool TwoLevel::traverse(std::conditional_t<AnyHit, const Ray, Ray>& ray, InstanceHit* hit, TraversalStats* stats) const {
-  if (nodes_.empty()) return false;
   float t_cull = ray.tmax * kCullPad;
   bool found = false;
+  for (const Direct& d : direct_) {  // the still meshes, with the world ray
+    const Accel& mesh = *meshes_[d.mesh].accel;
+    if constexpr (AnyHit) {
+      if (mesh.occluded(ray, stats)) return true;
+    } else {
+      Hit h;
+      if (mesh.intersect(ray, h, stats)) {  // shortens ray.tmax
+        t_cull = h.t * kCullPad;
+        hit->hit = h;
+        hit->instance = d.id;
+        found = true;
+      }
+    }
+  }
+  if (nodes_.empty()) return found;
   return walk_top<AnyHit, Watertight>(
       ray, t_cull, found,
       [&](std::uint32_t first, const SlotStackEntry<AnyHit>& e) {
@@ -207,28 +255,57 @@ bool TwoLevel::traverse(std::conditional_t<AnyHit, const Ray, Ray>& ray, Instanc
 }
 
 template <bool Watertight>
-void TwoLevel::collect(const Ray& ray, std::uint32_t index, Gather& g, TraversalStats* stats) const {
-  // Closest hit's walk (entries carry their distance), never culled by a hit.
-  const float t_cull = ray.tmax * kCullPad;
-  const bool found = false;
-  walk_top<false, Watertight>(
-      ray, t_cull, found,
-      [&](std::uint32_t first, const SlotStackEntry<false>& e) {
-        for (std::uint32_t k = first; k < first + e.packs; ++k) {
+void TwoLevel::collect(const Ray* rays, std::size_t n, std::uint32_t active, Gather& g, TraversalStats* stats) const {
+  // Closest hit's boxes (entries carry their distance), never culled by a hit.
+  constexpr int kW = Bvh8Node::kWidth;
+  constexpr unsigned kStackSize = (kW - 1) * kBinaryStackSize + 1;
+  using Slab = SlabRay<kW, false>;
+  alignas(Slab) unsigned char storage[kBatch * sizeof(Slab)];
+  const Slab* slab[kBatch];
+  float t_cull[kBatch];
+  for (std::size_t j = 0; j < n; ++j) {
+    slab[j] = new (storage + j * sizeof(Slab)) Slab(box_ray<Watertight>(rays[j], box_), rays[j]);  // trivially destructible
+    t_cull[j] = rays[j].tmax * kCullPad;
+  }
+  struct Item {
+    std::uint32_t node, rays;
+  };
+  Item stack[kStackSize];
+  unsigned sp = 0;
+  stack[sp++] = {0, active & (n >= 32 ? ~0u : (1u << n) - 1)};
+  if (stack[0].rays == 0) return;
+  while (sp) {
+    const Item item = stack[--sp];
+    const Bvh8Node& q = nodes_[item.node];
+    std::uint32_t below[kW] = {};
+    for (std::uint32_t bits = item.rays; bits; bits &= bits - 1) {
+      const auto j = static_cast<std::uint32_t>(std::countr_zero(bits));
+      ATRACER_COUNT(stats, nodes_visited, 1);
+      simd::vfloat<kW> tn;
+      for (unsigned hits = slab[j]->test(q, t_cull[j], tn); hits; hits &= hits - 1) {
+        const int c = std::countr_zero(hits);
+        if (!(q.child[c] & Bvh8Node::kLeafBit)) {
+          below[c] |= 1u << j;
+          continue;
+        }
+        const std::uint32_t first = q.child[c] & ~Bvh8Node::kLeafBit;
+        for (std::uint32_t k = first; k < first + q.packs[c]; ++k) {
           if (g.rays[k] == 0) {
             g.touched.push_back(k);
-            g.nearest[k] = e.t_near;
+            g.nearest[k] = tn[c];
           }
-          g.rays[k] |= 1u << index;
-          g.nearest[k] = std::min(g.nearest[k], e.t_near);
-          g.entry[k * kBatch + index] = e.t_near;
+          g.rays[k] |= 1u << j;
+          g.nearest[k] = std::min(g.nearest[k], tn[c]);
+          g.entry[k * kBatch + j] = tn[c];
         }
-        return false;
-      },
-      stats);
+      }
+    }
+    for (int c = 0; c < kW; ++c)
+      if (below[c]) stack[sp++] = {q.child[c], below[c]};
+  }
 }
 
-void TwoLevel::gather(const Ray* rays, std::size_t n, Gather& g, TraversalStats* stats) const {
+void TwoLevel::gather(const Ray* rays, std::size_t n, std::uint32_t active, Gather& g, TraversalStats* stats) const {
   for (const std::uint32_t k : g.touched)  // what a call that threw left (each call clears its own)
     if (k < g.rays.size()) g.rays[k] = 0;
   g.touched.clear();
@@ -238,10 +315,14 @@ void TwoLevel::gather(const Ray* rays, std::size_t n, Gather& g, TraversalStats*
     g.nearest.assign(instances_.size(), 0.0f);
     g.entry.assign(instances_.size() * kBatch, 0.0f);
   }
-  for (std::size_t j = 0; j < n; ++j) {
-    if (watertight_) collect<true>(rays[j], static_cast<std::uint32_t>(j), g, stats);
-    else collect<false>(rays[j], static_cast<std::uint32_t>(j), g, stats);
+  // Rays that miss the whole top level's box before their nearest hit so far
+  // (a still mesh's, say) skip its walk.
+  for (std::uint32_t bits = active & (n >= 32 ? ~0u : (1u << n) - 1); bits; bits &= bits - 1) {
+    const int j = std::countr_zero(bits);
+    if (!may_enter(rays[j], box_, rays[j].tmax * kCullPad)) active &= ~(1u << j);
   }
+  if (watertight_) collect<true>(rays, n, active, g, stats);
+  else collect<false>(rays, n, active, g, stats);
   // The instances nearest first (ties: the lower slot), so that later ones meet shorter rays.
   std::sort(g.touched.begin(), g.touched.end(),
             [&](std::uint32_t a, std::uint32_t b) { return g.nearest[a] != g.nearest[b] ? g.nearest[a] < g.nearest[b] : a < b; });
@@ -271,10 +352,16 @@ void TwoLevel::intersect_batch(std::span<Ray> rays, std::span<InstanceHit> hits,
     const std::size_t n = std::min(kBatch, rays.size() - base);
     Ray* r = rays.data() + base;
     InstanceHit* h = hits.data() + base;
-    gather(r, n, g, stats);
     Ray local[kBatch];
     Hit local_hits[kBatch];
     std::uint32_t index[kBatch];
+    for (const Direct& d : direct_) {  // the still meshes first, with the world rays (a hit shortens its ray)
+      std::fill(local_hits, local_hits + n, Hit{});
+      meshes_[d.mesh].accel->intersect_batch(std::span<Ray>(r, n), std::span<Hit>(local_hits, n), stats);
+      for (std::size_t j = 0; j < n; ++j)
+        if (local_hits[j].valid()) h[j] = {local_hits[j], d.id};
+    }
+    gather(r, n, ~0u, g, stats);
     for (const std::uint32_t slot : g.touched) {
       const Placed& p = instances_[slot];
       // Not a ray the slot's box meets behind its nearest hit so far.
@@ -304,10 +391,16 @@ void TwoLevel::occluded_batch(std::span<const Ray> rays, std::span<std::uint8_t>
     const Ray* r = rays.data() + base;
     std::uint8_t* o = occluded.data() + base;
     std::fill(o, o + n, std::uint8_t{0});
-    gather(r, n, g, stats);
     Ray local[kBatch];
     std::uint8_t local_occ[kBatch];
     std::uint32_t index[kBatch];
+    std::uint32_t open = ~0u;  // the rays not yet blocked
+    for (const Direct& d : direct_) {
+      meshes_[d.mesh].accel->occluded_batch(std::span<const Ray>(r, n), std::span<std::uint8_t>(local_occ, n), stats);
+      for (std::size_t j = 0; j < n; ++j)
+        if (local_occ[j]) { o[j] = 1; open &= ~(1u << j); }
+    }
+    gather(r, n, open, g, stats);
     for (const std::uint32_t slot : g.touched) {
       const Placed& p = instances_[slot];
       const std::size_t m = take_rays(g, slot, r, local, index, [&](std::uint32_t j) { return o[j] != 0; });  // not a blocked ray
@@ -328,7 +421,7 @@ bool TwoLevel::occluded(const Ray& ray, TraversalStats* stats) const {
 }
 
 MemoryStats TwoLevel::memory() const {
-  MemoryStats m{nodes_.size() * sizeof(Bvh8Node), instances_.size() * (sizeof(Placed) + sizeof(std::uint32_t)), 0};
+  MemoryStats m{nodes_.size() * sizeof(Bvh8Node), instances_.size() * (sizeof(Placed) + sizeof(std::uint32_t)) + direct_.size() * sizeof(Direct), 0};
   for (const Mesh& mesh : meshes_) {
     const MemoryStats b = mesh.accel->memory();
     m.node_bytes += b.node_bytes;

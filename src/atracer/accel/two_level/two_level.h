@@ -80,7 +80,12 @@ class TwoLevel {
   /// built, or a transform that is not finite or not invertible. `config`:
   /// its threads and watertight (which the meshes were built with too).
   void build_top(std::span<const InstanceView> instances, const BuildConfig& config);
-  std::size_t instance_count() const { return instances_.size(); }
+  std::size_t instance_count() const { return instances_.size() + direct_.size(); }
+  /// Instances whose transform is exactly the identity (a scene's still
+  /// part) stay out of the top level: their meshes are traced with the
+  /// world rays themselves, first, so that the rest start with their hits
+  /// (the kitchen's room, the robots' city).
+  std::size_t direct_count() const { return direct_.size(); }
   std::size_t top_node_count() const { return nodes_.size(); }
   /// The instance's world box as the top level holds it (padded).
   const BBox& instance_box(std::size_t i) const { return boxes_.at(i); }
@@ -119,6 +124,9 @@ class TwoLevel {
     Affine to_object;
     std::uint32_t mesh;
   };
+  struct Direct {
+    std::uint32_t mesh, id;  ///< Its mesh, and its index among the caller's instances.
+  };
   struct Mesh {
     std::unique_ptr<Accel> accel;
     BBox box;  ///< Object space, from the last build or refit.
@@ -141,11 +149,14 @@ class TwoLevel {
     std::vector<float> nearest, entry;
     std::vector<std::uint32_t> touched;
   };
+  /// The top level walked once for the batch: each node's children tested
+  /// for every ray that entered it (no order: gather sorts the slots).
   template <bool Watertight>
-  void collect(const Ray& ray, std::uint32_t index, Gather& g, TraversalStats* stats) const;
-  /// The candidates of rays[0, n) (n <= kBatch), the touched slots nearest
+  void collect(const Ray* rays, std::size_t n, std::uint32_t active, Gather& g, TraversalStats* stats) const;
+  /// The candidates of rays[0, n) (n <= kBatch; those whose bit `active`
+  /// has), the touched slots nearest
   /// first; the caller clears each touched slot's rays after use.
-  void gather(const Ray* rays, std::size_t n, Gather& g, TraversalStats* stats) const;
+  void gather(const Ray* rays, std::size_t n, std::uint32_t active, Gather& g, TraversalStats* stats) const;
   /// Slot's gathered rays, but those skip(j) names, into its object space
   /// (local, their batch indices in index); clears the slot; returns how many.
   template <class Skip>
@@ -154,6 +165,7 @@ class TwoLevel {
   std::string bottom_;
   std::vector<Mesh> meshes_;
   std::vector<Placed> instances_;       ///< In the top leaves' order (leaf slots index it).
+  std::vector<Direct> direct_;          ///< The identity instances, outside the top level.
   std::vector<std::uint32_t> ids_;      ///< instances_[k] is the caller's instance ids_[k].
   std::vector<BBox> boxes_;             ///< By the caller's instance index.
   AlignedVector<Bvh8Node> nodes_;       ///< The top level (leaf slots: kLeafBit | first, packs = count).
