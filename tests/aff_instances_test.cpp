@@ -181,6 +181,7 @@ std::vector<Ray> camera_rays(const Scene& scene, std::size_t frame, std::size_t 
 /// brute force on its soup.
 void compare_catalog_scene(const std::string& name, std::size_t last, std::size_t step, const std::string& structure,
                            std::size_t rebuild, std::size_t rays_per_frame) {
+  SCOPED_TRACE(name + " " + structure);
   SceneRequest r;
   r.name = name;
   r.frames = FrameRange{0, last};
@@ -188,7 +189,10 @@ void compare_catalog_scene(const std::string& name, std::size_t last, std::size_
   ASSERT_TRUE(scene.instancing) << name;
   const std::vector<std::uint32_t> owner = instance_owners(*scene.instancing);
   auto owner_of = [&](std::uint32_t prim) { return owner[prim]; };
-  InstancedAccel accel(scene.instancing, structure);
+  const std::unique_ptr<Accel> made = make_scene_accel(scene, structure);
+  auto* two = dynamic_cast<TwoLevelAccel*>(made.get());
+  ASSERT_NE(two, nullptr) << structure << " is two levels over the scene's instances";
+  TwoLevelAccel& accel = *two;
   SoupCounts single, batch;
   for (std::size_t f = 0; f <= last; f += step) {
     const FrameData frame(scene, f);
@@ -219,6 +223,42 @@ TEST(AffInstances, RobotsFirstFiftyFramesAnswerAsTheirSoup) {
   compare_catalog_scene("robots", 49, 1, "bvh8", 10, sanitized_scale(60, 6));
   for (const char* s : {"bih", "sbih2", "kdtree"}) compare_catalog_scene("robots", 48, 24, s, 1, sanitized_scale(150, 5));
 }
+
+#ifdef ATRACER_HAVE_EMBREE
+// Embree's own two levels (rtcNewInstance) over the same meshes and
+// instances: the generated scene at every quality (built, then refitted:
+// embree-low refits its deforming meshes), and the robots' first frames.
+TEST(AffInstances, EmbreesTwoLevelsAnswerAsTheSoup) {
+  const Scene scene = load_aff(write_scene(temp_dir("aff_instances_embree")));
+  const std::vector<std::uint32_t> owner = instance_owners(*scene.instancing);
+  auto owner_of = [&](std::uint32_t prim) { return owner[prim]; };
+  for (const char* name : {"embree", "embree-low", "embree-high"}) {
+    const std::unique_ptr<Accel> made = make_scene_accel(scene, name);
+    auto* accel = dynamic_cast<TwoLevelAccel*>(made.get());
+    ASSERT_NE(accel, nullptr) << name;
+    SoupCounts single, batch;
+    for (std::size_t f = 0; f < scene.frame_count(); ++f) {
+      const FrameData frame(scene, f);
+      if (f % 3 == 0) build_structure(*accel, frame.view(), BuildConfig{});
+      else accel->refit(frame.view());
+      // Every mesh at the first build, then only the deforming one: built
+      // again at a build, refitted between by embree-low (the others rebuild).
+      const bool low_refit = f % 3 != 0 && std::string(name) == "embree-low";
+      EXPECT_EQ(accel->take_mesh_counts(), (std::pair<std::size_t, std::size_t>{f == 0 ? 4u : low_refit ? 0u : 1u, low_refit ? 1u : 0u}))
+          << name << " " << f;
+      const std::vector<Ray> rays = test_rays(sanitized_scale(400, 4), 60 + f);
+      compare_with_soup(*accel, frame.view(), rays, owner_of, single);
+      compare_batch_with_soup(*accel, frame.view(), rays, owner_of, batch);
+    }
+    for (const SoupCounts& c : {single, batch}) {
+      EXPECT_GT(c.hits, c.compared / 5) << name;
+      EXPECT_LE(c.other, c.compared / 200) << name << ": " << c.other << " of " << c.compared;
+    }
+  }
+  ATRACER_REQUIRE_SHARED_SCENES();
+  compare_catalog_scene("robots", 9, 3, "embree-low", 5, sanitized_scale(100, 5));
+}
+#endif
 
 // The kitchen: a still room, the toy car and its wheels (two wheel meshes
 // shared by four wheels).

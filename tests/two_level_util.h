@@ -55,12 +55,12 @@ struct SoupCounts {
   std::size_t compared = 0, other = 0, hits = 0;
 };
 
-/// Traces `rays` through a scene's two levels (`accel`, updated to the frame
+/// Traces `rays` through a scene's two levels (`accel`, ours or Embree's, updated to the frame
 /// of `soup`) and through brute force on the frame's soup: where both hit
 /// the same triangle, t within 1e-4 and the hit's instance owner(prim);
 /// where both agree, the same any hit.
 template <class Owner>
-void compare_with_soup(const InstancedAccel& accel, const SceneView& soup, const std::vector<Ray>& rays, Owner&& owner, SoupCounts& c) {
+void compare_with_soup(const TwoLevelAccel& accel, const SceneView& soup, const std::vector<Ray>& rays, Owner&& owner, SoupCounts& c) {
   auto brute = make_accel("brute");
   build_structure(*brute, soup, BuildConfig{});
   for (const Ray& ray : rays) {
@@ -83,7 +83,7 @@ void compare_with_soup(const InstancedAccel& accel, const SceneView& soup, const
 /// The same through the batch calls, 16 rays at a time: intersect_batch's
 /// hits and occluded_batch's answers against brute force on the soup.
 template <class Owner>
-void compare_batch_with_soup(const InstancedAccel& accel, const SceneView& soup, const std::vector<Ray>& rays, Owner&& owner,
+void compare_batch_with_soup(const TwoLevelAccel& accel, const SceneView& soup, const std::vector<Ray>& rays, Owner&& owner,
                              SoupCounts& c) {
   auto brute = make_accel("brute");
   build_structure(*brute, soup, BuildConfig{});

@@ -153,7 +153,7 @@ void StructureUpdater::finish(UpdateStats& s, std::size_t f, double started) {
   s.memory = accel_->memory();
   s.node_count = accel_->node_count();
   s.triangles = scene_.triangle_count();
-  if (auto* two = dynamic_cast<InstancedAccel*>(accel_.get())) {
+  if (auto* two = dynamic_cast<TwoLevelAccel*>(accel_.get())) {
     std::tie(s.meshes_built, s.meshes_refitted) = two->take_mesh_counts();
   } else {
     s.meshes_built = s.rebuilt ? 1 : 0;

@@ -102,10 +102,10 @@ std::vector<Vec3> Animation::render(unsigned width, unsigned height, const std::
 
 std::string Animation::structure_name() const { return impl().updater->accel().name(); }
 
-bool Animation::two_level() const { return dynamic_cast<const InstancedAccel*>(&impl().updater->accel()) != nullptr; }
+bool Animation::two_level() const { return dynamic_cast<const TwoLevelAccel*>(&impl().updater->accel()) != nullptr; }
 
 std::uint32_t Animation::instance_of(std::uint32_t prim) const {
-  const auto* two = dynamic_cast<const InstancedAccel*>(&impl().updater->accel());
+  const auto* two = dynamic_cast<const TwoLevelAccel*>(&impl().updater->accel());
   if (!two || prim >= impl().scene->triangle_count()) return kInvalidId;
   return two->instance_of(prim);
 }

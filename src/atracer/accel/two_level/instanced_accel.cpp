@@ -6,6 +6,9 @@
 #include <utility>
 
 #include "atracer/util/error.h"
+#ifdef ATRACER_HAVE_EMBREE
+#include "atracer/accel/embree/embree_instanced.h"
+#endif
 
 namespace atracer {
 
@@ -153,9 +156,15 @@ std::uint32_t InstancedAccel::instance_of(std::uint32_t triangle) const {
 }
 
 std::unique_ptr<Accel> make_scene_accel(std::shared_ptr<const Instancing> instancing, const std::string& name) {
-  // Embree's two levels are its own (not yet: it traces the soup).
-  if (instancing && name.rfind("embree", 0) != 0) return std::make_unique<InstancedAccel>(std::move(instancing), name);
-  return make_accel(name);
+  if (!instancing) return make_accel(name);
+  if (name.rfind("embree", 0) != 0) return std::make_unique<InstancedAccel>(std::move(instancing), name);
+#ifdef ATRACER_HAVE_EMBREE
+  if (name == "embree" || name == "embree-low" || name == "embree-high")
+    return std::make_unique<EmbreeInstancedAccel>(std::move(instancing), name == "embree-low"    ? EmbreeQuality::Low
+                                                                         : name == "embree-high" ? EmbreeQuality::High
+                                                                                                 : EmbreeQuality::Medium);
+#endif
+  return make_accel(name);  // its Error: unknown, or no Embree in this build
 }
 
 std::unique_ptr<Accel> make_scene_accel(const Scene& scene, const std::string& name) { return make_scene_accel(scene.instancing, name); }

@@ -19,11 +19,12 @@
 
 #include "atracer/accel/accel.h"
 #include "atracer/accel/two_level/two_level.h"
+#include "atracer/accel/two_level/two_level_accel.h"
 #include "atracer/scene/instancing.h"
 
 namespace atracer {
 
-class InstancedAccel final : public Accel {
+class InstancedAccel final : public TwoLevelAccel {
  public:
   /// `bottom`: the meshes' structure (TwoLevel's names).
   InstancedAccel(std::shared_ptr<const Instancing> instancing, const std::string& bottom);
@@ -40,11 +41,8 @@ class InstancedAccel final : public Accel {
   std::string describe() const override;
 
   const TwoLevel& levels() const { return two_; }
-  /// The instance of a soup triangle (for hits' instance ids).
-  std::uint32_t instance_of(std::uint32_t triangle) const;
-  /// Meshes built and refitted by the builds and refits since the last
-  /// call (an update may build, then refit to its frame), which it zeroes.
-  std::pair<std::size_t, std::size_t> take_mesh_counts() {
+  std::uint32_t instance_of(std::uint32_t triangle) const override;
+  std::pair<std::size_t, std::size_t> take_mesh_counts() override {
     const std::pair<std::size_t, std::size_t> c{built_, refitted_};
     built_ = refitted_ = 0;
     return c;
@@ -65,7 +63,8 @@ class InstancedAccel final : public Accel {
 };
 
 /// The structure a scene's frames are traced with: a two-level one where the
-/// scene knows its instances (Scene::instancing), else make_accel(name).
+/// scene knows its instances (Scene::instancing; `embree*`: Embree's own two
+/// levels, EmbreeInstancedAccel), else make_accel(name).
 std::unique_ptr<Accel> make_scene_accel(const Scene& scene, const std::string& name);
 /// The same from the scene's instances alone (null: a soup).
 std::unique_ptr<Accel> make_scene_accel(std::shared_ptr<const Instancing> instancing, const std::string& name);
