@@ -149,16 +149,6 @@ TEST(BadObj, EmptySceneAndNoFaces) {
   expect_error([&] { load_obj_sequence({q}); }, {q, "no faces"});
 }
 
-TEST(BadObj, FrameWithDifferentTopology) {
-  const std::string dir = temp_dir("topology");
-  write_text(dir + "/f_00.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 1 1 0\nf 1 2 3\nf 2 4 3\n");
-  write_text(dir + "/f_01.obj", "v 0 0 1\nv 1 0 1\nv 0 1 1\nv 1 1 1\nf 1 2 3\nf 2 4 3\n");
-  write_text(dir + "/f_02.obj", "v 0 0 2\nv 1 0 2\nv 0 1 2\nv 1 1 2\nf 1 2 3\nf 1 4 3\n");
-  expect_error([&] { load_scene_path(dir + "/f_%02d.obj"); }, {"f_02.obj", "frame 2", "different faces"});
-  write_text(dir + "/f_02.obj", "v 0 0 2\nv 1 0 2\nv 0 1 2\nf 1 2 3\n");
-  expect_error([&] { load_scene_path(dir + "/f_%02d.obj"); }, {"f_02.obj", "frame 2 has 3 vertices"});
-}
-
 TEST(BadObj, NothingMatchesAPatternOrGlob) {
   expect_error([] { load_scene_path("/nonexistent/f_%02d.obj"); }, {"no file matches this frame pattern"});
   expect_error([] { load_scene_path("/nonexistent/*.obj"); }, {"no file matches this glob"});

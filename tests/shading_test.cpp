@@ -48,7 +48,11 @@ TEST(Normals, ObjSequenceNormalsChangeWithTheFrame) {
   const Scene s = load_obj_sequence({dir + "/f_0.obj", dir + "/f_1.obj"});
   EXPECT_EQ(FrameData(s, 0).view().normals[0], (Vec3{0, 0, 1}));
   EXPECT_EQ(FrameData(s, 1).view().normals[0], (Vec3{1, 0, 0}));
-  expect_error([&] { load_obj_sequence({dir + "/f_0.obj", dir + "/g_1.obj"}); }, {"g_1.obj", "other normals (vn) than frame 0"});
+  // A frame without the normals is a topology of its own (it shades flat).
+  const Scene g = load_obj_sequence({dir + "/f_0.obj", dir + "/g_1.obj"});
+  ASSERT_EQ(g.topologies.size(), 2u);
+  EXPECT_EQ(FrameData(g, 0).view().normals[0], (Vec3{0, 0, 1}));
+  EXPECT_TRUE(FrameData(g, 1).view().normal_indices.empty()) << "frame 1 has no vn";
 }
 
 TEST(Normals, PlyNxNyNzAreVertexNormals) {

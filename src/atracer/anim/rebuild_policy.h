@@ -20,6 +20,7 @@ enum class RebuildReason : std::uint8_t {
   async,     ///< "sah-async": as sah, with --async-rebuild: the frame keeps the refitted tree while a worker builds
   swap,      ///< "swap": --async-rebuild: the worker's tree, refitted to this frame, replaced the old one
   cost,      ///< "cost": -fpb auto (the cost rule, its default); the render time the refits cost since the last build reached that build's time
+  topology,  ///< "topology": the frame's triangles are not the last build's (Scene::topologies)
 };
 const char* rebuild_reason_name(RebuildReason r);
 

@@ -22,6 +22,7 @@ const char* rebuild_reason_name(RebuildReason r) {
     case RebuildReason::async: return "sah-async";
     case RebuildReason::swap: return "swap";
     case RebuildReason::cost: return "cost";
+    case RebuildReason::topology: return "topology";
   }
   return "";
 }
@@ -67,6 +68,7 @@ double StructureUpdater::now() const {
 void StructureUpdater::build_now() {
   const double t0 = now();
   build_structure(*accel_, frame_.view(), build_);
+  built_topology_ = scene_.topology_at(frame_.frame());
   build_ms_ = now() - t0;
   start_period(accel_->sah_cost());
 }
@@ -108,6 +110,7 @@ UpdateStats StructureUpdater::update(std::size_t f, bool fresh) {
   R reason = !accel_->supports_refit() ? R::no_refit
              : fresh || !current_     ? R::start
              : !after                 ? R::gap
+             : scene_.topology_at(f) != built_topology_ ? R::topology
              : !policy_.automatic() && since_build_ >= policy_.every ? R::period
                                                                      : R::none;
   if (reason != R::none) pending_.reset();  // a build now: the worker's tree (waited for) is not needed
@@ -117,6 +120,7 @@ UpdateStats StructureUpdater::update(std::size_t f, bool fresh) {
     auto [tree, cost] = pending_->tree.get();  // rethrows the worker's error
     pending_.reset();
     accel_ = std::move(tree);
+    built_topology_ = scene_.topology_at(f);  // the worker's frame's (a change of topology drops a pending tree)
     accel_->refit(frame_.view());
     start_period(cost);
     reason = R::swap;
@@ -152,7 +156,7 @@ void StructureUpdater::finish(UpdateStats& s, std::size_t f, double started) {
   s.update_ms = now() - started;
   s.memory = accel_->memory();
   s.node_count = accel_->node_count();
-  s.triangles = scene_.triangle_count();
+  s.triangles = frame_.view().triangle_count();  // the frame's (a scene's topology may change)
   if (auto* two = dynamic_cast<TwoLevelAccel*>(accel_.get())) {
     std::tie(s.meshes_built, s.meshes_refitted) = two->take_mesh_counts();
   } else {
@@ -220,7 +224,16 @@ std::vector<std::size_t> StructureUpdater::plan(const std::vector<std::size_t>& 
     return starts;
   const std::size_t last = *std::max_element(todo.begin(), todo.end());
   if (policy_.rule == RebuildPolicy::Rule::every) {
-    for (std::size_t f = 0; f <= last; f += policy_.every) planned_[f] = {f == 0 ? RebuildReason::start : RebuildReason::period, f};
+    // update()'s rule: a build at the first frame, where the triangles
+    // change, and every `every` frames after the last build.
+    std::size_t since = 0;
+    for (std::size_t f = 0; f <= last; ++f, ++since) {
+      const bool changed = f > 0 && scene_.topology_at(f) != scene_.topology_at(f - 1);
+      if (f == 0 || changed || since >= policy_.every) {
+        planned_[f] = {f == 0 ? RebuildReason::start : changed ? RebuildReason::topology : RebuildReason::period, f};
+        since = 0;
+      }
+    }
     return starts;
   }
   planned_async_.clear();

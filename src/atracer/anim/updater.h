@@ -47,7 +47,9 @@ using UpdateClock = std::function<double()>;
 ///  - at the first update, or when `fresh` (a chunk's first frame), reason start;
 ///  - when f does not follow the frame updated last (a jump, a backwards step,
 ///    a wrap to frame 0), reason gap;
-///  - with Rule::every, every N frames (period);
+///  - when the frame's triangles are not those of the last build's frame
+///    (Scene::topologies: vertices, faces or their order changed), topology;
+///  - with Rule::every, every N frames after the last build (period);
 ///  - when the structure cannot refit (no-refit).
 /// Otherwise it refits, and then, with an automatic rule:
 ///  - Rule::threshold: builds when the SAH cost passed `threshold` times the
@@ -133,6 +135,7 @@ class StructureUpdater {
   FrameData frame_;
   std::optional<std::size_t> current_;
   std::size_t since_build_ = 0;
+  const FrameTopology* built_topology_ = nullptr;  ///< The triangles of the last build's frame (Scene::topology_at).
   double built_cost_ = 0;        ///< SAH cost right after the last build.
   double build_ms_ = 0;          ///< How long the last build took (Rule::cost).
   double base_render_ms_ = -1;   ///< Render time of the first frame after the last build (-1: not known).

@@ -195,9 +195,10 @@ Mesh load_mesh(const std::string& path_or_name, std::size_t frame, const std::st
   Mesh mesh;
   mesh.frame_count = scene.frame_count();
   mesh.vertices.assign(data.view().positions.begin(), data.view().positions.end());
-  mesh.triangles.resize(scene.triangle_count());
+  const SceneView view = data.view();  // the frame's triangles (a scene's topology may change)
+  mesh.triangles.resize(view.triangle_count());
   for (std::size_t t = 0; t < mesh.triangles.size(); ++t)
-    mesh.triangles[t] = {scene.indices[3 * t], scene.indices[3 * t + 1], scene.indices[3 * t + 2]};
+    mesh.triangles[t] = {view.indices[3 * t], view.indices[3 * t + 1], view.indices[3 * t + 2]};
   return mesh;
 }
 

@@ -39,8 +39,8 @@ SurfaceHit surface(const RenderContext& ctx, const Ray& ray, const Hit& hit) {
   if (!s.entering) s.ng = -s.ng;
   s.n = shading_normal(ctx.view, hit, s.ng);
   s.p = ray.org + ray.dir * hit.t;
-  s.material = &ctx.scene.materials[ctx.scene.material_ids[hit.prim]];
-  s.albedo = albedo_at(ctx.scene, hit);
+  s.material = &ctx.scene.materials[ctx.material_ids[hit.prim]];
+  s.albedo = albedo_at(ctx, hit);
   return s;
 }
 

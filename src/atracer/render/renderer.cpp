@@ -35,6 +35,15 @@ Ray PinholeCamera::ray(float x, float y) const {
 
 RenderContext::RenderContext(const Accel& a, const Scene& s, SceneView v, const Camera& c)
     : accel(a), scene(s), view(v), camera(c) {
+  if (!view.material_ids.empty()) {
+    material_ids = view.material_ids;
+    texcoord_indices = view.texcoord_indices;
+    texcoords = view.texcoords;
+  } else {
+    material_ids = scene.material_ids;
+    texcoord_indices = scene.texcoord_indices;
+    texcoords = scene.texcoords;
+  }
   const BBox box = view.bounds();
   const float extent = length(box.extent());
   diagonal = extent;
@@ -76,12 +85,16 @@ Vec3 background(const Ray& ray) {
 namespace {
 
 /// The texture a hit's albedo reads and where (nullptr: the material's colour).
-const Texture* texture_at(const Scene& scene, const Hit& hit, Vec2& uv) {
-  const Material& m = scene.materials[scene.material_ids[hit.prim]];
-  if (!m.diffuse_map || scene.texcoord_indices.empty()) return nullptr;
-  const std::uint32_t* ti = &scene.texcoord_indices[3 * static_cast<std::size_t>(hit.prim)];
-  uv = scene.texcoords[ti[0]] * (1 - hit.u - hit.v) + scene.texcoords[ti[1]] * hit.u + scene.texcoords[ti[2]] * hit.v;
+const Texture* texture_at(const std::vector<Material>& materials, std::span<const std::uint32_t> material_ids,
+                          std::span<const std::uint32_t> texcoord_indices, std::span<const Vec2> texcoords, const Hit& hit, Vec2& uv) {
+  const Material& m = materials[material_ids[hit.prim]];
+  if (!m.diffuse_map || texcoord_indices.empty()) return nullptr;
+  const std::uint32_t* ti = &texcoord_indices[3 * static_cast<std::size_t>(hit.prim)];
+  uv = texcoords[ti[0]] * (1 - hit.u - hit.v) + texcoords[ti[1]] * hit.u + texcoords[ti[2]] * hit.v;
   return m.diffuse_map.get();
+}
+const Texture* texture_at(const RenderContext& ctx, const Hit& hit, Vec2& uv) {
+  return texture_at(ctx.scene.materials, ctx.material_ids, ctx.texcoord_indices, ctx.texcoords, hit, uv);
 }
 
 /// Starts the loads that shading a batch's hits makes (geometric_normal,
@@ -92,15 +105,14 @@ const Texture* texture_at(const Scene& scene, const Hit& hit, Vec2& uv) {
 /// vertex), and they were a quarter of a raycast frame of the BART kitchen.
 void prefetch_shading(const RenderContext& ctx, const CameraBatch& b) {
   const SceneView& view = ctx.view;
-  const Scene& scene = ctx.scene;
-  const bool normals = !view.normal_indices.empty(), texcoords = !scene.texcoord_indices.empty();
+  const bool normals = !view.normal_indices.empty(), texcoords = !ctx.texcoord_indices.empty();
   for (std::size_t i = 0; i < b.size; ++i) {
     if (!b.hit[i]) continue;
     const std::size_t p = b.hits[i].prim;
     __builtin_prefetch(&view.indices[3 * p]);
-    __builtin_prefetch(&scene.material_ids[p]);
+    __builtin_prefetch(&ctx.material_ids[p]);
     if (normals) __builtin_prefetch(&view.normal_indices[3 * p]);
-    if (texcoords) __builtin_prefetch(&scene.texcoord_indices[3 * p]);
+    if (texcoords) __builtin_prefetch(&ctx.texcoord_indices[3 * p]);
   }
   for (std::size_t i = 0; i < b.size; ++i) {
     if (!b.hit[i]) continue;
@@ -110,13 +122,13 @@ void prefetch_shading(const RenderContext& ctx, const CameraBatch& b) {
       for (int k = 0; k < 3; ++k)
         if (const std::uint32_t n = view.normal_indices[3 * p + k]; n != kInvalidId) __builtin_prefetch(&view.normals[n]);
     if (texcoords)
-      for (int k = 0; k < 3; ++k) __builtin_prefetch(&scene.texcoords[scene.texcoord_indices[3 * p + k]]);
+      for (int k = 0; k < 3; ++k) __builtin_prefetch(&ctx.texcoords[ctx.texcoord_indices[3 * p + k]]);
   }
   if (!texcoords) return;
   for (std::size_t i = 0; i < b.size; ++i) {
     Vec2 uv;
     if (!b.hit[i]) continue;
-    if (const Texture* t = texture_at(scene, b.hits[i], uv)) t->prefetch(uv);
+    if (const Texture* t = texture_at(ctx, b.hits[i], uv)) t->prefetch(uv);
   }
 }
 
@@ -124,8 +136,14 @@ void prefetch_shading(const RenderContext& ctx, const CameraBatch& b) {
 
 Vec3 albedo_at(const Scene& scene, const Hit& hit) {
   Vec2 uv;
-  const Texture* t = texture_at(scene, hit, uv);
+  const Texture* t = texture_at(scene.materials, scene.material_ids, scene.texcoord_indices, scene.texcoords, hit, uv);
   return t ? t->sample(uv) : scene.materials[scene.material_ids[hit.prim]].diffuse;
+}
+
+Vec3 albedo_at(const RenderContext& ctx, const Hit& hit) {
+  Vec2 uv;
+  const Texture* t = texture_at(ctx, hit, uv);
+  return t ? t->sample(uv) : ctx.scene.materials[ctx.material_ids[hit.prim]].diffuse;
 }
 
 void Integrator::radiance_batch(const RenderContext& ctx, std::span<const Ray> rays, std::span<Rng> rngs,
@@ -166,7 +184,7 @@ struct RaycastPoint {
   const Vec3 n = shading_normal(ctx.view, hit, ng);
   const Vec3 p = ray.org + ray.dir * hit.t;
   RaycastPoint s;
-  s.albedo = albedo_at(ctx.scene, hit);
+  s.albedo = albedo_at(ctx, hit);
   s.shadow = light_term(ctx.scene.light, p, n, ng, ctx.epsilon, s.direct, shadow_ray);
   return s;
 }

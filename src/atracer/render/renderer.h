@@ -34,6 +34,10 @@ struct RenderContext {
   Camera camera;
   float epsilon = 1e-4f;  ///< Offset of secondary-ray origins, in scene units.
   float diagonal = 1.0f;  ///< Length of the frame's bounding-box diagonal (computed once).
+  /// The frame's material ids and texture coordinates: the view's
+  /// (FrameData fills them; a scene's topology may change per frame), else the scene's.
+  std::span<const std::uint32_t> material_ids, texcoord_indices;
+  std::span<const Vec2> texcoords;
   RenderContext(const Accel& a, const Scene& s, SceneView v, const Camera& c);
 };
 
@@ -158,5 +162,7 @@ Vec3 shading_normal(const SceneView& view, const Hit& hit, Vec3 ng);
 Vec3 background(const Ray& ray);
 /// Diffuse albedo at a hit: the material colour, times its texture where it has one.
 Vec3 albedo_at(const Scene& scene, const Hit& hit);
+/// The same with the frame's material ids and texture coordinates (RenderContext's).
+Vec3 albedo_at(const RenderContext& ctx, const Hit& hit);
 
 }  // namespace atracer

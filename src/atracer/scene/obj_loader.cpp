@@ -1,7 +1,5 @@
 #include "atracer/scene/obj_loader.h"
 
-#include <glob.h>
-
 #include <algorithm>
 #include <charconv>
 #include <climits>
@@ -376,120 +374,76 @@ Scene load_obj_sequence(const std::vector<std::string>& files) {
                  std::to_string(files.size()) + " frames of " + std::to_string(scene.vertex_count) + " vertices and " +
                      std::to_string(scene.triangle_count()) + " triangles",
                  files.front());
+  // A frame whose triangles are those of the frame before shares its
+  // topology; any other difference (vertices, faces, coordinates, normals)
+  // gives the frame its own, and the sequence Scene::topologies.
   std::vector<std::vector<Vec3>> frames, normals;
+  std::vector<std::shared_ptr<const FrameTopology>> topologies;
+  auto topology_of = [&](const ObjFrame& f, Topology t, const std::string& file) {
+    auto out = std::make_shared<FrameTopology>();
+    out->vertex_count = f.attrib.vertices.size() / 3;
+    out->indices = std::move(t.indices);
+    out->material_ids = std::move(t.material_ids);
+    out->texcoord_indices = std::move(t.texcoord_indices);
+    out->normal_indices = std::move(t.normal_indices);
+    out->normal_count = out->normal_indices.empty() ? 0 : f.attrib.normals.size() / 3;
+    if (!out->texcoord_indices.empty()) {
+      out->texcoords.resize(f.attrib.texcoords.size() / 2);
+      for (std::size_t i = 0; i < out->texcoords.size(); ++i) out->texcoords[i] = {f.attrib.texcoords[2 * i], f.attrib.texcoords[2 * i + 1]};
+    }
+    // A later frame's material ids index its own .mtl: by name into frame 0's.
+    if (&f != &first) {
+      for (std::uint32_t& m : out->material_ids) {
+        if (m == 0) continue;
+        const std::string& name = f.materials[m - 1].name;
+        std::uint32_t found = 0;
+        for (std::size_t k = 0; k < first.materials.size() && !found; ++k)
+          if (first.materials[k].name == name) found = static_cast<std::uint32_t>(k + 1);
+        if (!found) scene.warnings.push_back(file + ": material '" + name + "' is not one of the first frame's; using the default material");
+        m = found;
+      }
+    }
+    return out;
+  };
+  auto same = [](const FrameTopology& a, const FrameTopology& b) {
+    return a.vertex_count == b.vertex_count && a.indices == b.indices && a.material_ids == b.material_ids &&
+           a.texcoord_indices == b.texcoord_indices && a.texcoords.size() == b.texcoords.size() &&
+           std::equal(a.texcoords.begin(), a.texcoords.end(), b.texcoords.begin(),
+                      [](Vec2 x, Vec2 y) { return x.x == y.x && x.y == y.y; }) &&
+           a.normal_indices == b.normal_indices && a.normal_count == b.normal_count;
+  };
+  Topology t0;
+  t0.indices = scene.indices;
+  t0.material_ids = scene.material_ids;
+  t0.texcoord_indices = scene.texcoord_indices;
+  t0.normal_indices = scene.normal_indices;
+  topologies.push_back(topology_of(first, std::move(t0), files.front()));
   frames.reserve(files.size());
   frames.push_back(positions_of(first.attrib));
-  const bool with_normals = !scene.normal_indices.empty();
-  if (with_normals) normals.push_back(normals_of(first.attrib));
+  normals.push_back(normals_of(first.attrib));
+  bool changes = false;
   for (std::size_t i = 1; i < files.size(); ++i) {
     ObjFrame f = parse_obj(files[i]);
-    const std::size_t nv = f.attrib.vertices.size() / 3;
-    if (nv != scene.vertex_count)
-      throw Error(files[i], 0, "frame " + std::to_string(i) + " has " + std::to_string(nv) +
-                                   " vertices but frame 0 (" + files.front() + ") has " +
-                                   std::to_string(scene.vertex_count) + ": topology must not change");
-    const Topology ft = triangulate(f);
-    if (ft.indices != scene.indices)
-      throw Error(files[i], 0, "frame " + std::to_string(i) + " has different faces than frame 0 (" +
-                                   files.front() + "): topology must not change");
-    frames.push_back(positions_of(f.attrib));
-    if (with_normals) {
-      if (ft.normal_indices != scene.normal_indices || f.attrib.normals.size() != first.attrib.normals.size())
-        throw Error(files[i], 0, "frame " + std::to_string(i) + " has other normals (vn) than frame 0 (" + files.front() +
-                                     "): their number and use must not change");
-      normals.push_back(normals_of(f.attrib));
+    auto own = topology_of(f, triangulate(f), files[i]);
+    if (same(*own, *topologies.back())) {
+      topologies.push_back(topologies.back());
+    } else {
+      changes = true;
+      topologies.push_back(std::move(own));
     }
+    frames.push_back(positions_of(f.attrib));
+    normals.push_back(normals_of(f.attrib));
+  }
+  if (changes) {
+    scene.topologies = std::move(topologies);
+  } else if (scene.normal_indices.empty()) {
+    normals.clear();  // as before: no normals kept for a sequence that uses none
   }
   scene.frames = std::make_shared<StoredFrames>(std::move(frames), std::move(normals));
   scene.sanitize_materials();
   scene.validate();
   scene.collapse_warnings();
   return scene;
-}
-
-std::optional<FramePattern> FramePattern::parse(const std::string& spec) {
-  const std::size_t pct = spec.find('%');
-  if (pct == std::string::npos || spec.find('%', pct + 1) != std::string::npos) return std::nullopt;
-  std::size_t i = pct + 1;
-  FramePattern p;
-  if (i < spec.size() && spec[i] == '0') { p.zero_pad = true; ++i; }
-  const std::size_t digits = i;
-  while (i < spec.size() && i - digits < 2 && spec[i] >= '0' && spec[i] <= '9') p.width = p.width * 10 + static_cast<unsigned>(spec[i++] - '0');
-  if (i >= spec.size() || spec[i] != 'd') return std::nullopt;
-  p.prefix = spec.substr(0, pct);
-  p.suffix = spec.substr(i + 1);
-  return p;
-}
-
-std::string FramePattern::name(std::size_t frame) const {
-  std::string n = std::to_string(frame);
-  if (n.size() < width) n.insert(0, width - n.size(), zero_pad ? '0' : ' ');
-  return prefix + n + suffix;
-}
-
-namespace {
-/// "frame_2" before "frame_10": runs of digits compare by value (then by length, so 02 and 2 stay apart).
-bool natural_less(const std::string& a, const std::string& b) {
-  std::size_t i = 0, j = 0;
-  while (i < a.size() && j < b.size()) {
-    const bool da = a[i] >= '0' && a[i] <= '9', db = b[j] >= '0' && b[j] <= '9';
-    if (da && db) {
-      std::size_t ie = i, je = j;
-      while (ie < a.size() && a[ie] >= '0' && a[ie] <= '9') ++ie;
-      while (je < b.size() && b[je] >= '0' && b[je] <= '9') ++je;
-      std::size_t iz = i, jz = j;  // skip leading zeros for the value comparison
-      while (iz + 1 < ie && a[iz] == '0') ++iz;
-      while (jz + 1 < je && b[jz] == '0') ++jz;
-      const std::string_view na(a.data() + iz, ie - iz), nb(b.data() + jz, je - jz);
-      if (na.size() != nb.size()) return na.size() < nb.size();
-      if (na != nb) return na < nb;
-      if (ie - i != je - j) return ie - i < je - j;
-      i = ie;
-      j = je;
-    } else {
-      if (a[i] != b[j]) return a[i] < b[j];
-      ++i;
-      ++j;
-    }
-  }
-  return a.size() - i < b.size() - j;
-}
-}  // namespace
-
-std::vector<std::string> expand_frame_files(const std::string& spec, const std::string& extension) {
-  if (spec.empty()) throw Error("an empty path names no scene file");
-  std::vector<std::string> out;
-  // A path holding exactly one integer conversion (%d, %4d, %04d) and no other '%' is a
-  // frame pattern, unless a file of that very name exists; any other '%' is part of a
-  // literal name (100%.obj). The pattern is never given to printf.
-  if (const std::optional<FramePattern> pattern = FramePattern::parse(spec); pattern && !path_exists(spec)) {
-    const std::size_t start = path_exists(pattern->name(0)) ? 0 : 1;
-    for (std::size_t i = start; path_exists(pattern->name(i)); ++i) out.push_back(pattern->name(i));
-    if (out.empty()) throw Error(spec, 0, "no file matches this frame pattern (tried numbers from 0 and 1)");
-    return out;
-  }
-  // A name with glob characters that exists as it is (a[1].obj) is that file.
-  if (spec.find_first_of("*?[") != std::string::npos && !path_exists(spec)) {
-    glob_t g{};
-    const int rc = glob(spec.c_str(), 0, nullptr, &g);
-    for (std::size_t i = 0; rc == 0 && i < g.gl_pathc; ++i) out.emplace_back(g.gl_pathv[i]);
-    globfree(&g);
-    if (out.empty()) throw Error(spec, 0, "no file matches this glob");
-    std::sort(out.begin(), out.end(), natural_less);  // frame_2 before frame_10
-    return out;
-  }
-  std::error_code ec;
-  if (fs::is_directory(spec, ec)) {
-    for (auto it = fs::directory_iterator(spec, ec); !ec && it != fs::directory_iterator(); it.increment(ec))
-      if (it->is_regular_file(ec) && it->path().extension() == extension) out.push_back(it->path().string());
-    if (ec) throw Error(spec, 0, "cannot list the directory: " + ec.message());
-    if (out.empty()) throw Error(spec, 0, "the directory holds no " + extension + " files");
-    std::sort(out.begin(), out.end(), natural_less);  // frame_2 before frame_10
-    return out;
-  }
-  if (!fs::exists(spec, ec)) throw Error(spec, 0, "no such file or directory");
-  if (!is_regular_file_path(spec)) throw Error(spec, 0, "is " + describe_path_type(spec) + ", not a scene file");
-  return {spec};
 }
 
 }  // namespace atracer

@@ -19,32 +19,56 @@ Vec3 unit_or_zero(Vec3 n) {
 }
 }  // namespace
 
-void Scene::validate() const {
-  if (indices.empty()) throw Error(name, 0, "the scene has no triangles");
-  if (indices.size() % 3 != 0) throw Error(name, 0, "index count is not a multiple of 3");
-  if (!frames || frames->frame_count() == 0) throw Error(name, 0, "the scene has no frames");
+namespace {
+
+/// The checks of one set of triangles (the scene's, or a frame's own):
+/// indices within the vertices, a material per triangle, texture and normal
+/// indices within theirs. `where` names the frame for a frame's.
+void validate_triangles(const std::string& name, const std::string& where, std::size_t vertex_count,
+                        const std::vector<std::uint32_t>& indices, const std::vector<std::uint32_t>& material_ids, std::size_t materials,
+                        std::size_t texcoords, const std::vector<std::uint32_t>& texcoord_indices,
+                        const std::vector<std::uint32_t>& normal_indices, std::size_t normals) {
+  if (indices.empty()) throw Error(name, 0, where + "has no triangles");
+  if (indices.size() % 3 != 0) throw Error(name, 0, where + "index count is not a multiple of 3");
   for (std::size_t i = 0; i < indices.size(); ++i)
     if (indices[i] >= vertex_count)
-      throw Error(name, 0, "triangle " + std::to_string(i / 3) + " refers to vertex " +
-                               std::to_string(indices[i]) + " of " + std::to_string(vertex_count));
-  if (material_ids.size() != triangle_count())
-    throw Error(name, 0, "expected one material id per triangle");
-  if (materials.empty()) throw Error(name, 0, "the scene has no materials");
+      throw Error(name, 0, where + "triangle " + std::to_string(i / 3) + " refers to vertex " + std::to_string(indices[i]) + " of " +
+                               std::to_string(vertex_count));
+  if (material_ids.size() != indices.size() / 3) throw Error(name, 0, where + "expected one material id per triangle");
   for (std::uint32_t m : material_ids)
-    if (m >= materials.size()) throw Error(name, 0, "material id " + std::to_string(m) + " out of range");
+    if (m >= materials) throw Error(name, 0, where + "material id " + std::to_string(m) + " out of range");
   if (!texcoord_indices.empty()) {
-    if (texcoord_indices.size() != indices.size())
-      throw Error(name, 0, "expected 3 texture-coordinate indices per triangle");
+    if (texcoord_indices.size() != indices.size()) throw Error(name, 0, where + "expected 3 texture-coordinate indices per triangle");
     for (std::uint32_t t : texcoord_indices)
-      if (t >= texcoords.size()) throw Error(name, 0, "texture-coordinate index out of range");
+      if (t >= texcoords) throw Error(name, 0, where + "texture-coordinate index out of range");
   }
   if (!normal_indices.empty()) {
-    if (normal_indices.size() != indices.size()) throw Error(name, 0, "expected 3 normal indices per triangle");
-    const std::size_t n = frames->normal_count();
+    if (normal_indices.size() != indices.size()) throw Error(name, 0, where + "expected 3 normal indices per triangle");
     for (std::size_t i = 0; i < normal_indices.size(); ++i)
-      if (normal_indices[i] != kInvalidId && normal_indices[i] >= n)
-        throw Error(name, 0, "triangle " + std::to_string(i / 3) + " refers to normal " + std::to_string(normal_indices[i]) +
-                                 " of " + std::to_string(n));
+      if (normal_indices[i] != kInvalidId && normal_indices[i] >= normals)
+        throw Error(name, 0, where + "triangle " + std::to_string(i / 3) + " refers to normal " + std::to_string(normal_indices[i]) +
+                                 " of " + std::to_string(normals));
+  }
+}
+
+}  // namespace
+
+void Scene::validate() const {
+  if (indices.empty()) throw Error(name, 0, "the scene has no triangles");
+  if (!frames || frames->frame_count() == 0) throw Error(name, 0, "the scene has no frames");
+  if (materials.empty()) throw Error(name, 0, "the scene has no materials");
+  validate_triangles(name, "", vertex_count, indices, material_ids, materials.size(), texcoords.size(), texcoord_indices, normal_indices,
+                     frames->normal_count());
+  if (!topologies.empty()) {
+    if (topologies.size() != frame_count()) throw Error(name, 0, "expected one topology per frame");
+    if (instancing) throw Error(name, 0, "a scene whose topology changes cannot have instances");
+    for (std::size_t f = 0; f < topologies.size(); ++f) {
+      const FrameTopology* t = topologies[f].get();
+      if (!t) throw Error(name, 0, "frame " + std::to_string(f) + " has no topology");
+      if (f > 0 && t == topologies[f - 1].get()) continue;
+      validate_triangles(name, "frame " + std::to_string(f) + ": ", t->vertex_count, t->indices, t->material_ids, materials.size(),
+                         t->texcoords.size(), t->texcoord_indices, t->normal_indices, t->normal_count);
+    }
   }
   if (!frame_cameras.empty() && frame_cameras.size() != frame_count())
     throw Error(name, 0, "expected one camera per frame");
@@ -135,29 +159,36 @@ void FrameData::load(const Scene& scene, std::size_t frame) {
   if (frame >= scene.frame_count())
     throw Error(scene.name, 0, "frame " + std::to_string(frame) + " does not exist (the scene has " +
                                    std::to_string(scene.frame_count()) + " frames)");
+  const FrameTopology* topo = scene.topology_at(frame);
+  const std::size_t vertex_count = topo ? topo->vertex_count : scene.vertex_count;
   scene.frames->positions(frame, positions_);
-  if (positions_.size() != scene.vertex_count)
+  if (positions_.size() != vertex_count)
     throw Error(scene.name, 0, "frame " + std::to_string(frame) + " has " + std::to_string(positions_.size()) +
-                                   " vertices, expected " + std::to_string(scene.vertex_count));
+                                   " vertices, expected " + std::to_string(vertex_count));
   // Every source's positions as they come out, after transforms and keyframes (an AFF
   // scale of 3e38 makes inf of finite vertices): no structure can bound inf or NaN,
   // and outside kMaxVertexCoordinate and kMinSceneExtent the triangle tests fail.
   if (const std::string bad = positions_out_of_range(positions_); !bad.empty())
     throw Error(scene.name, 0, "frame " + std::to_string(frame) + ": " + bad +
                                    (bad.starts_with("vertex") && bad.ends_with("finite") ? " (after its transforms and animation)" : ""));
-  indices_ = &scene.indices;
+  indices_ = topo ? &topo->indices : &scene.indices;
+  material_ids_ = topo ? &topo->material_ids : &scene.material_ids;
+  texcoord_indices_ = topo ? &topo->texcoord_indices : &scene.texcoord_indices;
+  texcoords_ = topo ? &topo->texcoords : &scene.texcoords;
   frame_ = frame;
   normal_indices_ = nullptr;
-  if (!scene.normal_indices.empty()) {
+  const std::vector<std::uint32_t>& normal_indices = topo ? topo->normal_indices : scene.normal_indices;
+  if (!normal_indices.empty()) {
     scene.frames->normals(frame, normals_);
-    if (normals_.size() != scene.frames->normal_count())
+    const std::size_t expected = topo ? topo->normal_count : scene.frames->normal_count();
+    if (normals_.size() != expected)
       throw Error(scene.name, 0, "frame " + std::to_string(frame) + " has " + std::to_string(normals_.size()) +
-                                     " normals, expected " + std::to_string(scene.frames->normal_count()));
+                                     " normals, expected " + std::to_string(expected));
     for (Vec3& n : normals_) n = unit_or_zero(n);  // a zero or non-finite normal becomes 0 (facet normal)
-    normal_indices_ = &scene.normal_indices;
+    normal_indices_ = &normal_indices;
   } else if (scene.smooth) {
-    compute_vertex_normals(positions_, scene.indices, normals_);
-    normal_indices_ = &scene.indices;
+    compute_vertex_normals(positions_, *indices_, normals_);
+    normal_indices_ = indices_;
   } else {
     normals_.clear();
   }

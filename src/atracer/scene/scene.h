@@ -96,6 +96,12 @@ struct SceneView {
   /// instances by.
   std::size_t frame = kNoFrame;
   static constexpr std::size_t kNoFrame = ~std::size_t{0};
+  /// For shading: this frame's material ids and texture coordinates (the
+  /// scene's, or its frame's where the topology changes; FrameData::view
+  /// fills them). Empty material_ids: the renderer reads the scene's.
+  std::span<const std::uint32_t> material_ids{};
+  std::span<const std::uint32_t> texcoord_indices{};
+  std::span<const Vec2> texcoords{};
 
   std::size_t triangle_count() const { return indices.size() / 3; }
   Triangle triangle(std::size_t i) const {
@@ -125,7 +131,20 @@ class SubrangeFrames final : public FrameSource {
 
 struct Instancing;
 
-/// An animated triangle scene with fixed topology.
+/// One frame's own triangles, where a scene's topology changes from frame to
+/// frame (Scene::topologies; an OBJ sequence whose frames have other
+/// vertices or faces): what the Scene's fields of the same names hold for
+/// the whole animation otherwise.
+struct FrameTopology {
+  std::size_t vertex_count = 0;
+  std::vector<std::uint32_t> indices, material_ids;
+  std::vector<Vec2> texcoords;
+  std::vector<std::uint32_t> texcoord_indices, normal_indices;
+  std::size_t normal_count = 0;  ///< The frame's normals (FrameSource::normals), which normal_indices point into.
+  std::size_t triangle_count() const { return indices.size() / 3; }
+};
+
+/// An animated triangle scene: fixed topology, or one per frame (topologies).
 struct Scene {
   std::string name;
   std::size_t vertex_count = 0;
@@ -155,6 +174,13 @@ struct Scene {
   /// meshes and instances these triangles are, for a two-level structure;
   /// null for a soup, and after --flatten.
   std::shared_ptr<const Instancing> instancing;
+  /// Empty: every frame has the triangles above. Else one per frame (frames
+  /// with the same triangles share one; frame 0's are also the fields
+  /// above): the frame's own vertex count, triangles, materials and
+  /// coordinates, which FrameData::load takes, and a change of which
+  /// rebuilds the structure (rebuild reason "topology").
+  std::vector<std::shared_ptr<const FrameTopology>> topologies;
+  const FrameTopology* topology_at(std::size_t frame) const { return topologies.empty() ? nullptr : topologies.at(frame).get(); }
 
   std::size_t triangle_count() const { return indices.size() / 3; }
   std::size_t frame_count() const { return frames ? frames->frame_count() : 0; }
@@ -183,6 +209,9 @@ class FrameData {
   SceneView view() const {
     SceneView v{positions_, *indices_, {}, {}, frame_};
     if (normal_indices_) { v.normals = normals_; v.normal_indices = *normal_indices_; }
+    v.material_ids = *material_ids_;
+    v.texcoord_indices = *texcoord_indices_;
+    v.texcoords = *texcoords_;
     return v;
   }
   /// Whether this frame carries shading normals (given, or recomputed for a smooth scene).
@@ -194,6 +223,9 @@ class FrameData {
   std::vector<Vec3> normals_;
   const std::vector<std::uint32_t>* indices_ = nullptr;
   const std::vector<std::uint32_t>* normal_indices_ = nullptr;
+  const std::vector<std::uint32_t>* material_ids_ = nullptr;
+  const std::vector<std::uint32_t>* texcoord_indices_ = nullptr;
+  const std::vector<Vec2>* texcoords_ = nullptr;
   std::size_t frame_ = 0;
 };
 
