@@ -203,7 +203,9 @@ TEST_F(Bench, HtmlReportChartsRenderInHeadlessChromium) {
 /// `bench --animation`: every structure under each policy it has (a
 /// structure that cannot refit only rebuilt), Embree's three modes, raycast
 /// and AO, each a whole animation; render ms within the whole; the table
-/// names the best of each side; `atracer report` reads the file back.
+/// names the best of each side; a scene of instances (the marbles) also
+/// flattened, with update ms and structure bytes, in a two-level table;
+/// `atracer report` reads the file back.
 TEST(BenchAnimation, TimesWholeAnimationsPerPolicyAgainstEmbreesBestMode) {
   const std::string dir = temp_dir("bench_animation");
   std::string out;
@@ -218,29 +220,37 @@ TEST(BenchAnimation, TimesWholeAnimationsPerPolicyAgainstEmbreesBestMode) {
   const nlohmann::json j = nlohmann::json::parse(in);
   EXPECT_TRUE(j.at("settings").at("animation").get<bool>());
   EXPECT_EQ(j.at("scenes").at(0).at("animation_frames"), 6);
-  std::map<std::string, double> total, render_only;
+  std::map<std::string, double> total, render_only, update, bytes;
   for (const auto& m : j.at("measurements")) {
     const std::string key = m.at("structure").get<std::string>() + " " + m.at("param").get<std::string>();
     ASSERT_EQ(m.at("reps").size(), 2u) << key;
     if (m.at("experiment") == "animation_ms") total[key] = m.at("median");
     if (m.at("experiment") == "animation_render_ms") render_only[key] = m.at("median");
+    if (m.at("experiment") == "animation_update_ms") update[key] = m.at("median");
+    if (m.at("experiment") == "animation_bytes") bytes[key] = m.at("median");
   }
+  // The marbles know their objects: every run through the two levels and
+  // flattened (/flat).
   std::vector<std::string> expected;
-  for (const char* mode : {"raycast", "ao"}) {
-    for (const char* policy : {"1", "4", "auto", "async"}) expected.push_back(std::string("bvh8 ") + mode + "/" + policy);
-    expected.push_back(std::string("kdtree ") + mode + "/1");
-    if (embree) {
-      expected.push_back(std::string("embree ") + mode + "/1");
-      expected.push_back(std::string("embree-high ") + mode + "/1");
-      expected.push_back(std::string("embree-low ") + mode + "/refit");
+  for (const char* mode : {"raycast", "ao"})
+    for (const char* flat : {"", "/flat"}) {
+      for (const char* policy : {"1", "4", "auto", "async"}) expected.push_back(std::string("bvh8 ") + mode + "/" + policy + flat);
+      expected.push_back(std::string("kdtree ") + mode + "/1" + flat);
+      if (embree) {
+        expected.push_back(std::string("embree ") + mode + "/1" + flat);
+        expected.push_back(std::string("embree-high ") + mode + "/1" + flat);
+        expected.push_back(std::string("embree-low ") + mode + "/refit" + flat);
+      }
     }
-  }
   EXPECT_EQ(total.size(), expected.size());
   for (const auto& key : expected) {
-    ASSERT_TRUE(total.count(key) && render_only.count(key)) << key;
+    ASSERT_TRUE(total.count(key) && render_only.count(key) && update.count(key) && bytes.count(key)) << key;
     EXPECT_GT(render_only.at(key), 0) << key;
     EXPECT_LT(render_only.at(key), total.at(key)) << key << ": the updates take time too";
+    EXPECT_NEAR(update.at(key) + render_only.at(key), total.at(key), 1e-6 * total.at(key) + 0.2) << key;
+    EXPECT_GT(bytes.at(key), 0) << key;
   }
+  EXPECT_LT(bytes.at("bvh8 raycast/1"), bytes.at("bvh8 raycast/1/flat")) << "two levels hold one sphere, the soup 48";
   EXPECT_EQ(total.count("kdtree raycast/4"), 0u) << "the kd-tree cannot refit: rebuilt only";
   const std::string md = read_text(dir + "/bench-animation.md");
   EXPECT_NE(md.find("### Animation, raycast, 1 thread(s)"), std::string::npos) << md;
@@ -248,7 +258,10 @@ TEST(BenchAnimation, TimesWholeAnimationsPerPolicyAgainstEmbreesBestMode) {
   EXPECT_NE(md.find("| -fpb auto --async-rebuild ready |"), std::string::npos) << md;
   if (embree) {
     EXPECT_NE(md.find("against Embree's best"), std::string::npos) << md;
+    EXPECT_NE(md.find("| Embree, flattened: "), std::string::npos) << md;
   }
+  EXPECT_NE(md.find("### Two-level scenes, raycast, 1 thread(s)"), std::string::npos) << md;
+  EXPECT_NE(md.find("| ours, flattened: "), std::string::npos) << md;
   ASSERT_EQ(run(std::string(ATRACER_BINARY) + " report " + dir + "/bench-animation.json -o " + dir + "/r.html", &out), 0) << out;
   EXPECT_NE(read_text(dir + "/r.html").find("Animation, raycast"), std::string::npos);
 }

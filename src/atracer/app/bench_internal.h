@@ -92,7 +92,12 @@ class Bench {
   static constexpr const char* kOurPolicies[] = {"1", "4", "auto", "async"};
   static constexpr const char* kAnimationModes[] = {"raycast", "ao"};
   static std::vector<std::string> policies(const std::string& structure, bool can_refit);
-  std::pair<double, double> animation_run(const Scene& scene, const std::string& structure, const std::string& mode,
+  /// One animation run's sums: update and render ms, and the structure's
+  /// largest memory (node, reference and triangle bytes) over its frames.
+  struct AnimationSums {
+    double update_ms = 0, render_ms = 0, bytes = 0;
+  };
+  AnimationSums animation_run(const Scene& scene, const std::string& structure, const std::string& mode,
                                           const std::string& policy, unsigned th, std::size_t frames) const;
   void animation(const Scene& scene, const std::string& name);
 
@@ -121,6 +126,8 @@ class Bench {
   // bench_report.cpp
   static bool is_embree(const std::string& s);
   void animation_tables(std::ostream& md) const;
+  /// Scenes of instances: their two levels against the flattened soup, ours and Embree's.
+  void two_level_tables(std::ostream& md) const;
   static std::string num(double v);
   std::string cell(const Figure* f) const;
   void table(std::ostream& md, const std::string& exp, const std::string& title, unsigned threads = 1) const;

@@ -218,8 +218,8 @@ std::vector<std::string> Bench::policies(const std::string& structure, bool can_
 }
 
 /// Total update and render ms of one run over the first `frames` frames.
-std::pair<double, double> Bench::animation_run(const Scene& scene, const std::string& structure, const std::string& mode,
-                                              const std::string& policy, unsigned th, std::size_t frames) const {
+Bench::AnimationSums Bench::animation_run(const Scene& scene, const std::string& structure, const std::string& mode,
+                                          const std::string& policy, unsigned th, std::size_t frames) const {
   Options o;
   o.structure = structure;
   o.render_mode = mode;
@@ -235,13 +235,14 @@ std::pair<double, double> Bench::animation_run(const Scene& scene, const std::st
     o.build.threads = 1;     // the worker's build leaves the render threads their cores
   }
   FrameRenderer r(o, scene);
-  double update = 0, render_ms = 0;
+  AnimationSums sums;
   for (std::size_t f = 0; f < frames; ++f) {
     const FrameStats s = r.render_frame(f, f == 0);
-    update += s.update_ms;
-    render_ms += s.render_ms;
+    sums.update_ms += s.update_ms;
+    sums.render_ms += s.render_ms;
+    sums.bytes = std::max(sums.bytes, static_cast<double>(s.node_bytes + s.ref_bytes + s.triangle_bytes));
   }
-  return {update, render_ms};
+  return sums;
 }
 
 void Bench::animation(const Scene& scene, const std::string& name) {
@@ -259,11 +260,19 @@ void Bench::animation(const Scene& scene, const std::string& name) {
   // repetition taken by all of them in turn, as the ray columns are: one
   // after another, a slow spell of the shared machine fell on one side of
   // the best-against-best ratio.
+  // A scene of instances runs twice: through its two levels (ours, or
+  // Embree's for embree*), and flattened to its soup (param suffix /flat).
+  Scene flat;
+  if (scene.instancing) {
+    flat = scene;
+    flat.instancing.reset();
+  }
   struct Run {
     std::string structure, policy;
     unsigned threads;
     const char* mode;
-    Figure *total, *render_only;
+    const Scene* scene;
+    Figure *total, *render_only, *update, *bytes;
   };
   std::vector<Run> runs;
   for (const auto& structure : list) {
@@ -274,20 +283,28 @@ void Bench::animation(const Scene& scene, const std::string& name) {
     }
     for (unsigned th : o_.threads)
       for (const char* mode : kAnimationModes)
-        for (const auto& policy : policies(structure, can_refit)) {
-          const std::string param = std::string(mode) + "/" + policy;
-          runs.push_back({structure, policy, th, mode, &figure("animation_ms", name, structure, "ms", th, param),
-                          &figure("animation_render_ms", name, structure, "ms", th, param)});
+        for (const bool flattened : {false, true}) {
+          if (flattened && !scene.instancing) continue;
+          for (const auto& policy : policies(structure, can_refit)) {
+            const std::string param = std::string(mode) + "/" + policy + (flattened ? "/flat" : "");
+            runs.push_back({structure, policy, th, mode, flattened ? &flat : &scene, &figure("animation_ms", name, structure, "ms", th, param),
+                            &figure("animation_render_ms", name, structure, "ms", th, param),
+                            &figure("animation_update_ms", name, structure, "ms", th, param),
+                            &figure("animation_bytes", name, structure, "bytes", th, param)});
+          }
         }
   }
   for (unsigned rep = 0; rep < o_.reps; ++rep)
     for (const Run& run : runs) {
       progress(name, run.structure, std::string("animation, ") + run.mode + ", -fpb " + run.policy + ", " +
-                                        std::to_string(run.threads) + " thread(s), " + std::to_string(frames) +
-                                        " frames, run " + std::to_string(rep + 1) + " of " + std::to_string(o_.reps));
-      const auto [update, render_ms] = animation_run(scene, run.structure, run.mode, run.policy, run.threads, frames);
-      run.total->reps.push_back(update + render_ms);
-      run.render_only->reps.push_back(render_ms);
+                                        std::to_string(run.threads) + " thread(s), " + std::to_string(frames) + " frames" +
+                                        (run.scene == &flat ? ", flattened" : "") + ", run " + std::to_string(rep + 1) + " of " +
+                                        std::to_string(o_.reps));
+      const AnimationSums a = animation_run(*run.scene, run.structure, run.mode, run.policy, run.threads, frames);
+      run.total->reps.push_back(a.update_ms + a.render_ms);
+      run.render_only->reps.push_back(a.render_ms);
+      run.update->reps.push_back(a.update_ms);
+      run.bytes->reps.push_back(a.bytes);
     }
   steps_ += structures_.size();
 }

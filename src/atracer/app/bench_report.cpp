@@ -7,6 +7,7 @@
 #include <cstdio>
 #include <ostream>
 #include <sstream>
+#include <tuple>
 #include <thread>
 
 #include "atracer/app/bench_internal.h"
@@ -26,6 +27,7 @@ std::string Bench::markdown() const {
   if (!baseline_.empty()) md << " \"(Nx)\" compares with **" << baseline_ << "** measured in the same run, above 1 = better;";
   if (o_.animation) {
     animation_tables(md);
+    two_level_tables(md);
     return md.str();
   }
   md << " frames per scene for tables 3.3, 3.5, 3.6: up to " << o_.frames
@@ -130,6 +132,46 @@ void Bench::animation_tables(std::ostream& md) const {
              << " against Embree's best, " << best_embree->structure
              << (best_embree->param.substr(best_embree->param.find('/') + 1) == "refit" ? " refit" : " -fpb 1")
              << " " << num(best_embree->median()) << ": " << num(best_embree->median() / best_ours->median()) << "x** | | | | | |\n";
+      }
+    }
+}
+
+void Bench::two_level_tables(std::ostream& md) const {
+  std::vector<std::string> scenes;  // those measured flattened too
+  for (const Figure& f : figures_)
+    if (f.experiment == "animation_ms" && f.param.ends_with("/flat") && std::find(scenes.begin(), scenes.end(), f.scene) == scenes.end())
+      scenes.push_back(f.scene);
+  if (scenes.empty()) return;
+  for (const char* mode : kAnimationModes)
+    for (unsigned th : o_.threads) {
+      md << "\n### Two-level scenes, " << mode << ", " << th << " thread(s): each side's best run (structure and -fpb), "
+         << "ms summed over the animation\n\n| scene (frames) | run | update ms | render ms | total ms | structure MB | total over "
+            "ours, two levels |\n|---|---|---|---|---|---|---|\n";
+      for (const std::string& scene : scenes) {
+        const std::string label = scene + " (" + std::to_string(animation_frames_.count(scene) ? animation_frames_.at(scene) : 0) + ")";
+        // The best total of one side: ours or Embree's, two levels or flattened.
+        auto best = [&](bool embree, bool flattened) {
+          const Figure* out = nullptr;
+          for (const Figure& f : figures_) {
+            if (f.experiment != "animation_ms" || f.scene != scene || f.threads != th || is_embree(f.structure) != embree) continue;
+            if (!f.param.starts_with(std::string(mode) + "/") || f.param.ends_with("/flat") != flattened) continue;
+            if (!out || f.median() < out->median()) out = &f;
+          }
+          return out;
+        };
+        const Figure* ours = best(false, false);
+        for (const auto& [embree, flattened, what] : {std::tuple{false, false, "ours, two levels"}, std::tuple{false, true, "ours, flattened"},
+                                                      std::tuple{true, false, "Embree, two levels"}, std::tuple{true, true, "Embree, flattened"}}) {
+          const Figure* f = best(embree, flattened);
+          if (!f) continue;
+          const Figure* u = find("animation_update_ms", scene, f->structure, th, f->param);
+          const Figure* r = find("animation_render_ms", scene, f->structure, th, f->param);
+          const Figure* b = find("animation_bytes", scene, f->structure, th, f->param);
+          const std::string policy = f->param.substr(f->param.find('/') + 1);
+          md << "| " << label << " | " << what << ": " << f->structure << " -fpb " << policy.substr(0, policy.find('/')) << " | "
+             << (u ? num(u->median()) : "–") << " | " << (r ? num(r->median()) : "–") << " | " << num(f->median()) << " | "
+             << (b ? num(b->median() / 1e6) : "–") << " | " << (ours ? num(f->median() / ours->median()) + "x" : "–") << " |\n";
+        }
       }
     }
 }
