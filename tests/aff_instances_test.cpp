@@ -139,6 +139,27 @@ TEST(AffInstances, TransformsBecomeInstancesOfSharedMeshes) {
   EXPECT_FALSE(load_aff(dir + "/still.aff").instancing);
 }
 
+// An animated transform that scales from nothing (a key of scale 0) cannot
+// take rays into its space at that frame: the scene stays a soup.
+TEST(AffInstances, ATransformThatCannotBeInvertedKeepsTheSoup) {
+  const std::string dir = temp_dir("aff_instances_grow");
+  write_text(dir + "/grow.aff", R"(a 0 1 3
+p 3  0 0 0  1 0 0  0 1 0
+x grow { p 3  0 0 1  1 0 1  0 1 1 }
+k grow
+{
+  scale 4
+  -1  0 0 0  0 0 0
+   0  0 0 0  0 0 0
+   1  1 1 1  0 0 0
+   2  1 1 1  0 0 0
+}
+)");
+  const Scene s = load_aff(dir + "/grow.aff");
+  EXPECT_FALSE(s.instancing);
+  EXPECT_EQ(s.frame_count(), 3u);
+}
+
 class AffBottomLevel : public ::testing::TestWithParam<std::string> {};
 
 TEST_P(AffBottomLevel, EveryFrameAnswersAsBruteForceOnTheSoup) {

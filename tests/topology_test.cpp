@@ -74,6 +74,56 @@ TEST(Topology, EachFrameOfASequenceKeepsItsOwnTriangles) {
   EXPECT_TRUE(load_sequence(dir + "/a_%d.obj").topologies.empty());
 }
 
+// A frame range, --animate and --flat take the topologies along: the range
+// starts from its first frame's triangles, an animation moves frame 0's
+// alone, and --flat drops every frame's normals.
+TEST(Topology, FrameRangesAnimationsAndFlatShadingKeepEachFramesTriangles) {
+  const std::string pattern = write_sequence(temp_dir("topology_range"));
+  SceneRequest r;
+  r.path = pattern;
+  r.frames = FrameRange{2, 4};
+  const Scene range = load_scene(r);
+  ASSERT_EQ(range.frame_count(), 3u);
+  ASSERT_EQ(range.topologies.size(), 3u);
+  EXPECT_EQ(range.triangle_count(), 50u) << "the fields are the range's first frame's";
+  const std::size_t triangles[] = {50, 128, 128};
+  StructureUpdater updater(range, "bvh", BuildConfig{}, RebuildPolicy::parse("1000"));
+  for (std::size_t f = 0; f < 3; ++f) {
+    EXPECT_EQ(FrameData(range, f).view().triangle_count(), triangles[f]) << f;
+    EXPECT_STREQ(rebuild_reason_name(updater.update(f).reason), f == 0 ? "start" : f == 1 ? "topology" : "") << f;
+  }
+  r.frames.reset();
+  r.animate = AnimationRequest::parse("explode:3");
+  const Scene exploded = load_scene(r);
+  EXPECT_TRUE(exploded.topologies.empty());
+  EXPECT_EQ(FrameData(exploded, 2).view().triangle_count(), 50u);
+  // Frames with normals (vn), the second with other faces; --flat.
+  const std::string dir = temp_dir("topology_flat");
+  write_text(dir + "/n_0.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 1 1 0\nvn 0 0 1\nf 1//1 2//1 3//1\n");
+  write_text(dir + "/n_1.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 1 1 0\nvn 0 0 1\nf 1//1 2//1 3//1\nf 2//1 4//1 3//1\n");
+  SceneRequest n;
+  n.path = dir + "/n_%d.obj";
+  EXPECT_FALSE(FrameData(load_scene(n), 1).view().normal_indices.empty());
+  n.load.smooth = false;
+  const Scene flat = load_scene(n);
+  for (std::size_t f = 0; f < 2; ++f) EXPECT_TRUE(FrameData(flat, f).view().normal_indices.empty()) << "--flat, frame " << f;
+}
+
+// A frame that cannot be loaded leaves an empty frame behind, not its
+// positions under the last frame's triangles.
+TEST(Topology, AFrameThatFailsToLoadLeavesNothingHalfLoaded) {
+  Scene s = scene_from_triangles({{{0, 0, 0}, {1, 0, 0}, {0, 1, 0}}});
+  const std::vector<Vec3> good{{0, 0, 0}, {1, 0, 0}, {0, 1, 0}}, bad{{0, 0, 0}, {1, 0, 0}};
+  s.frames = std::make_shared<StoredFrames>(std::vector<std::vector<Vec3>>{good, bad});
+  FrameData frame(s, 0);
+  EXPECT_EQ(frame.view().triangle_count(), 1u);
+  EXPECT_THROW(frame.load(s, 1), Error);
+  EXPECT_EQ(frame.view().triangle_count(), 0u);
+  EXPECT_TRUE(frame.view().positions.empty());
+  frame.load(s, 0);
+  EXPECT_EQ(frame.view().triangle_count(), 1u);
+}
+
 /// Rays from above the grid towards random points of it, and some across.
 std::vector<Ray> grid_rays(std::size_t n, std::uint64_t seed) {
   Rng rng(seed);

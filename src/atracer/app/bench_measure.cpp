@@ -126,7 +126,7 @@ bool Bench::measure(const Scene& scene, const std::string& name, const std::stri
                                                                   static_cast<double>(scene.triangle_count())};
   }
 
-  if (accel->supports_refit()) {
+  if (accel->supports_refit() && scene.topologies.empty()) {  // a changing topology cannot be refitted across
     progress(name, structure, "refit (3.3)");
     Figure& refit = figure("refit_ms", name, structure, "ms");
     for (std::size_t f = 0; f < std::max<std::size_t>(frames, o_.reps + 1); ++f) {
@@ -168,11 +168,12 @@ void Bench::render_after_updates(const Scene& scene, const std::string& name, co
   struct Run {
     std::unique_ptr<Accel> accel;
     Figure *rebuild, *tri_rate, *refit4;
+    const FrameTopology* built = nullptr;  ///< The triangles of the frame its tree was last built for.
   };
   std::vector<Run> runs;
   for (const auto& s : structures) {
     Run r{make_accel(s), &figure("render_rebuild_ms", name, s, "ms"), &figure("tri_tests_per_s", name, s, "M/s"),
-          &figure("render_refit4_ms", name, s, "ms")};
+          &figure("render_refit4_ms", name, s, "ms"), nullptr};
     runs.push_back(std::move(r));
   }
   // A scene of fewer frames than --reps (a static one: one) goes round
@@ -184,6 +185,7 @@ void Bench::render_after_updates(const Scene& scene, const std::string& name, co
     frame.load(scene, f);
     for (Run& run : runs) {
       run.accel->build(frame.view(), config());
+      run.built = scene.topology_at(f);
       const RenderContext ctx(*run.accel, scene, frame.view(), scene.camera_at(f));
       const RenderResult r = render(ctx, *integrator, settings(1));
       run.rebuild->reps.push_back(r.ms);
@@ -197,8 +199,12 @@ void Bench::render_after_updates(const Scene& scene, const std::string& name, co
     frame.load(scene, f);
     for (Run& run : runs) {
       // i, not f: after a wrap the rhythm stays one rebuild in four.
-      if (i % 4 == 0 || !run.accel->supports_refit()) run.accel->build(frame.view(), config());
-      else run.accel->refit(frame.view());
+      if (i % 4 == 0 || !run.accel->supports_refit() || scene.topology_at(f) != run.built) {
+        run.accel->build(frame.view(), config());
+        run.built = scene.topology_at(f);
+      } else {
+        run.accel->refit(frame.view());
+      }
       const RenderContext ctx(*run.accel, scene, frame.view(), scene.camera_at(f));
       run.refit4->reps.push_back(render(ctx, *integrator, settings(1)).ms);
     }

@@ -106,6 +106,16 @@ std::shared_ptr<const Instancing> aff_instances(const Scene& flat, const std::sh
   for (std::size_t t = 0; t < triangles; ++t)
     groups[{anchor[triangle_node[t]], patch_of[t] >= 0}].push_back(static_cast<std::uint32_t>(t));
   if (groups.size() == 1 && groups.begin()->first == std::pair<std::uint32_t, bool>{0, false}) return nullptr;
+  // An anchor whose world transform cannot be inverted at some frame (keys
+  // that scale an object from nothing) cannot place rays in its space: such
+  // a scene stays a soup, which traces those frames as flat triangles.
+  for (std::size_t f = 0; f < frames->frame_count(); ++f) {
+    const std::vector<Affine> world = frames->worlds(frames->time(f));
+    for (const auto& [key, tris] : groups) {
+      Affine inverse;
+      if (key.first != 0 && !world[key.first].inverse(inverse)) return nullptr;
+    }
+  }
 
   auto inst = std::make_shared<Instancing>();
   std::vector<std::uint32_t> anchors;

@@ -13,8 +13,9 @@
 ///   - Meshes of equal positions and indices are one mesh: a part file that
 ///     ten robots include under their arm transforms is built once.
 /// A scene of one still mesh (no animated transform, no `tpa`) stays a
-/// soup (null): two levels would gain it nothing. Internal to the AFF
-/// loader.
+/// soup (null): two levels would gain it nothing; so does one whose
+/// animated transform cannot be inverted at some frame (a scale key of 0).
+/// Internal to the AFF loader.
 #include <cstdint>
 #include <memory>
 #include <vector>

@@ -307,7 +307,7 @@ Scene Catalog::load(const std::string& name, const std::string& scene_root, cons
 void apply_shading(Scene& scene, const LoadOptions& options) {
   if (!options.smooth) return;
   scene.smooth = *options.smooth;
-  if (!*options.smooth) scene.normal_indices.clear();  // --flat
+  if (!*options.smooth) scene.drop_normals();  // --flat
 }
 
 Scene load_named_or_path(const std::string& name_or_path, const std::string& scene_root, const LoadOptions& options) {
@@ -347,6 +347,11 @@ Scene select_frames(Scene scene, const FrameRange& range) {
   if (count == n) return scene;
   scene.frames = std::make_shared<SubrangeFrames>(scene.frames, range.first, count);
   if (scene.instancing) scene.instancing = scene.instancing->subrange(range.first, count);
+  if (!scene.topologies.empty()) {
+    scene.topologies = std::vector<std::shared_ptr<const FrameTopology>>(
+        scene.topologies.begin() + static_cast<std::ptrdiff_t>(range.first), scene.topologies.begin() + static_cast<std::ptrdiff_t>(range.last + 1));
+    scene.take_topology_of_first_frame();
+  }
   if (!scene.frame_cameras.empty())
     scene.frame_cameras = std::vector<Camera>(scene.frame_cameras.begin() + static_cast<std::ptrdiff_t>(range.first),
                                               scene.frame_cameras.begin() + static_cast<std::ptrdiff_t>(range.last + 1));

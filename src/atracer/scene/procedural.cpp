@@ -25,7 +25,6 @@ namespace {
 using procedural::FunctionFrames;
 using procedural::kTwoPi;
 using procedural::random_unit;
-using procedural::rotate;
 
 struct MeshBuilder {
   std::vector<Vec3> positions;
@@ -142,9 +141,10 @@ Scene make_marbles(const MarblesParams& p) {
         std::copy(static_part.begin(), static_part.end(), out.begin());
         const float t = static_cast<float>(frame) * dt;
         for (unsigned i = 0; i < n; ++i) {
+          // One rotation a marble (a sine and cosine per vertex were most of a frame's time).
           const Vec3 c = (*cs)[frame * n + i];
-          for (std::size_t v = 0; v < unit_sphere.size(); ++v)
-            out[static_vertices + i * sphere_vertices + v] = c + rotate(unit_sphere[v], spin[i].axis, spin[i].spin * t) * radius;
+          const Affine r = Affine::rotate(spin[i].axis, spin[i].spin * t);
+          for (std::size_t v = 0; v < unit_sphere.size(); ++v) out[static_vertices + i * sphere_vertices + v] = c + r.vector(unit_sphere[v]) * radius;
         }
       },
       // The marbles shade smooth: each vertex's normal is its unit-sphere
@@ -152,9 +152,10 @@ Scene make_marbles(const MarblesParams& p) {
       static_cast<std::size_t>(n) * sphere_vertices, [=](std::size_t frame, std::vector<Vec3>& out) {
         out.resize(static_cast<std::size_t>(n) * sphere_vertices);
         const float t = static_cast<float>(frame) * dt;
-        for (unsigned i = 0; i < n; ++i)
-          for (std::size_t v = 0; v < unit_sphere.size(); ++v)
-            out[i * sphere_vertices + v] = normalize(rotate(unit_sphere[v], spin[i].axis, spin[i].spin * t));
+        for (unsigned i = 0; i < n; ++i) {
+          const Affine r = Affine::rotate(spin[i].axis, spin[i].spin * t);
+          for (std::size_t v = 0; v < unit_sphere.size(); ++v) out[i * sphere_vertices + v] = r.vector(unit_sphere[v]);  // unit: a rotation
+        }
       });
   scene.normal_indices.resize(mb.indices.size());
   for (std::size_t k = 0; k < mb.indices.size(); ++k)
@@ -168,7 +169,7 @@ Scene make_marbles(const MarblesParams& p) {
 
   // The objects: the floor and box (static), and one unit sphere placed by
   // each marble's transform of every frame (the soup's vertices are the same
-  // motion: centre + rotate(v, axis, spin t) radius).
+  // motion: centre + Affine::rotate(axis, spin t) v radius).
   auto inst = std::make_shared<Instancing>();
   const std::size_t static_tris = 10, sphere_tris = (scene.triangle_count() - static_tris) / n;
   auto mesh = [&](std::vector<Vec3> pos, std::size_t first_tri, std::size_t tris, std::uint32_t base) {

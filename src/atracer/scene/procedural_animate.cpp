@@ -27,11 +27,17 @@ using procedural::rotate;
 
 namespace {
 /// The file's normals belong to its own frames: a procedural animation shades
-/// with normals recomputed from each new frame instead (smooth), or flat.
+/// with normals recomputed from each new frame instead (smooth), or flat;
+/// and it moves frame 0's triangles (a topology of every frame is dropped).
 Scene without_file_normals(const Scene& base_in) {
   Scene base = base_in;
+  // Frame 0 is what the animation moves: its triangles alone.
+  if (!base.topologies.empty()) {
+    base.take_topology_of_first_frame();
+    base.topologies.clear();  // the animation's frames are its own
+  }
   if (!base.normal_indices.empty()) {
-    base.normal_indices.clear();
+    base.drop_normals();
     base.smooth = true;
   }
   return base;

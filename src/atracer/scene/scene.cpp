@@ -58,7 +58,7 @@ void Scene::validate() const {
   if (!frames || frames->frame_count() == 0) throw Error(name, 0, "the scene has no frames");
   if (materials.empty()) throw Error(name, 0, "the scene has no materials");
   validate_triangles(name, "", vertex_count, indices, material_ids, materials.size(), texcoords.size(), texcoord_indices, normal_indices,
-                     frames->normal_count());
+                     topologies.empty() || !topologies.front() ? frames->normal_count() : topologies.front()->normal_count);
   if (!topologies.empty()) {
     if (topologies.size() != frame_count()) throw Error(name, 0, "expected one topology per frame");
     if (instancing) throw Error(name, 0, "a scene whose topology changes cannot have instances");
@@ -75,6 +75,35 @@ void Scene::validate() const {
   if (has_camera && camera_given) validate_camera(camera, name + ": camera");
   for (std::size_t f = 0; f < frame_cameras.size(); ++f)
     validate_camera(frame_cameras[f], name + ": camera of frame " + std::to_string(f));
+}
+
+void Scene::take_topology_of_first_frame() {
+  if (topologies.empty()) return;
+  const FrameTopology& t = *topologies.front();
+  vertex_count = t.vertex_count;
+  indices = t.indices;
+  material_ids = t.material_ids;
+  texcoords = t.texcoords;
+  texcoord_indices = t.texcoord_indices;
+  normal_indices = t.normal_indices;
+  // Kept even where every frame now shares one: each says its frame's
+  // normal count, which the frames' source (of the whole sequence) cannot.
+}
+
+void Scene::drop_normals() {
+  normal_indices.clear();
+  std::map<const FrameTopology*, std::shared_ptr<const FrameTopology>> flat;  // each shared topology once
+  for (auto& p : topologies) {
+    if (p->normal_indices.empty()) continue;
+    auto& f = flat[p.get()];
+    if (!f) {
+      auto copy = std::make_shared<FrameTopology>(*p);
+      copy->normal_indices.clear();
+      copy->normal_count = 0;
+      f = std::move(copy);
+    }
+    p = f;
+  }
 }
 
 void Scene::collapse_warnings() {
@@ -156,6 +185,24 @@ void validate_camera(const Camera& c, const std::string& where) {
 FrameData::FrameData(const Scene& scene, std::size_t frame) { load(scene, frame); }
 
 void FrameData::load(const Scene& scene, std::size_t frame) {
+  try {
+    load_checked(scene, frame);
+  } catch (...) {
+    // Nothing half-loaded stays: an empty frame (no positions, no triangles),
+    // not new positions under the last frame's indices.
+    static const std::vector<std::uint32_t> kNone;
+    static const std::vector<Vec2> kNoCoordinates;
+    positions_.clear();
+    normals_.clear();
+    indices_ = material_ids_ = texcoord_indices_ = &kNone;
+    texcoords_ = &kNoCoordinates;
+    normal_indices_ = nullptr;
+    frame_ = SceneView::kNoFrame;
+    throw;
+  }
+}
+
+void FrameData::load_checked(const Scene& scene, std::size_t frame) {
   if (frame >= scene.frame_count())
     throw Error(scene.name, 0, "frame " + std::to_string(frame) + " does not exist (the scene has " +
                                    std::to_string(scene.frame_count()) + " frames)");

@@ -181,6 +181,12 @@ struct Scene {
   /// rebuilds the structure (rebuild reason "topology").
   std::vector<std::shared_ptr<const FrameTopology>> topologies;
   const FrameTopology* topology_at(std::size_t frame) const { return topologies.empty() ? nullptr : topologies.at(frame).get(); }
+  /// After topologies changed (a frame range): the fields above become the
+  /// first frame's triangles, and topologies empty where every frame shares them.
+  void take_topology_of_first_frame();
+  /// No file normals anywhere (--flat, a procedural animation): normal_indices
+  /// cleared, in every frame's topology too.
+  void drop_normals();
 
   std::size_t triangle_count() const { return indices.size() / 3; }
   std::size_t frame_count() const { return frames ? frames->frame_count() : 0; }
@@ -204,7 +210,9 @@ struct Scene {
 class FrameData {
  public:
   FrameData(const Scene& scene, std::size_t frame);
-  /// Re-evaluates positions for another frame, reusing the buffer.
+  /// Re-evaluates positions for another frame, reusing the buffer. Throws
+  /// Error for a frame that does not exist or whose positions are bad, and
+  /// leaves the frame empty then (no positions, no triangles).
   void load(const Scene& scene, std::size_t frame);
   SceneView view() const {
     SceneView v{positions_, *indices_, {}, {}, frame_};
@@ -223,6 +231,8 @@ class FrameData {
   std::vector<Vec3> normals_;
   const std::vector<std::uint32_t>* indices_ = nullptr;
   const std::vector<std::uint32_t>* normal_indices_ = nullptr;
+  void load_checked(const Scene& scene, std::size_t frame);
+
   const std::vector<std::uint32_t>* material_ids_ = nullptr;
   const std::vector<std::uint32_t>* texcoord_indices_ = nullptr;
   const std::vector<Vec2>* texcoords_ = nullptr;

@@ -119,8 +119,9 @@ void TwoLevel::build_top(std::span<const InstanceView> instances, const BuildCon
   std::vector<Placed> placed(instances.size());
   std::vector<PrimRef> refs;
   std::vector<std::uint32_t> ref_instance;
-  boxes_.assign(instances.size(), BBox{});
-  direct_.clear();
+  // Checked into locals first: an instance refused leaves the last top level whole.
+  std::vector<BBox> boxes(instances.size());
+  std::vector<Direct> direct;
   for (std::size_t i = 0; i < instances.size(); ++i) {
     const InstanceView& inst = instances[i];
     auto refuse = [&](const std::string& what) { throw Error("two-level scene: instance " + std::to_string(i) + " " + what); };
@@ -128,15 +129,17 @@ void TwoLevel::build_top(std::span<const InstanceView> instances, const BuildCon
     if (!finite(inst.to_world)) refuse("has a transform that is not finite");
     if (!inst.to_world.inverse(placed[i].to_object)) refuse("has a transform that cannot be inverted");
     placed[i].mesh = inst.mesh;
-    boxes_[i] = world_box(meshes_[inst.mesh].box, inst.to_world);
-    if (boxes_[i].empty()) continue;  // an empty mesh: nothing to hit
+    boxes[i] = world_box(meshes_[inst.mesh].box, inst.to_world);
+    if (boxes[i].empty()) continue;  // an empty mesh: nothing to hit
     if (identity(inst.to_world)) {
-      direct_.push_back({inst.mesh, static_cast<std::uint32_t>(i)});
+      direct.push_back({inst.mesh, static_cast<std::uint32_t>(i)});
       continue;
     }
-    refs.push_back({boxes_[i], boxes_[i].center()});
+    refs.push_back({boxes[i], boxes[i].center()});
     ref_instance.push_back(static_cast<std::uint32_t>(i));
   }
+  boxes_ = std::move(boxes);
+  direct_ = std::move(direct);
   watertight_ = config.watertight;
   nodes_.clear();
   instances_.clear();
