@@ -181,7 +181,7 @@ TEST_P(AffBottomLevel, EveryFrameAnswersAsBruteForceOnTheSoup) {
     }
     for (const SoupCounts& c : {single, batch}) {
       EXPECT_GT(c.hits, c.compared / 5) << GetParam();
-      EXPECT_LE(c.other, c.compared / 200) << GetParam() << (watertight ? " watertight: " : ": ") << c.other << " of " << c.compared;
+      EXPECT_LE(c.other, allowed_other(c.compared)) << GetParam() << (watertight ? " watertight: " : ": ") << c.other << " of " << c.compared;
     }
   }
 }
@@ -225,7 +225,7 @@ void compare_catalog_scene(const std::string& name, std::size_t last, std::size_
   }
   for (const SoupCounts& c : {single, batch}) {
     EXPECT_GT(c.hits, c.compared / 2) << name << " " << structure;
-    EXPECT_LE(c.other, c.compared / 200) << name << " " << structure << ": " << c.other << " of " << c.compared;
+    EXPECT_LE(c.other, allowed_other(c.compared)) << name << " " << structure << ": " << c.other << " of " << c.compared;
   }
 }
 
@@ -273,7 +273,7 @@ TEST(AffInstances, EmbreesTwoLevelsAnswerAsTheSoup) {
     }
     for (const SoupCounts& c : {single, batch}) {
       EXPECT_GT(c.hits, c.compared / 5) << name;
-      EXPECT_LE(c.other, c.compared / 200) << name << ": " << c.other << " of " << c.compared;
+      EXPECT_LE(c.other, allowed_other(c.compared)) << name << ": " << c.other << " of " << c.compared;
     }
   }
   ATRACER_REQUIRE_SHARED_SCENES();

@@ -57,7 +57,7 @@ TEST(InstancedAccel, TracesTheMarblesAsTheirSoupAndKeepsTheStaticMeshes) {
     EXPECT_GT(accel.sah_cost(), 1.0);
     compare_with_soup(accel, frame.view(), rays, marble_of, counts);
   }
-  EXPECT_LE(counts.other, counts.compared / 200) << counts.other << " of " << counts.compared;
+  EXPECT_LE(counts.other, allowed_other(counts.compared)) << counts.other << " of " << counts.compared;
   // The soup moved (every vertex up by 1), the instances did not.
   const FrameData first(scene, 0);
   std::vector<Vec3> moved(first.view().positions.begin(), first.view().positions.end());
@@ -93,7 +93,7 @@ TEST(InstancedAccel, TracesARigidAnimationAsItsSoupInTheSoupsTriangleNumbers) {
     compare_with_soup(accel, frame.view(), rays, [&](std::uint32_t prim) { return owner[prim]; }, counts);
   }
   EXPECT_GT(counts.hits, counts.compared / 10);
-  EXPECT_LE(counts.other, counts.compared / 200) << counts.other << " of " << counts.compared;
+  EXPECT_LE(counts.other, allowed_other(counts.compared)) << counts.other << " of " << counts.compared;
 }
 
 // The updater's mesh counts (the stats file's meshes_built and

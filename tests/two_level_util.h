@@ -49,6 +49,12 @@ inline std::vector<std::uint32_t> instance_owners(const Instancing& inst) {
   return owner;
 }
 
+/// How many of `compared` rays may hit another triangle than brute force on
+/// the soup (the instances' transforms round otherwise, so a ray through an
+/// edge may find its neighbour): one in 200, rounded up, so that a
+/// sanitizer run's few rays (90 for the robots) may hold one such ray too.
+inline std::size_t allowed_other(std::size_t compared) { return (compared + 199) / 200; }
+
 /// What compare_with_soup counted: rays compared, rays that hit another
 /// triangle (or hit where the other missed), rays that hit alike.
 struct SoupCounts {
