@@ -226,6 +226,44 @@ TEST(MpiAutoRebuild, BuildsAndRefitsFallOnTheFramesOfOneProcess) {
   }
 }
 
+// Scenes of instances and of changing topology on 2 ranks, frames handed
+// out in chunks: the images and stats rows (but the timings) are one
+// process's. The robots trace through two levels (the chunks' first frames
+// build them afresh); a generated OBJ sequence whose triangles change at
+// frames 2 and 4 rebuilds there on whichever rank holds them.
+TEST(MpiScenes, TwoLevelAndTopologyChangingScenesRenderAsOneProcess) {
+  const std::string dir = temp_dir("mpi_scenes");
+  const std::string quad = "v 0 0 Z\nv 1 0 Z\nv 0 1 Z\nv 1 1 Z\nf 1 2 3\nf 2 4 3\n";
+  const std::string five = "v 0 0 Z\nv 1 0 Z\nv 0 1 Z\nv 1 1 Z\nv 2 0 Z\nf 1 2 3\nf 2 4 3\nf 2 5 4\n";
+  const std::string one = "v 0 0 Z\nv 1 0 Z\nv 0 1 Z\nf 1 2 3\n";
+  const std::string frames[] = {quad, quad, five, five, one, one};
+  for (int f = 0; f < 6; ++f) {
+    std::string text = frames[f];
+    for (auto at = text.find('Z'); at != std::string::npos; at = text.find('Z')) text.replace(at, 1, std::to_string(0.1 * f));
+    write_text(dir + "/t_" + std::to_string(f) + ".obj", text);
+  }
+  std::vector<std::string> jobs = {"render --scene " + dir + "/t_%d.obj -res 20 20 -fpb 4 --chunk 2"};
+  if (have_shared_scenes()) jobs.push_back("render -scn robots --frames 0:7 -res 32 24 -fpb 3 --chunk 3");
+  for (std::size_t j = 0; j < jobs.size(); ++j) {
+    const std::string a = dir + "/a" + std::to_string(j), b = dir + "/b" + std::to_string(j);
+    ASSERT_EQ(atracer(jobs[j] + " -q -save --out " + a + " -statsFile " + a + ".csv").code, 0) << jobs[j];
+    const Outcome r = on_ranks(2, "exec $A " + jobs[j] + " -q -save --out " + b + " -statsFile " + b + ".csv");
+    ASSERT_EQ(r.code, 0) << jobs[j] << ": " << r.output;
+    // But for the meshes built: a rank whose chunk starts at frame 3 builds
+    // the static meshes there (20 for the robots), one process only at 0.
+    auto without_mesh_counts = [](std::vector<std::string> rows) {
+      for (std::string& row : rows) row = row.substr(0, row.rfind(',', row.rfind(',', row.rfind(',') - 1) - 1) + 1);
+      return rows;
+    };
+    EXPECT_EQ(without_mesh_counts(rows_without_timings(file_lines(b + ".csv"))), without_mesh_counts(rows_without_timings(file_lines(a + ".csv"))))
+        << jobs[j];
+    const std::size_t n = file_lines(a + ".csv").size() - 1;
+    for (std::size_t f = 0; f < n; ++f) EXPECT_EQ(read_text(png(b, static_cast<int>(f))), read_text(png(a, static_cast<int>(f)))) << jobs[j] << " " << f;
+  }
+  const std::vector<std::string> reasons = csv_column(file_lines(dir + "/a0.csv"), 19);
+  EXPECT_EQ(reasons, (std::vector<std::string>{"start", "", "topology", "", "topology", ""}));
+}
+
 TEST(MpiOneRank, MpirunOfOneRankIsOneProcess) {
   const std::string dir = temp_dir("mpi_one");
   Outcome r;
