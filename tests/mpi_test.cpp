@@ -252,7 +252,7 @@ TEST(MpiScenes, TwoLevelAndTopologyChangingScenesRenderAsOneProcess) {
     // But for the meshes built: a rank whose chunk starts at frame 3 builds
     // the static meshes there (20 for the robots), one process only at 0.
     auto without_mesh_counts = [](std::vector<std::string> rows) {
-      for (std::string& row : rows) row = row.substr(0, row.rfind(',', row.rfind(',', row.rfind(',') - 1) - 1) + 1);
+      for (std::string& row : rows) row.resize(row.rfind(',', row.rfind(',', row.rfind(',') - 1) - 1) + 1);
       return rows;
     };
     EXPECT_EQ(without_mesh_counts(rows_without_timings(file_lines(b + ".csv"))), without_mesh_counts(rows_without_timings(file_lines(a + ".csv"))))
