@@ -21,6 +21,8 @@ add_library(atracer_lib STATIC
   atracer/scene/ply_loader.cpp
   atracer/scene/spline.cpp
   atracer/scene/instancing.cpp
+  atracer/scene/instanced_frame.cpp
+  atracer/scene/forest.cpp
   atracer/scene/procedural.cpp
   atracer/scene/procedural_animate.cpp
   atracer/scene/catalog.cpp

@@ -156,7 +156,7 @@ void StructureUpdater::finish(UpdateStats& s, std::size_t f, double started) {
   s.update_ms = now() - started;
   s.memory = accel_->memory();
   s.node_count = accel_->node_count();
-  s.triangles = frame_.view().triangle_count();  // the frame's (a scene's topology may change)
+  s.triangles = frame_.view().world_triangle_count();  // the frame's (a scene's topology may change)
   if (auto* two = dynamic_cast<TwoLevelAccel*>(accel_.get())) {
     std::tie(s.meshes_built, s.meshes_refitted) = two->take_mesh_counts();
   } else {

@@ -106,7 +106,7 @@ bool Animation::two_level() const { return dynamic_cast<const TwoLevelAccel*>(&i
 
 std::uint32_t Animation::instance_of(std::uint32_t prim) const {
   const auto* two = dynamic_cast<const TwoLevelAccel*>(&impl().updater->accel());
-  if (!two || prim >= impl().scene->triangle_count()) return kInvalidId;
+  if (!two || prim >= impl().scene->world_triangle_count()) return kInvalidId;
   return two->instance_of(prim);
 }
 

@@ -14,6 +14,7 @@
 #include "atracer/app/render_farm.h"
 #include "atracer/render/integrators.h"
 #include "atracer/scene/catalog.h"
+#include "atracer/scene/instanced_frame.h"
 #include "atracer/util/parallel.h"
 #include "atracer/util/timer.h"
 
@@ -45,7 +46,7 @@ std::size_t Bench::run() {
       continue;
     }
     scenes_done_.push_back(name);
-    triangles_[name] = scene.triangle_count();
+    triangles_[name] = scene.world_triangle_count();
     if (o_.animation) animation(scene, name);
     else {
       std::vector<std::string> measured;
@@ -113,7 +114,7 @@ bool Bench::measure(const Scene& scene, const std::string& name, const std::stri
   repeat(build, [&] { const Timer t; accel->build(frame.view(), config()); return t.ms(); });
   const MemoryStats mem = accel->memory();
   figure("memory_kb", name, structure, "KB").reps = {static_cast<double>(mem.total()) / 1024.0};
-  figure("bytes_per_tri", name, structure, "B").reps = {static_cast<double>(mem.total()) / static_cast<double>(scene.triangle_count())};
+  figure("bytes_per_tri", name, structure, "B").reps = {static_cast<double>(mem.total()) / static_cast<double>(scene.world_triangle_count())};
   figure("node_kb", name, structure, "KB").reps = {static_cast<double>(mem.node_bytes) / 1024.0};
   {
     // The same structure with ids in its leaves, where it honours the layout.
@@ -271,7 +272,7 @@ void Bench::animation(const Scene& scene, const std::string& name) {
   Scene flat;
   if (scene.instancing) {
     flat = scene;
-    flat.instancing.reset();
+    flatten_instances(flat);
   }
   struct Run {
     std::string structure, policy;

@@ -179,7 +179,7 @@ void render_share(RenderCoordinator& coord, FrameRenderer& renderer, const Optio
 
 void log_job_start(std::ostream& log, const Options& o, const Scene& scene, const Accel& accel, std::size_t todo,
                    const std::string& extra) {
-  log << "scene " << scene.name << ": " << scene.triangle_count() << " triangles, " << scene.frame_count()
+  log << "scene " << scene.name << ": " << scene.world_triangle_count() << " triangles, " << scene.frame_count()
       << " frames; structure " << accel.name() << "; " << o.render.width << "x" << o.render.height << ", "
       << o.render.threads << " thread(s)" << extra << "\n";
   if (o.resume)

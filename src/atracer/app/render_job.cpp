@@ -64,8 +64,12 @@ void run_info(const Options& o, std::ostream& out) {
   for (const auto& w : scene.warnings) out << "warning: " << printable(w) << "\n";
   const FrameData frame(scene, 0);
   const BBox b = frame.view().bounds();
-  out << "scene " << scene.name << "\n  triangles " << scene.triangle_count() << "\n  vertices " << scene.vertex_count
-      << "\n  frames " << scene.frame_count() << "\n  materials " << scene.materials.size() << "\n  bounds ["
+  const bool soupless = scene.instancing && scene.instancing->soupless;
+  std::size_t vertices = scene.vertex_count;
+  if (soupless)
+    for (const Scene& m : scene.instancing->meshes) vertices += m.vertex_count;
+  out << "scene " << scene.name << "\n  triangles " << scene.world_triangle_count() << "\n  vertices " << vertices
+      << (soupless ? " (the meshes'; no soup is stored)" : "") << "\n  frames " << scene.frame_count() << "\n  materials " << scene.materials.size() << "\n  bounds ["
       << b.lo.x << " " << b.lo.y << " " << b.lo.z << "] - [" << b.hi.x << " " << b.hi.y << " " << b.hi.z << "]\n"
       << "  shading " << (!scene.normal_indices.empty() ? "smooth (the file's vertex normals)"
                           : scene.smooth                ? "smooth (normals recomputed every frame)"

@@ -40,6 +40,11 @@ constexpr Vec3 cross(Vec3 a, Vec3 b) {
 }
 inline float length(Vec3 a) { return std::sqrt(dot(a, a)); }
 inline Vec3 normalize(Vec3 a) { return a / length(a); }
+/// n / |n|, or (0, 0, 0) when n is zero or not finite (shading then uses the facet normal).
+inline Vec3 unit_or_zero(Vec3 n) {
+  const float l = length(n);
+  return l > 0 && std::isfinite(l) ? n / l : Vec3{0, 0, 0};
+}
 constexpr Vec3 min(Vec3 a, Vec3 b) { return {std::min(a.x, b.x), std::min(a.y, b.y), std::min(a.z, b.z)}; }
 constexpr Vec3 max(Vec3 a, Vec3 b) { return {std::max(a.x, b.x), std::max(a.y, b.y), std::max(a.z, b.z)}; }
 constexpr float max_component(Vec3 a) { return std::max(a.x, std::max(a.y, a.z)); }

@@ -39,7 +39,7 @@ SurfaceHit surface(const RenderContext& ctx, const Ray& ray, const Hit& hit) {
   if (!s.entering) s.ng = -s.ng;
   s.n = shading_normal(ctx.view, hit, s.ng);
   s.p = ray.org + ray.dir * hit.t;
-  s.material = &ctx.scene.materials[ctx.material_ids[hit.prim]];
+  s.material = &material_at(ctx, hit);
   s.albedo = albedo_at(ctx, hit);
   return s;
 }

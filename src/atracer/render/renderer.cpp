@@ -9,6 +9,7 @@
 
 #include "atracer/render/integrators.h"
 #include "atracer/render/local_light.h"
+#include "atracer/scene/instanced_frame.h"
 #include "atracer/util/error.h"
 #include "atracer/util/memory.h"
 #include "atracer/util/parallel.h"
@@ -51,23 +52,31 @@ RenderContext::RenderContext(const Accel& a, const Scene& s, SceneView v, const 
   epsilon = std::max(1e-5f * extent, 2e-6f * magnitude);
 }
 
-Vec3 geometric_normal(const SceneView& view, std::uint32_t prim) {
-  // Triangle::normal() of view.triangle(prim), with the same roundings, from
-  // the corners' floats: the Triangle made GCC store the corners to the stack
-  // and read them back at other offsets (failed store forwarding), 12% of a
-  // raycast frame of the BART kitchen.
-  const std::uint32_t* i = &view.indices[3 * static_cast<std::size_t>(prim)];
-  const float* a = &view.positions[i[0]].x;
-  const float* b = &view.positions[i[1]].x;
-  const float* c = &view.positions[i[2]].x;
+namespace {
+/// Triangle::normal() of the corners a, b, c, with the same roundings, from
+/// their floats: the Triangle made GCC store the corners to the stack and
+/// read them back at other offsets (failed store forwarding), 12% of a
+/// raycast frame of the BART kitchen.
+[[gnu::always_inline]] inline Vec3 facet_normal(const float* a, const float* b, const float* c) {
   const float e1x = b[0] - a[0], e1y = b[1] - a[1], e1z = b[2] - a[2];
   const float e2x = c[0] - a[0], e2y = c[1] - a[1], e2z = c[2] - a[2];
   const Vec3 n{e1y * e2z - e1z * e2y, e1z * e2x - e1x * e2z, e1x * e2y - e1y * e2x};
   const float l = length(n);
   return l > 0 ? n / l : Vec3{0, 1, 0};
 }
+}  // namespace
+
+Vec3 geometric_normal(const SceneView& view, std::uint32_t prim) {
+  if (view.instanced) {
+    const Triangle t = view.instanced->triangle(prim);
+    return facet_normal(&t.p0.x, &t.p1.x, &t.p2.x);
+  }
+  const std::uint32_t* i = &view.indices[3 * static_cast<std::size_t>(prim)];
+  return facet_normal(&view.positions[i[0]].x, &view.positions[i[1]].x, &view.positions[i[2]].x);
+}
 
 Vec3 shading_normal(const SceneView& view, const Hit& hit, Vec3 ng) {
+  if (view.instanced) return view.instanced->shading_normal(hit, ng);
   if (view.normal_indices.empty()) return ng;
   const std::uint32_t* ni = &view.normal_indices[3 * static_cast<std::size_t>(hit.prim)];
   if (ni[0] == kInvalidId || ni[1] == kInvalidId || ni[2] == kInvalidId) return ng;
@@ -94,6 +103,10 @@ const Texture* texture_at(const std::vector<Material>& materials, std::span<cons
   return m.diffuse_map.get();
 }
 const Texture* texture_at(const RenderContext& ctx, const Hit& hit, Vec2& uv) {
+  if (const InstancedFrame* f = ctx.view.instanced) {
+    const Material& m = ctx.scene.materials[f->material(hit.prim)];
+    return m.diffuse_map && f->texcoord(hit, uv) ? m.diffuse_map.get() : nullptr;
+  }
   return texture_at(ctx.scene.materials, ctx.material_ids, ctx.texcoord_indices, ctx.texcoords, hit, uv);
 }
 
@@ -105,6 +118,7 @@ const Texture* texture_at(const RenderContext& ctx, const Hit& hit, Vec2& uv) {
 /// vertex), and they were a quarter of a raycast frame of the BART kitchen.
 void prefetch_shading(const RenderContext& ctx, const CameraBatch& b) {
   const SceneView& view = ctx.view;
+  if (view.instanced) return;  // found through the instances, one after another
   const bool normals = !view.normal_indices.empty(), texcoords = !ctx.texcoord_indices.empty();
   for (std::size_t i = 0; i < b.size; ++i) {
     if (!b.hit[i]) continue;
@@ -143,7 +157,11 @@ Vec3 albedo_at(const Scene& scene, const Hit& hit) {
 Vec3 albedo_at(const RenderContext& ctx, const Hit& hit) {
   Vec2 uv;
   const Texture* t = texture_at(ctx, hit, uv);
-  return t ? t->sample(uv) : ctx.scene.materials[ctx.material_ids[hit.prim]].diffuse;
+  return t ? t->sample(uv) : material_at(ctx, hit).diffuse;
+}
+
+const Material& material_at(const RenderContext& ctx, const Hit& hit) {
+  return ctx.scene.materials[ctx.view.instanced ? ctx.view.instanced->material(hit.prim) : ctx.material_ids[hit.prim]];
 }
 
 void Integrator::radiance_batch(const RenderContext& ctx, std::span<const Ray> rays, std::span<Rng> rngs,

@@ -164,5 +164,7 @@ Vec3 background(const Ray& ray);
 Vec3 albedo_at(const Scene& scene, const Hit& hit);
 /// The same with the frame's material ids and texture coordinates (RenderContext's).
 Vec3 albedo_at(const RenderContext& ctx, const Hit& hit);
+/// The material of a hit's triangle (the frame's, or its instance's mesh's).
+const Material& material_at(const RenderContext& ctx, const Hit& hit);
 
 }  // namespace atracer

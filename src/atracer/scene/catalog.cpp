@@ -13,6 +13,8 @@
 #include <sstream>
 
 #include "atracer/scene/aff_loader.h"
+#include "atracer/scene/forest.h"
+#include "atracer/scene/instanced_frame.h"
 #include "atracer/scene/instancing.h"
 #include "atracer/scene/obj_loader.h"
 #include "atracer/scene/ply_loader.h"
@@ -156,13 +158,15 @@ SceneSpec parse_spec(const std::string& name, const json& j, const std::string& 
   if (s.generator.empty() == s.path.empty()) throw Error(where + ": give exactly one of 'generator' and 'path'");
   // Each generator's parameters: whole numbers in [min, max] (triangle
   // indices are 32-bit; seeds are exact in a double up to 2^53).
-  struct Param { const char* name; double min, max; };
+  // Text parameters (forest's mesh) take min and max as their length's bounds.
+  struct Param { const char* name; double min, max; bool text = false; };
   static const std::map<std::string, std::vector<Param>> generators = {
       {"marbles", {{"marbles", 1, 100000}, {"frames", 1, 100000}, {"rings", 2, 1024}, {"seed", 0, 9007199254740992.0}}},
-      {"random", {{"triangles", 1, 1431655765}, {"seed", 0, 9007199254740992.0}}}};
+      {"random", {{"triangles", 1, 1431655765}, {"seed", 0, 9007199254740992.0}}},
+      {"forest", {{"mesh", 1, 4096, true}, {"instances", 1, 1000000}, {"frames", 1, 100000}, {"seed", 0, 9007199254740992.0}}}};
   const auto gen = generators.find(s.generator);
   if (!s.generator.empty() && gen == generators.end())
-    throw Error(where + ".generator: unknown generator '" + s.generator + "' (known: marbles, random)");
+    throw Error(where + ".generator: unknown generator '" + s.generator + "' (known: marbles, random, forest)");
   if (j.contains("params")) {
     if (!j["params"].is_object()) throw Error(where + ".params: expected an object");
     if (gen == generators.end()) throw Error(where + ".params: only a generator takes parameters");
@@ -171,6 +175,12 @@ SceneSpec parse_spec(const std::string& name, const json& j, const std::string& 
       const std::string at = where + ".params." + k;
       const auto known = std::find_if(gen->second.begin(), gen->second.end(), [&](const Param& p) { return k == p.name; });
       if (known == gen->second.end()) throw Error(at + ": '" + s.generator + "' has no parameter '" + k + "'");
+      if (known->text) {
+        if (!v.is_string() || v.get<std::string>().empty() || static_cast<double>(v.get<std::string>().size()) > known->max)
+          throw Error(at + ": expected a catalog scene's name or a path, got " + cap_token(v.dump()));
+        s.text_params[k] = v.get<std::string>();
+        continue;
+      }
       if (!v.is_number()) throw Error(at + ": expected a number");
       const double d = v.get<double>();
       if (!(d >= known->min && d <= known->max) || d != std::floor(d)) {
@@ -266,6 +276,16 @@ Catalog Catalog::parse(const std::string& json_text, const std::string& source) 
     if (!j.contains("scenes") || !j["scenes"].is_object()) throw Error(source + ": expected an object 'scenes'");
     for (const auto& [name, spec] : j["scenes"].items())
       c.specs_[name] = parse_spec(name, spec, source + ": scenes." + name);
+    // A forest plants one mesh: a scene of this catalog that is no forest
+    // (or of the built-in one, checked when it loads), or a path.
+    for (const auto& [name, spec] : c.specs_) {
+      if (spec.generator != "forest") continue;
+      const std::string at = source + ": scenes." + name + ".params.mesh";
+      const auto mesh = spec.text_params.find("mesh");
+      if (mesh == spec.text_params.end()) throw Error(at + ": a forest needs a mesh (a catalog scene's name or a path)");
+      const SceneSpec* m = c.find(mesh->second);
+      if (m && m->generator == "forest") throw Error(at + ": " + quote_token(mesh->second) + " is a forest itself (a forest plants one mesh)");
+    }
   } catch (const json::exception& e) {
     throw Error(source, 0, std::string("bad catalog entry: ") + e.what());
   }
@@ -299,7 +319,7 @@ Scene Catalog::load(const std::string& name, const std::string& scene_root, cons
     for (const auto& n : names()) known += (known.empty() ? "" : ", ") + n;
     throw Error("unknown scene " + quote_token(name) + " (catalog scenes: " + known + ")");
   }
-  Scene scene = load_scene_spec(*s, scene_root, options);
+  Scene scene = load_scene_spec(*s, scene_root, options, this);
   scene.name = name;
   return scene;
 }
@@ -308,6 +328,11 @@ void apply_shading(Scene& scene, const LoadOptions& options) {
   if (!options.smooth) return;
   scene.smooth = *options.smooth;
   if (!*options.smooth) scene.drop_normals();  // --flat
+  if (scene.instancing && scene.instancing->soupless) {  // the meshes are what shades
+    auto inst = std::make_shared<Instancing>(*scene.instancing);
+    for (Scene& m : inst->meshes) apply_shading(m, options);
+    scene.instancing = std::move(inst);
+  }
 }
 
 Scene load_named_or_path(const std::string& name_or_path, const std::string& scene_root, const LoadOptions& options) {
@@ -358,7 +383,37 @@ Scene select_frames(Scene scene, const FrameRange& range) {
   return scene;
 }
 
-Scene load_scene_spec(const SceneSpec& s, const std::string& scene_root, const LoadOptions& options_in) {
+namespace {
+/// The forest of its "mesh": a scene of `catalog` by that name (not a forest
+/// itself), else a path (relative to the scene root).
+Scene load_forest(const SceneSpec& s, const std::string& scene_root, const LoadOptions& options, const Catalog& catalog) {
+  const auto it = s.text_params.find("mesh");
+  if (it == s.text_params.end()) throw Error("scene '" + s.name + "': a forest needs params.mesh (a catalog scene or a path)");
+  const std::string& name = it->second;
+  LoadOptions mesh_options = options;
+  mesh_options.flatten.reset();
+  Scene mesh;
+  const Catalog* from = &catalog;
+  const SceneSpec* spec = catalog.find(name);
+  if (!spec) spec = (from = &Catalog::builtin())->find(name);
+  if (spec) {
+    if (spec->generator == "forest") throw Error("scene '" + s.name + "': its mesh '" + name + "' is a forest itself");
+    mesh = load_scene_spec(*spec, scene_root, mesh_options, from);
+    mesh.name = name;
+  } else {
+    fs::path p(name);
+    if (p.is_relative()) p = fs::path(scene_root) / p;
+    mesh = load_scene_path(p.string(), mesh_options);
+  }
+  ForestParams fp;
+  fp.instances = static_cast<unsigned>(param(s, "instances", fp.instances));
+  fp.frames = static_cast<unsigned>(param(s, "frames", fp.frames));
+  fp.seed = static_cast<std::uint64_t>(param(s, "seed", 1));
+  return make_forest(mesh, fp);
+}
+}  // namespace
+
+Scene load_scene_spec(const SceneSpec& s, const std::string& scene_root, const LoadOptions& options_in, const Catalog* catalog) {
   // The command line's options win over the catalog's.
   LoadOptions options = options_in;
   if (!options.tessellation) options.tessellation = s.tessellation;
@@ -375,8 +430,10 @@ Scene load_scene_spec(const SceneSpec& s, const std::string& scene_root, const L
   } else if (s.generator == "random") {
     scene = make_random_triangles(static_cast<std::size_t>(param(s, "triangles", 10000)),
                                   static_cast<std::uint64_t>(param(s, "seed", 1)));
+  } else if (s.generator == "forest") {
+    scene = load_forest(s, scene_root, options, catalog ? *catalog : Catalog::builtin());
   } else if (!s.generator.empty()) {
-    throw Error("scene '" + s.name + "': unknown generator '" + s.generator + "' (known: marbles, random)");
+    throw Error("scene '" + s.name + "': unknown generator '" + s.generator + "' (known: marbles, random, forest)");
   } else {
     fs::path p(s.path);
     if (p.is_relative()) p = fs::path(scene_root) / p;
@@ -391,7 +448,7 @@ Scene load_scene_spec(const SceneSpec& s, const std::string& scene_root, const L
   if (s.light) { scene.light = *s.light; scene.has_light = true; }
   if (s.sky) scene.sky = *s.sky;
   if (!s.area_lights.empty()) scene.area_lights = s.area_lights;
-  if (options.flatten.value_or(false)) scene.instancing.reset();
+  if (options.flatten.value_or(false)) flatten_instances(scene);
   ensure_camera_and_light(scene);
   return scene;
 }

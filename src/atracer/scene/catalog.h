@@ -23,8 +23,9 @@ struct FrameRange {
 struct SceneSpec {
   std::string name;
   std::string description;
-  std::string generator;                  ///< "marbles" or "random"; empty when `path` is set.
-  std::map<std::string, double> params;   ///< Generator parameters.
+  std::string generator;                  ///< "marbles", "random" or "forest"; empty when `path` is set.
+  std::map<std::string, double> params;   ///< Generator parameters (numbers).
+  std::map<std::string, std::string> text_params;  ///< Generator parameters that are text (forest's "mesh").
   std::string path;                       ///< File, directory, glob or printf pattern, relative to the scene root.
   std::optional<FrameRange> frames;       ///< Subset of the frames the path or generator yields.
   std::optional<Camera> camera;
@@ -69,8 +70,11 @@ class Catalog {
   std::map<std::string, SceneSpec> specs_;
 };
 
-/// Loads a scene from a spec (generator or path) without a catalog.
-Scene load_scene_spec(const SceneSpec& spec, const std::string& scene_root, const LoadOptions& options = {});
+class Catalog;
+/// Loads a scene from a spec (generator or path); a name the spec refers to
+/// (forest's "mesh") is looked up in `catalog` (null: the built-in one).
+Scene load_scene_spec(const SceneSpec& spec, const std::string& scene_root, const LoadOptions& options = {},
+                      const Catalog* catalog = nullptr);
 /// Loads a file, directory, glob or pattern by its extension (.obj).
 Scene load_scene_path(const std::string& spec, const LoadOptions& options = {});
 /// A built-in catalog scene by name when there is one and no file of that

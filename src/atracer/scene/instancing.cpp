@@ -1,5 +1,6 @@
 #include "atracer/scene/instancing.h"
 
+#include <algorithm>
 #include <cstdint>
 
 #include "atracer/util/error.h"
@@ -62,8 +63,16 @@ void Instancing::finish(const Scene& flat) {
     const SceneInstance& inst = instances[i];
     if (inst.mesh >= meshes.size())
       throw Error(flat.name, 0, "instance " + std::to_string(i) + " names mesh " + std::to_string(inst.mesh) + " of " + std::to_string(meshes.size()));
-    first_triangle.push_back(static_cast<std::uint32_t>(at));
+    first_triangle.push_back(static_cast<std::uint32_t>(std::min<std::size_t>(at, 0xFFFFFFFFu)));
     at += meshes[inst.mesh].triangle_count();
+  }
+  if (at > 0xFFFFFFFEu)
+    throw Error(flat.name, 0, "its instances have " + std::to_string(at) +
+                                  " triangles; a hit numbers its triangle in 32 bits, so at most 4294967294");
+  if (soupless) {
+    if (flat.triangle_count() != 0 || !soup_triangle.empty())
+      throw Error(flat.name, 0, "a scene of instances alone stores no triangles of its own");
+    return;
   }
   if (at != flat.triangle_count())
     throw Error(flat.name, 0, "its instances have " + std::to_string(at) + " triangles, the scene " + std::to_string(flat.triangle_count()));

@@ -84,6 +84,12 @@ struct Instancing {
   /// The soup's triangle of each in the instances' order (a permutation of
   /// the soup's), or empty where the orders are the same.
   std::vector<std::uint32_t> soup_triangle;
+  /// True: the scene stores no soup (its indices are empty; the forest's
+  /// billion triangles), and its triangles are the instances' alone, in the
+  /// instances' order (soup_triangle empty): what a view's InstancedFrame
+  /// shades from, and what flatten_instances() stores on --flatten. The
+  /// meshes' material ids then index the scene's materials.
+  bool soupless = false;
   /// The soup's number of triangle t of the instances' order.
   std::uint32_t soup_of(std::uint32_t t) const { return soup_triangle.empty() ? t : soup_triangle[t]; }
 
@@ -97,7 +103,9 @@ struct Instancing {
   /// Fills first_triangle from the meshes, and checks the description
   /// against the soup it describes (`flat`: its triangle count and frames,
   /// which the motion has too; every mesh's frames 1 or the scene's;
-  /// soup_triangle empty or a permutation).
+  /// soup_triangle empty or a permutation; a soupless scene: no soup
+  /// triangles, and fewer than 2^32 - 1 of the instances', which hits number
+  /// in 32 bits).
   /// Throws Error naming the scene.
   void finish(const Scene& flat);
   /// The same over frames [first, first + count) (select_frames).

@@ -10,6 +10,8 @@
 
 #include "atracer/core/affine.h"
 #include "atracer/scene/procedural.h"
+
+#include "atracer/scene/instanced_frame.h"
 #include "atracer/scene/instancing.h"
 #include "atracer/scene/procedural_util.h"
 #include "atracer/util/error.h"
@@ -240,6 +242,11 @@ Scene make_deform(const Scene& base_in, unsigned frames, std::uint64_t seed) {
 }
 
 Scene make_animation(const Scene& base, const std::string& kind, unsigned frames, std::uint64_t seed) {
+  if (base.instancing && base.instancing->soupless) {  // a forest: its soup, where it fits
+    Scene flat = base;
+    flatten_instances(flat);
+    return make_animation(flat, kind, frames, seed);
+  }
   if (kind == "explode") return make_explode(base, frames, seed);
   if (kind == "rigid") return make_rigid(base, frames, seed);
   if (kind == "deform") return make_deform(base, frames, seed);

@@ -6,18 +6,12 @@
 #include <map>
 #include <numbers>
 
+#include "atracer/scene/instanced_frame.h"
 #include "atracer/util/error.h"
+#include "atracer/util/parse.h"
 #include <string>
 
 namespace atracer {
-
-namespace {
-/// n / |n|, or (0, 0, 0) when n is zero or not finite (shading then uses the facet normal).
-Vec3 unit_or_zero(Vec3 n) {
-  const float l = length(n);
-  return l > 0 && std::isfinite(l) ? n / l : Vec3{0, 0, 0};
-}
-}  // namespace
 
 namespace {
 
@@ -54,10 +48,24 @@ void validate_triangles(const std::string& name, const std::string& where, std::
 }  // namespace
 
 void Scene::validate() const {
-  if (indices.empty()) throw Error(name, 0, "the scene has no triangles");
-  if (!frames || frames->frame_count() == 0) throw Error(name, 0, "the scene has no frames");
-  if (materials.empty()) throw Error(name, 0, "the scene has no materials");
-  validate_triangles(name, "", vertex_count, indices, material_ids, materials.size(), texcoords.size(), texcoord_indices, normal_indices,
+  if (instancing && instancing->soupless) {
+    // Its instances' meshes are its triangles: each checked, its material
+    // ids into the scene's materials (which shade them).
+    if (!indices.empty() || !topologies.empty()) throw Error(name, 0, "a scene of instances alone stores no triangles of its own");
+    if (!frames || frames->frame_count() == 0) throw Error(name, 0, "the scene has no frames");
+    if (materials.empty()) throw Error(name, 0, "the scene has no materials");
+    for (const Scene& m : instancing->meshes) {
+      m.validate();
+      for (std::uint32_t id : m.material_ids)
+        if (id >= materials.size()) throw Error(name, 0, "mesh " + quote_token(m.name) + ": material id " + std::to_string(id) + " out of range");
+    }
+  } else {
+    if (indices.empty()) throw Error(name, 0, "the scene has no triangles");
+    if (!frames || frames->frame_count() == 0) throw Error(name, 0, "the scene has no frames");
+    if (materials.empty()) throw Error(name, 0, "the scene has no materials");
+  }
+  if (!indices.empty())
+    validate_triangles(name, "", vertex_count, indices, material_ids, materials.size(), texcoords.size(), texcoord_indices, normal_indices,
                      topologies.empty() || !topologies.front() ? frames->normal_count() : topologies.front()->normal_count);
   if (!topologies.empty()) {
     if (topologies.size() != frame_count()) throw Error(name, 0, "expected one topology per frame");
@@ -198,6 +206,7 @@ void FrameData::load(const Scene& scene, std::size_t frame) {
     texcoords_ = &kNoCoordinates;
     normal_indices_ = nullptr;
     frame_ = SceneView::kNoFrame;
+    instanced_.reset();
     throw;
   }
 }
@@ -239,6 +248,25 @@ void FrameData::load_checked(const Scene& scene, std::size_t frame) {
   } else {
     normals_.clear();
   }
+  if (scene.instancing && scene.instancing->soupless) {
+    if (!instanced_ || instanced_.use_count() > 1) instanced_ = std::make_shared<InstancedFrame>();
+    instanced_->load(scene, frame);
+  } else {
+    instanced_.reset();
+  }
+}
+
+std::size_t Scene::world_triangle_count() const {
+  return instancing && instancing->soupless ? instancing->instanced_triangles() : triangle_count();
+}
+
+std::size_t SceneView::world_triangle_count() const { return instanced ? instanced->triangle_count() : triangle_count(); }
+
+BBox SceneView::bounds() const {
+  if (instanced) return instanced->bounds();
+  BBox b;
+  for (std::uint32_t i : indices) b.extend(positions[i]);
+  return b;
 }
 
 void compute_vertex_normals(std::span<const Vec3> positions, std::span<const std::uint32_t> indices, std::vector<Vec3>& out) {

@@ -86,6 +86,8 @@ class StoredFrames final : public FrameSource {
 
 /// What a structure sees of one frame: positions and the triangle index list
 /// (and, for shading only, the frame's normals).
+class InstancedFrame;
+
 struct SceneView {
   std::span<const Vec3> positions;
   std::span<const std::uint32_t> indices;  ///< 3 per triangle.
@@ -102,16 +104,20 @@ struct SceneView {
   std::span<const std::uint32_t> material_ids{};
   std::span<const std::uint32_t> texcoord_indices{};
   std::span<const Vec2> texcoords{};
+  /// Where the scene stores no soup (Instancing::soupless): its frame's
+  /// instances and meshes, which shading resolves a hit's triangle through
+  /// (positions and indices are then empty); else null.
+  const InstancedFrame* instanced = nullptr;
 
+  /// The soup's triangles (none where `instanced`: see world_triangle_count).
   std::size_t triangle_count() const { return indices.size() / 3; }
+  /// The triangles traced: the soup's, or the instances'.
+  std::size_t world_triangle_count() const;
   Triangle triangle(std::size_t i) const {
     return {positions[indices[3 * i]], positions[indices[3 * i + 1]], positions[indices[3 * i + 2]]};
   }
-  BBox bounds() const {
-    BBox b;
-    for (std::uint32_t i : indices) b.extend(positions[i]);
-    return b;
-  }
+  /// The frame's box (the instances' where `instanced`).
+  BBox bounds() const;
 };
 
 /// Frames [first, first + count) of another source (--frames).
@@ -188,7 +194,11 @@ struct Scene {
   /// cleared, in every frame's topology too.
   void drop_normals();
 
+  /// The soup's triangles (none where the scene is its instances alone).
   std::size_t triangle_count() const { return indices.size() / 3; }
+  /// The triangles traced: the soup's, or the instances' where it stores
+  /// none (Instancing::soupless).
+  std::size_t world_triangle_count() const;
   std::size_t frame_count() const { return frames ? frames->frame_count() : 0; }
   const Camera& camera_at(std::size_t frame) const {
     return frame < frame_cameras.size() ? frame_cameras[frame] : camera;
@@ -220,6 +230,7 @@ class FrameData {
     v.material_ids = *material_ids_;
     v.texcoord_indices = *texcoord_indices_;
     v.texcoords = *texcoords_;
+    v.instanced = instanced_.get();
     return v;
   }
   /// Whether this frame carries shading normals (given, or recomputed for a smooth scene).
@@ -237,6 +248,8 @@ class FrameData {
   const std::vector<std::uint32_t>* texcoord_indices_ = nullptr;
   const std::vector<Vec2>* texcoords_ = nullptr;
   std::size_t frame_ = 0;
+  /// A soupless scene's frame (copies share it until one loads another frame).
+  std::shared_ptr<InstancedFrame> instanced_;
 };
 
 /// Unit vertex normals from positions: each vertex's is the sum of the

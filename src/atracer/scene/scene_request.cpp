@@ -2,6 +2,7 @@
 
 #include <filesystem>
 
+#include "atracer/scene/instanced_frame.h"
 #include "atracer/scene/procedural.h"
 #include "atracer/util/parse.h"
 
@@ -54,7 +55,7 @@ Scene load_scene(const SceneRequest& r) {
   }
   if (r.frames) scene = select_frames(std::move(scene), *r.frames);
   // Last: --animate rigid makes instances of its own, which --flatten drops too.
-  if (flatten) scene.instancing.reset();
+  if (flatten) flatten_instances(scene);
   return scene;
 }
 

@@ -34,6 +34,12 @@ void InstancedAccel::place(const SceneView& soup, std::size_t frame) {
   // triangles: each instance's first vertex is checked against the soup's,
   // O(instances), so that a scene whose soup was changed without its
   // instances (an animation, a frame range) fails here and not in a picture.
+  if (inst_->soupless) {
+    // No soup to check against: the instances are the scene (its view's
+    // InstancedFrame shades from the same meshes and transforms).
+    if (soup.triangle_count() != 0) throw Error("frame " + std::to_string(frame) + ": a scene of instances alone has a soup");
+    return;
+  }
   if (soup.triangle_count() != inst_->instanced_triangles())
     throw Error("frame " + std::to_string(frame) + " has " + std::to_string(soup.triangle_count()) + " triangles, its instances " +
                 std::to_string(inst_->instanced_triangles()));

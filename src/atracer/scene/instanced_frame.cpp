@@ -1,0 +1,188 @@
+#include "atracer/scene/instanced_frame.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+#include "atracer/scene/procedural_util.h"
+#include "atracer/util/error.h"
+#include "atracer/util/memory.h"
+
+namespace atracer {
+namespace {
+
+/// The box of `object`'s eight corners under `to_world` (unpadded: for
+/// framing and ray offsets; the top level pads its own).
+BBox corners_box(const BBox& object, const Affine& to_world) {
+  BBox b;
+  if (object.empty()) return b;
+  for (int k = 0; k < 8; ++k)
+    b.extend(to_world.point({(k & 1) ? object.hi.x : object.lo.x, (k & 2) ? object.hi.y : object.lo.y, (k & 4) ? object.hi.z : object.lo.z}));
+  return b;
+}
+
+bool finite_transform(const Affine& a) {
+  for (const auto& row : a.m)
+    for (float v : row)
+      if (!std::isfinite(v)) return false;
+  return true;
+}
+
+}  // namespace
+
+void InstancedFrame::load(const Scene& scene, std::size_t frame) {
+  ATRACER_CHECK(scene.instancing && scene.instancing->soupless, "an instanced frame needs a scene that stores no soup");
+  const Instancing& inst = *scene.instancing;
+  const bool same_scene = inst_ == &inst && meshes_.size() == inst.meshes.size();
+  inst_ = &inst;
+  inst.transforms(frame, to_world_);
+  if (!same_scene) {
+    meshes_.clear();
+    meshes_.reserve(inst.meshes.size());
+    mesh_boxes_.clear();
+    for (const Scene& m : inst.meshes) {
+      meshes_.emplace_back(m, m.frame_count() > 1 ? frame : 0);
+      mesh_boxes_.push_back(meshes_.back().view().bounds());
+    }
+  } else {
+    for (std::size_t m = 0; m < meshes_.size(); ++m)
+      if (inst.mesh_deforms(m)) {
+        meshes_[m].load(inst.meshes[m], frame);
+        mesh_boxes_[m] = meshes_[m].view().bounds();
+      }
+  }
+  bounds_ = BBox{};
+  for (std::size_t i = 0; i < to_world_.size(); ++i) {
+    if (!finite_transform(to_world_[i]))
+      throw Error(scene.name, 0, "frame " + std::to_string(frame) + ": instance " + std::to_string(i) + "'s transform is not finite");
+    const BBox b = corners_box(mesh_boxes_[inst.instances[i].mesh], to_world_[i]);
+    if (b.empty()) continue;
+    if (max_component(max(b.hi, -b.lo)) > kMaxVertexCoordinate)
+      throw Error(scene.name, 0, "frame " + std::to_string(frame) + ": instance " + std::to_string(i) +
+                                     " lies beyond +-1e10, where the single-precision triangle test overflows");
+    bounds_.extend(b);
+  }
+  triangles_ = inst.instanced_triangles();
+}
+
+InstancedFrame::Located InstancedFrame::locate(std::uint32_t t) const {
+  const auto& first = inst_->first_triangle;
+  const auto it = std::upper_bound(first.begin(), first.end(), t);
+  ATRACER_CHECK(it != first.begin() && t < triangles_, "triangle out of range");
+  const auto i = static_cast<std::uint32_t>(it - first.begin() - 1);
+  return {i, inst_->instances[i].mesh, t - first[i]};
+}
+
+Triangle InstancedFrame::triangle(std::uint32_t t) const {
+  const Located l = locate(t);
+  const Triangle o = meshes_[l.mesh].view().triangle(l.triangle);
+  const Affine& w = to_world_[l.instance];
+  return {w.point(o.p0), w.point(o.p1), w.point(o.p2)};
+}
+
+Vec3 InstancedFrame::shading_normal(const Hit& hit, Vec3 ng) const {
+  const Located l = locate(hit.prim);
+  const SceneView m = meshes_[l.mesh].view();
+  if (m.normal_indices.empty()) return ng;
+  const std::uint32_t* ni = &m.normal_indices[3 * static_cast<std::size_t>(l.triangle)];
+  if (ni[0] == kInvalidId || ni[1] == kInvalidId || ni[2] == kInvalidId) return ng;
+  const Affine& w = to_world_[l.instance];
+  // Each vertex normal to the world and made unit first, as the flattened
+  // soup stores them (flatten_instances), then interpolated as for a soup.
+  auto world = [&](std::uint32_t k) { return unit_or_zero(w.normal(m.normals[k])); };
+  const Vec3 n = world(ni[0]) * (1 - hit.u - hit.v) + world(ni[1]) * hit.u + world(ni[2]) * hit.v;
+  const float len = length(n);
+  if (!(len > 1e-6f) || !std::isfinite(len)) return ng;
+  return dot(n, ng) < 0 ? n / -len : n / len;
+}
+
+std::uint32_t InstancedFrame::material(std::uint32_t t) const {
+  const Located l = locate(t);
+  return meshes_[l.mesh].view().material_ids[l.triangle];
+}
+
+bool InstancedFrame::texcoord(const Hit& hit, Vec2& uv) const {
+  const Located l = locate(hit.prim);
+  const SceneView m = meshes_[l.mesh].view();
+  if (m.texcoord_indices.empty()) return false;
+  const std::uint32_t* ti = &m.texcoord_indices[3 * static_cast<std::size_t>(l.triangle)];
+  uv = m.texcoords[ti[0]] * (1 - hit.u - hit.v) + m.texcoords[ti[1]] * hit.u + m.texcoords[ti[2]] * hit.v;
+  return true;
+}
+
+void flatten_instances(Scene& scene) {
+  if (!scene.instancing) return;
+  if (!scene.instancing->soupless) {
+    scene.instancing.reset();
+    return;
+  }
+  const std::shared_ptr<const Instancing> inst = scene.instancing;
+  // Every mesh's vertices, normals and coordinates once per instance.
+  std::uint64_t vertices = 0, triangles = 0, normals = 0;
+  for (const SceneInstance& i : inst->instances) {
+    const Scene& m = inst->meshes[i.mesh];
+    vertices += m.vertex_count;
+    triangles += m.triangle_count();
+    normals += m.frames->normal_count();
+  }
+  require_memory(scene_memory_estimate(vertices, triangles, 0) + normals * sizeof(Vec3) * 2,
+                 "the flattened " + std::to_string(inst->instances.size()) + " instances of " + std::to_string(triangles) + " triangles",
+                 scene.name);
+  if (vertices > 0xFFFFFFFEu) throw Error(scene.name, 0, "its flattened soup would have more than 2^32 - 2 vertices");
+  scene.indices.clear();
+  scene.material_ids.clear();
+  scene.normal_indices.clear();
+  scene.texcoords.clear();
+  scene.texcoord_indices.clear();
+  bool any_normals = false, any_texcoords = false, smooth = false;
+  for (const Scene& m : inst->meshes) {
+    any_normals = any_normals || !m.normal_indices.empty();
+    any_texcoords = any_texcoords || !m.texcoord_indices.empty();
+    smooth = smooth || m.smooth;
+  }
+  std::uint32_t vertex_base = 0, normal_base = 0;
+  for (const SceneInstance& i : inst->instances) {
+    const Scene& m = inst->meshes[i.mesh];
+    const auto tex_base = static_cast<std::uint32_t>(scene.texcoords.size());
+    for (std::uint32_t v : m.indices) scene.indices.push_back(vertex_base + v);
+    scene.material_ids.insert(scene.material_ids.end(), m.material_ids.begin(), m.material_ids.end());
+    if (any_normals) {
+      if (m.normal_indices.empty()) scene.normal_indices.insert(scene.normal_indices.end(), m.indices.size(), kInvalidId);
+      for (std::uint32_t n : m.normal_indices) scene.normal_indices.push_back(n == kInvalidId ? kInvalidId : normal_base + n);
+    }
+    if (any_texcoords) {
+      scene.texcoords.insert(scene.texcoords.end(), m.texcoords.begin(), m.texcoords.end());
+      if (m.texcoord_indices.empty()) {
+        if (scene.texcoords.size() == tex_base) scene.texcoords.push_back({0, 0});
+        scene.texcoord_indices.insert(scene.texcoord_indices.end(), m.indices.size(), tex_base);
+      }
+      for (std::uint32_t t : m.texcoord_indices) scene.texcoord_indices.push_back(tex_base + t);
+    }
+    vertex_base += static_cast<std::uint32_t>(m.vertex_count);
+    normal_base += static_cast<std::uint32_t>(m.frames->normal_count());
+  }
+  scene.vertex_count = vertex_base;
+  scene.smooth = smooth && !any_normals;
+  // Positions and normals of a frame: each instance's mesh through its transform.
+  auto each = [inst](std::size_t frame, std::vector<Vec3>& out, bool normal) {
+    std::vector<Affine> to_world;
+    inst->transforms(frame, to_world);
+    out.clear();
+    std::vector<Vec3> mesh;
+    for (std::size_t i = 0; i < to_world.size(); ++i) {
+      const Scene& m = inst->meshes[inst->instances[i].mesh];
+      const std::size_t f = m.frame_count() > 1 ? frame : 0;
+      if (normal) m.frames->normals(f, mesh);
+      else m.frames->positions(f, mesh);
+      if (normal && mesh.size() != m.frames->normal_count()) mesh.resize(m.frames->normal_count());
+      for (const Vec3& p : mesh) out.push_back(normal ? unit_or_zero(to_world[i].normal(unit_or_zero(p))) : to_world[i].point(p));
+    }
+  };
+  scene.frames = std::make_shared<procedural::FunctionFrames>(
+      inst->motion->frame_count(), [each](std::size_t f, std::vector<Vec3>& out) { each(f, out, false); }, any_normals ? normal_base : 0,
+      [each](std::size_t f, std::vector<Vec3>& out) { each(f, out, true); });
+  scene.instancing.reset();
+  scene.validate();
+}
+
+}  // namespace atracer
