@@ -13,6 +13,7 @@
 #include <thread>
 
 #include "atracer/accel/accel.h"
+#include "atracer/accel/two_level/instanced_accel.h"
 #include "atracer/atracer.h"
 #include "atracer/render/integrators.h"
 #include "atracer/render/renderer.h"
@@ -75,7 +76,8 @@ py::array_t<float> render_image(const std::string& scene_name, const std::string
     BuildConfig config;
     config.watertight = watertight;
     config.threads = rs.threads;
-    auto accel = make_accel(structure);
+    // The soup where the scene stores one (as ever), else its two levels (a forest).
+    auto accel = scene.instancing && scene.instancing->soupless ? make_scene_accel(scene, structure) : make_accel(structure);
     build_structure(*accel, data.view(), config);
     const RenderContext ctx(*accel, scene, data.view(), scene.camera_at(frame));
     linear = render(ctx, *integrator, rs).linear;

@@ -229,7 +229,7 @@ TEST(MpiAutoRebuild, BuildsAndRefitsFallOnTheFramesOfOneProcess) {
 // Scenes of instances and of changing topology on 2 ranks, frames handed
 // out in chunks: the images and stats rows (but the timings) are one
 // process's. The robots trace through two levels (the chunks' first frames
-// build them afresh); a generated OBJ sequence whose triangles change at
+// build them afresh), and so does a forest; a generated OBJ sequence whose triangles change at
 // frames 2 and 4 rebuilds there on whichever rank holds them.
 TEST(MpiScenes, TwoLevelAndTopologyChangingScenesRenderAsOneProcess) {
   const std::string dir = temp_dir("mpi_scenes");
@@ -242,7 +242,11 @@ TEST(MpiScenes, TwoLevelAndTopologyChangingScenesRenderAsOneProcess) {
     for (auto at = text.find('Z'); at != std::string::npos; at = text.find('Z')) text.replace(at, 1, std::to_string(0.1 * f));
     write_text(dir + "/t_" + std::to_string(f) + ".obj", text);
   }
-  std::vector<std::string> jobs = {"render --scene " + dir + "/t_%d.obj -res 20 20 -fpb 4 --chunk 2"};
+  // A forest (a scene of instances alone) of 30 copies of the built-in random triangles.
+  write_text(dir + "/forest.json",
+             R"({"scenes": {"f": {"generator": "forest", "params": {"mesh": "random", "instances": 30, "frames": 4, "seed": 2}}}})");
+  std::vector<std::string> jobs = {"render --scene " + dir + "/t_%d.obj -res 20 20 -fpb 4 --chunk 2",
+                                   "render --catalog " + dir + "/forest.json -scn f -res 24 24 -fpb 2 --chunk 2"};
   if (have_shared_scenes()) jobs.push_back("render -scn robots --frames 0:7 -res 32 24 -fpb 3 --chunk 3");
   for (std::size_t j = 0; j < jobs.size(); ++j) {
     const std::string a = dir + "/a" + std::to_string(j), b = dir + "/b" + std::to_string(j);

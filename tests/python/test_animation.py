@@ -121,3 +121,25 @@ def test_an_animated_mesh_and_bad_arguments():
             atracer.Animation("marbles", **kwargs)
     with pytest.raises(ValueError, match="does not exist"):
         atracer.Animation("marbles", frames="0:1").update(2)
+
+
+@pytest.mark.skipif(not SHARED.is_dir(), reason=f"shared scene folder {SHARED} is absent")
+def test_the_forest_of_a_billion_triangles_renders_and_names_its_instances(monkeypatch):
+    # The catalog's forest stores no soup: 10,000 copies of the dragon.
+    a = atracer.Animation("forest", structure="bvh8", frames=(0, 1), scene_root=str(SHARED))
+    assert a.two_level
+    a.update(1)
+    # Rays straight down onto the forest's middle: they hit copies (instances >= 1) or the ground (0).
+    n = 64
+    xs = np.linspace(-50, 50, n, dtype=np.float32)
+    o = np.stack([xs, np.full(n, 100, np.float32), np.zeros(n, np.float32)], axis=1)
+    d = np.tile(np.array([[0, -1, 0]], np.float32), (n, 1))
+    got = a.intersect(o, d)
+    assert np.all(got["prim"] != 0xFFFFFFFF)
+    assert np.all((got["instance"] >= 0) & (got["instance"] <= 10000))
+    assert (got["instance"] >= 1).sum() > 0 and (got["instance"] == 0).sum() > 0
+    image = atracer.render("forest", structure="bvh8", width=24, height=16, threads=1, scene_root=str(SHARED))
+    assert image.shape == (16, 24, 3) and image.max() > 0.1
+    monkeypatch.setenv("ATRACER_MEMORY_LIMIT", "2G")  # on any machine: a billion triangles as one soup need more
+    with pytest.raises(atracer.Error, match="memory"):
+        atracer.load_scene("forest", scene_root=str(SHARED))

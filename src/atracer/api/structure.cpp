@@ -9,6 +9,7 @@
 #include "atracer/api/batch.h"
 #include "atracer/atracer.h"
 #include "atracer/scene/catalog.h"
+#include "atracer/scene/instanced_frame.h"
 #include "atracer/util/parallel.h"
 
 namespace atracer {
@@ -190,7 +191,8 @@ std::size_t Structure::triangle_count() const { return impl().indices.size() / 3
 const BuildConfig& Structure::config() const { return impl().config; }
 
 Mesh load_mesh(const std::string& path_or_name, std::size_t frame, const std::string& scene_root) {
-  const Scene scene = load_named_or_path(path_or_name, scene_root);
+  Scene scene = load_named_or_path(path_or_name, scene_root);
+  flatten_instances(scene);  // the world's triangles (a scene of instances alone stores none)
   const FrameData data(scene, frame);  // checks the frame
   Mesh mesh;
   mesh.frame_count = scene.frame_count();

@@ -96,6 +96,8 @@ class Bench {
   /// largest memory (node, reference and triangle bytes) over its frames.
   struct AnimationSums {
     double update_ms = 0, render_ms = 0, bytes = 0;
+    double first_update_ms = 0;  ///< The first frame's (every mesh built).
+    double rays = 0;             ///< Primary plus secondary rays over the animation.
   };
   AnimationSums animation_run(const Scene& scene, const std::string& structure, const std::string& mode,
                                           const std::string& policy, unsigned th, std::size_t frames) const;
@@ -128,6 +130,8 @@ class Bench {
   void animation_tables(std::ostream& md) const;
   /// Scenes of instances: their two levels against the flattened soup, ours and Embree's.
   void two_level_tables(std::ostream& md) const;
+  /// Scenes of instances alone (the forest): first build, updates, Mrays/s and memory of each run.
+  void forest_tables(std::ostream& md) const;
   static std::string num(double v);
   std::string cell(const Figure* f) const;
   void table(std::ostream& md, const std::string& exp, const std::string& title, unsigned threads = 1) const;

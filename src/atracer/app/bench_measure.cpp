@@ -248,6 +248,8 @@ Bench::AnimationSums Bench::animation_run(const Scene& scene, const std::string&
     sums.update_ms += s.update_ms;
     sums.render_ms += s.render_ms;
     sums.bytes = std::max(sums.bytes, static_cast<double>(s.node_bytes + s.ref_bytes + s.triangle_bytes));
+    if (f == 0) sums.first_update_ms = s.update_ms;
+    sums.rays += static_cast<double>(s.rays);
   }
   return sums;
 }
@@ -269,10 +271,19 @@ void Bench::animation(const Scene& scene, const std::string& name) {
   // the best-against-best ratio.
   // A scene of instances runs twice: through its two levels (ours, or
   // Embree's for embree*), and flattened to its soup (param suffix /flat).
+  // A scene of instances alone (the forest's billion triangles) runs
+  // flattened only where its soup fits in memory.
   Scene flat;
+  bool flattened_too = false;
+  const bool soupless = scene.instancing && scene.instancing->soupless;
   if (scene.instancing) {
-    flat = scene;
-    flatten_instances(flat);
+    try {
+      flat = scene;
+      flatten_instances(flat);
+      flattened_too = true;
+    } catch (const Error& e) {
+      log_ << "bench: " << name << " runs through its instances only: " << e.what() << "\n";
+    }
   }
   struct Run {
     std::string structure, policy;
@@ -280,6 +291,7 @@ void Bench::animation(const Scene& scene, const std::string& name) {
     const char* mode;
     const Scene* scene;
     Figure *total, *render_only, *update, *bytes;
+    Figure *first_update = nullptr, *mrays = nullptr;  ///< Scenes of instances alone.
   };
   std::vector<Run> runs;
   for (const auto& structure : list) {
@@ -291,13 +303,17 @@ void Bench::animation(const Scene& scene, const std::string& name) {
     for (unsigned th : o_.threads)
       for (const char* mode : kAnimationModes)
         for (const bool flattened : {false, true}) {
-          if (flattened && !scene.instancing) continue;
+          if (flattened && !flattened_too) continue;
           for (const auto& policy : policies(structure, can_refit)) {
             const std::string param = std::string(mode) + "/" + policy + (flattened ? "/flat" : "");
             runs.push_back({structure, policy, th, mode, flattened ? &flat : &scene, &figure("animation_ms", name, structure, "ms", th, param),
                             &figure("animation_render_ms", name, structure, "ms", th, param),
                             &figure("animation_update_ms", name, structure, "ms", th, param),
                             &figure("animation_bytes", name, structure, "bytes", th, param)});
+            if (soupless && !flattened) {
+              runs.back().first_update = &figure("animation_first_update_ms", name, structure, "ms", th, param);
+              runs.back().mrays = &figure("animation_mrays", name, structure, "Mrays/s", th, param);
+            }
           }
         }
   }
@@ -312,6 +328,8 @@ void Bench::animation(const Scene& scene, const std::string& name) {
       run.render_only->reps.push_back(a.render_ms);
       run.update->reps.push_back(a.update_ms);
       run.bytes->reps.push_back(a.bytes);
+      if (run.first_update) run.first_update->reps.push_back(a.first_update_ms);
+      if (run.mrays) run.mrays->reps.push_back(a.render_ms > 0 ? a.rays / (a.render_ms * 1e3) : 0.0);
     }
   steps_ += structures_.size();
 }

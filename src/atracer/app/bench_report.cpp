@@ -28,6 +28,7 @@ std::string Bench::markdown() const {
   if (o_.animation) {
     animation_tables(md);
     two_level_tables(md);
+    forest_tables(md);
     return md.str();
   }
   md << " frames per scene for tables 3.3, 3.5, 3.6: up to " << o_.frames
@@ -174,6 +175,45 @@ void Bench::two_level_tables(std::ostream& md) const {
         }
       }
     }
+}
+
+void Bench::forest_tables(std::ostream& md) const {
+  // The median over the runs of each run's updates after its first frame.
+  auto later_median = [](const Figure& all, const Figure& first) {
+    Figure later = all;
+    for (std::size_t i = 0; i < later.reps.size() && i < first.reps.size(); ++i) later.reps[i] -= first.reps[i];
+    return later.median();
+  };
+  std::vector<std::string> scenes;
+  for (const Figure& f : figures_)
+    if (f.experiment == "animation_mrays" && std::find(scenes.begin(), scenes.end(), f.scene) == scenes.end()) scenes.push_back(f.scene);
+  for (const std::string& scene : scenes) {
+    const std::string frames = std::to_string(animation_frames_.count(scene) ? animation_frames_.at(scene) : 0);
+    md << "\n### " << scene << " (" << triangles_.at(scene) << " triangles, " << frames << " frames): a scene of instances alone, "
+       << "through its two levels\n\n| mode | threads | structure -fpb | first build ms | later updates ms | render ms | Mrays/s | "
+          "over Embree's best | structure MB |\n|---|---|---|---|---|---|---|---|---|\n";
+    for (const char* mode : kAnimationModes)
+      for (unsigned th : o_.threads) {
+        double embree_best = 0;
+        for (const Figure& f : figures_)
+          if (f.experiment == "animation_mrays" && f.scene == scene && f.threads == th && is_embree(f.structure) &&
+              f.param.starts_with(std::string(mode) + "/"))
+            embree_best = std::max(embree_best, f.median());
+        for (const Figure& f : figures_) {
+          if (f.experiment != "animation_mrays" || f.scene != scene || f.threads != th || !f.param.starts_with(std::string(mode) + "/"))
+            continue;
+          const Figure* first = find("animation_first_update_ms", scene, f.structure, th, f.param);
+          const Figure* update = find("animation_update_ms", scene, f.structure, th, f.param);
+          const Figure* render = find("animation_render_ms", scene, f.structure, th, f.param);
+          const Figure* bytes = find("animation_bytes", scene, f.structure, th, f.param);
+          const std::string policy = f.param.substr(f.param.find('/') + 1);
+          md << "| " << mode << " | " << th << " | " << f.structure << " -fpb " << policy << " | " << (first ? num(first->median()) : "–")
+             << " | " << (update && first ? num(later_median(*update, *first)) : "–") << " | " << (render ? num(render->median()) : "–")
+             << " | " << num(f.median()) << " | " << (embree_best > 0 ? num(f.median() / embree_best) + "x" : "–") << " | "
+             << (bytes ? num(bytes->median() / 1e6) : "–") << " |\n";
+        }
+      }
+  }
 }
 
 std::string Bench::num(double v) {

@@ -2,6 +2,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
+#include <string>
 #include <memory>
 
 #include "atracer/core/affine.h"
@@ -75,6 +77,14 @@ Scene make_forest(const Scene& mesh_in, const ForestParams& p) {
   const float cell = 1.3f * footprint;
   const auto side = static_cast<unsigned>(std::ceil(std::sqrt(static_cast<double>(p.instances))));
   const float half = 0.5f * static_cast<float>(side) * cell;
+  // Within the coordinate range, with the ground's margin and a scaled, turned mesh's reach.
+  const float reach = half + cell + 2 * std::max({footprint, height, max_component(max(box.hi, -box.lo))});
+  if (!(reach < kMaxVertexCoordinate)) {
+    char buf[160];
+    std::snprintf(buf, sizeof buf, "forest: %u instances of a mesh %.3g across spread to +-%.3g, beyond +-1e10", p.instances,
+                  static_cast<double>(footprint), static_cast<double>(reach));
+    throw Error(std::string(buf) + ", where the single-precision triangle test overflows (use fewer instances or a smaller mesh)");
+  }
   // The mesh stands on the plane y = 0 with its footprint centred on the origin.
   const Affine to_base = Affine::translate({-0.5f * (box.lo.x + box.hi.x), -box.lo.y, -0.5f * (box.lo.z + box.hi.z)});
 

@@ -21,6 +21,18 @@ std::vector<std::uint32_t> Instancing::owners() const {
   return owner;
 }
 
+InstanceOwners::InstanceOwners(const Instancing& inst) : triangles_(inst.instanced_triangles()) {
+  if (inst.soup_triangle.empty()) first_ = inst.first_triangle;
+  else table_ = inst.owners();
+}
+
+std::uint32_t InstanceOwners::of(std::uint32_t triangle) const {
+  ATRACER_CHECK(triangle < triangles_, "triangle out of range");
+  if (!table_.empty()) return table_[triangle];
+  const auto it = std::upper_bound(first_.begin(), first_.end(), triangle);
+  return static_cast<std::uint32_t>(it - first_.begin() - 1);
+}
+
 std::size_t Instancing::unique_triangles() const {
   std::size_t n = 0;
   for (const Scene& m : meshes) n += m.triangle_count();

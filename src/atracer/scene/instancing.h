@@ -112,4 +112,20 @@ struct Instancing {
   std::shared_ptr<Instancing> subrange(std::size_t first, std::size_t count) const;
 };
 
+/// A soup triangle's instance, for hits' instance ids: a binary search of
+/// first_triangle where the soup keeps the instances' order (no table: a
+/// forest's billion triangles would need 4 GB of it), else a table of each
+/// soup triangle's owner.
+class InstanceOwners {
+ public:
+  InstanceOwners() = default;
+  explicit InstanceOwners(const Instancing& inst);
+  /// Throws Error for a triangle out of range.
+  std::uint32_t of(std::uint32_t triangle) const;
+
+ private:
+  std::vector<std::uint32_t> first_, table_;
+  std::size_t triangles_ = 0;
+};
+
 }  // namespace atracer

@@ -50,7 +50,7 @@ struct EmbreeInstancedAccel::Impl : Device {
 EmbreeInstancedAccel::EmbreeInstancedAccel(std::shared_ptr<const Instancing> instancing, EmbreeQuality quality)
     : impl_(std::make_unique<Impl>()), inst_(std::move(instancing)), quality_(quality) {
   ATRACER_CHECK(inst_ != nullptr, "a two-level structure needs the scene's instances");
-  owner_ = inst_->owners();
+  owners_ = InstanceOwners(*inst_);
 }
 EmbreeInstancedAccel::~EmbreeInstancedAccel() = default;
 
@@ -272,9 +272,6 @@ std::string EmbreeInstancedAccel::describe() const {
          std::to_string(inst_->meshes.size()) + " meshes, " + std::to_string(inst_->unique_triangles()) + " unique triangles)";
 }
 
-std::uint32_t EmbreeInstancedAccel::instance_of(std::uint32_t triangle) const {
-  ATRACER_CHECK(triangle < owner_.size(), "triangle out of range");
-  return owner_[triangle];
-}
+std::uint32_t EmbreeInstancedAccel::instance_of(std::uint32_t triangle) const { return owners_.of(triangle); }
 
 }  // namespace atracer

@@ -51,7 +51,7 @@ class EmbreeInstancedAccel final : public TwoLevelAccel {
   std::unique_ptr<Impl> impl_;
   std::shared_ptr<const Instancing> inst_;
   EmbreeQuality quality_;
-  std::vector<std::uint32_t> owner_;  ///< Each soup triangle's instance.
+  InstanceOwners owners_;
   std::size_t built_ = 0, refitted_ = 0;
 };
 

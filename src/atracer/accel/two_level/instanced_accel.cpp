@@ -11,12 +11,25 @@
 #endif
 
 namespace atracer {
+namespace {
+std::shared_ptr<const Instancing> checked(std::shared_ptr<const Instancing> inst) {
+  ATRACER_CHECK(inst != nullptr, "a two-level structure needs the scene's instances");
+  return inst;
+}
+/// Counts the world rays once (stats' rays, as any structure's): each
+/// mesh's structure counted the rays that entered its instances.
+void count_world_rays(TraversalStats* stats, std::uint64_t before, std::size_t n) {
+#if defined(ATRACER_STATS) && ATRACER_STATS
+  if (stats) stats->rays = before + n;
+#else
+  (void)stats, (void)before, (void)n;
+#endif
+}
+}  // namespace
 
 InstancedAccel::InstancedAccel(std::shared_ptr<const Instancing> instancing, const std::string& bottom)
-    : inst_(std::move(instancing)), two_(bottom) {
-  ATRACER_CHECK(inst_ != nullptr, "a two-level structure needs the scene's instances");
+    : inst_(checked(std::move(instancing))), two_(bottom), owners_(*inst_) {
   two_.set_mesh_count(inst_->meshes.size());
-  if (!inst_->soup_triangle.empty()) instance_of_soup_ = inst_->owners();
 }
 
 std::size_t InstancedAccel::frame_of(const SceneView& view) const {
@@ -110,19 +123,29 @@ void InstancedAccel::refit(const SceneView& scene) {
 }
 
 bool InstancedAccel::intersect(Ray& ray, Hit& hit, TraversalStats* stats) const {
+  const std::uint64_t before = stats ? stats->rays : 0;
   InstanceHit h;
-  if (!two_.intersect(ray, h, stats)) return false;
+  const bool found = two_.intersect(ray, h, stats);
+  count_world_rays(stats, before, 1);
+  if (!found) return false;
   hit = h.hit;
   hit.prim = inst_->soup_of(inst_->first_triangle[h.instance] + h.hit.prim);
   return true;
 }
 
-bool InstancedAccel::occluded(const Ray& ray, TraversalStats* stats) const { return two_.occluded(ray, stats); }
+bool InstancedAccel::occluded(const Ray& ray, TraversalStats* stats) const {
+  const std::uint64_t before = stats ? stats->rays : 0;
+  const bool blocked = two_.occluded(ray, stats);
+  count_world_rays(stats, before, 1);
+  return blocked;
+}
 
 void InstancedAccel::intersect_batch(std::span<Ray> rays, std::span<Hit> hits, TraversalStats* stats) const {
   thread_local std::vector<InstanceHit> found;
   found.assign(rays.size(), InstanceHit{});
+  const std::uint64_t before = stats ? stats->rays : 0;
   two_.intersect_batch(rays, found, stats);
+  count_world_rays(stats, before, rays.size());
   for (std::size_t i = 0; i < rays.size(); ++i) {
     if (!found[i].valid()) continue;
     hits[i] = found[i].hit;
@@ -131,7 +154,9 @@ void InstancedAccel::intersect_batch(std::span<Ray> rays, std::span<Hit> hits, T
 }
 
 void InstancedAccel::occluded_batch(std::span<const Ray> rays, std::span<std::uint8_t> occluded, TraversalStats* stats) const {
+  const std::uint64_t before = stats ? stats->rays : 0;
   two_.occluded_batch(rays, occluded, stats);
+  count_world_rays(stats, before, rays.size());
 }
 
 std::size_t InstancedAccel::node_count() const {
@@ -150,16 +175,7 @@ std::string InstancedAccel::describe() const {
   return out;
 }
 
-std::uint32_t InstancedAccel::instance_of(std::uint32_t triangle) const {
-  if (!inst_->soup_triangle.empty()) {
-    ATRACER_CHECK(triangle < instance_of_soup_.size(), "triangle out of range");
-    return instance_of_soup_[triangle];
-  }
-  const auto& first = inst_->first_triangle;
-  const auto it = std::upper_bound(first.begin(), first.end(), triangle);
-  ATRACER_CHECK(it != first.begin(), "triangle before the first instance");
-  return static_cast<std::uint32_t>(it - first.begin() - 1);
-}
+std::uint32_t InstancedAccel::instance_of(std::uint32_t triangle) const { return owners_.of(triangle); }
 
 std::unique_ptr<Accel> make_scene_accel(std::shared_ptr<const Instancing> instancing, const std::string& name) {
   if (!instancing) return make_accel(name);

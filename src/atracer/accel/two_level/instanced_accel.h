@@ -59,7 +59,7 @@ class InstancedAccel final : public TwoLevelAccel {
   std::vector<Affine> transforms_;
   std::vector<InstanceView> placed_;
   std::size_t built_ = 0, refitted_ = 0;
-  std::vector<std::uint32_t> instance_of_soup_;  ///< Where Instancing::soup_triangle reorders: each soup triangle's instance.
+  InstanceOwners owners_;
 };
 
 /// The structure a scene's frames are traced with: a two-level one where the

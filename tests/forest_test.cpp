@@ -1,0 +1,244 @@
+// The catalog's forest (issue 44): a scene of instances alone
+// (Instancing::soupless), traced through two levels and shaded through its
+// instances (InstancedFrame). A small forest of a generated mesh answers as
+// brute force on its flattened soup on every path and bottom structure;
+// shading a hit reads what the soup would; its images equal the soup's,
+// bit for bit on any thread count; and its limits are errors.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <fstream>
+#include <utility>
+
+#include "atracer/accel/accel.h"
+#include "atracer/accel/two_level/instanced_accel.h"
+#include "atracer/anim/updater.h"
+#include "atracer/render/integrators.h"
+#include "atracer/scene/catalog.h"
+#include "atracer/scene/forest.h"
+#include "atracer/scene/instanced_frame.h"
+#include "atracer/scene/instancing.h"
+#include "atracer/scene/procedural.h"
+#include "test_util.h"
+#include "two_level_util.h"
+
+namespace atracer::test {
+namespace {
+
+/// A forest of `instances` copies of 60 random triangles over 3 frames, from a catalog.
+Scene small_forest(unsigned instances, const LoadOptions& options = {}) {
+  const Catalog c = Catalog::parse(R"({"scenes": {
+      "tiny": {"generator": "random", "params": {"triangles": 60, "seed": 3}},
+      "test": {"generator": "forest", "params": {"mesh": "tiny", "instances": )" +
+                                       std::to_string(instances) + R"(, "frames": 3, "seed": 5}}}})",
+                                   "test catalog");
+  return c.load("test", "", options);
+}
+
+/// Rays from above the forest's box towards points inside it (fixed seed).
+std::vector<Ray> rays_into(const BBox& box, std::size_t n, std::uint64_t seed) {
+  Rng rng(seed);
+  const Vec3 e = box.extent();
+  std::vector<Ray> rays;
+  for (std::size_t i = 0; i < n; ++i) {
+    const Vec3 o{box.lo.x + e.x * rng.uniform(-0.2f, 1.2f), box.hi.y + e.y * rng.uniform(0.2f, 3.0f), box.lo.z + e.z * rng.uniform(-0.2f, 1.2f)};
+    const Vec3 to{box.lo.x + e.x * rng.uniform(), box.lo.y + e.y * rng.uniform(), box.lo.z + e.z * rng.uniform()};
+    rays.push_back({o, 0.0f, to - o, kInfinity});
+  }
+  return rays;
+}
+
+// The forest stores no soup: its instances (the ground and 30 copies) are
+// its triangles. Every bottom structure, and Embree's two levels, answers
+// as brute force on the flattened soup frame by frame (a build at frames 0
+// and 2, a refit at 1), single rays and batches, closest and any hit, with
+// the Moeller-Trumbore and the watertight test; and a hit's instance is
+// the one whose triangles hold it.
+TEST(Forest, EveryStructureAnswersAsBruteForceOnTheFlattenedSoup) {
+  const Scene scene = small_forest(30);
+  ASSERT_TRUE(scene.instancing && scene.instancing->soupless);
+  const Instancing& inst = *scene.instancing;
+  EXPECT_EQ(scene.triangle_count(), 0u);
+  EXPECT_EQ(inst.instances.size(), 31u);
+  EXPECT_EQ(inst.meshes.size(), 2u);
+  EXPECT_EQ(scene.world_triangle_count(), 30u * 60u + 2u);
+  LoadOptions flat_options;
+  flat_options.flatten = true;
+  const Scene flat = small_forest(30, flat_options);
+  ASSERT_FALSE(flat.instancing);
+  ASSERT_EQ(flat.triangle_count(), scene.world_triangle_count());
+  const std::vector<std::uint32_t> owner = instance_owners(inst);
+  std::vector<std::string> structures = bottom_levels();
+  for (const std::string& n : accel_names())
+    if (n == "embree") structures.push_back(n);
+  for (const std::string& structure : structures)
+    for (const bool watertight : {false, true}) {
+      SCOPED_TRACE(structure + (watertight ? " watertight" : ""));
+      auto accel = make_scene_accel(scene, structure);
+      auto* two = dynamic_cast<TwoLevelAccel*>(accel.get());
+      ASSERT_NE(two, nullptr);
+      BuildConfig config;
+      config.watertight = watertight;
+      SoupCounts counts, batch;
+      for (std::size_t f = 0; f < 3; ++f) {
+        const FrameData frame(scene, f), soup(flat, f);
+        if (f == 1) accel->refit(frame.view());
+        else build_structure(*accel, frame.view(), config);
+        const std::vector<Ray> rays = rays_into(frame.view().bounds(), sanitized_scale(400, 4), 11 + f);
+        compare_with_soup(*two, soup.view(), rays, [&](std::uint32_t p) { return owner[p]; }, counts);
+        compare_batch_with_soup(*two, soup.view(), rays, [&](std::uint32_t p) { return owner[p]; }, batch);
+      }
+      EXPECT_GT(counts.hits, counts.compared / 4);
+      EXPECT_LE(counts.other, allowed_other(counts.compared)) << counts.other << " of " << counts.compared;
+      EXPECT_LE(batch.other, allowed_other(batch.compared)) << batch.other << " of " << batch.compared;
+    }
+}
+
+/// An OBJ grid of 3 x 3 quads with texture coordinates and tilted normals.
+std::string write_grid_obj(const std::string& dir) {
+  const std::string path = dir + "/grid.obj";
+  std::ofstream out(path);
+  for (int z = 0; z < 4; ++z)
+    for (int x = 0; x < 4; ++x) {
+      out << "v " << x << " " << 0.3 * ((x * 7 + z * 3) % 4) << " " << z << "\n";
+      out << "vt " << x / 3.0 << " " << z / 3.0 << "\n";
+      out << "vn " << 0.2 * (x - 1.5) << " 1 " << 0.3 * (z - 1.5) << "\n";
+    }
+  for (int z = 0; z < 3; ++z)
+    for (int x = 0; x < 3; ++x) {
+      const int a = 1 + z * 4 + x, b = a + 1, c = a + 5, d = a + 4;
+      out << "f " << a << "/" << a << "/" << a << " " << b << "/" << b << "/" << b << " " << c << "/" << c << "/" << c << "\n";
+      out << "f " << a << "/" << a << "/" << a << " " << c << "/" << c << "/" << c << " " << d << "/" << d << "/" << d << "\n";
+    }
+  return path;
+}
+
+// Shading a hit reads through the instances what the flattened soup
+// stores: the same world triangle and facet normal (bit for bit), the same
+// material, and the same shading normal and texture coordinates (within
+// rounding) at any point of every triangle, for a mesh with the file's
+// normals and coordinates; the frame's box (the instances' boxes) holds the soup's.
+TEST(Forest, ShadesThroughTheInstancesAsTheFlattenedSoup) {
+  ForestParams p;
+  p.instances = 7;
+  p.frames = 2;
+  const Scene mesh = load_scene_path(write_grid_obj(temp_dir("forest_shading")));
+  ASSERT_FALSE(mesh.normal_indices.empty());
+  ASSERT_FALSE(mesh.texcoord_indices.empty());
+  const Scene scene = make_forest(mesh, p);
+  Scene flat = scene;
+  flatten_instances(flat);
+  ASSERT_EQ(flat.triangle_count(), 7u * 18u + 2u);
+  Rng rng(9);
+  for (std::size_t f = 0; f < 2; ++f) {
+    const FrameData a(scene, f), b(flat, f);
+    const SceneView va = a.view(), vb = b.view();
+    ASSERT_NE(va.instanced, nullptr);
+    EXPECT_EQ(va.world_triangle_count(), vb.triangle_count());
+    EXPECT_TRUE(va.bounds().contains(vb.bounds())) << "the instances' boxes hold their triangles";
+    for (std::uint32_t t = 0; t < vb.triangle_count(); ++t) {
+      const Triangle ta = va.instanced->triangle(t), tb = vb.triangle(t);
+      ASSERT_EQ(ta.p0, tb.p0) << t;
+      ASSERT_EQ(ta.p1, tb.p1) << t;
+      ASSERT_EQ(ta.p2, tb.p2) << t;
+      EXPECT_EQ(geometric_normal(va, t), geometric_normal(vb, t));
+      EXPECT_EQ(va.instanced->material(t), flat.material_ids[t]);
+      Hit hit;
+      hit.prim = t;
+      hit.u = 0.7f * rng.uniform();
+      hit.v = (1 - hit.u) * rng.uniform();
+      const Vec3 ng = geometric_normal(vb, t);
+      const Vec3 na = shading_normal(va, hit, ng), nb = shading_normal(vb, hit, ng);
+      EXPECT_NEAR(length(na - nb), 0.0f, 1e-5f) << t;
+      Vec2 uv;
+      const bool has_uv = va.instanced->texcoord(hit, uv);
+      EXPECT_EQ(has_uv, t >= 2) << "the ground has no coordinates";
+      if (has_uv) {
+        const std::uint32_t* ti = &vb.texcoord_indices[3 * t];
+        const Vec2 want = vb.texcoords[ti[0]] * (1 - hit.u - hit.v) + vb.texcoords[ti[1]] * hit.u + vb.texcoords[ti[2]] * hit.v;
+        EXPECT_NEAR(uv.x, want.x, 1e-6f);
+        EXPECT_NEAR(uv.y, want.y, 1e-6f);
+      }
+    }
+  }
+}
+
+// Its images: raycast and AO frames through two levels (bvh8) equal brute
+// force's on the flattened soup but for the few pixels whose rays pass an
+// edge between instances, and are bit-identical on one and three threads.
+TEST(Forest, RendersAsTheFlattenedSoupOnAnyThreadCount) {
+  const Scene scene = small_forest(20);
+  LoadOptions flat_options;
+  flat_options.flatten = true;
+  const Scene flat = small_forest(20, flat_options);
+  const FrameData a(scene, 1), b(flat, 1);
+  auto two = make_scene_accel(scene, "bvh8");
+  auto brute = make_accel("brute");
+  build_structure(*two, a.view(), BuildConfig{});
+  build_structure(*brute, b.view(), BuildConfig{});
+  const RenderContext ca(*two, scene, a.view(), scene.camera), cb(*brute, flat, b.view(), flat.camera);
+  // The instances' boxes are a little larger than their triangles' (a turned box's corners).
+  EXPECT_GE(ca.diagonal, cb.diagonal);
+  EXPECT_LE(ca.diagonal, 1.5f * cb.diagonal);
+  for (const char* mode : {"raycast", "ao"}) {
+    SCOPED_TRACE(mode);
+    const auto integrator = make_integrator(mode);
+    RenderSettings rs;
+    rs.width = rs.height = kSanitized ? 24 : 64;
+    const RenderResult one = render(ca, *integrator, rs), soup = render(cb, *integrator, rs);
+    rs.threads = 3;
+    const RenderResult three = render(ca, *integrator, rs);
+    EXPECT_EQ(one.image.rgb, three.image.rgb);
+    std::size_t differ = 0, lit = 0;
+    for (std::size_t i = 0; i < one.image.rgb.size(); ++i) {
+      differ += one.image.rgb[i] != soup.image.rgb[i];
+      lit += one.image.rgb[i] > 60;
+    }
+    EXPECT_LE(differ, one.image.rgb.size() / 100) << differ << " of " << one.image.rgb.size() << " channels differ";
+    EXPECT_GT(lit, one.image.rgb.size() / 4) << "the forest is in view";
+  }
+}
+
+// The updater builds the forest's two meshes once, at the first frame:
+// later frames move a tenth of the instances, which costs the top level
+// alone; its stats count the instances' triangles.
+TEST(Forest, BuildsItsMeshesOnceAndCountsTheInstancesTriangles) {
+  const Scene scene = small_forest(40);
+  StructureUpdater updater(scene, "bvh", BuildConfig{}, RebuildPolicy::parse("1"));
+  for (std::size_t f = 0; f < 3; ++f) {
+    const UpdateStats s = updater.update(f);
+    EXPECT_EQ(s.meshes_built, f == 0 ? 2u : 0u) << f;
+    EXPECT_EQ(s.triangles, 40u * 60u + 2u);
+  }
+  // Frames differ: some instances move (and the still ones stay).
+  const FrameData f0(scene, 0), f1(scene, 1);
+  std::size_t moved = 0;
+  for (std::size_t i = 1; i < f0.view().instanced->transforms().size(); ++i)
+    moved += f0.view().instanced->transforms()[i].m[1][3] != f1.view().instanced->transforms()[i].m[1][3];
+  EXPECT_GT(moved, 0u);
+  EXPECT_LT(moved, 40u);
+}
+
+// The forest's limits are errors that say what to change: no instances,
+// more triangles than a hit can number (before anything is allocated), and
+// instances placed beyond the coordinate range (a mesh 2e9 across).
+TEST(Forest, RefusesWhatItCannotTrace) {
+  const Scene mesh = make_random_triangles(100, 1);
+  ForestParams p;
+  p.instances = 0;
+  expect_error([&] { make_forest(mesh, p); }, {"forest: instances must be in [1, 1000000]"});
+  p.instances = 1000000;
+  const Scene big = make_random_triangles(5000, 1);
+  expect_error([&] { make_forest(big, p); }, {"5000000002 triangles", "32 bits"});
+  Scene huge = mesh;
+  std::vector<Vec3> pos;
+  huge.frames->positions(0, pos);
+  for (Vec3& v : pos) v = v * 2e9f;
+  huge.frames = std::make_shared<StoredFrames>(std::vector<std::vector<Vec3>>{pos});
+  p.instances = 100;
+  p.frames = 1;
+  expect_error([&] { make_forest(huge, p); }, {"forest: 100 instances", "beyond +-1e10"});
+}
+
+}  // namespace
+}  // namespace atracer::test
