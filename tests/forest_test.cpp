@@ -116,49 +116,61 @@ std::string write_grid_obj(const std::string& dir) {
 // Shading a hit reads through the instances what the flattened soup
 // stores: the same world triangle and facet normal (bit for bit), the same
 // material, and the same shading normal and texture coordinates (within
-// rounding) at any point of every triangle, for a mesh with the file's
-// normals and coordinates; the frame's box (the instances' boxes) holds the soup's.
+// rounding) at any point of every triangle: for a mesh with the file's
+// normals and coordinates (the ground, without any, samples at (0, 0) in
+// both), and for a smooth mesh whose normals are recomputed. The frame's
+// box (the instances' boxes) holds the soup's.
 TEST(Forest, ShadesThroughTheInstancesAsTheFlattenedSoup) {
   ForestParams p;
   p.instances = 7;
   p.frames = 2;
-  const Scene mesh = load_scene_path(write_grid_obj(temp_dir("forest_shading")));
-  ASSERT_FALSE(mesh.normal_indices.empty());
-  ASSERT_FALSE(mesh.texcoord_indices.empty());
-  const Scene scene = make_forest(mesh, p);
-  Scene flat = scene;
-  flatten_instances(flat);
-  ASSERT_EQ(flat.triangle_count(), 7u * 18u + 2u);
-  Rng rng(9);
-  for (std::size_t f = 0; f < 2; ++f) {
-    const FrameData a(scene, f), b(flat, f);
-    const SceneView va = a.view(), vb = b.view();
-    ASSERT_NE(va.instanced, nullptr);
-    EXPECT_EQ(va.world_triangle_count(), vb.triangle_count());
-    EXPECT_TRUE(va.bounds().contains(vb.bounds())) << "the instances' boxes hold their triangles";
-    for (std::uint32_t t = 0; t < vb.triangle_count(); ++t) {
-      const Triangle ta = va.instanced->triangle(t), tb = vb.triangle(t);
-      ASSERT_EQ(ta.p0, tb.p0) << t;
-      ASSERT_EQ(ta.p1, tb.p1) << t;
-      ASSERT_EQ(ta.p2, tb.p2) << t;
-      EXPECT_EQ(geometric_normal(va, t), geometric_normal(vb, t));
-      EXPECT_EQ(va.instanced->material(t), flat.material_ids[t]);
-      Hit hit;
-      hit.prim = t;
-      hit.u = 0.7f * rng.uniform();
-      hit.v = (1 - hit.u) * rng.uniform();
-      const Vec3 ng = geometric_normal(vb, t);
-      const Vec3 na = shading_normal(va, hit, ng), nb = shading_normal(vb, hit, ng);
-      EXPECT_NEAR(length(na - nb), 0.0f, 1e-5f) << t;
-      Vec2 uv;
-      const bool has_uv = va.instanced->texcoord(hit, uv);
-      EXPECT_EQ(has_uv, t >= 2) << "the ground has no coordinates";
-      if (has_uv) {
-        const std::uint32_t* ti = &vb.texcoord_indices[3 * t];
-        const Vec2 want = vb.texcoords[ti[0]] * (1 - hit.u - hit.v) + vb.texcoords[ti[1]] * hit.u + vb.texcoords[ti[2]] * hit.v;
-        EXPECT_NEAR(uv.x, want.x, 1e-6f);
-        EXPECT_NEAR(uv.y, want.y, 1e-6f);
+  const Scene grid = load_scene_path(write_grid_obj(temp_dir("forest_shading")));
+  ASSERT_FALSE(grid.normal_indices.empty());
+  ASSERT_FALSE(grid.texcoord_indices.empty());
+  Scene torus = make_closed_mesh("torus", 3);
+  torus.smooth = true;
+  for (const Scene* mesh : {&grid, static_cast<const Scene*>(&torus)}) {
+    SCOPED_TRACE(mesh->name);
+    const Scene scene = make_forest(*mesh, p);
+    Scene flat = scene;
+    flatten_instances(flat);
+    ASSERT_EQ(flat.triangle_count(), 7u * mesh->triangle_count() + 2u);
+    ASSERT_FALSE(flat.normal_indices.empty());
+    EXPECT_EQ(flat.texcoord_indices.empty(), mesh == &torus);
+    Rng rng(9);
+    for (std::size_t f = 0; f < 2; ++f) {
+      const FrameData a(scene, f), b(flat, f);
+      const SceneView va = a.view(), vb = b.view();
+      ASSERT_NE(va.instanced, nullptr);
+      EXPECT_EQ(va.world_triangle_count(), vb.triangle_count());
+      EXPECT_TRUE(va.bounds().contains(vb.bounds())) << "the instances' boxes hold their triangles";
+      std::size_t smooth = 0;
+      for (std::uint32_t t = 0; t < vb.triangle_count(); ++t) {
+        const Triangle ta = va.instanced->triangle(t), tb = vb.triangle(t);
+        ASSERT_EQ(ta.p0, tb.p0) << t;
+        ASSERT_EQ(ta.p1, tb.p1) << t;
+        ASSERT_EQ(ta.p2, tb.p2) << t;
+        EXPECT_EQ(geometric_normal(va, t), geometric_normal(vb, t));
+        EXPECT_EQ(va.instanced->material(t), flat.material_ids[t]);
+        Hit hit;
+        hit.prim = t;
+        hit.u = 0.7f * rng.uniform();
+        hit.v = (1 - hit.u) * rng.uniform();
+        const Vec3 ng = geometric_normal(vb, t);
+        const Vec3 na = shading_normal(va, hit, ng), nb = shading_normal(vb, hit, ng);
+        EXPECT_NEAR(length(na - nb), 0.0f, 1e-5f) << t;
+        smooth += length(na - ng) > 1e-3f;
+        Vec2 uv;
+        const bool has_uv = va.instanced->texcoord(hit, uv);
+        EXPECT_EQ(has_uv, !vb.texcoord_indices.empty()) << t;
+        if (has_uv) {
+          const std::uint32_t* ti = &vb.texcoord_indices[3 * t];
+          const Vec2 want = vb.texcoords[ti[0]] * (1 - hit.u - hit.v) + vb.texcoords[ti[1]] * hit.u + vb.texcoords[ti[2]] * hit.v;
+          EXPECT_NEAR(uv.x, want.x, 1e-6f) << t;
+          EXPECT_NEAR(uv.y, want.y, 1e-6f) << t;
+        }
       }
+      EXPECT_GT(smooth, vb.triangle_count() / 2) << "the copies shade with vertex normals";
     }
   }
 }
@@ -238,6 +250,46 @@ TEST(Forest, RefusesWhatItCannotTrace) {
   p.instances = 100;
   p.frames = 1;
   expect_error([&] { make_forest(huge, p); }, {"forest: 100 instances", "beyond +-1e10"});
+}
+
+}  // namespace
+}  // namespace atracer::test
+
+namespace atracer::test {
+namespace {
+
+// From the command line: `info` counts the instances' triangles and says no
+// soup is stored; `query` names each hit's instance (here the ground, 0,
+// straight below the ray); `build` and `--structure-file`, which save and
+// load one soup's structure, refuse a scene of instances alone and say why.
+TEST(Forest, TheCommandLineCountsQueriesAndRefusesToSaveIt) {
+  const std::string dir = temp_dir("forest_cli");
+  {
+    std::ofstream c(dir + "/c.json");
+    c << R"({"scenes": {"tiny": {"generator": "random", "params": {"triangles": 60, "seed": 3}},
+                        "f": {"generator": "forest", "params": {"mesh": "tiny", "instances": 30, "frames": 2, "seed": 5}}}})";
+    std::ofstream r(dir + "/r.rays");
+    r << "0 5 8 0 -1 0\n";  // beyond the copies (within +-7.2), over the ground (+-8.4)
+  }
+  const std::string bin = std::string(ATRACER_BINARY) + " ", scene = " --catalog " + dir + "/c.json -scn f";
+  std::string out;
+  ASSERT_EQ(run_command(bin + "info" + scene, &out), 0) << out;
+  EXPECT_NE(out.find("triangles 1802\n"), std::string::npos) << out;
+  EXPECT_NE(out.find("no soup is stored"), std::string::npos) << out;
+  EXPECT_NE(out.find("instances 31 (1802 instanced triangles)"), std::string::npos) << out;
+  ASSERT_EQ(run_command(bin + "query" + scene + " --rays " + dir + "/r.rays --hits " + dir + "/h.txt -q", &out), 0) << out;
+  std::ifstream h(dir + "/h.txt");
+  float t = 0, u = 0, v = 0;
+  std::uint32_t prim = 0, instance = 7;
+  ASSERT_TRUE(h >> t >> prim >> u >> v >> instance);
+  EXPECT_NEAR(t, 5.0f, 1e-4f);
+  EXPECT_LT(prim, 2u) << "a ground triangle";
+  EXPECT_EQ(instance, 0u);
+  EXPECT_EQ(run_command(bin + "build" + scene + " -o " + dir + "/s.ats", &out), 2) << out;
+  EXPECT_NE(out.find("is a scene of instances alone (add --flatten"), std::string::npos) << out;
+  ASSERT_EQ(run_command(bin + "build" + scene + " --flatten -o " + dir + "/s.ats -q", &out), 0) << out;
+  EXPECT_EQ(run_command(bin + "query" + scene + " --structure-file " + dir + "/s.ats --rays " + dir + "/r.rays --hits " + dir + "/h2.txt", &out), 2)
+      << out;
 }
 
 }  // namespace

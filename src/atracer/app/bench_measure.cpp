@@ -45,6 +45,12 @@ std::size_t Bench::run() {
       steps_ += structures_.size();
       continue;
     }
+    if (!o_.animation && scene.instancing && scene.instancing->soupless) {
+      // The thesis's experiments build one soup: the forest's billion triangles are its instances' alone.
+      log_ << "bench: skipping scene " << name << ": a scene of instances alone is measured by --animation\n";
+      steps_ += structures_.size();
+      continue;
+    }
     scenes_done_.push_back(name);
     triangles_[name] = scene.world_triangle_count();
     if (o_.animation) animation(scene, name);
@@ -281,7 +287,8 @@ void Bench::animation(const Scene& scene, const std::string& name) {
       flat = scene;
       flatten_instances(flat);
       flattened_too = true;
-    } catch (const Error& e) {
+    } catch (const std::exception& e) {  // an Error of the memory check, or bad_alloc past it
+      flat = Scene{};
       log_ << "bench: " << name << " runs through its instances only: " << e.what() << "\n";
     }
   }

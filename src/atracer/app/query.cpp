@@ -17,8 +17,19 @@
 #include "atracer/util/timer.h"
 #include "atracer/util/file_io.h"
 #include "atracer/util/parallel.h"
+#include "atracer/util/parse.h"
 
 namespace atracer {
+namespace {
+/// A saved structure is one soup's: a scene of instances alone (the forest)
+/// has none to save or load one over.
+void refuse_soupless(const Scene& scene, const std::string& what) {
+  if (scene.instancing && scene.instancing->soupless)
+    throw UsageError(what + " needs a triangle soup, and " + quote_token(scene.name) +
+                     " is a scene of instances alone (add --flatten where its soup fits in memory)");
+}
+}  // namespace
+
 namespace {
 
 namespace fs = std::filesystem;
@@ -125,6 +136,7 @@ std::size_t run_query(const Options& o, std::ostream& log) {
   const FrameData data(scene, chosen_frame(o, scene));
   std::unique_ptr<Accel> accel;
   if (!o.structure_file.empty()) {
+    refuse_soupless(scene, "--structure-file");
     accel = load_structure_file(o.structure_file, data.view());
   } else {
     accel = make_scene_accel(scene, o.structure);  // two levels where the scene knows its objects
@@ -132,8 +144,8 @@ std::size_t run_query(const Options& o, std::ostream& log) {
   }
   // A scene of instances: each hit also names its instance (the owner of
   // its triangle, whichever structure traced it).
-  const std::vector<std::uint32_t> instance_of = scene.instancing ? scene.instancing->owners() : std::vector<std::uint32_t>{};
-  const bool with_instance = !instance_of.empty() && !o.any_hit;
+  const InstanceOwners instance_of = scene.instancing ? InstanceOwners(*scene.instancing) : InstanceOwners{};
+  const bool with_instance = scene.instancing && !o.any_hit;
   std::vector<char> bad(rays.size(), 0);
   for (std::size_t i : invalid) bad[i] = 1;
   std::vector<Hit> hits(rays.size());
@@ -169,7 +181,7 @@ std::size_t run_query(const Options& o, std::ostream& log) {
     for (std::size_t i = 0; i < rays.size(); ++i) {
       const Hit h = o.any_hit ? Hit{occluded[i] ? 0.0f : kInfinity, occluded[i] ? 0u : kInvalidId, 0, 0} : hits[i];
       put_le(out, h.t); put_le(out, h.prim); put_le(out, h.u); put_le(out, h.v);
-      if (with_instance) put_le<std::uint32_t>(out, h.valid() ? instance_of[h.prim] : kInvalidId);
+      if (with_instance) put_le<std::uint32_t>(out, h.valid() ? instance_of.of(h.prim) : kInvalidId);
     }
   } else {
     char buf[128];
@@ -178,7 +190,7 @@ std::size_t run_query(const Options& o, std::ostream& log) {
       if (!hits[i].valid()) { out += "miss\n"; continue; }
       if (with_instance)
         std::snprintf(buf, sizeof buf, "%.9g %u %.9g %.9g %u\n", double(hits[i].t), hits[i].prim, double(hits[i].u), double(hits[i].v),
-                      instance_of[hits[i].prim]);
+                      instance_of.of(hits[i].prim));
       else
         std::snprintf(buf, sizeof buf, "%.9g %u %.9g %.9g\n", double(hits[i].t), hits[i].prim, double(hits[i].u), double(hits[i].v));
       out += buf;
@@ -222,6 +234,7 @@ void run_build(const Options& o, std::ostream& log, std::ostream& out) {
       !starts_like_structure_file(o.output_file))
     throw Error(o.output_file, 0, "exists and is not an atracer structure file: refusing to replace it (remove it first)");
   const Scene scene = load_scene_for(o);
+  refuse_soupless(scene, "atracer build");
   const FrameData data(scene, chosen_frame(o, scene));
   auto accel = make_accel(o.structure);
   if (!accel->supports_save()) {

@@ -66,12 +66,17 @@ void run_info(const Options& o, std::ostream& out) {
   const BBox b = frame.view().bounds();
   const bool soupless = scene.instancing && scene.instancing->soupless;
   std::size_t vertices = scene.vertex_count;
+  std::size_t smooth_meshes = 0;
   if (soupless)
-    for (const Scene& m : scene.instancing->meshes) vertices += m.vertex_count;
+    for (const Scene& m : scene.instancing->meshes) {
+      vertices += m.vertex_count;
+      smooth_meshes += !m.normal_indices.empty() || m.smooth;
+    }
   out << "scene " << scene.name << "\n  triangles " << scene.world_triangle_count() << "\n  vertices " << vertices
       << (soupless ? " (the meshes'; no soup is stored)" : "") << "\n  frames " << scene.frame_count() << "\n  materials " << scene.materials.size() << "\n  bounds ["
       << b.lo.x << " " << b.lo.y << " " << b.lo.z << "] - [" << b.hi.x << " " << b.hi.y << " " << b.hi.z << "]\n"
-      << "  shading " << (!scene.normal_indices.empty() ? "smooth (the file's vertex normals)"
+      << "  shading " << (soupless ? "the meshes' (" + std::to_string(smooth_meshes) + " of " + std::to_string(scene.instancing->meshes.size()) + " smooth)"
+                          : !scene.normal_indices.empty() ? "smooth (the file's vertex normals)"
                           : scene.smooth                ? "smooth (normals recomputed every frame)"
                                                         : "flat")
       << "\n  triangle test " << (o.build.watertight ? "watertight (Woop, Benthin, Wald)" : "Moeller-Trumbore") << "\n";

@@ -176,8 +176,9 @@ SceneSpec parse_spec(const std::string& name, const json& j, const std::string& 
       const auto known = std::find_if(gen->second.begin(), gen->second.end(), [&](const Param& p) { return k == p.name; });
       if (known == gen->second.end()) throw Error(at + ": '" + s.generator + "' has no parameter '" + k + "'");
       if (known->text) {
-        if (!v.is_string() || v.get<std::string>().empty() || static_cast<double>(v.get<std::string>().size()) > known->max)
-          throw Error(at + ": expected a catalog scene's name or a path, got " + cap_token(v.dump()));
+        if (!v.is_string() || v.get<std::string>().empty()) throw Error(at + ": expected a catalog scene's name or a path, got " + cap_token(v.dump()));
+        if (static_cast<double>(v.get<std::string>().size()) > known->max)
+          throw Error(at + ": longer than " + std::to_string(static_cast<int>(known->max)) + " characters");
         s.text_params[k] = v.get<std::string>();
         continue;
       }
@@ -388,7 +389,7 @@ namespace {
 /// itself), else a path (relative to the scene root).
 Scene load_forest(const SceneSpec& s, const std::string& scene_root, const LoadOptions& options, const Catalog& catalog) {
   const auto it = s.text_params.find("mesh");
-  if (it == s.text_params.end()) throw Error("scene '" + s.name + "': a forest needs params.mesh (a catalog scene or a path)");
+  if (it == s.text_params.end()) throw Error("scene " + quote_token(s.name) + ": a forest needs params.mesh (a catalog scene or a path)");
   const std::string& name = it->second;
   LoadOptions mesh_options = options;
   mesh_options.flatten.reset();
@@ -397,7 +398,7 @@ Scene load_forest(const SceneSpec& s, const std::string& scene_root, const LoadO
   const SceneSpec* spec = catalog.find(name);
   if (!spec) spec = (from = &Catalog::builtin())->find(name);
   if (spec) {
-    if (spec->generator == "forest") throw Error("scene '" + s.name + "': its mesh '" + name + "' is a forest itself");
+    if (spec->generator == "forest") throw Error("scene " + quote_token(s.name) + ": its mesh " + quote_token(name) + " is a forest itself");
     mesh = load_scene_spec(*spec, scene_root, mesh_options, from);
     mesh.name = name;
   } else {

@@ -13,6 +13,7 @@
 #include "atracer/scene/procedural_util.h"
 #include "atracer/util/error.h"
 #include "atracer/util/memory.h"
+#include "atracer/util/parse.h"
 #include "atracer/util/rng.h"
 
 namespace atracer {
@@ -58,11 +59,11 @@ Scene make_forest(const Scene& mesh_in, const ForestParams& p) {
   if (p.instances == 0 || p.instances > 1000000) throw Error("forest: instances must be in [1, 1000000], got " + std::to_string(p.instances));
   if (p.frames == 0) throw Error("forest: frames must be positive");
   Scene mesh = still_mesh(mesh_in);
-  if (mesh.triangle_count() == 0) throw Error("forest: the mesh '" + mesh.name + "' has no triangles");
+  if (mesh.triangle_count() == 0) throw Error("forest: the mesh " + quote_token(mesh.name) + " has no triangles");
   const std::uint64_t triangles = std::uint64_t{p.instances} * mesh.triangle_count() + 2;
   if (triangles > 0xFFFFFFFEu)
-    throw Error("forest: " + std::to_string(p.instances) + " instances of the " + std::to_string(mesh.triangle_count()) + "-triangle mesh '" +
-                mesh.name + "' are " + std::to_string(triangles) +
+    throw Error("forest: " + std::to_string(p.instances) + " instances of the " + std::to_string(mesh.triangle_count()) + "-triangle mesh " +
+                quote_token(mesh.name) + " are " + std::to_string(triangles) +
                 " triangles; a hit numbers its triangle in 32 bits, so at most 4294967294 (use fewer instances or a smaller mesh)");
   // Per instance: its placement, its transform in two frames' arrays (the
   // view's and the structure's) and its top-level share (about 64 bytes).

@@ -33,8 +33,8 @@ bool finite_transform(const Affine& a) {
 void InstancedFrame::load(const Scene& scene, std::size_t frame) {
   ATRACER_CHECK(scene.instancing && scene.instancing->soupless, "an instanced frame needs a scene that stores no soup");
   const Instancing& inst = *scene.instancing;
-  const bool same_scene = inst_ == &inst && meshes_.size() == inst.meshes.size();
-  inst_ = &inst;
+  const bool same_scene = inst_ == scene.instancing && meshes_.size() == inst.meshes.size();
+  inst_ = scene.instancing;
   inst.transforms(frame, to_world_);
   if (!same_scene) {
     meshes_.clear();
@@ -63,6 +63,8 @@ void InstancedFrame::load(const Scene& scene, std::size_t frame) {
     bounds_.extend(b);
   }
   triangles_ = inst.instanced_triangles();
+  any_texcoords_ = false;
+  for (const Scene& m : inst.meshes) any_texcoords_ = any_texcoords_ || !m.texcoord_indices.empty();
 }
 
 InstancedFrame::Located InstancedFrame::locate(std::uint32_t t) const {
@@ -104,11 +106,21 @@ std::uint32_t InstancedFrame::material(std::uint32_t t) const {
 bool InstancedFrame::texcoord(const Hit& hit, Vec2& uv) const {
   const Located l = locate(hit.prim);
   const SceneView m = meshes_[l.mesh].view();
-  if (m.texcoord_indices.empty()) return false;
+  if (m.texcoord_indices.empty()) {
+    uv = {0, 0};
+    return any_texcoords_;
+  }
   const std::uint32_t* ti = &m.texcoord_indices[3 * static_cast<std::size_t>(l.triangle)];
   uv = m.texcoords[ti[0]] * (1 - hit.u - hit.v) + m.texcoords[ti[1]] * hit.u + m.texcoords[ti[2]] * hit.v;
   return true;
 }
+
+namespace {
+/// Whether a mesh shades with vertex normals: the file's, or recomputed (smooth).
+bool has_vertex_normals(const Scene& m) { return !m.normal_indices.empty() || m.smooth; }
+/// Its normals of a frame (FrameData's: the file's or recomputed).
+std::size_t normal_count(const Scene& m) { return !m.normal_indices.empty() ? m.frames->normal_count() : m.smooth ? m.vertex_count : 0; }
+}  // namespace
 
 void flatten_instances(Scene& scene) {
   if (!scene.instancing) return;
@@ -117,65 +129,84 @@ void flatten_instances(Scene& scene) {
     return;
   }
   const std::shared_ptr<const Instancing> inst = scene.instancing;
-  // Every mesh's vertices, normals and coordinates once per instance.
-  std::uint64_t vertices = 0, triangles = 0, normals = 0;
+  bool any_normals = false, any_texcoords = false;
+  for (const Scene& m : inst->meshes) {
+    any_normals = any_normals || has_vertex_normals(m);
+    any_texcoords = any_texcoords || !m.texcoord_indices.empty();
+  }
+  // Every array the soup holds, each mesh's once per instance, counted
+  // before anything is allocated (and reserved to that size).
+  std::uint64_t vertices = 0, triangles = 0, normals = 0, texcoords = 0;
   for (const SceneInstance& i : inst->instances) {
     const Scene& m = inst->meshes[i.mesh];
     vertices += m.vertex_count;
     triangles += m.triangle_count();
-    normals += m.frames->normal_count();
+    normals += normal_count(m);
+    texcoords += std::max<std::size_t>(m.texcoords.size(), 1);
   }
-  require_memory(scene_memory_estimate(vertices, triangles, 0) + normals * sizeof(Vec3) * 2,
-                 "the flattened " + std::to_string(inst->instances.size()) + " instances of " + std::to_string(triangles) + " triangles",
+  const std::uint64_t bytes = scene_memory_estimate(vertices, triangles, 0) + normals * sizeof(Vec3) * 2 +
+                              (any_normals ? triangles * 12 : 0) + (any_texcoords ? triangles * 12 + texcoords * sizeof(Vec2) : 0);
+  require_memory(bytes, "the flattened " + std::to_string(inst->instances.size()) + " instances of " + std::to_string(triangles) + " triangles",
                  scene.name);
-  if (vertices > 0xFFFFFFFEu) throw Error(scene.name, 0, "its flattened soup would have more than 2^32 - 2 vertices");
+  for (const std::uint64_t n : {vertices, normals, texcoords})
+    if (n > 0xFFFFFFFEu) throw Error(scene.name, 0, "its flattened soup would index more than 2^32 - 2 vertices, normals or coordinates");
   scene.indices.clear();
   scene.material_ids.clear();
   scene.normal_indices.clear();
   scene.texcoords.clear();
   scene.texcoord_indices.clear();
-  bool any_normals = false, any_texcoords = false, smooth = false;
-  for (const Scene& m : inst->meshes) {
-    any_normals = any_normals || !m.normal_indices.empty();
-    any_texcoords = any_texcoords || !m.texcoord_indices.empty();
-    smooth = smooth || m.smooth;
+  scene.indices.reserve(3 * triangles);
+  scene.material_ids.reserve(triangles);
+  if (any_normals) scene.normal_indices.reserve(3 * triangles);
+  if (any_texcoords) {
+    scene.texcoord_indices.reserve(3 * triangles);
+    scene.texcoords.reserve(texcoords);
   }
   std::uint32_t vertex_base = 0, normal_base = 0;
   for (const SceneInstance& i : inst->instances) {
     const Scene& m = inst->meshes[i.mesh];
-    const auto tex_base = static_cast<std::uint32_t>(scene.texcoords.size());
     for (std::uint32_t v : m.indices) scene.indices.push_back(vertex_base + v);
     scene.material_ids.insert(scene.material_ids.end(), m.material_ids.begin(), m.material_ids.end());
     if (any_normals) {
-      if (m.normal_indices.empty()) scene.normal_indices.insert(scene.normal_indices.end(), m.indices.size(), kInvalidId);
-      for (std::uint32_t n : m.normal_indices) scene.normal_indices.push_back(n == kInvalidId ? kInvalidId : normal_base + n);
+      // A smooth mesh's normals are FrameData's, by the triangles' own indices.
+      const std::vector<std::uint32_t>& ni = !m.normal_indices.empty() ? m.normal_indices : m.indices;
+      if (!has_vertex_normals(m)) scene.normal_indices.insert(scene.normal_indices.end(), m.indices.size(), kInvalidId);
+      else
+        for (std::uint32_t n : ni) scene.normal_indices.push_back(n == kInvalidId ? kInvalidId : normal_base + n);
     }
     if (any_texcoords) {
-      scene.texcoords.insert(scene.texcoords.end(), m.texcoords.begin(), m.texcoords.end());
+      // A mesh without coordinates samples at (0, 0), as InstancedFrame::texcoord says.
+      const auto tex_base = static_cast<std::uint32_t>(scene.texcoords.size());
       if (m.texcoord_indices.empty()) {
-        if (scene.texcoords.size() == tex_base) scene.texcoords.push_back({0, 0});
+        scene.texcoords.push_back({0, 0});
         scene.texcoord_indices.insert(scene.texcoord_indices.end(), m.indices.size(), tex_base);
+      } else {
+        scene.texcoords.insert(scene.texcoords.end(), m.texcoords.begin(), m.texcoords.end());
+        for (std::uint32_t t : m.texcoord_indices) scene.texcoord_indices.push_back(tex_base + t);
       }
-      for (std::uint32_t t : m.texcoord_indices) scene.texcoord_indices.push_back(tex_base + t);
     }
     vertex_base += static_cast<std::uint32_t>(m.vertex_count);
-    normal_base += static_cast<std::uint32_t>(m.frames->normal_count());
+    normal_base += static_cast<std::uint32_t>(normal_count(m));
   }
   scene.vertex_count = vertex_base;
-  scene.smooth = smooth && !any_normals;
-  // Positions and normals of a frame: each instance's mesh through its transform.
+  scene.smooth = false;  // the meshes' normals are in the soup
+  // Positions and normals of a frame: each instance's mesh (as FrameData
+  // loads it, once per mesh) through its transform.
   auto each = [inst](std::size_t frame, std::vector<Vec3>& out, bool normal) {
     std::vector<Affine> to_world;
     inst->transforms(frame, to_world);
+    std::vector<FrameData> meshes;
+    meshes.reserve(inst->meshes.size());
+    for (const Scene& m : inst->meshes) meshes.emplace_back(m, m.frame_count() > 1 ? frame : 0);
     out.clear();
-    std::vector<Vec3> mesh;
     for (std::size_t i = 0; i < to_world.size(); ++i) {
-      const Scene& m = inst->meshes[inst->instances[i].mesh];
-      const std::size_t f = m.frame_count() > 1 ? frame : 0;
-      if (normal) m.frames->normals(f, mesh);
-      else m.frames->positions(f, mesh);
-      if (normal && mesh.size() != m.frames->normal_count()) mesh.resize(m.frames->normal_count());
-      for (const Vec3& p : mesh) out.push_back(normal ? unit_or_zero(to_world[i].normal(unit_or_zero(p))) : to_world[i].point(p));
+      const std::uint32_t mi = inst->instances[i].mesh;
+      const SceneView v = meshes[mi].view();
+      if (!normal) {
+        for (const Vec3& p : v.positions) out.push_back(to_world[i].point(p));
+      } else if (has_vertex_normals(inst->meshes[mi])) {
+        for (const Vec3& n : v.normals) out.push_back(unit_or_zero(to_world[i].normal(n)));
+      }
     }
   };
   scene.frames = std::make_shared<procedural::FunctionFrames>(

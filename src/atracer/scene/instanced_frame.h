@@ -12,6 +12,7 @@
 /// points at it.
 #include <cstddef>
 #include <cstdint>
+#include <memory>
 #include <vector>
 
 #include "atracer/core/affine.h"
@@ -44,7 +45,9 @@ class InstancedFrame {
   Vec3 shading_normal(const Hit& hit, Vec3 ng) const;
   /// The material id of soup triangle t (into the scene's materials).
   std::uint32_t material(std::uint32_t t) const;
-  /// Whether triangle hit.prim has texture coordinates, and where the hit lies in them.
+  /// Whether triangle hit.prim has texture coordinates, and where the hit
+  /// lies in them: (0, 0) for a mesh without any where another mesh has
+  /// them (as the flattened soup stores it), none where no mesh has them.
   bool texcoord(const Hit& hit, Vec2& uv) const;
   /// The world box of every instance (each mesh's box's corners transformed).
   const BBox& bounds() const { return bounds_; }
@@ -53,12 +56,13 @@ class InstancedFrame {
   SceneView mesh(std::size_t m) const { return meshes_.at(m).view(); }
 
  private:
-  const Instancing* inst_ = nullptr;
+  std::shared_ptr<const Instancing> inst_;  ///< Held, so that a reload of another scene cannot find its address reused.
   std::vector<Affine> to_world_;
   std::vector<FrameData> meshes_;
   std::vector<BBox> mesh_boxes_;
   BBox bounds_;
   std::size_t triangles_ = 0;
+  bool any_texcoords_ = false;  ///< Whether some mesh has texture coordinates.
 };
 
 /// The scene's instances as one soup (--flatten of a scene that stores

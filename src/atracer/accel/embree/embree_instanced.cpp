@@ -64,7 +64,9 @@ std::string EmbreeInstancedAccel::name() const {
 
 std::size_t EmbreeInstancedAccel::frame_of(const SceneView& view) const {
   if (view.frame == SceneView::kNoFrame) throw Error("a two-level structure is built from a frame's view (FrameData::view)");
-  if (view.triangle_count() != (inst_->soupless ? 0 : inst_->instanced_triangles()))
+  if (inst_->soupless && view.triangle_count() != 0)
+    throw Error("frame " + std::to_string(view.frame) + ": a scene of instances alone has a soup");
+  if (!inst_->soupless && view.triangle_count() != inst_->instanced_triangles())
     throw Error("frame " + std::to_string(view.frame) + " has " + std::to_string(view.triangle_count()) + " triangles, its instances " +
                 std::to_string(inst_->instanced_triangles()));
   return view.frame;
