@@ -96,7 +96,7 @@ TEST(Forest, EveryStructureAnswersAsBruteForceOnTheFlattenedSoup) {
 
 /// An OBJ grid of 3 x 3 quads with texture coordinates and tilted normals.
 std::string write_grid_obj(const std::string& dir) {
-  const std::string path = dir + "/grid.obj";
+  std::string path = dir + "/grid.obj";
   std::ofstream out(path);
   for (int z = 0; z < 4; ++z)
     for (int x = 0; x < 4; ++x) {

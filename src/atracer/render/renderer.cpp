@@ -54,12 +54,12 @@ RenderContext::RenderContext(const Accel& a, const Scene& s, SceneView v, const 
 
 namespace {
 /// Triangle::normal() of the corners a, b, c, with the same roundings, from
-/// their floats: the Triangle made GCC store the corners to the stack and
-/// read them back at other offsets (failed store forwarding), 12% of a
-/// raycast frame of the BART kitchen.
-[[gnu::always_inline]] inline Vec3 facet_normal(const float* a, const float* b, const float* c) {
-  const float e1x = b[0] - a[0], e1y = b[1] - a[1], e1z = b[2] - a[2];
-  const float e2x = c[0] - a[0], e2y = c[1] - a[1], e2z = c[2] - a[2];
+/// their coordinates where they lie: a Triangle made GCC store the corners
+/// to the stack and read them back at other offsets (failed store
+/// forwarding), 12% of a raycast frame of the BART kitchen.
+[[gnu::always_inline]] inline Vec3 facet_normal(const Vec3& a, const Vec3& b, const Vec3& c) {
+  const float e1x = b.x - a.x, e1y = b.y - a.y, e1z = b.z - a.z;
+  const float e2x = c.x - a.x, e2y = c.y - a.y, e2z = c.z - a.z;
   const Vec3 n{e1y * e2z - e1z * e2y, e1z * e2x - e1x * e2z, e1x * e2y - e1y * e2x};
   const float l = length(n);
   return l > 0 ? n / l : Vec3{0, 1, 0};
@@ -69,10 +69,10 @@ namespace {
 Vec3 geometric_normal(const SceneView& view, std::uint32_t prim) {
   if (view.instanced) {
     const Triangle t = view.instanced->triangle(prim);
-    return facet_normal(&t.p0.x, &t.p1.x, &t.p2.x);
+    return facet_normal(t.p0, t.p1, t.p2);
   }
   const std::uint32_t* i = &view.indices[3 * static_cast<std::size_t>(prim)];
-  return facet_normal(&view.positions[i[0]].x, &view.positions[i[1]].x, &view.positions[i[2]].x);
+  return facet_normal(view.positions[i[0]], view.positions[i[1]], view.positions[i[2]]);
 }
 
 Vec3 shading_normal(const SceneView& view, const Hit& hit, Vec3 ng) {

@@ -93,7 +93,8 @@ Scene make_forest(const Scene& mesh_in, const ForestParams& p) {
   Rng rng(p.seed, 0x666f72657374ULL);  // "forest"
   for (unsigned k = 0; k < p.instances; ++k) {
     Tree& t = (*trees)[k];
-    const float col = static_cast<float>(k % side), row = static_cast<float>(k / side);
+    const unsigned row_index = k / side;
+    const float col = static_cast<float>(k % side), row = static_cast<float>(row_index);
     t.x = (col + 0.5f + rng.uniform(-0.2f, 0.2f)) * cell - half;
     t.z = (row + 0.5f + rng.uniform(-0.2f, 0.2f)) * cell - half;
     t.yaw = rng.uniform(0.0f, procedural::kTwoPi);
