@@ -1,6 +1,7 @@
 #include "atracer/scene/instanced_frame.h"
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <limits>
 
@@ -37,6 +38,9 @@ void InstancedFrame::load(const Scene& scene, std::size_t frame) {
   inst_ = scene.instancing;
   inst.transforms(frame, to_world_);
   if (!same_scene) {
+    static std::atomic<std::uint64_t> serials{0};
+    serial_ = ++serials;
+    owners_ = InstanceOwners(inst);
     meshes_.clear();
     meshes_.reserve(inst.meshes.size());
     mesh_boxes_.clear();
@@ -68,11 +72,18 @@ void InstancedFrame::load(const Scene& scene, std::size_t frame) {
 }
 
 InstancedFrame::Located InstancedFrame::locate(std::uint32_t t) const {
-  const auto& first = inst_->first_triangle;
-  const auto it = std::upper_bound(first.begin(), first.end(), t);
-  ATRACER_CHECK(it != first.begin() && t < triangles_, "triangle out of range");
-  const auto i = static_cast<std::uint32_t>(it - first.begin() - 1);
-  return {i, inst_->instances[i].mesh, t - first[i]};
+  // Shading asks of one hit's triangle three or four times (its corners,
+  // normal, material, coordinates): the last answer of each thread is kept.
+  struct Last {
+    std::uint64_t serial = 0;  ///< Of the instances it was found in (an address may be reused).
+    std::uint32_t t = 0;
+    Located where{};
+  };
+  thread_local Last last;
+  if (last.serial == serial_ && last.t == t) return last.where;
+  const std::uint32_t i = owners_.of(t);
+  last = {serial_, t, {i, inst_->instances[i].mesh, t - owners_.first(i)}};
+  return last.where;
 }
 
 Triangle InstancedFrame::triangle(std::uint32_t t) const {

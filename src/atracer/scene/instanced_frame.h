@@ -57,12 +57,14 @@ class InstancedFrame {
 
  private:
   std::shared_ptr<const Instancing> inst_;  ///< Held, so that a reload of another scene cannot find its address reused.
+  InstanceOwners owners_;
   std::vector<Affine> to_world_;
   std::vector<FrameData> meshes_;
   std::vector<BBox> mesh_boxes_;
   BBox bounds_;
   std::size_t triangles_ = 0;
   bool any_texcoords_ = false;  ///< Whether some mesh has texture coordinates.
+  std::uint64_t serial_ = 0;    ///< Names its instances for locate()'s memory (never 0 once loaded).
 };
 
 /// The scene's instances as one soup (--flatten of a scene that stores

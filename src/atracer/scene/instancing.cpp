@@ -22,15 +22,30 @@ std::vector<std::uint32_t> Instancing::owners() const {
 }
 
 InstanceOwners::InstanceOwners(const Instancing& inst) : triangles_(inst.instanced_triangles()) {
-  if (inst.soup_triangle.empty()) first_ = inst.first_triangle;
-  else table_ = inst.owners();
+  first_ = inst.first_triangle;
+  if (!inst.soup_triangle.empty()) {
+    table_ = inst.owners();
+    return;
+  }
+  if (triangles_ == 0 || first_.empty()) return;
+  while (shift_ < 31 && (triangles_ >> (shift_ + 1)) >= 4 * first_.size()) ++shift_;
+  bucket_.resize(((triangles_ - 1) >> shift_) + 1);
+  std::uint32_t i = 0;
+  for (std::size_t b = 0; b < bucket_.size(); ++b) {
+    const auto start = static_cast<std::uint32_t>(b << shift_);
+    while (i + 1 < first_.size() && first_[i + 1] <= start) ++i;
+    bucket_[b] = i;
+  }
 }
 
 std::uint32_t InstanceOwners::of(std::uint32_t triangle) const {
   ATRACER_CHECK(triangle < triangles_, "triangle out of range");
   if (!table_.empty()) return table_[triangle];
-  const auto it = std::upper_bound(first_.begin(), first_.end(), triangle);
-  return static_cast<std::uint32_t>(it - first_.begin() - 1);
+  const std::size_t b = triangle >> shift_;
+  // The owner is the bucket's first instance or one that starts inside the bucket.
+  const auto lo = first_.begin() + bucket_[b];
+  const auto hi = b + 1 < bucket_.size() ? first_.begin() + bucket_[b + 1] + 1 : first_.end();
+  return static_cast<std::uint32_t>(std::upper_bound(lo, hi, triangle) - first_.begin() - 1);
 }
 
 std::size_t Instancing::unique_triangles() const {

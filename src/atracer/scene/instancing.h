@@ -112,19 +112,25 @@ struct Instancing {
   std::shared_ptr<Instancing> subrange(std::size_t first, std::size_t count) const;
 };
 
-/// A soup triangle's instance, for hits' instance ids: a binary search of
-/// first_triangle where the soup keeps the instances' order (no table: a
-/// forest's billion triangles would need 4 GB of it), else a table of each
-/// soup triangle's owner.
+/// A soup triangle's instance, for hits' instance ids and shading: where
+/// the soup keeps the instances' order, first_triangle searched from a
+/// bucket of 2^shift triangles (about four buckets an instance: the
+/// instance at each bucket's start, then a search among the few that start
+/// inside it; a binary search of a forest's 10,000 instances was 5% of its
+/// raycast frames), no table of every triangle (a forest's billion would
+/// need 4 GB); else such a table of each soup triangle's owner.
 class InstanceOwners {
  public:
   InstanceOwners() = default;
   explicit InstanceOwners(const Instancing& inst);
   /// Throws Error for a triangle out of range.
   std::uint32_t of(std::uint32_t triangle) const;
+  /// Instance i's first triangle (the instances' order).
+  std::uint32_t first(std::uint32_t i) const { return first_[i]; }
 
  private:
-  std::vector<std::uint32_t> first_, table_;
+  std::vector<std::uint32_t> first_, table_, bucket_;
+  unsigned shift_ = 0;
   std::size_t triangles_ = 0;
 };
 
