@@ -51,8 +51,12 @@ struct InstanceHit {
 
 class TwoLevel {
  public:
-  /// Instances per top-level leaf at most.
-  static constexpr unsigned kMaxLeafInstances = 2;
+  /// Instances per top-level leaf at most: one, so that a ray enters only
+  /// the instances whose own box it meets (as Embree's instance leaves). Against 2,
+  /// raycast at 256x256, 1 thread, 3 alternating rounds, render ms summed:
+  /// robots (100 frames) 1216 -> 1188, 2,000 marbles (20) 568 -> 550, the
+  /// kitchen 1041 -> 1040; the forest's 512x512 frame 101 -> 95 ms.
+  static constexpr unsigned kMaxLeafInstances = 1;
   /// `bottom`: the meshes' structure (a make_accel name other than embree*,
   /// which has instancing of its own). Throws Error for any other name.
   explicit TwoLevel(std::string bottom);
