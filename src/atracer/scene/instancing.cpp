@@ -21,8 +21,7 @@ std::vector<std::uint32_t> Instancing::owners() const {
   return owner;
 }
 
-InstanceOwners::InstanceOwners(const Instancing& inst) : triangles_(inst.instanced_triangles()) {
-  first_ = inst.first_triangle;
+InstanceOwners::InstanceOwners(const Instancing& inst) : first_(inst.first_triangle), triangles_(inst.instanced_triangles()) {
   if (!inst.soup_triangle.empty()) {
     table_ = inst.owners();
     return;
