@@ -21,6 +21,7 @@ include(cmake/flags.cmake)
 
 find_package(Threads REQUIRED)
 find_package(tinyobjloader REQUIRED)
+find_package(TinyGLTF REQUIRED)  # Debian's libtinygltf-dev: a shared library with its CMake package
 find_package(nlohmann_json 3 REQUIRED)
 option(ATRACER_WITH_EMBREE "Build the 'embree' structure when Embree 3 is found" ON)
 if(ATRACER_WITH_EMBREE)

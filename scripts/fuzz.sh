@@ -4,7 +4,7 @@
 # when ../shared/scenes is there, the start of a few real files. New inputs go
 # to BUILD/corpus/NAME, crashes to BUILD/crashes/, logs to BUILD/fuzz-NAME.log.
 # usage: scripts/fuzz.sh [--build-dir DIR] [--jobs N] [SECONDS] [TARGET ...]
-#   targets: obj ply aff catalog rays report structure (default: all)
+#   targets: obj ply aff catalog rays report structure gltf (default: all)
 #   --build-dir DIR  use fuzzers already built there (CI: build/ci-asan);
 #                    default: configure and build preset fuzz into build/fuzz
 #   --jobs N         run N targets at once (default 1); where N does not
@@ -24,7 +24,7 @@ done
 seconds=${1:-60}
 shift || true
 targets=("$@")
-[ ${#targets[@]} -gt 0 ] || targets=(obj ply aff catalog rays report structure)
+[ ${#targets[@]} -gt 0 ] || targets=(obj ply aff catalog rays report structure gltf)
 if [ -z "$build" ]; then
   build=build/fuzz
   cmake --preset fuzz > /dev/null
@@ -44,11 +44,13 @@ run_target() {  # TARGET [SECONDS [PART]]: PART 2 is the rest of a target cut in
     catalog) cp tests/bad-inputs/catalog-*.json "$work/";;
     rays) cp tests/bad-inputs/rays-*.rays* "$work/";;
     report) cp tests/bad-inputs/report-*.json "$work/" 2>/dev/null || true;;
+    gltf) cp tests/bad-inputs/gltf-*.gltf "$work/";;
   esac
   if [ -d "$shared" ]; then
     case $t in
       obj) head -c 20000 "$shared/wooddoll/wooddoll_00.obj" > "$work/wooddoll-head.obj"; head -c 20000 "$shared/hand/hand_00.obj" > "$work/hand-head.obj";;
       ply) head -c 30000 "$shared/horse-cyberware/horse.ply" > "$work/horse-head.ply";;
+      gltf) cp "$shared"/gltf/*.gltf "$work/";;
       aff) for f in car_wheel.aff floor.aff kitchen.aff; do head -c 30000 "$shared/bart-kitchen/aff/$f" > "$work/$f"; done;;
     esac
   fi

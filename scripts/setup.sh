@@ -4,7 +4,7 @@
 set -euo pipefail
 packages=(
   build-essential cmake g++ clang libclang-rt-14-dev clang-tidy cppcheck
-  libtinyobjloader-dev libstb-dev nlohmann-json3-dev
+  libtinyobjloader-dev libtinygltf-dev libstb-dev nlohmann-json3-dev
   libgtest-dev libgmock-dev libbenchmark-dev
   libembree-dev libtbb-dev libxxhash-dev libopenmpi-dev openmpi-bin
   pybind11-dev python3-dev python3-numpy python3-pytest

@@ -23,6 +23,9 @@ add_library(atracer_lib STATIC
   atracer/scene/instancing.cpp
   atracer/scene/instanced_frame.cpp
   atracer/scene/forest.cpp
+  atracer/scene/gltf_accessors.cpp
+  atracer/scene/gltf_animation.cpp
+  atracer/scene/gltf_loader.cpp
   atracer/scene/procedural.cpp
   atracer/scene/procedural_animate.cpp
   atracer/scene/catalog.cpp
@@ -108,7 +111,7 @@ target_compile_definitions(atracer_lib PUBLIC ATRACER_STATS=$<BOOL:${ATRACER_STA
   PRIVATE ATRACER_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 target_link_libraries(atracer_lib
   PUBLIC atracer_arch atracer_sanitizers Threads::Threads
-  PRIVATE atracer_warnings tinyobjloader::tinyobjloader nlohmann_json::nlohmann_json stb_external)
+  PRIVATE atracer_warnings tinyobjloader::tinyobjloader TinyGLTF::TinyGLTF nlohmann_json::nlohmann_json stb_external)
 
 # The installed library: libatracer.so, the public API of <atracer/atracer.h>
 # over the static core (linked in privately: a consumer needs none of its

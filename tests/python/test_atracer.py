@@ -432,6 +432,19 @@ def test_load_scene_and_render():
 
 
 @pytest.mark.skipif(not SHARED.is_dir(), reason=f"shared scene folder {SHARED} is absent")
+def test_a_gltf_file_through_the_module():
+    # Khronos BoxAnimated: the inner box rises from y 0.5 to about 3 and sinks back.
+    path = str(SHARED / "gltf" / "BoxAnimated.gltf")
+    tops = [atracer.load_scene(path, frame=f)[0][:, 1].max() for f in (0, 30, 60, 111)]
+    assert tops[0] == pytest.approx(0.5, abs=1e-5)
+    assert tops[1] > 2.0 and tops[2] > 2.5 and tops[3] < 1.0, tops
+    v, i = atracer.load_scene(path, frame=30)
+    assert len(i) == 254 and i.max() < len(v)
+    image = atracer.render(path, structure="bvh8", width=24, height=16, threads=1)
+    assert image.shape == (16, 24, 3) and image.max() > 0.1
+
+
+@pytest.mark.skipif(not SHARED.is_dir(), reason=f"shared scene folder {SHARED} is absent")
 def test_shared_bunny_through_the_module():
     v, i = atracer.load_scene("bunny")
     assert len(i) == 69451

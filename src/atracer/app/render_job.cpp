@@ -80,6 +80,7 @@ void run_info(const Options& o, std::ostream& out) {
                           : scene.smooth                ? "smooth (normals recomputed every frame)"
                                                         : "flat")
       << "\n  triangle test " << (o.build.watertight ? "watertight (Woop, Benthin, Wald)" : "Moeller-Trumbore") << "\n";
+  for (const std::string& line : scene.about) out << "  " << printable(line) << "\n";
   if (scene.instancing) {
     const Instancing& inst = *scene.instancing;
     out << "  meshes " << inst.meshes.size() << " (" << inst.unique_triangles() << " unique triangles)\n  instances "

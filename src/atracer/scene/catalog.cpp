@@ -14,6 +14,7 @@
 
 #include "atracer/scene/aff_loader.h"
 #include "atracer/scene/forest.h"
+#include "atracer/scene/gltf_loader.h"
 #include "atracer/scene/instanced_frame.h"
 #include "atracer/scene/instancing.h"
 #include "atracer/scene/obj_loader.h"
@@ -353,11 +354,13 @@ Scene load_scene_path(const std::string& spec, const LoadOptions& options) {
     scene = load_aff(spec, aff);
   } else if (ext == ".ply" || ext == ".PLY") {
     scene = load_ply(spec);
+  } else if (ext == ".gltf" || ext == ".glb" || ext == ".GLTF" || ext == ".GLB") {
+    scene = load_gltf(spec);
   } else {
     const std::vector<std::string> files = expand_frame_files(spec, ".obj");
     const std::string first_ext = fs::path(files.front()).extension().string();
     if (first_ext != ".obj" && first_ext != ".OBJ")
-      throw Error(files.front(), 0, "unknown scene format '" + first_ext + "' (supported: .obj, .ply, .aff)");
+      throw Error(files.front(), 0, "unknown scene format '" + first_ext + "' (supported: .obj, .ply, .aff, .gltf, .glb)");
     scene = load_obj_sequence(files);
   }
   apply_shading(scene, options);

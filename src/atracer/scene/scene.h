@@ -176,6 +176,7 @@ struct Scene {
   bool camera_given = true;                  ///< False: the camera was framed automatically (checked when rendering).
   bool has_light = false;
   std::vector<std::string> warnings;         ///< Non-fatal problems found while loading.
+  std::vector<std::string> about;            ///< What the file holds, a line each, for `atracer info` (glTF: its nodes, meshes, skins, animations).
   /// Where the loader knows the scene's objects (scene/instancing.h): the
   /// meshes and instances these triangles are, for a two-level structure;
   /// null for a soup, and after --flatten.

@@ -1,0 +1,166 @@
+#include "atracer/scene/gltf_accessors.h"
+
+#include <tiny_gltf.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+
+#include "atracer/util/error.h"
+#include "atracer/util/memory.h"
+
+namespace atracer::gltf {
+namespace {
+
+std::string at(const char* array, int index) { return std::string(array) + "[" + std::to_string(index) + "]"; }
+
+/// Bytes of one component of a glTF component type, or 0 for an unknown one.
+std::size_t component_bytes(int type) {
+  switch (type) {
+    case TINYGLTF_COMPONENT_TYPE_BYTE:
+    case TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE: return 1;
+    case TINYGLTF_COMPONENT_TYPE_SHORT:
+    case TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT: return 2;
+    case TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT:
+    case TINYGLTF_COMPONENT_TYPE_FLOAT: return 4;
+    default: return 0;
+  }
+}
+
+template <class T>
+T load(const unsigned char* p) {
+  T v;
+  std::memcpy(&v, p, sizeof v);
+  return v;
+}
+
+}  // namespace
+
+void Accessors::fail(const std::string& path, const std::string& message) const { throw Error(file_ + ": " + path + ": " + message); }
+
+std::size_t Accessors::count(int index, const std::string& what) const {
+  if (index < 0 || static_cast<std::size_t>(index) >= model_.accessors.size())
+    fail(what, "accessor " + std::to_string(index) + " does not exist (the file has " + std::to_string(model_.accessors.size()) + ")");
+  return model_.accessors[static_cast<std::size_t>(index)].count;
+}
+
+std::vector<unsigned char> Accessors::elements(int index, int components, const std::string& what, int& component_type,
+                                               bool& normalized) const {
+  count(index, what);
+  const tinygltf::Accessor& a = model_.accessors[static_cast<std::size_t>(index)];
+  const std::string path = at("accessors", index);
+  if (tinygltf::GetNumComponentsInType(static_cast<std::uint32_t>(a.type)) != components)
+    fail(path + ".type", "expected " + std::to_string(components) + " components an element for " + what);
+  const std::size_t cb = component_bytes(a.componentType);
+  if (cb == 0) fail(path + ".componentType", "unknown component type " + std::to_string(a.componentType));
+  component_type = a.componentType;
+  normalized = a.normalized;
+  const std::size_t element = cb * static_cast<std::size_t>(components);
+  // The count is bounded by the bytes behind it, but for an accessor of no
+  // buffer view (zeros, or sparse alone): checked before it is allocated.
+  if (a.count == 0) fail(path + ".count", "must be at least 1");
+  if (a.bufferView < 0) {
+    if (a.count > (std::size_t{1} << 31) / element) fail(path + ".count", std::to_string(a.count) + " elements are more than any buffer holds");
+    require_memory(a.count * element, "accessor of " + std::to_string(a.count) + " elements", file_ + ": " + path);
+  }
+  std::vector<unsigned char> out;
+  if (a.bufferView >= 0) {
+    if (static_cast<std::size_t>(a.bufferView) >= model_.bufferViews.size())
+      fail(path + ".bufferView", "buffer view " + std::to_string(a.bufferView) + " does not exist");
+    const tinygltf::BufferView& v = model_.bufferViews[static_cast<std::size_t>(a.bufferView)];
+    const std::string vpath = at("bufferViews", a.bufferView);
+    if (v.buffer < 0 || static_cast<std::size_t>(v.buffer) >= model_.buffers.size())
+      fail(vpath + ".buffer", "buffer " + std::to_string(v.buffer) + " does not exist");
+    const std::vector<unsigned char>& data = model_.buffers[static_cast<std::size_t>(v.buffer)].data;
+    if (v.byteOffset > data.size() || v.byteLength > data.size() - v.byteOffset)
+      fail(vpath + ".byteLength", "bytes " + std::to_string(v.byteOffset) + " + " + std::to_string(v.byteLength) + " lie beyond buffer " +
+                                      std::to_string(v.buffer) + "'s " + std::to_string(data.size()));
+    const std::size_t stride = v.byteStride ? v.byteStride : element;
+    if (v.byteStride && (v.byteStride < element || v.byteStride > 252 || v.byteStride % 4 != 0))
+      fail(vpath + ".byteStride", std::to_string(v.byteStride) + " is not a multiple of 4 in [" + std::to_string(element) + ", 252]");
+    if (a.byteOffset > v.byteLength || a.count - 1 > (v.byteLength - a.byteOffset - std::min(element, v.byteLength - a.byteOffset)) / stride ||
+        element > v.byteLength - a.byteOffset)
+      fail(path + ".count", std::to_string(a.count) + " elements of " + std::to_string(element) + " bytes from byte " +
+                                std::to_string(a.byteOffset) + " lie beyond buffer view " + std::to_string(a.bufferView) + "'s " +
+                                std::to_string(v.byteLength) + " bytes");
+    out.resize(a.count * element);
+    const unsigned char* base = data.data() + v.byteOffset + a.byteOffset;
+    for (std::size_t i = 0; i < a.count; ++i) std::memcpy(out.data() + i * element, base + i * stride, element);
+  } else {
+    out.assign(a.count * element, 0);
+  }
+  if (a.sparse.isSparse) {
+    const std::string sp = path + ".sparse";
+    if (a.sparse.count <= 0 || static_cast<std::size_t>(a.sparse.count) > a.count)
+      fail(sp + ".count", std::to_string(a.sparse.count) + " substitutions for " + std::to_string(a.count) + " elements");
+    const auto n = static_cast<std::size_t>(a.sparse.count);
+    auto view_bytes = [&](int view, int offset, std::size_t bytes, const std::string& p) {
+      if (view < 0 || static_cast<std::size_t>(view) >= model_.bufferViews.size()) fail(p + ".bufferView", "buffer view " + std::to_string(view) + " does not exist");
+      const tinygltf::BufferView& v = model_.bufferViews[static_cast<std::size_t>(view)];
+      if (v.buffer < 0 || static_cast<std::size_t>(v.buffer) >= model_.buffers.size()) fail(at("bufferViews", view) + ".buffer", "buffer does not exist");
+      const std::vector<unsigned char>& data = model_.buffers[static_cast<std::size_t>(v.buffer)].data;
+      if (offset < 0 || v.byteOffset > data.size() || v.byteLength > data.size() - v.byteOffset ||
+          static_cast<std::size_t>(offset) > v.byteLength || bytes > v.byteLength - static_cast<std::size_t>(offset))
+        fail(p + ".byteOffset", std::to_string(bytes) + " bytes lie beyond buffer view " + std::to_string(view));
+      return data.data() + v.byteOffset + static_cast<std::size_t>(offset);
+    };
+    const std::size_t ib = component_bytes(a.sparse.indices.componentType);
+    if (ib == 0 || a.sparse.indices.componentType == TINYGLTF_COMPONENT_TYPE_BYTE || a.sparse.indices.componentType == TINYGLTF_COMPONENT_TYPE_SHORT ||
+        a.sparse.indices.componentType == TINYGLTF_COMPONENT_TYPE_FLOAT)
+      fail(sp + ".indices.componentType", "expected an unsigned integer type");
+    const unsigned char* idx = view_bytes(a.sparse.indices.bufferView, a.sparse.indices.byteOffset, n * ib, sp + ".indices");
+    const unsigned char* val = view_bytes(a.sparse.values.bufferView, a.sparse.values.byteOffset, n * element, sp + ".values");
+    std::size_t last = 0;
+    for (std::size_t k = 0; k < n; ++k) {
+      const std::size_t i = ib == 1 ? idx[k] : ib == 2 ? load<std::uint16_t>(idx + 2 * k) : load<std::uint32_t>(idx + 4 * k);
+      if (i >= a.count || (k > 0 && i <= last))
+        fail(sp + ".indices", "index " + std::to_string(i) + " (substitution " + std::to_string(k) + ") is not an increasing element below " +
+                                  std::to_string(a.count));
+      last = i;
+      std::memcpy(out.data() + i * element, val + k * element, element);
+    }
+  }
+  return out;
+}
+
+std::vector<float> Accessors::floats(int index, int components, const std::string& what) const {
+  int type = 0;
+  bool normalized = false;
+  const std::vector<unsigned char> raw = elements(index, components, what, type, normalized);
+  const std::size_t cb = std::max<std::size_t>(component_bytes(type), 1), n = raw.size() / cb;  // elements() checked the type
+  std::vector<float> out(n);
+  for (std::size_t i = 0; i < n; ++i) {
+    const unsigned char* p = raw.data() + i * cb;
+    float f = 0;
+    switch (type) {
+      case TINYGLTF_COMPONENT_TYPE_FLOAT: f = load<float>(p); break;
+      case TINYGLTF_COMPONENT_TYPE_BYTE: f = normalized ? std::max(static_cast<float>(load<std::int8_t>(p)) / 127.0f, -1.0f) : load<std::int8_t>(p); break;
+      case TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE: f = normalized ? static_cast<float>(p[0]) / 255.0f : p[0]; break;
+      case TINYGLTF_COMPONENT_TYPE_SHORT:
+        f = normalized ? std::max(static_cast<float>(load<std::int16_t>(p)) / 32767.0f, -1.0f) : load<std::int16_t>(p);
+        break;
+      case TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT: f = normalized ? static_cast<float>(load<std::uint16_t>(p)) / 65535.0f : load<std::uint16_t>(p); break;
+      default: f = static_cast<float>(load<std::uint32_t>(p)); break;  // UNSIGNED_INT (not a float attribute type, but exact below 2^24)
+    }
+    if (!std::isfinite(f)) fail(at("accessors", index), "element " + std::to_string(i / static_cast<std::size_t>(components)) + " is not finite (" + what + ")");
+    out[i] = f;
+  }
+  return out;
+}
+
+std::vector<std::uint32_t> Accessors::integers(int index, int components, const std::string& what) const {
+  int type = 0;
+  bool normalized = false;
+  const std::vector<unsigned char> raw = elements(index, components, what, type, normalized);
+  if (type != TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE && type != TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT && type != TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT)
+    fail(at("accessors", index) + ".componentType", "expected an unsigned integer type for " + what);
+  const std::size_t cb = std::max<std::size_t>(component_bytes(type), 1), n = raw.size() / cb;  // elements() checked the type
+  std::vector<std::uint32_t> out(n);
+  for (std::size_t i = 0; i < n; ++i) {
+    const unsigned char* p = raw.data() + i * cb;
+    out[i] = cb == 1 ? p[0] : cb == 2 ? load<std::uint16_t>(p) : load<std::uint32_t>(p);
+  }
+  return out;
+}
+
+}  // namespace atracer::gltf

@@ -1,0 +1,42 @@
+#pragma once
+/// \file glTF 2.0 accessors read with every check (issue 45): an accessor's
+/// elements from its buffer view (byteStride, normalized integers, sparse
+/// substitutions), each error naming the file and the JSON path of the
+/// value that is wrong ("accessors[3].count: ..."). tinygltf parses the
+/// JSON and decodes base64; it leaves the bounds to its caller.
+#include <cstddef>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+namespace tinygltf {
+class Model;
+}
+
+namespace atracer::gltf {
+
+class Accessors {
+ public:
+  Accessors(const tinygltf::Model& model, std::string file) : model_(model), file_(std::move(file)) {}
+  /// Accessor `index` as `components` floats an element (SCALAR 1, VEC2 2,
+  /// VEC3 3, VEC4 4, MAT4 16): FLOAT as is; integers normalized as the spec
+  /// says where the accessor is, else converted (KHR_mesh_quantization).
+  /// `what` names the accessor's user in errors ("meshes[0].primitives[1].attributes.POSITION").
+  std::vector<float> floats(int index, int components, const std::string& what) const;
+  /// Accessor `index` as unsigned integers (indices, joints): UNSIGNED_BYTE,
+  /// UNSIGNED_SHORT or UNSIGNED_INT SCALARs (`components` 1) or VECn.
+  std::vector<std::uint32_t> integers(int index, int components, const std::string& what) const;
+  /// The element count of accessor `index` (checked to exist).
+  std::size_t count(int index, const std::string& what) const;
+  /// Throws Error("FILE: PATH: message").
+  [[noreturn]] void fail(const std::string& path, const std::string& message) const;
+  const std::string& file() const { return file_; }
+
+ private:
+  /// The accessor's raw elements (`components` of `bytes` each) after its checks, and the sparse substitutions.
+  std::vector<unsigned char> elements(int index, int components, const std::string& what, int& component_type, bool& normalized) const;
+  const tinygltf::Model& model_;
+  std::string file_;
+};
+
+}  // namespace atracer::gltf

@@ -1,0 +1,174 @@
+#include "atracer/scene/gltf_animation.h"
+
+#include <tiny_gltf.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+
+#include "atracer/util/error.h"
+
+namespace atracer::gltf {
+namespace {
+
+using Quat = std::array<float, 4>;
+
+Quat normalized(Quat q) {
+  const float l = std::sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]);
+  if (!(l > 0) || !std::isfinite(l)) return {0, 0, 0, 1};
+  return {q[0] / l, q[1] / l, q[2] / l, q[3] / l};
+}
+
+/// Spherical interpolation along the shorter arc, normalised.
+Quat slerp(Quat a, Quat b, float u) {
+  float d = a[0] * b[0] + a[1] * b[1] + a[2] * b[2] + a[3] * b[3];
+  if (d < 0) {
+    for (float& c : b) c = -c;
+    d = -d;
+  }
+  float wa = 1 - u, wb = u;
+  if (d < 0.9995f) {
+    const float th = std::acos(std::min(d, 1.0f)), s = std::sin(th);
+    wa = std::sin((1 - u) * th) / s;
+    wb = std::sin(u * th) / s;
+  }
+  return normalized({wa * a[0] + wb * b[0], wa * a[1] + wb * b[1], wa * a[2] + wb * b[2], wa * a[3] + wb * b[3]});
+}
+
+std::string seconds(float t) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%.9g s", static_cast<double>(t));
+  return buf;
+}
+
+}  // namespace
+
+Affine NodePose::local() const {
+  if (has_matrix) return matrix;
+  return Affine::translate({t[0], t[1], t[2]}) * Affine::from_quaternion(r[3], r[0], r[1], r[2]) * Affine::scale({s[0], s[1], s[2]});
+}
+
+void Channel::apply(float t, NodePose& pose) const {
+  const std::size_t n = path == Path::rotation ? 4 : 3;
+  const std::size_t keys = times.size();
+  const std::size_t stride = interpolation == Interpolation::cubic ? 3 * n : n;
+  const std::size_t value_at = interpolation == Interpolation::cubic ? n : 0;  // a cubic key's value follows its in-tangent
+  float out[4] = {0, 0, 0, 0};
+  auto key = [&](std::size_t k, std::size_t part) { return &values[k * stride + part]; };
+  if (keys == 1 || t <= times.front()) {
+    std::copy_n(key(0, value_at), n, out);
+  } else if (t >= times.back()) {
+    std::copy_n(key(keys - 1, value_at), n, out);
+  } else {
+    const std::size_t k = static_cast<std::size_t>(std::upper_bound(times.begin(), times.end(), t) - times.begin()) - 1;
+    const float t0 = times[k], t1 = times[k + 1], td = t1 - t0, u = (t - t0) / td;
+    switch (interpolation) {
+      case Interpolation::step: std::copy_n(key(k, 0), n, out); break;
+      case Interpolation::linear:
+        if (path == Path::rotation) {
+          const Quat q = slerp({key(k, 0)[0], key(k, 0)[1], key(k, 0)[2], key(k, 0)[3]},
+                               {key(k + 1, 0)[0], key(k + 1, 0)[1], key(k + 1, 0)[2], key(k + 1, 0)[3]}, u);
+          std::copy(q.begin(), q.end(), out);
+        } else {
+          for (std::size_t c = 0; c < n; ++c) out[c] = key(k, 0)[c] * (1 - u) + key(k + 1, 0)[c] * u;
+        }
+        break;
+      case Interpolation::cubic: {
+        // Hermite between key k's value and out-tangent and key k+1's in-tangent and value.
+        const float u2 = u * u, u3 = u2 * u;
+        const float h00 = 2 * u3 - 3 * u2 + 1, h10 = u3 - 2 * u2 + u, h01 = -2 * u3 + 3 * u2, h11 = u3 - u2;
+        const float* p0 = key(k, n);
+        const float* m0 = key(k, 2 * n);
+        const float* m1 = key(k + 1, 0);
+        const float* p1 = key(k + 1, n);
+        for (std::size_t c = 0; c < n; ++c) out[c] = h00 * p0[c] + h10 * td * m0[c] + h01 * p1[c] + h11 * td * m1[c];
+        break;
+      }
+    }
+  }
+  switch (path) {
+    case Path::translation: std::copy_n(out, 3, pose.t.begin()); break;
+    case Path::scale: std::copy_n(out, 3, pose.s.begin()); break;
+    case Path::rotation: pose.r = normalized({out[0], out[1], out[2], out[3]}); break;
+  }
+}
+
+NodeAnimation::NodeAnimation(const tinygltf::Model& model, const Accessors& acc, const std::vector<std::size_t>& animations,
+                             std::size_t& weight_channels) {
+  weight_channels = 0;
+  rest_.resize(model.nodes.size());
+  moves_.assign(model.nodes.size(), false);
+  for (std::size_t i = 0; i < model.nodes.size(); ++i) {
+    const tinygltf::Node& n = model.nodes[i];
+    const std::string at = "nodes[" + std::to_string(i) + "]";
+    NodePose& p = rest_[i];
+    auto finite = [&](const std::vector<double>& v, const char* key) {
+      for (double d : v)
+        if (!std::isfinite(d) || std::fabs(d) > 3e38) acc.fail(at + "." + key, "is not a finite number");
+    };
+    finite(n.matrix, "matrix");
+    finite(n.translation, "translation");
+    finite(n.rotation, "rotation");
+    finite(n.scale, "scale");
+    if (n.matrix.size() == 16) {
+      p.has_matrix = true;
+      for (int r = 0; r < 3; ++r)
+        for (int c = 0; c < 4; ++c) p.matrix.m[r][c] = static_cast<float>(n.matrix[static_cast<std::size_t>(c) * 4 + static_cast<std::size_t>(r)]);  // column-major
+    } else if (!n.matrix.empty()) {
+      acc.fail(at + ".matrix", "expected 16 numbers");
+    }
+    if (n.translation.size() == 3) for (int c = 0; c < 3; ++c) p.t[static_cast<std::size_t>(c)] = static_cast<float>(n.translation[static_cast<std::size_t>(c)]);
+    if (n.scale.size() == 3) for (int c = 0; c < 3; ++c) p.s[static_cast<std::size_t>(c)] = static_cast<float>(n.scale[static_cast<std::size_t>(c)]);
+    if (n.rotation.size() == 4)
+      p.r = normalized({static_cast<float>(n.rotation[0]), static_cast<float>(n.rotation[1]), static_cast<float>(n.rotation[2]), static_cast<float>(n.rotation[3])});
+  }
+  for (std::size_t a : animations) {
+    const tinygltf::Animation& anim = model.animations.at(a);
+    for (std::size_t c = 0; c < anim.channels.size(); ++c) {
+      const tinygltf::AnimationChannel& ch = anim.channels[c];
+      const std::string at = "animations[" + std::to_string(a) + "].channels[" + std::to_string(c) + "]";
+      if (ch.target_path == "weights") {
+        ++weight_channels;
+        continue;
+      }
+      Channel out;
+      if (ch.target_path == "translation") out.path = Channel::Path::translation;
+      else if (ch.target_path == "rotation") out.path = Channel::Path::rotation;
+      else if (ch.target_path == "scale") out.path = Channel::Path::scale;
+      else acc.fail(at + ".target.path", "unknown path '" + ch.target_path.substr(0, 40) + "'");
+      if (ch.target_node < 0 || static_cast<std::size_t>(ch.target_node) >= model.nodes.size())
+        acc.fail(at + ".target.node", "node " + std::to_string(ch.target_node) + " does not exist");
+      out.node = static_cast<std::size_t>(ch.target_node);
+      if (ch.sampler < 0 || static_cast<std::size_t>(ch.sampler) >= anim.samplers.size())
+        acc.fail(at + ".sampler", "sampler " + std::to_string(ch.sampler) + " does not exist");
+      const tinygltf::AnimationSampler& s = anim.samplers[static_cast<std::size_t>(ch.sampler)];
+      const std::string sat = "animations[" + std::to_string(a) + "].samplers[" + std::to_string(ch.sampler) + "]";
+      if (s.interpolation == "LINEAR") out.interpolation = Channel::Interpolation::linear;
+      else if (s.interpolation == "STEP") out.interpolation = Channel::Interpolation::step;
+      else if (s.interpolation == "CUBICSPLINE") out.interpolation = Channel::Interpolation::cubic;
+      else acc.fail(sat + ".interpolation", "unknown interpolation '" + s.interpolation.substr(0, 40) + "'");
+      out.times = acc.floats(s.input, 1, sat + ".input");
+      for (std::size_t k = 1; k < out.times.size(); ++k)
+        if (!(out.times[k] > out.times[k - 1]))
+          acc.fail(sat + ".input", "key times must increase: key " + std::to_string(k) + " at " + seconds(out.times[k]) + " after " +
+                                       seconds(out.times[k - 1]));
+      const int n = out.path == Channel::Path::rotation ? 4 : 3;
+      out.values = acc.floats(s.output, n, sat + ".output");
+      const std::size_t per_key = (out.interpolation == Channel::Interpolation::cubic ? 3u : 1u) * static_cast<std::size_t>(n);
+      if (out.values.size() != out.times.size() * per_key)
+        acc.fail(sat + ".output", std::to_string(out.values.size() / static_cast<std::size_t>(n)) + " values for " + std::to_string(out.times.size()) +
+                                      " keys (" + s.interpolation + " needs " + std::to_string(per_key / static_cast<std::size_t>(n)) + " a key)");
+      if (rest_[out.node].has_matrix) acc.fail(at + ".target.node", "an animated node must not have a matrix");
+      duration_ = std::max(duration_, out.times.back());
+      moves_[out.node] = true;
+      channels_.push_back(std::move(out));
+    }
+  }
+}
+
+void NodeAnimation::poses(float t, std::vector<NodePose>& out) const {
+  out = rest_;
+  for (const Channel& c : channels_) c.apply(t, out[c.node]);
+}
+
+}  // namespace atracer::gltf

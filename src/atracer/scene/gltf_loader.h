@@ -1,0 +1,30 @@
+#pragma once
+/// \file glTF 2.0 scenes (issue 45), read through tinygltf (Debian's
+/// libtinygltf-dev): `.gltf` (JSON with external buffers or base64 `data:`
+/// URIs) and `.glb`. The default scene (else the first) with its node tree;
+/// each glTF mesh used by a node is one mesh (its triangle primitives, modes
+/// 4, 5 and 6), each node that draws one an instance, placed frame by frame
+/// by the file's animations (all of them at once, as viewers play them),
+/// frame k at time k / fps; the scene stores no soup (Instancing::soupless),
+/// and --flatten makes it. Materials give their base colour and emission.
+/// Not read yet (each a warning where the file has it): textures, cameras,
+/// lights, skins and morph targets.
+#include <string>
+
+#include "atracer/scene/scene.h"
+
+namespace atracer {
+
+struct GltfOptions {
+  double fps = 30;             ///< Frames per second of animation time.
+  bool external_files = true;  ///< Whether buffers may name other files (the fuzzer reads none).
+};
+
+/// Loads a .gltf or .glb file; throws Error naming the file and the JSON
+/// path of what is wrong ("accessors[3].count: ...").
+Scene load_gltf(const std::string& path, const GltfOptions& options = {});
+/// The same from the file's bytes; `name` names it in errors, external
+/// files resolve against `base_dir`.
+Scene load_gltf_bytes(const std::string& bytes, const std::string& name, const std::string& base_dir, const GltfOptions& options = {});
+
+}  // namespace atracer

@@ -1,0 +1,248 @@
+// glTF 2.0 scenes (issue 45, first part): files generated here, through
+// tinygltf, load as a scene of instances alone: one mesh per glTF mesh,
+// an instance per node that draws one, placed by the node tree and its
+// LINEAR, STEP and CUBICSPLINE channels at frame k / 30 s; strips and fans
+// triangulated, u8/u16/u32 and absent indices, strided and sparse
+// accessors; hits equal brute force on the flattened soup; BART-style
+// bad files are errors naming the JSON path. The Khronos BoxAnimated sample
+// from the shared scenes loads and plays its 3.7 s.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstring>
+#include <fstream>
+#include <nlohmann/json.hpp>
+
+#include "atracer/accel/two_level/instanced_accel.h"
+#include "atracer/scene/catalog.h"
+#include "atracer/scene/gltf_loader.h"
+#include "atracer/scene/instanced_frame.h"
+#include "atracer/scene/instancing.h"
+#include "test_util.h"
+#include "two_level_util.h"
+
+namespace atracer::test {
+namespace {
+
+using nlohmann::json;
+
+/// A glTF document with one external buffer, written by the test.
+struct GltfFile {
+  json doc = {{"asset", {{"version", "2.0"}}}, {"buffers", json::array()}, {"bufferViews", json::array()}, {"accessors", json::array()}};
+  std::string bin;
+  /// Appends bytes as a buffer view (byteStride `stride`, 0 none); returns its index.
+  int view(const void* data, std::size_t bytes, std::size_t stride = 0) {
+    while (bin.size() % 4) bin.push_back('\0');
+    json v = {{"buffer", 0}, {"byteOffset", bin.size()}, {"byteLength", bytes}};
+    if (stride) v["byteStride"] = stride;
+    bin.append(static_cast<const char*>(data), bytes);
+    doc["bufferViews"].push_back(v);
+    return static_cast<int>(doc["bufferViews"].size() - 1);
+  }
+  int accessor(int view, int component, std::size_t count, const char* type, std::size_t offset = 0) {
+    doc["accessors"].push_back({{"bufferView", view}, {"componentType", component}, {"count", count}, {"type", type}, {"byteOffset", offset}});
+    return static_cast<int>(doc["accessors"].size() - 1);
+  }
+  int floats(const std::vector<float>& v, const char* type, std::size_t per) {
+    return accessor(view(v.data(), v.size() * 4), 5126, v.size() / per, type);
+  }
+  std::string write(const std::string& dir, const std::string& name) {
+    std::ofstream(dir + "/" + name + ".bin", std::ios::binary) << bin;
+    doc["buffers"] = json::array({{{"uri", name + ".bin"}, {"byteLength", bin.size()}}});
+    std::string path = dir + "/" + name + ".gltf";
+    std::ofstream(path) << doc.dump();
+    return path;
+  }
+};
+
+/// Two meshes: a quad (u16 indices) drawn by two nodes, and a fan of 4
+/// triangles (mode 6, no indices); node 2 carries node 1 and moves.
+GltfFile animated_file(const char* interpolation) {
+  GltfFile g;
+  const std::vector<float> quad = {0, 0, 0, 1, 0, 0, 1, 1, 0, 0, 1, 0};
+  const std::uint16_t qi[] = {0, 1, 2, 0, 2, 3};
+  const int qp = g.floats(quad, "VEC3", 3), qx = g.accessor(g.view(qi, sizeof qi), 5123, 6, "SCALAR");
+  std::vector<float> fan = {0, 0, 0};
+  for (int k = 0; k <= 4; ++k) fan.insert(fan.end(), {std::cos(0.5f * static_cast<float>(k)), std::sin(0.5f * static_cast<float>(k)), 0.5f});
+  const int fp = g.floats(fan, "VEC3", 3);
+  g.doc["meshes"] = json::array({{{"primitives", {{{"attributes", {{"POSITION", qp}}}, {"indices", qx}}}}},
+                                 {{"primitives", {{{"attributes", {{"POSITION", fp}}}, {"mode", 6}}}}}});
+  g.doc["nodes"] = json::array({{{"mesh", 0}, {"translation", {2, 0, 0}}},
+                                {{"mesh", 0}, {"scale", {1, 2, 1}}},
+                                {{"children", {1}}, {"translation", {0, 0, -1}}},
+                                {{"mesh", 1}, {"rotation", {0, 0, 0.7071068, 0.7071068}}}});
+  g.doc["scenes"] = json::array({{{"nodes", {0, 2, 3}}}});
+  g.doc["scene"] = 0;
+  const int times = g.floats({0.0f, 1.0f}, "SCALAR", 1);
+  const bool cubic = std::string(interpolation) == "CUBICSPLINE";
+  // Translation from (0, 0, -1) to (0, 3, -1); cubic: tangents 0 in, (0, 6, 0) out at key 0.
+  const std::vector<float> values = cubic ? std::vector<float>{0, 0, 0, 0, 0, -1, 0, 6, 0, 0, 0, 0, 0, 3, -1, 0, 0, 0}
+                                          : std::vector<float>{0, 0, -1, 0, 3, -1};
+  const int out = g.floats(values, "VEC3", 3);
+  g.doc["animations"] = json::array({{{"samplers", {{{"input", times}, {"output", out}, {"interpolation", interpolation}}}},
+                                      {"channels", {{{"sampler", 0}, {"target", {{"node", 2}, {"path", "translation"}}}}}}}});
+  return g;
+}
+
+TEST(Gltf, LoadsMeshesInstancesAndTheirNodeAnimation) {
+  const std::string dir = temp_dir("gltf_load");
+  for (const char* interpolation : {"LINEAR", "STEP", "CUBICSPLINE"}) {
+    SCOPED_TRACE(interpolation);
+    const Scene scene = load_gltf(animated_file(interpolation).write(dir, interpolation));
+    ASSERT_TRUE(scene.instancing && scene.instancing->soupless);
+    const Instancing& inst = *scene.instancing;
+    EXPECT_EQ(inst.meshes.size(), 2u);
+    ASSERT_EQ(inst.instances.size(), 3u) << "nodes 0, 1 (under 2) and 3, depth first";
+    EXPECT_EQ(inst.meshes[0].triangle_count(), 2u);
+    EXPECT_EQ(inst.meshes[1].triangle_count(), 4u) << "a fan of 6 vertices";
+    EXPECT_EQ(scene.frame_count(), 31u) << "floor(1 s x 30) + 1";
+    for (const std::size_t f : {0u, 15u, 30u}) {
+      const FrameData frame(scene, f);
+      const auto& w = frame.view().instanced->transforms();
+      ASSERT_EQ(w.size(), 3u);
+      EXPECT_EQ(w[0].point({0, 0, 0}), (Vec3{2, 0, 0}));
+      const float u = static_cast<float>(f) / 30.0f;
+      const float y = std::string(interpolation) == "LINEAR" ? 3 * u : std::string(interpolation) == "STEP" ? (f == 30 ? 3.0f : 0.0f)
+                                                                     : (-2 * u * u * u + 3 * u * u) * 3 + (u * u * u - 2 * u * u + u) * 6;
+      const Vec3 p = w[1].point({1, 1, 0});  // node 2's translation of node 1's (1, 2, 0)
+      EXPECT_NEAR(p.x, 1.0f, 1e-5f);
+      EXPECT_NEAR(p.y, 2.0f + y, 1e-4f) << f;
+      EXPECT_NEAR(p.z, -1.0f, 1e-5f);
+      const Vec3 q = w[2].point({1, 0, 0});  // node 3 turned by 90 degrees about z
+      EXPECT_NEAR(q.x, 0.0f, 1e-5f);
+      EXPECT_NEAR(q.y, 1.0f, 1e-5f);
+    }
+  }
+}
+
+TEST(Gltf, TracesAsBruteForceOnItsFlattenedSoup) {
+  const std::string dir = temp_dir("gltf_trace");
+  const Scene scene = load_gltf(animated_file("LINEAR").write(dir, "a"));
+  Scene flat = scene;
+  flatten_instances(flat);
+  ASSERT_EQ(flat.triangle_count(), 8u);
+  const std::vector<std::uint32_t> owner = instance_owners(*scene.instancing);
+  for (const char* structure : {"bvh8", "sbih2", "kdtree"}) {
+    SCOPED_TRACE(structure);
+    auto accel = make_scene_accel(scene, structure);
+    auto* two = dynamic_cast<TwoLevelAccel*>(accel.get());
+    ASSERT_NE(two, nullptr);
+    SoupCounts counts;
+    for (const std::size_t f : {0u, 10u, 30u}) {
+      const FrameData frame(scene, f), soup(flat, f);
+      build_structure(*accel, frame.view(), BuildConfig{});
+      std::vector<Ray> rays = test_rays(sanitized_scale(500, 5), 3 + f);
+      for (Ray& r : rays) r.org = r.org * 0.5f;
+      compare_with_soup(*two, soup.view(), rays, [&](std::uint32_t p) { return owner[p]; }, counts);
+    }
+    EXPECT_GT(counts.hits, counts.compared / 20);
+    EXPECT_LE(counts.other, allowed_other(counts.compared)) << counts.other << " of " << counts.compared;
+  }
+}
+
+// Accessors as the spec has them: interleaved (byteStride), normalized
+// shorts for coordinates, u8 and u32 indices, a strip, and a sparse
+// accessor that moves one vertex of a zero-filled one.
+TEST(Gltf, ReadsStridedNormalizedSparseAccessorsAndStrips) {
+  GltfFile g;
+  // Interleaved: position (3 floats) and a pad float: stride 16.
+  const std::vector<float> inter = {0, 0, 0, 9, 1, 0, 0, 9, 0, 1, 0, 9, 1, 1, 0, 9};
+  const int v = g.view(inter.data(), inter.size() * 4, 16);
+  const int pos = g.accessor(v, 5126, 4, "VEC3");
+  const std::uint8_t strip[] = {0, 1, 2, 3};
+  const int si = g.accessor(g.view(strip, sizeof strip), 5121, 4, "SCALAR");
+  const std::int16_t uv[] = {0, 0, 32767, 0, 0, 32767, 32767, 32767};
+  const int tc = g.accessor(g.view(uv, sizeof uv), 5122, 4, "VEC2");
+  g.doc["accessors"][static_cast<std::size_t>(tc)]["normalized"] = true;
+  // Sparse: 3 zero vertices, vertex 1 set to (5, 0, 0) and vertex 2 to (0, 5, 0).
+  const std::uint32_t sidx[] = {1, 2};
+  const float sval[] = {5, 0, 0, 0, 5, 0};
+  const int iv = g.view(sidx, sizeof sidx), vv = g.view(sval, sizeof sval);
+  g.doc["accessors"].push_back({{"componentType", 5126}, {"count", 3}, {"type", "VEC3"},
+                                {"sparse", {{"count", 2}, {"indices", {{"bufferView", iv}, {"componentType", 5125}}}, {"values", {{"bufferView", vv}}}}}});
+  const int sparse = static_cast<int>(g.doc["accessors"].size() - 1);
+  g.doc["meshes"] = json::array({{{"primitives", {{{"attributes", {{"POSITION", pos}, {"TEXCOORD_0", tc}}}, {"indices", si}, {"mode", 5}},
+                                                  {{"attributes", {{"POSITION", sparse}}}}}}}});
+  g.doc["nodes"] = json::array({{{"mesh", 0}}});
+  const Scene scene = load_gltf(g.write(temp_dir("gltf_accessors"), "s"));
+  const Scene& m = scene.instancing->meshes.at(0);
+  ASSERT_EQ(m.triangle_count(), 3u) << "a strip of 4 and a triangle of 3 vertices";
+  FrameData f(m, 0);
+  const SceneView view = f.view();
+  EXPECT_EQ(view.triangle(0).p1, (Vec3{1, 0, 0}));
+  EXPECT_EQ(view.triangle(1).p0, (Vec3{0, 1, 0})) << "the strip's second triangle turned: 2, 1, 3";
+  EXPECT_EQ(view.triangle(2).p1, (Vec3{5, 0, 0}));
+  EXPECT_EQ(view.triangle(2).p2, (Vec3{0, 5, 0}));
+  ASSERT_EQ(m.texcoords.size(), 7u);
+  EXPECT_NEAR(m.texcoords[3].x, 1.0f, 1e-6f);
+  EXPECT_NEAR(m.texcoords[3].y, 0.0f, 1e-6f) << "glTF's v = 1 is atracer's bottom, 0";
+}
+
+// Bad files: each error names the file and the JSON path.
+TEST(Gltf, BadFilesNameTheirJsonPath) {
+  const std::string dir = temp_dir("gltf_bad");
+  auto fails = [&](GltfFile g, const std::string& name, const std::vector<std::string>& fragments) {
+    SCOPED_TRACE(name);
+    const std::string path = g.write(dir, name);
+    std::vector<std::string> want = fragments;
+    want.push_back(path);
+    expect_error([&] { load_gltf(path); }, want);
+  };
+  GltfFile g = animated_file("LINEAR");
+  g.doc["accessors"][0]["count"] = 5;
+  fails(g, "beyond_view", {"accessors[0].count: 5 elements of 12 bytes", "beyond buffer view"});
+  g = animated_file("LINEAR");
+  g.doc["bufferViews"][0]["byteLength"] = 1 << 20;
+  fails(g, "view_beyond_buffer", {"bufferViews[0].byteLength", "beyond buffer 0"});
+  g = animated_file("LINEAR");
+  const std::uint16_t bad[] = {0, 1, 7, 0, 2, 3};
+  g.doc["meshes"][0]["primitives"][0]["indices"] = g.accessor(g.view(bad, sizeof bad), 5123, 6, "SCALAR");
+  fails(g, "index_beyond", {"index 7 (element 2) is beyond the 4 vertices of meshes[0].primitives[0]"});
+  g = animated_file("LINEAR");
+  g.doc["nodes"][1]["children"] = {2};
+  fails(g, "cycle", {"is its own ancestor (the node graph has a cycle)"});
+  g = animated_file("LINEAR");
+  g.doc["nodes"][0]["children"] = {1};
+  fails(g, "two_parents", {"nodes[1]: has two parents, nodes[0] and nodes[2]"});
+  g = animated_file("LINEAR");
+  g.doc["nodes"][0]["children"] = {0};
+  fails(g, "own_child", {"nodes[0]"});
+  g = animated_file("LINEAR");
+  g.doc["animations"][0]["samplers"][0]["input"] = g.floats({0.0f, 1.0f, 1.0f}, "SCALAR", 1);
+  fails(g, "times", {"animations[0].samplers[0].input: key times must increase: key 2"});
+  g = animated_file("LINEAR");
+  g.doc["animations"][0]["samplers"][0]["input"] = g.floats({0.0f, std::nanf("")}, "SCALAR", 1);
+  fails(g, "nan_time", {"not finite"});
+  g = animated_file("LINEAR");
+  g.doc["meshes"][0]["primitives"][0]["attributes"]["POSITION"] = 99;
+  fails(g, "no_accessor", {"meshes[0].primitives[0].attributes.POSITION: accessor 99 does not exist"});
+  g = animated_file("LINEAR");
+  g.doc["accessors"].push_back({{"componentType", 5126}, {"count", 4000000000LL}, {"type", "VEC3"}});
+  g.doc["meshes"][1]["primitives"][0]["attributes"]["POSITION"] = g.doc["accessors"].size() - 1;
+  fails(g, "huge_count", {"more than any buffer holds"});
+  // A missing external buffer and invalid base64: tinygltf's messages, with the file's name.
+  g = animated_file("LINEAR");
+  const std::string path = g.write(dir, "missing");
+  std::filesystem::remove(dir + "/missing.bin");
+  expect_error([&] { load_gltf(path); }, {path, "missing.bin"});
+  {
+    std::ofstream(dir + "/b64.gltf") << R"({"asset": {"version": "2.0"}, "buffers": [{"byteLength": 8, "uri": "data:application/octet-stream;base64,@@@@!!"}]})";
+    expect_error([&] { load_gltf(dir + "/b64.gltf"); }, {dir + "/b64.gltf"});
+  }
+}
+
+// The Khronos BoxAnimated sample (shared scenes): its box and lid are two
+// instances, its 3.71 s are 112 frames, and it renders.
+TEST(Gltf, TheBoxAnimatedSamplePlays) {
+  if (!have_shared_scenes()) GTEST_SKIP() << "../shared/scenes is absent";
+  const Scene scene = load_named_or_path(std::string(ATRACER_SHARED_SCENES) + "/gltf/BoxAnimated.gltf");
+  ASSERT_TRUE(scene.instancing);
+  EXPECT_EQ(scene.instancing->instances.size(), 2u);
+  EXPECT_EQ(scene.world_triangle_count(), 254u);
+  EXPECT_EQ(scene.frame_count(), 112u);
+  const FrameData a(scene, 0), b(scene, 60);
+  EXPECT_NE(a.view().instanced->transforms()[1].m[1][3], b.view().instanced->transforms()[1].m[1][3]) << "the inner box moves";
+}
+
+}  // namespace
+}  // namespace atracer::test
