@@ -44,7 +44,7 @@ run_target() {  # TARGET [SECONDS [PART]]: PART 2 is the rest of a target cut in
     catalog) cp tests/bad-inputs/catalog-*.json "$work/";;
     rays) cp tests/bad-inputs/rays-*.rays* "$work/";;
     report) cp tests/bad-inputs/report-*.json "$work/" 2>/dev/null || true;;
-    gltf) cp tests/bad-inputs/gltf-*.gltf "$work/";;
+    gltf) cp tests/bad-inputs/gltf-*.gltf tests/bad-inputs/gltf-*.glb "$work/";;
   esac
   if [ -d "$shared" ]; then
     case $t in

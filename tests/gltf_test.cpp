@@ -53,6 +53,23 @@ struct GltfFile {
     std::ofstream(path) << doc.dump();
     return path;
   }
+  /// The same as one binary .glb: the JSON chunk, then the buffer as the BIN chunk.
+  std::string write_glb(const std::string& dir, const std::string& name) {
+    json d = doc;
+    d["buffers"] = json::array({{{"byteLength", bin.size()}}});
+    std::string js = d.dump(), body = bin;
+    while (js.size() % 4) js.push_back(' ');
+    while (body.size() % 4) body.push_back('\0');
+    auto u32 = [](std::size_t v) {
+      std::string s(4, '\0');
+      for (int k = 0; k < 4; ++k) s[static_cast<std::size_t>(k)] = static_cast<char>((v >> (8 * k)) & 0xff);
+      return s;
+    };
+    std::string path = dir + "/" + name + ".glb";
+    std::ofstream(path, std::ios::binary) << "glTF" << u32(2) << u32(12 + 8 + js.size() + 8 + body.size()) << u32(js.size()) << "JSON" << js
+                                          << u32(body.size()) << std::string("BIN\0", 4) << body;
+    return path;
+  }
 };
 
 /// Two meshes: a quad (u16 indices) drawn by two nodes, and a fan of 4
@@ -73,14 +90,19 @@ GltfFile animated_file(const char* interpolation) {
                                 {{"mesh", 1}, {"rotation", {0, 0, 0.7071068, 0.7071068}}}});
   g.doc["scenes"] = json::array({{{"nodes", {0, 2, 3}}}});
   g.doc["scene"] = 0;
-  const int times = g.floats({0.0f, 1.0f}, "SCALAR", 1);
+  const int times = g.floats({0.0f, 2.0f}, "SCALAR", 1);
   const bool cubic = std::string(interpolation) == "CUBICSPLINE";
-  // Translation from (0, 0, -1) to (0, 3, -1); cubic: tangents 0 in, (0, 6, 0) out at key 0.
-  const std::vector<float> values = cubic ? std::vector<float>{0, 0, 0, 0, 0, -1, 0, 6, 0, 0, 0, 0, 0, 3, -1, 0, 0, 0}
+  // Translation from (0, 0, -1) to (0, 3, -1) over 2 s; cubic: key 0's
+  // out-tangent (0, 6, 0), key 1's in-tangent (0, -3, 0) (each key: in, value, out).
+  const std::vector<float> values = cubic ? std::vector<float>{0, 0, 0, 0, 0, -1, 0, 6, 0, 0, -3, 0, 0, 3, -1, 0, 0, 0}
                                           : std::vector<float>{0, 0, -1, 0, 3, -1};
   const int out = g.floats(values, "VEC3", 3);
-  g.doc["animations"] = json::array({{{"samplers", {{{"input", times}, {"output", out}, {"interpolation", interpolation}}}},
-                                      {"channels", {{{"sampler", 0}, {"target", {{"node", 2}, {"path", "translation"}}}}}}}});
+  // Node 3 turns from 90 to 180 degrees about z (LINEAR: slerp).
+  const int turn = g.floats({0, 0, 0.7071068f, 0.7071068f, 0, 0, 1, 0}, "VEC4", 4);
+  g.doc["animations"] = json::array({{{"samplers", {{{"input", times}, {"output", out}, {"interpolation", interpolation}},
+                                                    {{"input", times}, {"output", turn}, {"interpolation", "LINEAR"}}}},
+                                      {"channels", {{{"sampler", 0}, {"target", {{"node", 2}, {"path", "translation"}}}},
+                                                    {{"sampler", 1}, {"target", {{"node", 3}, {"path", "rotation"}}}}}}}});
   return g;
 }
 
@@ -95,22 +117,45 @@ TEST(Gltf, LoadsMeshesInstancesAndTheirNodeAnimation) {
     ASSERT_EQ(inst.instances.size(), 3u) << "nodes 0, 1 (under 2) and 3, depth first";
     EXPECT_EQ(inst.meshes[0].triangle_count(), 2u);
     EXPECT_EQ(inst.meshes[1].triangle_count(), 4u) << "a fan of 6 vertices";
-    EXPECT_EQ(scene.frame_count(), 31u) << "floor(1 s x 30) + 1";
-    for (const std::size_t f : {0u, 15u, 30u}) {
+    EXPECT_EQ(scene.frame_count(), 61u) << "floor(2 s x 30) + 1";
+    for (const std::size_t f : {0u, 15u, 30u, 60u}) {
       const FrameData frame(scene, f);
       const auto& w = frame.view().instanced->transforms();
       ASSERT_EQ(w.size(), 3u);
       EXPECT_EQ(w[0].point({0, 0, 0}), (Vec3{2, 0, 0}));
-      const float u = static_cast<float>(f) / 30.0f;
-      const float y = std::string(interpolation) == "LINEAR" ? 3 * u : std::string(interpolation) == "STEP" ? (f == 30 ? 3.0f : 0.0f)
-                                                                     : (-2 * u * u * u + 3 * u * u) * 3 + (u * u * u - 2 * u * u + u) * 6;
+      const float u = static_cast<float>(f) / 60.0f, td = 2;  // the keys' gap
+      const float h01 = -2 * u * u * u + 3 * u * u, h10 = u * u * u - 2 * u * u + u, h11 = u * u * u - u * u;
+      const float y = std::string(interpolation) == "LINEAR" ? 3 * u : std::string(interpolation) == "STEP" ? (f == 60 ? 3.0f : 0.0f)
+                                                                     : h01 * 3 + h10 * td * 6 + h11 * td * -3;
       const Vec3 p = w[1].point({1, 1, 0});  // node 2's translation of node 1's (1, 2, 0)
       EXPECT_NEAR(p.x, 1.0f, 1e-5f);
       EXPECT_NEAR(p.y, 2.0f + y, 1e-4f) << f;
       EXPECT_NEAR(p.z, -1.0f, 1e-5f);
-      const Vec3 q = w[2].point({1, 0, 0});  // node 3 turned by 90 degrees about z
-      EXPECT_NEAR(q.x, 0.0f, 1e-5f);
-      EXPECT_NEAR(q.y, 1.0f, 1e-5f);
+      const Vec3 q = w[2].point({1, 0, 0});  // node 3 turned by 90 + 90 u degrees about z (slerp)
+      const float angle = 0.5f * 3.14159265f * (1 + u);
+      EXPECT_NEAR(q.x, std::cos(angle), 1e-5f) << f;
+      EXPECT_NEAR(q.y, std::sin(angle), 1e-5f) << f;
+    }
+  }
+}
+
+// A .glb of the same document loads the same scene as the .gltf: the same
+// frames, instances, transforms and (flattened) triangles.
+TEST(Gltf, AGlbLoadsAsTheSameGltf) {
+  const std::string dir = temp_dir("gltf_glb");
+  GltfFile g = animated_file("CUBICSPLINE");
+  const Scene a = load_gltf(g.write(dir, "a")), b = load_gltf(g.write_glb(dir, "b"));
+  ASSERT_EQ(a.frame_count(), b.frame_count());
+  ASSERT_EQ(a.instancing->instances.size(), b.instancing->instances.size());
+  Scene fa = a, fb = b;
+  flatten_instances(fa);
+  flatten_instances(fb);
+  for (const std::size_t f : {0u, 17u, 60u}) {
+    const FrameData x(fa, f), y(fb, f);
+    ASSERT_EQ(x.view().triangle_count(), y.view().triangle_count());
+    for (std::size_t t = 0; t < x.view().triangle_count(); ++t) {
+      EXPECT_EQ(x.view().triangle(t).p0, y.view().triangle(t).p0);
+      EXPECT_EQ(x.view().triangle(t).p2, y.view().triangle(t).p2);
     }
   }
 }
@@ -128,7 +173,7 @@ TEST(Gltf, TracesAsBruteForceOnItsFlattenedSoup) {
     auto* two = dynamic_cast<TwoLevelAccel*>(accel.get());
     ASSERT_NE(two, nullptr);
     SoupCounts counts;
-    for (const std::size_t f : {0u, 10u, 30u}) {
+    for (const std::size_t f : {0u, 10u, 45u}) {
       const FrameData frame(scene, f), soup(flat, f);
       build_structure(*accel, frame.view(), BuildConfig{});
       std::vector<Ray> rays = test_rays(sanitized_scale(500, 5), 3 + f);
@@ -208,6 +253,17 @@ TEST(Gltf, BadFilesNameTheirJsonPath) {
   g.doc["nodes"][0]["children"] = {0};
   fails(g, "own_child", {"nodes[0]"});
   g = animated_file("LINEAR");
+  g.doc["scenes"][0]["nodes"] = {0, 2, 0};
+  fails(g, "twice", {"scenes[0].nodes: node 0 is listed twice"});
+  g = animated_file("LINEAR");
+  g.doc["nodes"][3]["matrix"] = {1, 0, 0, 0, 0, 0, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1};
+  g.doc["nodes"][3].erase("rotation");
+  g.doc["animations"][0]["channels"].erase(1);
+  fails(g, "singular", {"nodes[3].matrix: cannot be inverted"});
+  g = animated_file("LINEAR");
+  g.doc["accessors"][0]["type"] = "MAT2";
+  fails(g, "mat2", {"accessors[0].type: expected 3 components"});
+  g = animated_file("LINEAR");
   g.doc["animations"][0]["samplers"][0]["input"] = g.floats({0.0f, 1.0f, 1.0f}, "SCALAR", 1);
   fails(g, "times", {"animations[0].samplers[0].input: key times must increase: key 2"});
   g = animated_file("LINEAR");
@@ -220,6 +276,18 @@ TEST(Gltf, BadFilesNameTheirJsonPath) {
   g.doc["accessors"].push_back({{"componentType", 5126}, {"count", 4000000000LL}, {"type", "VEC3"}});
   g.doc["meshes"][1]["primitives"][0]["attributes"]["POSITION"] = g.doc["accessors"].size() - 1;
   fails(g, "huge_count", {"more than any buffer holds"});
+  // A buffer outside the file's folder is not read, even where it exists.
+  {
+    std::filesystem::create_directories(dir + "/sub");
+    GltfFile h = animated_file("LINEAR");
+    h.write(dir, "outside");  // dir/outside.bin
+    h.doc["buffers"][0]["uri"] = "../outside.bin";
+    std::ofstream(dir + "/sub/o.gltf") << h.doc.dump();
+    expect_error([&] { load_gltf(dir + "/sub/o.gltf"); }, {dir + "/sub/o.gltf", "outside.bin"});
+    h.doc["buffers"][0]["uri"] = "outside.bin";
+    std::ofstream(dir + "/in.gltf") << h.doc.dump();
+    EXPECT_EQ(load_gltf(dir + "/in.gltf").world_triangle_count(), 8u) << "beside the file it is read";
+  }
   // A missing external buffer and invalid base64: tinygltf's messages, with the file's name.
   g = animated_file("LINEAR");
   const std::string path = g.write(dir, "missing");
@@ -227,7 +295,7 @@ TEST(Gltf, BadFilesNameTheirJsonPath) {
   expect_error([&] { load_gltf(path); }, {path, "missing.bin"});
   {
     std::ofstream(dir + "/b64.gltf") << R"({"asset": {"version": "2.0"}, "buffers": [{"byteLength": 8, "uri": "data:application/octet-stream;base64,@@@@!!"}]})";
-    expect_error([&] { load_gltf(dir + "/b64.gltf"); }, {dir + "/b64.gltf"});
+    expect_error([&] { load_gltf(dir + "/b64.gltf"); }, {dir + "/b64.gltf", "Failed to decode"});
   }
 }
 

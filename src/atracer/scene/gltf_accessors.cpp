@@ -49,20 +49,32 @@ std::vector<unsigned char> Accessors::elements(int index, int components, const 
   count(index, what);
   const tinygltf::Accessor& a = model_.accessors[static_cast<std::size_t>(index)];
   const std::string path = at("accessors", index);
-  if (tinygltf::GetNumComponentsInType(static_cast<std::uint32_t>(a.type)) != components)
-    fail(path + ".type", "expected " + std::to_string(components) + " components an element for " + what);
+  const int want = components == 1 ? TINYGLTF_TYPE_SCALAR : components == 2 ? TINYGLTF_TYPE_VEC2 : components == 3 ? TINYGLTF_TYPE_VEC3
+                 : components == 4 ? TINYGLTF_TYPE_VEC4 : components == 16 ? TINYGLTF_TYPE_MAT4 : -1;
+  if (a.type != want) fail(path + ".type", "expected " + std::to_string(components) + " components an element (not a matrix of padded columns) for " + what);
   const std::size_t cb = component_bytes(a.componentType);
   if (cb == 0) fail(path + ".componentType", "unknown component type " + std::to_string(a.componentType));
   component_type = a.componentType;
   normalized = a.normalized;
+  if (normalized && (a.componentType == TINYGLTF_COMPONENT_TYPE_FLOAT || a.componentType == TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT))
+    fail(path + ".normalized", "only byte and short components are normalized");
+  if (a.bufferView < -1) fail(path + ".bufferView", "buffer view " + std::to_string(a.bufferView) + " does not exist");
   const std::size_t element = cb * static_cast<std::size_t>(components);
   // The count is bounded by the bytes behind it, but for an accessor of no
   // buffer view (zeros, or sparse alone): checked before it is allocated.
   if (a.count == 0) fail(path + ".count", "must be at least 1");
+  // A buffer-less accessor's zeros are bounded by the file's own bytes (64
+  // MiB beside them): a few hundred bytes of JSON may not ask for gigabytes.
   if (a.bufferView < 0) {
-    if (a.count > (std::size_t{1} << 31) / element) fail(path + ".count", std::to_string(a.count) + " elements are more than any buffer holds");
-    require_memory(a.count * element, "accessor of " + std::to_string(a.count) + " elements", file_ + ": " + path);
+    std::size_t buffers = 0;
+    for (const tinygltf::Buffer& b : model_.buffers) buffers += b.data.size();
+    if (a.count > ((std::size_t{64} << 20) + 8 * buffers) / element)
+      fail(path + ".count", std::to_string(a.count) + " elements are more than any buffer holds");
   }
+  // Everything decoded so far, as floats, with the copies the loader makes
+  // of it: one accessor used by many primitives or channels adds up.
+  decoded_ += a.count * static_cast<std::size_t>(components) * 4;
+  require_memory(3 * decoded_, "the accessors read so far", file_ + ": " + path);
   std::vector<unsigned char> out;
   if (a.bufferView >= 0) {
     if (static_cast<std::size_t>(a.bufferView) >= model_.bufferViews.size())

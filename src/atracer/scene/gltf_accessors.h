@@ -37,6 +37,7 @@ class Accessors {
   std::vector<unsigned char> elements(int index, int components, const std::string& what, int& component_type, bool& normalized) const;
   const tinygltf::Model& model_;
   std::string file_;
+  mutable std::uint64_t decoded_ = 0;  ///< Bytes of floats the accessors read so far came to.
 };
 
 }  // namespace atracer::gltf

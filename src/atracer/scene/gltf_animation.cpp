@@ -45,7 +45,10 @@ std::string seconds(float t) {
 
 Affine NodePose::local() const {
   if (has_matrix) return matrix;
-  return Affine::translate({t[0], t[1], t[2]}) * Affine::from_quaternion(r[3], r[0], r[1], r[2]) * Affine::scale({s[0], s[1], s[2]});
+  // A scale of 0 (a common way to hide a node) kept invertible: 1e-6 of the
+  // sign it has, so the two levels can still take rays into the node.
+  auto kept = [](float v) { return std::fabs(v) >= 1e-6f ? v : std::signbit(v) ? -1e-6f : 1e-6f; };
+  return Affine::translate({t[0], t[1], t[2]}) * Affine::from_quaternion(r[3], r[0], r[1], r[2]) * Affine::scale({kept(s[0]), kept(s[1]), kept(s[2])});
 }
 
 void Channel::apply(float t, NodePose& pose) const {
@@ -114,6 +117,8 @@ NodeAnimation::NodeAnimation(const tinygltf::Model& model, const Accessors& acc,
       p.has_matrix = true;
       for (int r = 0; r < 3; ++r)
         for (int c = 0; c < 4; ++c) p.matrix.m[r][c] = static_cast<float>(n.matrix[static_cast<std::size_t>(c) * 4 + static_cast<std::size_t>(r)]);  // column-major
+      Affine inverse;
+      if (!p.matrix.inverse(inverse)) acc.fail(at + ".matrix", "cannot be inverted (or is not finite in single precision)");
     } else if (!n.matrix.empty()) {
       acc.fail(at + ".matrix", "expected 16 numbers");
     }

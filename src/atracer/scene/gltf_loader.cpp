@@ -23,18 +23,30 @@ namespace fs = std::filesystem;
 using gltf::Accessors;
 
 /// External buffers and images go through read_input_file (which refuses
-/// devices, FIFOs and folders), and only where the options allow them.
+/// devices, FIFOs and folders), only where the options allow them, and only
+/// inside the file's own folder (no `../` or absolute URI reads another
+/// file; tinygltf would also try the working directory).
 struct Files {
   bool allowed = true;
+  fs::path base;  ///< The canonical folder of the file.
 };
-bool file_exists(const std::string& path, void* user) {
+bool inside(const Files& f, const std::string& path) {
   std::error_code ec;
-  return static_cast<Files*>(user)->allowed && fs::is_regular_file(path, ec);
+  const fs::path p = fs::weakly_canonical(path, ec);
+  if (ec || f.base.empty()) return false;
+  const std::string b = f.base.string(), s = p.string();
+  return s.size() > b.size() && s.compare(0, b.size(), b) == 0 && (b.back() == '/' || s[b.size()] == '/');
+}
+bool file_exists(const std::string& path, void* user) {
+  const Files& f = *static_cast<Files*>(user);
+  std::error_code ec;
+  return f.allowed && inside(f, path) && fs::is_regular_file(path, ec);
 }
 std::string expand_path(const std::string& path, void*) { return path; }  // no ~ or $VARIABLE expansion
 bool read_file(std::vector<unsigned char>* out, std::string* err, const std::string& path, void* user) {
-  if (!static_cast<Files*>(user)->allowed) {
-    if (err) *err += "external file " + quote_token(path) + " is not read here\n";
+  const Files& f = *static_cast<Files*>(user);
+  if (!f.allowed || !inside(f, path)) {
+    if (err) *err += "external file " + quote_token(path) + (f.allowed ? " lies outside the file's folder\n" : " is not read here\n");
     return false;
   }
   try {
@@ -52,6 +64,47 @@ bool write_file(std::string* err, const std::string&, const std::vector<unsigned
 }
 /// Images are not decoded yet (textures come later): kept undecoded.
 bool skip_image(tinygltf::Image*, const int, std::string*, std::string*, int, int, const unsigned char*, int, void*) { return true; }
+
+/// The checks tinygltf 2.7 leaves out, made before it sees the bytes: a
+/// GLB's chunks within its length (its BIN chunk bound forgot the chunk's
+/// 8-byte header and read past the input), and JSON nested at most 64 deep
+/// (its extras parser recurses once a level: a 200 KB file of brackets
+/// overflowed the stack).
+void check_before_tinygltf(const std::string& bytes, const std::string& name, bool glb) {
+  std::size_t json_begin = 0, json_end = bytes.size();
+  if (glb) {
+    auto u32 = [&](std::size_t at) {
+      std::uint32_t v = 0;
+      for (int k = 3; k >= 0; --k) v = (v << 8) | static_cast<unsigned char>(bytes[at + static_cast<std::size_t>(k)]);
+      return v;
+    };
+    if (bytes.size() < 20) throw Error(name, 0, "a GLB file of " + std::to_string(bytes.size()) + " bytes is shorter than its 20-byte header");
+    const std::uint64_t length = u32(8), json = u32(12);
+    if (u32(4) != 2) throw Error(name, 0, "GLB version " + std::to_string(u32(4)) + " (expected 2)");
+    if (length > bytes.size()) throw Error(name, 0, "its GLB header says " + std::to_string(length) + " bytes, the file has " + std::to_string(bytes.size()));
+    if (u32(16) != 0x4E4F534Au || 20 + json > length) throw Error(name, 0, "its GLB JSON chunk does not fit the file");
+    const std::uint64_t bin_at = 20 + ((json + 3) & ~std::uint64_t{3});
+    if (bin_at + 8 <= length && bin_at + 8 + u32(static_cast<std::size_t>(bin_at)) > length)
+      throw Error(name, 0, "its GLB BIN chunk of " + std::to_string(u32(static_cast<std::size_t>(bin_at))) + " bytes does not fit the file");
+    json_begin = 20;
+    json_end = static_cast<std::size_t>(20 + json);
+  }
+  int depth = 0;
+  bool in_string = false;
+  for (std::size_t i = json_begin; i < json_end; ++i) {
+    const char c = bytes[i];
+    if (in_string) {
+      if (c == '\\') ++i;
+      else if (c == '"') in_string = false;
+    } else if (c == '"') {
+      in_string = true;
+    } else if (c == '[' || c == '{') {
+      if (++depth > 64) throw Error(name, 0, "its JSON nests deeper than 64 levels (at byte " + std::to_string(i) + ")");
+    } else if (c == ']' || c == '}') {
+      --depth;
+    }
+  }
+}
 
 /// tinygltf's first error line, capped (a hostile file's text may be in it).
 std::string first_line(const std::string& text) {
@@ -122,7 +175,7 @@ struct MeshBuilder {
         idx.resize(n);
         for (std::size_t i = 0; i < n; ++i) idx[i] = static_cast<std::uint32_t>(i);
       }
-      if (p.material >= 0 && static_cast<std::size_t>(p.material) >= materials - 1)
+      if (p.material < -1 || (p.material >= 0 && static_cast<std::size_t>(p.material) >= materials - 1))
         acc.fail(pat + ".material", "material " + std::to_string(p.material) + " does not exist");
       const auto material = static_cast<std::uint32_t>(p.material + 1);
       auto tri = [&](std::uint32_t a, std::uint32_t b, std::uint32_t c) {
@@ -177,13 +230,21 @@ std::vector<int> parents_of(const tinygltf::Model& model, const Accessors& acc) 
 
 Scene load_gltf_bytes(const std::string& bytes, const std::string& name, const std::string& base_dir, const GltfOptions& options) {
   if (!(options.fps > 0) || !(options.fps <= 1000)) throw Error(name, 0, "fps must be in (0, 1000]");
+  const bool glb = bytes.size() >= 4 && bytes.compare(0, 4, "glTF") == 0;
+  check_before_tinygltf(bytes, name, glb);
   tinygltf::TinyGLTF loader;
-  Files files{options.external_files};
+  Files files{options.external_files, {}};
+  if (!base_dir.empty()) {
+    std::error_code ec;
+    files.base = fs::weakly_canonical(base_dir, ec);
+  } else if (options.external_files) {
+    std::error_code ec;
+    files.base = fs::current_path(ec);
+  }
   loader.SetFsCallbacks({file_exists, expand_path, read_file, write_file, &files});
   loader.SetImageLoader(skip_image, nullptr);
   tinygltf::Model model;
   std::string err, warn;
-  const bool glb = bytes.size() >= 4 && bytes.compare(0, 4, "glTF") == 0;
   if (bytes.size() > 0xFFFFFFFFu) throw Error(name, 0, "is larger than 4 GiB, more than a glTF file holds");
   const auto size = static_cast<unsigned int>(bytes.size());
   bool ok = false;
@@ -202,11 +263,14 @@ Scene load_gltf_bytes(const std::string& bytes, const std::string& name, const s
   // The scene's roots: the default scene's, else the first scene's, else every parentless node.
   std::vector<int> roots;
   if (!model.scenes.empty()) {
+    if (model.defaultScene < -1) acc.fail("scene", "scene " + std::to_string(model.defaultScene) + " does not exist");
     const int s = model.defaultScene >= 0 ? model.defaultScene : 0;
     if (static_cast<std::size_t>(s) >= model.scenes.size()) acc.fail("scene", "scene " + std::to_string(s) + " does not exist");
     for (int r : model.scenes[static_cast<std::size_t>(s)].nodes) {
       if (r < 0 || static_cast<std::size_t>(r) >= model.nodes.size())
         acc.fail("scenes[" + std::to_string(s) + "].nodes", "node " + std::to_string(r) + " does not exist");
+      if (std::find(roots.begin(), roots.end(), r) != roots.end())
+        acc.fail("scenes[" + std::to_string(s) + "].nodes", "node " + std::to_string(r) + " is listed twice");
       if (parent[static_cast<std::size_t>(r)] != -1)
         acc.fail("scenes[" + std::to_string(s) + "].nodes", "node " + std::to_string(r) + " is not a root (a child of nodes[" +
                                                                 std::to_string(parent[static_cast<std::size_t>(r)]) + "])");
@@ -254,7 +318,8 @@ Scene load_gltf_bytes(const std::string& bytes, const std::string& name, const s
         m = -2;  // no triangles
         continue;
       }
-      mesh.materials = scene.materials;
+      // Its material ids index the scene's materials (a scene of instances
+      // alone; Scene::validate checks them there): no copy a mesh.
       m = static_cast<int>(inst->meshes.size());
       inst->meshes.push_back(std::move(mesh));
     }

@@ -54,10 +54,14 @@ void Scene::validate() const {
     if (!indices.empty() || !topologies.empty()) throw Error(name, 0, "a scene of instances alone stores no triangles of its own");
     if (!frames || frames->frame_count() == 0) throw Error(name, 0, "the scene has no frames");
     if (materials.empty()) throw Error(name, 0, "the scene has no materials");
+    // Each mesh's triangles, their material ids into the scene's materials
+    // (a mesh need hold no copy of them: a glTF file's meshes times its
+    // materials could be billions).
     for (const Scene& m : instancing->meshes) {
-      m.validate();
-      for (std::uint32_t id : m.material_ids)
-        if (id >= materials.size()) throw Error(name, 0, "mesh " + quote_token(m.name) + ": material id " + std::to_string(id) + " out of range");
+      if (!m.frames || m.frames->frame_count() == 0) throw Error(name, 0, "mesh " + quote_token(m.name) + " has no frames");
+      if (!m.topologies.empty()) throw Error(name, 0, "mesh " + quote_token(m.name) + ": a mesh's topology cannot change");
+      validate_triangles(name, "mesh " + quote_token(m.name) + ": ", m.vertex_count, m.indices, m.material_ids, materials.size(), m.texcoords.size(),
+                         m.texcoord_indices, m.normal_indices, m.frames->normal_count());
     }
   } else {
     if (indices.empty()) throw Error(name, 0, "the scene has no triangles");
