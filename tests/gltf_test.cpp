@@ -139,6 +139,23 @@ TEST(Gltf, LoadsMeshesInstancesAndTheirNodeAnimation) {
   }
 }
 
+// --fps (LoadOptions::fps, catalog "fps") sets the animation's frames: at
+// 10 fps the 2 s are 21 frames, and frame 5 is 30 fps's frame 15.
+TEST(Gltf, FpsSetsTheFrames) {
+  const std::string dir = temp_dir("gltf_fps");
+  const std::string path = animated_file("LINEAR").write(dir, "a");
+  LoadOptions ten;
+  ten.fps = 10;
+  const Scene a = load_scene_path(path, ten), b = load_scene_path(path);
+  EXPECT_EQ(a.frame_count(), 21u);
+  EXPECT_EQ(b.frame_count(), 61u);
+  const FrameData fa(a, 5), fb(b, 15);
+  EXPECT_EQ(fa.view().instanced->transforms()[1].point({1, 1, 0}), fb.view().instanced->transforms()[1].point({1, 1, 0}));
+  const Catalog c = Catalog::parse(R"({"scenes": {"g": {"path": ")" + path + R"(", "fps": 10}}})", "test catalog");
+  EXPECT_EQ(c.load("g", "").frame_count(), 21u);
+  expect_error([&] { Catalog::parse(R"({"scenes": {"g": {"path": "a.gltf", "fps": 0}}})", "test catalog"); }, {"scenes.g.fps", "[1, 1000]"});
+}
+
 // A .glb of the same document loads the same scene as the .gltf: the same
 // frames, instances, transforms and (flattened) triangles.
 TEST(Gltf, AGlbLoadsAsTheSameGltf) {

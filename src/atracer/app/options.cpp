@@ -55,7 +55,7 @@ const std::map<std::string, std::string>& aliases() {
       {"--sah-traversal-cost", "sah-kt"}, {"--sah-intersect-cost", "sah-ki"},
       {"--list-scenes", "list-scenes"}, {"--list-structures", "list-structures"},
       {"--headless-loop", "headless-loop"}, {"--exr", "exr"},
-      {"--rays", "rays"}, {"--hits", "hits"}, {"--binary", "binary"}, {"--any", "any"}, {"--watertight", "watertight"}, {"--smooth", "smooth"}, {"--flat", "flat"}, {"--flatten", "flatten"}, {"--tessellation", "tessellation"}, {"--frame", "frame"}, {"--view-script", "view-script"},
+      {"--rays", "rays"}, {"--hits", "hits"}, {"--binary", "binary"}, {"--any", "any"}, {"--watertight", "watertight"}, {"--smooth", "smooth"}, {"--flat", "flat"}, {"--flatten", "flatten"}, {"--tessellation", "tessellation"}, {"--fps", "fps"}, {"--frame", "frame"}, {"--view-script", "view-script"},
       {"--structure-file", "structure-file"}, {"-o", "output"}, {"--output", "output"},
       {"--resume", "resume"}, {"--distribute", "distribute"}, {"--chunk", "chunk"},
       {"--quiet", "quiet"}, {"-q", "quiet"}, {"--help", "help"}, {"-h", "help"}, {"--version", "version"},
@@ -141,6 +141,7 @@ Options parse_options(const std::vector<std::string>& args) {
     }
     else if (key == "bins") o.build.bins = parse_unsigned(flag, v, 2, 4096);
     else if (key == "tessellation") o.load.tessellation = parse_unsigned(flag, v, kMinTessellation, kMaxTessellation);
+    else if (key == "fps") o.load.fps = parse_unsigned(flag, v, 1, 1000);
     else if (key == "max-leaf") o.build.max_leaf = parse_unsigned(flag, v, 1, 1024);
     else if (key == "split") {
       if (!parse_four_way_split(v, o.build.split))
@@ -293,6 +294,8 @@ scene
                                N frames (default 16), SEED (default 1)
   --tessellation N             segments around each AFF sphere (s) and cone (c); spheres get
                                N/2 rings (default 16; catalog key "tessellation")
+  --fps N                      frames per second of a glTF file's animation, 1 to 1000: frame k
+                               is at k / N s (default 30; catalog key "fps")
   --smooth                     smooth shading everywhere: the file's vertex normals, else
                                normals recomputed from every frame (catalog "smooth": true)
   --flat                       flat shading: facet normals only, the file's vertex normals

@@ -150,7 +150,7 @@ void validate_catalog_camera(const Camera& cam, const json& c, const std::string
 
 SceneSpec parse_spec(const std::string& name, const json& j, const std::string& where) {
   check_keys(j, {"description", "generator", "params", "path", "frames", "camera", "light", "animation", "sky", "area_lights",
-                 "smooth", "tessellation", "flatten"}, where);
+                 "smooth", "tessellation", "flatten", "fps"}, where);
   SceneSpec s;
   s.name = name;
   s.description = string_of(j, "description", "", where);
@@ -201,6 +201,7 @@ SceneSpec parse_spec(const std::string& name, const json& j, const std::string& 
     if (!j["smooth"].is_boolean()) throw Error(where + ".smooth: expected true or false, got " + cap_token(j["smooth"].dump()));
     s.smooth = j["smooth"].get<bool>();
   }
+  if (j.contains("fps")) s.fps = static_cast<unsigned>(whole_number(j, "fps", 30, 1, 1000, where));
   if (j.contains("tessellation"))
     s.tessellation = static_cast<unsigned>(whole_number(j, "tessellation", 16, kMinTessellation, kMaxTessellation, where));
   if (j.contains("frames")) {
@@ -355,7 +356,9 @@ Scene load_scene_path(const std::string& spec, const LoadOptions& options) {
   } else if (ext == ".ply" || ext == ".PLY") {
     scene = load_ply(spec);
   } else if (ext == ".gltf" || ext == ".glb" || ext == ".GLTF" || ext == ".GLB") {
-    scene = load_gltf(spec);
+    GltfOptions gltf;
+    gltf.fps = options.fps.value_or(30);
+    scene = load_gltf(spec, gltf);
   } else {
     const std::vector<std::string> files = expand_frame_files(spec, ".obj");
     const std::string first_ext = fs::path(files.front()).extension().string();
@@ -421,6 +424,7 @@ Scene load_scene_spec(const SceneSpec& s, const std::string& scene_root, const L
   // The command line's options win over the catalog's.
   LoadOptions options = options_in;
   if (!options.tessellation) options.tessellation = s.tessellation;
+  if (!options.fps) options.fps = s.fps;
   if (!options.smooth) options.smooth = s.smooth;
   if (!options.flatten) options.flatten = s.flatten;
   Scene scene;

@@ -37,12 +37,14 @@ struct SceneSpec {
   std::uint64_t animation_seed = 1;
   std::optional<bool> smooth;             ///< "smooth": true as --smooth, false as --flat.
   std::optional<unsigned> tessellation;   ///< "tessellation": AFF spheres and cones (AffOptions).
+  std::optional<unsigned> fps;            ///< "fps": frames per second of a glTF animation.
   std::optional<bool> flatten;            ///< "flatten": true as --flatten.
 };
 
 /// How scenes load where the file does not say; unset: the catalog's value, else the default.
 struct LoadOptions {
   std::optional<unsigned> tessellation;   ///< --tessellation: segments around AFF spheres and cones (default 16).
+  std::optional<unsigned> fps;            ///< --fps: frames per second of a glTF animation (default 30).
   /// true (--smooth): smooth-shade, recomputing normals where the scene has none
   /// (Scene::smooth); false (--flat): facet normals only, the file's ignored;
   /// unset: the file's normals where it has them, flat elsewhere.
