@@ -2,6 +2,7 @@
 /// \file Affine transforms (3x4 matrices) for transform hierarchies.
 #include <cmath>
 
+#include "atracer/core/bbox.h"
 #include "atracer/core/vec.h"
 
 namespace atracer {
@@ -23,6 +24,21 @@ struct Affine {
   Vec3 normal(Vec3 n) const {
     const Vec3 c0{m[0][0], m[1][0], m[2][0]}, c1{m[0][1], m[1][1], m[2][1]}, c2{m[0][2], m[1][2], m[2][2]};
     return cross(c1, c2) * n.x + cross(c2, c0) * n.y + cross(c0, c1) * n.z;
+  }
+  /// Whether all twelve entries are finite.
+  bool finite() const {
+    for (const auto& row : m)
+      for (float v : row)
+        if (!std::isfinite(v)) return false;
+    return true;
+  }
+  /// The box of `object`'s eight corners under this transform (unpadded; empty for an empty box).
+  BBox box(const BBox& object) const {
+    BBox b;
+    if (object.empty()) return b;
+    for (int k = 0; k < 8; ++k)
+      b.extend(point({(k & 1) ? object.hi.x : object.lo.x, (k & 2) ? object.hi.y : object.lo.y, (k & 4) ? object.hi.z : object.lo.z}));
+    return b;
   }
   /// The determinant of the linear part (negative: the transform mirrors).
   float determinant() const {

@@ -73,6 +73,13 @@ struct Hit {
   constexpr bool valid() const { return prim != kInvalidId; }
 };
 
+/// What is given at a triangle's corners (normals, texture coordinates) at
+/// the hit's point: corner 0 weighs 1 - u - v, corner 1 u, corner 2 v.
+template <class T>
+T at_hit(const Hit& h, const T& a, const T& b, const T& c) {
+  return a * (1 - h.u - h.v) + b * h.u + c * h.v;
+}
+
 /// Per-ray data for slab tests. A zero direction component gives an
 /// infinite inverse; (plane - org) * inv is then NaN exactly when the origin
 /// lies in that plane, and box tests ignore NaN slab distances, so a ray

@@ -80,10 +80,7 @@ Vec3 shading_normal(const SceneView& view, const Hit& hit, Vec3 ng) {
   if (view.normal_indices.empty()) return ng;
   const std::uint32_t* ni = &view.normal_indices[3 * static_cast<std::size_t>(hit.prim)];
   if (ni[0] == kInvalidId || ni[1] == kInvalidId || ni[2] == kInvalidId) return ng;
-  const Vec3 n = view.normals[ni[0]] * (1 - hit.u - hit.v) + view.normals[ni[1]] * hit.u + view.normals[ni[2]] * hit.v;
-  const float l = length(n);
-  if (!(l > 1e-6f) || !std::isfinite(l)) return ng;  // opposite or zero normals: the facet's
-  return dot(n, ng) < 0 ? n / -l : n / l;
+  return shading_normal_towards(at_hit(hit, view.normals[ni[0]], view.normals[ni[1]], view.normals[ni[2]]), ng);
 }
 
 Vec3 background(const Ray& ray) {
@@ -99,7 +96,7 @@ const Texture* texture_at(const std::vector<Material>& materials, std::span<cons
   const Material& m = materials[material_ids[hit.prim]];
   if (!m.diffuse_map || texcoord_indices.empty()) return nullptr;
   const std::uint32_t* ti = &texcoord_indices[3 * static_cast<std::size_t>(hit.prim)];
-  uv = texcoords[ti[0]] * (1 - hit.u - hit.v) + texcoords[ti[1]] * hit.u + texcoords[ti[2]] * hit.v;
+  uv = at_hit(hit, texcoords[ti[0]], texcoords[ti[1]], texcoords[ti[2]]);
   return m.diffuse_map.get();
 }
 const Texture* texture_at(const RenderContext& ctx, const Hit& hit, Vec2& uv) {

@@ -44,6 +44,20 @@ std::size_t Accessors::count(int index, const std::string& what) const {
   return model_.accessors[static_cast<std::size_t>(index)].count;
 }
 
+std::span<const unsigned char> Accessors::view_bytes(int view, const std::string& what) const {
+  if (view < 0 || static_cast<std::size_t>(view) >= model_.bufferViews.size())
+    fail(what, "buffer view " + std::to_string(view) + " does not exist");
+  const tinygltf::BufferView& v = model_.bufferViews[static_cast<std::size_t>(view)];
+  const std::string vpath = at("bufferViews", view);
+  if (v.buffer < 0 || static_cast<std::size_t>(v.buffer) >= model_.buffers.size())
+    fail(vpath + ".buffer", "buffer " + std::to_string(v.buffer) + " does not exist");
+  const std::vector<unsigned char>& data = model_.buffers[static_cast<std::size_t>(v.buffer)].data;
+  if (v.byteOffset > data.size() || v.byteLength > data.size() - v.byteOffset)
+    fail(vpath + ".byteLength", "bytes " + std::to_string(v.byteOffset) + " + " + std::to_string(v.byteLength) + " lie beyond buffer " +
+                                    std::to_string(v.buffer) + "'s " + std::to_string(data.size()));
+  return {data.data() + v.byteOffset, v.byteLength};
+}
+
 std::vector<unsigned char> Accessors::elements(int index, int components, const std::string& what, int& component_type,
                                                bool& normalized) const {
   count(index, what);
@@ -77,16 +91,9 @@ std::vector<unsigned char> Accessors::elements(int index, int components, const 
   require_memory(3 * decoded_, "the accessors read so far", file_ + ": " + path);
   std::vector<unsigned char> out;
   if (a.bufferView >= 0) {
-    if (static_cast<std::size_t>(a.bufferView) >= model_.bufferViews.size())
-      fail(path + ".bufferView", "buffer view " + std::to_string(a.bufferView) + " does not exist");
+    const std::span<const unsigned char> bytes = view_bytes(a.bufferView, path + ".bufferView");
     const tinygltf::BufferView& v = model_.bufferViews[static_cast<std::size_t>(a.bufferView)];
     const std::string vpath = at("bufferViews", a.bufferView);
-    if (v.buffer < 0 || static_cast<std::size_t>(v.buffer) >= model_.buffers.size())
-      fail(vpath + ".buffer", "buffer " + std::to_string(v.buffer) + " does not exist");
-    const std::vector<unsigned char>& data = model_.buffers[static_cast<std::size_t>(v.buffer)].data;
-    if (v.byteOffset > data.size() || v.byteLength > data.size() - v.byteOffset)
-      fail(vpath + ".byteLength", "bytes " + std::to_string(v.byteOffset) + " + " + std::to_string(v.byteLength) + " lie beyond buffer " +
-                                      std::to_string(v.buffer) + "'s " + std::to_string(data.size()));
     const std::size_t stride = v.byteStride ? v.byteStride : element;
     if (v.byteStride && (v.byteStride < element || v.byteStride > 252 || v.byteStride % 4 != 0))
       fail(vpath + ".byteStride", std::to_string(v.byteStride) + " is not a multiple of 4 in [" + std::to_string(element) + ", 252]");
@@ -96,7 +103,7 @@ std::vector<unsigned char> Accessors::elements(int index, int components, const 
                                 std::to_string(a.byteOffset) + " lie beyond buffer view " + std::to_string(a.bufferView) + "'s " +
                                 std::to_string(v.byteLength) + " bytes");
     out.resize(a.count * element);
-    const unsigned char* base = data.data() + v.byteOffset + a.byteOffset;
+    const unsigned char* base = bytes.data() + a.byteOffset;
     for (std::size_t i = 0; i < a.count; ++i) std::memcpy(out.data() + i * element, base + i * stride, element);
   } else {
     out.assign(a.count * element, 0);
@@ -106,22 +113,19 @@ std::vector<unsigned char> Accessors::elements(int index, int components, const 
     if (a.sparse.count <= 0 || static_cast<std::size_t>(a.sparse.count) > a.count)
       fail(sp + ".count", std::to_string(a.sparse.count) + " substitutions for " + std::to_string(a.count) + " elements");
     const auto n = static_cast<std::size_t>(a.sparse.count);
-    auto view_bytes = [&](int view, int offset, std::size_t bytes, const std::string& p) {
-      if (view < 0 || static_cast<std::size_t>(view) >= model_.bufferViews.size()) fail(p + ".bufferView", "buffer view " + std::to_string(view) + " does not exist");
-      const tinygltf::BufferView& v = model_.bufferViews[static_cast<std::size_t>(view)];
-      if (v.buffer < 0 || static_cast<std::size_t>(v.buffer) >= model_.buffers.size()) fail(at("bufferViews", view) + ".buffer", "buffer does not exist");
-      const std::vector<unsigned char>& data = model_.buffers[static_cast<std::size_t>(v.buffer)].data;
-      if (offset < 0 || v.byteOffset > data.size() || v.byteLength > data.size() - v.byteOffset ||
-          static_cast<std::size_t>(offset) > v.byteLength || bytes > v.byteLength - static_cast<std::size_t>(offset))
+    // `bytes` from `offset` of buffer view `view` (each checked).
+    auto view_range = [&](int view, int offset, std::size_t bytes, const std::string& p) {
+      const std::span<const unsigned char> all = view_bytes(view, p + ".bufferView");
+      if (offset < 0 || static_cast<std::size_t>(offset) > all.size() || bytes > all.size() - static_cast<std::size_t>(offset))
         fail(p + ".byteOffset", std::to_string(bytes) + " bytes lie beyond buffer view " + std::to_string(view));
-      return data.data() + v.byteOffset + static_cast<std::size_t>(offset);
+      return all.data() + offset;
     };
     const std::size_t ib = component_bytes(a.sparse.indices.componentType);
     if (ib == 0 || a.sparse.indices.componentType == TINYGLTF_COMPONENT_TYPE_BYTE || a.sparse.indices.componentType == TINYGLTF_COMPONENT_TYPE_SHORT ||
         a.sparse.indices.componentType == TINYGLTF_COMPONENT_TYPE_FLOAT)
       fail(sp + ".indices.componentType", "expected an unsigned integer type");
-    const unsigned char* idx = view_bytes(a.sparse.indices.bufferView, a.sparse.indices.byteOffset, n * ib, sp + ".indices");
-    const unsigned char* val = view_bytes(a.sparse.values.bufferView, a.sparse.values.byteOffset, n * element, sp + ".values");
+    const unsigned char* idx = view_range(a.sparse.indices.bufferView, a.sparse.indices.byteOffset, n * ib, sp + ".indices");
+    const unsigned char* val = view_range(a.sparse.values.bufferView, a.sparse.values.byteOffset, n * element, sp + ".values");
     std::size_t last = 0;
     for (std::size_t k = 0; k < n; ++k) {
       const std::size_t i = ib == 1 ? idx[k] : ib == 2 ? load<std::uint16_t>(idx + 2 * k) : load<std::uint32_t>(idx + 4 * k);

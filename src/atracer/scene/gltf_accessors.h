@@ -6,6 +6,7 @@
 /// JSON and decodes base64; it leaves the bounds to its caller.
 #include <cstddef>
 #include <cstdint>
+#include <span>
 #include <string>
 #include <vector>
 
@@ -33,6 +34,8 @@ class Accessors {
   const std::string& file() const { return file_; }
 
  private:
+  /// Buffer view `view`'s bytes, checked to exist and to lie within its buffer (`what` names the reference).
+  std::span<const unsigned char> view_bytes(int view, const std::string& what) const;
   /// The accessor's raw elements (`components` of `bytes` each) after its checks, and the sparse substitutions.
   std::vector<unsigned char> elements(int index, int components, const std::string& what, int& component_type, bool& normalized) const;
   const tinygltf::Model& model_;

@@ -10,26 +10,6 @@
 #include "atracer/util/memory.h"
 
 namespace atracer {
-namespace {
-
-/// The box of `object`'s eight corners under `to_world` (unpadded: for
-/// framing and ray offsets; the top level pads its own).
-BBox corners_box(const BBox& object, const Affine& to_world) {
-  BBox b;
-  if (object.empty()) return b;
-  for (int k = 0; k < 8; ++k)
-    b.extend(to_world.point({(k & 1) ? object.hi.x : object.lo.x, (k & 2) ? object.hi.y : object.lo.y, (k & 4) ? object.hi.z : object.lo.z}));
-  return b;
-}
-
-bool finite_transform(const Affine& a) {
-  for (const auto& row : a.m)
-    for (float v : row)
-      if (!std::isfinite(v)) return false;
-  return true;
-}
-
-}  // namespace
 
 void InstancedFrame::load(const Scene& scene, std::size_t frame) {
   ATRACER_CHECK(scene.instancing && scene.instancing->soupless, "an instanced frame needs a scene that stores no soup");
@@ -41,6 +21,8 @@ void InstancedFrame::load(const Scene& scene, std::size_t frame) {
     static std::atomic<std::uint64_t> serials{0};
     serial_ = ++serials;
     owners_ = InstanceOwners(inst);
+    any_texcoords_ = false;
+    for (const Scene& m : inst.meshes) any_texcoords_ = any_texcoords_ || !m.texcoord_indices.empty();
     meshes_.clear();
     meshes_.reserve(inst.meshes.size());
     mesh_boxes_.clear();
@@ -57,18 +39,16 @@ void InstancedFrame::load(const Scene& scene, std::size_t frame) {
   }
   bounds_ = BBox{};
   for (std::size_t i = 0; i < to_world_.size(); ++i) {
-    if (!finite_transform(to_world_[i]))
+    if (!to_world_[i].finite())
       throw Error(scene.name, 0, "frame " + std::to_string(frame) + ": instance " + std::to_string(i) + "'s transform is not finite");
-    const BBox b = corners_box(mesh_boxes_[inst.instances[i].mesh], to_world_[i]);
+    // Unpadded (for framing and ray offsets; the top level pads its own).
+    const BBox b = to_world_[i].box(mesh_boxes_[inst.instances[i].mesh]);
     if (b.empty()) continue;
     if (max_component(max(b.hi, -b.lo)) > kMaxVertexCoordinate)
       throw Error(scene.name, 0, "frame " + std::to_string(frame) + ": instance " + std::to_string(i) +
                                      " lies beyond +-1e10, where the single-precision triangle test overflows");
     bounds_.extend(b);
   }
-  triangles_ = inst.instanced_triangles();
-  any_texcoords_ = false;
-  for (const Scene& m : inst.meshes) any_texcoords_ = any_texcoords_ || !m.texcoord_indices.empty();
 }
 
 InstancedFrame::Located InstancedFrame::locate(std::uint32_t t) const {
@@ -103,10 +83,7 @@ Vec3 InstancedFrame::shading_normal(const Hit& hit, Vec3 ng) const {
   // Each vertex normal to the world and made unit first, as the flattened
   // soup stores them (flatten_instances), then interpolated as for a soup.
   auto world = [&](std::uint32_t k) { return unit_or_zero(w.normal(m.normals[k])); };
-  const Vec3 n = world(ni[0]) * (1 - hit.u - hit.v) + world(ni[1]) * hit.u + world(ni[2]) * hit.v;
-  const float len = length(n);
-  if (!(len > 1e-6f) || !std::isfinite(len)) return ng;
-  return dot(n, ng) < 0 ? n / -len : n / len;
+  return shading_normal_towards(at_hit(hit, world(ni[0]), world(ni[1]), world(ni[2])), ng);
 }
 
 std::uint32_t InstancedFrame::material(std::uint32_t t) const {
@@ -122,7 +99,7 @@ bool InstancedFrame::texcoord(const Hit& hit, Vec2& uv) const {
     return any_texcoords_;
   }
   const std::uint32_t* ti = &m.texcoord_indices[3 * static_cast<std::size_t>(l.triangle)];
-  uv = m.texcoords[ti[0]] * (1 - hit.u - hit.v) + m.texcoords[ti[1]] * hit.u + m.texcoords[ti[2]] * hit.v;
+  uv = at_hit(hit, m.texcoords[ti[0]], m.texcoords[ti[1]], m.texcoords[ti[2]]);
   return true;
 }
 

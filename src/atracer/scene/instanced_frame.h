@@ -35,7 +35,7 @@ class InstancedFrame {
   };
   /// Soup triangle t's instance and mesh triangle (t < triangle_count()).
   Located locate(std::uint32_t t) const;
-  std::size_t triangle_count() const { return triangles_; }
+  std::size_t triangle_count() const { return owners_.triangle_count(); }
   /// Soup triangle t in world space.
   Triangle triangle(std::uint32_t t) const;
   /// The shading normal at a hit of soup triangle hit.prim: the mesh's
@@ -62,7 +62,6 @@ class InstancedFrame {
   std::vector<FrameData> meshes_;
   std::vector<BBox> mesh_boxes_;
   BBox bounds_;
-  std::size_t triangles_ = 0;
   bool any_texcoords_ = false;  ///< Whether some mesh has texture coordinates.
   std::uint64_t serial_ = 0;    ///< Names its instances for locate()'s memory (never 0 once loaded).
 };

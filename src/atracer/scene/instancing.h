@@ -127,6 +127,8 @@ class InstanceOwners {
   std::uint32_t of(std::uint32_t triangle) const;
   /// Instance i's first triangle (the instances' order).
   std::uint32_t first(std::uint32_t i) const { return first_[i]; }
+  /// The instances' triangles (Instancing::instanced_triangles).
+  std::size_t triangle_count() const { return triangles_; }
 
  private:
   std::vector<std::uint32_t> first_, table_, bucket_;

@@ -253,6 +253,15 @@ class FrameData {
   std::shared_ptr<InstancedFrame> instanced_;
 };
 
+/// An interpolated vertex normal made unit and turned into the hemisphere of
+/// the unit facet normal `ng` (which faces the ray); ng itself where n is
+/// (nearly) zero or not finite (opposite normals cancelled).
+inline Vec3 shading_normal_towards(Vec3 n, Vec3 ng) {
+  const float l = length(n);
+  if (!(l > 1e-6f) || !std::isfinite(l)) return ng;
+  return dot(n, ng) < 0 ? n / -l : n / l;
+}
+
 /// Unit vertex normals from positions: each vertex's is the sum of the
 /// (area-weighted) normals of the triangles that use it, normalised; a vertex
 /// of zero-area triangles only gets (0, 0, 0), and shading falls back to the facet.

@@ -16,15 +16,27 @@ std::shared_ptr<const Instancing> checked(std::shared_ptr<const Instancing> inst
   ATRACER_CHECK(inst != nullptr, "a two-level structure needs the scene's instances");
   return inst;
 }
-/// Counts the world rays once (stats' rays, as any structure's): each
-/// mesh's structure counted the rays that entered its instances.
-void count_world_rays(TraversalStats* stats, std::uint64_t before, std::size_t n) {
+/// Counts a call's n world rays once (stats' rays, as any structure's):
+/// each mesh's structure counted the rays that entered its instances, and
+/// the count is set back to the world rays' as the call returns.
+class WorldRays {
+ public:
+  WorldRays(TraversalStats* stats, std::size_t n) : stats_(stats), before_(stats ? stats->rays : 0), n_(n) {}
+  WorldRays(const WorldRays&) = delete;
+  WorldRays& operator=(const WorldRays&) = delete;
+  ~WorldRays() {
 #if defined(ATRACER_STATS) && ATRACER_STATS
-  if (stats) stats->rays = before + n;
+    if (stats_) stats_->rays = before_ + n_;
 #else
-  (void)stats, (void)before, (void)n;
+    (void)stats_, (void)before_, (void)n_;
 #endif
-}
+  }
+
+ private:
+  TraversalStats* stats_;
+  std::uint64_t before_;
+  std::size_t n_;
+};
 }  // namespace
 
 InstancedAccel::InstancedAccel(std::shared_ptr<const Instancing> instancing, const std::string& bottom)
@@ -123,29 +135,24 @@ void InstancedAccel::refit(const SceneView& scene) {
 }
 
 bool InstancedAccel::intersect(Ray& ray, Hit& hit, TraversalStats* stats) const {
-  const std::uint64_t before = stats ? stats->rays : 0;
+  const WorldRays counted(stats, 1);
   InstanceHit h;
-  const bool found = two_.intersect(ray, h, stats);
-  count_world_rays(stats, before, 1);
-  if (!found) return false;
+  if (!two_.intersect(ray, h, stats)) return false;
   hit = h.hit;
   hit.prim = inst_->soup_of(inst_->first_triangle[h.instance] + h.hit.prim);
   return true;
 }
 
 bool InstancedAccel::occluded(const Ray& ray, TraversalStats* stats) const {
-  const std::uint64_t before = stats ? stats->rays : 0;
-  const bool blocked = two_.occluded(ray, stats);
-  count_world_rays(stats, before, 1);
-  return blocked;
+  const WorldRays counted(stats, 1);
+  return two_.occluded(ray, stats);
 }
 
 void InstancedAccel::intersect_batch(std::span<Ray> rays, std::span<Hit> hits, TraversalStats* stats) const {
   thread_local std::vector<InstanceHit> found;
   found.assign(rays.size(), InstanceHit{});
-  const std::uint64_t before = stats ? stats->rays : 0;
+  const WorldRays counted(stats, rays.size());
   two_.intersect_batch(rays, found, stats);
-  count_world_rays(stats, before, rays.size());
   for (std::size_t i = 0; i < rays.size(); ++i) {
     if (!found[i].valid()) continue;
     hits[i] = found[i].hit;
@@ -154,9 +161,8 @@ void InstancedAccel::intersect_batch(std::span<Ray> rays, std::span<Hit> hits, T
 }
 
 void InstancedAccel::occluded_batch(std::span<const Ray> rays, std::span<std::uint8_t> occluded, TraversalStats* stats) const {
-  const std::uint64_t before = stats ? stats->rays : 0;
+  const WorldRays counted(stats, rays.size());
   two_.occluded_batch(rays, occluded, stats);
-  count_world_rays(stats, before, rays.size());
 }
 
 std::size_t InstancedAccel::node_count() const {

@@ -22,13 +22,6 @@ bool identity(const Affine& a) {
   return true;
 }
 
-bool finite(const Affine& a) {
-  for (const auto& row : a.m)
-    for (float v : row)
-      if (!std::isfinite(v)) return false;
-  return true;
-}
-
 /// Whether the ray may enter `b` within (tmin, t_cull]: a slab test with
 /// slack (a ray it cannot decide, through a slab's plane with a zero
 /// direction component, may), so that only rays that clearly miss are cut.
@@ -48,12 +41,8 @@ bool may_enter(const Ray& r, const BBox& b, float t_cull) {
 }  // namespace
 
 BBox world_box(const BBox& object, const Affine& to_world) {
-  BBox b;
-  if (object.empty()) return b;
-  for (int k = 0; k < 8; ++k) {
-    const Vec3 p{(k & 1) ? object.hi.x : object.lo.x, (k & 2) ? object.hi.y : object.lo.y, (k & 4) ? object.hi.z : object.lo.z};
-    b.extend(to_world.point(p));
-  }
+  BBox b = to_world.box(object);
+  if (b.empty()) return b;
   const Vec3 e = b.extent();
   float big = 0;
   for (int a = 0; a < 3; ++a) big = std::max({big, std::fabs(b.lo[a]), std::fabs(b.hi[a])});
@@ -126,7 +115,7 @@ void TwoLevel::build_top(std::span<const InstanceView> instances, const BuildCon
     const InstanceView& inst = instances[i];
     auto refuse = [&](const std::string& what) { throw Error("two-level scene: instance " + std::to_string(i) + " " + what); };
     if (!mesh_built(inst.mesh)) refuse("names mesh " + std::to_string(inst.mesh) + ", which is not built");
-    if (!finite(inst.to_world)) refuse("has a transform that is not finite");
+    if (!inst.to_world.finite()) refuse("has a transform that is not finite");
     if (!inst.to_world.inverse(placed[i].to_object)) refuse("has a transform that cannot be inverted");
     placed[i].mesh = inst.mesh;
     boxes[i] = world_box(meshes_[inst.mesh].box, inst.to_world);
