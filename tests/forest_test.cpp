@@ -94,6 +94,32 @@ TEST(Forest, EveryStructureAnswersAsBruteForceOnTheFlattenedSoup) {
     }
 }
 
+// The traversal counters count each world ray once, as for a soup, single
+// rays and batches alike, however many instances a ray enters (each mesh's
+// structure counts the rays that enter its instances).
+TEST(Forest, CountsEachWorldRayOnce) {
+  if (!ATRACER_STATS) GTEST_SKIP() << "built without traversal counters";
+  const Scene scene = small_forest(30);
+  const FrameData frame(scene, 0);
+  auto accel = make_scene_accel(scene, "bvh8");
+  build_structure(*accel, frame.view(), BuildConfig{});
+  std::vector<Ray> rays = rays_into(frame.view().bounds(), 64, 4);
+  TraversalStats single, batch;
+  for (const Ray& r : rays) {
+    Ray a = r;
+    Hit h;
+    accel->intersect(a, h, &single);
+    accel->occluded(r, &single);
+  }
+  std::vector<Hit> hits(rays.size());
+  std::vector<std::uint8_t> occluded(rays.size());
+  accel->occluded_batch(rays, occluded, &batch);
+  accel->intersect_batch(rays, hits, &batch);
+  EXPECT_EQ(single.rays, 2 * rays.size());
+  EXPECT_EQ(batch.rays, 2 * rays.size());
+  EXPECT_GT(single.nodes_visited, 0u);
+}
+
 /// An OBJ grid of 3 x 3 quads with texture coordinates and tilted normals.
 std::string write_grid_obj(const std::string& dir) {
   std::string path = dir + "/grid.obj";
