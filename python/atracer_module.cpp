@@ -237,19 +237,21 @@ PYBIND11_MODULE(_atracer, m) {
 
   m.def(
       "load_scene",
-      [](py::handle path_or_name, py::handle frame, py::handle scene_root) {
+      [](py::handle path_or_name, py::handle frame, py::handle scene_root, py::handle fps) {
         const std::string p = path_arg(path_or_name, "path_or_catalog_name");
         const auto f = static_cast<std::size_t>(int_arg(frame, "frame", 0, std::numeric_limits<std::int32_t>::max()));
         const std::string root = path_arg(scene_root, "scene_root");
+        const auto rate = fps.is_none() ? 0u : static_cast<unsigned>(int_arg(fps, "fps", 1, 1000));
         Mesh mesh;
         {
           const py::gil_scoped_release release;
-          mesh = load_mesh(p, f, root);
+          mesh = load_mesh(p, f, root, rate);
         }
         return mesh_arrays(mesh);
       },
-      py::arg("path_or_catalog_name"), py::arg("frame") = 0, py::arg("scene_root") = "",
-      "One frame of a scene file or catalog scene: (vertices (N,3) float32, indices (M,3) uint32).");
+      py::arg("path_or_catalog_name"), py::arg("frame") = 0, py::arg("scene_root") = "", py::arg("fps") = py::none(),
+      "One frame of a scene file or catalog scene: (vertices (N,3) float32, indices (M,3) uint32), world space; "
+      "a glTF file's frame k is at k / fps seconds (fps None: the catalog's, else 30).");
 
   m.def(
       "render",

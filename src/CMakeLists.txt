@@ -25,6 +25,9 @@ add_library(atracer_lib STATIC
   atracer/scene/forest.cpp
   atracer/scene/gltf_accessors.cpp
   atracer/scene/gltf_animation.cpp
+  atracer/scene/gltf_deform.cpp
+  atracer/scene/gltf_mesh.cpp
+  atracer/scene/gltf_view.cpp
   atracer/scene/gltf_loader.cpp
   atracer/scene/procedural.cpp
   atracer/scene/procedural_animate.cpp

@@ -180,7 +180,8 @@ struct Mesh {
 
 /// Loads frame `frame` of a scene: a path, or a catalog name ("bunny",
 /// "marbles", ...) resolved against `scene_root` (empty: $ATRACER_SCENE_ROOT,
-/// else ../shared/scenes). Throws Error naming the file and line of a problem.
-Mesh load_mesh(const std::string& path_or_name, std::size_t frame = 0, const std::string& scene_root = "");
+/// else ../shared/scenes). A glTF file's frame k is at k / fps s (0: the
+/// catalog's, else 30). Throws Error naming the file and line of a problem.
+Mesh load_mesh(const std::string& path_or_name, std::size_t frame = 0, const std::string& scene_root = "", unsigned fps = 0);
 
 }  // namespace atracer

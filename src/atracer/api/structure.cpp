@@ -190,8 +190,10 @@ double Structure::sah_cost() const { return impl().accel->sah_cost(); }
 std::size_t Structure::triangle_count() const { return impl().indices.size() / 3; }
 const BuildConfig& Structure::config() const { return impl().config; }
 
-Mesh load_mesh(const std::string& path_or_name, std::size_t frame, const std::string& scene_root) {
-  Scene scene = load_named_or_path(path_or_name, scene_root);
+Mesh load_mesh(const std::string& path_or_name, std::size_t frame, const std::string& scene_root, unsigned fps) {
+  LoadOptions options;
+  if (fps) options.fps = fps;
+  Scene scene = load_named_or_path(path_or_name, scene_root, options);
   flatten_instances(scene);  // the world's triangles (a scene of instances alone stores none)
   const FrameData data(scene, frame);  // checks the frame
   Mesh mesh;

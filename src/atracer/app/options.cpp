@@ -55,7 +55,7 @@ const std::map<std::string, std::string>& aliases() {
       {"--sah-traversal-cost", "sah-kt"}, {"--sah-intersect-cost", "sah-ki"},
       {"--list-scenes", "list-scenes"}, {"--list-structures", "list-structures"},
       {"--headless-loop", "headless-loop"}, {"--exr", "exr"},
-      {"--rays", "rays"}, {"--hits", "hits"}, {"--binary", "binary"}, {"--any", "any"}, {"--watertight", "watertight"}, {"--smooth", "smooth"}, {"--flat", "flat"}, {"--flatten", "flatten"}, {"--tessellation", "tessellation"}, {"--fps", "fps"}, {"--frame", "frame"}, {"--view-script", "view-script"},
+      {"--rays", "rays"}, {"--hits", "hits"}, {"--binary", "binary"}, {"--any", "any"}, {"--watertight", "watertight"}, {"--smooth", "smooth"}, {"--flat", "flat"}, {"--flatten", "flatten"}, {"--tessellation", "tessellation"}, {"--fps", "fps"}, {"--animation", "animation"}, {"--camera", "camera"}, {"--frame", "frame"}, {"--view-script", "view-script"},
       {"--structure-file", "structure-file"}, {"-o", "output"}, {"--output", "output"},
       {"--resume", "resume"}, {"--distribute", "distribute"}, {"--chunk", "chunk"},
       {"--quiet", "quiet"}, {"-q", "quiet"}, {"--help", "help"}, {"-h", "help"}, {"--version", "version"},
@@ -142,6 +142,14 @@ Options parse_options(const std::vector<std::string>& args) {
     else if (key == "bins") o.build.bins = parse_unsigned(flag, v, 2, 4096);
     else if (key == "tessellation") o.load.tessellation = parse_unsigned(flag, v, kMinTessellation, kMaxTessellation);
     else if (key == "fps") o.load.fps = parse_unsigned(flag, v, 1, 1000);
+    else if (key == "animation") {
+      if (v.empty()) throw UsageError(flag + ": expected an animation's index or name, or all");
+      o.load.gltf_animation = v;
+    }
+    else if (key == "camera") {
+      if (v.empty()) throw UsageError(flag + ": expected a camera's index or name");
+      o.load.gltf_camera = v;
+    }
     else if (key == "max-leaf") o.build.max_leaf = parse_unsigned(flag, v, 1, 1024);
     else if (key == "split") {
       if (!parse_four_way_split(v, o.build.split))
@@ -296,6 +304,10 @@ scene
                                N/2 rings (default 16; catalog key "tessellation")
   --fps N                      frames per second of a glTF file's animation, 1 to 1000: frame k
                                is at k / N s (default 30; catalog key "fps")
+  --animation N|NAME|all       the glTF animations that play (default all at once; catalog key
+                               "gltf_animation")
+  --camera N|NAME              the glTF camera (an index into its cameras, or a camera's or
+                               node's name; default the first in node order; catalog "gltf_camera")
   --smooth                     smooth shading everywhere: the file's vertex normals, else
                                normals recomputed from every frame (catalog "smooth": true)
   --flat                       flat shading: facet normals only, the file's vertex normals

@@ -150,7 +150,7 @@ void validate_catalog_camera(const Camera& cam, const json& c, const std::string
 
 SceneSpec parse_spec(const std::string& name, const json& j, const std::string& where) {
   check_keys(j, {"description", "generator", "params", "path", "frames", "camera", "light", "animation", "sky", "area_lights",
-                 "smooth", "tessellation", "flatten", "fps"}, where);
+                 "smooth", "tessellation", "flatten", "fps", "gltf_animation", "gltf_camera"}, where);
   SceneSpec s;
   s.name = name;
   s.description = string_of(j, "description", "", where);
@@ -202,6 +202,12 @@ SceneSpec parse_spec(const std::string& name, const json& j, const std::string& 
     s.smooth = j["smooth"].get<bool>();
   }
   if (j.contains("fps")) s.fps = static_cast<unsigned>(whole_number(j, "fps", 30, 1, 1000, where));
+  for (const char* key : {"gltf_animation", "gltf_camera"})
+    if (j.contains(key)) {
+      std::string v = string_of(j, key, "", where);
+      if (v.empty()) throw Error(where + "." + key + ": expected an index or a name");
+      (key[5] == 'a' ? s.gltf_animation : s.gltf_camera) = std::move(v);
+    }
   if (j.contains("tessellation"))
     s.tessellation = static_cast<unsigned>(whole_number(j, "tessellation", 16, kMinTessellation, kMaxTessellation, where));
   if (j.contains("frames")) {
@@ -358,6 +364,8 @@ Scene load_scene_path(const std::string& spec, const LoadOptions& options) {
   } else if (ext == ".gltf" || ext == ".glb" || ext == ".GLTF" || ext == ".GLB") {
     GltfOptions gltf;
     gltf.fps = options.fps.value_or(30);
+    gltf.animation = options.gltf_animation.value_or("all");
+    gltf.camera = options.gltf_camera.value_or("");
     scene = load_gltf(spec, gltf);
   } else {
     const std::vector<std::string> files = expand_frame_files(spec, ".obj");
@@ -425,6 +433,8 @@ Scene load_scene_spec(const SceneSpec& s, const std::string& scene_root, const L
   LoadOptions options = options_in;
   if (!options.tessellation) options.tessellation = s.tessellation;
   if (!options.fps) options.fps = s.fps;
+  if (!options.gltf_animation) options.gltf_animation = s.gltf_animation;
+  if (!options.gltf_camera) options.gltf_camera = s.gltf_camera;
   if (!options.smooth) options.smooth = s.smooth;
   if (!options.flatten) options.flatten = s.flatten;
   Scene scene;

@@ -38,6 +38,8 @@ struct SceneSpec {
   std::optional<bool> smooth;             ///< "smooth": true as --smooth, false as --flat.
   std::optional<unsigned> tessellation;   ///< "tessellation": AFF spheres and cones (AffOptions).
   std::optional<unsigned> fps;            ///< "fps": frames per second of a glTF animation.
+  std::optional<std::string> gltf_animation;  ///< "gltf_animation": the glTF animations that play (all, an index or a name).
+  std::optional<std::string> gltf_camera;     ///< "gltf_camera": the glTF camera (an index or a name).
   std::optional<bool> flatten;            ///< "flatten": true as --flatten.
 };
 
@@ -45,6 +47,8 @@ struct SceneSpec {
 struct LoadOptions {
   std::optional<unsigned> tessellation;   ///< --tessellation: segments around AFF spheres and cones (default 16).
   std::optional<unsigned> fps;            ///< --fps: frames per second of a glTF animation (default 30).
+  std::optional<std::string> gltf_animation;  ///< --animation: the glTF animations that play (default all).
+  std::optional<std::string> gltf_camera;     ///< --camera: the glTF camera (default the first in node order).
   /// true (--smooth): smooth-shade, recomputing normals where the scene has none
   /// (Scene::smooth); false (--flat): facet normals only, the file's ignored;
   /// unset: the file's normals where it has them, flat elsewhere.

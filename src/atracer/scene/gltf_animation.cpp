@@ -7,6 +7,7 @@
 #include <cstdio>
 
 #include "atracer/util/error.h"
+#include "atracer/util/parse.h"
 
 namespace atracer::gltf {
 namespace {
@@ -52,11 +53,13 @@ Affine NodePose::local() const {
 }
 
 void Channel::apply(float t, NodePose& pose) const {
-  const std::size_t n = path == Path::rotation ? 4 : 3;
+  const std::size_t n = width;
   const std::size_t keys = times.size();
   const std::size_t stride = interpolation == Interpolation::cubic ? 3 * n : n;
   const std::size_t value_at = interpolation == Interpolation::cubic ? n : 0;  // a cubic key's value follows its in-tangent
-  float out[4] = {0, 0, 0, 0};
+  float fixed[4] = {0, 0, 0, 0};
+  if (path == Path::weights) pose.weights.resize(n);
+  float* out = path == Path::weights ? pose.weights.data() : fixed;
   auto key = [&](std::size_t k, std::size_t part) { return &values[k * stride + part]; };
   if (keys == 1 || t <= times.front()) {
     std::copy_n(key(0, value_at), n, out);
@@ -93,14 +96,24 @@ void Channel::apply(float t, NodePose& pose) const {
     case Path::translation: std::copy_n(out, 3, pose.t.begin()); break;
     case Path::scale: std::copy_n(out, 3, pose.s.begin()); break;
     case Path::rotation: pose.r = normalized({out[0], out[1], out[2], out[3]}); break;
+    case Path::weights: break;  // written in place
   }
 }
 
-NodeAnimation::NodeAnimation(const tinygltf::Model& model, const Accessors& acc, const std::vector<std::size_t>& animations,
-                             std::size_t& weight_channels) {
-  weight_channels = 0;
+/// The morph targets of a node's mesh (0: none, or no mesh).
+std::size_t targets_of(const tinygltf::Model& model, const tinygltf::Node& n) {
+  if (n.mesh < 0 || static_cast<std::size_t>(n.mesh) >= model.meshes.size()) return 0;
+  const tinygltf::Mesh& m = model.meshes[static_cast<std::size_t>(n.mesh)];
+  return m.primitives.empty() ? 0 : m.primitives.front().targets.size();
+}
+
+NodeAnimation::NodeAnimation(const tinygltf::Model& model, const Accessors& acc, const std::vector<std::size_t>& animations, std::vector<int> parent,
+                             std::size_t& skipped_weights)
+    : parent_(std::move(parent)) {
+  skipped_weights = 0;
   rest_.resize(model.nodes.size());
   moves_.assign(model.nodes.size(), false);
+  weights_move_.assign(model.nodes.size(), false);
   for (std::size_t i = 0; i < model.nodes.size(); ++i) {
     const tinygltf::Node& n = model.nodes[i];
     const std::string at = "nodes[" + std::to_string(i) + "]";
@@ -126,24 +139,41 @@ NodeAnimation::NodeAnimation(const tinygltf::Model& model, const Accessors& acc,
     if (n.scale.size() == 3) for (int c = 0; c < 3; ++c) p.s[static_cast<std::size_t>(c)] = static_cast<float>(n.scale[static_cast<std::size_t>(c)]);
     if (n.rotation.size() == 4)
       p.r = normalized({static_cast<float>(n.rotation[0]), static_cast<float>(n.rotation[1]), static_cast<float>(n.rotation[2]), static_cast<float>(n.rotation[3])});
+    // Morph weights: the node's, else its mesh's, else 0 each.
+    if (const std::size_t targets = targets_of(model, n)) {
+      const tinygltf::Mesh& m = model.meshes[static_cast<std::size_t>(n.mesh)];
+      const bool own = !n.weights.empty();
+      const std::vector<double>& w = own ? n.weights : m.weights;
+      const std::string wat = own ? at + ".weights" : "meshes[" + std::to_string(n.mesh) + "].weights";
+      if (!w.empty() && w.size() != targets)
+        acc.fail(wat, std::to_string(w.size()) + " weights for a mesh of " + std::to_string(targets) + " morph targets");
+      for (double d : w)
+        if (!std::isfinite(d) || std::fabs(d) > 3e38) acc.fail(wat, "is not a finite number");
+      p.weights.assign(targets, 0.0f);
+      for (std::size_t k = 0; k < w.size(); ++k) p.weights[k] = static_cast<float>(w[k]);
+    }
   }
   for (std::size_t a : animations) {
     const tinygltf::Animation& anim = model.animations.at(a);
     for (std::size_t c = 0; c < anim.channels.size(); ++c) {
       const tinygltf::AnimationChannel& ch = anim.channels[c];
       const std::string at = "animations[" + std::to_string(a) + "].channels[" + std::to_string(c) + "]";
-      if (ch.target_path == "weights") {
-        ++weight_channels;
-        continue;
-      }
       Channel out;
       if (ch.target_path == "translation") out.path = Channel::Path::translation;
-      else if (ch.target_path == "rotation") out.path = Channel::Path::rotation;
+      else if (ch.target_path == "rotation") out.path = Channel::Path::rotation, out.width = 4;
       else if (ch.target_path == "scale") out.path = Channel::Path::scale;
+      else if (ch.target_path == "weights") out.path = Channel::Path::weights;
       else acc.fail(at + ".target.path", "unknown path '" + ch.target_path.substr(0, 40) + "'");
       if (ch.target_node < 0 || static_cast<std::size_t>(ch.target_node) >= model.nodes.size())
         acc.fail(at + ".target.node", "node " + std::to_string(ch.target_node) + " does not exist");
       out.node = static_cast<std::size_t>(ch.target_node);
+      if (out.path == Channel::Path::weights) {
+        out.width = rest_[out.node].weights.size();
+        if (out.width == 0) {  // a node without morph targets: nothing to weigh
+          ++skipped_weights;
+          continue;
+        }
+      }
       if (ch.sampler < 0 || static_cast<std::size_t>(ch.sampler) >= anim.samplers.size())
         acc.fail(at + ".sampler", "sampler " + std::to_string(ch.sampler) + " does not exist");
       const tinygltf::AnimationSampler& s = anim.samplers[static_cast<std::size_t>(ch.sampler)];
@@ -157,15 +187,21 @@ NodeAnimation::NodeAnimation(const tinygltf::Model& model, const Accessors& acc,
         if (!(out.times[k] > out.times[k - 1]))
           acc.fail(sat + ".input", "key times must increase: key " + std::to_string(k) + " at " + seconds(out.times[k]) + " after " +
                                        seconds(out.times[k - 1]));
-      const int n = out.path == Channel::Path::rotation ? 4 : 3;
-      out.values = acc.floats(s.output, n, sat + ".output");
-      const std::size_t per_key = (out.interpolation == Channel::Interpolation::cubic ? 3u : 1u) * static_cast<std::size_t>(n);
+      // Weights are SCALARs, one per target a key; the others one VEC3 or VEC4 a key.
+      const std::size_t n = out.width, per = out.path == Channel::Path::weights ? 1 : n;
+      out.values = acc.floats(s.output, static_cast<int>(per), sat + ".output");
+      const std::size_t per_key = (out.interpolation == Channel::Interpolation::cubic ? 3u : 1u) * n;
       if (out.values.size() != out.times.size() * per_key)
-        acc.fail(sat + ".output", std::to_string(out.values.size() / static_cast<std::size_t>(n)) + " values for " + std::to_string(out.times.size()) +
-                                      " keys (" + s.interpolation + " needs " + std::to_string(per_key / static_cast<std::size_t>(n)) + " a key)");
-      if (rest_[out.node].has_matrix) acc.fail(at + ".target.node", "an animated node must not have a matrix");
+        acc.fail(sat + ".output", std::to_string(out.values.size() / n) + " values for " + std::to_string(out.times.size()) + " keys (" +
+                                      s.interpolation + " needs " + std::to_string(per_key / n) + " a key" +
+                                      (out.path == Channel::Path::weights ? ", of " + std::to_string(n) + " weights" : "") + ")");
       duration_ = std::max(duration_, out.times.back());
-      moves_[out.node] = true;
+      if (out.path == Channel::Path::weights) {
+        weights_move_[out.node] = true;
+      } else {
+        if (rest_[out.node].has_matrix) acc.fail(at + ".target.node", "an animated node must not have a matrix");
+        moves_[out.node] = true;
+      }
       channels_.push_back(std::move(out));
     }
   }
@@ -174,6 +210,51 @@ NodeAnimation::NodeAnimation(const tinygltf::Model& model, const Accessors& acc,
 void NodeAnimation::poses(float t, std::vector<NodePose>& out) const {
   out = rest_;
   for (const Channel& c : channels_) c.apply(t, out[c.node]);
+}
+
+bool NodeAnimation::world_moves(std::size_t node) const {
+  for (int k = static_cast<int>(node); k >= 0; k = parent_[static_cast<std::size_t>(k)])  // the graph is checked acyclic
+    if (moves_[static_cast<std::size_t>(k)]) return true;
+  return false;
+}
+
+void NodeAnimation::worlds(const std::vector<NodePose>& poses, std::vector<Affine>& out) const {
+  // Each node's world transform, its ancestors' first (memoised up the parent chain).
+  out.assign(poses.size(), Affine{});
+  std::vector<char> done(poses.size(), 0);
+  std::vector<std::size_t> chain;
+  for (std::size_t n = 0; n < poses.size(); ++n) {
+    chain.clear();
+    for (std::size_t k = n; !done[k];) {
+      chain.push_back(k);
+      if (parent_[k] < 0) break;
+      k = static_cast<std::size_t>(parent_[k]);
+    }
+    for (auto it = chain.rbegin(); it != chain.rend(); ++it) {
+      const int p = parent_[*it];
+      out[*it] = p < 0 ? poses[*it].local() : out[static_cast<std::size_t>(p)] * poses[*it].local();
+      done[*it] = 1;
+    }
+  }
+}
+
+}  // namespace atracer::gltf
+
+namespace atracer::gltf {
+
+std::vector<std::size_t> select_animations(const tinygltf::Model& model, const Accessors& acc, const std::string& which) {
+  std::vector<std::size_t> out;
+  if (which.empty() || which == "all") {
+    for (std::size_t a = 0; a < model.animations.size(); ++a) out.push_back(a);
+    return out;
+  }
+  for (std::size_t a = 0; a < model.animations.size(); ++a)
+    if (model.animations[a].name == which || std::to_string(a) == which) return {a};
+  std::string names;
+  for (std::size_t a = 0; a < model.animations.size() && a < 8; ++a)
+    names += (a ? ", " : "") + std::to_string(a) + (model.animations[a].name.empty() ? "" : " (" + model.animations[a].name.substr(0, 40) + ")");
+  acc.fail("animations", "no animation " + quote_token(which) + " (it has " + std::to_string(model.animations.size()) + (names.empty() ? "" : ": " + names) +
+                             (model.animations.size() > 8 ? ", ..." : "") + "; --animation takes an index, a name or all)");
 }
 
 }  // namespace atracer::gltf

@@ -10,6 +10,8 @@
 
 #include "atracer/scene/gltf_accessors.h"
 #include "atracer/scene/gltf_animation.h"
+#include "atracer/scene/gltf_mesh.h"
+#include "atracer/scene/gltf_view.h"
 #include "atracer/scene/instancing.h"
 #include "atracer/scene/procedural_util.h"
 #include "atracer/util/error.h"
@@ -112,99 +114,6 @@ std::string first_line(const std::string& text) {
   return cap_token(line.empty() ? "tinygltf could not read it" : line, 300);
 }
 
-/// One glTF mesh's triangle primitives as a mesh (positions, normals and
-/// coordinates of frame 0; material ids into the scene's, where glTF
-/// material k is k + 1).
-struct MeshBuilder {
-  const tinygltf::Model& model;
-  const Accessors& acc;
-  std::vector<std::string>& warnings;
-  std::size_t skipped_primitives = 0, morphed = 0;
-
-  Scene build(std::size_t index, std::size_t materials) {
-    const tinygltf::Mesh& mesh = model.meshes[index];
-    const std::string at = "meshes[" + std::to_string(index) + "]";
-    Scene m;
-    m.name = mesh.name.empty() ? at : mesh.name;
-    std::vector<Vec3> positions, normals;
-    bool any_normals = false, any_uv = false;
-    for (const tinygltf::Primitive& p : mesh.primitives) any_normals = any_normals || p.attributes.count("NORMAL"), any_uv = any_uv || p.attributes.count("TEXCOORD_0");
-    for (std::size_t k = 0; k < mesh.primitives.size(); ++k) {
-      const tinygltf::Primitive& p = mesh.primitives[k];
-      const std::string pat = at + ".primitives[" + std::to_string(k) + "]";
-      if (p.mode >= 0 && p.mode <= 3) {
-        ++skipped_primitives;
-        continue;
-      }
-      if (p.mode != TINYGLTF_MODE_TRIANGLES && p.mode != TINYGLTF_MODE_TRIANGLE_STRIP && p.mode != TINYGLTF_MODE_TRIANGLE_FAN && p.mode != -1)
-        acc.fail(pat + ".mode", "unknown mode " + std::to_string(p.mode));
-      if (!p.targets.empty()) ++morphed;
-      const auto pos = p.attributes.find("POSITION");
-      if (pos == p.attributes.end()) acc.fail(pat + ".attributes", "has no POSITION");
-      const std::vector<float> v = acc.floats(pos->second, 3, pat + ".attributes.POSITION");
-      const std::size_t n = v.size() / 3, base = positions.size();
-      if (base + n > 0xFFFFFFFEu) acc.fail(pat + ".attributes.POSITION", "more vertices than 32-bit indices number");
-      for (std::size_t i = 0; i < n; ++i) positions.push_back({v[3 * i], v[3 * i + 1], v[3 * i + 2]});
-      if (any_normals) {
-        const auto nrm = p.attributes.find("NORMAL");
-        std::vector<float> nv;
-        if (nrm != p.attributes.end()) {
-          nv = acc.floats(nrm->second, 3, pat + ".attributes.NORMAL");
-          if (nv.size() != v.size()) acc.fail(pat + ".attributes.NORMAL", "has another count than POSITION");
-        }
-        for (std::size_t i = 0; i < n; ++i) normals.push_back(nv.empty() ? Vec3{0, 0, 0} : Vec3{nv[3 * i], nv[3 * i + 1], nv[3 * i + 2]});
-      }
-      if (any_uv) {
-        const auto uv = p.attributes.find("TEXCOORD_0");
-        std::vector<float> tv;
-        if (uv != p.attributes.end()) {
-          tv = acc.floats(uv->second, 2, pat + ".attributes.TEXCOORD_0");
-          if (tv.size() != 2 * n) acc.fail(pat + ".attributes.TEXCOORD_0", "has another count than POSITION");
-        }
-        // glTF's (0, 0) is the image's top left; atracer's textures', as OBJ's, its bottom left.
-        for (std::size_t i = 0; i < n; ++i) m.texcoords.push_back(tv.empty() ? Vec2{0, 0} : Vec2{tv[2 * i], 1 - tv[2 * i + 1]});
-      }
-      std::vector<std::uint32_t> idx;
-      if (p.indices >= 0) {
-        idx = acc.integers(p.indices, 1, pat + ".indices");
-        for (std::size_t i = 0; i < idx.size(); ++i)
-          if (idx[i] >= n)
-            acc.fail("accessors[" + std::to_string(p.indices) + "]", "index " + std::to_string(idx[i]) + " (element " + std::to_string(i) +
-                                                                         ") is beyond the " + std::to_string(n) + " vertices of " + pat);
-      } else {
-        idx.resize(n);
-        for (std::size_t i = 0; i < n; ++i) idx[i] = static_cast<std::uint32_t>(i);
-      }
-      if (p.material < -1 || (p.material >= 0 && static_cast<std::size_t>(p.material) >= materials - 1))
-        acc.fail(pat + ".material", "material " + std::to_string(p.material) + " does not exist");
-      const auto material = static_cast<std::uint32_t>(p.material + 1);
-      auto tri = [&](std::uint32_t a, std::uint32_t b, std::uint32_t c) {
-        for (std::uint32_t x : {a, b, c}) m.indices.push_back(static_cast<std::uint32_t>(base) + x);
-        m.material_ids.push_back(material);
-      };
-      if (p.mode == TINYGLTF_MODE_TRIANGLE_STRIP) {
-        for (std::size_t i = 2; i < idx.size(); ++i)
-          if (i % 2 == 0) tri(idx[i - 2], idx[i - 1], idx[i]);
-          else tri(idx[i - 1], idx[i - 2], idx[i]);  // every other triangle turned, as the spec says
-      } else if (p.mode == TINYGLTF_MODE_TRIANGLE_FAN) {
-        for (std::size_t i = 2; i < idx.size(); ++i) tri(idx[i - 1], idx[i], idx[0]);
-      } else {
-        if (idx.size() % 3 != 0) acc.fail(pat + ".indices", std::to_string(idx.size()) + " indices are not whole triangles");
-        for (std::size_t i = 0; i + 2 < idx.size(); i += 3) tri(idx[i], idx[i + 1], idx[i + 2]);
-      }
-    }
-    m.vertex_count = positions.size();
-    if (any_normals) {
-      m.normal_indices = m.indices;
-      m.frames = std::make_shared<StoredFrames>(std::vector<std::vector<Vec3>>{std::move(positions)}, std::vector<std::vector<Vec3>>{std::move(normals)});
-    } else {
-      m.frames = std::make_shared<StoredFrames>(std::vector<std::vector<Vec3>>{std::move(positions)});
-    }
-    if (any_uv) m.texcoord_indices = m.indices;
-    return m;
-  }
-};
-
 /// Checks the node graph (children that exist, one parent each, no cycle)
 /// and returns each node's parent (-1 for a root).
 std::vector<int> parents_of(const tinygltf::Model& model, const Accessors& acc) {
@@ -294,83 +203,97 @@ Scene load_gltf_bytes(const std::string& bytes, const std::string& name, const s
     textures = textures || g.pbrMetallicRoughness.baseColorTexture.index >= 0;
     scene.materials.push_back(m);
   }
-  // The instances: every node of the scene's tree that draws a mesh (depth first).
-  auto inst = std::make_shared<Instancing>();
-  inst->soupless = true;
-  std::vector<int> mesh_of(model.meshes.size(), -1);
-  std::vector<std::size_t> instance_node;
-  MeshBuilder builder{model, acc, scene.warnings};
-  std::size_t skinned = 0;
-  std::vector<int> stack(roots.rbegin(), roots.rend());
-  while (!stack.empty()) {
-    const auto node = static_cast<std::size_t>(stack.back());
-    stack.pop_back();
-    const tinygltf::Node& n = model.nodes[node];
-    for (auto c = n.children.rbegin(); c != n.children.rend(); ++c) stack.push_back(*c);
-    if (n.mesh < 0) continue;
-    if (static_cast<std::size_t>(n.mesh) >= model.meshes.size())
-      acc.fail("nodes[" + std::to_string(node) + "].mesh", "mesh " + std::to_string(n.mesh) + " does not exist");
-    skinned += n.skin >= 0;
-    int& m = mesh_of[static_cast<std::size_t>(n.mesh)];
-    if (m == -1) {
-      Scene mesh = builder.build(static_cast<std::size_t>(n.mesh), scene.materials.size());
-      if (mesh.indices.empty()) {
-        m = -2;  // no triangles
-        continue;
-      }
-      // Its material ids index the scene's materials (a scene of instances
-      // alone; Scene::validate checks them there): no copy a mesh.
-      m = static_cast<int>(inst->meshes.size());
-      inst->meshes.push_back(std::move(mesh));
-    }
-    if (m < 0) continue;
-    inst->instances.push_back({static_cast<std::uint32_t>(m)});
-    instance_node.push_back(node);
-  }
-  if (inst->instances.empty()) throw Error(name, 0, "its scene draws no triangles");
-  if (builder.skipped_primitives) scene.warnings.push_back(name + ": " + std::to_string(builder.skipped_primitives) + " point and line primitives skipped");
-  if (textures) scene.warnings.push_back(name + ": base colour textures are not read yet (the materials' colours are used)");
-  if (skinned) scene.warnings.push_back(name + ": " + std::to_string(skinned) + " skinned nodes drawn in their bind pose (skins are not applied yet)");
-  if (builder.morphed) scene.warnings.push_back(name + ": morph targets are not applied yet (" + std::to_string(builder.morphed) + " primitives)");
-  if (!model.cameras.empty()) scene.warnings.push_back(name + ": its cameras are not read yet (the automatic camera is used)");
-  // Animation: every animation at once; frame k at k / fps.
-  std::vector<std::size_t> animations(model.animations.size());
-  for (std::size_t a = 0; a < animations.size(); ++a) animations[a] = a;
-  std::size_t weight_channels = 0;
-  auto anim = std::make_shared<gltf::NodeAnimation>(model, acc, animations, weight_channels);
-  if (weight_channels) scene.warnings.push_back(name + ": " + std::to_string(weight_channels) + " morph-weight channels are not applied yet");
+  // Animation: the chosen animations (default all at once); frame k at k / fps.
+  const std::vector<std::size_t> animations = gltf::select_animations(model, acc, options.animation);
+  std::size_t skipped_weights = 0;
+  auto anim = std::make_shared<const gltf::NodeAnimation>(model, acc, animations, parent, skipped_weights);
+  if (skipped_weights) scene.warnings.push_back(name + ": " + std::to_string(skipped_weights) + " weights channels of nodes without morph targets skipped");
   const double frames_d = std::floor(static_cast<double>(anim->duration()) * options.fps) + 1;
   if (!(frames_d <= 1e6)) acc.fail("animations", "a duration of " + std::to_string(anim->duration()) + " s is more than a million frames");
   const auto frames = static_cast<std::size_t>(frames_d);
   const double fps = options.fps;
-  auto parents = std::make_shared<const std::vector<int>>(parent);
+  // The instances: every node of the scene's tree that draws a mesh (depth
+  // first). A rigid node's mesh is shared by every node that draws it; a
+  // skinned or morphed node deforms a mesh of its own.
+  auto inst = std::make_shared<Instancing>();
+  inst->soupless = true;
+  std::vector<std::unique_ptr<gltf::MeshData>> read(model.meshes.size());
+  std::vector<int> mesh_of(model.meshes.size(), -1);
+  std::vector<std::size_t> instance_node;
+  std::vector<char> instance_skinned;
+  std::vector<bool> in_scene(model.nodes.size(), false);
+  std::size_t skipped_primitives = 0, unskinned = 0, skinned = 0, morphed = 0;
+  std::vector<int> stack(roots.rbegin(), roots.rend());
+  while (!stack.empty()) {
+    const auto node = static_cast<std::size_t>(stack.back());
+    stack.pop_back();
+    in_scene[node] = true;
+    const tinygltf::Node& n = model.nodes[node];
+    for (auto c = n.children.rbegin(); c != n.children.rend(); ++c) stack.push_back(*c);
+    if (n.mesh < 0) continue;
+    const std::string at = "nodes[" + std::to_string(node) + "]";
+    if (static_cast<std::size_t>(n.mesh) >= model.meshes.size()) acc.fail(at + ".mesh", "mesh " + std::to_string(n.mesh) + " does not exist");
+    if (n.skin >= 0 && static_cast<std::size_t>(n.skin) >= model.skins.size()) acc.fail(at + ".skin", "skin " + std::to_string(n.skin) + " does not exist");
+    const auto mi = static_cast<std::size_t>(n.mesh);
+    if (!read[mi]) read[mi] = std::make_unique<gltf::MeshData>(gltf::read_mesh(model, acc, mi, scene.materials.size(), skipped_primitives));
+    const gltf::MeshData& md = *read[mi];
+    if (md.mesh.indices.empty()) continue;  // no triangles
+    const bool skin = n.skin >= 0 && md.influences > 0;
+    unskinned += n.skin >= 0 && !skin;
+    const std::vector<float>& rest = anim->rest(node).weights;
+    const bool morph = !md.targets.empty() && (anim->weights_move(node) || std::any_of(rest.begin(), rest.end(), [](float w) { return w != 0; }));
+    std::uint32_t mesh = 0;
+    if (!skin && !morph) {
+      // Its material ids index the scene's materials (a scene of instances
+      // alone; Scene::validate checks them there): no copy a mesh.
+      if (mesh_of[mi] < 0) {
+        mesh_of[mi] = static_cast<int>(inst->meshes.size());
+        inst->meshes.push_back(md.rigid());
+      }
+      mesh = static_cast<std::uint32_t>(mesh_of[mi]);
+    } else {
+      gltf::Deformation d;
+      d.positions = md.positions;
+      d.normals = md.normals;
+      if (morph) d.targets = md.targets;
+      d.node = node;
+      bool moves = morph && anim->weights_move(node);
+      if (skin) {
+        d.skin = gltf::bind_skin(model, acc, static_cast<std::size_t>(n.skin), md);
+        for (std::size_t j : d.skin->joints) moves = moves || anim->world_moves(j);
+      }
+      skinned += skin;
+      morphed += morph;
+      Scene m = md.mesh;
+      m.frames = std::make_shared<gltf::DeformFrames>(std::move(d), anim, fps, moves ? frames : 1);
+      mesh = static_cast<std::uint32_t>(inst->meshes.size());
+      inst->meshes.push_back(std::move(m));
+    }
+    inst->instances.push_back({mesh});
+    instance_node.push_back(node);
+    instance_skinned.push_back(skin);
+  }
+  if (inst->instances.empty()) throw Error(name, 0, "its scene draws no triangles");
+  if (skipped_primitives) scene.warnings.push_back(name + ": " + std::to_string(skipped_primitives) + " point and line primitives skipped");
+  if (textures) scene.warnings.push_back(name + ": base colour textures are not read yet (the materials' colours are used)");
+  if (unskinned) scene.warnings.push_back(name + ": " + std::to_string(unskinned) + " nodes with a skin but no JOINTS_0 drawn unskinned");
+  gltf::read_camera_and_light(model, acc, *anim, in_scene, frames, fps, options.camera, scene);
   auto nodes = std::make_shared<const std::vector<std::size_t>>(std::move(instance_node));
-  inst->motion = std::make_shared<FunctionMotion>(frames, [anim, parents, nodes, fps](std::size_t frame, std::vector<Affine>& out) {
+  auto identity = std::make_shared<const std::vector<char>>(std::move(instance_skinned));
+  inst->motion = std::make_shared<FunctionMotion>(frames, [anim, nodes, identity, fps](std::size_t frame, std::vector<Affine>& out) {
     std::vector<gltf::NodePose> poses;
+    std::vector<Affine> world;
     anim->poses(static_cast<float>(static_cast<double>(frame) / fps), poses);
-    // Each node's world transform, its ancestors' first (memoised up the parent chain).
-    std::vector<Affine> world(poses.size());
-    std::vector<char> done(poses.size(), 0);
-    auto world_of = [&](std::size_t n) {
-      std::vector<std::size_t> chain;
-      for (std::size_t k = n; !done[k]; k = static_cast<std::size_t>((*parents)[k])) {
-        chain.push_back(k);
-        if ((*parents)[k] < 0) break;
-      }
-      for (auto it = chain.rbegin(); it != chain.rend(); ++it) {
-        const int p = (*parents)[*it];
-        world[*it] = p < 0 ? poses[*it].local() : world[static_cast<std::size_t>(p)] * poses[*it].local();
-        done[*it] = 1;
-      }
-      return world[n];
-    };
+    anim->worlds(poses, world);
     out.resize(nodes->size());
-    for (std::size_t i = 0; i < nodes->size(); ++i) out[i] = world_of((*nodes)[i]);
+    // A skinned mesh's vertices are in world space already: its node's transform is ignored.
+    for (std::size_t i = 0; i < nodes->size(); ++i) out[i] = (*identity)[i] ? Affine{} : world[(*nodes)[i]];
   });
   scene.frames = std::make_shared<procedural::FunctionFrames>(frames, [](std::size_t, std::vector<Vec3>& out) { out.clear(); });
   char about[256];
-  std::snprintf(about, sizeof about, "glTF: %zu nodes, %zu meshes, %zu skins, %zu animations, %.3g s at %g fps: %zu frames", model.nodes.size(),
-                model.meshes.size(), model.skins.size(), model.animations.size(), static_cast<double>(anim->duration()), fps, frames);
+  std::snprintf(about, sizeof about, "glTF: %zu nodes, %zu meshes, %zu skins, %zu animations (%zu playing), %.3g s at %g fps: %zu frames",
+                model.nodes.size(), model.meshes.size(), model.skins.size(), model.animations.size(), animations.size(),
+                static_cast<double>(anim->duration()), fps, frames);
   scene.about.emplace_back(about);
   inst->finish(scene);
   scene.instancing = std::move(inst);

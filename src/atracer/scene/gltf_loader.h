@@ -18,6 +18,8 @@ namespace atracer {
 struct GltfOptions {
   double fps = 30;             ///< Frames per second of animation time.
   bool external_files = true;  ///< Whether buffers may name other files (the fuzzer reads none).
+  std::string animation = "all";  ///< The animations that play: all, or one's index or name (--animation).
+  std::string camera;          ///< The camera: empty the first in node order, else one's index or name (--camera).
 };
 
 /// Loads a .gltf or .glb file; throws Error naming the file and the JSON
