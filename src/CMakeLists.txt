@@ -28,6 +28,7 @@ add_library(atracer_lib STATIC
   atracer/scene/gltf_deform.cpp
   atracer/scene/gltf_mesh.cpp
   atracer/scene/gltf_view.cpp
+  atracer/scene/gltf_material.cpp
   atracer/scene/gltf_loader.cpp
   atracer/scene/procedural.cpp
   atracer/scene/procedural_animate.cpp

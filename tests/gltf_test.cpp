@@ -18,6 +18,7 @@
 #include "atracer/scene/gltf_loader.h"
 #include "atracer/scene/instanced_frame.h"
 #include "atracer/scene/instancing.h"
+#include "atracer/scene/texture.h"
 #include "gltf_writer.h"
 #include "test_util.h"
 #include "two_level_util.h"
@@ -196,6 +197,48 @@ TEST(Gltf, ReadsStridedNormalizedSparseAccessorsAndStrips) {
 }
 
 // Bad files: each error names the file and the JSON path.
+// A base colour texture, as an external file (.gltf) and in a buffer view
+// (.glb): decoded, its factor multiplied in, and sampled with its sampler's
+// wrap modes (CLAMP_TO_EDGE across, MIRRORED_REPEAT down); a missing image
+// is an error naming it.
+TEST(Gltf, BaseColourTexturesWrapAsTheirSampler) {
+  const std::string dir = temp_dir("gltf_texture");
+  // A 2 x 2 binary PPM: red, green (top row), blue, white.
+  const std::string ppm = std::string("P6 2 2 255\n") + std::string("\xff\x00\x00\x00\xff\x00\x00\x00\xff\xff\xff\xff", 12);
+  std::ofstream(dir + "/tex.ppm", std::ios::binary) << ppm;
+  for (const bool glb : {false, true}) {
+    SCOPED_TRACE(glb ? "glb" : "gltf");
+    GltfFile g;
+    const int p = g.floats({0, 0, 0, 1, 0, 0, 1, 1, 0}, "VEC3", 3), uv = g.floats({0, 0, 1, 0, 1, 1}, "VEC2", 2);
+    g.doc["meshes"] = json::array({{{"primitives", {{{"attributes", {{"POSITION", p}, {"TEXCOORD_0", uv}}}, {"material", 0}}}}}});
+    g.doc["nodes"] = json::array({{{"mesh", 0}}});
+    g.doc["materials"] = json::array({{{"pbrMetallicRoughness", {{"baseColorFactor", {0.5, 1, 1, 1}}, {"baseColorTexture", {{"index", 0}}}}}}});
+    g.doc["textures"] = json::array({{{"source", 0}, {"sampler", 0}}});
+    g.doc["samplers"] = json::array({{{"wrapS", 33071}, {"wrapT", 33648}}});
+    if (glb) g.doc["images"] = json::array({{{"bufferView", g.view(ppm.data(), ppm.size())}, {"mimeType", "image/png"}}});
+    else g.doc["images"] = json::array({{{"uri", "tex.ppm"}}});
+    const Scene scene = load_gltf(glb ? g.write_glb(dir, "t") : g.write(dir, "t"));
+    ASSERT_EQ(scene.materials.size(), 2u);
+    const Texture* t = scene.materials[1].diffuse_map.get();
+    ASSERT_NE(t, nullptr);
+    // atracer's v = 1 is the image's top row (glTF's v = 0); texel centres at 0.25 and 0.75.
+    EXPECT_EQ(t->sample({0.25f, 0.75f}), (Vec3{128.0f / 255, 0, 0})) << "red, its factor 0.5 multiplied in";
+    EXPECT_EQ(t->sample({-3.0f, 0.75f}), t->sample({0.25f, 0.75f})) << "clamped across: the left edge";
+    EXPECT_EQ(t->sample({7.0f, 0.75f}), t->sample({0.75f, 0.75f})) << "clamped across: the right edge";
+    EXPECT_EQ(t->sample({0.75f, 1.25f}), t->sample({0.75f, 0.75f})) << "mirrored down: 1.25 reads 0.75";
+    EXPECT_EQ(t->sample({0.25f, 1.75f}), t->sample({0.25f, 0.25f})) << "mirrored down: 1.75 reads 0.25";
+    EXPECT_EQ(t->sample({0.25f, 2.25f}), t->sample({0.25f, 0.25f})) << "mirrored down: 2.25 reads 0.25";
+  }
+  GltfFile g;
+  const int p = g.floats({0, 0, 0, 1, 0, 0, 1, 1, 0}, "VEC3", 3);
+  g.doc["meshes"] = json::array({{{"primitives", {{{"attributes", {{"POSITION", p}}}, {"material", 0}}}}}});
+  g.doc["nodes"] = json::array({{{"mesh", 0}}});
+  g.doc["materials"] = json::array({{{"pbrMetallicRoughness", {{"baseColorTexture", {{"index", 0}}}}}}});
+  g.doc["textures"] = json::array({{{"source", 0}}});
+  g.doc["images"] = json::array({{{"uri", "nowhere.png"}}});
+  expect_error([&] { load_gltf(g.write(dir, "m")); }, {"m.gltf: images[0].uri: image 'nowhere.png' could not be read"});
+}
+
 TEST(Gltf, BadFilesNameTheirJsonPath) {
   const std::string dir = temp_dir("gltf_bad");
   auto fails = [&](GltfFile g, const std::string& name, const std::vector<std::string>& fragments) {

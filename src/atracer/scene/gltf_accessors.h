@@ -32,10 +32,10 @@ class Accessors {
   /// Throws Error("FILE: PATH: message").
   [[noreturn]] void fail(const std::string& path, const std::string& message) const;
   const std::string& file() const { return file_; }
-
- private:
   /// Buffer view `view`'s bytes, checked to exist and to lie within its buffer (`what` names the reference).
   std::span<const unsigned char> view_bytes(int view, const std::string& what) const;
+
+ private:
   /// The accessor's raw elements (`components` of `bytes` each) after its checks, and the sparse substitutions.
   std::vector<unsigned char> elements(int index, int components, const std::string& what, int& component_type, bool& normalized) const;
   const tinygltf::Model& model_;

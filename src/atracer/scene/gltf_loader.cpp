@@ -6,10 +6,13 @@
 #include <cstdio>
 #include <cmath>
 #include <filesystem>
+#include <functional>
+#include <map>
 #include <memory>
 
 #include "atracer/scene/gltf_accessors.h"
 #include "atracer/scene/gltf_animation.h"
+#include "atracer/scene/gltf_material.h"
 #include "atracer/scene/gltf_mesh.h"
 #include "atracer/scene/gltf_view.h"
 #include "atracer/scene/instancing.h"
@@ -64,8 +67,15 @@ bool write_file(std::string* err, const std::string&, const std::vector<unsigned
   if (err) *err += "atracer writes no glTF files\n";
   return false;
 }
-/// Images are not decoded yet (textures come later): kept undecoded.
-bool skip_image(tinygltf::Image*, const int, std::string*, std::string*, int, int, const unsigned char*, int, void*) { return true; }
+/// An image's bytes kept for gltf::read_materials to decode the ones a
+/// material uses: a URI's (tinygltf's decoded data: URI or external file,
+/// gone after this call); a buffer view's are read from the buffer later,
+/// through the accessors' bounds checks (tinygltf hands those over unchecked).
+bool keep_image(tinygltf::Image* image, const int index, std::string*, std::string*, int, int, const unsigned char* bytes, int size, void* user) {
+  if (image->bufferView < 0 && bytes && size > 0)
+    (*static_cast<std::map<int, std::string>*>(user))[index].assign(reinterpret_cast<const char*>(bytes), static_cast<std::size_t>(size));
+  return true;
+}
 
 /// The checks tinygltf 2.7 leaves out, made before it sees the bytes: a
 /// GLB's chunks within its length (its BIN chunk bound forgot the chunk's
@@ -135,6 +145,44 @@ std::vector<int> parents_of(const tinygltf::Model& model, const Accessors& acc) 
   return parent;
 }
 
+/// `info`'s lines on the file: its nodes, meshes, skins and animations
+/// (the first 8 of each, named where the file names them).
+std::vector<std::string> describe(const tinygltf::Model& model, const std::vector<std::size_t>& playing, std::size_t skinned, std::size_t morphed) {
+  constexpr std::size_t kShown = 8;
+  auto named = [](const std::string& kind, std::size_t i, const std::string& name) {
+    return kind + "[" + std::to_string(i) + "]" + (name.empty() ? "" : " " + quote_token(name, 40));
+  };
+  auto list = [&](const char* title, std::size_t n, const std::function<std::string(std::size_t)>& item) {
+    std::string line = std::string("glTF ") + title + ":";
+    for (std::size_t i = 0; i < n && i < kShown; ++i) line += (i ? "; " : " ") + item(i);
+    if (n > kShown) line += "; and " + std::to_string(n - kShown) + " more";
+    return line;
+  };
+  std::vector<std::string> out;
+  out.push_back(list("nodes", model.nodes.size(), [&](std::size_t i) {
+    const tinygltf::Node& n = model.nodes[i];
+    std::string s = named("nodes", i, n.name);
+    if (n.mesh >= 0) s += " mesh " + std::to_string(n.mesh);
+    if (n.skin >= 0) s += " skin " + std::to_string(n.skin);
+    if (n.camera >= 0) s += " camera " + std::to_string(n.camera);
+    if (!n.children.empty()) s += " (" + std::to_string(n.children.size()) + " children)";
+    return s;
+  }));
+  out.push_back(list("meshes", model.meshes.size(), [&](std::size_t i) {
+    const tinygltf::Mesh& m = model.meshes[i];
+    std::string s = named("meshes", i, m.name) + " " + std::to_string(m.primitives.size()) + " primitives";
+    if (!m.primitives.empty() && !m.primitives.front().targets.empty()) s += ", " + std::to_string(m.primitives.front().targets.size()) + " morph targets";
+    return s;
+  }));
+  out.push_back(list("skins", model.skins.size(), [&](std::size_t i) { return named("skins", i, model.skins[i].name) + " " + std::to_string(model.skins[i].joints.size()) + " joints"; }));
+  out.push_back(list("animations", model.animations.size(), [&](std::size_t i) {
+    const bool plays = std::find(playing.begin(), playing.end(), i) != playing.end();
+    return named("animations", i, model.animations[i].name) + " " + std::to_string(model.animations[i].channels.size()) + " channels" + (plays ? "" : " (not playing)");
+  }));
+  out.push_back("glTF deforming: " + std::to_string(skinned) + " skinned and " + std::to_string(morphed) + " morphed nodes");
+  return out;
+}
+
 }  // namespace
 
 Scene load_gltf_bytes(const std::string& bytes, const std::string& name, const std::string& base_dir, const GltfOptions& options) {
@@ -151,7 +199,8 @@ Scene load_gltf_bytes(const std::string& bytes, const std::string& name, const s
     files.base = fs::current_path(ec);
   }
   loader.SetFsCallbacks({file_exists, expand_path, read_file, write_file, &files});
-  loader.SetImageLoader(skip_image, nullptr);
+  std::map<int, std::string> uri_images;
+  loader.SetImageLoader(keep_image, &uri_images);
   tinygltf::Model model;
   std::string err, warn;
   if (bytes.size() > 0xFFFFFFFFu) throw Error(name, 0, "is larger than 4 GiB, more than a glTF file holds");
@@ -189,20 +238,8 @@ Scene load_gltf_bytes(const std::string& bytes, const std::string& name, const s
     for (std::size_t i = 0; i < model.nodes.size(); ++i)
       if (parent[i] == -1) roots.push_back(static_cast<int>(i));
   }
-  // Materials: 0 the default, glTF material k as k + 1.
-  scene.materials.emplace_back();
-  bool textures = false;
-  for (std::size_t k = 0; k < model.materials.size(); ++k) {
-    const tinygltf::Material& g = model.materials[k];
-    Material m;
-    m.name = g.name.empty() ? "materials[" + std::to_string(k) + "]" : g.name;
-    const std::vector<double>& c = g.pbrMetallicRoughness.baseColorFactor;
-    if (c.size() >= 3) m.diffuse = {static_cast<float>(c[0]), static_cast<float>(c[1]), static_cast<float>(c[2])};
-    if (g.emissiveFactor.size() == 3)
-      m.emission = {static_cast<float>(g.emissiveFactor[0]), static_cast<float>(g.emissiveFactor[1]), static_cast<float>(g.emissiveFactor[2])};
-    textures = textures || g.pbrMetallicRoughness.baseColorTexture.index >= 0;
-    scene.materials.push_back(m);
-  }
+  gltf::read_materials(model, acc, uri_images, scene);
+  uri_images.clear();
   // Animation: the chosen animations (default all at once); frame k at k / fps.
   const std::vector<std::size_t> animations = gltf::select_animations(model, acc, options.animation);
   std::size_t skipped_weights = 0;
@@ -275,7 +312,6 @@ Scene load_gltf_bytes(const std::string& bytes, const std::string& name, const s
   }
   if (inst->instances.empty()) throw Error(name, 0, "its scene draws no triangles");
   if (skipped_primitives) scene.warnings.push_back(name + ": " + std::to_string(skipped_primitives) + " point and line primitives skipped");
-  if (textures) scene.warnings.push_back(name + ": base colour textures are not read yet (the materials' colours are used)");
   if (unskinned) scene.warnings.push_back(name + ": " + std::to_string(unskinned) + " nodes with a skin but no JOINTS_0 drawn unskinned");
   gltf::read_camera_and_light(model, acc, *anim, in_scene, frames, fps, options.camera, scene);
   auto nodes = std::make_shared<const std::vector<std::size_t>>(std::move(instance_node));
@@ -295,6 +331,7 @@ Scene load_gltf_bytes(const std::string& bytes, const std::string& name, const s
                 model.nodes.size(), model.meshes.size(), model.skins.size(), model.animations.size(), animations.size(),
                 static_cast<double>(anim->duration()), fps, frames);
   scene.about.emplace_back(about);
+  for (std::string& line : describe(model, animations, skinned, morphed)) scene.about.push_back(std::move(line));
   inst->finish(scene);
   scene.instancing = std::move(inst);
   scene.sanitize_materials();

@@ -2,13 +2,15 @@
 /// \file glTF 2.0 scenes (issue 45), read through tinygltf (Debian's
 /// libtinygltf-dev): `.gltf` (JSON with external buffers or base64 `data:`
 /// URIs) and `.glb`. The default scene (else the first) with its node tree;
-/// each glTF mesh used by a node is one mesh (its triangle primitives, modes
-/// 4, 5 and 6), each node that draws one an instance, placed frame by frame
-/// by the file's animations (all of them at once, as viewers play them),
-/// frame k at time k / fps; the scene stores no soup (Instancing::soupless),
-/// and --flatten makes it. Materials give their base colour and emission.
-/// Not read yet (each a warning where the file has it): textures, cameras,
-/// lights, skins and morph targets.
+/// each glTF mesh drawn by rigid nodes is one mesh (its triangle primitives,
+/// modes 4, 5 and 6), each node that draws one an instance, placed frame by
+/// frame by the animations that play (all at once, as viewers play them,
+/// or the one GltfOptions::animation names), frame k at time k / fps. A
+/// skinned or morphed node deforms a mesh of its own (gltf_deform.h). The
+/// scene stores no soup (Instancing::soupless), and --flatten makes it.
+/// Materials give their base colour (factor and texture) and emission
+/// (gltf_material.h); the first perspective camera and point light are the
+/// scene's (gltf_view.h).
 #include <string>
 
 #include "atracer/scene/scene.h"

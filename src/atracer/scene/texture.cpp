@@ -138,7 +138,11 @@ bool decode_pnm(const std::string& path, const std::string& file, std::vector<un
 }  // namespace
 
 std::vector<unsigned char> decode_image_rgb8(const std::string& path, int& width, int& height, std::size_t extra_bytes_per_pixel) {
-  const std::string file = read_input_file(path, "image file");
+  return decode_image_bytes_rgb8(read_input_file(path, "image file"), path, width, height, extra_bytes_per_pixel);
+}
+
+std::vector<unsigned char> decode_image_bytes_rgb8(const std::string& file, const std::string& path, int& width, int& height,
+                                                   std::size_t extra_bytes_per_pixel) {
   if (std::vector<unsigned char> rgb; decode_pnm(path, file, rgb, width, height, extra_bytes_per_pixel)) return rgb;
   if (file.size() > static_cast<std::size_t>(std::numeric_limits<int>::max())) throw Error(path, 0, "image file too large");
   const auto* bytes = reinterpret_cast<const stbi_uc*>(file.data());
@@ -170,14 +174,29 @@ Texture::Footprint Texture::footprint(Vec2 uv) const {
   // Texel centres sit at half-integer coordinates; v = 0 is the bottom row.
   // Repeat first (in double, exact for any float): a coordinate near 3e38 times the width
   // overflows to inf, and inf must never reach a conversion to an integer (found by UBSan).
-  auto repeat = [](float t) {
+  auto wrapped = [](float t, Wrap w) {
     if (!std::isfinite(t)) return 0.0;
-    const double r = static_cast<double>(t) - std::floor(static_cast<double>(t));
+    const double d = static_cast<double>(t);
+    if (w == Wrap::clamp) return std::clamp(d, 0.0, 1.0);
+    if (w == Wrap::mirror) {
+      const double r = d - 2 * std::floor(d / 2);  // [0, 2)
+      return r > 1.0 ? 2.0 - r : r;
+    }
+    const double r = d - std::floor(d);
     return r >= 1.0 ? 0.0 : r;
   };
-  const float x = static_cast<float>(repeat(uv.x) * width_) - 0.5f;
-  const float y = static_cast<float>((1.0 - repeat(uv.y)) * height_) - 0.5f;
+  const float x = static_cast<float>(wrapped(uv.x, wrap_u_) * width_) - 0.5f;
+  const float y = static_cast<float>((1.0 - wrapped(uv.y, wrap_v_)) * height_) - 0.5f;
   const float fx = std::floor(x), fy = std::floor(y);
+  if (wrap_u_ != Wrap::repeat || wrap_v_ != Wrap::repeat) {
+    // Clamped and mirrored: a footprint past an edge reads the edge's texel (x, y in [-0.5, n - 0.5]).
+    const long ix = static_cast<long>(fx), iy = static_cast<long>(fy);
+    auto edge = [](long i, int n, Wrap w) {
+      if (w == Wrap::repeat) return static_cast<int>(i < 0 ? n - 1 : i >= n ? 0 : i);
+      return static_cast<int>(std::clamp(i, 0L, static_cast<long>(n - 1)));
+    };
+    return {edge(ix, width_, wrap_u_), edge(ix + 1, width_, wrap_u_), edge(iy, height_, wrap_v_), edge(iy + 1, height_, wrap_v_), x - fx, y - fy};
+  }
   // x and y lie in [-0.5, n - 0.5], so ix is in [-1, n - 1] and ix + 1 in [0, n]:
   // a compare instead of a division (four 64-bit divisions were most of a
   // lookup's time, and a raycast frame of the BART kitchen does two lookups a hit).
