@@ -32,3 +32,8 @@ else()
   target_compile_definitions(parallel_bench PRIVATE ATRACER_HAVE_TBB=0)
 endif()
 set_target_properties(parallel_bench PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR})
+
+# glTF (issue 45): .glb load MB/s and skinning (plus refit) of a 1M-vertex character.
+add_executable(gltf_bench gltf_bench.cpp)
+target_link_libraries(gltf_bench PRIVATE atracer_lib atracer_warnings benchmark::benchmark)
+set_target_properties(gltf_bench PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR})

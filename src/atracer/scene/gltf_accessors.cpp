@@ -58,8 +58,7 @@ std::span<const unsigned char> Accessors::view_bytes(int view, const std::string
   return {data.data() + v.byteOffset, v.byteLength};
 }
 
-std::vector<unsigned char> Accessors::elements(int index, int components, const std::string& what, int& component_type,
-                                               bool& normalized) const {
+Accessors::Elements Accessors::elements(int index, int components, const std::string& what) const {
   count(index, what);
   const tinygltf::Accessor& a = model_.accessors[static_cast<std::size_t>(index)];
   const std::string path = at("accessors", index);
@@ -68,9 +67,11 @@ std::vector<unsigned char> Accessors::elements(int index, int components, const 
   if (a.type != want) fail(path + ".type", "expected " + std::to_string(components) + " components an element (not a matrix of padded columns) for " + what);
   const std::size_t cb = component_bytes(a.componentType);
   if (cb == 0) fail(path + ".componentType", "unknown component type " + std::to_string(a.componentType));
-  component_type = a.componentType;
-  normalized = a.normalized;
-  if (normalized && (a.componentType == TINYGLTF_COMPONENT_TYPE_FLOAT || a.componentType == TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT))
+  Elements e;
+  e.component_type = a.componentType;
+  e.normalized = a.normalized;
+  e.count = a.count;
+  if (a.normalized && (a.componentType == TINYGLTF_COMPONENT_TYPE_FLOAT || a.componentType == TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT))
     fail(path + ".normalized", "only byte and short components are normalized");
   if (a.bufferView < -1) fail(path + ".bufferView", "buffer view " + std::to_string(a.bufferView) + " does not exist");
   const std::size_t element = cb * static_cast<std::size_t>(components);
@@ -89,7 +90,7 @@ std::vector<unsigned char> Accessors::elements(int index, int components, const 
   // of it: one accessor used by many primitives or channels adds up.
   decoded_ += a.count * static_cast<std::size_t>(components) * 4;
   require_memory(3 * decoded_, "the accessors read so far", file_ + ": " + path);
-  std::vector<unsigned char> out;
+  std::vector<unsigned char>& out = e.owned;
   if (a.bufferView >= 0) {
     const std::span<const unsigned char> bytes = view_bytes(a.bufferView, path + ".bufferView");
     const tinygltf::BufferView& v = model_.bufferViews[static_cast<std::size_t>(a.bufferView)];
@@ -102,11 +103,18 @@ std::vector<unsigned char> Accessors::elements(int index, int components, const 
       fail(path + ".count", std::to_string(a.count) + " elements of " + std::to_string(element) + " bytes from byte " +
                                 std::to_string(a.byteOffset) + " lie beyond buffer view " + std::to_string(a.bufferView) + "'s " +
                                 std::to_string(v.byteLength) + " bytes");
-    out.resize(a.count * element);
-    const unsigned char* base = bytes.data() + a.byteOffset;
-    for (std::size_t i = 0; i < a.count; ++i) std::memcpy(out.data() + i * element, base + i * stride, element);
+    e.base = bytes.data() + a.byteOffset;
+    e.stride = stride;
+    if (a.sparse.isSparse) {  // substituted in a copy
+      out.resize(a.count * element);
+      for (std::size_t i = 0; i < a.count; ++i) std::memcpy(out.data() + i * element, e.base + i * stride, element);
+    }
   } else {
     out.assign(a.count * element, 0);
+  }
+  if (!out.empty()) {
+    e.base = out.data();
+    e.stride = element;
   }
   if (a.sparse.isSparse) {
     const std::string sp = path + ".sparse";
@@ -136,17 +144,24 @@ std::vector<unsigned char> Accessors::elements(int index, int components, const 
       std::memcpy(out.data() + i * element, val + k * element, element);
     }
   }
-  return out;
+  return e;
 }
 
 std::vector<float> Accessors::floats(int index, int components, const std::string& what) const {
-  int type = 0;
-  bool normalized = false;
-  const std::vector<unsigned char> raw = elements(index, components, what, type, normalized);
-  const std::size_t cb = std::max<std::size_t>(component_bytes(type), 1), n = raw.size() / cb;  // elements() checked the type
+  const Elements e = elements(index, components, what);
+  const int type = e.component_type;
+  const bool normalized = e.normalized;
+  const std::size_t cb = std::max<std::size_t>(component_bytes(type), 1), per = static_cast<std::size_t>(components);  // elements() checked the type
+  const std::size_t n = e.count * per;
   std::vector<float> out(n);
+  if (type == TINYGLTF_COMPONENT_TYPE_FLOAT) {  // the common case: copied a whole element at a time, then checked
+    for (std::size_t i = 0; i < e.count; ++i) std::memcpy(out.data() + i * per, e.base + i * e.stride, 4 * per);
+    for (std::size_t i = 0; i < n; ++i)
+      if (!std::isfinite(out[i])) fail(at("accessors", index), "element " + std::to_string(i / per) + " is not finite (" + what + ")");
+    return out;
+  }
   for (std::size_t i = 0; i < n; ++i) {
-    const unsigned char* p = raw.data() + i * cb;
+    const unsigned char* p = e.base + (i / per) * e.stride + (i % per) * cb;
     float f = 0;
     switch (type) {
       case TINYGLTF_COMPONENT_TYPE_FLOAT: f = load<float>(p); break;
@@ -165,16 +180,18 @@ std::vector<float> Accessors::floats(int index, int components, const std::strin
 }
 
 std::vector<std::uint32_t> Accessors::integers(int index, int components, const std::string& what) const {
-  int type = 0;
-  bool normalized = false;
-  const std::vector<unsigned char> raw = elements(index, components, what, type, normalized);
+  const Elements e = elements(index, components, what);
+  const int type = e.component_type;
   if (type != TINYGLTF_COMPONENT_TYPE_UNSIGNED_BYTE && type != TINYGLTF_COMPONENT_TYPE_UNSIGNED_SHORT && type != TINYGLTF_COMPONENT_TYPE_UNSIGNED_INT)
     fail(at("accessors", index) + ".componentType", "expected an unsigned integer type for " + what);
-  const std::size_t cb = std::max<std::size_t>(component_bytes(type), 1), n = raw.size() / cb;  // elements() checked the type
-  std::vector<std::uint32_t> out(n);
-  for (std::size_t i = 0; i < n; ++i) {
-    const unsigned char* p = raw.data() + i * cb;
-    out[i] = cb == 1 ? p[0] : cb == 2 ? load<std::uint16_t>(p) : load<std::uint32_t>(p);
+  const std::size_t cb = std::max<std::size_t>(component_bytes(type), 1), per = static_cast<std::size_t>(components);  // elements() checked the type
+  std::vector<std::uint32_t> out(e.count * per);
+  for (std::size_t i = 0; i < e.count; ++i) {
+    const unsigned char* el = e.base + i * e.stride;
+    for (std::size_t c = 0; c < per; ++c) {
+      const unsigned char* p = el + c * cb;
+      out[i * per + c] = cb == 1 ? p[0] : cb == 2 ? load<std::uint16_t>(p) : load<std::uint32_t>(p);
+    }
   }
   return out;
 }

@@ -36,8 +36,17 @@ class Accessors {
   std::span<const unsigned char> view_bytes(int view, const std::string& what) const;
 
  private:
-  /// The accessor's raw elements (`components` of `bytes` each) after its checks, and the sparse substitutions.
-  std::vector<unsigned char> elements(int index, int components, const std::string& what, int& component_type, bool& normalized) const;
+  /// An accessor's raw elements after its checks: element i at base + i x
+  /// stride, in the buffer itself, or in `owned` where the accessor is
+  /// sparse or has no buffer view (zeros, then the substitutions).
+  struct Elements {
+    const unsigned char* base = nullptr;
+    std::size_t stride = 0, count = 0;
+    int component_type = 0;
+    bool normalized = false;
+    std::vector<unsigned char> owned;
+  };
+  Elements elements(int index, int components, const std::string& what) const;
   const tinygltf::Model& model_;
   std::string file_;
   mutable std::uint64_t decoded_ = 0;  ///< Bytes of floats the accessors read so far came to.

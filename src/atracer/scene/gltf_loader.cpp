@@ -260,6 +260,14 @@ Scene load_gltf_bytes(const std::string& bytes, const std::string& name, const s
   std::vector<char> instance_skinned;
   std::vector<bool> in_scene(model.nodes.size(), false);
   std::size_t skipped_primitives = 0, unskinned = 0, skinned = 0, morphed = 0;
+  // How many nodes of the tree draw each mesh: the last one may move its data.
+  std::vector<std::size_t> uses(model.meshes.size(), 0);
+  for (std::vector<int> todo(roots.begin(), roots.end()); !todo.empty();) {
+    const tinygltf::Node& n = model.nodes[static_cast<std::size_t>(todo.back())];
+    todo.pop_back();
+    todo.insert(todo.end(), n.children.begin(), n.children.end());
+    if (n.mesh >= 0 && static_cast<std::size_t>(n.mesh) < uses.size()) ++uses[static_cast<std::size_t>(n.mesh)];
+  }
   std::vector<int> stack(roots.rbegin(), roots.rend());
   while (!stack.empty()) {
     const auto node = static_cast<std::size_t>(stack.back());
@@ -273,7 +281,8 @@ Scene load_gltf_bytes(const std::string& bytes, const std::string& name, const s
     if (n.skin >= 0 && static_cast<std::size_t>(n.skin) >= model.skins.size()) acc.fail(at + ".skin", "skin " + std::to_string(n.skin) + " does not exist");
     const auto mi = static_cast<std::size_t>(n.mesh);
     if (!read[mi]) read[mi] = std::make_unique<gltf::MeshData>(gltf::read_mesh(model, acc, mi, scene.materials.size(), skipped_primitives));
-    const gltf::MeshData& md = *read[mi];
+    gltf::MeshData& md = *read[mi];
+    const bool last = --uses[mi] == 0;
     if (md.mesh.indices.empty()) continue;  // no triangles
     const bool skin = n.skin >= 0 && md.influences > 0;
     unskinned += n.skin >= 0 && !skin;
@@ -285,23 +294,29 @@ Scene load_gltf_bytes(const std::string& bytes, const std::string& name, const s
       // alone; Scene::validate checks them there): no copy a mesh.
       if (mesh_of[mi] < 0) {
         mesh_of[mi] = static_cast<int>(inst->meshes.size());
-        inst->meshes.push_back(md.rigid());
+        inst->meshes.push_back(last ? std::move(md).rigid() : md.rigid());
       }
       mesh = static_cast<std::uint32_t>(mesh_of[mi]);
     } else {
       gltf::Deformation d;
-      d.positions = md.positions;
-      d.normals = md.normals;
-      if (morph) d.targets = md.targets;
       d.node = node;
       bool moves = morph && anim->weights_move(node);
-      if (skin) {
+      if (skin) {  // before the vertices move out of md: the binding reads their count
         d.skin = gltf::bind_skin(model, acc, static_cast<std::size_t>(n.skin), md);
         for (std::size_t j : d.skin->joints) moves = moves || anim->world_moves(j);
       }
+      if (last) {
+        d.positions = std::move(md.positions);
+        d.normals = std::move(md.normals);
+        if (morph) d.targets = std::move(md.targets);
+      } else {
+        d.positions = md.positions;
+        d.normals = md.normals;
+        if (morph) d.targets = md.targets;
+      }
       skinned += skin;
       morphed += morph;
-      Scene m = md.mesh;
+      Scene m = last ? std::move(md.mesh) : md.mesh;
       m.frames = std::make_shared<gltf::DeformFrames>(std::move(d), anim, fps, moves ? frames : 1);
       mesh = static_cast<std::uint32_t>(inst->meshes.size());
       inst->meshes.push_back(std::move(m));

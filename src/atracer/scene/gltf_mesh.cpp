@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 
 #include "atracer/util/error.h"
 #include "atracer/util/memory.h"
@@ -11,9 +12,17 @@
 namespace atracer::gltf {
 namespace {
 
+static_assert(sizeof(Vec3) == 3 * sizeof(float), "a Vec3 is three packed floats");
+
+/// Appends v's floats, three at a time, to out (one copy, no zero-fill first).
+void append_vec3s(const std::vector<float>& v, std::vector<Vec3>& out) {
+  const std::size_t at = out.size();
+  out.resize(at + v.size() / 3);
+  if (!v.empty()) std::memcpy(static_cast<void*>(out.data() + at), v.data(), (v.size() / 3) * sizeof(Vec3));
+}
 std::vector<Vec3> vec3s(const std::vector<float>& v) {
-  std::vector<Vec3> out(v.size() / 3);
-  for (std::size_t i = 0; i < out.size(); ++i) out[i] = {v[3 * i], v[3 * i + 1], v[3 * i + 2]};
+  std::vector<Vec3> out;
+  append_vec3s(v, out);
   return out;
 }
 
@@ -34,10 +43,15 @@ std::string MeshData::attribute_at(std::size_t v, const std::string& name) const
   return at + ".primitives[" + std::to_string(k ? primitive_index[k - 1] : 0) + "].attributes." + name;
 }
 
-Scene MeshData::rigid() const {
-  Scene m = mesh;
-  if (normals.empty()) m.frames = std::make_shared<StoredFrames>(std::vector<std::vector<Vec3>>{positions});
-  else m.frames = std::make_shared<StoredFrames>(std::vector<std::vector<Vec3>>{positions}, std::vector<std::vector<Vec3>>{normals});
+Scene MeshData::rigid() const& {
+  MeshData copy = *this;
+  return std::move(copy).rigid();
+}
+
+Scene MeshData::rigid() && {
+  Scene m = std::move(mesh);
+  if (normals.empty()) m.frames = std::make_shared<StoredFrames>(std::vector<std::vector<Vec3>>{std::move(positions)});
+  else m.frames = std::make_shared<StoredFrames>(std::vector<std::vector<Vec3>>{std::move(positions)}, std::vector<std::vector<Vec3>>{std::move(normals)});
   return m;
 }
 
@@ -69,16 +83,15 @@ MeshData read_mesh(const tinygltf::Model& model, const Accessors& acc, std::size
       acc.fail(pat + ".targets", std::to_string(p.targets.size()) + " morph targets where primitives[0] has " + std::to_string(targets));
     const auto pos = p.attributes.find("POSITION");
     if (pos == p.attributes.end()) acc.fail(pat + ".attributes", "has no POSITION");
-    const std::vector<Vec3> v = vec3s(acc.floats(pos->second, 3, pat + ".attributes.POSITION"));
-    const std::size_t n = v.size(), base = d.positions.size();
+    const std::size_t base = d.positions.size();
+    append_vec3s(acc.floats(pos->second, 3, pat + ".attributes.POSITION"), d.positions);
+    const std::size_t n = d.positions.size() - base;
     if (base + n > 0xFFFFFFFEu) acc.fail(pat + ".attributes.POSITION", "more vertices than 32-bit indices number");
-    d.positions.insert(d.positions.end(), v.begin(), v.end());
     d.primitive_first.push_back(base);
     d.primitive_index.push_back(k);
     if (any_normals) {
-      std::vector<Vec3> nv = vec3s(attribute(acc, p.attributes, "NORMAL", 3, n, pat + ".attributes"));
-      nv.resize(n, Vec3{0, 0, 0});
-      d.normals.insert(d.normals.end(), nv.begin(), nv.end());
+      append_vec3s(attribute(acc, p.attributes, "NORMAL", 3, n, pat + ".attributes"), d.normals);
+      d.normals.resize(base + n, Vec3{0, 0, 0});
     }
     if (any_uv) {
       const std::vector<float> tv = attribute(acc, p.attributes, "TEXCOORD_0", 2, n, pat + ".attributes");
@@ -134,6 +147,8 @@ MeshData read_mesh(const tinygltf::Model& model, const Accessors& acc, std::size
     if (p.material < -1 || (p.material >= 0 && static_cast<std::size_t>(p.material) >= materials - 1))
       acc.fail(pat + ".material", "material " + std::to_string(p.material) + " does not exist");
     const auto material = static_cast<std::uint32_t>(p.material + 1);
+    m.indices.reserve(m.indices.size() + 3 * idx.size());
+    m.material_ids.reserve(m.material_ids.size() + idx.size());
     auto tri = [&](std::uint32_t a, std::uint32_t b, std::uint32_t c) {
       for (std::uint32_t x : {a, b, c}) m.indices.push_back(static_cast<std::uint32_t>(base) + x);
       m.material_ids.push_back(material);

@@ -33,8 +33,9 @@ struct MeshData {
   std::vector<std::size_t> primitive_first, primitive_index;
   /// The JSON path of the attribute `name` of vertex v's primitive.
   std::string attribute_at(std::size_t v, const std::string& name) const;
-  /// The mesh with its vertices as its one stored frame.
-  Scene rigid() const;
+  /// The mesh with its vertices as its one stored frame (&&: moved out of this).
+  Scene rigid() const&;
+  Scene rigid() &&;
 };
 
 /// Reads meshes[index]; `materials` counts the scene's (the default first).
