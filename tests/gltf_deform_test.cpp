@@ -252,6 +252,32 @@ TEST(GltfDeform, AnimationCameraAndLightChoices) {
   expect_error([&] { load_gltf(path, o); }, {"c.gltf", "no perspective camera 'none'"});
 }
 
+// A skinned and a morphed scene render the same images on 1, 2 and 3
+// threads, refitted between rebuilds (-fpb 3), through the command line.
+TEST(GltfDeform, ImagesAreTheSameForAnyThreadCount) {
+  const std::string dir = temp_dir("gltf_threads");
+  for (const std::string& path : {skinned_cylinder().write(dir, "c"), morph_quad().write(dir, "q")}) {
+    std::vector<std::string> first;
+    for (const int th : {1, 2, 3}) {
+      const std::string out = dir + "/out" + std::to_string(th);
+      std::string log;
+      ASSERT_EQ(run_command(std::string(ATRACER_BINARY) + " render --scene " + path + " --structure bvh8 --frames 0:6 -fpb 3 -res 32 24 -q -save --out " +
+                                out + " -th " + std::to_string(th),
+                            &log),
+                0)
+          << log;
+      for (int f = 0; f <= 6; ++f) {
+        char name[32];
+        std::snprintf(name, sizeof name, "/frame_%05d.png", f);
+        const std::string png = read_text(out + name);
+        if (th == 1) first.push_back(png);
+        else EXPECT_EQ(png, first[static_cast<std::size_t>(f)]) << path << " frame " << f << " at " << th << " threads";
+      }
+    }
+    EXPECT_NE(first.front(), first.back()) << path << ": it moves";
+  }
+}
+
 TEST(GltfDeform, BadSkinsAndWeightsNameTheirJsonPath) {
   const std::string dir = temp_dir("gltf_bad_skin");
   {

@@ -247,7 +247,11 @@ TEST(MpiScenes, TwoLevelAndTopologyChangingScenesRenderAsOneProcess) {
              R"({"scenes": {"f": {"generator": "forest", "params": {"mesh": "random", "instances": 30, "frames": 4, "seed": 2}}}})");
   std::vector<std::string> jobs = {"render --scene " + dir + "/t_%d.obj -res 20 20 -fpb 4 --chunk 2",
                                    "render --catalog " + dir + "/forest.json -scn f -res 24 24 -fpb 2 --chunk 2"};
-  if (have_shared_scenes()) jobs.push_back("render -scn robots --frames 0:7 -res 32 24 -fpb 3 --chunk 3");
+  if (have_shared_scenes()) {
+    jobs.push_back("render -scn robots --frames 0:7 -res 32 24 -fpb 3 --chunk 3");
+    // A skinned glTF character (Khronos SimpleSkin): its mesh deforms, refitted between rebuilds.
+    jobs.push_back("render --scene " + shared_scenes() + "/gltf/SimpleSkin.gltf --frames 20:27 -res 24 24 -fpb 3 --chunk 3");
+  }
   for (std::size_t j = 0; j < jobs.size(); ++j) {
     const std::string a = dir + "/a" + std::to_string(j), b = dir + "/b" + std::to_string(j);
     ASSERT_EQ(atracer(jobs[j] + " -q -save --out " + a + " -statsFile " + a + ".csv").code, 0) << jobs[j];
