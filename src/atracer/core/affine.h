@@ -51,7 +51,7 @@ struct Affine {
   bool inverse(Affine& out) const {
     double a[3][3];
     for (int i = 0; i < 3; ++i)
-      for (int j = 0; j < 3; ++j) a[i][j] = m[i][j];
+      for (int j = 0; j < 3; ++j) a[i][j] = static_cast<double>(m[i][j]);
     const double c00 = a[1][1] * a[2][2] - a[1][2] * a[2][1], c01 = a[1][2] * a[2][0] - a[1][0] * a[2][2],
                  c02 = a[1][0] * a[2][1] - a[1][1] * a[2][0];
     const double det = a[0][0] * c00 + a[0][1] * c01 + a[0][2] * c02;
