@@ -239,6 +239,35 @@ TEST(Gltf, BaseColourTexturesWrapAsTheirSampler) {
   expect_error([&] { load_gltf(g.write(dir, "m")); }, {"m.gltf: images[0].uri: image 'nowhere.png' could not be read"});
 }
 
+// KHR_mesh_quantization: positions as plain (not normalized) shorts and
+// normals as normalized bytes, converted as the extension says; a required
+// extension of compressed geometry is an error naming it.
+TEST(Gltf, QuantizedAttributesAndRequiredExtensions) {
+  GltfFile g;
+  const std::int16_t p[] = {0, 0, 0, 0, 300, 0, 0, 0, -2, 0, 7, 0};  // three VEC3 padded to 8 bytes each
+  const int pv = g.view(p, sizeof p, 8);
+  const int pos = g.accessor(pv, 5122, 3, "VEC3");
+  const std::int8_t n[] = {0, 0, 127, 0, 0, 0, -127, 0, 0, 127, 0, 0};
+  const int nrm = g.accessor(g.view(n, sizeof n, 4), 5120, 3, "VEC3");
+  g.doc["accessors"][static_cast<std::size_t>(nrm)]["normalized"] = true;
+  g.doc["meshes"] = json::array({{{"primitives", {{{"attributes", {{"POSITION", pos}, {"NORMAL", nrm}}}}}}}});
+  g.doc["nodes"] = json::array({{{"mesh", 0}, {"scale", {0.01, 0.01, 0.01}}}});
+  g.doc["extensionsUsed"] = {"KHR_mesh_quantization"};
+  g.doc["extensionsRequired"] = {"KHR_mesh_quantization"};
+  const std::string dir = temp_dir("gltf_quantized");
+  const Scene scene = load_gltf(g.write(dir, "q"));
+  std::vector<Vec3> v, nv;
+  scene.instancing->meshes.at(0).frames->positions(0, v);
+  scene.instancing->meshes.at(0).frames->normals(0, nv);
+  ASSERT_EQ(v.size(), 3u);
+  EXPECT_EQ(v[1], (Vec3{300, 0, 0}));
+  EXPECT_EQ(v[2], (Vec3{-2, 0, 7}));
+  EXPECT_EQ(nv[0], (Vec3{0, 0, 1}));
+  EXPECT_EQ(nv[1], (Vec3{0, 0, -1}));
+  g.doc["extensionsRequired"] = {"KHR_mesh_quantization", "KHR_draco_mesh_compression"};
+  expect_error([&] { load_gltf(g.write(dir, "d")); }, {"d.gltf: extensionsRequired[1]: 'KHR_draco_mesh_compression' (compressed geometry) is not supported"});
+}
+
 TEST(Gltf, BadFilesNameTheirJsonPath) {
   const std::string dir = temp_dir("gltf_bad");
   auto fails = [&](GltfFile g, const std::string& name, const std::vector<std::string>& fragments) {

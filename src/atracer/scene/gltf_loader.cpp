@@ -217,6 +217,16 @@ Scene load_gltf_bytes(const std::string& bytes, const std::string& name, const s
   Scene scene;
   scene.name = fs::path(name).stem().string();
   if (!warn.empty()) scene.warnings.push_back(name + ": " + first_line(warn));
+  // Required extensions: quantized attributes and punctual lights are read;
+  // compressed geometry (Draco, meshopt) cannot be drawn without them; any
+  // other (materials, texture transforms) changes only how the scene looks.
+  for (std::size_t k = 0; k < model.extensionsRequired.size(); ++k) {
+    const std::string& e = model.extensionsRequired[k];
+    if (e == "KHR_mesh_quantization" || e == "KHR_lights_punctual") continue;
+    if (e.find("draco") != std::string::npos || e.find("meshopt") != std::string::npos)
+      acc.fail("extensionsRequired[" + std::to_string(k) + "]", quote_token(e) + " (compressed geometry) is not supported");
+    scene.warnings.push_back(name + ": the required extension " + quote_token(e) + " is not applied");
+  }
   const std::vector<int> parent = parents_of(model, acc);
   // The scene's roots: the default scene's, else the first scene's, else every parentless node.
   std::vector<int> roots;
