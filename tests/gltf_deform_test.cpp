@@ -174,6 +174,22 @@ TEST(GltfDeform, MorphTargetsFollowTheirWeights) {
   EXPECT_EQ(transforms[1].point({0, 0, 0}), (Vec3{5, 0, 0})) << "a morphed node keeps its transform";
 }
 
+// A morph target of normals alone moves no vertex and turns the normals
+// (the fuzzer's find: its empty position deltas were read).
+TEST(GltfDeform, ATargetOfNormalsAloneTurnsOnlyNormals) {
+  GltfFile g = morph_quad();
+  g.doc["meshes"][0]["primitives"][0]["targets"][0].erase("POSITION");
+  g.doc["meshes"][0]["primitives"][0]["targets"][0]["NORMAL"] = g.floats({1, 0, 0, 1, 0, 0, 1, 0, 0, 1, 0, 0}, "VEC3", 3);
+  g.doc["nodes"] = json::array({{{"mesh", 0}, {"weights", {1, 0}}}});
+  g.doc.erase("animations");
+  const Scene scene = load_gltf(g.write(temp_dir("gltf_normal_target"), "n"));
+  std::vector<Vec3> p, n;
+  scene.instancing->meshes.at(0).frames->positions(0, p);
+  scene.instancing->meshes.at(0).frames->normals(0, n);
+  EXPECT_EQ(p[2], (Vec3{1, 1, 0}));
+  expect_near(n[2], normalize(Vec3{1, 0, 1}), 1e-6f, "(0, 0, 1) + (1, 0, 0)");
+}
+
 // Every structure traces the skinned and morphed frames as brute force on
 // the flattened soup.
 TEST(GltfDeform, TracesAsBruteForce) {

@@ -4,12 +4,24 @@
 #include <cmath>
 #include <thread>
 
+#include "atracer/util/error.h"
 #include "atracer/util/parallel.h"
 
 namespace atracer::gltf {
 
 DeformFrames::DeformFrames(Deformation d, std::shared_ptr<const NodeAnimation> animation, double fps, std::size_t frames)
-    : d_(std::move(d)), animation_(std::move(animation)), fps_(fps), frames_(frames) {}
+    : d_(std::move(d)), animation_(std::move(animation)), fps_(fps), frames_(frames) {
+  // Every per-vertex array one entry a vertex (empty: none), every joint one of the skin's.
+  const std::size_t n = d_.positions.size();
+  bool ok = d_.normals.empty() || d_.normals.size() == n;
+  for (const MorphTarget& t : d_.targets)
+    ok = ok && (t.positions.empty() || t.positions.size() == n) && (t.normals.empty() || t.normals.size() == n);
+  if (const SkinBinding* s = d_.skin.get()) {
+    ok = ok && s->inverse_bind.size() == s->joints.size() && s->joint.size() == n * s->influences && s->weight.size() == n * s->influences;
+    for (std::size_t i = 0; ok && i < s->joint.size(); ++i) ok = s->weight[i] == 0 || s->joint[i] < s->joints.size();
+  }
+  if (!ok) throw Error("glTF deformation: per-vertex arrays of other lengths than the mesh's " + std::to_string(n) + " vertices");
+}
 
 void DeformFrames::evaluate(float t, std::vector<Vec3>& positions, std::vector<Vec3>& normals, unsigned threads) const {
   std::vector<NodePose> poses;
@@ -37,7 +49,7 @@ void DeformFrames::evaluate(float t, std::vector<Vec3>& positions, std::vector<V
       Vec3 p = d_.positions[v], nm = with_normals ? d_.normals[v] : Vec3{0, 0, 0};
       for (std::size_t k : active) {
         const MorphTarget& target = d_.targets[k];
-        p = p + target.positions[v] * weights[k];
+        if (!target.positions.empty()) p = p + target.positions[v] * weights[k];
         if (with_normals && !target.normals.empty()) nm = nm + target.normals[v] * weights[k];
       }
       if (d_.skin) {
