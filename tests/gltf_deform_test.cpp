@@ -15,6 +15,8 @@
 #include "atracer/scene/gltf_loader.h"
 #include "atracer/scene/instanced_frame.h"
 #include "atracer/scene/instancing.h"
+#include "atracer/scene/gltf_deform.h"
+#include "atracer/util/parallel.h"
 #include "gltf_writer.h"
 #include "test_util.h"
 #include "two_level_util.h"
@@ -155,6 +157,8 @@ TEST(GltfDeform, MorphTargetsFollowTheirWeights) {
   EXPECT_EQ(inst.meshes[inst.instances[0].mesh].frame_count(), 31u) << "animated weights";
   EXPECT_EQ(inst.meshes[inst.instances[1].mesh].frame_count(), 1u) << "fixed weights (0, 1): deformed once";
   EXPECT_EQ(inst.meshes[inst.instances[2].mesh].frame_count(), 1u) << "weights (0, 0): the mesh as it is";
+  EXPECT_NE(dynamic_cast<const StoredFrames*>(inst.meshes[inst.instances[2].mesh].frames.get()), nullptr) << "a rigid mesh, not deformed";
+  EXPECT_NE(dynamic_cast<const gltf::DeformFrames*>(inst.meshes[inst.instances[1].mesh].frames.get()), nullptr);
   std::vector<Vec3> p, n;
   // Hermite by hand at u = 0.5: h00 = h01 = 0.5, h10 = 0.125, h11 = -0.125:
   // target 0: 0.125 x 2 + 0.5 x 1 = 0.75; target 1: 0.5 x 1 = 0.5.
@@ -292,6 +296,89 @@ TEST(GltfDeform, ImagesAreTheSameForAnyThreadCount) {
     }
     EXPECT_NE(first.front(), first.back()) << path << ": it moves";
   }
+}
+
+// Skinning a mesh of more than three chunks (16,384 vertices each) gives
+// the same bits on 1, 2 and 3 threads, given or through LoopThreads.
+TEST(GltfDeform, SkinningIsTheSameOnAnyThreadCount) {
+  GltfFile g = skinned_cylinder();
+  // 60,000 vertices: the cylinder's 40, repeated (joints and weights alike), under one triangle list.
+  constexpr std::size_t kCopies = 1500;
+  std::vector<float> pos, nrm;
+  std::vector<std::uint8_t> joints, weights;
+  for (std::size_t k = 0; k < kCopies; ++k)
+    for (int r = 0; r < kRings; ++r)
+      for (int s = 0; s < kSides; ++s) {
+        const float a = 2 * kPi * static_cast<float>(s) / kSides + 0.001f * static_cast<float>(k), y = 0.5f * static_cast<float>(r);
+        pos.insert(pos.end(), {0.5f * std::cos(a), y + 1e-4f * static_cast<float>(k), 0.5f * std::sin(a)});
+        nrm.insert(nrm.end(), {std::cos(a), 0, std::sin(a)});
+        joints.insert(joints.end(), {0, 1, 0, 0});
+        const auto w = static_cast<std::uint8_t>(std::min(255, 64 * r));
+        weights.insert(weights.end(), {static_cast<std::uint8_t>(255 - w), w, 0, 0});
+      }
+  std::vector<std::uint32_t> idx;
+  for (std::uint32_t v = 0; v + 2 < pos.size() / 3; v += 3) idx.insert(idx.end(), {v, v + 1, v + 2});
+  const int p = g.floats(pos, "VEC3", 3), n = g.floats(nrm, "VEC3", 3);
+  const int j = g.accessor(g.view(joints.data(), joints.size()), 5121, joints.size() / 4, "VEC4");
+  const int w = g.accessor(g.view(weights.data(), weights.size()), 5121, weights.size() / 4, "VEC4");
+  g.doc["accessors"][static_cast<std::size_t>(w)]["normalized"] = true;
+  const int ix = g.accessor(g.view(idx.data(), idx.size() * 4), 5125, idx.size(), "SCALAR");
+  g.doc["meshes"][0]["primitives"][0] = {{"attributes", {{"POSITION", p}, {"NORMAL", n}, {"JOINTS_0", j}, {"WEIGHTS_0", w}}}, {"indices", ix}};
+  const Scene scene = load_gltf(g.write(temp_dir("gltf_skin_threads"), "big"));
+  const auto* d = dynamic_cast<const gltf::DeformFrames*>(scene.instancing->meshes.at(0).frames.get());
+  ASSERT_NE(d, nullptr);
+  std::vector<Vec3> p1, n1, p2, n2;
+  d->evaluate(0.4f, p1, n1, 1);
+  ASSERT_EQ(p1.size(), kCopies * kRings * kSides);
+  for (const unsigned th : {2u, 3u}) {
+    d->evaluate(0.4f, p2, n2, th);
+    EXPECT_TRUE(p1 == p2 && n1 == n2) << th << " threads";
+  }
+  const LoopThreads three(3);
+  d->positions(12, p2);  // frame 12 is 0.4 s
+  EXPECT_TRUE(p1 == p2);
+  std::vector<Vec3> bind;
+  d->evaluate(0, bind, n2, 2);
+  EXPECT_FALSE(p1 == bind) << "it bends";
+}
+
+// Cases the spec allows: a mesh drawn by a rigid node and a skinned one (one
+// read, two uses); a joint beyond the skin on a weight of 0; a morph target
+// of no deltas at all.
+TEST(GltfDeform, OneMeshRigidAndSkinnedAndOtherLegalCorners) {
+  GltfFile g = skinned_cylinder();
+  g.doc["nodes"].push_back({{"mesh", 0}, {"translation", {0, 0, 5}}});
+  g.doc["scenes"][0]["nodes"] = {0, 1, 3};
+  const std::string dir = temp_dir("gltf_corners");
+  const Scene scene = load_gltf(g.write(dir, "both"));
+  ASSERT_EQ(scene.instancing->instances.size(), 2u);
+  const Instancing& inst = *scene.instancing;
+  EXPECT_NE(dynamic_cast<const gltf::DeformFrames*>(inst.meshes[inst.instances[0].mesh].frames.get()), nullptr);
+  EXPECT_NE(dynamic_cast<const StoredFrames*>(inst.meshes[inst.instances[1].mesh].frames.get()), nullptr);
+  std::vector<Vec3> a, b;
+  inst.meshes[inst.instances[1].mesh].frames->positions(0, b);
+  inst.meshes[inst.instances[0].mesh].frames->positions(0, a);
+  EXPECT_EQ(a, b) << "the bind pose: the same vertices either way";
+  // Joint 9 on a weight of 0: the skin's joints are checked only where weighted.
+  std::vector<std::uint8_t> j4;
+  for (int r = 0; r < kRings; ++r)
+    for (int s = 0; s < kSides; ++s) j4.insert(j4.end(), {0, 1, 9, 9});
+  g.doc["meshes"][0]["primitives"][0]["attributes"]["JOINTS_0"] = g.accessor(g.view(j4.data(), j4.size()), 5121, j4.size() / 4, "VEC4");
+  EXPECT_EQ(load_gltf(g.write(dir, "far")).instancing->meshes.size(), 2u);
+  // A target of no deltas, weighted 1.
+  GltfFile q = morph_quad();
+  q.doc["meshes"][0]["primitives"][0]["targets"][0] = json::object();
+  q.doc["nodes"] = json::array({{{"mesh", 0}, {"weights", {1, 0}}}});
+  q.doc.erase("animations");
+  const Scene e = load_gltf(q.write(dir, "empty"));
+  e.instancing->meshes.at(0).frames->positions(0, a);
+  EXPECT_EQ(a[2], (Vec3{1, 1, 0}));
+  // A light index that is no whole number is an error, not a conversion.
+  GltfFile l = morph_quad();
+  l.doc["nodes"].push_back({{"extensions", {{"KHR_lights_punctual", {{"light", 1e300}}}}}});
+  l.doc["extensions"] = {{"KHR_lights_punctual", {{"lights", {{{"type", "point"}}}}}}};
+  l.doc["scenes"] = json::array({{{"nodes", {0, 3}}}});
+  expect_error([&] { load_gltf(l.write(dir, "light")); }, {"light.gltf: nodes[3].extensions.KHR_lights_punctual.light: is not a light's index (a whole number)"});
 }
 
 TEST(GltfDeform, BadSkinsAndWeightsNameTheirJsonPath) {

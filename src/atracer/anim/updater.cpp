@@ -65,6 +65,11 @@ double StructureUpdater::now() const {
   return duration<double, std::milli>(steady_clock::now().time_since_epoch()).count();
 }
 
+void StructureUpdater::load_frame(std::size_t f) {
+  const LoopThreads threads(build_.threads);
+  frame_.load(scene_, f);
+}
+
 void StructureUpdater::build_now() {
   const double t0 = now();
   build_structure(*accel_, frame_.view(), build_);
@@ -103,7 +108,7 @@ UpdateStats StructureUpdater::update(std::size_t f, bool fresh) {
   }
   UpdateStats s;
   s.frame = f;
-  frame_.load(scene_, f);
+  load_frame(f);
   const bool after = current_ && *current_ + 1 == f;
   const double started = now();
   using R = RebuildReason;
@@ -182,10 +187,10 @@ UpdateStats StructureUpdater::enter_planned(std::size_t built, const PlannedBuil
   // The tree one uninterrupted run holds at f: built for b.build_frame (the
   // planned frame, or for a swap the frame the worker was given), refitted to f
   // (a refit depends only on the positions, not on the frames refitted before).
-  frame_.load(scene_, b.build_frame);
+  load_frame(b.build_frame);
   build_now();
   if (b.build_frame != f) {
-    frame_.load(scene_, f);
+    load_frame(f);
     accel_->refit(frame_.view());
   }
   since_build_ = f - built;
@@ -197,9 +202,9 @@ UpdateStats StructureUpdater::enter_planned(std::size_t built, const PlannedBuil
     auto a = planned_async_.upper_bound(f);
     if (a != planned_async_.begin() && *std::prev(a) > built && f < *std::prev(a) + policy_.async_lag) {
       const std::size_t from = *std::prev(a);
-      frame_.load(scene_, from);
+      load_frame(from);
       start_async_build(from);
-      frame_.load(scene_, f);
+      load_frame(f);
       if (from == f) s.reason = RebuildReason::async;
     }
   }

@@ -118,6 +118,8 @@ class StructureUpdater {
   };
   double now() const;
   void build_now();
+  /// frame_ loaded with frame f, its on-demand frame sources on the build threads (LoopThreads).
+  void load_frame(std::size_t f);
   /// The bookkeeping of a new tree (a build, a swap, or none yet: cost 0).
   void start_period(double built_cost);
   bool rebuild_due_after_refit() const;

@@ -7,6 +7,7 @@
 #include <cstdio>
 
 #include "atracer/util/error.h"
+#include "atracer/util/memory.h"
 #include "atracer/util/parse.h"
 
 namespace atracer::gltf {
@@ -114,6 +115,7 @@ NodeAnimation::NodeAnimation(const tinygltf::Model& model, const Accessors& acc,
   rest_.resize(model.nodes.size());
   moves_.assign(model.nodes.size(), false);
   weights_move_.assign(model.nodes.size(), false);
+  std::uint64_t weights_total = 0;
   for (std::size_t i = 0; i < model.nodes.size(); ++i) {
     const tinygltf::Node& n = model.nodes[i];
     const std::string at = "nodes[" + std::to_string(i) + "]";
@@ -141,6 +143,8 @@ NodeAnimation::NodeAnimation(const tinygltf::Model& model, const Accessors& acc,
       p.r = normalized({static_cast<float>(n.rotation[0]), static_cast<float>(n.rotation[1]), static_cast<float>(n.rotation[2]), static_cast<float>(n.rotation[3])});
     // Morph weights: the node's, else its mesh's, else 0 each.
     if (const std::size_t targets = targets_of(model, n)) {
+      weights_total += targets;  // every node's weights, and a copy of them in each evaluation's poses
+      require_memory(8 * weights_total, "the nodes' morph weights", acc.file() + ": " + at + ".weights");
       const tinygltf::Mesh& m = model.meshes[static_cast<std::size_t>(n.mesh)];
       const bool own = !n.weights.empty();
       const std::vector<double>& w = own ? n.weights : m.weights;
@@ -205,6 +209,27 @@ NodeAnimation::NodeAnimation(const tinygltf::Model& model, const Accessors& acc,
       channels_.push_back(std::move(out));
     }
   }
+  channels_of_.resize(rest_.size());
+  for (std::size_t c = 0; c < channels_.size(); ++c) channels_of_[channels_[c].node].push_back(c);
+  // Whether each node's world moves: it or an ancestor does (memoised down from the roots).
+  std::vector<signed char> known(rest_.size(), -1);
+  std::vector<std::size_t> chain;
+  for (std::size_t n = 0; n < rest_.size(); ++n) {
+    chain.clear();
+    std::size_t k = n;
+    while (known[k] < 0) {
+      chain.push_back(k);
+      if (parent_[k] < 0) break;
+      k = static_cast<std::size_t>(parent_[k]);
+    }
+    bool moving = known[k] > 0;
+    for (auto it = chain.rbegin(); it != chain.rend(); ++it) {
+      moving = moving || moves_[*it];
+      known[*it] = moving ? 1 : 0;
+    }
+  }
+  world_moves_.assign(rest_.size(), false);
+  for (std::size_t n = 0; n < rest_.size(); ++n) world_moves_[n] = known[n] > 0;
 }
 
 void NodeAnimation::poses(float t, std::vector<NodePose>& out) const {
@@ -212,10 +237,14 @@ void NodeAnimation::poses(float t, std::vector<NodePose>& out) const {
   for (const Channel& c : channels_) c.apply(t, out[c.node]);
 }
 
-bool NodeAnimation::world_moves(std::size_t node) const {
-  for (int k = static_cast<int>(node); k >= 0; k = parent_[static_cast<std::size_t>(k)])  // the graph is checked acyclic
-    if (moves_[static_cast<std::size_t>(k)]) return true;
-  return false;
+Affine NodeAnimation::world_at(std::size_t node, float t) const {
+  Affine world;
+  for (int k = static_cast<int>(node); k >= 0; k = parent_[static_cast<std::size_t>(k)]) {  // the graph is checked acyclic
+    NodePose pose = rest_[static_cast<std::size_t>(k)];
+    for (std::size_t c : channels_of_[static_cast<std::size_t>(k)]) channels_[c].apply(t, pose);
+    world = pose.local() * world;
+  }
+  return world;
 }
 
 void NodeAnimation::worlds(const std::vector<NodePose>& poses, std::vector<Affine>& out) const {

@@ -60,7 +60,7 @@ class NodeAnimation {
   /// Whether the node's transform is animated.
   bool node_moves(std::size_t node) const { return moves_.at(node); }
   /// Whether the node's world transform changes: it or an ancestor moves.
-  bool world_moves(std::size_t node) const;
+  bool world_moves(std::size_t node) const { return world_moves_.at(node); }
   /// Whether the node's morph weights are animated.
   bool weights_move(std::size_t node) const { return weights_move_.at(node); }
   /// A node's pose before any animation.
@@ -69,13 +69,16 @@ class NodeAnimation {
   void poses(float t, std::vector<NodePose>& out) const;
   /// Every node's world transform from its poses (through the node tree).
   void worlds(const std::vector<NodePose>& poses, std::vector<Affine>& out) const;
+  /// One node's world transform at time t, from its own chain of ancestors alone.
+  Affine world_at(std::size_t node, float t) const;
   const std::vector<int>& parents() const { return parent_; }
 
  private:
   std::vector<NodePose> rest_;
   std::vector<Channel> channels_;
+  std::vector<std::vector<std::size_t>> channels_of_;  ///< Each node's channels.
   std::vector<int> parent_;
-  std::vector<bool> moves_, weights_move_;
+  std::vector<bool> moves_, weights_move_, world_moves_;
   float duration_ = 0;
 };
 

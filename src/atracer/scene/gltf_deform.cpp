@@ -12,9 +12,11 @@ namespace atracer::gltf {
 DeformFrames::DeformFrames(Deformation d, std::shared_ptr<const NodeAnimation> animation, double fps, std::size_t frames)
     : d_(std::move(d)), animation_(std::move(animation)), fps_(fps), frames_(frames) {
   // Every per-vertex array one entry a vertex (empty: none), every joint one of the skin's.
-  const std::size_t n = d_.positions.size();
-  bool ok = d_.normals.empty() || d_.normals.size() == n;
-  for (const MorphTarget& t : d_.targets)
+  if (!d_.base) throw Error("glTF deformation: no vertices");
+  const DeformBase& b = *d_.base;
+  const std::size_t n = b.positions.size();
+  bool ok = b.normals.empty() || b.normals.size() == n;
+  for (const MorphTarget& t : b.targets)
     ok = ok && (t.positions.empty() || t.positions.size() == n) && (t.normals.empty() || t.normals.size() == n);
   if (const SkinBinding* s = d_.skin.get()) {
     ok = ok && s->inverse_bind.size() == s->joints.size() && s->joint.size() == n * s->influences && s->weight.size() == n * s->influences;
@@ -35,20 +37,22 @@ void DeformFrames::evaluate(float t, std::vector<Vec3>& positions, std::vector<V
     joint.resize(d_.skin->joints.size());
     for (std::size_t j = 0; j < joint.size(); ++j) joint[j] = world[d_.skin->joints[j]] * d_.skin->inverse_bind[j];
   }
-  // The targets that weigh anything (a weight of 0 adds nothing).
+  // The targets that weigh anything (a weight of 0, or a target of no deltas, adds nothing).
+  const DeformBase& b = *d_.base;
   std::vector<std::size_t> active;
-  for (std::size_t k = 0; k < d_.targets.size() && k < weights.size(); ++k)
-    if (weights[k] != 0) active.push_back(k);
-  const std::size_t n = d_.positions.size();
-  const bool with_normals = !d_.normals.empty();
+  for (std::size_t k = 0; d_.morph && k < b.targets.size() && k < weights.size(); ++k)
+    if (weights[k] != 0 && (!b.targets[k].positions.empty() || !b.targets[k].normals.empty())) active.push_back(k);
+  const std::size_t n = b.positions.size();
+  const bool with_normals = !b.normals.empty();
   positions.resize(n);
   normals.resize(with_normals ? n : 0);
+  if (threads == 0) threads = LoopThreads::current();
   if (threads == 0) threads = std::max(1u, std::thread::hardware_concurrency());
   parallel_chunks(n, threads, [&](std::size_t begin, std::size_t end) {
     for (std::size_t v = begin; v < end; ++v) {
-      Vec3 p = d_.positions[v], nm = with_normals ? d_.normals[v] : Vec3{0, 0, 0};
+      Vec3 p = b.positions[v], nm = with_normals ? b.normals[v] : Vec3{0, 0, 0};
       for (std::size_t k : active) {
-        const MorphTarget& target = d_.targets[k];
+        const MorphTarget& target = b.targets[k];
         if (!target.positions.empty()) p = p + target.positions[v] * weights[k];
         if (with_normals && !target.normals.empty()) nm = nm + target.normals[v] * weights[k];
       }

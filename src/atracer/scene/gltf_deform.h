@@ -33,12 +33,18 @@ struct SkinBinding {
   std::vector<float> weight;         ///< influences per vertex, summing to 1 (all 0: the vertex stays in its bind pose).
 };
 
+/// A mesh's vertices and morph targets, shared by every node that deforms it.
+struct DeformBase {
+  std::vector<Vec3> positions, normals;  ///< The mesh's vertices (normals empty: none).
+  std::vector<MorphTarget> targets;
+};
+
 /// What one node's deforming mesh is made of.
 struct Deformation {
-  std::vector<Vec3> positions, normals;  ///< The mesh's vertices (normals empty: none).
-  std::vector<MorphTarget> targets;      ///< Applied with the node's weights.
+  std::shared_ptr<const DeformBase> base;
+  bool morph = false;                       ///< Whether the targets apply (with the node's weights).
   std::shared_ptr<const SkinBinding> skin;  ///< Null: no skin.
-  std::size_t node = 0;                  ///< The node whose weights apply.
+  std::size_t node = 0;                     ///< The node whose weights apply.
 };
 
 /// The deformed vertices of frame k (time k / fps). A frame's positions and
@@ -48,10 +54,11 @@ class DeformFrames final : public FrameSource {
   DeformFrames(Deformation d, std::shared_ptr<const NodeAnimation> animation, double fps, std::size_t frames);
   std::size_t frame_count() const override { return frames_; }
   void positions(std::size_t frame, std::vector<Vec3>& out) const override;
-  std::size_t normal_count() const override { return d_.normals.size(); }
+  std::size_t normal_count() const override { return d_.base->normals.size(); }
   void normals(std::size_t frame, std::vector<Vec3>& out) const override;
   /// The deformed positions and normals at time t (seconds), without the
-  /// cache, on `threads` threads (0: every core; the result is the same for any).
+  /// cache, on `threads` threads (0: LoopThreads' count for this thread,
+  /// else every core; the result is the same for any).
   void evaluate(float t, std::vector<Vec3>& positions, std::vector<Vec3>& normals, unsigned threads = 0) const;
 
  private:

@@ -19,6 +19,7 @@
 #include "atracer/scene/procedural_util.h"
 #include "atracer/util/error.h"
 #include "atracer/util/file_io.h"
+#include "atracer/util/memory.h"
 #include "atracer/util/parse.h"
 
 namespace atracer {
@@ -137,10 +138,19 @@ std::vector<int> parents_of(const tinygltf::Model& model, const Accessors& acc) 
                                                          std::to_string(i) + "]");
       parent[static_cast<std::size_t>(c)] = static_cast<int>(i);
     }
-  for (std::size_t i = 0; i < n; ++i) {  // with one parent each, a walk up longer than n nodes is a cycle
-    std::size_t steps = 0;
-    for (int p = parent[i]; p != -1; p = parent[static_cast<std::size_t>(p)])
-      if (++steps > n) acc.fail("nodes[" + std::to_string(i) + "]", "is its own ancestor (the node graph has a cycle)");
+  // With one parent each, a walk up that meets its own path is a cycle.
+  // Each node is walked over once: a walk stops at a node an earlier walk
+  // found to reach a root (0 unseen, 1 on this walk's path, 2 reaches a root).
+  std::vector<unsigned char> state(n, 0);
+  std::vector<std::size_t> path;
+  for (std::size_t i = 0; i < n; ++i) {
+    path.clear();
+    for (int p = static_cast<int>(i); p != -1 && state[static_cast<std::size_t>(p)] != 2; p = parent[static_cast<std::size_t>(p)]) {
+      if (state[static_cast<std::size_t>(p)] == 1) acc.fail("nodes[" + std::to_string(p) + "]", "is its own ancestor (the node graph has a cycle)");
+      state[static_cast<std::size_t>(p)] = 1;
+      path.push_back(static_cast<std::size_t>(p));
+    }
+    for (std::size_t k : path) state[k] = 2;
   }
   return parent;
 }
@@ -270,6 +280,9 @@ Scene load_gltf_bytes(const std::string& bytes, const std::string& name, const s
   std::vector<char> instance_skinned;
   std::vector<bool> in_scene(model.nodes.size(), false);
   std::size_t skipped_primitives = 0, unskinned = 0, skinned = 0, morphed = 0;
+  std::uint64_t deform_bytes = 0;
+  std::map<std::pair<std::size_t, std::size_t>, std::shared_ptr<const gltf::SkinBinding>> skin_of;  // (skin, mesh)
+  std::vector<std::shared_ptr<const gltf::DeformBase>> base_of(model.meshes.size());
   // How many nodes of the tree draw each mesh: the last one may move its data.
   std::vector<std::size_t> uses(model.meshes.size(), 0);
   for (std::vector<int> todo(roots.begin(), roots.end()); !todo.empty();) {
@@ -308,22 +321,38 @@ Scene load_gltf_bytes(const std::string& bytes, const std::string& name, const s
       }
       mesh = static_cast<std::uint32_t>(mesh_of[mi]);
     } else {
+      // A deforming node's own copy of the triangles, and the frame it keeps
+      // (positions and normals): counted before they are made, as a file of
+      // a few hundred bytes may name one big mesh from many skinned nodes.
+      const Scene& tri = md.mesh;
+      deform_bytes += 4 * (tri.indices.size() + tri.normal_indices.size() + tri.texcoord_indices.size() + tri.material_ids.size()) +
+                      8 * tri.texcoords.size() + 24 * md.positions.size();
+      require_memory(deform_bytes, "the deforming nodes' meshes", name + ": " + at);
       gltf::Deformation d;
       d.node = node;
+      d.morph = morph;
       bool moves = morph && anim->weights_move(node);
-      if (skin) {  // before the vertices move out of md: the binding reads their count
-        d.skin = gltf::bind_skin(model, acc, static_cast<std::size_t>(n.skin), md);
+      if (skin) {  // one binding a skin and mesh, made before the vertices may move out of md (it reads their count)
+        std::shared_ptr<const gltf::SkinBinding>& b = skin_of[{static_cast<std::size_t>(n.skin), mi}];
+        if (!b) b = gltf::bind_skin(model, acc, static_cast<std::size_t>(n.skin), md);
+        d.skin = b;
         for (std::size_t j : d.skin->joints) moves = moves || anim->world_moves(j);
       }
-      if (last) {
-        d.positions = std::move(md.positions);
-        d.normals = std::move(md.normals);
-        if (morph) d.targets = std::move(md.targets);
-      } else {
-        d.positions = md.positions;
-        d.normals = md.normals;
-        if (morph) d.targets = md.targets;
+      std::shared_ptr<const gltf::DeformBase>& base = base_of[mi];  // the vertices and targets, one copy a mesh
+      if (!base) {
+        auto b = std::make_shared<gltf::DeformBase>();
+        if (last) {
+          b->positions = std::move(md.positions);
+          b->normals = std::move(md.normals);
+          b->targets = std::move(md.targets);
+        } else {
+          b->positions = md.positions;
+          b->normals = md.normals;
+          b->targets = md.targets;
+        }
+        base = std::move(b);
       }
+      d.base = base;
       skinned += skin;
       morphed += morph;
       Scene m = last ? std::move(md.mesh) : md.mesh;

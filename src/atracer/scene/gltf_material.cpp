@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cmath>
 #include <memory>
+#include <tuple>
 
 #include "atracer/scene/texture.h"
 #include "atracer/util/error.h"
@@ -61,22 +62,31 @@ std::shared_ptr<const Texture> texture(const tinygltf::Model& model, const Acces
 
 void read_materials(const tinygltf::Model& model, const Accessors& acc, const std::map<int, std::string>& uri_images, Scene& scene) {
   scene.materials.emplace_back();
+  // One decoded texture a texture and factor, however many materials use it.
+  std::map<std::tuple<int, float, float, float>, std::shared_ptr<const Texture>> decoded;
   std::size_t other_sets = 0;
   for (std::size_t k = 0; k < model.materials.size(); ++k) {
     const tinygltf::Material& g = model.materials[k];
     const std::string at = "materials[" + std::to_string(k) + "]";
     Material m;
     m.name = g.name.empty() ? at : g.name;
+    // Factors are in [0, 1] (the spec's range; checked before any conversion to float).
+    auto factors = [&](const std::vector<double>& v, const std::string& key) {
+      for (double d : v)
+        if (!(d >= 0 && d <= 1)) acc.fail(at + "." + key, "its factors must lie in [0, 1]");
+    };
     const std::vector<double>& c = g.pbrMetallicRoughness.baseColorFactor;
-    for (double v : c)
-      if (!std::isfinite(v)) acc.fail(at + ".pbrMetallicRoughness.baseColorFactor", "is not a finite number");
+    factors(c, "pbrMetallicRoughness.baseColorFactor");
+    factors(g.emissiveFactor, "emissiveFactor");
     if (c.size() >= 3) m.diffuse = {static_cast<float>(c[0]), static_cast<float>(c[1]), static_cast<float>(c[2])};
     if (g.emissiveFactor.size() == 3)
       m.emission = {static_cast<float>(g.emissiveFactor[0]), static_cast<float>(g.emissiveFactor[1]), static_cast<float>(g.emissiveFactor[2])};
     const tinygltf::TextureInfo& base = g.pbrMetallicRoughness.baseColorTexture;
     if (base.index >= 0) {
       other_sets += base.texCoord != 0;
-      m.diffuse_map = texture(model, acc, uri_images, base.index, m.diffuse, at + ".pbrMetallicRoughness.baseColorTexture");
+      std::shared_ptr<const Texture>& t = decoded[{base.index, m.diffuse.x, m.diffuse.y, m.diffuse.z}];
+      if (!t) t = texture(model, acc, uri_images, base.index, m.diffuse, at + ".pbrMetallicRoughness.baseColorTexture");
+      m.diffuse_map = t;
     }
     scene.materials.push_back(m);
   }

@@ -44,8 +44,10 @@ std::string MeshData::attribute_at(std::size_t v, const std::string& name) const
 }
 
 Scene MeshData::rigid() const& {
-  MeshData copy = *this;
-  return std::move(copy).rigid();
+  Scene m = mesh;
+  if (normals.empty()) m.frames = std::make_shared<StoredFrames>(std::vector<std::vector<Vec3>>{positions});
+  else m.frames = std::make_shared<StoredFrames>(std::vector<std::vector<Vec3>>{positions}, std::vector<std::vector<Vec3>>{normals});
+  return m;
 }
 
 Scene MeshData::rigid() && {

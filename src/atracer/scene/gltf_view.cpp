@@ -2,6 +2,7 @@
 
 #include <tiny_gltf.h>
 
+#include <algorithm>
 #include <cmath>
 #include <numbers>
 
@@ -22,13 +23,20 @@ Camera camera_of(const Affine& world, float yfov) {
   return c;
 }
 
-/// The light index a node's KHR_lights_punctual extension names, or -1.
+/// The light index a node's KHR_lights_punctual extension names, -1 for
+/// none, or -2 for one that is not a whole number below 2^31 (checked before
+/// any conversion: 1e300 as an int is undefined).
 int light_of(const tinygltf::Node& n) {
   const auto it = n.extensions.find("KHR_lights_punctual");
   if (it == n.extensions.end() || !it->second.IsObject() || !it->second.Has("light")) return -1;
   const tinygltf::Value& v = it->second.Get("light");
-  return v.IsNumber() || v.IsInt() ? v.GetNumberAsInt() : -2;
+  if (!v.IsNumber() && !v.IsInt()) return -2;
+  const double d = v.GetNumberAsDouble();
+  return d >= 0 && d < 2147483647.0 && d == std::floor(d) ? static_cast<int>(d) : -2;
 }
+
+/// A finite double that fits a float, else -1 (the callers refuse negatives).
+float checked(double d) { return std::isfinite(d) && std::fabs(d) <= 3e38 ? static_cast<float>(d) : -1.0f; }
 
 }  // namespace
 
@@ -55,8 +63,6 @@ void read_camera_and_light(const tinygltf::Model& model, const Accessors& acc, c
     throw Error(acc.file(), 0, "no perspective camera " + quote_token(which) + " is placed in its scene (it has " + std::to_string(model.cameras.size()) +
                                    " cameras; --camera takes a camera's index or name, or its node's name)");
   if (orthographic) scene.warnings.push_back(acc.file() + ": " + std::to_string(orthographic) + " orthographic cameras skipped");
-  std::vector<NodePose> poses;
-  std::vector<Affine> world;
   if (node >= 0) {
     const int c = model.nodes[static_cast<std::size_t>(node)].camera;
     const double yfov = model.cameras[static_cast<std::size_t>(c)].perspective.yfov;
@@ -64,10 +70,9 @@ void read_camera_and_light(const tinygltf::Model& model, const Accessors& acc, c
       acc.fail("cameras[" + std::to_string(c) + "].perspective.yfov", "must be in (0, pi) radians, not " + std::to_string(yfov));
     const std::string where = acc.file() + ": nodes[" + std::to_string(node) + "]'s camera";
     const std::size_t n = animation.world_moves(static_cast<std::size_t>(node)) ? frames : 1;
-    for (std::size_t f = 0; f < n; ++f) {
-      animation.poses(static_cast<float>(static_cast<double>(f) / fps), poses);
-      animation.worlds(poses, world);
-      const Camera cam = camera_of(world[static_cast<std::size_t>(node)], static_cast<float>(yfov));
+    for (std::size_t f = 0; f < n; ++f) {  // the camera's chain of nodes alone, at each frame
+      const Camera cam = camera_of(animation.world_at(static_cast<std::size_t>(node), static_cast<float>(static_cast<double>(f) / fps)),
+                                   static_cast<float>(yfov));
       validate_camera(cam, where + " at frame " + std::to_string(f));
       if (n > 1) scene.frame_cameras.push_back(cam);
       if (f == 0) scene.camera = cam;
@@ -80,8 +85,9 @@ void read_camera_and_light(const tinygltf::Model& model, const Accessors& acc, c
   for (std::size_t i = 0; i < model.nodes.size(); ++i) {
     const int l = light_of(model.nodes[i]);
     if (l == -1 || !in_scene[i]) continue;
-    if (l < 0 || static_cast<std::size_t>(l) >= model.lights.size())
-      acc.fail("nodes[" + std::to_string(i) + "].extensions.KHR_lights_punctual.light", "light " + std::to_string(l) + " does not exist");
+    const std::string lat = "nodes[" + std::to_string(i) + "].extensions.KHR_lights_punctual.light";
+    if (l < 0) acc.fail(lat, "is not a light's index (a whole number)");
+    if (static_cast<std::size_t>(l) >= model.lights.size()) acc.fail(lat, "light " + std::to_string(l) + " does not exist");
     const tinygltf::Light& g = model.lights[static_cast<std::size_t>(l)];
     if (scene.has_light || (g.type != "point" && g.type != "spot")) {
       ++skipped;
@@ -89,15 +95,17 @@ void read_camera_and_light(const tinygltf::Model& model, const Accessors& acc, c
     }
     const std::string at = "extensions.KHR_lights_punctual.lights[" + std::to_string(l) + "]";
     PointLight p;
-    if (g.color.size() == 3) p.color = {static_cast<float>(g.color[0]), static_cast<float>(g.color[1]), static_cast<float>(g.color[2])};
-    p.intensity = static_cast<float>(g.intensity);
-    if (!(p.intensity >= 0) || !std::isfinite(p.intensity) || !(p.color.x >= 0 && p.color.y >= 0 && p.color.z >= 0) ||
-        !std::isfinite(p.color.x + p.color.y + p.color.z))
-      acc.fail(at, "its colour and intensity must be finite and not negative");
+    if (g.color.size() == 3) p.color = {checked(g.color[0]), checked(g.color[1]), checked(g.color[2])};
+    p.intensity = checked(g.intensity);
+    // As the catalog's lights: colour x intensity x 1e6 finite, so that no pixel sums to inf.
+    const float brightest = std::max({p.color.x, p.color.y, p.color.z}) * p.intensity;
+    if (!(p.intensity >= 0) || !(p.color.x >= 0 && p.color.y >= 0 && p.color.z >= 0) || !std::isfinite(brightest * 1e6f))
+      acc.fail(at, "its colour and intensity must be finite and not negative, and their product not too large to render");
     p.falloff = true;  // glTF lights are in candela, falling off with 1/d^2
-    animation.poses(0, poses);
-    animation.worlds(poses, world);
-    p.position = world[i].point({0, 0, 0});
+    p.position = animation.world_at(i, 0).point({0, 0, 0});
+    if (!std::isfinite(p.position.x + p.position.y + p.position.z) || std::fabs(p.position.x) > kMaxRayCoordinate ||
+        std::fabs(p.position.y) > kMaxRayCoordinate || std::fabs(p.position.z) > kMaxRayCoordinate)
+      acc.fail("nodes[" + std::to_string(i) + "]", "its light stands beyond the coordinate range (README, \"Coordinate range\")");
     scene.light = p;
     scene.has_light = true;
   }

@@ -319,6 +319,26 @@ inline void parallel_for(std::size_t n_tasks, unsigned threads,
   }
   if (error) std::rethrow_exception(error);
 }
+/// The threads a loop that is given no count of its own may use on this
+/// thread (a FrameSource evaluated on demand, whose positions() takes none:
+/// a glTF skin), for this object's lifetime: the updater sets its build
+/// threads around loading a frame (-th, --build-threads). 0: unset (every core).
+class LoopThreads {
+ public:
+  explicit LoopThreads(unsigned n) : previous_(slot()) { slot() = n; }
+  ~LoopThreads() { slot() = previous_; }
+  LoopThreads(const LoopThreads&) = delete;
+  LoopThreads& operator=(const LoopThreads&) = delete;
+  static unsigned current() { return slot(); }
+
+ private:
+  static unsigned& slot() {
+    static thread_local unsigned n = 0;
+    return n;
+  }
+  unsigned previous_;
+};
+
 /// Runs fn(begin, end) over [0, n) in chunks of `chunk` on `threads` threads
 /// (one chunk per task, so the work does not depend on the thread count).
 template <class Fn>
