@@ -35,7 +35,7 @@ std::string character_glb() {
   struct stat st{};
   if (::lstat(dir.c_str(), &st) != 0 || !S_ISDIR(st.st_mode) || st.st_uid != ::geteuid() || (st.st_mode & 077))
     throw Error(dir.string() + ": not a private folder of this user's own");
-  const std::string path = (dir / "character_1m.glb").string();
+  std::string path = (dir / "character_1m.glb").string();
   if (std::filesystem::exists(path)) return path;
   std::string bin;
   auto view = [&](const void* data, std::size_t bytes) {

@@ -111,7 +111,7 @@ TEST(GltfDeform, ASkinnedCylinderBendsAsInClosedForm) {
         // The blended normal: (I + R) / 2 is cos(theta / 2) times a turn by theta / 2 in xy, so its inverse transpose turns the same way.
         Vec3 want_n = r < 2 ? nv : r > 2 ? rot_z(nv, theta) : rot_z(Vec3{nv.x / std::cos(theta / 2), 0, nv.z}, theta / 2);
         want_n = normalize(want_n);
-        const auto i = static_cast<std::size_t>(r * kSides + s);
+        const std::size_t i = static_cast<std::size_t>(r) * kSides + static_cast<std::size_t>(s);
         const std::string what = "frame " + std::to_string(f) + " vertex " + std::to_string(i);
         expect_near(p[i], want, 2e-6f, what);
         expect_near(n[i], want_n, 2e-6f, what + " normal");
