@@ -25,6 +25,17 @@ struct AlignedAllocator {
 template <class T, std::size_t Align = 64>
 using AlignedVector = std::vector<T, AlignedAllocator<T, Align>>;
 
+/// Room for n elements in v, and an eighth more where it must grow: arrays
+/// a build sizes by its tree (packs by leaves, wide nodes by binary nodes)
+/// were reserved exactly, so the first frame whose tree was a few nodes
+/// larger than every earlier one's reallocated, zeroed and faulted in the
+/// whole array again (60 MB of packs at 1.6M triangles: that frame's build
+/// took 636-700 ms against 480 for the frames around it).
+template <class Vector>
+void reserve_growing(Vector& v, std::size_t n) {
+  if (n > v.capacity()) v.reserve(n + n / 8);
+}
+
 /// Working memory for plain data that its user writes before it reads: 64-byte
 /// aligned, grown (never shrunk) without being zeroed, and, from 4 MiB on,
 /// advised as transparent huge pages. An AlignedVector<std::byte> zeroed

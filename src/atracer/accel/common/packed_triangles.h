@@ -115,9 +115,9 @@ class PackedTriangles {
   /// The leaves as ids into the view of the last build, refit or load (indexed() only).
   IndexedLeaves<W> indexed_leaves() const { return {ids_.data(), view_, corners_}; }
   void reserve(std::size_t triangles, std::size_t leaves) {
-    if (indexed_) ids_.reserve((triangles / W + leaves + 1) * W);
-    else packs_.reserve(triangles / W + leaves + 1);
-    pack_bounds_.reserve(triangles / W + leaves + 1);
+    if (indexed_) reserve_growing(ids_, (triangles / W + leaves + 1) * W);
+    else reserve_growing(packs_, triangles / W + leaves + 1);
+    reserve_growing(pack_bounds_, triangles / W + leaves + 1);
   }
   std::size_t pack_count() const { return indexed_ ? ids_.size() / W : packs_.size(); }
   static std::uint32_t packs_for(std::uint32_t triangles) { return (triangles + W - 1) / W; }

@@ -14,6 +14,7 @@
 #include <vector>
 
 #include "atracer/accel/bvh/binned_sah.h"
+#include "atracer/util/aligned.h"
 #include "atracer/util/error.h"
 
 namespace atracer {
@@ -104,7 +105,7 @@ void collapse_wide(const BinaryTree& tree, WideTree<M>& out, SlotOrder order = S
   }
   // Whether slot bin x goes after slot bin y (the sorted orders keep ties in collapse order).
   auto after = [&](std::uint32_t x, std::uint32_t y) { return cover ? key[x] < key[y] : prims[x] < prims[y]; };
-  out.nodes.reserve(tree.nodes.size() / (M - 1) + 2);
+  reserve_growing(out.nodes, tree.nodes.size() / (M - 1) + 2);
   struct Task { std::uint32_t bin, wide, depth; };
   std::vector<Task> stack;
   stack.reserve(static_cast<std::size_t>(M) * kBinaryStackSize);
