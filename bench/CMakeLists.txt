@@ -36,4 +36,5 @@ set_target_properties(parallel_bench PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJE
 # glTF (issue 45): .glb load MB/s and skinning (plus refit) of a 1M-vertex character.
 add_executable(gltf_bench gltf_bench.cpp)
 target_link_libraries(gltf_bench PRIVATE atracer_lib atracer_warnings benchmark::benchmark)
+target_include_directories(gltf_bench PRIVATE ${PROJECT_SOURCE_DIR}/tests)  # gltf_writer.h, the tests' glTF writer
 set_target_properties(gltf_bench PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR})

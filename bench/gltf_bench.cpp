@@ -14,7 +14,6 @@
 #include <cmath>
 #include <cstring>
 #include <filesystem>
-#include <fstream>
 #include <nlohmann/json.hpp>
 
 #include "atracer/accel/accel.h"
@@ -22,6 +21,7 @@
 #include "atracer/scene/gltf_loader.h"
 #include "atracer/scene/instancing.h"
 #include "atracer/util/error.h"
+#include "gltf_writer.h"
 
 namespace atracer {
 namespace {
@@ -37,13 +37,6 @@ std::string character_glb() {
     throw Error(dir.string() + ": not a private folder of this user's own");
   std::string path = (dir / "character_1m.glb").string();
   if (std::filesystem::exists(path)) return path;
-  std::string bin;
-  auto view = [&](const void* data, std::size_t bytes) {
-    while (bin.size() % 4) bin.push_back('\0');
-    const std::size_t at = bin.size();
-    bin.append(static_cast<const char*>(data), bytes);
-    return nlohmann::json{{"buffer", 0}, {"byteOffset", at}, {"byteLength", bytes}};
-  };
   const std::size_t n = static_cast<std::size_t>(kRings) * kSides;
   std::vector<float> pos, nrm, weights;
   std::vector<std::uint8_t> joints;
@@ -81,33 +74,19 @@ std::string character_glb() {
     channels.push_back({{"sampler", 0}, {"target", {{"node", b + 1}, {"path", "rotation"}}}});
   }
   turns = {0, 0, 0, 1, 0, 0, 0.0998f, 0.995f};  // each bone turns about 11.5 degrees over 1 s
-  nlohmann::json doc = {{"asset", {{"version", "2.0"}}}, {"scene", 0}, {"scenes", {{{"nodes", {0, 1}}}}}, {"nodes", nodes}};
-  doc["bufferViews"] = {view(pos.data(), pos.size() * 4), view(nrm.data(), nrm.size() * 4), view(joints.data(), joints.size()),
-                        view(weights.data(), weights.size() * 4), view(idx.data(), idx.size() * 4), view(ibm.data(), ibm.size() * 4),
-                        view(times.data(), 8), view(turns.data(), 32)};
-  doc["accessors"] = {{{"bufferView", 0}, {"componentType", 5126}, {"count", n}, {"type", "VEC3"}},
-                      {{"bufferView", 1}, {"componentType", 5126}, {"count", n}, {"type", "VEC3"}},
-                      {{"bufferView", 2}, {"componentType", 5121}, {"count", n}, {"type", "VEC4"}},
-                      {{"bufferView", 3}, {"componentType", 5126}, {"count", n}, {"type", "VEC4"}},
-                      {{"bufferView", 4}, {"componentType", 5125}, {"count", idx.size()}, {"type", "SCALAR"}},
-                      {{"bufferView", 5}, {"componentType", 5126}, {"count", kBones}, {"type", "MAT4"}},
-                      {{"bufferView", 6}, {"componentType", 5126}, {"count", 2}, {"type", "SCALAR"}},
-                      {{"bufferView", 7}, {"componentType", 5126}, {"count", 2}, {"type", "VEC4"}}};
-  doc["meshes"] = {{{"primitives", {{{"attributes", {{"POSITION", 0}, {"NORMAL", 1}, {"JOINTS_0", 2}, {"WEIGHTS_0", 3}}}, {"indices", 4}}}}}};
-  doc["skins"] = {{{"joints", skin_joints}, {"inverseBindMatrices", 5}}};
-  doc["animations"] = {{{"samplers", {{{"input", 6}, {"output", 7}}}}, {"channels", channels}}};
-  doc["buffers"] = {{{"byteLength", bin.size()}}};
-  std::string js = doc.dump();
-  while (js.size() % 4) js.push_back(' ');
-  while (bin.size() % 4) bin.push_back('\0');
-  auto u32 = [](std::size_t v) {
-    std::string s(4, '\0');
-    for (int k = 0; k < 4; ++k) s[static_cast<std::size_t>(k)] = static_cast<char>((v >> (8 * k)) & 0xff);
-    return s;
-  };
-  std::ofstream(path + ".part", std::ios::binary) << "glTF" << u32(2) << u32(28 + js.size() + bin.size()) << u32(js.size()) << "JSON" << js
-                                                  << u32(bin.size()) << std::string("BIN\0", 4) << bin;
-  std::filesystem::rename(path + ".part", path);
+  test::GltfFile g;  // the tests' writer (tests/gltf_writer.h)
+  g.doc["scene"] = 0;
+  g.doc["scenes"] = {{{"nodes", {0, 1}}}};
+  g.doc["nodes"] = nodes;
+  const int p = g.floats(pos, "VEC3", 3), nm = g.floats(nrm, "VEC3", 3), w = g.floats(weights, "VEC4", 4), inv = g.floats(ibm, "MAT4", 16);
+  const int j = g.accessor(g.view(joints.data(), joints.size()), 5121, n, "VEC4");
+  const int ix = g.accessor(g.view(idx.data(), idx.size() * 4), 5125, idx.size(), "SCALAR");
+  const int in = g.floats(times, "SCALAR", 1), out = g.floats(turns, "VEC4", 4);
+  g.doc["meshes"] = {{{"primitives", {{{"attributes", {{"POSITION", p}, {"NORMAL", nm}, {"JOINTS_0", j}, {"WEIGHTS_0", w}}}, {"indices", ix}}}}}};
+  g.doc["skins"] = {{{"joints", skin_joints}, {"inverseBindMatrices", inv}}};
+  g.doc["animations"] = {{{"samplers", {{{"input", in}, {"output", out}}}}, {"channels", channels}}};
+  const std::string part = g.write_glb(dir.string(), "character_1m.part");
+  std::filesystem::rename(part, path);
   return path;
 }
 

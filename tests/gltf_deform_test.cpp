@@ -203,22 +203,7 @@ TEST(GltfDeform, TracesAsBruteForce) {
     const Scene scene = load_gltf(path);
     Scene flat = scene;
     flatten_instances(flat);
-    const std::vector<std::uint32_t> owner = instance_owners(*scene.instancing);
-    for (const char* structure : {"bvh", "bvh8", "sbih", "kdtree"}) {
-      SCOPED_TRACE(structure);
-      auto accel = make_scene_accel(scene, structure);
-      auto* two = dynamic_cast<TwoLevelAccel*>(accel.get());
-      ASSERT_NE(two, nullptr);
-      SoupCounts counts;
-      for (const std::size_t f : {0u, 13u, 30u}) {
-        const FrameData frame(scene, f), soup(flat, f);
-        build_structure(*accel, frame.view(), BuildConfig{});
-        std::vector<Ray> rays = test_rays(sanitized_scale(400, 5), 11 + f);
-        compare_with_soup(*two, soup.view(), rays, [&](std::uint32_t p) { return owner[p]; }, counts);
-      }
-      EXPECT_GT(counts.hits, counts.compared / 50);
-      EXPECT_LE(counts.other, allowed_other(counts.compared)) << counts.other << " of " << counts.compared;
-    }
+    expect_frames_like_flat_soup(scene, flat, {"bvh", "bvh8", "sbih", "kdtree"}, {0, 13, 30}, sanitized_scale(400, 5), 11, 1.0f, 50);
   }
 }
 

@@ -139,23 +139,7 @@ TEST(Gltf, TracesAsBruteForceOnItsFlattenedSoup) {
   Scene flat = scene;
   flatten_instances(flat);
   ASSERT_EQ(flat.triangle_count(), 8u);
-  const std::vector<std::uint32_t> owner = instance_owners(*scene.instancing);
-  for (const char* structure : {"bvh8", "sbih2", "kdtree"}) {
-    SCOPED_TRACE(structure);
-    auto accel = make_scene_accel(scene, structure);
-    auto* two = dynamic_cast<TwoLevelAccel*>(accel.get());
-    ASSERT_NE(two, nullptr);
-    SoupCounts counts;
-    for (const std::size_t f : {0u, 10u, 45u}) {
-      const FrameData frame(scene, f), soup(flat, f);
-      build_structure(*accel, frame.view(), BuildConfig{});
-      std::vector<Ray> rays = test_rays(sanitized_scale(500, 5), 3 + f);
-      for (Ray& r : rays) r.org = r.org * 0.5f;
-      compare_with_soup(*two, soup.view(), rays, [&](std::uint32_t p) { return owner[p]; }, counts);
-    }
-    EXPECT_GT(counts.hits, counts.compared / 20);
-    EXPECT_LE(counts.other, allowed_other(counts.compared)) << counts.other << " of " << counts.compared;
-  }
+  expect_frames_like_flat_soup(scene, flat, {"bvh8", "sbih2", "kdtree"}, {0, 10, 45}, sanitized_scale(500, 5), 3, 0.5f, 20);
 }
 
 // Accessors as the spec has them: interleaved (byteStride), normalized

@@ -1,5 +1,5 @@
 #pragma once
-// What the two-level tests share (two_level_test.cpp, instanced_accel_test.cpp):
+// What the two-level tests share (two_level_test.cpp, instanced_accel_test.cpp, the glTF tests):
 // the rays, and the comparison of a scene's two levels with brute force on
 // its soup.
 #include <gtest/gtest.h>
@@ -12,6 +12,7 @@
 #include "atracer/accel/accel.h"
 #include "atracer/accel/two_level/instanced_accel.h"
 #include "atracer/core/ray.h"
+#include "atracer/scene/instanced_frame.h"
 #include "atracer/scene/instancing.h"
 #include "atracer/util/rng.h"
 
@@ -118,6 +119,32 @@ void compare_batch_with_soup(const TwoLevelAccel& accel, const SceneView& soup, 
       EXPECT_EQ(traced[i].tmax, hits[i].t);
       EXPECT_EQ(accel.instance_of(hits[i].prim), owner(hits[i].prim));
     }
+  }
+}
+
+/// Each of `structures` as two levels over `scene`, built at each of
+/// `frames` and traced as brute force on `flat` (the scene flattened):
+/// test_rays(rays, seed + frame) a frame, origins times `origin_scale`; at
+/// least one ray in `hit_share` hits, and hardly any hits another triangle.
+inline void expect_frames_like_flat_soup(const Scene& scene, const Scene& flat, const std::vector<const char*>& structures,
+                                         const std::vector<std::size_t>& frames, std::size_t rays, std::uint64_t seed, float origin_scale,
+                                         std::size_t hit_share) {
+  const std::vector<std::uint32_t> owner = instance_owners(*scene.instancing);
+  for (const char* structure : structures) {
+    SCOPED_TRACE(structure);
+    auto accel = make_scene_accel(scene, structure);
+    auto* two = dynamic_cast<TwoLevelAccel*>(accel.get());
+    ASSERT_NE(two, nullptr);
+    SoupCounts counts;
+    for (const std::size_t f : frames) {
+      const FrameData frame(scene, f), soup(flat, f);
+      build_structure(*accel, frame.view(), BuildConfig{});
+      std::vector<Ray> r = test_rays(rays, seed + f);
+      for (Ray& ray : r) ray.org = ray.org * origin_scale;
+      compare_with_soup(*two, soup.view(), r, [&](std::uint32_t p) { return owner[p]; }, counts);
+    }
+    EXPECT_GT(counts.hits, counts.compared / hit_share);
+    EXPECT_LE(counts.other, allowed_other(counts.compared)) << counts.other << " of " << counts.compared;
   }
 }
 
