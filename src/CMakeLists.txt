@@ -36,13 +36,16 @@ add_library(atracer_lib STATIC
   atracer/scene/scene_request.cpp
   ${CMAKE_CURRENT_BINARY_DIR}/builtin_catalog.cpp
   atracer/accel/accel.cpp
+  atracer/accel/motion_accel.cpp
   atracer/accel/serialize.cpp
   atracer/accel/brute/brute.cpp
+  atracer/accel/brute/brute_mb.cpp
   atracer/accel/bvh/binned_sah.cpp
   atracer/accel/bvh/bvh.cpp
   atracer/accel/sbvh/sbvh.cpp
   atracer/accel/bvh8/bvh8.cpp
   atracer/accel/bvh8/bvh8_packet.cpp
+  atracer/accel/bvh8/bvh8_mb.cpp
   atracer/accel/bih/bih.cpp
   atracer/accel/bih/bih_builder.cpp
   atracer/accel/sbih/four_way_planes.cpp
@@ -82,7 +85,8 @@ else()
   message(STATUS "atracer: SDL2 not found; the viewer is unavailable")
 endif()
 if(embree_FOUND)
-  target_sources(atracer_lib PRIVATE atracer/accel/embree/embree.cpp atracer/accel/embree/embree_device.cpp atracer/accel/embree/embree_instanced.cpp)
+  target_sources(atracer_lib PRIVATE atracer/accel/embree/embree.cpp atracer/accel/embree/embree_device.cpp atracer/accel/embree/embree_instanced.cpp
+    atracer/accel/embree/embree_motion.cpp)
   target_link_libraries(atracer_lib PRIVATE embree)
   target_compile_definitions(atracer_lib PUBLIC ATRACER_HAVE_EMBREE=1)
   message(STATUS "atracer: building the 'embree' structure (Embree ${embree_VERSION})")

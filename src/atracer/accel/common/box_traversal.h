@@ -90,16 +90,22 @@ struct SlabRay {
   /// The mask of the children of `q` the ray enters within [tmin, t_cull]; `tn` their entry distances.
   template <class Node>
   ATRACER_INLINE unsigned test(const Node& q, float t_cull, F& tn) const {
+    return test_rows([&](int row) ATRACER_INLINE_LAMBDA { return F::load(q.bounds[row]); }, t_cull, tn);
+  }
+  /// test() of the boxes whose row r (bounds[r] of a node) is row(r): a
+  /// motion-blur node's boxes lerped to the ray's time (bvh8_mb.cpp).
+  template <class Row>
+  ATRACER_INLINE unsigned test_rows(Row&& row, float t_cull, F& tn) const {
     tn = tmin;
     F tf = F::broadcast(t_cull);
     for (int a = 0; a < 3; ++a) {
       F n, f;
       if constexpr (Fma) {
-        n = simd::fmsub(F::load(q.bounds[near_row[a]]), inv[a], c_near[a]);
-        f = simd::fmsub(F::load(q.bounds[near_row[a] ^ 1]), inv_far[a], c_far[a]);
+        n = simd::fmsub(row(near_row[a]), inv[a], c_near[a]);
+        f = simd::fmsub(row(near_row[a] ^ 1), inv_far[a], c_far[a]);
       } else {
-        n = (F::load(q.bounds[near_row[a]]) - c_near[a]) * inv[a];
-        f = (F::load(q.bounds[near_row[a] ^ 1]) - c_far[a]) * inv_far[a];
+        n = (row(near_row[a]) - c_near[a]) * inv[a];
+        f = (row(near_row[a] ^ 1) - c_far[a]) * inv_far[a];
       }
       tn = simd::max(n, tn);
       tf = simd::min(f, tf);

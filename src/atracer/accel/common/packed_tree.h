@@ -57,6 +57,22 @@ class PackedTree : public TraversalAccel<Derived> {
   const BBox& bounds() const { return box_; }
   const PackedTriangles<W>& triangles() const { return tris_; }
 
+  /// This tree becomes a copy of `o`: its nodes, packs, box and the
+  /// configuration they were built with (a motion-blur structure refits the
+  /// copy to the shutter's other end: the same tree, its boxes at both ends).
+  void copy_tree(const PackedTree& o) {
+    nodes_ = o.nodes_;
+    tris_ = o.tris_;
+    box_ = o.box_;
+    leaves_ = o.leaves_;
+    depth_ = o.depth_;
+    this->watertight_ = o.watertight_;
+    this->threads_ = o.threads_;
+    this->cost_traversal_ = o.cost_traversal_;
+    this->cost_intersect_ = o.cost_intersect_;
+    this->sah_cost_ = o.sah_cost_;
+  }
+
  protected:
   /// What every save starts with: the nodes, the packs, the scene box where
   /// the format keeps it (`with_box`), the leaf count.

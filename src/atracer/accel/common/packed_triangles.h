@@ -231,6 +231,8 @@ class PackedTriangles {
   std::size_t ref_bytes() const { return pack_count() * W * sizeof(std::uint32_t); }
   std::size_t padded_triangles() const { return pack_count() * W; }
   const TriPack<W>& pack(std::size_t i) const { return packs_[i]; }
+  /// The stored packs (the copy layout; empty for indexed leaves).
+  const AlignedVector<TriPack<W>>& packs() const { return packs_; }
 
   /// Saved-structure form: the layout flag and each pack's triangle ids. The
   /// numbers themselves come from the scene again on load, so a file can
