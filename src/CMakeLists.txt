@@ -57,6 +57,7 @@ add_library(atracer_lib STATIC
   atracer/accel/two_level/two_level.cpp
   atracer/accel/two_level/instanced_accel.cpp
   atracer/anim/updater.cpp
+  atracer/anim/shutter.cpp
   atracer/render/image.cpp
   atracer/render/renderer.cpp
   atracer/render/integrators.cpp

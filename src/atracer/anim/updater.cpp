@@ -50,11 +50,27 @@ RebuildPolicy RebuildPolicy::parse(const std::string& rebuild, double threshold,
   return p;
 }
 
+namespace {
+std::unique_ptr<Accel> make_updated_accel(const Scene& scene, const std::string& structure, const Shutter& shutter,
+                                          const RebuildPolicy& policy) {
+  if (!shutter.on()) return make_scene_accel(scene, structure);
+  shutter.validate();
+  if (scene.instancing && scene.instancing->soupless)
+    throw Error(scene.name, 0, "--shutter: motion blur of a scene of instances is not built yet; load it as one soup (--flatten)");
+  if (policy.async) throw Error("--shutter cannot be combined with --async-rebuild");
+  return make_motion_accel(structure);
+}
+}  // namespace
+
 StructureUpdater::StructureUpdater(const Scene& scene, const std::string& structure, const BuildConfig& build,
-                                   const RebuildPolicy& policy, UpdateClock clock)
+                                   const RebuildPolicy& policy, UpdateClock clock, Shutter shutter)
     : scene_(scene), structure_(structure), build_(build), policy_(policy), clock_(std::move(clock)),
-      accel_(make_scene_accel(scene, structure)), frame_(scene, 0) {
+      accel_(make_updated_accel(scene, structure, shutter, policy)), frame_(scene, 0) {
   policy_.validate();
+  if (shutter.on()) {
+    motion_ = static_cast<MotionAccel*>(accel_.get());
+    shutter_ = std::make_unique<ShutterFrames>(shutter);
+  }
 }
 
 StructureUpdater::~StructureUpdater() = default;
@@ -68,14 +84,29 @@ double StructureUpdater::now() const {
 void StructureUpdater::load_frame(std::size_t f) {
   const LoopThreads threads(build_.threads);
   frame_.load(scene_, f);
+  if (shutter_) shutter_->load(scene_, f);
 }
 
 void StructureUpdater::build_now() {
   const double t0 = now();
-  build_structure(*accel_, frame_.view(), build_);
+  if (motion_) {
+    try {
+      motion_->build_motion(shutter_->open(), shutter_->close(), build_);
+    } catch (const std::bad_alloc&) {
+      throw Error(motion_->name() + ": out of memory building the motion-blur structure for " +
+                  std::to_string(frame_.view().triangle_count()) + " triangles (MemAvailable, ulimit -v, $ATRACER_MEMORY_LIMIT)");
+    }
+  } else {
+    build_structure(*accel_, frame_.view(), build_);
+  }
   built_topology_ = scene_.topology_at(frame_.frame());
   build_ms_ = now() - t0;
   start_period(accel_->sah_cost());
+}
+
+void StructureUpdater::refit_now() {
+  if (motion_) motion_->refit_motion(shutter_->open(), shutter_->close());
+  else accel_->refit(frame_.view());
 }
 
 void StructureUpdater::start_period(double built_cost) {
@@ -126,11 +157,11 @@ UpdateStats StructureUpdater::update(std::size_t f, bool fresh) {
     pending_.reset();
     accel_ = std::move(tree);
     built_topology_ = scene_.topology_at(f);  // the worker's frame's (a change of topology drops a pending tree)
-    accel_->refit(frame_.view());
+    accel_->refit(frame_.view());  // never with a shutter (no async policy)
     start_period(cost);
     reason = R::swap;
   } else if (reason == R::none) {
-    accel_->refit(frame_.view());
+    refit_now();
     // An automatic rule: a refit that left the tree too costly is followed at
     // once by a build, so no frame renders with it; or, async, by a build on
     // a worker while frames go on.
@@ -191,7 +222,7 @@ UpdateStats StructureUpdater::enter_planned(std::size_t built, const PlannedBuil
   build_now();
   if (b.build_frame != f) {
     load_frame(f);
-    accel_->refit(frame_.view());
+    refit_now();
   }
   since_build_ = f - built;
   s.rebuilt = f == built;

@@ -14,7 +14,9 @@
 #include <vector>
 
 #include "atracer/accel/accel.h"
+#include "atracer/accel/motion_accel.h"
 #include "atracer/anim/rebuild_policy.h"
+#include "atracer/anim/shutter.h"
 #include "atracer/scene/scene.h"
 
 namespace atracer {
@@ -66,8 +68,13 @@ using UpdateClock = std::function<double()>;
 /// first update that finds the worker done.
 class StructureUpdater {
  public:
+  /// With `shutter` on (--shutter), the structure is `structure`'s motion
+  /// blur (make_motion_accel), built and refitted for each frame's shutter
+  /// open and close (ShutterFrames), by the same rules; Error for a scene of
+  /// instances alone (no soup: two-level motion blur is not built yet) and
+  /// for an async policy.
   StructureUpdater(const Scene& scene, const std::string& structure, const BuildConfig& build,
-                   const RebuildPolicy& policy, UpdateClock clock = {});
+                   const RebuildPolicy& policy, UpdateClock clock = {}, Shutter shutter = {});
   StructureUpdater(const StructureUpdater&) = delete;
   StructureUpdater& operator=(const StructureUpdater&) = delete;
   ~StructureUpdater();
@@ -78,6 +85,13 @@ class StructureUpdater {
 
   const Accel& accel() const { return *accel_; }
   const FrameData& frame_data() const { return frame_; }
+  /// With a shutter: the motion-blur structure (accel() itself) and the
+  /// frame's shutter ends; else null.
+  const MotionAccel* motion() const { return motion_; }
+  const ShutterFrames* shutter_frames() const { return shutter_.get(); }
+  /// What the frame updated last is rendered with: its view, or with a
+  /// shutter the view at the shutter's open.
+  SceneView view() const { return shutter_ ? shutter_->open() : frame_.view(); }
   const Scene& scene() const { return scene_; }
   const RebuildPolicy& policy() const { return policy_; }
   std::optional<std::size_t> current_frame() const { return current_; }
@@ -118,6 +132,8 @@ class StructureUpdater {
   };
   double now() const;
   void build_now();
+  /// The refit to the frame loaded last (both shutter ends with a shutter).
+  void refit_now();
   /// frame_ loaded with frame f, its on-demand frame sources on the build threads (LoopThreads).
   void load_frame(std::size_t f);
   /// The bookkeeping of a new tree (a build, a swap, or none yet: cost 0).
@@ -134,6 +150,8 @@ class StructureUpdater {
   RebuildPolicy policy_;
   UpdateClock clock_;
   std::unique_ptr<Accel> accel_;
+  MotionAccel* motion_ = nullptr;           ///< accel_ where a shutter is on.
+  std::unique_ptr<ShutterFrames> shutter_;  ///< The shutter's ends of the frame loaded last, or null.
   FrameData frame_;
   std::optional<std::size_t> current_;
   std::size_t since_build_ = 0;

@@ -22,6 +22,14 @@ unsigned parse_unsigned(const std::string& flag, const std::string& value, unsig
   }
 }
 
+/// A finite number in [lo, hi] (`range` says so in the error).
+float parse_float_in(const std::string& flag, const std::string& value, float lo, float hi, const char* range) {
+  float v = 0;
+  if (try_parse_number(value, v) != ParseStatus::Ok || !(v >= lo && v <= hi))
+    throw UsageError(flag + ": expected a number in " + range + ", got " + quote_token(value));
+  return v;
+}
+
 float parse_positive_float(const std::string& flag, const std::string& value) {
   float v = 0;
   if (try_parse_number(value, v) != ParseStatus::Ok || !(v > 0))
@@ -56,6 +64,7 @@ const std::map<std::string, std::string>& aliases() {
       {"--list-scenes", "list-scenes"}, {"--list-structures", "list-structures"},
       {"--headless-loop", "headless-loop"}, {"--exr", "exr"},
       {"--rays", "rays"}, {"--hits", "hits"}, {"--binary", "binary"}, {"--any", "any"}, {"--watertight", "watertight"}, {"--smooth", "smooth"}, {"--flat", "flat"}, {"--flatten", "flatten"}, {"--tessellation", "tessellation"}, {"--fps", "fps"}, {"--animation", "animation"}, {"--camera", "camera"}, {"--frame", "frame"}, {"--view-script", "view-script"},
+      {"--shutter", "shutter"}, {"--shutter-offset", "shutter-offset"},
       {"--structure-file", "structure-file"}, {"-o", "output"}, {"--output", "output"},
       {"--resume", "resume"}, {"--distribute", "distribute"}, {"--chunk", "chunk"},
       {"--quiet", "quiet"}, {"-q", "quiet"}, {"--help", "help"}, {"-h", "help"}, {"--version", "version"},
@@ -216,6 +225,8 @@ Options parse_options(const std::vector<std::string>& args) {
     else if (key == "max-depth") o.integrator.max_depth = parse_unsigned(flag, v, 0, 1000);
     else if (key == "ao-samples") o.integrator.ao_samples = parse_unsigned(flag, v, 1, 1u << 16);
     else if (key == "ao-distance") o.integrator.ao_distance = parse_positive_float(flag, v);
+    else if (key == "shutter") o.shutter.length = parse_float_in(flag, v, 0, 1, "[0, 1]");
+    else if (key == "shutter-offset") o.shutter.offset = parse_float_in(flag, v, -1, 1, "[-1, 1]");
     else if (key == "sah-kt") o.build.cost_traversal = parse_positive_float(flag, v);
     else if (key == "sah-ki") o.build.cost_intersect = parse_positive_float(flag, v);
   }
@@ -228,6 +239,16 @@ Options parse_options(const std::vector<std::string>& args) {
     throw UsageError(given["rebuild-rule"] + " chooses how -fpb auto decides: use it with -fpb auto");
   if (o.async_rebuild && !o.rebuild_auto)
     throw UsageError(given["async-rebuild"] + " moves -fpb auto's rebuilds to a worker thread: use it with -fpb auto");
+  if (given.count("shutter-offset") && !o.shutter.on())
+    throw UsageError(given["shutter-offset"] + " places the shutter: use it with --shutter S (S > 0)");
+  if (o.shutter.on()) {
+    // The motion-blur structures: bvh8 unless --structure names another that has one.
+    if (!given.count("structure")) o.structure = "bvh8";
+    try { (void)make_motion_accel(o.structure); } catch (const Error& e) { throw UsageError(given.count("structure") ? given["structure"] + ": " + e.what() : e.what()); }
+    if (o.async_rebuild) throw UsageError("--shutter cannot be combined with " + given["async-rebuild"]);
+    if (o.command == "build" || o.command == "info" || o.command == "view")
+      throw UsageError("--shutter belongs to 'atracer render' and 'atracer query' (" + o.command + " builds one instant)");
+  }
   if (given.count("smooth") && given.count("flat"))
     throw UsageError(given["smooth"] + " and " + given["flat"] + " contradict each other: give one");
   if (!o.scene_name.empty() && !o.scene_path.empty()) throw UsageError("give -scn NAME or --scene PATH, not both");
@@ -354,6 +375,12 @@ structure
                                after it is ready (timing decides which); MODE N, exactly N
                                frames after the frame that asked, waiting if need be (the same
                                frames on every run). Default: off (the rebuild is at once)
+  --shutter S                  motion blur: each frame's shutter is open for the fraction S in
+                               [0, 1] of the frame interval, from frame f towards f + 1 (0: off);
+                               camera rays get stratified times in it, secondary rays keep their
+                               camera ray's; structures bvh8 (the default then), brute, embree
+  --shutter-offset O           the shutter opens at frame f + O, O in [-1, 1] (default 0;
+                               -S/2 centres it on the frame)
   --watertight                 watertight ray/triangle test (Woop, Benthin and Wald 2013) and
                                box tests widened to match: no ray slips between triangles that
                                share an edge or vertex (default: Moeller-Trumbore)

@@ -7,6 +7,8 @@
 #include <vector>
 
 #include "atracer/accel/accel.h"
+#include "atracer/accel/motion_accel.h"
+#include "atracer/anim/shutter.h"
 #include "atracer/render/renderer.h"
 #include "atracer/scene/catalog.h"
 #include "atracer/util/error.h"
@@ -35,6 +37,7 @@ struct Options {
   std::string out_dir = "out";          ///< --out DIR
   std::string stats_file;               ///< -statsFile PATH (.csv, or .json/.jsonl for JSON Lines)
   BuildConfig build;                    ///< -bn, -mlt, --sah-*
+  Shutter shutter;                      ///< --shutter S, --shutter-offset O (motion blur; off by default)
   RenderSettings render;                ///< -res, -th, --spp
   IntegratorSettings integrator;        ///< --max-depth, --ao-samples, --ao-distance
   unsigned rebuild_every = 1;           ///< -fpb N: full rebuild every N frames, refit between.

@@ -97,7 +97,7 @@ RebuildPolicy rebuild_policy(const Options& o) {
 }
 
 FrameRenderer::FrameRenderer(const Options& o, const Scene& scene)
-    : o_(o), scene_(scene), updater_(scene, o.structure, o.build, rebuild_policy(o)),
+    : o_(o), scene_(scene), updater_(scene, o.structure, o.build, rebuild_policy(o), {}, o.shutter),
       integrator_(make_integrator(o.render_mode, o.integrator)) {
   if (o.save) {
     std::error_code ec;
@@ -131,10 +131,17 @@ FrameStats FrameRenderer::update(std::size_t f, bool fresh) {
   return s;
 }
 
+RenderContext FrameRenderer::context() const {
+  const ShutterFrames* shutter = updater_.shutter_frames();
+  RenderContext ctx(updater_.accel(), scene_, updater_.view(),
+                    shutter ? shutter->open_camera() : scene_.camera_at(*updater_.current_frame()));
+  if (shutter) ctx.set_motion(*updater_.motion(), shutter->close(), shutter->close_camera());
+  return ctx;
+}
+
 FrameStats FrameRenderer::render_frame(std::size_t f, bool fresh) {
   FrameStats s = update(f, fresh);
-  const FrameData& frame = updater_.frame_data();
-  const RenderContext ctx(updater_.accel(), scene_, frame.view(), scene_.camera_at(f));
+  const RenderContext ctx = context();
   // The 8-bit image is encoded only where a PNG is written (-save), after
   // render_ms: a frame's three pow-and-round per pixel were 22% of a
   // 384x384 raycast frame of the hand before encode() took them from a table.
@@ -153,7 +160,7 @@ TraversalStats FrameRenderer::render_block(unsigned block, std::vector<Vec3>& li
   const RenderSettings rs = frame_settings();
   const PixelRect r = block_rect(rs, block);
   linear.assign(static_cast<std::size_t>(r.x1 - r.x0) * (r.y1 - r.y0), Vec3{});
-  const RenderContext ctx(updater_.accel(), scene_, updater_.frame_data().view(), scene_.camera_at(*updater_.current_frame()));
+  const RenderContext ctx = context();
   return render_rect(ctx, *integrator_, rs, r, linear.data(), nullptr, r.x1 - r.x0);
 }
 

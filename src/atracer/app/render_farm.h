@@ -60,6 +60,9 @@ class FrameRenderer {
   /// (StructureUpdater::update; `fresh`: a chunk's first frame). Returns the
   /// frame's stats so far (frame number, update, memory, nodes).
   FrameStats update(std::size_t f, bool fresh);
+  /// What the frame updated last renders with: its structure, view and
+  /// camera, and with --shutter the motion blur's (RenderContext::set_motion).
+  RenderContext context() const;
   /// StructureUpdater::plan, for a job cut into chunks or resumed: returns
   /// where chunks start (empty: at the -fpb periods).
   std::vector<std::size_t> plan(const std::vector<std::size_t>& todo) { return updater_.plan(todo); }

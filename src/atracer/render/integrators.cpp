@@ -34,10 +34,10 @@ struct SurfaceHit {
 
 SurfaceHit surface(const RenderContext& ctx, const Ray& ray, const Hit& hit) {
   SurfaceHit s;
-  s.ng = geometric_normal(ctx.view, hit.prim);
+  s.ng = geometric_normal(ctx, hit.prim);
   s.entering = dot(s.ng, ray.dir) < 0;
   if (!s.entering) s.ng = -s.ng;
-  s.n = shading_normal(ctx.view, hit, s.ng);
+  s.n = shading_normal(ctx, hit, s.ng);
   s.p = ray.org + ray.dir * hit.t;
   s.material = &material_at(ctx, hit);
   s.albedo = albedo_at(ctx, hit);
@@ -48,14 +48,14 @@ SurfaceHit surface(const RenderContext& ctx, const Ray& ray, const Hit& hit) {
 Vec3 local_shading(const RenderContext& ctx, const SurfaceHit& s, TraversalStats* stats) {
   float direct = 0.0f;
   Ray shadow;
-  if (light_term(ctx.scene.light, s.p, s.n, s.ng, ctx.epsilon, direct, shadow) && ctx.accel.occluded(shadow, stats)) direct = 0.0f;
+  if (light_term(ctx.scene.light, s.p, s.n, s.ng, ctx.epsilon, direct, shadow) && ctx.occluded(shadow, stats)) direct = 0.0f;
   return local_colour(ctx.scene.light, s.albedo, direct);
 }
 
 bool visible(const RenderContext& ctx, Vec3 from, Vec3 n, Vec3 to, TraversalStats* stats) {
   Ray r{from + n * ctx.epsilon, 0.0f, {}, 1.0f - 1e-4f};
   r.dir = to - r.org;
-  return !ctx.accel.occluded(r, stats);
+  return !ctx.occluded(r, stats);
 }
 
 }  // namespace
@@ -123,7 +123,7 @@ float ambient_occlusion(const RenderContext& ctx, Vec3 p, Vec3 n, unsigned sampl
     Rng local = rng;
     for (unsigned k = 0; k < m; ++k) dirs[k] = cosine_direction(n, t, b, local);
     rng = local;
-    for (unsigned k = 0; k < m; ++k) open += ctx.accel.occluded(Ray{org, 0.0f, dirs[k], distance}, stats) ? 0u : 1u;
+    for (unsigned k = 0; k < m; ++k) open += ctx.occluded(Ray{org, 0.0f, dirs[k], distance}, stats) ? 0u : 1u;
   }
   return samples ? static_cast<float>(open) / static_cast<float>(samples) : 1.0f;
 }
@@ -134,7 +134,7 @@ Vec3 WhittedIntegrator::radiance(const RenderContext& ctx, Ray ray, Rng&, Traver
 
 Vec3 WhittedIntegrator::trace(const RenderContext& ctx, Ray ray, unsigned depth, TraversalStats* stats) const {
   Hit hit;
-  if (!ctx.accel.intersect(ray, hit, stats)) return background(ray);
+  if (!ctx.intersect(ray, hit, stats)) return background(ray);
   const SurfaceHit s = surface(ctx, ray, hit);
   const Material& m = *s.material;
   const float ks = std::clamp(max_component(m.specular), 0.0f, 1.0f);
@@ -161,7 +161,7 @@ Vec3 WhittedIntegrator::trace(const RenderContext& ctx, Ray ray, unsigned depth,
 
 Vec3 AoIntegrator::radiance(const RenderContext& ctx, Ray ray, Rng& rng, TraversalStats* stats) const {
   Hit hit;
-  if (!ctx.accel.intersect(ray, hit, stats)) return background(ray);
+  if (!ctx.intersect(ray, hit, stats)) return background(ray);
   const SurfaceHit s = surface(ctx, ray, hit);
   const float distance = settings_.ao_distance > 0 ? settings_.ao_distance : 0.25f * ctx.diagonal;
   return s.albedo * ambient_occlusion(ctx, s.p, s.n, settings_.ao_samples, distance, rng, stats);
@@ -186,7 +186,7 @@ Vec3 PathIntegrator::radiance(const RenderContext& ctx, Ray ray, Rng& rng, Trave
   const Scene& scene = ctx.scene;
   for (unsigned bounce = 0;; ++bounce) {
     Hit hit;
-    if (!ctx.accel.intersect(ray, hit, stats)) {
+    if (!ctx.intersect(ray, hit, stats)) {
       L += throughput * scene.sky;
       break;
     }

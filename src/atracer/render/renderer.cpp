@@ -7,6 +7,8 @@
 #include <numbers>
 #include <vector>
 
+#include "atracer/anim/shutter.h"
+#include "atracer/core/motion.h"
 #include "atracer/render/integrators.h"
 #include "atracer/render/local_light.h"
 #include "atracer/scene/instanced_frame.h"
@@ -52,6 +54,16 @@ RenderContext::RenderContext(const Accel& a, const Scene& s, SceneView v, const 
   epsilon = std::max(1e-5f * extent, 2e-6f * magnitude);
 }
 
+void RenderContext::intersect_batch(std::span<Ray> rays, std::span<Hit> hits, TraversalStats* stats) const {
+  if (!motion) return accel.intersect_batch(rays, hits, stats);
+  for (std::size_t i = 0; i < rays.size(); ++i) motion->intersect_at(rays[i], time, hits[i], stats);
+}
+
+void RenderContext::occluded_batch(std::span<const Ray> rays, std::span<std::uint8_t> out, TraversalStats* stats) const {
+  if (!motion) return accel.occluded_batch(rays, out, stats);
+  for (std::size_t i = 0; i < rays.size(); ++i) out[i] = motion->occluded_at(rays[i], time, stats) ? 1 : 0;
+}
+
 namespace {
 /// Triangle::normal() of the corners a, b, c, with the same roundings, from
 /// their coordinates where they lie: a Triangle made GCC store the corners
@@ -81,6 +93,25 @@ Vec3 shading_normal(const SceneView& view, const Hit& hit, Vec3 ng) {
   const std::uint32_t* ni = &view.normal_indices[3 * static_cast<std::size_t>(hit.prim)];
   if (ni[0] == kInvalidId || ni[1] == kInvalidId || ni[2] == kInvalidId) return ng;
   return shading_normal_towards(at_hit(hit, view.normals[ni[0]], view.normals[ni[1]], view.normals[ni[2]]), ng);
+}
+
+Vec3 geometric_normal(const RenderContext& ctx, std::uint32_t prim) {
+  if (!ctx.motion) return geometric_normal(ctx.view, prim);
+  const std::uint32_t* i = &ctx.view.indices[3 * static_cast<std::size_t>(prim)];
+  Vec3 p[3];
+  for (int k = 0; k < 3; ++k) p[k] = lerp_point(ctx.view.positions[i[k]], ctx.close.positions[i[k]], ctx.time);
+  return facet_normal(p[0], p[1], p[2]);
+}
+
+Vec3 shading_normal(const RenderContext& ctx, const Hit& hit, Vec3 ng) {
+  const SceneView& view = ctx.view;
+  if (!ctx.motion || view.normal_indices.empty() || ctx.close.normals.size() != view.normals.size())
+    return shading_normal(view, hit, ng);
+  const std::uint32_t* ni = &view.normal_indices[3 * static_cast<std::size_t>(hit.prim)];
+  if (ni[0] == kInvalidId || ni[1] == kInvalidId || ni[2] == kInvalidId) return ng;
+  Vec3 n[3];
+  for (int k = 0; k < 3; ++k) n[k] = lerp_point(view.normals[ni[k]], ctx.close.normals[ni[k]], ctx.time);
+  return shading_normal_towards(at_hit(hit, n[0], n[1], n[2]), ng);
 }
 
 Vec3 background(const Ray& ray) {
@@ -171,7 +202,7 @@ CameraBatch trace_camera_batch(const RenderContext& ctx, std::span<const Ray> ra
   CameraBatch b;
   b.size = rays.size();
   std::copy(rays.begin(), rays.end(), b.traced);
-  ctx.accel.intersect_batch(std::span<Ray>(b.traced, b.size), std::span<Hit>(b.hits, b.size), stats);
+  ctx.intersect_batch(std::span<Ray>(b.traced, b.size), std::span<Hit>(b.hits, b.size), stats);
   // A batch reports a hit by shortening the ray (and leaves a miss as it was).
   for (std::size_t i = 0; i < b.size; ++i) b.hit[i] = b.traced[i].tmax < rays[i].tmax;
   prefetch_shading(ctx, b);
@@ -194,9 +225,9 @@ struct RaycastPoint {
 /// other sizes, a failed store forwarding at each hit.) Inlined, so that the
 /// point itself is not returned through memory and read back the same way.
 [[gnu::always_inline]] inline RaycastPoint raycast_point(const RenderContext& ctx, const Ray& ray, const Hit& hit, Ray& shadow_ray) {
-  Vec3 ng = geometric_normal(ctx.view, hit.prim);
+  Vec3 ng = geometric_normal(ctx, hit.prim);
   if (dot(ng, ray.dir) > 0) ng = -ng;
-  const Vec3 n = shading_normal(ctx.view, hit, ng);
+  const Vec3 n = shading_normal(ctx, hit, ng);
   const Vec3 p = ray.org + ray.dir * hit.t;
   RaycastPoint s;
   s.albedo = albedo_at(ctx, hit);
@@ -212,10 +243,10 @@ Vec3 raycast_colour(const RenderContext& ctx, const RaycastPoint& s, bool lit) {
 
 Vec3 RaycastIntegrator::radiance(const RenderContext& ctx, Ray ray, Rng&, TraversalStats* stats) const {
   Hit hit;
-  if (!ctx.accel.intersect(ray, hit, stats)) return background(ray);
+  if (!ctx.intersect(ray, hit, stats)) return background(ray);
   Ray shadow_ray;
   const RaycastPoint s = raycast_point(ctx, ray, hit, shadow_ray);
-  return raycast_colour(ctx, s, s.shadow && !ctx.accel.occluded(shadow_ray, stats));
+  return raycast_colour(ctx, s, s.shadow && !ctx.occluded(shadow_ray, stats));
 }
 
 void RaycastIntegrator::radiance_batch(const RenderContext& ctx, std::span<const Ray> rays, std::span<Rng>,
@@ -232,12 +263,14 @@ void RaycastIntegrator::radiance_batch(const RenderContext& ctx, std::span<const
     points[i] = raycast_point(ctx, rays[i], camera.hits[i], shadows[shadow_count]);
     if (points[i].shadow) of_shadow[shadow_count++] = i;
   }
-  ctx.accel.occluded_batch(std::span<const Ray>(shadows, shadow_count), std::span<std::uint8_t>(blocked, shadow_count), stats);
+  ctx.occluded_batch(std::span<const Ray>(shadows, shadow_count), std::span<std::uint8_t>(blocked, shadow_count), stats);
   bool lit[kMost] = {};
   for (std::size_t k = 0; k < shadow_count; ++k) lit[of_shadow[k]] = blocked[k] == 0;
   for (std::size_t i = 0; i < n; ++i)
     out[i] = camera.hit[i] ? raycast_colour(ctx, points[i], lit[i]) : background(rays[i]);
 }
+
+Rng pixel_time_rng(std::uint64_t seed, std::uint64_t pixel) { return pixel_rng(seed ^ 0x7368757474657221ULL, pixel); }
 
 Rng pixel_rng(std::uint64_t seed, std::uint64_t pixel) {
   // SplitMix64 of (seed, pixel): independent streams for neighbouring pixels.
@@ -327,6 +360,13 @@ TraversalStats render_rect(const RenderContext& ctx, const Integrator& integrato
   if (rect.x1 > s.width || rect.y1 > s.height || rect.x0 >= rect.x1 || rect.y0 >= rect.y1)
     throw Error("render_rect: the rectangle is empty or outside the image");
   const PinholeCamera cam(ctx.camera, s.width, s.height);
+  // Motion blur: the camera at each sample's time where it moves, and times
+  // below 1 (the shutter's close belongs to the next frame's open).
+  const bool motion = ctx.motion != nullptr;
+  const bool camera_moves = motion && !(ctx.camera.eye == ctx.close_camera.eye && ctx.camera.look_at == ctx.close_camera.look_at &&
+                                        ctx.camera.up == ctx.close_camera.up && ctx.camera.fov_y == ctx.close_camera.fov_y);
+  if (camera_moves) (void)PinholeCamera(ctx.close_camera, s.width, s.height);  // throws for a bad camera before any thread starts
+  constexpr float kLastTime = 0x1.fffffep-1f;
   const unsigned w = rect.x1 - rect.x0, h = rect.y1 - rect.y0;
   const unsigned tiles_x = (w + s.tile - 1) / s.tile, tiles_y = (h + s.tile - 1) / s.tile;
   // One cache line per worker: traversal counters are written on every node visit.
@@ -343,7 +383,8 @@ TraversalStats render_rect(const RenderContext& ctx, const Integrator& integrato
     // from them (jitter, or the integrator's own random numbers).
     constexpr unsigned kBlock = 4;
     const bool seeded = s.spp > 1 || integrator.uses_random();
-    Rng rngs[kBlock * kBlock];
+    Rng rngs[kBlock * kBlock], times[kBlock * kBlock];
+    float image_x[kBlock * kBlock], image_y[kBlock * kBlock];
     Ray rays[kBlock * kBlock];
     Vec3 sum[kBlock * kBlock], value[kBlock * kBlock];
     unsigned px[kBlock * kBlock], py[kBlock * kBlock];
@@ -379,12 +420,29 @@ TraversalStats render_rect(const RenderContext& ctx, const Integrator& integrato
             sum[n] = Vec3{};
             if (seeded) rngs[n] = pixel_rng(s.seed, static_cast<std::uint64_t>(y) * s.width + x);
           }
+        if (motion)
+          for (unsigned i = 0; i < n; ++i) times[i] = pixel_time_rng(s.seed, static_cast<std::uint64_t>(py[i]) * s.width + px[i]);
         for (unsigned k = 0; k < s.spp; ++k) {
           for (unsigned i = 0; i < n; ++i) {
             const float jx = s.spp == 1 ? 0.5f : rngs[i].uniform(), jy = s.spp == 1 ? 0.5f : rngs[i].uniform();
-            rays[i] = cam.ray(static_cast<float>(px[i]) + jx, static_cast<float>(py[i]) + jy);
+            image_x[i] = static_cast<float>(px[i]) + jx;
+            image_y[i] = static_cast<float>(py[i]) + jy;
+            rays[i] = cam.ray(image_x[i], image_y[i]);
           }
-          integrator.radiance_batch(ctx, std::span<const Ray>(rays, n), std::span<Rng>(rngs, n), std::span<Vec3>(value, n), stats);
+          if (!motion) {
+            integrator.radiance_batch(ctx, std::span<const Ray>(rays, n), std::span<Rng>(rngs, n), std::span<Vec3>(value, n), stats);
+          } else {
+            // Each camera ray at its own time, through radiance() on a copy of
+            // the context that carries it (a batch's rays would need one each).
+            for (unsigned i = 0; i < n; ++i) {
+              RenderContext at = ctx;
+              at.time = std::min((static_cast<float>(k) + times[i].uniform()) / static_cast<float>(s.spp), kLastTime);
+              const Ray ray = camera_moves ? PinholeCamera(lerp_camera(ctx.camera, ctx.close_camera, at.time), s.width, s.height)
+                                                 .ray(image_x[i], image_y[i])
+                                           : rays[i];
+              value[i] = integrator.radiance(at, ray, rngs[i], stats);
+            }
+          }
           for (unsigned i = 0; i < n; ++i) sum[i] += value[i];
         }
         for (unsigned i = 0; i < n; ++i) {

@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "atracer/accel/accel.h"
+#include "atracer/accel/motion_accel.h"
 #include "atracer/render/image.h"
 #include "atracer/scene/scene.h"
 #include "atracer/util/rng.h"
@@ -38,7 +39,32 @@ struct RenderContext {
   /// (FrameData fills them; a scene's topology may change per frame), else the scene's.
   std::span<const std::uint32_t> material_ids, texcoord_indices;
   std::span<const Vec2> texcoords;
+  /// Motion blur (set_motion): the structure's motion-blur form, the
+  /// geometry and camera at the shutter's close (`view` and `camera` are its
+  /// open), and the time in [0, 1) of the sample being traced, which
+  /// render_rect sets on its own copy of the context for each camera ray:
+  /// every ray that sample traces (shadow, AO, reflection, refraction,
+  /// bounces) has the camera ray's time, and shading sees the hit triangle
+  /// at that time. Null motion: rays have no time.
+  const MotionAccel* motion = nullptr;
+  SceneView close{};
+  Camera close_camera;
+  float time = 0;
   RenderContext(const Accel& a, const Scene& s, SceneView v, const Camera& c);
+  void set_motion(const MotionAccel& m, SceneView close_view, const Camera& close_cam) {
+    motion = &m;
+    close = close_view;
+    close_camera = close_cam;
+  }
+  /// What the integrators trace through: the structure, at `time` with motion blur.
+  bool intersect(Ray& ray, Hit& hit, TraversalStats* stats) const {
+    return motion ? motion->intersect_at(ray, time, hit, stats) : accel.intersect(ray, hit, stats);
+  }
+  bool occluded(const Ray& ray, TraversalStats* stats) const {
+    return motion ? motion->occluded_at(ray, time, stats) : accel.occluded(ray, stats);
+  }
+  void intersect_batch(std::span<Ray> rays, std::span<Hit> hits, TraversalStats* stats) const;
+  void occluded_batch(std::span<const Ray> rays, std::span<std::uint8_t> occluded, TraversalStats* stats) const;
 };
 
 /// What one primary ray sees, in linear RGB.
@@ -106,6 +132,9 @@ struct RenderSettings {
   unsigned threads = 1;
   unsigned tile = 16;   ///< Tile edge in pixels; tiles are the unit of scheduling.
   unsigned spp = 1;     ///< Samples per pixel: 1 shoots through the pixel centre, more jitter inside it.
+  /// With motion blur (RenderContext::motion), sample k of a pixel's spp has
+  /// the time (k + u) / spp, u uniform from a stream of the pixel's own
+  /// (pixel_time_rng): stratified, and the same for any thread count, rank or block.
   std::uint64_t seed = 0;  ///< Mixed into every pixel's random stream (e.g. the frame number).
   ToneMap tonemap = ToneMap::Clamp;
   void validate() const;
@@ -150,6 +179,9 @@ std::uint8_t encode_reference(float linear);
 
 /// The random stream of one pixel: depends on (seed, pixel) only.
 Rng pixel_rng(std::uint64_t seed, std::uint64_t pixel);
+/// The stream a pixel's sample times come from (motion blur): another than
+/// pixel_rng's, so that blur changes no other random number.
+Rng pixel_time_rng(std::uint64_t seed, std::uint64_t pixel);
 
 /// Shading normal helpers shared by integrators.
 Vec3 geometric_normal(const SceneView& view, std::uint32_t prim);
@@ -158,6 +190,10 @@ Vec3 geometric_normal(const SceneView& view, std::uint32_t prim);
 /// barycentrics where the triangle has them (turned into ng's hemisphere),
 /// else ng itself (flat shading).
 Vec3 shading_normal(const SceneView& view, const Hit& hit, Vec3 ng);
+/// The two at the context's time: with motion blur, of the hit triangle's
+/// corners (and vertex normals) lerped from the shutter's open to its close.
+Vec3 geometric_normal(const RenderContext& ctx, std::uint32_t prim);
+Vec3 shading_normal(const RenderContext& ctx, const Hit& hit, Vec3 ng);
 /// What a ray that hits nothing sees: a sky brightening towards +y.
 Vec3 background(const Ray& ray);
 /// Diffuse albedo at a hit: the material colour, times its texture where it has one.
