@@ -246,7 +246,9 @@ TEST(MpiScenes, TwoLevelAndTopologyChangingScenesRenderAsOneProcess) {
   write_text(dir + "/forest.json",
              R"({"scenes": {"f": {"generator": "forest", "params": {"mesh": "random", "instances": 30, "frames": 4, "seed": 2}}}})");
   std::vector<std::string> jobs = {"render --scene " + dir + "/t_%d.obj -res 20 20 -fpb 4 --chunk 2",
-                                   "render --catalog " + dir + "/forest.json -scn f -res 24 24 -fpb 2 --chunk 2"};
+                                   "render --catalog " + dir + "/forest.json -scn f -res 24 24 -fpb 2 --chunk 2",
+                                   // Motion blur across the changes of topology (the frames before them do not move).
+                                   "render --scene " + dir + "/t_%d.obj -res 20 20 -fpb 2 --chunk 2 --shutter 0.5 --shutter-offset 0.25 --spp 3"};
   if (have_shared_scenes()) {
     jobs.push_back("render -scn robots --frames 0:7 -res 32 24 -fpb 3 --chunk 3");
     // A skinned glTF character (Khronos SimpleSkin): its mesh deforms, refitted between rebuilds.

@@ -1,0 +1,212 @@
+// Motion-blurred rendering (issue 47): a frame rendered with the shutter
+// open is the time integral of instant frames, images do not depend on the
+// thread count, every render mode and structure renders it, and the CLI's
+// flags are checked.
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "atracer/accel/motion_accel.h"
+#include "atracer/anim/shutter.h"
+#include "atracer/anim/updater.h"
+#include "atracer/core/motion.h"
+#include "atracer/render/integrators.h"
+#include "atracer/render/renderer.h"
+#include "atracer/scene/forest.h"
+#include "atracer/scene/procedural.h"
+#include "test_util.h"
+
+namespace atracer::test {
+namespace {
+
+/// An exploding icosphere above a floor: a shadow, and motion across the image.
+Scene exploding_scene() {
+  Scene s = make_explode(make_closed_mesh("icosphere", 2), 4, 3);
+  // A floor quad below, static: its own vertices in every frame.
+  std::vector<std::vector<Vec3>> all;
+  for (std::size_t f = 0; f < s.frame_count(); ++f) {
+    std::vector<Vec3> p;
+    s.frames->positions(f, p);
+    for (const Vec3 v : {Vec3{-4, -2, -4}, Vec3{4, -2, -4}, Vec3{4, -2, 4}, Vec3{-4, -2, 4}}) p.push_back(v);
+    all.push_back(std::move(p));
+  }
+  const auto base = static_cast<std::uint32_t>(s.vertex_count);
+  for (const std::uint32_t i : {0u, 1u, 2u, 0u, 2u, 3u}) s.indices.push_back(base + i);
+  s.material_ids.push_back(0);
+  s.material_ids.push_back(0);
+  s.vertex_count += 4;
+  s.frames = std::make_shared<StoredFrames>(std::move(all));
+  s.normal_indices.clear();
+  s.smooth = false;
+  s.camera = Camera{{0.5f, 1.5f, 6.0f}, {0, -0.5f, 0}, {0, 1, 0}, 45.0f};
+  s.light.position = {2, 6, 4};
+  return s;
+}
+
+std::vector<Vec3> render_linear(const RenderContext& ctx, const std::string& mode, unsigned size, unsigned spp, unsigned threads) {
+  RenderSettings rs;
+  rs.width = rs.height = size;
+  rs.spp = spp;
+  rs.threads = threads;
+  rs.seed = 7;
+  return render(ctx, *make_integrator(mode), rs, false).linear;
+}
+
+TEST(MotionRender, ABlurredFrameIsTheMeanOfInstantFramesAtItsTimes) {
+  const Scene scene = exploding_scene();
+  const FrameData open(scene, 2), close(scene, 3);
+  constexpr unsigned kSize = 32, kSpp = 64;
+  auto mb = make_motion_accel("bvh8");
+  mb->build_motion(open.view(), close.view(), BuildConfig{});
+  RenderContext ctx(*mb, scene, open.view(), scene.camera);
+  ctx.set_motion(*mb, close.view(), scene.camera);
+  const std::vector<Vec3> blurred = render_linear(ctx, "raycast", kSize, kSpp, 2);
+  // The reference: 64 instant frames at the strata's midpoints, each the mesh
+  // lerped to its time, traced by brute force.
+  std::vector<Vec3> sum(kSize * kSize), sum_sq(kSize * kSize), first;
+  for (unsigned k = 0; k < kSpp; ++k) {
+    const float t = (static_cast<float>(k) + 0.5f) / kSpp;
+    std::vector<Vec3> pos(open.view().positions.size());
+    for (std::size_t i = 0; i < pos.size(); ++i) pos[i] = lerp_point(open.view().positions[i], close.view().positions[i], t);
+    SceneView at = open.view();
+    at.positions = pos;
+    auto brute = make_accel("brute");
+    brute->build(at, BuildConfig{});
+    const std::vector<Vec3> img = render_linear(RenderContext(*brute, scene, at, scene.camera), "raycast", kSize, 1, 2);
+    if (k == 0) first = img;
+    for (std::size_t p = 0; p < img.size(); ++p) {
+      sum[p] += img[p];
+      sum_sq[p] += img[p] * img[p];
+    }
+  }
+  // Compared in 4x4 blocks (the blurred frame jitters inside each pixel, the
+  // instants shoot through its centre), each within 5 standard errors of the
+  // reference's mean over its 64 instants, plus 0.01 for the jitter.
+  auto blocks_within = [&](const std::vector<Vec3>& img) {
+    unsigned ok = 0, total = 0;
+    for (unsigned by = 0; by < kSize; by += 4)
+      for (unsigned bx = 0; bx < kSize; bx += 4) {
+        Vec3 a, b, var;
+        for (unsigned y = by; y < by + 4; ++y)
+          for (unsigned x = bx; x < bx + 4; ++x) {
+            const std::size_t p = y * kSize + x;
+            const Vec3 mean = sum[p] / static_cast<float>(kSpp);
+            a += img[p] / 16.0f;
+            b += mean / 16.0f;
+            var += (sum_sq[p] / static_cast<float>(kSpp) - mean * mean) / 256.0f;
+          }
+        const float se = std::sqrt(std::max(0.0f, var.x + var.y + var.z) / kSpp);
+        ++total;
+        ok += length(a - b) <= 5.0f * se + 0.01f;
+      }
+    return static_cast<double>(ok) / total;
+  };
+  const double blurred_ok = blocks_within(blurred), open_ok = blocks_within(first);
+  std::printf("blocks within the noise: blurred %.3f, the shutter's open alone %.3f\n", blurred_ok, open_ok);
+  EXPECT_GE(blurred_ok, 0.98);
+  // The check can fail: the unblurred frame at the shutter's open is far from it.
+  EXPECT_LT(open_ok, 0.9);
+}
+
+TEST(MotionRender, EveryModeIsTheSameOnOneTwoAndThreeThreads) {
+  const Scene scene = exploding_scene();
+  const FrameData open(scene, 1), close(scene, 2);
+  auto mb = make_motion_accel("bvh8");
+  mb->build_motion(open.view(), close.view(), BuildConfig{});
+  Camera moved = scene.camera;
+  moved.eye = moved.eye + Vec3{0.5f, 0, 0};
+  RenderContext ctx(*mb, scene, open.view(), scene.camera);
+  ctx.set_motion(*mb, close.view(), moved);  // the camera moves too
+  for (const std::string mode : {"raycast", "whitted", "ao", "path"}) {
+    const std::vector<Vec3> one = render_linear(ctx, mode, 24, 3, 1);
+    EXPECT_EQ(render_linear(ctx, mode, 24, 3, 2), one) << mode;
+    EXPECT_EQ(render_linear(ctx, mode, 24, 3, 3), one) << mode;
+  }
+}
+
+TEST(MotionRender, BruteAndBvh8RenderTheSameBlurredFrame) {
+  const Scene scene = exploding_scene();
+  const FrameData open(scene, 2), close(scene, 3);
+  std::vector<Vec3> want;
+  for (const std::string name : {"brute", "bvh8"}) {
+    auto mb = make_motion_accel(name);
+    mb->build_motion(open.view(), close.view(), BuildConfig{});
+    RenderContext ctx(*mb, scene, open.view(), scene.camera);
+    ctx.set_motion(*mb, close.view(), scene.camera);
+    const std::vector<Vec3> img = render_linear(ctx, "whitted", 24, 4, 2);
+    if (want.empty()) want = img;
+    else EXPECT_EQ(img, want) << name;
+  }
+}
+
+TEST(MotionRender, ShutterFramesLieBetweenFramesAndStopAtTheLast) {
+  const Scene scene = exploding_scene();
+  const FrameData f1(scene, 1), f2(scene, 2), f3(scene, 3);
+  ShutterFrames half(Shutter{0.5f, 0.25f});
+  half.load(scene, 1);  // opens at 1.25, closes at 1.75
+  for (std::size_t i = 0; i < f1.view().positions.size(); i += 7) {
+    EXPECT_EQ(half.open().positions[i], lerp_point(f1.view().positions[i], f2.view().positions[i], 0.25f));
+    EXPECT_EQ(half.close().positions[i], lerp_point(f1.view().positions[i], f2.view().positions[i], 0.75f));
+  }
+  ShutterFrames whole(Shutter{1.0f, 0.0f});
+  whole.load(scene, 3);  // the last frame: it does not move
+  EXPECT_TRUE(std::equal(whole.open().positions.begin(), whole.open().positions.end(), f3.view().positions.begin()));
+  EXPECT_TRUE(std::equal(whole.close().positions.begin(), whole.close().positions.end(), f3.view().positions.begin()));
+  whole.load(scene, 1);  // frame 1 to frame 2, exactly
+  EXPECT_TRUE(std::equal(whole.close().positions.begin(), whole.close().positions.end(), f2.view().positions.begin()));
+  expect_error([] { Shutter{1.5f, 0}.validate(); }, {"--shutter", "[0, 1]"});
+  expect_error([] { Shutter{0.5f, -2}.validate(); }, {"--shutter-offset", "[-1, 1]"});
+}
+
+TEST(MotionRender, TheUpdaterBuildsAndRefitsBothEnds) {
+  const Scene scene = exploding_scene();
+  RebuildPolicy every2;
+  every2.every = 2;
+  StructureUpdater u(scene, "bvh8", BuildConfig{}, every2, {}, Shutter{1.0f, 0.0f});
+  ASSERT_NE(u.motion(), nullptr);
+  const FrameData f1(scene, 1), f2(scene, 2);
+  for (std::size_t f = 0; f < 3; ++f) (void)u.update(f);  // frame 2 is built, then refitted from 1: both checked
+  for (const std::size_t f : {1u, 2u}) {
+    (void)u.update(f, f == 1);
+    const FrameData a(scene, f), b(scene, f + 1);
+    auto ref = make_motion_accel("brute");
+    ref->build_motion(a.view(), b.view(), BuildConfig{});
+    Rng rng(f);
+    for (int i = 0; i < 500; ++i) {
+      Ray r{{rng.uniform(-3, 3), rng.uniform(-3, 3), 6}, 0, {rng.uniform(-0.3f, 0.3f), rng.uniform(-0.3f, 0.3f), -1}, kInfinity};
+      const float t = rng.uniform();
+      Ray r2 = r;
+      Hit h1, h2;
+      ASSERT_EQ(u.motion()->intersect_at(r, t, h1), ref->intersect_at(r2, t, h2));
+      ASSERT_EQ(h1.t, h2.t);
+    }
+  }
+  // Two-level motion blur is not built yet: a scene of instances alone is refused.
+  const Scene forest = make_forest(make_random_triangles(20, 1), ForestParams{5, 3, 1});
+  expect_error([&] { StructureUpdater(forest, "bvh8", BuildConfig{}, RebuildPolicy{}, {}, Shutter{1.0f, 0.0f}); },
+               {"--shutter", "instances", "--flatten"});
+}
+
+TEST(MotionRender, TheCliTakesTheShutterAndRefusesWhatCannotBlur) {
+  const std::string dir = temp_dir("motion_cli");
+  std::string out;
+  ASSERT_EQ(run_command(std::string(ATRACER_BINARY) + " render --animate explode:4 -scn marbles --shutter 1 --spp 2 -res 16 16 -save -q --out " +
+                            dir + " -statsFile " + dir + "/s.csv 2>&1",
+                        &out),
+            0)
+      << out;
+  EXPECT_EQ(file_lines(dir + "/s.csv").size(), 5u);
+  for (const auto& [flags, fragment] : std::vector<std::pair<std::string, std::string>>{
+           {"--shutter 1 --structure sbih", "no motion blur"},
+           {"--shutter 2", "[0, 1]"},
+           {"--shutter-offset 0.5", "with --shutter"},
+           {"--shutter 0.5 --shutter-offset 3", "[-1, 1]"},
+           {"--shutter 1 -fpb auto --async-rebuild ready", "--async-rebuild"}}) {
+    ASSERT_EQ(run_command(std::string(ATRACER_BINARY) + " render -scn marbles -res 8 8 -q " + flags + " 2>&1", &out), 2)
+        << flags << ": " << out;
+    EXPECT_NE(out.find(fragment), std::string::npos) << flags << ": " << out;
+  }
+}
+
+}  // namespace
+}  // namespace atracer::test
