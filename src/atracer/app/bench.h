@@ -36,6 +36,12 @@ struct BenchOptions {
   /// Embree's best mode; written as bench-animation.*.
   bool animation = false;
   unsigned animation_frames = 100;
+  /// --motion-blur: instead of the thesis's tables, motion-blur rays
+  /// (mblur_primary_mrays, mblur_shadow_mrays, mblur_diffuse_mrays) and
+  /// builds of the structures that blur against Embree's motion blur, and a
+  /// blurred frame against its sub-frames; scenes default to the exploding
+  /// dragon, robots and wooddoll; written as bench-motion-blur.*.
+  bool motion_blur = false;
   /// --quick: every table on wooddoll, hand, toasters, kitchen, exploding-dragon and
   /// sponza at 256x256, 3 runs, 4 frames and a 3x3 grid: under five minutes on 2 cores.
   void apply_quick();

@@ -8,6 +8,7 @@
 ///    bench JSON file, and the files a run writes (write_outputs);
 ///  - bench_measure.cpp: the measurements (builds, refits, renders, ray
 ///    columns, the grid, --animation runs) and run_bench;
+///  - bench_motion.cpp: --motion-blur's measurements and tables;
 ///  - bench_report.cpp: the Markdown tables, SVG charts and HTML page, and
 ///    write_bench_report and bench_report_html.
 #include <algorithm>
@@ -81,8 +82,12 @@ class Bench {
   void progress(const std::string& scene, const std::string& structure, const std::string& what);
   Figure& figure(const std::string& exp, const std::string& scene, const std::string& structure, const std::string& unit,
                  unsigned threads = 1, const std::string& param = "");
+  /// f's repetitions: fn() o_.reps times after a warm-up.
   template <class Fn>
-  void repeat(Figure& f, Fn&& fn);
+  void repeat(Figure& f, Fn&& fn) {
+    fn();  // warm-up
+    for (unsigned r = 0; r < o_.reps; ++r) f.reps.push_back(fn());
+  }
   BuildConfig config(unsigned threads = 1) const;
   RenderSettings settings(unsigned threads) const;
   bool measure(const Scene& scene, const std::string& name, const std::string& structure);
@@ -102,6 +107,9 @@ class Bench {
   AnimationSums animation_run(const Scene& scene, const std::string& structure, const std::string& mode,
                                           const std::string& policy, unsigned th, std::size_t frames) const;
   void animation(const Scene& scene, const std::string& name);
+  // bench_motion.cpp (--motion-blur)
+  void motion_blur(const Scene& scene, const std::string& name);
+  void motion_tables(std::ostream& md) const;
 
   void rays_by_turns(const Scene& scene, const std::string& name, const std::vector<std::string>& structures);
   enum class Mode { Closest, Any, ClosestBatch, AnyBatch };

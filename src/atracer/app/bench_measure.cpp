@@ -45,6 +45,11 @@ std::size_t Bench::run() {
       steps_ += structures_.size();
       continue;
     }
+    if (o_.motion_blur && scene.instancing && scene.instancing->soupless) {
+      log_ << "bench: skipping scene " << name << ": motion blur of a scene of instances alone is not built yet\n";
+      steps_ += structures_.size();
+      continue;
+    }
     if (!o_.animation && scene.instancing && scene.instancing->soupless) {
       // The thesis's experiments build one soup: the forest's billion triangles are its instances' alone.
       log_ << "bench: skipping scene " << name << ": a scene of instances alone is measured by --animation\n";
@@ -54,6 +59,7 @@ std::size_t Bench::run() {
     scenes_done_.push_back(name);
     triangles_[name] = scene.world_triangle_count();
     if (o_.animation) animation(scene, name);
+    else if (o_.motion_blur) motion_blur(scene, name);
     else {
       std::vector<std::string> measured;
       for (const auto& s : structures_)
@@ -62,7 +68,7 @@ std::size_t Bench::run() {
       rays_by_turns(scene, name, measured);
     }
   }
-  if (!o_.animation) grid(root);
+  if (!o_.animation && !o_.motion_blur) grid(root);
   write_outputs();
   return figures_.size();
 }
@@ -80,12 +86,6 @@ Figure& Bench::figure(const std::string& exp, const std::string& scene, const st
                       unsigned threads, const std::string& param) {
   figures_.push_back({exp, scene, structure, param, unit, threads, {}});
   return figures_.back();
-}
-
-template <class Fn>
-void Bench::repeat(Figure& f, Fn&& fn) {
-  fn();  // warm-up
-  for (unsigned r = 0; r < o_.reps; ++r) f.reps.push_back(fn());
 }
 
 BuildConfig Bench::config(unsigned threads) const {

@@ -4,6 +4,7 @@
 #include <sstream>
 
 #include "atracer/accel/accel.h"
+#include "atracer/accel/motion_accel.h"
 #include "atracer/app/bench.h"
 #include "atracer/app/options.h"
 #include "atracer/scene/catalog.h"
@@ -52,6 +53,7 @@ BenchOptions parse_bench_options(const std::vector<std::string>& args) {
     };
     if (a == "--quick") quick = true;
     else if (a == "--animation") o.animation = true;
+    else if (a == "--motion-blur") o.motion_blur = true;
     else if (a == "--animation-frames") o.animation_frames = to_unsigned(a, value(), 1, 100000);
     else if (a == "--scenes") o.scenes = split(value());
     else if (a == "--structures") o.structures = split(value());
@@ -70,6 +72,18 @@ BenchOptions parse_bench_options(const std::vector<std::string>& args) {
     else if (a == "--scene-root") o.scene_root = value();
     else if (a == "-h" || a == "--help") throw UsageError(bench_usage());
     else throw UsageError("bench: unknown option " + quote_token(a) + " (see atracer bench --help)");
+  }
+  if (o.animation && o.motion_blur) throw UsageError("bench: --animation and --motion-blur are two runs: give one");
+  if (o.motion_blur) {
+    bool scenes_given = false, structures_given = false;
+    for (const auto& a : args) {
+      scenes_given = scenes_given || a == "--scenes";
+      structures_given = structures_given || a == "--structures";
+    }
+    if (!scenes_given) o.scenes = {"exploding-dragon", "robots", "wooddoll"};
+    if (!structures_given) o.structures = {"bvh8"};
+    for (const auto& st : o.structures)
+      try { (void)make_motion_accel(st); } catch (const Error& e) { throw UsageError(std::string("--structures: ") + e.what()); }
   }
   // Names are checked now: an unknown one is a usage error, not an empty table.
   const Catalog& catalog = Catalog::builtin();
@@ -100,7 +114,8 @@ BenchOptions parse_bench_options(const std::vector<std::string>& args) {
 std::string bench_usage() {
   return "usage: atracer bench [--quick] [--scenes a,b] [--structures x,y] [--vs NAME] [--res N] [--reps N]\n"
          "                     [--frames N] [--threads 1,2] [--grid-structure NAME] [--grid-scene NAME] [--out DIR]\n"
-         "                     [--scene-root DIR] [--split thesis|optimal|interval|visit|wide] [--animation [--animation-frames 100]]";
+         "                     [--scene-root DIR] [--split thesis|optimal|interval|visit|wide] [--animation [--animation-frames 100]]\n"
+         "                     [--motion-blur]";
 }
 
 }  // namespace atracer

@@ -19,12 +19,16 @@ namespace atracer::bench_detail {
 /// The tables (as Markdown) and the charts (SVG) of the figures held.
 std::string Bench::markdown() const {
   std::ostringstream md;
-  md << "# atracer bench" << (o_.animation ? " --animation" : o_.quick ? " --quick" : "") << "\n\n" << date_ << "; "
+  md << "# atracer bench" << (o_.animation ? " --animation" : o_.motion_blur ? " --motion-blur" : o_.quick ? " --quick" : "") << "\n\n" << date_ << "; "
      << std::thread::hardware_concurrency() << " hardware threads; SIMD " << simd::kIsaName << "; " << o_.resolution << "x"
      << o_.resolution << "; bn 8, mlt 16;";
   if (!o_.animation)
     md << " medians of " << o_.reps << " runs after a warm-up (\"±\" is half the spread between the fastest and slowest run);";
   if (!baseline_.empty()) md << " \"(Nx)\" compares with **" << baseline_ << "** measured in the same run, above 1 = better;";
+  if (o_.motion_blur) {
+    motion_tables(md);
+    return md.str();
+  }
   if (o_.animation) {
     animation_tables(md);
     two_level_tables(md);
