@@ -210,3 +210,71 @@ TEST(MotionRender, TheCliTakesTheShutterAndRefusesWhatCannotBlur) {
 
 }  // namespace
 }  // namespace atracer::test
+
+namespace atracer::test {
+namespace {
+
+/// A quad that moves from z = 0 (frame 0) to z = 1 (frame 1): a ray down -z
+/// from z = 10 at time t meets it at t_hit = 10 - t.
+std::string moving_quad(const std::string& dir) {
+  for (int f = 0; f < 2; ++f)
+    write_text(dir + "/q_" + std::to_string(f) + ".obj", "v -1 -1 Z\nv 1 -1 Z\nv 1 1 Z\nv -1 1 Z\nf 1 2 3\nf 1 3 4\n");
+  for (int f = 0; f < 2; ++f) {
+    std::string t = read_text(dir + "/q_" + std::to_string(f) + ".obj");
+    for (auto at = t.find('Z'); at != std::string::npos; at = t.find('Z')) t.replace(at, 1, std::to_string(f));
+    write_text(dir + "/q_" + std::to_string(f) + ".obj", t);
+  }
+  return dir + "/q_%d.obj";
+}
+
+TEST(MotionQuery, RaysWithTimesMeetTheMeshWhereItIsThen) {
+  const std::string dir = temp_dir("motion_query");
+  const std::string scene = moving_quad(dir);
+  // Text: the 7th number is the time (no interval), the 9th after tmin tmax; a line of 6 is at time 0.
+  write_text(dir + "/r.txt", "0.1 0.2 10 0 0 -1 0.25\n0.1 0.2 10 0 0 -1 0 100 0.75\n0.1 0.2 10 0 0 -1\n0.1 0.2 10 0 0 -1 0 9.4 0.5\n");
+  std::string out;
+  ASSERT_EQ(run_command(std::string(ATRACER_BINARY) + " query --shutter 1 --scene " + scene + " --rays " + dir + "/r.txt --hits " + dir + "/h.txt", &out), 0) << out;
+  const std::vector<std::string> hits = file_lines(dir + "/h.txt");
+  ASSERT_EQ(hits.size(), 4u);
+  const float want[] = {9.75f, 9.25f, 10.0f};
+  for (int i = 0; i < 3; ++i) EXPECT_NEAR(std::stof(hits[static_cast<std::size_t>(i)]), want[i], 1e-5f) << hits[static_cast<std::size_t>(i)];
+  EXPECT_EQ(hits[3], "miss");  // tmax 9.4 stops short of the quad at 9.5
+  // Binary: ATRAYS2, nine floats a ray.
+  std::string bin = "ATRAYS2";
+  bin.push_back('\0');
+  const std::uint64_t n = 2;
+  bin.append(reinterpret_cast<const char*>(&n), 8);
+  for (const float t : {0.0f, 0.5f})
+    for (const float f : {0.1f, 0.2f, 10.0f, 0.0f, 0.0f, -1.0f, 0.0f, kInfinity, t}) bin.append(reinterpret_cast<const char*>(&f), 4);
+  write_text(dir + "/r.bin", bin);
+  ASSERT_EQ(run_command(std::string(ATRACER_BINARY) + " query --shutter 1 --any --binary --scene " + scene + " --rays " + dir +
+                            "/r.bin --hits " + dir + "/h.bin", &out), 0) << out;
+  EXPECT_EQ(read_text(dir + "/h.bin").size(), 16u + 2 * 16u);
+  // A time without --shutter, or outside [0, 1], names the line.
+  write_text(dir + "/bad.txt", "0 0 10 0 0 -1\n0 0 10 0 0 -1 0.5\n");
+  EXPECT_EQ(run_command(std::string(ATRACER_BINARY) + " query --scene " + scene + " --rays " + dir + "/bad.txt", &out), 1);
+  EXPECT_NE(out.find("bad.txt:2"), std::string::npos) << out;
+  EXPECT_NE(out.find("--shutter"), std::string::npos) << out;
+  write_text(dir + "/late.txt", "0 0 10 0 0 -1 1.5\n");
+  EXPECT_EQ(run_command(std::string(ATRACER_BINARY) + " query --shutter 1 --scene " + scene + " --rays " + dir + "/late.txt", &out), 1);
+  EXPECT_NE(out.find("late.txt:1"), std::string::npos) << out;
+  EXPECT_NE(out.find("[0, 1]"), std::string::npos) << out;
+}
+
+TEST(MotionBench, MotionBlurRunWritesItsTables) {
+  const std::string dir = temp_dir("motion_bench");
+  std::string out;
+  ASSERT_EQ(run_command(std::string(ATRACER_BINARY) + " bench --motion-blur --scenes marbles --res 16 --reps 1 --threads 1 --out " + dir, &out), 0)
+      << out;
+  const std::string md = read_text(dir + "/bench-motion-blur.md");
+  for (const char* s : {"Motion blur, primary Mrays/s", "Motion blur, shadow Mrays/s", "Motion blur, diffuse Mrays/s", "sub-frames"})
+    EXPECT_NE(md.find(s), std::string::npos) << s;
+  const std::string json = read_text(dir + "/bench-motion-blur.json");
+  for (const char* s : {"mblur_primary_mrays", "mblur_shadow_mrays", "mblur_diffuse_mrays", "mblur_frame_ms", "\"motion_blur\": true"})
+    EXPECT_NE(json.find(s), std::string::npos) << s;
+  EXPECT_NE(run_command(std::string(ATRACER_BINARY) + " bench --motion-blur --structures sbih --out " + dir, &out), 0);
+  EXPECT_NE(out.find("no motion blur"), std::string::npos) << out;
+}
+
+}  // namespace
+}  // namespace atracer::test

@@ -35,6 +35,7 @@ namespace {
 namespace fs = std::filesystem;
 
 constexpr char kRayMagic[8] = {'A', 'T', 'R', 'A', 'Y', 'S', '1', '\0'};
+constexpr char kTimedRayMagic[8] = {'A', 'T', 'R', 'A', 'Y', 'S', '2', '\0'};  ///< Rays with a time (9 floats).
 constexpr char kHitMagic[8] = {'A', 'T', 'H', 'I', 'T', 'S', '1', '\0'};
 constexpr char kInstanceHitMagic[8] = {'A', 'T', 'H', 'I', 'T', 'S', '2', '\0'};
 
@@ -65,20 +66,31 @@ std::size_t chosen_frame(const Options& o, const Scene& scene) {
 
 }  // namespace
 
-std::vector<Ray> read_rays(const std::string& path, RayFormat format, std::vector<std::size_t>& invalid) {
+std::vector<Ray> read_rays(const std::string& path, RayFormat format, std::vector<std::size_t>& invalid, std::vector<float>* times) {
   const std::string data = read_input_file(path, "ray file");
   std::vector<Ray> rays;
+  if (times) times->clear();
+  // Where a file gives times: every ray's, 0 where a text line gives none.
+  auto time_at = [&](std::size_t line_no, float t) {
+    if (!times) throw Error(path, line_no, "the ray has a time (motion blur): query it with --shutter S");
+    if (!time_in_shutter(t)) throw Error(path, line_no, "the ray's time " + std::to_string(t) + " is not in [0, 1]");
+    times->resize(rays.size(), 0.0f);
+    times->push_back(t);
+  };
   if (format == RayFormat::Binary) {
-    if (data.size() < 16 || std::memcmp(data.data(), kRayMagic, 8) != 0)
-      throw Error(path, 0, "not a binary ray file (expected the magic ATRAYS1 and a count)");
+    const bool timed = data.size() >= 8 && std::memcmp(data.data(), kTimedRayMagic, 8) == 0;
+    if (data.size() < 16 || (!timed && std::memcmp(data.data(), kRayMagic, 8) != 0))
+      throw Error(path, 0, "not a binary ray file (expected the magic ATRAYS1 or ATRAYS2 and a count)");
+    const std::size_t stride = timed ? 36 : 32;
     const auto n = get_le<std::uint64_t>(data.data() + 8);
-    if (n > (data.size() - 16) / 32) throw Error(path, 0, "the count " + std::to_string(n) + " is larger than the file holds");
-    if ((data.size() - 16) != n * 32) throw Error(path, 0, "the file size does not match the count (" + std::to_string(n) + " rays)");
-    rays.resize(n);
+    if (n > (data.size() - 16) / stride) throw Error(path, 0, "the count " + std::to_string(n) + " is larger than the file holds");
+    if ((data.size() - 16) != n * stride) throw Error(path, 0, "the file size does not match the count (" + std::to_string(n) + " rays)");
+    rays.reserve(n);
     for (std::size_t i = 0; i < n; ++i) {
-      float f[8];
-      for (int k = 0; k < 8; ++k) f[k] = get_le<float>(data.data() + 16 + 32 * i + 4 * k);
-      rays[i] = {{f[0], f[1], f[2]}, f[6], {f[3], f[4], f[5]}, f[7]};
+      float f[9];
+      for (std::size_t k = 0; k < stride / 4; ++k) f[k] = get_le<float>(data.data() + 16 + stride * i + 4 * k);
+      if (timed) time_at(0, f[8]);  // binary files have no lines: 0
+      rays.push_back({{f[0], f[1], f[2]}, f[6], {f[3], f[4], f[5]}, f[7]});
     }
   } else {
     std::size_t line_no = 0, pos = 0;
@@ -98,11 +110,15 @@ std::vector<Ray> read_rays(const std::string& path, RayFormat format, std::vecto
         v.push_back(x);
       }
       if (v.empty()) continue;
-      if (v.size() != 6 && v.size() != 8)
-        throw Error(path, line_no, "expected 6 numbers (ox oy oz dx dy dz) or 8 (with tmin tmax), got " + std::to_string(v.size()));
-      rays.push_back({{v[0], v[1], v[2]}, v.size() == 8 ? v[6] : 0.0f, {v[3], v[4], v[5]}, v.size() == 8 ? v[7] : kInfinity});
+      if (v.size() < 6 || v.size() > 9)
+        throw Error(path, line_no, "expected 6 numbers (ox oy oz dx dy dz), 8 (with tmin tmax), or either and the ray's time (7 or 9), got " +
+                                       std::to_string(v.size()));
+      const bool interval = v.size() >= 8;
+      if (v.size() == 7 || v.size() == 9) time_at(line_no, v.back());
+      rays.push_back({{v[0], v[1], v[2]}, interval ? v[6] : 0.0f, {v[3], v[4], v[5]}, interval ? v[7] : kInfinity});
     }
   }
+  if (times && !times->empty()) times->resize(rays.size(), 0.0f);
   for (std::size_t i = 0; i < rays.size(); ++i)
     if (!ray_is_traceable(rays[i])) invalid.push_back(i);
   return rays;
@@ -131,11 +147,27 @@ std::size_t run_query(const Options& o, std::ostream& log) {
   check_outputs_are_not_inputs(o);
   const RayFormat format = o.binary_rays ? RayFormat::Binary : RayFormat::Text;
   std::vector<std::size_t> invalid;
-  const std::vector<Ray> rays = read_rays(o.rays_file, format, invalid);
+  std::vector<float> times;
+  const std::vector<Ray> rays = read_rays(o.rays_file, format, invalid, o.shutter.on() ? &times : nullptr);
+  if (o.shutter.on() && !o.structure_file.empty())
+    throw UsageError("--shutter builds the motion-blur structure: it does not go with --structure-file");
   const Scene scene = load_scene_for(o);
   const FrameData data(scene, chosen_frame(o, scene));
   std::unique_ptr<Accel> accel;
-  if (!o.structure_file.empty()) {
+  // --shutter: the frame's shutter ends, and its motion-blur structure; a
+  // ray without a time is traced at the shutter's open (time 0).
+  std::unique_ptr<ShutterFrames> shutter;
+  MotionAccel* motion = nullptr;
+  if (o.shutter.on()) {
+    refuse_soupless(scene, "--shutter");
+    shutter = std::make_unique<ShutterFrames>(o.shutter);
+    shutter->load(scene, chosen_frame(o, scene));
+    auto m = make_motion_accel(o.structure);
+    m->build_motion(shutter->open(), shutter->close(), o.build);
+    motion = m.get();
+    accel = std::move(m);
+    times.resize(rays.size(), 0.0f);
+  } else if (!o.structure_file.empty()) {
     refuse_soupless(scene, "--structure-file");
     accel = load_structure_file(o.structure_file, data.view());
   } else {
@@ -165,7 +197,15 @@ std::size_t run_query(const Options& o, std::ostream& log) {
       while (j < end && !bad[j]) ++j;
       const auto n = static_cast<std::ptrdiff_t>(j - i);
       const auto at = static_cast<std::ptrdiff_t>(i);
-      if (o.any_hit) {
+      if (motion) {
+        const std::span<const float> t(times.data() + i, j - i);
+        if (o.any_hit) {
+          motion->occluded_batch_at(std::span<const Ray>(rays.data() + i, j - i), t, std::span<std::uint8_t>(occluded.data() + i, j - i));
+        } else {
+          copy.assign(rays.begin() + at, rays.begin() + at + n);
+          motion->intersect_batch_at(copy, t, std::span<Hit>(hits.data() + i, j - i));
+        }
+      } else if (o.any_hit) {
         accel->occluded_batch(std::span<const Ray>(rays.data() + i, j - i), std::span<std::uint8_t>(occluded.data() + i, j - i));
       } else {
         copy.assign(rays.begin() + at, rays.begin() + at + n);
