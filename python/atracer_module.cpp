@@ -117,20 +117,27 @@ PYBIND11_MODULE(_atracer, m) {
   using Lock = std::shared_lock<std::shared_mutex>;
   py::class_<PyStructure>(m, "Structure", "A built acceleration structure over a triangle mesh (it keeps a copy).")
       .def(py::init([](py::handle name, py::handle vertices, py::handle indices, py::handle bins, py::handle max_leaf,
-                       py::handle threads, py::handle watertight, py::handle split, py::handle leaf_layout) {
+                       py::handle threads, py::handle watertight, py::handle split, py::handle leaf_layout, py::handle close) {
              const std::string n = structure_arg(name);
              const BuildConfig config = config_of(bins, max_leaf, threads, watertight, split, leaf_layout);
              const FloatArray v = points(vertices, "vertices");
              const std::vector<Index3> t = triangles(indices, static_cast<std::size_t>(v.shape(0)));
+             if (!close.is_none()) {  // motion blur: vertices at the shutter's open, close at its close
+               const FloatArray c = points(close, "close");
+               const py::gil_scoped_release release;
+               return std::make_unique<PyStructure>(Structure::motion_blur(n, as_vec3(v), as_vec3(c), t, config));
+             }
              const py::gil_scoped_release release;
              return std::make_unique<PyStructure>(Structure(n, as_vec3(v), t, config));
            }),
            py::arg("name"), py::arg("vertices"), py::arg("indices"), py::arg("bins") = 8, py::arg("max_leaf") = 16,
            py::arg("threads") = 0, py::arg("watertight") = false,
-           py::arg("split") = four_way_split_name(BuildConfig{}.split), py::arg("leaf_layout") = "copy",
+           py::arg("split") = four_way_split_name(BuildConfig{}.split), py::arg("leaf_layout") = "copy", py::arg("close") = py::none(),
            "Builds structure `name` over (N,3) float32 vertices and (M,3) uint32 indices. threads: build and "
            "trace threads (0: every core). watertight: the watertight triangle test. split: the 4-way split "
            "rule of sbih, sbih2, sbih2x8 and sbih2x16 (thesis, optimal, interval, visit, wide or binary, as --split). "
+           "close: (N,3) vertices at the shutter's close, for a motion-blur structure (bvh8, brute, embree*): "
+           "its rays take times= in [0, 1]. "
            "leaf_layout: copy (triangle copies in SIMD packs) or index (ids only; honoured by bih, kdtree, "
            "sbih, sbih2, sbih2x8 and sbih2x16, as --leaf-layout).")
       .def_static(
@@ -147,50 +154,60 @@ PYBIND11_MODULE(_atracer, m) {
           "Loads a structure saved with save() (or `atracer build -o`) for these vertices and indices.")
       .def(
           "refit",
-          [](py::handle self, py::handle vertices) {
+          [](py::handle self, py::handle vertices, py::handle close) {
             PyStructure& ps = self_of(self);
             const FloatArray v = points(vertices, "vertices");  // Structure::refit checks the count
+            const FloatArray c = close.is_none() ? FloatArray() : points(close, "close");
             const py::gil_scoped_release release;
             const std::unique_lock<std::shared_mutex> lock(ps.mutex);  // no query runs while it changes
-            ps.s.refit(as_vec3(v));
+            if (close.is_none()) ps.s.refit(as_vec3(v));
+            else ps.s.refit(as_vec3(v), as_vec3(c));
           },
-          py::arg("vertices"), "New positions for the same triangles (refits in linear time).")
+          py::arg("vertices"), py::arg("close") = py::none(),
+          "New positions for the same triangles (refits in linear time); with close=, a motion-blur structure's "
+          "two ends.")
       .def(
           "intersect",
-          [](py::handle self, py::handle origins, py::handle directions, py::handle tmin, py::handle tmax) {
+          [](py::handle self, py::handle origins, py::handle directions, py::handle tmin, py::handle tmax, py::handle times) {
             const PyStructure& ps = self_of(self);
             std::vector<Ray> rays = make_rays(origins, directions, tmin, tmax);
+            const std::vector<float> t = ray_times(times, rays.size());
             std::vector<Hit> hits(rays.size());
             {
               const py::gil_scoped_release release;
               const Lock lock(ps.mutex);
-              ps.s.intersect(rays, hits);
+              if (t.empty()) ps.s.intersect(rays, hits);
+              else ps.s.intersect(rays, t, hits);
             }
             return hits_dict(hits);
           },
           py::arg("origins"), py::arg("directions"), py::arg("tmin") = 0.0f,
-          py::arg("tmax") = std::numeric_limits<float>::infinity(),
+          py::arg("tmax") = std::numeric_limits<float>::infinity(), py::arg("times") = py::none(),
           "Closest hits of (N,3) origins and directions in (tmin, tmax): a dict of arrays t (inf on a miss), prim "
           "(0xFFFFFFFF on a miss), u and v (barycentrics of vertices 1 and 2). A ray that cannot be traced (tmin < 0, "
           "tmin > tmax, a non-finite value, a coordinate beyond 1e12, a direction whose largest component is below 1e-3) "
-          "raises ValueError naming the ray, before any is traced.")
+          "raises ValueError naming the ray, before any is traced. times: each ray's time in [0, 1] (a number or one "
+          "per ray) for a motion-blur structure (built with close=): the triangles at vertices + (close - vertices) t.")
       .def(
           "occluded",
-          [](py::handle self, py::handle origins, py::handle directions, py::handle tmin, py::handle tmax) {
+          [](py::handle self, py::handle origins, py::handle directions, py::handle tmin, py::handle tmax, py::handle times) {
             const PyStructure& ps = self_of(self);
             const std::vector<Ray> rays = make_rays(origins, directions, tmin, tmax);
+            const std::vector<float> t = ray_times(times, rays.size());
             py::array_t<bool> out(static_cast<py::ssize_t>(rays.size()));
             static_assert(sizeof(bool) == sizeof(std::uint8_t));
             {
               const py::gil_scoped_release release;
               const Lock lock(ps.mutex);
-              ps.s.occluded(rays, std::span<std::uint8_t>(reinterpret_cast<std::uint8_t*>(out.mutable_data()), rays.size()));
+              const std::span<std::uint8_t> o(reinterpret_cast<std::uint8_t*>(out.mutable_data()), rays.size());
+              if (t.empty()) ps.s.occluded(rays, o);
+              else ps.s.occluded(rays, t, o);
             }
             return out;
           },
           py::arg("origins"), py::arg("directions"), py::arg("tmin") = 0.0f,
-          py::arg("tmax") = std::numeric_limits<float>::infinity(),
-          "Whether anything is hit in (tmin, tmax), per ray: a bool array. Rays are checked as intersect's.")
+          py::arg("tmax") = std::numeric_limits<float>::infinity(), py::arg("times") = py::none(),
+          "Whether anything is hit in (tmin, tmax), per ray: a bool array. Rays are checked as intersect's; times as intersect's.")
       .def(
           "save",
           [](py::handle self, py::handle path) {
@@ -219,6 +236,8 @@ PYBIND11_MODULE(_atracer, m) {
       .def_property_readonly("name", [](py::handle self) { return self_of(self).s.name(); })
       .def_property_readonly("triangle_count", [](py::handle self) { return self_of(self).s.triangle_count(); })
       .def_property_readonly("vertex_count", [](py::handle self) { return self_of(self).s.vertex_count(); })
+      .def_property_readonly("moves", [](py::handle self) { return self_of(self).s.moves(); },
+                             "Whether it is a motion-blur structure (built with close=).")
       .def("describe", [](py::handle self) {
         const PyStructure& ps = self_of(self);
         const Lock lock(ps.mutex);

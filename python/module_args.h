@@ -112,6 +112,16 @@ inline std::vector<Ray> make_rays(py::handle origins, py::handle directions, py:
   return rays;
 }
 
+/// times= of intersect and occluded: None (empty: no times), one number for
+/// every ray, or one per ray; each in [0, 1] (Structure checks, naming the ray).
+inline std::vector<float> ray_times(py::handle obj, std::size_t n) {
+  if (obj.is_none()) return {};
+  const PerRay t = per_ray(obj, n, "times");
+  std::vector<float> out(n);
+  for (std::size_t i = 0; i < n; ++i) out[i] = t[i];
+  return out;
+}
+
 /// A Python integer (or NumPy integer) in [lo, hi]; anything else is a ValueError.
 inline long long int_arg(py::handle obj, const char* what, long long lo, long long hi) {
   if (py::isinstance<py::bool_>(obj) || !py::hasattr(obj, "__index__"))

@@ -88,6 +88,26 @@ class Structure {
   void intersect(std::span<Ray> rays, std::span<Hit> hits, unsigned threads = 0) const;
   void occluded(std::span<const Ray> rays, std::span<std::uint8_t> occluded, unsigned threads = 0) const;
 
+  /// Motion blur (issue 47): structure `name` (bvh8, brute; embree,
+  /// embree-low, embree-high with Embree) over triangles that move linearly
+  /// from `open` (time 0) to `close` (time 1, as many vertices). Its rays
+  /// carry a time in [0, 1] (the calls below); the calls without one trace
+  /// at time 0. It cannot be saved. Throws Error for a structure without
+  /// motion blur, or as the constructor does.
+  static Structure motion_blur(const std::string& name, std::span<const Vec3> open, std::span<const Vec3> close,
+                               std::span<const Index3> triangles, const BuildConfig& config = {});
+  /// Whether it was made by motion_blur().
+  bool moves() const;
+  /// New positions at both ends (a motion-blur structure only); refit(v) is refit(v, v).
+  void refit(std::span<const Vec3> open, std::span<const Vec3> close);
+  /// Rays at a time (motion blur only: Error otherwise, and for a time outside [0, 1]).
+  bool intersect(Ray& ray, float time, Hit& hit) const;
+  bool occluded(const Ray& ray, float time) const;
+  /// Batches of rays at times[i] (as long as rays).
+  void intersect(std::span<Ray> rays, std::span<const float> times, std::span<Hit> hits, unsigned threads = 0) const;
+  void occluded(std::span<const Ray> rays, std::span<const float> times, std::span<std::uint8_t> occluded,
+                unsigned threads = 0) const;
+
   std::string name() const;
   /// One line: layout, node size, node and leaf counts, depth.
   std::string describe() const;

@@ -65,12 +65,17 @@ struct Structure::Impl {
     indices = flat_indices(t, v.size());
     vertices.assign(v.begin(), v.end());
   }
-  std::vector<Vec3> vertices;
+  std::vector<Vec3> vertices;       ///< With motion blur: at the shutter's open.
+  std::vector<Vec3> close;          ///< Motion blur: at the shutter's close; else empty.
   std::vector<std::uint32_t> indices;
   BuildConfig config;
   std::unique_ptr<Accel> accel;
+  MotionAccel* motion = nullptr;    ///< accel, where it is a motion-blur structure.
   SceneView view() const { return {vertices, indices}; }
+  SceneView close_view() const { return {close, indices}; }
 };
+
+
 
 Structure::Structure(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
 
@@ -109,6 +114,10 @@ Structure::Impl& Structure::impl() const {
 
 void Structure::refit(std::span<const Vec3> vertices) {
   Impl& m = impl();
+  if (m.motion) {  // a motion-blur structure that stops moving
+    refit(vertices, vertices);
+    return;
+  }
   if (vertices.size() != m.vertices.size())
     throw Error("refit needs " + std::to_string(m.vertices.size()) + " vertices (the built mesh's), got " +
                 std::to_string(vertices.size()));
@@ -119,6 +128,7 @@ void Structure::refit(std::span<const Vec3> vertices) {
 
 void Structure::save(const std::string& path) const {
   const Impl& m = impl();
+  if (m.motion) throw Error("a motion-blur structure cannot be saved (it is built from both ends of the shutter)");
   save_structure_file(path, *m.accel, m.view(), m.config);
 }
 
@@ -148,21 +158,41 @@ void for_each_ray(std::size_t n, unsigned threads, const PerRay& per_ray) {
 
 }  // namespace
 
-void trace_intersect(const Accel& a, std::span<Ray> rays, std::span<Hit> hits, unsigned threads) {
+namespace {
+/// The motion-blur structure behind `a` where `times` is given (checked
+/// against the rays, each time in [0, 1]), else null.
+const MotionAccel* timed(const Accel& a, std::size_t rays, std::span<const float> times) {
+  if (times.empty()) return nullptr;
+  if (times.size() != rays) throw Error(std::to_string(rays) + " rays but " + std::to_string(times.size()) + " times");
+  const auto* m = dynamic_cast<const MotionAccel*>(&a);
+  if (!m) throw Error("rays with times need a motion-blur structure (built with the mesh at the shutter's close)");
+  for (std::size_t i = 0; i < times.size(); ++i)
+    if (!time_in_shutter(times[i])) throw Error("ray " + std::to_string(i) + ": its time " + std::to_string(times[i]) + " is not in [0, 1]");
+  return m;
+}
+}  // namespace
+
+void trace_intersect(const Accel& a, std::span<Ray> rays, std::span<Hit> hits, unsigned threads, std::span<const float> times) {
   if (hits.size() != rays.size())
     throw Error("intersect: " + std::to_string(rays.size()) + " rays but room for " + std::to_string(hits.size()) + " hits");
   for (std::size_t i = 0; i < rays.size(); ++i) check_ray(rays[i], i, true);  // before any is traced
+  const MotionAccel* m = timed(a, rays.size(), times);
   for_each_ray(rays.size(), threads, [&](std::size_t i) {
     hits[i] = Hit{};
-    a.intersect(rays[i], hits[i]);
+    if (m) m->intersect_at(rays[i], times[i], hits[i]);
+    else a.intersect(rays[i], hits[i]);
   });
 }
 
-void trace_occluded(const Accel& a, std::span<const Ray> rays, std::span<std::uint8_t> occluded, unsigned threads) {
+void trace_occluded(const Accel& a, std::span<const Ray> rays, std::span<std::uint8_t> occluded, unsigned threads,
+                    std::span<const float> times) {
   if (occluded.size() != rays.size())
     throw Error("occluded: " + std::to_string(rays.size()) + " rays but room for " + std::to_string(occluded.size()) + " answers");
   for (std::size_t i = 0; i < rays.size(); ++i) check_ray(rays[i], i, true);
-  for_each_ray(rays.size(), threads, [&](std::size_t i) { occluded[i] = a.occluded(rays[i]) ? 1 : 0; });
+  const MotionAccel* m = timed(a, rays.size(), times);
+  for_each_ray(rays.size(), threads, [&](std::size_t i) {
+    occluded[i] = (m ? m->occluded_at(rays[i], times[i]) : a.occluded(rays[i])) ? 1 : 0;
+  });
 }
 
 unsigned resolve_api_threads(unsigned threads, const char* what) { return resolve_threads(threads, what); }
@@ -179,6 +209,67 @@ void Structure::intersect(std::span<Ray> rays, std::span<Hit> hits, unsigned thr
 void Structure::occluded(std::span<const Ray> rays, std::span<std::uint8_t> occluded, unsigned threads) const {
   const Impl& m = impl();
   trace_occluded(*m.accel, rays, occluded, batch_threads(threads, m.config.threads, "occluded"));
+}
+
+Structure Structure::motion_blur(const std::string& name, std::span<const Vec3> open, std::span<const Vec3> close,
+                                 std::span<const Index3> triangles, const BuildConfig& config) {
+  auto accel = make_motion_accel(name);
+  BuildConfig resolved = config;
+  resolved.threads = resolve_threads(config.threads, "build");
+  resolved.validate();
+  if (close.size() != open.size())
+    throw Error("motion blur: " + std::to_string(open.size()) + " vertices at the shutter's open but " + std::to_string(close.size()) +
+                " at its close");
+  auto impl = std::make_unique<Impl>(open, triangles);
+  check_vertices(close);
+  impl->close.assign(close.begin(), close.end());
+  impl->config = resolved;
+  try {
+    accel->build_motion(impl->view(), impl->close_view(), resolved);
+  } catch (const std::bad_alloc&) {
+    throw Error(name + ": out of memory building the motion-blur structure for " + std::to_string(triangles.size()) + " triangles");
+  }
+  impl->motion = accel.get();
+  impl->accel = std::move(accel);
+  return Structure(std::move(impl));
+}
+
+bool Structure::moves() const { return impl().motion != nullptr; }
+
+void Structure::refit(std::span<const Vec3> open, std::span<const Vec3> close) {
+  Impl& m = impl();
+  if (!m.motion) throw Error("refit with two vertex arrays needs a motion-blur structure (Structure::motion_blur)");
+  if (open.size() != m.vertices.size() || close.size() != m.vertices.size())
+    throw Error("refit needs " + std::to_string(m.vertices.size()) + " vertices at each end (the built mesh's), got " +
+                std::to_string(open.size()) + " and " + std::to_string(close.size()));
+  check_vertices(open);
+  check_vertices(close);
+  std::copy(open.begin(), open.end(), m.vertices.begin());
+  std::copy(close.begin(), close.end(), m.close.begin());
+  m.motion->refit_motion(m.view(), m.close_view());
+}
+
+bool Structure::intersect(Ray& ray, float time, Hit& hit) const {
+  const Impl& m = impl();
+  check_ray(ray, 0, false);
+  return timed(*m.accel, 1, std::span<const float>(&time, 1))->intersect_at(ray, time, hit);
+}
+
+bool Structure::occluded(const Ray& ray, float time) const {
+  const Impl& m = impl();
+  check_ray(ray, 0, false);
+  return timed(*m.accel, 1, std::span<const float>(&time, 1))->occluded_at(ray, time);
+}
+
+void Structure::intersect(std::span<Ray> rays, std::span<const float> times, std::span<Hit> hits, unsigned threads) const {
+  const Impl& m = impl();
+  trace_intersect(*m.accel, rays, hits, batch_threads(threads, m.config.threads, "intersect"), times);
+}
+
+void Structure::occluded(std::span<const Ray> rays, std::span<const float> times, std::span<std::uint8_t> occluded,
+                         unsigned threads) const {
+  const Impl& m = impl();
+  trace_occluded(*m.accel, rays, occluded, batch_threads(threads, m.config.threads, "occluded"), times);
 }
 
 std::string Structure::name() const { return impl().accel->name(); }
