@@ -196,6 +196,15 @@ TEST(MotionRender, TheCliTakesTheShutterAndRefusesWhatCannotBlur) {
             0)
       << out;
   EXPECT_EQ(file_lines(dir + "/s.csv").size(), 5u);
+  // --frames 1:1 blurs frame 1 towards frame 2 as the whole run does (the frame after the range is kept, not rendered).
+  ASSERT_EQ(run_command(std::string(ATRACER_BINARY) + " render --animate explode:4 -scn marbles --shutter 1 --spp 2 -res 16 16 -save -q --frames 1:1 --out " +
+                            dir + "/one -statsFile " + dir + "/one.csv 2>&1",
+                        &out),
+            0)
+      << out;
+  EXPECT_EQ(file_lines(dir + "/one.csv").size(), 2u);
+  EXPECT_EQ(read_text(dir + "/one/frame_00001.png"), read_text(dir + "/frame_00001.png"));
+  EXPECT_FALSE(std::filesystem::exists(dir + "/one/frame_00002.png"));
   for (const auto& [flags, fragment] : std::vector<std::pair<std::string, std::string>>{
            {"--shutter 1 --structure sbih", "no motion blur"},
            {"--shutter 2", "[0, 1]"},

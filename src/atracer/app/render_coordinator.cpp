@@ -82,7 +82,7 @@ struct RenderCoordinator::Assembly {
 RenderCoordinator::RenderCoordinator(const Options& o, const Scene& scene, std::vector<std::size_t> todo,
                                      unsigned ranks, StatsWriter* stats, std::ostream& log, bool ordered,
                                      std::map<std::size_t, std::string> kept, const std::vector<std::size_t>& starts)
-    : o_(o), first_frame_(o.frames ? o.frames->first : 0), scene_frames_(scene.frame_count()), todo_(std::move(todo)),
+    : o_(o), first_frame_(o.frames ? o.frames->first : 0), scene_frames_(scene.rendered_frame_count()), todo_(std::move(todo)),
       chunks_(todo_, o.rebuild_every, ranks, o.chunk, starts), stats_(stats), log_(log), ordered_(ordered),
       done_(scene_frames_, false), in_todo_(scene_frames_, false), load_(std::max(1u, ranks)) {
   skipped_ = scene_frames_ - todo_.size();

@@ -58,7 +58,7 @@ std::vector<std::size_t> frames_to_render(const Options& o, const Scene& scene,
   const std::size_t first = o.frames ? o.frames->first : 0;
   const bool need_row = rows && o.resume && fs::is_regular_file(o.stats_file);
   std::vector<std::size_t> todo;
-  for (std::size_t f = 0; f < scene.frame_count(); ++f) {
+  for (std::size_t f = 0; f < scene.rendered_frame_count(); ++f) {
     if (o.resume) check_interrupt(o.out_dir);
     const bool skip = o.resume && (!need_row || rows->count(first + f)) && frame_files_whole(o, first + f);
     if (!skip) todo.push_back(f);
@@ -186,11 +186,11 @@ void render_share(RenderCoordinator& coord, FrameRenderer& renderer, const Optio
 
 void log_job_start(std::ostream& log, const Options& o, const Scene& scene, const Accel& accel, std::size_t todo,
                    const std::string& extra) {
-  log << "scene " << scene.name << ": " << scene.world_triangle_count() << " triangles, " << scene.frame_count()
+  log << "scene " << scene.name << ": " << scene.world_triangle_count() << " triangles, " << scene.rendered_frame_count()
       << " frames; structure " << accel.name() << "; " << o.render.width << "x" << o.render.height << ", "
       << o.render.threads << " thread(s)" << extra << "\n";
   if (o.resume)
-    log << "resume: " << scene.frame_count() - todo << " frame(s) already whole in " << o.out_dir << ", " << todo
+    log << "resume: " << scene.rendered_frame_count() - todo << " frame(s) already whole in " << o.out_dir << ", " << todo
         << " to render\n";
 }
 

@@ -26,6 +26,7 @@ SceneRequest scene_request(const Options& o) {
   r.load = o.load;
   if (!o.animate.empty()) r.animate = AnimationRequest{o.animate, o.animate_frames, o.animate_seed};
   r.frames = o.frames;
+  r.keep_next_frame = o.shutter.on() && (o.command == "render" || o.command == "query");
   return r;
 }
 

@@ -201,6 +201,11 @@ struct Scene {
   /// none (Instancing::soupless).
   std::size_t world_triangle_count() const;
   std::size_t frame_count() const { return frames ? frames->frame_count() : 0; }
+  /// Frames at the end that are not rendered: --frames A:B with --shutter
+  /// keeps frame B + 1, which B's shutter closes in (SceneRequest::keep_next_frame).
+  std::size_t trailing_frames = 0;
+  /// The frames a job renders: all but the trailing ones.
+  std::size_t rendered_frame_count() const { return frame_count() - trailing_frames; }
   const Camera& camera_at(std::size_t frame) const {
     return frame < frame_cameras.size() ? frame_cameras[frame] : camera;
   }

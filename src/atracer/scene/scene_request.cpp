@@ -53,7 +53,13 @@ Scene load_scene(const SceneRequest& r) {
                            r.animate->seed);
     ensure_camera_and_light(scene);
   }
-  if (r.frames) scene = select_frames(std::move(scene), *r.frames);
+  if (r.frames) {
+    FrameRange range = *r.frames;
+    const bool next = r.keep_next_frame && range.last + 1 < scene.frame_count();
+    if (next) ++range.last;
+    scene = select_frames(std::move(scene), range);
+    scene.trailing_frames = next ? 1 : 0;
+  }
   // Last: --animate rigid makes instances of its own, which --flatten drops too.
   if (flatten) flatten_instances(scene);
   return scene;

@@ -28,6 +28,9 @@ struct SceneRequest {
   LoadOptions load;          ///< --tessellation, --smooth / --flat.
   std::optional<AnimationRequest> animate;  ///< --animate.
   std::optional<FrameRange> frames;         ///< --frames A:B (after the animation).
+  /// --frames with --shutter: the frame after B too, where the scene has it
+  /// (Scene::trailing_frames): the last frame's shutter closes in it.
+  bool keep_next_frame = false;
 
   /// A request as load_mesh and Python take a scene: a catalog name when the
   /// catalog has one and no file of that name exists, else a path.
