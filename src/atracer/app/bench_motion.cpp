@@ -105,6 +105,7 @@ void Bench::motion_blur(const Scene& scene, const std::string& name) {
       if (set->rays.empty()) continue;
       const bool any = set == &shadow;
       std::vector<Figure*> figs;
+      figs.reserve(built.size());
       for (const auto& b : built) figs.push_back(&figure(exp, name, b.first, "Mrays/s", th));
       for (const auto& b : built) (void)motion_rate(*b.second, *set, any, th);  // warm-up
       for (unsigned r = 0; r < o_.reps; ++r)

@@ -145,8 +145,9 @@ MemoryStats EmbreeMotion::memory() const {
 }
 
 std::string EmbreeMotion::describe() const {
-  return name() + " with motion blur (two time steps): Intel Embree " RTC_VERSION_STRING " (" +
-         std::to_string(impl_->triangle_count) + " triangles)";
+  static constexpr const char* kVersion = RTC_VERSION_STRING;
+  return name() + " with motion blur (two time steps): Intel Embree " + kVersion + " (" + std::to_string(impl_->triangle_count) +
+         " triangles)";
 }
 
 }  // namespace atracer
