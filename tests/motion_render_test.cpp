@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstring>
 
 #include "atracer/accel/motion_accel.h"
 #include "atracer/anim/shutter.h"
@@ -14,6 +15,7 @@
 #include "atracer/render/renderer.h"
 #include "atracer/scene/forest.h"
 #include "atracer/scene/procedural.h"
+#include "atracer/scene/scene_request.h"
 #include "test_util.h"
 
 namespace atracer::test {
@@ -210,7 +212,10 @@ TEST(MotionRender, TheCliTakesTheShutterAndRefusesWhatCannotBlur) {
            {"--shutter 2", "[0, 1]"},
            {"--shutter-offset 0.5", "with --shutter"},
            {"--shutter 0.5 --shutter-offset 3", "[-1, 1]"},
-           {"--shutter 1 -fpb auto --async-rebuild ready", "--async-rebuild"}}) {
+           {"--shutter 1 -fpb auto --async-rebuild ready", "--async-rebuild"},
+           {"--shutter 1 --shutter-offset -0.5 --frames 0:1", "--frames with --shutter"},
+           {"--shutter 0.5 --shutter-offset 0.75 --frames 0:1", "--frames with --shutter"},
+           {"--shutter 1 -f", "the viewer"}}) {
     ASSERT_EQ(run_command(std::string(ATRACER_BINARY) + " render -scn marbles -res 8 8 -q " + flags + " 2>&1", &out), 2)
         << flags << ": " << out;
     EXPECT_NE(out.find(fragment), std::string::npos) << flags << ": " << out;
@@ -236,6 +241,33 @@ std::string moving_quad(const std::string& dir) {
   return dir + "/q_%d.obj";
 }
 
+TEST(MotionRender, AShutterAcrossAChangeOfTopologyDoesNotMove) {
+  const std::string dir = temp_dir("motion_topology");
+  const std::string quad = "v 0 0 Z\nv 1 0 Z\nv 0 1 Z\nv 1 1 Z\nf 1 2 3\nf 2 4 3\n";
+  const std::string five = "v 0 0 Z\nv 1 0 Z\nv 0 1 Z\nv 1 1 Z\nv 2 0 Z\nf 1 2 3\nf 2 4 3\nf 2 5 4\n";
+  const std::string frames[] = {quad, quad, five, five};
+  for (int f = 0; f < 4; ++f) {
+    std::string text = frames[f];
+    for (auto at = text.find('Z'); at != std::string::npos; at = text.find('Z')) text.replace(at, 1, std::to_string(0.1 * f));
+    write_text(dir + "/t_" + std::to_string(f) + ".obj", text);
+  }
+  SceneRequest r;
+  r.path = dir + "/t_%d.obj";
+  const Scene scene = load_scene(r);
+  ASSERT_EQ(scene.frame_count(), 4u);
+  const FrameData f1(scene, 1), f2(scene, 2);
+  ShutterFrames centred(Shutter{1.0f, -0.5f});
+  centred.load(scene, 2);  // 1.5 to 2.5: its open lies across the change at frame 2
+  for (const SceneView& v : {centred.open(), centred.close()})
+    EXPECT_TRUE(std::equal(v.positions.begin(), v.positions.end(), f2.view().positions.begin(), f2.view().positions.end()));
+  centred.load(scene, 3);  // 2.5 to the last frame, clamped: within one topology, so it moves
+  EXPECT_NE(centred.open().positions[0], centred.close().positions[0]);
+  ShutterFrames whole(Shutter{1.0f, 0.0f});
+  whole.load(scene, 1);  // 1 to 2 crosses it too
+  EXPECT_TRUE(std::equal(whole.close().positions.begin(), whole.close().positions.end(), f1.view().positions.begin(),
+                         f1.view().positions.end()));
+}
+
 TEST(MotionQuery, RaysWithTimesMeetTheMeshWhereItIsThen) {
   const std::string dir = temp_dir("motion_query");
   const std::string scene = moving_quad(dir);
@@ -256,9 +288,15 @@ TEST(MotionQuery, RaysWithTimesMeetTheMeshWhereItIsThen) {
   for (const float t : {0.0f, 0.5f})
     for (const float f : {0.1f, 0.2f, 10.0f, 0.0f, 0.0f, -1.0f, 0.0f, kInfinity, t}) bin.append(reinterpret_cast<const char*>(&f), 4);
   write_text(dir + "/r.bin", bin);
-  ASSERT_EQ(run_command(std::string(ATRACER_BINARY) + " query --shutter 1 --any --binary --scene " + scene + " --rays " + dir +
+  ASSERT_EQ(run_command(std::string(ATRACER_BINARY) + " query --shutter 1 --binary --scene " + scene + " --rays " + dir +
                             "/r.bin --hits " + dir + "/h.bin", &out), 0) << out;
-  EXPECT_EQ(read_text(dir + "/h.bin").size(), 16u + 2 * 16u);
+  const std::string h = read_text(dir + "/h.bin");
+  ASSERT_EQ(h.size(), 16u + 2 * 16u);
+  for (int i = 0; i < 2; ++i) {
+    float t = 0;
+    std::memcpy(&t, h.data() + 16 + 16 * i, 4);
+    EXPECT_NEAR(t, 10.0f - 0.5f * static_cast<float>(i), 1e-5f) << "binary ray " << i;  // times 0 and 0.5
+  }
   // A time without --shutter, or outside [0, 1], names the line.
   write_text(dir + "/bad.txt", "0 0 10 0 0 -1\n0 0 10 0 0 -1 0.5\n");
   EXPECT_EQ(run_command(std::string(ATRACER_BINARY) + " query --scene " + scene + " --rays " + dir + "/bad.txt", &out), 1);

@@ -238,6 +238,37 @@ TEST_P(MotionStructure, HoldOutMeshAtTenThousandRandomTimes) {
   EXPECT_EQ(compare_motion(*a, *ref, tr, exact, s.open.view(), s.close.view()), "");
 }
 
+TEST_P(MotionStructure, AgreesWithBruteFarFromTheOrigin) {
+  // The lerps round by ulps of the coordinates, not of the distance from the
+  // ray's origin: a scene at 3e4 traced by rays that start among its triangles.
+  if (GetParam().rfind("embree", 0) == 0)
+    GTEST_SKIP() << "Embree lerps in its own roundings: at 3e4 its t parts from the reference's by ulps of the coordinates";
+  const bool exact = true;
+  const Scene base = make_explode(make_random_triangles(kSanitized ? 400 : 2000, 61), 4, 62);
+  std::vector<std::vector<Vec3>> frames;
+  for (std::size_t f = 0; f < base.frame_count(); ++f) {
+    std::vector<Vec3> p;
+    base.frames->positions(f, p);
+    for (Vec3& v : p) v = v + Vec3{3e4f, -2e4f, 1e4f};
+    frames.push_back(std::move(p));
+  }
+  Scene moved = base;
+  moved.frames = std::make_shared<StoredFrames>(std::move(frames));
+  moved.camera.eye = moved.camera.eye + Vec3{3e4f, -2e4f, 1e4f};
+  moved.camera.look_at = moved.camera.look_at + Vec3{3e4f, -2e4f, 1e4f};
+  const Shutter s(std::move(moved), 2);
+  const TimedRays tr = timed_rays(s.open.view(), s.scene.camera, 63, kSanitized ? 20 : 2);
+  for (const bool watertight : {false, true}) {
+    BuildConfig config;
+    config.watertight = watertight;
+    auto ref = make_motion_accel("brute");
+    ref->build_motion(s.open.view(), s.close.view(), config);
+    auto a = make_motion_accel(GetParam());
+    a->build_motion(s.open.view(), s.close.view(), config);
+    EXPECT_EQ(compare_motion(*a, *ref, tr, exact, s.open.view(), s.close.view()), "") << (watertight ? "watertight" : "Moeller-Trumbore");
+  }
+}
+
 std::vector<std::string> motion_structures_under_test() {
   std::vector<std::string> out;
   for (const auto& n : motion_accel_names())

@@ -14,11 +14,13 @@ namespace atracer {
 
 void MotionAccel::intersect_batch_at(std::span<Ray> rays, std::span<const float> times, std::span<Hit> hits,
                                      TraversalStats* stats) const {
+  ATRACER_CHECK(times.size() == rays.size() && hits.size() == rays.size(), "intersect_batch_at: one time and one hit a ray");
   for (std::size_t i = 0; i < rays.size(); ++i) intersect_at(rays[i], times[i], hits[i], stats);
 }
 
 void MotionAccel::occluded_batch_at(std::span<const Ray> rays, std::span<const float> times, std::span<std::uint8_t> out,
                                     TraversalStats* stats) const {
+  ATRACER_CHECK(times.size() == rays.size() && out.size() == rays.size(), "occluded_batch_at: one time and one answer a ray");
   for (std::size_t i = 0; i < rays.size(); ++i) out[i] = occluded_at(rays[i], times[i], stats) ? 1 : 0;
 }
 
@@ -46,6 +48,10 @@ std::unique_ptr<MotionAccel> make_motion_accel(const std::string& name) {
   if (name == "embree") return std::make_unique<EmbreeMotion>(EmbreeQuality::Medium);
   if (name == "embree-low") return std::make_unique<EmbreeMotion>(EmbreeQuality::Low);
   if (name == "embree-high") return std::make_unique<EmbreeMotion>(EmbreeQuality::High);
+#endif
+#ifndef ATRACER_HAVE_EMBREE
+  if (name.rfind("embree", 0) == 0)
+    throw Error("structure '" + name + "' is unavailable: this build has no Embree (install libembree-dev and rebuild)");
 #endif
   std::string known;
   for (const auto& n : motion_accel_names()) known += (known.empty() ? "" : ", ") + n;

@@ -46,9 +46,9 @@ void check_motion_views(const SceneView& open, const SceneView& close);
 /// Whether a ray time is one the structures answer: in [0, 1] (false for NaN).
 inline bool time_in_shutter(float time) { return time >= 0.0f && time <= 1.0f; }
 
-/// The motion-blur form of structure `name` (an Accel registry name or
-/// alias): bvh8, brute, or with Embree embree (embree-low, embree-high: its
-/// own motion blur at that quality). Throws Error for any other, naming those.
+/// The motion-blur form of structure `name`: bvh8, brute, or with Embree
+/// embree (embree-low, embree-high: its own motion blur at that quality).
+/// Throws Error for any other, naming those.
 std::unique_ptr<MotionAccel> make_motion_accel(const std::string& name);
 /// The structures make_motion_accel makes.
 std::vector<std::string> motion_accel_names();

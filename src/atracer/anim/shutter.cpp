@@ -22,20 +22,19 @@ Camera lerp_camera(const Camera& open, const Camera& close, float time) {
   return c;
 }
 
-void TimedFrame::load(const Scene& scene, double tau, std::size_t keep) {
+bool TimedFrame::load(const Scene& scene, double tau, std::size_t keep) {
   const std::size_t frames = scene.frame_count();
   tau = std::clamp(tau, 0.0, static_cast<double>(frames - 1));
   auto f0 = static_cast<std::size_t>(std::floor(tau));
   const auto fraction = static_cast<float>(tau - static_cast<double>(f0));
   std::size_t f1 = std::min(f0 + 1, frames - 1);
-  if (scene.topology_at(f0) != scene.topology_at(keep) || scene.topology_at(f1) != scene.topology_at(keep)) {
-    f0 = f1 = keep;
-  }
+  const bool same = scene.topology_at(f0) == scene.topology_at(keep) && scene.topology_at(f1) == scene.topology_at(keep);
+  if (!same) f0 = f1 = keep;
   lerped_ = fraction > 0 && f1 != f0;
   if (!a_) a_ = std::make_unique<FrameData>(scene, f0);
   else a_->load(scene, f0);
   camera_ = scene.camera_at(f0);
-  if (!lerped_) return;
+  if (!lerped_) return same;
   if (!b_) b_ = std::make_unique<FrameData>(scene, f1);
   else b_->load(scene, f1);
   const SceneView va = a_->view(), vb = b_->view();
@@ -44,6 +43,7 @@ void TimedFrame::load(const Scene& scene, double tau, std::size_t keep) {
   normals_.resize(va.normals.size());
   for (std::size_t i = 0; i < normals_.size(); ++i) normals_[i] = lerp_point(va.normals[i], vb.normals[i], fraction);
   camera_ = lerp_camera(camera_, scene.camera_at(f1), fraction);
+  return same;
 }
 
 SceneView TimedFrame::view() const {
@@ -57,8 +57,12 @@ SceneView TimedFrame::view() const {
 
 void ShutterFrames::load(const Scene& scene, std::size_t frame) {
   const double open = static_cast<double>(frame) + static_cast<double>(shutter_.offset);
-  open_.load(scene, open, frame);
-  close_.load(scene, open + static_cast<double>(shutter_.length), frame);
+  const bool a = open_.load(scene, open, frame);
+  const bool b = close_.load(scene, open + static_cast<double>(shutter_.length), frame);
+  if (!a || !b) {  // a change of topology within the shutter: the frame does not move
+    open_.load(scene, static_cast<double>(frame), frame);
+    close_.load(scene, static_cast<double>(frame), frame);
+  }
 }
 
 }  // namespace atracer

@@ -34,7 +34,8 @@ class TimedFrame {
   /// lerped towards the next by the fraction. Where the two frames' triangles
   /// differ (Scene::topologies) it is the frame `keep` instead (the frame
   /// whose shutter this is: motion across a change of topology is not blurred).
-  void load(const Scene& scene, double tau, std::size_t keep);
+  /// Returns false where it fell back to `keep`.
+  bool load(const Scene& scene, double tau, std::size_t keep);
   SceneView view() const;
   const Camera& camera() const { return camera_; }
 
@@ -45,7 +46,9 @@ class TimedFrame {
   Camera camera_;
 };
 
-/// The shutter's two ends for a frame: what a motion-blur structure builds from.
+/// The shutter's two ends for a frame: what a motion-blur structure builds
+/// from. Where either end would cross a change of topology, both are the
+/// frame itself (it does not move).
 class ShutterFrames {
  public:
   explicit ShutterFrames(Shutter s) : shutter_(s) {}

@@ -161,6 +161,11 @@ void for_each_ray(std::size_t n, unsigned threads, const PerRay& per_ray) {
 namespace {
 /// The motion-blur structure behind `a` where `times` is given (checked
 /// against the rays, each time in [0, 1]), else null.
+/// The calls that take times: one a ray (none is a wrong count too), on a motion-blur structure.
+void check_times(bool motion, std::size_t rays, std::size_t times) {
+  if (times != rays) throw Error(std::to_string(rays) + " rays but " + std::to_string(times) + " times");
+  if (!motion) throw Error("rays with times need a motion-blur structure (built with the mesh at the shutter's close)");
+}
 const MotionAccel* timed(const Accel& a, std::size_t rays, std::span<const float> times) {
   if (times.empty()) return nullptr;
   if (times.size() != rays) throw Error(std::to_string(rays) + " rays but " + std::to_string(times.size()) + " times");
@@ -263,12 +268,14 @@ bool Structure::occluded(const Ray& ray, float time) const {
 
 void Structure::intersect(std::span<Ray> rays, std::span<const float> times, std::span<Hit> hits, unsigned threads) const {
   const Impl& m = impl();
+  check_times(m.motion != nullptr, rays.size(), times.size());
   trace_intersect(*m.accel, rays, hits, batch_threads(threads, m.config.threads, "intersect"), times);
 }
 
 void Structure::occluded(std::span<const Ray> rays, std::span<const float> times, std::span<std::uint8_t> occluded,
                          unsigned threads) const {
   const Impl& m = impl();
+  check_times(m.motion != nullptr, rays.size(), times.size());
   trace_occluded(*m.accel, rays, occluded, batch_threads(threads, m.config.threads, "occluded"), times);
 }
 

@@ -246,8 +246,14 @@ Options parse_options(const std::vector<std::string>& args) {
     if (!given.count("structure")) o.structure = "bvh8";
     try { (void)make_motion_accel(o.structure); } catch (const Error& e) { throw UsageError(given.count("structure") ? given["structure"] + ": " + e.what() : e.what()); }
     if (o.async_rebuild) throw UsageError("--shutter cannot be combined with " + given["async-rebuild"]);
-    if (o.command == "build" || o.command == "info" || o.command == "view")
-      throw UsageError("--shutter belongs to 'atracer render' and 'atracer query' (" + o.command + " builds one instant)");
+    if (o.command == "build" || o.command == "info" || o.command == "view" || (o.loop && !o.headless_loop))
+      throw UsageError("--shutter belongs to 'atracer render' and 'atracer query' (" +
+                       (o.command == "render" ? std::string("the viewer") : o.command) + " shows one instant)");
+    // --frames keeps the frame after the range (Scene::trailing_frames): a
+    // shutter that opens before its frame or closes past the next would need more.
+    if (o.frames && (o.shutter.offset < 0 || o.shutter.offset + o.shutter.length > 1))
+      throw UsageError("--frames with --shutter needs the shutter within each frame's interval (--shutter-offset O >= 0 and "
+                       "O + S <= 1): its frames would need frames outside the range");
   }
   if (given.count("smooth") && given.count("flat"))
     throw UsageError(given["smooth"] + " and " + given["flat"] + " contradict each other: give one");

@@ -47,11 +47,23 @@ RenderContext::RenderContext(const Accel& a, const Scene& s, SceneView v, const 
     texcoord_indices = scene.texcoord_indices;
     texcoords = scene.texcoords;
   }
-  const BBox box = view.bounds();
+  size_by(view.bounds());
+}
+
+void RenderContext::size_by(const BBox& box) {
   const float extent = length(box.extent());
   diagonal = extent;
   const float magnitude = max_component(max(box.hi, -box.lo));
   epsilon = std::max(1e-5f * extent, 2e-6f * magnitude);
+}
+
+void RenderContext::set_motion(const MotionAccel& m, SceneView close_view, const Camera& close_cam) {
+  motion = &m;
+  close = close_view;
+  close_camera = close_cam;
+  BBox both = view.bounds();
+  both.extend(close.bounds());
+  size_by(both);
 }
 
 void RenderContext::intersect_batch(std::span<Ray> rays, std::span<Hit> hits, TraversalStats* stats) const {
@@ -365,7 +377,9 @@ TraversalStats render_rect(const RenderContext& ctx, const Integrator& integrato
   const bool motion = ctx.motion != nullptr;
   const bool camera_moves = motion && !(ctx.camera.eye == ctx.close_camera.eye && ctx.camera.look_at == ctx.close_camera.look_at &&
                                         ctx.camera.up == ctx.close_camera.up && ctx.camera.fov_y == ctx.close_camera.fov_y);
-  if (camera_moves) (void)PinholeCamera(ctx.close_camera, s.width, s.height);  // throws for a bad camera before any thread starts
+  // A bad close camera throws here, before any thread starts (a camera
+  // between two good ones that is not, rare, throws from the sample's worker).
+  if (camera_moves) (void)PinholeCamera(ctx.close_camera, s.width, s.height);
   constexpr float kLastTime = 0x1.fffffep-1f;
   const unsigned w = rect.x1 - rect.x0, h = rect.y1 - rect.y0;
   const unsigned tiles_x = (w + s.tile - 1) / s.tile, tiles_y = (h + s.tile - 1) / s.tile;

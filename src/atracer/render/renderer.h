@@ -51,12 +51,11 @@ struct RenderContext {
   Camera close_camera;
   float time = 0;
   RenderContext(const Accel& a, const Scene& s, SceneView v, const Camera& c);
-  void set_motion(const MotionAccel& m, SceneView close_view, const Camera& close_cam) {
-    motion = &m;
-    close = close_view;
-    close_camera = close_cam;
-  }
+  /// Also sizes `epsilon` and `diagonal` by both ends' box (an explosion grows).
+  void set_motion(const MotionAccel& m, SceneView close_view, const Camera& close_cam);
   /// What the integrators trace through: the structure, at `time` with motion blur.
+  /// epsilon and diagonal from a box.
+  void size_by(const BBox& box);
   bool intersect(Ray& ray, Hit& hit, TraversalStats* stats) const {
     return motion ? motion->intersect_at(ray, time, hit, stats) : accel.intersect(ray, hit, stats);
   }

@@ -1,6 +1,9 @@
 #include "atracer/accel/bvh8/bvh8_mb.h"
 
+#include <algorithm>
+#include <cmath>
 #include <cstdio>
+#include <limits>
 
 #include "atracer/accel/common/box_traversal.h"
 #include "atracer/accel/common/motion_leaves.h"
@@ -20,24 +23,35 @@ void Bvh8Mb::build_motion(const SceneView& open, const SceneView& close, const B
   // the corners are what is lerped (MotionLeaves).
   BuildConfig corners = config;
   corners.watertight = true;
+  ready_ = false;  // until both ends are whole: a failure half-way leaves nothing to trace
   open_.build(open, corners);
   close_.copy_tree(open_);
   close_.refit(close);
   triangles_ = open.triangle_count();
   finish_refit();
+  ready_ = true;
 }
 
 void Bvh8Mb::refit_motion(const SceneView& open, const SceneView& close) {
   check_motion_views(open, close);
   ATRACER_CHECK(open.triangle_count() == triangles_, "refit needs the topology of the last build");
+  ready_ = false;
   open_.refit(open);
   close_.refit(close);
   finish_refit();
+  ready_ = true;
 }
 
 void Bvh8Mb::finish_refit() {
   box_ = open_.bounds();
   box_.extend(close_.bounds());
+  // The lerps' roundings: the boxes' (open (1 - t) + close t) and the
+  // corners' (lerp_point) each err by up to about 2 ulps of the largest
+  // coordinate, wherever the ray starts; 16 half-ulps of it, on top of the
+  // watertight widening (which is measured from the ray's origin).
+  float largest = 0.0f;
+  for (int a = 0; a < 3; ++a) largest = std::max({largest, std::fabs(box_.lo[a]), std::fabs(box_.hi[a])});
+  lerp_pad_ = box_.empty() ? 0.0f : kLerpPadHalfUlps * 0.5f * std::numeric_limits<float>::epsilon() * largest;
   // The SAH cost of the tree halfway through the shutter is not known; the
   // two ends' mean stands for it (-fpb auto reads it).
   sah_cost_ = 0.5 * (open_.sah_cost() + close_.sah_cost());
@@ -49,10 +63,13 @@ bool Bvh8Mb::traverse(TraceRay<AnyHit>& ray, float time, Hit* hit, TraversalStat
   ATRACER_COUNT(stats, rays, 1);
   const auto& n0 = open_.nodes();
   const auto& n1 = close_.nodes();
-  if (n0.empty()) return false;
+  if (n0.empty() || !ready_) return false;
   // The box test is always widened: the lerped boxes and the lerped corners
-  // round apart by a few ulps of the coordinates.
-  const SlabRay<kW, !AnyHit> slab(box_ray<true>(ray, box_), ray);
+  // round apart by a few ulps of the coordinates (lerp_pad_), and the
+  // watertight test's own slack besides.
+  RayPrecomp rp(ray);
+  rp.widen(watertight_box_pad(box_, ray.org) + lerp_pad_);
+  const SlabRay<kW, !AnyHit> slab(rp, ray);
   const LanesFor<kPack, Watertight> lanes(ray);
   const MotionLeaves<kPack> tris(open_.triangles(), close_.triangles(), time, Watertight);
   const F t = F::broadcast(time), keep = F::broadcast(1.0f - time);

@@ -6,7 +6,8 @@
 /// lerped to t, and each triangle with its corners lerped to t
 /// (MotionLeaves). Linear motion keeps a lerped box around the lerped
 /// triangles; the box test is widened as in watertight mode (16 ulps of the
-/// scene's largest coordinate) against the lerps' roundings.
+/// scene's largest |coordinate - origin|) and by 8 ulps of the scene's
+/// largest |coordinate| against the lerps' roundings.
 #include "atracer/accel/bvh8/bvh8.h"
 #include "atracer/accel/motion_accel.h"
 
@@ -31,6 +32,9 @@ class Bvh8Mb final : public MotionAccel {
   Bvh8 open_, close_;  ///< The same tree: built for the open view, and its copy refitted to the close.
   BBox box_;           ///< Both ends' boxes: what the box test's widening is measured on.
   std::size_t triangles_ = 0;
+  bool ready_ = false;     ///< Both ends built or refitted (a failed build or refit traces nothing).
+  static constexpr float kLerpPadHalfUlps = 16.0f;
+  float lerp_pad_ = 0.0f;  ///< What the box test widens by for the lerps' roundings (finish_refit).
 };
 
 }  // namespace atracer
