@@ -5,6 +5,7 @@
 #include <cmath>
 #include <limits>
 #include <numbers>
+#include <optional>
 #include <vector>
 
 #include "atracer/anim/shutter.h"
@@ -408,6 +409,10 @@ TraversalStats render_rect(const RenderContext& ctx, const Integrator& integrato
     // per tile row), and writing them pixel by pixel cost 1.04-1.13x of a
     // two-thread raycast render (hand, kitchen, the dragon). On one thread
     // the pixels go straight to the image (the copy cost 1.4% there).
+    // Motion blur: the tile's own copy of the context, whose time each
+    // sample sets (a copy per sample was a tenth of a blurred raycast frame).
+    std::optional<RenderContext> timed;
+    if (motion) timed.emplace(ctx);
     const unsigned tw = x1 - x0;
     const bool buffered = s.threads > 1;
     thread_local std::vector<Vec3> tile_linear;
@@ -446,10 +451,11 @@ TraversalStats render_rect(const RenderContext& ctx, const Integrator& integrato
           if (!motion) {
             integrator.radiance_batch(ctx, std::span<const Ray>(rays, n), std::span<Rng>(rngs, n), std::span<Vec3>(value, n), stats);
           } else {
-            // Each camera ray at its own time, through radiance() on a copy of
-            // the context that carries it (a batch's rays would need one each).
+            // Each camera ray at its own time, through radiance() on the
+            // tile's copy of the context, which carries it (a batch's rays
+            // would need one each).
             for (unsigned i = 0; i < n; ++i) {
-              RenderContext at = ctx;
+              RenderContext& at = *timed;
               at.time = std::min((static_cast<float>(k) + times[i].uniform()) / static_cast<float>(s.spp), kLastTime);
               const Ray ray = camera_moves ? PinholeCamera(lerp_camera(ctx.camera, ctx.close_camera, at.time), s.width, s.height)
                                                  .ray(image_x[i], image_y[i])
