@@ -48,14 +48,7 @@ void EmbreeAccel::build(const SceneView& view, const BuildConfig& config) {
   }
   m.release_scene();
   m.start(true);
-  m.scene = rtcNewScene(m.device);
-  const RTCBuildQuality q = build_quality(quality_);
-  rtcSetSceneBuildQuality(m.scene, q);
-  // --watertight: Embree's robust mode (its own watertight triangle test and conservative traversal).
-  rtcSetSceneFlags(m.scene, static_cast<RTCSceneFlags>((quality_ == EmbreeQuality::Low ? RTC_SCENE_FLAG_DYNAMIC : 0) |
-                                                       (config.watertight ? RTC_SCENE_FLAG_ROBUST : 0)));
-  m.geometry = rtcNewGeometry(m.device, RTC_GEOMETRY_TYPE_TRIANGLE);
-  rtcSetGeometryBuildQuality(m.geometry, quality_ == EmbreeQuality::Low ? RTC_BUILD_QUALITY_REFIT : q);
+  m.geometry = new_triangle_scene(m.device, quality_, config.watertight, m.scene);
   m.vertex_count = view.positions.size();
   m.triangle_count = view.triangle_count();
   // Embree may read 16 bytes past a vertex: allocate one spare vertex.
@@ -107,29 +100,12 @@ void EmbreeAccel::refit(const SceneView& view) {
 
 bool EmbreeAccel::intersect(Ray& ray, Hit& hit, TraversalStats* stats) const {
   ATRACER_COUNT(stats, rays, 1);
-  if (!has_interval(ray) || !impl_->scene) return false;  // Embree would abort on Assertion ray.valid()
-  RTCIntersectContext ctx;
-  rtcInitIntersectContext(&ctx);
-  RTCRayHit rh;
-  fill_ray(ray, rh.ray);
-  rh.hit.geomID = RTC_INVALID_GEOMETRY_ID;
-  rh.hit.instID[0] = RTC_INVALID_GEOMETRY_ID;
-  rtcIntersect1(impl_->scene, &ctx, &rh);
-  if (rh.hit.geomID == RTC_INVALID_GEOMETRY_ID || !usable_t(rh.ray.tfar, ray.tmax)) return false;
-  ray.tmax = rh.ray.tfar;
-  hit = {rh.ray.tfar, rh.hit.primID, rh.hit.u, rh.hit.v};
-  return true;
+  return intersect1(impl_->scene, ray, hit);
 }
 
 bool EmbreeAccel::occluded(const Ray& ray, TraversalStats* stats) const {
   ATRACER_COUNT(stats, rays, 1);
-  if (!has_interval(ray) || !impl_->scene) return false;
-  RTCIntersectContext ctx;
-  rtcInitIntersectContext(&ctx);
-  RTCRay r;
-  fill_ray(ray, r);
-  rtcOccluded1(impl_->scene, &ctx, &r);
-  return r.tfar < 0.0f;  // Embree sets tfar = -inf on a hit
+  return occluded1(impl_->scene, ray);
 }
 
 void EmbreeAccel::intersect_batch(std::span<Ray> rays, std::span<Hit> hits, TraversalStats* stats) const {

@@ -81,6 +81,44 @@ void Device::check(const std::string& what) {
   throw Error("embree: " + what + " failed (" + error_name(e) + (message.empty() ? "" : ": " + message) + ")");
 }
 
+RTCGeometry new_triangle_scene(RTCDevice device, EmbreeQuality quality, bool watertight, RTCScene& scene) {
+  scene = rtcNewScene(device);
+  const RTCBuildQuality q = build_quality(quality);
+  rtcSetSceneBuildQuality(scene, q);
+  rtcSetSceneFlags(scene, static_cast<RTCSceneFlags>((quality == EmbreeQuality::Low ? RTC_SCENE_FLAG_DYNAMIC : 0) |
+                                                     (watertight ? RTC_SCENE_FLAG_ROBUST : 0)));
+  RTCGeometry geometry = rtcNewGeometry(device, RTC_GEOMETRY_TYPE_TRIANGLE);
+  rtcSetGeometryBuildQuality(geometry, quality == EmbreeQuality::Low ? RTC_BUILD_QUALITY_REFIT : q);
+  return geometry;
+}
+
+bool intersect1(RTCScene scene, Ray& ray, Hit& hit, float time) {
+  if (!has_interval(ray) || !scene) return false;  // Embree would abort on Assertion ray.valid()
+  RTCIntersectContext ctx;
+  rtcInitIntersectContext(&ctx);
+  RTCRayHit rh;
+  fill_ray(ray, rh.ray);
+  rh.ray.time = time;
+  rh.hit.geomID = RTC_INVALID_GEOMETRY_ID;
+  rh.hit.instID[0] = RTC_INVALID_GEOMETRY_ID;
+  rtcIntersect1(scene, &ctx, &rh);
+  if (rh.hit.geomID == RTC_INVALID_GEOMETRY_ID || !usable_t(rh.ray.tfar, ray.tmax)) return false;
+  ray.tmax = rh.ray.tfar;
+  hit = {rh.ray.tfar, rh.hit.primID, rh.hit.u, rh.hit.v};
+  return true;
+}
+
+bool occluded1(RTCScene scene, const Ray& ray, float time) {
+  if (!has_interval(ray) || !scene) return false;
+  RTCIntersectContext ctx;
+  rtcInitIntersectContext(&ctx);
+  RTCRay r;
+  fill_ray(ray, r);
+  r.time = time;
+  rtcOccluded1(scene, &ctx, &r);
+  return r.tfar < 0.0f;  // Embree sets tfar = -inf on a hit
+}
+
 void fill_ray(const Ray& ray, RTCRay& r) {
   r.org_x = ray.org.x; r.org_y = ray.org.y; r.org_z = ray.org.z;
   r.dir_x = ftz(ray.dir.x); r.dir_y = ftz(ray.dir.y); r.dir_z = ftz(ray.dir.z);

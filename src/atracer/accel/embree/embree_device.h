@@ -74,6 +74,19 @@ inline bool usable_t(float t, float tmax) { return std::isfinite(t) && t < tmax;
 
 /// Embree's single ray for `ray`.
 void fill_ray(const Ray& ray, RTCRay& r);
+
+/// A new scene on `device` with one new triangle geometry (returned; the
+/// caller fills, attaches and releases it) at `quality`: Low is dynamic and
+/// marked for refit; --watertight (`watertight`) is Embree's robust mode (its
+/// own watertight triangle test and conservative traversal). The soup's back
+/// end and its motion blur's share it.
+RTCGeometry new_triangle_scene(RTCDevice device, EmbreeQuality quality, bool watertight, RTCScene& scene);
+/// Closest hit of one ray through rtcIntersect1 at `time` (motion blur; 0
+/// otherwise), with the checks every structure's answer needs: a ray without
+/// an interval or a scene is a miss, a hit only a finite t below tmax.
+bool intersect1(RTCScene scene, Ray& ray, Hit& hit, float time = 0.0f);
+/// Any hit of one ray through rtcOccluded1 at `time`.
+bool occluded1(RTCScene scene, const Ray& ray, float time = 0.0f);
 /// Lanes of a 16-ray packet from rays[base, base + 16) (past the end: ray
 /// `base` again, invalid), and each lane's valid flag (-1: trace it).
 void fill_packet(std::span<const Ray> rays, std::size_t base, RTCRay16& r16, int* valid);

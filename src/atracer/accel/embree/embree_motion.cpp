@@ -63,13 +63,7 @@ void EmbreeMotion::build_motion(const SceneView& open, const SceneView& close, c
   }
   m.release_scene();
   m.start(true);
-  m.scene = rtcNewScene(m.device);
-  const RTCBuildQuality q = build_quality(quality_);
-  rtcSetSceneBuildQuality(m.scene, q);
-  rtcSetSceneFlags(m.scene, static_cast<RTCSceneFlags>((quality_ == EmbreeQuality::Low ? RTC_SCENE_FLAG_DYNAMIC : 0) |
-                                                       (config.watertight ? RTC_SCENE_FLAG_ROBUST : 0)));
-  m.geometry = rtcNewGeometry(m.device, RTC_GEOMETRY_TYPE_TRIANGLE);
-  rtcSetGeometryBuildQuality(m.geometry, quality_ == EmbreeQuality::Low ? RTC_BUILD_QUALITY_REFIT : q);
+  m.geometry = new_triangle_scene(m.device, quality_, config.watertight, m.scene);
   rtcSetGeometryTimeStepCount(m.geometry, 2);
   m.vertex_count = open.positions.size();
   m.triangle_count = open.triangle_count();
@@ -113,31 +107,12 @@ void EmbreeMotion::refit_motion(const SceneView& open, const SceneView& close) {
 
 bool EmbreeMotion::intersect_at(Ray& ray, float time, Hit& hit, TraversalStats* stats) const {
   ATRACER_COUNT(stats, rays, 1);
-  if (!has_interval(ray) || !impl_->scene) return false;
-  RTCIntersectContext ctx;
-  rtcInitIntersectContext(&ctx);
-  RTCRayHit rh;
-  fill_ray(ray, rh.ray);
-  rh.ray.time = time;
-  rh.hit.geomID = RTC_INVALID_GEOMETRY_ID;
-  rh.hit.instID[0] = RTC_INVALID_GEOMETRY_ID;
-  rtcIntersect1(impl_->scene, &ctx, &rh);
-  if (rh.hit.geomID == RTC_INVALID_GEOMETRY_ID || !usable_t(rh.ray.tfar, ray.tmax)) return false;
-  ray.tmax = rh.ray.tfar;
-  hit = {rh.ray.tfar, rh.hit.primID, rh.hit.u, rh.hit.v};
-  return true;
+  return intersect1(impl_->scene, ray, hit, time);
 }
 
 bool EmbreeMotion::occluded_at(const Ray& ray, float time, TraversalStats* stats) const {
   ATRACER_COUNT(stats, rays, 1);
-  if (!has_interval(ray) || !impl_->scene) return false;
-  RTCIntersectContext ctx;
-  rtcInitIntersectContext(&ctx);
-  RTCRay r;
-  fill_ray(ray, r);
-  r.time = time;
-  rtcOccluded1(impl_->scene, &ctx, &r);
-  return r.tfar < 0.0f;  // Embree sets tfar = -inf on a hit
+  return occluded1(impl_->scene, ray, time);
 }
 
 MemoryStats EmbreeMotion::memory() const {
