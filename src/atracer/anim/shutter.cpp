@@ -22,7 +22,7 @@ Camera lerp_camera(const Camera& open, const Camera& close, float time) {
   return c;
 }
 
-bool TimedFrame::load(const Scene& scene, double tau, std::size_t keep) {
+bool TimedFrame::load(const Scene& scene, double tau, std::size_t keep, const FrameData* kept) {
   const std::size_t frames = scene.frame_count();
   tau = std::clamp(tau, 0.0, static_cast<double>(frames - 1));
   auto f0 = static_cast<std::size_t>(std::floor(tau));
@@ -31,13 +31,17 @@ bool TimedFrame::load(const Scene& scene, double tau, std::size_t keep) {
   const bool same = scene.topology_at(f0) == scene.topology_at(keep) && scene.topology_at(f1) == scene.topology_at(keep);
   if (!same) f0 = f1 = keep;
   lerped_ = fraction > 0 && f1 != f0;
-  if (!a_) a_ = std::make_unique<FrameData>(scene, f0);
-  else a_->load(scene, f0);
+  // Frame f, the caller's `kept` where it has it loaded, else its own copy.
+  auto frame = [&](std::size_t f, std::unique_ptr<FrameData>& own) -> const FrameData* {
+    if (kept && f == keep && kept->frame() == keep) return kept;
+    if (!own) own = std::make_unique<FrameData>(scene, f);
+    else own->load(scene, f);
+    return own.get();
+  };
+  a_at_ = frame(f0, a_);
   camera_ = scene.camera_at(f0);
   if (!lerped_) return same;
-  if (!b_) b_ = std::make_unique<FrameData>(scene, f1);
-  else b_->load(scene, f1);
-  const SceneView va = a_->view(), vb = b_->view();
+  const SceneView va = a_at_->view(), vb = frame(f1, b_)->view();
   positions_.resize(va.positions.size());
   for (std::size_t i = 0; i < positions_.size(); ++i) positions_[i] = lerp_point(va.positions[i], vb.positions[i], fraction);
   normals_.resize(va.normals.size());
@@ -47,7 +51,7 @@ bool TimedFrame::load(const Scene& scene, double tau, std::size_t keep) {
 }
 
 SceneView TimedFrame::view() const {
-  SceneView v = a_->view();
+  SceneView v = a_at_->view();
   if (lerped_) {
     v.positions = positions_;
     if (!v.normals.empty()) v.normals = normals_;
@@ -55,13 +59,13 @@ SceneView TimedFrame::view() const {
   return v;
 }
 
-void ShutterFrames::load(const Scene& scene, std::size_t frame) {
+void ShutterFrames::load(const Scene& scene, std::size_t frame, const FrameData* kept) {
   const double open = static_cast<double>(frame) + static_cast<double>(shutter_.offset);
-  const bool a = open_.load(scene, open, frame);
-  const bool b = close_.load(scene, open + static_cast<double>(shutter_.length), frame);
+  const bool a = open_.load(scene, open, frame, kept);
+  const bool b = close_.load(scene, open + static_cast<double>(shutter_.length), frame, kept);
   if (!a || !b) {  // a change of topology within the shutter: the frame does not move
-    open_.load(scene, static_cast<double>(frame), frame);
-    close_.load(scene, static_cast<double>(frame), frame);
+    open_.load(scene, static_cast<double>(frame), frame, kept);
+    close_.load(scene, static_cast<double>(frame), frame, kept);
   }
 }
 

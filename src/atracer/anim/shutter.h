@@ -34,13 +34,16 @@ class TimedFrame {
   /// lerped towards the next by the fraction. Where the two frames' triangles
   /// differ (Scene::topologies) it is the frame `keep` instead (the frame
   /// whose shutter this is: motion across a change of topology is not blurred).
-  /// Returns false where it fell back to `keep`.
-  bool load(const Scene& scene, double tau, std::size_t keep);
+  /// Returns false where it fell back to `keep`. `kept`: frame `keep`
+  /// already loaded by the caller (it must outlive this frame's views), read
+  /// instead of loading that frame again; null: every frame its own.
+  bool load(const Scene& scene, double tau, std::size_t keep, const FrameData* kept = nullptr);
   SceneView view() const;
   const Camera& camera() const { return camera_; }
 
  private:
-  std::unique_ptr<FrameData> a_, b_;
+  std::unique_ptr<FrameData> a_, b_;  ///< Frames it loaded itself.
+  const FrameData* a_at_ = nullptr;    ///< The frame floor(tau): a_, or the caller's.
   std::vector<Vec3> positions_, normals_;
   bool lerped_ = false;
   Camera camera_;
@@ -52,7 +55,8 @@ class TimedFrame {
 class ShutterFrames {
  public:
   explicit ShutterFrames(Shutter s) : shutter_(s) {}
-  void load(const Scene& scene, std::size_t frame);
+  /// `kept`: frame `frame` as the caller has it loaded (TimedFrame::load), or null.
+  void load(const Scene& scene, std::size_t frame, const FrameData* kept = nullptr);
   SceneView open() const { return open_.view(); }
   SceneView close() const { return close_.view(); }
   const Camera& open_camera() const { return open_.camera(); }

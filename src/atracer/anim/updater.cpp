@@ -84,7 +84,7 @@ double StructureUpdater::now() const {
 void StructureUpdater::load_frame(std::size_t f) {
   const LoopThreads threads(build_.threads);
   frame_.load(scene_, f);
-  if (shutter_) shutter_->load(scene_, f);
+  if (shutter_) shutter_->load(scene_, f, &frame_);  // frame f itself is not loaded twice
 }
 
 void StructureUpdater::build_now() {

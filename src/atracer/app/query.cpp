@@ -161,7 +161,7 @@ std::size_t run_query(const Options& o, std::ostream& log) {
   if (o.shutter.on()) {
     refuse_soupless(scene, "--shutter");
     shutter = std::make_unique<ShutterFrames>(o.shutter);
-    shutter->load(scene, chosen_frame(o, scene));
+    shutter->load(scene, chosen_frame(o, scene), &data);
     auto m = make_motion_accel(o.structure);
     m->build_motion(shutter->open(), shutter->close(), o.build);
     motion = m.get();
