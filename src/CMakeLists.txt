@@ -60,6 +60,7 @@ add_library(atracer_lib STATIC
   atracer/anim/shutter.cpp
   atracer/render/image.cpp
   atracer/render/renderer.cpp
+  atracer/render/encode.cpp
   atracer/render/integrators.cpp
   atracer/app/options.cpp
   atracer/app/stats_writer.cpp

@@ -35,6 +35,7 @@ struct RenderContext {
   Camera camera;
   float epsilon = 1e-4f;  ///< Offset of secondary-ray origins, in scene units.
   float diagonal = 1.0f;  ///< Length of the frame's bounding-box diagonal (computed once).
+  BBox box;               ///< The frame's box (with motion blur, both ends'): what epsilon and diagonal are of.
   /// The frame's material ids and texture coordinates: the view's
   /// (FrameData fills them; a scene's topology may change per frame), else the scene's.
   std::span<const std::uint32_t> material_ids, texcoord_indices;
@@ -54,8 +55,8 @@ struct RenderContext {
   /// Also sizes `epsilon` and `diagonal` by both ends' box (an explosion grows).
   void set_motion(const MotionAccel& m, SceneView close_view, const Camera& close_cam);
   /// What the integrators trace through: the structure, at `time` with motion blur.
-  /// epsilon and diagonal from a box.
-  void size_by(const BBox& box);
+  /// epsilon and diagonal from `box`.
+  void size_by_box();
   bool intersect(Ray& ray, Hit& hit, TraversalStats* stats) const {
     return motion ? motion->intersect_at(ray, time, hit, stats) : accel.intersect(ray, hit, stats);
   }
