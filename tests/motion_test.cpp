@@ -129,6 +129,17 @@ std::string compare_motion(const MotionAccel& a, const MotionAccel& ref, const T
   return a.name() + ": " + std::to_string(bad) + " of " + std::to_string(n) + " rays differ;" + first.str();
 }
 
+/// compare_motion of structure `name` against brute force, both built for `s` in one triangle-test mode.
+std::string compare_built(const std::string& name, const Shutter& s, const TimedRays& tr, bool watertight, bool exact) {
+  BuildConfig config;
+  config.watertight = watertight;
+  auto ref = make_motion_accel("brute");
+  ref->build_motion(s.open.view(), s.close.view(), config);
+  auto a = make_motion_accel(name);
+  a->build_motion(s.open.view(), s.close.view(), config);
+  return compare_motion(*a, *ref, tr, exact, s.open.view(), s.close.view());
+}
+
 Shutter exploded_random(unsigned triangles, std::uint64_t seed) {
   return Shutter(make_explode(make_random_triangles(triangles, seed), 4, seed + 7), 2);
 }
@@ -192,16 +203,10 @@ class MotionStructure : public ::testing::TestWithParam<std::string> {};
 
 TEST_P(MotionStructure, AgreesWithBruteOnGeneratedScenes) {
   const bool exact = GetParam().rfind("embree", 0) != 0;
+  const Shutter s = exploded_random(kSanitized ? 500 : 3000, 21);
+  const TimedRays tr = timed_rays(s.open.view(), s.scene.camera, 31, kSanitized ? 20 : 2);
   for (const bool watertight : {false, true}) {
-    const Shutter s = exploded_random(kSanitized ? 500 : 3000, 21);
-    const TimedRays tr = timed_rays(s.open.view(), s.scene.camera, 31, kSanitized ? 20 : 2);
-    BuildConfig config;
-    config.watertight = watertight;
-    auto ref = make_motion_accel("brute");
-    ref->build_motion(s.open.view(), s.close.view(), config);
-    auto a = make_motion_accel(GetParam());
-    a->build_motion(s.open.view(), s.close.view(), config);
-    EXPECT_EQ(compare_motion(*a, *ref, tr, exact, s.open.view(), s.close.view()), "") << (watertight ? "watertight" : "Moeller-Trumbore");
+    EXPECT_EQ(compare_built(GetParam(), s, tr, watertight, exact), "") << (watertight ? "watertight" : "Moeller-Trumbore");
   }
 }
 
@@ -231,11 +236,7 @@ TEST_P(MotionStructure, HoldOutMeshAtTenThousandRandomTimes) {
   const Scene base = load_obj_sequence({shared_scenes() + "/armadillo-50k/armadillo.obj"});
   const Shutter s(make_explode(base, 5, 77), 3);
   const TimedRays tr = timed_rays(s.open.view(), s.scene.camera, 57, kSanitized ? 25 : 1);
-  auto ref = make_motion_accel("brute");
-  ref->build_motion(s.open.view(), s.close.view(), BuildConfig{});
-  auto a = make_motion_accel(GetParam());
-  a->build_motion(s.open.view(), s.close.view(), BuildConfig{});
-  EXPECT_EQ(compare_motion(*a, *ref, tr, exact, s.open.view(), s.close.view()), "");
+  EXPECT_EQ(compare_built(GetParam(), s, tr, false, exact), "");
 }
 
 TEST_P(MotionStructure, AgreesWithBruteFarFromTheOrigin) {
@@ -259,13 +260,7 @@ TEST_P(MotionStructure, AgreesWithBruteFarFromTheOrigin) {
   const Shutter s(std::move(moved), 2);
   const TimedRays tr = timed_rays(s.open.view(), s.scene.camera, 63, kSanitized ? 20 : 2);
   for (const bool watertight : {false, true}) {
-    BuildConfig config;
-    config.watertight = watertight;
-    auto ref = make_motion_accel("brute");
-    ref->build_motion(s.open.view(), s.close.view(), config);
-    auto a = make_motion_accel(GetParam());
-    a->build_motion(s.open.view(), s.close.view(), config);
-    EXPECT_EQ(compare_motion(*a, *ref, tr, exact, s.open.view(), s.close.view()), "") << (watertight ? "watertight" : "Moeller-Trumbore");
+    EXPECT_EQ(compare_built(GetParam(), s, tr, watertight, exact), "") << (watertight ? "watertight" : "Moeller-Trumbore");
   }
 }
 
