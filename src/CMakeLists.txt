@@ -8,6 +8,7 @@ configure_file(${CMAKE_CURRENT_SOURCE_DIR}/atracer/scene/builtin_catalog.cpp.in
 add_library(atracer_lib STATIC
   atracer/util/file_io.cpp
   atracer/util/memory.cpp
+  atracer/core/affine_motion.cpp
   atracer/scene/scene.cpp
   atracer/scene/texture.cpp
   atracer/scene/obj_loader.cpp
@@ -55,6 +56,7 @@ add_library(atracer_lib STATIC
   atracer/accel/kdtree/kdtree.cpp
   atracer/accel/kdtree/kdtree_builder.cpp
   atracer/accel/two_level/two_level.cpp
+  atracer/accel/two_level/two_level_batch.cpp
   atracer/accel/two_level/instanced_accel.cpp
   atracer/anim/updater.cpp
   atracer/anim/shutter.cpp

@@ -213,7 +213,7 @@ void compare_catalog_scene(const std::string& name, std::size_t last, std::size_
   const std::unique_ptr<Accel> made = make_scene_accel(scene, structure);
   auto* two = dynamic_cast<TwoLevelAccel*>(made.get());
   ASSERT_NE(two, nullptr) << structure << " is two levels over the scene's instances";
-  TwoLevelAccel& accel = *two;
+  Accel& accel = *made;
   SoupCounts single, batch;
   for (std::size_t f = 0; f <= last; f += step) {
     const FrameData frame(scene, f);
@@ -255,8 +255,9 @@ TEST(AffInstances, EmbreesTwoLevelsAnswerAsTheSoup) {
   auto owner_of = [&](std::uint32_t prim) { return owner[prim]; };
   for (const char* name : {"embree", "embree-low", "embree-high"}) {
     const std::unique_ptr<Accel> made = make_scene_accel(scene, name);
-    auto* accel = dynamic_cast<TwoLevelAccel*>(made.get());
-    ASSERT_NE(accel, nullptr) << name;
+    auto* two = dynamic_cast<TwoLevelAccel*>(made.get());
+    ASSERT_NE(two, nullptr) << name;
+    Accel* accel = made.get();
     SoupCounts single, batch;
     for (std::size_t f = 0; f < scene.frame_count(); ++f) {
       const FrameData frame(scene, f);
@@ -265,7 +266,7 @@ TEST(AffInstances, EmbreesTwoLevelsAnswerAsTheSoup) {
       // Every mesh at the first build, then only the deforming one: built
       // again at a build, refitted between by embree-low (the others rebuild).
       const bool low_refit = f % 3 != 0 && std::string(name) == "embree-low";
-      EXPECT_EQ(accel->take_mesh_counts(), (std::pair<std::size_t, std::size_t>{f == 0 ? 4u : low_refit ? 0u : 1u, low_refit ? 1u : 0u}))
+      EXPECT_EQ(two->take_mesh_counts(), (std::pair<std::size_t, std::size_t>{f == 0 ? 4u : low_refit ? 0u : 1u, low_refit ? 1u : 0u}))
           << name << " " << f;
       const std::vector<Ray> rays = test_rays(sanitized_scale(400, 4), 60 + f);
       compare_with_soup(*accel, frame.view(), rays, owner_of, single);

@@ -85,8 +85,8 @@ TEST(Forest, EveryStructureAnswersAsBruteForceOnTheFlattenedSoup) {
         if (f == 1) accel->refit(frame.view());
         else build_structure(*accel, frame.view(), config);
         const std::vector<Ray> rays = rays_into(frame.view().bounds(), sanitized_scale(400, 4), 11 + f);
-        compare_with_soup(*two, soup.view(), rays, [&](std::uint32_t p) { return owner[p]; }, counts);
-        compare_batch_with_soup(*two, soup.view(), rays, [&](std::uint32_t p) { return owner[p]; }, batch);
+        compare_with_soup(*accel, soup.view(), rays, [&](std::uint32_t p) { return owner[p]; }, counts);
+        compare_batch_with_soup(*accel, soup.view(), rays, [&](std::uint32_t p) { return owner[p]; }, batch);
       }
       EXPECT_GT(counts.hits, counts.compared / 4);
       EXPECT_LE(counts.other, allowed_other(counts.compared)) << counts.other << " of " << counts.compared;

@@ -67,7 +67,8 @@ struct SoupCounts {
 /// the same triangle, t within 1e-4 and the hit's instance owner(prim);
 /// where both agree, the same any hit.
 template <class Owner>
-void compare_with_soup(const TwoLevelAccel& accel, const SceneView& soup, const std::vector<Ray>& rays, Owner&& owner, SoupCounts& c) {
+void compare_with_soup(const Accel& accel, const SceneView& soup, const std::vector<Ray>& rays, Owner&& owner, SoupCounts& c) {
+  const auto& two = dynamic_cast<const TwoLevelAccel&>(accel);
   auto brute = make_accel("brute");
   build_structure(*brute, soup, BuildConfig{});
   for (const Ray& ray : rays) {
@@ -83,15 +84,16 @@ void compare_with_soup(const TwoLevelAccel& accel, const SceneView& soup, const 
     if (!want) continue;
     ++c.hits;
     EXPECT_NEAR(ha.t, hb.t, 1e-4f * hb.t);
-    EXPECT_EQ(accel.instance_of(ha.prim), owner(ha.prim));
+    EXPECT_EQ(two.instance_of(ha.prim), owner(ha.prim));
   }
 }
 
 /// The same through the batch calls, 16 rays at a time: intersect_batch's
 /// hits and occluded_batch's answers against brute force on the soup.
 template <class Owner>
-void compare_batch_with_soup(const TwoLevelAccel& accel, const SceneView& soup, const std::vector<Ray>& rays, Owner&& owner,
+void compare_batch_with_soup(const Accel& accel, const SceneView& soup, const std::vector<Ray>& rays, Owner&& owner,
                              SoupCounts& c) {
+  const auto& two = dynamic_cast<const TwoLevelAccel&>(accel);
   auto brute = make_accel("brute");
   build_structure(*brute, soup, BuildConfig{});
   for (std::size_t b = 0; b < rays.size(); b += 16) {
@@ -117,7 +119,7 @@ void compare_batch_with_soup(const TwoLevelAccel& accel, const SceneView& soup, 
       ++c.hits;
       EXPECT_NEAR(hits[i].t, want.t, 1e-4f * want.t);
       EXPECT_EQ(traced[i].tmax, hits[i].t);
-      EXPECT_EQ(accel.instance_of(hits[i].prim), owner(hits[i].prim));
+      EXPECT_EQ(two.instance_of(hits[i].prim), owner(hits[i].prim));
     }
   }
 }
@@ -141,7 +143,7 @@ inline void expect_frames_like_flat_soup(const Scene& scene, const Scene& flat, 
       build_structure(*accel, frame.view(), BuildConfig{});
       std::vector<Ray> r = test_rays(rays, seed + f);
       for (Ray& ray : r) ray.org = ray.org * origin_scale;
-      compare_with_soup(*two, soup.view(), r, [&](std::uint32_t p) { return owner[p]; }, counts);
+      compare_with_soup(*accel, soup.view(), r, [&](std::uint32_t p) { return owner[p]; }, counts);
     }
     EXPECT_GT(counts.hits, counts.compared / hit_share);
     EXPECT_LE(counts.other, allowed_other(counts.compared)) << counts.other << " of " << counts.compared;

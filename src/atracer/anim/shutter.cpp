@@ -31,6 +31,7 @@ bool TimedFrame::load(const Scene& scene, double tau, std::size_t keep, const Fr
   const bool same = scene.topology_at(f0) == scene.topology_at(keep) && scene.topology_at(f1) == scene.topology_at(keep);
   if (!same) f0 = f1 = keep;
   lerped_ = fraction > 0 && f1 != f0;
+  fraction_ = fraction;
   // Frame f, the caller's `kept` where it has it loaded, else its own copy.
   auto frame = [&](std::size_t f, std::unique_ptr<FrameData>& own) -> const FrameData* {
     if (kept && f == keep && kept->frame() == keep) return kept;
@@ -53,6 +54,7 @@ bool TimedFrame::load(const Scene& scene, double tau, std::size_t keep, const Fr
 SceneView TimedFrame::view() const {
   SceneView v = a_at_->view();
   if (lerped_) {
+    v.fraction = fraction_;
     v.positions = positions_;
     if (!v.normals.empty()) v.normals = normals_;
   }

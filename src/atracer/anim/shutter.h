@@ -38,6 +38,7 @@ class TimedFrame {
   /// already loaded by the caller (it must outlive this frame's views), read
   /// instead of loading that frame again; null: every frame its own.
   bool load(const Scene& scene, double tau, std::size_t keep, const FrameData* kept = nullptr);
+  /// The positions (frame floor(tau), fraction the rest where lerped).
   SceneView view() const;
   const Camera& camera() const { return camera_; }
 
@@ -46,6 +47,7 @@ class TimedFrame {
   const FrameData* a_at_ = nullptr;    ///< The frame floor(tau): a_, or the caller's.
   std::vector<Vec3> positions_, normals_;
   bool lerped_ = false;
+  float fraction_ = 0;
   Camera camera_;
 };
 

@@ -56,8 +56,14 @@ std::unique_ptr<Accel> make_updated_accel(const Scene& scene, const std::string&
   if (!shutter.on()) return make_scene_accel(scene, structure);
   shutter.validate();
   if (scene.instancing && scene.instancing->soupless)
-    throw Error(scene.name, 0, "--shutter: motion blur of a scene of instances is not built yet; load it as one soup (--flatten)");
+    throw Error(scene.name, 0, "--shutter: a scene of instances alone (no soup to shade from) has no motion blur yet; load it as one soup (--flatten)");
   if (policy.async) throw Error("--shutter cannot be combined with --async-rebuild");
+  // A scene's instances: atracer's two levels blur them (slerped transforms,
+  // meshes built for both ends); Embree's motion blur takes the soup.
+  if (scene.instancing && structure.rfind("embree", 0) != 0) {
+    (void)make_motion_accel(structure);  // its Error for a structure without motion blur
+    return make_scene_accel(scene, structure);
+  }
   return make_motion_accel(structure);
 }
 }  // namespace
@@ -68,7 +74,8 @@ StructureUpdater::StructureUpdater(const Scene& scene, const std::string& struct
       accel_(make_updated_accel(scene, structure, shutter, policy)), frame_(scene, 0) {
   policy_.validate();
   if (shutter.on()) {
-    motion_ = static_cast<MotionAccel*>(accel_.get());
+    motion_ = dynamic_cast<MotionAccel*>(accel_.get());
+    ATRACER_CHECK(motion_ != nullptr, "a structure for --shutter is a MotionAccel");
     shutter_ = std::make_unique<ShutterFrames>(shutter);
   }
 }

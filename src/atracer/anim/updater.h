@@ -69,10 +69,11 @@ using UpdateClock = std::function<double()>;
 class StructureUpdater {
  public:
   /// With `shutter` on (--shutter), the structure is `structure`'s motion
-  /// blur (make_motion_accel), built and refitted for each frame's shutter
-  /// open and close (ShutterFrames), by the same rules; Error for a scene of
-  /// instances alone (no soup: two-level motion blur is not built yet) and
-  /// for an async policy.
+  /// blur (make_motion_accel; for a scene with instances and bvh8 or brute,
+  /// the two levels, InstancedAccel, whose build_motion blurs the instances'
+  /// transforms), built and refitted for each frame's shutter open and close
+  /// (ShutterFrames), by the same rules; Error for a scene of instances
+  /// alone (no soup to shade from) and for an async policy.
   StructureUpdater(const Scene& scene, const std::string& structure, const BuildConfig& build,
                    const RebuildPolicy& policy, UpdateClock clock = {}, Shutter shutter = {});
   StructureUpdater(const StructureUpdater&) = delete;

@@ -6,36 +6,13 @@
 #include <cmath>
 #include <cstdio>
 
+#include "atracer/core/quaternion.h"
 #include "atracer/util/error.h"
 #include "atracer/util/memory.h"
 #include "atracer/util/parse.h"
 
 namespace atracer::gltf {
 namespace {
-
-using Quat = std::array<float, 4>;
-
-Quat normalized(Quat q) {
-  const float l = std::sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]);
-  if (!(l > 0) || !std::isfinite(l)) return {0, 0, 0, 1};
-  return {q[0] / l, q[1] / l, q[2] / l, q[3] / l};
-}
-
-/// Spherical interpolation along the shorter arc, normalised.
-Quat slerp(Quat a, Quat b, float u) {
-  float d = a[0] * b[0] + a[1] * b[1] + a[2] * b[2] + a[3] * b[3];
-  if (d < 0) {
-    for (float& c : b) c = -c;
-    d = -d;
-  }
-  float wa = 1 - u, wb = u;
-  if (d < 0.9995f) {
-    const float th = std::acos(std::min(d, 1.0f)), s = std::sin(th);
-    wa = std::sin((1 - u) * th) / s;
-    wb = std::sin(u * th) / s;
-  }
-  return normalized({wa * a[0] + wb * b[0], wa * a[1] + wb * b[1], wa * a[2] + wb * b[2], wa * a[3] + wb * b[3]});
-}
 
 std::string seconds(float t) {
   char buf[32];

@@ -97,6 +97,9 @@ struct SceneView {
   /// kNoFrame; what a two-level structure (InstancedAccel) places its
   /// instances by.
   std::size_t frame = kNoFrame;
+  /// With `frame`: the scene time frame + fraction these positions are of,
+  /// fraction in [0, 1) (a TimedFrame between two frames, motion blur).
+  float fraction = 0;
   static constexpr std::size_t kNoFrame = ~std::size_t{0};
   /// For shading: this frame's material ids and texture coordinates (the
   /// scene's, or its frame's where the topology changes; FrameData::view

@@ -20,7 +20,7 @@
 
 namespace atracer {
 
-class EmbreeInstancedAccel final : public TwoLevelAccel {
+class EmbreeInstancedAccel final : public Accel, public TwoLevelAccel {
  public:
   EmbreeInstancedAccel(std::shared_ptr<const Instancing> instancing, EmbreeQuality quality);
   ~EmbreeInstancedAccel() override;

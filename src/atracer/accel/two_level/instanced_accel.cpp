@@ -5,6 +5,7 @@
 #include <cstdio>
 #include <utility>
 
+#include "atracer/core/affine_motion.h"
 #include "atracer/util/error.h"
 #ifdef ATRACER_HAVE_EMBREE
 #include "atracer/accel/embree/embree_instanced.h"
@@ -49,11 +50,29 @@ std::size_t InstancedAccel::frame_of(const SceneView& view) const {
   return view.frame;
 }
 
-void InstancedAccel::place(const SceneView& soup, std::size_t frame) {
-  inst_->transforms(frame, transforms_);
+void InstancedAccel::transforms_at(std::size_t frame, float fraction, std::vector<Affine>& out) {
+  inst_->transforms(frame, out);
+  if (!(fraction > 0) || frame + 1 >= inst_->motion->frame_count()) return;
+  inst_->transforms(frame + 1, next_);
+  for (std::size_t i = 0; i < out.size(); ++i) {
+    try {
+      out[i] = AffineMotion(out[i], next_[i]).at(fraction);
+    } catch (const Error& e) {
+      throw Error("frame " + std::to_string(frame) + ": instance " + std::to_string(i) + ": " + e.what());
+    }
+  }
+}
+
+void InstancedAccel::place(const SceneView& soup, std::size_t frame, bool check, bool check_close) {
   placed_.resize(inst_->instances.size());
   for (std::size_t i = 0; i < placed_.size(); ++i) placed_[i] = {inst_->instances[i].mesh, transforms_[i]};
-  two_.build_top(placed_, config_);
+  if (motion_) {
+    placed_close_.resize(placed_.size());
+    for (std::size_t i = 0; i < placed_.size(); ++i) placed_close_[i] = {inst_->instances[i].mesh, next_[i]};
+  } else {
+    placed_close_.clear();
+  }
+  two_.build_top(placed_, config_, placed_close_);
   sah_cost_ = two_.sah_cost();
   // The soup (which shading reads) and the instances must be the same
   // triangles: each instance's first vertex is checked against the soup's,
@@ -68,28 +87,30 @@ void InstancedAccel::place(const SceneView& soup, std::size_t frame) {
   if (soup.triangle_count() != inst_->instanced_triangles())
     throw Error("frame " + std::to_string(frame) + " has " + std::to_string(soup.triangle_count()) + " triangles, its instances " +
                 std::to_string(inst_->instanced_triangles()));
-  {
-    for (std::size_t i = 0; i < placed_.size(); ++i) {
-      const SceneView mesh = mesh_frames_[placed_[i].mesh].view();
-      if (mesh.triangle_count() == 0) continue;
-      // The first triangle's first vertex and the last triangle's other two.
-      const auto last = static_cast<std::uint32_t>(mesh.triangle_count() - 1);
-      const Triangle a = soup.triangle(inst_->soup_of(inst_->first_triangle[i])), b = soup.triangle(inst_->soup_of(inst_->first_triangle[i] + last));
-      const Triangle ma = mesh.triangle(0), mb = mesh.triangle(last);
-      const Affine& w = placed_[i].to_world;
-      const Vec3 e = two_.instance_box(i).extent();
-      for (const auto& [want, got] : {std::pair{a.p0, w.point(ma.p0)}, std::pair{b.p1, w.point(mb.p1)}, std::pair{b.p2, w.point(mb.p2)}}) {
-        const float tol = 1e-4f * (std::max({e.x, e.y, e.z}) + std::max({std::fabs(want.x), std::fabs(want.y), std::fabs(want.z)})) + 1e-6f;
-        if (!(std::fabs(want.x - got.x) <= tol && std::fabs(want.y - got.y) <= tol && std::fabs(want.z - got.z) <= tol))
-          throw Error("frame " + std::to_string(frame) + ": instance " + std::to_string(i) + " is not where the scene's triangles are");
-      }
+  // With a shutter, at an end that is a frame itself (the soup between two
+  // frames is lerped, the instances slerped: they differ there).
+  if (!check) return;
+  const std::vector<InstanceView>& at = check_close ? placed_close_ : placed_;
+  for (std::size_t i = 0; i < at.size(); ++i) {
+    const std::uint32_t m = at[i].mesh;
+    const SceneView mesh = !motion_ || !inst_->mesh_deforms(m) ? mesh_frames_[m].view() : check_close ? mesh_close_[m].view() : mesh_open_[m].view();
+    if (mesh.triangle_count() == 0) continue;
+    // The first triangle's first vertex and the last triangle's other two.
+    const auto last = static_cast<std::uint32_t>(mesh.triangle_count() - 1);
+    const Triangle a = soup.triangle(inst_->soup_of(inst_->first_triangle[i])), b = soup.triangle(inst_->soup_of(inst_->first_triangle[i] + last));
+    const Triangle ma = mesh.triangle(0), mb = mesh.triangle(last);
+    const Affine& w = at[i].to_world;
+    const Vec3 e = two_.instance_box(i).extent();
+    for (const auto& [want, got] : {std::pair{a.p0, w.point(ma.p0)}, std::pair{b.p1, w.point(mb.p1)}, std::pair{b.p2, w.point(mb.p2)}}) {
+      const float tol = 1e-4f * (std::max({e.x, e.y, e.z}) + std::max({std::fabs(want.x), std::fabs(want.y), std::fabs(want.z)})) + 1e-6f;
+      if (!(std::fabs(want.x - got.x) <= tol && std::fabs(want.y - got.y) <= tol && std::fabs(want.z - got.z) <= tol))
+        throw Error("frame " + std::to_string(frame) + ": instance " + std::to_string(i) + " is not where the scene's triangles are");
     }
   }
 }
 
-void InstancedAccel::build(const SceneView& scene, const BuildConfig& config) {
+void InstancedAccel::build_static_meshes(const BuildConfig& config) {
   config.validate();
-  const std::size_t frame = frame_of(scene);
   // A static mesh keeps its structure from an earlier build with the same settings.
   const bool same = mesh_frames_.size() == inst_->meshes.size() && config.bins == config_.bins && config.max_leaf == config_.max_leaf &&
                     config.cost_traversal == config_.cost_traversal && config.cost_intersect == config_.cost_intersect &&
@@ -106,20 +127,32 @@ void InstancedAccel::build(const SceneView& scene, const BuildConfig& config) {
     for (const Scene& m : inst_->meshes) mesh_frames_.emplace_back(m, 0);
   }
   for (std::size_t m = 0; m < inst_->meshes.size(); ++m) {
-    const bool deforms = inst_->mesh_deforms(m);
-    if (same && !deforms && two_.mesh_built(m)) continue;
-    if (deforms) mesh_frames_[m].load(inst_->meshes[m], frame);
+    if (inst_->mesh_deforms(m) || (same && two_.mesh_built(m))) continue;
     two_.build_mesh(m, mesh_frames_[m].view(), config);
     ++built_;
   }
   take_config(config);
   config_ = config;
+}
+
+void InstancedAccel::build(const SceneView& scene, const BuildConfig& config) {
+  const std::size_t frame = frame_of(scene);
+  motion_ = false;
+  build_static_meshes(config);
+  for (std::size_t m = 0; m < inst_->meshes.size(); ++m) {
+    if (!inst_->mesh_deforms(m)) continue;
+    mesh_frames_[m].load(inst_->meshes[m], frame);
+    two_.build_mesh(m, mesh_frames_[m].view(), config);
+    ++built_;
+  }
+  inst_->transforms(frame, transforms_);
   place(scene, frame);
 }
 
 void InstancedAccel::refit(const SceneView& scene) {
   const std::size_t frame = frame_of(scene);
-  if (mesh_frames_.size() != inst_->meshes.size()) throw Error("refit needs the topology of the last build (refit before build?)");
+  if (mesh_frames_.size() != inst_->meshes.size() || motion_)
+    throw Error("refit needs the topology of the last build without a shutter (refit before build?)");
   for (std::size_t m = 0; m < inst_->meshes.size(); ++m) {
     if (!inst_->mesh_deforms(m)) continue;
     mesh_frames_[m].load(inst_->meshes[m], frame);
@@ -131,7 +164,74 @@ void InstancedAccel::refit(const SceneView& scene) {
       ++built_;
     }
   }
+  inst_->transforms(frame, transforms_);
   place(scene, frame);
+}
+
+void InstancedAccel::load_mesh_ends(const SceneView& open, const SceneView& close) {
+  mesh_open_.resize(inst_->meshes.size());
+  mesh_close_.resize(inst_->meshes.size());
+  const double t_open = static_cast<double>(frame_of(open)) + static_cast<double>(open.fraction);
+  const double t_close = static_cast<double>(frame_of(close)) + static_cast<double>(close.fraction);
+  for (std::size_t m = 0; m < inst_->meshes.size(); ++m) {
+    if (!inst_->mesh_deforms(m)) continue;
+    mesh_open_[m].load(inst_->meshes[m], t_open, open.frame);
+    mesh_close_[m].load(inst_->meshes[m], t_close, close.frame);
+  }
+}
+
+void InstancedAccel::place_motion(const SceneView& open, const SceneView& close) {
+  transforms_at(open.frame, open.fraction, transforms_);
+  transforms_at(close.frame, close.fraction, next_);
+  // The soup is checked at an end that is a frame itself.
+  place(open, open.frame, open.fraction == 0 || close.fraction == 0, open.fraction != 0);
+}
+
+void InstancedAccel::build_motion(const SceneView& open, const SceneView& close, const BuildConfig& config) {
+  (void)frame_of(open), (void)frame_of(close);
+  check_motion_views(open, close);
+  motion_ = false;  // until the top level is whole
+  build_static_meshes(config);
+  load_mesh_ends(open, close);
+  for (std::size_t m = 0; m < inst_->meshes.size(); ++m) {
+    if (!inst_->mesh_deforms(m)) continue;
+    two_.build_mesh_motion(m, mesh_open_[m].view(), mesh_close_[m].view(), config);
+    ++built_;
+  }
+  motion_ = true;
+  place_motion(open, close);
+}
+
+void InstancedAccel::refit_motion(const SceneView& open, const SceneView& close) {
+  (void)frame_of(open), (void)frame_of(close);
+  check_motion_views(open, close);
+  if (!motion_) throw Error("refit_motion needs a build for a shutter (build_motion) first");
+  load_mesh_ends(open, close);
+  for (std::size_t m = 0; m < inst_->meshes.size(); ++m) {
+    if (!inst_->mesh_deforms(m)) continue;
+    if (two_.mesh(m).supports_refit()) {
+      two_.refit_mesh_motion(m, mesh_open_[m].view(), mesh_close_[m].view());
+      ++refitted_;
+    } else {
+      two_.build_mesh_motion(m, mesh_open_[m].view(), mesh_close_[m].view(), config_);
+      ++built_;
+    }
+  }
+  place_motion(open, close);
+}
+
+bool InstancedAccel::intersect_at(Ray& ray, float time, Hit& hit, TraversalStats* stats) const {
+  const WorldRays counted(stats, 1);
+  InstanceHit h;
+  if (!two_.intersect_at(ray, time, h, stats)) return false;
+  hit = h.hit;
+  hit.prim = inst_->soup_of(inst_->first_triangle[h.instance] + h.hit.prim);
+  return true;
+}
+
+bool InstancedAccel::occluded_at(const Ray& ray, float time, TraversalStats* stats) const {
+  const WorldRays counted(stats, 1);
+  return two_.occluded_at(ray, time, stats);
 }
 
 bool InstancedAccel::intersect(Ray& ray, Hit& hit, TraversalStats* stats) const {

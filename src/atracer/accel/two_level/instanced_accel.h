@@ -10,6 +10,16 @@
 ///     the whole animation: later builds keep it), and the top level;
 ///   - refit(view): each deforming mesh refitted to the frame, the top level
 ///     rebuilt (rigid instances cost only that).
+///   - build_motion(open, close) (--shutter, issue 47): the instances'
+///     transforms at the two views' scene times (SceneView::frame +
+///     fraction: between two frames, S and T lerped and R slerped, as
+///     AffineMotion::at), each deforming mesh built for its positions at
+///     both (lerped between frames) and traced at a ray's time, a static
+///     mesh built once as without a shutter; refit_motion refits those.
+///     intersect_at/occluded_at: TwoLevel's at that time. The soup's views
+///     are what shading reads (their positions lerped, not slerped: the
+///     normals of a turning instance are its chord's, within the square of
+///     the angle it turns through in the shutter).
 /// sah_cost() is TwoLevel::sah_cost (the top tree's plus each instance's
 /// mesh cost by its box's area); memory() counts both levels. Cannot be
 /// saved.
@@ -18,13 +28,15 @@
 #include <vector>
 
 #include "atracer/accel/accel.h"
+#include "atracer/accel/motion_accel.h"
+#include "atracer/anim/shutter.h"
 #include "atracer/accel/two_level/two_level.h"
 #include "atracer/accel/two_level/two_level_accel.h"
 #include "atracer/scene/instancing.h"
 
 namespace atracer {
 
-class InstancedAccel final : public TwoLevelAccel {
+class InstancedAccel final : public MotionAccel, public TwoLevelAccel {
  public:
   /// `bottom`: the meshes' structure (TwoLevel's names).
   InstancedAccel(std::shared_ptr<const Instancing> instancing, const std::string& bottom);
@@ -33,6 +45,12 @@ class InstancedAccel final : public TwoLevelAccel {
   void refit(const SceneView& scene) override;
   bool intersect(Ray& ray, Hit& hit, TraversalStats* stats = nullptr) const override;
   bool occluded(const Ray& ray, TraversalStats* stats = nullptr) const override;
+  /// Motion blur: `open` and `close` are the soup's views at the shutter's
+  /// two ends (their frame and fraction say when).
+  void build_motion(const SceneView& open, const SceneView& close, const BuildConfig& config) override;
+  void refit_motion(const SceneView& open, const SceneView& close) override;
+  bool intersect_at(Ray& ray, float time, Hit& hit, TraversalStats* stats = nullptr) const override;
+  bool occluded_at(const Ray& ray, float time, TraversalStats* stats = nullptr) const override;
   /// TwoLevel's batches (each instance's rays through its mesh's batch call).
   void intersect_batch(std::span<Ray> rays, std::span<Hit> hits, TraversalStats* stats = nullptr) const override;
   void occluded_batch(std::span<const Ray> rays, std::span<std::uint8_t> occluded, TraversalStats* stats = nullptr) const override;
@@ -50,15 +68,28 @@ class InstancedAccel final : public TwoLevelAccel {
 
  private:
   std::size_t frame_of(const SceneView& view) const;
-  void place(const SceneView& soup, std::size_t frame);
+  /// The instances' transforms at scene time frame + fraction.
+  void transforms_at(std::size_t frame, float fraction, std::vector<Affine>& out);
+  /// The top level for `frame` (moving to `close` where not empty), and the
+  /// check of the soup `soup` against the instances at the open (against
+  /// the close instead where `check_close`; neither where `check` is false).
+  void place(const SceneView& soup, std::size_t frame, bool check = true, bool check_close = false);
+  /// Every static mesh built (once while the settings stay the same).
+  void build_static_meshes(const BuildConfig& config);
+  /// Each deforming mesh at the shutter's two ends (mesh_open_, mesh_close_).
+  void load_mesh_ends(const SceneView& open, const SceneView& close);
+  /// The top level moving from the instances at `open` to those at `close`.
+  void place_motion(const SceneView& open, const SceneView& close);
 
   std::shared_ptr<const Instancing> inst_;
   TwoLevel two_;
   BuildConfig config_;
   std::vector<FrameData> mesh_frames_;  ///< Each mesh's positions (as of the frame it was last built or refitted for).
-  std::vector<Affine> transforms_;
-  std::vector<InstanceView> placed_;
+  std::vector<Affine> transforms_, next_;
+  std::vector<InstanceView> placed_, placed_close_;
+  std::vector<TimedFrame> mesh_open_, mesh_close_;  ///< Each deforming mesh at the shutter's ends (motion blur).
   std::size_t built_ = 0, refitted_ = 0;
+  bool motion_ = false;  ///< Built for a shutter (build_motion).
   InstanceOwners owners_;
 };
 

@@ -22,26 +22,15 @@ bool identity(const Affine& a) {
   return true;
 }
 
-/// Whether the ray may enter `b` within (tmin, t_cull]: a slab test with
-/// slack (a ray it cannot decide, through a slab's plane with a zero
-/// direction component, may), so that only rays that clearly miss are cut.
-bool may_enter(const Ray& r, const BBox& b, float t_cull) {
-  float t0 = r.tmin, t1 = t_cull;
-  for (int a = 0; a < 3; ++a) {
-    const float inv = 1.0f / r.dir[a];
-    float tn = (b.lo[a] - r.org[a]) * inv, tf = (b.hi[a] - r.org[a]) * inv;
-    if (!(tn <= tf)) std::swap(tn, tf);
-    if (!(tn <= tf)) continue;  // NaN: undecided
-    t0 = std::max(t0, tn);
-    t1 = std::min(t1, tf);
-  }
-  return t0 <= t1 * (1 + 0x1p-16f) + 0x1p-100f;
+bool same(const Affine& a, const Affine& b) {
+  for (int r = 0; r < 3; ++r)
+    for (int c = 0; c < 4; ++c)
+      if (a.m[r][c] != b.m[r][c]) return false;
+  return true;
 }
 
-}  // namespace
-
-BBox world_box(const BBox& object, const Affine& to_world) {
-  BBox b = to_world.box(object);
+/// A world box grown by 2^-16 of its size plus 2^-20 of its largest coordinate.
+BBox padded(BBox b) {
   if (b.empty()) return b;
   const Vec3 e = b.extent();
   float big = 0;
@@ -51,6 +40,11 @@ BBox world_box(const BBox& object, const Affine& to_world) {
   b.hi = b.hi + Vec3{pad, pad, pad};
   return b;
 }
+}  // namespace
+
+BBox world_box(const BBox& object, const Affine& to_world) { return padded(to_world.box(object)); }
+
+BBox world_box(const BBox& object, const AffineMotion& motion) { return padded(motion.sweep(object)); }
 
 std::vector<Triangle> flatten(std::span<const SceneView> meshes, std::span<const InstanceView> instances) {
   std::vector<Triangle> out;
@@ -91,6 +85,10 @@ void TwoLevel::build_mesh(std::size_t m, const SceneView& view, const BuildConfi
   (void)mesh(m);
   Mesh& mesh = meshes_[m];
   mesh.built = false;
+  if (mesh.motion) {  // built for two ends before: a structure of one again
+    mesh.accel = make_accel(bottom_);
+    mesh.motion = nullptr;
+  }
   build_structure(*mesh.accel, view, config);
   mesh.box = view.bounds();
   mesh.built = true;
@@ -103,9 +101,55 @@ void TwoLevel::refit_mesh(std::size_t m, const SceneView& view) {
   mesh.box = view.bounds();
 }
 
-void TwoLevel::build_top(std::span<const InstanceView> instances, const BuildConfig& config) {
+void TwoLevel::build_mesh_motion(std::size_t m, const SceneView& open, const SceneView& close, const BuildConfig& config) {
+  (void)mesh(m);
+  Mesh& mesh = meshes_[m];
+  mesh.built = false;
+  if (!mesh.motion) {
+    auto made = make_motion_accel(bottom_);  // Error for a bottom without motion blur
+    mesh.motion = made.get();
+    mesh.accel = std::move(made);
+  }
   config.validate();
+  mesh.motion->build_motion(open, close, config);
+  mesh.box = merge(open.bounds(), close.bounds());
+  mesh.built = true;
+}
+
+void TwoLevel::refit_mesh_motion(std::size_t m, const SceneView& open, const SceneView& close) {
+  if (!mesh_built(m) || !meshes_[m].motion) throw Error("two-level scene: mesh " + std::to_string(m) + " is refitted for a shutter before it is built for one");
+  Mesh& mesh = meshes_[m];
+  mesh.motion->refit_motion(open, close);
+  mesh.box = merge(open.bounds(), close.bounds());
+}
+
+bool TwoLevel::moves() const {
+  if (!moving_.empty()) return true;
+  for (const Mesh& m : meshes_)
+    if (m.motion) return true;
+  return false;
+}
+
+bool TwoLevel::to_object_at(const Placed& p, const Ray& r, float time, Ray& out) const {
+  if (p.moving == kStill || time <= 0) {
+    out = to_object(p, r);
+    return true;
+  }
+  const Moving& mv = moving_[p.moving];
+  Affine inv;
+  if (time >= 1) inv = mv.close_to_object;
+  else if (!mv.motion.at(time).inverse(inv)) return false;
+  out = {inv.point(r.org), r.tmin, inv.vector(r.dir), r.tmax};
+  return true;
+}
+
+void TwoLevel::build_top(std::span<const InstanceView> instances, const BuildConfig& config, std::span<const InstanceView> close) {
+  config.validate();
+  if (!close.empty() && close.size() != instances.size())
+    throw Error("two-level scene: " + std::to_string(close.size()) + " instances at the shutter's close, " + std::to_string(instances.size()) +
+                " at its open");
   std::vector<Placed> placed(instances.size());
+  std::vector<Moving> moving;
   std::vector<PrimRef> refs;
   std::vector<std::uint32_t> ref_instance;
   // Checked into locals first: an instance refused leaves the last top level whole.
@@ -118,9 +162,23 @@ void TwoLevel::build_top(std::span<const InstanceView> instances, const BuildCon
     if (!inst.to_world.finite()) refuse("has a transform that is not finite");
     if (!inst.to_world.inverse(placed[i].to_object)) refuse("has a transform that cannot be inverted");
     placed[i].mesh = inst.mesh;
-    boxes[i] = world_box(meshes_[inst.mesh].box, inst.to_world);
+    if (!close.empty() && close[i].mesh != inst.mesh)
+      refuse("has mesh " + std::to_string(close[i].mesh) + " at the shutter's close, " + std::to_string(inst.mesh) + " at its open");
+    const bool moves = !close.empty() && !same(inst.to_world, close[i].to_world);
+    if (moves) {
+      const Affine& end = close[i].to_world;
+      Affine close_inverse;
+      if (!end.finite()) refuse("has a transform at the shutter's close that is not finite");
+      if (!end.inverse(close_inverse)) refuse("has a transform at the shutter's close that cannot be inverted");
+      const Moving mv{AffineMotion(inst.to_world, end), close_inverse};
+      boxes[i] = world_box(meshes_[inst.mesh].box, mv.motion);
+      placed[i].moving = static_cast<std::uint32_t>(moving.size());
+      moving.push_back(mv);
+    } else {
+      boxes[i] = world_box(meshes_[inst.mesh].box, inst.to_world);
+    }
     if (boxes[i].empty()) continue;  // an empty mesh: nothing to hit
-    if (identity(inst.to_world)) {
+    if (!moves && identity(inst.to_world)) {
       direct.push_back({inst.mesh, static_cast<std::uint32_t>(i)});
       continue;
     }
@@ -129,6 +187,7 @@ void TwoLevel::build_top(std::span<const InstanceView> instances, const BuildCon
   }
   boxes_ = std::move(boxes);
   direct_ = std::move(direct);
+  moving_ = std::move(moving);
   watertight_ = config.watertight;
   nodes_.clear();
   instances_.clear();
@@ -203,16 +262,16 @@ bool TwoLevel::walk_top(const Ray& ray, const float& t_cull, const bool& found, 
 }
 
 template <bool AnyHit, bool Watertight>
-bool TwoLevel::traverse(std::conditional_t<AnyHit, const Ray, Ray>& ray, InstanceHit* hit, TraversalStats* stats) const {
+bool TwoLevel::traverse(std::conditional_t<AnyHit, const Ray, Ray>& ray, float time, InstanceHit* hit, TraversalStats* stats) const {
   float t_cull = ray.tmax * kCullPad;
   bool found = false;
   for (const Direct& d : direct_) {  // the still meshes, with the world ray
-    const Accel& mesh = *meshes_[d.mesh].accel;
+    const Mesh& mesh = meshes_[d.mesh];
     if constexpr (AnyHit) {
-      if (mesh.occluded(ray, stats)) return true;
+      if (mesh_occluded(mesh, ray, time, stats)) return true;
     } else {
       Hit h;
-      if (mesh.intersect(ray, h, stats)) {  // shortens ray.tmax
+      if (mesh_intersect(mesh, ray, time, h, stats)) {  // shortens ray.tmax
         t_cull = h.t * kCullPad;
         hit->hit = h;
         hit->instance = d.id;
@@ -226,13 +285,14 @@ bool TwoLevel::traverse(std::conditional_t<AnyHit, const Ray, Ray>& ray, Instanc
       [&](std::uint32_t first, const SlotStackEntry<AnyHit>& e) {
         for (std::uint32_t k = first; k < first + e.packs; ++k) {
           const Placed& p = instances_[k];
-          Ray local = to_object(p, ray);
-          const Accel& mesh = *meshes_[p.mesh].accel;
+          Ray local;
+          if (!to_object_at(p, ray, time, local)) continue;
+          const Mesh& mesh = meshes_[p.mesh];
           if constexpr (AnyHit) {
-            if (mesh.occluded(local, stats)) return true;
+            if (mesh_occluded(mesh, local, time, stats)) return true;
           } else {
             Hit h;
-            if (mesh.intersect(local, h, stats)) {
+            if (mesh_intersect(mesh, local, time, h, stats)) {
               ray.tmax = h.t;
               t_cull = h.t * kCullPad;
               hit->hit = h;
@@ -246,174 +306,21 @@ bool TwoLevel::traverse(std::conditional_t<AnyHit, const Ray, Ray>& ray, Instanc
       stats);
 }
 
-template <bool Watertight>
-void TwoLevel::collect(const Ray* rays, std::size_t n, std::uint32_t active, Gather& g, TraversalStats* stats) const {
-  // Closest hit's boxes (entries carry their distance), never culled by a hit.
-  constexpr int kW = Bvh8Node::kWidth;
-  constexpr unsigned kStackSize = (kW - 1) * kBinaryStackSize + 1;
-  using Slab = SlabRay<kW, false>;
-  alignas(Slab) unsigned char storage[kBatch * sizeof(Slab)];
-  const Slab* slab[kBatch];
-  float t_cull[kBatch];
-  for (std::size_t j = 0; j < n; ++j) {
-    slab[j] = new (storage + j * sizeof(Slab)) Slab(box_ray<Watertight>(rays[j], box_), rays[j]);  // trivially destructible
-    t_cull[j] = rays[j].tmax * kCullPad;
-  }
-  struct Item {
-    std::uint32_t node, rays;
-  };
-  Item stack[kStackSize];
-  unsigned sp = 0;
-  stack[sp++] = {0, active & (n >= 32 ? ~0u : (1u << n) - 1)};
-  if (stack[0].rays == 0) return;
-  while (sp) {
-    const Item item = stack[--sp];
-    const Bvh8Node& q = nodes_[item.node];
-    std::uint32_t below[kW] = {};
-    for (std::uint32_t bits = item.rays; bits; bits &= bits - 1) {
-      const auto j = static_cast<std::uint32_t>(std::countr_zero(bits));
-      ATRACER_COUNT(stats, nodes_visited, 1);
-      simd::vfloat<kW> tn;
-      for (unsigned hits = slab[j]->test(q, t_cull[j], tn); hits; hits &= hits - 1) {
-        const int c = std::countr_zero(hits);
-        if (!(q.child[c] & Bvh8Node::kLeafBit)) {
-          below[c] |= 1u << j;
-          continue;
-        }
-        const std::uint32_t first = q.child[c] & ~Bvh8Node::kLeafBit;
-        for (std::uint32_t k = first; k < first + q.packs[c]; ++k) {
-          if (g.rays[k] == 0) {
-            g.touched.push_back(k);
-            g.nearest[k] = tn[c];
-          }
-          g.rays[k] |= 1u << j;
-          g.nearest[k] = std::min(g.nearest[k], tn[c]);
-          g.entry[k * kBatch + j] = tn[c];
-        }
-      }
-    }
-    for (int c = 0; c < kW; ++c)
-      if (below[c]) stack[sp++] = {q.child[c], below[c]};
-  }
+bool TwoLevel::intersect(Ray& ray, InstanceHit& hit, TraversalStats* stats) const { return intersect_at(ray, 0.0f, hit, stats); }
+
+bool TwoLevel::occluded(const Ray& ray, TraversalStats* stats) const { return occluded_at(ray, 0.0f, stats); }
+
+bool TwoLevel::intersect_at(Ray& ray, float time, InstanceHit& hit, TraversalStats* stats) const {
+  return watertight_ ? traverse<false, true>(ray, time, &hit, stats) : traverse<false, false>(ray, time, &hit, stats);
 }
 
-void TwoLevel::gather(const Ray* rays, std::size_t n, std::uint32_t active, Gather& g, TraversalStats* stats) const {
-  for (const std::uint32_t k : g.touched)  // what a call that threw left (each call clears its own)
-    if (k < g.rays.size()) g.rays[k] = 0;
-  g.touched.clear();
-  if (nodes_.empty()) return;
-  if (g.rays.size() != instances_.size()) {
-    g.rays.assign(instances_.size(), 0);
-    g.nearest.assign(instances_.size(), 0.0f);
-    g.entry.assign(instances_.size() * kBatch, 0.0f);
-  }
-  // Rays that miss the whole top level's box before their nearest hit so far
-  // (a still mesh's, say) skip its walk.
-  for (std::uint32_t bits = active & (n >= 32 ? ~0u : (1u << n) - 1); bits; bits &= bits - 1) {
-    const int j = std::countr_zero(bits);
-    if (!may_enter(rays[j], box_, rays[j].tmax * kCullPad)) active &= ~(1u << j);
-  }
-  if (watertight_) collect<true>(rays, n, active, g, stats);
-  else collect<false>(rays, n, active, g, stats);
-  // The instances nearest first (ties: the lower slot), so that later ones meet shorter rays.
-  std::sort(g.touched.begin(), g.touched.end(),
-            [&](std::uint32_t a, std::uint32_t b) { return g.nearest[a] != g.nearest[b] ? g.nearest[a] < g.nearest[b] : a < b; });
-}
-
-template <class Skip>
-std::size_t TwoLevel::take_rays(Gather& g, std::uint32_t slot, const Ray* rays, Ray* local, std::uint32_t* index, Skip&& skip) const {
-  const Placed& p = instances_[slot];
-  std::size_t m = 0;
-  for (std::uint32_t bits = g.rays[slot]; bits; bits &= bits - 1) {
-    const auto j = static_cast<std::uint32_t>(std::countr_zero(bits));
-    if (skip(j)) continue;
-    local[m] = to_object(p, rays[j]);
-    index[m++] = j;
-  }
-  g.rays[slot] = 0;
-  return m;
-}
-
-void TwoLevel::intersect_batch(std::span<Ray> rays, std::span<InstanceHit> hits, TraversalStats* stats) const {
-  if (instances_.size() > kBatchInstances) {
-    for (std::size_t i = 0; i < rays.size(); ++i) intersect(rays[i], hits[i], stats);
-    return;
-  }
-  thread_local Gather g;
-  for (std::size_t base = 0; base < rays.size(); base += kBatch) {
-    const std::size_t n = std::min(kBatch, rays.size() - base);
-    Ray* r = rays.data() + base;
-    InstanceHit* h = hits.data() + base;
-    Ray local[kBatch];
-    Hit local_hits[kBatch];
-    std::uint32_t index[kBatch];
-    for (const Direct& d : direct_) {  // the still meshes first, with the world rays (a hit shortens its ray)
-      std::fill(local_hits, local_hits + n, Hit{});
-      meshes_[d.mesh].accel->intersect_batch(std::span<Ray>(r, n), std::span<Hit>(local_hits, n), stats);
-      for (std::size_t j = 0; j < n; ++j)
-        if (local_hits[j].valid()) h[j] = {local_hits[j], d.id};
-    }
-    gather(r, n, ~0u, g, stats);
-    for (const std::uint32_t slot : g.touched) {
-      const Placed& p = instances_[slot];
-      // Not a ray the slot's box meets behind its nearest hit so far.
-      const std::size_t m = take_rays(g, slot, r, local, index, [&](std::uint32_t j) { return g.entry[slot * kBatch + j] > r[j].tmax * kCullPad; });
-      if (m == 0) continue;
-      std::fill(local_hits, local_hits + m, Hit{});
-      meshes_[p.mesh].accel->intersect_batch(std::span<Ray>(local, m), std::span<Hit>(local_hits, m), stats);
-      for (std::size_t i = 0; i < m; ++i) {
-        Ray& w = r[index[i]];
-        if (local_hits[i].valid() && local_hits[i].t < w.tmax) {
-          w.tmax = local_hits[i].t;
-          h[index[i]] = {local_hits[i], ids_[slot]};
-        }
-      }
-    }
-  }
-}
-
-void TwoLevel::occluded_batch(std::span<const Ray> rays, std::span<std::uint8_t> occluded, TraversalStats* stats) const {
-  if (instances_.size() > kBatchInstances) {
-    for (std::size_t i = 0; i < rays.size(); ++i) occluded[i] = this->occluded(rays[i], stats) ? 1 : 0;
-    return;
-  }
-  thread_local Gather g;
-  for (std::size_t base = 0; base < rays.size(); base += kBatch) {
-    const std::size_t n = std::min(kBatch, rays.size() - base);
-    const Ray* r = rays.data() + base;
-    std::uint8_t* o = occluded.data() + base;
-    std::fill(o, o + n, std::uint8_t{0});
-    Ray local[kBatch];
-    std::uint8_t local_occ[kBatch];
-    std::uint32_t index[kBatch];
-    std::uint32_t open = ~0u;  // the rays not yet blocked
-    for (const Direct& d : direct_) {
-      meshes_[d.mesh].accel->occluded_batch(std::span<const Ray>(r, n), std::span<std::uint8_t>(local_occ, n), stats);
-      for (std::size_t j = 0; j < n; ++j)
-        if (local_occ[j]) { o[j] = 1; open &= ~(1u << j); }
-    }
-    gather(r, n, open, g, stats);
-    for (const std::uint32_t slot : g.touched) {
-      const Placed& p = instances_[slot];
-      const std::size_t m = take_rays(g, slot, r, local, index, [&](std::uint32_t j) { return o[j] != 0; });  // not a blocked ray
-      if (m == 0) continue;
-      meshes_[p.mesh].accel->occluded_batch(std::span<const Ray>(local, m), std::span<std::uint8_t>(local_occ, m), stats);
-      for (std::size_t i = 0; i < m; ++i)
-        if (local_occ[i]) o[index[i]] = 1;
-    }
-  }
-}
-
-bool TwoLevel::intersect(Ray& ray, InstanceHit& hit, TraversalStats* stats) const {
-  return watertight_ ? traverse<false, true>(ray, &hit, stats) : traverse<false, false>(ray, &hit, stats);
-}
-
-bool TwoLevel::occluded(const Ray& ray, TraversalStats* stats) const {
-  return watertight_ ? traverse<true, true>(ray, nullptr, stats) : traverse<true, false>(ray, nullptr, stats);
+bool TwoLevel::occluded_at(const Ray& ray, float time, TraversalStats* stats) const {
+  return watertight_ ? traverse<true, true>(ray, time, nullptr, stats) : traverse<true, false>(ray, time, nullptr, stats);
 }
 
 MemoryStats TwoLevel::memory() const {
-  MemoryStats m{nodes_.size() * sizeof(Bvh8Node), instances_.size() * (sizeof(Placed) + sizeof(std::uint32_t)) + direct_.size() * sizeof(Direct), 0};
+  MemoryStats m{nodes_.size() * sizeof(Bvh8Node),
+                instances_.size() * (sizeof(Placed) + sizeof(std::uint32_t)) + direct_.size() * sizeof(Direct) + moving_.size() * sizeof(Moving), 0};
   for (const Mesh& mesh : meshes_) {
     const MemoryStats b = mesh.accel->memory();
     m.node_bytes += b.node_bytes;

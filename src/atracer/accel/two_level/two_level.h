@@ -17,6 +17,15 @@
 /// loop over the instances that transforms the ray the same way (the test's
 /// reference), and the flattened scene within the rounding of the
 /// transforms.
+///
+/// Motion blur (issue 47): a mesh may be built for the shutter's two ends
+/// (build_mesh_motion: make_motion_accel's structure, bvh8 or brute), and an
+/// instance may move from its open transform to its close one
+/// (build_top's `close`): a ray at time t enters the instance under
+/// AffineMotion::at(t) (scale and translation lerped, rotation slerped) and
+/// meets its mesh at t. The top level holds each moving instance's box over
+/// the whole shutter (AffineMotion::sweep, padded as world_box pads), as
+/// pbrt-v4's motion bounds do, so the top tree itself does not move.
 #include <cstdint>
 #include <memory>
 #include <span>
@@ -26,8 +35,10 @@
 #include "atracer/accel/accel.h"
 #include "atracer/accel/bvh/binned_sah.h"
 #include "atracer/accel/bvh8/bvh8.h"
+#include "atracer/accel/motion_accel.h"
 #include "atracer/accel/common/wide_collapse.h"
 #include "atracer/core/affine.h"
+#include "atracer/core/affine_motion.h"
 #include "atracer/core/bbox.h"
 #include "atracer/core/triangle.h"
 
@@ -75,6 +86,13 @@ class TwoLevel {
   void build_mesh(std::size_t m, const SceneView& view, const BuildConfig& config);
   /// Refits mesh m's structure to `view` (the topology of its build).
   void refit_mesh(std::size_t m, const SceneView& view);
+  /// Builds mesh m for triangles moving from `open` to `close` (the same
+  /// triangles; both views stay valid while it traces): its structure
+  /// becomes make_motion_accel(bottom) (Error for a bottom without motion
+  /// blur), its object box the two ends' (linear motion stays within it).
+  void build_mesh_motion(std::size_t m, const SceneView& open, const SceneView& close, const BuildConfig& config);
+  /// Refits a mesh built by build_mesh_motion to new ends.
+  void refit_mesh_motion(std::size_t m, const SceneView& open, const SceneView& close);
   /// Mesh m's structure (built or not: Error for a mesh index out of range).
   const Accel& mesh(std::size_t m) const;
   bool mesh_built(std::size_t m) const;
@@ -83,7 +101,12 @@ class TwoLevel {
   /// built). Throws Error naming the instance for a mesh out of range or not
   /// built, or a transform that is not finite or not invertible. `config`:
   /// its threads and watertight (which the meshes were built with too).
-  void build_top(std::span<const InstanceView> instances, const BuildConfig& config);
+  /// `close`: empty, or each instance at the shutter's close (the same
+  /// meshes, in the same order; Error otherwise), `instances` then at its
+  /// open: an instance whose two transforms differ moves between them.
+  void build_top(std::span<const InstanceView> instances, const BuildConfig& config, std::span<const InstanceView> close = {});
+  /// Whether an instance moves or a mesh was built for two ends (the last build_top's).
+  bool moves() const;
   std::size_t instance_count() const { return instances_.size() + direct_.size(); }
   /// Instances whose transform is exactly the identity (a scene's still
   /// part) stay out of the top level: their meshes are traced with the
@@ -99,6 +122,11 @@ class TwoLevel {
   bool intersect(Ray& ray, InstanceHit& hit, TraversalStats* stats = nullptr) const;
   /// Whether anything is hit in (ray.tmin, ray.tmax).
   bool occluded(const Ray& ray, TraversalStats* stats = nullptr) const;
+  /// The same at `time` in [0, 1] of the shutter (the callers check it):
+  /// each moving instance under its transform at that time, each mesh built
+  /// for two ends at it. The calls above are these at time 0.
+  bool intersect_at(Ray& ray, float time, InstanceHit& hit, TraversalStats* stats = nullptr) const;
+  bool occluded_at(const Ray& ray, float time, TraversalStats* stats = nullptr) const;
   /// Batch forms, as Accel's (a hit shortens its ray; occluded[i] 1 or 0):
   /// up to kBatch rays at a time, each ray's candidate instances found in
   /// the top level first, then every instance's rays traced together
@@ -124,27 +152,46 @@ class TwoLevel {
   double sah_cost() const { return sah_cost_; }
 
  private:
+  static constexpr std::uint32_t kStill = ~0u;
   struct Placed {
-    Affine to_object;
+    Affine to_object;  ///< At the shutter's open.
     std::uint32_t mesh;
+    std::uint32_t moving = kStill;  ///< Its index in moving_, or kStill.
+  };
+  /// A moving instance: its motion and its inverses at the two ends.
+  struct Moving {
+    AffineMotion motion;
+    Affine close_to_object;
   };
   struct Direct {
     std::uint32_t mesh, id;  ///< Its mesh, and its index among the caller's instances.
   };
   struct Mesh {
     std::unique_ptr<Accel> accel;
+    MotionAccel* motion = nullptr;  ///< accel, where it was built for two ends.
     BBox box;  ///< Object space, from the last build or refit.
     bool built = false;
   };
   /// The ray in instance p's object space (the same parameter t).
   static Ray to_object(const Placed& p, const Ray& r) { return {p.to_object.point(r.org), r.tmin, p.to_object.vector(r.dir), r.tmax}; }
+  /// The ray in instance p's object space at `time`; false where its
+  /// transform at that time cannot be inverted (a scale through 0: the
+  /// instance is flat then, and is not hit).
+  bool to_object_at(const Placed& p, const Ray& r, float time, Ray& out) const;
+  /// Mesh m's closest or any hit at `time`.
+  static bool mesh_intersect(const Mesh& m, Ray& r, float time, Hit& h, TraversalStats* stats) {
+    return m.motion ? m.motion->intersect_at(r, time, h, stats) : m.accel->intersect(r, h, stats);
+  }
+  static bool mesh_occluded(const Mesh& m, const Ray& r, float time, TraversalStats* stats) {
+    return m.motion ? m.motion->occluded_at(r, time, stats) : m.accel->occluded(r, stats);
+  }
   /// The top level's walk, shared by single rays and the batches' gathering:
   /// leaf(first instance slot, entry) for each leaf slot entered before
   /// t_cull, which it may shorten (closest hit), returning true to stop.
   template <bool AnyHit, bool Watertight, class Leaf>
   bool walk_top(const Ray& ray, const float& t_cull, const bool& found, Leaf&& leaf, TraversalStats* stats) const;
   template <bool AnyHit, bool Watertight>
-  bool traverse(std::conditional_t<AnyHit, const Ray, Ray>& ray, InstanceHit* hit, TraversalStats* stats) const;
+  bool traverse(std::conditional_t<AnyHit, const Ray, Ray>& ray, float time, InstanceHit* hit, TraversalStats* stats) const;
   /// A batch's candidates: per instance slot (of instances_) the rays that
   /// enter its box (bit j: ray j), each one's entry distance (entry[slot *
   /// kBatch + j]) and the nearest; the slots touched.
@@ -169,6 +216,7 @@ class TwoLevel {
   std::string bottom_;
   std::vector<Mesh> meshes_;
   std::vector<Placed> instances_;       ///< In the top leaves' order (leaf slots index it).
+  std::vector<Moving> moving_;          ///< The moving instances (Placed::moving).
   std::vector<Direct> direct_;          ///< The identity instances, outside the top level.
   std::vector<std::uint32_t> ids_;      ///< instances_[k] is the caller's instance ids_[k].
   std::vector<BBox> boxes_;             ///< By the caller's instance index.
@@ -187,6 +235,8 @@ class TwoLevel {
 /// copies (each coordinate a few ulps of the values it is made of, grown by
 /// the transform's condition).
 BBox world_box(const BBox& object, const Affine& to_world);
+/// The same for an instance that moves: its box over the whole shutter (AffineMotion::sweep), padded alike.
+BBox world_box(const BBox& object, const AffineMotion& motion);
 
 /// The scene as one soup: every instance's triangles transformed to the
 /// world, instance after instance (the flattened scene of --flatten, and
