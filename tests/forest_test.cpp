@@ -35,18 +35,6 @@ Scene small_forest(unsigned instances, const LoadOptions& options = {}) {
   return c.load("test", "", options);
 }
 
-/// Rays from above the forest's box towards points inside it (fixed seed).
-std::vector<Ray> rays_into(const BBox& box, std::size_t n, std::uint64_t seed) {
-  Rng rng(seed);
-  const Vec3 e = box.extent();
-  std::vector<Ray> rays;
-  for (std::size_t i = 0; i < n; ++i) {
-    const Vec3 o{box.lo.x + e.x * rng.uniform(-0.2f, 1.2f), box.hi.y + e.y * rng.uniform(0.2f, 3.0f), box.lo.z + e.z * rng.uniform(-0.2f, 1.2f)};
-    const Vec3 to{box.lo.x + e.x * rng.uniform(), box.lo.y + e.y * rng.uniform(), box.lo.z + e.z * rng.uniform()};
-    rays.push_back({o, 0.0f, to - o, kInfinity});
-  }
-  return rays;
-}
 
 // The forest stores no soup: its instances (the ground and 30 copies) are
 // its triangles. Every bottom structure, and Embree's two levels, answers

@@ -16,6 +16,7 @@
 #include "atracer/scene/forest.h"
 #include "atracer/scene/procedural.h"
 #include "atracer/scene/scene_request.h"
+#include "motion_util.h"
 #include "test_util.h"
 
 namespace atracer::test {
@@ -45,15 +46,6 @@ Scene exploding_scene() {
   return s;
 }
 
-std::vector<Vec3> render_linear(const RenderContext& ctx, const std::string& mode, unsigned size, unsigned spp, unsigned threads) {
-  RenderSettings rs;
-  rs.width = rs.height = size;
-  rs.spp = spp;
-  rs.threads = threads;
-  rs.seed = 7;
-  return render(ctx, *make_integrator(mode), rs, false).linear;
-}
-
 TEST(MotionRender, ABlurredFrameIsTheMeanOfInstantFramesAtItsTimes) {
   const Scene scene = exploding_scene();
   const FrameData open(scene, 2), close(scene, 3);
@@ -81,28 +73,7 @@ TEST(MotionRender, ABlurredFrameIsTheMeanOfInstantFramesAtItsTimes) {
       sum_sq[p] += img[p] * img[p];
     }
   }
-  // Compared in 4x4 blocks (the blurred frame jitters inside each pixel, the
-  // instants shoot through its centre), each within 5 standard errors of the
-  // reference's mean over its 64 instants, plus 0.01 for the jitter.
-  auto blocks_within = [&](const std::vector<Vec3>& img) {
-    unsigned ok = 0, total = 0;
-    for (unsigned by = 0; by < kSize; by += 4)
-      for (unsigned bx = 0; bx < kSize; bx += 4) {
-        Vec3 a, b, var;
-        for (unsigned y = by; y < by + 4; ++y)
-          for (unsigned x = bx; x < bx + 4; ++x) {
-            const std::size_t p = y * kSize + x;
-            const Vec3 mean = sum[p] / static_cast<float>(kSpp);
-            a += img[p] / 16.0f;
-            b += mean / 16.0f;
-            var += (sum_sq[p] / static_cast<float>(kSpp) - mean * mean) / 256.0f;
-          }
-        const float se = std::sqrt(std::max(0.0f, var.x + var.y + var.z) / kSpp);
-        ++total;
-        ok += length(a - b) <= 5.0f * se + 0.01f;
-      }
-    return static_cast<double>(ok) / total;
-  };
+  auto blocks_within = [&](const std::vector<Vec3>& img) { return blocks_within_noise(img, sum, sum_sq, kSize, kSpp); };
   const double blurred_ok = blocks_within(blurred), open_ok = blocks_within(first);
   std::printf("blocks within the noise: blurred %.3f, the shutter's open alone %.3f\n", blurred_ok, open_ok);
   EXPECT_GE(blurred_ok, 0.98);

@@ -230,7 +230,8 @@ TEST(MpiAutoRebuild, BuildsAndRefitsFallOnTheFramesOfOneProcess) {
 // out in chunks: the images and stats rows (but the timings) are one
 // process's. The robots trace through two levels (the chunks' first frames
 // build them afresh), and so does a forest; a generated OBJ sequence whose triangles change at
-// frames 2 and 4 rebuilds there on whichever rank holds them.
+// frames 2 and 4 rebuilds there on whichever rank holds them. Motion blur:
+// of that sequence, and of the marbles' and robots' instances.
 TEST(MpiScenes, TwoLevelAndTopologyChangingScenesRenderAsOneProcess) {
   const std::string dir = temp_dir("mpi_scenes");
   const std::string quad = "v 0 0 Z\nv 1 0 Z\nv 0 1 Z\nv 1 1 Z\nf 1 2 3\nf 2 4 3\n";
@@ -248,9 +249,12 @@ TEST(MpiScenes, TwoLevelAndTopologyChangingScenesRenderAsOneProcess) {
   std::vector<std::string> jobs = {"render --scene " + dir + "/t_%d.obj -res 20 20 -fpb 4 --chunk 2",
                                    "render --catalog " + dir + "/forest.json -scn f -res 24 24 -fpb 2 --chunk 2",
                                    // Motion blur across the changes of topology (the frames before them do not move).
-                                   "render --scene " + dir + "/t_%d.obj -res 20 20 -fpb 2 --chunk 2 --shutter 0.5 --shutter-offset 0.25 --spp 3"};
+                                   "render --scene " + dir + "/t_%d.obj -res 20 20 -fpb 2 --chunk 2 --shutter 0.5 --shutter-offset 0.25 --spp 3",
+                                   // The marbles' instances blurred by the two levels.
+                                   "render -scn marbles --frames 0:3 -res 24 24 -fpb 2 --chunk 2 --shutter 1 --spp 2"};
   if (have_shared_scenes()) {
     jobs.push_back("render -scn robots --frames 0:7 -res 32 24 -fpb 3 --chunk 3");
+    jobs.push_back("render -scn robots --frames 0:5 -res 32 24 -fpb 3 --chunk 3 --shutter 0.5 --shutter-offset 0.25 --spp 2");
     // A skinned glTF character (Khronos SimpleSkin): its mesh deforms, refitted between rebuilds.
     jobs.push_back("render --scene " + shared_scenes() + "/gltf/SimpleSkin.gltf --frames 20:27 -res 24 24 -fpb 3 --chunk 3");
   }

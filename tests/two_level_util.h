@@ -54,6 +54,19 @@ inline std::vector<std::uint32_t> instance_owners(const Instancing& inst) {
 /// the soup (the instances' transforms round otherwise, so a ray through an
 /// edge may find its neighbour): one in 200, rounded up, so that a
 /// sanitizer run's few rays (90 for the robots) may hold one such ray too.
+/// Rays from above a box (a forest's, a scene's) towards points inside it (fixed seed).
+inline std::vector<Ray> rays_into(const BBox& box, std::size_t n, std::uint64_t seed) {
+  Rng rng(seed);
+  const Vec3 e = box.extent();
+  std::vector<Ray> rays;
+  for (std::size_t i = 0; i < n; ++i) {
+    const Vec3 o{box.lo.x + e.x * rng.uniform(-0.2f, 1.2f), box.hi.y + e.y * rng.uniform(0.2f, 3.0f), box.lo.z + e.z * rng.uniform(-0.2f, 1.2f)};
+    const Vec3 to{box.lo.x + e.x * rng.uniform(), box.lo.y + e.y * rng.uniform(), box.lo.z + e.z * rng.uniform()};
+    rays.push_back({o, 0.0f, to - o, kInfinity});
+  }
+  return rays;
+}
+
 inline std::size_t allowed_other(std::size_t compared) { return (compared + 199) / 200; }
 
 /// What compare_with_soup counted: rays compared, rays that hit another

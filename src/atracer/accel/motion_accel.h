@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "atracer/accel/accel.h"
+#include "atracer/core/triangle.h"
 
 namespace atracer {
 
@@ -32,6 +33,15 @@ class MotionAccel : public Accel {
                                   TraversalStats* stats = nullptr) const;
   virtual void occluded_batch_at(std::span<const Ray> rays, std::span<const float> times, std::span<std::uint8_t> occluded,
                                  TraversalStats* stats = nullptr) const;
+
+  /// Where triangle `prim` (the number hits carry) is at `time`, for
+  /// shading, where the structure moves it otherwise than lerping its
+  /// views' corners (the two levels turn an instance on its arc): true and
+  /// `out`; false (the default): the caller lerps the views' corners.
+  virtual bool triangle_at(std::uint32_t prim, float time, Triangle& out) const {
+    (void)prim, (void)time, (void)out;
+    return false;
+  }
 
   void build(const SceneView& scene, const BuildConfig& config) override { build_motion(scene, scene, config); }
   void refit(const SceneView& scene) override { refit_motion(scene, scene); }

@@ -101,12 +101,14 @@ Affine compose(const DecomposedAffine& d) {
   return out;
 }
 
-AffineMotion::AffineMotion(const Affine& open, const Affine& close) : open_(open), close_(close) {
+AffineMotion::AffineMotion(const Affine& open, const Affine& close, Vec3 pivot) : open_(open), close_(close), pivot_(pivot) {
   for (int i = 0; i < 3; ++i)
     for (int j = 0; j < 4; ++j) moves_ = moves_ || open.m[i][j] != close.m[i][j];
   if (!moves_) return;
   a_ = decompose(open);
   b_ = decompose(close);
+  a_.translation = open.point(pivot);
+  b_.translation = close.point(pivot);
   if (dot(a_.rotation, b_.rotation) < 0)
     for (float& c : b_.rotation) c = -c;
 }
@@ -114,7 +116,12 @@ AffineMotion::AffineMotion(const Affine& open, const Affine& close) : open_(open
 Affine AffineMotion::at(float time) const {
   if (!moves_ || time <= 0) return open_;
   if (time >= 1) return close_;
-  return compose(between(a_, b_, time));
+  Affine m = compose(between(a_, b_, time));  // x -> T + L x; T - L pivot makes it turn about the pivot
+  const Vec3 lp = m.vector(pivot_);
+  m.m[0][3] -= lp.x;
+  m.m[1][3] -= lp.y;
+  m.m[2][3] -= lp.z;
+  return m;
 }
 
 BBox AffineMotion::sweep(const BBox& object) const {
@@ -125,17 +132,20 @@ BBox AffineMotion::sweep(const BBox& object) const {
   const int pieces = std::clamp(static_cast<int>(std::ceil(whole / 0.05)), 1, 64);
   for (int i = 0; i < pieces; ++i) {
     const float ta = static_cast<float>(i) / static_cast<float>(pieces), tb = static_cast<float>(i + 1) / static_cast<float>(pieces);
-    const DecomposedAffine da = between(a_, b_, ta), db = between(a_, b_, tb);
+    const DecomposedAffine da = between(a_, b_, ta), db = between(a_, b_, tb), dm = between(a_, b_, 0.5f * (ta + tb));
     double r[3][3];
-    rotation_matrix(da.rotation, r);
-    // The angle R(a) turns by to R(t) is at most the one to R(b) (slerp and
-    // normalised lerp move monotonically along the arc): 2 sin(angle / 2) = 2 sqrt(1 - cos^2(angle / 2)).
-    const double c = std::min(1.0, std::fabs(static_cast<double>(dot(normalized(da.rotation), normalized(db.rotation)))));
+    rotation_matrix(dm.rotation, r);
+    // R(t) turns away from the piece's middle R(m) by at most as far as R(a)
+    // or R(b) do (slerp and normalised lerp move monotonically along the
+    // arc): 2 sin(angle / 2) = 2 sqrt(1 - cos^2(angle / 2)).
+    const Quat qm = normalized(dm.rotation);
+    const double c = std::min({1.0, std::fabs(static_cast<double>(dot(qm, normalized(da.rotation)))),
+                               std::fabs(static_cast<double>(dot(qm, normalized(db.rotation))))});
     const double turn = 2 * std::sqrt(std::max(0.0, 1 - c * c)) * (1 + 1e-6) + 1e-7;
     double reach = 0;
     BBox piece;
     for (int k = 0; k < 8; ++k) {
-      const Vec3 x{(k & 1) ? object.hi.x : object.lo.x, (k & 2) ? object.hi.y : object.lo.y, (k & 4) ? object.hi.z : object.lo.z};
+      const Vec3 x = Vec3{(k & 1) ? object.hi.x : object.lo.x, (k & 2) ? object.hi.y : object.lo.y, (k & 4) ? object.hi.z : object.lo.z} - pivot_;
       for (const auto& [y, t] : {std::pair{upper(da.scale, x), da.translation}, std::pair{upper(db.scale, x), db.translation}}) {
         const double yd[3] = {y.x, y.y, y.z};
         reach = std::max(reach, std::sqrt(yd[0] * yd[0] + yd[1] * yd[1] + yd[2] * yd[2]));
@@ -145,7 +155,9 @@ BBox AffineMotion::sweep(const BBox& object) const {
         piece.extend(p);
       }
     }
-    const auto g = static_cast<float>((turn + 0x1p-18) * reach);  // and 2^-18 of |S x| for at()'s float roundings
+    // And 2^-18 of |S x| and of |S pivot| (at() subtracts L pivot) for at()'s float roundings.
+    const double lever = std::max(length(upper(da.scale, pivot_)), length(upper(db.scale, pivot_)));
+    const auto g = static_cast<float>((turn + 0x1p-18) * reach + 0x1p-18 * lever);
     piece.lo = piece.lo - Vec3{g, g, g};
     piece.hi = piece.hi + Vec3{g, g, g};
     out.extend(piece);

@@ -4,7 +4,12 @@
 /// rtcSetGeometryTransformQuaternion takes it, M = T R S, with S upper
 /// triangular (scale and shear), R a rotation and T a translation; at a
 /// time between its ends S and T are lerped and R slerped, so a spinning
-/// instance turns on its arc instead of shrinking along the chord.
+/// instance turns on its arc instead of shrinking along the chord. Like
+/// Embree's decomposition (its `shift`) it turns about a pivot: at time t,
+/// x goes to T(t) + R(t) S(t) (x - pivot), T the pivot's world place, lerped.
+/// The two levels take the mesh's box centre, so that an object spins about
+/// itself while its centre moves on a straight line (about the object's
+/// origin, a part far from it would swing along a chord).
 #include "atracer/core/affine.h"
 #include "atracer/core/bbox.h"
 #include "atracer/core/quaternion.h"
@@ -29,28 +34,30 @@ Affine compose(const DecomposedAffine& d);
 class AffineMotion {
  public:
   AffineMotion() = default;
-  /// Both invertible (Error otherwise).
-  AffineMotion(const Affine& open, const Affine& close);
+  /// Both invertible (Error otherwise); `pivot` in object space.
+  AffineMotion(const Affine& open, const Affine& close, Vec3 pivot = {});
   /// False where open and close are the same floats.
   bool moves() const { return moves_; }
   const Affine& open() const { return open_; }
   const Affine& close() const { return close_; }
   /// The transform at `time` in [0, 1]: `open` exactly at 0 and at every
   /// time where it does not move, `close` exactly at 1; between them
-  /// compose() of S and T lerped and R slerped (along the shorter arc).
+  /// S and the pivot's place lerped, R slerped (along the shorter arc).
   Affine at(float time) const;
   /// A box holding `object` under at(t) for every t in [0, 1]: the shutter
   /// cut into pieces over which the rotation turns by at most about 0.05
-  /// radians (at most 64); over a piece [a, b], at(t) x lies within the box of
-  /// T(a) + R(a) S(a) x and T(b) + R(a) S(b) x (linear in t) grown by
-  /// 2 sin(angle / 2) |S(t) x|, what R(t) may turn it away from R(a), and by
-  /// 2^-18 |S(t) x| for at()'s roundings in float (the caller pads for the
+  /// radians (at most 64); over a piece [a, b] with middle m, at(t) x lies
+  /// within the box of T(a) + R(m) S(a) y and T(b) + R(m) S(b) y, y = x - pivot (linear in
+  /// t) grown by 2 sin(angle / 2) |S(t) x|, where angle (at most half the
+  /// piece's turn) is how far R(t) may turn it away from R(m), and by
+  /// 2^-18 of |S(t) y| and |S(t) pivot| for at()'s roundings in float (the caller pads for the
   /// rays' own, as world_box does).
   BBox sweep(const BBox& object) const;
 
  private:
   Affine open_, close_;
-  DecomposedAffine a_, b_;  ///< b_'s rotation on a_'s side (their dot product not negative).
+  DecomposedAffine a_, b_;  ///< Translations: the pivot's place; b_'s rotation on a_'s side (their dot product not negative).
+  Vec3 pivot_;
   bool moves_ = false;
 };
 

@@ -110,6 +110,7 @@ Vec3 shading_normal(const SceneView& view, const Hit& hit, Vec3 ng) {
 
 Vec3 geometric_normal(const RenderContext& ctx, std::uint32_t prim) {
   if (!ctx.motion) return geometric_normal(ctx.view, prim);
+  if (Triangle t; ctx.motion->triangle_at(prim, ctx.time, t)) return facet_normal(t.p0, t.p1, t.p2);
   const std::uint32_t* i = &ctx.view.indices[3 * static_cast<std::size_t>(prim)];
   Vec3 p[3];
   for (int k = 0; k < 3; ++k) p[k] = lerp_point(ctx.view.positions[i[k]], ctx.close.positions[i[k]], ctx.time);

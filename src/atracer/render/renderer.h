@@ -191,7 +191,9 @@ Vec3 geometric_normal(const SceneView& view, std::uint32_t prim);
 /// else ng itself (flat shading).
 Vec3 shading_normal(const SceneView& view, const Hit& hit, Vec3 ng);
 /// The two at the context's time: with motion blur, of the hit triangle's
-/// corners (and vertex normals) lerped from the shutter's open to its close.
+/// corners (and vertex normals) lerped from the shutter's open to its close;
+/// the geometric normal of the triangle where the structure puts it
+/// (MotionAccel::triangle_at: a turning instance's on its arc) where it says.
 Vec3 geometric_normal(const RenderContext& ctx, std::uint32_t prim);
 Vec3 shading_normal(const RenderContext& ctx, const Hit& hit, Vec3 ng);
 /// What a ray that hits nothing sees: a sky brightening towards +y.

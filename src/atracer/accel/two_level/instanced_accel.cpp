@@ -6,6 +6,7 @@
 #include <utility>
 
 #include "atracer/core/affine_motion.h"
+#include "atracer/core/motion.h"
 #include "atracer/util/error.h"
 #ifdef ATRACER_HAVE_EMBREE
 #include "atracer/accel/embree/embree_instanced.h"
@@ -56,7 +57,7 @@ void InstancedAccel::transforms_at(std::size_t frame, float fraction, std::vecto
   inst_->transforms(frame + 1, next_);
   for (std::size_t i = 0; i < out.size(); ++i) {
     try {
-      out[i] = AffineMotion(out[i], next_[i]).at(fraction);
+      out[i] = AffineMotion(out[i], next_[i], two_.mesh_pivot(inst_->instances[i].mesh)).at(fraction);
     } catch (const Error& e) {
       throw Error("frame " + std::to_string(frame) + ": instance " + std::to_string(i) + ": " + e.what());
     }
@@ -183,6 +184,18 @@ void InstancedAccel::load_mesh_ends(const SceneView& open, const SceneView& clos
 void InstancedAccel::place_motion(const SceneView& open, const SceneView& close) {
   transforms_at(open.frame, open.fraction, transforms_);
   transforms_at(close.frame, close.fraction, next_);
+  motions_.clear();
+  for (std::size_t i = 0; i < transforms_.size(); ++i) {
+    try {
+      motions_.emplace_back(transforms_[i], next_[i], two_.mesh_pivot(inst_->instances[i].mesh));
+    } catch (const Error& e) {
+      throw Error("frame " + std::to_string(open.frame) + ": instance " + std::to_string(i) + " over the shutter: " + e.what());
+    }
+  }
+  if (order_of_.empty() && !inst_->soup_triangle.empty()) {
+    order_of_.resize(inst_->soup_triangle.size());
+    for (std::size_t k = 0; k < order_of_.size(); ++k) order_of_.at(inst_->soup_triangle[k]) = static_cast<std::uint32_t>(k);
+  }
   // The soup is checked at an end that is a frame itself.
   place(open, open.frame, open.fraction == 0 || close.fraction == 0, open.fraction != 0);
 }
@@ -226,6 +239,23 @@ bool InstancedAccel::intersect_at(Ray& ray, float time, Hit& hit, TraversalStats
   if (!two_.intersect_at(ray, time, h, stats)) return false;
   hit = h.hit;
   hit.prim = inst_->soup_of(inst_->first_triangle[h.instance] + h.hit.prim);
+  return true;
+}
+
+bool InstancedAccel::triangle_at(std::uint32_t prim, float time, Triangle& out) const {
+  if (!motion_ || inst_->soupless) return false;
+  const std::uint32_t i = owners_.of(prim);
+  const std::uint32_t k = (order_of_.empty() ? prim : order_of_.at(prim)) - inst_->first_triangle[i];
+  const std::uint32_t m = inst_->instances[i].mesh;
+  Triangle tri;
+  if (inst_->mesh_deforms(m)) {
+    const Triangle a = mesh_open_[m].view().triangle(k), b = mesh_close_[m].view().triangle(k);
+    tri = {lerp_point(a.p0, b.p0, time), lerp_point(a.p1, b.p1, time), lerp_point(a.p2, b.p2, time)};
+  } else {
+    tri = mesh_frames_[m].view().triangle(k);
+  }
+  const Affine w = motions_[i].at(time);
+  out = {w.point(tri.p0), w.point(tri.p1), w.point(tri.p2)};
   return true;
 }
 

@@ -29,9 +29,10 @@
 
 #include "atracer/accel/accel.h"
 #include "atracer/accel/motion_accel.h"
-#include "atracer/anim/shutter.h"
 #include "atracer/accel/two_level/two_level.h"
 #include "atracer/accel/two_level/two_level_accel.h"
+#include "atracer/anim/shutter.h"
+#include "atracer/core/affine_motion.h"
 #include "atracer/scene/instancing.h"
 
 namespace atracer {
@@ -51,6 +52,10 @@ class InstancedAccel final : public MotionAccel, public TwoLevelAccel {
   void refit_motion(const SceneView& open, const SceneView& close) override;
   bool intersect_at(Ray& ray, float time, Hit& hit, TraversalStats* stats = nullptr) const override;
   bool occluded_at(const Ray& ray, float time, TraversalStats* stats = nullptr) const override;
+  /// Soup triangle prim at `time`: its instance's mesh triangle (lerped
+  /// between the mesh's ends where it deforms) under the instance's
+  /// transform at that time (AffineMotion::at). After build_motion only.
+  bool triangle_at(std::uint32_t prim, float time, Triangle& out) const override;
   /// TwoLevel's batches (each instance's rays through its mesh's batch call).
   void intersect_batch(std::span<Ray> rays, std::span<Hit> hits, TraversalStats* stats = nullptr) const override;
   void occluded_batch(std::span<const Ray> rays, std::span<std::uint8_t> occluded, TraversalStats* stats = nullptr) const override;
@@ -90,6 +95,8 @@ class InstancedAccel final : public MotionAccel, public TwoLevelAccel {
   std::vector<TimedFrame> mesh_open_, mesh_close_;  ///< Each deforming mesh at the shutter's ends (motion blur).
   std::size_t built_ = 0, refitted_ = 0;
   bool motion_ = false;  ///< Built for a shutter (build_motion).
+  std::vector<AffineMotion> motions_;   ///< Each instance's from the open to the close (build_motion).
+  std::vector<std::uint32_t> order_of_;  ///< Each soup triangle's number in the instances' order (where they differ).
   InstanceOwners owners_;
 };
 

@@ -22,7 +22,8 @@
 /// (build_mesh_motion: make_motion_accel's structure, bvh8 or brute), and an
 /// instance may move from its open transform to its close one
 /// (build_top's `close`): a ray at time t enters the instance under
-/// AffineMotion::at(t) (scale and translation lerped, rotation slerped) and
+/// AffineMotion::at(t) (scale and translation lerped, rotation slerped,
+/// about the centre of its mesh's box, mesh_pivot(m)) and
 /// meets its mesh at t. The top level holds each moving instance's box over
 /// the whole shutter (AffineMotion::sweep, padded as world_box pads), as
 /// pbrt-v4's motion bounds do, so the top tree itself does not move.
@@ -96,6 +97,10 @@ class TwoLevel {
   /// Mesh m's structure (built or not: Error for a mesh index out of range).
   const Accel& mesh(std::size_t m) const;
   bool mesh_built(std::size_t m) const;
+  /// Mesh m's object box as of its last build or refit (both ends' for one built for two).
+  const BBox& mesh_box(std::size_t m) const { return meshes_.at(m).box; }
+  /// What a moving instance of mesh m turns about: its box's centre (the origin for an empty mesh).
+  Vec3 mesh_pivot(std::size_t m) const { return mesh_box(m).empty() ? Vec3{} : mesh_box(m).center(); }
 
   /// The top level over `instances` for this frame (every mesh they name
   /// built). Throws Error naming the instance for a mesh out of range or not
