@@ -6,6 +6,7 @@
 #include <ostream>
 
 #include "atracer/accel/motion_accel.h"
+#include "atracer/accel/two_level/instanced_accel.h"
 #include "atracer/anim/shutter.h"
 #include "atracer/app/bench_internal.h"
 #include "atracer/core/motion.h"
@@ -16,6 +17,9 @@
 namespace atracer::bench_detail {
 
 namespace {
+
+/// The column of bvh8's two levels over a scene's instances.
+constexpr const char* kTwoLevels = "bvh8-2l";
 
 /// Rays at their times.
 struct TimedSet {
@@ -97,6 +101,30 @@ void Bench::motion_blur(const Scene& scene, const std::string& name) {
     built.emplace_back(s, std::move(a));
     ++steps_;
   }
+  // A scene with instances (the robots) also through bvh8's two levels,
+  // which turn the instances on their arcs (what render --shutter traces).
+  if (scene.instancing && !scene.instancing->soupless &&
+      std::find(structures_.begin(), structures_.end(), "bvh8") != structures_.end()) {
+    std::unique_ptr<Accel> made = make_scene_accel(scene, "bvh8");
+    std::unique_ptr<MotionAccel> a(dynamic_cast<MotionAccel*>(made.get()));
+    if (a) {
+      (void)made.release();
+      for (unsigned th : o_.threads) {
+        progress(name, kTwoLevels, "motion-blur build, " + std::to_string(th) + " thread(s)");
+        // A fresh structure each time: every mesh built (a frame of an
+        // animation keeps its static meshes and builds the top level alone).
+        Figure& f = figure("mblur_build_ms", name, kTwoLevels, "ms", th);
+        repeat(f, [&] {
+          const Timer t;
+          const std::unique_ptr<Accel> fresh = make_scene_accel(scene, "bvh8");
+          dynamic_cast<MotionAccel&>(*fresh).build_motion(open, close, config(th));
+          return t.ms();
+        });
+      }
+      a->build_motion(open, close, config());
+      built.emplace_back(kTwoLevels, std::move(a));
+    }
+  }
   const std::pair<const char*, const TimedSet*> kinds[] = {
       {"mblur_primary_mrays", &primary}, {"mblur_shadow_mrays", &shadow}, {"mblur_diffuse_mrays", &diffuse}};
   for (unsigned th : o_.threads) {
@@ -154,7 +182,9 @@ void Bench::motion_blur(const Scene& scene, const std::string& name) {
 
 void Bench::motion_tables(std::ostream& md) const {
   md << " rays at uniform random times in the shutter of each scene's middle frame (open for the whole frame interval), "
-        "from the motion-blur bvh8's hits; each structure's own motion blur (Embree: two time steps).\n";
+        "from the motion-blur bvh8's hits; each structure's own motion blur (Embree: two time steps). bvh8-2l: a scene of "
+        "instances through bvh8's two levels (instances slerped on their arcs, as render --shutter traces them; the others "
+        "lerp the soup).\n";
   const char* const kinds[][2] = {{"mblur_primary_mrays", "primary"}, {"mblur_shadow_mrays", "shadow"}, {"mblur_diffuse_mrays", "diffuse"},
                                   {"mblur_build_ms", "build ms"}};
   std::vector<std::string> cols;

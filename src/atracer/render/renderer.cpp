@@ -37,7 +37,7 @@ Ray PinholeCamera::ray(float x, float y) const {
   return Ray{eye_, 0.0f, lower_left_ + du_ * x + dv_ * y, kInfinity};
 }
 
-RenderContext::RenderContext(const Accel& a, const Scene& s, SceneView v, const Camera& c)
+RenderContext::RenderContext(const Accel& a, const Scene& s, const SceneView& v, const Camera& c)
     : accel(a), scene(s), view(v), camera(c) {
   if (!view.material_ids.empty()) {
     material_ids = view.material_ids;
@@ -59,7 +59,7 @@ void RenderContext::size_by_box() {
   epsilon = std::max(1e-5f * extent, 2e-6f * magnitude);
 }
 
-void RenderContext::set_motion(const MotionAccel& m, SceneView close_view, const Camera& close_cam) {
+void RenderContext::set_motion(const MotionAccel& m, const SceneView& close_view, const Camera& close_cam) {
   motion = &m;
   close = close_view;
   close_camera = close_cam;

@@ -51,9 +51,9 @@ struct RenderContext {
   SceneView close{};
   Camera close_camera;
   float time = 0;
-  RenderContext(const Accel& a, const Scene& s, SceneView v, const Camera& c);
+  RenderContext(const Accel& a, const Scene& s, const SceneView& v, const Camera& c);
   /// Also sizes `epsilon` and `diagonal` by both ends' box (an explosion grows).
-  void set_motion(const MotionAccel& m, SceneView close_view, const Camera& close_cam);
+  void set_motion(const MotionAccel& m, const SceneView& close_view, const Camera& close_cam);
   /// What the integrators trace through: the structure, at `time` with motion blur.
   /// epsilon and diagonal from `box`.
   void size_by_box();
