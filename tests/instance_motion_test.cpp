@@ -232,6 +232,11 @@ TEST_P(TwoLevelMotion, EqualsTheLoopOverInstancesAtEveryRaysTime) {
     two.build_top(ref.open, config, ref.close);
     EXPECT_TRUE(two.moves());
     EXPECT_EQ(two.direct_count(), 1u);
+    TwoLevel still(GetParam());  // the open alone, built as without a shutter
+    still.set_mesh_count(3);
+    for (std::size_t k = 0; k < 3; ++k) still.build_mesh(k, m.open(k), config);
+    still.build_top(ref.open, config);
+    EXPECT_FALSE(still.moves());
     std::size_t bad = 0, hits = 0, moved_hits = 0;
     std::ostringstream first;
     for (std::size_t k = 0; k < rays.size(); ++k) {
@@ -255,11 +260,11 @@ TEST_P(TwoLevelMotion, EqualsTheLoopOverInstancesAtEveryRaysTime) {
       Ray half = rays[k];
       if (want.valid()) half.tmax = want.hit.t * 0.5f;
       ok = ok && two.occluded_at(rays[k], time) == want.valid() && two.occluded_at(half, time) == ref.intersect(half, time, true).valid();
-      // Time 0 is what the untimed calls trace.
+      // Time 0 is the static two levels of the shutter's open.
       Ray r0 = rays[k], r1 = rays[k];
       InstanceHit at0, plain;
-      const bool h0 = two.intersect_at(r0, 0.0f, at0), hp = two.intersect(r1, plain);
-      ok = ok && h0 == hp && (!h0 || (at0.hit.t == plain.hit.t && at0.instance == plain.instance));
+      const bool h0 = two.intersect_at(r0, 0.0f, at0), hp = still.intersect(r1, plain);
+      ok = ok && h0 == hp && (!h0 || at0.hit.t == plain.hit.t);
       if (hit != h0 || (hit && got.hit.t != at0.hit.t)) ++moved_hits;
       if (!ok && bad++ == 0)
         first << "ray " << k << " at " << time << ": loop " << (want.valid() ? std::to_string(want.instance) + "/" + std::to_string(want.hit.t) : "miss")
@@ -308,11 +313,14 @@ TEST(TwoLevelMotion, RefusesWhatItCannotBlur) {
   EXPECT_FALSE(two.moves()) << "the same transforms at both ends";
 }
 
-/// The world at a ray's time in a scene of instances: each instance's mesh
-/// under AffineMotion(frame f, frame f + 1, the mesh's box centre).at(fraction),
-/// as the soup numbers its triangles (every mesh here is static).
-std::vector<Vec3> instances_at(const Scene& scene, const SceneView& soup, std::size_t f, float fraction) {
+/// The world at scene time `tau` in a scene of instances: each instance's
+/// mesh under AffineMotion(frame f, frame f + 1, the mesh's box centre).at(tau
+/// - f), f = floor(tau), as the soup numbers its triangles (every mesh here
+/// is static).
+std::vector<Vec3> instances_at(const Scene& scene, const SceneView& soup, double tau) {
   const Instancing& inst = *scene.instancing;
+  const auto f = static_cast<std::size_t>(std::floor(tau));
+  const auto fraction = static_cast<float>(tau - static_cast<double>(f));
   std::vector<Affine> a, b;
   inst.transforms(f, a);
   inst.transforms(std::min(f + 1, scene.frame_count() - 1), b);
@@ -333,17 +341,22 @@ std::vector<Vec3> instances_at(const Scene& scene, const SceneView& soup, std::s
 }
 
 // A scene of spinning parts (make_rigid: each a mesh under a turning
-// instance) through the updater with --shutter 1: its two levels blur the
-// instances, and every ray at its time hits what brute force hits on the
-// world with every instance where it is then (all but an edge's few), after
-// a build and after a refit. The soup's lerp (what a blurred soup traces) is
-// another scene: it differs on more rays.
-TEST(InstancedMotion, TheUpdatersTwoLevelsTraceTheInstancesWhereTheyAreAtEachTime) {
+// instance) through the updater with a shutter: its two levels blur the
+// instances, and every ray at its time u hits what brute force hits on the
+// world with every instance where it is at scene time f + O + S u (all but
+// an edge's few), after a build and after a refit; with the whole frame
+// interval open, with its first half (the close between two frames), and
+// with its second (the open between two). The soup's lerp (what a blurred
+// soup traces) is another scene: it differs on more rays.
+class InstancedShutter : public ::testing::TestWithParam<Shutter> {};
+
+TEST_P(InstancedShutter, TheUpdatersTwoLevelsTraceTheInstancesWhereTheyAreAtEachTime) {
+  const Shutter shutter = GetParam();
   const Scene scene = make_rigid(make_random_triangles(sanitized_scale(1200, 4), 3), 12, 9);
   ASSERT_TRUE(scene.instancing);
   RebuildPolicy policy;
   policy.every = 2;
-  StructureUpdater up(scene, "bvh8", BuildConfig{}, policy, {}, Shutter{1.0f, 0.0f});
+  StructureUpdater up(scene, "bvh8", BuildConfig{}, policy, {}, shutter);
   ASSERT_NE(dynamic_cast<const TwoLevelAccel*>(&up.accel()), nullptr);
   ASSERT_NE(up.motion(), nullptr);
   Rng rng(17);
@@ -358,7 +371,8 @@ TEST(InstancedMotion, TheUpdatersTwoLevelsTraceTheInstancesWhereTheyAreAtEachTim
     SoupCounts c;
     for (const Ray& ray : rays) {
       const float time = rng.uniform();
-      const std::vector<Vec3> at = instances_at(scene, open, f, time);
+      const double tau = static_cast<double>(f) + static_cast<double>(shutter.offset) + static_cast<double>(shutter.length * time);
+      const std::vector<Vec3> at = instances_at(scene, open, tau);
       SceneView world = open;
       world.positions = at;
       auto brute = make_accel("brute");
@@ -381,13 +395,52 @@ TEST(InstancedMotion, TheUpdatersTwoLevelsTraceTheInstancesWhereTheyAreAtEachTim
       Triangle tri;
       ASSERT_TRUE(up.motion()->triangle_at(got.prim, time, tri));
       const Triangle exact = world.triangle(got.prim);
-      EXPECT_LE(length(tri.p0 - exact.p0), 1e-4f * (1 + length(exact.p0)));
+      for (const auto& [p, q] : {std::pair{tri.p0, exact.p0}, std::pair{tri.p1, exact.p1}, std::pair{tri.p2, exact.p2}})
+        EXPECT_LE(length(p - q), 1e-4f * (1 + length(q)));
     }
     EXPECT_GT(c.hits, c.compared / 5) << f;
     EXPECT_LE(c.other, allowed_other(c.compared)) << c.other << " of " << c.compared << " at frame " << f;
   }
   std::printf("rays whose hit the soup's lerp changes: %zu of %zu\n", lerp_other, compared);
   EXPECT_GT(lerp_other, 4 * allowed_other(compared)) << "the instances' arcs are not the soup's chords here";
+}
+
+INSTANTIATE_TEST_SUITE_P(All, InstancedShutter, ::testing::Values(Shutter{1.0f, 0.0f}, Shutter{0.5f, 0.0f}, Shutter{0.5f, 0.5f}),
+                         [](const ::testing::TestParamInfo<Shutter>& p) {
+                           return p.param.offset > 0 ? std::string("SecondHalf") : p.param.length < 1 ? std::string("FirstHalf") : std::string("Whole");
+                         });
+
+// A build whose soup is not where the instances are is refused, and leaves
+// nothing to trace; the next good build traces again.
+TEST(InstancedMotion, AFailedBuildLeavesNothingToTrace) {
+  const Scene scene = make_rigid(make_random_triangles(200, 3), 6, 9);
+  ShutterFrames ends(Shutter{1.0f, 0.0f});
+  ends.load(scene, 2);
+  auto made = make_scene_accel(scene, "bvh8");
+  auto& accel = dynamic_cast<MotionAccel&>(*made);
+  accel.build_motion(ends.open(), ends.close(), BuildConfig{});
+  const std::vector<Ray> rays = rays_into(ends.open().bounds(), 200, 5);
+  auto hits = [&] {
+    std::size_t n = 0;
+    for (Ray r : rays) {
+      Hit h;
+      n += accel.intersect_at(r, 0.5f, h);
+    }
+    return n;
+  };
+  const std::size_t before = hits();
+  ASSERT_GT(before, 20u);
+  std::vector<Vec3> shifted(ends.open().positions.begin(), ends.open().positions.end());
+  for (Vec3& p : shifted) p = p + Vec3{1, 0, 0};
+  SceneView wrong = ends.open();
+  wrong.positions = shifted;
+  EXPECT_THROW(accel.build_motion(wrong, ends.close(), BuildConfig{}), Error);
+  EXPECT_EQ(hits(), 0u);
+  Triangle t;
+  EXPECT_FALSE(accel.triangle_at(0, 0.5f, t));
+  EXPECT_THROW(accel.refit_motion(ends.open(), ends.close()), Error) << "no build to refit";
+  accel.build_motion(ends.open(), ends.close(), BuildConfig{});
+  EXPECT_EQ(hits(), before);
 }
 
 /// make_rigid's parts of an icosphere, each turning by 36 to 108 degrees a
@@ -424,7 +477,7 @@ TEST(InstancedMotion, ABlurredFrameIsTheMeanOfInstantFramesOfTheInstances) {
   std::vector<Vec3> sum(kSize * kSize), sum_sq(kSize * kSize), first;
   for (unsigned k = 0; k < kSpp; ++k) {
     const float t = (static_cast<float>(k) + 0.5f) / kSpp;
-    const std::vector<Vec3> pos = instances_at(scene, ends.open(), kFrame, t);
+    const std::vector<Vec3> pos = instances_at(scene, ends.open(), static_cast<double>(kFrame) + static_cast<double>(t));
     SceneView at = ends.open();
     at.positions = pos;
     auto brute = make_accel("brute");

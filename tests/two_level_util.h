@@ -50,10 +50,6 @@ inline std::vector<std::uint32_t> instance_owners(const Instancing& inst) {
   return owner;
 }
 
-/// How many of `compared` rays may hit another triangle than brute force on
-/// the soup (the instances' transforms round otherwise, so a ray through an
-/// edge may find its neighbour): one in 200, rounded up, so that a
-/// sanitizer run's few rays (90 for the robots) may hold one such ray too.
 /// Rays from above a box (a forest's, a scene's) towards points inside it (fixed seed).
 inline std::vector<Ray> rays_into(const BBox& box, std::size_t n, std::uint64_t seed) {
   Rng rng(seed);
@@ -67,6 +63,10 @@ inline std::vector<Ray> rays_into(const BBox& box, std::size_t n, std::uint64_t 
   return rays;
 }
 
+/// How many of `compared` rays may hit another triangle than brute force on
+/// the soup (the instances' transforms round otherwise, so a ray through an
+/// edge may find its neighbour): one in 200, rounded up, so that a
+/// sanitizer run's few rays (90 for the robots) may hold one such ray too.
 inline std::size_t allowed_other(std::size_t compared) { return (compared + 199) / 200; }
 
 /// What compare_with_soup counted: rays compared, rays that hit another

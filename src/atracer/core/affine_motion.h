@@ -50,8 +50,10 @@ class AffineMotion {
   /// within the box of T(a) + R(m) S(a) y and T(b) + R(m) S(b) y, y = x - pivot (linear in
   /// t) grown by 2 sin(angle / 2) |S(t) x|, where angle (at most half the
   /// piece's turn) is how far R(t) may turn it away from R(m), and by
-  /// 2^-18 of |S(t) y| and |S(t) pivot| for at()'s roundings in float (the caller pads for the
-  /// rays' own, as world_box does).
+  /// 2^-18 of |S(t) y| and |S(t) pivot| for at()'s roundings in float.
+  /// Not for the roundings in proportion to |T| (the pivot's world place)
+  /// nor the rays' own: the caller pads for those, as world_box does (2^-20
+  /// of the largest coordinate, some 16 times at()'s 2^-24 |T|).
   BBox sweep(const BBox& object) const;
 
  private:

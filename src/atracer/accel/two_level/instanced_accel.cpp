@@ -54,20 +54,20 @@ std::size_t InstancedAccel::frame_of(const SceneView& view) const {
 void InstancedAccel::transforms_at(std::size_t frame, float fraction, std::vector<Affine>& out) {
   inst_->transforms(frame, out);
   if (!(fraction > 0) || frame + 1 >= inst_->motion->frame_count()) return;
-  inst_->transforms(frame + 1, next_);
+  inst_->transforms(frame + 1, following_);  // its own scratch: `out` may be next_
   for (std::size_t i = 0; i < out.size(); ++i) {
     try {
-      out[i] = AffineMotion(out[i], next_[i], two_.mesh_pivot(inst_->instances[i].mesh)).at(fraction);
+      out[i] = AffineMotion(out[i], following_[i], two_.mesh_pivot(inst_->instances[i].mesh)).at(fraction);
     } catch (const Error& e) {
       throw Error("frame " + std::to_string(frame) + ": instance " + std::to_string(i) + ": " + e.what());
     }
   }
 }
 
-void InstancedAccel::place(const SceneView& soup, std::size_t frame, bool check, bool check_close) {
+void InstancedAccel::place(const SceneView& soup, std::size_t frame, bool moving, bool check, bool check_close) {
   placed_.resize(inst_->instances.size());
   for (std::size_t i = 0; i < placed_.size(); ++i) placed_[i] = {inst_->instances[i].mesh, transforms_[i]};
-  if (motion_) {
+  if (moving) {
     placed_close_.resize(placed_.size());
     for (std::size_t i = 0; i < placed_.size(); ++i) placed_close_[i] = {inst_->instances[i].mesh, next_[i]};
   } else {
@@ -94,7 +94,7 @@ void InstancedAccel::place(const SceneView& soup, std::size_t frame, bool check,
   const std::vector<InstanceView>& at = check_close ? placed_close_ : placed_;
   for (std::size_t i = 0; i < at.size(); ++i) {
     const std::uint32_t m = at[i].mesh;
-    const SceneView mesh = !motion_ || !inst_->mesh_deforms(m) ? mesh_frames_[m].view() : check_close ? mesh_close_[m].view() : mesh_open_[m].view();
+    const SceneView mesh = !moving || !inst_->mesh_deforms(m) ? mesh_frames_[m].view() : check_close ? mesh_close_[m].view() : mesh_open_[m].view();
     if (mesh.triangle_count() == 0) continue;
     // The first triangle's first vertex and the last triangle's other two.
     const auto last = static_cast<std::uint32_t>(mesh.triangle_count() - 1);
@@ -139,34 +139,44 @@ void InstancedAccel::build_static_meshes(const BuildConfig& config) {
 void InstancedAccel::build(const SceneView& scene, const BuildConfig& config) {
   const std::size_t frame = frame_of(scene);
   motion_ = false;
-  build_static_meshes(config);
-  for (std::size_t m = 0; m < inst_->meshes.size(); ++m) {
-    if (!inst_->mesh_deforms(m)) continue;
-    mesh_frames_[m].load(inst_->meshes[m], frame);
-    two_.build_mesh(m, mesh_frames_[m].view(), config);
-    ++built_;
+  try {
+    build_static_meshes(config);
+    for (std::size_t m = 0; m < inst_->meshes.size(); ++m) {
+      if (!inst_->mesh_deforms(m)) continue;
+      mesh_frames_[m].load(inst_->meshes[m], frame);
+      two_.build_mesh(m, mesh_frames_[m].view(), config);
+      ++built_;
+    }
+    inst_->transforms(frame, transforms_);
+    place(scene, frame, false);
+  } catch (...) {
+    forget();
+    throw;
   }
-  inst_->transforms(frame, transforms_);
-  place(scene, frame);
 }
 
 void InstancedAccel::refit(const SceneView& scene) {
   const std::size_t frame = frame_of(scene);
   if (mesh_frames_.size() != inst_->meshes.size() || motion_)
     throw Error("refit needs the topology of the last build without a shutter (refit before build?)");
-  for (std::size_t m = 0; m < inst_->meshes.size(); ++m) {
-    if (!inst_->mesh_deforms(m)) continue;
-    mesh_frames_[m].load(inst_->meshes[m], frame);
-    if (two_.mesh(m).supports_refit()) {
-      two_.refit_mesh(m, mesh_frames_[m].view());
-      ++refitted_;
-    } else {
-      two_.build_mesh(m, mesh_frames_[m].view(), config_);
-      ++built_;
+  try {
+    for (std::size_t m = 0; m < inst_->meshes.size(); ++m) {
+      if (!inst_->mesh_deforms(m)) continue;
+      mesh_frames_[m].load(inst_->meshes[m], frame);
+      if (two_.mesh(m).supports_refit()) {
+        two_.refit_mesh(m, mesh_frames_[m].view());
+        ++refitted_;
+      } else {
+        two_.build_mesh(m, mesh_frames_[m].view(), config_);
+        ++built_;
+      }
     }
+    inst_->transforms(frame, transforms_);
+    place(scene, frame, false);
+  } catch (...) {
+    forget();
+    throw;
   }
-  inst_->transforms(frame, transforms_);
-  place(scene, frame);
 }
 
 void InstancedAccel::load_mesh_ends(const SceneView& open, const SceneView& close) {
@@ -184,10 +194,11 @@ void InstancedAccel::load_mesh_ends(const SceneView& open, const SceneView& clos
 void InstancedAccel::place_motion(const SceneView& open, const SceneView& close) {
   transforms_at(open.frame, open.fraction, transforms_);
   transforms_at(close.frame, close.fraction, next_);
-  motions_.clear();
+  std::vector<AffineMotion> motions;
+  motions.reserve(transforms_.size());
   for (std::size_t i = 0; i < transforms_.size(); ++i) {
     try {
-      motions_.emplace_back(transforms_[i], next_[i], two_.mesh_pivot(inst_->instances[i].mesh));
+      motions.emplace_back(transforms_[i], next_[i], two_.mesh_pivot(inst_->instances[i].mesh));
     } catch (const Error& e) {
       throw Error("frame " + std::to_string(open.frame) + ": instance " + std::to_string(i) + " over the shutter: " + e.what());
     }
@@ -196,41 +207,69 @@ void InstancedAccel::place_motion(const SceneView& open, const SceneView& close)
     order_of_.resize(inst_->soup_triangle.size());
     for (std::size_t k = 0; k < order_of_.size(); ++k) order_of_.at(inst_->soup_triangle[k]) = static_cast<std::uint32_t>(k);
   }
-  // The soup is checked at an end that is a frame itself.
-  place(open, open.frame, open.fraction == 0 || close.fraction == 0, open.fraction != 0);
+  // The soup is checked at an end that is a frame itself (between two
+  // frames it is lerped, the instances slerped), against the instances there.
+  if (open.fraction == 0) place(open, open.frame, true);
+  else if (close.fraction == 0) place(close, close.frame, true, true, true);
+  else place(open, open.frame, true, false);
+  motions_ = std::move(motions);
+}
+
+void InstancedAccel::forget() noexcept {
+  // Every mesh unbuilt and no top level: nothing left that reads positions
+  // a failed load may have freed; the next build starts from scratch.
+  motion_ = false;
+  motions_.clear();
+  mesh_frames_.clear();
+  try {
+    two_.set_mesh_count(0);
+    two_.set_mesh_count(inst_->meshes.size());
+    two_.build_top({}, config_);
+  } catch (...) {  // out of memory making the empty structures: they stay unbuilt
+  }
 }
 
 void InstancedAccel::build_motion(const SceneView& open, const SceneView& close, const BuildConfig& config) {
   (void)frame_of(open), (void)frame_of(close);
   check_motion_views(open, close);
   motion_ = false;  // until the top level is whole
-  build_static_meshes(config);
-  load_mesh_ends(open, close);
-  for (std::size_t m = 0; m < inst_->meshes.size(); ++m) {
-    if (!inst_->mesh_deforms(m)) continue;
-    two_.build_mesh_motion(m, mesh_open_[m].view(), mesh_close_[m].view(), config);
-    ++built_;
+  try {
+    build_static_meshes(config);
+    load_mesh_ends(open, close);
+    for (std::size_t m = 0; m < inst_->meshes.size(); ++m) {
+      if (!inst_->mesh_deforms(m)) continue;
+      two_.build_mesh_motion(m, mesh_open_[m].view(), mesh_close_[m].view(), config);
+      ++built_;
+    }
+    place_motion(open, close);
+  } catch (...) {
+    forget();
+    throw;
   }
   motion_ = true;
-  place_motion(open, close);
 }
 
 void InstancedAccel::refit_motion(const SceneView& open, const SceneView& close) {
   (void)frame_of(open), (void)frame_of(close);
   check_motion_views(open, close);
   if (!motion_) throw Error("refit_motion needs a build for a shutter (build_motion) first");
-  load_mesh_ends(open, close);
-  for (std::size_t m = 0; m < inst_->meshes.size(); ++m) {
-    if (!inst_->mesh_deforms(m)) continue;
-    if (two_.mesh(m).supports_refit()) {
-      two_.refit_mesh_motion(m, mesh_open_[m].view(), mesh_close_[m].view());
-      ++refitted_;
-    } else {
-      two_.build_mesh_motion(m, mesh_open_[m].view(), mesh_close_[m].view(), config_);
-      ++built_;
+  try {
+    load_mesh_ends(open, close);
+    for (std::size_t m = 0; m < inst_->meshes.size(); ++m) {
+      if (!inst_->mesh_deforms(m)) continue;
+      if (two_.mesh(m).supports_refit()) {
+        two_.refit_mesh_motion(m, mesh_open_[m].view(), mesh_close_[m].view());
+        ++refitted_;
+      } else {
+        two_.build_mesh_motion(m, mesh_open_[m].view(), mesh_close_[m].view(), config_);
+        ++built_;
+      }
     }
+    place_motion(open, close);
+  } catch (...) {
+    forget();
+    throw;
   }
-  place_motion(open, close);
 }
 
 bool InstancedAccel::intersect_at(Ray& ray, float time, Hit& hit, TraversalStats* stats) const {
@@ -243,7 +282,7 @@ bool InstancedAccel::intersect_at(Ray& ray, float time, Hit& hit, TraversalStats
 }
 
 bool InstancedAccel::triangle_at(std::uint32_t prim, float time, Triangle& out) const {
-  if (!motion_ || inst_->soupless) return false;
+  if (!motion_ || inst_->soupless || motions_.size() != inst_->instances.size()) return false;
   const std::uint32_t i = owners_.of(prim);
   const std::uint32_t k = (order_of_.empty() ? prim : order_of_.at(prim)) - inst_->first_triangle[i];
   const std::uint32_t m = inst_->instances[i].mesh;

@@ -19,7 +19,10 @@
 ///     intersect_at/occluded_at: TwoLevel's at that time. The soup's views
 ///     are what shading reads (their positions lerped, not slerped: the
 ///     normals of a turning instance are its chord's, within the square of
-///     the angle it turns through in the shutter).
+///     the angle it turns through in the shutter; its geometric normal is
+///     triangle_at's, on the arc).
+///   - a build or refit that throws leaves every mesh unbuilt and no top
+///     level (forget): nothing to trace, nothing over freed positions.
 /// sah_cost() is TwoLevel::sah_cost (the top tree's plus each instance's
 /// mesh cost by its box's area); memory() counts both levels. Cannot be
 /// saved.
@@ -75,10 +78,13 @@ class InstancedAccel final : public MotionAccel, public TwoLevelAccel {
   std::size_t frame_of(const SceneView& view) const;
   /// The instances' transforms at scene time frame + fraction.
   void transforms_at(std::size_t frame, float fraction, std::vector<Affine>& out);
-  /// The top level for `frame` (moving to `close` where not empty), and the
-  /// check of the soup `soup` against the instances at the open (against
-  /// the close instead where `check_close`; neither where `check` is false).
-  void place(const SceneView& soup, std::size_t frame, bool check = true, bool check_close = false);
+  /// The top level for `frame` from transforms_ (moving to next_ where
+  /// `moving`), and the check of the soup `soup` against the instances at
+  /// the open (at the close instead where `check_close`; neither where
+  /// `check` is false).
+  void place(const SceneView& soup, std::size_t frame, bool moving, bool check = true, bool check_close = false);
+  /// After a failed build or refit: every mesh unbuilt, no top level.
+  void forget() noexcept;
   /// Every static mesh built (once while the settings stay the same).
   void build_static_meshes(const BuildConfig& config);
   /// Each deforming mesh at the shutter's two ends (mesh_open_, mesh_close_).
@@ -90,7 +96,7 @@ class InstancedAccel final : public MotionAccel, public TwoLevelAccel {
   TwoLevel two_;
   BuildConfig config_;
   std::vector<FrameData> mesh_frames_;  ///< Each mesh's positions (as of the frame it was last built or refitted for).
-  std::vector<Affine> transforms_, next_;
+  std::vector<Affine> transforms_, next_, following_;
   std::vector<InstanceView> placed_, placed_close_;
   std::vector<TimedFrame> mesh_open_, mesh_close_;  ///< Each deforming mesh at the shutter's ends (motion blur).
   std::size_t built_ = 0, refitted_ = 0;

@@ -170,7 +170,12 @@ void TwoLevel::build_top(std::span<const InstanceView> instances, const BuildCon
       Affine close_inverse;
       if (!end.finite()) refuse("has a transform at the shutter's close that is not finite");
       if (!end.inverse(close_inverse)) refuse("has a transform at the shutter's close that cannot be inverted");
-      const Moving mv{AffineMotion(inst.to_world, end, mesh_pivot(inst.mesh)), close_inverse};
+      Moving mv{{}, close_inverse};
+      try {
+        mv.motion = AffineMotion(inst.to_world, end, mesh_pivot(inst.mesh));
+      } catch (const Error& e) {
+        refuse(std::string("over the shutter: ") + e.what());
+      }
       boxes[i] = world_box(meshes_[inst.mesh].box, mv.motion);
       placed[i].moving = static_cast<std::uint32_t>(moving.size());
       moving.push_back(mv);
