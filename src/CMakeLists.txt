@@ -73,6 +73,7 @@ add_library(atracer_lib STATIC
   atracer/app/bench_options.cpp
   atracer/app/bench_thesis.cpp
   atracer/app/bench_motion.cpp
+  atracer/app/bench_scale.cpp
   atracer/app/bench_figures.cpp
   atracer/app/bench_measure.cpp
   atracer/app/bench_report.cpp

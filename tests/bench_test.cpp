@@ -266,6 +266,51 @@ TEST(BenchAnimation, TimesWholeAnimationsPerPolicyAgainstEmbreesBestMode) {
   EXPECT_NE(read_text(dir + "/r.html").find("Animation, raycast"), std::string::npos);
 }
 
+// bench --scale: a scene subdivided in the bench to each size, every
+// experiment for every size, structure and thread count, the ns per
+// triangle the build's ms over that many triangles, the tables, the plot,
+// and the refusal of two runs at once.
+TEST(BenchScale, MeasuresEveryExperimentAtEverySizeAndPlotsNsPerTriangle) {
+  const std::string dir = temp_dir("bench_scale");
+  std::string out;
+  ASSERT_EQ(run(std::string(ATRACER_BINARY) + " bench --scale --scenes marbles --scale-sizes 80000,20000 --res 16 --reps 2 --threads 1,2 --out " +
+                    dir,
+                &out),
+            0)
+      << out;
+  const nlohmann::json j = nlohmann::json::parse(read_text(dir + "/bench-scale.json"));
+  EXPECT_TRUE(j["settings"]["scale"].get<bool>());
+  EXPECT_EQ(j["settings"]["scale_sizes"], nlohmann::json::parse("[20000, 80000]")) << "sorted";
+  std::map<std::string, std::vector<double>> reps;  // experiment|structure|threads|param
+  for (const auto& m : j["measurements"])
+    reps[m["experiment"].get<std::string>() + "|" + m["structure"].get<std::string>() + "|" + std::to_string(m["threads"].get<unsigned>()) + "|" +
+         m["param"].get<std::string>()] = m["reps"].get<std::vector<double>>();
+  std::vector<std::string> structures = {"bvh8"};
+  for (const auto& s : j["structures"])
+    if (s.get<std::string>() == "embree") structures.push_back("embree");
+  for (const std::string& s : structures)
+    for (const char* th : {"1", "2"})
+      for (const auto& [param, n] : {std::pair{"20k", 20000.0}, std::pair{"80k", 80000.0}}) {
+        const std::string key = std::string("|") + s + "|" + th + "|" + param;
+        for (const char* exp : {"scale_cold_build_ms", "scale_build_ms", "scale_ns_per_triangle", "scale_primary_mrays"}) {
+          ASSERT_EQ(reps[exp + key].size(), 2u) << exp << key;
+          for (const double v : reps[exp + key]) EXPECT_GT(v, 0.0) << exp << key;
+        }
+        for (std::size_t r = 0; r < 2; ++r)
+          EXPECT_NEAR(reps["scale_ns_per_triangle" + key][r], reps["scale_build_ms" + key][r] * 1e6 / n, 1e-6 * reps["scale_ns_per_triangle" + key][r]);
+        for (const double v : reps["scale_peak_rss_mb" + key]) EXPECT_GT(v, 0.0) << "a build takes memory" << key;
+      }
+  const std::string md = read_text(dir + "/bench-scale.md");
+  EXPECT_NE(md.find("### Scale, marbles, build ns per triangle, 1 thread(s)"), std::string::npos) << md;
+  EXPECT_NE(md.find("| 20k | "), std::string::npos);
+  EXPECT_NE(md.find("| 80k | "), std::string::npos);
+  const std::string svg = read_text(dir + "/bench-scale-ns-per-triangle.svg");
+  EXPECT_NE(svg.find("<polyline"), std::string::npos);
+  EXPECT_NE(svg.find("marbles bvh8"), std::string::npos);
+  EXPECT_NE(run(std::string(ATRACER_BINARY) + " bench --scale --motion-blur --out " + dir, &out), 0);
+  EXPECT_NE(out.find("runs of their own"), std::string::npos) << out;
+}
+
 TEST(BenchReport, RejectsAFileThatIsNotABenchFile) {
   const std::string dir = temp_dir("bench_bad");
   write_text(dir + "/x.json", "{\"schema\": \"something-else\"}");

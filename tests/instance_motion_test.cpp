@@ -352,7 +352,9 @@ class InstancedShutter : public ::testing::TestWithParam<Shutter> {};
 
 TEST_P(InstancedShutter, TheUpdatersTwoLevelsTraceTheInstancesWhereTheyAreAtEachTime) {
   const Shutter shutter = GetParam();
-  const Scene scene = make_rigid(make_random_triangles(sanitized_scale(1200, 4), 3), 12, 9);
+  // The same scene under the sanitizers (fewer rays only): with a quarter
+  // of its triangles the soup's lerp differed on too few rays to tell.
+  const Scene scene = make_rigid(make_random_triangles(1200, 3), 12, 9);
   ASSERT_TRUE(scene.instancing);
   RebuildPolicy policy;
   policy.every = 2;
@@ -367,7 +369,7 @@ TEST_P(InstancedShutter, TheUpdatersTwoLevelsTraceTheInstancesWhereTheyAreAtEach
     const SceneView open = up.shutter_frames()->open(), close = up.shutter_frames()->close();
     auto lerped = make_motion_accel("brute");
     lerped->build_motion(open, close, BuildConfig{});
-    const std::vector<Ray> rays = rays_into(open.bounds(), sanitized_scale(600, 4), 31 + f);
+    const std::vector<Ray> rays = rays_into(open.bounds(), sanitized_scale(600, 2), 31 + f);
     SoupCounts c;
     for (const Ray& ray : rays) {
       const float time = rng.uniform();

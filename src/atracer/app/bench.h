@@ -42,6 +42,14 @@ struct BenchOptions {
   /// blurred frame against its sub-frames; scenes default to the exploding
   /// dragon, robots and wooddoll; written as bench-motion-blur.*.
   bool motion_blur = false;
+  /// --scale (issue 46): instead of the thesis's tables, each scene's mesh
+  /// subdivided to each of scale_sizes triangles, and per size the cold and
+  /// median builds, ns per triangle, the build's peak RSS and primary
+  /// Mrays/s of each structure against Embree, at each thread count;
+  /// scenes default to the dragon and the marbles, structures to bvh8;
+  /// written as bench-scale.* with an SVG plot of ns per triangle.
+  bool scale = false;
+  std::vector<std::size_t> scale_sizes = {100000, 1000000, 4000000, 16000000};
   /// --quick: every table on wooddoll, hand, toasters, kitchen, exploding-dragon and
   /// sponza at 256x256, 3 runs, 4 frames and a 3x3 grid: under five minutes on 2 cores.
   void apply_quick();

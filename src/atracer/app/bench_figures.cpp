@@ -81,6 +81,13 @@ Bench Bench::from_json_text(const std::string& text, const std::string& path, st
     if (!s["motion_blur"].is_boolean()) throw fail("settings.motion_blur", "expected true or false");
     o.motion_blur = s["motion_blur"].get<bool>();
   }
+  if (s.contains("scale")) {
+    if (!s["scale"].is_boolean()) throw fail("settings.scale", "expected true or false");
+    o.scale = s["scale"].get<bool>();
+    o.scale_sizes.clear();
+    for (const json& n : array(s, "scale_sizes", "settings"))
+      o.scale_sizes.push_back(static_cast<std::size_t>(whole(n, 1, 1073741824.0, "settings.scale_sizes[]")));
+  }
   o.threads.clear();
   for (const json& t : array(s, "threads", "settings")) o.threads.push_back(static_cast<unsigned>(whole(t, 1, 1024, "settings.threads[]")));
   Bench b(o, log);
@@ -143,7 +150,7 @@ void Bench::write_outputs() {
   std::error_code ec;
   fs::create_directories(o_.out_dir, ec);
   if (ec) throw Error(o_.out_dir, 0, "cannot create the output folder: " + ec.message());
-  const std::string base = (fs::path(o_.out_dir) / (o_.animation ? "bench-animation" : o_.motion_blur ? "bench-motion-blur" : o_.quick ? "bench-quick" : "bench")).string();
+  const std::string base = (fs::path(o_.out_dir) / (o_.animation ? "bench-animation" : o_.motion_blur ? "bench-motion-blur" : o_.scale ? "bench-scale" : o_.quick ? "bench-quick" : "bench")).string();
   const std::time_t now = std::time(nullptr);
   char date[64];
   std::strftime(date, sizeof date, "%Y-%m-%d %H:%M UTC", std::gmtime(&now));
@@ -162,7 +169,7 @@ void Bench::write_outputs() {
   j["schema"] = "atracer-bench/1";
   j["date"] = date_;
   j["settings"] = {{"resolution", o_.resolution}, {"reps", o_.reps}, {"frames", o_.frames}, {"quick", o_.quick},
-                   {"animation", o_.animation}, {"motion_blur", o_.motion_blur},
+                   {"animation", o_.animation}, {"motion_blur", o_.motion_blur}, {"scale", o_.scale}, {"scale_sizes", o_.scale_sizes},
                    {"baseline", baseline_}, {"threads", o_.threads}, {"simd", simd::kIsaName},
                    {"hardware_threads", std::thread::hardware_concurrency()}};
   j["scenes"] = nlohmann::json::array();

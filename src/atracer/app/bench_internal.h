@@ -9,6 +9,7 @@
 ///  - bench_measure.cpp: the measurements (builds, refits, renders, ray
 ///    columns, the grid, --animation runs) and run_bench;
 ///  - bench_motion.cpp: --motion-blur's measurements and tables;
+///  - bench_scale.cpp: --scale's measurements, tables and plot;
 ///  - bench_report.cpp: the Markdown tables, SVG charts and HTML page, and
 ///    write_bench_report and bench_report_html.
 #include <algorithm>
@@ -110,6 +111,11 @@ class Bench {
   // bench_motion.cpp (--motion-blur)
   void motion_blur(const Scene& scene, const std::string& name);
   void motion_tables(std::ostream& md) const;
+  // bench_scale.cpp (--scale)
+  void scale(const std::string& root);
+  void scale_tables(std::ostream& md) const;
+  /// The SVG plot of ns per triangle against the triangle count ("" without figures).
+  std::string scale_chart() const;
 
   void rays_by_turns(const Scene& scene, const std::string& name, const std::vector<std::string>& structures);
   enum class Mode { Closest, Any, ClosestBatch, AnyBatch };

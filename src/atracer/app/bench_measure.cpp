@@ -35,6 +35,11 @@ std::size_t Bench::run() {
     for (const auto& n : accel_names()) if (n == o_.baseline) baseline_ = n;
   }
   const std::string root = o_.scene_root.empty() ? default_scene_root() : o_.scene_root;
+  if (o_.scale) {
+    scale(root);
+    write_outputs();
+    return figures_.size();
+  }
   total_steps_ = o_.scenes.size() * structures_.size() + 1;
   for (const auto& name : o_.scenes) {
     Scene scene;

@@ -54,6 +54,11 @@ BenchOptions parse_bench_options(const std::vector<std::string>& args) {
     if (a == "--quick") quick = true;
     else if (a == "--animation") o.animation = true;
     else if (a == "--motion-blur") o.motion_blur = true;
+    else if (a == "--scale") o.scale = true;
+    else if (a == "--scale-sizes") {
+      o.scale_sizes.clear();
+      for (const auto& n : split(value())) o.scale_sizes.push_back(to_unsigned("--scale-sizes", n, 1, 1u << 30));
+    }
     else if (a == "--animation-frames") o.animation_frames = to_unsigned(a, value(), 1, 100000);
     else if (a == "--scenes") o.scenes = split(value());
     else if (a == "--structures") o.structures = split(value());
@@ -73,7 +78,18 @@ BenchOptions parse_bench_options(const std::vector<std::string>& args) {
     else if (a == "-h" || a == "--help") throw UsageError(bench_usage());
     else throw UsageError("bench: unknown option " + quote_token(a) + " (see atracer bench --help)");
   }
-  if (o.animation && o.motion_blur) throw UsageError("bench: --animation and --motion-blur are two runs: give one");
+  if ((o.animation ? 1 : 0) + (o.motion_blur ? 1 : 0) + (o.scale ? 1 : 0) > 1)
+    throw UsageError("bench: --animation, --motion-blur and --scale are runs of their own: give one");
+  if (o.scale) {
+    bool scenes_given = false, structures_given = false;
+    for (const auto& a : args) {
+      scenes_given = scenes_given || a == "--scenes";
+      structures_given = structures_given || a == "--structures";
+    }
+    if (!scenes_given) o.scenes = {"dragon", "marbles"};
+    if (!structures_given) o.structures = {"bvh8"};
+    std::sort(o.scale_sizes.begin(), o.scale_sizes.end());
+  }
   if (o.motion_blur) {
     bool scenes_given = false, structures_given = false;
     for (const auto& a : args) {
@@ -115,7 +131,7 @@ std::string bench_usage() {
   return "usage: atracer bench [--quick] [--scenes a,b] [--structures x,y] [--vs NAME] [--res N] [--reps N]\n"
          "                     [--frames N] [--threads 1,2] [--grid-structure NAME] [--grid-scene NAME] [--out DIR]\n"
          "                     [--scene-root DIR] [--split thesis|optimal|interval|visit|wide] [--animation [--animation-frames 100]]\n"
-         "                     [--motion-blur]";
+         "                     [--motion-blur] [--scale [--scale-sizes 100000,1000000,4000000,16000000]]";
 }
 
 }  // namespace atracer

@@ -19,7 +19,7 @@ namespace atracer::bench_detail {
 /// The tables (as Markdown) and the charts (SVG) of the figures held.
 std::string Bench::markdown() const {
   std::ostringstream md;
-  md << "# atracer bench" << (o_.animation ? " --animation" : o_.motion_blur ? " --motion-blur" : o_.quick ? " --quick" : "") << "\n\n" << date_ << "; "
+  md << "# atracer bench" << (o_.animation ? " --animation" : o_.motion_blur ? " --motion-blur" : o_.scale ? " --scale" : o_.quick ? " --quick" : "") << "\n\n" << date_ << "; "
      << std::thread::hardware_concurrency() << " hardware threads; SIMD " << simd::kIsaName << "; " << o_.resolution << "x"
      << o_.resolution << "; bn 8, mlt 16;";
   if (!o_.animation)
@@ -27,6 +27,10 @@ std::string Bench::markdown() const {
   if (!baseline_.empty()) md << " \"(Nx)\" compares with **" << baseline_ << "** measured in the same run, above 1 = better;";
   if (o_.motion_blur) {
     motion_tables(md);
+    return md.str();
+  }
+  if (o_.scale) {
+    scale_tables(md);
     return md.str();
   }
   if (o_.animation) {
@@ -289,6 +293,10 @@ void Bench::grid_tables(std::ostream& md) const {
 /// One grouped bar chart per thesis table: a group per scene, a bar per structure.
 std::vector<std::pair<std::string, std::string>> Bench::charts() const {
   std::vector<std::pair<std::string, std::string>> out;
+  if (o_.scale) {
+    if (std::string svg = scale_chart(); !svg.empty()) out.emplace_back("ns-per-triangle", std::move(svg));
+    return out;
+  }
   const char* const colours[] = {"#4e79a7", "#f28e2b", "#e15759", "#76b7b2", "#59a14f", "#edc948", "#b07aa1", "#ff9da7", "#9c755f"};
   std::vector<std::pair<std::string, std::string>> charts;
   for (const auto& t : kTables) charts.emplace_back(t.id, std::string("Table ") + t.table + ": " + t.title);
