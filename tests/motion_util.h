@@ -1,14 +1,17 @@
 #pragma once
 // Shared by the motion-blur render tests: a frame's linear radiance, and the
-// check that a blurred frame is the mean of instant frames within their noise.
+// check that a blurred frame is the mean of instant frames within their noise,
+// and where a scene's instances are at a scene time.
 #include <algorithm>
 #include <cstdint>
 #include <cmath>
 #include <string>
 #include <vector>
 
+#include "atracer/core/affine_motion.h"
 #include "atracer/render/integrators.h"
 #include "atracer/render/renderer.h"
+#include "atracer/scene/instancing.h"
 
 namespace atracer::test {
 
@@ -46,6 +49,33 @@ inline double blocks_within_noise(const std::vector<Vec3>& img, const std::vecto
       ok += length(a - b) <= 5.0f * se + 0.01f;
     }
   return static_cast<double>(ok) / total;
+}
+
+/// The world at scene time `tau` in a scene of instances: each instance's
+/// mesh under AffineMotion(frame f, frame f + 1, the mesh's box centre).at(tau
+/// - f), f = floor(tau), as the soup numbers its triangles (every mesh here
+/// is static).
+inline std::vector<Vec3> instances_at(const Scene& scene, const SceneView& soup, double tau) {
+  const Instancing& inst = *scene.instancing;
+  const auto f = static_cast<std::size_t>(std::floor(tau));
+  const auto fraction = static_cast<float>(tau - static_cast<double>(f));
+  std::vector<Affine> a, b;
+  inst.transforms(f, a);
+  inst.transforms(std::min(f + 1, scene.frame_count() - 1), b);
+  std::vector<Vec3> pos(soup.positions.begin(), soup.positions.end());
+  for (std::size_t i = 0; i < inst.instances.size(); ++i) {
+    const FrameData mesh(inst.meshes[inst.instances[i].mesh], 0);
+    const SceneView mv = mesh.view();
+    const Affine w = AffineMotion(a[i], b[i], mv.bounds().center()).at(fraction);
+    for (std::size_t k = 0; k < mv.triangle_count(); ++k) {
+      const std::size_t t = inst.soup_of(inst.first_triangle[i] + static_cast<std::uint32_t>(k));
+      const Triangle tri = mv.triangle(k);
+      pos[soup.indices[3 * t]] = w.point(tri.p0);
+      pos[soup.indices[3 * t + 1]] = w.point(tri.p1);
+      pos[soup.indices[3 * t + 2]] = w.point(tri.p2);
+    }
+  }
+  return pos;
 }
 
 }  // namespace atracer::test

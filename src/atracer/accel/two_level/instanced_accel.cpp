@@ -139,7 +139,7 @@ void InstancedAccel::build_static_meshes(const BuildConfig& config) {
 void InstancedAccel::build(const SceneView& scene, const BuildConfig& config) {
   const std::size_t frame = frame_of(scene);
   motion_ = false;
-  try {
+  or_forget([&] {
     build_static_meshes(config);
     for (std::size_t m = 0; m < inst_->meshes.size(); ++m) {
       if (!inst_->mesh_deforms(m)) continue;
@@ -149,17 +149,14 @@ void InstancedAccel::build(const SceneView& scene, const BuildConfig& config) {
     }
     inst_->transforms(frame, transforms_);
     place(scene, frame, false);
-  } catch (...) {
-    forget();
-    throw;
-  }
+  });
 }
 
 void InstancedAccel::refit(const SceneView& scene) {
   const std::size_t frame = frame_of(scene);
   if (mesh_frames_.size() != inst_->meshes.size() || motion_)
     throw Error("refit needs the topology of the last build without a shutter (refit before build?)");
-  try {
+  or_forget([&] {
     for (std::size_t m = 0; m < inst_->meshes.size(); ++m) {
       if (!inst_->mesh_deforms(m)) continue;
       mesh_frames_[m].load(inst_->meshes[m], frame);
@@ -173,10 +170,7 @@ void InstancedAccel::refit(const SceneView& scene) {
     }
     inst_->transforms(frame, transforms_);
     place(scene, frame, false);
-  } catch (...) {
-    forget();
-    throw;
-  }
+  });
 }
 
 void InstancedAccel::load_mesh_ends(const SceneView& open, const SceneView& close) {
@@ -233,7 +227,7 @@ void InstancedAccel::build_motion(const SceneView& open, const SceneView& close,
   (void)frame_of(open), (void)frame_of(close);
   check_motion_views(open, close);
   motion_ = false;  // until the top level is whole
-  try {
+  or_forget([&] {
     build_static_meshes(config);
     load_mesh_ends(open, close);
     for (std::size_t m = 0; m < inst_->meshes.size(); ++m) {
@@ -242,10 +236,7 @@ void InstancedAccel::build_motion(const SceneView& open, const SceneView& close,
       ++built_;
     }
     place_motion(open, close);
-  } catch (...) {
-    forget();
-    throw;
-  }
+  });
   motion_ = true;
 }
 
@@ -253,7 +244,7 @@ void InstancedAccel::refit_motion(const SceneView& open, const SceneView& close)
   (void)frame_of(open), (void)frame_of(close);
   check_motion_views(open, close);
   if (!motion_) throw Error("refit_motion needs a build for a shutter (build_motion) first");
-  try {
+  or_forget([&] {
     load_mesh_ends(open, close);
     for (std::size_t m = 0; m < inst_->meshes.size(); ++m) {
       if (!inst_->mesh_deforms(m)) continue;
@@ -266,10 +257,7 @@ void InstancedAccel::refit_motion(const SceneView& open, const SceneView& close)
       }
     }
     place_motion(open, close);
-  } catch (...) {
-    forget();
-    throw;
-  }
+  });
 }
 
 bool InstancedAccel::intersect_at(Ray& ray, float time, Hit& hit, TraversalStats* stats) const {

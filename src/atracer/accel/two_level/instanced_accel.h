@@ -85,6 +85,16 @@ class InstancedAccel final : public MotionAccel, public TwoLevelAccel {
   void place(const SceneView& soup, std::size_t frame, bool moving, bool check = true, bool check_close = false);
   /// After a failed build or refit: every mesh unbuilt, no top level.
   void forget() noexcept;
+  /// fn(), and forget() where it throws (the build and refit calls' bodies).
+  template <class Fn>
+  void or_forget(Fn&& fn) {
+    try {
+      fn();
+    } catch (...) {
+      forget();
+      throw;
+    }
+  }
   /// Every static mesh built (once while the settings stay the same).
   void build_static_meshes(const BuildConfig& config);
   /// Each deforming mesh at the shutter's two ends (mesh_open_, mesh_close_).
