@@ -102,19 +102,21 @@ std::string count_label(std::size_t n) {
 }  // namespace
 
 void Bench::scale(const std::string& root) {
-  total_steps_ = o_.scenes.size() * o_.scale_sizes.size() * structures_.size() + 1;
+  // One step a scene, size, thread count and structure.
+  const std::size_t per_scene = o_.scale_sizes.size() * o_.threads.size() * structures_.size();
+  total_steps_ = o_.scenes.size() * per_scene + 1;
   for (const auto& name : o_.scenes) {
     Scene base;
     try {
       base = Catalog::builtin().load(name, root);
     } catch (const std::exception& e) {
       log_ << "bench: skipping scene " << name << ": " << e.what() << "\n";
-      steps_ += o_.scale_sizes.size() * structures_.size();
+      steps_ += per_scene;
       continue;
     }
     if (base.instancing && base.instancing->soupless) {
       log_ << "bench: skipping scene " << name << ": --scale subdivides a soup, and a scene of instances alone has none\n";
-      steps_ += o_.scale_sizes.size() * structures_.size();
+      steps_ += per_scene;
       continue;
     }
     const FrameData f0(base, 0);

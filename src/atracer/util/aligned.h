@@ -75,6 +75,8 @@ class ScratchBytes {
     return data_;
   }
   std::size_t size() const { return size_; }
+  /// What the last room() gave (null before any).
+  std::byte* data() const { return data_; }
 
  private:
   // Blocks of kHuge bytes or more start on a 2 MiB boundary, the huge

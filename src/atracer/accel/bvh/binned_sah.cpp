@@ -19,14 +19,16 @@ namespace {
 
 using f4 = simd::vfloat<4>;
 
-/// A reference as the builder moves it: bounds and centroid as SIMD vectors,
-/// the primitive's index in the bits of lo's fourth lane. The builder sorts
-/// these themselves, not indices into the PrimRefs, so every pass reads
-/// consecutive memory.
-struct alignas(16) Ref {
-  f4 lo, hi, c;
-  std::uint32_t id() const { return std::bit_cast<std::uint32_t>(lo[3]); }
-};
+/// The references are sorted themselves, not indices into them, so every
+/// pass reads consecutive memory.
+using Ref = BuildRef;
+
+/// Where a reference bins: its box's centre, (lo + hi) / 2 with lo's fourth
+/// lane (the index) left out, as BBox::center() computes it.
+inline f4 centre(const Ref& r) {
+  const f4 lo(__builtin_shufflevector(r.lo.v, r.hi.v, 0, 1, 2, 7));  // hi's fourth lane is 0
+  return (lo + r.hi) * f4::broadcast(0.5f);
+}
 
 /// A box as two SIMD vectors (fourth lanes ignored); default empty. Extending
 /// by a NaN coordinate leaves the box as it was, like BBox::extend.
@@ -46,7 +48,6 @@ struct Box4 {
 struct Task {
   std::uint32_t node, begin, end, depth;
   Box4 bounds, cbounds;  ///< Of the references' boxes and of their centroids.
-  std::uint32_t buf = 0;  ///< Which of the first phase's two arrays holds the references (0: refs, 1: tmp).
 };
 
 /// Bins of one node over the three axes: box and count per axis and bin.
@@ -93,7 +94,7 @@ struct Binner {
     std::uint32_t* count = bins.count.data();
     for (std::uint32_t i = begin; i < end; ++i) {
       const Ref& r = refs[i];
-      const simd::vint<4> b = (*this)(r.c);
+      const simd::vint<4> b = (*this)(centre(r));
       for (unsigned a = 0; a < 3; ++a) {
         const unsigned j = a * nb + static_cast<unsigned>(b[static_cast<int>(a)]);
         box[j].extend(r.lo, r.hi);
@@ -111,7 +112,7 @@ struct SideTest {
   int axis;
   SideTest(const Binner& b, int a, unsigned split_bin, unsigned bins)
       : lo(b.lo[a]), k(b.k[a]), nb(bins), bin(split_bin), axis(a) {}
-  bool operator()(const Ref& x) const { return bin_index(x.c[axis], lo, k, nb) <= bin; }
+  bool operator()(const Ref& x) const { return bin_index(centre(x)[axis], lo, k, nb) <= bin; }
 };
 
 struct Split {
@@ -174,7 +175,7 @@ std::pair<Box4, Box4> range_bounds(const Ref* refs, std::uint32_t begin, std::ui
   Box4 b, c;
   for (std::uint32_t i = begin; i < end; ++i) {
     b.extend(refs[i].lo, refs[i].hi);
-    c.extend(refs[i].c);
+    c.extend(centre(refs[i]));
   }
   return {b, c};
 }
@@ -186,7 +187,7 @@ std::uint32_t median_split(Ref* refs, std::uint32_t begin, std::uint32_t end, co
   const int a = max_axis(Vec3{e[0], e[1], e[2]});
   const std::uint32_t mid = begin + (end - begin) / 2;
   std::nth_element(refs + begin, refs + mid, refs + end, [a](const Ref& x, const Ref& y) {
-    const float cx = x.c[a], cy = y.c[a];
+    const float cx = centre(x)[a], cy = centre(y)[a];
     return cx < cy || (cx == cy && x.id() < y.id());
   });
   return mid;
@@ -248,13 +249,13 @@ void build_subtree(Ref* refs, const Task& root, const BuildConfig& config, LeafR
       Ref* lo = refs + task.begin;
       Ref* hi = refs + task.end;
       for (;;) {
-        while (lo < hi && left_of(*lo)) l.cbounds.extend((lo++)->c);
-        while (lo < hi && !left_of(hi[-1])) r.cbounds.extend((--hi)->c);
+        while (lo < hi && left_of(*lo)) l.cbounds.extend(centre(*lo++));
+        while (lo < hi && !left_of(hi[-1])) r.cbounds.extend(centre(*--hi));
         if (lo == hi) break;
         --hi;
         std::swap(*lo, *hi);
-        l.cbounds.extend((lo++)->c);
-        r.cbounds.extend(hi->c);
+        l.cbounds.extend(centre(*lo++));
+        r.cbounds.extend(centre(*hi));
       }
       l.end = r.begin = static_cast<std::uint32_t>(lo - refs);
       l.bounds = best.left;
@@ -280,34 +281,46 @@ void build_subtree(Ref* refs, const Task& root, const BuildConfig& config, LeafR
 /// Nodes with more references than this are split by split_big_node, each
 /// child a task of its own; smaller ones are whole subtrees, one task each.
 constexpr std::uint32_t kSubtreeSize = kSubtreeRefs;  // parallel_build.h's, shared by every builder
-/// References per chunk of a big node's binning and scatter (and of the
+/// References per chunk of a big node's binning and partition (and of the
 /// root's set-up pass).
 constexpr std::uint32_t kChunk = kBuildChunk;
 
+/// Ranges of references in order, and the k-th reference over all of them.
+struct Ranges {
+  std::vector<std::uint32_t> begin, before;  ///< Each range's first index, and how many precede it.
+  std::uint32_t total = 0;
+  void add(std::uint32_t b, std::uint32_t e) {
+    if (e <= b) return;
+    begin.push_back(b);
+    before.push_back(total);
+    total += e - b;
+  }
+  /// The range that holds the k-th reference.
+  std::size_t range_of(std::uint32_t k) const {
+    return static_cast<std::size_t>(std::upper_bound(before.begin(), before.end(), k) - before.begin()) - 1;
+  }
+};
+
 /// Splits one big node (more than kSubtreeSize references) into its two
 /// children's tasks, over `threads` threads in kChunk chunks (BuildTasks'
-/// wide splits pass all threads, its workers 1; in chunks, one thread ran
-/// 2-5% faster than in one pass over the node with a single set of bins): binning, then a stable scatter from the node's array
-/// (bufs[task.buf]) into the other one at the same positions, where the
-/// children's references then stay (no copy back: the arrays swap roles at
-/// each level). Each chunk's left and right counts, and so where it
-/// scatters to, come from its own bins, so the split takes two passes over
-/// the references: one that reads them and one that moves them. (The pass
-/// that counted each chunk's sides, the scatter into tmp and the copy back
-/// made four: builds are 1.01-1.04x faster at one thread and 1.03-1.16x at
-/// two without them.) Every step gives the same result for any thread
-/// count: bins are unions and sums, and a stable partition is unique.
-std::pair<Task, Task> split_big_node(Ref* const* bufs, const Task& task, const BuildConfig& config, unsigned pack,
+/// wide splits pass all threads, its workers 1), in place: binning (one
+/// set of bins per chunk), then each chunk partitioned on its own (Hoare, in
+/// cache), then the right-side references left of the split swapped with
+/// the left-side ones right of it, the k-th of one with the k-th of the
+/// other. The scatter into a second array this replaced needed 32 more
+/// bytes a reference, which a first build page-faults in. Every step gives
+/// the same result for any thread count: bins are unions and sums, the
+/// chunks are fixed and the swaps pair fixed positions.
+std::pair<Task, Task> split_big_node(Ref* refs, const Task& task, const BuildConfig& config, unsigned pack,
                                      unsigned threads) {
   const unsigned nb = config.bins;
-  Ref* const src = bufs[task.buf];
   const std::uint32_t count = task.end - task.begin;
   const std::size_t chunks = (count + kChunk - 1) / kChunk;
   auto chunk_range = [&](std::size_t c) {
     const auto b = static_cast<std::uint32_t>(task.begin + c * kChunk);
     return std::pair<std::uint32_t, std::uint32_t>{b, std::min(b + kChunk, task.end)};
   };
-  Task l{0, task.begin, 0, task.depth + 1, {}, {}, task.buf}, r{0, 0, task.end, task.depth + 1, {}, {}, task.buf};
+  Task l{0, task.begin, 0, task.depth + 1, {}, {}}, r{0, 0, task.end, task.depth + 1, {}, {}};
   const Binner binner(task.cbounds, nb);
   Split best;
   std::vector<Bins> chunk_bins;
@@ -315,7 +328,7 @@ std::pair<Task, Task> split_big_node(Ref* const* bufs, const Task& task, const B
     chunk_bins.assign(chunks, Bins(nb));
     parallel_for(chunks, threads, [&](std::size_t c, unsigned) {
       const auto [b, e] = chunk_range(c);
-      binner.add(src, b, e, chunk_bins[c]);
+      binner.add(refs, b, e, chunk_bins[c]);
     });
     Bins all = chunk_bins[0];
     for (std::size_t c = 1; c < chunks; ++c) all.merge(chunk_bins[c]);
@@ -324,52 +337,65 @@ std::pair<Task, Task> split_big_node(Ref* const* bufs, const Task& task, const B
     best = best_split(config, task.bounds, task.cbounds, all, right_area, right_count, pack);
   }
   if (best.axis < 0) {
-    l.end = r.begin = median_split(src, task.begin, task.end, task.cbounds);
-    std::tie(l.bounds, l.cbounds) = range_bounds(src, l.begin, l.end);
-    std::tie(r.bounds, r.cbounds) = range_bounds(src, r.begin, r.end);
+    l.end = r.begin = median_split(refs, task.begin, task.end, task.cbounds);
+    std::tie(l.bounds, l.cbounds) = range_bounds(refs, l.begin, l.end);
+    std::tie(r.bounds, r.cbounds) = range_bounds(refs, r.begin, r.end);
     return {l, r};
   }
-  // Where each chunk's two sides go: its left count is its bins' [0, bin]
-  // on the split axis (Binner's own bin, which the scatter tests too).
-  const auto axis = static_cast<unsigned>(best.axis);
-  std::vector<std::uint32_t> left_at(chunks + 1), right_at(chunks);
-  left_at[0] = task.begin;
-  for (std::size_t c = 0; c < chunks; ++c) {
-    const std::uint32_t* counts = &chunk_bins[c].count[axis * nb];
-    left_at[c + 1] = left_at[c] + std::accumulate(counts, counts + best.bin + 1, 0u);
-  }
-  const std::uint32_t mid = left_at[chunks];
-  for (std::size_t c = 0; c < chunks; ++c)
-    right_at[c] = mid + static_cast<std::uint32_t>(c * kChunk) - (left_at[c] - task.begin);
-  Ref* const dst = bufs[1 - task.buf];
-  std::vector<Box4> lc(chunks), rc(chunks);
-  std::vector<std::uint32_t> left_end(chunks);
+  // Each chunk partitioned in place: its left side (Binner's own bin on the
+  // split axis, which the bins counted) first, the centroid boxes of both.
+  const auto axis = static_cast<int>(best.axis);
   const auto split_bin = static_cast<int>(best.bin);
+  auto left_of = [&](const Ref& x) { return binner(centre(x))[axis] <= split_bin; };
+  std::vector<Box4> lc(chunks), rc(chunks);
+  std::vector<std::uint32_t> chunk_mid(chunks);
   parallel_for(chunks, threads, [&](std::size_t c, unsigned) {
     const auto [b, e] = chunk_range(c);
-    std::uint32_t li = left_at[c], ri = right_at[c];
+    Ref* lo = refs + b;
+    Ref* hi = refs + e;
     Box4 lb, rb;
-    for (std::uint32_t i = b; i < e; ++i) {
-      const Ref& x = src[i];
-      if (binner(x.c)[static_cast<int>(axis)] <= split_bin) {
-        lb.extend(x.c);
-        dst[li++] = x;
-      } else {
-        rb.extend(x.c);
-        dst[ri++] = x;
-      }
+    for (;;) {
+      while (lo < hi && left_of(*lo)) lb.extend(centre(*lo++));
+      while (lo < hi && !left_of(hi[-1])) rb.extend(centre(*--hi));
+      if (lo == hi) break;
+      --hi;
+      std::swap(*lo, *hi);
+      lb.extend(centre(*lo++));
+      rb.extend(centre(*hi));
     }
+    chunk_mid[c] = static_cast<std::uint32_t>(lo - refs);
     lc[c] = lb;
     rc[c] = rb;
-    left_end[c] = li;
   });
+  std::uint32_t mid = task.begin;
   for (std::size_t c = 0; c < chunks; ++c) {
-    ATRACER_CHECK(left_end[c] == left_at[c + 1], "binned and scattered left counts differ");
+    const std::uint32_t* counts = &chunk_bins[c].count[static_cast<unsigned>(axis) * nb];
+    const std::uint32_t left = chunk_mid[c] - chunk_range(c).first;
+    ATRACER_CHECK(left == std::accumulate(counts, counts + best.bin + 1, 0u), "binned and partitioned left counts differ");
+    mid += left;
     l.cbounds.extend(lc[c]);
     r.cbounds.extend(rc[c]);
   }
+  // The misplaced: right sides before mid, left sides after it, as many of each.
+  Ranges rights, lefts;
+  for (std::size_t c = 0; c < chunks; ++c) {
+    const auto [b, e] = chunk_range(c);
+    rights.add(chunk_mid[c], std::min(e, mid));
+    lefts.add(std::max(b, mid), chunk_mid[c]);
+  }
+  ATRACER_CHECK(rights.total == lefts.total, "misplaced references do not pair up");
+  const std::size_t pieces = (rights.total + kChunk - 1) / kChunk;
+  parallel_for(pieces, threads, [&](std::size_t p, unsigned) {
+    const auto k0 = static_cast<std::uint32_t>(p * kChunk);
+    const std::uint32_t k1 = std::min(rights.total, k0 + kChunk);
+    std::size_t i = rights.range_of(k0), j = lefts.range_of(k0);
+    for (std::uint32_t k = k0; k < k1; ++k) {
+      while (i + 1 < rights.before.size() && rights.before[i + 1] <= k) ++i;
+      while (j + 1 < lefts.before.size() && lefts.before[j + 1] <= k) ++j;
+      std::swap(refs[rights.begin[i] + (k - rights.before[i])], refs[lefts.begin[j] + (k - lefts.before[j])]);
+    }
+  });
   l.end = r.begin = mid;
-  l.buf = r.buf = 1 - task.buf;
   l.bounds = best.left;
   r.bounds = best.right;
   return {l, r};
@@ -382,10 +408,24 @@ using Tasks = BuildTasks<Task, NoSplit, BuiltSubtree<BvhNode>>;
 
 }  // namespace
 
+BuildRef* build_refs(BuildScratch& scratch, std::size_t n) { return BuildScratch::room<Ref>(scratch.refs, n); }
+
 void build_binned_sah(std::span<const PrimRef> prims, const BuildConfig& config, BinaryTree& out,
                       BuildScratch* scratch, LeafRule leaf) {
-  config.validate();
+  BuildScratch local;
+  BuildScratch& mem = scratch ? *scratch : local;
   const std::size_t n = prims.size();
+  ATRACER_CHECK(n < 0x7f800000u, "too many primitives for 32-bit references");
+  Ref* const refs = build_refs(mem, n);
+  const unsigned threads = std::max(1u, config.threads);
+  parallel_chunks(n, n > kChunk ? threads : 1, [&](std::size_t b, std::size_t e) {
+    for (std::size_t i = b; i < e; ++i) refs[i].set(prims[i].bounds, static_cast<std::uint32_t>(i));
+  });
+  build_binned_sah(n, config, out, mem, leaf);
+}
+
+void build_binned_sah(std::size_t n, const BuildConfig& config, BinaryTree& out, BuildScratch& mem, LeafRule leaf) {
+  config.validate();
   ATRACER_CHECK(n < 0x7f800000u, "too many primitives for 32-bit references");
   out.nodes.clear();
   out.prim_ids.resize(n);
@@ -395,27 +435,14 @@ void build_binned_sah(std::span<const PrimRef> prims, const BuildConfig& config,
   out.nodes.reserve(2 * n - 1);
   const unsigned threads = std::max(1u, config.threads);
 
-  // The references in the builder's own layout, and the root's boxes.
-  BuildScratch local;
-  BuildScratch& mem = scratch ? *scratch : local;
-  Ref* const refs = BuildScratch::room<Ref>(mem.refs, n);
-  Ref* bufs[2] = {refs, nullptr};  // the first phase's two arrays (tmp: see split_big_node)
+  // The root's boxes.
+  ATRACER_CHECK(mem.refs.size() >= n * sizeof(Ref), "build_binned_sah: fewer references than build_refs made room for");
+  Ref* const refs = reinterpret_cast<Ref*>(mem.refs.data());  // as build_refs gave them, written since
   const std::size_t root_chunks = (n + kChunk - 1) / kChunk;
   std::vector<std::pair<Box4, Box4>> root_parts(root_chunks);
   parallel_for(root_chunks, n > kChunk ? threads : 1, [&](std::size_t c, unsigned) {
     const std::size_t b = c * kChunk, e = std::min(n, b + kChunk);
-    for (std::size_t i = b; i < e; ++i) {
-      const PrimRef& p = prims[i];
-      Ref& r = refs[i];
-      r.lo = f4::load(&p.bounds.lo.x);  // lo.x..z, hi.x: lane 3 is replaced by the index
-      r.lo.set(3, std::bit_cast<float>(static_cast<std::uint32_t>(i)));
-      r.hi = f4::load(&p.bounds.hi.x);  // hi.x..z, centroid.x
-      r.hi.set(3, 0.0f);
-      for (int a = 0; a < 3; ++a) r.c.set(a, p.centroid[static_cast<std::size_t>(a)]);
-      r.c.set(3, 0.0f);
-    }
-    std::tie(root_parts[c].first, root_parts[c].second) = range_bounds(refs, static_cast<std::uint32_t>(b),
-                                                                       static_cast<std::uint32_t>(e));
+    root_parts[c] = range_bounds(refs, static_cast<std::uint32_t>(b), static_cast<std::uint32_t>(e));
   });
   Task root{0, 0, static_cast<std::uint32_t>(n), 1, {}, {}};
   for (const auto& [b, c] : root_parts) {
@@ -426,24 +453,22 @@ void build_binned_sah(std::span<const PrimRef> prims, const BuildConfig& config,
   // The nodes as tasks (see BuildTasks): a node of more than kSubtreeSize
   // references is split, its children becoming tasks, with its passes on all
   // threads while it holds most of the references; a smaller one is a whole
-  // subtree, built by one thread into nodes of its own in whichever array
-  // holds its references, which then gives its leaf order.
-  if (n > kSubtreeSize) bufs[1] = BuildScratch::room<Ref>(mem.tmp, n);
+  // subtree, built by one thread into nodes of its own, which then gives
+  // its leaf order.
   Tasks tasks(root);
   tasks.run(
       threads, [](const Task& t) { return std::size_t{t.end - t.begin}; },
       [](const Task& t) { return t.end - t.begin > kSubtreeSize; }, [](const Task& t) { return std::size_t{t.end - t.begin}; },
       [&](const Task& t, unsigned th, std::vector<Task>& kids) {
-        auto [l, r] = split_big_node(bufs, t, config, leaf.pack, th);
+        auto [l, r] = split_big_node(refs, t, config, leaf.pack, th);
         ATRACER_CHECK(l.end > t.begin && l.end < t.end, "split produced an empty child");
         kids.push_back(l);
         kids.push_back(r);
         return NoSplit{};
       },
       [&](const Task& t, BuiltSubtree<BvhNode>& built) {
-        Ref* const src = bufs[t.buf];
-        build_subtree(src, t, config, leaf, built.nodes, built.depth, built.leaves);
-        for (std::uint32_t k = t.begin; k < t.end; ++k) out.prim_ids[k] = src[k].id();
+        build_subtree(refs, t, config, leaf, built.nodes, built.depth, built.leaves);
+        for (std::uint32_t k = t.begin; k < t.end; ++k) out.prim_ids[k] = refs[k].id();
       });
 
   // The layout (BuildTasks::lay_out): the split nodes breadth-first, each

@@ -2,12 +2,14 @@
 /// \file The canonical binary BVH and its binned-SAH builder (Wald 2007,
 /// "On fast construction of SAH-based bounding volume hierarchies"). The BVH
 /// uses it directly; wider layouts (SBVH) convert from it.
+#include <bit>
 #include <cstdint>
 #include <span>
 #include <vector>
 
 #include "atracer/accel/accel.h"
 #include "atracer/core/prim_ref.h"
+#include "atracer/simd/simd.h"
 #include "atracer/util/aligned.h"
 
 namespace atracer {
@@ -48,12 +50,38 @@ struct LeafRule {
   unsigned pack = 0;
 };
 
+/// A reference as the builder sorts it, 32 bytes (Embree's PrimRef): the
+/// box's corners as SIMD vectors, the primitive's index in the bits of lo's
+/// fourth lane, hi's fourth lane 0. It bins at its box's centre. Builds that
+/// start from triangles write these directly (make_build_refs), so that the
+/// references exist once: no PrimRef array beside them, and no second array
+/// to scatter into (the big nodes' partitions are in place).
+struct alignas(16) BuildRef {
+  simd::vfloat<4> lo, hi;
+  void set(const BBox& b, std::uint32_t id) {
+    lo.v = simd::vfloat<4>::native{b.lo.x, b.lo.y, b.lo.z, std::bit_cast<float>(id)};
+    hi.v = simd::vfloat<4>::native{b.hi.x, b.hi.y, b.hi.z, 0.0f};
+  }
+  std::uint32_t id() const { return std::bit_cast<std::uint32_t>(lo[3]); }
+};
+static_assert(sizeof(BuildRef) == 32, "a build reference is 32 bytes");
+
+/// Room for n references in `scratch`, not initialised: the caller sets each
+/// (BuildRef::set, id i for the i-th), then builds from them.
+BuildRef* build_refs(BuildScratch& scratch, std::size_t n);
+
+/// Builds from the first n references of `scratch` (build_refs), which it
+/// reorders; as the PrimRef form below otherwise.
+void build_binned_sah(std::size_t n, const BuildConfig& config, BinaryTree& out, BuildScratch& scratch, LeafRule leaf = {});
+
 /// Builds with binned SAH over `config.bins` bins per axis. A node with more
 /// than `config.max_leaf` references is split at the cheapest bin boundary
 /// over the three axes (object median when all centroids coincide); smaller
 /// ones become leaves as `leaf` says. Partitions the references in place with
-/// an explicit stack; all memory is reserved up front.
-/// `scratch` (optional) is memory kept from an earlier build.
+/// an explicit stack; all memory is reserved up front. Binning places a
+/// reference at its box's centre (`PrimRef::centroid` is for the BIH, SBIH
+/// and kd-tree builders). `scratch` (optional) is memory kept from an
+/// earlier build.
 void build_binned_sah(std::span<const PrimRef> refs, const BuildConfig& config, BinaryTree& out,
                       BuildScratch* scratch = nullptr, LeafRule leaf = {});
 

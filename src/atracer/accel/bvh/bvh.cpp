@@ -17,8 +17,8 @@ void Bvh::build(const SceneView& scene, const BuildConfig& config) {
   take_config(config);
   config_ = config;
   const std::size_t n = scene.triangle_count();
-  make_prim_refs(scene, config.threads, scratch_.prims);
-  build_binned_sah(scratch_.prims, config, tree_, &scratch_);
+  make_build_refs(scene, config.threads, scratch_);
+  build_binned_sah(n, config, tree_, scratch_);
   tris_.resize(n);
   load_triangles(scene);
   sah_cost_ = atracer::sah_cost(tree_, config);

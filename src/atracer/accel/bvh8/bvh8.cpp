@@ -19,11 +19,11 @@ constexpr int kW = Bvh8Node::kWidth;
 
 void Bvh8::build(const SceneView& scene, const BuildConfig& config) {
   take_config(config);
-  make_prim_refs(scene, config.threads, scratch_.prims, scratch_.copy_for(scene), &scratch_.areas);
+  make_build_refs(scene, config.threads, scratch_, scratch_.copy_for(scene), &scratch_.areas);
   BinaryTree& tree = tree_scratch_;
   BuildConfig c = config;
   c.bins = std::max(c.bins, kMinBins);
-  build_binned_sah(scratch_.prims, c, tree, &scratch_, LeafRule{kPackWidth});
+  build_binned_sah(scene.triangle_count(), c, tree, scratch_, LeafRule{kPackWidth});
   tris_.clear(config.watertight);
   // Embree's slot order (see SlotOrder). Measured on bench --quick's rays,
   // one thread, two alternating rounds against the collapse's order, bvh8's

@@ -7,6 +7,7 @@
 #include <vector>
 
 #include "atracer/accel/accel.h"
+#include "atracer/accel/bvh/binned_sah.h"
 #include "atracer/accel/common/packed_triangles.h"
 #include "atracer/core/prim_ref.h"
 #include "atracer/util/aligned.h"
@@ -74,6 +75,27 @@ struct BuildScratch {
     return reinterpret_cast<T*>(buf.room(n * sizeof(T)));
   }
 };
+
+/// make_prim_refs for the binned-SAH builders: each triangle's conservative
+/// bounds written as the builder's own reference (build_refs), with the
+/// triangles and areas as make_prim_refs writes them; then
+/// build_binned_sah(triangle_count, config, tree, scratch).
+inline void make_build_refs(const SceneView& scene, unsigned threads, BuildScratch& scratch,
+                            std::vector<Triangle>* triangles = nullptr, std::vector<float>* areas = nullptr) {
+  const std::size_t n = scene.triangle_count();
+  ATRACER_CHECK(n < 0x7f800000u, "too many primitives for 32-bit references");
+  BuildRef* const refs = build_refs(scratch, n);
+  if (triangles) triangles->resize(n);
+  if (areas) areas->resize(n);
+  parallel_chunks(n, threads, [&](std::size_t begin, std::size_t end) {
+    for (std::size_t i = begin; i < end; ++i) {
+      const Triangle t = scene.triangle(i);
+      refs[i].set(conservative_bounds(t), static_cast<std::uint32_t>(i));
+      if (triangles) (*triangles)[i] = t;
+      if (areas) (*areas)[i] = 0.5f * length(t.normal());
+    }
+  });
+}
 
 /// A tree's SAH cost (Accel::sah_cost()), summed from its node boxes as a
 /// build or refit sweep meets them.

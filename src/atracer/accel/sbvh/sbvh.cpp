@@ -22,9 +22,9 @@ std::uint8_t split_axis(const BBox& a, const BBox& b) {
 void Sbvh::build(const SceneView& scene, const BuildConfig& config) {
   take_config(config);
   const std::size_t n = scene.triangle_count();
-  make_prim_refs(scene, config.threads, scratch_.prims, scratch_.copy_for(scene));
+  make_build_refs(scene, config.threads, scratch_, scratch_.copy_for(scene));
   BinaryTree& tree = tree_scratch_;
-  build_binned_sah(scratch_.prims, config, tree, &scratch_);
+  build_binned_sah(n, config, tree, scratch_);
   nodes_.clear();
   box_ = BBox{};
   tris_.clear(config.watertight);
