@@ -6,6 +6,7 @@
 #include <numeric>
 #include <utility>
 
+#include "atracer/accel/bvh/sah_bins.h"
 #include "atracer/accel/common/binning.h"
 #include "atracer/accel/common/build_tasks.h"
 #include "atracer/accel/common/parallel_build.h"
@@ -17,158 +18,22 @@
 namespace atracer {
 namespace {
 
-using f4 = simd::vfloat<4>;
-
-/// The references are sorted themselves, not indices into them, so every
-/// pass reads consecutive memory.
-using Ref = BuildRef;
-
-/// Where a reference bins: its box's centre, (lo + hi) / 2 with lo's fourth
-/// lane (the index) left out, as BBox::center() computes it.
-inline f4 centre(const Ref& r) {
-  const f4 lo(__builtin_shufflevector(r.lo.v, r.hi.v, 0, 1, 2, 7));  // hi's fourth lane is 0
-  return (lo + r.hi) * f4::broadcast(0.5f);
-}
-
-/// A box as two SIMD vectors (fourth lanes ignored); default empty. Extending
-/// by a NaN coordinate leaves the box as it was, like BBox::extend.
-struct Box4 {
-  f4 lo = f4::broadcast(kInfinity), hi = f4::broadcast(-kInfinity);
-  void extend(const f4& l, const f4& h) { lo = simd::min(l, lo); hi = simd::max(h, hi); }
-  void extend(const f4& p) { extend(p, p); }
-  void extend(const Box4& b) { extend(b.lo, b.hi); }
-  /// Half the surface area of a non-empty box.
-  float half_area() const {
-    const f4 d = hi - lo;
-    return d[0] * d[1] + d[1] * d[2] + d[2] * d[0];
-  }
-  BBox bbox() const { return {{lo[0], lo[1], lo[2]}, {hi[0], hi[1], hi[2]}}; }
-};
+using sah::f4;
+using sah::Ref;
+using sah::centre;
+using sah::Box4;
+using sah::Bins;
+using sah::Binner;
+using sah::SideTest;
+using sah::Split;
+using sah::SweepScratch;
+using sah::sah_count;
+using sah::best_split;
 
 struct Task {
   std::uint32_t node, begin, end, depth;
   Box4 bounds, cbounds;  ///< Of the references' boxes and of their centroids.
 };
-
-/// Bins of one node over the three axes: box and count per axis and bin.
-struct Bins {
-  unsigned nb;
-  std::vector<Box4> box;
-  std::vector<std::uint32_t> count;
-  explicit Bins(unsigned n) : nb(n), box(3 * static_cast<std::size_t>(n)), count(3 * static_cast<std::size_t>(n)) {}
-  void clear() {
-    std::fill(box.begin(), box.end(), Box4{});
-    std::fill(count.begin(), count.end(), 0u);
-  }
-  /// Empties the bins and uses the first n (n <= the bins made) on each axis.
-  void reset(unsigned n) {
-    nb = n;
-    std::fill(box.begin(), box.begin() + 3 * n, Box4{});
-    std::fill(count.begin(), count.begin() + 3 * n, 0u);
-  }
-  void merge(const Bins& o) {
-    for (std::size_t i = 0; i < box.size(); ++i) {
-      box[i].extend(o.box[i]);
-      count[i] += o.count[i];
-    }
-  }
-};
-
-/// Maps a centroid to its bin on each axis: (c - lo) * k, clamped to
-/// [0, nb - 1] and truncated. A NaN goes to bin 0 (max(NaN, 0) is 0), a huge
-/// k cannot overflow the conversion, and a flat axis (k = 0) is all bin 0.
-struct Binner {
-  f4 lo, k, last;
-  Binner(const Box4& cbounds, unsigned nb) : lo(cbounds.lo) {
-    const f4 extent = cbounds.hi - cbounds.lo;
-    for (int a = 0; a < 4; ++a) k.set(a, a < 3 && extent[a] > 0 ? static_cast<float>(nb) / extent[a] : 0.0f);
-    lo.set(3, 0.0f);
-    last = f4::broadcast(static_cast<float>(nb - 1));
-  }
-  simd::vint<4> operator()(const f4& c) const {
-    return simd::truncate(simd::min(simd::max((c - lo) * k, f4::broadcast(0.0f)), last));
-  }
-  void add(const Ref* refs, std::uint32_t begin, std::uint32_t end, Bins& bins) const {
-    const unsigned nb = bins.nb;
-    Box4* box = bins.box.data();
-    std::uint32_t* count = bins.count.data();
-    for (std::uint32_t i = begin; i < end; ++i) {
-      const Ref& r = refs[i];
-      const simd::vint<4> b = (*this)(centre(r));
-      for (unsigned a = 0; a < 3; ++a) {
-        const unsigned j = a * nb + static_cast<unsigned>(b[static_cast<int>(a)]);
-        box[j].extend(r.lo, r.hi);
-        ++count[j];
-      }
-    }
-  }
-};
-
-/// Which side of a split a reference goes to: bins [0, bin] of `axis` go
-/// left. The same bin as Binner gives, computed on the one axis in scalars.
-struct SideTest {
-  float lo, k;
-  unsigned nb, bin;
-  int axis;
-  SideTest(const Binner& b, int a, unsigned split_bin, unsigned bins)
-      : lo(b.lo[a]), k(b.k[a]), nb(bins), bin(split_bin), axis(a) {}
-  bool operator()(const Ref& x) const { return bin_index(centre(x)[axis], lo, k, nb) <= bin; }
-};
-
-struct Split {
-  int axis = -1;
-  unsigned bin = 0;  ///< References in bins [0, bin] go left.
-  float cost = kInfinity;
-  Box4 left, right;  ///< The children's boxes (from the bins).
-};
-
-/// The cheapest bin boundary over the three axes (axis -1: none, e.g. all
-/// centroids equal), with the children's boxes.
-/// The SAH's weight of `n` references: n, or the packs they fill (LeafRule).
-float sah_count(std::uint32_t n, unsigned pack) {
-  return static_cast<float>(pack ? (n + pack - 1) / pack : n);
-}
-
-Split best_split(const BuildConfig& config, const Box4& bounds, const Box4& cbounds, const Bins& bins,
-                 std::vector<float>& right_area, std::vector<std::uint32_t>& right_count, unsigned pack) {
-  Split best;
-  const unsigned nb = bins.nb;
-  const float inv_area = 1.0f / std::max(bounds.half_area(), 1e-30f);
-  const f4 extent = cbounds.hi - cbounds.lo;
-  for (unsigned a = 0; a < 3; ++a) {
-    if (!(extent[static_cast<int>(a)] > 0)) continue;
-    const Box4* ab = &bins.box[a * nb];
-    const std::uint32_t* ac = &bins.count[a * nb];
-    Box4 acc;
-    std::uint32_t cnt = 0;
-    for (unsigned b = nb - 1; b > 0; --b) {
-      acc.extend(ab[b]);
-      cnt += ac[b];
-      right_area[b] = cnt ? acc.half_area() : 0.0f;
-      right_count[b] = cnt;
-    }
-    acc = Box4{};
-    cnt = 0;
-    for (unsigned b = 0; b + 1 < nb; ++b) {
-      acc.extend(ab[b]);
-      cnt += ac[b];
-      if (cnt == 0 || right_count[b + 1] == 0) continue;
-      const float cost = config.cost_traversal +
-                         config.cost_intersect * inv_area *
-                             (acc.half_area() * sah_count(cnt, pack) + right_area[b + 1] * sah_count(right_count[b + 1], pack));
-      if (cost < best.cost) {
-        best.axis = static_cast<int>(a);
-        best.bin = b;
-        best.cost = cost;
-      }
-    }
-  }
-  if (best.axis >= 0) {
-    const Box4* ab = &bins.box[static_cast<unsigned>(best.axis) * nb];
-    for (unsigned b = 0; b < nb; ++b) (b <= best.bin ? best.left : best.right).extend(ab[b]);
-  }
-  return best;
-}
 
 /// Boxes of refs[begin, end) and of their centroids.
 std::pair<Box4, Box4> range_bounds(const Ref* refs, std::uint32_t begin, std::uint32_t end) {
@@ -208,8 +73,7 @@ void build_subtree(Ref* refs, const Task& root, const BuildConfig& config, LeafR
   leaves = 0;
   const unsigned nb = config.bins;
   Bins bins(nb);
-  std::vector<float> right_area(nb);
-  std::vector<std::uint32_t> right_count(nb);
+  SweepScratch sweep(nb);
   std::vector<Task> stack;
   stack.reserve(64);
   nodes.emplace_back();
@@ -233,7 +97,7 @@ void build_subtree(Ref* refs, const Task& root, const BuildConfig& config, LeafR
     } else if (task.depth < kSahDepthLimit) {
       bins.reset(node_bins);
       binner.add(refs, task.begin, task.end, bins);
-      best = best_split(config, task.bounds, task.cbounds, bins, right_area, right_count, rule.pack);
+      best = best_split(config, task.bounds, task.cbounds, bins, sweep, rule.pack);
     }
     // SAH termination: the split's cost is relative to this node's area, like the leaf's.
     if (best.axis == -2 || (may_leaf && (best.axis < 0 || config.cost_intersect * sah_count(count, rule.pack) <= best.cost))) {
@@ -332,9 +196,8 @@ std::pair<Task, Task> split_big_node(Ref* refs, const Task& task, const BuildCon
     });
     Bins all = chunk_bins[0];
     for (std::size_t c = 1; c < chunks; ++c) all.merge(chunk_bins[c]);
-    std::vector<float> right_area(nb);
-    std::vector<std::uint32_t> right_count(nb);
-    best = best_split(config, task.bounds, task.cbounds, all, right_area, right_count, pack);
+    SweepScratch sweep(nb);
+    best = best_split(config, task.bounds, task.cbounds, all, sweep, pack);
   }
   if (best.axis < 0) {
     l.end = r.begin = median_split(refs, task.begin, task.end, task.cbounds);
