@@ -12,6 +12,8 @@ add_library(atracer_lib STATIC
   atracer/scene/scene.cpp
   atracer/scene/texture.cpp
   atracer/scene/obj_loader.cpp
+  atracer/scene/obj_tinyobj.cpp
+  atracer/scene/obj_text.cpp
   atracer/scene/frame_files.cpp
   atracer/scene/aff_loader.cpp
   atracer/scene/aff_lexer.cpp

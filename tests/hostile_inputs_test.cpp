@@ -306,6 +306,10 @@ TEST(Devices, SigtermDuringALoadExits130) {
     const std::size_t n = sanitized_scale(1500000, 5);
     for (std::size_t i = 0; i < n; ++i) f << "v " << i % 1000 << " " << i / 1000 << " " << (i * 7) % 13 << "\n";
     for (std::size_t i = 1; i + 2 <= n; ++i) f << "f " << i << " " << i + 1 << " " << i + 2 << "\n";
+    // A relative index: the file is read by tinyobjloader, after the fast
+    // path has read it to its end, as slow as before (the fast path, at
+    // 200+ MB/s, would be done before the signal; obj_fast_test stops it).
+    f << "f -3 -2 -1\n";
   }
   std::string out;
   // 1 s: well after the handler is installed (start-up under a loaded CI machine), well before the load ends.

@@ -1,320 +1,79 @@
 #include "atracer/scene/obj_loader.h"
 
 #include <algorithm>
-#include <charconv>
-#include <climits>
-#include <cmath>
-#include <cstdio>
-#include <cstring>
 #include <filesystem>
-#include <fstream>
-#include <map>
 #include <optional>
 #include <sstream>
+#include <thread>
 
+#include "atracer/scene/obj_file.h"
+#include "atracer/scene/obj_text.h"
 #include "atracer/util/error.h"
 #include "atracer/util/file_io.h"
-#include "atracer/util/parse.h"
-#include "atracer/util/fs.h"
 #include "atracer/util/memory.h"
-#include "tiny_obj_loader.h"
 
 namespace fs = std::filesystem;
 
 namespace atracer {
 namespace {
 
-/// tinyobjloader keeps a face's corner count in an unsigned char: the
-/// prepass fans larger polygons into triangles itself (same fan as
-/// triangulate(): corners 0, k, k+1), so nothing is silently dropped.
-constexpr std::size_t kMaxTinyobjCorners = 255;
-
-/// The checks tinyobjloader does not make, with line numbers, plus the
-/// rewrite of `fo` to `f`. tinyobjloader then parses the rewritten text.
-class ObjPrepass {
- public:
-  ObjPrepass(const std::string& path, std::string& text) : path_(path) { run(text); }
-  std::size_t faces() const { return faces_; }
-
- private:
-  /// End of the line starting at pos: tinyobjloader ends lines at '\n', at
-  /// '\r\n' and at a lone '\r', so the checks here must see the same lines.
-  static std::size_t line_end(const std::string& text, std::size_t pos, std::size_t& next) {
-    const std::size_t end = text.find_first_of("\r\n", pos);
-    if (end == std::string::npos) { next = text.size(); return text.size(); }
-    next = end + 1;
-    if (text[end] == '\r' && next < text.size() && text[next] == '\n') ++next;
-    return end;
-  }
-
-  void run(std::string& text) {
-    if (const std::size_t nul = text.find('\0'); nul != std::string::npos)
-      throw Error(path_, static_cast<std::size_t>(std::count(text.begin(), text.begin() + static_cast<long>(nul), '\n')) + 1,
-                  "byte " + std::to_string(nul) + " is NUL: not a text OBJ file");
-    std::size_t line_no = 0;
-    std::size_t pos = 0;
-    while (pos < text.size()) {
-      std::size_t next = 0;
-      const std::size_t end = line_end(text, pos, next);
-      ++line_no;
-      if ((line_no & 0xffff) == 0) check_interrupt(path_);
-      line(text, pos, end, line_no);
-      pos = next;
-    }
-    if (!big_faces_.empty()) fan_big_faces(text);
-    for (const auto& [line, index] : vertex_refs_)
-      if (index > vertices_)
-        throw Error(path_, line, "face refers to vertex " + std::to_string(index) + " but the file defines only " +
-                                     std::to_string(vertices_) + " vertices");
-    for (const auto& [line, index] : normal_refs_)
-      if (index > normals_)
-        throw Error(path_, line, "face refers to normal " + std::to_string(index) + " but the file defines only " +
-                                     std::to_string(normals_));
-    for (const auto& [line, index] : texcoord_refs_)
-      if (index > texcoords_)
-        throw Error(path_, line, "face refers to texture coordinate " + std::to_string(index) +
-                                     " but the file defines only " + std::to_string(texcoords_));
-    if (faces_ == 0) throw Error(path_, 0, "no faces: the file holds no triangles");
-  }
-
-  static bool is_space(char c) { return c == ' ' || c == '\t' || c == '\r'; }
-
-  void line(std::string& text, std::size_t b, std::size_t e, std::size_t no) {
-    while (b < e && is_space(text[b])) ++b;
-    std::size_t k = b;
-    while (k < e && !is_space(text[k])) ++k;
-    const std::string_view key(text.data() + b, k - b);
-    if (key == "fo") {
-      text[b + 1] = ' ';  // Obsolete face keyword: same meaning as "f".
-      face(text, k, e, no);
-    } else if (key == "f") {
-      face(text, k, e, no);
-    } else if (key == "v") {
-      vertex(text, k, e, no);
-    } else if (key == "vt") {
-      ++texcoords_;
-    } else if (key == "vn") {
-      ++normals_;
-    }
-  }
-
-  void vertex(const std::string& text, std::size_t b, std::size_t e, std::size_t no) {
-    int n = 0;
-    while (b < e && n < 3) {
-      while (b < e && is_space(text[b])) ++b;
-      if (b >= e) break;
-      std::size_t k = b;
-      while (k < e && !is_space(text[k])) ++k;
-      const std::string tok(text, b, k - b);
-      char* endp = nullptr;
-      const float value = std::strtof(tok.c_str(), &endp);
-      if (endp == tok.c_str() || *endp != '\0')
-        throw Error(path_, no, "vertex coordinate " + quote_token(tok) + " is not a number");
-      if (!std::isfinite(value)) throw Error(path_, no, "vertex coordinate " + quote_token(tok) + " is not finite");
-      ++n;
-      b = k;
-    }
-    if (n < 3) throw Error(path_, no, "vertex needs 3 coordinates, found " + std::to_string(n));
-    vertex_lines_.push_back(no);
-    ++vertices_;
-  }
-
-  /// The first '/' in text[b, e), or e: searching only the corner keeps loading linear.
-  static std::size_t find_slash(const std::string& text, std::size_t b, std::size_t e) {
-    const void* p = std::memchr(text.data() + b, '/', e - b);
-    return p ? static_cast<std::size_t>(static_cast<const char*>(p) - text.data()) : e;
-  }
-
-  void face(const std::string& text, std::size_t b, std::size_t e, std::size_t no) {
-    const std::size_t corners_begin = b;
-    std::size_t corners = 0;
-    while (b < e) {
-      while (b < e && is_space(text[b])) ++b;
-      if (b >= e) break;
-      std::size_t k = b;
-      while (k < e && !is_space(text[k])) ++k;
-      const std::size_t slash = find_slash(text, b, k);
-      if (slash == b)
-        throw Error(path_, no, "face corner " + quote_token(std::string_view(text).substr(b, k - b)) +
-                                   " does not start with a vertex index");
-      check_index(text, b, slash, no, "vertex", vertices_, vertex_refs_);
-      // v, v/vt, v/vt/vn or v//vn, nothing else (tinyobjloader's own message for "1/" or
-      // "1/1/1/1" names no line): each index that is given is checked.
-      if (slash < k) {
-        const std::size_t t_end = find_slash(text, slash + 1, k);
-        const std::size_t n_end = t_end < k ? find_slash(text, t_end + 1, k) : k;
-        const bool well_formed = (t_end == k && t_end > slash + 1) ||                       // v/vt
-                                 (t_end < k && n_end == k && n_end > t_end + 1);           // v/vt/vn, v//vn
-        if (!well_formed)
-          throw Error(path_, no, "face corner " + quote_token(std::string_view(text).substr(b, k - b)) +
-                                     " is not v, v/vt, v/vt/vn or v//vn");
-        if (t_end > slash + 1) check_index(text, slash + 1, t_end, no, "texture-coordinate", texcoords_, texcoord_refs_);
-        if (t_end < k) check_index(text, t_end + 1, k, no, "normal", normals_, normal_refs_);
+/// The fast path's faces, fanned as triangulate() fans tinyobjloader's.
+Topology triangulate(const ObjText& t, const std::vector<int>& usemtl_ids) {
+  Topology out;
+  std::size_t triangles = 0;
+  for (const std::uint8_t n : t.face_sizes) triangles += n - 2u;
+  out.indices.reserve(3 * triangles);
+  out.texcoord_indices.reserve(3 * triangles);
+  out.normal_indices.reserve(3 * triangles);
+  out.material_ids.reserve(triangles);
+  const std::int32_t* face = t.corners.data();
+  for (std::size_t f = 0; f < t.faces(); ++f) {
+    const std::size_t n = t.face_sizes[f];
+    const std::int32_t u = t.face_usemtl[f];
+    const int mat = u >= 0 && static_cast<std::size_t>(u) < usemtl_ids.size() ? usemtl_ids[static_cast<std::size_t>(u)] : -1;
+    for (std::size_t k = 1; k + 1 < n; ++k) {
+      for (const std::size_t c : {std::size_t{0}, k, k + 1}) {
+        const std::int32_t* corner = face + 3 * c;
+        out.indices.push_back(static_cast<std::uint32_t>(corner[0]));
+        if (corner[1] < 0) out.has_texcoords = false;
+        out.texcoord_indices.push_back(static_cast<std::uint32_t>(std::max(corner[1], 0)));
+        if (corner[2] >= 0) out.has_normals = true;
+        out.normal_indices.push_back(corner[2] >= 0 ? static_cast<std::uint32_t>(corner[2]) : kInvalidId);
       }
-      ++corners;
-      b = k;
+      out.material_ids.push_back(static_cast<std::uint32_t>(mat + 1));
     }
-    if (corners < 3) throw Error(path_, no, "face needs at least 3 vertices, found " + std::to_string(corners));
-    if (corners > kMaxTinyobjCorners) big_faces_.emplace_back(corners_begin, e);
-    ++faces_;
+    face += 3 * n;
   }
+  if (!out.has_texcoords) out.texcoord_indices.clear();
+  if (!out.has_normals) out.normal_indices.clear();
+  return out;
+}
 
-  /// Rewrites each face of more than 255 corners as its fan of triangles,
-  /// one 'f' line each, in place of the face (the other lines stay as they are).
-  /// big_faces_ holds each face's corners: from just after its keyword to the line end.
-  void fan_big_faces(std::string& text) const {
-    std::string out;
-    out.reserve(text.size() + text.size() / 2);
-    std::size_t copied = 0;
-    for (const auto& [b, e] : big_faces_) {
-      out.append(text, copied, b - copied);
-      std::vector<std::string_view> corners;
-      std::size_t p = b;  // just after the keyword, which stays in place for the first triangle
-      while (p < e) {
-        while (p < e && is_space(text[p])) ++p;
-        if (p >= e) break;
-        std::size_t k = p;
-        while (k < e && !is_space(text[k])) ++k;
-        corners.emplace_back(text.data() + p, k - p);
-        p = k;
-      }
-      for (std::size_t k = 1; k + 1 < corners.size(); ++k)
-        out.append(k == 1 ? " " : "\nf ").append(corners[0]).append(" ").append(corners[k]).append(" ").append(corners[k + 1]);
-      copied = e;
-    }
-    out.append(text, copied, std::string::npos);
-    text.swap(out);
-  }
-
-  /// One index of a face corner, text[b, e): a whole number, not 0, a
-  /// relative one not before the first element; a positive one past the
-  /// elements read so far is checked at the end of the file.
-  void check_index(const std::string& text, std::size_t b, std::size_t e, std::size_t no, const char* kind,
-                   std::size_t defined, std::vector<std::pair<std::size_t, std::size_t>>& forward) const {
-    const std::string tok = cap_token(std::string_view(text).substr(b, e - b));
-    long long index = 0;
-    const auto [ptr, ec] = std::from_chars(text.data() + b, text.data() + e, index);
-    if (ec == std::errc::result_out_of_range)
-      throw Error(path_, no, std::string(kind) + " index " + tok + " is out of range");
-    if (ec != std::errc() || ptr != text.data() + e)
-      throw Error(path_, no, std::string(kind) + " index '" + tok + "' is not a whole number");
-    if (index == 0) throw Error(path_, no, std::string(kind) + " index 0 is invalid (OBJ indices start at 1)");
-    if (index < 0) {
-      // Compared without negating: -LLONG_MIN overflows (UBSan).
-      if (index < -static_cast<long long>(std::min<std::size_t>(defined, static_cast<std::size_t>(LLONG_MAX))))
-        throw Error(path_, no, "relative " + std::string(kind) + " index " + tok + " reaches before the first one");
-    } else if (static_cast<std::size_t>(index) > defined) {
-      forward.emplace_back(no, static_cast<std::size_t>(index));
-    }
-  }
-
-  const std::string& path_;
-  std::size_t vertices_ = 0, texcoords_ = 0, normals_ = 0, faces_ = 0;
-  std::vector<std::pair<std::size_t, std::size_t>> vertex_refs_, texcoord_refs_, normal_refs_;
-  std::vector<std::pair<std::size_t, std::size_t>> big_faces_;  ///< [begin, end) of faces of > 255 corners.
-
- public:
-  /// The line of each vertex, for errors found after tinyobjloader has parsed them.
-  std::vector<std::size_t> vertex_lines_;
-};
-
-struct ObjFrame {
-  tinyobj::attrib_t attrib;
-  std::vector<tinyobj::shape_t> shapes;
-  std::vector<tinyobj::material_t> materials;
-  std::string warnings;
-};
-
-/// tinyobjloader's MaterialFileReader with atracer's file rules: only regular
-/// files (an mtllib naming /dev/zero or a FIFO is an error, not a hang), read
-/// through read_input_file; a missing file stays a warning, as before.
-class MtlReader final : public tinyobj::MaterialReader {
- public:
-  explicit MtlReader(std::string base) : base_(std::move(base)) {}
-  bool operator()(const std::string& name, std::vector<tinyobj::material_t>* materials, std::map<std::string, int>* map,
-                  std::string* warn, std::string* err) override {
-    const fs::path p = fs::path(name).is_absolute() ? fs::path(name) : fs::path(base_) / name;
-    if (!path_exists(p)) {
-      if (warn) *warn += "Material file [ " + name + " ] not found in a path : " + base_ + "/\n";
-      return false;
-    }
-    std::istringstream in(read_input_file(p.string(), "material (MTL) file"));
-    tinyobj::LoadMtl(map, materials, &in, warn, err);
-    return true;
-  }
-
- private:
-  std::string base_;
-};
-
-ObjFrame parse_obj(const std::string& path) {
+/// Reads one OBJ file: the fast path where it applies (obj_text.h), else
+/// (or with ObjReader::tinyobjloader) tinyobjloader's.
+ObjFile parse_obj(const std::string& path, ObjReader reader) {
   std::string text = read_input_file(path, "OBJ file");
-  ObjPrepass check(path, text);
-  ObjFrame f;
-  std::istringstream in(text);
-  const std::string base = fs::path(path).parent_path().string();
-  MtlReader mtl_reader(base.empty() ? std::string(".") : base);
-  std::string err;
-  const bool ok = tinyobj::LoadObj(&f.attrib, &f.shapes, &f.materials, &f.warnings, &err, &in, &mtl_reader,
-                                   /*triangulate=*/false, /*default_vcols_fallback=*/false);
-  if (!ok) throw Error(path, 0, "cannot parse OBJ: " + err);
-  if (!err.empty()) f.warnings += err;
-  check_interrupt(path);
-  // The values as stored: tinyobjloader's own number parser can make inf of what
-  // strtof read as finite (v 1e-2147483649: its exponent overflows).
-  for (std::size_t i = 0; i < f.attrib.vertices.size(); ++i)
-    if (!std::isfinite(f.attrib.vertices[i])) {
-      const std::size_t v = i / 3;
-      throw Error(path, v < check.vertex_lines_.size() ? check.vertex_lines_[v] : 0,
-                  "vertex " + std::to_string(v + 1) + " is not finite as read (coordinate " + std::to_string(i % 3) + ")");
-    }
-  return f;
-}
-
-/// Fixed-fan triangulation of every face, in file order.
-struct Topology {
-  std::vector<std::uint32_t> indices, texcoord_indices, normal_indices, material_ids;
-  bool has_texcoords = true;
-  bool has_normals = false;  ///< Some corner has a `vn` (the others shade flat: kInvalidId).
-};
-
-Topology triangulate(const ObjFrame& f) {
-  Topology t;
-  for (const auto& shape : f.shapes) {
-    const auto& mesh = shape.mesh;
-    std::size_t offset = 0;
-    for (std::size_t face = 0; face < mesh.num_face_vertices.size(); ++face) {
-      const std::size_t n = mesh.num_face_vertices[face];
-      const int mat = face < mesh.material_ids.size() ? mesh.material_ids[face] : -1;
-      for (std::size_t k = 1; k + 1 < n; ++k) {
-        for (std::size_t c : {std::size_t{0}, k, k + 1}) {
-          const auto& idx = mesh.indices[offset + c];
-          t.indices.push_back(static_cast<std::uint32_t>(idx.vertex_index));
-          if (idx.texcoord_index < 0) t.has_texcoords = false;
-          t.texcoord_indices.push_back(static_cast<std::uint32_t>(std::max(idx.texcoord_index, 0)));
-          if (idx.normal_index >= 0) t.has_normals = true;
-          t.normal_indices.push_back(idx.normal_index >= 0 ? static_cast<std::uint32_t>(idx.normal_index) : kInvalidId);
-        }
-        t.material_ids.push_back(static_cast<std::uint32_t>(mat + 1));  // 0 is the default material.
-      }
-      offset += n;
+  ObjFile out;
+  if (reader == ObjReader::fast) {
+    if (std::optional<ObjText> fast = read_obj_text(text, path, std::max(1u, std::thread::hardware_concurrency()))) {
+      std::string().swap(text);
+      std::vector<int> usemtl_ids;
+      read_obj_materials(path, fast->material_lines, fast->material_line_numbers, out, usemtl_ids);
+      out.topology = triangulate(*fast, usemtl_ids);
+      out.vertices = std::move(fast->vertices);
+      out.normals = std::move(fast->normals);
+      out.texcoords = std::move(fast->texcoords);
+      return out;
     }
   }
-  if (!t.has_texcoords) t.texcoord_indices.clear();
-  if (!t.has_normals) t.normal_indices.clear();
-  return t;
+  return read_obj_tinyobj(path, text);
 }
 
-std::vector<Vec3> positions_of(const tinyobj::attrib_t& a) {
-  std::vector<Vec3> p(a.vertices.size() / 3);
-  for (std::size_t i = 0; i < p.size(); ++i) p[i] = {a.vertices[3 * i], a.vertices[3 * i + 1], a.vertices[3 * i + 2]};
+/// Three floats a point, as points.
+std::vector<Vec3> points_of(const std::vector<float>& xyz) {
+  std::vector<Vec3> p(xyz.size() / 3);
+  for (std::size_t i = 0; i < p.size(); ++i) p[i] = {xyz[3 * i], xyz[3 * i + 1], xyz[3 * i + 2]};
   return p;
-}
-
-std::vector<Vec3> normals_of(const tinyobj::attrib_t& a) {
-  std::vector<Vec3> n(a.normals.size() / 3);
-  for (std::size_t i = 0; i < n.size(); ++i) n[i] = {a.normals[3 * i], a.normals[3 * i + 1], a.normals[3 * i + 2]};
-  return n;
 }
 
 /// Adds tinyobjloader's warnings once each (it repeats one per `usemtl` line).
@@ -329,22 +88,21 @@ void add_warnings(Scene& scene, const std::string& file, const std::string& text
 
 }  // namespace
 
-Scene load_obj_sequence(const std::vector<std::string>& files) {
+Scene load_obj_sequence(const std::vector<std::string>& files, ObjReader reader) {
   if (files.empty()) throw Error("OBJ sequence: no files given");
   Scene scene;
   scene.name = files.front();
-  ObjFrame first = parse_obj(files.front());
+  ObjFile first = parse_obj(files.front(), reader);
   add_warnings(scene, files.front(), first.warnings);
-  Topology topo = triangulate(first);
-  scene.vertex_count = first.attrib.vertices.size() / 3;
+  Topology topo = std::move(first.topology);
+  scene.vertex_count = first.vertices.size() / 3;
   scene.indices = std::move(topo.indices);
   scene.material_ids = std::move(topo.material_ids);
   scene.texcoord_indices = std::move(topo.texcoord_indices);
   scene.normal_indices = std::move(topo.normal_indices);
   if (!scene.texcoord_indices.empty()) {
-    scene.texcoords.resize(first.attrib.texcoords.size() / 2);
-    for (std::size_t i = 0; i < scene.texcoords.size(); ++i)
-      scene.texcoords[i] = {first.attrib.texcoords[2 * i], first.attrib.texcoords[2 * i + 1]};
+    scene.texcoords.resize(first.texcoords.size() / 2);
+    for (std::size_t i = 0; i < scene.texcoords.size(); ++i) scene.texcoords[i] = {first.texcoords[2 * i], first.texcoords[2 * i + 1]};
   }
   scene.materials.emplace_back();
   const std::string base = fs::path(files.front()).parent_path().string();
@@ -379,17 +137,17 @@ Scene load_obj_sequence(const std::vector<std::string>& files) {
   // gives the frame its own, and the sequence Scene::topologies.
   std::vector<std::vector<Vec3>> frames, normals;
   std::vector<std::shared_ptr<const FrameTopology>> topologies;
-  auto topology_of = [&](const ObjFrame& f, Topology t, const std::string& file) {
+  auto topology_of = [&](const ObjFile& f, Topology t, const std::string& file) {
     auto out = std::make_shared<FrameTopology>();
-    out->vertex_count = f.attrib.vertices.size() / 3;
+    out->vertex_count = f.vertices.size() / 3;
     out->indices = std::move(t.indices);
     out->material_ids = std::move(t.material_ids);
     out->texcoord_indices = std::move(t.texcoord_indices);
     out->normal_indices = std::move(t.normal_indices);
-    out->normal_count = out->normal_indices.empty() ? 0 : f.attrib.normals.size() / 3;
+    out->normal_count = out->normal_indices.empty() ? 0 : f.normals.size() / 3;
     if (!out->texcoord_indices.empty()) {
-      out->texcoords.resize(f.attrib.texcoords.size() / 2);
-      for (std::size_t i = 0; i < out->texcoords.size(); ++i) out->texcoords[i] = {f.attrib.texcoords[2 * i], f.attrib.texcoords[2 * i + 1]};
+      out->texcoords.resize(f.texcoords.size() / 2);
+      for (std::size_t i = 0; i < out->texcoords.size(); ++i) out->texcoords[i] = {f.texcoords[2 * i], f.texcoords[2 * i + 1]};
     }
     // A later frame's material ids index its own .mtl: by name into frame 0's.
     if (&f != &first) {
@@ -419,20 +177,20 @@ Scene load_obj_sequence(const std::vector<std::string>& files) {
   t0.normal_indices = scene.normal_indices;
   topologies.push_back(topology_of(first, std::move(t0), files.front()));
   frames.reserve(files.size());
-  frames.push_back(positions_of(first.attrib));
-  normals.push_back(normals_of(first.attrib));
+  frames.push_back(points_of(first.vertices));
+  normals.push_back(points_of(first.normals));
   bool changes = false;
   for (std::size_t i = 1; i < files.size(); ++i) {
-    ObjFrame f = parse_obj(files[i]);
-    auto own = topology_of(f, triangulate(f), files[i]);
+    ObjFile f = parse_obj(files[i], reader);
+    auto own = topology_of(f, std::move(f.topology), files[i]);
     if (same(*own, *topologies.back())) {
       topologies.push_back(topologies.back());
     } else {
       changes = true;
       topologies.push_back(std::move(own));
     }
-    frames.push_back(positions_of(f.attrib));
-    normals.push_back(normals_of(f.attrib));
+    frames.push_back(points_of(f.vertices));
+    normals.push_back(points_of(f.normals));
   }
   if (changes) {
     scene.topologies = std::move(topologies);

@@ -1,5 +1,6 @@
 #pragma once
-/// \file Wavefront OBJ (+ MTL) loading through tinyobjloader.
+/// \file Wavefront OBJ (+ MTL) loading: positions and faces by the fast path
+/// (obj_text.h) or tinyobjloader, materials by tinyobjloader.
 #include <optional>
 #include <string>
 #include <vector>
@@ -18,6 +19,12 @@ namespace atracer {
 /// keyword as `f`, and splits every polygon by a fixed fan (0, k, k+1) so
 /// that topology never depends on vertex positions. A missing .mtl or
 /// texture is a warning in Scene::warnings.
-Scene load_obj_sequence(const std::vector<std::string>& files);
+///
+/// Each file is read by the fast path (obj_text.h: in parallel, the numbers
+/// as tinyobjloader reads them) where it applies, else by tinyobjloader
+/// after the loader's own checks; ObjReader::tinyobjloader always takes
+/// the second (the tests compare the two).
+enum class ObjReader { fast, tinyobjloader };
+Scene load_obj_sequence(const std::vector<std::string>& files, ObjReader reader = ObjReader::fast);
 
 }  // namespace atracer

@@ -1,0 +1,243 @@
+#include "atracer/scene/obj_text.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+
+#include "atracer/util/file_io.h"
+#include "atracer/util/parallel.h"
+
+namespace atracer {
+namespace {
+
+bool is_blank(char c) { return c == ' ' || c == '\t'; }
+bool is_digit(char c) { return c >= '0' && c <= '9'; }
+
+/// tinyobjloader's tryParseDouble on a token that is [+-]digits[.digits]
+/// [e[+-]digits] (at most 4 exponent digits), false for any other token. The
+/// arithmetic is tinyobjloader's step for step (the project compiles without
+/// FMA contraction, as the packaged library is built), so the float is
+/// the one tinyobjloader gives.
+bool parse_number(const char* s, const char* end, float& out) {
+  const char* p = s;
+  bool negative = false;
+  if (p < end && (*p == '+' || *p == '-')) negative = *p++ == '-';
+  if (p == end || !is_digit(*p)) return false;
+  double mantissa = 0.0;
+  while (p < end && is_digit(*p)) {
+    mantissa *= 10;
+    mantissa += static_cast<int>(*p++ - '0');
+  }
+  if (p < end && *p == '.') {
+    ++p;
+    static const double pow_lut[] = {1.0, 0.1, 0.01, 0.001, 0.0001, 0.00001, 0.000001, 0.0000001};
+    constexpr int kLut = sizeof pow_lut / sizeof pow_lut[0];
+    for (int read = 1; p < end && is_digit(*p); ++read, ++p)
+      mantissa += static_cast<int>(*p - '0') * (read < kLut ? pow_lut[read] : std::pow(10.0, -read));
+  }
+  int exponent = 0;
+  if (p < end && (*p == 'e' || *p == 'E')) {
+    ++p;
+    bool exp_negative = false;
+    if (p < end && (*p == '+' || *p == '-')) exp_negative = *p++ == '-';
+    int digits = 0;
+    for (; p < end && is_digit(*p); ++p, ++digits) exponent = exponent * 10 + (*p - '0');
+    if (digits == 0 || digits > 4) return false;
+    if (exp_negative) exponent = -exponent;
+  }
+  if (p != end) return false;
+  const double value = (negative ? -1 : 1) * (exponent ? std::ldexp(mantissa * std::pow(5.0, exponent), exponent) : mantissa);
+  out = static_cast<float>(value);
+  return std::isfinite(out) && std::fabs(out) <= 1e38f;
+}
+
+/// The next token of [p, end): skips blanks, then up to the next blank.
+bool next_token(const char*& p, const char* end, const char*& b, const char*& e) {
+  while (p < end && is_blank(*p)) ++p;
+  if (p == end) return false;
+  b = p;
+  while (p < end && !is_blank(*p)) ++p;
+  e = p;
+  return true;
+}
+
+/// A positive whole number of 1 to 9 digits, [b, e) whole.
+bool parse_index(const char* b, const char* e, std::int32_t& out) {
+  if (e <= b || e - b > 9) return false;
+  std::int32_t v = 0;
+  for (const char* p = b; p < e; ++p) {
+    if (!is_digit(*p)) return false;
+    v = v * 10 + (*p - '0');
+  }
+  out = v;
+  return v > 0;
+}
+
+/// What one chunk of whole lines holds.
+struct Chunk {
+  std::vector<float> v, vt, vn;
+  std::vector<std::int32_t> corners;
+  std::vector<std::uint8_t> sizes;
+  std::vector<std::int32_t> usemtl;  ///< Per face: this chunk's usemtl line in effect, -1: one before the chunk.
+  std::vector<std::string> material_lines;
+  std::vector<std::size_t> material_line_numbers;  ///< Within the chunk, from 1.
+  std::size_t lines = 0;                            ///< Lines read so far.
+  std::int32_t usemtls = 0;
+  std::int32_t max_v = 0, max_vt = 0, max_vn = 0;  ///< Largest 1-based index of each kind.
+  bool ok = true;
+
+  /// Reads a line [p, end) (its end removed); false where the fast path does not apply.
+  bool line(const char* p, const char* end) {
+    const char* const start = p;
+    const char *kb = nullptr, *ke = nullptr;
+    if (!next_token(p, end, kb, ke) || *kb == '#') return true;
+    const std::string_view key(kb, static_cast<std::size_t>(ke - kb));
+    auto numbers = [&](std::vector<float>& into, int n) {
+      for (int i = 0; i < n; ++i) {
+        const char *b = nullptr, *e = nullptr;
+        float x = 0.0f;
+        if (!next_token(p, end, b, e) || !parse_number(b, e, x)) return false;
+        into.push_back(x);
+      }
+      return true;
+    };
+    if (key == "v") return numbers(v, 3);
+    if (key == "vt") return numbers(vt, 2);
+    if (key == "vn") return numbers(vn, 3);
+    if (key == "f" || key == "fo") return face(p, end);  // `fo`: the obsolete keyword, read as `f`
+    auto keep = [&] {
+      material_lines.emplace_back(start, static_cast<std::size_t>(end - start));
+      material_line_numbers.push_back(lines);
+      return true;
+    };
+    if (key == "usemtl") {
+      ++usemtls;
+      return keep();
+    }
+    if (key == "mtllib") return keep();
+    if (key == "g") {  // tinyobjloader warns, with the line's number, of a group without a name
+      const char *b = nullptr, *e = nullptr;
+      return next_token(p, end, b, e) || keep();
+    }
+    return key == "o" || key == "s";
+  }
+
+  bool face(const char* p, const char* end) {
+    unsigned n = 0;
+    const char *b = nullptr, *e = nullptr;
+    while (next_token(p, end, b, e)) {
+      // v, v/vt, v/vt/vn or v//vn
+      const char* s1 = std::find(b, e, '/');
+      std::int32_t iv = 0, it = 0, in = 0;
+      if (!parse_index(b, s1, iv)) return false;
+      if (s1 != e) {
+        const char* s2 = std::find(s1 + 1, e, '/');
+        if (s2 == e) {
+          if (!parse_index(s1 + 1, e, it)) return false;
+        } else {
+          if (s2 > s1 + 1 && !parse_index(s1 + 1, s2, it)) return false;
+          if (!parse_index(s2 + 1, e, in)) return false;
+        }
+      }
+      corners.push_back(iv - 1);
+      corners.push_back(it - 1);
+      corners.push_back(in - 1);
+      max_v = std::max(max_v, iv);
+      max_vt = std::max(max_vt, it);
+      max_vn = std::max(max_vn, in);
+      if (++n > 255) return false;
+    }
+    if (n < 3) return false;
+    sizes.push_back(static_cast<std::uint8_t>(n));
+    usemtl.push_back(usemtls - 1);
+    return true;
+  }
+
+  void read(const char* p, const char* end, const std::string& path) {
+    while (p < end) {
+      const char* nl = static_cast<const char*>(std::memchr(p, '\n', static_cast<std::size_t>(end - p)));
+      const char* next = nl ? nl + 1 : end;
+      const char* le = nl ? nl : end;
+      if (le > p && le[-1] == '\r') --le;
+      // A lone CR ends a line for tinyobjloader and the checks: not read here.
+      ++lines;
+      if ((le > p && std::memchr(p, '\r', static_cast<std::size_t>(le - p))) || !line(p, le)) {
+        ok = false;
+        return;
+      }
+      if ((lines & 0xffff) == 0) check_interrupt(path);
+      p = next;
+    }
+  }
+};
+
+template <class T>
+void append(std::vector<T>& to, const std::vector<T>& from) {
+  to.insert(to.end(), from.begin(), from.end());
+}
+
+}  // namespace
+
+std::optional<ObjText> read_obj_text(std::string_view text, const std::string& path, unsigned threads) {
+  if (std::memchr(text.data(), '\0', text.size())) return std::nullopt;  // the checks name the byte
+  // Chunks of whole lines, about 1 MiB each (the cuts, and so the result, do not depend on `threads`).
+  constexpr std::size_t kChunk = std::size_t{1} << 20;
+  std::vector<std::size_t> cuts{0};
+  while (cuts.back() < text.size()) {
+    std::size_t c = std::min(text.size(), cuts.back() + kChunk);
+    if (c < text.size()) {
+      const std::size_t nl = text.find('\n', c);
+      c = nl == std::string_view::npos ? text.size() : nl + 1;
+    }
+    cuts.push_back(c);
+  }
+  const std::size_t n = cuts.size() - 1;
+  std::vector<Chunk> chunks(n);
+  parallel_for(n, std::max(1u, threads), [&](std::size_t c, unsigned) {
+    chunks[c].read(text.data() + cuts[c], text.data() + cuts[c + 1], path);
+  });
+  ObjText out;
+  std::size_t v = 0, vt = 0, vn = 0, corners = 0, faces = 0;
+  std::int32_t max_v = 0, max_vt = 0, max_vn = 0;
+  for (const Chunk& c : chunks) {
+    if (!c.ok) return std::nullopt;
+    v += c.v.size();
+    vt += c.vt.size();
+    vn += c.vn.size();
+    corners += c.corners.size();
+    faces += c.sizes.size();
+    max_v = std::max(max_v, c.max_v);
+    max_vt = std::max(max_vt, c.max_vt);
+    max_vn = std::max(max_vn, c.max_vn);
+  }
+  // Every index within what the file defines (the checks name the line of one that is not).
+  if (faces == 0 || static_cast<std::size_t>(max_v) > v / 3 || static_cast<std::size_t>(max_vt) > vt / 2 ||
+      static_cast<std::size_t>(max_vn) > vn / 3)
+    return std::nullopt;
+  out.vertices.reserve(v);
+  out.texcoords.reserve(vt);
+  out.normals.reserve(vn);
+  out.corners.reserve(corners);
+  out.face_sizes.reserve(faces);
+  out.face_usemtl.reserve(faces);
+  std::int32_t usemtls = 0;
+  std::size_t lines = 0;
+  for (const Chunk& c : chunks) {
+    append(out.vertices, c.v);
+    append(out.texcoords, c.vt);
+    append(out.normals, c.vn);
+    append(out.corners, c.corners);
+    append(out.face_sizes, c.sizes);
+    // A face before its chunk's first usemtl is under the last one before the chunk.
+    for (const std::int32_t m : c.usemtl) out.face_usemtl.push_back(m >= 0 ? usemtls + m : usemtls - 1);
+    usemtls += c.usemtls;
+    for (std::size_t k = 0; k < c.material_lines.size(); ++k) {
+      out.material_lines.push_back(c.material_lines[k]);
+      out.material_line_numbers.push_back(lines + c.material_line_numbers[k]);
+    }
+    lines += c.lines;
+  }
+  return out;
+}
+
+}  // namespace atracer
