@@ -14,6 +14,7 @@
 
 #include "atracer/scene/catalog.h"
 #include "atracer/scene/obj_loader.h"
+#include "atracer/scene/ply_loader.h"
 #include "atracer/util/error.h"
 
 namespace atracer {
@@ -90,6 +91,49 @@ std::string wavy_obj(std::size_t triangles) {
   return file;
 }
 
+/// The same wavy grid as a binary little-endian PLY (float x y z, uchar-int faces).
+std::string wavy_ply(std::size_t triangles) {
+  std::string file = private_dir() / ("wavy_" + std::to_string(triangles) + ".ply");
+  if (std::filesystem::exists(file)) return file;
+  const std::size_t n = static_cast<std::size_t>(std::sqrt(static_cast<double>(triangles) / 2.0)) + 1;
+  std::ofstream f(file, std::ios::binary);
+  f << "ply\nformat binary_little_endian 1.0\nelement vertex " << (n + 1) * (n + 1)
+    << "\nproperty float x\nproperty float y\nproperty float z\nelement face " << 2 * n * n
+    << "\nproperty list uchar int vertex_indices\nend_header\n";
+  for (std::size_t y = 0; y <= n; ++y)
+    for (std::size_t x = 0; x <= n; ++x) {
+      const float v[3] = {static_cast<float>(x) * 0.013f, static_cast<float>(y) * 0.013f,
+                          static_cast<float>(std::sin(static_cast<double>(x) * 0.1) * std::cos(static_cast<double>(y) * 0.07))};
+      f.write(reinterpret_cast<const char*>(v), sizeof v);
+    }
+  for (std::size_t y = 0; y < n; ++y)
+    for (std::size_t x = 0; x < n; ++x) {
+      const auto a = static_cast<std::int32_t>(y * (n + 1) + x), b = a + 1, c = a + static_cast<std::int32_t>(n) + 1, d = c + 1;
+      const std::int32_t tris[2][3] = {{a, b, d}, {a, d, c}};
+      for (const auto& t : tris) {
+        const char three = 3;
+        f.write(&three, 1);
+        f.write(reinterpret_cast<const char*>(t), sizeof t);
+      }
+    }
+  return file;
+}
+
+/// Binary PLY ingest in MB/s through the fast path and the generic reader
+/// (the baseline, in the same run): issue 46's bar is 1 GB/s.
+void ply_ingest(benchmark::State& state, PlyReader reader) {
+  const std::string path = wavy_ply(static_cast<std::size_t>(state.range(0)));
+  const auto bytes = static_cast<double>(std::filesystem::file_size(path));
+  for (auto _ : state) {  // NOLINT(clang-analyzer-deadcode.DeadStores): Google Benchmark's loop idiom
+    const Scene s = load_ply(path, reader);
+    benchmark::DoNotOptimize(s.indices.data());
+  }
+  state.counters["MB/s"] = benchmark::Counter(bytes * 1e-6, benchmark::Counter::kIsIterationInvariantRate);
+  state.counters["MB"] = bytes * 1e-6;
+}
+void BM_PlyIngestFast(benchmark::State& s) { ply_ingest(s, PlyReader::fast); }
+void BM_PlyIngestGeneric(benchmark::State& s) { ply_ingest(s, PlyReader::generic); }
+
 /// OBJ ingest in MB/s through the fast path and through tinyobjloader (the
 /// baseline, in the same run): issue 46's bar is 200 MB/s on two cores.
 void ingest(benchmark::State& state, ObjReader reader) {
@@ -118,6 +162,8 @@ BENCHMARK(BM_Kitchen)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_Horse)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_GridPlain)->Arg(150000)->Arg(600000)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_GridSlashes)->Arg(150000)->Arg(600000)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_PlyIngestFast)->Arg(1600000)->Arg(6400000)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_PlyIngestGeneric)->Arg(1600000)->Arg(6400000)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_ObjIngestFast)->Arg(1600000)->Arg(6400000)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_ObjIngestTinyobjloader)->Arg(1600000)->Arg(6400000)->Unit(benchmark::kMillisecond)->UseRealTime();
 

@@ -4,10 +4,13 @@
 
 #include <bit>
 #include <cstring>
+#include <filesystem>
 #include <functional>
+#include <limits>
 
 #include "atracer/scene/catalog.h"
 #include "atracer/scene/ply_loader.h"
+#include "atracer/util/error.h"
 #include "atracer/util/rng.h"
 #include "test_util.h"
 
@@ -105,6 +108,95 @@ TEST(Ply, TheBinaryHorse) {
   const Scene s = Catalog::builtin().load("horse", shared_scenes());
   EXPECT_EQ(s.triangle_count(), 96966u);
   EXPECT_EQ(s.vertex_count, 48485u);
+}
+
+/// Both readers on `path`: the same error, or the same scene bit for bit.
+void expect_fast_as_generic(const std::string& path, bool loads = false) {
+  std::string errors[2];
+  Scene scenes[2];
+  const PlyReader readers[2] = {PlyReader::fast, PlyReader::generic};
+  for (int r = 0; r < 2; ++r) {
+    try {
+      scenes[r] = load_ply(path, readers[r]);
+    } catch (const Error& e) {
+      errors[r] = e.what();
+    }
+  }
+  EXPECT_EQ(errors[0], errors[1]) << path;
+  if (loads) EXPECT_EQ(errors[0], "") << path;
+  if (!errors[0].empty() || !errors[1].empty()) return;
+  const Scene &a = scenes[0], &b = scenes[1];
+  EXPECT_EQ(a.indices, b.indices) << path;
+  EXPECT_EQ(a.material_ids, b.material_ids) << path;
+  EXPECT_EQ(a.normal_indices, b.normal_indices) << path;
+  std::vector<Vec3> pa, pb, na, nb;
+  a.frames->positions(0, pa);
+  b.frames->positions(0, pb);
+  a.frames->normals(0, na);
+  b.frames->normals(0, nb);
+  auto bits = [](const std::vector<Vec3>& v) {
+    std::vector<std::uint32_t> out;
+    for (const Vec3& p : v)
+      for (std::size_t c = 0; c < 3; ++c) out.push_back(std::bit_cast<std::uint32_t>(p[c]));
+    return out;
+  };
+  EXPECT_EQ(bits(pa), bits(pb)) << path;
+  EXPECT_EQ(bits(na), bits(nb)) << path;
+}
+
+// The binary fast path (whole elements from the bytes) against the generic
+// reader: the horse, generated layouts it reads and ones it leaves, broken
+// files (each must fail with the generic reader's message) and every
+// bad-input row.
+TEST(Ply, TheFastBinaryPathReadsAsTheGenericReader) {
+  const std::string dir = temp_dir("ply_fast");
+  const Mesh m = test_mesh();
+  std::vector<std::string> files, loading;
+  auto add = [&](const std::string& name, const std::string& text, bool loads = false) {
+    write_text(dir + "/" + name + ".ply", text);
+    (loads ? loading : files).push_back(dir + "/" + name + ".ply");
+  };
+  add("le", binary(m, false), true);
+  add("be", binary(m, true), true);
+  // Normals (one of them NaN: kept as 0), uint indices.
+  std::string n = "ply\nformat binary_little_endian 1.0\nelement vertex 4\nproperty float x\nproperty float y\nproperty float z\n"
+                  "property float nx\nproperty float ny\nproperty float nz\nelement face 2\nproperty list uchar uint vertex_indices\nend_header\n";
+  const float nan = std::numeric_limits<float>::quiet_NaN();
+  const float verts[4][6] = {{0, 0, 0, 0, 0, 1}, {1, 0, 0, 0, nan, 1}, {1, 1, 0, 0, 0, 1}, {0, 1, 0, 1, 0, 0}};
+  for (const auto& v : verts)
+    for (const float x : v) put(n, x, false);
+  put<std::uint8_t>(n, 3, false);
+  for (const std::uint32_t i : {0u, 1u, 2u}) put(n, i, false);
+  put<std::uint8_t>(n, 4, false);
+  for (const std::uint32_t i : {0u, 1u, 2u, 3u}) put(n, i, false);
+  add("normals_uint", n, true);
+  // Broken: a face index past the vertices, a NaN coordinate, a face of two corners, a truncated face.
+  std::string bad_index = binary(m, false);
+  bad_index[bad_index.size() - 2] = 0x7f;
+  add("bad_index", bad_index);
+  Mesh nan_mesh = m;
+  nan_mesh.v[7].y = nan;
+  add("nan_coordinate", binary(nan_mesh, false));
+  Mesh two = m;
+  two.faces[5] = {1, 2};
+  add("two_corners", binary(two, false));
+  std::string cut = binary(m, false);
+  cut.resize(cut.size() - 3);
+  add("truncated", cut);
+  // Left to the generic reader: double coordinates, a ushort-counted list, an extra face property.
+  std::string d = "ply\nformat binary_little_endian 1.0\nelement vertex 3\nproperty double x\nproperty double y\nproperty double z\n"
+                  "element face 1\nproperty list ushort int vertex_indices\nproperty uchar flags\nend_header\n";
+  for (const double x : {0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0}) put(d, x, false);
+  put<std::uint16_t>(d, 3, false);
+  for (const std::int32_t i : {0, 1, 2}) put(d, i, false);
+  put<std::uint8_t>(d, 9, false);
+  add("generic_layouts", d, true);
+  if (have_shared_scenes()) loading.push_back(shared_scenes() + "/horse-cyberware/horse.ply");
+  for (const auto& e : std::filesystem::directory_iterator(std::string(ATRACER_SOURCE_DIR) + "/tests/bad-inputs"))
+    if (e.path().extension() == ".ply") files.push_back(e.path().string());
+  for (const std::string& f : loading) expect_fast_as_generic(f, true);
+  for (const std::string& f : files) expect_fast_as_generic(f);
+  EXPECT_GE(files.size(), 20u);
 }
 
 TEST(BadPly, ClearErrors) {

@@ -1,6 +1,7 @@
 #include "atracer/scene/ply_loader.h"
 
 #include <algorithm>
+#include <atomic>
 #include <bit>
 #include <charconv>
 #include <cmath>
@@ -9,10 +10,12 @@
 #include <limits>
 #include <fstream>
 #include <sstream>
+#include <thread>
 
 #include "atracer/util/error.h"
 #include "atracer/util/file_io.h"
 #include "atracer/util/memory.h"
+#include "atracer/util/parallel.h"
 #include "atracer/util/parse.h"
 
 namespace atracer {
@@ -97,6 +100,10 @@ class Body {
     throw Error(path_, 0, what + " (at byte " + std::to_string(pos_) + ")");
   }
   std::size_t remaining() const { return data_.size() - pos_; }
+  /// Where the next value starts, and a jump there (the fast paths'; binary only).
+  std::size_t position() const { return pos_; }
+  void seek(std::size_t pos) { pos_ = pos; }
+  const std::string& data() const { return data_; }
   /// After the last element: nothing but whitespace (ASCII) or nothing at all (binary).
   void expect_end() {
     if (format_ == Format::Ascii) {
@@ -139,9 +146,120 @@ class Body {
   Format format_;
 };
 
+/// The binary fast paths (issue 46's 1 GB/s): whole elements of the common
+/// layouts read straight from the bytes, in the host's byte order. Each
+/// returns false, having read nothing, where its element is not of its
+/// layout or holds anything the generic reader reports (a non-finite
+/// coordinate, a bad index, too few bytes); the generic reader then reads
+/// the element and names what is wrong.
+
+/// A vertex element of scalars only, x, y and z (and nx, ny, nz if read) floats.
+bool fast_vertices(const std::string& path, const Element& e, Body& body, int xi, int yi, int zi, bool with_normals, int nxi,
+                   int nyi, int nzi, std::vector<Vec3>& positions, std::vector<Vec3>& normals, unsigned threads) {
+  std::vector<std::size_t> offset(e.props.size());
+  std::size_t stride = 0;
+  for (std::size_t k = 0; k < e.props.size(); ++k) {
+    if (e.props[k].list) return false;
+    offset[k] = stride;
+    stride += static_cast<std::size_t>(size_of(e.props[k].type));
+  }
+  auto is_float = [&](int k) { return e.props[static_cast<std::size_t>(k)].type == Type::F32; };
+  if (!is_float(xi) || !is_float(yi) || !is_float(zi) || (with_normals && (!is_float(nxi) || !is_float(nyi) || !is_float(nzi))))
+    return false;
+  if (stride == 0 || e.count > body.remaining() / stride) return false;
+  const char* const bytes = body.data().data() + body.position();
+  const std::size_t first = positions.size();
+  positions.resize(first + e.count);
+  if (with_normals) normals.resize(first + e.count);
+  auto at = [&](const char* rec, int k) {
+    float v;
+    std::memcpy(&v, rec + offset[static_cast<std::size_t>(k)], sizeof v);
+    return v;
+  };
+  std::atomic<bool> bad{false};
+  parallel_chunks(e.count, threads, [&](std::size_t begin, std::size_t end) {
+    check_interrupt(path);
+    for (std::size_t r = begin; r < end; ++r) {
+      const char* rec = bytes + r * stride;
+      const Vec3 p{at(rec, xi), at(rec, yi), at(rec, zi)};
+      if (!std::isfinite(p.x) || !std::isfinite(p.y) || !std::isfinite(p.z)) bad = true;
+      positions[first + r] = p;
+      // As the generic reader keeps them: a normal's non-finite coordinate is 0.
+      auto finite_or_0 = [](float v) { return std::isfinite(v) ? v : 0.0f; };
+      if (with_normals) normals[first + r] = {finite_or_0(at(rec, nxi)), finite_or_0(at(rec, nyi)), finite_or_0(at(rec, nzi))};
+    }
+  }, 65536);
+  if (bad) {
+    positions.resize(first);
+    if (with_normals) normals.resize(first);
+    return false;
+  }
+  body.seek(body.position() + e.count * stride);
+  return true;
+}
+
+/// An element of one property, a list of vertex indices with a uchar count
+/// and int or uint items: each face fanned as the generic reader fans it.
+bool fast_faces(const std::string& path, const Element& e, Body& body, std::size_t vertices, std::vector<std::uint32_t>& indices,
+                std::vector<std::uint32_t>& material_ids, unsigned threads) {
+  if (e.props.size() != 1 || !e.props[0].list || e.props[0].count_type != Type::U8 ||
+      (e.props[0].type != Type::I32 && e.props[0].type != Type::U32))
+    return false;
+  const bool is_signed = e.props[0].type == Type::I32;
+  const std::string& data = body.data();
+  const std::size_t first = indices.size();
+  std::size_t pos = body.position();
+  auto valid = [&](std::uint32_t v) { return !(is_signed && static_cast<std::int32_t>(v) < 0) && v < vertices; };
+  // All triangles (the common case): records of 13 bytes, read in parallel.
+  constexpr std::size_t kTri = 13;
+  bool triangles = e.count <= body.remaining() / kTri;
+  for (std::size_t r = 0; triangles && r < e.count; ++r) triangles = data[pos + r * kTri] == 3;
+  if (triangles) {
+    indices.resize(first + 3 * e.count);
+    std::atomic<bool> bad{false};
+    parallel_chunks(e.count, threads, [&](std::size_t begin, std::size_t end) {
+      check_interrupt(path);
+      for (std::size_t r = begin; r < end; ++r) {
+        std::uint32_t* out = indices.data() + first + 3 * r;
+        std::memcpy(out, data.data() + pos + r * kTri + 1, 12);
+        if (!valid(out[0]) || !valid(out[1]) || !valid(out[2])) bad = true;
+      }
+    }, 65536);
+    if (bad) {
+      indices.resize(first);
+      return false;
+    }
+    material_ids.resize(material_ids.size() + e.count, 0);
+    body.seek(pos + e.count * kTri);
+    return true;
+  }
+  indices.reserve(first + 3 * e.count);
+  std::uint32_t corners[255];
+  for (std::size_t r = 0; r < e.count; ++r) {
+    if ((r & 0xffff) == 0) check_interrupt(path);
+    const std::size_t n = pos < data.size() ? static_cast<unsigned char>(data[pos]) : 0;
+    if (n < 3 || data.size() - pos - 1 < 4 * n) {
+      indices.resize(first);
+      return false;
+    }
+    std::memcpy(corners, data.data() + pos + 1, 4 * n);
+    for (std::size_t c = 0; c < n; ++c) {
+      if (!valid(corners[c])) {
+        indices.resize(first);
+        return false;
+      }
+    }
+    for (std::size_t c = 1; c + 1 < n; ++c) indices.insert(indices.end(), {corners[0], corners[c], corners[c + 1]});
+    pos += 1 + 4 * n;
+  }
+  material_ids.resize(material_ids.size() + (indices.size() - first) / 3, 0);
+  body.seek(pos);
+  return true;
+}
+
 }  // namespace
 
-Scene load_ply(const std::string& path) {
+Scene load_ply(const std::string& path, PlyReader reader) {
   const std::string data = read_input_file(path, "PLY file");
 
   // Header, line by line.
@@ -257,6 +375,12 @@ Scene load_ply(const std::string& path) {
       positions.reserve(e.count);
       with_normals = nxi >= 0 && nyi >= 0 && nzi >= 0;  // vertex normals: smooth shading
       if (with_normals) normals.reserve(e.count);
+    }
+    if (reader == PlyReader::fast && format != Format::Ascii &&
+        (format == Format::Little) == (std::endian::native == std::endian::little)) {
+      const unsigned threads = std::max(1u, std::thread::hardware_concurrency());
+      if (e.name == "vertex" && fast_vertices(path, e, body, xi, yi, zi, with_normals, nxi, nyi, nzi, positions, normals, threads)) continue;
+      if (fi == 0 && fast_faces(path, e, body, positions.size(), scene.indices, scene.material_ids, threads)) continue;
     }
     std::vector<std::uint32_t> corners;
     for (std::size_t r = 0; r < e.count; ++r) {

@@ -9,6 +9,12 @@
 
 namespace atracer {
 
-Scene load_ply(const std::string& path);
+/// Binary elements of the common layouts (vertices of scalars with float
+/// x y z, faces of one uchar-counted int or uint list) are read by a fast
+/// path straight from the bytes; anything else, and any element holding
+/// something wrong, by the generic reader, which names what is wrong.
+/// PlyReader::generic reads every element so (the tests compare the two).
+enum class PlyReader { fast, generic };
+Scene load_ply(const std::string& path, PlyReader reader = PlyReader::fast);
 
 }  // namespace atracer
