@@ -117,9 +117,10 @@ PYBIND11_MODULE(_atracer, m) {
   using Lock = std::shared_lock<std::shared_mutex>;
   py::class_<PyStructure>(m, "Structure", "A built acceleration structure over a triangle mesh (it keeps a copy).")
       .def(py::init([](py::handle name, py::handle vertices, py::handle indices, py::handle bins, py::handle max_leaf,
-                       py::handle threads, py::handle watertight, py::handle split, py::handle leaf_layout, py::handle close) {
+                       py::handle threads, py::handle watertight, py::handle split, py::handle leaf_layout, py::handle close,
+                       py::handle quality) {
              const std::string n = structure_arg(name);
-             const BuildConfig config = config_of(bins, max_leaf, threads, watertight, split, leaf_layout);
+             const BuildConfig config = config_of(bins, max_leaf, threads, watertight, split, leaf_layout, quality);
              const FloatArray v = points(vertices, "vertices");
              const std::vector<Index3> t = triangles(indices, static_cast<std::size_t>(v.shape(0)));
              if (!close.is_none()) {  // motion blur: vertices at the shutter's open, close at its close
@@ -133,13 +134,15 @@ PYBIND11_MODULE(_atracer, m) {
            py::arg("name"), py::arg("vertices"), py::arg("indices"), py::arg("bins") = 8, py::arg("max_leaf") = 16,
            py::arg("threads") = 0, py::arg("watertight") = false,
            py::arg("split") = four_way_split_name(BuildConfig{}.split), py::arg("leaf_layout") = "copy", py::arg("close") = py::none(),
+           py::arg("quality") = "medium",
            "Builds structure `name` over (N,3) float32 vertices and (M,3) uint32 indices. threads: build and "
            "trace threads (0: every core). watertight: the watertight triangle test. split: the 4-way split "
            "rule of sbih, sbih2, sbih2x8 and sbih2x16 (thesis, optimal, interval, visit, wide or binary, as --split). "
            "close: (N,3) vertices at the shutter's close, for a motion-blur structure (bvh8, brute, embree*): "
            "its rays take times= in [0, 1]. "
            "leaf_layout: copy (triangle copies in SIMD packs) or index (ids only; honoured by bih, kdtree, "
-           "sbih, sbih2, sbih2x8 and sbih2x16, as --leaf-layout).")
+           "sbih, sbih2, sbih2x8 and sbih2x16, as --leaf-layout). quality: medium (binned SAH) or high (bvh8: "
+           "the split BVH, spatial splits for static meshes, as --quality).")
       .def_static(
           "load",
           [](py::handle path, py::handle vertices, py::handle indices, py::handle threads) {

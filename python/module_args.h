@@ -180,7 +180,7 @@ inline std::string path_arg(py::handle obj, const char* what) {
 inline unsigned threads_arg(py::handle obj) { return static_cast<unsigned>(int_arg(obj, "threads", 0, kMaxThreads)); }
 
 inline BuildConfig config_of(py::handle bins, py::handle max_leaf, py::handle threads, py::handle watertight, py::handle split,
-                      py::handle leaf_layout) {
+                             py::handle leaf_layout, py::handle quality) {
   BuildConfig c;
   c.bins = static_cast<unsigned>(int_arg(bins, "bins", 2, 4096));
   c.max_leaf = static_cast<unsigned>(int_arg(max_leaf, "max_leaf", 1, 1024));
@@ -192,6 +192,8 @@ inline BuildConfig config_of(py::handle bins, py::handle max_leaf, py::handle th
   const std::string layout = str_arg(leaf_layout, "leaf_layout");
   if (!parse_leaf_layout(layout, c.leaf_layout))
     throw py::value_error("leaf_layout must be copy or index, got " + quote_token(layout));
+  const std::string q = str_arg(quality, "quality");
+  if (!parse_build_quality(q, c.quality)) throw py::value_error("quality must be medium or high, got " + quote_token(q));
   return c;
 }
 

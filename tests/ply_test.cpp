@@ -123,7 +123,9 @@ void expect_fast_as_generic(const std::string& path, bool loads = false) {
     }
   }
   EXPECT_EQ(errors[0], errors[1]) << path;
-  if (loads) EXPECT_EQ(errors[0], "") << path;
+  if (loads) {
+    EXPECT_EQ(errors[0], "") << path;
+  }
   if (!errors[0].empty() || !errors[1].empty()) return;
   const Scene &a = scenes[0], &b = scenes[1];
   EXPECT_EQ(a.indices, b.indices) << path;

@@ -230,7 +230,7 @@ TEST(SavedStructureFile, MismatchedAndCorruptHeadersGetClearErrors) {
   auto load = [&](const std::string& s, const SceneView& view) { return load_structure(s, "s.ats", view); };
   expect_error([&] { load("hello", data.view()); }, {"s.ats", "not an atracer structure file"});
   expect_error([&] { load(patched(0, "XTRSTRUC", 8), data.view()); }, {"not an atracer structure file"});
-  const std::uint32_t v3 = 3, w3 = 3, flags = 6;
+  const std::uint32_t v3 = 3, w3 = 3, flags = 8;  // bits 1, 2 and 4 are watertight, index leaves, spatial splits
   expect_error([&] { load(patched(8, &v3, 4), data.view()); }, {"s.ats", "format version 3", "reads version 2"});
   expect_error([&] { load(patched(12, &w3, 4), data.view()); }, {"3-wide SIMD"});
   char name[16] = "octree";

@@ -36,6 +36,15 @@ void BuildConfig::validate() const {
     throw Error("unknown split rule " + std::to_string(static_cast<unsigned>(split)) + " (the rules: " + kFourWaySplitNames + ")");
   if (leaf_layout != LeafLayout::copy && leaf_layout != LeafLayout::index)
     throw Error("unknown leaf layout " + std::to_string(static_cast<unsigned>(leaf_layout)) + " (the layouts: copy or index)");
+  if (quality != BuildQuality::medium && quality != BuildQuality::high)
+    throw Error("unknown build quality " + std::to_string(static_cast<unsigned>(quality)) + " (the qualities: medium or high)");
+}
+
+bool parse_build_quality(std::string_view name, BuildQuality& out) {
+  if (name == "medium") out = BuildQuality::medium;
+  else if (name == "high") out = BuildQuality::high;
+  else return false;
+  return true;
 }
 
 bool parse_four_way_split(std::string_view name, FourWaySplit& out) {

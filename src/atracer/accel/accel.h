@@ -62,6 +62,8 @@ class Accel {
   /// What the leaves of the last build or load keep (LeafLayout::index only
   /// where the structure honours BuildConfig::leaf_layout).
   virtual LeafLayout leaf_layout() const { return LeafLayout::copy; }
+  /// The quality its tree was built (or loaded) with: high where it has spatial splits (bvh8 only).
+  virtual BuildQuality tree_quality() const { return BuildQuality::medium; }
   /// Appends everything traversal and refit read; throws Error when unsupported.
   virtual void save(BlobWriter& out) const;
   /// Restores what save() wrote for `view` (the scene it was built for) with

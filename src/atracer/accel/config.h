@@ -66,6 +66,21 @@ enum class LeafLayout : unsigned char {
 /// `--leaf-layout` names: copy, index. False for any other.
 bool parse_leaf_layout(std::string_view name, LeafLayout& out);
 
+/// How hard a BVH builder works for the tree (`--quality`).
+enum class BuildQuality : unsigned char {
+  /// Binned SAH over object splits (Embree's medium quality): fast enough to
+  /// rebuild every frame.
+  medium,
+  /// The split BVH (Stich, Friedrich and Dietrich 2009): object and spatial
+  /// splits, a triangle that a cut crosses in the leaves on both sides. For
+  /// static meshes: slower to build, faster to trace where triangles are
+  /// large (Sponza). bvh8 honours it; the other structures build as medium.
+  high,
+};
+
+/// `--quality` names: medium, high. False for any other.
+bool parse_build_quality(std::string_view name, BuildQuality& out);
+
 /// The most threads a build or a batch query may ask for (the command line's
 /// -th cap): BuildConfig::validate and Structure's batch calls refuse more.
 inline constexpr unsigned kMaxThreads = 1024;
@@ -96,6 +111,8 @@ struct BuildConfig {
   /// Trace with the watertight triangle test (Woop, Benthin and Wald 2013)
   /// and box tests widened to match (`--watertight`); Moeller-Trumbore otherwise.
   bool watertight = false;
+  /// Object splits only, or spatial splits too (`--quality`).
+  BuildQuality quality = BuildQuality::medium;
   /// Throws Error when a value is out of range (bins < 2, max_leaf < 1, costs
   /// <= 0, threads not in [1, kMaxThreads]) or an enum is none of its values.
   void validate() const;

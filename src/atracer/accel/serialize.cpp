@@ -64,7 +64,8 @@ std::string save_structure(const Accel& accel, const SceneView& view, const Buil
   out.pod<std::uint32_t>(config.max_leaf);
   out.pod<float>(config.cost_traversal);
   out.pod<float>(config.cost_intersect);
-  out.pod<std::uint32_t>((accel.watertight() ? 1u : 0u) | (accel.leaf_layout() == LeafLayout::index ? 2u : 0u));
+  out.pod<std::uint32_t>((accel.watertight() ? 1u : 0u) | (accel.leaf_layout() == LeafLayout::index ? 2u : 0u) |
+                         (accel.tree_quality() == BuildQuality::high ? 4u : 0u));
   out.pod<std::uint32_t>(0);
   out.pod<std::uint64_t>(body.data().size());
   ATRACER_CHECK(out.data().size() == kStructureHeaderBytes - 8, "structure header size");
@@ -118,9 +119,10 @@ StructureFileInfo read_structure_header(std::string_view bytes, const std::strin
   info.config.cost_traversal = in.pod<float>("K_T");
   info.config.cost_intersect = in.pod<float>("K_I");
   const auto flags = in.pod<std::uint32_t>("the flags");
-  if (flags > 3 || in.pod<std::uint32_t>("the reserved field") != 0) throw in.corrupt("unknown flags in the header");
+  if (flags > 7 || in.pod<std::uint32_t>("the reserved field") != 0) throw in.corrupt("unknown flags in the header");
   info.config.watertight = (flags & 1u) != 0;
   info.config.leaf_layout = (flags & 2u) != 0 ? LeafLayout::index : LeafLayout::copy;
+  info.config.quality = (flags & 4u) != 0 ? BuildQuality::high : BuildQuality::medium;  // spatial splits: a triangle in two leaves
   try {
     info.config.validate();
   } catch (const Error& e) {

@@ -97,6 +97,7 @@ BuildConfig Bench::config(unsigned threads) const {
   BuildConfig c;
   c.threads = threads;
   c.split = o_.split;
+  c.quality = o_.quality;
   return c;
 }
 

@@ -74,6 +74,10 @@ BenchOptions parse_bench_options(const std::vector<std::string>& args) {
       const std::string v = value();
       if (!parse_four_way_split(v, o.split)) throw UsageError(std::string("--split: expected ") + kFourWaySplitNames + ", got " + quote_token(v));
     }
+    else if (a == "--quality") {
+      const std::string v = value();
+      if (!parse_build_quality(v, o.quality)) throw UsageError("--quality: expected medium or high, got " + quote_token(v));
+    }
     else if (a == "--scene-root") o.scene_root = value();
     else if (a == "-h" || a == "--help") throw UsageError(bench_usage());
     else throw UsageError("bench: unknown option " + quote_token(a) + " (see atracer bench --help)");
@@ -130,7 +134,7 @@ BenchOptions parse_bench_options(const std::vector<std::string>& args) {
 std::string bench_usage() {
   return "usage: atracer bench [--quick] [--scenes a,b] [--structures x,y] [--vs NAME] [--res N] [--reps N]\n"
          "                     [--frames N] [--threads 1,2] [--grid-structure NAME] [--grid-scene NAME] [--out DIR]\n"
-         "                     [--scene-root DIR] [--split thesis|optimal|interval|visit|wide] [--animation [--animation-frames 100]]\n"
+         "                     [--scene-root DIR] [--split thesis|optimal|interval|visit|wide] [--quality medium|high] [--animation [--animation-frames 100]]\n"
          "                     [--motion-blur] [--scale [--scale-sizes 100000,1000000,4000000,16000000]]";
 }
 

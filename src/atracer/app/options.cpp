@@ -48,7 +48,7 @@ const std::map<std::string, std::string>& aliases() {
   static const std::map<std::string, std::string> a = {
       {"-scn", "scn"}, {"--scn", "scn"}, {"--scene-name", "scn"},
       {"-bn", "bins"}, {"--bins", "bins"},
-      {"-mlt", "max-leaf"}, {"--max-leaf", "max-leaf"}, {"--split", "split"}, {"--leaf-layout", "leaf-layout"},
+      {"-mlt", "max-leaf"}, {"--max-leaf", "max-leaf"}, {"--split", "split"}, {"--leaf-layout", "leaf-layout"}, {"--quality", "quality"},
       {"-th", "threads"}, {"--threads", "threads"}, {"--build-threads", "build-threads"},
       {"--rebuild-threshold", "rebuild-threshold"}, {"--async-rebuild", "async-rebuild"},
       {"--rebuild-rule", "rebuild-rule"},
@@ -163,6 +163,9 @@ Options parse_options(const std::vector<std::string>& args) {
     else if (key == "split") {
       if (!parse_four_way_split(v, o.build.split))
         throw UsageError(flag + ": expected " + kFourWaySplitNames + ", got " + quote_token(v));
+    }
+    else if (key == "quality") {
+      if (!parse_build_quality(v, o.build.quality)) throw UsageError(flag + ": expected medium or high, got " + quote_token(v));
     }
     else if (key == "leaf-layout") {
       if (!parse_leaf_layout(v, o.build.leaf_layout)) throw UsageError(flag + ": expected copy or index, got " + quote_token(v));
@@ -360,6 +363,8 @@ structure
                                references wider than half the node as a group of their own),
                                binary (a binary SAH tree's top two levels where they share an axis)
                                (default wide)
+  --quality medium|high        bvh8's builder: binned SAH over object splits (medium, the default),
+                               or the split BVH with spatial splits (high: static meshes)
   --leaf-layout copy|index     leaf triangles as SIMD copies (default) or as ids into the frame's
                                vertices (bih, kdtree, sbih, sbih2, sbih2x8, sbih2x16; less memory,
                                slower leaf tests, a refit that writes no triangle data)

@@ -108,7 +108,7 @@ void Bih::save(BlobWriter& out) const {
 
 void Bih::load(BlobReader& in, const BuildConfig& config, const SceneView& view) {
   load_tree(in, config, view, true, "the BIH nodes");
-  depth_ = check_loaded_tree(in, view.triangle_count(), "a BIH", kStackSize, /*each_once=*/true, true,
+  depth_ = check_loaded_tree(in, view.triangle_count(), "a BIH", kStackSize, TriangleRefs::once, true,
                              [&](std::uint32_t k, auto& leaves, auto&& child) {
                                const BihNode& node = nodes_[k];
                                if (node.is_leaf()) {

@@ -54,7 +54,7 @@ void BruteForce::load(BlobReader& in, const BuildConfig& config, const SceneView
   if (tris_.pack_count() != PackedTriangles<kPackWidth>::packs_for(triangles))
     throw in.corrupt("brute force holds " + std::to_string(tris_.pack_count()) + " packs for " + std::to_string(triangles) + " triangles");
   // The packs as one leaf: each triangle exactly once, as the build puts them.
-  LeafCheck<kPackWidth> leaves(in, tris_, triangles, /*each_once=*/true);
+  LeafCheck<kPackWidth> leaves(in, tris_, triangles, TriangleRefs::once);
   leaves.leaf(0, tris_.pack_count());
   leaves.finish(triangles ? 1 : 0, /*empty_leaves_count=*/false);
 }

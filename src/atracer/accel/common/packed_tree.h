@@ -100,8 +100,8 @@ class PackedTree : public TraversalAccel<Derived> {
   /// What every load checks after load_tree and what the format adds
   /// (`a_what`: "a BIH", in errors): a structure over triangles has nodes;
   /// visit(k, leaves, child) checks node k, names its leaves' packs to
-  /// leaves.leaf(first, packs) (a LeafCheck: each triangle in exactly one
-  /// leaf where `each_once`, else in any number) and its children to
+  /// leaves.leaf(first, packs) (a LeafCheck: each triangle in as many
+  /// leaves as `refs` says) and its children to
   /// child(index) (check_tree: every node reached once, no deeper than
   /// max_depth); then every pack in a leaf and the saved leaf count (the
   /// empty leaves counted where `empty_leaves_count`). Returns the node
@@ -112,9 +112,9 @@ class PackedTree : public TraversalAccel<Derived> {
   };
   template <class Visit>
   LoadedTree check_loaded_tree(const BlobReader& in, std::size_t triangles, const char* a_what, unsigned max_depth,
-                               bool each_once, bool empty_leaves_count, Visit&& visit) const {
+                               TriangleRefs refs, bool empty_leaves_count, Visit&& visit) const {
     if (triangles && nodes_.empty()) throw in.corrupt(std::string(a_what) + " over triangles has no nodes");
-    LeafCheck<W> leaves(in, tris_, triangles, each_once);
+    LeafCheck<W> leaves(in, tris_, triangles, refs);
     LoadedTree out;
     out.depth = check_tree(in, nodes_.size(), max_depth, [&](std::uint32_t k, auto&& child) { visit(k, leaves, child); });
     leaves.finish(leaves_, empty_leaves_count);

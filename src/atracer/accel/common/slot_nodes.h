@@ -160,7 +160,9 @@ class SlotTree : public PackedTree<Derived, Node, W> {
   void load_slots(BlobReader& in, const BuildConfig& config, const SceneView& view, const char* what, const char* a_what,
                   NodeCheck&& node_check) {
     this->load_tree(in, config, view, false, (std::string("the ") + what + " nodes").c_str(), /*index_leaves=*/false);
-    this->depth_ = this->check_loaded_tree(in, view.triangle_count(), a_what, kBinaryStackSize, /*each_once=*/true, true,
+    // A tree with spatial splits (bvh8 --quality high) holds some triangles in two leaves.
+    const TriangleRefs refs = config.quality == BuildQuality::high ? TriangleRefs::at_least_once : TriangleRefs::once;
+    this->depth_ = this->check_loaded_tree(in, view.triangle_count(), a_what, kBinaryStackSize, refs, true,
                                            [&](std::uint32_t k, auto& leaves, auto&& child) {
                                              const Node& q = this->nodes_[k];
                                              node_check(q);

@@ -82,17 +82,19 @@ inline void check_count(const BlobReader& in, const char* what, std::uint64_t sa
 /// The leaves of a loaded PackedTree, reported by the node check as it walks
 /// the tree (leaf()), then checked as a whole (finish()): each leaf's packs in
 /// range and no pack in two leaves or in none (so the work is one visit per
-/// pack), the leaf count, and the triangle ids: with `each_once` (every
+/// pack), the leaf count, and the triangle ids: with TriangleRefs::once (every
 /// structure but the kd-tree) each triangle in exactly one leaf lane; the
 /// kd-tree may reference a triangle several times, so there only the
 /// reference count is checked (each id is < the triangle count already:
-/// PackedTriangles::load).
+/// PackedTriangles::load); a tree with spatial splits (`--quality high`)
+/// may too, but must hold every triangle (TriangleRefs::at_least_once).
+enum class TriangleRefs { once, at_least_once, any };
 template <int W>
 class LeafCheck {
  public:
-  LeafCheck(const BlobReader& in, const PackedTriangles<W>& tris, std::size_t triangles, bool each_once)
-      : in_(in), tris_(tris), owned_(tris.pack_count(), 0), each_once_(each_once) {
-    if (each_once) seen_.assign(triangles, 0);
+  LeafCheck(const BlobReader& in, const PackedTriangles<W>& tris, std::size_t triangles, TriangleRefs refs)
+      : in_(in), tris_(tris), owned_(tris.pack_count(), 0), refs_(refs) {
+    if (refs != TriangleRefs::any) seen_.assign(triangles, 0);
   }
 
   /// A leaf of packs [first, first + packs) (packs may be 0: an empty leaf).
@@ -107,20 +109,22 @@ class LeafCheck {
         const std::uint32_t id = tris_.id(p, l);
         if (id == kInvalidId) continue;
         ++references_;
-        if (!each_once_) continue;
-        if (seen_[id]) throw in_.corrupt("the triangle ids are not a permutation: id " + std::to_string(id) + " appears twice");
+        if (refs_ == TriangleRefs::any) continue;
+        if (seen_[id] && refs_ == TriangleRefs::once)
+          throw in_.corrupt("the triangle ids are not a permutation: id " + std::to_string(id) + " appears twice");
+        if (!seen_[id]) ++distinct_;
         seen_[id] = 1;
       }
     }
   }
 
-  /// After the walk: every pack in a leaf, every triangle in one (`each_once`),
+  /// After the walk: every pack in a leaf, every triangle in one (or more),
   /// and the saved leaf count, which counts the leaves without packs only
   /// where `empty_leaves_count` (sbih2 counts its filled slots).
   void finish(std::uint64_t saved_leaves, bool empty_leaves_count) const {
     for (std::size_t p = 0; p < owned_.size(); ++p)
       if (!owned_[p]) throw in_.corrupt("pack " + std::to_string(p) + " of " + std::to_string(owned_.size()) + " is in no leaf");
-    if (each_once_ && references_ != seen_.size()) {
+    if (refs_ != TriangleRefs::any && distinct_ != seen_.size()) {
       std::size_t missing = 0;
       while (seen_[missing]) ++missing;
       throw in_.corrupt("the triangle ids are not a permutation: triangle " + std::to_string(missing) + " is in no leaf");
@@ -135,8 +139,8 @@ class LeafCheck {
   const PackedTriangles<W>& tris_;
   std::vector<char> owned_;
   std::vector<char> seen_;
-  bool each_once_;
-  std::uint64_t leaves_ = 0, filled_leaves_ = 0, references_ = 0;
+  TriangleRefs refs_;
+  std::uint64_t leaves_ = 0, filled_leaves_ = 0, references_ = 0, distinct_ = 0;
 };
 
 }  // namespace atracer

@@ -7,6 +7,7 @@
 /// replacing the inner child of largest surface area by its own two children
 /// until it has M children or only leaves (the "adopt the largest child
 /// first" rule, instead of the SBVH's fixed grandchildren).
+#include <algorithm>
 #include <array>
 #include <cstdint>
 #include <limits>
@@ -76,7 +77,9 @@ void collapse_wide(const BinaryTree& tree, WideTree<M>& out, SlotOrder order = S
   out.nodes.clear();
   out.depth = 0;
   if (tree.nodes.empty()) return;
-  ATRACER_CHECK(order != SlotOrder::most_cover_last || prim_area.size() == tree.prim_ids.size(),
+  // (A spatial-split tree's leaves may hold a triangle twice: prim_ids can be longer than the triangles.)
+  ATRACER_CHECK(order != SlotOrder::most_cover_last ||
+                    std::all_of(tree.prim_ids.begin(), tree.prim_ids.end(), [&](std::uint32_t id) { return id < prim_area.size(); }),
                 "collapse_wide: most_cover_last needs every triangle's area");
   // Triangles (and their area) below each binary node: a reverse sweep is a post-order.
   std::vector<std::uint32_t>& prims = out.prims;

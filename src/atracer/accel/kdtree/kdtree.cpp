@@ -72,7 +72,7 @@ void KdTree::load(BlobReader& in, const BuildConfig& config, const SceneView& vi
   references_ = in.pod<std::uint64_t>("the reference count");
   // A triangle may sit in several leaves: the ids are checked against the
   // triangle count (PackedTriangles::load) and the reference count, not as a permutation.
-  const LoadedTree tree = check_loaded_tree(in, view.triangle_count(), "a kd-tree", kMaxDepth, /*each_once=*/false, true,
+  const LoadedTree tree = check_loaded_tree(in, view.triangle_count(), "a kd-tree", kMaxDepth, TriangleRefs::any, true,
                                             [&](std::uint32_t k, auto& leaves, auto&& child) {
                                               const KdNode& node = nodes_[k];
                                               if (node.is_leaf()) {

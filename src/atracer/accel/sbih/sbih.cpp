@@ -77,7 +77,7 @@ void Sbih::save(BlobWriter& out) const {
 
 void Sbih::load(BlobReader& in, const BuildConfig& config, const SceneView& view) {
   load_tree(in, config, view, true, "the SBIH nodes");
-  depth_ = check_loaded_tree(in, view.triangle_count(), "a SBIH", kFourWayMaxDepth, /*each_once=*/true, true,
+  depth_ = check_loaded_tree(in, view.triangle_count(), "a SBIH", kFourWayMaxDepth, TriangleRefs::once, true,
                              [&](std::uint32_t k, auto& leaves, auto&& child) {
                                const SbihNode& node = nodes_[k];
                                if (node.is_leaf()) {

@@ -113,7 +113,7 @@ void Sbih2T<K>::load(BlobReader& in, const BuildConfig& config, const SceneView&
   if (root_leaf_ && nodes_.size() != 1) throw in.corrupt("an SBIH2 root leaf with " + std::to_string(nodes_.size()) + " nodes");
   // The saved leaf count is the build's: the slots with triangles.
   const unsigned node_depth =
-      this->check_loaded_tree(in, view.triangle_count(), "a SBIH2", kFourWayMaxDepth, /*each_once=*/true,
+      this->check_loaded_tree(in, view.triangle_count(), "a SBIH2", kFourWayMaxDepth, TriangleRefs::once,
                               /*empty_leaves_count=*/false, [&](std::uint32_t k, auto& leaves, auto&& child) {
                                 const Node& node = nodes_[k];
                                 if (node.axis() > 2) throw in.corrupt("an SBIH2 node has axis 3");

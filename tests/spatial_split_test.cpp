@@ -1,0 +1,166 @@
+// --quality high (issue 46): the split BVH's clipping, its trees (spatial
+// splits taken, within the budget, the same for any thread count) and bvh8
+// built from it against brute force on generated and real scenes, every path:
+// single rays, batches, watertight, refit, loaded from a saved file.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <set>
+
+#include "atracer/accel/bvh/spatial_sah.h"
+#include "atracer/accel/serialize.h"
+#include "atracer/scene/catalog.h"
+#include "atracer/scene/procedural.h"
+#include "conformance.h"
+#include "test_util.h"
+
+namespace atracer::test {
+namespace {
+
+BuildConfig high(unsigned threads = 1) {
+  BuildConfig c;
+  c.quality = BuildQuality::high;
+  c.threads = threads;
+  return c;
+}
+
+TEST(SpatialSplit, SplitBoundsHoldEachSidesPartWithinTheBox) {
+  Rng rng(461);
+  for (int i = 0; i < 2000; ++i) {
+    const Triangle t{{rng.uniform(-4, 4), rng.uniform(-4, 4), rng.uniform(-4, 4)},
+                     {rng.uniform(-4, 4), rng.uniform(-4, 4), rng.uniform(-4, 4)},
+                     {rng.uniform(-4, 4), rng.uniform(-4, 4), rng.uniform(-4, 4)}};
+    BBox box;
+    box.extend(Vec3{rng.uniform(-3, 3), rng.uniform(-3, 3), rng.uniform(-3, 3)});
+    box.extend(Vec3{rng.uniform(-3, 3), rng.uniform(-3, 3), rng.uniform(-3, 3)});
+    const int axis = static_cast<int>(rng.below(3));
+    const auto ax = static_cast<std::size_t>(axis);
+    const float pos = rng.uniform(box.lo[ax], box.hi[ax]);
+    BBox left, right;
+    split_bounds(t, box, axis, pos, left, right);
+    for (const BBox* b : {&left, &right}) {
+      if (b->empty()) continue;
+      for (std::size_t a = 0; a < 3; ++a) {
+        EXPECT_GE(b->lo[a], box.lo[a]);
+        EXPECT_LE(b->hi[a], box.hi[a]);
+      }
+    }
+    if (!left.empty()) {
+      EXPECT_LE(left.hi[ax], pos);
+    }
+    if (!right.empty()) {
+      EXPECT_GE(right.lo[ax], pos);
+    }
+    for (int k = 0; k < 200; ++k) {
+      float u = rng.uniform(0, 1), v = rng.uniform(0, 1);
+      if (u + v > 1) { u = 1 - u; v = 1 - v; }
+      const Vec3 p = t.p0 + (t.p1 - t.p0) * u + (t.p2 - t.p0) * v;
+      if (p.x < box.lo.x || p.x > box.hi.x || p.y < box.lo.y || p.y > box.hi.y || p.z < box.lo.z || p.z > box.hi.z) continue;
+      const BBox& side = p[ax] <= pos ? left : right;
+      ASSERT_FALSE(side.empty()) << "triangle " << i << " has a point on that side";
+      for (std::size_t a = 0; a < 3; ++a) {
+        ASSERT_GE(p[a], side.lo[a]) << "triangle " << i << " point " << k;
+        ASSERT_LE(p[a], side.hi[a]) << "triangle " << i << " point " << k;
+      }
+    }
+  }
+}
+
+/// Long thin triangles across a field of small ones: what spatial splits are for.
+Scene slivers(std::uint64_t seed) {
+  Rng rng(seed);
+  std::vector<Triangle> tris;
+  for (int i = 0; i < 3000; ++i) {
+    const Vec3 c{rng.uniform(-10, 10), rng.uniform(-10, 10), rng.uniform(-10, 10)};
+    tris.push_back({c, c + Vec3{0.2f, 0, 0}, c + Vec3{0, 0.2f, 0.1f}});
+  }
+  for (int i = 0; i < 300; ++i) {
+    const Vec3 a{rng.uniform(-10, 10), rng.uniform(-10, 10), rng.uniform(-10, 10)};
+    const Vec3 b{rng.uniform(-10, 10), rng.uniform(-10, 10), rng.uniform(-10, 10)};
+    tris.push_back({a, b, b + Vec3{0, 0.3f, 0.2f}});
+  }
+  Scene s = scene_from_triangles(tris, "slivers");
+  s.camera.eye = {0, 0, 30};
+  s.camera.look_at = {0, 0, 0};
+  return s;
+}
+
+TEST(SpatialSplit, SplitsLargeTrianglesWithinTheBudgetAndBindsEveryPart) {
+  const Scene scene = slivers(7);
+  const FrameData f(scene, 0);
+  std::vector<Triangle> tris;
+  for (std::size_t i = 0; i < f.view().triangle_count(); ++i) tris.push_back(f.view().triangle(i));
+  BinaryTree tree;
+  build_spatial_sah(tris, high(), tree, LeafRule{8});
+  const std::size_t n = tris.size();
+  EXPECT_GT(tree.prim_ids.size(), n + n / 50) << "spatial splits must add references on slivers";
+  EXPECT_LE(tree.prim_ids.size(), n + static_cast<std::size_t>(kSpatialBudget * static_cast<float>(n)));
+  std::set<std::uint32_t> seen(tree.prim_ids.begin(), tree.prim_ids.end());
+  EXPECT_EQ(seen.size(), n) << "every triangle in some leaf";
+  // Every inner node's box holds its children's.
+  for (const BvhNode& node : tree.nodes) {
+    if (node.is_leaf()) continue;
+    for (const std::uint32_t c : {node.first, node.first + 1}) {
+      const BBox& b = tree.nodes[c].bounds;
+      for (std::size_t a = 0; a < 3; ++a) {
+        EXPECT_GE(b.lo[a], node.bounds.lo[a]);
+        EXPECT_LE(b.hi[a], node.bounds.hi[a]);
+      }
+    }
+  }
+}
+
+void expect_conforms(const Scene& scene, bool watertight = false) {
+  const FrameData f(scene, 0);
+  BuildConfig c = high();
+  c.watertight = watertight;
+  auto a = make_accel("bvh8");
+  build_structure(*a, f.view(), c);
+  const std::vector<Ray> rays = conformance_rays(f.view(), scene.camera, 47);
+  const Reference ref = brute_reference(f.view(), rays, watertight);
+  EXPECT_EQ(compare_with_reference(*a, f.view(), rays, ref), "") << scene.name;
+  // Loaded from its saved form, it answers the same.
+  const std::string bytes = save_structure(*a, f.view(), c);
+  const std::unique_ptr<Accel> b = load_structure(bytes, "saved", f.view());
+  EXPECT_EQ(compare_with_reference(*b, f.view(), rays, ref), "") << scene.name << " loaded";
+}
+
+TEST(SpatialSplit, Bvh8ConformsOnGeneratedScenes) {
+  expect_conforms(slivers(9));
+  expect_conforms(slivers(10), true);
+  expect_conforms(make_random_triangles(sanitized_scale(4000, 4), 12));
+}
+
+TEST(SpatialSplit, Bvh8ConformsOnRealScenes) {
+  ATRACER_REQUIRE_SHARED_SCENES();
+  // The kitchen too where the tests run at full speed (not under the sanitizers).
+  std::vector<std::string> names{"sponza"};
+  if (sanitized_scale(2, 2) == 2) names.emplace_back("kitchen");
+  for (const std::string& name : names) expect_conforms(Catalog::builtin().load(name, shared_scenes()));
+}
+
+TEST(SpatialSplit, RefitsToAnotherFrameAndConforms) {
+  const Scene scene = make_explode(slivers(13), 3, 3);
+  const FrameData f0(scene, 0), f2(scene, 2);
+  auto a = make_accel("bvh8");
+  build_structure(*a, f0.view(), high());
+  a->refit(f2.view());
+  const std::vector<Ray> rays = conformance_rays(f2.view(), scene.camera, 48);
+  EXPECT_EQ(compare_with_reference(*a, f2.view(), rays, brute_reference(f2.view(), rays)), "");
+}
+
+TEST(SpatialSplit, BuildsTheSameTreeOnOneTwoAndThreeThreads) {
+  const Scene scene = slivers(11);
+  const FrameData f(scene, 0);
+  std::string first;
+  for (const unsigned threads : {1u, 2u, 3u}) {
+    auto a = make_accel("bvh8");
+    build_structure(*a, f.view(), high(threads));
+    const std::string bytes = save_structure(*a, f.view(), high(threads));
+    if (threads == 1) first = bytes;
+    else EXPECT_TRUE(bytes == first) << threads << " threads";
+  }
+}
+
+}  // namespace
+}  // namespace atracer::test
