@@ -53,13 +53,14 @@ void bind_animation(py::module_& m) {
                           "and refits otherwise.")
       .def(py::init([](py::handle scene, py::handle structure, py::handle rebuild, py::handle threshold,
                        py::handle frames, py::handle animate, py::handle scene_root, py::handle threads, py::handle rule,
-                       py::handle flatten) {
+                       py::handle flatten, py::handle quality) {
              const std::string s = path_arg(scene, "scene"), name = structure_arg(structure);
              const std::string r = rebuild_arg(rebuild), f = frames_arg(frames);
              const std::string a = animate.is_none() ? "" : str_arg(animate, "animate");
              const double th = py::cast<double>(threshold);
              BuildConfig config;
              config.threads = threads_arg(threads);
+             config.quality = quality_arg(quality);
              const std::string root = path_arg(scene_root, "scene_root"), how = str_arg(rule, "rule");
              const bool flat = bool_arg(flatten, "flatten");
              const py::gil_scoped_release release;
@@ -67,11 +68,12 @@ void bind_animation(py::module_& m) {
            }),
            py::arg("scene"), py::arg("structure") = "bvh8", py::arg("rebuild") = "auto", py::arg("threshold") = 1.3,
            py::arg("frames") = py::none(), py::arg("animate") = py::none(), py::arg("scene_root") = "",
-           py::arg("threads") = 0, py::arg("rule") = "cost", py::arg("flatten") = false,
+           py::arg("threads") = 0, py::arg("rule") = "cost", py::arg("flatten") = false, py::arg("quality") = "auto",
            "scene: a catalog name or a path. rebuild: \"auto\" or a number N (-fpb). frames: None, \"A:B\" or (A, B). "
            "animate: None or the command line's KIND[:N[:SEED]] (\"deform\"). threads: 0 for every core. "
            "rule: \"cost\" or \"threshold\" (--rebuild-rule). flatten: trace one triangle soup (--flatten) instead of "
-           "two levels where the scene knows its instances (the marbles).")
+           "two levels where the scene knows its instances (the marbles). quality: as --quality (\"auto\": a "
+           "two-level scene's static meshes with spatial splits, everything rebuilt or refitted with object splits).")
       .def_property_readonly("frame_count", [](const PyAnimation& p) { return p.anim.frame_count(); })
       .def_property_readonly("structure", [](const PyAnimation& p) { return p.anim.structure_name(); })
       .def_property_readonly("frame", [](const PyAnimation& p) -> py::object {

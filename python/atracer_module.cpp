@@ -141,8 +141,8 @@ PYBIND11_MODULE(_atracer, m) {
            "close: (N,3) vertices at the shutter's close, for a motion-blur structure (bvh8, brute, embree*): "
            "its rays take times= in [0, 1]. "
            "leaf_layout: copy (triangle copies in SIMD packs) or index (ids only; honoured by bih, kdtree, "
-           "sbih, sbih2, sbih2x8 and sbih2x16, as --leaf-layout). quality: medium (binned SAH) or high (bvh8: "
-           "the split BVH, spatial splits for static meshes, as --quality).")
+           "sbih, sbih2, sbih2x8 and sbih2x16, as --leaf-layout). quality: medium (binned SAH) or high (bvh, bvh8 "
+           "and sbvh: the split BVH, spatial splits for static meshes, as --quality); auto is medium for one mesh.")
       .def_static(
           "load",
           [](py::handle path, py::handle vertices, py::handle indices, py::handle threads) {

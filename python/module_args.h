@@ -179,6 +179,14 @@ inline std::string path_arg(py::handle obj, const char* what) {
 
 inline unsigned threads_arg(py::handle obj) { return static_cast<unsigned>(int_arg(obj, "threads", 0, kMaxThreads)); }
 
+/// `quality=`: medium, high or auto (BuildQuality).
+inline BuildQuality quality_arg(py::handle obj) {
+  const std::string q = str_arg(obj, "quality");
+  BuildQuality out;
+  if (!parse_build_quality(q, out)) throw py::value_error("quality must be medium, high or auto, got " + quote_token(q));
+  return out;
+}
+
 inline BuildConfig config_of(py::handle bins, py::handle max_leaf, py::handle threads, py::handle watertight, py::handle split,
                              py::handle leaf_layout, py::handle quality) {
   BuildConfig c;
@@ -192,8 +200,7 @@ inline BuildConfig config_of(py::handle bins, py::handle max_leaf, py::handle th
   const std::string layout = str_arg(leaf_layout, "leaf_layout");
   if (!parse_leaf_layout(layout, c.leaf_layout))
     throw py::value_error("leaf_layout must be copy or index, got " + quote_token(layout));
-  const std::string q = str_arg(quality, "quality");
-  if (!parse_build_quality(q, c.quality)) throw py::value_error("quality must be medium or high, got " + quote_token(q));
+  c.quality = quality_arg(quality);
   return c;
 }
 

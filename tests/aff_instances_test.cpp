@@ -141,6 +141,31 @@ TEST(AffInstances, TransformsBecomeInstancesOfSharedMeshes) {
 
 // An animated transform that scales from nothing (a key of scale 0) cannot
 // take rays into its space at that frame: the scene stays a soup.
+// A mesh built once for the animation (a static mesh, whose instances move
+// rigidly) takes spatial splits by default (BuildQuality::automatic); a
+// deforming one, rebuilt or refitted every frame, object splits; --quality
+// medium or high says it for every mesh. (Each answers as brute force on the
+// soup: AffBottomLevel below builds with the default.)
+TEST(AffInstances, StaticMeshesTakeSpatialSplitsUnlessTheQualitySaysOtherwise) {
+  const Scene scene = load_aff(write_scene(temp_dir("aff_instances_quality")));
+  const Instancing& inst = *scene.instancing;
+  const FrameData f0(scene, 0), f1(scene, 1);
+  for (const char* bottom : {"bvh", "bvh8", "sbvh"}) {
+    InstancedAccel accel(scene.instancing, bottom);
+    for (const BuildQuality q : {BuildQuality::automatic, BuildQuality::medium, BuildQuality::high}) {
+      BuildConfig c;
+      c.quality = q;
+      build_structure(accel, f0.view(), c);
+      accel.refit(f1.view());
+      for (std::size_t m = 0; m < inst.meshes.size(); ++m) {
+        const BuildQuality want = q == BuildQuality::automatic ? (inst.mesh_deforms(m) ? BuildQuality::medium : BuildQuality::high) : q;
+        EXPECT_EQ(accel.levels().mesh(m).tree_quality(), want) << bottom << " " << build_quality_name(q) << " mesh " << m;
+      }
+    }
+    EXPECT_EQ(accel.take_mesh_counts().first, 3u * 4u) << "another quality builds every mesh again";
+  }
+}
+
 TEST(AffInstances, ATransformThatCannotBeInvertedKeepsTheSoup) {
   const std::string dir = temp_dir("aff_instances_grow");
   write_text(dir + "/grow.aff", R"(a 0 1 3

@@ -1,7 +1,9 @@
 // --quality high (issue 46): the split BVH's clipping, its trees (spatial
-// splits taken, within the budget, the same for any thread count) and bvh8
-// built from it against brute force on generated and real scenes, every path:
-// single rays, batches, watertight, refit, loaded from a saved file.
+// splits taken, within the budget, the same for any thread count) and bvh,
+// bvh8 and sbvh built from it against brute force on generated and real
+// scenes, every path: single rays, batches, watertight, refit, loaded from a
+// saved file. (A two-level scene's static meshes by default:
+// aff_instances_test.cpp.)
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -110,28 +112,35 @@ TEST(SpatialSplit, SplitsLargeTrianglesWithinTheBudgetAndBindsEveryPart) {
   }
 }
 
+/// The structures that build from the split BVH.
+const char* const kHigh[] = {"bvh", "bvh8", "sbvh"};
+
 void expect_conforms(const Scene& scene, bool watertight = false) {
   const FrameData f(scene, 0);
   BuildConfig c = high();
   c.watertight = watertight;
-  auto a = make_accel("bvh8");
-  build_structure(*a, f.view(), c);
   const std::vector<Ray> rays = conformance_rays(f.view(), scene.camera, 47);
   const Reference ref = brute_reference(f.view(), rays, watertight);
-  EXPECT_EQ(compare_with_reference(*a, f.view(), rays, ref), "") << scene.name;
-  // Loaded from its saved form, it answers the same.
-  const std::string bytes = save_structure(*a, f.view(), c);
-  const std::unique_ptr<Accel> b = load_structure(bytes, "saved", f.view());
-  EXPECT_EQ(compare_with_reference(*b, f.view(), rays, ref), "") << scene.name << " loaded";
+  for (const char* name : kHigh) {
+    auto a = make_accel(name);
+    build_structure(*a, f.view(), c);
+    EXPECT_EQ(a->tree_quality(), BuildQuality::high) << name;
+    EXPECT_EQ(compare_with_reference(*a, f.view(), rays, ref), "") << name << " " << scene.name;
+    // Loaded from its saved form, it answers the same (and says it has spatial splits).
+    const std::string bytes = save_structure(*a, f.view(), c);
+    const std::unique_ptr<Accel> b = load_structure(bytes, "saved", f.view());
+    EXPECT_EQ(b->tree_quality(), BuildQuality::high) << name;
+    EXPECT_EQ(compare_with_reference(*b, f.view(), rays, ref), "") << name << " " << scene.name << " loaded";
+  }
 }
 
-TEST(SpatialSplit, Bvh8ConformsOnGeneratedScenes) {
+TEST(SpatialSplit, ConformsOnGeneratedScenes) {
   expect_conforms(slivers(9));
   expect_conforms(slivers(10), true);
   expect_conforms(make_random_triangles(sanitized_scale(4000, 4), 12));
 }
 
-TEST(SpatialSplit, Bvh8ConformsOnRealScenes) {
+TEST(SpatialSplit, ConformsOnRealScenes) {
   ATRACER_REQUIRE_SHARED_SCENES();
   // The kitchen too where the tests run at full speed (not under the sanitizers).
   std::vector<std::string> names{"sponza"};
@@ -142,23 +151,50 @@ TEST(SpatialSplit, Bvh8ConformsOnRealScenes) {
 TEST(SpatialSplit, RefitsToAnotherFrameAndConforms) {
   const Scene scene = make_explode(slivers(13), 3, 3);
   const FrameData f0(scene, 0), f2(scene, 2);
-  auto a = make_accel("bvh8");
-  build_structure(*a, f0.view(), high());
-  a->refit(f2.view());
   const std::vector<Ray> rays = conformance_rays(f2.view(), scene.camera, 48);
-  EXPECT_EQ(compare_with_reference(*a, f2.view(), rays, brute_reference(f2.view(), rays)), "");
+  const Reference ref = brute_reference(f2.view(), rays);
+  for (const char* name : kHigh) {
+    auto a = make_accel(name);
+    build_structure(*a, f0.view(), high(2));
+    a->refit(f2.view());
+    EXPECT_EQ(compare_with_reference(*a, f2.view(), rays, ref), "") << name;
+  }
 }
 
 TEST(SpatialSplit, BuildsTheSameTreeOnOneTwoAndThreeThreads) {
   const Scene scene = slivers(11);
   const FrameData f(scene, 0);
-  std::string first;
-  for (const unsigned threads : {1u, 2u, 3u}) {
-    auto a = make_accel("bvh8");
-    build_structure(*a, f.view(), high(threads));
-    const std::string bytes = save_structure(*a, f.view(), high(threads));
-    if (threads == 1) first = bytes;
-    else EXPECT_TRUE(bytes == first) << threads << " threads";
+  for (const char* name : kHigh) {
+    std::string first;
+    for (const unsigned threads : {1u, 2u, 3u}) {
+      auto a = make_accel(name);
+      build_structure(*a, f.view(), high(threads));
+      const std::string bytes = save_structure(*a, f.view(), high(threads));
+      if (threads == 1) first = bytes;
+      else EXPECT_TRUE(bytes == first) << name << " " << threads << " threads";
+    }
+  }
+}
+
+// Medium is what it was; auto, given to one structure, is medium (a soup is rebuilt or refitted every frame).
+TEST(SpatialSplit, MediumAndAutoBuildObjectSplitsAlone) {
+  const Scene scene = slivers(14);
+  const FrameData f(scene, 0);
+  for (const char* name : kHigh) {
+    BuildConfig medium, automatic;
+    medium.quality = BuildQuality::medium;
+    automatic.quality = BuildQuality::automatic;
+    auto a = make_accel(name), b = make_accel(name), h = make_accel(name);
+    build_structure(*a, f.view(), medium);
+    build_structure(*b, f.view(), automatic);
+    build_structure(*h, f.view(), high());
+    EXPECT_EQ(a->tree_quality(), BuildQuality::medium) << name;
+    EXPECT_EQ(b->tree_quality(), BuildQuality::medium) << name;
+    EXPECT_TRUE(save_structure(*a, f.view(), medium) == save_structure(*b, f.view(), automatic)) << name;
+    EXPECT_LT(h->sah_cost(), a->sah_cost()) << name << ": spatial splits must lower the SAH cost on slivers";
+    // A refit after a high build keeps its references (a triangle in two leaves) and its quality.
+    h->refit(f.view());
+    EXPECT_EQ(h->tree_quality(), BuildQuality::high) << name;
   }
 }
 

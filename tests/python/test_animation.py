@@ -65,8 +65,10 @@ def test_hits_are_a_fresh_structures_on_every_frame():
         assert np.array_equal(a.occluded(o, d, tmax=2.0), s.occluded(o, d, tmax=2.0)), f
 
 
-def test_two_levels_hit_like_the_flattened_scene_and_name_each_hits_instance():
-    a = atracer.Animation("marbles", structure="bvh", frames=(0, 3))
+# quality="auto" (the default) builds the static meshes with spatial splits.
+@pytest.mark.parametrize("quality", ["auto", "medium"])
+def test_two_levels_hit_like_the_flattened_scene_and_name_each_hits_instance(quality):
+    a = atracer.Animation("marbles", structure="bvh", frames=(0, 3), quality=quality)
     assert a.two_level
     compared = other = 0
     for f in range(a.frame_count):
@@ -116,7 +118,7 @@ def test_an_animated_mesh_and_bad_arguments():
     for kwargs, message in [({"rebuild": "often"}, "rebuild must be"), ({"rebuild": 0}, "rebuild must be in"),
                             ({"frames": "3:1"}, ""), ({"animate": "melt"}, "unknown animation"),
                             ({"structure": "octree"}, "unknown structure"), ({"threshold": 0.5}, "threshold"),
-                            ({"rule": "sometimes"}, "rule")]:
+                            ({"rule": "sometimes"}, "rule"), ({"quality": "best"}, "quality must be medium, high or auto")]:
         with pytest.raises(ValueError, match=message):
             atracer.Animation("marbles", **kwargs)
     with pytest.raises(ValueError, match="does not exist"):

@@ -164,15 +164,18 @@ def test_split_rules_and_leaf_layouts_agree_with_brute_built_and_refitted(scene,
     assert_refit_agrees_with_brute(s, v, i, o, d, seed=10)
 
 
-def test_quality_high_agrees_with_brute_built_and_refitted(scene, brute):
+@pytest.mark.parametrize("name", ["bvh", "bvh8", "sbvh"])
+def test_quality_high_agrees_with_brute_built_and_refitted(scene, brute, name):
     v, i, o, d = scene
-    s = atracer.Structure("bvh8", v, i, quality="high")
+    s = atracer.Structure(name, v, i, quality="high")
     h = s.intersect(o, d)
     hit = np.isfinite(brute["t"])
     assert np.array_equal(np.isfinite(h["t"]), hit)
     np.testing.assert_allclose(h["t"][hit], brute["t"][hit], rtol=1e-5)
     # The split BVH's tree is another than the binned SAH's.
-    assert s.describe() != atracer.Structure("bvh8", v, i).describe()
+    assert s.describe() != atracer.Structure(name, v, i).describe()
+    # auto, for one mesh, is medium.
+    assert atracer.Structure(name, v, i, quality="auto").describe() == atracer.Structure(name, v, i, quality="medium").describe()
     assert_refit_agrees_with_brute(s, v, i, o, d, seed=11)
 
 
@@ -286,7 +289,7 @@ def test_bad_arguments_raise_value_error(scene):
         (lambda: atracer.Structure("sbih2", v, i, split="median"), "split must be thesis, optimal, interval, visit, wide or binary, got 'median'"),
         (lambda: atracer.Structure("sbih2", v, i, split=3), "split must be a str"),
         (lambda: atracer.Structure("sbih2", v, i, leaf_layout="ids"), "leaf_layout must be copy or index, got 'ids'"),
-        (lambda: atracer.Structure("bvh8", v, i, quality="best"), "quality must be medium or high, got 'best'"),
+        (lambda: atracer.Structure("bvh8", v, i, quality="best"), "quality must be medium, high or auto, got 'best'"),
         (lambda: atracer.Structure(None, v, i), "the structure name must be a str"),
         (lambda: atracer.Structure("embree\0", v, i), "NUL"),
         (lambda: s.save("/tmp/a\0b.ats"), "NUL"),

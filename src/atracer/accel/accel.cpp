@@ -36,15 +36,25 @@ void BuildConfig::validate() const {
     throw Error("unknown split rule " + std::to_string(static_cast<unsigned>(split)) + " (the rules: " + kFourWaySplitNames + ")");
   if (leaf_layout != LeafLayout::copy && leaf_layout != LeafLayout::index)
     throw Error("unknown leaf layout " + std::to_string(static_cast<unsigned>(leaf_layout)) + " (the layouts: copy or index)");
-  if (quality != BuildQuality::medium && quality != BuildQuality::high)
-    throw Error("unknown build quality " + std::to_string(static_cast<unsigned>(quality)) + " (the qualities: medium or high)");
+  if (quality != BuildQuality::medium && quality != BuildQuality::high && quality != BuildQuality::automatic)
+    throw Error("unknown build quality " + std::to_string(static_cast<unsigned>(quality)) + " (the qualities: medium, high or auto)");
 }
 
 bool parse_build_quality(std::string_view name, BuildQuality& out) {
   if (name == "medium") out = BuildQuality::medium;
   else if (name == "high") out = BuildQuality::high;
+  else if (name == "auto") out = BuildQuality::automatic;
   else return false;
   return true;
+}
+
+const char* build_quality_name(BuildQuality quality) {
+  switch (quality) {
+    case BuildQuality::medium: return "medium";
+    case BuildQuality::high: return "high";
+    case BuildQuality::automatic: return "auto";
+  }
+  return "?";
 }
 
 bool parse_four_way_split(std::string_view name, FourWaySplit& out) {

@@ -74,12 +74,27 @@ enum class BuildQuality : unsigned char {
   /// The split BVH (Stich, Friedrich and Dietrich 2009): object and spatial
   /// splits, a triangle that a cut crosses in the leaves on both sides. For
   /// static meshes: slower to build, faster to trace where triangles are
-  /// large (Sponza). bvh8 honours it; the other structures build as medium.
+  /// large (Sponza). bvh, bvh8 and sbvh honour it; the other structures
+  /// build as medium.
   high,
+  /// The default: high for what is built once for a whole animation (a
+  /// two-level scene's static meshes, which its rigid instances use),
+  /// medium for everything built again or refitted each frame (a soup, a
+  /// deforming mesh). A structure given it on its own builds as medium.
+  automatic,
 };
 
-/// `--quality` names: medium, high. False for any other.
+/// `--quality` names: medium, high, auto. False for any other.
 bool parse_build_quality(std::string_view name, BuildQuality& out);
+/// "medium", "high" or "auto".
+const char* build_quality_name(BuildQuality quality);
+/// The quality a build of something built once (`built_once`: a static
+/// mesh) or rebuilt every frame takes for `asked`: automatic resolved, the
+/// others as they are.
+inline BuildQuality resolve_quality(BuildQuality asked, bool built_once) {
+  if (asked != BuildQuality::automatic) return asked;
+  return built_once ? BuildQuality::high : BuildQuality::medium;
+}
 
 /// The most threads a build or a batch query may ask for (the command line's
 /// -th cap): BuildConfig::validate and Structure's batch calls refuse more.
@@ -111,8 +126,8 @@ struct BuildConfig {
   /// Trace with the watertight triangle test (Woop, Benthin and Wald 2013)
   /// and box tests widened to match (`--watertight`); Moeller-Trumbore otherwise.
   bool watertight = false;
-  /// Object splits only, or spatial splits too (`--quality`).
-  BuildQuality quality = BuildQuality::medium;
+  /// Object splits only, or spatial splits too (`--quality`; see BuildQuality::automatic).
+  BuildQuality quality = BuildQuality::automatic;
   /// Throws Error when a value is out of range (bins < 2, max_leaf < 1, costs
   /// <= 0, threads not in [1, kMaxThreads]) or an enum is none of its values.
   void validate() const;

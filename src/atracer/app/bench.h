@@ -30,7 +30,7 @@ struct BenchOptions {
   std::string scene_root;
   bool quick = false;
   FourWaySplit split = BuildConfig{}.split;  ///< --split: sbih/sbih2's plane rule in every build.
-  BuildQuality quality = BuildConfig{}.quality;  ///< --quality: bvh8's builder in every build.
+  BuildQuality quality = BuildConfig{}.quality;  ///< --quality: how bvh, bvh8 and sbvh build (auto: high for two-level static meshes).
   /// --animation: instead of the thesis's tables, whole animations (update +
   /// render per frame, up to animation_frames frames a scene) for each
   /// structure under -fpb 1, -fpb 4 and -fpb auto, raycast and AO, against

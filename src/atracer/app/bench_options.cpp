@@ -76,7 +76,7 @@ BenchOptions parse_bench_options(const std::vector<std::string>& args) {
     }
     else if (a == "--quality") {
       const std::string v = value();
-      if (!parse_build_quality(v, o.quality)) throw UsageError("--quality: expected medium or high, got " + quote_token(v));
+      if (!parse_build_quality(v, o.quality)) throw UsageError("--quality: expected medium, high or auto, got " + quote_token(v));
     }
     else if (a == "--scene-root") o.scene_root = value();
     else if (a == "-h" || a == "--help") throw UsageError(bench_usage());
@@ -134,7 +134,7 @@ BenchOptions parse_bench_options(const std::vector<std::string>& args) {
 std::string bench_usage() {
   return "usage: atracer bench [--quick] [--scenes a,b] [--structures x,y] [--vs NAME] [--res N] [--reps N]\n"
          "                     [--frames N] [--threads 1,2] [--grid-structure NAME] [--grid-scene NAME] [--out DIR]\n"
-         "                     [--scene-root DIR] [--split thesis|optimal|interval|visit|wide] [--quality medium|high] [--animation [--animation-frames 100]]\n"
+         "                     [--scene-root DIR] [--split thesis|optimal|interval|visit|wide] [--quality medium|high|auto] [--animation [--animation-frames 100]]\n"
          "                     [--motion-blur] [--scale [--scale-sizes 100000,1000000,4000000,16000000]]";
 }
 

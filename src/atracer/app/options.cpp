@@ -165,7 +165,7 @@ Options parse_options(const std::vector<std::string>& args) {
         throw UsageError(flag + ": expected " + kFourWaySplitNames + ", got " + quote_token(v));
     }
     else if (key == "quality") {
-      if (!parse_build_quality(v, o.build.quality)) throw UsageError(flag + ": expected medium or high, got " + quote_token(v));
+      if (!parse_build_quality(v, o.build.quality)) throw UsageError(flag + ": expected medium, high or auto, got " + quote_token(v));
     }
     else if (key == "leaf-layout") {
       if (!parse_leaf_layout(v, o.build.leaf_layout)) throw UsageError(flag + ": expected copy or index, got " + quote_token(v));
@@ -363,8 +363,10 @@ structure
                                references wider than half the node as a group of their own),
                                binary (a binary SAH tree's top two levels where they share an axis)
                                (default wide)
-  --quality medium|high        bvh8's builder: binned SAH over object splits (medium, the default),
-                               or the split BVH with spatial splits (high: static meshes)
+  --quality medium|high|auto   how bvh, bvh8 and sbvh build: binned SAH over object splits (medium),
+                               or the split BVH with spatial splits (high: static meshes); auto (the
+                               default): high for a two-level scene's static meshes, built once,
+                               medium for all that is rebuilt or refitted each frame
   --leaf-layout copy|index     leaf triangles as SIMD copies (default) or as ids into the frame's
                                vertices (bih, kdtree, sbih, sbih2, sbih2x8, sbih2x16; less memory,
                                slower leaf tests, a refit that writes no triangle data)

@@ -2,6 +2,7 @@
 
 #include <cstdio>
 
+#include "atracer/accel/bvh/spatial_sah.h"
 #include "atracer/core/box_test.h"
 #include "atracer/accel/common/box_traversal.h"
 #include "atracer/accel/common/traversal.h"
@@ -16,11 +17,20 @@ void Bvh::build(const SceneView& scene, const BuildConfig& config) {
   sweep_leaves_.clear();  // (an empty scene's refit would not remake it)
   take_config(config);
   config_ = config;
+  quality_ = BuildQuality::medium;  // until the build is done (a failed one may throw)
+  triangles_ = 0;
   const std::size_t n = scene.triangle_count();
-  make_build_refs(scene, config.threads, scratch_);
-  build_binned_sah(n, config, tree_, scratch_);
-  tris_.resize(n);
+  if (config.quality == BuildQuality::high) {
+    copy_triangles(scene, config.threads, scratch_);
+    build_spatial_sah(scratch_.triangles, config, tree_);
+  } else {
+    make_build_refs(scene, config.threads, scratch_);
+    build_binned_sah(n, config, tree_, scratch_);
+  }
+  tris_.resize(tree_.prim_ids.size());  // more than n where spatial splits put a triangle in two leaves
   load_triangles(scene);
+  triangles_ = n;
+  quality_ = config.quality == BuildQuality::high ? BuildQuality::high : BuildQuality::medium;
   sah_cost_ = atracer::sah_cost(tree_, config);
 }
 
@@ -42,7 +52,7 @@ void Bvh::load_triangles(const SceneView& scene) {
 static_assert(sizeof(Vec3) == 3 * sizeof(float) && sizeof(Triangle) == 3 * sizeof(Vec3), "packed floats");
 
 void Bvh::refit(const SceneView& scene) {
-  ATRACER_CHECK(scene.triangle_count() == tris_.size(), "refit needs the topology of the last build");
+  ATRACER_CHECK(scene.triangle_count() == triangles_, "refit needs the topology of the last build");
   // One pass: the reverse sweep (children follow their parents, so it is a
   // post-order) loads each leaf's triangles as it boxes them. SlotCorners
   // holds their vertex indices in the order this sweep takes them (leaves
@@ -143,20 +153,27 @@ void Bvh::load(BlobReader& in, const BuildConfig& config, const SceneView& view)
   in.array(tree_.nodes, "the BVH nodes");
   in.array(tree_.prim_ids, "the triangle order");
   tree_.leaves = in.pod<std::uint64_t>("the leaf count");
-  if (tree_.prim_ids.size() != triangles)
-    throw in.corrupt("the BVH orders " + std::to_string(tree_.prim_ids.size()) + " triangles of " + std::to_string(triangles));
-  check_permutation(in, tree_.prim_ids, triangles);  // each triangle once: the order a build writes
-  tris_.resize(triangles);
-  for (std::size_t i = 0; i < triangles; ++i) tris_[i] = view.triangle(tree_.prim_ids[i]);
+  triangles_ = 0;
+  quality_ = BuildQuality::medium;
+  if (config.quality == BuildQuality::high) {
+    check_covers(in, tree_.prim_ids, triangles, spatial_reference_limit(triangles));  // spatial splits: a triangle in two leaves
+  } else {
+    if (tree_.prim_ids.size() != triangles)
+      throw in.corrupt("the BVH orders " + std::to_string(tree_.prim_ids.size()) + " triangles of " + std::to_string(triangles));
+    check_permutation(in, tree_.prim_ids, triangles);  // each triangle once: the order a build writes
+  }
+  const std::size_t refs = tree_.prim_ids.size();
+  tris_.resize(refs);
+  for (std::size_t i = 0; i < refs; ++i) tris_[i] = view.triangle(tree_.prim_ids[i]);
   if (triangles && tree_.nodes.empty()) throw in.corrupt("a BVH over triangles has no nodes");
   // The leaves split the order into disjoint ranges that cover it (a triangle
   // in no leaf would never be hit).
-  std::vector<char> covered(triangles, 0);
+  std::vector<char> covered(refs, 0);
   std::uint64_t leaves = 0;
   tree_.depth = check_tree(in, tree_.nodes.size(), kBinaryStackSize, [&](std::uint32_t k, auto&& child) {
     const BvhNode& node = tree_.nodes[k];
     if (node.is_leaf()) {
-      if (node.first > triangles || node.count > triangles - node.first) throw in.corrupt("a leaf's triangles are out of range");
+      if (node.first > refs || node.count > refs - node.first) throw in.corrupt("a leaf's triangles are out of range");
       ++leaves;
       for (std::uint32_t i = node.first; i < node.first + node.count; ++i) {
         if (covered[i]) throw in.corrupt("triangle " + std::to_string(i) + " of the order is in two leaves");
@@ -167,9 +184,11 @@ void Bvh::load(BlobReader& in, const BuildConfig& config, const SceneView& view)
       child(std::uint64_t{node.first} + 1);
     }
   });
-  for (std::size_t i = 0; i < triangles; ++i)
+  for (std::size_t i = 0; i < refs; ++i)
     if (!covered[i]) throw in.corrupt("triangle " + std::to_string(i) + " of the order is in no leaf");
   check_count(in, "the leaf count", tree_.leaves, leaves, "leaves");
+  triangles_ = triangles;
+  quality_ = config.quality == BuildQuality::high ? BuildQuality::high : BuildQuality::medium;
 }
 
 template <bool AnyHit, bool Watertight>
@@ -230,8 +249,9 @@ MemoryStats Bvh::memory() const {
 
 std::string Bvh::describe() const {
   char buf[256];
-  std::snprintf(buf, sizeof buf, "bvh: binary, %zu-byte nodes, %zu nodes (%zu leaves), depth %u, SAH cost %.2f",
-                sizeof(BvhNode), tree_.nodes.size(), tree_.leaves, tree_.depth, atracer::sah_cost(tree_, config_));
+  std::snprintf(buf, sizeof buf, "bvh: binary, %zu-byte nodes, %zu nodes (%zu leaves), depth %u, SAH cost %.2f%s",
+                sizeof(BvhNode), tree_.nodes.size(), tree_.leaves, tree_.depth, atracer::sah_cost(tree_, config_),
+                quality_ == BuildQuality::high ? ", spatial splits" : "");
   return buf;
 }
 

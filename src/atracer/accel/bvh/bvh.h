@@ -1,6 +1,7 @@
 #pragma once
-/// \file Binary BVH (thesis: "BVH"): binned SAH, 32-byte nodes, leaves in
-/// their own nodes, linear-time refit, ordered stack traversal.
+/// \file Binary BVH (thesis: "BVH"): binned SAH (or, `--quality high`, the
+/// split BVH: spatial_sah.h), 32-byte nodes, leaves in their own nodes,
+/// linear-time refit, ordered stack traversal.
 #include <vector>
 
 #include "atracer/accel/accel.h"
@@ -21,6 +22,7 @@ class Bvh final : public TraversalAccel<Bvh> {
   bool supports_save() const override { return true; }
   void save(BlobWriter& out) const override;
   void load(BlobReader& in, const BuildConfig& config, const SceneView& view) override;
+  BuildQuality tree_quality() const override { return quality_; }
 
   /// The tree, for invariant tests and for layouts converted from it.
   const BinaryTree& tree() const { return tree_; }
@@ -35,6 +37,8 @@ class Bvh final : public TraversalAccel<Bvh> {
   BinaryTree tree_;
   BuildScratch scratch_;  ///< Kept for the next build (see BuildScratch).
   std::vector<Triangle> tris_;  ///< Triangle copies in leaf order (tris_[i] is prim_ids[i]).
+  std::size_t triangles_ = 0;   ///< The scene's triangles at the last build or load (prim_ids may hold more: spatial splits).
+  BuildQuality quality_ = BuildQuality::medium;  ///< The last build's (or load's): high, spatial splits.
   SlotCorners corners_;  ///< Refit's cache of the leaf slots' vertex indices, in sweep_order_.
   std::vector<std::uint32_t> sweep_order_;  ///< The slots in the order refit's sweep takes them (empty: to be made).
   struct SweepLeaf {

@@ -142,7 +142,7 @@ void build_spatial_sah(std::span<const Triangle> tris, const BuildConfig& config
   if (n == 0) return;
   Task root{0, 1, std::vector<Ref>(n)};
   for (std::size_t i = 0; i < n; ++i) root.refs[i].set(conservative_bounds(tris[i]), static_cast<std::uint32_t>(i));
-  std::size_t budget = static_cast<std::size_t>(kSpatialBudget * static_cast<float>(n));
+  std::size_t budget = spatial_reference_limit(n) - n;
   out.prim_ids.reserve(n + budget);
   out.nodes.reserve(2 * (n + budget));
   const unsigned nb = config.bins;

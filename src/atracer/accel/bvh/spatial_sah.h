@@ -24,6 +24,10 @@ namespace atracer {
 inline constexpr float kSpatialAlpha = 1e-5f;
 /// At most this fraction of the triangle count in added references.
 inline constexpr float kSpatialBudget = 0.3f;
+/// The most references a split BVH over n triangles holds (n and the budget).
+inline std::size_t spatial_reference_limit(std::size_t n) {
+  return n + static_cast<std::size_t>(kSpatialBudget * static_cast<float>(n));
+}
 /// Spatial bins per axis.
 inline constexpr unsigned kSpatialBins = 32;
 

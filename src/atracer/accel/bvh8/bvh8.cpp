@@ -6,7 +6,6 @@
 #include <limits>
 #include <cstdio>
 
-#include "atracer/accel/bvh/spatial_sah.h"
 #include "atracer/accel/common/box_traversal.h"
 #include "atracer/accel/common/slot_nodes.h"
 #include "atracer/util/error.h"
@@ -20,21 +19,10 @@ constexpr int kW = Bvh8Node::kWidth;
 
 void Bvh8::build(const SceneView& scene, const BuildConfig& config) {
   take_config(config);
-  quality_ = BuildQuality::medium;  // until the build is done (a failed one may throw)
   BinaryTree& tree = tree_scratch_;
   BuildConfig c = config;
   c.bins = std::max(c.bins, kMinBins);
-  std::span<const Triangle> gathered;
-  if (config.quality == BuildQuality::high) {
-    // The split BVH clips triangles: it takes them in id order (which the pack fill then reads too).
-    make_prim_refs(scene, config.threads, scratch_.prims, &scratch_.triangles, &scratch_.areas);
-    std::vector<PrimRef>().swap(scratch_.prims);
-    scratch_.copied = true;
-    build_spatial_sah(scratch_.triangles, c, tree, LeafRule{kPackWidth});
-  } else {
-    make_build_refs(scene, config.threads, scratch_, scratch_.copy_for(scene), &scratch_.areas);
-    build_binned_sah(scene.triangle_count(), c, tree, scratch_, LeafRule{kPackWidth});
-  }
+  build_binary(scene, c, scratch_, tree, LeafRule{kPackWidth}, &scratch_.areas);
   tris_.clear(config.watertight);
   // Embree's slot order (see SlotOrder). Measured on bench --quick's rays,
   // one thread, two alternating rounds against the collapse's order, bvh8's
@@ -45,7 +33,7 @@ void Bvh8::build(const SceneView& scene, const BuildConfig& config) {
   // Refined since (SlotOrder::most_cover_last): AO on sponza a further 1.11x.
   collapse_wide(tree, wide_scratch_, SlotOrder::most_cover_last, scratch_.areas);
   encode(tree, wide_scratch_);
-  quality_ = config.quality;
+  built(config);
   sah_cost_ = 0;  // an empty scene's (sum_cost() sets it otherwise)
   if (nodes_.empty()) return;
   // No pack bounds: nothing reads them before a refit computes them.
@@ -89,7 +77,6 @@ void Bvh8::encode(const BinaryTree& tree, const WideTree<kW>& wide) {
 }
 
 void Bvh8::load(BlobReader& in, const BuildConfig& config, const SceneView& view) {
-  quality_ = config.quality;
   load_slots(in, config, view, "BVH8", "a BVH8", [](const Bvh8Node&) {});
 }
 

@@ -52,7 +52,6 @@ class Bvh8 final : public SlotTree<Bvh8, Bvh8Node, 8> {
   void occluded_batch(std::span<const Ray> rays, std::span<std::uint8_t> occluded,
                       TraversalStats* stats = nullptr) const override;
   void load(BlobReader& in, const BuildConfig& config, const SceneView& view) override;
-  BuildQuality tree_quality() const override { return quality_; }
 
 
  private:
@@ -77,7 +76,6 @@ class Bvh8 final : public SlotTree<Bvh8, Bvh8Node, 8> {
   template <bool AnyHit>
   void batch(Ray* rays, Hit* hits, std::uint8_t* occ, std::size_t n, TraversalStats* stats) const;
 
-  BuildQuality quality_ = BuildQuality::medium;  ///< The last build's (or load's): high, spatial splits.
   BuildScratch scratch_;                      ///< Kept for the next build (see BuildScratch).
   BinaryTree tree_scratch_;                   ///< The last build's binary tree, whose memory the next reuses.
   WideTree<Bvh8Node::kWidth> wide_scratch_;   ///< Likewise for the collapsed tree.

@@ -12,6 +12,7 @@
 #include <type_traits>
 
 #include "atracer/accel/bvh/binned_sah.h"
+#include "atracer/accel/bvh/spatial_sah.h"
 #include "atracer/accel/common/packed_tree.h"
 #include "atracer/accel/common/packed_triangles.h"
 #include "atracer/accel/common/traversal.h"
@@ -149,8 +150,27 @@ template <class Derived, class Node, int W>
 class SlotTree : public PackedTree<Derived, Node, W> {
  public:
   void save(BlobWriter& out) const override { this->save_tree(out, false); }
+  BuildQuality tree_quality() const override { return quality_; }
 
  protected:
+  BuildQuality quality_ = BuildQuality::medium;  ///< The last build's (or load's): high, spatial splits.
+  /// A build's binary tree over `scene` into `tree`: the split BVH where
+  /// `config` asks for high quality (the triangles copied in id order for
+  /// it and the pack fill), binned SAH otherwise (the triangles copied where
+  /// copy_for says). quality_ is medium until the caller's build is done.
+  void build_binary(const SceneView& scene, const BuildConfig& config, BuildScratch& scratch, BinaryTree& tree, LeafRule leaf,
+                    std::vector<float>* areas = nullptr) {
+    quality_ = BuildQuality::medium;
+    if (config.quality == BuildQuality::high) {
+      copy_triangles(scene, config.threads, scratch, areas);
+      build_spatial_sah(scratch.triangles, config, tree, leaf);
+    } else {
+      make_build_refs(scene, config.threads, scratch, scratch.copy_for(scene), areas);
+      build_binned_sah(scene.triangle_count(), config, tree, scratch, leaf);
+    }
+  }
+  /// After a build: the quality its tree has.
+  void built(const BuildConfig& config) { quality_ = config.quality == BuildQuality::high ? BuildQuality::high : BuildQuality::medium; }
   /// The load of every slot layout (`what`: "SBVH", "BVH8", and `a_what`,
   /// "an SBVH", in errors): the
   /// nodes and packs, then every node's slots checked (check_slots), and
@@ -160,7 +180,8 @@ class SlotTree : public PackedTree<Derived, Node, W> {
   void load_slots(BlobReader& in, const BuildConfig& config, const SceneView& view, const char* what, const char* a_what,
                   NodeCheck&& node_check) {
     this->load_tree(in, config, view, false, (std::string("the ") + what + " nodes").c_str(), /*index_leaves=*/false);
-    // A tree with spatial splits (bvh8 --quality high) holds some triangles in two leaves.
+    // A tree with spatial splits (--quality high) holds some triangles in two leaves.
+    quality_ = BuildQuality::medium;
     const TriangleRefs refs = config.quality == BuildQuality::high ? TriangleRefs::at_least_once : TriangleRefs::once;
     this->depth_ = this->check_loaded_tree(in, view.triangle_count(), a_what, kBinaryStackSize, refs, true,
                                            [&](std::uint32_t k, auto& leaves, auto&& child) {
@@ -170,6 +191,7 @@ class SlotTree : public PackedTree<Derived, Node, W> {
                                            })
                        .depth;
     this->box_ = this->nodes_.empty() ? BBox{} : node_box(this->nodes_[0]);
+    built(config);
   }
   /// Refit's sweep: every slot box from the leaves' pack bounds up, box_ and sah_cost_.
   void sweep() {

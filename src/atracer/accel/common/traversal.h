@@ -97,6 +97,23 @@ inline void make_build_refs(const SceneView& scene, unsigned threads, BuildScrat
   });
 }
 
+/// The split BVH's input (build_spatial_sah clips the triangles themselves):
+/// every triangle in id order in scratch.triangles, which the pack fill then
+/// reads too (scratch.copied), and each one's area where `areas` is given.
+inline void copy_triangles(const SceneView& scene, unsigned threads, BuildScratch& scratch, std::vector<float>* areas = nullptr) {
+  const std::size_t n = scene.triangle_count();
+  ATRACER_CHECK(n < 0x7f800000u, "too many primitives for 32-bit references");
+  scratch.triangles.resize(n);
+  scratch.copied = true;
+  if (areas) areas->resize(n);
+  parallel_chunks(n, threads, [&](std::size_t begin, std::size_t end) {
+    for (std::size_t i = begin; i < end; ++i) {
+      scratch.triangles[i] = scene.triangle(i);
+      if (areas) (*areas)[i] = 0.5f * length(scratch.triangles[i].normal());
+    }
+  });
+}
+
 /// A tree's SAH cost (Accel::sah_cost()), summed from its node boxes as a
 /// build or refit sweep meets them.
 struct SahSum {

@@ -72,6 +72,27 @@ inline void check_permutation(const BlobReader& in, std::span<const std::uint32_
                      std::to_string(triangles) + " triangles");
 }
 
+/// Checks that `ids` holds every triangle of 0..triangles-1 at least once
+/// and no more than `most` ids in all: the order a spatial-split build
+/// writes (`--quality high`: a triangle a cut crosses is in two leaves).
+inline void check_covers(const BlobReader& in, std::span<const std::uint32_t> ids, std::size_t triangles, std::size_t most) {
+  if (ids.size() < triangles || ids.size() > most)
+    throw in.corrupt("the tree orders " + std::to_string(ids.size()) + " references to " + std::to_string(triangles) +
+                     " triangles (a spatial-split build makes " + std::to_string(triangles) + " to " + std::to_string(most) + ")");
+  std::vector<char> seen(triangles, 0);
+  std::size_t distinct = 0;
+  for (const std::uint32_t id : ids) {
+    if (id >= triangles) throw in.corrupt("triangle id " + std::to_string(id) + " of " + std::to_string(triangles));
+    distinct += seen[id] ? 0 : 1;
+    seen[id] = 1;
+  }
+  if (distinct != triangles) {
+    std::size_t missing = 0;
+    while (seen[missing]) ++missing;
+    throw in.corrupt("triangle " + std::to_string(missing) + " is in no leaf");
+  }
+}
+
 /// Compares a saved count with the one the loaded arrays give ("the leaf count", "leaves").
 inline void check_count(const BlobReader& in, const char* what, std::uint64_t saved, std::uint64_t counted, const char* unit) {
   if (saved != counted)

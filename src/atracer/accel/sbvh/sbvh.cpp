@@ -21,10 +21,8 @@ std::uint8_t split_axis(const BBox& a, const BBox& b) {
 
 void Sbvh::build(const SceneView& scene, const BuildConfig& config) {
   take_config(config);
-  const std::size_t n = scene.triangle_count();
-  make_build_refs(scene, config.threads, scratch_, scratch_.copy_for(scene));
   BinaryTree& tree = tree_scratch_;
-  build_binned_sah(n, config, tree, scratch_);
+  build_binary(scene, config, scratch_, tree, LeafRule{});
   nodes_.clear();
   box_ = BBox{};
   tris_.clear(config.watertight);
@@ -33,7 +31,7 @@ void Sbvh::build(const SceneView& scene, const BuildConfig& config) {
   sah_cost_ = 0;  // an empty scene's (sum_cost() sets it otherwise)
   if (tree.nodes.empty()) return;
   nodes_.reserve(tree.nodes.size() / 2 + 1);
-  tris_.reserve(n, tree.leaves);
+  tris_.reserve(tree.prim_ids.size(), tree.leaves);  // more than the triangles where spatial splits put one in two leaves
 
   struct Task { std::uint32_t bin, qnode, depth; };
   std::vector<Task> stack;
@@ -96,6 +94,7 @@ void Sbvh::build(const SceneView& scene, const BuildConfig& config) {
   }
   // No pack bounds: nothing reads them before a refit computes them.
   tris_.fill_later(scene, threads_, scratch_.copy(), PackBounds::skip);
+  built(config);
   sum_cost();  // the SAH cost, from the slot boxes the build wrote (see SlotTree::sum_cost)
 }
 

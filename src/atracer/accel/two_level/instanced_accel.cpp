@@ -116,7 +116,7 @@ void InstancedAccel::build_static_meshes(const BuildConfig& config) {
   const bool same = mesh_frames_.size() == inst_->meshes.size() && config.bins == config_.bins && config.max_leaf == config_.max_leaf &&
                     config.cost_traversal == config_.cost_traversal && config.cost_intersect == config_.cost_intersect &&
                     config.split == config_.split && config.sah_leaves == config_.sah_leaves && config.leaf_layout == config_.leaf_layout &&
-                    config.watertight == config_.watertight;
+                    config.watertight == config_.watertight && config.quality == config_.quality;
   if (!same) {
     // Every mesh unbuilt before the positions its structure may read (index
     // leaves) go: a build that throws part way then leaves no mesh over freed
@@ -127,9 +127,14 @@ void InstancedAccel::build_static_meshes(const BuildConfig& config) {
     mesh_frames_.reserve(inst_->meshes.size());
     for (const Scene& m : inst_->meshes) mesh_frames_.emplace_back(m, 0);
   }
+  // Built once for the animation: spatial splits unless --quality says
+  // otherwise (BuildQuality::automatic). A deforming mesh's builds take
+  // automatic as medium, as every structure does.
+  BuildConfig once = config;
+  once.quality = resolve_quality(config.quality, true);
   for (std::size_t m = 0; m < inst_->meshes.size(); ++m) {
     if (inst_->mesh_deforms(m) || (same && two_.mesh_built(m))) continue;
-    two_.build_mesh(m, mesh_frames_[m].view(), config);
+    two_.build_mesh(m, mesh_frames_[m].view(), once);
     ++built_;
   }
   take_config(config);
