@@ -45,6 +45,7 @@ add_library(atracer_lib STATIC
   atracer/accel/brute/brute_mb.cpp
   atracer/accel/bvh/binned_sah.cpp
   atracer/accel/bvh/sah_bins.cpp
+  atracer/accel/bvh/spatial_bins.cpp
   atracer/accel/bvh/spatial_sah.cpp
   atracer/accel/bvh/bvh.cpp
   atracer/accel/sbvh/sbvh.cpp

@@ -10,6 +10,7 @@
 #include <set>
 
 #include "atracer/accel/bvh/spatial_sah.h"
+#include "atracer/accel/common/parallel_build.h"
 #include "atracer/accel/serialize.h"
 #include "atracer/scene/catalog.h"
 #include "atracer/scene/procedural.h"
@@ -69,14 +70,14 @@ TEST(SpatialSplit, SplitBoundsHoldEachSidesPartWithinTheBox) {
 }
 
 /// Long thin triangles across a field of small ones: what spatial splits are for.
-Scene slivers(std::uint64_t seed) {
+Scene slivers(std::uint64_t seed, int small = 3000, int slivers = 300) {
   Rng rng(seed);
   std::vector<Triangle> tris;
-  for (int i = 0; i < 3000; ++i) {
+  for (int i = 0; i < small; ++i) {
     const Vec3 c{rng.uniform(-10, 10), rng.uniform(-10, 10), rng.uniform(-10, 10)};
     tris.push_back({c, c + Vec3{0.2f, 0, 0}, c + Vec3{0, 0.2f, 0.1f}});
   }
-  for (int i = 0; i < 300; ++i) {
+  for (int i = 0; i < slivers; ++i) {
     const Vec3 a{rng.uniform(-10, 10), rng.uniform(-10, 10), rng.uniform(-10, 10)};
     const Vec3 b{rng.uniform(-10, 10), rng.uniform(-10, 10), rng.uniform(-10, 10)};
     tris.push_back({a, b, b + Vec3{0, 0.3f, 0.2f}});
@@ -161,8 +162,11 @@ TEST(SpatialSplit, RefitsToAnotherFrameAndConforms) {
   }
 }
 
+// Large enough for nodes to be tasks of their own (more than kSubtreeRefs
+// references: the root and the levels below it), which the threads share.
 TEST(SpatialSplit, BuildsTheSameTreeOnOneTwoAndThreeThreads) {
-  const Scene scene = slivers(11);
+  const Scene scene = slivers(11, 18000, 1800);
+  ASSERT_GT(scene.triangle_count(), 4 * std::size_t{kSubtreeRefs});
   const FrameData f(scene, 0);
   for (const char* name : kHigh) {
     std::string first;

@@ -1,11 +1,15 @@
+// The split BVH (spatial_sah.h): the nodes as tasks of the one scheduler
+// (build_tasks.h), each split by the binned object SAH or a spatial split
+// (spatial_bins.h), with a budget of added references a node hands on to
+// its children.
 #include "atracer/accel/bvh/spatial_sah.h"
 
 #include <algorithm>
-#include <array>
-#include <cmath>
 #include <vector>
 
 #include "atracer/accel/bvh/sah_bins.h"
+#include "atracer/accel/bvh/spatial_bins.h"
+#include "atracer/accel/common/build_tasks.h"
 #include "atracer/util/error.h"
 
 namespace atracer {
@@ -15,121 +19,159 @@ using sah::Box4;
 using sah::f4;
 using sah::Ref;
 
-/// A node waiting to be built: its references (boxes of the parts of
-/// their triangles inside the node) and its slot.
+/// A node to be built: its references (boxes of the parts of their
+/// triangles inside it), its depth, and the references its subtree may add
+/// (its share of kSpatialBudget).
 struct Task {
-  std::uint32_t node, depth;
   std::vector<Ref> refs;
+  std::uint32_t depth = 1;
+  std::size_t budget = 0;
 };
 
-BBox box_of(const Ref& r) { return {{r.lo[0], r.lo[1], r.lo[2]}, {r.hi[0], r.hi[1], r.hi[2]}}; }
-
-/// The best spatial split of a node on one axis: cut after bin `bin` of
-/// kSpatialBins equal bins over [lo, lo + kSpatialBins * width).
-struct SpatialSplit {
-  int axis = -1;
-  unsigned bin = 0;
-  float cost = kInfinity;
-  float plane = 0.0f;
+/// A subtree built by one thread: its nodes (its root local node 0; a leaf's
+/// `first` into its own prim_ids) and leaf order.
+struct Subtree {
+  std::vector<BvhNode> nodes;
+  std::vector<std::uint32_t> prim_ids;
+  unsigned depth = 0;
+  std::size_t leaves = 0;
 };
 
-SpatialSplit best_spatial(std::span<const Triangle> tris, const std::vector<Ref>& refs, const BBox& bounds, const BuildConfig& config,
-                          unsigned pack) {
-  SpatialSplit best;
-  const float inv_area = 1.0f / std::max(bounds.half_area(), 1e-30f);
-  for (int a = 0; a < 3; ++a) {
-    const auto axis = static_cast<std::size_t>(a);
-    const float lo = bounds.lo[axis], extent = bounds.hi[axis] - lo;
-    if (!(extent > 0)) continue;
-    const float width = extent / static_cast<float>(kSpatialBins), inv_width = 1.0f / width;
-    std::array<BBox, kSpatialBins> box{};
-    std::array<std::uint32_t, kSpatialBins> enter{}, exit{};
-    auto bin_of = [&](float x) {
-      const float b = std::floor((x - lo) * inv_width);
-      return static_cast<unsigned>(std::clamp(b, 0.0f, static_cast<float>(kSpatialBins - 1)));
-    };
-    for (const Ref& r : refs) {
-      const BBox rb = box_of(r);
-      const unsigned b0 = bin_of(rb.lo[axis]), b1 = bin_of(rb.hi[axis]);
-      ++enter[b0];
-      ++exit[b1];
-      if (b0 == b1) {
-        box[b0].extend(rb);
-        continue;
+/// What every node's split reads.
+struct Context {
+  std::span<const Triangle> tris;
+  const BuildConfig& config;
+  LeafRule leaf;
+  float root_area;  ///< The root box's half area (the overlap test's scale).
+};
+
+/// One node: false where it is a leaf; else its children's tasks in `left`
+/// and `right` (their references, and the budget left after this split
+/// shared by their reference counts, so that a subtree's tree depends on
+/// nothing outside it). `bounds`: the node's box.
+bool split_node(const Context& cx, Task& task, Box4& bounds, Task& left, Task& right) {
+  std::vector<Ref>& refs = task.refs;
+  const auto count = static_cast<std::uint32_t>(refs.size());
+  const unsigned pack = cx.leaf.pack;
+  Box4 cbounds;
+  bounds = Box4{};
+  for (const Ref& r : refs) {
+    bounds.extend(r.lo, r.hi);
+    cbounds.extend(sah::centre(r));
+  }
+  const bool may_leaf = count <= cx.config.max_leaf;
+  // Past the SAH depth limit a node is a leaf, whatever its count: a spatial
+  // split's references could otherwise be median-split without end.
+  if (task.depth >= kSahDepthLimit || (may_leaf && (!pack || count == 1))) return false;
+  const unsigned nb = cx.config.bins;
+  const unsigned node_bins = std::min(nb, std::max(8u, count));
+  const sah::Binner binner(cbounds, node_bins);
+  sah::Bins bins(node_bins);
+  sah::SweepScratch sweep(node_bins);
+  binner.add(refs.data(), 0, count, bins);
+  const sah::Split object = sah::best_split(cx.config, bounds, cbounds, bins, sweep, pack);
+  sah::SpatialSplit spatial;
+  if (task.budget > 0 && object.axis >= 0) {
+    const Box4 overlap{simd::max(object.left.lo, object.right.lo), simd::min(object.left.hi, object.right.hi)};
+    if (!sah::is_empty(overlap) && overlap.half_area() > kSpatialAlpha * cx.root_area)
+      spatial = sah::best_spatial(cx.tris, refs, bounds, cx.config, pack);
+  } else if (task.budget > 0 && object.axis < 0 && count > 1) {
+    spatial = sah::best_spatial(cx.tris, refs, bounds, cx.config, pack);
+  }
+  const float split_cost = std::min(object.cost, spatial.cost);
+  if (may_leaf && cx.config.cost_intersect * sah::sah_count(count, pack) <= split_cost) return false;
+  std::vector<Ref>& l = left.refs;
+  std::vector<Ref>& r = right.refs;
+  l.clear();
+  r.clear();
+  std::size_t added = 0;
+  if (spatial.axis >= 0 && spatial.cost < object.cost) {
+    const int a = spatial.axis;
+    for (const Ref& x : refs) {
+      if (x.hi[a] <= spatial.plane) {
+        l.push_back(x);
+      } else if (x.lo[a] >= spatial.plane) {
+        r.push_back(x);
+      } else {
+        Box4 lp, rp;
+        sah::split_parts(sah::Corners(cx.tris[x.id()]), Box4{x.lo, x.hi}, a, spatial.plane, lp, rp);
+        if (!sah::is_empty(lp)) l.emplace_back().set(lp.bbox(), x.id());
+        if (!sah::is_empty(rp)) r.emplace_back().set(rp.bbox(), x.id());
       }
-      // Cut at each bin boundary in turn, the rest going on to the next bin (Embree's spatial binning).
-      const Triangle& t = tris[r.id()];
-      BBox rest = rb;
-      for (unsigned b = b0; b < b1 && !rest.empty(); ++b) {
-        BBox part, next;
-        split_bounds(t, rest, a, lo + static_cast<float>(b + 1) * width, part, next);
-        box[b].extend(part);
-        rest = next;
-      }
-      box[b1].extend(rest);
     }
-    // Sweep: right sides from the top, then each cut's cost.
-    std::array<float, kSpatialBins> right_area{};
-    std::array<std::uint32_t, kSpatialBins> right_count{};
-    BBox acc;
-    std::uint32_t cnt = 0;
-    for (unsigned b = kSpatialBins - 1; b > 0; --b) {
-      acc.extend(box[b]);
-      cnt += exit[b];
-      right_area[b] = acc.half_area();
-      right_count[b] = cnt;
-    }
-    acc = BBox{};
-    cnt = 0;
-    for (unsigned b = 0; b + 1 < kSpatialBins; ++b) {
-      acc.extend(box[b]);
-      cnt += enter[b];
-      if (cnt == 0 || right_count[b + 1] == 0) continue;
-      const float cost = config.cost_traversal +
-                         config.cost_intersect * inv_area *
-                             (acc.half_area() * sah::sah_count(cnt, pack) + right_area[b + 1] * sah::sah_count(right_count[b + 1], pack));
-      if (cost < best.cost) best = {a, b, cost, lo + static_cast<float>(b + 1) * width};
+    const std::size_t sides = l.size() + r.size();
+    added = sides > count ? sides - count : 0;
+    if (l.empty() || r.empty() || added > task.budget) {
+      l.clear();
+      r.clear();
+      added = 0;
     }
   }
-  return best;
+  if (l.empty() && object.axis >= 0) {
+    const sah::SideTest left_of(binner, object.axis, object.bin, node_bins);
+    for (const Ref& x : refs) (left_of(x) ? l : r).push_back(x);
+  }
+  if (l.empty() || r.empty()) {
+    // Coincident centroids, or no split: the object median (ties by id).
+    l.clear();
+    r.clear();
+    const f4 e = cbounds.hi - cbounds.lo;
+    const int a = max_axis(Vec3{e[0], e[1], e[2]});
+    std::sort(refs.begin(), refs.end(), [a](const Ref& x, const Ref& y) {
+      const float cx0 = sah::centre(x)[a], cy0 = sah::centre(y)[a];
+      return cx0 < cy0 || (cx0 == cy0 && x.id() < y.id());
+    });
+    l.assign(refs.begin(), refs.begin() + count / 2);
+    r.assign(refs.begin() + count / 2, refs.end());
+  }
+  std::vector<Ref>().swap(refs);
+  const std::size_t left_budget = task.budget - added;
+  left.depth = right.depth = task.depth + 1;
+  left.budget = left_budget * l.size() / (l.size() + r.size());
+  right.budget = left_budget - left.budget;
+  return true;
 }
+
+/// The subtree of `root` into `out`, depth first, on this thread.
+void build_subtree(const Context& cx, Task root, Subtree& out) {
+  std::vector<std::pair<Task, std::uint32_t>> stack;  // a task and its node
+  out.nodes.emplace_back();
+  stack.emplace_back(std::move(root), 0u);
+  while (!stack.empty()) {
+    auto [task, node] = std::move(stack.back());
+    stack.pop_back();
+    out.depth = std::max(out.depth, task.depth);
+    Box4 bounds;
+    Task l, r;
+    const bool split = split_node(cx, task, bounds, l, r);
+    BvhNode& n = out.nodes[node];
+    n.bounds = bounds.bbox();
+    if (!split) {
+      n.first = static_cast<std::uint32_t>(out.prim_ids.size());
+      n.count = static_cast<std::uint32_t>(task.refs.size());
+      for (const Ref& x : task.refs) out.prim_ids.push_back(x.id());
+      ++out.leaves;
+      continue;
+    }
+    const auto first = static_cast<std::uint32_t>(out.nodes.size());
+    n.first = first;
+    n.count = 0;
+    out.nodes.emplace_back();
+    out.nodes.emplace_back();
+    // Smaller child on the stack's top, as build_binned_sah.
+    if (l.refs.size() < r.refs.size()) {
+      stack.emplace_back(std::move(r), first + 1);
+      stack.emplace_back(std::move(l), first);
+    } else {
+      stack.emplace_back(std::move(l), first);
+      stack.emplace_back(std::move(r), first + 1);
+    }
+  }
+}
+
+using Tasks = BuildTasks<Task, BBox, Subtree>;
 
 }  // namespace
-
-void split_bounds(const Triangle& t, const BBox& box, int axis, float pos, BBox& left, BBox& right) {
-  const auto ax = static_cast<std::size_t>(axis);
-  const Vec3 v[3] = {t.p0, t.p1, t.p2};
-  BBox l, r;
-  for (int i = 0; i < 3; ++i) {
-    const Vec3& a = v[i];
-    const Vec3& b = v[(i + 1) % 3];
-    if (a[ax] <= pos) l.extend(a);
-    if (a[ax] >= pos) r.extend(a);
-    if ((a[ax] < pos && b[ax] > pos) || (a[ax] > pos && b[ax] < pos)) {
-      Vec3 p = a + (b - a) * ((pos - a[ax]) / (b[ax] - a[ax]));
-      p[ax] = pos;
-      l.extend(p);
-      r.extend(p);
-    }
-  }
-  // A few ulps out (the crossings are rounded), then within the box and on
-  // the plane's sides.
-  auto finish = [&](BBox& x, bool is_left) {
-    if (x.empty()) return;
-    for (std::size_t a = 0; a < 3; ++a) {
-      const float pad = kBoundsPadRelative * std::max(std::fabs(x.lo[a]), std::fabs(x.hi[a])) + kBoundsPadAbsolute;
-      x.lo[a] = std::max(x.lo[a] - pad, box.lo[a]);
-      x.hi[a] = std::min(x.hi[a] + pad, box.hi[a]);
-    }
-    if (is_left) x.hi[ax] = std::min(x.hi[ax], pos);
-    else x.lo[ax] = std::max(x.lo[ax], pos);
-    if (x.empty()) x = BBox{};
-  };
-  finish(l, true);
-  finish(r, false);
-  left = l;
-  right = r;
-}
 
 void build_spatial_sah(std::span<const Triangle> tris, const BuildConfig& config, BinaryTree& out, LeafRule leaf) {
   config.validate();
@@ -140,122 +182,61 @@ void build_spatial_sah(std::span<const Triangle> tris, const BuildConfig& config
   out.depth = 0;
   out.leaves = 0;
   if (n == 0) return;
-  Task root{0, 1, std::vector<Ref>(n)};
-  for (std::size_t i = 0; i < n; ++i) root.refs[i].set(conservative_bounds(tris[i]), static_cast<std::uint32_t>(i));
-  std::size_t budget = spatial_reference_limit(n) - n;
-  out.prim_ids.reserve(n + budget);
-  out.nodes.reserve(2 * (n + budget));
-  const unsigned nb = config.bins;
-  sah::Bins bins(nb);
-  sah::SweepScratch sweep(nb);
-  float root_area = 0.0f;
-  std::vector<Task> stack;
+  const unsigned threads = std::max(1u, config.threads);
+  Task root{std::vector<Ref>(n), 1, spatial_reference_limit(n) - n};
+  parallel_chunks(n, threads, [&](std::size_t b, std::size_t e) {
+    for (std::size_t i = b; i < e; ++i) root.refs[i].set(conservative_bounds(tris[i]), static_cast<std::uint32_t>(i));
+  });
+  Box4 root_box;
+  for (const Ref& r : root.refs) root_box.extend(r.lo, r.hi);
+  const Context cx{tris, config, leaf, root_box.half_area()};
+  out.prim_ids.reserve(spatial_reference_limit(n));
+  out.nodes.reserve(2 * spatial_reference_limit(n));
+
+  // The nodes as tasks (build_tasks.h): a node of more than kSubtreeRefs
+  // references is split on its own, its children becoming tasks; a smaller
+  // one is a subtree built whole by one thread. No wide phase: a split's
+  // passes are serial (chunked() is 0). Each task's tree depends on its
+  // references and budget alone, so the tree is the same on any thread count.
+  Tasks tasks(std::move(root));
+  tasks.run(
+      threads, [](const Task& t) { return t.refs.size(); },
+      [](const Task& t) { return t.refs.size() > kSubtreeRefs && t.depth + 1 < kSahDepthLimit; },
+      [](const Task&) { return std::size_t{0}; },
+      [&](Task& t, unsigned, std::vector<Task>& kids) {
+        Box4 bounds;
+        Task l, r;
+        ATRACER_CHECK(split_node(cx, t, bounds, l, r), "a node of more than kSubtreeRefs references must split");
+        kids.push_back(std::move(l));
+        kids.push_back(std::move(r));
+        return bounds.bbox();
+      },
+      [&](Task& t, Subtree& built) { build_subtree(cx, std::move(t), built); });
+
+  // The layout (BuildTasks::lay_out): the split nodes breadth-first, each
+  // one's children the next two nodes, then each subtree appended (its root
+  // in the slot its parent reserved, its leaves' ranges moved past the leaf
+  // order so far).
   out.nodes.emplace_back();
-  stack.push_back(std::move(root));
-  while (!stack.empty()) {
-    Task task = std::move(stack.back());
-    stack.pop_back();
-    out.depth = std::max(out.depth, task.depth);
-    std::vector<Ref>& refs = task.refs;
-    const auto count = static_cast<std::uint32_t>(refs.size());
-    Box4 bounds, cbounds;
-    for (const Ref& r : refs) {
-      bounds.extend(r.lo, r.hi);
-      cbounds.extend(sah::centre(r));
-    }
-    const BBox box = bounds.bbox();
-    if (task.node == 0) root_area = box.half_area();
-    out.nodes[task.node].bounds = box;
-    auto make_leaf = [&] {
-      BvhNode& node = out.nodes[task.node];
-      node.first = static_cast<std::uint32_t>(out.prim_ids.size());
-      node.count = count;
-      for (const Ref& r : refs) out.prim_ids.push_back(r.id());
-      ++out.leaves;
-    };
-    const bool may_leaf = count <= config.max_leaf;
-    // Past the SAH depth limit a node is a leaf, whatever its count: a spatial
-    // split's references could otherwise be median-split without end.
-    if (task.depth >= kSahDepthLimit || (may_leaf && (!leaf.pack || count == 1))) {
-      make_leaf();
-      continue;
-    }
-    const unsigned node_bins = std::min(nb, std::max(8u, count));
-    const sah::Binner binner(cbounds, node_bins);
-    bins.reset(node_bins);
-    binner.add(refs.data(), 0, count, bins);
-    const sah::Split object = sah::best_split(config, bounds, cbounds, bins, sweep, leaf.pack);
-    SpatialSplit spatial;
-    if (budget > 0 && object.axis >= 0) {
-      BBox overlap{max(object.left.bbox().lo, object.right.bbox().lo), min(object.left.bbox().hi, object.right.bbox().hi)};
-      if (overlap.half_area() > kSpatialAlpha * root_area) spatial = best_spatial(tris, refs, box, config, leaf.pack);
-    } else if (budget > 0 && object.axis < 0 && count > 1) {
-      spatial = best_spatial(tris, refs, box, config, leaf.pack);
-    }
-    const float split_cost = std::min(object.cost, spatial.cost);
-    if (may_leaf && config.cost_intersect * sah::sah_count(count, leaf.pack) <= split_cost) {
-      make_leaf();
-      continue;
-    }
-    std::vector<Ref> left, right;
-    if (spatial.axis >= 0 && spatial.cost < object.cost) {
-      const auto a = static_cast<std::size_t>(spatial.axis);
-      for (const Ref& r : refs) {
-        const BBox rb = box_of(r);
-        if (rb.hi[a] <= spatial.plane) {
-          left.push_back(r);
-        } else if (rb.lo[a] >= spatial.plane) {
-          right.push_back(r);
-        } else {
-          BBox lp, rp;
-          split_bounds(tris[r.id()], rb, spatial.axis, spatial.plane, lp, rp);
-          Ref x = r;
-          if (!lp.empty()) { x.set(lp, r.id()); left.push_back(x); }
-          if (!rp.empty()) { x.set(rp, r.id()); right.push_back(x); }
-        }
-      }
-      const std::size_t sides = left.size() + right.size();
-      const std::size_t added = sides > count ? sides - count : 0;
-      if (left.empty() || right.empty() || added > budget) {
-        left.clear();
-        right.clear();
-      } else {
-        budget -= added;
-      }
-    }
-    if (left.empty() && object.axis >= 0) {
-      const sah::SideTest left_of(binner, object.axis, object.bin, node_bins);
-      for (const Ref& r : refs) (left_of(r) ? left : right).push_back(r);
-    }
-    if (left.empty() || right.empty()) {
-      // Coincident centroids, or no split: the object median (ties by id).
-      left.clear();
-      right.clear();
-      const f4 e = cbounds.hi - cbounds.lo;
-      const int a = max_axis(Vec3{e[0], e[1], e[2]});
-      std::sort(refs.begin(), refs.end(), [a](const Ref& x, const Ref& y) {
-        const float cx = sah::centre(x)[a], cy = sah::centre(y)[a];
-        return cx < cy || (cx == cy && x.id() < y.id());
+  tasks.lay_out(
+      [&](const Tasks::Record& rec, std::uint32_t first) {
+        out.depth = std::max(out.depth, rec.task.depth);
+        out.nodes.resize(first + 2);
+        BvhNode& node = out.nodes[rec.node];
+        node.bounds = *rec.split;
+        node.first = first;
+        node.count = 0;
+      },
+      [&](const Tasks::Record& rec) {
+        const auto prim_base = static_cast<std::uint32_t>(out.prim_ids.size());
+        out.prim_ids.insert(out.prim_ids.end(), rec.built.prim_ids.begin(), rec.built.prim_ids.end());
+        append_subtree(out.nodes, rec.node, rec.built.nodes, [prim_base](BvhNode node, std::uint32_t base) {
+          node.first += node.is_leaf() ? prim_base : base;
+          return node;
+        });
+        out.depth = std::max(out.depth, rec.built.depth);
+        out.leaves += rec.built.leaves;
       });
-      left.assign(refs.begin(), refs.begin() + count / 2);
-      right.assign(refs.begin() + count / 2, refs.end());
-    }
-    const auto first = static_cast<std::uint32_t>(out.nodes.size());
-    out.nodes[task.node].first = first;
-    out.nodes[task.node].count = 0;
-    out.nodes.emplace_back();
-    out.nodes.emplace_back();
-    std::vector<Ref>().swap(refs);
-    // Smaller child first on the stack's top, as build_binned_sah.
-    Task l{first, task.depth + 1, std::move(left)}, r{first + 1, task.depth + 1, std::move(right)};
-    if (l.refs.size() < r.refs.size()) {
-      stack.push_back(std::move(r));
-      stack.push_back(std::move(l));
-    } else {
-      stack.push_back(std::move(l));
-      stack.push_back(std::move(r));
-    }
-  }
   ATRACER_CHECK(out.depth <= kBinaryStackSize, "tree deeper than the traversal stack");
 }
 

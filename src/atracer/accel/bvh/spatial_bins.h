@@ -1,0 +1,46 @@
+#pragma once
+/// \file The split BVH's spatial binning (spatial_sah.h), on the object
+/// binning's SIMD boxes (sah_bins.h: lanes x, y, z; lane 3 is ignored, and
+/// a reference's holds its id): a triangle's parts on either side of a
+/// plane (split_parts, behind split_bounds) and a node's cheapest spatial
+/// split over kSpatialBins bins per axis (best_spatial).
+#include <span>
+
+#include "atracer/accel/bvh/sah_bins.h"
+#include "atracer/accel/bvh/spatial_sah.h"
+#include "atracer/core/triangle.h"
+
+namespace atracer::sah {
+
+/// A triangle's corners, each as lanes x, y, z, 0.
+struct Corners {
+  f4 p[3];
+  explicit Corners(const Triangle& t)
+      : p{simd::load_xyz(&t.p0.x), simd::load_xyz(&t.p1.x), simd::load_xyz(&t.p2.x)} {}
+};
+
+/// Whether a box holds no point (on lanes 0-2).
+inline bool is_empty(const Box4& b) { return !(b.lo[0] <= b.hi[0] && b.lo[1] <= b.hi[1] && b.lo[2] <= b.hi[2]); }
+
+/// split_bounds on SIMD boxes: the parts of `t` within `box` on either side
+/// of the plane at `pos` on `axis` (empty Box4s where there is none).
+void split_parts(const Corners& t, const Box4& box, int axis, float pos, Box4& left, Box4& right);
+
+/// The cheapest spatial split of a node on any axis: cut after bin `bin`
+/// of kSpatialBins equal bins over the node's box on `axis`, at `plane`.
+struct SpatialSplit {
+  int axis = -1;  ///< -1: none.
+  unsigned bin = 0;
+  float cost = kInfinity;
+  float plane = 0.0f;
+};
+
+/// Over the node's references `refs` (boxes of their triangles' parts in
+/// it) within `bounds`: each one binned by its box's ends, and one that
+/// spans several bins cut at every bin plane in turn, each part binned
+/// (Embree's spatial binning); the SAH (K_T, K_I, counts in packs of `pack`)
+/// of every cut.
+SpatialSplit best_spatial(std::span<const Triangle> tris, std::span<const Ref> refs, const Box4& bounds, const BuildConfig& config,
+                          unsigned pack);
+
+}  // namespace atracer::sah
