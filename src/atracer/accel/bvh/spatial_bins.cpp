@@ -147,8 +147,8 @@ SpatialSplit best_spatial(std::span<const Triangle> tris, std::span<const Ref> r
 
 void split_bounds(const Triangle& t, const BBox& box, int axis, float pos, BBox& left, BBox& right) {
   sah::Box4 b;
-  b.lo = simd::load_xyz(&box.lo.x);
-  b.hi = simd::load_xyz(&box.hi.x);
+  b.lo = sah::lanes(box.lo);
+  b.hi = sah::lanes(box.hi);
   sah::Box4 l, r;
   sah::split_parts(sah::Corners(t), b, axis, pos, l, r);
   left = sah::is_empty(l) ? BBox{} : l.bbox();

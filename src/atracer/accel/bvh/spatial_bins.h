@@ -12,11 +12,13 @@
 
 namespace atracer::sah {
 
+/// A point as lanes x, y, z, 0.
+inline f4 lanes(const Vec3& v) { return f4(f4::native{v.x, v.y, v.z, 0.0f}); }
+
 /// A triangle's corners, each as lanes x, y, z, 0.
 struct Corners {
   f4 p[3];
-  explicit Corners(const Triangle& t)
-      : p{simd::load_xyz(&t.p0.x), simd::load_xyz(&t.p1.x), simd::load_xyz(&t.p2.x)} {}
+  explicit Corners(const Triangle& t) : p{lanes(t.p0), lanes(t.p1), lanes(t.p2)} {}
 };
 
 /// Whether a box holds no point (on lanes 0-2).
