@@ -22,6 +22,8 @@ add_library(atracer_lib STATIC
   atracer/scene/aff_tessellation.cpp
   atracer/scene/tessellate.cpp
   atracer/scene/ply_loader.cpp
+  atracer/scene/ply_sequence.cpp
+  atracer/scene/streamed_frames.cpp
   atracer/scene/spline.cpp
   atracer/scene/instancing.cpp
   atracer/scene/instanced_frame.cpp

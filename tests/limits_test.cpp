@@ -8,6 +8,7 @@
 #include "atracer/accel/accel.h"
 #include "atracer/scene/catalog.h"
 #include "atracer/scene/procedural.h"
+#include "atracer/scene/streamed_frames.h"
 #include "atracer/util/memory.h"
 #include "atracer/util/timer.h"
 #include "test_util.h"
@@ -128,7 +129,10 @@ TEST(Memory, RealScenesOverALimitFailWithTheirNameAndSize) {
   expect_error([&] { load_scene_path(ply); },
                {ply, "a scene of 48485 vertices and 96966 faces needs about", "only 1.0 MiB is available"});
   const std::string obj = shared_scenes() + "/wooddoll/wooddoll_%02d.obj";
-  expect_error([&] { load_scene_path(obj); }, {"wooddoll_00.obj", "29 frames of", "needs about"});
+  // 1 MiB holds three of the wooddoll's frames, not its 29: they stream (streamed_frames_test.cpp).
+  EXPECT_NE(dynamic_cast<const StreamedFrames*>(load_scene_path(obj).frames.get()), nullptr);
+  const MemoryLimit less("64K");
+  expect_error([&] { load_scene_path(obj); }, {"wooddoll_00.obj", "29 frames of", "needs about", "only 64.0 KiB"});
 }
 
 TEST(Limits, AbsurdCommandLineValuesAreUsageErrorsNamingTheRange) {

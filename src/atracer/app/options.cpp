@@ -63,7 +63,7 @@ const std::map<std::string, std::string>& aliases() {
       {"--sah-traversal-cost", "sah-kt"}, {"--sah-intersect-cost", "sah-ki"},
       {"--list-scenes", "list-scenes"}, {"--list-structures", "list-structures"},
       {"--headless-loop", "headless-loop"}, {"--exr", "exr"},
-      {"--rays", "rays"}, {"--hits", "hits"}, {"--binary", "binary"}, {"--any", "any"}, {"--watertight", "watertight"}, {"--smooth", "smooth"}, {"--flat", "flat"}, {"--flatten", "flatten"}, {"--tessellation", "tessellation"}, {"--fps", "fps"}, {"--animation", "animation"}, {"--camera", "camera"}, {"--frame", "frame"}, {"--view-script", "view-script"},
+      {"--rays", "rays"}, {"--hits", "hits"}, {"--binary", "binary"}, {"--any", "any"}, {"--watertight", "watertight"}, {"--smooth", "smooth"}, {"--flat", "flat"}, {"--flatten", "flatten"}, {"--stream-frames", "stream-frames"}, {"--tessellation", "tessellation"}, {"--fps", "fps"}, {"--animation", "animation"}, {"--camera", "camera"}, {"--frame", "frame"}, {"--view-script", "view-script"},
       {"--shutter", "shutter"}, {"--shutter-offset", "shutter-offset"},
       {"--structure-file", "structure-file"}, {"-o", "output"}, {"--output", "output"},
       {"--resume", "resume"}, {"--distribute", "distribute"}, {"--chunk", "chunk"},
@@ -73,7 +73,7 @@ const std::map<std::string, std::string>& aliases() {
 }
 
 bool is_switch(const std::string& key) {
-  return key == "loop" || key == "save" || key == "headless-loop" || key == "exr" || key == "binary" || key == "any" || key == "watertight" || key == "smooth" || key == "flat" || key == "flatten" || key == "list-scenes" || key == "list-structures" || key == "quiet" ||
+  return key == "loop" || key == "save" || key == "headless-loop" || key == "exr" || key == "binary" || key == "any" || key == "watertight" || key == "smooth" || key == "flat" || key == "flatten" || key == "stream-frames" || key == "list-scenes" || key == "list-structures" || key == "quiet" ||
          key == "resume" || key == "help" || key == "version";
 }
 
@@ -122,6 +122,7 @@ Options parse_options(const std::vector<std::string>& args) {
       else if (key == "smooth") o.load.smooth = true;
       else if (key == "flat") o.load.smooth = false;
       else if (key == "flatten") o.load.flatten = true;
+      else if (key == "stream-frames") o.load.stream_frames = true;
       else if (key == "help") o.command = "help";
       else if (key == "version") o.command = "version";
       continue;
@@ -347,6 +348,10 @@ scene
                                default: where the scene knows its objects, the marbles, two
                                levels: a structure per mesh, of --structure's kind, and an
                                8-wide top level over the instances, rebuilt every frame)
+  --stream-frames              an OBJ or PLY sequence's frames read as the animation reaches
+                               them, the next one while the current one renders (each must have
+                               the first frame's topology; default: all read at load where they
+                               fit in memory together, streamed where they do not)
   --list-scenes                list the catalog's scenes and exit
 
 structure

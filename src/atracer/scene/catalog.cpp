@@ -354,13 +354,17 @@ Scene load_named_or_path(const std::string& name_or_path, const std::string& sce
 
 Scene load_scene_path(const std::string& spec, const LoadOptions& options) {
   const std::string ext = fs::path(spec).extension().string();
+  const FrameLoading frame_loading = options.stream_frames.value_or(false) ? FrameLoading::streamed : FrameLoading::automatic;
   Scene scene;
   if (ext == ".aff" || ext == ".AFF") {
     AffOptions aff;
     aff.tessellation = options.tessellation.value_or(aff.tessellation);
     scene = load_aff(spec, aff);
   } else if (ext == ".ply" || ext == ".PLY") {
-    scene = load_ply(spec);
+    // A frame pattern or glob that names no file as it is: one PLY a frame.
+    const bool sequence = (FramePattern::parse(spec) || spec.find_first_of("*?[") != std::string::npos) && !path_exists(spec);
+    scene = sequence ? load_ply_sequence(expand_frame_files(spec, ".ply"), PlyReader::fast, frame_loading)
+                     : load_ply(spec);
   } else if (ext == ".gltf" || ext == ".glb" || ext == ".GLTF" || ext == ".GLB") {
     GltfOptions gltf;
     gltf.fps = options.fps.value_or(30);
@@ -372,7 +376,7 @@ Scene load_scene_path(const std::string& spec, const LoadOptions& options) {
     const std::string first_ext = fs::path(files.front()).extension().string();
     if (first_ext != ".obj" && first_ext != ".OBJ")
       throw Error(files.front(), 0, "unknown scene format '" + first_ext + "' (supported: .obj, .ply, .aff, .gltf, .glb)");
-    scene = load_obj_sequence(files);
+    scene = load_obj_sequence(files, ObjReader::fast, frame_loading);
   }
   apply_shading(scene, options);
   return scene;

@@ -57,6 +57,11 @@ struct LoadOptions {
   /// is traced as before two-level scenes); unset or false: two levels where
   /// the scene has instances (Scene::instancing).
   std::optional<bool> flatten;
+  /// true (--stream-frames): an OBJ or PLY sequence's frames read as the
+  /// animation reaches them, the next while the current renders (each must
+  /// have frame 0's topology); unset or false: stored at load where they fit
+  /// in memory together, streamed where they do not (FrameLoading::automatic).
+  std::optional<bool> stream_frames;
 };
 
 class Catalog {
@@ -81,7 +86,7 @@ class Catalog;
 /// (forest's "mesh") is looked up in `catalog` (null: the built-in one).
 Scene load_scene_spec(const SceneSpec& spec, const std::string& scene_root, const LoadOptions& options = {},
                       const Catalog* catalog = nullptr);
-/// Loads a file, directory, glob or pattern by its extension (.obj).
+/// Loads a file, directory, glob or pattern by its extension (.obj; .ply for a pattern or glob of PLY files).
 Scene load_scene_path(const std::string& spec, const LoadOptions& options = {});
 /// A built-in catalog scene by name when there is one and no file of that
 /// name, else load_scene_path(); with a camera and a light (the library API

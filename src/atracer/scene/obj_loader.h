@@ -7,6 +7,7 @@
 
 #include "atracer/scene/frame_files.h"
 #include "atracer/scene/scene.h"
+#include "atracer/scene/streamed_frames.h"
 
 namespace atracer {
 
@@ -25,6 +26,14 @@ namespace atracer {
 /// after the loader's own checks; ObjReader::tinyobjloader always takes
 /// the second (the tests compare the two).
 enum class ObjReader { fast, tinyobjloader };
-Scene load_obj_sequence(const std::vector<std::string>& files, ObjReader reader = ObjReader::fast);
+///
+/// `loading`: the frames stored at load (their topologies compared), or
+/// streamed (StreamedFrames: each read when the animation reaches it, the
+/// next while the current one renders; every frame must then have frame
+/// 0's topology, and a later frame's warnings are not reported), or
+/// (automatic) stored where they fit in memory together, streamed where only
+/// three do.
+Scene load_obj_sequence(const std::vector<std::string>& files, ObjReader reader = ObjReader::fast,
+                        FrameLoading loading = FrameLoading::automatic);
 
 }  // namespace atracer

@@ -4,8 +4,10 @@
 /// elements and properties are read past. Errors name the file and the line
 /// (header and ASCII body) or the byte offset (binary body).
 #include <string>
+#include <vector>
 
 #include "atracer/scene/scene.h"
+#include "atracer/scene/streamed_frames.h"
 
 namespace atracer {
 
@@ -16,5 +18,13 @@ namespace atracer {
 /// PlyReader::generic reads every element so (the tests compare the two).
 enum class PlyReader { fast, generic };
 Scene load_ply(const std::string& path, PlyReader reader = PlyReader::fast);
+
+/// An animation given as one PLY file per frame (a frame pattern or glob,
+/// frame_files.h): frame 0 as load_ply reads it; every later frame must have
+/// its vertex count, faces (in the same order) and whether it has normals,
+/// else an Error names that frame's file. `loading`: stored, streamed or
+/// automatic, as load_obj_sequence's.
+Scene load_ply_sequence(const std::vector<std::string>& files, PlyReader reader = PlyReader::fast,
+                        FrameLoading loading = FrameLoading::automatic);
 
 }  // namespace atracer
