@@ -2,11 +2,18 @@
 #include <gtest/gtest.h>
 
 #include <atomic>
+#include <cstdint>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <string>
+#include <vector>
 #include <thread>
 #include <set>
 
 #include "atracer/core/box_test.h"
 #include "atracer/core/triangle.h"
+#include "atracer/util/aligned.h"
 #include "atracer/util/error.h"
 #include "atracer/util/parallel.h"
 #include "atracer/util/rng.h"
@@ -140,4 +147,49 @@ TEST(ErrorMessage, NamesFileAndLine) {
 }
 
 }  // namespace
+
+namespace {
+
+/// The VmFlags of the mapping holding `addr` (/proc/self/smaps), "" if none.
+std::string vm_flags_at(std::uintptr_t addr) {
+  std::ifstream smaps("/proc/self/smaps");
+  std::string line;
+  bool inside = false;
+  while (std::getline(smaps, line)) {
+    std::uintptr_t lo = 0, hi = 0;
+    char dash = 0;
+    std::istringstream range(line);
+    if (range >> std::hex >> lo >> dash >> hi && dash == '-' && line.find(':') > line.find(' ')) {
+      inside = lo <= addr && addr < hi;
+      continue;
+    }
+    if (inside && line.rfind("VmFlags:", 0) == 0) return line;
+  }
+  return "";
+}
+
+}  // namespace
+
+TEST(HugePages, ReserveHugeKeepsTheContentsAndAdvisesTheBlock) {
+  std::vector<std::uint32_t> v{1, 2, 3};
+  reserve_huge(v, 4u << 20);  // 16 MiB
+  ASSERT_GE(v.capacity(), 4u << 20);
+  EXPECT_EQ(v, (std::vector<std::uint32_t>{1, 2, 3}));
+  const auto block = reinterpret_cast<std::uintptr_t>(v.data());
+  v.resize(4u << 20, 7u);
+  EXPECT_EQ(reinterpret_cast<std::uintptr_t>(v.data()), block);  // no second allocation
+  EXPECT_EQ(v[2], 3u);
+  EXPECT_EQ(v.back(), 7u);
+  std::vector<std::uint32_t> small;
+  reserve_huge(small, 100);  // under 4 MiB: a plain reserve
+  EXPECT_GE(small.capacity(), 100u);
+  if (!std::filesystem::exists("/sys/kernel/mm/transparent_hugepage")) {
+    GTEST_SKIP() << "this kernel has no transparent huge pages, so nothing can be advised";
+  }
+  // The first 2 MiB boundary past the block's start lies in a mapping advised MADV_HUGEPAGE ("hg").
+  constexpr std::uintptr_t kHuge = std::uintptr_t{2} << 20;
+  const std::uintptr_t inner = (block + kHuge - 1) & ~(kHuge - 1);
+  EXPECT_NE(vm_flags_at(inner).find(" hg"), std::string::npos) << vm_flags_at(inner);
+}
+
 }  // namespace atracer

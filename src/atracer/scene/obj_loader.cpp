@@ -9,6 +9,7 @@
 #include "atracer/scene/obj_file.h"
 #include "atracer/scene/obj_text.h"
 #include "atracer/scene/streamed_frames.h"
+#include "atracer/util/aligned.h"
 #include "atracer/util/error.h"
 #include "atracer/util/file_io.h"
 #include "atracer/util/memory.h"
@@ -23,10 +24,10 @@ Topology triangulate(const ObjText& t, const std::vector<int>& usemtl_ids) {
   Topology out;
   std::size_t triangles = 0;
   for (const std::uint8_t n : t.face_sizes) triangles += n - 2u;
-  out.indices.reserve(3 * triangles);
-  out.texcoord_indices.reserve(3 * triangles);
-  out.normal_indices.reserve(3 * triangles);
-  out.material_ids.reserve(triangles);
+  reserve_huge(out.indices, 3 * triangles);
+  reserve_huge(out.texcoord_indices, 3 * triangles);
+  reserve_huge(out.normal_indices, 3 * triangles);
+  reserve_huge(out.material_ids, triangles);
   const std::int32_t* face = t.corners.data();
   for (std::size_t f = 0; f < t.faces(); ++f) {
     const std::size_t n = t.face_sizes[f];
@@ -72,7 +73,9 @@ ObjFile parse_obj(const std::string& path, ObjReader reader) {
 
 /// Three floats a point, as points.
 std::vector<Vec3> points_of(const std::vector<float>& xyz) {
-  std::vector<Vec3> p(xyz.size() / 3);
+  std::vector<Vec3> p;
+  reserve_huge(p, xyz.size() / 3);
+  p.resize(xyz.size() / 3);
   for (std::size_t i = 0; i < p.size(); ++i) p[i] = {xyz[3 * i], xyz[3 * i + 1], xyz[3 * i + 2]};
   return p;
 }

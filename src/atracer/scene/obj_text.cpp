@@ -4,6 +4,7 @@
 #include <cmath>
 #include <cstring>
 
+#include "atracer/util/aligned.h"
 #include "atracer/util/file_io.h"
 #include "atracer/util/parallel.h"
 
@@ -214,12 +215,12 @@ std::optional<ObjText> read_obj_text(std::string_view text, const std::string& p
   if (faces == 0 || static_cast<std::size_t>(max_v) > v / 3 || static_cast<std::size_t>(max_vt) > vt / 2 ||
       static_cast<std::size_t>(max_vn) > vn / 3)
     return std::nullopt;
-  out.vertices.reserve(v);
-  out.texcoords.reserve(vt);
-  out.normals.reserve(vn);
-  out.corners.reserve(corners);
-  out.face_sizes.reserve(faces);
-  out.face_usemtl.reserve(faces);
+  reserve_huge(out.vertices, v);
+  reserve_huge(out.texcoords, vt);
+  reserve_huge(out.normals, vn);
+  reserve_huge(out.corners, corners);
+  reserve_huge(out.face_sizes, faces);
+  reserve_huge(out.face_usemtl, faces);
   std::int32_t usemtls = 0;
   std::size_t lines = 0;
   for (const Chunk& c : chunks) {

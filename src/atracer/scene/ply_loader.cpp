@@ -12,6 +12,7 @@
 #include <sstream>
 #include <thread>
 
+#include "atracer/util/aligned.h"
 #include "atracer/util/error.h"
 #include "atracer/util/file_io.h"
 #include "atracer/util/memory.h"
@@ -169,8 +170,12 @@ bool fast_vertices(const std::string& path, const Element& e, Body& body, int xi
   if (stride == 0 || e.count > body.remaining() / stride) return false;
   const char* const bytes = body.data().data() + body.position();
   const std::size_t first = positions.size();
+  reserve_huge(positions, first + e.count);
   positions.resize(first + e.count);
-  if (with_normals) normals.resize(first + e.count);
+  if (with_normals) {
+    reserve_huge(normals, first + e.count);
+    normals.resize(first + e.count);
+  }
   auto at = [&](const char* rec, int k) {
     float v;
     std::memcpy(&v, rec + offset[static_cast<std::size_t>(k)], sizeof v);
@@ -215,6 +220,7 @@ bool fast_faces(const std::string& path, const Element& e, Body& body, std::size
   bool triangles = e.count <= body.remaining() / kTri;
   for (std::size_t r = 0; triangles && r < e.count; ++r) triangles = data[pos + r * kTri] == 3;
   if (triangles) {
+    reserve_huge(indices, first + 3 * e.count);
     indices.resize(first + 3 * e.count);
     std::atomic<bool> bad{false};
     parallel_chunks(e.count, threads, [&](std::size_t begin, std::size_t end) {
@@ -229,6 +235,7 @@ bool fast_faces(const std::string& path, const Element& e, Body& body, std::size
       indices.resize(first);
       return false;
     }
+    reserve_huge(material_ids, material_ids.size() + e.count);
     material_ids.resize(material_ids.size() + e.count, 0);
     body.seek(pos + e.count * kTri);
     return true;
@@ -372,9 +379,9 @@ Scene load_ply(const std::string& path, PlyReader reader) {
       for (const int k : {xi, yi, zi})
         if (e.props[static_cast<std::size_t>(k)].list)
           throw Error(path, e.line, "vertex property '" + e.props[static_cast<std::size_t>(k)].name + "' is a list, not a number");
-      positions.reserve(e.count);
+      reserve_huge(positions, e.count);
       with_normals = nxi >= 0 && nyi >= 0 && nzi >= 0;  // vertex normals: smooth shading
-      if (with_normals) normals.reserve(e.count);
+      if (with_normals) reserve_huge(normals, e.count);
     }
     if (reader == PlyReader::fast && format != Format::Ascii &&
         (format == Format::Little) == (std::endian::native == std::endian::little)) {

@@ -1,6 +1,7 @@
 #pragma once
 /// \file std::vector with over-aligned storage (node arrays start on a cache line).
 #include <cstddef>
+#include <cstdint>
 #include <new>
 #include <vector>
 
@@ -25,15 +26,42 @@ struct AlignedAllocator {
 template <class T, std::size_t Align = 64>
 using AlignedVector = std::vector<T, AlignedAllocator<T, Align>>;
 
+/// Advises the 2 MiB-aligned pages inside [p, p + bytes) as transparent huge
+/// pages (MADV_HUGEPAGE; where the system allows them only when asked, as
+/// Debian's default "madvise" mode does). A block as large as a loaded
+/// mesh's arrays then faults in 2 MiB at a time, not 4 KiB: on the 2-core VM
+/// a fresh 256 MB array took 910-990 ms to zero-fill in 4 KiB faults and
+/// 56-60 ms in huge ones. Blocks under 4 MiB are left alone.
+inline void advise_huge_pages(const void* p, std::size_t bytes) noexcept {
+  constexpr std::uintptr_t kHugePage = std::uintptr_t{2} << 20;
+  if (bytes < (std::size_t{4} << 20)) return;
+  const auto at = reinterpret_cast<std::uintptr_t>(p);
+  const std::size_t lead = (kHugePage - at % kHugePage) % kHugePage;          // to the first boundary
+  const std::size_t span = ((at + bytes) & ~(kHugePage - 1)) - at;            // to the last
+  char* const base = static_cast<char*>(const_cast<void*>(p));                // NOLINT(cppcoreguidelines-pro-type-const-cast): madvise's signature
+  if (span > lead) ::madvise(base + lead, span - lead, MADV_HUGEPAGE);  // advice: its failure changes nothing
+}
+
+/// Room for n elements in v (a std::vector or std::string that grows to n
+/// next), its fresh block advised as huge pages (advise_huge_pages) before
+/// anything touches it. Call before the resize that fills it.
+template <class Vector>
+void reserve_huge(Vector& v, std::size_t n) {
+  if (n <= v.capacity()) return;
+  v.reserve(n);
+  advise_huge_pages(v.data(), v.capacity() * sizeof(typename Vector::value_type));
+}
+
 /// Room for n elements in v, and an eighth more where it must grow: arrays
 /// a build sizes by its tree (packs by leaves, wide nodes by binary nodes)
 /// were reserved exactly, so the first frame whose tree was a few nodes
 /// larger than every earlier one's reallocated, zeroed and faulted in the
 /// whole array again (60 MB of packs at 1.6M triangles: that frame's build
-/// took 636-700 ms against 480 for the frames around it).
+/// took 636-700 ms against 480 for the frames around it). A fresh block is
+/// advised as huge pages (reserve_huge).
 template <class Vector>
 void reserve_growing(Vector& v, std::size_t n) {
-  if (n > v.capacity()) v.reserve(n + n / 8);
+  if (n > v.capacity()) reserve_huge(v, n + n / 8);
 }
 
 /// Working memory for plain data that its user writes before it reads: 64-byte

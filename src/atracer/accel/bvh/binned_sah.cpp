@@ -12,6 +12,7 @@
 #include "atracer/accel/common/parallel_build.h"
 #include "atracer/accel/common/traversal.h"
 #include "atracer/simd/simd.h"
+#include "atracer/util/aligned.h"
 #include "atracer/util/error.h"
 #include "atracer/util/parallel.h"
 
@@ -291,11 +292,12 @@ void build_binned_sah(std::size_t n, const BuildConfig& config, BinaryTree& out,
   config.validate();
   ATRACER_CHECK(n < 0x7f800000u, "too many primitives for 32-bit references");
   out.nodes.clear();
+  reserve_huge(out.prim_ids, n);
   out.prim_ids.resize(n);
   out.depth = 0;
   out.leaves = 0;
   if (n == 0) return;
-  out.nodes.reserve(2 * n - 1);
+  reserve_huge(out.nodes, 2 * n - 1);
   const unsigned threads = std::max(1u, config.threads);
 
   // The root's boxes.

@@ -10,6 +10,7 @@
 #include "atracer/accel/bvh/sah_bins.h"
 #include "atracer/accel/bvh/spatial_bins.h"
 #include "atracer/accel/common/build_tasks.h"
+#include "atracer/util/aligned.h"
 #include "atracer/util/error.h"
 
 namespace atracer {
@@ -190,8 +191,8 @@ void build_spatial_sah(std::span<const Triangle> tris, const BuildConfig& config
   Box4 root_box;
   for (const Ref& r : root.refs) root_box.extend(r.lo, r.hi);
   const Context cx{tris, config, leaf, root_box.half_area()};
-  out.prim_ids.reserve(spatial_reference_limit(n));
-  out.nodes.reserve(2 * spatial_reference_limit(n));
+  reserve_huge(out.prim_ids, spatial_reference_limit(n));
+  reserve_huge(out.nodes, 2 * spatial_reference_limit(n));
 
   // The nodes as tasks (build_tasks.h): a node of more than kSubtreeRefs
   // references is split on its own, its children becoming tasks; a smaller
