@@ -9,6 +9,7 @@
 #include "atracer/accel/common/traversal.h"
 #include "atracer/accel/common/tree_check.h"
 #include "atracer/util/error.h"
+#include "atracer/util/aligned.h"
 
 namespace atracer {
 
@@ -53,6 +54,7 @@ void Bih::build(const SceneView& scene, const BuildConfig& config) {
   // The encoding: 12-byte nodes in the tree's order; the leaves' packs, in
   // node order, filled in parallel.
   tris_.reserve(n, n / std::max(1u, config.max_leaf) + 1);
+  reserve_huge(nodes_, tree.nodes.size());
   nodes_.resize(tree.nodes.size());
   for (std::size_t k = 0; k < tree.nodes.size(); ++k) {
     const BihBuildNode& b = tree.nodes[k];

@@ -9,6 +9,7 @@
 #include "atracer/accel/common/tree_check.h"
 #include "atracer/simd/simd.h"
 #include "atracer/util/error.h"
+#include "atracer/util/aligned.h"
 
 namespace atracer {
 
@@ -27,6 +28,7 @@ void Bvh::build(const SceneView& scene, const BuildConfig& config) {
     make_build_refs(scene, config.threads, scratch_);
     build_binned_sah(n, config, tree_, scratch_);
   }
+  reserve_huge(tris_, tree_.prim_ids.size());
   tris_.resize(tree_.prim_ids.size());  // more than n where spatial splits put a triangle in two leaves
   load_triangles(scene);
   triangles_ = n;

@@ -9,6 +9,7 @@
 #include "atracer/accel/common/box_traversal.h"
 #include "atracer/accel/common/slot_nodes.h"
 #include "atracer/util/error.h"
+#include "atracer/util/aligned.h"
 
 namespace atracer {
 namespace {
@@ -47,6 +48,7 @@ void Bvh8::encode(const BinaryTree& tree, const WideTree<kW>& wide) {
   leaves_ = 0;
   depth_ = wide.depth;
   if (wide.nodes.empty()) return;
+  reserve_huge(nodes_, wide.nodes.size());
   nodes_.resize(wide.nodes.size());
   tris_.reserve(tree.prim_ids.size(), tree.leaves);
   for (std::size_t k = 0; k < wide.nodes.size(); ++k) {

@@ -27,9 +27,17 @@ namespace atracer {
 /// SlotOrder::most_cover_last, which is not the builders' business).
 inline void make_prim_refs(const SceneView& scene, unsigned threads, std::vector<PrimRef>& refs,
                            std::vector<Triangle>* triangles = nullptr, std::vector<float>* areas = nullptr) {
+  // Fresh arrays fault in by 2 MiB (reserve_huge); on later builds they are already there.
+  reserve_huge(refs, scene.triangle_count());
   refs.resize(scene.triangle_count());
-  if (triangles) triangles->resize(scene.triangle_count());
-  if (areas) areas->resize(scene.triangle_count());
+  if (triangles) {
+    reserve_huge(*triangles, scene.triangle_count());
+    triangles->resize(scene.triangle_count());
+  }
+  if (areas) {
+    reserve_huge(*areas, scene.triangle_count());
+    areas->resize(scene.triangle_count());
+  }
   parallel_chunks(refs.size(), threads, [&](std::size_t begin, std::size_t end) {
     for (std::size_t i = begin; i < end; ++i) {
       const Triangle t = scene.triangle(i);
@@ -85,8 +93,14 @@ inline void make_build_refs(const SceneView& scene, unsigned threads, BuildScrat
   const std::size_t n = scene.triangle_count();
   ATRACER_CHECK(n < 0x7f800000u, "too many primitives for 32-bit references");
   BuildRef* const refs = build_refs(scratch, n);
-  if (triangles) triangles->resize(n);
-  if (areas) areas->resize(n);
+  if (triangles) {
+    reserve_huge(*triangles, n);
+    triangles->resize(n);
+  }
+  if (areas) {
+    reserve_huge(*areas, n);
+    areas->resize(n);
+  }
   parallel_chunks(n, threads, [&](std::size_t begin, std::size_t end) {
     for (std::size_t i = begin; i < end; ++i) {
       const Triangle t = scene.triangle(i);
@@ -103,9 +117,13 @@ inline void make_build_refs(const SceneView& scene, unsigned threads, BuildScrat
 inline void copy_triangles(const SceneView& scene, unsigned threads, BuildScratch& scratch, std::vector<float>* areas = nullptr) {
   const std::size_t n = scene.triangle_count();
   ATRACER_CHECK(n < 0x7f800000u, "too many primitives for 32-bit references");
+  reserve_huge(scratch.triangles, n);
   scratch.triangles.resize(n);
   scratch.copied = true;
-  if (areas) areas->resize(n);
+  if (areas) {
+    reserve_huge(*areas, n);
+    areas->resize(n);
+  }
   parallel_chunks(n, threads, [&](std::size_t begin, std::size_t end) {
     for (std::size_t i = begin; i < end; ++i) {
       scratch.triangles[i] = scene.triangle(i);

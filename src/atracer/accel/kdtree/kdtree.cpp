@@ -10,6 +10,7 @@
 #include "atracer/accel/common/parallel_build.h"
 #include "atracer/util/blob.h"
 #include "atracer/util/error.h"
+#include "atracer/util/aligned.h"
 
 namespace atracer {
 
@@ -46,6 +47,7 @@ void KdTree::build(const SceneView& scene, const BuildConfig& config) {
   std::size_t leaves = 0;
   for (const KdBuildNode& k : tree.nodes) leaves += k.is_leaf() ? 1 : 0;
   tris_.reserve(tree.ids.size(), leaves);
+  reserve_huge(nodes_, tree.nodes.size());
   nodes_.resize(tree.nodes.size());
   for (std::size_t i = 0; i < tree.nodes.size(); ++i) {
     const KdBuildNode& k = tree.nodes[i];
