@@ -172,6 +172,15 @@ void expect_same_outcome(const std::string& path) {
   if (errors[0].empty() && errors[1].empty()) expect_same_scene(scenes[0], scenes[1], path);
 }
 
+TEST(ObjFast, LeavesAnExponentOfMoreThanFourDigitsToTinyobjloader) {
+  // Ten digits once overflowed the fast path's exponent (UBSan, hostile_numbers_test).
+  for (const char* e : {"1e2147483649", "1e-2147483649", "1e+00001", "1e99999999999999999999"}) {
+    const std::string path = write_obj("long_exponent", std::string("v ") + e + " 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n");
+    EXPECT_FALSE(fast_path_reads(path)) << e;
+    expect_same_outcome(path);
+  }
+}
+
 TEST(ObjFast, RandomFilesLoadOrFailAsWithTinyobjloader) {
   // Lines drawn from the constructs both readers meet, well formed or not
   // (fixed seed): every file must load the same, or fail with the same message.

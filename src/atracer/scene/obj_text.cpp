@@ -42,7 +42,10 @@ bool parse_number(const char* s, const char* end, float& out) {
     bool exp_negative = false;
     if (p < end && (*p == '+' || *p == '-')) exp_negative = *p++ == '-';
     int digits = 0;
-    for (; p < end && is_digit(*p); ++p, ++digits) exponent = exponent * 10 + (*p - '0');
+    // Past 4 digits the number is not the fast path's (the generic reader
+    // names it); they are counted, not accumulated, which would overflow.
+    for (; p < end && is_digit(*p); ++p, ++digits)
+      if (digits < 4) exponent = exponent * 10 + (*p - '0');
     if (digits == 0 || digits > 4) return false;
     if (exp_negative) exponent = -exponent;
   }
