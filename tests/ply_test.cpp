@@ -185,6 +185,13 @@ TEST(Ply, TheFastBinaryPathReadsAsTheGenericReader) {
   std::string cut = binary(m, false);
   cut.resize(cut.size() - 3);
   add("truncated", cut);
+  // The header's last line without its '\n' (the body swallowed into it):
+  // the fast path once took the body as starting a byte past the file's
+  // end and read past the buffer (fuzz_ply under ASan).
+  std::string no_newline = "ply\nformat binary_little_endian 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"
+                           "property float z\nelement face 2\nproperty list uchar int vertex_indices\nend_header\r";
+  no_newline += std::string(36, '\0');
+  add("header_without_newline", no_newline);
   // Left to the generic reader: double coordinates, a ushort-counted list, an extra face property.
   std::string d = "ply\nformat binary_little_endian 1.0\nelement vertex 3\nproperty double x\nproperty double y\nproperty double z\n"
                   "element face 1\nproperty list ushort int vertex_indices\nproperty uchar flags\nend_header\n";

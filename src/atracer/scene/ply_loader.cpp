@@ -100,7 +100,7 @@ class Body {
     if (format_ == Format::Ascii) throw Error(path_, line_, what);
     throw Error(path_, 0, what + " (at byte " + std::to_string(pos_) + ")");
   }
-  std::size_t remaining() const { return data_.size() - pos_; }
+  std::size_t remaining() const { return pos_ < data_.size() ? data_.size() - pos_ : 0; }
   /// Where the next value starts, and a jump there (the fast paths'; binary only).
   std::size_t position() const { return pos_; }
   void seek(std::size_t pos) { pos_ = pos; }
@@ -277,7 +277,7 @@ Scene load_ply(const std::string& path, PlyReader reader) {
     if (e == std::string::npos) e = data.size();
     out = data.substr(pos, e - pos);
     if (!out.empty() && out.back() == '\r') out.pop_back();
-    pos = e + 1;
+    pos = e < data.size() ? e + 1 : data.size();  // a last line without '\n' ends at the end, not past it
     ++line;
     return true;
   };
