@@ -77,12 +77,16 @@ bool parse_index(const char* b, const char* e, std::int32_t& out) {
   return v > 0;
 }
 
+/// A chunk's own array: large ones fault in by 2 MiB as they grow.
+template <class T>
+using ChunkArray = std::vector<T, HugePageAllocator<T>>;
+
 /// What one chunk of whole lines holds.
 struct Chunk {
-  std::vector<float> v, vt, vn;
-  std::vector<std::int32_t> corners;
-  std::vector<std::uint8_t> sizes;
-  std::vector<std::int32_t> usemtl;  ///< Per face: this chunk's usemtl line in effect, -1: one before the chunk.
+  ChunkArray<float> v, vt, vn;
+  ChunkArray<std::int32_t> corners;
+  ChunkArray<std::uint8_t> sizes;
+  ChunkArray<std::int32_t> usemtl;  ///< Per face: this chunk's usemtl line in effect, -1: one before the chunk.
   std::vector<std::string> material_lines;
   std::vector<std::size_t> material_line_numbers;  ///< Within the chunk, from 1.
   std::size_t lines = 0;                            ///< Lines read so far.
@@ -96,7 +100,7 @@ struct Chunk {
     const char *kb = nullptr, *ke = nullptr;
     if (!next_token(p, end, kb, ke) || *kb == '#') return true;
     const std::string_view key(kb, static_cast<std::size_t>(ke - kb));
-    auto numbers = [&](std::vector<float>& into, int n) {
+    auto numbers = [&](ChunkArray<float>& into, int n) {
       for (int i = 0; i < n; ++i) {
         const char *b = nullptr, *e = nullptr;
         float x = 0.0f;
@@ -175,8 +179,8 @@ struct Chunk {
   }
 };
 
-template <class T>
-void append(std::vector<T>& to, const std::vector<T>& from) {
+template <class T, class A>
+void append(std::vector<T>& to, const std::vector<T, A>& from) {
   to.insert(to.end(), from.begin(), from.end());
 }
 
@@ -184,8 +188,12 @@ void append(std::vector<T>& to, const std::vector<T>& from) {
 
 std::optional<ObjText> read_obj_text(std::string_view text, const std::string& path, unsigned threads) {
   if (std::memchr(text.data(), '\0', text.size())) return std::nullopt;  // the checks name the byte
-  // Chunks of whole lines, about 1 MiB each (the cuts, and so the result, do not depend on `threads`).
-  constexpr std::size_t kChunk = std::size_t{1} << 20;
+  // Chunks of whole lines, a 32nd of the file each, 1 to 16 MiB (the cuts
+  // do not depend on `threads`, and the result not on the cuts). Chunks of
+  // megabytes have arrays large enough for huge pages: at 1 MiB each, the
+  // many small arrays a 258 MB file's chunks grew by doubling faulted in by
+  // 4 KiB (a third of its load).
+  const std::size_t kChunk = std::clamp(text.size() / 32, std::size_t{1} << 20, std::size_t{16} << 20);
   std::vector<std::size_t> cuts{0};
   while (cuts.back() < text.size()) {
     std::size_t c = std::min(text.size(), cuts.back() + kChunk);

@@ -64,6 +64,30 @@ void reserve_growing(Vector& v, std::size_t n) {
   if (n > v.capacity()) reserve_huge(v, n + n / 8);
 }
 
+/// An allocator for vectors that grow by themselves to many megabytes (a
+/// loader's per-chunk arrays): a block of 4 MiB or more starts on a 2 MiB
+/// boundary and is advised as huge pages (advise_huge_pages) before the
+/// vector moves anything into it, which reserve_huge cannot do for a vector
+/// that grows by doubling. Smaller blocks are 64-byte aligned.
+template <class T>
+struct HugePageAllocator {
+  using value_type = T;
+  HugePageAllocator() = default;
+  template <class U>
+  HugePageAllocator(const HugePageAllocator<U>&) noexcept {}  // NOLINT(google-explicit-constructor)
+  T* allocate(std::size_t n) {
+    void* p = ::operator new(n * sizeof(T), std::align_val_t{align_for(n)});
+    advise_huge_pages(p, n * sizeof(T));
+    return static_cast<T*>(p);
+  }
+  void deallocate(T* p, std::size_t n) noexcept { ::operator delete(p, std::align_val_t{align_for(n)}); }
+  template <class U>
+  bool operator==(const HugePageAllocator<U>&) const noexcept { return true; }
+
+ private:
+  static std::size_t align_for(std::size_t n) { return n * sizeof(T) >= (std::size_t{4} << 20) ? std::size_t{2} << 20 : 64; }
+};
+
 /// Working memory for plain data that its user writes before it reads: 64-byte
 /// aligned, grown (never shrunk) without being zeroed, and, from 4 MiB on,
 /// advised as transparent huge pages. An AlignedVector<std::byte> zeroed
