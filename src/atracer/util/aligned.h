@@ -32,9 +32,16 @@ using AlignedVector = std::vector<T, AlignedAllocator<T, Align>>;
 /// mesh's arrays then faults in 2 MiB at a time, not 4 KiB: on the 2-core VM
 /// a fresh 256 MB array took 910-990 ms to zero-fill in 4 KiB faults and
 /// 56-60 ms in huge ones. Blocks under 4 MiB are left alone.
+inline constexpr std::size_t kHugePage = std::size_t{2} << 20;   ///< A transparent huge page.
+inline constexpr std::size_t kHugeBlock = std::size_t{4} << 20;  ///< The smallest block advised.
+
+/// The alignment of a fresh block of `bytes` that is to be advised: a huge
+/// page's from kHugeBlock on (so that every page of it can be huge), else a
+/// cache line's.
+constexpr std::size_t huge_block_alignment(std::size_t bytes) { return bytes >= kHugeBlock ? kHugePage : 64; }
+
 inline void advise_huge_pages(const void* p, std::size_t bytes) noexcept {
-  constexpr std::uintptr_t kHugePage = std::uintptr_t{2} << 20;
-  if (bytes < (std::size_t{4} << 20)) return;
+  if (bytes < kHugeBlock) return;
   const auto at = reinterpret_cast<std::uintptr_t>(p);
   const std::size_t lead = (kHugePage - at % kHugePage) % kHugePage;          // to the first boundary
   const std::size_t span = ((at + bytes) & ~(kHugePage - 1)) - at;            // to the last
@@ -85,7 +92,7 @@ struct HugePageAllocator {
   bool operator==(const HugePageAllocator<U>&) const noexcept { return true; }
 
  private:
-  static std::size_t align_for(std::size_t n) { return n * sizeof(T) >= (std::size_t{4} << 20) ? std::size_t{2} << 20 : 64; }
+  static std::size_t align_for(std::size_t n) { return huge_block_alignment(n * sizeof(T)); }
 };
 
 /// Working memory for plain data that its user writes before it reads: 64-byte
@@ -118,11 +125,10 @@ class ScratchBytes {
   std::byte* room(std::size_t bytes) {
     if (bytes > size_) {
       release();
-      const std::size_t align = bytes >= kHuge ? kHugeAlign : 64;
-      data_ = static_cast<std::byte*>(::operator new(bytes, std::align_val_t{align}));
+      align_ = huge_block_alignment(bytes);
+      data_ = static_cast<std::byte*>(::operator new(bytes, std::align_val_t{align_}));
       size_ = bytes;
-      align_ = align;
-      if (align == kHugeAlign) ::madvise(data_, bytes & ~(kHugeAlign - 1), MADV_HUGEPAGE);
+      advise_huge_pages(data_, bytes);
     }
     return data_;
   }
@@ -131,9 +137,6 @@ class ScratchBytes {
   std::byte* data() const { return data_; }
 
  private:
-  // Blocks of kHuge bytes or more start on a 2 MiB boundary, the huge
-  // pages' own, which madvise needs to use them; smaller ones on 64 bytes.
-  static constexpr std::size_t kHugeAlign = std::size_t{2} << 20, kHuge = std::size_t{4} << 20;
   void release() noexcept {
     if (data_) ::operator delete(data_, std::align_val_t{align_});
     data_ = nullptr;

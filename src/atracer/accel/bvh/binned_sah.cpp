@@ -342,12 +342,7 @@ void build_binned_sah(std::size_t n, const BuildConfig& config, BinaryTree& out,
   out.nodes.emplace_back();
   tasks.lay_out(
       [&](const Tasks::Record& rec, std::uint32_t first) {
-        out.depth = std::max(out.depth, rec.task.depth);
-        out.nodes.resize(first + 2);
-        BvhNode& node = out.nodes[rec.node];
-        node.bounds = rec.task.bounds.bbox();
-        node.first = first;
-        node.count = 0;
+        lay_out_split_node(out, rec.node, first, rec.task.bounds.bbox(), rec.task.depth);
       },
       [&](const Tasks::Record& rec) {
         append_subtree(out.nodes, rec.node, rec.built.nodes, [](BvhNode node, std::uint32_t base) {

@@ -2,6 +2,7 @@
 /// \file The canonical binary BVH and its binned-SAH builder (Wald 2007,
 /// "On fast construction of SAH-based bounding volume hierarchies"). The BVH
 /// uses it directly; wider layouts (SBVH) convert from it.
+#include <algorithm>
 #include <bit>
 #include <cstdint>
 #include <span>
@@ -34,6 +35,18 @@ struct BinaryTree {
   unsigned depth = 0;                   ///< Levels (a lone root leaf is 1).
   std::size_t leaves = 0;
 };
+
+/// A node a task-parallel build split on its own, laid out (BuildTasks::
+/// lay_out's split callback): `node` an inner node over `bounds` whose
+/// children are nodes first and first + 1 (room made for them), at `depth`.
+inline void lay_out_split_node(BinaryTree& out, std::uint32_t node, std::uint32_t first, const BBox& bounds, unsigned depth) {
+  out.depth = std::max(out.depth, depth);
+  out.nodes.resize(first + 2);
+  BvhNode& n = out.nodes[node];
+  n.bounds = bounds;
+  n.first = first;
+  n.count = 0;
+}
 
 /// Below this depth splits are SAH; deeper nodes split at the object median,
 /// which bounds depth by this plus log2(n) whatever the input.

@@ -9,6 +9,29 @@ namespace atracer {
 namespace sah {
 namespace {
 
+/// Where an axis is known only at run time (cut_corners' A).
+constexpr int kAnyAxis = -1;
+
+/// The boxes of a triangle's corners and edge crossings on either side of
+/// the plane at `pos` on axis A (or, A = kAnyAxis, on `axis`): unclipped.
+/// An axis known at compile time keeps each lane's read out of memory.
+template <int A>
+void cut_corners(const Corners& t, int axis, float pos, Box4& l, Box4& r) {
+  const int ax = A == kAnyAxis ? axis : A;
+  for (int i = 0; i < 3; ++i) {
+    const f4 a = t.p[i], b = t.p[i == 2 ? 0 : i + 1];
+    const float ad = a[ax], bd = b[ax];
+    if (ad <= pos) l.extend(a);
+    if (ad >= pos) r.extend(a);
+    if ((ad < pos && bd > pos) || (ad > pos && bd < pos)) {
+      f4 p = a + (b - a) * f4::broadcast((pos - ad) / (bd - ad));
+      p.set(ax, pos);
+      l.extend(p);
+      r.extend(p);
+    }
+  }
+}
+
 /// A part's box a few ulps out (the crossings are rounded), then within
 /// `box` and on its side of the plane; empty where nothing is left.
 void finish(Box4& x, const Box4& box, int axis, float pos, bool is_left) {
@@ -28,18 +51,7 @@ void finish(Box4& x, const Box4& box, int axis, float pos, bool is_left) {
 
 void split_parts(const Corners& t, const Box4& box, int axis, float pos, Box4& left, Box4& right) {
   Box4 l, r;
-  for (int i = 0; i < 3; ++i) {
-    const f4 a = t.p[i], b = t.p[i == 2 ? 0 : i + 1];
-    const float ad = a[axis], bd = b[axis];
-    if (ad <= pos) l.extend(a);
-    if (ad >= pos) r.extend(a);
-    if ((ad < pos && bd > pos) || (ad > pos && bd < pos)) {
-      f4 p = a + (b - a) * f4::broadcast((pos - ad) / (bd - ad));
-      p.set(axis, pos);
-      l.extend(p);
-      r.extend(p);
-    }
-  }
+  cut_corners<kAnyAxis>(t, axis, pos, l, r);
   finish(l, box, axis, pos, true);
   finish(r, box, axis, pos, false);
   left = l;
@@ -55,18 +67,7 @@ namespace {
 template <int A>
 void cut(const Corners& t, const Box4& box, float pos, Box4& left, Box4& right) {
   Box4 l, r;
-  for (int i = 0; i < 3; ++i) {
-    const f4 a = t.p[i], b = t.p[i == 2 ? 0 : i + 1];
-    const float ad = a[A], bd = b[A];
-    if (ad <= pos) l.extend(a);
-    if (ad >= pos) r.extend(a);
-    if ((ad < pos && bd > pos) || (ad > pos && bd < pos)) {
-      f4 p = a + (b - a) * f4::broadcast((pos - ad) / (bd - ad));
-      p.set(A, pos);
-      l.extend(p);
-      r.extend(p);
-    }
-  }
+  cut_corners<A>(t, A, pos, l, r);
   left.lo = simd::max(l.lo, box.lo);
   left.hi = simd::min(l.hi, box.hi);
   right.lo = simd::max(r.lo, box.lo);

@@ -220,14 +220,7 @@ void build_spatial_sah(std::span<const Triangle> tris, const BuildConfig& config
   // order so far).
   out.nodes.emplace_back();
   tasks.lay_out(
-      [&](const Tasks::Record& rec, std::uint32_t first) {
-        out.depth = std::max(out.depth, rec.task.depth);
-        out.nodes.resize(first + 2);
-        BvhNode& node = out.nodes[rec.node];
-        node.bounds = *rec.split;
-        node.first = first;
-        node.count = 0;
-      },
+      [&](const Tasks::Record& rec, std::uint32_t first) { lay_out_split_node(out, rec.node, first, *rec.split, rec.task.depth); },
       [&](const Tasks::Record& rec) {
         const auto prim_base = static_cast<std::uint32_t>(out.prim_ids.size());
         out.prim_ids.insert(out.prim_ids.end(), rec.built.prim_ids.begin(), rec.built.prim_ids.end());
