@@ -6,7 +6,8 @@ import pytest
 
 import atracer
 
-from test_atracer import numpy_moller_trumbore, rays_at, soup
+from soups import rays_at, soup
+from test_atracer import numpy_moller_trumbore
 
 MOTION = ["bvh8", "brute"] + [s for s in ("embree",) if s in atracer.structures()]
 
