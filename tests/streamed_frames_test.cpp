@@ -56,7 +56,9 @@ TEST(StreamedFrames, InOrderEveryFrameIsPrefetchedAndAJumpReadsItsOwn) {
   for (const std::size_t k : {1u, 3u, 5u, 7u}) {
     strided.positions(k, p);
     EXPECT_EQ(p[0].x, static_cast<float>(k));
-    if (k == 3) EXPECT_EQ(strided.misses(), 2u);
+    if (k == 3) {
+      EXPECT_EQ(strided.misses(), 2u);
+    }
   }
   EXPECT_EQ(strided.misses(), 2u) << "5 and 7 were read while the frame before them was handed over";
 }

@@ -66,7 +66,7 @@ Scene scaled_scene(const Scene& base, Mesh& mesh, std::size_t n, const std::stri
   s.vertex_count = mesh.positions.size();
   s.material_ids.assign(n, 0);
   s.materials.emplace_back();
-  s.frames = std::make_shared<StoredFrames>(std::vector<std::vector<Vec3>>{mesh.positions});
+  s.frames = StoredFrames::one(mesh.positions);
   s.camera = base.camera;
   s.light = base.light;
   s.has_camera = s.has_light = true;

@@ -169,7 +169,7 @@ std::shared_ptr<const Instancing> aff_instances(const Scene& flat, const std::sh
         const std::size_t n = positions.size();
         still_positions.push_back(positions);
         inst->meshes.push_back(mesh_scene(name, n, std::move(indices),
-                                          std::make_shared<StoredFrames>(std::vector<std::vector<Vec3>>{std::move(positions)})));
+                                          StoredFrames::one(std::move(positions))));
         mesh = static_cast<std::uint32_t>(inst->meshes.size() - 1);
         by_content.emplace(h, mesh);
       }

@@ -34,14 +34,10 @@ Scene still_mesh(const Scene& in_scene) {
   m.normal_indices = in.normal_indices;
   m.smooth = in.smooth;
   m.materials = in.materials;
-  std::vector<std::vector<Vec3>> normals;
-  if (!in.normal_indices.empty()) {
-    normals.emplace_back();
-    in.frames->normals(0, normals.back());
-  }
-  std::vector<Vec3> positions;
+  std::vector<Vec3> positions, normals;
+  if (!in.normal_indices.empty()) in.frames->normals(0, normals);
   in.frames->positions(0, positions);
-  m.frames = std::make_shared<StoredFrames>(std::vector<std::vector<Vec3>>{std::move(positions)}, std::move(normals));
+  m.frames = StoredFrames::one(std::move(positions), std::move(normals));
   m.warnings = in.warnings;
   m.validate();
   return m;

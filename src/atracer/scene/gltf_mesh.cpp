@@ -45,15 +45,13 @@ std::string MeshData::attribute_at(std::size_t v, const std::string& name) const
 
 Scene MeshData::rigid() const& {
   Scene m = mesh;
-  if (normals.empty()) m.frames = std::make_shared<StoredFrames>(std::vector<std::vector<Vec3>>{positions});
-  else m.frames = std::make_shared<StoredFrames>(std::vector<std::vector<Vec3>>{positions}, std::vector<std::vector<Vec3>>{normals});
+  m.frames = StoredFrames::one(positions, normals);
   return m;
 }
 
 Scene MeshData::rigid() && {
   Scene m = std::move(mesh);
-  if (normals.empty()) m.frames = std::make_shared<StoredFrames>(std::vector<std::vector<Vec3>>{std::move(positions)});
-  else m.frames = std::make_shared<StoredFrames>(std::vector<std::vector<Vec3>>{std::move(positions)}, std::vector<std::vector<Vec3>>{std::move(normals)});
+  m.frames = StoredFrames::one(std::move(positions), std::move(normals));
   return m;
 }
 

@@ -202,13 +202,16 @@ Scene load_obj_sequence(const std::vector<std::string>& files, ObjReader reader,
   // topology; any other difference (vertices, faces, coordinates, normals)
   // gives the frame its own, and the sequence Scene::topologies.
   std::vector<std::vector<Vec3>> frames, normals;
+  // (One file has one topology, the scene's own: no copy of it to compare.)
   std::vector<std::shared_ptr<const FrameTopology>> topologies;
-  Topology t0;
-  t0.indices = scene.indices;
-  t0.material_ids = scene.material_ids;
-  t0.texcoord_indices = scene.texcoord_indices;
-  t0.normal_indices = scene.normal_indices;
-  topologies.push_back(topology_of(first, std::move(t0), files.front(), nullptr, scene.warnings));
+  if (files.size() > 1) {
+    Topology t0;
+    t0.indices = scene.indices;
+    t0.material_ids = scene.material_ids;
+    t0.texcoord_indices = scene.texcoord_indices;
+    t0.normal_indices = scene.normal_indices;
+    topologies.push_back(topology_of(first, std::move(t0), files.front(), nullptr, scene.warnings));
+  }
   if (stream) {
     scene.frames = streamed_frames(files, reader, std::move(first), topologies.front(), !scene.normal_indices.empty());
     scene.sanitize_materials();

@@ -456,12 +456,8 @@ Scene load_ply(const std::string& path, PlyReader reader) {
   if (scene.indices.empty()) throw Error(path, 0, "no faces: the file holds no triangles");
   scene.vertex_count = positions.size();
   scene.materials.emplace_back();
-  std::vector<std::vector<Vec3>> normal_frames;
-  if (with_normals) {
-    scene.normal_indices = scene.indices;  // one normal per vertex
-    normal_frames.push_back(std::move(normals));
-  }
-  scene.frames = std::make_shared<StoredFrames>(std::vector<std::vector<Vec3>>{std::move(positions)}, std::move(normal_frames));
+  if (with_normals) scene.normal_indices = scene.indices;  // one normal per vertex
+  scene.frames = StoredFrames::one(std::move(positions), std::move(normals));
   scene.validate();
   return scene;
 }

@@ -181,7 +181,7 @@ Scene make_marbles(const MarblesParams& p) {
     for (std::uint32_t& i : m.indices) i -= base;
     m.material_ids.assign(tris, 0);
     m.materials = {Material{}};
-    m.frames = std::make_shared<StoredFrames>(std::vector<std::vector<Vec3>>{std::move(pos)});
+    m.frames = StoredFrames::one(std::move(pos));
     m.validate();
     return m;
   };
@@ -212,7 +212,7 @@ Scene make_sphere(Vec3 centre, float radius, unsigned rings, const Material& mat
   scene.indices = std::move(mb.indices);
   scene.material_ids = std::move(mb.material_ids);
   scene.materials = {material};
-  scene.frames = std::make_shared<StoredFrames>(std::vector<std::vector<Vec3>>{mb.positions});
+  scene.frames = StoredFrames::one(mb.positions);
   scene.validate();
   return scene;
 }
@@ -300,7 +300,7 @@ Scene make_closed_mesh(const std::string& kind, unsigned level) {
   scene.indices = std::move(idx);
   scene.material_ids.assign(scene.indices.size() / 3, 0);
   scene.materials = {colored("default", {0.8f, 0.6f, 0.4f})};
-  scene.frames = std::make_shared<StoredFrames>(std::vector<std::vector<Vec3>>{std::move(pos)});
+  scene.frames = StoredFrames::one(std::move(pos));
   scene.validate();
   return scene;
 }

@@ -186,7 +186,7 @@ Scene make_rigid(const Scene& base_in, unsigned frames, std::uint64_t seed, unsi
     for (std::size_t v = 0; v < pos.size(); ++v) m.indices[v] = static_cast<std::uint32_t>(v);
     m.material_ids.assign(pos.size() / 3, 0);
     m.materials = {Material{}};
-    m.frames = std::make_shared<StoredFrames>(std::vector<std::vector<Vec3>>{std::move(pos)});
+    m.frames = StoredFrames::one(std::move(pos));
     m.validate();
     inst->meshes.push_back(std::move(m));
     inst->instances.push_back({static_cast<std::uint32_t>(inst->meshes.size() - 1)});

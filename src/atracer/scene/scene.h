@@ -71,6 +71,14 @@ class StoredFrames final : public FrameSource {
  public:
   explicit StoredFrames(std::vector<std::vector<Vec3>> frames, std::vector<std::vector<Vec3>> normals = {})
       : frames_(std::move(frames)), normals_(std::move(normals)) {}
+  /// One frame, its arrays moved in. (A braced list of vectors would copy
+  /// them: an initializer_list's elements are const; 38 MB at 6.4M triangles.)
+  static std::shared_ptr<StoredFrames> one(std::vector<Vec3> positions, std::vector<Vec3> normals = {}) {
+    std::vector<std::vector<Vec3>> frames(1), normal_frames;
+    frames[0] = std::move(positions);
+    if (!normals.empty()) normal_frames.push_back(std::move(normals));
+    return std::make_shared<StoredFrames>(std::move(frames), std::move(normal_frames));
+  }
   std::size_t frame_count() const override { return frames_.size(); }
   void positions(std::size_t frame, std::vector<Vec3>& out) const override { out = frames_.at(frame); }
   std::size_t normal_count() const override { return normals_.empty() ? 0 : normals_.front().size(); }
