@@ -132,6 +132,44 @@ TEST(ObjFast, ReadsEachConstructAsTinyobjloaderDoes) {
   }
 }
 
+TEST(ObjFast, ReadsAFileOfManyChunksAsTinyobjloaderDoes) {
+  // About 4 MiB: chunks of 1 MiB, each fanning its own faces. Normals first
+  // appear in a later chunk (the earlier chunks' corners have none), usemtl
+  // lines fall in different chunks, and in the second file one face of the
+  // last chunk has no texture coordinate (so the file has none).
+  for (const bool one_without_vt : {false, true}) {
+    std::string text = "mtllib m.mtl\n";
+    const int n = 230;
+    for (int y = 0; y <= n; ++y)
+      for (int x = 0; x <= n; ++x) text += "v " + std::to_string(x) + " " + std::to_string(y) + " " + std::to_string((x * y) % 5) + ".25\n";
+    text += "vt 0 0\nvt 1 0\nvt 1 1\nvn 0 0 1\nvn 0 1 0\n";
+    int quad = 0;
+    for (int y = 0; y < n; ++y)
+      for (int x = 0; x < n; ++x, ++quad) {
+        const int a = y * (n + 1) + x + 1, b = a + 1, c = a + n + 2, d = a + n + 1;
+        const int third = quad * 3 / (n * n);  // 0, 1, 2: through the file
+        if (quad == n * n / 4) text += "usemtl red\n";
+        if (quad == n * n / 2) text += "usemtl blue\n";
+        if (quad == 3 * n * n / 4) text += "usemtl green\n";
+        auto corner = [&](int v, int t) {
+          std::string s = " " + std::to_string(v) + "/" + std::to_string(t);
+          if (third == 1) s += "/" + std::to_string(1 + quad % 2);
+          return s;
+        };
+        if (one_without_vt && quad == n * n - 2) text += "f " + std::to_string(a) + " " + std::to_string(b) + " " + std::to_string(c) + "\n";
+        else if (quad % 3 == 0) text += "f" + corner(a, 1) + corner(b, 2) + corner(c, 3) + corner(d, 1) + "\n";
+        else text += "f" + corner(a, 1) + corner(b, 2) + corner(c, 3) + "\nf" + corner(a, 1) + corner(c, 3) + corner(d, 2) + "\n";
+      }
+    ASSERT_GT(text.size(), std::size_t{3} << 20);
+    const std::string path = write_obj(one_without_vt ? "chunks_without_vt" : "chunks", text, kMtl);
+    EXPECT_TRUE(fast_path_reads(path));
+    expect_same_load({path});
+    const Scene s = load_obj_sequence({path}, ObjReader::fast);
+    EXPECT_EQ(s.texcoord_indices.empty(), one_without_vt);
+    EXPECT_FALSE(s.normal_indices.empty());
+  }
+}
+
 TEST(ObjFast, LeavesWhatItDoesNotReadToTinyobjloader) {
   const std::string tri = "v 0 0 0\nv 1 0 0\nv 0 1 0\n";
   const std::vector<std::pair<const char*, std::string>> cases = {

@@ -13,41 +13,30 @@
 #include "atracer/util/error.h"
 #include "atracer/util/file_io.h"
 #include "atracer/util/memory.h"
+#include "atracer/util/parallel.h"
 
 namespace fs = std::filesystem;
 
 namespace atracer {
 namespace {
 
-/// The fast path's faces, fanned as triangulate() fans tinyobjloader's.
-Topology triangulate(const ObjText& t, const std::vector<int>& usemtl_ids) {
+/// The fast path's triangles as the loader's topology: each triangle's
+/// usemtl line mapped to its material (0: the default), in place.
+Topology topology_of_text(ObjText& t, const std::vector<int>& usemtl_ids, unsigned threads) {
   Topology out;
-  std::size_t triangles = 0;
-  for (const std::uint8_t n : t.face_sizes) triangles += n - 2u;
-  reserve_huge(out.indices, 3 * triangles);
-  reserve_huge(out.texcoord_indices, 3 * triangles);
-  reserve_huge(out.normal_indices, 3 * triangles);
-  reserve_huge(out.material_ids, triangles);
-  const std::int32_t* face = t.corners.data();
-  for (std::size_t f = 0; f < t.faces(); ++f) {
-    const std::size_t n = t.face_sizes[f];
-    const std::int32_t u = t.face_usemtl[f];
-    const int mat = u >= 0 && static_cast<std::size_t>(u) < usemtl_ids.size() ? usemtl_ids[static_cast<std::size_t>(u)] : -1;
-    for (std::size_t k = 1; k + 1 < n; ++k) {
-      for (const std::size_t c : {std::size_t{0}, k, k + 1}) {
-        const std::int32_t* corner = face + 3 * c;
-        out.indices.push_back(static_cast<std::uint32_t>(corner[0]));
-        if (corner[1] < 0) out.has_texcoords = false;
-        out.texcoord_indices.push_back(static_cast<std::uint32_t>(std::max(corner[1], 0)));
-        if (corner[2] >= 0) out.has_normals = true;
-        out.normal_indices.push_back(corner[2] >= 0 ? static_cast<std::uint32_t>(corner[2]) : kInvalidId);
-      }
-      out.material_ids.push_back(static_cast<std::uint32_t>(mat + 1));
+  out.has_texcoords = t.has_texcoords;
+  out.has_normals = t.has_normals;
+  parallel_chunks(t.usemtl.size(), threads, [&](std::size_t begin, std::size_t end) {
+    for (std::size_t i = begin; i < end; ++i) {
+      const std::uint32_t u = t.usemtl[i];
+      const int mat = u >= 1 && u <= usemtl_ids.size() ? usemtl_ids[u - 1] : -1;
+      t.usemtl[i] = static_cast<std::uint32_t>(mat + 1);
     }
-    face += 3 * n;
-  }
-  if (!out.has_texcoords) out.texcoord_indices.clear();
-  if (!out.has_normals) out.normal_indices.clear();
+  }, 65536);
+  out.indices = std::move(t.indices);
+  out.texcoord_indices = std::move(t.texcoord_indices);
+  out.normal_indices = std::move(t.normal_indices);
+  out.material_ids = std::move(t.usemtl);
   return out;
 }
 
@@ -57,11 +46,12 @@ ObjFile parse_obj(const std::string& path, ObjReader reader) {
   std::string text = read_input_file(path, "OBJ file");
   ObjFile out;
   if (reader == ObjReader::fast) {
-    if (std::optional<ObjText> fast = read_obj_text(text, path, std::max(1u, std::thread::hardware_concurrency()))) {
+    const unsigned threads = std::max(1u, std::thread::hardware_concurrency());
+    if (std::optional<ObjText> fast = read_obj_text(text, path, threads)) {
       std::string().swap(text);
       std::vector<int> usemtl_ids;
       read_obj_materials(path, fast->material_lines, fast->material_line_numbers, out, usemtl_ids);
-      out.topology = triangulate(*fast, usemtl_ids);
+      out.topology = topology_of_text(*fast, usemtl_ids, threads);
       out.vertices = std::move(fast->vertices);
       out.normals = std::move(fast->normals);
       out.texcoords = std::move(fast->texcoords);
@@ -76,7 +66,9 @@ std::vector<Vec3> points_of(const std::vector<float>& xyz) {
   std::vector<Vec3> p;
   reserve_huge(p, xyz.size() / 3);
   p.resize(xyz.size() / 3);
-  for (std::size_t i = 0; i < p.size(); ++i) p[i] = {xyz[3 * i], xyz[3 * i + 1], xyz[3 * i + 2]};
+  parallel_chunks(p.size(), std::max(1u, std::thread::hardware_concurrency()), [&](std::size_t begin, std::size_t end) {
+    for (std::size_t i = begin; i < end; ++i) p[i] = {xyz[3 * i], xyz[3 * i + 1], xyz[3 * i + 2]};
+  }, 65536);
   return p;
 }
 

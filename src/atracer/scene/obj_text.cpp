@@ -4,6 +4,7 @@
 #include <cmath>
 #include <cstring>
 
+#include "atracer/core/ray.h"
 #include "atracer/util/aligned.h"
 #include "atracer/util/file_io.h"
 #include "atracer/util/parallel.h"
@@ -81,17 +82,21 @@ bool parse_index(const char* b, const char* e, std::int32_t& out) {
 template <class T>
 using ChunkArray = std::vector<T, HugePageAllocator<T>>;
 
-/// What one chunk of whole lines holds.
+/// What one chunk of whole lines holds: its numbers, and its faces fanned
+/// into triangles as the tinyobjloader path's triangulate() fans them (0, k, k+1).
 struct Chunk {
   ChunkArray<float> v, vt, vn;
-  ChunkArray<std::int32_t> corners;
-  ChunkArray<std::uint8_t> sizes;
-  ChunkArray<std::int32_t> usemtl;  ///< Per face: this chunk's usemtl line in effect, -1: one before the chunk.
+  ChunkArray<std::uint32_t> tv, tvt, tvn;  ///< 3 a triangle: 0-based vertex, texture coordinate and normal indices.
+  /// Per triangle: which of this chunk's usemtl lines is in effect, from 1 (0: the one before the chunk).
+  ChunkArray<std::uint32_t> tusemtl;
   std::vector<std::string> material_lines;
   std::vector<std::size_t> material_line_numbers;  ///< Within the chunk, from 1.
   std::size_t lines = 0;                            ///< Lines read so far.
-  std::int32_t usemtls = 0;
+  std::uint32_t usemtls = 0;
   std::int32_t max_v = 0, max_vt = 0, max_vn = 0;  ///< Largest 1-based index of each kind.
+  /// Every corner so far has a texture coordinate (else tvt is dropped: the
+  /// file's are); some corner has a normal (tvn is kept from the first).
+  bool all_vt = true, any_vn = false;
   bool ok = true;
 
   /// Reads a line [p, end) (its end removed); false where the fast path does not apply.
@@ -131,9 +136,12 @@ struct Chunk {
   }
 
   bool face(const char* p, const char* end) {
+    std::int32_t corner[255][3];  // 1-based v, vt, vn (0: none)
     unsigned n = 0;
+    bool face_vn = false;
     const char *b = nullptr, *e = nullptr;
     while (next_token(p, end, b, e)) {
+      if (n == 255) return false;
       // v, v/vt, v/vt/vn or v//vn
       const char* s1 = std::find(b, e, '/');
       std::int32_t iv = 0, it = 0, in = 0;
@@ -147,17 +155,30 @@ struct Chunk {
           if (!parse_index(s2 + 1, e, in)) return false;
         }
       }
-      corners.push_back(iv - 1);
-      corners.push_back(it - 1);
-      corners.push_back(in - 1);
+      corner[n][0] = iv;
+      corner[n][1] = it;
+      corner[n][2] = in;
       max_v = std::max(max_v, iv);
       max_vt = std::max(max_vt, it);
       max_vn = std::max(max_vn, in);
-      if (++n > 255) return false;
+      face_vn |= in > 0;
+      ++n;
     }
     if (n < 3) return false;
-    sizes.push_back(static_cast<std::uint8_t>(n));
-    usemtl.push_back(usemtls - 1);
+    for (unsigned c = 0; c < n && all_vt; ++c) all_vt = corner[c][1] > 0;
+    if (!all_vt) ChunkArray<std::uint32_t>().swap(tvt);
+    if (face_vn && !any_vn) {
+      any_vn = true;
+      tvn.assign(tv.size(), kInvalidId);
+    }
+    for (unsigned k = 1; k + 1 < n; ++k) {
+      for (const unsigned c : {0u, k, k + 1}) {
+        tv.push_back(static_cast<std::uint32_t>(corner[c][0] - 1));
+        if (all_vt) tvt.push_back(static_cast<std::uint32_t>(corner[c][1] - 1));
+        if (any_vn) tvn.push_back(corner[c][2] > 0 ? static_cast<std::uint32_t>(corner[c][2] - 1) : kInvalidId);
+      }
+      tusemtl.push_back(usemtls);
+    }
     return true;
   }
 
@@ -209,46 +230,71 @@ std::optional<ObjText> read_obj_text(std::string_view text, const std::string& p
     chunks[c].read(text.data() + cuts[c], text.data() + cuts[c + 1], path);
   });
   ObjText out;
-  std::size_t v = 0, vt = 0, vn = 0, corners = 0, faces = 0;
+  std::size_t v = 0, vt = 0, vn = 0, triangles = 0;
   std::int32_t max_v = 0, max_vt = 0, max_vn = 0;
+  out.has_texcoords = true;
+  out.has_normals = false;
   for (const Chunk& c : chunks) {
     if (!c.ok) return std::nullopt;
     v += c.v.size();
     vt += c.vt.size();
     vn += c.vn.size();
-    corners += c.corners.size();
-    faces += c.sizes.size();
+    triangles += c.tusemtl.size();
     max_v = std::max(max_v, c.max_v);
     max_vt = std::max(max_vt, c.max_vt);
     max_vn = std::max(max_vn, c.max_vn);
+    out.has_texcoords &= c.all_vt;
+    out.has_normals |= c.any_vn;
   }
   // Every index within what the file defines (the checks name the line of one that is not).
-  if (faces == 0 || static_cast<std::size_t>(max_v) > v / 3 || static_cast<std::size_t>(max_vt) > vt / 2 ||
+  if (triangles == 0 || static_cast<std::size_t>(max_v) > v / 3 || static_cast<std::size_t>(max_vt) > vt / 2 ||
       static_cast<std::size_t>(max_vn) > vn / 3)
     return std::nullopt;
-  reserve_huge(out.vertices, v);
-  reserve_huge(out.texcoords, vt);
-  reserve_huge(out.normals, vn);
-  reserve_huge(out.corners, corners);
-  reserve_huge(out.face_sizes, faces);
-  reserve_huge(out.face_usemtl, faces);
-  std::int32_t usemtls = 0;
+  // Each chunk's part of the whole, then every chunk copied into its place in parallel.
+  std::vector<std::size_t> at_v(n + 1), at_vt(n + 1), at_vn(n + 1), at_t(n + 1);
+  std::vector<std::uint32_t> usemtls_before(n);
   std::size_t lines = 0;
-  for (const Chunk& c : chunks) {
-    append(out.vertices, c.v);
-    append(out.texcoords, c.vt);
-    append(out.normals, c.vn);
-    append(out.corners, c.corners);
-    append(out.face_sizes, c.sizes);
-    // A face before its chunk's first usemtl is under the last one before the chunk.
-    for (const std::int32_t m : c.usemtl) out.face_usemtl.push_back(m >= 0 ? usemtls + m : usemtls - 1);
-    usemtls += c.usemtls;
-    for (std::size_t k = 0; k < c.material_lines.size(); ++k) {
-      out.material_lines.push_back(c.material_lines[k]);
-      out.material_line_numbers.push_back(lines + c.material_line_numbers[k]);
+  std::uint32_t usemtls = 0;
+  for (std::size_t c = 0; c < n; ++c) {
+    at_v[c + 1] = at_v[c] + chunks[c].v.size();
+    at_vt[c + 1] = at_vt[c] + chunks[c].vt.size();
+    at_vn[c + 1] = at_vn[c] + chunks[c].vn.size();
+    at_t[c + 1] = at_t[c] + chunks[c].tusemtl.size();
+    usemtls_before[c] = usemtls;
+    usemtls += chunks[c].usemtls;
+    for (std::size_t k = 0; k < chunks[c].material_lines.size(); ++k) {
+      out.material_lines.push_back(chunks[c].material_lines[k]);
+      out.material_line_numbers.push_back(lines + chunks[c].material_line_numbers[k]);
     }
-    lines += c.lines;
+    lines += chunks[c].lines;
   }
+  auto sized = []<class T>(std::vector<T>& a, std::size_t size) {
+    reserve_huge(a, size);
+    a.resize(size);
+  };
+  sized(out.vertices, v);
+  sized(out.texcoords, vt);
+  sized(out.normals, vn);
+  sized(out.indices, 3 * triangles);
+  if (out.has_texcoords) sized(out.texcoord_indices, 3 * triangles);
+  if (out.has_normals) sized(out.normal_indices, 3 * triangles);
+  sized(out.usemtl, triangles);
+  parallel_for(n, std::max(1u, threads), [&](std::size_t k, unsigned) {
+    Chunk& c = chunks[k];
+    std::copy(c.v.begin(), c.v.end(), out.vertices.begin() + static_cast<std::ptrdiff_t>(at_v[k]));
+    std::copy(c.vt.begin(), c.vt.end(), out.texcoords.begin() + static_cast<std::ptrdiff_t>(at_vt[k]));
+    std::copy(c.vn.begin(), c.vn.end(), out.normals.begin() + static_cast<std::ptrdiff_t>(at_vn[k]));
+    const auto t = static_cast<std::ptrdiff_t>(3 * at_t[k]);
+    std::copy(c.tv.begin(), c.tv.end(), out.indices.begin() + t);
+    if (out.has_texcoords) std::copy(c.tvt.begin(), c.tvt.end(), out.texcoord_indices.begin() + t);
+    if (out.has_normals && c.any_vn) std::copy(c.tvn.begin(), c.tvn.end(), out.normal_indices.begin() + t);
+    if (out.has_normals && !c.any_vn)
+      std::fill(out.normal_indices.begin() + t, out.normal_indices.begin() + static_cast<std::ptrdiff_t>(3 * at_t[k + 1]), kInvalidId);
+    // A triangle before its chunk's first usemtl is under the last one before the chunk.
+    std::transform(c.tusemtl.begin(), c.tusemtl.end(), out.usemtl.begin() + static_cast<std::ptrdiff_t>(at_t[k]),
+                   [&](std::uint32_t u) { return usemtls_before[k] + u; });
+    c = Chunk();  // its memory back at once
+  });
   return out;
 }
 

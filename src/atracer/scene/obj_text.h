@@ -31,22 +31,23 @@
 
 namespace atracer {
 
-/// One OBJ file's contents in tinyobjloader's layout (attrib_t, and its
-/// faces in file order).
+/// One OBJ file's contents in tinyobjloader's layout (attrib_t), its faces
+/// fanned into triangles in file order as the loader fans tinyobjloader's.
 struct ObjText {
   std::vector<float> vertices, texcoords, normals;  ///< 3, 2 and 3 numbers a `v`, `vt` and `vn` line.
-  /// Every face corner in file order as three 0-based indices: vertex,
-  /// texture coordinate, normal (-1: none).
-  std::vector<std::int32_t> corners;
-  std::vector<std::uint8_t> face_sizes;  ///< Corners per face, in file order.
-  /// Per face, the `usemtl` line in effect: its number among the usemtl lines (-1: none yet).
-  std::vector<std::int32_t> face_usemtl;
+  /// 3 a triangle, 0-based: vertex, texture coordinate (empty unless every
+  /// corner has one) and normal indices (empty unless some corner has one;
+  /// kInvalidId where a corner has none).
+  std::vector<std::uint32_t> indices, texcoord_indices, normal_indices;
+  bool has_texcoords = true, has_normals = false;
+  /// Per triangle: the `usemtl` line in effect, its number among the usemtl lines from 1 (0: none yet).
+  std::vector<std::uint32_t> usemtl;
   /// The lines tinyobjloader reads for the fast path, verbatim (line ends
   /// removed), in file order: `mtllib`, `usemtl`, and `g` without a name
   /// (which it warns of); and each one's line number, from 1.
   std::vector<std::string> material_lines;
   std::vector<std::size_t> material_line_numbers;
-  std::size_t faces() const { return face_sizes.size(); }
+  std::size_t triangles() const { return usemtl.size(); }
 };
 
 /// Reads `text` (the whole file at `path`, named in interrupt errors) on
