@@ -21,6 +21,8 @@ add_library(atracer_lib STATIC
   atracer/scene/aff_keyframes.cpp
   atracer/scene/aff_tessellation.cpp
   atracer/scene/tessellate.cpp
+  atracer/scene/ply_direct.cpp
+  atracer/scene/ply_format.cpp
   atracer/scene/ply_loader.cpp
   atracer/scene/ply_sequence.cpp
   atracer/scene/streamed_frames.cpp

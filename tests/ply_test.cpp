@@ -2,13 +2,16 @@
 // the real binary horse; bad input.
 #include <gtest/gtest.h>
 
+#include <array>
 #include <bit>
 #include <cstring>
 #include <filesystem>
 #include <functional>
 #include <limits>
+#include <optional>
 
 #include "atracer/scene/catalog.h"
+#include "atracer/scene/ply_format.h"
 #include "atracer/scene/ply_loader.h"
 #include "atracer/util/error.h"
 #include "atracer/util/rng.h"
@@ -206,6 +209,86 @@ TEST(Ply, TheFastBinaryPathReadsAsTheGenericReader) {
   for (const std::string& f : loading) expect_fast_as_generic(f, true);
   for (const std::string& f : files) expect_fast_as_generic(f);
   EXPECT_GE(files.size(), 20u);
+}
+
+/// A (n+1)^2-vertex grid of 2n^2 triangles as binary little-endian PLY,
+/// float x y z (and nx ny nz), uchar-int triangles: ply_direct's layouts.
+std::string grid_ply(int n, bool normals) {
+  std::string s = "ply\nformat binary_little_endian 1.0\nelement vertex " + std::to_string((n + 1) * (n + 1)) +
+                  "\nproperty float x\nproperty float y\nproperty float z\n" +
+                  (normals ? "property float nx\nproperty float ny\nproperty float nz\n" : "") + "element face " +
+                  std::to_string(2 * n * n) + "\nproperty list uchar int vertex_indices\nend_header\n";
+  for (int y = 0; y <= n; ++y)
+    for (int x = 0; x <= n; ++x) {
+      for (const float c : {static_cast<float>(x) * 0.25f, static_cast<float>(y) * 0.5f, static_cast<float>((x * y) % 7)}) put(s, c, false);
+      if (normals)
+        for (const float c : {0.0f, static_cast<float>(x % 3), 1.0f}) put(s, c, false);
+    }
+  for (int y = 0; y < n; ++y)
+    for (int x = 0; x < n; ++x) {
+      const std::int32_t a = y * (n + 1) + x, b = a + 1, c = a + n + 2, d = a + n + 1;
+      for (const auto& t : {std::array<std::int32_t, 3>{a, b, c}, std::array<std::int32_t, 3>{a, c, d}}) {
+        put<std::uint8_t>(s, 3, false);
+        for (const std::int32_t i : t) put(s, i, false);
+      }
+    }
+  return s;
+}
+
+TEST(Ply, TheDirectPathReadsAsTheGenericReader) {
+  // Files of several of its 4 MiB pieces (361k vertices, 720k triangles):
+  // read straight into the arrays when every value is good, else left to
+  // the reader of the whole file, which names what is wrong.
+  const std::string dir = temp_dir("ply_direct");
+  const int n = 600;
+  const std::size_t vertex_bytes = 12, face_bytes = 13;
+  struct Case {
+    std::string name;
+    std::string text;
+    bool direct;
+  };
+  std::vector<Case> cases;
+  const std::string plain = grid_ply(n, false), with_normals = grid_ply(n, true);
+  cases.push_back({"plain", plain, true});
+  cases.push_back({"normals", with_normals, true});
+  const std::size_t body = plain.find("end_header\n") + 11;
+  const std::size_t faces_at = body + static_cast<std::size_t>((n + 1) * (n + 1)) * vertex_bytes;
+  std::string bad_index = plain;  // in the last piece of faces
+  const std::int32_t past = (n + 1) * (n + 1);
+  std::memcpy(&bad_index[plain.size() - 4], &past, 4);
+  cases.push_back({"bad_index_in_the_last_piece", bad_index, false});
+  std::string nan = plain;  // a vertex of the second piece of positions
+  const float q = std::numeric_limits<float>::quiet_NaN();
+  std::memcpy(&nan[body + 360000 * vertex_bytes + 4], &q, 4);
+  cases.push_back({"nan_in_the_second_piece", nan, false});
+  std::string quad = plain;  // a face's count 4 (eats the next face's count as an index): no longer all triangles
+  quad[faces_at + 500000 * face_bytes] = 4;
+  cases.push_back({"a_count_of_four", quad, false});
+  const std::string small = grid_ply(4, false);
+  cases.push_back({"small", small, true});
+  cases.push_back({"trailing_byte", small + "x", false});
+  cases.push_back({"truncated", small.substr(0, small.size() - 1), false});
+  for (const Case& c : cases) {
+    SCOPED_TRACE(c.name);
+    const std::string path = dir + "/" + c.name + ".ply";
+    write_text(path, c.text);
+    EXPECT_EQ(ply::load_direct(path).has_value(), c.direct);
+    expect_fast_as_generic(path, c.direct);
+  }
+  const std::optional<Scene> s = ply::load_direct(dir + "/normals.ply");
+  ASSERT_TRUE(s.has_value());
+  EXPECT_EQ(s->triangle_count(), 2u * n * n);
+  std::vector<Vec3> normals;
+  s->frames->normals(0, normals);
+  ASSERT_EQ(normals.size(), static_cast<std::size_t>((n + 1) * (n + 1)));
+  EXPECT_EQ(normals[5].y, 2.0f);
+  // What it leaves to the whole-file reader at any size: ASCII, the other byte order, polygons, other properties.
+  const Mesh m = test_mesh();
+  write_text(dir + "/ascii.ply", ascii(m));
+  write_text(dir + "/be.ply", binary(m, true));
+  write_text(dir + "/polygons.ply", binary(m, false));
+  for (const char* f : {"ascii", "be", "polygons"}) EXPECT_FALSE(ply::load_direct(dir + "/" + f + ".ply").has_value()) << f;
+  EXPECT_FALSE(ply::load_direct(dir + "/missing.ply").has_value()) << "the whole-file reader names a missing file";
 }
 
 TEST(BadPly, ClearErrors) {

@@ -15,6 +15,23 @@ namespace atracer {
 
 namespace {
 
+/// The first element of v that is bad, or v.size(): a block at a time
+/// without a branch per element, which vectorises (the scan of a
+/// 6.4M-triangle scene's indices was a loop that stopped at each).
+template <class Bad>
+std::size_t first_bad(const std::vector<std::uint32_t>& v, Bad bad) {
+  constexpr std::size_t kBlock = 4096;
+  for (std::size_t b = 0; b < v.size(); b += kBlock) {
+    const std::size_t e = std::min(v.size(), b + kBlock);
+    bool any = false;
+    for (std::size_t i = b; i < e; ++i) any |= bad(v[i]);
+    if (any)
+      for (std::size_t i = b; i < e; ++i)
+        if (bad(v[i])) return i;
+  }
+  return v.size();
+}
+
 /// The checks of one set of triangles (the scene's, or a frame's own):
 /// indices within the vertices, a material per triangle, texture and normal
 /// indices within theirs. `where` names the frame for a frame's.
@@ -24,24 +41,23 @@ void validate_triangles(const std::string& name, const std::string& where, std::
                         const std::vector<std::uint32_t>& normal_indices, std::size_t normals) {
   if (indices.empty()) throw Error(name, 0, where + "has no triangles");
   if (indices.size() % 3 != 0) throw Error(name, 0, where + "index count is not a multiple of 3");
-  for (std::size_t i = 0; i < indices.size(); ++i)
-    if (indices[i] >= vertex_count)
-      throw Error(name, 0, where + "triangle " + std::to_string(i / 3) + " refers to vertex " + std::to_string(indices[i]) + " of " +
-                               std::to_string(vertex_count));
+  if (const std::size_t i = first_bad(indices, [&](std::uint32_t v) { return v >= vertex_count; }); i < indices.size())
+    throw Error(name, 0, where + "triangle " + std::to_string(i / 3) + " refers to vertex " + std::to_string(indices[i]) + " of " +
+                             std::to_string(vertex_count));
   if (material_ids.size() != indices.size() / 3) throw Error(name, 0, where + "expected one material id per triangle");
-  for (std::uint32_t m : material_ids)
-    if (m >= materials) throw Error(name, 0, where + "material id " + std::to_string(m) + " out of range");
+  if (const std::size_t i = first_bad(material_ids, [&](std::uint32_t m) { return m >= materials; }); i < material_ids.size())
+    throw Error(name, 0, where + "material id " + std::to_string(material_ids[i]) + " out of range");
   if (!texcoord_indices.empty()) {
     if (texcoord_indices.size() != indices.size()) throw Error(name, 0, where + "expected 3 texture-coordinate indices per triangle");
-    for (std::uint32_t t : texcoord_indices)
-      if (t >= texcoords) throw Error(name, 0, where + "texture-coordinate index out of range");
+    if (first_bad(texcoord_indices, [&](std::uint32_t t) { return t >= texcoords; }) < texcoord_indices.size())
+      throw Error(name, 0, where + "texture-coordinate index out of range");
   }
   if (!normal_indices.empty()) {
     if (normal_indices.size() != indices.size()) throw Error(name, 0, where + "expected 3 normal indices per triangle");
-    for (std::size_t i = 0; i < normal_indices.size(); ++i)
-      if (normal_indices[i] != kInvalidId && normal_indices[i] >= normals)
-        throw Error(name, 0, where + "triangle " + std::to_string(i / 3) + " refers to normal " + std::to_string(normal_indices[i]) +
-                                 " of " + std::to_string(normals));
+    if (const std::size_t i = first_bad(normal_indices, [&](std::uint32_t v) { return v != kInvalidId && v >= normals; });
+        i < normal_indices.size())
+      throw Error(name, 0, where + "triangle " + std::to_string(i / 3) + " refers to normal " + std::to_string(normal_indices[i]) +
+                               " of " + std::to_string(normals));
   }
 }
 

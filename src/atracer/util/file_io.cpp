@@ -195,7 +195,7 @@ std::string describe_path_type(const std::string& path) {
   return type_of(st);
 }
 
-std::string read_input_file(const std::string& path, const std::string& what) {
+InputFile::InputFile(const std::string& path, const std::string& what) : path_(path) {
   struct stat st{};
   if (path.empty() || what.empty()) throw Error("an empty path names no " + what);
   if (::stat(path.c_str(), &st) != 0) throw Error(path, 0, "cannot open file: " + errno_text(errno));
@@ -207,7 +207,31 @@ std::string read_input_file(const std::string& path, const std::string& what) {
   while (f.fd < 0 && errno == EINTR);
   if (f.fd < 0) throw Error(path, 0, "cannot open file: " + errno_text(errno));
   if (::fstat(f.fd, &st) != 0 || !S_ISREG(st.st_mode)) throw Error(path, 0, "is " + type_of(st) + ", not " + a_what);
-  const auto size = static_cast<std::uint64_t>(st.st_size);
+  size_ = static_cast<std::uint64_t>(st.st_size);
+  fd_ = f.release();
+}
+
+InputFile::~InputFile() {
+  if (fd_ >= 0) ::close(fd_);
+}
+
+bool InputFile::read_at(std::uint64_t offset, void* out, std::size_t n) const {
+  auto* p = static_cast<char*>(out);
+  while (n > 0) {
+    const ssize_t got = ::pread(fd_, p, n, static_cast<off_t>(offset));
+    if (got < 0 && errno == EINTR) continue;
+    if (got < 0) throw Error(path_, 0, "read error: " + errno_text(errno));
+    if (got == 0) return false;
+    p += got;
+    offset += static_cast<std::uint64_t>(got);
+    n -= static_cast<std::size_t>(got);
+  }
+  return true;
+}
+
+std::string read_input_file(const std::string& path, const std::string& what) {
+  const InputFile f(path, what);
+  const std::uint64_t size = f.size();
   // Small files are not checked here: the loader's own estimate of the scene (always
   // larger, and a clearer message) follows at once. Large ones and growing ones are.
   constexpr std::uint64_t kUncheckedBytes = std::uint64_t{16} << 20;
@@ -223,7 +247,7 @@ std::string read_input_file(const std::string& path, const std::string& what) {
       // Everything stat promised has arrived: probe for more before growing the
       // buffer (growing doubles it, zero-filled, and copies what was read).
       char probe;
-      const ssize_t p = ::read(f.fd, &probe, 1);
+      const ssize_t p = ::read(f.fd(), &probe, 1);
       if (p < 0 && errno == EINTR) continue;
       if (p < 0) throw Error(path, 0, "read error: " + errno_text(errno));
       if (p == 0) break;
@@ -234,7 +258,7 @@ std::string read_input_file(const std::string& path, const std::string& what) {
       data[done++] = probe;
       continue;
     }
-    const ssize_t n = ::read(f.fd, data.data() + done, std::min(kChunk, data.size() - done));
+    const ssize_t n = ::read(f.fd(), data.data() + done, std::min(kChunk, data.size() - done));
     if (n < 0 && errno == EINTR) continue;
     if (n < 0) throw Error(path, 0, "read error: " + errno_text(errno));
     if (n == 0) break;

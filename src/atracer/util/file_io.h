@@ -15,6 +15,7 @@
 /// character device or a FIFO (/dev/null, /dev/stdout, a pipe) is written
 /// directly, never replaced. Folders and block devices are refused.
 #include <atomic>
+#include <cstdint>
 #include <string>
 #include <string_view>
 
@@ -43,6 +44,27 @@ std::string describe_path_type(const std::string& path);
 /// file", "ray file"). Throws Error for a missing or unreadable file, for
 /// anything that is not a regular file, and when it does not fit in memory.
 std::string read_input_file(const std::string& path, const std::string& what = "file");
+
+/// A regular file open for reading, with read_input_file's checks and
+/// messages (a missing file, a folder, a FIFO...; throws Error).
+class InputFile {
+ public:
+  InputFile(const std::string& path, const std::string& what);
+  ~InputFile();
+  InputFile(const InputFile&) = delete;
+  InputFile& operator=(const InputFile&) = delete;
+  /// Its size when it was opened.
+  std::uint64_t size() const { return size_; }
+  int fd() const { return fd_; }
+  /// Reads n bytes at `offset` into out; false where the file ends before
+  /// them (it shrank). Throws Error on a read error.
+  bool read_at(std::uint64_t offset, void* out, std::size_t n) const;
+
+ private:
+  std::string path_;
+  int fd_ = -1;
+  std::uint64_t size_ = 0;
+};
 
 /// Writes data to path as described in the file comment. Throws Error
 /// naming path on any failure (the temporary is then removed).
