@@ -1,5 +1,7 @@
 // Core types: boxes, the triangle test, the slab test, RNG and parallel loop.
 #include <gtest/gtest.h>
+#include <sys/mman.h>
+#include <unistd.h>
 
 #include <atomic>
 #include <cstdint>
@@ -192,6 +194,31 @@ TEST(HugePages, ReserveHugeKeepsTheContentsAndAdvisesTheBlock) {
   EXPECT_NE(vm_flags_at(inner).find(" hg"), std::string::npos) << vm_flags_at(inner);
 }
 
+TEST(HugePages, ReserveFilledFaultsInTheRoomItsResizeWrites) {
+  // A fresh block (48 MiB, mapped of its own): reserve_filled faults its
+  // room in before anything writes to it (mincore: every page resident).
+  std::vector<std::uint32_t> v{1, 2, 3};
+  reserve_filled(v, 12u << 20);
+  ASSERT_GE(v.capacity(), 12u << 20);
+  EXPECT_EQ(v, (std::vector<std::uint32_t>{1, 2, 3}));
+  const std::size_t page = static_cast<std::size_t>(::sysconf(_SC_PAGESIZE));
+  // The whole pages from past the three elements kept to the room's end.
+  auto* const first = reinterpret_cast<std::byte*>(v.data() + 3);
+  auto* const end = reinterpret_cast<std::byte*>(v.data() + (12u << 20));
+  std::byte* const lo = first + (page - reinterpret_cast<std::uintptr_t>(first) % page) % page;
+  const std::size_t bytes = static_cast<std::size_t>(end - lo) / page * page;
+  std::vector<unsigned char> resident(bytes / page);
+  ASSERT_EQ(::mincore(lo, bytes, resident.data()), 0);
+  std::size_t in = 0;
+  for (const unsigned char r : resident) in += r & 1u;
+  if (in == 0 && ::madvise(lo, page, MADV_POPULATE_WRITE) != 0) {
+    GTEST_SKIP() << "this kernel cannot prefault (MADV_POPULATE_WRITE, Linux 5.14)";
+  }
+  EXPECT_EQ(in, resident.size()) << "pages resident before the resize";
+  v.resize(12u << 20, 5u);
+  EXPECT_EQ(v[2], 3u);
+  EXPECT_EQ(v.back(), 5u);
+}
 
 TEST(HugePages, AGrowingVectorsLargeBlocksAreAdvisedBeforeItMovesIntoThem) {
   std::vector<std::uint32_t, HugePageAllocator<std::uint32_t>> v;

@@ -64,7 +64,7 @@ ObjFile parse_obj(const std::string& path, ObjReader reader) {
 /// Three floats a point, as points.
 std::vector<Vec3> points_of(const std::vector<float>& xyz) {
   std::vector<Vec3> p;
-  reserve_huge(p, xyz.size() / 3);
+  reserve_filled(p, xyz.size() / 3);
   p.resize(xyz.size() / 3);
   parallel_chunks(p.size(), std::max(1u, std::thread::hardware_concurrency()), [&](std::size_t begin, std::size_t end) {
     for (std::size_t i = begin; i < end; ++i) p[i] = {xyz[3 * i], xyz[3 * i + 1], xyz[3 * i + 2]};

@@ -269,7 +269,7 @@ std::optional<ObjText> read_obj_text(std::string_view text, const std::string& p
     lines += chunks[c].lines;
   }
   auto sized = []<class T>(std::vector<T>& a, std::size_t size) {
-    reserve_huge(a, size);
+    reserve_filled(a, size);
     a.resize(size);
   };
   sized(out.vertices, v);

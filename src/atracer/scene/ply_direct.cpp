@@ -106,7 +106,7 @@ std::optional<Scene> read_direct(const InputFile& file, const std::string& path)
     const std::optional<bool> is_signed = face_is_signed(e, f);
     if (!is_signed || e.count > left / kTriangleBytes) return std::nullopt;  // polygons: the whole-file reader's
     const std::size_t first = indices.size();
-    reserve_huge(indices, first + 3 * e.count);
+    reserve_filled(indices, first + 3 * e.count);
     indices.resize(first + 3 * e.count);
     const std::size_t vertices = positions.size();
     if (!read_records(file, path, at, e.count, kTriangleBytes, buffer, threads,
@@ -118,7 +118,7 @@ std::optional<Scene> read_direct(const InputFile& file, const std::string& path)
   }
   if (at != size || indices.empty()) return std::nullopt;  // trailing bytes, or no faces: the whole-file reader names them
   std::vector<std::uint32_t> material_ids;
-  reserve_huge(material_ids, indices.size() / 3);
+  reserve_filled(material_ids, indices.size() / 3);
   material_ids.resize(indices.size() / 3, 0);
   return make_scene(path, std::move(positions), std::move(normals), std::move(indices), std::move(material_ids));
 }

@@ -162,10 +162,10 @@ std::optional<VertexLayout> vertex_layout(const Element& e, const Fields& f, boo
 
 std::size_t grow_vertices(std::vector<Vec3>& positions, std::vector<Vec3>& normals, std::size_t count, bool with_normals) {
   const std::size_t first = positions.size();
-  reserve_huge(positions, first + count);
+  reserve_filled(positions, first + count);
   positions.resize(first + count);
   if (with_normals) {
-    reserve_huge(normals, first + count);
+    reserve_filled(normals, first + count);
     normals.resize(first + count);
   }
   return first;

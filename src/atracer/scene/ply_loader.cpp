@@ -158,7 +158,7 @@ bool fast_faces(const std::string& path, const Element& e, const ply::Fields& f,
   std::size_t pos = body.position();
   // All triangles (the common case): records of 13 bytes, read in parallel.
   if (e.count <= body.remaining() / ply::kTriangleBytes) {
-    reserve_huge(indices, first + 3 * e.count);
+    reserve_filled(indices, first + 3 * e.count);
     indices.resize(first + 3 * e.count);
     std::atomic<bool> bad{false};
     parallel_chunks(e.count, threads, [&](std::size_t begin, std::size_t end) {
@@ -168,7 +168,7 @@ bool fast_faces(const std::string& path, const Element& e, const ply::Fields& f,
         bad = true;
     }, 65536);
     if (!bad) {
-      reserve_huge(material_ids, material_ids.size() + e.count);
+      reserve_filled(material_ids, material_ids.size() + e.count);
       material_ids.resize(material_ids.size() + e.count, 0);
       body.seek(pos + e.count * ply::kTriangleBytes);
       return true;

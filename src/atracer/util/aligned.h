@@ -49,14 +49,50 @@ inline void advise_huge_pages(const void* p, std::size_t bytes) noexcept {
   if (span > lead) ::madvise(base + lead, span - lead, MADV_HUGEPAGE);  // advice: its failure changes nothing
 }
 
+/// Faults in the pages of [p, p + bytes), written to next, in one call
+/// (MADV_POPULATE_WRITE, Linux 5.14 on; elsewhere nothing) rather than a
+/// fault at each page as they are first written: on the 2-core VM a fresh
+/// 77 MB huge-page array was ready in 6.0-6.5 ms against 8.4-8.7 ms faulted
+/// by its resize, a 19 MB one (whose unaligned ends are 4 KiB pages) in
+/// 2.0 against 6.2 ms. Blocks under 4 MiB are left alone.
+inline void prefault(void* p, std::size_t bytes) noexcept {
+#ifdef MADV_POPULATE_WRITE
+  if (bytes < kHugeBlock) return;
+  const auto at = reinterpret_cast<std::uintptr_t>(p);
+  const std::uintptr_t lo = at & ~std::uintptr_t{4095}, hi = (at + bytes + 4095) & ~std::uintptr_t{4095};
+  ::madvise(reinterpret_cast<void*>(lo), hi - lo, MADV_POPULATE_WRITE);  // NOLINT(performance-no-int-to-ptr): madvise's signature; advice: its failure changes nothing
+#else
+  (void)p;
+  (void)bytes;
+#endif
+}
+
+/// Room for `capacity` elements in v, its fresh block advised as huge pages
+/// (advise_huge_pages) before anything touches it, and its elements up to
+/// `filled` (those the caller's resize writes next) faulted in (prefault).
+template <class Vector>
+void reserve_advised(Vector& v, std::size_t capacity, std::size_t filled) {
+  using T = typename Vector::value_type;
+  const std::size_t had = v.size();
+  v.reserve(capacity);
+  advise_huge_pages(v.data(), v.capacity() * sizeof(T));
+  if (filled > had) prefault(v.data() + had, (filled - had) * sizeof(T));
+}
+
 /// Room for n elements in v (a std::vector or std::string that grows to n
-/// next), its fresh block advised as huge pages (advise_huge_pages) before
-/// anything touches it. Call before the resize that fills it.
+/// next, or may), advised as huge pages (reserve_advised, nothing faulted
+/// in: a builder reserves for the largest tree, and faulting that in took
+/// the dragon's build at 1M triangles from 107 to 197 MB).
 template <class Vector>
 void reserve_huge(Vector& v, std::size_t n) {
-  if (n <= v.capacity()) return;
-  v.reserve(n);
-  advise_huge_pages(v.data(), v.capacity() * sizeof(typename Vector::value_type));
+  if (n > v.capacity()) reserve_advised(v, n, 0);
+}
+
+/// Room for n elements in v that the caller's resize fills next (a loader's
+/// arrays), advised and faulted in (reserve_advised).
+template <class Vector>
+void reserve_filled(Vector& v, std::size_t n) {
+  if (n > v.capacity()) reserve_advised(v, n, n);
 }
 
 /// Room for n elements in v, and an eighth more where it must grow: arrays
@@ -68,7 +104,7 @@ void reserve_huge(Vector& v, std::size_t n) {
 /// advised as huge pages (reserve_huge).
 template <class Vector>
 void reserve_growing(Vector& v, std::size_t n) {
-  if (n > v.capacity()) reserve_huge(v, n + n / 8);
+  if (n > v.capacity()) reserve_advised(v, n + n / 8, 0);
 }
 
 /// An allocator for vectors that grow by themselves to many megabytes (a

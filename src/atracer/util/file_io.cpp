@@ -237,7 +237,7 @@ std::string read_input_file(const std::string& path, const std::string& what) {
   constexpr std::uint64_t kUncheckedBytes = std::uint64_t{16} << 20;
   if (size > kUncheckedBytes) require_memory(size, "reading this " + what + " (" + format_bytes(size) + ")", path);
   std::string data;
-  reserve_huge(data, static_cast<std::size_t>(size));  // a large file's copy faults in by 2 MiB
+  reserve_filled(data, static_cast<std::size_t>(size));  // a large file's copy faults in by 2 MiB, at once
   data.resize(static_cast<std::size_t>(size));
   std::size_t done = 0;
   constexpr std::size_t kChunk = std::size_t{8} << 20;
