@@ -236,11 +236,11 @@ std::string grid_ply(int n, bool normals) {
 }
 
 TEST(Ply, TheDirectPathReadsAsTheGenericReader) {
-  // Files of several of its 4 MiB pieces (361k vertices, 720k triangles):
+  // Files of several of its 1 MiB pieces (90k vertices, 180k triangles):
   // read straight into the arrays when every value is good, else left to
   // the reader of the whole file, which names what is wrong.
   const std::string dir = temp_dir("ply_direct");
-  const int n = 600;
+  const int n = 300;
   const std::size_t vertex_bytes = 12, face_bytes = 13;
   struct Case {
     std::string name;
@@ -259,10 +259,10 @@ TEST(Ply, TheDirectPathReadsAsTheGenericReader) {
   cases.push_back({"bad_index_in_the_last_piece", bad_index, false});
   std::string nan = plain;  // a vertex of the second piece of positions
   const float q = std::numeric_limits<float>::quiet_NaN();
-  std::memcpy(&nan[body + 360000 * vertex_bytes + 4], &q, 4);
+  std::memcpy(&nan[body + 88000 * vertex_bytes + 4], &q, 4);
   cases.push_back({"nan_in_the_second_piece", nan, false});
   std::string quad = plain;  // a face's count 4 (eats the next face's count as an index): no longer all triangles
-  quad[faces_at + 500000 * face_bytes] = 4;
+  quad[faces_at + 170000 * face_bytes] = 4;
   cases.push_back({"a_count_of_four", quad, false});
   const std::string small = grid_ply(4, false);
   cases.push_back({"small", small, true});

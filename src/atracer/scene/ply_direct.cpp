@@ -4,11 +4,12 @@
 // was a fresh array as large as the file, page-faulted in, zeroed and
 // written before a byte of it was read: at 1.6M triangles a third of the
 // load. Positions of three floats a record are read into their array as
-// they are; other vertex layouts and the faces go through one buffer of a
-// few MiB, unpacked in parallel (ply_format.h's unpack_*). Anything else
-// (ASCII, the other byte order, polygons, other elements, a bad value,
-// trailing bytes) is left to the caller's reader of the whole file, which
-// names what is wrong.
+// they are; other vertex layouts and the faces in 1 MiB pieces through a
+// buffer of each worker's own (cache-sized and reused: a 4 MiB one, fresh
+// each load, was most of a 1.6M-triangle load), the pieces in parallel
+// (ply_format.h's unpack_*). Anything else (ASCII, the other byte order,
+// polygons, other elements, a bad value, trailing bytes) is left to the
+// caller's reader of the whole file, which names what is wrong.
 #include <algorithm>
 #include <atomic>
 #include <bit>
@@ -26,30 +27,30 @@ namespace {
 
 /// The header is read from the file's first bytes (a longer one: the whole-file reader's).
 constexpr std::size_t kHeadBytes = std::size_t{64} << 10;
-/// The buffer records are read through.
-constexpr std::size_t kBufferBytes = std::size_t{4} << 20;
+/// The pieces the body is read in, one task each (its read too: two threads
+/// copy from the page cache at once), through a buffer of each worker's own.
+constexpr std::size_t kPieceBytes = std::size_t{1} << 20;
 
-/// Reads `count` records of `record` bytes from `offset` through `buffer`,
-/// a buffer's worth at a time, and hands each piece's records to
-/// unpack(bytes, first record, records) on `threads` threads; false where
-/// the file ends first or an unpack says no.
+/// Reads `count` records of `record` bytes from `offset`, a piece at a time
+/// on `threads` threads, each piece into its worker's buffer, and hands its
+/// records to unpack(bytes, first record, records); false where the file
+/// ends first or an unpack says no.
 template <class Unpack>
 bool read_records(const InputFile& file, const std::string& path, std::uint64_t offset, std::size_t count, std::size_t record,
-                  std::vector<char>& buffer, unsigned threads, Unpack&& unpack) {
-  const std::size_t per_piece = std::max<std::size_t>(1, kBufferBytes / record);
-  if (buffer.size() < std::min(count, per_piece) * record) buffer.resize(std::min(count, per_piece) * record);
-  for (std::size_t done = 0; done < count;) {
+                  unsigned threads, Unpack&& unpack) {
+  const std::size_t per_piece = std::max<std::size_t>(1, kPieceBytes / record);
+  const std::size_t pieces = (count + per_piece - 1) / per_piece;
+  std::vector<std::vector<char>> buffers(threads);
+  std::atomic<bool> bad{false};
+  parallel_for(pieces, threads, [&](std::size_t k, unsigned worker) {
+    if (bad) return;
     check_interrupt(path);
-    const std::size_t n = std::min(per_piece, count - done);
-    if (!file.read_at(offset + done * record, buffer.data(), n * record)) return false;
-    std::atomic<bool> bad{false};
-    parallel_chunks(n, threads, [&](std::size_t begin, std::size_t end) {
-      if (!unpack(buffer.data() + begin * record, done + begin, end - begin)) bad = true;
-    }, 65536);
-    if (bad) return false;
-    done += n;
-  }
-  return true;
+    const std::size_t first = k * per_piece, n = std::min(per_piece, count - first);
+    std::vector<char>& buffer = buffers[worker];
+    if (buffer.size() < n * record) buffer.resize(n * record);
+    if (!file.read_at(offset + first * record, buffer.data(), n * record) || !unpack(buffer.data(), first, n)) bad = true;
+  });
+  return !bad;
 }
 
 std::optional<Scene> read_direct(const InputFile& file, const std::string& path) {
@@ -65,7 +66,6 @@ std::optional<Scene> read_direct(const InputFile& file, const std::string& path)
   const unsigned threads = std::max(1u, std::thread::hardware_concurrency());
   std::vector<Vec3> positions, normals;
   std::vector<std::uint32_t> indices;
-  std::vector<char> buffer;
   bool with_normals = false;
   std::uint64_t at = h.body;
   for (const Element& e : h.elements) {
@@ -81,20 +81,20 @@ std::optional<Scene> read_direct(const InputFile& file, const std::string& path)
       Vec3* const nrm = with_normals ? normals.data() + first : nullptr;
       static_assert(sizeof(Vec3) == 12, "positions read as three floats a record");
       if (layout->stride == sizeof(Vec3) && layout->x == 0 && layout->y == 4 && layout->z == 8) {
-        // x y z and nothing else: the records are the array. Read a piece at a time, then checked in parallel.
-        for (std::size_t done = 0; done < e.count;) {
-          check_interrupt(path);
-          const std::size_t n = std::min(e.count - done, kBufferBytes / sizeof(Vec3));
-          if (!file.read_at(at + done * sizeof(Vec3), pos + done, n * sizeof(Vec3))) return std::nullopt;
-          done += n;
-        }
+        // x y z and nothing else: the records are the array, each piece read into its place and checked.
+        const std::size_t per_piece = kPieceBytes / sizeof(Vec3), pieces = (e.count + per_piece - 1) / per_piece;
         std::atomic<bool> bad{false};
-        parallel_chunks(e.count, threads, [&](std::size_t begin, std::size_t end) {
-          for (std::size_t i = begin; i < end; ++i)
-            if (!std::isfinite(pos[i].x) || !std::isfinite(pos[i].y) || !std::isfinite(pos[i].z)) bad = true;
-        }, 65536);
+        parallel_for(pieces, threads, [&](std::size_t k, unsigned) {
+          if (bad) return;
+          check_interrupt(path);
+          Vec3* const p = pos + k * per_piece;
+          const std::size_t n = std::min(per_piece, e.count - k * per_piece);
+          bool ok = file.read_at(at + k * per_piece * sizeof(Vec3), p, n * sizeof(Vec3));
+          for (std::size_t i = 0; ok && i < n; ++i) ok = std::isfinite(p[i].x) && std::isfinite(p[i].y) && std::isfinite(p[i].z);
+          if (!ok) bad = true;
+        });
         if (bad) return std::nullopt;
-      } else if (!read_records(file, path, at, e.count, layout->stride, buffer, threads,
+      } else if (!read_records(file, path, at, e.count, layout->stride, threads,
                                [&](const char* bytes, std::size_t r, std::size_t n) {
                                  return unpack_vertices(*layout, bytes, n, pos + r, nrm ? nrm + r : nullptr);
                                })) {
@@ -109,7 +109,7 @@ std::optional<Scene> read_direct(const InputFile& file, const std::string& path)
     reserve_filled(indices, first + 3 * e.count);
     indices.resize(first + 3 * e.count);
     const std::size_t vertices = positions.size();
-    if (!read_records(file, path, at, e.count, kTriangleBytes, buffer, threads,
+    if (!read_records(file, path, at, e.count, kTriangleBytes, threads,
                       [&](const char* bytes, std::size_t r, std::size_t n) {
                         return unpack_triangles(bytes, n, *is_signed, vertices, indices.data() + first + 3 * r);
                       }))
