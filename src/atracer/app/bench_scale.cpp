@@ -57,16 +57,29 @@ Mesh subdivide(const Mesh& in) {
 }
 
 /// A scene of `mesh`'s first `n` triangles (subdivided until it has as
-/// many), with `base`'s camera and light.
+/// many) and only the vertices they use, in the order they first use them,
+/// with `base`'s camera and light. (With every vertex of the larger mesh,
+/// the marbles at 1M triangles carried 1.4M vertices: a soup to the
+/// builders, which then keep a copy of every triangle, 36 MB of the peak.)
 Scene scaled_scene(const Scene& base, Mesh& mesh, std::size_t n, const std::string& name) {
   while (mesh.triangles() < n) mesh = subdivide(mesh);
   Scene s;
   s.name = name;
-  s.indices.assign(mesh.indices.begin(), mesh.indices.begin() + static_cast<std::ptrdiff_t>(3 * n));
-  s.vertex_count = mesh.positions.size();
+  std::vector<std::uint32_t> remap(mesh.positions.size(), kInvalidId);
+  std::vector<Vec3> positions;
+  s.indices.resize(3 * n);
+  for (std::size_t i = 0; i < 3 * n; ++i) {
+    std::uint32_t& to = remap[mesh.indices[i]];
+    if (to == kInvalidId) {
+      to = static_cast<std::uint32_t>(positions.size());
+      positions.push_back(mesh.positions[mesh.indices[i]]);
+    }
+    s.indices[i] = to;
+  }
+  s.vertex_count = positions.size();
   s.material_ids.assign(n, 0);
   s.materials.emplace_back();
-  s.frames = StoredFrames::one(mesh.positions);
+  s.frames = StoredFrames::one(std::move(positions));
   s.camera = base.camera;
   s.light = base.light;
   s.has_camera = s.has_light = true;
@@ -172,7 +185,7 @@ void Bench::scale(const std::string& root) {
 }
 
 void Bench::scale_tables(std::ostream& md) const {
-  md << " each scene's mesh subdivided at its edges' midpoints until it has the size's triangles, the first of them kept; "
+  md << " each scene's mesh subdivided at its edges' midpoints until it has the size's triangles, the first of them kept, with the vertices they use; "
         "cold: a fresh structure's build (what the last one freed handed back first); build: rebuilds of one structure; "
         "peak RSS: the build's peak resident memory over what was resident before it; primary: camera rays, closest hit.\n";
   std::vector<std::string> cols;
