@@ -285,7 +285,8 @@ Scene load_gltf_bytes(const std::string& bytes, const std::string& name, const s
   std::vector<std::shared_ptr<const gltf::DeformBase>> base_of(model.meshes.size());
   // How many nodes of the tree draw each mesh: the last one may move its data.
   std::vector<std::size_t> uses(model.meshes.size(), 0);
-  for (std::vector<int> todo(roots.begin(), roots.end()); !todo.empty();) {
+  std::vector<int> todo = roots;
+  while (!todo.empty()) {
     const tinygltf::Node& n = model.nodes[static_cast<std::size_t>(todo.back())];
     todo.pop_back();
     todo.insert(todo.end(), n.children.begin(), n.children.end());
