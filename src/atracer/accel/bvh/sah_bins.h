@@ -84,16 +84,37 @@ struct Binner {
     const unsigned nb = bins.nb;
     Box4* box = bins.box.data();
     std::uint32_t* count = bins.count.data();
-    for (std::uint32_t i = begin; i < end; ++i) {
-      const Ref& r = refs[i];
+    auto one = [&](const Ref& r, Box4* into, std::uint32_t* counts) {
       const simd::vint<4> b = (*this)(centre(r));
       for (unsigned a = 0; a < 3; ++a) {
         const unsigned j = a * nb + static_cast<unsigned>(b[static_cast<int>(a)]);
-        box[j].extend(r.lo, r.hi);
-        ++count[j];
+        into[j].extend(r.lo, r.hi);
+        ++counts[j];
+      }
+    };
+    std::uint32_t i = begin;
+    if (end - begin >= kTwoSets * nb) {
+      // Neighbours mostly share their bins, and each update waits for the
+      // one before it: every second reference goes to a second set of bins,
+      // merged after (unions and sums: the same bins).
+      Box4 box2[3 * kMaxSetBins];
+      std::uint32_t count2[3 * kMaxSetBins] = {};
+      if (nb <= kMaxSetBins) {
+        for (; i + 1 < end; i += 2) {
+          one(refs[i], box, count);
+          one(refs[i + 1], box2, count2);
+        }
+        for (unsigned j = 0; j < 3 * nb; ++j) {
+          box[j].extend(box2[j]);
+          count[j] += count2[j];
+        }
       }
     }
+    for (; i < end; ++i) one(refs[i], box, count);
   }
+  /// add() takes a second set of bins from this many references a bin on,
+  /// for nodes of at most kMaxSetBins bins.
+  static constexpr unsigned kTwoSets = 8, kMaxSetBins = 64;
 };
 
 /// Which side of a split a reference goes to: bins [0, bin] of `axis` go
