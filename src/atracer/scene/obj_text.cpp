@@ -165,8 +165,9 @@ struct Chunk {
       ++n;
     }
     if (n < 3) return false;
+    const bool had_vt = all_vt;
     for (unsigned c = 0; c < n && all_vt; ++c) all_vt = corner[c][1] > 0;
-    if (!all_vt) ChunkArray<std::uint32_t>().swap(tvt);
+    if (had_vt && !all_vt) ChunkArray<std::uint32_t>().swap(tvt);  // the file has none
     if (face_vn && !any_vn) {
       any_vn = true;
       tvn.assign(tv.size(), kInvalidId);
@@ -200,11 +201,6 @@ struct Chunk {
   }
 };
 
-template <class T, class A>
-void append(std::vector<T>& to, const std::vector<T, A>& from) {
-  to.insert(to.end(), from.begin(), from.end());
-}
-
 }  // namespace
 
 std::optional<ObjText> read_obj_text(std::string_view text, const std::string& path, unsigned threads) {
@@ -232,8 +228,6 @@ std::optional<ObjText> read_obj_text(std::string_view text, const std::string& p
   ObjText out;
   std::size_t v = 0, vt = 0, vn = 0, triangles = 0;
   std::int32_t max_v = 0, max_vt = 0, max_vn = 0;
-  out.has_texcoords = true;
-  out.has_normals = false;
   for (const Chunk& c : chunks) {
     if (!c.ok) return std::nullopt;
     v += c.v.size();

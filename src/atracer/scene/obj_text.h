@@ -47,7 +47,6 @@ struct ObjText {
   /// (which it warns of); and each one's line number, from 1.
   std::vector<std::string> material_lines;
   std::vector<std::size_t> material_line_numbers;
-  std::size_t triangles() const { return usemtl.size(); }
 };
 
 /// Reads `text` (the whole file at `path`, named in interrupt errors) on

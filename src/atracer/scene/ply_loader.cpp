@@ -3,20 +3,16 @@
 #include <algorithm>
 #include <atomic>
 #include <bit>
-#include <charconv>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
 #include <limits>
-#include <fstream>
-#include <sstream>
 #include <thread>
 
 #include "atracer/scene/ply_format.h"
 #include "atracer/util/aligned.h"
 #include "atracer/util/error.h"
 #include "atracer/util/file_io.h"
-#include "atracer/util/memory.h"
 #include "atracer/util/parallel.h"
 #include "atracer/util/parse.h"
 

@@ -212,7 +212,7 @@ Scene make_sphere(Vec3 centre, float radius, unsigned rings, const Material& mat
   scene.indices = std::move(mb.indices);
   scene.material_ids = std::move(mb.material_ids);
   scene.materials = {material};
-  scene.frames = StoredFrames::one(mb.positions);
+  scene.frames = StoredFrames::one(std::move(mb.positions));
   scene.validate();
   return scene;
 }

@@ -6,6 +6,7 @@
 #include <vector>
 
 #include <sys/mman.h>
+#include <unistd.h>
 
 namespace atracer {
 
@@ -58,8 +59,9 @@ inline void advise_huge_pages(const void* p, std::size_t bytes) noexcept {
 inline void prefault(void* p, std::size_t bytes) noexcept {
 #ifdef MADV_POPULATE_WRITE
   if (bytes < kHugeBlock) return;
+  static const auto page = static_cast<std::uintptr_t>(::sysconf(_SC_PAGESIZE));  // madvise takes whole pages
   const auto at = reinterpret_cast<std::uintptr_t>(p);
-  const std::uintptr_t lo = at & ~std::uintptr_t{4095}, hi = (at + bytes + 4095) & ~std::uintptr_t{4095};
+  const std::uintptr_t lo = at & ~(page - 1), hi = (at + bytes + page - 1) & ~(page - 1);
   ::madvise(reinterpret_cast<void*>(lo), hi - lo, MADV_POPULATE_WRITE);  // NOLINT(performance-no-int-to-ptr): madvise's signature; advice: its failure changes nothing
 #else
   (void)p;

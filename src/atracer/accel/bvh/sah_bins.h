@@ -93,21 +93,19 @@ struct Binner {
       }
     };
     std::uint32_t i = begin;
-    if (end - begin >= kTwoSets * nb) {
+    if (nb <= kMaxSetBins && end - begin >= kTwoSets * nb) {
       // Neighbours mostly share their bins, and each update waits for the
       // one before it: every second reference goes to a second set of bins,
       // merged after (unions and sums: the same bins).
       Box4 box2[3 * kMaxSetBins];
       std::uint32_t count2[3 * kMaxSetBins] = {};
-      if (nb <= kMaxSetBins) {
-        for (; i + 1 < end; i += 2) {
-          one(refs[i], box, count);
-          one(refs[i + 1], box2, count2);
-        }
-        for (unsigned j = 0; j < 3 * nb; ++j) {
-          box[j].extend(box2[j]);
-          count[j] += count2[j];
-        }
+      for (; i + 1 < end; i += 2) {
+        one(refs[i], box, count);
+        one(refs[i + 1], box2, count2);
+      }
+      for (unsigned j = 0; j < 3 * nb; ++j) {
+        box[j].extend(box2[j]);
+        count[j] += count2[j];
       }
     }
     for (; i < end; ++i) one(refs[i], box, count);
