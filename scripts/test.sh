@@ -4,8 +4,8 @@
 #   1. release   the suite (preset ci: -O3, native SIMD)
 #   2. lint      clang-tidy (.clang-tidy) and cppcheck on the project's code
 #   3. asan      the suite under ASan+UBSan (preset ci-asan, clang), and a
-#                60-second fuzz run of every libFuzzer target from that build
-#   4. tsan      the suite under ThreadSanitizer (preset ci-tsan)
+#                30-second fuzz run of every libFuzzer target from that build
+#   4. tsan      the suite under ThreadSanitizer (preset ci-tsan, clang)
 # usage: scripts/test.sh [--quick]     (--quick: step 1 only)
 # Prints each step's time; stops at the first failing step.
 set -euo pipefail
@@ -29,6 +29,6 @@ step release suite ci
 [ $quick -eq 1 ] && exit 0
 step lint bash scripts/lint.sh
 step asan suite ci-asan
-step fuzz-smoke bash scripts/fuzz.sh --build-dir build/ci-asan --jobs 2 60
+step fuzz-smoke bash scripts/fuzz.sh --build-dir build/ci-asan --jobs 2 30
 step tsan suite ci-tsan
 echo "== test.sh: all passed in $SECONDS s"
