@@ -2,7 +2,12 @@
 // before and after refit.
 #include <gtest/gtest.h>
 
+#include <cmath>
+#include <limits>
+#include <random>
+
 #include "atracer/accel/bvh/bvh.h"
+#include "atracer/accel/bvh/sah_bins.h"
 #include "atracer/accel/common/traversal.h"
 #include "atracer/scene/procedural.h"
 #include "atracer/util/error.h"
@@ -223,6 +228,44 @@ TEST(BinnedSah, SahLeafTerminationSplitsOnlyWhereItPays) {
   }
   EXPECT_GT(split_small, 0u) << "some nodes within mlt are split";
   EXPECT_LT(packed_sah(sah, 8), packed_sah(thesis, 8));
+}
+
+TEST(BinnedSah, TheSideTestSendsLeftExactlyTheBinsUpToTheSplit) {
+  // SideTest decides on one axis in scalars what the Binner's vector bins
+  // say: left exactly where the reference's bin is at most the split's, for
+  // centres inside, on and past the bin planes, NaN, infinities and a huge
+  // scale (a tiny extent).
+  using sah::Binner;
+  using sah::Box4;
+  using sah::f4;
+  using sah::SideTest;
+  std::mt19937 rng(46);
+  std::uniform_real_distribution<float> u(-2.0f, 3.0f);
+  const float inf = std::numeric_limits<float>::infinity(), nan = std::numeric_limits<float>::quiet_NaN();
+  for (const float extent : {1.0f, 1e-30f, 7.5f}) {
+    Box4 cb;
+    cb.extend(f4(simd::vfloat<4>::native{0.0f, -1.0f, 0.25f, 0.0f}));
+    cb.extend(f4(simd::vfloat<4>::native{extent, -1.0f + extent, 0.25f + extent, 0.0f}));
+    for (const unsigned nb : {8u, 13u, 32u}) {
+      const Binner binner(cb, nb);
+      for (int axis = 0; axis < 3; ++axis)
+        for (unsigned split = 0; split + 1 < nb; ++split) {
+          const SideTest left_of(binner, axis, split);
+          std::vector<float> coords{nan, inf, -inf, 0.0f, extent, -1.0f, 0.25f};
+          for (unsigned b = 0; b <= nb; ++b) coords.push_back(cb.lo[axis] + extent * static_cast<float>(b) / static_cast<float>(nb));
+          for (int i = 0; i < 200; ++i) coords.push_back(cb.lo[axis] + extent * u(rng));
+          for (const float c : coords) {
+            BuildRef r;
+            BBox box{{0.5f, 0.5f, 0.5f}, {0.5f, 0.5f, 0.5f}};
+            box.lo[static_cast<std::size_t>(axis)] = c;
+            box.hi[static_cast<std::size_t>(axis)] = c;
+            r.set(box, 9);
+            const bool bins_left = binner(sah::centre(r))[axis] <= static_cast<int>(split);
+            ASSERT_EQ(left_of(r), bins_left) << "axis " << axis << ", " << nb << " bins, split " << split << ", centre " << c;
+          }
+        }
+    }
+  }
 }
 
 TEST(Bvh, RejectsBadBuildConfig) {

@@ -226,13 +226,32 @@ TEST(HugePages, AGrowingVectorsLargeBlocksAreAdvisedBeforeItMovesIntoThem) {
   for (std::uint32_t i = 0; i < (3u << 20); i += 4099) ASSERT_EQ(v[i], i);
   const auto block = reinterpret_cast<std::uintptr_t>(v.data());
   constexpr std::uintptr_t kHuge = std::uintptr_t{2} << 20;
-  EXPECT_EQ(block % kHuge, 0u) << "a block of 4 MiB or more starts on a huge page";
+  EXPECT_EQ(block % kHuge, 0u) << "a block of 2 MiB or more starts on a huge page";
   std::vector<std::uint8_t, HugePageAllocator<std::uint8_t>> small(1000, 7);
   EXPECT_EQ(reinterpret_cast<std::uintptr_t>(small.data()) % 64, 0u);
   EXPECT_EQ(small[999], 7);
   if (!std::filesystem::exists("/sys/kernel/mm/transparent_hugepage")) {
     GTEST_SKIP() << "this kernel has no transparent huge pages, so nothing can be advised";
   }
+  EXPECT_NE(vm_flags_at(block).find(" hg"), std::string::npos) << vm_flags_at(block);
+}
+
+TEST(HugePages, ALargeBlockTakesWholeHugePagesToItsLastByte) {
+  // 2.5 MiB: its second huge page holds its last half MiB. A block that
+  // ended inside a huge page left that part to 4 KiB faults (not advised,
+  // and not a whole huge page of the mapping); under 4 MiB none was advised.
+  AlignedVector<std::uint8_t> v(std::size_t{5} << 19, 3);
+  constexpr std::uintptr_t kHuge = std::uintptr_t{2} << 20;
+  const auto block = reinterpret_cast<std::uintptr_t>(v.data());
+  EXPECT_EQ(block % kHuge, 0u) << "a block of 2 MiB or more starts on a huge page";
+  EXPECT_EQ(huge_block_bytes(std::size_t{5} << 19), std::size_t{4} << 20);
+  EXPECT_EQ(huge_block_bytes(std::size_t{1} << 20), std::size_t{1} << 20) << "a small block keeps its size";
+  EXPECT_EQ(v.back(), 3);
+  if (!std::filesystem::exists("/sys/kernel/mm/transparent_hugepage")) {
+    GTEST_SKIP() << "this kernel has no transparent huge pages, so nothing can be advised";
+  }
+  const auto last = reinterpret_cast<std::uintptr_t>(&v.back());
+  EXPECT_NE(vm_flags_at(last).find(" hg"), std::string::npos) << vm_flags_at(last);
   EXPECT_NE(vm_flags_at(block).find(" hg"), std::string::npos) << vm_flags_at(block);
 }
 

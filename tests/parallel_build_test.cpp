@@ -123,7 +123,7 @@ TEST(BinnedSah, ParallelTreeHoldsEveryReferenceOnceInNestedBoxes) {
     c.max_leaf = 4;
     BinaryTree t;
     build_binned_sah(refs, c, t);
-    std::vector<std::uint32_t> sorted = t.prim_ids;
+    std::vector<std::uint32_t> sorted(t.prim_ids.begin(), t.prim_ids.end());
     std::sort(sorted.begin(), sorted.end());
     std::vector<std::uint32_t> all(n);
     std::iota(all.begin(), all.end(), 0u);

@@ -544,7 +544,7 @@ TEST(WideCollapse, MostCoverLastSortsEachNodesSlotsByTestsPerCover) {
   }
   const FrameData f(s, 0);
   std::vector<PrimRef> refs;
-  std::vector<float> areas;
+  AlignedVector<float> areas;
   make_prim_refs(f.view(), 1, refs, nullptr, &areas);
   ASSERT_EQ(areas.size(), f.view().triangle_count());
   BinaryTree tree;

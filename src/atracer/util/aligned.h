@@ -1,5 +1,6 @@
 #pragma once
 /// \file std::vector with over-aligned storage (node arrays start on a cache line).
+#include <algorithm>
 #include <cstddef>
 #include <cstdint>
 #include <new>
@@ -10,23 +11,6 @@
 
 namespace atracer {
 
-template <class T, std::size_t Align = 64>
-struct AlignedAllocator {
-  using value_type = T;
-  AlignedAllocator() = default;
-  template <class U>
-  AlignedAllocator(const AlignedAllocator<U, Align>&) noexcept {}  // NOLINT(google-explicit-constructor)
-  template <class U>
-  struct rebind { using other = AlignedAllocator<U, Align>; };
-  T* allocate(std::size_t n) { return static_cast<T*>(::operator new(n * sizeof(T), std::align_val_t{Align})); }
-  void deallocate(T* p, std::size_t) noexcept { ::operator delete(p, std::align_val_t{Align}); }
-  template <class U>
-  bool operator==(const AlignedAllocator<U, Align>&) const noexcept { return true; }
-};
-
-template <class T, std::size_t Align = 64>
-using AlignedVector = std::vector<T, AlignedAllocator<T, Align>>;
-
 /// Advises the 2 MiB-aligned pages inside [p, p + bytes) as transparent huge
 /// pages (MADV_HUGEPAGE; where the system allows them only when asked, as
 /// Debian's default "madvise" mode does). A block as large as a loaded
@@ -34,7 +18,7 @@ using AlignedVector = std::vector<T, AlignedAllocator<T, Align>>;
 /// a fresh 256 MB array took 910-990 ms to zero-fill in 4 KiB faults and
 /// 56-60 ms in huge ones. Blocks under 4 MiB are left alone.
 inline constexpr std::size_t kHugePage = std::size_t{2} << 20;   ///< A transparent huge page.
-inline constexpr std::size_t kHugeBlock = std::size_t{4} << 20;  ///< The smallest block advised.
+inline constexpr std::size_t kHugeBlock = std::size_t{2} << 20;  ///< The smallest block advised.
 
 /// The alignment of a fresh block of `bytes` that is to be advised: a huge
 /// page's from kHugeBlock on (so that every page of it can be huge), else a
@@ -109,29 +93,53 @@ void reserve_growing(Vector& v, std::size_t n) {
   if (n > v.capacity()) reserve_advised(v, n + n / 8, 0);
 }
 
-/// An allocator for vectors that grow by themselves to many megabytes (a
-/// loader's per-chunk arrays): a block of 4 MiB or more starts on a 2 MiB
-/// boundary and is advised as huge pages (advise_huge_pages) before the
-/// vector moves anything into it, which reserve_huge cannot do for a vector
-/// that grows by doubling. Smaller blocks are 64-byte aligned.
-template <class T>
-struct HugePageAllocator {
+/// The bytes a fresh block of `bytes` takes: from kHugeBlock on, whole huge
+/// pages, so that its last page can be huge too (a block that ended inside a
+/// huge page left its last up to 2 MiB to 4 KiB faults, up to 512 of them,
+/// each dear on a VM: the 1M-triangle dragon's first bvh8 build took 8,671
+/// faults, most of them at such ends).
+constexpr std::size_t huge_block_bytes(std::size_t bytes) {
+  return bytes >= kHugeBlock ? (bytes + kHugePage - 1) & ~(kHugePage - 1) : bytes;
+}
+
+/// The allocator of AlignedVector: blocks `Align`-aligned (a cache line's by
+/// default, so node arrays start on one); a block of kHugeBlock or more
+/// starts on a huge page, takes whole huge pages (huge_block_bytes) and is
+/// advised as huge pages (advise_huge_pages) before the vector moves
+/// anything into it, which reserve_huge cannot do for a vector that grows by
+/// doubling, and which lets every page of it be huge.
+template <class T, std::size_t Align = 64>
+struct AlignedAllocator {
   using value_type = T;
-  HugePageAllocator() = default;
+  AlignedAllocator() = default;
   template <class U>
-  HugePageAllocator(const HugePageAllocator<U>&) noexcept {}  // NOLINT(google-explicit-constructor)
+  AlignedAllocator(const AlignedAllocator<U, Align>&) noexcept {}  // NOLINT(google-explicit-constructor)
+  template <class U>
+  struct rebind { using other = AlignedAllocator<U, Align>; };
   T* allocate(std::size_t n) {
-    void* p = ::operator new(n * sizeof(T), std::align_val_t{align_for(n)});
-    advise_huge_pages(p, n * sizeof(T));
+    const std::size_t bytes = huge_block_bytes(n * sizeof(T));
+    void* p = ::operator new(bytes, std::align_val_t{align_for(n)});
+    advise_huge_pages(p, bytes);
     return static_cast<T*>(p);
   }
   void deallocate(T* p, std::size_t n) noexcept { ::operator delete(p, std::align_val_t{align_for(n)}); }
   template <class U>
-  bool operator==(const HugePageAllocator<U>&) const noexcept { return true; }
+  bool operator==(const AlignedAllocator<U, Align>&) const noexcept { return true; }
 
  private:
-  static std::size_t align_for(std::size_t n) { return huge_block_alignment(n * sizeof(T)); }
+  static std::size_t align_for(std::size_t n) { return std::max(Align, huge_block_alignment(n * sizeof(T))); }
 };
+
+/// std::vector with over-aligned storage whose large blocks are whole huge
+/// pages (AlignedAllocator): node arrays, and every array a build or a
+/// loader fills by the megabyte.
+template <class T, std::size_t Align = 64>
+using AlignedVector = std::vector<T, AlignedAllocator<T, Align>>;
+
+/// The allocator for vectors that grow by themselves to many megabytes (a
+/// loader's per-chunk arrays): AlignedAllocator's huge blocks.
+template <class T>
+using HugePageAllocator = AlignedAllocator<T>;
 
 /// Working memory for plain data that its user writes before it reads: 64-byte
 /// aligned, grown (never shrunk) without being zeroed, and, from 4 MiB on,
@@ -164,6 +172,7 @@ class ScratchBytes {
     if (bytes > size_) {
       release();
       align_ = huge_block_alignment(bytes);
+      bytes = huge_block_bytes(bytes);
       data_ = static_cast<std::byte*>(::operator new(bytes, std::align_val_t{align_}));
       size_ = bytes;
       advise_huge_pages(data_, bytes);

@@ -24,7 +24,7 @@ void Bih::build(const SceneView& scene, const BuildConfig& config) {
   refs.resize(n);
   std::uint32_t* const ids = BuildScratch::room<std::uint32_t>(scratch_.refs, n);
   // A triangle soup's triangles in id order too, for the pack fill (copy_for).
-  std::vector<Triangle>* const copy = scratch_.copy_for(scene);
+  AlignedVector<Triangle>* const copy = scratch_.copy_for(scene);
   if (copy) copy->resize(n);
   box_ = reduce_build_chunks(
       0, static_cast<std::uint32_t>(n), threads, BBox{},

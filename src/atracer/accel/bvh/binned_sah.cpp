@@ -63,15 +63,32 @@ std::uint32_t median_split(Ref* refs, std::uint32_t begin, std::uint32_t end, co
 /// keep every bin).
 constexpr unsigned kFewBins = 8;
 
-/// Builds the subtree of `root` (whose refs are [root.begin, root.end)) into
-/// `nodes` (its root is nodes[0]), depth-first with an explicit stack, smaller
-/// child first; the references are partitioned in place.
-void build_subtree(Ref* refs, const Task& root, const BuildConfig& config, LeafRule rule, std::vector<BvhNode>& nodes,
-                   unsigned& depth, std::size_t& leaves) {
-  nodes.clear();
-  nodes.reserve(2 * static_cast<std::size_t>(root.end - root.begin) - 1);
-  depth = 0;
-  leaves = 0;
+/// The bins a node of `count` references is binned with, of `nb`: Embree's
+/// 4 + count / 20 (heuristic_binning.h's BinMapping), at least kFewBins; a
+/// tree of 8 bins (the thesis's default) keeps all of them at every node.
+unsigned bins_for(unsigned nb, std::uint32_t count) {
+  return std::min(nb, std::max(kFewBins, 4 + count / 20));
+}
+
+/// A subtree one worker built whole: nodes [first, first + count) of its
+/// worker's nodes (build_binned_sah's worker_nodes), root first, whose
+/// inner nodes' links are indices into those nodes.
+struct PooledSubtree {
+  unsigned worker = 0;
+  std::size_t first = 0, count = 0;
+  unsigned depth = 0;
+  std::size_t leaves = 0;
+};
+
+/// Builds the subtree of `root` (whose refs are [root.begin, root.end)) at
+/// the end of `nodes`, depth-first with an explicit stack, smaller child
+/// first; the references are partitioned in place. Sets `sub` but its worker.
+void build_subtree(Ref* refs, const Task& root, const BuildConfig& config, LeafRule rule, AlignedVector<BvhNode>& nodes,
+                   PooledSubtree& sub) {
+  const std::size_t base = nodes.size(), most = base + 2 * static_cast<std::size_t>(root.end - root.begin) - 1;
+  if (nodes.capacity() < most) nodes.reserve(std::max(most, 2 * nodes.capacity()));
+  unsigned depth = 0;
+  std::size_t leaves = 0;
   const unsigned nb = config.bins;
   Bins bins(nb);
   SweepScratch sweep(nb);
@@ -79,7 +96,7 @@ void build_subtree(Ref* refs, const Task& root, const BuildConfig& config, LeafR
   stack.reserve(64);
   nodes.emplace_back();
   stack.push_back(root);
-  stack.back().node = 0;
+  stack.back().node = static_cast<std::uint32_t>(base);
   while (!stack.empty()) {
     const Task task = stack.back();
     stack.pop_back();
@@ -89,9 +106,9 @@ void build_subtree(Ref* refs, const Task& root, const BuildConfig& config, LeafR
     const std::uint32_t count = task.end - task.begin;
     const bool may_leaf = count <= config.max_leaf;
     Split best;
-    // A node of few references gains nothing from more bins than it has
+    // A node gains little from many more bins than a twentieth of its
     // references (at least kFewBins): fewer bins to clear and sweep.
-    const unsigned node_bins = std::min(nb, std::max(kFewBins, count));
+    const unsigned node_bins = bins_for(nb, count);
     const Binner binner(task.cbounds, node_bins);
     if (may_leaf && (!rule.pack || count == 1 || task.depth >= kSahDepthLimit)) {
       best.axis = -2;  // a leaf without looking for a split
@@ -109,19 +126,24 @@ void build_subtree(Ref* refs, const Task& root, const BuildConfig& config, LeafR
     }
     Task l{0, task.begin, 0, task.depth + 1, {}, {}}, r{0, 0, task.end, task.depth + 1, {}, {}};
     if (best.axis >= 0) {
-      // Hoare partition; the children's centroid boxes are gathered on the way.
-      const SideTest left_of(binner, best.axis, best.bin, node_bins);
+      // Hoare partition; the children's centroid boxes are gathered on the
+      // way, in locals (in the tasks, which are stored later, gcc kept them
+      // in memory: a load and a store a reference, each waiting on the last).
+      const SideTest left_of(binner, best.axis, best.bin);
       Ref* lo = refs + task.begin;
       Ref* hi = refs + task.end;
+      Box4 lcb, rcb;
       for (;;) {
-        while (lo < hi && left_of(*lo)) l.cbounds.extend(centre(*lo++));
-        while (lo < hi && !left_of(hi[-1])) r.cbounds.extend(centre(*--hi));
+        while (lo < hi && left_of(*lo)) lcb.extend(centre(*lo++));
+        while (lo < hi && !left_of(hi[-1])) rcb.extend(centre(*--hi));
         if (lo == hi) break;
         --hi;
         std::swap(*lo, *hi);
-        l.cbounds.extend(centre(*lo++));
-        r.cbounds.extend(centre(*hi));
+        lcb.extend(centre(*lo++));
+        rcb.extend(centre(*hi));
       }
+      l.cbounds = lcb;
+      r.cbounds = rcb;
       l.end = r.begin = static_cast<std::uint32_t>(lo - refs);
       l.bounds = best.left;
       r.bounds = best.right;
@@ -141,6 +163,10 @@ void build_subtree(Ref* refs, const Task& root, const BuildConfig& config, LeafR
     if (l.end - l.begin < r.end - r.begin) { stack.push_back(r); stack.push_back(l); }
     else { stack.push_back(l); stack.push_back(r); }
   }
+  sub.first = base;
+  sub.count = nodes.size() - base;
+  sub.depth = depth;
+  sub.leaves = leaves;
 }
 
 /// Nodes with more references than this are split by split_big_node, each
@@ -268,7 +294,7 @@ std::pair<Task, Task> split_big_node(Ref* refs, const Task& task, const BuildCon
 /// The scheduler (build_tasks.h): a split leaves nothing for the layout
 /// but its task's bounds.
 struct NoSplit {};
-using Tasks = BuildTasks<Task, NoSplit, BuiltSubtree<BvhNode>>;
+using Tasks = BuildTasks<Task, NoSplit, PooledSubtree>;
 
 }  // namespace
 
@@ -299,6 +325,16 @@ void build_binned_sah(std::size_t n, const BuildConfig& config, BinaryTree& out,
   if (n == 0) return;
   reserve_huge(out.nodes, 2 * n - 1);
   const unsigned threads = std::max(1u, config.threads);
+  // Each worker builds its subtrees into nodes of its own, one block of
+  // huge pages (AlignedVector) that the layout copies from and that is
+  // freed before the collapse and the packs need memory: a fault a 2 MiB
+  // page at the next build, where a vector of its own for each subtree (4,096
+  // references: 256 KiB, too small to be huge) had cost a rebuild 1,876 4 KiB
+  // faults at 1M triangles. Room for about 2.5 times a worker's share of a
+  // tree of leaves of 4 or 5 references (nodes never written take no
+  // memory); it grows where a worker takes more.
+  std::vector<AlignedVector<BvhNode>> worker_nodes(threads);
+  for (auto& w : worker_nodes) w.reserve(n / threads + 1);
 
   // The root's boxes.
   ATRACER_CHECK(mem.refs.size() >= n * sizeof(Ref), "build_binned_sah: fewer references than build_refs made room for");
@@ -331,27 +367,48 @@ void build_binned_sah(std::size_t n, const BuildConfig& config, BinaryTree& out,
         kids.push_back(r);
         return NoSplit{};
       },
-      [&](const Task& t, BuiltSubtree<BvhNode>& built) {
-        build_subtree(refs, t, config, leaf, built.nodes, built.depth, built.leaves);
+      [&](const Task& t, PooledSubtree& built, unsigned worker) {
+        built.worker = worker;
+        build_subtree(refs, t, config, leaf, worker_nodes[worker], built);
         for (std::uint32_t k = t.begin; k < t.end; ++k) out.prim_ids[k] = refs[k].id();
       });
 
   // The layout (BuildTasks::lay_out): the split nodes breadth-first, each
-  // one's children the next two nodes, then the subtrees appended (each
-  // one's root takes the slot its parent reserved).
+  // one's children the next two nodes, then the subtrees in the walk's
+  // order, as append_subtree would append them (each one's root takes the
+  // slot its parent reserved, the rest follow): their places first, then
+  // the copies on all threads.
   out.nodes.emplace_back();
+  struct Placed {
+    const PooledSubtree* sub;
+    std::uint32_t slot, base;  ///< Its root's node; node j > 0 goes to base + j.
+  };
+  std::vector<Placed> placed;
+  std::size_t laid = 0;  // the nodes laid out so far
   tasks.lay_out(
       [&](const Tasks::Record& rec, std::uint32_t first) {
         lay_out_split_node(out, rec.node, first, rec.task.bounds.bbox(), rec.task.depth);
       },
       [&](const Tasks::Record& rec) {
-        append_subtree(out.nodes, rec.node, rec.built.nodes, [](BvhNode node, std::uint32_t base) {
-          if (!node.is_leaf()) node.first += base;
-          return node;
-        });
+        if (placed.empty()) laid = out.nodes.size();
+        placed.push_back({&rec.built, rec.node, static_cast<std::uint32_t>(laid - 1)});
+        laid += rec.built.count - 1;
         out.depth = std::max(out.depth, rec.built.depth);
         out.leaves += rec.built.leaves;
       });
+  if (!placed.empty()) out.nodes.resize(laid);
+  parallel_for(placed.size(), n > kChunk ? threads : 1, [&](std::size_t i, unsigned) {
+    const Placed& p = placed[i];
+    const BvhNode* sub = worker_nodes[p.sub->worker].data() + p.sub->first;
+    // A link into the worker's nodes, at first + j, becomes base + j.
+    const auto shift = static_cast<std::uint32_t>(p.base - p.sub->first);
+    auto relink = [shift](BvhNode node) {
+      if (!node.is_leaf()) node.first += shift;
+      return node;
+    };
+    out.nodes[p.slot] = relink(sub[0]);
+    for (std::size_t j = 1; j < p.sub->count; ++j) out.nodes[p.base + j] = relink(sub[j]);
+  });
   ATRACER_CHECK(out.depth <= kBinaryStackSize, "tree deeper than the traversal stack");
 }
 

@@ -31,7 +31,7 @@ static_assert(sizeof(BvhNode) == 32, "the thesis's BVH node is 32 bytes");
 /// always greater than its parent's, so a reverse sweep is a post-order.
 struct BinaryTree {
   AlignedVector<BvhNode> nodes;
-  std::vector<std::uint32_t> prim_ids;  ///< Leaf order: a permutation of 0..n-1.
+  AlignedVector<std::uint32_t> prim_ids;  ///< Leaf order: a permutation of 0..n-1.
   unsigned depth = 0;                   ///< Levels (a lone root leaf is 1).
   std::size_t leaves = 0;
 };

@@ -116,14 +116,20 @@ struct Binner {
 };
 
 /// Which side of a split a reference goes to: bins [0, bin] of `axis` go
-/// left. The same bin as Binner gives, computed on the one axis in scalars.
+/// left. The same bin as Binner gives, decided on the one axis in scalars:
+/// Binner's bin is at most `bin` (< nb - 1, a split's) exactly where
+/// (c - lo) * k is not at least bin + 1 (a NaN, Binner's bin 0, goes left).
+/// The centre's coordinate is read from the reference's memory, not taken
+/// from a vector (which the compiler spilled to pick a lane).
 struct SideTest {
-  float lo, k;
-  unsigned nb, bin;
+  float lo, k, limit;
   int axis;
-  SideTest(const Binner& b, int a, unsigned split_bin, unsigned bins)
-      : lo(b.lo[a]), k(b.k[a]), nb(bins), bin(split_bin), axis(a) {}
-  bool operator()(const Ref& x) const { return bin_index(centre(x)[axis], lo, k, nb) <= bin; }
+  SideTest(const Binner& b, int a, unsigned split_bin)
+      : lo(b.lo[a]), k(b.k[a]), limit(static_cast<float>(split_bin + 1)), axis(a) {}
+  bool operator()(const Ref& x) const {
+    const float c = (x.lo[axis] + x.hi[axis]) * 0.5f;  // centre(x)[axis]: the same operations
+    return !((c - lo) * k >= limit);
+  }
 };
 
 struct Split {

@@ -109,7 +109,7 @@ bool split_node(const Context& cx, Task& task, Box4& bounds, Task& left, Task& r
     }
   }
   if (l.empty() && object.axis >= 0) {
-    const sah::SideTest left_of(binner, object.axis, object.bin, node_bins);
+    const sah::SideTest left_of(binner, object.axis, object.bin);
     for (const Ref& x : refs) (left_of(x) ? l : r).push_back(x);
   }
   if (l.empty() || r.empty()) {

@@ -32,6 +32,7 @@
 #include <exception>
 #include <mutex>
 #include <optional>
+#include <type_traits>
 #include <utility>
 #include <vector>
 
@@ -65,7 +66,9 @@ class BuildTasks {
   /// chunks (0: none, never split wide); split(task, threads, kids) returns
   /// the Split, appends the children's tasks to `kids` (a std::vector<Task>)
   /// and may free what the task no longer needs; build(task, sub) builds the
-  /// subtree. Rethrows the first exception of any of them.
+  /// subtree, or build(task, sub, worker), worker in [0, threads) and never
+  /// that of another build running at once (for memory of each worker's
+  /// own). Rethrows the first exception of any of them.
   template <class Size, class Big, class Chunked, class SplitFn, class Build>
   void run(unsigned threads, Size&& size, Big&& big, Chunked&& chunked, SplitFn&& split, Build&& build) {
     std::vector<Task> kid_tasks;
@@ -100,7 +103,7 @@ class BuildTasks {
     }
 
     // Phase 2: the tasks, on `threads` workers.
-    parallel_for(threads, threads, [&](std::size_t, unsigned) {
+    parallel_for(threads, threads, [&](std::size_t worker, unsigned) {
       std::vector<Task> tasks;
       std::unique_lock<std::mutex> lock(mutex_);
       Record* own = nullptr;  // the largest child of this worker's last split
@@ -122,6 +125,8 @@ class BuildTasks {
           if (big(rec->task)) {
             split_record(*rec, 1u, tasks);
             was_split = true;
+          } else if constexpr (std::is_invocable_v<Build&, const Task&, Sub&, unsigned>) {
+            build(rec->task, rec->built, static_cast<unsigned>(worker));
           } else {
             build(rec->task, rec->built);
           }

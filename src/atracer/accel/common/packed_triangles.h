@@ -118,6 +118,7 @@ class PackedTriangles {
     if (indexed_) reserve_growing(ids_, (triangles / W + leaves + 1) * W);
     else reserve_growing(packs_, triangles / W + leaves + 1);
     reserve_growing(pack_bounds_, triangles / W + leaves + 1);
+    reserve_growing(later_, leaves);
   }
   std::size_t pack_count() const { return indexed_ ? ids_.size() / W : packs_.size(); }
   static std::uint32_t packs_for(std::uint32_t triangles) { return (triangles + W - 1) / W; }
@@ -402,12 +403,12 @@ class PackedTriangles {
   AlignedVector<TriPack<W>> packs_;
   AlignedVector<std::uint32_t> ids_;  ///< LeafLayout::index: W ids per pack (padding kInvalidId); packs_ stays empty.
   SceneView view_;                    ///< LeafLayout::index: what the ids index (last build, refit or load).
-  std::vector<BBox> pack_bounds_;  ///< Per pack, from add_leaf() or the last refit() (working memory, not counted).
+  AlignedVector<BBox> pack_bounds_;  ///< Per pack, from add_leaf() or the last refit() (working memory, not counted).
   struct Later {
     std::uint32_t first, count;
     const std::uint32_t* ids;
   };
-  std::vector<Later> later_;  ///< Leaves add_leaf_later() appended and fill_later() has not filled.
+  AlignedVector<Later> later_;  ///< Leaves add_leaf_later() appended and fill_later() has not filled.
   SlotCorners slot_corners_;  ///< refit()'s cache of each slot's vertex indices, working memory too.
   bool corners_ = false;
   bool indexed_ = false;

@@ -159,7 +159,7 @@ class SlotTree : public PackedTree<Derived, Node, W> {
   /// it and the pack fill), binned SAH otherwise (the triangles copied where
   /// copy_for says). quality_ is medium until the caller's build is done.
   void build_binary(const SceneView& scene, const BuildConfig& config, BuildScratch& scratch, BinaryTree& tree, LeafRule leaf,
-                    std::vector<float>* areas = nullptr) {
+                    AlignedVector<float>* areas = nullptr) {
     quality_ = BuildQuality::medium;
     if (config.quality == BuildQuality::high) {
       copy_triangles(scene, config.threads, scratch, areas);

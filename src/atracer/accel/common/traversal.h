@@ -26,7 +26,7 @@ namespace atracer {
 /// `areas` is given, each triangle's area in id order (for
 /// SlotOrder::most_cover_last, which is not the builders' business).
 inline void make_prim_refs(const SceneView& scene, unsigned threads, std::vector<PrimRef>& refs,
-                           std::vector<Triangle>* triangles = nullptr, std::vector<float>* areas = nullptr) {
+                           AlignedVector<Triangle>* triangles = nullptr, AlignedVector<float>* areas = nullptr) {
   // Fresh arrays fault in by 2 MiB (reserve_huge); on later builds they are already there.
   reserve_huge(refs, scene.triangle_count());
   refs.resize(scene.triangle_count());
@@ -61,16 +61,16 @@ inline std::vector<PrimRef> make_prim_refs(const SceneView& scene, unsigned thre
 /// It is working memory only: Accel::memory() does not count it.
 struct BuildScratch {
   std::vector<PrimRef> prims;              ///< make_prim_refs's output.
-  std::vector<Triangle> triangles;         ///< Its triangles in id order, for fill_later (see copy_for).
+  AlignedVector<Triangle> triangles;       ///< Its triangles in id order, for fill_later (see copy_for).
   bool copied = false;                     ///< Whether the last build filled `triangles`.
-  std::vector<float> areas;                ///< Triangle areas in id order, where the structure asks for them.
+  AlignedVector<float> areas;              ///< Triangle areas in id order, where the structure asks for them.
   /// Where make_prim_refs should copy the triangles, or null where the copy
   /// does not pay. It pays for a triangle soup (more vertices than triangles:
   /// the exploding dragon's 300,000 for 100,000): there a pack fill gathers
   /// scattered corners, 5.7 ms of its 27.8 ms sbvh build. With shared
   /// vertices (kitchen: 63,706 for 110,561) the vertex array stays in cache
   /// and the copy only costs.
-  std::vector<Triangle>* copy_for(const SceneView& view) {
+  AlignedVector<Triangle>* copy_for(const SceneView& view) {
     copied = view.positions.size() > view.triangle_count();
     return copied ? &triangles : nullptr;
   }
@@ -89,7 +89,7 @@ struct BuildScratch {
 /// triangles and areas as make_prim_refs writes them; then
 /// build_binned_sah(triangle_count, config, tree, scratch).
 inline void make_build_refs(const SceneView& scene, unsigned threads, BuildScratch& scratch,
-                            std::vector<Triangle>* triangles = nullptr, std::vector<float>* areas = nullptr) {
+                            AlignedVector<Triangle>* triangles = nullptr, AlignedVector<float>* areas = nullptr) {
   const std::size_t n = scene.triangle_count();
   ATRACER_CHECK(n < 0x7f800000u, "too many primitives for 32-bit references");
   BuildRef* const refs = build_refs(scratch, n);
@@ -114,7 +114,7 @@ inline void make_build_refs(const SceneView& scene, unsigned threads, BuildScrat
 /// The split BVH's input (build_spatial_sah clips the triangles themselves):
 /// every triangle in id order in scratch.triangles, which the pack fill then
 /// reads too (scratch.copied), and each one's area where `areas` is given.
-inline void copy_triangles(const SceneView& scene, unsigned threads, BuildScratch& scratch, std::vector<float>* areas = nullptr) {
+inline void copy_triangles(const SceneView& scene, unsigned threads, BuildScratch& scratch, AlignedVector<float>* areas = nullptr) {
   const std::size_t n = scene.triangle_count();
   ATRACER_CHECK(n < 0x7f800000u, "too many primitives for 32-bit references");
   reserve_huge(scratch.triangles, n);

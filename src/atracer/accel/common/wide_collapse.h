@@ -32,10 +32,10 @@ struct WideTree {
     std::array<Child, M> child;
     int count = 0;  ///< Slots in use: child[0, count).
   };
-  std::vector<Node> nodes;
+  AlignedVector<Node> nodes;
   unsigned depth = 0;  ///< Levels of wide nodes (a lone root is 1).
-  std::vector<std::uint32_t> prims;  ///< collapse_wide's scratch: triangles below each binary node.
-  std::vector<float> area, key;      ///< Likewise: their summed area, and the slot order's key.
+  AlignedVector<std::uint32_t> prims;  ///< collapse_wide's scratch: triangles below each binary node.
+  AlignedVector<float> area, key;      ///< Likewise: their summed area, and the slot order's key.
 };
 
 /// The order of a wide node's slots.
@@ -82,8 +82,8 @@ void collapse_wide(const BinaryTree& tree, WideTree<M>& out, SlotOrder order = S
                     std::all_of(tree.prim_ids.begin(), tree.prim_ids.end(), [&](std::uint32_t id) { return id < prim_area.size(); }),
                 "collapse_wide: most_cover_last needs every triangle's area");
   // Triangles (and their area) below each binary node: a reverse sweep is a post-order.
-  std::vector<std::uint32_t>& prims = out.prims;
-  std::vector<float>& key = out.key;
+  auto& prims = out.prims;
+  auto& key = out.key;
   const bool cover = order == SlotOrder::most_cover_last;
   if (order != SlotOrder::collapse) {
     prims.resize(tree.nodes.size());
