@@ -21,6 +21,7 @@ void Bih::build(const SceneView& scene, const BuildConfig& config) {
   const unsigned threads = threads_;
   // The inputs in memory kept from the last build (BuildScratch).
   std::vector<PrimRef>& refs = scratch_.prims;
+  reserve_huge(refs, n);  // a first build's faults by 2 MiB, not 4 KiB (12,000 of them at 1M triangles)
   refs.resize(n);
   std::uint32_t* const ids = BuildScratch::room<std::uint32_t>(scratch_.refs, n);
   // A triangle soup's triangles in id order too, for the pack fill (copy_for).

@@ -7,6 +7,7 @@
 #include "atracer/accel/common/build_tasks.h"
 #include "atracer/accel/common/parallel_build.h"
 #include "atracer/accel/common/traversal.h"
+#include "atracer/util/aligned.h"
 #include "atracer/util/parallel.h"
 
 namespace atracer {
@@ -122,7 +123,7 @@ void build_bih(const PrimRef* refs, std::uint32_t* ids, std::uint32_t n, const B
   // the layout's order.
   std::vector<BihBuildNode>& nodes = out.nodes;
   nodes.clear();
-  nodes.reserve(2 * static_cast<std::size_t>(n) / std::max(1u, max_leaf) + 2);
+  reserve_huge(nodes, 2 * static_cast<std::size_t>(n) / std::max(1u, max_leaf) + 2);
   out.depth = 0;
   std::uint32_t* const tmp = n > big ? BuildScratch::room<std::uint32_t>(tmp_scratch, n) : nullptr;
   using Tasks = BuildTasks<BihTask, BihSplit, BuiltSubtree<BihBuildNode>>;

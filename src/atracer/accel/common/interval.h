@@ -73,6 +73,7 @@ inline unsigned clip_intervals(simd::vfloat<N> lo, simd::vfloat<N> hi, const Ray
 }  // namespace atracer
 
 #include "atracer/accel/common/traversal.h"
+#include "atracer/util/aligned.h"
 #include "atracer/util/error.h"
 #include "atracer/util/force_inline.h"
 
@@ -249,6 +250,7 @@ inline constexpr std::uint32_t kLeafChild = ~0u;
 template <int Arity, class Inner, class Child, class Set>
 inline BBox sweep_reverse(std::size_t node_count, std::vector<BBox>& boxes, SahSum& sah, Inner&& inner, Child&& child,
                           Set&& set) {
+  reserve_huge(boxes, node_count);  // a first sweep's faults by 2 MiB (util/aligned.h)
   boxes.resize(node_count);
   for (std::size_t k = node_count; k-- > 0;) {
     const auto i = static_cast<std::uint32_t>(k);
