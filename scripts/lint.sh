@@ -17,8 +17,8 @@ status=0
 # The analyzer keeps its deep mode (full inlining across calls) but stops a
 # top-level function's path search at 75,000 nodes, shallow mode's budget, not
 # deep mode's 225,000: the functions that reach the budget took most of its
-# time (catalog.cpp 9.0 -> 4.5 s, bvh.cpp 8.2 -> 3.9 s; the lint step 587 s ->
-# about 350 s on 2 cores), and the paths past it are the longest ones.
+# time (catalog.cpp 9.0 -> 4.5 s, bvh.cpp 8.2 -> 3.9 s; the lint step 587 ->
+# 487 s on 2 cores), and the paths past it are the longest ones.
 analyzer=(-extra-arg=-Xclang -extra-arg=-analyzer-config -extra-arg=-Xclang -extra-arg=max-nodes=75000)
 echo "lint: clang-tidy"
 if ! run-clang-tidy-14 -p build/lint -quiet -j "$(nproc)" "${analyzer[@]}" "$all" > build/lint/clang-tidy.log 2>&1; then

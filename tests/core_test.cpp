@@ -183,7 +183,7 @@ TEST(HugePages, ReserveHugeKeepsTheContentsAndAdvisesTheBlock) {
   EXPECT_EQ(v[2], 3u);
   EXPECT_EQ(v.back(), 7u);
   std::vector<std::uint32_t> small;
-  reserve_huge(small, 100);  // under 4 MiB: a plain reserve
+  reserve_huge(small, 100);  // under 2 MiB: a plain reserve
   EXPECT_GE(small.capacity(), 100u);
   if (!std::filesystem::exists("/sys/kernel/mm/transparent_hugepage")) {
     GTEST_SKIP() << "this kernel has no transparent huge pages, so nothing can be advised";
@@ -221,13 +221,13 @@ TEST(HugePages, ReserveFilledFaultsInTheRoomItsResizeWrites) {
 }
 
 TEST(HugePages, AGrowingVectorsLargeBlocksAreAdvisedBeforeItMovesIntoThem) {
-  std::vector<std::uint32_t, HugePageAllocator<std::uint32_t>> v;
+  AlignedVector<std::uint32_t> v;
   for (std::uint32_t i = 0; i < (3u << 20); ++i) v.push_back(i);  // 12 MiB, grown by doubling
   for (std::uint32_t i = 0; i < (3u << 20); i += 4099) ASSERT_EQ(v[i], i);
   const auto block = reinterpret_cast<std::uintptr_t>(v.data());
   constexpr std::uintptr_t kHuge = std::uintptr_t{2} << 20;
   EXPECT_EQ(block % kHuge, 0u) << "a block of 2 MiB or more starts on a huge page";
-  std::vector<std::uint8_t, HugePageAllocator<std::uint8_t>> small(1000, 7);
+  AlignedVector<std::uint8_t> small(1000, 7);
   EXPECT_EQ(reinterpret_cast<std::uintptr_t>(small.data()) % 64, 0u);
   EXPECT_EQ(small[999], 7);
   if (!std::filesystem::exists("/sys/kernel/mm/transparent_hugepage")) {

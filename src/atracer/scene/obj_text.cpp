@@ -80,7 +80,7 @@ bool parse_index(const char* b, const char* e, std::int32_t& out) {
 
 /// A chunk's own array: large ones fault in by 2 MiB as they grow.
 template <class T>
-using ChunkArray = std::vector<T, HugePageAllocator<T>>;
+using ChunkArray = AlignedVector<T>;
 
 /// What one chunk of whole lines holds: its numbers, and its faces fanned
 /// into triangles as the tinyobjloader path's triangulate() fans them (0, k, k+1).

@@ -16,7 +16,7 @@ namespace atracer {
 /// Debian's default "madvise" mode does). A block as large as a loaded
 /// mesh's arrays then faults in 2 MiB at a time, not 4 KiB: on the 2-core VM
 /// a fresh 256 MB array took 910-990 ms to zero-fill in 4 KiB faults and
-/// 56-60 ms in huge ones. Blocks under 4 MiB are left alone.
+/// 56-60 ms in huge ones. Blocks under kHugeBlock (2 MiB) are left alone.
 inline constexpr std::size_t kHugePage = std::size_t{2} << 20;   ///< A transparent huge page.
 inline constexpr std::size_t kHugeBlock = std::size_t{2} << 20;  ///< The smallest block advised.
 
@@ -39,7 +39,7 @@ inline void advise_huge_pages(const void* p, std::size_t bytes) noexcept {
 /// fault at each page as they are first written: on the 2-core VM a fresh
 /// 77 MB huge-page array was ready in 6.0-6.5 ms against 8.4-8.7 ms faulted
 /// by its resize, a 19 MB one (whose unaligned ends are 4 KiB pages) in
-/// 2.0 against 6.2 ms. Blocks under 4 MiB are left alone.
+/// 2.0 against 6.2 ms. Blocks under kHugeBlock are left alone.
 inline void prefault(void* p, std::size_t bytes) noexcept {
 #ifdef MADV_POPULATE_WRITE
   if (bytes < kHugeBlock) return;
@@ -107,7 +107,8 @@ constexpr std::size_t huge_block_bytes(std::size_t bytes) {
 /// starts on a huge page, takes whole huge pages (huge_block_bytes) and is
 /// advised as huge pages (advise_huge_pages) before the vector moves
 /// anything into it, which reserve_huge cannot do for a vector that grows by
-/// doubling, and which lets every page of it be huge.
+/// doubling by itself (a loader's per-chunk arrays), and which lets every
+/// page of it be huge.
 template <class T, std::size_t Align = 64>
 struct AlignedAllocator {
   using value_type = T;
@@ -132,18 +133,13 @@ struct AlignedAllocator {
 
 /// std::vector with over-aligned storage whose large blocks are whole huge
 /// pages (AlignedAllocator): node arrays, and every array a build or a
-/// loader fills by the megabyte.
+/// loader fills by the megabyte, reserved or grown by itself.
 template <class T, std::size_t Align = 64>
 using AlignedVector = std::vector<T, AlignedAllocator<T, Align>>;
 
-/// The allocator for vectors that grow by themselves to many megabytes (a
-/// loader's per-chunk arrays): AlignedAllocator's huge blocks.
-template <class T>
-using HugePageAllocator = AlignedAllocator<T>;
-
 /// Working memory for plain data that its user writes before it reads: 64-byte
-/// aligned, grown (never shrunk) without being zeroed, and, from 4 MiB on,
-/// advised as transparent huge pages. An AlignedVector<std::byte> zeroed
+/// aligned, grown (never shrunk) without being zeroed, and, from kHugeBlock
+/// on, whole transparent huge pages (huge_block_bytes), advised. An AlignedVector<std::byte> zeroed
 /// every byte on growing: a build's first frame of 1.9M triangles spent 18%
 /// of its time in that memset and 15% in the page faults under it.
 class ScratchBytes {
