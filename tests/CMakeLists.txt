@@ -10,7 +10,7 @@ target_compile_definitions(atracer_test_support INTERFACE
 target_include_directories(atracer_test_support INTERFACE ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(atracer_test_support INTERFACE atracer_lib atracer_warnings GTest::gtest GTest::gtest_main)
 
-foreach(name core simd scene bad_input aff ply bvh structures conformance render integrators cli query bench limits nothing_lost hostile_outputs hostile_inputs hostile_numbers hostile_cli watertight shading saved_structure forged_structure render_farm parallel_build rebuild_policy output_links cli_args coordinate_range updater four_way_planes two_level instanced_accel aff_instances topology forest gltf gltf_deform motion motion_render instance_motion instance_motion_render obj_fast spatial_split streamed_frames)
+foreach(name core simd scene bad_input aff ply bvh structures wide_collapse conformance render integrators cli query bench limits nothing_lost hostile_outputs hostile_inputs hostile_numbers hostile_cli watertight shading saved_structure forged_structure render_farm parallel_build rebuild_policy output_links cli_args coordinate_range updater four_way_planes two_level instanced_accel aff_instances topology forest gltf gltf_deform motion motion_render instance_motion instance_motion_render obj_fast spatial_split streamed_frames)
   # Label single_threaded: binaries whose code under test runs on one thread
   # (structures built and refitted with BuildConfig::threads = 1, loaders,
   # saved files); their only threads are the harness's brute-force reference
@@ -20,7 +20,7 @@ foreach(name core simd scene bad_input aff ply bvh structures conformance render
   # (preset ci-tsan, ATRACER_SINGLE_THREADED_TESTS=OFF) neither builds nor
   # runs them; ASan+UBSan and the release suite run them.
   set(labels "")
-  if(name MATCHES "^(conformance|structures|watertight|saved_structure|forged_structure)$")
+  if(name MATCHES "^(conformance|structures|wide_collapse|watertight|saved_structure|forged_structure)$")
     if(NOT ATRACER_SINGLE_THREADED_TESTS)
       continue()
     endif()
