@@ -9,6 +9,7 @@
 // usage: structures_bench [--scenes a,b] [--structures x,y] [--res N] [--reps N]
 //                         [--threads N] [--scene-root DIR] [--mlt N] [--bins N] [--split RULE]
 //                         [--sah-leaves] [--sah-kt X] [--leaf-layout copy|index]
+//                         [--quality medium|high|auto]
 #include <algorithm>
 #include <cstdio>
 #include <cstring>
@@ -91,6 +92,7 @@ int main(int argc, char** argv) {
   bool sah_leaves = false;
   LeafLayout leaf_layout = LeafLayout::copy;
   float sah_kt = 1.0f;  // K_T (the visit rule's child cost scales with it)
+  BuildQuality quality = BuildConfig{}.quality;
   std::string root = default_scene_root();
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
@@ -103,6 +105,7 @@ int main(int argc, char** argv) {
           "usage: structures_bench [--scenes a,b] [--structures x,y] [--res N] [--reps N]\n"
           "                        [--threads N] [--scene-root DIR] [--mlt N] [--bins N] [--split RULE]\n"
           "                        [--sah-leaves] [--sah-kt X] [--leaf-layout copy|index]\n"
+          "                        [--quality medium|high|auto]\n"
           "Prints one table row per scene and structure: build, refit and refit-after-load ms;\n"
           "primary, shadow, AO, diffuse, packet and packet-shadow Mrays/s; nodes and triangles per\n"
           "primary ray; bytes per triangle; the primary rays' ratio to Embree's in the same run.\n"
@@ -126,6 +129,9 @@ int main(int argc, char** argv) {
     else if (a == "--sah-kt") sah_kt = std::stof(next());
     else if (a == "--leaf-layout") {
       if (!parse_leaf_layout(next(), leaf_layout)) { std::fprintf(stderr, "--leaf-layout: copy or index\n"); return 2; }
+    }
+    else if (a == "--quality") {
+      if (!parse_build_quality(next(), quality)) { std::fprintf(stderr, "--quality: medium, high or auto\n"); return 2; }
     }
     else { std::fprintf(stderr, "unknown option %s (--help lists them)\n", a.c_str()); return 2; }
   }
@@ -174,6 +180,7 @@ int main(int argc, char** argv) {
       config.sah_leaves = sah_leaves;
       config.cost_traversal = sah_kt;
       config.leaf_layout = leaf_layout;
+      config.quality = quality;
       row.build = time_ms(reps, [&] { accel->build(view, config); });
       if (accel->supports_refit()) {
         row.refit = time_ms(reps, [&] { accel->refit(f1.view()); accel->refit(view); }) / 2;

@@ -23,6 +23,7 @@ void Bvh8::build(const SceneView& scene, const BuildConfig& config) {
   BinaryTree& tree = tree_scratch_;
   BuildConfig c = config;
   c.bins = std::max(c.bins, kMinBins);
+  if (c.quality == BuildQuality::high) c.cost_traversal *= kHighTraversalCost;  // the reported SAH keeps the caller's K_T
   build_binary(scene, c, scratch_, tree, LeafRule{kPackWidth}, &scratch_.areas);
   tris_.clear(config.watertight);
   // Embree's slot order (see SlotOrder). Measured on bench --quick's rays,

@@ -41,6 +41,18 @@ class Bvh8 final : public SlotTree<Bvh8, Bvh8Node, 8> {
   /// The fewest bins bvh8 builds with (`-bn` may ask for more): against 8,
   /// primary rays 0.79x -> 0.88x Embree on sponza, 0.90x -> 1.09x on kitchen.
   static constexpr unsigned kMinBins = 32;
+  /// K_T of a `--quality high` build, as a fraction of the caller's: the
+  /// binary SAH charges every binary node K_T, but the collapse tests about
+  /// three binary levels in one eight-wide slab test, cheaper than one pack
+  /// of 8 triangles (a pack costs about 1.15 wide-node visits on Sponza's
+  /// primary rays). With spatial splits the full K_T kept leaves of 9-16
+  /// clipped references whose split halves' areas sum to 1.0-1.3 of the
+  /// node's: Sponza's primary rays tested 5.1 packs per ray against 2.9 with
+  /// object splits. At 0.7: 2.85 packs, primary rays 1.10-1.15x faster,
+  /// shadow, AO and diffuse unchanged (docs/results/quality-high.md). Medium
+  /// keeps the full K_T: on the scans (dragon, bunny, armadillo) 0.7 traced
+  /// no faster and built 10% slower.
+  static constexpr float kHighTraversalCost = 0.7f;
   std::string name() const override { return "bvh8"; }
   void build(const SceneView& scene, const BuildConfig& config) override;
   std::string describe() const override;
