@@ -7,8 +7,11 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <cmath>
+#include <random>
 #include <set>
 
+#include "atracer/accel/bvh/spatial_bins.h"
 #include "atracer/accel/bvh/spatial_sah.h"
 #include "atracer/accel/common/parallel_build.h"
 #include "atracer/accel/serialize.h"
@@ -86,6 +89,63 @@ Scene slivers(std::uint64_t seed, int small = 3000, int slivers = 300) {
   s.camera.eye = {0, 0, 30};
   s.camera.look_at = {0, 0, 0};
   return s;
+}
+
+// The spatial binning's cheapest cut against the same SAH summed by brute
+// force: at every plane, each triangle's box if it lies on one side, else
+// the box of its part on either side (split_bounds, which clips exactly and
+// pads a few ulps), and the counts by the bins of its box's ends.
+TEST(SpatialSplit, TheSpatialBinsWeighEachCutByTheTrianglesPartsOnEitherSide) {
+  std::mt19937 rng(46);
+  std::uniform_real_distribution<float> pos(0.0f, 1.0f), size(0.0f, 0.6f);
+  std::vector<Triangle> tris;
+  for (int i = 0; i < 24; ++i) {
+    const Vec3 c{pos(rng), pos(rng), pos(rng)};
+    const float s = i < 6 ? 1.0f : size(rng);  // a few span the whole node
+    auto corner = [&] { return c + Vec3{s * (pos(rng) - 0.5f), s * (pos(rng) - 0.5f), s * (pos(rng) - 0.5f)}; };
+    tris.push_back({corner(), corner(), corner()});
+  }
+  std::vector<sah::Ref> refs(tris.size());
+  sah::Box4 bounds;
+  for (std::size_t i = 0; i < tris.size(); ++i) {
+    refs[i].set(conservative_bounds(tris[i]), static_cast<std::uint32_t>(i));
+    bounds.extend(refs[i].lo, refs[i].hi);
+  }
+  BuildConfig config;
+  const sah::SpatialSplit got = sah::best_spatial(tris, refs, bounds, config, 0);
+  ASSERT_GE(got.axis, 0);
+  float want = kInfinity;
+  const BBox box = bounds.bbox();
+  for (int a = 0; a < 3; ++a) {
+    const float lo = box.lo[a], width = (box.hi[a] - lo) / static_cast<float>(kSpatialBins), inv_width = 1.0f / width;
+    auto bin_of = [&](float x) {
+      return std::clamp(std::floor((x - lo) * inv_width), 0.0f, static_cast<float>(kSpatialBins - 1));
+    };
+    for (unsigned k = 0; k + 1 < kSpatialBins; ++k) {
+      const float plane = lo + static_cast<float>(k + 1) * width;
+      BBox left, right;
+      float n_left = 0, n_right = 0;
+      for (std::size_t i = 0; i < tris.size(); ++i) {
+        const BBox b = sah::Box4{refs[i].lo, refs[i].hi}.bbox();
+        const float b0 = bin_of(b.lo[a]), b1 = bin_of(b.hi[a]);
+        if (b0 <= static_cast<float>(k)) ++n_left;
+        if (b1 > static_cast<float>(k)) ++n_right;
+        if (b1 <= static_cast<float>(k)) {
+          left.extend(b);
+        } else if (b0 > static_cast<float>(k)) {
+          right.extend(b);
+        } else {
+          BBox l, r;
+          split_bounds(tris[i], b, a, plane, l, r);
+          if (!l.empty()) left.extend(l);
+          if (!r.empty()) right.extend(r);
+        }
+      }
+      if (n_left == 0 || n_right == 0) continue;
+      want = std::min(want, 1.0f + (left.half_area() * n_left + right.half_area() * n_right) / box.half_area());
+    }
+  }
+  EXPECT_NEAR(got.cost, want, 1e-4f * want) << "axis " << got.axis << " bin " << got.bin;
 }
 
 TEST(SpatialSplit, SplitsLargeTrianglesWithinTheBudgetAndBindsEveryPart) {

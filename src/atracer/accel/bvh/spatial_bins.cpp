@@ -60,19 +60,39 @@ void split_parts(const Corners& t, const Box4& box, int axis, float pos, Box4& l
 
 namespace {
 
-/// The cut the binning makes: split_parts without the few ulps of padding
-/// (the bins only weigh the SAH; the references a split makes are padded),
-/// on axis A known at compile time (a lane chosen at run time goes through
-/// memory). `box` must not be empty; empty parts come back empty.
+/// A triangle as the spatial binning cuts it on axis A: its corners sorted
+/// by their A coordinate (u <= m <= w), so that a plane between u and w
+/// crosses the long edge u-w and one short edge (u-m below m, m-w above).
+/// The part of the triangle between two planes is then the box of the four
+/// crossings and of m where m lies between them (a convex polygon's box is
+/// its corners'); each plane's crossings serve the bins on both its sides.
+/// Only the bins' SAH reads these boxes (the references a split makes come
+/// from split_parts, padded), so they need not be conservative.
 template <int A>
-void cut(const Corners& t, const Box4& box, float pos, Box4& left, Box4& right) {
-  Box4 l, r;
-  cut_corners<A>(t, A, pos, l, r);
-  left.lo = simd::max(l.lo, box.lo);
-  left.hi = simd::min(l.hi, box.hi);
-  right.lo = simd::max(r.lo, box.lo);
-  right.hi = simd::min(r.hi, box.hi);
-}
+struct SortedCorners {
+  f4 u, m, w, d_uw, d_um, d_mw;
+  float ua, ma, inv_uw, inv_um, inv_mw;
+  explicit SortedCorners(const Triangle& t) {
+    f4 p0 = lanes(t.p0), p1 = lanes(t.p1), p2 = lanes(t.p2);
+    if (p1[A] < p0[A]) std::swap(p0, p1);
+    if (p2[A] < p1[A]) std::swap(p1, p2);
+    if (p1[A] < p0[A]) std::swap(p0, p1);
+    u = p0, m = p1, w = p2;
+    d_uw = w - u, d_um = m - u, d_mw = w - m;
+    ua = u[A], ma = m[A];
+    const float wa = w[A];
+    // A zero extent gives an infinite inverse: the clamp below takes a
+    // NaN (0 * inf) to 0 and an infinity to 0 or 1.
+    inv_uw = 1.0f / (wa - ua), inv_um = 1.0f / (ma - ua), inv_mw = 1.0f / (wa - ma);
+  }
+  static float clamp01(float v) { return std::min(1.0f, std::max(0.0f, v)); }
+  /// The points where the plane at x meets the triangle's boundary: u (or w)
+  /// twice where the plane passes below (above) the whole triangle.
+  void cross(float x, f4& a, f4& b) const {
+    a = u + d_uw * f4::broadcast(clamp01((x - ua) * inv_uw));
+    b = x < ma ? u + d_um * f4::broadcast(clamp01((x - ua) * inv_um)) : m + d_mw * f4::broadcast(clamp01((x - ma) * inv_mw));
+  }
+};
 
 /// best_spatial on axis A: the cheapest cut, into `best` where cheaper.
 template <int A>
@@ -95,16 +115,26 @@ void best_on_axis(std::span<const Triangle> tris, std::span<const Ref> refs, con
       box[b0].extend(r.lo, r.hi);
       continue;
     }
-    // Cut at each bin boundary in turn, the rest going on to the next bin.
-    const Corners t(tris[r.id()]);
-    Box4 rest{r.lo, r.hi};
-    for (unsigned b = b0; b < b1; ++b) {
-      Box4 part, next;
-      cut<A>(t, rest, lo + static_cast<float>(b + 1) * width, part, next);
+    // Each bin's part: the crossings of its two planes (and m between
+    // them), within the reference's box, which may be a part already.
+    const SortedCorners<A> t(tris[r.id()]);
+    float x0 = lo + static_cast<float>(b0) * width;
+    f4 c0, c1;
+    t.cross(x0, c0, c1);
+    for (unsigned b = b0; b <= b1; ++b) {
+      const float x1 = lo + static_cast<float>(b + 1) * width;
+      f4 n0, n1;
+      t.cross(x1, n0, n1);
+      Box4 part;
+      part.extend(c0);
+      part.extend(c1);
+      part.extend(n0);
+      part.extend(n1);
+      if (t.ma >= x0 && t.ma <= x1) part.extend(t.m);
+      part.lo = simd::max(part.lo, r.lo);
+      part.hi = simd::min(part.hi, r.hi);
       if (!is_empty(part)) box[b].extend(part);
-      if (is_empty(next)) break;
-      rest = next;
-      if (b + 1 == b1) box[b1].extend(rest);
+      c0 = n0, c1 = n1, x0 = x1;
     }
   }
   // Sweep: right sides from the top, then each cut's cost.

@@ -22,7 +22,9 @@ struct Corners {
 };
 
 /// Whether a box holds no point (on lanes 0-2).
-inline bool is_empty(const Box4& b) { return !(b.lo[0] <= b.hi[0] && b.lo[1] <= b.hi[1] && b.lo[2] <= b.hi[2]); }
+/// One compare of the vectors (reading the lanes one by one and branching
+/// on each was the spatial binning's hottest spot).
+inline bool is_empty(const Box4& b) { return ((b.lo <= b.hi).bits() & 7u) != 7u; }
 
 /// split_bounds on SIMD boxes: the parts of `t` within `box` on either side
 /// of the plane at `pos` on `axis` (empty Box4s where there is none).
@@ -38,10 +40,11 @@ struct SpatialSplit {
 };
 
 /// Over the node's references `refs` (boxes of their triangles' parts in
-/// it) within `bounds`: each one binned by its box's ends, and one that
-/// spans several bins cut at every bin plane in turn, each part binned
-/// (Embree's spatial binning); the SAH (K_T, K_I, counts in packs of `pack`)
-/// of every cut.
+/// it) within `bounds`: each one counted by the bins of its box's ends, and
+/// one that spans several bins adding to each the box of its triangle's part
+/// between the bin's planes, within its own box (Embree's spatial binning,
+/// each plane's crossings computed once); the SAH (K_T, K_I, counts in
+/// packs of `pack`) of every cut.
 SpatialSplit best_spatial(std::span<const Triangle> tris, std::span<const Ref> refs, const Box4& bounds, const BuildConfig& config,
                           unsigned pack);
 
