@@ -65,34 +65,96 @@ namespace {
 /// crosses the long edge u-w and one short edge (u-m below m, m-w above).
 /// The part of the triangle between two planes is then the box of the four
 /// crossings and of m where m lies between them (a convex polygon's box is
-/// its corners'); each plane's crossings serve the bins on both its sides.
-/// Only the bins' SAH reads these boxes (the references a split makes come
-/// from split_parts, padded), so they need not be conservative.
+/// its corners'). Only the bins' SAH reads these boxes (the references a
+/// split makes come from split_parts, padded), so they need not be
+/// conservative. Coordinates as scalars: the bins go across the lanes.
 template <int A>
 struct SortedCorners {
-  f4 u, m, w, d_uw, d_um, d_mw;
-  float ua, ma, inv_uw, inv_um, inv_mw;
+  float u[3], m[3], d_uw[3], d_um[3], d_mw[3];
+  float inv_uw, inv_um, inv_mw;
   explicit SortedCorners(const Triangle& t) {
-    f4 p0 = lanes(t.p0), p1 = lanes(t.p1), p2 = lanes(t.p2);
+    Vec3 p0 = t.p0, p1 = t.p1, p2 = t.p2;
     if (p1[A] < p0[A]) std::swap(p0, p1);
     if (p2[A] < p1[A]) std::swap(p1, p2);
     if (p1[A] < p0[A]) std::swap(p0, p1);
-    u = p0, m = p1, w = p2;
-    d_uw = w - u, d_um = m - u, d_mw = w - m;
-    ua = u[A], ma = m[A];
-    const float wa = w[A];
-    // A zero extent gives an infinite inverse: the clamp below takes a
-    // NaN (0 * inf) to 0 and an infinity to 0 or 1.
-    inv_uw = 1.0f / (wa - ua), inv_um = 1.0f / (ma - ua), inv_mw = 1.0f / (wa - ma);
-  }
-  static float clamp01(float v) { return std::min(1.0f, std::max(0.0f, v)); }
-  /// The points where the plane at x meets the triangle's boundary: u (or w)
-  /// twice where the plane passes below (above) the whole triangle.
-  void cross(float x, f4& a, f4& b) const {
-    a = u + d_uw * f4::broadcast(clamp01((x - ua) * inv_uw));
-    b = x < ma ? u + d_um * f4::broadcast(clamp01((x - ua) * inv_um)) : m + d_mw * f4::broadcast(clamp01((x - ma) * inv_mw));
+    for (int c = 0; c < 3; ++c) {
+      u[c] = p0[c], m[c] = p1[c];
+      d_uw[c] = p2[c] - p0[c], d_um[c] = p1[c] - p0[c], d_mw[c] = p2[c] - p1[c];
+    }
+    // A zero extent gives an infinite inverse, which clamp01 takes (with a
+    // NaN, 0 * inf) to 0 or 1.
+    inv_uw = 1.0f / d_uw[A], inv_um = 1.0f / d_um[A], inv_mw = 1.0f / d_mw[A];
   }
 };
+
+/// Bins of one axis as rows (lo and hi of x, y, z; structure of arrays), so
+/// that the consecutive bins a reference spans take its parts as one
+/// vector each; kW lanes of slack past the last bin for those stores.
+constexpr int kW = simd::kWideLanes;
+using FW = simd::vfloat<kW>;
+struct SpatialRows {
+  alignas(64) float lo[3][kSpatialBins + kW];
+  alignas(64) float hi[3][kSpatialBins + kW];
+  SpatialRows() {
+    for (int c = 0; c < 3; ++c) {
+      std::fill(std::begin(lo[c]), std::end(lo[c]), kInfinity);
+      std::fill(std::begin(hi[c]), std::end(hi[c]), -kInfinity);
+    }
+  }
+  Box4 box(unsigned b) const {
+    return Box4{f4(f4::native{lo[0][b], lo[1][b], lo[2][b], 0.0f}), f4(f4::native{hi[0][b], hi[1][b], hi[2][b], 0.0f})};
+  }
+};
+
+/// min(1, max(0, v)), a NaN to 0 (max returns its second operand then).
+inline FW clamp01(FW v) { return simd::min(simd::max(v, FW::broadcast(0.0f)), FW::broadcast(1.0f)); }
+
+/// The parts of the triangle `t` of a reference with box (rlo, rhi) in the
+/// bins from `first` on, one a lane, those up to bin `last` added to `rows`:
+/// each lane's the box of the triangle's crossings with its two planes
+/// (lower x0, upper x1) and m between them, within the reference's box.
+template <int A>
+void bin_parts(const SortedCorners<A>& t, const Ref& r, unsigned first, unsigned last, float lo, float width,
+               SpatialRows& rows) {
+  FW lane;
+  for (int i = 0; i < kW; ++i) lane.set(i, static_cast<float>(i));
+  const FW fb = FW::broadcast(static_cast<float>(first)) + lane;
+  // The planes as best_on_axis's sweep places them: lo + b * width.
+  const FW x0 = FW::broadcast(lo) + fb * FW::broadcast(width);
+  const FW x1 = FW::broadcast(lo) + (fb + FW::broadcast(1.0f)) * FW::broadcast(width);
+  const FW ua = FW::broadcast(t.u[A]), ma = FW::broadcast(t.m[A]);
+  const FW inv_uw = FW::broadcast(t.inv_uw), inv_um = FW::broadcast(t.inv_um), inv_mw = FW::broadcast(t.inv_mw);
+  // Where along each edge the planes cross it (clamped: a plane below or
+  // above the triangle takes its lowest or highest corner).
+  const FW long0 = clamp01((x0 - ua) * inv_uw), long1 = clamp01((x1 - ua) * inv_uw);
+  const auto below0 = x0 < ma, below1 = x1 < ma;
+  const FW short0 = simd::select(below0, clamp01((x0 - ua) * inv_um), clamp01((x0 - ma) * inv_mw));
+  const FW short1 = simd::select(below1, clamp01((x1 - ua) * inv_um), clamp01((x1 - ma) * inv_mw));
+  const auto m_in = (x0 <= ma) & (ma <= x1);
+  auto keep = fb <= FW::broadcast(static_cast<float>(last));
+  FW plo[3], phi[3];
+  const FW inf = FW::broadcast(kInfinity), neg_inf = FW::broadcast(-kInfinity);
+  for (int c = 0; c < 3; ++c) {
+    const FW u = FW::broadcast(t.u[c]), m = FW::broadcast(t.m[c]), duw = FW::broadcast(t.d_uw[c]);
+    const FW dum = FW::broadcast(t.d_um[c]), dmw = FW::broadcast(t.d_mw[c]);
+    const FW a0 = u + duw * long0, a1 = u + duw * long1;
+    const FW s0 = simd::select(below0, u + dum * short0, m + dmw * short0);
+    const FW s1 = simd::select(below1, u + dum * short1, m + dmw * short1);
+    FW l = simd::min(simd::min(a0, a1), simd::min(s0, s1));
+    FW h = simd::max(simd::max(a0, a1), simd::max(s0, s1));
+    l = simd::min(l, simd::select(m_in, m, inf));
+    h = simd::max(h, simd::select(m_in, m, neg_inf));
+    plo[c] = simd::max(l, FW::broadcast(r.lo[c]));
+    phi[c] = simd::min(h, FW::broadcast(r.hi[c]));
+    keep = keep & (plo[c] <= phi[c]);
+  }
+  for (int c = 0; c < 3; ++c) {
+    float* lo_row = rows.lo[c] + first;
+    float* hi_row = rows.hi[c] + first;
+    simd::min(FW::load(lo_row), simd::select(keep, plo[c], inf)).store(lo_row);
+    simd::max(FW::load(hi_row), simd::select(keep, phi[c], neg_inf)).store(hi_row);
+  }
+}
 
 /// best_spatial on axis A: the cheapest cut, into `best` where cheaper.
 template <int A>
@@ -101,7 +163,7 @@ void best_on_axis(std::span<const Triangle> tris, std::span<const Ref> refs, con
   const float lo = bounds.lo[A], extent = bounds.hi[A] - lo;
   if (!(extent > 0)) return;
   const float width = extent / static_cast<float>(kSpatialBins), inv_width = 1.0f / width;
-  std::array<Box4, kSpatialBins> box{};
+  SpatialRows rows;
   std::array<std::uint32_t, kSpatialBins> enter{}, exit{};
   auto bin_of = [&](float x) {
     const float b = std::floor((x - lo) * inv_width);
@@ -112,31 +174,18 @@ void best_on_axis(std::span<const Triangle> tris, std::span<const Ref> refs, con
     ++enter[b0];
     ++exit[b1];
     if (b0 == b1) {
-      box[b0].extend(r.lo, r.hi);
+      for (int c = 0; c < 3; ++c) {
+        rows.lo[c][b0] = std::min(rows.lo[c][b0], r.lo[c]);
+        rows.hi[c][b0] = std::max(rows.hi[c][b0], r.hi[c]);
+      }
       continue;
     }
-    // Each bin's part: the crossings of its two planes (and m between
-    // them), within the reference's box, which may be a part already.
+    // Each bin's part (the reference's box may be a part already).
     const SortedCorners<A> t(tris[r.id()]);
-    float x0 = lo + static_cast<float>(b0) * width;
-    f4 c0, c1;
-    t.cross(x0, c0, c1);
-    for (unsigned b = b0; b <= b1; ++b) {
-      const float x1 = lo + static_cast<float>(b + 1) * width;
-      f4 n0, n1;
-      t.cross(x1, n0, n1);
-      Box4 part;
-      part.extend(c0);
-      part.extend(c1);
-      part.extend(n0);
-      part.extend(n1);
-      if (t.ma >= x0 && t.ma <= x1) part.extend(t.m);
-      part.lo = simd::max(part.lo, r.lo);
-      part.hi = simd::min(part.hi, r.hi);
-      if (!is_empty(part)) box[b].extend(part);
-      c0 = n0, c1 = n1, x0 = x1;
-    }
+    for (unsigned b = b0; b <= b1; b += kW) bin_parts(t, r, b, b1, lo, width, rows);
   }
+  std::array<Box4, kSpatialBins> box;
+  for (unsigned b = 0; b < kSpatialBins; ++b) box[b] = rows.box(b);
   // Sweep: right sides from the top, then each cut's cost.
   std::array<float, kSpatialBins> right_area{};
   std::array<std::uint32_t, kSpatialBins> right_count{};

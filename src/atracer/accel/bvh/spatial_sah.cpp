@@ -88,6 +88,10 @@ bool split_node(const Context& cx, Task& task, Box4& bounds, Task& left, Task& r
   std::size_t added = 0;
   if (spatial.axis >= 0 && spatial.cost < object.cost) {
     const int a = spatial.axis;
+    // Room for every reference on both sides (a few nodes split so; the
+    // vectors' growth by doubling was a tenth of the build in copies).
+    l.reserve(count);
+    r.reserve(count);
     for (const Ref& x : refs) {
       if (x.hi[a] <= spatial.plane) {
         l.push_back(x);
@@ -110,6 +114,10 @@ bool split_node(const Context& cx, Task& task, Box4& bounds, Task& left, Task& r
   }
   if (l.empty() && object.axis >= 0) {
     const sah::SideTest left_of(binner, object.axis, object.bin);
+    std::size_t n_left = 0;
+    for (const Ref& x : refs) n_left += left_of(x) ? 1 : 0;
+    l.reserve(n_left);
+    r.reserve(count - n_left);
     for (const Ref& x : refs) (left_of(x) ? l : r).push_back(x);
   }
   if (l.empty() || r.empty()) {
