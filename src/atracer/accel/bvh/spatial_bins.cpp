@@ -4,6 +4,9 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <vector>
+
+#include "atracer/accel/common/parallel_build.h"
 
 namespace atracer {
 namespace sah {
@@ -156,23 +159,46 @@ void bin_parts(const SortedCorners<A>& t, const Ref& r, unsigned first, unsigned
   }
 }
 
-/// best_spatial on axis A: the cheapest cut, into `best` where cheaper.
-template <int A>
-void best_on_axis(std::span<const Triangle> tris, std::span<const Ref> refs, const Box4& bounds, const BuildConfig& config,
-                  unsigned pack, float inv_area, SpatialSplit& best) {
-  const float lo = bounds.lo[A], extent = bounds.hi[A] - lo;
-  if (!(extent > 0)) return;
-  const float width = extent / static_cast<float>(kSpatialBins), inv_width = 1.0f / width;
+/// One axis's bins: the parts' boxes as rows and the references entering
+/// (their box's low end) and leaving (its high end) each bin.
+struct AxisBins {
   SpatialRows rows;
   std::array<std::uint32_t, kSpatialBins> enter{}, exit{};
-  auto bin_of = [&](float x) {
+  /// Adds another's (exact whatever the order: unions and sums).
+  void merge(const AxisBins& o) {
+    for (int c = 0; c < 3; ++c)
+      for (unsigned b = 0; b < kSpatialBins; ++b) {
+        rows.lo[c][b] = std::min(rows.lo[c][b], o.rows.lo[c][b]);
+        rows.hi[c][b] = std::max(rows.hi[c][b], o.rows.hi[c][b]);
+      }
+    for (unsigned b = 0; b < kSpatialBins; ++b) enter[b] += o.enter[b], exit[b] += o.exit[b];
+  }
+};
+
+/// Where axis A's bins lie: kSpatialBins over the node's box (none where it is flat).
+struct AxisGrid {
+  float lo = 0, width = 0, inv_width = 0;
+  bool usable = false;
+  AxisGrid(const Box4& bounds, int a) {
+    lo = bounds.lo[a];
+    const float extent = bounds.hi[a] - lo;
+    usable = extent > 0;
+    width = extent / static_cast<float>(kSpatialBins), inv_width = 1.0f / width;
+  }
+  unsigned bin_of(float x) const {
     const float b = std::floor((x - lo) * inv_width);
     return static_cast<unsigned>(std::clamp(b, 0.0f, static_cast<float>(kSpatialBins - 1)));
-  };
+  }
+};
+
+/// Bins `refs` on axis A into `out`.
+template <int A>
+void bin_axis(std::span<const Triangle> tris, std::span<const Ref> refs, const AxisGrid& g, AxisBins& out) {
+  SpatialRows& rows = out.rows;
   for (const Ref& r : refs) {
-    const unsigned b0 = bin_of(r.lo[A]), b1 = bin_of(r.hi[A]);
-    ++enter[b0];
-    ++exit[b1];
+    const unsigned b0 = g.bin_of(r.lo[A]), b1 = g.bin_of(r.hi[A]);
+    ++out.enter[b0];
+    ++out.exit[b1];
     if (b0 == b1) {
       for (int c = 0; c < 3; ++c) {
         rows.lo[c][b0] = std::min(rows.lo[c][b0], r.lo[c]);
@@ -182,18 +208,23 @@ void best_on_axis(std::span<const Triangle> tris, std::span<const Ref> refs, con
     }
     // Each bin's part (the reference's box may be a part already).
     const SortedCorners<A> t(tris[r.id()]);
-    for (unsigned b = b0; b <= b1; b += kW) bin_parts(t, r, b, b1, lo, width, rows);
+    for (unsigned b = b0; b <= b1; b += kW) bin_parts(t, r, b, b1, g.lo, g.width, rows);
   }
+}
+
+/// The cheapest cut of axis A's bins, into `best` where cheaper.
+void sweep_axis(int axis, const AxisBins& bins, const AxisGrid& g, const BuildConfig& config, unsigned pack, float inv_area,
+                SpatialSplit& best) {
   std::array<Box4, kSpatialBins> box;
-  for (unsigned b = 0; b < kSpatialBins; ++b) box[b] = rows.box(b);
-  // Sweep: right sides from the top, then each cut's cost.
+  for (unsigned b = 0; b < kSpatialBins; ++b) box[b] = bins.rows.box(b);
+  // Right sides from the top, then each cut's cost.
   std::array<float, kSpatialBins> right_area{};
   std::array<std::uint32_t, kSpatialBins> right_count{};
   Box4 acc;
   std::uint32_t cnt = 0;
   for (unsigned b = kSpatialBins - 1; b > 0; --b) {
     acc.extend(box[b]);
-    cnt += exit[b];
+    cnt += bins.exit[b];
     right_area[b] = is_empty(acc) ? 0.0f : acc.half_area();
     right_count[b] = cnt;
   }
@@ -201,25 +232,46 @@ void best_on_axis(std::span<const Triangle> tris, std::span<const Ref> refs, con
   cnt = 0;
   for (unsigned b = 0; b + 1 < kSpatialBins; ++b) {
     acc.extend(box[b]);
-    cnt += enter[b];
+    cnt += bins.enter[b];
     if (cnt == 0 || right_count[b + 1] == 0) continue;
     const float left_area = is_empty(acc) ? 0.0f : acc.half_area();
     const float cost = config.cost_traversal + config.cost_intersect * inv_area *
                                                    (left_area * sah_count(cnt, pack) +
                                                     right_area[b + 1] * sah_count(right_count[b + 1], pack));
-    if (cost < best.cost) best = {A, b, cost, lo + static_cast<float>(b + 1) * width};
+    if (cost < best.cost) best = {axis, b, cost, g.lo + static_cast<float>(b + 1) * g.width};
   }
+}
+
+/// The three axes' bins of `refs`.
+void bin_all(std::span<const Triangle> tris, std::span<const Ref> refs, const std::array<AxisGrid, 3>& grid,
+             std::array<AxisBins, 3>& out) {
+  if (grid[0].usable) bin_axis<0>(tris, refs, grid[0], out[0]);
+  if (grid[1].usable) bin_axis<1>(tris, refs, grid[1], out[1]);
+  if (grid[2].usable) bin_axis<2>(tris, refs, grid[2], out[2]);
 }
 
 }  // namespace
 
 SpatialSplit best_spatial(std::span<const Triangle> tris, std::span<const Ref> refs, const Box4& bounds, const BuildConfig& config,
-                          unsigned pack) {
+                          unsigned pack, unsigned threads) {
+  const std::array<AxisGrid, 3> grid{AxisGrid(bounds, 0), AxisGrid(bounds, 1), AxisGrid(bounds, 2)};
+  std::array<AxisBins, 3> bins;
+  const auto n = static_cast<std::uint32_t>(refs.size());
+  if (threads > 1 && n > kBuildChunk) {
+    // Each chunk's bins, merged (unions and sums: the same bins as one pass).
+    std::vector<std::array<AxisBins, 3>> parts((n + kBuildChunk - 1) / kBuildChunk);
+    for_build_chunks(0, n, threads, [&](std::size_t c, std::uint32_t b, std::uint32_t e) {
+      bin_all(tris, refs.subspan(b, e - b), grid, parts[c]);
+    });
+    for (const auto& part : parts)
+      for (int a = 0; a < 3; ++a) bins[a].merge(part[a]);
+  } else {
+    bin_all(tris, refs, grid, bins);
+  }
   SpatialSplit best;
   const float inv_area = 1.0f / std::max(bounds.half_area(), 1e-30f);
-  best_on_axis<0>(tris, refs, bounds, config, pack, inv_area, best);
-  best_on_axis<1>(tris, refs, bounds, config, pack, inv_area, best);
-  best_on_axis<2>(tris, refs, bounds, config, pack, inv_area, best);
+  for (int a = 0; a < 3; ++a)
+    if (grid[a].usable) sweep_axis(a, bins[a], grid[a], config, pack, inv_area, best);
   return best;
 }
 

@@ -45,7 +45,9 @@ struct SpatialSplit {
 /// between the bin's planes, within its own box (Embree's spatial binning,
 /// each plane's crossings computed once); the SAH (K_T, K_I, counts in
 /// packs of `pack`) of every cut.
+/// More than kBuildChunk references bin in chunks on `threads` threads,
+/// merged: the same split for any thread count.
 SpatialSplit best_spatial(std::span<const Triangle> tris, std::span<const Ref> refs, const Box4& bounds, const BuildConfig& config,
-                          unsigned pack);
+                          unsigned pack, unsigned threads = 1);
 
 }  // namespace atracer::sah

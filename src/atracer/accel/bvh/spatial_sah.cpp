@@ -50,15 +50,38 @@ struct Context {
 /// and `right` (their references, and the budget left after this split
 /// shared by their reference counts, so that a subtree's tree depends on
 /// nothing outside it). `bounds`: the node's box.
-bool split_node(const Context& cx, Task& task, Box4& bounds, Task& left, Task& right) {
+bool split_node(const Context& cx, Task& task, Box4& bounds, Task& left, Task& right, unsigned threads = 1) {
   std::vector<Ref>& refs = task.refs;
   const auto count = static_cast<std::uint32_t>(refs.size());
   const unsigned pack = cx.leaf.pack;
+  // The passes over the references, in kBuildChunk chunks on `threads`
+  // threads where there are several (BuildTasks' wide splits), each merged
+  // in chunk order: unions and sums, the same as one pass.
+  const bool wide = threads > 1 && count > kBuildChunk;
   Box4 cbounds;
   bounds = Box4{};
-  for (const Ref& r : refs) {
-    bounds.extend(r.lo, r.hi);
-    cbounds.extend(sah::centre(r));
+  {
+    const auto both = reduce_build_chunks(
+        0, wide ? count : 0, threads, std::pair<Box4, Box4>{},
+        [&](std::uint32_t b, std::uint32_t e) {
+          std::pair<Box4, Box4> p;
+          for (std::uint32_t i = b; i < e; ++i) {
+            p.first.extend(refs[i].lo, refs[i].hi);
+            p.second.extend(sah::centre(refs[i]));
+          }
+          return p;
+        },
+        [](std::pair<Box4, Box4>& acc, const std::pair<Box4, Box4>& p) {
+          acc.first.extend(p.first);
+          acc.second.extend(p.second);
+        });
+    bounds = both.first;
+    cbounds = both.second;
+    if (!wide)
+      for (const Ref& r : refs) {
+        bounds.extend(r.lo, r.hi);
+        cbounds.extend(sah::centre(r));
+      }
   }
   const bool may_leaf = count <= cx.config.max_leaf;
   // Past the SAH depth limit a node is a leaf, whatever its count: a spatial
@@ -69,15 +92,21 @@ bool split_node(const Context& cx, Task& task, Box4& bounds, Task& left, Task& r
   const sah::Binner binner(cbounds, node_bins);
   sah::Bins bins(node_bins);
   sah::SweepScratch sweep(node_bins);
-  binner.add(refs.data(), 0, count, bins);
+  if (wide) {
+    std::vector<sah::Bins> parts((count + kBuildChunk - 1) / kBuildChunk, sah::Bins(node_bins));
+    for_build_chunks(0, count, threads, [&](std::size_t c, std::uint32_t b, std::uint32_t e) { binner.add(refs.data(), b, e, parts[c]); });
+    for (const sah::Bins& p : parts) bins.merge(p);
+  } else {
+    binner.add(refs.data(), 0, count, bins);
+  }
   const sah::Split object = sah::best_split(cx.config, bounds, cbounds, bins, sweep, pack);
   sah::SpatialSplit spatial;
   if (task.budget > 0 && object.axis >= 0) {
     const Box4 overlap{simd::max(object.left.lo, object.right.lo), simd::min(object.left.hi, object.right.hi)};
     if (!sah::is_empty(overlap) && overlap.half_area() > kSpatialAlpha * cx.root_area)
-      spatial = sah::best_spatial(cx.tris, refs, bounds, cx.config, pack);
+      spatial = sah::best_spatial(cx.tris, refs, bounds, cx.config, pack, wide ? threads : 1);
   } else if (task.budget > 0 && object.axis < 0 && count > 1) {
-    spatial = sah::best_spatial(cx.tris, refs, bounds, cx.config, pack);
+    spatial = sah::best_spatial(cx.tris, refs, bounds, cx.config, pack, wide ? threads : 1);
   }
   const float split_cost = std::min(object.cost, spatial.cost);
   if (may_leaf && cx.config.cost_intersect * sah::sah_count(count, pack) <= split_cost) return false;
@@ -204,18 +233,19 @@ void build_spatial_sah(std::span<const Triangle> tris, const BuildConfig& config
 
   // The nodes as tasks (build_tasks.h): a node of more than kSubtreeRefs
   // references is split on its own, its children becoming tasks; a smaller
-  // one is a subtree built whole by one thread. No wide phase: a split's
-  // passes are serial (chunked() is 0). Each task's tree depends on its
-  // references and budget alone, so the tree is the same on any thread count.
+  // one is a subtree built whole by one thread. The wide phase splits the
+  // top nodes with their binning passes on every thread (split_node); the
+  // partition stays serial. Each task's tree depends on its references and
+  // budget alone, so the tree is the same on any thread count.
   Tasks tasks(std::move(root));
   tasks.run(
       threads, [](const Task& t) { return t.refs.size(); },
       [](const Task& t) { return t.refs.size() > kSubtreeRefs && t.depth + 1 < kSahDepthLimit; },
-      [](const Task&) { return std::size_t{0}; },
-      [&](Task& t, unsigned, std::vector<Task>& kids) {
+      [](const Task& t) { return t.refs.size(); },
+      [&](Task& t, unsigned th, std::vector<Task>& kids) {
         Box4 bounds;
         Task l, r;
-        ATRACER_CHECK(split_node(cx, t, bounds, l, r), "a node of more than kSubtreeRefs references must split");
+        ATRACER_CHECK(split_node(cx, t, bounds, l, r, th), "a node of more than kSubtreeRefs references must split");
         kids.push_back(std::move(l));
         kids.push_back(std::move(r));
         return bounds.bbox();
