@@ -232,7 +232,8 @@ FourSplit split_four(std::span<const PrimRef> refs, std::uint32_t* ids, const Ta
 
 /// Writes nodes[node]: a leaf, or an inner node whose `width` children are
 /// nodes first to first + width - 1.
-void write_four(std::vector<FourWayNode>& nodes, std::uint32_t node, const Task& t, const FourSplit& split, std::uint32_t first,
+template <class Nodes>
+void write_four(Nodes& nodes, std::uint32_t node, const Task& t, const FourSplit& split, std::uint32_t first,
                 std::size_t& leaves) {
   FourWayNode& n = nodes[node];
   n.bounds = split.bounds;
@@ -295,12 +296,13 @@ void build_four_way_sah(std::span<const PrimRef> refs, const BuildConfig& config
   const std::size_t n = refs.size();
   ATRACER_CHECK(n < 0x7fffffffu, "too many primitives for 32-bit references");
   out.nodes.clear();
+  reserve_huge(out.prim_ids, n);
   out.prim_ids.resize(n);
   std::iota(out.prim_ids.begin(), out.prim_ids.end(), 0u);
   out.depth = 0;
   out.leaves = 0;
   if (n == 0) return;
-  out.nodes.reserve(width * (n / std::max(1u, config.max_leaf) + 1) + 1);
+  reserve_huge(out.nodes, width * (n / std::max(1u, config.max_leaf) + 1) + 1);
   const unsigned nb = config.bins, threads = std::max(1u, config.threads);
   std::uint32_t* ids = out.prim_ids.data();
   const std::uint32_t big = std::max(kSubtreeRefs, config.max_leaf);
@@ -309,7 +311,8 @@ void build_four_way_sah(std::span<const PrimRef> refs, const BuildConfig& config
   // is split, its children becoming tasks; a smaller one is a subtree built
   // by one thread into nodes of its own, appended in the layout's order (its
   // root takes the slot its parent reserved).
-  std::vector<std::uint32_t> tmp(n > big ? n : 0);
+  // Not zeroed: a big node's partition writes its part before reading it.
+  std::uint32_t* const tmp = n > big ? reinterpret_cast<std::uint32_t*>(out.tmp.room(n * sizeof(std::uint32_t))) : nullptr;
   using Tasks = BuildTasks<Task, FourSplit, BuiltSubtree<FourWayNode>>;
   auto refs_of = [](const Task& t) { return std::size_t{t.end - t.begin}; };
   Tasks tasks(Task{0, 0, static_cast<std::uint32_t>(n), 1, BBox{}, -1});
@@ -317,7 +320,7 @@ void build_four_way_sah(std::span<const PrimRef> refs, const BuildConfig& config
       threads, refs_of, [&](const Task& t) { return t.end - t.begin > big; }, refs_of,
       [&](const Task& t, unsigned th, std::vector<Task>& kids) {
         Scratch scratch(nb, wide_rule(config));
-        FourSplit split = split_four<true>(refs, ids, t, config, width, scratch, th, tmp.data() + t.begin);
+        FourSplit split = split_four<true>(refs, ids, t, config, width, scratch, th, tmp + t.begin);
         child_tasks(t, split, width, [&](const Task& c) { kids.push_back(c); });
         return split;
       },

@@ -13,6 +13,7 @@
 
 #include "atracer/accel/accel.h"
 #include "atracer/core/prim_ref.h"
+#include "atracer/util/aligned.h"
 
 namespace atracer {
 
@@ -28,8 +29,10 @@ struct FourWayNode {
 };
 
 struct FourWayTree {
-  std::vector<FourWayNode> nodes;  ///< Root 0; children follow their parent.
-  std::vector<std::uint32_t> prim_ids;
+  AlignedVector<FourWayNode> nodes;  ///< Root 0; children follow their parent.
+  AlignedVector<std::uint32_t> prim_ids;
+  /// The big nodes' partition buffer (one id a reference), kept for the next build.
+  ScratchBytes tmp;
   unsigned depth = 0;
   std::size_t leaves = 0;
   unsigned width = 4;  ///< Children per inner node.
