@@ -92,7 +92,7 @@ int main(int argc, char** argv) {
   bool sah_leaves = false;
   LeafLayout leaf_layout = LeafLayout::copy;
   float sah_kt = 1.0f;  // K_T (the visit rule's child cost scales with it)
-  BuildQuality quality = BuildConfig{}.quality;
+  BuildQuality quality = BuildQuality::automatic;  // the library default (BuildConfig::quality) unless --quality
   std::string root = default_scene_root();
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
