@@ -8,7 +8,6 @@
 
 #include <algorithm>
 #include <cmath>
-#include <random>
 #include <set>
 
 #include "atracer/accel/bvh/spatial_bins.h"
@@ -17,6 +16,7 @@
 #include "atracer/accel/serialize.h"
 #include "atracer/scene/catalog.h"
 #include "atracer/scene/procedural.h"
+#include "atracer/util/rng.h"
 #include "conformance.h"
 #include "test_util.h"
 
@@ -95,22 +95,37 @@ Scene slivers(std::uint64_t seed, int small = 3000, int slivers = 300) {
 // force: at every plane, each triangle's box if it lies on one side, else
 // the box of its part on either side (split_bounds, which clips exactly and
 // pads a few ulps), and the counts by the bins of its box's ends.
-TEST(SpatialSplit, TheSpatialBinsWeighEachCutByTheTrianglesPartsOnEitherSide) {
-  std::mt19937 rng(46);
-  std::uniform_real_distribution<float> pos(0.0f, 1.0f), size(0.0f, 0.6f);
+/// n random triangles in the unit cube, the first n / 4 spanning most of it.
+std::vector<Triangle> random_triangles(std::size_t n, std::uint64_t seed) {
+  Rng rng(seed);
   std::vector<Triangle> tris;
-  for (int i = 0; i < 24; ++i) {
-    const Vec3 c{pos(rng), pos(rng), pos(rng)};
-    const float s = i < 6 ? 1.0f : size(rng);  // a few span the whole node
-    auto corner = [&] { return c + Vec3{s * (pos(rng) - 0.5f), s * (pos(rng) - 0.5f), s * (pos(rng) - 0.5f)}; };
-    tris.push_back({corner(), corner(), corner()});
+  for (std::size_t i = 0; i < n; ++i) {
+    const Vec3 c{rng.uniform(), rng.uniform(), rng.uniform()};
+    const float s = i < n / 4 ? 1.0f : rng.uniform(0.0f, 0.6f);
+    auto corner = [&] {
+      const float x = rng.uniform(), y = rng.uniform(), z = rng.uniform();
+      return c + Vec3{s * (x - 0.5f), s * (y - 0.5f), s * (z - 0.5f)};
+    };
+    const Vec3 a = corner(), b = corner();
+    tris.push_back({a, b, corner()});
   }
+  return tris;
+}
+
+/// Each triangle's reference (its conservative box), and their box.
+std::vector<sah::Ref> whole_refs(const std::vector<Triangle>& tris, sah::Box4& bounds) {
   std::vector<sah::Ref> refs(tris.size());
-  sah::Box4 bounds;
   for (std::size_t i = 0; i < tris.size(); ++i) {
     refs[i].set(conservative_bounds(tris[i]), static_cast<std::uint32_t>(i));
     bounds.extend(refs[i].lo, refs[i].hi);
   }
+  return refs;
+}
+
+TEST(SpatialSplit, TheSpatialBinsWeighEachCutByTheTrianglesPartsOnEitherSide) {
+  const std::vector<Triangle> tris = random_triangles(24, 46);
+  sah::Box4 bounds;
+  const std::vector<sah::Ref> refs = whole_refs(tris, bounds);
   BuildConfig config;
   const sah::SpatialSplit got = sah::best_spatial(tris, refs, bounds, config, 0);
   ASSERT_GE(got.axis, 0);
@@ -146,6 +161,24 @@ TEST(SpatialSplit, TheSpatialBinsWeighEachCutByTheTrianglesPartsOnEitherSide) {
     }
   }
   EXPECT_NEAR(got.cost, want, 1e-4f * want) << "axis " << got.axis << " bin " << got.bin;
+}
+
+// More than kBuildChunk references bin in chunks on the threads given: the
+// same cut, to the bit, as one thread's pass.
+TEST(SpatialSplit, TheChunkedSpatialBinningFindsOneThreadsCut) {
+  const std::vector<Triangle> tris = random_triangles(kBuildChunk + kBuildChunk / 2, 47);
+  sah::Box4 bounds;
+  const std::vector<sah::Ref> refs = whole_refs(tris, bounds);
+  BuildConfig config;
+  const sah::SpatialSplit one = sah::best_spatial(tris, refs, bounds, config, 8, 1);
+  ASSERT_GE(one.axis, 0);
+  for (const unsigned threads : {2u, 3u}) {
+    const sah::SpatialSplit many = sah::best_spatial(tris, refs, bounds, config, 8, threads);
+    EXPECT_EQ(many.axis, one.axis) << threads;
+    EXPECT_EQ(many.bin, one.bin) << threads;
+    EXPECT_EQ(many.cost, one.cost) << threads;
+    EXPECT_EQ(many.plane, one.plane) << threads;
+  }
 }
 
 TEST(SpatialSplit, SplitsLargeTrianglesWithinTheBudgetAndBindsEveryPart) {

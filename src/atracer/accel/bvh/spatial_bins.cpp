@@ -12,23 +12,17 @@ namespace atracer {
 namespace sah {
 namespace {
 
-/// Where an axis is known only at run time (cut_corners' A).
-constexpr int kAnyAxis = -1;
-
 /// The boxes of a triangle's corners and edge crossings on either side of
-/// the plane at `pos` on axis A (or, A = kAnyAxis, on `axis`): unclipped.
-/// An axis known at compile time keeps each lane's read out of memory.
-template <int A>
+/// the plane at `pos` on `axis`: unclipped.
 void cut_corners(const Corners& t, int axis, float pos, Box4& l, Box4& r) {
-  const int ax = A == kAnyAxis ? axis : A;
   for (int i = 0; i < 3; ++i) {
     const f4 a = t.p[i], b = t.p[i == 2 ? 0 : i + 1];
-    const float ad = a[ax], bd = b[ax];
+    const float ad = a[axis], bd = b[axis];
     if (ad <= pos) l.extend(a);
     if (ad >= pos) r.extend(a);
     if ((ad < pos && bd > pos) || (ad > pos && bd < pos)) {
       f4 p = a + (b - a) * f4::broadcast((pos - ad) / (bd - ad));
-      p.set(ax, pos);
+      p.set(axis, pos);
       l.extend(p);
       r.extend(p);
     }
@@ -54,7 +48,7 @@ void finish(Box4& x, const Box4& box, int axis, float pos, bool is_left) {
 
 void split_parts(const Corners& t, const Box4& box, int axis, float pos, Box4& left, Box4& right) {
   Box4 l, r;
-  cut_corners<kAnyAxis>(t, axis, pos, l, r);
+  cut_corners(t, axis, pos, l, r);
   finish(l, box, axis, pos, true);
   finish(r, box, axis, pos, false);
   left = l;
@@ -85,8 +79,9 @@ struct SortedCorners {
       d_uw[c] = p2[c] - p0[c], d_um[c] = p1[c] - p0[c], d_mw[c] = p2[c] - p1[c];
     }
     // A zero extent gives an infinite inverse, which clamp01 takes (with a
-    // NaN, 0 * inf) to 0 or 1.
-    inv_uw = 1.0f / d_uw[A], inv_um = 1.0f / d_um[A], inv_mw = 1.0f / d_mw[A];
+    // NaN, 0 * inf) to 0 or 1; + 0 makes a -0 extent +0 (the sort may leave
+    // -0 and +0 either way round), so that the inverse is +inf.
+    inv_uw = 1.0f / (d_uw[A] + 0.0f), inv_um = 1.0f / (d_um[A] + 0.0f), inv_mw = 1.0f / (d_mw[A] + 0.0f);
   }
 };
 
@@ -112,7 +107,7 @@ struct SpatialRows {
 /// min(1, max(0, v)), a NaN to 0 (max returns its second operand then).
 inline FW clamp01(FW v) { return simd::min(simd::max(v, FW::broadcast(0.0f)), FW::broadcast(1.0f)); }
 
-/// The parts of the triangle `t` of a reference with box (rlo, rhi) in the
+/// The parts of the triangle `t` of the reference `r` in the
 /// bins from `first` on, one a lane, those up to bin `last` added to `rows`:
 /// each lane's the box of the triangle's crossings with its two planes
 /// (lower x0, upper x1) and m between them, within the reference's box.
@@ -122,7 +117,7 @@ void bin_parts(const SortedCorners<A>& t, const Ref& r, unsigned first, unsigned
   FW lane;
   for (int i = 0; i < kW; ++i) lane.set(i, static_cast<float>(i));
   const FW fb = FW::broadcast(static_cast<float>(first)) + lane;
-  // The planes as best_on_axis's sweep places them: lo + b * width.
+  // The planes as sweep_axis places them: lo + b * width.
   const FW x0 = FW::broadcast(lo) + fb * FW::broadcast(width);
   const FW x1 = FW::broadcast(lo) + (fb + FW::broadcast(1.0f)) * FW::broadcast(width);
   const FW ua = FW::broadcast(t.u[A]), ma = FW::broadcast(t.m[A]);
@@ -164,7 +159,8 @@ void bin_parts(const SortedCorners<A>& t, const Ref& r, unsigned first, unsigned
 struct AxisBins {
   SpatialRows rows;
   std::array<std::uint32_t, kSpatialBins> enter{}, exit{};
-  /// Adds another's (exact whatever the order: unions and sums).
+  /// Adds another's (unions and sums: the same whatever the order, up to
+  /// the sign of a zero, which no area or cost sees).
   void merge(const AxisBins& o) {
     for (int c = 0; c < 3; ++c)
       for (unsigned b = 0; b < kSpatialBins; ++b) {
@@ -185,9 +181,12 @@ struct AxisGrid {
     usable = extent > 0;
     width = extent / static_cast<float>(kSpatialBins), inv_width = 1.0f / width;
   }
+  /// The bin of coordinate x, clamped (a NaN to bin 0: std::clamp would
+  /// pass it on to an undefined conversion).
   unsigned bin_of(float x) const {
     const float b = std::floor((x - lo) * inv_width);
-    return static_cast<unsigned>(std::clamp(b, 0.0f, static_cast<float>(kSpatialBins - 1)));
+    if (!(b > 0.0f)) return 0;
+    return b >= static_cast<float>(kSpatialBins - 1) ? kSpatialBins - 1 : static_cast<unsigned>(b);
   }
 };
 

@@ -136,8 +136,9 @@ bool split_node(const Context& cx, Task& task, Box4& bounds, Task& left, Task& r
     const std::size_t sides = l.size() + r.size();
     added = sides > count ? sides - count : 0;
     if (l.empty() || r.empty() || added > task.budget) {
-      l.clear();
-      r.clear();
+      // Not taken: their memory too (the reserves above would otherwise stay).
+      std::vector<Ref>().swap(l);
+      std::vector<Ref>().swap(r);
       added = 0;
     }
   }

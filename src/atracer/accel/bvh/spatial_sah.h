@@ -11,8 +11,9 @@
 /// there, so out.prim_ids may hold a triangle more than once.
 ///
 /// It needs the triangles themselves, not only their boxes (the one builder
-/// that does: clipping is what spatial splits are). One thread: the tree is
-/// the same for any thread count.
+/// that does: clipping is what spatial splits are). The nodes are tasks of
+/// BuildTasks, the top ones binned on every thread; the tree is the same for
+/// any thread count.
 #include <span>
 
 #include "atracer/accel/bvh/binned_sah.h"
