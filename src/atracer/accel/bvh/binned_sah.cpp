@@ -30,21 +30,12 @@ using sah::Split;
 using sah::SweepScratch;
 using sah::sah_count;
 using sah::best_split;
+using sah::range_bounds;
 
 struct Task {
   std::uint32_t node, begin, end, depth;
   Box4 bounds, cbounds;  ///< Of the references' boxes and of their centroids.
 };
-
-/// Boxes of refs[begin, end) and of their centroids.
-std::pair<Box4, Box4> range_bounds(const Ref* refs, std::uint32_t begin, std::uint32_t end) {
-  Box4 b, c;
-  for (std::uint32_t i = begin; i < end; ++i) {
-    b.extend(refs[i].lo, refs[i].hi);
-    c.extend(centre(refs[i]));
-  }
-  return {b, c};
-}
 
 /// Object median on the widest centroid axis, ties broken by primitive index
 /// so that the order is unique: refs[begin, mid) <= refs[mid, end).

@@ -5,6 +5,7 @@
 /// reference (BuildRef) and its box-centre binning.
 #include <algorithm>
 #include <cstdint>
+#include <utility>
 #include <vector>
 
 #include "atracer/accel/accel.h"
@@ -41,6 +42,17 @@ struct Box4 {
   }
   BBox bbox() const { return {{lo[0], lo[1], lo[2]}, {hi[0], hi[1], hi[2]}}; }
 };
+
+/// Boxes of refs[begin, end) and of their centres (every builder over Refs
+/// starts its nodes from these).
+inline std::pair<Box4, Box4> range_bounds(const Ref* refs, std::uint32_t begin, std::uint32_t end) {
+  Box4 b, c;
+  for (std::uint32_t i = begin; i < end; ++i) {
+    b.extend(refs[i].lo, refs[i].hi);
+    c.extend(centre(refs[i]));
+  }
+  return {b, c};
+}
 
 /// Bins of one node over the three axes: box and count per axis and bin.
 struct Bins {

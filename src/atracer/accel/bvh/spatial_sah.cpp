@@ -58,31 +58,17 @@ bool split_node(const Context& cx, Task& task, Box4& bounds, Task& left, Task& r
   // threads where there are several (BuildTasks' wide splits), each merged
   // in chunk order: unions and sums, the same as one pass.
   const bool wide = threads > 1 && count > kBuildChunk;
-  Box4 cbounds;
-  bounds = Box4{};
-  {
-    const auto both = reduce_build_chunks(
-        0, wide ? count : 0, threads, std::pair<Box4, Box4>{},
-        [&](std::uint32_t b, std::uint32_t e) {
-          std::pair<Box4, Box4> p;
-          for (std::uint32_t i = b; i < e; ++i) {
-            p.first.extend(refs[i].lo, refs[i].hi);
-            p.second.extend(sah::centre(refs[i]));
-          }
-          return p;
-        },
-        [](std::pair<Box4, Box4>& acc, const std::pair<Box4, Box4>& p) {
-          acc.first.extend(p.first);
-          acc.second.extend(p.second);
-        });
-    bounds = both.first;
-    cbounds = both.second;
-    if (!wide)
-      for (const Ref& r : refs) {
-        bounds.extend(r.lo, r.hi);
-        cbounds.extend(sah::centre(r));
-      }
-  }
+  const std::pair<Box4, Box4> boxes =
+      wide ? reduce_build_chunks(
+                 0, count, threads, std::pair<Box4, Box4>{},
+                 [&](std::uint32_t b, std::uint32_t e) { return sah::range_bounds(refs.data(), b, e); },
+                 [](std::pair<Box4, Box4>& acc, const std::pair<Box4, Box4>& p) {
+                   acc.first.extend(p.first);
+                   acc.second.extend(p.second);
+                 })
+           : sah::range_bounds(refs.data(), 0, count);
+  bounds = boxes.first;
+  const Box4& cbounds = boxes.second;
   const bool may_leaf = count <= cx.config.max_leaf;
   // Past the SAH depth limit a node is a leaf, whatever its count: a spatial
   // split's references could otherwise be median-split without end.
