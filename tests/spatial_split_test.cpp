@@ -12,7 +12,9 @@
 
 #include "atracer/accel/bvh/spatial_bins.h"
 #include "atracer/accel/bvh/spatial_sah.h"
+#include "atracer/accel/bvh8/bvh8.h"
 #include "atracer/accel/common/parallel_build.h"
+#include "atracer/accel/common/wide_collapse.h"
 #include "atracer/accel/serialize.h"
 #include "atracer/scene/catalog.h"
 #include "atracer/scene/procedural.h"
@@ -274,6 +276,32 @@ TEST(SpatialSplit, BuildsTheSameTreeOnOneTwoAndThreeThreads) {
 }
 
 // Medium is what it was; auto, given to one structure, is medium (a soup is rebuilt or refitted every frame).
+// bvh8's high build charges a node Bvh8::kHighTraversalCost of the
+// caller's K_T (its 8-wide node test is cheaper than a pack of 8 triangle
+// tests): its wide nodes are those of the split BVH built with that K_T,
+// not the caller's.
+TEST(SpatialSplit, Bvh8HighBuildsChargeANodeLessThanTheCallersKT) {
+  const Scene scene = slivers(9);
+  const FrameData f(scene, 0);
+  std::vector<Triangle> tris;
+  for (std::size_t i = 0; i < f.view().triangle_count(); ++i) tris.push_back(f.view().triangle(i));
+  auto wide_nodes = [&](float k_t) {
+    BuildConfig c = high();
+    c.bins = std::max(c.bins, Bvh8::kMinBins);
+    c.cost_traversal = k_t;
+    BinaryTree tree;
+    build_spatial_sah(tris, c, tree, LeafRule{8});
+    WideTree<8> wide;
+    collapse_wide(tree, wide);
+    return wide.nodes.size();
+  };
+  const std::size_t scaled = wide_nodes(Bvh8::kHighTraversalCost), full = wide_nodes(1.0f);
+  ASSERT_NE(scaled, full) << "the scene must tell the two costs apart";
+  Bvh8 a;
+  a.build(f.view(), high());
+  EXPECT_EQ(a.node_count(), scaled);
+}
+
 TEST(SpatialSplit, MediumAndAutoBuildObjectSplitsAlone) {
   const Scene scene = slivers(14);
   const FrameData f(scene, 0);
