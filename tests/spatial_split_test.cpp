@@ -208,6 +208,25 @@ TEST(SpatialSplit, SplitsLargeTrianglesWithinTheBudgetAndBindsEveryPart) {
   }
 }
 
+// Stich et al.'s overlap test: a node looks for a spatial split only where
+// its object split's children overlap by more than kSpatialAlpha of the
+// root's half area. The slivers alone split spatially; the same slivers
+// with two specks far out (a root box 10^4 times as wide) take none, although
+// every node of the slivers is as before.
+TEST(SpatialSplit, TriesSpatialSplitsOnlyWhereTheOverlapIsAFractionOfTheRoots) {
+  const Scene scene = slivers(7);
+  const FrameData f(scene, 0);
+  std::vector<Triangle> tris;
+  for (std::size_t i = 0; i < f.view().triangle_count(); ++i) tris.push_back(f.view().triangle(i));
+  BinaryTree tree;
+  build_spatial_sah(tris, high(), tree, LeafRule{8});
+  const std::size_t n = tris.size();
+  EXPECT_GT(tree.prim_ids.size(), n + n / 50) << "spatial splits on the slivers alone";
+  for (const float x : {-1e5f, 1e5f}) tris.push_back({Vec3{x, x, x}, Vec3{x + 0.1f, x, x}, Vec3{x, x + 0.1f, x}});
+  build_spatial_sah(tris, high(), tree, LeafRule{8});
+  EXPECT_EQ(tree.prim_ids.size(), tris.size()) << "overlaps below kSpatialAlpha of the root's area: no spatial split";
+}
+
 /// The structures that build from the split BVH.
 const char* const kHigh[] = {"bvh", "bvh8", "sbvh"};
 

@@ -22,7 +22,8 @@
 namespace atracer {
 
 /// The overlap, over the root's half area, above which a node tries spatial splits (Stich et al.'s alpha).
-inline constexpr float kSpatialAlpha = 1e-5f;
+/// Theirs is 1e-5; 1e-4 built Sponza and the kitchen 1.25-1.5x faster with the same rays (docs/results/quality-high.md).
+inline constexpr float kSpatialAlpha = 1e-4f;
 /// At most this fraction of the triangle count in added references.
 inline constexpr float kSpatialBudget = 0.3f;
 /// The most references a split BVH over n triangles holds (n and the budget).
