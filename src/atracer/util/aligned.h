@@ -4,6 +4,8 @@
 #include <cstddef>
 #include <cstdint>
 #include <new>
+#include <type_traits>
+#include <utility>
 #include <vector>
 
 #include <sys/mman.h>
@@ -136,6 +138,33 @@ struct AlignedAllocator {
 /// loader fills by the megabyte, reserved or grown by itself.
 template <class T, std::size_t Align = 64>
 using AlignedVector = std::vector<T, AlignedAllocator<T, Align>>;
+
+/// AlignedAllocator whose construction without a value default-initialises:
+/// a resize of plain data leaves the new elements unwritten (no zeroing).
+/// For arrays whose user writes every byte of an element before anything
+/// reads it, and whose zeroing was a serial pass: bvh8's encoding was the
+/// zeroing of its triangle packs (58 MB at 1.6M triangles), which the
+/// parallel pack fill then overwrote.
+template <class T, std::size_t Align = 64>
+struct UninitAllocator : AlignedAllocator<T, Align> {
+  UninitAllocator() = default;
+  template <class U>
+  UninitAllocator(const UninitAllocator<U, Align>&) noexcept {}  // NOLINT(google-explicit-constructor)
+  template <class U>
+  struct rebind { using other = UninitAllocator<U, Align>; };
+  template <class U>
+  void construct(U* p) noexcept(std::is_nothrow_default_constructible_v<U>) {
+    ::new (static_cast<void*>(p)) U;  // default-initialisation: nothing written for plain data
+  }
+  template <class U, class... Args>
+  void construct(U* p, Args&&... args) {
+    ::new (static_cast<void*>(p)) U(std::forward<Args>(args)...);
+  }
+};
+
+/// An AlignedVector whose resize leaves plain data unwritten (UninitAllocator).
+template <class T, std::size_t Align = 64>
+using UninitVector = std::vector<T, UninitAllocator<T, Align>>;
 
 /// Working memory for plain data that its user writes before it reads: 64-byte
 /// aligned, grown (never shrunk) without being zeroed, and, from kHugeBlock

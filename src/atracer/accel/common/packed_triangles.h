@@ -233,7 +233,7 @@ class PackedTriangles {
   std::size_t padded_triangles() const { return pack_count() * W; }
   const TriPack<W>& pack(std::size_t i) const { return packs_[i]; }
   /// The stored packs (the copy layout; empty for indexed leaves).
-  const AlignedVector<TriPack<W>>& packs() const { return packs_; }
+  const UninitVector<TriPack<W>>& packs() const { return packs_; }
 
   /// Saved-structure form: the layout flag and each pack's triangle ids. The
   /// numbers themselves come from the scene again on load, so a file can
@@ -400,7 +400,11 @@ class PackedTriangles {
     if (id == kInvalidId) pad_lane(p, l);
     else set_lane(p, l, view.triangle(id), id, corners_);
   }
-  AlignedVector<TriPack<W>> packs_;
+  /// Unzeroed on growing (UninitVector): every pack is written whole, each
+  /// lane by set_lane or pad_lane, by the add_leaf, fill_later or load that
+  /// made room for it, before any traversal or save reads it.
+  UninitVector<TriPack<W>> packs_;
+  static_assert(std::is_trivially_default_constructible_v<TriPack<W>>, "a resize of packs_ must write nothing");
   AlignedVector<std::uint32_t> ids_;  ///< LeafLayout::index: W ids per pack (padding kInvalidId); packs_ stays empty.
   SceneView view_;                    ///< LeafLayout::index: what the ids index (last build, refit or load).
   AlignedVector<BBox> pack_bounds_;  ///< Per pack, from add_leaf() or the last refit() (working memory, not counted).
