@@ -18,9 +18,10 @@ foreach(name core simd scene bad_input aff ply bvh structures wide_collapse conf
   # structure's own TBB threads (an LD_PRELOAD pthread_create counter per
   # test, 2026-12-21). A race needs two threads of our code, so the TSan job
   # (preset ci-tsan, ATRACER_SINGLE_THREADED_TESTS=OFF) neither builds nor
-  # runs them; ASan+UBSan and the release suite run them.
+  # runs them; ASan+UBSan and the release suite run them. (wide_collapse
+  # left the list when collapse_wide's sweep went onto threads.)
   set(labels "")
-  if(name MATCHES "^(conformance|structures|wide_collapse|watertight|saved_structure|forged_structure)$")
+  if(name MATCHES "^(conformance|structures|watertight|saved_structure|forged_structure)$")
     if(NOT ATRACER_SINGLE_THREADED_TESTS)
       continue()
     endif()

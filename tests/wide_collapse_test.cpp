@@ -3,7 +3,9 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <bit>
 #include <cmath>
+#include <limits>
 #include <map>
 #include <set>
 #include <vector>
@@ -180,7 +182,8 @@ TEST(WideCollapse, MostCoverLastSortsEachNodesSlotsByTestsPerCover) {
       for (std::uint32_t k = 0; k < b.count; ++k) {
         const Triangle t = f.view().triangle(tree.prim_ids[b.first + k]);
         const Vec3 e1f = t.p1 - t.p0, e2f = t.p2 - t.p0;
-        const double e1[3] = {e1f.x, e1f.y, e1f.z}, e2[3] = {e2f.x, e2f.y, e2f.z};
+        const auto d = [](float x) { return static_cast<double>(x); };
+        const double e1[3] = {d(e1f.x), d(e1f.y), d(e1f.z)}, e2[3] = {d(e2f.x), d(e2f.y), d(e2f.z)};
         const double cx = e1[1] * e2[2] - e1[2] * e2[1], cy = e1[2] * e2[0] - e1[0] * e2[2],
                      cz = e1[0] * e2[1] - e1[1] * e2[0];
         a[i] += 0.5 * std::sqrt(cx * cx + cy * cy + cz * cz);
@@ -228,6 +231,59 @@ TEST(WideCollapse, MostCoverLastSortsEachNodesSlotsByTestsPerCover) {
     EXPECT_TRUE(plain_sets.count(slots)) << "wide node " << k << " has slots no node of the plain collapse has";
   }
   EXPECT_GT(differs_from_prims, 0u) << "the order is most_prims_first's everywhere: the test shows nothing";
+}
+
+/// The sweep of the triangles below each node (sweep_below): on 1, 2 and 3
+/// threads, its subtrees on threads once the tree has more than 65,536
+/// nodes, each node's count, area and key are those of a plain reverse
+/// sweep in the same float operations, to the bit, and the wide trees alike.
+TEST(WideCollapse, TheSweepBelowEachNodeIsThePlainReverseSweepOnAnyThreadCount) {
+  const Scene s = make_random_triangles(40000, 5);
+  const FrameData f(s, 0);
+  std::vector<PrimRef> refs;
+  AlignedVector<float> areas;
+  make_prim_refs(f.view(), 1, refs, nullptr, &areas);
+  BuildConfig c;
+  c.max_leaf = 1;
+  BinaryTree tree;
+  build_binned_sah(refs, c, tree);
+  ASSERT_GT(tree.nodes.size(), 65536u) << "large enough for the sweep's threads";
+  const std::size_t n = tree.nodes.size();
+  std::vector<std::uint32_t> prims(n);
+  std::vector<float> area(n), key(n);
+  for (std::size_t i = n; i-- > 0;) {
+    const BvhNode& b = tree.nodes[i];
+    float a = 0.0f;
+    if (b.is_leaf()) {
+      prims[i] = b.count;
+      for (std::uint32_t k = 0; k < b.count; ++k) a += areas[tree.prim_ids[b.first + k]];
+    } else {
+      prims[i] = prims[b.first] + prims[b.first + 1];
+      a = area[b.first] + area[b.first + 1];
+    }
+    area[i] = a;
+    key[i] = a > 0.0f ? static_cast<float>(prims[i]) * b.bounds.half_area() / a : std::numeric_limits<float>::infinity();
+  }
+  WideTree<8> one;
+  collapse_wide(tree, one, SlotOrder::most_cover_last, areas, 1);
+  for (const unsigned threads : {1u, 2u, 3u}) {
+    WideTree<8> w;
+    collapse_wide(tree, w, SlotOrder::most_cover_last, areas, threads);
+    ASSERT_EQ(w.prims.size(), n);
+    for (std::size_t i = 0; i < n; ++i) {
+      ASSERT_EQ(w.prims[i], prims[i]) << "node " << i << ", " << threads << " threads";
+      ASSERT_EQ(std::bit_cast<std::uint32_t>(w.area[i]), std::bit_cast<std::uint32_t>(area[i])) << "node " << i;
+      ASSERT_EQ(std::bit_cast<std::uint32_t>(w.key[i]), std::bit_cast<std::uint32_t>(key[i])) << "node " << i;
+    }
+    ASSERT_EQ(w.nodes.size(), one.nodes.size());
+    for (std::size_t k = 0; k < w.nodes.size(); ++k) {
+      ASSERT_EQ(w.nodes[k].count, one.nodes[k].count);
+      for (int c2 = 0; c2 < w.nodes[k].count; ++c2) {
+        EXPECT_EQ(w.nodes[k].child[c2].bin, one.nodes[k].child[c2].bin);
+        EXPECT_EQ(w.nodes[k].child[c2].wide, one.nodes[k].child[c2].wide);
+      }
+    }
+  }
 }
 
 }  // namespace

@@ -33,7 +33,7 @@ void Bvh8::build(const SceneView& scene, const BuildConfig& config) {
   // (unchanged); kitchen's shadow packets 0.86x -> 0.84x. The reverse order
   // (fewest first in the slots) was worse: AO kitchen 0.77x, shadow 1.08x.
   // Refined since (SlotOrder::most_cover_last): AO on sponza a further 1.11x.
-  collapse_wide(tree, wide_scratch_, SlotOrder::most_cover_last, scratch_.areas);
+  collapse_wide(tree, wide_scratch_, SlotOrder::most_cover_last, scratch_.areas, threads_);
   encode(tree, wide_scratch_);
   built(config);
   sah_cost_ = 0;  // an empty scene's (sum_cost() sets it otherwise)

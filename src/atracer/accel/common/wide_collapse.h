@@ -17,6 +17,7 @@
 #include "atracer/accel/bvh/binned_sah.h"
 #include "atracer/util/aligned.h"
 #include "atracer/util/error.h"
+#include "atracer/util/parallel.h"
 
 namespace atracer {
 
@@ -34,8 +35,10 @@ struct WideTree {
   };
   AlignedVector<Node> nodes;
   unsigned depth = 0;  ///< Levels of wide nodes (a lone root is 1).
-  AlignedVector<std::uint32_t> prims;  ///< collapse_wide's scratch: triangles below each binary node.
-  AlignedVector<float> area, key;      ///< Likewise: their summed area, and the slot order's key.
+  /// collapse_wide's scratch: triangles below each binary node (unzeroed on
+  /// growing: the sweep writes every node's before reading it).
+  UninitVector<std::uint32_t> prims;
+  UninitVector<float> area, key;  ///< Likewise: their summed area, and the slot order's key.
 };
 
 /// The order of a wide node's slots.
@@ -49,8 +52,115 @@ enum class SlotOrder {
   most_cover_last,
 };
 
+/// Subtrees the sweep of the triangles below each node (collapse_wide) hands
+/// to threads: a fixed count, so that the work is split alike on any thread
+/// count (the values depend on nothing but the tree anyway).
+inline constexpr std::size_t kSweepSubtrees = 64;
+
+/// collapse_wide's sweep: out.prims[i] for every binary node i, the
+/// triangles below it, and with `cover` out.area[i] (their summed
+/// `prim_area`) and out.key[i] (most_cover_last's n * A / a), each node's
+/// from its children's, in the same operations whatever the order. The top
+/// nodes breadth-first until kSweepSubtrees subtrees wait, the subtrees post-
+/// order on `threads` threads, then the top from the bottom up. (On one
+/// thread, or for a tree of at most 65,536 nodes, a plain reverse sweep.)
+/// The serial sweep was 14-15 ms of a cold bvh8 build at 1.6M triangles
+/// (the first faults of these arrays) and 6 ms of a rebuild. False where a
+/// leaf holds a triangle `prim_area` lacks.
+template <int M>
+bool sweep_below(const BinaryTree& tree, WideTree<M>& out, bool cover, std::span<const float> prim_area, unsigned threads) {
+  const std::size_t n = tree.nodes.size();
+  out.prims.resize(n);
+  if (cover) {
+    out.area.resize(n);
+    out.key.resize(n);
+  }
+  if (threads <= 1 || n <= 65536) {
+    // One thread: the reverse sweep in index order (a child's index is
+    // greater than its parent's), as it was before the subtrees.
+    if (cover && !std::all_of(tree.prim_ids.begin(), tree.prim_ids.end(), [&](std::uint32_t id) { return id < prim_area.size(); }))
+      return false;
+    std::uint32_t* const prims = out.prims.data();
+    float* const area = out.area.data();
+    float* const key = out.key.data();
+    for (std::size_t i = n; i-- > 0;) {
+      const BvhNode& b = tree.nodes[i];
+      prims[i] = b.is_leaf() ? b.count : prims[b.first] + prims[b.first + 1];
+      if (!cover) continue;
+      float a = 0.0f;
+      if (b.is_leaf()) {
+        for (std::uint32_t k = 0; k < b.count; ++k) a += prim_area[tree.prim_ids[b.first + k]];
+      } else {
+        a = area[b.first] + area[b.first + 1];
+      }
+      area[i] = a;
+      key[i] = a > 0.0f ? static_cast<float>(prims[i]) * b.bounds.half_area() / a : std::numeric_limits<float>::infinity();
+    }
+    return true;
+  }
+  auto value = [&](std::uint32_t i) {  // node i, its children's done
+    const BvhNode& b = tree.nodes[i];
+    out.prims[i] = b.is_leaf() ? b.count : out.prims[b.first] + out.prims[b.first + 1];
+    if (!cover) return true;
+    bool ok = true;
+    float a = 0.0f;
+    if (b.is_leaf()) {
+      for (std::uint32_t k = 0; k < b.count; ++k) {
+        const std::uint32_t id = tree.prim_ids[b.first + k];
+        if (id < prim_area.size()) a += prim_area[id];
+        else ok = false;
+      }
+    } else {
+      a = out.area[b.first] + out.area[b.first + 1];
+    }
+    out.area[i] = a;
+    // Degenerate triangles only (a = 0): tested last, whatever their box.
+    out.key[i] = a > 0.0f ? static_cast<float>(out.prims[i]) * b.bounds.half_area() / a : std::numeric_limits<float>::infinity();
+    return ok;
+  };
+  std::vector<std::uint32_t> top, roots{0};
+  while (roots.size() < kSweepSubtrees) {
+    std::vector<std::uint32_t> next;
+    for (const std::uint32_t r : roots) {
+      const BvhNode& b = tree.nodes[r];
+      if (b.is_leaf()) {
+        next.push_back(r);
+        continue;
+      }
+      top.push_back(r);
+      next.push_back(b.first);
+      next.push_back(b.first + 1);
+    }
+    if (next.size() == roots.size()) break;  // leaves only
+    roots = std::move(next);
+  }
+  std::vector<unsigned char> ok(roots.size(), 1);
+  parallel_for(roots.size(), threads, [&](std::size_t t, unsigned) {
+    // Post-order by an explicit stack: a node's children first, marked by its
+    // second visit.
+    std::vector<std::pair<std::uint32_t, bool>> stack{{roots[t], false}};
+    stack.reserve(2 * kBinaryStackSize + 2);
+    while (!stack.empty()) {
+      const auto [i, expanded] = stack.back();
+      stack.pop_back();
+      const BvhNode& b = tree.nodes[i];
+      if (!expanded && !b.is_leaf()) {
+        stack.push_back({i, true});
+        stack.push_back({b.first + 1, false});
+        stack.push_back({b.first, false});
+        continue;
+      }
+      if (!value(i)) ok[t] = 0;
+    }
+  });
+  bool all = std::all_of(ok.begin(), ok.end(), [](unsigned char x) { return x != 0; });
+  for (std::size_t k = top.size(); k-- > 0;) all = value(top[k]) && all;
+  return all;
+}
+
 /// Collapses `tree` (not empty). A binary root that is a leaf becomes a root
-/// with one leaf slot. `out`'s memory is reused.
+/// with one leaf slot. `out`'s memory is reused; the sorted orders' sweep
+/// (sweep_below) runs on `threads` threads, the collapse itself on one.
 ///
 /// SlotOrder::most_prims_first is Embree's order ("sort buildrecords for
 /// faster shadow ray traversal", bvh_builder_sah.h): an any-hit traversal
@@ -72,40 +182,19 @@ enum class SlotOrder {
 /// no gain.)
 template <int M>
 void collapse_wide(const BinaryTree& tree, WideTree<M>& out, SlotOrder order = SlotOrder::collapse,
-                   std::span<const float> prim_area = {}) {
+                   std::span<const float> prim_area = {}, unsigned threads = 1) {
   static_assert(M >= 2, "a wide node has at least two children");
   out.nodes.clear();
   out.depth = 0;
   if (tree.nodes.empty()) return;
-  // (A spatial-split tree's leaves may hold a triangle twice: prim_ids can be longer than the triangles.)
-  ATRACER_CHECK(order != SlotOrder::most_cover_last ||
-                    std::all_of(tree.prim_ids.begin(), tree.prim_ids.end(), [&](std::uint32_t id) { return id < prim_area.size(); }),
-                "collapse_wide: most_cover_last needs every triangle's area");
-  // Triangles (and their area) below each binary node: a reverse sweep is a post-order.
+  // Triangles (and their area) below each binary node. (A spatial-split
+  // tree's leaves may hold a triangle twice: prim_ids can be longer than
+  // the triangles.)
   auto& prims = out.prims;
   auto& key = out.key;
   const bool cover = order == SlotOrder::most_cover_last;
-  if (order != SlotOrder::collapse) {
-    prims.resize(tree.nodes.size());
-    if (cover) {
-      out.area.resize(tree.nodes.size());
-      key.resize(tree.nodes.size());
-    }
-    for (std::size_t i = tree.nodes.size(); i-- > 0;) {
-      const BvhNode& b = tree.nodes[i];
-      prims[i] = b.is_leaf() ? b.count : prims[b.first] + prims[b.first + 1];
-      if (!cover) continue;
-      float a = 0.0f;
-      if (b.is_leaf()) {
-        for (std::uint32_t k = 0; k < b.count; ++k) a += prim_area[tree.prim_ids[b.first + k]];
-      } else {
-        a = out.area[b.first] + out.area[b.first + 1];
-      }
-      out.area[i] = a;
-      // Degenerate triangles only (a = 0): tested last, whatever their box.
-      key[i] = a > 0.0f ? static_cast<float>(prims[i]) * b.bounds.half_area() / a : std::numeric_limits<float>::infinity();
-    }
-  }
+  if (order != SlotOrder::collapse)
+    ATRACER_CHECK(sweep_below(tree, out, cover, prim_area, threads), "collapse_wide: most_cover_last needs every triangle's area");
   // Whether slot bin x goes after slot bin y (the sorted orders keep ties in collapse order).
   auto after = [&](std::uint32_t x, std::uint32_t y) { return cover ? key[x] < key[y] : prims[x] < prims[y]; };
   reserve_growing(out.nodes, tree.nodes.size() / (M - 1) + 2);
