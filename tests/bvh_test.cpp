@@ -8,6 +8,7 @@
 
 #include "atracer/accel/bvh/bvh.h"
 #include "atracer/accel/bvh/sah_bins.h"
+#include "atracer/accel/common/packed_triangles.h"
 #include "atracer/accel/common/traversal.h"
 #include "atracer/scene/procedural.h"
 #include "atracer/util/error.h"
@@ -88,6 +89,30 @@ TEST(Bvh, RefitOnTwoThreadsAfterARebuildOverAnEmptySceneTouchesNoOldLeaf) {
   Ray r{{0, 0, -5}, 0.0f, {0, 0, 1}, kInfinity};
   Hit h;
   EXPECT_FALSE(bvh.intersect(r, h, nullptr));
+}
+
+// The packs grow unzeroed (UninitVector). A build that stops between
+// add_leaf_later() and fill_later() (a check or an allocation that throws)
+// must not leave its packs holding what the memory held, here the last
+// build's triangles: the next refit finds them padding.
+TEST(PackedTriangles, ARefitAfterABuildThatStoppedBeforeItsFillFindsPaddingNotStaleTriangles) {
+  const Scene s = make_random_triangles(64, 9);
+  const FrameData f(s, 0);
+  std::vector<std::uint32_t> ids(16);
+  for (std::uint32_t i = 0; i < 16; ++i) ids[i] = i + 3;
+  PackedTriangles<8> packs;
+  for (const bool indexed : {false, true}) {
+    packs.clear(false, indexed);
+    packs.reserve(16, 1);
+    packs.add_leaf_later(ids.data(), 16);
+    packs.fill_later(f.view(), 1);
+    ASSERT_EQ(packs.id(1, 7), 18u);
+    packs.clear(false, indexed);  // the next build: room for the same leaf, never filled
+    packs.add_leaf_later(ids.data(), 16);
+    packs.refit(f.view(), 1);
+    for (std::size_t k = 0; k < 2; ++k)
+      for (int l = 0; l < 8; ++l) EXPECT_EQ(packs.id(k, l), kInvalidId) << "pack " << k << " lane " << l << (indexed ? ", indexed" : "");
+  }
 }
 
 TEST(Bvh, NodeIs32Bytes) { EXPECT_EQ(sizeof(BvhNode), 32u); }

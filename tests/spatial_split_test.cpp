@@ -211,8 +211,9 @@ TEST(SpatialSplit, SplitsLargeTrianglesWithinTheBudgetAndBindsEveryPart) {
 // Stich et al.'s overlap test: a node looks for a spatial split only where
 // its object split's children overlap by more than kSpatialAlpha of the
 // root's half area. The slivers alone split spatially; the same slivers
-// with two specks far out (a root box 10^4 times as wide) take none, although
-// every node of the slivers is as before.
+// with two specks far out (a root box 10^4 times as wide, so that every
+// overlap among the slivers is about 1e-8 of its area) take none. (It
+// checks the test, not alpha's value: any alpha above about 1e-8 passes.)
 TEST(SpatialSplit, TriesSpatialSplitsOnlyWhereTheOverlapIsAFractionOfTheRoots) {
   const Scene scene = slivers(7);
   const FrameData f(scene, 0);

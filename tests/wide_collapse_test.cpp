@@ -267,7 +267,12 @@ TEST(WideCollapse, TheSweepBelowEachNodeIsThePlainReverseSweepOnAnyThreadCount) 
   WideTree<8> one;
   collapse_wide(tree, one, SlotOrder::most_cover_last, areas, 1);
   for (const unsigned threads : {1u, 2u, 3u}) {
+    // Sentinels first (the arrays grow unzeroed, and a fresh block may be
+    // the last loop's, holding its values): a node the sweep skips shows.
     WideTree<8> w;
+    w.prims.assign(n, kInvalidId);
+    w.area.assign(n, std::numeric_limits<float>::quiet_NaN());
+    w.key.assign(n, std::numeric_limits<float>::quiet_NaN());
     collapse_wide(tree, w, SlotOrder::most_cover_last, areas, threads);
     ASSERT_EQ(w.prims.size(), n);
     for (std::size_t i = 0; i < n; ++i) {

@@ -157,7 +157,7 @@ struct UninitAllocator : AlignedAllocator<T, Align> {
     ::new (static_cast<void*>(p)) U;  // default-initialisation: nothing written for plain data
   }
   template <class U, class... Args>
-  void construct(U* p, Args&&... args) {
+  void construct(U* p, Args&&... args) noexcept(std::is_nothrow_constructible_v<U, Args...>) {
     ::new (static_cast<void*>(p)) U(std::forward<Args>(args)...);
   }
 };

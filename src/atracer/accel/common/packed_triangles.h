@@ -153,8 +153,13 @@ class PackedTriangles {
   /// bounds and that has no sweep to read them (sbvh, bvh8).
   void fill_later(const SceneView& view, unsigned threads, std::span<const Triangle> gathered = {},
                   PackBounds bounds = PackBounds::keep) {
-    if (bounds == PackBounds::keep) fill_later<true>(view, threads, gathered);
-    else fill_later<false>(view, threads, gathered);
+    try {
+      if (bounds == PackBounds::keep) fill_later<true>(view, threads, gathered);
+      else fill_later<false>(view, threads, gathered);
+    } catch (...) {
+      pad_later();  // packs_ grows unzeroed: none may be left unwritten
+      throw;
+    }
   }
   template <bool Bounds>
   void fill_later(const SceneView& view, unsigned threads, std::span<const Triangle> gathered) {
@@ -201,6 +206,7 @@ class PackedTriangles {
   /// Allocates only at the first refit after a build or load. Throws where a
   /// leaf holds a triangle the view does not have.
   void refit(const SceneView& view, unsigned threads) {
+    pad_later();  // a build that threw before its fill_later(): its leaves as padding, not unwritten memory
     slot_corners_.update(view, pack_count() * W, [this](std::size_t s) { return id(s / W, static_cast<int>(s % W)); }, W);
     if (indexed_) view_ = view;  // only once the view is accepted: a refused one must not be traced
     pack_bounds_.resize(pack_count());
@@ -274,6 +280,19 @@ class PackedTriangles {
   }
 
  private:
+  /// Writes every pack of the add_leaf_later() leaves not yet filled as
+  /// padding and forgets them: after a build that threw between the two
+  /// (packs_ grows unzeroed, so they would otherwise hold whatever the
+  /// memory held), they then hold no triangle.
+  void pad_later() noexcept {
+    for (const Later& l : later_)
+      for (std::uint32_t k = 0; k < packs_for(l.count); ++k)
+        for (int lane = 0; lane < W; ++lane) {
+          if (indexed_) ids_[(std::size_t{l.first} + k) * W + static_cast<std::size_t>(lane)] = kInvalidId;
+          else pad_lane(packs_[l.first + k], lane);
+        }
+    later_.clear();
+  }
   /// A triangle source for fill_leaf/fill_pack: the view itself.
   static auto view_source(const SceneView& view) {
     return [&view](std::uint32_t id) { return view.triangle(id); };
