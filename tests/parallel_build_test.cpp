@@ -27,10 +27,7 @@ namespace {
 
 /// Random triangles, and a cluster of coincident ones (the object-median fallback in big nodes).
 Scene big_scene(std::size_t n, std::uint64_t seed) {
-  Scene random = make_random_triangles(n, seed);
-  std::vector<Triangle> tris;
-  const FrameData f(random, 0);
-  for (std::size_t i = 0; i < f.view().triangle_count(); ++i) tris.push_back(f.view().triangle(i));
+  std::vector<Triangle> tris = scene_triangles(make_random_triangles(n, seed));
   for (std::size_t i = 0; i < n / 4; ++i) tris.push_back(Triangle{{0.5f, 0.5f, 0.5f}, {0.6f, 0.5f, 0.5f}, {0.5f, 0.6f, 0.5f}});
   return scene_from_triangles(tris, "big");
 }

@@ -184,10 +184,7 @@ TEST(SpatialSplit, TheChunkedSpatialBinningFindsOneThreadsCut) {
 }
 
 TEST(SpatialSplit, SplitsLargeTrianglesWithinTheBudgetAndBindsEveryPart) {
-  const Scene scene = slivers(7);
-  const FrameData f(scene, 0);
-  std::vector<Triangle> tris;
-  for (std::size_t i = 0; i < f.view().triangle_count(); ++i) tris.push_back(f.view().triangle(i));
+  const std::vector<Triangle> tris = scene_triangles(slivers(7));
   BinaryTree tree;
   build_spatial_sah(tris, high(), tree, LeafRule{8});
   const std::size_t n = tris.size();
@@ -215,10 +212,7 @@ TEST(SpatialSplit, SplitsLargeTrianglesWithinTheBudgetAndBindsEveryPart) {
 // overlap among the slivers is about 1e-8 of its area) take none. (It
 // checks the test, not alpha's value: any alpha above about 1e-8 passes.)
 TEST(SpatialSplit, TriesSpatialSplitsOnlyWhereTheOverlapIsAFractionOfTheRoots) {
-  const Scene scene = slivers(7);
-  const FrameData f(scene, 0);
-  std::vector<Triangle> tris;
-  for (std::size_t i = 0; i < f.view().triangle_count(); ++i) tris.push_back(f.view().triangle(i));
+  std::vector<Triangle> tris = scene_triangles(slivers(7));
   BinaryTree tree;
   build_spatial_sah(tris, high(), tree, LeafRule{8});
   const std::size_t n = tris.size();
@@ -303,8 +297,7 @@ TEST(SpatialSplit, BuildsTheSameTreeOnOneTwoAndThreeThreads) {
 TEST(SpatialSplit, Bvh8HighBuildsChargeANodeLessThanTheCallersKT) {
   const Scene scene = slivers(9);
   const FrameData f(scene, 0);
-  std::vector<Triangle> tris;
-  for (std::size_t i = 0; i < f.view().triangle_count(); ++i) tris.push_back(f.view().triangle(i));
+  const std::vector<Triangle> tris = scene_triangles(scene);
   auto wide_nodes = [&](float k_t) {
     BuildConfig c = high();
     c.bins = std::max(c.bins, Bvh8::kMinBins);

@@ -53,6 +53,14 @@ inline bool have_shared_scenes() { return std::filesystem::is_directory(shared_s
       GTEST_SKIP() << "shared scene folder " << ::atracer::test::shared_scenes() << " is absent"; \
   } while (0)
 
+/// A scene's triangles at frame 0, in id order (the inverse of scene_from_triangles).
+inline std::vector<Triangle> scene_triangles(const Scene& scene) {
+  const FrameData f(scene, 0);
+  std::vector<Triangle> tris;
+  for (std::size_t i = 0; i < f.view().triangle_count(); ++i) tris.push_back(f.view().triangle(i));
+  return tris;
+}
+
 /// A one-frame scene from a triangle soup (each triangle its own vertices).
 inline Scene scene_from_triangles(const std::vector<Triangle>& tris, const std::string& name = "test") {
   Scene s;

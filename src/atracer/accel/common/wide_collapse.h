@@ -18,6 +18,7 @@
 #include "atracer/accel/bvh/binned_sah.h"
 #include "atracer/util/aligned.h"
 #include "atracer/util/error.h"
+#include "atracer/util/force_inline.h"
 #include "atracer/util/parallel.h"
 
 namespace atracer {
@@ -76,49 +77,35 @@ bool sweep_below(const BinaryTree& tree, WideTree<M>& out, bool cover, std::span
     out.area.resize(n);
     out.key.resize(n);
   }
-  if (threads <= 1 || n <= 65536) {
-    // One thread: the reverse sweep in index order (a child's index is
-    // greater than its parent's), as it was before the subtrees.
-    if (cover && !std::all_of(tree.prim_ids.begin(), tree.prim_ids.end(), [&](std::uint32_t id) { return id < prim_area.size(); }))
-      return false;
-    std::uint32_t* const prims = out.prims.data();
-    float* const area = out.area.data();
-    float* const key = out.key.data();
-    for (std::size_t i = n; i-- > 0;) {
-      const BvhNode& b = tree.nodes[i];
-      prims[i] = b.is_leaf() ? b.count : prims[b.first] + prims[b.first + 1];
-      if (!cover) continue;
-      float a = 0.0f;
-      if (b.is_leaf()) {
-        for (std::uint32_t k = 0; k < b.count; ++k) a += prim_area[tree.prim_ids[b.first + k]];
-      } else {
-        a = area[b.first] + area[b.first + 1];
-      }
-      area[i] = a;
-      key[i] = a > 0.0f ? static_cast<float>(prims[i]) * b.bounds.half_area() / a : std::numeric_limits<float>::infinity();
-    }
-    return true;
-  }
-  auto value = [&](std::uint32_t i) {  // node i, its children's done
+  // (A spatial-split tree's leaves may hold a triangle twice: prim_ids can
+  // be longer than the triangles.)
+  if (cover && !std::all_of(tree.prim_ids.begin(), tree.prim_ids.end(), [&](std::uint32_t id) { return id < prim_area.size(); }))
+    return false;
+  std::uint32_t* const prims = out.prims.data();
+  float* const area = out.area.data();
+  float* const key = out.key.data();
+  // Node i from its children's (done) or its leaf's triangles; inlined at
+  // both calls (a call a node cost one thread 2 ms of 12 at 1.6M triangles).
+  auto value = [&](std::size_t i) ATRACER_INLINE_LAMBDA {
     const BvhNode& b = tree.nodes[i];
-    out.prims[i] = b.is_leaf() ? b.count : out.prims[b.first] + out.prims[b.first + 1];
-    if (!cover) return true;
-    bool ok = true;
+    prims[i] = b.is_leaf() ? b.count : prims[b.first] + prims[b.first + 1];
+    if (!cover) return;
     float a = 0.0f;
     if (b.is_leaf()) {
-      for (std::uint32_t k = 0; k < b.count; ++k) {
-        const std::uint32_t id = tree.prim_ids[b.first + k];
-        if (id < prim_area.size()) a += prim_area[id];
-        else ok = false;
-      }
+      for (std::uint32_t k = 0; k < b.count; ++k) a += prim_area[tree.prim_ids[b.first + k]];
     } else {
-      a = out.area[b.first] + out.area[b.first + 1];
+      a = area[b.first] + area[b.first + 1];
     }
-    out.area[i] = a;
+    area[i] = a;
     // Degenerate triangles only (a = 0): tested last, whatever their box.
-    out.key[i] = a > 0.0f ? static_cast<float>(out.prims[i]) * b.bounds.half_area() / a : std::numeric_limits<float>::infinity();
-    return ok;
+    key[i] = a > 0.0f ? static_cast<float>(prims[i]) * b.bounds.half_area() / a : std::numeric_limits<float>::infinity();
   };
+  if (threads <= 1 || n <= 65536) {
+    // One thread: the reverse sweep in index order (a child's index is
+    // greater than its parent's).
+    for (std::size_t i = n; i-- > 0;) value(i);
+    return true;
+  }
   std::vector<std::uint32_t> top, roots{0};
   while (roots.size() < kSweepSubtrees) {
     std::vector<std::uint32_t> next;
@@ -135,7 +122,6 @@ bool sweep_below(const BinaryTree& tree, WideTree<M>& out, bool cover, std::span
     if (next.size() == roots.size()) break;  // leaves only
     roots = std::move(next);
   }
-  std::vector<unsigned char> ok(roots.size(), 1);
   parallel_for(roots.size(), threads, [&](std::size_t t, unsigned) {
     // Post-order by an explicit stack: a node's children first, marked by its
     // second visit.
@@ -151,12 +137,11 @@ bool sweep_below(const BinaryTree& tree, WideTree<M>& out, bool cover, std::span
         stack.push_back({b.first, false});
         continue;
       }
-      if (!value(i)) ok[t] = 0;
+      value(i);
     }
   });
-  bool all = std::all_of(ok.begin(), ok.end(), [](unsigned char x) { return x != 0; });
-  for (std::size_t k = top.size(); k-- > 0;) all = value(top[k]) && all;
-  return all;
+  for (std::size_t k = top.size(); k-- > 0;) value(top[k]);
+  return true;
 }
 
 /// Collapses `tree` (not empty). A binary root that is a leaf becomes a root
@@ -188,9 +173,7 @@ void collapse_wide(const BinaryTree& tree, WideTree<M>& out, SlotOrder order = S
   out.nodes.clear();
   out.depth = 0;
   if (tree.nodes.empty()) return;
-  // Triangles (and their area) below each binary node. (A spatial-split
-  // tree's leaves may hold a triangle twice: prim_ids can be longer than
-  // the triangles.)
+  // Triangles (and their area) below each binary node.
   auto& prims = out.prims;
   auto& key = out.key;
   const bool cover = order == SlotOrder::most_cover_last;
